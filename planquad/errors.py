@@ -1,0 +1,25 @@
+"""Errors meant for people: each carries the exit code the CLI returns."""
+
+
+class PlanquadError(Exception):
+    """Base of the errors the CLI reports as one line, without a traceback."""
+
+    exit_code = 1
+
+
+class ScenarioError(PlanquadError):
+    """A scenario file that cannot be read or does not validate."""
+
+    exit_code = 2
+
+
+class InfeasibleReference(PlanquadError):
+    """A reference the vehicle cannot fly: free fall, |theta| >= 90 deg, negative thrust."""
+
+    exit_code = 1
+
+
+class SimulationDiverged(PlanquadError):
+    """The simulated state left the bounds the scenario allows, or became non-finite."""
+
+    exit_code = 1

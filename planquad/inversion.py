@@ -1,0 +1,141 @@
+"""Paper §3: the reference state and the feedforward input from the flat outputs.
+
+`flat` arrays have shape (..., 2, k+1) (see planquad.trajectory); the results have
+shape (..., 6) for states and (..., 2) for inputs [F_z, M_y].
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from planquad.errors import InfeasibleReference
+from planquad.params import Vehicle
+
+
+def _lift(flat: np.ndarray, gravity: float) -> np.ndarray:
+    """Zddot_d + g, the vertical specific force the thrust must supply. Shape (...)."""
+    return flat[..., 1, 2] + gravity
+
+
+def state_from_flat(flat: np.ndarray, vehicle: Vehicle) -> np.ndarray:
+    """x_ref from derivatives 0..3 of (X_d, Z_d): positions directly, theta and thetadot by eq. (20)."""
+    flat = np.asarray(flat, dtype=float)
+    lift = _lift(flat, vehicle.gravity)
+    theta = np.arctan2(flat[..., 0, 2], lift)  # = atan(Xddot / lift) where lift > 0
+    a0 = np.tan(theta)
+    a1 = 1.0 + a0 * a0                        # sec^2 theta
+    x = np.empty(flat.shape[:-2] + (6,))
+    x[..., 0] = flat[..., 0, 0]
+    x[..., 1] = flat[..., 0, 1]
+    x[..., 2] = flat[..., 1, 0]
+    x[..., 3] = flat[..., 1, 1]
+    x[..., 4] = theta
+    x[..., 5] = (flat[..., 0, 3] - a0 * flat[..., 1, 3]) / (a1 * lift)
+    return x
+
+
+def input_from_flat(flat: np.ndarray, vehicle: Vehicle) -> np.ndarray:
+    """u_ff = [u1 of eq. (11), u2 of eq. (17)] from derivatives 0..4 of (X_d, Z_d)."""
+    flat = np.asarray(flat, dtype=float)
+    x = state_from_flat(flat, vehicle)
+    return _input_from_state(flat, x[..., 4], x[..., 5], vehicle)
+
+
+def _input_from_state(flat: np.ndarray, theta, theta_rate, vehicle: Vehicle) -> np.ndarray:
+    """Eqs. (11), (16), (17) with theta and thetadot given (as in the inverse system (18))."""
+    lift = _lift(flat, vehicle.gravity)
+    a0 = np.tan(theta)
+    a1 = 1.0 + a0 * a0
+    a2 = 2.0 * a0 * a1
+    alpha = a2 * theta_rate**2 * lift + 2.0 * a1 * theta_rate * flat[..., 1, 3] + a0 * flat[..., 1, 4]
+    beta = a1 * lift / vehicle.inertia
+    u = np.empty(np.shape(lift) + (2,))
+    u[..., 0] = vehicle.mass * lift / np.cos(theta)
+    u[..., 1] = (flat[..., 0, 4] - alpha) / beta
+    return u
+
+
+def reference_from_flat(flat: np.ndarray, vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray]:
+    """(x_ref, u_ff), shapes (..., 6) and (..., 2), computing eq. (20) once."""
+    x = state_from_flat(flat, vehicle)
+    return x, _input_from_state(flat, x[..., 4], x[..., 5], vehicle)
+
+
+@dataclasses.dataclass(frozen=True)
+class Violation:
+    """The first time a reference is not flyable, what fails and by how much."""
+
+    time: float
+    what: str
+    value: float
+
+    def message(self) -> str:
+        return f"reference not flyable at t = {self.time:.4f} s: {self.what} = {self.value:.6g}"
+
+
+def first_violation(t: np.ndarray, flat: np.ndarray, vehicle: Vehicle) -> Violation | None:
+    """The earliest of: free fall (Zddot_d + g <= 0), |theta_ref| >= 90 deg, a rotor thrust < 0.
+
+    t shape (n,), flat shape (n, 2, 5). Thrusts use eq. (6) with the vehicle's arm.
+    """
+    lift = _lift(flat, vehicle.gravity)
+    bad = {"Zddot_d + g (free fall needs > 0)": (lift <= 0, lift)}
+    ok = ~(lift <= 0)
+    with np.errstate(all="ignore"):
+        x, u = reference_from_flat(flat, vehicle)
+        theta_deg = np.degrees(x[:, 4])
+        bad["|theta_ref| in deg (must stay < 90)"] = (ok & (np.abs(theta_deg) >= 90), np.abs(theta_deg))
+        rotor = np.stack([u[:, 0] / 2 + u[:, 1] / (2 * vehicle.arm),
+                          u[:, 0] / 2 - u[:, 1] / (2 * vehicle.arm)], axis=1)
+        for r in (0, 1):
+            bad[f"rotor {r + 1} feedforward thrust in N (must be >= 0)"] = (
+                ok & (rotor[:, r] < 0), rotor[:, r])
+        bad["non-finite reference"] = (~np.isfinite(x).all(axis=1) | ~np.isfinite(u).all(axis=1),
+                                       np.zeros(len(t)))
+    first = None
+    for what, (mask, value) in bad.items():
+        if mask.any():
+            i = int(np.argmax(mask))
+            if first is None or t[i] < first.time:
+                first = Violation(float(t[i]), what, float(value[i]))
+    return first
+
+
+def check_flyable(trajectory, vehicle: Vehicle, *, duration: float, dt: float,
+                  block: int = 20_000) -> None:
+    """Raise InfeasibleReference at the first unflyable time on the grid 0, dt, ..., duration.
+
+    Walks the grid in blocks so that memory does not grow with the duration.
+    """
+    n = int(round(duration / dt)) + 1
+    for start in range(0, n, block):
+        t = np.arange(start, min(start + block, n)) * dt
+        violation = first_violation(t, trajectory.flat(t, 4), vehicle)
+        if violation is not None:
+            raise InfeasibleReference(violation.message())
+
+
+def integrate_inverse_system(trajectory, vehicle: Vehicle, t_eval: np.ndarray, *,
+                             rtol: float = 1e-12, atol: float = 1e-12) -> np.ndarray:
+    """Integrate the inverse system (18) offline from x_ref(0). Shape (len(t_eval), 6).
+
+    Here theta and thetadot are states driven by u_ff(theta, thetadot), not read off
+    eq. (20): agreement with `state_from_flat` checks the inversion independently.
+    """
+    from scipy.integrate import solve_ivp  # heavy import, only this offline check needs it
+
+    def rhs(t, x):
+        flat = trajectory.flat(t, 4)
+        u = _input_from_state(flat, x[4], x[5], vehicle)
+        return [x[1], math.sin(x[4]) * u[0] / vehicle.mass, x[3],
+                math.cos(x[4]) * u[0] / vehicle.mass - vehicle.gravity, x[5], u[1] / vehicle.inertia]
+
+    x0 = state_from_flat(trajectory.flat(t_eval[0], 4), vehicle)
+    sol = solve_ivp(rhs, (t_eval[0], t_eval[-1]), x0, method="DOP853", t_eval=t_eval,
+                    rtol=rtol, atol=atol)
+    if not sol.success:
+        raise RuntimeError(f"inverse system integration failed: {sol.message}")
+    return sol.y.T

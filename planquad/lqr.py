@@ -1,0 +1,93 @@
+"""Paper §4: the frozen-time LQR gain schedule K(t) along the reference.
+
+At each time the gain is the infinite-horizon LQR of the linearisation (A(t), B(t))
+(eq. 46), with the ARE written correctly: P A + Aᵀ P − P B R⁻¹ Bᵀ P + Q = 0.
+
+Speed: one ARE per physics stage (40,000 for a 20 s run) would cost seconds even
+batched. The gain varies on the reference's time scale, not the physics step's, so
+the ARE is solved at knots every `spacing` seconds, all knots in one batched
+eigen-decomposition of the Hamiltonian, and K(t) between knots is a cubic
+(Catmull-Rom) interpolant. Its error is O(spacing³); tests measure it against the
+exact ARE at every step and its effect on tracking.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planquad.dynamics import jacobians
+from planquad.inversion import reference_from_flat
+from planquad.params import LqrWeights, Vehicle
+
+
+def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Stabilising solutions P of the continuous ARE, batched. A (n, 6, 6), B (n, 6, 2) → P (n, 6, 6).
+
+    P = U₂ U₁⁻¹ from the stable invariant subspace [U₁; U₂] of the Hamiltonian
+    H = [[A, −B R⁻¹ Bᵀ], [−Q, −Aᵀ]] (the eigenvector form of the Schur method).
+    """
+    n_state = A.shape[-1]
+    G = B @ np.linalg.solve(R, np.swapaxes(B, -1, -2))
+    H = np.block([[A, -G], [np.broadcast_to(-Q, A.shape), -np.swapaxes(A, -1, -2)]])
+    eigenvalues, vectors = np.linalg.eig(H)
+    stable = np.argsort(eigenvalues.real, axis=-1)[..., :n_state]
+    if not (np.take_along_axis(eigenvalues.real, stable, axis=-1) < 0).all():
+        raise ValueError("ARE has no stabilising solution: the linearisation is not "
+                         "stabilisable or Q is not detectable (eigenvalue on the imaginary axis)")
+    U = np.take_along_axis(vectors, stable[..., None, :], axis=-1)
+    U1, U2 = U[..., :n_state, :], U[..., n_state:, :]
+    # P U1 = U2  ⇔  U1ᵀ Pᵀ = U2ᵀ
+    P = np.swapaxes(np.linalg.solve(np.swapaxes(U1, -1, -2), np.swapaxes(U2, -1, -2)), -1, -2).real
+    return (P + np.swapaxes(P, -1, -2)) / 2
+
+
+def lqr_gains(A: np.ndarray, B: np.ndarray, weights: LqrWeights) -> np.ndarray:
+    """K = R⁻¹ Bᵀ P for each (A, B). Shape (n, 2, 6)."""
+    R = weights.R_matrix
+    P = solve_care(A, B, weights.Q_matrix, R)
+    return np.linalg.solve(R, np.swapaxes(B, -1, -2) @ P)
+
+
+class GainSchedule:
+    """K(t) of the frozen-time design along a reference, for any times.
+
+    Knots sit at j·spacing for integer j, independent of which times are asked for,
+    so the gains at a time do not depend on how a run is cut into blocks.
+    """
+
+    def __init__(self, trajectory, vehicle: Vehicle, weights: LqrWeights, *, spacing: float):
+        if not (spacing > 0 and math.isfinite(spacing)):
+            raise ValueError(f"gain spacing: expected a finite number > 0, got {spacing!r}")
+        self.trajectory = trajectory
+        self.vehicle = vehicle
+        self.weights = weights
+        self.spacing = spacing
+
+    def exact(self, t: np.ndarray) -> np.ndarray:
+        """The ARE gain solved at each time itself. t shape (n,) → (n, 2, 6)."""
+        x_ref, u_ff = reference_from_flat(self.trajectory.flat(np.asarray(t, dtype=float), 4),
+                                          self.vehicle)
+        A, B = jacobians(x_ref, u_ff, self.vehicle)
+        return lqr_gains(A, B, self.weights)
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        """Interpolated K(t). t shape (n,), sorted → (n, 2, 6)."""
+        t = np.asarray(t, dtype=float)
+        first = math.floor(t[0] / self.spacing) - 1
+        last = math.floor(t[-1] / self.spacing) + 2
+        knots = np.arange(first, last + 1)
+        K = self.exact(knots * self.spacing)
+        # The fraction within a knot interval from t alone (not from `first`), so that
+        # a time gets bit-identical gains whatever block it is asked for in.
+        s = t / self.spacing
+        j = np.floor(s)
+        frac = (s - j)[:, None, None]
+        i = j.astype(int) - first                        # index of knot j in K
+        return _catmull_rom(K[i - 1], K[i], K[i + 1], K[i + 2], frac)
+
+
+def _catmull_rom(k0, k1, k2, k3, s):
+    """Cubic through k1 (s = 0) and k2 (s = 1) with central-difference slopes."""
+    return k1 + 0.5 * s * (k2 - k0 + s * (2 * k0 - 5 * k1 + 4 * k2 - k3 + s * (3 * (k1 - k2) + k3 - k0)))

@@ -1,0 +1,122 @@
+"""The only adapter to the MuJoCo model: MjSpec edits, name look-ups, state read-out.
+
+The MJCF in models/ is the one source of the vehicle's geometry and default
+parameters; a scenario's real plant is applied by editing the spec, never the text.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+
+import mujoco
+import numpy as np
+
+from planquad.params import Actuator, Vehicle
+
+MODEL_PATH = pathlib.Path(__file__).resolve().parent.parent / "models" / "planar_quad.xml"
+ROTORS = ("rotor1", "rotor2")      # rotor 1 at body x = -arm, rotor 2 at +arm
+JOINTS = ("x", "z", "theta")
+INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER, "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+               "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
+
+
+def _require_no_callback(what: str) -> None:
+    # A Python control callback breaks compilation and finite differencing (DESIGN.md).
+    if mujoco.get_mjcb_control() is not None:
+        raise RuntimeError(f"{what} with a control callback installed; install it only around a run")
+
+
+def default_vehicle(path: pathlib.Path = MODEL_PATH) -> Vehicle:
+    """The vehicle the MJCF describes: mass, |gravity_z|, J_y, and the rotor arm."""
+    _require_no_callback("compiling the model")
+    model = mujoco.MjModel.from_xml_path(str(path))
+    body = model.body("vehicle")
+    return Vehicle(mass=float(body.mass[0]), gravity=float(-model.opt.gravity[2]),
+                   inertia=float(body.inertia[1]), arm=float(model.site(ROTORS[1]).pos[0]))
+
+
+@dataclasses.dataclass(frozen=True)
+class StateIndex:
+    """Where x = [X, Xdot, Z, Zdot, theta, thetadot] lives in concatenate(qpos, qvel)."""
+
+    state: np.ndarray       # (6,) indices into [qpos, qvel]
+    actuators: np.ndarray   # (2,) actuator ids of rotor 1 and rotor 2
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel) -> "StateIndex":
+        idx = []
+        for name in JOINTS:
+            joint = model.joint(name)
+            idx += [int(joint.qposadr[0]), model.nq + int(joint.dofadr[0])]
+        return cls(np.array(idx), np.array([model.actuator(n).id for n in ROTORS]))
+
+
+@dataclasses.dataclass(frozen=True)
+class Plant:
+    """A compiled plant with the artefacts a log attaches (the model exactly as simulated)."""
+
+    model: mujoco.MjModel
+    xml: str
+    mjb: bytes
+    index: StateIndex
+    lagged: bool            # actuators have first-order dynamics (act is state)
+
+    def state(self, data: mujoco.MjData) -> np.ndarray:
+        """Copy of x. Shape (6,)."""
+        return np.concatenate((data.qpos, data.qvel))[self.index.state]
+
+    def set_state(self, data: mujoco.MjData, x: np.ndarray, thrust: np.ndarray) -> None:
+        """Put x (6,) in qpos/qvel and, with lag, start the filters at steady state for `thrust` (2,)."""
+        qv = np.concatenate((data.qpos, data.qvel))
+        qv[self.index.state] = x
+        data.qpos[:] = qv[:self.model.nq]
+        data.qvel[:] = qv[self.model.nq:]
+        if self.lagged:
+            data.act[self.model.actuator_actadr[self.index.actuators]] = thrust
+
+    def applied_thrust(self, ctrl: np.ndarray, act: np.ndarray) -> np.ndarray:
+        """actuator_force as MuJoCo computes it for these actuators. ctrl, act (n, 2) → (n, 2).
+
+        Force = gainprm[0] · (act with lag, else ctrl clamped to ctrlrange): the
+        `general` actuator with affine gain and no bias. Tested against MjData.
+        """
+        ids = self.index.actuators
+        gain = self.model.actuator_gainprm[ids, 0]
+        if self.lagged:
+            return gain * act
+        limited = self.model.actuator_ctrllimited[ids].astype(bool)
+        low, high = self.model.actuator_ctrlrange[ids].T
+        return gain * np.where(limited, np.clip(ctrl, low, high), ctrl)
+
+
+def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float = 0.001,
+                integrator: str = "RK4", path: pathlib.Path = MODEL_PATH) -> Plant:
+    """Compile the MJCF edited to `vehicle`, the lag `actuator` (None: ideal) and the options."""
+    _require_no_callback("compiling the model")
+    spec = mujoco.MjSpec.from_file(str(path))
+    body = spec.body("vehicle")
+    body.mass = vehicle.mass
+    # Only J_y acts; x and z get the same value so the inertia stays physical for any J_y.
+    body.inertia = [vehicle.inertia] * 3
+    spec.option.gravity = [0.0, 0.0, -vehicle.gravity]
+    spec.option.timestep = timestep
+    spec.option.integrator = INTEGRATORS[integrator]
+    for side, name in zip((-1.0, 1.0), ROTORS):
+        site = spec.site(name)
+        site.pos = [side * vehicle.arm, site.pos[1], site.pos[2]]
+        geom = spec.geom(name)
+        geom.pos = [side * vehicle.arm, geom.pos[1], geom.pos[2]]
+        if actuator is not None:
+            act = spec.actuator(name)
+            # "filter", not "filterexact": act then integrates as an RK4 state (DESIGN.md).
+            act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
+            act.dynprm[0] = actuator.time_constant
+            act.gainprm[0] = actuator.gain
+    spec.geom("beam").size = [vehicle.arm, *spec.geom("beam").size[1:]]
+    model = spec.compile()
+    mjb = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
+    mujoco.mj_saveModel(model, None, mjb)
+    return Plant(model=model, xml=spec.to_xml(), mjb=mjb.tobytes(), index=StateIndex.of(model),
+                 lagged=actuator is not None)

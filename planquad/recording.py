@@ -1,0 +1,322 @@
+"""Run logs: one MCAP file per run, written while the run goes and read back whole.
+
+The format is a user-facing contract, documented in `docs/log-format.md`: JSON
+step and summary messages that any MCAP reader decodes, plus Foxglove `/tf` and
+`/scene` protobuf messages for a 3D view. This module knows nothing of the
+simulation; it writes and reads `StepBlock`s.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Sequence
+
+import numpy as np
+import orjson
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from google.protobuf.descriptor_pb2 import FileDescriptorSet
+from mcap.records import Attachment, Channel, Message, Metadata
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from planquad import __version__
+
+STEP_TOPIC = "/planquad/step"
+SUMMARY_TOPIC = "/planquad/summary"
+TF_TOPIC = "/tf"
+SCENE_TOPIC = "/scene"
+METADATA_NAME = "planquad"
+# A killed process loses at most the chunk in progress: ~650 steps at ~800 B/step.
+CHUNK_SIZE = 512 * 1024
+_MAGIC = b"\x89MCAP0\r\n"
+
+# name: (per-step shape, meaning and units). The one list of step fields: the
+# dataclass validation, the JSON Schema, the writer and the reader all use it.
+STEP_FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
+    "t": ((), "time at the step's start, s"),
+    "x": ((6,), "plant state [X m, Xdot m/s, Z m, Zdot m/s, theta rad, thetadot rad/s]"),
+    "x_ref": ((6,), "reference state, same layout as x"),
+    "flat_X": ((5,), "X_d and its derivatives 0..4, m/s^k"),
+    "flat_Z": ((5,), "Z_d and its derivatives 0..4, m/s^k"),
+    "u_ff": ((2,), "feedforward [F_z N, M_y N m]"),
+    "u": ((2,), "the law's total input [F_z N, M_y N m]"),
+    "thrust_cmd": ((2,), "rotor thrusts [F1, F2] sent to MuJoCo, N"),
+    "thrust": ((2,), "rotor thrusts [F1, F2] the actuators apply, N"),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class StepBlock:
+    """Consecutive physics steps; every value is at the step's start time.
+
+    Shapes: t (n,); x, x_ref (n, 6); flat_X, flat_Z (n, 5); u_ff, u, thrust_cmd,
+    thrust (n, 2). Fields are converted to float64 arrays (no copy if already).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    x_ref: np.ndarray
+    flat_X: np.ndarray
+    flat_Z: np.ndarray
+    u_ff: np.ndarray
+    u: np.ndarray
+    thrust_cmd: np.ndarray
+    thrust: np.ndarray
+
+    def __post_init__(self):
+        n = len(self.t) if np.ndim(self.t) == 1 else "n"
+        for name, (shape, _) in STEP_FIELDS.items():
+            value = np.asarray(getattr(self, name), dtype=np.float64)
+            if value.shape != (n, *shape):
+                raise ValueError(
+                    f"StepBlock.{name}: expected shape {(n, *shape)} (n = len(t)), "
+                    f"got {value.shape}"
+                )
+            object.__setattr__(self, name, value)
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @classmethod
+    def concat(cls, blocks: Sequence[StepBlock]) -> StepBlock:
+        """The blocks' steps one after the other; at least one block."""
+        if not blocks:
+            raise ValueError("StepBlock.concat: expected at least one block, got none")
+        return cls(**{f: np.concatenate([getattr(b, f) for b in blocks]) for f in STEP_FIELDS})
+
+    def head(self, k: int) -> StepBlock:
+        """The first k steps (views, not copies)."""
+        return StepBlock(**{f: getattr(self, f)[:k] for f in STEP_FIELDS})
+
+
+def _step_json_schema() -> bytes:
+    def array(shape, doc):
+        if not shape:
+            return {"type": "number", "description": doc}
+        items = {"type": ["number", "null"]}  # null: a non-finite value (JSON has no NaN)
+        return {"type": "array", "items": items, "minItems": shape[0], "maxItems": shape[0],
+                "description": doc}
+
+    return orjson.dumps({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "planquad.Step",
+        "description": "One physics step of a planquad run; values at the step's start time.",
+        "type": "object",
+        "properties": {name: array(shape, doc) for name, (shape, doc) in STEP_FIELDS.items()},
+        "required": list(STEP_FIELDS),
+        "additionalProperties": False,
+    })
+
+
+def file_descriptor_set(message_class) -> bytes:
+    """Serialized FileDescriptorSet of a protobuf message's file and its imports,
+    dependencies first: the MCAP schema data for protobuf channels."""
+    fds, seen = FileDescriptorSet(), set()
+
+    def add(file_descriptor):
+        if file_descriptor.name in seen:
+            return
+        seen.add(file_descriptor.name)
+        for dependency in file_descriptor.dependencies:
+            add(dependency)
+        file_descriptor.CopyToProto(fds.file.add())
+
+    add(message_class.DESCRIPTOR.file)
+    return fds.SerializeToString()
+
+
+def _scene(reference_path: np.ndarray, arm: float) -> bytes:
+    """The reference line (frame "world", y = 0) and the vehicle drawing (frame
+    "vehicle"): a beam from -arm to +arm along x, rotor 1 at -arm, rotor 2 at +arm.
+    Timestamps and lifetimes are zero: the entities never expire."""
+    def pose(x=0.0, z=0.0):
+        return {"position": {"x": x, "z": z}, "orientation": {"w": 1.0}}
+
+    scene = SceneUpdate()
+    points = [{"x": X, "y": 0.0, "z": Z} for X, Z in reference_path.tolist()]
+    scene.entities.add(id="reference", frame_id="world", frame_locked=True).lines.add(
+        type=0, pose=pose(), thickness=2.0, scale_invariant=True, points=points,  # LINE_STRIP
+        color={"r": 0.2, "g": 0.8, "b": 0.2, "a": 1.0})
+    vehicle = scene.entities.add(id="vehicle", frame_id="vehicle", frame_locked=True)
+    vehicle.cubes.add(pose=pose(), size={"x": 2 * arm, "y": 0.08 * arm, "z": 0.04 * arm},
+                      color={"r": 0.6, "g": 0.6, "b": 0.6, "a": 1.0})
+    for x, (r, g, b) in ((-arm, (0.9, 0.2, 0.2)), (arm, (0.2, 0.4, 0.9))):  # rotor 1, 2
+        vehicle.cylinders.add(pose=pose(x, 0.03 * arm), bottom_scale=1.0, top_scale=1.0,
+                              size={"x": 0.5 * arm, "y": 0.5 * arm, "z": 0.02 * arm},
+                              color={"r": r, "g": g, "b": b, "a": 0.8})
+    return scene.SerializeToString()
+
+
+class RunLogWriter:
+    """Writes one run to an MCAP file; a context manager that finishes the file on
+    exit, also on exception. Attachments, metadata and /scene go out at open time
+    and each `write_block` flushes finished chunks, so a process killed mid-run
+    leaves a file `read_log` still reads up to the last finished chunk.
+
+    `reference_path` has shape (k, 2): X, Z points drawn as the reference line.
+    """
+
+    def __init__(self, path, *, scenario_name: str, scenario_text: str, model_xml: str,
+                 model_mjb: bytes, reference_path: np.ndarray, arm: float,
+                 metadata: dict[str, str], chunk_size: int = CHUNK_SIZE):
+        reference_path = np.asarray(reference_path, dtype=np.float64)
+        if reference_path.ndim != 2 or reference_path.shape[1] != 2:
+            raise ValueError(f"reference_path: expected shape (k, 2), got {reference_path.shape}")
+        bad = {k: type(v).__name__ for k, v in metadata.items() if not isinstance(v, str)}
+        if bad:
+            raise TypeError(f"metadata: values must be str, got {bad}; convert them with str()")
+        self._file = open(os.fspath(path), "wb")
+        self._closed = False
+        try:
+            self._open(scenario_name, scenario_text, model_xml, model_mjb, reference_path, arm,
+                       metadata, chunk_size)
+        except BaseException:
+            self._file.close()
+            raise
+
+    def _open(self, scenario_name, scenario_text, model_xml, model_mjb, reference_path, arm,
+              metadata, chunk_size):
+        self._mcap = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._mcap.start(library=f"planquad {__version__}")
+        # Zero times keep the file a pure function of its inputs (determinism).
+        for name, media_type, data in (
+            ("scenario.yaml", "application/yaml", scenario_text.encode()),
+            ("model.xml", "application/xml", model_xml.encode()),
+            ("model.mjb", "application/octet-stream", bytes(model_mjb)),
+        ):
+            self._mcap.add_attachment(0, 0, name, media_type, data)
+        self._mcap.add_metadata(METADATA_NAME, {**metadata, "scenario": scenario_name})
+        self._step_id = self._channel(STEP_TOPIC, "planquad.Step", "jsonschema",
+                                      _step_json_schema(), "json")
+        self._tf_id = self._channel(TF_TOPIC, FrameTransform.DESCRIPTOR.full_name, "protobuf",
+                                    file_descriptor_set(FrameTransform), "protobuf")
+        scene_id = self._channel(SCENE_TOPIC, SceneUpdate.DESCRIPTOR.full_name, "protobuf",
+                                 file_descriptor_set(SceneUpdate), "protobuf")
+        self._summary_id = self._channel(SUMMARY_TOPIC, "planquad.Summary", "jsonschema",
+                                         b'{"type":"object"}', "json")
+        self._mcap.add_message(scene_id, 0, _scene(reference_path, arm), 0)
+        self._tf = FrameTransform(parent_frame_id="world", child_frame_id="vehicle")
+        self._last_ns = 0
+        self._file.flush()
+
+    def _channel(self, topic, schema_name, schema_encoding, schema, message_encoding) -> int:
+        schema_id = self._mcap.register_schema(schema_name, schema_encoding, schema)
+        return self._mcap.register_channel(topic, message_encoding, schema_id)
+
+    def write_block(self, block: StepBlock) -> None:
+        """One /planquad/step and one /tf message per step, at log time round(t·1e9) ns."""
+        self._check_open()
+        bad = np.flatnonzero(~(block.t >= 0.0) | ~np.isfinite(block.t))
+        if bad.size:
+            i = bad[0]
+            raise ValueError(f"StepBlock.t[{i}]: expected a finite time >= 0 s, got {block.t[i]}")
+        if len(block) == 0:
+            return
+        ns = np.rint(block.t * 1e9).astype(np.int64)
+        theta = block.x[:, 4]
+        columns = [getattr(block, f).tolist() for f in STEP_FIELDS]
+        tf_columns = (ns.tolist(), block.x[:, 0].tolist(), block.x[:, 2].tolist(),
+                      np.sin(theta / 2).tolist(), np.cos(theta / 2).tolist())
+        names, add, dumps = tuple(STEP_FIELDS), self._mcap.add_message, orjson.dumps
+        tf, step_id, tf_id = self._tf, self._step_id, self._tf_id
+        stamp, trans, rot = tf.timestamp, tf.translation, tf.rotation
+        for row, (t_ns, X, Z, qy, qw) in zip(zip(*columns), zip(*tf_columns)):
+            add(step_id, t_ns, dumps(dict(zip(names, row))), t_ns)
+            stamp.seconds, stamp.nanos = divmod(t_ns, 1_000_000_000)
+            trans.x, trans.z = X, Z
+            rot.y, rot.w = qy, qw  # hinge about +y: q = (0, sin(θ/2), 0, cos(θ/2))
+            add(tf_id, t_ns, tf.SerializeToString(), t_ns)
+        self._last_ns = max(self._last_ns, int(ns[-1]))
+        self._file.flush()
+
+    def write_summary(self, summary: dict) -> None:
+        """The run's metrics and outcome as one JSON message at the last step's log
+        time; numpy scalars and arrays are accepted, non-finite floats become null."""
+        self._check_open()
+        data = orjson.dumps(summary, option=orjson.OPT_SERIALIZE_NUMPY)
+        self._mcap.add_message(self._summary_id, self._last_ns, data, self._last_ns)
+
+    def _check_open(self):
+        if self._closed:
+            raise ValueError("RunLogWriter: the log is closed; open a new writer to write more")
+
+    def close(self) -> None:
+        """Finishes the MCAP (indexes, footer) and closes the file; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._mcap.finish()
+        finally:
+            self._file.close()
+
+    def __enter__(self) -> RunLogWriter:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+
+@dataclasses.dataclass(frozen=True)
+class RunLog:
+    """A log read back: all steps, the summary (None if the run never wrote one),
+    attachments by name, and metadata records by name."""
+
+    steps: StepBlock
+    summary: dict | None
+    attachments: dict[str, bytes]
+    metadata: dict[str, dict[str, str]]
+
+
+def _records(f, complete: bool):
+    """The file's records in order, chunks broken up (the whole chunk, or nothing if
+    it is broken). In a file without its end magic (a killed run), reading stops
+    at the first record the cut broke."""
+    try:
+        yield from StreamReader(f).records
+    except Exception:  # any decoder can fail on a cut record; only then is it expected
+        if complete:
+            raise
+
+
+def read_log(path) -> RunLog:
+    """Reads a log written by `RunLogWriter`, also one cut short by a killed run.
+
+    JSON-decodes /planquad/step and /planquad/summary; ignores /tf and /scene.
+    """
+    with open(os.fspath(path), "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        if f.read(len(_MAGIC)) != _MAGIC:
+            raise ValueError(f"{path}: not an MCAP file (its first bytes are not the MCAP magic)")
+        f.seek(-len(_MAGIC), os.SEEK_END)
+        complete = size > 2 * len(_MAGIC) and f.read() == _MAGIC
+        f.seek(0)
+        channels: dict[int, str] = {}
+        columns: dict[str, list] = {name: [] for name in STEP_FIELDS}
+        summary, attachments, metadata = None, {}, {}
+        for record in _records(f, complete):
+            if isinstance(record, Channel):
+                channels[record.id] = record.topic
+            elif isinstance(record, Message):
+                topic = channels[record.channel_id]
+                if topic == STEP_TOPIC:
+                    step = orjson.loads(record.data)
+                    for name, column in columns.items():
+                        column.append(step[name])
+                elif topic == SUMMARY_TOPIC:
+                    summary = orjson.loads(record.data)
+            elif isinstance(record, Attachment):
+                attachments[record.name] = record.data
+            elif isinstance(record, Metadata):
+                metadata[record.name] = dict(record.metadata)
+    steps = StepBlock(**{  # None (a non-finite value written as null) reads as NaN
+        name: np.array(columns[name], dtype=np.float64).reshape(len(columns[name]), *shape)
+        for name, (shape, _) in STEP_FIELDS.items()
+    })
+    return RunLog(steps=steps, summary=summary, attachments=attachments, metadata=metadata)
+
+
+__all__ = ["STEP_FIELDS", "RunLog", "RunLogWriter", "StepBlock", "file_descriptor_set",
+           "read_log"]

@@ -1,0 +1,122 @@
+"""One closed-loop run of a scenario, end to end: check, build, simulate, log, summarise."""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import platform
+import time
+
+import mujoco
+import numpy as np
+
+import planquad
+from planquad.controller import TrackingLaw
+from planquad.errors import PlanquadError
+from planquad.inversion import check_flyable, state_from_flat
+from planquad.lqr import GainSchedule
+from planquad.metrics import TrackingStats
+from planquad.plant import build_plant, default_vehicle
+from planquad.recording import RunLogWriter
+from planquad.scenario import Scenario, load_scenario
+from planquad.sim import Outcome, simulate
+
+REFERENCE_PATH_POINTS = 2000     # samples of the reference drawn in the log's /scene
+
+
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    scenario: Scenario
+    log_path: pathlib.Path
+    outcome: Outcome
+    summary: dict
+
+
+def law_for(scenario: Scenario) -> TrackingLaw:
+    """The scenario's controller: feedforward on the nominal model, plus LQR if asked."""
+    gains = None
+    if scenario.feedback == "lqr":
+        gains = GainSchedule(scenario.trajectory, scenario.model, scenario.weights,
+                             spacing=scenario.gain_spacing)
+    return TrackingLaw(scenario.trajectory, scenario.model, gains)
+
+
+def initial_state(scenario: Scenario) -> np.ndarray:
+    """x(0): on the reference unless the scenario gives six numbers. Shape (6,)."""
+    if scenario.initial_state is not None:
+        return np.array(scenario.initial_state, dtype=float)
+    return state_from_flat(scenario.trajectory.flat(0.0, 4), scenario.model)
+
+
+def _open_log_path(path: pathlib.Path, overwrite: bool) -> pathlib.Path:
+    if path.exists() and not overwrite:
+        raise PlanquadError(f"{path}: log exists; pass --force to overwrite it or --log PATH")
+    if not path.parent.is_dir():
+        raise PlanquadError(f"{path}: folder {path.parent} does not exist; create it or pass --log PATH")
+    return path
+
+
+def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None = None,
+                 overwrite: bool = False) -> RunResult:
+    """Simulate the scenario file and write its log; raise PlanquadError before any work if it can't."""
+    started = time.perf_counter()
+    scenario = load_scenario(scenario_path, defaults=default_vehicle())
+    # Refuse an unflyable reference before anything is built, on the stage grid the law will see.
+    check_flyable(scenario.trajectory, scenario.model, duration=scenario.duration,
+                  dt=scenario.timestep / 2)
+    log_path = _open_log_path(pathlib.Path(log_path or scenario.log), overwrite)
+    plant = build_plant(scenario.plant, scenario.actuator, timestep=scenario.timestep,
+                        integrator=scenario.integrator)
+    law = law_for(scenario)
+    x0 = initial_state(scenario)
+    stats = TrackingStats()
+    t_path = np.linspace(0.0, scenario.duration, REFERENCE_PATH_POINTS)
+    path_xz = scenario.trajectory.flat(t_path, 0)[..., 0]
+    metadata = {"planquad": planquad.__version__, "mujoco": mujoco.__version__,
+                "numpy": np.__version__, "python": platform.python_version(),
+                "scenario": scenario.name}
+    with RunLogWriter(log_path, scenario_name=scenario.name, scenario_text=scenario.text,
+                      model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
+                      arm=scenario.plant.arm, metadata=metadata) as log:
+        def sink(block):
+            log.write_block(block)
+            stats.update(block)
+
+        try:
+            outcome = simulate(plant, law, n_steps=scenario.n_steps, x0=x0,
+                               max_position_error=scenario.abort_position_error, sink=sink)
+        except KeyboardInterrupt:
+            log.write_summary(_summary(scenario, Outcome("interrupted", stats.steps, "interrupted"),
+                                       stats, time.perf_counter() - started))
+            raise
+        summary = _summary(scenario, outcome, stats, time.perf_counter() - started)
+        log.write_summary(summary)
+    return RunResult(scenario, log_path, outcome, summary)
+
+
+def _summary(scenario: Scenario, outcome: Outcome, stats: TrackingStats, wall: float) -> dict:
+    simulated = outcome.steps * scenario.timestep
+    return {"scenario": scenario.name, "outcome": outcome.status, "reason": outcome.reason,
+            "steps": outcome.steps, "simulated_time": simulated, "timestep": scenario.timestep,
+            "integrator": scenario.integrator, "feedback": scenario.feedback,
+            "error": stats.summary(), "wall_time": wall,
+            "real_time_factor": simulated / wall if wall > 0 else None}
+
+
+def format_summary(result: RunResult) -> str:
+    """The terminal table: max |e|, RMS and final error of X, Z, theta; wall time; real-time factor."""
+    s = result.summary
+    lines = [f"planquad run: {s['scenario']}  ({s['outcome']}: {s['simulated_time']:.3f} s simulated, "
+             f"{s['steps']} steps, {s['integrator']} at {s['timestep'] * 1e3:g} ms, "
+             f"feedback {s['feedback']})",
+             f"  {'':12}{'max |e|':>12}{'RMS e':>12}{'final e':>12}"]
+    for name in ("X", "Z", "theta"):
+        e = s["error"][name]
+        lines.append(f"  {name + ' [' + e['unit'] + ']':12}{e['max_abs']:12.4g}{e['rms']:12.4g}"
+                     f"{e['final']:12.4g}")
+    rtf = s["real_time_factor"]
+    lines.append(f"  max position error {s['error']['max_position_error']:.4g} m")
+    lines.append(f"  wall time {s['wall_time']:.2f} s, real-time factor "
+                 f"{rtf:.1f}x" if rtf else f"  wall time {s['wall_time']:.2f} s")
+    lines.append(f"  log: {result.log_path}")
+    return "\n".join(lines)

@@ -1,0 +1,397 @@
+"""Scenario files: YAML text -> a validated, frozen `Scenario`.
+
+Every problem becomes one `ScenarioError` line, `FILE:LINE: field.path: expected ...,
+got ...`, with LINE taken from the YAML node marks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import pathlib
+import re
+from typing import Annotated, Any, Literal
+
+import pydantic
+import yaml
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PlainValidator
+from pydantic_core import PydanticCustomError
+
+from planquad.errors import ScenarioError
+from planquad.params import Actuator, LqrWeights, Vehicle
+from planquad.trajectory import Circle, FigureEight, Hover, Trajectory
+
+MAX_STEPS = 10**9
+_TRAJECTORIES = {"hover": Hover, "circle": Circle, "figure_eight": FigureEight}
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """One run, fully specified: every default filled in, every value checked."""
+
+    name: str
+    description: str
+    duration: float               # s
+    timestep: float               # s, physics step; duration is a whole multiple of it
+    integrator: str               # RK4 | Euler | implicit | implicitfast
+    trajectory: Trajectory
+    model: Vehicle                # what the controller believes
+    plant: Vehicle                # what is simulated
+    actuator: Actuator | None     # the plant's rotor lag; None = ideal thrust
+    feedback: str                 # none | lqr
+    weights: LqrWeights
+    gain_spacing: float           # s between gain-schedule knots
+    initial_state: tuple[float, ...] | None  # shape (6,); None = on the reference
+    abort_position_error: float   # m
+    log: pathlib.Path
+    source: str                   # the file name used in messages
+    text: str = dataclasses.field(repr=False)  # the YAML exactly as given
+
+    @property
+    def n_steps(self) -> int:
+        return round(self.duration / self.timestep)
+
+
+# --- Field types. Each refuses with its own "expected ..." phrase, so that a string
+# where a number belongs reads "expected a number > 0, got '1.0'", not pydantic's prose.
+
+def _expected(what: str) -> PydanticCustomError:
+    return PydanticCustomError("expected", "expected {expected}", {"expected": what})
+
+
+def _number(what: str, ok) -> Any:
+    def check(value):
+        # bool is an int subclass (and YAML 1.1 reads `yes` as one): not a number here.
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            try:
+                number = float(value)
+            except OverflowError:   # an int too large for a float
+                number = math.inf
+            if math.isfinite(number) and ok(number):
+                return number
+        raise _expected(what)
+    return Annotated[float, PlainValidator(check)]
+
+
+def _numbers(count: int, item: Any, what: str) -> Any:
+    def check(value):
+        if isinstance(value, list) and len(value) == count:
+            return value
+        raise _expected(f"a list of {count} {what}")
+    return Annotated[tuple[item, ...], BeforeValidator(check)]
+
+
+def _string(what: str, ok=lambda s: True) -> Any:
+    def check(value):
+        if isinstance(value, str) and ok(value):
+            return value
+        raise _expected(what)
+    return Annotated[str, PlainValidator(check)]
+
+
+def _one_of(*choices: str) -> Any:
+    return _string("one of: " + ", ".join(choices), lambda s: s in choices)
+
+
+def _initial_state(value):
+    if value == "reference":
+        return None
+    if isinstance(value, list) and len(value) == 6:
+        return value
+    raise _expected("'reference' or a list of 6 numbers")
+
+
+_Number = _number("a number", lambda v: True)
+_Positive = _number("a number > 0", lambda v: v > 0)
+_NonNegative = _number("a number >= 0", lambda v: v >= 0)
+_Pair = _numbers(2, _Number, "numbers")
+# The name becomes a file name (logs/<name>.mcap): keep it one plain word.
+_Name = _string("a name (no spaces or slashes)", lambda s: re.fullmatch(r"[^/\\\s]+", s))
+
+
+class _Block(BaseModel):
+    """A YAML mapping: refuses non-mappings and unknown keys, naming the known ones."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    @pydantic.model_validator(mode="before")
+    @classmethod
+    def _known_fields(cls, data):
+        known = ", ".join(cls.model_fields)
+        if not isinstance(data, dict):
+            raise _expected(f"a mapping of: {known}")
+        for key in data:
+            if key not in cls.model_fields:
+                raise PydanticCustomError("unknown_field", "unknown field",
+                                          {"field": key, "known": known})
+        return data
+
+
+# Fields that default to None are filled after validation from a fallback (the MJCF
+# vehicle, the model, a trajectory dataclass's own defaults), so no number is repeated here.
+
+class _HoverSpec(_Block):
+    type: Literal["hover"]
+    position: _Pair = None
+
+
+class _CircleSpec(_Block):
+    type: Literal["circle"]
+    radius: _Positive = None
+    period: _Positive = None
+    center: _Pair = None
+    phase: _Number = None
+
+
+class _FigureEightSpec(_Block):
+    type: Literal["figure_eight"]
+    width: _Positive = None
+    height: _Positive = None
+    period: _Positive = None
+    center: _Pair = None
+
+
+class _VehicleSpec(_Block):
+    mass: _Positive = None
+    gravity: _Positive = None
+    inertia: _Positive = None
+    arm: _Positive = None
+
+
+class _ActuatorSpec(_Block):
+    time_constant: _Positive
+    gain: _Positive = 1.0
+
+
+class _PlantSpec(_VehicleSpec):
+    actuator: _ActuatorSpec | None = None
+
+
+class _ControllerSpec(_Block):
+    feedback: _one_of("none", "lqr") = "lqr"
+    Q: _numbers(6, _NonNegative, "numbers >= 0") = (10.0,) * 6
+    R: _numbers(2, _Positive, "numbers > 0") = (1.0, 1.0)
+    gain_spacing: _Positive = 0.05
+
+
+class _AbortSpec(_Block):
+    position_error: _Positive = 10.0
+
+
+class _ScenarioSpec(_Block):
+    name: _Name = None                   # None: the file's stem
+    description: _string("a string") = ""
+    duration: _Positive = 20.0
+    timestep: _Positive = 0.001
+    integrator: _one_of("RK4", "Euler", "implicit", "implicitfast") = "RK4"
+    trajectory: Annotated[_HoverSpec | _CircleSpec | _FigureEightSpec,
+                          Field(discriminator="type")] = None   # None: Circle()
+    model: _VehicleSpec = Field(default_factory=_VehicleSpec)
+    plant: _PlantSpec = Field(default_factory=_PlantSpec)
+    controller: _ControllerSpec = Field(default_factory=_ControllerSpec)
+    initial_state: Annotated[tuple[_Number, ...] | None,
+                             BeforeValidator(_initial_state)] = None   # None: on the reference
+    abort: _AbortSpec = Field(default_factory=_AbortSpec)
+    log: _string("a file path", bool) = None   # None: logs/<name>.mcap
+
+
+# --- YAML with line numbers.
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads floats like 1e-3, which YAML 1.1 would read as text."""
+
+    def construct_object(self, node, deep=False):
+        try:
+            return super().construct_object(node, deep)
+        except (ValueError, TypeError, AttributeError):   # e.g. `!!float abc`: give it a line
+            raise yaml.constructor.ConstructorError(
+                None, None, f"cannot read {node.value!r} as {node.tag}", node.start_mark) from None
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"), list("-+0123456789"))
+
+
+def _problem(source: str, line: int, path: tuple, message: str) -> ScenarioError:
+    field = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in path).lstrip(".")
+    where = f"{field}: " if field else ""
+    return ScenarioError(" ".join(f"{source}:{line}: {where}{message}".split()))
+
+
+def _line_map(root: yaml.Node, source: str) -> dict[tuple, int]:
+    """Key path -> 1-based line of the key (of the item, in lists). Refuses duplicate keys."""
+    lines = {(): root.start_mark.line + 1}
+    seen = set()
+
+    def walk(node, path):
+        if id(node) in seen:      # an alias: lines stay those of its first occurrence
+            return
+        seen.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            for key, value in node.value:
+                line, key_path = key.start_mark.line + 1, path + (key.value,)
+                if key.tag == "tag:yaml.org,2002:merge":
+                    continue      # fields merged in by `<<: *x` report the mapping's line
+                if key.tag != "tag:yaml.org,2002:str":
+                    shown = key.value if isinstance(key, yaml.ScalarNode) else "a collection"
+                    raise _problem(source, line, path, f"expected field names, got {shown}")
+                if key_path in lines:
+                    raise _problem(source, line, key_path,
+                                   f"duplicate field (first on line {lines[key_path]})")
+                lines[key_path] = line
+                walk(value, key_path)
+        elif isinstance(node, yaml.SequenceNode):
+            for index, item in enumerate(node.value):
+                lines[path + (index,)] = item.start_mark.line + 1
+                walk(item, path + (index,))
+
+    walk(root, ())
+    return lines
+
+
+def _load_yaml(text: str, source: str) -> tuple[Any, dict[tuple, int]]:
+    loader = None
+    try:
+        loader = _Loader(text)   # the reader refuses forbidden characters right here
+        node = loader.get_single_node()
+        if node is None:
+            raise ScenarioError(f"{source}:1: expected a mapping of scenario fields, "
+                                f"got an empty file")
+        lines = _line_map(node, source)       # before construction, which flattens merges
+        return loader.construct_document(node), lines
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        detail = exc.problem or exc.context
+        if exc.problem and exc.context:   # e.g. "(while parsing a flow sequence on line 3)"
+            started = f" on line {exc.context_mark.line + 1}" if exc.context_mark else ""
+            detail += f" ({exc.context}{started})"
+        raise _problem(source, mark.line + 1 if mark else 1, (),
+                       f"not valid YAML: {detail}") from None
+    except yaml.reader.ReaderError as exc:   # a character YAML forbids, e.g. NUL
+        raise _problem(source, text.count("\n", 0, exc.position) + 1, (),
+                       f"not valid YAML: unacceptable character #x{exc.character:04x}: "
+                       f"{exc.reason}") from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: not valid YAML: nested too deeply") from None
+    finally:
+        if loader is not None:
+            loader.dispose()
+
+
+# --- Pydantic errors -> (path, message).
+
+def _show(value: Any) -> str:
+    """A value as YAML would write it (strings quoted), on one line, bounded in length."""
+    shown = repr(value) if isinstance(value, str) else yaml.safe_dump(
+        value, default_flow_style=True, sort_keys=False, width=math.inf).removesuffix("\n...\n")
+    shown = " ".join(shown.split())
+    return shown if len(shown) <= 60 else shown[:57] + "..."
+
+
+def _describe(error: dict) -> tuple[tuple, str]:
+    loc, kind, ctx = error["loc"], error["type"], error.get("ctx") or {}
+    if loc[:1] == ("trajectory",) and len(loc) > 1 and loc[1] in _TRAJECTORIES:
+        loc = loc[:1] + loc[2:]   # pydantic adds the union's tag to the path; the file has none
+    types = "one of: " + ", ".join(_TRAJECTORIES)
+    if kind == "expected":
+        return loc, f"expected {ctx['expected']}, got {_show(error['input'])}"
+    if kind == "unknown_field":
+        return loc + (ctx["field"],), f"unknown field (expected one of: {ctx['known']})"
+    if kind == "union_tag_invalid":
+        return loc + ("type",), f"expected {types}, got {_show(error['input']['type'])}"
+    if kind == "union_tag_not_found":
+        return loc + ("type",), f"expected {types}, got nothing"
+    if kind == "model_attributes_type":   # only the trajectory union gets here
+        return loc, f"expected a mapping with a type ({types}), got {_show(error['input'])}"
+    if kind == "missing":
+        return loc, "required field is missing"
+    return loc, f"{error['msg']}, got {_show(error['input'])}"
+
+
+def _first_problem(exc: pydantic.ValidationError, source: str,
+                   lines: dict[tuple, int]) -> ScenarioError:
+    def line_of(loc):
+        while loc not in lines:   # a missing field: the line of the enclosing mapping
+            loc = loc[:-1]
+        return lines[loc]
+
+    problems = sorted((_describe(error) for error in exc.errors(include_url=False)),
+                      key=lambda problem: line_of(problem[0]))   # first in the file first
+    loc, message = problems[0]
+    more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+    return _problem(source, line_of(loc), loc, message + more)
+
+
+def _check_steps(spec: _ScenarioSpec, source: str, lines: dict[tuple, int]) -> None:
+    """dm_control's rule: duration is a whole multiple of timestep, never rounded."""
+    duration, timestep = spec.duration, spec.timestep
+    given = spec.model_fields_set
+    blame = ("timestep",) if "timestep" in given and "duration" not in given else ("duration",)
+    where = lines.get(blame, lines[()])
+    ratio = duration / timestep
+    if timestep > duration:
+        problem = (f"expected timestep <= duration, "
+                   f"got timestep {timestep!r} > duration {duration!r}")
+    elif ratio > MAX_STEPS:   # compared as floats: nothing the size of n_steps is built
+        problem = (f"expected at most {MAX_STEPS} steps, got {ratio:.0f} "
+                   f"(duration {duration!r} / timestep {timestep!r})")
+    elif abs(ratio - round(ratio)) > 1e-9 * ratio:
+        problem = (f"expected duration a whole multiple of timestep, "
+                   f"got {duration!r} / {timestep!r} = {ratio:.10g} steps")
+    else:
+        return
+    raise _problem(source, where, blame, problem)
+
+
+def parse_scenario(text: str, *, source: str, defaults: Vehicle,
+                   path: pathlib.Path | None = None) -> Scenario:
+    """Validate scenario YAML. `defaults` is the MJCF vehicle; `path` gives the default name."""
+    data, lines = _load_yaml(text, source)
+    try:
+        spec = _ScenarioSpec.model_validate(data)
+    except pydantic.ValidationError as exc:
+        raise _first_problem(exc, source, lines) from None
+    _check_steps(spec, source, lines)
+
+    name = spec.name if spec.name is not None else (path.stem if path else "scenario")
+    model = dataclasses.replace(defaults, **spec.model.model_dump(exclude_unset=True))
+    plant = dataclasses.replace(
+        model, **spec.plant.model_dump(exclude_unset=True, exclude={"actuator"}))
+    lag, shape, controller = spec.plant.actuator, spec.trajectory, spec.controller
+    trajectory = Circle() if shape is None else _TRAJECTORIES[shape.type](
+        **shape.model_dump(exclude_unset=True, exclude={"type"}))
+    return Scenario(
+        name=name, description=spec.description, duration=spec.duration,
+        timestep=spec.timestep, integrator=spec.integrator, trajectory=trajectory,
+        model=model, plant=plant,
+        actuator=None if lag is None else Actuator(time_constant=lag.time_constant, gain=lag.gain),
+        feedback=controller.feedback,
+        weights=LqrWeights(Q=tuple(controller.Q), R=tuple(controller.R)),
+        gain_spacing=controller.gain_spacing, initial_state=spec.initial_state,
+        abort_position_error=spec.abort.position_error,
+        log=pathlib.Path(spec.log if spec.log is not None else f"logs/{name}.mcap"),
+        source=source, text=text)
+
+
+def load_scenario(path: str | os.PathLike, *, defaults: Vehicle) -> Scenario:
+    """Read and validate a scenario file; every failure is a one-line ScenarioError."""
+    source, file = os.fspath(path), pathlib.Path(path)
+    try:
+        raw = file.read_bytes()   # bytes, so that `text` keeps the file's line endings
+    except FileNotFoundError:
+        raise ScenarioError(f"{source}: no such scenario file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{source}: is a directory, expected a scenario file") from None
+    except PermissionError:
+        raise ScenarioError(f"{source}: cannot read the scenario file (permission denied)") from None
+    except OSError as exc:
+        raise ScenarioError(f"{source}: cannot read the scenario file ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise ScenarioError(f"{source}:{line}: not UTF-8 text "
+                            f"(byte 0x{raw[exc.start]:02x} at offset {exc.start})") from None
+    return parse_scenario(text, source=source, defaults=defaults, path=file)

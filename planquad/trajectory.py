@@ -1,0 +1,105 @@
+"""Reference trajectories of the flat outputs X_d(t), Z_d(t), with analytic derivatives.
+
+Every trajectory answers `flat(t, order)`: an array of shape t.shape + (2, order + 1)
+whose [..., 0, k] is X_d^(k)(t) and [..., 1, k] is Z_d^(k)(t). The inversion needs
+derivatives up to 4 (eqs. 11, 17, 20); 5 is there for actuator-lag compensation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+MAX_ORDER = 5
+
+
+def _sinusoid_derivatives(t: np.ndarray, amplitude: float, omega: float, phase: float,
+                          order: int) -> np.ndarray:
+    """Derivatives 0..order of amplitude·cos(omega·t + phase). Shape t.shape + (order+1,).
+
+    d^k/dt^k cos(w t + p) = w^k cos(w t + p + k pi/2), which keeps every order exact.
+    """
+    k = np.arange(order + 1)
+    angle = omega * t[..., None] + phase + k * (math.pi / 2)
+    return amplitude * omega**k * np.cos(angle)
+
+
+def _check_order(order: int) -> None:
+    if not 0 <= order <= MAX_ORDER:
+        raise ValueError(f"order: expected 0..{MAX_ORDER}, got {order}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Hover:
+    """Hold still at `position` (X, Z) in m."""
+
+    position: tuple[float, float] = (0.0, 0.0)
+
+    def flat(self, t, order: int = 4) -> np.ndarray:
+        """Shape t.shape + (2, order + 1)."""
+        _check_order(order)
+        t = np.asarray(t, dtype=float)
+        out = np.zeros(t.shape + (2, order + 1))
+        out[..., 0, 0] = self.position[0]
+        out[..., 1, 0] = self.position[1]
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Circle:
+    """X = cx + r cos(w t + phase), Z = cz + r sin(w t + phase), w = 2 pi / period.
+
+    radius in m, period in s (positive: counter-clockwise seen from -y, i.e. in
+    the X-Z plane with X right and Z up), phase in rad, center (cx, cz) in m.
+    The default is the one README documents: r = 1 m, period 4 pi s.
+    """
+
+    radius: float = 1.0
+    period: float = 4 * math.pi
+    center: tuple[float, float] = (0.0, 0.0)
+    phase: float = 0.0
+
+    def flat(self, t, order: int = 4) -> np.ndarray:
+        """Shape t.shape + (2, order + 1)."""
+        _check_order(order)
+        t = np.asarray(t, dtype=float)
+        omega = 2 * math.pi / self.period
+        out = np.empty(t.shape + (2, order + 1))
+        out[..., 0, :] = _sinusoid_derivatives(t, self.radius, omega, self.phase, order)
+        # sin(a) = cos(a - pi/2)
+        out[..., 1, :] = _sinusoid_derivatives(t, self.radius, omega,
+                                               self.phase - math.pi / 2, order)
+        out[..., 0, 0] += self.center[0]
+        out[..., 1, 0] += self.center[1]
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
+class FigureEight:
+    """Lissajous 1:2 figure-eight: X = cx + (width/2) sin(w t), Z = cz + (height/2) sin(2 w t).
+
+    width and height in m (the extent of the eight), period in s (one full eight),
+    center (cx, cz) in m. Starts at the crossing point, moving up and to +X.
+    """
+
+    width: float = 2.0
+    height: float = 1.0
+    period: float = 4 * math.pi
+    center: tuple[float, float] = (0.0, 0.0)
+
+    def flat(self, t, order: int = 4) -> np.ndarray:
+        """Shape t.shape + (2, order + 1)."""
+        _check_order(order)
+        t = np.asarray(t, dtype=float)
+        omega = 2 * math.pi / self.period
+        out = np.empty(t.shape + (2, order + 1))
+        out[..., 0, :] = _sinusoid_derivatives(t, self.width / 2, omega, -math.pi / 2, order)
+        out[..., 1, :] = _sinusoid_derivatives(t, self.height / 2, 2 * omega, -math.pi / 2, order)
+        out[..., 0, 0] += self.center[0]
+        out[..., 1, 0] += self.center[1]
+        return out
+
+
+Trajectory = Hover | Circle | FigureEight

@@ -1,0 +1,16 @@
+import pathlib
+
+import pytest
+
+from planquad.params import Actuator, LqrWeights, Vehicle
+
+REPO = pathlib.Path(__file__).resolve().parent.parent
+NOMINAL = Vehicle(mass=1.0, gravity=1.0, inertia=1.0, arm=1.0)
+TABLE1_REAL = Vehicle(mass=0.5, gravity=1.05, inertia=1.7, arm=1.01)   # paper Table 1
+PAPER_LAG = Actuator(time_constant=0.001, gain=0.995)                  # paper eq. (48)
+PAPER_WEIGHTS = LqrWeights(Q=(10.0,) * 6, R=(1.0, 1.0))
+
+
+@pytest.fixture
+def repo() -> pathlib.Path:
+    return REPO

@@ -1,0 +1,318 @@
+"""Scenario files: defaults, fallbacks, and one-line errors that point at the right line."""
+
+import dataclasses
+import os
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+from planquad.errors import ScenarioError
+from planquad.params import Actuator, LqrWeights, Vehicle
+from planquad.scenario import MAX_STEPS, load_scenario, parse_scenario
+from planquad.trajectory import Circle, FigureEight, Hover
+
+# Distinct values, so that a field taken from the wrong fallback shows.
+MJCF = Vehicle(mass=0.7, gravity=9.81, inertia=0.03, arm=0.2)
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+def parse(text: str, source: str = "x.yaml"):
+    return parse_scenario(text, source=source, defaults=MJCF)
+
+
+def error(text: str, source: str = "x.yaml") -> str:
+    """The message parse refuses `text` with; it must be a single line."""
+    with pytest.raises(ScenarioError) as caught:
+        parse(text, source)
+    message = str(caught.value)
+    assert "\n" not in message
+    assert caught.value.exit_code == 2
+    return message
+
+
+# --- defaults and fallbacks
+
+def test_empty_mapping_gets_every_default():
+    s = parse("{}")
+    assert s.name == "scenario" and s.description == ""
+    assert (s.duration, s.timestep, s.integrator) == (20.0, 0.001, "RK4")
+    assert s.n_steps == 20000
+    assert s.trajectory == Circle()
+    assert s.model == MJCF and s.plant == MJCF and s.actuator is None
+    assert s.feedback == "lqr"
+    assert s.weights == LqrWeights(Q=(10.0,) * 6, R=(1.0, 1.0))
+    assert s.gain_spacing == 0.05
+    assert s.initial_state is None
+    assert s.abort_position_error == 10.0
+    assert s.log == pathlib.Path("logs/scenario.mcap")
+    assert s.source == "x.yaml"
+
+
+def test_file_name_gives_default_name_and_log(tmp_path):
+    path = tmp_path / "gusty_day.yaml"
+    path.write_text("trajectory: {type: hover}\n")
+    s = load_scenario(path, defaults=MJCF)
+    assert s.name == "gusty_day"
+    assert s.log == pathlib.Path("logs/gusty_day.mcap")
+    assert s.source == str(path)
+
+
+@pytest.mark.parametrize("tag, cls", [("hover", Hover), ("circle", Circle),
+                                      ("figure_eight", FigureEight)])
+def test_trajectory_defaults_are_the_dataclass_defaults(tag, cls):
+    assert parse(f"trajectory: {{type: {tag}}}").trajectory == cls()
+
+
+def test_trajectory_fields_override_defaults():
+    s = parse("trajectory: {type: circle, radius: 2, center: [1, -0.5], phase: 0.25}")
+    assert s.trajectory == Circle(radius=2.0, center=(1.0, -0.5), phase=0.25)
+    assert type(s.trajectory.radius) is float and type(s.trajectory.center) is tuple
+    s = parse("trajectory: {type: figure_eight, height: 3}")
+    assert s.trajectory == FigureEight(height=3.0)
+    assert parse("trajectory: {type: hover, position: [1, 2]}").trajectory == Hover((1.0, 2.0))
+
+
+def test_model_falls_back_to_mjcf_and_plant_to_model_field_by_field():
+    s = parse("model: {mass: 1.5, arm: 0.3}\nplant: {mass: 2.0, inertia: 0.05}\n")
+    assert s.model == Vehicle(mass=1.5, gravity=MJCF.gravity, inertia=MJCF.inertia, arm=0.3)
+    assert s.plant == Vehicle(mass=2.0, gravity=MJCF.gravity, inertia=0.05, arm=0.3)
+
+
+def test_actuator_block_and_its_absence():
+    s = parse("plant:\n  actuator: {time_constant: 0.001, gain: 0.995}\n")
+    assert s.actuator == Actuator(time_constant=0.001, gain=0.995)
+    assert parse("plant:\n  actuator: null\n").actuator is None
+    assert parse("plant: {actuator: {time_constant: 0.02}}").actuator.gain == 1.0
+
+
+def test_controller_and_initial_state_and_abort():
+    s = parse("controller:\n  feedback: none\n  Q: [1, 2, 3, 4, 5, 0]\n  R: [0.5, 2]\n"
+              "  gain_spacing: 0.1\ninitial_state: [0, 0.1, 1, 0, 0.05, 0]\n"
+              "abort: {position_error: 0.5}\nlog: out/run.mcap\nname: mine\n")
+    assert s.feedback == "none"   # YAML reads `none` as text, not null
+    assert s.weights == LqrWeights(Q=(1.0, 2.0, 3.0, 4.0, 5.0, 0.0), R=(0.5, 2.0))
+    assert s.gain_spacing == 0.1
+    assert s.initial_state == (0.0, 0.1, 1.0, 0.0, 0.05, 0.0)
+    assert s.abort_position_error == 0.5
+    assert s.log == pathlib.Path("out/run.mcap") and s.name == "mine"
+    assert parse("initial_state: reference").initial_state is None
+
+
+def test_ints_are_floats_and_1e_minus_3_is_a_number():
+    s = parse("duration: 2\ntimestep: 1e-3\nplant: {mass: 3}\n")
+    assert s.duration == 2.0 and type(s.duration) is float
+    assert s.timestep == 0.001 and s.n_steps == 2000
+    assert type(s.plant.mass) is float
+
+
+def test_scenario_is_frozen():
+    s = parse("{}")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.duration = 1.0
+
+
+def test_text_is_the_input_exactly(tmp_path):
+    raw = b"# comment\r\nname: crlf\r\nduration: 1.0   # s\r\n\r\ntrajectory: {type: hover}\r\n"
+    path = tmp_path / "crlf.yaml"
+    path.write_bytes(raw)
+    assert load_scenario(path, defaults=MJCF).text == raw.decode()
+    text = "# keep me\nduration: 4.0\n\n"
+    assert parse(text).text == text
+
+
+@pytest.mark.parametrize("path", sorted((REPO / "scenarios").glob("*.yaml")), ids=lambda p: p.name)
+def test_shipped_scenarios_load(path):
+    s = load_scenario(path, defaults=MJCF)
+    assert s.name == path.stem   # each names itself after its file
+
+
+# --- errors: unknown fields and wrong types, with line and field path
+
+def test_unknown_top_level_field():
+    assert error("name: a\n\nduraton: 3\n") == (
+        "x.yaml:3: duraton: unknown field (expected one of: name, description, duration, "
+        "timestep, integrator, trajectory, model, plant, controller, initial_state, abort, log)")
+
+
+def test_unknown_nested_field():
+    assert error("duration: 4.0\ncontroller:\n  feedback: lqr\n  feedbak: none\n") == (
+        "x.yaml:4: controller.feedbak: unknown field "
+        "(expected one of: feedback, Q, R, gain_spacing)")
+    assert error("trajectory:\n  type: circle\n  centre: [1, 2]\n").startswith(
+        "x.yaml:3: trajectory.centre: unknown field (expected one of: type, radius, period,")
+
+
+def test_negative_mass_message_is_exactly_as_documented():
+    text = "# a\n# b\nname: x\nduration: 1.0\nmodel: {mass: 1.0}\nplant:\n  mass: -0.5\n"
+    assert error(text, "scenarios/x.yaml") == (
+        "scenarios/x.yaml:7: plant.mass: expected a number > 0, got -0.5")
+
+
+@pytest.mark.parametrize("value, shown", [("'1.0'", "'1.0'"), ('"2"', "'2'"), ("true", "true"),
+                                          ("yes", "true"), ("null", "null"), ("[1]", "[1]")])
+def test_a_number_is_refused_in_any_other_type(value, shown):
+    assert error(f"model:\n  inertia: {value}\n") == (
+        f"x.yaml:2: model.inertia: expected a number > 0, got {shown}")
+
+
+@pytest.mark.parametrize("value", [".nan", ".inf", "-.inf", ".NaN"])
+def test_non_finite_numbers_are_refused(value):
+    assert error(f"duration: {value}") == f"x.yaml:1: duration: expected a number > 0, got {value.lower()}"
+    assert error(f"trajectory: {{type: circle, phase: {value}}}").startswith(
+        "x.yaml:1: trajectory.phase: expected a number, got ")
+
+
+@pytest.mark.parametrize("value", ["0", "0.0", "-0.001"])
+def test_timestep_must_be_positive(value):
+    assert error(f"timestep: {value}") == f"x.yaml:1: timestep: expected a number > 0, got {value}"
+
+
+def test_wrong_string_types_and_choices():
+    assert error("description: 3") == "x.yaml:1: description: expected a string, got 3"
+    assert error("integrator: rk4") == (
+        "x.yaml:1: integrator: expected one of: RK4, Euler, implicit, implicitfast, got 'rk4'")
+    assert error("controller: {feedback: off}") == (   # YAML 1.1: off is a bool
+        "x.yaml:1: controller.feedback: expected one of: none, lqr, got false")
+    assert "name: expected a name" in error("name: a/b")
+
+
+def test_list_lengths_and_entries():
+    assert error("controller:\n  R: [1]\n") == (
+        "x.yaml:2: controller.R: expected a list of 2 numbers > 0, got [1]")
+    assert error("controller:\n  Q:\n    - 1\n    - -2\n" + "    - 1\n" * 4) == (
+        "x.yaml:4: controller.Q[1]: expected a number >= 0, got -2")
+    assert error("trajectory: {type: hover, position: [1, 2, 3]}") == (
+        "x.yaml:1: trajectory.position: expected a list of 2 numbers, got [1, 2, 3]")
+
+
+def test_initial_state_needs_six_numbers():
+    assert error("duration: 1.0\ninitial_state: [0, 0, 0, 0, 0]\n") == (
+        "x.yaml:2: initial_state: expected 'reference' or a list of 6 numbers, "
+        "got [0, 0, 0, 0, 0]")
+    assert error("initial_state: here") == (
+        "x.yaml:1: initial_state: expected 'reference' or a list of 6 numbers, got 'here'")
+    assert error("initial_state: [0, 0, 0, 0, 0, x]") == (
+        "x.yaml:1: initial_state[5]: expected a number, got 'x'")
+
+
+def test_unknown_or_missing_trajectory_type_names_the_known_ones():
+    known = "expected one of: hover, circle, figure_eight"
+    assert error("name: a\ntrajectory: {type: spiral, radius: 1}\n") == (
+        f"x.yaml:2: trajectory.type: {known}, got 'spiral'")
+    assert error("trajectory:\n  radius: 1\n") == f"x.yaml:1: trajectory.type: {known}, got nothing"
+    assert error("trajectory: circle") == (
+        "x.yaml:1: trajectory: expected a mapping with a type "
+        "(one of: hover, circle, figure_eight), got 'circle'")
+
+
+def test_missing_required_field_points_at_its_mapping():
+    assert error("name: a\nplant:\n  actuator:\n    gain: 0.9\n") == (
+        "x.yaml:3: plant.actuator.time_constant: required field is missing")
+
+
+def test_first_error_in_the_file_is_reported_with_a_count_of_the_rest():
+    # pydantic checks `duration` before `log`; the file has `log` first.
+    assert error("log: 3\nduration: -1\nplant: {mass: 0}\n") == (
+        "x.yaml:1: log: expected a file path, got 3 (and 2 more)")
+
+
+def test_duplicate_and_non_text_keys():
+    assert error("name: a\nduration: 1.0\nname: b\n") == (
+        "x.yaml:3: name: duplicate field (first on line 1)")
+    assert error("plant:\n  1: 2\n") == "x.yaml:2: plant: expected field names, got 1"
+
+
+# --- errors: timing
+
+def test_duration_must_be_a_whole_multiple_of_timestep():
+    message = error("duration: 20.0005\ntimestep: 0.001\n")
+    assert message.startswith("x.yaml:1: duration: expected duration a whole multiple of timestep")
+    assert "20.0005" in message and "0.001" in message
+    # Only the timestep given: the error points at it.
+    assert error("\ntimestep: 0.3\n").startswith("x.yaml:2: timestep: expected duration a whole")
+
+
+def test_float_rounding_is_not_mistaken_for_a_fraction():
+    assert 0.3 / 0.1 != 3   # 2.9999999999999996
+    assert parse("duration: 0.3\ntimestep: 0.1\n").n_steps == 3
+
+
+def test_timestep_longer_than_duration_is_refused():
+    assert error("duration: 0.5\ntimestep: 1.0\n") == (
+        "x.yaml:1: duration: expected timestep <= duration, got timestep 1.0 > duration 0.5")
+
+
+def test_too_many_steps_are_refused_by_count():
+    message = error("duration: 2000000.0\ntimestep: 0.001\n")
+    assert message.startswith(f"x.yaml:1: duration: expected at most {MAX_STEPS} steps, "
+                              f"got 2000000000 ")
+    assert parse("duration: 1000000.0\ntimestep: 0.001\n").n_steps == MAX_STEPS
+    assert "steps, got" in error("duration: 1.0\ntimestep: 5e-324\n")   # ratio overflows to inf
+
+
+# --- errors: reading the file and the YAML
+
+def test_missing_file(tmp_path):
+    path = tmp_path / "nope.yaml"
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario(path, defaults=MJCF)
+    assert str(caught.value) == f"{path}: no such scenario file"
+
+
+def test_directory_and_non_utf8(tmp_path):
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario(tmp_path, defaults=MJCF)
+    assert str(caught.value) == f"{tmp_path}: is a directory, expected a scenario file"
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes(b"name: a\ndescription: caf\xe9\n")
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario(path, defaults=MJCF)
+    assert str(caught.value) == f"{path}:2: not UTF-8 text (byte 0xe9 at offset 24)"
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root reads anything")
+def test_unreadable_file(tmp_path):
+    path = tmp_path / "secret.yaml"
+    path.write_text("{}")
+    path.chmod(0)
+    with pytest.raises(ScenarioError, match="permission denied"):
+        load_scenario(path, defaults=MJCF)
+
+
+def test_yaml_syntax_error_has_its_line():
+    message = error("name: a\nduration: 1.0\ntrajectory: {type: circle\n")
+    assert message.startswith("x.yaml:4: not valid YAML: expected ',' or '}'")
+    assert error("name: a\n\tduration: 1\n").startswith("x.yaml:2: not valid YAML: ")
+    assert error("a: 1\n---\nb: 2\n").startswith("x.yaml:2: not valid YAML: ")
+    assert error("name: a\nx: \x00\n").startswith("x.yaml:2: not valid YAML: unacceptable character")
+    assert error("name: a\nduration: !!float fast\n") == (
+        "x.yaml:2: not valid YAML: cannot read 'fast' as tag:yaml.org,2002:float")
+
+
+def test_only_safe_yaml_is_read(tmp_path):
+    marker = tmp_path / "ran"
+    text = f"name: !!python/object/apply:os.system ['touch {marker}']\n"
+    assert "not valid YAML: could not determine a constructor" in error(text)
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("text, got", [("- 1\n- 2\n", "got [1, 2]"), ("just text", "got 'just text'"),
+                                       ("", "got an empty file"), ("# nothing\n", "got an empty file")])
+def test_top_level_must_be_a_mapping(text, got):
+    message = error(text)
+    assert message.startswith("x.yaml:1: expected a mapping") and message.endswith(got)
+
+
+def test_nested_block_must_be_a_mapping():
+    assert error("name: a\nplant: 3\n") == (
+        "x.yaml:2: plant: expected a mapping of: mass, gravity, inertia, arm, actuator, got 3")
+
+
+def test_import_stays_light():
+    code = ("import sys, planquad.scenario; "
+            "print(sorted(m for m in ('mujoco', 'scipy') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=REPO)
+    assert out.stdout.strip() == "[]"
