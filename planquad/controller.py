@@ -39,6 +39,7 @@ class LawTable:
 
     t0: float
     dt: float
+    t: np.ndarray       # (n,) the grid itself
     flat: np.ndarray    # (n, 2, 5) X_d, Z_d derivatives 0..4
     x_ref: np.ndarray   # (n, 6)
     u_ff: np.ndarray    # (n, 2)
@@ -63,7 +64,7 @@ class TrackingLaw:
         flat = self.trajectory.flat(t, 4)
         x_ref, u_ff = reference_from_flat(flat, self.nominal)
         K = self.gains(t) if self.gains is not None else np.zeros((n, 2, 6))
-        return LawTable(t0=float(t[0]), dt=dt, flat=flat, x_ref=x_ref, u_ff=u_ff, K=K)
+        return LawTable(t0=float(t[0]), dt=dt, t=t, flat=flat, x_ref=x_ref, u_ff=u_ff, K=K)
 
     def input(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
         """u(t, x) of eq. (43). t (n,), x (n, 6) → (n, 2)."""

@@ -23,3 +23,9 @@ class SimulationDiverged(PlanquadError):
     """The simulated state left the bounds the scenario allows, or became non-finite."""
 
     exit_code = 1
+
+
+class OutputError(PlanquadError):
+    """An output that may not be written: it exists (no --force) or its folder is missing."""
+
+    exit_code = 2

@@ -12,7 +12,7 @@ import numpy as np
 
 import planquad
 from planquad.controller import TrackingLaw
-from planquad.errors import PlanquadError
+from planquad.errors import OutputError
 from planquad.inversion import check_flyable, state_from_flat
 from planquad.lqr import GainSchedule
 from planquad.metrics import TrackingStats
@@ -50,9 +50,9 @@ def initial_state(scenario: Scenario) -> np.ndarray:
 
 def _open_log_path(path: pathlib.Path, overwrite: bool) -> pathlib.Path:
     if path.exists() and not overwrite:
-        raise PlanquadError(f"{path}: log exists; pass --force to overwrite it or --log PATH")
+        raise OutputError(f"{path}: log exists; pass --force to overwrite it or --log PATH")
     if not path.parent.is_dir():
-        raise PlanquadError(f"{path}: folder {path.parent} does not exist; create it or pass --log PATH")
+        raise OutputError(f"{path}: folder {path.parent} does not exist; create it or pass --log PATH")
     return path
 
 

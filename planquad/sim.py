@@ -80,7 +80,7 @@ def _block(plant: Plant, table: LawTable, callback: StageCallback, n: int) -> St
     """The first n recorded steps as a StepBlock (step i sits at grid index 2i)."""
     even = slice(0, 2 * n, 2)
     return StepBlock(
-        t=table.t0 + 2 * table.dt * np.arange(n) if n else np.zeros(0),
+        t=table.t[even],
         x=callback.x[:n].copy(), x_ref=table.x_ref[even], flat_X=table.flat[even, 0],
         flat_Z=table.flat[even, 1], u_ff=table.u_ff[even], u=callback.u[:n].copy(),
         thrust_cmd=callback.cmd[:n].copy(),

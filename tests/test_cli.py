@@ -1,0 +1,134 @@
+"""`planquad run` end to end, in a real subprocess: output, log, exit codes, bad input."""
+
+import json
+import pathlib
+import subprocess
+import sys
+
+import pytest
+from mcap.reader import make_reader
+
+from conftest import REPO
+
+SHORT = """\
+name: short
+duration: 1.0
+trajectory: {type: circle}
+plant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, actuator: {time_constant: 0.001, gain: 0.995}}
+"""
+
+
+def planquad(*args, cwd=REPO):
+    return subprocess.run([sys.executable, "-m", "planquad.cli", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=120)
+
+
+def _steps(path: pathlib.Path) -> list[bytes]:
+    with open(path, "rb") as f:
+        return [m.data for _, c, m in make_reader(f).iter_messages(topics=["/planquad/step"])]
+
+
+@pytest.fixture
+def short(tmp_path) -> pathlib.Path:
+    path = tmp_path / "short.yaml"
+    path.write_text(SHORT)
+    return path
+
+
+def test_case_b_runs_prints_the_table_and_logs_every_step(tmp_path):
+    log = tmp_path / "b.mcap"
+    result = planquad("run", "scenarios/case_b.yaml", "--log", log)
+    assert result.returncode == 0, result.stderr
+    for text in ("case_b", "max |e|", "RMS e", "final e", "X [m]", "Z [m]", "theta [rad]",
+                 "real-time factor", str(log)):
+        assert text in result.stdout
+    # The plain mcap reader with JSON decoding, no planquad.
+    with open(log, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        topics = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+        steps = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/planquad/step"])]
+        final = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/planquad/summary"])]
+        attachments = {a.name for a in reader.iter_attachments()}
+    assert topics == {"/planquad/step": "planquad.Step", "/planquad/summary": "planquad.Summary",
+                      "/tf": "foxglove.FrameTransform", "/scene": "foxglove.SceneUpdate"}
+    assert len(steps) == 20_000 and steps[-1]["t"] == pytest.approx(19.999)
+    assert final[0]["outcome"] == "completed" and final[0]["steps"] == 20_000
+    assert 0.15 < final[0]["error"]["max_position_error"] < 0.22
+    assert attachments == {"scenario.yaml", "model.xml", "model.mjb"}
+
+
+def test_two_runs_give_identical_step_data(short, tmp_path):
+    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    assert planquad("run", short, "--log", a).returncode == 0
+    assert planquad("run", short, "--log", b).returncode == 0
+    steps_a, steps_b = _steps(a), _steps(b)
+    assert len(steps_a) == 1000 and steps_a == steps_b
+
+
+def test_existing_log_is_not_overwritten_without_force(short, tmp_path):
+    log = tmp_path / "x.mcap"
+    log.write_bytes(b"precious")
+    result = planquad("run", short, "--log", log)
+    assert result.returncode == 2 and "--force" in result.stderr
+    assert log.read_bytes() == b"precious"
+    assert planquad("run", short, "--log", log, "--force").returncode == 0
+    assert len(_steps(log)) == 1000
+
+
+BAD = {
+    "unknown key": ("duration: 1.0\ncontroler: {feedback: lqr}\n", ":2: controler: unknown field"),
+    "negative mass": ("duration: 1.0\nplant:\n  mass: -0.5\n", ":3: plant.mass: expected"),
+    "zero timestep": ("duration: 1.0\ntimestep: 0\n", ":2: timestep: expected"),
+    "negative timestep": ("timestep: -0.001\n", ":1: timestep: expected"),
+    "not YAML": ("duration: [1.0\n", "not valid YAML"),
+    "wrong type": ("duration: 'long'\n", ":1: duration: expected"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_scenarios_exit_2_with_the_line_and_field(case, tmp_path):
+    text, message = BAD[case]
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    result = planquad("run", path, "--log", tmp_path / "bad.mcap")
+    assert result.returncode == 2
+    assert message in result.stderr and str(path) in result.stderr
+    assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "bad.mcap").exists()
+
+
+def test_missing_scenario_file(tmp_path):
+    result = planquad("run", tmp_path / "nope.yaml")
+    assert result.returncode == 2 and "nope.yaml" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_unflyable_reference_is_refused_before_simulating(tmp_path):
+    path = tmp_path / "fast.yaml"
+    path.write_text("duration: 5.0\ntrajectory: {type: circle, radius: 2.0, period: 6.283185307179586}\n")
+    result = planquad("run", path, "--log", tmp_path / "fast.mcap")
+    assert result.returncode == 1
+    # Lift 1 - 2 sin(t) first fails at asin(1/2) = 0.52360 s: the first stage-grid time (0.5 ms) after it.
+    assert "free fall" in result.stderr and "t = 0.5240 s" in result.stderr
+    assert "Traceback" not in result.stderr and not (tmp_path / "fast.mcap").exists()
+
+
+def test_diverging_run_exits_1_and_leaves_a_readable_log(tmp_path):
+    path = tmp_path / "drift.yaml"
+    path.write_text(SHORT.replace("duration: 1.0", "duration: 20.0")
+                    + "controller: {feedback: none}\nabort: {position_error: 0.5}\n")
+    log = tmp_path / "drift.mcap"
+    result = planquad("run", path, "--log", log)
+    assert result.returncode == 1
+    assert "diverged" in result.stderr and "exceeds abort.position_error = 0.5 m" in result.stderr
+    assert "Traceback" not in result.stderr
+    with open(log, "rb") as f:
+        reader = make_reader(f)
+        steps = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/planquad/step"])]
+        final = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/planquad/summary"])]
+    assert final[0]["outcome"] == "diverged" and final[0]["steps"] == len(steps) < 20_000
+
+
+def test_help_is_fast_and_lists_run():
+    result = planquad("--help")
+    assert result.returncode == 0 and "run" in result.stdout
