@@ -83,11 +83,18 @@ class GainSchedule:
         # a time gets bit-identical gains whatever block it is asked for in.
         s = t / self.spacing
         j = np.floor(s)
-        frac = (s - j)[:, None, None]
         i = j.astype(int) - first                        # index of knot j in K
-        return _catmull_rom(K[i - 1], K[i], K[i + 1], K[i + 2], frac)
+        neighbours = K.reshape(len(knots), -1)[i[:, None] + np.arange(-1, 3)]   # (n, 4, 12)
+        gains = np.einsum("nk,nkj->nj", _catmull_rom_weights(s - j), neighbours)
+        return gains.reshape(len(t), *K.shape[1:])
 
 
-def _catmull_rom(k0, k1, k2, k3, s):
-    """Cubic through k1 (s = 0) and k2 (s = 1) with central-difference slopes."""
-    return k1 + 0.5 * s * (k2 - k0 + s * (2 * k0 - 5 * k1 + 4 * k2 - k3 + s * (3 * (k1 - k2) + k3 - k0)))
+def _catmull_rom_weights(s: np.ndarray) -> np.ndarray:
+    """Weights of knots j−1, j, j+1, j+2 at fraction s of [j, j+1]. Shape (n, 4).
+
+    The cubic through knots j (s = 0) and j+1 (s = 1) with central-difference slopes.
+    """
+    s2 = s * s
+    s3 = s2 * s
+    return np.stack([0.5 * (-s + 2 * s2 - s3), 1 - 2.5 * s2 + 1.5 * s3,
+                     0.5 * (s + 4 * s2 - 3 * s3), 0.5 * (s3 - s2)], axis=1)

@@ -30,6 +30,8 @@ SCENE_TOPIC = "/scene"
 METADATA_NAME = "planquad"
 # A killed process loses at most the chunk in progress: ~650 steps at ~800 B/step.
 CHUNK_SIZE = 512 * 1024
+# /tf is written at the first step of every TF_PERIOD of log time (100 Hz).
+TF_PERIOD = 0.01
 _MAGIC = b"\x89MCAP0\r\n"
 
 # name: (per-step shape, meaning and units). The one list of step fields: the
@@ -89,6 +91,28 @@ class StepBlock:
     def head(self, k: int) -> StepBlock:
         """The first k steps (views, not copies)."""
         return StepBlock(**{f: getattr(self, f)[:k] for f in STEP_FIELDS})
+
+
+def _step_template() -> bytes:
+    """b'{"t":%s,"x":[%s,...],...}': one %s per number, in STEP_FIELDS order."""
+    parts = []
+    for name, (shape, _) in STEP_FIELDS.items():
+        slots = b",".join([b"%s"] * int(np.prod(shape, dtype=int)))
+        parts.append(b'"%s":' % name.encode() + (slots if shape == () else b"[" + slots + b"]"))
+    return b"{" + b",".join(parts) + b"}"
+
+
+_STEP_TEMPLATE = _step_template()
+
+
+def _step_messages(block: StepBlock) -> list[bytes]:
+    """The JSON text of each step. orjson formats the whole block at once (shortest
+    round-trip reprs, NaN/inf as null); the template then names each number, which
+    costs far less than a dict per step."""
+    table = np.concatenate([getattr(block, name).reshape(len(block), -1) for name in STEP_FIELDS],
+                           axis=1)
+    rows = orjson.dumps(table, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2].split(b"],[")
+    return [_STEP_TEMPLATE % tuple(row.split(b",")) for row in rows]
 
 
 def _step_json_schema() -> bytes:
@@ -160,13 +184,16 @@ class RunLogWriter:
 
     def __init__(self, path, *, scenario_name: str, scenario_text: str, model_xml: str,
                  model_mjb: bytes, reference_path: np.ndarray, arm: float,
-                 metadata: dict[str, str], chunk_size: int = CHUNK_SIZE):
+                 metadata: dict[str, str], chunk_size: int = CHUNK_SIZE,
+                 tf_period: float = TF_PERIOD):
         reference_path = np.asarray(reference_path, dtype=np.float64)
         if reference_path.ndim != 2 or reference_path.shape[1] != 2:
             raise ValueError(f"reference_path: expected shape (k, 2), got {reference_path.shape}")
         bad = {k: type(v).__name__ for k, v in metadata.items() if not isinstance(v, str)}
         if bad:
             raise TypeError(f"metadata: values must be str, got {bad}; convert them with str()")
+        self._tf_period_ns = max(1, round(tf_period * 1e9))
+        self._last_tf_slot = -1
         self._file = open(os.fspath(path), "wb")
         self._closed = False
         try:
@@ -206,7 +233,7 @@ class RunLogWriter:
         return self._mcap.register_channel(topic, message_encoding, schema_id)
 
     def write_block(self, block: StepBlock) -> None:
-        """One /planquad/step and one /tf message per step, at log time round(t·1e9) ns."""
+        """One /planquad/step message per step, and one /tf every `tf_period` of log time."""
         self._check_open()
         bad = np.flatnonzero(~(block.t >= 0.0) | ~np.isfinite(block.t))
         if bad.size:
@@ -215,21 +242,30 @@ class RunLogWriter:
         if len(block) == 0:
             return
         ns = np.rint(block.t * 1e9).astype(np.int64)
-        theta = block.x[:, 4]
-        columns = [getattr(block, f).tolist() for f in STEP_FIELDS]
-        tf_columns = (ns.tolist(), block.x[:, 0].tolist(), block.x[:, 2].tolist(),
-                      np.sin(theta / 2).tolist(), np.cos(theta / 2).tolist())
-        names, add, dumps = tuple(STEP_FIELDS), self._mcap.add_message, orjson.dumps
-        tf, step_id, tf_id = self._tf, self._step_id, self._tf_id
+        add, step_id = self._mcap.add_message, self._step_id
+        for t_ns, message in zip(ns.tolist(), _step_messages(block)):
+            add(step_id, t_ns, message, t_ns)
+        self._write_tf(block, ns)
+        self._last_ns = max(self._last_ns, int(ns[-1]))
+        self._file.flush()
+
+    def _write_tf(self, block: StepBlock, ns: np.ndarray) -> None:
+        # The 3D view needs no more than ~100 Hz; a transform per physics step would
+        # double the logging cost for nothing a viewer shows.
+        period = self._tf_period_ns
+        due = np.flatnonzero(np.diff(ns // period, prepend=self._last_tf_slot) > 0)
+        if not due.size:
+            return
+        self._last_tf_slot = int(ns[due[-1]] // period)
+        tf, theta = self._tf, block.x[due, 4]
         stamp, trans, rot = tf.timestamp, tf.translation, tf.rotation
-        for row, (t_ns, X, Z, qy, qw) in zip(zip(*columns), zip(*tf_columns)):
-            add(step_id, t_ns, dumps(dict(zip(names, row))), t_ns)
+        for t_ns, X, Z, qy, qw in zip(ns[due].tolist(), block.x[due, 0].tolist(),
+                                      block.x[due, 2].tolist(), np.sin(theta / 2).tolist(),
+                                      np.cos(theta / 2).tolist()):
             stamp.seconds, stamp.nanos = divmod(t_ns, 1_000_000_000)
             trans.x, trans.z = X, Z
             rot.y, rot.w = qy, qw  # hinge about +y: q = (0, sin(θ/2), 0, cos(θ/2))
-            add(tf_id, t_ns, tf.SerializeToString(), t_ns)
-        self._last_ns = max(self._last_ns, int(ns[-1]))
-        self._file.flush()
+            self._mcap.add_message(self._tf_id, t_ns, tf.SerializeToString(), t_ns)
 
     def write_summary(self, summary: dict) -> None:
         """The run's metrics and outcome as one JSON message at the last step's log

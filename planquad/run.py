@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import pathlib
 import platform
+import sys
 import time
 
 import mujoco
@@ -16,6 +18,7 @@ from planquad.errors import OutputError
 from planquad.inversion import check_flyable, state_from_flat
 from planquad.lqr import GainSchedule
 from planquad.metrics import TrackingStats
+from planquad.pipeline import BackgroundSink
 from planquad.plant import build_plant, default_vehicle
 from planquad.recording import RunLogWriter
 from planquad.scenario import Scenario, load_scenario
@@ -83,8 +86,9 @@ def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None =
             stats.update(block)
 
         try:
-            outcome = simulate(plant, law, n_steps=scenario.n_steps, x0=x0,
-                               max_position_error=scenario.abort_position_error, sink=sink)
+            with BackgroundSink(sink) as background, _quick_thread_switches():
+                outcome = simulate(plant, law, n_steps=scenario.n_steps, x0=x0,
+                                   max_position_error=scenario.abort_position_error, sink=background)
         except KeyboardInterrupt:
             log.write_summary(_summary(scenario, Outcome("interrupted", stats.steps, "interrupted"),
                                        stats, time.perf_counter() - started))
@@ -94,11 +98,26 @@ def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None =
     return RunResult(scenario, log_path, outcome, summary)
 
 
+@contextlib.contextmanager
+def _quick_thread_switches(seconds: float = 2e-4):
+    """Let the simulation thread take the GIL back soon after each native block.
+
+    Python's default 5 ms switch interval would leave it waiting on the logging
+    thread at every block boundary.
+    """
+    previous = sys.getswitchinterval()
+    sys.setswitchinterval(seconds)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(previous)
+
+
 def _summary(scenario: Scenario, outcome: Outcome, stats: TrackingStats, wall: float) -> dict:
     simulated = outcome.steps * scenario.timestep
     return {"scenario": scenario.name, "outcome": outcome.status, "reason": outcome.reason,
             "steps": outcome.steps, "simulated_time": simulated, "timestep": scenario.timestep,
-            "integrator": scenario.integrator, "feedback": scenario.feedback,
+            "integrator": scenario.integrator, "feedback": scenario.feedback, "law": outcome.law,
             "error": stats.summary(), "wall_time": wall,
             "real_time_factor": simulated / wall if wall > 0 else None}
 

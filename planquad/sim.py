@@ -35,8 +35,10 @@ def control_callback(callback):
 class StageCallback:
     """u = u_ff[j] − K[j](x − x_ref[j]) at grid index j of the stage time; thrusts by eq. (6).
 
-    At the first stage of each step (the step's start, the loop's `record_at`) it
-    also records what it saw and sent, so the log holds exactly what was applied.
+    The plain-Python law, and the reference its native twin (planquad.native) is
+    tested against. It records what it saw and sent at every even grid point (a
+    step start): the last stage of step i−1 lands on the same point as the first
+    stage of step i and comes first, so row i ends up holding step i's own start.
     """
 
     def __init__(self, plant: Plant, law: TrackingLaw, capacity: int):
@@ -44,27 +46,47 @@ class StageCallback:
         self.actuators = plant.index.actuators
         self.act_index = plant.model.actuator_actadr[self.actuators] if plant.lagged else None
         self.mix = law.mix
+        self.capacity = capacity
         self.x = np.zeros((capacity, 6))
         self.u = np.zeros((capacity, 2))
         self.cmd = np.zeros((capacity, 2))
         self.act = np.zeros((capacity, 2))
-        self.record_at = -1
+        self.out_of_range = 0
+        self.function = self
 
     def load(self, table: LawTable) -> None:
-        self.t0, self.inv_dt = table.t0, 1.0 / table.dt
+        self.t0, self.inv_dt, self.n = table.t0, 1.0 / table.dt, len(table.t)
         self.x_ref, self.u_ff, self.K = table.x_ref, table.u_ff, table.K
 
     def __call__(self, model, data) -> None:
         j = round((data.time - self.t0) * self.inv_dt)
+        if not 0 <= j < self.n:
+            self.out_of_range += 1
+            j = min(max(j, 0), self.n - 1)
         x = np.concatenate((data.qpos, data.qvel))[self.state_index]
         u = self.u_ff[j] - self.K[j] @ (x - self.x_ref[j])
         cmd = self.mix @ u
         data.ctrl[self.actuators] = cmd
-        if j == self.record_at:
-            i = j >> 1
-            self.x[i], self.u[i], self.cmd[i] = x, u, cmd
+        row = j >> 1
+        if not j & 1 and row < self.capacity:
+            self.x[row], self.u[row], self.cmd[row] = x, u, cmd
             if self.act_index is not None:
-                self.act[i] = data.act[self.act_index]
+                self.act[row] = data.act[self.act_index]
+
+
+def make_callback(plant: Plant, law: TrackingLaw, capacity: int, *, native: bool | None = None):
+    """The native callback where it can be built (native=None or True), else the Python one.
+
+    native=True raises NativeUnavailable instead of falling back.
+    """
+    if native is not False:
+        from planquad.native import NativeCallback, NativeUnavailable
+        try:
+            return NativeCallback(plant, law, capacity)
+        except NativeUnavailable:
+            if native:
+                raise
+    return StageCallback(plant, law, capacity)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,9 +96,10 @@ class Outcome:
     status: str
     steps: int
     reason: str = ""
+    law: str = ""           # "native" or "python": which callback evaluated the law
 
 
-def _block(plant: Plant, table: LawTable, callback: StageCallback, n: int) -> StepBlock:
+def _block(plant: Plant, table: LawTable, callback, n: int) -> StepBlock:
     """The first n recorded steps as a StepBlock (step i sits at grid index 2i)."""
     even = slice(0, 2 * n, 2)
     return StepBlock(
@@ -102,39 +125,52 @@ def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, s
                f"abort.position_error = {max_position_error:g} m")
 
 
+def _completed_steps(elapsed: float, h: float) -> int:
+    """Steps certainly completed when an exception left MjData at stage time `elapsed`.
+
+    Mid-step stages sit at k + 1/2 steps; a whole k is either the first stage of
+    step k or the last of step k − 1, which time alone can't tell: count k − 1.
+    """
+    halves = round(2 * elapsed / h)
+    return max((halves + 1) // 2 - 1, 0)
+
+
 def _warnings(data: mujoco.MjData) -> list[str]:
     return [mujoco.mjtWarning(i).name for i, w in enumerate(data.warning) if w.number > 0]
 
 
 def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
              max_position_error: float, sink: Callable[[StepBlock], None],
-             block_steps: int = 1000) -> Outcome:
+             block_steps: int = 1000, native: bool | None = None) -> Outcome:
     """Run n_steps physics steps from x0 (6,), handing each block of steps to `sink`.
 
     A run stops at the first non-finite state, MuJoCo warning or error beyond
     `max_position_error` (m): the steps before it still reach the sink. On an
     exception (including KeyboardInterrupt) the completed steps reach the sink first.
+    `native` picks the callback (see make_callback); Outcome.law says which ran.
     """
     model = plant.model
     h = model.opt.timestep
     data = mujoco.MjData(model)
     plant.set_state(data, x0, law.thrust(0.0, x0[None])[0])
-    callback = StageCallback(plant, law, block_steps)
-    with control_callback(callback):
+    # One spare row: the last stage of a block's last step lands on row n.
+    callback = make_callback(plant, law, block_steps + 1, native=native)
+    kind = "python" if isinstance(callback, StageCallback) else "native"
+    with control_callback(callback.function):
         for start in range(0, n_steps, block_steps):
             n = min(block_steps, n_steps - start)
             table = law.tabulate(start * h, h / 2, 2 * n + 1)
             callback.load(table)
-            i = 0
+            data.time = start * h   # MuJoCo's clock on the table's grid at every block start
             try:
-                for i in range(n):
-                    callback.record_at = 2 * i
-                    data.time = (start + i) * h  # keep MuJoCo's clock on the table's grid
-                    mujoco.mj_step(model, data)
+                mujoco.mj_step(model, data, nstep=n)
             except BaseException:
-                # MjData is left mid-step (DESIGN.md): keep the steps that completed, stop.
-                sink(_block(plant, table, callback, i))
+                # MjData is left mid-step (DESIGN.md): keep the steps that certainly completed.
+                sink(_block(plant, table, callback, _completed_steps(data.time - start * h, h)))
                 raise
+            if callback.out_of_range:
+                raise RuntimeError(f"{callback.out_of_range} integrator stages fell outside the "
+                                   f"law's table in the block at t = {start * h} s")
             block = _block(plant, table, callback, n)
             bad = _first_bad_step(block, max_position_error)
             warnings = _warnings(data)
@@ -143,6 +179,6 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
                 if warnings:
                     reason = "; ".join(filter(None, [reason, "MuJoCo warning " + ", ".join(warnings)]))
                 sink(_block(plant, table, callback, k))
-                return Outcome("diverged", start + k, reason)
+                return Outcome("diverged", start + k, reason, kind)
             sink(block)
-    return Outcome("completed", n_steps)
+    return Outcome("completed", n_steps, "", kind)

@@ -111,7 +111,10 @@ def test_tf_decodes_and_its_quaternion_is_theta_about_y(tmp_path, rng):
     block.x[:, 4] = np.linspace(-1.5, 1.5, 101)  # theta, rad
     write(tmp_path / "a.mcap", [block])
     messages = plain_messages(tmp_path / "a.mcap", "/tf")
-    assert len(messages) == len(block)
+    # One transform at the first step of every 10 ms of log time (TF_PERIOD).
+    slots = np.rint(block.t * 1e9).astype(np.int64) // 10_000_000
+    first = np.flatnonzero(np.diff(slots, prepend=-1) > 0)
+    assert len(messages) == len(first) == 11
     schema, channel, _ = messages[0]
     assert (schema.name, schema.encoding, channel.message_encoding) == (
         "foxglove.FrameTransform", "protobuf", "protobuf")
@@ -120,7 +123,7 @@ def test_tf_decodes_and_its_quaternion_is_theta_about_y(tmp_path, rng):
     for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
         pool.Add(file)
     from_schema = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
-    for i, (_, _, message) in enumerate(messages):
+    for i, (_, _, message) in zip(first, messages):
         tf = FrameTransform.FromString(message.data)
         assert from_schema.FromString(message.data).rotation.y == tf.rotation.y
         assert (tf.parent_frame_id, tf.child_frame_id) == ("world", "vehicle")
@@ -219,7 +222,8 @@ def test_killed_process_file_holds_finished_chunks(tmp_path, rng):
     early = read_log(tmp_path / "early.mcap")
     assert len(early.steps) == 0 and "model.mjb" in early.attachments
     assert early.metadata["planquad"]["scenario"] == "case_t"
-    assert 500 < len(read_log(tmp_path / "snapshot.mcap").steps) < 1000
+    # Everything but the chunk in progress (which may hold only /tf messages).
+    assert 500 < len(read_log(tmp_path / "snapshot.mcap").steps) <= 1000
 
 
 def test_read_log_refuses_a_file_that_is_not_mcap(tmp_path):

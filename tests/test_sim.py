@@ -20,7 +20,7 @@ CASE_A_TOL = 1e-9          # m over 20 s at 1 ms with RK4: the paper's "perfect 
 CASE_B_BOUND = (0.15, 0.22)  # m, max position error of FF + LQR (measured 0.186 m)
 
 
-def _run(plant, law, trajectory, *, steps=20_000, x0=None, bound=1e3, block_steps=1000):
+def _run(plant, law, trajectory, *, steps=20_000, x0=None, bound=1e3, block_steps=1000, native=None):
     blocks = []
     stats = TrackingStats()
 
@@ -31,7 +31,7 @@ def _run(plant, law, trajectory, *, steps=20_000, x0=None, bound=1e3, block_step
     if x0 is None:
         x0 = state_from_flat(trajectory.flat(0.0, 4), law.nominal)
     outcome = simulate(plant, law, n_steps=steps, x0=x0, max_position_error=bound, sink=sink,
-                       block_steps=block_steps)
+                       block_steps=block_steps, native=native)
     return outcome, StepBlock.concat(blocks), stats
 
 
@@ -114,7 +114,7 @@ def test_callback_is_installed_only_during_the_run_and_restored_on_error():
     assert mujoco.get_mjcb_control() is None
     with pytest.raises(RuntimeError, match="sink failed"):
         simulate(plant, law, n_steps=5000, x0=np.zeros(6), max_position_error=1e3, sink=sink)
-    assert isinstance(seen[0], StageCallback)
+    assert seen[0] is not None
     assert mujoco.get_mjcb_control() is None
 
 
@@ -133,7 +133,7 @@ def test_exception_inside_the_callback_stops_the_run_with_the_completed_steps():
     try:
         with pytest.raises(FloatingPointError):
             simulate(plant, law, n_steps=100, x0=np.zeros(6), max_position_error=1e3,
-                     sink=blocks.append)
+                     sink=blocks.append, native=False)
     finally:
         StageCallback.__call__ = original
     assert mujoco.get_mjcb_control() is None
@@ -151,3 +151,38 @@ def test_control_callback_restores_a_previous_callback():
         assert mujoco.get_mjcb_control() is previous
     finally:
         mujoco.set_mjcb_control(None)
+
+
+NATIVE_TOL = 1e-12
+
+
+@pytest.mark.parametrize("case", ["A", "B"])
+def test_native_callback_equals_the_python_law(case):
+    if case == "A":
+        trajectory = Circle()
+        law, plant = TrackingLaw(trajectory, NOMINAL, None), build_plant(NOMINAL, None)
+    else:
+        law, trajectory = _case_b_law()
+        plant = build_plant(TABLE1_REAL, PAPER_LAG)
+    out_native, native, stats = _run(plant, law, trajectory, steps=3000, native=True)
+    out_python, python, _ = _run(plant, law, trajectory, steps=3000, native=False)
+    assert (out_native.law, out_python.law) == ("native", "python")
+    for field in dataclasses.fields(StepBlock):
+        np.testing.assert_allclose(getattr(native, field.name), getattr(python, field.name),
+                                   rtol=0, atol=NATIVE_TOL, err_msg=field.name)
+    if case == "A":
+        assert stats.max_position_error <= CASE_A_TOL
+
+
+def test_without_a_native_build_the_python_law_runs(monkeypatch):
+    import planquad.native
+
+    def unavailable():
+        raise planquad.native.NativeUnavailable("no compiler (test)")
+
+    monkeypatch.setattr(planquad.native, "load", unavailable)
+    law, trajectory = _case_b_law()
+    outcome, _, _ = _run(build_plant(TABLE1_REAL, PAPER_LAG), law, trajectory, steps=100)
+    assert outcome.law == "python"
+    with pytest.raises(planquad.native.NativeUnavailable):
+        _run(build_plant(TABLE1_REAL, PAPER_LAG), law, trajectory, steps=100, native=True)

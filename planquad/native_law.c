@@ -1,0 +1,60 @@
+/* The tabulated control law of planquad.sim.StageCallback, as a native MuJoCo
+ * control callback: MuJoCo calls it without the GIL or Python's call overhead.
+ * It must compute what the Python callback computes (tests hold them to 1e-12).
+ * One process-global context, as mjcb_control itself is process-global. */
+#include <math.h>
+#include <mujoco/mujoco.h>
+
+typedef struct {
+  double t0, inv_dt;       /* table grid: t0 + j / inv_dt */
+  long n;                  /* grid points in the table */
+  const double *x_ref;     /* (n, 6) */
+  const double *u_ff;      /* (n, 2) */
+  const double *K;         /* (n, 2, 6) */
+  int state_index[6];      /* x[k] = concat(qpos, qvel)[state_index[k]] */
+  int actuator[2];         /* actuator ids of rotor 1, rotor 2 */
+  int act_index[2];        /* act addresses, or -1 without lag */
+  double mix[4];           /* eq. (6), row-major 2x2 */
+  long capacity;           /* rows of the record buffers */
+  double *rec_x, *rec_u, *rec_cmd, *rec_act;   /* (capacity, 6), (capacity, 2) x3 */
+  long out_of_range;       /* stages whose time fell outside the table */
+} planquad_law;
+
+planquad_law planquad_ctx;
+
+void planquad_control(const mjModel *m, mjData *d) {
+  planquad_law *c = &planquad_ctx;
+  long j = lround((d->time - c->t0) * c->inv_dt);
+  if (j < 0 || j >= c->n) {
+    c->out_of_range++;
+    j = j < 0 ? 0 : c->n - 1;
+  }
+  double x[6], e[6], u[2], cmd[2];
+  for (int k = 0; k < 6; k++) {
+    int i = c->state_index[k];
+    x[k] = i < m->nq ? d->qpos[i] : d->qvel[i - m->nq];
+    e[k] = x[k] - c->x_ref[6 * j + k];
+  }
+  for (int r = 0; r < 2; r++) {
+    const double *K = c->K + 12 * j + 6 * r;
+    double fb = 0.0;
+    for (int k = 0; k < 6; k++) fb += K[k] * e[k];
+    u[r] = c->u_ff[2 * j + r] - fb;
+  }
+  for (int r = 0; r < 2; r++) {
+    cmd[r] = c->mix[2 * r] * u[0] + c->mix[2 * r + 1] * u[1];
+    d->ctrl[c->actuator[r]] = cmd[r];
+  }
+  /* Even grid points are step starts. The last stage of step i-1 lands on the
+   * same point as the first stage of step i and comes first, so the row ends
+   * up holding the step start's own state and command. */
+  long row = j >> 1;
+  if (!(j & 1) && row < c->capacity) {
+    for (int k = 0; k < 6; k++) c->rec_x[6 * row + k] = x[k];
+    for (int r = 0; r < 2; r++) {
+      c->rec_u[2 * row + r] = u[r];
+      c->rec_cmd[2 * row + r] = cmd[r];
+      c->rec_act[2 * row + r] = c->act_index[r] >= 0 ? d->act[c->act_index[r]] : 0.0;
+    }
+  }
+}
