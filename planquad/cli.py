@@ -25,11 +25,88 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--log", type=pathlib.Path, metavar="PATH",
                      help="MCAP log to write (default: the scenario's `log`, else logs/<name>.mcap)")
     run.add_argument("--force", action="store_true", help="overwrite an existing log")
+    run.add_argument("--video", type=pathlib.Path, metavar="PATH",
+                     help="also render the run to this MP4 (as `planquad render`)")
+    _video_options(run)
     run.set_defaults(handler=_run)
+
+    render = commands.add_parser("render", help="render a log to an H.264 MP4, headless",
+                                 description="Render the vehicle flying from the states stored in "
+                                             "LOG (no re-simulation), through EGL.")
+    render.add_argument("log", type=pathlib.Path, metavar="LOG")
+    render.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="MP4")
+    _video_options(render)
+    render.set_defaults(handler=_render)
+
+    plot = commands.add_parser("plot", help="the paper's figures (PNG) from one or more logs",
+                               description="Write the paper's Figs. 2-6 for the logs, overlaid on "
+                                           "shared axes when several are given.")
+    plot.add_argument("logs", type=pathlib.Path, nargs="+", metavar="LOG")
+    plot.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="DIR")
+    plot.add_argument("--label", action="append", metavar="NAME",
+                      help="legend label of each log, in order (default: scenario names)")
+    plot.add_argument("--force", action="store_true", help="overwrite existing figures")
+    plot.set_defaults(handler=_plot)
+
+    replay = commands.add_parser("replay", help="describe a log; --verify re-simulates it bit for bit",
+                                 description="Print the stored summary and what LOG holds. With "
+                                             "--verify, re-simulate from the log's own attachments "
+                                             "and check every logged step bit for bit.")
+    replay.add_argument("log", type=pathlib.Path, metavar="LOG")
+    replay.add_argument("--verify", action="store_true")
+    replay.set_defaults(handler=_replay)
     return parser
 
 
+def _video_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--width", type=int, default=640, help="pixels (default 640)")
+    parser.add_argument("--height", type=int, default=480, help="pixels (default 480)")
+    parser.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
+    parser.add_argument("--start", type=float, metavar="T", help="first time to show, s")
+    parser.add_argument("--end", type=float, metavar="T", help="last time to show, s")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    if "--force" not in parser._option_string_actions:
+        parser.add_argument("--force", action="store_true", help="overwrite an existing video")
+
+
+def _render_video(log: pathlib.Path, output: pathlib.Path, args: argparse.Namespace) -> None:
+    from planquad.render import render_log   # sets MUJOCO_GL before mujoco is imported
+
+    result = render_log(log, output, width=args.width, height=args.height, fps=args.fps,
+                        t_start=args.start, t_end=args.end, force=args.force,
+                        progress=not args.no_progress)
+    print(f"video: {output} ({result.frames} frames, {result.frames_per_second:.1f} frames/s)")
+
+
+def _render(args: argparse.Namespace) -> int:
+    _render_video(args.log, args.output, args)
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from planquad.plots import plot_logs
+
+    result = plot_logs(args.logs, args.output, force=args.force, labels=args.label)
+    for note in result.notes:
+        print(f"planquad: {note}", file=sys.stderr)
+    for path in result.written:
+        print(path)
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from planquad.replay import describe, load_log, verify
+
+    log = load_log(args.log)
+    print(describe(args.log, log))
+    if args.verify:
+        print(verify(args.log, log))
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
+    if args.video is not None:
+        import planquad.render  # noqa: F401  (MUJOCO_GL must be set before mujoco loads)
     from planquad.run import run_scenario, format_summary
 
     result = run_scenario(args.scenario, log_path=args.log, overwrite=args.force)
@@ -37,6 +114,8 @@ def _run(args: argparse.Namespace) -> int:
     if result.outcome.status != "completed":
         print(f"planquad: run {result.outcome.status}: {result.outcome.reason}", file=sys.stderr)
         return 1
+    if args.video is not None:
+        _render_video(result.log_path, args.video, args)
     return 0
 
 

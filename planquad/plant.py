@@ -91,6 +91,19 @@ class Plant:
         return gain * np.where(limited, np.clip(ctrl, low, high), ctrl)
 
 
+def plant_from_mjb(mjb: bytes) -> Plant:
+    """The plant exactly as a log attached it (MJB), for replay and rendering."""
+    import tempfile
+
+    _require_no_callback("loading a model")
+    with tempfile.NamedTemporaryFile(suffix=".mjb") as f:
+        f.write(mjb)
+        f.flush()
+        model = mujoco.MjModel.from_binary_path(f.name)
+    lagged = bool((model.actuator_dyntype != mujoco.mjtDyn.mjDYN_NONE).any())
+    return Plant(model=model, xml="", mjb=bytes(mjb), index=StateIndex.of(model), lagged=lagged)
+
+
 def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float = 0.001,
                 integrator: str = "RK4", path: pathlib.Path = MODEL_PATH) -> Plant:
     """Compile the MJCF edited to `vehicle`, the lag `actuator` (None: ideal) and the options."""

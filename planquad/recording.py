@@ -93,10 +93,21 @@ class StepBlock:
         return StepBlock(**{f: getattr(self, f)[:k] for f in STEP_FIELDS})
 
 
+# Written beside the fields, derived from them, for plots in viewers (Foxglove's plot
+# panel can't subtract two series); read_log ignores them.
+DERIVED_FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
+    "position_error": ((2,), "[X - X_ref, Z - Z_ref], m"),
+}
+
+
+def _derived(block: "StepBlock") -> dict[str, np.ndarray]:
+    return {"position_error": block.x[:, [0, 2]] - block.x_ref[:, [0, 2]]}
+
+
 def _step_template() -> bytes:
-    """b'{"t":%s,"x":[%s,...],...}': one %s per number, in STEP_FIELDS order."""
+    """b'{"t":%s,"x":[%s,...],...}': one %s per number, in STEP_FIELDS order, then derived."""
     parts = []
-    for name, (shape, _) in STEP_FIELDS.items():
+    for name, (shape, _) in {**STEP_FIELDS, **DERIVED_FIELDS}.items():
         slots = b",".join([b"%s"] * int(np.prod(shape, dtype=int)))
         parts.append(b'"%s":' % name.encode() + (slots if shape == () else b"[" + slots + b"]"))
     return b"{" + b",".join(parts) + b"}"
@@ -109,8 +120,8 @@ def _step_messages(block: StepBlock) -> list[bytes]:
     """The JSON text of each step. orjson formats the whole block at once (shortest
     round-trip reprs, NaN/inf as null); the template then names each number, which
     costs far less than a dict per step."""
-    table = np.concatenate([getattr(block, name).reshape(len(block), -1) for name in STEP_FIELDS],
-                           axis=1)
+    columns = [getattr(block, name) for name in STEP_FIELDS] + list(_derived(block).values())
+    table = np.concatenate([c.reshape(len(block), -1) for c in columns], axis=1)
     rows = orjson.dumps(table, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2].split(b"],[")
     return [_STEP_TEMPLATE % tuple(row.split(b",")) for row in rows]
 
@@ -128,8 +139,9 @@ def _step_json_schema() -> bytes:
         "title": "planquad.Step",
         "description": "One physics step of a planquad run; values at the step's start time.",
         "type": "object",
-        "properties": {name: array(shape, doc) for name, (shape, doc) in STEP_FIELDS.items()},
-        "required": list(STEP_FIELDS),
+        "properties": {name: array(shape, doc)
+                       for name, (shape, doc) in {**STEP_FIELDS, **DERIVED_FIELDS}.items()},
+        "required": list(STEP_FIELDS) + list(DERIVED_FIELDS),
         "additionalProperties": False,
     })
 

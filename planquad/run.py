@@ -77,7 +77,10 @@ def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None =
     path_xz = scenario.trajectory.flat(t_path, 0)[..., 0]
     metadata = {"planquad": planquad.__version__, "mujoco": mujoco.__version__,
                 "numpy": np.__version__, "python": platform.python_version(),
-                "scenario": scenario.name}
+                "scenario": scenario.name,
+                # The nominal model as resolved (MJCF defaults filled in), for replay.
+                **{f"model.{f.name}": repr(getattr(scenario.model, f.name))
+                   for f in dataclasses.fields(scenario.model)}}
     with RunLogWriter(log_path, scenario_name=scenario.name, scenario_text=scenario.text,
                       model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
                       arm=scenario.plant.arm, metadata=metadata) as log:

@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import numpy as np
+from conftest import REPO
 import pytest
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
@@ -88,11 +89,13 @@ def test_plain_mcap_reader_and_json_decode(tmp_path, rng):
     assert (schema.name, schema.encoding, channel.message_encoding) == (
         "planquad.Step", "jsonschema", "json")
     json_schema = json.loads(schema.data)
-    assert json_schema["required"] == list(STEP_FIELDS)
+    assert json_schema["required"] == list(STEP_FIELDS) + ["position_error"]
     for i, (_, _, message) in enumerate(messages):
         step = json.loads(message.data)
         assert message.log_time == message.publish_time == round(block.t[i] * 1e9)
-        assert list(step) == list(STEP_FIELDS)
+        assert list(step) == list(STEP_FIELDS) + ["position_error"]
+        assert step["position_error"] == [block.x[i, 0] - block.x_ref[i, 0],
+                                          block.x[i, 2] - block.x_ref[i, 2]]
         for f, (shape, _) in STEP_FIELDS.items():
             assert np.shape(step[f]) == shape, f
             if shape:
@@ -326,3 +329,20 @@ def test_docs_list_every_step_field():
 def test_recording_does_not_import_mujoco():
     code = "import sys, planquad.recording; sys.exit('mujoco' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_foxglove_layout_plots_fields_the_log_has():
+    """The shipped layout's plot paths name step fields, and its 3D view follows our frame."""
+    import re
+
+    layout = json.loads((REPO / "foxglove" / "planquad-layout.json").read_text())
+    panels = layout["configById"]
+    assert panels["3D!planquad"]["followTf"] == "vehicle"
+    fields = {**STEP_FIELDS, "position_error": ((2,), "")}
+    paths = [p["value"] for panel in panels.values() for p in panel.get("paths", [])]
+    assert paths
+    for path in paths:
+        topic, field, index = re.fullmatch(r"(/planquad/step)\.(\w+)\[(\d+)\]", path).groups()
+        assert field in fields and int(index) < fields[field][0][0]
+    ids = set(re.findall(r'"(\w+![\w]+)"', json.dumps(layout["layout"])))
+    assert ids == set(panels)
