@@ -24,7 +24,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
     run.add_argument("--log", type=pathlib.Path, metavar="PATH",
                      help="MCAP log to write (default: the scenario's `log`, else logs/<name>.mcap)")
-    run.add_argument("--force", action="store_true", help="overwrite an existing log")
+    run.add_argument("--force", action="store_true",
+                     help="overwrite an existing log (and video), and fly a reference that fails "
+                          "the pre-flight check (to see the failure)")
     run.add_argument("--video", type=pathlib.Path, metavar="PATH",
                      help="also render the run to this MP4 (as `planquad render`)")
     _video_options(run)
@@ -109,11 +111,13 @@ def _run(args: argparse.Namespace) -> int:
         import planquad.render  # noqa: F401  (MUJOCO_GL must be set before mujoco loads)
     from planquad.run import run_scenario, format_summary
 
-    result = run_scenario(args.scenario, log_path=args.log, overwrite=args.force)
+    result = run_scenario(args.scenario, log_path=args.log, overwrite=args.force,
+                          fly_unflyable=args.force)
     print(format_summary(result))
     if result.outcome.status != "completed":
-        print(f"planquad: run {result.outcome.status}: {result.outcome.reason}", file=sys.stderr)
-        return 1
+        print(f"planquad: run {result.outcome.status}: {result.outcome.reason}; "
+              f"the log holds the {result.outcome.steps} steps before it", file=sys.stderr)
+        return result.outcome.exit_code
     if args.video is not None:
         _render_video(result.log_path, args.video, args)
     return 0

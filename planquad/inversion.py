@@ -66,41 +66,49 @@ def reference_from_flat(flat: np.ndarray, vehicle: Vehicle) -> tuple[np.ndarray,
 
 @dataclasses.dataclass(frozen=True)
 class Violation:
-    """The first time a reference is not flyable, what fails and by how much."""
+    """The first time a reference is not flyable, what fails and by how much.
+
+    `singular`: the inversion itself breaks down there (free fall, |theta| = 90 deg,
+    non-finite values), as opposed to a merely unphysical (negative) rotor thrust.
+    """
 
     time: float
     what: str
     value: float
+    singular: bool = True
 
     def message(self) -> str:
         return f"reference not flyable at t = {self.time:.4f} s: {self.what} = {self.value:.6g}"
 
 
-def first_violation(t: np.ndarray, flat: np.ndarray, vehicle: Vehicle) -> Violation | None:
+def first_violation(t: np.ndarray, flat: np.ndarray, vehicle: Vehicle, *,
+                    singular_only: bool = False) -> Violation | None:
     """The earliest of: free fall (Zddot_d + g <= 0), |theta_ref| >= 90 deg, a rotor thrust < 0.
 
     t shape (n,), flat shape (n, 2, 5). Thrusts use eq. (6) with the vehicle's arm.
+    `singular_only` leaves the thrust sign out.
     """
     lift = _lift(flat, vehicle.gravity)
-    bad = {"Zddot_d + g (free fall needs > 0)": (lift <= 0, lift)}
     ok = ~(lift <= 0)
     with np.errstate(all="ignore"):
         x, u = reference_from_flat(flat, vehicle)
         theta_deg = np.degrees(x[:, 4])
-        bad["|theta_ref| in deg (must stay < 90)"] = (ok & (np.abs(theta_deg) >= 90), np.abs(theta_deg))
-        rotor = np.stack([u[:, 0] / 2 + u[:, 1] / (2 * vehicle.arm),
-                          u[:, 0] / 2 - u[:, 1] / (2 * vehicle.arm)], axis=1)
-        for r in (0, 1):
-            bad[f"rotor {r + 1} feedforward thrust in N (must be >= 0)"] = (
-                ok & (rotor[:, r] < 0), rotor[:, r])
-        bad["non-finite reference"] = (~np.isfinite(x).all(axis=1) | ~np.isfinite(u).all(axis=1),
-                                       np.zeros(len(t)))
+        checks = [("Zddot_d + g (free fall needs > 0)", lift <= 0, lift, True),
+                  ("|theta_ref| in deg (must stay < 90)", ok & (np.abs(theta_deg) >= 90),
+                   np.abs(theta_deg), True),
+                  ("non-finite reference", ~np.isfinite(x).all(axis=1) | ~np.isfinite(u).all(axis=1),
+                   np.zeros(len(t)), True)]
+        if not singular_only:
+            rotor = np.stack([u[:, 0] / 2 + u[:, 1] / (2 * vehicle.arm),
+                              u[:, 0] / 2 - u[:, 1] / (2 * vehicle.arm)], axis=1)
+            checks += [(f"rotor {r + 1} feedforward thrust in N (must be >= 0)", ok & (rotor[:, r] < 0),
+                        rotor[:, r], False) for r in (0, 1)]
     first = None
-    for what, (mask, value) in bad.items():
+    for what, mask, value, singular in checks:
         if mask.any():
             i = int(np.argmax(mask))
             if first is None or t[i] < first.time:
-                first = Violation(float(t[i]), what, float(value[i]))
+                first = Violation(float(t[i]), what, float(value[i]), singular)
     return first
 
 

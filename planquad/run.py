@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import pathlib
+import os
 import platform
 import sys
 import time
@@ -14,7 +15,7 @@ import numpy as np
 
 import planquad
 from planquad.controller import TrackingLaw
-from planquad.errors import OutputError
+from planquad.errors import OutputError, PlanquadError
 from planquad.inversion import check_flyable, state_from_flat
 from planquad.lqr import GainSchedule
 from planquad.metrics import TrackingStats
@@ -22,9 +23,16 @@ from planquad.pipeline import BackgroundSink
 from planquad.plant import build_plant, default_vehicle
 from planquad.recording import RunLogWriter
 from planquad.scenario import Scenario, load_scenario
+from planquad.signals import stop_on_signals
 from planquad.sim import Outcome, simulate
 
 REFERENCE_PATH_POINTS = 2000     # samples of the reference drawn in the log's /scene
+
+
+class LogWriteFailed(PlanquadError):
+    """The log could not be written to the end (disk full, file size limit, I/O error)."""
+
+    exit_code = 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,13 +68,19 @@ def _open_log_path(path: pathlib.Path, overwrite: bool) -> pathlib.Path:
 
 
 def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None = None,
-                 overwrite: bool = False) -> RunResult:
-    """Simulate the scenario file and write its log; raise PlanquadError before any work if it can't."""
+                 overwrite: bool = False, fly_unflyable: bool = False) -> RunResult:
+    """Simulate the scenario file and write its log; raise PlanquadError before any work if it can't.
+
+    SIGINT/SIGTERM end the run between blocks with outcome "interrupted" and a
+    finished log. `fly_unflyable` skips the pre-flight refusal (the run then stops
+    where the reference becomes singular).
+    """
     started = time.perf_counter()
     scenario = load_scenario(scenario_path, defaults=default_vehicle())
-    # Refuse an unflyable reference before anything is built, on the stage grid the law will see.
-    check_flyable(scenario.trajectory, scenario.model, duration=scenario.duration,
-                  dt=scenario.timestep / 2)
+    if not fly_unflyable:
+        # Refuse an unflyable reference before anything is built, on the stage grid the law will see.
+        check_flyable(scenario.trajectory, scenario.model, duration=scenario.duration,
+                      dt=scenario.timestep / 2)
     log_path = _open_log_path(pathlib.Path(log_path or scenario.log), overwrite)
     plant = build_plant(scenario.plant, scenario.actuator, timestep=scenario.timestep,
                         integrator=scenario.integrator)
@@ -74,31 +88,46 @@ def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None =
     x0 = initial_state(scenario)
     stats = TrackingStats()
     t_path = np.linspace(0.0, scenario.duration, REFERENCE_PATH_POINTS)
-    path_xz = scenario.trajectory.flat(t_path, 0)[..., 0]
+    with np.errstate(all="ignore"):
+        path_xz = np.nan_to_num(scenario.trajectory.flat(t_path, 0)[..., 0])
     metadata = {"planquad": planquad.__version__, "mujoco": mujoco.__version__,
                 "numpy": np.__version__, "python": platform.python_version(),
                 "scenario": scenario.name,
                 # The nominal model as resolved (MJCF defaults filled in), for replay.
                 **{f"model.{f.name}": repr(getattr(scenario.model, f.name))
                    for f in dataclasses.fields(scenario.model)}}
-    with RunLogWriter(log_path, scenario_name=scenario.name, scenario_text=scenario.text,
-                      model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
-                      arm=scenario.plant.arm, metadata=metadata) as log:
-        def sink(block):
-            log.write_block(block)
-            stats.update(block)
+    try:
+        with RunLogWriter(log_path, scenario_name=scenario.name, scenario_text=scenario.text,
+                          model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
+                          arm=scenario.plant.arm, metadata=metadata) as log:
+            def sink(block):
+                log.write_block(block)
+                stats.update(block)
 
-        try:
-            with BackgroundSink(sink) as background, _quick_thread_switches():
-                outcome = simulate(plant, law, n_steps=scenario.n_steps, x0=x0,
-                                   max_position_error=scenario.abort_position_error, sink=background)
-        except KeyboardInterrupt:
-            log.write_summary(_summary(scenario, Outcome("interrupted", stats.steps, "interrupted"),
-                                       stats, time.perf_counter() - started))
-            raise
-        summary = _summary(scenario, outcome, stats, time.perf_counter() - started)
-        log.write_summary(summary)
+            with stop_on_signals() as stop:
+                with BackgroundSink(sink) as background, _quick_thread_switches():
+                    outcome = simulate(plant, law, n_steps=scenario.n_steps, x0=x0,
+                                       max_position_error=scenario.abort_position_error,
+                                       sink=background, stop=stop)
+                if outcome.status == "interrupted":
+                    outcome = dataclasses.replace(outcome, reason=f"interrupted by {stop.name}",
+                                                  exit_code=stop.exit_code)
+            summary = _summary(scenario, outcome, stats, time.perf_counter() - started)
+            log.write_summary(summary)
+    except OSError as error:
+        raise LogWriteFailed(_give_up_on_log(log_path, error, stats.steps)) from None
     return RunResult(scenario, log_path, outcome, summary)
+
+
+def _give_up_on_log(path: pathlib.Path, error: OSError, steps: int) -> str:
+    """Move a log that could not be finished out of the way, so no one takes it as complete."""
+    incomplete = path.with_name(path.name + ".incomplete")
+    try:
+        os.replace(path, incomplete)
+        where = f"the {steps} steps written before it are in {incomplete} (planquad replay reads it)"
+    except OSError:
+        where = f"{path} is incomplete"
+    return f"{path}: cannot write the log ({error.strerror or error}); {where}"
 
 
 @contextlib.contextmanager

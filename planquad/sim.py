@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from planquad.controller import LawTable, TrackingLaw
+from planquad.inversion import first_violation
 from planquad.plant import Plant
 from planquad.recording import StepBlock
 
@@ -97,6 +98,7 @@ class Outcome:
     steps: int
     reason: str = ""
     law: str = ""           # "native" or "python": which callback evaluated the law
+    exit_code: int = 1      # what the CLI exits with when the run did not complete
 
 
 def _block(plant: Plant, table: LawTable, callback, n: int) -> StepBlock:
@@ -120,9 +122,32 @@ def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, s
         return None
     i = int(np.argmax(bad))
     if not finite[i]:
-        return i, f"state became non-finite at t = {block.t[i]:.4f} s"
+        before = f", last finite state x = {_state(block.x[i - 1])} at t = {block.t[i - 1]:.4f} s" if i else ""
+        return i, f"state became non-finite at t = {block.t[i]:.4f} s: x = {_state(block.x[i])}{before}"
     return i, (f"position error {error[i]:.6g} m at t = {block.t[i]:.4f} s exceeds "
-               f"abort.position_error = {max_position_error:g} m")
+               f"abort.position_error = {max_position_error:g} m (x = {_state(block.x[i])})")
+
+
+def _first_singular_step(table: LawTable, law: TrackingLaw) -> tuple[int, str] | None:
+    """(steps before the reference's first singular point in the table, reason), or None.
+
+    Only a forced run (run --force) meets one. Step i needs its whole stage
+    stencil (grid points 2i .. 2i+2) to be regular.
+    """
+    # Cheap test on what the table holds; the full diagnosis only on the failure path.
+    regular = ((table.flat[:, 1, 2] + law.nominal.gravity > 0) & (np.abs(table.x_ref[:, 4]) < np.pi / 2)
+               & np.isfinite(table.u_ff).all(axis=1) & np.isfinite(table.x_ref).all(axis=1)
+               & np.isfinite(table.K).all(axis=(1, 2)))
+    if regular.all():
+        return None
+    j = int(np.argmax(~regular))
+    violation = first_violation(table.t[j:j + 1], table.flat[j:j + 1], law.nominal, singular_only=True)
+    why = violation.message() if violation else f"non-finite feedforward or gain at t = {table.t[j]:.4f} s"
+    return max(j - 1, 0) // 2, f"{why} (met mid-run)"
+
+
+def _state(x: np.ndarray) -> str:
+    return "[" + ", ".join(f"{v:.6g}" for v in x) + "]"
 
 
 def _completed_steps(elapsed: float, h: float) -> int:
@@ -135,19 +160,52 @@ def _completed_steps(elapsed: float, h: float) -> int:
     return max((halves + 1) // 2 - 1, 0)
 
 
-def _warnings(data: mujoco.MjData) -> list[str]:
-    return [mujoco.mjtWarning(i).name for i, w in enumerate(data.warning) if w.number > 0]
+def _warned(data: mujoco.MjData) -> bool:
+    return any(w.number > 0 for w in data.warning)
+
+
+@contextlib.contextmanager
+def captured_warnings():
+    """MuJoCo's warning texts, kept (in a list) instead of printed, for the block's duration."""
+    messages: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda message: messages.append(message.strip()))
+    try:
+        yield messages
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+def _first_warning_step(model, data, saved: np.ndarray, n: int) -> int:
+    """Re-step the block one step at a time from its saved start: the step that warned.
+
+    Only on the failure path; deterministic, so the records come out the same.
+    """
+    mujoco.mj_setState(model, data, saved, _STATE)
+    for w in data.warning:
+        w.number = 0
+    for k in range(n):
+        mujoco.mj_step(model, data)
+        if _warned(data):
+            return k
+    return n - 1
 
 
 def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
              max_position_error: float, sink: Callable[[StepBlock], None],
-             block_steps: int = 1000, native: bool | None = None) -> Outcome:
+             block_steps: int = 1000, native: bool | None = None,
+             stop: Callable[[], bool] | None = None) -> Outcome:
     """Run n_steps physics steps from x0 (6,), handing each block of steps to `sink`.
 
     A run stops at the first non-finite state, MuJoCo warning or error beyond
     `max_position_error` (m): the steps before it still reach the sink. On an
     exception (including KeyboardInterrupt) the completed steps reach the sink first.
     `native` picks the callback (see make_callback); Outcome.law says which ran.
+    `stop` is polled before every block: when it returns True the run ends as
+    "interrupted" with every step simulated so far already in the sink.
     """
     model = plant.model
     h = model.opt.timestep
@@ -156,12 +214,23 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
     # One spare row: the last stage of a block's last step lands on row n.
     callback = make_callback(plant, law, block_steps + 1, native=native)
     kind = "python" if isinstance(callback, StageCallback) else "native"
-    with control_callback(callback.function):
+    saved = np.empty(mujoco.mj_stateSize(model, _STATE))
+    with control_callback(callback.function), captured_warnings() as warnings:
         for start in range(0, n_steps, block_steps):
+            if stop is not None and stop():
+                return Outcome("interrupted", start, "interrupted", kind)
             n = min(block_steps, n_steps - start)
             table = law.tabulate(start * h, h / 2, 2 * n + 1)
+            singular = _first_singular_step(table, law)
+            if singular is not None:
+                # Flying a reference past its singularity (run --force): stop before it.
+                n, singular_reason = singular
+                if n == 0:
+                    return Outcome("diverged", start, singular_reason, kind)
+                table = law.tabulate(start * h, h / 2, 2 * n + 1)
             callback.load(table)
             data.time = start * h   # MuJoCo's clock on the table's grid at every block start
+            mujoco.mj_getState(model, data, saved, _STATE)
             try:
                 mujoco.mj_step(model, data, nstep=n)
             except BaseException:
@@ -171,14 +240,22 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
             if callback.out_of_range:
                 raise RuntimeError(f"{callback.out_of_range} integrator stages fell outside the "
                                    f"law's table in the block at t = {start * h} s")
-            block = _block(plant, table, callback, n)
-            bad = _first_bad_step(block, max_position_error)
-            warnings = _warnings(data)
-            if bad is not None or warnings:
-                k, reason = bad if bad is not None else (n, "")
-                if warnings:
-                    reason = "; ".join(filter(None, [reason, "MuJoCo warning " + ", ".join(warnings)]))
+            if _warned(data):
+                # The steps up to and including the start of the one that warned are sound.
+                k = _first_warning_step(model, data, saved, n)
+                block = _block(plant, table, callback, k + 1)
+                text = warnings[0] if warnings else "a MuJoCo warning"
+                bad = _first_bad_step(block, max_position_error) or (
+                    k + 1, f"{text} (during the step from t = {block.t[k]:.4f} s, "
+                           f"x = {_state(block.x[k])})")
+            else:
+                block = _block(plant, table, callback, n)
+                bad = _first_bad_step(block, max_position_error)
+            if bad is not None:
+                k, reason = bad
                 sink(_block(plant, table, callback, k))
                 return Outcome("diverged", start + k, reason, kind)
             sink(block)
+            if singular is not None:
+                return Outcome("diverged", start + n, singular_reason, kind)
     return Outcome("completed", n_steps, "", kind)
