@@ -198,8 +198,36 @@ class _ScenarioSpec(_Block):
 
 # --- YAML with line numbers.
 
+MAX_BYTES = 1 << 20     # a scenario is a page of text; refuse anything near this before reading
+MAX_DEPTH = 32          # nesting; the real schema needs 4
+MAX_ALIASES = 64        # anchors are for merging a few blocks, not for expanding documents
+
+
 class _Loader(yaml.SafeLoader):
-    """SafeLoader that also reads floats like 1e-3, which YAML 1.1 would read as text."""
+    """SafeLoader that also reads floats like 1e-3, which YAML 1.1 would read as text.
+
+    It also bounds nesting and aliases while composing, so hostile documents
+    (deep nesting, "billion laughs") are refused at once instead of exhausting
+    the stack or memory.
+    """
+
+    _depth = 0
+    _aliases = 0
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_ALIASES:
+                raise yaml.composer.ComposerError(None, None, f"more than {MAX_ALIASES} aliases",
+                                                  self.peek_event().start_mark)
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise yaml.composer.ComposerError(None, None, f"nested deeper than {MAX_DEPTH} levels",
+                                                  self.peek_event().start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
 
     def construct_object(self, node, deep=False):
         try:
@@ -379,6 +407,9 @@ def load_scenario(path: str | os.PathLike, *, defaults: Vehicle) -> Scenario:
     """Read and validate a scenario file; every failure is a one-line ScenarioError."""
     source, file = os.fspath(path), pathlib.Path(path)
     try:
+        if file.is_file() and file.stat().st_size > MAX_BYTES:
+            raise ScenarioError(f"{source}: {file.stat().st_size} bytes, expected a scenario file of "
+                                f"at most {MAX_BYTES} bytes")
         raw = file.read_bytes()   # bytes, so that `text` keeps the file's line endings
     except FileNotFoundError:
         raise ScenarioError(f"{source}: no such scenario file") from None
