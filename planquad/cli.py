@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import pathlib
+import signal
 import sys
 
 from planquad.errors import PlanquadError
@@ -123,16 +124,37 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+class Terminated(BaseException):
+    """SIGTERM outside a run's own handling: unwinds like KeyboardInterrupt (outputs cleaned up)."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate) if _main_thread() else None
     try:
         return args.handler(args)
     except PlanquadError as error:
         print(f"planquad: error: {error}", file=sys.stderr)
         return error.exit_code
     except KeyboardInterrupt:
-        print("planquad: interrupted", file=sys.stderr)
+        print("planquad: interrupted by SIGINT", file=sys.stderr)
         return 130
+    except Terminated:
+        print("planquad: interrupted by SIGTERM", file=sys.stderr)
+        return 143
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 if __name__ == "__main__":
