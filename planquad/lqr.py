@@ -64,6 +64,7 @@ class GainSchedule:
         self.vehicle = vehicle
         self.weights = weights
         self.spacing = spacing
+        self._cached: dict[int, np.ndarray] = {}   # the last call's knot gains, by knot index
 
     def exact(self, t: np.ndarray) -> np.ndarray:
         """The ARE gain solved at each time itself. t shape (n,) → (n, 2, 6)."""
@@ -72,13 +73,27 @@ class GainSchedule:
         A, B = jacobians(x_ref, u_ff, self.vehicle)
         return lqr_gains(A, B, self.weights)
 
+    def _knot_gains(self, knots: np.ndarray) -> np.ndarray:
+        """K at knots j·spacing, shape (len(knots), 2, 6), reusing the previous call's overlap.
+
+        Consecutive blocks share a few knots; a knot's gain depends on its time
+        alone, so the reused values are the ones a fresh solve would give.
+        """
+        missing = [j for j in knots.tolist() if j not in self._cached]
+        if missing:
+            solved = self.exact(np.array(missing) * self.spacing)
+            self._cached.update(zip(missing, solved))
+        K = np.stack([self._cached[j] for j in knots.tolist()])
+        self._cached = dict(zip(knots.tolist(), K))
+        return K
+
     def __call__(self, t: np.ndarray) -> np.ndarray:
         """Interpolated K(t). t shape (n,), sorted → (n, 2, 6)."""
         t = np.asarray(t, dtype=float)
         first = math.floor(t[0] / self.spacing) - 1
         last = math.floor(t[-1] / self.spacing) + 2
         knots = np.arange(first, last + 1)
-        K = self.exact(knots * self.spacing)
+        K = self._knot_gains(knots)
         # The fraction within a knot interval from t alone (not from `first`), so that
         # a time gets bit-identical gains whatever block it is asked for in.
         s = t / self.spacing

@@ -172,7 +172,7 @@ class _ControllerSpec(_Block):
     feedback: _one_of("none", "lqr") = "lqr"
     Q: _numbers(6, _NonNegative, "numbers >= 0") = (10.0,) * 6
     R: _numbers(2, _Positive, "numbers > 0") = (1.0, 1.0)
-    gain_spacing: _Positive = 0.05
+    gain_spacing: _Positive = 0.1
 
 
 class _AbortSpec(_Block):

@@ -196,7 +196,7 @@ def _first_warning_step(model, data, saved: np.ndarray, n: int) -> int:
 
 def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
              max_position_error: float, sink: Callable[[StepBlock], None],
-             block_steps: int = 1000, native: bool | None = None,
+             block_steps: int = 2000, native: bool | None = None,
              stop: Callable[[], bool] | None = None) -> Outcome:
     """Run n_steps physics steps from x0 (6,), handing each block of steps to `sink`.
 

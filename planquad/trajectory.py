@@ -19,11 +19,17 @@ def _sinusoid_derivatives(t: np.ndarray, amplitude: float, omega: float, phase: 
                           order: int) -> np.ndarray:
     """Derivatives 0..order of amplitude·cos(omega·t + phase). Shape t.shape + (order+1,).
 
-    d^k/dt^k cos(w t + p) = w^k cos(w t + p + k pi/2), which keeps every order exact.
+    d^k/dt^k cos(a) = w^k cos(a + k pi/2) cycles through cos a, -sin a, -cos a, sin a:
+    two trigonometric evaluations serve every order (the law tabulates these at
+    every half step, so this is on the run's critical path).
     """
-    k = np.arange(order + 1)
-    angle = omega * t[..., None] + phase + k * (math.pi / 2)
-    return amplitude * omega**k * np.cos(angle)
+    angle = omega * t + phase
+    cos, sin = np.cos(angle), np.sin(angle)
+    cycle = (cos, -sin, -cos, sin)
+    out = np.empty(t.shape + (order + 1,))
+    for k in range(order + 1):
+        out[..., k] = amplitude * omega**k * cycle[k % 4]
+    return out
 
 
 def _check_order(order: int) -> None:

@@ -43,7 +43,7 @@ def test_empty_mapping_gets_every_default():
     assert s.model == MJCF and s.plant == MJCF and s.actuator is None
     assert s.feedback == "lqr"
     assert s.weights == LqrWeights(Q=(10.0,) * 6, R=(1.0, 1.0))
-    assert s.gain_spacing == 0.05
+    assert s.gain_spacing == 0.1
     assert s.initial_state is None
     assert s.abort_position_error == 10.0
     assert s.log == pathlib.Path("logs/scenario.mcap")
