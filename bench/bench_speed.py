@@ -28,12 +28,14 @@ import time
 import mujoco
 import numpy as np
 
-from planquad.pipeline import BackgroundSink
+from planquad.metrics import TrackingStats
 from planquad.plant import build_plant, default_vehicle
 from planquad.recording import RunLogWriter
-from planquad.run import initial_state, law_for
+from planquad.run import initial_state, law_for, simulate_logged
 from planquad.scenario import load_scenario
-from planquad.sim import simulate
+from planquad.sim import simulate, simulate as _simulate_defaults
+
+BLOCK = _simulate_defaults.__kwdefaults__["block_steps"]   # the blocks a run tabulates
 
 BARE_PROCESS = """
 import sys, mujoco
@@ -50,6 +52,18 @@ def median_time(fn, repeat: int) -> float:
         fn()
         times.append(time.perf_counter() - start)
     return statistics.median(times)
+
+
+def interleaved_medians(functions: dict, repeat: int) -> dict:
+    """Median wall time of each function, the repeats taken in turn (a b c a b c ...),
+    so that the machine's slow spells fall on every measurement alike."""
+    times = {name: [] for name in functions}
+    for _ in range(repeat):
+        for name, fn in functions.items():
+            start = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - start)
+    return {name: statistics.median(values) for name, values in times.items()}
 
 
 def main() -> None:
@@ -79,34 +93,34 @@ def main() -> None:
                         native=native)
 
     def gain_schedule():
-        for start in range(0, n, 1000):
-            law.gains((2 * start + np.arange(2 * min(1000, n - start) + 1)) * (h / 2))
+        for start in range(0, n, BLOCK):
+            law.gains((2 * start + np.arange(2 * min(BLOCK, n - start) + 1)) * (h / 2))
 
     def logged(steps=n):
         with RunLogWriter(tmp / "log.mcap", scenario_name="bench", scenario_text=scenario.text,
                           model_xml=plant.xml, model_mjb=plant.mjb,
                           reference_path=np.zeros((2, 2)), arm=1.0, metadata={}) as log:
-            with BackgroundSink(log.write_block) as sink:
-                closed_loop(steps, sink)
+            simulate_logged(plant, law, log, TrackingStats(), n_steps=steps, x0=x0,
+                            max_position_error=1e9)
 
     def process(argv):
         return lambda: subprocess.run([sys.executable, *argv], check=True, stdout=subprocess.DEVNULL)
 
     outcome = closed_loop()
-    t = {
-        "bare mj_step": median_time(bare_steps, r),
-        f"closed loop ({outcome.law} law)": median_time(closed_loop, r),
-        "closed loop (python law)": median_time(lambda: closed_loop(native=False), max(1, r // 2)),
-        "gain schedule": median_time(gain_schedule, r) if law.gains else 0.0,
-        "closed loop + MCAP log": median_time(logged, r),
-        "python -c pass": median_time(process(["-c", "pass"]), r),
-        "process: import mujoco + bare": median_time(
-            process(["-c", BARE_PROCESS, str(tmp / "model.mjb"), str(n), str(hover)]), r),
-        "process: planquad run": median_time(
-            process(["-m", "planquad.cli", "run", args.scenario, "--log", str(tmp / "run.mcap"),
-                     "--force"]), r),
-        "process: planquad --help": median_time(process(["-m", "planquad.cli", "--help"]), r),
+    measured = {
+        "bare mj_step": bare_steps,
+        f"closed loop ({outcome.law} law)": closed_loop,
+        "closed loop (python law)": lambda: closed_loop(native=False),
+        "gain schedule": gain_schedule if law.gains else (lambda: None),
+        "closed loop + MCAP log": logged,
+        "python -c pass": process(["-c", "pass"]),
+        "process: import mujoco + bare": process(["-c", BARE_PROCESS, str(tmp / "model.mjb"), str(n),
+                                                  str(hover)]),
+        "process: planquad run": process(["-m", "planquad.cli", "run", args.scenario, "--log",
+                                          str(tmp / "run.mcap"), "--force"]),
+        "process: planquad --help": process(["-m", "planquad.cli", "--help"]),
     }
+    t = interleaved_medians(measured, r)
     loop = t[f"closed loop ({outcome.law} law)"]
     print(f"machine: {platform.machine()} {platform.processor()}, {os.cpu_count()} cores; "
           f"Python {platform.python_version()}, mujoco {mujoco.__version__}, numpy {np.__version__}")

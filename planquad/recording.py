@@ -105,25 +105,30 @@ def _derived(block: "StepBlock") -> dict[str, np.ndarray]:
 
 
 def _step_template() -> bytes:
-    """b'{"t":%s,"x":[%s,...],...}': one %s per number, in STEP_FIELDS order, then derived."""
-    parts = []
-    for name, (shape, _) in {**STEP_FIELDS, **DERIVED_FIELDS}.items():
-        slots = b",".join([b"%s"] * int(np.prod(shape, dtype=int)))
-        parts.append(b'"%s":' % name.encode() + (slots if shape == () else b"[" + slots + b"]"))
+    """b'{"t":%s,"x":[%s],...}': one %s per field, in STEP_FIELDS order, then derived."""
+    parts = [b'"%s":' % name.encode() + (b"%s" if shape == () else b"[%s]")
+             for name, (shape, _) in {**STEP_FIELDS, **DERIVED_FIELDS}.items()]
     return b"{" + b",".join(parts) + b"}"
 
 
 _STEP_TEMPLATE = _step_template()
 
 
+def _json_rows(values: np.ndarray) -> list[bytes]:
+    """Each row's numbers as JSON text without brackets: shape (n,) → b"1.5", (n, k) → b"1.5,2.0".
+
+    orjson formats a whole column at once (shortest round-trip reprs, NaN/inf as
+    null) and one split cuts it into rows: far cheaper than a dict per step.
+    """
+    text = orjson.dumps(values, option=orjson.OPT_SERIALIZE_NUMPY)
+    return text[1:-1].split(b",") if values.ndim == 1 else text[2:-2].split(b"],[")
+
+
 def _step_messages(block: StepBlock) -> list[bytes]:
-    """The JSON text of each step. orjson formats the whole block at once (shortest
-    round-trip reprs, NaN/inf as null); the template then names each number, which
-    costs far less than a dict per step."""
+    """The JSON text of each step."""
     columns = [getattr(block, name) for name in STEP_FIELDS] + list(_derived(block).values())
-    table = np.concatenate([c.reshape(len(block), -1) for c in columns], axis=1)
-    rows = orjson.dumps(table, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2].split(b"],[")
-    return [_STEP_TEMPLATE % tuple(row.split(b",")) for row in rows]
+    return [_STEP_TEMPLATE % row
+            for row in zip(*(_json_rows(np.ascontiguousarray(c)) for c in columns))]
 
 
 def _step_json_schema() -> bytes:

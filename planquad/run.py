@@ -100,15 +100,9 @@ def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None =
         with RunLogWriter(log_path, scenario_name=scenario.name, scenario_text=scenario.text,
                           model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
                           arm=scenario.plant.arm, metadata=metadata) as log:
-            def sink(block):
-                log.write_block(block)
-                stats.update(block)
-
             with stop_on_signals() as stop:
-                with BackgroundSink(sink) as background, _quick_thread_switches():
-                    outcome = simulate(plant, law, n_steps=scenario.n_steps, x0=x0,
-                                       max_position_error=scenario.abort_position_error,
-                                       sink=background, stop=stop)
+                outcome = simulate_logged(plant, law, log, stats, n_steps=scenario.n_steps, x0=x0,
+                                          max_position_error=scenario.abort_position_error, stop=stop)
                 if outcome.status == "interrupted":
                     outcome = dataclasses.replace(outcome, reason=f"interrupted by {stop.name}",
                                                   exit_code=stop.exit_code)
@@ -117,6 +111,16 @@ def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None =
     except OSError as error:
         raise LogWriteFailed(_give_up_on_log(log_path, error, stats.steps)) from None
     return RunResult(scenario, log_path, outcome, summary)
+
+
+def simulate_logged(plant, law: TrackingLaw, log: RunLogWriter, stats: TrackingStats, **options) -> Outcome:
+    """simulate() with every block logged and measured on a worker thread (overlapping the stepping)."""
+    def sink(block):
+        log.write_block(block)
+        stats.update(block)
+
+    with BackgroundSink(sink) as background, _quick_thread_switches():
+        return simulate(plant, law, sink=background, **options)
 
 
 def _give_up_on_log(path: pathlib.Path, error: OSError, steps: int) -> str:
