@@ -51,6 +51,16 @@ def _parser() -> argparse.ArgumentParser:
     plot.add_argument("--force", action="store_true", help="overwrite existing figures")
     plot.set_defaults(handler=_plot)
 
+    check = commands.add_parser("check", help="pre-flight report: is the reference flyable, by what margin",
+                                description="For the reference and the nominal model, without "
+                                            "simulating: extremes of rotor thrust, theta, thetadot, "
+                                            "thrust rate and the free-fall margin, with their times, "
+                                            "and a verdict (exit 0 flyable, 1 not).")
+    check.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
+    check.add_argument("--plot", type=pathlib.Path, metavar="PNG", help="draw the margins over time")
+    check.add_argument("--force", action="store_true", help="overwrite an existing PNG")
+    check.set_defaults(handler=_check)
+
     replay = commands.add_parser("replay", help="describe a log; --verify re-simulates it bit for bit",
                                  description="Print the stored summary and what LOG holds. With "
                                              "--verify, re-simulate from the log's own attachments "
@@ -95,6 +105,23 @@ def _plot(args: argparse.Namespace) -> int:
     for path in result.written:
         print(path)
     return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    from planquad import preflight
+    from planquad.errors import OutputError
+    from planquad.plant import default_vehicle
+    from planquad.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, defaults=default_vehicle())
+    report = preflight.check(scenario)
+    print(preflight.format_report(scenario, report))
+    if args.plot is not None:
+        if args.plot.exists() and not args.force:
+            raise OutputError(f"{args.plot}: exists; pass --force to overwrite it")
+        preflight.plot_margins(scenario, args.plot)
+        print(f"margins: {args.plot}")
+    return 0 if report.flyable else 1
 
 
 def _replay(args: argparse.Namespace) -> int:

@@ -11,7 +11,6 @@ import math
 
 import numpy as np
 
-from planquad.errors import InfeasibleReference
 from planquad.params import Vehicle
 
 
@@ -110,20 +109,6 @@ def first_violation(t: np.ndarray, flat: np.ndarray, vehicle: Vehicle, *,
             if first is None or t[i] < first.time:
                 first = Violation(float(t[i]), what, float(value[i]), singular)
     return first
-
-
-def check_flyable(trajectory, vehicle: Vehicle, *, duration: float, dt: float,
-                  block: int = 20_000) -> None:
-    """Raise InfeasibleReference at the first unflyable time on the grid 0, dt, ..., duration.
-
-    Walks the grid in blocks so that memory does not grow with the duration.
-    """
-    n = int(round(duration / dt)) + 1
-    for start in range(0, n, block):
-        t = np.arange(start, min(start + block, n)) * dt
-        violation = first_violation(t, trajectory.flat(t, 4), vehicle)
-        if violation is not None:
-            raise InfeasibleReference(violation.message())
 
 
 def integrate_inverse_system(trajectory, vehicle: Vehicle, t_eval: np.ndarray, *,

@@ -10,7 +10,8 @@ TRACKED = {"X": (0, "m"), "Z": (2, "m"), "theta": (4, "rad")}   # state column, 
 
 
 class TrackingStats:
-    """Max |e|, RMS e and final e of X, Z, theta, and the max position error ‖(eX, eZ)‖."""
+    """Max |e|, RMS e and final e of X, Z, theta, the max position error ‖(eX, eZ)‖, and the
+    number of steps with a saturated rotor."""
 
     def __init__(self):
         self.steps = 0
@@ -18,6 +19,7 @@ class TrackingStats:
         self.max_abs = np.zeros(3)
         self.final = np.full(3, np.nan)
         self.max_position_error = 0.0
+        self.saturated_steps = 0
 
     def update(self, block: StepBlock) -> None:
         if len(block.t) == 0:
@@ -25,6 +27,7 @@ class TrackingStats:
         cols = [c for c, _ in TRACKED.values()]
         e = block.x[:, cols] - block.x_ref[:, cols]
         self.steps += len(e)
+        self.saturated_steps += int(block.saturated.any(axis=1).sum())
         self.sum_sq += (e * e).sum(axis=0)
         self.max_abs = np.maximum(self.max_abs, np.abs(e).max(axis=0))
         self.final = e[-1]
@@ -38,4 +41,5 @@ class TrackingStats:
                       "final": float(self.final[k]), "unit": unit}
                for k, (name, (_, unit)) in enumerate(TRACKED.items())}
         out["max_position_error"] = self.max_position_error
+        out["saturated_steps"] = self.saturated_steps
         return out

@@ -34,13 +34,35 @@ class Vehicle:
 
 @dataclasses.dataclass(frozen=True)
 class Actuator:
-    """First-order rotor lag G_a(s) = gain / (time_constant s + 1); None in a plant = ideal."""
+    """The rotors: lag G_a(s) = gain / (time_constant s + 1) and thrust limits (N).
 
-    time_constant: float
-    gain: float
+    time_constant None: no lag (the thrust follows the command, times gain).
+    thrust_max None: no limit; otherwise commands are clamped to [thrust_min, thrust_max]
+    (MuJoCo's ctrlrange), as real rotors saturate.
+    """
+
+    time_constant: float | None = None
+    gain: float = 1.0
+    thrust_min: float = 0.0
+    thrust_max: float | None = None
 
     def __post_init__(self):
-        _check_positive("actuator", time_constant=self.time_constant, gain=self.gain)
+        _check_positive("actuator", gain=self.gain)
+        if self.time_constant is not None:
+            _check_positive("actuator", time_constant=self.time_constant)
+        if self.thrust_max is not None:
+            _check_positive("actuator", thrust_max=self.thrust_max)
+            if not 0 <= self.thrust_min < self.thrust_max:
+                raise ValueError(f"actuator.thrust_min: expected 0 <= thrust_min < thrust_max "
+                                 f"= {self.thrust_max}, got {self.thrust_min!r}")
+
+    @property
+    def lagged(self) -> bool:
+        return self.time_constant is not None
+
+    @property
+    def limited(self) -> bool:
+        return self.thrust_max is not None
 
 
 @dataclasses.dataclass(frozen=True)

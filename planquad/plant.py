@@ -74,7 +74,22 @@ class Plant:
         data.qpos[:] = qv[:self.model.nq]
         data.qvel[:] = qv[self.model.nq:]
         if self.lagged:
-            data.act[self.model.actuator_actadr[self.index.actuators]] = thrust
+            # The filter's steady state for this command, as MuJoCo would clamp it.
+            data.act[self.model.actuator_actadr[self.index.actuators]] = self.clamped(thrust)
+
+    def clamped(self, ctrl: np.ndarray) -> np.ndarray:
+        """Commands clamped to their actuators' ctrlrange where limited, as MuJoCo does. (..., 2)."""
+        ids = self.index.actuators
+        limited = self.model.actuator_ctrllimited[ids].astype(bool)
+        low, high = self.model.actuator_ctrlrange[ids].T
+        return np.where(limited, np.clip(ctrl, low, high), ctrl)
+
+    def saturated(self, ctrl: np.ndarray) -> np.ndarray:
+        """1.0 where a command lies outside its actuator's ctrlrange (MuJoCo clamps it). (n, 2)."""
+        ids = self.index.actuators
+        limited = self.model.actuator_ctrllimited[ids].astype(bool)
+        low, high = self.model.actuator_ctrlrange[ids].T
+        return (limited & ((ctrl < low) | (ctrl > high))).astype(float)
 
     def applied_thrust(self, ctrl: np.ndarray, act: np.ndarray) -> np.ndarray:
         """actuator_force as MuJoCo computes it for these actuators. ctrl, act (n, 2) → (n, 2).
@@ -84,11 +99,7 @@ class Plant:
         """
         ids = self.index.actuators
         gain = self.model.actuator_gainprm[ids, 0]
-        if self.lagged:
-            return gain * act
-        limited = self.model.actuator_ctrllimited[ids].astype(bool)
-        low, high = self.model.actuator_ctrlrange[ids].T
-        return gain * np.where(limited, np.clip(ctrl, low, high), ctrl)
+        return gain * (act if self.lagged else self.clamped(ctrl))  # a filter integrates the clamped command
 
 
 def plant_from_mjb(mjb: bytes) -> Plant:
@@ -123,13 +134,17 @@ def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float 
         geom.pos = [side * vehicle.arm, geom.pos[1], geom.pos[2]]
         if actuator is not None:
             act = spec.actuator(name)
-            # "filter", not "filterexact": act then integrates as an RK4 state (DESIGN.md).
-            act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
-            act.dynprm[0] = actuator.time_constant
             act.gainprm[0] = actuator.gain
+            if actuator.lagged:
+                # "filter", not "filterexact": act then integrates as an RK4 state (DESIGN.md).
+                act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
+                act.dynprm[0] = actuator.time_constant
+            if actuator.limited:
+                act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+                act.ctrlrange = [actuator.thrust_min, actuator.thrust_max]
     spec.geom("beam").size = [vehicle.arm, *spec.geom("beam").size[1:]]
     model = spec.compile()
     mjb = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
     mujoco.mj_saveModel(model, None, mjb)
     return Plant(model=model, xml=spec.to_xml(), mjb=mjb.tobytes(), index=StateIndex.of(model),
-                 lagged=actuator is not None)
+                 lagged=actuator is not None and actuator.lagged)

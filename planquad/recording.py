@@ -46,6 +46,7 @@ STEP_FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
     "u": ((2,), "the law's total input [F_z N, M_y N m]"),
     "thrust_cmd": ((2,), "rotor thrusts [F1, F2] sent to MuJoCo, N"),
     "thrust": ((2,), "rotor thrusts [F1, F2] the actuators apply, N"),
+    "saturated": ((2,), "1 where a rotor's command was outside its thrust range (clamped), else 0"),
 }
 
 
@@ -66,6 +67,7 @@ class StepBlock:
     u: np.ndarray
     thrust_cmd: np.ndarray
     thrust: np.ndarray
+    saturated: np.ndarray
 
     def __post_init__(self):
         n = len(self.t) if np.ndim(self.t) == 1 else "n"
@@ -202,7 +204,7 @@ class RunLogWriter:
     def __init__(self, path, *, scenario_name: str, scenario_text: str, model_xml: str,
                  model_mjb: bytes, reference_path: np.ndarray, arm: float,
                  metadata: dict[str, str], chunk_size: int = CHUNK_SIZE,
-                 tf_period: float = TF_PERIOD):
+                 tf_period: float = TF_PERIOD, attachments: dict[str, bytes] | None = None):
         reference_path = np.asarray(reference_path, dtype=np.float64)
         if reference_path.ndim != 2 or reference_path.shape[1] != 2:
             raise ValueError(f"reference_path: expected shape (k, 2), got {reference_path.shape}")
@@ -215,13 +217,13 @@ class RunLogWriter:
         self._closed = False
         try:
             self._open(scenario_name, scenario_text, model_xml, model_mjb, reference_path, arm,
-                       metadata, chunk_size)
+                       metadata, chunk_size, attachments or {})
         except BaseException:
             self._file.close()
             raise
 
     def _open(self, scenario_name, scenario_text, model_xml, model_mjb, reference_path, arm,
-              metadata, chunk_size):
+              metadata, chunk_size, attachments):
         self._mcap = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._mcap.start(library=f"planquad {__version__}")
         # Zero times keep the file a pure function of its inputs (determinism).
@@ -229,6 +231,7 @@ class RunLogWriter:
             ("scenario.yaml", "application/yaml", scenario_text.encode()),
             ("model.xml", "application/xml", model_xml.encode()),
             ("model.mjb", "application/octet-stream", bytes(model_mjb)),
+            *((name, "application/octet-stream", bytes(data)) for name, data in attachments.items()),
         ):
             self._mcap.add_attachment(0, 0, name, media_type, data)
         self._mcap.add_metadata(METADATA_NAME, {**metadata, "scenario": scenario_name})

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+import tempfile
 
 import numpy as np
 
@@ -108,8 +109,20 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
             raise LogError(f"{path}: the log has no {name} attachment; cannot re-simulate it")
     meta = log.metadata.get("planquad", {})
     nominal = _nominal(meta) or default_vehicle()
-    scenario = parse_scenario(log.attachments["scenario.yaml"].decode(), source=f"{path}:scenario.yaml",
-                              defaults=nominal)
+    with tempfile.TemporaryDirectory() as folder:
+        # Files the scenario named (a waypoint CSV) travel in the log as files/<name>.
+        for name, data in log.attachments.items():
+            relative = pathlib.PurePosixPath(name[len("files/"):]) if name.startswith("files/") else None
+            if relative is None:
+                continue
+            if relative.is_absolute() or ".." in relative.parts:
+                raise LogError(f"{path}: attachment {name} points outside its folder; cannot replay it")
+            target = pathlib.Path(folder, *relative.parts)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(data)
+        scenario = parse_scenario(log.attachments["scenario.yaml"].decode(),
+                                  source=f"{path}:scenario.yaml", defaults=nominal,
+                                  path=pathlib.Path(folder, "scenario.yaml"))
     scenario = dataclasses.replace(scenario, model=nominal)
     plant = plant_from_mjb(log.attachments["model.mjb"])
     summary = log.summary or {}

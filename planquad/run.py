@@ -15,8 +15,9 @@ import numpy as np
 
 import planquad
 from planquad.controller import TrackingLaw
-from planquad.errors import OutputError, PlanquadError
-from planquad.inversion import check_flyable, state_from_flat
+from planquad.errors import InfeasibleReference, OutputError, PlanquadError
+from planquad import preflight
+from planquad.inversion import state_from_flat
 from planquad.lqr import GainSchedule
 from planquad.metrics import TrackingStats
 from planquad.pipeline import BackgroundSink
@@ -59,6 +60,16 @@ def initial_state(scenario: Scenario) -> np.ndarray:
     return state_from_flat(scenario.trajectory.flat(0.0, 4), scenario.model)
 
 
+def referenced_files(scenario: Scenario) -> dict[str, bytes]:
+    """Files the scenario names (a waypoint CSV), by the name it gives: a log must replay alone."""
+    import yaml
+
+    block = (yaml.safe_load(scenario.text) or {}).get("trajectory")
+    if isinstance(block, dict) and block.get("type") == "csv" and scenario.path is not None:
+        return {f"files/{block['file']}": (scenario.path.parent / block["file"]).read_bytes()}
+    return {}
+
+
 def _open_log_path(path: pathlib.Path, overwrite: bool) -> pathlib.Path:
     if path.exists() and not overwrite:
         raise OutputError(f"{path}: log exists; pass --force to overwrite it or --log PATH")
@@ -79,8 +90,10 @@ def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None =
     scenario = load_scenario(scenario_path, defaults=default_vehicle())
     if not fly_unflyable:
         # Refuse an unflyable reference before anything is built, on the stage grid the law will see.
-        check_flyable(scenario.trajectory, scenario.model, duration=scenario.duration,
-                      dt=scenario.timestep / 2)
+        report = preflight.check(scenario)
+        if not report.flyable:
+            raise InfeasibleReference(report.violation.message()
+                                      + " (planquad check shows the margins; --force flies it anyway)")
     log_path = _open_log_path(pathlib.Path(log_path or scenario.log), overwrite)
     plant = build_plant(scenario.plant, scenario.actuator, timestep=scenario.timestep,
                         integrator=scenario.integrator)
@@ -99,7 +112,8 @@ def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None =
     try:
         with RunLogWriter(log_path, scenario_name=scenario.name, scenario_text=scenario.text,
                           model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
-                          arm=scenario.plant.arm, metadata=metadata) as log:
+                          arm=scenario.plant.arm, metadata=metadata,
+                          attachments=referenced_files(scenario)) as log:
             with stop_on_signals() as stop:
                 outcome = simulate_logged(plant, law, log, stats, n_steps=scenario.n_steps, x0=x0,
                                           max_position_error=scenario.abort_position_error, stop=stop)
@@ -170,7 +184,8 @@ def format_summary(result: RunResult) -> str:
         lines.append(f"  {name + ' [' + e['unit'] + ']':12}{e['max_abs']:12.4g}{e['rms']:12.4g}"
                      f"{e['final']:12.4g}")
     rtf = s["real_time_factor"]
-    lines.append(f"  max position error {s['error']['max_position_error']:.4g} m")
+    lines.append(f"  max position error {s['error']['max_position_error']:.4g} m; "
+                 f"steps with a saturated rotor: {s['error']['saturated_steps']}")
     lines.append(f"  wall time {s['wall_time']:.2f} s, real-time factor "
                  f"{rtf:.1f}x" if rtf else f"  wall time {s['wall_time']:.2f} s")
     lines.append(f"  log: {result.log_path}")

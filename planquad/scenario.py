@@ -20,10 +20,14 @@ from pydantic_core import PydanticCustomError
 
 from planquad.errors import ScenarioError
 from planquad.params import Actuator, LqrWeights, Vehicle
-from planquad.trajectory import Circle, FigureEight, Hover, Trajectory
+from planquad.trajectory import Circle, FigureEight, Hover
+from planquad.waypoints import MinimumSnap, RestToRest, from_csv
+
+Trajectory = Hover | Circle | FigureEight | MinimumSnap | RestToRest
 
 MAX_STEPS = 10**9
 _TRAJECTORIES = {"hover": Hover, "circle": Circle, "figure_eight": FigureEight}
+TRAJECTORY_TYPES = (*_TRAJECTORIES, "waypoints", "rest_to_rest", "csv")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,6 +51,7 @@ class Scenario:
     log: pathlib.Path
     source: str                   # the file name used in messages
     text: str = dataclasses.field(repr=False)  # the YAML exactly as given
+    path: pathlib.Path | None = None             # the file read (files it names are relative to it)
 
     @property
     def n_steps(self) -> int:
@@ -152,6 +157,50 @@ class _FigureEightSpec(_Block):
     center: _Pair = None
 
 
+def _points(value):
+    if isinstance(value, list) and len(value) >= 2:
+        return value
+    raise _expected("a list of at least 2 [X, Z] points")
+
+
+def _times(value):
+    if isinstance(value, list) and len(value) >= 2:
+        return value
+    raise _expected("a list of at least 2 times")
+
+
+def _boolean(value):
+    if isinstance(value, bool):
+        return value
+    raise _expected("true or false")
+
+
+_Bool = Annotated[bool, PlainValidator(_boolean)]
+
+
+class _WaypointsSpec(_Block):
+    type: Literal["waypoints"]
+    points: Annotated[tuple[_Pair, ...], BeforeValidator(_points)]
+    times: Annotated[tuple[_Number, ...], BeforeValidator(_times)] = None
+    max_speed: _Positive = None
+    max_acceleration: _Positive = None
+    hold_end: _Bool = False
+
+
+class _RestToRestSpec(_Block):
+    type: Literal["rest_to_rest"]
+    start: _Pair
+    end: _Pair
+    duration: _Positive
+    hold_end: _Bool = False
+
+
+class _CsvSpec(_Block):
+    type: Literal["csv"]
+    file: _string("a file path", bool)
+    hold_end: _Bool = False
+
+
 class _VehicleSpec(_Block):
     mass: _Positive = None
     gravity: _Positive = None
@@ -160,8 +209,10 @@ class _VehicleSpec(_Block):
 
 
 class _ActuatorSpec(_Block):
-    time_constant: _Positive
+    time_constant: _Positive = None     # None: no lag
     gain: _Positive = 1.0
+    thrust_min: _NonNegative = 0.0
+    thrust_max: _Positive = None        # None: no rotor limit
 
 
 class _PlantSpec(_VehicleSpec):
@@ -185,8 +236,8 @@ class _ScenarioSpec(_Block):
     duration: _Positive = 20.0
     timestep: _Positive = 0.001
     integrator: _one_of("RK4", "Euler", "implicit", "implicitfast") = "RK4"
-    trajectory: Annotated[_HoverSpec | _CircleSpec | _FigureEightSpec,
-                          Field(discriminator="type")] = None   # None: Circle()
+    trajectory: Annotated[_HoverSpec | _CircleSpec | _FigureEightSpec | _WaypointsSpec
+                          | _RestToRestSpec | _CsvSpec, Field(discriminator="type")] = None   # None: Circle()
     model: _VehicleSpec = Field(default_factory=_VehicleSpec)
     plant: _PlantSpec = Field(default_factory=_PlantSpec)
     controller: _ControllerSpec = Field(default_factory=_ControllerSpec)
@@ -320,9 +371,9 @@ def _show(value: Any) -> str:
 
 def _describe(error: dict) -> tuple[tuple, str]:
     loc, kind, ctx = error["loc"], error["type"], error.get("ctx") or {}
-    if loc[:1] == ("trajectory",) and len(loc) > 1 and loc[1] in _TRAJECTORIES:
+    if loc[:1] == ("trajectory",) and len(loc) > 1 and loc[1] in TRAJECTORY_TYPES:
         loc = loc[:1] + loc[2:]   # pydantic adds the union's tag to the path; the file has none
-    types = "one of: " + ", ".join(_TRAJECTORIES)
+    types = "one of: " + ", ".join(TRAJECTORY_TYPES)
     if kind == "expected":
         return loc, f"expected {ctx['expected']}, got {_show(error['input'])}"
     if kind == "unknown_field":
@@ -373,6 +424,37 @@ def _check_steps(spec: _ScenarioSpec, source: str, lines: dict[tuple, int]) -> N
     raise _problem(source, where, blame, problem)
 
 
+def _trajectory(shape, duration: float, source: str, lines: dict, path: pathlib.Path | None):
+    """The trajectory object of a validated `trajectory:` block (None: the default circle)."""
+    if shape is None:
+        return Circle()
+    fields = shape.model_dump(exclude_unset=True, exclude={"type", "hold_end"})
+    line = lines.get(("trajectory",), 1)
+    try:
+        if shape.type == "waypoints":
+            timed = "times" in fields
+            limited = "max_speed" in fields or "max_acceleration" in fields
+            if timed == limited or (limited and len(fields) != 3):
+                raise ValueError("give either times, or both max_speed and max_acceleration")
+            trajectory = (MinimumSnap(fields["points"], fields["times"]) if timed else
+                          MinimumSnap.from_limits(fields["points"], max_speed=fields["max_speed"],
+                                                  max_acceleration=fields["max_acceleration"]))
+        elif shape.type == "rest_to_rest":
+            trajectory = RestToRest(**fields)
+        elif shape.type == "csv":
+            folder = path.parent if path is not None else pathlib.Path(".")
+            trajectory = from_csv(folder / fields["file"])
+        else:
+            return _TRAJECTORIES[shape.type](**fields)
+    except ValueError as error:
+        raise _problem(source, line, ("trajectory",), str(error)) from None
+    if trajectory.t_end < duration - 1e-12 and not shape.hold_end:
+        raise _problem(source, line, ("trajectory",),
+                       f"expected a trajectory lasting the run's {duration:g} s, got one ending "
+                       f"at t = {trajectory.t_end:g} s (set hold_end: true to hold its last point)")
+    return trajectory
+
+
 def parse_scenario(text: str, *, source: str, defaults: Vehicle,
                    path: pathlib.Path | None = None) -> Scenario:
     """Validate scenario YAML. `defaults` is the MJCF vehicle; `path` gives the default name."""
@@ -388,19 +470,18 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
     plant = dataclasses.replace(
         model, **spec.plant.model_dump(exclude_unset=True, exclude={"actuator"}))
     lag, shape, controller = spec.plant.actuator, spec.trajectory, spec.controller
-    trajectory = Circle() if shape is None else _TRAJECTORIES[shape.type](
-        **shape.model_dump(exclude_unset=True, exclude={"type"}))
+    trajectory = _trajectory(shape, spec.duration, source, lines, path)
     return Scenario(
         name=name, description=spec.description, duration=spec.duration,
         timestep=spec.timestep, integrator=spec.integrator, trajectory=trajectory,
         model=model, plant=plant,
-        actuator=None if lag is None else Actuator(time_constant=lag.time_constant, gain=lag.gain),
+        actuator=None if lag is None else Actuator(**lag.model_dump()),
         feedback=controller.feedback,
         weights=LqrWeights(Q=tuple(controller.Q), R=tuple(controller.R)),
         gain_spacing=controller.gain_spacing, initial_state=spec.initial_state,
         abort_position_error=spec.abort.position_error,
         log=pathlib.Path(spec.log if spec.log is not None else f"logs/{name}.mcap"),
-        source=source, text=text)
+        source=source, text=text, path=path)
 
 
 def load_scenario(path: str | os.PathLike, *, defaults: Vehicle) -> Scenario:

@@ -109,7 +109,8 @@ def _block(plant: Plant, table: LawTable, callback, n: int) -> StepBlock:
         x=callback.x[:n].copy(), x_ref=table.x_ref[even], flat_X=table.flat[even, 0],
         flat_Z=table.flat[even, 1], u_ff=table.u_ff[even], u=callback.u[:n].copy(),
         thrust_cmd=callback.cmd[:n].copy(),
-        thrust=plant.applied_thrust(callback.cmd[:n], callback.act[:n]))
+        thrust=plant.applied_thrust(callback.cmd[:n], callback.act[:n]),
+        saturated=plant.saturated(callback.cmd[:n]))
 
 
 def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, str] | None:

@@ -43,6 +43,8 @@ class Hover:
 
     position: tuple[float, float] = (0.0, 0.0)
 
+    smoothness = math.inf   # analytic: every derivative is continuous
+
     def flat(self, t, order: int = 4) -> np.ndarray:
         """Shape t.shape + (2, order + 1)."""
         _check_order(order)
@@ -66,6 +68,8 @@ class Circle:
     period: float = 4 * math.pi
     center: tuple[float, float] = (0.0, 0.0)
     phase: float = 0.0
+
+    smoothness = math.inf   # analytic: every derivative is continuous
 
     def flat(self, t, order: int = 4) -> np.ndarray:
         """Shape t.shape + (2, order + 1)."""
@@ -94,6 +98,8 @@ class FigureEight:
     height: float = 1.0
     period: float = 4 * math.pi
     center: tuple[float, float] = (0.0, 0.0)
+
+    smoothness = math.inf   # analytic: every derivative is continuous
 
     def flat(self, t, order: int = 4) -> np.ndarray:
         """Shape t.shape + (2, order + 1)."""

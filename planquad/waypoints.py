@@ -16,8 +16,6 @@ import math
 import os
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from planquad.errors import ScenarioError
 from planquad.trajectory import MAX_ORDER, _check_order
@@ -87,6 +85,8 @@ def _qp(times: np.ndarray, points: np.ndarray):
     duration, so H is the snap cost times mean^7 (the same minimiser).
     Returns H (10n, 10n) and A (8n + 2, 10n), sparse, and b (8n + 2, 2) for X and Z.
     """
+    import scipy.sparse as sp   # only waypoint scenarios pay for scipy's import
+
     durations = np.diff(times)
     n, width = len(durations), DEGREE + 1
     ratio = durations.mean() / durations        # d^k/dt^k = ratio^k d^k/dtau^k in mean-duration units
@@ -116,6 +116,9 @@ def _qp(times: np.ndarray, points: np.ndarray):
 
 def _solve_qp(H, A, b) -> np.ndarray:
     """Direct KKT solve [[2H, A^T], [A, 0]] [c; lambda] = [0; b]. Shape (10n, 2)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
     kkt = sp.bmat([[2 * H, A.T], [A, None]], format="csc")
     rhs = np.vstack([np.zeros((H.shape[0], 2)), b])
     lu = spla.splu(kkt)
@@ -184,6 +187,8 @@ class MinimumSnap:
     times: tuple[float, ...]
     _coeffs: np.ndarray = dataclasses.field(init=False, repr=False, compare=False)
     _table: np.ndarray = dataclasses.field(init=False, repr=False, compare=False)
+
+    smoothness = 4   # C^6 between waypoints, C^4 where it joins the rest held outside
 
     def __post_init__(self):
         p = _as_points(self.points, "points")
@@ -284,6 +289,12 @@ class RestToRest:
     duration: float
     t0: float = 0.0
     _table: np.ndarray = dataclasses.field(init=False, repr=False, compare=False)
+
+    smoothness = 5   # derivatives 1..5 vanish at both ends
+
+    @property
+    def t_end(self) -> float:
+        return self.t0 + self.duration
 
     def __post_init__(self):
         p = _as_points([self.start, self.end], "start, end")

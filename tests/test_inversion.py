@@ -7,8 +7,7 @@ import pytest
 
 from conftest import NOMINAL, TABLE1_REAL
 from planquad.dynamics import state_derivative
-from planquad.errors import InfeasibleReference
-from planquad.inversion import (check_flyable, first_violation, input_from_flat, integrate_inverse_system,
+from planquad.inversion import (first_violation, input_from_flat, integrate_inverse_system,
                                 reference_from_flat, state_from_flat)
 from planquad.trajectory import Circle, FigureEight, Hover
 
@@ -54,11 +53,11 @@ def test_theta_tilts_thrust_toward_the_acceleration():
 def test_free_fall_is_refused_with_time_and_value():
     # Zddot = -r w^2 sin(w t): with r w^2 = 2 > g = 1 the lift crosses zero near w t = asin(1/2).
     fast = Circle(radius=2.0, period=2 * math.pi)
-    with pytest.raises(InfeasibleReference, match=r"free fall") as info:
-        check_flyable(fast, NOMINAL, duration=10.0, dt=1e-4)
-    t_cross = math.asin(0.5)
-    time = float(info.value.args[0].split("t = ")[1].split(" s")[0])
-    assert abs(time - t_cross) <= 1e-4 + 1e-9
+    t = np.arange(0, 100_001) * 1e-4
+    violation = first_violation(t, fast.flat(t, 4), NOMINAL)
+    assert "free fall" in violation.what and violation.singular
+    assert 0 <= violation.time - math.asin(0.5) <= 1e-4 and violation.value <= 0
+    assert f"t = {violation.time:.4f} s" in violation.message()
 
 
 def test_negative_rotor_thrust_is_refused():
@@ -76,4 +75,5 @@ def test_negative_rotor_thrust_is_refused():
 
 
 def test_flyable_reference_passes():
-    check_flyable(Circle(), NOMINAL, duration=20.0, dt=5e-4)
+    t = np.arange(0, 40_001) * 5e-4
+    assert first_violation(t, Circle().flat(t, 4), NOMINAL) is None

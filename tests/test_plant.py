@@ -63,13 +63,15 @@ def test_state_read_out_round_trips_and_is_a_copy():
     assert not np.may_share_memory(read, data.qpos) and not np.may_share_memory(read, data.qvel)
 
 
-@pytest.mark.parametrize("actuator", [None, PAPER_LAG])
+@pytest.mark.parametrize("actuator", [None, PAPER_LAG, Actuator(thrust_max=1.0),
+                                      Actuator(time_constant=0.001, gain=0.995, thrust_min=0.1,
+                                               thrust_max=1.0)])
 def test_applied_thrust_equals_mujoco_actuator_force(actuator):
     plant = build_plant(TABLE1_REAL, actuator)
     data = mujoco.MjData(plant.model)
     rng = np.random.default_rng(0)
     for _ in range(20):
-        ctrl, act = rng.uniform(0, 2, 2), rng.uniform(0, 2, 2)
+        ctrl, act = rng.uniform(-1, 3, 2), rng.uniform(0, 2, 2)
         plant.set_state(data, rng.uniform(-1, 1, 6), act)
         data.ctrl[:] = ctrl
         mujoco.mj_forward(plant.model, data)

@@ -198,18 +198,18 @@ def test_initial_state_needs_six_numbers():
 
 
 def test_unknown_or_missing_trajectory_type_names_the_known_ones():
-    known = "expected one of: hover, circle, figure_eight"
+    known = "expected one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv"
     assert error("name: a\ntrajectory: {type: spiral, radius: 1}\n") == (
         f"x.yaml:2: trajectory.type: {known}, got 'spiral'")
     assert error("trajectory:\n  radius: 1\n") == f"x.yaml:1: trajectory.type: {known}, got nothing"
     assert error("trajectory: circle") == (
         "x.yaml:1: trajectory: expected a mapping with a type "
-        "(one of: hover, circle, figure_eight), got 'circle'")
+        "(one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv), got 'circle'")
 
 
 def test_missing_required_field_points_at_its_mapping():
-    assert error("name: a\nplant:\n  actuator:\n    gain: 0.9\n") == (
-        "x.yaml:3: plant.actuator.time_constant: required field is missing")
+    assert error("name: a\ntrajectory:\n  type: rest_to_rest\n  end: [1, 0]\n  duration: 5\n") == (
+        "x.yaml:2: trajectory.start: required field is missing")
 
 
 def test_first_error_in_the_file_is_reported_with_a_count_of_the_rest():
