@@ -75,7 +75,8 @@ def test_applied_thrust_equals_mujoco_actuator_force(actuator):
         plant.set_state(data, rng.uniform(-1, 1, 6), act)
         data.ctrl[:] = ctrl
         mujoco.mj_forward(plant.model, data)
-        np.testing.assert_array_equal(plant.applied_thrust(ctrl[None], act[None])[0],
+        state_act = data.act.copy() if plant.lagged else act     # set_state clamps a limited filter
+        np.testing.assert_array_equal(plant.applied_thrust(ctrl[None], state_act[None])[0],
                                       data.actuator_force[plant.index.actuators])
 
 
