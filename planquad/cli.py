@@ -110,10 +110,9 @@ def _plot(args: argparse.Namespace) -> int:
 def _check(args: argparse.Namespace) -> int:
     from planquad import preflight
     from planquad.errors import OutputError
-    from planquad.plant import default_vehicle
-    from planquad.scenario import load_scenario
+    from planquad.run import load_resolved
 
-    scenario = load_scenario(args.scenario, defaults=default_vehicle())
+    scenario = load_resolved(args.scenario)
     report = preflight.check(scenario)
     print(preflight.format_report(scenario, report))
     if args.plot is not None:

@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+import re
 
 import mujoco
 import numpy as np
 
+from planquad.errors import PlanquadError
 from planquad.params import Actuator, Vehicle
 
 MODEL_PATH = pathlib.Path(__file__).resolve().parent.parent / "models" / "planar_quad.xml"
@@ -22,6 +24,57 @@ INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER, "RK4": mujoco.mjtInteg
                "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
 
 
+MAX_MODEL_BYTES = 10 << 20
+NAMED = {"body": ("vehicle",), "joint": JOINTS, "site": ROTORS, "actuator": ROTORS,
+         "geom": (*ROTORS, "beam")}
+
+
+class ModelError(PlanquadError):
+    """A model file that is not an MJCF file planquad can fly, or that MuJoCo refuses."""
+
+    exit_code = 2
+
+
+def _mujoco_message(error: Exception) -> str:
+    """MuJoCo's compiler error on one line, its line number first when it gives one."""
+    text = " ".join(str(error).split())
+    line = re.search(r"line (\d+)", text)
+    return (f"{line.group(1)}: " if line else " ") + text
+
+
+def load_spec(path: pathlib.Path = MODEL_PATH) -> mujoco.MjSpec:
+    """The MJCF at `path` as an MjSpec, confined to MJCF files and checked for planquad's names."""
+    path = pathlib.Path(path)
+    if path.suffix.lower() != ".xml":
+        raise ModelError(f"{path}: expected an MJCF model file (.xml), got {path.suffix or 'no suffix'}")
+    if not path.is_file():
+        raise ModelError(f"{path}: no such model file")
+    if path.stat().st_size > MAX_MODEL_BYTES:
+        raise ModelError(f"{path}: {path.stat().st_size} bytes, expected at most {MAX_MODEL_BYTES}")
+    with open(path, "rb") as f:
+        head = f.read(4096)
+    if b"<mujoco" not in head:
+        raise ModelError(f"{path}: not an MJCF file (no <mujoco> element near its start)")
+    _require_no_callback("compiling the model")
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+    except ValueError as error:
+        raise ModelError(f"{path}:{_mujoco_message(error)}") from None
+    missing = [f"{kind} '{name}'" for kind, names in NAMED.items() for name in names
+               if getattr(spec, kind)(name) is None]
+    if missing:
+        raise ModelError(f"{path}: the model lacks what planquad drives: {', '.join(missing)} "
+                         f"(see models/planar_quad.xml)")
+    return spec
+
+
+def _compile(spec: mujoco.MjSpec, path: pathlib.Path) -> mujoco.MjModel:
+    try:
+        return spec.compile()
+    except ValueError as error:
+        raise ModelError(f"{path}:{_mujoco_message(error)}") from None
+
+
 def _require_no_callback(what: str) -> None:
     # A Python control callback breaks compilation and finite differencing (DESIGN.md).
     if mujoco.get_mjcb_control() is not None:
@@ -30,8 +83,7 @@ def _require_no_callback(what: str) -> None:
 
 def default_vehicle(path: pathlib.Path = MODEL_PATH) -> Vehicle:
     """The vehicle the MJCF describes: mass, |gravity_z|, J_y, and the rotor arm."""
-    _require_no_callback("compiling the model")
-    model = mujoco.MjModel.from_xml_path(str(path))
+    model = _compile(load_spec(path), path)
     body = model.body("vehicle")
     return Vehicle(mass=float(body.mass[0]), gravity=float(-model.opt.gravity[2]),
                    inertia=float(body.inertia[1]), arm=float(model.site(ROTORS[1]).pos[0]))
@@ -118,8 +170,7 @@ def plant_from_mjb(mjb: bytes) -> Plant:
 def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float = 0.001,
                 integrator: str = "RK4", path: pathlib.Path = MODEL_PATH) -> Plant:
     """Compile the MJCF edited to `vehicle`, the lag `actuator` (None: ideal) and the options."""
-    _require_no_callback("compiling the model")
-    spec = mujoco.MjSpec.from_file(str(path))
+    spec = load_spec(path)
     body = spec.body("vehicle")
     body.mass = vehicle.mass
     # Only J_y acts; x and z get the same value so the inertia stays physical for any J_y.
@@ -143,7 +194,7 @@ def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float 
                 act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
                 act.ctrlrange = [actuator.thrust_min, actuator.thrust_max]
     spec.geom("beam").size = [vehicle.arm, *spec.geom("beam").size[1:]]
-    model = spec.compile()
+    model = _compile(spec, path)
     mjb = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
     mujoco.mj_saveModel(model, None, mjb)
     return Plant(model=model, xml=spec.to_xml(), mjb=mjb.tobytes(), index=StateIndex.of(model),

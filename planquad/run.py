@@ -21,7 +21,7 @@ from planquad.inversion import state_from_flat
 from planquad.lqr import GainSchedule
 from planquad.metrics import TrackingStats
 from planquad.pipeline import BackgroundSink
-from planquad.plant import build_plant, default_vehicle
+from planquad.plant import MODEL_PATH, build_plant, default_vehicle
 from planquad.recording import RunLogWriter
 from planquad.scenario import Scenario, load_scenario
 from planquad.signals import stop_on_signals
@@ -42,6 +42,14 @@ class RunResult:
     log_path: pathlib.Path
     outcome: Outcome
     summary: dict
+
+
+def load_resolved(path: pathlib.Path) -> Scenario:
+    """The scenario with its model's defaults: the shipped MJCF's, or its own `model_file`'s."""
+    scenario = load_scenario(path, defaults=default_vehicle())
+    if scenario.model_file is not None:
+        scenario = load_scenario(path, defaults=default_vehicle(scenario.model_file))
+    return scenario
 
 
 def law_for(scenario: Scenario) -> TrackingLaw:
@@ -87,7 +95,7 @@ def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None =
     where the reference becomes singular).
     """
     started = time.perf_counter()
-    scenario = load_scenario(scenario_path, defaults=default_vehicle())
+    scenario = load_resolved(scenario_path)
     if not fly_unflyable:
         # Refuse an unflyable reference before anything is built, on the stage grid the law will see.
         report = preflight.check(scenario)
@@ -96,7 +104,7 @@ def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None =
                                       + " (planquad check shows the margins; --force flies it anyway)")
     log_path = _open_log_path(pathlib.Path(log_path or scenario.log), overwrite)
     plant = build_plant(scenario.plant, scenario.actuator, timestep=scenario.timestep,
-                        integrator=scenario.integrator)
+                        integrator=scenario.integrator, path=scenario.model_file or MODEL_PATH)
     law = law_for(scenario)
     x0 = initial_state(scenario)
     stats = TrackingStats()

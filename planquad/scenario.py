@@ -52,6 +52,7 @@ class Scenario:
     source: str                   # the file name used in messages
     text: str = dataclasses.field(repr=False)  # the YAML exactly as given
     path: pathlib.Path | None = None             # the file read (files it names are relative to it)
+    model_file: pathlib.Path | None = None       # the MJCF to fly instead of the shipped one
 
     @property
     def n_steps(self) -> int:
@@ -245,6 +246,7 @@ class _ScenarioSpec(_Block):
                              BeforeValidator(_initial_state)] = None   # None: on the reference
     abort: _AbortSpec = Field(default_factory=_AbortSpec)
     log: _string("a file path", bool) = None   # None: logs/<name>.mcap
+    model_file: _string("an MJCF file path", bool) = None   # None: models/planar_quad.xml
 
 
 # --- YAML with line numbers.
@@ -481,7 +483,9 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
         gain_spacing=controller.gain_spacing, initial_state=spec.initial_state,
         abort_position_error=spec.abort.position_error,
         log=pathlib.Path(spec.log if spec.log is not None else f"logs/{name}.mcap"),
-        source=source, text=text, path=path)
+        source=source, text=text, path=path,
+        model_file=None if spec.model_file is None else
+        (path.parent if path is not None else pathlib.Path(".")) / spec.model_file)
 
 
 def load_scenario(path: str | os.PathLike, *, defaults: Vehicle) -> Scenario:

@@ -162,3 +162,41 @@ def test_damaged_logs_plot_or_are_refused_never_crash(edits, good_log, tmp_path_
     code = main(["plot", str(path), "-o", str(folder / "figures")])
     err = capsys.readouterr().err
     assert code in (0, 2) and "Traceback" not in err
+
+
+def _model_variant(tmp_path, name, old, new):
+    from conftest import REPO
+
+    text = (REPO / "models" / "planar_quad.xml").read_text()
+    assert old in text
+    (tmp_path / name).write_text(text.replace(old, new))
+
+
+def test_a_scenario_may_fly_its_own_mjcf_model(tmp_path, capsys):
+    _model_variant(tmp_path, "heavy.xml", 'mass="1" diaginertia="1 1 1"', 'mass="2" diaginertia="3 3 3"')
+    (tmp_path / "s.yaml").write_text("duration: 1.0\nmodel_file: heavy.xml\ncontroller: {feedback: none}\n")
+    assert main(["run", str(tmp_path / "s.yaml"), "--log", str(tmp_path / "s.mcap")]) == 0
+    from planquad.recording import read_log
+
+    log = read_log(tmp_path / "s.mcap")
+    assert log.metadata["planquad"]["model.mass"] == "2.0" and log.summary["error"]["max_position_error"] < 1e-9
+
+
+@pytest.mark.parametrize("file, setup, message", [
+    ("/etc/passwd", None, "expected an MJCF model file (.xml)"),
+    ("missing.xml", None, "no such model file"),
+    ("notmjcf.xml", lambda p: (p / "notmjcf.xml").write_text("<html></html>"), "not an MJCF file"),
+    ("bad.xml", lambda p: _model_variant(p, "bad.xml", 'type="hinge"', 'type="bogus"'),
+     "XML Error: invalid keyword: 'bogus'"),
+    ("nameless.xml", lambda p: _model_variant(p, "nameless.xml", 'name="rotor2" site="rotor2"',
+                                              'name="rotorB" site="rotor2"'), "actuator 'rotor2'"),
+])
+def test_model_files_are_confined_to_mjcf_and_checked_by_mujoco(tmp_path, capsys, file, setup, message):
+    if setup:
+        setup(tmp_path)
+    (tmp_path / "s.yaml").write_text(f"duration: 1.0\nmodel_file: {file}\n")
+    assert main(["run", str(tmp_path / "s.yaml"), "--log", str(tmp_path / "s.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1 and not (tmp_path / "s.mcap").exists()
+    if file == "bad.xml":
+        assert "bad.xml:" in err and "line" in err     # MuJoCo's line, passed on
