@@ -61,6 +61,17 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--force", action="store_true", help="overwrite an existing PNG")
     check.set_defaults(handler=_check)
 
+    compare = commands.add_parser("compare", help="several controllers on the same plant and reference",
+                                  description="Fly SCENARIO with each controller, print one table, "
+                                              "write each log and overlaid figures into DIR.")
+    compare.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
+    compare.add_argument("--controllers", default="paper,ff_only,hover_lqr,finite_horizon",
+                         help="comma-separated, from: paper, ff_only, hover_lqr, finite_horizon, "
+                              "lag_compensated (default: the first four)")
+    compare.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="DIR")
+    compare.add_argument("--force", action="store_true", help="overwrite existing logs and figures")
+    compare.set_defaults(handler=_compare)
+
     replay = commands.add_parser("replay", help="describe a log; --verify re-simulates it bit for bit",
                                  description="Print the stored summary and what LOG holds. With "
                                              "--verify, re-simulate from the log's own attachments "
@@ -121,6 +132,20 @@ def _check(args: argparse.Namespace) -> int:
         preflight.plot_margins(scenario, args.plot)
         print(f"margins: {args.plot}")
     return 0 if report.flyable else 1
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from planquad.compare import compare, format_table
+    from planquad.plots import plot_logs
+    from planquad.run import load_resolved
+
+    names = [n.strip() for n in args.controllers.split(",") if n.strip()]
+    results = compare(load_resolved(args.scenario), names, args.output, force=args.force)
+    print(format_table(results))
+    plots = plot_logs([r.log_path for _, r in results], args.output / "figures", force=args.force,
+                      labels=names)
+    print(f"figures: {args.output / 'figures'} ({len(plots.written)} overlays)")
+    return 0
 
 
 def _replay(args: argparse.Namespace) -> int:

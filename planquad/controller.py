@@ -46,35 +46,97 @@ class LawTable:
     K: np.ndarray       # (n, 2, 6); zeros for feedforward only
 
 
-class TrackingLaw:
-    """Feedforward from the nominal model's inversion plus (optionally) frozen-time LQR.
+class ConstantGain:
+    """One gain for all times (the textbook hover-point LQR). K shape (2, 6)."""
 
-    Thrusts use the *nominal* arm: the controller knows only the model it believes.
+    def __init__(self, K: np.ndarray):
+        self.K = np.asarray(K, dtype=float)
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(self.K, (len(t), *self.K.shape)).copy()
+
+
+class TrackingLaw:
+    """u = u_ff(t) − K(t) (x − x_ref(t)), thrusts by eq. (6) with the *nominal* arm.
+
+    feedforward "inversion": the paper's x_ref and u_ff (eqs. 11, 17, 20);
+    "hover": the textbook baseline, x_ref = [X_d, Ẋ_d, Z_d, Ż_d, 0, 0], u_ff = [m g, 0].
+    lag (an Actuator, optional): invert the nominal rotor lag T2/(T1 s + 1) in the
+    command, F_cmd = (F + T1·Ḟ_ff)/T2 per rotor: the feedforward gains T1·u̇_ff and the
+    whole input is divided by T2 (the mixer is linear, so this holds per rotor).
+    gains: any K(t) callable (frozen-time, finite-horizon, constant) or None.
     """
 
-    def __init__(self, trajectory, nominal: Vehicle, gains: GainSchedule | None):
+    def __init__(self, trajectory, nominal: Vehicle, gains, *, feedforward: str = "inversion",
+                 lag=None):
+        if feedforward not in ("inversion", "hover"):
+            raise ValueError(f"feedforward: expected inversion or hover, got {feedforward!r}")
         self.trajectory = trajectory
         self.nominal = nominal
         self.gains = gains
+        self.feedforward = feedforward
+        self.lag = lag
         self.mix = mixer(nominal.arm)
+
+    def reference(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(flat (n, 2, 5), x_ref (n, 6), u_ff (n, 2)) as the law applies them, lag compensation included."""
+        flat = self.trajectory.flat(t, 5 if self.lag is not None else 4)
+        if self.feedforward == "hover":
+            x_ref = np.zeros(t.shape + (6,))
+            x_ref[:, [0, 1, 2, 3]] = flat[:, [0, 0, 1, 1], [0, 1, 0, 1]]
+            u_ff = np.zeros(t.shape + (2,))
+            u_ff[:, 0] = self.nominal.mass * self.nominal.gravity
+        else:
+            x_ref, u_ff = reference_from_flat(flat[..., :5], self.nominal)
+            if self.lag is not None:
+                u_ff = (u_ff + self.lag.time_constant * input_rate_from_flat(flat, self.nominal)) / self.lag.gain
+        return flat[..., :5], x_ref, u_ff
+
+    def _gains(self, t: np.ndarray) -> np.ndarray:
+        if self.gains is None:
+            return np.zeros((len(t), 2, 6))
+        K = self.gains(t)
+        return K / self.lag.gain if self.lag is not None else K
 
     def tabulate(self, t0: float, dt: float, n: int) -> LawTable:
         """Evaluate on t0 + j·dt for j = 0..n−1 (computed as (t0/dt + j)·dt, exactly on the grid)."""
         t = (round(t0 / dt) + np.arange(n)) * dt
-        flat = self.trajectory.flat(t, 4)
-        x_ref, u_ff = reference_from_flat(flat, self.nominal)
-        K = self.gains(t) if self.gains is not None else np.zeros((n, 2, 6))
-        return LawTable(t0=float(t[0]), dt=dt, t=t, flat=flat, x_ref=x_ref, u_ff=u_ff, K=K)
+        flat, x_ref, u_ff = self.reference(t)
+        return LawTable(t0=float(t[0]), dt=dt, t=t, flat=flat, x_ref=x_ref, u_ff=u_ff,
+                        K=self._gains(t))
 
     def input(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
         """u(t, x) of eq. (43). t (n,), x (n, 6) → (n, 2)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        x_ref, u_ff = reference_from_flat(self.trajectory.flat(t, 4), self.nominal)
+        _, x_ref, u_ff = self.reference(t)
         if self.gains is None:
             return u_ff
-        K = self.gains(t)
-        return u_ff - np.einsum("nij,nj->ni", K, np.asarray(x, dtype=float) - x_ref)
+        return u_ff - np.einsum("nij,nj->ni", self._gains(t), np.asarray(x, dtype=float) - x_ref)
 
     def thrust(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Rotor thrust commands [F1, F2]. Shape (n, 2)."""
         return self.input(t, x) @ self.mix.T
+
+    def initial_filter_state(self, x0: np.ndarray) -> np.ndarray:
+        """Rotor lag states at t = 0 for x0 (6,): the steady state of the first command, or
+        with lag compensation the state that already delivers the uncompensated thrust. (2,)."""
+        if self.lag is None:
+            return self.thrust(0.0, x0[None])[0]
+        plain = TrackingLaw(self.trajectory, self.nominal, self.gains, feedforward=self.feedforward)
+        return plain.thrust(0.0, x0[None])[0] / self.lag.gain
+
+
+COMPLEX_STEP = 1e-30
+
+
+def input_rate_from_flat(flat: np.ndarray, vehicle: Vehicle) -> np.ndarray:
+    """u̇_ff, exact to rounding, by the complex step: flat (..., 2, 6) with derivatives 0..5 → (..., 2).
+
+    Each derivative k is perturbed by i·h times derivative k+1, so the imaginary part of
+    u_ff(flat + i h flat') / h is d u_ff/dt (no subtraction, hence no cancellation).
+    """
+    flat = np.asarray(flat, dtype=float)
+    if flat.shape[-1] < 6:
+        raise ValueError("lag compensation needs the reference's 5th derivative (order 5)")
+    shifted = flat[..., :5] + 1j * COMPLEX_STEP * flat[..., 1:6]
+    return reference_from_flat(shifted, vehicle)[1].imag / COMPLEX_STEP

@@ -20,13 +20,20 @@ def _lift(flat: np.ndarray, gravity: float) -> np.ndarray:
 
 
 def state_from_flat(flat: np.ndarray, vehicle: Vehicle) -> np.ndarray:
-    """x_ref from derivatives 0..3 of (X_d, Z_d): positions directly, theta and thetadot by eq. (20)."""
-    flat = np.asarray(flat, dtype=float)
+    """x_ref from derivatives 0..3 of (X_d, Z_d): positions directly, theta and thetadot by eq. (20).
+
+    Complex flat outputs are accepted (the complex-step derivative of the feedforward).
+    """
+    flat = np.asarray(flat)
+    flat = flat if np.iscomplexobj(flat) else flat.astype(float, copy=False)
     lift = _lift(flat, vehicle.gravity)
-    theta = np.arctan2(flat[..., 0, 2], lift)  # = atan(Xddot / lift) where lift > 0
+    if np.iscomplexobj(flat):   # the complex step of controller.input_rate_from_flat
+        theta = np.arctan(flat[..., 0, 2] / lift)
+    else:
+        theta = np.arctan2(flat[..., 0, 2], lift)  # = atan(Xddot / lift) where lift > 0
     a0 = np.tan(theta)
     a1 = 1.0 + a0 * a0                        # sec^2 theta
-    x = np.empty(flat.shape[:-2] + (6,))
+    x = np.empty(flat.shape[:-2] + (6,), dtype=flat.dtype)
     x[..., 0] = flat[..., 0, 0]
     x[..., 1] = flat[..., 0, 1]
     x[..., 2] = flat[..., 1, 0]
@@ -38,7 +45,6 @@ def state_from_flat(flat: np.ndarray, vehicle: Vehicle) -> np.ndarray:
 
 def input_from_flat(flat: np.ndarray, vehicle: Vehicle) -> np.ndarray:
     """u_ff = [u1 of eq. (11), u2 of eq. (17)] from derivatives 0..4 of (X_d, Z_d)."""
-    flat = np.asarray(flat, dtype=float)
     x = state_from_flat(flat, vehicle)
     return _input_from_state(flat, x[..., 4], x[..., 5], vehicle)
 
@@ -51,7 +57,7 @@ def _input_from_state(flat: np.ndarray, theta, theta_rate, vehicle: Vehicle) -> 
     a2 = 2.0 * a0 * a1
     alpha = a2 * theta_rate**2 * lift + 2.0 * a1 * theta_rate * flat[..., 1, 3] + a0 * flat[..., 1, 4]
     beta = a1 * lift / vehicle.inertia
-    u = np.empty(np.shape(lift) + (2,))
+    u = np.empty(np.shape(lift) + (2,), dtype=np.result_type(lift, theta))
     u[..., 0] = vehicle.mass * lift / np.cos(theta)
     u[..., 1] = (flat[..., 0, 4] - alpha) / beta
     return u

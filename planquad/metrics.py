@@ -20,6 +20,7 @@ class TrackingStats:
         self.final = np.full(3, np.nan)
         self.max_position_error = 0.0
         self.saturated_steps = 0
+        self.peak_thrust = 0.0
 
     def update(self, block: StepBlock) -> None:
         if len(block.t) == 0:
@@ -28,6 +29,7 @@ class TrackingStats:
         e = block.x[:, cols] - block.x_ref[:, cols]
         self.steps += len(e)
         self.saturated_steps += int(block.saturated.any(axis=1).sum())
+        self.peak_thrust = max(self.peak_thrust, float(np.nanmax(block.thrust)))
         self.sum_sq += (e * e).sum(axis=0)
         self.max_abs = np.maximum(self.max_abs, np.abs(e).max(axis=0))
         self.final = e[-1]
@@ -42,4 +44,5 @@ class TrackingStats:
                for k, (name, (_, unit)) in enumerate(TRACKED.items())}
         out["max_position_error"] = self.max_position_error
         out["saturated_steps"] = self.saturated_steps
+        out["peak_thrust"] = self.peak_thrust
         return out

@@ -14,11 +14,12 @@ import mujoco
 import numpy as np
 
 import planquad
-from planquad.controller import TrackingLaw
+from planquad.controller import ConstantGain, TrackingLaw
+from planquad.dynamics import jacobians
 from planquad.errors import InfeasibleReference, OutputError, PlanquadError
 from planquad import preflight
-from planquad.inversion import state_from_flat
-from planquad.lqr import GainSchedule
+from planquad.inversion import reference_from_flat, state_from_flat
+from planquad.lqr import GainSchedule, lqr_gains, solve_care
 from planquad.metrics import TrackingStats
 from planquad.pipeline import BackgroundSink
 from planquad.plant import MODEL_PATH, build_plant, default_vehicle
@@ -53,12 +54,35 @@ def load_resolved(path: pathlib.Path) -> Scenario:
 
 
 def law_for(scenario: Scenario) -> TrackingLaw:
-    """The scenario's controller: feedforward on the nominal model, plus LQR if asked."""
+    """The scenario's controller: the paper's law by default, or one of its options."""
+    options = scenario.controller
     gains = None
     if scenario.feedback == "lqr":
-        gains = GainSchedule(scenario.trajectory, scenario.model, scenario.weights,
-                             spacing=scenario.gain_spacing)
-    return TrackingLaw(scenario.trajectory, scenario.model, gains)
+        if options.gain == "frozen":
+            gains = GainSchedule(scenario.trajectory, scenario.model, scenario.weights,
+                                 spacing=scenario.gain_spacing)
+        elif options.gain == "hover":
+            hover = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+            A, B = jacobians(hover[None], np.array([[scenario.model.mass * scenario.model.gravity, 0.0]]),
+                             scenario.model)
+            gains = ConstantGain(lqr_gains(A, B, scenario.weights)[0])
+        else:
+            from planquad.finite_horizon import FiniteHorizonGains
+            gains = FiniteHorizonGains(scenario.trajectory, scenario.model, scenario.weights, t0=0.0,
+                                       tf=scenario.duration, Qf=_terminal_weight(scenario))
+    return TrackingLaw(scenario.trajectory, scenario.model, gains, feedforward=options.feedforward,
+                       lag=options.lag_compensation)
+
+
+def _terminal_weight(scenario: Scenario) -> np.ndarray | None:
+    """Qf: zero (Drake's default), Q, or the ARE's P at the horizon (gains that do not fade)."""
+    if scenario.controller.Qf == "zero":
+        return None
+    if scenario.controller.Qf == "Q":
+        return scenario.weights.Q_matrix
+    x, u = reference_from_flat(scenario.trajectory.flat(np.array([scenario.duration]), 4), scenario.model)
+    A, B = jacobians(x, u, scenario.model)
+    return solve_care(A, B, scenario.weights.Q_matrix, scenario.weights.R_matrix)[0]
 
 
 def initial_state(scenario: Scenario) -> np.ndarray:
@@ -95,7 +119,14 @@ def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None =
     where the reference becomes singular).
     """
     started = time.perf_counter()
-    scenario = load_resolved(scenario_path)
+    return run_loaded(load_resolved(scenario_path), log_path=log_path, overwrite=overwrite,
+                      fly_unflyable=fly_unflyable, started=started)
+
+
+def run_loaded(scenario: Scenario, *, log_path: pathlib.Path | None = None, overwrite: bool = False,
+               fly_unflyable: bool = False, started: float | None = None) -> RunResult:
+    """run_scenario for a scenario already loaded (and perhaps varied, as `compare` does)."""
+    started = time.perf_counter() if started is None else started
     if not fly_unflyable:
         # Refuse an unflyable reference before anything is built, on the stage grid the law will see.
         report = preflight.check(scenario)
@@ -171,12 +202,34 @@ def _quick_thread_switches(seconds: float = 2e-4):
         sys.setswitchinterval(previous)
 
 
+def lyapunov_margin(scenario: Scenario, until: float) -> dict | None:
+    """Min over [0, until] of κ⁺(t), eq. (40) corrected, for the frozen-time design (else None).
+
+    Evaluated at the gain knots (every gain_spacing), where the law uses the ARE itself,
+    in blocks so that memory does not grow with the run.
+    """
+    if scenario.feedback != "lqr" or scenario.controller.gain != "frozen":
+        return None
+    from planquad.margin import kappa_along
+
+    knots = np.arange(int(until / scenario.gain_spacing + 1e-9) + 1) * scenario.gain_spacing
+    best = None
+    for start in range(0, len(knots), 4000):
+        t = knots[start:start + 4000]
+        kappa = kappa_along(scenario.trajectory, scenario.model, scenario.weights, t)
+        i = int(np.argmin(kappa))
+        if best is None or kappa[i] < best["kappa_plus_min"]:
+            best = {"kappa_plus_min": float(kappa[i]), "at": float(t[i])}
+    return best
+
+
 def _summary(scenario: Scenario, outcome: Outcome, stats: TrackingStats, wall: float) -> dict:
     simulated = outcome.steps * scenario.timestep
     return {"scenario": scenario.name, "outcome": outcome.status, "reason": outcome.reason,
             "steps": outcome.steps, "simulated_time": simulated, "timestep": scenario.timestep,
             "integrator": scenario.integrator, "feedback": scenario.feedback, "law": outcome.law,
-            "error": stats.summary(), "wall_time": wall,
+            "controller": dataclasses.asdict(scenario.controller),
+            "error": stats.summary(), "lyapunov_margin": lyapunov_margin(scenario, simulated), "wall_time": wall,
             "real_time_factor": simulated / wall if wall > 0 else None}
 
 
@@ -196,5 +249,9 @@ def format_summary(result: RunResult) -> str:
                  f"steps with a saturated rotor: {s['error']['saturated_steps']}")
     lines.append(f"  wall time {s['wall_time']:.2f} s, real-time factor "
                  f"{rtf:.1f}x" if rtf else f"  wall time {s['wall_time']:.2f} s")
+    margin = s.get("lyapunov_margin")
+    if margin:
+        lines.append(f"  Lyapunov margin (eq. 40): min kappa+ {margin['kappa_plus_min']:.4g} at "
+                     f"t = {margin['at']:.2f} s")
     lines.append(f"  log: {result.log_path}")
     return "\n".join(lines)

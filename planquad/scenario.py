@@ -31,6 +31,16 @@ TRAJECTORY_TYPES = (*_TRAJECTORIES, "waypoints", "rest_to_rest", "csv")
 
 
 @dataclasses.dataclass(frozen=True)
+class ControllerOptions:
+    """The controller beyond the paper's: all off by default (the paper's law)."""
+
+    feedforward: str = "inversion"     # inversion | hover (no feedforward: hover thrust)
+    gain: str = "frozen"               # frozen (paper) | finite_horizon | hover (one gain at hover)
+    Qf: str = "zero"                   # finite horizon terminal weight: zero (Drake) | Q | are
+    lag_compensation: Actuator | None = None   # the nominal lag the command inverts
+
+
+@dataclasses.dataclass(frozen=True)
 class Scenario:
     """One run, fully specified: every default filled in, every value checked."""
 
@@ -53,6 +63,7 @@ class Scenario:
     text: str = dataclasses.field(repr=False)  # the YAML exactly as given
     path: pathlib.Path | None = None             # the file read (files it names are relative to it)
     model_file: pathlib.Path | None = None       # the MJCF to fly instead of the shipped one
+    controller: ControllerOptions = ControllerOptions()   # the options beyond the paper's law
 
     @property
     def n_steps(self) -> int:
@@ -220,8 +231,23 @@ class _PlantSpec(_VehicleSpec):
     actuator: _ActuatorSpec | None = None
 
 
+class _LagSpec(_Block):
+    time_constant: _Positive
+    gain: _Positive = 1.0
+
+
+def _lag_compensation(value):
+    if isinstance(value, bool) or isinstance(value, dict):
+        return value
+    raise _expected("true, false or a mapping of time_constant, gain")
+
+
 class _ControllerSpec(_Block):
     feedback: _one_of("none", "lqr") = "lqr"
+    feedforward: _one_of("inversion", "hover") = "inversion"
+    gain: _one_of("frozen", "finite_horizon", "hover") = "frozen"
+    Qf: _one_of("zero", "Q", "are") = "zero"
+    lag_compensation: Annotated[bool | _LagSpec, BeforeValidator(_lag_compensation)] = False
     Q: _numbers(6, _NonNegative, "numbers >= 0") = (10.0,) * 6
     R: _numbers(2, _Positive, "numbers > 0") = (1.0, 1.0)
     gain_spacing: _Positive = 0.1
@@ -457,6 +483,20 @@ def _trajectory(shape, duration: float, source: str, lines: dict, path: pathlib.
     return trajectory
 
 
+def _lag(option, plant_lag, source, lines) -> Actuator | None:
+    """`lag_compensation: true` inverts the plant's lag as the controller's belief; a mapping gives its own."""
+    if option is False:
+        return None
+    if option is True:
+        if plant_lag is None or plant_lag.time_constant is None:
+            raise _problem(source, lines.get(("controller", "lag_compensation"), 1),
+                           ("controller", "lag_compensation"),
+                           "expected a plant.actuator.time_constant to compensate, or a mapping "
+                           "{time_constant, gain}, got true with no lag")
+        return Actuator(time_constant=plant_lag.time_constant, gain=plant_lag.gain)
+    return Actuator(time_constant=option.time_constant, gain=option.gain)
+
+
 def parse_scenario(text: str, *, source: str, defaults: Vehicle,
                    path: pathlib.Path | None = None) -> Scenario:
     """Validate scenario YAML. `defaults` is the MJCF vehicle; `path` gives the default name."""
@@ -479,6 +519,9 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
         model=model, plant=plant,
         actuator=None if lag is None else Actuator(**lag.model_dump()),
         feedback=controller.feedback,
+        controller=ControllerOptions(
+            feedforward=controller.feedforward, gain=controller.gain, Qf=controller.Qf,
+            lag_compensation=_lag(controller.lag_compensation, lag, source, lines)),
         weights=LqrWeights(Q=tuple(controller.Q), R=tuple(controller.R)),
         gain_spacing=controller.gain_spacing, initial_state=spec.initial_state,
         abort_position_error=spec.abort.position_error,

@@ -211,7 +211,7 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
     model = plant.model
     h = model.opt.timestep
     data = mujoco.MjData(model)
-    plant.set_state(data, x0, law.thrust(0.0, x0[None])[0])
+    plant.set_state(data, x0, law.initial_filter_state(x0))
     # One spare row: the last stage of a block's last step lands on row n.
     callback = make_callback(plant, law, block_steps + 1, native=native)
     kind = "python" if isinstance(callback, StageCallback) else "native"

@@ -1,0 +1,112 @@
+"""Controller options beyond the paper (issue 6): lag compensation, finite horizon, hover
+baseline, the Lyapunov margin in the summary, and `planquad compare`."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import NOMINAL, PAPER_WEIGHTS, REPO
+from planquad.compare import CONTROLLERS, compare, variant
+from planquad.controller import ConstantGain, input_rate_from_flat
+from planquad.finite_horizon import FiniteHorizonGains
+from planquad.inversion import reference_from_flat
+from planquad.plant import default_vehicle
+from planquad.recording import read_log
+from planquad.run import law_for, run_loaded
+from planquad.scenario import parse_scenario
+from planquad.trajectory import Circle, FigureEight
+from planquad.waypoints import RestToRest
+
+LAG_COMPENSATED_TOL = 1e-6   # m over 20 s, lag present, no other uncertainty, feedforward only
+
+
+def scenario(text):
+    return parse_scenario(text, source="s.yaml", defaults=default_vehicle())
+
+
+@pytest.mark.parametrize("trajectory", [Circle(), FigureEight(), RestToRest((0, 0), (1, 0.5), 6.0)],
+                         ids=repr)
+def test_complex_step_feedforward_rate_matches_central_differences(trajectory):
+    t, h = np.linspace(0.25, 9.25, 19), 1e-5   # off the rest-to-rest end, where derivative 6 jumps
+    rate = input_rate_from_flat(trajectory.flat(t, 5), NOMINAL)
+    fd = (reference_from_flat(trajectory.flat(t + h, 4), NOMINAL)[1]
+          - reference_from_flat(trajectory.flat(t - h, 4), NOMINAL)[1]) / (2 * h)
+    assert np.abs(rate - fd).max() < 1e-8 * max(1.0, np.abs(rate).max())
+
+
+def _lag_run(tmp_path, compensate: bool):
+    s = scenario(f"duration: 20.0\nplant: {{actuator: {{time_constant: 0.001, gain: 0.995}}}}\n"
+                 f"controller: {{feedback: none, lag_compensation: {str(compensate).lower()}}}\n"
+                 f"abort: {{position_error: 1000}}\n")
+    return run_loaded(s, log_path=tmp_path / f"lag-{compensate}.mcap").summary["error"]["max_position_error"]
+
+
+def test_lag_compensation_restores_perfect_tracking(tmp_path):
+    with_compensation = _lag_run(tmp_path, True)
+    without = _lag_run(tmp_path, False)
+    assert with_compensation <= LAG_COMPENSATED_TOL
+    assert without > 0.5          # measured 0.98 m: the 0.5 % DC-gain loss integrates up
+
+
+def test_lag_compensation_needs_a_lag_to_invert():
+    with pytest.raises(Exception, match="lag_compensation"):
+        scenario("controller: {lag_compensation: true}\n")
+
+
+def test_finite_horizon_and_hover_gains_are_wired():
+    fh = law_for(scenario("duration: 4.0\nplant: {mass: 0.5}\ncontroller: {gain: finite_horizon, Qf: are}\n"))
+    assert isinstance(fh.gains, FiniteHorizonGains) and fh.gains.tf == 4.0
+    hover = law_for(scenario("controller: {feedforward: hover, gain: hover}\n"))
+    import control
+
+    A = np.zeros((6, 6))
+    A[0, 1] = A[2, 3] = A[4, 5] = 1.0
+    A[1, 4] = 1.0                       # d Xddot / d theta = F/m at hover = g
+    B = np.zeros((6, 2))
+    B[3, 0] = B[5, 1] = 1.0
+    K, _, _ = control.lqr(A, B, PAPER_WEIGHTS.Q_matrix, PAPER_WEIGHTS.R_matrix)
+    assert isinstance(hover.gains, ConstantGain)
+    np.testing.assert_allclose(hover.gains.K, K, atol=1e-9)
+    _, x_ref, u_ff = hover.reference(np.array([1.0, 2.0]))
+    assert (x_ref[:, 4:] == 0).all() and (u_ff == [[1.0, 0.0]] * 2).all()
+
+
+def test_summary_reports_the_lyapunov_margin_minimum(tmp_path):
+    from planquad.margin import kappa_along
+
+    s = scenario("duration: 2.0\nplant: {mass: 0.5, inertia: 1.7}\n")
+    summary = run_loaded(s, log_path=tmp_path / "m.mcap").summary
+    t = np.arange(0.0, 2.0 + 1e-12, 0.1)
+    kappa = kappa_along(s.trajectory, s.model, s.weights, t)
+    assert summary["lyapunov_margin"]["kappa_plus_min"] == pytest.approx(kappa.min(), rel=1e-12)
+    assert summary["lyapunov_margin"]["at"] == pytest.approx(t[kappa.argmin()])
+
+
+def test_compare_table_agrees_with_individual_runs(tmp_path):
+    s = scenario("name: short\nduration: 2.0\nplant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, "
+                 "actuator: {time_constant: 0.001, gain: 0.995}}\n")
+    names = list(CONTROLLERS)
+    results = compare(s, names, tmp_path / "cmp")
+    for name, result in results:
+        alone = run_loaded(variant(s, name), log_path=tmp_path / f"{name}.mcap").summary
+        assert alone["error"] == result.summary["error"]
+        assert read_log(result.log_path).summary["error"] == alone["error"]
+    paper = dict(results)["paper"].summary["error"]["max_position_error"]
+    hover = dict(results)["hover_lqr"].summary["error"]["max_position_error"]
+    assert paper < hover
+
+
+def test_compare_command_prints_one_table(tmp_path):
+    (tmp_path / "s.yaml").write_text("name: short\nduration: 1.0\nplant: {mass: 0.5}\n")
+    result = subprocess.run([sys.executable, "-m", "planquad.cli", "compare", str(tmp_path / "s.yaml"),
+                             "--controllers", "paper,ff_only", "-o", str(tmp_path / "cmp")], cwd=REPO,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "paper" in result.stdout and "ff_only" in result.stdout and "min k+" in result.stdout
+    assert (tmp_path / "cmp" / "figures" / "fig5_tracking_error.png").exists()
+    bad = subprocess.run([sys.executable, "-m", "planquad.cli", "compare", str(tmp_path / "s.yaml"),
+                          "--controllers", "paper,magic", "-o", str(tmp_path / "cmp2")], cwd=REPO,
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "magic" in bad.stderr and "Traceback" not in bad.stderr
