@@ -23,6 +23,8 @@ CONTROLLERS = {
                        "feedforward + finite-horizon TVLQR (Qf = ARE at the horizon)"),
     "lag_compensated": ("lqr", ControllerOptions(lag_compensation=Actuator()),
                         "the paper's law with the rotor lag inverted in the command"),
+    "integral": ("lqr", ControllerOptions(integral=(1000.0, 1000.0)),
+                 "the paper's law with integral action (LQI) on the X and Z errors, anti-windup"),
 }
 
 

@@ -93,6 +93,7 @@ class TrackingLaw:
         return flat[..., :5], x_ref, u_ff
 
     def _gains(self, t: np.ndarray) -> np.ndarray:
+        """K(t), (n, 2, 6), or (n, 2, 8) with integral action (columns 7, 8 act on ∫e_X, ∫e_Z)."""
         if self.gains is None:
             return np.zeros((len(t), 2, 6))
         K = self.gains(t)
@@ -105,13 +106,17 @@ class TrackingLaw:
         return LawTable(t0=float(t[0]), dt=dt, t=t, flat=flat, x_ref=x_ref, u_ff=u_ff,
                         K=self._gains(t))
 
-    def input(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """u(t, x) of eq. (43). t (n,), x (n, 6) → (n, 2)."""
+    def input(self, t: np.ndarray, x: np.ndarray, integral: np.ndarray | None = None) -> np.ndarray:
+        """u(t, x) of eq. (43). t (n,), x (n, 6), integral (n, 2) [∫e_X, ∫e_Z] (zero if None) → (n, 2)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         _, x_ref, u_ff = self.reference(t)
         if self.gains is None:
             return u_ff
-        return u_ff - np.einsum("nij,nj->ni", self._gains(t), np.asarray(x, dtype=float) - x_ref)
+        K = self._gains(t)
+        e = np.asarray(x, dtype=float) - x_ref
+        if K.shape[-1] == 8:
+            e = np.concatenate([e, np.zeros((len(t), 2)) if integral is None else integral], axis=1)
+        return u_ff - np.einsum("nij,nj->ni", K, e)
 
     def thrust(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Rotor thrust commands [F1, F2]. Shape (n, 2)."""

@@ -50,6 +50,20 @@ def lqr_gains(A: np.ndarray, B: np.ndarray, weights: LqrWeights) -> np.ndarray:
     return np.linalg.solve(R, np.swapaxes(B, -1, -2) @ P)
 
 
+def with_error_integrals(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The LQI augmentation: states [Δx, ∫ΔX, ∫ΔZ], d/dt ∫ΔX = ΔX, d/dt ∫ΔZ = ΔZ.
+
+    A (n, 6, 6), B (n, 6, 2) → (n, 8, 8), (n, 8, 2).
+    """
+    n = A.shape[0]
+    A8 = np.zeros((n, 8, 8))
+    A8[:, :6, :6] = A
+    A8[:, 6, 0] = A8[:, 7, 2] = 1.0
+    B8 = np.zeros((n, 8, 2))
+    B8[:, :6] = B
+    return A8, B8
+
+
 class GainSchedule:
     """K(t) of the frozen-time design along a reference, for any times.
 
@@ -57,13 +71,16 @@ class GainSchedule:
     so the gains at a time do not depend on how a run is cut into blocks.
     """
 
-    def __init__(self, trajectory, vehicle: Vehicle, weights: LqrWeights, *, spacing: float):
+    def __init__(self, trajectory, vehicle: Vehicle, weights: LqrWeights, *, spacing: float,
+                 integral: tuple[float, float] | None = None):
         if not (spacing > 0 and math.isfinite(spacing)):
             raise ValueError(f"gain spacing: expected a finite number > 0, got {spacing!r}")
         self.trajectory = trajectory
         self.vehicle = vehicle
         self.weights = weights
         self.spacing = spacing
+        # Integral action (LQI): weights on ∫e_X, ∫e_Z; the gains then have 8 columns.
+        self.integral = integral
         self._cached: dict[int, np.ndarray] = {}   # the last call's knot gains, by knot index
 
     def exact(self, t: np.ndarray) -> np.ndarray:
@@ -71,7 +88,12 @@ class GainSchedule:
         x_ref, u_ff = reference_from_flat(self.trajectory.flat(np.asarray(t, dtype=float), 4),
                                           self.vehicle)
         A, B = jacobians(x_ref, u_ff, self.vehicle)
-        return lqr_gains(A, B, self.weights)
+        if self.integral is None:
+            return lqr_gains(A, B, self.weights)
+        A, B = with_error_integrals(A, B)
+        Q = np.diag([*self.weights.Q, *self.integral])
+        R = self.weights.R_matrix
+        return np.linalg.solve(R, np.swapaxes(B, -1, -2) @ solve_care(A, B, Q, R))
 
     def _knot_gains(self, knots: np.ndarray) -> np.ndarray:
         """K at knots j·spacing, shape (len(knots), 2, 6), reusing the previous call's overlap.

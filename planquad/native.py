@@ -36,6 +36,10 @@ typedef struct {
   int actuator[2];
   int act_index[2];
   double mix[4];
+  int n_gain;
+  int integral_act[2];
+  int integral_actuator[2];
+  double low[2], high[2];
   long capacity;
   double *rec_x, *rec_u, *rec_cmd, *rec_act;
   long out_of_range;
@@ -117,6 +121,10 @@ class NativeCallback:
         act_index = (plant.model.actuator_actadr[plant.index.actuators] if plant.lagged else [-1, -1])
         ctx.act_index = [int(i) for i in act_index]
         ctx.mix = [float(v) for v in law.mix.ravel()]
+        ctx.n_gain = 8 if plant.integral else 6
+        ctx.integral_act = [int(i) for i in plant.integral_act_index()]
+        ctx.integral_actuator = [int(i) for i in plant.index.integrators]
+        ctx.low, ctx.high = ([float(v) for v in bound] for bound in plant.command_range())
         ctx.capacity = capacity
         for field in ("x", "u", "cmd", "act"):
             setattr(ctx, f"rec_{field}", self._pointer(getattr(self, field)))

@@ -10,11 +10,15 @@ typedef struct {
   long n;                  /* grid points in the table */
   const double *x_ref;     /* (n, 6) */
   const double *u_ff;      /* (n, 2) */
-  const double *K;         /* (n, 2, 6) */
+  const double *K;         /* (n, 2, n_gain): state error, then the integral states */
   int state_index[6];      /* x[k] = concat(qpos, qvel)[state_index[k]] */
   int actuator[2];         /* actuator ids of rotor 1, rotor 2 */
   int act_index[2];        /* act addresses, or -1 without lag */
   double mix[4];           /* eq. (6), row-major 2x2 */
+  int n_gain;              /* 6, or 8 with integral action on the X and Z errors */
+  int integral_act[2];     /* act addresses of the two error integrators */
+  int integral_actuator[2];/* their actuator ids: ctrl = the error they integrate */
+  double low[2], high[2];  /* rotor command range, for anti-windup (+-inf: unlimited) */
   long capacity;           /* rows of the record buffers */
   double *rec_x, *rec_u, *rec_cmd, *rec_act;   /* (capacity, 6), (capacity, 2) x3 */
   long out_of_range;       /* stages whose time fell outside the table */
@@ -29,21 +33,33 @@ void planquad_control(const mjModel *m, mjData *d) {
     c->out_of_range++;
     j = j < 0 ? 0 : c->n - 1;
   }
-  double x[6], e[6], u[2], cmd[2];
+  double x[6], e[8], u[2], cmd[2];
   for (int k = 0; k < 6; k++) {
     int i = c->state_index[k];
     x[k] = i < m->nq ? d->qpos[i] : d->qvel[i - m->nq];
     e[k] = x[k] - c->x_ref[6 * j + k];
   }
+  int ng = c->n_gain;
+  if (ng == 8) {
+    e[6] = d->act[c->integral_act[0]];
+    e[7] = d->act[c->integral_act[1]];
+  }
   for (int r = 0; r < 2; r++) {
-    const double *K = c->K + 12 * j + 6 * r;
+    const double *K = c->K + 2 * ng * j + ng * r;
     double fb = 0.0;
-    for (int k = 0; k < 6; k++) fb += K[k] * e[k];
+    for (int k = 0; k < ng; k++) fb += K[k] * e[k];
     u[r] = c->u_ff[2 * j + r] - fb;
   }
+  int saturated = 0;
   for (int r = 0; r < 2; r++) {
     cmd[r] = c->mix[2 * r] * u[0] + c->mix[2 * r + 1] * u[1];
     d->ctrl[c->actuator[r]] = cmd[r];
+    saturated |= cmd[r] < c->low[r] || cmd[r] > c->high[r];
+  }
+  if (ng == 8) {
+    /* Anti-windup by conditional integration: hold the integrals while a rotor saturates. */
+    d->ctrl[c->integral_actuator[0]] = saturated ? 0.0 : e[0];
+    d->ctrl[c->integral_actuator[1]] = saturated ? 0.0 : e[2];
   }
   /* Even grid points are step starts. The last stage of step i-1 lands on the
    * same point as the first stage of step i and comes first, so the row ends

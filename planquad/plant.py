@@ -18,6 +18,7 @@ from planquad.params import Actuator, Vehicle
 
 MODEL_PATH = pathlib.Path(__file__).resolve().parent.parent / "models" / "planar_quad.xml"
 ROTORS = ("rotor1", "rotor2")      # rotor 1 at body x = -arm, rotor 2 at +arm
+ERROR_INTEGRATORS = ("integral_x", "integral_z")   # added for integral action: act = ∫ e_X, ∫ e_Z
 JOINTS = ("x", "z", "theta")
 INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER, "RK4": mujoco.mjtIntegrator.mjINT_RK4,
                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -95,6 +96,7 @@ class StateIndex:
 
     state: np.ndarray       # (6,) indices into [qpos, qvel]
     actuators: np.ndarray   # (2,) actuator ids of rotor 1 and rotor 2
+    integrators: np.ndarray  # (2,) actuator ids of the X and Z error integrators, or (0,)
 
     @classmethod
     def of(cls, model: mujoco.MjModel) -> "StateIndex":
@@ -102,7 +104,10 @@ class StateIndex:
         for name in JOINTS:
             joint = model.joint(name)
             idx += [int(joint.qposadr[0]), model.nq + int(joint.dofadr[0])]
-        return cls(np.array(idx), np.array([model.actuator(n).id for n in ROTORS]))
+        names = {model.actuator(i).name for i in range(model.nu)}
+        integrators = [model.actuator(n).id for n in ERROR_INTEGRATORS if n in names]
+        return cls(np.array(idx), np.array([model.actuator(n).id for n in ROTORS]),
+                   np.array(integrators, dtype=int))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,6 +119,22 @@ class Plant:
     mjb: bytes
     index: StateIndex
     lagged: bool            # actuators have first-order dynamics (act is state)
+
+    @property
+    def integral(self) -> bool:
+        """The model carries the two error integrators of integral action."""
+        return len(self.index.integrators) == 2
+
+    def integral_act_index(self) -> np.ndarray:
+        """act addresses of the integrators (the integral states). Shape (2,) or (0,)."""
+        return self.model.actuator_actadr[self.index.integrators]
+
+    def command_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rotor command bounds (±inf where unlimited). Two arrays of shape (2,)."""
+        ids = self.index.actuators
+        limited = self.model.actuator_ctrllimited[ids].astype(bool)
+        low, high = self.model.actuator_ctrlrange[ids].T
+        return np.where(limited, low, -np.inf), np.where(limited, high, np.inf)
 
     def state(self, data: mujoco.MjData) -> np.ndarray:
         """Copy of x. Shape (6,)."""
@@ -168,8 +189,13 @@ def plant_from_mjb(mjb: bytes) -> Plant:
 
 
 def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float = 0.001,
-                integrator: str = "RK4", path: pathlib.Path = MODEL_PATH) -> Plant:
-    """Compile the MJCF edited to `vehicle`, the lag `actuator` (None: ideal) and the options."""
+                integrator: str = "RK4", path: pathlib.Path = MODEL_PATH,
+                integral: bool = False) -> Plant:
+    """Compile the MJCF edited to `vehicle`, the lag `actuator` (None: ideal) and the options.
+
+    integral: add two forceless integrator actuators whose act is ∫ e_X dt and ∫ e_Z dt,
+    so that MuJoCo integrates integral action's states with the rest (RK4 included).
+    """
     spec = load_spec(path)
     body = spec.body("vehicle")
     body.mass = vehicle.mass
@@ -194,6 +220,12 @@ def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float 
                 act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
                 act.ctrlrange = [actuator.thrust_min, actuator.thrust_max]
     spec.geom("beam").size = [vehicle.arm, *spec.geom("beam").size[1:]]
+    if integral:
+        for name in ERROR_INTEGRATORS:
+            # Gear 0 and gain 0: act integrates ctrl (the error) and acts on nothing.
+            spec.add_actuator(name=name, trntype=mujoco.mjtTrn.mjTRN_JOINT, target="x",
+                              dyntype=mujoco.mjtDyn.mjDYN_INTEGRATOR, gear=[0, 0, 0, 0, 0, 0],
+                              gainprm=[0] * 10, biasprm=[0] * 10)
     model = _compile(spec, path)
     mjb = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
     mujoco.mj_saveModel(model, None, mjb)

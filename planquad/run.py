@@ -53,6 +53,18 @@ def load_resolved(path: pathlib.Path) -> Scenario:
     return scenario
 
 
+def plant_for(scenario: Scenario):
+    """The scenario's real plant, with the error integrators when the law has integral action."""
+    return build_plant(scenario.plant, scenario.actuator, timestep=scenario.timestep,
+                       integrator=scenario.integrator, path=scenario.model_file or MODEL_PATH,
+                       integral=integral_action(scenario))
+
+
+def integral_action(scenario: Scenario) -> bool:
+    return (scenario.feedback == "lqr" and scenario.controller.integral is not None
+            and scenario.controller.gain == "frozen")
+
+
 def law_for(scenario: Scenario) -> TrackingLaw:
     """The scenario's controller: the paper's law by default, or one of its options."""
     options = scenario.controller
@@ -60,7 +72,7 @@ def law_for(scenario: Scenario) -> TrackingLaw:
     if scenario.feedback == "lqr":
         if options.gain == "frozen":
             gains = GainSchedule(scenario.trajectory, scenario.model, scenario.weights,
-                                 spacing=scenario.gain_spacing)
+                                 spacing=scenario.gain_spacing, integral=options.integral)
         elif options.gain == "hover":
             hover = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
             A, B = jacobians(hover[None], np.array([[scenario.model.mass * scenario.model.gravity, 0.0]]),
@@ -134,8 +146,7 @@ def run_loaded(scenario: Scenario, *, log_path: pathlib.Path | None = None, over
             raise InfeasibleReference(report.violation.message()
                                       + " (planquad check shows the margins; --force flies it anyway)")
     log_path = _open_log_path(pathlib.Path(log_path or scenario.log), overwrite)
-    plant = build_plant(scenario.plant, scenario.actuator, timestep=scenario.timestep,
-                        integrator=scenario.integrator, path=scenario.model_file or MODEL_PATH)
+    plant = plant_for(scenario)
     law = law_for(scenario)
     x0 = initial_state(scenario)
     stats = TrackingStats()

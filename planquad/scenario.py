@@ -38,6 +38,7 @@ class ControllerOptions:
     gain: str = "frozen"               # frozen (paper) | finite_horizon | hover (one gain at hover)
     Qf: str = "zero"                   # finite horizon terminal weight: zero (Drake) | Q | are
     lag_compensation: Actuator | None = None   # the nominal lag the command inverts
+    integral: tuple[float, float] | None = None   # LQI weights on ∫e_X, ∫e_Z; None: off
 
 
 @dataclasses.dataclass(frozen=True)
@@ -242,12 +243,26 @@ def _lag_compensation(value):
     raise _expected("true, false or a mapping of time_constant, gain")
 
 
+INTEGRAL_WEIGHTS = (1000.0, 1000.0)   # LQI weights on ∫e_X, ∫e_Z (beside the default Q = 10·I)
+
+
+class _IntegralSpec(_Block):
+    weights: _numbers(2, _Positive, "numbers > 0") = INTEGRAL_WEIGHTS
+
+
+def _integral(value):
+    if isinstance(value, bool) or isinstance(value, dict):
+        return value
+    raise _expected("true, false or a mapping of weights")
+
+
 class _ControllerSpec(_Block):
     feedback: _one_of("none", "lqr") = "lqr"
     feedforward: _one_of("inversion", "hover") = "inversion"
     gain: _one_of("frozen", "finite_horizon", "hover") = "frozen"
     Qf: _one_of("zero", "Q", "are") = "zero"
     lag_compensation: Annotated[bool | _LagSpec, BeforeValidator(_lag_compensation)] = False
+    integral: Annotated[bool | _IntegralSpec, BeforeValidator(_integral)] = False
     Q: _numbers(6, _NonNegative, "numbers >= 0") = (10.0,) * 6
     R: _numbers(2, _Positive, "numbers > 0") = (1.0, 1.0)
     gain_spacing: _Positive = 0.1
@@ -521,7 +536,9 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
         feedback=controller.feedback,
         controller=ControllerOptions(
             feedforward=controller.feedforward, gain=controller.gain, Qf=controller.Qf,
-            lag_compensation=_lag(controller.lag_compensation, lag, source, lines)),
+            lag_compensation=_lag(controller.lag_compensation, lag, source, lines),
+            integral=(None if controller.integral is False else INTEGRAL_WEIGHTS
+                      if controller.integral is True else tuple(controller.integral.weights))),
         weights=LqrWeights(Q=tuple(controller.Q), R=tuple(controller.R)),
         gain_spacing=controller.gain_spacing, initial_state=spec.initial_state,
         abort_position_error=spec.abort.position_error,

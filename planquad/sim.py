@@ -54,6 +54,9 @@ class StageCallback:
         self.act = np.zeros((capacity, 2))
         self.out_of_range = 0
         self.function = self
+        self.integral = plant.integral_act_index() if plant.integral else None
+        self.integrators = plant.index.integrators
+        self.low, self.high = plant.command_range()
 
     def load(self, table: LawTable) -> None:
         self.t0, self.inv_dt, self.n = table.t0, 1.0 / table.dt, len(table.t)
@@ -65,9 +68,16 @@ class StageCallback:
             self.out_of_range += 1
             j = min(max(j, 0), self.n - 1)
         x = np.concatenate((data.qpos, data.qvel))[self.state_index]
-        u = self.u_ff[j] - self.K[j] @ (x - self.x_ref[j])
+        e = x - self.x_ref[j]
+        if self.integral is not None:
+            e = np.concatenate((e, data.act[self.integral]))
+        u = self.u_ff[j] - self.K[j] @ e
         cmd = self.mix @ u
         data.ctrl[self.actuators] = cmd
+        if self.integral is not None:
+            # Anti-windup by conditional integration: hold the integrals while a rotor saturates.
+            saturated = ((cmd < self.low) | (cmd > self.high)).any()
+            data.ctrl[self.integrators] = 0.0 if saturated else e[[0, 2]]
         row = j >> 1
         if not j & 1 and row < self.capacity:
             self.x[row], self.u[row], self.cmd[row] = x, u, cmd

@@ -110,3 +110,48 @@ def test_compare_command_prints_one_table(tmp_path):
                           "--controllers", "paper,magic", "-o", str(tmp_path / "cmp2")], cwd=REPO,
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "magic" in bad.stderr and "Traceback" not in bad.stderr
+
+
+INTEGRAL_IMPROVEMENT = 10.0   # integral action's RMS over the last half, against the paper's law
+
+
+def _rms_last_half(path):
+    steps = read_log(path).steps
+    e = (steps.x - steps.x_ref)[len(steps) // 2:][:, [0, 2]]
+    return float(np.sqrt((e ** 2).sum(axis=1).mean()))
+
+
+def test_integral_action_cuts_case_b_error_tenfold(tmp_path):
+    case_b = (REPO / "scenarios" / "case_b.yaml").read_text()
+    paper = run_loaded(parse_scenario(case_b, source="b", defaults=default_vehicle()),
+                       log_path=tmp_path / "paper.mcap")
+    lqi = run_loaded(parse_scenario(case_b.replace("  feedback: lqr", "  feedback: lqr\n  integral: true"),
+                                    source="b", defaults=default_vehicle()), log_path=tmp_path / "lqi.mcap")
+    assert paper.outcome.status == lqi.outcome.status == "completed"
+    rms_paper, rms_lqi = _rms_last_half(tmp_path / "paper.mcap"), _rms_last_half(tmp_path / "lqi.mcap")
+    assert 0.13 < rms_paper < 0.17          # the paper's standing error, ~0.15 m
+    assert rms_lqi * INTEGRAL_IMPROVEMENT < rms_paper
+
+
+def test_integral_action_native_equals_python_and_stays_bounded_when_saturating(tmp_path):
+    from planquad.run import plant_for
+    from planquad.sim import simulate
+    from planquad.recording import StepBlock
+
+    s = scenario("duration: 3.0\nplant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, actuator: "
+                 "{time_constant: 0.001, gain: 0.995, thrust_max: 0.45}}\ncontroller: {integral: true}\n")
+    plant, law = plant_for(s), law_for(s)
+    assert plant.integral and law.gains(np.array([0.0])).shape == (1, 2, 8)
+    x0 = law.reference(np.array([0.0]))[1][0]
+    runs = {}
+    for native in (True, False):
+        blocks = []
+        outcome = simulate(plant, law, n_steps=s.n_steps, x0=x0, max_position_error=10.0,
+                           sink=blocks.append, native=native)
+        runs[native] = (outcome, StepBlock.concat(blocks))
+    (out_n, native), (out_p, python) = runs[True], runs[False]
+    assert out_n.status == out_p.status == "completed" and (out_n.law, out_p.law) == ("native", "python")
+    np.testing.assert_allclose(native.x, python.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(native.thrust_cmd, python.thrust_cmd, rtol=0, atol=1e-12)
+    assert native.saturated.any() and native.thrust.max() <= 0.995 * 0.45 + 1e-15
+    assert np.hypot(*(native.x - native.x_ref)[:, [0, 2]].T).max() < 1.0
