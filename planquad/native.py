@@ -43,6 +43,8 @@ typedef struct {
   long capacity;
   double *rec_x, *rec_u, *rec_cmd, *rec_act;
   long out_of_range;
+  const double *force;
+  int body;
 } planquad_law;
 extern planquad_law planquad_ctx;
 void planquad_control(void *m, void *d);
@@ -129,6 +131,8 @@ class NativeCallback:
         for field in ("x", "u", "cmd", "act"):
             setattr(ctx, f"rec_{field}", self._pointer(getattr(self, field)))
         ctx.out_of_range = 0
+        ctx.body = int(plant.model.body("vehicle").id)
+        ctx.force = self.module.ffi.NULL
         address = int(ffi.cast("uintptr_t", ffi.addressof(self.module.lib, "planquad_control")))
         self.function = CALLBACK_TYPE(address)
 
@@ -136,12 +140,16 @@ class NativeCallback:
         assert array.flags.c_contiguous and array.dtype == np.float64
         return self.module.ffi.cast("double *", array.ctypes.data)
 
-    def load(self, table) -> None:
-        self.table = (np.ascontiguousarray(table.x_ref), np.ascontiguousarray(table.u_ff),
+    def load(self, table, *, x_ref_seen=None, force=None) -> None:
+        """The block's tables (see sim.StageCallback.load)."""
+        x_ref = table.x_ref if x_ref_seen is None else x_ref_seen
+        self.table = (np.ascontiguousarray(x_ref), np.ascontiguousarray(table.u_ff),
                       np.ascontiguousarray(table.K))
         ctx = self.module.lib.planquad_ctx
         ctx.t0, ctx.inv_dt, ctx.n = table.t0, 1.0 / table.dt, len(table.t)
         ctx.x_ref, ctx.u_ff, ctx.K = (self._pointer(a) for a in self.table)
+        self.force = None if force is None else np.ascontiguousarray(force, dtype=np.float64)
+        ctx.force = self.module.ffi.NULL if self.force is None else self._pointer(self.force)
 
     @property
     def out_of_range(self) -> int:

@@ -22,6 +22,8 @@ typedef struct {
   long capacity;           /* rows of the record buffers */
   double *rec_x, *rec_u, *rec_cmd, *rec_act;   /* (capacity, 6), (capacity, 2) x3 */
   long out_of_range;       /* stages whose time fell outside the table */
+  const double *force;     /* (n, 2) external force [F_X, F_Z] on the vehicle, or NULL */
+  int body;                /* the vehicle's body id, for xfrc_applied */
 } planquad_law;
 
 planquad_law planquad_ctx;
@@ -32,6 +34,10 @@ void planquad_control(const mjModel *m, mjData *d) {
   if (j < 0 || j >= c->n) {
     c->out_of_range++;
     j = j < 0 ? 0 : c->n - 1;
+  }
+  if (c->force) {
+    d->xfrc_applied[6 * c->body + 0] = c->force[2 * j];
+    d->xfrc_applied[6 * c->body + 2] = c->force[2 * j + 1];
   }
   double x[6], e[8], u[2], cmd[2];
   for (int k = 0; k < 6; k++) {

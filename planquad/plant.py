@@ -184,8 +184,9 @@ def plant_from_mjb(mjb: bytes) -> Plant:
         f.write(mjb)
         f.flush()
         model = mujoco.MjModel.from_binary_path(f.name)
-    lagged = bool((model.actuator_dyntype != mujoco.mjtDyn.mjDYN_NONE).any())
-    return Plant(model=model, xml="", mjb=bytes(mjb), index=StateIndex.of(model), lagged=lagged)
+    index = StateIndex.of(model)
+    lagged = bool((model.actuator_dyntype[index.actuators] == mujoco.mjtDyn.mjDYN_FILTER).all())
+    return Plant(model=model, xml="", mjb=bytes(mjb), index=index, lagged=lagged)
 
 
 def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float = 0.001,

@@ -129,6 +129,7 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
     blocks = []
     simulate(plant, law_for(scenario), n_steps=scenario.n_steps, x0=initial_state(scenario),
              max_position_error=scenario.abort_position_error, sink=blocks.append,
+             disturbances=scenario.disturbances,
              native={"native": True, "python": False}.get(summary.get("law")))
     replayed = StepBlock.concat(blocks)
     if summary.get("outcome") not in ("completed", "diverged"):

@@ -166,7 +166,8 @@ def run_loaded(scenario: Scenario, *, log_path: pathlib.Path | None = None, over
                           attachments=referenced_files(scenario)) as log:
             with stop_on_signals() as stop:
                 outcome = simulate_logged(plant, law, log, stats, n_steps=scenario.n_steps, x0=x0,
-                                          max_position_error=scenario.abort_position_error, stop=stop)
+                                          max_position_error=scenario.abort_position_error, stop=stop,
+                                          disturbances=scenario.disturbances)
                 if outcome.status == "interrupted":
                     outcome = dataclasses.replace(outcome, reason=f"interrupted by {stop.name}",
                                                   exit_code=stop.exit_code)

@@ -18,6 +18,7 @@ import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PlainValidator
 from pydantic_core import PydanticCustomError
 
+from planquad.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, Wind
 from planquad.errors import ScenarioError
 from planquad.params import Actuator, LqrWeights, Vehicle
 from planquad.trajectory import Circle, FigureEight, Hover
@@ -65,6 +66,7 @@ class Scenario:
     path: pathlib.Path | None = None             # the file read (files it names are relative to it)
     model_file: pathlib.Path | None = None       # the MJCF to fly instead of the shipped one
     controller: ControllerOptions = ControllerOptions()   # the options beyond the paper's law
+    disturbances: Disturbances = Disturbances()
 
     @property
     def n_steps(self) -> int:
@@ -243,6 +245,59 @@ def _lag_compensation(value):
     raise _expected("true, false or a mapping of time_constant, gain")
 
 
+def _seed(value):
+    if isinstance(value, int) and not isinstance(value, bool) and 0 <= value < 2**63:
+        return value
+    raise _expected("a whole number >= 0 (a seed)")
+
+
+_Seed = Annotated[int, PlainValidator(_seed)]
+_Fraction = _number("a number from 0 to 1", lambda v: 0 <= v <= 1)
+_Rotor = _number("1 or 2", lambda v: v in (1, 2))
+
+
+class _WindSpec(_Block):
+    type: Literal["wind"]
+    force: _Pair
+
+
+class _GustSpec(_Block):
+    type: Literal["gust"]
+    force: _Pair
+    start: _NonNegative
+    duration: _Positive
+
+
+class _RandomForceSpec(_Block):
+    type: Literal["random_force"]
+    std: _numbers(2, _NonNegative, "numbers >= 0")
+    bandwidth: _Positive = 1.0
+    seed: _Seed = 0
+
+
+class _SensorNoiseSpec(_Block):
+    type: Literal["sensor_noise"]
+    std: _numbers(6, _NonNegative, "numbers >= 0")
+    seed: _Seed = 0
+
+
+class _RotorLossSpec(_Block):
+    type: Literal["rotor_loss"]
+    rotor: _Rotor
+    fraction: _Fraction
+    at: _NonNegative
+
+
+_DISTURBANCES = {"wind": Wind, "gust": Gust, "random_force": RandomForce,
+                 "sensor_noise": SensorNoise, "rotor_loss": RotorLoss}
+
+
+def _disturbance_list(value):
+    if isinstance(value, list):
+        return value
+    raise _expected("a list of disturbances (each a mapping with a type)")
+
+
 INTEGRAL_WEIGHTS = (1000.0, 1000.0)   # LQI weights on ∫e_X, ∫e_Z (beside the default Q = 10·I)
 
 
@@ -288,6 +343,9 @@ class _ScenarioSpec(_Block):
     abort: _AbortSpec = Field(default_factory=_AbortSpec)
     log: _string("a file path", bool) = None   # None: logs/<name>.mcap
     model_file: _string("an MJCF file path", bool) = None   # None: models/planar_quad.xml
+    disturbances: Annotated[list[Annotated[_WindSpec | _GustSpec | _RandomForceSpec | _SensorNoiseSpec
+                                           | _RotorLossSpec, Field(discriminator="type")]],
+                            BeforeValidator(_disturbance_list)] = []
 
 
 # --- YAML with line numbers.
@@ -544,6 +602,10 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
         abort_position_error=spec.abort.position_error,
         log=pathlib.Path(spec.log if spec.log is not None else f"logs/{name}.mcap"),
         source=source, text=text, path=path,
+        disturbances=Disturbances(tuple(
+            _DISTURBANCES[d.type](**{k: (int(v) if k == "rotor" else v)
+                                     for k, v in d.model_dump(exclude={"type"}).items()})
+            for d in spec.disturbances)),
         model_file=None if spec.model_file is None else
         (path.parent if path is not None else pathlib.Path(".")) / spec.model_file)
 

@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from planquad.controller import LawTable, TrackingLaw
+from planquad.disturbances import Disturbances
 from planquad.inversion import first_violation
 from planquad.plant import Plant
 from planquad.recording import StepBlock
@@ -57,16 +58,23 @@ class StageCallback:
         self.integral = plant.integral_act_index() if plant.integral else None
         self.integrators = plant.index.integrators
         self.low, self.high = plant.command_range()
+        self.body = plant.model.body("vehicle").id
+        self.force = None
 
-    def load(self, table: LawTable) -> None:
+    def load(self, table: LawTable, *, x_ref_seen=None, force=None) -> None:
+        """The block's tables. x_ref_seen (n, 6): the reference minus the sensor noise, since
+        e = (x + noise) − x_ref; force (n, 2): the external force on the vehicle, or None."""
         self.t0, self.inv_dt, self.n = table.t0, 1.0 / table.dt, len(table.t)
-        self.x_ref, self.u_ff, self.K = table.x_ref, table.u_ff, table.K
+        self.x_ref = table.x_ref if x_ref_seen is None else x_ref_seen
+        self.u_ff, self.K, self.force = table.u_ff, table.K, force
 
     def __call__(self, model, data) -> None:
         j = round((data.time - self.t0) * self.inv_dt)
         if not 0 <= j < self.n:
             self.out_of_range += 1
             j = min(max(j, 0), self.n - 1)
+        if self.force is not None:
+            data.xfrc_applied[self.body, [0, 2]] = self.force[j]
         x = np.concatenate((data.qpos, data.qvel))[self.state_index]
         e = x - self.x_ref[j]
         if self.integral is not None:
@@ -190,6 +198,15 @@ def captured_warnings():
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
+@contextlib.contextmanager
+def _restored_gains(model, actuators, gains):
+    """Rotor losses scale the model's gains during a run; the model is left as it was."""
+    try:
+        yield
+    finally:
+        model.actuator_gainprm[actuators, 0] = gains
+
+
 def _first_warning_step(model, data, saved: np.ndarray, n: int) -> int:
     """Re-step the block one step at a time from its saved start: the step that warned.
 
@@ -208,7 +225,8 @@ def _first_warning_step(model, data, saved: np.ndarray, n: int) -> int:
 def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
              max_position_error: float, sink: Callable[[StepBlock], None],
              block_steps: int = 2000, native: bool | None = None,
-             stop: Callable[[], bool] | None = None) -> Outcome:
+             stop: Callable[[], bool] | None = None,
+             disturbances: Disturbances = Disturbances()) -> Outcome:
     """Run n_steps physics steps from x0 (6,), handing each block of steps to `sink`.
 
     A run stops at the first non-finite state, MuJoCo warning or error beyond
@@ -217,6 +235,7 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
     `native` picks the callback (see make_callback); Outcome.law says which ran.
     `stop` is polled before every block: when it returns True the run ends as
     "interrupted" with every step simulated so far already in the sink.
+    `disturbances` act in the physics (forces, rotor loss) and on what the law sees (noise).
     """
     model = plant.model
     h = model.opt.timestep
@@ -226,11 +245,19 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
     callback = make_callback(plant, law, block_steps + 1, native=native)
     kind = "python" if isinstance(callback, StageCallback) else "native"
     saved = np.empty(mujoco.mj_stateSize(model, _STATE))
-    with control_callback(callback.function), captured_warnings() as warnings:
-        for start in range(0, n_steps, block_steps):
+    losses = [(int(round(loss.at / h)), loss) for loss in disturbances.rotor_losses()]
+    gains = model.actuator_gainprm[plant.index.actuators, 0].copy()
+    with control_callback(callback.function), captured_warnings() as warnings, \
+            _restored_gains(model, plant.index.actuators, gains):
+        start = 0
+        while start < n_steps:
             if stop is not None and stop():
                 return Outcome("interrupted", start, "interrupted", kind)
-            n = min(block_steps, n_steps - start)
+            for step, loss in losses:
+                if step == start:   # blocks are cut at the loss, so it starts exactly there
+                    model.actuator_gainprm[plant.index.actuators[loss.rotor - 1], 0] *= 1 - loss.fraction
+            upcoming = [step for step, _ in losses if step > start]
+            n = min(block_steps, n_steps - start, *(step - start for step in upcoming))
             table = law.tabulate(start * h, h / 2, 2 * n + 1)
             singular = _first_singular_step(table, law)
             if singular is not None:
@@ -239,7 +266,9 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
                 if n == 0:
                     return Outcome("diverged", start, singular_reason, kind)
                 table = law.tabulate(start * h, h / 2, 2 * n + 1)
-            callback.load(table)
+            noise = disturbances.noise(2 * start, len(table.t))
+            callback.load(table, x_ref_seen=None if noise is None else table.x_ref - noise,
+                          force=disturbances.force(table.t) if disturbances.has_force else None)
             data.time = start * h   # MuJoCo's clock on the table's grid at every block start
             mujoco.mj_getState(model, data, saved, _STATE)
             try:
@@ -269,4 +298,5 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
             sink(block)
             if singular is not None:
                 return Outcome("diverged", start + n, singular_reason, kind)
+            start += n
     return Outcome("completed", n_steps, "", kind)

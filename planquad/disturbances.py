@@ -1,0 +1,119 @@
+"""Disturbances applied in the physics: forces on the vehicle, sensor noise, rotor loss.
+
+All of them are deterministic functions of time (and of their seeds), never of how
+a run is cut into blocks, so a run replays bit for bit:
+
+- wind: a constant force [F_X, F_Z] (N, world frame);
+- gust: a force pulse [F_X, F_Z] from `start` for `duration` s;
+- random_force: band-limited, a sum of 16 sinusoids per axis with seeded frequencies
+  (up to `bandwidth` Hz), phases and equal amplitudes so that each axis has the
+  standard deviation `std` (N);
+- sensor_noise: white noise of standard deviation `std` (6, the state's units) on the
+  state the controller sees, a fresh draw at every half step (counter-based Philox,
+  so the draw at a time depends on the seed and the time only);
+- rotor_loss: from time `at`, rotor `rotor` (1 or 2) gives `fraction` less thrust
+  (its actuator gain is scaled in the MuJoCo model).
+Forces act on the vehicle body through MjData.xfrc_applied, written by the control
+callback at every integrator stage.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+RANDOM_COMPONENTS = 16
+
+
+@dataclasses.dataclass(frozen=True)
+class Wind:
+    force: tuple[float, float]
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(np.asarray(self.force, dtype=float), (len(t), 2))
+
+
+@dataclasses.dataclass(frozen=True)
+class Gust:
+    force: tuple[float, float]
+    start: float
+    duration: float
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        on = (t >= self.start) & (t < self.start + self.duration)
+        return on[:, None] * np.asarray(self.force, dtype=float)
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomForce:
+    std: tuple[float, float]
+    bandwidth: float = 1.0   # Hz
+    seed: int = 0
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        rng = np.random.default_rng(self.seed)
+        omega = 2 * math.pi * self.bandwidth * rng.uniform(0.05, 1.0, (2, RANDOM_COMPONENTS))
+        phase = rng.uniform(0, 2 * math.pi, (2, RANDOM_COMPONENTS))
+        amplitude = np.asarray(self.std, dtype=float)[:, None] * math.sqrt(2 / RANDOM_COMPONENTS)
+        return (amplitude * np.sin(omega * t[:, None, None] + phase)).sum(axis=-1)
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorNoise:
+    std: tuple[float, ...]   # (6,)
+    seed: int = 0
+
+    def at_grid(self, first: int, n: int) -> np.ndarray:
+        """Noise at half-step grid points first .. first+n−1. Shape (n, 6).
+
+        Philox is counter-based: jumping to grid point `first` needs no draws before it.
+        Each point takes 3 counter steps = 12 raw 64-bit words = 6 Box-Muller pairs.
+        """
+        bits = np.random.Philox(key=self.seed)
+        bits.advance(3 * first)
+        raw = bits.random_raw(12 * n).reshape(n, 6, 2)
+        u = ((raw >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53   # in (0, 1)
+        normal = np.sqrt(-2 * np.log(u[..., 0])) * np.cos(2 * math.pi * u[..., 1])
+        return normal * np.asarray(self.std, dtype=float)
+
+
+@dataclasses.dataclass(frozen=True)
+class RotorLoss:
+    rotor: int
+    fraction: float
+    at: float
+
+
+FORCES = (Wind, Gust, RandomForce)
+
+
+@dataclasses.dataclass(frozen=True)
+class Disturbances:
+    """The scenario's `disturbances:` list, split by how each acts."""
+
+    items: tuple = ()
+
+    def __bool__(self) -> bool:
+        return bool(self.items)
+
+    @property
+    def has_force(self) -> bool:
+        return any(isinstance(d, FORCES) for d in self.items)
+
+    def force(self, t: np.ndarray) -> np.ndarray:
+        """Total external force [F_X, F_Z] at times t (n,). Shape (n, 2)."""
+        total = np.zeros((len(t), 2))
+        for d in self.items:
+            if isinstance(d, FORCES):
+                total = total + d.at(t)
+        return total
+
+    def noise(self, first: int, n: int) -> np.ndarray | None:
+        """Sensor noise at grid points first..first+n−1, shape (n, 6), or None without any."""
+        noises = [d.at_grid(first, n) for d in self.items if isinstance(d, SensorNoise)]
+        return sum(noises) if noises else None
+
+    def rotor_losses(self) -> list[RotorLoss]:
+        return sorted((d for d in self.items if isinstance(d, RotorLoss)), key=lambda d: d.at)
