@@ -44,6 +44,7 @@ class LawTable:
     x_ref: np.ndarray   # (n, 6)
     u_ff: np.ndarray    # (n, 2)
     K: np.ndarray       # (n, 2, 6); zeros for feedforward only
+    kappa: np.ndarray   # (n,) eq. (40)'s margin κ⁺ of the frozen-time design; NaN otherwise
 
 
 class ConstantGain:
@@ -103,8 +104,10 @@ class TrackingLaw:
         """Evaluate on t0 + j·dt for j = 0..n−1 (computed as (t0/dt + j)·dt, exactly on the grid)."""
         t = (round(t0 / dt) + np.arange(n)) * dt
         flat, x_ref, u_ff = self.reference(t)
+        kappa_plus = getattr(self.gains, "kappa_plus", None)
+        kappa = kappa_plus(t[::2]).repeat(2)[:n] if kappa_plus else np.full(n, np.nan)
         return LawTable(t0=float(t[0]), dt=dt, t=t, flat=flat, x_ref=x_ref, u_ff=u_ff,
-                        K=self._gains(t))
+                        K=self._gains(t), kappa=kappa)
 
     def input(self, t: np.ndarray, x: np.ndarray, integral: np.ndarray | None = None) -> np.ndarray:
         """u(t, x) of eq. (43). t (n,), x (n, 6), integral (n, 2) [∫e_X, ∫e_Z] (zero if None) → (n, 2)."""

@@ -95,6 +95,21 @@ class GainSchedule:
         R = self.weights.R_matrix
         return np.linalg.solve(R, np.swapaxes(B, -1, -2) @ solve_care(A, B, Q, R))
 
+    def kappa_plus(self, t: np.ndarray) -> np.ndarray:
+        """κ⁺(t) of eq. (40) (corrected) for this design, linear between knots. t sorted (n,) → (n,).
+
+        At the knots it is λ_min(Q + KᵀRK) / (2 λ_max(P)) with P the ARE's solution,
+        the Lyapunov pair the paper means (planquad.margin). NaN with integral action.
+        """
+        if self.integral is not None:
+            return np.full(len(t), np.nan)
+        from planquad.margin import kappa_along
+
+        first = math.floor(t[0] / self.spacing)
+        knots = np.arange(first, math.floor(t[-1] / self.spacing) + 2)
+        kappa = kappa_along(self.trajectory, self.vehicle, self.weights, knots * self.spacing)
+        return np.interp(t, knots * self.spacing, kappa)
+
     def _knot_gains(self, knots: np.ndarray) -> np.ndarray:
         """K at knots j·spacing, shape (len(knots), 2, 6), reusing the previous call's overlap.
 

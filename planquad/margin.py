@@ -143,3 +143,19 @@ def perturbation_along(trajectory, nominal: Vehicle, t: np.ndarray, x: np.ndarra
     x_ref, u_ff = reference_from_flat(trajectory.flat(np.asarray(t, dtype=float), 4), nominal)
     A, B = jacobians(x_ref, u_ff, nominal)
     return perturbation_gain(x, x_ref, xdot, state_derivative(x_ref, u_ff, nominal), A, B, K)
+
+
+def met_perturbation(t: np.ndarray, x: np.ndarray, x_ref: np.ndarray, u: np.ndarray,
+                     u_ff: np.ndarray, nominal: Vehicle) -> np.ndarray:
+    """κ(t) = ‖D‖/‖Δx‖ the run actually met, from logged data alone. (n,).
+
+    D = Δẋ − A_cΔx with A_cΔx = AΔx + BΔu and Δu = u − u_ff the logged feedback
+    (= −KΔx), so no gain is needed; Δẋ is the central difference of the logged
+    Δx = x − x_ref (second order in the 1 ms step). Linear in what the log holds.
+    """
+    dx = x - x_ref
+    dxdot = np.gradient(dx, t, axis=0, edge_order=2)
+    A, B = jacobians(x_ref, u_ff, nominal)
+    D = dxdot - np.einsum("nij,nj->ni", A, dx) - np.einsum("nij,nj->ni", B, u - u_ff)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.linalg.norm(D, axis=1) / np.linalg.norm(dx, axis=1)

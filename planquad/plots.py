@@ -26,6 +26,7 @@ from planquad.errors import PlanquadError
 from planquad.recording import RunLog, read_log
 
 DPI = 150
+MET_MIN_ERROR = 1e-6   # m: below it the met perturbation gain is not drawn
 MIX_TOLERANCE = 1e-9   # relative residual of u2 = ℓ (F1 − F2) above which thrust_cmd is no pure mix
 # file stem: the paper's figure and what it shows (the figure's title)
 FIGURES = {
@@ -34,6 +35,7 @@ FIGURES = {
     "fig4_output": "Figs. 4, 5 (left): output response, plant vs reference",
     "fig5_tracking_error": "Figs. 4, 5 (right): output tracking error e = x − x_ref",
     "fig6_feedback_vs_feedforward": "Fig. 6: total (feedback + feedforward) vs feedforward thrust",
+    "fig7_lyapunov_margin": "§4, eq. (40): certified margin κ⁺ vs the perturbation the run met",
 }
 STATE_LABELS = ("X [m]", "Ẋ [m/s]", "Z [m]", "Ż [m/s]", "θ [rad]", "θ̇ [rad/s]")
 
@@ -252,6 +254,35 @@ def _fig6_feedback_vs_feedforward(logs, styles) -> Figure:
     return fig
 
 
+def _nominal(p: PlotLog):
+    from planquad.params import Vehicle
+
+    meta = p.log.metadata.get("planquad", {})
+    try:
+        return Vehicle(**{f: float(meta[f"model.{f}"]) for f in ("mass", "gravity", "inertia", "arm")})
+    except (KeyError, ValueError):
+        return Vehicle(1.0, 1.0, 1.0, p.arm)
+
+
+def _fig7_lyapunov_margin(logs, styles) -> Figure:
+    from planquad.margin import met_perturbation
+
+    fig = _figure("fig7_lyapunov_margin", logs, (10, 5))
+    ax = _subplots(fig, 1, 1)[0]
+    for p, st in zip(logs, styles):
+        s = p.log.steps
+        if len(s) > 2:
+            met = met_perturbation(s.t, s.x, s.x_ref, s.u, s.u_ff, _nominal(p))
+            # Where the error is at rounding level (Case A) the ratio says nothing.
+            met[np.hypot(*(s.x - s.x_ref)[:, [0, 2]].T) < MET_MIN_ERROR] = np.nan
+            ax.plot(s.t, met, ":", **st, label=f"{p.label} κ met (from the log)")
+        if np.isfinite(s.kappa_plus).any():
+            ax.plot(s.t, s.kappa_plus, "-", **st, label=f"{p.label} κ⁺ certified (eq. 40)")
+    ax.set(xlabel="t [s]", ylabel="perturbation gain ‖D‖/‖Δx‖ [1/s]", yscale="log")
+    ax.legend(fontsize="small")
+    return fig
+
+
 def build_figures(logs: Sequence[PlotLog]) -> dict[str, Figure]:
     """The five figures, keyed by `FIGURES` stem. Axes, in `fig.axes` order:
 
@@ -259,7 +290,8 @@ def build_figures(logs: Sequence[PlotLog]) -> dict[str, Figure]:
     fig3: u_ff F_z, u_ff M_y, feedforward F1, F2 vs t;
     fig4: X, Z vs t (plant, reference), then the path (plant, reference);
     fig5: e_X, e_Z, e_θ vs t (x − x_ref at indices 0, 2, 4);
-    fig6: rotor 1, rotor 2: thrust_cmd (solid) and feedforward thrust (dashed) vs t.
+    fig6: rotor 1, rotor 2: thrust_cmd (solid) and feedforward thrust (dashed) vs t;
+    fig7: κ met (dotted, planquad.margin.met_perturbation) and the logged κ⁺ (solid) vs t.
     Lines are labelled with the log's label; reference and feedforward lines add
     " reference" or " feedforward" and are dashed. Every line holds every step.
     """
@@ -269,7 +301,7 @@ def build_figures(logs: Sequence[PlotLog]) -> dict[str, Figure]:
     styles = [{"color": f"C{i % 10}", "lw": 1.5 + (n - 1 - i) / max(1, n - 1)} for i in range(n)]
     return {name: draw(logs, styles) for name, draw in zip(FIGURES, (
         _fig2_reference, _fig3_feedforward, _fig4_output, _fig5_tracking_error,
-        _fig6_feedback_vs_feedforward))}
+        _fig6_feedback_vs_feedforward, _fig7_lyapunov_margin))}
 
 
 def plot_logs(log_paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *,

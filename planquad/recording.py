@@ -47,6 +47,8 @@ STEP_FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
     "thrust_cmd": ((2,), "rotor thrusts [F1, F2] sent to MuJoCo, N"),
     "thrust": ((2,), "rotor thrusts [F1, F2] the actuators apply, N"),
     "saturated": ((2,), "1 where a rotor's command was outside its thrust range (clamped), else 0"),
+    "kappa_plus": ((), "eq. (40)'s certified perturbation gain of the frozen-time design, 1/s "
+                       "(null for other controllers)"),
 }
 
 
@@ -68,6 +70,7 @@ class StepBlock:
     thrust_cmd: np.ndarray
     thrust: np.ndarray
     saturated: np.ndarray
+    kappa_plus: np.ndarray
 
     def __post_init__(self):
         n = len(self.t) if np.ndim(self.t) == 1 else "n"

@@ -128,7 +128,7 @@ def _block(plant: Plant, table: LawTable, callback, n: int) -> StepBlock:
         flat_Z=table.flat[even, 1], u_ff=table.u_ff[even], u=callback.u[:n].copy(),
         thrust_cmd=callback.cmd[:n].copy(),
         thrust=plant.applied_thrust(callback.cmd[:n], callback.act[:n]),
-        saturated=plant.saturated(callback.cmd[:n]))
+        saturated=plant.saturated(callback.cmd[:n]), kappa_plus=table.kappa[even])
 
 
 def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, str] | None:

@@ -155,3 +155,20 @@ def test_integral_action_native_equals_python_and_stays_bounded_when_saturating(
     np.testing.assert_allclose(native.thrust_cmd, python.thrust_cmd, rtol=0, atol=1e-12)
     assert native.saturated.any() and native.thrust.max() <= 0.995 * 0.45 + 1e-15
     assert np.hypot(*(native.x - native.x_ref)[:, [0, 2]].T).max() < 1.0
+
+
+def test_kappa_plus_is_logged_per_step_and_matches_the_direct_computation(tmp_path):
+    from planquad.margin import kappa_along, met_perturbation
+
+    s = scenario("duration: 2.0\nplant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01}\n")
+    run_loaded(s, log_path=tmp_path / "k.mcap")
+    steps = read_log(tmp_path / "k.mcap").steps
+    knots = np.arange(0, 2000, 100)            # every gain knot (0.1 s) is a step
+    np.testing.assert_allclose(steps.kappa_plus[knots],
+                               kappa_along(s.trajectory, s.model, s.weights, steps.t[knots]), rtol=1e-12)
+    # The run meets far more than the bound certifies: eq. (40) says nothing for Case B.
+    met = met_perturbation(steps.t, steps.x, steps.x_ref, steps.u, steps.u_ff, s.model)
+    assert np.nanmedian(met[500:]) > 10 * steps.kappa_plus.max()
+    ff = scenario("duration: 1.0\ncontroller: {feedback: none}\n")
+    run_loaded(ff, log_path=tmp_path / "ff.mcap")
+    assert np.isnan(read_log(tmp_path / "ff.mcap").steps.kappa_plus).all()

@@ -117,6 +117,9 @@ def test_overlay_draws_one_curve_per_log_in_distinct_colours(overlay):
             labels = [line.get_label() for line in ax.get_lines()]
             a = [x for x in labels if x.startswith("small_a")]
             b = [x for x in labels if x.startswith("small_b")]
+            if name == "fig7_lyapunov_margin":    # κ⁺ exists only for the LQR log
+                assert len(a) >= 1 and len(b) >= 1 and len(a) + len(b) == len(labels), labels
+                continue
             assert len(a) == len(b) >= 1 and len(a) + len(b) == len(labels), (name, labels)
             assert len(set(a)) == len(a)   # reference and plant once each per log
             colours = {line.get_label()[:7]: line.get_color() for line in ax.get_lines()}
