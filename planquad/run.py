@@ -220,7 +220,8 @@ def lyapunov_margin(scenario: Scenario, until: float) -> dict | None:
     Evaluated at the gain knots (every gain_spacing), where the law uses the ARE itself,
     in blocks so that memory does not grow with the run.
     """
-    if scenario.feedback != "lqr" or scenario.controller.gain != "frozen":
+    if (scenario.feedback != "lqr" or scenario.controller.gain != "frozen"
+            or scenario.controller.integral is not None):
         return None
     from planquad.margin import kappa_along
 
