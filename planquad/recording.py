@@ -19,9 +19,9 @@ from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf.descriptor_pb2 import FileDescriptorSet
 from mcap.records import Attachment, Channel, Message, Metadata
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
 
 from planquad import __version__
+from planquad.mcap_writer import BulkWriter
 
 STEP_TOPIC = "/planquad/step"
 SUMMARY_TOPIC = "/planquad/summary"
@@ -227,8 +227,7 @@ class RunLogWriter:
 
     def _open(self, scenario_name, scenario_text, model_xml, model_mjb, reference_path, arm,
               metadata, chunk_size, attachments):
-        self._mcap = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._mcap.start(library=f"planquad {__version__}")
+        self._mcap = BulkWriter(self._file, chunk_size=chunk_size, library=f"planquad {__version__}")
         # Zero times keep the file a pure function of its inputs (determinism).
         for name, media_type, data in (
             ("scenario.yaml", "application/yaml", scenario_text.encode()),
@@ -265,9 +264,7 @@ class RunLogWriter:
         if len(block) == 0:
             return
         ns = np.rint(block.t * 1e9).astype(np.int64)
-        add, step_id = self._mcap.add_message, self._step_id
-        for t_ns, message in zip(ns.tolist(), _step_messages(block)):
-            add(step_id, t_ns, message, t_ns)
+        self._mcap.add_messages(self._step_id, ns.tolist(), _step_messages(block))
         self._write_tf(block, ns)
         self._last_ns = max(self._last_ns, int(ns[-1]))
         self._file.flush()
@@ -282,13 +279,14 @@ class RunLogWriter:
         self._last_tf_slot = int(ns[due[-1]] // period)
         tf, theta = self._tf, block.x[due, 4]
         stamp, trans, rot = tf.timestamp, tf.translation, tf.rotation
-        for t_ns, X, Z, qy, qw in zip(ns[due].tolist(), block.x[due, 0].tolist(),
-                                      block.x[due, 2].tolist(), np.sin(theta / 2).tolist(),
-                                      np.cos(theta / 2).tolist()):
+        times, messages = ns[due].tolist(), []
+        for t_ns, X, Z, qy, qw in zip(times, block.x[due, 0].tolist(), block.x[due, 2].tolist(),
+                                      np.sin(theta / 2).tolist(), np.cos(theta / 2).tolist()):
             stamp.seconds, stamp.nanos = divmod(t_ns, 1_000_000_000)
             trans.x, trans.z = X, Z
             rot.y, rot.w = qy, qw  # hinge about +y: q = (0, sin(θ/2), 0, cos(θ/2))
-            self._mcap.add_message(self._tf_id, t_ns, tf.SerializeToString(), t_ns)
+            messages.append(tf.SerializeToString())
+        self._mcap.add_messages(self._tf_id, times, messages)
 
     def write_summary(self, summary: dict) -> None:
         """The run's metrics and outcome as one JSON message at the last step's log
