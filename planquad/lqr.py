@@ -82,32 +82,43 @@ class GainSchedule:
         # Integral action (LQI): weights on ∫e_X, ∫e_Z; the gains then have 8 columns.
         self.integral = integral
         self._cached: dict[int, np.ndarray] = {}   # the last call's knot gains, by knot index
+        self._kappa: dict[int, float] = {}         # and their κ⁺
 
     def exact(self, t: np.ndarray) -> np.ndarray:
-        """The ARE gain solved at each time itself. t shape (n,) → (n, 2, 6)."""
+        """The ARE gain solved at each time itself. t shape (n,) → (n, 2, 6) (or (n, 2, 8) with integral)."""
+        return self._solve(t)[0]
+
+    def _solve(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(K, κ⁺) at each time: gains (n, 2, 6|8) and eq. (40)'s margin (n,) (NaN with integral)."""
         x_ref, u_ff = reference_from_flat(self.trajectory.flat(np.asarray(t, dtype=float), 4),
                                           self.vehicle)
         A, B = jacobians(x_ref, u_ff, self.vehicle)
-        if self.integral is None:
-            return lqr_gains(A, B, self.weights)
-        A, B = with_error_integrals(A, B)
-        Q = np.diag([*self.weights.Q, *self.integral])
+        Q = self.weights.Q_matrix
+        if self.integral is not None:
+            A, B = with_error_integrals(A, B)
+            Q = np.diag([*self.weights.Q, *self.integral])
         R = self.weights.R_matrix
-        return np.linalg.solve(R, np.swapaxes(B, -1, -2) @ solve_care(A, B, Q, R))
+        P = solve_care(A, B, Q, R)
+        K = np.linalg.solve(R, np.swapaxes(B, -1, -2) @ P)
+        if self.integral is not None:
+            return K, np.full(len(K), np.nan)
+        Q_tilde = Q + np.swapaxes(K, -1, -2) @ R @ K
+        kappa = np.linalg.eigvalsh(Q_tilde)[:, 0] / (2 * np.linalg.eigvalsh(P)[:, -1])
+        return K, kappa
 
     def kappa_plus(self, t: np.ndarray) -> np.ndarray:
         """κ⁺(t) of eq. (40) (corrected) for this design, linear between knots. t sorted (n,) → (n,).
 
-        At the knots it is λ_min(Q + KᵀRK) / (2 λ_max(P)) with P the ARE's solution,
-        the Lyapunov pair the paper means (planquad.margin). NaN with integral action.
+        At a knot, λ_min(Q + KᵀRK) / (2 λ_max(P)) with P the ARE's solution: with
+        Q̃ = Q + KᵀRK the Lyapunov equation A_cᵀP + PA_c = −Q̃ is the ARE itself, so no
+        other solve is needed (planquad.margin checks the identity). NaN with integral action.
         """
         if self.integral is not None:
             return np.full(len(t), np.nan)
-        from planquad.margin import kappa_along
-
         first = math.floor(t[0] / self.spacing)
         knots = np.arange(first, math.floor(t[-1] / self.spacing) + 2)
-        kappa = kappa_along(self.trajectory, self.vehicle, self.weights, knots * self.spacing)
+        self._knot_gains(knots)
+        kappa = np.array([self._kappa[j] for j in knots.tolist()])
         return np.interp(t, knots * self.spacing, kappa)
 
     def _knot_gains(self, knots: np.ndarray) -> np.ndarray:
@@ -118,10 +129,12 @@ class GainSchedule:
         """
         missing = [j for j in knots.tolist() if j not in self._cached]
         if missing:
-            solved = self.exact(np.array(missing) * self.spacing)
+            solved, kappa = self._solve(np.array(missing) * self.spacing)
             self._cached.update(zip(missing, solved))
+            self._kappa.update(zip(missing, kappa.tolist()))
         K = np.stack([self._cached[j] for j in knots.tolist()])
         self._cached = dict(zip(knots.tolist(), K))
+        self._kappa = {j: self._kappa[j] for j in knots.tolist()}
         return K
 
     def __call__(self, t: np.ndarray) -> np.ndarray:

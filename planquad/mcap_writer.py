@@ -22,7 +22,7 @@ import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd, Footer, Header,
-                          MessageIndex, Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
+                          Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
 
 MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")   # opcode, record length, channel, sequence, log, publish
@@ -35,7 +35,8 @@ class BulkWriter:
     def __init__(self, stream, *, chunk_size: int, library: str):
         self._stream = stream
         self._chunk_size = chunk_size
-        self._compressor = zstandard.ZstdCompressor()
+        # Level 1: about twice as fast as the default 3, for a slightly larger file.
+        self._compressor = zstandard.ZstdCompressor(level=1)
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
         self._chunk_indexes: list[ChunkIndex] = []
@@ -43,7 +44,7 @@ class BulkWriter:
         self._metadata_indexes: list[MetadataIndex] = []
         self._counts: dict[int, int] = defaultdict(int)
         self._start_time, self._end_time = None, 0
-        # the chunk in progress: record bytes, and per channel (log_time, offset) pairs
+        # the chunk in progress: record bytes, and per channel lists of (log times, offsets)
         self._pieces: list[bytes] = []
         self._size = 0
         self._index: dict[int, list[tuple[int, int]]] = defaultdict(list)
@@ -91,31 +92,42 @@ class BulkWriter:
 
     def add_messages(self, channel_id: int, log_times: list[int], datas: list[bytes]) -> None:
         """Messages of one channel, in time order, log time = publish time, sequence 0."""
-        pack = _MESSAGE_HEADER.pack
-        opcode = Opcode.MESSAGE
+        pack, opcode = _MESSAGE_HEADER.pack, Opcode.MESSAGE
+        sizes = np.fromiter(map(len, datas), dtype=np.int64, count=len(datas)) + 1 + 8 + _MESSAGE_FIXED
+        ends = np.cumsum(sizes)
         start = 0
         while start < len(datas):
             # Fill the chunk in progress up to its size, then finish it.
+            done = int(ends[start - 1]) if start else 0
             room = max(self._chunk_size - self._size, 1)
-            lengths = np.fromiter((len(d) for d in datas[start:]), dtype=np.int64, count=len(datas) - start)
-            sizes = lengths + 1 + 8 + _MESSAGE_FIXED
-            take = max(1, int(np.searchsorted(np.cumsum(sizes), room, side="right")))
-            times = log_times[start:start + take]
-            offsets = (self._size + np.concatenate(([0], np.cumsum(sizes[:take - 1])))).tolist()
-            records = [pack(opcode, _MESSAGE_FIXED + len(d), channel_id, 0, t, t) + d
-                       for t, d in zip(times, datas[start:start + take])]
-            self._pieces.extend(records)
-            self._size += int(sizes[:take].sum())
-            self._index[channel_id].extend(zip(times, offsets))
+            stop = max(start + 1, int(np.searchsorted(ends, done + room, side="right")))
+            times = log_times[start:stop]
+            offsets = (self._size + ends[start:stop] - sizes[start:stop] - done).tolist()
+            self._pieces.extend(pack(opcode, _MESSAGE_FIXED + len(d), channel_id, 0, t, t) + d
+                                for t, d in zip(times, datas[start:stop]))
+            self._size += int(ends[stop - 1]) - done
+            self._index[channel_id].append((times, offsets))
             first, last = min(times), max(times)
             self._chunk_times[0] = first if self._chunk_times[0] is None else min(self._chunk_times[0], first)
             self._chunk_times[1] = max(self._chunk_times[1], last)
             self._start_time = first if self._start_time is None else min(self._start_time, first)
             self._end_time = max(self._end_time, last)
-            self._counts[channel_id] += take
-            start += take
+            self._counts[channel_id] += stop - start
+            start = stop
             if self._size >= self._chunk_size:
                 self.finish_chunk()
+
+    def _write_message_index(self, channel_id: int, parts) -> int:
+        """A Message Index record, its (log_time, offset) pairs packed by numpy; its file offset."""
+        pairs = np.empty((sum(len(t) for t, _ in parts), 2), dtype="<u8")
+        row = 0
+        for times, offsets in parts:
+            pairs[row:row + len(times), 0], pairs[row:row + len(times), 1] = times, offsets
+            row += len(times)
+        body = struct.pack("<HI", channel_id, pairs.nbytes) + pairs.tobytes()
+        offset = self._stream.tell()
+        self._stream.write(struct.pack("<BQ", Opcode.MESSAGE_INDEX, len(body)) + body)
+        return offset
 
     def finish_chunk(self) -> None:
         """Write the chunk in progress (if any) and its message indexes."""
@@ -128,9 +140,8 @@ class BulkWriter:
                       compression="zstd", data=compressed)
         chunk_start = self._write_record(chunk)
         index_start = self._stream.tell()
-        offsets = {}
-        for channel_id, entries in self._index.items():
-            offsets[channel_id] = self._write_record(MessageIndex(channel_id=channel_id, records=entries))
+        offsets = {channel_id: self._write_message_index(channel_id, parts)
+                   for channel_id, parts in self._index.items()}
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
             chunk_start_offset=chunk_start, chunk_length=index_start - chunk_start,
