@@ -30,7 +30,7 @@ def _parser() -> argparse.ArgumentParser:
                           "the pre-flight check (to see the failure)")
     run.add_argument("--video", type=pathlib.Path, metavar="PATH",
                      help="also render the run to this MP4 (as `planquad render`)")
-    _video_options(run)
+    _video_options(run, force=False)
     run.set_defaults(handler=_run)
 
     render = commands.add_parser("render", help="render a log to an H.264 MP4, headless",
@@ -82,14 +82,15 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _video_options(parser: argparse.ArgumentParser) -> None:
+def _video_options(parser: argparse.ArgumentParser, *, force: bool = True) -> None:
+    """Size, rate and range of a video; `force` adds --force (run has its own)."""
     parser.add_argument("--width", type=int, default=640, help="pixels (default 640)")
     parser.add_argument("--height", type=int, default=480, help="pixels (default 480)")
     parser.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
     parser.add_argument("--start", type=float, metavar="T", help="first time to show, s")
     parser.add_argument("--end", type=float, metavar="T", help="last time to show, s")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    if "--force" not in parser._option_string_actions:
+    if force:
         parser.add_argument("--force", action="store_true", help="overwrite an existing video")
 
 
