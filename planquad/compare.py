@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 
+from planquad.controller import Adaptation
 from planquad.errors import OutputError, ScenarioError
 from planquad.params import Actuator
 from planquad.scenario import ControllerOptions, Scenario
@@ -25,6 +26,8 @@ CONTROLLERS = {
                         "the paper's law with the rotor lag inverted in the command"),
     "integral": ("lqr", ControllerOptions(integral=(1000.0, 1000.0)),
                  "the paper's law with integral action (LQI) on the X and Z errors, anti-windup"),
+    "adaptive": ("lqr", ControllerOptions(adaptation=Adaptation()),
+                 "the paper's law with adaptive thrust and torque scales and gravity offset"),
 }
 
 

@@ -57,6 +57,14 @@ class ConstantGain:
         return np.broadcast_to(self.K, (len(t), *self.K.shape)).copy()
 
 
+@dataclasses.dataclass(frozen=True)
+class Adaptation:
+    """Adaptation gains of the thrust scale ρ̂, the gravity offset δĝ and the torque scale σ̂."""
+
+    rates: tuple[float, float, float] = (2.0, 2.0, 2.0)
+    rho_bounds: tuple[float, float] = (0.1, 10.0)
+
+
 class TrackingLaw:
     """u = u_ff(t) − K(t) (x − x_ref(t)), thrusts by eq. (6) with the *nominal* arm.
 
@@ -69,7 +77,7 @@ class TrackingLaw:
     """
 
     def __init__(self, trajectory, nominal: Vehicle, gains, *, feedforward: str = "inversion",
-                 lag=None):
+                 lag=None, adaptation: Adaptation | None = None, r: tuple[float, float] = (1.0, 1.0)):
         if feedforward not in ("inversion", "hover"):
             raise ValueError(f"feedforward: expected inversion or hover, got {feedforward!r}")
         self.trajectory = trajectory
@@ -77,6 +85,8 @@ class TrackingLaw:
         self.gains = gains
         self.feedforward = feedforward
         self.lag = lag
+        self.adaptation = adaptation   # applied in the callbacks, which hold its states
+        self.r = r                     # R's diagonal: bᵢᵀP = R_ii·K[i] for the adaptation
         self.mix = mixer(nominal.arm)
 
     def reference(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -40,6 +40,12 @@ typedef struct {
   int integral_act[2];
   int integral_actuator[2];
   double low[2], high[2];
+  int adaptive;
+  int adapt_act[3];
+  int adapt_actuator[3];
+  double gamma[3];
+  double r0, r1, m_nom;
+  double rho_min, rho_max;
   long capacity;
   double *rec_x, *rec_u, *rec_cmd, *rec_act;
   long out_of_range;
@@ -127,6 +133,13 @@ class NativeCallback:
         ctx.integral_act = [int(i) for i in plant.integral_act_index()]
         ctx.integral_actuator = [int(i) for i in plant.index.integrators]
         ctx.low, ctx.high = ([float(v) for v in bound] for bound in plant.command_range())
+        adaptation = law.adaptation
+        ctx.adaptive = int(adaptation is not None)
+        ctx.adapt_act = [int(i) for i in plant.adapter_act_index()] or [0, 0, 0]
+        ctx.adapt_actuator = [int(i) for i in plant.index.adapters] or [0, 0, 0]
+        ctx.gamma = list(adaptation.rates) if adaptation else [0.0, 0.0, 0.0]
+        ctx.rho_min, ctx.rho_max = (adaptation.rho_bounds if adaptation else (0.0, 0.0))
+        ctx.r0, ctx.r1, ctx.m_nom = float(law.r[0]), float(law.r[1]), float(law.nominal.mass)
         ctx.capacity = capacity
         for field in ("x", "u", "cmd", "act"):
             setattr(ctx, f"rec_{field}", self._pointer(getattr(self, field)))

@@ -19,6 +19,12 @@ typedef struct {
   int integral_act[2];     /* act addresses of the two error integrators */
   int integral_actuator[2];/* their actuator ids: ctrl = the error they integrate */
   double low[2], high[2];  /* rotor command range, for anti-windup (+-inf: unlimited) */
+  int adaptive;            /* adapt the thrust scale rho and the gravity offset dg */
+  int adapt_act[3];        /* act addresses of rho, dg and sigma */
+  int adapt_actuator[3];   /* their integrator actuator ids: ctrl = the adaptation rates */
+  double gamma[3];         /* adaptation gains of rho, dg and sigma */
+  double r0, r1, m_nom;    /* R's diagonal and the nominal mass */
+  double rho_min, rho_max; /* projection bounds of rho */
   long capacity;           /* rows of the record buffers */
   double *rec_x, *rec_u, *rec_cmd, *rec_act;   /* (capacity, 6), (capacity, 2) x3 */
   long out_of_range;       /* stages whose time fell outside the table */
@@ -55,6 +61,31 @@ void planquad_control(const mjModel *m, mjData *d) {
     double fb = 0.0;
     for (int k = 0; k < ng; k++) fb += K[k] * e[k];
     u[r] = c->u_ff[2 * j + r] - fb;
+  }
+  if (c->adaptive) {
+    /* Thrust-channel MRAC (docs/controllers.md): F = rho (F_law + m dg cos theta),
+     * rates -gamma w s with s = b1' P e = R[0,0] K[0,:] e (K = R^-1 B' P). */
+    const double *K0 = c->K + 2 * ng * j, *K1 = K0 + ng;
+    double s_err = 0.0, s_torque = 0.0;
+    for (int k = 0; k < 6; k++) {
+      s_err += K0[k] * e[k];
+      s_torque += K1[k] * e[k];
+    }
+    s_err *= c->r0;
+    s_torque *= c->r1;
+    double rho = d->act[c->adapt_act[0]], dg = d->act[c->adapt_act[1]];
+    double sigma = d->act[c->adapt_act[2]];
+    double srate = -c->gamma[2] * u[1] * s_torque;
+    if ((sigma <= c->rho_min && srate < 0) || (sigma >= c->rho_max && srate > 0)) srate = 0.0;
+    d->ctrl[c->adapt_actuator[2]] = srate;
+    double cos_theta = cos(x[4]);
+    double w = u[0] + c->m_nom * dg * cos_theta;
+    double rate = -c->gamma[0] * w * s_err;
+    if ((rho <= c->rho_min && rate < 0) || (rho >= c->rho_max && rate > 0)) rate = 0.0;
+    d->ctrl[c->adapt_actuator[0]] = rate;
+    d->ctrl[c->adapt_actuator[1]] = -c->gamma[1] * c->m_nom * cos_theta * s_err;
+    u[0] = rho * w;
+    u[1] = sigma * u[1];
   }
   int saturated = 0;
   for (int r = 0; r < 2; r++) {

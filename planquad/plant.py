@@ -19,6 +19,7 @@ from planquad.params import Actuator, Vehicle
 MODEL_PATH = pathlib.Path(__file__).resolve().parent.parent / "models" / "planar_quad.xml"
 ROTORS = ("rotor1", "rotor2")      # rotor 1 at body x = -arm, rotor 2 at +arm
 ERROR_INTEGRATORS = ("integral_x", "integral_z")   # added for integral action: act = ∫ e_X, ∫ e_Z
+ADAPTERS = ("adapt_rho", "adapt_dg", "adapt_sigma")   # adaptation: thrust scale, gravity offset, torque scale
 JOINTS = ("x", "z", "theta")
 INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER, "RK4": mujoco.mjtIntegrator.mjINT_RK4,
                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -97,6 +98,7 @@ class StateIndex:
     state: np.ndarray       # (6,) indices into [qpos, qvel]
     actuators: np.ndarray   # (2,) actuator ids of rotor 1 and rotor 2
     integrators: np.ndarray  # (2,) actuator ids of the X and Z error integrators, or (0,)
+    adapters: np.ndarray     # (3,) actuator ids of the adaptive estimates rho, dg, sigma, or (0,)
 
     @classmethod
     def of(cls, model: mujoco.MjModel) -> "StateIndex":
@@ -106,8 +108,9 @@ class StateIndex:
             idx += [int(joint.qposadr[0]), model.nq + int(joint.dofadr[0])]
         names = {model.actuator(i).name for i in range(model.nu)}
         integrators = [model.actuator(n).id for n in ERROR_INTEGRATORS if n in names]
+        adapters = [model.actuator(n).id for n in ADAPTERS if n in names]
         return cls(np.array(idx), np.array([model.actuator(n).id for n in ROTORS]),
-                   np.array(integrators, dtype=int))
+                   np.array(integrators, dtype=int), np.array(adapters, dtype=int))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,6 +132,10 @@ class Plant:
         """act addresses of the integrators (the integral states). Shape (2,) or (0,)."""
         return self.model.actuator_actadr[self.index.integrators]
 
+    def adapter_act_index(self) -> np.ndarray:
+        """act addresses of the adaptive estimates [rho, dg, sigma]. Shape (3,) or (0,)."""
+        return self.model.actuator_actadr[self.index.adapters]
+
     def command_range(self) -> tuple[np.ndarray, np.ndarray]:
         """Rotor command bounds (±inf where unlimited). Two arrays of shape (2,)."""
         ids = self.index.actuators
@@ -146,6 +153,8 @@ class Plant:
         qv[self.index.state] = x
         data.qpos[:] = qv[:self.model.nq]
         data.qvel[:] = qv[self.model.nq:]
+        if len(self.index.adapters):
+            data.act[self.adapter_act_index()] = (1.0, 0.0, 1.0)   # no correction before adapting
         if self.lagged:
             # The filter's steady state for this command, as MuJoCo would clamp it.
             data.act[self.model.actuator_actadr[self.index.actuators]] = self.clamped(thrust)
@@ -191,11 +200,12 @@ def plant_from_mjb(mjb: bytes) -> Plant:
 
 def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float = 0.001,
                 integrator: str = "RK4", path: pathlib.Path = MODEL_PATH,
-                integral: bool = False) -> Plant:
+                integral: bool = False, adaptation: bool = False) -> Plant:
     """Compile the MJCF edited to `vehicle`, the lag `actuator` (None: ideal) and the options.
 
     integral: add two forceless integrator actuators whose act is ∫ e_X dt and ∫ e_Z dt,
-    so that MuJoCo integrates integral action's states with the rest (RK4 included).
+    so that MuJoCo integrates integral action's states with the rest (RK4 included);
+    adaptation: likewise two for the adaptive estimates (thrust scale, gravity offset).
     """
     spec = load_spec(path)
     body = spec.body("vehicle")
@@ -221,12 +231,11 @@ def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float 
                 act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
                 act.ctrlrange = [actuator.thrust_min, actuator.thrust_max]
     spec.geom("beam").size = [vehicle.arm, *spec.geom("beam").size[1:]]
-    if integral:
-        for name in ERROR_INTEGRATORS:
-            # Gear 0 and gain 0: act integrates ctrl (the error) and acts on nothing.
-            spec.add_actuator(name=name, trntype=mujoco.mjtTrn.mjTRN_JOINT, target="x",
-                              dyntype=mujoco.mjtDyn.mjDYN_INTEGRATOR, gear=[0, 0, 0, 0, 0, 0],
-                              gainprm=[0] * 10, biasprm=[0] * 10)
+    for name in (ERROR_INTEGRATORS if integral else ()) + (ADAPTERS if adaptation else ()):
+        # Gear 0 and gain 0: act integrates ctrl (an error, an adaptation rate), acts on nothing.
+        spec.add_actuator(name=name, trntype=mujoco.mjtTrn.mjTRN_JOINT, target="x",
+                          dyntype=mujoco.mjtDyn.mjDYN_INTEGRATOR, gear=[0, 0, 0, 0, 0, 0],
+                          gainprm=[0] * 10, biasprm=[0] * 10)
     model = _compile(spec, path)
     mjb = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
     mujoco.mj_saveModel(model, None, mjb)

@@ -57,12 +57,16 @@ def plant_for(scenario: Scenario):
     """The scenario's real plant, with the error integrators when the law has integral action."""
     return build_plant(scenario.plant, scenario.actuator, timestep=scenario.timestep,
                        integrator=scenario.integrator, path=scenario.model_file or MODEL_PATH,
-                       integral=integral_action(scenario))
+                       integral=integral_action(scenario), adaptation=adaptive(scenario))
 
 
 def integral_action(scenario: Scenario) -> bool:
     return (scenario.feedback == "lqr" and scenario.controller.integral is not None
             and scenario.controller.gain == "frozen")
+
+
+def adaptive(scenario: Scenario) -> bool:
+    return scenario.feedback == "lqr" and scenario.controller.adaptation is not None
 
 
 def law_for(scenario: Scenario) -> TrackingLaw:
@@ -83,7 +87,9 @@ def law_for(scenario: Scenario) -> TrackingLaw:
             gains = FiniteHorizonGains(scenario.trajectory, scenario.model, scenario.weights, t0=0.0,
                                        tf=scenario.duration, Qf=_terminal_weight(scenario))
     return TrackingLaw(scenario.trajectory, scenario.model, gains, feedforward=options.feedforward,
-                       lag=options.lag_compensation)
+                       lag=options.lag_compensation,
+                       adaptation=options.adaptation if adaptive(scenario) else None,
+                       r=scenario.weights.R)
 
 
 def _terminal_weight(scenario: Scenario) -> np.ndarray | None:

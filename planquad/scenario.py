@@ -18,6 +18,7 @@ import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PlainValidator
 from pydantic_core import PydanticCustomError
 
+from planquad.controller import Adaptation
 from planquad.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, Wind
 from planquad.errors import ScenarioError
 from planquad.params import Actuator, LqrWeights, Vehicle
@@ -40,6 +41,7 @@ class ControllerOptions:
     Qf: str = "zero"                   # finite horizon terminal weight: zero (Drake) | Q | are
     lag_compensation: Actuator | None = None   # the nominal lag the command inverts
     integral: tuple[float, float] | None = None   # LQI weights on ∫e_X, ∫e_Z; None: off
+    adaptation: Adaptation | None = None         # thrust-channel MRAC; None: off
 
 
 @dataclasses.dataclass(frozen=True)
@@ -311,6 +313,16 @@ def _integral(value):
     raise _expected("true, false or a mapping of weights")
 
 
+class _AdaptationSpec(_Block):
+    rates: _numbers(3, _Positive, "numbers > 0") = Adaptation.rates
+
+
+def _adaptation(value):
+    if isinstance(value, bool) or isinstance(value, dict):
+        return value
+    raise _expected("true, false or a mapping of rates")
+
+
 class _ControllerSpec(_Block):
     feedback: _one_of("none", "lqr") = "lqr"
     feedforward: _one_of("inversion", "hover") = "inversion"
@@ -318,6 +330,7 @@ class _ControllerSpec(_Block):
     Qf: _one_of("zero", "Q", "are") = "zero"
     lag_compensation: Annotated[bool | _LagSpec, BeforeValidator(_lag_compensation)] = False
     integral: Annotated[bool | _IntegralSpec, BeforeValidator(_integral)] = False
+    adaptation: Annotated[bool | _AdaptationSpec, BeforeValidator(_adaptation)] = False
     Q: _numbers(6, _NonNegative, "numbers >= 0") = (10.0,) * 6
     R: _numbers(2, _Positive, "numbers > 0") = (1.0, 1.0)
     gain_spacing: _Positive = 0.1
@@ -596,7 +609,9 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
             feedforward=controller.feedforward, gain=controller.gain, Qf=controller.Qf,
             lag_compensation=_lag(controller.lag_compensation, lag, source, lines),
             integral=(None if controller.integral is False else INTEGRAL_WEIGHTS
-                      if controller.integral is True else tuple(controller.integral.weights))),
+                      if controller.integral is True else tuple(controller.integral.weights)),
+            adaptation=(None if controller.adaptation is False else Adaptation()
+                        if controller.adaptation is True else Adaptation(tuple(controller.adaptation.rates)))),
         weights=LqrWeights(Q=tuple(controller.Q), R=tuple(controller.R)),
         gain_spacing=controller.gain_spacing, initial_state=spec.initial_state,
         abort_position_error=spec.abort.position_error,

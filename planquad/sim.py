@@ -60,6 +60,27 @@ class StageCallback:
         self.low, self.high = plant.command_range()
         self.body = plant.model.body("vehicle").id
         self.force = None
+        self.adaptation = law.adaptation
+        self.adapt_act, self.adapters = plant.adapter_act_index(), plant.index.adapters
+        self.r, self.m_nom = np.asarray(law.r), law.nominal.mass
+
+    def _adapt(self, data, j, x, e, u):
+        """MRAC on both input channels (docs/controllers.md): F = ρ̂ (F_law + m δĝ cos θ),
+        M = σ̂ M_law; rates −γ w s with s = bᵢᵀPe = R_ii K[i,:6] e (as K = R⁻¹BᵀP); ρ̂, σ̂
+        projected on their bounds."""
+        a, low, high = self.adaptation, *self.adaptation.rho_bounds
+        s_err, s_torque = self.r * (self.K[j][:, :6] @ e[:6])
+        rho, dg, sigma = data.act[self.adapt_act]
+        cos_theta = np.cos(x[4])
+        w = u[0] + self.m_nom * dg * cos_theta
+        rate = -a.rates[0] * w * s_err
+        if (rho <= low and rate < 0) or (rho >= high and rate > 0):
+            rate = 0.0
+        srate = -a.rates[2] * u[1] * s_torque
+        if (sigma <= low and srate < 0) or (sigma >= high and srate > 0):
+            srate = 0.0
+        data.ctrl[self.adapters] = rate, -a.rates[1] * self.m_nom * cos_theta * s_err, srate
+        return np.array([rho * w, sigma * u[1]])
 
     def load(self, table: LawTable, *, x_ref_seen=None, force=None) -> None:
         """The block's tables. x_ref_seen (n, 6): the reference minus the sensor noise, since
@@ -80,6 +101,8 @@ class StageCallback:
         if self.integral is not None:
             e = np.concatenate((e, data.act[self.integral]))
         u = self.u_ff[j] - self.K[j] @ e
+        if self.adaptation is not None:
+            u = self._adapt(data, j, x, e, u)
         cmd = self.mix @ u
         data.ctrl[self.actuators] = cmd
         if self.integral is not None:

@@ -172,3 +172,27 @@ def test_kappa_plus_is_logged_per_step_and_matches_the_direct_computation(tmp_pa
     ff = scenario("duration: 1.0\ncontroller: {feedback: none}\n")
     run_loaded(ff, log_path=tmp_path / "ff.mcap")
     assert np.isnan(read_log(tmp_path / "ff.mcap").steps.kappa_plus).all()
+
+
+def test_adaptation_native_equals_python_and_cuts_the_error(tmp_path):
+    from planquad.recording import StepBlock
+    from planquad.run import plant_for
+    from planquad.sim import simulate
+
+    case_b = (REPO / "scenarios" / "case_b.yaml").read_text()
+    s = parse_scenario(case_b.replace("  feedback: lqr", "  feedback: lqr\n  adaptation: true")
+                       .replace("duration: 20.0", "duration: 4.0"), source="b", defaults=default_vehicle())
+    plant, law = plant_for(s), law_for(s)
+    assert len(plant.index.adapters) == 3
+    x0 = law.reference(np.array([0.0]))[1][0]
+    runs = {}
+    for native in (True, False):
+        blocks = []
+        simulate(plant, law, n_steps=s.n_steps, x0=x0, max_position_error=10.0, sink=blocks.append,
+                 native=native)
+        runs[native] = StepBlock.concat(blocks)
+    np.testing.assert_allclose(runs[True].x, runs[False].x, rtol=0, atol=1e-12)
+    full = parse_scenario(case_b.replace("  feedback: lqr", "  feedback: lqr\n  adaptation: true"),
+                          source="b", defaults=default_vehicle())
+    run_loaded(full, log_path=tmp_path / "a.mcap")
+    assert _rms_last_half(tmp_path / "a.mcap") < 0.2 * 0.151   # measured 0.027 m against 0.151 m
