@@ -45,6 +45,9 @@ class LawTable:
     u_ff: np.ndarray    # (n, 2)
     K: np.ndarray       # (n, 2, 6); zeros for feedforward only
     kappa: np.ndarray   # (n,) eq. (40)'s margin κ⁺ of the frozen-time design; NaN otherwise
+    dx_ref_dg: np.ndarray | None = None   # (n, 6) ∂x_ref/∂g  } with adaptation: the reference
+    du_ff_dg: np.ndarray | None = None    # (n, 2) ∂u_ff/∂g   } for the estimated gravity,
+    p_zdot: np.ndarray | None = None      # (n, 6) P[3, :6]   } and its adaptation's driver
 
 
 class ConstantGain:
@@ -61,7 +64,7 @@ class ConstantGain:
 class Adaptation:
     """Adaptation gains of the thrust scale ρ̂, the gravity offset δĝ and the torque scale σ̂."""
 
-    rates: tuple[float, float, float] = (2.0, 2.0, 2.0)
+    rates: tuple[float, float, float] = (2.0, 0.1, 2.0)
     rho_bounds: tuple[float, float] = (0.1, 10.0)
 
 
@@ -116,8 +119,12 @@ class TrackingLaw:
         flat, x_ref, u_ff = self.reference(t)
         kappa_plus = getattr(self.gains, "kappa_plus", None)
         kappa = kappa_plus(t[::2]).repeat(2)[:n] if kappa_plus else np.full(n, np.nan)
+        adapt = {}
+        if self.adaptation is not None:
+            dx, du = gravity_sensitivity(flat, self.nominal)
+            adapt = {"dx_ref_dg": dx, "du_ff_dg": du, "p_zdot": self.gains.zdot_row(t)}
         return LawTable(t0=float(t[0]), dt=dt, t=t, flat=flat, x_ref=x_ref, u_ff=u_ff,
-                        K=self._gains(t), kappa=kappa)
+                        K=self._gains(t), kappa=kappa, **adapt)
 
     def input(self, t: np.ndarray, x: np.ndarray, integral: np.ndarray | None = None) -> np.ndarray:
         """u(t, x) of eq. (43). t (n,), x (n, 6), integral (n, 2) [∫e_X, ∫e_Z] (zero if None) → (n, 2)."""
@@ -145,6 +152,14 @@ class TrackingLaw:
 
 
 COMPLEX_STEP = 1e-30
+
+
+def gravity_sensitivity(flat: np.ndarray, vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray]:
+    """(∂x_ref/∂g (..., 6), ∂u_ff/∂g (..., 2)) by the complex step: g enters only as Zddot_d + g."""
+    shifted = np.asarray(flat[..., :5], dtype=complex)
+    shifted[..., 1, 2] += 1j * COMPLEX_STEP
+    x, u = reference_from_flat(shifted, vehicle)
+    return x.imag / COMPLEX_STEP, u.imag / COMPLEX_STEP
 
 
 def input_rate_from_flat(flat: np.ndarray, vehicle: Vehicle) -> np.ndarray:

@@ -83,6 +83,7 @@ class GainSchedule:
         self.integral = integral
         self._cached: dict[int, np.ndarray] = {}   # the last call's knot gains, by knot index
         self._kappa: dict[int, float] = {}         # and their κ⁺
+        self._rows: dict[int, np.ndarray] = {}     # and P's Zdot row (6,)
 
     def exact(self, t: np.ndarray) -> np.ndarray:
         """The ARE gain solved at each time itself. t shape (n,) → (n, 2, 6) (or (n, 2, 8) with integral)."""
@@ -100,6 +101,7 @@ class GainSchedule:
         R = self.weights.R_matrix
         P = solve_care(A, B, Q, R)
         K = np.linalg.solve(R, np.swapaxes(B, -1, -2) @ P)
+        self._last_rows = P[:, 3, :6]   # the Zdot row of P, for the adaptation of gravity
         if self.integral is not None:
             return K, np.full(len(K), np.nan)
         Q_tilde = Q + np.swapaxes(K, -1, -2) @ R @ K
@@ -121,6 +123,16 @@ class GainSchedule:
         kappa = np.array([self._kappa[j] for j in knots.tolist()])
         return np.interp(t, knots * self.spacing, kappa)
 
+    def zdot_row(self, t: np.ndarray) -> np.ndarray:
+        """P(t)[3, :6], the ARE solution's vertical-velocity row, linear between knots. (n, 6).
+
+        The adaptation of gravity needs e4ᵀ P e (gravity enters Zddot alone)."""
+        first = math.floor(t[0] / self.spacing)
+        knots = np.arange(first, math.floor(t[-1] / self.spacing) + 2)
+        self._knot_gains(knots)
+        rows = np.stack([self._rows[j] for j in knots.tolist()])
+        return np.stack([np.interp(t, knots * self.spacing, rows[:, k]) for k in range(6)], axis=1)
+
     def _knot_gains(self, knots: np.ndarray) -> np.ndarray:
         """K at knots j·spacing, shape (len(knots), 2, 6), reusing the previous call's overlap.
 
@@ -132,9 +144,11 @@ class GainSchedule:
             solved, kappa = self._solve(np.array(missing) * self.spacing)
             self._cached.update(zip(missing, solved))
             self._kappa.update(zip(missing, kappa.tolist()))
+            self._rows.update(zip(missing, self._last_rows))
         K = np.stack([self._cached[j] for j in knots.tolist()])
         self._cached = dict(zip(knots.tolist(), K))
         self._kappa = {j: self._kappa[j] for j in knots.tolist()}
+        self._rows = {j: self._rows[j] for j in knots.tolist()}
         return K
 
     def __call__(self, t: np.ndarray) -> np.ndarray:

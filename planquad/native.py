@@ -46,6 +46,9 @@ typedef struct {
   double gamma[3];
   double r0, r1, m_nom;
   double rho_min, rho_max;
+  const double *dx_ref_dg;
+  const double *du_ff_dg;
+  const double *p_zdot;
   long capacity;
   double *rec_x, *rec_u, *rec_cmd, *rec_act;
   long out_of_range;
@@ -163,6 +166,10 @@ class NativeCallback:
         ctx.x_ref, ctx.u_ff, ctx.K = (self._pointer(a) for a in self.table)
         self.force = None if force is None else np.ascontiguousarray(force, dtype=np.float64)
         ctx.force = self.module.ffi.NULL if self.force is None else self._pointer(self.force)
+        if table.p_zdot is not None:
+            self.adaptive_tables = tuple(np.ascontiguousarray(a) for a in
+                                         (table.dx_ref_dg, table.du_ff_dg, table.p_zdot))
+            ctx.dx_ref_dg, ctx.du_ff_dg, ctx.p_zdot = (self._pointer(a) for a in self.adaptive_tables)
 
     @property
     def out_of_range(self) -> int:

@@ -25,6 +25,9 @@ typedef struct {
   double gamma[3];         /* adaptation gains of rho, dg and sigma */
   double r0, r1, m_nom;    /* R's diagonal and the nominal mass */
   double rho_min, rho_max; /* projection bounds of rho */
+  const double *dx_ref_dg; /* (n, 6) the reference's and feedforward's sensitivities to */
+  const double *du_ff_dg;  /* (n, 2) gravity, and P's Zdot row (n, 6): for adapting g   */
+  const double *p_zdot;
   long capacity;           /* rows of the record buffers */
   double *rec_x, *rec_u, *rec_cmd, *rec_act;   /* (capacity, 6), (capacity, 2) x3 */
   long out_of_range;       /* stages whose time fell outside the table */
@@ -46,10 +49,13 @@ void planquad_control(const mjModel *m, mjData *d) {
     d->xfrc_applied[6 * c->body + 2] = c->force[2 * j + 1];
   }
   double x[6], e[8], u[2], cmd[2];
+  /* With adaptation, the reference and feedforward for the estimated gravity (first order). */
+  double dg = c->adaptive ? d->act[c->adapt_act[1]] : 0.0;
   for (int k = 0; k < 6; k++) {
     int i = c->state_index[k];
     x[k] = i < m->nq ? d->qpos[i] : d->qvel[i - m->nq];
     e[k] = x[k] - c->x_ref[6 * j + k];
+    if (c->adaptive) e[k] -= dg * c->dx_ref_dg[6 * j + k];
   }
   int ng = c->n_gain;
   if (ng == 8) {
@@ -61,30 +67,29 @@ void planquad_control(const mjModel *m, mjData *d) {
     double fb = 0.0;
     for (int k = 0; k < ng; k++) fb += K[k] * e[k];
     u[r] = c->u_ff[2 * j + r] - fb;
+    if (c->adaptive) u[r] += dg * c->du_ff_dg[2 * j + r];
   }
   if (c->adaptive) {
-    /* Thrust-channel MRAC (docs/controllers.md): F = rho (F_law + m dg cos theta),
-     * rates -gamma w s with s = b1' P e = R[0,0] K[0,:] e (K = R^-1 B' P). */
-    const double *K0 = c->K + 2 * ng * j, *K1 = K0 + ng;
-    double s_err = 0.0, s_torque = 0.0;
+    /* MRAC (docs/controllers.md): F = rho F_law, M = sigma M_law; rates -gamma w s_i with
+     * s_i = b_i' P e = R_ii K[i,:] e (K = R^-1 B' P) and, for gravity, -gamma P[3,:] e. */
+    const double *K0 = c->K + 2 * ng * j, *K1 = K0 + ng, *P3 = c->p_zdot + 6 * j;
+    double s_thrust = 0.0, s_torque = 0.0, s_gravity = 0.0;
     for (int k = 0; k < 6; k++) {
-      s_err += K0[k] * e[k];
+      s_thrust += K0[k] * e[k];
       s_torque += K1[k] * e[k];
+      s_gravity += P3[k] * e[k];
     }
-    s_err *= c->r0;
+    s_thrust *= c->r0;
     s_torque *= c->r1;
-    double rho = d->act[c->adapt_act[0]], dg = d->act[c->adapt_act[1]];
-    double sigma = d->act[c->adapt_act[2]];
+    double rho = d->act[c->adapt_act[0]], sigma = d->act[c->adapt_act[2]];
+    double rate = -c->gamma[0] * u[0] * s_thrust;
+    if ((rho <= c->rho_min && rate < 0) || (rho >= c->rho_max && rate > 0)) rate = 0.0;
     double srate = -c->gamma[2] * u[1] * s_torque;
     if ((sigma <= c->rho_min && srate < 0) || (sigma >= c->rho_max && srate > 0)) srate = 0.0;
-    d->ctrl[c->adapt_actuator[2]] = srate;
-    double cos_theta = cos(x[4]);
-    double w = u[0] + c->m_nom * dg * cos_theta;
-    double rate = -c->gamma[0] * w * s_err;
-    if ((rho <= c->rho_min && rate < 0) || (rho >= c->rho_max && rate > 0)) rate = 0.0;
     d->ctrl[c->adapt_actuator[0]] = rate;
-    d->ctrl[c->adapt_actuator[1]] = -c->gamma[1] * c->m_nom * cos_theta * s_err;
-    u[0] = rho * w;
+    d->ctrl[c->adapt_actuator[1]] = -c->gamma[1] * s_gravity;
+    d->ctrl[c->adapt_actuator[2]] = srate;
+    u[0] = rho * u[0];
     u[1] = sigma * u[1];
   }
   int saturated = 0;

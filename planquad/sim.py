@@ -65,22 +65,20 @@ class StageCallback:
         self.r, self.m_nom = np.asarray(law.r), law.nominal.mass
 
     def _adapt(self, data, j, x, e, u):
-        """MRAC on both input channels (docs/controllers.md): F = ρ̂ (F_law + m δĝ cos θ),
-        M = σ̂ M_law; rates −γ w s with s = bᵢᵀPe = R_ii K[i,:6] e (as K = R⁻¹BᵀP); ρ̂, σ̂
-        projected on their bounds."""
+        """MRAC (docs/controllers.md): F = ρ̂ F_law, M = σ̂ M_law, the reference and feedforward
+        for g_nom + δĝ; rates −γ u_i s_i with s_i = bᵢᵀPe = R_ii K[i,:6] e (as K = R⁻¹BᵀP) and
+        −γ P[3,:] e for δĝ; ρ̂, σ̂ projected on their bounds."""
         a, low, high = self.adaptation, *self.adaptation.rho_bounds
-        s_err, s_torque = self.r * (self.K[j][:, :6] @ e[:6])
-        rho, dg, sigma = data.act[self.adapt_act]
-        cos_theta = np.cos(x[4])
-        w = u[0] + self.m_nom * dg * cos_theta
-        rate = -a.rates[0] * w * s_err
+        s_thrust, s_torque = self.r * (self.K[j][:, :6] @ e[:6])
+        rho, _, sigma = data.act[self.adapt_act]
+        rate = -a.rates[0] * u[0] * s_thrust
         if (rho <= low and rate < 0) or (rho >= high and rate > 0):
             rate = 0.0
         srate = -a.rates[2] * u[1] * s_torque
         if (sigma <= low and srate < 0) or (sigma >= high and srate > 0):
             srate = 0.0
-        data.ctrl[self.adapters] = rate, -a.rates[1] * self.m_nom * cos_theta * s_err, srate
-        return np.array([rho * w, sigma * u[1]])
+        data.ctrl[self.adapters] = rate, -a.rates[1] * float(self.p_zdot[j] @ e[:6]), srate
+        return np.array([rho * u[0], sigma * u[1]])
 
     def load(self, table: LawTable, *, x_ref_seen=None, force=None) -> None:
         """The block's tables. x_ref_seen (n, 6): the reference minus the sensor noise, since
@@ -88,6 +86,7 @@ class StageCallback:
         self.t0, self.inv_dt, self.n = table.t0, 1.0 / table.dt, len(table.t)
         self.x_ref = table.x_ref if x_ref_seen is None else x_ref_seen
         self.u_ff, self.K, self.force = table.u_ff, table.K, force
+        self.dx_ref_dg, self.du_ff_dg, self.p_zdot = table.dx_ref_dg, table.du_ff_dg, table.p_zdot
 
     def __call__(self, model, data) -> None:
         j = round((data.time - self.t0) * self.inv_dt)
@@ -97,10 +96,15 @@ class StageCallback:
         if self.force is not None:
             data.xfrc_applied[self.body, [0, 2]] = self.force[j]
         x = np.concatenate((data.qpos, data.qvel))[self.state_index]
-        e = x - self.x_ref[j]
+        x_ref, u_ff = self.x_ref[j], self.u_ff[j]
+        if self.adaptation is not None:
+            # The reference and feedforward for the estimated gravity g_nom + δĝ (first order).
+            dg = data.act[self.adapt_act[1]]
+            x_ref, u_ff = x_ref + dg * self.dx_ref_dg[j], u_ff + dg * self.du_ff_dg[j]
+        e = x - x_ref
         if self.integral is not None:
             e = np.concatenate((e, data.act[self.integral]))
-        u = self.u_ff[j] - self.K[j] @ e
+        u = u_ff - self.K[j] @ e
         if self.adaptation is not None:
             u = self._adapt(data, j, x, e, u)
         cmd = self.mix @ u

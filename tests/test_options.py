@@ -195,4 +195,4 @@ def test_adaptation_native_equals_python_and_cuts_the_error(tmp_path):
     full = parse_scenario(case_b.replace("  feedback: lqr", "  feedback: lqr\n  adaptation: true"),
                           source="b", defaults=default_vehicle())
     run_loaded(full, log_path=tmp_path / "a.mcap")
-    assert _rms_last_half(tmp_path / "a.mcap") < 0.2 * 0.151   # measured 0.027 m against 0.151 m
+    assert _rms_last_half(tmp_path / "a.mcap") < 0.01   # measured 0.0040 m against the paper's 0.151 m
