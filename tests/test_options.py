@@ -196,3 +196,19 @@ def test_adaptation_native_equals_python_and_cuts_the_error(tmp_path):
                           source="b", defaults=default_vehicle())
     run_loaded(full, log_path=tmp_path / "a.mcap")
     assert _rms_last_half(tmp_path / "a.mcap") < 0.01   # measured 0.0040 m against the paper's 0.151 m
+
+
+ADAPTIVE_TOL = 1e-3   # m, RMS position error over the last half of Case B with adaptation
+
+
+@pytest.mark.parametrize("thrust_max", [None, 0.45])
+def test_adaptation_tuned_for_case_b_tracks_within_1e_3_and_stays_bounded_saturating(tmp_path, thrust_max):
+    text = (REPO / "scenarios" / "case_b_adaptive.yaml").read_text()
+    if thrust_max:
+        text = text.replace("gain: 0.995}", f"gain: 0.995, thrust_max: {thrust_max}}}")
+    s = parse_scenario(text, source="b", defaults=default_vehicle())
+    result = run_loaded(s, log_path=tmp_path / "a.mcap", fly_unflyable=True)
+    assert result.outcome.status == "completed"
+    assert _rms_last_half(tmp_path / "a.mcap") <= ADAPTIVE_TOL       # measured 6.4e-4 / 6.5e-4 m
+    if thrust_max:
+        assert result.summary["error"]["saturated_steps"] > 0
