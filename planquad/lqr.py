@@ -82,15 +82,15 @@ class GainSchedule:
         # Integral action (LQI): weights on ∫e_X, ∫e_Z; the gains then have 8 columns.
         self.integral = integral
         self._cached: dict[int, np.ndarray] = {}   # the last call's knot gains, by knot index
-        self._kappa: dict[int, float] = {}         # and their κ⁺
-        self._rows: dict[int, np.ndarray] = {}     # and P's Zdot row (6,)
+        self._P: dict[int, np.ndarray] = {}        # and the ARE's P
+        self._kappa: dict[int, float] = {}         # and κ⁺, once asked for
 
     def exact(self, t: np.ndarray) -> np.ndarray:
         """The ARE gain solved at each time itself. t shape (n,) → (n, 2, 6) (or (n, 2, 8) with integral)."""
         return self._solve(t)[0]
 
     def _solve(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(K, κ⁺) at each time: gains (n, 2, 6|8) and eq. (40)'s margin (n,) (NaN with integral)."""
+        """(K, P) at each time: gains (n, 2, 6|8) and the ARE's solutions (n, 6|8, 6|8)."""
         x_ref, u_ff = reference_from_flat(self.trajectory.flat(np.asarray(t, dtype=float), 4),
                                           self.vehicle)
         A, B = jacobians(x_ref, u_ff, self.vehicle)
@@ -100,13 +100,7 @@ class GainSchedule:
             Q = np.diag([*self.weights.Q, *self.integral])
         R = self.weights.R_matrix
         P = solve_care(A, B, Q, R)
-        K = np.linalg.solve(R, np.swapaxes(B, -1, -2) @ P)
-        self._last_rows = P[:, 3, :6]   # the Zdot row of P, for the adaptation of gravity
-        if self.integral is not None:
-            return K, np.full(len(K), np.nan)
-        Q_tilde = Q + np.swapaxes(K, -1, -2) @ R @ K
-        kappa = np.linalg.eigvalsh(Q_tilde)[:, 0] / (2 * np.linalg.eigvalsh(P)[:, -1])
-        return K, kappa
+        return np.linalg.solve(R, np.swapaxes(B, -1, -2) @ P), P
 
     def kappa_plus(self, t: np.ndarray) -> np.ndarray:
         """κ⁺(t) of eq. (40) (corrected) for this design, linear between knots. t sorted (n,) → (n,).
@@ -114,14 +108,22 @@ class GainSchedule:
         At a knot, λ_min(Q + KᵀRK) / (2 λ_max(P)) with P the ARE's solution: with
         Q̃ = Q + KᵀRK the Lyapunov equation A_cᵀP + PA_c = −Q̃ is the ARE itself, so no
         other solve is needed (planquad.margin checks the identity). NaN with integral action.
+        A diagnostic, computed only when asked, from the knots' cached K and P.
         """
         if self.integral is not None:
             return np.full(len(t), np.nan)
         first = math.floor(t[0] / self.spacing)
-        knots = np.arange(first, math.floor(t[-1] / self.spacing) + 2)
-        self._knot_gains(knots)
-        kappa = np.array([self._kappa[j] for j in knots.tolist()])
-        return np.interp(t, knots * self.spacing, kappa)
+        knots = np.arange(first, math.floor(t[-1] / self.spacing) + 2).tolist()
+        self._knot_gains(np.array(knots))
+        missing = [j for j in knots if j not in self._kappa]
+        if missing:
+            K = np.stack([self._cached[j] for j in missing])
+            P = np.stack([self._P[j] for j in missing])
+            R = self.weights.R_matrix
+            Q_tilde = self.weights.Q_matrix + np.swapaxes(K, -1, -2) @ R @ K
+            kappa = np.linalg.eigvalsh(Q_tilde)[:, 0] / (2 * np.linalg.eigvalsh(P)[:, -1])
+            self._kappa.update(zip(missing, kappa.tolist()))
+        return np.interp(t, np.array(knots) * self.spacing, [self._kappa[j] for j in knots])
 
     def zdot_row(self, t: np.ndarray) -> np.ndarray:
         """P(t)[3, :6], the ARE solution's vertical-velocity row, linear between knots. (n, 6).
@@ -130,7 +132,7 @@ class GainSchedule:
         first = math.floor(t[0] / self.spacing)
         knots = np.arange(first, math.floor(t[-1] / self.spacing) + 2)
         self._knot_gains(knots)
-        rows = np.stack([self._rows[j] for j in knots.tolist()])
+        rows = np.stack([self._P[j][3, :6] for j in knots.tolist()])
         return np.stack([np.interp(t, knots * self.spacing, rows[:, k]) for k in range(6)], axis=1)
 
     def _knot_gains(self, knots: np.ndarray) -> np.ndarray:
@@ -141,14 +143,14 @@ class GainSchedule:
         """
         missing = [j for j in knots.tolist() if j not in self._cached]
         if missing:
-            solved, kappa = self._solve(np.array(missing) * self.spacing)
+            solved, P = self._solve(np.array(missing) * self.spacing)
             self._cached.update(zip(missing, solved))
-            self._kappa.update(zip(missing, kappa.tolist()))
-            self._rows.update(zip(missing, self._last_rows))
-        K = np.stack([self._cached[j] for j in knots.tolist()])
-        self._cached = dict(zip(knots.tolist(), K))
-        self._kappa = {j: self._kappa[j] for j in knots.tolist()}
-        self._rows = {j: self._rows[j] for j in knots.tolist()}
+            self._P.update(zip(missing, P))
+        keep = knots.tolist()
+        K = np.stack([self._cached[j] for j in keep])
+        self._cached = dict(zip(keep, K))
+        self._P = {j: self._P[j] for j in keep}
+        self._kappa = {j: self._kappa[j] for j in keep if j in self._kappa}
         return K
 
     def __call__(self, t: np.ndarray) -> np.ndarray:

@@ -274,25 +274,30 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
     saved = np.empty(mujoco.mj_stateSize(model, _STATE))
     losses = [(int(round(loss.at / h)), loss) for loss in disturbances.rotor_losses()]
     gains = model.actuator_gainprm[plant.index.actuators, 0].copy()
+
+    def prepare(start: int):
+        """(steps, table, singular) of the block from `start`: cut at rotor losses and at a
+        singular point of the reference (met when run --force flies an unflyable one)."""
+        n = min(block_steps, n_steps - start, *(step - start for step, _ in losses if step > start))
+        table = law.tabulate(start * h, h / 2, 2 * n + 1)
+        singular = _first_singular_step(table, law)
+        if singular is not None and singular[0]:
+            table = law.tabulate(start * h, h / 2, 2 * singular[0] + 1)
+        return (n if singular is None else singular[0]), table, singular
+
     with control_callback(callback.function), captured_warnings() as warnings, \
             _restored_gains(model, plant.index.actuators, gains):
         start = 0
+        prepared = prepare(0) if n_steps > 0 else None
         while start < n_steps:
             if stop is not None and stop():
                 return Outcome("interrupted", start, "interrupted", kind)
             for step, loss in losses:
                 if step == start:   # blocks are cut at the loss, so it starts exactly there
                     model.actuator_gainprm[plant.index.actuators[loss.rotor - 1], 0] *= 1 - loss.fraction
-            upcoming = [step for step, _ in losses if step > start]
-            n = min(block_steps, n_steps - start, *(step - start for step in upcoming))
-            table = law.tabulate(start * h, h / 2, 2 * n + 1)
-            singular = _first_singular_step(table, law)
-            if singular is not None:
-                # Flying a reference past its singularity (run --force): stop before it.
-                n, singular_reason = singular
-                if n == 0:
-                    return Outcome("diverged", start, singular_reason, kind)
-                table = law.tabulate(start * h, h / 2, 2 * n + 1)
+            n, table, singular = prepared
+            if singular is not None and n == 0:
+                return Outcome("diverged", start, singular[1], kind)
             noise = disturbances.noise(2 * start, len(table.t))
             callback.load(table, x_ref_seen=None if noise is None else table.x_ref - noise,
                           force=disturbances.force(table.t) if disturbances.has_force else None)
@@ -307,6 +312,10 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
             if callback.out_of_range:
                 raise RuntimeError(f"{callback.out_of_range} integrator stages fell outside the "
                                    f"law's table in the block at t = {start * h} s")
+            # The next block's tables now, while the logging thread is idle: it then has
+            # the whole next stepping (GIL released) to write this block.
+            if singular is None and start + n < n_steps:
+                prepared = prepare(start + n)
             if _warned(data):
                 # The steps up to and including the start of the one that warned are sound.
                 k = _first_warning_step(model, data, saved, n)
@@ -324,6 +333,6 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
                 return Outcome("diverged", start + k, reason, kind)
             sink(block)
             if singular is not None:
-                return Outcome("diverged", start + n, singular_reason, kind)
+                return Outcome("diverged", start + n, singular[1], kind)
             start += n
     return Outcome("completed", n_steps, "", kind)
