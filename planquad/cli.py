@@ -72,6 +72,17 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--force", action="store_true", help="overwrite existing logs and figures")
     compare.set_defaults(handler=_compare)
 
+    sweep = commands.add_parser("sweep", help="Monte Carlo or grid sweep of uncertain plants",
+                                description="Fly the scenario's controller on every sample of its "
+                                            "`sweep:` block (all at once, mujoco.batch, sampled-data "
+                                            "law); write results.csv, summary.json and a histogram.")
+    sweep.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
+    sweep.add_argument("--samples", type=int, help="override sweep.samples")
+    sweep.add_argument("--seed", type=int, help="override sweep.seed")
+    sweep.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="DIR")
+    sweep.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    sweep.set_defaults(handler=_sweep)
+
     replay = commands.add_parser("replay", help="describe a log; --verify re-simulates it bit for bit",
                                  description="Print the stored summary and what LOG holds. With "
                                              "--verify, re-simulate from the log's own attachments "
@@ -146,6 +157,27 @@ def _compare(args: argparse.Namespace) -> int:
     plots = plot_logs([r.log_path for _, r in results], args.output / "figures", force=args.force,
                       labels=names)
     print(f"figures: {args.output / 'figures'} ({len(plots.written)} overlays)")
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+
+    from planquad.errors import ScenarioError
+    from planquad.run import load_resolved
+    from planquad.sweep import SweepSpec, run_sweep, write_outputs
+
+    scenario = load_resolved(args.scenario)
+    if scenario.sweep is None:
+        raise ScenarioError(f"{args.scenario}: no `sweep:` block (see docs/sweeps.md)")
+    spec = scenario.sweep
+    overrides = {k: v for k, v in (("samples", args.samples), ("seed", args.seed)) if v is not None}
+    spec = SweepSpec(**{**dataclasses.asdict(spec), **overrides})
+    result = run_sweep(scenario, spec, progress=True)
+    for path in write_outputs(result, args.output, force=args.force):
+        print(path)
+    print(json.dumps(result.summary(), indent=2))
     return 0
 
 

@@ -69,6 +69,7 @@ class Scenario:
     model_file: pathlib.Path | None = None       # the MJCF to fly instead of the shipped one
     controller: ControllerOptions = ControllerOptions()   # the options beyond the paper's law
     disturbances: Disturbances = Disturbances()
+    sweep: "SweepSpec | None" = None              # Monte Carlo / grid sweep (planquad sweep)
 
     @property
     def n_steps(self) -> int:
@@ -300,6 +301,37 @@ def _disturbance_list(value):
     raise _expected("a list of disturbances (each a mapping with a type)")
 
 
+def _distribution(value):
+    if (isinstance(value, dict) and len(value) == 1
+            and next(iter(value)) in ("uniform", "normal", "loguniform")):
+        pair = next(iter(value.values()))
+        if (isinstance(pair, list) and len(pair) == 2
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                        for v in pair)):
+            return value
+    raise _expected("{uniform: [low, high]}, {normal: [mean, std]} or {loguniform: [low, high]}")
+
+
+def _grid_values(value):
+    if (isinstance(value, list) and value and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
+        return value
+    raise _expected("a list of numbers")
+
+
+def _count(value):
+    if isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= 1_000_000:
+        return value
+    raise _expected("a whole number from 1 to 1000000")
+
+
+class _SweepSpec(_Block):
+    samples: Annotated[int, PlainValidator(_count)] = 100
+    seed: Annotated[int, PlainValidator(_seed)] = 0
+    vary: dict[str, Annotated[dict, PlainValidator(_distribution)]] = {}
+    grid: dict[str, Annotated[list, PlainValidator(_grid_values)]] = {}
+
+
 INTEGRAL_WEIGHTS = (1000.0, 1000.0)   # LQI weights on ∫e_X, ∫e_Z (beside the default Q = 10·I)
 
 
@@ -356,6 +388,7 @@ class _ScenarioSpec(_Block):
     abort: _AbortSpec = Field(default_factory=_AbortSpec)
     log: _string("a file path", bool) = None   # None: logs/<name>.mcap
     model_file: _string("an MJCF file path", bool) = None   # None: models/planar_quad.xml
+    sweep: _SweepSpec = None
     disturbances: Annotated[list[Annotated[_WindSpec | _GustSpec | _RandomForceSpec | _SensorNoiseSpec
                                            | _RotorLossSpec, Field(discriminator="type")]],
                             BeforeValidator(_disturbance_list)] = []
@@ -583,6 +616,21 @@ def _lag(option, plant_lag, source, lines) -> Actuator | None:
     return Actuator(time_constant=option.time_constant, gain=option.gain)
 
 
+def _sweep(block, source: str, lines: dict):
+    """The sweep block as a SweepSpec; its consistency errors carry the block's line."""
+    if block is None:
+        return None
+    from planquad.sweep import SweepSpec
+
+    try:
+        return SweepSpec(samples=block.samples, seed=block.seed,
+                         vary=tuple((f, *next(iter(d.items()))[:1], *next(iter(d.values())))
+                                    for f, d in block.vary.items()),
+                         grid=tuple((f, tuple(float(v) for v in values)) for f, values in block.grid.items()))
+    except ScenarioError as error:
+        raise ScenarioError(f"{source}:{lines.get(('sweep',), 1)}: {error}") from None
+
+
 def parse_scenario(text: str, *, source: str, defaults: Vehicle,
                    path: pathlib.Path | None = None) -> Scenario:
     """Validate scenario YAML. `defaults` is the MJCF vehicle; `path` gives the default name."""
@@ -616,7 +664,7 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
         gain_spacing=controller.gain_spacing, initial_state=spec.initial_state,
         abort_position_error=spec.abort.position_error,
         log=pathlib.Path(spec.log if spec.log is not None else f"logs/{name}.mcap"),
-        source=source, text=text, path=path,
+        source=source, text=text, path=path, sweep=_sweep(spec.sweep, source, lines),
         disturbances=Disturbances(tuple(
             _DISTURBANCES[d.type](**{k: (int(v) if k == "rotor" else v)
                                      for k, v in d.model_dump(exclude={"type"}).items()})

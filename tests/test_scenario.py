@@ -133,7 +133,7 @@ def test_shipped_scenarios_load(path):
 def test_unknown_top_level_field():
     assert error("name: a\n\nduraton: 3\n") == (
         "x.yaml:3: duraton: unknown field (expected one of: name, description, duration, "
-        "timestep, integrator, trajectory, model, plant, controller, initial_state, abort, log, model_file, disturbances)")
+        "timestep, integrator, trajectory, model, plant, controller, initial_state, abort, log, model_file, sweep, disturbances)")
 
 
 def test_unknown_nested_field():
