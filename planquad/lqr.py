@@ -112,9 +112,7 @@ class GainSchedule:
         """
         if self.integral is not None:
             return np.full(len(t), np.nan)
-        first = math.floor(t[0] / self.spacing)
-        knots = np.arange(first, math.floor(t[-1] / self.spacing) + 2).tolist()
-        self._knot_gains(np.array(knots))
+        knots = self._knots_solved_around(t).tolist()
         missing = [j for j in knots if j not in self._kappa]
         if missing:
             K = np.stack([self._cached[j] for j in missing])
@@ -129,11 +127,15 @@ class GainSchedule:
         """P(t)[3, :6], the ARE solution's vertical-velocity row, linear between knots. (n, 6).
 
         The adaptation of gravity needs e4ᵀ P e (gravity enters Zddot alone)."""
-        first = math.floor(t[0] / self.spacing)
-        knots = np.arange(first, math.floor(t[-1] / self.spacing) + 2)
-        self._knot_gains(knots)
+        knots = self._knots_solved_around(t)
         rows = np.stack([self._P[j][3, :6] for j in knots.tolist()])
         return np.stack([np.interp(t, knots * self.spacing, rows[:, k]) for k in range(6)], axis=1)
+
+    def _knots_solved_around(self, t: np.ndarray) -> np.ndarray:
+        """Indices of the knots bracketing sorted times t, solved (cached) for linear interpolation."""
+        knots = np.arange(math.floor(t[0] / self.spacing), math.floor(t[-1] / self.spacing) + 2)
+        self._knot_gains(knots)
+        return knots
 
     def _knot_gains(self, knots: np.ndarray) -> np.ndarray:
         """K at knots j·spacing, shape (len(knots), 2, 6), reusing the previous call's overlap.

@@ -161,17 +161,12 @@ class Plant:
 
     def clamped(self, ctrl: np.ndarray) -> np.ndarray:
         """Commands clamped to their actuators' ctrlrange where limited, as MuJoCo does. (..., 2)."""
-        ids = self.index.actuators
-        limited = self.model.actuator_ctrllimited[ids].astype(bool)
-        low, high = self.model.actuator_ctrlrange[ids].T
-        return np.where(limited, np.clip(ctrl, low, high), ctrl)
+        return np.clip(ctrl, *self.command_range())   # ±inf bounds leave unlimited ones as they are
 
     def saturated(self, ctrl: np.ndarray) -> np.ndarray:
         """1.0 where a command lies outside its actuator's ctrlrange (MuJoCo clamps it). (n, 2)."""
-        ids = self.index.actuators
-        limited = self.model.actuator_ctrllimited[ids].astype(bool)
-        low, high = self.model.actuator_ctrlrange[ids].T
-        return (limited & ((ctrl < low) | (ctrl > high))).astype(float)
+        low, high = self.command_range()
+        return ((ctrl < low) | (ctrl > high)).astype(float)
 
     def applied_thrust(self, ctrl: np.ndarray, act: np.ndarray) -> np.ndarray:
         """actuator_force as MuJoCo computes it for these actuators. ctrl, act (n, 2) → (n, 2).

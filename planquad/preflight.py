@@ -52,9 +52,8 @@ class Report:
         return self.violation is None
 
 
-def _series(t: np.ndarray, trajectory, nominal) -> dict[str, np.ndarray]:
-    """The checked quantities at times t (n,), each shape (n,)."""
-    flat = trajectory.flat(t, 4)
+def _series(t: np.ndarray, flat: np.ndarray, nominal) -> dict[str, np.ndarray]:
+    """The checked quantities at times t (n,) from the reference's flat (n, 2, 5), each shape (n,)."""
     with np.errstate(all="ignore"):
         x, u = reference_from_flat(flat, nominal)
         thrust = thrust_from_input(u, nominal.arm)
@@ -90,15 +89,15 @@ def check(scenario) -> Report:
     for start in range(0, n, BLOCK):
         # One grid point beyond each end, for central differences of the thrust.
         t = np.arange(start - 1, min(start + BLOCK, n) + 1) * dt
-        series = _series(t, scenario.trajectory, scenario.model)
+        flat = scenario.trajectory.flat(t, 4)
+        series = _series(t, flat, scenario.model)
         for r in ("F1", "F2"):
             series[r + "dot"] = np.gradient(series[r], dt)
         inner = slice(1, -1)
         for key, extreme in extremes.items():
             extreme.update(t[inner], series[key][inner])
         if violation is None:
-            found = [v for v in (first_violation(t[inner], scenario.trajectory.flat(t[inner], 4),
-                                                 scenario.model),
+            found = [v for v in (first_violation(t[inner], flat[inner], scenario.model),
                                  _limit_violation(t[inner], {k: v[inner] for k, v in series.items()},
                                                   scenario.actuator)) if v is not None]
             violation = min(found, key=lambda v: v.time) if found else None
@@ -132,7 +131,7 @@ def plot_margins(scenario, path) -> None:
     from matplotlib.figure import Figure
 
     t = np.linspace(0.0, scenario.duration, PLOT_POINTS)
-    series = _series(t, scenario.trajectory, scenario.model)
+    series = _series(t, scenario.trajectory.flat(t, 4), scenario.model)
     figure = Figure(figsize=(10, 9), dpi=120)
     axes = figure.subplots(4, 1, sharex=True)
     for r, color in (("F1", "tab:red"), ("F2", "tab:blue")):

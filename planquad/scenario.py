@@ -242,10 +242,13 @@ class _LagSpec(_Block):
     gain: _Positive = 1.0
 
 
-def _lag_compensation(value):
-    if isinstance(value, bool) or isinstance(value, dict):
-        return value
-    raise _expected("true, false or a mapping of time_constant, gain")
+def _switch(what: str):
+    """An option given as true/false or as a mapping of its settings (checked by its model)."""
+    def check(value):
+        if isinstance(value, (bool, dict)):
+            return value
+        raise _expected(f"true, false or a mapping of {what}")
+    return BeforeValidator(check)
 
 
 def _seed(value):
@@ -339,20 +342,8 @@ class _IntegralSpec(_Block):
     weights: _numbers(2, _Positive, "numbers > 0") = INTEGRAL_WEIGHTS
 
 
-def _integral(value):
-    if isinstance(value, bool) or isinstance(value, dict):
-        return value
-    raise _expected("true, false or a mapping of weights")
-
-
 class _AdaptationSpec(_Block):
     rates: _numbers(3, _Positive, "numbers > 0") = Adaptation.rates
-
-
-def _adaptation(value):
-    if isinstance(value, bool) or isinstance(value, dict):
-        return value
-    raise _expected("true, false or a mapping of rates")
 
 
 class _ControllerSpec(_Block):
@@ -360,9 +351,9 @@ class _ControllerSpec(_Block):
     feedforward: _one_of("inversion", "hover") = "inversion"
     gain: _one_of("frozen", "finite_horizon", "hover") = "frozen"
     Qf: _one_of("zero", "Q", "are") = "zero"
-    lag_compensation: Annotated[bool | _LagSpec, BeforeValidator(_lag_compensation)] = False
-    integral: Annotated[bool | _IntegralSpec, BeforeValidator(_integral)] = False
-    adaptation: Annotated[bool | _AdaptationSpec, BeforeValidator(_adaptation)] = False
+    lag_compensation: Annotated[bool | _LagSpec, _switch("time_constant, gain")] = False
+    integral: Annotated[bool | _IntegralSpec, _switch("weights")] = False
+    adaptation: Annotated[bool | _AdaptationSpec, _switch("rates")] = False
     Q: _numbers(6, _NonNegative, "numbers >= 0") = (10.0,) * 6
     R: _numbers(2, _Positive, "numbers > 0") = (1.0, 1.0)
     gain_spacing: _Positive = 0.1
