@@ -74,13 +74,28 @@ def _parser() -> argparse.ArgumentParser:
 
     sweep = commands.add_parser("sweep", help="Monte Carlo or grid sweep of uncertain plants",
                                 description="Fly the scenario's controller on every sample of its "
-                                            "`sweep:` block (all at once, mujoco.batch, sampled-data "
-                                            "law); write results.csv, summary.json and a histogram.")
+                                            "`sweep:` block (mujoco.batch, the law sampled at each "
+                                            "step); write results.csv/.parquet, summary.json, a "
+                                            "histogram and, for a 2-field grid, a heatmap.")
     sweep.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
     sweep.add_argument("--samples", type=int, help="override sweep.samples")
     sweep.add_argument("--seed", type=int, help="override sweep.seed")
     sweep.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="DIR")
     sweep.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    sweep.add_argument("--export-sample", type=int, metavar="K",
+                       help="write sample K's scenario to DIR/sample-K.yaml (planquad run reproduces "
+                            "its row) and stop")
+    sweep.add_argument("--logs", choices=("none", "failures", "all"), default="none",
+                       help="also re-run these samples alone into DIR/logs/sample-K.mcap (default none)")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="run the shards on a Dask LocalCluster of N processes started here")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run the shards on the Dask cluster at ADDRESS (tcp://host:8786)")
+    sweep.add_argument("--shard-size", type=int, default=None, metavar="N",
+                       help="samples per shard (default 250)")
+    sweep.add_argument("--threads", type=int, default=2, metavar="N",
+                       help="batch threads without a cluster (default 2)")
     sweep.set_defaults(handler=_sweep)
 
     replay = commands.add_parser("replay", help="describe a log; --verify re-simulates it bit for bit",
@@ -164,20 +179,55 @@ def _sweep(args: argparse.Namespace) -> int:
     import dataclasses
     import json
 
-    from planquad.errors import ScenarioError
-    from planquad.run import load_resolved
-    from planquad.sweep import SweepSpec, run_sweep, write_outputs
+    from planquad import preflight
+    from planquad.cluster import open_client
+    from planquad.errors import InfeasibleReference, OutputError, ScenarioError
+    from planquad.run import load_resolved, lyapunov_margin
+    from planquad.sweep import SHARD_SIZE, SweepFailed, SweepSpec, check_samples, run_sweep, sample_yaml
+    from planquad.sweep_report import check_outputs, write_outputs, write_sample_logs
 
     scenario = load_resolved(args.scenario)
     if scenario.sweep is None:
         raise ScenarioError(f"{args.scenario}: no `sweep:` block (see docs/sweeps.md)")
-    spec = scenario.sweep
     overrides = {k: v for k, v in (("samples", args.samples), ("seed", args.seed)) if v is not None}
-    spec = SweepSpec(**{**dataclasses.asdict(spec), **overrides})
-    result = run_sweep(scenario, spec, progress=True)
-    for path in write_outputs(result, args.output, force=args.force):
+    spec = SweepSpec(**{**dataclasses.asdict(scenario.sweep), **overrides})
+    if args.shard_size is not None and args.shard_size < 1:
+        raise ScenarioError(f"--shard-size {args.shard_size}: expected 1 or more")
+    if args.export_sample is not None:
+        values = spec.draw()
+        if not 0 <= args.export_sample < len(values):
+            raise ScenarioError(f"--export-sample {args.export_sample}: the sweep has samples "
+                                f"0..{len(values) - 1}")
+        path = args.output / f"sample-{args.export_sample}.yaml"
+        if path.exists() and not args.force:
+            raise OutputError(f"{path}: exists; pass --force to overwrite it")
+        args.output.mkdir(parents=True, exist_ok=True)
+        path.write_text(sample_yaml(scenario, spec.fields, values[args.export_sample], args.export_sample))
+        print(f"{path}\nrun it alone: planquad run {path}")
+        return 0
+    report = preflight.check(scenario)
+    if not report.flyable:
+        raise InfeasibleReference(report.violation.message() + " (planquad check shows the margins)")
+    check_samples(scenario, spec)
+    check_outputs(args.output, spec, force=args.force)
+    with open_client(scheduler=args.scheduler, workers=args.workers) as client:
+        result = run_sweep(scenario, spec, client=client, shard_size=args.shard_size or SHARD_SIZE,
+                           nthread=args.threads, progress=True)
+    extra = {"scenario": scenario.name, "fields": spec.fields, "seed": spec.seed,
+             "grid": bool(spec.grid), "engine": args.scheduler or (f"LocalCluster({args.workers})"
+                                                                if args.workers else "local"),
+             "sampling": "step",
+             # The law is designed on the nominal model, so its margin is every sample's.
+             "lyapunov_margin": lyapunov_margin(scenario, scenario.duration)}
+    for path in write_outputs(result, spec, args.output, extra=extra, force=args.force):
         print(path)
+    if args.logs != "none":
+        logs = write_sample_logs(scenario, result, args.logs, args.output, force=args.force)
+        print(f"{len(logs)} sample logs in {args.output / 'logs'}")
     print(json.dumps(result.summary(), indent=2))
+    if result.lost:
+        raise SweepFailed(f"{len(result.lost)} shard(s) lost, their rows have status 'lost': "
+                          + "; ".join(result.lost))
     return 0
 
 

@@ -113,12 +113,17 @@ class TrackingLaw:
         K = self.gains(t)
         return K / self.lag.gain if self.lag is not None else K
 
-    def tabulate(self, t0: float, dt: float, n: int) -> LawTable:
-        """Evaluate on t0 + j·dt for j = 0..n−1 (computed as (t0/dt + j)·dt, exactly on the grid)."""
+    def tabulate(self, t0: float, dt: float, n: int, *, per_step: int = 2) -> LawTable:
+        """Evaluate on t0 + j·dt for j = 0..n−1 (computed as (t0/dt + j)·dt, exactly on the grid).
+
+        per_step: grid points per physics step (2: RK4's half steps, 1: the step grid);
+        κ⁺, logged once per step, is evaluated at the step starts only.
+        """
         t = (round(t0 / dt) + np.arange(n)) * dt
         flat, x_ref, u_ff = self.reference(t)
         kappa_plus = getattr(self.gains, "kappa_plus", None)
-        kappa = kappa_plus(t[::2]).repeat(2)[:n] if kappa_plus else np.full(n, np.nan)
+        kappa = (kappa_plus(t[::per_step]).repeat(per_step)[:n] if kappa_plus
+                 else np.full(n, np.nan))
         adapt = {}
         if self.adaptation is not None:
             dx, du = gravity_sensitivity(flat, self.nominal)

@@ -25,6 +25,7 @@ from planquad.pipeline import BackgroundSink
 from planquad.plant import MODEL_PATH, build_plant, default_vehicle
 from planquad.recording import RunLogWriter
 from planquad.scenario import Scenario, load_scenario
+from planquad.sampled import simulate_sampled
 from planquad.signals import stop_on_signals
 from planquad.sim import Outcome, simulate
 
@@ -171,7 +172,8 @@ def run_loaded(scenario: Scenario, *, log_path: pathlib.Path | None = None, over
                           arm=scenario.plant.arm, metadata=metadata,
                           attachments=referenced_files(scenario)) as log:
             with stop_on_signals() as stop:
-                outcome = simulate_logged(plant, law, log, stats, n_steps=scenario.n_steps, x0=x0,
+                outcome = simulate_logged(plant, law, log, stats, sampling=scenario.controller.sampling,
+                                          n_steps=scenario.n_steps, x0=x0,
                                           max_position_error=scenario.abort_position_error, stop=stop,
                                           disturbances=scenario.disturbances)
                 if outcome.status == "interrupted":
@@ -184,14 +186,17 @@ def run_loaded(scenario: Scenario, *, log_path: pathlib.Path | None = None, over
     return RunResult(scenario, log_path, outcome, summary)
 
 
-def simulate_logged(plant, law: TrackingLaw, log: RunLogWriter, stats: TrackingStats, **options) -> Outcome:
-    """simulate() with every block logged and measured on a worker thread (overlapping the stepping)."""
+def simulate_logged(plant, law: TrackingLaw, log: RunLogWriter, stats: TrackingStats, *,
+                    sampling: str = "continuous", **options) -> Outcome:
+    """simulate() (or, sampling "step", simulate_sampled()) with every block logged and measured
+    on a worker thread (overlapping the stepping)."""
     def sink(block):
         log.write_block(block)
         stats.update(block)
 
+    engine = simulate if sampling == "continuous" else simulate_sampled
     with BackgroundSink(sink) as background, _quick_thread_switches():
-        return simulate(plant, law, sink=background, **options)
+        return engine(plant, law, sink=background, **options)
 
 
 def _give_up_on_log(path: pathlib.Path, error: OSError, steps: int) -> str:

@@ -42,6 +42,7 @@ class ControllerOptions:
     lag_compensation: Actuator | None = None   # the nominal lag the command inverts
     integral: tuple[float, float] | None = None   # LQI weights on ∫e_X, ∫e_Z; None: off
     adaptation: Adaptation | None = None         # thrust-channel MRAC; None: off
+    sampling: str = "continuous"       # continuous (at every integrator stage) | step (held over each step)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -306,13 +307,14 @@ def _disturbance_list(value):
 
 def _distribution(value):
     if (isinstance(value, dict) and len(value) == 1
-            and next(iter(value)) in ("uniform", "normal", "loguniform")):
+            and next(iter(value)) in ("uniform", "normal", "loguniform", "integers")):
         pair = next(iter(value.values()))
         if (isinstance(pair, list) and len(pair) == 2
                 and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                         for v in pair)):
             return value
-    raise _expected("{uniform: [low, high]}, {normal: [mean, std]} or {loguniform: [low, high]}")
+    raise _expected("{uniform: [low, high]}, {normal: [mean, std]}, {loguniform: [low, high]} "
+                    "or {integers: [low, high]}")
 
 
 def _grid_values(value):
@@ -357,6 +359,7 @@ class _ControllerSpec(_Block):
     Q: _numbers(6, _NonNegative, "numbers >= 0") = (10.0,) * 6
     R: _numbers(2, _Positive, "numbers > 0") = (1.0, 1.0)
     gain_spacing: _Positive = 0.1
+    sampling: _one_of("continuous", "step") = "continuous"
 
 
 class _AbortSpec(_Block):
@@ -466,6 +469,11 @@ def _line_map(root: yaml.Node, source: str) -> dict[tuple, int]:
 
     walk(root, ())
     return lines
+
+
+def read_yaml(text: str) -> Any:
+    """A scenario's YAML as plain data, read as parse_scenario reads it (1e-3 is a float)."""
+    return _load_yaml(text, "scenario")[0]
 
 
 def _load_yaml(text: str, source: str) -> tuple[Any, dict[tuple, int]]:
@@ -607,6 +615,14 @@ def _lag(option, plant_lag, source, lines) -> Actuator | None:
     return Actuator(time_constant=option.time_constant, gain=option.gain)
 
 
+def _sampling(controller, source: str, lines: dict) -> str:
+    if controller.sampling == "step" and controller.adaptation is not False:
+        raise _problem(source, lines.get(("controller", "sampling"), 1), ("controller", "sampling"),
+                       "adaptation runs only with sampling: continuous; remove controller.adaptation "
+                       "or set sampling: continuous")
+    return controller.sampling
+
+
 def _sweep(block, source: str, lines: dict):
     """The sweep block as a SweepSpec; its consistency errors carry the block's line."""
     if block is None:
@@ -650,7 +666,8 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
             integral=(None if controller.integral is False else INTEGRAL_WEIGHTS
                       if controller.integral is True else tuple(controller.integral.weights)),
             adaptation=(None if controller.adaptation is False else Adaptation()
-                        if controller.adaptation is True else Adaptation(tuple(controller.adaptation.rates)))),
+                        if controller.adaptation is True else Adaptation(tuple(controller.adaptation.rates))),
+            sampling=_sampling(controller, source, lines)),
         weights=LqrWeights(Q=tuple(controller.Q), R=tuple(controller.R)),
         gain_spacing=controller.gain_spacing, initial_state=spec.initial_state,
         abort_position_error=spec.abort.position_error,

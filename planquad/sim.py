@@ -174,11 +174,10 @@ def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, s
                f"abort.position_error = {max_position_error:g} m (x = {_state(block.x[i])})")
 
 
-def _first_singular_step(table: LawTable, law: TrackingLaw) -> tuple[int, str] | None:
-    """(steps before the reference's first singular point in the table, reason), or None.
+def singular_point(table: LawTable, law: TrackingLaw) -> tuple[int, str] | None:
+    """(grid index of the reference's first singular point in the table, reason), or None.
 
-    Only a forced run (run --force) meets one. Step i needs its whole stage
-    stencil (grid points 2i .. 2i+2) to be regular.
+    Only a forced run (run --force) meets one.
     """
     # Cheap test on what the table holds; the full diagnosis only on the failure path.
     regular = ((table.flat[:, 1, 2] + law.nominal.gravity > 0) & (np.abs(table.x_ref[:, 4]) < np.pi / 2)
@@ -189,7 +188,14 @@ def _first_singular_step(table: LawTable, law: TrackingLaw) -> tuple[int, str] |
     j = int(np.argmax(~regular))
     violation = first_violation(table.t[j:j + 1], table.flat[j:j + 1], law.nominal, singular_only=True)
     why = violation.message() if violation else f"non-finite feedforward or gain at t = {table.t[j]:.4f} s"
-    return max(j - 1, 0) // 2, f"{why} (met mid-run)"
+    return j, f"{why} (met mid-run)"
+
+
+def _first_singular_step(table: LawTable, law: TrackingLaw) -> tuple[int, str] | None:
+    """(steps before the first singular point, reason), or None: step i needs its whole
+    stage stencil (half-step grid points 2i .. 2i+2) to be regular."""
+    point = singular_point(table, law)
+    return None if point is None else (max(point[0] - 1, 0) // 2, point[1])
 
 
 def _state(x: np.ndarray) -> str:

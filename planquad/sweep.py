@@ -1,14 +1,12 @@
-"""Monte Carlo robustness sweeps on one machine: many uncertain plants, one controller.
+"""Monte Carlo and grid sweeps: many uncertain plants, one controller.
 
-Every sample is the scenario's plant with some fields drawn (seeded) or taken from a
-grid; all samples step together in `mujoco.batch.Batch` (native threads, GIL
-released). A batch refuses Python callbacks, so the law here is sampled-data: the
-same tabulated law (the controller believes the same nominal model for every
-sample, so one table serves all) evaluated at each step's start and held over the
-step (zero-order hold), vectorised over the samples.
-
-Not built yet (issue 7): `controller.sampling: step` in `planquad run` (to re-run a
-row alone), `--export-sample`, Parquet output, the heatmap, and the Dask engine.
+Every sample is the scenario's plant with some fields drawn (seeded) or taken from
+a grid. Samples run in shards; a shard steps its samples together in a
+`mujoco.batch.Batch` under the sampled-data law (planquad.sampled), on this
+machine or on the workers of a Dask cluster (planquad.cluster). A sample's row
+depends only on its own values, never on its shard or worker, so the same spec
+and seed give the same table however the work is cut; and a sample run alone
+(`--export-sample`, then `planquad run`) reproduces its row bit for bit.
 """
 
 from __future__ import annotations
@@ -16,16 +14,32 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+from typing import Callable
 
 import numpy as np
 
-from planquad.errors import ScenarioError
+from planquad.errors import PlanquadError, ScenarioError
 
 # What a sweep may vary, and how it lands in the scenario.
-FIELDS = ("plant.mass", "plant.gravity", "plant.inertia", "plant.arm",
-          "plant.actuator.time_constant", "plant.actuator.gain")
-DISTRIBUTIONS = ("uniform", "normal", "loguniform")
+PLANT_FIELDS = ("plant.mass", "plant.gravity", "plant.inertia", "plant.arm",
+                "plant.actuator.time_constant", "plant.actuator.gain")
+SEED_FIELD = "disturbances.seed"       # the seed of every seeded disturbance (random_force, sensor_noise)
+FIELDS = PLANT_FIELDS + (SEED_FIELD,)
+DISTRIBUTIONS = ("uniform", "normal", "loguniform", "integers")
 MAX_SAMPLES = 1_000_000
+SHARD_SIZE = 250        # samples per shard: ~60 MB of block buffers, and work to share among workers
+
+# The result table's columns after the sample index and the varied fields.
+METRICS = ("rms_position_error", "max_position_error", "rms_X", "rms_Z", "rms_theta", "max_abs_theta",
+           "saturated_steps", "peak_thrust", "steps", "status", "diverged_at", "reason")
+SUCCESS = ("completed the scenario's duration without a non-finite state, a MuJoCo warning, or a "
+           "position error beyond abort.position_error")
+
+
+class SweepFailed(PlanquadError):
+    """Shards were lost (their worker died, after the retries): the table holds the rest."""
+
+    exit_code = 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,10 +59,15 @@ class SweepSpec:
                                     f"got {kind!r}")
             if kind in ("uniform", "loguniform") and not a < b:
                 raise ScenarioError(f"sweep.vary.{field}: expected low < high, got [{a}, {b}]")
+            if kind == "integers" and not (a == int(a) and b == int(b) and a <= b):
+                raise ScenarioError(f"sweep.vary.{field}: integers needs whole numbers low <= high, "
+                                    f"got [{a}, {b}]")
             if kind == "loguniform" and a <= 0:
                 raise ScenarioError(f"sweep.vary.{field}: loguniform needs low > 0, got {a}")
             if kind == "normal" and not b > 0:
                 raise ScenarioError(f"sweep.vary.{field}: expected a standard deviation > 0, got {b}")
+            if field == SEED_FIELD and kind != "integers":
+                raise ScenarioError(f"sweep.vary.{field}: a seed takes {{integers: [low, high]}}")
         for field, values in self.grid:
             _check_field(field)
             if not values:
@@ -73,6 +92,8 @@ class SweepSpec:
                 columns.append(rng.uniform(a, b, self.samples))
             elif kind == "normal":
                 columns.append(rng.normal(a, b, self.samples))
+            elif kind == "integers":
+                columns.append(rng.integers(int(a), int(b), self.samples, endpoint=True).astype(float))
             else:
                 columns.append(np.exp(rng.uniform(math.log(a), math.log(b), self.samples)))
         return np.stack(columns, axis=1)
@@ -84,9 +105,22 @@ def _check_field(field: str) -> None:
 
 
 def sample_scenario(scenario, fields: list[str], row: np.ndarray, index: int):
-    """The scenario with sample `index`'s values; a non-physical value is refused by name."""
-    plant, actuator = scenario.plant, scenario.actuator
+    """The scenario with sample `index`'s values, law sampled per step; bad values refused by name."""
+    from planquad.disturbances import Disturbances
+
+    plant, actuator, disturbances = scenario.plant, scenario.actuator, scenario.disturbances
     for field, value in zip(fields, row.tolist()):
+        if field == SEED_FIELD:
+            if not (value == int(value) and value >= 0):
+                raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected a whole "
+                                    f"number >= 0")
+            seeded = [d for d in disturbances.items if hasattr(d, "seed")]
+            if not seeded:
+                raise ScenarioError(f"sweep: {field} needs a random_force or sensor_noise disturbance "
+                                    f"in the scenario")
+            disturbances = Disturbances(tuple(dataclasses.replace(d, seed=int(value)) if hasattr(d, "seed")
+                                              else d for d in disturbances.items))
+            continue
         if not (math.isfinite(value) and value > 0):
             raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected > 0 "
                                 f"(narrow the distribution)")
@@ -97,128 +131,162 @@ def sample_scenario(scenario, fields: list[str], row: np.ndarray, index: int):
             actuator = dataclasses.replace(actuator, **{name: value})
         else:
             plant = dataclasses.replace(plant, **{name: value})
-    return dataclasses.replace(scenario, plant=plant, actuator=actuator)
+    return dataclasses.replace(scenario, plant=plant, actuator=actuator, disturbances=disturbances,
+                               controller=dataclasses.replace(scenario.controller, sampling="step"))
+
+
+def run_shard(scenario, fields: list[str], values: np.ndarray, first: int, nthread: int = 1,
+              on_progress: Callable[[float], None] | None = None) -> dict[str, np.ndarray]:
+    """Rows first .. first+len(values)−1 of a sweep, as columns (METRICS). Runs where it is called:
+    in this process, or on a cluster worker."""
+    from planquad.metrics import TrackingStats
+    from planquad.run import initial_state, law_for, plant_for
+    from planquad.sampled import SampledLoop
+
+    samples = [sample_scenario(scenario, fields, row, first + i) for i, row in enumerate(values)]
+    S, n_steps = len(samples), scenario.n_steps
+    loop = SampledLoop([plant_for(s) for s in samples], law_for(scenario), initial_state(scenario),
+                       max_position_error=scenario.abort_position_error,
+                       disturbances=[s.disturbances for s in samples], nthread=nthread)
+    stats = TrackingStats(S)
+
+    def measure(block):
+        stats.update_arrays(block.x, block.table.x_ref, block.saturated, block.thrust, block.alive)
+        if on_progress is not None:
+            on_progress(len(block.table.t) * S / n_steps)
+
+    loop.run(n_steps, measure)
+    rms = stats.rms()
+    diverged = loop.diverged_step >= 0
+    return {"rms_position_error": stats.rms_position(), "max_position_error": stats.max_position,
+            "rms_X": rms[:, 0], "rms_Z": rms[:, 1], "rms_theta": rms[:, 2],
+            "max_abs_theta": stats.max_abs[:, 2], "saturated_steps": stats.saturated,
+            "peak_thrust": stats.peak, "steps": stats.steps,
+            "status": np.where(diverged, "diverged", "ok"),
+            "diverged_at": np.where(diverged, loop.diverged_step * scenario.timestep, np.nan),
+            "reason": np.array(loop.reasons, dtype=object)}
 
 
 @dataclasses.dataclass(frozen=True)
 class SweepResult:
+    """The table: columns "sample", the varied fields, then METRICS; one entry per sample."""
+
     fields: list[str]
-    values: np.ndarray          # (S, F)
-    rms_error: np.ndarray       # (S,) RMS position error, m
-    max_error: np.ndarray       # (S,) max position error, m
-    saturated_steps: np.ndarray  # (S,)
-    diverged: np.ndarray        # (S,) bool
-    diverged_at: np.ndarray     # (S,) s, NaN if not
+    columns: dict[str, np.ndarray]
+    lost: list[str] = dataclasses.field(default_factory=list)   # why each lost shard was lost
+
+    @property
+    def values(self) -> np.ndarray:
+        return np.stack([self.columns[f] for f in self.fields], axis=1)
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.columns["status"] == "ok"
 
     def summary(self) -> dict:
-        ok = ~self.diverged
-        rms = self.rms_error[ok]
-        worst = np.sort(rms)[::-1][:max(1, int(math.ceil(0.05 * len(rms))))] if len(rms) else rms
-        return {"samples": int(len(self.diverged)),
-                "success_rate": float(ok.mean()),
-                "success": "completed without diverging (non-finite state or error beyond abort.position_error)",
-                "rms_error_percentiles": {f"p{p}": float(np.percentile(rms, p)) for p in (50, 90, 99)}
-                if len(rms) else {},
-                "rms_error_cvar95": float(worst.mean()) if len(rms) else None}
+        status = self.columns["status"]
+        ok, flown = self.ok, status != "lost"
+        rms, worst = self.columns["rms_position_error"][ok], self.columns["max_position_error"][ok]
+        tail = np.sort(rms)[::-1][:max(1, math.ceil(0.05 * len(rms)))] if len(rms) else rms
+
+        def percentiles(v):
+            return {f"p{p}": float(np.percentile(v, p)) for p in (50, 90, 99)} if len(v) else {}
+
+        return {"samples": int(len(status)), "flown": int(flown.sum()), "lost": int((~flown).sum()),
+                "success_rate": float(ok.sum() / max(flown.sum(), 1)), "success": SUCCESS,
+                "rms_position_error_percentiles": percentiles(rms),
+                "max_position_error_percentiles": percentiles(worst),
+                "rms_position_error_cvar95": float(tail.mean()) if len(rms) else None,
+                "cvar95": "mean RMS position error of the worst 5 % of the successful samples",
+                "saturated_samples": int((self.columns["saturated_steps"][ok] > 0).sum())}
 
 
-def run_sweep(scenario, spec: SweepSpec, *, nthread: int = 2, progress: bool = False) -> SweepResult:
-    """All samples at once in a mujoco Batch, the law sampled at every step."""
-    import mujoco
-    from mujoco.batch import Batch
+def check_samples(scenario, spec: SweepSpec) -> np.ndarray:
+    """spec.draw(), every sample checked (a non-physical value refused by index) before any work."""
+    values = spec.draw()
+    for i, row in enumerate(values):
+        sample_scenario(scenario, spec.fields, row, i)
+    return values
+
+
+def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD_SIZE, nthread: int = 2,
+              retries: int = 2, progress: bool = False, shard_function=None) -> SweepResult:
+    """Every sample, in shards of shard_size: here (client None, nthread batch threads) or on a Dask
+    client's workers (each shard retried `retries` times; one still failing is reported as lost)."""
     from tqdm import tqdm
 
-    from planquad.run import initial_state, law_for, plant_for
-    from planquad.sim import captured_warnings
+    run = shard_function or run_shard
+    values = check_samples(scenario, spec)
+    fields, S = spec.fields, len(values)
+    starts = range(0, S, shard_size)
+    bar = tqdm(total=S, unit="sample", desc="sweep", disable=not progress,
+               bar_format="{l_bar}{bar}| {n:.0f}/{total} [{elapsed}<{remaining}, {rate_fmt}]")
+    shards, lost = {}, []
+    if client is None:
+        for first in starts:
+            shards[first] = run(scenario, fields, values[first:first + shard_size], first, nthread,
+                                lambda done: bar.update(min(done, bar.total - bar.n)))
+    else:
+        from planquad.cluster import gather_shards
 
-    values = spec.draw()
-    fields = spec.fields
-    plants = [plant_for(sample_scenario(scenario, fields, row, i)) for i, row in enumerate(values)]
-    law, x0 = law_for(scenario), initial_state(scenario)
-    S, h, n_steps = len(plants), scenario.timestep, scenario.n_steps
-    batch = Batch(plants[0].model, nsim=S, nthread=nthread)
-    batch.set_models([p.model for p in plants])
-    index = plants[0].index
-    qpos, qvel, act, ctrl = (batch.bind(name) for name in ("qpos", "qvel", "act", "ctrl"))
-    data = mujoco.MjData(plants[0].model)
-    for i, plant in enumerate(plants):          # the same start as a single run's
-        plant.set_state(data, x0, law.initial_filter_state(x0))
-        qpos[i], qvel[i], act[i] = data.qpos, data.qvel, data.act
-    low = np.array([p.command_range()[0] for p in plants])
-    high = np.array([p.command_range()[1] for p in plants])
-    sum_sq, worst = np.zeros(S), np.zeros(S)
-    saturated, diverged_at = np.zeros(S, dtype=int), np.full(S, np.nan)
-    alive = np.ones(S, dtype=bool)
-    bar = tqdm(total=n_steps * S, unit="step", unit_scale=True, desc="sweep", disable=not progress)
-    with captured_warnings():      # MuJoCo's warnings mark a sample failed; not printed
-        _step_all(batch, law, scenario, index, (qpos, qvel, ctrl), (low, high),
-                  (sum_sq, worst, saturated, diverged_at, alive), bar)
+        jobs = {first: (scenario, fields, values[first:first + shard_size], first)
+                for first in starts}
+        for first, outcome in gather_shards(client, run, jobs, retries=retries):
+            count = len(jobs[first][2])
+            if isinstance(outcome, BaseException):
+                lost.append(f"samples {first}..{first + count - 1}: {type(outcome).__name__}: {outcome}")
+                outcome = _lost_rows(count, f"shard lost: {type(outcome).__name__}: {outcome}")
+            shards[first] = outcome
+            bar.update(count)
     bar.close()
-    steps_flown = np.where(np.isnan(diverged_at), n_steps, np.round(diverged_at / h)).clip(1)
-    return SweepResult(fields, values, np.sqrt(sum_sq / steps_flown), worst, saturated,
-                       ~alive, diverged_at)
+    columns = {"sample": np.arange(S), **{f: values[:, k] for k, f in enumerate(fields)}}
+    for name in METRICS:
+        columns[name] = np.concatenate([shards[first][name] for first in starts])
+    return SweepResult(fields, columns, lost)
 
 
-def _step_all(batch, law, scenario, index, bound, limits, metrics, bar) -> None:
-    """The sampled-data loop over all samples; updates the metric arrays in place."""
-    qpos, qvel, ctrl = bound
-    low, high = limits
-    sum_sq, worst, saturated, diverged_at, alive = metrics
-    S, h, n_steps = len(alive), scenario.timestep, scenario.n_steps
-    for start in range(0, n_steps, 2000):
-        n = min(2000, n_steps - start)
-        table = law.tabulate(start * h, h, n)
-        for k in range(n):
-            x = np.concatenate((qpos, qvel), axis=1)[:, index.state]
-            e = x - table.x_ref[k]
-            cmd = (table.u_ff[k] - e @ table.K[k][:, :6].T) @ law.mix.T
-            ctrl[:, index.actuators] = cmd
-            error = np.hypot(e[:, 0], e[:, 2])
-            warned = batch.warning.reshape(S, -1).sum(axis=1) > 0
-            bad = alive & (~(error <= scenario.abort_position_error)      # NaN counts as bad
-                           | ~np.isfinite(x).all(axis=1) | warned)
-            diverged_at[bad], alive[bad] = (start + k) * h, False
-            sum_sq[alive] += error[alive] ** 2
-            worst[alive] = np.maximum(worst[alive], error[alive])
-            saturated += (alive & ((cmd < low) | (cmd > high)).any(axis=1))
-            batch.step()
-        bar.update(n * S)
+def _lost_rows(count: int, reason: str) -> dict[str, np.ndarray]:
+    rows = {name: np.full(count, np.nan) for name in METRICS}
+    rows["saturated_steps"] = rows["steps"] = np.full(count, -1)
+    rows["status"] = np.full(count, "lost")
+    rows["reason"] = np.full(count, reason, dtype=object)
+    return rows
 
 
-def write_outputs(result: SweepResult, out_dir, *, force: bool = False) -> list:
-    """results.csv (one row per sample), summary.json, rms_histogram.png in out_dir."""
-    import csv
-    import json
+def sample_yaml(scenario, fields: list[str], row: np.ndarray, index: int) -> str:
+    """Sample `index` as a scenario file of its own (sampling: step, no sweep block): run with
+    `planquad run`, it reproduces the sweep's row bit for bit."""
     import pathlib
 
-    from planquad.errors import OutputError
+    import yaml
 
-    out = pathlib.Path(out_dir)
-    targets = [out / name for name in ("results.csv", "summary.json", "rms_histogram.png")]
-    existing = [str(t) for t in targets if t.exists()]
-    if existing and not force:
-        raise OutputError(f"{existing[0]}: exists; pass --force to overwrite it, or -o another folder")
-    out.mkdir(parents=True, exist_ok=True)
-    with open(targets[0], "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["sample", *result.fields, "rms_error", "max_error", "saturated_steps",
-                         "diverged", "diverged_at"])
-        for i in range(len(result.values)):
-            writer.writerow([i, *map(repr, result.values[i].tolist()), repr(float(result.rms_error[i])),
-                             repr(float(result.max_error[i])), int(result.saturated_steps[i]),
-                             bool(result.diverged[i]), repr(float(result.diverged_at[i]))])
-    targets[1].write_text(json.dumps(result.summary(), indent=2) + "\n")
-    import matplotlib
-    matplotlib.use("Agg")
-    from matplotlib.figure import Figure
+    from planquad.scenario import read_yaml
 
-    figure = Figure(figsize=(8, 4.5), dpi=120)
-    ax = figure.subplots()
-    ok = ~result.diverged
-    ax.hist(result.rms_error[ok], bins=min(50, max(5, int(ok.sum() ** 0.5))), color="C0")
-    ax.set(xlabel="RMS position error [m]", ylabel="samples",
-           title=f"{len(ok)} samples, success rate {ok.mean():.1%}")
-    ax.grid(alpha=0.4)
-    figure.tight_layout()
-    figure.savefig(targets[2])
-    return targets
+    sample_scenario(scenario, fields, row, index)       # refuse what the sweep would refuse
+    doc = read_yaml(scenario.text) or {}
+    doc.pop("sweep", None)
+    doc.pop("log", None)
+    doc["name"] = f"{scenario.name}-sample-{index}"
+    doc.setdefault("controller", {})["sampling"] = "step"
+    here = scenario.path.parent if scenario.path is not None else pathlib.Path(".")
+    # Files the scenario names are relative to it: made absolute, the export runs from anywhere.
+    if doc.get("model_file"):
+        doc["model_file"] = str((here / doc["model_file"]).resolve())
+    trajectory = doc.get("trajectory")
+    if isinstance(trajectory, dict) and trajectory.get("type") == "csv":
+        trajectory["file"] = str((here / trajectory["file"]).resolve())
+    for field, value in zip(fields, row.tolist()):
+        if field == SEED_FIELD:
+            for item in doc.get("disturbances", []):
+                if item.get("type") in ("random_force", "sensor_noise"):
+                    item["seed"] = int(value)
+            continue
+        *path, name = field.split(".")
+        block = doc
+        for key in path:
+            block = block.setdefault(key, {})
+        block[name] = float(value)
+    header = (f"# Sample {index} of the sweep in {scenario.source}: "
+              + ", ".join(f"{f} = {int(v) if f == SEED_FIELD else v!r}" for f, v in zip(fields, row.tolist()))
+              + "\n")
+    return header + yaml.safe_dump(doc, sort_keys=False)

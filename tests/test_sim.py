@@ -46,7 +46,7 @@ def test_case_a_tracks_perfectly():
     outcome, steps, stats = _run(build_plant(NOMINAL, None), TrackingLaw(trajectory, NOMINAL, None),
                                  trajectory)
     assert outcome.status == "completed" and len(steps) == 20_000
-    assert stats.max_position_error <= CASE_A_TOL
+    assert stats.summary()["max_position_error"] <= CASE_A_TOL
     np.testing.assert_array_equal(steps.t, np.arange(20_000) * 1e-3)
 
 
@@ -54,13 +54,13 @@ def test_case_b_feedback_keeps_the_error_bounded():
     law, trajectory = _case_b_law()
     outcome, _, stats = _run(build_plant(TABLE1_REAL, PAPER_LAG), law, trajectory)
     assert outcome.status == "completed"
-    assert CASE_B_BOUND[0] < stats.max_position_error < CASE_B_BOUND[1]
+    assert CASE_B_BOUND[0] < stats.summary()["max_position_error"] < CASE_B_BOUND[1]
 
 
 def test_case_b_feedforward_only_leaves_the_trajectory():
     law, trajectory = _case_b_law(feedback=False)
     outcome, _, stats = _run(build_plant(TABLE1_REAL, PAPER_LAG), law, trajectory)
-    assert stats.max_position_error > 1.0
+    assert stats.summary()["max_position_error"] > 1.0
 
 
 def test_gain_interpolation_does_not_change_tracking():
@@ -171,7 +171,7 @@ def test_native_callback_equals_the_python_law(case):
         np.testing.assert_allclose(getattr(native, field.name), getattr(python, field.name),
                                    rtol=0, atol=NATIVE_TOL, err_msg=field.name)
     if case == "A":
-        assert stats.max_position_error <= CASE_A_TOL
+        assert stats.summary()["max_position_error"] <= CASE_A_TOL
 
 
 def test_without_a_native_build_the_python_law_runs(monkeypatch):

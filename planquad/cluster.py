@@ -1,0 +1,71 @@
+"""Sweeps on Dask distributed: each shard a future, retried when its worker dies.
+
+Dask does the scheduling, the transport and the retries; planquad only cuts the
+samples into shards and reassembles the table by sample index, so the local and
+the cluster path share run_shard and give the same rows. A cluster's workers
+need planquad installed (the same versions of planquad, mujoco and numpy as the
+client, for bit-identical rows).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import uuid
+from typing import Callable, Iterator
+
+from planquad.errors import PlanquadError
+
+
+class ClusterUnavailable(PlanquadError):
+    """The scheduler could not be reached, or Dask distributed is not installed."""
+
+    exit_code = 2
+
+
+@contextlib.contextmanager
+def open_client(*, scheduler: str | None = None, workers: int | None = None):
+    """A Dask Client on the scheduler at `scheduler`, or on a LocalCluster of `workers` processes
+    (one thread each) started here and shut down on exit; None when neither is asked for."""
+    if scheduler is None and workers is None:
+        yield None
+        return
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ClusterUnavailable("the Dask engine needs `distributed`: pip install 'planquad[cluster]'") from None
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as error:
+            raise ClusterUnavailable(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
+                                     f"({error}); start one with `dask scheduler` and workers with "
+                                     f"`dask worker {scheduler}`") from None
+        with client:
+            yield client
+        return
+    if workers < 1:
+        raise ClusterUnavailable(f"--workers {workers}: expected 1 or more")
+    # Processes, one thread each: a shard's Batch holds the GIL only between its native steps.
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+        yield client
+
+
+def gather_shards(client, function: Callable, jobs: dict[int, tuple], *,
+                  retries: int) -> Iterator[tuple[int, object]]:
+    """(key, function(*args) or the exception that lost it) for each job, as they finish.
+
+    A shard whose worker dies is resubmitted by Dask up to `retries` times; the
+    scheduler also gives up on a task that has killed several workers.
+    """
+    from distributed import as_completed
+
+    run = uuid.uuid4().hex[:8]          # keys unique per sweep: a cluster may serve several
+    futures = {client.submit(function, *args, key=f"planquad-shard-{key}-{run}", retries=retries,
+                             pure=False): key for key, args in jobs.items()}
+    for future in as_completed(futures):
+        try:
+            yield futures[future], future.result()
+        except Exception as error:      # the shard is lost; the others still count
+            yield futures[future], error

@@ -1,0 +1,216 @@
+"""The law sampled at the physics rate, for one plant or many, stepped in a mujoco Batch.
+
+`controller.sampling: step` and `planquad sweep` both run here. The law is
+evaluated at each step's start and held over the step (zero-order hold, the
+sampled-data controller of a real flight computer running at the physics rate),
+for S simulations that `mujoco.batch.Batch` steps together on native threads
+(results bit-identical to one MjData per simulation at any thread count).
+
+Every operation across the samples is elementwise and in a fixed order (the
+gain-times-error sums are written out term by term, no BLAS, no reductions over
+the state), so a sample's numbers never depend on which others share its batch:
+a sweep's row equals the same sample run alone, bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, Sequence
+
+import mujoco
+import numpy as np
+
+from planquad.controller import LawTable, TrackingLaw
+from planquad.disturbances import Disturbances
+from planquad.plant import Plant
+from planquad.recording import StepBlock
+from planquad.sim import Outcome, _state, captured_warnings, singular_point
+
+WARNINGS = [name for name in mujoco.mjtWarning.__members__ if name != "mjNWARNING"]
+
+
+@dataclasses.dataclass(frozen=True)
+class SampledBlock:
+    """Steps start .. start+n−1 of S simulations; the arrays are at each step's start."""
+
+    start: int
+    table: LawTable          # the law on the step grid, n points
+    x: np.ndarray            # (n, S, 6) the state simulated (the law saw it plus any sensor noise)
+    u: np.ndarray            # (n, S, 2) [F, M] the law asked for
+    cmd: np.ndarray          # (n, S, 2) rotor commands sent
+    thrust: np.ndarray       # (n, S, 2) rotor thrusts applied (N)
+    saturated: np.ndarray    # (n, S, 2) bool: command outside its ctrlrange
+    alive: np.ndarray        # (n, S) bool: the step counts (the sample had not diverged)
+
+
+class SampledLoop:
+    """S plants (one structure, their own parameters) under one law, all from x0 (6,)."""
+
+    def __init__(self, plants: Sequence[Plant], law: TrackingLaw, x0: np.ndarray, *,
+                 max_position_error: float, disturbances: Sequence[Disturbances], nthread: int = 1):
+        from mujoco.batch import Batch
+
+        if law.adaptation is not None:
+            raise ValueError("adaptation needs controller.sampling: continuous")
+        self.plants, self.law, self.S = list(plants), law, len(plants)
+        self.max_position_error, self.disturbances = max_position_error, list(disturbances)
+        first = self.plants[0]
+        self.h, self.index = first.model.opt.timestep, first.index
+        self.lagged, self.integral = first.lagged, first.integral
+        self.batch = Batch(first.model, nsim=self.S, nthread=nthread)
+        self.batch.set_models([p.model for p in self.plants])
+        self.qpos, self.qvel, self.act, self.ctrl, self.xfrc = (
+            self.batch.bind(name) for name in ("qpos", "qvel", "act", "ctrl", "xfrc_applied"))
+        data = mujoco.MjData(first.model)
+        for i, plant in enumerate(self.plants):       # the start a continuous run would take
+            plant.set_state(data, x0, law.initial_filter_state(x0))
+            self.qpos[i], self.qvel[i], self.act[i] = data.qpos, data.qvel, data.act
+        bounds = [p.command_range() for p in self.plants]
+        self.low = np.array([b[0] for b in bounds]).T     # (2, S)
+        self.high = np.array([b[1] for b in bounds]).T
+        self.rotors = [p.index.actuators for p in self.plants]
+        self.gains = np.array([p.model.actuator_gainprm[ids, 0] for p, ids in zip(self.plants, self.rotors)])
+        self.body = first.model.body("vehicle").id
+        self.diverged_step = np.full(self.S, -1)
+        self.reasons = [""] * self.S
+
+    def run(self, n_steps: int, on_block: Callable[[SampledBlock], None], *, block_steps: int = 2000,
+            stop: Callable[[], bool] | None = None) -> str:
+        """Step every sample n_steps; "completed", or "interrupted" when stop() said so.
+
+        A sample that diverges (non-finite state, a MuJoCo warning, error beyond
+        max_position_error) keeps its steps before that point (alive) and a reason.
+        """
+        losses = sorted({(round(loss.at / self.h), i, loss.rotor, loss.fraction)
+                         for i, d in enumerate(self.disturbances) for loss in d.rotor_losses()})
+        saved = [p.model.actuator_gainprm[ids, 0].copy() for p, ids in zip(self.plants, self.rotors)]
+        start = 0
+        try:
+            with captured_warnings():     # a warning marks its sample failed; not printed
+                while start < n_steps:
+                    if stop is not None and stop():
+                        return "interrupted"
+                    for step, i, rotor, fraction in losses:
+                        if step == start:     # blocks are cut at losses, so one starts exactly there
+                            self.plants[i].model.actuator_gainprm[self.rotors[i][rotor - 1], 0] *= 1 - fraction
+                            self.gains[i, rotor - 1] *= 1 - fraction
+                    n = min(block_steps, n_steps - start, *(s - start for s, *_ in losses if s > start))
+                    table = self.law.tabulate(start * self.h, self.h, n, per_step=1)
+                    singular = singular_point(table, self.law)
+                    if singular is not None:
+                        n = singular[0]
+                        table = self.law.tabulate(start * self.h, self.h, n, per_step=1) if n else None
+                    if n:
+                        on_block(self._block(start, n, table))
+                    if singular is not None:
+                        for i in np.flatnonzero(self.diverged_step < 0):
+                            self.diverged_step[i], self.reasons[i] = start + n, singular[1]
+                    start += n
+                    if (self.diverged_step >= 0).all():
+                        break           # nothing left to fly
+        finally:
+            for plant, ids, gains in zip(self.plants, self.rotors, saved):
+                plant.model.actuator_gainprm[ids, 0] = gains
+        return "completed"
+
+    def _block(self, start: int, n: int, table: LawTable) -> SampledBlock:
+        S, index = self.S, self.index
+        x_seen_ref = np.broadcast_to(table.x_ref[:, :, None], (n, 6, S))     # (n, 6, S)
+        # The noise the continuous law would see at the step starts (half-step grid, even points).
+        noises = [None if (v := d.noise(2 * start, 2 * n - 1)) is None else v[::2] for d in self.disturbances]
+        if any(noise is not None for noise in noises):
+            # e = (x + noise) − x_ref, computed as x − (x_ref − noise), as the continuous law does
+            x_seen_ref = np.stack([table.x_ref - (0.0 if v is None else v) for v in noises], axis=2)
+        forces = (np.stack([d.force(table.t) for d in self.disturbances], axis=2)
+                  if any(d.has_force for d in self.disturbances) else None)       # (n, 2, S)
+        X, U, CMD = np.empty((n, S, 6)), np.empty((n, S, 2)), np.empty((n, S, 2))
+        ACT = np.empty((n, S, 2)) if self.lagged else None
+        alive = np.empty((n, S), dtype=bool)
+        rotor_act = self.plants[0].model.actuator_actadr[index.actuators] if self.lagged else None
+        integral_act = self.plants[0].integral_act_index() if self.integral else None
+        K, u_ff, mix = table.K, table.u_ff, self.law.mix
+        for k in range(n):
+            x = np.concatenate((self.qpos, self.qvel), axis=1)[:, index.state].T      # (6, S)
+            e = x - x_seen_ref[k]
+            if self.integral:
+                e = np.concatenate((e, self.act[:, integral_act].T))
+            u = u_ff[k][:, None] - _rows_times(K[k], e)                                 # (2, S)
+            cmd = mix[:, 0:1] * u[0] + mix[:, 1:2] * u[1]
+            self.ctrl[:, index.actuators] = cmd.T
+            saturated = (cmd < self.low) | (cmd > self.high)
+            if self.integral:
+                # Anti-windup by conditional integration, as in the continuous law.
+                self.ctrl[:, index.integrators] = np.where(saturated.any(axis=0), 0.0, e[[0, 2]]).T
+            if forces is not None:
+                self.xfrc[:, self.body, 0], self.xfrc[:, self.body, 2] = forces[k]
+            X[k], U[k], CMD[k] = x.T, u.T, cmd.T
+            if ACT is not None:
+                ACT[k] = self.act[:, rotor_act]
+            self._check(start + k, x, table.x_ref[k], table.t[k])
+            alive[k] = self.diverged_step < 0
+            self.batch.step()
+        applied = ACT if self.lagged else np.clip(CMD, self.low.T, self.high.T)
+        return SampledBlock(start, table, X, U, CMD, self.gains[None] * applied,
+                            (CMD < self.low.T) | (CMD > self.high.T), alive)
+
+    def _check(self, step: int, x: np.ndarray, x_ref: np.ndarray, t: float) -> None:
+        """Mark the samples that diverge at this step (before it is taken), with the reason."""
+        with np.errstate(invalid="ignore"):
+            error = np.hypot(x[0] - x_ref[0], x[2] - x_ref[2])
+        finite = np.isfinite(x).all(axis=0)
+        warned = self.batch.warning[:, :, 0] > 0
+        bad = (self.diverged_step < 0) & (~finite | ~(error <= self.max_position_error) | warned.any(axis=1))
+        for i in np.flatnonzero(bad):
+            self.diverged_step[i] = step
+            if not finite[i]:
+                self.reasons[i] = f"state became non-finite at t = {t:.4f} s: x = {_state(x[:, i])}"
+            elif warned[i].any():
+                names = ", ".join(WARNINGS[w] for w in np.flatnonzero(warned[i]))
+                self.reasons[i] = (f"MuJoCo warning {names} in the step before t = {t:.4f} s "
+                                   f"(x = {_state(x[:, i])})")
+            else:
+                self.reasons[i] = (f"position error {error[i]:.6g} m at t = {t:.4f} s exceeds "
+                                   f"abort.position_error = {self.max_position_error:g} m "
+                                   f"(x = {_state(x[:, i])})")
+
+
+def _rows_times(K: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """K (2, m) times e (m, S), summed term by term in column order. Shape (2, S)."""
+    total = K[:, 0:1] * e[0]
+    for j in range(1, K.shape[1]):
+        total = total + K[:, j:j + 1] * e[j]
+    return total
+
+
+def simulate_sampled(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
+                     max_position_error: float, sink: Callable[[StepBlock], None],
+                     block_steps: int = 2000, stop: Callable[[], bool] | None = None,
+                     disturbances: Disturbances = Disturbances(), native=None) -> Outcome:
+    """sim.simulate's contract with the law sampled at each step's start (a SampledLoop of one)."""
+    loop = SampledLoop([plant], law, x0, max_position_error=max_position_error,
+                       disturbances=[disturbances])
+    done = 0
+
+    def hand_on(block: SampledBlock) -> None:
+        nonlocal done
+        k = int(block.alive[:, 0].sum())     # the counted steps are a prefix of the block
+        done = block.start + k
+        if k:
+            sink(step_block(block, 0, k))
+
+    status = loop.run(n_steps, hand_on, block_steps=block_steps, stop=stop)
+    if loop.diverged_step[0] >= 0:
+        return Outcome("diverged", int(loop.diverged_step[0]), loop.reasons[0], "sampled")
+    if status == "interrupted":
+        return Outcome("interrupted", done, "interrupted", "sampled")
+    return Outcome("completed", n_steps, "", "sampled")
+
+
+def step_block(block: SampledBlock, sample: int, k: int) -> StepBlock:
+    """The first k steps of one sample as the StepBlock a log records."""
+    table = block.table
+    return StepBlock(t=table.t[:k], x=block.x[:k, sample], x_ref=table.x_ref[:k],
+                     flat_X=table.flat[:k, 0], flat_Z=table.flat[:k, 1], u_ff=table.u_ff[:k],
+                     u=block.u[:k, sample], thrust_cmd=block.cmd[:k, sample],
+                     thrust=block.thrust[:k, sample],
+                     saturated=block.saturated[:k, sample].astype(float), kappa_plus=table.kappa[:k])
