@@ -93,7 +93,7 @@ def _parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="run the shards on the Dask cluster at ADDRESS (tcp://host:8786)")
     sweep.add_argument("--shard-size", type=int, default=None, metavar="N",
-                       help="samples per shard (default 250)")
+                       help="samples per shard (default 500)")
     sweep.add_argument("--threads", type=int, default=2, metavar="N",
                        help="batch threads without a cluster (default 2)")
     sweep.set_defaults(handler=_sweep)
@@ -219,7 +219,9 @@ def _sweep(args: argparse.Namespace) -> int:
              "sampling": "step",
              # The law is designed on the nominal model, so its margin is every sample's.
              "lyapunov_margin": lyapunov_margin(scenario, scenario.duration)}
-    for path in write_outputs(result, spec, args.output, extra=extra, force=args.force):
+    mark = tuple(_scenario_value(scenario, field) for field, _ in spec.grid) if len(spec.grid) == 2 else None
+    mark = None if mark is None or None in mark else mark
+    for path in write_outputs(result, spec, args.output, extra=extra, mark=mark, force=args.force):
         print(path)
     if args.logs != "none":
         logs = write_sample_logs(scenario, result, args.logs, args.output, force=args.force)
@@ -229,6 +231,12 @@ def _sweep(args: argparse.Namespace) -> int:
         raise SweepFailed(f"{len(result.lost)} shard(s) lost, their rows have status 'lost': "
                           + "; ".join(result.lost))
     return 0
+
+
+def _scenario_value(scenario, field: str) -> float | None:
+    """The scenario's own value of a sweep field (plant.mass → scenario.plant.mass), or None."""
+    owner = {"plant": scenario.plant, "actuator": scenario.actuator}.get(field.split(".")[-2])
+    return getattr(owner, field.rsplit(".", 1)[1], None)
 
 
 def _replay(args: argparse.Namespace) -> int:

@@ -17,6 +17,9 @@ from typing import Callable, Iterator
 from planquad.errors import PlanquadError
 
 
+CONNECT_TIMEOUT = "5s"     # a scheduler that does not answer in this long is not there
+
+
 class ClusterUnavailable(PlanquadError):
     """The scheduler could not be reached, or Dask distributed is not installed."""
 
@@ -33,10 +36,10 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None):
     try:
         from distributed import Client, LocalCluster
     except ImportError:
-        raise ClusterUnavailable("the Dask engine needs `distributed`: pip install 'planquad[cluster]'") from None
+        raise ClusterUnavailable("the Dask engine needs `distributed`: pip install distributed") from None
     if scheduler is not None:
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
         except (OSError, TimeoutError) as error:
             raise ClusterUnavailable(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
                                      f"({error}); start one with `dask scheduler` and workers with "

@@ -39,18 +39,24 @@ class TrackingStats:
         """x (n, S, 6), x_ref (n, 6), saturated (n, S, 2) bool, thrust (n, S, 2); alive (n, S):
         the steps that count (a diverged sample's later steps do not)."""
         n, S = x.shape[:2]
+        everyone = alive is None or alive.all()
         alive = np.ones((n, S), dtype=bool) if alive is None else alive
-        e = x[..., _COLUMNS] - x_ref[:, None, _COLUMNS]                       # (n, S, 3)
-        counted = alive[..., None]
-        squares = np.where(counted, e * e, 0.0)
-        self.sum_sq = np.add.accumulate(np.concatenate((self.sum_sq[None], squares)), axis=0)[-1]
-        self.max_abs = np.maximum(self.max_abs, np.where(counted, np.abs(e), 0.0).max(axis=0))
-        position = np.where(alive, np.hypot(e[..., 0], e[..., 1]), 0.0)
-        self.max_position = np.maximum(self.max_position, position.max(axis=0))
-        self.saturated += (alive & saturated.any(axis=2)).sum(axis=0)
-        self.peak = np.maximum(self.peak, np.where(counted & ~np.isnan(thrust), thrust, -np.inf).max(axis=(0, 2)))
+        e = x[..., _COLUMNS]
+        e -= x_ref[:, None, _COLUMNS]                                         # (n, S, 3)
+        if not everyone:
+            e[~alive] = 0.0        # a step that does not count adds nothing and maxes nothing
+        # The running sums, step by step in time order: accumulate is sequential by definition.
+        squares = np.empty((n + 1, S, 3))
+        squares[0] = self.sum_sq
+        np.multiply(e, e, out=squares[1:])
+        self.sum_sq = np.add.accumulate(squares, axis=0, out=squares)[-1].copy()
+        self.max_abs = np.maximum(self.max_abs, np.abs(e).max(axis=0))
+        self.max_position = np.maximum(self.max_position, np.hypot(e[..., 0], e[..., 1]).max(axis=0))
+        self.saturated += (saturated.any(axis=2) if everyone else alive & saturated.any(axis=2)).sum(axis=0)
+        counted = thrust if everyone else np.where(alive[..., None], thrust, -np.inf)
+        self.peak = np.fmax(self.peak, np.fmax.reduce(counted.reshape(n, -1, 2), axis=(0, 2)))
         steps = alive.sum(axis=0)
-        last = np.maximum(alive.shape[0] - 1 - np.argmax(alive[::-1], axis=0), 0)   # last counted step
+        last = np.maximum(n - 1 - np.argmax(alive[::-1], axis=0), 0)         # last counted step
         self.final = np.where((steps > 0)[:, None], e[last, np.arange(S)], self.final)
         self.steps += steps
 

@@ -125,7 +125,7 @@ class SampledLoop:
                   if any(d.has_force for d in self.disturbances) else None)       # (n, 2, S)
         X, U, CMD = np.empty((n, S, 6)), np.empty((n, S, 2)), np.empty((n, S, 2))
         ACT = np.empty((n, S, 2)) if self.lagged else None
-        alive = np.empty((n, S), dtype=bool)
+        warned = np.empty((n, S), dtype=bool)
         rotor_act = self.plants[0].model.actuator_actadr[index.actuators] if self.lagged else None
         integral_act = self.plants[0].integral_act_index() if self.integral else None
         K, u_ff, mix = table.K, table.u_ff, self.law.mix
@@ -137,41 +137,49 @@ class SampledLoop:
             u = u_ff[k][:, None] - _rows_times(K[k], e)                                 # (2, S)
             cmd = mix[:, 0:1] * u[0] + mix[:, 1:2] * u[1]
             self.ctrl[:, index.actuators] = cmd.T
-            saturated = (cmd < self.low) | (cmd > self.high)
             if self.integral:
                 # Anti-windup by conditional integration, as in the continuous law.
-                self.ctrl[:, index.integrators] = np.where(saturated.any(axis=0), 0.0, e[[0, 2]]).T
+                saturated = ((cmd < self.low) | (cmd > self.high)).any(axis=0)
+                self.ctrl[:, index.integrators] = np.where(saturated, 0.0, e[[0, 2]]).T
             if forces is not None:
                 self.xfrc[:, self.body, 0], self.xfrc[:, self.body, 2] = forces[k]
             X[k], U[k], CMD[k] = x.T, u.T, cmd.T
             if ACT is not None:
                 ACT[k] = self.act[:, rotor_act]
-            self._check(start + k, x, table.x_ref[k], table.t[k])
-            alive[k] = self.diverged_step < 0
+            # Raised by a step before k; the whole array first, as it is almost always clean.
+            warned[k] = self.batch.warning[:, :, 0].any(axis=1) if np.count_nonzero(self.batch.warning) else False
             self.batch.step()
         applied = ACT if self.lagged else np.clip(CMD, self.low.T, self.high.T)
         return SampledBlock(start, table, X, U, CMD, self.gains[None] * applied,
-                            (CMD < self.low.T) | (CMD > self.high.T), alive)
+                            (CMD < self.low.T) | (CMD > self.high.T), self._judge(start, table, X, warned))
 
-    def _check(self, step: int, x: np.ndarray, x_ref: np.ndarray, t: float) -> None:
-        """Mark the samples that diverge at this step (before it is taken), with the reason."""
+    def _judge(self, start: int, table: LawTable, X: np.ndarray, warned: np.ndarray) -> np.ndarray:
+        """alive (n, S): the steps before each sample's first bad one (non-finite state, error
+        beyond the bound, a MuJoCo warning); marks the samples that diverge here, with the reason.
+
+        Judged once per block from the recorded states: a sample goes on being stepped after
+        it fails (its later steps do not count), so the verdict need not wait on every step.
+        """
         with np.errstate(invalid="ignore"):
-            error = np.hypot(x[0] - x_ref[0], x[2] - x_ref[2])
-        finite = np.isfinite(x).all(axis=0)
-        warned = self.batch.warning[:, :, 0] > 0
-        bad = (self.diverged_step < 0) & (~finite | ~(error <= self.max_position_error) | warned.any(axis=1))
-        for i in np.flatnonzero(bad):
-            self.diverged_step[i] = step
-            if not finite[i]:
-                self.reasons[i] = f"state became non-finite at t = {t:.4f} s: x = {_state(x[:, i])}"
-            elif warned[i].any():
-                names = ", ".join(WARNINGS[w] for w in np.flatnonzero(warned[i]))
-                self.reasons[i] = (f"MuJoCo warning {names} in the step before t = {t:.4f} s "
-                                   f"(x = {_state(x[:, i])})")
-            else:
-                self.reasons[i] = (f"position error {error[i]:.6g} m at t = {t:.4f} s exceeds "
-                                   f"abort.position_error = {self.max_position_error:g} m "
-                                   f"(x = {_state(x[:, i])})")
+            error = np.hypot(X[:, :, 0] - table.x_ref[:, None, 0], X[:, :, 2] - table.x_ref[:, None, 2])
+        finite = np.isfinite(X).all(axis=2)
+        bad = ~finite | ~(error <= self.max_position_error) | warned         # (n, S)
+        first = np.where(bad.any(axis=0), np.argmax(bad, axis=0), len(X))    # (S,)
+        first = np.where(self.diverged_step < 0, first, 0)                   # dead before the block
+        for i in np.flatnonzero((self.diverged_step < 0) & (first < len(X))):
+            k = first[i]
+            self.diverged_step[i], self.reasons[i] = start + k, self._reason(
+                X[k, i], error[k, i], finite[k, i], warned[k, i], table.t[k], i)
+        return np.arange(len(X))[:, None] < first[None, :]
+
+    def _reason(self, x: np.ndarray, error: float, finite: bool, warned: bool, t: float, i: int) -> str:
+        if not finite:
+            return f"state became non-finite at t = {t:.4f} s: x = {_state(x)}"
+        if warned:
+            names = ", ".join(WARNINGS[w] for w in np.flatnonzero(self.batch.warning[i, :, 0]))
+            return f"MuJoCo warning {names} in the step before t = {t:.4f} s (x = {_state(x)})"
+        return (f"position error {error:.6g} m at t = {t:.4f} s exceeds abort.position_error = "
+                f"{self.max_position_error:g} m (x = {_state(x)})")
 
 
 def _rows_times(K: np.ndarray, e: np.ndarray) -> np.ndarray:

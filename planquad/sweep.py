@@ -27,7 +27,7 @@ SEED_FIELD = "disturbances.seed"       # the seed of every seeded disturbance (r
 FIELDS = PLANT_FIELDS + (SEED_FIELD,)
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "integers")
 MAX_SAMPLES = 1_000_000
-SHARD_SIZE = 250        # samples per shard: ~60 MB of block buffers, and work to share among workers
+SHARD_SIZE = 500        # samples per shard: ~250 MB of block buffers at most, work to share among workers
 
 # The result table's columns after the sample index and the varied fields.
 METRICS = ("rms_position_error", "max_position_error", "rms_X", "rms_Z", "rms_theta", "max_abs_theta",

@@ -41,8 +41,9 @@ def check_outputs(out: pathlib.Path, spec: SweepSpec, *, force: bool) -> list[pa
 
 
 def write_outputs(result: SweepResult, spec: SweepSpec, out_dir, *, extra: dict | None = None,
-                  force: bool = False) -> list[pathlib.Path]:
-    """Every file of the folder's list (output_paths) from the result."""
+                  mark: tuple[float, float] | None = None, force: bool = False) -> list[pathlib.Path]:
+    """Every file of the folder's list (output_paths) from the result; `mark`: a point of the
+    heatmap to star (the scenario's own plant)."""
     out = pathlib.Path(out_dir)
     targets = check_outputs(out, spec, force=force)
     out.mkdir(parents=True, exist_ok=True)
@@ -52,7 +53,7 @@ def write_outputs(result: SweepResult, spec: SweepSpec, out_dir, *, extra: dict 
     targets[2].write_text(json.dumps(summary, indent=2) + "\n")
     histogram(result, targets[3])
     if len(spec.grid) == 2:
-        heatmap(result, spec, targets[4])
+        heatmap(result, spec, targets[4], mark=mark)
     return targets
 
 
@@ -115,17 +116,21 @@ def histogram(result: SweepResult, path: pathlib.Path) -> None:
     figure.savefig(path)
 
 
-def heatmap(result: SweepResult, spec: SweepSpec, path: pathlib.Path) -> None:
+def heatmap(result: SweepResult, spec: SweepSpec, path: pathlib.Path, *,
+            mark: tuple[float, float] | None = None) -> None:
     """RMS position error over a 2-field grid (log colour), failed cells grey, and the failure
     boundary: the cell edges between a tracked and a diverged plant."""
-    from matplotlib.colors import LogNorm
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import ListedColormap, LogNorm
+    from matplotlib.patches import Patch
 
     (x_name, x_values), (y_name, y_values) = spec.grid
     shape = (len(x_values), len(y_values))          # itertools.product order: first field outer
-    rms = result.columns["rms_position_error"].reshape(shape).T        # rows: y, columns: x
-    failed = (~result.ok).reshape(shape).T
+    x_order, y_order = np.argsort(x_values), np.argsort(y_values)     # cells drawn in value order
+    rms = result.columns["rms_position_error"].reshape(shape)[np.ix_(x_order, y_order)].T  # (ny, nx)
+    failed = (~result.ok).reshape(shape)[np.ix_(x_order, y_order)].T
     figure, ax = _figure()
-    x, y = np.asarray(x_values), np.asarray(y_values)
+    x, y = np.asarray(x_values)[x_order], np.asarray(y_values)[y_order]
     log = [v.min() > 0 and v.max() / v.min() > 20 for v in (x, y)]      # a log-spaced grid
     x_edges, y_edges = _edges(x, log[0]), _edges(y, log[1])
     shown = np.where(failed, np.nan, rms)
@@ -134,15 +139,15 @@ def heatmap(result: SweepResult, spec: SweepSpec, path: pathlib.Path) -> None:
     mesh = ax.pcolormesh(x_edges, y_edges, shown, cmap="viridis", norm=norm)
     figure.colorbar(mesh, ax=ax, label="RMS position error [m]")
     if failed.any():
-        from matplotlib.colors import ListedColormap
-        from matplotlib.patches import Patch
-
         ax.pcolormesh(x_edges, y_edges, np.where(failed, 1.0, np.nan), cmap=ListedColormap(["0.82"]))
-        from matplotlib.collections import LineCollection
-
         ax.add_collection(LineCollection(_boundary(failed, x_edges, y_edges), colors="crimson",
                                          linewidths=2.5))
-        ax.legend(handles=[Patch(color="0.82", label="diverged")], loc="upper right")
+    handles = [Patch(color="0.82", label="diverged")] if failed.any() else []
+    if mark is not None:
+        handles.append(ax.scatter(*mark, marker="*", s=220, color="white", edgecolors="black",
+                                  zorder=3, label="the scenario's plant"))
+    if handles:
+        ax.legend(handles=handles, loc="upper right")
     if log[0]:
         ax.set_xscale("log")
     if log[1]:

@@ -1,6 +1,8 @@
-"""Monte Carlo sweeps (issue 7, first part): sampling, the batched engine, outputs, bad specs."""
+"""Monte Carlo and grid sweeps: sampling, rows equal to single runs, shards, Dask, outputs, bad specs."""
 
 import dataclasses
+import json
+import os
 import subprocess
 import sys
 
@@ -10,43 +12,80 @@ import pytest
 from conftest import REPO
 from planquad.errors import ScenarioError
 from planquad.plant import default_vehicle
-from planquad.recording import StepBlock
-from planquad.run import initial_state, law_for, plant_for
+from planquad.recording import StepBlock, read_log
+from planquad.run import initial_state, law_for, plant_for, run_loaded
 from planquad.scenario import parse_scenario
-from planquad.sweep import SweepSpec, run_sweep
+from planquad.sweep import SweepSpec, run_shard, run_sweep, sample_yaml
+from planquad.sweep_report import read_table
 
 BASE = """\
 duration: 1.0
 plant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, actuator: {time_constant: 0.001, gain: 0.995}}
 """
+GRID = "sweep: {grid: {plant.mass: [0.4, 0.8], plant.inertia: [0.001, 1.9]}}\n"
 
 
 def scenario(extra=""):
     return parse_scenario(BASE + extra, source="s.yaml", defaults=default_vehicle())
 
 
-def test_same_seed_same_samples_and_results():
+def same_table(a, b) -> bool:
+    return list(a.columns) == list(b.columns) and all(
+        np.array_equal(a.columns[k], b.columns[k], equal_nan=a.columns[k].dtype.kind == "f")
+        for k in a.columns)
+
+
+def cli(*args, timeout=180):
+    return subprocess.run([sys.executable, "-m", "planquad.cli", *map(str, args)], cwd=REPO,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_same_seed_same_table_however_the_work_is_cut():
     s = scenario("sweep: {samples: 12, seed: 3, vary: {plant.mass: {uniform: [0.3, 1.2]}, "
                  "plant.inertia: {loguniform: [1.0, 3.0]}}}\n")
-    a, b = run_sweep(s, s.sweep), run_sweep(s, s.sweep)
-    np.testing.assert_array_equal(a.values, b.values)
-    np.testing.assert_array_equal(a.rms_error, b.rms_error)
+    a = run_sweep(s, s.sweep)
     assert (0.3 <= a.values[:, 0]).all() and (a.values[:, 0] <= 1.2).all()
+    assert same_table(a, run_sweep(s, s.sweep, nthread=1, shard_size=5))
+    assert same_table(a, run_sweep(s, s.sweep, shard_size=1))
     other = run_sweep(s, dataclasses.replace(s.sweep, seed=4))
     assert not np.array_equal(a.values, other.values)
-    one_thread = run_sweep(s, s.sweep, nthread=1)
-    np.testing.assert_array_equal(a.rms_error, one_thread.rms_error)
 
 
-def test_a_sample_row_equals_the_same_plant_swept_alone():
-    """The engine on one sample reproduces that sample's row of a larger sweep bit for bit."""
-    s = scenario("sweep: {grid: {plant.mass: [0.4, 0.5, 0.8], plant.inertia: [1.5, 1.9]}}\n")
-    full = run_sweep(s, s.sweep)
-    assert len(full.values) == 6
-    k = 4
-    alone = SweepSpec(grid=tuple((f, (float(v),)) for f, v in zip(full.fields, full.values[k])))
-    single = run_sweep(s, alone)
-    assert single.rms_error[0] == full.rms_error[k] and single.max_error[0] == full.max_error[k]
+def test_grid_rows_equal_single_planquad_runs_bit_for_bit(tmp_path):
+    """The issue's test: each row of a 2-field grid, exported and flown by `planquad run`."""
+    path = tmp_path / "grid.yaml"
+    path.write_text(BASE + "abort: {position_error: 0.5}\n" + GRID)
+    out = tmp_path / "out"
+    assert cli("sweep", path, "-o", out).returncode == 0
+    table = read_table(out / "results.parquet")
+    assert list(table["status"]) == ["diverged", "ok", "diverged", "ok"]
+    for k in range(4):
+        exported = cli("sweep", path, "-o", out, "--export-sample", k)
+        assert exported.returncode == 0, exported.stderr
+        log = tmp_path / f"sample-{k}.mcap"
+        run = cli("run", out / f"sample-{k}.yaml", "--log", log)
+        assert run.returncode == (1 if table["status"][k] == "diverged" else 0), run.stderr
+        error = read_log(log).summary["error"]
+        assert error["rms_position_error"] == table["rms_position_error"][k]
+        assert error["max_position_error"] == table["max_position_error"][k]
+        assert error["X"]["rms"] == table["rms_X"][k] and error["theta"]["rms"] == table["rms_theta"][k]
+        assert error["saturated_steps"] == table["saturated_steps"][k]
+        assert read_log(log).summary["steps"] == table["steps"][k]
+
+
+def test_rows_equal_single_runs_with_integral_action_and_seeded_disturbances(tmp_path):
+    s = scenario("abort: {position_error: 0.5}\ncontroller: {integral: true}\n"
+                 "disturbances:\n  - {type: random_force, std: [0.05, 0.05], seed: 1}\n"
+                 "  - {type: sensor_noise, std: [0.001, 0.001, 0.001, 0.001, 0.001, 0.001]}\n"
+                 "sweep: {grid: {plant.inertia: [0.001, 1.9], disturbances.seed: [1, 2]}}\n")
+    result = run_sweep(s, s.sweep)
+    assert result.columns["rms_position_error"][1] != result.columns["rms_position_error"][3]   # seeds matter
+    for k in range(4):
+        sample = parse_scenario(sample_yaml(s, result.fields, result.values[k], k), source="x.yaml",
+                                defaults=default_vehicle())
+        error = run_loaded(sample, log_path=tmp_path / f"{k}.mcap").summary["error"]
+        assert error["rms_position_error"] == result.columns["rms_position_error"][k]
+        assert error["peak_thrust"] == result.columns["peak_thrust"][k]
 
 
 def test_sampled_data_law_is_close_to_the_continuous_run():
@@ -59,20 +98,83 @@ def test_sampled_data_law_is_close_to_the_continuous_run():
              sink=blocks.append)
     steps = StepBlock.concat(blocks)
     continuous_max = np.hypot(*(steps.x - steps.x_ref)[:, [0, 2]].T).max()
-    assert abs(sweep.max_error[0] - continuous_max) < 0.01 * continuous_max + 1e-4
+    assert abs(sweep.columns["max_position_error"][0] - continuous_max) < 0.01 * continuous_max + 1e-4
 
 
 def test_a_diverging_sample_is_a_failed_row_not_a_crash():
     s = scenario("abort: {position_error: 0.5}\nsweep: {grid: {plant.inertia: [1.7, 0.001]}}\n")
     result = run_sweep(s, s.sweep)
-    assert list(result.diverged) == [False, True] and np.isnan(result.diverged_at[0])
-    assert result.diverged_at[1] > 0 and result.summary()["success_rate"] == 0.5
+    assert list(result.columns["status"]) == ["ok", "diverged"]
+    assert np.isnan(result.columns["diverged_at"][0]) and result.columns["diverged_at"][1] > 0
+    assert "mjWARN_BADQACC" in result.columns["reason"][1]
+    assert result.summary()["success_rate"] == 0.5
+
+
+@pytest.fixture(scope="module")
+def dask_tables():
+    """The same sweep on LocalClusters of 1 and 2 worker processes, started here."""
+    pytest.importorskip("distributed")
+    from planquad.cluster import open_client
+
+    s = scenario("sweep: {samples: 6, seed: 5, vary: {plant.mass: {uniform: [0.3, 1.2]}}}\n")
+    tables = {}
+    for workers in (1, 2):
+        with open_client(workers=workers) as client:
+            tables[workers] = run_sweep(s, s.sweep, client=client, shard_size=2)
+    return s, tables
+
+
+def test_one_and_two_dask_workers_give_the_local_table(dask_tables):
+    s, tables = dask_tables
+    local = run_sweep(s, s.sweep)
+    assert same_table(tables[1], tables[2]) and same_table(local, tables[2])
+    assert not tables[2].lost
+
+
+def crash_once_then_run(marker, scenario, fields, values, first, nthread=1, on_progress=None):
+    """A shard whose first attempt kills its worker process (as an OOM kill would)."""
+    if first == 2 and not os.path.exists(marker):
+        open(marker, "w").close()
+        os._exit(1)
+    return run_shard(scenario, fields, values, first, nthread)
+
+
+def always_crash(scenario, fields, values, first, nthread=1, on_progress=None):
+    if first == 2:
+        os._exit(1)
+    return run_shard(scenario, fields, values, first, nthread)
+
+
+def test_a_dead_worker_loses_only_its_shard_which_is_retried(tmp_path):
+    pytest.importorskip("distributed")
+    import functools
+
+    import cloudpickle
+    import dask
+
+    from planquad.cluster import open_client
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    s = scenario("sweep: {samples: 6, seed: 5, vary: {plant.mass: {uniform: [0.3, 1.2]}}}\n")
+    local = run_sweep(s, s.sweep)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}), open_client(workers=2) as client:
+        retried = run_sweep(s, s.sweep, client=client, shard_size=2,
+                            shard_function=functools.partial(crash_once_then_run, str(tmp_path / "m")))
+        lost = run_sweep(s, s.sweep, client=client, shard_size=2, shard_function=always_crash)
+    assert same_table(local, retried) and not retried.lost
+    assert list(lost.columns["status"][2:4]) == ["lost", "lost"] and len(lost.lost) == 1
+    assert "samples 2..3" in lost.lost[0]
+    for k in (0, 1, 4, 5):
+        assert lost.columns["rms_position_error"][k] == local.columns["rms_position_error"][k]
+    assert lost.summary()["lost"] == 2 and lost.summary()["flown"] == 4
 
 
 @pytest.mark.parametrize("block, message", [
     ("{vary: {plant.mass: {uniform: [1.2, 0.3]}}}", "expected low < high"),
     ("{vary: {plant.mass: {normal: [1, -1]}}}", "standard deviation > 0"),
     ("{vary: {plant.mass: {loguniform: [0, 1]}}}", "loguniform needs low > 0"),
+    ("{vary: {plant.mass: {integers: [3, 1]}}}", "integers needs whole numbers low <= high"),
+    ("{vary: {disturbances.seed: {uniform: [0, 9]}}}", "a seed takes"),
     ("{vary: {plant.color: {uniform: [0, 1]}}}", "unknown field 'plant.color'"),
     ("{samples: 0}", "sweep.samples"),
 ])
@@ -85,18 +187,37 @@ def test_a_non_physical_sample_is_refused_before_any_work():
     s = scenario("sweep: {samples: 200, seed: 0, vary: {plant.mass: {normal: [0.1, 0.2]}}}\n")
     with pytest.raises(ScenarioError, match=r"sweep sample \d+: plant.mass = -"):
         run_sweep(s, s.sweep)
+    seeds = scenario("sweep: {grid: {disturbances.seed: [1, 2]}}\n")
+    with pytest.raises(ScenarioError, match="disturbances.seed needs a random_force or sensor_noise"):
+        run_sweep(seeds, seeds.sweep)
 
 
-def test_sweep_command_writes_the_table_and_summary(tmp_path):
+def test_sweep_command_writes_table_summary_and_figures(tmp_path):
     path = tmp_path / "s.yaml"
-    path.write_text(BASE + "sweep: {samples: 8, seed: 2, vary: {plant.mass: {uniform: [0.4, 0.9]}}}\n")
-    result = subprocess.run([sys.executable, "-m", "planquad.cli", "sweep", str(path), "--samples", "5",
-                             "-o", str(tmp_path / "out")], cwd=REPO, capture_output=True, text=True,
-                            timeout=120)
+    path.write_text(BASE + "abort: {position_error: 0.5}\n" + GRID)
+    out = tmp_path / "out"
+    result = cli("sweep", path, "-o", out, "--logs", "failures")
     assert result.returncode == 0, result.stderr
-    rows = (tmp_path / "out" / "results.csv").read_text().splitlines()
-    assert len(rows) == 6 and rows[0].startswith("sample,plant.mass,rms_error")
-    assert '"success_rate": 1.0' in result.stdout
-    again = subprocess.run([sys.executable, "-m", "planquad.cli", "sweep", str(path), "-o",
-                            str(tmp_path / "out")], cwd=REPO, capture_output=True, text=True, timeout=120)
-    assert again.returncode == 2 and "--force" in again.stderr
+    rows = (out / "results.csv").read_text().splitlines()
+    assert len(rows) == 5 and rows[0].startswith("sample,plant.mass,plant.inertia,rms_position_error")
+    table = read_table(out / "results.parquet")
+    csv_rms = [float(r.split(",")[3]) for r in rows[1:]]
+    assert csv_rms == list(table["rms_position_error"])          # repr floats: exact round trip
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["success_rate"] == 0.5 and summary["engine"] == "local"
+    assert summary["lyapunov_margin"]["kappa_plus_min"] > 0
+    for figure in ("rms_histogram.png", "heatmap.png"):
+        assert (out / figure).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in (out / "logs").iterdir()) == ["sample-0.mcap", "sample-2.mcap"]
+    again = cli("sweep", path, "-o", out)
+    assert again.returncode == 2 and "--force" in again.stderr and "Traceback" not in again.stderr
+
+
+def test_sweep_command_refuses_bad_requests_cleanly(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(BASE + GRID)
+    for args, message in (((path, "-o", tmp_path, "--export-sample", 9), "samples 0..3"),
+                          ((path, "-o", tmp_path, "--scheduler", "tcp://127.0.0.1:9"), "cannot reach"),
+                          ((REPO / "scenarios" / "case_b.yaml", "-o", tmp_path), "no `sweep:` block")):
+        result = cli("sweep", *args, timeout=60)
+        assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr

@@ -1,0 +1,106 @@
+"""controller.sampling: step — the law held over each step, in a mujoco Batch of one."""
+
+import pathlib
+
+import mujoco
+import numpy as np
+import pytest
+
+from conftest import REPO
+from planquad.errors import ScenarioError
+from planquad.plant import default_vehicle
+from planquad.recording import StepBlock, read_log
+from planquad.replay import load_log, verify
+from planquad.run import initial_state, law_for, load_resolved, plant_for, run_loaded
+from planquad.sampled import SampledLoop, simulate_sampled
+from planquad.scenario import parse_scenario
+from planquad.sim import simulate
+
+CASE_B = REPO / "scenarios" / "case_b.yaml"
+ZOH_TOLERANCE = 0.01    # relative: holding the law over 1 ms moves Case B's error by well under 1 %
+
+
+def scenario(text: str):
+    return parse_scenario(text, source="s.yaml", defaults=default_vehicle())
+
+
+def test_step_sampling_is_the_zero_order_hold_of_the_law():
+    """Each step's command is the law at the step's start, and the states are what MuJoCo makes
+    of holding it: re-stepping a plain MjData with the logged commands gives the same states."""
+    s = scenario("duration: 0.5\nplant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, "
+                 "actuator: {time_constant: 0.001, gain: 0.995}}\n")
+    blocks = []
+    outcome = simulate_sampled(plant_for(s), law_for(s), n_steps=s.n_steps, x0=initial_state(s),
+                               max_position_error=10.0, sink=blocks.append)
+    steps = StepBlock.concat(blocks)
+    assert outcome.status == "completed" and outcome.law == "sampled" and len(steps) == 500
+    law = law_for(s)
+    np.testing.assert_allclose(steps.u, law.input(steps.t, steps.x), rtol=0, atol=1e-12)
+    plant = plant_for(s)
+    data = mujoco.MjData(plant.model)
+    plant.set_state(data, initial_state(s), law.initial_filter_state(initial_state(s)))
+    for k in range(len(steps)):
+        np.testing.assert_array_equal(plant.state(data), steps.x[k])
+        data.ctrl[plant.index.actuators] = steps.thrust_cmd[k]
+        mujoco.mj_step(plant.model, data)
+
+
+def test_case_b_in_step_sampling_is_close_to_the_continuous_law(tmp_path):
+    base = load_resolved(CASE_B)
+    import dataclasses
+
+    step = dataclasses.replace(base, controller=dataclasses.replace(base.controller, sampling="step"))
+    continuous = run_loaded(base, log_path=tmp_path / "c.mcap")
+    sampled = run_loaded(step, log_path=tmp_path / "s.mcap")
+    a, b = (r.summary["error"]["max_position_error"] for r in (continuous, sampled))
+    assert sampled.summary["law"] == "sampled" and sampled.outcome.status == "completed"
+    assert abs(a - b) < ZOH_TOLERANCE * a
+    assert 0.18 < b < 0.19      # the paper's Case B figure, 0.1865 m continuous
+
+
+def test_a_step_sampled_log_replays_bit_for_bit(tmp_path):
+    s = scenario("duration: 1.0\ncontroller: {sampling: step, integral: true}\n"
+                 "plant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, "
+                 "actuator: {time_constant: 0.001, gain: 0.995}}\n"
+                 "disturbances:\n  - {type: random_force, std: [0.05, 0.05], seed: 3}\n"
+                 "  - {type: sensor_noise, std: [0.001, 0.001, 0.001, 0.001, 0.001, 0.001]}\n"
+                 "  - {type: rotor_loss, rotor: 1, fraction: 0.2, at: 0.4}\n")
+    result = run_loaded(s, log_path=tmp_path / "r.mcap")
+    assert result.outcome.status == "completed"
+    assert "verified: all 1000 logged steps" in verify(result.log_path, load_log(result.log_path))
+
+
+def test_a_diverging_step_run_keeps_the_steps_before_it(tmp_path):
+    s = scenario("duration: 2.0\ncontroller: {sampling: step}\nabort: {position_error: 0.5}\n"
+                 "plant: {mass: 0.5, gravity: 1.05, inertia: 0.001, arm: 1.01, "
+                 "actuator: {time_constant: 0.001, gain: 0.995}}\n")
+    result = run_loaded(s, log_path=tmp_path / "d.mcap")
+    assert result.outcome.status == "diverged" and "mjWARN_BADQACC" in result.outcome.reason
+    log = read_log(tmp_path / "d.mcap")
+    assert len(log.steps) == result.outcome.steps > 0 and np.isfinite(log.steps.x).all()
+
+
+def test_a_samples_numbers_do_not_depend_on_its_batch_mates():
+    """The loop's arithmetic is elementwise: sample 1 alone equals sample 1 among others."""
+    s = scenario("duration: 0.3\nplant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01}\n")
+    import dataclasses
+
+    plants = [plant_for(dataclasses.replace(s, plant=dataclasses.replace(s.plant, mass=m)))
+              for m in (0.4, 0.7, 1.3)]
+    law, x0 = law_for(s), initial_state(s)
+
+    def states(group):
+        loop = SampledLoop(group, law, x0, max_position_error=10.0, disturbances=[s.disturbances] * len(group))
+        blocks = []
+        loop.run(s.n_steps, blocks.append)
+        return np.concatenate([b.x for b in blocks])
+
+    together, alone = states(plants), states(plants[1:2])
+    np.testing.assert_array_equal(together[:, 1], alone[:, 0])
+
+
+def test_step_sampling_with_adaptation_is_refused_with_the_line():
+    with pytest.raises(ScenarioError, match=r"s.yaml:3: controller.sampling: adaptation runs only"):
+        scenario("duration: 1.0\ncontroller:\n  sampling: step\n  adaptation: true\n")
+    with pytest.raises(ScenarioError, match="controller.sampling: expected one of"):
+        scenario("controller: {sampling: sometimes}\n")
