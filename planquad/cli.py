@@ -183,6 +183,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.cluster import open_client
     from planquad.errors import InfeasibleReference, OutputError, ScenarioError
     from planquad.run import load_resolved, lyapunov_margin
+    from planquad.signals import stop_on_signals
     from planquad.sweep import SHARD_SIZE, SweepFailed, SweepSpec, check_samples, run_sweep, sample_yaml
     from planquad.sweep_report import check_outputs, write_outputs, write_sample_logs
 
@@ -210,9 +211,10 @@ def _sweep(args: argparse.Namespace) -> int:
         raise InfeasibleReference(report.violation.message() + " (planquad check shows the margins)")
     check_samples(scenario, spec)
     check_outputs(args.output, spec, force=args.force)
-    with open_client(scheduler=args.scheduler, workers=args.workers) as client:
+    with open_client(scheduler=args.scheduler, workers=args.workers) as client, stop_on_signals() as stop:
+        # A signal stops the sweep between blocks; what finished is written all the same.
         result = run_sweep(scenario, spec, client=client, shard_size=args.shard_size or SHARD_SIZE,
-                           nthread=args.threads, progress=True)
+                           nthread=args.threads, progress=True, stop=stop)
     extra = {"scenario": scenario.name, "fields": spec.fields, "seed": spec.seed,
              "grid": bool(spec.grid), "engine": args.scheduler or (f"LocalCluster({args.workers})"
                                                                 if args.workers else "local"),
@@ -227,6 +229,10 @@ def _sweep(args: argparse.Namespace) -> int:
         logs = write_sample_logs(scenario, result, args.logs, args.output, force=args.force)
         print(f"{len(logs)} sample logs in {args.output / 'logs'}")
     print(json.dumps(result.summary(), indent=2))
+    if stop():
+        print(f"planquad: sweep interrupted by {stop.name}: {result.summary()['interrupted']} samples not "
+              f"flown (status 'interrupted'); the table holds the others", file=sys.stderr)
+        return stop.exit_code
     if result.lost:
         raise SweepFailed(f"{len(result.lost)} shard(s) lost, their rows have status 'lost': "
                           + "; ".join(result.lost))

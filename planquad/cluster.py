@@ -55,20 +55,32 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None):
         yield client
 
 
-def gather_shards(client, function: Callable, jobs: dict[int, tuple], *,
-                  retries: int) -> Iterator[tuple[int, object]]:
-    """(key, function(*args) or the exception that lost it) for each job, as they finish.
+def gather_shards(client, function: Callable, jobs: dict[int, tuple], *, retries: int,
+                  stop: Callable[[], bool] | None = None) -> Iterator[tuple[int, object]]:
+    """(key, function(*args), or the exception that lost it) for each job, as they finish;
+    once stop() is true, the unfinished jobs are cancelled and yielded as (key, None).
 
     A shard whose worker dies is resubmitted by Dask up to `retries` times; the
     scheduler also gives up on a task that has killed several workers.
     """
-    from distributed import as_completed
+    from distributed import wait
 
     run = uuid.uuid4().hex[:8]          # keys unique per sweep: a cluster may serve several
     futures = {client.submit(function, *args, key=f"planquad-shard-{key}-{run}", retries=retries,
                              pure=False): key for key, args in jobs.items()}
-    for future in as_completed(futures):
-        try:
-            yield futures[future], future.result()
-        except Exception as error:      # the shard is lost; the others still count
-            yield futures[future], error
+    remaining = set(futures)
+    while remaining:
+        if stop is not None and stop():
+            client.cancel(list(remaining))
+            for future in remaining:
+                yield futures[future], None
+            return
+        try:        # a short wait, so that a stop request is seen within a quarter second
+            done, remaining = wait(remaining, timeout=0.25, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            continue
+        for future in done:
+            try:
+                yield futures[future], future.result()
+            except Exception as error:      # the shard is lost; the others still count
+                yield futures[future], error

@@ -136,9 +136,10 @@ def sample_scenario(scenario, fields: list[str], row: np.ndarray, index: int):
 
 
 def run_shard(scenario, fields: list[str], values: np.ndarray, first: int, nthread: int = 1,
-              on_progress: Callable[[float], None] | None = None) -> dict[str, np.ndarray]:
-    """Rows first .. first+len(values)−1 of a sweep, as columns (METRICS). Runs where it is called:
-    in this process, or on a cluster worker."""
+              on_progress: Callable[[float], None] | None = None,
+              stop: Callable[[], bool] | None = None) -> dict[str, np.ndarray] | None:
+    """Rows first .. first+len(values)−1 of a sweep, as columns (METRICS); None if stop() cut it
+    short. Runs where it is called: in this process, or on a cluster worker."""
     from planquad.metrics import TrackingStats
     from planquad.run import initial_state, law_for, plant_for
     from planquad.sampled import SampledLoop
@@ -155,7 +156,8 @@ def run_shard(scenario, fields: list[str], values: np.ndarray, first: int, nthre
         if on_progress is not None:
             on_progress(len(block.table.t) * S / n_steps)
 
-    loop.run(n_steps, measure)
+    if loop.run(n_steps, measure, stop=stop) == "interrupted":
+        return None
     rms = stats.rms()
     diverged = loop.diverged_step >= 0
     return {"rms_position_error": stats.rms_position(), "max_position_error": stats.max_position,
@@ -185,14 +187,15 @@ class SweepResult:
 
     def summary(self) -> dict:
         status = self.columns["status"]
-        ok, flown = self.ok, status != "lost"
+        ok, flown = self.ok, np.isin(status, ("ok", "diverged"))
         rms, worst = self.columns["rms_position_error"][ok], self.columns["max_position_error"][ok]
         tail = np.sort(rms)[::-1][:max(1, math.ceil(0.05 * len(rms)))] if len(rms) else rms
 
         def percentiles(v):
             return {f"p{p}": float(np.percentile(v, p)) for p in (50, 90, 99)} if len(v) else {}
 
-        return {"samples": int(len(status)), "flown": int(flown.sum()), "lost": int((~flown).sum()),
+        return {"samples": int(len(status)), "flown": int(flown.sum()), "lost": int((status == "lost").sum()),
+                "interrupted": int((status == "interrupted").sum()),
                 "success_rate": float(ok.sum() / max(flown.sum(), 1)), "success": SUCCESS,
                 "rms_position_error_percentiles": percentiles(rms),
                 "max_position_error_percentiles": percentiles(worst),
@@ -210,9 +213,13 @@ def check_samples(scenario, spec: SweepSpec) -> np.ndarray:
 
 
 def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD_SIZE, nthread: int = 2,
-              retries: int = 2, progress: bool = False, shard_function=None) -> SweepResult:
+              retries: int = 2, progress: bool = False, shard_function=None,
+              stop: Callable[[], bool] | None = None) -> SweepResult:
     """Every sample, in shards of shard_size: here (client None, nthread batch threads) or on a Dask
-    client's workers (each shard retried `retries` times; one still failing is reported as lost)."""
+    client's workers (each shard retried `retries` times; one still failing is reported as lost).
+
+    Once stop() is true the shards not finished get status "interrupted"; the rest stand.
+    """
     from tqdm import tqdm
 
     run = shard_function or run_shard
@@ -222,22 +229,26 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
     bar = tqdm(total=S, unit="sample", desc="sweep", disable=not progress,
                bar_format="{l_bar}{bar}| {n:.0f}/{total} [{elapsed}<{remaining}, {rate_fmt}]")
     shards, lost = {}, []
+    count = {first: len(values[first:first + shard_size]) for first in starts}
     if client is None:
         for first in starts:
-            shards[first] = run(scenario, fields, values[first:first + shard_size], first, nthread,
-                                lambda done: bar.update(min(done, bar.total - bar.n)))
+            rows = None if stop is not None and stop() else run(
+                scenario, fields, values[first:first + shard_size], first, nthread,
+                lambda done: bar.update(min(done, bar.total - bar.n)), stop)
+            shards[first] = _unflown_rows(count[first], "interrupted", "interrupted") if rows is None else rows
     else:
         from planquad.cluster import gather_shards
 
-        jobs = {first: (scenario, fields, values[first:first + shard_size], first)
-                for first in starts}
-        for first, outcome in gather_shards(client, run, jobs, retries=retries):
-            count = len(jobs[first][2])
-            if isinstance(outcome, BaseException):
-                lost.append(f"samples {first}..{first + count - 1}: {type(outcome).__name__}: {outcome}")
-                outcome = _lost_rows(count, f"shard lost: {type(outcome).__name__}: {outcome}")
+        jobs = {first: (scenario, fields, values[first:first + shard_size], first) for first in starts}
+        for first, outcome in gather_shards(client, run, jobs, retries=retries, stop=stop):
+            if outcome is None:
+                outcome = _unflown_rows(count[first], "interrupted", "interrupted")
+            elif isinstance(outcome, BaseException):
+                why = f"{type(outcome).__name__}: {outcome}"
+                lost.append(f"samples {first}..{first + count[first] - 1}: {why}")
+                outcome = _unflown_rows(count[first], "lost", f"shard lost: {why}")
             shards[first] = outcome
-            bar.update(count)
+            bar.update(count[first])
     bar.close()
     columns = {"sample": np.arange(S), **{f: values[:, k] for k, f in enumerate(fields)}}
     for name in METRICS:
@@ -245,10 +256,11 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
     return SweepResult(fields, columns, lost)
 
 
-def _lost_rows(count: int, reason: str) -> dict[str, np.ndarray]:
+def _unflown_rows(count: int, status: str, reason: str) -> dict[str, np.ndarray]:
+    """Rows of samples with no result (status "lost" or "interrupted"): NaN metrics, counts −1."""
     rows = {name: np.full(count, np.nan) for name in METRICS}
     rows["saturated_steps"] = rows["steps"] = np.full(count, -1)
-    rows["status"] = np.full(count, "lost")
+    rows["status"] = np.full(count, status)
     rows["reason"] = np.full(count, reason, dtype=object)
     return rows
 

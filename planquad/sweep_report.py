@@ -190,7 +190,7 @@ def write_sample_logs(scenario, result: SweepResult, which: str, out_dir: pathli
     from planquad.scenario import parse_scenario
 
     chosen = np.flatnonzero(result.columns["status"] == "diverged") if which == "failures" \
-        else np.flatnonzero(result.columns["status"] != "lost")
+        else np.flatnonzero(np.isin(result.columns["status"], ("ok", "diverged")))
     folder = pathlib.Path(out_dir) / "logs"
     folder.mkdir(parents=True, exist_ok=True)
     written = []

@@ -221,3 +221,37 @@ def test_sweep_command_refuses_bad_requests_cleanly(tmp_path):
                           ((REPO / "scenarios" / "case_b.yaml", "-o", tmp_path), "no `sweep:` block")):
         result = cli("sweep", *args, timeout=60)
         assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_stopped_sweep_keeps_the_finished_shards():
+    s = scenario("sweep: {samples: 4, seed: 1, vary: {plant.mass: {uniform: [0.4, 0.9]}}}\n")
+    full = run_sweep(s, s.sweep)
+    calls = []
+
+    def stop():     # true from the second shard's first poll on
+        calls.append(1)
+        return len(calls) > 2
+
+    cut = run_sweep(s, s.sweep, shard_size=2, stop=stop)
+    assert list(cut.columns["status"]) == ["ok", "ok", "interrupted", "interrupted"]
+    assert list(cut.columns["rms_position_error"][:2]) == list(full.columns["rms_position_error"][:2])
+    assert cut.summary()["interrupted"] == 2 and cut.summary()["flown"] == 2
+
+
+def test_sigint_ends_a_sweep_with_its_table_written(tmp_path):
+    import signal
+    import time
+
+    path = tmp_path / "s.yaml"
+    path.write_text(BASE.replace("duration: 1.0", "duration: 20.0")
+                    + "sweep: {samples: 8, seed: 1, vary: {plant.mass: {uniform: [0.4, 0.9]}}}\n")
+    process = subprocess.Popen([sys.executable, "-m", "planquad.cli", "sweep", str(path), "-o",
+                                str(tmp_path / "out"), "--shard-size", "1"], cwd=REPO,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.5)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 130, stderr
+    assert "interrupted by SIGINT" in stderr and "Traceback" not in stderr
+    table = read_table(tmp_path / "out" / "results.parquet")
+    assert set(table["status"]) <= {"ok", "interrupted"} and "interrupted" in set(table["status"])
