@@ -57,6 +57,29 @@ typedef struct {
 } planquad_law;
 extern planquad_law planquad_ctx;
 void planquad_control(void *m, void *d);
+typedef struct {
+  long S, nstate;
+  double *state;
+  const int *warning;
+  int nwarn;
+  int x_col[6];
+  int act_col[2];
+  int integral_col[2];
+  int ctrl_col[2];
+  int integrator_ctrl_col[2];
+  int force_col[2];
+  int n_gain;
+  double mix[4];
+  const double *low, *high;
+  const double *x_ref;
+  int ref_per_sample;
+  const double *u_ff;
+  const double *K;
+  const double *force;
+  double *rec_x, *rec_u, *rec_cmd, *rec_act;
+  unsigned char *warned;
+} planquad_batch_law;
+void planquad_batch_step(const planquad_batch_law *c, long k);
 """
 CALLBACK_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 
@@ -86,7 +109,7 @@ def _build(name: str, folder: pathlib.Path) -> pathlib.Path:
     builder.cdef(CDEF)
     include = pathlib.Path(mujoco.__file__).parent / "include"
     builder.set_source(name, SOURCE.read_text(), include_dirs=[str(include)],
-                       extra_compile_args=["-O2"])
+                       extra_compile_args=["-O2", "-ffp-contract=off"])   # no FMA: bit-equal to numpy
     folder.mkdir(parents=True, exist_ok=True)
     # Build in a private folder and rename into place: concurrent first runs don't collide.
     with tempfile.TemporaryDirectory(dir=folder) as scratch:
@@ -174,3 +197,61 @@ class NativeCallback:
     @property
     def out_of_range(self) -> int:
         return int(self.module.lib.planquad_ctx.out_of_range)
+
+
+class NativeBatchLaw:
+    """The native twin of SampledLoop's per-step law: step(k) does for every sample what one
+    iteration of the Python loop does, writing into the batch's state rows.
+
+    Holds references to every array whose address the C context keeps.
+    """
+
+    def __init__(self, batch, plants, law):
+        self.module = load()
+        ffi = self.module.ffi
+        self.ctx = ffi.new("planquad_batch_law *")
+        first = plants[0]
+        state = batch.state
+        self.keep = {"state": state, "warning": batch.warning}
+
+        def column(name: str) -> int:
+            """Where the bound field's first entry sits in a state row."""
+            view = batch.bind(name)
+            return (view.ctypes.data - state.ctypes.data) // state.itemsize
+
+        assert state.flags.c_contiguous and batch.warning.flags.c_contiguous
+        c, nq = self.ctx, first.model.nq
+        c.S, c.nstate = state.shape
+        c.state = ffi.cast("double *", state.ctypes.data)
+        c.warning = ffi.cast("int *", batch.warning.ctypes.data)
+        c.nwarn = batch.warning.shape[1]
+        qpos, qvel, act, ctrl = (column(n) for n in ("qpos", "qvel", "act", "ctrl"))
+        c.x_col = [qpos + int(j) if j < nq else qvel + int(j) - nq for j in first.index.state]
+        actadr = first.model.actuator_actadr
+        c.act_col = [act + int(a) for a in actadr[first.index.actuators]] if first.lagged else [-1, -1]
+        c.integral_col = [act + int(a) for a in first.integral_act_index()] or [-1, -1]
+        c.ctrl_col = [ctrl + int(a) for a in first.index.actuators]
+        c.integrator_ctrl_col = [ctrl + int(a) for a in first.index.integrators] or [-1, -1]
+        body = first.model.body("vehicle").id
+        c.force_col = [column("xfrc_applied") + 6 * body + axis for axis in (0, 2)]
+        c.n_gain = 8 if first.integral else 6
+        c.mix = [float(v) for v in law.mix.ravel()]
+
+    def _pointer(self, name: str, array: np.ndarray, ctype: str = "double *"):
+        self.keep[name] = array
+        assert array.flags.c_contiguous
+        return self.module.ffi.cast(ctype, array.ctypes.data)
+
+    def load(self, *, low, high, x_ref, u_ff, K, force, records, warned) -> None:
+        """The block's arrays: x_ref (n, 6) or (n, 6, S); force (n, 2, S) or None; records
+        x (n, S, 6), u, cmd, act (n, S, 2); warned (n, S) bool. All C-contiguous float64."""
+        c = self.ctx
+        c.low, c.high = self._pointer("low", low), self._pointer("high", high)
+        c.ref_per_sample = int(x_ref.ndim == 3)
+        c.x_ref, c.u_ff, c.K = (self._pointer(n, a) for n, a in (("x_ref", x_ref), ("u_ff", u_ff), ("K", K)))
+        c.force = self.module.ffi.NULL if force is None else self._pointer("force", force)
+        c.rec_x, c.rec_u, c.rec_cmd, c.rec_act = (self._pointer(f"rec_{i}", a) for i, a in enumerate(records))
+        c.warned = self._pointer("warned", warned.view(np.uint8), "unsigned char *")
+
+    def step(self, k: int) -> None:
+        self.module.lib.planquad_batch_step(self.ctx, k)

@@ -116,3 +116,80 @@ void planquad_control(const mjModel *m, mjData *d) {
     }
   }
 }
+
+
+/* The sampled-data law of planquad.sampled.SampledLoop, for S simulations of a
+ * mujoco.batch.Batch at grid point k of a block: reads each state row, writes the
+ * commands into it, records. It must compute exactly what the Python loop
+ * computes, bit for bit: the same operations in the same order (the sums of
+ * gain times error term by term, no fused multiply-add: -ffp-contract=off). */
+typedef struct {
+  long S, nstate;            /* samples; doubles per state row */
+  double *state;             /* batch.state (S, nstate) */
+  const int *warning;        /* batch.warning (S, nwarn, 2): [count, last info] */
+  int nwarn;
+  int x_col[6];              /* x[j] = row[x_col[j]] */
+  int act_col[2];            /* the rotor filters' act, -1 without lag */
+  int integral_col[2];       /* the error integrators' act (n_gain 8) */
+  int ctrl_col[2];           /* the rotors' ctrl */
+  int integrator_ctrl_col[2];/* the integrators' ctrl: the error they integrate */
+  int force_col[2];          /* xfrc_applied of the vehicle, X and Z force */
+  int n_gain;                /* 6, or 8 with integral action */
+  double mix[4];             /* eq. (6), row-major 2x2 */
+  const double *low, *high;  /* (2, S) rotor command range (+-inf: unlimited) */
+  const double *x_ref;       /* the block: (n, 6), or (n, 6, S) with ref_per_sample */
+  int ref_per_sample;
+  const double *u_ff;        /* (n, 2) */
+  const double *K;           /* (n, 2, n_gain) */
+  const double *force;       /* (n, 2, S), or NULL */
+  double *rec_x, *rec_u, *rec_cmd, *rec_act;   /* (n, S, 6), (n, S, 2) x3 */
+  unsigned char *warned;     /* (n, S): a warning was raised before step k */
+} planquad_batch_law;
+
+void planquad_batch_step(const planquad_batch_law *c, long k) {
+  const long S = c->S;
+  const int ng = c->n_gain;
+  const double *Kk = c->K + k * 2 * ng;
+  for (long i = 0; i < S; i++) {
+    double *row = c->state + i * c->nstate;
+    double x[6], e[8], u[2], cmd[2];
+    for (int j = 0; j < 6; j++) {
+      x[j] = row[c->x_col[j]];
+      double ref = c->ref_per_sample ? c->x_ref[(k * 6 + j) * S + i] : c->x_ref[k * 6 + j];
+      e[j] = x[j] - ref;
+    }
+    if (ng == 8) {
+      e[6] = row[c->integral_col[0]];
+      e[7] = row[c->integral_col[1]];
+    }
+    for (int r = 0; r < 2; r++) {
+      double total = Kk[r * ng] * e[0];
+      for (int j = 1; j < ng; j++) total = total + Kk[r * ng + j] * e[j];
+      u[r] = c->u_ff[2 * k + r] - total;
+    }
+    int saturated = 0;
+    for (int r = 0; r < 2; r++) {
+      cmd[r] = c->mix[2 * r] * u[0] + c->mix[2 * r + 1] * u[1];
+      row[c->ctrl_col[r]] = cmd[r];
+      saturated |= cmd[r] < c->low[r * S + i] || cmd[r] > c->high[r * S + i];
+    }
+    if (ng == 8) {   /* anti-windup by conditional integration, as the continuous law */
+      row[c->integrator_ctrl_col[0]] = saturated ? 0.0 : e[0];
+      row[c->integrator_ctrl_col[1]] = saturated ? 0.0 : e[2];
+    }
+    if (c->force) {
+      row[c->force_col[0]] = c->force[(k * 2) * S + i];
+      row[c->force_col[1]] = c->force[(k * 2 + 1) * S + i];
+    }
+    long at = k * S + i;
+    for (int j = 0; j < 6; j++) c->rec_x[6 * at + j] = x[j];
+    for (int r = 0; r < 2; r++) {
+      c->rec_u[2 * at + r] = u[r];
+      c->rec_cmd[2 * at + r] = cmd[r];
+      c->rec_act[2 * at + r] = c->act_col[r] >= 0 ? row[c->act_col[r]] : 0.0;
+    }
+    unsigned char any = 0;
+    for (int w = 0; w < c->nwarn; w++) any |= c->warning[(i * c->nwarn + w) * 2] > 0;
+    c->warned[at] = any;
+  }
+}

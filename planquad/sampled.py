@@ -31,7 +31,10 @@ WARNINGS = [name for name in mujoco.mjtWarning.__members__ if name != "mjNWARNIN
 
 @dataclasses.dataclass(frozen=True)
 class SampledBlock:
-    """Steps start .. start+n−1 of S simulations; the arrays are at each step's start."""
+    """Steps start .. start+n−1 of S simulations; the arrays are at each step's start.
+
+    x, u and cmd are the loop's own buffers, valid until the next block is stepped.
+    """
 
     start: int
     table: LawTable          # the law on the step grid, n points
@@ -47,7 +50,10 @@ class SampledLoop:
     """S plants (one structure, their own parameters) under one law, all from x0 (6,)."""
 
     def __init__(self, plants: Sequence[Plant], law: TrackingLaw, x0: np.ndarray, *,
-                 max_position_error: float, disturbances: Sequence[Disturbances], nthread: int = 1):
+                 max_position_error: float, disturbances: Sequence[Disturbances], nthread: int = 1,
+                 native: bool | None = None):
+        """native: the per-step law in C (None: where it can be built, else Python; the two
+        are bit-identical, tested)."""
         from mujoco.batch import Batch
 
         if law.adaptation is not None:
@@ -73,6 +79,14 @@ class SampledLoop:
         self.body = first.model.body("vehicle").id
         self.diverged_step = np.full(self.S, -1)
         self.reasons = [""] * self.S
+        self.native = None
+        if native is not False:
+            from planquad.native import NativeBatchLaw, NativeUnavailable
+            try:
+                self.native = NativeBatchLaw(self.batch, self.plants, law)
+            except NativeUnavailable:
+                if native:
+                    raise
 
     def run(self, n_steps: int, on_block: Callable[[SampledBlock], None], *, block_steps: int = 2000,
             stop: Callable[[], bool] | None = None) -> str:
@@ -118,14 +132,42 @@ class SampledLoop:
         x_seen_ref = np.broadcast_to(table.x_ref[:, :, None], (n, 6, S))     # (n, 6, S)
         # The noise the continuous law would see at the step starts (half-step grid, even points).
         noises = [None if (v := d.noise(2 * start, 2 * n - 1)) is None else v[::2] for d in self.disturbances]
-        if any(noise is not None for noise in noises):
+        noisy = any(noise is not None for noise in noises)
+        if noisy:
             # e = (x + noise) − x_ref, computed as x − (x_ref − noise), as the continuous law does
             x_seen_ref = np.stack([table.x_ref - (0.0 if v is None else v) for v in noises], axis=2)
         forces = (np.stack([d.force(table.t) for d in self.disturbances], axis=2)
                   if any(d.has_force for d in self.disturbances) else None)       # (n, 2, S)
-        X, U, CMD = np.empty((n, S, 6)), np.empty((n, S, 2)), np.empty((n, S, 2))
-        ACT = np.empty((n, S, 2)) if self.lagged else None
-        warned = np.empty((n, S), dtype=bool)
+        X, U, CMD, ACT, warned = (buffer[:n] for buffer in self._buffers(n))
+        if self.native is not None:
+            self.native.load(low=np.ascontiguousarray(self.low), high=np.ascontiguousarray(self.high),
+                             x_ref=np.ascontiguousarray(x_seen_ref if noisy else table.x_ref),
+                             u_ff=np.ascontiguousarray(table.u_ff), K=np.ascontiguousarray(table.K),
+                             force=None if forces is None else np.ascontiguousarray(forces),
+                             records=(X, U, CMD, ACT), warned=warned)
+            for k in range(n):
+                self.native.step(k)
+                self.batch.step()
+        else:
+            self._python_steps(n, table, x_seen_ref, forces, (X, U, CMD, ACT), warned)
+        applied = ACT if self.lagged else np.clip(CMD, self.low.T, self.high.T)
+        return SampledBlock(start, table, X, U, CMD, self.gains[None] * applied,
+                            (CMD < self.low.T) | (CMD > self.high.T), self._judge(start, table, X, warned))
+
+    def _buffers(self, n: int) -> tuple[np.ndarray, ...]:
+        """The block's records x, u, cmd, act, warned, reused from block to block (each block
+        is handed on, and consumed or copied, before the next one is stepped)."""
+        if getattr(self, "_records", None) is None or len(self._records[0]) < n:
+            S = self.S
+            self._records = (np.empty((n, S, 6)), np.empty((n, S, 2)), np.empty((n, S, 2)),
+                             np.empty((n, S, 2)), np.empty((n, S), dtype=bool))
+        return self._records
+
+    def _python_steps(self, n: int, table: LawTable, x_seen_ref: np.ndarray, forces: np.ndarray | None,
+                      records: tuple, warned: np.ndarray) -> None:
+        """n steps of the law in numpy (the reference the native step is held to, bit for bit)."""
+        X, U, CMD, ACT = records
+        index = self.index
         rotor_act = self.plants[0].model.actuator_actadr[index.actuators] if self.lagged else None
         integral_act = self.plants[0].integral_act_index() if self.integral else None
         K, u_ff, mix = table.K, table.u_ff, self.law.mix
@@ -144,14 +186,10 @@ class SampledLoop:
             if forces is not None:
                 self.xfrc[:, self.body, 0], self.xfrc[:, self.body, 2] = forces[k]
             X[k], U[k], CMD[k] = x.T, u.T, cmd.T
-            if ACT is not None:
-                ACT[k] = self.act[:, rotor_act]
+            ACT[k] = self.act[:, rotor_act] if self.lagged else 0.0
             # Raised by a step before k; the whole array first, as it is almost always clean.
             warned[k] = self.batch.warning[:, :, 0].any(axis=1) if np.count_nonzero(self.batch.warning) else False
             self.batch.step()
-        applied = ACT if self.lagged else np.clip(CMD, self.low.T, self.high.T)
-        return SampledBlock(start, table, X, U, CMD, self.gains[None] * applied,
-                            (CMD < self.low.T) | (CMD > self.high.T), self._judge(start, table, X, warned))
 
     def _judge(self, start: int, table: LawTable, X: np.ndarray, warned: np.ndarray) -> np.ndarray:
         """alive (n, S): the steps before each sample's first bad one (non-finite state, error
@@ -215,10 +253,11 @@ def simulate_sampled(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.nda
 
 
 def step_block(block: SampledBlock, sample: int, k: int) -> StepBlock:
-    """The first k steps of one sample as the StepBlock a log records."""
+    """The first k steps of one sample as the StepBlock a log records (copies: the loop
+    reuses its buffers for the next block while a logging thread still writes this one)."""
     table = block.table
-    return StepBlock(t=table.t[:k], x=block.x[:k, sample], x_ref=table.x_ref[:k],
+    return StepBlock(t=table.t[:k], x=block.x[:k, sample].copy(), x_ref=table.x_ref[:k],
                      flat_X=table.flat[:k, 0], flat_Z=table.flat[:k, 1], u_ff=table.u_ff[:k],
-                     u=block.u[:k, sample], thrust_cmd=block.cmd[:k, sample],
+                     u=block.u[:k, sample].copy(), thrust_cmd=block.cmd[:k, sample].copy(),
                      thrust=block.thrust[:k, sample],
                      saturated=block.saturated[:k, sample].astype(float), kappa_plus=table.kappa[:k])

@@ -104,3 +104,42 @@ def test_step_sampling_with_adaptation_is_refused_with_the_line():
         scenario("duration: 1.0\ncontroller:\n  sampling: step\n  adaptation: true\n")
     with pytest.raises(ScenarioError, match="controller.sampling: expected one of"):
         scenario("controller: {sampling: sometimes}\n")
+
+
+def test_native_step_law_equals_the_numpy_loop_bit_for_bit():
+    """Integral action, saturating rotors, forces, sensor noise, a rotor loss and a diverging
+    sample: the C law (planquad/native_law.c) and the numpy loop agree on every recorded bit."""
+    pytest.importorskip("cffi")
+    from planquad.native import NativeUnavailable
+
+    s = scenario("duration: 1.0\ncontroller: {integral: true}\nabort: {position_error: 0.3}\n"
+                 "plant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, "
+                 "actuator: {time_constant: 0.001, gain: 0.995, thrust_max: 0.6}}\n"
+                 "disturbances:\n  - {type: random_force, std: [0.05, 0.05], seed: 1}\n"
+                 "  - {type: sensor_noise, std: [0.001, 0.001, 0.001, 0.001, 0.001, 0.001]}\n"
+                 "  - {type: rotor_loss, rotor: 2, fraction: 0.3, at: 0.4}\n")
+    import dataclasses
+
+    plants = [plant_for(dataclasses.replace(s, plant=dataclasses.replace(s.plant, mass=m)))
+              for m in (0.5, 0.9, 4.0)]
+
+    def records(native):
+        loop = SampledLoop(plants, law_for(s), initial_state(s), max_position_error=0.3,
+                           disturbances=[s.disturbances] * 3, native=native)
+        blocks = []     # the loop reuses its buffers: copy each block as it comes
+        loop.run(s.n_steps, lambda b: blocks.append([np.copy(getattr(b, f)) for f in
+                                                     ("x", "u", "cmd", "thrust", "saturated", "alive")]),
+                 block_steps=300)
+        return loop, blocks
+
+    try:
+        native, a = records(True)
+    except NativeUnavailable as error:
+        pytest.skip(f"no native law here: {error}")
+    numpy_loop, b = records(False)
+    assert native.native is not None and numpy_loop.native is None
+    assert list(native.diverged_step) == list(numpy_loop.diverged_step) and native.diverged_step[2] > 0
+    assert a[0][4].any()                                     # the rotors saturate
+    for x, y in zip(a, b):
+        for u, v in zip(x, y):
+            np.testing.assert_array_equal(u, v)

@@ -240,18 +240,26 @@ def test_a_stopped_sweep_keeps_the_finished_shards():
 
 def test_sigint_ends_a_sweep_with_its_table_written(tmp_path):
     import signal
+    import threading
     import time
 
     path = tmp_path / "s.yaml"
     path.write_text(BASE.replace("duration: 1.0", "duration: 20.0")
-                    + "sweep: {samples: 8, seed: 1, vary: {plant.mass: {uniform: [0.4, 0.9]}}}\n")
+                    + "sweep: {samples: 40, seed: 1, vary: {plant.mass: {uniform: [0.4, 0.9]}}}\n")
     process = subprocess.Popen([sys.executable, "-m", "planquad.cli", "sweep", str(path), "-o",
                                 str(tmp_path / "out"), "--shard-size", "1"], cwd=REPO,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.5)
+    stderr = []
+    reader = threading.Thread(target=lambda: stderr.extend(iter(lambda: process.stderr.read(64), "")))
+    reader.start()
+    deadline = time.monotonic() + 60
+    while "| 3/40" not in "".join(stderr) and time.monotonic() < deadline:   # 2.5 samples flown
+        time.sleep(0.05)
     process.send_signal(signal.SIGINT)
-    _, stderr = process.communicate(timeout=120)
-    assert process.returncode == 130, stderr
-    assert "interrupted by SIGINT" in stderr and "Traceback" not in stderr
+    process.wait(timeout=60)
+    reader.join(timeout=10)
+    text = "".join(stderr)
+    assert process.returncode == 130, text
+    assert "interrupted by SIGINT" in text and "Traceback" not in text
     table = read_table(tmp_path / "out" / "results.parquet")
-    assert set(table["status"]) <= {"ok", "interrupted"} and "interrupted" in set(table["status"])
+    assert set(table["status"]) == {"ok", "interrupted"} and list(table["status"][:2]) == ["ok", "ok"]
