@@ -294,6 +294,12 @@ def main(argv: list[str] | None = None) -> int:
     except Terminated:
         print("planquad: interrupted by SIGTERM", file=sys.stderr)
         return 143
+    except BrokenPipeError:
+        # The reader of stdout went away (`planquad run … | head`): nothing left to tell it.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

@@ -58,29 +58,39 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None):
 def gather_shards(client, function: Callable, jobs: dict[int, tuple], *, retries: int,
                   stop: Callable[[], bool] | None = None) -> Iterator[tuple[int, object]]:
     """(key, function(*args), or the exception that lost it) for each job, as they finish;
-    once stop() is true, the unfinished jobs are cancelled and yielded as (key, None).
+    once stop() is true, the jobs not finished are cancelled and yielded as (key, None).
 
-    A shard whose worker dies is resubmitted by Dask up to `retries` times; the
-    scheduler also gives up on a task that has killed several workers.
+    No more jobs are in flight than the cluster has worker threads, so a worker that
+    dies takes down only what it was running, never a queue of others; a failed job
+    (its worker killed, say) is resubmitted up to `retries` times before it is given up.
     """
     from distributed import wait
 
     run = uuid.uuid4().hex[:8]          # keys unique per sweep: a cluster may serve several
-    futures = {client.submit(function, *args, key=f"planquad-shard-{key}-{run}", retries=retries,
-                             pure=False): key for key, args in jobs.items()}
-    remaining = set(futures)
-    while remaining:
+    waiting, attempts, running = list(jobs), dict.fromkeys(jobs, 0), {}
+    while waiting or running:
+        slots = max(1, sum(client.nthreads().values()))     # workers come and go
+        while waiting and len(running) < slots:
+            key = waiting.pop(0)
+            attempts[key] += 1
+            future = client.submit(function, *jobs[key], key=f"planquad-shard-{key}-{run}-{attempts[key]}",
+                                   pure=False)
+            running[future] = key
         if stop is not None and stop():
-            client.cancel(list(remaining))
-            for future in remaining:
-                yield futures[future], None
+            client.cancel(list(running))
+            for key in [*running.values(), *waiting]:
+                yield key, None
             return
         try:        # a short wait, so that a stop request is seen within a quarter second
-            done, remaining = wait(remaining, timeout=0.25, return_when="FIRST_COMPLETED")
+            done, _ = wait(list(running), timeout=0.25, return_when="FIRST_COMPLETED")
         except TimeoutError:
             continue
         for future in done:
+            key = running.pop(future)
             try:
-                yield futures[future], future.result()
-            except Exception as error:      # the shard is lost; the others still count
-                yield futures[future], error
+                yield key, future.result()
+            except Exception as error:      # the shard failed; the others still count
+                if attempts[key] <= retries:
+                    waiting.insert(0, key)
+                else:
+                    yield key, error

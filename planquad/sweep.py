@@ -22,7 +22,7 @@ from planquad.errors import PlanquadError, ScenarioError
 
 # What a sweep may vary, and how it lands in the scenario.
 PLANT_FIELDS = ("plant.mass", "plant.gravity", "plant.inertia", "plant.arm",
-                "plant.actuator.time_constant", "plant.actuator.gain")
+                "plant.actuator.time_constant", "plant.actuator.gain", "plant.actuator.thrust_max")
 SEED_FIELD = "disturbances.seed"       # the seed of every seeded disturbance (random_force, sensor_noise)
 FIELDS = PLANT_FIELDS + (SEED_FIELD,)
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "integers")
@@ -107,6 +107,7 @@ def _check_field(field: str) -> None:
 def sample_scenario(scenario, fields: list[str], row: np.ndarray, index: int):
     """The scenario with sample `index`'s values, law sampled per step; bad values refused by name."""
     from planquad.disturbances import Disturbances
+    from planquad.params import Actuator
 
     plant, actuator, disturbances = scenario.plant, scenario.actuator, scenario.disturbances
     for field, value in zip(fields, row.tolist()):
@@ -126,9 +127,10 @@ def sample_scenario(scenario, fields: list[str], row: np.ndarray, index: int):
                                 f"(narrow the distribution)")
         name = field.rsplit(".", 1)[1]
         if field.startswith("plant.actuator."):
-            if actuator is None or not actuator.lagged:
-                raise ScenarioError(f"sweep: {field} needs plant.actuator.time_constant in the scenario")
-            actuator = dataclasses.replace(actuator, **{name: value})
+            try:        # ideal rotors become an actuator with this one property
+                actuator = dataclasses.replace(actuator or Actuator(), **{name: value})
+            except ValueError as error:
+                raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}: {error}") from None
         else:
             plant = dataclasses.replace(plant, **{name: value})
     return dataclasses.replace(scenario, plant=plant, actuator=actuator, disturbances=disturbances,

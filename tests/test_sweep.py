@@ -160,7 +160,7 @@ def test_a_dead_worker_loses_only_its_shard_which_is_retried(tmp_path):
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}), open_client(workers=2) as client:
         retried = run_sweep(s, s.sweep, client=client, shard_size=2,
                             shard_function=functools.partial(crash_once_then_run, str(tmp_path / "m")))
-        lost = run_sweep(s, s.sweep, client=client, shard_size=2, shard_function=always_crash)
+        lost = run_sweep(s, s.sweep, client=client, shard_size=2, shard_function=always_crash, retries=1)
     assert same_table(local, retried) and not retried.lost
     assert list(lost.columns["status"][2:4]) == ["lost", "lost"] and len(lost.lost) == 1
     assert "samples 2..3" in lost.lost[0]
@@ -263,3 +263,11 @@ def test_sigint_ends_a_sweep_with_its_table_written(tmp_path):
     assert "interrupted by SIGINT" in text and "Traceback" not in text
     table = read_table(tmp_path / "out" / "results.parquet")
     assert set(table["status"]) == {"ok", "interrupted"} and list(table["status"][:2]) == ["ok", "ok"]
+
+
+def test_the_rotor_limit_can_vary_and_saturation_is_counted():
+    s = scenario("sweep: {grid: {plant.actuator.thrust_max: [0.3, 5.0]}}\n")
+    result = run_sweep(s, s.sweep)
+    tight, loose = result.columns["saturated_steps"]
+    assert tight > 0 and loose == 0
+    assert result.columns["peak_thrust"][0] <= 0.995 * 0.3 + 1e-12 < result.columns["peak_thrust"][1]
