@@ -191,6 +191,9 @@ def _sweep(args: argparse.Namespace) -> int:
     if scenario.sweep is None:
         raise ScenarioError(f"{args.scenario}: no `sweep:` block (see docs/sweeps.md)")
     overrides = {k: v for k, v in (("samples", args.samples), ("seed", args.seed)) if v is not None}
+    if overrides and scenario.sweep.grid:
+        raise ScenarioError(f"--{next(iter(overrides))}: {args.scenario}'s sweep is a grid (every "
+                            f"combination, no draws); use it with a `samples`/`vary` sweep")
     spec = SweepSpec(**{**dataclasses.asdict(scenario.sweep), **overrides})
     if args.shard_size is not None and args.shard_size < 1:
         raise ScenarioError(f"--shard-size {args.shard_size}: expected 1 or more")

@@ -218,6 +218,7 @@ def test_sweep_command_refuses_bad_requests_cleanly(tmp_path):
     path.write_text(BASE + GRID)
     for args, message in (((path, "-o", tmp_path, "--export-sample", 9), "samples 0..3"),
                           ((path, "-o", tmp_path, "--scheduler", "tcp://127.0.0.1:9"), "cannot reach"),
+                          ((path, "-o", tmp_path, "--samples", "5"), "sweep is a grid"),
                           ((REPO / "scenarios" / "case_b.yaml", "-o", tmp_path), "no `sweep:` block")):
         result = cli("sweep", *args, timeout=60)
         assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
