@@ -187,6 +187,9 @@ def test_a_non_physical_sample_is_refused_before_any_work():
     s = scenario("sweep: {samples: 200, seed: 0, vary: {plant.mass: {normal: [0.1, 0.2]}}}\n")
     with pytest.raises(ScenarioError, match=r"sweep sample \d+: plant.mass = -"):
         run_sweep(s, s.sweep)
+    adaptive = scenario("controller: {adaptation: true}\nsweep: {grid: {plant.mass: [0.5]}}\n")
+    with pytest.raises(ScenarioError, match="controller.adaptation runs only with the continuous law"):
+        run_sweep(adaptive, adaptive.sweep)
     seeds = scenario("sweep: {grid: {disturbances.seed: [1, 2]}}\n")
     with pytest.raises(ScenarioError, match="disturbances.seed needs a random_force or sensor_noise"):
         run_sweep(seeds, seeds.sweep)
