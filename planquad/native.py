@@ -78,6 +78,13 @@ typedef struct {
   const double *force;
   double *rec_x, *rec_u, *rec_cmd, *rec_act;
   unsigned char *warned;
+  int adaptive;
+  int adapt_col[3];
+  int adapt_ctrl_col[3];
+  double gamma[3], r[2], rho_min, rho_max;
+  const double *dx_ref_dg;
+  const double *du_ff_dg;
+  const double *p_zdot;
 } planquad_batch_law;
 void planquad_batch_step(const planquad_batch_law *c, long k);
 """
@@ -236,16 +243,28 @@ class NativeBatchLaw:
         c.force_col = [column("xfrc_applied") + 6 * body + axis for axis in (0, 2)]
         c.n_gain = 8 if first.integral else 6
         c.mix = [float(v) for v in law.mix.ravel()]
+        adaptation = law.adaptation
+        c.adaptive = int(adaptation is not None)
+        if adaptation is not None:
+            c.adapt_col = [act + int(a) for a in first.adapter_act_index()]
+            c.adapt_ctrl_col = [ctrl + int(a) for a in first.index.adapters]
+            c.gamma = [float(g) for g in adaptation.rates]
+            c.r = [float(v) for v in law.r]
+            c.rho_min, c.rho_max = (float(b) for b in adaptation.rho_bounds)
 
     def _pointer(self, name: str, array: np.ndarray, ctype: str = "double *"):
         self.keep[name] = array
         assert array.flags.c_contiguous
         return self.module.ffi.cast(ctype, array.ctypes.data)
 
-    def load(self, *, low, high, x_ref, u_ff, K, force, records, warned) -> None:
+    def load(self, *, low, high, x_ref, u_ff, K, force, records, warned, adaptive=None) -> None:
         """The block's arrays: x_ref (n, 6) or (n, 6, S); force (n, 2, S) or None; records
-        x (n, S, 6), u, cmd, act (n, S, 2); warned (n, S) bool. All C-contiguous float64."""
+        x (n, S, 6), u, cmd, act (n, S, 2); warned (n, S) bool; adaptive: (dx_ref_dg (n, 6),
+        du_ff_dg (n, 2), p_zdot (n, 6)) with adaptation. All C-contiguous float64."""
         c = self.ctx
+        if adaptive is not None:
+            c.dx_ref_dg, c.du_ff_dg, c.p_zdot = (self._pointer(n, a) for n, a in
+                                                 zip(("dx_ref_dg", "du_ff_dg", "p_zdot"), adaptive))
         c.low, c.high = self._pointer("low", low), self._pointer("high", high)
         c.ref_per_sample = int(x_ref.ndim == 3)
         c.x_ref, c.u_ff, c.K = (self._pointer(n, a) for n, a in (("x_ref", x_ref), ("u_ff", u_ff), ("K", K)))

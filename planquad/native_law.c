@@ -144,6 +144,13 @@ typedef struct {
   const double *force;       /* (n, 2, S), or NULL */
   double *rec_x, *rec_u, *rec_cmd, *rec_act;   /* (n, S, 6), (n, S, 2) x3 */
   unsigned char *warned;     /* (n, S): a warning was raised before step k */
+  int adaptive;              /* adapt rho, dg, sigma (see planquad_control) */
+  int adapt_col[3];          /* their act */
+  int adapt_ctrl_col[3];     /* their ctrl: the adaptation rates */
+  double gamma[3], r[2], rho_min, rho_max;
+  const double *dx_ref_dg;   /* (n, 6) */
+  const double *du_ff_dg;    /* (n, 2) */
+  const double *p_zdot;      /* (n, 6) */
 } planquad_batch_law;
 
 void planquad_batch_step(const planquad_batch_law *c, long k) {
@@ -153,11 +160,16 @@ void planquad_batch_step(const planquad_batch_law *c, long k) {
   for (long i = 0; i < S; i++) {
     double *row = c->state + i * c->nstate;
     double x[6], e[8], u[2], cmd[2];
+    double ff[2] = {c->u_ff[2 * k], c->u_ff[2 * k + 1]};
+    double dg = c->adaptive ? row[c->adapt_col[1]] : 0.0;
     for (int j = 0; j < 6; j++) {
       x[j] = row[c->x_col[j]];
       double ref = c->ref_per_sample ? c->x_ref[(k * 6 + j) * S + i] : c->x_ref[k * 6 + j];
+      if (c->adaptive) ref = ref + dg * c->dx_ref_dg[6 * k + j];   /* for g_nom + dg */
       e[j] = x[j] - ref;
     }
+    if (c->adaptive)
+      for (int r = 0; r < 2; r++) ff[r] = ff[r] + dg * c->du_ff_dg[2 * k + r];
     if (ng == 8) {
       e[6] = row[c->integral_col[0]];
       e[7] = row[c->integral_col[1]];
@@ -165,7 +177,27 @@ void planquad_batch_step(const planquad_batch_law *c, long k) {
     for (int r = 0; r < 2; r++) {
       double total = Kk[r * ng] * e[0];
       for (int j = 1; j < ng; j++) total = total + Kk[r * ng + j] * e[j];
-      u[r] = c->u_ff[2 * k + r] - total;
+      u[r] = ff[r] - total;
+    }
+    if (c->adaptive) {
+      double s[2];
+      for (int r = 0; r < 2; r++) {
+        double total = Kk[r * ng] * e[0];
+        for (int j = 1; j < 6; j++) total = total + Kk[r * ng + j] * e[j];
+        s[r] = c->r[r] * total;
+      }
+      double rho = row[c->adapt_col[0]], sigma = row[c->adapt_col[2]];
+      double rate = -c->gamma[0] * u[0] * s[0];
+      if ((rho <= c->rho_min && rate < 0) || (rho >= c->rho_max && rate > 0)) rate = 0.0;
+      double srate = -c->gamma[2] * u[1] * s[1];
+      if ((sigma <= c->rho_min && srate < 0) || (sigma >= c->rho_max && srate > 0)) srate = 0.0;
+      double drive = c->p_zdot[6 * k] * e[0];
+      for (int j = 1; j < 6; j++) drive = drive + c->p_zdot[6 * k + j] * e[j];
+      row[c->adapt_ctrl_col[0]] = rate;
+      row[c->adapt_ctrl_col[1]] = -c->gamma[1] * drive;
+      row[c->adapt_ctrl_col[2]] = srate;
+      u[0] = rho * u[0];
+      u[1] = sigma * u[1];
     }
     int saturated = 0;
     for (int r = 0; r < 2; r++) {

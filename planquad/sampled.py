@@ -56,8 +56,6 @@ class SampledLoop:
         are bit-identical, tested)."""
         from mujoco.batch import Batch
 
-        if law.adaptation is not None:
-            raise ValueError("adaptation needs controller.sampling: continuous")
         self.plants, self.law, self.S = list(plants), law, len(plants)
         self.max_position_error, self.disturbances = max_position_error, list(disturbances)
         first = self.plants[0]
@@ -144,7 +142,10 @@ class SampledLoop:
                              x_ref=np.ascontiguousarray(x_seen_ref if noisy else table.x_ref),
                              u_ff=np.ascontiguousarray(table.u_ff), K=np.ascontiguousarray(table.K),
                              force=None if forces is None else np.ascontiguousarray(forces),
-                             records=(X, U, CMD, ACT), warned=warned)
+                             records=(X, U, CMD, ACT), warned=warned,
+                             adaptive=None if self.law.adaptation is None else tuple(
+                                 np.ascontiguousarray(a) for a in (table.dx_ref_dg, table.du_ff_dg,
+                                                                   table.p_zdot)))
             for k in range(n):
                 self.native.step(k)
                 self.batch.step()
@@ -170,13 +171,22 @@ class SampledLoop:
         index = self.index
         rotor_act = self.plants[0].model.actuator_actadr[index.actuators] if self.lagged else None
         integral_act = self.plants[0].integral_act_index() if self.integral else None
-        K, u_ff, mix = table.K, table.u_ff, self.law.mix
+        K, u_ff, mix, adaptation = table.K, table.u_ff, self.law.mix, self.law.adaptation
+        adapt_act = self.plants[0].adapter_act_index()
         for k in range(n):
             x = np.concatenate((self.qpos, self.qvel), axis=1)[:, index.state].T      # (6, S)
-            e = x - x_seen_ref[k]
+            x_ref, feedforward = x_seen_ref[k], u_ff[k][:, None]
+            if adaptation is not None:
+                # The reference and feedforward for the estimated gravity g_nom + δĝ (first order).
+                dg = self.act[:, adapt_act[1]]
+                x_ref = x_ref + dg * table.dx_ref_dg[k][:, None]
+                feedforward = feedforward + dg * table.du_ff_dg[k][:, None]
+            e = x - x_ref
             if self.integral:
                 e = np.concatenate((e, self.act[:, integral_act].T))
-            u = u_ff[k][:, None] - _rows_times(K[k], e)                                 # (2, S)
+            u = feedforward - _rows_times(K[k], e)                                      # (2, S)
+            if adaptation is not None:
+                u = self._adapt(adaptation, adapt_act, table, k, e, u)
             cmd = mix[:, 0:1] * u[0] + mix[:, 1:2] * u[1]
             self.ctrl[:, index.actuators] = cmd.T
             if self.integral:
@@ -190,6 +200,22 @@ class SampledLoop:
             # Raised by a step before k; the whole array first, as it is almost always clean.
             warned[k] = self.batch.warning[:, :, 0].any(axis=1) if np.count_nonzero(self.batch.warning) else False
             self.batch.step()
+
+    def _adapt(self, adaptation, adapt_act, table: LawTable, k: int, e: np.ndarray,
+               u: np.ndarray) -> np.ndarray:
+        """sim.StageCallback._adapt for all samples: writes the estimates' rates into ctrl and
+        returns [ρ̂ F, σ̂ M] (2, S); ρ̂, σ̂ projected on their bounds."""
+        low, high = adaptation.rho_bounds
+        g_rho, g_dg, g_sigma = adaptation.rates
+        s = np.asarray(self.law.r, dtype=float)[:, None] * _rows_times(table.K[k][:, :6], e[:6])         # bᵢᵀPe, (2, S)
+        rho, sigma = self.act[:, adapt_act[0]], self.act[:, adapt_act[2]]
+        rate = -g_rho * u[0] * s[0]
+        rate = np.where(((rho <= low) & (rate < 0)) | ((rho >= high) & (rate > 0)), 0.0, rate)
+        srate = -g_sigma * u[1] * s[1]
+        srate = np.where(((sigma <= low) & (srate < 0)) | ((sigma >= high) & (srate > 0)), 0.0, srate)
+        gravity_rate = -g_dg * _rows_times(table.p_zdot[k][None], e[:6])[0]
+        self.ctrl[:, self.index.adapters] = np.stack((rate, gravity_rate, srate), axis=1)
+        return np.stack((rho * u[0], sigma * u[1]))
 
     def _judge(self, start: int, table: LawTable, X: np.ndarray, warned: np.ndarray) -> np.ndarray:
         """alive (n, S): the steps before each sample's first bad one (non-finite state, error

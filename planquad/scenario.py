@@ -615,14 +615,6 @@ def _lag(option, plant_lag, source, lines) -> Actuator | None:
     return Actuator(time_constant=option.time_constant, gain=option.gain)
 
 
-def _sampling(controller, source: str, lines: dict) -> str:
-    if controller.sampling == "step" and controller.adaptation is not False:
-        raise _problem(source, lines.get(("controller", "sampling"), 1), ("controller", "sampling"),
-                       "adaptation runs only with sampling: continuous; remove controller.adaptation "
-                       "or set sampling: continuous")
-    return controller.sampling
-
-
 def _sweep(block, source: str, lines: dict):
     """The sweep block as a SweepSpec; its consistency errors carry the block's line."""
     if block is None:
@@ -667,7 +659,7 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
                       if controller.integral is True else tuple(controller.integral.weights)),
             adaptation=(None if controller.adaptation is False else Adaptation()
                         if controller.adaptation is True else Adaptation(tuple(controller.adaptation.rates))),
-            sampling=_sampling(controller, source, lines)),
+            sampling=controller.sampling),
         weights=LqrWeights(Q=tuple(controller.Q), R=tuple(controller.R)),
         gain_spacing=controller.gain_spacing, initial_state=spec.initial_state,
         abort_position_error=spec.abort.position_error,

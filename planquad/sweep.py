@@ -206,16 +206,8 @@ class SweepResult:
                 "saturated_samples": int((self.columns["saturated_steps"][ok] > 0).sum())}
 
 
-def check_sweepable(scenario) -> None:
-    """Refuse a controller the per-step engine cannot fly."""
-    if scenario.controller.adaptation is not None:
-        raise ScenarioError(f"{scenario.source}: controller.adaptation runs only with the continuous "
-                            f"law, and sweeps hold the law over each step; remove adaptation to sweep")
-
-
 def check_samples(scenario, spec: SweepSpec) -> np.ndarray:
     """spec.draw(), every sample checked (a non-physical value refused by index) before any work."""
-    check_sweepable(scenario)
     values = spec.draw()
     for i, row in enumerate(values):
         sample_scenario(scenario, spec.fields, row, i)
@@ -284,8 +276,7 @@ def sample_yaml(scenario, fields: list[str], row: np.ndarray, index: int) -> str
 
     from planquad.scenario import read_yaml
 
-    check_sweepable(scenario)                             # refuse what the sweep would refuse
-    sample_scenario(scenario, fields, row, index)
+    sample_scenario(scenario, fields, row, index)       # refuse what the sweep would refuse
     doc = read_yaml(scenario.text) or {}
     doc.pop("sweep", None)
     doc.pop("log", None)

@@ -153,8 +153,8 @@ def heatmap(result: SweepResult, spec: SweepSpec, path: pathlib.Path, *,
     if log[1]:
         ax.set_yscale("log")
     ax.set(xlabel=x_name, ylabel=y_name,
-           title=f"{result.summary()['success_rate']:.1%} of {failed.size} plants tracked "
-                 f"(red line: failure boundary)")
+           title=f"{result.summary()['success_rate']:.1%} of {failed.size} plants tracked"
+                 + (" (red line: failure boundary)" if failed.any() else ""))
     figure.tight_layout()
     figure.savefig(path)
 

@@ -99,20 +99,30 @@ def test_a_samples_numbers_do_not_depend_on_its_batch_mates():
     np.testing.assert_array_equal(together[:, 1], alone[:, 0])
 
 
-def test_step_sampling_with_adaptation_is_refused_with_the_line():
-    with pytest.raises(ScenarioError, match=r"s.yaml:3: controller.sampling: adaptation runs only"):
-        scenario("duration: 1.0\ncontroller:\n  sampling: step\n  adaptation: true\n")
+def test_the_adaptive_law_in_step_sampling_is_close_to_the_continuous_one(tmp_path):
+    import dataclasses
+
+    base = dataclasses.replace(load_resolved(REPO / "scenarios" / "case_b_adaptive.yaml"), duration=4.0)
+    step = dataclasses.replace(base, controller=dataclasses.replace(base.controller, sampling="step"))
+    a, b = (run_loaded(s, log_path=tmp_path / f"{s.controller.sampling}.mcap").summary["error"]
+            for s in (base, step))
+    assert abs(a["max_position_error"] - b["max_position_error"]) < ZOH_TOLERANCE * a["max_position_error"]
+    assert abs(a["rms_position_error"] - b["rms_position_error"]) < ZOH_TOLERANCE * a["rms_position_error"]
+
+
+def test_an_unknown_sampling_is_refused():
     with pytest.raises(ScenarioError, match="controller.sampling: expected one of"):
         scenario("controller: {sampling: sometimes}\n")
 
 
-def test_native_step_law_equals_the_numpy_loop_bit_for_bit():
-    """Integral action, saturating rotors, forces, sensor noise, a rotor loss and a diverging
-    sample: the C law (planquad/native_law.c) and the numpy loop agree on every recorded bit."""
+@pytest.mark.parametrize("law", ["integral: true", "adaptation: true"])
+def test_native_step_law_equals_the_numpy_loop_bit_for_bit(law):
+    """Integral action or adaptation, saturating rotors, forces, sensor noise, a rotor loss and a
+    diverging sample: the C law (planquad/native_law.c) and the numpy loop agree on every bit."""
     pytest.importorskip("cffi")
     from planquad.native import NativeUnavailable
 
-    s = scenario("duration: 1.0\ncontroller: {integral: true}\nabort: {position_error: 0.3}\n"
+    s = scenario(f"duration: 1.0\ncontroller: {{{law}}}\nabort: {{position_error: 0.3}}\n"
                  "plant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, "
                  "actuator: {time_constant: 0.001, gain: 0.995, thrust_max: 0.6}}\n"
                  "disturbances:\n  - {type: random_force, std: [0.05, 0.05], seed: 1}\n"

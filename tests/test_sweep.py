@@ -73,8 +73,9 @@ def test_grid_rows_equal_single_planquad_runs_bit_for_bit(tmp_path):
         assert read_log(log).summary["steps"] == table["steps"][k]
 
 
-def test_rows_equal_single_runs_with_integral_action_and_seeded_disturbances(tmp_path):
-    s = scenario("abort: {position_error: 0.5}\ncontroller: {integral: true}\n"
+@pytest.mark.parametrize("law", ["integral: true", "adaptation: true"])
+def test_rows_equal_single_runs_with_integral_action_and_seeded_disturbances(tmp_path, law):
+    s = scenario(f"abort: {{position_error: 0.5}}\ncontroller: {{{law}}}\n"
                  "disturbances:\n  - {type: random_force, std: [0.05, 0.05], seed: 1}\n"
                  "  - {type: sensor_noise, std: [0.001, 0.001, 0.001, 0.001, 0.001, 0.001]}\n"
                  "sweep: {grid: {plant.inertia: [0.001, 1.9], disturbances.seed: [1, 2]}}\n")
@@ -187,9 +188,6 @@ def test_a_non_physical_sample_is_refused_before_any_work():
     s = scenario("sweep: {samples: 200, seed: 0, vary: {plant.mass: {normal: [0.1, 0.2]}}}\n")
     with pytest.raises(ScenarioError, match=r"sweep sample \d+: plant.mass = -"):
         run_sweep(s, s.sweep)
-    adaptive = scenario("controller: {adaptation: true}\nsweep: {grid: {plant.mass: [0.5]}}\n")
-    with pytest.raises(ScenarioError, match="controller.adaptation runs only with the continuous law"):
-        run_sweep(adaptive, adaptive.sweep)
     seeds = scenario("sweep: {grid: {disturbances.seed: [1, 2]}}\n")
     with pytest.raises(ScenarioError, match="disturbances.seed needs a random_force or sensor_noise"):
         run_sweep(seeds, seeds.sweep)
