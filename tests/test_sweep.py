@@ -273,3 +273,15 @@ def test_the_rotor_limit_can_vary_and_saturation_is_counted():
     tight, loose = result.columns["saturated_steps"]
     assert tight > 0 and loose == 0
     assert result.columns["peak_thrust"][0] <= 0.995 * 0.3 + 1e-12 < result.columns["peak_thrust"][1]
+
+
+def test_sweep_command_on_a_local_dask_cluster_writes_the_same_table(tmp_path):
+    pytest.importorskip("distributed")
+    path = tmp_path / "s.yaml"
+    path.write_text(BASE + "sweep: {samples: 4, seed: 7, vary: {plant.inertia: {loguniform: [1.0, 3.0]}}}\n")
+    local = cli("sweep", path, "-o", tmp_path / "local")
+    cluster = cli("sweep", path, "-o", tmp_path / "cluster", "--workers", "2", "--shard-size", "1")
+    assert local.returncode == 0 and cluster.returncode == 0, cluster.stderr
+    assert (tmp_path / "local" / "results.csv").read_bytes() == (tmp_path / "cluster" / "results.csv").read_bytes()
+    summary = json.loads((tmp_path / "cluster" / "summary.json").read_text())
+    assert summary["engine"] == "LocalCluster(2)"
