@@ -9,7 +9,9 @@ for S simulations that `mujoco.batch.Batch` steps together on native threads
 Every operation across the samples is elementwise and in a fixed order (the
 gain-times-error sums are written out term by term, no BLAS, no reductions over
 the state), so a sample's numbers never depend on which others share its batch:
-a sweep's row equals the same sample run alone, bit for bit.
+a sweep's row equals the same sample run alone, bit for bit. The per-step law
+runs in C where it can be built (planquad.native.NativeBatchLaw), doing the same
+operations in the same order, and in numpy otherwise; the two agree bit for bit.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from planquad.controller import LawTable, TrackingLaw
 from planquad.disturbances import Disturbances
 from planquad.plant import Plant
 from planquad.recording import StepBlock
-from planquad.sim import Outcome, _state, captured_warnings, singular_point
+from planquad.sim import Outcome, captured_warnings, format_state, singular_point
 
 WARNINGS = [name for name in mujoco.mjtWarning.__members__ if name != "mjNWARNING"]
 
@@ -238,12 +240,12 @@ class SampledLoop:
 
     def _reason(self, x: np.ndarray, error: float, finite: bool, warned: bool, t: float, i: int) -> str:
         if not finite:
-            return f"state became non-finite at t = {t:.4f} s: x = {_state(x)}"
+            return f"state became non-finite at t = {t:.4f} s: x = {format_state(x)}"
         if warned:
             names = ", ".join(WARNINGS[w] for w in np.flatnonzero(self.batch.warning[i, :, 0]))
-            return f"MuJoCo warning {names} in the step before t = {t:.4f} s (x = {_state(x)})"
+            return f"MuJoCo warning {names} in the step before t = {t:.4f} s (x = {format_state(x)})"
         return (f"position error {error:.6g} m at t = {t:.4f} s exceeds abort.position_error = "
-                f"{self.max_position_error:g} m (x = {_state(x)})")
+                f"{self.max_position_error:g} m (x = {format_state(x)})")
 
 
 def _rows_times(K: np.ndarray, e: np.ndarray) -> np.ndarray:

@@ -168,10 +168,10 @@ def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, s
         return None
     i = int(np.argmax(bad))
     if not finite[i]:
-        before = f", last finite state x = {_state(block.x[i - 1])} at t = {block.t[i - 1]:.4f} s" if i else ""
-        return i, f"state became non-finite at t = {block.t[i]:.4f} s: x = {_state(block.x[i])}{before}"
+        before = f", last finite state x = {format_state(block.x[i - 1])} at t = {block.t[i - 1]:.4f} s" if i else ""
+        return i, f"state became non-finite at t = {block.t[i]:.4f} s: x = {format_state(block.x[i])}{before}"
     return i, (f"position error {error[i]:.6g} m at t = {block.t[i]:.4f} s exceeds "
-               f"abort.position_error = {max_position_error:g} m (x = {_state(block.x[i])})")
+               f"abort.position_error = {max_position_error:g} m (x = {format_state(block.x[i])})")
 
 
 def singular_point(table: LawTable, law: TrackingLaw) -> tuple[int, str] | None:
@@ -198,7 +198,8 @@ def _first_singular_step(table: LawTable, law: TrackingLaw) -> tuple[int, str] |
     return None if point is None else (max(point[0] - 1, 0) // 2, point[1])
 
 
-def _state(x: np.ndarray) -> str:
+def format_state(x: np.ndarray) -> str:
+    """x (6,) as a message shows it: six significant digits each."""
     return "[" + ", ".join(f"{v:.6g}" for v in x) + "]"
 
 
@@ -329,7 +330,7 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
                 text = warnings[0] if warnings else "a MuJoCo warning"
                 bad = _first_bad_step(block, max_position_error) or (
                     k + 1, f"{text} (during the step from t = {block.t[k]:.4f} s, "
-                           f"x = {_state(block.x[k])})")
+                           f"x = {format_state(block.x[k])})")
             else:
                 block = _block(plant, table, callback, n)
                 bad = _first_bad_step(block, max_position_error)

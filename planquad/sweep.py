@@ -238,6 +238,7 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
                 scenario, fields, values[first:first + shard_size], first, nthread,
                 lambda done: bar.update(min(done, bar.total - bar.n)), stop)
             shards[first] = _unflown_rows(count[first], "interrupted", "interrupted") if rows is None else rows
+            bar.update(first + count[first] - bar.n)      # a shard whose samples all failed ends early
     else:
         from planquad.cluster import gather_shards
 
