@@ -85,6 +85,18 @@ typedef struct {
   const double *dx_ref_dg;
   const double *du_ff_dg;
   const double *p_zdot;
+  const double *true_ref;
+  double bound;
+  long start;
+  const double *gains;
+  int lagged;
+  long long *diverged;
+  double *sum_sq, *max_abs, *final;
+  double *max_position, *peak;
+  long long *saturated, *steps;
+  int record;
+  double *x_diverged;
+  unsigned char *warned_diverged;
 } planquad_batch_law;
 void planquad_batch_step(const planquad_batch_law *c, long k);
 """
@@ -259,9 +271,11 @@ class NativeBatchLaw:
 
     def load(self, *, low, high, x_ref, u_ff, K, force, records, warned, adaptive=None) -> None:
         """The block's arrays: x_ref (n, 6) or (n, 6, S); force (n, 2, S) or None; records
-        x (n, S, 6), u, cmd, act (n, S, 2); warned (n, S) bool; adaptive: (dx_ref_dg (n, 6),
-        du_ff_dg (n, 2), p_zdot (n, 6)) with adaptation. All C-contiguous float64."""
+        x (n, S, 6), u, cmd, act (n, S, 2) and warned (n, S) bool, or None (metrics only);
+        adaptive: (dx_ref_dg (n, 6), du_ff_dg (n, 2), p_zdot (n, 6)) with adaptation.
+        All C-contiguous float64."""
         c = self.ctx
+        c.record = int(records is not None)
         if adaptive is not None:
             c.dx_ref_dg, c.du_ff_dg, c.p_zdot = (self._pointer(n, a) for n, a in
                                                  zip(("dx_ref_dg", "du_ff_dg", "p_zdot"), adaptive))
@@ -269,8 +283,31 @@ class NativeBatchLaw:
         c.ref_per_sample = int(x_ref.ndim == 3)
         c.x_ref, c.u_ff, c.K = (self._pointer(n, a) for n, a in (("x_ref", x_ref), ("u_ff", u_ff), ("K", K)))
         c.force = self.module.ffi.NULL if force is None else self._pointer("force", force)
-        c.rec_x, c.rec_u, c.rec_cmd, c.rec_act = (self._pointer(f"rec_{i}", a) for i, a in enumerate(records))
-        c.warned = self._pointer("warned", warned.view(np.uint8), "unsigned char *")
+        if records is not None:
+            c.rec_x, c.rec_u, c.rec_cmd, c.rec_act = (self._pointer(f"rec_{i}", a)
+                                                      for i, a in enumerate(records))
+            c.warned = self._pointer("warned", warned.view(np.uint8), "unsigned char *")
+
+    def measure_into(self, stats, diverged: np.ndarray, gains: np.ndarray, *, bound: float,
+                     lagged: bool, x_diverged: np.ndarray, warned_diverged: np.ndarray) -> None:
+        """Judge and measure every step in C: the verdicts into diverged (S,) int64 (with the
+        state x_diverged (S, 6) and warned_diverged (S,) bool at that step), the metrics into
+        stats (a planquad.metrics.TrackingStats of S samples, updated in place)."""
+        c = self.ctx
+        c.bound, c.lagged = float(bound), int(lagged)
+        c.diverged = self._pointer("diverged", diverged, "long long *")
+        c.x_diverged = self._pointer("x_diverged", x_diverged)
+        c.warned_diverged = self._pointer("warned_diverged", warned_diverged.view(np.uint8),
+                                          "unsigned char *")
+        c.gains = self._pointer("gains", gains)
+        for name in ("sum_sq", "max_abs", "final", "max_position", "peak"):
+            setattr(c, name, self._pointer(name, getattr(stats, name)))
+        for name in ("saturated", "steps"):
+            setattr(c, name, self._pointer(name, getattr(stats, name), "long long *"))
+
+    def set_block(self, start: int, true_ref: np.ndarray) -> None:
+        self.ctx.start = start
+        self.ctx.true_ref = self._pointer("true_ref", np.ascontiguousarray(true_ref))
 
     def step(self, k: int) -> None:
         self.module.lib.planquad_batch_step(self.ctx, k)

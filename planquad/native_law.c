@@ -151,6 +151,21 @@ typedef struct {
   const double *dx_ref_dg;   /* (n, 6) */
   const double *du_ff_dg;    /* (n, 2) */
   const double *p_zdot;      /* (n, 6) */
+  /* Each sample's verdict and metrics, updated in place (the arrays of a
+   * planquad.metrics.TrackingStats and SampledLoop.diverged_step): what
+   * TrackingStats.update_arrays and SampledLoop._judge compute from the records. */
+  const double *true_ref;    /* (n, 6) the reference itself (x_ref may carry noise) */
+  double bound;              /* abort.position_error */
+  long start;                /* the block's first step */
+  const double *gains;       /* (S, 2) rotor gains (thrust = gain * act, or * clamped cmd) */
+  int lagged;
+  long long *diverged;       /* (S,) the step a sample diverged at, or -1 */
+  double *sum_sq, *max_abs, *final;   /* (S, 3) over e_X, e_Z, e_theta */
+  double *max_position, *peak;        /* (S,) */
+  long long *saturated, *steps;       /* (S,) */
+  int record;                /* write rec_* and warned (a logged run); 0: metrics only (a sweep) */
+  double *x_diverged;        /* (S, 6) the state at the step a sample diverged, for the reason */
+  unsigned char *warned_diverged;     /* (S,) whether a MuJoCo warning made it diverge */
 } planquad_batch_law;
 
 void planquad_batch_step(const planquad_batch_law *c, long k) {
@@ -213,15 +228,45 @@ void planquad_batch_step(const planquad_batch_law *c, long k) {
       row[c->force_col[0]] = c->force[(k * 2) * S + i];
       row[c->force_col[1]] = c->force[(k * 2 + 1) * S + i];
     }
-    long at = k * S + i;
-    for (int j = 0; j < 6; j++) c->rec_x[6 * at + j] = x[j];
-    for (int r = 0; r < 2; r++) {
-      c->rec_u[2 * at + r] = u[r];
-      c->rec_cmd[2 * at + r] = cmd[r];
-      c->rec_act[2 * at + r] = c->act_col[r] >= 0 ? row[c->act_col[r]] : 0.0;
-    }
     unsigned char any = 0;
     for (int w = 0; w < c->nwarn; w++) any |= c->warning[(i * c->nwarn + w) * 2] > 0;
-    c->warned[at] = any;
+    if (c->record) {
+      long at = k * S + i;
+      for (int j = 0; j < 6; j++) c->rec_x[6 * at + j] = x[j];
+      for (int r = 0; r < 2; r++) {
+        c->rec_u[2 * at + r] = u[r];
+        c->rec_cmd[2 * at + r] = cmd[r];
+        c->rec_act[2 * at + r] = c->act_col[r] >= 0 ? row[c->act_col[r]] : 0.0;
+      }
+      c->warned[at] = any;
+    }
+    if (c->diverged[i] >= 0) continue;      /* its later steps do not count */
+    const double *tref = c->true_ref + 6 * k;
+    double ex = x[0] - tref[0], ez = x[2] - tref[2], et = x[4] - tref[4];
+    double error = hypot(ex, ez);
+    int finite = 1;
+    for (int j = 0; j < 6; j++) finite &= isfinite(x[j]) != 0;
+    if (!finite || !(error <= c->bound) || any) {
+      c->diverged[i] = c->start + k;
+      for (int j = 0; j < 6; j++) c->x_diverged[6 * i + j] = x[j];
+      c->warned_diverged[i] = any;
+      continue;
+    }
+    double e3[3] = {ex, ez, et};
+    for (int j = 0; j < 3; j++) {
+      c->sum_sq[3 * i + j] = c->sum_sq[3 * i + j] + e3[j] * e3[j];   /* in time order */
+      double magnitude = fabs(e3[j]);
+      if (magnitude > c->max_abs[3 * i + j]) c->max_abs[3 * i + j] = magnitude;
+      c->final[3 * i + j] = e3[j];
+    }
+    if (error > c->max_position[i]) c->max_position[i] = error;
+    c->saturated[i] += saturated;
+    for (int r = 0; r < 2; r++) {
+      double low = c->low[r * S + i], high = c->high[r * S + i];
+      double applied = c->lagged ? row[c->act_col[r]] : (cmd[r] < low ? low : cmd[r] > high ? high : cmd[r]);
+      double thrust = c->gains[2 * i + r] * applied;
+      if (thrust > c->peak[i]) c->peak[i] = thrust;
+    }
+    c->steps[i] += 1;
   }
 }

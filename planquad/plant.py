@@ -195,8 +195,11 @@ def plant_from_mjb(mjb: bytes) -> Plant:
 
 def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float = 0.001,
                 integrator: str = "RK4", path: pathlib.Path = MODEL_PATH,
-                integral: bool = False, adaptation: bool = False) -> Plant:
+                integral: bool = False, adaptation: bool = False, artefacts: bool = True) -> Plant:
     """Compile the MJCF edited to `vehicle`, the lag `actuator` (None: ideal) and the options.
+
+    artefacts: also keep the MJCF text and the MJB a log attaches (False for a sweep's
+    plants, which are never logged: a third of the build time).
 
     integral: add two forceless integrator actuators whose act is ∫ e_X dt and ∫ e_Z dt,
     so that MuJoCo integrates integral action's states with the rest (RK4 included);
@@ -232,7 +235,10 @@ def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float 
                           dyntype=mujoco.mjtDyn.mjDYN_INTEGRATOR, gear=[0, 0, 0, 0, 0, 0],
                           gainprm=[0] * 10, biasprm=[0] * 10)
     model = _compile(spec, path)
-    mjb = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
-    mujoco.mj_saveModel(model, None, mjb)
-    return Plant(model=model, xml=spec.to_xml(), mjb=mjb.tobytes(), index=StateIndex.of(model),
+    xml, mjb = "", b""
+    if artefacts:
+        buffer = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
+        mujoco.mj_saveModel(model, None, buffer)
+        xml, mjb = spec.to_xml(), buffer.tobytes()
+    return Plant(model=model, xml=xml, mjb=mjb, index=StateIndex.of(model),
                  lagged=actuator is not None and actuator.lagged)

@@ -54,11 +54,13 @@ def load_resolved(path: pathlib.Path) -> Scenario:
     return scenario
 
 
-def plant_for(scenario: Scenario):
-    """The scenario's real plant, with the error integrators when the law has integral action."""
+def plant_for(scenario: Scenario, *, artefacts: bool = True):
+    """The scenario's real plant, with the error integrators when the law has integral action
+    (artefacts: with the MJCF and MJB a log attaches)."""
     return build_plant(scenario.plant, scenario.actuator, timestep=scenario.timestep,
                        integrator=scenario.integrator, path=scenario.model_file or MODEL_PATH,
-                       integral=integral_action(scenario), adaptation=adaptive(scenario))
+                       integral=integral_action(scenario), adaptation=adaptive(scenario),
+                       artefacts=artefacts)
 
 
 def integral_action(scenario: Scenario) -> bool:

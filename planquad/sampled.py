@@ -24,6 +24,7 @@ import numpy as np
 
 from planquad.controller import LawTable, TrackingLaw
 from planquad.disturbances import Disturbances
+from planquad.metrics import TrackingStats
 from planquad.plant import Plant
 from planquad.recording import StepBlock
 from planquad.sim import Outcome, captured_warnings, format_state, singular_point
@@ -35,7 +36,8 @@ WARNINGS = [name for name in mujoco.mjtWarning.__members__ if name != "mjNWARNIN
 class SampledBlock:
     """Steps start .. start+n−1 of S simulations; the arrays are at each step's start.
 
-    x, u and cmd are the loop's own buffers, valid until the next block is stepped.
+    x, u and cmd are the loop's own buffers, valid until the next block is stepped;
+    x, u, cmd, thrust and saturated are None when the loop does not record (a sweep).
     """
 
     start: int
@@ -53,9 +55,11 @@ class SampledLoop:
 
     def __init__(self, plants: Sequence[Plant], law: TrackingLaw, x0: np.ndarray, *,
                  max_position_error: float, disturbances: Sequence[Disturbances], nthread: int = 1,
-                 native: bool | None = None):
+                 native: bool | None = None, record: bool = True):
         """native: the per-step law in C (None: where it can be built, else Python; the two
-        are bit-identical, tested)."""
+        are bit-identical, tested). record: hand every step's state and commands on in the
+        blocks (a logged run); False keeps only the verdicts and `stats` (a sweep: with the
+        native law, nothing per step leaves C)."""
         from mujoco.batch import Batch
 
         self.plants, self.law, self.S = list(plants), law, len(plants)
@@ -79,11 +83,18 @@ class SampledLoop:
         self.body = first.model.body("vehicle").id
         self.diverged_step = np.full(self.S, -1)
         self.reasons = [""] * self.S
+        self.stats = TrackingStats(self.S)     # each sample's metrics over its counted steps
+        self.record = record
+        self.x_diverged = np.full((self.S, 6), np.nan)         # the state where each diverged
+        self.warned_diverged = np.zeros(self.S, dtype=bool)
         self.native = None
         if native is not False:
             from planquad.native import NativeBatchLaw, NativeUnavailable
             try:
                 self.native = NativeBatchLaw(self.batch, self.plants, law)
+                self.native.measure_into(self.stats, self.diverged_step, self.gains,
+                                         bound=max_position_error, lagged=self.lagged,
+                                         x_diverged=self.x_diverged, warned_diverged=self.warned_diverged)
             except NativeUnavailable:
                 if native:
                     raise
@@ -93,7 +104,8 @@ class SampledLoop:
         """Step every sample n_steps; "completed", or "interrupted" when stop() said so.
 
         A sample that diverges (non-finite state, a MuJoCo warning, error beyond
-        max_position_error) keeps its steps before that point (alive) and a reason.
+        max_position_error) keeps its steps before that point (alive) and a reason;
+        `stats` holds every sample's metrics over its counted steps.
         """
         losses = sorted({(round(loss.at / self.h), i, loss.rotor, loss.fraction)
                          for i, d in enumerate(self.disturbances) for loss in d.rotor_losses()})
@@ -106,7 +118,8 @@ class SampledLoop:
                         return "interrupted"
                     for step, i, rotor, fraction in losses:
                         if step == start:     # blocks are cut at losses, so one starts exactly there
-                            self.plants[i].model.actuator_gainprm[self.rotors[i][rotor - 1], 0] *= 1 - fraction
+                            model = self.plants[i].model
+                            model.actuator_gainprm[self.rotors[i][rotor - 1], 0] *= 1 - fraction
                             self.gains[i, rotor - 1] *= 1 - fraction
                     n = min(block_steps, n_steps - start, *(s - start for s, *_ in losses if s > start))
                     table = self.law.tabulate(start * self.h, self.h, n, per_step=1)
@@ -138,24 +151,40 @@ class SampledLoop:
             x_seen_ref = np.stack([table.x_ref - (0.0 if v is None else v) for v in noises], axis=2)
         forces = (np.stack([d.force(table.t) for d in self.disturbances], axis=2)
                   if any(d.has_force for d in self.disturbances) else None)       # (n, 2, S)
+        adaptive = None if self.law.adaptation is None else tuple(
+            np.ascontiguousarray(a) for a in (table.dx_ref_dg, table.du_ff_dg, table.p_zdot))
+        if self.native is not None and not self.record:
+            self._native_steps(start, n, table, x_seen_ref if noisy else table.x_ref, forces, adaptive, None)
+            return SampledBlock(start, table, None, None, None, None, None, self._explain(start, n, table))
         X, U, CMD, ACT, warned = (buffer[:n] for buffer in self._buffers(n))
         if self.native is not None:
-            self.native.load(low=np.ascontiguousarray(self.low), high=np.ascontiguousarray(self.high),
-                             x_ref=np.ascontiguousarray(x_seen_ref if noisy else table.x_ref),
-                             u_ff=np.ascontiguousarray(table.u_ff), K=np.ascontiguousarray(table.K),
-                             force=None if forces is None else np.ascontiguousarray(forces),
-                             records=(X, U, CMD, ACT), warned=warned,
-                             adaptive=None if self.law.adaptation is None else tuple(
-                                 np.ascontiguousarray(a) for a in (table.dx_ref_dg, table.du_ff_dg,
-                                                                   table.p_zdot)))
-            for k in range(n):
-                self.native.step(k)
-                self.batch.step()
+            self._native_steps(start, n, table, x_seen_ref if noisy else table.x_ref, forces, adaptive,
+                               ((X, U, CMD, ACT), warned))
         else:
             self._python_steps(n, table, x_seen_ref, forces, (X, U, CMD, ACT), warned)
         applied = ACT if self.lagged else np.clip(CMD, self.low.T, self.high.T)
-        return SampledBlock(start, table, X, U, CMD, self.gains[None] * applied,
-                            (CMD < self.low.T) | (CMD > self.high.T), self._judge(start, table, X, warned))
+        thrust, saturated = self.gains[None] * applied, (CMD < self.low.T) | (CMD > self.high.T)
+        if self.native is not None:     # judged and measured step by step in C
+            alive = self._explain(start, n, table)
+        else:
+            alive = self._judge(start, table, X, warned)
+            self.stats.update_arrays(X, table.x_ref, saturated, thrust, alive)
+        return SampledBlock(start, table, X, U, CMD, thrust, saturated, alive)
+
+    def _native_steps(self, start: int, n: int, table: LawTable, x_ref: np.ndarray,
+                      forces: np.ndarray | None, adaptive: tuple | None, records: tuple | None) -> None:
+        """n steps with the law, the verdicts and the metrics in C; records ((x, u, cmd, act),
+        warned) filled when given."""
+        self.native.set_block(start, table.x_ref)
+        self.native.load(low=np.ascontiguousarray(self.low), high=np.ascontiguousarray(self.high),
+                         x_ref=np.ascontiguousarray(x_ref), u_ff=np.ascontiguousarray(table.u_ff),
+                         K=np.ascontiguousarray(table.K),
+                         force=None if forces is None else np.ascontiguousarray(forces),
+                         records=None if records is None else records[0],
+                         warned=None if records is None else records[1], adaptive=adaptive)
+        for k in range(n):
+            self.native.step(k)
+            self.batch.step()
 
     def _buffers(self, n: int) -> tuple[np.ndarray, ...]:
         """The block's records x, u, cmd, act, warned, reused from block to block (each block
@@ -200,7 +229,8 @@ class SampledLoop:
             X[k], U[k], CMD[k] = x.T, u.T, cmd.T
             ACT[k] = self.act[:, rotor_act] if self.lagged else 0.0
             # Raised by a step before k; the whole array first, as it is almost always clean.
-            warned[k] = self.batch.warning[:, :, 0].any(axis=1) if np.count_nonzero(self.batch.warning) else False
+            warnings = self.batch.warning
+            warned[k] = warnings[:, :, 0].any(axis=1) if np.count_nonzero(warnings) else False
             self.batch.step()
 
     def _adapt(self, adaptation, adapt_act, table: LawTable, k: int, e: np.ndarray,
@@ -209,7 +239,8 @@ class SampledLoop:
         returns [ρ̂ F, σ̂ M] (2, S); ρ̂, σ̂ projected on their bounds."""
         low, high = adaptation.rho_bounds
         g_rho, g_dg, g_sigma = adaptation.rates
-        s = np.asarray(self.law.r, dtype=float)[:, None] * _rows_times(table.K[k][:, :6], e[:6])         # bᵢᵀPe, (2, S)
+        r = np.asarray(self.law.r, dtype=float)[:, None]
+        s = r * _rows_times(table.K[k][:, :6], e[:6])                          # bᵢᵀPe, (2, S)
         rho, sigma = self.act[:, adapt_act[0]], self.act[:, adapt_act[2]]
         rate = -g_rho * u[0] * s[0]
         rate = np.where(((rho <= low) & (rate < 0)) | ((rho >= high) & (rate > 0)), 0.0, rate)
@@ -237,6 +268,18 @@ class SampledLoop:
             self.diverged_step[i], self.reasons[i] = start + k, self._reason(
                 X[k, i], error[k, i], finite[k, i], warned[k, i], table.t[k], i)
         return np.arange(len(X))[:, None] < first[None, :]
+
+    def _explain(self, start: int, n: int, table: LawTable) -> np.ndarray:
+        """alive (n, S) from the verdicts the native step gave, and the reasons of those given
+        in this block (from the state it kept where each diverged)."""
+        for i in np.flatnonzero((self.diverged_step >= start) & (self.diverged_step < start + n)):
+            if not self.reasons[i]:
+                k, x = self.diverged_step[i] - start, self.x_diverged[i]
+                with np.errstate(invalid="ignore"):
+                    error = np.hypot(x[0] - table.x_ref[k, 0], x[2] - table.x_ref[k, 2])
+                self.reasons[i] = self._reason(x, error, np.isfinite(x).all(), self.warned_diverged[i],
+                                               table.t[k], i)
+        return (self.diverged_step < 0) | (start + np.arange(n)[:, None] < self.diverged_step)
 
     def _reason(self, x: np.ndarray, error: float, finite: bool, warned: bool, t: float, i: int) -> str:
         if not finite:

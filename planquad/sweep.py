@@ -142,24 +142,22 @@ def run_shard(scenario, fields: list[str], values: np.ndarray, first: int, nthre
               stop: Callable[[], bool] | None = None) -> dict[str, np.ndarray] | None:
     """Rows first .. first+len(values)−1 of a sweep, as columns (METRICS); None if stop() cut it
     short. Runs where it is called: in this process, or on a cluster worker."""
-    from planquad.metrics import TrackingStats
     from planquad.run import initial_state, law_for, plant_for
     from planquad.sampled import SampledLoop
 
     samples = [sample_scenario(scenario, fields, row, first + i) for i, row in enumerate(values)]
     S, n_steps = len(samples), scenario.n_steps
-    loop = SampledLoop([plant_for(s) for s in samples], law_for(scenario), initial_state(scenario),
-                       max_position_error=scenario.abort_position_error,
-                       disturbances=[s.disturbances for s in samples], nthread=nthread)
-    stats = TrackingStats(S)
+    loop = SampledLoop([plant_for(s, artefacts=False) for s in samples], law_for(scenario),
+                       initial_state(scenario), max_position_error=scenario.abort_position_error,
+                       disturbances=[s.disturbances for s in samples], nthread=nthread, record=False)
 
-    def measure(block):
-        stats.update_arrays(block.x, block.table.x_ref, block.saturated, block.thrust, block.alive)
+    def progress(block):
         if on_progress is not None:
             on_progress(len(block.table.t) * S / n_steps)
 
-    if loop.run(n_steps, measure, stop=stop) == "interrupted":
+    if loop.run(n_steps, progress, stop=stop) == "interrupted":
         return None
+    stats = loop.stats
     rms = stats.rms()
     diverged = loop.diverged_step >= 0
     return {"rms_position_error": stats.rms_position(), "max_position_error": stats.max_position,

@@ -149,6 +149,14 @@ def test_native_step_law_equals_the_numpy_loop_bit_for_bit(law):
     numpy_loop, b = records(False)
     assert native.native is not None and numpy_loop.native is None
     assert list(native.diverged_step) == list(numpy_loop.diverged_step) and native.diverged_step[2] > 0
+    assert native.reasons == numpy_loop.reasons
+    quiet = SampledLoop(plants, law_for(s), initial_state(s), max_position_error=0.3,
+                        disturbances=[s.disturbances] * 3, native=True, record=False)
+    quiet.run(s.n_steps, lambda b: None, block_steps=300)     # a sweep's loop: nothing recorded
+    assert quiet.reasons == numpy_loop.reasons
+    for loop in (native, quiet):
+        for name in ("sum_sq", "max_abs", "final", "max_position", "peak", "saturated", "steps"):
+            np.testing.assert_array_equal(getattr(loop.stats, name), getattr(numpy_loop.stats, name))
     assert a[0][4].any()                                     # the rotors saturate
     for x, y in zip(a, b):
         for u, v in zip(x, y):
