@@ -1,8 +1,9 @@
-"""Sweeps on Dask distributed: each shard a future, retried when its worker dies.
+"""Sweeps on Dask distributed: each shard a future, resubmitted when its worker dies.
 
-Dask does the scheduling, the transport and the retries; planquad only cuts the
-samples into shards and reassembles the table by sample index, so the local and
-the cluster path share run_shard and give the same rows. A cluster's workers
+Dask does the scheduling, the transport and the workers' lives; planquad cuts the
+samples into shards, keeps no more in flight than there are worker threads,
+resubmits a failed one and reassembles the table by sample index, so the local
+and the cluster path share run_shard and give the same rows. A cluster's workers
 need planquad installed (the same versions of planquad, mujoco and numpy as the
 client, for bit-identical rows).
 """
@@ -49,7 +50,8 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None):
         return
     if workers < 1:
         raise ClusterUnavailable(f"--workers {workers}: expected 1 or more")
-    # Processes, one thread each: a shard's Batch holds the GIL only between its native steps.
+    # Processes, one thread each (a shard's Batch then runs on that thread): no GIL shared
+    # between shards, and a worker that dies takes one shard with it.
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                       silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         yield client
