@@ -8,7 +8,10 @@ In the same process, one after another:
   2. bare `Batch.step` of the same models, controls held constant (the physics alone);
   3. the serial callback path: `--serial` of the samples flown one by one as `planquad run`
      flies them (native continuous law at every RK4 stage, no logging), extrapolated;
-  4. with --workers N, the sweep on a Dask LocalCluster of N processes (started first, not timed).
+  4. with --repeats R, R rounds taken in turn of the sweep and of bare stepping on
+     --repeat-samples of the samples: the median and range of their ratio (this machine
+     is shared and noisy; one pair of long runs moves by several per cent);
+  5. with --workers N, the sweep on a Dask LocalCluster of N processes (started first, not timed).
 Prints steps/s, the ratios and the wall time of the whole sweep. Asserts nothing.
 """
 
@@ -38,6 +41,8 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=SPEC.samples)
     parser.add_argument("--duration", type=float, default=20.0)
     parser.add_argument("--serial", type=int, default=10, help="samples flown one by one (callback path)")
+    parser.add_argument("--repeats", type=int, default=5, help="rounds of sweep/bare taken in turn")
+    parser.add_argument("--repeat-samples", type=int, default=200, help="samples in each round")
     parser.add_argument("--workers", type=int, default=0, help="also time a Dask LocalCluster of N")
     args = parser.parse_args()
 
@@ -57,13 +62,7 @@ def main() -> None:
 
     samples = [sample_scenario(scenario, spec.fields, row, i) for i, row in enumerate(spec.draw())]
     models = [plant_for(s).model for s in samples]
-    batch = Batch(models[0], nsim=len(models), nthread=2)
-    batch.set_models(models)
-    batch.bind("ctrl")[:] = 0.25
-    start = time.perf_counter()
-    for _ in range(scenario.n_steps):
-        batch.step()
-    bare = time.perf_counter() - start
+    bare = _bare(models, scenario.n_steps)
 
     law, x0 = law_for(scenario), initial_state(scenario)
     serial_n = min(args.serial, len(samples))
@@ -78,6 +77,15 @@ def main() -> None:
     print(f"  serial callback path (from {serial_n:>3})    {serial:8.2f} s  {steps / serial:12,.0f} steps/s")
     print(f"  controller + metrics on top of bare stepping: {sweep / bare - 1:+.1%}")
     print(f"  sweep / serial callback path: {serial / sweep:.2f}x faster")
+    if args.repeats:
+        part = dataclasses.replace(spec, samples=args.repeat_samples)
+        ratios = []
+        for _ in range(args.repeats):
+            start = time.perf_counter()
+            run_sweep(scenario, part, nthread=2)
+            ratios.append((time.perf_counter() - start) / _bare(models[:args.repeat_samples], scenario.n_steps))
+        print(f"  {args.repeats} rounds in turn, {args.repeat_samples} samples each: controller + metrics "
+              f"{np.median(ratios) - 1:+.1%} (median; {min(ratios) - 1:+.1%} to {max(ratios) - 1:+.1%})")
     if args.workers:
         from planquad.cluster import open_client
 
@@ -89,6 +97,17 @@ def main() -> None:
                                   equal_nan=result.columns[k].dtype.kind == "f") for k in result.columns)
         print(f"  Dask LocalCluster({args.workers})              {dask:8.2f} s  {steps / dask:12,.0f} steps/s"
               f"  (same table: {same})")
+
+
+def _bare(models, n_steps: int) -> float:
+    """Seconds for n_steps of bare Batch.step of these models, controls held constant."""
+    batch = Batch(models[0], nsim=len(models), nthread=2)
+    batch.set_models(models)
+    batch.bind("ctrl")[:] = 0.25
+    start = time.perf_counter()
+    for _ in range(n_steps):
+        batch.step()
+    return time.perf_counter() - start
 
 
 if __name__ == "__main__":
