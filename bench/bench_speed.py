@@ -15,7 +15,6 @@ Asserts nothing: these machines are shared and noisy; compare ratios, not second
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import pathlib
 import platform

@@ -13,7 +13,6 @@ import dataclasses
 import numpy as np
 
 from planquad.inversion import reference_from_flat
-from planquad.lqr import GainSchedule
 from planquad.params import Vehicle
 
 

@@ -29,3 +29,9 @@ class OutputError(PlanquadError):
     """An output that may not be written: it exists (no --force) or its folder is missing."""
 
     exit_code = 2
+
+
+class DesignError(PlanquadError, ValueError):
+    """The controller cannot be designed for this model and these weights (no stabilising ARE)."""
+
+    exit_code = 1

@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from planquad.errors import DesignError
+
 from planquad.dynamics import jacobians
 from planquad.inversion import reference_from_flat
 from planquad.params import LqrWeights, Vehicle
@@ -34,8 +36,10 @@ def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np
     eigenvalues, vectors = np.linalg.eig(H)
     stable = np.argsort(eigenvalues.real, axis=-1)[..., :n_state]
     if not (np.take_along_axis(eigenvalues.real, stable, axis=-1) < 0).all():
-        raise ValueError("ARE has no stabilising solution: the linearisation is not "
-                         "stabilisable or Q is not detectable (eigenvalue on the imaginary axis)")
+        raise DesignError("the LQR cannot be designed: the ARE has no stabilising solution (the "
+                          "linearisation is not stabilisable or Q is not detectable, to working "
+                          "precision); check the nominal `model:` values (a mass or inertia many "
+                          "orders of magnitude off) and controller.Q, R")
     U = np.take_along_axis(vectors, stable[..., None, :], axis=-1)
     U1, U2 = U[..., :n_state, :], U[..., n_state:, :]
     # P U1 = U2  ⇔  U1ᵀ Pᵀ = U2ᵀ

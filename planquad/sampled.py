@@ -141,7 +141,7 @@ class SampledLoop:
         return "completed"
 
     def _block(self, start: int, n: int, table: LawTable) -> SampledBlock:
-        S, index = self.S, self.index
+        S = self.S
         x_seen_ref = np.broadcast_to(table.x_ref[:, :, None], (n, 6, S))     # (n, 6, S)
         # The noise the continuous law would see at the step starts (half-step grid, even points).
         noises = [None if (v := d.noise(2 * start, 2 * n - 1)) is None else v[::2] for d in self.disturbances]

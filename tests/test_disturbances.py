@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from planquad.disturbances import Disturbances, RandomForce, SensorNoise
+from planquad.disturbances import RandomForce, SensorNoise
 from planquad.dynamics import jacobians
 from planquad.lqr import lqr_gains
 from planquad.plant import default_vehicle

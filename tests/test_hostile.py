@@ -1,9 +1,7 @@
 """Hostile scenario files and damaged logs: refused with a message, never a traceback (issue 8)."""
 
 import os
-import pathlib
 
-import numpy as np
 import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings

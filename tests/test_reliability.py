@@ -1,7 +1,6 @@
 """Interrupted, killed, long, starved and numerically failing runs lose nothing (issue 8)."""
 
 import json
-import os
 import resource
 import signal
 import subprocess

@@ -1,7 +1,5 @@
 """controller.sampling: step — the law held over each step, in a mujoco Batch of one."""
 
-import pathlib
-
 import mujoco
 import numpy as np
 import pytest
@@ -14,7 +12,6 @@ from planquad.replay import load_log, verify
 from planquad.run import initial_state, law_for, load_resolved, plant_for, run_loaded
 from planquad.sampled import SampledLoop, simulate_sampled
 from planquad.scenario import parse_scenario
-from planquad.sim import simulate
 
 CASE_B = REPO / "scenarios" / "case_b.yaml"
 ZOH_TOLERANCE = 0.01    # relative: holding the law over 1 ms moves Case B's error by well under 1 %
