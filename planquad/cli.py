@@ -184,7 +184,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.errors import InfeasibleReference, OutputError, ScenarioError
     from planquad.run import load_resolved, lyapunov_margin
     from planquad.signals import stop_on_signals
-    from planquad.sweep import SHARD_SIZE, SweepFailed, SweepSpec, check_samples, run_sweep, sample_yaml
+    from planquad.sweep import SHARD_SIZE, SweepFailed, SweepSpec, run_sweep, sample_yaml
     from planquad.sweep_report import check_outputs, write_outputs, write_sample_logs
 
     scenario = load_resolved(args.scenario)
@@ -212,7 +212,6 @@ def _sweep(args: argparse.Namespace) -> int:
     report = preflight.check(scenario)
     if not report.flyable:
         raise InfeasibleReference(report.violation.message() + " (planquad check shows the margins)")
-    check_samples(scenario, spec)
     check_outputs(args.output, spec, force=args.force)
     with open_client(scheduler=args.scheduler, workers=args.workers) as client, stop_on_signals() as stop:
         # A signal stops the sweep between blocks; what finished is written all the same.

@@ -102,8 +102,7 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
     from planquad.plant import default_vehicle, plant_from_mjb
     from planquad.run import initial_state, law_for
     from planquad.scenario import parse_scenario
-    from planquad.sampled import simulate_sampled
-    from planquad.sim import simulate
+    from planquad.sampled import engine_for
 
     for name in ("scenario.yaml", "model.mjb"):
         if name not in log.attachments:
@@ -128,11 +127,10 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
     plant = plant_from_mjb(log.attachments["model.mjb"])
     summary = log.summary or {}
     blocks = []
-    engine = simulate_sampled if scenario.controller.sampling == "step" else simulate
-    engine(plant, law_for(scenario), n_steps=scenario.n_steps, x0=initial_state(scenario),
-           max_position_error=scenario.abort_position_error, sink=blocks.append,
-           disturbances=scenario.disturbances,
-           native={"native": True, "python": False}.get(summary.get("law")))
+    engine_for(scenario.controller.sampling)(
+        plant, law_for(scenario), n_steps=scenario.n_steps, x0=initial_state(scenario),
+        max_position_error=scenario.abort_position_error, sink=blocks.append,
+        disturbances=scenario.disturbances, native={"native": True, "python": False}.get(summary.get("law")))
     replayed = StepBlock.concat(blocks)
     if summary.get("outcome") not in ("completed", "diverged"):
         # Cut short (interrupted, killed, truncated): check the prefix the log holds.

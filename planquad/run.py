@@ -25,9 +25,9 @@ from planquad.pipeline import BackgroundSink
 from planquad.plant import MODEL_PATH, build_plant, default_vehicle
 from planquad.recording import RunLogWriter
 from planquad.scenario import Scenario, load_scenario
-from planquad.sampled import simulate_sampled
+from planquad.sampled import engine_for
 from planquad.signals import stop_on_signals
-from planquad.sim import Outcome, simulate
+from planquad.sim import Outcome
 
 REFERENCE_PATH_POINTS = 2000     # samples of the reference drawn in the log's /scene
 
@@ -196,7 +196,7 @@ def simulate_logged(plant, law: TrackingLaw, log: RunLogWriter, stats: TrackingS
         log.write_block(block)
         stats.update(block)
 
-    engine = simulate if sampling == "continuous" else simulate_sampled
+    engine = engine_for(sampling)
     with BackgroundSink(sink) as background, _quick_thread_switches():
         return engine(plant, law, sink=background, **options)
 

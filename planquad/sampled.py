@@ -27,7 +27,8 @@ from planquad.disturbances import Disturbances
 from planquad.metrics import TrackingStats
 from planquad.plant import Plant
 from planquad.recording import StepBlock
-from planquad.sim import Outcome, captured_warnings, format_state, singular_point
+from planquad.sim import (Outcome, captured_warnings, format_state, non_finite_reason, singular_point,
+                          simulate, too_far_reason)
 
 WARNINGS = [name for name in mujoco.mjtWarning.__members__ if name != "mjNWARNING"]
 
@@ -283,12 +284,11 @@ class SampledLoop:
 
     def _reason(self, x: np.ndarray, error: float, finite: bool, warned: bool, t: float, i: int) -> str:
         if not finite:
-            return f"state became non-finite at t = {t:.4f} s: x = {format_state(x)}"
+            return non_finite_reason(t, x)
         if warned:
             names = ", ".join(WARNINGS[w] for w in np.flatnonzero(self.batch.warning[i, :, 0]))
             return f"MuJoCo warning {names} in the step before t = {t:.4f} s (x = {format_state(x)})"
-        return (f"position error {error:.6g} m at t = {t:.4f} s exceeds abort.position_error = "
-                f"{self.max_position_error:g} m (x = {format_state(x)})")
+        return too_far_reason(error, t, self.max_position_error, x)
 
 
 def _rows_times(K: np.ndarray, e: np.ndarray) -> np.ndarray:
@@ -321,6 +321,11 @@ def simulate_sampled(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.nda
     if status == "interrupted":
         return Outcome("interrupted", done, "interrupted", "sampled")
     return Outcome("completed", n_steps, "", "sampled")
+
+
+def engine_for(sampling: str) -> Callable[..., Outcome]:
+    """The simulate function of a controller.sampling: sim.simulate or simulate_sampled."""
+    return simulate_sampled if sampling == "step" else simulate
 
 
 def step_block(block: SampledBlock, sample: int, k: int) -> StepBlock:

@@ -168,10 +168,19 @@ def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, s
         return None
     i = int(np.argmax(bad))
     if not finite[i]:
-        before = f", last finite state x = {format_state(block.x[i - 1])} at t = {block.t[i - 1]:.4f} s" if i else ""
-        return i, f"state became non-finite at t = {block.t[i]:.4f} s: x = {format_state(block.x[i])}{before}"
-    return i, (f"position error {error[i]:.6g} m at t = {block.t[i]:.4f} s exceeds "
-               f"abort.position_error = {max_position_error:g} m (x = {format_state(block.x[i])})")
+        before = (f", last finite state x = {format_state(block.x[i - 1])} at t = {block.t[i - 1]:.4f} s"
+                  if i else "")
+        return i, non_finite_reason(block.t[i], block.x[i]) + before
+    return i, too_far_reason(error[i], block.t[i], max_position_error, block.x[i])
+
+
+def non_finite_reason(t: float, x: np.ndarray) -> str:
+    return f"state became non-finite at t = {t:.4f} s: x = {format_state(x)}"
+
+
+def too_far_reason(error: float, t: float, max_position_error: float, x: np.ndarray) -> str:
+    return (f"position error {error:.6g} m at t = {t:.4f} s exceeds "
+            f"abort.position_error = {max_position_error:g} m (x = {format_state(x)})")
 
 
 def singular_point(table: LawTable, law: TrackingLaw) -> tuple[int, str] | None:

@@ -135,7 +135,8 @@ def heatmap(result: SweepResult, spec: SweepSpec, path: pathlib.Path, *,
     x_edges, y_edges = _edges(x, log[0]), _edges(y, log[1])
     shown = np.where(failed, np.nan, rms)
     positive = shown[np.isfinite(shown) & (shown > 0)]
-    norm = LogNorm(positive.min(), positive.max()) if len(positive) and positive.max() > positive.min() else None
+    spread = len(positive) and positive.max() > positive.min()
+    norm = LogNorm(positive.min(), positive.max()) if spread else None
     mesh = ax.pcolormesh(x_edges, y_edges, shown, cmap="viridis", norm=norm)
     figure.colorbar(mesh, ax=ax, label="RMS position error [m]")
     if failed.any():
@@ -193,11 +194,11 @@ def write_sample_logs(scenario, result: SweepResult, which: str, out_dir: pathli
         else np.flatnonzero(np.isin(result.columns["status"], ("ok", "diverged")))
     folder = pathlib.Path(out_dir) / "logs"
     folder.mkdir(parents=True, exist_ok=True)
+    defaults = default_vehicle(scenario.model_file or MODEL_PATH)
     written = []
     for k in chosen:
         text = sample_yaml(scenario, result.fields, result.values[k], int(k))
-        sample = parse_scenario(text, source=f"sample-{k}.yaml",
-                                defaults=default_vehicle(scenario.model_file or MODEL_PATH))
+        sample = parse_scenario(text, source=f"sample-{k}.yaml", defaults=defaults)
         run = run_loaded(sample, log_path=folder / f"sample-{k}.mcap", overwrite=force, fly_unflyable=True)
         written.append(run.log_path)
     return written
