@@ -1,4 +1,10 @@
-"""Errors meant for people: each carries the exit code the CLI returns."""
+"""Every error meant for people, each with the exit code the CLI returns.
+
+The CLI prints a PlanquadError as one line, `planquad: error: <message>`, with no
+traceback. Exit codes: 1 the run or check failed on its merits (not flyable,
+diverged, not reproduced), 2 bad input (a file, a field, an output that may not
+be written). This module imports nothing of planquad: every layer may raise these.
+"""
 
 
 class PlanquadError(Exception):
@@ -7,22 +13,18 @@ class PlanquadError(Exception):
     exit_code = 1
 
 
+# --- bad input: exit 2
+
 class ScenarioError(PlanquadError):
     """A scenario file that cannot be read or does not validate."""
 
     exit_code = 2
 
 
-class InfeasibleReference(PlanquadError):
-    """A reference the vehicle cannot fly: free fall, |theta| >= 90 deg, negative thrust."""
+class ModelError(PlanquadError):
+    """A model file that is not an MJCF file planquad can fly, or that MuJoCo refuses."""
 
-    exit_code = 1
-
-
-class SimulationDiverged(PlanquadError):
-    """The simulated state left the bounds the scenario allows, or became non-finite."""
-
-    exit_code = 1
+    exit_code = 2
 
 
 class OutputError(PlanquadError):
@@ -31,7 +33,81 @@ class OutputError(PlanquadError):
     exit_code = 2
 
 
+class LogError(PlanquadError):
+    """A log that cannot be read or lacks what a command needs."""
+
+    exit_code = 2
+
+
+class PlotError(PlanquadError):
+    """A log that cannot be plotted, or an output that may not be written."""
+
+    exit_code = 2
+
+
+class RenderError(PlanquadError):
+    """A render that cannot be made from what was given: the log, the range, the size."""
+
+    exit_code = 2
+
+
+class RenderSizeError(RenderError, ValueError):
+    """A frame size the H.264/yuv420p encoder cannot take."""
+
+
+class GLUnavailable(RenderError):
+    """No OpenGL context: the backend MUJOCO_GL names is missing or does not start."""
+
+
+class ClusterUnavailable(PlanquadError):
+    """The Dask scheduler could not be reached, or Dask distributed is not installed."""
+
+    exit_code = 2
+
+
+# --- failed on its merits: exit 1
+
+class InfeasibleReference(PlanquadError):
+    """A reference the vehicle cannot fly: free fall, |theta| >= 90 deg, negative thrust."""
+
+    exit_code = 1
+
+
 class DesignError(PlanquadError, ValueError):
     """The controller cannot be designed for this model and these weights (no stabilising ARE)."""
 
     exit_code = 1
+
+
+class SimulationDiverged(PlanquadError):
+    """A run that left the bounds its scenario allows, or became non-finite.
+
+    Raised by `planquad.experiments.run.fly(..., check=True)` callers that want an
+    exception rather than an outcome; the CLI reports the outcome and exits 1.
+    """
+
+    exit_code = 1
+
+
+class VerifyFailed(PlanquadError):
+    """A log's re-simulation differs from what the log holds."""
+
+    exit_code = 1
+
+
+class LogWriteFailed(PlanquadError):
+    """The log could not be written to the end (disk full, file size limit, I/O error)."""
+
+    exit_code = 1
+
+
+class SweepFailed(PlanquadError):
+    """Sweep shards were lost (their worker died, after the retries): the table holds the rest."""
+
+    exit_code = 1
+
+
+# --- not for people: a capability missing on this machine, handled by falling back
+
+class NativeUnavailable(RuntimeError):
+    """The native law cannot be built or loaded here (the reason says why)."""

@@ -1,0 +1,325 @@
+"""The `planquad` command: wiring only, no maths.
+
+Heavy modules (mujoco, numpy, the simulation) are imported inside the commands,
+so `planquad --help` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import signal
+import sys
+
+from planquad.errors import PlanquadError
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="planquad",
+        description="Inversion-based feedforward + time-varying LQR for a planar quadrotor, in MuJoCo.")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    run = commands.add_parser("run", help="simulate a scenario, write its MCAP log, print a summary",
+                              description="Simulate SCENARIO (YAML) closed-loop in MuJoCo; log every "
+                                          "step to MCAP and print the tracking errors.")
+    run.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
+    run.add_argument("--log", type=pathlib.Path, metavar="PATH",
+                     help="MCAP log to write (default: the scenario's `log`, else logs/<name>.mcap)")
+    run.add_argument("--force", action="store_true",
+                     help="overwrite an existing log (and video), and fly a reference that fails "
+                          "the pre-flight check (to see the failure)")
+    run.add_argument("--video", type=pathlib.Path, metavar="PATH",
+                     help="also render the run to this MP4 (as `planquad render`)")
+    _video_options(run, force=False)
+    run.set_defaults(handler=_run)
+
+    render = commands.add_parser("render", help="render a log to an H.264 MP4, headless",
+                                 description="Render the vehicle flying from the states stored in "
+                                             "LOG (no re-simulation), through EGL.")
+    render.add_argument("log", type=pathlib.Path, metavar="LOG")
+    render.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="MP4")
+    _video_options(render)
+    render.set_defaults(handler=_render)
+
+    plot = commands.add_parser("plot", help="the paper's figures (PNG) from one or more logs",
+                               description="Write the paper's Figs. 2-6 for the logs, overlaid on "
+                                           "shared axes when several are given.")
+    plot.add_argument("logs", type=pathlib.Path, nargs="+", metavar="LOG")
+    plot.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="DIR")
+    plot.add_argument("--label", action="append", metavar="NAME",
+                      help="legend label of each log, in order (default: scenario names)")
+    plot.add_argument("--force", action="store_true", help="overwrite existing figures")
+    plot.set_defaults(handler=_plot)
+
+    check = commands.add_parser("check", help="pre-flight report: is the reference flyable, by what margin",
+                                description="For the reference and the nominal model, without "
+                                            "simulating: extremes of rotor thrust, theta, thetadot, "
+                                            "thrust rate and the free-fall margin, with their times, "
+                                            "and a verdict (exit 0 flyable, 1 not).")
+    check.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
+    check.add_argument("--plot", type=pathlib.Path, metavar="PNG", help="draw the margins over time")
+    check.add_argument("--force", action="store_true", help="overwrite an existing PNG")
+    check.set_defaults(handler=_check)
+
+    compare = commands.add_parser("compare", help="several controllers on the same plant and reference",
+                                  description="Fly SCENARIO with each controller, print one table, "
+                                              "write each log and overlaid figures into DIR.")
+    compare.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
+    compare.add_argument("--controllers", default="paper,ff_only,hover_lqr,finite_horizon",
+                         help="comma-separated, from: paper, ff_only, hover_lqr, finite_horizon, "
+                              "lag_compensated (default: the first four)")
+    compare.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="DIR")
+    compare.add_argument("--force", action="store_true", help="overwrite existing logs and figures")
+    compare.set_defaults(handler=_compare)
+
+    sweep = commands.add_parser("sweep", help="Monte Carlo or grid sweep of uncertain plants",
+                                description="Fly the scenario's controller on every sample of its "
+                                            "`sweep:` block (mujoco.batch, the law sampled at each "
+                                            "step); write results.csv/.parquet, summary.json, a "
+                                            "histogram and, for a 2-field grid, a heatmap.")
+    sweep.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
+    sweep.add_argument("--samples", type=int, help="override sweep.samples")
+    sweep.add_argument("--seed", type=int, help="override sweep.seed")
+    sweep.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="DIR")
+    sweep.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    sweep.add_argument("--export-sample", type=int, metavar="K",
+                       help="write sample K's scenario to DIR/sample-K.yaml (planquad run reproduces "
+                            "its row) and stop")
+    sweep.add_argument("--logs", choices=("none", "failures", "all"), default="none",
+                       help="also re-run these samples alone into DIR/logs/sample-K.mcap (default none)")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="run the shards on a Dask LocalCluster of N processes started here")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run the shards on the Dask cluster at ADDRESS (tcp://host:8786)")
+    sweep.add_argument("--shard-size", type=int, default=None, metavar="N",
+                       help="samples per shard (default 500)")
+    sweep.add_argument("--threads", type=int, default=2, metavar="N",
+                       help="batch threads without a cluster (default 2)")
+    sweep.set_defaults(handler=_sweep)
+
+    replay = commands.add_parser("replay", help="describe a log; --verify re-simulates it bit for bit",
+                                 description="Print the stored summary and what LOG holds. With "
+                                             "--verify, re-simulate from the log's own attachments "
+                                             "and check every logged step bit for bit.")
+    replay.add_argument("log", type=pathlib.Path, metavar="LOG")
+    replay.add_argument("--verify", action="store_true")
+    replay.set_defaults(handler=_replay)
+    return parser
+
+
+def _video_options(parser: argparse.ArgumentParser, *, force: bool = True) -> None:
+    """Size, rate and range of a video; `force` adds --force (run has its own)."""
+    parser.add_argument("--width", type=int, default=640, help="pixels (default 640)")
+    parser.add_argument("--height", type=int, default=480, help="pixels (default 480)")
+    parser.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
+    parser.add_argument("--start", type=float, metavar="T", help="first time to show, s")
+    parser.add_argument("--end", type=float, metavar="T", help="last time to show, s")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    if force:
+        parser.add_argument("--force", action="store_true", help="overwrite an existing video")
+
+
+def _render_video(log: pathlib.Path, output: pathlib.Path, args: argparse.Namespace) -> None:
+    from planquad.viz.video import render_log   # sets MUJOCO_GL before mujoco is imported
+
+    result = render_log(log, output, width=args.width, height=args.height, fps=args.fps,
+                        t_start=args.start, t_end=args.end, force=args.force,
+                        progress=not args.no_progress)
+    print(f"video: {output} ({result.frames} frames, {result.frames_per_second:.1f} frames/s)")
+
+
+def _render(args: argparse.Namespace) -> int:
+    _render_video(args.log, args.output, args)
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from planquad.viz.figures import plot_logs
+
+    result = plot_logs(args.logs, args.output, force=args.force, labels=args.label)
+    for note in result.notes:
+        print(f"planquad: {note}", file=sys.stderr)
+    for path in result.written:
+        print(path)
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    from planquad.cli.text import format_report
+    from planquad.errors import OutputError
+    from planquad.experiments.run import check
+    from planquad.scenario.loader import load_resolved
+
+    scenario = load_resolved(args.scenario)
+    report = check(scenario)
+    print(format_report(scenario, report))
+    if args.plot is not None:
+        if args.plot.exists() and not args.force:
+            raise OutputError(f"{args.plot}: exists; pass --force to overwrite it")
+        from planquad.viz.preflight import plot_margins
+
+        plot_margins(scenario, args.plot)
+        print(f"margins: {args.plot}")
+    return 0 if report.flyable else 1
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from planquad.cli.text import format_table
+    from planquad.experiments.compare import compare
+    from planquad.scenario.loader import load_resolved
+    from planquad.viz.figures import plot_logs
+
+    names = [n.strip() for n in args.controllers.split(",") if n.strip()]
+    results = compare(load_resolved(args.scenario), names, args.output, force=args.force)
+    print(format_table(results))
+    plots = plot_logs([r.log_path for _, r in results], args.output / "figures", force=args.force,
+                      labels=names)
+    print(f"figures: {args.output / 'figures'} ({len(plots.written)} overlays)")
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+
+    from planquad.errors import InfeasibleReference, OutputError, ScenarioError, SweepFailed
+    from planquad.experiments.cluster import open_client
+    from planquad.experiments.run import check, lyapunov_margin
+    from planquad.experiments.signals import stop_on_signals
+    from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_yaml
+    from planquad.experiments.sweep_outputs import check_outputs, write_sample_logs, write_tables
+    from planquad.scenario.loader import load_resolved
+    from planquad.scenario.sweep_spec import SweepSpec
+    from planquad.viz.sweep_figures import write_figures
+
+    scenario = load_resolved(args.scenario)
+    if scenario.sweep is None:
+        raise ScenarioError(f"{args.scenario}: no `sweep:` block (see docs/sweeps.md)")
+    overrides = {k: v for k, v in (("samples", args.samples), ("seed", args.seed)) if v is not None}
+    if overrides and scenario.sweep.grid:
+        raise ScenarioError(f"--{next(iter(overrides))}: {args.scenario}'s sweep is a grid (every "
+                            f"combination, no draws); use it with a `samples`/`vary` sweep")
+    spec = SweepSpec(**{**dataclasses.asdict(scenario.sweep), **overrides})
+    if args.shard_size is not None and args.shard_size < 1:
+        raise ScenarioError(f"--shard-size {args.shard_size}: expected 1 or more")
+    if args.export_sample is not None:
+        values = spec.draw()
+        if not 0 <= args.export_sample < len(values):
+            raise ScenarioError(f"--export-sample {args.export_sample}: the sweep has samples "
+                                f"0..{len(values) - 1}")
+        path = args.output / f"sample-{args.export_sample}.yaml"
+        if path.exists() and not args.force:
+            raise OutputError(f"{path}: exists; pass --force to overwrite it")
+        args.output.mkdir(parents=True, exist_ok=True)
+        path.write_text(sample_yaml(scenario, spec.fields, values[args.export_sample], args.export_sample))
+        print(f"{path}\nrun it alone: planquad run {path}")
+        return 0
+    report = check(scenario)
+    if not report.flyable:
+        raise InfeasibleReference(report.violation.message() + " (planquad check shows the margins)")
+    targets = check_outputs(args.output, spec, force=args.force)
+    with open_client(scheduler=args.scheduler, workers=args.workers) as client, stop_on_signals() as stop:
+        # A signal stops the sweep between blocks; what finished is written all the same.
+        result = run_sweep(scenario, spec, client=client, shard_size=args.shard_size or SHARD_SIZE,
+                           nthread=args.threads, progress=True, stop=stop)
+    extra = {"scenario": scenario.name, "fields": spec.fields, "seed": spec.seed,
+             "grid": bool(spec.grid), "engine": args.scheduler or (f"LocalCluster({args.workers})"
+                                                                if args.workers else "local"),
+             "sampling": "step",
+             # The law is designed on the nominal model, so its margin is every sample's.
+             "lyapunov_margin": lyapunov_margin(scenario, scenario.duration)}
+    mark = tuple(_scenario_value(scenario, field) for field, _ in spec.grid) if len(spec.grid) == 2 else None
+    mark = None if mark is None or None in mark else mark
+    for path in write_tables(result, spec, args.output, extra=extra, force=args.force):
+        print(path)
+    for path in write_figures(result, spec, targets[3:], mark=mark):
+        print(path)
+    if args.logs != "none":
+        logs = write_sample_logs(scenario, result, args.logs, args.output, force=args.force)
+        print(f"{len(logs)} sample logs in {args.output / 'logs'}")
+    print(json.dumps(result.summary(), indent=2))
+    if stop():
+        print(f"planquad: sweep interrupted by {stop.name}: {result.summary()['interrupted']} samples not "
+              f"flown (status 'interrupted'); the table holds the others", file=sys.stderr)
+        return stop.exit_code
+    if result.lost:
+        raise SweepFailed(f"{len(result.lost)} shard(s) lost, their rows have status 'lost': "
+                          + "; ".join(result.lost))
+    return 0
+
+
+def _scenario_value(scenario, field: str) -> float | None:
+    """The scenario's own value of a sweep field (plant.mass → scenario.plant.mass), or None."""
+    owner = {"plant": scenario.plant, "actuator": scenario.actuator}.get(field.split(".")[-2])
+    return getattr(owner, field.rsplit(".", 1)[1], None)
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from planquad.cli.text import describe
+    from planquad.experiments.replay import verify
+    from planquad.logs.reader import open_log
+
+    log = open_log(args.log)
+    print(describe(args.log, log))
+    if args.verify:
+        print(verify(args.log, log))
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    if args.video is not None:
+        import planquad.viz.video  # noqa: F401  (MUJOCO_GL must be set before mujoco loads)
+    from planquad.cli.text import format_summary
+    from planquad.experiments.run import run_scenario
+
+    result = run_scenario(args.scenario, log_path=args.log, overwrite=args.force,
+                          fly_unflyable=args.force)
+    print(format_summary(result))
+    result.raise_for_outcome()
+    if args.video is not None:
+        _render_video(result.log_path, args.video, args)
+    return 0
+
+
+class Terminated(BaseException):
+    """SIGTERM outside a run's own handling: unwinds like KeyboardInterrupt (outputs cleaned up)."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate) if _main_thread() else None
+    try:
+        return args.handler(args)
+    except PlanquadError as error:
+        print(f"planquad: error: {error}", file=sys.stderr)
+        return error.exit_code
+    except KeyboardInterrupt:
+        print("planquad: interrupted by SIGINT", file=sys.stderr)
+        return 130
+    except Terminated:
+        print("planquad: interrupted by SIGTERM", file=sys.stderr)
+        return 143
+    except BrokenPipeError:
+        # The reader of stdout went away (`planquad run … | head`): nothing left to tell it.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

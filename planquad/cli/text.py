@@ -1,0 +1,88 @@
+"""Terminal text: the tables and reports the commands print. Formatting only, no maths."""
+
+from __future__ import annotations
+
+import math
+import pathlib
+
+from planquad.logs.provenance import run_metadata
+
+def format_summary(result) -> str:
+    """The terminal table: max |e|, RMS and final error of X, Z, theta; wall time; real-time factor."""
+    s = result.summary
+    lines = [f"planquad run: {s['scenario']}  ({s['outcome']}: {s['simulated_time']:.3f} s simulated, "
+             f"{s['steps']} steps, {s['integrator']} at {s['timestep'] * 1e3:g} ms, "
+             f"feedback {s['feedback']})",
+             f"  {'':12}{'max |e|':>12}{'RMS e':>12}{'final e':>12}"]
+    for name in ("X", "Z", "theta"):
+        e = s["error"][name]
+        lines.append(f"  {name + ' [' + e['unit'] + ']':12}{e['max_abs']:12.4g}{e['rms']:12.4g}"
+                     f"{e['final']:12.4g}")
+    rtf = s["real_time_factor"]
+    lines.append(f"  max position error {s['error']['max_position_error']:.4g} m; "
+                 f"steps with a saturated rotor: {s['error']['saturated_steps']}")
+    lines.append(f"  wall time {s['wall_time']:.2f} s, real-time factor "
+                 f"{rtf:.1f}x" if rtf else f"  wall time {s['wall_time']:.2f} s")
+    margin = s.get("lyapunov_margin")
+    if margin:
+        lines.append(f"  Lyapunov margin (eq. 40): min kappa+ {margin['kappa_plus_min']:.4g} at "
+                     f"t = {margin['at']:.2f} s")
+    lines.append(f"  log: {result.log_path}")
+    return "\n".join(lines)
+
+
+def format_table(results) -> str:
+    header = (f"  {'controller':16}{'RMS X':>9}{'RMS Z':>9}{'max X':>9}{'max Z':>9}{'max |e_p|':>10}"
+              f"{'peak F':>8}{'sat.':>6}{'min k+':>9}  outcome")
+    lines = ["planquad compare (errors in m, thrust in N, k+ = eq. 40's margin)", header]
+    for name, result in results:
+        s = result.summary
+        e = s["error"]
+        margin = s.get("lyapunov_margin")
+        kappa = f"{margin['kappa_plus_min']:9.3g}" if margin else f"{'-':>9}"
+        lines.append(f"  {name:16}{e['X']['rms']:9.4f}{e['Z']['rms']:9.4f}{e['X']['max_abs']:9.4f}"
+                     f"{e['Z']['max_abs']:9.4f}{e['max_position_error']:10.4f}{e['peak_thrust']:8.3f}"
+                     f"{e['saturated_steps']:6d}{kappa}  {s['outcome']}")
+    return "\n".join(lines)
+
+
+def format_report(scenario, report) -> str:
+    lines = [f"planquad check: {scenario.name} ({scenario.duration:g} s, nominal model m = "
+             f"{scenario.model.mass:g}, g = {scenario.model.gravity:g}, J = {scenario.model.inertia:g}, "
+             f"l = {scenario.model.arm:g})",
+             f"  {'':30}{'min':>12}{'at t [s]':>10}{'max':>12}{'at t [s]':>10}"]
+    for e in report.extremes:
+        lines.append(f"  {e.name + ' [' + e.unit + ']':30}{e.low:12.5g}{e.t_low:10.4f}"
+                     f"{e.high:12.5g}{e.t_high:10.4f}")
+    order = "C-infinity (analytic)" if math.isinf(report.smoothness) else f"C{int(report.smoothness)}"
+    lines.append(f"  smoothness: {order} (feedforward needs C4; lag compensation C5)")
+    if scenario.actuator is not None and scenario.actuator.limited:
+        lines.append(f"  rotor limits: [{scenario.actuator.thrust_min:g}, {scenario.actuator.thrust_max:g}] N")
+    lines.append("  verdict: flyable" if report.flyable else
+                 f"  verdict: NOT flyable: {report.violation.message()}")
+    return "\n".join(lines)
+
+
+def describe(path: pathlib.Path, log) -> str:
+    """What the log holds: steps, time span, the stored summary, attachments, versions."""
+    steps = log.steps
+    lines = [f"{path}: {len(steps)} steps"
+             + (f", t = {steps.t[0]:.4f} .. {steps.t[-1]:.4f} s" if len(steps) else "")]
+    if log.summary is None:
+        lines.append("  no summary: the run was cut short (killed or the file truncated); "
+                     f"recovered {len(steps)} steps")
+    else:
+        s = log.summary
+        lines.append(f"  outcome: {s.get('outcome')}" + (f" ({s['reason']})" if s.get("reason") else "")
+                     + f", {s.get('steps')} steps, law {s.get('law', '?')}")
+        for name in ("X", "Z", "theta"):
+            e = s.get("error", {}).get(name)
+            if e:
+                lines.append(f"  {name:5} max |e| {e['max_abs']:.4g}  RMS {e['rms']:.4g}  "
+                             f"final {e['final']:.4g} {e['unit']}")
+        if "max_position_error" in s.get("error", {}):
+            lines.append(f"  max position error {s['error']['max_position_error']:.4g} m")
+    meta = run_metadata(log)
+    lines.append("  metadata: " + ", ".join(f"{k} {v}" for k, v in meta.items()))
+    lines.append("  attachments: " + ", ".join(f"{k} ({len(v)} B)" for k, v in log.attachments.items()))
+    return "\n".join(lines)

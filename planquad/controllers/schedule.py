@@ -1,0 +1,152 @@
+"""Gain schedules K(t): the paper's frozen-time LQR along the reference (§4), and a constant gain.
+
+At each time the gain is the infinite-horizon LQR of the linearisation (A(t), B(t))
+(eq. 46). Speed: one ARE per physics stage (40,000 for a 20 s run) would cost
+seconds even batched. The gain varies on the reference's time scale, not the
+physics step's, so the ARE is solved at knots every `spacing` seconds, all knots
+in one batched eigen-decomposition of the Hamiltonian, and K(t) between knots is
+a cubic (Catmull-Rom) interpolant. Its error is O(spacing³); tests measure it
+against the exact ARE at every step and its effect on tracking.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planquad.controllers.margin import certified_gain
+from planquad.controllers.riccati import gain_from_riccati, solve_care, with_error_integrals
+from planquad.controllers.weights import LqrWeights
+from planquad.reference.inversion import reference_from_flat
+from planquad.vehicle.dynamics import jacobians
+from planquad.vehicle.params import Vehicle
+
+
+class ConstantGain:
+    """One gain for all times (the textbook hover-point LQR). K shape (2, 6)."""
+
+    def __init__(self, K: np.ndarray):
+        self.K = np.asarray(K, dtype=float)
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        """K at each time. t (n,) → (n, 2, 6)."""
+        return np.broadcast_to(self.K, (len(t), *self.K.shape)).copy()
+
+
+class GainSchedule:
+    """K(t) of the frozen-time design along a reference, for any times.
+
+    Knots sit at j·spacing for integer j, independent of which times are asked for,
+    so the gains at a time do not depend on how a run is cut into blocks.
+    """
+
+    def __init__(self, trajectory, vehicle: Vehicle, weights: LqrWeights, *, spacing: float,
+                 integral: tuple[float, float] | None = None):
+        if not (spacing > 0 and math.isfinite(spacing)):
+            raise ValueError(f"gain spacing: expected a finite number > 0, got {spacing!r}")
+        self.trajectory = trajectory
+        self.vehicle = vehicle
+        self.weights = weights
+        self.spacing = spacing
+        # Integral action (LQI): weights on ∫e_X, ∫e_Z; the gains then have 8 columns.
+        self.integral = integral
+        self._cached: dict[int, np.ndarray] = {}   # the last call's knot gains, by knot index
+        self._P: dict[int, np.ndarray] = {}        # and the ARE's P
+        self._kappa: dict[int, float] = {}         # and κ⁺, once asked for
+
+    def exact(self, t: np.ndarray) -> np.ndarray:
+        """The ARE gain solved at each time itself. t shape (n,) → (n, 2, 6) (or (n, 2, 8) with integral)."""
+        return self._solve(t)[0]
+
+    def _solve(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(K, P) at each time: gains (n, 2, 6|8) and the ARE's solutions (n, 6|8, 6|8)."""
+        x_ref, u_ff = reference_from_flat(self.trajectory.flat(np.asarray(t, dtype=float), 4),
+                                          self.vehicle)
+        A, B = jacobians(x_ref, u_ff, self.vehicle)
+        Q = self.weights.Q_matrix
+        if self.integral is not None:
+            A, B = with_error_integrals(A, B)
+            Q = np.diag([*self.weights.Q, *self.integral])
+        R = self.weights.R_matrix
+        P = solve_care(A, B, Q, R)
+        return gain_from_riccati(B, P, R), P
+
+    def kappa_plus(self, t: np.ndarray) -> np.ndarray:
+        """κ⁺(t) of eq. (40) (corrected) for this design, linear between knots. t sorted (n,) → (n,).
+
+        At a knot, λ_min(Q + KᵀRK) / (2 λ_max(P)) with P the ARE's solution: with
+        Q̃ = Q + KᵀRK the Lyapunov equation A_cᵀP + PA_c = −Q̃ is the ARE itself, so no
+        other solve is needed (planquad.controllers.margin checks the identity). NaN with integral action.
+        A diagnostic, computed only when asked, from the knots' cached K and P.
+        """
+        if self.integral is not None:
+            return np.full(len(t), np.nan)
+        knots = self._knots_solved_around(t).tolist()
+        missing = [j for j in knots if j not in self._kappa]
+        if missing:
+            K = np.stack([self._cached[j] for j in missing])
+            P = np.stack([self._P[j] for j in missing])
+            R = self.weights.R_matrix
+            kappa = certified_gain(P, self.weights.Q_matrix + np.swapaxes(K, -1, -2) @ R @ K)
+            self._kappa.update(zip(missing, kappa.tolist()))
+        return np.interp(t, np.array(knots) * self.spacing, [self._kappa[j] for j in knots])
+
+    def zdot_row(self, t: np.ndarray) -> np.ndarray:
+        """P(t)[3, :6], the ARE solution's vertical-velocity row, linear between knots. (n, 6).
+
+        The adaptation of gravity needs e4ᵀ P e (gravity enters Zddot alone)."""
+        knots = self._knots_solved_around(t)
+        rows = np.stack([self._P[j][3, :6] for j in knots.tolist()])
+        return np.stack([np.interp(t, knots * self.spacing, rows[:, k]) for k in range(6)], axis=1)
+
+    def _knots_solved_around(self, t: np.ndarray) -> np.ndarray:
+        """Indices of the knots bracketing sorted times t, solved (cached) for linear interpolation."""
+        knots = np.arange(math.floor(t[0] / self.spacing), math.floor(t[-1] / self.spacing) + 2)
+        self._knot_gains(knots)
+        return knots
+
+    def _knot_gains(self, knots: np.ndarray) -> np.ndarray:
+        """K at knots j·spacing, shape (len(knots), 2, 6), reusing the previous call's overlap.
+
+        Consecutive blocks share a few knots; a knot's gain depends on its time
+        alone, so the reused values are the ones a fresh solve would give.
+        """
+        missing = [j for j in knots.tolist() if j not in self._cached]
+        if missing:
+            solved, P = self._solve(np.array(missing) * self.spacing)
+            self._cached.update(zip(missing, solved))
+            self._P.update(zip(missing, P))
+        keep = knots.tolist()
+        K = np.stack([self._cached[j] for j in keep])
+        self._cached = dict(zip(keep, K))
+        self._P = {j: self._P[j] for j in keep}
+        self._kappa = {j: self._kappa[j] for j in keep if j in self._kappa}
+        return K
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        """Interpolated K(t). t shape (n,), sorted → (n, 2, 6)."""
+        t = np.asarray(t, dtype=float)
+        first = math.floor(t[0] / self.spacing) - 1
+        last = math.floor(t[-1] / self.spacing) + 2
+        knots = np.arange(first, last + 1)
+        K = self._knot_gains(knots)
+        # The fraction within a knot interval from t alone (not from `first`), so that
+        # a time gets bit-identical gains whatever block it is asked for in.
+        s = t / self.spacing
+        j = np.floor(s)
+        i = j.astype(int) - first                        # index of knot j in K
+        neighbours = K.reshape(len(knots), -1)[i[:, None] + np.arange(-1, 3)]   # (n, 4, 12)
+        gains = np.einsum("nk,nkj->nj", _catmull_rom_weights(s - j), neighbours)
+        return gains.reshape(len(t), *K.shape[1:])
+
+
+def _catmull_rom_weights(s: np.ndarray) -> np.ndarray:
+    """Weights of knots j−1, j, j+1, j+2 at fraction s of [j, j+1]. Shape (n, 4).
+
+    The cubic through knots j (s = 0) and j+1 (s = 1) with central-difference slopes.
+    """
+    s2 = s * s
+    s3 = s2 * s
+    return np.stack([0.5 * (-s + 2 * s2 - s3), 1 - 2.5 * s2 + 1.5 * s3,
+                     0.5 * (s + 4 * s2 - 3 * s3), 0.5 * (s3 - s2)], axis=1)

@@ -1,0 +1,67 @@
+"""From a Scenario to what the engines fly: the plant, the law, the initial state.
+
+The one place that reads the scenario's controller options and builds objects
+from them; every experiment (run, compare, sweep, replay) assembles here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planquad.controllers.riccati import lqr_gains, solve_care
+from planquad.controllers.schedule import ConstantGain, GainSchedule
+from planquad.controllers.tracking import TrackingLaw
+from planquad.reference.inversion import reference_from_flat, state_from_flat
+from planquad.scenario.model import Scenario
+from planquad.sim.plant import MODEL_PATH, Plant, build_plant
+from planquad.vehicle.dynamics import jacobians
+
+
+def law_for(scenario: Scenario) -> TrackingLaw:
+    """The scenario's controller: the paper's law by default, or one of its options."""
+    options = scenario.controller
+    gains = None
+    if scenario.feedback == "lqr":
+        if options.gain == "frozen":
+            gains = GainSchedule(scenario.trajectory, scenario.model, scenario.weights,
+                                 spacing=scenario.gain_spacing, integral=options.integral)
+        elif options.gain == "hover":
+            hover = np.zeros((1, 6))
+            A, B = jacobians(hover, np.array([[scenario.model.mass * scenario.model.gravity, 0.0]]),
+                             scenario.model)
+            gains = ConstantGain(lqr_gains(A, B, scenario.weights.Q_matrix, scenario.weights.R_matrix)[0])
+        else:
+            from planquad.controllers.finite_horizon import FiniteHorizonGains   # scipy: only here
+            gains = FiniteHorizonGains(scenario.trajectory, scenario.model, scenario.weights, t0=0.0,
+                                       tf=scenario.duration, Qf=_terminal_weight(scenario))
+    adaptive = scenario.feedback == "lqr" and options.adaptation is not None
+    return TrackingLaw(scenario.trajectory, scenario.model, gains, feedforward=options.feedforward,
+                       lag=options.lag_compensation, adaptation=options.adaptation if adaptive else None,
+                       r=scenario.weights.R)
+
+
+def plant_for(scenario: Scenario, law: TrackingLaw | None = None, *, artefacts: bool = True) -> Plant:
+    """The scenario's real plant, with an integrator per state of its law (artefacts: with the
+    MJCF and MJB a log attaches)."""
+    law = law_for(scenario) if law is None else law
+    return build_plant(scenario.plant, scenario.actuator, timestep=scenario.timestep,
+                       integrator=scenario.integrator, path=scenario.model_file or MODEL_PATH,
+                       controller_states=law.state_names, artefacts=artefacts)
+
+
+def _terminal_weight(scenario: Scenario) -> np.ndarray | None:
+    """Qf: zero (Drake's default), Q, or the ARE's P at the horizon (gains that do not fade)."""
+    if scenario.controller.Qf == "zero":
+        return None
+    if scenario.controller.Qf == "Q":
+        return scenario.weights.Q_matrix
+    x, u = reference_from_flat(scenario.trajectory.flat(np.array([scenario.duration]), 4), scenario.model)
+    A, B = jacobians(x, u, scenario.model)
+    return solve_care(A, B, scenario.weights.Q_matrix, scenario.weights.R_matrix)[0]
+
+
+def initial_state(scenario: Scenario) -> np.ndarray:
+    """x(0): on the reference unless the scenario gives six numbers. Shape (6,)."""
+    if scenario.initial_state is not None:
+        return np.array(scenario.initial_state, dtype=float)
+    return state_from_flat(scenario.trajectory.flat(0.0, 4), scenario.model)

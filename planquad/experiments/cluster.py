@@ -1,0 +1,91 @@
+"""Sweeps on Dask distributed: each shard a future, resubmitted when its worker dies.
+
+Dask does the scheduling, the transport and the workers' lives; planquad cuts the
+samples into shards, keeps no more in flight than there are worker threads,
+resubmits a failed one and reassembles the table by sample index, so the local
+and the cluster path share run_shard and give the same rows. A cluster's workers
+need planquad installed (the same versions of planquad, mujoco and numpy as the
+client, for bit-identical rows).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import uuid
+from typing import Callable, Iterator
+
+from planquad.errors import ClusterUnavailable
+
+CONNECT_TIMEOUT = "5s"     # a scheduler that does not answer in this long is not there
+
+
+@contextlib.contextmanager
+def open_client(*, scheduler: str | None = None, workers: int | None = None):
+    """A Dask Client on the scheduler at `scheduler`, or on a LocalCluster of `workers` processes
+    (one thread each) started here and shut down on exit; None when neither is asked for."""
+    if scheduler is None and workers is None:
+        yield None
+        return
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ClusterUnavailable("the Dask engine needs `distributed`: pip install distributed") from None
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+        except (OSError, TimeoutError) as error:
+            raise ClusterUnavailable(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
+                                     f"({error}); start one with `dask scheduler` and workers with "
+                                     f"`dask worker {scheduler}`") from None
+        with client:
+            yield client
+        return
+    if workers < 1:
+        raise ClusterUnavailable(f"--workers {workers}: expected 1 or more")
+    # Processes, one thread each (a shard's Batch then runs on that thread): no GIL shared
+    # between shards, and a worker that dies takes one shard with it.
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+        yield client
+
+
+def gather_shards(client, function: Callable, jobs: dict[int, tuple], *, retries: int,
+                  stop: Callable[[], bool] | None = None) -> Iterator[tuple[int, object]]:
+    """(key, function(*args), or the exception that lost it) for each job, as they finish;
+    once stop() is true, the jobs not finished are cancelled and yielded as (key, None).
+
+    No more jobs are in flight than the cluster has worker threads, so a worker that
+    dies takes down only what it was running, never a queue of others; a failed job
+    (its worker killed, say) is resubmitted up to `retries` times before it is given up.
+    """
+    from distributed import wait
+
+    run = uuid.uuid4().hex[:8]          # keys unique per sweep: a cluster may serve several
+    waiting, attempts, running = list(jobs), dict.fromkeys(jobs, 0), {}
+    while waiting or running:
+        slots = max(1, sum(client.nthreads().values()))     # workers come and go
+        while waiting and len(running) < slots:
+            key = waiting.pop(0)
+            attempts[key] += 1
+            future = client.submit(function, *jobs[key], key=f"planquad-shard-{key}-{run}-{attempts[key]}",
+                                   pure=False)
+            running[future] = key
+        if stop is not None and stop():
+            client.cancel(list(running))
+            for key in [*running.values(), *waiting]:
+                yield key, None
+            return
+        try:        # a short wait, so that a stop request is seen within a quarter second
+            done, _ = wait(list(running), timeout=0.25, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            continue
+        for future in done:
+            key = running.pop(future)
+            try:
+                yield key, future.result()
+            except Exception as error:      # the shard failed; the others still count
+                if attempts[key] <= retries:
+                    waiting.insert(0, key)
+                else:
+                    yield key, error

@@ -1,0 +1,198 @@
+"""One closed-loop run of a scenario, end to end: check, build, simulate, log, summarise."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import pathlib
+import os
+import platform
+import sys
+import time
+
+import mujoco
+import numpy as np
+
+from planquad.controllers.tracking import TrackingLaw
+from planquad.errors import InfeasibleReference, LogWriteFailed, OutputError, SimulationDiverged
+from planquad.experiments.assemble import initial_state, law_for, plant_for
+from planquad.experiments.pipeline import BackgroundSink
+from planquad.experiments.signals import stop_on_signals
+from planquad.logs.provenance import vehicle_metadata
+from planquad.logs.writer import RunLogWriter
+from planquad.reference import feasibility
+from planquad.scenario.loader import load_resolved
+from planquad.scenario.model import Scenario
+from planquad.sim.continuous import Outcome
+from planquad.sim.metrics import TrackingStats
+from planquad.sim.sampled import engine_for
+from planquad.version import __version__
+
+REFERENCE_PATH_POINTS = 2000     # samples of the reference drawn in the log's /scene
+
+
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    scenario: Scenario
+    log_path: pathlib.Path
+    outcome: Outcome
+    summary: dict
+
+    def raise_for_outcome(self) -> None:
+        """Raise SimulationDiverged (or KeyboardInterrupt's code) unless the run completed."""
+        if self.outcome.status != "completed":
+            error = SimulationDiverged(f"run {self.outcome.status}: {self.outcome.reason}; the log "
+                                       f"{self.log_path} holds the {self.outcome.steps} steps before it")
+            error.exit_code = self.outcome.exit_code
+            raise error
+
+
+def referenced_files(scenario: Scenario) -> dict[str, bytes]:
+    """Files the scenario names (a waypoint CSV), by the name it gives: a log must replay alone."""
+    import yaml
+
+    block = (yaml.safe_load(scenario.text) or {}).get("trajectory")
+    if isinstance(block, dict) and block.get("type") == "csv" and scenario.path is not None:
+        return {f"files/{block['file']}": (scenario.path.parent / block["file"]).read_bytes()}
+    return {}
+
+
+def _open_log_path(path: pathlib.Path, overwrite: bool) -> pathlib.Path:
+    if path.exists() and not overwrite:
+        raise OutputError(f"{path}: log exists; pass --force to overwrite it or --log PATH")
+    if not path.parent.is_dir():
+        raise OutputError(f"{path}: folder {path.parent} does not exist; create it or pass --log PATH")
+    return path
+
+
+def check(scenario: Scenario) -> feasibility.Report:
+    """The pre-flight report of the scenario's reference (`planquad check`)."""
+    return feasibility.check(scenario.trajectory, scenario.model, duration=scenario.duration,
+                             timestep=scenario.timestep, actuator=scenario.actuator)
+
+
+def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None = None,
+                 overwrite: bool = False, fly_unflyable: bool = False) -> RunResult:
+    """Simulate the scenario file and write its log; raise PlanquadError before any work if it can't.
+
+    SIGINT/SIGTERM end the run between blocks with outcome "interrupted" and a
+    finished log. `fly_unflyable` skips the pre-flight refusal (the run then stops
+    where the reference becomes singular).
+    """
+    started = time.perf_counter()
+    return run_loaded(load_resolved(scenario_path), log_path=log_path, overwrite=overwrite,
+                      fly_unflyable=fly_unflyable, started=started)
+
+
+def run_loaded(scenario: Scenario, *, log_path: pathlib.Path | None = None, overwrite: bool = False,
+               fly_unflyable: bool = False, started: float | None = None) -> RunResult:
+    """run_scenario for a scenario already loaded (and perhaps varied, as `compare` does)."""
+    started = time.perf_counter() if started is None else started
+    if not fly_unflyable:
+        # Refuse an unflyable reference before anything is built, on the stage grid the law will see.
+        report = check(scenario)
+        if not report.flyable:
+            raise InfeasibleReference(report.violation.message()
+                                      + " (planquad check shows the margins; --force flies it anyway)")
+    log_path = _open_log_path(pathlib.Path(log_path or scenario.log), overwrite)
+    law = law_for(scenario)
+    plant = plant_for(scenario, law)
+    x0 = initial_state(scenario)
+    stats = TrackingStats()
+    t_path = np.linspace(0.0, scenario.duration, REFERENCE_PATH_POINTS)
+    with np.errstate(all="ignore"):
+        path_xz = np.nan_to_num(scenario.trajectory.flat(t_path, 0)[..., 0])
+    metadata = {"planquad": __version__, "mujoco": mujoco.__version__,
+                "numpy": np.__version__, "python": platform.python_version(),
+                "scenario": scenario.name,
+                # The nominal model as resolved (MJCF defaults filled in), for replay.
+                **vehicle_metadata(scenario.model)}
+    try:
+        with RunLogWriter(log_path, scenario_name=scenario.name, scenario_text=scenario.text,
+                          model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
+                          arm=scenario.plant.arm, metadata=metadata,
+                          attachments=referenced_files(scenario)) as log:
+            with stop_on_signals() as stop:
+                outcome = simulate_logged(plant, law, log, stats, sampling=scenario.controller.sampling,
+                                          n_steps=scenario.n_steps, x0=x0,
+                                          max_position_error=scenario.abort_position_error, stop=stop,
+                                          disturbances=scenario.disturbances)
+                if outcome.status == "interrupted":
+                    outcome = dataclasses.replace(outcome, reason=f"interrupted by {stop.name}",
+                                                  exit_code=stop.exit_code)
+            summary = _summary(scenario, outcome, stats, time.perf_counter() - started)
+            log.write_summary(summary)
+    except OSError as error:
+        raise LogWriteFailed(_give_up_on_log(log_path, error, stats.steps)) from None
+    return RunResult(scenario, log_path, outcome, summary)
+
+
+def simulate_logged(plant, law: TrackingLaw, log: RunLogWriter, stats: TrackingStats, *,
+                    sampling: str = "continuous", **options) -> Outcome:
+    """simulate() (or, sampling "step", simulate_sampled()) with every block logged and measured
+    on a worker thread (overlapping the stepping)."""
+    def sink(block):
+        log.write_block(block)
+        stats.update(block)
+
+    engine = engine_for(sampling)
+    with BackgroundSink(sink) as background, _quick_thread_switches():
+        return engine(plant, law, sink=background, **options)
+
+
+def _give_up_on_log(path: pathlib.Path, error: OSError, steps: int) -> str:
+    """Move a log that could not be finished out of the way, so no one takes it as complete."""
+    incomplete = path.with_name(path.name + ".incomplete")
+    try:
+        os.replace(path, incomplete)
+        where = f"the {steps} steps written before it are in {incomplete} (planquad replay reads it)"
+    except OSError:
+        where = f"{path} is incomplete"
+    return f"{path}: cannot write the log ({error.strerror or error}); {where}"
+
+
+@contextlib.contextmanager
+def _quick_thread_switches(seconds: float = 2e-4):
+    """Let the simulation thread take the GIL back soon after each native block.
+
+    Python's default 5 ms switch interval would leave it waiting on the logging
+    thread at every block boundary.
+    """
+    previous = sys.getswitchinterval()
+    sys.setswitchinterval(seconds)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(previous)
+
+
+def lyapunov_margin(scenario: Scenario, until: float) -> dict | None:
+    """Min over [0, until] of κ⁺(t), eq. (40) corrected, for the frozen-time design (else None).
+
+    Evaluated at the gain knots (every gain_spacing), where the law uses the ARE itself,
+    in blocks so that memory does not grow with the run.
+    """
+    if (scenario.feedback != "lqr" or scenario.controller.gain != "frozen"
+            or scenario.controller.integral is not None):
+        return None
+    from planquad.controllers.margin import kappa_along
+
+    knots = np.arange(int(until / scenario.gain_spacing + 1e-9) + 1) * scenario.gain_spacing
+    best = None
+    for start in range(0, len(knots), 4000):
+        t = knots[start:start + 4000]
+        kappa = kappa_along(scenario.trajectory, scenario.model, scenario.weights, t)
+        i = int(np.argmin(kappa))
+        if best is None or kappa[i] < best["kappa_plus_min"]:
+            best = {"kappa_plus_min": float(kappa[i]), "at": float(t[i])}
+    return best
+
+
+def _summary(scenario: Scenario, outcome: Outcome, stats: TrackingStats, wall: float) -> dict:
+    simulated = outcome.steps * scenario.timestep
+    return {"scenario": scenario.name, "outcome": outcome.status, "reason": outcome.reason,
+            "steps": outcome.steps, "simulated_time": simulated, "timestep": scenario.timestep,
+            "integrator": scenario.integrator, "feedback": scenario.feedback, "law": outcome.law,
+            "controller": dataclasses.asdict(scenario.controller),
+            "error": stats.summary(), "lyapunov_margin": lyapunov_margin(scenario, simulated), "wall_time": wall,
+            "real_time_factor": simulated / wall if wall > 0 else None}

@@ -1,0 +1,231 @@
+"""Monte Carlo and grid sweeps: many uncertain plants, one controller.
+
+Every sample is the scenario's plant with some fields drawn (seeded) or taken from
+a grid. Samples run in shards; a shard steps its samples together in a
+`mujoco.batch.Batch` under the sampled-data law (planquad.sim.sampled), on this
+machine or on the workers of a Dask cluster (planquad.experiments.cluster). A sample's row
+depends only on its own values, never on its shard or worker, so the same spec
+and seed give the same table however the work is cut; and a sample run alone
+(`--export-sample`, then `planquad run`) reproduces its row bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable
+
+import numpy as np
+
+from planquad.errors import ScenarioError
+from planquad.scenario.sweep_spec import SEED_FIELD, SweepSpec
+
+SHARD_SIZE = 500        # samples per shard: ~250 MB of block buffers at most, work to share among workers
+
+# The result table's columns after the sample index and the varied fields.
+METRICS = ("rms_position_error", "max_position_error", "rms_X", "rms_Z", "rms_theta", "max_abs_theta",
+           "saturated_steps", "peak_thrust", "steps", "status", "diverged_at", "reason")
+SUCCESS = ("completed the scenario's duration without a non-finite state, a MuJoCo warning, or a "
+           "position error beyond abort.position_error")
+
+
+def sample_scenario(scenario, fields: list[str], row: np.ndarray, index: int):
+    """The scenario with sample `index`'s values, law sampled per step; bad values refused by name."""
+    from planquad.sim.disturbances import Disturbances
+    from planquad.vehicle.params import Actuator
+
+    plant, actuator, disturbances = scenario.plant, scenario.actuator, scenario.disturbances
+    for field, value in zip(fields, row.tolist()):
+        if field == SEED_FIELD:
+            if not (value == int(value) and value >= 0):
+                raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected a whole "
+                                    f"number >= 0")
+            seeded = [d for d in disturbances.items if hasattr(d, "seed")]
+            if not seeded:
+                raise ScenarioError(f"sweep: {field} needs a random_force or sensor_noise disturbance "
+                                    f"in the scenario")
+            disturbances = Disturbances(tuple(dataclasses.replace(d, seed=int(value)) if hasattr(d, "seed")
+                                              else d for d in disturbances.items))
+            continue
+        if not (math.isfinite(value) and value > 0):
+            raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected > 0 "
+                                f"(narrow the distribution)")
+        name = field.rsplit(".", 1)[1]
+        if field.startswith("plant.actuator."):
+            try:        # ideal rotors become an actuator with this one property
+                actuator = dataclasses.replace(actuator or Actuator(), **{name: value})
+            except ValueError as error:
+                raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}: {error}") from None
+        else:
+            plant = dataclasses.replace(plant, **{name: value})
+    return dataclasses.replace(scenario, plant=plant, actuator=actuator, disturbances=disturbances,
+                               controller=dataclasses.replace(scenario.controller, sampling="step"))
+
+
+def run_shard(scenario, fields: list[str], values: np.ndarray, first: int, nthread: int = 1,
+              on_progress: Callable[[float], None] | None = None,
+              stop: Callable[[], bool] | None = None) -> dict[str, np.ndarray] | None:
+    """Rows first .. first+len(values)−1 of a sweep, as columns (METRICS); None if stop() cut it
+    short. Runs where it is called: in this process, or on a cluster worker."""
+    from planquad.experiments.assemble import initial_state, law_for, plant_for
+    from planquad.sim.sampled import SampledLoop
+
+    samples = [sample_scenario(scenario, fields, row, first + i) for i, row in enumerate(values)]
+    S, n_steps = len(samples), scenario.n_steps
+    law = law_for(scenario)
+    loop = SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law,
+                       initial_state(scenario), max_position_error=scenario.abort_position_error,
+                       disturbances=[s.disturbances for s in samples], nthread=nthread, record=False)
+
+    def progress(block):
+        if on_progress is not None:
+            on_progress(len(block.table.t) * S / n_steps)
+
+    if loop.run(n_steps, progress, stop=stop) == "interrupted":
+        return None
+    stats = loop.stats
+    rms = stats.rms()
+    diverged = loop.diverged_step >= 0
+    return {"rms_position_error": stats.rms_position(), "max_position_error": stats.max_position,
+            "rms_X": rms[:, 0], "rms_Z": rms[:, 1], "rms_theta": rms[:, 2],
+            "max_abs_theta": stats.max_abs[:, 2], "saturated_steps": stats.saturated,
+            "peak_thrust": stats.peak, "steps": stats.steps,
+            "status": np.where(diverged, "diverged", "ok"),
+            "diverged_at": np.where(diverged, loop.diverged_step * scenario.timestep, np.nan),
+            "reason": np.array(loop.reasons, dtype=object)}
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepResult:
+    """The table: columns "sample", the varied fields, then METRICS; one entry per sample."""
+
+    fields: list[str]
+    columns: dict[str, np.ndarray]
+    lost: list[str] = dataclasses.field(default_factory=list)   # why each lost shard was lost
+
+    @property
+    def values(self) -> np.ndarray:
+        return np.stack([self.columns[f] for f in self.fields], axis=1)
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.columns["status"] == "ok"
+
+    def summary(self) -> dict:
+        status = self.columns["status"]
+        ok, flown = self.ok, np.isin(status, ("ok", "diverged"))
+        rms, worst = self.columns["rms_position_error"][ok], self.columns["max_position_error"][ok]
+        tail = np.sort(rms)[::-1][:max(1, math.ceil(0.05 * len(rms)))] if len(rms) else rms
+
+        def percentiles(v):
+            return {f"p{p}": float(np.percentile(v, p)) for p in (50, 90, 99)} if len(v) else {}
+
+        return {"samples": int(len(status)), "flown": int(flown.sum()), "lost": int((status == "lost").sum()),
+                "interrupted": int((status == "interrupted").sum()),
+                "success_rate": float(ok.sum() / max(flown.sum(), 1)), "success": SUCCESS,
+                "rms_position_error_percentiles": percentiles(rms),
+                "max_position_error_percentiles": percentiles(worst),
+                "rms_position_error_cvar95": float(tail.mean()) if len(rms) else None,
+                "cvar95": "mean RMS position error of the worst 5 % of the successful samples",
+                "saturated_samples": int((self.columns["saturated_steps"][ok] > 0).sum())}
+
+
+def check_samples(scenario, spec: SweepSpec) -> np.ndarray:
+    """spec.draw(), every sample checked (a non-physical value refused by index) before any work."""
+    values = spec.draw()
+    for i, row in enumerate(values):
+        sample_scenario(scenario, spec.fields, row, i)
+    return values
+
+
+def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD_SIZE, nthread: int = 2,
+              retries: int = 2, progress: bool = False, shard_function=None,
+              stop: Callable[[], bool] | None = None) -> SweepResult:
+    """Every sample, in shards of shard_size: here (client None, nthread batch threads) or on a Dask
+    client's workers (each shard retried `retries` times; one still failing is reported as lost).
+
+    Once stop() is true the shards not finished get status "interrupted"; the rest stand.
+    """
+    from tqdm import tqdm
+
+    run = shard_function or run_shard
+    values = check_samples(scenario, spec)
+    fields, S = spec.fields, len(values)
+    starts = range(0, S, shard_size)
+    bar = tqdm(total=S, unit="sample", desc="sweep", disable=not progress,
+               bar_format="{l_bar}{bar}| {n:.0f}/{total} [{elapsed}<{remaining}, {rate_fmt}]")
+    shards, lost = {}, []
+    count = {first: len(values[first:first + shard_size]) for first in starts}
+    if client is None:
+        for first in starts:
+            rows = None if stop is not None and stop() else run(
+                scenario, fields, values[first:first + shard_size], first, nthread,
+                lambda done: bar.update(min(done, bar.total - bar.n)), stop)
+            shards[first] = _unflown_rows(count[first], "interrupted", "interrupted") if rows is None else rows
+            bar.update(first + count[first] - bar.n)      # a shard whose samples all failed ends early
+    else:
+        from planquad.experiments.cluster import gather_shards
+
+        jobs = {first: (scenario, fields, values[first:first + shard_size], first) for first in starts}
+        for first, outcome in gather_shards(client, run, jobs, retries=retries, stop=stop):
+            if outcome is None:
+                outcome = _unflown_rows(count[first], "interrupted", "interrupted")
+            elif isinstance(outcome, BaseException):
+                why = f"{type(outcome).__name__}: {outcome}"
+                lost.append(f"samples {first}..{first + count[first] - 1}: {why}")
+                outcome = _unflown_rows(count[first], "lost", f"shard lost: {why}")
+            shards[first] = outcome
+            bar.update(count[first])
+    bar.close()
+    columns = {"sample": np.arange(S), **{f: values[:, k] for k, f in enumerate(fields)}}
+    for name in METRICS:
+        columns[name] = np.concatenate([shards[first][name] for first in starts])
+    return SweepResult(fields, columns, lost)
+
+
+def _unflown_rows(count: int, status: str, reason: str) -> dict[str, np.ndarray]:
+    """Rows of samples with no result (status "lost" or "interrupted"): NaN metrics, counts −1."""
+    rows = {name: np.full(count, np.nan) for name in METRICS}
+    rows["saturated_steps"] = rows["steps"] = np.full(count, -1)
+    rows["status"] = np.full(count, status)
+    rows["reason"] = np.full(count, reason, dtype=object)
+    return rows
+
+
+def sample_yaml(scenario, fields: list[str], row: np.ndarray, index: int) -> str:
+    """Sample `index` as a scenario file of its own (sampling: step, no sweep block): run with
+    `planquad run`, it reproduces the sweep's row bit for bit."""
+    import pathlib
+
+    import yaml
+
+    from planquad.scenario.loader import read_yaml
+
+    sample_scenario(scenario, fields, row, index)       # refuse what the sweep would refuse
+    doc = read_yaml(scenario.text) or {}
+    doc.pop("sweep", None)
+    doc.pop("log", None)
+    doc["name"] = f"{scenario.name}-sample-{index}"
+    doc.setdefault("controller", {})["sampling"] = "step"
+    here = scenario.path.parent if scenario.path is not None else pathlib.Path(".")
+    # Files the scenario names are relative to it: made absolute, the export runs from anywhere.
+    if doc.get("model_file"):
+        doc["model_file"] = str((here / doc["model_file"]).resolve())
+    trajectory = doc.get("trajectory")
+    if isinstance(trajectory, dict) and trajectory.get("type") == "csv":
+        trajectory["file"] = str((here / trajectory["file"]).resolve())
+    for field, value in zip(fields, row.tolist()):
+        if field == SEED_FIELD:
+            for item in doc.get("disturbances", []):
+                if item.get("type") in ("random_force", "sensor_noise"):
+                    item["seed"] = int(value)
+            continue
+        *path, name = field.split(".")
+        block = doc
+        for key in path:
+            block = block.setdefault(key, {})
+        block[name] = float(value)
+    header = (f"# Sample {index} of the sweep in {scenario.source}: "
+              + ", ".join(f"{f} = {int(v) if f == SEED_FIELD else v!r}" for f, v in zip(fields, row.tolist()))
+              + "\n")
+    return header + yaml.safe_dump(doc, sort_keys=False)

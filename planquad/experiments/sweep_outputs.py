@@ -1,0 +1,113 @@
+"""What a sweep leaves in its folder: the table (CSV, Parquet), the summary, logs.
+
+(The folder's figures are drawn by planquad.viz.sweep_figures into the paths named here.)
+
+- results.csv, results.parquet: one row per sample (SweepResult.columns); floats in
+  the CSV written with repr, so they read back bit for bit;
+- summary.json: the success rate with its definition, percentiles, CVaR, the spec;
+- rms_histogram.png; heatmap.png for a grid over two fields, with the failure boundary;
+- logs/sample-K.mcap on request: those samples re-run alone as logged runs
+  (sampling: step), whose summaries equal their rows.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import pathlib
+
+import numpy as np
+
+from planquad.errors import OutputError
+from planquad.experiments.sweep import SweepResult, sample_yaml
+from planquad.scenario.sweep_spec import SweepSpec
+
+
+def output_paths(out: pathlib.Path, spec: SweepSpec) -> list[pathlib.Path]:
+    names = ["results.csv", "results.parquet", "summary.json", "rms_histogram.png"]
+    if len(spec.grid) == 2:
+        names.append("heatmap.png")
+    return [out / name for name in names]
+
+
+def check_outputs(out: pathlib.Path, spec: SweepSpec, *, force: bool) -> list[pathlib.Path]:
+    """The files the sweep will write; refused before any work if one exists (unless force)."""
+    targets = output_paths(out, spec)
+    existing = [t for t in targets if t.exists()]
+    if existing and not force:
+        raise OutputError(f"{existing[0]}: exists; pass --force to overwrite it, or -o another folder")
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out}: not a folder; pass -o a folder")
+    return targets
+
+
+def write_tables(result: SweepResult, spec: SweepSpec, out_dir, *, extra: dict | None = None,
+                 force: bool = False) -> list[pathlib.Path]:
+    """results.csv, results.parquet and summary.json (the first three of output_paths)."""
+    out = pathlib.Path(out_dir)
+    targets = check_outputs(out, spec, force=force)[:3]
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(result, targets[0])
+    write_parquet(result, targets[1])
+    summary = {**result.summary(), **(extra or {})}
+    targets[2].write_text(json.dumps(summary, indent=2) + "\n")
+    return targets
+
+
+def write_csv(result: SweepResult, path: pathlib.Path) -> None:
+    columns = result.columns
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(list(columns))
+        for i in range(len(columns["sample"])):
+            writer.writerow([_cell(columns[name][i]) for name in columns])
+
+
+def _cell(value) -> str:
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    if isinstance(value, (np.integer, int)):
+        return str(int(value))
+    return str(value)
+
+
+def write_parquet(result: SweepResult, path: pathlib.Path) -> None:
+    """The table as Parquet (Arrow types: float64, int64, string), for pandas, polars, DuckDB."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    arrays = {name: pa.array(values.tolist() if values.dtype == object else values)
+              for name, values in result.columns.items()}
+    table = pa.table(arrays, metadata={"planquad.fields": json.dumps(result.fields)})
+    pq.write_table(table, path)
+
+
+def read_table(path: pathlib.Path) -> dict[str, np.ndarray]:
+    """A results.parquet back as columns."""
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path)
+    return {name: np.array(table.column(name).to_pylist(), dtype=object)
+            if table.schema.field(name).type == "string" else table.column(name).to_numpy()
+            for name in table.column_names}
+
+
+def write_sample_logs(scenario, result: SweepResult, which: str, out_dir: pathlib.Path, *,
+                      force: bool = False) -> list[pathlib.Path]:
+    """Re-run samples alone with logging: which = "failures" (diverged rows) or "all"."""
+    from planquad.experiments.run import run_loaded
+    from planquad.scenario.loader import parse_scenario
+    from planquad.sim.plant import MODEL_PATH, default_vehicle
+
+    chosen = np.flatnonzero(result.columns["status"] == "diverged") if which == "failures" \
+        else np.flatnonzero(np.isin(result.columns["status"], ("ok", "diverged")))
+    folder = pathlib.Path(out_dir) / "logs"
+    folder.mkdir(parents=True, exist_ok=True)
+    defaults = default_vehicle(scenario.model_file or MODEL_PATH)
+    written = []
+    for k in chosen:
+        text = sample_yaml(scenario, result.fields, result.values[k], int(k))
+        sample = parse_scenario(text, source=f"sample-{k}.yaml", defaults=defaults)
+        run = run_loaded(sample, log_path=folder / f"sample-{k}.mcap", overwrite=force, fly_unflyable=True)
+        written.append(run.log_path)
+    return written

@@ -1,0 +1,12 @@
+"""The names a run log is made of (docs/log-format.md): topics, metadata, chunking."""
+
+STEP_TOPIC = "/planquad/step"
+SUMMARY_TOPIC = "/planquad/summary"
+TF_TOPIC = "/tf"
+SCENE_TOPIC = "/scene"
+METADATA_NAME = "planquad"
+# A killed process loses at most the chunk in progress: ~650 steps at ~800 B/step.
+CHUNK_SIZE = 512 * 1024
+# /tf is written at the first step of every TF_PERIOD of log time (100 Hz).
+TF_PERIOD = 0.01
+MAGIC = b"\x89MCAP0\r\n"

@@ -1,0 +1,240 @@
+"""Writing run logs: one MCAP file per run, written while the run goes.
+
+The format is a user-facing contract, documented in `docs/log-format.md`: JSON
+step and summary messages that any MCAP reader decodes, plus Foxglove `/tf` and
+`/scene` protobuf messages for a 3D view. This module knows nothing of the
+engines; it writes `StepBlock`s (planquad.sim.records).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import orjson
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from google.protobuf.descriptor_pb2 import FileDescriptorSet
+
+from planquad.logs.format import (CHUNK_SIZE, METADATA_NAME, SCENE_TOPIC, STEP_TOPIC, SUMMARY_TOPIC,
+                                  TF_PERIOD, TF_TOPIC)
+from planquad.logs.mcap_bulk import BulkWriter
+from planquad.sim.records import STEP_FIELDS, StepBlock
+from planquad.version import __version__
+
+# Written beside the fields, derived from them, for plots in viewers (Foxglove's plot
+# panel can't subtract two series); read_log ignores them.
+DERIVED_FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
+    "position_error": ((2,), "[X - X_ref, Z - Z_ref], m"),
+}
+
+
+def _derived(block: "StepBlock") -> dict[str, np.ndarray]:
+    return {"position_error": block.x[:, [0, 2]] - block.x_ref[:, [0, 2]]}
+
+
+def _step_template() -> bytes:
+    """b'{"t":%s,"x":[%s],...}': one %s per field, in STEP_FIELDS order, then derived."""
+    parts = [b'"%s":' % name.encode() + (b"%s" if shape == () else b"[%s]")
+             for name, (shape, _) in {**STEP_FIELDS, **DERIVED_FIELDS}.items()]
+    return b"{" + b",".join(parts) + b"}"
+
+
+_STEP_TEMPLATE = _step_template()
+
+
+def _json_rows(values: np.ndarray) -> list[bytes]:
+    """Each row's numbers as JSON text without brackets: shape (n,) → b"1.5", (n, k) → b"1.5,2.0".
+
+    orjson formats a whole column at once (shortest round-trip reprs, NaN/inf as
+    null) and one split cuts it into rows: far cheaper than a dict per step.
+    """
+    text = orjson.dumps(values, option=orjson.OPT_SERIALIZE_NUMPY)
+    return text[1:-1].split(b",") if values.ndim == 1 else text[2:-2].split(b"],[")
+
+
+def _step_messages(block: StepBlock) -> list[bytes]:
+    """The JSON text of each step."""
+    columns = [getattr(block, name) for name in STEP_FIELDS] + list(_derived(block).values())
+    return [_STEP_TEMPLATE % row
+            for row in zip(*(_json_rows(np.ascontiguousarray(c)) for c in columns))]
+
+
+def _step_json_schema() -> bytes:
+    def array(shape, doc):
+        if not shape:
+            return {"type": "number", "description": doc}
+        items = {"type": ["number", "null"]}  # null: a non-finite value (JSON has no NaN)
+        return {"type": "array", "items": items, "minItems": shape[0], "maxItems": shape[0],
+                "description": doc}
+
+    return orjson.dumps({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "planquad.Step",
+        "description": "One physics step of a planquad run; values at the step's start time.",
+        "type": "object",
+        "properties": {name: array(shape, doc)
+                       for name, (shape, doc) in {**STEP_FIELDS, **DERIVED_FIELDS}.items()},
+        "required": list(STEP_FIELDS) + list(DERIVED_FIELDS),
+        "additionalProperties": False,
+    })
+
+
+def file_descriptor_set(message_class) -> bytes:
+    """Serialized FileDescriptorSet of a protobuf message's file and its imports,
+    dependencies first: the MCAP schema data for protobuf channels."""
+    fds, seen = FileDescriptorSet(), set()
+
+    def add(file_descriptor):
+        if file_descriptor.name in seen:
+            return
+        seen.add(file_descriptor.name)
+        for dependency in file_descriptor.dependencies:
+            add(dependency)
+        file_descriptor.CopyToProto(fds.file.add())
+
+    add(message_class.DESCRIPTOR.file)
+    return fds.SerializeToString()
+
+
+def _scene(reference_path: np.ndarray, arm: float) -> bytes:
+    """The reference line (frame "world", y = 0) and the vehicle drawing (frame
+    "vehicle"): a beam from -arm to +arm along x, rotor 1 at -arm, rotor 2 at +arm.
+    Timestamps and lifetimes are zero: the entities never expire."""
+    def pose(x=0.0, z=0.0):
+        return {"position": {"x": x, "z": z}, "orientation": {"w": 1.0}}
+
+    scene = SceneUpdate()
+    points = [{"x": X, "y": 0.0, "z": Z} for X, Z in reference_path.tolist()]
+    scene.entities.add(id="reference", frame_id="world", frame_locked=True).lines.add(
+        type=0, pose=pose(), thickness=2.0, scale_invariant=True, points=points,  # LINE_STRIP
+        color={"r": 0.2, "g": 0.8, "b": 0.2, "a": 1.0})
+    vehicle = scene.entities.add(id="vehicle", frame_id="vehicle", frame_locked=True)
+    vehicle.cubes.add(pose=pose(), size={"x": 2 * arm, "y": 0.08 * arm, "z": 0.04 * arm},
+                      color={"r": 0.6, "g": 0.6, "b": 0.6, "a": 1.0})
+    for x, (r, g, b) in ((-arm, (0.9, 0.2, 0.2)), (arm, (0.2, 0.4, 0.9))):  # rotor 1, 2
+        vehicle.cylinders.add(pose=pose(x, 0.03 * arm), bottom_scale=1.0, top_scale=1.0,
+                              size={"x": 0.5 * arm, "y": 0.5 * arm, "z": 0.02 * arm},
+                              color={"r": r, "g": g, "b": b, "a": 0.8})
+    return scene.SerializeToString()
+
+
+class RunLogWriter:
+    """Writes one run to an MCAP file; a context manager that finishes the file on
+    exit, also on exception. Attachments, metadata and /scene go out at open time
+    and each `write_block` flushes finished chunks, so a process killed mid-run
+    leaves a file `read_log` still reads up to the last finished chunk.
+
+    `reference_path` has shape (k, 2): X, Z points drawn as the reference line.
+    """
+
+    def __init__(self, path, *, scenario_name: str, scenario_text: str, model_xml: str,
+                 model_mjb: bytes, reference_path: np.ndarray, arm: float,
+                 metadata: dict[str, str], chunk_size: int = CHUNK_SIZE,
+                 tf_period: float = TF_PERIOD, attachments: dict[str, bytes] | None = None):
+        reference_path = np.asarray(reference_path, dtype=np.float64)
+        if reference_path.ndim != 2 or reference_path.shape[1] != 2:
+            raise ValueError(f"reference_path: expected shape (k, 2), got {reference_path.shape}")
+        bad = {k: type(v).__name__ for k, v in metadata.items() if not isinstance(v, str)}
+        if bad:
+            raise TypeError(f"metadata: values must be str, got {bad}; convert them with str()")
+        self._tf_period_ns = max(1, round(tf_period * 1e9))
+        self._last_tf_slot = -1
+        self._file = open(os.fspath(path), "wb")
+        self._closed = False
+        try:
+            self._open(scenario_name, scenario_text, model_xml, model_mjb, reference_path, arm,
+                       metadata, chunk_size, attachments or {})
+        except BaseException:
+            self._file.close()
+            raise
+
+    def _open(self, scenario_name, scenario_text, model_xml, model_mjb, reference_path, arm,
+              metadata, chunk_size, attachments):
+        self._mcap = BulkWriter(self._file, chunk_size=chunk_size, library=f"planquad {__version__}")
+        # Zero times keep the file a pure function of its inputs (determinism).
+        for name, media_type, data in (
+            ("scenario.yaml", "application/yaml", scenario_text.encode()),
+            ("model.xml", "application/xml", model_xml.encode()),
+            ("model.mjb", "application/octet-stream", bytes(model_mjb)),
+            *((name, "application/octet-stream", bytes(data)) for name, data in attachments.items()),
+        ):
+            self._mcap.add_attachment(0, 0, name, media_type, data)
+        self._mcap.add_metadata(METADATA_NAME, {**metadata, "scenario": scenario_name})
+        self._step_id = self._channel(STEP_TOPIC, "planquad.Step", "jsonschema",
+                                      _step_json_schema(), "json")
+        self._tf_id = self._channel(TF_TOPIC, FrameTransform.DESCRIPTOR.full_name, "protobuf",
+                                    file_descriptor_set(FrameTransform), "protobuf")
+        scene_id = self._channel(SCENE_TOPIC, SceneUpdate.DESCRIPTOR.full_name, "protobuf",
+                                 file_descriptor_set(SceneUpdate), "protobuf")
+        self._summary_id = self._channel(SUMMARY_TOPIC, "planquad.Summary", "jsonschema",
+                                         b'{"type":"object"}', "json")
+        self._mcap.add_message(scene_id, 0, _scene(reference_path, arm), 0)
+        self._tf = FrameTransform(parent_frame_id="world", child_frame_id="vehicle")
+        self._last_ns = 0
+        self._file.flush()
+
+    def _channel(self, topic, schema_name, schema_encoding, schema, message_encoding) -> int:
+        schema_id = self._mcap.register_schema(schema_name, schema_encoding, schema)
+        return self._mcap.register_channel(topic, message_encoding, schema_id)
+
+    def write_block(self, block: StepBlock) -> None:
+        """One /planquad/step message per step, and one /tf every `tf_period` of log time."""
+        self._check_open()
+        bad = np.flatnonzero(~(block.t >= 0.0) | ~np.isfinite(block.t))
+        if bad.size:
+            i = bad[0]
+            raise ValueError(f"StepBlock.t[{i}]: expected a finite time >= 0 s, got {block.t[i]}")
+        if len(block) == 0:
+            return
+        ns = np.rint(block.t * 1e9).astype(np.int64)
+        self._mcap.add_messages(self._step_id, ns.tolist(), _step_messages(block))
+        self._write_tf(block, ns)
+        self._last_ns = max(self._last_ns, int(ns[-1]))
+        self._file.flush()
+
+    def _write_tf(self, block: StepBlock, ns: np.ndarray) -> None:
+        # The 3D view needs no more than ~100 Hz; a transform per physics step would
+        # double the logging cost for nothing a viewer shows.
+        period = self._tf_period_ns
+        due = np.flatnonzero(np.diff(ns // period, prepend=self._last_tf_slot) > 0)
+        if not due.size:
+            return
+        self._last_tf_slot = int(ns[due[-1]] // period)
+        tf, theta = self._tf, block.x[due, 4]
+        stamp, trans, rot = tf.timestamp, tf.translation, tf.rotation
+        times, messages = ns[due].tolist(), []
+        for t_ns, X, Z, qy, qw in zip(times, block.x[due, 0].tolist(), block.x[due, 2].tolist(),
+                                      np.sin(theta / 2).tolist(), np.cos(theta / 2).tolist()):
+            stamp.seconds, stamp.nanos = divmod(t_ns, 1_000_000_000)
+            trans.x, trans.z = X, Z
+            rot.y, rot.w = qy, qw  # hinge about +y: q = (0, sin(θ/2), 0, cos(θ/2))
+            messages.append(tf.SerializeToString())
+        self._mcap.add_messages(self._tf_id, times, messages)
+
+    def write_summary(self, summary: dict) -> None:
+        """The run's metrics and outcome as one JSON message at the last step's log
+        time; numpy scalars and arrays are accepted, non-finite floats become null."""
+        self._check_open()
+        data = orjson.dumps(summary, option=orjson.OPT_SERIALIZE_NUMPY)
+        self._mcap.add_message(self._summary_id, self._last_ns, data, self._last_ns)
+
+    def _check_open(self):
+        if self._closed:
+            raise ValueError("RunLogWriter: the log is closed; open a new writer to write more")
+
+    def close(self) -> None:
+        """Finishes the MCAP (indexes, footer) and closes the file; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._mcap.finish()
+        finally:
+            self._file.close()
+
+    def __enter__(self) -> RunLogWriter:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()

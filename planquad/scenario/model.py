@@ -1,0 +1,63 @@
+"""The Scenario: one run fully specified, every default filled in, every value checked.
+
+Built by planquad.scenario.loader from YAML (contract 1, docs/scenarios.md) and
+edited only through planquad.scenario.overrides, so that its `text` always
+describes it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+
+from planquad.controllers.tracking import Adaptation
+from planquad.controllers.weights import LqrWeights
+from planquad.reference.protocol import Trajectory
+from planquad.scenario.sweep_spec import SweepSpec
+from planquad.sim.disturbances import Disturbances
+from planquad.vehicle.params import Actuator, Vehicle
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerOptions:
+    """The controller beyond the paper's: all off by default (the paper's law)."""
+
+    feedforward: str = "inversion"     # inversion | hover (no feedforward: hover thrust)
+    gain: str = "frozen"               # frozen (paper) | finite_horizon | hover (one gain at hover)
+    Qf: str = "zero"                   # finite horizon terminal weight: zero (Drake) | Q | are
+    lag_compensation: Actuator | None = None   # the nominal lag the command inverts
+    integral: tuple[float, float] | None = None   # LQI weights on ∫e_X, ∫e_Z; None: off
+    adaptation: Adaptation | None = None         # thrust-channel MRAC; None: off
+    sampling: str = "continuous"       # continuous (at every integrator stage) | step (held over each step)
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """One run, fully specified: every default filled in, every value checked."""
+
+    name: str
+    description: str
+    duration: float               # s
+    timestep: float               # s, physics step; duration is a whole multiple of it
+    integrator: str               # RK4 | Euler | implicit | implicitfast
+    trajectory: Trajectory
+    model: Vehicle                # what the controller believes
+    plant: Vehicle                # what is simulated
+    actuator: Actuator | None     # the plant's rotor lag; None = ideal thrust
+    feedback: str                 # none | lqr
+    weights: LqrWeights
+    gain_spacing: float           # s between gain-schedule knots
+    initial_state: tuple[float, ...] | None  # shape (6,); None = on the reference
+    abort_position_error: float   # m
+    log: pathlib.Path
+    source: str                   # the file name used in messages
+    text: str = dataclasses.field(repr=False)  # the YAML exactly as given
+    path: pathlib.Path | None = None             # the file read (files it names are relative to it)
+    model_file: pathlib.Path | None = None       # the MJCF to fly instead of the shipped one
+    controller: ControllerOptions = ControllerOptions()   # the options beyond the paper's law
+    disturbances: Disturbances = Disturbances()
+    sweep: SweepSpec | None = None              # Monte Carlo / grid sweep (planquad sweep)
+
+    @property
+    def n_steps(self) -> int:
+        return round(self.duration / self.timestep)

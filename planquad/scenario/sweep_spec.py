@@ -1,0 +1,83 @@
+"""The `sweep:` block: which scenario fields vary, how (seeded distributions or a grid), how many.
+
+The model of the block only; planquad.experiments.sweep flies it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+
+import numpy as np
+
+from planquad.errors import ScenarioError
+
+# What a sweep may vary, and how it lands in the scenario.
+PLANT_FIELDS = ("plant.mass", "plant.gravity", "plant.inertia", "plant.arm",
+                "plant.actuator.time_constant", "plant.actuator.gain", "plant.actuator.thrust_max")
+SEED_FIELD = "disturbances.seed"       # the seed of every seeded disturbance (random_force, sensor_noise)
+FIELDS = PLANT_FIELDS + (SEED_FIELD,)
+DISTRIBUTIONS = ("uniform", "normal", "loguniform", "integers")
+MAX_SAMPLES = 1_000_000
+
+@dataclasses.dataclass(frozen=True)
+class SweepSpec:
+    """samples drawn from `vary` ({field: (distribution, a, b)}), or the `grid` product."""
+
+    samples: int = 0
+    seed: int = 0
+    vary: tuple[tuple[str, str, float, float], ...] = ()
+    grid: tuple[tuple[str, tuple[float, ...]], ...] = ()
+
+    def __post_init__(self):
+        for field, kind, a, b in self.vary:
+            _check_field(field)
+            if kind not in DISTRIBUTIONS:
+                raise ScenarioError(f"sweep.vary.{field}: expected one of {', '.join(DISTRIBUTIONS)}, "
+                                    f"got {kind!r}")
+            if kind in ("uniform", "loguniform") and not a < b:
+                raise ScenarioError(f"sweep.vary.{field}: expected low < high, got [{a}, {b}]")
+            if kind == "integers" and not (a == int(a) and b == int(b) and a <= b):
+                raise ScenarioError(f"sweep.vary.{field}: integers needs whole numbers low <= high, "
+                                    f"got [{a}, {b}]")
+            if kind == "loguniform" and a <= 0:
+                raise ScenarioError(f"sweep.vary.{field}: loguniform needs low > 0, got {a}")
+            if kind == "normal" and not b > 0:
+                raise ScenarioError(f"sweep.vary.{field}: expected a standard deviation > 0, got {b}")
+            if field == SEED_FIELD and kind != "integers":
+                raise ScenarioError(f"sweep.vary.{field}: a seed takes {{integers: [low, high]}}")
+        for field, values in self.grid:
+            _check_field(field)
+            if not values:
+                raise ScenarioError(f"sweep.grid.{field}: expected at least one value")
+        if self.vary and self.grid:
+            raise ScenarioError("sweep: give either samples and vary, or a grid, not both")
+        if not 0 <= self.samples <= MAX_SAMPLES:
+            raise ScenarioError(f"sweep.samples: expected 1..{MAX_SAMPLES}, got {self.samples}")
+
+    @property
+    def fields(self) -> list[str]:
+        return [f for f, *_ in self.vary] if self.vary else [f for f, _ in self.grid]
+
+    def draw(self) -> np.ndarray:
+        """The samples' values, shape (S, len(fields)); the same spec gives the same array."""
+        if self.grid:
+            return np.array(list(itertools.product(*(values for _, values in self.grid))), dtype=float)
+        rng = np.random.default_rng(self.seed)
+        columns = []
+        for _, kind, a, b in self.vary:     # field order fixes the stream: reproducible
+            if kind == "uniform":
+                columns.append(rng.uniform(a, b, self.samples))
+            elif kind == "normal":
+                columns.append(rng.normal(a, b, self.samples))
+            elif kind == "integers":
+                columns.append(rng.integers(int(a), int(b), self.samples, endpoint=True).astype(float))
+            else:
+                columns.append(np.exp(rng.uniform(math.log(a), math.log(b), self.samples)))
+        return np.stack(columns, axis=1)
+
+
+def _check_field(field: str) -> None:
+    if field not in FIELDS:
+        raise ScenarioError(f"sweep: unknown field {field!r} (expected one of: {', '.join(FIELDS)})")

@@ -1,0 +1,270 @@
+"""The continuous engine: the law at every integrator stage, installed as MuJoCo's control callback.
+
+The law runs in MuJoCo's control callback at every integrator stage, at the
+stage's own time (RK4: t, t+h/2, t+h/2, t+h), so the simulation integrates the
+continuous closed loop of eq. (43) to 4th order. The run is cut into blocks of
+steps; for each block the law's time-dependent parts are tabulated on the
+half-step grid before stepping, so memory does not grow with the duration.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+from planquad.controllers.law import law_step
+from planquad.controllers.tracking import LawTable, TrackingLaw
+from planquad.errors import NativeUnavailable
+from planquad.sim.disturbances import Disturbances
+from planquad.sim.hooks import captured_warnings, control_callback
+from planquad.sim.plant import Plant
+from planquad.sim.records import StepBlock
+from planquad.sim.verdict import first_bad, format_state, reason, singular_point
+
+
+class StageCallback:
+    """The law at grid index j of the stage time, by planquad.controllers.law.law_step (S = 1).
+
+    The plain-Python callback, twin of the native one (planquad.sim.native): the same
+    tables in, the same records out, bit for bit. It records what it saw and sent at
+    every even grid point (a step start): the last stage of step i−1 lands on the same
+    point as the first stage of step i and comes first, so row i ends up holding step
+    i's own start.
+    """
+
+    kind = "python"
+
+    def __init__(self, plant: Plant, law: TrackingLaw, capacity: int):
+        self.state_index = plant.index.state
+        self.actuators = plant.index.actuators
+        self.act_index = plant.rotor_act_index() if plant.lagged else None
+        self.params = law.params
+        self.capacity = capacity
+        self.x = np.zeros((capacity, 6))
+        self.u = np.zeros((capacity, 2))
+        self.cmd = np.zeros((capacity, 2))
+        self.act = np.zeros((capacity, 2))
+        self.out_of_range = 0
+        self.function = self
+        self.state_act, self.state_actuators = plant.controller_act_index(), plant.index.controller
+        self.low, self.high = plant.command_range()
+        self.body = plant.model.body("vehicle").id
+        self.force = None
+
+    def load(self, table: LawTable, *, x_ref_seen=None, force=None) -> None:
+        """The block's tables. x_ref_seen (n, 6): the reference minus the sensor noise, since
+        e = (x + noise) − x_ref; force (n, 2): the external force on the vehicle, or None."""
+        self.t0, self.inv_dt, self.n = table.t0, 1.0 / table.dt, len(table.t)
+        self.x_ref = table.x_ref if x_ref_seen is None else x_ref_seen
+        self.u_ff, self.K, self.force = table.u_ff, table.K, force
+        self.adaptive = (None if table.p_zdot is None else
+                         (table.dx_ref_dg, table.du_ff_dg, table.p_zdot))
+
+    def __call__(self, model, data) -> None:
+        j = round((data.time - self.t0) * self.inv_dt)
+        if not 0 <= j < self.n:
+            self.out_of_range += 1
+            j = min(max(j, 0), self.n - 1)
+        if self.force is not None:
+            data.xfrc_applied[self.body, [0, 2]] = self.force[j]
+        x = np.concatenate((data.qpos, data.qvel))[self.state_index]
+        extra = {} if self.adaptive is None else dict(zip(("dx_ref_dg", "du_ff_dg", "p_zdot"),
+                                                          (a[j] for a in self.adaptive)))
+        u, cmd, zdot = law_step(self.params, x[:, None], data.act[self.state_act][:, None],
+                                x_ref=self.x_ref[j], u_ff=self.u_ff[j], K=self.K[j], low=self.low,
+                                high=self.high, **extra)
+        data.ctrl[self.actuators] = cmd[:, 0]
+        data.ctrl[self.state_actuators] = zdot[:, 0]
+        row = j >> 1
+        if not j & 1 and row < self.capacity:
+            self.x[row], self.u[row], self.cmd[row] = x, u[:, 0], cmd[:, 0]
+            if self.act_index is not None:
+                self.act[row] = data.act[self.act_index]
+
+
+def make_callback(plant: Plant, law: TrackingLaw, capacity: int, *, native: bool | None = None):
+    """The native callback where it can be built (native=None or True), else the Python one.
+
+    native=True raises NativeUnavailable instead of falling back.
+    """
+    if native is not False:
+        from planquad.sim.native import NativeCallback
+        try:
+            return NativeCallback(plant, law, capacity)
+        except NativeUnavailable:
+            if native:
+                raise
+    return StageCallback(plant, law, capacity)
+
+
+@dataclasses.dataclass(frozen=True)
+class Outcome:
+    """How a run ended: "completed" or "diverged" (with the reason), and the steps simulated."""
+
+    status: str
+    steps: int
+    reason: str = ""
+    law: str = ""           # "native" or "python": which callback evaluated the law
+    exit_code: int = 1      # what the CLI exits with when the run did not complete
+
+
+def _block(plant: Plant, table: LawTable, callback, n: int) -> StepBlock:
+    """The first n recorded steps as a StepBlock (step i sits at grid index 2i)."""
+    even = slice(0, 2 * n, 2)
+    return StepBlock(
+        t=table.t[even],
+        x=callback.x[:n].copy(), x_ref=table.x_ref[even], flat_X=table.flat[even, 0],
+        flat_Z=table.flat[even, 1], u_ff=table.u_ff[even], u=callback.u[:n].copy(),
+        thrust_cmd=callback.cmd[:n].copy(),
+        thrust=plant.applied_thrust(callback.cmd[:n], callback.act[:n]),
+        saturated=plant.saturated(callback.cmd[:n]), kappa_plus=table.kappa[even])
+
+
+def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, str] | None:
+    """Index and reason of the first step with a non-finite state or too large an error."""
+    i = int(first_bad(block.x[:, None], block.x_ref, max_position_error)[0])
+    if i == len(block):
+        return None
+    before = (block.t[i - 1], block.x[i - 1]) if i else None
+    return i, reason(block.x[i], block.x_ref[i], block.t[i], max_position_error, before=before)
+
+
+def _first_singular_step(table: LawTable, law: TrackingLaw) -> tuple[int, str] | None:
+    """(steps before the first singular point, reason), or None: step i needs its whole
+    stage stencil (half-step grid points 2i .. 2i+2) to be regular."""
+    point = singular_point(table, law.nominal)
+    return None if point is None else (max(point[0] - 1, 0) // 2, point[1])
+
+
+def _completed_steps(elapsed: float, h: float) -> int:
+    """Steps certainly completed when an exception left MjData at stage time `elapsed`.
+
+    Mid-step stages sit at k + 1/2 steps; a whole k is either the first stage of
+    step k or the last of step k − 1, which time alone can't tell: count k − 1.
+    """
+    halves = round(2 * elapsed / h)
+    return max((halves + 1) // 2 - 1, 0)
+
+
+def _warned(data: mujoco.MjData) -> bool:
+    return any(w.number > 0 for w in data.warning)
+
+
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+@contextlib.contextmanager
+def _restored_gains(model, actuators, gains):
+    """Rotor losses scale the model's gains during a run; the model is left as it was."""
+    try:
+        yield
+    finally:
+        model.actuator_gainprm[actuators, 0] = gains
+
+
+def _first_warning_step(model, data, saved: np.ndarray, n: int) -> int:
+    """Re-step the block one step at a time from its saved start: the step that warned.
+
+    Only on the failure path; deterministic, so the records come out the same.
+    """
+    mujoco.mj_setState(model, data, saved, _STATE)
+    for w in data.warning:
+        w.number = 0
+    for k in range(n):
+        mujoco.mj_step(model, data)
+        if _warned(data):
+            return k
+    return n - 1
+
+
+def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
+             max_position_error: float, sink: Callable[[StepBlock], None],
+             block_steps: int = 2000, native: bool | None = None,
+             stop: Callable[[], bool] | None = None,
+             disturbances: Disturbances = Disturbances()) -> Outcome:
+    """Run n_steps physics steps from x0 (6,), handing each block of steps to `sink`.
+
+    A run stops at the first non-finite state, MuJoCo warning or error beyond
+    `max_position_error` (m): the steps before it still reach the sink. On an
+    exception (including KeyboardInterrupt) the completed steps reach the sink first.
+    `native` picks the callback (see make_callback); Outcome.law says which ran.
+    `stop` is polled before every block: when it returns True the run ends as
+    "interrupted" with every step simulated so far already in the sink.
+    `disturbances` act in the physics (forces, rotor loss) and on what the law sees (noise).
+    """
+    model = plant.model
+    h = model.opt.timestep
+    data = mujoco.MjData(model)
+    plant.set_state(data, x0, law.initial_command(x0), law.params.initial_states())
+    # One spare row: the last stage of a block's last step lands on row n.
+    callback = make_callback(plant, law, block_steps + 1, native=native)
+    kind = callback.kind
+    saved = np.empty(mujoco.mj_stateSize(model, _STATE))
+    losses = [(int(round(loss.at / h)), loss) for loss in disturbances.rotor_losses()]
+    gains = model.actuator_gainprm[plant.index.actuators, 0].copy()
+
+    def prepare(start: int):
+        """(steps, table, singular) of the block from `start`: cut at rotor losses and at a
+        singular point of the reference (met when run --force flies an unflyable one)."""
+        n = min(block_steps, n_steps - start, *(step - start for step, _ in losses if step > start))
+        table = law.tabulate(start * h, h / 2, 2 * n + 1)
+        singular = _first_singular_step(table, law)
+        if singular is not None and singular[0]:
+            table = law.tabulate(start * h, h / 2, 2 * singular[0] + 1)
+        return (n if singular is None else singular[0]), table, singular
+
+    with control_callback(callback.function), captured_warnings() as warnings, \
+            _restored_gains(model, plant.index.actuators, gains):
+        start = 0
+        prepared = prepare(0) if n_steps > 0 else None
+        while start < n_steps:
+            if stop is not None and stop():
+                return Outcome("interrupted", start, "interrupted", kind)
+            for step, loss in losses:
+                if step == start:   # blocks are cut at the loss, so it starts exactly there
+                    model.actuator_gainprm[plant.index.actuators[loss.rotor - 1], 0] *= 1 - loss.fraction
+            n, table, singular = prepared
+            if singular is not None and n == 0:
+                return Outcome("diverged", start, singular[1], kind)
+            noise = disturbances.noise(2 * start, len(table.t))
+            callback.load(table, x_ref_seen=None if noise is None else table.x_ref - noise,
+                          force=disturbances.force(table.t) if disturbances.has_force else None)
+            data.time = start * h   # MuJoCo's clock on the table's grid at every block start
+            mujoco.mj_getState(model, data, saved, _STATE)
+            try:
+                mujoco.mj_step(model, data, nstep=n)
+            except BaseException:
+                # MjData is left mid-step (DESIGN.md): keep the steps that certainly completed.
+                sink(_block(plant, table, callback, _completed_steps(data.time - start * h, h)))
+                raise
+            if callback.out_of_range:
+                raise RuntimeError(f"{callback.out_of_range} integrator stages fell outside the "
+                                   f"law's table in the block at t = {start * h} s")
+            # The next block's tables now, while the logging thread is idle: it then has
+            # the whole next stepping (GIL released) to write this block.
+            if singular is None and start + n < n_steps:
+                prepared = prepare(start + n)
+            if _warned(data):
+                # The steps up to and including the start of the one that warned are sound.
+                k = _first_warning_step(model, data, saved, n)
+                block = _block(plant, table, callback, k + 1)
+                text = warnings[0] if warnings else "a MuJoCo warning"
+                bad = _first_bad_step(block, max_position_error) or (
+                    k + 1, f"MuJoCo warning: {text} in the step from t = {block.t[k]:.4f} s "
+                           f"(x = {format_state(block.x[k])})")
+            else:
+                block = _block(plant, table, callback, n)
+                bad = _first_bad_step(block, max_position_error)
+            if bad is not None:
+                k, reason = bad
+                sink(_block(plant, table, callback, k))
+                return Outcome("diverged", start + k, reason, kind)
+            sink(block)
+            if singular is not None:
+                return Outcome("diverged", start + n, singular[1], kind)
+            start += n
+    return Outcome("completed", n_steps, "", kind)

@@ -1,0 +1,176 @@
+/* planquad's native law: the tracking law once in C, and the two engines that call it.
+ *
+ * planquad_law is the C twin of planquad.controllers.law.law_step: the same
+ * operations in the same order (every sum of gain times error term by term from
+ * the first term, no fused multiply-add: compiled with -ffp-contract=off), so the
+ * two agree bit for bit (tests/controllers/test_law.py, without MuJoCo).
+ * planquad_control (the continuous stage callback) and planquad_batch_step (the
+ * sampled engine over a mujoco.batch.Batch) only move data in and out of it. */
+#include <math.h>
+#include <mujoco/mujoco.h>
+
+#include "law.h"
+
+/* Sum of a[j] * b[j] for j < n, from the first term on. */
+static double dot(const double *a, const double *b, int n) {
+  double total = a[0] * b[0];
+  for (int j = 1; j < n; j++) total = total + a[j] * b[j];
+  return total;
+}
+
+int planquad_law(const planquad_law_params *p, const double *x, const double *x_ref,
+                 const double *u_ff, const double *K, const double *z,
+                 const double *low, const double *high, const double *dx_ref_dg,
+                 const double *du_ff_dg, const double *p_zdot,
+                 double *u, double *cmd, double *zdot) {
+  const int ng = p->n_gain, a = p->adapt_at;
+  double e[8], ff[2] = {u_ff[0], u_ff[1]};
+  double dg = p->adaptive ? z[a + 1] : 0.0;
+  for (int j = 0; j < 6; j++) {
+    double ref = x_ref[j];
+    if (p->adaptive) ref = ref + dg * dx_ref_dg[j];     /* the reference for g_nom + dg */
+    e[j] = x[j] - ref;
+  }
+  if (p->adaptive)
+    for (int r = 0; r < 2; r++) ff[r] = ff[r] + dg * du_ff_dg[r];
+  if (p->integral) {
+    e[6] = z[0];
+    e[7] = z[1];
+  }
+  for (int r = 0; r < 2; r++) u[r] = ff[r] - dot(K + r * ng, e, ng);
+  if (p->adaptive) {
+    /* MRAC (docs/controllers.md): F = rho F_law, M = sigma M_law; rates -gamma u_i s_i with
+     * s_i = b_i' P e = R_ii K[i, :6] e (K = R^-1 B' P) and, for gravity, -gamma P[3, :6] e. */
+    double s[2];
+    for (int r = 0; r < 2; r++) s[r] = p->r[r] * dot(K + r * ng, e, 6);
+    double rho = z[a], sigma = z[a + 2];
+    double rate = -p->gamma[0] * u[0] * s[0];
+    if ((rho <= p->rho_min && rate < 0) || (rho >= p->rho_max && rate > 0)) rate = 0.0;
+    double srate = -p->gamma[2] * u[1] * s[1];
+    if ((sigma <= p->rho_min && srate < 0) || (sigma >= p->rho_max && srate > 0)) srate = 0.0;
+    zdot[a] = rate;
+    zdot[a + 1] = -p->gamma[1] * dot(p_zdot, e, 6);
+    zdot[a + 2] = srate;
+    u[0] = rho * u[0];
+    u[1] = sigma * u[1];
+  }
+  int saturated = 0;
+  for (int r = 0; r < 2; r++) {
+    cmd[r] = p->mix[2 * r] * u[0] + p->mix[2 * r + 1] * u[1];
+    saturated |= cmd[r] < low[r] || cmd[r] > high[r];
+  }
+  if (p->integral) {
+    /* Anti-windup by conditional integration: hold the integrals while a rotor saturates. */
+    zdot[0] = saturated ? 0.0 : e[0];
+    zdot[1] = saturated ? 0.0 : e[2];
+  }
+  return saturated;
+}
+
+planquad_stage_law planquad_ctx;
+
+void planquad_control(const void *model, void *data) {
+  const mjModel *m = (const mjModel *)model;
+  mjData *d = (mjData *)data;
+  planquad_stage_law *c = &planquad_ctx;
+  long j = lround((d->time - c->t0) * c->inv_dt);
+  if (j < 0 || j >= c->n) {
+    c->out_of_range++;
+    j = j < 0 ? 0 : c->n - 1;
+  }
+  if (c->force) {
+    d->xfrc_applied[6 * c->body + 0] = c->force[2 * j];
+    d->xfrc_applied[6 * c->body + 2] = c->force[2 * j + 1];
+  }
+  const int ng = c->law.n_gain, adaptive = c->law.adaptive;
+  double x[6], z[8], u[2], cmd[2], zdot[8];
+  for (int k = 0; k < 6; k++) {
+    int i = c->state_index[k];
+    x[k] = i < m->nq ? d->qpos[i] : d->qvel[i - m->nq];
+  }
+  for (int k = 0; k < c->n_state; k++) z[k] = d->act[c->state_act[k]];
+  planquad_law(&c->law, x, c->x_ref + 6 * j, c->u_ff + 2 * j, c->K + 2 * ng * j, z, c->low, c->high,
+               adaptive ? c->dx_ref_dg + 6 * j : 0, adaptive ? c->du_ff_dg + 2 * j : 0,
+               adaptive ? c->p_zdot + 6 * j : 0, u, cmd, zdot);
+  for (int r = 0; r < 2; r++) d->ctrl[c->actuator[r]] = cmd[r];
+  for (int k = 0; k < c->n_state; k++) d->ctrl[c->state_actuator[k]] = zdot[k];
+  /* Even grid points are step starts. The last stage of step i-1 lands on the
+   * same point as the first stage of step i and comes first, so the row ends
+   * up holding the step start's own state and command. */
+  long row = j >> 1;
+  if (!(j & 1) && row < c->capacity) {
+    for (int k = 0; k < 6; k++) c->rec_x[6 * row + k] = x[k];
+    for (int r = 0; r < 2; r++) {
+      c->rec_u[2 * row + r] = u[r];
+      c->rec_cmd[2 * row + r] = cmd[r];
+      c->rec_act[2 * row + r] = c->act_index[r] >= 0 ? d->act[c->act_index[r]] : 0.0;
+    }
+  }
+}
+
+void planquad_batch_step(const planquad_batch_law *c, long k) {
+  const long S = c->S;
+  const int ng = c->law.n_gain, adaptive = c->law.adaptive;
+  const double *Kk = c->K + k * 2 * ng;
+  for (long i = 0; i < S; i++) {
+    double *row = c->state + i * c->nstate;
+    double x[6], ref[6], z[8], u[2], cmd[2], zdot[8];
+    double low[2] = {c->low[i], c->low[S + i]}, high[2] = {c->high[i], c->high[S + i]};
+    for (int j = 0; j < 6; j++) {
+      x[j] = row[c->x_col[j]];
+      ref[j] = c->ref_per_sample ? c->x_ref[(k * 6 + j) * S + i] : c->x_ref[k * 6 + j];
+    }
+    for (int j = 0; j < c->n_state; j++) z[j] = row[c->state_col[j]];
+    int saturated = planquad_law(&c->law, x, ref, c->u_ff + 2 * k, Kk, z, low, high,
+                                 adaptive ? c->dx_ref_dg + 6 * k : 0, adaptive ? c->du_ff_dg + 2 * k : 0,
+                                 adaptive ? c->p_zdot + 6 * k : 0, u, cmd, zdot);
+    for (int r = 0; r < 2; r++) row[c->ctrl_col[r]] = cmd[r];
+    for (int j = 0; j < c->n_state; j++) row[c->state_ctrl_col[j]] = zdot[j];
+    if (c->force) {
+      row[c->force_col[0]] = c->force[(k * 2) * S + i];
+      row[c->force_col[1]] = c->force[(k * 2 + 1) * S + i];
+    }
+    unsigned char any = 0;
+    for (int w = 0; w < c->nwarn; w++) any |= c->warning[(i * c->nwarn + w) * 2] > 0;
+    if (c->record) {
+      long at = k * S + i;
+      for (int j = 0; j < 6; j++) c->rec_x[6 * at + j] = x[j];
+      for (int r = 0; r < 2; r++) {
+        c->rec_u[2 * at + r] = u[r];
+        c->rec_cmd[2 * at + r] = cmd[r];
+        c->rec_act[2 * at + r] = c->act_col[r] >= 0 ? row[c->act_col[r]] : 0.0;
+      }
+      c->warned[at] = any;
+    }
+    /* The verdict (planquad.sim.verdict.first_bad) and the metrics
+     * (planquad.sim.metrics.TrackingStats.update_arrays), step by step. */
+    if (c->diverged[i] >= 0) continue;      /* its later steps do not count */
+    const double *tref = c->true_ref + 6 * k;
+    double ex = x[0] - tref[0], ez = x[2] - tref[2], et = x[4] - tref[4];
+    double error = hypot(ex, ez);
+    int finite = 1;
+    for (int j = 0; j < 6; j++) finite &= isfinite(x[j]) != 0;
+    if (!finite || !(error <= c->bound) || any) {
+      c->diverged[i] = c->start + k;
+      for (int j = 0; j < 6; j++) c->x_diverged[6 * i + j] = x[j];
+      c->warned_diverged[i] = any;
+      continue;
+    }
+    double e3[3] = {ex, ez, et};
+    for (int j = 0; j < 3; j++) {
+      c->sum_sq[3 * i + j] = c->sum_sq[3 * i + j] + e3[j] * e3[j];   /* in time order */
+      double magnitude = fabs(e3[j]);
+      if (magnitude > c->max_abs[3 * i + j]) c->max_abs[3 * i + j] = magnitude;
+      c->final[3 * i + j] = e3[j];
+    }
+    if (error > c->max_position[i]) c->max_position[i] = error;
+    c->saturated[i] += saturated;
+    for (int r = 0; r < 2; r++) {
+      double applied = c->lagged ? row[c->act_col[r]]
+                                 : (cmd[r] < low[r] ? low[r] : cmd[r] > high[r] ? high[r] : cmd[r]);
+      double thrust = c->gains[2 * i + r] * applied;
+      if (thrust > c->peak[i]) c->peak[i] = thrust;
+    }
+    c->steps[i] += 1;
+  }
+}

@@ -1,0 +1,232 @@
+"""The only adapter to the MuJoCo model: MjSpec edits, name look-ups, state read-out.
+
+The MJCF in models/ is the one source of the vehicle's geometry and default
+parameters; a scenario's real plant is applied by editing the spec, never the text.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import re
+
+import mujoco
+import numpy as np
+
+from planquad.errors import ModelError
+from planquad.vehicle.params import Actuator, Vehicle
+
+# Package data (a wheel ships it; models/planar_quad.xml in the repository links here).
+MODEL_PATH = pathlib.Path(__file__).resolve().with_name("planar_quad.xml")
+ROTORS = ("rotor1", "rotor2")      # rotor 1 at body x = -arm, rotor 2 at +arm
+JOINTS = ("x", "z", "theta")
+INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER, "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+               "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
+
+
+MAX_MODEL_BYTES = 10 << 20
+NAMED = {"body": ("vehicle",), "joint": JOINTS, "site": ROTORS, "actuator": ROTORS,
+         "geom": (*ROTORS, "beam")}
+
+
+def _mujoco_message(error: Exception) -> str:
+    """MuJoCo's compiler error on one line, its line number first when it gives one."""
+    text = " ".join(str(error).split())
+    line = re.search(r"line (\d+)", text)
+    return (f"{line.group(1)}: " if line else " ") + text
+
+
+def load_spec(path: pathlib.Path = MODEL_PATH) -> mujoco.MjSpec:
+    """The MJCF at `path` as an MjSpec, confined to MJCF files and checked for planquad's names."""
+    path = pathlib.Path(path)
+    if path.suffix.lower() != ".xml":
+        raise ModelError(f"{path}: expected an MJCF model file (.xml), got {path.suffix or 'no suffix'}")
+    if not path.is_file():
+        raise ModelError(f"{path}: no such model file")
+    if path.stat().st_size > MAX_MODEL_BYTES:
+        raise ModelError(f"{path}: {path.stat().st_size} bytes, expected at most {MAX_MODEL_BYTES}")
+    with open(path, "rb") as f:
+        head = f.read(4096)
+    if b"<mujoco" not in head:
+        raise ModelError(f"{path}: not an MJCF file (no <mujoco> element near its start)")
+    _require_no_callback("compiling the model")
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+    except ValueError as error:
+        raise ModelError(f"{path}:{_mujoco_message(error)}") from None
+    missing = [f"{kind} '{name}'" for kind, names in NAMED.items() for name in names
+               if getattr(spec, kind)(name) is None]
+    if missing:
+        raise ModelError(f"{path}: the model lacks what planquad drives: {', '.join(missing)} "
+                         f"(see planquad/sim/planar_quad.xml)")
+    return spec
+
+
+def _compile(spec: mujoco.MjSpec, path: pathlib.Path) -> mujoco.MjModel:
+    try:
+        return spec.compile()
+    except ValueError as error:
+        raise ModelError(f"{path}:{_mujoco_message(error)}") from None
+
+
+def _require_no_callback(what: str) -> None:
+    # A Python control callback breaks compilation and finite differencing (docs/architecture.md).
+    if mujoco.get_mjcb_control() is not None:
+        raise RuntimeError(f"{what} with a control callback installed; install it only around a run")
+
+
+def default_vehicle(path: pathlib.Path = MODEL_PATH) -> Vehicle:
+    """The vehicle the MJCF describes: mass, |gravity_z|, J_y, and the rotor arm."""
+    model = _compile(load_spec(path), path)
+    body = model.body("vehicle")
+    return Vehicle(mass=float(body.mass[0]), gravity=float(-model.opt.gravity[2]),
+                   inertia=float(body.inertia[1]), arm=float(model.site(ROTORS[1]).pos[0]))
+
+
+@dataclasses.dataclass(frozen=True)
+class StateIndex:
+    """Where x = [X, Xdot, Z, Zdot, theta, thetadot] lives in concatenate(qpos, qvel), and
+    the actuators: the rotors, and one integrator per state of the controller's own."""
+
+    state: np.ndarray       # (6,) indices into [qpos, qvel]
+    actuators: np.ndarray   # (2,) actuator ids of rotor 1 and rotor 2
+    controller: np.ndarray  # (m,) actuator ids of the controller's states (act = the state), or (0,)
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel, controller_states: tuple[str, ...] = ()) -> "StateIndex":
+        idx = []
+        for name in JOINTS:
+            joint = model.joint(name)
+            idx += [int(joint.qposadr[0]), model.nq + int(joint.dofadr[0])]
+        names = {model.actuator(i).name for i in range(model.nu)}
+        missing = [n for n in controller_states if n not in names]
+        if missing:
+            raise ModelError(f"the model lacks the controller's state actuators {', '.join(missing)}")
+        return cls(np.array(idx), np.array([model.actuator(n).id for n in ROTORS]),
+                   np.array([model.actuator(n).id for n in controller_states], dtype=int))
+
+
+@dataclasses.dataclass(frozen=True)
+class Plant:
+    """A compiled plant with the artefacts a log attaches (the model exactly as simulated)."""
+
+    model: mujoco.MjModel
+    xml: str
+    mjb: bytes
+    index: StateIndex
+    lagged: bool            # actuators have first-order dynamics (act is state)
+
+    def rotor_act_index(self) -> np.ndarray:
+        """act addresses of the rotor filters (lagged rotors only). Shape (2,)."""
+        return self.model.actuator_actadr[self.index.actuators]
+
+    def controller_act_index(self) -> np.ndarray:
+        """act addresses of the controller's states. Shape (m,)."""
+        return self.model.actuator_actadr[self.index.controller]
+
+    def command_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rotor command bounds (±inf where unlimited). Two arrays of shape (2,)."""
+        ids = self.index.actuators
+        limited = self.model.actuator_ctrllimited[ids].astype(bool)
+        low, high = self.model.actuator_ctrlrange[ids].T
+        return np.where(limited, low, -np.inf), np.where(limited, high, np.inf)
+
+    def state(self, data: mujoco.MjData) -> np.ndarray:
+        """Copy of x. Shape (6,)."""
+        return np.concatenate((data.qpos, data.qvel))[self.index.state]
+
+    def set_state(self, data: mujoco.MjData, x: np.ndarray, thrust: np.ndarray,
+                  controller_states: np.ndarray = ()) -> None:
+        """Put x (6,) in qpos/qvel, the controller's states (m,) in act and, with lag, start
+        the filters at steady state for `thrust` (2,)."""
+        qv = np.concatenate((data.qpos, data.qvel))
+        qv[self.index.state] = x
+        data.qpos[:] = qv[:self.model.nq]
+        data.qvel[:] = qv[self.model.nq:]
+        data.act[self.controller_act_index()] = controller_states
+        if self.lagged:
+            # The filter's steady state for this command, as MuJoCo would clamp it.
+            data.act[self.rotor_act_index()] = self.clamped(thrust)
+    def clamped(self, ctrl: np.ndarray) -> np.ndarray:
+        """Commands clamped to their actuators' ctrlrange where limited, as MuJoCo does. (..., 2)."""
+        return np.clip(ctrl, *self.command_range())   # ±inf bounds leave unlimited ones as they are
+
+    def saturated(self, ctrl: np.ndarray) -> np.ndarray:
+        """1.0 where a command lies outside its actuator's ctrlrange (MuJoCo clamps it). (n, 2)."""
+        low, high = self.command_range()
+        return ((ctrl < low) | (ctrl > high)).astype(float)
+
+    def applied_thrust(self, ctrl: np.ndarray, act: np.ndarray) -> np.ndarray:
+        """actuator_force as MuJoCo computes it for these actuators. ctrl, act (n, 2) → (n, 2).
+
+        Force = gainprm[0] · (act with lag, else ctrl clamped to ctrlrange): the
+        `general` actuator with affine gain and no bias. Tested against MjData.
+        """
+        ids = self.index.actuators
+        gain = self.model.actuator_gainprm[ids, 0]
+        return gain * (act if self.lagged else self.clamped(ctrl))  # a filter integrates the clamped command
+
+
+def model_from_mjb(mjb: bytes) -> mujoco.MjModel:
+    """A compiled model from MJB bytes (a log's `model.mjb`), through MuJoCo's in-memory VFS."""
+    _require_no_callback("loading a model")
+    return mujoco.MjModel.from_binary_path("model.mjb", {"model.mjb": bytes(mjb)})
+
+
+def plant_from_mjb(mjb: bytes, controller_states: tuple[str, ...] = ()) -> Plant:
+    """The plant exactly as a log attached it (MJB), for replay, with the controller's states."""
+    model = model_from_mjb(mjb)
+    index = StateIndex.of(model, controller_states)
+    lagged = bool((model.actuator_dyntype[index.actuators] == mujoco.mjtDyn.mjDYN_FILTER).all())
+    return Plant(model=model, xml="", mjb=bytes(mjb), index=index, lagged=lagged)
+
+
+def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float = 0.001,
+                integrator: str = "RK4", path: pathlib.Path = MODEL_PATH,
+                controller_states: tuple[str, ...] = (), artefacts: bool = True) -> Plant:
+    """Compile the MJCF edited to `vehicle`, the lag `actuator` (None: ideal) and the controller.
+
+    controller_states: the names of the controller's own states (error integrals,
+    adaptive estimates, ...): each gets a forceless integrator actuator whose act is the
+    state and whose ctrl its rate, so that MuJoCo integrates them with the rest (RK4
+    included). artefacts: also keep the MJCF text and the MJB a log attaches (False for
+    a sweep's plants, which are never logged: a third of the build time).
+    """
+    spec = load_spec(path)
+    body = spec.body("vehicle")
+    body.mass = vehicle.mass
+    # Only J_y acts; x and z get the same value so the inertia stays physical for any J_y.
+    body.inertia = [vehicle.inertia] * 3
+    spec.option.gravity = [0.0, 0.0, -vehicle.gravity]
+    spec.option.timestep = timestep
+    spec.option.integrator = INTEGRATORS[integrator]
+    for side, name in zip((-1.0, 1.0), ROTORS):
+        site = spec.site(name)
+        site.pos = [side * vehicle.arm, site.pos[1], site.pos[2]]
+        geom = spec.geom(name)
+        geom.pos = [side * vehicle.arm, geom.pos[1], geom.pos[2]]
+        if actuator is not None:
+            act = spec.actuator(name)
+            act.gainprm[0] = actuator.gain
+            if actuator.lagged:
+                # "filter", not "filterexact": act then integrates as an RK4 state (DESIGN.md).
+                act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
+                act.dynprm[0] = actuator.time_constant
+            if actuator.limited:
+                act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+                act.ctrlrange = [actuator.thrust_min, actuator.thrust_max]
+    spec.geom("beam").size = [vehicle.arm, *spec.geom("beam").size[1:]]
+    for name in controller_states:
+        # Gear 0 and gain 0: act integrates ctrl (an error, an adaptation rate), acts on nothing.
+        spec.add_actuator(name=name, trntype=mujoco.mjtTrn.mjTRN_JOINT, target="x",
+                          dyntype=mujoco.mjtDyn.mjDYN_INTEGRATOR, gear=[0, 0, 0, 0, 0, 0],
+                          gainprm=[0] * 10, biasprm=[0] * 10)
+    model = _compile(spec, path)
+    xml, mjb = "", b""
+    if artefacts:
+        buffer = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
+        mujoco.mj_saveModel(model, None, buffer)
+        xml, mjb = spec.to_xml(), buffer.tobytes()
+    return Plant(model=model, xml=xml, mjb=mjb, index=StateIndex.of(model, controller_states),
+                 lagged=actuator is not None and actuator.lagged)

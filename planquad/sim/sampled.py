@@ -1,0 +1,300 @@
+"""The sampled engine: the law held over each physics step, for one plant or many, in a mujoco Batch.
+
+`controller.sampling: step` and `planquad sweep` both run here. The law is
+evaluated at each step's start and held over the step (zero-order hold, the
+sampled-data controller of a real flight computer running at the physics rate),
+for S simulations that `mujoco.batch.Batch` steps together on native threads
+(results bit-identical to one MjData per simulation at any thread count).
+
+Every operation across the samples is elementwise and in a fixed order (the
+gain-times-error sums are written out term by term, no BLAS, no reductions over
+the state), so a sample's numbers never depend on which others share its batch:
+a sweep's row equals the same sample run alone, bit for bit. The per-step law
+is planquad.controllers.law.law_step over the S samples, or its C twin where it can
+be built (planquad.sim.native.NativeBatchLaw, which also judges and measures each
+step in C); the two agree bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, Sequence
+
+import mujoco
+import numpy as np
+
+from planquad.controllers.law import law_step
+from planquad.controllers.tracking import LawTable, TrackingLaw
+from planquad.errors import NativeUnavailable
+from planquad.sim.continuous import Outcome, simulate
+from planquad.sim.disturbances import Disturbances
+from planquad.sim.hooks import captured_warnings
+from planquad.sim.metrics import TrackingStats
+from planquad.sim.plant import Plant
+from planquad.sim.records import StepBlock
+from planquad.sim.verdict import first_bad, reason, singular_point
+
+WARNINGS = [name for name in mujoco.mjtWarning.__members__ if name != "mjNWARNING"]
+
+
+@dataclasses.dataclass(frozen=True)
+class SampledBlock:
+    """Steps start .. start+n−1 of S simulations; the arrays are at each step's start.
+
+    x, u and cmd are the loop's own buffers, valid until the next block is stepped;
+    x, u, cmd, thrust and saturated are None when the loop does not record (a sweep).
+    """
+
+    start: int
+    table: LawTable          # the law on the step grid, n points
+    x: np.ndarray            # (n, S, 6) the state simulated (the law saw it plus any sensor noise)
+    u: np.ndarray            # (n, S, 2) [F, M] the law asked for
+    cmd: np.ndarray          # (n, S, 2) rotor commands sent
+    thrust: np.ndarray       # (n, S, 2) rotor thrusts applied (N)
+    saturated: np.ndarray    # (n, S, 2) bool: command outside its ctrlrange
+    alive: np.ndarray        # (n, S) bool: the step counts (the sample had not diverged)
+
+
+class SampledLoop:
+    """S plants (one structure, their own parameters) under one law, all from x0 (6,)."""
+
+    def __init__(self, plants: Sequence[Plant], law: TrackingLaw, x0: np.ndarray, *,
+                 max_position_error: float, disturbances: Sequence[Disturbances], nthread: int = 1,
+                 native: bool | None = None, record: bool = True):
+        """native: the per-step law in C (None: where it can be built, else Python; the two
+        are bit-identical, tested). record: hand every step's state and commands on in the
+        blocks (a logged run); False keeps only the verdicts and `stats` (a sweep: with the
+        native law, nothing per step leaves C)."""
+        from mujoco.batch import Batch
+
+        self.plants, self.law, self.S = list(plants), law, len(plants)
+        self.max_position_error, self.disturbances = max_position_error, list(disturbances)
+        first = self.plants[0]
+        self.h, self.index = first.model.opt.timestep, first.index
+        self.lagged = first.lagged
+        self.batch = Batch(first.model, nsim=self.S, nthread=nthread)
+        self.batch.set_models([p.model for p in self.plants])
+        self.qpos, self.qvel, self.act, self.ctrl, self.xfrc = (
+            self.batch.bind(name) for name in ("qpos", "qvel", "act", "ctrl", "xfrc_applied"))
+        data = mujoco.MjData(first.model)
+        command, states = law.initial_command(x0), law.params.initial_states()
+        for i, plant in enumerate(self.plants):       # the start a continuous run would take
+            plant.set_state(data, x0, command, states)
+            self.qpos[i], self.qvel[i], self.act[i] = data.qpos, data.qvel, data.act
+        bounds = [p.command_range() for p in self.plants]
+        self.low = np.array([b[0] for b in bounds]).T     # (2, S)
+        self.high = np.array([b[1] for b in bounds]).T
+        self.rotors = [p.index.actuators for p in self.plants]
+        self.gains = np.array([p.model.actuator_gainprm[ids, 0] for p, ids in zip(self.plants, self.rotors)])
+        self.body = first.model.body("vehicle").id
+        self.diverged_step = np.full(self.S, -1)
+        self.reasons = [""] * self.S
+        self.stats = TrackingStats(self.S)     # each sample's metrics over its counted steps
+        self.record = record
+        self.x_diverged = np.full((self.S, 6), np.nan)         # the state where each diverged
+        self.warned_diverged = np.zeros(self.S, dtype=bool)
+        self.native = None
+        if native is not False:
+            from planquad.sim.native import NativeBatchLaw
+            try:
+                self.native = NativeBatchLaw(self.batch, self.plants, law)
+                self.native.measure_into(self.stats, self.diverged_step, self.gains,
+                                         bound=max_position_error, lagged=self.lagged,
+                                         x_diverged=self.x_diverged, warned_diverged=self.warned_diverged)
+            except NativeUnavailable:
+                if native:
+                    raise
+
+    def run(self, n_steps: int, on_block: Callable[[SampledBlock], None], *, block_steps: int = 2000,
+            stop: Callable[[], bool] | None = None) -> str:
+        """Step every sample n_steps; "completed", or "interrupted" when stop() said so.
+
+        A sample that diverges (non-finite state, a MuJoCo warning, error beyond
+        max_position_error) keeps its steps before that point (alive) and a reason;
+        `stats` holds every sample's metrics over its counted steps.
+        """
+        losses = sorted({(round(loss.at / self.h), i, loss.rotor, loss.fraction)
+                         for i, d in enumerate(self.disturbances) for loss in d.rotor_losses()})
+        saved = [p.model.actuator_gainprm[ids, 0].copy() for p, ids in zip(self.plants, self.rotors)]
+        start = 0
+        try:
+            with captured_warnings():     # a warning marks its sample failed; not printed
+                while start < n_steps:
+                    if stop is not None and stop():
+                        return "interrupted"
+                    for step, i, rotor, fraction in losses:
+                        if step == start:     # blocks are cut at losses, so one starts exactly there
+                            model = self.plants[i].model
+                            model.actuator_gainprm[self.rotors[i][rotor - 1], 0] *= 1 - fraction
+                            self.gains[i, rotor - 1] *= 1 - fraction
+                    n = min(block_steps, n_steps - start, *(s - start for s, *_ in losses if s > start))
+                    table = self.law.tabulate(start * self.h, self.h, n, per_step=1)
+                    singular = singular_point(table, self.law.nominal)
+                    if singular is not None:
+                        n = singular[0]
+                        table = self.law.tabulate(start * self.h, self.h, n, per_step=1) if n else None
+                    if n:
+                        on_block(self._block(start, n, table))
+                    if singular is not None:
+                        for i in np.flatnonzero(self.diverged_step < 0):
+                            self.diverged_step[i], self.reasons[i] = start + n, singular[1]
+                    start += n
+                    if (self.diverged_step >= 0).all():
+                        break           # nothing left to fly
+        finally:
+            for plant, ids, gains in zip(self.plants, self.rotors, saved):
+                plant.model.actuator_gainprm[ids, 0] = gains
+        return "completed"
+
+    def _block(self, start: int, n: int, table: LawTable) -> SampledBlock:
+        S = self.S
+        x_seen_ref = np.broadcast_to(table.x_ref[:, :, None], (n, 6, S))     # (n, 6, S)
+        # The noise the continuous law would see at the step starts (half-step grid, even points).
+        noises = [None if (v := d.noise(2 * start, 2 * n - 1)) is None else v[::2] for d in self.disturbances]
+        noisy = any(noise is not None for noise in noises)
+        if noisy:
+            # e = (x + noise) − x_ref, computed as x − (x_ref − noise), as the continuous law does
+            x_seen_ref = np.stack([table.x_ref - (0.0 if v is None else v) for v in noises], axis=2)
+        forces = (np.stack([d.force(table.t) for d in self.disturbances], axis=2)
+                  if any(d.has_force for d in self.disturbances) else None)       # (n, 2, S)
+        adaptive = None if table.p_zdot is None else tuple(
+            np.ascontiguousarray(a) for a in (table.dx_ref_dg, table.du_ff_dg, table.p_zdot))
+        if self.native is not None and not self.record:
+            self._native_steps(start, n, table, x_seen_ref if noisy else table.x_ref, forces, adaptive, None)
+            return SampledBlock(start, table, None, None, None, None, None, self._explain(start, n, table))
+        X, U, CMD, ACT, warned = (buffer[:n] for buffer in self._buffers(n))
+        if self.native is not None:
+            self._native_steps(start, n, table, x_seen_ref if noisy else table.x_ref, forces, adaptive,
+                               ((X, U, CMD, ACT), warned))
+        else:
+            self._python_steps(n, table, x_seen_ref, forces, (X, U, CMD, ACT), warned)
+        applied = ACT if self.lagged else np.clip(CMD, self.low.T, self.high.T)
+        thrust, saturated = self.gains[None] * applied, (CMD < self.low.T) | (CMD > self.high.T)
+        if self.native is not None:     # judged and measured step by step in C
+            alive = self._explain(start, n, table)
+        else:
+            alive = self._judge(start, table, X, warned)
+            self.stats.update_arrays(X, table.x_ref, saturated, thrust, alive)
+        return SampledBlock(start, table, X, U, CMD, thrust, saturated, alive)
+
+    def _native_steps(self, start: int, n: int, table: LawTable, x_ref: np.ndarray,
+                      forces: np.ndarray | None, adaptive: tuple | None, records: tuple | None) -> None:
+        """n steps with the law, the verdicts and the metrics in C; records ((x, u, cmd, act),
+        warned) filled when given."""
+        self.native.set_block(start, table.x_ref)
+        self.native.load(low=np.ascontiguousarray(self.low), high=np.ascontiguousarray(self.high),
+                         x_ref=np.ascontiguousarray(x_ref), u_ff=np.ascontiguousarray(table.u_ff),
+                         K=np.ascontiguousarray(table.K),
+                         force=None if forces is None else np.ascontiguousarray(forces),
+                         records=None if records is None else records[0],
+                         warned=None if records is None else records[1], adaptive=adaptive)
+        for k in range(n):
+            self.native.step(k)
+            self.batch.step()
+
+    def _buffers(self, n: int) -> tuple[np.ndarray, ...]:
+        """The block's records x, u, cmd, act, warned, reused from block to block (each block
+        is handed on, and consumed or copied, before the next one is stepped)."""
+        if getattr(self, "_records", None) is None or len(self._records[0]) < n:
+            S = self.S
+            self._records = (np.empty((n, S, 6)), np.empty((n, S, 2)), np.empty((n, S, 2)),
+                             np.empty((n, S, 2)), np.empty((n, S), dtype=bool))
+        return self._records
+
+    def _python_steps(self, n: int, table: LawTable, x_seen_ref: np.ndarray, forces: np.ndarray | None,
+                      records: tuple, warned: np.ndarray) -> None:
+        """n steps of the law in numpy (the reference the native step is held to, bit for bit)."""
+        X, U, CMD, ACT = records
+        index, params = self.index, self.law.params
+        rotor_act = self.plants[0].rotor_act_index() if self.lagged else None
+        state_act = self.plants[0].controller_act_index()
+        adaptive = table.p_zdot is not None
+        for k in range(n):
+            x = np.concatenate((self.qpos, self.qvel), axis=1)[:, index.state].T      # (6, S)
+            extra = {} if not adaptive else {"dx_ref_dg": table.dx_ref_dg[k], "du_ff_dg": table.du_ff_dg[k],
+                                             "p_zdot": table.p_zdot[k]}
+            u, cmd, zdot = law_step(params, x, self.act[:, state_act].T, x_ref=x_seen_ref[k],
+                                    u_ff=table.u_ff[k], K=table.K[k], low=self.low, high=self.high, **extra)
+            self.ctrl[:, index.actuators] = cmd.T
+            self.ctrl[:, index.controller] = zdot.T
+            if forces is not None:
+                self.xfrc[:, self.body, 0], self.xfrc[:, self.body, 2] = forces[k]
+            X[k], U[k], CMD[k] = x.T, u.T, cmd.T
+            ACT[k] = self.act[:, rotor_act] if self.lagged else 0.0
+            # Raised by a step before k; the whole array first, as it is almost always clean.
+            warnings = self.batch.warning
+            warned[k] = warnings[:, :, 0].any(axis=1) if np.count_nonzero(warnings) else False
+            self.batch.step()
+
+    def _judge(self, start: int, table: LawTable, X: np.ndarray, warned: np.ndarray) -> np.ndarray:
+        """alive (n, S): the steps before each sample's first bad one (planquad.sim.verdict);
+        marks the samples that diverge here, with the reason.
+
+        Judged once per block from the recorded states: a sample goes on being stepped after
+        it fails (its later steps do not count), so the verdict need not wait on every step.
+        """
+        first = first_bad(X, table.x_ref, self.max_position_error, warned)     # (S,)
+        first = np.where(self.diverged_step < 0, first, 0)                   # dead before the block
+        for i in np.flatnonzero((self.diverged_step < 0) & (first < len(X))):
+            k = first[i]
+            self.diverged_step[i] = start + k
+            self.reasons[i] = self._reason(X[k, i], table.x_ref[k], warned[k, i], table.t[k], i)
+        return np.arange(len(X))[:, None] < first[None, :]
+
+    def _explain(self, start: int, n: int, table: LawTable) -> np.ndarray:
+        """alive (n, S) from the verdicts the native step gave, and the reasons of those given
+        in this block (from the state it kept where each diverged)."""
+        for i in np.flatnonzero((self.diverged_step >= start) & (self.diverged_step < start + n)):
+            if not self.reasons[i]:
+                k = self.diverged_step[i] - start
+                self.reasons[i] = self._reason(self.x_diverged[i], table.x_ref[k], self.warned_diverged[i],
+                                               table.t[k], i)
+        return (self.diverged_step < 0) | (start + np.arange(n)[:, None] < self.diverged_step)
+
+    def _reason(self, x: np.ndarray, x_ref: np.ndarray, warned: bool, t: float, i: int) -> str:
+        warning = None
+        if warned:
+            names = ", ".join(WARNINGS[w] for w in np.flatnonzero(self.batch.warning[i, :, 0]))
+            warning = f"MuJoCo warning: {names} in the step before t = {t:.4f} s"
+        return reason(x, x_ref, t, self.max_position_error, warning=warning)
+
+
+def simulate_sampled(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
+                     max_position_error: float, sink: Callable[[StepBlock], None],
+                     block_steps: int = 2000, stop: Callable[[], bool] | None = None,
+                     disturbances: Disturbances = Disturbances(), native=None) -> Outcome:
+    """sim.simulate's contract with the law sampled at each step's start (a SampledLoop of one)."""
+    loop = SampledLoop([plant], law, x0, max_position_error=max_position_error,
+                       disturbances=[disturbances], native=native)
+    kind = "python" if loop.native is None else "native"
+    done = 0
+
+    def hand_on(block: SampledBlock) -> None:
+        nonlocal done
+        k = int(block.alive[:, 0].sum())     # the counted steps are a prefix of the block
+        done = block.start + k
+        if k:
+            sink(step_block(block, 0, k))
+
+    status = loop.run(n_steps, hand_on, block_steps=block_steps, stop=stop)
+    if loop.diverged_step[0] >= 0:
+        return Outcome("diverged", int(loop.diverged_step[0]), loop.reasons[0], kind)
+    if status == "interrupted":
+        return Outcome("interrupted", done, "interrupted", kind)
+    return Outcome("completed", n_steps, "", kind)
+
+
+def engine_for(sampling: str) -> Callable[..., Outcome]:
+    """The engine of a controller.sampling: "continuous" (simulate) or "step" (simulate_sampled)."""
+    return simulate_sampled if sampling == "step" else simulate
+
+
+def step_block(block: SampledBlock, sample: int, k: int) -> StepBlock:
+    """The first k steps of one sample as the StepBlock a log records (copies: the loop
+    reuses its buffers for the next block while a logging thread still writes this one)."""
+    table = block.table
+    return StepBlock(t=table.t[:k], x=block.x[:k, sample].copy(), x_ref=table.x_ref[:k],
+                     flat_X=table.flat[:k, 0], flat_Z=table.flat[:k, 1], u_ff=table.u_ff[:k],
+                     u=block.u[:k, sample].copy(), thrust_cmd=block.cmd[:k, sample].copy(),
+                     thrust=block.thrust[:k, sample],
+                     saturated=block.saturated[:k, sample].astype(float), kappa_plus=table.kappa[:k])

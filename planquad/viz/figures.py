@@ -1,0 +1,316 @@
+"""Plots of run logs: the paper's Figs. 2–6 drawn from one or more MCAP logs.
+
+Every curve is a logged series, plotted at every step (no decimation: Agg draws
+two 20 000-step logs in a few seconds, and a stride could hide a thrust spike).
+The one derived series is the feedforward thrust of eq. (6), F = mix(ℓ) u_ff, with
+the nominal arm ℓ recovered from the log itself (see `nominal_arm`). Several logs
+overlay on the same axes, one colour per log: plant or total input solid,
+reference or feedforward dashed.
+
+Figures are `matplotlib.figure.Figure` objects with no pyplot and no GUI backend,
+so nothing here needs a display and no global figure state is kept.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import pathlib
+from collections.abc import Sequence
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from planquad.errors import LogError, PlanquadError, PlotError
+from planquad.logs.provenance import nominal_vehicle
+from planquad.logs.reader import RunLog, open_log
+from planquad.vehicle.mixer import thrust_from_input
+from planquad.vehicle.params import Vehicle
+
+DPI = 150
+MET_MIN_ERROR = 1e-6   # m: below it the met perturbation gain is not drawn
+MIX_TOLERANCE = 1e-9   # relative residual of u2 = ℓ (F1 − F2) above which thrust_cmd is no pure mix
+# file stem: the paper's figure and what it shows (the figure's title)
+FIGURES = {
+    "fig2_reference": "Fig. 2: reference states and reference path in the X–Z plane",
+    "fig3_feedforward": "Fig. 3: feedforward inputs and feedforward thrusts",
+    "fig4_output": "Figs. 4, 5 (left): output response, plant vs reference",
+    "fig5_tracking_error": "Figs. 4, 5 (right): output tracking error e = x − x_ref",
+    "fig6_feedback_vs_feedforward": "Fig. 6: total (feedback + feedforward) vs feedforward thrust",
+    "fig7_lyapunov_margin": "§4, eq. (40): certified margin κ⁺ vs the perturbation the run met",
+}
+STATE_LABELS = ("X [m]", "Ẋ [m/s]", "Z [m]", "Ż [m/s]", "θ [rad]", "θ̇ [rad/s]")
+
+
+@dataclasses.dataclass(frozen=True)
+class PlotLog:
+    """One log ready to plot: its data, the legend label, and the nominal arm ℓ (m)."""
+
+    path: pathlib.Path
+    label: str
+    log: RunLog
+    arm: float
+
+    @property
+    def recovered(self) -> int | None:
+        """Steps read from a truncated log (no summary: the run was killed); None if complete."""
+        return len(self.log.steps) if self.log.summary is None else None
+
+
+@dataclasses.dataclass(frozen=True)
+class PlotResult:
+    """What `plot_logs` did: the PNGs written, in `FIGURES` order, and the logs drawn."""
+
+    written: tuple[pathlib.Path, ...]
+    logs: tuple[PlotLog, ...]
+
+    @property
+    def notes(self) -> list[str]:
+        """One line per truncated log, for the command to print."""
+        return [f"{p.path}: truncated log (no summary), recovered {p.recovered} steps"
+                for p in self.logs if p.recovered is not None]
+
+
+def nominal_arm(log: RunLog, source: str) -> float:
+    """The arm ℓ the controller mixed with (eq. 6), in m, read from the log's own data.
+
+    The log holds u and thrust_cmd = mix(ℓ) u (eq. 6), so F1 − F2 = u2/ℓ at every
+    step: ℓ is the least-squares fit over the steps with F1 ≠ F2 (large moments
+    weigh most, where rounding matters least). That is the arm actually used,
+    whatever the files say. If no step commanded a moment, or the fit does not
+    hold (thrusts that are not a pure mix of u), ℓ is the scenario's nominal arm,
+    found as `planquad run` found it: the scenario attachment over the MJCF defaults.
+    """
+    steps = log.steps
+    d, m = steps.thrust_cmd[:, 0] - steps.thrust_cmd[:, 1], steps.u[:, 1]
+    ok = np.isfinite(d) & np.isfinite(m) & (d != 0.0)
+    if ok.any():
+        arm = float(np.dot(m[ok], m[ok]) / np.dot(m[ok], d[ok]))
+        if np.max(np.abs(m[ok] - arm * d[ok])) <= MIX_TOLERANCE * np.max(np.abs(m[ok])):
+            return arm
+    return _scenario_arm(log, source)
+
+
+def _scenario_arm(log: RunLog, source: str) -> float:
+    from planquad.scenario.loader import parse_scenario
+    from planquad.sim.plant import default_vehicle        # imports mujoco: only when needed
+    text = log.attachments.get("scenario.yaml")
+    if text is None:
+        raise PlotError(f"{source}: the thrusts do not show the arm and there is no scenario.yaml "
+                        f"attachment; expected a log written by `planquad run`")
+    try:
+        return parse_scenario(text.decode(), source=f"{source}:scenario.yaml",
+                              defaults=default_vehicle()).model.arm
+    except PlanquadError as error:
+        raise PlotError(f"{source}: its scenario attachment does not parse: {error}") from None
+
+
+def _read(path: pathlib.Path) -> RunLog:
+    try:
+        log = open_log(path)
+    except LogError as error:
+        raise PlotError(str(error)) from None
+    if len(log.steps) == 0:
+        raise PlotError(f"{path}: no /planquad/step messages; expected a log written by `planquad run`")
+    return log
+
+
+def load_logs(paths: Sequence[str | os.PathLike], *,
+              labels: Sequence[str] | None = None) -> list[PlotLog]:
+    """Read every log (all before any plotting, so a bad one fails fast) and label it:
+    `labels` if given, else the scenario name, with the file name added where two agree."""
+    paths = [pathlib.Path(p) for p in paths]
+    if not paths:
+        raise PlotError("no logs given; expected one or more MCAP files")
+    if labels is not None and len(labels) != len(paths):
+        raise PlotError(f"labels: expected one per log ({len(paths)}), got {len(labels)}")
+    logs = [_read(p) for p in paths]
+    if labels is None:
+        names = [log.metadata.get("planquad", {}).get("scenario")
+                 or (log.summary or {}).get("scenario") or p.stem for p, log in zip(paths, logs)]
+        labels = [f"{n} ({p.name})" if names.count(n) > 1 else n for n, p in zip(names, paths)]
+    return [PlotLog(p, label, log, nominal_arm(log, str(p)))
+            for p, label, log in zip(paths, labels, logs)]
+
+
+def _thrust_ff(p: PlotLog) -> np.ndarray:
+    """Feedforward rotor thrusts [F1, F2] of eq. (6) with the nominal arm, N. Shape (n, 2)."""
+    return thrust_from_input(p.log.steps.u_ff, p.arm)
+
+
+def _status(p: PlotLog) -> str | None:
+    """What a reader must know before trusting the curves: a cut or failed run."""
+    if p.recovered is not None:
+        return f"{p.label}: truncated log, recovered {p.recovered} steps"
+    outcome = p.log.summary.get("outcome", "completed")
+    return None if outcome == "completed" else f"{p.label}: {outcome} after {len(p.log.steps)} steps"
+
+
+def _figure(name: str, logs: Sequence[PlotLog], size: tuple[float, float]) -> Figure:
+    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
+    notes = [note for note in map(_status, logs) if note]
+    fig.suptitle("\n".join([FIGURES[name], *notes]))
+    return fig
+
+
+def _subplots(fig: Figure, rows: int, cols: int, **grid) -> np.ndarray:
+    axes = fig.subplots(rows, cols, squeeze=False, **grid).ravel()
+    for ax in axes:
+        ax.grid(True, alpha=0.4)
+    return axes
+
+
+def _path_axes(ax):
+    ax.set(xlabel="X [m]", ylabel="Z [m]", title="X–Z path")
+    ax.set_aspect("equal", adjustable="datalim")
+
+
+def _fig2_reference(logs, styles) -> Figure:
+    fig = _figure("fig2_reference", logs, (13, 8))
+    grid = fig.add_gridspec(3, 3)     # states in two columns, the path the full height beside
+    state_axes = [fig.add_subplot(grid[i // 2, i % 2]) for i in range(6)]
+    path_ax = fig.add_subplot(grid[:, 2])
+    for ax in fig.axes:
+        ax.grid(True, alpha=0.4)
+    for p, st in zip(logs, styles):
+        s = p.log.steps
+        for i, ax in enumerate(state_axes):
+            ax.plot(s.t, s.x_ref[:, i], "--", **st, label=f"{p.label} reference")
+        path_ax.plot(s.x_ref[:, 0], s.x_ref[:, 2], "--", **st, label=f"{p.label} reference")
+    for ax, ylabel in zip(state_axes, STATE_LABELS):
+        ax.set(xlabel="t [s]", ylabel=ylabel, title=f"reference {ylabel.split()[0]}")
+    _path_axes(path_ax)
+    path_ax.legend(fontsize="small")
+    return fig
+
+
+def _fig3_feedforward(logs, styles) -> Figure:
+    fig = _figure("fig3_feedforward", logs, (11, 6.5))
+    axes = _subplots(fig, 2, 2)
+    for p, st in zip(logs, styles):
+        s, f_ff = p.log.steps, _thrust_ff(p)
+        for ax, y in zip(axes, (s.u_ff[:, 0], s.u_ff[:, 1], f_ff[:, 0], f_ff[:, 1])):
+            ax.plot(s.t, y, "--", **st, label=f"{p.label} feedforward (ℓ = {p.arm:.6g} m)")
+    for ax, (ylabel, title) in zip(axes, (("F_z [N]", "feedforward net force u1,ff"),
+                                          ("M_y [N·m]", "feedforward torque u2,ff"),
+                                          ("F1 [N]", "feedforward thrust, rotor 1 (eq. 6)"),
+                                          ("F2 [N]", "feedforward thrust, rotor 2 (eq. 6)"))):
+        ax.set(xlabel="t [s]", ylabel=ylabel, title=title)
+    axes[0].legend(fontsize="small")
+    return fig
+
+
+def _fig4_output(logs, styles) -> Figure:
+    fig = _figure("fig4_output", logs, (15, 4.8))
+    axes = _subplots(fig, 1, 3, width_ratios=(1.3, 1.3, 1))
+    for p, st in zip(logs, styles):
+        s = p.log.steps
+        plant = ((s.t, s.x[:, 0]), (s.t, s.x[:, 2]), (s.x[:, 0], s.x[:, 2]))
+        reference = ((s.t, s.x_ref[:, 0]), (s.t, s.x_ref[:, 2]), (s.x_ref[:, 0], s.x_ref[:, 2]))
+        for ax, xy, xy_ref in zip(axes, plant, reference):
+            ax.plot(*xy, "-", **st, label=p.label)
+            ax.plot(*xy_ref, "--", **st, alpha=0.7, label=f"{p.label} reference")
+    axes[0].set(xlabel="t [s]", ylabel="X [m]", title="output X")
+    axes[1].set(xlabel="t [s]", ylabel="Z [m]", title="output Z")
+    _path_axes(axes[2])
+    axes[0].legend(fontsize="small")
+    return fig
+
+
+def _fig5_tracking_error(logs, styles) -> Figure:
+    fig = _figure("fig5_tracking_error", logs, (10, 7.5))
+    axes = _subplots(fig, 3, 1, sharex=True)
+    for p, st in zip(logs, styles):
+        s = p.log.steps
+        for ax, i in zip(axes, (0, 2, 4)):
+            ax.plot(s.t, s.x[:, i] - s.x_ref[:, i], **st, label=p.label)
+    for ax, ylabel in zip(axes, ("e_X [m]", "e_Z [m]", "e_θ [rad]")):
+        ax.set(ylabel=ylabel)
+    axes[-1].set(xlabel="t [s]")
+    axes[0].legend(fontsize="small")
+    return fig
+
+
+def _fig6_feedback_vs_feedforward(logs, styles) -> Figure:
+    fig = _figure("fig6_feedback_vs_feedforward", logs, (10, 6.5))
+    axes = _subplots(fig, 2, 1, sharex=True)
+    for p, st in zip(logs, styles):
+        s, f_ff = p.log.steps, _thrust_ff(p)
+        for k, ax in enumerate(axes):
+            ax.plot(s.t, s.thrust_cmd[:, k], "-", **st, label=f"{p.label} total (commanded)")
+            ax.plot(s.t, f_ff[:, k], "--", **st, alpha=0.7, label=f"{p.label} feedforward")
+            ax.set(ylabel=f"F{k + 1} [N]", title=f"rotor {k + 1}")
+    axes[-1].set(xlabel="t [s]")
+    axes[0].legend(fontsize="small")
+    return fig
+
+
+def _nominal(p: PlotLog) -> Vehicle:
+    """The nominal model of the log's law (its metadata), else the unit vehicle with its arm."""
+    return nominal_vehicle(p.log) or Vehicle(1.0, 1.0, 1.0, p.arm)
+
+
+def _fig7_lyapunov_margin(logs, styles) -> Figure:
+    from planquad.controllers.margin import met_perturbation
+
+    fig = _figure("fig7_lyapunov_margin", logs, (10, 5))
+    ax = _subplots(fig, 1, 1)[0]
+    for p, st in zip(logs, styles):
+        s = p.log.steps
+        if len(s) > 2:
+            met = met_perturbation(s.t, s.x, s.x_ref, s.u, s.u_ff, _nominal(p))
+            # Where the error is at rounding level (Case A) the ratio says nothing.
+            met[np.hypot(*(s.x - s.x_ref)[:, [0, 2]].T) < MET_MIN_ERROR] = np.nan
+            ax.plot(s.t, met, ":", **st, label=f"{p.label} κ met (from the log)")
+        if np.isfinite(s.kappa_plus).any():
+            ax.plot(s.t, s.kappa_plus, "-", **st, label=f"{p.label} κ⁺ certified (eq. 40)")
+    ax.set(xlabel="t [s]", ylabel="perturbation gain ‖D‖/‖Δx‖ [1/s]", yscale="log")
+    ax.legend(fontsize="small")
+    return fig
+
+
+def build_figures(logs: Sequence[PlotLog]) -> dict[str, Figure]:
+    """The five figures, keyed by `FIGURES` stem. Axes, in `fig.axes` order:
+
+    fig2: the six reference states x_ref[:, 0..5] vs t, then the path (X_d, Z_d);
+    fig3: u_ff F_z, u_ff M_y, feedforward F1, F2 vs t;
+    fig4: X, Z vs t (plant, reference), then the path (plant, reference);
+    fig5: e_X, e_Z, e_θ vs t (x − x_ref at indices 0, 2, 4);
+    fig6: rotor 1, rotor 2: thrust_cmd (solid) and feedforward thrust (dashed) vs t;
+    fig7: κ met (dotted, planquad.margin.met_perturbation) and the logged κ⁺ (solid) vs t.
+    Lines are labelled with the log's label; reference and feedforward lines add
+    " reference" or " feedforward" and are dashed. Every line holds every step.
+    """
+    # One colour per log; earlier logs drawn wider, so curves that coincide (the same
+    # reference in Cases A and B) still show both colours.
+    n = len(logs)
+    styles = [{"color": f"C{i % 10}", "lw": 1.5 + (n - 1 - i) / max(1, n - 1)} for i in range(n)]
+    return {name: draw(logs, styles) for name, draw in zip(FIGURES, (
+        _fig2_reference, _fig3_feedforward, _fig4_output, _fig5_tracking_error,
+        _fig6_feedback_vs_feedforward, _fig7_lyapunov_margin))}
+
+
+def plot_logs(log_paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *,
+              force: bool = False, labels: Sequence[str] | None = None) -> PlotResult:
+    """Write the five figures (`FIGURES`) of the logs, overlaid, as PNGs in out_dir.
+
+    out_dir is created if missing. Nothing is written unless every log reads and
+    no PNG would be overwritten (or force is set). Raises PlotError (exit code 2).
+    """
+    out = pathlib.Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise PlotError(f"{out}: exists and is not a directory; give a folder for the PNGs")
+    targets = [out / f"{name}.png" for name in FIGURES]
+    existing = [str(t) for t in targets if t.exists()]
+    if existing and not force:
+        more = f" (and {len(existing) - 1} more)" if len(existing) > 1 else ""
+        raise PlotError(f"{existing[0]}{more}: exists; pass --force to overwrite, or -o another folder")
+    logs = load_logs(log_paths, labels=labels)
+    figures = build_figures(logs)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for target, fig in zip(targets, figures.values()):
+            fig.savefig(target, dpi=DPI)
+    except OSError as error:
+        raise PlotError(f"{error.filename or out}: cannot write the plot ({error.strerror})") from None
+    return PlotResult(written=tuple(targets), logs=tuple(logs))

@@ -1,0 +1,41 @@
+"""The pre-flight figure (`planquad check --plot`): the checked quantities over time with their limits."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planquad.reference.feasibility import margin_series
+
+PLOT_POINTS = 2000
+
+
+def plot_margins(scenario, path) -> None:
+    """The checked quantities over time with their limits, as a PNG."""
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    t = np.linspace(0.0, scenario.duration, PLOT_POINTS)
+    series = margin_series(t, scenario.trajectory.flat(t, 4), scenario.model)
+    figure = Figure(figsize=(10, 9), dpi=120)
+    axes = figure.subplots(4, 1, sharex=True)
+    for r, color in (("F1", "tab:red"), ("F2", "tab:blue")):
+        axes[0].plot(t, series[r], color=color, label=f"rotor {r[1]}")
+        axes[3].plot(t, np.gradient(series[r], t), color=color, label=f"rotor {r[1]}")
+    axes[0].axhline(0.0, color="k", lw=0.8, ls="--", label="0 (no pulling)")
+    if scenario.actuator is not None and scenario.actuator.limited:
+        axes[0].axhline(scenario.actuator.thrust_max, color="k", ls=":", label="thrust_max")
+    axes[1].plot(t, np.degrees(series["theta"]), label="theta_ref")
+    for bound in (-90, 90):
+        axes[1].axhline(bound, color="k", ls="--", lw=0.8)
+    axes[2].plot(t, series["margin"], label="Zddot_d + g")
+    axes[2].axhline(0.0, color="k", ls="--", lw=0.8, label="free fall")
+    for ax, label in zip(axes, ("feedforward thrust [N]", "theta_ref [deg]", "free-fall margin [m/s²]",
+                                "thrust rate [N/s]")):
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.4)
+        ax.legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    figure.suptitle(f"planquad check: {scenario.name}")
+    figure.tight_layout()
+    figure.savefig(path)

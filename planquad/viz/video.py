@@ -1,0 +1,285 @@
+"""Videos of logged runs: the vehicle flying its logged states, rendered headless.
+
+Only the log is read: the model exactly as simulated (the `model.mjb` attachment)
+and the plant's state x at each step, put into qpos and pushed through
+`mj_kinematics`. Nothing is re-simulated and no control callback may be installed.
+
+MuJoCo picks its OpenGL backend from `MUJOCO_GL` when it is first imported, so this
+module sets `egl` (headless, also on CPU-only machines through Mesa) unless the
+user chose one, and must be imported before anything imports mujoco: the CLI
+imports it first. If mujoco was already imported with another backend, rendering
+still tries it.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+# Too late if mujoco is loaded already: it then keeps the backend it chose (say so on failure).
+_GL_CHOSEN_LATE = "mujoco" in sys.modules and "MUJOCO_GL" not in os.environ
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import dataclasses  # noqa: E402  (MUJOCO_GL must be set before mujoco loads)
+import math  # noqa: E402
+import numbers  # noqa: E402
+import pathlib  # noqa: E402
+import time  # noqa: E402
+
+from planquad.errors import GLUnavailable, LogError, OutputError, RenderError, RenderSizeError  # noqa: E402
+
+def _gl_error(what: str, error: BaseException) -> GLUnavailable:
+    reason = (str(error).strip().splitlines() or [""])[-1]
+    late = (" mujoco was imported before planquad.viz.video, so MuJoCo did not see MUJOCO_GL=egl;"
+            " import planquad.viz.video first or set MUJOCO_GL in the environment." if _GL_CHOSEN_LATE
+            else "")
+    return GLUnavailable(
+        f"{what} (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}): {type(error).__name__}: "
+        f"{reason}.{late} Render headless with MUJOCO_GL=egl (GPU or Mesa) or MUJOCO_GL=osmesa "
+        "(software), set before Python starts; on Debian/Ubuntu install them with "
+        "`apt-get install libegl1 libegl-mesa0 libgl1` (egl) or `apt-get install libosmesa6` (osmesa)")
+
+
+try:
+    import mujoco  # noqa: E402
+except Exception as _error:  # a bad MUJOCO_GL or a missing GL library fails mujoco's import itself
+    raise _gl_error("cannot load MuJoCo's OpenGL backend", _error) from _error
+
+import imageio_ffmpeg  # noqa: E402
+import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+from planquad.logs.reader import open_log  # noqa: E402
+from planquad.sim.plant import JOINTS, model_from_mjb  # noqa: E402
+
+PATH_SEGMENTS = 300          # the reference is drawn as at most this many line segments
+VIEW_MARGIN = 1.15           # the view spans the path's box (plus the vehicle) and 15 %
+PAN_FRACTION = 0.875         # the view pans to keep the vehicle in this part of it: the camera
+                             # looks down, so the top corners sit nearer and spread ~8 % wider
+ELEVATION = -10.0            # deg: the camera looks along +y, a little down to show the rotors
+LABEL_PX = (8, 24)           # the time's text: its anchor (lower left), pixels from top left
+PATH_RGBA = np.array([0.1, 0.65, 0.2, 1.0], np.float32)
+MARKER_RGBA = np.array([0.1, 0.65, 0.2, 0.5], np.float32)
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderResult:
+    """What `render_log` wrote and how fast."""
+
+    path: pathlib.Path
+    frames: int
+    video_seconds: float     # frames / fps
+    wall_time: float         # s, the whole call (reading the log, rendering, encoding)
+    frames_per_second: float  # frames / wall_time
+
+
+def frame_times(t_start: float, t_end: float, fps: float) -> np.ndarray:
+    """Frame k is at t_start + k/fps, k = 0 .. floor((t_end - t_start)·fps) - 1.
+
+    The endpoint is excluded, so the video lasts exactly frames/fps = t_end - t_start
+    when that is a whole number of frames. Shape (n,).
+    """
+    n = math.floor((t_end - t_start) * fps + 1e-9)  # 1e-9: (2.0 - 0.0) * 10 may read 19.999…
+    return t_start + np.arange(n) / fps
+
+
+def step_indices(t_steps: np.ndarray, times: np.ndarray, timestep: float) -> np.ndarray:
+    """For each time (n,), the index into t_steps (m,) of the last step at or before it.
+
+    A time within 1e-6 steps of a step's time counts as that step (t = i·h in floats).
+    """
+    return np.searchsorted(t_steps, times + 1e-6 * timestep, side="right") - 1
+
+
+def camera_lookat(center: np.ndarray, half: np.ndarray, vehicle_xz: np.ndarray,
+                  radius: float) -> np.ndarray:
+    """The view's centre for each frame: `center` (2,) unless the vehicle at vehicle_xz
+    (n, 2), of radius `radius`, would leave the inner PAN_FRACTION of the view of
+    half-size `half` (2,); then the view pans just enough to keep it there. Shape (n, 2)."""
+    slack = np.maximum(PAN_FRACTION * half - radius, 0.0)
+    vehicle = np.where(np.isfinite(vehicle_xz), vehicle_xz, center)  # a diverged NaN state: hold
+    return np.clip(center, vehicle - slack, vehicle + slack)
+
+
+def _framing(path_xz: np.ndarray, radius: float, aspect: float, fovy_deg: float):
+    """Centre (2,), view half-size at y = 0 (2,) and camera distance that show the
+    path (k, 2) plus the vehicle's radius, with margin, in a view width/height = aspect."""
+    finite = path_xz[np.all(np.isfinite(path_xz), axis=1)]
+    lo, hi = finite.min(axis=0) - radius, finite.max(axis=0) + radius
+    tan = math.tan(math.radians(fovy_deg) / 2)  # the free camera's fovy is vertical
+    half_z = max((hi[1] - lo[1]) / 2, (hi[0] - lo[0]) / 2 / aspect) * VIEW_MARGIN
+    return (lo + hi) / 2, np.array([half_z * aspect, half_z]), half_z / tan
+
+
+def _load(log_path):
+    """The log's model (its MJB, as simulated) and steps; RenderError for what to fix."""
+    try:
+        log = open_log(log_path, need=("model.mjb",))
+    except LogError as error:
+        raise RenderError(str(error)) from None
+    if len(log.steps) == 0:
+        raise RenderError(f"{log_path}: the log holds no steps; nothing to render")
+    return model_from_mjb(log.attachments["model.mjb"]), log.steps
+
+
+def _check_output(out_path: pathlib.Path, force: bool) -> None:
+    if out_path.is_dir():
+        raise OutputError(f"{out_path}: is a folder; give the video's file name, e.g. run.mp4")
+    if out_path.exists() and not force:
+        raise OutputError(f"{out_path}: exists; pass --force to overwrite it")
+    if not out_path.parent.is_dir():
+        raise OutputError(f"{out_path}: folder {out_path.parent} does not exist; create it first")
+
+
+def _check_size(width: int, height: int) -> None:
+    for name, value in (("width", width), ("height", height)):
+        if not isinstance(value, numbers.Integral) or value < 2 or value % 2:
+            raise RenderSizeError(f"{name}: expected an even number of pixels >= 2 (H.264 in "
+                                  f"yuv420p halves the colour planes), got {value!r}")
+
+
+def _require_no_callback() -> None:
+    if mujoco.get_mjcb_control() is not None:
+        raise RenderError("a MuJoCo control callback is installed (a run in progress?); a log "
+                          "renders from its states with no controller: uninstall it with "
+                          "mujoco.set_mjcb_control(None)")
+
+
+def _frame_range(t_steps: np.ndarray, h: float, t_start, t_end, fps: float) -> np.ndarray:
+    """The frame times (n,) for [t_start, t_end], checked against the log's
+    [t_0, t_last + h]; None means the log's end."""
+    span = (float(t_steps[0]), float(t_steps[-1]) + h)
+    t0 = span[0] if t_start is None else float(t_start)
+    t1 = span[1] if t_end is None else float(t_end)
+    if not (span[0] - 1e-6 * h <= t0 < t1 <= span[1] + 1e-6 * h):
+        raise RenderError(f"time range [{t0:g}, {t1:g}] s: expected t_start < t_end within the "
+                          f"log's [{span[0]:g}, {span[1]:g}] s")
+    times = frame_times(t0, t1, fps)
+    if len(times) == 0:
+        raise RenderError(f"time range [{t0:g}, {t1:g}] s is shorter than one frame at {fps:g} fps")
+    return times
+
+
+def _add_path(scene: mujoco.MjvScene, points: np.ndarray, marker: np.ndarray, radius: float,
+              label: str, label_pos: np.ndarray) -> None:
+    """Append the reference line through points (k, 3), a marker at `marker` (3,) and
+    the text `label` at label_pos (3,) to the scene's user geoms (after mjv_updateScene
+    filled in the model's): k + 1 geoms, for which `_renderer` made room."""
+    eye3, zero3 = np.eye(3).ravel(), np.zeros(3)
+    for a, b in zip(points[:-1], points[1:]):
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, zero3, zero3, eye3, PATH_RGBA)
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, 3.0, a, b)  # width in pixels
+        scene.ngeom += 1
+    geom = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, 0.06 * radius), marker,
+                        eye3, MARKER_RGBA)
+    scene.ngeom += 1
+    # mjr_render writes every geom's label, also an invisible one's: the time overlay,
+    # without reaching into the Renderer's private GL context for mjr_overlay.
+    geom = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_NONE, zero3, label_pos, eye3, PATH_RGBA)
+    geom.label = label
+    scene.ngeom += 1
+
+
+def _view(model: mujoco.MjModel, steps, x: np.ndarray, aspect: float):
+    """The reference path (k, 3) at y = 0, each frame's lookat (n, 2) for the vehicle
+    states x (n, 6), the view's half-size (2,), the camera distance and the vehicle's
+    radius (its geoms' farthest point from the body frame, from the model)."""
+    own = model.geom_bodyid == model.body("vehicle").id
+    radius = float(np.max(np.linalg.norm(model.geom_pos[own], axis=1) + model.geom_rbound[own]))
+    sub = np.unique(np.linspace(0, len(steps) - 1, PATH_SEGMENTS + 1).round().astype(int))
+    path_xz = steps.x_ref[sub][:, [0, 2]]                          # (k, 2)
+    center, half, distance = _framing(path_xz, radius, aspect, model.vis.global_.fovy)
+    lookat = camera_lookat(center, half, x[:, [0, 2]], radius)
+    return np.insert(path_xz, 1, 0.0, axis=1), lookat, half, distance, radius
+
+
+def _renderer(model: mujoco.MjModel, width: int, height: int, n_user_geoms: int) -> mujoco.Renderer:
+    """A Renderer for width x height; GLUnavailable, with the fix, when GL does not start."""
+    # Why: on a CPU (Mesa llvmpipe) the default 4096² shadow map and the 4x multisampled
+    # buffer cost about three quarters of each frame; a planar view needs neither.
+    model.vis.quality.shadowsize = 0
+    model.vis.quality.offsamples = 0
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    try:
+        # mjv_updateScene adds decor (the skybox, ...) to the model's geoms: room for 32.
+        return mujoco.Renderer(model, height, width, max_geom=model.ngeom + n_user_geoms + 32)
+    except Exception as error:  # the backend's own type: ImportError, FatalError, EGL errors
+        raise _gl_error(f"cannot create an OpenGL context for {width}x{height}", error) from error
+
+
+def _label_offset(half: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Where the time's text goes, relative to lookat (3,): LABEL_PX from the top left,
+    in the image plane through lookat (there the view spans exactly ±half (2,)). The
+    text has a fixed size in pixels, so its anchor is placed in pixels."""
+    right = (2 * LABEL_PX[0] / width - 1) * half[0]
+    up = (1 - 2 * LABEL_PX[1] / height) * half[1]
+    el = math.radians(ELEVATION)
+    return np.array([right, -math.sin(el) * up, math.cos(el) * up])  # camera up: (0, -sin, cos)
+
+
+def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: float = 30.0,
+               t_start: float | None = None, t_end: float | None = None, force: bool = False,
+               progress: bool = True) -> RenderResult:
+    """Render the log's run to an H.264 MP4 (yuv420p) at out_path.
+
+    Frames: see `frame_times`; each shows the last logged step at or before its time.
+    Defaults span the whole log, [t_0, t_last + h] (h the model's timestep). The file
+    is an MP4 whatever its name, written beside out_path under a temporary name and
+    renamed when complete. Sizes beyond the model's offscreen buffer enlarge it; odd
+    sizes are refused (RenderSizeError, a ValueError). The view: see `_framing` and
+    `camera_lookat`; shadows and multisampling are off (speed, see `_renderer`).
+    """
+    started = time.perf_counter()
+    out_path = pathlib.Path(out_path)
+    _check_size(width, height)
+    if not (isinstance(fps, numbers.Real) and math.isfinite(fps) and fps > 0):
+        raise RenderError(f"fps: expected a positive number, got {fps!r}")
+    _check_output(out_path, force)
+    _require_no_callback()
+    model, steps = _load(log_path)
+    times = _frame_range(steps.t, float(model.opt.timestep), t_start, t_end, fps)
+    index = step_indices(steps.t, times, float(model.opt.timestep))
+    x, x_ref = steps.x[index], steps.x_ref[index]                  # (n, 6) each
+    path3, lookat, half, distance, radius = _view(model, steps, x, width / height)
+    renderer = _renderer(model, width, height, n_user_geoms=len(path3) + 1)
+    data = mujoco.MjData(model)
+    qpos_adr = [int(model.joint(name).qposadr[0]) for name in JOINTS]  # X, Z, theta
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+    camera.azimuth, camera.elevation, camera.distance = 90.0, ELEVATION, distance  # along +y
+    label_offset = _label_offset(half, width, height)
+    partial = out_path.with_name(f".{out_path.name}.{os.getpid()}.partial")
+    # ffmpeg runs as its own process and reads the pipe ahead, so it encodes while the
+    # next frame renders; an encoder thread here measured no faster.
+    writer = imageio_ffmpeg.write_frames(
+        str(partial), (width, height), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
+        macro_block_size=2, output_params=["-f", "mp4", "-movflags", "+faststart"])
+    done = False
+    try:
+        writer.send(None)  # starts ffmpeg
+        for k in tqdm(range(len(times)), unit="frame", desc="render", disable=not progress):
+            data.qpos[qpos_adr] = x[k, [0, 2, 4]]
+            mujoco.mj_kinematics(model, data)  # positions only: no actuation, no callback
+            camera.lookat[:] = (lookat[k, 0], 0.0, lookat[k, 1])
+            renderer.update_scene(data, camera)
+            marker = np.array([x_ref[k, 0], 0.0, x_ref[k, 2]])
+            corner = camera.lookat + label_offset
+            _add_path(renderer.scene, path3, marker, radius, f"t = {times[k]:.2f} s", corner)
+            writer.send(renderer.render())
+        writer.close()
+        done = True
+    except OSError as error:  # imageio-ffmpeg reports a failed ffmpeg as OSError
+        first = (str(error).splitlines() or [""])[0]  # the rest repeats ffmpeg's command line
+        raise RenderError(f"{out_path}: encoding failed: {first} (ffmpeg's reason is above)") from error
+    finally:
+        renderer.close()
+        if not done:
+            writer.close()
+            partial.unlink(missing_ok=True)
+    os.replace(partial, out_path)
+    wall = time.perf_counter() - started
+    return RenderResult(out_path, len(times), len(times) / fps, wall, len(times) / wall)

@@ -1,0 +1,9 @@
+# Case B with adaptation (continuous), 1 s, written by planquad 0.1.0.
+name: v010_adaptive
+duration: 1.0
+trajectory: {type: circle, radius: 1.0, period: 12.566370614359172}
+model: {mass: 1.0, gravity: 1.0, inertia: 1.0, arm: 1.0}
+plant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, actuator: {time_constant: 0.001, gain: 0.995}}
+controller: {feedback: lqr, adaptation: true}
+disturbances:
+  - {type: random_force, std: [0.05, 0.05], seed: 1}
