@@ -27,12 +27,13 @@ import time
 import mujoco
 import numpy as np
 
-from planquad.metrics import TrackingStats
-from planquad.plant import build_plant, default_vehicle
-from planquad.recording import RunLogWriter
-from planquad.run import initial_state, law_for, simulate_logged
-from planquad.scenario import load_scenario
-from planquad.sim import simulate, simulate as _simulate_defaults
+from planquad.sim.metrics import TrackingStats
+from planquad.sim.plant import build_plant, default_vehicle
+from planquad.logs.writer import RunLogWriter
+from planquad.experiments.assemble import initial_state, law_for
+from planquad.experiments.run import simulate_logged
+from planquad.scenario.loader import load_scenario
+from planquad.sim.continuous import simulate, simulate as _simulate_defaults
 
 BLOCK = _simulate_defaults.__kwdefaults__["block_steps"]   # the blocks a run tabulates
 

@@ -28,9 +28,11 @@ import mujoco
 import numpy as np
 from mujoco.batch import Batch
 
-from planquad.run import initial_state, law_for, load_resolved, plant_for
-from planquad.sim import simulate
-from planquad.sweep import SweepSpec, run_sweep, sample_scenario
+from planquad.experiments.assemble import initial_state, law_for, plant_for
+from planquad.scenario.loader import load_resolved
+from planquad.sim.continuous import simulate
+from planquad.experiments.sweep import run_sweep, sample_scenario
+from planquad.scenario.sweep_spec import SweepSpec
 
 SPEC = SweepSpec(samples=1000, seed=0,
                  vary=(("plant.mass", "uniform", 0.3, 1.2), ("plant.inertia", "normal", 1.7, 0.2)))
@@ -87,7 +89,7 @@ def main() -> None:
         print(f"  {args.repeats} rounds in turn, {args.repeat_samples} samples each: controller + metrics "
               f"{np.median(ratios) - 1:+.1%} (median; {min(ratios) - 1:+.1%} to {max(ratios) - 1:+.1%})")
     if args.workers:
-        from planquad.cluster import open_client
+        from planquad.experiments.cluster import open_client
 
         with open_client(workers=args.workers) as client:
             start = time.perf_counter()

@@ -2,7 +2,8 @@ import pathlib
 
 import pytest
 
-from planquad.params import Actuator, LqrWeights, Vehicle
+from planquad.controllers.weights import LqrWeights
+from planquad.vehicle.params import Actuator, Vehicle
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 NOMINAL = Vehicle(mass=1.0, gravity=1.0, inertia=1.0, arm=1.0)

@@ -174,7 +174,7 @@ def test_a_scenario_may_fly_its_own_mjcf_model(tmp_path, capsys):
     _model_variant(tmp_path, "heavy.xml", 'mass="1" diaginertia="1 1 1"', 'mass="2" diaginertia="3 3 3"')
     (tmp_path / "s.yaml").write_text("duration: 1.0\nmodel_file: heavy.xml\ncontroller: {feedback: none}\n")
     assert main(["run", str(tmp_path / "s.yaml"), "--log", str(tmp_path / "s.mcap")]) == 0
-    from planquad.recording import read_log
+    from planquad.logs.reader import read_log
 
     log = read_log(tmp_path / "s.mcap")
     assert log.metadata["planquad"]["model.mass"] == "2.0" and log.summary["error"]["max_position_error"] < 1e-9

@@ -11,7 +11,7 @@ import pytest
 from mcap.reader import make_reader
 
 from conftest import REPO
-from planquad.recording import read_log
+from planquad.logs.reader import read_log
 
 LONG = """\
 name: long

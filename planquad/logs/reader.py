@@ -93,7 +93,7 @@ def open_log(path, *, need: tuple[str, ...] = ()) -> RunLog:
     except Exception as error:   # the mcap reader raises several types for damaged files
         detail = " ".join(str(error).split()).removeprefix(f"{path}: ") or type(error).__name__
         raise LogError(f"{path}: cannot read the log: {detail}") from None
-    if METADATA_NAME not in log.metadata and not len(log.steps):
+    if METADATA_NAME not in log.metadata and not len(log.steps) and "scenario.yaml" not in log.attachments:
         raise LogError(f"{path}: not a planquad log (no planquad metadata or /planquad/step messages)")
     for name in need:
         if name not in log.attachments:

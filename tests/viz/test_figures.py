@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from conftest import REPO
-from planquad.controller import thrust_from_input
-from planquad.plots import FIGURES, PlotError, build_figures, load_logs, nominal_arm, plot_logs
-from planquad.recording import read_log
+from planquad.vehicle.mixer import thrust_from_input
+from planquad.errors import PlotError
+from planquad.viz.figures import FIGURES, build_figures, load_logs, nominal_arm, plot_logs
+from planquad.logs.reader import read_log
 
 CASE_A = """\
 name: small_a

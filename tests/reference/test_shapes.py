@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from planquad.trajectory import Circle, FigureEight, Hover
+from planquad.reference.shapes import Circle, FigureEight, Hover
 
 TRAJECTORIES = [Hover((0.3, -1.0)), Circle(), Circle(radius=2.5, period=3.0, center=(1, 2), phase=0.7),
                 FigureEight(), FigureEight(width=3.0, height=0.5, period=5.0, center=(-1, 0.5))]

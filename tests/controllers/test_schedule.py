@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 
 from conftest import NOMINAL, PAPER_WEIGHTS, TABLE1_REAL
-from planquad.dynamics import jacobians, state_derivative
-from planquad.inversion import reference_from_flat
-from planquad.lqr import GainSchedule, lqr_gains, solve_care
-from planquad.params import LqrWeights
-from planquad.trajectory import Circle, FigureEight
+from planquad.vehicle.dynamics import jacobians, state_derivative
+from planquad.reference.inversion import reference_from_flat
+from planquad.controllers.riccati import lqr_gains, solve_care
+from planquad.controllers.schedule import GainSchedule
+from planquad.controllers.weights import LqrWeights
+from planquad.reference.shapes import Circle, FigureEight
 
 FD_STEP = 1e-6
 JACOBIAN_TOL = 1e-8
@@ -57,7 +58,7 @@ def test_gains_match_python_control_and_solve_the_are(trajectory):
     A, B = _along(trajectory, t)
     weights = LqrWeights(Q=(10, 1, 10, 1, 5, 0.5), R=(1.0, 2.0))
     P = solve_care(A, B, weights.Q_matrix, weights.R_matrix)
-    K = lqr_gains(A, B, weights)
+    K = lqr_gains(A, B, weights.Q_matrix, weights.R_matrix)
     for k in range(len(t)):
         K_ref, P_ref, _ = control.lqr(A[k], B[k], weights.Q_matrix, weights.R_matrix)
         np.testing.assert_allclose(K[k], K_ref, rtol=0, atol=GAIN_TOL)

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from conftest import NOMINAL, TABLE1_REAL
-from planquad.dynamics import state_derivative
-from planquad.inversion import (first_violation, input_from_flat, integrate_inverse_system,
-                                reference_from_flat, state_from_flat)
-from planquad.trajectory import Circle, FigureEight, Hover
+from planquad.vehicle.dynamics import state_derivative
+from planquad.reference.feasibility import first_violation
+from planquad.reference.inversion import input_from_flat, integrate_inverse_system, reference_from_flat, state_from_flat
+from planquad.reference.shapes import Circle, FigureEight, Hover
 
 ROUND_TRIP_TOL = 1e-8   # solve_ivp at rtol = atol = 1e-12 over 20 s
 REFERENCES = [Circle(), FigureEight(), Circle(radius=0.5, period=6.0, phase=1.0)]  # r w² = 0.55 < g

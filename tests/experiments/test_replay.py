@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from conftest import REPO
-from planquad.recording import RunLogWriter, read_log
+from planquad.logs.reader import read_log
+from planquad.logs.writer import RunLogWriter
 
 SCENARIO = """\
 name: small_b

@@ -3,9 +3,10 @@
 import numpy as np
 
 from conftest import NOMINAL, PAPER_WEIGHTS, TABLE1_REAL
-from planquad.controller import TrackingLaw, input_from_thrust, mixer, thrust_from_input
-from planquad.lqr import GainSchedule
-from planquad.trajectory import FigureEight
+from planquad.controllers.tracking import TrackingLaw
+from planquad.vehicle.mixer import input_from_thrust, mixer, thrust_from_input
+from planquad.controllers.schedule import GainSchedule
+from planquad.reference.shapes import FigureEight
 
 
 def test_mixer_inverts_equation_1():
@@ -30,21 +31,21 @@ def test_table_equals_the_plain_law_on_its_grid():
     rng = np.random.default_rng(4)
     x = table.x_ref + rng.normal(0, 0.1, (1001, 6))
     from_table = table.u_ff - np.einsum("nij,nj->ni", table.K, x - table.x_ref)
-    np.testing.assert_allclose(from_table, law.input(t, x), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(from_table, law.evaluate(t, x)[0], rtol=0, atol=1e-12)
 
 
 def test_on_the_reference_the_law_is_the_feedforward():
     law = _law()
     table = law.tabulate(0.0, 1e-3, 50)
     t = np.arange(50) * 1e-3
-    np.testing.assert_array_equal(law.input(t, table.x_ref), table.u_ff)
+    np.testing.assert_array_equal(law.evaluate(t, table.x_ref)[0], table.u_ff)
 
 
 def test_feedforward_only_ignores_the_state():
     law = _law(feedback=False)
     t = np.linspace(0, 5, 7)
     x = np.random.default_rng(0).normal(size=(7, 6))
-    np.testing.assert_array_equal(law.input(t, x), law.input(t, np.zeros((7, 6))))
+    np.testing.assert_array_equal(law.evaluate(t, x)[0], law.evaluate(t, np.zeros((7, 6)))[0])
     assert not law.tabulate(0.0, 1e-3, 5).K.any()
 
 
@@ -53,6 +54,6 @@ def test_thrusts_use_the_nominal_arm():
     nominal = TrackingLaw(trajectory, NOMINAL, None)
     other = TrackingLaw(trajectory, TABLE1_REAL, None)
     t = np.array([1.0])
-    u = nominal.input(t, np.zeros((1, 6)))
-    np.testing.assert_allclose(nominal.thrust(t, np.zeros((1, 6))), thrust_from_input(u, NOMINAL.arm))
-    assert not np.allclose(nominal.thrust(t, np.zeros((1, 6))), other.thrust(t, np.zeros((1, 6))))
+    u, cmd, _ = nominal.evaluate(t, np.zeros((1, 6)))
+    np.testing.assert_array_equal(cmd, thrust_from_input(u, NOMINAL.arm))
+    assert not np.allclose(cmd, other.evaluate(t, np.zeros((1, 6)))[1])

@@ -8,7 +8,7 @@ import scipy.integrate
 import scipy.linalg
 
 from planquad.errors import ScenarioError
-from planquad.waypoints import MinimumSnap, RestToRest, _qp, from_csv
+from planquad.reference.waypoints import MinimumSnap, RestToRest, _qp, from_csv
 
 WAYPOINT_TOL = 1e-9     # m, absolute: waypoints are O(1..10) m
 KNOT_TOL = 1e-6         # relative to the derivative's largest value: knot ± 1e-9 s moves it by ~1e-8

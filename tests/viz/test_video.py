@@ -19,10 +19,10 @@ from mcap.writer import Writer
 
 from conftest import REPO
 from planquad.errors import OutputError, PlanquadError
-from planquad.recording import RunLogWriter
-from planquad.render import (GLUnavailable, RenderError, RenderSizeError, camera_lookat,
-                             frame_times, render_log, step_indices)
-from planquad.run import run_scenario
+from planquad.logs.writer import RunLogWriter
+from planquad.errors import GLUnavailable, RenderError, RenderSizeError
+from planquad.viz.video import camera_lookat, frame_times, render_log, step_indices
+from planquad.experiments.run import run_scenario
 
 DURATION, FPS, WIDTH, HEIGHT = 2.0, 10.0, 160, 120
 SHORT = f"""\
@@ -37,7 +37,7 @@ plant: {{mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, actuator: {{time_con
 # raise (no re-simulation). First a render that fails at frame 5, then the real one.
 RENDER_SCRIPT = """
 import json, pathlib, sys
-import planquad.render as render  # first: it picks MUJOCO_GL before mujoco loads
+import planquad.viz.video as render  # first: it picks MUJOCO_GL before mujoco loads
 import mujoco
 
 log, out = sys.argv[1], pathlib.Path(sys.argv[2])
@@ -215,14 +215,14 @@ def test_logs_without_a_model_or_steps_are_refused(tmp_path):
         writer = Writer(f)
         writer.start()
         writer.finish()
-    with pytest.raises(RenderError, match="no model.mjb attachment"):
+    with pytest.raises(RenderError, match="not a planquad log"):
         render_log(bare, tmp_path / "a.mp4", progress=False)
     empty = tmp_path / "empty.mcap"
     RunLogWriter(empty, scenario_name="empty", scenario_text="", model_xml="", model_mjb=b"x",
                  reference_path=np.zeros((2, 2)), arm=1.0, metadata={}).close()
     with pytest.raises(RenderError, match="no steps"):
         render_log(empty, tmp_path / "b.mp4", progress=False)
-    with pytest.raises(RenderError, match="log not found"):
+    with pytest.raises(RenderError, match="no such log file"):
         render_log(tmp_path / "missing.mcap", tmp_path / "c.mp4", progress=False)
 
 
@@ -242,10 +242,10 @@ def test_mujoco_imported_first_without_a_display_says_how_to_fix_it(log, tmp_pat
     env = {k: v for k, v in os.environ.items()
            if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY", "PYOPENGL_PLATFORM")}
     script = ("import sys, mujoco\nfrom planquad.errors import PlanquadError\n"
-              "from planquad.render import render_log\n"
+              "from planquad.viz.video import render_log\n"
               "try:\n    render_log(sys.argv[1], sys.argv[2], progress=False)\n"
               "except PlanquadError as e:\n    print(e.exit_code, e)\n")
     result = python("-c", script, log, tmp_path / "run.mp4", env=env)
     assert result.returncode == 0 and result.stdout.startswith("2 "), result.stderr
-    assert "import planquad.render first" in result.stdout and "libegl1" in result.stdout
+    assert "import planquad.viz.video first" in result.stdout and "libegl1" in result.stdout
     assert not list(tmp_path.iterdir())

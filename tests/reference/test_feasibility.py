@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from conftest import NOMINAL, REPO
-from planquad.controller import thrust_from_input
+from planquad.vehicle.mixer import thrust_from_input
 from planquad.errors import ScenarioError
-from planquad.inversion import reference_from_flat
-from planquad.plant import default_vehicle
-from planquad.preflight import check
-from planquad.recording import read_log
-from planquad.scenario import load_scenario, parse_scenario
+from planquad.reference.inversion import reference_from_flat
+from planquad.sim.plant import default_vehicle
+from planquad.experiments.run import check
+from planquad.logs.reader import read_log
+from planquad.scenario.loader import load_scenario, parse_scenario
 
 CASE_A_WAYPOINT_TOL = 1e-8   # m, a waypoint reference flown in Case A conditions
 

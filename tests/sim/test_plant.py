@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from conftest import NOMINAL, PAPER_LAG, TABLE1_REAL
-from planquad.params import Actuator, Vehicle
-from planquad.plant import build_plant, default_vehicle
-from planquad.sim import control_callback
+from planquad.vehicle.params import Actuator, Vehicle
+from planquad.sim.plant import build_plant, default_vehicle
+from planquad.sim.hooks import control_callback
 
 QACC_TOL = 1e-10
 

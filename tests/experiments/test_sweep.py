@@ -11,12 +11,15 @@ import pytest
 
 from conftest import REPO
 from planquad.errors import ScenarioError
-from planquad.plant import default_vehicle
-from planquad.recording import StepBlock, read_log
-from planquad.run import initial_state, law_for, plant_for, run_loaded
-from planquad.scenario import parse_scenario
-from planquad.sweep import SweepSpec, run_shard, run_sweep, sample_yaml
-from planquad.sweep_report import read_table
+from planquad.sim.plant import default_vehicle
+from planquad.logs.reader import read_log
+from planquad.sim.records import StepBlock
+from planquad.experiments.assemble import initial_state, law_for, plant_for
+from planquad.experiments.run import run_loaded
+from planquad.scenario.loader import parse_scenario
+from planquad.experiments.sweep import run_shard, run_sweep, sample_yaml
+from planquad.scenario.sweep_spec import SweepSpec
+from planquad.experiments.sweep_outputs import read_table
 
 BASE = """\
 duration: 1.0
@@ -92,7 +95,7 @@ def test_rows_equal_single_runs_with_integral_action_and_seeded_disturbances(tmp
 def test_sampled_data_law_is_close_to_the_continuous_run():
     s = scenario()
     sweep = run_sweep(s, SweepSpec(grid=(("plant.mass", (0.5,)),)))
-    from planquad.sim import simulate
+    from planquad.sim.continuous import simulate
 
     blocks = []
     simulate(plant_for(s), law_for(s), n_steps=s.n_steps, x0=initial_state(s), max_position_error=10.0,
@@ -115,7 +118,7 @@ def test_a_diverging_sample_is_a_failed_row_not_a_crash():
 def dask_tables():
     """The same sweep on LocalClusters of 1 and 2 worker processes, started here."""
     pytest.importorskip("distributed")
-    from planquad.cluster import open_client
+    from planquad.experiments.cluster import open_client
 
     s = scenario("sweep: {samples: 6, seed: 5, vary: {plant.mass: {uniform: [0.3, 1.2]}}}\n")
     tables = {}
@@ -153,7 +156,7 @@ def test_a_dead_worker_loses_only_its_shard_which_is_retried(tmp_path):
     import cloudpickle
     import dask
 
-    from planquad.cluster import open_client
+    from planquad.experiments.cluster import open_client
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
     s = scenario("sweep: {samples: 6, seed: 5, vary: {plant.mass: {uniform: [0.3, 1.2]}}}\n")

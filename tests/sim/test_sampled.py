@@ -6,12 +6,16 @@ import pytest
 
 from conftest import REPO
 from planquad.errors import ScenarioError
-from planquad.plant import default_vehicle
-from planquad.recording import StepBlock, read_log
-from planquad.replay import load_log, verify
-from planquad.run import initial_state, law_for, load_resolved, plant_for, run_loaded
-from planquad.sampled import SampledLoop, simulate_sampled
-from planquad.scenario import parse_scenario
+from planquad.sim.plant import default_vehicle
+from planquad.logs.reader import read_log
+from planquad.sim.records import StepBlock
+from planquad.experiments.replay import verify
+from planquad.logs.reader import open_log
+from planquad.experiments.assemble import initial_state, law_for, plant_for
+from planquad.experiments.run import run_loaded
+from planquad.scenario.loader import load_resolved
+from planquad.sim.sampled import SampledLoop, simulate_sampled
+from planquad.scenario.loader import parse_scenario
 
 CASE_B = REPO / "scenarios" / "case_b.yaml"
 ZOH_TOLERANCE = 0.01    # relative: holding the law over 1 ms moves Case B's error by well under 1 %
@@ -30,12 +34,12 @@ def test_step_sampling_is_the_zero_order_hold_of_the_law():
     outcome = simulate_sampled(plant_for(s), law_for(s), n_steps=s.n_steps, x0=initial_state(s),
                                max_position_error=10.0, sink=blocks.append)
     steps = StepBlock.concat(blocks)
-    assert outcome.status == "completed" and outcome.law == "sampled" and len(steps) == 500
+    assert outcome.status == "completed" and outcome.law == "native" and len(steps) == 500
     law = law_for(s)
-    np.testing.assert_allclose(steps.u, law.input(steps.t, steps.x), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(steps.u, law.evaluate(steps.t, steps.x)[0], rtol=0, atol=1e-12)
     plant = plant_for(s)
     data = mujoco.MjData(plant.model)
-    plant.set_state(data, initial_state(s), law.initial_filter_state(initial_state(s)))
+    plant.set_state(data, initial_state(s), law.initial_command(initial_state(s)))
     for k in range(len(steps)):
         np.testing.assert_array_equal(plant.state(data), steps.x[k])
         data.ctrl[plant.index.actuators] = steps.thrust_cmd[k]
@@ -50,7 +54,7 @@ def test_case_b_in_step_sampling_is_close_to_the_continuous_law(tmp_path):
     continuous = run_loaded(base, log_path=tmp_path / "c.mcap")
     sampled = run_loaded(step, log_path=tmp_path / "s.mcap")
     a, b = (r.summary["error"]["max_position_error"] for r in (continuous, sampled))
-    assert sampled.summary["law"] == "sampled" and sampled.outcome.status == "completed"
+    assert sampled.summary["law"] == "native" and sampled.summary["controller"]["sampling"] == "step" and sampled.outcome.status == "completed"
     assert abs(a - b) < ZOH_TOLERANCE * a
     assert 0.18 < b < 0.19      # the paper's Case B figure, 0.1865 m continuous
 
@@ -64,7 +68,7 @@ def test_a_step_sampled_log_replays_bit_for_bit(tmp_path):
                  "  - {type: rotor_loss, rotor: 1, fraction: 0.2, at: 0.4}\n")
     result = run_loaded(s, log_path=tmp_path / "r.mcap")
     assert result.outcome.status == "completed"
-    assert "verified: all 1000 logged steps" in verify(result.log_path, load_log(result.log_path))
+    assert "verified: all 1000 logged steps" in verify(result.log_path, open_log(result.log_path))
 
 
 def test_a_diverging_step_run_keeps_the_steps_before_it(tmp_path):
@@ -117,7 +121,7 @@ def test_native_step_law_equals_the_numpy_loop_bit_for_bit(law):
     """Integral action or adaptation, saturating rotors, forces, sensor noise, a rotor loss and a
     diverging sample: the C law (planquad/native_law.c) and the numpy loop agree on every bit."""
     pytest.importorskip("cffi")
-    from planquad.native import NativeUnavailable
+    from planquad.errors import NativeUnavailable
 
     s = scenario(f"duration: 1.0\ncontroller: {{{law}}}\nabort: {{position_error: 0.3}}\n"
                  "plant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, "

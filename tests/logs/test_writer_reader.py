@@ -16,9 +16,11 @@ from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 
-from planquad.recording import STEP_FIELDS, RunLogWriter, StepBlock, read_log
+from planquad.logs.reader import read_log
+from planquad.logs.writer import RunLogWriter
+from planquad.sim.records import STEP_FIELDS, StepBlock
 
-DOCS = pathlib.Path(__file__).parent.parent / "docs" / "log-format.md"
+DOCS = REPO / "docs" / "log-format.md"
 SCENARIO_TEXT = "name: case_t\nduration: 1.0  # comment kept as given\n"
 MODEL_XML = "<mujoco model='planar_quad'/>"
 MODEL_MJB = bytes(range(256)) * 3
@@ -326,8 +328,8 @@ def test_docs_list_every_step_field():
         assert f"| `{f}` | {shape[0] if shape else 'scalar'} |" in text, f
 
 
-def test_recording_does_not_import_mujoco():
-    code = "import sys, planquad.recording; sys.exit('mujoco' in sys.modules)"
+def test_logs_do_not_import_mujoco():
+    code = "import sys, planquad.logs.writer, planquad.logs.reader; sys.exit('mujoco' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
 

@@ -5,12 +5,11 @@ import pytest
 import scipy.linalg
 
 from conftest import NOMINAL, PAPER_WEIGHTS, TABLE1_REAL
-from planquad.dynamics import jacobians, state_derivative
-from planquad.inversion import reference_from_flat
-from planquad.lqr import lqr_gains, solve_care
-from planquad.margin import (certified_gain, kappa_along, kappa_plus, lyapunov_solution,
-                             margins, perturbation_along, perturbation_gain)
-from planquad.trajectory import Circle, FigureEight
+from planquad.vehicle.dynamics import jacobians, state_derivative
+from planquad.reference.inversion import reference_from_flat
+from planquad.controllers.riccati import lqr_gains, solve_care
+from planquad.controllers.margin import certified_gain, kappa_along, kappa_plus, lyapunov_solution, margins, perturbation_along, perturbation_gain
+from planquad.reference.shapes import Circle, FigureEight
 
 LYAPUNOV_TOL = 1e-12      # residual / solution agreement, relative
 IDENTITY_TOL = 1e-10      # P_L against P_ARE, relative
@@ -24,7 +23,7 @@ def _along(trajectory, t, vehicle=NOMINAL):
 
 def _closed_loop(trajectory, t):
     A, B = _along(trajectory, t)
-    K = lqr_gains(A, B, PAPER_WEIGHTS)
+    K = lqr_gains(A, B, PAPER_WEIGHTS.Q_matrix, PAPER_WEIGHTS.R_matrix)
     P = solve_care(A, B, PAPER_WEIGHTS.Q_matrix, PAPER_WEIGHTS.R_matrix)
     return A - B @ K, K, P
 
@@ -151,7 +150,7 @@ def test_perturbation_gain_recovers_a_known_linear_perturbation():
     rng = np.random.default_rng(11)
     t = np.linspace(0, 5, 20)
     A, B = _along(Circle(), t)
-    K = lqr_gains(A, B, PAPER_WEIGHTS)
+    K = lqr_gains(A, B, PAPER_WEIGHTS.Q_matrix, PAPER_WEIGHTS.R_matrix)
     M = rng.normal(size=(20, 6, 6)) * 0.01
     x_ref, dx = rng.normal(size=(20, 6)), rng.normal(size=(20, 6))
     xdot_ref = rng.normal(size=(20, 6))
@@ -170,7 +169,7 @@ def test_taylor_remainder_is_quadratic_and_model_mismatch_is_not():
     trajectory = Circle()
     x_ref, u_ff = reference_from_flat(trajectory.flat(t, 4), NOMINAL)
     A, B = jacobians(x_ref, u_ff, NOMINAL)
-    K = lqr_gains(A, B, PAPER_WEIGHTS)
+    K = lqr_gains(A, B, PAPER_WEIGHTS.Q_matrix, PAPER_WEIGHTS.R_matrix)
     direction = np.random.default_rng(5).normal(size=(40, 6))
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
     kappas = {}

@@ -8,16 +8,18 @@ import numpy as np
 import pytest
 
 from conftest import NOMINAL, PAPER_WEIGHTS, REPO
-from planquad.compare import CONTROLLERS, compare, variant
-from planquad.controller import ConstantGain, input_rate_from_flat
-from planquad.finite_horizon import FiniteHorizonGains
-from planquad.inversion import reference_from_flat
-from planquad.plant import default_vehicle
-from planquad.recording import read_log
-from planquad.run import law_for, run_loaded
-from planquad.scenario import parse_scenario
-from planquad.trajectory import Circle, FigureEight
-from planquad.waypoints import RestToRest
+from planquad.experiments.compare import CONTROLLERS, compare, variant
+from planquad.controllers.schedule import ConstantGain
+from planquad.reference.inversion import input_rate_from_flat
+from planquad.controllers.finite_horizon import FiniteHorizonGains
+from planquad.reference.inversion import reference_from_flat
+from planquad.sim.plant import default_vehicle
+from planquad.logs.reader import read_log
+from planquad.experiments.assemble import law_for
+from planquad.experiments.run import run_loaded
+from planquad.scenario.loader import parse_scenario
+from planquad.reference.shapes import Circle, FigureEight
+from planquad.reference.waypoints import RestToRest
 
 LAG_COMPENSATED_TOL = 1e-6   # m over 20 s, lag present, no other uncertainty, feedforward only
 
@@ -74,7 +76,7 @@ def test_finite_horizon_and_hover_gains_are_wired():
 
 
 def test_summary_reports_the_lyapunov_margin_minimum(tmp_path):
-    from planquad.margin import kappa_along
+    from planquad.controllers.margin import kappa_along
 
     s = scenario("duration: 2.0\nplant: {mass: 0.5, inertia: 1.7}\n")
     summary = run_loaded(s, log_path=tmp_path / "m.mcap").summary
@@ -134,14 +136,14 @@ def test_integral_action_cuts_case_b_error_tenfold(tmp_path):
 
 
 def test_integral_action_native_equals_python_and_stays_bounded_when_saturating(tmp_path):
-    from planquad.run import plant_for
-    from planquad.sim import simulate
-    from planquad.recording import StepBlock
+    from planquad.experiments.assemble import plant_for
+    from planquad.sim.continuous import simulate
+    from planquad.sim.records import StepBlock
 
     s = scenario("duration: 3.0\nplant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, actuator: "
                  "{time_constant: 0.001, gain: 0.995, thrust_max: 0.45}}\ncontroller: {integral: true}\n")
     plant, law = plant_for(s), law_for(s)
-    assert plant.integral and law.gains(np.array([0.0])).shape == (1, 2, 8)
+    assert len(plant.index.controller) == 2 and law.gains(np.array([0.0])).shape == (1, 2, 8)
     x0 = law.reference(np.array([0.0]))[1][0]
     runs = {}
     for native in (True, False):
@@ -151,14 +153,14 @@ def test_integral_action_native_equals_python_and_stays_bounded_when_saturating(
         runs[native] = (outcome, StepBlock.concat(blocks))
     (out_n, native), (out_p, python) = runs[True], runs[False]
     assert out_n.status == out_p.status == "completed" and (out_n.law, out_p.law) == ("native", "python")
-    np.testing.assert_allclose(native.x, python.x, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(native.thrust_cmd, python.thrust_cmd, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(native.x, python.x)      # one law, two languages: bit for bit
+    np.testing.assert_array_equal(native.thrust_cmd, python.thrust_cmd)
     assert native.saturated.any() and native.thrust.max() <= 0.995 * 0.45 + 1e-15
     assert np.hypot(*(native.x - native.x_ref)[:, [0, 2]].T).max() < 1.0
 
 
 def test_kappa_plus_is_logged_per_step_and_matches_the_direct_computation(tmp_path):
-    from planquad.margin import kappa_along, met_perturbation
+    from planquad.controllers.margin import kappa_along, met_perturbation
 
     s = scenario("duration: 2.0\nplant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01}\n")
     run_loaded(s, log_path=tmp_path / "k.mcap")
@@ -175,15 +177,15 @@ def test_kappa_plus_is_logged_per_step_and_matches_the_direct_computation(tmp_pa
 
 
 def test_adaptation_native_equals_python_and_cuts_the_error(tmp_path):
-    from planquad.recording import StepBlock
-    from planquad.run import plant_for
-    from planquad.sim import simulate
+    from planquad.sim.records import StepBlock
+    from planquad.experiments.assemble import plant_for
+    from planquad.sim.continuous import simulate
 
     case_b = (REPO / "scenarios" / "case_b.yaml").read_text()
     s = parse_scenario(case_b.replace("  feedback: lqr", "  feedback: lqr\n  adaptation: true")
                        .replace("duration: 20.0", "duration: 4.0"), source="b", defaults=default_vehicle())
     plant, law = plant_for(s), law_for(s)
-    assert len(plant.index.adapters) == 3
+    assert law.state_names == ("adapt_rho", "adapt_dg", "adapt_sigma") and len(plant.index.controller) == 3
     x0 = law.reference(np.array([0.0]))[1][0]
     runs = {}
     for native in (True, False):
@@ -191,7 +193,7 @@ def test_adaptation_native_equals_python_and_cuts_the_error(tmp_path):
         simulate(plant, law, n_steps=s.n_steps, x0=x0, max_position_error=10.0, sink=blocks.append,
                  native=native)
         runs[native] = StepBlock.concat(blocks)
-    np.testing.assert_allclose(runs[True].x, runs[False].x, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(runs[True].x, runs[False].x)
     full = parse_scenario(case_b.replace("  feedback: lqr", "  feedback: lqr\n  adaptation: true"),
                           source="b", defaults=default_vehicle())
     run_loaded(full, log_path=tmp_path / "a.mcap")

@@ -7,11 +7,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from conftest import NOMINAL, PAPER_WEIGHTS
-from planquad.dynamics import jacobians
-from planquad.finite_horizon import FiniteHorizonGains, FiniteHorizonLqr
-from planquad.inversion import reference_from_flat
-from planquad.lqr import GainSchedule, solve_care
-from planquad.trajectory import Circle, Hover
+from planquad.vehicle.dynamics import jacobians
+from planquad.controllers.finite_horizon import FiniteHorizonGains, FiniteHorizonLqr
+from planquad.reference.inversion import reference_from_flat
+from planquad.controllers.riccati import solve_care
+from planquad.controllers.schedule import GainSchedule
+from planquad.reference.shapes import Circle, Hover
 
 DOP853_RTOL, DOP853_ATOL = 1e-11, 1e-12
 RICCATI_TOL = 1e-7        # relative to max |P|, at the default 5 ms spacing, off the knots

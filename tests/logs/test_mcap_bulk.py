@@ -6,7 +6,7 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
-from planquad.mcap_writer import BulkWriter
+from planquad.logs.mcap_bulk import BulkWriter
 
 
 def _file(rng, chunk_size=4096):

@@ -7,14 +7,15 @@ import numpy as np
 import pytest
 
 from conftest import NOMINAL, PAPER_LAG, PAPER_WEIGHTS, TABLE1_REAL
-from planquad.controller import TrackingLaw
-from planquad.inversion import state_from_flat
-from planquad.lqr import GainSchedule
-from planquad.metrics import TrackingStats
-from planquad.plant import build_plant
-from planquad.recording import StepBlock
-from planquad.sim import StageCallback, control_callback, simulate
-from planquad.trajectory import Circle
+from planquad.controllers.tracking import TrackingLaw
+from planquad.reference.inversion import state_from_flat
+from planquad.controllers.schedule import GainSchedule
+from planquad.sim.metrics import TrackingStats
+from planquad.sim.plant import build_plant
+from planquad.sim.records import StepBlock
+from planquad.sim.continuous import StageCallback, simulate
+from planquad.sim.hooks import control_callback
+from planquad.reference.shapes import Circle
 
 CASE_A_TOL = 1e-9          # m over 20 s at 1 ms with RK4: the paper's "perfect tracking"
 CASE_B_BOUND = (0.15, 0.22)  # m, max position error of FF + LQR (measured 0.186 m)
@@ -77,8 +78,8 @@ def test_logged_values_are_what_the_law_computes_at_each_step_start():
     law, trajectory = _case_b_law()
     plant = build_plant(TABLE1_REAL, PAPER_LAG)
     _, steps, _ = _run(plant, law, trajectory, steps=300, block_steps=128)
-    np.testing.assert_allclose(steps.u, law.input(steps.t, steps.x), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(steps.thrust_cmd, law.thrust(steps.t, steps.x), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(steps.u, law.evaluate(steps.t, steps.x)[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(steps.thrust_cmd, law.evaluate(steps.t, steps.x)[1], rtol=0, atol=1e-12)
     # With the lag started at steady state, the first applied thrust is gain × first command.
     np.testing.assert_allclose(steps.thrust[0], PAPER_LAG.gain * steps.thrust_cmd[0], rtol=1e-15)
 
@@ -175,14 +176,15 @@ def test_native_callback_equals_the_python_law(case):
 
 
 def test_without_a_native_build_the_python_law_runs(monkeypatch):
-    import planquad.native
+    import planquad.sim.native as native
+    from planquad.errors import NativeUnavailable
 
     def unavailable():
-        raise planquad.native.NativeUnavailable("no compiler (test)")
+        raise NativeUnavailable("no compiler (test)")
 
-    monkeypatch.setattr(planquad.native, "load", unavailable)
+    monkeypatch.setattr(native, "load", unavailable)
     law, trajectory = _case_b_law()
     outcome, _, _ = _run(build_plant(TABLE1_REAL, PAPER_LAG), law, trajectory, steps=100)
     assert outcome.law == "python"
-    with pytest.raises(planquad.native.NativeUnavailable):
+    with pytest.raises(NativeUnavailable):
         _run(build_plant(TABLE1_REAL, PAPER_LAG), law, trajectory, steps=100, native=True)

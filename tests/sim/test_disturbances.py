@@ -5,14 +5,16 @@ import dataclasses
 import numpy as np
 import pytest
 
-from planquad.disturbances import RandomForce, SensorNoise
-from planquad.dynamics import jacobians
-from planquad.lqr import lqr_gains
-from planquad.plant import default_vehicle
-from planquad.recording import StepBlock, read_log
-from planquad.run import initial_state, law_for, plant_for, run_loaded
-from planquad.scenario import parse_scenario
-from planquad.sim import simulate
+from planquad.sim.disturbances import RandomForce, SensorNoise
+from planquad.vehicle.dynamics import jacobians
+from planquad.controllers.riccati import lqr_gains
+from planquad.sim.plant import default_vehicle
+from planquad.logs.reader import read_log
+from planquad.sim.records import StepBlock
+from planquad.experiments.assemble import initial_state, law_for, plant_for
+from planquad.experiments.run import run_loaded
+from planquad.scenario.loader import parse_scenario
+from planquad.sim.continuous import simulate
 
 ALL = """\
 duration: 6.0
@@ -88,7 +90,7 @@ def test_constant_wind_on_hover_shifts_the_paper_law_as_its_gain_implies(integra
     # Linear steady state of Δẋ = (A − BK) Δx + d, d the wind's acceleration: Δx = −(A − BK)⁻¹ d.
     m = s.model
     A, B = jacobians(np.zeros((1, 6)), np.array([[m.mass * m.gravity, 0.0]]), m)
-    K = lqr_gains(A, B, s.weights)
+    K = lqr_gains(A, B, s.weights.Q_matrix, s.weights.R_matrix)
     d = np.array([0.0, wind[0] / m.mass, 0.0, wind[1] / m.mass, 0.0, 0.0])
     expected = -np.linalg.solve((A - B @ K)[0], d)
     np.testing.assert_allclose(error, expected, atol=WIND_STEADY_TOL)

@@ -9,13 +9,14 @@ import sys
 import pytest
 
 from planquad.errors import ScenarioError
-from planquad.params import Actuator, LqrWeights, Vehicle
-from planquad.scenario import MAX_STEPS, load_scenario, parse_scenario
-from planquad.trajectory import Circle, FigureEight, Hover
+from planquad.controllers.weights import LqrWeights
+from planquad.vehicle.params import Actuator, Vehicle
+from planquad.scenario.loader import MAX_STEPS, load_scenario, parse_scenario
+from planquad.reference.shapes import Circle, FigureEight, Hover
 
 # Distinct values, so that a field taken from the wrong fallback shows.
 MJCF = Vehicle(mass=0.7, gravity=9.81, inertia=0.03, arm=0.2)
-REPO = pathlib.Path(__file__).resolve().parents[1]
+REPO = pathlib.Path(__file__).resolve().parents[2]
 
 
 def parse(text: str, source: str = "x.yaml"):
