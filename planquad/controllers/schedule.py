@@ -54,6 +54,7 @@ class GainSchedule:
         self._cached: dict[int, np.ndarray] = {}   # the last call's knot gains, by knot index
         self._P: dict[int, np.ndarray] = {}        # and the ARE's P
         self._kappa: dict[int, float] = {}         # and κ⁺, once asked for
+        self._kappa_floor = (math.inf, -1)         # (smallest κ⁺, knot) of the knots let go
 
     def exact(self, t: np.ndarray) -> np.ndarray:
         """The ARE gain solved at each time itself. t shape (n,) → (n, 2, 6) (or (n, 2, 8) with integral)."""
@@ -121,8 +122,17 @@ class GainSchedule:
         K = np.stack([self._cached[j] for j in keep])
         self._cached = dict(zip(keep, K))
         self._P = {j: self._P[j] for j in keep}
-        self._kappa = {j: self._kappa[j] for j in keep if j in self._kappa}
+        for j in [j for j in self._kappa if j not in self._cached]:   # earlier knots: keep their minimum
+            self._kappa_floor = min(self._kappa_floor, (self._kappa.pop(j), j))
         return K
+
+    def kappa_min(self, until: float) -> tuple[float, float] | None:
+        """(smallest κ⁺, its time) over the knots in [0, until] that `kappa_plus` has evaluated
+        (a run evaluates every knot it passes), or None if none was; O(1) memory."""
+        last = math.floor(until / self.spacing + 1e-9)
+        candidates = [self._kappa_floor] + [(k, j) for j, k in self._kappa.items() if j <= last]
+        value, j = min(candidates)
+        return None if j < 0 else (value, j * self.spacing)
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         """Interpolated K(t). t shape (n,), sorted → (n, 2, 6)."""

@@ -120,7 +120,7 @@ def run_loaded(scenario: Scenario, *, log_path: pathlib.Path | None = None, over
                 if outcome.status == "interrupted":
                     outcome = dataclasses.replace(outcome, reason=f"interrupted by {stop.name}",
                                                   exit_code=stop.exit_code)
-            summary = _summary(scenario, outcome, stats, time.perf_counter() - started)
+            summary = _summary(scenario, law, outcome, stats, time.perf_counter() - started)
             log.write_summary(summary)
     except OSError as error:
         raise LogWriteFailed(_give_up_on_log(log_path, error, stats.steps)) from None
@@ -166,15 +166,19 @@ def _quick_thread_switches(seconds: float = 2e-4):
         sys.setswitchinterval(previous)
 
 
-def lyapunov_margin(scenario: Scenario, until: float) -> dict | None:
+def lyapunov_margin(scenario: Scenario, until: float, law: TrackingLaw | None = None) -> dict | None:
     """Min over [0, until] of κ⁺(t), eq. (40) corrected, for the frozen-time design (else None).
 
-    Evaluated at the gain knots (every gain_spacing), where the law uses the ARE itself,
-    in blocks so that memory does not grow with the run.
+    Evaluated at the gain knots (every gain_spacing), where the law uses the ARE itself:
+    those a run's law has already evaluated (`law`, the values its log holds), else
+    computed here in blocks so that memory does not grow with the run.
     """
     if (scenario.feedback != "lqr" or scenario.controller.gain != "frozen"
             or scenario.controller.integral is not None):
         return None
+    seen = law.gains.kappa_min(until) if law is not None and hasattr(law.gains, "kappa_min") else None
+    if seen is not None:
+        return {"kappa_plus_min": seen[0], "at": seen[1]}
     from planquad.controllers.margin import kappa_along
 
     knots = np.arange(int(until / scenario.gain_spacing + 1e-9) + 1) * scenario.gain_spacing
@@ -188,11 +192,12 @@ def lyapunov_margin(scenario: Scenario, until: float) -> dict | None:
     return best
 
 
-def _summary(scenario: Scenario, outcome: Outcome, stats: TrackingStats, wall: float) -> dict:
+def _summary(scenario: Scenario, law: TrackingLaw, outcome: Outcome, stats: TrackingStats,
+             wall: float) -> dict:
     simulated = outcome.steps * scenario.timestep
     return {"scenario": scenario.name, "outcome": outcome.status, "reason": outcome.reason,
             "steps": outcome.steps, "simulated_time": simulated, "timestep": scenario.timestep,
             "integrator": scenario.integrator, "feedback": scenario.feedback, "law": outcome.law,
             "controller": dataclasses.asdict(scenario.controller),
-            "error": stats.summary(), "lyapunov_margin": lyapunov_margin(scenario, simulated), "wall_time": wall,
+            "error": stats.summary(), "lyapunov_margin": lyapunov_margin(scenario, simulated, law), "wall_time": wall,
             "real_time_factor": simulated / wall if wall > 0 else None}

@@ -57,6 +57,8 @@ class Scenario:
     controller: ControllerOptions = ControllerOptions()   # the options beyond the paper's law
     disturbances: Disturbances = Disturbances()
     sweep: SweepSpec | None = None              # Monte Carlo / grid sweep (planquad sweep)
+    defaults: Vehicle | None = dataclasses.field(default=None, repr=False)   # the MJCF's vehicle the
+    #                                             text's omitted model fields took (re-reading the text needs it)
 
     @property
     def n_steps(self) -> int:

@@ -238,7 +238,7 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
             try:
                 mujoco.mj_step(model, data, nstep=n)
             except BaseException:
-                # MjData is left mid-step (DESIGN.md): keep the steps that certainly completed.
+                # MjData is left mid-step (docs/architecture.md): keep the steps that certainly completed.
                 sink(_block(plant, table, callback, _completed_steps(data.time - start * h, h)))
                 raise
             if callback.out_of_range:

@@ -210,7 +210,7 @@ def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float 
             act = spec.actuator(name)
             act.gainprm[0] = actuator.gain
             if actuator.lagged:
-                # "filter", not "filterexact": act then integrates as an RK4 state (DESIGN.md).
+                # "filter", not "filterexact": act then integrates as an RK4 state (docs/architecture.md).
                 act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
                 act.dynprm[0] = actuator.time_constant
             if actuator.limited:

@@ -114,7 +114,8 @@ def law_once(params, x, z, *, x_ref, u_ff, K, low, high, dx_ref_dg=None, du_ff_d
         return np.ascontiguousarray(np.broadcast_to(np.asarray(values, dtype=np.float64), (size,)))
 
     keep = {"x": array(x, 6), "x_ref": array(x_ref, 6), "u_ff": array(u_ff, 2),
-            "K": np.ascontiguousarray(np.asarray(K, dtype=np.float64)), "z": array(z, max(len(z), 1)),
+            "K": np.ascontiguousarray(np.asarray(K, dtype=np.float64)),
+            "z": np.zeros(1) if len(z) == 0 else array(z, len(z)),
             "low": array(low, 2), "high": array(high, 2)}
     for name, value, size in (("dx_ref_dg", dx_ref_dg, 6), ("du_ff_dg", du_ff_dg, 2), ("p_zdot", p_zdot, 6)):
         keep[name] = None if value is None else array(value, size)

@@ -1,0 +1,119 @@
+"""The one scenario editor: set fields by path in a scenario's document and read it again.
+
+Every variant of a scenario (a sweep sample, a `compare` controller, an exported
+sample) is made here, by editing the YAML document the scenario was read from and
+validating the result exactly as a file is validated. So a variant's `text` always
+describes the variant (a log attaches what was flown), and a value a file would be
+refused for is refused here, naming the field.
+
+Paths name fields as the file nests them: "plant.mass", "controller.Q[0]",
+"disturbances[1].seed", "plant.actuator.time_constant".
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+from collections.abc import Mapping
+from typing import Any
+
+import yaml
+
+from planquad.errors import ScenarioError
+
+_TOKEN = re.compile(r"\.?([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
+
+
+def parse_path(path: str) -> list[str | int]:
+    """"controller.Q[0]" → ["controller", "Q", 0]; ScenarioError for anything else."""
+    keys, at = [], 0
+    while at < len(path):
+        match = _TOKEN.match(path, at)
+        if match is None or (at == 0 and path.startswith(".")):
+            raise ScenarioError(f"{path!r}: expected a field path like plant.mass or controller.Q[0]")
+        keys.append(match.group(1) if match.group(1) is not None else int(match.group(2)))
+        at = match.end()
+    if not keys or not isinstance(keys[0], str):
+        raise ScenarioError(f"{path!r}: expected a field path like plant.mass or controller.Q[0]")
+    return keys
+
+
+def set_fields(document: Mapping, overrides: Mapping[str, Any]) -> dict:
+    """A copy of the scenario document with each path set to its value. Missing mappings on
+    the way are created; an index into a list must exist (ScenarioError names the path)."""
+    doc = copy.deepcopy(dict(document))
+    for path, value in overrides.items():
+        keys = parse_path(path)
+        node = doc
+        for depth, key in enumerate(keys[:-1]):
+            child = _child(node, key, path, keys[:depth + 1])
+            if child is None:
+                child = node[key] = {} if isinstance(keys[depth + 1], str) else None
+                if child is None:
+                    raise ScenarioError(f"{path}: the scenario gives no list {_shown(keys[:depth + 1])} "
+                                        f"to index; give it in full")
+            node = child
+        last = keys[-1]
+        if isinstance(last, int):
+            if not isinstance(node, list) or last >= len(node):
+                raise ScenarioError(f"{path}: no item {last} in {_shown(keys[:-1])}")
+        elif not isinstance(node, dict):
+            raise ScenarioError(f"{path}: {_shown(keys[:-1])} is not a mapping")
+        node[last] = _plain(value)
+    return doc
+
+
+def _child(node, key, path: str, prefix: list):
+    if isinstance(key, int):
+        if not isinstance(node, list) or key >= len(node):
+            raise ScenarioError(f"{path}: no item {key} in {_shown(prefix[:-1])}")
+        return node[key]
+    if not isinstance(node, dict):
+        raise ScenarioError(f"{path}: {_shown(prefix[:-1])} is not a mapping")
+    return node.get(key)
+
+
+def _shown(keys: list) -> str:
+    return "".join(f"[{k}]" if isinstance(k, int) else f".{k}" for k in keys).lstrip(".") or "the scenario"
+
+
+def _plain(value):
+    """numpy scalars and tuples as the plain YAML types a file would hold."""
+    if hasattr(value, "item") and not isinstance(value, (list, dict)):
+        value = value.item()
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+def document(scenario) -> dict:
+    """The scenario's YAML document as plain data (as the loader read it)."""
+    from planquad.scenario.loader import read_yaml
+
+    return read_yaml(scenario.text) or {}
+
+
+def to_text(doc: Mapping, *, header: str = "") -> str:
+    """The document as YAML text, fields in their order (floats written to round-trip)."""
+    return header + yaml.safe_dump(dict(doc), sort_keys=False)
+
+
+def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None = None,
+                   header: str = "", drop: tuple[str, ...] = ()):
+    """The scenario with each field path set to its value, validated as a file would be.
+
+    drop: top-level fields to remove (e.g. "sweep", "log"). Files the scenario names stay
+    relative to its own folder. Raises ScenarioError naming the field and value.
+    """
+    from planquad.scenario.loader import parse_scenario
+
+    doc = set_fields({k: v for k, v in document(scenario).items() if k not in drop}, overrides)
+    if scenario.defaults is None:
+        raise ScenarioError(f"{scenario.source}: this scenario was not read by the loader; "
+                            f"edit it with planquad.scenario.overrides only after load_scenario")
+    return parse_scenario(to_text(doc, header=header), source=source or scenario.source,
+                          defaults=scenario.defaults, path=scenario.path)
