@@ -12,10 +12,8 @@ import os
 
 import numpy as np
 import orjson
-from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
-from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
-from google.protobuf.descriptor_pb2 import FileDescriptorSet
 
+from planquad.logs import foxglove
 from planquad.logs.format import (CHUNK_SIZE, METADATA_NAME, SCENE_TOPIC, STEP_TOPIC, SUMMARY_TOPIC,
                                   TF_PERIOD, TF_TOPIC)
 from planquad.logs.mcap_bulk import BulkWriter
@@ -80,45 +78,6 @@ def _step_json_schema() -> bytes:
     })
 
 
-def file_descriptor_set(message_class) -> bytes:
-    """Serialized FileDescriptorSet of a protobuf message's file and its imports,
-    dependencies first: the MCAP schema data for protobuf channels."""
-    fds, seen = FileDescriptorSet(), set()
-
-    def add(file_descriptor):
-        if file_descriptor.name in seen:
-            return
-        seen.add(file_descriptor.name)
-        for dependency in file_descriptor.dependencies:
-            add(dependency)
-        file_descriptor.CopyToProto(fds.file.add())
-
-    add(message_class.DESCRIPTOR.file)
-    return fds.SerializeToString()
-
-
-def _scene(reference_path: np.ndarray, arm: float) -> bytes:
-    """The reference line (frame "world", y = 0) and the vehicle drawing (frame
-    "vehicle"): a beam from -arm to +arm along x, rotor 1 at -arm, rotor 2 at +arm.
-    Timestamps and lifetimes are zero: the entities never expire."""
-    def pose(x=0.0, z=0.0):
-        return {"position": {"x": x, "z": z}, "orientation": {"w": 1.0}}
-
-    scene = SceneUpdate()
-    points = [{"x": X, "y": 0.0, "z": Z} for X, Z in reference_path.tolist()]
-    scene.entities.add(id="reference", frame_id="world", frame_locked=True).lines.add(
-        type=0, pose=pose(), thickness=2.0, scale_invariant=True, points=points,  # LINE_STRIP
-        color={"r": 0.2, "g": 0.8, "b": 0.2, "a": 1.0})
-    vehicle = scene.entities.add(id="vehicle", frame_id="vehicle", frame_locked=True)
-    vehicle.cubes.add(pose=pose(), size={"x": 2 * arm, "y": 0.08 * arm, "z": 0.04 * arm},
-                      color={"r": 0.6, "g": 0.6, "b": 0.6, "a": 1.0})
-    for x, (r, g, b) in ((-arm, (0.9, 0.2, 0.2)), (arm, (0.2, 0.4, 0.9))):  # rotor 1, 2
-        vehicle.cylinders.add(pose=pose(x, 0.03 * arm), bottom_scale=1.0, top_scale=1.0,
-                              size={"x": 0.5 * arm, "y": 0.5 * arm, "z": 0.02 * arm},
-                              color={"r": r, "g": g, "b": b, "a": 0.8})
-    return scene.SerializeToString()
-
-
 class RunLogWriter:
     """Writes one run to an MCAP file; a context manager that finishes the file on
     exit, also on exception. Attachments, metadata and /scene go out at open time
@@ -163,14 +122,13 @@ class RunLogWriter:
         self._mcap.add_metadata(METADATA_NAME, {**metadata, "scenario": scenario_name})
         self._step_id = self._channel(STEP_TOPIC, "planquad.Step", "jsonschema",
                                       _step_json_schema(), "json")
-        self._tf_id = self._channel(TF_TOPIC, FrameTransform.DESCRIPTOR.full_name, "protobuf",
-                                    file_descriptor_set(FrameTransform), "protobuf")
-        scene_id = self._channel(SCENE_TOPIC, SceneUpdate.DESCRIPTOR.full_name, "protobuf",
-                                 file_descriptor_set(SceneUpdate), "protobuf")
+        self._tf_id = self._channel(TF_TOPIC, foxglove.FRAME_TRANSFORM, "protobuf",
+                                    foxglove.schema(foxglove.FRAME_TRANSFORM), "protobuf")
+        scene_id = self._channel(SCENE_TOPIC, foxglove.SCENE_UPDATE, "protobuf",
+                                 foxglove.schema(foxglove.SCENE_UPDATE), "protobuf")
         self._summary_id = self._channel(SUMMARY_TOPIC, "planquad.Summary", "jsonschema",
                                          b'{"type":"object"}', "json")
-        self._mcap.add_message(scene_id, 0, _scene(reference_path, arm), 0)
-        self._tf = FrameTransform(parent_frame_id="world", child_frame_id="vehicle")
+        self._mcap.add_message(scene_id, 0, foxglove.scene_update(reference_path, arm), 0)
         self._last_ns = 0
         self._file.flush()
 
@@ -201,15 +159,8 @@ class RunLogWriter:
         if not due.size:
             return
         self._last_tf_slot = int(ns[due[-1]] // period)
-        tf, theta = self._tf, block.x[due, 4]
-        stamp, trans, rot = tf.timestamp, tf.translation, tf.rotation
-        times, messages = ns[due].tolist(), []
-        for t_ns, X, Z, qy, qw in zip(times, block.x[due, 0].tolist(), block.x[due, 2].tolist(),
-                                      np.sin(theta / 2).tolist(), np.cos(theta / 2).tolist()):
-            stamp.seconds, stamp.nanos = divmod(t_ns, 1_000_000_000)
-            trans.x, trans.z = X, Z
-            rot.y, rot.w = qy, qw  # hinge about +y: q = (0, sin(θ/2), 0, cos(θ/2))
-            messages.append(tf.SerializeToString())
+        times = ns[due].tolist()
+        messages = foxglove.frame_transforms(times, block.x[due, 0], block.x[due, 2], block.x[due, 4])
         self._mcap.add_messages(self._tf_id, times, messages)
 
     def write_summary(self, summary: dict) -> None:
