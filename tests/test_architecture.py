@@ -108,13 +108,19 @@ def test_the_checker_sees_lazy_and_relative_imports(tmp_path):
 
 
 @pytest.mark.parametrize("data", ["planquad/sim/planar_quad.xml", "planquad/sim/native/law.c",
-                                  "planquad/sim/native/law.h"])
+                                  "planquad/sim/native/law.h",
+                                  "planquad/logs/foxglove_schemas/foxglove.FrameTransform.fds",
+                                  "planquad/logs/foxglove_schemas/foxglove.SceneUpdate.fds"])
 def test_files_the_code_reads_are_package_data(data):
+    import fnmatch
     import tomllib
 
     config = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
     path = pathlib.PurePosixPath(data)
-    assert path.name in config[".".join(path.parent.parts)], f"{data} is not in [tool.setuptools.package-data]"
+    shipped = any(fnmatch.fnmatch(str(path.relative_to(*package.split("."))), pattern)
+                  for package, patterns in config.items() if path.is_relative_to(*package.split("."))
+                  for pattern in patterns)
+    assert shipped, f"{data} is not in [tool.setuptools.package-data]"
     assert (REPO / data).is_file()
 
 
