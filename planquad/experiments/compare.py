@@ -1,50 +1,51 @@
 """`planquad compare`: several controllers on the same plant and reference, one table.
 
-Each controller is the scenario with its controller fields replaced; each run
+Each controller is the scenario with its controller options replaced by a preset
+(planquad.scenario.overrides: the variant's text is what its log attaches, so every
+log verifies); the weights, gain spacing and sampling stay the scenario's. Each run
 writes its own log, and the figures overlay them.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import pathlib
 
-from planquad.controllers.tracking import Adaptation
 from planquad.errors import OutputError, ScenarioError
-from planquad.scenario.model import ControllerOptions, Scenario
-from planquad.vehicle.params import Actuator
+from planquad.scenario.model import Scenario
 
-# name: (feedback, controller options, what it is)
+# The controller fields a preset sets; the scenario's others (Q, R, gain_spacing, sampling) stay.
+OPTION_FIELDS = ("feedback", "feedforward", "gain", "Qf", "lag_compensation", "integral", "adaptation")
+# name: (the `controller:` options, as a scenario file writes them; what it is)
 CONTROLLERS = {
-    "paper": ("lqr", ControllerOptions(), "inversion feedforward + frozen-time LQR (eq. 43)"),
-    "ff_only": ("none", ControllerOptions(), "inversion feedforward alone"),
-    "hover_lqr": ("lqr", ControllerOptions(feedforward="hover", gain="hover"),
+    "paper": ({}, "inversion feedforward + frozen-time LQR (eq. 43)"),
+    "ff_only": ({"feedback": "none"}, "inversion feedforward alone"),
+    "hover_lqr": ({"feedforward": "hover", "gain": "hover"},
                   "textbook baseline: LQR about hover, no feedforward"),
-    "finite_horizon": ("lqr", ControllerOptions(gain="finite_horizon", Qf="are"),
+    "finite_horizon": ({"gain": "finite_horizon", "Qf": "are"},
                        "feedforward + finite-horizon TVLQR (Qf = ARE at the horizon)"),
-    "lag_compensated": ("lqr", ControllerOptions(lag_compensation=Actuator()),
+    "lag_compensated": ({"lag_compensation": True},
                         "the paper's law with the rotor lag inverted in the command"),
-    "integral": ("lqr", ControllerOptions(integral=(1000.0, 1000.0)),
+    "integral": ({"integral": True},
                  "the paper's law with integral action (LQI) on the X and Z errors, anti-windup"),
-    "adaptive": ("lqr", ControllerOptions(adaptation=Adaptation()),
+    "adaptive": ({"adaptation": True},
                  "the paper's law with adaptive thrust and torque scales and gravity offset"),
 }
 
 
 def variant(scenario: Scenario, name: str) -> Scenario:
-    """The scenario flown by controller `name` (see CONTROLLERS)."""
+    """The scenario flown by controller `name` (see CONTROLLERS), named <scenario>-<name>."""
+    from planquad.scenario.overrides import document, with_overrides
+
     if name not in CONTROLLERS:
         raise ScenarioError(f"--controllers: unknown controller {name!r} "
                             f"(expected some of: {', '.join(CONTROLLERS)})")
-    feedback, options, _ = CONTROLLERS[name]
-    if options.lag_compensation is not None:
-        lag = scenario.actuator
-        if lag is None or not lag.lagged:
-            raise ScenarioError(f"--controllers: {name} needs a plant with rotor lag "
-                                f"(plant.actuator.time_constant)")
-        options = dataclasses.replace(options, lag_compensation=Actuator(lag.time_constant, lag.gain))
-    return dataclasses.replace(scenario, name=f"{scenario.name}-{name}", feedback=feedback,
-                               controller=options)
+    options, _ = CONTROLLERS[name]
+    if options.get("lag_compensation") and (scenario.actuator is None or not scenario.actuator.lagged):
+        raise ScenarioError(f"--controllers: {name} needs a plant with rotor lag "
+                            f"(plant.actuator.time_constant)")
+    kept = {k: v for k, v in (document(scenario).get("controller") or {}).items() if k not in OPTION_FIELDS}
+    return with_overrides(scenario, {"name": f"{scenario.name}-{name}", "controller": {**kept, **options}},
+                          source=f"{scenario.source} (controller {name})")
 
 
 def compare(scenario: Scenario, names: list[str], out_dir: pathlib.Path, *, force: bool = False):

@@ -29,37 +29,35 @@ SUCCESS = ("completed the scenario's duration without a non-finite state, a MuJo
            "position error beyond abort.position_error")
 
 
-def sample_scenario(scenario, fields: list[str], row: np.ndarray, index: int):
-    """The scenario with sample `index`'s values, law sampled per step; bad values refused by name."""
-    from planquad.sim.disturbances import Disturbances
-    from planquad.vehicle.params import Actuator
-
-    plant, actuator, disturbances = scenario.plant, scenario.actuator, scenario.disturbances
+def sample_overrides(scenario, fields: list[str], row: np.ndarray, index: int) -> dict[str, object]:
+    """The field paths sample `index` sets: its values, every seeded disturbance's seed for
+    disturbances.seed, and sampling: step. Values no file could hold are refused by name."""
+    overrides: dict[str, object] = {"controller.sampling": "step"}
     for field, value in zip(fields, row.tolist()):
         if field == SEED_FIELD:
             if not (value == int(value) and value >= 0):
                 raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected a whole "
                                     f"number >= 0")
-            seeded = [d for d in disturbances.items if hasattr(d, "seed")]
+            seeded = [i for i, d in enumerate(scenario.disturbances.items) if hasattr(d, "seed")]
             if not seeded:
                 raise ScenarioError(f"sweep: {field} needs a random_force or sensor_noise disturbance "
                                     f"in the scenario")
-            disturbances = Disturbances(tuple(dataclasses.replace(d, seed=int(value)) if hasattr(d, "seed")
-                                              else d for d in disturbances.items))
-            continue
-        if not (math.isfinite(value) and value > 0):
+            overrides.update({f"disturbances[{i}].seed": int(value) for i in seeded})
+        elif not (math.isfinite(value) and value > 0):
             raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected > 0 "
                                 f"(narrow the distribution)")
-        name = field.rsplit(".", 1)[1]
-        if field.startswith("plant.actuator."):
-            try:        # ideal rotors become an actuator with this one property
-                actuator = dataclasses.replace(actuator or Actuator(), **{name: value})
-            except ValueError as error:
-                raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}: {error}") from None
         else:
-            plant = dataclasses.replace(plant, **{name: value})
-    return dataclasses.replace(scenario, plant=plant, actuator=actuator, disturbances=disturbances,
-                               controller=dataclasses.replace(scenario.controller, sampling="step"))
+            overrides[field] = float(value)
+    return overrides
+
+
+def sample_scenario(scenario, fields: list[str], row: np.ndarray, index: int):
+    """The scenario with sample `index`'s values, law sampled per step (planquad.scenario.
+    overrides: validated as a file, and its text is the sample's)."""
+    from planquad.scenario.overrides import with_overrides
+
+    return with_overrides(scenario, sample_overrides(scenario, fields, row, index),
+                          source=f"sweep sample {index}", drop=("sweep",))
 
 
 def run_shard(scenario, fields: list[str], values: np.ndarray, first: int, nthread: int = 1,
@@ -194,38 +192,24 @@ def _unflown_rows(count: int, status: str, reason: str) -> dict[str, np.ndarray]
 
 def sample_yaml(scenario, fields: list[str], row: np.ndarray, index: int) -> str:
     """Sample `index` as a scenario file of its own (sampling: step, no sweep block): run with
-    `planquad run`, it reproduces the sweep's row bit for bit."""
+    `planquad run`, it reproduces the sweep's row bit for bit. Written elsewhere than the
+    scenario, so the files it names are given by absolute paths."""
     import pathlib
 
-    import yaml
+    from planquad.scenario.overrides import document, set_fields, to_text
 
-    from planquad.scenario.loader import read_yaml
-
+    overrides = sample_overrides(scenario, fields, row, index)
     sample_scenario(scenario, fields, row, index)       # refuse what the sweep would refuse
-    doc = read_yaml(scenario.text) or {}
-    doc.pop("sweep", None)
-    doc.pop("log", None)
-    doc["name"] = f"{scenario.name}-sample-{index}"
-    doc.setdefault("controller", {})["sampling"] = "step"
+    overrides["name"] = f"{scenario.name}-sample-{index}"
+    doc = document(scenario)
     here = scenario.path.parent if scenario.path is not None else pathlib.Path(".")
-    # Files the scenario names are relative to it: made absolute, the export runs from anywhere.
     if doc.get("model_file"):
-        doc["model_file"] = str((here / doc["model_file"]).resolve())
+        overrides["model_file"] = str((here / doc["model_file"]).resolve())
     trajectory = doc.get("trajectory")
     if isinstance(trajectory, dict) and trajectory.get("type") == "csv":
-        trajectory["file"] = str((here / trajectory["file"]).resolve())
-    for field, value in zip(fields, row.tolist()):
-        if field == SEED_FIELD:
-            for item in doc.get("disturbances", []):
-                if item.get("type") in ("random_force", "sensor_noise"):
-                    item["seed"] = int(value)
-            continue
-        *path, name = field.split(".")
-        block = doc
-        for key in path:
-            block = block.setdefault(key, {})
-        block[name] = float(value)
+        overrides["trajectory.file"] = str((here / trajectory["file"]).resolve())
     header = (f"# Sample {index} of the sweep in {scenario.source}: "
               + ", ".join(f"{f} = {int(v) if f == SEED_FIELD else v!r}" for f, v in zip(fields, row.tolist()))
               + "\n")
-    return header + yaml.safe_dump(doc, sort_keys=False)
+    return to_text(set_fields({k: v for k, v in doc.items() if k not in ("sweep", "log")}, overrides),
+                   header=header)

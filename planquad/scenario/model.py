@@ -58,7 +58,7 @@ class Scenario:
     disturbances: Disturbances = Disturbances()
     sweep: SweepSpec | None = None              # Monte Carlo / grid sweep (planquad sweep)
     defaults: Vehicle | None = dataclasses.field(default=None, repr=False)   # the MJCF's vehicle the
-    #                                             text's omitted model fields took (re-reading the text needs it)
+    #                                             text's omitted model fields took
 
     @property
     def n_steps(self) -> int:

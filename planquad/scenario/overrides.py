@@ -112,8 +112,12 @@ def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None
     from planquad.scenario.loader import parse_scenario
 
     doc = set_fields({k: v for k, v in document(scenario).items() if k not in drop}, overrides)
-    if scenario.defaults is None:
-        raise ScenarioError(f"{scenario.source}: this scenario was not read by the loader; "
-                            f"edit it with planquad.scenario.overrides only after load_scenario")
-    return parse_scenario(to_text(doc, header=header), source=source or scenario.source,
-                          defaults=scenario.defaults, path=scenario.path)
+    source = source or scenario.source
+    try:
+        # Without the MJCF's defaults (a scenario built by hand) the resolved nominal model stands
+        # in: the fields the text gives override it as they overrode those, the others hold them.
+        defaults = scenario.defaults if scenario.defaults is not None else scenario.model
+        return parse_scenario(to_text(doc, header=header), source=source, defaults=defaults,
+                              path=scenario.path)
+    except ScenarioError as error:   # a line of the generated text means nothing to the reader
+        raise ScenarioError(re.sub(rf"^{re.escape(source)}:\d+: ", f"{source}: ", str(error))) from None

@@ -11,6 +11,7 @@ import pytest
 from conftest import REPO
 from planquad.logs.reader import read_log
 from planquad.logs.writer import RunLogWriter
+from planquad.version import __version__
 
 SCENARIO = """\
 name: small_b
@@ -109,3 +110,31 @@ def test_damaged_logs_give_one_line_and_exit_2(case_log, tmp_path, damage):
     else:
         assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
         assert str(path) in result.stderr
+
+
+OLD_LOGS = REPO / "tests" / "data" / "v0.1.0"    # written by planquad 0.1.0, before the redesign
+
+
+@pytest.mark.parametrize("name", ["v010_case_b", "v010_step_disturbed"])
+def test_logs_of_the_previous_version_still_verify_bit_for_bit(name):
+    """Case B (continuous, native law) and a step-sampled run with integral action, wind and
+    sensor noise: the law rounds as it did before the redesign."""
+    log = OLD_LOGS / f"{name}.mcap"
+    assert read_log(log).metadata["planquad"]["planquad"] == "0.1.0"
+    result = planquad("replay", log, "--verify")
+    assert result.returncode == 0, result.stderr
+    assert "verified: all 1000 logged steps reproduced bit for bit" in result.stdout
+
+
+def test_an_older_log_that_no_longer_reproduces_says_which_versions_differ():
+    """The adaptive law's reference for the estimated gravity is now summed as the sampled law
+    always summed it (x − (x_ref + δĝ ∂x_ref/∂g)), so 0.1.0's continuous adaptive runs differ in
+    the last bits: replay still describes the log, and verify names both versions."""
+    log = OLD_LOGS / "v010_adaptive.mcap"
+    described = planquad("replay", log)
+    assert described.returncode == 0 and "1000 steps" in described.stdout
+    result = planquad("replay", log, "--verify")
+    assert result.returncode == 1 and "Traceback" not in result.stderr
+    (line,) = result.stderr.strip().splitlines()
+    assert "not reproduced" in line and "written by planquad 0.1.0" in line
+    assert f"this is planquad {__version__}" in line
