@@ -317,3 +317,148 @@ def test_import_stays_light():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=REPO)
     assert out.stdout.strip() == "[]"
+
+
+# --- the in-house validator (planquad.scenario.schema): what pydantic did, and no pydantic
+
+def test_loader_does_not_import_pydantic():
+    code = "import sys, planquad.scenario.loader; print('pydantic' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=REPO)
+    assert out.stdout.strip() == "False"
+
+
+def test_problems_on_one_line_come_in_the_schemas_order_and_are_counted():
+    # A flow mapping puts both on line 1: `duration` is declared before `timestep`.
+    assert error("{timestep: -1, duration: -1}") == (
+        "x.yaml:1: duration: expected a number > 0, got -1 (and 1 more)")
+    # Each bad item of a list is a problem of its own.
+    assert error("controller: {Q: [-1, -1, 0, -1, 0, 0]}") == (
+        "x.yaml:1: controller.Q[0]: expected a number >= 0, got -1 (and 2 more)")
+    # Missing fields are problems too, all at the mapping's line.
+    assert error("trajectory:\n  type: rest_to_rest\n") == (
+        "x.yaml:1: trajectory.start: required field is missing (and 2 more)")
+
+
+def test_an_unknown_field_refuses_its_block_alone():
+    # The block's other fields are not checked; its siblings are.
+    assert error("plant: {x: 1, mass: -1}\nduration: -1\n") == (
+        "x.yaml:1: plant.x: unknown field (expected one of: mass, gravity, inertia, arm, actuator) "
+        "(and 1 more)")
+
+
+def test_bool_is_never_a_number_and_lists_have_their_exact_length():
+    assert error("controller: {R: [true, 1]}") == "x.yaml:1: controller.R[0]: expected a number > 0, got true"
+    assert error("initial_state: null") == (
+        "x.yaml:1: initial_state: expected 'reference' or a list of 6 numbers, got null")
+    assert error("model: {mass: 1" + "0" * 400 + "}") == (
+        "x.yaml:1: model.mass: expected a number > 0, got 1" + "0" * 56 + "...")
+
+
+def test_merged_fields_report_the_line_of_their_mapping():
+    text = "base: &b {mass: -1}\n"
+    assert error(text + "plant:\n  <<: *b\n") == "x.yaml:1: base: unknown field (expected one of: " \
+        "name, description, duration, timestep, integrator, trajectory, model, plant, controller, " \
+        "initial_state, abort, log, model_file, sweep, disturbances)"
+    assert error("plant: &p\n  arm: 1.0\nmodel:\n  <<: *p\n  inertia: 0\n") == (
+        "x.yaml:5: model.inertia: expected a number > 0, got 0")
+    assert error("model: {arm: 1.0}\nplant:\n  <<: {mass: -1}\n  arm: 2.0\n") == (
+        "x.yaml:2: plant.mass: expected a number > 0, got -1")
+
+
+def test_trajectory_union_edge_cases():
+    known = "one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv"
+    assert error("trajectory: {type: [1]}") == f"x.yaml:1: trajectory.type: expected {known}, got [1]"
+    assert error("trajectory: {type: null}") == f"x.yaml:1: trajectory.type: expected {known}, got null"
+    assert error("trajectory: {radius: 1, bogus: 2}") == (   # the type first: it says which fields are known
+        f"x.yaml:1: trajectory.type: expected {known}, got nothing")
+    assert error("trajectory: null") == (
+        f"x.yaml:1: trajectory: expected a mapping with a type ({known}), got null")
+    assert error("trajectory:\n  type: waypoints\n  points: [[0, x], 3]\n  times: [0, 1]\n") == (
+        "x.yaml:3: trajectory.points[0][1]: expected a number, got 'x' (and 1 more)")
+    assert error("trajectory: {type: waypoints, times: [0, 1]}") == (
+        "x.yaml:1: trajectory.points: required field is missing")
+    assert error("trajectory: {type: csv, file: ''}") == "x.yaml:1: trajectory.file: expected a file path, got ''"
+
+
+def test_switches_take_true_false_or_their_block():
+    s = parse("controller: {integral: true, adaptation: true, lag_compensation: false}")
+    assert s.controller.integral == (1000.0, 1000.0) and s.controller.adaptation.rates == (2.0, 0.1, 2.0)
+    assert s.controller.lag_compensation is None
+    s = parse("controller: {integral: {}, adaptation: {rates: [1, 2, 3]}, lag_compensation: {time_constant: 0.01}}")
+    assert s.controller.integral == (1000.0, 1000.0) and s.controller.adaptation.rates == (1.0, 2.0, 3.0)
+    assert s.controller.lag_compensation == Actuator(time_constant=0.01, gain=1.0)
+    assert error("controller: {integral: 1}") == (
+        "x.yaml:1: controller.integral: expected true, false or a mapping of weights, got 1")
+
+
+def test_a_switchs_block_reports_its_own_fields():
+    # pydantic reported these as `controller.integral.bool: Input should be a valid boolean, ...`.
+    assert error("controller:\n  integral:\n    weights: [1, -2]\n") == (
+        "x.yaml:3: controller.integral.weights[1]: expected a number > 0, got -2")
+    assert error("controller:\n  lag_compensation: {}\n") == (
+        "x.yaml:2: controller.lag_compensation.time_constant: required field is missing")
+    assert error("controller:\n  adaptation: {rate: [1, 2, 3]}\n") == (
+        "x.yaml:2: controller.adaptation.rate: unknown field (expected one of: rates)")
+
+
+def test_disturbances_are_built_with_their_defaults():
+    s = parse("disturbances:\n  - {type: wind, force: [1, 0]}\n"
+              "  - {type: random_force, std: [0.1, 0.2]}\n"
+              "  - {type: sensor_noise, std: [0, 0, 0.1, 0, 0, 0], seed: 7}\n"
+              "  - {type: rotor_loss, rotor: 2, fraction: 0.5, at: 3}\n")
+    wind, force, noise, loss = s.disturbances.items
+    assert type(wind).__name__ == "Wind" and wind.force == (1.0, 0.0)
+    assert (force.std, force.bandwidth, force.seed) == ((0.1, 0.2), 1.0, 0)
+    assert noise.seed == 7 and type(noise.seed) is int
+    assert loss.rotor == 2 and type(loss.rotor) is int and loss.at == 3.0
+
+
+def test_disturbance_union_names_the_disturbance_types():
+    known = "one of: wind, gust, random_force, sensor_noise, rotor_loss"
+    assert error("disturbances:\n  - {type: wind, force: [1, 0]}\n  - {type: breeze}\n") == (
+        f"x.yaml:3: disturbances[1].type: expected {known}, got 'breeze'")
+    assert error("disturbances: [{force: [1, 0]}]") == (
+        f"x.yaml:1: disturbances[0].type: expected {known}, got nothing")
+    assert error("disturbances: [3]") == (
+        f"x.yaml:1: disturbances[0]: expected a mapping with a type ({known}), got 3")
+    assert error("disturbances: {type: wind}") == (
+        "x.yaml:1: disturbances: expected a list of disturbances (each a mapping with a type), got {type: wind}")
+
+
+def test_disturbance_fields_have_paths_without_the_type():
+    assert error("disturbances:\n  - type: gust\n    force: [1, 0]\n    start: 1\n") == (
+        "x.yaml:2: disturbances[0].duration: required field is missing")
+    assert error("disturbances:\n  - type: random_force\n    std: [1, -1]\n    seed: -1\n") == (
+        "x.yaml:3: disturbances[0].std[1]: expected a number >= 0, got -1 (and 1 more)")
+    assert error("disturbances: [{type: rotor_loss, rotor: 3, fraction: 0.5, at: 0}]") == (
+        "x.yaml:1: disturbances[0].rotor: expected 1 or 2, got 3")
+    assert error("disturbances: [{type: wind, force: [1, 0], std: [1, 1]}]") == (
+        "x.yaml:1: disturbances[0].std: unknown field (expected one of: type, force)")
+
+
+@pytest.mark.parametrize("seed, ok", [(0, True), (2**63 - 1, True), (2**63, False), (-1, False),
+                                      ("true", False), ("1.0", False)])
+def test_seeds_are_whole_numbers_below_2_to_the_63(seed, ok):
+    text = f"disturbances: [{{type: sensor_noise, std: [0, 0, 0, 0, 0, 0], seed: {seed}}}]"
+    if ok:
+        assert parse(text).disturbances.items[0].seed == seed
+    else:
+        assert error(text).endswith(f"disturbances[0].seed: expected a whole number >= 0 (a seed), got {seed}")
+
+
+def test_sweep_block_defaults_and_checks():
+    s = parse("sweep: {vary: {plant.mass: {uniform: [1, 2]}, plant.arm: {normal: [0.2, 0.01]}}}")
+    assert (s.sweep.samples, s.sweep.seed) == (100, 0)
+    assert s.sweep.vary == (("plant.mass", "uniform", 1, 2), ("plant.arm", "normal", 0.2, 0.01))
+    assert parse("sweep: {grid: {plant.arm: [0.1, 1]}}").sweep.grid == (("plant.arm", (0.1, 1.0)),)
+    assert parse("sweep: {}").sweep.vary == () and parse("{}").sweep is None
+    for samples in (0, 1_000_001, "true", 2.0):
+        assert error(f"sweep: {{samples: {samples}}}") == (
+            f"x.yaml:1: sweep.samples: expected a whole number from 1 to 1000000, got {samples}")
+    assert error("sweep: {vary: 3}") == "x.yaml:1: sweep.vary: Input should be a valid dictionary, got 3"
+    assert error("sweep:\n  grid:\n    plant.mass: []\n    plant.arm: [x]\n") == (
+        "x.yaml:3: sweep.grid.plant.mass: expected a list of numbers, got [] (and 1 more)")
+    # An int too large for a float is refused, not an OverflowError.
+    assert error("sweep: {vary: {plant.mass: {uniform: [0, 1" + "0" * 400 + "]}}}").startswith(
+        "x.yaml:1: sweep.vary.plant.mass: expected {uniform: [low, high]}, {normal: [mean, std]}")

@@ -1,0 +1,378 @@
+"""The scenario's schema, in a small declarative validator of YAML data.
+
+A spec checks one value of plain YAML data (dicts, lists, str, int, float, bool,
+None) and returns it validated: numbers as floats, lists of numbers as tuples,
+a mapping as `Fields` (every field, defaults filled in, and the keys the file
+gave). Every problem is collected, not just the first, as `(path, message)`
+with path a tuple of keys and list indices, in the spec's order; the loader
+turns them into `FILE:LINE: field.path: expected ..., got ...`.
+
+In house rather than pydantic, because `planquad run` imports this at startup:
+pydantic and the models it builds cost ~200 ms there, this costs about nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import types
+from typing import Any, Callable
+
+import yaml
+
+from planquad.controllers.tracking import Adaptation
+
+FieldPath = tuple   # of keys and list indices: ("controller", "Q", 1) is controller.Q[1]
+Problems = list[tuple[FieldPath, str]]
+REQUIRED = object()       # the default of a field the file must give
+ALL_DEFAULTS = object()   # the default of a block field: that block with each field at its default
+
+
+def show(value: Any) -> str:
+    """A value as YAML would write it (strings quoted), on one line, bounded in length."""
+    shown = repr(value) if isinstance(value, str) else yaml.safe_dump(
+        value, default_flow_style=True, sort_keys=False, width=math.inf).removesuffix("\n...\n")
+    shown = " ".join(shown.split())
+    return shown if len(shown) <= 60 else shown[:57] + "..."
+
+
+def _refuse(problems: Problems, path: FieldPath, expected: str, value: Any) -> None:
+    problems.append((path, f"expected {expected}, got {show(value)}"))
+
+
+class Spec:
+    """What a value must be. `check` returns it validated, or appends what is wrong to
+    `problems` (and returns None: with problems, the caller reports them, not the value)."""
+
+    def fits(self, value: Any) -> bool:
+        """Whether the value has this spec's shape (what `Either` chooses by)."""
+        raise NotImplementedError
+
+    def check(self, value: Any, path: FieldPath, problems: Problems) -> Any:
+        raise NotImplementedError
+
+
+def validate(spec: Spec, data: Any) -> tuple[Any, Problems]:
+    """`data` checked by `spec`: (the validated value, every problem in the spec's order)."""
+    problems: Problems = []
+    value = spec.check(data, (), problems)
+    return value, problems
+
+
+def _same(value: Any) -> Any:
+    return value
+
+
+@dataclasses.dataclass(frozen=True)
+class Leaf(Spec):
+    """A single value: accepted when `ok(value)`, kept as `convert(value)`."""
+
+    expected: str
+    ok: Callable[[Any], bool]
+    convert: Callable[[Any], Any] = _same
+
+    def fits(self, value):
+        return bool(self.ok(value))
+
+    def check(self, value, path, problems):
+        if self.fits(value):
+            return self.convert(value)
+        _refuse(problems, path, self.expected, value)
+        return None
+
+
+@dataclasses.dataclass(frozen=True)
+class ListOf(Spec):
+    """A list whose length `fits_length`, each item checked by `item`: a tuple."""
+
+    expected: str
+    item: Spec
+    fits_length: Callable[[int], bool] = lambda n: True
+
+    def fits(self, value):
+        return isinstance(value, list) and self.fits_length(len(value))
+
+    def check(self, value, path, problems):
+        if not self.fits(value):   # the list as a whole is wrong: one problem, not one per item
+            _refuse(problems, path, self.expected, value)
+            return None
+        return tuple(self.item.check(item, path + (index,), problems) for index, item in enumerate(value))
+
+
+@dataclasses.dataclass(frozen=True)
+class MapOf(Spec):
+    """A mapping of names the file chooses (sweep fields) to values checked by `value`: a dict."""
+
+    value: Spec
+
+    def fits(self, value):
+        return isinstance(value, dict)
+
+    def check(self, value, path, problems):
+        if not self.fits(value):   # worded as pydantic worded it: the message stays as it was
+            problems.append((path, f"Input should be a valid dictionary, got {show(value)}"))
+            return None
+        return {key: self.value.check(item, path + (key,), problems) for key, item in value.items()}
+
+
+@dataclasses.dataclass(frozen=True)
+class Either(Spec):
+    """One of a few shapes (true/false or a mapping, say): the first alternative whose
+    shape the value has checks it; a value of no alternative's shape is refused as a whole."""
+
+    expected: str
+    alternatives: tuple[Spec, ...]
+
+    def fits(self, value):
+        return any(alternative.fits(value) for alternative in self.alternatives)
+
+    def check(self, value, path, problems):
+        for alternative in self.alternatives:
+            if alternative.fits(value):
+                return alternative.check(value, path, problems)
+        _refuse(problems, path, self.expected, value)
+        return None
+
+
+@dataclasses.dataclass(frozen=True)
+class Nullable(Spec):
+    """`null` (None), or what `spec` accepts (whose own message refuses the rest)."""
+
+    spec: Spec
+
+    def fits(self, value):
+        return value is None or self.spec.fits(value)
+
+    def check(self, value, path, problems):
+        return None if value is None else self.spec.check(value, path, problems)
+
+
+@dataclasses.dataclass(frozen=True)
+class Field:
+    """A block's field: its spec, and the value it takes when the file leaves it out."""
+
+    spec: Spec
+    default: Any = REQUIRED   # defaults are shared between scenarios: keep them immutable
+
+
+class Fields(dict):
+    """A validated block: every field by name, defaults filled in."""
+
+    def __init__(self, values: dict, keys_given: frozenset):
+        super().__init__(values)
+        self.keys_given = keys_given   # the fields the file gave, whatever their value
+
+    def given(self, *, without: frozenset = frozenset()) -> dict:
+        """The fields the file gave (not those filled by default), less `without`."""
+        return {key: value for key, value in self.items() if key in self.keys_given and key not in without}
+
+
+class Block(Spec):
+    """A mapping of known fields. An unknown field refuses the whole block, naming the known ones."""
+
+    def __init__(self, **fields: Field):
+        self.fields = fields
+        self.known = ", ".join(fields)
+
+    def fits(self, value):
+        return isinstance(value, dict)
+
+    def check(self, value, path, problems):
+        if not self.fits(value):
+            _refuse(problems, path, f"a mapping of: {self.known}", value)
+            return None
+        unknown = [key for key in value if key not in self.fields]
+        if unknown:   # the first one only, and the rest of the block unchecked: likely a typo
+            problems.append((path + (unknown[0],), f"unknown field (expected one of: {self.known})"))
+            return None
+        values = {}
+        for name, field in self.fields.items():   # in the spec's order, so problems are too
+            if name in value:
+                values[name] = field.spec.check(value[name], path + (name,), problems)
+            elif field.default is REQUIRED:
+                problems.append((path + (name,), "required field is missing"))
+            elif field.default is ALL_DEFAULTS:   # built afresh: a Fields is a (mutable) dict
+                values[name] = field.spec.check({}, path + (name,), problems)
+            else:
+                values[name] = field.default
+        return Fields(values, frozenset(value))
+
+
+class TaggedUnion(Spec):
+    """A mapping whose `type` names the block that checks it (`type` is that block's first field)."""
+
+    def __init__(self, **variants: Block):
+        self.variants = variants
+        self.tags = "one of: " + ", ".join(variants)
+
+    def fits(self, value):
+        return isinstance(value, dict)
+
+    def check(self, value, path, problems):
+        if not self.fits(value):
+            _refuse(problems, path, f"a mapping with a type ({self.tags})", value)
+        elif "type" not in value:
+            problems.append((path + ("type",), f"expected {self.tags}, got nothing"))
+        elif not (isinstance(value["type"], str) and value["type"] in self.variants):   # [1] is unhashable
+            _refuse(problems, path + ("type",), self.tags, value["type"])
+        else:   # the block has no tag in its path: the file has none
+            return self.variants[value["type"]].check(value, path, problems)
+        return None
+
+
+# --- Field checkers.
+
+def _is_number(value: Any) -> bool:
+    # bool is an int subclass (and YAML 1.1 reads `yes` as one): not a number here.
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _as_float(value: int | float) -> float:
+    try:
+        return float(value)
+    except OverflowError:   # an int too large for a float
+        return math.inf
+
+
+def _is_finite_number(value: Any) -> bool:
+    return _is_number(value) and math.isfinite(_as_float(value))
+
+
+def number(expected: str, ok: Callable[[float], bool] = lambda v: True) -> Leaf:
+    """A finite number (int or float, never bool) with `ok(it)`, kept as a float."""
+    return Leaf(expected, lambda value: _is_finite_number(value) and ok(_as_float(value)), _as_float)
+
+
+def numbers(count: int, item: Spec, what: str) -> ListOf:
+    """A list of exactly `count` items, e.g. "a list of 2 numbers > 0"."""
+    return ListOf(f"a list of {count} {what}", item, lambda n: n == count)
+
+
+def string(expected: str, ok: Callable[[str], Any] = lambda s: True) -> Leaf:
+    return Leaf(expected, lambda value: isinstance(value, str) and bool(ok(value)))
+
+
+def one_of(*choices: str) -> Leaf:
+    return string("one of: " + ", ".join(choices), lambda s: s in choices)
+
+
+def whole(expected: str, low: int, high: int) -> Leaf:
+    """An int (never bool) from low to high inclusive, kept as an int."""
+    return Leaf(expected, lambda value: _is_number(value) and isinstance(value, int) and low <= value <= high)
+
+
+def switch(what: str, settings: Block) -> Either:
+    """An option given as true/false or as a mapping of its settings."""
+    return Either(f"true, false or a mapping of {what}", (BOOL, settings))
+
+
+NUMBER = number("a number")
+POSITIVE = number("a number > 0", lambda v: v > 0)
+NON_NEGATIVE = number("a number >= 0", lambda v: v >= 0)
+PAIR = numbers(2, NUMBER, "numbers")
+BOOL = Leaf("true or false", lambda value: isinstance(value, bool))
+SEED = whole("a whole number >= 0 (a seed)", 0, 2**63 - 1)
+FILE_PATH = string("a file path", bool)   # any non-empty string
+TAG = Leaf("a type", lambda value: True)   # TaggedUnion has checked it already
+# The name becomes a file name (logs/<name>.mcap): keep it one plain word.
+NAME = string("a name (no spaces or slashes)", lambda s: re.fullmatch(r"[^/\\\s]+", s))
+
+# --- The scenario's blocks. Fields that default to None are filled after validation from a
+# fallback (the MJCF vehicle, the model, a trajectory dataclass's own defaults), so no number
+# is repeated here.
+
+TRAJECTORY = TaggedUnion(
+    hover=Block(type=Field(TAG), position=Field(PAIR, None)),
+    circle=Block(type=Field(TAG), radius=Field(POSITIVE, None), period=Field(POSITIVE, None),
+                 center=Field(PAIR, None), phase=Field(NUMBER, None)),
+    figure_eight=Block(type=Field(TAG), width=Field(POSITIVE, None), height=Field(POSITIVE, None),
+                       period=Field(POSITIVE, None), center=Field(PAIR, None)),
+    waypoints=Block(type=Field(TAG),
+                    points=Field(ListOf("a list of at least 2 [X, Z] points", PAIR, lambda n: n >= 2)),
+                    times=Field(ListOf("a list of at least 2 times", NUMBER, lambda n: n >= 2), None),
+                    max_speed=Field(POSITIVE, None), max_acceleration=Field(POSITIVE, None),
+                    hold_end=Field(BOOL, False)),
+    rest_to_rest=Block(type=Field(TAG), start=Field(PAIR), end=Field(PAIR), duration=Field(POSITIVE),
+                       hold_end=Field(BOOL, False)),
+    csv=Block(type=Field(TAG), file=Field(FILE_PATH), hold_end=Field(BOOL, False)),
+)
+TRAJECTORY_TYPES = tuple(TRAJECTORY.variants)
+
+VEHICLE = Block(mass=Field(POSITIVE, None), gravity=Field(POSITIVE, None),
+                inertia=Field(POSITIVE, None), arm=Field(POSITIVE, None))
+ACTUATOR = Block(time_constant=Field(POSITIVE, None),   # None: no lag
+                 gain=Field(POSITIVE, 1.0),
+                 thrust_min=Field(NON_NEGATIVE, 0.0),
+                 thrust_max=Field(POSITIVE, None))       # None: no rotor limit
+PLANT = Block(**VEHICLE.fields, actuator=Field(Nullable(ACTUATOR), None))
+
+_FRACTION = number("a number from 0 to 1", lambda v: 0 <= v <= 1)
+_ROTOR = number("1 or 2", lambda v: v in (1, 2))
+DISTURBANCE = TaggedUnion(
+    wind=Block(type=Field(TAG), force=Field(PAIR)),
+    gust=Block(type=Field(TAG), force=Field(PAIR), start=Field(NON_NEGATIVE), duration=Field(POSITIVE)),
+    random_force=Block(type=Field(TAG), std=Field(numbers(2, NON_NEGATIVE, "numbers >= 0")),
+                       bandwidth=Field(POSITIVE, 1.0), seed=Field(SEED, 0)),
+    sensor_noise=Block(type=Field(TAG), std=Field(numbers(6, NON_NEGATIVE, "numbers >= 0")),
+                       seed=Field(SEED, 0)),
+    rotor_loss=Block(type=Field(TAG), rotor=Field(_ROTOR), fraction=Field(_FRACTION), at=Field(NON_NEGATIVE)),
+)
+
+
+def _is_distribution(value: Any) -> bool:
+    if not (isinstance(value, dict) and len(value) == 1
+            and next(iter(value)) in ("uniform", "normal", "loguniform", "integers")):
+        return False
+    pair = next(iter(value.values()))
+    return isinstance(pair, list) and len(pair) == 2 and all(map(_is_finite_number, pair))
+
+
+SWEEP = Block(
+    samples=Field(whole("a whole number from 1 to 1000000", 1, 1_000_000), 100),
+    seed=Field(SEED, 0),
+    vary=Field(MapOf(Leaf("{uniform: [low, high]}, {normal: [mean, std]}, {loguniform: [low, high]} "
+                          "or {integers: [low, high]}", _is_distribution)), types.MappingProxyType({})),
+    grid=Field(MapOf(Leaf("a list of numbers", lambda value: isinstance(value, list) and bool(value)
+                          and all(map(_is_finite_number, value)))), types.MappingProxyType({})),
+)
+
+INTEGRAL_WEIGHTS = (1000.0, 1000.0)   # LQI weights on ∫e_X, ∫e_Z (beside the default Q = 10·I)
+
+CONTROLLER = Block(
+    feedback=Field(one_of("none", "lqr"), "lqr"),
+    feedforward=Field(one_of("inversion", "hover"), "inversion"),
+    gain=Field(one_of("frozen", "finite_horizon", "hover"), "frozen"),
+    Qf=Field(one_of("zero", "Q", "are"), "zero"),
+    lag_compensation=Field(switch("time_constant, gain", Block(
+        time_constant=Field(POSITIVE), gain=Field(POSITIVE, 1.0))), False),
+    integral=Field(switch("weights", Block(
+        weights=Field(numbers(2, POSITIVE, "numbers > 0"), INTEGRAL_WEIGHTS))), False),
+    adaptation=Field(switch("rates", Block(
+        rates=Field(numbers(3, POSITIVE, "numbers > 0"), Adaptation.rates))), False),
+    Q=Field(numbers(6, NON_NEGATIVE, "numbers >= 0"), (10.0,) * 6),
+    R=Field(numbers(2, POSITIVE, "numbers > 0"), (1.0, 1.0)),
+    gain_spacing=Field(POSITIVE, 0.1),
+    sampling=Field(one_of("continuous", "step"), "continuous"),
+)
+
+_ON_THE_REFERENCE = Leaf("'reference'", lambda value: value == "reference", lambda value: None)
+
+SCENARIO = Block(
+    name=Field(NAME, None),                   # None: the file's stem
+    description=Field(string("a string"), ""),
+    duration=Field(POSITIVE, 20.0),
+    timestep=Field(POSITIVE, 0.001),
+    integrator=Field(one_of("RK4", "Euler", "implicit", "implicitfast"), "RK4"),
+    trajectory=Field(TRAJECTORY, None),       # None: Circle()
+    model=Field(VEHICLE, ALL_DEFAULTS),
+    plant=Field(PLANT, ALL_DEFAULTS),
+    controller=Field(CONTROLLER, ALL_DEFAULTS),
+    initial_state=Field(Either("'reference' or a list of 6 numbers",
+                               (_ON_THE_REFERENCE, numbers(6, NUMBER, "numbers"))), None),   # None: on the reference
+    abort=Field(Block(position_error=Field(POSITIVE, 10.0)), ALL_DEFAULTS),
+    log=Field(FILE_PATH, None),               # None: logs/<name>.mcap
+    model_file=Field(string("an MJCF file path", bool), None),   # None: models/planar_quad.xml
+    sweep=Field(SWEEP, None),
+    disturbances=Field(ListOf("a list of disturbances (each a mapping with a type)", DISTURBANCE), ()),
+)
