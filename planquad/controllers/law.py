@@ -94,7 +94,7 @@ def law_step(p: LawParams, x: np.ndarray, z: np.ndarray, *, x_ref: np.ndarray, u
     x = np.asarray(x, dtype=float)
     S = x.shape[1]
     x_ref = np.asarray(x_ref, dtype=float).reshape(6, -1)
-    ff = np.broadcast_to(np.asarray(u_ff, dtype=float).reshape(2, -1), (2, S))
+    ff = np.asarray(u_ff, dtype=float).reshape(2, -1)         # broadcast to (2, S) by the arithmetic
     if p.adaptive:
         a = p.adapt_at
         dg = z[a + 1]
@@ -116,9 +116,9 @@ def law_step(p: LawParams, x: np.ndarray, z: np.ndarray, *, x_ref: np.ndarray, u
                          0.0, srate)
         drive = _dot(np.asarray(p_zdot, dtype=float).reshape(1, 6, -1), e[:6])[0]
         zdot[a], zdot[a + 1], zdot[a + 2] = rate, -p.gamma[1] * drive, srate
-        u = np.stack((rho * u[0], sigma * u[1]))
+        u = u * z[a:a + 3:2]                                   # [ρ̂ u_1, σ̂ u_2]
     mix = p.mix
-    cmd = np.stack((mix[0, 0] * u[0] + mix[0, 1] * u[1], mix[1, 0] * u[0] + mix[1, 1] * u[1]))
+    cmd = mix[:, 0:1] * u[0] + mix[:, 1:2] * u[1]             # eq. (6), term by term
     if p.integral:
         low, high = np.asarray(low).reshape(2, -1), np.asarray(high).reshape(2, -1)
         saturated = ((cmd < low) | (cmd > high)).any(axis=0)

@@ -71,17 +71,20 @@ class StageCallback:
             j = min(max(j, 0), self.n - 1)
         if self.force is not None:
             data.xfrc_applied[self.body, [0, 2]] = self.force[j]
-        x = np.concatenate((data.qpos, data.qvel))[self.state_index]
-        extra = {} if self.adaptive is None else dict(zip(("dx_ref_dg", "du_ff_dg", "p_zdot"),
-                                                          (a[j] for a in self.adaptive)))
-        u, cmd, zdot = law_step(self.params, x[:, None], data.act[self.state_act][:, None],
-                                x_ref=self.x_ref[j], u_ff=self.u_ff[j], K=self.K[j], low=self.low,
-                                high=self.high, **extra)
-        data.ctrl[self.actuators] = cmd[:, 0]
-        data.ctrl[self.state_actuators] = zdot[:, 0]
+        x = np.concatenate((data.qpos, data.qvel))[self.state_index, None]          # (6, 1)
+        adaptive = self.adaptive
+        u, cmd, zdot = law_step(
+            self.params, x, data.act[self.state_act, None], x_ref=self.x_ref[j], u_ff=self.u_ff[j],
+            K=self.K[j], low=self.low, high=self.high,
+            dx_ref_dg=adaptive and adaptive[0][j], du_ff_dg=adaptive and adaptive[1][j],
+            p_zdot=adaptive and adaptive[2][j])
+        ctrl = data.ctrl
+        ctrl[self.actuators] = cmd[:, 0]
+        if len(zdot):
+            ctrl[self.state_actuators] = zdot[:, 0]
         row = j >> 1
         if not j & 1 and row < self.capacity:
-            self.x[row], self.u[row], self.cmd[row] = x, u[:, 0], cmd[:, 0]
+            self.x[row], self.u[row], self.cmd[row] = x[:, 0], u[:, 0], cmd[:, 0]
             if self.act_index is not None:
                 self.act[row] = data.act[self.act_index]
 
