@@ -285,6 +285,15 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
     Raises ScenarioError, one line, for the first problem in the file.
     """
     data, lines = _load_yaml(text, source)
+    return scenario_from_data(data, text=text, source=source, defaults=defaults, path=path, lines=lines)
+
+
+def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path: pathlib.Path | None = None,
+                       lines: dict[tuple, int] | None = None) -> Scenario:
+    """parse_scenario for a document already read (plain YAML data), whose text is `text`:
+    the scenario editor's way in (planquad.scenario.overrides), with no YAML to scan again.
+    `lines`: field path -> line, for the messages (None: every problem on line 1)."""
+    lines = {(): 1} if lines is None else lines
     spec, problems = validate(SCENARIO, data)
     if problems:
         raise _first_problem(problems, source, lines)

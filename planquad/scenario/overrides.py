@@ -13,6 +13,7 @@ Paths name fields as the file nests them: "plant.mass", "controller.Q[0]",
 from __future__ import annotations
 
 import copy
+import functools
 import re
 from collections.abc import Mapping
 from typing import Any
@@ -91,15 +92,25 @@ def _plain(value):
 
 
 def document(scenario) -> dict:
-    """The scenario's YAML document as plain data (as the loader read it)."""
+    """The scenario's YAML document as plain data (as the loader read it), a copy."""
+    return copy.deepcopy(_document(scenario.text))
+
+
+@functools.lru_cache(maxsize=8)
+def _document(text: str) -> dict:
+    """Read once per text: a sweep edits the same document for every sample (never mutate it)."""
     from planquad.scenario.loader import read_yaml
 
-    return read_yaml(scenario.text) or {}
+    return read_yaml(text) or {}
+
+
+# libyaml's emitter where PyYAML has it (4x faster), the same text as the pure-Python one.
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 
 def to_text(doc: Mapping, *, header: str = "") -> str:
     """The document as YAML text, fields in their order (floats written to round-trip)."""
-    return header + yaml.safe_dump(dict(doc), sort_keys=False)
+    return header + yaml.dump(dict(doc), Dumper=_DUMPER, sort_keys=False)
 
 
 def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None = None,
@@ -109,15 +120,15 @@ def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None
     drop: top-level fields to remove (e.g. "sweep", "log"). Files the scenario names stay
     relative to its own folder. Raises ScenarioError naming the field and value.
     """
-    from planquad.scenario.loader import parse_scenario
+    from planquad.scenario.loader import scenario_from_data
 
-    doc = set_fields({k: v for k, v in document(scenario).items() if k not in drop}, overrides)
+    doc = set_fields({k: v for k, v in _document(scenario.text).items() if k not in drop}, overrides)
     source = source or scenario.source
     try:
         # Without the MJCF's defaults (a scenario built by hand) the resolved nominal model stands
         # in: the fields the text gives override it as they overrode those, the others hold them.
         defaults = scenario.defaults if scenario.defaults is not None else scenario.model
-        return parse_scenario(to_text(doc, header=header), source=source, defaults=defaults,
-                              path=scenario.path)
+        return scenario_from_data(doc, text=to_text(doc, header=header), source=source, defaults=defaults,
+                                  path=scenario.path)
     except ScenarioError as error:   # a line of the generated text means nothing to the reader
         raise ScenarioError(re.sub(rf"^{re.escape(source)}:\d+: ", f"{source}: ", str(error))) from None

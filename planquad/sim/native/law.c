@@ -18,11 +18,13 @@ static double dot(const double *a, const double *b, int n) {
   return total;
 }
 
-int planquad_law(const planquad_law_params *p, const double *x, const double *x_ref,
-                 const double *u_ff, const double *K, const double *z,
-                 const double *low, const double *high, const double *dx_ref_dg,
-                 const double *du_ff_dg, const double *p_zdot,
-                 double *u, double *cmd, double *zdot) {
+/* The law itself; static inline so that both engines get it compiled into their loops
+ * (a call per integrator stage and sample would cost a tenth of a bare step). */
+static inline int law(const planquad_law_params *p, const double *x, const double *x_ref,
+                      const double *u_ff, const double *K, const double *z,
+                      const double *low, const double *high, const double *dx_ref_dg,
+                      const double *du_ff_dg, const double *p_zdot,
+                      double *u, double *cmd, double *zdot) {
   const int ng = p->n_gain, a = p->adapt_at;
   double e[8], ff[2] = {u_ff[0], u_ff[1]};
   double dg = p->adaptive ? z[a + 1] : 0.0;
@@ -67,6 +69,14 @@ int planquad_law(const planquad_law_params *p, const double *x, const double *x_
   return saturated;
 }
 
+int planquad_law(const planquad_law_params *p, const double *x, const double *x_ref,
+                 const double *u_ff, const double *K, const double *z,
+                 const double *low, const double *high, const double *dx_ref_dg,
+                 const double *du_ff_dg, const double *p_zdot,
+                 double *u, double *cmd, double *zdot) {
+  return law(p, x, x_ref, u_ff, K, z, low, high, dx_ref_dg, du_ff_dg, p_zdot, u, cmd, zdot);
+}
+
 planquad_stage_law planquad_ctx;
 
 void planquad_control(const void *model, void *data) {
@@ -89,7 +99,7 @@ void planquad_control(const void *model, void *data) {
     x[k] = i < m->nq ? d->qpos[i] : d->qvel[i - m->nq];
   }
   for (int k = 0; k < c->n_state; k++) z[k] = d->act[c->state_act[k]];
-  planquad_law(&c->law, x, c->x_ref + 6 * j, c->u_ff + 2 * j, c->K + 2 * ng * j, z, c->low, c->high,
+  law(&c->law, x, c->x_ref + 6 * j, c->u_ff + 2 * j, c->K + 2 * ng * j, z, c->low, c->high,
                adaptive ? c->dx_ref_dg + 6 * j : 0, adaptive ? c->du_ff_dg + 2 * j : 0,
                adaptive ? c->p_zdot + 6 * j : 0, u, cmd, zdot);
   for (int r = 0; r < 2; r++) d->ctrl[c->actuator[r]] = cmd[r];
@@ -121,7 +131,7 @@ void planquad_batch_step(const planquad_batch_law *c, long k) {
       ref[j] = c->ref_per_sample ? c->x_ref[(k * 6 + j) * S + i] : c->x_ref[k * 6 + j];
     }
     for (int j = 0; j < c->n_state; j++) z[j] = row[c->state_col[j]];
-    int saturated = planquad_law(&c->law, x, ref, c->u_ff + 2 * k, Kk, z, low, high,
+    int saturated = law(&c->law, x, ref, c->u_ff + 2 * k, Kk, z, low, high,
                                  adaptive ? c->dx_ref_dg + 6 * k : 0, adaptive ? c->du_ff_dg + 2 * k : 0,
                                  adaptive ? c->p_zdot + 6 * k : 0, u, cmd, zdot);
     for (int r = 0; r < 2; r++) row[c->ctrl_col[r]] = cmd[r];
