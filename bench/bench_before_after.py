@@ -4,9 +4,9 @@
 
 Checks the `--before` revision (default: the last commit before the layered
 redesign) out into a temporary git worktree, then, in rounds taken in turn
-(before, after, before, after, ...), runs each tree's own bench/bench_speed.py and
-bench/bench_sweep.py with that tree first on PYTHONPATH, and prints the median of
-each figure for both. Every figure is already a ratio to a baseline measured in
+(before, after, before, after, ...), runs this checkout's bench/bench_speed.py and
+bench/bench_sweep.py (the same measurements: they import either layout) with each
+tree first on PYTHONPATH, and prints the median of each figure for both. Every figure is already a ratio to a baseline measured in
 the same process (bare mj_step, bare Batch.step, a bare Python process), so the
 two columns compare like with like on this noisy, shared machine. Both trees run
 in this virtual environment (the older one may need `pip install pydantic`).
@@ -40,7 +40,7 @@ SWEEP = {
 
 def _run(tree: pathlib.Path, script: str, args: list[str]) -> str:
     env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONDONTWRITEBYTECODE": ""}
-    done = subprocess.run([sys.executable, f"bench/{script}", *args], cwd=tree, env=env,
+    done = subprocess.run([sys.executable, str(REPO / "bench" / script), *args], cwd=tree, env=env,
                           capture_output=True, text=True)
     if done.returncode:
         raise SystemExit(f"{tree}: bench/{script} failed:\n{done.stderr[-2000:]}")

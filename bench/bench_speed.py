@@ -1,4 +1,4 @@
-"""Issue 3's speed targets, each as a ratio to a baseline measured in the same run.
+"""The speed targets, each as a ratio to a baseline measured in the same run.
 
     python bench/bench_speed.py [--scenario scenarios/case_b.yaml] [--repeat 5]
 
@@ -27,13 +27,23 @@ import time
 import mujoco
 import numpy as np
 
-from planquad.sim.metrics import TrackingStats
-from planquad.sim.plant import build_plant, default_vehicle
-from planquad.logs.writer import RunLogWriter
-from planquad.experiments.assemble import initial_state, law_for
-from planquad.experiments.run import simulate_logged
-from planquad.scenario.loader import load_scenario
-from planquad.sim.continuous import simulate, simulate as _simulate_defaults
+try:
+    from planquad.experiments.assemble import initial_state, law_for
+    from planquad.experiments.run import simulate_logged
+    from planquad.logs.writer import RunLogWriter
+    from planquad.scenario.loader import load_scenario
+    from planquad.sim.continuous import simulate
+    from planquad.sim.metrics import TrackingStats
+    from planquad.sim.plant import build_plant, default_vehicle
+except ImportError:   # planquad before the layered redesign: bench_before_after.py runs this file on it
+    from planquad.metrics import TrackingStats
+    from planquad.plant import build_plant, default_vehicle
+    from planquad.recording import RunLogWriter
+    from planquad.run import initial_state, law_for, simulate_logged
+    from planquad.scenario import load_scenario
+    from planquad.sim import simulate
+
+_simulate_defaults = simulate
 
 BLOCK = _simulate_defaults.__kwdefaults__["block_steps"]   # the blocks a run tabulates
 
@@ -107,10 +117,13 @@ def main() -> None:
         return lambda: subprocess.run([sys.executable, *argv], check=True, stdout=subprocess.DEVNULL)
 
     outcome = closed_loop()
+    # The pure-Python law, a fallback, is timed apart: its seconds of numpy between the other
+    # measurements would perturb them (measured: +10 % on the native loop's ratio).
+    python_law = interleaved_medians({"bare": bare_steps, "python": lambda: closed_loop(native=False)},
+                                     max(1, r // 2))
     measured = {
         "bare mj_step": bare_steps,
         f"closed loop ({outcome.law} law)": closed_loop,
-        "closed loop (python law)": lambda: closed_loop(native=False),
         "gain schedule": gain_schedule if law.gains else (lambda: None),
         "closed loop + MCAP log": logged,
         "python -c pass": process(["-c", "pass"]),
@@ -121,6 +134,7 @@ def main() -> None:
         "process: planquad --help": process(["-m", "planquad.cli", "--help"]),
     }
     t = interleaved_medians(measured, r)
+    t["closed loop (python law)"] = python_law["python"] / python_law["bare"] * t["bare mj_step"]
     loop = t[f"closed loop ({outcome.law} law)"]
     print(f"machine: {platform.machine()} {platform.processor()}, {os.cpu_count()} cores; "
           f"Python {platform.python_version()}, mujoco {mujoco.__version__}, numpy {np.__version__}")
@@ -133,7 +147,7 @@ def main() -> None:
             ("2 gain schedule / simulation", t["gain schedule"] / loop, 0.10),
             ("3 (sim + log) / sim - 1", t["closed loop + MCAP log"] / loop - 1, 0.25),
             ("4 planquad run / bare process", t["process: planquad run"]
-             / t["process: import mujoco + bare"], 2.0)]
+             / t["process: import mujoco + bare"], 1.5)]
     for name, ratio, target in rows:
         verdict = "" if target is None else ("  met" if ratio <= target else "  MISSED")
         print(f"  {name:34} {ratio:7.3f}   {'' if target is None else f'<= {target}'}{verdict}")

@@ -28,11 +28,16 @@ import mujoco
 import numpy as np
 from mujoco.batch import Batch
 
-from planquad.experiments.assemble import initial_state, law_for, plant_for
-from planquad.scenario.loader import load_resolved
-from planquad.sim.continuous import simulate
-from planquad.experiments.sweep import run_sweep, sample_scenario
-from planquad.scenario.sweep_spec import SweepSpec
+try:
+    from planquad.experiments.assemble import initial_state, law_for, plant_for
+    from planquad.experiments.sweep import run_sweep, sample_scenario
+    from planquad.scenario.loader import load_resolved
+    from planquad.scenario.sweep_spec import SweepSpec
+    from planquad.sim.continuous import simulate
+except ImportError:   # planquad before the layered redesign: bench_before_after.py runs this file on it
+    from planquad.run import initial_state, law_for, load_resolved, plant_for
+    from planquad.sim import simulate
+    from planquad.sweep import SweepSpec, run_sweep, sample_scenario
 
 SPEC = SweepSpec(samples=1000, seed=0,
                  vary=(("plant.mass", "uniform", 0.3, 1.2), ("plant.inertia", "normal", 1.7, 0.2)))
