@@ -59,17 +59,23 @@ def _figures(text: str, patterns: dict[str, str]) -> dict[str, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--before", default="03a6845", help="git revision to compare with")
+    parser.add_argument("--after", default=None,
+                        help="git revision to compare (default: this working tree, which must then "
+                             "stay untouched while the bench runs)")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--speed-repeat", default="3", help="bench_speed.py --repeat")
     parser.add_argument("--sweep-args", default="--samples 1000 --duration 5 --serial 2 --repeats 3 "
                                                 "--repeat-samples 200")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="planquad-before-") as scratch:
-        before = pathlib.Path(scratch) / "before"
-        subprocess.run(["git", "worktree", "add", "--detach", str(before), args.before], cwd=REPO,
-                       check=True, capture_output=True)
+        trees = {"before": pathlib.Path(scratch) / "before", "after": REPO}
+        if args.after:
+            trees["after"] = pathlib.Path(scratch) / "after"
+        for name, rev in (("before", args.before), ("after", args.after)):
+            if rev:
+                subprocess.run(["git", "worktree", "add", "--detach", str(trees[name]), rev], cwd=REPO,
+                               check=True, capture_output=True)
         try:
-            trees = {"before": before, "after": REPO}
             for tree in trees.values():   # bytecode first, so no round pays for compiling
                 subprocess.run([sys.executable, "-m", "compileall", "-q", "planquad"], cwd=tree, check=True)
             samples = {name: [] for name in trees}
@@ -80,12 +86,13 @@ def main() -> None:
                     samples[name].append({**_figures(text, SPEED), **_figures(text, SWEEP)})
                     print(f"round {round_ + 1} {name}: {samples[name][-1]}", flush=True)
         finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(before)], cwd=REPO,
-                           capture_output=True)
-    rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True,
-                         text=True).stdout.strip()
-    print(f"\nmedian of {args.rounds} rounds taken in turn; before = {args.before}, after = {rev} "
-          f"(+ working tree)")
+            for tree in trees.values():
+                if tree != REPO:
+                    subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=REPO,
+                                   capture_output=True)
+    rev = args.after or subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True,
+                                       text=True).stdout.strip() + " (+ working tree)"
+    print(f"\nmedian of {args.rounds} rounds taken in turn; before = {args.before}, after = {rev}")
     print(f"  {'figure':36}{'before':>12}{'after':>12}")
     for name in {**SPEED, **SWEEP}:
         values = [[s[name] for s in samples[t] if name in s] for t in ("before", "after")]

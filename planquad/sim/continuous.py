@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+from concurrent.futures import ThreadPoolExecutor
 from typing import Callable
 
 import mujoco
@@ -211,17 +212,24 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
     gains = model.actuator_gainprm[plant.index.actuators, 0].copy()
 
     def prepare(start: int):
-        """(steps, table, singular) of the block from `start`: cut at rotor losses and at a
-        singular point of the reference (met when run --force flies an unflyable one)."""
+        """(steps, table, singular, x_ref_seen, force) of the block from `start`: cut at rotor
+        losses and at a singular point of the reference (met when run --force flies an
+        unflyable one); what the law sees and the force, all functions of time alone."""
         n = min(block_steps, n_steps - start, *(step - start for step, _ in losses if step > start))
         table = law.tabulate(start * h, h / 2, 2 * n + 1)
         singular = _first_singular_step(table, law)
         if singular is not None and singular[0]:
             table = law.tabulate(start * h, h / 2, 2 * singular[0] + 1)
-        return (n if singular is None else singular[0]), table, singular
+        noise = disturbances.noise(2 * start, len(table.t))
+        return ((n if singular is None else singular[0]), table, singular,
+                None if noise is None else table.x_ref - noise,
+                disturbances.force(table.t) if disturbances.has_force else None)
 
+    # The next block's tables depend on time alone, so a thread computes them while MuJoCo
+    # steps this block with the GIL released (the logging thread shares the other core).
     with control_callback(callback.function), captured_warnings() as warnings, \
-            _restored_gains(model, plant.index.actuators, gains):
+            _restored_gains(model, plant.index.actuators, gains), \
+            ThreadPoolExecutor(max_workers=1, thread_name_prefix="planquad-tables") as tables:
         start = 0
         prepared = prepare(0) if n_steps > 0 else None
         while start < n_steps:
@@ -230,12 +238,12 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
             for step, loss in losses:
                 if step == start:   # blocks are cut at the loss, so it starts exactly there
                     model.actuator_gainprm[plant.index.actuators[loss.rotor - 1], 0] *= 1 - loss.fraction
-            n, table, singular = prepared
+            n, table, singular, x_ref_seen, force = prepared
             if singular is not None and n == 0:
                 return Outcome("diverged", start, singular[1], kind)
-            noise = disturbances.noise(2 * start, len(table.t))
-            callback.load(table, x_ref_seen=None if noise is None else table.x_ref - noise,
-                          force=disturbances.force(table.t) if disturbances.has_force else None)
+            callback.load(table, x_ref_seen=x_ref_seen, force=force)
+            upcoming = (tables.submit(prepare, start + n) if singular is None and start + n < n_steps
+                        else None)
             data.time = start * h   # MuJoCo's clock on the table's grid at every block start
             mujoco.mj_getState(model, data, saved, _STATE)
             try:
@@ -247,10 +255,7 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
             if callback.out_of_range:
                 raise RuntimeError(f"{callback.out_of_range} integrator stages fell outside the "
                                    f"law's table in the block at t = {start * h} s")
-            # The next block's tables now, while the logging thread is idle: it then has
-            # the whole next stepping (GIL released) to write this block.
-            if singular is None and start + n < n_steps:
-                prepared = prepare(start + n)
+            prepared = upcoming.result() if upcoming is not None else None
             if _warned(data):
                 # The steps up to and including the start of the one that warned are sound.
                 k = _first_warning_step(model, data, saved, n)
