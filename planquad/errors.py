@@ -89,6 +89,12 @@ class SimulationDiverged(PlanquadError):
     exit_code = 1
 
 
+class ControllerError(PlanquadError):
+    """A controller that raised, or returned a command that is not finite numbers of the right shape."""
+
+    exit_code = 1
+
+
 class VerifyFailed(PlanquadError):
     """A log's re-simulation differs from what the log holds."""
 

@@ -77,10 +77,29 @@ class TrackingLaw:
             gamma=tuple(float(g) for g in adaptation.rates) if adaptation else (0.0, 0.0, 0.0),
             r=self.r, rho_min=float(bounds[0]), rho_max=float(bounds[1]))
 
+    native = True            # the engines may run its C twin (planquad/sim/native/law.c)
+    signal_names = ()         # nothing logged beyond the step fields
+
     @property
     def state_names(self) -> tuple[str, ...]:
         """The law's own states, integrated by MuJoCo (see planquad.controllers.law)."""
         return self.params.state_names
+
+    def initial_states(self, x0: np.ndarray | None = None) -> np.ndarray:
+        """z(0) (planquad.controllers.law.LawParams.initial_states). Shape (m,)."""
+        return self.params.initial_states()
+
+    def step(self, table: LawTable, j: int, x: np.ndarray, z: np.ndarray, *, low, high,
+             noise: np.ndarray | None = None, step: int | None = None):
+        """The law at grid point j of a block's table for S plants: x (6, S), z (m, S), noise
+        (6,) or (6, S) what the sensors add (None: none), low, high the rotor range (2,) or
+        (2, S). Returns (u (2, S), cmd (2, S), zdot (m, S), signals (0, S)), by law_step."""
+        x_ref = table.x_ref[j] if noise is None else table.x_ref[j][:, None] - np.asarray(noise).reshape(6, -1)
+        extra = {} if table.p_zdot is None else {
+            "dx_ref_dg": table.dx_ref_dg[j], "du_ff_dg": table.du_ff_dg[j], "p_zdot": table.p_zdot[j]}
+        u, cmd, zdot = law_step(self.params, x, z, x_ref=x_ref, u_ff=table.u_ff[j], K=table.K[j],
+                                low=low, high=high, **extra)
+        return u, cmd, zdot, np.zeros((0, x.shape[1]))
 
     def reference(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(flat (n, 2, 5), x_ref (n, 6), u_ff (n, 2)) as the law applies them, lag compensation included."""

@@ -17,8 +17,7 @@ from typing import Callable
 import mujoco
 import numpy as np
 
-from planquad.controllers.law import law_step
-from planquad.controllers.tracking import LawTable, TrackingLaw
+from planquad.controllers.tracking import LawTable
 from planquad.errors import NativeUnavailable
 from planquad.sim.disturbances import Disturbances
 from planquad.sim.hooks import captured_warnings, control_callback
@@ -28,27 +27,29 @@ from planquad.sim.verdict import first_bad, format_state, reason, singular_point
 
 
 class StageCallback:
-    """The law at grid index j of the stage time, by planquad.controllers.law.law_step (S = 1).
+    """The law at grid index j of the stage time, evaluated in Python by `law.step` (S = 1).
 
-    The plain-Python callback, twin of the native one (planquad.sim.native): the same
-    tables in, the same records out, bit for bit. It records what it saw and sent at
-    every even grid point (a step start): the last stage of step i−1 lands on the same
-    point as the first stage of step i and comes first, so row i ends up holding step
-    i's own start.
+    Serves every law: the built-in TrackingLaw (law_step, the twin of the native
+    callback in planquad.sim.native: same tables in, same records out, bit for bit)
+    and a user's controller (planquad.controllers.python_law.PythonLaw). It records
+    what it saw and sent at every even grid point (a step start): the last stage of
+    step i−1 lands on the same point as the first stage of step i and comes first, so
+    row i ends up holding step i's own start.
     """
 
     kind = "python"
 
-    def __init__(self, plant: Plant, law: TrackingLaw, capacity: int):
+    def __init__(self, plant: Plant, law, capacity: int):
         self.state_index = plant.index.state
         self.actuators = plant.index.actuators
         self.act_index = plant.rotor_act_index() if plant.lagged else None
-        self.params = law.params
+        self.law = law
         self.capacity = capacity
         self.x = np.zeros((capacity, 6))
         self.u = np.zeros((capacity, 2))
         self.cmd = np.zeros((capacity, 2))
         self.act = np.zeros((capacity, 2))
+        self.signals = np.zeros((capacity, len(law.signal_names)))
         self.out_of_range = 0
         self.function = self
         self.state_act, self.state_actuators = plant.controller_act_index(), plant.index.controller
@@ -56,14 +57,12 @@ class StageCallback:
         self.body = plant.model.body("vehicle").id
         self.force = None
 
-    def load(self, table: LawTable, *, x_ref_seen=None, force=None) -> None:
-        """The block's tables. x_ref_seen (n, 6): the reference minus the sensor noise, since
-        e = (x + noise) − x_ref; force (n, 2): the external force on the vehicle, or None."""
+    def load(self, table: LawTable, *, noise=None, force=None) -> None:
+        """The block's tables; noise (n, 6): what the sensors add to the state the law sees,
+        or None; force (n, 2): the external force on the vehicle, or None."""
+        self.table, self.noise, self.force = table, noise, force
         self.t0, self.inv_dt, self.n = table.t0, 1.0 / table.dt, len(table.t)
-        self.x_ref = table.x_ref if x_ref_seen is None else x_ref_seen
-        self.u_ff, self.K, self.force = table.u_ff, table.K, force
-        self.adaptive = (None if table.p_zdot is None else
-                         (table.dx_ref_dg, table.du_ff_dg, table.p_zdot))
+        self.first_step = round(table.t0 / (2 * table.dt))
 
     def __call__(self, model, data) -> None:
         j = round((data.time - self.t0) * self.inv_dt)
@@ -73,12 +72,9 @@ class StageCallback:
         if self.force is not None:
             data.xfrc_applied[self.body, [0, 2]] = self.force[j]
         x = np.concatenate((data.qpos, data.qvel))[self.state_index, None]          # (6, 1)
-        adaptive = self.adaptive
-        u, cmd, zdot = law_step(
-            self.params, x, data.act[self.state_act, None], x_ref=self.x_ref[j], u_ff=self.u_ff[j],
-            K=self.K[j], low=self.low, high=self.high,
-            dx_ref_dg=adaptive and adaptive[0][j], du_ff_dg=adaptive and adaptive[1][j],
-            p_zdot=adaptive and adaptive[2][j])
+        u, cmd, zdot, signals = self.law.step(
+            self.table, j, x, data.act[self.state_act, None], low=self.low, high=self.high,
+            noise=None if self.noise is None else self.noise[j], step=self.first_step + (j >> 1))
         ctrl = data.ctrl
         ctrl[self.actuators] = cmd[:, 0]
         if len(zdot):
@@ -86,16 +82,17 @@ class StageCallback:
         row = j >> 1
         if not j & 1 and row < self.capacity:
             self.x[row], self.u[row], self.cmd[row] = x[:, 0], u[:, 0], cmd[:, 0]
+            self.signals[row] = signals[:, 0]
             if self.act_index is not None:
                 self.act[row] = data.act[self.act_index]
 
 
-def make_callback(plant: Plant, law: TrackingLaw, capacity: int, *, native: bool | None = None):
-    """The native callback where it can be built (native=None or True), else the Python one.
-
-    native=True raises NativeUnavailable instead of falling back.
-    """
-    if native is not False:
+def make_callback(plant: Plant, law, capacity: int, *, native: bool | None = None):
+    """The native callback where the law has one and it can be built (native=None or True),
+    else the Python one. native=True raises NativeUnavailable instead of falling back."""
+    if native and not law.native:
+        raise NativeUnavailable(f"{law!r} has no native twin; it runs in Python")
+    if native is not False and law.native:
         from planquad.sim.native import NativeCallback
         try:
             return NativeCallback(plant, law, capacity)
@@ -125,7 +122,8 @@ def _block(plant: Plant, table: LawTable, callback, n: int) -> StepBlock:
         flat_Z=table.flat[even, 1], u_ff=table.u_ff[even], u=callback.u[:n].copy(),
         thrust_cmd=callback.cmd[:n].copy(),
         thrust=plant.applied_thrust(callback.cmd[:n], callback.act[:n]),
-        saturated=plant.saturated(callback.cmd[:n]), kappa_plus=table.kappa[even])
+        saturated=plant.saturated(callback.cmd[:n]), kappa_plus=table.kappa[even],
+        signals=callback.signals[:n].copy() if callback.signals.shape[1] else None)
 
 
 def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, str] | None:
@@ -137,7 +135,7 @@ def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, s
     return i, reason(block.x[i], block.x_ref[i], block.t[i], max_position_error, before=before)
 
 
-def _first_singular_step(table: LawTable, law: TrackingLaw) -> tuple[int, str] | None:
+def _first_singular_step(table: LawTable, law) -> tuple[int, str] | None:
     """(steps before the first singular point, reason), or None: step i needs its whole
     stage stencil (half-step grid points 2i .. 2i+2) to be regular."""
     point = singular_point(table, law.nominal)
@@ -185,7 +183,7 @@ def _first_warning_step(model, data, saved: np.ndarray, n: int) -> int:
     return n - 1
 
 
-def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
+def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
              max_position_error: float, sink: Callable[[StepBlock], None],
              block_steps: int = 2000, native: bool | None = None,
              stop: Callable[[], bool] | None = None,
@@ -203,7 +201,7 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
     model = plant.model
     h = model.opt.timestep
     data = mujoco.MjData(model)
-    plant.set_state(data, x0, law.initial_command(x0), law.params.initial_states())
+    plant.set_state(data, x0, law.initial_command(x0), law.initial_states(x0))
     # One spare row: the last stage of a block's last step lands on row n.
     callback = make_callback(plant, law, block_steps + 1, native=native)
     kind = callback.kind
@@ -220,9 +218,8 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
         singular = _first_singular_step(table, law)
         if singular is not None and singular[0]:
             table = law.tabulate(start * h, h / 2, 2 * singular[0] + 1)
-        noise = disturbances.noise(2 * start, len(table.t))
         return ((n if singular is None else singular[0]), table, singular,
-                None if noise is None else table.x_ref - noise,
+                disturbances.noise(2 * start, len(table.t)),
                 disturbances.force(table.t) if disturbances.has_force else None)
 
     # The next block's tables depend on time alone, so a thread computes them while MuJoCo
@@ -238,10 +235,10 @@ def simulate(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
             for step, loss in losses:
                 if step == start:   # blocks are cut at the loss, so it starts exactly there
                     model.actuator_gainprm[plant.index.actuators[loss.rotor - 1], 0] *= 1 - loss.fraction
-            n, table, singular, x_ref_seen, force = prepared
+            n, table, singular, noise, force = prepared
             if singular is not None and n == 0:
                 return Outcome("diverged", start, singular[1], kind)
-            callback.load(table, x_ref_seen=x_ref_seen, force=force)
+            callback.load(table, noise=noise, force=force)
             upcoming = (tables.submit(prepare, start + n) if singular is None and start + n < n_steps
                         else None)
             data.time = start * h   # MuJoCo's clock on the table's grid at every block start

@@ -35,6 +35,7 @@ class StepBlock:
 
     Shapes: t (n,); x, x_ref (n, 6); flat_X, flat_Z (n, 5); u_ff, u, thrust_cmd,
     thrust (n, 2). Fields are converted to float64 arrays (no copy if already).
+    signals (n, k): a user's controller's own logged values (its `signals`), or None.
     """
 
     t: np.ndarray
@@ -48,6 +49,7 @@ class StepBlock:
     thrust: np.ndarray
     saturated: np.ndarray
     kappa_plus: np.ndarray
+    signals: np.ndarray | None = None
 
     def __post_init__(self):
         n = len(self.t) if np.ndim(self.t) == 1 else "n"
@@ -59,6 +61,12 @@ class StepBlock:
                     f"got {value.shape}"
                 )
             object.__setattr__(self, name, value)
+        if self.signals is not None:
+            signals = np.asarray(self.signals, dtype=np.float64)
+            if signals.ndim != 2 or len(signals) != len(self.t):
+                raise ValueError(f"StepBlock.signals: expected shape (n, k) with n = {len(self.t)}, "
+                                 f"got {signals.shape}")
+            object.__setattr__(self, "signals", signals)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -68,8 +76,12 @@ class StepBlock:
         """The blocks' steps one after the other; at least one block."""
         if not blocks:
             raise ValueError("StepBlock.concat: expected at least one block, got none")
-        return cls(**{f: np.concatenate([getattr(b, f) for b in blocks]) for f in STEP_FIELDS})
+        signals = (None if any(b.signals is None for b in blocks)
+                   else np.concatenate([b.signals for b in blocks]))
+        return cls(**{f: np.concatenate([getattr(b, f) for b in blocks]) for f in STEP_FIELDS},
+                   signals=signals)
 
     def head(self, k: int) -> StepBlock:
         """The first k steps (views, not copies)."""
-        return StepBlock(**{f: getattr(self, f)[:k] for f in STEP_FIELDS})
+        return StepBlock(**{f: getattr(self, f)[:k] for f in STEP_FIELDS},
+                         signals=None if self.signals is None else self.signals[:k])

@@ -23,9 +23,8 @@ from typing import Callable, Sequence
 import mujoco
 import numpy as np
 
-from planquad.controllers.law import law_step
-from planquad.controllers.tracking import LawTable, TrackingLaw
-from planquad.errors import NativeUnavailable
+from planquad.controllers.tracking import LawTable
+from planquad.errors import NativeUnavailable, PlanquadError
 from planquad.sim.continuous import Outcome, simulate
 from planquad.sim.disturbances import Disturbances
 from planquad.sim.hooks import captured_warnings
@@ -46,19 +45,24 @@ class SampledBlock:
     """
 
     start: int
-    table: LawTable          # the law on the step grid, n points
+    table: LawTable          # the law on the step grid, n points (or fewer: a controller failed)
     x: np.ndarray            # (n, S, 6) the state simulated (the law saw it plus any sensor noise)
     u: np.ndarray            # (n, S, 2) [F, M] the law asked for
     cmd: np.ndarray          # (n, S, 2) rotor commands sent
     thrust: np.ndarray       # (n, S, 2) rotor thrusts applied (N)
     saturated: np.ndarray    # (n, S, 2) bool: command outside its ctrlrange
     alive: np.ndarray        # (n, S) bool: the step counts (the sample had not diverged)
+    signals: np.ndarray | None = None   # (n, S, k) a user's controller's logged values, or None
 
 
 class SampledLoop:
-    """S plants (one structure, their own parameters) under one law, all from x0 (6,)."""
+    """S plants (one structure, their own parameters) under one law, from x0 (6,) or (S, 6).
 
-    def __init__(self, plants: Sequence[Plant], law: TrackingLaw, x0: np.ndarray, *,
+    The law is a TrackingLaw (with its native twin) or any law of the same interface,
+    e.g. a user's controller (planquad.controllers.python_law.PythonLaw).
+    """
+
+    def __init__(self, plants: Sequence[Plant], law, x0: np.ndarray, *,
                  max_position_error: float, disturbances: Sequence[Disturbances], nthread: int = 1,
                  native: bool | None = None, record: bool = True):
         """native: the per-step law in C (None: where it can be built, else Python; the two
@@ -77,9 +81,13 @@ class SampledLoop:
         self.qpos, self.qvel, self.act, self.ctrl, self.xfrc = (
             self.batch.bind(name) for name in ("qpos", "qvel", "act", "ctrl", "xfrc_applied"))
         data = mujoco.MjData(first.model)
-        command, states = law.initial_command(x0), law.params.initial_states()
+        starts = np.broadcast_to(np.asarray(x0, dtype=float), (self.S, 6))
+        initial = {}                               # (command, states) per distinct x0
         for i, plant in enumerate(self.plants):       # the start a continuous run would take
-            plant.set_state(data, x0, command, states)
+            key = starts[i].tobytes()
+            if key not in initial:
+                initial[key] = law.initial_command(starts[i]), law.initial_states(starts[i])
+            plant.set_state(data, starts[i], *initial[key])
             self.qpos[i], self.qvel[i], self.act[i] = data.qpos, data.qvel, data.act
         bounds = [p.command_range() for p in self.plants]
         self.low = np.array([b[0] for b in bounds]).T     # (2, S)
@@ -94,7 +102,10 @@ class SampledLoop:
         self.x_diverged = np.full((self.S, 6), np.nan)         # the state where each diverged
         self.warned_diverged = np.zeros(self.S, dtype=bool)
         self.native = None
-        if native is not False:
+        self.partial: SampledBlock | None = None   # the steps a failing controller completed
+        if native and not law.native:
+            raise NativeUnavailable(f"{law!r} has no native twin; it runs in Python")
+        if native is not False and law.native:
             from planquad.sim.native import NativeBatchLaw
             try:
                 self.native = NativeBatchLaw(self.batch, self.plants, law)
@@ -134,7 +145,13 @@ class SampledLoop:
                         n = singular[0]
                         table = self.law.tabulate(start * self.h, self.h, n, per_step=1) if n else None
                     if n:
-                        on_block(self._block(start, n, table))
+                        try:
+                            block = self._block(start, n, table)
+                        except PlanquadError:
+                            if self.partial is not None:     # its steps before the failure stand
+                                on_block(self.partial)
+                            raise
+                        on_block(block)
                     if singular is not None:
                         for i in np.flatnonzero(self.diverged_step < 0):
                             self.diverged_step[i], self.reasons[i] = start + n, singular[1]
@@ -148,34 +165,44 @@ class SampledLoop:
 
     def _block(self, start: int, n: int, table: LawTable) -> SampledBlock:
         S = self.S
-        x_seen_ref = np.broadcast_to(table.x_ref[:, :, None], (n, 6, S))     # (n, 6, S)
         # The noise the continuous law would see at the step starts (half-step grid, even points).
-        noises = [None if (v := d.noise(2 * start, 2 * n - 1)) is None else v[::2] for d in self.disturbances]
-        noisy = any(noise is not None for noise in noises)
-        if noisy:
-            # e = (x + noise) − x_ref, computed as x − (x_ref − noise), as the continuous law does
-            x_seen_ref = np.stack([table.x_ref - (0.0 if v is None else v) for v in noises], axis=2)
+        noises = [d.noise(2 * start, 2 * n - 1) for d in self.disturbances]
+        noise = (np.stack([np.zeros((n, 6)) if v is None else v[::2] for v in noises], axis=2)
+                 if any(v is not None for v in noises) else None)                   # (n, 6, S)
         forces = (np.stack([d.force(table.t) for d in self.disturbances], axis=2)
                   if any(d.has_force for d in self.disturbances) else None)       # (n, 2, S)
         adaptive = None if table.p_zdot is None else tuple(
             np.ascontiguousarray(a) for a in (table.dx_ref_dg, table.du_ff_dg, table.p_zdot))
+        # e = (x + noise) − x_ref, computed as x − (x_ref − noise), as the continuous law does
+        x_seen_ref = table.x_ref if noise is None else table.x_ref[:, :, None] - noise
         if self.native is not None and not self.record:
-            self._native_steps(start, n, table, x_seen_ref if noisy else table.x_ref, forces, adaptive, None)
+            self._native_steps(start, n, table, x_seen_ref, forces, adaptive, None)
             return SampledBlock(start, table, None, None, None, None, None, self._explain(start, n, table))
-        X, U, CMD, ACT, warned = (buffer[:n] for buffer in self._buffers(n))
+        X, U, CMD, ACT, warned, SIG = (buffer[:n] for buffer in self._buffers(n))
         if self.native is not None:
-            self._native_steps(start, n, table, x_seen_ref if noisy else table.x_ref, forces, adaptive,
-                               ((X, U, CMD, ACT), warned))
+            self._native_steps(start, n, table, x_seen_ref, forces, adaptive, ((X, U, CMD, ACT), warned))
         else:
-            self._python_steps(n, table, x_seen_ref, forces, (X, U, CMD, ACT), warned)
+            try:
+                self._python_steps(start, n, table, noise, forces, (X, U, CMD, ACT, SIG), warned)
+            except PlanquadError:
+                if self.done:    # hand on the steps before the failing one, judged as usual
+                    self.partial = self._finish(start, self.done, dataclasses.replace(
+                        table, t=table.t[:self.done]), X[:self.done], U[:self.done], CMD[:self.done],
+                        ACT[:self.done], warned[:self.done], SIG[:self.done])
+                raise
+        return self._finish(start, n, table, X, U, CMD, ACT, warned, SIG)
+
+    def _finish(self, start, n, table, X, U, CMD, ACT, warned, SIG) -> SampledBlock:
+        """The block's thrusts, saturation, verdicts and metrics from its records."""
         applied = ACT if self.lagged else np.clip(CMD, self.low.T, self.high.T)
         thrust, saturated = self.gains[None] * applied, (CMD < self.low.T) | (CMD > self.high.T)
         if self.native is not None:     # judged and measured step by step in C
             alive = self._explain(start, n, table)
         else:
             alive = self._judge(start, table, X, warned)
-            self.stats.update_arrays(X, table.x_ref, saturated, thrust, alive)
-        return SampledBlock(start, table, X, U, CMD, thrust, saturated, alive)
+            self.stats.update_arrays(X, table.x_ref[:n], saturated, thrust, alive)
+        return SampledBlock(start, table, X, U, CMD, thrust, saturated, alive,
+                            SIG if SIG.shape[2] else None)
 
     def _native_steps(self, start: int, n: int, table: LawTable, x_ref: np.ndarray,
                       forces: np.ndarray | None, adaptive: tuple | None, records: tuple | None) -> None:
@@ -193,38 +220,40 @@ class SampledLoop:
             self.batch.step()
 
     def _buffers(self, n: int) -> tuple[np.ndarray, ...]:
-        """The block's records x, u, cmd, act, warned, reused from block to block (each block
-        is handed on, and consumed or copied, before the next one is stepped)."""
+        """The block's records x, u, cmd, act, warned, signals, reused from block to block (each
+        block is handed on, and consumed or copied, before the next one is stepped)."""
         if getattr(self, "_records", None) is None or len(self._records[0]) < n:
             S = self.S
             self._records = (np.empty((n, S, 6)), np.empty((n, S, 2)), np.empty((n, S, 2)),
-                             np.empty((n, S, 2)), np.empty((n, S), dtype=bool))
+                             np.empty((n, S, 2)), np.empty((n, S), dtype=bool),
+                             np.empty((n, S, len(self.law.signal_names))))
         return self._records
 
-    def _python_steps(self, n: int, table: LawTable, x_seen_ref: np.ndarray, forces: np.ndarray | None,
-                      records: tuple, warned: np.ndarray) -> None:
-        """n steps of the law in numpy (the reference the native step is held to, bit for bit)."""
-        X, U, CMD, ACT = records
-        index, params = self.index, self.law.params
+    def _python_steps(self, start: int, n: int, table: LawTable, noise: np.ndarray | None,
+                      forces: np.ndarray | None, records: tuple, warned: np.ndarray) -> None:
+        """n steps of the law in Python, `law.step` over the S samples (for the TrackingLaw, the
+        reference its native step is held to, bit for bit). `self.done` counts the steps done."""
+        X, U, CMD, ACT, SIG = records
+        index, law = self.index, self.law
         rotor_act = self.plants[0].rotor_act_index() if self.lagged else None
         state_act = self.plants[0].controller_act_index()
-        adaptive = table.p_zdot is not None
+        self.done = 0
         for k in range(n):
             x = np.concatenate((self.qpos, self.qvel), axis=1)[:, index.state].T      # (6, S)
-            extra = {} if not adaptive else {"dx_ref_dg": table.dx_ref_dg[k], "du_ff_dg": table.du_ff_dg[k],
-                                             "p_zdot": table.p_zdot[k]}
-            u, cmd, zdot = law_step(params, x, self.act[:, state_act].T, x_ref=x_seen_ref[k],
-                                    u_ff=table.u_ff[k], K=table.K[k], low=self.low, high=self.high, **extra)
+            u, cmd, zdot, signals = law.step(table, k, x, self.act[:, state_act].T, low=self.low,
+                                             high=self.high, noise=None if noise is None else noise[k],
+                                             step=start + k)
             self.ctrl[:, index.actuators] = cmd.T
             self.ctrl[:, index.controller] = zdot.T
             if forces is not None:
                 self.xfrc[:, self.body, 0], self.xfrc[:, self.body, 2] = forces[k]
-            X[k], U[k], CMD[k] = x.T, u.T, cmd.T
+            X[k], U[k], CMD[k], SIG[k] = x.T, u.T, cmd.T, signals.T
             ACT[k] = self.act[:, rotor_act] if self.lagged else 0.0
             # Raised by a step before k; the whole array first, as it is almost always clean.
             warnings = self.batch.warning
             warned[k] = warnings[:, :, 0].any(axis=1) if np.count_nonzero(warnings) else False
             self.batch.step()
+            self.done = k + 1
 
     def _judge(self, start: int, table: LawTable, X: np.ndarray, warned: np.ndarray) -> np.ndarray:
         """alive (n, S): the steps before each sample's first bad one (planquad.sim.verdict);
@@ -233,7 +262,7 @@ class SampledLoop:
         Judged once per block from the recorded states: a sample goes on being stepped after
         it fails (its later steps do not count), so the verdict need not wait on every step.
         """
-        first = first_bad(X, table.x_ref, self.max_position_error, warned)     # (S,)
+        first = first_bad(X, table.x_ref[:len(X)], self.max_position_error, warned)     # (S,)
         first = np.where(self.diverged_step < 0, first, 0)                   # dead before the block
         for i in np.flatnonzero((self.diverged_step < 0) & (first < len(X))):
             k = first[i]
@@ -259,7 +288,7 @@ class SampledLoop:
         return reason(x, x_ref, t, self.max_position_error, warning=warning)
 
 
-def simulate_sampled(plant: Plant, law: TrackingLaw, *, n_steps: int, x0: np.ndarray,
+def simulate_sampled(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
                      max_position_error: float, sink: Callable[[StepBlock], None],
                      block_steps: int = 2000, stop: Callable[[], bool] | None = None,
                      disturbances: Disturbances = Disturbances(), native=None) -> Outcome:
@@ -297,4 +326,5 @@ def step_block(block: SampledBlock, sample: int, k: int) -> StepBlock:
                      flat_X=table.flat[:k, 0], flat_Z=table.flat[:k, 1], u_ff=table.u_ff[:k],
                      u=block.u[:k, sample].copy(), thrust_cmd=block.cmd[:k, sample].copy(),
                      thrust=block.thrust[:k, sample],
-                     saturated=block.saturated[:k, sample].astype(float), kappa_plus=table.kappa[:k])
+                     saturated=block.saturated[:k, sample].astype(float), kappa_plus=table.kappa[:k],
+                     signals=None if block.signals is None else block.signals[:k, sample].copy())

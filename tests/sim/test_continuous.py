@@ -12,7 +12,7 @@ from planquad.reference.inversion import state_from_flat
 from planquad.controllers.schedule import GainSchedule
 from planquad.sim.metrics import TrackingStats
 from planquad.sim.plant import build_plant
-from planquad.sim.records import StepBlock
+from planquad.sim.records import STEP_FIELDS, StepBlock
 from planquad.sim.continuous import StageCallback, simulate
 from planquad.sim.hooks import control_callback
 from planquad.reference.shapes import Circle
@@ -154,7 +154,6 @@ def test_control_callback_restores_a_previous_callback():
         mujoco.set_mjcb_control(None)
 
 
-NATIVE_TOL = 1e-12
 
 
 @pytest.mark.parametrize("case", ["A", "B"])
@@ -168,9 +167,8 @@ def test_native_callback_equals_the_python_law(case):
     out_native, native, stats = _run(plant, law, trajectory, steps=3000, native=True)
     out_python, python, _ = _run(plant, law, trajectory, steps=3000, native=False)
     assert (out_native.law, out_python.law) == ("native", "python")
-    for field in dataclasses.fields(StepBlock):
-        np.testing.assert_allclose(getattr(native, field.name), getattr(python, field.name),
-                                   rtol=0, atol=NATIVE_TOL, err_msg=field.name)
+    for name in STEP_FIELDS:     # one law, two languages: bit for bit
+        np.testing.assert_array_equal(getattr(native, name), getattr(python, name), err_msg=name)
     if case == "A":
         assert stats.summary()["max_position_error"] <= CASE_A_TOL
 

@@ -143,6 +143,7 @@ class NativeCallback:
         self.u = np.zeros((capacity, 2))
         self.cmd = np.zeros((capacity, 2))
         self.act = np.zeros((capacity, 2))
+        self.signals = np.zeros((capacity, 0))     # the built-in law logs nothing beyond the steps
         set_params(ctx.law, law.params)
         ctx.state_index = [int(i) for i in plant.index.state]
         ctx.actuator = [int(i) for i in plant.index.actuators]
@@ -161,9 +162,9 @@ class NativeCallback:
         address = int(ffi.cast("uintptr_t", ffi.addressof(self.module.lib, "planquad_control")))
         self.function = CALLBACK_TYPE(address)
 
-    def load(self, table, *, x_ref_seen=None, force=None) -> None:
+    def load(self, table, *, noise=None, force=None) -> None:
         """The block's tables (see planquad.sim.continuous.StageCallback.load)."""
-        x_ref = table.x_ref if x_ref_seen is None else x_ref_seen
+        x_ref = table.x_ref if noise is None else table.x_ref - noise   # e = (x + noise) − x_ref
         self.table = [np.ascontiguousarray(a) for a in (x_ref, table.u_ff, table.K)]
         ctx, module = self.module.lib.planquad_ctx, self.module
         ctx.t0, ctx.inv_dt, ctx.n = table.t0, 1.0 / table.dt, len(table.t)

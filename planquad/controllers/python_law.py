@@ -1,0 +1,137 @@
+"""A user's controller (planquad.controllers.protocol) on the engines' side of the seam.
+
+`PythonLaw` gives an object of the Controller protocol what the engines ask of a
+law (the interface `TrackingLaw` also has): its own states and signals by name,
+their initial values and the initial command, tables of the reference per block,
+and `step`, one evaluation for S plants. It checks what the controller returns
+and turns every failure into one ControllerError line that names the controller,
+the time and the step.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import math
+
+import numpy as np
+
+from planquad.controllers.protocol import Command, Reference
+from planquad.controllers.tracking import LawTable
+from planquad.errors import ControllerError
+from planquad.reference.inversion import reference_from_flat
+from planquad.vehicle.mixer import input_from_thrust
+from planquad.vehicle.params import Vehicle
+
+
+def identity(controller, factory: str | None = None) -> dict:
+    """What a log records of a controller: its factory ("module:qualname" that builds it),
+    its class, its parameters and the SHA-256 of its class's source file."""
+    cls = type(controller)
+    try:
+        source = inspect.getsourcefile(cls)
+        with open(source, "rb") as f:
+            digest = hashlib.sha256(f.read()).hexdigest()
+    except (TypeError, OSError):       # a class defined in a notebook or at the prompt
+        source, digest = None, None
+    return {"type": "python", "factory": factory or f"{cls.__module__}:{cls.__qualname__}",
+            "class": f"{cls.__module__}:{cls.__qualname__}", "params": dict(getattr(controller, "params", {}) or {}),
+            "source_sha256": digest}
+
+
+class PythonLaw:
+    """A Controller flown by the engines: Python paths only (no native twin)."""
+
+    native = False
+
+    def __init__(self, controller, trajectory, nominal: Vehicle, *, name: str | None = None,
+                 factory: str | None = None):
+        if not callable(controller):
+            raise ControllerError(f"controller {name or type(controller).__name__}: expected a callable "
+                                  f"controller(t, x, z, reference), got {type(controller).__name__}")
+        self.controller, self.trajectory, self.nominal = controller, trajectory, nominal
+        self.identity = identity(controller, factory)
+        self.name = name or self.identity["factory"]
+        self.state_names = tuple(getattr(controller, "states", ()) or ())
+        self.signal_names = tuple(getattr(controller, "signals", ()) or ())
+        self.gains = None
+        self.adaptation = None
+
+    def __repr__(self) -> str:
+        return f"PythonLaw({self.name})"
+
+    def initial_states(self, x0: np.ndarray) -> np.ndarray:
+        """z(0) from the controller's `initial_states(x0)` (zeros if it has none). Shape (m,)."""
+        m = len(self.state_names)
+        initial = getattr(self.controller, "initial_states", None)
+        z0 = np.zeros(m) if initial is None else np.asarray(initial(np.asarray(x0, dtype=float)), dtype=float)
+        if z0.shape != (m,) or not np.isfinite(z0).all():
+            raise ControllerError(f"controller {self.name}: initial_states returned shape {z0.shape} "
+                                  f"{z0.tolist() if z0.size < 10 else ''}, expected {m} finite numbers "
+                                  f"(one per name in its `states`)")
+        return z0
+
+    def tabulate(self, t0: float, dt: float, n: int, *, per_step: int = 2) -> LawTable:
+        """The reference on t0 + j·dt, j = 0..n−1 (as TrackingLaw.tabulate; K is zero, κ⁺ NaN)."""
+        t = (round(t0 / dt) + np.arange(n)) * dt
+        flat = self.trajectory.flat(t, 4)
+        x_ref, u_ff = reference_from_flat(flat, self.nominal)
+        return LawTable(t0=float(t[0]), dt=dt, t=t, flat=flat, x_ref=x_ref, u_ff=u_ff,
+                        K=np.zeros((n, 2, 6)), kappa=np.full(n, np.nan))
+
+    def initial_command(self, x0: np.ndarray) -> np.ndarray:
+        """The rotor commands at t = 0 for x0 (6,) and z(0): the rotor filters' steady state. (2,)."""
+        table = self.tabulate(0.0, 1.0, 1)
+        x = np.asarray(x0, dtype=float).reshape(6, 1)
+        _, cmd, _, _ = self.step(table, 0, x, self.initial_states(x0)[:, None], step=0)
+        return cmd[:, 0]
+
+    def step(self, table: LawTable, j: int, x: np.ndarray, z: np.ndarray, *, low=None, high=None,
+             noise: np.ndarray | None = None, step: int | None = None):
+        """The controller at grid point j for S plants: x (6, S) true states, z (m, S) its states,
+        noise (6,) or (6, S) what its sensors add (None: none). Returns (u (2, S), cmd (2, S),
+        zdot (m, S), signals (k, S)); ControllerError for anything that is not a finite command."""
+        t = float(table.t[j])
+        seen = x if noise is None else x + np.asarray(noise).reshape(6, -1)
+        reference = Reference(t=t, flat=table.flat[j], x_ref=table.x_ref[j], u_ff=table.u_ff[j])
+        S = x.shape[1]
+        where = f"controller {self.name} at t = {t:.4f} s" + (f" (step {step})" if step is not None else "")
+        try:
+            out = self.controller(t, np.ascontiguousarray(seen.T), np.ascontiguousarray(z.T), reference)
+        except Exception as error:     # the user's code: any exception, one line with the place
+            raise ControllerError(f"{where}: raised {type(error).__name__}: {error}") from error
+        command = out if isinstance(out, Command) else Command(out)
+        thrust = self._checked(command.thrust, (S, 2), "thrust", where)
+        m, k = len(self.state_names), len(self.signal_names)
+        zdot = (np.zeros((S, 0)) if m == 0 and command.state_rates is None
+                else self._checked(command.state_rates, (S, m), "state_rates", where))
+        signals = (np.zeros((S, 0)) if k == 0 and command.signals is None
+                   else self._checked(command.signals, (S, k), "signals", where))
+        cmd = thrust.T
+        return input_from_thrust(thrust, self.nominal.arm).T, cmd, zdot.T, signals.T
+
+    @staticmethod
+    def _checked(value, shape: tuple[int, int], what: str, where: str) -> np.ndarray:
+        if value is None:
+            raise ControllerError(f"{where}: returned no {what}, expected an array of shape {shape}")
+        try:
+            array = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ControllerError(f"{where}: returned {what} {type(value).__name__}, expected numbers of "
+                                  f"shape {shape}") from None
+        if array.shape != shape and array.size == math.prod(shape) and array.ndim <= 1 and shape[0] == 1:
+            array = array.reshape(shape)       # (2,) for one plant: accepted as (1, 2)
+        if array.shape != shape:
+            raise ControllerError(f"{where}: returned {what} of shape {array.shape}, expected {shape}")
+        bad = ~np.isfinite(array)
+        if bad.any():
+            i, c = np.argwhere(bad)[0]
+            raise ControllerError(f"{where}: returned a non-finite {what} ({array[i, c]} at [{i}, {c}]); "
+                                  f"a command must be a finite number")
+        return array
+
+
+def describe(law) -> dict:
+    """The summary's description of a law: a user's controller's identity, or nothing extra."""
+    return dict(law.identity) if isinstance(law, PythonLaw) else {}
+
