@@ -14,9 +14,10 @@ from conftest import REPO
 
 PACKAGE = REPO / "planquad"
 # Lowest first: a module may import its own layer and those before it, never a later one.
-LAYERS = ("errors", "version", "vehicle", "reference", "controllers", "sim", "logs", "scenario",
+LAYERS = ("errors", "version", "factories", "vehicle", "reference", "controllers", "sim", "logs", "scenario",
           "experiments", "viz", "cli", "")           # "": planquad/__init__.py, the public API
-RANK = {"errors": 0, "version": 0, **{name: i for i, name in enumerate(LAYERS) if i >= 2}}
+RANK = {"errors": 0, "version": 0, "factories": 0, **{name: i for i, name in enumerate(LAYERS) if i >= 3},
+        "api": len(LAYERS) - 1}     # planquad/api.py: the public API's implementation, beside __init__
 
 
 def _modules() -> dict[str, pathlib.Path]:
@@ -67,7 +68,7 @@ def _layer(module: str) -> str:
 
 
 def test_every_module_sits_in_a_layer():
-    assert {_layer(m) for m in MODULES} <= set(LAYERS)
+    assert {_layer(m) for m in MODULES} <= set(LAYERS) | {"api"}
 
 
 def test_imports_point_one_way_only():

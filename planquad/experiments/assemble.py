@@ -8,18 +8,25 @@ from __future__ import annotations
 
 import numpy as np
 
+from planquad.controllers.python_law import PythonLaw
 from planquad.controllers.riccati import lqr_gains, solve_care
 from planquad.controllers.schedule import ConstantGain, GainSchedule
 from planquad.controllers.tracking import TrackingLaw
+from planquad.errors import ControllerError
+from planquad.factories import load_factory
 from planquad.reference.inversion import reference_from_flat, state_from_flat
 from planquad.scenario.model import Scenario
 from planquad.sim.plant import MODEL_PATH, Plant, build_plant
 from planquad.vehicle.dynamics import jacobians
 
 
-def law_for(scenario: Scenario) -> TrackingLaw:
-    """The scenario's controller: the paper's law by default, or one of its options."""
+def law_for(scenario: Scenario, controller=None):
+    """The scenario's law: the paper's by default, one of its options, or a user's controller
+    (`controller`, an object of planquad.controllers.protocol; or the scenario's
+    `controller: {type: python, factory}`, built here by factory(scenario, **params))."""
     options = scenario.controller
+    if controller is not None or options.type == "python":
+        return python_law_for(scenario, controller)
     gains = None
     if scenario.feedback == "lqr":
         if options.gain == "frozen":
@@ -40,7 +47,22 @@ def law_for(scenario: Scenario) -> TrackingLaw:
                        r=scenario.weights.R)
 
 
-def plant_for(scenario: Scenario, law: TrackingLaw | None = None, *, artefacts: bool = True) -> Plant:
+def python_law_for(scenario: Scenario, controller=None) -> PythonLaw:
+    """A user's controller as a law: the object given, or the one the scenario's factory builds
+    (its module imported here: docs/api.md, "Trust")."""
+    options = scenario.controller
+    factory = options.factory if options.type == "python" else None
+    if controller is None:
+        make = load_factory(options.factory, field=f"{scenario.source}: controller.factory")
+        try:
+            controller = make(scenario, **options.params)
+        except Exception as error:      # the user's code
+            raise ControllerError(f"controller {options.factory}: its factory raised "
+                                  f"{type(error).__name__}: {error}") from error
+    return PythonLaw(controller, scenario.trajectory, scenario.model, factory=factory)
+
+
+def plant_for(scenario: Scenario, law=None, *, artefacts: bool = True) -> Plant:
     """The scenario's real plant, with an integrator per state of its law (artefacts: with the
     MJCF and MJB a log attaches)."""
     law = law_for(scenario) if law is None else law

@@ -25,6 +25,7 @@ from planquad.scenario.loader import load_resolved
 from planquad.scenario.model import Scenario
 from planquad.sim.continuous import Outcome
 from planquad.sim.metrics import TrackingStats
+from planquad.sim.records import StepBlock
 from planquad.sim.sampled import engine_for
 from planquad.version import __version__
 
@@ -33,10 +34,15 @@ REFERENCE_PATH_POINTS = 2000     # samples of the reference drawn in the log's /
 
 @dataclasses.dataclass(frozen=True)
 class RunResult:
+    """A run: the scenario flown, its log (None if none was written), how it ended, its
+    summary (the log's /planquad/summary), and every step (None unless kept)."""
+
     scenario: Scenario
-    log_path: pathlib.Path
+    log_path: pathlib.Path | None
     outcome: Outcome
     summary: dict
+    steps: StepBlock | None = None
+    signal_names: tuple[str, ...] = ()
 
     def raise_for_outcome(self) -> None:
         """Raise SimulationDiverged (or KeyboardInterrupt's code) unless the run completed."""
@@ -86,19 +92,76 @@ def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None =
 
 def run_loaded(scenario: Scenario, *, log_path: pathlib.Path | None = None, overwrite: bool = False,
                fly_unflyable: bool = False, started: float | None = None) -> RunResult:
-    """run_scenario for a scenario already loaded (and perhaps varied, as `compare` does)."""
+    """run_scenario for a scenario already loaded (and perhaps varied, as `compare` does): the
+    log at log_path (default: the scenario's `log`), no steps kept in memory."""
+    return fly(scenario, log=pathlib.Path(log_path or scenario.log), overwrite=overwrite,
+               fly_unflyable=fly_unflyable, started=started, keep_steps=False)
+
+
+def with_controller(scenario: Scenario, controller) -> Scenario:
+    """The scenario as flown by a user's controller object: its `controller:` block names the
+    object's factory and parameters (planquad.controllers.python_law.identity), so that the
+    log's own scenario rebuilds it on replay."""
+    from planquad.controllers.python_law import identity
+    from planquad.scenario.overrides import with_overrides
+
+    who = identity(controller)
+    block = {"type": "python", "factory": who["factory"], "params": who["params"],
+             "sampling": scenario.controller.sampling}
+    return with_overrides(scenario, {"controller": block})
+
+
+def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None, overwrite: bool = False,
+        fly_unflyable: bool = False, keep_steps: bool = True, started: float | None = None) -> RunResult:
+    """Simulate the scenario (with a user's `controller` object instead of its own, if given);
+    write its log when `log` names a file; keep every step in RunResult.steps (keep_steps).
+
+    Raises PlanquadError before any work if it can't (an unflyable reference unless
+    fly_unflyable, an existing log unless overwrite). SIGINT/SIGTERM end the run between
+    blocks with outcome "interrupted" and a finished log.
+    """
     started = time.perf_counter() if started is None else started
+    if controller is not None:
+        scenario = with_controller(scenario, controller)
     if not fly_unflyable:
         # Refuse an unflyable reference before anything is built, on the stage grid the law will see.
         report = check(scenario)
         if not report.flyable:
             raise InfeasibleReference(report.violation.message()
                                       + " (planquad check shows the margins; --force flies it anyway)")
-    log_path = _open_log_path(pathlib.Path(log_path or scenario.log), overwrite)
-    law = law_for(scenario)
+    log_path = None if log is None else _open_log_path(pathlib.Path(log), overwrite)
+    law = law_for(scenario, controller)
     plant = plant_for(scenario, law)
     x0 = initial_state(scenario)
-    stats = TrackingStats()
+    stats, kept = TrackingStats(), []
+    writer = contextlib.nullcontext(None) if log_path is None else _log_writer(log_path, scenario, plant, law)
+    try:
+        with writer as log_file:
+            def sink(block):
+                if log_file is not None:
+                    log_file.write_block(block)
+                stats.update(block)
+                if keep_steps:
+                    kept.append(block)
+
+            with stop_on_signals() as stop:
+                outcome = simulate_with(plant, law, sink, sampling=scenario.controller.sampling,
+                                        n_steps=scenario.n_steps, x0=x0,
+                                        max_position_error=scenario.abort_position_error, stop=stop,
+                                        disturbances=scenario.disturbances)
+                if outcome.status == "interrupted":
+                    outcome = dataclasses.replace(outcome, reason=f"interrupted by {stop.name}",
+                                                  exit_code=stop.exit_code)
+            summary = _summary(scenario, law, outcome, stats, time.perf_counter() - started)
+            if log_file is not None:
+                log_file.write_summary(summary)
+    except OSError as error:
+        raise LogWriteFailed(_give_up_on_log(log_path, error, stats.steps)) from None
+    steps = StepBlock.concat(kept) if kept else None
+    return RunResult(scenario, log_path, outcome, summary, steps, law.signal_names)
+
+
+def _log_writer(path: pathlib.Path, scenario: Scenario, plant, law) -> RunLogWriter:
     t_path = np.linspace(0.0, scenario.duration, REFERENCE_PATH_POINTS)
     with np.errstate(all="ignore"):
         path_xz = np.nan_to_num(scenario.trajectory.flat(t_path, 0)[..., 0])
@@ -107,37 +170,28 @@ def run_loaded(scenario: Scenario, *, log_path: pathlib.Path | None = None, over
                 "scenario": scenario.name,
                 # The nominal model as resolved (MJCF defaults filled in), for replay.
                 **vehicle_metadata(scenario.model)}
-    try:
-        with RunLogWriter(log_path, scenario_name=scenario.name, scenario_text=scenario.text,
-                          model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
-                          arm=scenario.plant.arm, metadata=metadata,
-                          attachments=referenced_files(scenario)) as log:
-            with stop_on_signals() as stop:
-                outcome = simulate_logged(plant, law, log, stats, sampling=scenario.controller.sampling,
-                                          n_steps=scenario.n_steps, x0=x0,
-                                          max_position_error=scenario.abort_position_error, stop=stop,
-                                          disturbances=scenario.disturbances)
-                if outcome.status == "interrupted":
-                    outcome = dataclasses.replace(outcome, reason=f"interrupted by {stop.name}",
-                                                  exit_code=stop.exit_code)
-            summary = _summary(scenario, law, outcome, stats, time.perf_counter() - started)
-            log.write_summary(summary)
-    except OSError as error:
-        raise LogWriteFailed(_give_up_on_log(log_path, error, stats.steps)) from None
-    return RunResult(scenario, log_path, outcome, summary)
+    return RunLogWriter(path, scenario_name=scenario.name, scenario_text=scenario.text,
+                        model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
+                        arm=scenario.plant.arm, metadata=metadata, attachments=referenced_files(scenario),
+                        signal_names=law.signal_names)
 
 
-def simulate_logged(plant, law: TrackingLaw, log: RunLogWriter, stats: TrackingStats, *,
-                    sampling: str = "continuous", **options) -> Outcome:
-    """simulate() (or, sampling "step", simulate_sampled()) with every block logged and measured
+def simulate_with(plant, law, sink, *, sampling: str = "continuous", **options) -> Outcome:
+    """simulate() (or, sampling "step", simulate_sampled()) with every block handed to `sink`
     on a worker thread (overlapping the stepping)."""
+    engine = engine_for(sampling)
+    with BackgroundSink(sink) as background, _quick_thread_switches():
+        return engine(plant, law, sink=background, **options)
+
+
+def simulate_logged(plant, law, log: RunLogWriter, stats: TrackingStats, *,
+                    sampling: str = "continuous", **options) -> Outcome:
+    """simulate_with() into a log and the tracking metrics."""
     def sink(block):
         log.write_block(block)
         stats.update(block)
 
-    engine = engine_for(sampling)
-    with BackgroundSink(sink) as background, _quick_thread_switches():
-        return engine(plant, law, sink=background, **options)
+    return simulate_with(plant, law, sink, sampling=sampling, **options)
 
 
 def _give_up_on_log(path: pathlib.Path, error: OSError, steps: int) -> str:
@@ -166,15 +220,15 @@ def _quick_thread_switches(seconds: float = 2e-4):
         sys.setswitchinterval(previous)
 
 
-def lyapunov_margin(scenario: Scenario, until: float, law: TrackingLaw | None = None) -> dict | None:
+def lyapunov_margin(scenario: Scenario, until: float, law=None) -> dict | None:
     """Min over [0, until] of κ⁺(t), eq. (40) corrected, for the frozen-time design (else None).
 
     Evaluated at the gain knots (every gain_spacing), where the law uses the ARE itself:
     those a run's law has already evaluated (`law`, the values its log holds), else
     computed here in blocks so that memory does not grow with the run.
     """
-    if (scenario.feedback != "lqr" or scenario.controller.gain != "frozen"
-            or scenario.controller.integral is not None):
+    if (scenario.controller.type != "tracking" or scenario.feedback != "lqr"
+            or scenario.controller.gain != "frozen" or scenario.controller.integral is not None):
         return None
     seen = law.gains.kappa_min(until) if law is not None and hasattr(law.gains, "kappa_min") else None
     if seen is not None:
@@ -192,12 +246,15 @@ def lyapunov_margin(scenario: Scenario, until: float, law: TrackingLaw | None = 
     return best
 
 
-def _summary(scenario: Scenario, law: TrackingLaw, outcome: Outcome, stats: TrackingStats,
-             wall: float) -> dict:
+def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wall: float) -> dict:
     simulated = outcome.steps * scenario.timestep
+    controller = dataclasses.asdict(scenario.controller)
+    if scenario.controller.type == "python":    # who it was: class, parameters, source hash
+        controller = {**getattr(law, "identity", {}), "sampling": scenario.controller.sampling}
     return {"scenario": scenario.name, "outcome": outcome.status, "reason": outcome.reason,
             "steps": outcome.steps, "simulated_time": simulated, "timestep": scenario.timestep,
-            "integrator": scenario.integrator, "feedback": scenario.feedback, "law": outcome.law,
-            "controller": dataclasses.asdict(scenario.controller),
+            "integrator": scenario.integrator,
+            "feedback": scenario.feedback if scenario.controller.type == "tracking" else "python",
+            "law": outcome.law, "controller": controller,
             "error": stats.summary(), "lyapunov_margin": lyapunov_margin(scenario, simulated, law), "wall_time": wall,
             "real_time_factor": simulated / wall if wall > 0 else None}

@@ -2,6 +2,7 @@
 
 STEP_TOPIC = "/planquad/step"
 SUMMARY_TOPIC = "/planquad/summary"
+SIGNALS_TOPIC = "/planquad/controller"   # a user's controller's own values, when it logs any
 TF_TOPIC = "/tf"
 SCENE_TOPIC = "/scene"
 METADATA_NAME = "planquad"

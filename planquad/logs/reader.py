@@ -17,19 +17,25 @@ from mcap.records import Attachment, Channel, Message, Metadata
 from mcap.stream_reader import StreamReader
 
 from planquad.errors import LogError
-from planquad.logs.format import MAGIC, METADATA_NAME, STEP_TOPIC, SUMMARY_TOPIC
+from planquad.logs.format import MAGIC, METADATA_NAME, SIGNALS_TOPIC, STEP_TOPIC, SUMMARY_TOPIC
 from planquad.sim.records import STEP_FIELDS, StepBlock
 
 
 @dataclasses.dataclass(frozen=True)
 class RunLog:
     """A log read back: all steps, the summary (None if the run never wrote one),
-    attachments by name, and metadata records by name."""
+    attachments by name, and metadata records by name. A user's controller's logged
+    values are `steps.signals` (n, k), named by `signal_names`."""
 
     steps: StepBlock
     summary: dict | None
     attachments: dict[str, bytes]
     metadata: dict[str, dict[str, str]]
+    signal_names: tuple[str, ...] = ()
+
+    def signal(self, name: str) -> np.ndarray:
+        """One of the controller's logged values over the steps. Shape (n,)."""
+        return self.steps.signals[:, self.signal_names.index(name)]
 
 
 def _records(f, complete: bool):
@@ -58,6 +64,7 @@ def read_log(path) -> RunLog:
         channels: dict[int, str] = {}
         columns: dict[str, list] = {name: [] for name in STEP_FIELDS}
         summary, attachments, metadata = None, {}, {}
+        signal_names, signal_rows = None, []
         for record in _records(f, complete):
             if isinstance(record, Channel):
                 channels[record.id] = record.topic
@@ -69,15 +76,25 @@ def read_log(path) -> RunLog:
                         column.append(step[name])
                 elif topic == SUMMARY_TOPIC:
                     summary = orjson.loads(record.data)
+                elif topic == SIGNALS_TOPIC:
+                    values = orjson.loads(record.data)
+                    if signal_names is None:
+                        signal_names = tuple(k for k in values if k != "t")
+                    signal_rows.append([values[k] for k in signal_names])
             elif isinstance(record, Attachment):
                 attachments[record.name] = record.data
             elif isinstance(record, Metadata):
                 metadata[record.name] = dict(record.metadata)
+    n = len(columns["t"])
+    if signal_names is not None:   # a cut file may end between a step and its signals
+        n = min(n, len(signal_rows))
     steps = StepBlock(**{  # None (a non-finite value written as null) reads as NaN
-        name: np.array(columns[name], dtype=np.float64).reshape(len(columns[name]), *shape)
+        name: np.array(columns[name][:n], dtype=np.float64).reshape(n, *shape)
         for name, (shape, _) in STEP_FIELDS.items()
-    })
-    return RunLog(steps=steps, summary=summary, attachments=attachments, metadata=metadata)
+    }, signals=None if signal_names is None else np.array(signal_rows[:n], dtype=np.float64).reshape(
+        n, len(signal_names)))
+    return RunLog(steps=steps, summary=summary, attachments=attachments, metadata=metadata,
+                  signal_names=signal_names or ())
 
 
 def open_log(path, *, need: tuple[str, ...] = ()) -> RunLog:

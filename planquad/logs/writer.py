@@ -14,8 +14,8 @@ import numpy as np
 import orjson
 
 from planquad.logs import foxglove
-from planquad.logs.format import (CHUNK_SIZE, METADATA_NAME, SCENE_TOPIC, STEP_TOPIC, SUMMARY_TOPIC,
-                                  TF_PERIOD, TF_TOPIC)
+from planquad.logs.format import (CHUNK_SIZE, METADATA_NAME, SCENE_TOPIC, SIGNALS_TOPIC, STEP_TOPIC,
+                                  SUMMARY_TOPIC, TF_PERIOD, TF_TOPIC)
 from planquad.logs.mcap_bulk import BulkWriter
 from planquad.sim.records import STEP_FIELDS, StepBlock
 from planquad.version import __version__
@@ -58,6 +58,16 @@ def _step_messages(block: StepBlock) -> list[bytes]:
             for row in zip(*(_json_rows(np.ascontiguousarray(c)) for c in columns))]
 
 
+def _signals_json_schema(names: tuple[str, ...]) -> bytes:
+    return orjson.dumps({
+        "$schema": "https://json-schema.org/draft/2020-12/schema", "title": "planquad.ControllerSignals",
+        "description": "The values a user's controller logs at each physics step (its `signals`).",
+        "type": "object",
+        "properties": {"t": {"type": "number", "description": "time at the step's start, s"},
+                       **{name: {"type": ["number", "null"]} for name in names}},
+        "required": ["t", *names], "additionalProperties": False})
+
+
 def _step_json_schema() -> bytes:
     def array(shape, doc):
         if not shape:
@@ -90,13 +100,15 @@ class RunLogWriter:
     def __init__(self, path, *, scenario_name: str, scenario_text: str, model_xml: str,
                  model_mjb: bytes, reference_path: np.ndarray, arm: float,
                  metadata: dict[str, str], chunk_size: int = CHUNK_SIZE,
-                 tf_period: float = TF_PERIOD, attachments: dict[str, bytes] | None = None):
+                 tf_period: float = TF_PERIOD, attachments: dict[str, bytes] | None = None,
+                 signal_names: tuple[str, ...] = ()):
         reference_path = np.asarray(reference_path, dtype=np.float64)
         if reference_path.ndim != 2 or reference_path.shape[1] != 2:
             raise ValueError(f"reference_path: expected shape (k, 2), got {reference_path.shape}")
         bad = {k: type(v).__name__ for k, v in metadata.items() if not isinstance(v, str)}
         if bad:
             raise TypeError(f"metadata: values must be str, got {bad}; convert them with str()")
+        self._signal_names = tuple(signal_names)
         self._tf_period_ns = max(1, round(tf_period * 1e9))
         self._last_tf_slot = -1
         self._file = open(os.fspath(path), "wb")
@@ -128,6 +140,12 @@ class RunLogWriter:
                                  foxglove.schema(foxglove.SCENE_UPDATE), "protobuf")
         self._summary_id = self._channel(SUMMARY_TOPIC, "planquad.Summary", "jsonschema",
                                          b'{"type":"object"}', "json")
+        self._signals_id = None
+        if self._signal_names:   # a user's controller's own values: one message per step
+            self._signals_id = self._channel(SIGNALS_TOPIC, "planquad.ControllerSignals", "jsonschema",
+                                             _signals_json_schema(self._signal_names), "json")
+            self._signals_template = (b'{"t":%s' + b"".join(b',"%s":%%s' % n.encode()
+                                                            for n in self._signal_names) + b"}")
         self._mcap.add_message(scene_id, 0, foxglove.scene_update(reference_path, arm), 0)
         self._last_ns = 0
         self._file.flush()
@@ -147,6 +165,13 @@ class RunLogWriter:
             return
         ns = np.rint(block.t * 1e9).astype(np.int64)
         self._mcap.add_messages(self._step_id, ns.tolist(), _step_messages(block))
+        if self._signals_id is not None:
+            if block.signals is None or block.signals.shape[1] != len(self._signal_names):
+                raise ValueError(f"StepBlock.signals: expected shape (n, {len(self._signal_names)}) for "
+                                 f"{self._signal_names}, got {None if block.signals is None else block.signals.shape}")
+            columns = [block.t, *block.signals.T]
+            rows = zip(*(_json_rows(np.ascontiguousarray(c)) for c in columns))
+            self._mcap.add_messages(self._signals_id, ns.tolist(), [self._signals_template % r for r in rows])
         self._write_tf(block, ns)
         self._last_ns = max(self._last_ns, int(ns[-1]))
         self._file.flush()

@@ -12,6 +12,7 @@ The shapes here (planquad.reference.shapes, .waypoints) implement it; so can a u
 
 from __future__ import annotations
 
+import math
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -34,3 +35,45 @@ def check_order(order: int) -> None:
     """Refuse a derivative order outside 0..MAX_ORDER."""
     if not 0 <= order <= MAX_ORDER:
         raise ValueError(f"order: expected 0..{MAX_ORDER}, got {order}")
+
+
+class UserTrajectory:
+    """A user's trajectory (a scenario's `trajectory: {type: python, factory, params}`), checked
+    at every call: `flat` must return an array of shape t.shape + (2, order + 1), and its
+    exceptions become one ScenarioError line naming the factory (exit 2)."""
+
+    def __init__(self, trajectory, name: str):
+        flat = getattr(trajectory, "flat", None)
+        if not callable(flat):
+            from planquad.errors import ScenarioError
+
+            raise ScenarioError(f"trajectory {name}: expected an object with flat(t, order), got "
+                                f"{type(trajectory).__name__}")
+        self.trajectory, self.name = trajectory, name
+        self.smoothness = float(getattr(trajectory, "smoothness", math.inf))
+        if hasattr(trajectory, "t_end"):
+            self.t_end = float(trajectory.t_end)
+
+    def __repr__(self) -> str:
+        return f"UserTrajectory({self.name})"
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, UserTrajectory) and self.name == other.name and \
+            self.trajectory == other.trajectory
+
+    __hash__ = None
+
+    def flat(self, t, order: int = 4) -> np.ndarray:
+        from planquad.errors import ScenarioError
+
+        check_order(order)
+        shape = np.shape(t) + (2, order + 1)
+        try:
+            out = np.asarray(self.trajectory.flat(t, order), dtype=float)
+        except Exception as error:      # the user's code: any exception, one line
+            raise ScenarioError(f"trajectory {self.name}: flat(t, {order}) raised "
+                                f"{type(error).__name__}: {error}") from error
+        if out.shape != shape:
+            raise ScenarioError(f"trajectory {self.name}: flat(t, {order}) returned shape {out.shape}, "
+                                f"expected {shape} (t.shape + (2, order + 1))")
+        return out

@@ -10,20 +10,19 @@ from __future__ import annotations
 import dataclasses
 import os
 import pathlib
-import re
-from typing import Any
-
-import yaml
 
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import ScenarioError
+from planquad.factories import load_factory
+from planquad.reference.protocol import UserTrajectory
 from planquad.reference.shapes import Circle, FigureEight, Hover
 from planquad.reference.waypoints import MinimumSnap, RestToRest, from_csv
 from planquad.scenario.model import ControllerOptions, Scenario
 from planquad.scenario.schema import INTEGRAL_WEIGHTS, SCENARIO, Fields, Problems, validate
 from planquad.scenario.schema import TRAJECTORY_TYPES  # noqa: F401 (importable from here, as before)
 from planquad.scenario.sweep_spec import SweepSpec
+from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, read_yaml  # noqa: F401 (read_yaml: public here)
 from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, Wind
 from planquad.vehicle.params import Actuator, Vehicle
 
@@ -34,123 +33,6 @@ _DISTURBANCES = {"wind": Wind, "gust": Gust, "random_force": RandomForce,
 
 
 # --- YAML with line numbers.
-
-MAX_BYTES = 1 << 20     # a scenario is a page of text; refuse anything near this before reading
-MAX_DEPTH = 32          # nesting; the real schema needs 4
-MAX_ALIASES = 64        # anchors are for merging a few blocks, not for expanding documents
-
-
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that also reads floats like 1e-3, which YAML 1.1 would read as text.
-
-    It also bounds nesting and aliases while composing, so hostile documents
-    (deep nesting, "billion laughs") are refused at once instead of exhausting
-    the stack or memory.
-    """
-
-    _depth = 0
-    _aliases = 0
-
-    def compose_node(self, parent, index):
-        if self.check_event(yaml.AliasEvent):
-            self._aliases += 1
-            if self._aliases > MAX_ALIASES:
-                raise yaml.composer.ComposerError(None, None, f"more than {MAX_ALIASES} aliases",
-                                                  self.peek_event().start_mark)
-        self._depth += 1
-        try:
-            if self._depth > MAX_DEPTH:
-                raise yaml.composer.ComposerError(None, None, f"nested deeper than {MAX_DEPTH} levels",
-                                                  self.peek_event().start_mark)
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
-
-    def construct_object(self, node, deep=False):
-        try:
-            return super().construct_object(node, deep)
-        except (ValueError, TypeError, AttributeError):   # e.g. `!!float abc`: give it a line
-            raise yaml.constructor.ConstructorError(
-                None, None, f"cannot read {node.value!r} as {node.tag}", node.start_mark) from None
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"), list("-+0123456789"))
-
-
-def _problem(source: str, line: int, path: tuple, message: str) -> ScenarioError:
-    field = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in path).lstrip(".")
-    where = f"{field}: " if field else ""
-    return ScenarioError(" ".join(f"{source}:{line}: {where}{message}".split()))
-
-
-def _line_map(root: yaml.Node, source: str) -> dict[tuple, int]:
-    """Key path -> 1-based line of the key (of the item, in lists). Refuses duplicate keys."""
-    lines = {(): root.start_mark.line + 1}
-    seen = set()
-
-    def walk(node, path):
-        if id(node) in seen:      # an alias: lines stay those of its first occurrence
-            return
-        seen.add(id(node))
-        if isinstance(node, yaml.MappingNode):
-            for key, value in node.value:
-                line, key_path = key.start_mark.line + 1, path + (key.value,)
-                if key.tag == "tag:yaml.org,2002:merge":
-                    continue      # fields merged in by `<<: *x` report the mapping's line
-                if key.tag != "tag:yaml.org,2002:str":
-                    shown = key.value if isinstance(key, yaml.ScalarNode) else "a collection"
-                    raise _problem(source, line, path, f"expected field names, got {shown}")
-                if key_path in lines:
-                    raise _problem(source, line, key_path,
-                                   f"duplicate field (first on line {lines[key_path]})")
-                lines[key_path] = line
-                walk(value, key_path)
-        elif isinstance(node, yaml.SequenceNode):
-            for index, item in enumerate(node.value):
-                lines[path + (index,)] = item.start_mark.line + 1
-                walk(item, path + (index,))
-
-    walk(root, ())
-    return lines
-
-
-def read_yaml(text: str) -> Any:
-    """A scenario's YAML as plain data, read as parse_scenario reads it (1e-3 is a float)."""
-    return _load_yaml(text, "scenario")[0]
-
-
-def _load_yaml(text: str, source: str) -> tuple[Any, dict[tuple, int]]:
-    loader = None
-    try:
-        loader = _Loader(text)   # the reader refuses forbidden characters right here
-        node = loader.get_single_node()
-        if node is None:
-            raise ScenarioError(f"{source}:1: expected a mapping of scenario fields, "
-                                f"got an empty file")
-        lines = _line_map(node, source)       # before construction, which flattens merges
-        return loader.construct_document(node), lines
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        detail = exc.problem or exc.context
-        if exc.problem and exc.context:   # e.g. "(while parsing a flow sequence on line 3)"
-            started = f" on line {exc.context_mark.line + 1}" if exc.context_mark else ""
-            detail += f" ({exc.context}{started})"
-        raise _problem(source, mark.line + 1 if mark else 1, (),
-                       f"not valid YAML: {detail}") from None
-    except yaml.reader.ReaderError as exc:   # a character YAML forbids, e.g. NUL
-        raise _problem(source, text.count("\n", 0, exc.position) + 1, (),
-                       f"not valid YAML: unacceptable character #x{exc.character:04x}: "
-                       f"{exc.reason}") from None
-    except RecursionError:
-        raise ScenarioError(f"{source}: not valid YAML: nested too deeply") from None
-    finally:
-        if loader is not None:
-            loader.dispose()
-
-
-# --- Problems -> the first one in the file.
 
 def _first_problem(problems: Problems, source: str, lines: dict[tuple, int]) -> ScenarioError:
     """The ScenarioError for the problem nearest the top of the file, counting the others."""
@@ -208,6 +90,17 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
         elif shape["type"] == "csv":
             folder = path.parent if path is not None else pathlib.Path(".")
             trajectory = from_csv(folder / fields["file"])
+        elif shape["type"] == "python":   # the user's code runs here (docs/api.md, "Trust")
+            factory = load_factory(shape["factory"], field=f"{source}:{line}: trajectory.factory")
+            try:
+                made = factory(**dict(shape["params"]))
+            except Exception as error:
+                raise _problem(source, line, ("trajectory", "factory"),
+                               f"{shape['factory']}(**params) raised {type(error).__name__}: "
+                               f"{error}") from None
+            trajectory = UserTrajectory(made, f"{shape['factory']}({_show_params(shape['params'])})")
+            if not hasattr(trajectory, "t_end"):
+                return trajectory
         else:
             return _TRAJECTORIES[shape["type"]](**fields)
     except ValueError as error:
@@ -217,6 +110,40 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
                        f"expected a trajectory lasting the run's {duration:g} s, got one ending "
                        f"at t = {trajectory.t_end:g} s (set hold_end: true to hold its last point)")
     return trajectory
+
+
+# The options of the built-in law; a user's law (type: python) takes none of them.
+TRACKING_OPTIONS = ("feedback", "feedforward", "gain", "Qf", "lag_compensation", "integral", "adaptation",
+                    "Q", "R", "gain_spacing")
+
+
+def _controller_options(controller: Fields, lag, source: str, lines: dict) -> ControllerOptions:
+    """The `controller:` block as options, its kind's consistency checked."""
+    def problem(field: str, message: str) -> ScenarioError:
+        return _problem(source, lines.get(("controller", field), lines.get(("controller",), 1)),
+                        ("controller", field), message)
+
+    if controller["type"] == "python":
+        if controller["factory"] is None:
+            raise problem("factory", "a python controller needs its factory 'package.module:name'")
+        foreign = [k for k in TRACKING_OPTIONS if k in controller.keys_given]
+        if foreign:
+            raise problem(foreign[0], "an option of the built-in law (type: tracking), not of a python "
+                                      "controller: pass it to your factory in params")
+        return ControllerOptions(type="python", factory=controller["factory"],
+                                 params=dict(controller["params"]), sampling=controller["sampling"])
+    for field in ("factory", "params"):
+        if field in controller.keys_given:
+            raise problem(field, "only for a python controller (type: python)")
+    return ControllerOptions(
+        feedforward=controller["feedforward"], gain=controller["gain"], Qf=controller["Qf"],
+        lag_compensation=_lag(controller["lag_compensation"], lag, source, lines),
+        integral=_integral(controller["integral"]), adaptation=_adaptation(controller["adaptation"]),
+        sampling=controller["sampling"])
+
+
+def _show_params(params) -> str:
+    return ", ".join(f"{k}={v!r}" for k, v in dict(params).items())
 
 
 def _lag(option: bool | Fields, plant_lag: Fields | None, source, lines) -> Actuator | None:
@@ -311,11 +238,7 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         model=model, plant=plant,
         actuator=None if lag is None else Actuator(**lag),
         feedback=controller["feedback"],
-        controller=ControllerOptions(
-            feedforward=controller["feedforward"], gain=controller["gain"], Qf=controller["Qf"],
-            lag_compensation=_lag(controller["lag_compensation"], lag, source, lines),
-            integral=_integral(controller["integral"]), adaptation=_adaptation(controller["adaptation"]),
-            sampling=controller["sampling"]),
+        controller=_controller_options(controller, lag, source, lines),
         weights=LqrWeights(Q=controller["Q"], R=controller["R"]),
         gain_spacing=controller["gain_spacing"], initial_state=spec["initial_state"],
         abort_position_error=spec["abort"]["position_error"],
@@ -323,7 +246,7 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         source=source, text=text, path=path, sweep=_sweep(spec["sweep"], source, lines),
         disturbances=_disturbances(spec["disturbances"]),
         model_file=_relative(path, spec["model_file"]),
-        defaults=defaults)   # planquad.scenario.overrides re-reads the text against them
+        defaults=defaults, reader=scenario_from_data)   # planquad.scenario.overrides reads variants
 
 
 def load_scenario(path: str | os.PathLike, *, defaults: Vehicle) -> Scenario:

@@ -21,6 +21,7 @@ from typing import Any
 import yaml
 
 from planquad.errors import ScenarioError
+from planquad.scenario.yaml_lines import read_yaml
 
 _TOKEN = re.compile(r"\.?([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
 
@@ -99,8 +100,6 @@ def document(scenario) -> dict:
 @functools.lru_cache(maxsize=8)
 def _document(text: str) -> dict:
     """Read once per text: a sweep edits the same document for every sample (never mutate it)."""
-    from planquad.scenario.loader import read_yaml
-
     return read_yaml(text) or {}
 
 
@@ -120,15 +119,16 @@ def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None
     drop: top-level fields to remove (e.g. "sweep", "log"). Files the scenario names stay
     relative to its own folder. Raises ScenarioError naming the field and value.
     """
-    from planquad.scenario.loader import scenario_from_data
-
+    if scenario.reader is None:
+        raise ScenarioError(f"{scenario.source}: this scenario was not made by the loader "
+                            f"(planquad.load_scenario / parse_scenario), so it cannot be edited")
     doc = set_fields({k: v for k, v in _document(scenario.text).items() if k not in drop}, overrides)
     source = source or scenario.source
     try:
         # Without the MJCF's defaults (a scenario built by hand) the resolved nominal model stands
         # in: the fields the text gives override it as they overrode those, the others hold them.
         defaults = scenario.defaults if scenario.defaults is not None else scenario.model
-        return scenario_from_data(doc, text=to_text(doc, header=header), source=source, defaults=defaults,
-                                  path=scenario.path)
+        return scenario.reader(doc, text=to_text(doc, header=header), source=source, defaults=defaults,
+                               path=scenario.path)
     except ScenarioError as error:   # a line of the generated text means nothing to the reader
         raise ScenarioError(re.sub(rf"^{re.escape(source)}:\d+: ", f"{source}: ", str(error))) from None

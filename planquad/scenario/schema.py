@@ -22,6 +22,7 @@ from typing import Any, Callable
 import yaml
 
 from planquad.controllers.tracking import Adaptation
+from planquad.factories import is_factory_path
 
 FieldPath = tuple   # of keys and list indices: ("controller", "Q", 1) is controller.Q[1]
 Problems = list[tuple[FieldPath, str]]
@@ -275,6 +276,16 @@ BOOL = Leaf("true or false", lambda value: isinstance(value, bool))
 SEED = whole("a whole number >= 0 (a seed)", 0, 2**63 - 1)
 FILE_PATH = string("a file path", bool)   # any non-empty string
 TAG = Leaf("a type", lambda value: True)   # TaggedUnion has checked it already
+FACTORY = string("a factory 'package.module:name'", is_factory_path)
+
+
+def _is_param(value: Any) -> bool:
+    """A factory parameter: a number, a string, true/false, or a list of those."""
+    scalar = lambda v: _is_finite_number(v) or isinstance(v, (str, bool))   # noqa: E731
+    return scalar(value) or (isinstance(value, list) and all(map(scalar, value)))
+
+
+PARAMS = MapOf(Leaf("a number, a string, true/false or a list of them", _is_param))
 # The name becomes a file name (logs/<name>.mcap): keep it one plain word.
 NAME = string("a name (no spaces or slashes)", lambda s: re.fullmatch(r"[^/\\\s]+", s))
 
@@ -296,6 +307,7 @@ TRAJECTORY = TaggedUnion(
     rest_to_rest=Block(type=Field(TAG), start=Field(PAIR), end=Field(PAIR), duration=Field(POSITIVE),
                        hold_end=Field(BOOL, False)),
     csv=Block(type=Field(TAG), file=Field(FILE_PATH), hold_end=Field(BOOL, False)),
+    python=Block(type=Field(TAG), factory=Field(FACTORY), params=Field(PARAMS, types.MappingProxyType({}))),
 )
 TRAJECTORY_TYPES = tuple(TRAJECTORY.variants)
 
@@ -354,6 +366,9 @@ CONTROLLER = Block(
     R=Field(numbers(2, POSITIVE, "numbers > 0"), (1.0, 1.0)),
     gain_spacing=Field(POSITIVE, 0.1),
     sampling=Field(one_of("continuous", "step"), "continuous"),
+    type=Field(one_of("tracking", "python"), "tracking"),   # python: a user's law, by its factory
+    factory=Field(FACTORY, None),
+    params=Field(PARAMS, types.MappingProxyType({})),
 )
 
 _ON_THE_REFERENCE = Leaf("'reference'", lambda value: value == "reference", lambda value: None)

@@ -1,0 +1,1 @@
+"""User-side examples of planquad's public API (controllers, a notebook)."""

@@ -1,0 +1,132 @@
+"""YAML with line numbers: a scenario's text as plain data, and where each field sits.
+
+SafeLoader, made to read floats like 1e-3 (YAML 1.1 would read them as text) and
+to refuse hostile documents (deep nesting, alias bombs) while composing. Every
+problem becomes one `FILE:LINE: field.path: message` ScenarioError.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+import yaml
+
+from planquad.errors import ScenarioError
+
+MAX_BYTES = 1 << 20     # a scenario is a page of text; refuse anything near this before reading
+MAX_DEPTH = 32          # nesting; the real schema needs 4
+MAX_ALIASES = 64        # anchors are for merging a few blocks, not for expanding documents
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads floats like 1e-3, which YAML 1.1 would read as text.
+
+    It also bounds nesting and aliases while composing, so hostile documents
+    (deep nesting, "billion laughs") are refused at once instead of exhausting
+    the stack or memory.
+    """
+
+    _depth = 0
+    _aliases = 0
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_ALIASES:
+                raise yaml.composer.ComposerError(None, None, f"more than {MAX_ALIASES} aliases",
+                                                  self.peek_event().start_mark)
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise yaml.composer.ComposerError(None, None, f"nested deeper than {MAX_DEPTH} levels",
+                                                  self.peek_event().start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_object(self, node, deep=False):
+        try:
+            return super().construct_object(node, deep)
+        except (ValueError, TypeError, AttributeError):   # e.g. `!!float abc`: give it a line
+            raise yaml.constructor.ConstructorError(
+                None, None, f"cannot read {node.value!r} as {node.tag}", node.start_mark) from None
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"), list("-+0123456789"))
+
+
+def _problem(source: str, line: int, path: tuple, message: str) -> ScenarioError:
+    field = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in path).lstrip(".")
+    where = f"{field}: " if field else ""
+    return ScenarioError(" ".join(f"{source}:{line}: {where}{message}".split()))
+
+
+def _line_map(root: yaml.Node, source: str) -> dict[tuple, int]:
+    """Key path -> 1-based line of the key (of the item, in lists). Refuses duplicate keys."""
+    lines = {(): root.start_mark.line + 1}
+    seen = set()
+
+    def walk(node, path):
+        if id(node) in seen:      # an alias: lines stay those of its first occurrence
+            return
+        seen.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            for key, value in node.value:
+                line, key_path = key.start_mark.line + 1, path + (key.value,)
+                if key.tag == "tag:yaml.org,2002:merge":
+                    continue      # fields merged in by `<<: *x` report the mapping's line
+                if key.tag != "tag:yaml.org,2002:str":
+                    shown = key.value if isinstance(key, yaml.ScalarNode) else "a collection"
+                    raise _problem(source, line, path, f"expected field names, got {shown}")
+                if key_path in lines:
+                    raise _problem(source, line, key_path,
+                                   f"duplicate field (first on line {lines[key_path]})")
+                lines[key_path] = line
+                walk(value, key_path)
+        elif isinstance(node, yaml.SequenceNode):
+            for index, item in enumerate(node.value):
+                lines[path + (index,)] = item.start_mark.line + 1
+                walk(item, path + (index,))
+
+    walk(root, ())
+    return lines
+
+
+def read_yaml(text: str) -> Any:
+    """A scenario's YAML as plain data, read as parse_scenario reads it (1e-3 is a float)."""
+    return _load_yaml(text, "scenario")[0]
+
+
+def _load_yaml(text: str, source: str) -> tuple[Any, dict[tuple, int]]:
+    loader = None
+    try:
+        loader = _Loader(text)   # the reader refuses forbidden characters right here
+        node = loader.get_single_node()
+        if node is None:
+            raise ScenarioError(f"{source}:1: expected a mapping of scenario fields, "
+                                f"got an empty file")
+        lines = _line_map(node, source)       # before construction, which flattens merges
+        return loader.construct_document(node), lines
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        detail = exc.problem or exc.context
+        if exc.problem and exc.context:   # e.g. "(while parsing a flow sequence on line 3)"
+            started = f" on line {exc.context_mark.line + 1}" if exc.context_mark else ""
+            detail += f" ({exc.context}{started})"
+        raise _problem(source, mark.line + 1 if mark else 1, (),
+                       f"not valid YAML: {detail}") from None
+    except yaml.reader.ReaderError as exc:   # a character YAML forbids, e.g. NUL
+        raise _problem(source, text.count("\n", 0, exc.position) + 1, (),
+                       f"not valid YAML: unacceptable character #x{exc.character:04x}: "
+                       f"{exc.reason}") from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: not valid YAML: nested too deeply") from None
+    finally:
+        if loader is not None:
+            loader.dispose()
+
+
+# --- Problems -> the first one in the file.
