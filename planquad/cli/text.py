@@ -32,7 +32,8 @@ def format_summary(result) -> str:
 
 
 def format_table(results) -> str:
-    header = (f"  {'controller':16}{'RMS X':>9}{'RMS Z':>9}{'max X':>9}{'max Z':>9}{'max |e_p|':>10}"
+    width = max([16, *(len(name) + 2 for name, _ in results)])
+    header = (f"  {'controller':{width}}{'RMS X':>9}{'RMS Z':>9}{'max X':>9}{'max Z':>9}{'max |e_p|':>10}"
               f"{'peak F':>8}{'sat.':>6}{'min k+':>9}  outcome")
     lines = ["planquad compare (errors in m, thrust in N, k+ = eq. 40's margin)", header]
     for name, result in results:
@@ -40,7 +41,7 @@ def format_table(results) -> str:
         e = s["error"]
         margin = s.get("lyapunov_margin")
         kappa = f"{margin['kappa_plus_min']:9.3g}" if margin else f"{'-':>9}"
-        lines.append(f"  {name:16}{e['X']['rms']:9.4f}{e['Z']['rms']:9.4f}{e['X']['max_abs']:9.4f}"
+        lines.append(f"  {name:{width}}{e['X']['rms']:9.4f}{e['Z']['rms']:9.4f}{e['X']['max_abs']:9.4f}"
                      f"{e['Z']['max_abs']:9.4f}{e['max_position_error']:10.4f}{e['peak_thrust']:8.3f}"
                      f"{e['saturated_steps']:6d}{kappa}  {s['outcome']}")
     return "\n".join(lines)

@@ -39,6 +39,14 @@ def first_difference(logged: StepBlock, replayed: StepBlock) -> str | None:
                         f"re-simulated {float(b[row, col])!r}")
     if len(logged) != len(replayed):
         return f"the log holds {len(logged)} steps, the re-simulation {len(replayed)}"
+    if (logged.signals is None) != (replayed.signals is None):
+        return "the log and the re-simulation disagree on whether the controller logs signals"
+    if logged.signals is not None:
+        a, b = logged.signals[:n], replayed.signals[:n]
+        unequal = ~((a == b) | (np.isnan(a) & np.isnan(b))) if a.shape == b.shape else np.ones((1, 1), bool)
+        if unequal.any():
+            row, col = np.argwhere(unequal)[0]
+            return f"step {row}: controller signal {col} differs from the log"
     return None
 
 
@@ -68,7 +76,7 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
                                   source=f"{path}:scenario.yaml", defaults=nominal,
                                   path=pathlib.Path(folder, "scenario.yaml"))
     scenario = dataclasses.replace(scenario, model=nominal)
-    law = law_for(scenario)
+    law = law_for(scenario)     # a user's controller: its module imported (exit 2, one line, if it can't be)
     plant = plant_from_mjb(log.attachments["model.mjb"], law.state_names)
     summary = log.summary or {}
     blocks = []
@@ -86,5 +94,15 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
         older = (f" (the log was written by planquad {writer}; this is planquad {__version__}, whose "
                  f"numerics may differ: re-run the scenario with this version to get a log it verifies)"
                  if writer != __version__ else "")
-        raise VerifyFailed(f"{path}: not reproduced: {difference}{older}")
+        raise VerifyFailed(f"{path}: not reproduced: {difference}{older}{_source_changed(summary, law)}")
     return f"{path}: verified: all {len(log.steps)} logged steps reproduced bit for bit"
+
+
+def _source_changed(summary: dict, law) -> str:
+    """A note when a user's controller's source file differs from the one that flew the log."""
+    logged = (summary.get("controller") or {}).get("source_sha256")
+    now = getattr(law, "identity", {}).get("source_sha256")
+    if logged and now and logged != now:
+        return (f" (the controller's source has changed since the log was written: sha256 {logged[:12]}… "
+                f"then, {now[:12]}… now)")
+    return ""

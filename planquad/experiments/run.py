@@ -13,11 +13,11 @@ import time
 import mujoco
 import numpy as np
 
-from planquad.controllers.tracking import TrackingLaw
 from planquad.errors import InfeasibleReference, LogWriteFailed, OutputError, SimulationDiverged
 from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.experiments.pipeline import BackgroundSink
 from planquad.experiments.signals import stop_on_signals
+from planquad.experiments.summary import RunSummary, steps_frame
 from planquad.logs.provenance import vehicle_metadata
 from planquad.logs.writer import RunLogWriter
 from planquad.reference import feasibility
@@ -40,9 +40,19 @@ class RunResult:
     scenario: Scenario
     log_path: pathlib.Path | None
     outcome: Outcome
-    summary: dict
+    summary: RunSummary
     steps: StepBlock | None = None
     signal_names: tuple[str, ...] = ()
+
+    def to_frame(self):
+        """Every step as a pandas DataFrame (planquad.experiments.summary.steps_frame)."""
+        if self.steps is None:
+            raise ValueError("this run kept no steps (fly(..., keep_steps=True) keeps them)")
+        return steps_frame(self.steps, self.signal_names)
+
+    def signal(self, name: str) -> np.ndarray:
+        """One of the controller's logged values over the steps. Shape (n,)."""
+        return self.steps.signals[:, self.signal_names.index(name)]
 
     def raise_for_outcome(self) -> None:
         """Raise SimulationDiverged (or KeyboardInterrupt's code) unless the run completed."""
@@ -158,7 +168,7 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
     except OSError as error:
         raise LogWriteFailed(_give_up_on_log(log_path, error, stats.steps)) from None
     steps = StepBlock.concat(kept) if kept else None
-    return RunResult(scenario, log_path, outcome, summary, steps, law.signal_names)
+    return RunResult(scenario, log_path, outcome, RunSummary.from_dict(summary), steps, law.signal_names)
 
 
 def _log_writer(path: pathlib.Path, scenario: Scenario, plant, law) -> RunLogWriter:

@@ -18,7 +18,7 @@ from typing import Callable
 import numpy as np
 
 from planquad.errors import ScenarioError
-from planquad.scenario.sweep_spec import SEED_FIELD, SweepSpec
+from planquad.scenario.sweep_spec import PLANT_FIELDS, SEED_FIELD, SweepSpec
 
 SHARD_SIZE = 500        # samples per shard: ~250 MB of block buffers at most, work to share among workers
 
@@ -43,7 +43,7 @@ def sample_overrides(scenario, fields: list[str], row: np.ndarray, index: int) -
                 raise ScenarioError(f"sweep: {field} needs a random_force or sensor_noise disturbance "
                                     f"in the scenario")
             overrides.update({f"disturbances[{i}].seed": int(value) for i in seeded})
-        elif not (math.isfinite(value) and value > 0):
+        elif field in PLANT_FIELDS and not (math.isfinite(value) and value > 0):
             raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected > 0 "
                                 f"(narrow the distribution)")
         else:
@@ -62,24 +62,56 @@ def sample_scenario(scenario, fields: list[str], row: np.ndarray, index: int):
 
 def run_shard(scenario, fields: list[str], values: np.ndarray, first: int, nthread: int = 1,
               on_progress: Callable[[float], None] | None = None,
-              stop: Callable[[], bool] | None = None) -> dict[str, np.ndarray] | None:
+              stop: Callable[[], bool] | None = None, controller=None) -> dict[str, np.ndarray] | None:
     """Rows first .. first+len(values)−1 of a sweep, as columns (METRICS); None if stop() cut it
-    short. Runs where it is called: in this process, or on a cluster worker."""
+    short. Runs where it is called: in this process, or on a cluster worker.
+
+    Samples that fly the same law from the same start for the same time (those varying only
+    the plant, the rotors, the seeds) step together in one mujoco.batch; a sweep over the
+    reference, the controller or the start has one batch per distinct law. `controller`: a
+    user's Controller object flown on every sample instead of the scenario's."""
+    samples = [sample_scenario(scenario, fields, row, first + i) for i, row in enumerate(values)]
+    groups: dict[str, list[int]] = {}
+    for i, sample in enumerate(samples):
+        groups.setdefault(_flight_key(sample), []).append(i)
+    total = sum(s.n_steps for s in samples)
+    columns: dict[str, np.ndarray] = {}
+    for members in groups.values():
+        part = _fly_together([samples[i] for i in members], nthread, controller, stop,
+                             None if on_progress is None else
+                             (lambda steps: on_progress(steps * len(samples) / total)))
+        if part is None:
+            return None
+        for name, column in part.items():
+            if name not in columns:
+                columns[name] = np.empty(len(samples), dtype=column.dtype if column.dtype != object else object)
+            columns[name][members] = column
+    return columns
+
+
+def _flight_key(sample) -> str:
+    """What decides a sample's law, start and length: samples with equal keys share a batch."""
+    return repr((sample.trajectory, sample.model, sample.feedback, sample.controller, sample.weights,
+                 sample.gain_spacing, sample.duration, sample.timestep, sample.integrator,
+                 sample.initial_state, sample.abort_position_error))
+
+
+def _fly_together(samples: list, nthread: int, controller, stop, on_steps) -> dict[str, np.ndarray] | None:
+    """Samples of one flight key in one SampledLoop: their METRICS columns, or None if stopped."""
     from planquad.experiments.assemble import initial_state, law_for, plant_for
     from planquad.sim.sampled import SampledLoop
 
-    samples = [sample_scenario(scenario, fields, row, first + i) for i, row in enumerate(values)]
-    S, n_steps = len(samples), scenario.n_steps
-    law = law_for(scenario)
-    loop = SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law,
-                       initial_state(scenario), max_position_error=scenario.abort_position_error,
+    first = samples[0]
+    law = law_for(first, controller)
+    loop = SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law, initial_state(first),
+                       max_position_error=first.abort_position_error,
                        disturbances=[s.disturbances for s in samples], nthread=nthread, record=False)
 
     def progress(block):
-        if on_progress is not None:
-            on_progress(len(block.table.t) * S / n_steps)
+        if on_steps is not None:
+            on_steps(len(block.table.t) * len(samples))
 
-    if loop.run(n_steps, progress, stop=stop) == "interrupted":
+    if loop.run(first.n_steps, progress, stop=stop) == "interrupted":
         return None
     stats = loop.stats
     rms = stats.rms()
@@ -89,7 +121,7 @@ def run_shard(scenario, fields: list[str], values: np.ndarray, first: int, nthre
             "max_abs_theta": stats.max_abs[:, 2], "saturated_steps": stats.saturated,
             "peak_thrust": stats.peak, "steps": stats.steps,
             "status": np.where(diverged, "diverged", "ok"),
-            "diverged_at": np.where(diverged, loop.diverged_step * scenario.timestep, np.nan),
+            "diverged_at": np.where(diverged, loop.diverged_step * first.timestep, np.nan),
             "reason": np.array(loop.reasons, dtype=object)}
 
 
@@ -108,6 +140,14 @@ class SweepResult:
     @property
     def ok(self) -> np.ndarray:
         return self.columns["status"] == "ok"
+
+    def to_frame(self):
+        """The table as a pandas DataFrame, one row per sample (pip install 'planquad[pandas]')."""
+        try:
+            import pandas
+        except ImportError:
+            raise ImportError("to_frame needs pandas: pip install 'planquad[pandas]'") from None
+        return pandas.DataFrame({name: list(v) if v.dtype == object else v for name, v in self.columns.items()})
 
     def summary(self) -> dict:
         status = self.columns["status"]
@@ -138,15 +178,17 @@ def check_samples(scenario, spec: SweepSpec) -> np.ndarray:
 
 def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD_SIZE, nthread: int = 2,
               retries: int = 2, progress: bool = False, shard_function=None,
-              stop: Callable[[], bool] | None = None) -> SweepResult:
+              stop: Callable[[], bool] | None = None, controller=None) -> SweepResult:
     """Every sample, in shards of shard_size: here (client None, nthread batch threads) or on a Dask
     client's workers (each shard retried `retries` times; one still failing is reported as lost).
+    `controller`: a user's Controller object flown instead of the scenario's (picklable for Dask).
 
     Once stop() is true the shards not finished get status "interrupted"; the rest stand.
     """
     from tqdm import tqdm
 
     run = shard_function or run_shard
+    extra = {} if controller is None else {"controller": controller}
     values = check_samples(scenario, spec)
     fields, S = spec.fields, len(values)
     starts = range(0, S, shard_size)
@@ -158,13 +200,14 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
         for first in starts:
             rows = None if stop is not None and stop() else run(
                 scenario, fields, values[first:first + shard_size], first, nthread,
-                lambda done: bar.update(min(done, bar.total - bar.n)), stop)
+                lambda done: bar.update(min(done, bar.total - bar.n)), stop, **extra)
             shards[first] = _unflown_rows(count[first], "interrupted", "interrupted") if rows is None else rows
             bar.update(first + count[first] - bar.n)      # a shard whose samples all failed ends early
     else:
         from planquad.experiments.cluster import gather_shards
 
-        jobs = {first: (scenario, fields, values[first:first + shard_size], first) for first in starts}
+        jobs = {first: (scenario, fields, values[first:first + shard_size], first)
+                + ((1, None, None, controller) if controller is not None else ()) for first in starts}
         for first, outcome in gather_shards(client, run, jobs, retries=retries, stop=stop):
             if outcome is None:
                 outcome = _unflown_rows(count[first], "interrupted", "interrupted")

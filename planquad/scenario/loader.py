@@ -19,7 +19,7 @@ from planquad.reference.protocol import UserTrajectory
 from planquad.reference.shapes import Circle, FigureEight, Hover
 from planquad.reference.waypoints import MinimumSnap, RestToRest, from_csv
 from planquad.scenario.model import ControllerOptions, Scenario
-from planquad.scenario.schema import INTEGRAL_WEIGHTS, SCENARIO, Fields, Problems, validate
+from planquad.scenario.schema import INTEGRAL_WEIGHTS, SCENARIO, SWEEP, Fields, Problems, validate
 from planquad.scenario.schema import TRAJECTORY_TYPES  # noqa: F401 (importable from here, as before)
 from planquad.scenario.sweep_spec import SweepSpec
 from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, read_yaml  # noqa: F401 (read_yaml: public here)
@@ -186,6 +186,14 @@ def _sweep(block: Fields | None, source: str, lines: dict) -> SweepSpec | None:
                                     for field, values in block["grid"].items()))
     except ScenarioError as error:
         raise ScenarioError(f"{source}:{lines.get(('sweep',), 1)}: {error}") from None
+
+
+def sweep_spec_from(block, *, source: str) -> SweepSpec:
+    """A `sweep:` block given as data (a mapping, as the file writes it) as a SweepSpec."""
+    fields, problems = validate(SWEEP, block)
+    if problems:
+        raise _first_problem([(("sweep", *path), message) for path, message in problems], source, {(): 1})
+    return _sweep(fields, source, {})
 
 
 def _disturbances(items: tuple[Fields, ...]) -> Disturbances:

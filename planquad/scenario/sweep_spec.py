@@ -12,8 +12,10 @@ import math
 import numpy as np
 
 from planquad.errors import ScenarioError
+from planquad.scenario.overrides import parse_path
 
-# What a sweep may vary, and how it lands in the scenario.
+# A sweep may vary any numeric field of the scenario by its path; these physical ones must be > 0
+# (a drawn sample that is not is refused with advice to narrow the distribution).
 PLANT_FIELDS = ("plant.mass", "plant.gravity", "plant.inertia", "plant.arm",
                 "plant.actuator.time_constant", "plant.actuator.gain", "plant.actuator.thrust_max")
 SEED_FIELD = "disturbances.seed"       # the seed of every seeded disturbance (random_force, sensor_noise)
@@ -79,5 +81,7 @@ class SweepSpec:
 
 
 def _check_field(field: str) -> None:
-    if field not in FIELDS:
-        raise ScenarioError(f"sweep: unknown field {field!r} (expected one of: {', '.join(FIELDS)})")
+    """Any scenario field by path (planquad.scenario.overrides), or every seeded disturbance's seed:
+    whether the field exists and takes a number is checked on the samples, by the schema."""
+    if field != SEED_FIELD:
+        parse_path(field)

@@ -179,12 +179,19 @@ def test_a_dead_worker_loses_only_its_shard_which_is_retried(tmp_path):
     ("{vary: {plant.mass: {loguniform: [0, 1]}}}", "loguniform needs low > 0"),
     ("{vary: {plant.mass: {integers: [3, 1]}}}", "integers needs whole numbers low <= high"),
     ("{vary: {disturbances.seed: {uniform: [0, 9]}}}", "a seed takes"),
-    ("{vary: {plant.color: {uniform: [0, 1]}}}", "unknown field 'plant.color'"),
+    ("{vary: {plant..mass: {uniform: [0, 1]}}}", "expected a field path"),
     ("{samples: 0}", "sweep.samples"),
 ])
 def test_bad_sweep_specs_are_refused_with_the_field(block, message):
     with pytest.raises(ScenarioError, match=message):
         scenario(f"sweep: {block}\n")
+
+
+def test_a_field_the_scenario_has_not_is_refused_before_any_work_naming_it():
+    s = scenario("sweep: {samples: 3, vary: {plant.color: {uniform: [0, 1]}}}\n")
+    with pytest.raises(ScenarioError, match=r"^sweep sample 0: plant.color: unknown field \(expected one of: "
+                                            r"mass, gravity, inertia, arm, actuator\)"):
+        run_sweep(s, s.sweep)
 
 
 def test_a_non_physical_sample_is_refused_before_any_work():

@@ -1,0 +1,196 @@
+"""planquad's public API: the functions `import planquad` exports (planquad/__init__.py).
+
+Every function here is a short front to one experiment, so that a researcher can
+go from a scenario to arrays, figures, comparisons, sweeps and replays in Python
+with the same objects the `planquad` command uses. docs/api.md shows each one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import pathlib
+from collections.abc import Mapping, Sequence
+
+from planquad.errors import ScenarioError
+from planquad.scenario.model import Scenario
+
+
+def load_scenario(path: str | os.PathLike) -> Scenario:
+    """Read and validate a scenario file; omitted model fields take the MJCF's defaults (or
+    its own `model_file`'s). Raises ScenarioError (one line: file, line, field, fix)."""
+    from planquad.scenario.loader import load_resolved
+
+    return load_resolved(path)
+
+
+def parse_scenario(text: str, base_dir: str | os.PathLike = ".", *, source: str = "<scenario>") -> Scenario:
+    """A scenario from YAML text; files it names (a CSV, a model_file) are relative to base_dir."""
+    from planquad.scenario.loader import parse_scenario as parse
+    from planquad.sim.plant import default_vehicle
+
+    path = pathlib.Path(base_dir) / "scenario.yaml"
+    scenario = parse(text, source=source, defaults=default_vehicle(), path=path)
+    if scenario.model_file is not None:
+        scenario = parse(text, source=source, defaults=default_vehicle(scenario.model_file), path=path)
+    return scenario
+
+
+def _scenario(scenario_or_path) -> Scenario:
+    return scenario_or_path if isinstance(scenario_or_path, Scenario) else load_scenario(scenario_or_path)
+
+
+def check(scenario) -> "FlightReport":
+    """Is the reference flyable with the scenario's nominal model and rotor limits, and by what
+    margin, before simulating (`planquad check`). Returns a FlightReport: .flyable,
+    .violation (the first, with its time and value), .extremes."""
+    from planquad.experiments.run import check as check_scenario
+
+    return check_scenario(_scenario(scenario))
+
+
+def fly(scenario, controller=None, *, log: str | os.PathLike | None = None, force: bool = False,
+        fly_unflyable: bool = False, keep_steps: bool = True) -> "RunResult":
+    """Simulate a scenario (a Scenario or a path), with its own controller or `controller` (an
+    object of the Controller protocol). Returns a RunResult: .steps (every logged field as
+    arrays), .summary (a RunSummary), .outcome, .to_frame(). `log`: an MCAP file to write
+    (None: none); force: overwrite it. An unflyable reference is refused unless fly_unflyable."""
+    from planquad.experiments.run import fly as fly_scenario
+
+    return fly_scenario(_scenario(scenario), controller, log=None if log is None else pathlib.Path(log),
+                        overwrite=force, fly_unflyable=fly_unflyable, keep_steps=keep_steps)
+
+
+@dataclasses.dataclass(frozen=True)
+class Comparison:
+    """Several controllers on one scenario: their runs by name, in order."""
+
+    results: dict
+
+    def table(self) -> str:
+        """The table `planquad compare` prints."""
+        from planquad.cli.text import format_table
+
+        return format_table(list(self.results.items()))
+
+    def to_frame(self):
+        """One row per controller: RMS and max errors, peak thrust, saturation, κ⁺, outcome."""
+        import pandas
+
+        rows = []
+        for name, result in self.results.items():
+            s = result.summary
+            margin = s.lyapunov_margin
+            rows.append({"controller": name, "rms_X": s.error.X.rms, "rms_Z": s.error.Z.rms,
+                         "max_X": s.error.X.max_abs, "max_Z": s.error.Z.max_abs,
+                         "max_position_error": s.error.max_position_error,
+                         "rms_position_error": s.error.rms_position_error,
+                         "peak_thrust": s.error.peak_thrust, "saturated_steps": s.error.saturated_steps,
+                         "kappa_plus_min": None if margin is None else margin.kappa_plus_min,
+                         "outcome": s.outcome})
+        return pandas.DataFrame(rows).set_index("controller")
+
+
+def compare(scenario, controllers: Mapping[str, object] | Sequence[str], *,
+            out_dir: str | os.PathLike | None = None, force: bool = False) -> Comparison:
+    """Fly the scenario with each controller: {name: a preset name ("paper", "integral", ...), a
+    factory "package.module:name", or a Controller object}; a list of preset or factory
+    names names them by themselves. out_dir: write each run's log there (<scenario>-<name>.mcap)."""
+    from planquad.experiments.compare import variant
+    from planquad.experiments.run import fly as fly_scenario
+
+    base = _scenario(scenario)
+    if not isinstance(controllers, Mapping):
+        controllers = {name: name for name in controllers}
+    folder = None if out_dir is None else pathlib.Path(out_dir)
+    if folder is not None:
+        folder.mkdir(parents=True, exist_ok=True)
+    flown = []
+    for name, choice in controllers.items():     # every variant built (and refused) before flying
+        if isinstance(choice, str):
+            flown.append((name, variant(base, choice, name=name), None))
+        else:
+            flown.append((name, base.with_overrides({"name": f"{base.name}-{name}"}), choice))
+    results = {}
+    for name, scenario_flown, controller in flown:
+        log = None if folder is None else folder / f"{base.name}-{name}.mcap"
+        results[name] = fly_scenario(scenario_flown, controller, log=log, overwrite=force, fly_unflyable=True)
+    return Comparison(results)
+
+
+def sweep(scenario, spec=None, controller=None, client=None, *, samples: int | None = None,
+          seed: int | None = None, nthread: int = 2, progress: bool = False) -> "SweepResult":
+    """Fly the scenario on every sample of a sweep: `spec` a SweepSpec, or a mapping as the
+    scenario's `sweep:` block writes it ({"samples": 100, "vary": {"plant.mass": {"uniform":
+    [0.3, 1.2]}}} or {"grid": {...}}); None: the scenario's own block. Any numeric field can
+    vary ("trajectory.period", "controller.Q[2]", "initial_state[0]", "controller.params.kp").
+    `controller`: a Controller object flown on every sample (vectorised over them); client: a
+    Dask client. Returns a SweepResult: .columns (arrays), .summary(), .to_frame()."""
+    from planquad.experiments.sweep import run_sweep
+    from planquad.scenario.loader import sweep_spec_from
+
+    base = _scenario(scenario)
+    if spec is None:
+        if base.sweep is None:
+            raise ScenarioError(f"{base.source}: no `sweep:` block; pass spec=")
+        spec = base.sweep
+    elif isinstance(spec, Mapping):
+        spec = sweep_spec_from(spec, source="spec")
+    overrides = {k: v for k, v in (("samples", samples), ("seed", seed)) if v is not None}
+    if overrides:
+        spec = dataclasses.replace(spec, **overrides)
+    return run_sweep(base, spec, client=client, nthread=nthread, progress=progress, controller=controller)
+
+
+def read_log(path: str | os.PathLike) -> "RunLog":
+    """A run log read back: .steps (every logged field as arrays), .summary, .attachments,
+    .metadata, .signal_names; one-line LogError for a file that isn't a readable log."""
+    from planquad.logs.reader import open_log
+
+    return open_log(path)
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplayReport:
+    """What replay found: the log, and (with verify) whether it reproduced bit for bit."""
+
+    log: object
+    verified: bool | None
+    message: str
+
+
+def replay(path: str | os.PathLike, verify: bool = True) -> ReplayReport:
+    """Read a log and, with verify, re-simulate it from its own attachments and compare every
+    logged step bit for bit (`planquad replay --verify`). A difference is verified=False with
+    the first differing step and field in the message."""
+    from planquad.errors import VerifyFailed
+    from planquad.experiments.replay import verify as verify_log
+    from planquad.logs.reader import open_log
+
+    log = open_log(path)
+    if not verify:
+        return ReplayReport(log, None, f"{path}: {len(log.steps)} steps")
+    try:
+        return ReplayReport(log, True, verify_log(pathlib.Path(path), log))
+    except VerifyFailed as failed:
+        return ReplayReport(log, False, str(failed))
+
+
+def plot_logs(paths, out_dir: str | os.PathLike | None = None, *, labels: Sequence[str] | None = None,
+              force: bool = False) -> dict:
+    """The paper's figures of one or more logs, overlaid: {name: matplotlib Figure}; with
+    out_dir, also written there as PNGs (never over existing ones unless force)."""
+    from planquad.viz.figures import build_figures, load_logs, plot_logs as write
+
+    paths = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
+    if out_dir is not None:
+        write(paths, out_dir, force=force, labels=labels)
+    return build_figures(load_logs(paths, labels=labels))
+
+
+def render_log(log: str | os.PathLike, output: str | os.PathLike, **options) -> "RenderResult":
+    """A video of a logged run (`planquad render`): options width, height, fps, t_start, t_end,
+    force, progress. Renders headless through EGL unless MUJOCO_GL says otherwise."""
+    from planquad.viz.video import render_log as render
+
+    return render(log, output, **options)
