@@ -201,3 +201,14 @@ def test_a_trajectory_by_factory_flies_through_check_run_and_replay(tmp_path):
     assert _planquad("replay", "line.mcap", "--verify", cwd=tmp_path).returncode == 0
     log = planquad.read_log(tmp_path / "line.mcap")
     np.testing.assert_allclose(log.steps.x_ref[:, 0], 0.3 * log.steps.t, rtol=0, atol=1e-15)
+
+
+def test_the_compare_command_flies_a_factory_beside_the_presets_and_its_logs_verify(tmp_path):
+    scenario = tmp_path / "b.yaml"
+    scenario.write_text((CASE_B).read_text().replace("duration: 20.0", "duration: 2.0"))
+    done = _planquad("compare", scenario, "-o", tmp_path / "cmp", "--controllers",
+                     "paper,integral,examples.cascaded:make")
+    assert done.returncode == 0, done.stderr
+    assert "examples.cascaded:make" in done.stdout
+    for name in ("paper", "integral", "examples.cascaded-make"):
+        assert _planquad("replay", tmp_path / "cmp" / f"case_b-{name}.mcap", "--verify").returncode == 0

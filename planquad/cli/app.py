@@ -66,8 +66,9 @@ def _parser() -> argparse.ArgumentParser:
                                               "write each log and overlaid figures into DIR.")
     compare.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
     compare.add_argument("--controllers", default="paper,ff_only,hover_lqr,finite_horizon",
-                         help="comma-separated, from: paper, ff_only, hover_lqr, finite_horizon, "
-                              "lag_compensated (default: the first four)")
+                         help="comma-separated presets (paper, ff_only, hover_lqr, finite_horizon, "
+                              "lag_compensated, integral, adaptive; default: the first four) or your "
+                              "controllers' factories, package.module:name (docs/api.md)")
     compare.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="DIR")
     compare.add_argument("--force", action="store_true", help="overwrite existing logs and figures")
     compare.set_defaults(handler=_compare)
