@@ -53,8 +53,10 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=0, help="also time a Dask LocalCluster of N")
     args = parser.parse_args()
 
-    scenario = dataclasses.replace(load_resolved(pathlib.Path("scenarios/case_b.yaml")),
-                                   duration=args.duration)
+    base = load_resolved(pathlib.Path("scenarios/case_b.yaml"))
+    # The scenario editor where there is one (its samples are edits of the scenario's text).
+    scenario = (base.replace(duration=args.duration) if hasattr(base, "with_overrides")
+                else dataclasses.replace(base, duration=args.duration))
     spec = dataclasses.replace(SPEC, samples=args.samples)
     steps = args.samples * scenario.n_steps
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, mujoco {mujoco.__version__}, "

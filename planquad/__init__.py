@@ -14,6 +14,7 @@ on first use, so `import planquad` costs almost nothing and runs no user code. T
 folders are the layers (docs/architecture.md).
 """
 
+# ruff: noqa: F401  (the TYPE_CHECKING imports below re-export the public names for type checkers)
 from __future__ import annotations
 
 import importlib

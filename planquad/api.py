@@ -11,9 +11,17 @@ import dataclasses
 import os
 import pathlib
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 from planquad.errors import ScenarioError
 from planquad.scenario.model import Scenario
+
+if TYPE_CHECKING:   # the return types, imported lazily at run time (each command imports what it uses)
+    from planquad.experiments.run import RunResult
+    from planquad.experiments.sweep import SweepResult
+    from planquad.logs.reader import RunLog
+    from planquad.reference.feasibility import Report as FlightReport
+    from planquad.viz.video import RenderResult
 
 
 def load_scenario(path: str | os.PathLike) -> Scenario:

@@ -212,3 +212,12 @@ def test_the_compare_command_flies_a_factory_beside_the_presets_and_its_logs_ver
     assert "examples.cascaded:make" in done.stdout
     for name in ("paper", "integral", "examples.cascaded-make"):
         assert _planquad("replay", tmp_path / "cmp" / f"case_b-{name}.mcap", "--verify").returncode == 0
+
+
+def test_a_scenario_changed_behind_its_texts_back_is_refused_not_misdescribed(short_b):
+    import dataclasses
+
+    changed = dataclasses.replace(short_b, duration=1.0)      # the text still says 3.0 s
+    with pytest.raises(planquad.ScenarioError, match="no longer match its text.*scenario.replace"):
+        planquad.fly(changed)
+    assert planquad.fly(short_b.replace(duration=1.0)).steps.t.shape == (1000,)

@@ -129,9 +129,3 @@ class PythonLaw:
             raise ControllerError(f"{where}: returned a non-finite {what} ({array[i, c]} at [{i}, {c}]); "
                                   f"a command must be a finite number")
         return array
-
-
-def describe(law) -> dict:
-    """The summary's description of a law: a user's controller's identity, or nothing extra."""
-    return dict(law.identity) if isinstance(law, PythonLaw) else {}
-

@@ -23,6 +23,7 @@ from planquad.logs.writer import RunLogWriter
 from planquad.reference import feasibility
 from planquad.scenario.loader import load_resolved
 from planquad.scenario.model import Scenario
+from planquad.scenario.overrides import require_described
 from planquad.sim.continuous import Outcome
 from planquad.sim.metrics import TrackingStats
 from planquad.sim.records import StepBlock
@@ -131,6 +132,7 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
     blocks with outcome "interrupted" and a finished log.
     """
     started = time.perf_counter() if started is None else started
+    require_described(scenario)
     if controller is not None:
         scenario = with_controller(scenario, controller)
     if not fly_unflyable:

@@ -187,6 +187,9 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
     """
     from tqdm import tqdm
 
+    from planquad.scenario.overrides import require_described
+
+    require_described(scenario)
     run = shard_function or run_shard
     extra = {} if controller is None else {"controller": controller}
     values = check_samples(scenario, spec)

@@ -132,3 +132,21 @@ def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None
                                path=scenario.path)
     except ScenarioError as error:   # a line of the generated text means nothing to the reader
         raise ScenarioError(re.sub(rf"^{re.escape(source)}:\d+: ", f"{source}: ", str(error))) from None
+
+
+def require_described(scenario) -> None:
+    """Refuse a scenario whose text does not describe it (one changed with dataclasses.replace,
+    say): a log attaches the text, so it would misdescribe the run, and variants are edits
+    of the text. One read of the (cached) document, ~1 ms."""
+    if scenario.reader is None:
+        return                      # built by hand, not from a file: nothing to hold it to
+    try:
+        described = scenario.reader(_document(scenario.text), text=scenario.text, source=scenario.source,
+                                    defaults=scenario.defaults if scenario.defaults is not None else scenario.model,
+                                    path=scenario.path)
+    except ScenarioError:
+        described = None
+    if described != scenario:
+        raise ScenarioError(f"{scenario.source}: this scenario's fields no longer match its text (was it "
+                            f"changed with dataclasses.replace?); change it with scenario.replace(...) or "
+                            f"scenario.with_overrides({{...}}) so that its log describes the run flown")

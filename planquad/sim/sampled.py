@@ -164,7 +164,6 @@ class SampledLoop:
         return "completed"
 
     def _block(self, start: int, n: int, table: LawTable) -> SampledBlock:
-        S = self.S
         # The noise the continuous law would see at the step starts (half-step grid, even points).
         noises = [d.noise(2 * start, 2 * n - 1) for d in self.disturbances]
         noise = (np.stack([np.zeros((n, 6)) if v is None else v[::2] for v in noises], axis=2)

@@ -3,7 +3,6 @@ files left by runs that fail or are killed."""
 
 import json
 import math
-import pathlib
 import re
 import subprocess
 import sys

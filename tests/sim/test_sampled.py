@@ -50,7 +50,7 @@ def test_case_b_in_step_sampling_is_close_to_the_continuous_law(tmp_path):
     base = load_resolved(CASE_B)
     import dataclasses
 
-    step = dataclasses.replace(base, controller=dataclasses.replace(base.controller, sampling="step"))
+    step = base.with_overrides({"controller.sampling": "step"})
     continuous = run_loaded(base, log_path=tmp_path / "c.mcap")
     sampled = run_loaded(step, log_path=tmp_path / "s.mcap")
     a, b = (r.summary["error"]["max_position_error"] for r in (continuous, sampled))
@@ -103,8 +103,8 @@ def test_a_samples_numbers_do_not_depend_on_its_batch_mates():
 def test_the_adaptive_law_in_step_sampling_is_close_to_the_continuous_one(tmp_path):
     import dataclasses
 
-    base = dataclasses.replace(load_resolved(REPO / "scenarios" / "case_b_adaptive.yaml"), duration=4.0)
-    step = dataclasses.replace(base, controller=dataclasses.replace(base.controller, sampling="step"))
+    base = load_resolved(REPO / "scenarios" / "case_b_adaptive.yaml").replace(duration=4.0)
+    step = base.with_overrides({"controller.sampling": "step"})
     a, b = (run_loaded(s, log_path=tmp_path / f"{s.controller.sampling}.mcap").summary["error"]
             for s in (base, step))
     assert abs(a["max_position_error"] - b["max_position_error"]) < ZOH_TOLERANCE * a["max_position_error"]
