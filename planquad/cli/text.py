@@ -64,26 +64,44 @@ def format_report(scenario, report) -> str:
     return "\n".join(lines)
 
 
+def clean(value, limit: int = 200) -> str:
+    """Text from a file someone else wrote, safe for a terminal: control characters (escape
+    sequences) shown escaped, length bounded."""
+    text = value if isinstance(value, str) else repr(value)
+    shown = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    return shown[:limit] + ("…" if len(shown) > limit else "")
+
+
+def _number(value, spec: str = ".4g") -> str:
+    """A number from a log as `spec` formats it; anything else shown as text."""
+    kinds = (int,) if spec == "d" else (int, float)
+    return format(value, spec) if isinstance(value, kinds) and not isinstance(value, bool) else clean(value, 40)
+
+
 def describe(path: pathlib.Path, log) -> str:
-    """What the log holds: steps, time span, the stored summary, attachments, versions."""
+    """What the log holds: steps, time span, the stored summary, attachments, versions. Every
+    value from the log is shown through `clean`, whatever its type: a log is untrusted."""
     steps = log.steps
-    lines = [f"{path}: {len(steps)} steps"
+    lines = [f"{clean(str(path))}: {len(steps)} steps"
              + (f", t = {steps.t[0]:.4f} .. {steps.t[-1]:.4f} s" if len(steps) else "")]
     if log.summary is None:
         lines.append("  no summary: the run was cut short (killed or the file truncated); "
                      f"recovered {len(steps)} steps")
     else:
         s = log.summary
-        lines.append(f"  outcome: {s.get('outcome')}" + (f" ({s['reason']})" if s.get("reason") else "")
-                     + f", {s.get('steps')} steps, law {s.get('law', '?')}")
+        reason = f" ({clean(s['reason'])})" if s.get("reason") else ""
+        lines.append(f"  outcome: {clean(s.get('outcome'))}{reason}, {_number(s.get('steps'), 'd')} steps, "
+                     f"law {clean(s.get('law', '?'))}")
+        error = s.get("error") if isinstance(s.get("error"), dict) else {}
         for name in ("X", "Z", "theta"):
-            e = s.get("error", {}).get(name)
-            if e:
-                lines.append(f"  {name:5} max |e| {e['max_abs']:.4g}  RMS {e['rms']:.4g}  "
-                             f"final {e['final']:.4g} {e['unit']}")
-        if "max_position_error" in s.get("error", {}):
-            lines.append(f"  max position error {s['error']['max_position_error']:.4g} m")
+            e = error.get(name)
+            if isinstance(e, dict):
+                lines.append(f"  {name:5} max |e| {_number(e.get('max_abs'))}  RMS {_number(e.get('rms'))}  "
+                             f"final {_number(e.get('final'))} {clean(e.get('unit', ''), 10)}")
+        if "max_position_error" in error:
+            lines.append(f"  max position error {_number(error['max_position_error'])} m")
     meta = run_metadata(log)
-    lines.append("  metadata: " + ", ".join(f"{k} {v}" for k, v in meta.items()))
-    lines.append("  attachments: " + ", ".join(f"{k} ({len(v)} B)" for k, v in log.attachments.items()))
+    lines.append("  metadata: " + ", ".join(f"{clean(k, 40)} {clean(v, 80)}" for k, v in list(meta.items())[:40]))
+    lines.append("  attachments: " + ", ".join(f"{clean(k, 80)} ({len(v)} B)"
+                                              for k, v in list(log.attachments.items())[:40]))
     return "\n".join(lines)

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+import re
 import tempfile
 
 import numpy as np
+import orjson
 
 from planquad.errors import LogError, VerifyFailed
-from planquad.logs.provenance import nominal_vehicle, written_by
+from planquad.logs.provenance import nominal_vehicle, run_metadata, written_by
 from planquad.logs.reader import RunLog
 from planquad.sim.records import STEP_FIELDS, StepBlock
 from planquad.version import __version__
@@ -50,52 +52,166 @@ def first_difference(logged: StepBlock, replayed: StepBlock) -> str | None:
     return None
 
 
+# Summary fields that depend on the machine, not on the run: never compared.
+UNPROVABLE = ("wall_time", "real_time_factor")
+
+
 def verify(path: pathlib.Path, log: RunLog) -> str:
-    """Re-simulate the logged run; return a one-line report or raise VerifyFailed."""
-    from planquad.experiments.assemble import initial_state, law_for
+    """Prove the log: rebuild its plant from its own scenario (MuJoCo compiles the MJCF; the
+    attached MJB and XML must equal the rebuilt ones byte for byte, else LogError, exit 2),
+    re-simulate as far as the log's steps (plus the one it stopped at), and compare every
+    logged step and the summary, re-derived, bit for bit. One line back, or VerifyFailed."""
+    from planquad.experiments.assemble import initial_state, law_for, plant_for
+    from planquad.experiments.run import _summary
     from planquad.scenario.loader import parse_scenario
-    from planquad.sim.plant import default_vehicle, plant_from_mjb
+    from planquad.sim.metrics import TrackingStats
+    from planquad.sim.plant import default_vehicle
     from planquad.sim.sampled import engine_for
 
-    for name in ("scenario.yaml", "model.mjb"):
+    for name in ("scenario.yaml", "model.mjb", "model.xml"):
         if name not in log.attachments:
             raise LogError(f"{path}: the log has no {name} attachment; cannot re-simulate it")
+    try:
+        text = log.attachments["scenario.yaml"].decode("utf-8")
+    except UnicodeDecodeError:
+        raise LogError(f"{path}: its scenario.yaml attachment is not UTF-8 text") from None
     nominal = nominal_vehicle(log) or default_vehicle()
-    with tempfile.TemporaryDirectory() as folder:
-        # Files the scenario named (a waypoint CSV) travel in the log as files/<name>.
-        for name, data in log.attachments.items():
-            relative = pathlib.PurePosixPath(name[len("files/"):]) if name.startswith("files/") else None
-            if relative is None:
-                continue
-            if relative.is_absolute() or ".." in relative.parts:
-                raise LogError(f"{path}: attachment {name} points outside its folder; cannot replay it")
-            target = pathlib.Path(folder, *relative.parts)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_bytes(data)
-        scenario = parse_scenario(log.attachments["scenario.yaml"].decode(),
-                                  source=f"{path}:scenario.yaml", defaults=nominal,
-                                  path=pathlib.Path(folder, "scenario.yaml"))
-    scenario = dataclasses.replace(scenario, model=nominal)
-    law = law_for(scenario)     # a user's controller: its module imported (exit 2, one line, if it can't be)
-    plant = plant_from_mjb(log.attachments["model.mjb"], law.state_names)
     summary = log.summary or {}
-    blocks = []
-    engine_for(scenario.controller.sampling)(
-        plant, law, n_steps=scenario.n_steps, x0=initial_state(scenario),
-        max_position_error=scenario.abort_position_error, sink=blocks.append,
+    with tempfile.TemporaryDirectory() as folder:
+        _unpack_files(path, log, pathlib.Path(folder))
+        _require_carried(path, text, pathlib.Path(folder))
+        # Named as the run named it: a scenario without `name:` takes its file's stem.
+        stem = run_metadata(log).get("scenario", "")
+        stem = stem if re.fullmatch(r"[^/\\\s]{1,200}", stem) and stem not in (".", "..") else "scenario"
+        scenario = parse_scenario(text, source=f"{path}:scenario.yaml", defaults=nominal,
+                                  path=pathlib.Path(folder, f"{stem}.yaml"))
+        scenario = dataclasses.replace(scenario, model=nominal)
+        law = law_for(scenario)     # a user's controller: its module imported (exit 2, one line, if it can't be)
+        plant = plant_for(scenario, law)   # from the scenario and the MJCF: never the log's own MJB
+    if plant.mjb != log.attachments["model.mjb"]:
+        raise LogError(f"{path}: its model attachment (model.mjb) does not match the plant its scenario "
+                       f"describes; the log is not what its scenario flew")
+    if plant.xml.encode() != log.attachments["model.xml"]:
+        raise LogError(f"{path}: its model.xml attachment does not match the plant its scenario describes")
+    stats, blocks = TrackingStats(), []
+
+    def sink(block):
+        blocks.append(block)
+        stats.update(block)
+
+    n_steps = min(scenario.n_steps, len(log.steps) + 1)     # a bomb's 1e6 s: only what was logged
+    outcome = engine_for(scenario.controller.sampling)(
+        plant, law, n_steps=n_steps, x0=initial_state(scenario),
+        max_position_error=scenario.abort_position_error, sink=sink,
         disturbances=scenario.disturbances, native={"native": True, "python": False}.get(summary.get("law")))
-    replayed = StepBlock.concat(blocks)
-    if summary.get("outcome") not in ("completed", "diverged"):
+    replayed = StepBlock.concat(blocks) if blocks else log.steps.head(0)
+    complete = summary.get("outcome") in ("completed", "diverged")
+    if not complete:
         # Cut short (interrupted, killed, truncated): check the prefix the log holds.
         replayed = replayed.head(min(len(replayed), len(log.steps)))
     difference = first_difference(log.steps, replayed)
+    if difference is None and log.summary is not None:
+        if complete:
+            derived = _summary(scenario, law, outcome, stats, wall=0.0)
+        else:   # the metrics of the steps the log holds, its outcome as it says
+            derived = _summary(scenario, law, dataclasses.replace(outcome, status=summary.get("outcome"),
+                               reason=summary.get("reason", ""), steps=len(log.steps)), _stats_of(replayed),
+                               wall=0.0)
+        derived = orjson.loads(orjson.dumps(derived, option=orjson.OPT_SERIALIZE_NUMPY))   # as the log holds it
+        difference = _summary_difference(log.summary, derived, same_version=written_by(log) == __version__)
     if difference is not None:
         writer = written_by(log)
         older = (f" (the log was written by planquad {writer}; this is planquad {__version__}, whose "
                  f"numerics may differ: re-run the scenario with this version to get a log it verifies)"
                  if writer != __version__ else "")
         raise VerifyFailed(f"{path}: not reproduced: {difference}{older}{_source_changed(summary, law)}")
-    return f"{path}: verified: all {len(log.steps)} logged steps reproduced bit for bit"
+    proved = "its summary re-derived, " if log.summary is not None else "no summary (cut short), "
+    return (f"{path}: verified: all {len(log.steps)} logged steps reproduced bit for bit, {proved}"
+            f"its model rebuilt from its scenario")
+
+
+def _stats_of(steps: StepBlock):
+    from planquad.sim.metrics import TrackingStats
+
+    stats = TrackingStats()
+    if len(steps):
+        stats.update(steps)
+    return stats
+
+
+def _unpack_files(path: pathlib.Path, log: RunLog, folder: pathlib.Path) -> None:
+    """The files the scenario named travel in the log as files/<name>: written under `folder`,
+    never outside it."""
+    for name, data in log.attachments.items():
+        if not name.startswith("files/"):
+            continue
+        relative = pathlib.PurePosixPath(name[len("files/"):])
+        if relative.is_absolute() or ".." in relative.parts or not relative.parts or "\\" in name:
+            raise LogError(f"{path}: attachment {_printable(name)} points outside its folder; cannot replay it")
+        target = folder.joinpath(*relative.parts)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(data)
+
+
+def _require_carried(path: pathlib.Path, text: str, folder: pathlib.Path) -> None:
+    """Every file the attached scenario names must be one the log carries: a plain relative
+    name under `folder` (an absolute path or .. would read the replaying machine's files)."""
+    from planquad.scenario.yaml_lines import read_yaml
+
+    try:
+        doc = read_yaml(text) or {}
+    except Exception:
+        return                           # parse_scenario reports it, with the line
+    if not isinstance(doc, dict):
+        return
+    trajectory = doc.get("trajectory")
+    named = [("trajectory.file", trajectory.get("file"))] if isinstance(trajectory, dict) and \
+        trajectory.get("type") == "csv" else []
+    named.append(("model_file", doc.get("model_file")))
+    for field, value in named:
+        if value is None:
+            continue
+        relative = pathlib.PurePosixPath(str(value))
+        inside = not relative.is_absolute() and ".." not in relative.parts and \
+            folder.joinpath(*relative.parts).is_file()
+        if not inside:
+            raise LogError(f"{path}: its scenario's {field} names {_printable(str(value))}, which the log "
+                           f"does not carry (files/<name>); a log replays from its own attachments only")
+
+
+def _printable(text: str, limit: int = 80, *, quote: bool = True) -> str:
+    """Text from a log, safe for a terminal: control characters escaped, length bounded."""
+    shown = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    shown = shown[:limit] + ("…" if len(shown) > limit else "")
+    return repr(shown) if quote else shown
+
+
+def _summary_difference(logged: dict, derived: dict, *, same_version: bool) -> str | None:
+    """'summary.<field>: logged ..., re-derived ...' for the first field that differs, else None.
+    A log of an older planquad is held to its fields only (the controller's description and
+    the law's name were written differently)."""
+    skip = set(UNPROVABLE) | (set() if same_version else {"controller", "law"})
+    for key in sorted(set(logged) | set(derived)):
+        if key in skip or (not same_version and key not in logged):
+            continue
+        found = _first_unequal(logged.get(key), derived.get(key), f"summary.{key}")
+        if found:
+            return found
+    return None
+
+
+def _first_unequal(a, b, where: str) -> str | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in sorted(set(a) | set(b)):
+            found = _first_unequal(a.get(key), b.get(key), f"{where}.{key}")
+            if found:
+                return found
+        return None
+    if isinstance(a, float) and isinstance(b, float) and a != a and b != b:
+        return None                      # NaN in both
+    if a == b and type(a) is type(b) or (isinstance(a, (int, float)) and isinstance(b, (int, float)) and a == b):
+        return None
+    return f"{where}: logged {_printable(repr(a), 60, quote=False)}, re-derived {_printable(repr(b), 60, quote=False)}"
 
 
 def _source_changed(summary: dict, law) -> str:

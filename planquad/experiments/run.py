@@ -64,22 +64,70 @@ class RunResult:
             raise error
 
 
-def referenced_files(scenario: Scenario) -> dict[str, bytes]:
-    """Files the scenario names (a waypoint CSV), by the name it gives: a log must replay alone."""
-    import yaml
+MAX_CARRIED_BYTES = 10 << 20     # a file a scenario names (a CSV, an MJCF), carried in its log
 
-    block = (yaml.safe_load(scenario.text) or {}).get("trajectory")
-    if isinstance(block, dict) and block.get("type") == "csv" and scenario.path is not None:
-        return {f"files/{block['file']}": (scenario.path.parent / block["file"]).read_bytes()}
-    return {}
+
+def attachable(scenario: Scenario) -> tuple[str, dict[str, bytes]]:
+    """The scenario text a log attaches and the files it carries, so that the log replays alone:
+    each file the scenario names (a waypoint CSV, a model_file) travels as files/<its name>
+    and the attached text names it so; a scenario naming no file is attached as given."""
+    from planquad.scenario.overrides import document, to_text
+
+    doc, files = document(scenario), {}
+    here = scenario.path.parent if scenario.path is not None else pathlib.Path(".")
+    named = []
+    trajectory = doc.get("trajectory")
+    if isinstance(trajectory, dict) and trajectory.get("type") == "csv":
+        named.append(("trajectory.file", trajectory, "file"))
+    if doc.get("model_file"):
+        named.append(("model_file", doc, "model_file"))
+    for field, block, key in named:
+        source = here / block[key]
+        name = pathlib.PurePath(block[key]).name
+        if name in {pathlib.PurePath(n).name for n in files}:
+            name = f"{field.replace('.', '_')}_{name}"          # two files of one name
+        files[f"files/{name}"] = _carried(source, field)
+        block[key] = name
+    if not files:
+        return scenario.text, {}
+    return to_text(doc, header=f"# {scenario.source}, with the files it names carried in this log\n"), files
+
+
+def _carried(path: pathlib.Path, field: str) -> bytes:
+    """A named file's bytes: a regular file of at most MAX_CARRIED_BYTES (never a FIFO or a device)."""
+    import stat
+
+    try:
+        info = path.stat()
+        if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_CARRIED_BYTES:
+            raise OutputError(f"{field}: {path} is not a regular file of at most {MAX_CARRIED_BYTES} bytes")
+        return path.read_bytes()
+    except OSError as error:
+        raise OutputError(f"{field}: cannot read {path} ({error.strerror})") from None
 
 
 def _open_log_path(path: pathlib.Path, overwrite: bool) -> pathlib.Path:
+    """The log's path, refused before any work: a symbolic link or anything but a regular file
+    (a folder, a device, a FIFO: even with --force), an existing log without --force, a
+    missing folder."""
+    if path.is_symlink():
+        raise OutputError(f"{path}: is a symbolic link; planquad writes a log only as a regular file "
+                          f"of its own (pass another --log)")
+    if path.exists() and not path.is_file():
+        raise OutputError(f"{path}: exists and is not a regular file; pass another --log")
     if path.exists() and not overwrite:
         raise OutputError(f"{path}: log exists; pass --force to overwrite it or --log PATH")
     if not path.parent.is_dir():
         raise OutputError(f"{path}: folder {path.parent} does not exist; create it or pass --log PATH")
     return path
+
+
+def _claim(path: pathlib.Path, overwrite: bool) -> None:
+    """Make room for a new log at `path`: with --force an existing regular file is removed; the
+    writer then creates the file exclusively (O_EXCL, O_NOFOLLOW), so two runs to one --log
+    never share a file (the second is refused) and no link is written through."""
+    if overwrite and path.is_file() and not path.is_symlink():
+        path.unlink(missing_ok=True)
 
 
 def check(scenario: Scenario) -> feasibility.Report:
@@ -146,8 +194,10 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
     plant = plant_for(scenario, law)
     x0 = initial_state(scenario)
     stats, kept = TrackingStats(), []
-    writer = contextlib.nullcontext(None) if log_path is None else _log_writer(log_path, scenario, plant, law)
+    if log_path is not None:
+        _claim(log_path, overwrite)
     try:
+        writer = contextlib.nullcontext(None) if log_path is None else _log_writer(log_path, scenario, plant, law)
         with writer as log_file:
             def sink(block):
                 if log_file is not None:
@@ -167,7 +217,12 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
             summary = _summary(scenario, law, outcome, stats, time.perf_counter() - started)
             if log_file is not None:
                 log_file.write_summary(summary)
+    except FileExistsError:
+        raise OutputError(f"{log_path}: another run is writing this log (or wrote it meanwhile); pass "
+                          f"--log PATH, or --force once it is done") from None
     except OSError as error:
+        if log_path is None:
+            raise
         raise LogWriteFailed(_give_up_on_log(log_path, error, stats.steps)) from None
     steps = StepBlock.concat(kept) if kept else None
     return RunResult(scenario, log_path, outcome, RunSummary.from_dict(summary), steps, law.signal_names)
@@ -182,9 +237,10 @@ def _log_writer(path: pathlib.Path, scenario: Scenario, plant, law) -> RunLogWri
                 "scenario": scenario.name,
                 # The nominal model as resolved (MJCF defaults filled in), for replay.
                 **vehicle_metadata(scenario.model)}
-    return RunLogWriter(path, scenario_name=scenario.name, scenario_text=scenario.text,
+    text, files = attachable(scenario)
+    return RunLogWriter(path, exclusive=True, scenario_name=scenario.name, scenario_text=text,
                         model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
-                        arm=scenario.plant.arm, metadata=metadata, attachments=referenced_files(scenario),
+                        arm=scenario.plant.arm, metadata=metadata, attachments=files,
                         signal_names=law.signal_names)
 
 
@@ -207,9 +263,12 @@ def simulate_logged(plant, law, log: RunLogWriter, stats: TrackingStats, *,
 
 
 def _give_up_on_log(path: pathlib.Path, error: OSError, steps: int) -> str:
-    """Move a log that could not be finished out of the way, so no one takes it as complete."""
+    """Move a log that could not be finished out of the way, so no one takes it as complete
+    (never over anything but a regular file)."""
     incomplete = path.with_name(path.name + ".incomplete")
     try:
+        if incomplete.is_symlink() or (incomplete.exists() and not incomplete.is_file()):
+            raise OSError("not a regular file")
         os.replace(path, incomplete)
         where = f"the {steps} steps written before it are in {incomplete} (planquad replay reads it)"
     except OSError:

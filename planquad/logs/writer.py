@@ -95,13 +95,15 @@ class RunLogWriter:
     leaves a file `read_log` still reads up to the last finished chunk.
 
     `reference_path` has shape (k, 2): X, Z points drawn as the reference line.
+    exclusive: create the file with O_EXCL (FileExistsError if the name is taken, by a file or
+    a link), as `planquad run` does.
     """
 
     def __init__(self, path, *, scenario_name: str, scenario_text: str, model_xml: str,
                  model_mjb: bytes, reference_path: np.ndarray, arm: float,
                  metadata: dict[str, str], chunk_size: int = CHUNK_SIZE,
                  tf_period: float = TF_PERIOD, attachments: dict[str, bytes] | None = None,
-                 signal_names: tuple[str, ...] = ()):
+                 signal_names: tuple[str, ...] = (), exclusive: bool = False):
         reference_path = np.asarray(reference_path, dtype=np.float64)
         if reference_path.ndim != 2 or reference_path.shape[1] != 2:
             raise ValueError(f"reference_path: expected shape (k, 2), got {reference_path.shape}")
@@ -111,7 +113,11 @@ class RunLogWriter:
         self._signal_names = tuple(signal_names)
         self._tf_period_ns = max(1, round(tf_period * 1e9))
         self._last_tf_slot = -1
-        self._file = open(os.fspath(path), "wb")
+        if exclusive:   # a new file or nothing: never an existing one, never through a link
+            flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+            self._file = os.fdopen(os.open(os.fspath(path), flags, 0o644), "wb")
+        else:
+            self._file = open(os.fspath(path), "wb")
         self._closed = False
         try:
             self._open(scenario_name, scenario_text, model_xml, model_mjb, reference_path, arm,

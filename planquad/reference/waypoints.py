@@ -12,18 +12,22 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import math
 import os
+import pathlib
 
 import numpy as np
 
 from planquad.errors import ScenarioError
+from planquad.files import read_regular_file
 from planquad.reference.protocol import MAX_ORDER, check_order
 
 # MinimumSnap: segments of DEGREE; derivatives 1..END_REST zero at both ends; 1..CONTINUITY
 # continuous at interior waypoints; minimises the integral of derivative SNAP squared.
 DEGREE, END_REST, CONTINUITY, SNAP = 9, 4, 6, 4
 _P = np.polynomial.polynomial   # lowest power first, like the coefficients here
+MAX_CSV_BYTES = 1 << 20
 
 # The rest-to-rest steps s(0) = 0, s(1) = 1: degree 9 has s'..s'''' zero at both ends (s' peaks
 # at 630/256), degree 11 has s'..s^(5) zero (s' peaks at 2772/1024).
@@ -91,27 +95,33 @@ def _qp(times: np.ndarray, points: np.ndarray):
     n, width = len(durations), DEGREE + 1
     ratio = durations.mean() / durations        # d^k/dt^k = ratio^k d^k/dtau^k in mean-duration units
     j = np.arange(width)
-    rows, rhs = [], []
+    rows, rhs = [], []      # each row: (columns, values), sparse: a row touches one or two segments
 
     def derivative(i, tau, k):
-        row = np.zeros(n * width)
-        row[i * width:(i + 1) * width] = ratio[i] ** k * _falling(j, k) * float(tau) ** np.maximum(j - k, 0)
-        return row
+        return i * width + j, ratio[i] ** k * _falling(j, k) * float(tau) ** np.maximum(j - k, 0)
+
+    def scaled(row, factor):
+        return row[0], row[1] / factor
 
     for i, tau, point in ((0, 0, points[0]), (n - 1, 1, points[-1])):
         rows.append(derivative(i, tau, 0))
         rhs.append(point)
         for k in range(1, END_REST + 1):        # rows equal to 0 are scaled to O(1) entries
-            rows.append(derivative(i, tau, k) / ratio[i] ** k)
+            rows.append(scaled(derivative(i, tau, k), ratio[i] ** k))
             rhs.append((0.0, 0.0))
     for i in range(1, n):                       # the interior knot between segments i-1 and i
         rows += [derivative(i - 1, 1, 0), derivative(i, 0, 0)]
         rhs += [points[i], points[i]]
         for k in range(1, CONTINUITY + 1):
-            rows.append((derivative(i - 1, 1, k) - derivative(i, 0, k)) / max(ratio[i - 1], ratio[i]) ** k)
+            (left, a), (right, b) = derivative(i - 1, 1, k), derivative(i, 0, k)
+            rows.append(scaled((np.concatenate([left, right]), np.concatenate([a, -b])),
+                               max(ratio[i - 1], ratio[i]) ** k))
             rhs.append((0.0, 0.0))
     H = sp.block_diag([r ** (2 * SNAP - 1) * _snap_gram(width) for r in ratio], format="csr")
-    return H, sp.csr_matrix(np.array(rows)), np.array(rhs, dtype=float)
+    row_index = np.concatenate([np.full(len(cols), r) for r, (cols, _) in enumerate(rows)])
+    A = sp.csr_matrix((np.concatenate([v for _, v in rows]), (row_index, np.concatenate([c for c, _ in rows]))),
+                      shape=(len(rows), n * width))
+    return H, A, np.array(rhs, dtype=float)
 
 
 def _solve_qp(H, A, b) -> np.ndarray:
@@ -150,10 +160,15 @@ def _profile_times(s: np.ndarray, v: float, a: float) -> np.ndarray:
                              ramp_time + (s - ramp_length) / v))
 
 
+MAX_WAYPOINTS = 5000        # a sparse KKT system of 18 x 5000 rows: solved in a second
+
+
 def _as_points(points, field: str) -> np.ndarray:
     p = np.asarray(points, dtype=float)
     if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 2:
         raise ValueError(f"{field}: expected shape (k, 2) with k >= 2 points [X, Z], got shape {p.shape}")
+    if len(p) > MAX_WAYPOINTS:
+        raise ValueError(f"{field}: {len(p)} points, expected at most {MAX_WAYPOINTS}")
     bad = np.flatnonzero(~np.isfinite(p).all(axis=1))
     if bad.size:
         raise ValueError(f"{field}[{bad[0]}]: expected finite numbers, got {p[bad[0]].tolist()}")
@@ -329,10 +344,11 @@ def from_csv(path: str | os.PathLike) -> MinimumSnap:
         return ScenarioError(f"{source}:{line}: {message}")
 
     try:
-        with open(path, newline="", encoding="utf-8-sig") as file:   # -sig: a spreadsheet's BOM
-            reader = csv.reader(file)
-            lines = [(reader.line_num, [cell.strip() for cell in row]) for row in reader
-                     if any(cell.strip() for cell in row)]
+        raw = read_regular_file(pathlib.Path(path), MAX_CSV_BYTES, what="waypoint CSV file")
+        text = raw.decode("utf-8-sig")                       # -sig: a spreadsheet's BOM
+        reader = csv.reader(io.StringIO(text, newline=""))
+        lines = [(reader.line_num, [cell.strip() for cell in row]) for row in reader
+                 if any(cell.strip() for cell in row)]
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise ScenarioError(f"{source}: cannot read waypoints: {exc}") from None
     if not lines:

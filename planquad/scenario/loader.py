@@ -15,6 +15,7 @@ from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import ScenarioError
 from planquad.factories import load_factory
+from planquad.files import read_regular_file
 from planquad.reference.protocol import UserTrajectory
 from planquad.reference.shapes import Circle, FigureEight, Hover
 from planquad.reference.waypoints import MinimumSnap, RestToRest, from_csv
@@ -261,10 +262,7 @@ def load_scenario(path: str | os.PathLike, *, defaults: Vehicle) -> Scenario:
     """Read and validate a scenario file; every failure is a one-line ScenarioError."""
     source, file = os.fspath(path), pathlib.Path(path)
     try:
-        if file.is_file() and file.stat().st_size > MAX_BYTES:
-            raise ScenarioError(f"{source}: {file.stat().st_size} bytes, expected a scenario file of "
-                                f"at most {MAX_BYTES} bytes")
-        raw = file.read_bytes()   # bytes, so that `text` keeps the file's line endings
+        raw = read_regular_file(file, MAX_BYTES, what="scenario file")   # bytes: `text` keeps the line endings
     except FileNotFoundError:
         raise ScenarioError(f"{source}: no such scenario file") from None
     except IsADirectoryError:

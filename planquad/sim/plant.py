@@ -26,6 +26,11 @@ INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER, "RK4": mujoco.mjtInteg
 
 
 MAX_MODEL_BYTES = 10 << 20
+MAX_ELEMENTS = 10_000       # planquad's vehicle has 30; a model is not a world
+MAX_TEXTURE = 4096          # pixels per side of a builtin texture (width x height x 3 bytes)
+# Elements that read other files or multiply the model at compile time: refused, so that no
+# model (a user's model_file, a log's attachment) reads outside it or compiles for minutes.
+FORBIDDEN_ELEMENTS = ("include", "replicate", "composite", "flexcomp", "plugin", "extension")
 NAMED = {"body": ("vehicle",), "joint": JOINTS, "site": ROTORS, "actuator": ROTORS,
          "geom": (*ROTORS, "beam")}
 
@@ -37,22 +42,53 @@ def _mujoco_message(error: Exception) -> str:
     return (f"{line.group(1)}: " if line else " ") + text
 
 
+def check_mjcf(text: str, source: str) -> None:
+    """Refuse an MJCF text before MuJoCo reads it: not well-formed, a DTD or entities, more than
+    MAX_ELEMENTS elements, an element that reads other files or multiplies the model
+    (FORBIDDEN_ELEMENTS, any `file` attribute), or a texture larger than MAX_TEXTURE."""
+    import xml.etree.ElementTree as ElementTree
+
+    if "<!DOCTYPE" in text or "<!ENTITY" in text:
+        raise ModelError(f"{source}: a DTD or entity declaration; an MJCF model needs neither")
+    try:
+        root = ElementTree.fromstring(text)
+    except ElementTree.ParseError as error:
+        raise ModelError(f"{source}: not well-formed XML ({error})") from None
+    if root.tag != "mujoco":
+        raise ModelError(f"{source}: not an MJCF file (its root is <{root.tag}>, expected <mujoco>)")
+    for count, element in enumerate(root.iter(), 1):
+        if count > MAX_ELEMENTS:
+            raise ModelError(f"{source}: more than {MAX_ELEMENTS} elements; planquad flies one vehicle")
+        if element.tag in FORBIDDEN_ELEMENTS:
+            raise ModelError(f"{source}: <{element.tag}> is not accepted in a planquad model (it reads other "
+                             f"files or multiplies elements at compile time); write the elements out")
+        named = [a for a in element.attrib if a == "file" or a.startswith("file")]
+        if named:
+            raise ModelError(f"{source}: <{element.tag} {named[0]}=...> reads a file; planquad models are "
+                             f"self-contained (use builtin textures and primitive geoms)")
+        for size in ("width", "height"):
+            value = element.attrib.get(size, "0") if element.tag == "texture" else "0"
+            if not value.strip().isdigit() or int(value) > MAX_TEXTURE:
+                raise ModelError(f"{source}: <texture {size}=\"{value}\">: expected a whole number of pixels "
+                                 f"up to {MAX_TEXTURE}")
+
+
 def load_spec(path: pathlib.Path = MODEL_PATH) -> mujoco.MjSpec:
     """The MJCF at `path` as an MjSpec, confined to MJCF files and checked for planquad's names."""
     path = pathlib.Path(path)
     if path.suffix.lower() != ".xml":
         raise ModelError(f"{path}: expected an MJCF model file (.xml), got {path.suffix or 'no suffix'}")
-    if not path.is_file():
+    if not path.is_file():      # a regular file (or a link to one): never a FIFO or a device
         raise ModelError(f"{path}: no such model file")
     if path.stat().st_size > MAX_MODEL_BYTES:
         raise ModelError(f"{path}: {path.stat().st_size} bytes, expected at most {MAX_MODEL_BYTES}")
-    with open(path, "rb") as f:
-        head = f.read(4096)
-    if b"<mujoco" not in head:
+    text = path.read_bytes().decode("utf-8", errors="replace")
+    if "<mujoco" not in text[:4096]:
         raise ModelError(f"{path}: not an MJCF file (no <mujoco> element near its start)")
+    check_mjcf(text, str(path))
     _require_no_callback("compiling the model")
     try:
-        spec = mujoco.MjSpec.from_file(str(path))
+        spec = mujoco.MjSpec.from_string(text)
     except ValueError as error:
         raise ModelError(f"{path}:{_mujoco_message(error)}") from None
     missing = [f"{kind} '{name}'" for kind, names in NAMED.items() for name in names
@@ -168,18 +204,18 @@ class Plant:
         return gain * (act if self.lagged else self.clamped(ctrl))  # a filter integrates the clamped command
 
 
-def model_from_mjb(mjb: bytes) -> mujoco.MjModel:
-    """A compiled model from MJB bytes (a log's `model.mjb`), through MuJoCo's in-memory VFS."""
-    _require_no_callback("loading a model")
-    return mujoco.MjModel.from_binary_path("model.mjb", {"model.mjb": bytes(mjb)})
-
-
-def plant_from_mjb(mjb: bytes, controller_states: tuple[str, ...] = ()) -> Plant:
-    """The plant exactly as a log attached it (MJB), for replay, with the controller's states."""
-    model = model_from_mjb(mjb)
-    index = StateIndex.of(model, controller_states)
-    lagged = bool((model.actuator_dyntype[index.actuators] == mujoco.mjtDyn.mjDYN_FILTER).all())
-    return Plant(model=model, xml="", mjb=bytes(mjb), index=index, lagged=lagged)
+def model_from_xml(xml: str, source: str) -> mujoco.MjModel:
+    """A compiled model from MJCF text of untrusted origin (a log's `model.xml`): checked by
+    check_mjcf, then compiled by MuJoCo's compiler, which validates it. A foreign MJB is never
+    loaded: its arrays are not validated and crafted indices crash MuJoCo."""
+    if len(xml) > MAX_MODEL_BYTES:
+        raise ModelError(f"{source}: {len(xml)} bytes, expected at most {MAX_MODEL_BYTES}")
+    check_mjcf(xml, source)
+    _require_no_callback("compiling a model")
+    try:
+        return mujoco.MjSpec.from_string(xml).compile()
+    except ValueError as error:
+        raise ModelError(f"{source}:{_mujoco_message(error)}") from None
 
 
 def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float = 0.001,

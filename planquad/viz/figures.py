@@ -79,7 +79,7 @@ def nominal_arm(log: RunLog, source: str) -> float:
     weigh most, where rounding matters least). That is the arm actually used,
     whatever the files say. If no step commanded a moment, or the fit does not
     hold (thrusts that are not a pure mix of u), ℓ is the scenario's nominal arm,
-    found as `planquad run` found it: the scenario attachment over the MJCF defaults.
+    recorded in the log's metadata (model.arm) by `planquad run`.
     """
     steps = log.steps
     d, m = steps.thrust_cmd[:, 0] - steps.thrust_cmd[:, 1], steps.u[:, 1]
@@ -92,17 +92,13 @@ def nominal_arm(log: RunLog, source: str) -> float:
 
 
 def _scenario_arm(log: RunLog, source: str) -> float:
-    from planquad.scenario.loader import parse_scenario
-    from planquad.sim.plant import default_vehicle        # imports mujoco: only when needed
-    text = log.attachments.get("scenario.yaml")
-    if text is None:
-        raise PlotError(f"{source}: the thrusts do not show the arm and there is no scenario.yaml "
-                        f"attachment; expected a log written by `planquad run`")
-    try:
-        return parse_scenario(text.decode(), source=f"{source}:scenario.yaml",
-                              defaults=default_vehicle()).model.arm
-    except PlanquadError as error:
-        raise PlotError(f"{source}: its scenario attachment does not parse: {error}") from None
+    """The nominal arm the run recorded in its metadata (a plot reads no scenario: the text of
+    a log from someone else is never parsed, nor any file it names, to draw a figure)."""
+    nominal = nominal_vehicle(log)
+    if nominal is None:
+        raise PlotError(f"{source}: the thrusts do not show the arm and the log's metadata does not "
+                        f"give it (model.arm); expected a log written by `planquad run`")
+    return nominal.arm
 
 
 def _read(path: pathlib.Path) -> RunLog:

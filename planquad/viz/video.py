@@ -26,7 +26,8 @@ import numbers  # noqa: E402
 import pathlib  # noqa: E402
 import time  # noqa: E402
 
-from planquad.errors import GLUnavailable, LogError, OutputError, RenderError, RenderSizeError  # noqa: E402
+from planquad.errors import (GLUnavailable, LogError, OutputError, PlanquadError, RenderError,  # noqa: E402
+                             RenderSizeError)
 
 def _gl_error(what: str, error: BaseException) -> GLUnavailable:
     reason = (str(error).strip().splitlines() or [""])[-1]
@@ -50,8 +51,11 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from planquad.logs.reader import open_log  # noqa: E402
-from planquad.sim.plant import JOINTS, model_from_mjb  # noqa: E402
+from planquad.sim.plant import JOINTS, model_from_xml  # noqa: E402
 
+MAX_FPS = 240                 # frames per second of video
+MAX_FRAMES = 100_000          # about an hour at 30 frames/s
+MAX_SIDE = 4096               # pixels per side of a frame
 PATH_SEGMENTS = 300          # the reference is drawn as at most this many line segments
 VIEW_MARGIN = 1.15           # the view spans the path's box (plus the vehicle) and 15 %
 PAN_FRACTION = 0.875         # the view pans to keep the vehicle in this part of it: the camera
@@ -112,14 +116,23 @@ def _framing(path_xz: np.ndarray, radius: float, aspect: float, fovy_deg: float)
 
 
 def _load(log_path):
-    """The log's model (its MJB, as simulated) and steps; RenderError for what to fix."""
+    """The log's model and steps; RenderError for what to fix. The model is compiled from the
+    log's MJCF text (checked, then validated by MuJoCo's compiler), never loaded from its MJB:
+    a log is untrusted input, and MuJoCo does not validate an MJB's arrays."""
     try:
-        log = open_log(log_path, need=("model.mjb",))
+        log = open_log(log_path, need=("model.xml",))
     except LogError as error:
         raise RenderError(str(error)) from None
     if len(log.steps) == 0:
         raise RenderError(f"{log_path}: the log holds no steps; nothing to render")
-    return model_from_mjb(log.attachments["model.mjb"]), log.steps
+    try:
+        text = log.attachments["model.xml"].decode("utf-8")
+    except UnicodeDecodeError:
+        raise RenderError(f"{log_path}: its model.xml attachment is not UTF-8 text") from None
+    try:
+        return model_from_xml(text, f"{log_path}:model.xml"), log.steps
+    except PlanquadError as error:
+        raise RenderError(str(error)) from None
 
 
 def _check_output(out_path: pathlib.Path, force: bool) -> None:
@@ -133,9 +146,9 @@ def _check_output(out_path: pathlib.Path, force: bool) -> None:
 
 def _check_size(width: int, height: int) -> None:
     for name, value in (("width", width), ("height", height)):
-        if not isinstance(value, numbers.Integral) or value < 2 or value % 2:
-            raise RenderSizeError(f"{name}: expected an even number of pixels >= 2 (H.264 in "
-                                  f"yuv420p halves the colour planes), got {value!r}")
+        if not isinstance(value, numbers.Integral) or value < 2 or value % 2 or value > MAX_SIDE:
+            raise RenderSizeError(f"{name}: expected an even number of pixels from 2 to {MAX_SIDE} (H.264 "
+                                  f"in yuv420p halves the colour planes), got {value!r}")
 
 
 def _require_no_callback() -> None:
@@ -154,6 +167,9 @@ def _frame_range(t_steps: np.ndarray, h: float, t_start, t_end, fps: float) -> n
     if not (span[0] - 1e-6 * h <= t0 < t1 <= span[1] + 1e-6 * h):
         raise RenderError(f"time range [{t0:g}, {t1:g}] s: expected t_start < t_end within the "
                           f"log's [{span[0]:g}, {span[1]:g}] s")
+    if (t1 - t0) * fps > MAX_FRAMES:
+        raise RenderError(f"time range [{t0:g}, {t1:g}] s at {fps:g} fps is {(t1 - t0) * fps:.0f} frames, "
+                          f"expected at most {MAX_FRAMES}; render a part with --start/--end or lower --fps")
     times = frame_times(t0, t1, fps)
     if len(times) == 0:
         raise RenderError(f"time range [{t0:g}, {t1:g}] s is shorter than one frame at {fps:g} fps")
@@ -202,8 +218,9 @@ def _renderer(model: mujoco.MjModel, width: int, height: int, n_user_geoms: int)
     # buffer cost about three quarters of each frame; a planar view needs neither.
     model.vis.quality.shadowsize = 0
     model.vis.quality.offsamples = 0
-    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
-    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    # Exactly the frame's size: a log's model may ask for any offscreen buffer (16384² is 1 GB).
+    model.vis.global_.offwidth = width
+    model.vis.global_.offheight = height
     try:
         # mjv_updateScene adds decor (the skybox, ...) to the model's geoms: room for 32.
         return mujoco.Renderer(model, height, width, max_geom=model.ngeom + n_user_geoms + 32)
@@ -236,8 +253,8 @@ def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: 
     started = time.perf_counter()
     out_path = pathlib.Path(out_path)
     _check_size(width, height)
-    if not (isinstance(fps, numbers.Real) and math.isfinite(fps) and fps > 0):
-        raise RenderError(f"fps: expected a positive number, got {fps!r}")
+    if not (isinstance(fps, numbers.Real) and math.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise RenderError(f"fps: expected a number in (0, {MAX_FPS}], got {fps!r}")
     _check_output(out_path, force)
     _require_no_callback()
     model, steps = _load(log_path)

@@ -192,13 +192,16 @@ def test_a_log_cut_before_its_first_chunk_has_no_steps(logs, tmp_path):
         plot_logs([cut], tmp_path / "out")
 
 
-def test_arm_falls_back_to_the_scenario_when_no_moment_was_commanded(logs):
+def test_arm_falls_back_to_the_metadata_when_no_moment_was_commanded(logs):
+    """No scenario is parsed to draw a figure: the arm the run recorded in its metadata."""
     run = read_log(logs["a"])
     f = run.steps.thrust_cmd[:, :1]
     hover = dataclasses.replace(run.steps, u=run.steps.u * [1.0, 0.0],
                                 thrust_cmd=np.hstack([f, f]))  # F1 = F2: the data cannot tell ℓ
-    for scenario, arm in ((CASE_A + "model: {arm: 1.25}\n", 1.25), (CASE_A, 1.0)):  # 1.0: the MJCF
-        log = dataclasses.replace(run, steps=hover, attachments={"scenario.yaml": scenario.encode()})
+    for arm in (1.25, 1.0):
+        metadata = {"planquad": {**run.metadata["planquad"], "model.arm": repr(arm)}}
+        log = dataclasses.replace(run, steps=hover, metadata=metadata,
+                                  attachments={"scenario.yaml": b"trajectory: {type: csv, file: /etc/passwd}"})
         assert nominal_arm(log, "x.mcap") == arm
-    with pytest.raises(PlotError, match="no scenario.yaml"):
-        nominal_arm(dataclasses.replace(run, steps=hover, attachments={}), "x.mcap")
+    with pytest.raises(PlotError, match="metadata does not give it"):
+        nominal_arm(dataclasses.replace(run, steps=hover, metadata={}), "x.mcap")
