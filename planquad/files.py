@@ -1,15 +1,18 @@
-"""Reading a file someone named: a regular file of bounded size, or a one-line ScenarioError.
+"""Files in and out: a named file read only if regular and bounded; an output written atomically.
 
 A FIFO would hang the read, a device (/dev/zero) never end it, a huge file exhaust memory:
-all refused before reading. Every layer that reads a named file reads it through here.
+all refused before reading. An output (a figure, a table) is written to a temporary name
+and renamed when complete. Every layer reads named files and writes outputs through here.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
 import pathlib
 import stat
 
-from planquad.errors import ScenarioError
+from planquad.errors import OutputError, ScenarioError
 
 
 def read_regular_file(file: pathlib.Path, limit: int, *, what: str) -> bytes:
@@ -25,3 +28,21 @@ def read_regular_file(file: pathlib.Path, limit: int, *, what: str) -> bytes:
         raise ScenarioError(f"{file}: {info.st_size} bytes, expected a {what} of at most {limit} bytes")
     with open(file, "rb") as f:
         return f.read(limit + 1)[:limit]
+
+
+@contextlib.contextmanager
+def written_atomically(target: pathlib.Path):
+    """A temporary name beside `target` to write to; renamed to `target` only when the block
+    ends without an error (else removed), so no output is ever seen half-written and a good
+    old one survives a failed new one. Never writes through a link at `target`."""
+    target = pathlib.Path(target)
+    if target.is_symlink():
+        raise OutputError(f"{target}: is a symbolic link; planquad writes its outputs as files of its own")
+    if target.exists() and not target.is_file():
+        raise OutputError(f"{target}: exists and is not a regular file")
+    partial = target.with_name(f".{target.name}.{os.getpid()}.partial{target.suffix}")
+    try:
+        yield partial
+        os.replace(partial, target)
+    finally:
+        partial.unlink(missing_ok=True)

@@ -174,8 +174,13 @@ def _compare(args: argparse.Namespace) -> int:
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
     results = compare(load_resolved(args.scenario), names, args.output, force=args.force)
     print(format_table(results))
+    last = results[-1][1].outcome
+    if last.status == "interrupted":       # stopped by a signal: no figures of a partial comparison
+        print(f"planquad: compare {last.reason}; {len(results)} of {len(names)} controllers flown",
+              file=sys.stderr)
+        return last.exit_code
     plots = plot_logs([r.log_path for _, r in results], args.output / "figures", force=args.force,
-                      labels=names)
+                      labels=[name for name, _ in results])
     print(f"figures: {args.output / 'figures'} ({len(plots.written)} overlays)")
     return 0
 

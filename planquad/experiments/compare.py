@@ -69,5 +69,10 @@ def compare(scenario: Scenario, names: list[str], out_dir: pathlib.Path, *, forc
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputError(f"{out_dir}: exists and is not a folder")
     out_dir.mkdir(parents=True, exist_ok=True)
-    return [(name, run_loaded(v, log_path=out_dir / f"{v.name}.mcap", overwrite=force, fly_unflyable=True))
-            for name, v in zip(names, variants)]
+    results = []
+    for name, v in zip(names, variants):
+        result = run_loaded(v, log_path=out_dir / f"{v.name}.mcap", overwrite=force, fly_unflyable=True)
+        results.append((name, result))
+        if result.outcome.status == "interrupted":   # one signal stops the whole comparison
+            break
+    return results

@@ -160,7 +160,8 @@ class SweepResult:
 
         return {"samples": int(len(status)), "flown": int(flown.sum()), "lost": int((status == "lost").sum()),
                 "interrupted": int((status == "interrupted").sum()),
-                "success_rate": float(ok.sum() / max(flown.sum(), 1)), "success": SUCCESS,
+                # None when nothing was flown (an interrupted sweep): not "0 %" of nothing.
+                "success_rate": float(ok.sum() / flown.sum()) if flown.any() else None, "success": SUCCESS,
                 "rms_position_error_percentiles": percentiles(rms),
                 "max_position_error_percentiles": percentiles(worst),
                 "rms_position_error_cvar95": float(tail.mean()) if len(rms) else None,

@@ -19,6 +19,7 @@ import pathlib
 import numpy as np
 
 from planquad.errors import OutputError
+from planquad.files import written_atomically
 from planquad.experiments.sweep import SweepResult, sample_yaml
 from planquad.scenario.sweep_spec import SweepSpec
 
@@ -47,10 +48,12 @@ def write_tables(result: SweepResult, spec: SweepSpec, out_dir, *, extra: dict |
     out = pathlib.Path(out_dir)
     targets = check_outputs(out, spec, force=force)[:3]
     out.mkdir(parents=True, exist_ok=True)
-    write_csv(result, targets[0])
-    write_parquet(result, targets[1])
     summary = {**result.summary(), **(extra or {})}
-    targets[2].write_text(json.dumps(summary, indent=2) + "\n")
+    for target, write in ((targets[0], lambda path: write_csv(result, path)),
+                          (targets[1], lambda path: write_parquet(result, path)),
+                          (targets[2], lambda path: path.write_text(json.dumps(summary, indent=2) + "\n"))):
+        with written_atomically(target) as partial:   # complete files only, whatever interrupts
+            write(partial)
     return targets
 
 

@@ -64,6 +64,10 @@ def _check_steps(spec: Fields, source: str, lines: dict[tuple, int]) -> None:
     elif abs(ratio - round(ratio)) > 1e-9 * ratio:
         problem = (f"expected duration a whole multiple of timestep, "
                    f"got {duration!r} / {timestep!r} = {ratio:.10g} steps")
+    elif spec["controller"]["gain_spacing"] < timestep:
+        # Knots denser than the physics steps buy nothing and cost memory (1e-9 s: 15 GiB a block).
+        blame, where = ("controller", "gain_spacing"), lines.get(("controller", "gain_spacing"), where)
+        problem = (f"expected at least the timestep ({timestep:g} s), got {spec['controller']['gain_spacing']!r}")
     else:
         return
     raise _problem(source, where, blame, problem)

@@ -55,6 +55,9 @@ class SweepSpec:
                 raise ScenarioError(f"sweep.grid.{field}: expected at least one value")
         if self.vary and self.grid:
             raise ScenarioError("sweep: give either samples and vary, or a grid, not both")
+        cells = math.prod(len(values) for _, values in self.grid)
+        if cells > MAX_SAMPLES:      # counted before anything the size of the product is built
+            raise ScenarioError(f"sweep.grid: {cells:.3g} combinations, expected at most {MAX_SAMPLES}")
         if not 0 <= self.samples <= MAX_SAMPLES:
             raise ScenarioError(f"sweep.samples: expected 1..{MAX_SAMPLES}, got {self.samples}")
 

@@ -22,6 +22,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from planquad.errors import LogError, PlanquadError, PlotError
+from planquad.files import written_atomically
 from planquad.logs.provenance import nominal_vehicle
 from planquad.logs.reader import RunLog, open_log
 from planquad.vehicle.mixer import thrust_from_input
@@ -306,7 +307,8 @@ def plot_logs(log_paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike
     try:
         out.mkdir(parents=True, exist_ok=True)
         for target, fig in zip(targets, figures.values()):
-            fig.savefig(target, dpi=DPI)
+            with written_atomically(target) as partial:   # a signal mid-way leaves the old figure
+                fig.savefig(partial, dpi=DPI, format="png")
     except OSError as error:
         raise PlotError(f"{error.filename or out}: cannot write the plot ({error.strerror})") from None
     return PlotResult(written=tuple(targets), logs=tuple(logs))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from planquad.files import written_atomically
 from planquad.reference.feasibility import margin_series
 
 PLOT_POINTS = 2000
@@ -38,4 +39,5 @@ def plot_margins(scenario, path) -> None:
     axes[-1].set_xlabel("t [s]")
     figure.suptitle(f"planquad check: {scenario.name}")
     figure.tight_layout()
-    figure.savefig(path)
+    with written_atomically(path) as partial:
+        figure.savefig(partial, format="png")

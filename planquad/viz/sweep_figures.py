@@ -7,9 +7,15 @@ import pathlib
 import numpy as np
 
 from planquad.experiments.sweep import SweepResult
+from planquad.files import written_atomically
 from planquad.scenario.sweep_spec import SweepSpec
 
 FIGURE = {"figsize": (8, 5), "dpi": 120}
+
+
+def _rate(result: SweepResult) -> str:
+    rate = result.summary()["success_rate"]
+    return "none flown" if rate is None else f"success rate {rate:.1%}"
 
 
 def write_figures(result: SweepResult, spec: SweepSpec, paths: list[pathlib.Path], *,
@@ -38,10 +44,11 @@ def histogram(result: SweepResult, path: pathlib.Path) -> None:
     rms = result.columns["rms_position_error"][ok]
     ax.hist(rms, bins=min(50, max(5, int(len(rms) ** 0.5))), color="C0")
     ax.set(xlabel="RMS position error [m]", ylabel="samples",
-           title=f"{len(ok)} samples, success rate {result.summary()['success_rate']:.1%}")
+           title=f"{len(ok)} samples, {_rate(result)}; the {int(ok.sum())} tracked shown")
     ax.grid(alpha=0.4)
     figure.tight_layout()
-    figure.savefig(path)
+    with written_atomically(path) as partial:
+        figure.savefig(partial, format="png")
 
 
 def heatmap(result: SweepResult, spec: SweepSpec, path: pathlib.Path, *,
@@ -82,10 +89,11 @@ def heatmap(result: SweepResult, spec: SweepSpec, path: pathlib.Path, *,
     if log[1]:
         ax.set_yscale("log")
     ax.set(xlabel=x_name, ylabel=y_name,
-           title=f"{result.summary()['success_rate']:.1%} of {failed.size} plants tracked"
+           title=f"{_rate(result)} of {failed.size} plants"
                  + (" (red line: failure boundary)" if failed.any() else ""))
     figure.tight_layout()
-    figure.savefig(path)
+    with written_atomically(path) as partial:
+        figure.savefig(partial, format="png")
 
 
 def _edges(centres: np.ndarray, log: bool) -> np.ndarray:
