@@ -18,7 +18,6 @@ import argparse
 import os
 import pathlib
 import platform
-import statistics
 import sys
 import time
 
@@ -32,16 +31,7 @@ import planquad  # noqa: E402
 from examples.cascaded import Cascaded  # noqa: E402
 from planquad.experiments.assemble import plant_for  # noqa: E402
 from planquad.experiments.sweep import sample_scenario  # noqa: E402
-
-
-def _median_in_turn(functions: dict, repeat: int) -> dict:
-    times = {name: [] for name in functions}
-    for _ in range(repeat):
-        for name, fn in functions.items():
-            start = time.perf_counter()
-            fn()
-            times[name].append(time.perf_counter() - start)
-    return {name: statistics.median(v) for name, v in times.items()}
+from bench_speed import interleaved_medians  # noqa: E402  (this folder: the same turn-taking)
 
 
 def main() -> None:
@@ -63,7 +53,7 @@ def main() -> None:
         mujoco.mj_step(model, data, nstep=n)
 
     step = case_b.with_overrides({"controller.sampling": "step"})
-    t = _median_in_turn({
+    t = interleaved_medians({
         "bare mj_step": bare,
         "continuous, built-in (native)": lambda: planquad.fly(case_b, keep_steps=False),
         "continuous, cascaded (Python)": lambda: planquad.fly(case_b, Cascaded(case_b), keep_steps=False),
