@@ -83,6 +83,9 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--seed", type=int, help="override sweep.seed")
     sweep.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="DIR")
     sweep.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    sweep.add_argument("--resume", action="store_true",
+                       help="go on from the checkpoint an interrupted sweep left in DIR, to the table an "
+                            "uninterrupted one gives")
     sweep.add_argument("--export-sample", type=int, metavar="K",
                        help="write sample K's scenario to DIR/sample-K.yaml (planquad run reproduces "
                             "its row) and stop")
@@ -194,7 +197,8 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.experiments.run import check, lyapunov_margin
     from planquad.experiments.signals import stop_on_signals
     from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_yaml
-    from planquad.experiments.sweep_outputs import check_outputs, write_sample_logs, write_tables
+    from planquad.experiments.sweep_outputs import (CHECKPOINT, check_outputs, read_checkpoint, write_checkpoint,
+                                                     write_sample_logs, write_tables)
     from planquad.scenario.loader import load_resolved
     from planquad.scenario.sweep_spec import SweepSpec
     from planquad.viz.sweep_figures import write_figures
@@ -224,11 +228,12 @@ def _sweep(args: argparse.Namespace) -> int:
     report = check(scenario)
     if not report.flyable:
         raise InfeasibleReference(report.violation.message() + " (planquad check shows the margins)")
-    targets = check_outputs(args.output, spec, force=args.force)
+    resume = read_checkpoint(args.output) if args.resume else None
+    targets = check_outputs(args.output, spec, force=args.force or args.resume)
     with open_client(scheduler=args.scheduler, workers=args.workers) as client, stop_on_signals() as stop:
         # A signal stops the sweep between blocks; what finished is written all the same.
         result = run_sweep(scenario, spec, client=client, shard_size=args.shard_size or SHARD_SIZE,
-                           nthread=args.threads, progress=True, stop=stop)
+                           nthread=args.threads, progress=True, stop=stop, resume=resume)
     extra = {"scenario": scenario.name, "fields": spec.fields, "seed": spec.seed,
              "grid": bool(spec.grid), "engine": args.scheduler or (f"LocalCluster({args.workers})"
                                                                 if args.workers else "local"),
@@ -237,7 +242,7 @@ def _sweep(args: argparse.Namespace) -> int:
              "lyapunov_margin": lyapunov_margin(scenario, scenario.duration)}
     mark = tuple(_scenario_value(scenario, field) for field, _ in spec.grid) if len(spec.grid) == 2 else None
     mark = None if mark is None or None in mark else mark
-    for path in write_tables(result, spec, args.output, extra=extra, force=args.force):
+    for path in write_tables(result, spec, args.output, extra=extra, force=args.force or args.resume):
         print(path)
     for path in write_figures(result, spec, targets[3:], mark=mark):
         print(path)
@@ -245,10 +250,14 @@ def _sweep(args: argparse.Namespace) -> int:
         logs = write_sample_logs(scenario, result, args.logs, args.output, force=args.force)
         print(f"{len(logs)} sample logs in {args.output / 'logs'}")
     print(json.dumps(result.summary(), indent=2))
-    if stop():
-        print(f"planquad: sweep interrupted by {stop.name}: {result.summary()['interrupted']} samples not "
-              f"flown (status 'interrupted'); the table holds the others", file=sys.stderr)
-        return stop.exit_code
+    if result.checkpoint is not None:
+        path = write_checkpoint(result.checkpoint, args.output)
+        print(f"planquad: sweep interrupted{f' by {stop.name}' if stop() else ''}: "
+              f"{result.summary()['interrupted']} samples not finished (status 'interrupted'); the table "
+              f"holds the others; {path} resumes it: planquad sweep {args.scenario} -o {args.output} --resume",
+              file=sys.stderr)
+        return stop.exit_code if stop() else 130
+    (args.output / CHECKPOINT).unlink(missing_ok=True)      # a finished sweep needs none
     if result.lost:
         raise SweepFailed(f"{len(result.lost)} shard(s) lost, their rows have status 'lost': "
                           + "; ".join(result.lost))

@@ -60,11 +60,23 @@ def sample_scenario(scenario, fields: list[str], row: np.ndarray, index: int):
                           source=f"sweep sample {index}", drop=("sweep",))
 
 
+@dataclasses.dataclass
+class ShardInterrupted:
+    """A shard stopped by a signal: the columns of its groups that finished, and the checkpoint
+    of the group in flight (planquad.sim.sampled.SampledLoop.checkpoint), to go on from."""
+
+    done: dict[int, dict[str, np.ndarray]]        # group index -> its METRICS columns
+    running: int | None = None                     # the group in flight
+    checkpoint: dict | None = None
+
+
 def run_shard(scenario, fields: list[str], values: np.ndarray, first: int, nthread: int = 1,
               on_progress: Callable[[float], None] | None = None,
-              stop: Callable[[], bool] | None = None, controller=None) -> dict[str, np.ndarray] | None:
-    """Rows first .. first+len(values)−1 of a sweep, as columns (METRICS); None if stop() cut it
-    short. Runs where it is called: in this process, or on a cluster worker.
+              stop: Callable[[], bool] | None = None, controller=None,
+              resume: ShardInterrupted | None = None) -> "dict[str, np.ndarray] | ShardInterrupted":
+    """Rows first .. first+len(values)−1 of a sweep, as columns (METRICS), or a ShardInterrupted if
+    stop() cut it short (`resume` goes on from one, to the same rows bit for bit). Runs where
+    it is called: in this process, or on a cluster worker.
 
     Samples that fly the same law from the same start for the same time (those varying only
     the plant, the rotors, the seeds) step together in one mujoco.batch; a sweep over the
@@ -75,14 +87,20 @@ def run_shard(scenario, fields: list[str], values: np.ndarray, first: int, nthre
     for i, sample in enumerate(samples):
         groups.setdefault(_flight_key(sample), []).append(i)
     total = sum(s.n_steps for s in samples)
-    columns: dict[str, np.ndarray] = {}
-    for members in groups.values():
+    parts = dict(resume.done) if resume is not None else {}
+    for g, members in enumerate(groups.values()):
+        if g in parts:
+            continue
+        restored = resume.checkpoint if resume is not None and resume.running == g else None
         part = _fly_together([samples[i] for i in members], nthread, controller, stop,
                              None if on_progress is None else
-                             (lambda steps: on_progress(steps * len(samples) / total)))
-        if part is None:
-            return None
-        for name, column in part.items():
+                             (lambda steps: on_progress(steps * len(samples) / total)), restored)
+        if not isinstance(part, dict) or "rms_X" not in part:      # stopped: where it stands
+            return ShardInterrupted(parts, g, part)
+        parts[g] = part
+    columns: dict[str, np.ndarray] = {}
+    for g, members in enumerate(groups.values()):
+        for name, column in parts[g].items():
             if name not in columns:
                 columns[name] = np.empty(len(samples), dtype=column.dtype if column.dtype != object else object)
             columns[name][members] = column
@@ -96,8 +114,9 @@ def _flight_key(sample) -> str:
                  sample.initial_state, sample.abort_position_error))
 
 
-def _fly_together(samples: list, nthread: int, controller, stop, on_steps) -> dict[str, np.ndarray] | None:
-    """Samples of one flight key in one SampledLoop: their METRICS columns, or None if stopped."""
+def _fly_together(samples: list, nthread: int, controller, stop, on_steps, restored: dict | None = None):
+    """Samples of one flight key in one SampledLoop: their METRICS columns, or the loop's
+    checkpoint if stop() cut it short (`restored`: go on from such a checkpoint)."""
     from planquad.experiments.assemble import initial_state, law_for, plant_for
     from planquad.sim.sampled import SampledLoop
 
@@ -106,13 +125,15 @@ def _fly_together(samples: list, nthread: int, controller, stop, on_steps) -> di
     loop = SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law, initial_state(first),
                        max_position_error=first.abort_position_error,
                        disturbances=[s.disturbances for s in samples], nthread=nthread, record=False)
+    if restored is not None:
+        loop.restore(restored)
 
     def progress(block):
         if on_steps is not None:
             on_steps(len(block.table.t) * len(samples))
 
     if loop.run(first.n_steps, progress, stop=stop) == "interrupted":
-        return None
+        return loop.checkpoint()
     stats = loop.stats
     rms = stats.rms()
     diverged = loop.diverged_step >= 0
@@ -132,6 +153,7 @@ class SweepResult:
     fields: list[str]
     columns: dict[str, np.ndarray]
     lost: list[str] = dataclasses.field(default_factory=list)   # why each lost shard was lost
+    checkpoint: "SweepCheckpoint | None" = None   # what --resume needs, when it was interrupted
 
     @property
     def values(self) -> np.ndarray:
@@ -179,12 +201,15 @@ def check_samples(scenario, spec: SweepSpec) -> np.ndarray:
 
 def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD_SIZE, nthread: int = 2,
               retries: int = 2, progress: bool = False, shard_function=None,
-              stop: Callable[[], bool] | None = None, controller=None) -> SweepResult:
+              stop: Callable[[], bool] | None = None, controller=None,
+              resume: "SweepCheckpoint | None" = None) -> SweepResult:
     """Every sample, in shards of shard_size: here (client None, nthread batch threads) or on a Dask
     client's workers (each shard retried `retries` times; one still failing is reported as lost).
     `controller`: a user's Controller object flown instead of the scenario's (picklable for Dask).
 
-    Once stop() is true the shards not finished get status "interrupted"; the rest stand.
+    Once stop() is true the shards not finished get status "interrupted"; the rest stand, and
+    SweepResult.checkpoint holds what `resume` needs to finish the sweep to the table an
+    uninterrupted one gives, bit for bit (here; shards stopped on Dask start again).
     """
     from tqdm import tqdm
 
@@ -198,22 +223,38 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
     starts = range(0, S, shard_size)
     bar = tqdm(total=S, unit="sample", desc="sweep", disable=not progress,
                bar_format="{l_bar}{bar}| {n:.0f}/{total} [{elapsed}<{remaining}, {rate_fmt}]")
-    shards, lost = {}, []
+    fingerprint = sweep_fingerprint(scenario, spec, shard_size, controller)
+    if resume is not None and resume.fingerprint != fingerprint:
+        raise ScenarioError("the checkpoint is of another sweep (its scenario, spec, shard size or "
+                            "controller differ); resume it with what it was started with")
+    shards, lost = dict(resume.finished) if resume is not None else {}, []
+    stopped: dict[int, ShardInterrupted] = {}
     count = {first: len(values[first:first + shard_size]) for first in starts}
     if client is None:
         for first in starts:
+            if first in shards:
+                bar.update(count[first])
+                continue
+            continued = {} if resume is None or first not in resume.interrupted else \
+                {"resume": resume.interrupted[first]}
             rows = None if stop is not None and stop() else run(
                 scenario, fields, values[first:first + shard_size], first, nthread,
-                lambda done: bar.update(min(done, bar.total - bar.n)), stop, **extra)
-            shards[first] = _unflown_rows(count[first], "interrupted", "interrupted") if rows is None else rows
+                lambda done: bar.update(min(done, bar.total - bar.n)), stop, **extra, **continued)
+            if rows is None or isinstance(rows, ShardInterrupted):
+                stopped[first] = rows if rows is not None else continued.get("resume")
+                shards[first] = _unflown_rows(count[first], "interrupted", "interrupted")
+            else:
+                shards[first] = rows
             bar.update(first + count[first] - bar.n)      # a shard whose samples all failed ends early
     else:
         from planquad.experiments.cluster import gather_shards
 
         jobs = {first: (scenario, fields, values[first:first + shard_size], first)
                 + ((1, None, None, controller) if controller is not None else ()) for first in starts}
+        jobs = {first: job for first, job in jobs.items() if first not in shards}
         for first, outcome in gather_shards(client, run, jobs, retries=retries, stop=stop):
-            if outcome is None:
+            if outcome is None or isinstance(outcome, ShardInterrupted):
+                stopped[first] = None                  # on a cluster: the shard starts again
                 outcome = _unflown_rows(count[first], "interrupted", "interrupted")
             elif isinstance(outcome, BaseException):
                 why = f"{type(outcome).__name__}: {outcome}"
@@ -225,7 +266,38 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
     columns = {"sample": np.arange(S), **{f: values[:, k] for k, f in enumerate(fields)}}
     for name in METRICS:
         columns[name] = np.concatenate([shards[first][name] for first in starts])
-    return SweepResult(fields, columns, lost)
+    checkpoint = None
+    if stopped:
+        finished = {first: rows for first, rows in shards.items() if first not in stopped}
+        checkpoint = SweepCheckpoint(fingerprint, finished,
+                                     {first: ck for first, ck in stopped.items() if ck is not None})
+    return SweepResult(fields, columns, lost, checkpoint)
+
+
+def sweep_fingerprint(scenario, spec: SweepSpec, shard_size: int, controller=None) -> str:
+    """What a checkpoint must have been made by to be resumed: the scenario's text, the spec, the
+    shard size and the controller's identity (SHA-256)."""
+    import hashlib
+
+    identity = "" if controller is None else repr(sorted(_identity(controller).items()))
+    text = "\0".join([scenario.text, repr(spec), str(shard_size), identity])
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _identity(controller) -> dict:
+    from planquad.controllers.python_law import identity
+
+    return identity(controller)
+
+
+@dataclasses.dataclass
+class SweepCheckpoint:
+    """An interrupted sweep: the rows of the shards that finished, and where each stopped shard
+    stands (planquad.experiments.sweep_outputs writes and reads it as checkpoint.npz)."""
+
+    fingerprint: str
+    finished: dict[int, dict[str, np.ndarray]]
+    interrupted: dict[int, ShardInterrupted]
 
 
 def _unflown_rows(count: int, status: str, reason: str) -> dict[str, np.ndarray]:

@@ -20,7 +20,7 @@ import numpy as np
 
 from planquad.errors import OutputError
 from planquad.files import written_atomically
-from planquad.experiments.sweep import SweepResult, sample_yaml
+from planquad.experiments.sweep import ShardInterrupted, SweepCheckpoint, SweepResult, sample_yaml
 from planquad.scenario.sweep_spec import SweepSpec
 
 
@@ -114,3 +114,58 @@ def write_sample_logs(scenario, result: SweepResult, which: str, out_dir: pathli
         run = run_loaded(sample, log_path=folder / f"sample-{k}.mcap", overwrite=force, fly_unflyable=True)
         written.append(run.log_path)
     return written
+
+
+CHECKPOINT = "checkpoint.npz"
+
+
+def write_checkpoint(checkpoint: SweepCheckpoint, out_dir: pathlib.Path) -> pathlib.Path:
+    """An interrupted sweep's checkpoint as one npz (plain arrays, no pickles), atomically."""
+    arrays, meta = {}, {"fingerprint": checkpoint.fingerprint, "finished": sorted(checkpoint.finished),
+                        "interrupted": {}}
+    for first, rows in checkpoint.finished.items():
+        arrays.update(_columns(f"rows.{first}", rows))
+    for first, shard in checkpoint.interrupted.items():
+        meta["interrupted"][str(first)] = {"done": sorted(shard.done), "running": shard.running}
+        for g, rows in shard.done.items():
+            arrays.update(_columns(f"part.{first}.{g}", rows))
+        for name, value in (shard.checkpoint or {}).items():
+            arrays[f"ck.{first}.{name}"] = np.asarray(value)
+    arrays["meta"] = np.array(json.dumps(meta))
+    target = pathlib.Path(out_dir) / CHECKPOINT
+    with written_atomically(target) as partial:
+        with open(partial, "wb") as f:
+            np.savez(f, **arrays)
+    return target
+
+
+def _columns(prefix: str, rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    # Text columns (status, reason) as unicode arrays: npz without pickles; read back as they were.
+    return {f"{prefix}.{name}": values.astype(str) if values.dtype == object else values
+            for name, values in rows.items()}
+
+
+def read_checkpoint(out_dir: pathlib.Path) -> SweepCheckpoint:
+    """The checkpoint an interrupted `planquad sweep -o DIR` left in DIR (OutputError if none)."""
+    path = pathlib.Path(out_dir) / CHECKPOINT
+    if not path.is_file():
+        raise OutputError(f"{path}: no checkpoint to resume (a sweep leaves one when it is interrupted)")
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {name: data[name] for name in data.files}
+    meta = json.loads(str(arrays.pop("meta")))
+
+    def columns(prefix: str) -> dict[str, np.ndarray]:
+        out = {}
+        for key, values in arrays.items():
+            if key.startswith(prefix + "."):
+                name = key[len(prefix) + 1:]
+                out[name] = values.astype(object) if name == "reason" else values
+        return out
+
+    interrupted = {}
+    for first, shard in meta["interrupted"].items():
+        ck = {key.split(".", 2)[2]: value for key, value in arrays.items() if key.startswith(f"ck.{first}.")}
+        interrupted[int(first)] = ShardInterrupted({g: columns(f"part.{first}.{g}") for g in shard["done"]},
+                                                   shard["running"], ck or None)
+    return SweepCheckpoint(meta["fingerprint"], {first: columns(f"rows.{first}") for first in meta["finished"]},
+                           interrupted)

@@ -19,6 +19,8 @@ class TrackingStats:
     """Max |e|, RMS e and final e of X, Z, theta, the max and RMS position error ‖(eX, eZ)‖,
     the steps with a saturated rotor and the peak thrust, for `samples` runs at once."""
 
+    FIELDS = ("steps", "sum_sq", "max_abs", "final", "max_position", "saturated", "peak")   # its state
+
     def __init__(self, samples: int = 1):
         self.steps = np.zeros(samples, dtype=np.int64)
         self.sum_sq = np.zeros((samples, 3))

@@ -102,6 +102,7 @@ class SampledLoop:
         self.x_diverged = np.full((self.S, 6), np.nan)         # the state where each diverged
         self.warned_diverged = np.zeros(self.S, dtype=bool)
         self.native = None
+        self.start = 0                             # the next block's first step
         self.partial: SampledBlock | None = None   # the steps a failing controller completed
         if native and not law.native:
             raise NativeUnavailable(f"{law!r} has no native twin; it runs in Python")
@@ -127,10 +128,14 @@ class SampledLoop:
         losses = sorted({(round(loss.at / self.h), i, loss.rotor, loss.fraction)
                          for i, d in enumerate(self.disturbances) for loss in d.rotor_losses()})
         saved = [p.model.actuator_gainprm[ids, 0].copy() for p, ids in zip(self.plants, self.rotors)]
-        start = 0
+        start = self.start        # 0, or where a restored checkpoint stopped
         try:
             with captured_warnings():     # a warning marks its sample failed; not printed
+                for step, i, rotor, fraction in losses:
+                    if step < start:      # a resumed loop: the losses it had already met
+                        self.plants[i].model.actuator_gainprm[self.rotors[i][rotor - 1], 0] *= 1 - fraction
                 while start < n_steps:
+                    self.start = start
                     if stop is not None and stop():
                         return "interrupted"
                     for step, i, rotor, fraction in losses:
@@ -156,12 +161,37 @@ class SampledLoop:
                         for i in np.flatnonzero(self.diverged_step < 0):
                             self.diverged_step[i], self.reasons[i] = start + n, singular[1]
                     start += n
+                    self.start = start
                     if (self.diverged_step >= 0).all():
                         break           # nothing left to fly
         finally:
             for plant, ids, gains in zip(self.plants, self.rotors, saved):
                 plant.model.actuator_gainprm[ids, 0] = gains
         return "completed"
+
+    def checkpoint(self) -> dict:
+        """Everything needed to go on, bit for bit, from the block boundary it stopped at (after
+        run() returned "interrupted"): each simulation's mjSTATE_INTEGRATION row and warnings,
+        every sample's verdict and metric accumulators, and the step. Plain arrays (npz-able)."""
+        return {"start": np.array(self.start), "state": self.batch.state.copy(),
+                "warning": self.batch.warning.copy(), "gains": self.gains.copy(),
+                **{f"stats.{name}": getattr(self.stats, name).copy() for name in TrackingStats.FIELDS},
+                "diverged_step": self.diverged_step.copy(), "x_diverged": self.x_diverged.copy(),
+                "warned_diverged": self.warned_diverged.copy(), "reasons": np.array(self.reasons, dtype=str)}
+
+    def restore(self, checkpoint: dict) -> None:
+        """Go on from a checkpoint of a loop over the same plants, law and disturbances. Arrays are
+        copied into the loop's own (the native step holds their addresses)."""
+        for name, target in (("state", self.batch.state), ("warning", self.batch.warning),
+                             ("diverged_step", self.diverged_step), ("x_diverged", self.x_diverged),
+                             ("warned_diverged", self.warned_diverged), ("gains", self.gains)):
+            if checkpoint[name].shape != target.shape:
+                raise ValueError(f"checkpoint {name}: shape {checkpoint[name].shape}, expected {target.shape}")
+            np.copyto(target, checkpoint[name])
+        for name in TrackingStats.FIELDS:
+            np.copyto(getattr(self.stats, name), checkpoint[f"stats.{name}"])
+        self.reasons = [str(r) for r in checkpoint["reasons"]]
+        self.start = int(checkpoint["start"])
 
     def _block(self, start: int, n: int, table: LawTable) -> SampledBlock:
         # The noise the continuous law would see at the step starts (half-step grid, even points).

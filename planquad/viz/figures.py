@@ -21,7 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from planquad.errors import LogError, PlanquadError, PlotError
+from planquad.errors import LogError, PlotError
 from planquad.files import written_atomically
 from planquad.logs.provenance import nominal_vehicle
 from planquad.logs.reader import RunLog, open_log

@@ -295,3 +295,59 @@ def test_sweep_command_on_a_local_dask_cluster_writes_the_same_table(tmp_path):
     assert (tmp_path / "local" / "results.csv").read_bytes() == (tmp_path / "cluster" / "results.csv").read_bytes()
     summary = json.loads((tmp_path / "cluster" / "summary.json").read_text())
     assert summary["engine"] == "LocalCluster(2)"
+
+
+def test_an_interrupted_sweep_resumes_to_the_table_of_an_uninterrupted_one(tmp_path):
+    """Stopped mid-shard (mid-group), checkpointed to disk, resumed: the same table, bit for bit."""
+    from planquad.experiments.sweep_outputs import read_checkpoint, write_checkpoint, write_csv
+
+    text = ("duration: 3.0\nplant: {mass: 0.5, actuator: {time_constant: 0.002}}\n"
+            "disturbances: [{type: random_force, std: [0.02, 0.02], seed: 1},"
+            " {type: rotor_loss, rotor: 1, fraction: 0.2, at: 1.5}]\n"
+            "sweep: {samples: 12, seed: 5, vary: {plant.mass: {uniform: [0.4, 0.6]},"
+            " disturbances.seed: {integers: [0, 9]}}}\n")
+    s = parse_scenario(text, source="s.yaml", defaults=default_vehicle())
+    whole = run_sweep(s, s.sweep, shard_size=5)
+    polls = {"n": 0}
+
+    def stop_after_a_while():
+        polls["n"] += 1
+        return polls["n"] > 5          # inside the second shard, between two of its blocks
+
+    cut = run_sweep(s, s.sweep, shard_size=5, stop=stop_after_a_while)
+    assert cut.checkpoint is not None and (cut.columns["status"] == "interrupted").any()
+    assert any(shard.checkpoint is not None for shard in cut.checkpoint.interrupted.values())  # mid-flight
+    assert cut.summary()["flown"] < 12
+    write_checkpoint(cut.checkpoint, tmp_path)
+    resumed = run_sweep(s, s.sweep, shard_size=5, resume=read_checkpoint(tmp_path))
+    assert resumed.checkpoint is None
+    write_csv(whole, tmp_path / "whole.csv")
+    write_csv(resumed, tmp_path / "resumed.csv")
+    assert (tmp_path / "whole.csv").read_bytes() == (tmp_path / "resumed.csv").read_bytes()
+    other = parse_scenario(text.replace("seed: 5", "seed: 6"), source="s.yaml", defaults=default_vehicle())
+    with pytest.raises(ScenarioError, match="the checkpoint is of another sweep"):
+        run_sweep(other, other.sweep, shard_size=5, resume=read_checkpoint(tmp_path))
+
+
+def test_the_sweep_command_resumes_after_sigint_to_the_same_table(tmp_path):
+    import signal
+    import time
+
+    (tmp_path / "s.yaml").write_text(BASE.replace("duration: 1.0", "duration: 4.0")
+                                     + "sweep: {samples: 300, seed: 2, vary: {plant.mass: {uniform: [0.4, 0.6]}}}\n")
+    whole = cli("sweep", tmp_path / "s.yaml", "-o", tmp_path / "whole", "--shard-size", "100")
+    assert whole.returncode == 0, whole.stderr
+    errors = open(tmp_path / "stderr.txt", "w")
+    run = subprocess.Popen([sys.executable, "-m", "planquad.cli", "sweep", tmp_path / "s.yaml", "-o",
+                            tmp_path / "cut", "--shard-size", "100"], cwd=REPO, stdout=subprocess.DEVNULL,
+                           stderr=errors)
+    deadline = time.monotonic() + 60
+    while "100/300" not in (tmp_path / "stderr.txt").read_text() and time.monotonic() < deadline:
+        time.sleep(0.05)                 # the first shard is done: the second is in flight
+    run.send_signal(signal.SIGINT)
+    assert run.wait(timeout=60) == 130
+    assert (tmp_path / "cut" / "checkpoint.npz").is_file() and "--resume" in (tmp_path / "stderr.txt").read_text()
+    resumed = cli("sweep", tmp_path / "s.yaml", "-o", tmp_path / "cut", "--shard-size", "100", "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert (tmp_path / "cut" / "results.csv").read_bytes() == (tmp_path / "whole" / "results.csv").read_bytes()
+    assert not (tmp_path / "cut" / "checkpoint.npz").exists()
