@@ -161,3 +161,29 @@ def test_model_files_that_read_outside_or_explode_are_refused_before_mujoco(tmp_
 def test_render_refuses_sizes_that_would_exhaust_memory(genuine, tmp_path, option, message):
     result = planquad("render", genuine, "-o", tmp_path / "v.mp4", "--no-progress", *option)
     assert result.returncode == 2 and message in one_line(result)
+
+
+def test_a_log_the_disk_cannot_hold_is_refused_before_any_work(tmp_path, monkeypatch):
+    import shutil
+
+    import planquad
+    import planquad.experiments.run as run
+
+    scenario = planquad.parse_scenario(SCENARIO)
+    monkeypatch.setattr(run.shutil, "disk_usage", lambda _: shutil._ntuple_diskusage(10**9, 10**9 - 1000, 1000))
+    with pytest.raises(planquad.PlanquadError, match=r"takes about 0.0003 GB and .* has 1e-06 GB free"):
+        planquad.fly(scenario, log=tmp_path / "big.mcap")
+    assert not (tmp_path / "big.mcap").exists()
+
+
+def test_a_video_cut_short_by_a_file_size_limit_is_an_error_not_a_success(genuine, tmp_path):
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (10_000, 10_000))
+
+    result = subprocess.run([sys.executable, "-m", "planquad.cli", "render", str(genuine), "-o",
+                             str(tmp_path / "v.mp4"), "--no-progress"], cwd=REPO, capture_output=True, text=True,
+                            timeout=120, preexec_fn=limit)
+    assert result.returncode == 2 and "incomplete or unreadable" in one_line(result)
+    assert not (tmp_path / "v.mp4").exists() and not list(tmp_path.glob(".*partial*"))

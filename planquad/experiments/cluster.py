@@ -32,9 +32,10 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None):
     except ImportError:
         raise ClusterUnavailable("the Dask engine needs `distributed`: pip install distributed") from None
     if scheduler is not None:
+        _check_address(scheduler)
         try:
             client = Client(scheduler, timeout=CONNECT_TIMEOUT)
-        except (OSError, TimeoutError) as error:
+        except (OSError, TimeoutError, ValueError) as error:
             raise ClusterUnavailable(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
                                      f"({error}); start one with `dask scheduler` and workers with "
                                      f"`dask worker {scheduler}`") from None
@@ -48,6 +49,15 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None):
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                       silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         yield client
+
+
+def _check_address(address: str) -> None:
+    """A scheduler address Dask can dial: [tcp:// or tls://]host:port, port 1..65535."""
+    import re
+
+    match = re.fullmatch(r"(?:(tcp|tls)://)?(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+):(\d{1,5})", address)
+    if match is None or not 1 <= int(match.group(3)) <= 65535:
+        raise ClusterUnavailable(f"--scheduler {address!r}: expected tcp://HOST:PORT (e.g. tcp://127.0.0.1:8786)")
 
 
 def gather_shards(client, function: Callable, jobs: dict[int, tuple], *, retries: int,

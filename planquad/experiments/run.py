@@ -7,6 +7,7 @@ import dataclasses
 import pathlib
 import os
 import platform
+import shutil
 import sys
 import time
 
@@ -122,6 +123,18 @@ def _open_log_path(path: pathlib.Path, overwrite: bool) -> pathlib.Path:
     return path
 
 
+LOG_BYTES_PER_STEP = 300      # measured: Case B's 20,000 steps take 5.9 MB (zstd, /tf at 100 Hz)
+
+
+def _require_room(path: pathlib.Path, n_steps: int) -> None:
+    """Refuse, before any work, a log the folder's free space cannot hold (--force tries anyway)."""
+    need, free = n_steps * LOG_BYTES_PER_STEP, shutil.disk_usage(path.parent).free
+    if need > free:
+        raise OutputError(f"{path}: a log of {n_steps} steps takes about {need / 1e9:.3g} GB and "
+                          f"{path.parent} has {free / 1e9:.3g} GB free; shorten the run, log elsewhere "
+                          f"(--log), or pass --force to try anyway")
+
+
 def _claim(path: pathlib.Path, overwrite: bool) -> None:
     """Make room for a new log at `path`: with --force an existing regular file is removed; the
     writer then creates the file exclusively (O_EXCL, O_NOFOLLOW), so two runs to one --log
@@ -190,6 +203,8 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
             raise InfeasibleReference(report.violation.message()
                                       + " (planquad check shows the margins; --force flies it anyway)")
     log_path = None if log is None else _open_log_path(pathlib.Path(log), overwrite)
+    if log_path is not None and not overwrite:
+        _require_room(log_path, scenario.n_steps)
     law = law_for(scenario, controller)
     plant = plant_for(scenario, law)
     x0 = initial_state(scenario)

@@ -113,6 +113,8 @@ def write_sample_logs(scenario, result: SweepResult, which: str, out_dir: pathli
         sample = parse_scenario(text, source=f"sample-{k}.yaml", defaults=defaults)
         run = run_loaded(sample, log_path=folder / f"sample-{k}.mcap", overwrite=force, fly_unflyable=True)
         written.append(run.log_path)
+        if run.outcome.status == "interrupted":     # one signal stops them all
+            break
     return written
 
 

@@ -111,8 +111,8 @@ class MapOf(Spec):
         return isinstance(value, dict)
 
     def check(self, value, path, problems):
-        if not self.fits(value):   # worded as pydantic worded it: the message stays as it was
-            problems.append((path, f"Input should be a valid dictionary, got {show(value)}"))
+        if not self.fits(value):
+            problems.append((path, f"expected a mapping of fields, got {show(value)}"))
             return None
         return {key: self.value.check(item, path + (key,), problems) for key, item in value.items()}
 

@@ -58,8 +58,13 @@ class SweepSpec:
         cells = math.prod(len(values) for _, values in self.grid)
         if cells > MAX_SAMPLES:      # counted before anything the size of the product is built
             raise ScenarioError(f"sweep.grid: {cells:.3g} combinations, expected at most {MAX_SAMPLES}")
-        if not 0 <= self.samples <= MAX_SAMPLES:
+        if not 0 <= self.samples <= MAX_SAMPLES or (self.vary and self.samples < 1):
             raise ScenarioError(f"sweep.samples: expected 1..{MAX_SAMPLES}, got {self.samples}")
+        if not self.vary and not self.grid:
+            raise ScenarioError("sweep: nothing varies; give `vary:` (fields and their distributions) "
+                                "or `grid:` (fields and their values)")
+        if not (isinstance(self.seed, int) and 0 <= self.seed < 2**63):
+            raise ScenarioError(f"sweep.seed: expected a whole number >= 0, got {self.seed!r}")
 
     @property
     def fields(self) -> list[str]:

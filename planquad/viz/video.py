@@ -238,6 +238,19 @@ def _label_offset(half: np.ndarray, width: int, height: int) -> np.ndarray:
     return np.array([right, -math.sin(el) * up, math.cos(el) * up])  # camera up: (0, -sin, cos)
 
 
+def _require_playable(video: pathlib.Path, out_path: pathlib.Path) -> None:
+    """Read every packet of the finished file back (no decoding): a video cut short (a file size
+    limit, a full disk: ffmpeg then dies without a word to us) is an error, not a success."""
+    import subprocess
+
+    done = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-i", str(video), "-map", "0:v",
+                           "-c", "copy", "-f", "null", "-"], capture_output=True, text=True)
+    if done.returncode != 0 or done.stderr.strip():
+        reason = (done.stderr.strip().splitlines() or ["unreadable"])[-1]
+        raise RenderError(f"{out_path}: the encoded video is incomplete or unreadable ({reason}); a file size "
+                          f"limit or a full disk? Nothing was written")
+
+
 def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: float = 30.0,
                t_start: float | None = None, t_end: float | None = None, force: bool = False,
                progress: bool = True) -> RenderResult:
@@ -288,6 +301,7 @@ def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: 
             _add_path(renderer.scene, path3, marker, radius, f"t = {times[k]:.2f} s", corner)
             writer.send(renderer.render())
         writer.close()
+        _require_playable(partial, out_path)
         done = True
     except OSError as error:  # imageio-ffmpeg reports a failed ffmpeg as OSError
         first = (str(error).splitlines() or [""])[0]  # the rest repeats ffmpeg's command line

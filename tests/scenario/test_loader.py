@@ -453,11 +453,13 @@ def test_sweep_block_defaults_and_checks():
     assert (s.sweep.samples, s.sweep.seed) == (100, 0)
     assert s.sweep.vary == (("plant.mass", "uniform", 1, 2), ("plant.arm", "normal", 0.2, 0.01))
     assert parse("sweep: {grid: {plant.arm: [0.1, 1]}}").sweep.grid == (("plant.arm", (0.1, 1.0)),)
-    assert parse("sweep: {}").sweep.vary == () and parse("{}").sweep is None
+    assert parse("{}").sweep is None
+    assert error("sweep: {}") == ("x.yaml:1: sweep: nothing varies; give `vary:` (fields and their "
+                                  "distributions) or `grid:` (fields and their values)")
     for samples in (0, 1_000_001, "true", 2.0):
         assert error(f"sweep: {{samples: {samples}}}") == (
             f"x.yaml:1: sweep.samples: expected a whole number from 1 to 1000000, got {samples}")
-    assert error("sweep: {vary: 3}") == "x.yaml:1: sweep.vary: Input should be a valid dictionary, got 3"
+    assert error("sweep: {vary: 3}") == "x.yaml:1: sweep.vary: expected a mapping of fields, got 3"
     assert error("sweep:\n  grid:\n    plant.mass: []\n    plant.arm: [x]\n") == (
         "x.yaml:3: sweep.grid.plant.mass: expected a list of numbers, got [] (and 1 more)")
     # An int too large for a float is refused, not an OverflowError.
