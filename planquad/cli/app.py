@@ -230,7 +230,8 @@ def _sweep(args: argparse.Namespace) -> int:
         raise InfeasibleReference(report.violation.message() + " (planquad check shows the margins)")
     resume = read_checkpoint(args.output) if args.resume else None
     targets = check_outputs(args.output, spec, force=args.force or args.resume)
-    with open_client(scheduler=args.scheduler, workers=args.workers) as client, stop_on_signals() as stop:
+    with stop_on_signals() as stop, open_client(scheduler=args.scheduler, workers=args.workers,
+                                                 stop=stop) as client:
         # A signal stops the sweep between blocks; what finished is written all the same.
         result = run_sweep(scenario, spec, client=client, shard_size=args.shard_size or SHARD_SIZE,
                            nthread=args.threads, progress=True, stop=stop, resume=resume)

@@ -12,18 +12,27 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
+import signal
+import socket
+import struct
+import time
 import uuid
 from typing import Callable, Iterator
 
 from planquad.errors import ClusterUnavailable
 
-CONNECT_TIMEOUT = "5s"     # a scheduler that does not answer in this long is not there
+CONNECT_TIMEOUT = 5.0      # s: a scheduler that does not connect and greet in this long is not there
+MAX_GREETING = 1 << 20     # bytes: a Dask handshake is a few hundred; more is another protocol
 
 
 @contextlib.contextmanager
-def open_client(*, scheduler: str | None = None, workers: int | None = None):
+def open_client(*, scheduler: str | None = None, workers: int | None = None,
+                stop: Callable[[], bool] | None = None):
     """A Dask Client on the scheduler at `scheduler`, or on a LocalCluster of `workers` processes
-    (one thread each) started here and shut down on exit; None when neither is asked for."""
+    (one thread each) started here and shut down on exit; None when neither is asked for.
+    Once stop() is true, the LocalCluster's workers are killed on exit rather than waited for
+    (a shard in flight would otherwise hold the shutdown for seconds)."""
     if scheduler is None and workers is None:
         yield None
         return
@@ -33,8 +42,9 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None):
         raise ClusterUnavailable("the Dask engine needs `distributed`: pip install distributed") from None
     if scheduler is not None:
         _check_address(scheduler)
+        _check_greeting(scheduler)
         try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+            client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT}s")
         except (OSError, TimeoutError, ValueError) as error:
             raise ClusterUnavailable(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
                                      f"({error}); start one with `dask scheduler` and workers with "
@@ -46,9 +56,29 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None):
         raise ClusterUnavailable(f"--workers {workers}: expected 1 or more")
     # Processes, one thread each (a shard's Batch then runs on that thread): no GIL shared
     # between shards, and a worker that dies takes one shard with it.
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
-        yield client
+    distributed_log = logging.getLogger("distributed")
+    level = distributed_log.level
+    try:
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                          silence_logs=logging.ERROR) as cluster:
+            try:
+                with Client(cluster) as client:
+                    yield client
+            finally:
+                if stop is not None and stop():
+                    _kill_workers(cluster)
+    finally:
+        distributed_log.setLevel(level)
+
+
+def _kill_workers(cluster) -> None:
+    """SIGKILL the LocalCluster's worker processes (started here, so ours to kill), with the
+    scheduler's logger (in this process) quietened: its lost-connection tracebacks are the
+    kill's own echo, not news."""
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)      # open_client restores it
+    for nanny in list(cluster.workers.values()):
+        with contextlib.suppress(Exception):        # gone already, or never started
+            os.kill(nanny.pid, signal.SIGKILL)
 
 
 def _check_address(address: str) -> None:
@@ -58,6 +88,44 @@ def _check_address(address: str) -> None:
     match = re.fullmatch(r"(?:(tcp|tls)://)?(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+):(\d{1,5})", address)
     if match is None or not 1 <= int(match.group(3)) <= 65535:
         raise ClusterUnavailable(f"--scheduler {address!r}: expected tcp://HOST:PORT (e.g. tcp://127.0.0.1:8786)")
+
+
+def _check_greeting(address: str) -> None:
+    """Connect to a tcp:// scheduler and read the length prefix of its handshake within
+    CONNECT_TIMEOUT: a port that accepts and stays silent (Dask would wait forever) or answers
+    in another protocol (an HTTP server: Dask reads "HTTP/1.1" as a 3 EiB frame) is refused
+    here. A Dask server writes its handshake first, so reading it asks nothing of the peer.
+    tls:// addresses are only connected to (the greeting is encrypted)."""
+    scheme, _, rest = address.rpartition("://")
+    host, _, port = rest.rpartition(":")
+    host = host.strip("[]")
+    deadline = time.monotonic() + CONNECT_TIMEOUT
+    where = f"--scheduler {address}"
+    try:
+        with socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT) as sock:
+            if scheme == "tls":
+                return
+            prefix = b""
+            while len(prefix) < 8:
+                sock.settimeout(max(deadline - time.monotonic(), 0.01))
+                chunk = sock.recv(8 - len(prefix))
+                if not chunk:
+                    raise ClusterUnavailable(f"{where}: the port closed the connection before "
+                                             f"greeting; is it a Dask scheduler?")
+                prefix += chunk
+    except ClusterUnavailable:
+        raise
+    except socket.timeout:
+        raise ClusterUnavailable(f"{where}: no Dask handshake within {CONNECT_TIMEOUT:g} s (the port "
+                                 f"is open but silent); start a scheduler with `dask scheduler`") from None
+    except OSError as error:
+        raise ClusterUnavailable(f"{where}: cannot reach a Dask scheduler there ({error.strerror or error}); "
+                                 f"start one with `dask scheduler` and workers with "
+                                 f"`dask worker {address}`") from None
+    (size,) = struct.unpack("<Q", prefix)
+    if not 0 < size <= MAX_GREETING:
+        raise ClusterUnavailable(f"{where}: the port answers in another protocol (its first bytes "
+                                 f"{prefix!r} are not a Dask frame); expected a Dask scheduler's address")
 
 
 def gather_shards(client, function: Callable, jobs: dict[int, tuple], *, retries: int,

@@ -255,7 +255,8 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
         for first, outcome in gather_shards(client, run, jobs, retries=retries, stop=stop):
             if outcome is None or isinstance(outcome, ShardInterrupted):
                 stopped[first] = None                  # on a cluster: the shard starts again
-                outcome = _unflown_rows(count[first], "interrupted", "interrupted")
+                shards[first] = _unflown_rows(count[first], "interrupted", "interrupted")
+                continue                               # and the bar shows only what was flown
             elif isinstance(outcome, BaseException):
                 why = f"{type(outcome).__name__}: {outcome}"
                 lost.append(f"samples {first}..{first + count[first] - 1}: {why}")

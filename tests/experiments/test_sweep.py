@@ -351,3 +351,33 @@ def test_the_sweep_command_resumes_after_sigint_to_the_same_table(tmp_path):
     assert resumed.returncode == 0, resumed.stderr
     assert (tmp_path / "cut" / "results.csv").read_bytes() == (tmp_path / "whole" / "results.csv").read_bytes()
     assert not (tmp_path / "cut" / "checkpoint.npz").exists()
+
+
+def test_ctrl_c_stops_a_dask_sweep_with_no_worker_tracebacks(tmp_path):
+    """Ctrl-C reaches the whole process group (client and workers): one line, exit 130, the
+    finished shards kept and a checkpoint written, nothing from the workers."""
+    import signal
+    import time
+
+    import re
+
+    (tmp_path / "s.yaml").write_text(BASE.replace("duration: 1.0", "duration: 150.0")
+                                     + "sweep: {samples: 40, seed: 2, vary: {plant.mass: {uniform: [0.4, 0.6]}}}\n")
+    errors = open(tmp_path / "stderr.txt", "w")
+    run = subprocess.Popen([sys.executable, "-m", "planquad.cli", "sweep", tmp_path / "s.yaml", "-o",
+                            tmp_path / "cut", "--shard-size", "2", "--workers", "2"], cwd=REPO,
+                           stdout=subprocess.DEVNULL, stderr=errors, start_new_session=True)
+
+    def flown() -> int:
+        return max(map(int, re.findall(r"\| (\d+)/40", (tmp_path / "stderr.txt").read_text())), default=0)
+
+    deadline = time.monotonic() + 90
+    while flown() < 4 and time.monotonic() < deadline:
+        time.sleep(0.05)                 # two shards done or more, two in flight on the workers
+    os.killpg(run.pid, signal.SIGINT)
+    assert run.wait(timeout=60) == 130
+    text = (tmp_path / "stderr.txt").read_text()
+    assert "interrupted by SIGINT" in text and "Traceback" not in text and "KeyboardInterrupt" not in text
+    table = read_table(tmp_path / "cut" / "results.parquet")
+    assert list(table["status"]).count("ok") >= 4 and "interrupted" in set(table["status"])
+    assert (tmp_path / "cut" / "checkpoint.npz").is_file()
