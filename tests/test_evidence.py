@@ -146,6 +146,13 @@ def test_two_runs_to_one_log_never_share_the_file(tmp_path):
     ('<!DOCTYPE m [<!ENTITY a "aaaa">]><mujoco/>', "DTD or entity"),
     ('<mujoco><asset><texture name="t" builtin="flat" width="100000" height="100000"/></asset></mujoco>',
      "expected a whole number of pixels up to 4096"),
+    ('<mujoco><size memory="20G"/></mujoco>', '<size memory="20G">: at most 1024 MiB'),
+    ('<mujoco><size nconmax="2000000000"/></mujoco>', "at most 100000"),
+    ('<mujoco><custom><numeric name="n" size="2000000000"/></custom></mujoco>', "at most 100000"),
+    ('<mujoco><asset><hfield name="h" nrow="60000" ncol="60000" size="1 1 1 1"/></asset></mujoco>',
+     "at most 16777216 samples"),
+    ('<mujoco><asset><mesh name="m" builtin="plate" params="100000 100000"/></asset></mujoco>',
+     "each parameter at most 64"),
 ])
 def test_model_files_that_read_outside_or_explode_are_refused_before_mujoco(tmp_path, model, message):
     (tmp_path / "bomb.xml").write_text(model)

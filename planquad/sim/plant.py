@@ -28,6 +28,14 @@ INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER, "RK4": mujoco.mjtInteg
 MAX_MODEL_BYTES = 10 << 20
 MAX_ELEMENTS = 10_000       # planquad's vehicle has 30; a model is not a world
 MAX_TEXTURE = 4096          # pixels per side of a builtin texture (width x height x 3 bytes)
+# What a model may ask MuJoCo to allocate or generate: far above a vehicle's needs, far
+# below a machine's memory (an hfield of 60000² floats or <size memory="20G"> otherwise
+# allocates before anything is checked; a builtin plate mesh of 100000² vertices never ends).
+MAX_ARENA_BYTES = 1 << 30   # <size memory=...>
+MAX_SIZE_COUNT = 100_000    # each count in <size> (nuserdata, nkey, nconmax, njmax, nuser_*, ...)
+MAX_NUMERIC = 100_000       # <numeric size=...>
+MAX_HFIELD = MAX_TEXTURE ** 2   # <hfield nrow x ncol> samples
+MAX_MESH_PARAM = 64         # each parameter of a builtin mesh (resolutions and sizes)
 # Elements that read other files or multiply the model at compile time: refused, so that no
 # model (a user's model_file, a log's attachment) reads outside it or compiles for minutes.
 FORBIDDEN_ELEMENTS = ("include", "replicate", "composite", "flexcomp", "plugin", "extension")
@@ -38,6 +46,8 @@ NAMED = {"body": ("vehicle",), "joint": JOINTS, "site": ROTORS, "actuator": ROTO
 def _mujoco_message(error: Exception) -> str:
     """MuJoCo's compiler error on one line, its line number first when it gives one."""
     text = " ".join(str(error).split())
+    if isinstance(error, RuntimeError):     # MuJoCo's C++ side threw (std::bad_alloc, mostly)
+        text = f"MuJoCo could not build the model ({text}; most often memory it could not allocate)"
     line = re.search(r"line (\d+)", text)
     return (f"{line.group(1)}: " if line else " ") + text
 
@@ -71,6 +81,55 @@ def check_mjcf(text: str, source: str) -> None:
             if not value.strip().isdigit() or int(value) > MAX_TEXTURE:
                 raise ModelError(f"{source}: <texture {size}=\"{value}\">: expected a whole number of pixels "
                                  f"up to {MAX_TEXTURE}")
+        _check_allocation(element, source)
+
+
+def _check_allocation(element, source: str) -> None:
+    """Refuse an element that asks MuJoCo for more memory or geometry than the MAX_* bounds."""
+    def count(name: str, limit: int, text: str | None = None) -> int:
+        text = element.attrib.get(name, "0") if text is None else text
+        try:
+            value = int(text.strip())
+        except ValueError:
+            return 0            # not a number: MuJoCo's compiler names it
+        if value > limit:
+            raise ModelError(f"{source}: <{element.tag} {name}=\"{text.strip()}\">: at most {limit} "
+                             f"in a planquad model")
+        return value
+
+    if element.tag == "size":
+        for name, text in element.attrib.items():
+            if name == "memory":
+                _check_arena(text, source)
+            else:
+                count(name, MAX_SIZE_COUNT, text)
+    elif element.tag == "numeric":
+        count("size", MAX_NUMERIC)
+    elif element.tag == "hfield":
+        rows, columns = count("nrow", MAX_HFIELD), count("ncol", MAX_HFIELD)
+        if rows * columns > MAX_HFIELD:
+            raise ModelError(f"{source}: <hfield nrow=\"{rows}\" ncol=\"{columns}\">: at most {MAX_HFIELD} "
+                             f"samples in a planquad model")
+    elif element.tag == "mesh" and "builtin" in element.attrib:
+        for text in element.attrib.get("params", "").split():
+            try:
+                big = abs(float(text)) > MAX_MESH_PARAM
+            except ValueError:
+                continue
+            if big:
+                raise ModelError(f"{source}: <mesh builtin=\"{element.attrib['builtin']}\" params=...> has "
+                                 f"{text}; each parameter at most {MAX_MESH_PARAM} in a planquad model")
+
+
+def _check_arena(text: str, source: str) -> None:
+    """<size memory="…">: bytes with an optional K/M/G/T/P/E suffix, at most MAX_ARENA_BYTES."""
+    match = re.fullmatch(r"\s*(-?\d+)\s*([KMGTPE]?)\s*", text, re.IGNORECASE)
+    if match is None:
+        return                  # MuJoCo's compiler names the malformed value
+    value = int(match.group(1)) * 1024 ** " KMGTPE".index(match.group(2).upper() or " ")
+    if value > MAX_ARENA_BYTES:
+        raise ModelError(f"{source}: <size memory=\"{text.strip()}\">: at most {MAX_ARENA_BYTES >> 20} MiB "
+                         f"in a planquad model (its own needs a few kB)")
 
 
 def load_spec(path: pathlib.Path = MODEL_PATH) -> mujoco.MjSpec:
@@ -89,7 +148,7 @@ def load_spec(path: pathlib.Path = MODEL_PATH) -> mujoco.MjSpec:
     _require_no_callback("compiling the model")
     try:
         spec = mujoco.MjSpec.from_string(text)
-    except ValueError as error:
+    except (ValueError, RuntimeError) as error:      # RuntimeError: an allocation MuJoCo could not make
         raise ModelError(f"{path}:{_mujoco_message(error)}") from None
     missing = [f"{kind} '{name}'" for kind, names in NAMED.items() for name in names
                if getattr(spec, kind)(name) is None]
@@ -102,7 +161,7 @@ def load_spec(path: pathlib.Path = MODEL_PATH) -> mujoco.MjSpec:
 def _compile(spec: mujoco.MjSpec, path: pathlib.Path) -> mujoco.MjModel:
     try:
         return spec.compile()
-    except ValueError as error:
+    except (ValueError, RuntimeError) as error:
         raise ModelError(f"{path}:{_mujoco_message(error)}") from None
 
 
@@ -214,7 +273,7 @@ def model_from_xml(xml: str, source: str) -> mujoco.MjModel:
     _require_no_callback("compiling a model")
     try:
         return mujoco.MjSpec.from_string(xml).compile()
-    except ValueError as error:
+    except (ValueError, RuntimeError) as error:
         raise ModelError(f"{source}:{_mujoco_message(error)}") from None
 
 
