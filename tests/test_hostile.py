@@ -198,3 +198,144 @@ def test_model_files_are_confined_to_mjcf_and_checked_by_mujoco(tmp_path, capsys
     assert message in err and len(err.strip().splitlines()) == 1 and not (tmp_path / "s.mcap").exists()
     if file == "bad.xml":
         assert "bad.xml:" in err and "line" in err     # MuJoCo's line, passed on
+
+
+# Log-structure mutations: the records themselves changed and the file rebuilt as valid MCAP
+# (a crafted log, not a damaged one). Only re-chunking or re-compressing keeps the log what it
+# was; any other change must be refused (2) or fail verify (1), never be certified (0).
+def _records(data: bytes):
+    import io
+
+    from mcap.reader import make_reader
+
+    reader = make_reader(io.BytesIO(data))
+    summary = reader.get_summary()
+    channels = [(c.topic, c.message_encoding, summary.schemas[c.schema_id]) for c in
+                sorted(summary.channels.values(), key=lambda c: c.id)]
+    messages = [[c.topic, m.log_time, m.publish_time, m.data]
+                for _, c, m in reader.iter_messages(log_time_order=False)]
+    attachments = [[a.name, a.media_type, a.data] for a in reader.iter_attachments()]
+    metadata = [[m.name, dict(m.metadata)] for m in reader.iter_metadata()]
+    return channels, messages, attachments, metadata
+
+
+def _rebuilt(records, *, chunk_size: int = 512 * 1024, compression: str = "zstd") -> bytes:
+    import io
+
+    from mcap.writer import CompressionType, Writer
+
+    channels, messages, attachments, metadata = records
+    out = io.BytesIO()
+    writer = Writer(out, chunk_size=chunk_size, compression=CompressionType[compression.upper()])
+    writer.start()
+    for name, media_type, data in attachments:
+        writer.add_attachment(0, 0, name, media_type, data)
+    for name, entries in metadata:
+        writer.add_metadata(name, entries)
+    ids = {}
+    for topic, encoding, schema in channels:
+        schema_id = writer.register_schema(schema.name, schema.encoding, schema.data)
+        ids.setdefault(topic, writer.register_channel(topic, encoding, schema_id))
+    for topic, log_time, publish_time, data in messages:
+        channel = ids.get(topic) or ids.setdefault(topic, writer.register_channel(topic, "json", 0))
+        writer.add_message(channel, log_time, data, publish_time)
+    writer.finish()
+    return out.getvalue()
+
+
+TOPICS = ["/planquad/step", "/tf", "/scene", "/planquad/summary"]
+NAMES = st.sampled_from(["scenario.yaml", "model.xml", "model.mjb", "files/x.csv", "../../etc/passwd",
+                         "/etc/passwd", "", "\x1b[2J", "files/../../x"])
+PAYLOAD = st.binary(max_size=64) | st.sampled_from([b"{}", b"[]", b"null", b'{"t": 1e308}'])
+MUTATION = st.one_of(
+    st.tuples(st.just("attachment"), st.integers(0, 9), st.sampled_from(["drop", "rename", "replace",
+                                                                          "duplicate"]), NAMES, PAYLOAD),
+    st.tuples(st.just("metadata"), st.sampled_from(["scenario", "model.mass", "model.arm", "planquad",
+                                                    "extra"]), st.text(max_size=12)),
+    st.tuples(st.just("channel"), st.integers(0, 3), st.sampled_from(TOPICS + ["/evil", ""])),
+    st.tuples(st.just("message"), st.sampled_from(TOPICS), st.floats(0, 1),
+              st.sampled_from(["drop", "duplicate", "replace", "later", "extra"]), PAYLOAD),
+    st.tuples(st.just("summary"), st.sampled_from(["outcome", "reason", "max_position_error", "steps",
+                                                   "law", "new"]),
+              st.one_of(st.none(), st.integers(), st.floats(), st.text(max_size=8))),
+)
+
+
+def _mutate(records, mutation):
+    import copy
+
+    import orjson
+
+    channels, messages, attachments, metadata = copy.deepcopy(records)
+    kind = mutation[0]
+    if kind == "attachment":
+        _, i, action, name, payload = mutation
+        i %= len(attachments)
+        if action == "drop":
+            del attachments[i]
+        elif action == "rename":
+            attachments[i][0] = name
+        elif action == "replace":
+            attachments[i][2] = payload
+        else:
+            attachments.append([name, "application/octet-stream", payload])
+    elif kind == "metadata":
+        _, key, value = mutation
+        metadata[0][1][key] = value
+    elif kind == "channel":
+        _, i, topic = mutation
+        old = channels[i][0]
+        channels[i] = (topic, *channels[i][1:])
+        for message in messages:
+            message[0] = topic if message[0] == old else message[0]
+    elif kind == "message":
+        _, topic, where, action, payload = mutation
+        on_topic = [k for k, m in enumerate(messages) if m[0] == topic]
+        k = on_topic[int(where * (len(on_topic) - 1))]
+        if action == "drop":
+            del messages[k]
+        elif action == "duplicate":
+            messages.insert(k, list(messages[k]))
+        elif action == "replace":
+            messages[k][3] = payload
+        elif action == "later":
+            messages[k][1] += 1
+        else:
+            messages.append(["/evil", messages[k][1], messages[k][2], payload])
+    else:
+        _, key, value = mutation
+        k = next(k for k, m in enumerate(messages) if m[0] == "/planquad/summary")
+        summary = orjson.loads(messages[k][3])
+        summary[key] = value
+        messages[k][3] = orjson.dumps(summary)
+    return channels, messages, attachments, metadata
+
+
+@pytest.fixture(scope="module")
+def good_records(good_log):
+    return _records(good_log)
+
+
+@settings(max_examples=FUZZ_EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
+@given(chunk_size=st.sampled_from([300, 4096, 1 << 20]), compression=st.sampled_from(["none", "zstd"]))
+def test_a_rechunked_log_is_the_same_log_and_verifies(chunk_size, compression, good_records,
+                                                      tmp_path_factory, capsys):
+    path = tmp_path_factory.mktemp("rechunked") / "s.mcap"
+    path.write_bytes(_rebuilt(good_records, chunk_size=chunk_size, compression=compression))
+    assert main(["replay", str(path), "--verify"]) == 0, capsys.readouterr().err
+
+
+@settings(max_examples=FUZZ_EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
+@given(mutation=MUTATION, chunk_size=st.sampled_from([300, 1 << 20]))
+def test_a_log_with_changed_records_is_never_certified(mutation, chunk_size, good_records,
+                                                       tmp_path_factory, capsys):
+    changed = _mutate(good_records, mutation)
+    data = _rebuilt(changed, chunk_size=chunk_size)
+    if data == _rebuilt(good_records, chunk_size=chunk_size):
+        return                          # the mutation changed nothing (a value set to itself)
+    path = tmp_path_factory.mktemp("forged") / "s.mcap"
+    path.write_bytes(data)
+    code = main(["replay", str(path), "--verify"])
+    err = capsys.readouterr().err
+    assert code in (1, 2), f"{mutation} was certified"
+    assert "Traceback" not in err and err.startswith("planquad:") and len(err.strip().splitlines()) == 1

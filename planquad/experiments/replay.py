@@ -20,7 +20,7 @@ from planquad.errors import LogError, VerifyFailed
 from planquad.logs.provenance import nominal_vehicle, run_metadata, written_by
 from planquad.logs.reader import RunLog
 from planquad.sim.records import STEP_FIELDS, StepBlock
-from planquad.version import __version__
+from planquad.version import RELEASES, __version__
 
 
 def first_difference(logged: StepBlock, replayed: StepBlock) -> str | None:
@@ -75,11 +75,15 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
         text = log.attachments["scenario.yaml"].decode("utf-8")
     except UnicodeDecodeError:
         raise LogError(f"{path}: its scenario.yaml attachment is not UTF-8 text") from None
+    if written_by(log) not in RELEASES:
+        raise LogError(f"{path}: the log says planquad {_printable(written_by(log))} wrote it, which is no "
+                       f"release of planquad ({', '.join(RELEASES)}); cannot verify a log that misstates "
+                       f"its writer")
     nominal = nominal_vehicle(log) or default_vehicle()
     summary = log.summary or {}
     with tempfile.TemporaryDirectory() as folder:
         _unpack_files(path, log, pathlib.Path(folder))
-        _require_carried(path, text, pathlib.Path(folder))
+        carried = _require_carried(path, text, pathlib.Path(folder))
         # Named as the run named it: a scenario without `name:` takes its file's stem.
         stem = run_metadata(log).get("scenario", "")
         stem = stem if re.fullmatch(r"[^/\\\s]{1,200}", stem) and stem not in (".", "..") else "scenario"
@@ -106,6 +110,17 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
         disturbances=scenario.disturbances, native={"native": True, "python": False}.get(summary.get("law")))
     replayed = StepBlock.concat(blocks) if blocks else log.steps.head(0)
     complete = summary.get("outcome") in ("completed", "diverged")
+    if log.summary is None and log.finished:
+        raise VerifyFailed(f"{path}: not reproduced: the log was finished (its MCAP footer is written) but "
+                           f"holds no summary; planquad writes the summary before it finishes a log, so "
+                           f"records were removed")
+    if log.summary is not None and not complete and not (
+            summary.get("outcome") == "interrupted"
+            and re.fullmatch(r"interrupted by SIG[A-Z]{2,8}", str(summary.get("reason")))):
+        # A summary cut short is one a signal ended; any other outcome is one planquad never writes.
+        raise VerifyFailed(f"{path}: not reproduced: summary.outcome {_printable(repr(summary.get('outcome')))} "
+                           f"with reason {_printable(repr(summary.get('reason')))} is not an outcome planquad "
+                           f"writes (completed, diverged, or interrupted by a signal)")
     if not complete:
         # Cut short (interrupted, killed, truncated): check the prefix the log holds.
         replayed = replayed.head(min(len(replayed), len(log.steps)))
@@ -119,6 +134,9 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
                                wall=0.0)
         derived = orjson.loads(orjson.dumps(derived, option=orjson.OPT_SERIALIZE_NUMPY))   # as the log holds it
         difference = _summary_difference(log.summary, derived, same_version=written_by(log) == __version__)
+    whole = difference is None and written_by(log) == __version__
+    if whole:
+        difference = _records_difference(path, log, scenario, plant, law, replayed, text, carried)
     if difference is not None:
         writer = written_by(log)
         older = (f" (the log was written by planquad {writer}; this is planquad {__version__}, whose "
@@ -126,8 +144,53 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
                  if writer != __version__ else "")
         raise VerifyFailed(f"{path}: not reproduced: {difference}{older}{_source_changed(summary, law)}")
     proved = "its summary re-derived, " if log.summary is not None else "no summary (cut short), "
+    rest = ("every other record equal to " + ("the log this run writes" if log.summary is not None else
+                                              "the start of the log this run writes") if whole else
+            f"its other records not re-derived (written by planquad {written_by(log)})")
     return (f"{path}: verified: all {len(log.steps)} logged steps reproduced bit for bit, {proved}"
-            f"its model rebuilt from its scenario")
+            f"its model rebuilt from its scenario, {rest}")
+
+
+def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, replayed: StepBlock,
+                        text: str, carried: set[str]) -> str | None:
+    """Write the log a run of `scenario` gives (the replayed steps, the log's own summary once it
+    is proved, its scenario text and carried files, its recorded library versions) and compare
+    the two record by record: every channel, message, attachment and metadata entry the given
+    log holds must be one planquad writes there. A log cut short (no summary) must hold, on each
+    topic, the first messages the run writes there. The first difference, else None."""
+    from planquad.experiments.run import log_writer
+    from planquad.logs.reader import log_digest
+
+    meta = run_metadata(log)
+    environment = {key: meta.get(key, "") for key in ("mujoco", "numpy", "python")}
+    files = {name: log.attachments[name] for name in carried}
+    with tempfile.TemporaryDirectory() as folder:
+        expected_path = pathlib.Path(folder, "expected.mcap")
+        with log_writer(expected_path, scenario, plant, law, text=text, files=files,
+                        environment=environment, exclusive=True) as writer:
+            for i in range(0, len(replayed), 16384):
+                writer.write_block(replayed.slice(i, i + 16384))
+            if log.summary is not None:
+                writer.write_summary(log.summary)
+        given = log_digest(path)
+        cut = log.summary is None
+        expected = log_digest(expected_path, prefix={t: n for t, (n, _) in given["messages"].items()} if cut
+                              else None)
+    for kind, what in (("attachments", "attachment"), ("metadata", "metadata record"), ("channels", "channel")):
+        for name in sorted(set(given[kind]) | set(expected[kind])):
+            if name not in expected[kind]:
+                return f"it holds a {what} planquad does not write: {_printable(name)}"
+            if name not in given[kind]:
+                return f"its {what} {_printable(name)} is missing"
+            if given[kind][name] != expected[kind][name]:
+                return f"its {what} {_printable(name)} differs from the one this run writes"
+    for topic in sorted(set(given["messages"]) | set(expected["messages"])):
+        (n, digest), (m, wanted) = given["messages"].get(topic, (0, "")), expected["messages"].get(topic, (0, ""))
+        more = n > m if cut else n != m
+        if more or (digest != wanted and n > 0):
+            return (f"its {_printable(topic)} messages ({n}) are not those its steps give ({m}"
+                    f"{', other contents' if not more else ''})")
+    return None
 
 
 def _stats_of(steps: StepBlock):
@@ -153,21 +216,23 @@ def _unpack_files(path: pathlib.Path, log: RunLog, folder: pathlib.Path) -> None
         target.write_bytes(data)
 
 
-def _require_carried(path: pathlib.Path, text: str, folder: pathlib.Path) -> None:
+def _require_carried(path: pathlib.Path, text: str, folder: pathlib.Path) -> set[str]:
     """Every file the attached scenario names must be one the log carries: a plain relative
-    name under `folder` (an absolute path or .. would read the replaying machine's files)."""
+    name under `folder` (an absolute path or .. would read the replaying machine's files).
+    The attachment names (files/<name>) of the files it names."""
     from planquad.scenario.yaml_lines import read_yaml
 
     try:
         doc = read_yaml(text) or {}
     except Exception:
-        return                           # parse_scenario reports it, with the line
+        return set()                     # parse_scenario reports it, with the line
     if not isinstance(doc, dict):
-        return
+        return set()
     trajectory = doc.get("trajectory")
     named = [("trajectory.file", trajectory.get("file"))] if isinstance(trajectory, dict) and \
         trajectory.get("type") == "csv" else []
     named.append(("model_file", doc.get("model_file")))
+    carried = set()
     for field, value in named:
         if value is None:
             continue
@@ -177,6 +242,8 @@ def _require_carried(path: pathlib.Path, text: str, folder: pathlib.Path) -> Non
         if not inside:
             raise LogError(f"{path}: its scenario's {field} names {_printable(str(value))}, which the log "
                            f"does not carry (files/<name>); a log replays from its own attachments only")
+        carried.add("files/" + "/".join(relative.parts))
+    return carried
 
 
 def _printable(text: str, limit: int = 80, *, quote: bool = True) -> str:
@@ -194,16 +261,26 @@ def _summary_difference(logged: dict, derived: dict, *, same_version: bool) -> s
     for key in sorted(set(logged) | set(derived)):
         if key in skip or (not same_version and key not in logged):
             continue
-        found = _first_unequal(logged.get(key), derived.get(key), f"summary.{key}")
+        found = _first_unequal(logged.get(key, _ABSENT), derived.get(key, _ABSENT), f"summary.{key}")
         if found:
             return found
     return None
 
 
+class _Absent:
+    """A field one side does not have (not None: a null field is still a field)."""
+
+    def __repr__(self) -> str:
+        return "nothing"
+
+
+_ABSENT = _Absent()
+
+
 def _first_unequal(a, b, where: str) -> str | None:
     if isinstance(a, dict) and isinstance(b, dict):
         for key in sorted(set(a) | set(b)):
-            found = _first_unequal(a.get(key), b.get(key), f"{where}.{key}")
+            found = _first_unequal(a.get(key, _ABSENT), b.get(key, _ABSENT), f"{where}.{key}")
             if found:
                 return found
         return None

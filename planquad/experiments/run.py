@@ -244,16 +244,24 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
 
 
 def _log_writer(path: pathlib.Path, scenario: Scenario, plant, law) -> RunLogWriter:
+    text, files = attachable(scenario)
+    environment = {"mujoco": mujoco.__version__, "numpy": np.__version__, "python": platform.python_version()}
+    return log_writer(path, scenario, plant, law, text=text, files=files, environment=environment,
+                      exclusive=True)
+
+
+def log_writer(path: pathlib.Path, scenario: Scenario, plant, law, *, text: str, files: dict[str, bytes],
+               environment: dict[str, str], exclusive: bool) -> RunLogWriter:
+    """The writer of the log of `scenario` flown on `plant` by `law`: `text` and `files` the
+    scenario as attached, `environment` the mujoco/numpy/python versions it records
+    (replay's verify writes the log a run would have written, to compare it with the one given)."""
     t_path = np.linspace(0.0, scenario.duration, REFERENCE_PATH_POINTS)
     with np.errstate(all="ignore"):
         path_xz = np.nan_to_num(scenario.trajectory.flat(t_path, 0)[..., 0])
-    metadata = {"planquad": __version__, "mujoco": mujoco.__version__,
-                "numpy": np.__version__, "python": platform.python_version(),
-                "scenario": scenario.name,
+    metadata = {"planquad": __version__, **environment, "scenario": scenario.name,
                 # The nominal model as resolved (MJCF defaults filled in), for replay.
                 **vehicle_metadata(scenario.model)}
-    text, files = attachable(scenario)
-    return RunLogWriter(path, exclusive=True, scenario_name=scenario.name, scenario_text=text,
+    return RunLogWriter(path, exclusive=exclusive, scenario_name=scenario.name, scenario_text=text,
                         model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
                         arm=scenario.plant.arm, metadata=metadata, attachments=files,
                         signal_names=law.signal_names)

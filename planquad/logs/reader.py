@@ -32,6 +32,7 @@ class RunLog:
     attachments: dict[str, bytes]
     metadata: dict[str, dict[str, str]]
     signal_names: tuple[str, ...] = ()
+    finished: bool = False      # the file ends with MCAP's closing magic: its writer finished it
 
     def signal(self, name: str) -> np.ndarray:
         """One of the controller's logged values over the steps. Shape (n,)."""
@@ -150,8 +151,53 @@ def read_log(path) -> RunLog:
         columns[name] = flat[:, at:at + _WIDTH[name]].reshape(n, *shape)
         at += _WIDTH[name]
     steps = StepBlock(**columns, signals=None if signal_names is None else signal_rows.array(n))
-    return RunLog(steps=steps, summary=summary, attachments=attachments, metadata=metadata,
+    return RunLog(steps=steps, summary=summary, attachments=attachments, metadata=metadata, finished=complete,
                   signal_names=signal_names or ())
+
+
+def log_digest(path, prefix: dict[str, int] | None = None) -> dict[str, dict]:
+    """Everything a log holds, as digests (bounded like read_log): "channels" {topic: sorted
+    (message encoding, schema name, schema encoding, schema SHA-256) declared for it},
+    "messages" {topic: (count, SHA-256 over each message's log time, publish time and data)},
+    "attachments" {name: (media type, SHA-256)}, "metadata" {name: entries}. Two logs with
+    equal digests hold the same records, however they are chunked or compressed. With
+    `prefix` {topic: n}, a topic's hash covers only its first n messages (its count stays whole):
+    the digest a log cut short after n messages would have."""
+    import hashlib
+
+    from mcap.records import Schema
+
+    schemas, channels, topics, declared = {}, {}, {}, {}
+    digest = {"channels": declared, "messages": {}, "attachments": {}, "metadata": {}}
+    hashes = {}
+    with open(os.fspath(path), "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        f.seek(-len(MAGIC), os.SEEK_END)
+        complete = size > 2 * len(MAGIC) and f.read() == MAGIC
+        f.seek(0)
+        for record in _records(f, complete, path):
+            if isinstance(record, Schema):
+                schemas[record.id] = (record.name, record.encoding, hashlib.sha256(record.data).hexdigest())
+            elif isinstance(record, Channel):
+                channels[record.id] = record.topic
+                entry = (record.message_encoding, *schemas.get(record.schema_id, ("", "", "")))
+                declared.setdefault(record.topic, set()).add(entry)
+            elif isinstance(record, Message):
+                topic = channels.get(record.channel_id, f"<undeclared channel {record.channel_id}>")
+                if topic not in hashes:
+                    hashes[topic], topics[topic] = hashlib.sha256(), 0
+                topics[topic] += 1
+                if prefix is not None and topics[topic] > prefix.get(topic, 0):
+                    continue
+                hashes[topic].update(b"%d %d %d:" % (record.log_time, record.publish_time, len(record.data)))
+                hashes[topic].update(record.data)
+            elif isinstance(record, Attachment):
+                digest["attachments"][record.name] = (record.media_type, hashlib.sha256(record.data).hexdigest())
+            elif isinstance(record, Metadata):
+                digest["metadata"][record.name] = dict(record.metadata)
+    digest["channels"] = {topic: sorted(entries) for topic, entries in declared.items()}
+    digest["messages"] = {topic: (topics[topic], hashes[topic].hexdigest()) for topic in topics}
+    return digest
 
 
 def _step_row(step) -> list:

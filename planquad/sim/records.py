@@ -83,5 +83,9 @@ class StepBlock:
 
     def head(self, k: int) -> StepBlock:
         """The first k steps (views, not copies)."""
-        return StepBlock(**{f: getattr(self, f)[:k] for f in STEP_FIELDS},
-                         signals=None if self.signals is None else self.signals[:k])
+        return self.slice(0, k)
+
+    def slice(self, start: int, stop: int) -> StepBlock:
+        """Steps start..stop-1 (views, not copies)."""
+        return StepBlock(**{f: getattr(self, f)[start:stop] for f in STEP_FIELDS},
+                         signals=None if self.signals is None else self.signals[start:stop])

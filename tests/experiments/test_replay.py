@@ -35,14 +35,26 @@ def case_log(tmp_path_factory) -> pathlib.Path:
     return log
 
 
-def _rewrite(source: pathlib.Path, target: pathlib.Path, change) -> None:
+def _reference_path() -> np.ndarray:
+    """The reference line SCENARIO's log draws in /scene, as `planquad run` samples it."""
+    from planquad.experiments.run import REFERENCE_PATH_POINTS
+    from planquad.sim.plant import default_vehicle
+    from planquad.scenario.loader import parse_scenario
+
+    scenario = parse_scenario(SCENARIO, source="small_b.yaml", defaults=default_vehicle())
+    t = np.linspace(0.0, scenario.duration, REFERENCE_PATH_POINTS)
+    return scenario.trajectory.flat(t, 0)[..., 0]
+
+
+def _rewrite(source: pathlib.Path, target: pathlib.Path, change, reference_path=None, arm=1.01) -> None:
     """Copy a log through the writer, letting `change` edit the steps."""
     log = read_log(source)
     with RunLogWriter(target, scenario_name=log.metadata["planquad"]["scenario"],
                       scenario_text=log.attachments["scenario.yaml"].decode(),
                       model_xml=log.attachments["model.xml"].decode(),
-                      model_mjb=log.attachments["model.mjb"], reference_path=np.zeros((2, 2)),
-                      arm=1.0, metadata={k: v for k, v in log.metadata["planquad"].items()
+                      model_mjb=log.attachments["model.mjb"],
+                      reference_path=_reference_path() if reference_path is None else reference_path,
+                      arm=arm, metadata={k: v for k, v in log.metadata["planquad"].items()
                                          if k != "scenario"}) as writer:
         writer.write_block(change(log.steps))
         writer.write_summary(log.summary)
@@ -75,7 +87,15 @@ def test_verify_names_the_first_altered_value(case_log, tmp_path):
 
 def test_verify_of_an_unaltered_copy_passes(case_log, tmp_path):
     _rewrite(case_log, tmp_path / "copy.mcap", lambda steps: steps)
-    assert planquad("replay", tmp_path / "copy.mcap", "--verify").returncode == 0
+    result = planquad("replay", tmp_path / "copy.mcap", "--verify")
+    assert result.returncode == 0, result.stderr
+    assert "every other record equal to the log this run writes" in result.stdout
+
+
+def test_a_copy_drawing_another_reference_fails_verify_naming_the_channel(case_log, tmp_path):
+    _rewrite(case_log, tmp_path / "copy.mcap", lambda steps: steps, reference_path=np.zeros((2, 2)))
+    result = planquad("replay", tmp_path / "copy.mcap", "--verify")
+    assert result.returncode == 1 and "its '/scene' messages (1) are not those its steps give" in result.stderr
 
 
 def test_truncated_log_reports_the_recovered_steps_and_verifies_them(case_log, tmp_path):
