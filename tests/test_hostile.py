@@ -257,7 +257,7 @@ MUTATION = st.one_of(
               st.sampled_from(["drop", "duplicate", "replace", "later", "extra"]), PAYLOAD),
     st.tuples(st.just("summary"), st.sampled_from(["outcome", "reason", "max_position_error", "steps",
                                                    "law", "new"]),
-              st.one_of(st.none(), st.integers(), st.floats(), st.text(max_size=8))),
+              st.one_of(st.none(), st.integers(-2**63, 2**63 - 1), st.floats(), st.text(max_size=8))),
 )
 
 

@@ -23,7 +23,22 @@ from planquad.vehicle.dynamics import jacobians
 def law_for(scenario: Scenario, controller=None):
     """The scenario's law: the paper's by default, one of its options, or a user's controller
     (`controller`, an object of planquad.controllers.protocol; or the scenario's
-    `controller: {type: python, factory}`, built here by factory(scenario, **params))."""
+    `controller: {type: python, factory}`, built here by factory(scenario, **params)); run as a
+    flight computer (planquad.avionics) when the scenario sets a rate, a delay, sensors or an
+    estimator."""
+    law = _law(scenario, controller)
+    board = scenario.flight_computer
+    if board is None:
+        return law
+    from planquad.avionics.flight_computer import FlightComputer
+
+    # The discrete design's gains on the commands in flight (the built-in law only).
+    discrete = controller is None and scenario.controller.type == "tracking" and scenario.controller.gain == "discrete"
+    return FlightComputer(law, board, timestep=scenario.timestep, sensors=scenario.sensors,
+                          past_gains=law.gains if discrete else None)
+
+
+def _law(scenario: Scenario, controller=None):
     options = scenario.controller
     if controller is not None or options.type == "python":
         return python_law_for(scenario, controller)
@@ -32,6 +47,11 @@ def law_for(scenario: Scenario, controller=None):
         if options.gain == "frozen":
             gains = GainSchedule(scenario.trajectory, scenario.model, scenario.weights,
                                  spacing=scenario.gain_spacing, integral=options.integral)
+        elif options.gain == "discrete":
+            from planquad.controllers.discrete import DiscreteGains
+            period = scenario.timestep * (scenario.flight_computer.divisor)
+            gains = DiscreteGains(scenario.trajectory, scenario.model, scenario.weights, period=period,
+                                  delay=scenario.controller.delay, spacing=scenario.gain_spacing)
         elif options.gain == "hover":
             hover = np.zeros((1, 6))
             A, B = jacobians(hover, np.array([[scenario.model.mass * scenario.model.gravity, 0.0]]),

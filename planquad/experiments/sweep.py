@@ -38,11 +38,12 @@ def sample_overrides(scenario, fields: list[str], row: np.ndarray, index: int) -
             if not (value == int(value) and value >= 0):
                 raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected a whole "
                                     f"number >= 0")
-            seeded = [i for i, d in enumerate(scenario.disturbances.items) if hasattr(d, "seed")]
+            seeded = [f"disturbances[{i}].seed" for i, d in enumerate(scenario.disturbances.items)
+                      if hasattr(d, "seed")] + [f"sensors.{name}.seed" for name in scenario.sensors.channels()]
             if not seeded:
-                raise ScenarioError(f"sweep: {field} needs a random_force or sensor_noise disturbance "
-                                    f"in the scenario")
-            overrides.update({f"disturbances[{i}].seed": int(value) for i in seeded})
+                raise ScenarioError(f"sweep: {field} needs a seeded disturbance (random_force, white_force, "
+                                    f"sensor_noise, dryden) or sensors in the scenario")
+            overrides.update({path: int(value) for path in seeded})
         elif field in PLANT_FIELDS and not (math.isfinite(value) and value > 0):
             raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected > 0 "
                                 f"(narrow the distribution)")
@@ -111,7 +112,9 @@ def _flight_key(sample) -> str:
     """What decides a sample's law, start and length: samples with equal keys share a batch."""
     return repr((sample.trajectory, sample.model, sample.feedback, sample.controller, sample.weights,
                  sample.gain_spacing, sample.duration, sample.timestep, sample.integrator,
-                 sample.initial_state, sample.abort_position_error))
+                 sample.initial_state, sample.abort_position_error, sample.estimator,
+                 # the sensors' channels and rates are the flight computer's design; σ, biases, seeds per sample
+                 tuple((name, c.rate) for name, c in sample.sensors.channels().items())))
 
 
 def _fly_together(samples: list, nthread: int, controller, stop, on_steps, restored: dict | None = None):
@@ -124,7 +127,8 @@ def _fly_together(samples: list, nthread: int, controller, stop, on_steps, resto
     law = law_for(first, controller)
     loop = SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law, initial_state(first),
                        max_position_error=first.abort_position_error,
-                       disturbances=[s.disturbances for s in samples], nthread=nthread, record=False)
+                       disturbances=[s.disturbances for s in samples], nthread=nthread, record=False,
+                       sensors=[s.sensors for s in samples])
     if restored is not None:
         loop.restore(restored)
 

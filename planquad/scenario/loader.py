@@ -8,9 +8,12 @@ taken from the YAML node marks.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import pathlib
 
+from planquad.avionics.estimator import EstimatorOptions
+from planquad.avionics.sensors import Channel, Sensors
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import ScenarioError
@@ -24,12 +27,13 @@ from planquad.scenario.schema import INTEGRAL_WEIGHTS, SCENARIO, SWEEP, Fields, 
 from planquad.scenario.schema import TRAJECTORY_TYPES  # noqa: F401 (importable from here, as before)
 from planquad.scenario.sweep_spec import SweepSpec
 from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, read_yaml  # noqa: F401 (read_yaml: public here)
-from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, Wind
+from planquad.sim.turbulence import Dryden
+from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, WhiteForce, Wind
 from planquad.vehicle.params import Actuator, Vehicle
 
 MAX_STEPS = 10**9
 _TRAJECTORIES = {"hover": Hover, "circle": Circle, "figure_eight": FigureEight}
-_DISTURBANCES = {"wind": Wind, "gust": Gust, "random_force": RandomForce,
+_DISTURBANCES = {"wind": Wind, "gust": Gust, "random_force": RandomForce, "white_force": WhiteForce, "dryden": Dryden,
                  "sensor_noise": SensorNoise, "rotor_loss": RotorLoss}
 
 
@@ -71,6 +75,69 @@ def _check_steps(spec: Fields, source: str, lines: dict[tuple, int]) -> None:
     else:
         return
     raise _problem(source, where, blame, problem)
+
+
+def _whole_steps(value: float, timestep: float) -> bool:
+    ratio = value / timestep
+    return abs(ratio - round(ratio)) <= 1e-9 * max(ratio, 1.0)
+
+
+def _rate_problem(rate: float, timestep: float) -> str | None:
+    """Why a rate (Hz) cannot be a sensor's or the controller's: the physics rate must divide by it."""
+    physics = 1.0 / timestep
+    if rate > physics * (1 + 1e-9):
+        return f"expected at most the physics rate {physics:g} Hz (timestep {timestep:g} s), got {rate:g} Hz"
+    if not _whole_steps(1.0 / rate, timestep):
+        near = sorted({physics / max(1, math.floor(physics / rate)), physics / math.ceil(physics / rate)})
+        return (f"expected a rate the physics rate {physics:g} Hz divides by (e.g. "
+                f"{' or '.join(f'{r:g}' for r in near)} Hz), got {rate:g} Hz")
+    return None
+
+
+def _flight_computer(spec: Fields, source: str, lines: dict) -> tuple[Sensors, EstimatorOptions | None, str]:
+    """The sensors, the estimator and the sampling the flight computer implies, each checked
+    against the physics step: rates the physics rate divides by, delays of whole steps."""
+    h, controller = spec["timestep"], spec["controller"]
+
+    def fail(path: tuple, message: str) -> ScenarioError:
+        return _problem(source, lines.get(path, lines.get(path[:1], 1)), path, message)
+
+    if controller["rate"] is not None and (why := _rate_problem(controller["rate"], h)):
+        raise fail(("controller", "rate"), why)
+    if not _whole_steps(controller["delay"], h):
+        raise fail(("controller", "delay"), f"expected whole physics steps of {h:g} s, got "
+                                            f"{controller['delay']!r} s ({controller['delay'] / h:.6g} steps)")
+    channels = {}
+    for name, channel in (spec["sensors"] or {}).items():
+        if channel is None:
+            continue
+        if channel["rate"] is not None and (why := _rate_problem(channel["rate"], h)):
+            raise fail(("sensors", name, "rate"), why)
+        channels[name] = Channel(**channel)
+    sensors = Sensors(**channels)
+    estimator = None
+    if spec["estimator"] is not None:
+        if not sensors:
+            raise fail(("estimator",), "an estimator needs sensors to fuse: add a sensors: block "
+                                       "(position, attitude, rate)")
+        estimator = EstimatorOptions(**spec["estimator"])
+    if controller["gain"] == "discrete":
+        for option in ("integral", "adaptation", "lag_compensation"):
+            if controller[option] is not False:
+                raise fail(("controller", option), "not with gain: discrete (the discrete design has no "
+                                                   "integral, adaptation or lag compensation yet)")
+        if controller["feedback"] != "lqr":
+            raise fail(("controller", "gain"), "gain: discrete needs feedback: lqr")
+    on_board = (controller["rate"] is not None or controller["delay"] > 0 or bool(sensors)
+                or estimator is not None or controller["gain"] == "discrete")
+    sampling = controller["sampling"]
+    if on_board:
+        if "sampling" in controller.keys_given and sampling == "continuous":
+            raise fail(("controller", "sampling"), "a flight computer (controller.rate, controller.delay, "
+                                                   "gain: discrete, sensors, estimator) holds its command over "
+                                                   "physics steps: set sampling: step, or leave it out")
+        sampling = "step"
+    return sensors, estimator, sampling
 
 
 def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
@@ -122,7 +189,7 @@ TRACKING_OPTIONS = ("feedback", "feedforward", "gain", "Qf", "lag_compensation",
                     "Q", "R", "gain_spacing")
 
 
-def _controller_options(controller: Fields, lag, source: str, lines: dict) -> ControllerOptions:
+def _controller_options(controller: Fields, lag, source: str, lines: dict, sampling: str) -> ControllerOptions:
     """The `controller:` block as options, its kind's consistency checked."""
     def problem(field: str, message: str) -> ScenarioError:
         return _problem(source, lines.get(("controller", field), lines.get(("controller",), 1)),
@@ -136,7 +203,8 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict) -> Co
             raise problem(foreign[0], "an option of the built-in law (type: tracking), not of a python "
                                       "controller: pass it to your factory in params")
         return ControllerOptions(type="python", factory=controller["factory"],
-                                 params=dict(controller["params"]), sampling=controller["sampling"])
+                                 params=dict(controller["params"]), sampling=sampling,
+                                 rate=controller["rate"], delay=controller["delay"])
     for field in ("factory", "params"):
         if field in controller.keys_given:
             raise problem(field, "only for a python controller (type: python)")
@@ -144,7 +212,7 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict) -> Co
         feedforward=controller["feedforward"], gain=controller["gain"], Qf=controller["Qf"],
         lag_compensation=_lag(controller["lag_compensation"], lag, source, lines),
         integral=_integral(controller["integral"]), adaptation=_adaptation(controller["adaptation"]),
-        sampling=controller["sampling"])
+        sampling=sampling, rate=controller["rate"], delay=controller["delay"])
 
 
 def _show_params(params) -> str:
@@ -201,10 +269,12 @@ def sweep_spec_from(block, *, source: str) -> SweepSpec:
     return _sweep(fields, source, {})
 
 
-def _disturbances(items: tuple[Fields, ...]) -> Disturbances:
+def _disturbances(items: tuple[Fields, ...], timestep: float) -> Disturbances:
     """The validated `disturbances:` list as Disturbances, each by its type."""
     def build(item):
         settings = {key: value for key, value in item.items() if key != "type"}
+        if settings.get("hold", 0) is None:    # white_force: a draw per physics step
+            settings["hold"] = timestep
         if "rotor" in settings:   # checked as a number (1 or 2), used as an index
             settings["rotor"] = int(settings["rotor"])
         return _DISTURBANCES[item["type"]](**settings)
@@ -244,6 +314,7 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     model = dataclasses.replace(defaults, **spec["model"].given())
     plant = dataclasses.replace(model, **spec["plant"].given(without={"actuator"}))
     lag, controller = spec["plant"]["actuator"], spec["controller"]
+    sensors, estimator, sampling = _flight_computer(spec, source, lines)
     return Scenario(
         name=name, description=spec["description"], duration=spec["duration"],
         timestep=spec["timestep"], integrator=spec["integrator"],
@@ -251,13 +322,14 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         model=model, plant=plant,
         actuator=None if lag is None else Actuator(**lag),
         feedback=controller["feedback"],
-        controller=_controller_options(controller, lag, source, lines),
+        controller=_controller_options(controller, lag, source, lines, sampling),
+        sensors=sensors, estimator=estimator,
         weights=LqrWeights(Q=controller["Q"], R=controller["R"]),
         gain_spacing=controller["gain_spacing"], initial_state=spec["initial_state"],
         abort_position_error=spec["abort"]["position_error"],
         log=pathlib.Path(spec["log"] if spec["log"] is not None else f"logs/{name}.mcap"),
         source=source, text=text, path=path, sweep=_sweep(spec["sweep"], source, lines),
-        disturbances=_disturbances(spec["disturbances"]),
+        disturbances=_disturbances(spec["disturbances"], spec["timestep"]),
         model_file=_relative(path, spec["model_file"]),
         defaults=defaults, reader=scenario_from_data)   # planquad.scenario.overrides reads variants
 

@@ -12,6 +12,9 @@ import pathlib
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from planquad.avionics.estimator import EstimatorOptions
+from planquad.avionics.flight_computer import FlightComputerOptions
+from planquad.avionics.sensors import Sensors
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
 from planquad.reference.protocol import Trajectory
@@ -32,12 +35,14 @@ class ControllerOptions:
     factory: str | None = None         # with type python: "package.module:name"
     params: dict = dataclasses.field(default_factory=dict)   # passed to the factory
     feedforward: str = "inversion"     # inversion | hover (no feedforward: hover thrust)
-    gain: str = "frozen"               # frozen (paper) | finite_horizon | hover (one gain at hover)
+    gain: str = "frozen"               # frozen (paper) | finite_horizon | hover (one gain at hover) | discrete
     Qf: str = "zero"                   # finite horizon terminal weight: zero (Drake) | Q | are
     lag_compensation: Actuator | None = None   # the nominal lag the command inverts
     integral: tuple[float, float] | None = None   # LQI weights on ∫e_X, ∫e_Z; None: off
     adaptation: Adaptation | None = None         # thrust-channel MRAC; None: off
     sampling: str = "continuous"       # continuous (at every integrator stage) | step (held over each step)
+    rate: float | None = None          # Hz, the flight computer's control rate; None: every physics step
+    delay: float = 0.0                 # s from a measurement to its command acting (whole physics steps)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,6 +72,8 @@ class Scenario:
     model_file: pathlib.Path | None = None       # the MJCF to fly instead of the shipped one
     controller: ControllerOptions = ControllerOptions()   # the options beyond the paper's law
     disturbances: Disturbances = Disturbances()
+    sensors: Sensors = Sensors()                 # what the flight computer measures; none: the truth
+    estimator: EstimatorOptions | None = None    # the filter between sensors and law; None: none
     sweep: SweepSpec | None = None              # Monte Carlo / grid sweep (planquad sweep)
     defaults: Vehicle | None = dataclasses.field(default=None, repr=False, compare=False)   # the MJCF's
     #                                             vehicle the text's omitted model fields took
@@ -88,6 +95,18 @@ class Scenario:
     def to_yaml(self) -> str:
         """The scenario as YAML text: parse_scenario(s.to_yaml(), base_dir=its folder) equals s."""
         return self.text
+
+    @property
+    def flight_computer(self) -> FlightComputerOptions | None:
+        """The flight computer the law runs on (planquad.avionics), or None: the law sees the truth
+        at every step (or stage) with no delay."""
+        c = self.controller
+        if c.rate is None and c.delay == 0 and not self.sensors and self.estimator is None \
+                and c.gain != "discrete":
+            return None
+        divisor = 1 if c.rate is None else round(1.0 / (self.timestep * c.rate))
+        return FlightComputerOptions(divisor=divisor, delay_steps=round(c.delay / self.timestep),
+                                     estimator=self.estimator)
 
     @property
     def n_steps(self) -> int:

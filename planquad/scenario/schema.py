@@ -21,6 +21,7 @@ from typing import Any, Callable
 
 import yaml
 
+from planquad.avionics.estimator import EstimatorOptions
 from planquad.controllers.tracking import Adaptation
 from planquad.factories import is_factory_path
 
@@ -329,6 +330,13 @@ DISTURBANCE = TaggedUnion(
     sensor_noise=Block(type=Field(TAG), std=Field(numbers(6, NON_NEGATIVE, "numbers >= 0")),
                        seed=Field(SEED, 0)),
     rotor_loss=Block(type=Field(TAG), rotor=Field(_ROTOR), fraction=Field(_FRACTION), at=Field(NON_NEGATIVE)),
+    dryden=Block(type=Field(TAG), severity=Field(one_of("light", "moderate", "severe"), "light"),
+                 intensity=Field(Nullable(numbers(2, NON_NEGATIVE, "numbers >= 0")), None),
+                 altitude=Field(POSITIVE, 10.0), scale_lengths=Field(Nullable(numbers(2, POSITIVE, "numbers > 0")), None),
+                 airspeed=Field(POSITIVE, 5.0), drag=Field(numbers(2, NON_NEGATIVE, "numbers >= 0"), (0.1, 0.1)),
+                 seed=Field(SEED, 0), sample_time=Field(number("a number >= 0.0001", lambda v: v >= 1e-4), 0.002)),
+    white_force=Block(type=Field(TAG), std=Field(numbers(2, NON_NEGATIVE, "numbers >= 0")),
+                      hold=Field(POSITIVE, None), seed=Field(SEED, 0)),   # hold None: the timestep
 )
 
 
@@ -354,7 +362,7 @@ INTEGRAL_WEIGHTS = (1000.0, 1000.0)   # LQI weights on ∫e_X, ∫e_Z (beside th
 CONTROLLER = Block(
     feedback=Field(one_of("none", "lqr"), "lqr"),
     feedforward=Field(one_of("inversion", "hover"), "inversion"),
-    gain=Field(one_of("frozen", "finite_horizon", "hover"), "frozen"),
+    gain=Field(one_of("frozen", "finite_horizon", "hover", "discrete"), "frozen"),
     Qf=Field(one_of("zero", "Q", "are"), "zero"),
     lag_compensation=Field(switch("time_constant, gain", Block(
         time_constant=Field(POSITIVE), gain=Field(POSITIVE, 1.0))), False),
@@ -366,9 +374,32 @@ CONTROLLER = Block(
     R=Field(numbers(2, POSITIVE, "numbers > 0"), (1.0, 1.0)),
     gain_spacing=Field(POSITIVE, 0.1),
     sampling=Field(one_of("continuous", "step"), "continuous"),
+    rate=Field(POSITIVE, None),       # Hz; None: every physics step
+    delay=Field(NON_NEGATIVE, 0.0),   # s
     type=Field(one_of("tracking", "python"), "tracking"),   # python: a user's law, by its factory
     factory=Field(FACTORY, None),
     params=Field(PARAMS, types.MappingProxyType({})),
+)
+
+_ONE_STD = Leaf("a number >= 0", lambda v: _is_finite_number(v) and v >= 0, lambda v: (_as_float(v),))
+_ONE = Leaf("a number", _is_finite_number, lambda v: (_as_float(v),))
+
+
+def _channel(std: Spec, value: Spec, zero: tuple) -> Block:
+    """A sensor channel: its rate (Hz; None: every physics step), noise σ, bias, bias walk, seed."""
+    return Block(rate=Field(POSITIVE, None), std=Field(std), bias=Field(value, zero),
+                 bias_walk=Field(std, zero), seed=Field(SEED, 0))
+
+
+SENSORS = Block(
+    position=Field(Nullable(_channel(numbers(2, NON_NEGATIVE, "numbers >= 0"), PAIR, (0.0, 0.0))), None),
+    attitude=Field(Nullable(_channel(_ONE_STD, _ONE, (0.0,))), None),
+    rate=Field(Nullable(_channel(_ONE_STD, _ONE, (0.0,))), None),
+)
+ESTIMATOR = Block(
+    type=Field(one_of("kalman")),
+    process_noise=Field(numbers(3, NON_NEGATIVE, "numbers >= 0"), EstimatorOptions.process_noise),
+    initial_std=Field(numbers(6, POSITIVE, "numbers > 0"), EstimatorOptions.initial_std),
 )
 
 _ON_THE_REFERENCE = Leaf("'reference'", lambda value: value == "reference", lambda value: None)
@@ -390,4 +421,6 @@ SCENARIO = Block(
     model_file=Field(string("an MJCF file path", bool), None),   # None: models/planar_quad.xml
     sweep=Field(SWEEP, None),
     disturbances=Field(ListOf("a list of disturbances (each a mapping with a type)", DISTURBANCE), ()),
+    sensors=Field(SENSORS, None),             # None: the law sees the true state
+    estimator=Field(Nullable(ESTIMATOR), None),
 )

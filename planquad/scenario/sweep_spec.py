@@ -18,7 +18,7 @@ from planquad.scenario.overrides import parse_path
 # (a drawn sample that is not is refused with advice to narrow the distribution).
 PLANT_FIELDS = ("plant.mass", "plant.gravity", "plant.inertia", "plant.arm",
                 "plant.actuator.time_constant", "plant.actuator.gain", "plant.actuator.thrust_max")
-SEED_FIELD = "disturbances.seed"       # the seed of every seeded disturbance (random_force, sensor_noise)
+SEED_FIELD = "disturbances.seed"       # the seed of every seeded disturbance and sensor channel
 FIELDS = PLANT_FIELDS + (SEED_FIELD,)
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "integers")
 MAX_SAMPLES = 1_000_000

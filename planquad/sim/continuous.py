@@ -198,6 +198,9 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
     "interrupted" with every step simulated so far already in the sink.
     `disturbances` act in the physics (forces, rotor loss) and on what the law sees (noise).
     """
+    if hasattr(law, "bind"):
+        raise ValueError("a flight computer (control rate, delay, sensors, estimator) runs in the sampled "
+                         "engine: controller.sampling step")
     model = plant.model
     h = model.opt.timestep
     data = mujoco.MjData(model)

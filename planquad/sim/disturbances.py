@@ -11,6 +11,9 @@ a run is cut into blocks, so a run replays bit for bit:
 - sensor_noise: white noise of standard deviation `std` (6, the state's units) on the
   state the controller sees, a fresh draw at every half step (counter-based Philox,
   so the draw at a time depends on the seed and the time only);
+- white_force: white noise of standard deviation `std` (N) per axis, held over each
+  physics step (a random acceleration the estimator's process noise models);
+- dryden: Dryden turbulence (planquad.sim.turbulence), a force drag × gust velocity;
 - rotor_loss: from time `at`, rotor `rotor` (1 or 2) gives `fraction` less thrust
   (its actuator gain is scaled in the MuJoCo model).
 Forces act on the vehicle body through MjData.xfrc_applied, written by the control
@@ -23,6 +26,8 @@ import dataclasses
 import math
 
 import numpy as np
+
+from planquad.sim.turbulence import Dryden
 
 RANDOM_COMPONENTS = 16
 
@@ -80,13 +85,38 @@ class SensorNoise:
 
 
 @dataclasses.dataclass(frozen=True)
+class WhiteForce:
+    """White noise force [F_X, F_Z] of standard deviation `std` (N), a fresh draw every `hold`
+    seconds (by default the physics step: what planquad.avionics.estimator's process noise
+    models), counter-based like SensorNoise: the draw of interval k depends on seed and k only."""
+
+    std: tuple[float, float]
+    hold: float
+    seed: int = 0
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        if not len(t):
+            return np.zeros((0, 2))
+        k = np.floor(t / self.hold + 1e-6).astype(np.int64)     # step starts sit exactly on k·hold
+        first, last = int(k.min()), int(k.max())
+        bits = np.random.Philox(key=np.array([self.seed, 7], dtype=np.uint64))
+        bits.advance(first)
+        raw = bits.random_raw(4 * (last - first + 1)).reshape(-1, 4)[:, :2]    # one counter step each
+        u = ((raw >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
+        radius, angle = np.sqrt(-2 * np.log(u[:, 0])), 2 * math.pi * u[:, 1]
+        normal = np.stack((radius * np.cos(angle), radius * np.sin(angle)), axis=1)
+        return normal[k - first] * np.asarray(self.std, dtype=float)
+
+
+@dataclasses.dataclass(frozen=True)
 class RotorLoss:
     rotor: int
     fraction: float
     at: float
 
 
-FORCES = (Wind, Gust, RandomForce)
+FORCES = (Wind, Gust, RandomForce, WhiteForce, Dryden)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -64,12 +64,17 @@ class SampledLoop:
 
     def __init__(self, plants: Sequence[Plant], law, x0: np.ndarray, *,
                  max_position_error: float, disturbances: Sequence[Disturbances], nthread: int = 1,
-                 native: bool | None = None, record: bool = True):
+                 native: bool | None = None, record: bool = True, sensors: Sequence | None = None):
         """native: the per-step law in C (None: where it can be built, else Python; the two
         are bit-identical, tested). record: hand every step's state and commands on in the
         blocks (a logged run); False keeps only the verdicts and `stats` (a sweep: with the
-        native law, nothing per step leaves C)."""
+        native law, nothing per step leaves C). sensors: each plant's planquad.avionics.sensors.
+        Sensors, for a law run as a flight computer (None: the design's own)."""
         from mujoco.batch import Batch
+
+        if hasattr(law, "bind"):    # a flight computer: its running state is this loop's
+            law = law.bind(list(sensors) if sensors is not None else [None] * len(plants),
+                           np.broadcast_to(np.asarray(x0, dtype=float), (len(plants), 6)))
 
         self.plants, self.law, self.S = list(plants), law, len(plants)
         self.max_position_error, self.disturbances = max_position_error, list(disturbances)
@@ -173,7 +178,8 @@ class SampledLoop:
         """Everything needed to go on, bit for bit, from the block boundary it stopped at (after
         run() returned "interrupted"): each simulation's mjSTATE_INTEGRATION row and warnings,
         every sample's verdict and metric accumulators, and the step. Plain arrays (npz-able)."""
-        return {"start": np.array(self.start), "state": self.batch.state.copy(),
+        law = {f"law.{k}": v for k, v in self.law.state().items()} if hasattr(self.law, "state") else {}
+        return {**law, "start": np.array(self.start), "state": self.batch.state.copy(),
                 "warning": self.batch.warning.copy(), "gains": self.gains.copy(),
                 **{f"stats.{name}": getattr(self.stats, name).copy() for name in TrackingStats.FIELDS},
                 "diverged_step": self.diverged_step.copy(), "x_diverged": self.x_diverged.copy(),
@@ -191,6 +197,8 @@ class SampledLoop:
         for name in TrackingStats.FIELDS:
             np.copyto(getattr(self.stats, name), checkpoint[f"stats.{name}"])
         self.reasons = [str(r) for r in checkpoint["reasons"]]
+        if hasattr(self.law, "set_state"):
+            self.law.set_state({k[len("law."):]: v for k, v in checkpoint.items() if k.startswith("law.")})
         self.start = int(checkpoint["start"])
 
     def _block(self, start: int, n: int, table: LawTable) -> SampledBlock:
@@ -320,10 +328,10 @@ class SampledLoop:
 def simulate_sampled(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
                      max_position_error: float, sink: Callable[[StepBlock], None],
                      block_steps: int = 2000, stop: Callable[[], bool] | None = None,
-                     disturbances: Disturbances = Disturbances(), native=None) -> Outcome:
+                     disturbances: Disturbances = Disturbances(), native=None, sensors=None) -> Outcome:
     """sim.simulate's contract with the law sampled at each step's start (a SampledLoop of one)."""
     loop = SampledLoop([plant], law, x0, max_position_error=max_position_error,
-                       disturbances=[disturbances], native=native)
+                       disturbances=[disturbances], native=native, sensors=None if sensors is None else [sensors])
     kind = "python" if loop.native is None else "native"
     done = 0
 

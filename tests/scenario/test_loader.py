@@ -134,14 +134,14 @@ def test_shipped_scenarios_load(path):
 def test_unknown_top_level_field():
     assert error("name: a\n\nduraton: 3\n") == (
         "x.yaml:3: duraton: unknown field (expected one of: name, description, duration, "
-        "timestep, integrator, trajectory, model, plant, controller, initial_state, abort, log, model_file, sweep, disturbances)")
+        "timestep, integrator, trajectory, model, plant, controller, initial_state, abort, log, model_file, sweep, disturbances, sensors, estimator)")
 
 
 def test_unknown_nested_field():
     assert error("duration: 4.0\ncontroller:\n  feedback: lqr\n  feedbak: none\n") == (
         "x.yaml:4: controller.feedbak: unknown field "
         "(expected one of: feedback, feedforward, gain, Qf, lag_compensation, integral, adaptation, Q, R, gain_spacing, "
-        "sampling, type, factory, params)")
+        "sampling, rate, delay, type, factory, params)")
     assert error("trajectory:\n  type: circle\n  centre: [1, 2]\n").startswith(
         "x.yaml:3: trajectory.centre: unknown field (expected one of: type, radius, period,")
 
@@ -360,7 +360,7 @@ def test_merged_fields_report_the_line_of_their_mapping():
     text = "base: &b {mass: -1}\n"
     assert error(text + "plant:\n  <<: *b\n") == "x.yaml:1: base: unknown field (expected one of: " \
         "name, description, duration, timestep, integrator, trajectory, model, plant, controller, " \
-        "initial_state, abort, log, model_file, sweep, disturbances)"
+        "initial_state, abort, log, model_file, sweep, disturbances, sensors, estimator)"
     assert error("plant: &p\n  arm: 1.0\nmodel:\n  <<: *p\n  inertia: 0\n") == (
         "x.yaml:5: model.inertia: expected a number > 0, got 0")
     assert error("model: {arm: 1.0}\nplant:\n  <<: {mass: -1}\n  arm: 2.0\n") == (
@@ -416,7 +416,7 @@ def test_disturbances_are_built_with_their_defaults():
 
 
 def test_disturbance_union_names_the_disturbance_types():
-    known = "one of: wind, gust, random_force, sensor_noise, rotor_loss"
+    known = "one of: wind, gust, random_force, sensor_noise, rotor_loss, dryden, white_force"
     assert error("disturbances:\n  - {type: wind, force: [1, 0]}\n  - {type: breeze}\n") == (
         f"x.yaml:3: disturbances[1].type: expected {known}, got 'breeze'")
     assert error("disturbances: [{force: [1, 0]}]") == (

@@ -1,0 +1,239 @@
+"""The law as a flight computer runs it: at its own rate, a latency late, from sensors.
+
+    every `divisor` physics steps (t_k = k·T, T the control period):
+        x̂_k   = the estimate (an EKF over the measurements), the measurements themselves,
+                or the true state (no sensors)
+        u_k   = the law at t_k from x̂_k, its feedforward taken at t_k + D (the reference is
+                known ahead: the command is for the time it lands), minus the discrete
+                design's gains on the commands still in flight (controller.gain: discrete)
+    the command u_k acts over [t_k + D, t_{k+1} + D), D = delay_steps physics steps;
+    before the first one lands, the rotors hold the initial command.
+
+`FlightComputer` is the design (what a scenario's controller, sensors and estimator
+say); `bind` makes the running computer of one SampledLoop (S samples, their own
+sensors), which the sampled engine steps like any law. Logged per step (signals):
+when the applied command was computed, whether one was computed at this step, the
+measurements held, the estimate, its variances and its NEES against the truth.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+
+import numpy as np
+
+from planquad.avionics.estimator import EstimatorOptions, ExtendedKalmanFilter
+from planquad.avionics.sensors import CHANNELS, COMPONENT_NAMES, SensorBank, Sensors
+from planquad.vehicle.mixer import input_from_thrust, mixer
+
+
+@dataclasses.dataclass(frozen=True)
+class FlightComputerOptions:
+    """Control rate and latency in physics steps, and the estimator (None: none)."""
+
+    divisor: int = 1                 # physics steps per control update
+    delay_steps: int = 0             # physics steps from a measurement to its command acting
+    estimator: EstimatorOptions | None = None
+
+
+class FlightComputer:
+    """A law (TrackingLaw, PythonLaw) run as a flight computer. `past_gains`: the discrete
+    design's gains on the commands in flight (planquad.controllers.discrete.DiscreteGains.past),
+    or None."""
+
+    native = False
+
+    def __init__(self, inner, options: FlightComputerOptions, *, timestep: float, sensors: Sensors | None,
+                 past_gains=None):
+        self.inner, self.options, self.h = inner, options, timestep
+        self.sensors = sensors if sensors else None
+        self.past_gains = past_gains
+        names = ["command_time", "command_computed"]
+        if self.sensors is not None:
+            names += [f"measured_{COMPONENT_NAMES[i]}" for n in self.sensors.channels() for i in CHANNELS[n]]
+        if options.estimator is not None:
+            names += [f"estimate_{c}" for c in COMPONENT_NAMES] + [f"variance_{c}" for c in COMPONENT_NAMES]
+            names += ["nees"]
+        self.own_signals = tuple(names)
+        self.signal_names = self.own_signals + tuple(inner.signal_names)
+
+    def __getattr__(self, name):         # the law's description: nominal, gains, identity, ...
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+    def __repr__(self) -> str:
+        return f"FlightComputer({self.inner!r}, {self.options})"
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return self.inner.state_names
+
+    def initial_states(self, x0):
+        return self.inner.initial_states(x0)
+
+    def initial_command(self, x0):
+        return self.inner.initial_command(x0)
+
+    def tabulate(self, t0: float, dt: float, n: int, *, per_step: int = 1):
+        return self.inner.tabulate(t0, dt, n, per_step=per_step)
+
+    def bind(self, sensors: list[Sensors | None], x0: np.ndarray) -> "RunningFlightComputer":
+        """The running computer of S samples (their sensors; None: the design's), from x0 (S, 6)."""
+        return RunningFlightComputer(self, [s if s is not None else self.sensors for s in sensors], x0)
+
+
+class RunningFlightComputer:
+    """One loop's flight computer: its sensors, estimator, commands in flight. The law interface
+    of the engines (tabulate, step, initial_command, ...)."""
+
+    native = False
+
+    def __init__(self, design: FlightComputer, sensors: list[Sensors | None], x0: np.ndarray):
+        self.design, self.inner, self.h = design, design.inner, design.h
+        self.divisor, self.delay = design.options.divisor, design.options.delay_steps
+        self.S = len(sensors)
+        self.signal_names, self.state_names = design.signal_names, design.state_names
+        self.nominal = design.inner.nominal
+        x0 = np.broadcast_to(np.asarray(x0, dtype=float), (self.S, 6))
+        self.sensors = SensorBank(sensors, self.h) if design.sensors is not None else None
+        self.filter = None
+        if design.options.estimator is not None:
+            std = {n: self.sensors.std[n] for n in self.sensors.names}
+            # The filter starts from where the flight was planned to start (the reference),
+            # not from the truth it cannot know.
+            start = self.inner.tabulate(0.0, self.h, 1, per_step=1).x_ref[0]
+            self.filter = ExtendedKalmanFilter(design.options.estimator, self.nominal, self.h,
+                                               np.broadcast_to(start, (self.S, 6)), std)
+        self.mix = mixer(self.nominal.arm)
+        self.in_flight: collections.deque = collections.deque()   # (apply step, cmd, u, time)
+        first = np.stack([self.inner.initial_command(x) for x in x0], axis=1)      # (2, S)
+        self.applied = (first, input_from_thrust(first.T, self.nominal.arm).T, -1.0)
+        self.zdot = np.zeros((len(self.state_names), self.S))
+        self.inner_signals = np.zeros((len(self.inner.signal_names), self.S))
+        self.past = collections.deque(maxlen=max(1, getattr(design.past_gains, "p", 0)))   # δu_{k-1}, ...
+        self._preview: tuple[float, object] | None = None
+
+    def initial_states(self, x0):
+        return self.inner.initial_states(x0)
+
+    def initial_command(self, x0):
+        return self.inner.initial_command(x0)
+
+    def tabulate(self, t0: float, dt: float, n: int, *, per_step: int = 1):
+        table = self.inner.tabulate(t0, dt, n, per_step=per_step)
+        # The feedforward where each command will act: the same grid, delay steps later.
+        self._preview = (table.t[0], self.inner.tabulate(t0 + self.delay * dt, dt, n, per_step=per_step)
+                         if self.delay else table)
+        return table
+
+    def step(self, table, j: int, x: np.ndarray, z: np.ndarray, *, low, high, noise=None, step=None):
+        """One physics step: x (6, S) the true state. Returns (u, cmd, zdot, signals) applied."""
+        s = int(step)
+        sensed = x if noise is None else x + np.asarray(noise).reshape(6, -1)
+        measured = self.sensors.measure(s, sensed) if self.sensors is not None else {}
+        if self.filter is not None:
+            if s > 0:
+                self.filter.predict(self._held_input(low, high))
+            for name, value in measured.items():
+                self.filter.update(name, value)
+        computed = s % self.divisor == 0
+        if computed:
+            seen = self._seen(sensed, table, j)
+            preview = self._preview[1]
+            row = _row(table, j, u_ff=preview.u_ff[j])
+            u, cmd, zdot, signals = self.inner.step(row, 0, seen, z, low=low, high=high, step=s)
+            if self.design.past_gains is not None:
+                u, cmd = self._compensate(u, cmd, float(table.t[j]), preview.u_ff[j])
+            self.zdot, self.inner_signals = zdot, signals
+            self.in_flight.append((s + self.delay, cmd, u, float(table.t[j])))
+        while self.in_flight and self.in_flight[0][0] <= s:
+            _, cmd, u, when = self.in_flight.popleft()
+            self.applied = (cmd, u, when)
+        cmd, u, when = self.applied
+        own = [np.full(self.S, when), np.full(self.S, 1.0 if computed else 0.0)]
+        if self.sensors is not None:
+            own += [row for n in self.sensors.names for row in self.sensors.latest[n]]
+        if self.filter is not None:
+            own += list(self.filter.x.T) + list(np.diagonal(self.filter.P, axis1=1, axis2=2).T)
+            own.append(self.filter.nees(x.T))
+        signals = np.vstack([np.array(own), self.inner_signals]) if len(self.inner_signals) else np.array(own)
+        return u, cmd, self.zdot, signals
+
+    def _held_input(self, low, high) -> np.ndarray:
+        """[F, M] (S, 2) the rotors were commanded over the last step, within their range."""
+        cmd = np.clip(self.applied[0], np.asarray(low).reshape(2, -1), np.asarray(high).reshape(2, -1))
+        return input_from_thrust(cmd.T, self.nominal.arm)
+
+    def _seen(self, sensed: np.ndarray, table, j: int) -> np.ndarray:
+        """The state the law is given (6, S): the estimate; or, with sensors and no estimator,
+        each measured component as last measured (Ẋ, Ż from the last two positions; the
+        reference's before there are two), the rest true; or the truth."""
+        if self.filter is not None:
+            return self.filter.x.T.copy()
+        seen = sensed.copy()
+        if self.sensors is None:
+            return seen
+        for name in self.sensors.names:
+            seen[list(CHANNELS[name])] = self.sensors.latest[name]
+        if "position" in self.sensors.names:
+            previous = self.sensors.previous["position"]
+            if np.isnan(previous).any():
+                seen[[1, 3]] = table.x_ref[j, [1, 3], None]
+            else:
+                period = self.sensors.divisors["position"] * self.h
+                seen[[1, 3]] = (self.sensors.latest["position"] - previous) / period
+        return seen
+
+    def _compensate(self, u, cmd, t: float, u_ff_landing: np.ndarray):
+        """u − Σ_j Ku_j δu_{k−j}: the discrete design's term on the commands still in flight."""
+        p = self.design.past_gains.p
+        if p == 0:
+            return u, cmd
+        gains = self.design.past_gains.past(np.array([t]))[0]          # (2, 2p)
+        correction = np.zeros_like(u)
+        for j, du in enumerate(self.past):
+            K = gains[:, 2 * j:2 * j + 2]
+            correction = correction + K[:, 0:1] * du[0] + K[:, 1:2] * du[1]
+        u = u - correction
+        cmd = self.mix[:, 0:1] * u[0] + self.mix[:, 1:2] * u[1]
+        self.past.appendleft(u - u_ff_landing.reshape(2, 1))
+        return u, cmd
+
+    def state(self) -> dict[str, np.ndarray]:
+        """What goes on from a checkpoint at a block boundary (npz-able arrays)."""
+        flight = list(self.in_flight)
+        out = {"applied.cmd": self.applied[0], "applied.u": self.applied[1],
+               "applied.time": np.array(self.applied[2]), "zdot": self.zdot, "signals": self.inner_signals,
+               "in_flight.step": np.array([f[0] for f in flight], dtype=np.int64),
+               "in_flight.cmd": np.array([f[1] for f in flight]).reshape(len(flight), 2, self.S),
+               "in_flight.u": np.array([f[2] for f in flight]).reshape(len(flight), 2, self.S),
+               "in_flight.time": np.array([f[3] for f in flight], dtype=float),
+               "past": np.array(list(self.past)).reshape(len(self.past), 2, self.S)}
+        if self.sensors is not None:
+            out.update({f"sensors.{k}": v for k, v in self.sensors.state().items()})
+        if self.filter is not None:
+            out.update({f"filter.{k}": v for k, v in self.filter.state().items()})
+        return out
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        self.applied = (state["applied.cmd"].copy(), state["applied.u"].copy(), float(state["applied.time"]))
+        self.zdot, self.inner_signals = state["zdot"].copy(), state["signals"].copy()
+        self.in_flight = collections.deque(
+            (int(step), cmd.copy(), u.copy(), float(when)) for step, cmd, u, when in zip(
+                state["in_flight.step"], state["in_flight.cmd"], state["in_flight.u"], state["in_flight.time"]))
+        self.past = collections.deque((du.copy() for du in state["past"]), maxlen=self.past.maxlen)
+        if self.sensors is not None:
+            self.sensors.set_state({k[len("sensors."):]: v for k, v in state.items() if k.startswith("sensors.")})
+        if self.filter is not None:
+            self.filter.set_state({k[len("filter."):]: v for k, v in state.items() if k.startswith("filter.")})
+
+
+def _row(table, j: int, *, u_ff: np.ndarray):
+    """Row j of a LawTable as a one-row table, its feedforward replaced."""
+    one = lambda a: None if a is None else a[j:j + 1]        # noqa: E731
+    return dataclasses.replace(table, t0=float(table.t[j]), t=table.t[j:j + 1], flat=one(table.flat),
+                               x_ref=one(table.x_ref), u_ff=u_ff.reshape(1, 2), K=one(table.K),
+                               kappa=one(table.kappa), dx_ref_dg=one(table.dx_ref_dg),
+                               du_ff_dg=one(table.du_ff_dg), p_zdot=one(table.p_zdot))
