@@ -19,13 +19,15 @@ else 0) past commands in a shift register, and the law is
 
 (D = 0: p = 0, the plain ZOH model δx_{k+1} = Φ δx_k + Γ0 δu_k and δu_k = −Kx δx_k).
 
-The cost. Without delay, the exact sampled equivalent of ∫ (δxᵀQδx + δuᵀRδu) dt over
-each period with the held input (Van Loan's method): Σ_k ξ_kᵀQd ξ_k + 2 ξ_kᵀNd δu_k +
-δu_kᵀRd δu_k. With delay (p > 0) the choice here is the rectangle rule, Qd = Q·T on δx_k
-and 0 on the past commands, Rd = R·T on δu_k, Nd = 0: the same weights per second as
-the continuous design, to O(T), without the delay-dependent cross terms (the past
-commands are not penalised twice; the unweighted shift register has eigenvalue 0,
-so the pair stays detectable).
+The cost: the exact sampled equivalent of ∫ (δxᵀQδx + δuᵀRδu) dt over each period
+with the held input (Van Loan's method): Σ_k δx_kᵀQd δx_k + 2 δx_kᵀNd δu_k + δu_kᵀRd δu_k.
+With delay (p > 0) the same cost is put on the state at the instants t_k + D where the
+commands land: over those instants the delayed plant is the delay-free ZOH model, so
+the augmented model's LQR is the delay-free gain K0 on the state predicted to t_k + D
+from δx_k and the commands in flight (predictor_gains; a DARE on the augmented state
+is ill-conditioned beyond a few periods). DiscreteGains checks the augmented closed
+loop's spectral radius at every knot. (sampled_cost's rectangle-rule option, Q·T on
+δx_k and R·T on δu_k, is kept for the augmented DARE in the tests.)
 
 Gains vary along the reference as in planquad.controllers.schedule: the DARE is solved
 at knots j·spacing and the gain entries are Catmull-Rom interpolated between knots.
@@ -45,7 +47,7 @@ from planquad.reference.inversion import reference_from_flat
 from planquad.vehicle.dynamics import jacobians
 from planquad.vehicle.params import Vehicle
 
-MAX_DELAY_PERIODS = 10
+MAX_DELAY_PERIODS = 100      # commands in flight: the predictor's terms
 _SNAP = 1e-9   # relative tolerance to which D/T counts as an integer
 
 
@@ -197,6 +199,30 @@ _NO_DARE = ("the discrete LQR cannot be designed: the discrete ARE has no stabil
             "and controller.Q, R")
 
 
+def predictor_gains(A: np.ndarray, B: np.ndarray, K0: np.ndarray, T: float, D: float) -> np.ndarray:
+    """[Kx | Ku_1 … Ku_p] of δu_k = −K0 x̂(t_k + D): the delay-free gain K0 (..., r, n) on the
+    state predicted to when u_k lands, from δx_k and the commands still in flight. Batched.
+
+    x̂(t_k + D) = e^{AD} δx_k + Σ_{j=1..m} e^{A(j−1)T} Γ_T δu_{k−j} + e^{AmT} Γ_{D'} δu_{k−m−1}
+    (the last term when D' > 0), Γ_τ = ∫_0^τ e^{As} ds B. Over the landing instants the delayed
+    plant is the delay-free ZOH model, so this is the augmented model's LQR with the cost on the
+    state when each command lands: its closed loop keeps the delay-free poles, plus p·r at zero.
+    """
+    m, rest = split_delay(T, D)
+    n = A.shape[-1]
+    _, Gamma_T, _, _ = zoh_with_delay(A, B, T, 0.0)
+    gains = [K0 @ scipy.linalg.expm(A * D)]
+    step = scipy.linalg.expm(A * T)
+    carry = np.broadcast_to(np.eye(n), A.shape)        # e^{A(j−1)T}
+    for _ in range(m):
+        gains.append(K0 @ carry @ Gamma_T)
+        carry = carry @ step
+    if rest > 0:
+        _, Gamma_rest, _, _ = zoh_with_delay(A, B, rest, 0.0)
+        gains.append(K0 @ carry @ Gamma_rest)
+    return np.concatenate(gains, axis=-1)
+
+
 class DiscreteGains:
     """The discrete design along a reference: Kx(t) (2, 6) and the past-command gains (2, 2p).
 
@@ -234,11 +260,20 @@ class DiscreteGains:
         x_ref, u_ff = reference_from_flat(self.trajectory.flat(np.asarray(t, dtype=float), 4),
                                           self.vehicle)
         A, B = jacobians(x_ref, u_ff, self.vehicle)
-        Phi, Gamma0, Gamma1, p = zoh_with_delay(A, B, self.period, self.delay)
-        Ad, Bd = augmented(Phi, Gamma0, Gamma1, p)
-        Qd, Rd, Nd = sampled_cost(A, B, self.weights.Q_matrix, self.weights.R_matrix, self.period, p)
+        Phi, Gamma, _, _ = zoh_with_delay(A, B, self.period, 0.0)
+        Qd, Rd, Nd = sampled_cost(A, B, self.weights.Q_matrix, self.weights.R_matrix, self.period, 0)
         try:
-            return dlqr_gain(Ad, Bd, Qd, Rd, Nd)
+            K0 = dlqr_gain(Phi, Gamma, Qd, Rd, Nd)
+            if self.p == 0:
+                return K0
+            K = predictor_gains(A, B, K0, self.period, self.delay)
+            Ad, Bd = augmented(*zoh_with_delay(A, B, self.period, self.delay))
+            radius = np.abs(np.linalg.eigvals(Ad - Bd @ K)).max(axis=-1)
+            if not (radius < 1).all():
+                i = int(np.argmax(radius))
+                raise DesignError(_NO_DARE + f" (at knot {i} the delayed closed loop's spectral radius "
+                                             f"is {radius[i]:.6g})")
+            return K
         except DesignError as error:
             t = np.atleast_1d(t)
             raise DesignError(f"{error}, among the times {t[0]:.6g} … {t[-1]:.6g} s") from None

@@ -128,6 +128,13 @@ def _flight_computer(spec: Fields, source: str, lines: dict) -> tuple[Sensors, E
                                                    "integral, adaptation or lag compensation yet)")
         if controller["feedback"] != "lqr":
             raise fail(("controller", "gain"), "gain: discrete needs feedback: lqr")
+        from planquad.controllers.discrete import MAX_DELAY_PERIODS
+
+        period = h if controller["rate"] is None else 1.0 / controller["rate"]
+        if controller["delay"] > MAX_DELAY_PERIODS * period * (1 + 1e-9):
+            raise fail(("controller", "delay"), f"expected at most {MAX_DELAY_PERIODS} control periods "
+                                                f"({MAX_DELAY_PERIODS * period:g} s at {1 / period:g} Hz) for gain: "
+                                                f"discrete, got {controller['delay']!r} s")
     on_board = (controller["rate"] is not None or controller["delay"] > 0 or bool(sensors)
                 or estimator is not None or controller["gain"] == "discrete")
     sampling = controller["sampling"]

@@ -99,3 +99,36 @@ def test_flight_computer_fields_that_cannot_fly_are_one_line(text, field, words)
     with pytest.raises(ScenarioError) as error:
         scenario("duration: 1.0\n" + text + "\n")
     assert field in str(error.value) and words in str(error.value) and "\n" not in str(error.value)
+
+
+ALL_ON = """
+duration: 1.0
+trajectory: {type: figure_eight}
+controller: {rate: 250, delay: 0.008, gain: discrete}
+sensors:
+  position: {rate: 100, std: [0.002, 0.003], bias: [0.001, 0.0], seed: 3}
+  attitude: {rate: 500, std: 0.002, bias_walk: 0.001, seed: 4}
+  rate: {std: 0.01, bias: 0.002, seed: 5}
+estimator: {type: kalman}
+disturbances:
+  - {type: dryden, intensity: [0.3, 0.2], scale_lengths: [5.0, 2.0], airspeed: 3.0, seed: 6}
+  - {type: white_force, std: [0.02, 0.02], seed: 7}
+"""
+
+
+def test_a_run_with_everything_on_replays_bit_for_bit_and_its_sweep_row_is_the_run(tmp_path):
+    s = scenario(ALL_ON, tmp_path)
+    result = run_loaded(s)
+    assert result.outcome.status == "completed"
+    assert verify(s.log, open_log(s.log)).endswith("every other record equal to the log this run writes")
+    # The same scenario in a sweep of three seeds: sample 0's row is this run's numbers.
+    from planquad.experiments.sweep import run_shard
+
+    sweep = s.with_overrides({"sweep": {"grid": {"disturbances.seed": [6, 8, 9]}}})
+    columns = run_shard(sweep, ["disturbances.seed"], np.array([[6.0], [8.0], [9.0]]), 0)
+    single = s.with_overrides({f"sensors.{c}.seed": 6 for c in ("position", "attitude", "rate")}
+                              | {"disturbances[1].seed": 6, "log": str(tmp_path / "six.mcap")})
+    alone = run_loaded(single).summary
+    assert columns["rms_position_error"][0] == alone.error.rms_position_error
+    assert columns["max_position_error"][0] == alone.error.max_position_error
+    assert len(set(columns["rms_position_error"].tolist())) == 3      # the seeds draw other sensors and gusts

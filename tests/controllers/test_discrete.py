@@ -335,12 +335,31 @@ def test_bad_period_is_refused(period):
         DiscreteGains(Circle(), NOMINAL, PAPER_WEIGHTS, period=period, spacing=SPACING)
 
 
-@pytest.mark.parametrize("delay", [-0.001, float("nan"), float("inf"), 0.1001])
+@pytest.mark.parametrize("delay", [-0.001, float("nan"), float("inf"), 1.0001])
 def test_bad_delay_is_refused(delay):
     with pytest.raises(ValueError, match="controller.delay"):
         DiscreteGains(Circle(), NOMINAL, PAPER_WEIGHTS, period=0.01, delay=delay, spacing=SPACING)
 
 
-def test_ten_periods_of_delay_are_allowed():
-    gains = DiscreteGains(Circle(), NOMINAL, PAPER_WEIGHTS, period=0.01, delay=0.1, spacing=SPACING)
-    assert gains.p == 10
+def test_fifty_periods_of_delay_are_allowed():
+    gains = DiscreteGains(Circle(), NOMINAL, PAPER_WEIGHTS, period=0.01, delay=0.5, spacing=SPACING)
+    assert gains.p == 50 and gains.past(np.array([0.3])).shape == (1, 2, 100)
+
+
+@pytest.mark.parametrize("delay_periods", [1.0, 2.0, 0.3, 1.7])   # more: a zero eigenvalue of multiplicity 2p is computed only to eps^(1/2p)
+def test_the_predictor_keeps_the_delay_free_poles_and_adds_zeros(delay_periods):
+    """The augmented plant under predictor_gains has the delay-free closed loop's eigenvalues
+    and p·r more at zero (finite spectrum assignment), whole periods or not."""
+    from planquad.controllers.discrete import predictor_gains
+
+    T = 0.04
+    A, B = jacobians(np.zeros(6), np.array([NOMINAL.mass * NOMINAL.gravity, 0.0]), NOMINAL)
+    Phi, Gamma, _, _ = zoh_with_delay(A, B, T)
+    K0 = dlqr_gain(Phi, Gamma, *sampled_cost(A, B, PAPER_WEIGHTS.Q_matrix, PAPER_WEIGHTS.R_matrix, T))
+    Phi_d, Gamma0, Gamma1, p = zoh_with_delay(A, B, T, delay_periods * T)
+    Ad, Bd = augmented(Phi_d, Gamma0, Gamma1, p)
+    eig = np.linalg.eigvals(Ad - Bd @ predictor_gains(A, B, K0, T, delay_periods * T))
+    free = np.linalg.eigvals(Phi - Gamma @ K0)
+    nonzero = eig[np.abs(eig) > 1e-6]
+    assert len(nonzero) == 6 and np.sum(np.abs(eig) <= 1e-6) == 2 * p
+    np.testing.assert_allclose(np.sort_complex(nonzero), np.sort_complex(free), rtol=0, atol=1e-9)
