@@ -3,8 +3,8 @@
     every `divisor` physics steps (t_k = k·T, T the control period):
         x̂_k   = the estimate (an EKF over the measurements), the measurements themselves,
                 or the true state (no sensors)
-        u_k   = the law at t_k from x̂_k, its feedforward taken at t_k + D (the reference is
-                known ahead: the command is for the time it lands), minus the discrete
+        u_k   = the law at t_k from x̂_k, the built-in law's feedforward taken at t_k + D (the
+                reference is known ahead: the command is for the time it lands), minus the discrete
                 design's gains on the commands still in flight (controller.gain: discrete)
     the command u_k acts over [t_k + D, t_{k+1} + D), D = delay_steps physics steps;
     before the first one lands, the rotors hold the initial command.
@@ -113,7 +113,7 @@ class RunningFlightComputer:
         self.zdot = np.zeros((len(self.state_names), self.S))
         self.inner_signals = np.zeros((len(self.inner.signal_names), self.S))
         self.past = collections.deque(maxlen=max(1, getattr(design.past_gains, "p", 0)))   # δu_{k-1}, ...
-        self._preview: tuple[float, object] | None = None
+        self._landing_u_ff: np.ndarray | None = None     # (n, 2) this block's, by tabulate
 
     def initial_states(self, x0):
         return self.inner.initial_states(x0)
@@ -123,9 +123,14 @@ class RunningFlightComputer:
 
     def tabulate(self, t0: float, dt: float, n: int, *, per_step: int = 1):
         table = self.inner.tabulate(t0, dt, n, per_step=per_step)
-        # The feedforward where each command will act: the same grid, delay steps later.
-        self._preview = (table.t[0], self.inner.tabulate(t0 + self.delay * dt, dt, n, per_step=per_step)
-                         if self.delay else table)
+        self._landing_u_ff = table.u_ff
+        if self.delay and hasattr(self.inner, "reference"):
+            # The built-in law's feedforward where each command will act: the same grid, delay
+            # steps later (past the trajectory's end, its end). A user's controller gets the
+            # reference at t_k and handles its latency itself.
+            t = (round(t0 / dt) + self.delay + np.arange(n)) * dt
+            t = np.minimum(t, getattr(self.inner.trajectory, "t_end", np.inf))
+            self._landing_u_ff = self.inner.reference(t)[2]
         return table
 
     def step(self, table, j: int, x: np.ndarray, z: np.ndarray, *, low, high, noise=None, step=None):
@@ -141,11 +146,11 @@ class RunningFlightComputer:
         computed = s % self.divisor == 0
         if computed:
             seen = self._seen(sensed, table, j)
-            preview = self._preview[1]
-            row = _row(table, j, u_ff=preview.u_ff[j])
+            landing = self._landing_u_ff[j]
+            row = _row(table, j, u_ff=landing)
             u, cmd, zdot, signals = self.inner.step(row, 0, seen, z, low=low, high=high, step=s)
             if self.design.past_gains is not None:
-                u, cmd = self._compensate(u, cmd, float(table.t[j]), preview.u_ff[j])
+                u, cmd = self._compensate(u, cmd, float(table.t[j]), landing)
             self.zdot, self.inner_signals = zdot, signals
             self.in_flight.append((s + self.delay, cmd, u, float(table.t[j])))
         while self.in_flight and self.in_flight[0][0] <= s:

@@ -59,9 +59,25 @@ def format_report(scenario, report) -> str:
     lines.append(f"  smoothness: {order} (feedforward needs C4; lag compensation C5)")
     if scenario.actuator is not None and scenario.actuator.limited:
         lines.append(f"  rotor limits: [{scenario.actuator.thrust_min:g}, {scenario.actuator.thrust_max:g}] N")
+    board = scenario.flight_computer
+    if board is not None:
+        lines.append("  " + flight_computer_line(scenario))
     lines.append("  verdict: flyable" if report.flyable else
                  f"  verdict: NOT flyable: {report.violation.message()}")
     return "\n".join(lines)
+
+
+def flight_computer_line(scenario) -> str:
+    """What the flight computer runs: rate, latency, design, sensors and estimator, in one line."""
+    c, h = scenario.controller, scenario.timestep
+    rate = 1.0 / (h * scenario.flight_computer.divisor)
+    parts = [f"flight computer: law at {rate:g} Hz ({c.gain} design), command lands {c.delay * 1e3:g} ms late"]
+    for name, channel in scenario.sensors.channels().items():
+        at = 1.0 / h if channel.rate is None else channel.rate
+        parts.append(f"{name} {at:g} Hz sigma {', '.join(f'{v:g}' for v in channel.std)}")
+    parts.append("EKF" if scenario.estimator is not None else
+                 ("measurements used as they are" if scenario.sensors else "true state"))
+    return "; ".join(parts)
 
 
 def clean(value, limit: int = 200) -> str:

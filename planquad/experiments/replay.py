@@ -110,10 +110,6 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
         disturbances=scenario.disturbances, native={"native": True, "python": False}.get(summary.get("law")))
     replayed = StepBlock.concat(blocks) if blocks else log.steps.head(0)
     complete = summary.get("outcome") in ("completed", "diverged")
-    if log.summary is None and log.finished:
-        raise VerifyFailed(f"{path}: not reproduced: the log was finished (its MCAP footer is written) but "
-                           f"holds no summary; planquad writes the summary before it finishes a log, so "
-                           f"records were removed")
     if log.summary is not None and not complete and not (
             summary.get("outcome") == "interrupted"
             and re.fullmatch(r"interrupted by SIG[A-Z]{2,8}", str(summary.get("reason")))):

@@ -32,7 +32,6 @@ class RunLog:
     attachments: dict[str, bytes]
     metadata: dict[str, dict[str, str]]
     signal_names: tuple[str, ...] = ()
-    finished: bool = False      # the file ends with MCAP's closing magic: its writer finished it
 
     def signal(self, name: str) -> np.ndarray:
         """One of the controller's logged values over the steps. Shape (n,)."""
@@ -151,7 +150,7 @@ def read_log(path) -> RunLog:
         columns[name] = flat[:, at:at + _WIDTH[name]].reshape(n, *shape)
         at += _WIDTH[name]
     steps = StepBlock(**columns, signals=None if signal_names is None else signal_rows.array(n))
-    return RunLog(steps=steps, summary=summary, attachments=attachments, metadata=metadata, finished=complete,
+    return RunLog(steps=steps, summary=summary, attachments=attachments, metadata=metadata,
                   signal_names=signal_names or ())
 
 
