@@ -199,7 +199,7 @@ def test_a_non_physical_sample_is_refused_before_any_work():
     with pytest.raises(ScenarioError, match=r"sweep sample \d+: plant.mass = -"):
         run_sweep(s, s.sweep)
     seeds = scenario("sweep: {grid: {disturbances.seed: [1, 2]}}\n")
-    with pytest.raises(ScenarioError, match="disturbances.seed needs a random_force or sensor_noise"):
+    with pytest.raises(ScenarioError, match="disturbances.seed needs a seeded disturbance"):
         run_sweep(seeds, seeds.sweep)
 
 
