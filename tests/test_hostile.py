@@ -50,7 +50,11 @@ BASE = {"name": "fuzz", "duration": 0.02, "timestep": 0.001, "integrator": "RK4"
         "model": {"mass": 1.0, "gravity": 1.0, "inertia": 1.0, "arm": 1.0},
         "plant": {"mass": 0.5, "gravity": 1.05, "inertia": 1.7, "arm": 1.01,
                   "actuator": {"time_constant": 0.001, "gain": 0.995}},
-        "controller": {"feedback": "lqr", "Q": [10] * 6, "R": [1, 1]},
+        "controller": {"feedback": "lqr", "Q": [10] * 6, "R": [1, 1], "rate": 500, "delay": 0.002},
+        "sensors": {"position": {"rate": 500, "std": [0.01, 0.01], "seed": 1},
+                    "rate": {"std": 0.01, "bias_walk": 0.01}},
+        "estimator": {"type": "kalman", "process_noise": [1, 1, 1]},
+        "disturbances": [{"type": "dryden", "intensity": [0.1, 0.1], "seed": 2}],
         "initial_state": "reference", "abort": {"position_error": 10.0}}
 
 VALUES = st.one_of(

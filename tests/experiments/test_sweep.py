@@ -329,6 +329,35 @@ def test_an_interrupted_sweep_resumes_to_the_table_of_an_uninterrupted_one(tmp_p
         run_sweep(other, other.sweep, shard_size=5, resume=read_checkpoint(tmp_path))
 
 
+def test_a_flight_computer_sweep_resumes_to_the_same_table(tmp_path):
+    """The flight computer's state (commands in flight, the filter, the sensors' biases) goes
+    into the checkpoint: resumed mid-group, the same table bit for bit."""
+    from planquad.experiments.sweep_outputs import read_checkpoint, write_checkpoint, write_csv
+
+    text = ("duration: 5.0\nplant: {mass: 0.6}\ncontroller: {rate: 200, delay: 0.012, gain: discrete}\n"
+            "sensors: {position: {rate: 100, std: [0.003, 0.003]}, rate: {std: 0.01, bias_walk: 0.01}}\n"
+            "estimator: {type: kalman, process_noise: [1, 1, 1]}\n"
+            "disturbances: [{type: dryden, intensity: [0.2, 0.1], seed: 1}]\n"
+            "sweep: {samples: 6, seed: 5, vary: {plant.mass: {uniform: [0.5, 0.7]}, "
+            "disturbances.seed: {integers: [0, 9]}}}\n")
+    s = parse_scenario(text, source="s.yaml", defaults=default_vehicle())
+    whole = run_sweep(s, s.sweep, shard_size=6)
+    polls = {"n": 0}
+
+    def stop_mid_group():
+        polls["n"] += 1
+        return polls["n"] > 2          # after the group's first block (the shard polls once first)
+
+    cut = run_sweep(s, s.sweep, shard_size=6, stop=stop_mid_group)
+    flight = cut.checkpoint.interrupted[0].checkpoint
+    assert int(flight["start"]) == 2000 and "law.filter.P" in flight and "law.in_flight.cmd" in flight
+    write_checkpoint(cut.checkpoint, tmp_path)
+    resumed = run_sweep(s, s.sweep, shard_size=6, resume=read_checkpoint(tmp_path))
+    write_csv(whole, tmp_path / "whole.csv")
+    write_csv(resumed, tmp_path / "resumed.csv")
+    assert (tmp_path / "whole.csv").read_bytes() == (tmp_path / "resumed.csv").read_bytes()
+
+
 def test_the_sweep_command_resumes_after_sigint_to_the_same_table(tmp_path):
     import signal
     import time
