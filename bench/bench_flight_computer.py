@@ -1,0 +1,94 @@
+"""The flight computer's cost, beside the sampled law and bare MuJoCo.
+
+    python bench/bench_flight_computer.py [--repeat 3] [--samples 200] [--duration 5]
+
+In one process, the repeats taken in turn: `fly` of Case B with `sampling: step`
+(the native law), the same law as a flight computer at the physics rate (the Python
+path), at 100 Hz 10 ms late, with sensors, with sensors and the Kalman filter; and
+bare mj_step of the same model. Then a sweep of --samples plants with the whole flight
+computer beside bare Batch.step. Prints the cost per step and the ratios. Asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import platform
+import sys
+import time
+
+import mujoco
+import numpy as np
+from mujoco.batch import Batch
+
+sys.path[:0] = [str(pathlib.Path(__file__).resolve().parents[1]), str(pathlib.Path(__file__).parent)]
+
+import planquad  # noqa: E402
+from planquad.experiments.assemble import plant_for  # noqa: E402
+from planquad.experiments.sweep import sample_scenario  # noqa: E402
+from bench_speed import interleaved_medians  # noqa: E402  (this folder: the same turn-taking)
+
+SENSORS = {"position": {"rate": 100, "std": [0.002, 0.002]}, "attitude": {"rate": 500, "std": 0.002},
+           "rate": {"rate": 500, "std": 0.005}}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--samples", type=int, default=200)
+    parser.add_argument("--duration", type=float, default=5.0)
+    args = parser.parse_args()
+    case_b = planquad.load_scenario("scenarios/case_b.yaml").replace(duration=args.duration)
+    n = case_b.n_steps
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, mujoco {mujoco.__version__}, "
+          f"numpy {np.__version__}; Case B, {n} steps")
+    model = plant_for(case_b).model
+    data = mujoco.MjData(model)
+
+    def bare():
+        mujoco.mj_resetData(model, data)
+        data.ctrl[:] = 0.25
+        mujoco.mj_step(model, data, nstep=n)
+
+    variants = {
+        "step, native law": {"controller.sampling": "step"},
+        "flight computer at 1000 Hz": {"controller.rate": 1000},
+        "100 Hz, 10 ms late": {"controller.rate": 100, "controller.delay": 0.01},
+        "+ sensors": {"controller.rate": 100, "controller.delay": 0.01, "sensors": SENSORS},
+        "+ sensors + EKF": {"controller.rate": 100, "controller.delay": 0.01, "sensors": SENSORS,
+                            "estimator": {"type": "kalman"}},
+    }
+    flights = {name: case_b.with_overrides(v) for name, v in variants.items()}
+    t = interleaved_medians({"bare mj_step": bare, **{
+        name: (lambda s=s: planquad.fly(s, keep_steps=False)) for name, s in flights.items()}}, args.repeat)
+    for name, seconds in t.items():
+        print(f"  {name:30} {seconds * 1e3:9.1f} ms {seconds / n * 1e6:8.2f} us/step "
+              f"{seconds / t['bare mj_step']:7.2f}x bare")
+
+    whole = flights["+ sensors + EKF"]
+    spec = {"samples": args.samples, "seed": 0, "vary": {"plant.mass": {"uniform": [0.3, 1.2]},
+                                                          "disturbances.seed": {"integers": [0, 1000]}}}
+    whole = whole.with_overrides({"disturbances": [{"type": "white_force", "std": [0.01, 0.01]}]})
+    steps = args.samples * whole.n_steps
+    start = time.perf_counter()
+    result = planquad.sweep(whole, spec)
+    swept = time.perf_counter() - start
+    models = [plant_for(sample_scenario(whole, result.fields, result.values[i], i)).model
+              for i in range(args.samples)]
+    batch = Batch(models[0], nsim=len(models), nthread=2)
+    batch.set_models(models)
+    batch.bind("ctrl")[:] = 0.25
+    start = time.perf_counter()
+    for _ in range(whole.n_steps):
+        batch.step()
+    bare_batch = time.perf_counter() - start
+    print(f"sweep: {args.samples} samples x {whole.n_steps} steps, flight computer with sensors and EKF")
+    print(f"  sweep                       {swept:8.2f} s  {steps / swept:12,.0f} steps/s "
+          f"(success rate {result.summary()['success_rate']:.3f})")
+    print(f"  bare Batch.step, same models {bare_batch:7.2f} s  {steps / bare_batch:12,.0f} steps/s")
+    print(f"  ratio {swept / bare_batch:.1f}x bare")
+
+
+if __name__ == "__main__":
+    main()
