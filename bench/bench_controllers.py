@@ -23,7 +23,6 @@ import time
 
 import mujoco
 import numpy as np
-from mujoco.batch import Batch
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))   # examples/
 
@@ -31,7 +30,7 @@ import planquad  # noqa: E402
 from examples.cascaded import Cascaded  # noqa: E402
 from planquad.experiments.assemble import plant_for  # noqa: E402
 from planquad.experiments.sweep import sample_scenario  # noqa: E402
-from bench_speed import interleaved_medians  # noqa: E402  (this folder: the same turn-taking)
+from bench_speed import bare_batch_seconds, interleaved_medians  # noqa: E402  (this folder: the same turn-taking)
 
 
 def main() -> None:
@@ -74,13 +73,7 @@ def main() -> None:
     values = result.values
     models = [plant_for(sample_scenario(sweep_base, result.fields, values[i], i)).model
               for i in range(args.samples)]
-    batch = Batch(models[0], nsim=len(models), nthread=2)
-    batch.set_models(models)
-    batch.bind("ctrl")[:] = 0.25
-    start = time.perf_counter()
-    for _ in range(sweep_base.n_steps):
-        batch.step()
-    bare_batch = time.perf_counter() - start
+    bare_batch = bare_batch_seconds(models, sweep_base.n_steps)
     print(f"sweep: {args.samples} samples x {sweep_base.n_steps} steps, cascaded controller vectorised")
     print(f"  sweep (models, controller, metrics)  {swept:8.2f} s  {steps / swept:12,.0f} steps/s "
           f"(success rate {result.summary()['success_rate']:.3f})")

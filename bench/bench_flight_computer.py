@@ -20,14 +20,13 @@ import time
 
 import mujoco
 import numpy as np
-from mujoco.batch import Batch
 
 sys.path[:0] = [str(pathlib.Path(__file__).resolve().parents[1]), str(pathlib.Path(__file__).parent)]
 
 import planquad  # noqa: E402
 from planquad.experiments.assemble import plant_for  # noqa: E402
 from planquad.experiments.sweep import sample_scenario  # noqa: E402
-from bench_speed import interleaved_medians  # noqa: E402  (this folder: the same turn-taking)
+from bench_speed import bare_batch_seconds, interleaved_medians  # noqa: E402  (this folder: the same turn-taking)
 
 SENSORS = {"position": {"rate": 100, "std": [0.002, 0.002]}, "attitude": {"rate": 500, "std": 0.002},
            "rate": {"rate": 500, "std": 0.005}}
@@ -76,13 +75,7 @@ def main() -> None:
     swept = time.perf_counter() - start
     models = [plant_for(sample_scenario(whole, result.fields, result.values[i], i)).model
               for i in range(args.samples)]
-    batch = Batch(models[0], nsim=len(models), nthread=2)
-    batch.set_models(models)
-    batch.bind("ctrl")[:] = 0.25
-    start = time.perf_counter()
-    for _ in range(whole.n_steps):
-        batch.step()
-    bare_batch = time.perf_counter() - start
+    bare_batch = bare_batch_seconds(models, whole.n_steps)
     print(f"sweep: {args.samples} samples x {whole.n_steps} steps, flight computer with sensors and EKF")
     print(f"  sweep                       {swept:8.2f} s  {steps / swept:12,.0f} steps/s "
           f"(success rate {result.summary()['success_rate']:.3f})")

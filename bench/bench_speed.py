@@ -64,6 +64,19 @@ def median_time(fn, repeat: int) -> float:
     return statistics.median(times)
 
 
+def bare_batch_seconds(models: list, n_steps: int) -> float:
+    """Wall time of n_steps of bare Batch.step over these models (2 threads, constant ctrl)."""
+    from mujoco.batch import Batch
+
+    batch = Batch(models[0], nsim=len(models), nthread=2)
+    batch.set_models(models)
+    batch.bind("ctrl")[:] = 0.25
+    start = time.perf_counter()
+    for _ in range(n_steps):
+        batch.step()
+    return time.perf_counter() - start
+
+
 def interleaved_medians(functions: dict, repeat: int) -> dict:
     """Median wall time of each function, the repeats taken in turn (a b c a b c ...),
     so that the machine's slow spells fall on every measurement alike."""

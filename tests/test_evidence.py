@@ -1,7 +1,6 @@
 """A log is evidence (end to end): hostile logs never crash or read outside, verify proves the
 whole log, outputs are never written through links or shared between runs."""
 
-import os
 import pathlib
 import subprocess
 import sys

@@ -8,7 +8,6 @@ is what the Riccati recursion of the hover linearisation gives (written out here
 scipy's expm, independently of the filter's own series).
 """
 
-import math
 
 import numpy as np
 import pytest

@@ -48,7 +48,6 @@ def test_step_sampling_is_the_zero_order_hold_of_the_law():
 
 def test_case_b_in_step_sampling_is_close_to_the_continuous_law(tmp_path):
     base = load_resolved(CASE_B)
-    import dataclasses
 
     step = base.with_overrides({"controller.sampling": "step"})
     continuous = run_loaded(base, log_path=tmp_path / "c.mcap")
@@ -101,7 +100,6 @@ def test_a_samples_numbers_do_not_depend_on_its_batch_mates():
 
 
 def test_the_adaptive_law_in_step_sampling_is_close_to_the_continuous_one(tmp_path):
-    import dataclasses
 
     base = load_resolved(REPO / "scenarios" / "case_b_adaptive.yaml").replace(duration=4.0)
     step = base.with_overrides({"controller.sampling": "step"})
