@@ -12,4 +12,4 @@ plant:
   inertia: 1.7
   arm: 1.01
   actuator: {time_constant: 0.001, gain: 0.995}
-controller: {feedback: lqr}
+controller: {feedback: lqr, Q: [10, 10, 10, 10, 10, 10], R: [1, 1]}   # the paper's weights

@@ -1,4 +1,6 @@
 import pathlib
+import subprocess
+import sys
 
 import pytest
 
@@ -10,6 +12,12 @@ NOMINAL = Vehicle(mass=1.0, gravity=1.0, inertia=1.0, arm=1.0)
 TABLE1_REAL = Vehicle(mass=0.5, gravity=1.05, inertia=1.7, arm=1.01)   # paper Table 1
 PAPER_LAG = Actuator(time_constant=0.001, gain=0.995)                  # paper eq. (48)
 PAPER_WEIGHTS = LqrWeights(Q=(10.0,) * 6, R=(1.0, 1.0))
+
+
+def planquad(*args, cwd=REPO, timeout=120) -> subprocess.CompletedProcess:
+    """The planquad command in a fresh interpreter: its exit code, stdout and stderr."""
+    return subprocess.run([sys.executable, "-m", "planquad.cli", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout)
 
 
 @pytest.fixture

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import REPO
+from conftest import REPO, planquad
 from planquad.logs.reader import read_log
 from planquad.logs.writer import RunLogWriter
 
@@ -17,11 +17,6 @@ name: evidence
 duration: 1.0
 plant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, actuator: {time_constant: 0.001, gain: 0.995}}
 """
-
-
-def planquad(*args, cwd=REPO, timeout=120):
-    return subprocess.run([sys.executable, "-m", "planquad.cli", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=timeout)
 
 
 @pytest.fixture(scope="module")

@@ -27,6 +27,7 @@ def format_summary(result) -> str:
     if margin:
         lines.append(f"  Lyapunov margin (eq. 40): min kappa+ {margin['kappa_plus_min']:.4g} at "
                      f"t = {margin['at']:.2f} s")
+    lines += [f"  warning: {w}" for w in s.get("warnings", ())]
     lines.append(f"  log: {result.log_path}")
     return "\n".join(lines)
 
@@ -44,6 +45,8 @@ def format_table(results) -> str:
         lines.append(f"  {name:{width}}{e['X']['rms']:9.4f}{e['Z']['rms']:9.4f}{e['X']['max_abs']:9.4f}"
                      f"{e['Z']['max_abs']:9.4f}{e['max_position_error']:10.4f}{e['peak_thrust']:8.3f}"
                      f"{e['saturated_steps']:6d}{kappa}  {s['outcome']}")
+    for name, result in results:
+        lines += [f"  warning ({name}): {w}" for w in result.summary.get("warnings", ())]
     return "\n".join(lines)
 
 
@@ -59,12 +62,33 @@ def format_report(scenario, report) -> str:
     lines.append(f"  smoothness: {order} (feedforward needs C4; lag compensation C5)")
     if scenario.actuator is not None and scenario.actuator.limited:
         lines.append(f"  rotor limits: [{scenario.actuator.thrust_min:g}, {scenario.actuator.thrust_max:g}] N")
+    lines += weights_lines(scenario)
     board = scenario.flight_computer
     if board is not None:
         lines.append("  " + flight_computer_line(scenario))
     lines.append("  verdict: flyable" if report.flyable else
                  f"  verdict: NOT flyable: {report.violation.message()}")
     return "\n".join(lines)
+
+
+def weights_lines(scenario) -> list[str]:
+    """The LQR weights a run will use (given or Bryson's), and the design's bandwidth against the
+    rotor lag; the design warnings."""
+    from planquad.experiments.advice import design_bandwidth, design_warnings
+
+    if scenario.controller.type != "tracking" or scenario.feedback != "lqr":
+        return [f"  warning: {w}" for w in design_warnings(scenario)]
+    w, d = scenario.weights, scenario.derived_weights
+    show = lambda values: "[" + ", ".join(f"{v:.4g}" for v in values) + "]"    # noqa: E731
+    origin = "given" if d is None else (
+        f"Bryson's rule: e_p {d.position_error:.3g} m of a {d.size:.3g} m reference, F_max {d.thrust_margin:.3g} N, "
+        f"M_max {d.torque_margin:.3g} N m" + (f", R raised 4x {d.softened} times for the rotors" if d.softened else ""))
+    lines = [f"  weights: Q {show(w.Q)}, R {show(w.R)} ({origin})"]
+    bandwidth = design_bandwidth(scenario)
+    lag = scenario.actuator.time_constant if scenario.actuator is not None else None
+    lines.append(f"  design bandwidth (fastest closed-loop pole at hover): {bandwidth:.4g} rad/s"
+                 + (f"; rotor lag 1/T1 = {1 / lag:.4g} rad/s" if lag else "; ideal rotors"))
+    return lines + [f"  warning: {w}" for w in design_warnings(scenario)]
 
 
 def flight_computer_line(scenario) -> str:

@@ -20,7 +20,7 @@ from planquad.errors import LogError, VerifyFailed
 from planquad.logs.provenance import nominal_vehicle, run_metadata, written_by
 from planquad.logs.reader import RunLog
 from planquad.sim.records import STEP_FIELDS, StepBlock
-from planquad.version import RELEASES, __version__
+from planquad.version import BEFORE_BRYSON, RELEASES, __version__
 
 
 def first_difference(logged: StepBlock, replayed: StepBlock) -> str | None:
@@ -61,6 +61,7 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
     attached MJB and XML must equal the rebuilt ones byte for byte, else LogError, exit 2),
     re-simulate as far as the log's steps (plus the one it stopped at), and compare every
     logged step and the summary, re-derived, bit for bit. One line back, or VerifyFailed."""
+    from planquad.experiments.advice import command_watch
     from planquad.experiments.assemble import initial_state, law_for, plant_for
     from planquad.experiments.run import _summary
     from planquad.scenario.loader import parse_scenario
@@ -88,7 +89,8 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
         stem = run_metadata(log).get("scenario", "")
         stem = stem if re.fullmatch(r"[^/\\\s]{1,200}", stem) and stem not in (".", "..") else "scenario"
         scenario = parse_scenario(text, source=f"{path}:scenario.yaml", defaults=nominal,
-                                  path=pathlib.Path(folder, f"{stem}.yaml"))
+                                  path=pathlib.Path(folder, f"{stem}.yaml"),
+                                  legacy_weights=written_by(log) in BEFORE_BRYSON)
         scenario = dataclasses.replace(scenario, model=nominal)
         law = law_for(scenario)     # a user's controller: its module imported (exit 2, one line, if it can't be)
         plant = plant_for(scenario, law)   # from the scenario and the MJCF: never the log's own MJB
@@ -97,11 +99,12 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
                        f"describes; the log is not what its scenario flew")
     if plant.xml.encode() != log.attachments["model.xml"]:
         raise LogError(f"{path}: its model.xml attachment does not match the plant its scenario describes")
-    stats, blocks = TrackingStats(), []
+    stats, blocks, watch = TrackingStats(), [], command_watch(scenario)
 
     def sink(block):
         blocks.append(block)
         stats.update(block)
+        watch.update(block.thrust_cmd)
 
     n_steps = min(scenario.n_steps, len(log.steps) + 1)     # a bomb's 1e6 s: only what was logged
     outcome = engine_for(scenario.controller.sampling)(
@@ -123,11 +126,13 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
     difference = first_difference(log.steps, replayed)
     if difference is None and log.summary is not None:
         if complete:
-            derived = _summary(scenario, law, outcome, stats, wall=0.0)
+            derived = _summary(scenario, law, outcome, stats, wall=0.0, watch=watch)
         else:   # the metrics of the steps the log holds, its outcome as it says
+            held = command_watch(scenario)
+            held.update(replayed.thrust_cmd)
             derived = _summary(scenario, law, dataclasses.replace(outcome, status=summary.get("outcome"),
                                reason=summary.get("reason", ""), steps=len(log.steps)), _stats_of(replayed),
-                               wall=0.0)
+                               wall=0.0, watch=held)
         derived = orjson.loads(orjson.dumps(derived, option=orjson.OPT_SERIALIZE_NUMPY))   # as the log holds it
         difference = _summary_difference(log.summary, derived, same_version=written_by(log) == __version__)
     whole = difference is None and written_by(log) == __version__

@@ -28,7 +28,9 @@ from planquad.scenario.overrides import require_described
 from planquad.sim.continuous import Outcome
 from planquad.sim.metrics import TrackingStats
 from planquad.sim.records import StepBlock
+from planquad.experiments.advice import command_watch, design_warnings, run_warnings
 from planquad.sim.sampled import engine_for
+from planquad.sim.watch import ReversalCounter
 from planquad.version import __version__
 
 REFERENCE_PATH_POINTS = 2000     # samples of the reference drawn in the log's /scene
@@ -208,7 +210,7 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
     law = law_for(scenario, controller)
     plant = plant_for(scenario, law)
     x0 = initial_state(scenario)
-    stats, kept = TrackingStats(), []
+    stats, kept, watch = TrackingStats(), [], command_watch(scenario)
     if log_path is not None:
         _claim(log_path, overwrite)
     try:
@@ -218,6 +220,7 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
                 if log_file is not None:
                     log_file.write_block(block)
                 stats.update(block)
+                watch.update(block.thrust_cmd)
                 if keep_steps:
                     kept.append(block)
 
@@ -229,7 +232,7 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
                 if outcome.status == "interrupted":
                     outcome = dataclasses.replace(outcome, reason=f"interrupted by {stop.name}",
                                                   exit_code=stop.exit_code)
-            summary = _summary(scenario, law, outcome, stats, time.perf_counter() - started)
+            summary = _summary(scenario, law, outcome, stats, time.perf_counter() - started, watch)
             if log_file is not None:
                 log_file.write_summary(summary)
     except FileExistsError:
@@ -340,8 +343,10 @@ def lyapunov_margin(scenario: Scenario, until: float, law=None) -> dict | None:
     return best
 
 
-def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wall: float) -> dict:
+def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wall: float,
+             watch: ReversalCounter | None = None) -> dict:
     simulated = outcome.steps * scenario.timestep
+    error = stats.summary()
     controller = dataclasses.asdict(scenario.controller)
     if scenario.controller.type == "python":    # who it was: class, parameters, source hash
         controller = {**getattr(law, "identity", {}), "sampling": scenario.controller.sampling}
@@ -350,5 +355,6 @@ def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wa
             "integrator": scenario.integrator,
             "feedback": scenario.feedback if scenario.controller.type == "tracking" else "python",
             "law": outcome.law, "controller": controller,
-            "error": stats.summary(), "lyapunov_margin": lyapunov_margin(scenario, simulated, law), "wall_time": wall,
-            "real_time_factor": simulated / wall if wall > 0 else None}
+            "error": error, "lyapunov_margin": lyapunov_margin(scenario, simulated, law), "wall_time": wall,
+            "real_time_factor": simulated / wall if wall > 0 else None,
+            "warnings": design_warnings(scenario) + run_warnings(scenario, watch, error)}

@@ -16,7 +16,7 @@ from planquad.avionics.estimator import EstimatorOptions
 from planquad.avionics.sensors import Channel, Sensors
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
-from planquad.errors import ScenarioError
+from planquad.errors import DesignError, ScenarioError
 from planquad.factories import load_factory
 from planquad.files import read_regular_file
 from planquad.reference.protocol import UserTrajectory
@@ -295,13 +295,21 @@ def _relative(path: pathlib.Path | None, file: str | None) -> pathlib.Path | Non
     return (path.parent if path is not None else pathlib.Path(".")) / file
 
 
+# What planquad before 0.3.0 flew when a scenario gave no Q or R (its logs replay with them).
+LEGACY_WEIGHTS = {"Q": [10.0] * 6, "R": [1.0, 1.0]}    # as YAML data
+
+
 def parse_scenario(text: str, *, source: str, defaults: Vehicle,
-                   path: pathlib.Path | None = None) -> Scenario:
-    """Validate scenario YAML into a Scenario. `defaults` is the MJCF vehicle; `path` gives the default name.
+                   path: pathlib.Path | None = None, legacy_weights: bool = False) -> Scenario:
+    """Validate scenario YAML into a Scenario. `defaults` is the MJCF vehicle; `path` gives the default name;
+    legacy_weights: omitted Q and R take planquad 0.1/0.2's Q = 10·I, R = I (not Bryson's).
 
     Raises ScenarioError, one line, for the first problem in the file.
     """
     data, lines = _load_yaml(text, source)
+    if legacy_weights and isinstance(data, dict) and isinstance(data.get("controller", {}), dict) \
+            and data.get("controller", {}).get("type", "tracking") == "tracking":
+        data = {**data, "controller": {**LEGACY_WEIGHTS, **(data.get("controller") or {})}}
     return scenario_from_data(data, text=text, source=source, defaults=defaults, path=path, lines=lines)
 
 
@@ -322,16 +330,32 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     plant = dataclasses.replace(model, **spec["plant"].given(without={"actuator"}))
     lag, controller = spec["plant"]["actuator"], spec["controller"]
     sensors, estimator, sampling = _flight_computer(spec, source, lines)
+    trajectory = _trajectory(spec["trajectory"], spec["duration"], source, lines, path)
+    derived = None
+    if controller["Q"] is None or controller["R"] is None:
+        from planquad.controllers.bryson import derived_weights
+
+        rotors = lag or {}
+        try:
+            derived = derived_weights(trajectory, model, duration=spec["duration"], timestep=spec["timestep"],
+                                      thrust_max=rotors.get("thrust_max"), lag=rotors.get("time_constant"),
+                                      Q=controller["Q"], R=controller["R"])
+        except DesignError as error:
+            raise _problem(source, lines.get(("controller",), 1), ("controller", "Q"),
+                           f"Bryson's weights for this vehicle cannot be designed ({error}); give Q and R") from None
+        weights = derived.weights
+    else:
+        weights = LqrWeights(Q=controller["Q"], R=controller["R"])
     return Scenario(
         name=name, description=spec["description"], duration=spec["duration"],
         timestep=spec["timestep"], integrator=spec["integrator"],
-        trajectory=_trajectory(spec["trajectory"], spec["duration"], source, lines, path),
+        trajectory=trajectory,
         model=model, plant=plant,
         actuator=None if lag is None else Actuator(**lag),
         feedback=controller["feedback"],
         controller=_controller_options(controller, lag, source, lines, sampling),
         sensors=sensors, estimator=estimator,
-        weights=LqrWeights(Q=controller["Q"], R=controller["R"]),
+        weights=weights, derived_weights=derived,
         gain_spacing=controller["gain_spacing"], initial_state=spec["initial_state"],
         abort_position_error=spec["abort"]["position_error"],
         log=pathlib.Path(spec["log"] if spec["log"] is not None else f"logs/{name}.mcap"),

@@ -59,7 +59,7 @@ class Scenario:
     plant: Vehicle                # what is simulated
     actuator: Actuator | None     # the plant's rotor lag; None = ideal thrust
     feedback: str                 # none | lqr
-    weights: LqrWeights
+    weights: LqrWeights           # as given, or derived (planquad.controllers.bryson)
     gain_spacing: float           # s between gain-schedule knots
     initial_state: tuple[float, ...] | None  # shape (6,); None = on the reference
     abort_position_error: float   # m
@@ -72,6 +72,8 @@ class Scenario:
     model_file: pathlib.Path | None = None       # the MJCF to fly instead of the shipped one
     controller: ControllerOptions = ControllerOptions()   # the options beyond the paper's law
     disturbances: Disturbances = Disturbances()
+    derived_weights: object | None = dataclasses.field(default=None, compare=False)   # how Q/R were
+    #                                             derived (a DerivedWeights), None: both given
     sensors: Sensors = Sensors()                 # what the flight computer measures; none: the truth
     estimator: EstimatorOptions | None = None    # the filter between sensors and law; None: none
     sweep: SweepSpec | None = None              # Monte Carlo / grid sweep (planquad sweep)

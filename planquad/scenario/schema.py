@@ -370,8 +370,8 @@ CONTROLLER = Block(
         weights=Field(numbers(2, POSITIVE, "numbers > 0"), INTEGRAL_WEIGHTS))), False),
     adaptation=Field(switch("rates", Block(
         rates=Field(numbers(3, POSITIVE, "numbers > 0"), Adaptation.rates))), False),
-    Q=Field(numbers(6, NON_NEGATIVE, "numbers >= 0"), (10.0,) * 6),
-    R=Field(numbers(2, POSITIVE, "numbers > 0"), (1.0, 1.0)),
+    Q=Field(numbers(6, NON_NEGATIVE, "numbers >= 0"), None),    # None: Bryson's (planquad.controllers.bryson)
+    R=Field(numbers(2, POSITIVE, "numbers > 0"), None),
     gain_spacing=Field(POSITIVE, 0.1),
     sampling=Field(one_of("continuous", "step"), "continuous"),
     rate=Field(POSITIVE, None),       # Hz; None: every physics step

@@ -2,13 +2,11 @@
 
 import json
 import pathlib
-import subprocess
-import sys
 
 import pytest
 from mcap.reader import make_reader
 
-from conftest import REPO
+from conftest import planquad
 
 SHORT = """\
 name: short
@@ -16,11 +14,6 @@ duration: 1.0
 trajectory: {type: circle}
 plant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, actuator: {time_constant: 0.001, gain: 0.995}}
 """
-
-
-def planquad(*args, cwd=REPO):
-    return subprocess.run([sys.executable, "-m", "planquad.cli", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
 
 
 def _steps(path: pathlib.Path) -> list[bytes]:

@@ -60,7 +60,7 @@ def test_lag_compensation_needs_a_lag_to_invert():
 def test_finite_horizon_and_hover_gains_are_wired():
     fh = law_for(scenario("duration: 4.0\nplant: {mass: 0.5}\ncontroller: {gain: finite_horizon, Qf: are}\n"))
     assert isinstance(fh.gains, FiniteHorizonGains) and fh.gains.tf == 4.0
-    hover = law_for(scenario("controller: {feedforward: hover, gain: hover}\n"))
+    hover = law_for(scenario("controller: {feedforward: hover, gain: hover, Q: [10, 10, 10, 10, 10, 10], R: [1, 1]}\n"))
     import control
 
     A = np.zeros((6, 6))
@@ -162,7 +162,8 @@ def test_integral_action_native_equals_python_and_stays_bounded_when_saturating(
 def test_kappa_plus_is_logged_per_step_and_matches_the_direct_computation(tmp_path):
     from planquad.controllers.margin import kappa_along, met_perturbation
 
-    s = scenario("duration: 2.0\nplant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01}\n")
+    s = scenario("duration: 2.0\nplant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01}\n"
+                 "controller: {Q: [10, 10, 10, 10, 10, 10], R: [1, 1]}\n")
     run_loaded(s, log_path=tmp_path / "k.mcap")
     steps = read_log(tmp_path / "k.mcap").steps
     knots = np.arange(0, 2000, 100)            # every gain knot (0.1 s) is a step

@@ -25,6 +25,7 @@ BASE = """\
 duration: 1.0
 plant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, actuator: {time_constant: 0.001, gain: 0.995}}
 """
+PAPER_WEIGHTS = "controller: {Q: [10, 10, 10, 10, 10, 10], R: [1, 1]}\n"
 GRID = "sweep: {grid: {plant.mass: [0.4, 0.8], plant.inertia: [0.001, 1.9]}}\n"
 
 
@@ -57,7 +58,7 @@ def test_same_seed_same_table_however_the_work_is_cut():
 def test_grid_rows_equal_single_planquad_runs_bit_for_bit(tmp_path):
     """The issue's test: each row of a 2-field grid, exported and flown by `planquad run`."""
     path = tmp_path / "grid.yaml"
-    path.write_text(BASE + "abort: {position_error: 0.5}\n" + GRID)
+    path.write_text(BASE + PAPER_WEIGHTS + "abort: {position_error: 0.5}\n" + GRID)
     out = tmp_path / "out"
     assert cli("sweep", path, "-o", out).returncode == 0
     table = read_table(out / "results.parquet")
@@ -78,7 +79,7 @@ def test_grid_rows_equal_single_planquad_runs_bit_for_bit(tmp_path):
 
 @pytest.mark.parametrize("law", ["integral: true", "adaptation: true"])
 def test_rows_equal_single_runs_with_integral_action_and_seeded_disturbances(tmp_path, law):
-    s = scenario(f"abort: {{position_error: 0.5}}\ncontroller: {{{law}}}\n"
+    s = scenario(f"abort: {{position_error: 0.5}}\ncontroller: {{{law}, Q: [10, 10, 10, 10, 10, 10], R: [1, 1]}}\n"
                  "disturbances:\n  - {type: random_force, std: [0.05, 0.05], seed: 1}\n"
                  "  - {type: sensor_noise, std: [0.001, 0.001, 0.001, 0.001, 0.001, 0.001]}\n"
                  "sweep: {grid: {plant.inertia: [0.001, 1.9], disturbances.seed: [1, 2]}}\n")
@@ -205,7 +206,7 @@ def test_a_non_physical_sample_is_refused_before_any_work():
 
 def test_sweep_command_writes_table_summary_and_figures(tmp_path):
     path = tmp_path / "s.yaml"
-    path.write_text(BASE + "abort: {position_error: 0.5}\n" + GRID)
+    path.write_text(BASE + PAPER_WEIGHTS + "abort: {position_error: 0.5}\n" + GRID)
     out = tmp_path / "out"
     result = cli("sweep", path, "-o", out, "--logs", "failures")
     assert result.returncode == 0, result.stderr

@@ -43,7 +43,12 @@ def test_empty_mapping_gets_every_default():
     assert s.trajectory == Circle()
     assert s.model == MJCF and s.plant == MJCF and s.actuator is None
     assert s.feedback == "lqr"
-    assert s.weights == LqrWeights(Q=(10.0,) * 6, R=(1.0, 1.0))
+    # Bryson's weights for the vehicle on the 2 m circle: e_p = 0.1 m, e_θ = 0.2 rad, F_max = m g,
+    # M_max = ℓ m g / 2 (planquad.controllers.bryson)
+    hover = MJCF.mass * MJCF.gravity
+    assert s.weights.Q == pytest.approx((100.0, 0.0, 100.0, 0.0, 25.0, 0.0), rel=1e-5)
+    assert s.weights.R == pytest.approx((1 / hover**2, 1 / (MJCF.arm * hover / 2) ** 2))
+    assert s.derived_weights.softened == 0
     assert s.gain_spacing == 0.1
     assert s.initial_state is None
     assert s.abort_position_error == 10.0

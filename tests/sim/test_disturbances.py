@@ -19,6 +19,7 @@ from planquad.sim.continuous import simulate
 ALL = """\
 duration: 6.0
 plant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, actuator: {time_constant: 0.001, gain: 0.995}}
+controller: {Q: [10, 10, 10, 10, 10, 10], R: [1, 1]}
 disturbances:
   - {type: wind, force: [0.05, 0.0]}
   - {type: gust, force: [0.0, -0.1], start: 1.0, duration: 0.5}
@@ -80,7 +81,7 @@ def test_sensor_noise_and_random_force_are_counter_based():
 def test_constant_wind_on_hover_shifts_the_paper_law_as_its_gain_implies(integral):
     wind = np.array([0.02, -0.01])    # N, world X and Z
     s = scenario(f"duration: 40.0\ntrajectory: {{type: hover, position: [0, 0]}}\n"
-                 f"controller: {{integral: {str(integral).lower()}}}\n"
+                 f"controller: {{integral: {str(integral).lower()}, Q: [10, 10, 10, 10, 10, 10], R: [1, 1]}}\n"
                  f"disturbances: [{{type: wind, force: [{wind[0]}, {wind[1]}]}}]\n")
     final = _steps(s)
     error = (final.x - final.x_ref)[-1]
