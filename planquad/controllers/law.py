@@ -36,7 +36,8 @@ class LawParams:
 
     mix: eq. (6)'s matrix (2, 2) for the nominal arm; integral: K has 8 columns, the
     last two on ∫e_X, ∫e_Z; adaptive: ρ̂, δĝ, σ̂ are adapted with rates `gamma` (3,),
-    R's diagonal `r` (2,) (bᵢᵀP = R_ii K[i]) and ρ̂, σ̂ projected on [rho_min, rho_max].
+    R's diagonal `r` (2,) (bᵢᵀP = R_ii K[i]), ρ̂, σ̂ projected on [rho_min, rho_max] and δĝ on
+    [−dg_max, dg_max].
     """
 
     mix: np.ndarray
@@ -46,6 +47,7 @@ class LawParams:
     r: tuple[float, float] = (1.0, 1.0)
     rho_min: float = 0.0
     rho_max: float = 0.0
+    dg_max: float = 0.0          # δĝ projected on [−dg_max, dg_max]
 
     @property
     def n_gain(self) -> int:
@@ -115,7 +117,9 @@ def law_step(p: LawParams, x: np.ndarray, z: np.ndarray, *, x_ref: np.ndarray, u
         srate = np.where(((sigma <= p.rho_min) & (srate < 0)) | ((sigma >= p.rho_max) & (srate > 0)),
                          0.0, srate)
         drive = _dot(np.asarray(p_zdot, dtype=float).reshape(1, 6, -1), e[:6])[0]
-        zdot[a], zdot[a + 1], zdot[a + 2] = rate, -p.gamma[1] * drive, srate
+        grate = -p.gamma[1] * drive
+        grate = np.where(((dg <= -p.dg_max) & (grate < 0)) | ((dg >= p.dg_max) & (grate > 0)), 0.0, grate)
+        zdot[a], zdot[a + 1], zdot[a + 2] = rate, grate, srate
         u = u * z[a:a + 3:2]                                   # [ρ̂ u_1, σ̂ u_2]
     mix = p.mix
     cmd = mix[:, 0:1] * u[0] + mix[:, 1:2] * u[1]             # eq. (6), term by term

@@ -40,8 +40,19 @@ class LawTable:
 class Adaptation:
     """Adaptation gains of the thrust scale ρ̂, the gravity offset δĝ and the torque scale σ̂."""
 
-    rates: tuple[float, float, float] = (2.0, 0.1, 2.0)
+    rates: tuple[float, float, float] = (2.0, 0.3, 32.0)   # 1/s, in the vehicle's own scales
     rho_bounds: tuple[float, float] = (0.1, 10.0)
+    dg_fraction: float = 0.5          # |δĝ| ≤ dg_fraction · g_nominal
+
+    def scaled_rates(self, nominal: Vehicle, r: tuple[float, float]) -> tuple[float, float, float]:
+        """The rates in the law's units: each divided by its channel's scale, so that `rates` are
+        1/s whatever the units (for the unit vehicle with R = I, the rates themselves):
+        ρ by R₁₁(m g)², σ by R₂₂(ℓ m g)², δĝ by R₁₁ m² / √(ℓ/g)."""
+        m, g, arm = nominal.mass, nominal.gravity, nominal.arm
+        hover = m * g
+        return (float(self.rates[0]) / (r[0] * hover**2),
+                float(self.rates[1]) * (arm / g) ** 0.5 / (r[0] * m**2),
+                float(self.rates[2]) / (r[1] * (arm * hover) ** 2))
 
 
 class TrackingLaw:
@@ -74,8 +85,9 @@ class TrackingLaw:
         self.params = LawParams(
             mix=self.mix, integral=getattr(gains, "integral", None) is not None,
             adaptive=adaptation is not None,
-            gamma=tuple(float(g) for g in adaptation.rates) if adaptation else (0.0, 0.0, 0.0),
-            r=self.r, rho_min=float(bounds[0]), rho_max=float(bounds[1]))
+            gamma=adaptation.scaled_rates(nominal, self.r) if adaptation else (0.0, 0.0, 0.0),
+            r=self.r, rho_min=float(bounds[0]), rho_max=float(bounds[1]),
+            dg_max=float(adaptation.dg_fraction * nominal.gravity) if adaptation else 0.0)
 
     native = True            # the engines may run its C twin (planquad/sim/native/law.c)
     signal_names = ()         # nothing logged beyond the step fields

@@ -251,7 +251,7 @@ def _adaptation(option: bool | Fields) -> Adaptation | None:
     """The thrust-channel MRAC: None when off, the default rates for `true`, else the block's."""
     if option is False:
         return None
-    return Adaptation() if option is True else Adaptation(option["rates"])
+    return Adaptation() if option is True else Adaptation(option["rates"], dg_fraction=option["gravity_bound"])
 
 
 def _sweep(block: Fields | None, source: str, lines: dict) -> SweepSpec | None:
@@ -297,19 +297,24 @@ def _relative(path: pathlib.Path | None, file: str | None) -> pathlib.Path | Non
 
 # What planquad before 0.3.0 flew when a scenario gave no Q or R (its logs replay with them).
 LEGACY_WEIGHTS = {"Q": [10.0] * 6, "R": [1.0, 1.0]}    # as YAML data
+LEGACY_ADAPTATION_RATES = (2.0, 0.1, 2.0)                # and `adaptation: true`
 
 
 def parse_scenario(text: str, *, source: str, defaults: Vehicle,
                    path: pathlib.Path | None = None, legacy_weights: bool = False) -> Scenario:
     """Validate scenario YAML into a Scenario. `defaults` is the MJCF vehicle; `path` gives the default name;
-    legacy_weights: omitted Q and R take planquad 0.1/0.2's Q = 10·I, R = I (not Bryson's).
+    legacy_weights: omitted Q and R take planquad 0.1/0.2's Q = 10·I, R = I (not Bryson's), and
+    `adaptation: true` its rates.
 
     Raises ScenarioError, one line, for the first problem in the file.
     """
     data, lines = _load_yaml(text, source)
     if legacy_weights and isinstance(data, dict) and isinstance(data.get("controller", {}), dict) \
             and data.get("controller", {}).get("type", "tracking") == "tracking":
-        data = {**data, "controller": {**LEGACY_WEIGHTS, **(data.get("controller") or {})}}
+        controller = {**LEGACY_WEIGHTS, **(data.get("controller") or {})}
+        if controller.get("adaptation") is True:      # 0.1/0.2's default rates
+            controller["adaptation"] = {"rates": list(LEGACY_ADAPTATION_RATES)}
+        data = {**data, "controller": controller}
     return scenario_from_data(data, text=text, source=source, defaults=defaults, path=path, lines=lines)
 
 

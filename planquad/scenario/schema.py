@@ -368,8 +368,9 @@ CONTROLLER = Block(
         time_constant=Field(POSITIVE), gain=Field(POSITIVE, 1.0))), False),
     integral=Field(switch("weights", Block(
         weights=Field(numbers(2, POSITIVE, "numbers > 0"), INTEGRAL_WEIGHTS))), False),
-    adaptation=Field(switch("rates", Block(
-        rates=Field(numbers(3, POSITIVE, "numbers > 0"), Adaptation.rates))), False),
+    adaptation=Field(switch("rates, gravity_bound", Block(
+        rates=Field(numbers(3, POSITIVE, "numbers > 0"), Adaptation.rates),
+        gravity_bound=Field(POSITIVE, Adaptation.dg_fraction))), False),
     Q=Field(numbers(6, NON_NEGATIVE, "numbers >= 0"), None),    # None: Bryson's (planquad.controllers.bryson)
     R=Field(numbers(2, POSITIVE, "numbers > 0"), None),
     gain_spacing=Field(POSITIVE, 0.1),

@@ -30,7 +30,7 @@ def _random_case(rng, *, integral, adaptive, S):
     """Params, inputs (per-sample states and references: sensor noise makes x_ref per sample)."""
     params = LawParams(mix=mixer(rng.uniform(0.05, 2.0)), integral=integral, adaptive=adaptive,
                        gamma=tuple(rng.uniform(0.01, 40.0, 3)), r=tuple(rng.uniform(0.1, 10.0, 2)),
-                       rho_min=0.1, rho_max=10.0)
+                       rho_min=0.1, rho_max=10.0, dg_max=0.2)   # z ~ N(0, 0.3): the bound is hit both ways
     m = len(params.state_names)
     z = rng.normal(0.0, 0.3, (m, S))
     if adaptive:

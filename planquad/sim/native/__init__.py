@@ -97,6 +97,7 @@ def set_params(target, params) -> None:
     target.gamma = [float(g) for g in params.gamma]
     target.r = [float(v) for v in params.r]
     target.rho_min, target.rho_max = float(params.rho_min), float(params.rho_max)
+    target.dg_max = float(params.dg_max)
 
 
 def law_once(params, x, z, *, x_ref, u_ff, K, low, high, dx_ref_dg=None, du_ff_dg=None, p_zdot=None):

@@ -51,7 +51,9 @@ static inline int law(const planquad_law_params *p, const double *x, const doubl
     double srate = -p->gamma[2] * u[1] * s[1];
     if ((sigma <= p->rho_min && srate < 0) || (sigma >= p->rho_max && srate > 0)) srate = 0.0;
     zdot[a] = rate;
-    zdot[a + 1] = -p->gamma[1] * dot(p_zdot, e, 6);
+    double grate = -p->gamma[1] * dot(p_zdot, e, 6);
+    if ((dg <= -p->dg_max && grate < 0) || (dg >= p->dg_max && grate > 0)) grate = 0.0;
+    zdot[a + 1] = grate;
     zdot[a + 2] = srate;
     u[0] = rho * u[0];
     u[1] = sigma * u[1];

@@ -15,6 +15,7 @@ typedef struct {
   double gamma[3];          /* adaptation gains of rho, dg and sigma */
   double r[2];              /* R's diagonal: b_i' P = R_ii K[i] */
   double rho_min, rho_max;  /* projection bounds of rho and sigma */
+  double dg_max;            /* dg projected on [-dg_max, dg_max] */
 } planquad_law_params;
 
 /* One evaluation of the law (planquad.controllers.law.law_step for one sample):
