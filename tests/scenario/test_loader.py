@@ -389,7 +389,7 @@ def test_trajectory_union_edge_cases():
 
 def test_switches_take_true_false_or_their_block():
     s = parse("controller: {integral: true, adaptation: true, lag_compensation: false}")
-    assert s.controller.integral == (1000.0, 1000.0) and s.controller.adaptation.rates == (2.0, 0.1, 2.0)
+    assert s.controller.integral == (1000.0, 1000.0) and s.controller.adaptation.rates == (2.0, 0.3, 32.0)
     assert s.controller.lag_compensation is None
     s = parse("controller: {integral: {}, adaptation: {rates: [1, 2, 3]}, lag_compensation: {time_constant: 0.01}}")
     assert s.controller.integral == (1000.0, 1000.0) and s.controller.adaptation.rates == (1.0, 2.0, 3.0)
@@ -405,7 +405,7 @@ def test_a_switchs_block_reports_its_own_fields():
     assert error("controller:\n  lag_compensation: {}\n") == (
         "x.yaml:2: controller.lag_compensation.time_constant: required field is missing")
     assert error("controller:\n  adaptation: {rate: [1, 2, 3]}\n") == (
-        "x.yaml:2: controller.adaptation.rate: unknown field (expected one of: rates)")
+        "x.yaml:2: controller.adaptation.rate: unknown field (expected one of: rates, gravity_bound)")
 
 
 def test_disturbances_are_built_with_their_defaults():
