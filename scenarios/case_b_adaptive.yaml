@@ -1,9 +1,9 @@
 # Paper §5, Case B: Table 1's real plant (m = 0.5, g = 1.05, J_y = 1.7, l = 1.01)
 # against the nominal model (all 1), rotor lag G_a(s) = 0.995 / (0.001 s + 1),
-# feedforward + frozen-time LQR with Q = 10·I, R = I, plus adaptation (rates tuned here:
-# RMS position error over the last 10 s about 6e-4 m). Same default circle as Case A.
+# feedforward + frozen-time LQR with Q = 10·I, R = I, plus adaptation at its defaults
+# (RMS position error over the last 10 s about 6e-4 m). Same default circle as Case A.
 name: case_b_adaptive
-description: "Case B with adaptive thrust and torque scales and gravity, rates tuned for this case"
+description: "Case B with adaptive thrust and torque scales and gravity, at the defaults"
 duration: 20.0
 timestep: 0.001
 integrator: RK4
@@ -17,7 +17,7 @@ plant:
   actuator: {time_constant: 0.001, gain: 0.995}
 controller:
   feedback: lqr
-  adaptation: {rates: [2.0, 0.3, 32.0]}   # tuned on this case (docs/controllers.md)
+  adaptation: true         # the defaults: rates (2, 0.3, 32) 1/s in the vehicle's scales, |δĝ| ≤ g/2
   Q: [10, 10, 10, 10, 10, 10]
   R: [1, 1]
 log: logs/case_b_adaptive.mcap
