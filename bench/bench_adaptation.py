@@ -4,8 +4,9 @@
 
 For each candidate: Case B's RMS position error over the last 10 s, the aggressive
 figure-eight's max error, the 1,000-plant Monte Carlo (success rate, RMS p99), the
-13 × 11 mass × inertia grid (success rate), Case B with 0.3 N rotors (the nominal
-feedforward asks 0.54 N: saturated until the law learns the lighter plant) and with sensor noise (1 mm, 1 mrad), and the Crazyflie-scale vehicle with a
+13 × 11 mass × inertia grid (success rate), Case B with 0.45 N rotors (saturating in the
+turns) and 0.3 N rotors (the nominal feedforward asks 0.54 N: saturated until the law learns
+the lighter plant) and with sensor noise (1 mm, 1 mrad), and the Crazyflie-scale vehicle with a
 20 % mass and 36 % inertia error. Numbers, not times: asserts nothing.
 """
 
@@ -25,8 +26,8 @@ CANDIDATES = {
     "none (the paper's law)": False,
     "MRAC, 0.2's defaults (2, 0.1, 2), δĝ free": {"rates": [2.0, 0.1, 2.0], "gravity_bound": 1e6},
     "MRAC, tuned for Case B (2, 0.3, 32), δĝ free": {"rates": [2.0, 0.3, 32.0], "gravity_bound": 1e6},
-    "MRAC (2, 0.1, 64), |δĝ| ≤ g/2": {"rates": [2.0, 0.1, 64.0]},
-    "MRAC (2, 0.3, 32), |δĝ| ≤ g/2 (default)": True,
+    "MRAC (2, 0.1, 64), δĝ within ±g/2": {"rates": [2.0, 0.1, 64.0]},
+    "MRAC (2, 0.3, 32), δĝ within ±g/2 (default)": True,
 }
 NOISE = [{"type": "sensor_noise", "std": [0.001, 0.0, 0.001, 0.0, 0.001, 0.0], "seed": 1}]
 
@@ -50,8 +51,9 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=1000)
     args = parser.parse_args()
     print("| candidate | Case B (RMS last 10 s / max, m) | figure-eight (RMS / max) | Monte Carlo success, "
-          "RMS p99 | mass × inertia grid | Case B, 0.3 N rotors | Case B, sensor noise | Crazyflie, model error |")
-    print("|---|---|---|---|---|---|---|---|")
+          "RMS p99 | mass × inertia grid | Case B, 0.45 N rotors | Case B, 0.3 N rotors | Case B, sensor noise | "
+          "Crazyflie, model error |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name, adaptation in CANDIDATES.items():
         cells = [_run("scenarios/case_b.yaml", adaptation),
                  _run("scenarios/figure_eight_aggressive.yaml", adaptation)]
@@ -64,6 +66,7 @@ def main() -> None:
         grid = planquad.load_scenario("scenarios/case_b_adaptive_sweep.yaml").with_overrides(
             {"controller.adaptation": adaptation})
         cells.append(f"{planquad.sweep(grid).summary()['success_rate']:.1%}")
+        cells.append(_run("scenarios/case_b.yaml", adaptation, **{"plant.actuator.thrust_max": 0.45}))
         cells.append(_run("scenarios/case_b.yaml", adaptation, **{"plant.actuator.thrust_max": 0.3}))
         cells.append(_run("scenarios/case_b.yaml", adaptation, disturbances=NOISE))
         cells.append(_run("scenarios/crazyflie.yaml", adaptation, **{"plant.mass": 0.036, "plant.inertia": 1.9e-5}))

@@ -123,9 +123,12 @@ def law_step(p: LawParams, x: np.ndarray, z: np.ndarray, *, x_ref: np.ndarray, u
         u = u * z[a:a + 3:2]                                   # [ρ̂ u_1, σ̂ u_2]
     mix = p.mix
     cmd = mix[:, 0:1] * u[0] + mix[:, 1:2] * u[1]             # eq. (6), term by term
-    if p.integral:
+    if p.integral or p.adaptive:
         low, high = np.asarray(low).reshape(2, -1), np.asarray(high).reshape(2, -1)
         saturated = ((cmd < low) | (cmd > high)).any(axis=0)
+    if p.integral:
         zdot[0] = np.where(saturated, 0.0, e[0])
         zdot[1] = np.where(saturated, 0.0, e[2])
+    if p.adaptive:      # no adapting on a command the rotors do not give (adaptation windup)
+        zdot[a:a + 3] = np.where(saturated, 0.0, zdot[a:a + 3])
     return u, cmd, zdot

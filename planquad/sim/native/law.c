@@ -68,6 +68,8 @@ static inline int law(const planquad_law_params *p, const double *x, const doubl
     zdot[0] = saturated ? 0.0 : e[0];
     zdot[1] = saturated ? 0.0 : e[2];
   }
+  if (p->adaptive && saturated)  /* no adapting on a command the rotors do not give */
+    for (int k = a; k < a + 3; k++) zdot[k] = 0.0;
   return saturated;
 }
 
