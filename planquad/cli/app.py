@@ -190,7 +190,9 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     import dataclasses
-    import json
+    import time
+
+    from planquad.cli.text import format_sweep
 
     from planquad.errors import InfeasibleReference, OutputError, ScenarioError, SweepFailed
     from planquad.experiments.cluster import open_client
@@ -203,6 +205,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.scenario.sweep_spec import SweepSpec
     from planquad.viz.sweep_figures import write_figures
 
+    started = time.perf_counter()
     scenario = load_resolved(args.scenario)
     if scenario.sweep is None:
         raise ScenarioError(f"{args.scenario}: no `sweep:` block (see docs/sweeps.md)")
@@ -243,14 +246,12 @@ def _sweep(args: argparse.Namespace) -> int:
              "lyapunov_margin": lyapunov_margin(scenario, scenario.duration)}
     mark = tuple(_scenario_value(scenario, field) for field, _ in spec.grid) if len(spec.grid) == 2 else None
     mark = None if mark is None or None in mark else mark
-    for path in write_tables(result, spec, args.output, extra=extra, force=args.force or args.resume):
-        print(path)
-    for path in write_figures(result, spec, targets[3:], mark=mark):
-        print(path)
+    written = list(write_tables(result, spec, args.output, extra=extra, force=args.force or args.resume))
+    written += list(write_figures(result, spec, targets[3:], mark=mark))
     if args.logs != "none":
         logs = write_sample_logs(scenario, result, args.logs, args.output, force=args.force)
-        print(f"{len(logs)} sample logs in {args.output / 'logs'}")
-    print(json.dumps(result.summary(), indent=2))
+        written.append(f"{len(logs)} sample logs in {args.output / 'logs'}")
+    print(format_sweep({**result.summary(), **extra}, time.perf_counter() - started, written))
     if result.checkpoint is not None:
         path = write_checkpoint(result.checkpoint, args.output)
         print(f"planquad: sweep interrupted{f' by {stop.name}' if stop() else ''}: "
@@ -285,7 +286,8 @@ def _replay(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     if args.video is not None:
-        import planquad.viz.video  # noqa: F401  (MUJOCO_GL must be set before mujoco loads)
+        from planquad.viz.video import check_output   # MUJOCO_GL is set before mujoco loads
+        check_output(args.video, args.force)          # a wrong name or folder before the flight
     from planquad.cli.text import format_summary
     from planquad.experiments.run import run_scenario
 

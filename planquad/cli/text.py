@@ -32,6 +32,13 @@ def format_summary(result) -> str:
     return "\n".join(lines)
 
 
+def _outcome(summary: dict) -> str:
+    """'completed', or 'diverged at 4.95 s' (the time the run stopped)."""
+    if summary["outcome"] == "completed":
+        return "completed"
+    return f"{summary['outcome']} at {summary['steps'] * summary['timestep']:.2f} s"
+
+
 def format_table(results) -> str:
     width = max([16, *(len(name) + 2 for name, _ in results)])
     header = (f"  {'controller':{width}}{'RMS X':>9}{'RMS Z':>9}{'max X':>9}{'max Z':>9}{'max |e_p|':>10}"
@@ -44,19 +51,44 @@ def format_table(results) -> str:
         kappa = f"{margin['kappa_plus_min']:9.3g}" if margin else f"{'-':>9}"
         lines.append(f"  {name:{width}}{e['X']['rms']:9.4f}{e['Z']['rms']:9.4f}{e['X']['max_abs']:9.4f}"
                      f"{e['Z']['max_abs']:9.4f}{e['max_position_error']:10.4f}{e['peak_thrust']:8.3f}"
-                     f"{e['saturated_steps']:6d}{kappa}  {s['outcome']}")
+                     f"{e['saturated_steps']:6d}{kappa}  {_outcome(s)}")
     for name, result in results:
         lines += [f"  warning ({name}): {w}" for w in result.summary.get("warnings", ())]
     return "\n".join(lines)
 
 
+def format_sweep(summary: dict, seconds: float, written: list) -> str:
+    """The sweep's result in a few aligned lines (the whole summary is in summary.json)."""
+    flown, n = summary.get("flown", summary["samples"]), summary["samples"]
+    rate = summary.get("success_rate")
+    lines = [f"planquad sweep: {summary.get('scenario', '')}  {n} samples, {flown} flown in {seconds:.1f} s "
+             f"({summary.get('engine', 'local')})",
+             f"  {'success rate':28}" + (f"{rate:.1%} ({round(rate * flown)} of {flown}; success: see "
+                                          f"summary.json)" if rate is not None else "-")]
+    for key, label in (("rms_position_error_percentiles", "RMS position error [m]"),
+                       ("max_position_error_percentiles", "max position error [m]")):
+        q = summary.get(key) or {}
+        if q:
+            lines.append(f"  {label:28}" + "  ".join(f"{name} {q[name]:<9.4g}" for name in ("p50", "p90", "p99")).rstrip())
+    if summary.get("rms_position_error_cvar95") is not None:
+        lines.append(f"  {'CVaR 95 % (RMS) [m]':28}{summary['rms_position_error_cvar95']:<10.4g}"
+                     f"(mean of the worst 5 % of the successful samples)")
+    lines.append(f"  {'saturated samples':28}{summary.get('saturated_samples', 0)}")
+    for key in ("lost", "interrupted"):
+        if summary.get(key):
+            lines.append(f"  {key + ' samples':28}{summary[key]}")
+    lines.append("  written: " + ", ".join(str(path) for path in written))
+    return "\n".join(lines)
+
+
 def format_report(scenario, report) -> str:
+    width = max(30, *(len(f"{e.name} [{e.unit}]") + 2 for e in report.extremes))
     lines = [f"planquad check: {scenario.name} ({scenario.duration:g} s, nominal model m = "
              f"{scenario.model.mass:g}, g = {scenario.model.gravity:g}, J = {scenario.model.inertia:g}, "
              f"l = {scenario.model.arm:g})",
-             f"  {'':30}{'min':>12}{'at t [s]':>10}{'max':>12}{'at t [s]':>10}"]
+             f"  {'':{width}}{'min':>12}{'at t [s]':>10}{'max':>12}{'at t [s]':>10}"]
     for e in report.extremes:
-        lines.append(f"  {e.name + ' [' + e.unit + ']':30}{e.low:12.5g}{e.t_low:10.4f}"
+        lines.append(f"  {e.name + ' [' + e.unit + ']':{width}}{e.low:12.5g}{e.t_low:10.4f}"
                      f"{e.high:12.5g}{e.t_high:10.4f}")
     order = "C-infinity (analytic)" if math.isinf(report.smoothness) else f"C{int(report.smoothness)}"
     lines.append(f"  smoothness: {order} (feedforward needs C4; lag compensation C5)")

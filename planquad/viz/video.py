@@ -135,7 +135,20 @@ def _load(log_path):
         raise RenderError(str(error)) from None
 
 
-def _check_output(out_path: pathlib.Path, force: bool) -> None:
+# The video formats by the output's extension: H.264 MP4 (yuv420p, playable everywhere) and an
+# animated GIF for slides (ffmpeg's gif encoder, 8-bit colour).
+FORMATS = {
+    ".mp4": {"codec": "libx264", "pix_fmt_out": "yuv420p", "output_params": ["-f", "mp4", "-movflags", "+faststart"]},
+    ".gif": {"codec": "gif", "pix_fmt_out": "rgb8", "output_params": ["-f", "gif"]},
+}
+
+
+def check_output(out_path: pathlib.Path, force: bool) -> None:
+    """The video name refused before any work: a format its extension does not name, a folder,
+    an existing file without force, a missing folder."""
+    if out_path.suffix.lower() not in FORMATS:
+        raise OutputError(f"{out_path}: expected a video name ending in {' or '.join(FORMATS)} (the format "
+                          f"follows the extension), got {out_path.suffix or 'no extension'!r}")
     if out_path.is_dir():
         raise OutputError(f"{out_path}: is a folder; give the video's file name, e.g. run.mp4")
     if out_path.exists() and not force:
@@ -254,11 +267,11 @@ def _require_playable(video: pathlib.Path, out_path: pathlib.Path) -> None:
 def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: float = 30.0,
                t_start: float | None = None, t_end: float | None = None, force: bool = False,
                progress: bool = True) -> RenderResult:
-    """Render the log's run to an H.264 MP4 (yuv420p) at out_path.
+    """Render the log's run to a video at out_path: H.264 MP4 (yuv420p) or animated GIF, by its extension.
 
     Frames: see `frame_times`; each shows the last logged step at or before its time.
-    Defaults span the whole log, [t_0, t_last + h] (h the model's timestep). The file
-    is an MP4 whatever its name, written beside out_path under a temporary name and
+    Defaults span the whole log, [t_0, t_last + h] (h the model's timestep). Another
+    extension is an OutputError. The file is written beside out_path under a temporary name and
     renamed when complete. Sizes beyond the model's offscreen buffer enlarge it; odd
     sizes are refused (RenderSizeError, a ValueError). The view: see `_framing` and
     `camera_lookat`; shadows and multisampling are off (speed, see `_renderer`).
@@ -268,7 +281,7 @@ def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: 
     _check_size(width, height)
     if not (isinstance(fps, numbers.Real) and math.isfinite(fps) and 0 < fps <= MAX_FPS):
         raise RenderError(f"fps: expected a number in (0, {MAX_FPS}], got {fps!r}")
-    _check_output(out_path, force)
+    check_output(out_path, force)
     _require_no_callback()
     model, steps = _load(log_path)
     times = _frame_range(steps.t, float(model.opt.timestep), t_start, t_end, fps)
@@ -285,9 +298,8 @@ def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: 
     partial = out_path.with_name(f".{out_path.name}.{os.getpid()}.partial")
     # ffmpeg runs as its own process and reads the pipe ahead, so it encodes while the
     # next frame renders; an encoder thread here measured no faster.
-    writer = imageio_ffmpeg.write_frames(
-        str(partial), (width, height), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
-        macro_block_size=2, output_params=["-f", "mp4", "-movflags", "+faststart"])
+    writer = imageio_ffmpeg.write_frames(str(partial), (width, height), fps=fps, macro_block_size=2,
+                                         **FORMATS[out_path.suffix.lower()])
     done = False
     try:
         writer.send(None)  # starts ffmpeg
