@@ -125,3 +125,19 @@ def test_diverging_run_exits_1_and_leaves_a_readable_log(tmp_path):
 def test_help_is_fast_and_lists_run():
     result = planquad("--help")
     assert result.returncode == 0 and "run" in result.stdout
+
+
+def test_terminal_tables_say_when_a_run_diverged_and_align_their_columns():
+    from planquad.cli.text import _outcome, format_sweep
+
+    assert _outcome({"outcome": "diverged", "steps": 4950, "timestep": 0.001}) == "diverged at 4.95 s"
+    assert _outcome({"outcome": "completed", "steps": 1, "timestep": 0.001}) == "completed"
+    text = format_sweep({"scenario": "s", "samples": 10, "flown": 10, "success_rate": 0.9, "engine": "local",
+                         "rms_position_error_percentiles": {"p50": 0.01, "p90": 0.02, "p99": 0.03},
+                         "max_position_error_percentiles": {"p50": 0.1, "p90": 0.2, "p99": 0.3},
+                         "rms_position_error_cvar95": 0.035, "saturated_samples": 2}, 1.5, ["a.csv", "b.json"])
+    lines = text.splitlines()
+    assert "90.0% (9 of 10" in text and lines[-1] == "  written: a.csv, b.json" and "{" not in text
+    # Every row's value starts in the same column, after its 28-character label.
+    rows = lines[1:-1]
+    assert len(rows) == 5 and all(row[29] == " " and row[30] != " " for row in rows)

@@ -249,3 +249,18 @@ def test_mujoco_imported_first_without_a_display_says_how_to_fix_it(log, tmp_pat
     assert result.returncode == 0 and result.stdout.startswith("2 "), result.stderr
     assert "import planquad.viz.video first" in result.stdout and "libegl1" in result.stdout
     assert not list(tmp_path.iterdir())
+
+
+def test_the_format_follows_the_extension(log, tmp_path):
+    """.gif writes an animated GIF (its frames read back); .avi and no extension are refused
+    before anything is rendered."""
+    gif = tmp_path / "run.gif"
+    result = render_log(log, gif, width=64, height=48, fps=10.0, t_end=0.5, progress=False)
+    assert gif.read_bytes()[:6] == b"GIF89a"
+    probe = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-i", str(gif), "-map", "0:v",
+                            "-f", "null", "-"], capture_output=True, text=True)
+    assert probe.returncode == 0 and result.frames == 5
+    for name in ("run.avi", "run"):
+        with pytest.raises(OutputError, match=r"expected a video name ending in \.mp4 or \.gif"):
+            render_log(log, tmp_path / name, progress=False)
+        assert not (tmp_path / name).exists()
