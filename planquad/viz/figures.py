@@ -130,6 +130,9 @@ def load_logs(paths: Sequence[str | os.PathLike], *,
             for p, label, log in zip(paths, labels, logs)]
 
 
+MARKERS = ("o", "s", "^", "v", "D", "P", "X", "*", "<", ">")
+
+
 def _thrust_ff(p: PlotLog) -> np.ndarray:
     """Feedforward rotor thrusts [F1, F2] of eq. (6) with the nominal arm, N. Shape (n, 2)."""
     return thrust_from_input(p.log.steps.u_ff, p.arm)
@@ -140,7 +143,11 @@ def _status(p: PlotLog) -> str | None:
     if p.recovered is not None:
         return f"{p.label}: truncated log, recovered {p.recovered} steps"
     outcome = p.log.summary.get("outcome", "completed")
-    return None if outcome == "completed" else f"{p.label}: {outcome} after {len(p.log.steps)} steps"
+    if outcome == "completed":
+        return None
+    s = p.log.steps
+    at = f" at t = {s.t[-1] + (s.t[-1] - s.t[-2] if len(s) > 1 else 0.0):.2f} s" if len(s) else ""
+    return f"{p.label}: {outcome}{at} (after {len(s)} steps)"
 
 
 def _figure(name: str, logs: Sequence[PlotLog], size: tuple[float, float]) -> Figure:
@@ -148,6 +155,51 @@ def _figure(name: str, logs: Sequence[PlotLog], size: tuple[float, float]) -> Fi
     notes = [note for note in map(_status, logs) if note]
     fig.suptitle("\n".join([FIGURES[name], *notes]))
     return fig
+
+
+def _legend(fig: Figure, logs, styles, kinds: Sequence[tuple[str, str]] = ()) -> None:
+    """One legend for the figure, outside the axes: an entry per run (its colour and marker) and
+    one per line kind (("-", "flown"), ("--", "reference")), however many runs overlap."""
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=st["color"], marker=st["marker"], lw=2) for st in styles]
+    labels = [p.label for p in logs]
+    for dash, what in kinds:
+        handles.append(Line2D([], [], color="0.3", ls=dash, lw=1.5))
+        labels.append(what)
+    fig.legend(handles, labels, loc="outside right upper", fontsize="small")
+
+
+def _completed(p: PlotLog) -> bool:
+    return (p.log.summary or {}).get("outcome", "completed") == "completed" and p.recovered is None
+
+
+def _clip_diverged(ax, logs, styles, series) -> None:
+    """A diverged run must not set the scale: the y-range is that of the runs that completed (or
+    of every run before the first divergence); a run leaving it is drawn clipped, with a
+    marker and its divergence time at the edge. series(p) → (t, y) per log."""
+    completed = [series(p)[1] for p in logs if _completed(p)]
+    if not completed or len(completed) == len(logs):
+        return
+    values = np.concatenate([np.ravel(y) for y in completed])
+    values = values[np.isfinite(values)]
+    if not len(values):
+        return
+    low, high = float(values.min()), float(values.max())
+    pad = 0.1 * (high - low or abs(high) or 1.0)
+    low, high = low - pad, high + pad
+    ax.set_ylim(low, high)
+    for p, st in zip(logs, styles):
+        if _completed(p):
+            continue
+        t, y = series(p)
+        outside = np.flatnonzero((y < low) | (y > high) | ~np.isfinite(y))
+        if outside.size:
+            k = outside[0]
+            edge = high if not (np.isfinite(y[k]) and y[k] < low) else low
+            ax.plot([t[k]], [edge], marker="X", ms=10, color=st["color"], clip_on=False)
+            ax.annotate(f"{p.label}: off the scale from t = {t[k]:.2f} s", (t[k], edge), fontsize="small",
+                        color=st["color"], xytext=(4, -12 if edge == high else 4), textcoords="offset points")
 
 
 def _subplots(fig: Figure, rows: int, cols: int, **grid) -> np.ndarray:
@@ -177,7 +229,7 @@ def _fig2_reference(logs, styles) -> Figure:
     for ax, ylabel in zip(state_axes, STATE_LABELS):
         ax.set(xlabel="t [s]", ylabel=ylabel, title=f"reference {ylabel.split()[0]}")
     _path_axes(path_ax)
-    path_ax.legend(fontsize="small")
+    _legend(fig, logs, styles, (("--", "reference"),))
     return fig
 
 
@@ -193,7 +245,7 @@ def _fig3_feedforward(logs, styles) -> Figure:
                                           ("F1 [N]", "feedforward thrust, rotor 1 (eq. 6)"),
                                           ("F2 [N]", "feedforward thrust, rotor 2 (eq. 6)"))):
         ax.set(xlabel="t [s]", ylabel=ylabel, title=title)
-    axes[0].legend(fontsize="small")
+    _legend(fig, logs, styles, (("--", "feedforward"),))
     return fig
 
 
@@ -210,7 +262,9 @@ def _fig4_output(logs, styles) -> Figure:
     axes[0].set(xlabel="t [s]", ylabel="X [m]", title="output X")
     axes[1].set(xlabel="t [s]", ylabel="Z [m]", title="output Z")
     _path_axes(axes[2])
-    axes[0].legend(fontsize="small")
+    for ax, i in zip(axes[:2], (0, 2)):
+        _clip_diverged(ax, logs, styles, lambda p, i=i: (p.log.steps.t, p.log.steps.x[:, i]))
+    _legend(fig, logs, styles, (("-", "flown"), ("--", "reference")))
     return fig
 
 
@@ -221,10 +275,11 @@ def _fig5_tracking_error(logs, styles) -> Figure:
         s = p.log.steps
         for ax, i in zip(axes, (0, 2, 4)):
             ax.plot(s.t, s.x[:, i] - s.x_ref[:, i], **st, label=p.label)
-    for ax, ylabel in zip(axes, ("e_X [m]", "e_Z [m]", "e_θ [rad]")):
+    for ax, ylabel, i in zip(axes, ("e_X [m]", "e_Z [m]", "e_θ [rad]"), (0, 2, 4)):
         ax.set(ylabel=ylabel)
+        _clip_diverged(ax, logs, styles, lambda p, i=i: (p.log.steps.t, p.log.steps.x[:, i] - p.log.steps.x_ref[:, i]))
     axes[-1].set(xlabel="t [s]")
-    axes[0].legend(fontsize="small")
+    _legend(fig, logs, styles)
     return fig
 
 
@@ -238,7 +293,7 @@ def _fig6_feedback_vs_feedforward(logs, styles) -> Figure:
             ax.plot(s.t, f_ff[:, k], "--", **st, alpha=0.7, label=f"{p.label} feedforward")
             ax.set(ylabel=f"F{k + 1} [N]", title=f"rotor {k + 1}")
     axes[-1].set(xlabel="t [s]")
-    axes[0].legend(fontsize="small")
+    _legend(fig, logs, styles, (("-", "total (commanded)"), ("--", "feedforward")))
     return fig
 
 
@@ -262,7 +317,7 @@ def _fig7_lyapunov_margin(logs, styles) -> Figure:
         if np.isfinite(s.kappa_plus).any():
             ax.plot(s.t, s.kappa_plus, "-", **st, label=f"{p.label} κ⁺ certified (eq. 40)")
     ax.set(xlabel="t [s]", ylabel="perturbation gain ‖D‖/‖Δx‖ [1/s]", yscale="log")
-    ax.legend(fontsize="small")
+    _legend(fig, logs, styles, (("-", "κ⁺ certified (eq. 40)"), (":", "κ met (from the log)")))
     return fig
 
 
@@ -278,10 +333,14 @@ def build_figures(logs: Sequence[PlotLog]) -> dict[str, Figure]:
     Lines are labelled with the log's label; reference and feedforward lines add
     " reference" or " feedforward" and are dashed. Every line holds every step.
     """
-    # One colour per log; earlier logs drawn wider, so curves that coincide (the same
-    # reference in Cases A and B) still show both colours.
+    # One colour and one marker per log (markers staggered along the curve); earlier logs drawn
+    # wider, so curves that coincide (the same reference in Cases A and B) still show every run.
     n = len(logs)
-    styles = [{"color": f"C{i % 10}", "lw": 1.5 + (n - 1 - i) / max(1, n - 1)} for i in range(n)]
+    styles = []
+    for i, p in enumerate(logs):
+        every = max(1, len(p.log.steps) // 10)          # ten markers a curve, each run's staggered
+        styles.append({"color": f"C{i % 10}", "lw": 1.5 + (n - 1 - i) / max(1, n - 1),
+                       "marker": MARKERS[i % len(MARKERS)], "markevery": (i * every // max(1, n), every), "ms": 5})
     return {name: draw(logs, styles) for name, draw in zip(FIGURES, (
         _fig2_reference, _fig3_feedforward, _fig4_output, _fig5_tracking_error,
         _fig6_feedback_vs_feedforward, _fig7_lyapunov_margin))}

@@ -205,3 +205,27 @@ def test_arm_falls_back_to_the_metadata_when_no_moment_was_commanded(logs):
         assert nominal_arm(log, "x.mcap") == arm
     with pytest.raises(PlotError, match="metadata does not give it"):
         nominal_arm(dataclasses.replace(run, steps=hover, metadata={}), "x.mcap")
+
+
+def test_many_runs_keep_one_legend_outside_and_a_diverged_run_off_the_scale(logs, tmp_path):
+    """Seven runs: one figure legend (an entry per run, beside the axes, none on the data), each
+    run its own marker; a diverged run is clipped at the axis with a marker and its time, so the
+    completed runs keep their scale."""
+    diverging = tmp_path / "d.yaml"
+    diverging.write_text(CASE_B + "controller: {feedback: none}\nabort: {position_error: 0.05}\n")
+    result = subprocess.run([sys.executable, "-m", "planquad.cli", "run", str(diverging), "--log",
+                             str(tmp_path / "d.mcap")], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 1, result.stderr
+    paths = [logs["a"], logs["b"]] * 3 + [tmp_path / "d.mcap"]
+    figures = build_figures(load_logs(paths, labels=[f"run {i}" for i in range(7)]))
+    for fig in figures.values():
+        assert all(ax.get_legend() is None for ax in fig.axes) and len(fig.legends) == 1
+        assert [t.get_text() for t in fig.legends[0].get_texts()][:7] == [f"run {i}" for i in range(7)]
+    fig5 = figures["fig5_tracking_error"]
+    markers = {line.get_marker() for line in fig5.axes[0].get_lines()[:7]}
+    assert len(markers) == 7
+    e_z = fig5.axes[1]
+    low, high = e_z.get_ylim()
+    completed = max(np.abs(read_log(logs[k]).steps.x[:, 2] - read_log(logs[k]).steps.x_ref[:, 2]).max() for k in "ab")
+    assert high < 2 * completed + 1e-9 and "diverged at t =" in fig5._suptitle.get_text()
+    assert any("off the scale from t =" in text.get_text() for text in e_z.texts)
