@@ -163,7 +163,7 @@ def _check(args: argparse.Namespace) -> int:
             raise OutputError(f"{args.plot}: exists; pass --force to overwrite it")
         from planquad.viz.preflight import plot_margins
 
-        plot_margins(scenario, args.plot)
+        plot_margins(scenario, args.plot, report.violation)
         print(f"margins: {args.plot}")
     return 0 if report.flyable else 1
 

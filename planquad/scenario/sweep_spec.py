@@ -93,3 +93,21 @@ def _check_field(field: str) -> None:
     whether the field exists and takes a number is checked on the samples, by the schema."""
     if field != SEED_FIELD:
         parse_path(field)
+
+
+# The units of the fields a sweep varies, by the path's last names (the scenario's own units:
+# SI unless the scenario is in the paper's normalised ones).
+FIELD_UNITS = (("mass", "kg"), ("gravity", "m/s²"), ("inertia", "kg m²"), ("arm", "m"),
+               ("time_constant", "s"), ("thrust_max", "N"), ("thrust_min", "N"), ("rate", "Hz"),
+               ("delay", "s"), ("period", "s"), ("radius", "m"), ("width", "m"), ("height", "m"),
+               ("duration", "s"), ("timestep", "s"), ("gain_spacing", "s"), ("force", "N"), ("std", ""),
+               ("seed", ""), ("fraction", ""), ("gain", ""))
+
+
+def field_label(path: str) -> str:
+    """An axis label for a swept field: "plant.mass [kg]" (no unit where there is none)."""
+    last = path.split(".")[-1].split("[")[0]
+    unit = dict(FIELD_UNITS).get(last)
+    if path.startswith("sensors.") and last in ("std", "bias"):
+        unit = "the state's units"
+    return f"{path} [{unit}]" if unit else path

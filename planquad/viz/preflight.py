@@ -10,8 +10,10 @@ from planquad.reference.feasibility import margin_series
 PLOT_POINTS = 2000
 
 
-def plot_margins(scenario, path) -> None:
-    """The checked quantities over time with their limits, as a PNG."""
+def plot_margins(scenario, path, violation=None):
+    """The checked quantities over time with their limits, as a PNG; `violation` (the report's
+    first, planquad.reference.feasibility.Violation) marked on every panel, in the terminal's units.
+    Returns the matplotlib Figure written."""
     import matplotlib
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
@@ -26,12 +28,17 @@ def plot_margins(scenario, path) -> None:
     axes[0].axhline(0.0, color="k", lw=0.8, ls="--", label="0 (no pulling)")
     if scenario.actuator is not None and scenario.actuator.limited:
         axes[0].axhline(scenario.actuator.thrust_max, color="k", ls=":", label="thrust_max")
-    axes[1].plot(t, np.degrees(series["theta"]), label="theta_ref")
-    for bound in (-90, 90):
+    axes[1].plot(t, series["theta"], label="theta_ref")
+    for bound in (-np.pi / 2, np.pi / 2):
         axes[1].axhline(bound, color="k", ls="--", lw=0.8)
     axes[2].plot(t, series["margin"], label="Zddot_d + g")
     axes[2].axhline(0.0, color="k", ls="--", lw=0.8, label="free fall")
-    for ax, label in zip(axes, ("feedforward thrust [N]", "theta_ref [deg]", "free-fall margin [m/s²]",
+    if violation is not None:     # where the report says the reference first fails
+        for ax in axes:
+            ax.axvline(violation.time, color="crimson", lw=1.5, label=f"first violation, t = {violation.time:.4f} s")
+        axes[0].annotate(violation.message(), (violation.time, 1.0), xycoords=("data", "axes fraction"),
+                         xytext=(4, -14), textcoords="offset points", color="crimson", fontsize=8)
+    for ax, label in zip(axes, ("feedforward thrust [N]", "theta_ref [rad]", "free-fall margin [m/s²]",
                                 "thrust rate [N/s]")):
         ax.set_ylabel(label)
         ax.grid(alpha=0.4)
@@ -41,3 +48,4 @@ def plot_margins(scenario, path) -> None:
     figure.tight_layout()
     with written_atomically(path) as partial:
         figure.savefig(partial, format="png")
+    return figure

@@ -8,7 +8,7 @@ import numpy as np
 
 from planquad.experiments.sweep import SweepResult
 from planquad.files import written_atomically
-from planquad.scenario.sweep_spec import SweepSpec
+from planquad.scenario.sweep_spec import SweepSpec, field_label
 
 FIGURE = {"figsize": (8, 5), "dpi": 120}
 
@@ -88,7 +88,7 @@ def heatmap(result: SweepResult, spec: SweepSpec, path: pathlib.Path, *,
         ax.set_xscale("log")
     if log[1]:
         ax.set_yscale("log")
-    ax.set(xlabel=x_name, ylabel=y_name,
+    ax.set(xlabel=field_label(x_name), ylabel=field_label(y_name),
            title=f"{_rate(result)} of {failed.size} plants"
                  + (" (red line: failure boundary)" if failed.any() else ""))
     figure.tight_layout()

@@ -229,3 +229,20 @@ def test_many_runs_keep_one_legend_outside_and_a_diverged_run_off_the_scale(logs
     completed = max(np.abs(read_log(logs[k]).steps.x[:, 2] - read_log(logs[k]).steps.x_ref[:, 2]).max() for k in "ab")
     assert high < 2 * completed + 1e-9 and "diverged at t =" in fig5._suptitle.get_text()
     assert any("off the scale from t =" in text.get_text() for text in e_z.texts)
+
+
+def test_check_plot_marks_the_first_violation_in_the_terminals_units(tmp_path):
+    from planquad.experiments.run import check
+    from planquad.scenario.loader import load_resolved
+    from planquad.viz.preflight import plot_margins
+
+    scenario = load_resolved(REPO / "scenarios" / "unflyable.yaml")
+    violation = check(scenario).violation
+    figure = plot_margins(scenario, tmp_path / "m.png", violation)
+    assert figure.axes[1].get_ylabel() == "theta_ref [rad]"
+    theta = figure.axes[1].get_lines()[0].get_ydata()
+    assert np.abs(theta).max() <= np.pi + 1e-9                       # radians, as `check` prints
+    for ax in figure.axes:
+        marks = [line for line in ax.get_lines() if list(line.get_xdata()) == [violation.time] * 2]
+        assert len(marks) == 1
+    assert (tmp_path / "m.png").read_bytes()[:4] == b"\x89PNG"
