@@ -61,7 +61,11 @@ VIEW_MARGIN = 1.15           # the view spans the path's box (plus the vehicle) 
 PAN_FRACTION = 0.875         # the view pans to keep the vehicle in this part of it: the camera
                              # looks down, so the top corners sit nearer and spread ~8 % wider
 ELEVATION = -10.0            # deg: the camera looks along +y, a little down to show the rotors
-LABEL_PX = (8, 24)           # the time's text: its anchor (lower left), pixels from top left
+LABEL_PX = (8, 30)           # the overlay's text: its anchor (lower left), pixels from top left
+TRAIL_SEGMENTS = 150         # the flown path: the vehicle's last positions at this many frames
+TRAIL_RGBA = np.array([0.85, 0.35, 0.1, 0.9], np.float32)
+SCALE_RGBA = np.array([0.1, 0.1, 0.1, 1.0], np.float32)
+ZOOM_RELEASE = 0.05          # per frame: how fast the view closes in again once vehicle and reference meet
 PATH_RGBA = np.array([0.1, 0.65, 0.2, 1.0], np.float32)
 MARKER_RGBA = np.array([0.1, 0.65, 0.2, 0.5], np.float32)
 
@@ -103,6 +107,48 @@ def camera_lookat(center: np.ndarray, half: np.ndarray, vehicle_xz: np.ndarray,
     slack = np.maximum(PAN_FRACTION * half - radius, 0.0)
     vehicle = np.where(np.isfinite(vehicle_xz), vehicle_xz, center)  # a diverged NaN state: hold
     return np.clip(center, vehicle - slack, vehicle + slack)
+
+
+def camera_zoom(center: np.ndarray, half: np.ndarray, vehicle_xz: np.ndarray, reference_xz: np.ndarray,
+                radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each frame's (lookat (n, 2), zoom (n,) ≥ 1, the factor on the view's half-size): the
+    panning view of camera_lookat while it holds the vehicle; when the vehicle and its
+    reference part further than the view holds, the view centres between them and zooms out
+    to show both (at once, so the vehicle never leaves; closing in again smoothly)."""
+    vehicle = np.where(np.isfinite(vehicle_xz), vehicle_xz, reference_xz)
+    apart = np.abs(vehicle - reference_xz) / 2 + radius                   # (n, 2) half-extent of both
+    needed = np.max(apart / (PAN_FRACTION * half), axis=1)              # (n,)
+    lookat = camera_lookat(center, half, vehicle, radius)
+    zoom, current = np.ones(len(vehicle)), 1.0
+    for k, need in enumerate(needed):
+        current = max(need, 1.0, current - ZOOM_RELEASE * (current - 1.0) * 4)   # out at once, in slowly
+        zoom[k] = current
+    # Parted: the panned view would lose the reference (or must zoom): centre between the two.
+    parted = (zoom > 1.0) | np.any(np.abs(reference_xz - lookat) + radius > PAN_FRACTION * half, axis=1)
+    middle = (vehicle + reference_xz) / 2
+    lookat[parted] = middle[parted]
+    return lookat, zoom
+
+
+def _vehicle_to_scale(model: mujoco.MjModel) -> None:
+    """Draw the vehicle at its own size: the shipped MJCF's rotor discs (0.25 m) and beam
+    section are sized for the unit arm; scale them with the model's arm (render only)."""
+    arm = abs(float(model.site("rotor2").pos[0]))
+    for name in ("rotor1", "rotor2"):
+        g = model.geom(name)
+        g.size[0], g.size[1] = 0.25 * arm, 0.02 * arm
+        g.pos[2] = 0.08 * arm
+        g.rbound[0] = math.hypot(g.size[0], g.size[1])
+    beam = model.geom("beam")
+    beam.size[1], beam.size[2] = 0.04 * arm, 0.03 * arm
+    beam.rbound[0] = float(np.linalg.norm(beam.size))
+
+
+def _scale_bar(half_x: float) -> float:
+    """A round length (1, 2 or 5 × 10^k m) of about a fifth of the view's width."""
+    target = 0.4 * half_x
+    power = 10.0 ** math.floor(math.log10(target))
+    return max(m * power for m in (1.0, 2.0, 5.0) if m * power <= target)
 
 
 def _framing(path_xz: np.ndarray, radius: float, aspect: float, fovy_deg: float):
@@ -212,17 +258,35 @@ def _add_path(scene: mujoco.MjvScene, points: np.ndarray, marker: np.ndarray, ra
     scene.ngeom += 1
 
 
-def _view(model: mujoco.MjModel, steps, x: np.ndarray, aspect: float):
-    """The reference path (k, 3) at y = 0, each frame's lookat (n, 2) for the vehicle
-    states x (n, 6), the view's half-size (2,), the camera distance and the vehicle's
-    radius (its geoms' farthest point from the body frame, from the model)."""
+def _add_lines(scene: mujoco.MjvScene, points: np.ndarray, rgba: np.ndarray, width: float) -> None:
+    """Line segments through points (k, 3) as user geoms."""
+    eye3, zero3 = np.eye(3).ravel(), np.zeros(3)
+    for a, b in zip(points[:-1], points[1:]):
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, zero3, zero3, eye3, rgba)
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width, a, b)
+        scene.ngeom += 1
+
+
+def _add_label(scene: mujoco.MjvScene, text: str, position: np.ndarray, rgba: np.ndarray) -> None:
+    eye3, zero3 = np.eye(3).ravel(), np.zeros(3)
+    geom = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_NONE, zero3, position, eye3, rgba)
+    geom.label = text
+    scene.ngeom += 1
+
+
+def _view(model: mujoco.MjModel, steps, x: np.ndarray, x_ref: np.ndarray, aspect: float):
+    """The reference path (k, 3) at y = 0, each frame's lookat (n, 2) and zoom (n,) for the
+    vehicle states x (n, 6) and their references x_ref (n, 6), the view's half-size (2,), the
+    camera distance and the vehicle's radius (its geoms' farthest point from the body frame)."""
     own = model.geom_bodyid == model.body("vehicle").id
     radius = float(np.max(np.linalg.norm(model.geom_pos[own], axis=1) + model.geom_rbound[own]))
     sub = np.unique(np.linspace(0, len(steps) - 1, PATH_SEGMENTS + 1).round().astype(int))
     path_xz = steps.x_ref[sub][:, [0, 2]]                          # (k, 2)
     center, half, distance = _framing(path_xz, radius, aspect, model.vis.global_.fovy)
-    lookat = camera_lookat(center, half, x[:, [0, 2]], radius)
-    return np.insert(path_xz, 1, 0.0, axis=1), lookat, half, distance, radius
+    lookat, zoom = camera_zoom(center, half, x[:, [0, 2]], x_ref[:, [0, 2]], radius)
+    return np.insert(path_xz, 1, 0.0, axis=1), lookat, zoom, half, distance, radius
 
 
 def _renderer(model: mujoco.MjModel, width: int, height: int, n_user_geoms: int) -> mujoco.Renderer:
@@ -287,8 +351,11 @@ def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: 
     times = _frame_range(steps.t, float(model.opt.timestep), t_start, t_end, fps)
     index = step_indices(steps.t, times, float(model.opt.timestep))
     x, x_ref = steps.x[index], steps.x_ref[index]                  # (n, 6) each
-    path3, lookat, half, distance, radius = _view(model, steps, x, width / height)
-    renderer = _renderer(model, width, height, n_user_geoms=len(path3) + 1)
+    _vehicle_to_scale(model)
+    thrust = steps.thrust[index]                                    # (n, 2)
+    path3, lookat, zoom, half, distance, radius = _view(model, steps, x, x_ref, width / height)
+    renderer = _renderer(model, width, height, n_user_geoms=len(path3) + TRAIL_SEGMENTS + 6)
+    flown = np.stack([x[:, 0], np.zeros(len(x)), x[:, 2]], axis=1)  # (n, 3) the trail's points
     data = mujoco.MjData(model)
     qpos_adr = [int(model.joint(name).qposadr[0]) for name in JOINTS]  # X, Z, theta
     camera = mujoco.MjvCamera()
@@ -307,10 +374,21 @@ def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: 
             data.qpos[qpos_adr] = x[k, [0, 2, 4]]
             mujoco.mj_kinematics(model, data)  # positions only: no actuation, no callback
             camera.lookat[:] = (lookat[k, 0], 0.0, lookat[k, 1])
+            camera.distance = distance * zoom[k]
             renderer.update_scene(data, camera)
             marker = np.array([x_ref[k, 0], 0.0, x_ref[k, 2]])
-            corner = camera.lookat + label_offset
-            _add_path(renderer.scene, path3, marker, radius, f"t = {times[k]:.2f} s", corner)
+            corner = camera.lookat + label_offset * zoom[k]
+            error = math.hypot(x[k, 0] - x_ref[k, 0], x[k, 2] - x_ref[k, 2])
+            text = f"t = {times[k]:.2f} s   |e| = {error:.3g} m   F1 {thrust[k, 0]:.3g} N   F2 {thrust[k, 1]:.3g} N"
+            _add_path(renderer.scene, path3, marker, radius, text, corner)
+            scene = renderer.scene
+            trail = flown[max(0, k - TRAIL_SEGMENTS):k + 1]
+            if len(trail) > 1 and np.isfinite(trail).all():
+                _add_lines(scene, trail, TRAIL_RGBA, 2.0)
+            bar = _scale_bar(half[0] * zoom[k])                    # a scale bar, bottom left
+            start = camera.lookat + np.array([-0.9 * half[0], 0.0, -0.85 * half[1]]) * zoom[k]
+            _add_lines(scene, np.array([start, start + [bar, 0.0, 0.0]]), SCALE_RGBA, 4.0)
+            _add_label(scene, f"{bar:g} m", start + np.array([0.0, 0.0, 0.04 * half[1] * zoom[k]]), SCALE_RGBA)
             writer.send(renderer.render())
         writer.close()
         _require_playable(partial, out_path)

@@ -264,3 +264,33 @@ def test_the_format_follows_the_extension(log, tmp_path):
         with pytest.raises(OutputError, match=r"expected a video name ending in \.mp4 or \.gif"):
             render_log(log, tmp_path / name, progress=False)
         assert not (tmp_path / name).exists()
+
+
+def test_the_camera_keeps_a_diverging_vehicle_and_its_reference_in_view():
+    """A vehicle that leaves its reference (10 m off by the end): every frame holds both, the
+    view zooming out as they part and centring between them; a tracking one only pans."""
+    from planquad.viz.video import PAN_FRACTION, camera_zoom
+
+    t = np.linspace(0.0, 10.0, 300)
+    reference = np.stack([np.cos(t), 1.0 + np.sin(t)], axis=1)
+    vehicle = reference + np.stack([t**2 / 10, -t / 2], axis=1)
+    center, half, radius = np.array([0.0, 1.0]), np.array([1.6, 1.2]), 0.3
+    lookat, zoom = camera_zoom(center, half, vehicle, reference, radius)
+    for point in (vehicle, reference):
+        assert np.all(np.abs(point - lookat) + radius <= PAN_FRACTION * half * zoom[:, None] + 1e-9)
+    assert zoom[0] == 1.0 and zoom[-1] == pytest.approx((5.0 + 0.3) / (PAN_FRACTION * 1.6))   # just enough
+    _, still = camera_zoom(center, half, reference, reference, radius)
+    assert np.all(still == 1.0)
+
+
+def test_the_vehicle_is_drawn_to_its_own_scale():
+    from planquad.sim.plant import build_plant
+    from planquad.vehicle.params import Vehicle
+    from planquad.viz.video import _vehicle_to_scale
+
+    for arm in (0.046, 1.0):
+        model = build_plant(Vehicle(mass=0.03, gravity=9.81, inertia=1.4e-5, arm=arm), None, timestep=0.001,
+                            integrator="RK4").model
+        _vehicle_to_scale(model)
+        assert model.geom("rotor1").size[0] == pytest.approx(0.25 * arm)
+        assert model.geom("beam").size[0] == pytest.approx(arm)
