@@ -51,6 +51,18 @@ def _parser() -> argparse.ArgumentParser:
     plot.add_argument("--force", action="store_true", help="overwrite existing figures")
     plot.set_defaults(handler=_plot)
 
+    report = commands.add_parser("report", help="one self-contained HTML page of logs (table, figures, "
+                                                "video, scenarios)",
+                                 description="Write one HTML page that opens offline: the logs' summary "
+                                             "table, the paper's figures, the video if given, and each "
+                                             "log's scenario and warnings.")
+    report.add_argument("logs", type=pathlib.Path, nargs="+", metavar="LOG")
+    report.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="HTML")
+    report.add_argument("--video", type=pathlib.Path, metavar="MP4", help="a video to inline (planquad render)")
+    report.add_argument("--label", action="append", metavar="NAME", help="label of each log, in order")
+    report.add_argument("--force", action="store_true", help="overwrite an existing page")
+    report.set_defaults(handler=_report)
+
     check = commands.add_parser("check", help="pre-flight report: is the reference flyable, by what margin",
                                 description="For the reference and the nominal model, without "
                                             "simulating: extremes of rotor thrust, theta, thetadot, "
@@ -146,6 +158,16 @@ def _plot(args: argparse.Namespace) -> int:
         print(f"planquad: {note}", file=sys.stderr)
     for path in result.written:
         print(path)
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from planquad.viz.report import write_report
+
+    if args.video is not None and not args.video.is_file():
+        from planquad.errors import OutputError
+        raise OutputError(f"{args.video}: no such video (make one with planquad render LOG -o {args.video})")
+    print(write_report(args.logs, args.output, labels=args.label, video=args.video, force=args.force))
     return 0
 
 

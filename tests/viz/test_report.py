@@ -1,0 +1,60 @@
+"""`planquad report`: one self-contained page, loaded in a real headless browser (Debian's
+chromium through Playwright; .ci/run installs both)."""
+
+import os
+import shutil
+
+import pytest
+
+from conftest import REPO, planquad
+from planquad.viz.figures import FIGURES
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("report")
+    scenario = folder / "short.yaml"
+    scenario.write_text("name: short\nduration: 1.0\ntrajectory: {type: figure_eight}\n"
+                        "plant: {mass: 0.5}\ncontroller: {Q: [10, 10, 10, 10, 10, 10], R: [1, 1]}\n")
+    for args in (("run", scenario, "--log", folder / "a.mcap", "--video", folder / "a.mp4", "--width", "320",
+                  "--height", "240"),
+                 ("report", folder / "a.mcap", REPO / "tests/data/v0.1.0/v010_case_b.mcap", "-o",
+                  folder / "r.html", "--video", folder / "a.mp4")):
+        result = planquad(*args)
+        assert result.returncode == 0, result.stderr
+    return folder / "r.html"
+
+
+def test_the_page_is_self_contained(page):
+    text = page.read_text()
+    assert text.count("<img") == len(FIGURES) and "<video" in text and "data:video/mp4;base64," in text
+    for outside in ("http://", "https://", "<script", "<link"):
+        assert outside not in text                       # opens offline: nothing to fetch
+    assert "name: short" in text and "v010_case_b" in text         # both scenarios, as given
+
+
+def test_the_page_loads_in_a_headless_browser_without_errors(page):
+    required = os.environ.get("PLANQUAD_REQUIRE_BROWSER") == "1"     # .ci/run, once chromium is installed
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None and not required:
+        pytest.skip("no chromium (apt-get install chromium; .ci/run does)")
+    from playwright import sync_api
+    errors = []
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
+        tab = browser.new_page()
+        tab.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        tab.on("pageerror", lambda e: errors.append(str(e)))
+        tab.goto(page.as_uri())
+        tab.wait_for_load_state("load")
+        images = tab.eval_on_selector_all("img", "els => els.map(e => [e.complete, e.naturalWidth])")
+        video = tab.evaluate("""() => new Promise(done => {
+            const v = document.querySelector('video');
+            if (v.readyState >= 1) return done([v.readyState, v.videoWidth, v.duration, null]);
+            v.addEventListener('loadedmetadata', () => done([v.readyState, v.videoWidth, v.duration, null]));
+            v.addEventListener('error', () => done([v.readyState, 0, 0, v.error && v.error.code]));
+        })""")
+        browser.close()
+    assert len(images) == len(FIGURES) and all(complete and width > 0 for complete, width in images)
+    assert video[3] is None and video[0] >= 1 and video[1] == 320 and video[2] > 0.9, video
+    assert errors == []
