@@ -38,6 +38,10 @@ def _parser() -> argparse.ArgumentParser:
                                              "LOG (no re-simulation), through EGL.")
     render.add_argument("log", type=pathlib.Path, metavar="LOG")
     render.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="MP4")
+    render.add_argument("--side-by-side", type=pathlib.Path, action="append", metavar="LOG2",
+                        help="another log in its own panel beside LOG (repeat for more; up to 4 in all)")
+    render.add_argument("--label", action="append", metavar="NAME",
+                        help="each panel's label, in order (default: the logs' file names)")
     _video_options(render)
     render.set_defaults(handler=_render)
 
@@ -141,7 +145,8 @@ def _render_video(log: pathlib.Path, output: pathlib.Path, args: argparse.Namesp
 
     result = render_log(log, output, width=args.width, height=args.height, fps=args.fps,
                         t_start=args.start, t_end=args.end, force=args.force,
-                        progress=not args.no_progress)
+                        progress=not args.no_progress, side_by_side=getattr(args, "side_by_side", None) or (),
+                        labels=getattr(args, "label", None))
     print(f"video: {output} ({result.frames} frames, {result.frames_per_second:.1f} frames/s)")
 
 

@@ -23,6 +23,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import dataclasses  # noqa: E402  (MUJOCO_GL must be set before mujoco loads)
 import math  # noqa: E402
 import numbers  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
 import pathlib  # noqa: E402
 import time  # noqa: E402
 
@@ -62,9 +63,12 @@ PAN_FRACTION = 0.875         # the view pans to keep the vehicle in this part of
                              # looks down, so the top corners sit nearer and spread ~8 % wider
 ELEVATION = -10.0            # deg: the camera looks along +y, a little down to show the rotors
 LABEL_PX = (8, 30)           # the overlay's text: its anchor (lower left), pixels from top left
+LINE_PX = 26                 # the overlay's second line, below the first
+SECOND_LINE_MIN_HEIGHT = 240 # frames lower than this show only the first
 TRAIL_SEGMENTS = 150         # the flown path: the vehicle's last positions at this many frames
-TRAIL_RGBA = np.array([0.85, 0.35, 0.1, 0.9], np.float32)
+TRAIL_RGBA = np.array([0.55, 0.25, 0.65, 0.9], np.float32)   # purple: not the rotors' red or blue
 SCALE_RGBA = np.array([0.1, 0.1, 0.1, 1.0], np.float32)
+MAX_PANELS = 4               # logs side by side in one video
 ZOOM_RELEASE = 0.05          # per frame: how fast the view closes in again once vehicle and reference meet
 PATH_RGBA = np.array([0.1, 0.65, 0.2, 1.0], np.float32)
 MARKER_RGBA = np.array([0.1, 0.65, 0.2, 0.5], np.float32)
@@ -124,7 +128,7 @@ def camera_zoom(center: np.ndarray, half: np.ndarray, vehicle_xz: np.ndarray, re
         current = max(need, 1.0, current - ZOOM_RELEASE * (current - 1.0) * 4)   # out at once, in slowly
         zoom[k] = current
     # Parted: the panned view would lose the reference (or must zoom): centre between the two.
-    parted = (zoom > 1.0) | np.any(np.abs(reference_xz - lookat) + radius > PAN_FRACTION * half, axis=1)
+    parted = (zoom > 1.0) | np.any(np.abs(reference_xz - lookat) > PAN_FRACTION * half, axis=1)
     middle = (vehicle + reference_xz) / 2
     lookat[parted] = middle[parted]
     return lookat, zoom
@@ -305,12 +309,12 @@ def _renderer(model: mujoco.MjModel, width: int, height: int, n_user_geoms: int)
         raise _gl_error(f"cannot create an OpenGL context for {width}x{height}", error) from error
 
 
-def _label_offset(half: np.ndarray, width: int, height: int) -> np.ndarray:
+def _label_offset(half: np.ndarray, width: int, height: int, line: int = 0) -> np.ndarray:
     """Where the time's text goes, relative to lookat (3,): LABEL_PX from the top left,
     in the image plane through lookat (there the view spans exactly ±half (2,)). The
     text has a fixed size in pixels, so its anchor is placed in pixels."""
     right = (2 * LABEL_PX[0] / width - 1) * half[0]
-    up = (1 - 2 * LABEL_PX[1] / height) * half[1]
+    up = (1 - 2 * (LABEL_PX[1] + LINE_PX * line) / height) * half[1]
     el = math.radians(ELEVATION)
     return np.array([right, -math.sin(el) * up, math.cos(el) * up])  # camera up: (0, -sin, cos)
 
@@ -328,9 +332,62 @@ def _require_playable(video: pathlib.Path, out_path: pathlib.Path) -> None:
                           f"limit or a full disk? Nothing was written")
 
 
+class _Panel:
+    """One log drawn into a width × height frame at given times: its model, states, view and
+    renderer (the frame's overlay names the log with `title` when there are several)."""
+
+    def __init__(self, model, steps, times: np.ndarray, width: int, height: int, title: str = ""):
+        index = step_indices(steps.t, times, float(model.opt.timestep))
+        index = np.clip(index, 0, len(steps) - 1)                  # a shorter log holds its last step
+        self.x, self.x_ref = steps.x[index], steps.x_ref[index]     # (n, 6) each
+        self.thrust, self.times, self.title = steps.thrust[index], times, title
+        _vehicle_to_scale(model)
+        self.path3, self.lookat, self.zoom, self.half, self.distance, self.radius = _view(
+            model, steps, self.x, self.x_ref, width / height)
+        self.renderer = _renderer(model, width, height, n_user_geoms=len(self.path3) + TRAIL_SEGMENTS + 6)
+        self.flown = np.stack([self.x[:, 0], np.zeros(len(self.x)), self.x[:, 2]], axis=1)
+        self.model, self.data = model, mujoco.MjData(model)
+        self.qpos_adr = [int(model.joint(name).qposadr[0]) for name in JOINTS]  # X, Z, theta
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self.camera.azimuth, self.camera.elevation = 90.0, ELEVATION          # along +y
+        self.label_offsets = [_label_offset(self.half, width, height, line) for line in (0, 1)]
+        self.height = height
+
+    def frame(self, k: int) -> np.ndarray:
+        """Frame k as (height, width, 3) uint8."""
+        x, x_ref, camera, half, zoom = self.x, self.x_ref, self.camera, self.half, self.zoom[k]
+        self.data.qpos[self.qpos_adr] = x[k, [0, 2, 4]]
+        mujoco.mj_kinematics(self.model, self.data)  # positions only: no actuation, no callback
+        camera.lookat[:] = (self.lookat[k, 0], 0.0, self.lookat[k, 1])
+        camera.distance = self.distance * zoom
+        self.renderer.update_scene(self.data, camera)
+        marker = np.array([x_ref[k, 0], 0.0, x_ref[k, 2]])
+        corner = [camera.lookat + offset * zoom for offset in self.label_offsets]
+        error = math.hypot(x[k, 0] - x_ref[k, 0], x[k, 2] - x_ref[k, 2])
+        first = f"{self.title + '   ' if self.title else ''}t = {self.times[k]:.2f} s"
+        second = f"|e| = {error:.3g} m   F1 {self.thrust[k, 0]:.3g} N   F2 {self.thrust[k, 1]:.3g} N"
+        _add_path(self.renderer.scene, self.path3, marker, self.radius, first, corner[0])
+        scene = self.renderer.scene
+        if self.height >= SECOND_LINE_MIN_HEIGHT:    # a thumbnail keeps the view clear of text
+            _add_label(scene, second, corner[1], PATH_RGBA)
+        trail = self.flown[max(0, k - TRAIL_SEGMENTS):k + 1]
+        if len(trail) > 1 and np.isfinite(trail).all():
+            _add_lines(scene, trail, TRAIL_RGBA, 2.0)
+        bar = _scale_bar(half[0] * zoom)                          # a scale bar, bottom left
+        start = camera.lookat + np.array([-0.9 * half[0], 0.0, -0.85 * half[1]]) * zoom
+        _add_lines(scene, np.array([start, start + [bar, 0.0, 0.0]]), SCALE_RGBA, 4.0)
+        _add_label(scene, f"{bar:g} m", start + np.array([0.0, 0.0, 0.04 * half[1] * zoom]), SCALE_RGBA)
+        return self.renderer.render()
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
 def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: float = 30.0,
                t_start: float | None = None, t_end: float | None = None, force: bool = False,
-               progress: bool = True) -> RenderResult:
+               progress: bool = True, side_by_side: Sequence = (), labels: Sequence[str] | None = None
+               ) -> RenderResult:
     """Render the log's run to a video at out_path: H.264 MP4 (yuv420p) or animated GIF, by its extension.
 
     Frames: see `frame_times`; each shows the last logged step at or before its time.
@@ -338,7 +395,9 @@ def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: 
     extension is an OutputError. The file is written beside out_path under a temporary name and
     renamed when complete. Sizes beyond the model's offscreen buffer enlarge it; odd
     sizes are refused (RenderSizeError, a ValueError). The view: see `_framing` and
-    `camera_lookat`; shadows and multisampling are off (speed, see `_renderer`).
+    `camera_zoom`; shadows and multisampling are off (speed, see `_renderer`).
+    side_by_side: more logs, each drawn in its own panel beside the first (the frame's width
+    split between them), at the same times, labelled (`labels`, default the files' stems).
     """
     started = time.perf_counter()
     out_path = pathlib.Path(out_path)
@@ -347,49 +406,29 @@ def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: 
         raise RenderError(f"fps: expected a number in (0, {MAX_FPS}], got {fps!r}")
     check_output(out_path, force)
     _require_no_callback()
-    model, steps = _load(log_path)
+    paths = [log_path, *side_by_side]
+    if len(paths) > MAX_PANELS:
+        raise RenderError(f"--side-by-side: at most {MAX_PANELS} logs in one video, got {len(paths)}")
+    panel_width = width // len(paths) // 2 * 2
+    if panel_width < 2:
+        raise RenderSizeError(f"width: {width} pixels cannot hold {len(paths)} panels")
+    loaded = [_load(path) for path in paths]
+    model, steps = loaded[0]
     times = _frame_range(steps.t, float(model.opt.timestep), t_start, t_end, fps)
-    index = step_indices(steps.t, times, float(model.opt.timestep))
-    x, x_ref = steps.x[index], steps.x_ref[index]                  # (n, 6) each
-    _vehicle_to_scale(model)
-    thrust = steps.thrust[index]                                    # (n, 2)
-    path3, lookat, zoom, half, distance, radius = _view(model, steps, x, x_ref, width / height)
-    renderer = _renderer(model, width, height, n_user_geoms=len(path3) + TRAIL_SEGMENTS + 6)
-    flown = np.stack([x[:, 0], np.zeros(len(x)), x[:, 2]], axis=1)  # (n, 3) the trail's points
-    data = mujoco.MjData(model)
-    qpos_adr = [int(model.joint(name).qposadr[0]) for name in JOINTS]  # X, Z, theta
-    camera = mujoco.MjvCamera()
-    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-    camera.azimuth, camera.elevation, camera.distance = 90.0, ELEVATION, distance  # along +y
-    label_offset = _label_offset(half, width, height)
+    names = list(labels) if labels else ([pathlib.Path(p).stem for p in paths] if len(paths) > 1 else [""])
+    panels = [_Panel(m, st, times, panel_width, height, title) for (m, st), title in zip(loaded, names)]
+    frame_width = panel_width * len(panels)
     partial = out_path.with_name(f".{out_path.name}.{os.getpid()}.partial")
     # ffmpeg runs as its own process and reads the pipe ahead, so it encodes while the
     # next frame renders; an encoder thread here measured no faster.
-    writer = imageio_ffmpeg.write_frames(str(partial), (width, height), fps=fps, macro_block_size=2,
+    writer = imageio_ffmpeg.write_frames(str(partial), (frame_width, height), fps=fps, macro_block_size=2,
                                          **FORMATS[out_path.suffix.lower()])
     done = False
     try:
         writer.send(None)  # starts ffmpeg
         for k in tqdm(range(len(times)), unit="frame", desc="render", disable=not progress):
-            data.qpos[qpos_adr] = x[k, [0, 2, 4]]
-            mujoco.mj_kinematics(model, data)  # positions only: no actuation, no callback
-            camera.lookat[:] = (lookat[k, 0], 0.0, lookat[k, 1])
-            camera.distance = distance * zoom[k]
-            renderer.update_scene(data, camera)
-            marker = np.array([x_ref[k, 0], 0.0, x_ref[k, 2]])
-            corner = camera.lookat + label_offset * zoom[k]
-            error = math.hypot(x[k, 0] - x_ref[k, 0], x[k, 2] - x_ref[k, 2])
-            text = f"t = {times[k]:.2f} s   |e| = {error:.3g} m   F1 {thrust[k, 0]:.3g} N   F2 {thrust[k, 1]:.3g} N"
-            _add_path(renderer.scene, path3, marker, radius, text, corner)
-            scene = renderer.scene
-            trail = flown[max(0, k - TRAIL_SEGMENTS):k + 1]
-            if len(trail) > 1 and np.isfinite(trail).all():
-                _add_lines(scene, trail, TRAIL_RGBA, 2.0)
-            bar = _scale_bar(half[0] * zoom[k])                    # a scale bar, bottom left
-            start = camera.lookat + np.array([-0.9 * half[0], 0.0, -0.85 * half[1]]) * zoom[k]
-            _add_lines(scene, np.array([start, start + [bar, 0.0, 0.0]]), SCALE_RGBA, 4.0)
-            _add_label(scene, f"{bar:g} m", start + np.array([0.0, 0.0, 0.04 * half[1] * zoom[k]]), SCALE_RGBA)
-            writer.send(renderer.render())
+            frames = [panel.frame(k) for panel in panels]
+            writer.send(frames[0] if len(frames) == 1 else np.ascontiguousarray(np.hstack(frames)))
         writer.close()
         _require_playable(partial, out_path)
         done = True
@@ -397,7 +436,8 @@ def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: 
         first = (str(error).splitlines() or [""])[0]  # the rest repeats ffmpeg's command line
         raise RenderError(f"{out_path}: encoding failed: {first} (ffmpeg's reason is above)") from error
     finally:
-        renderer.close()
+        for panel in panels:
+            panel.close()
         if not done:
             writer.close()
             partial.unlink(missing_ok=True)

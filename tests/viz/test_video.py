@@ -276,8 +276,8 @@ def test_the_camera_keeps_a_diverging_vehicle_and_its_reference_in_view():
     vehicle = reference + np.stack([t**2 / 10, -t / 2], axis=1)
     center, half, radius = np.array([0.0, 1.0]), np.array([1.6, 1.2]), 0.3
     lookat, zoom = camera_zoom(center, half, vehicle, reference, radius)
-    for point in (vehicle, reference):
-        assert np.all(np.abs(point - lookat) + radius <= PAN_FRACTION * half * zoom[:, None] + 1e-9)
+    assert np.all(np.abs(vehicle - lookat) + radius <= PAN_FRACTION * half * zoom[:, None] + 1e-9)
+    assert np.all(np.abs(reference - lookat) <= PAN_FRACTION * half * zoom[:, None] + 1e-9)
     assert zoom[0] == 1.0 and zoom[-1] == pytest.approx((5.0 + 0.3) / (PAN_FRACTION * 1.6))   # just enough
     _, still = camera_zoom(center, half, reference, reference, radius)
     assert np.all(still == 1.0)
@@ -294,3 +294,20 @@ def test_the_vehicle_is_drawn_to_its_own_scale():
         _vehicle_to_scale(model)
         assert model.geom("rotor1").size[0] == pytest.approx(0.25 * arm)
         assert model.geom("beam").size[0] == pytest.approx(arm)
+
+
+def test_two_runs_side_by_side_in_one_video(log, tmp_path):
+    """--side-by-side: one frame, a panel per log (the width split), each with its own view."""
+    other = tmp_path / "other.yaml"
+    other.write_text(SHORT.replace("mass: 0.5", "mass: 0.35").replace("name: short", "name: light"))
+    second = run_scenario(other, log_path=tmp_path / "other.mcap").log_path
+    out = tmp_path / "both.mp4"
+    result = render_log(log, out, width=320, height=120, fps=10.0, progress=False, side_by_side=[second],
+                        labels=["nominal", "heavier"])
+    frames = imageio_ffmpeg.read_frames(str(out))
+    meta = next(frames)
+    assert meta["size"] == (320, 120) and result.frames > 0
+    last = np.frombuffer(list(frames)[-1], np.uint8).reshape(120, 320, 3).astype(int)
+    assert np.abs(last[:, :160] - last[:, 160:]).mean() > 1.0        # two different flights
+    with pytest.raises(RenderError, match="at most 4 logs"):
+        render_log(log, tmp_path / "many.mp4", progress=False, side_by_side=[second] * 4)
