@@ -307,8 +307,10 @@ def _fig7_lyapunov_margin(logs, styles) -> Figure:
 
     fig = _figure("fig7_lyapunov_margin", logs, (10, 5))
     ax = _subplots(fig, 1, 1)[0]
+    missing = []
     for p, st in zip(logs, styles):
         s = p.log.steps
+        met = np.full(len(s), np.nan)
         if len(s) > 2:
             met = met_perturbation(s.t, s.x, s.x_ref, s.u, s.u_ff, _nominal(p))
             # Where the error is at rounding level (Case A) the ratio says nothing.
@@ -316,6 +318,11 @@ def _fig7_lyapunov_margin(logs, styles) -> Figure:
             ax.plot(s.t, met, ":", **st, label=f"{p.label} κ met (from the log)")
         if np.isfinite(s.kappa_plus).any():
             ax.plot(s.t, s.kappa_plus, "-", **st, label=f"{p.label} κ⁺ certified (eq. 40)")
+        if len(s) > 2 and not (np.nan_to_num(s.kappa_plus) > 0).any() and not (np.nan_to_num(met) > 0).any():
+            missing.append(p.label)       # nothing positive: a log scale has nothing to draw
+    if missing:
+        ax.text(0.01, 0.01, "not drawn (no positive value on this log scale): " + ", ".join(missing),
+                transform=ax.transAxes, fontsize="small", color="0.3")
     ax.set(xlabel="t [s]", ylabel="perturbation gain ‖D‖/‖Δx‖ [1/s]", yscale="log")
     _legend(fig, logs, styles, (("-", "κ⁺ certified (eq. 40)"), (":", "κ met (from the log)")))
     return fig

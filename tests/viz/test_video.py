@@ -311,3 +311,24 @@ def test_two_runs_side_by_side_in_one_video(log, tmp_path):
     assert np.abs(last[:, :160] - last[:, 160:]).mean() > 1.0        # two different flights
     with pytest.raises(RenderError, match="at most 4 logs"):
         render_log(log, tmp_path / "many.mp4", progress=False, side_by_side=[second] * 4)
+
+
+def test_the_drawn_vehicle_shrinks_with_its_arm(tmp_path):
+    """Pixels, not model fields: a vehicle of half the arm covers about a quarter of the rotor
+    pixels on the same reference (its discs are drawn at 0.25 arm, 0.02 arm thick)."""
+    counts = {}
+    for arm in (1.0, 0.5):
+        scenario = tmp_path / f"arm{arm}.yaml"
+        # A 20 m circle frames the view, so the vehicle's own size hardly moves the camera.
+        scenario.write_text(SHORT.replace("arm: 1.01", f"arm: {arm}").replace("name: short", f"name: a{arm}")
+                            .replace("{type: circle}", "{type: circle, radius: 10.0, period: 30.0}")
+                            + f"model: {{arm: {arm}}}\n")
+        log = run_scenario(scenario, log_path=tmp_path / f"{arm}.mcap").log_path
+        out = tmp_path / f"{arm}.mp4"
+        render_log(log, out, width=640, height=480, fps=10.0, t_end=0.1, progress=False)
+        frames = imageio_ffmpeg.read_frames(str(out))
+        next(frames)
+        frame = np.frombuffer(next(frames), np.uint8).reshape(480, 640, 3).astype(int)
+        r, g, b = frame[..., 0], frame[..., 1], frame[..., 2]
+        counts[arm] = int(((r > 70) & (r > 1.6 * g) & (r > 1.6 * b)).sum())
+    assert counts[1.0] > 20 and 0.1 < counts[0.5] / counts[1.0] < 0.5, counts
