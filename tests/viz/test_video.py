@@ -332,3 +332,18 @@ def test_the_drawn_vehicle_shrinks_with_its_arm(tmp_path):
         r, g, b = frame[..., 0], frame[..., 1], frame[..., 2]
         counts[arm] = int(((r > 70) & (r > 1.6 * g) & (r > 1.6 * b)).sum())
     assert counts[1.0] > 20 and 0.1 < counts[0.5] / counts[1.0] < 0.5, counts
+
+
+def test_the_overlay_sits_inside_the_frame():
+    """Both overlay lines anchor inside the view (LABEL_PX from the top left, the second a line
+    lower), at the sizes people render; the text's top clears the frame's top edge."""
+    from planquad.viz.video import ELEVATION, LABEL_PX, LINE_PX, _label_offset
+
+    half = np.array([2.0, 1.5])
+    for width, height in ((640, 480), (320, 240), (1280, 720)):
+        for line in (0, 1):
+            offset = _label_offset(half, width, height, line)
+            up = offset[2] / math.cos(math.radians(ELEVATION))
+            assert -half[0] < offset[0] < 0 and 0 < up < half[1]
+            row = (1 - up / half[1]) * height / 2                  # the anchor's pixel row from the top
+            assert row == pytest.approx(LABEL_PX[1] + LINE_PX * line) and row - 20 > 0   # 20 px of text above
