@@ -30,7 +30,7 @@ import planquad  # noqa: E402
 from examples.cascaded import Cascaded  # noqa: E402
 from planquad.experiments.assemble import plant_for  # noqa: E402
 from planquad.experiments.sweep import sample_scenario  # noqa: E402
-from bench_speed import bare_batch_seconds, interleaved_medians  # noqa: E402  (this folder: the same turn-taking)
+from bench_speed import bare_batch_seconds, bare_stepping, interleaved_medians  # noqa: E402  (this folder: the same turn-taking)
 
 
 def main() -> None:
@@ -43,13 +43,7 @@ def main() -> None:
     n = case_b.n_steps
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, mujoco {mujoco.__version__}, "
           f"numpy {np.__version__}; Case B, {n} steps")
-    model = plant_for(case_b).model
-    data = mujoco.MjData(model)
-
-    def bare():
-        mujoco.mj_resetData(model, data)
-        data.ctrl[:] = 0.25
-        mujoco.mj_step(model, data, nstep=n)
+    bare = bare_stepping(plant_for(case_b).model, n)
 
     step = case_b.with_overrides({"controller.sampling": "step"})
     t = interleaved_medians({

@@ -26,7 +26,7 @@ sys.path[:0] = [str(pathlib.Path(__file__).resolve().parents[1]), str(pathlib.Pa
 import planquad  # noqa: E402
 from planquad.experiments.assemble import plant_for  # noqa: E402
 from planquad.experiments.sweep import sample_scenario  # noqa: E402
-from bench_speed import bare_batch_seconds, interleaved_medians  # noqa: E402  (this folder: the same turn-taking)
+from bench_speed import bare_batch_seconds, bare_stepping, interleaved_medians  # noqa: E402  (this folder: the same turn-taking)
 
 SENSORS = {"position": {"rate": 100, "std": [0.002, 0.002]}, "attitude": {"rate": 500, "std": 0.002},
            "rate": {"rate": 500, "std": 0.005}}
@@ -42,13 +42,7 @@ def main() -> None:
     n = case_b.n_steps
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, mujoco {mujoco.__version__}, "
           f"numpy {np.__version__}; Case B, {n} steps")
-    model = plant_for(case_b).model
-    data = mujoco.MjData(model)
-
-    def bare():
-        mujoco.mj_resetData(model, data)
-        data.ctrl[:] = 0.25
-        mujoco.mj_step(model, data, nstep=n)
+    bare = bare_stepping(plant_for(case_b).model, n)
 
     variants = {
         "step, native law": {"controller.sampling": "step"},

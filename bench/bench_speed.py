@@ -64,6 +64,20 @@ def median_time(fn, repeat: int) -> float:
     return statistics.median(times)
 
 
+def bare_stepping(model, n_steps: int):
+    """A function that runs n_steps of bare mj_step of the model from rest, controls constant:
+    the baseline every ratio here is taken against."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+
+    def bare():
+        mujoco.mj_resetData(model, data)
+        data.ctrl[:] = 0.25
+        mujoco.mj_step(model, data, nstep=n_steps)
+    return bare
+
+
 def bare_batch_seconds(models: list, n_steps: int) -> float:
     """Wall time of n_steps of bare Batch.step over these models (2 threads, constant ctrl)."""
     from mujoco.batch import Batch
