@@ -1,0 +1,122 @@
+"""Gymnasium environments over planquad's plant, scenarios and logs.
+
+    import gymnasium, planquad.gym
+    env = gymnasium.make("planquad/Track-v0", scenario="scenarios/case_b.yaml", residual=True)
+    envs = planquad.gym.TrackVectorEnv("scenarios/case_b.yaml", num_envs=1000)
+
+`TrackEnv`: one plant; `TrackVectorEnv`: S plants stepped together in a mujoco Batch
+(Gymnasium's VectorEnv, autoreset on the next step). The spaces, the reward and the
+episode's end are documented in planquad.gym.core and docs/gym.md.
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from planquad.gym.core import BatchCore
+
+OBSERVATION = spaces.Box(-np.inf, np.inf, (12,), np.float64)
+ACTION = spaces.Box(-1.0, 1.0, (2,), np.float64)
+
+
+def _scenario(scenario):
+    from planquad.scenario.loader import load_resolved
+
+    if isinstance(scenario, (str, pathlib.Path)):
+        scenario = load_resolved(scenario)
+    # The environment holds the command over each physics step, as the sampled engine does.
+    return scenario.with_overrides({"controller.sampling": "step"})
+
+
+def _core(scenario, num: int, residual: bool, nthread: int = 1) -> BatchCore:
+    from planquad.experiments.assemble import law_for, plant_for
+
+    law = law_for(scenario)
+    if hasattr(law, "bind"):
+        raise ValueError("planquad.gym: a scenario with a flight computer (rate, delay, sensors, estimator) "
+                         "is not an environment yet; remove those fields")
+    return BatchCore(scenario, [plant_for(scenario, law, artefacts=False) for _ in range(num)], law,
+                     residual=residual, nthread=nthread)
+
+
+class TrackEnv(gymnasium.Env):
+    """Track the scenario's reference with one plant. residual: the action corrects planquad's own
+    law (a zero action flies the paper's law exactly); else it is the rotor command itself.
+    reset(seed=) reseeds every seeded disturbance of the scenario from the episode's generator."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, scenario="scenarios/case_b.yaml", residual: bool = False):
+        self.base = _scenario(scenario)
+        self.residual = residual
+        self.observation_space, self.action_space = OBSERVATION, ACTION
+        self.core: BatchCore | None = None
+        self.scenario = self.base
+        self.steps: list = []
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        seeded = [i for i, d in enumerate(self.base.disturbances.items) if hasattr(d, "seed")]
+        if seeded and seed is not None:
+            draws = self.np_random.integers(0, 2**31, len(seeded))
+            self.scenario = self.base.with_overrides({f"disturbances[{i}].seed": int(v) for i, v in zip(seeded, draws)})
+        elif self.core is None:
+            self.scenario = self.base
+        self.core = _core(self.scenario, 1, self.residual)
+        return self.core.observe()[0].copy(), {}
+
+    def step(self, action):
+        if self.core is None:
+            raise RuntimeError("planquad.gym.TrackEnv: call reset() before step()")
+        action = np.asarray(action, dtype=float)
+        if action.shape != (2,):
+            raise ValueError(f"planquad.gym.TrackEnv: expected an action of shape (2,), got {action.shape}")
+        if not np.isfinite(action).all():
+            raise ValueError(f"planquad.gym.TrackEnv: the action must be finite, got {action.tolist()}")
+        obs, reward, terminated, truncated, info = self.core.step(action[None])
+        return obs[0].copy(), float(reward[0]), bool(terminated[0]), bool(truncated[0]), \
+            {"rotor_command": info["cmd"][0], "state": info["x"][0]}
+
+
+class TrackVectorEnv(gymnasium.vector.VectorEnv):
+    """num_envs plants of one scenario stepped together in a mujoco Batch; each episode resets on
+    the step after it ends (Gymnasium's next-step autoreset: that step's action is ignored and
+    it returns the first observation with reward 0)."""
+
+    metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.NEXT_STEP}
+
+    def __init__(self, scenario="scenarios/case_b.yaml", num_envs: int = 1000, residual: bool = False,
+                 nthread: int = 2):
+        self.scenario = _scenario(scenario)
+        self.num_envs, self.residual = int(num_envs), residual
+        self.single_observation_space, self.single_action_space = OBSERVATION, ACTION
+        self.observation_space = gymnasium.vector.utils.batch_space(OBSERVATION, self.num_envs)
+        self.action_space = gymnasium.vector.utils.batch_space(ACTION, self.num_envs)
+        self.core = _core(self.scenario, self.num_envs, residual, nthread)
+        self._ended = np.zeros(self.num_envs, dtype=bool)
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            self._np_random, _ = gymnasium.utils.seeding.np_random(seed)
+        self.core.reset(np.arange(self.num_envs))
+        self._ended[:] = False
+        return self.core.observe(), {}
+
+    def step(self, actions):
+        actions = np.asarray(actions, dtype=float).reshape(self.num_envs, 2)
+        obs, reward, terminated, truncated, _ = self.core.step(actions)
+        restart = np.flatnonzero(self._ended)
+        if restart.size:         # ended last step: this step's result is discarded, the episode begins
+            self.core.reset(restart)
+            obs[restart] = self.core.observe()[restart]
+            reward[restart], terminated[restart], truncated[restart] = 0.0, False, False
+        self._ended = terminated | truncated
+        return obs, reward, terminated, truncated, {}
+
+
+gymnasium.register(id="planquad/Track-v0", entry_point="planquad.gym:TrackEnv",
+                   max_episode_steps=None, disable_env_checker=False)

@@ -1,0 +1,99 @@
+"""planquad.gym: Gymnasium's own checkers, the zero residual as the paper's law bit for bit,
+bad actions, the vector environment's autoreset."""
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from gymnasium.utils.passive_env_checker import env_reset_passive_checker, env_step_passive_checker
+
+import planquad.gym
+from conftest import REPO
+from planquad.experiments.run import run_loaded
+from planquad.logs.reader import read_log
+from planquad.scenario.loader import parse_scenario
+from planquad.sim.plant import default_vehicle
+
+SHORT = (REPO / "scenarios" / "case_b.yaml").read_text().replace("duration: 20.0", "duration: 1.0")
+
+
+def _scenario(tmp_path, extra=""):
+    s = parse_scenario(SHORT + extra, source="case_b.yaml", defaults=default_vehicle())
+    return s.with_overrides({"log": str(tmp_path / "run.mcap"), "controller.sampling": "step"})
+
+
+@pytest.mark.parametrize("residual", [False, True])
+def test_gymnasiums_checkers_pass(tmp_path, residual):
+    env = gymnasium.make("planquad/Track-v0", scenario=_scenario(tmp_path), residual=residual)
+    check_env(env.unwrapped, skip_render_check=True)
+    env_reset_passive_checker(env.unwrapped, seed=3)
+    env_step_passive_checker(env.unwrapped, env.action_space.sample())
+
+
+def test_the_zero_residual_is_planquads_law_bit_for_bit(tmp_path):
+    """planquad run of the scenario (the law sampled per step) and the environment with a zero
+    residual: the same states at every step, as int64 bit patterns."""
+    s = _scenario(tmp_path, "disturbances: [{type: random_force, std: [0.02, 0.02], seed: 4}]\n")
+    run_loaded(s)
+    logged = read_log(s.log).steps.x
+    env = planquad.gym.TrackEnv(s, residual=True)
+    env.reset()
+    states = []
+    for _ in range(s.n_steps):
+        *_, info = env.step(np.zeros(2))
+        states.append(info["state"])
+    np.testing.assert_array_equal(np.array(states).view(np.int64), logged.view(np.int64))
+
+
+def test_an_episode_ends_as_the_scenario_says(tmp_path):
+    env = planquad.gym.TrackEnv(_scenario(tmp_path, "abort: {position_error: 0.1}\n"), residual=False)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (12,) and env.observation_space.contains(obs)
+    for k in range(1000):
+        obs, reward, terminated, truncated, _ = env.step(np.array([1.0, -1.0]))    # full thrust, spinning
+        if terminated:
+            break
+    assert terminated and reward == planquad.gym.core.DIVERGED and k < 999
+    env.reset()
+    for k in range(1000):
+        *_, terminated, truncated, _ = env.step(np.zeros(2))
+    assert truncated or terminated
+
+
+@pytest.mark.parametrize("action, words", [(np.zeros(3), "shape"), (np.array([np.nan, 0.0]), "finite")])
+def test_bad_actions_are_errors_not_crashes(tmp_path, action, words):
+    env = planquad.gym.TrackEnv(_scenario(tmp_path))
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(2))
+    env.reset()
+    with pytest.raises(ValueError, match=words):
+        env.step(action)
+
+
+def test_the_vector_env_steps_s_plants_and_resets_each_on_the_next_step(tmp_path):
+    s = _scenario(tmp_path).with_overrides({"duration": 0.01})         # 10 steps an episode
+    envs = planquad.gym.TrackVectorEnv(s, num_envs=4)
+    single = planquad.gym.TrackEnv(s)
+    first, _ = envs.reset(seed=0)
+    start, _ = single.reset()
+    np.testing.assert_array_equal(first, np.tile(start, (4, 1)))
+    for k in range(10):
+        obs, reward, terminated, truncated, _ = envs.step(np.zeros((4, 2)))
+        one = single.step(np.zeros(2))
+        np.testing.assert_array_equal(obs[0], one[0])                  # plant 0 is the single env
+    assert truncated.all() and not terminated.any()
+    obs, reward, terminated, truncated, _ = envs.step(np.ones((4, 2)))  # the autoreset step
+    np.testing.assert_array_equal(obs, first)
+    assert (reward == 0).all() and not (terminated | truncated).any()
+
+
+def test_the_random_search_example_runs_and_improves_on_nothing_worse_than_the_law():
+    import subprocess
+    import sys
+
+    result = subprocess.run([sys.executable, "examples/gym_random_search.py", "--iterations", "1"], cwd=REPO,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    law, best = float(lines[0].split()[-1]), float(lines[-1].split()[-1])
+    assert best >= law                      # the search keeps the best: never worse than W = 0
