@@ -50,9 +50,12 @@ class TrackEnv(gymnasium.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, scenario="scenarios/case_b.yaml", residual: bool = False):
+    def __init__(self, scenario="scenarios/case_b.yaml", residual: bool = False, log_dir=None):
+        """log_dir: write every episode to log_dir/episode-NNNN.mcap (planquad.gym.episode_log)."""
         self.base = _scenario(scenario)
         self.residual = residual
+        self.log_dir = None if log_dir is None else pathlib.Path(log_dir)
+        self.episodes, self.log = 0, None
         self.observation_space, self.action_space = OBSERVATION, ACTION
         self.core: BatchCore | None = None
         self.scenario = self.base
@@ -67,6 +70,15 @@ class TrackEnv(gymnasium.Env):
         elif self.core is None:
             self.scenario = self.base
         self.core = _core(self.scenario, 1, self.residual)
+        if self.log is not None:                 # the last episode did not end: cut short
+            self.log.finish(None)
+        self.log = None
+        if self.log_dir is not None:
+            from planquad.gym.episode_log import EpisodeLog
+
+            self.log = EpisodeLog(self.log_dir / f"episode-{self.episodes:04d}.mcap", self.scenario,
+                                  self.core.law, self.core)
+        self.episodes += 1
         return self.core.observe()[0].copy(), {}
 
     def step(self, action):
@@ -77,9 +89,33 @@ class TrackEnv(gymnasium.Env):
             raise ValueError(f"planquad.gym.TrackEnv: expected an action of shape (2,), got {action.shape}")
         if not np.isfinite(action).all():
             raise ValueError(f"planquad.gym.TrackEnv: the action must be finite, got {action.tolist()}")
+        k = int(self.core.k[0])
         obs, reward, terminated, truncated, info = self.core.step(action[None])
+        if self.log is not None:
+            self._log_step(k, info, bool(terminated[0]), bool(truncated[0]))
         return obs[0].copy(), float(reward[0]), bool(terminated[0]), bool(truncated[0]), \
             {"rotor_command": info["cmd"][0], "state": info["x"][0]}
+
+    def _log_step(self, k: int, info: dict, terminated: bool, truncated: bool) -> None:
+        self.log.record(k, info)
+        if truncated:
+            self.log.finish("completed")
+            self.log = None
+        elif terminated:       # the engine's wording of why, at the state it stopped at
+            from planquad.sim.verdict import reason
+
+            table, j = self.core._row(k + 1)
+            warned = bool(self.core.batch.warning[0, :, 0].any())
+            warning = f"MuJoCo warning in the step before t = {table.t[j]:.4f} s" if warned else None
+            self.log.finish("diverged", reason(info["x_next"][0], table.x_ref[j], table.t[j],
+                                               self.scenario.abort_position_error, warning=warning))
+            self.log = None
+
+    def close(self):
+        if self.log is not None:
+            self.log.finish(None)
+            self.log = None
+        super().close()
 
 
 class TrackVectorEnv(gymnasium.vector.VectorEnv):

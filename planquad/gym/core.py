@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from planquad.sim.hooks import captured_warnings
+from planquad.vehicle.mixer import input_from_thrust
 
 RESIDUAL = 0.5          # the residual's full scale, as a fraction of the hover thrust per rotor
 ERROR_SCALE = 0.1       # m
@@ -55,10 +56,22 @@ class BatchCore:
         self.n_steps = scenario.n_steps
 
     def _row(self, k: int):
+        """(table, row) of step k. The tables cover the run's steps exactly as the sampled engine's
+        do (the margin's minimum depends on the times the law is tabulated at); the state after the
+        last step, k = n_steps, gets a one-point table of its own."""
+        if k >= self.n_steps:
+            if "end" not in self._tables:
+                at = getattr(self.law, "table_at", None)       # the built-in law: no margin evaluated
+                self._tables["end"] = (at(np.array([self.n_steps * self.h])) if at is not None else
+                                       self.law.tabulate(self.n_steps * self.h, self.h, 1, per_step=1))
+            return self._tables["end"], 0
         block = k // BLOCK
         if block not in self._tables:
-            n = min(BLOCK, self.n_steps + 1 - block * BLOCK)
-            self._tables = {block: self.law.tabulate(block * BLOCK * self.h, self.h, max(n, 1), per_step=1)}
+            n = min(BLOCK, self.n_steps - block * BLOCK)
+            end = self._tables.get("end")
+            self._tables = {block: self.law.tabulate(block * BLOCK * self.h, self.h, n, per_step=1)}
+            if end is not None:
+                self._tables["end"] = end
         return self._tables[block], k - block * BLOCK
 
     def state(self) -> np.ndarray:
@@ -83,17 +96,22 @@ class BatchCore:
         a = np.clip(np.asarray(action, dtype=float).reshape(self.S, 2), -1.0, 1.0)
         x = self.state().T                                      # (6, S)
         cmd = np.empty((2, self.S))
+        u = np.empty((2, self.S))
         zdot = np.zeros((len(self.state_act), self.S))
+        rotor_act = (self.act[:, self.plants[0].rotor_act_index()] if self.lagged else np.zeros((self.S, 2))).copy()
         for k in np.unique(self.k):                             # plants at the same step share a row
             rows = np.flatnonzero(self.k == k)
             table, j = self._row(int(k))
             if self.residual:
-                _, law_cmd, law_zdot, _ = self.law.step(table, j, x[:, rows], self.act[rows][:, self.state_act].T,
-                                                        low=self.low[:, rows], high=self.high[:, rows], step=int(k))
-                cmd[:, rows] = law_cmd + RESIDUAL * self.hover * a[rows].T
+                law_u, law_cmd, law_zdot, _ = self.law.step(table, j, x[:, rows], self.act[rows][:, self.state_act].T,
+                                                            low=self.low[:, rows], high=self.high[:, rows], step=int(k))
+                correction = RESIDUAL * self.hover * a[rows].T
+                cmd[:, rows] = law_cmd + correction
+                u[:, rows] = law_u + input_from_thrust(correction.T, self.law.nominal.arm).T
                 zdot[:, rows] = law_zdot
             else:
                 cmd[:, rows] = self.hover * (1.0 + a[rows].T)
+                u[:, rows] = input_from_thrust(cmd[:, rows].T, self.law.nominal.arm).T
             if self.scenario.disturbances.has_force:
                 force = self.scenario.disturbances.force(table.t[j:j + 1])[0]
                 self.xfrc[rows, self.body, 0], self.xfrc[rows, self.body, 2] = force
@@ -112,7 +130,8 @@ class BatchCore:
         reward = -(np.nan_to_num(position, nan=1e6) / ERROR_SCALE) ** 2 - ACTION_WEIGHT * np.sum(a**2, axis=1)
         reward = np.where(terminated, DIVERGED, reward)
         obs = np.nan_to_num(np.concatenate((e, ref), axis=1), nan=0.0, posinf=1e6, neginf=-1e6)
-        return obs, reward, terminated, truncated, {"cmd": cmd.T.copy(), "x": x.T.copy()}
+        return obs, reward, terminated, truncated, {"cmd": cmd.T.copy(), "x": x.T.copy(), "u": u.T.copy(),
+                                                    "rotor_act": rotor_act, "x_next": x_new}
 
     def reset(self, rows: np.ndarray) -> None:
         """Put plants `rows` back at the start."""

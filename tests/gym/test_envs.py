@@ -97,3 +97,29 @@ def test_the_random_search_example_runs_and_improves_on_nothing_worse_than_the_l
     lines = result.stdout.splitlines()
     law, best = float(lines[0].split()[-1]), float(lines[-1].split()[-1])
     assert best >= law                      # the search keeps the best: never worse than W = 0
+
+
+def test_episodes_are_logs_that_render_plot_and_verify(tmp_path):
+    """An episode of the zero residual is `planquad run`'s log: replay --verify certifies every
+    record; an agent's episode (cut short by a reset) fails verify naming the first step its
+    commands differ from the law's; render and plot read both."""
+    from conftest import planquad as command
+
+    s = _scenario(tmp_path)
+    env = planquad.gym.TrackEnv(s, residual=True, log_dir=tmp_path)
+    env.reset()
+    done = False
+    while not done:
+        *_, terminated, truncated, _ = env.step(np.zeros(2))
+        done = terminated or truncated
+    env.reset()
+    for _ in range(50):
+        env.step(np.array([0.4, -0.4]))
+    env.close()
+    law, agent = tmp_path / "episode-0000.mcap", tmp_path / "episode-0001.mcap"
+    verified = command("replay", law, "--verify")
+    assert verified.returncode == 0 and "every other record equal to the log this run writes" in verified.stdout
+    refused = command("replay", agent, "--verify")
+    assert refused.returncode == 1 and "step 1 (t = 0.0010 s)" in refused.stderr
+    assert command("plot", law, agent, "-o", tmp_path / "figs").returncode == 0
+    assert command("render", agent, "-o", tmp_path / "agent.mp4", "--width", "160", "--height", "120").returncode == 0
