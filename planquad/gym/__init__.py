@@ -50,9 +50,14 @@ class TrackEnv(gymnasium.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, scenario="scenarios/case_b.yaml", residual: bool = False, log_dir=None):
-        """log_dir: write every episode to log_dir/episode-NNNN.mcap (planquad.gym.episode_log)."""
+    def __init__(self, scenario="scenarios/case_b.yaml", residual: bool = False, log_dir=None,
+                 sample_plants: bool = False):
+        """log_dir: write every episode to log_dir/episode-NNNN.mcap (planquad.gym.episode_log).
+        sample_plants: each reset(seed=) draws a new plant from the scenario's `sweep:` block."""
         self.base = _scenario(scenario)
+        if sample_plants and self.base.sweep is None:
+            raise ValueError("planquad.gym.TrackEnv: sample_plants needs a scenario with a `sweep:` block")
+        self.sample_plants = sample_plants
         self.residual = residual
         self.log_dir = None if log_dir is None else pathlib.Path(log_dir)
         self.episodes, self.log = 0, None
@@ -64,11 +69,20 @@ class TrackEnv(gymnasium.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         seeded = [i for i, d in enumerate(self.base.disturbances.items) if hasattr(d, "seed")]
+        overrides = {}
         if seeded and seed is not None:
             draws = self.np_random.integers(0, 2**31, len(seeded))
-            self.scenario = self.base.with_overrides({f"disturbances[{i}].seed": int(v) for i, v in zip(seeded, draws)})
-        elif self.core is None:
-            self.scenario = self.base
+            overrides = {f"disturbances[{i}].seed": int(v) for i, v in zip(seeded, draws)}
+        if self.sample_plants:       # one draw of the sweep's distributions, from the episode's generator
+            import dataclasses
+
+            from planquad.experiments.sweep import sample_scenario
+
+            spec = dataclasses.replace(self.base.sweep, samples=1, seed=int(self.np_random.integers(0, 2**62)))
+            plant = sample_scenario(self.base, spec.fields, spec.draw()[0], self.episodes)
+            self.scenario = plant.with_overrides(overrides) if overrides else plant
+        elif overrides or self.core is None:
+            self.scenario = self.base.with_overrides(overrides) if overrides else self.base
         self.core = _core(self.scenario, 1, self.residual)
         if self.log is not None:                 # the last episode did not end: cut short
             self.log.finish(None)

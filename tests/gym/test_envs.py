@@ -123,3 +123,16 @@ def test_episodes_are_logs_that_render_plot_and_verify(tmp_path):
     assert refused.returncode == 1 and "step 1 (t = 0.0010 s)" in refused.stderr
     assert command("plot", law, agent, "-o", tmp_path / "figs").returncode == 0
     assert command("render", agent, "-o", tmp_path / "agent.mp4", "--width", "160", "--height", "120").returncode == 0
+
+
+def test_reset_with_a_seed_draws_the_plant_and_the_disturbances(tmp_path):
+    text = "disturbances: [{type: random_force, std: [0.02, 0.02], seed: 4}]\nsweep: {samples: 10, vary: {plant.mass: {uniform: [0.3, 1.2]}}}\n"
+    env = planquad.gym.TrackEnv(_scenario(tmp_path, text), sample_plants=True)
+    env.reset(seed=7)
+    first = (env.scenario.plant.mass, env.scenario.disturbances.items[0].seed)
+    env.reset(seed=7)
+    assert (env.scenario.plant.mass, env.scenario.disturbances.items[0].seed) == first     # the seed decides
+    env.reset(seed=8)
+    assert env.scenario.plant.mass != first[0] and 0.3 <= env.scenario.plant.mass <= 1.2
+    with pytest.raises(ValueError, match="sweep"):
+        planquad.gym.TrackEnv(_scenario(tmp_path), sample_plants=True)
