@@ -26,7 +26,7 @@ import time
 
 import mujoco
 import numpy as np
-from mujoco.batch import Batch
+from bench_speed import bare_batch_seconds  # this folder: one bare Batch.step timer
 
 try:
     from planquad.experiments.assemble import initial_state, law_for, plant_for
@@ -71,7 +71,7 @@ def main() -> None:
 
     samples = [sample_scenario(scenario, spec.fields, row, i) for i, row in enumerate(spec.draw())]
     models = [plant_for(s).model for s in samples]
-    bare = _bare(models, scenario.n_steps)
+    bare = bare_batch_seconds(models, scenario.n_steps)
 
     law, x0 = law_for(scenario), initial_state(scenario)
     serial_n = min(args.serial, len(samples))
@@ -92,7 +92,7 @@ def main() -> None:
         for _ in range(args.repeats):
             start = time.perf_counter()
             run_sweep(scenario, part, nthread=2)
-            ratios.append((time.perf_counter() - start) / _bare(models[:args.repeat_samples], scenario.n_steps))
+            ratios.append((time.perf_counter() - start) / bare_batch_seconds(models[:args.repeat_samples], scenario.n_steps))
         print(f"  {args.repeats} rounds in turn, {args.repeat_samples} samples each: controller + metrics "
               f"{np.median(ratios) - 1:+.1%} (median; {min(ratios) - 1:+.1%} to {max(ratios) - 1:+.1%})")
     if args.workers:
@@ -106,17 +106,6 @@ def main() -> None:
                                   equal_nan=result.columns[k].dtype.kind == "f") for k in result.columns)
         print(f"  Dask LocalCluster({args.workers})              {dask:8.2f} s  {steps / dask:12,.0f} steps/s"
               f"  (same table: {same})")
-
-
-def _bare(models, n_steps: int) -> float:
-    """Seconds for n_steps of bare Batch.step of these models, controls held constant."""
-    batch = Batch(models[0], nsim=len(models), nthread=2)
-    batch.set_models(models)
-    batch.bind("ctrl")[:] = 0.25
-    start = time.perf_counter()
-    for _ in range(n_steps):
-        batch.step()
-    return time.perf_counter() - start
 
 
 if __name__ == "__main__":

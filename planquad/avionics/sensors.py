@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 
+from planquad.randoms import box_muller
+
 # What each channel measures: indices into x = [X, Ẋ, Z, Ż, θ, θ̇].
 CHANNELS = {"position": (0, 2), "attitude": (4,), "rate": (5,)}
 COMPONENT_NAMES = ("X", "Xdot", "Z", "Zdot", "theta", "thetadot")
@@ -60,10 +62,7 @@ def _normals(seed: int, channel: int, first: int, count: int) -> np.ndarray:
     noise, 2 for the bias walk). One Philox counter step (4 words, 2 Box-Muller pairs) each."""
     bits = np.random.Philox(key=np.array([seed, channel], dtype=np.uint64))
     bits.advance(first)
-    raw = bits.random_raw(4 * count).reshape(count, 2, 2)
-    u = ((raw >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53    # in (0, 1)
-    radius = np.sqrt(-2 * np.log(u[..., 0]))
-    angle = 2 * math.pi * u[..., 1]
+    radius, angle = box_muller(bits.random_raw(4 * count).reshape(count, 2, 2))
     return np.concatenate((radius * np.cos(angle), radius * np.sin(angle)), axis=1)
 
 

@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from planquad.randoms import box_muller
 from planquad.sim.turbulence import Dryden
 
 RANDOM_COMPONENTS = 16
@@ -78,9 +79,8 @@ class SensorNoise:
         """
         bits = np.random.Philox(key=self.seed)
         bits.advance(3 * first)
-        raw = bits.random_raw(12 * n).reshape(n, 6, 2)
-        u = ((raw >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53   # in (0, 1)
-        normal = np.sqrt(-2 * np.log(u[..., 0])) * np.cos(2 * math.pi * u[..., 1])
+        radius, angle = box_muller(bits.random_raw(12 * n).reshape(n, 6, 2))
+        normal = radius * np.cos(angle)
         return normal * np.asarray(self.std, dtype=float)
 
 
@@ -102,9 +102,7 @@ class WhiteForce:
         first, last = int(k.min()), int(k.max())
         bits = np.random.Philox(key=np.array([self.seed, 7], dtype=np.uint64))
         bits.advance(first)
-        raw = bits.random_raw(4 * (last - first + 1)).reshape(-1, 4)[:, :2]    # one counter step each
-        u = ((raw >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
-        radius, angle = np.sqrt(-2 * np.log(u[:, 0])), 2 * math.pi * u[:, 1]
+        radius, angle = box_muller(bits.random_raw(4 * (last - first + 1)).reshape(-1, 4)[:, :2])   # a step each
         normal = np.stack((radius * np.cos(angle), radius * np.sin(angle)), axis=1)
         return normal[k - first] * np.asarray(self.std, dtype=float)
 

@@ -244,22 +244,12 @@ def _add_path(scene: mujoco.MjvScene, points: np.ndarray, marker: np.ndarray, ra
     """Append the reference line through points (k, 3), a marker at `marker` (3,) and
     the text `label` at label_pos (3,) to the scene's user geoms (after mjv_updateScene
     filled in the model's): k + 1 geoms, for which `_renderer` made room."""
-    eye3, zero3 = np.eye(3).ravel(), np.zeros(3)
-    for a, b in zip(points[:-1], points[1:]):
-        geom = scene.geoms[scene.ngeom]
-        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, zero3, zero3, eye3, PATH_RGBA)
-        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, 3.0, a, b)  # width in pixels
-        scene.ngeom += 1
+    _add_lines(scene, points, PATH_RGBA, 3.0)                 # width in pixels
     geom = scene.geoms[scene.ngeom]
     mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, 0.06 * radius), marker,
-                        eye3, MARKER_RGBA)
+                        np.eye(3).ravel(), MARKER_RGBA)
     scene.ngeom += 1
-    # mjr_render writes every geom's label, also an invisible one's: the time overlay,
-    # without reaching into the Renderer's private GL context for mjr_overlay.
-    geom = scene.geoms[scene.ngeom]
-    mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_NONE, zero3, label_pos, eye3, PATH_RGBA)
-    geom.label = label
-    scene.ngeom += 1
+    _add_label(scene, label, label_pos, PATH_RGBA)
 
 
 def _add_lines(scene: mujoco.MjvScene, points: np.ndarray, rgba: np.ndarray, width: float) -> None:
@@ -273,6 +263,8 @@ def _add_lines(scene: mujoco.MjvScene, points: np.ndarray, rgba: np.ndarray, wid
 
 
 def _add_label(scene: mujoco.MjvScene, text: str, position: np.ndarray, rgba: np.ndarray) -> None:
+    """Text at position (3,): mjr_render writes every geom's label, also an invisible one's, so the
+    overlay needs no reach into the Renderer's private GL context for mjr_overlay."""
     eye3, zero3 = np.eye(3).ravel(), np.zeros(3)
     geom = scene.geoms[scene.ngeom]
     mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_NONE, zero3, position, eye3, rgba)
