@@ -58,26 +58,13 @@ class FlightComputer:
         self.own_signals = tuple(names)
         self.signal_names = self.own_signals + tuple(inner.signal_names)
 
-    def __getattr__(self, name):         # the law's description: nominal, gains, identity, ...
+    def __getattr__(self, name):         # the law's description: nominal, gains, state_names, ...
         if name == "inner":
             raise AttributeError(name)
         return getattr(self.inner, name)
 
     def __repr__(self) -> str:
         return f"FlightComputer({self.inner!r}, {self.options})"
-
-    @property
-    def state_names(self) -> tuple[str, ...]:
-        return self.inner.state_names
-
-    def initial_states(self, x0):
-        return self.inner.initial_states(x0)
-
-    def initial_command(self, x0):
-        return self.inner.initial_command(x0)
-
-    def tabulate(self, t0: float, dt: float, n: int, *, per_step: int = 1):
-        return self.inner.tabulate(t0, dt, n, per_step=per_step)
 
     def bind(self, sensors: list[Sensors | None], x0: np.ndarray) -> "RunningFlightComputer":
         """The running computer of S samples (their sensors; None: the design's), from x0 (S, 6)."""

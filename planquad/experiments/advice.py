@@ -52,15 +52,15 @@ def design_warnings(scenario) -> list[str]:
 
 def run_warnings(scenario, watch: ReversalCounter | None, error: dict) -> list[str]:
     """What the flight showed: chattering commands, saturation on more than 1 % of the steps."""
-    found = []
-    steps = max(1, watch.steps if watch is not None else 0)
-    if watch is not None and watch.steps:
-        rate = watch.per_second(scenario.timestep)
-        if rate > REVERSALS_PER_SECOND:
-            found.append(f"the rotor commands chatter: {rate:.4g} reversals per second (each by more "
-                         f"than {HYSTERESIS:.0%} of hover thrust; threshold {REVERSALS_PER_SECOND:g}/s)")
+    if watch is None or not watch.steps:
+        return []
+    found, steps = [], watch.steps
+    rate = watch.per_second(scenario.timestep)
+    if rate > REVERSALS_PER_SECOND:
+        found.append(f"the rotor commands chatter: {rate:.4g} reversals per second (each by more "
+                     f"than {HYSTERESIS:.0%} of hover thrust; threshold {REVERSALS_PER_SECOND:g}/s)")
     saturated = error.get("saturated_steps", 0)
-    if watch is not None and watch.steps and saturated > SATURATED_FRACTION * steps:
+    if saturated > SATURATED_FRACTION * steps:
         found.append(f"a rotor saturated on {saturated} of {steps} steps ({saturated / steps:.1%}, "
                      f"threshold {SATURATED_FRACTION:.0%}): the command asked for more than the rotors give")
     return found

@@ -52,27 +52,23 @@ class BatchCore:
         self.body = first.model.body("vehicle").id
         self.state_act = first.controller_act_index()
         self.k = np.zeros(self.S, dtype=np.int64)               # each plant's step in its episode
-        self._tables: dict[int, object] = {}
         self.n_steps = scenario.n_steps
+        self._block = (-1, None)                                # (index, table) of the steps in use
+        at = getattr(law, "table_at", None)                     # the built-in law: no margin evaluated
+        self._end = (at(np.array([self.n_steps * self.h])) if at is not None else
+                     law.tabulate(self.n_steps * self.h, self.h, 1, per_step=1))
 
     def _row(self, k: int):
         """(table, row) of step k. The tables cover the run's steps exactly as the sampled engine's
         do (the margin's minimum depends on the times the law is tabulated at); the state after the
-        last step, k = n_steps, gets a one-point table of its own."""
+        last step, k = n_steps, has a one-point table of its own."""
         if k >= self.n_steps:
-            if "end" not in self._tables:
-                at = getattr(self.law, "table_at", None)       # the built-in law: no margin evaluated
-                self._tables["end"] = (at(np.array([self.n_steps * self.h])) if at is not None else
-                                       self.law.tabulate(self.n_steps * self.h, self.h, 1, per_step=1))
-            return self._tables["end"], 0
+            return self._end, 0
         block = k // BLOCK
-        if block not in self._tables:
+        if self._block[0] != block:
             n = min(BLOCK, self.n_steps - block * BLOCK)
-            end = self._tables.get("end")
-            self._tables = {block: self.law.tabulate(block * BLOCK * self.h, self.h, n, per_step=1)}
-            if end is not None:
-                self._tables["end"] = end
-        return self._tables[block], k - block * BLOCK
+            self._block = (block, self.law.tabulate(block * BLOCK * self.h, self.h, n, per_step=1))
+        return self._block[1], k - block * BLOCK
 
     def state(self) -> np.ndarray:
         """x of every plant. Shape (S, 6)."""
