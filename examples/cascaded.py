@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from planquad import Command
+from planquad import Command, factory
 
 
+@factory      # a scenario (and a log of this controller) may name it: docs/api.md, "Trust"
 class Cascaded:
     """Position PD → thrust vector → attitude PD on θ. Gains in SI (1/s², 1/s)."""
 
@@ -46,6 +47,7 @@ class Cascaded:
         return Command(rotors, signals=np.stack([theta_desired, thrust], axis=1))
 
 
+@factory
 def make(scenario, **params) -> Cascaded:
     """The factory a scenario names: controller: {type: python, factory: "examples.cascaded:make"}."""
     return Cascaded(scenario, **params)

@@ -20,9 +20,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
-from planquad import Command
+from planquad import Command, factory
 
 
+@factory      # a scenario (and a log of this controller) may name it: docs/api.md, "Trust"
 class LQI:
     """One LQI gain about hover, K (2, 8) = R⁻¹ Bᵀ P of the integral-augmented hover model."""
 
@@ -52,6 +53,7 @@ class LQI:
         return Command(u @ self.mix.T, state_rates=e[:, [0, 2]], signals=z)
 
 
+@factory
 def make(scenario, **params) -> LQI:
     """The factory a scenario names: controller: {type: python, factory: "examples.lqi:make"}."""
     return LQI(scenario, **params)

@@ -48,6 +48,7 @@ _EXPORTS = {
     "ControllerError": "planquad.errors", "SimulationDiverged": "planquad.errors",
     "InfeasibleReference": "planquad.errors", "LogError": "planquad.errors",
     "VerifyFailed": "planquad.errors",
+    "factory": "planquad.factories", "UntrustedCode": "planquad.factories",
 }
 _ALIASES = {"FlightReport": "Report"}     # public name: its name in its module
 
@@ -73,6 +74,7 @@ if TYPE_CHECKING:   # for type checkers and IDEs: the same names, imported eager
     from planquad.errors import (ControllerError, InfeasibleReference, LogError, PlanquadError, ScenarioError,
                                  SimulationDiverged, VerifyFailed)
     from planquad.experiments.run import RunResult
+    from planquad.factories import UntrustedCode, factory
     from planquad.experiments.summary import RunSummary
     from planquad.experiments.sweep import SweepResult
     from planquad.logs.reader import RunLog

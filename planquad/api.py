@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import pathlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING
 
 from planquad.errors import ScenarioError
@@ -24,48 +24,70 @@ if TYPE_CHECKING:   # the return types, imported lazily at run time (each comman
     from planquad.viz.video import RenderResult
 
 
-def load_scenario(path: str | os.PathLike) -> Scenario:
+Trusted = str | Iterable[str]     # module names a call consents to import (docs/api.md, "Trust")
+
+
+def _trust(trust_code: bool, trust: Trusted):
+    from planquad.factories import Trust
+
+    return Trust.given(trust_code, trust)
+
+
+def load_scenario(path: str | os.PathLike, *, trust_code: bool = False, trust: Trusted = ()) -> Scenario:
     """Read and validate a scenario file; omitted model fields take the MJCF's defaults (or
-    its own `model_file`'s). Raises ScenarioError (one line: file, line, field, fix)."""
+    its own `model_file`'s). Raises ScenarioError (one line: file, line, field, fix). A file
+    that names a module (a factory) is refused unless you consent: trust=("my_pkg",) for those
+    modules, trust_code=True for any (docs/api.md, "Trust")."""
     from planquad.scenario.loader import load_resolved
 
-    return load_resolved(path)
+    return load_resolved(path, trust=_trust(trust_code, trust))
 
 
-def parse_scenario(text: str, base_dir: str | os.PathLike = ".", *, source: str = "<scenario>") -> Scenario:
-    """A scenario from YAML text; files it names (a CSV, a model_file) are relative to base_dir."""
+def parse_scenario(text: str, base_dir: str | os.PathLike = ".", *, source: str = "<scenario>",
+                   trust_code: bool = False, trust: Trusted = ()) -> Scenario:
+    """A scenario from YAML text; files it names (a CSV, a model_file) are relative to base_dir;
+    trust_code, trust: as load_scenario's."""
     from planquad.scenario.loader import parse_scenario as parse
     from planquad.sim.plant import default_vehicle
 
     path = pathlib.Path(base_dir) / "scenario.yaml"
-    scenario = parse(text, source=source, defaults=default_vehicle(), path=path)
+    consent = _trust(trust_code, trust)
+    scenario = parse(text, source=source, defaults=default_vehicle(), path=path, trust=consent)
     if scenario.model_file is not None:
-        scenario = parse(text, source=source, defaults=default_vehicle(scenario.model_file), path=path)
+        scenario = parse(text, source=source, defaults=default_vehicle(scenario.model_file), path=path,
+                         trust=consent)
     return scenario
 
 
-def _scenario(scenario_or_path) -> Scenario:
-    return scenario_or_path if isinstance(scenario_or_path, Scenario) else load_scenario(scenario_or_path)
+def _scenario(scenario_or_path, trust_code: bool = False, trust: Trusted = ()) -> Scenario:
+    """A Scenario as given (it keeps the consent it was read with), or the file read with this one."""
+    if isinstance(scenario_or_path, Scenario):
+        return scenario_or_path
+    return load_scenario(scenario_or_path, trust_code=trust_code, trust=trust)
 
 
-def check(scenario) -> "FlightReport":
+def check(scenario, *, trust_code: bool = False, trust: Trusted = ()) -> "FlightReport":
     """Is the reference flyable with the scenario's nominal model and rotor limits, and by what
     margin, before simulating (`planquad check`). Returns a FlightReport: .flyable,
-    .violation (the first, with its time and value), .extremes."""
+    .violation (the first, with its time and value), .extremes. trust_code, trust: for a path,
+    as load_scenario's."""
     from planquad.experiments.run import check as check_scenario
 
-    return check_scenario(_scenario(scenario))
+    return check_scenario(_scenario(scenario, trust_code, trust))
 
 
 def fly(scenario, controller=None, *, log: str | os.PathLike | None = None, force: bool = False,
-        fly_unflyable: bool = False, keep_steps: bool = True) -> "RunResult":
+        fly_unflyable: bool = False, keep_steps: bool = True, trust_code: bool = False,
+        trust: Trusted = ()) -> "RunResult":
     """Simulate a scenario (a Scenario or a path), with its own controller or `controller` (an
     object of the Controller protocol). Returns a RunResult: .steps (every logged field as
     arrays), .summary (a RunSummary), .outcome, .to_frame(). `log`: an MCAP file to write
-    (None: none); force: overwrite it. An unflyable reference is refused unless fly_unflyable."""
+    (None: none); force: overwrite it. An unflyable reference is refused unless fly_unflyable.
+    trust_code, trust: for a path, as load_scenario's."""
     from planquad.experiments.run import fly as fly_scenario
 
-    return fly_scenario(_scenario(scenario), controller, log=None if log is None else pathlib.Path(log),
+    return fly_scenario(_scenario(scenario, trust_code, trust), controller,
+                        log=None if log is None else pathlib.Path(log),
                         overwrite=force, fly_unflyable=fly_unflyable, keep_steps=keep_steps)
 
 
@@ -100,14 +122,17 @@ class Comparison:
 
 
 def compare(scenario, controllers: Mapping[str, object] | Sequence[str], *,
-            out_dir: str | os.PathLike | None = None, force: bool = False) -> Comparison:
+            out_dir: str | os.PathLike | None = None, force: bool = False, trust_code: bool = False,
+            trust: Trusted = ()) -> Comparison:
     """Fly the scenario with each controller: {name: a preset name ("paper", "integral", ...), a
-    factory "package.module:name", or a Controller object}; a list of preset or factory
-    names names them by themselves. out_dir: write each run's log there (<scenario>-<name>.mcap)."""
+    factory "package.module:name" (yours: named here, it needs no other consent), or a
+    Controller object}; a list of preset or factory names names them by themselves. out_dir:
+    write each run's log there (<scenario>-<name>.mcap). trust_code, trust: for a path, as
+    load_scenario's."""
     from planquad.experiments.compare import variant
     from planquad.experiments.run import fly as fly_scenario
 
-    base = _scenario(scenario)
+    base = _scenario(scenario, trust_code, trust)
     if not isinstance(controllers, Mapping):
         controllers = {name: name for name in controllers}
     folder = None if out_dir is None else pathlib.Path(out_dir)
@@ -127,17 +152,19 @@ def compare(scenario, controllers: Mapping[str, object] | Sequence[str], *,
 
 
 def sweep(scenario, spec=None, controller=None, client=None, *, samples: int | None = None,
-          seed: int | None = None, nthread: int = 2, progress: bool = False) -> "SweepResult":
+          seed: int | None = None, nthread: int = 2, progress: bool = False, trust_code: bool = False,
+          trust: Trusted = ()) -> "SweepResult":
     """Fly the scenario on every sample of a sweep: `spec` a SweepSpec, or a mapping as the
     scenario's `sweep:` block writes it ({"samples": 100, "vary": {"plant.mass": {"uniform":
     [0.3, 1.2]}}} or {"grid": {...}}); None: the scenario's own block. Any numeric field can
     vary ("trajectory.period", "controller.Q[2]", "initial_state[0]", "controller.params.kp").
     `controller`: a Controller object flown on every sample (vectorised over them); client: a
-    Dask client. Returns a SweepResult: .columns (arrays), .summary(), .to_frame()."""
+    Dask client. Returns a SweepResult: .columns (arrays), .summary(), .to_frame(). trust_code,
+    trust: for a path, as load_scenario's."""
     from planquad.experiments.sweep import run_sweep
     from planquad.scenario.loader import sweep_spec_from
 
-    base = _scenario(scenario)
+    base = _scenario(scenario, trust_code, trust)
     if spec is None:
         if base.sweep is None:
             raise ScenarioError(f"{base.source}: no `sweep:` block; pass spec=")
@@ -167,19 +194,26 @@ class ReplayReport:
     message: str
 
 
-def replay(path: str | os.PathLike, verify: bool = True) -> ReplayReport:
+def replay(path: str | os.PathLike, verify: bool = True, *, trust_code: bool = False,
+           trust: Trusted = ()) -> ReplayReport:
     """Read a log and, with verify, re-simulate it from its own attachments and compare every
     logged step bit for bit (`planquad replay --verify`). A difference is verified=False with
-    the first differing step and field in the message."""
+    the first differing step and field in the message. A log whose scenario names a module is
+    re-simulated only with consent (trust_code, trust: as load_scenario's; UntrustedCode, exit
+    2, otherwise), and only from the source the log records (LogError otherwise). Without
+    verify nothing is imported; the message names the code the log names."""
     from planquad.errors import VerifyFailed
+    from planquad.experiments.assemble import code_named_by
     from planquad.experiments.replay import verify as verify_log
     from planquad.logs.reader import open_log
 
+    consent = _trust(trust_code, trust)
     log = open_log(path)
     if not verify:
-        return ReplayReport(log, None, f"{path}: {len(log.steps)} steps")
+        named = "".join(f"; names code: {c.field} {c.path!r}" for c in code_named_by(log))
+        return ReplayReport(log, None, f"{path}: {len(log.steps)} steps{named}")
     try:
-        return ReplayReport(log, True, verify_log(pathlib.Path(path), log))
+        return ReplayReport(log, True, verify_log(pathlib.Path(path), log, trust=consent))
     except VerifyFailed as failed:
         return ReplayReport(log, False, str(failed))
 

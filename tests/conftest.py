@@ -23,3 +23,13 @@ def planquad(*args, cwd=REPO, timeout=120) -> subprocess.CompletedProcess:
 @pytest.fixture
 def repo() -> pathlib.Path:
     return REPO
+
+
+@pytest.fixture(autouse=True, scope="session")
+def no_allow_list(tmp_path_factory):
+    """The user's own allow-list of trusted modules (docs/api.md, "Trust") is not the tests':
+    none, in this process and in every `planquad` it starts."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("XDG_CONFIG_HOME", str(tmp_path_factory.mktemp("config")))
+        patch.delenv("PLANQUAD_TRUSTED_MODULES", raising=False)
+        yield

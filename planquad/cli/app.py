@@ -31,6 +31,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--video", type=pathlib.Path, metavar="PATH",
                      help="also render the run to this MP4 (as `planquad render`)")
     _video_options(run, force=False)
+    _trust_options(run)
     run.set_defaults(handler=_run)
 
     render = commands.add_parser("render", help="render a log to an H.264 MP4, headless",
@@ -75,6 +76,7 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
     check.add_argument("--plot", type=pathlib.Path, metavar="PNG", help="draw the margins over time")
     check.add_argument("--force", action="store_true", help="overwrite an existing PNG")
+    _trust_options(check)
     check.set_defaults(handler=_check)
 
     compare = commands.add_parser("compare", help="several controllers on the same plant and reference",
@@ -84,9 +86,11 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--controllers", default="paper,ff_only,hover_lqr,finite_horizon",
                          help="comma-separated presets (paper, ff_only, hover_lqr, finite_horizon, "
                               "lag_compensated, integral, adaptive; default: the first four) or your "
-                              "controllers' factories, package.module:name (docs/api.md)")
+                              "controllers' factories, package.module:name (docs/api.md; a factory "
+                              "named here is trusted)")
     compare.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="DIR")
     compare.add_argument("--force", action="store_true", help="overwrite existing logs and figures")
+    _trust_options(compare)
     compare.set_defaults(handler=_compare)
 
     sweep = commands.add_parser("sweep", help="Monte Carlo or grid sweep of uncertain plants",
@@ -116,16 +120,43 @@ def _parser() -> argparse.ArgumentParser:
                        help="samples per shard (default 500)")
     sweep.add_argument("--threads", type=int, default=2, metavar="N",
                        help="batch threads without a cluster (default 2)")
+    _trust_options(sweep)
     sweep.set_defaults(handler=_sweep)
 
     replay = commands.add_parser("replay", help="describe a log; --verify re-simulates it bit for bit",
-                                 description="Print the stored summary and what LOG holds. With "
-                                             "--verify, re-simulate from the log's own attachments "
-                                             "and check every logged step bit for bit.")
+                                 description="Print the stored summary, what LOG holds and the code "
+                                             "its scenario names. With --verify, re-simulate from the "
+                                             "log's own attachments and check every logged step bit "
+                                             "for bit (a log naming code needs --trust or --trust-code).")
     replay.add_argument("log", type=pathlib.Path, metavar="LOG")
     replay.add_argument("--verify", action="store_true")
+    _trust_options(replay)
     replay.set_defaults(handler=_replay)
     return parser
+
+
+def _module_name(text: str) -> str:
+    from planquad.factories import is_module_name
+
+    if not is_module_name(text):
+        raise argparse.ArgumentTypeError(f"expected a module name like my_pkg.laws, got {text!r}")
+    return text
+
+
+def _trust_options(parser: argparse.ArgumentParser) -> None:
+    """The consent to import code the files name (docs/api.md, "Trust"): none without these."""
+    parser.add_argument("--trust", action="append", type=_module_name, default=[], metavar="MODULE",
+                        help="import MODULE (and its submodules) where the file names it as a factory "
+                             "(repeat for more; also PLANQUAD_TRUSTED_MODULES, ~/.config/planquad/"
+                             "trusted-modules)")
+    parser.add_argument("--trust-code", action="store_true",
+                        help="import every module the file names, for this command only")
+
+
+def _trust(args: argparse.Namespace):
+    from planquad.factories import Trust
+
+    return Trust.given(args.trust_code, args.trust)
 
 
 def _video_options(parser: argparse.ArgumentParser, *, force: bool = True) -> None:
@@ -182,7 +213,7 @@ def _check(args: argparse.Namespace) -> int:
     from planquad.experiments.run import check
     from planquad.scenario.loader import load_resolved
 
-    scenario = load_resolved(args.scenario)
+    scenario = load_resolved(args.scenario, trust=_trust(args))
     report = check(scenario)
     print(format_report(scenario, report))
     if args.plot is not None:
@@ -202,7 +233,7 @@ def _compare(args: argparse.Namespace) -> int:
     from planquad.viz.figures import plot_logs
 
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
-    results = compare(load_resolved(args.scenario), names, args.output, force=args.force)
+    results = compare(load_resolved(args.scenario, trust=_trust(args)), names, args.output, force=args.force)
     print(format_table(results))
     last = results[-1][1].outcome
     if last.status == "interrupted":       # stopped by a signal: no figures of a partial comparison
@@ -233,7 +264,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.viz.sweep_figures import write_figures
 
     started = time.perf_counter()
-    scenario = load_resolved(args.scenario)
+    scenario = load_resolved(args.scenario, trust=_trust(args))
     if scenario.sweep is None:
         raise ScenarioError(f"{args.scenario}: no `sweep:` block (see docs/sweeps.md)")
     overrides = {k: v for k, v in (("samples", args.samples), ("seed", args.seed)) if v is not None}
@@ -306,9 +337,25 @@ def _replay(args: argparse.Namespace) -> int:
 
     log = open_log(args.log)
     print(describe(args.log, log))
+    for line in _named_code(log):
+        print(line)
     if args.verify:
-        print(verify(args.log, log))
+        print(verify(args.log, log, trust=_trust(args)))
     return 0
+
+
+def _named_code(log) -> list[str]:
+    """A line for each factory the log's scenario names: what --verify would import, with consent."""
+    from planquad.cli.text import clean
+    from planquad.experiments.assemble import code_named_by
+
+    lines = []
+    for code in code_named_by(log):
+        digest = f", source sha256 {code.source_sha256[:12]}…" if code.source_sha256 else ""
+        module = clean(code.module or "?", 120)
+        lines.append(f"  code: {code.field} {clean(repr(code.path), 160)} (module {module}{digest}); "
+                     f"--verify imports it only with --trust {module} (or --trust-code)")
+    return lines
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -319,7 +366,7 @@ def _run(args: argparse.Namespace) -> int:
     from planquad.experiments.run import run_scenario
 
     result = run_scenario(args.scenario, log_path=args.log, overwrite=args.force,
-                          fly_unflyable=args.force)
+                          fly_unflyable=args.force, trust=_trust(args))
     print(format_summary(result))
     result.raise_for_outcome()
     if args.video is not None:

@@ -6,13 +6,15 @@ from them; every experiment (run, compare, sweep, replay) assembles here.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from planquad.controllers.python_law import PythonLaw
 from planquad.controllers.riccati import lqr_gains, solve_care
 from planquad.controllers.schedule import ConstantGain, GainSchedule
 from planquad.controllers.tracking import TrackingLaw
-from planquad.errors import ControllerError
+from planquad.errors import ControllerError, PlanquadError
 from planquad.factories import load_factory
 from planquad.reference.inversion import reference_from_flat, state_from_flat
 from planquad.scenario.model import Scenario
@@ -69,11 +71,12 @@ def _law(scenario: Scenario, controller=None):
 
 def python_law_for(scenario: Scenario, controller=None) -> PythonLaw:
     """A user's controller as a law: the object given, or the one the scenario's factory builds
-    (its module imported here: docs/api.md, "Trust")."""
+    (its module imported here, with the scenario's consent: docs/api.md, "Trust")."""
     options = scenario.controller
     factory = options.factory if options.type == "python" else None
     if controller is None:
-        make = load_factory(options.factory, field=f"{scenario.source}: controller.factory")
+        make = load_factory(options.factory, field="controller.factory", where=scenario.source,
+                            trust=scenario.trust)
         try:
             controller = make(scenario, **options.params)
         except Exception as error:      # the user's code
@@ -107,3 +110,35 @@ def initial_state(scenario: Scenario) -> np.ndarray:
     if scenario.initial_state is not None:
         return np.array(scenario.initial_state, dtype=float)
     return state_from_flat(scenario.trajectory.flat(0.0, 4), scenario.model)
+
+
+@dataclasses.dataclass(frozen=True)
+class NamedCode:
+    """A factory a log's scenario names: the field, the path as written, its module, and the
+    SHA-256 of the controller's source the log recorded (None: none recorded)."""
+
+    field: str
+    path: str
+    module: str | None
+    source_sha256: str | None
+
+
+def code_named_by(log) -> list[NamedCode]:
+    """What code a run log names (its scenario attachment's factories), read without importing
+    anything: what `replay --verify` would import, given consent."""
+    from planquad.factories import SHA256, is_factory_path, named_code
+    from planquad.scenario.yaml_lines import read_yaml
+
+    try:
+        document = read_yaml(log.attachments.get("scenario.yaml", b"").decode("utf-8"))
+    except (PlanquadError, UnicodeDecodeError, ValueError, RecursionError):
+        return []                           # replay --verify says what is wrong with it
+    identity = (log.summary or {}).get("controller") if isinstance(log.summary, dict) else None
+    digest = identity.get("source_sha256") if isinstance(identity, dict) else None
+    named = []
+    for field, path in named_code(document):
+        module = path.partition(":")[0] if is_factory_path(path) else None
+        recorded = digest if field == "controller.factory" and isinstance(digest, str) and \
+            SHA256.fullmatch(digest) else None
+        named.append(NamedCode(field, path if isinstance(path, str) else repr(path), module, recorded))
+    return named

@@ -56,14 +56,17 @@ def first_difference(logged: StepBlock, replayed: StepBlock) -> str | None:
 UNPROVABLE = ("wall_time", "real_time_factor")
 
 
-def verify(path: pathlib.Path, log: RunLog) -> str:
+def verify(path: pathlib.Path, log: RunLog, *, trust=None) -> str:
     """Prove the log: rebuild its plant from its own scenario (MuJoCo compiles the MJCF; the
     attached MJB and XML must equal the rebuilt ones byte for byte, else LogError, exit 2),
     re-simulate as far as the log's steps (plus the one it stopped at), and compare every
-    logged step and the summary, re-derived, bit for bit. One line back, or VerifyFailed."""
+    logged step and the summary, re-derived, bit for bit. One line back, or VerifyFailed.
+    trust: the modules its scenario may name (planquad.factories.Trust; None: none), held to the
+    controller source the log records (a changed one is refused before it is imported)."""
     from planquad.experiments.advice import command_watch
     from planquad.experiments.assemble import initial_state, law_for, plant_for
     from planquad.experiments.run import _summary
+    from planquad.factories import NO_TRUST
     from planquad.scenario.loader import parse_scenario
     from planquad.sim.metrics import TrackingStats
     from planquad.sim.plant import default_vehicle
@@ -90,7 +93,8 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
         stem = stem if re.fullmatch(r"[^/\\\s]{1,200}", stem) and stem not in (".", "..") else "scenario"
         scenario = parse_scenario(text, source=f"{path}:scenario.yaml", defaults=nominal,
                                   path=pathlib.Path(folder, f"{stem}.yaml"),
-                                  legacy_weights=written_by(log) in BEFORE_BRYSON)
+                                  legacy_weights=written_by(log) in BEFORE_BRYSON,
+                                  trust=(trust or NO_TRUST).pinning(summary.get("controller")))
         scenario = dataclasses.replace(scenario, model=nominal)
         law = law_for(scenario)     # a user's controller: its module imported (exit 2, one line, if it can't be)
         plant = plant_for(scenario, law)   # from the scenario and the MJCF: never the log's own MJB

@@ -22,6 +22,7 @@ from planquad.experiments.summary import RunSummary, steps_frame
 from planquad.logs.provenance import vehicle_metadata
 from planquad.logs.writer import RunLogWriter
 from planquad.reference import feasibility
+from planquad.factories import NO_TRUST, Trust
 from planquad.scenario.loader import load_resolved
 from planquad.scenario.model import Scenario
 from planquad.scenario.overrides import require_described
@@ -152,15 +153,16 @@ def check(scenario: Scenario) -> feasibility.Report:
 
 
 def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None = None,
-                 overwrite: bool = False, fly_unflyable: bool = False) -> RunResult:
+                 overwrite: bool = False, fly_unflyable: bool = False, trust: Trust = NO_TRUST) -> RunResult:
     """Simulate the scenario file and write its log; raise PlanquadError before any work if it can't.
 
     SIGINT/SIGTERM end the run between blocks with outcome "interrupted" and a
     finished log. `fly_unflyable` skips the pre-flight refusal (the run then stops
-    where the reference becomes singular).
+    where the reference becomes singular). trust: the modules the file may name
+    (planquad.factories; none by default).
     """
     started = time.perf_counter()
-    return run_loaded(load_resolved(scenario_path), log_path=log_path, overwrite=overwrite,
+    return run_loaded(load_resolved(scenario_path, trust=trust), log_path=log_path, overwrite=overwrite,
                       fly_unflyable=fly_unflyable, started=started)
 
 

@@ -110,7 +110,7 @@ def write_sample_logs(scenario, result: SweepResult, which: str, out_dir: pathli
     written = []
     for k in chosen:
         text = sample_yaml(scenario, result.fields, result.values[k], int(k))
-        sample = parse_scenario(text, source=f"sample-{k}.yaml", defaults=defaults)
+        sample = parse_scenario(text, source=f"sample-{k}.yaml", defaults=defaults, trust=scenario.trust)
         run = run_loaded(sample, log_path=folder / f"sample-{k}.mcap", overwrite=force, fly_unflyable=True)
         written.append(run.log_path)
         if run.outcome.status == "interrupted":     # one signal stops them all

@@ -23,11 +23,13 @@ OBSERVATION = spaces.Box(-np.inf, np.inf, (12,), np.float64)
 ACTION = spaces.Box(-1.0, 1.0, (2,), np.float64)
 
 
-def _scenario(scenario):
+def _scenario(scenario, trust_code: bool = False, trust=()):
+    """The scenario (a Scenario, or a file read with this consent: docs/api.md, "Trust")."""
+    from planquad.factories import Trust
     from planquad.scenario.loader import load_resolved
 
     if isinstance(scenario, (str, pathlib.Path)):
-        scenario = load_resolved(scenario)
+        scenario = load_resolved(scenario, trust=Trust.given(trust_code, trust))
     # The environment holds the command over each physics step, as the sampled engine does.
     return scenario.with_overrides({"controller.sampling": "step"})
 
@@ -51,10 +53,11 @@ class TrackEnv(gymnasium.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, scenario="scenarios/case_b.yaml", residual: bool = False, log_dir=None,
-                 sample_plants: bool = False):
+                 sample_plants: bool = False, *, trust_code: bool = False, trust=()):
         """log_dir: write every episode to log_dir/episode-NNNN.mcap (planquad.gym.episode_log).
-        sample_plants: each reset(seed=) draws a new plant from the scenario's `sweep:` block."""
-        self.base = _scenario(scenario)
+        sample_plants: each reset(seed=) draws a new plant from the scenario's `sweep:` block.
+        trust_code, trust: a scenario file naming modules, as planquad.load_scenario's."""
+        self.base = _scenario(scenario, trust_code, trust)
         if sample_plants and self.base.sweep is None:
             raise ValueError("planquad.gym.TrackEnv: sample_plants needs a scenario with a `sweep:` block")
         self.sample_plants = sample_plants
@@ -140,8 +143,8 @@ class TrackVectorEnv(gymnasium.vector.VectorEnv):
     metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.NEXT_STEP}
 
     def __init__(self, scenario="scenarios/case_b.yaml", num_envs: int = 1000, residual: bool = False,
-                 nthread: int = 2):
-        self.scenario = _scenario(scenario)
+                 nthread: int = 2, *, trust_code: bool = False, trust=()):
+        self.scenario = _scenario(scenario, trust_code, trust)
         self.num_envs, self.residual = int(num_envs), residual
         self.single_observation_space, self.single_action_space = OBSERVATION, ACTION
         self.observation_space = gymnasium.vector.utils.batch_space(OBSERVATION, self.num_envs)

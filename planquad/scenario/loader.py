@@ -17,7 +17,7 @@ from planquad.avionics.sensors import Channel, Sensors
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import DesignError, ScenarioError
-from planquad.factories import load_factory
+from planquad.factories import NO_TRUST, Trust, load_factory, named_code, require_consent
 from planquad.files import read_regular_file
 from planquad.reference.protocol import UserTrajectory
 from planquad.reference.shapes import Circle, FigureEight, Hover
@@ -148,7 +148,7 @@ def _flight_computer(spec: Fields, source: str, lines: dict) -> tuple[Sensors, E
 
 
 def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
-                path: pathlib.Path | None):
+                path: pathlib.Path | None, trust: Trust = NO_TRUST):
     """The trajectory object of a validated `trajectory:` block (None: the default circle)."""
     if shape is None:
         return Circle()
@@ -169,8 +169,9 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
         elif shape["type"] == "csv":
             folder = path.parent if path is not None else pathlib.Path(".")
             trajectory = from_csv(folder / fields["file"])
-        elif shape["type"] == "python":   # the user's code runs here (docs/api.md, "Trust")
-            factory = load_factory(shape["factory"], field=f"{source}:{line}: trajectory.factory")
+        elif shape["type"] == "python":   # the user's code runs here, with consent (docs/api.md, "Trust")
+            factory = load_factory(shape["factory"], field="trajectory.factory", where=f"{source}:{line}",
+                                   trust=trust)
             try:
                 made = factory(**dict(shape["params"]))
             except Exception as error:
@@ -301,10 +302,11 @@ LEGACY_ADAPTATION_RATES = (2.0, 0.1, 2.0)                # and `adaptation: true
 
 
 def parse_scenario(text: str, *, source: str, defaults: Vehicle,
-                   path: pathlib.Path | None = None, legacy_weights: bool = False) -> Scenario:
+                   path: pathlib.Path | None = None, legacy_weights: bool = False,
+                   trust: Trust = NO_TRUST) -> Scenario:
     """Validate scenario YAML into a Scenario. `defaults` is the MJCF vehicle; `path` gives the default name;
     legacy_weights: omitted Q and R take planquad 0.1/0.2's Q = 10·I, R = I (not Bryson's), and
-    `adaptation: true` its rates.
+    `adaptation: true` its rates; trust: the modules the text may name (planquad.factories).
 
     Raises ScenarioError, one line, for the first problem in the file.
     """
@@ -315,18 +317,22 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
         if controller.get("adaptation") is True:      # 0.1/0.2's default rates
             controller["adaptation"] = {"rates": list(LEGACY_ADAPTATION_RATES)}
         data = {**data, "controller": controller}
-    return scenario_from_data(data, text=text, source=source, defaults=defaults, path=path, lines=lines)
+    return scenario_from_data(data, text=text, source=source, defaults=defaults, path=path, lines=lines,
+                              trust=trust)
 
 
 def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path: pathlib.Path | None = None,
-                       lines: dict[tuple, int] | None = None) -> Scenario:
+                       lines: dict[tuple, int] | None = None, trust: Trust = NO_TRUST) -> Scenario:
     """parse_scenario for a document already read (plain YAML data), whose text is `text`:
     the scenario editor's way in (planquad.scenario.overrides), with no YAML to scan again.
-    `lines`: field path -> line, for the messages (None: every problem on line 1)."""
+    `lines`: field path -> line, for the messages (None: every problem on line 1). trust: the
+    modules it may name as factories; any other is refused here, before anything is imported
+    (planquad.factories.require_consent), and the Scenario keeps the consent for its variants."""
     lines = {(): 1} if lines is None else lines
     spec, problems = validate(SCENARIO, data)
     if problems:
         raise _first_problem(problems, source, lines)
+    trust = require_consent(named_code(data), trust, source=source, lines=lines)
     _check_steps(spec, source, lines)
 
     name = spec["name"] if spec["name"] is not None else (path.stem if path else "scenario")
@@ -335,7 +341,7 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     plant = dataclasses.replace(model, **spec["plant"].given(without={"actuator"}))
     lag, controller = spec["plant"]["actuator"], spec["controller"]
     sensors, estimator, sampling = _flight_computer(spec, source, lines)
-    trajectory = _trajectory(spec["trajectory"], spec["duration"], source, lines, path)
+    trajectory = _trajectory(spec["trajectory"], spec["duration"], source, lines, path, trust)
     derived = None
     if controller["Q"] is None or controller["R"] is None:
         from planquad.controllers.bryson import derived_weights
@@ -367,10 +373,11 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         source=source, text=text, path=path, sweep=_sweep(spec["sweep"], source, lines),
         disturbances=_disturbances(spec["disturbances"], spec["timestep"]),
         model_file=_relative(path, spec["model_file"]),
-        defaults=defaults, reader=scenario_from_data)   # planquad.scenario.overrides reads variants
+        defaults=defaults, reader=scenario_from_data,   # planquad.scenario.overrides reads variants
+        trust=trust)
 
 
-def load_scenario(path: str | os.PathLike, *, defaults: Vehicle) -> Scenario:
+def load_scenario(path: str | os.PathLike, *, defaults: Vehicle, trust: Trust = NO_TRUST) -> Scenario:
     """Read and validate a scenario file; every failure is a one-line ScenarioError."""
     source, file = os.fspath(path), pathlib.Path(path)
     try:
@@ -389,14 +396,15 @@ def load_scenario(path: str | os.PathLike, *, defaults: Vehicle) -> Scenario:
         line = raw.count(b"\n", 0, exc.start) + 1
         raise ScenarioError(f"{source}:{line}: not UTF-8 text "
                             f"(byte 0x{raw[exc.start]:02x} at offset {exc.start})") from None
-    return parse_scenario(text, source=source, defaults=defaults, path=file)
+    return parse_scenario(text, source=source, defaults=defaults, path=file, trust=trust)
 
 
-def load_resolved(path: str | os.PathLike) -> Scenario:
-    """The scenario with its model's defaults: the shipped MJCF's, or its own `model_file`'s."""
+def load_resolved(path: str | os.PathLike, *, trust: Trust = NO_TRUST) -> Scenario:
+    """The scenario with its model's defaults: the shipped MJCF's, or its own `model_file`'s.
+    trust: the modules it may name (planquad.factories.Trust; none by default)."""
     from planquad.sim.plant import default_vehicle   # compiles the MJCF: mujoco
 
-    scenario = load_scenario(path, defaults=default_vehicle())
+    scenario = load_scenario(path, defaults=default_vehicle(), trust=trust)
     if scenario.model_file is not None:
-        scenario = load_scenario(path, defaults=default_vehicle(scenario.model_file))
+        scenario = load_scenario(path, defaults=default_vehicle(scenario.model_file), trust=trust)
     return scenario

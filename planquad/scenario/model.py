@@ -17,6 +17,7 @@ from planquad.avionics.flight_computer import FlightComputerOptions
 from planquad.avionics.sensors import Sensors
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
+from planquad.factories import NO_TRUST, Trust
 from planquad.reference.protocol import Trajectory
 from planquad.scenario.sweep_spec import SweepSpec
 from planquad.sim.disturbances import Disturbances
@@ -81,6 +82,8 @@ class Scenario:
     #                                             vehicle the text's omitted model fields took
     reader: Callable | None = dataclasses.field(default=None, repr=False, compare=False)   # the loader's
     #                                             scenario_from_data: how its variants are read
+    trust: Trust = dataclasses.field(default=NO_TRUST, repr=False, compare=False)   # the modules its
+    #                                             reader consented to import (planquad.factories)
 
     def with_overrides(self, overrides: Mapping[str, Any], **options) -> "Scenario":
         """This scenario with fields set by path, e.g. {"plant.mass": 0.6, "controller.Q[0]": 20},

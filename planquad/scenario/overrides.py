@@ -21,6 +21,7 @@ from typing import Any
 import yaml
 
 from planquad.errors import ScenarioError
+from planquad.factories import is_factory_path
 from planquad.scenario.yaml_lines import read_yaml
 
 _TOKEN = re.compile(r"\.?([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
@@ -112,12 +113,31 @@ def to_text(doc: Mapping, *, header: str = "") -> str:
     return header + yaml.dump(dict(doc), Dumper=_DUMPER, sort_keys=False)
 
 
+def named_modules(overrides: Mapping[str, Any]) -> set[str]:
+    """The modules the overrides name as factories ("controller.factory": "my_pkg.laws:make", or a
+    block holding a `factory`): the caller's own choice in Python, never a file's."""
+    found = set()
+
+    def visit(key, value):
+        if isinstance(value, Mapping):
+            for k, v in value.items():
+                visit(k, v)
+        elif key == "factory" and is_factory_path(value):
+            found.add(value.partition(":")[0])
+
+    for path, value in overrides.items():
+        visit(str(path).rsplit(".", 1)[-1], value)
+    return found
+
+
 def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None = None,
                    header: str = "", drop: tuple[str, ...] = ()):
     """The scenario with each field path set to its value, validated as a file would be.
 
     drop: top-level fields to remove (e.g. "sweep", "log"). Files the scenario names stay
-    relative to its own folder. Raises ScenarioError naming the field and value.
+    relative to its own folder. Raises ScenarioError naming the field and value. The variant
+    may import what the scenario's consent allows, and the modules the overrides name as
+    factories (the caller's: planquad.factories, docs/api.md "Trust").
     """
     if scenario.reader is None:
         raise ScenarioError(f"{scenario.source}: this scenario was not made by the loader "
@@ -129,9 +149,9 @@ def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None
         # in: the fields the text gives override it as they overrode those, the others hold them.
         defaults = scenario.defaults if scenario.defaults is not None else scenario.model
         return scenario.reader(doc, text=to_text(doc, header=header), source=source, defaults=defaults,
-                               path=scenario.path)
+                               path=scenario.path, trust=scenario.trust.adding(*named_modules(overrides)))
     except ScenarioError as error:   # a line of the generated text means nothing to the reader
-        raise ScenarioError(re.sub(rf"^{re.escape(source)}:\d+: ", f"{source}: ", str(error))) from None
+        raise type(error)(re.sub(rf"^{re.escape(source)}:\d+: ", f"{source}: ", str(error))) from None
 
 
 def require_described(scenario) -> None:
@@ -143,7 +163,7 @@ def require_described(scenario) -> None:
     try:
         described = scenario.reader(_document(scenario.text), text=scenario.text, source=scenario.source,
                                     defaults=scenario.defaults if scenario.defaults is not None else scenario.model,
-                                    path=scenario.path)
+                                    path=scenario.path, trust=scenario.trust)
     except ScenarioError:
         described = None
     if described != scenario:
