@@ -69,7 +69,9 @@ def test_a_users_nonlinear_controller_flies_logs_its_signals_and_replays_bit_for
     log = planquad.read_log(tmp_path / "c.mcap")
     assert log.signal_names == ("theta_desired", "thrust_total")
     np.testing.assert_array_equal(log.signal("thrust_total"), result.signal("thrust_total"))
-    report = planquad.replay(tmp_path / "c.mcap")
+    with pytest.raises(planquad.UntrustedCode, match="names code: module 'examples.cascaded'"):
+        planquad.replay(tmp_path / "c.mcap")          # the log names the module: replay asks consent
+    report = planquad.replay(tmp_path / "c.mcap", trust="examples.cascaded")
     assert report.verified is True, report.message
 
 
@@ -90,7 +92,7 @@ def test_compare_puts_a_users_controller_beside_the_presets(short_b, tmp_path):
     assert list(comparison.results) == ["paper", "integral", "cascaded", "lqi"]
     assert "lqi" in comparison.table() and len(comparison.to_frame()) == 4
     for name in comparison.results:
-        assert planquad.replay(tmp_path / f"{short_b.name}-{name}.mcap").verified is True, name
+        assert planquad.replay(tmp_path / f"{short_b.name}-{name}.mcap", trust="examples").verified is True, name
 
 
 def test_a_vectorised_user_controller_sweeps_and_its_rows_equal_single_runs(short_b):
@@ -152,11 +154,11 @@ def test_yaml_names_a_controller_by_factory_and_replay_needs_its_module(tmp_path
     scenario = tmp_path / "c.yaml"
     scenario.write_text("duration: 1.0\nplant: {mass: 0.5}\n"
                         "controller: {type: python, factory: 'examples.lqi:make', params: {q_integral: 200}}\n")
-    run = _planquad("run", scenario, "--log", tmp_path / "c.mcap")
+    run = _planquad("run", scenario, "--log", tmp_path / "c.mcap", "--trust", "examples.lqi")
     assert run.returncode == 0, run.stderr
-    assert _planquad("replay", tmp_path / "c.mcap", "--verify").returncode == 0
+    assert _planquad("replay", tmp_path / "c.mcap", "--verify", "--trust", "examples").returncode == 0
     # From a folder where `examples` is not importable: one line, exit 2.
-    elsewhere = _planquad("replay", tmp_path / "c.mcap", "--verify", cwd=tmp_path)
+    elsewhere = _planquad("replay", tmp_path / "c.mcap", "--verify", "--trust-code", cwd=tmp_path)
     assert elsewhere.returncode == 2 and "Traceback" not in elsewhere.stderr
     (line,) = elsewhere.stderr.strip().splitlines()
     assert "controller.factory: cannot import 'examples.lqi'" in line and "make it importable" in line
@@ -170,7 +172,7 @@ def test_yaml_names_a_controller_by_factory_and_replay_needs_its_module(tmp_path
 def test_a_bad_factory_is_one_line_and_exit_2(tmp_path, factory, message):
     scenario = tmp_path / "c.yaml"
     scenario.write_text(f"duration: 1.0\ncontroller: {{type: python, factory: '{factory}'}}\n")
-    run = _planquad("run", scenario, "--log", tmp_path / "c.mcap")
+    run = _planquad("run", scenario, "--log", tmp_path / "c.mcap", "--trust-code")
     assert run.returncode == 2 and "Traceback" not in run.stderr, run.stderr
     (line,) = run.stderr.strip().splitlines()
     assert message in line
@@ -179,6 +181,7 @@ def test_a_bad_factory_is_one_line_and_exit_2(tmp_path, factory, message):
 def test_a_trajectory_by_factory_flies_through_check_run_and_replay(tmp_path):
     (tmp_path / "my_refs.py").write_text(
         "import numpy as np\n"
+        "import planquad\n"
         "class Line:\n"
         "    smoothness = float('inf')\n"
         "    def __init__(self, speed):\n"
@@ -192,13 +195,14 @@ def test_a_trajectory_by_factory_flies_through_check_run_and_replay(tmp_path):
         "        if order >= 1:\n"
         "            out[..., 0, 1] = self.speed\n"
         "        return out\n"
+        "@planquad.factory\n"
         "def make(speed=0.5):\n"
         "    return Line(speed)\n")
     scenario = tmp_path / "line.yaml"
     scenario.write_text("duration: 1.0\ntrajectory: {type: python, factory: 'my_refs:make', params: {speed: 0.3}}\n")
-    assert _planquad("check", scenario, cwd=tmp_path).returncode == 0
-    assert _planquad("run", scenario, "--log", "line.mcap", cwd=tmp_path).returncode == 0
-    assert _planquad("replay", "line.mcap", "--verify", cwd=tmp_path).returncode == 0
+    assert _planquad("check", scenario, "--trust", "my_refs", cwd=tmp_path).returncode == 0
+    assert _planquad("run", scenario, "--log", "line.mcap", "--trust", "my_refs", cwd=tmp_path).returncode == 0
+    assert _planquad("replay", "line.mcap", "--verify", "--trust", "my_refs", cwd=tmp_path).returncode == 0
     log = planquad.read_log(tmp_path / "line.mcap")
     np.testing.assert_allclose(log.steps.x_ref[:, 0], 0.3 * log.steps.t, rtol=0, atol=1e-15)
 
@@ -211,7 +215,8 @@ def test_the_compare_command_flies_a_factory_beside_the_presets_and_its_logs_ver
     assert done.returncode == 0, done.stderr
     assert "examples.cascaded:make" in done.stdout
     for name in ("paper", "integral", "examples.cascaded-make"):
-        assert _planquad("replay", tmp_path / "cmp" / f"case_b-{name}.mcap", "--verify").returncode == 0
+        done = _planquad("replay", tmp_path / "cmp" / f"case_b-{name}.mcap", "--verify", "--trust", "examples.cascaded")
+        assert done.returncode == 0, done.stderr
 
 
 def test_a_scenario_changed_behind_its_texts_back_is_refused_not_misdescribed(short_b):
