@@ -167,10 +167,12 @@ class ReplayReport:
     message: str
 
 
-def replay(path: str | os.PathLike, verify: bool = True) -> ReplayReport:
+def replay(path: str | os.PathLike, verify: bool = True, *, tolerance: float | None = None) -> ReplayReport:
     """Read a log and, with verify, re-simulate it from its own attachments and compare every
     logged step bit for bit (`planquad replay --verify`). A difference is verified=False with
-    the first differing step and field in the message."""
+    the first differing step and field in the message. A log written under another MuJoCo,
+    numpy or CPU kernels that does not reproduce raises NotProvableHere, unless `tolerance`
+    (absolute, SI units) judges it by its largest deviation per field."""
     from planquad.errors import VerifyFailed
     from planquad.experiments.replay import verify as verify_log
     from planquad.logs.reader import open_log
@@ -179,7 +181,7 @@ def replay(path: str | os.PathLike, verify: bool = True) -> ReplayReport:
     if not verify:
         return ReplayReport(log, None, f"{path}: {len(log.steps)} steps")
     try:
-        return ReplayReport(log, True, verify_log(pathlib.Path(path), log))
+        return ReplayReport(log, True, verify_log(pathlib.Path(path), log, tolerance=tolerance))
     except VerifyFailed as failed:
         return ReplayReport(log, False, str(failed))
 

@@ -3,7 +3,8 @@
 The CLI prints a PlanquadError as one line, `planquad: error: <message>`, with no
 traceback. Exit codes: 1 the run or check failed on its merits (not flyable,
 diverged, not reproduced), 2 bad input (a file, a field, an output that may not
-be written). This module imports nothing of planquad: every layer may raise these.
+be written), 3 a log that cannot be proved on this machine (written under another
+MuJoCo, numpy or CPU kernels: see `replay --verify --tolerance`). This module imports nothing of planquad: every layer may raise these.
 """
 
 
@@ -99,6 +100,13 @@ class VerifyFailed(PlanquadError):
     """A log's re-simulation differs from what the log holds."""
 
     exit_code = 1
+
+
+class NotProvableHere(PlanquadError):
+    """A log whose bits depend on what this machine does not have (another MuJoCo or numpy
+    release, other CPU kernels): neither verified nor refuted."""
+
+    exit_code = 3
 
 
 class LogWriteFailed(PlanquadError):

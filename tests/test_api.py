@@ -93,7 +93,7 @@ def test_compare_puts_a_users_controller_beside_the_presets(short_b, tmp_path):
         assert planquad.replay(tmp_path / f"{short_b.name}-{name}.mcap").verified is True, name
 
 
-def test_a_vectorised_user_controller_sweeps_and_its_rows_equal_single_runs(short_b):
+def test_a_vectorised_user_controller_sweeps_and_its_rows_match_single_runs(short_b):
     spec = {"samples": 6, "seed": 1, "vary": {"plant.mass": {"uniform": [0.4, 0.7]}}}
     swept = planquad.sweep(short_b, spec, controller=LQI(short_b))
     frame = swept.to_frame()
@@ -102,7 +102,10 @@ def test_a_vectorised_user_controller_sweeps_and_its_rows_equal_single_runs(shor
         alone = short_b.with_overrides({"plant.mass": float(frame["plant.mass"][k]),
                                         "controller.sampling": "step"})
         single = planquad.fly(alone, LQI(alone))
-        assert single.summary.error.rms_position_error == frame["rms_position_error"][k]
+        # A user's numpy code is not held to the last bit across batch sizes: (S, 6) @ (6, 2)
+        # and (1, 6) @ (6, 2) take different BLAS kernels (docs/api.md, "What is bit for bit").
+        assert single.summary.error.rms_position_error == pytest.approx(frame["rms_position_error"][k],
+                                                                       rel=1e-12)
 
 
 def test_sweeps_vary_the_reference_the_start_and_the_weights(short_b):

@@ -124,6 +124,10 @@ def _parser() -> argparse.ArgumentParser:
                                              "and check every logged step bit for bit.")
     replay.add_argument("log", type=pathlib.Path, metavar="LOG")
     replay.add_argument("--verify", action="store_true")
+    replay.add_argument("--tolerance", type=float, metavar="TOL",
+                        help="with --verify: where the bits cannot match (another MuJoCo or numpy, other CPU "
+                             "kernels), re-simulate anyway and pass if every field is within TOL (absolute, "
+                             "SI units), printing the largest deviation of each")
     replay.set_defaults(handler=_replay)
     return parser
 
@@ -301,13 +305,17 @@ def _scenario_value(scenario, field: str) -> float | None:
 
 def _replay(args: argparse.Namespace) -> int:
     from planquad.cli.text import describe
+    from planquad.errors import LogError
     from planquad.experiments.replay import verify
     from planquad.logs.reader import open_log
 
+    if args.tolerance is not None and not (args.verify and args.tolerance >= 0 and args.tolerance < float("inf")):
+        raise LogError("--tolerance: expected a finite number >= 0 with --verify, got "
+                       f"{args.tolerance!r}{'' if args.verify else ' without --verify'}")
     log = open_log(args.log)
     print(describe(args.log, log))
     if args.verify:
-        print(verify(args.log, log))
+        print(verify(args.log, log, tolerance=args.tolerance))
     return 0
 
 

@@ -17,8 +17,10 @@ import numpy as np
 import orjson
 
 from planquad.errors import LogError, VerifyFailed
+from planquad.experiments.tolerance import changes, described, not_provable, summary_deviations, within
 from planquad.logs.provenance import nominal_vehicle, run_metadata, written_by
 from planquad.logs.reader import RunLog
+from planquad.numerics import ENVIRONMENT_KEYS, environment
 from planquad.sim.records import STEP_FIELDS, StepBlock
 from planquad.version import BEFORE_BRYSON, RELEASES, __version__
 
@@ -56,11 +58,15 @@ def first_difference(logged: StepBlock, replayed: StepBlock) -> str | None:
 UNPROVABLE = ("wall_time", "real_time_factor")
 
 
-def verify(path: pathlib.Path, log: RunLog) -> str:
+def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None) -> str:
     """Prove the log: rebuild its plant from its own scenario (MuJoCo compiles the MJCF; the
     attached MJB and XML must equal the rebuilt ones byte for byte, else LogError, exit 2),
     re-simulate as far as the log's steps (plus the one it stopped at), and compare every
-    logged step and the summary, re-derived, bit for bit. One line back, or VerifyFailed."""
+    logged step and the summary, re-derived, bit for bit. One line back, or VerifyFailed.
+
+    Where the log records another environment (MuJoCo, numpy, kernels: planquad.numerics)
+    and the bits differ, NotProvableHere (exit 3) names both; with `tolerance` the
+    re-simulation is judged by its largest deviation per field instead (tolerance.within)."""
     from planquad.experiments.advice import command_watch
     from planquad.experiments.assemble import initial_state, law_for, plant_for
     from planquad.experiments.run import _summary
@@ -94,11 +100,15 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
         scenario = dataclasses.replace(scenario, model=nominal)
         law = law_for(scenario)     # a user's controller: its module imported (exit 2, one line, if it can't be)
         plant = plant_for(scenario, law)   # from the scenario and the MJCF: never the log's own MJB
-    if plant.mjb != log.attachments["model.mjb"]:
-        raise LogError(f"{path}: its model attachment (model.mjb) does not match the plant its scenario "
-                       f"describes; the log is not what its scenario flew")
-    if plant.xml.encode() != log.attachments["model.xml"]:
-        raise LogError(f"{path}: its model.xml attachment does not match the plant its scenario describes")
+    logged_environment = run_metadata(log)
+    found = changes(logged_environment, environment())
+    same_model = plant.mjb == log.attachments["model.mjb"] and plant.xml.encode() == log.attachments["model.xml"]
+    if not same_model and not any(change.key == "mujoco" for change in found):
+        which = "model attachment (model.mjb)" if plant.mjb != log.attachments["model.mjb"] else "model.xml attachment"
+        raise LogError(f"{path}: its {which} does not match the plant its scenario describes; the log is "
+                       f"not what its scenario flew")
+    if not same_model and tolerance is None:
+        raise not_provable(path, found, logged_environment, "its model compiles differently under this MuJoCo")
     stats, blocks, watch = TrackingStats(), [], command_watch(scenario)
 
     def sink(block):
@@ -123,8 +133,7 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
     if not complete:
         # Cut short (interrupted, killed, truncated): check the prefix the log holds.
         replayed = replayed.head(min(len(replayed), len(log.steps)))
-    difference = first_difference(log.steps, replayed)
-    if difference is None and log.summary is not None:
+    def derive() -> dict:
         if complete:
             derived = _summary(scenario, law, outcome, stats, wall=0.0, watch=watch)
         else:   # the metrics of the steps the log holds, its outcome as it says
@@ -133,8 +142,22 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
             derived = _summary(scenario, law, dataclasses.replace(outcome, status=summary.get("outcome"),
                                reason=summary.get("reason", ""), steps=len(log.steps)), _stats_of(replayed),
                                wall=0.0, watch=held)
-        derived = orjson.loads(orjson.dumps(derived, option=orjson.OPT_SERIALIZE_NUMPY))   # as the log holds it
-        difference = _summary_difference(log.summary, derived, same_version=written_by(log) == __version__)
+        return orjson.loads(orjson.dumps(derived, option=orjson.OPT_SERIALIZE_NUMPY))   # as the log holds it
+
+    difference = first_difference(log.steps, replayed)
+    if tolerance is not None and (difference is not None or not same_model):
+        # The summary's numbers and outcome; its descriptions (controller, law) as this version
+        # writes them only for this version's logs.
+        older = written_by(log) != __version__
+        skip = UNPROVABLE + (("controller", "law") if older else ())
+        gaps = (summary_deviations(log.summary, derive(), skip, logged_fields_only=older)
+                if log.summary is not None else None)
+        return within(path, tolerance, found, log.steps, replayed, gaps)
+    if difference is not None and found:
+        raise not_provable(path, found, logged_environment, f"its steps differ from the re-simulation here "
+                           f"from {difference}")
+    if difference is None and log.summary is not None:
+        difference = _summary_difference(log.summary, derive(), same_version=written_by(log) == __version__)
     whole = difference is None and written_by(log) == __version__
     if whole:
         difference = _records_difference(path, log, scenario, plant, law, replayed, text, carried)
@@ -148,8 +171,9 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
     rest = ("every other record equal to " + ("the log this run writes" if log.summary is not None else
                                               "the start of the log this run writes") if whole else
             f"its other records not re-derived (written by planquad {written_by(log)})")
+    elsewhere = f" (though {described(found)}: the bits agree)" if found else ""
     return (f"{path}: verified: all {len(log.steps)} logged steps reproduced bit for bit, {proved}"
-            f"its model rebuilt from its scenario, {rest}")
+            f"its model rebuilt from its scenario, {rest}{elsewhere}")
 
 
 def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, replayed: StepBlock,
@@ -163,7 +187,7 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
     from planquad.logs.reader import log_digest
 
     meta = run_metadata(log)
-    environment = {key: meta.get(key, "") for key in ("mujoco", "numpy", "python")}
+    environment = {key: value for key, value in meta.items() if key in ENVIRONMENT_KEYS}
     files = {name: log.attachments[name] for name in carried}
     with tempfile.TemporaryDirectory() as folder:
         expected_path = pathlib.Path(folder, "expected.mcap")

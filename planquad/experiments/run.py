@@ -6,14 +6,13 @@ import contextlib
 import dataclasses
 import pathlib
 import os
-import platform
 import shutil
 import sys
 import time
 
-import mujoco
 import numpy as np
 
+from planquad import numerics
 from planquad.errors import InfeasibleReference, LogWriteFailed, OutputError, SimulationDiverged
 from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.experiments.pipeline import BackgroundSink
@@ -248,15 +247,14 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
 
 def _log_writer(path: pathlib.Path, scenario: Scenario, plant, law) -> RunLogWriter:
     text, files = attachable(scenario)
-    environment = {"mujoco": mujoco.__version__, "numpy": np.__version__, "python": platform.python_version()}
-    return log_writer(path, scenario, plant, law, text=text, files=files, environment=environment,
+    return log_writer(path, scenario, plant, law, text=text, files=files, environment=numerics.environment(),
                       exclusive=True)
 
 
 def log_writer(path: pathlib.Path, scenario: Scenario, plant, law, *, text: str, files: dict[str, bytes],
                environment: dict[str, str], exclusive: bool) -> RunLogWriter:
     """The writer of the log of `scenario` flown on `plant` by `law`: `text` and `files` the
-    scenario as attached, `environment` the mujoco/numpy/python versions it records
+    scenario as attached, `environment` what its bits depend on (planquad.numerics.environment)
     (replay's verify writes the log a run would have written, to compare it with the one given)."""
     t_path = np.linspace(0.0, scenario.duration, REFERENCE_PATH_POINTS)
     with np.errstate(all="ignore"):

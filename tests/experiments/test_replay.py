@@ -132,29 +132,36 @@ def test_damaged_logs_give_one_line_and_exit_2(case_log, tmp_path, damage):
         assert str(path) in result.stderr
 
 
-OLD_LOGS = REPO / "tests" / "data" / "v0.1.0"    # written by planquad 0.1.0, before the redesign
+OLD_LOGS = REPO / "tests" / "data" / "v0.1.0"    # written by planquad 0.1.0 under MuJoCo 4.0.1, AVX-512 numpy
 
 
-@pytest.mark.parametrize("name", ["v010_case_b", "v010_step_disturbed"])
-def test_logs_of_the_previous_version_still_verify_bit_for_bit(name):
-    """Case B (continuous, native law) and a step-sampled run with integral action, wind and
-    sensor noise: the law rounds as it did before the redesign."""
+@pytest.mark.parametrize("name", ["v010_case_b", "v010_step_disturbed", "v010_adaptive"])
+def test_logs_of_an_older_version_get_a_version_answer_and_reproduce_within_a_tolerance(name):
+    """Case B (continuous, native law), a step-sampled run with integral action, wind and sensor
+    noise, and a continuous adaptive run. They record neither their CPU kernels nor scipy:
+    on a machine like the one that wrote them (MuJoCo 4.0.1, AVX-512) the first two verify
+    bit for bit; anywhere else verify says which environment they need (exit 3), never that
+    they were forged. The adaptive law's reference for the estimated gravity has been summed
+    differently since, so that log differs in the last bits everywhere. With --tolerance all
+    three reproduce to a few ulps on any supported machine."""
+    import mujoco
+
     log = OLD_LOGS / f"{name}.mcap"
     assert read_log(log).metadata["planquad"]["planquad"] == "0.1.0"
-    result = planquad("replay", log, "--verify")
-    assert result.returncode == 0, result.stderr
-    assert "verified: all 1000 logged steps reproduced bit for bit" in result.stdout
-
-
-def test_an_older_log_that_no_longer_reproduces_says_which_versions_differ():
-    """The adaptive law's reference for the estimated gravity is now summed as the sampled law
-    always summed it (x − (x_ref + δĝ ∂x_ref/∂g)), so 0.1.0's continuous adaptive runs differ in
-    the last bits: replay still describes the log, and verify names both versions."""
-    log = OLD_LOGS / "v010_adaptive.mcap"
     described = planquad("replay", log)
     assert described.returncode == 0 and "1000 steps" in described.stdout
     result = planquad("replay", log, "--verify")
-    assert result.returncode == 1 and "Traceback" not in result.stderr
-    (line,) = result.stderr.strip().splitlines()
-    assert "not reproduced" in line and "written by planquad 0.1.0" in line
-    assert f"this is planquad {__version__}" in line
+    if result.returncode == 0:
+        assert name != "v010_adaptive" and mujoco.__version__ == "4.0.1"
+        assert "verified: all 1000 logged steps reproduced bit for bit" in result.stdout
+    else:
+        assert result.returncode == 3, result.stderr
+        (line,) = result.stderr.strip().splitlines()
+        assert "cannot be proved bit for bit here" in line and "not what its scenario flew" not in line
+        assert "does not record its scipy, platform, numpy kernels, OpenBLAS kernels, C library" in line
+        if mujoco.__version__ != "4.0.1":
+            assert f"MuJoCo 4.0.1 (here {mujoco.__version__})" in line and "pip install mujoco==4.0.1" in line
+    measured = planquad("replay", log, "--verify", "--tolerance", "1e-9")
+    assert measured.returncode == 0, measured.stderr
+    assert "all 1000 logged steps" in measured.stdout
+    assert "reproduced within 1e-09 (not bit for bit)" in measured.stdout or "bit for bit" in measured.stdout
