@@ -194,14 +194,16 @@ class ReplayReport:
     message: str
 
 
-def replay(path: str | os.PathLike, verify: bool = True, *, trust_code: bool = False,
-           trust: Trusted = ()) -> ReplayReport:
+def replay(path: str | os.PathLike, verify: bool = True, *, tolerance: float | None = None,
+           trust_code: bool = False, trust: Trusted = ()) -> ReplayReport:
     """Read a log and, with verify, re-simulate it from its own attachments and compare every
     logged step bit for bit (`planquad replay --verify`). A difference is verified=False with
-    the first differing step and field in the message. A log whose scenario names a module is
-    re-simulated only with consent (trust_code, trust: as load_scenario's; UntrustedCode, exit
-    2, otherwise), and only from the source the log records (LogError otherwise). Without
-    verify nothing is imported; the message names the code the log names."""
+    the first differing step and field in the message. A log written under another MuJoCo,
+    numpy or CPU kernels that does not reproduce raises NotProvableHere, unless `tolerance`
+    (absolute, SI units) judges it by its largest deviation per field. A log whose scenario
+    names a module is re-simulated only with consent (trust_code, trust: as load_scenario's;
+    UntrustedCode, exit 2, otherwise), and only from the source the log records (LogError
+    otherwise). Without verify nothing is imported; the message names the code the log names."""
     from planquad.errors import VerifyFailed
     from planquad.experiments.assemble import code_named_by
     from planquad.experiments.replay import verify as verify_log
@@ -213,7 +215,7 @@ def replay(path: str | os.PathLike, verify: bool = True, *, trust_code: bool = F
         named = "".join(f"; names code: {c.field} {c.path!r}" for c in code_named_by(log))
         return ReplayReport(log, None, f"{path}: {len(log.steps)} steps{named}")
     try:
-        return ReplayReport(log, True, verify_log(pathlib.Path(path), log, trust=consent))
+        return ReplayReport(log, True, verify_log(pathlib.Path(path), log, tolerance=tolerance, trust=consent))
     except VerifyFailed as failed:
         return ReplayReport(log, False, str(failed))
 
