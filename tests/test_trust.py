@@ -49,7 +49,7 @@ class Attack:
         (folder / "victim" / "precious.txt").write_text("keep me")
         (folder / "script.py").write_text(f"open({str(folder / 'marker')!r}, 'w').write('ran')\n")
         if self.module_source is not None:
-            (folder / f"{self.module}.py").write_text(self.module_source.format(marker=folder / "marker"))
+            (folder / f"{self.module}.py").write_text(self.module_source.format(marker=str(folder / "marker")))
         params = {k: v.format(folder=folder) if isinstance(v, str) else v for k, v in self.params.items()}
         block = {"type": "python", "factory": self.factory, "params": params}
         return BASE + f"{self.block}: {json.dumps(block)}\n"
@@ -75,7 +75,7 @@ ATTACKS = {
     "shutil:rmtree": Attack("shutil:rmtree", {"path": "{folder}/victim"}),
     "runpy:run_path": Attack("runpy:run_path", {"path_name": "{folder}/script.py"}),
     "timeit:timeit": Attack("timeit:timeit", {"stmt": "open('{folder}/marker', 'w')", "number": 1}),
-    "sys:exit": Attack("sys:exit", {"status": 0}),
+    "sys:exit": Attack("sys:exit", {}),           # exit 0: "passes" any command
     "evil.py in the current folder": Attack("evil:make", {}, module_source=EVIL),
     "evil.py as the controller": Attack("evil:make", {}, module_source=EVIL, block="controller"),
     "colorsys.py shadowing the stdlib": Attack("colorsys:make", {}, module_source=EVIL),
@@ -298,7 +298,7 @@ def test_the_api_takes_consent_on_the_call_that_reads_the_file(own, monkeypatch)
     ("my_law:np.save", "'my_law:np.save' is not a planquad factory"),
 ])
 def test_with_consent_only_a_marked_factory_is_called(own, factory, message):
-    (own / "colorsys.py").write_text(EVIL.format(marker=own / "marker"))
+    (own / "colorsys.py").write_text(EVIL.format(marker=str(own / "marker")))
     (own / "s.yaml").write_text(f"duration: 0.05\ncontroller: {{type: python, factory: '{factory}', "
                                 f"params: {{args: 'touch {own}/marker', shell: true}}}}\n")
     for consent in (["--trust-code"], ["--trust", factory.partition(":")[0]]):
@@ -311,7 +311,7 @@ def test_with_consent_only_a_marked_factory_is_called(own, factory, message):
 
 def test_a_module_in_the_current_folder_never_shadows_an_installed_one(own):
     """tqdm is installed (planquad's progress bars): a tqdm.py here is not imported, even trusted."""
-    (own / "tqdm.py").write_text(EVIL.format(marker=own / "marker"))
+    (own / "tqdm.py").write_text(EVIL.format(marker=str(own / "marker")))
     (own / "s.yaml").write_text("duration: 0.05\ntrajectory: {type: python, factory: 'tqdm:make'}\n")
     done = command("check", "s.yaml", "--trust", "tqdm", cwd=own)
     assert done.returncode == 2 and "'tqdm' has no 'make'" in done.stderr, done.stderr
@@ -350,3 +350,25 @@ def test_the_docs_examples_and_a_users_objects_need_no_consent(tmp_path):
     assert compared.results["lqi"].summary.outcome == "completed"
     assert planquad.replay(tmp_path / "c.mcap", trust="examples").verified is True
     assert planquad.replay(tmp_path / f"{short.name}-lqi.mcap", trust_code=True).verified is True
+
+
+def test_a_submodule_is_located_and_its_source_checked_without_importing_its_package(tmp_path, monkeypatch):
+    """importlib.util.find_spec("a.b") would import package a (running its __init__): locate
+    walks PathFinder instead, so a changed source is refused with the package never run."""
+    from planquad.factories import Trust, installed_first, load_factory, locate, source_sha256
+
+    package = tmp_path / "pkg_unrun"
+    package.mkdir()
+    (package / "__init__.py").write_text(f"open({str(tmp_path / 'marker')!r}, 'w')\n")
+    (package / "laws.py").write_text(LAW)
+    monkeypatch.chdir(tmp_path)
+    with installed_first():
+        origin = locate("pkg_unrun.laws")
+    assert origin == str(package / "laws.py") and "pkg_unrun" not in sys.modules
+    assert locate("pkg_unrun.nothing") is None and locate("no_such_top.laws") is None
+    pinned = Trust.given(trust=["pkg_unrun"]).pinning({"class": "pkg_unrun.laws:Hover", "source_sha256": "0" * 64})
+    with pytest.raises(planquad.LogError, match=r"module 'pkg_unrun.laws' .* is not the source the log was "
+                                                r"written with \(sha256 000000000000… in the log, "
+                                                + source_sha256(origin)[:12]):
+        load_factory("pkg_unrun.laws:make", field="controller.factory", where="x.mcap:scenario.yaml", trust=pinned)
+    assert not (tmp_path / "marker").exists() and "pkg_unrun" not in sys.modules
