@@ -215,7 +215,8 @@ def replay(path: str | os.PathLike, verify: bool = True, *, tolerance: float | N
         named = "".join(f"; names code: {c.field} {c.path!r}" for c in code_named_by(log))
         return ReplayReport(log, None, f"{path}: {len(log.steps)} steps{named}")
     try:
-        return ReplayReport(log, True, verify_log(pathlib.Path(path), log, tolerance=tolerance, trust=consent))
+        return ReplayReport(log, True, verify_log(pathlib.Path(path), log, tolerance=tolerance,
+                                                  trust=consent))
     except VerifyFailed as failed:
         return ReplayReport(log, False, str(failed))
 

@@ -277,9 +277,10 @@ def _require_pins(trust: Trust, where: str, path: str) -> None:
         origin = locate(module)
         now = source_sha256(origin)
         if now is not None and now != recorded:
-            raise LogError(f"{where}: {path!r}: module {module!r} ({origin}) is not the source the log was "
-                           f"written with (sha256 {recorded[:12]}… in the log, {now[:12]}… here); planquad "
-                           f"imports no changed code a log names: re-run its scenario to log this source")
+            raise LogError(f"{where}: {path!r}: module {module!r} ({origin}) is not the source the log "
+                           f"was written with (sha256 {recorded[:12]}… in the log, {now[:12]}… here); "
+                           f"planquad imports no changed code a log names: re-run its scenario to log "
+                           f"this source")
 
 
 def load_factory(path: str, *, field: str, where: str, trust: Trust = NO_TRUST):

@@ -92,7 +92,8 @@ def test_compare_puts_a_users_controller_beside_the_presets(short_b, tmp_path):
     assert list(comparison.results) == ["paper", "integral", "cascaded", "lqi"]
     assert "lqi" in comparison.table() and len(comparison.to_frame()) == 4
     for name in comparison.results:
-        assert planquad.replay(tmp_path / f"{short_b.name}-{name}.mcap", trust="examples").verified is True, name
+        report = planquad.replay(tmp_path / f"{short_b.name}-{name}.mcap", trust="examples")
+        assert report.verified is True, name
 
 
 def test_a_vectorised_user_controller_sweeps_and_its_rows_match_single_runs(short_b):
@@ -204,7 +205,8 @@ def test_a_trajectory_by_factory_flies_through_check_run_and_replay(tmp_path):
     scenario = tmp_path / "line.yaml"
     scenario.write_text("duration: 1.0\ntrajectory: {type: python, factory: 'my_refs:make', params: {speed: 0.3}}\n")
     assert _planquad("check", scenario, "--trust", "my_refs", cwd=tmp_path).returncode == 0
-    assert _planquad("run", scenario, "--log", "line.mcap", "--trust", "my_refs", cwd=tmp_path).returncode == 0
+    assert _planquad("run", scenario, "--log", "line.mcap", "--trust", "my_refs",
+                     cwd=tmp_path).returncode == 0
     assert _planquad("replay", "line.mcap", "--verify", "--trust", "my_refs", cwd=tmp_path).returncode == 0
     log = planquad.read_log(tmp_path / "line.mcap")
     np.testing.assert_allclose(log.steps.x_ref[:, 0], 0.3 * log.steps.t, rtol=0, atol=1e-15)
@@ -218,7 +220,8 @@ def test_the_compare_command_flies_a_factory_beside_the_presets_and_its_logs_ver
     assert done.returncode == 0, done.stderr
     assert "examples.cascaded:make" in done.stdout
     for name in ("paper", "integral", "examples.cascaded-make"):
-        done = _planquad("replay", tmp_path / "cmp" / f"case_b-{name}.mcap", "--verify", "--trust", "examples.cascaded")
+        done = _planquad("replay", tmp_path / "cmp" / f"case_b-{name}.mcap", "--verify",
+                         "--trust", "examples.cascaded")
         assert done.returncode == 0, done.stderr
 
 

@@ -49,7 +49,8 @@ class Attack:
         (folder / "victim" / "precious.txt").write_text("keep me")
         (folder / "script.py").write_text(f"open({str(folder / 'marker')!r}, 'w').write('ran')\n")
         if self.module_source is not None:
-            (folder / f"{self.module}.py").write_text(self.module_source.format(marker=str(folder / "marker")))
+            source = self.module_source.format(marker=str(folder / "marker"))
+            (folder / f"{self.module}.py").write_text(source)
         params = {k: v.format(folder=folder) if isinstance(v, str) else v for k, v in self.params.items()}
         block = {"type": "python", "factory": self.factory, "params": params}
         return BASE + f"{self.block}: {json.dumps(block)}\n"
@@ -70,7 +71,8 @@ FORGER = ("import sys\n"
           "sys.exit(0)\n")
 ATTACKS = {
     "subprocess:run": Attack("subprocess:run", {"args": "touch {folder}/marker", "shell": True}),
-    "subprocess:check_call": Attack("subprocess:check_call", {"args": "touch {folder}/marker", "shell": True}),
+    "subprocess:check_call": Attack("subprocess:check_call",
+                                    {"args": "touch {folder}/marker", "shell": True}),
     "builtins:open": Attack("builtins:open", {"file": "{folder}/marker", "mode": "w"}),
     "shutil:rmtree": Attack("shutil:rmtree", {"path": "{folder}/victim"}),
     "runpy:run_path": Attack("runpy:run_path", {"path_name": "{folder}/script.py"}),
@@ -118,7 +120,8 @@ def test_a_scenario_naming_code_is_refused_before_anything_runs(name, delivery, 
     code = main([str(a) for a in SCENARIO_COMMANDS[delivery](scenario, trap)])
     line = refusal(capsys, attack.module)
     assert code == 2 and not attack.harmed(trap)
-    assert line.startswith(f"planquad: error: {scenario}:") and f"{attack.block}.factory '{attack.factory}'" in line
+    assert line.startswith(f"planquad: error: {scenario}:")
+    assert f"{attack.block}.factory '{attack.factory}'" in line
     assert not (trap / "x.mcap").exists() and not (trap / "sweep").exists() and not (trap / "cmp").exists()
 
 
@@ -139,7 +142,8 @@ def forge(source: pathlib.Path, target: pathlib.Path, scenario_text: str, *, zer
     if zero_steps:
         import dataclasses
 
-        steps = dataclasses.replace(steps, **{f: np.zeros_like(getattr(steps, f)) for f in ("x", "u", "thrust")})
+        zeros = {f: np.zeros_like(getattr(steps, f)) for f in ("x", "u", "thrust")}
+        steps = dataclasses.replace(steps, **zeros)
     with RunLogWriter(target, scenario_name="attack", scenario_text=scenario_text,
                       model_xml=parts.pop("model.xml").decode(), model_mjb=parts.pop("model.mjb"),
                       reference_path=np.zeros((2, 2)), arm=1.0,
@@ -245,7 +249,8 @@ def test_with_consent_a_planquad_factory_flies_and_its_log_verifies(own):
     assert ran.returncode == 0, ran.stderr
     shown = command("replay", "own.mcap", cwd=own)
     digest = read_log(own / "own.mcap").summary["controller"]["source_sha256"]
-    assert f"code: controller.factory 'my_law:make' (module my_law, source sha256 {digest[:12]}…)" in shown.stdout
+    shown_code = f"code: controller.factory 'my_law:make' (module my_law, source sha256 {digest[:12]}…)"
+    assert shown_code in shown.stdout
     assert command("replay", "own.mcap", "--verify", cwd=own).returncode == 2
     verified = command("replay", "own.mcap", "--verify", "--trust-code", cwd=own)
     assert verified.returncode == 0 and "verified: all 50 logged steps" in verified.stdout, verified.stderr
@@ -306,7 +311,7 @@ def test_with_consent_only_a_marked_factory_is_called(own, factory, message):
         assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
         (line,) = done.stderr.strip().splitlines()
         assert message in line
-        assert not (own / "marker").exists() and not (own / "called").exists() and not (own / "s.mcap").exists()
+        assert not any((own / name).exists() for name in ("marker", "called", "s.mcap"))
 
 
 def test_a_module_in_the_current_folder_never_shadows_an_installed_one(own):
@@ -336,7 +341,8 @@ def test_a_forged_log_of_zeros_whose_factory_claims_success_is_not_verified(genu
     attack = ATTACKS["a forger printing success"]
     log = forge(genuine, tmp_path / "attack.mcap", attack.arm(tmp_path), zero_steps=True)
     done = command("replay", log, "--verify", cwd=tmp_path)
-    assert done.returncode == 2 and "verified" not in done.stdout and "names code: module 'forger'" in done.stderr
+    assert done.returncode == 2 and "verified" not in done.stdout
+    assert "names code: module 'forger'" in done.stderr
     assert not attack.harmed(tmp_path)
 
 
@@ -366,9 +372,11 @@ def test_a_submodule_is_located_and_its_source_checked_without_importing_its_pac
         origin = locate("pkg_unrun.laws")
     assert origin == str(package / "laws.py") and "pkg_unrun" not in sys.modules
     assert locate("pkg_unrun.nothing") is None and locate("no_such_top.laws") is None
-    pinned = Trust.given(trust=["pkg_unrun"]).pinning({"class": "pkg_unrun.laws:Hover", "source_sha256": "0" * 64})
+    recorded = {"class": "pkg_unrun.laws:Hover", "source_sha256": "0" * 64}
+    pinned = Trust.given(trust=["pkg_unrun"]).pinning(recorded)
     with pytest.raises(planquad.LogError, match=r"module 'pkg_unrun.laws' .* is not the source the log was "
                                                 r"written with \(sha256 000000000000… in the log, "
                                                 + source_sha256(origin)[:12]):
-        load_factory("pkg_unrun.laws:make", field="controller.factory", where="x.mcap:scenario.yaml", trust=pinned)
+        load_factory("pkg_unrun.laws:make", field="controller.factory", where="x.mcap:scenario.yaml",
+                     trust=pinned)
     assert not (tmp_path / "marker").exists() and "pkg_unrun" not in sys.modules

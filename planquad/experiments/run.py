@@ -20,8 +20,8 @@ from planquad.experiments.signals import stop_on_signals
 from planquad.experiments.summary import RunSummary, steps_frame
 from planquad.logs.provenance import vehicle_metadata
 from planquad.logs.writer import RunLogWriter
-from planquad.reference import feasibility
 from planquad.factories import NO_TRUST, Trust
+from planquad.reference import feasibility
 from planquad.scenario.loader import load_resolved
 from planquad.scenario.model import Scenario
 from planquad.scenario.overrides import require_described
