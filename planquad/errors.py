@@ -59,6 +59,12 @@ class GLUnavailable(RenderError):
     """No OpenGL context: the backend MUJOCO_GL names is missing or does not start."""
 
 
+class CheckpointError(PlanquadError):
+    """A sweep checkpoint that is malformed, of another sweep, or does not re-simulate."""
+
+    exit_code = 2
+
+
 class ClusterUnavailable(PlanquadError):
     """The Dask scheduler could not be reached, or Dask distributed is not installed."""
 

@@ -2,7 +2,8 @@
 
 A FIFO would hang the read, a device (/dev/zero) never end it, a huge file exhaust memory:
 all refused before reading. An output (a figure, a table) is written to a temporary name
-and renamed when complete. Every layer reads named files and writes outputs through here.
+no one else can have planted a link at (a fresh private folder beside it) and renamed when
+complete. Every layer reads named files and writes outputs through here.
 """
 
 from __future__ import annotations
@@ -34,15 +35,29 @@ def read_regular_file(file: pathlib.Path, limit: int, *, what: str) -> bytes:
 def written_atomically(target: pathlib.Path):
     """A temporary name beside `target` to write to; renamed to `target` only when the block
     ends without an error (else removed), so no output is ever seen half-written and a good
-    old one survives a failed new one. Never writes through a link at `target`."""
+    old one survives a failed new one. Never writes through a link at `target`, nor at the
+    temporary name: that name is inside a folder made for this write alone (random name,
+    mode 0700, created by mkdir, which fails on anything planted there and never follows a
+    link), and the file in it is created with O_EXCL | O_NOFOLLOW; os.replace then renames
+    it onto `target`, replacing a link there rather than following it."""
+    import tempfile
+
     target = pathlib.Path(target)
     if target.is_symlink():
         raise OutputError(f"{target}: is a symbolic link; planquad writes its outputs as files of its own")
     if target.exists() and not target.is_file():
         raise OutputError(f"{target}: exists and is not a regular file")
-    partial = target.with_name(f".{target.name}.{os.getpid()}.partial{target.suffix}")
     try:
+        private = pathlib.Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial",
+                                                dir=target.parent))
+    except OSError as error:
+        raise OutputError(f"{target}: cannot write in {target.parent} ({error.strerror})") from None
+    partial = private / target.name
+    try:
+        os.close(os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600))
         yield partial
         os.replace(partial, target)
     finally:
         partial.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):      # left as it is if anything else was put there
+            private.rmdir()

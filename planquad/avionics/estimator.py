@@ -7,7 +7,8 @@ Jacobian at the estimate). The process noise is a random acceleration held over 
 step, σ = process_noise per axis (Ẍ, Z̈, θ̈), so per axis Q_d = σ² [h⁴/4, h³/2; h³/2, h²]
 (what a white_force disturbance of σ·m newtons does to the plant). Updates at the
 measurements' own rates (planquad.avionics.sensors), one channel at a time, in the
-Joseph form. All arrays put the samples first: x̂ (S, 6), P (S, 6, 6).
+Joseph form. All arrays put the samples first: x̂ (S, 6), P (S, 6, 6); the products are
+written out term by term (no BLAS), so a sample's estimate is the same in any batch.
 """
 
 from __future__ import annotations
@@ -56,10 +57,10 @@ class ExtendedKalmanFilter:
         k4 = state_derivative(x + h * k3, u, v)
         A, _ = jacobians(x, u, v)
         Ah = A * h
-        A2 = Ah @ Ah
-        F = np.eye(6) + Ah + A2 / 2 + A2 @ Ah / 6 + A2 @ A2 / 24
+        A2 = _matmul(Ah, Ah)
+        F = np.eye(6) + Ah + A2 / 2 + _matmul(A2, Ah) / 6 + _matmul(A2, A2) / 24
         self.x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self.P = F @ self.P @ np.swapaxes(F, 1, 2) + self.Qd
+        self.P = _matmul(_matmul(F, self.P), np.swapaxes(F, 1, 2)) + self.Qd
 
     def update(self, name: str, z: np.ndarray) -> None:
         """With channel `name`'s measurement z (c, S): Joseph-form update of the rows it measures."""
@@ -70,12 +71,12 @@ class ExtendedKalmanFilter:
         gain = np.linalg.solve(innovation_cov, np.swapaxes(Ph, 1, 2))       # (S, c, 6) = (K)ᵀ
         gain = np.swapaxes(gain, 1, 2)                                       # K (S, 6, c)
         innovation = z - self.x[:, rows]
-        self.x = self.x + (gain @ innovation[:, :, None])[:, :, 0]
+        self.x = self.x + _matmul(gain, innovation[:, :, None])[:, :, 0]
         H = np.zeros((len(rows), 6))
         H[np.arange(len(rows)), rows] = 1.0
-        I_KH = np.eye(6) - gain @ H
-        self.P = (I_KH @ self.P @ np.swapaxes(I_KH, 1, 2)
-                  + gain @ (self.R[name][:, :, None] * np.eye(len(rows))) @ np.swapaxes(gain, 1, 2))
+        I_KH = np.eye(6) - _matmul(gain, H)
+        self.P = (_matmul(_matmul(I_KH, self.P), np.swapaxes(I_KH, 1, 2))
+                  + _matmul(_matmul(gain, self.R[name][:, :, None] * np.eye(len(rows))), np.swapaxes(gain, 1, 2)))
 
     def nees(self, x_true: np.ndarray) -> np.ndarray:
         """(x − x̂)ᵀ P⁻¹ (x − x̂) per sample, x_true (S, 6) → (S,)."""
@@ -87,3 +88,14 @@ class ExtendedKalmanFilter:
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         self.x, self.P = state["x"].copy(), state["P"].copy()
+
+
+def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ b for stacks of matrices (..., n, k) @ (..., k, m), the sums written out term by term
+    in a fixed order. Not numpy's matmul: it hands some stacks to BLAS and not others by their
+    size and strides (a batch of one is contiguous where six are not), and BLAS kernels round
+    differently, so a sample's estimate, and its sweep row, would depend on its batch."""
+    out = a[..., :, 0, None] * b[..., None, 0, :]
+    for j in range(1, a.shape[-1]):
+        out = out + a[..., :, j, None] * b[..., None, j, :]
+    return out

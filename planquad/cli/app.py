@@ -225,9 +225,10 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.experiments.cluster import open_client
     from planquad.experiments.run import check, lyapunov_margin
     from planquad.experiments.signals import stop_on_signals
-    from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_yaml
-    from planquad.experiments.sweep_outputs import (CHECKPOINT, check_outputs, read_checkpoint, write_checkpoint,
-                                                     write_sample_logs, write_tables)
+    from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_yaml, sweep_inputs
+    from planquad.experiments.sweep_evidence import load_checkpoint
+    from planquad.experiments.sweep_outputs import (CHECKPOINT, check_outputs, write_checkpoint, write_sample_logs,
+                                                     write_tables)
     from planquad.scenario.loader import load_resolved
     from planquad.scenario.sweep_spec import SweepSpec
     from planquad.viz.sweep_figures import write_figures
@@ -258,8 +259,12 @@ def _sweep(args: argparse.Namespace) -> int:
     report = check(scenario)
     if not report.flyable:
         raise InfeasibleReference(report.violation.message() + " (planquad check shows the margins)")
-    resume = read_checkpoint(args.output) if args.resume else None
     targets = check_outputs(args.output, spec, force=args.force or args.resume)
+    resume = None
+    if args.resume:      # evidence: checked, and a few of its rows re-simulated, before going on
+        resume, checked = load_checkpoint(args.output, scenario, spec, shard_size=args.shard_size or SHARD_SIZE,
+                                          nthread=args.threads)
+        print(f"planquad: resume: {args.output / CHECKPOINT}: {checked}", file=sys.stderr)
     with stop_on_signals() as stop, open_client(scheduler=args.scheduler, workers=args.workers,
                                                  stop=stop) as client:
         # A signal stops the sweep between blocks; what finished is written all the same.
@@ -268,7 +273,7 @@ def _sweep(args: argparse.Namespace) -> int:
     extra = {"scenario": scenario.name, "fields": spec.fields, "seed": spec.seed,
              "grid": bool(spec.grid), "engine": args.scheduler or (f"LocalCluster({args.workers})"
                                                                 if args.workers else "local"),
-             "sampling": "step",
+             "sampling": "step", "inputs": sweep_inputs(scenario),
              # The law is designed on the nominal model, so its margin is every sample's.
              "lyapunov_margin": lyapunov_margin(scenario, scenario.duration)}
     mark = tuple(_scenario_value(scenario, field) for field, _ in spec.grid) if len(spec.grid) == 2 else None

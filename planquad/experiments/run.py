@@ -78,13 +78,7 @@ def attachable(scenario: Scenario) -> tuple[str, dict[str, bytes]]:
 
     doc, files = document(scenario), {}
     here = scenario.path.parent if scenario.path is not None else pathlib.Path(".")
-    named = []
-    trajectory = doc.get("trajectory")
-    if isinstance(trajectory, dict) and trajectory.get("type") == "csv":
-        named.append(("trajectory.file", trajectory, "file"))
-    if doc.get("model_file"):
-        named.append(("model_file", doc, "model_file"))
-    for field, block, key in named:
+    for field, block, key in _naming(doc):
         source = here / block[key]
         name = pathlib.PurePath(block[key]).name
         if name in {pathlib.PurePath(n).name for n in files}:
@@ -94,6 +88,25 @@ def attachable(scenario: Scenario) -> tuple[str, dict[str, bytes]]:
     if not files:
         return scenario.text, {}
     return to_text(doc, header=f"# {scenario.source}, with the files it names carried in this log\n"), files
+
+
+def named_files(scenario: Scenario) -> list[tuple[str, pathlib.Path]]:
+    """(field, path) of each file the scenario names (a waypoint CSV, a model_file), as read."""
+    from planquad.scenario.overrides import document
+
+    here = scenario.path.parent if scenario.path is not None else pathlib.Path(".")
+    return [(field, here / block[key]) for field, block, key in _naming(document(scenario))]
+
+
+def _naming(doc: dict) -> list[tuple[str, dict, str]]:
+    """(field, block, key) of each entry of a scenario document that names a file."""
+    named = []
+    trajectory = doc.get("trajectory")
+    if isinstance(trajectory, dict) and trajectory.get("type") == "csv":
+        named.append(("trajectory.file", trajectory, "file"))
+    if doc.get("model_file"):
+        named.append(("model_file", doc, "model_file"))
+    return named
 
 
 def _carried(path: pathlib.Path, field: str) -> bytes:

@@ -83,13 +83,19 @@ def run_shard(scenario, fields: list[str], values: np.ndarray, first: int, nthre
     the plant, the rotors, the seeds) step together in one mujoco.batch; a sweep over the
     reference, the controller or the start has one batch per distinct law. `controller`: a
     user's Controller object flown on every sample instead of the scenario's."""
-    samples = [sample_scenario(scenario, fields, row, first + i) for i, row in enumerate(values)]
-    groups: dict[str, list[int]] = {}
-    for i, sample in enumerate(samples):
-        groups.setdefault(_flight_key(sample), []).append(i)
+    return fly_rows(scenario, fields, values, range(first, first + len(values)), nthread, on_progress, stop,
+                    controller, resume)
+
+
+def fly_rows(scenario, fields: list[str], values: np.ndarray, indices, nthread: int = 1,
+             on_progress: Callable[[float], None] | None = None, stop: Callable[[], bool] | None = None,
+             controller=None, resume: ShardInterrupted | None = None) -> "dict[str, np.ndarray] | ShardInterrupted":
+    """Rows `indices` of a sweep (values: their rows of the sample table, in that order), as
+    run_shard flies a shard's: the same numbers whichever rows fly together."""
+    samples, groups = sample_groups(scenario, fields, values, indices)
     total = sum(s.n_steps for s in samples)
     parts = dict(resume.done) if resume is not None else {}
-    for g, members in enumerate(groups.values()):
+    for g, members in enumerate(groups):
         if g in parts:
             continue
         restored = resume.checkpoint if resume is not None and resume.running == g else None
@@ -100,12 +106,22 @@ def run_shard(scenario, fields: list[str], values: np.ndarray, first: int, nthre
             return ShardInterrupted(parts, g, part)
         parts[g] = part
     columns: dict[str, np.ndarray] = {}
-    for g, members in enumerate(groups.values()):
+    for g, members in enumerate(groups):
         for name, column in parts[g].items():
             if name not in columns:
                 columns[name] = np.empty(len(samples), dtype=column.dtype if column.dtype != object else object)
             columns[name][members] = column
     return columns
+
+
+def sample_groups(scenario, fields: list[str], values: np.ndarray, indices) -> tuple[list, list[list[int]]]:
+    """The sample scenarios of rows `indices` (values: their rows), and their groups: the
+    positions of the samples that step together (one flight key), in the order they fly."""
+    samples = [sample_scenario(scenario, fields, row, int(k)) for k, row in zip(indices, values)]
+    groups: dict[str, list[int]] = {}
+    for i, sample in enumerate(samples):
+        groups.setdefault(_flight_key(sample), []).append(i)
+    return samples, list(groups.values())
 
 
 def _flight_key(sample) -> str:
@@ -120,15 +136,8 @@ def _flight_key(sample) -> str:
 def _fly_together(samples: list, nthread: int, controller, stop, on_steps, restored: dict | None = None):
     """Samples of one flight key in one SampledLoop: their METRICS columns, or the loop's
     checkpoint if stop() cut it short (`restored`: go on from such a checkpoint)."""
-    from planquad.experiments.assemble import initial_state, law_for, plant_for
-    from planquad.sim.sampled import SampledLoop
-
     first = samples[0]
-    law = law_for(first, controller)
-    loop = SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law, initial_state(first),
-                       max_position_error=first.abort_position_error,
-                       disturbances=[s.disturbances for s in samples], nthread=nthread, record=False,
-                       sensors=[s.sensors for s in samples])
+    loop = group_loop(samples, nthread, controller)
     if restored is not None:
         loop.restore(restored)
 
@@ -148,6 +157,19 @@ def _fly_together(samples: list, nthread: int, controller, stop, on_steps, resto
             "status": np.where(diverged, "diverged", "ok"),
             "diverged_at": np.where(diverged, loop.diverged_step * first.timestep, np.nan),
             "reason": np.array(loop.reasons, dtype=object)}
+
+
+def group_loop(samples: list, nthread: int = 1, controller=None):
+    """The SampledLoop that flies samples of one flight key together, at their start."""
+    from planquad.experiments.assemble import initial_state, law_for, plant_for
+    from planquad.sim.sampled import SampledLoop
+
+    first = samples[0]
+    law = law_for(first, controller)
+    return SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law, initial_state(first),
+                       max_position_error=first.abort_position_error,
+                       disturbances=[s.disturbances for s in samples], nthread=nthread, record=False,
+                       sensors=[s.sensors for s in samples])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -227,12 +249,13 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
     starts = range(0, S, shard_size)
     bar = tqdm(total=S, unit="sample", desc="sweep", disable=not progress,
                bar_format="{l_bar}{bar}| {n:.0f}/{total} [{elapsed}<{remaining}, {rate_fmt}]")
-    fingerprint = sweep_fingerprint(scenario, spec, shard_size, controller)
-    if resume is not None and resume.fingerprint != fingerprint:
-        raise ScenarioError("the checkpoint is of another sweep (its scenario, spec, shard size or "
-                            "controller differ); resume it with what it was started with")
+    inputs = sweep_inputs(scenario)
+    fingerprint = sweep_fingerprint(scenario, spec, shard_size, controller, inputs)
+    if resume is not None:
+        check_resumable(resume, inputs, fingerprint)
     shards, lost = dict(resume.finished) if resume is not None else {}, []
     stopped: dict[int, ShardInterrupted] = {}
+    lost_shards: set[int] = set()          # flown again on resume
     count = {first: len(values[first:first + shard_size]) for first in starts}
     if client is None:
         for first in starts:
@@ -264,6 +287,7 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
             elif isinstance(outcome, BaseException):
                 why = f"{type(outcome).__name__}: {outcome}"
                 lost.append(f"samples {first}..{first + count[first] - 1}: {why}")
+                lost_shards.add(first)
                 outcome = _unflown_rows(count[first], "lost", f"shard lost: {why}")
             shards[first] = outcome
             bar.update(count[first])
@@ -273,20 +297,64 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
         columns[name] = np.concatenate([shards[first][name] for first in starts])
     checkpoint = None
     if stopped:
-        finished = {first: rows for first, rows in shards.items() if first not in stopped}
+        finished = {first: rows for first, rows in shards.items() if first not in stopped.keys() | lost_shards}
         checkpoint = SweepCheckpoint(fingerprint, finished,
-                                     {first: ck for first, ck in stopped.items() if ck is not None})
+                                     {first: ck for first, ck in stopped.items() if ck is not None}, inputs)
     return SweepResult(fields, columns, lost, checkpoint)
 
 
-def sweep_fingerprint(scenario, spec: SweepSpec, shard_size: int, controller=None) -> str:
-    """What a checkpoint must have been made by to be resumed: the scenario's text, the spec, the
-    shard size and the controller's identity (SHA-256)."""
+def sweep_fingerprint(scenario, spec: SweepSpec, shard_size: int, controller=None,
+                      inputs: dict | None = None) -> str:
+    """What a checkpoint must have been made by to be resumed: the scenario's text and the
+    content of every file it names (sweep_inputs), the spec, the shard size and the
+    controller's identity (SHA-256)."""
     import hashlib
 
+    inputs = sweep_inputs(scenario) if inputs is None else inputs
     identity = "" if controller is None else repr(sorted(_identity(controller).items()))
-    text = "\0".join([scenario.text, repr(spec), str(shard_size), identity])
+    text = "\0".join([scenario.text, repr(spec), str(shard_size), identity,
+                      repr(sorted((field, entry["sha256"]) for field, entry in inputs.items()))])
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def sweep_inputs(scenario) -> dict[str, dict[str, str]]:
+    """What the sweep reads: {"scenario" or the field naming a file (trajectory.file,
+    model_file): {"path", "sha256"}}: the scenario's text and the bytes of each file it names,
+    so that a resume (and the sweep's summary) can tell which of them changed."""
+    import hashlib
+
+    from planquad.experiments.run import MAX_CARRIED_BYTES, named_files
+    from planquad.files import read_regular_file
+
+    inputs = {"scenario": {"path": str(scenario.source),
+                           "sha256": hashlib.sha256(scenario.text.encode()).hexdigest()}}
+    for field, path in named_files(scenario):
+        try:
+            data = read_regular_file(path, MAX_CARRIED_BYTES, what="file the scenario names")
+        except OSError as error:
+            raise ScenarioError(f"{field}: cannot read {path} ({error.strerror or error})") from None
+        inputs[field] = {"path": str(path), "sha256": hashlib.sha256(data).hexdigest()}
+    return inputs
+
+
+def check_resumable(checkpoint: "SweepCheckpoint", inputs: dict, fingerprint: str) -> None:
+    """CheckpointError unless the checkpoint was made by this sweep from these inputs: the
+    first input whose content changed is named, then any other difference (the spec, the
+    shard size, the controller)."""
+    from planquad.errors import CheckpointError
+
+    fields = ["scenario"] + sorted((set(inputs) | set(checkpoint.inputs)) - {"scenario"})
+    for field in fields:          # the scenario first: the files it names follow from its text
+        then, now = checkpoint.inputs.get(field), inputs.get(field)
+        if then is None or now is None or then.get("sha256") != now["sha256"]:
+            named = f"{'the scenario' if field == 'scenario' else field} {now['path'] if now else ''}".strip()
+            change = ("was not read then" if then is None else "is not read now" if now is None else
+                      f"changed (SHA-256 {then.get('sha256', '')[:12]}... then, {now['sha256'][:12]}... now)")
+            raise CheckpointError(f"{named} {change} since the sweep was interrupted; resume it with the "
+                                  f"inputs it was started with, or start again with --force")
+    if checkpoint.fingerprint != fingerprint:
+        raise CheckpointError("the checkpoint is of another sweep (its spec, shard size or controller "
+                              "differ); resume it with what it was started with")
 
 
 def _identity(controller) -> dict:
@@ -303,6 +371,7 @@ class SweepCheckpoint:
     fingerprint: str
     finished: dict[int, dict[str, np.ndarray]]
     interrupted: dict[int, ShardInterrupted]
+    inputs: dict[str, dict[str, str]] = dataclasses.field(default_factory=dict)   # sweep_inputs
 
 
 def _unflown_rows(count: int, status: str, reason: str) -> dict[str, np.ndarray]:

@@ -12,13 +12,20 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import dataclasses
 import json
+import math
+import os
 import pathlib
+import stat
+import zipfile
+from typing import Callable
 
 import numpy as np
 
-from planquad.errors import OutputError
+from planquad.errors import CheckpointError, OutputError
 from planquad.files import written_atomically
 from planquad.experiments.sweep import ShardInterrupted, SweepCheckpoint, SweepResult, sample_yaml
 from planquad.scenario.sweep_spec import SweepSpec
@@ -122,9 +129,10 @@ CHECKPOINT = "checkpoint.npz"
 
 
 def write_checkpoint(checkpoint: SweepCheckpoint, out_dir: pathlib.Path) -> pathlib.Path:
-    """An interrupted sweep's checkpoint as one npz (plain arrays, no pickles), atomically."""
-    arrays, meta = {}, {"fingerprint": checkpoint.fingerprint, "finished": sorted(checkpoint.finished),
-                        "interrupted": {}}
+    """An interrupted sweep's checkpoint as one npz (plain arrays, no pickles, stored
+    uncompressed), atomically; its meta records the SHA-256 of every input (sweep_inputs)."""
+    arrays, meta = {}, {"fingerprint": checkpoint.fingerprint, "inputs": checkpoint.inputs,
+                        "finished": sorted(checkpoint.finished), "interrupted": {}}
     for first, rows in checkpoint.finished.items():
         arrays.update(_columns(f"rows.{first}", rows))
     for first, shard in checkpoint.interrupted.items():
@@ -147,15 +155,156 @@ def _columns(prefix: str, rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
             for name, values in rows.items()}
 
 
-def read_checkpoint(out_dir: pathlib.Path) -> SweepCheckpoint:
-    """The checkpoint an interrupted `planquad sweep -o DIR` left in DIR (OutputError if none)."""
-    path = pathlib.Path(out_dir) / CHECKPOINT
-    if not path.is_file():
-        raise OutputError(f"{path}: no checkpoint to resume (a sweep leaves one when it is interrupted)")
-    with np.load(path, allow_pickle=False) as data:
-        arrays = {name: data[name] for name in data.files}
-    meta = json.loads(str(arrays.pop("meta")))
+@dataclasses.dataclass(frozen=True)
+class Expected:
+    """What one array of a checkpoint must be: its dtype (a numpy dtype string such as "<f8";
+    "U": text of at most `width` characters) and shape (an axis None: any length up to
+    `longest`)."""
 
+    dtype: str
+    shape: tuple
+    width: int = 0
+    longest: int = 0
+
+
+def read_checkpoint(out_dir: pathlib.Path, *, max_bytes: int,
+                    layout: Callable[[dict], dict[str, Expected]]) -> SweepCheckpoint:
+    """The checkpoint an interrupted `planquad sweep -o DIR` left in DIR, read as untrusted input.
+
+    A regular file of at most max_bytes; a zip whose members are all stored (no compression:
+    nothing decompresses beyond the file's own size), each an .npy array whose header is
+    checked before its data are read: never a pickle, and exactly the dtype and shape
+    `layout(meta)` expects (meta: the JSON the checkpoint carries, which layout checks; it
+    raises CheckpointError for a meta of another sweep). So reading costs at most about
+    twice the file's size in memory. Anything else is a CheckpointError naming the file
+    (OutputError if there is none)."""
+    path = pathlib.Path(out_dir) / CHECKPOINT
+    if not os.path.lexists(path):
+        raise OutputError(f"{path}: no checkpoint to resume (a sweep leaves one when it is interrupted)")
+    try:     # never through a link, never blocking on a FIFO
+        file = open(os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK), "rb")
+    except OSError as error:
+        raise CheckpointError(f"{path}: cannot be read ({error.strerror}); a checkpoint is the regular "
+                              f"file a sweep writes") from None
+    with file:
+        info = os.fstat(file.fileno())
+        if not stat.S_ISREG(info.st_mode):
+            raise CheckpointError(f"{path}: not a regular file (a FIFO, a device, a folder); a checkpoint "
+                                  f"is the file a sweep writes")
+        if info.st_size > max_bytes:
+            raise CheckpointError(f"{path}: {info.st_size} bytes, more than a checkpoint of this sweep can "
+                                  f"hold ({max_bytes})")
+        with _as_checkpoint_error(path):
+            archive = zipfile.ZipFile(file)
+        arrays, meta = _read_checkpoint_archive(path, archive, info.st_size, layout)
+    return _assemble(arrays, meta)
+
+
+def _read_checkpoint_archive(path: pathlib.Path, archive: zipfile.ZipFile, size: int, layout):
+    with archive:
+        with _as_checkpoint_error(path):
+            by_name, meta = _read_meta(archive, size)
+        with _as_checkpoint_error(path, zip_errors=False):
+            expected = layout(meta)
+        with _as_checkpoint_error(path):
+            return _read_arrays(archive, by_name, expected), meta
+
+
+@contextlib.contextmanager
+def _as_checkpoint_error(path: pathlib.Path, *, zip_errors: bool = True):
+    """Whatever a malformed file raises while it is read, as one CheckpointError naming it."""
+    try:
+        yield
+    except CheckpointError as error:
+        raise CheckpointError(f"{path}: {error}") from None
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, ValueError, KeyError,
+            NotImplementedError, RecursionError, UnicodeError) as error:
+        if not zip_errors:
+            raise
+        raise CheckpointError(f"{path}: not a checkpoint planquad wrote ({type(error).__name__}: "
+                              f"{str(error)[:200]!r})") from None
+
+
+def _read_meta(archive: zipfile.ZipFile, size: int) -> tuple[dict[str, zipfile.ZipInfo], dict]:
+    """The archive's members by name, checked (stored, unique, within the file), and its meta."""
+    members = archive.infolist()
+    names = [m.filename for m in members]
+    if len(set(names)) != len(names):
+        raise CheckpointError("a member appears twice")
+    if sum(m.file_size for m in members) > size:
+        raise CheckpointError("its members claim more bytes than the file holds")
+    for member in members:
+        if member.compress_type != zipfile.ZIP_STORED or member.flag_bits & 0x1:
+            raise CheckpointError(f"member {member.filename[:80]!r} is compressed or encrypted; planquad "
+                                  f"writes checkpoints stored (np.savez)")
+    by_name = {m.filename: m for m in members}
+    if "meta.npy" not in by_name:
+        raise CheckpointError("no meta.npy: not a checkpoint planquad wrote")
+    text = _read_array(archive, by_name["meta.npy"], "meta", Expected("U", (), width=size // 4 + 1))
+    try:
+        meta = json.loads(str(text))
+    except ValueError as error:
+        raise CheckpointError(f"meta: not JSON ({error})") from None
+    if not isinstance(meta, dict):
+        raise CheckpointError("meta: expected a JSON object")
+    return by_name, meta
+
+
+def _read_arrays(archive: zipfile.ZipFile, by_name: dict[str, zipfile.ZipInfo],
+                 expected: dict[str, Expected]) -> dict[str, np.ndarray]:
+    names = list(by_name)
+    found = {name[:-len(".npy")] for name in names if name.endswith(".npy")} - {"meta"}
+    if len(found) + 1 != len(names):
+        raise CheckpointError(f"member {next(n for n in names if not n.endswith('.npy'))[:80]!r}: not an array")
+    missing, extra = sorted(set(expected) - found), sorted(found - set(expected))
+    if missing:
+        raise CheckpointError(f"array {missing[0]} is missing ({len(missing)} in all)")
+    if extra:
+        raise CheckpointError(f"array {extra[0][:80]!r} is not one a checkpoint of this sweep has")
+    return {name: _read_array(archive, by_name[name + ".npy"], name, expected[name]) for name in expected}
+
+
+def _read_array(archive: zipfile.ZipFile, member: zipfile.ZipInfo, name: str, expected: Expected) -> np.ndarray:
+    """One member as an array, its header checked against `expected` before its data are read."""
+    from numpy.lib import format as npy
+
+    with archive.open(member) as f:
+        version = npy.read_magic(f)
+        if version not in ((1, 0), (2, 0)):
+            raise CheckpointError(f"{name}: .npy format version {version}, expected 1.0 or 2.0")
+        read_header = npy.read_array_header_1_0 if version == (1, 0) else npy.read_array_header_2_0
+        shape, fortran, dtype = read_header(f, max_header_size=4096)
+        if dtype.hasobject:
+            raise CheckpointError(f"{name}: holds Python objects (a pickle); a checkpoint holds plain arrays")
+        _check_header(name, shape, fortran, dtype, expected)
+        count = math.prod(shape)
+        nbytes = count * dtype.itemsize
+        if member.file_size != f.tell() + nbytes:
+            raise CheckpointError(f"{name}: {member.file_size} bytes, its header says {f.tell() + nbytes}")
+        data = f.read(nbytes)
+        if len(data) != nbytes:
+            raise CheckpointError(f"{name}: cut short")
+    return np.frombuffer(data, dtype=dtype, count=count).reshape(shape).copy()
+
+
+def _check_header(name: str, shape: tuple, fortran: bool, dtype: np.dtype, expected: Expected) -> None:
+    if expected.dtype == "U":
+        right = dtype.kind == "U" and dtype.str[0] in "<|" and dtype.itemsize // 4 <= expected.width
+        wanted = f"text of at most {expected.width} characters"
+    else:
+        right, wanted = dtype.str == expected.dtype, expected.dtype
+    if not right:
+        raise CheckpointError(f"{name}: dtype {dtype.str}, expected {wanted}")
+    fits = len(shape) == len(expected.shape) and all(
+        n == want if want is not None else 0 <= n <= expected.longest for n, want in zip(shape, expected.shape))
+    if not fits or (fortran and len(shape) > 1):
+        wanted = tuple("any" if n is None else n for n in expected.shape)
+        raise CheckpointError(f"{name}: shape {shape}{' (Fortran order)' if fortran else ''}, expected "
+                              f"{wanted}".replace("'any'", "any"))
+
+
+def _assemble(arrays: dict[str, np.ndarray], meta: dict) -> SweepCheckpoint:
+    """The SweepCheckpoint of checked arrays and meta."""
     def columns(prefix: str) -> dict[str, np.ndarray]:
         out = {}
         for key, values in arrays.items():
@@ -170,4 +319,4 @@ def read_checkpoint(out_dir: pathlib.Path) -> SweepCheckpoint:
         interrupted[int(first)] = ShardInterrupted({g: columns(f"part.{first}.{g}") for g in shard["done"]},
                                                    shard["running"], ck or None)
     return SweepCheckpoint(meta["fingerprint"], {first: columns(f"rows.{first}") for first in meta["finished"]},
-                           interrupted)
+                           interrupted, meta["inputs"])

@@ -1,0 +1,333 @@
+"""A sweep's checkpoint and tables are evidence: believed only once re-simulation agrees.
+
+- `load_checkpoint`: the checkpoint.npz an interrupted sweep left, as untrusted input. Read
+  bounded (planquad.experiments.sweep_outputs.read_checkpoint: its size, stored zip members,
+  every array's dtype and shape known from its header before its data are read, no pickles);
+  tied to this sweep (the SHA-256 of the scenario's text and of every file it names, the
+  fingerprint of its spec, shard size and controller); every value in its range (statuses,
+  step counts, times, starts within the run, finite states and metrics); then spot-checked:
+  a few finished rows chosen at random, and one sample of the shard in flight to the step it
+  stopped at, are re-simulated and must match bit for bit.
+- `verify_tables`: re-simulates a written table's rows (all, or a seeded random sample) and
+  checks results.csv and results.parquet bit for bit, as `replay --verify` does for a log,
+  and summary.json against the table.
+
+Every refusal is a CheckpointError (exit 2) or VerifyFailed (exit 1) of one line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+import re
+import secrets
+
+import numpy as np
+
+from planquad.errors import CheckpointError, OutputError, VerifyFailed
+from planquad.experiments.sweep import (METRICS, SHARD_SIZE, SweepCheckpoint, check_resumable, check_samples,
+                                        fly_rows, group_loop, sample_groups, sample_scenario,
+                                        sweep_fingerprint, sweep_inputs)
+from planquad.experiments.sweep_outputs import CHECKPOINT, Expected, read_checkpoint
+from planquad.scenario.sweep_spec import SweepSpec
+
+SPOT_ROWS = 3                   # finished rows a resume re-simulates, chosen at random
+MAX_REASON = 2000               # characters of a row's reason (the honest ones: a few hundred)
+CHECKPOINT_BYTES = 16 << 20     # a checkpoint's size at most: this plus CHECKPOINT_SAMPLE_BYTES a sample
+CHECKPOINT_SAMPLE_BYTES = 32 << 10
+TABLE_BYTES, TABLE_ROW_BYTES = 1 << 20, 16 << 10    # a table's size at most: this plus a row's
+INPUT_FIELDS = ("scenario", "trajectory.file", "model_file")
+FLOATS = ("rms_position_error", "max_position_error", "rms_X", "rms_Z", "rms_theta", "max_abs_theta",
+          "peak_thrust", "diverged_at")
+COUNTS = ("saturated_steps", "steps")
+TEXT = ("status", "reason")
+# The loop's arrays about a sample's verdict and metrics: the ones still comparable once it diverged.
+VERDICT = ("diverged_step", "x_diverged", "warned_diverged", "reasons")
+
+
+@dataclasses.dataclass
+class _Sweep:
+    """The sweep a checkpoint or table must be of: scenario, spec, its sample table."""
+
+    scenario: object
+    spec: SweepSpec
+    values: np.ndarray
+    shard_size: int
+    controller: object = None
+
+    def __post_init__(self):
+        self.S = len(self.values)
+        self.starts = list(range(0, self.S, self.shard_size))
+        self._groups: dict[int, tuple[list, list[list[int]]]] = {}
+        self._templates: dict[tuple[int, int], tuple[dict, dict]] = {}
+
+    def count(self, first: int) -> int:
+        return min(self.shard_size, self.S - first)
+
+    def groups(self, first: int) -> tuple[list, list[list[int]]]:
+        """The shard's sample scenarios and groups (positions in the shard)."""
+        if first not in self._groups:
+            indices = range(first, first + self.count(first))
+            self._groups[first] = sample_groups(self.scenario, self.spec.fields, self.values[first:first +
+                                                len(indices)], indices)
+        return self._groups[first]
+
+    def templates(self, first: int, g: int) -> tuple[dict, dict]:
+        """A fresh loop's checkpoint for group g of the shard, and for its first sample alone:
+        the arrays a checkpoint of that group must have; the axis where the two differ is the
+        sample axis of each."""
+        if (first, g) not in self._templates:
+            samples, groups = self.groups(first)
+            members = [samples[i] for i in groups[g]]
+            self._templates[first, g] = (group_loop(members, 1, self.controller).checkpoint(),
+                                         group_loop(members[:1], 1, self.controller).checkpoint())
+        return self._templates[first, g]
+
+    def steps(self, indices) -> tuple[np.ndarray, np.ndarray]:
+        """Each row's steps and timestep (its own when the duration or the timestep is swept)."""
+        if not {"duration", "timestep"} & set(self.spec.fields):
+            return np.full(len(indices), self.scenario.n_steps), np.full(len(indices), self.scenario.timestep)
+        samples = [sample_scenario(self.scenario, self.spec.fields, self.values[k], int(k)) for k in indices]
+        return np.array([s.n_steps for s in samples]), np.array([s.timestep for s in samples])
+
+
+# --- resume: the checkpoint
+
+
+def load_checkpoint(out_dir, scenario, spec: SweepSpec, *, shard_size: int = SHARD_SIZE, controller=None,
+                    spot_rows: int = SPOT_ROWS, nthread: int = 1,
+                    rng: np.random.Generator | None = None) -> tuple[SweepCheckpoint, str]:
+    """DIR/checkpoint.npz checked to be this sweep's, from these inputs, in range, and spot-
+    checked by re-simulation (spot_rows finished rows and one sample in flight, chosen by
+    `rng`: by default unpredictably, so a forger cannot know which). (The checkpoint, a line
+    saying what was re-simulated.) CheckpointError (exit 2) for anything else."""
+    sweep = _Sweep(scenario, spec, check_samples(scenario, spec), shard_size, controller)
+    checkpoint = read_checkpoint(pathlib.Path(out_dir), max_bytes=CHECKPOINT_BYTES + CHECKPOINT_SAMPLE_BYTES * sweep.S,
+                                 layout=lambda meta: _layout(sweep, meta))
+    path = pathlib.Path(out_dir) / CHECKPOINT
+    inputs = sweep_inputs(scenario)
+    try:
+        check_resumable(checkpoint, inputs, sweep_fingerprint(scenario, spec, shard_size, controller, inputs))
+        _check_values(sweep, checkpoint)
+        said = _spot_check(sweep, checkpoint, spot_rows, nthread,
+                           rng if rng is not None else np.random.default_rng(secrets.randbits(64)))
+    except CheckpointError as error:
+        raise CheckpointError(f"{path}: {error}") from None
+    return checkpoint, said
+
+
+def _layout(sweep: _Sweep, meta: dict) -> dict[str, Expected]:
+    """The arrays a checkpoint with this meta must hold, once the meta is checked."""
+    _check_meta(sweep, meta)
+    expected = {}
+    for first in meta["finished"]:
+        expected.update(_row_arrays(f"rows.{first}", sweep.count(first)))
+    for key, shard in meta["interrupted"].items():
+        first = int(key)
+        samples, groups = sweep.groups(first)
+        for g in shard["done"]:
+            expected.update(_row_arrays(f"part.{first}.{g}", len(groups[g])))
+        if shard["running"] is not None:
+            group, _ = sweep.templates(first, shard["running"])
+            n_steps = samples[groups[shard["running"]][0]].n_steps
+            for name, array in group.items():
+                if name == "reasons":
+                    want = Expected("U", array.shape, width=MAX_REASON)
+                elif name.startswith("law.") and array.ndim and array.shape[0] == 0:    # a queue
+                    want = Expected(array.dtype.str, (None, *array.shape[1:]), longest=n_steps)
+                else:
+                    want = Expected(array.dtype.str, array.shape)
+                expected[f"ck.{first}.{name}"] = want
+    return expected
+
+
+def _row_arrays(prefix: str, n: int) -> dict[str, Expected]:
+    return {f"{prefix}.{name}": Expected("<f8" if name in FLOATS else "<i8" if name in COUNTS else "U", (n,),
+                                         width=16 if name == "status" else MAX_REASON) for name in METRICS}
+
+
+def _check_meta(sweep: _Sweep, meta: dict) -> None:
+    def need(ok: bool, what: str) -> None:
+        if not ok:
+            raise CheckpointError(f"meta: {what}")
+
+    need(set(meta) == {"fingerprint", "inputs", "finished", "interrupted"},
+         "expected the keys fingerprint, inputs, finished, interrupted (a checkpoint of planquad 0.x "
+         "before inputs were recorded cannot be resumed: start again with --force)")
+    need(isinstance(meta["fingerprint"], str) and re.fullmatch("[0-9a-f]{64}", meta["fingerprint"]) is not None,
+         "fingerprint: expected 64 hex digits")
+    inputs = meta["inputs"]
+    need(isinstance(inputs, dict) and "scenario" in inputs and set(inputs) <= set(INPUT_FIELDS),
+         f"inputs: expected the scenario and the files it names ({', '.join(INPUT_FIELDS[1:])})")
+    for entry in inputs.values():
+        need(isinstance(entry, dict) and set(entry) == {"path", "sha256"} and isinstance(entry["path"], str)
+             and len(entry["path"]) <= 4096 and isinstance(entry["sha256"], str)
+             and re.fullmatch("[0-9a-f]{64}", entry["sha256"]) is not None,
+             "inputs: expected each a path and a SHA-256")
+    shards = set(sweep.starts)
+    finished = meta["finished"]
+    need(isinstance(finished, list) and all(type(f) is int and f in shards for f in finished)
+         and len(set(finished)) == len(finished),
+         f"finished: expected shard starts of this sweep (0, {sweep.shard_size}, ... below {sweep.S})")
+    interrupted = meta["interrupted"]
+    need(isinstance(interrupted, dict), "interrupted: expected an object")
+    for key, shard in interrupted.items():
+        need(re.fullmatch("0|[1-9][0-9]{0,17}", key) is not None and int(key) in shards
+             and int(key) not in finished, f"interrupted: {key[:20]!r} is no unfinished shard of this sweep")
+        need(isinstance(shard, dict) and set(shard) == {"done", "running"}, f"interrupted.{key}: expected "
+             f"done and running")
+        done, running = shard["done"], shard["running"]
+        n_groups = len(sweep.groups(int(key))[1])
+        need(isinstance(done, list) and all(type(g) is int for g in done) and done == list(range(len(done)))
+             and len(done) < n_groups, f"interrupted.{key}.done: expected the groups 0, 1, ... flown "
+                                       f"before the one in flight (of {n_groups})")
+        need(running is None or (type(running) is int and running == len(done)),
+             f"interrupted.{key}.running: expected the group after those done ({len(done)}) or null")
+
+
+def _check_values(sweep: _Sweep, checkpoint: SweepCheckpoint) -> None:
+    """Every row in its range; every loop checkpoint within the run, finite where it must be."""
+    for first, rows in checkpoint.finished.items():
+        _check_rows(sweep, f"rows.{first}", rows, range(first, first + sweep.count(first)))
+    for first, shard in checkpoint.interrupted.items():
+        samples, groups = sweep.groups(first)
+        for g, rows in shard.done.items():
+            _check_rows(sweep, f"part.{first}.{g}", rows, [first + i for i in groups[g]])
+        if shard.checkpoint is not None:
+            _check_loop(sweep, f"ck.{first}", shard.checkpoint, *sweep.templates(first, shard.running),
+                        samples[groups[shard.running][0]])
+
+
+def _check_rows(sweep: _Sweep, prefix: str, rows: dict, indices) -> None:
+    def need(ok: np.ndarray, name: str, what: str) -> None:
+        bad = np.flatnonzero(~np.asarray(ok, dtype=bool))
+        if len(bad):
+            value = rows[name][bad[0]]
+            raise CheckpointError(f"{prefix}.{name}[{bad[0]}] (sample {indices[bad[0]]}) = "
+                                  f"{str(value)[:60]!r}: expected {what}")
+
+    (n, h), status, steps = sweep.steps(indices), rows["status"], rows["steps"]
+    ok, diverged = status == "ok", status == "diverged"
+    need(ok | diverged, "status", "ok or diverged (a finished shard's rows are flown)")
+    need((steps >= 0) & (steps <= n) & (~ok | (steps == n)), "steps",
+         "the steps flown: the scenario's (for status ok) or fewer")
+    need((rows["saturated_steps"] >= 0) & (rows["saturated_steps"] <= steps), "saturated_steps",
+         "0 to the steps flown")
+    horizon = n * h * (1 + 1e-9)
+    at = rows["diverged_at"]
+    need(np.where(ok, np.isnan(at), np.isfinite(at) & (at >= 0) & (at <= horizon)), "diverged_at",
+         "NaN for status ok, else a time within the run")
+    reason = rows["reason"].astype(str)
+    need(np.where(ok, reason == "", reason != ""), "reason", "empty for status ok, else why it diverged")
+    for name in FLOATS[:-1]:
+        value = rows[name]
+        need((steps == 0) | (np.isfinite(value) & ((name == "peak_thrust") | (value >= 0))), name,
+             "a finite number (>= 0 for an error)")
+
+
+def _check_loop(sweep: _Sweep, prefix: str, ck: dict, group: dict, single: dict, sample) -> None:
+    def need(ok, name: str, what: str) -> None:
+        if not np.all(ok):
+            raise CheckpointError(f"{prefix}.{name}: expected {what}")
+
+    start, n = int(ck["start"]), sample.n_steps
+    need(0 <= start < n, "start", f"a step within the run (0 to {n - 1}), got {start}")
+    diverged = ck["diverged_step"]
+    need((diverged >= -1) & (diverged <= start), "diverged_step", f"-1 or a step up to {start}")
+    alive = diverged < 0
+    need((ck["reasons"] == "") == alive, "reasons", "empty exactly for the samples that did not diverge")
+    steps = ck["stats.steps"]
+    need((steps >= 0) & (steps <= start) & (~alive | (steps == start)), "stats.steps",
+         f"the steps flown, {start} for the samples that did not diverge")
+    need((ck["stats.saturated"] >= 0) & (ck["stats.saturated"] <= steps), "stats.saturated",
+         "0 to the steps flown")
+    need(ck["warning"] >= 0, "warning", "counts >= 0")
+    need(np.isfinite(ck["gains"]) & (ck["gains"] >= 0), "gains", "finite rotor gains >= 0")
+    need(np.isfinite(ck["stats.final"]) | (steps == 0)[:, None], "stats.final", "finite once a step was flown")
+    for name, array in ck.items():
+        if array.dtype.kind != "f" or name in ("x_diverged", "stats.final"):
+            continue
+        axis = _sample_axis(group[name], single[name])
+        finite = np.isfinite(array)
+        if len(alive) == 1:       # a group of one: every array is its sample's
+            need(finite | ~alive[0], name, "finite numbers while the sample flies")
+        elif axis is None:
+            need(finite, name, "finite numbers")
+        else:         # the samples still flying: finite (a diverged one may hold NaN)
+            need(np.moveaxis(finite, axis, 0)[alive], name, "finite numbers for the samples that did not diverge")
+
+
+def _sample_axis(group: np.ndarray, single: np.ndarray) -> int | None:
+    """The axis of a loop array that runs over the samples: where a group's template and its
+    first sample's alone differ (None: a value of the whole group, or a group of one)."""
+    differs = [a for a in range(group.ndim) if group.shape[a] != single.shape[a]]
+    return differs[0] if differs else None
+
+
+def _spot_check(sweep: _Sweep, checkpoint: SweepCheckpoint, spot_rows: int, nthread: int,
+                rng: np.random.Generator) -> str:
+    """Re-simulate spot_rows finished rows and one sample in flight; CheckpointError on a difference."""
+    claimed = {}          # sample index -> (where, its row)
+    for first, rows in checkpoint.finished.items():
+        for i in range(sweep.count(first)):
+            claimed[first + i] = (f"rows.{first}", i, rows)
+    for first, shard in checkpoint.interrupted.items():
+        groups = sweep.groups(first)[1]
+        for g, rows in shard.done.items():
+            for i, position in enumerate(groups[g]):
+                claimed[first + position] = (f"part.{first}.{g}", i, rows)
+    chosen = sorted(rng.choice(sorted(claimed), min(spot_rows, len(claimed)), replace=False).tolist()) \
+        if claimed else []
+    said = []
+    if chosen:
+        flown = fly_rows(sweep.scenario, sweep.spec.fields, sweep.values[chosen], chosen, nthread,
+                         controller=sweep.controller)
+        for j, k in enumerate(chosen):
+            where, i, rows = claimed[k]
+            for name in METRICS:
+                if not _same(rows[name][i], flown[name][j]):
+                    raise CheckpointError(f"{where}.{name}[{i}] (sample {k}) = {_shown(rows[name][i])}, but "
+                                          f"sample {k} re-simulated gives {_shown(flown[name][j])}: not a "
+                                          f"checkpoint of this sweep's flights")
+        said.append(f"rows {', '.join(map(str, chosen))}")
+    for first, shard in checkpoint.interrupted.items():
+        if shard.checkpoint is not None:
+            said.append(_spot_check_flight(sweep, first, shard, rng))
+    return f"re-simulated {' and '.join(said)} bit for bit" if said else "nothing flown to re-simulate"
+
+
+def _spot_check_flight(sweep: _Sweep, first: int, shard, rng: np.random.Generator) -> str:
+    """One sample of the group in flight flown alone to the step it stopped at: its part of
+    the loop's checkpoint must be what the checkpoint holds."""
+    samples, groups = sweep.groups(first)
+    members = groups[shard.running]
+    ck, start = shard.checkpoint, int(shard.checkpoint["start"])
+    group, single = sweep.templates(first, shard.running)
+    j = int(rng.integers(len(members)))
+    loop = group_loop([samples[members[j]]], 1, sweep.controller)
+    loop.run(start, lambda block: None)
+    alone = loop.checkpoint()
+    still_flying = loop.diverged_step[0] < 0
+    for name, value in alone.items():
+        if not still_flying and not (name.startswith("stats.") or name in VERDICT):
+            continue              # a diverged sample is stepped on in its batch, not alone
+        axis = _sample_axis(group[name], single[name])
+        held = ck[name] if axis is None else np.take(ck[name], [j], axis=axis)
+        if held.shape != value.shape or not _same(held, value):
+            raise CheckpointError(f"ck.{first}.{name} of sample {first + members[j]} differs from that sample "
+                                  f"re-simulated to step {start}: not a checkpoint of this sweep's flights")
+    return f"sample {first + members[j]} to step {start} (in flight)"
+
+
+def _same(a, b) -> bool:
+    """Bit for bit (NaN equal to NaN of the same bits; text by value)."""
+    a, b = np.asarray(a), np.asarray(b)
+    if a.dtype.kind in "OU" or b.dtype.kind in "OU":
+        return a.shape == b.shape and bool(np.all(a.astype(str) == b.astype(str)))
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def _shown(value) -> str:
+    value = value.item() if isinstance(value, np.generic) else value
+    return repr(value)[:80]
