@@ -102,6 +102,13 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--resume", action="store_true",
                        help="go on from the checkpoint an interrupted sweep left in DIR, to the table an "
                             "uninterrupted one gives")
+    sweep.add_argument("--verify", action="store_true",
+                       help="re-simulate the rows of the sweep in DIR and check results.csv/.parquet bit for "
+                            "bit (and summary.json against them); writes nothing")
+    sweep.add_argument("--verify-rows", type=int, metavar="N",
+                       help="with --verify: only N rows chosen at random (the seed is printed)")
+    sweep.add_argument("--verify-seed", type=int, metavar="S",
+                       help="with --verify-rows: the seed that chooses the rows (default: a fresh one)")
     sweep.add_argument("--export-sample", type=int, metavar="K",
                        help="write sample K's scenario to DIR/sample-K.yaml (planquad run reproduces "
                             "its row) and stop")
@@ -244,6 +251,8 @@ def _sweep(args: argparse.Namespace) -> int:
     spec = SweepSpec(**{**dataclasses.asdict(scenario.sweep), **overrides})
     if args.shard_size is not None and args.shard_size < 1:
         raise ScenarioError(f"--shard-size {args.shard_size}: expected 1 or more")
+    if args.verify or args.verify_rows is not None or args.verify_seed is not None:
+        return _verify_sweep(args, scenario, spec)
     if args.export_sample is not None:
         values = spec.draw()
         if not 0 <= args.export_sample < len(values):
@@ -295,6 +304,33 @@ def _sweep(args: argparse.Namespace) -> int:
     if result.lost:
         raise SweepFailed(f"{len(result.lost)} shard(s) lost, their rows have status 'lost': "
                           + "; ".join(result.lost))
+    return 0
+
+
+def _verify_sweep(args: argparse.Namespace, scenario, spec) -> int:
+    """sweep --verify: DIR's tables re-simulated, all rows or a seeded random few."""
+    import secrets
+
+    from planquad.errors import ScenarioError
+    from planquad.experiments.sweep_evidence import choose_rows, verify_tables
+
+    if not args.verify:
+        raise ScenarioError("--verify-rows and --verify-seed go with --verify")
+    if args.resume or args.export_sample is not None or args.logs != "none":
+        raise ScenarioError("--verify checks the sweep DIR holds and writes nothing: use it without --resume, "
+                            "--export-sample and --logs")
+    if args.verify_seed is not None and args.verify_rows is None:
+        raise ScenarioError("--verify-seed chooses the rows of --verify-rows N: pass both")
+    rows = None
+    if args.verify_rows is not None:
+        if args.verify_rows < 1:
+            raise ScenarioError(f"--verify-rows {args.verify_rows}: expected 1 or more")
+        seed = args.verify_seed if args.verify_seed is not None else secrets.randbelow(2**31)
+        total = len(spec.draw())
+        rows = choose_rows(total, args.verify_rows, seed)
+        shown = ", ".join(map(str, rows[:20])) + (", ..." if len(rows) > 20 else "")
+        print(f"rows chosen at random with --verify-seed {seed}: {len(rows)} of {total}: {shown}", flush=True)
+    print(verify_tables(args.output, scenario, spec, rows=rows, nthread=args.threads, progress=True))
     return 0
 
 

@@ -331,3 +331,230 @@ def _same(a, b) -> bool:
 def _shown(value) -> str:
     value = value.item() if isinstance(value, np.generic) else value
     return repr(value)[:80]
+
+
+# --- verify: the tables
+
+
+def choose_rows(samples: int, n: int, seed: int) -> list[int]:
+    """n of the rows 0..samples−1 drawn without replacement by `seed`, in order."""
+    return sorted(np.random.default_rng(seed).choice(samples, min(n, samples), replace=False).tolist())
+
+
+def verify_tables(out_dir, scenario, spec: SweepSpec, *, rows: list[int] | None = None, nthread: int = 2,
+                  controller=None, progress: bool = False) -> str:
+    """Re-simulate rows (all, or those given) of the sweep in DIR and check results.csv and
+    results.parquet (each that exists) bit for bit, every row's sample index and varied values,
+    and summary.json against the table. The line "verified: N of M rows re-simulated bit for
+    bit ..."; VerifyFailed (exit 1) naming the file, the first row and column that differ."""
+    from tqdm import tqdm
+
+    out = pathlib.Path(out_dir)
+    values = check_samples(scenario, spec)
+    S, names = len(values), ["sample", *spec.fields, *METRICS]
+    tables = _read_tables(out, S)
+    summary = _read_summary(out / "summary.json")
+    if summary is not None and isinstance(summary.get("inputs"), dict):
+        _check_summary_inputs(summary["inputs"], sweep_inputs(scenario))
+    for table, columns in tables.items():
+        _check_shape(table, columns, names, S)
+        _check_inputs(table, columns, spec.fields, values)
+    chosen = list(range(S)) if rows is None else sorted(set(rows))
+    flown_rows = unflown = 0
+    bar = tqdm(total=len(chosen), unit="sample", desc="verify", disable=not progress,
+               bar_format="{l_bar}{bar}| {n:.0f}/{total} [{elapsed}<{remaining}, {rate_fmt}]")
+    for at in range(0, len(chosen), SHARD_SIZE):
+        chunk = chosen[at:at + SHARD_SIZE]
+        claimed_flown = [k for k in chunk if not all(_status(c, k) in ("interrupted", "lost")
+                                                      for c in tables.values())]
+        flown = fly_rows(scenario, spec.fields, values[claimed_flown], claimed_flown, nthread,
+                         controller=controller) if claimed_flown else {}
+        position = {k: j for j, k in enumerate(claimed_flown)}
+        for k in chunk:
+            for table, columns in tables.items():
+                if k in position:
+                    expected = {name: flown[name][position[k]] for name in METRICS}
+                else:
+                    expected = _unflown_row(_status(columns, k))
+                _compare_row(table, columns, k, expected)
+        flown_rows += len(claimed_flown)
+        unflown += len(chunk) - len(claimed_flown)
+        bar.update(len(chunk))
+    bar.close()
+    said = f"verified: {flown_rows} of {S} rows re-simulated bit for bit ({', '.join(tables)})"
+    if unflown:
+        said += f"; {unflown} rows not flown (status interrupted or lost: resume the sweep to fly them)"
+    if summary is not None:
+        _check_summary(summary, tables, spec, scenario)
+        said += "; summary.json agrees with the table"
+    return said
+
+
+def _read_tables(out: pathlib.Path, S: int) -> dict[str, dict[str, object]]:
+    """{file name: {column: cells}}: the CSV's cells as text, the Parquet file's as arrays."""
+    from planquad.files import read_regular_file
+
+    limit = TABLE_BYTES + TABLE_ROW_BYTES * S
+    tables = {}
+    csv_path, parquet_path = out / "results.csv", out / "results.parquet"
+    if csv_path.exists() or csv_path.is_symlink():
+        import csv
+        import io
+
+        try:
+            text = read_regular_file(csv_path, limit, what="sweep table").decode()
+            lines = list(csv.reader(io.StringIO(text, newline="")))
+        except (OSError, UnicodeDecodeError, csv.Error) as error:
+            raise OutputError(f"{csv_path}: not a sweep table ({error})") from None
+        header, cells = (lines[0], lines[1:]) if lines else ([], [])
+        tables["results.csv"] = {"": header, **{name: [row[j] if j < len(row) else None for row in cells]
+                                               for j, name in enumerate(header)}, "#": cells}
+    if parquet_path.exists() or parquet_path.is_symlink():
+        tables["results.parquet"] = _read_parquet(parquet_path, limit)
+    if not tables:
+        raise OutputError(f"{out}: no results.csv or results.parquet to verify (pass -o the sweep's folder)")
+    return tables
+
+
+def _read_parquet(path: pathlib.Path, limit: int) -> dict[str, object]:
+    import stat
+
+    import pyarrow
+    import pyarrow.parquet as pq
+
+    try:
+        info = path.lstat()
+        if not stat.S_ISREG(info.st_mode) or info.st_size > limit:
+            raise OutputError(f"{path}: expected a regular file of at most {limit} bytes (a sweep table)")
+        with open(path, "rb") as f:
+            parquet = pq.ParquetFile(f)
+            meta = parquet.metadata
+            unpacked = sum(meta.row_group(i).total_byte_size for i in range(meta.num_row_groups))
+            if unpacked > limit:
+                raise OutputError(f"{path}: {unpacked} bytes once decompressed, more than a table of this "
+                                  f"sweep holds ({limit})")
+            table = parquet.read()
+    except (OSError, ValueError, pyarrow.ArrowException) as error:
+        raise OutputError(f"{path}: not a sweep table ({str(error)[:200]})") from None
+    columns = {"": table.column_names, "#types": {f.name: str(f.type) for f in table.schema}}
+    for name in table.column_names:
+        column = table.column(name)
+        columns[name] = np.array(column.to_pylist(), dtype=object) if str(column.type) == "string" \
+            else column.to_numpy()
+    return columns
+
+
+def _check_shape(table: str, columns: dict, names: list[str], S: int) -> None:
+    header = list(columns[""])
+    if header != names:
+        first = next(j for j in range(max(len(header), len(names)))
+                     if j >= len(header) or j >= len(names) or header[j] != names[j])
+        got = repr(header[first])[:60] if first < len(header) else "nothing"
+        want = names[first] if first < len(names) else "nothing"
+        raise VerifyFailed(f"{table}: column {first + 1} is {got}, expected {want}")
+    n = len(columns[names[0]])
+    if n != S:
+        raise VerifyFailed(f"{table}: {n} rows, the sweep has {S} (the same --samples and --seed as the sweep?)")
+    if "#" in columns:
+        short = next((i for i, row in enumerate(columns["#"]) if len(row) != len(names)), None)
+        if short is not None:
+            raise VerifyFailed(f"{table}: row {short}: {len(columns['#'][short])} cells, expected {len(names)}")
+    if "#types" in columns:
+        for name in names:
+            want = "string" if name in TEXT else "int64" if name in ("sample", *COUNTS) else "double"
+            if columns["#types"][name] != want:
+                raise VerifyFailed(f"{table}: column {name} is of type {columns['#types'][name]}, expected {want}")
+
+
+def _check_inputs(table: str, columns: dict, fields: list[str], values: np.ndarray) -> None:
+    """Every row's sample index and varied values: the sweep's draw (or grid), bit for bit."""
+    expected = {"sample": np.arange(len(values)), **{f: values[:, j] for j, f in enumerate(fields)}}
+    for k in range(len(values)):
+        _compare_row(table, columns, k, {name: column[k] for name, column in expected.items()},
+                     what="the sweep's")
+
+
+def _status(columns: dict, k: int) -> str:
+    return str(columns["status"][k])
+
+
+def _unflown_row(status: str) -> dict:
+    """A row not flown: what the sweep writes for it (NaN metrics, −1 counts)."""
+    row = {name: np.nan for name in METRICS}
+    row.update({"saturated_steps": -1, "steps": -1, "status": status,
+                "reason": "interrupted" if status == "interrupted" else None})     # lost: its shard's error
+    return row
+
+
+def _compare_row(table: str, columns: dict, k: int, expected: dict, *, what: str = "re-simulation") -> None:
+    from planquad.experiments.sweep_outputs import cell_text
+
+    for name, want in expected.items():
+        got = columns[name][k]
+        if want is None:           # any text (a lost shard's reason)
+            same = isinstance(got, str) and got.startswith("shard lost: ")
+        elif table == "results.csv":
+            same = got == cell_text(want)
+        else:
+            same = _same(np.asarray(got, dtype=np.asarray(want).dtype) if not isinstance(got, str) else got, want) \
+                if got is not None else False
+        if not same:
+            raise VerifyFailed(f"{table}: row {k}, column {name}: the table has {_shown(got)}, {what} "
+                               f"{'value is' if what != 're-simulation' else 'gives'} {_shown(want)}")
+
+
+def _read_summary(path: pathlib.Path) -> dict | None:
+    import json
+
+    from planquad.files import read_regular_file
+
+    if not (path.exists() or path.is_symlink()):
+        return None
+    try:
+        summary = json.loads(read_regular_file(path, 1 << 20, what="sweep summary (JSON)"))
+    except (OSError, ValueError, RecursionError) as error:
+        raise OutputError(f"{path}: not a sweep summary ({str(error)[:200]})") from None
+    if not isinstance(summary, dict):
+        raise OutputError(f"{path}: not a sweep summary (expected a JSON object)")
+    return summary
+
+
+def _check_summary_inputs(recorded: dict, inputs: dict) -> None:
+    for field, now in inputs.items():
+        then = recorded.get(field)
+        if not isinstance(then, dict) or then.get("sha256") != now["sha256"]:
+            named = "the scenario" if field == "scenario" else field
+            raise VerifyFailed(f"summary.json: {named} {now['path']} is not the one the table was made from "
+                               f"(its SHA-256 differs from the one recorded): the table cannot be this "
+                               f"scenario's")
+
+
+def _check_summary(summary: dict, tables: dict, spec: SweepSpec, scenario) -> None:
+    """summary.json's figures are the table's, and its spec the sweep's."""
+    import json
+
+    from planquad.experiments.sweep import SweepResult
+
+    columns = _typed_columns(tables, spec.fields)
+    derived = json.loads(json.dumps(SweepResult(spec.fields, columns).summary()))
+    derived.update({"fields": spec.fields, "seed": spec.seed, "grid": bool(spec.grid), "scenario": scenario.name})
+    for key, want in derived.items():
+        if key not in summary or summary[key] != want:
+            got = summary.get(key, "nothing")
+            raise VerifyFailed(f"summary.json: {key} is {str(got)[:80]}, the table gives {str(want)[:80]}")
+
+
+def _typed_columns(tables: dict, fields: list[str]) -> dict[str, np.ndarray]:
+    """The table's columns as the sweep holds them (the Parquet file's, else the CSV's parsed)."""
+    if "results.parquet" in tables:
+        columns = tables["results.parquet"]
+        return {name: columns[name] for name in ["sample", *fields, *METRICS]}
+    cells = tables["results.csv"]
+    typed = {}
+    for name in ["sample", *fields, *METRICS]:
+        kind = object if name in TEXT else np.int64 if name in ("sample", *COUNTS) else float
+        try:
+            typed[name] = np.array([kind(c) if kind is not object else c for c in cells[name]], dtype=kind)
+        except ValueError:
+            raise VerifyFailed(f"results.csv: column {name} holds a cell that is no number") from None
+    return typed

@@ -70,10 +70,11 @@ def write_csv(result: SweepResult, path: pathlib.Path) -> None:
         writer = csv.writer(f)
         writer.writerow(list(columns))
         for i in range(len(columns["sample"])):
-            writer.writerow([_cell(columns[name][i]) for name in columns])
+            writer.writerow([cell_text(columns[name][i]) for name in columns])
 
 
-def _cell(value) -> str:
+def cell_text(value) -> str:
+    """A CSV cell: floats by repr (they read back bit for bit), integers, text."""
     if isinstance(value, (float, np.floating)):
         return repr(float(value))
     if isinstance(value, (np.integer, int)):

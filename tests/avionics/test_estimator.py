@@ -114,3 +114,30 @@ def test_the_estimate_beats_the_sensors_by_the_factor_theory_predicts(monte_carl
     assert measured[0] < 0.6 * 0.005 and measured[4] < 0.6 * 0.002
     print("position RMS / sensor sigma:", measured[[0, 2]] / 0.005, "theory", predicted[[0, 2]] / 0.005)
     print("theta RMS / sensor sigma:", measured[4] / 0.002, "theory", predicted[4] / 0.002)
+
+
+def test_a_samples_estimate_does_not_depend_on_its_batch():
+    """Regression: the filter's products went through numpy's matmul, which hands a batch of one
+    to BLAS and a batch of six not, so a sweep row with a Kalman filter differed in its last bits
+    from the same sample flown alone (and from a resume's spot check). Now bit for bit."""
+    from planquad.avionics.estimator import EstimatorOptions, ExtendedKalmanFilter
+    from planquad.vehicle.params import Vehicle
+
+    rng = np.random.default_rng(7)
+    S, nominal = 6, Vehicle(mass=1.0, gravity=1.0, inertia=1.0, arm=1.0)
+    x0, std = rng.normal(0, 0.1, (S, 6)), {"position": rng.uniform(0.001, 0.01, (2, S)),
+                                           "rate": rng.uniform(0.001, 0.01, (1, S))}
+    options = EstimatorOptions(process_noise=(0.3, 0.2, 0.1))
+    batch = ExtendedKalmanFilter(options, nominal, 0.001, x0, std)
+    alone = [ExtendedKalmanFilter(options, nominal, 0.001, x0[i:i + 1], {k: v[:, i:i + 1] for k, v in std.items()})
+             for i in range(S)]
+    for step in range(50):
+        u = np.column_stack([rng.uniform(0.5, 1.5, S), rng.normal(0, 0.1, S)])
+        z = {"position": rng.normal(0, 0.01, (2, S)), "rate": rng.normal(0, 0.01, (1, S))}
+        for f, rows in [(batch, slice(None))] + [(a, slice(i, i + 1)) for i, a in enumerate(alone)]:
+            f.predict(u[rows])
+            f.update("position", z["position"][:, rows])
+            if step % 3 == 0:
+                f.update("rate", z["rate"][:, rows])
+    for i, a in enumerate(alone):
+        assert batch.x[i].tobytes() == a.x[0].tobytes() and batch.P[i].tobytes() == a.P[0].tobytes()
