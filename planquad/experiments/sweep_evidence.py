@@ -27,8 +27,8 @@ import numpy as np
 
 from planquad.errors import CheckpointError, OutputError, VerifyFailed
 from planquad.experiments.sweep import (METRICS, SHARD_SIZE, SweepCheckpoint, check_resumable, check_samples,
-                                        fly_rows, group_loop, sample_groups, sample_scenario,
-                                        sweep_fingerprint, sweep_inputs)
+                                        fly_rows, group_loop, sample_groups, sample_scenario, sweep_fingerprint,
+                                        sweep_inputs)
 from planquad.experiments.sweep_outputs import CHECKPOINT, Expected, read_checkpoint
 from planquad.scenario.sweep_spec import SweepSpec
 
@@ -57,6 +57,8 @@ class _Sweep:
     controller: object = None
 
     def __post_init__(self):
+        self.inputs = sweep_inputs(self.scenario)
+        self.fingerprint = sweep_fingerprint(self.scenario, self.spec, self.shard_size, self.controller, self.inputs)
         self.S = len(self.values)
         self.starts = list(range(0, self.S, self.shard_size))
         self._groups: dict[int, tuple[list, list[list[int]]]] = {}
@@ -106,9 +108,7 @@ def load_checkpoint(out_dir, scenario, spec: SweepSpec, *, shard_size: int = SHA
     checkpoint = read_checkpoint(pathlib.Path(out_dir), max_bytes=CHECKPOINT_BYTES + CHECKPOINT_SAMPLE_BYTES * sweep.S,
                                  layout=lambda meta: _layout(sweep, meta))
     path = pathlib.Path(out_dir) / CHECKPOINT
-    inputs = sweep_inputs(scenario)
     try:
-        check_resumable(checkpoint, inputs, sweep_fingerprint(scenario, spec, shard_size, controller, inputs))
         _check_values(sweep, checkpoint)
         said = _spot_check(sweep, checkpoint, spot_rows, nthread,
                            rng if rng is not None else np.random.default_rng(secrets.randbits(64)))
@@ -118,8 +118,12 @@ def load_checkpoint(out_dir, scenario, spec: SweepSpec, *, shard_size: int = SHA
 
 
 def _layout(sweep: _Sweep, meta: dict) -> dict[str, Expected]:
-    """The arrays a checkpoint with this meta must hold, once the meta is checked."""
-    _check_meta(sweep, meta)
+    """The arrays a checkpoint with this meta must hold, once the meta is checked: its form,
+    then that it is this sweep's from these inputs (naming the first input that changed),
+    then its shards."""
+    _check_meta_form(meta)
+    check_resumable(SweepCheckpoint(meta["fingerprint"], {}, {}, meta["inputs"]), sweep.inputs, sweep.fingerprint)
+    _check_meta_shards(sweep, meta)
     expected = {}
     for first in meta["finished"]:
         expected.update(_row_arrays(f"rows.{first}", sweep.count(first)))
@@ -147,11 +151,13 @@ def _row_arrays(prefix: str, n: int) -> dict[str, Expected]:
                                          width=16 if name == "status" else MAX_REASON) for name in METRICS}
 
 
-def _check_meta(sweep: _Sweep, meta: dict) -> None:
-    def need(ok: bool, what: str) -> None:
-        if not ok:
-            raise CheckpointError(f"meta: {what}")
+def _need(ok: bool, what: str) -> None:
+    if not ok:
+        raise CheckpointError(f"meta: {what}")
 
+
+def _check_meta_form(meta: dict) -> None:
+    need = _need
     need(set(meta) == {"fingerprint", "inputs", "finished", "interrupted"},
          "expected the keys fingerprint, inputs, finished, interrupted (a checkpoint of planquad 0.x "
          "before inputs were recorded cannot be resumed: start again with --force)")
@@ -165,6 +171,10 @@ def _check_meta(sweep: _Sweep, meta: dict) -> None:
              and len(entry["path"]) <= 4096 and isinstance(entry["sha256"], str)
              and re.fullmatch("[0-9a-f]{64}", entry["sha256"]) is not None,
              "inputs: expected each a path and a SHA-256")
+
+
+def _check_meta_shards(sweep: _Sweep, meta: dict) -> None:
+    need = _need
     shards = set(sweep.starts)
     finished = meta["finished"]
     need(isinstance(finished, list) and all(type(f) is int and f in shards for f in finished)
@@ -360,9 +370,26 @@ def verify_tables(out_dir, scenario, spec: SweepSpec, *, rows: list[int] | None 
         _check_shape(table, columns, names, S)
         _check_inputs(table, columns, spec.fields, values)
     chosen = list(range(S)) if rows is None else sorted(set(rows))
-    flown_rows = unflown = 0
     bar = tqdm(total=len(chosen), unit="sample", desc="verify", disable=not progress,
                bar_format="{l_bar}{bar}| {n:.0f}/{total} [{elapsed}<{remaining}, {rate_fmt}]")
+    try:
+        flown_rows, unflown = _verify_rows(tables, scenario, spec, values, chosen, nthread, controller, bar)
+    finally:
+        bar.close()
+    said = f"verified: {flown_rows} of {S} rows re-simulated bit for bit ({', '.join(tables)})"
+    if unflown:
+        said += f"; {unflown} rows not flown (status interrupted or lost: resume the sweep to fly them)"
+    if summary is not None:
+        _check_summary(summary, tables, spec, scenario)
+        said += "; summary.json agrees with the table"
+    return said
+
+
+def _verify_rows(tables: dict, scenario, spec: SweepSpec, values: np.ndarray, chosen: list[int], nthread: int,
+                 controller, bar) -> tuple[int, int]:
+    """The chosen rows of every table against re-simulation (those claimed flown) or the row
+    of a sample not flown, in row order: (rows re-simulated, rows not flown)."""
+    flown_rows = unflown = 0
     for at in range(0, len(chosen), SHARD_SIZE):
         chunk = chosen[at:at + SHARD_SIZE]
         claimed_flown = [k for k in chunk if not all(_status(c, k) in ("interrupted", "lost")
@@ -380,14 +407,7 @@ def verify_tables(out_dir, scenario, spec: SweepSpec, *, rows: list[int] | None 
         flown_rows += len(claimed_flown)
         unflown += len(chunk) - len(claimed_flown)
         bar.update(len(chunk))
-    bar.close()
-    said = f"verified: {flown_rows} of {S} rows re-simulated bit for bit ({', '.join(tables)})"
-    if unflown:
-        said += f"; {unflown} rows not flown (status interrupted or lost: resume the sweep to fly them)"
-    if summary is not None:
-        _check_summary(summary, tables, spec, scenario)
-        said += "; summary.json agrees with the table"
-    return said
+    return flown_rows, unflown
 
 
 def _read_tables(out: pathlib.Path, S: int) -> dict[str, dict[str, object]]:
@@ -537,7 +557,8 @@ def _check_summary(summary: dict, tables: dict, spec: SweepSpec, scenario) -> No
 
     columns = _typed_columns(tables, spec.fields)
     derived = json.loads(json.dumps(SweepResult(spec.fields, columns).summary()))
-    derived.update({"fields": spec.fields, "seed": spec.seed, "grid": bool(spec.grid), "scenario": scenario.name})
+    recorded = {"fields": spec.fields, "seed": spec.seed, "grid": bool(spec.grid), "scenario": scenario.name}
+    derived.update({key: value for key, value in recorded.items() if key in summary})    # the CLI's
     for key, want in derived.items():
         if key not in summary or summary[key] != want:
             got = summary.get(key, "nothing")
