@@ -51,6 +51,7 @@ import imageio_ffmpeg  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from planquad.files import written_atomically  # noqa: E402
 from planquad.logs.reader import open_log  # noqa: E402
 from planquad.sim.plant import JOINTS, model_from_xml  # noqa: E402
 
@@ -410,29 +411,27 @@ def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: 
     names = list(labels) if labels else ([pathlib.Path(p).stem for p in paths] if len(paths) > 1 else [""])
     panels = [_Panel(m, st, times, panel_width, height, title) for (m, st), title in zip(loaded, names)]
     frame_width = panel_width * len(panels)
-    partial = out_path.with_name(f".{out_path.name}.{os.getpid()}.partial")
-    # ffmpeg runs as its own process and reads the pipe ahead, so it encodes while the
-    # next frame renders; an encoder thread here measured no faster.
-    writer = imageio_ffmpeg.write_frames(str(partial), (frame_width, height), fps=fps, macro_block_size=2,
-                                         **FORMATS[out_path.suffix.lower()])
-    done = False
-    try:
-        writer.send(None)  # starts ffmpeg
-        for k in tqdm(range(len(times)), unit="frame", desc="render", disable=not progress):
-            frames = [panel.frame(k) for panel in panels]
-            writer.send(frames[0] if len(frames) == 1 else np.ascontiguousarray(np.hstack(frames)))
-        writer.close()
-        _require_playable(partial, out_path)
-        done = True
-    except OSError as error:  # imageio-ffmpeg reports a failed ffmpeg as OSError
-        first = (str(error).splitlines() or [""])[0]  # the rest repeats ffmpeg's command line
-        raise RenderError(f"{out_path}: encoding failed: {first} (ffmpeg's reason is above)") from error
-    finally:
-        for panel in panels:
-            panel.close()
-        if not done:
+    with written_atomically(out_path) as partial:   # a fresh private name: never a planted link
+        # ffmpeg runs as its own process and reads the pipe ahead, so it encodes while the
+        # next frame renders; an encoder thread here measured no faster.
+        writer = imageio_ffmpeg.write_frames(str(partial), (frame_width, height), fps=fps, macro_block_size=2,
+                                             **FORMATS[out_path.suffix.lower()])
+        done = False
+        try:
+            writer.send(None)  # starts ffmpeg
+            for k in tqdm(range(len(times)), unit="frame", desc="render", disable=not progress):
+                frames = [panel.frame(k) for panel in panels]
+                writer.send(frames[0] if len(frames) == 1 else np.ascontiguousarray(np.hstack(frames)))
             writer.close()
-            partial.unlink(missing_ok=True)
-    os.replace(partial, out_path)
+            _require_playable(partial, out_path)
+            done = True
+        except OSError as error:  # imageio-ffmpeg reports a failed ffmpeg as OSError
+            first = (str(error).splitlines() or [""])[0]  # the rest repeats ffmpeg's command line
+            raise RenderError(f"{out_path}: encoding failed: {first} (ffmpeg's reason is above)") from error
+        finally:
+            for panel in panels:
+                panel.close()
+            if not done:
+                writer.close()
     wall = time.perf_counter() - started
     return RenderResult(out_path, len(times), len(times) / fps, wall, len(times) / wall)
