@@ -274,6 +274,7 @@ def _sweep(args: argparse.Namespace) -> int:
         resume, checked = load_checkpoint(args.output, scenario, spec, shard_size=args.shard_size or SHARD_SIZE,
                                           nthread=args.threads)
         print(f"planquad: resume: {args.output / CHECKPOINT}: {checked}", file=sys.stderr)
+    inputs = sweep_inputs(scenario)      # what the table is made from, for the summary
     with stop_on_signals() as stop, open_client(scheduler=args.scheduler, workers=args.workers,
                                                  stop=stop) as client:
         # A signal stops the sweep between blocks; what finished is written all the same.
@@ -282,7 +283,7 @@ def _sweep(args: argparse.Namespace) -> int:
     extra = {"scenario": scenario.name, "fields": spec.fields, "seed": spec.seed,
              "grid": bool(spec.grid), "engine": args.scheduler or (f"LocalCluster({args.workers})"
                                                                 if args.workers else "local"),
-             "sampling": "step", "inputs": sweep_inputs(scenario),
+             "sampling": "step", "inputs": inputs,
              # The law is designed on the nominal model, so its margin is every sample's.
              "lyapunov_margin": lyapunov_margin(scenario, scenario.duration)}
     mark = tuple(_scenario_value(scenario, field) for field, _ in spec.grid) if len(spec.grid) == 2 else None
@@ -316,9 +317,9 @@ def _verify_sweep(args: argparse.Namespace, scenario, spec) -> int:
 
     if not args.verify:
         raise ScenarioError("--verify-rows and --verify-seed go with --verify")
-    if args.resume or args.export_sample is not None or args.logs != "none":
-        raise ScenarioError("--verify checks the sweep DIR holds and writes nothing: use it without --resume, "
-                            "--export-sample and --logs")
+    if args.resume or args.export_sample is not None or args.logs != "none" or args.workers or args.scheduler:
+        raise ScenarioError("--verify checks the sweep DIR holds, here, and writes nothing: use it without "
+                            "--resume, --export-sample, --logs, --workers and --scheduler")
     if args.verify_seed is not None and args.verify_rows is None:
         raise ScenarioError("--verify-seed chooses the rows of --verify-rows N: pass both")
     rows = None

@@ -352,3 +352,22 @@ def test_no_output_is_written_through_a_link_planted_at_a_temporary_name(made, t
     assert not (out / "results.csv").is_symlink() and (out / CHECKPOINT).is_file()
     assert sorted(p.name for p in out.iterdir() if not p.is_symlink()) == \
         ["checkpoint.npz", "results.csv", "results.parquet", "summary.json"]      # no temporary left
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--verify", "--resume"], "use it without --resume"),
+    (["--verify", "--verify-rows", "0"], "--verify-rows 0: expected 1 or more"),
+    (["--verify", "--verify-seed", "3"], "--verify-seed chooses the rows of --verify-rows N"),
+    (["--verify-rows", "2"], "--verify-rows and --verify-seed go with --verify"),
+])
+def test_bad_verify_requests_are_refused_in_one_line(made, capsys, args, message):
+    code, _, err = sweep(capsys, made / "s.yaml", "-o", made / "whole", *args)
+    assert code == 2 and message in one_line(err)
+
+
+def test_verify_without_a_table_or_with_a_table_that_is_none_is_refused(folder, capsys):
+    code, _, err = sweep(capsys, folder / "s.yaml", "-o", folder, "--verify")
+    assert code == 2 and "no results.csv or results.parquet to verify" in one_line(err)
+    (folder / "whole" / "results.parquet").write_bytes(b"PAR1 not really")
+    code, _, err = sweep(capsys, folder / "s.yaml", "-o", folder / "whole", "--verify")
+    assert code == 2 and "results.parquet: not a sweep table" in one_line(err)
