@@ -159,8 +159,8 @@ def _need(ok: bool, what: str) -> None:
 def _check_meta_form(meta: dict) -> None:
     need = _need
     need(set(meta) == {"fingerprint", "inputs", "finished", "interrupted"},
-         "expected the keys fingerprint, inputs, finished, interrupted (a checkpoint of planquad 0.x "
-         "before inputs were recorded cannot be resumed: start again with --force)")
+         "expected the keys fingerprint, inputs, finished, interrupted (a checkpoint written before "
+         "planquad recorded its inputs cannot be resumed: start again with --force)")
     need(isinstance(meta["fingerprint"], str) and re.fullmatch("[0-9a-f]{64}", meta["fingerprint"]) is not None,
          "fingerprint: expected 64 hex digits")
     inputs = meta["inputs"]

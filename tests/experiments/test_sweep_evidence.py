@@ -245,6 +245,34 @@ def test_mutated_checkpoints_load_or_are_refused_never_crash(made, tmp_path_fact
         assert str(error).startswith(str(folder / CHECKPOINT)) and "\n" not in str(error)
 
 
+@settings(max_examples=max(FUZZ_EXAMPLES // 2, 5), deadline=None, suppress_health_check=list(HealthCheck))
+@given(st.data())
+def test_checkpoints_with_changed_values_load_or_are_refused_never_crash(made, tmp_path_factory, data):
+    """Any one value of any array changed (NaN, inf, huge, negative, another string): refused
+    in one CheckpointError, or loaded when the spot checks agree with it."""
+    folder = tmp_path_factory.mktemp("values")
+    arrays = arrays_of(made / "cut" / CHECKPOINT)
+    name = data.draw(st.sampled_from(sorted(k for k in arrays if k != "meta" and arrays[k].size)))
+    array = arrays[name].copy()
+    at = data.draw(st.integers(0, array.size - 1))
+    if array.dtype.kind == "U":
+        value = data.draw(st.sampled_from(["", "ok", "diverged", "interrupted", "x" * 40]))
+    elif array.dtype.kind == "b":
+        value = data.draw(st.booleans())
+    elif array.dtype.kind in "iu":
+        value = data.draw(st.integers(np.iinfo(array.dtype).min, np.iinfo(array.dtype).max))
+    else:
+        value = data.draw(st.floats(allow_nan=True, allow_infinity=True) | st.sampled_from([0.0, -1.0, 1e-6]))
+    array.reshape(-1)[at] = value
+    arrays[name] = array
+    resaved(folder / CHECKPOINT, arrays)
+    scenario = load_resolved(made / "s.yaml")
+    try:
+        load_checkpoint(folder, scenario, scenario.sweep, shard_size=3, spot_rows=3)
+    except CheckpointError as error:
+        assert str(error).startswith(str(folder / CHECKPOINT)) and "\n" not in str(error)
+
+
 # --- sweep --verify
 
 
