@@ -54,7 +54,7 @@ def written_atomically(target: pathlib.Path):
         raise OutputError(f"{target}: cannot write in {target.parent} ({error.strerror})") from None
     partial = private / target.name
     try:
-        os.close(os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600))
+        os.close(os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o666))   # umask's mode
         yield partial
         os.replace(partial, target)
     finally:

@@ -378,6 +378,9 @@ def test_no_output_is_written_through_a_link_planted_at_a_temporary_name(made, t
     assert all(link.is_symlink() and link.resolve() == victim for link in planted)
     assert (out / "results.csv").read_bytes() == (made / "whole" / "results.csv").read_bytes()
     assert not (out / "results.csv").is_symlink() and (out / CHECKPOINT).is_file()
+    umask = os.umask(0o22)
+    os.umask(umask)
+    assert (out / "results.csv").stat().st_mode & 0o777 == 0o666 & ~umask      # the usual mode, not 0600
     assert sorted(p.name for p in out.iterdir() if not p.is_symlink()) == \
         ["checkpoint.npz", "results.csv", "results.parquet", "summary.json"]      # no temporary left
 
@@ -399,3 +402,11 @@ def test_verify_without_a_table_or_with_a_table_that_is_none_is_refused(folder, 
     (folder / "whole" / "results.parquet").write_bytes(b"PAR1 not really")
     code, _, err = sweep(capsys, folder / "s.yaml", "-o", folder / "whole", "--verify")
     assert code == 2 and "results.parquet: not a sweep table" in one_line(err)
+
+
+def test_an_exported_sample_is_never_written_through_a_link(made, tmp_path, capsys):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious\n")
+    (tmp_path / "sample-2.yaml").symlink_to(victim)          # dangling or not: never followed
+    code, _, err = sweep(capsys, made / "s.yaml", "-o", tmp_path, "--export-sample", 2, "--force")
+    assert code == 2 and "is a symbolic link" in one_line(err) and victim.read_text() == "precious\n"
