@@ -106,6 +106,13 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--resume", action="store_true",
                        help="go on from the checkpoint an interrupted sweep left in DIR, to the table an "
                             "uninterrupted one gives")
+    sweep.add_argument("--verify", action="store_true",
+                       help="re-simulate the rows of the sweep in DIR and check results.csv/.parquet bit for "
+                            "bit (and summary.json against them); writes nothing")
+    sweep.add_argument("--verify-rows", type=int, metavar="N",
+                       help="with --verify: only N rows chosen at random (the seed is printed)")
+    sweep.add_argument("--verify-seed", type=int, metavar="S",
+                       help="with --verify-rows: the seed that chooses the rows (default: a fresh one)")
     sweep.add_argument("--export-sample", type=int, metavar="K",
                        help="write sample K's scenario to DIR/sample-K.yaml (planquad run reproduces "
                             "its row) and stop")
@@ -260,9 +267,11 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.experiments.cluster import open_client
     from planquad.experiments.run import check, lyapunov_margin
     from planquad.experiments.signals import stop_on_signals
-    from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_yaml
-    from planquad.experiments.sweep_outputs import (CHECKPOINT, check_outputs, read_checkpoint, write_checkpoint,
-                                                     write_sample_logs, write_tables)
+    from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_yaml, sweep_inputs
+    from planquad.experiments.sweep_evidence import load_checkpoint
+    from planquad.files import written_atomically
+    from planquad.experiments.sweep_outputs import (CHECKPOINT, check_outputs, write_checkpoint, write_sample_logs,
+                                                     write_tables)
     from planquad.scenario.loader import load_resolved
     from planquad.scenario.sweep_spec import SweepSpec
     from planquad.viz.sweep_figures import write_figures
@@ -278,23 +287,32 @@ def _sweep(args: argparse.Namespace) -> int:
     spec = SweepSpec(**{**dataclasses.asdict(scenario.sweep), **overrides})
     if args.shard_size is not None and args.shard_size < 1:
         raise ScenarioError(f"--shard-size {args.shard_size}: expected 1 or more")
+    if args.verify or args.verify_rows is not None or args.verify_seed is not None:
+        return _verify_sweep(args, scenario, spec)
     if args.export_sample is not None:
         values = spec.draw()
         if not 0 <= args.export_sample < len(values):
             raise ScenarioError(f"--export-sample {args.export_sample}: the sweep has samples "
                                 f"0..{len(values) - 1}")
         path = args.output / f"sample-{args.export_sample}.yaml"
-        if path.exists() and not args.force:
+        if (path.exists() or path.is_symlink()) and not args.force:
             raise OutputError(f"{path}: exists; pass --force to overwrite it")
         args.output.mkdir(parents=True, exist_ok=True)
-        path.write_text(sample_yaml(scenario, spec.fields, values[args.export_sample], args.export_sample))
+        text = sample_yaml(scenario, spec.fields, values[args.export_sample], args.export_sample)
+        with written_atomically(path) as partial:      # never through a link planted there
+            partial.write_text(text)
         print(f"{path}\nrun it alone: planquad run {path}")
         return 0
     report = check(scenario)
     if not report.flyable:
         raise InfeasibleReference(report.violation.message() + " (planquad check shows the margins)")
-    resume = read_checkpoint(args.output) if args.resume else None
     targets = check_outputs(args.output, spec, force=args.force or args.resume)
+    resume = None
+    if args.resume:      # evidence: checked, and a few of its rows re-simulated, before going on
+        resume, checked = load_checkpoint(args.output, scenario, spec, shard_size=args.shard_size or SHARD_SIZE,
+                                          nthread=args.threads)
+        print(f"planquad: resume: {args.output / CHECKPOINT}: {checked}", file=sys.stderr)
+    inputs = sweep_inputs(scenario)      # what the table is made from, for the summary
     with stop_on_signals() as stop, open_client(scheduler=args.scheduler, workers=args.workers,
                                                  stop=stop) as client:
         # A signal stops the sweep between blocks; what finished is written all the same.
@@ -303,7 +321,7 @@ def _sweep(args: argparse.Namespace) -> int:
     extra = {"scenario": scenario.name, "fields": spec.fields, "seed": spec.seed,
              "grid": bool(spec.grid), "engine": args.scheduler or (f"LocalCluster({args.workers})"
                                                                 if args.workers else "local"),
-             "sampling": "step",
+             "sampling": "step", "inputs": inputs,
              # The law is designed on the nominal model, so its margin is every sample's.
              "lyapunov_margin": lyapunov_margin(scenario, scenario.duration)}
     mark = tuple(_scenario_value(scenario, field) for field, _ in spec.grid) if len(spec.grid) == 2 else None
@@ -325,6 +343,33 @@ def _sweep(args: argparse.Namespace) -> int:
     if result.lost:
         raise SweepFailed(f"{len(result.lost)} shard(s) lost, their rows have status 'lost': "
                           + "; ".join(result.lost))
+    return 0
+
+
+def _verify_sweep(args: argparse.Namespace, scenario, spec) -> int:
+    """sweep --verify: DIR's tables re-simulated, all rows or a seeded random few."""
+    import secrets
+
+    from planquad.errors import ScenarioError
+    from planquad.experiments.sweep_evidence import choose_rows, verify_tables
+
+    if not args.verify:
+        raise ScenarioError("--verify-rows and --verify-seed go with --verify")
+    if args.resume or args.export_sample is not None or args.logs != "none" or args.workers or args.scheduler:
+        raise ScenarioError("--verify checks the sweep DIR holds, here, and writes nothing: use it without "
+                            "--resume, --export-sample, --logs, --workers and --scheduler")
+    if args.verify_seed is not None and args.verify_rows is None:
+        raise ScenarioError("--verify-seed chooses the rows of --verify-rows N: pass both")
+    rows = None
+    if args.verify_rows is not None:
+        if args.verify_rows < 1:
+            raise ScenarioError(f"--verify-rows {args.verify_rows}: expected 1 or more")
+        seed = args.verify_seed if args.verify_seed is not None else secrets.randbelow(2**31)
+        total = len(spec.draw())
+        rows = choose_rows(total, args.verify_rows, seed)
+        shown = ", ".join(map(str, rows[:20])) + (", ..." if len(rows) > 20 else "")
+        print(f"rows chosen at random with --verify-seed {seed}: {len(rows)} of {total}: {shown}", flush=True)
+    print(verify_tables(args.output, scenario, spec, rows=rows, nthread=args.threads, progress=True))
     return 0
 
 
