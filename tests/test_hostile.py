@@ -7,6 +7,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from log_records import rebuilt, records, with_summary
 from planquad.cli import main
 
 FUZZ_EXAMPLES = int(os.environ.get("PLANQUAD_FUZZ_EXAMPLES", "40"))
@@ -205,63 +206,42 @@ def test_model_files_are_confined_to_mjcf_and_checked_by_mujoco(tmp_path, capsys
 
 
 # Log-structure mutations: the records themselves changed and the file rebuilt as valid MCAP
-# (a crafted log, not a damaged one). Only re-chunking or re-compressing keeps the log what it
-# was; any other change must be refused (2) or fail verify (1), never be certified (0).
-def _records(data: bytes):
-    import io
-
-    from mcap.reader import make_reader
-
-    reader = make_reader(io.BytesIO(data))
-    summary = reader.get_summary()
-    channels = [(c.topic, c.message_encoding, summary.schemas[c.schema_id]) for c in
-                sorted(summary.channels.values(), key=lambda c: c.id)]
-    messages = [[c.topic, m.log_time, m.publish_time, m.data]
-                for _, c, m in reader.iter_messages(log_time_order=False)]
-    attachments = [[a.name, a.media_type, a.data] for a in reader.iter_attachments()]
-    metadata = [[m.name, dict(m.metadata)] for m in reader.iter_metadata()]
-    return channels, messages, attachments, metadata
-
-
-def _rebuilt(records, *, chunk_size: int = 512 * 1024, compression: str = "zstd") -> bytes:
-    import io
-
-    from mcap.writer import CompressionType, Writer
-
-    channels, messages, attachments, metadata = records
-    out = io.BytesIO()
-    writer = Writer(out, chunk_size=chunk_size, compression=CompressionType[compression.upper()])
-    writer.start()
-    for name, media_type, data in attachments:
-        writer.add_attachment(0, 0, name, media_type, data)
-    for name, entries in metadata:
-        writer.add_metadata(name, entries)
-    ids = {}
-    for topic, encoding, schema in channels:
-        schema_id = writer.register_schema(schema.name, schema.encoding, schema.data)
-        ids.setdefault(topic, writer.register_channel(topic, encoding, schema_id))
-    for topic, log_time, publish_time, data in messages:
-        channel = ids.get(topic) or ids.setdefault(topic, writer.register_channel(topic, "json", 0))
-        writer.add_message(channel, log_time, data, publish_time)
-    writer.finish()
-    return out.getvalue()
-
-
+# (a crafted log, not a damaged one), or its bytes and summary section rearranged. Only re-chunking
+# or re-compressing keeps the log what it was; any other change must be refused (2) or fail
+# verify (1), never be certified (0).
 TOPICS = ["/planquad/step", "/tf", "/scene", "/planquad/summary"]
 NAMES = st.sampled_from(["scenario.yaml", "model.xml", "model.mjb", "files/x.csv", "../../etc/passwd",
                          "/etc/passwd", "", "\x1b[2J", "files/../../x"])
 PAYLOAD = st.binary(max_size=64) | st.sampled_from([b"{}", b"[]", b"null", b'{"t": 1e308}'])
-MUTATION = st.one_of(
+RECORD_MUTATION = st.one_of(
     st.tuples(st.just("attachment"), st.integers(0, 9), st.sampled_from(["drop", "rename", "replace",
-                                                                          "duplicate"]), NAMES, PAYLOAD),
+                                                                          "duplicate", "add"]), NAMES, PAYLOAD),
+    st.tuples(st.just("attachment_field"), st.integers(0, 9), st.sampled_from(["log_time", "create_time",
+                                                                                "media_type"]),
+              st.integers(1, 2**63 - 1), st.sampled_from(["text/plain", "", "application/json"])),
     st.tuples(st.just("metadata"), st.sampled_from(["scenario", "model.mass", "model.arm", "planquad",
-                                                    "extra"]), st.text(max_size=12)),
+                                                    "extra"]), st.text(max_size=12) | st.sampled_from(["0.1.0",
+                                                                                                       "0.2.0"])),
     st.tuples(st.just("channel"), st.integers(0, 3), st.sampled_from(TOPICS + ["/evil", ""])),
+    st.tuples(st.just("channel_metadata"), st.integers(0, 3), st.text(max_size=6), st.text(max_size=6)),
+    st.tuples(st.just("header"), st.sampled_from([0, 1]), st.sampled_from(["", "ros1", "planquad 0.1.0",
+                                                                           "python mcap 1.6.0", "planquad"])),
     st.tuples(st.just("message"), st.sampled_from(TOPICS), st.floats(0, 1),
-              st.sampled_from(["drop", "duplicate", "replace", "later", "extra"]), PAYLOAD),
+              st.sampled_from(["drop", "duplicate", "replace", "later", "extra", "sequence"]), PAYLOAD),
     st.tuples(st.just("summary"), st.sampled_from(["outcome", "reason", "max_position_error", "steps",
-                                                   "law", "new"]),
+                                                   "law", "controller", "warnings", "new"]),
               st.one_of(st.none(), st.integers(-2**63, 2**63 - 1), st.floats(), st.text(max_size=8))),
+)
+# A downgrade dressed as well as a forger can (metadata, header, summary in the old shape), with a
+# forgery on top: a log of an older release is held to what it wrote, never to less.
+DOWNGRADE = st.tuples(st.just("downgrade"), st.sampled_from(["0.1.0", "0.2.0"]), RECORD_MUTATION)
+# The file itself: bytes or a second MCAP after the footer, the summary section not the data's.
+FILE_MUTATION = st.one_of(
+    st.tuples(st.just("append"), st.sampled_from(["zeros", "magic", "itself", "forged"]), RECORD_MUTATION),
+    st.tuples(st.just("summary_section"), st.sampled_from(["drop chunk index", "repeat chunk index",
+                                                           "rename channel", "count", "drop attachment index",
+                                                           "repeat attachment index", "drop metadata index",
+                                                           "reverse chunk indexes"])),
 )
 
 
@@ -270,7 +250,8 @@ def _mutate(records, mutation):
 
     import orjson
 
-    channels, messages, attachments, metadata = copy.deepcopy(records)
+    log = copy.deepcopy(records)
+    channels, messages, attachments, metadata = log.channels, log.messages, log.attachments, log.metadata
     kind = mutation[0]
     if kind == "attachment":
         _, i, action, name, payload = mutation
@@ -281,17 +262,29 @@ def _mutate(records, mutation):
             attachments[i][0] = name
         elif action == "replace":
             attachments[i][2] = payload
+        elif action == "duplicate":
+            attachments.append(list(attachments[i]))
         else:
-            attachments.append([name, "application/octet-stream", payload])
+            attachments.append([name, "application/octet-stream", payload, 0, 0])
+    elif kind == "attachment_field":
+        _, i, field, time, media_type = mutation
+        at = {"media_type": 1, "log_time": 3, "create_time": 4}[field]
+        attachments[i % len(attachments)][at] = media_type if field == "media_type" else time
     elif kind == "metadata":
         _, key, value = mutation
         metadata[0][1][key] = value
     elif kind == "channel":
         _, i, topic = mutation
         old = channels[i][0]
-        channels[i] = (topic, *channels[i][1:])
+        channels[i] = [topic, *channels[i][1:]]
         for message in messages:
             message[0] = topic if message[0] == old else message[0]
+    elif kind == "channel_metadata":
+        _, i, key, value = mutation
+        channels[i][3] = {**channels[i][3], key: value}
+    elif kind == "header":
+        _, field, value = mutation
+        log.header[field] = value
     elif kind == "message":
         _, topic, where, action, payload = mutation
         on_topic = [k for k, m in enumerate(messages) if m[0] == topic]
@@ -304,20 +297,76 @@ def _mutate(records, mutation):
             messages[k][3] = payload
         elif action == "later":
             messages[k][1] += 1
+        elif action == "sequence":
+            messages[k][4] = 1 + len(payload)
         else:
-            messages.append(["/evil", messages[k][1], messages[k][2], payload])
-    else:
+            messages.append(["/evil", messages[k][1], messages[k][2], payload, 0])
+    elif kind == "summary":
         _, key, value = mutation
         k = next(k for k, m in enumerate(messages) if m[0] == "/planquad/summary")
         summary = orjson.loads(messages[k][3])
         summary[key] = value
         messages[k][3] = orjson.dumps(summary)
-    return channels, messages, attachments, metadata
+    else:
+        _, version, then = mutation
+        log = _mutate(_dressed(log, version), then)
+    return log
+
+
+def _dressed(log, version):
+    """The log as planquad `version` would have written it: its metadata, header and summary."""
+    import orjson
+
+    from planquad.experiments.replay import summary_as_written_by
+
+    log.metadata[0][1]["planquad"] = version
+    log.header[1] = f"planquad {version}"
+    for message in log.messages:
+        if message[0] == "/planquad/summary":
+            message[3] = orjson.dumps(summary_as_written_by(orjson.loads(message[3]), version))
+    return log
+
+
+def _damaged_file(data: bytes, good_records, mutation) -> bytes:
+    """A file mutation of the genuine file `data`."""
+    if mutation[0] == "append":
+        _, what, forgery = mutation
+        return data + {"zeros": lambda: bytes(64), "magic": lambda: data[:8], "itself": lambda: data,
+                       "forged": lambda: rebuilt(_mutate(good_records, forgery), after=data)[len(data):]}[what]()
+    from mcap.records import AttachmentIndex, Channel, ChunkIndex, MetadataIndex, Statistics
+
+    action = mutation[1]
+
+    def edit(found):
+        of = {kind: [r for r in found if isinstance(r, kind)] for kind in (ChunkIndex, AttachmentIndex,
+                                                                           MetadataIndex)}
+        if action == "drop chunk index":
+            found.remove(of[ChunkIndex][-1])
+        elif action == "repeat chunk index":
+            found.insert(found.index(of[ChunkIndex][0]), of[ChunkIndex][0])
+        elif action == "reverse chunk indexes":
+            at = found.index(of[ChunkIndex][0])
+            found[at:at + len(of[ChunkIndex])] = of[ChunkIndex][::-1]
+        elif action == "rename channel":
+            at = next(i for i, r in enumerate(found) if isinstance(r, Channel))
+            found[at] = Channel(**{**vars(found[at]), "topic": "/planquad/summary"})
+        elif action == "count":
+            at = next(i for i, r in enumerate(found) if isinstance(r, Statistics))
+            found[at] = Statistics(**{**vars(found[at]), "message_count": found[at].message_count + 1})
+        elif action == "drop attachment index":
+            found.remove(of[AttachmentIndex][0])
+        elif action == "repeat attachment index":
+            found.insert(found.index(of[AttachmentIndex][0]), of[AttachmentIndex][0])
+        else:
+            found.remove(of[MetadataIndex][0])
+        return found
+
+    return with_summary(data, edit)
 
 
 @pytest.fixture(scope="module")
 def good_records(good_log):
-    return _records(good_log)
+    return records(good_log)
 
 
 @settings(max_examples=FUZZ_EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
@@ -325,17 +374,24 @@ def good_records(good_log):
 def test_a_rechunked_log_is_the_same_log_and_verifies(chunk_size, compression, good_records,
                                                       tmp_path_factory, capsys):
     path = tmp_path_factory.mktemp("rechunked") / "s.mcap"
-    path.write_bytes(_rebuilt(good_records, chunk_size=chunk_size, compression=compression))
+    path.write_bytes(rebuilt(good_records, chunk_size=chunk_size, compression=compression))
     assert main(["replay", str(path), "--verify"]) == 0, capsys.readouterr().err
 
 
 @settings(max_examples=FUZZ_EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
-@given(mutation=MUTATION, chunk_size=st.sampled_from([300, 1 << 20]))
+@given(mutation=st.one_of(RECORD_MUTATION, DOWNGRADE, FILE_MUTATION), chunk_size=st.sampled_from([300, 1 << 20]))
 def test_a_log_with_changed_records_is_never_certified(mutation, chunk_size, good_records,
                                                        tmp_path_factory, capsys):
-    changed = _mutate(good_records, mutation)
-    data = _rebuilt(changed, chunk_size=chunk_size)
-    if data == _rebuilt(good_records, chunk_size=chunk_size):
+    import copy
+
+    original = rebuilt(good_records, chunk_size=chunk_size)
+    if mutation[0] in ("append", "summary_section"):
+        data = _damaged_file(original, good_records, mutation)
+    else:
+        data = rebuilt(_mutate(good_records, mutation), chunk_size=chunk_size)
+    if mutation[0] == "downgrade":      # what the forgery changed is measured from the dressed log
+        original = rebuilt(_dressed(copy.deepcopy(good_records), mutation[1]), chunk_size=chunk_size)
+    if data == original:
         return                          # the mutation changed nothing (a value set to itself)
     path = tmp_path_factory.mktemp("forged") / "s.mcap"
     path.write_bytes(data)

@@ -2,8 +2,9 @@
 
 `verify` rebuilds the run from the log alone: the model exactly as simulated (the
 MJB attachment), the scenario as given, and the nominal model as resolved (the
-metadata), then checks every logged step against the re-simulation. A log that an
-older planquad wrote and that does not reproduce says so, naming both versions.
+metadata), then checks every logged step against the re-simulation and every other
+record against the log the re-simulation writes. A log an older release wrote is held to
+what that release wrote; one that does not reproduce says so, naming both versions.
 """
 
 from __future__ import annotations
@@ -146,20 +147,16 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None) -
 
     difference = first_difference(log.steps, replayed)
     if tolerance is not None and (difference is not None or not same_model):
-        # The summary's numbers and outcome; its descriptions (controller, law) as this version
-        # writes them only for this version's logs.
-        older = written_by(log) != __version__
-        skip = UNPROVABLE + (("controller", "law") if older else ())
-        gaps = (summary_deviations(log.summary, derive(), skip, logged_fields_only=older)
-                if log.summary is not None else None)
+        # The summary's numbers and outcome, in the shape the log's release wrote it.
+        gaps = (summary_deviations(log.summary, summary_as_written_by(derive(), written_by(log)), UNPROVABLE,
+                                   logged_fields_only=False) if log.summary is not None else None)
         return within(path, tolerance, found, log.steps, replayed, gaps)
     if difference is not None and found:
         raise not_provable(path, found, logged_environment, f"its steps differ from the re-simulation here "
                            f"from {difference}")
     if difference is None and log.summary is not None:
-        difference = _summary_difference(log.summary, derive(), same_version=written_by(log) == __version__)
-    whole = difference is None and written_by(log) == __version__
-    if whole:
+        difference = _summary_difference(log.summary, summary_as_written_by(derive(), written_by(log)))
+    if difference is None:
         difference = _records_difference(path, log, scenario, plant, law, replayed, text, carried)
     if difference is not None:
         writer = written_by(log)
@@ -169,8 +166,9 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None) -
         raise VerifyFailed(f"{path}: not reproduced: {difference}{older}{_source_changed(summary, law)}")
     proved = "its summary re-derived, " if log.summary is not None else "no summary (cut short), "
     rest = ("every other record equal to " + ("the log this run writes" if log.summary is not None else
-                                              "the start of the log this run writes") if whole else
-            f"its other records not re-derived (written by planquad {written_by(log)})")
+                                              "the start of the log this run writes"))
+    if written_by(log) != __version__:
+        rest += f" as planquad {written_by(log)} wrote it"
     elsewhere = f" (though {described(found)}: the bits agree)" if found else ""
     return (f"{path}: verified: all {len(log.steps)} logged steps reproduced bit for bit, {proved}"
             f"its model rebuilt from its scenario, {rest}{elsewhere}")
@@ -179,16 +177,29 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None) -
 def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, replayed: StepBlock,
                         text: str, carried: set[str]) -> str | None:
     """Write the log a run of `scenario` gives (the replayed steps, the log's own summary once it
-    is proved, its scenario text and carried files, its recorded library versions) and compare
-    the two record by record: every channel, message, attachment and metadata entry the given
-    log holds must be one planquad writes there. A log cut short (no summary) must hold, on each
-    topic, the first messages the run writes there. The first difference, else None."""
+    is proved, its scenario text and carried files, its recorded library versions and writer) and
+    compare the two record by record: the header, every channel (its encoding, schema and
+    metadata), message (sequence, times, data), attachment (media type, times, data) and metadata
+    entry the given log holds must be one planquad writes there. The given log is read both from
+    its start and through its summary, as the indexed readers read it: a log whose two reads
+    differ is refused (LogError). A log cut short (no summary) must hold, on each topic, the first
+    messages the run writes there. The first difference, else None."""
     from planquad.experiments.run import log_writer
-    from planquad.logs.reader import log_digest
+    from planquad.logs.reader import is_finished, log_digest
+    from planquad.logs.writer import library
 
     meta = run_metadata(log)
     environment = {key: value for key, value in meta.items() if key in ENVIRONMENT_KEYS}
+    environment["planquad"] = written_by(log)     # a release in RELEASES: the one whose log this is
     files = {name: log.attachments[name] for name in carried}
+    given = log_digest(path)
+    if is_finished(path):
+        indexed = log_digest(path, indexed=True)
+        for kind in given:
+            if indexed[kind] != given[kind]:
+                raise LogError(f"{path}: its {kind} read through its summary (as mcap's make_reader, Foxglove "
+                               f"and the mcap CLI read it) differ from those read from its start; the file is "
+                               f"not one log")
     with tempfile.TemporaryDirectory() as folder:
         expected_path = pathlib.Path(folder, "expected.mcap")
         with log_writer(expected_path, scenario, plant, law, text=text, files=files,
@@ -197,18 +208,28 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
                 writer.write_block(replayed.slice(i, i + 16384))
             if log.summary is not None:
                 writer.write_summary(log.summary)
-        given = log_digest(path)
         cut = log.summary is None
         expected = log_digest(expected_path, prefix={t: n for t, (n, _) in given["messages"].items()} if cut
                               else None)
+    profile, _ = expected["header"]
+    if given["header"] != (profile, library(written_by(log))):
+        return (f"its MCAP header (profile {_printable(given['header'][0])}, library "
+                f"{_printable(given['header'][1])}) is not the one planquad {written_by(log)} writes "
+                f"({_printable(profile)}, {_printable(library(written_by(log)))})")
+    named = {"attachments": ({a[0]: a[1:] for a in given["attachments"]},
+                             {a[0]: a[1:] for a in expected["attachments"]}),
+             "metadata": (given["metadata"], expected["metadata"]), "channels": (given["channels"], expected["channels"])}
     for kind, what in (("attachments", "attachment"), ("metadata", "metadata record"), ("channels", "channel")):
-        for name in sorted(set(given[kind]) | set(expected[kind])):
-            if name not in expected[kind]:
+        held, wanted = named[kind]
+        for name in sorted(set(held) | set(wanted)):
+            if name not in wanted:
                 return f"it holds a {what} planquad does not write: {_printable(name)}"
-            if name not in given[kind]:
+            if name not in held:
                 return f"its {what} {_printable(name)} is missing"
-            if given[kind][name] != expected[kind][name]:
+            if held[name] != wanted[name]:
                 return f"its {what} {_printable(name)} differs from the one this run writes"
+    if given["attachments"] != expected["attachments"]:
+        return "its attachments are not in the order this run writes them"
     for topic in sorted(set(given["messages"]) | set(expected["messages"])):
         (n, digest), (m, wanted) = given["messages"].get(topic, (0, "")), expected["messages"].get(topic, (0, ""))
         more = n > m if cut else n != m
@@ -278,13 +299,39 @@ def _printable(text: str, limit: int = 80, *, quote: bool = True) -> str:
     return repr(shown) if quote else shown
 
 
-def _summary_difference(logged: dict, derived: dict, *, same_version: bool) -> str | None:
+def summary_as_written_by(derived: dict, version: str) -> dict:
+    """The summary `derived` (as this planquad writes it) in the shape planquad `version` wrote
+    it, read off the last commit of each release and pinned by logs each wrote (tests/data):
+    0.3.0 added `warnings`; before 0.3.0 the adaptation had no `dg_fraction`; 0.1.0 had no
+    controller `type`, `factory`, `params`, `rate` or `delay` and named its step-sampled law
+    "sampled". A field this run has that the old release could not have written (a python
+    controller, a flight computer's rate or delay in a 0.1.0 log) is kept, so the log fails to
+    match it: a version claim never lowers the bar."""
+    if version == __version__:
+        return derived
+    shaped = {key: value for key, value in derived.items() if key != "warnings"}
+    controller = dict(shaped.get("controller") or {})
+    if isinstance(controller.get("adaptation"), dict):
+        controller["adaptation"] = {key: value for key, value in controller["adaptation"].items()
+                                    if key in ("rates", "rho_bounds")}
+    if version == "0.1.0":
+        for key, absent in (("type", "tracking"), ("factory", None), ("params", {}), ("rate", None),
+                            ("delay", 0.0)):
+            if controller.get(key, absent) == absent:
+                controller.pop(key, None)
+        if controller.get("sampling") == "step" and shaped.get("law") in ("native", "python"):
+            shaped["law"] = "sampled"
+    if "controller" in shaped:
+        shaped["controller"] = controller
+    return shaped
+
+
+def _summary_difference(logged: dict, derived: dict) -> str | None:
     """'summary.<field>: logged ..., re-derived ...' for the first field that differs, else None.
-    A log of an older planquad is held to its fields only (the controller's description and
-    the law's name were written differently)."""
-    skip = set(UNPROVABLE) | (set() if same_version else {"controller", "law"})
+    Every field is compared but the wall time and real-time factor (UNPROVABLE); `derived` is in
+    the shape the log's release wrote (summary_as_written_by)."""
     for key in sorted(set(logged) | set(derived)):
-        if key in skip or (not same_version and key not in logged):
+        if key in UNPROVABLE:
             continue
         found = _first_unequal(logged.get(key, _ABSENT), derived.get(key, _ABSENT), f"summary.{key}")
         if found:

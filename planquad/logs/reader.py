@@ -13,11 +13,11 @@ import pathlib
 
 import numpy as np
 import orjson
-from mcap.records import Attachment, Channel, Message, Metadata
-from mcap.stream_reader import StreamReader
+from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 
 from planquad.errors import LogError
-from planquad.logs.format import MAGIC, METADATA_NAME, SIGNALS_TOPIC, STEP_TOPIC, SUMMARY_TOPIC
+from planquad.logs.format import METADATA_NAME, SIGNALS_TOPIC, STEP_TOPIC, SUMMARY_TOPIC
+from planquad.logs.layout import finished, walk
 from planquad.sim.records import STEP_FIELDS, StepBlock
 
 
@@ -72,50 +72,21 @@ class _Rows:
         return out[:n]
 
 
-def _records(f, complete: bool, path):
-    """The file's records in order, chunks broken up (the whole chunk, or nothing if it is
-    broken), every size checked against the caps first. In a file without its end magic (a
-    killed run), reading stops at the first record the cut broke."""
-    from mcap.records import Chunk
-    from mcap.stream_reader import breakup_chunk
-
-    try:
-        for record in StreamReader(f, emit_chunks=True, record_size_limit=MAX_RECORD_BYTES).records:
-            if isinstance(record, Chunk):
-                if record.compression not in ("", "zstd"):
-                    raise ValueError(f"chunk compression {record.compression!r} (planquad writes zstd)")
-                if record.uncompressed_size > MAX_CHUNK_BYTES:
-                    raise ValueError(f"a chunk of {record.uncompressed_size} bytes decompressed, expected at "
-                                     f"most {MAX_CHUNK_BYTES}")
-                yield from breakup_chunk(record)
-            else:
-                yield record
-    except ValueError:
-        raise
-    except Exception:  # any decoder can fail on a cut record; only then is it expected
-        if complete:
-            raise
-
-
 def read_log(path) -> RunLog:
     """Reads a log written by `RunLogWriter`, also one cut short by a killed run.
 
-    JSON-decodes /planquad/step and /planquad/summary; ignores /tf and /scene. Bounded: at
-    most MAX_LOG_STEPS steps (env PLANQUAD_MAX_LOG_STEPS raises it), chunks and messages
-    capped (ValueError beyond).
+    JSON-decodes /planquad/step and /planquad/summary; ignores /tf and /scene. A finished file
+    must be exactly one MCAP whose summary describes its data section, so that this reader and
+    the indexed ones (mcap's make_reader, Foxglove) read the same records (planquad.logs.layout;
+    LayoutError, a ValueError, otherwise). Bounded: at most MAX_LOG_STEPS steps (env
+    PLANQUAD_MAX_LOG_STEPS raises it), chunks and messages capped (ValueError beyond).
     """
     with open(os.fspath(path), "rb") as f:
-        size = os.fstat(f.fileno()).st_size
-        if f.read(len(MAGIC)) != MAGIC:
-            raise ValueError(f"{path}: not an MCAP file (its first bytes are not the MCAP magic)")
-        f.seek(-len(MAGIC), os.SEEK_END)
-        complete = size > 2 * len(MAGIC) and f.read() == MAGIC
-        f.seek(0)
         channels: dict[int, str] = {}
         rows = _Rows(_ROW)
         summary, attachments, metadata = None, {}, {}
         signal_names, signal_rows = None, None
-        for record in _records(f, complete, path):
+        for record in walk(f, max_record=MAX_RECORD_BYTES, max_chunk=MAX_CHUNK_BYTES):
             if isinstance(record, Channel):
                 channels[record.id] = record.topic
             elif isinstance(record, Message):
@@ -154,49 +125,95 @@ def read_log(path) -> RunLog:
                   signal_names=signal_names or ())
 
 
-def log_digest(path, prefix: dict[str, int] | None = None) -> dict[str, dict]:
-    """Everything a log holds, as digests (bounded like read_log): "channels" {topic: sorted
-    (message encoding, schema name, schema encoding, schema SHA-256) declared for it},
-    "messages" {topic: (count, SHA-256 over each message's log time, publish time and data)},
-    "attachments" {name: (media type, SHA-256)}, "metadata" {name: entries}. Two logs with
-    equal digests hold the same records, however they are chunked or compressed. With
-    `prefix` {topic: n}, a topic's hash covers only its first n messages (its count stays whole):
-    the digest a log cut short after n messages would have."""
-    import hashlib
+class _Digest:
+    """Digests of records fed one by one, in reading order (see `log_digest`)."""
 
-    from mcap.records import Schema
+    def __init__(self, prefix: dict[str, int] | None):
+        import hashlib
 
-    schemas, channels, topics, declared = {}, {}, {}, {}
-    digest = {"channels": declared, "messages": {}, "attachments": {}, "metadata": {}}
-    hashes = {}
+        self.sha256, self.prefix = hashlib.sha256, prefix
+        self.header, self.schemas, self.topics = None, {}, {}
+        self.declared: dict[str, list] = {}
+        self.counts: dict[str, int] = {}
+        self.hashes: dict[str, object] = {}
+        self.attachments: list[tuple] = []
+        self.metadata: dict[str, dict[str, str]] = {}
+
+    def add(self, record) -> None:
+        if isinstance(record, Header):
+            self.header = (record.profile, record.library)
+        elif isinstance(record, Schema):
+            self.schemas[record.id] = (record.id, record.name, record.encoding,
+                                       self.sha256(record.data).hexdigest())
+        elif isinstance(record, Channel):
+            self.topics[record.id] = record.topic
+            schema = self.schemas.get(record.schema_id, (record.schema_id, "", "", ""))
+            self.declared.setdefault(record.topic, []).append(
+                (record.id, record.message_encoding, tuple(sorted(record.metadata.items())), *schema))
+        elif isinstance(record, Message):
+            topic = self.topics.get(record.channel_id, f"<undeclared channel {record.channel_id}>")
+            if topic not in self.hashes:
+                self.hashes[topic], self.counts[topic] = self.sha256(), 0
+            self.counts[topic] += 1
+            if self.prefix is not None and self.counts[topic] > self.prefix.get(topic, 0):
+                return
+            self.hashes[topic].update(b"%d %d %d %d %d:" % (record.channel_id, record.sequence, record.log_time,
+                                                           record.publish_time, len(record.data)))
+            self.hashes[topic].update(record.data)
+        elif isinstance(record, Attachment):
+            self.attachments.append((record.name, record.media_type, record.log_time, record.create_time,
+                                     self.sha256(record.data).hexdigest()))
+        elif isinstance(record, Metadata):
+            self.metadata.setdefault(record.name, []).append(dict(record.metadata))
+
+    def result(self) -> dict[str, object]:
+        return {"header": self.header,
+                "channels": {topic: sorted(entries) for topic, entries in self.declared.items()},
+                "messages": {topic: (self.counts[topic], self.hashes[topic].hexdigest()) for topic in self.counts},
+                "attachments": self.attachments,
+                "metadata": self.metadata}
+
+
+def log_digest(path, prefix: dict[str, int] | None = None, *, indexed: bool = False) -> dict[str, object]:
+    """Everything a log holds, as digests: "header" (profile, library); "channels" {topic: sorted
+    (channel id, message encoding, channel metadata, schema id, name, encoding, SHA-256) of each
+    channel on it}; "messages" {topic: (count, SHA-256 over each message's channel, sequence, log
+    and publish times and data, in reading order)}; "attachments" [(name, media type, log time,
+    create time, SHA-256)] in order; "metadata" {name: [entries of each record]}. Two logs with
+    equal digests hold the same records, however they are chunked or compressed.
+
+    Read from the start (planquad's walk, bounded like read_log), or with `indexed` as the
+    indexed readers read it: mcap's make_reader through its summary (header, the summary's
+    schemas and channels, iter_messages in log-time order, iter_attachments, iter_metadata); run
+    that on a file read_log accepted (its sizes are checked). With `prefix` {topic: n}, a topic's
+    hash covers only its first n messages (its count stays whole): the digest a log cut short
+    after n messages would have."""
+    digest = _Digest(prefix)
     with open(os.fspath(path), "rb") as f:
-        size = os.fstat(f.fileno()).st_size
-        f.seek(-len(MAGIC), os.SEEK_END)
-        complete = size > 2 * len(MAGIC) and f.read() == MAGIC
-        f.seek(0)
-        for record in _records(f, complete, path):
-            if isinstance(record, Schema):
-                schemas[record.id] = (record.name, record.encoding, hashlib.sha256(record.data).hexdigest())
-            elif isinstance(record, Channel):
-                channels[record.id] = record.topic
-                entry = (record.message_encoding, *schemas.get(record.schema_id, ("", "", "")))
-                declared.setdefault(record.topic, set()).add(entry)
-            elif isinstance(record, Message):
-                topic = channels.get(record.channel_id, f"<undeclared channel {record.channel_id}>")
-                if topic not in hashes:
-                    hashes[topic], topics[topic] = hashlib.sha256(), 0
-                topics[topic] += 1
-                if prefix is not None and topics[topic] > prefix.get(topic, 0):
-                    continue
-                hashes[topic].update(b"%d %d %d:" % (record.log_time, record.publish_time, len(record.data)))
-                hashes[topic].update(record.data)
-            elif isinstance(record, Attachment):
-                digest["attachments"][record.name] = (record.media_type, hashlib.sha256(record.data).hexdigest())
-            elif isinstance(record, Metadata):
-                digest["metadata"][record.name] = dict(record.metadata)
-    digest["channels"] = {topic: sorted(entries) for topic, entries in declared.items()}
-    digest["messages"] = {topic: (topics[topic], hashes[topic].hexdigest()) for topic in topics}
-    return digest
+        if not indexed:
+            for record in walk(f, max_record=MAX_RECORD_BYTES, max_chunk=MAX_CHUNK_BYTES):
+                digest.add(record)
+            return digest.result()
+        from mcap.reader import SeekingReader
+
+        reader = SeekingReader(f, record_size_limit=MAX_RECORD_BYTES)
+        digest.add(reader.get_header())
+        summary = reader.get_summary()
+        for record in [*sorted(summary.schemas.values(), key=lambda s: s.id),
+                       *sorted(summary.channels.values(), key=lambda c: c.id)]:
+            digest.add(record)
+        for _, _, message in reader.iter_messages():
+            digest.add(message)
+        for record in [*reader.iter_attachments(), *reader.iter_metadata()]:
+            digest.add(record)
+    return digest.result()
+
+
+def is_finished(path) -> bool:
+    """Whether the file ends as a finished MCAP (its footer and end magic): one that every
+    reader opens through its summary; without them, a run that was killed."""
+    with open(os.fspath(path), "rb") as f:
+        return finished(f, os.fstat(f.fileno()).st_size)
 
 
 def _step_row(step) -> list:

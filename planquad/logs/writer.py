@@ -27,6 +27,11 @@ DERIVED_FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
 }
 
 
+def library(version: str = __version__) -> str:
+    """The MCAP header's library of a log written by planquad `version`."""
+    return f"planquad {version}"
+
+
 def _derived(block: "StepBlock") -> dict[str, np.ndarray]:
     return {"position_error": block.x[:, [0, 2]] - block.x_ref[:, [0, 2]]}
 
@@ -128,7 +133,7 @@ class RunLogWriter:
 
     def _open(self, scenario_name, scenario_text, model_xml, model_mjb, reference_path, arm,
               metadata, chunk_size, attachments):
-        self._mcap = BulkWriter(self._file, chunk_size=chunk_size, library=f"planquad {__version__}")
+        self._mcap = BulkWriter(self._file, chunk_size=chunk_size, library=library())
         # Zero times keep the file a pure function of its inputs (determinism).
         for name, media_type, data in (
             ("scenario.yaml", "application/yaml", scenario_text.encode()),

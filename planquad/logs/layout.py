@@ -1,0 +1,394 @@
+"""One MCAP, read as every reader reads it: the record walk under `read_log` and `log_digest`.
+
+An MCAP file is read two ways: streaming from its start (planquad's reader, mcap's
+NonSeekingReader) or through the summary section its footer points at (mcap's
+`make_reader`, Foxglove, the mcap CLI). A file where the two differ shows one run to
+some readers and another to the rest: a genuine log with a forged MCAP appended after
+its footer, a summary indexing other chunks than the data section holds, a message index
+pointing elsewhere. `walk` reads a file once, record by record, and refuses (LayoutError,
+one line) any finished file that is not exactly one MCAP whose summary describes its data
+section: nothing after the footer's magic; every record encoded as mcap writes it (no
+padding, no unknown opcode, no message outside a chunk); each chunk's size, CRC, times and
+message indexes true; the summary's schemas and channels those of the data section, its
+statistics counted, its chunk, attachment and metadata indexes those of the data section in
+order, its group offsets and CRC true; each topic's messages in log-time order (so that
+readers in log-time order read them in file order); no two attachments or metadata records
+of one name. A file without its footer (a killed run) is read up to the first record the
+cut broke; no indexed reader opens such a file.
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+import zlib
+from collections.abc import Iterator
+
+import zstandard
+from mcap.data_stream import ReadDataStream, RecordBuilder
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd, Footer, Header,
+                          Message, MessageIndex, Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
+
+from planquad.logs.format import MAGIC
+
+_PREFIX = struct.Struct("<BQ")               # opcode, record length
+_MESSAGE = struct.Struct("<HIQQ")            # channel, sequence, log time, publish time
+_FOOTER_RECORD = _PREFIX.size + 8 + 8 + 4
+_READERS = {Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.CHUNK: Chunk,
+            Opcode.MESSAGE_INDEX: MessageIndex, Opcode.ATTACHMENT: Attachment, Opcode.METADATA: Metadata,
+            Opcode.DATA_END: DataEnd, Opcode.STATISTICS: Statistics, Opcode.CHUNK_INDEX: ChunkIndex,
+            Opcode.ATTACHMENT_INDEX: AttachmentIndex, Opcode.METADATA_INDEX: MetadataIndex,
+            Opcode.SUMMARY_OFFSET: SummaryOffset, Opcode.FOOTER: Footer}
+_DATA = (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.CHUNK, Opcode.ATTACHMENT, Opcode.METADATA, Opcode.DATA_END)
+_SUMMARY = (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.STATISTICS, Opcode.CHUNK_INDEX, Opcode.ATTACHMENT_INDEX,
+            Opcode.METADATA_INDEX, Opcode.SUMMARY_OFFSET, Opcode.FOOTER)
+
+
+class LayoutError(ValueError):
+    """A file that is not exactly one MCAP whose summary describes its data section."""
+
+
+class _Cut(Exception):
+    """The file ends inside a record: where a killed run's file ends."""
+
+
+def finished(f, size: int) -> bool:
+    """Whether the file ends as a finished MCAP ends (its end magic, or a footer record before
+    its last 8 bytes: mcap's Python reader opens that too). Such a file is held whole."""
+    tail = _FOOTER_RECORD + len(MAGIC)
+    if size < len(MAGIC) + tail:
+        f.seek(max(size - len(MAGIC), 0))
+        return size >= 2 * len(MAGIC) and f.read() == MAGIC
+    f.seek(size - tail)
+    end = f.read(tail)
+    return end[-len(MAGIC):] == MAGIC or end[:_PREFIX.size] == _PREFIX.pack(Opcode.FOOTER, _FOOTER_RECORD - 9)
+
+
+def walk(f, *, max_record: int, max_chunk: int) -> Iterator:
+    """The records of the file `f` (seekable, at any position) in file order, as any reader reads
+    them: its Header; each Schema and Channel once; every Message (chunks broken up); Attachments
+    and Metadata. A finished file (see `finished`) that is not one consistent MCAP raises
+    LayoutError, one line; one without its footer ends at the first record its cut broke.
+    Records are at most `max_record` bytes, chunks at most `max_chunk` decompressed."""
+    f.seek(0, io.SEEK_END)
+    size = f.tell()
+    whole = finished(f, size)
+    f.seek(0)
+    if f.read(len(MAGIC)) != MAGIC:
+        raise LayoutError("not an MCAP file (its first bytes are not the MCAP magic)")
+    state = _State(f, size, max_record, max_chunk)
+    try:
+        yield from state.records()
+    except (_Cut, McapError, ValueError, KeyError, IndexError, OverflowError, struct.error,
+            zstandard.ZstdError) as error:   # LayoutError, and what a damaged record raises in a parser
+        if whole or state.footer_seen:
+            raise error if isinstance(error, LayoutError) else LayoutError(_reason(error)) from None
+        # no footer: a killed run's file, read up to its cut
+
+
+def _reason(error: Exception) -> str:
+    if isinstance(error, _Cut):
+        return f"it ends inside a record ({error}) though it ends like a finished MCAP"
+    return " ".join(str(error).split()) or type(error).__name__
+
+
+class _State:
+    """What a walk has seen, to check the summary section against."""
+
+    def __init__(self, f, size: int, max_record: int, max_chunk: int):
+        self.f, self.size, self.max_record, self.max_chunk = f, size, max_record, max_chunk
+        self.at = len(MAGIC)
+        self.crc = self.crc_before = zlib.crc32(MAGIC)   # over the data section, for DataEnd's CRC
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.chunk_indexes: list[ChunkIndex] = []
+        self.attachment_indexes: list[AttachmentIndex] = []
+        self.metadata_indexes: list[MetadataIndex] = []
+        self.counts: dict[int, int] = {}
+        self.times: list[int] = []           # first and last log time of any message
+        self.last: dict[str, int] = {}       # the last log time on each topic
+        self.footer_seen = False
+
+    # --- reading records
+
+    def _next(self) -> tuple[int, int, bytes]:
+        """(offset, opcode, body) of the next record."""
+        start = self.at
+        prefix = self.f.read(_PREFIX.size)
+        if len(prefix) < _PREFIX.size:
+            raise _Cut(f"at byte {start}")
+        opcode, length = _PREFIX.unpack(prefix)
+        if length > self.max_record:
+            raise LayoutError(f"a record of {length} bytes at byte {start}, expected at most {self.max_record}")
+        body = self.f.read(length)
+        if len(body) < length:
+            raise _Cut(f"at byte {start}")
+        self.at = start + _PREFIX.size + length
+        self.crc_before, self.crc = self.crc, zlib.crc32(body, zlib.crc32(prefix, self.crc))
+        return start, opcode, body
+
+    @staticmethod
+    def _parse(opcode: int, body: bytes, where: str):
+        """The record, which must be encoded as mcap encodes it (no padding, no repeated map key)."""
+        if opcode not in _READERS:
+            raise LayoutError(f"a record of opcode 0x{opcode:02x} {where}, which planquad does not write")
+        record = _READERS[opcode].read(ReadDataStream(io.BytesIO(body)))
+        builder = RecordBuilder()
+        record.write(builder)
+        if builder.end() != _PREFIX.pack(opcode, len(body)) + body:
+            raise LayoutError(f"a {type(record).__name__} record {where} that is not encoded as MCAP encodes "
+                              f"it (padding or a repeated key)")
+        return record
+
+    def records(self) -> Iterator:
+        start, opcode, body = self._next()
+        if opcode != Opcode.HEADER:
+            raise LayoutError(f"its first record has opcode 0x{opcode:02x}, expected the MCAP header")
+        yield self._parse(opcode, body, "at its start")
+        pending = None                        # a chunk whose message indexes are being read
+        while True:
+            start, opcode, body = self._next()
+            where = f"at byte {start}"
+            if opcode == Opcode.MESSAGE_INDEX and pending is not None:
+                self._message_index(pending, start, self._parse(opcode, body, where))
+                continue
+            if pending is not None:
+                self._close_chunk(pending, start)
+                pending = None
+            if opcode not in _DATA:
+                what = "a message outside any chunk" if opcode == Opcode.MESSAGE else (
+                    f"a {_READERS[opcode].__name__} record" if opcode in _READERS else f"opcode 0x{opcode:02x}")
+                raise LayoutError(f"{what} in its data section ({where}), which planquad does not write")
+            if opcode == Opcode.DATA_END:
+                record = self._parse(opcode, body, where)
+                if record.data_section_crc not in (0, self.crc_before):
+                    raise LayoutError("its data section's CRC (DataEnd) does not match the data section")
+                break
+            if opcode == Opcode.CHUNK:
+                pending = self._chunk(start, body, where)
+                yield from pending.pop("records")
+            else:
+                record = self._parse(opcode, body, where)
+                if opcode == Opcode.ATTACHMENT:
+                    self._attachment(start, record)
+                elif opcode == Opcode.METADATA:
+                    self._metadata(start, record)
+                if self._declare(record, where) or opcode in (Opcode.ATTACHMENT, Opcode.METADATA):
+                    yield record
+        self._summary()
+
+    # --- the data section
+
+    def _declare(self, record, where: str) -> bool:
+        """A Schema or Channel: registered (True) the first time; a repeat must be identical."""
+        if isinstance(record, Schema):
+            known, kind, ident = self.schemas, "schema", record.id
+        elif isinstance(record, Channel):
+            known, kind, ident = self.channels, "channel", record.id
+            if record.schema_id and record.schema_id not in self.schemas:
+                raise LayoutError(f"channel {record.id} ({record.topic!r}) names schema {record.schema_id}, "
+                                  f"which no record before it declares")
+        else:
+            return False
+        if ident == 0 and kind == "schema":
+            raise LayoutError(f"a schema with id 0 {where} (0 means no schema)")
+        if ident in known:
+            if known[ident] != record:
+                raise LayoutError(f"two different {kind} records with id {ident}")
+            return False
+        known[ident] = record
+        return True
+
+    def _attachment(self, start: int, record: Attachment) -> None:
+        if any(index.name == record.name for index in self.attachment_indexes):
+            raise LayoutError(f"two attachments named {record.name[:80]!r}: readers would not agree which "
+                              f"is the log's")
+        self.attachment_indexes.append(AttachmentIndex(
+            offset=start, length=self.at - start, log_time=record.log_time, create_time=record.create_time,
+            data_size=len(record.data), name=record.name, media_type=record.media_type))
+
+    def _metadata(self, start: int, record: Metadata) -> None:
+        if any(index.name == record.name for index in self.metadata_indexes):
+            raise LayoutError(f"two metadata records named {record.name[:80]!r}: readers would not agree "
+                              f"which is the log's")
+        self.metadata_indexes.append(MetadataIndex(offset=start, length=self.at - start, name=record.name))
+
+    def _chunk(self, start: int, body: bytes, where: str) -> dict:
+        chunk = self._parse(Opcode.CHUNK, body, where)
+        if chunk.compression not in ("", "zstd"):
+            raise LayoutError(f"chunk compression {chunk.compression!r} (planquad writes zstd)")
+        if chunk.uncompressed_size > self.max_chunk:
+            raise LayoutError(f"a chunk of {chunk.uncompressed_size} bytes decompressed, expected at most "
+                              f"{self.max_chunk}")
+        data = _inflate(chunk.data, chunk.uncompressed_size) if chunk.compression else chunk.data
+        if len(data) != chunk.uncompressed_size:
+            raise LayoutError(f"a chunk ({where}) whose data is not the {chunk.uncompressed_size} bytes it says")
+        if chunk.uncompressed_crc not in (0, zlib.crc32(data)):
+            raise LayoutError(f"a chunk ({where}) whose CRC does not match its data")
+        records, entries, at = [], {}, 0
+        times = []
+        while at < len(data):
+            if len(data) - at < _PREFIX.size:
+                raise LayoutError(f"a chunk ({where}) ending inside a record")
+            opcode, length = _PREFIX.unpack_from(data, at)
+            end = at + _PREFIX.size + length
+            if end > len(data):
+                raise LayoutError(f"a chunk ({where}) ending inside a record")
+            if opcode == Opcode.MESSAGE:
+                if length < _MESSAGE.size:
+                    raise LayoutError(f"a message of {length} bytes in a chunk ({where})")
+                channel_id, sequence, log_time, publish_time = _MESSAGE.unpack_from(data, at + _PREFIX.size)
+                channel = self.channels.get(channel_id)
+                if channel is None:
+                    raise LayoutError(f"a message on channel {channel_id}, which no record before it declares")
+                if log_time < self.last.get(channel.topic, 0):
+                    raise LayoutError(f"its {channel.topic[:80]!r} messages are not in log-time order: readers "
+                                      f"in log-time order would read them in another order than the file's")
+                self.last[channel.topic] = log_time
+                entries.setdefault(channel_id, []).append((log_time, at))
+                times.append(log_time)
+                self.counts[channel_id] = self.counts.get(channel_id, 0) + 1
+                records.append(Message(channel_id=channel_id, sequence=sequence, log_time=log_time,
+                                       publish_time=publish_time, data=data[at + _PREFIX.size + _MESSAGE.size:end]))
+            elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+                record = self._parse(opcode, data[at + _PREFIX.size:end], f"in the chunk {where}")
+                if self._declare(record, where):
+                    records.append(record)
+            else:
+                raise LayoutError(f"a record of opcode 0x{opcode:02x} inside a chunk ({where}), which planquad "
+                                  f"does not write")
+            at = end
+        span = (min(times), max(times)) if times else (0, 0)
+        if (chunk.message_start_time, chunk.message_end_time) != span:
+            raise LayoutError(f"a chunk ({where}) whose time range is not that of its messages")
+        if times:
+            self.times = [min(self.times[0], span[0]), max(self.times[1], span[1])] if self.times else list(span)
+        return {"records": records, "chunk": chunk, "start": start, "end": self.at, "entries": entries,
+                "indexes": {}}
+
+    def _message_index(self, pending: dict, start: int, index: MessageIndex) -> None:
+        entries = pending["entries"].get(index.channel_id)
+        if entries is None or index.channel_id in pending["indexes"]:
+            raise LayoutError(f"a message index for channel {index.channel_id} after a chunk that holds no "
+                              f"messages of it, or a second one")
+        if sorted(index.records) != sorted(entries):
+            raise LayoutError(f"the message index of channel {index.channel_id} (at byte {start}) does not "
+                              f"point at its messages in the chunk before it")
+        pending["indexes"][index.channel_id] = start
+
+    def _close_chunk(self, pending: dict, next_start: int) -> None:
+        """The chunk's index, as the summary must hold it (its message indexes end at `next_start`)."""
+        chunk = pending["chunk"]
+        if set(pending["indexes"]) != set(pending["entries"]):
+            missing = sorted(set(pending["entries"]) - set(pending["indexes"]))
+            raise LayoutError(f"the chunk at byte {pending['start']} has no message index for channel(s) "
+                              f"{missing}: indexed readers would not find their messages")
+        self.chunk_indexes.append(ChunkIndex(
+            message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
+            chunk_start_offset=pending["start"], chunk_length=pending["end"] - pending["start"],
+            message_index_offsets=dict(pending["indexes"]), message_index_length=next_start - pending["end"],
+            compression=chunk.compression, compressed_size=len(chunk.data),
+            uncompressed_size=chunk.uncompressed_size))
+
+    # --- the summary section
+
+    def _summary(self) -> None:
+        """Read the summary section and footer; check them against the data section."""
+        summary_start = self.at
+        groups: list[list] = []               # [opcode, start, end] of each run of one kind of record
+        found: dict[int, list] = {}
+        self.crc = 0                          # from here: over the summary section, for the footer's CRC
+        while True:
+            start, opcode, body = self._next()
+            where = f"at byte {start} (its summary section)"
+            if opcode not in _SUMMARY:
+                raise LayoutError(f"a record of opcode 0x{opcode:02x} {where}, which does not belong there")
+            record = self._parse(opcode, body, where)
+            if opcode == Opcode.FOOTER:
+                footer = record
+                break
+            if groups and groups[-1][0] == opcode:
+                groups[-1][2] = self.at
+            elif opcode in found:
+                raise LayoutError(f"its summary section's {type(record).__name__} records are not in one group")
+            else:
+                groups.append([opcode, start, self.at])
+            found.setdefault(opcode, []).append(record)
+        self.footer_seen = True
+        if self.f.read(len(MAGIC)) != MAGIC:
+            raise LayoutError("its footer is not followed by the MCAP magic")
+        extra = self.size - self.at - len(MAGIC)
+        if extra:
+            raise LayoutError(f"{extra} bytes after the end of its MCAP (its footer's magic): another file "
+                              f"or a forgery appended, which indexed readers may read instead")
+        if not groups:
+            raise LayoutError("it has no summary section (planquad writes one: indexes and statistics)")
+        offsets = found.pop(Opcode.SUMMARY_OFFSET, [])
+        if footer.summary_start != summary_start or footer.summary_offset_start != (
+                groups[-1][1] if offsets else 0) or (offsets and groups[-1][0] != Opcode.SUMMARY_OFFSET):
+            raise LayoutError("its footer does not point at its summary section")
+        if footer.summary_crc and footer.summary_crc != zlib.crc32(struct.pack(
+                "<BQQQ", Opcode.FOOTER, 20, footer.summary_start, footer.summary_offset_start), self.crc_before):
+            raise LayoutError("its summary section's CRC (in the footer) does not match the summary section")
+        self._check_offsets(offsets, groups[:-1] if offsets else groups)
+        self._check_indexes(found)
+
+    def _check_offsets(self, offsets: list[SummaryOffset], groups: list[list]) -> None:
+        """Every group of summary records has one true offset; an empty group's offset points at nothing."""
+        told = {}
+        for offset in offsets:
+            if offset.group_opcode in told:
+                raise LayoutError(f"two summary offsets for opcode 0x{offset.group_opcode:02x}")
+            told[offset.group_opcode] = (offset.group_start, offset.group_length)
+        for opcode, start, end in groups:
+            if told.pop(opcode, None) != (start, end - start):
+                raise LayoutError(f"its summary offset for {_READERS[opcode].__name__} records does not point "
+                                  f"at them")
+        if any(length for _, length in told.values()):
+            raise LayoutError("a summary offset points at a group of records the summary does not hold")
+
+    def _check_indexes(self, found: dict[int, list]) -> None:
+        schemas, channels = found.get(Opcode.SCHEMA, []), found.get(Opcode.CHANNEL, [])
+        if {s.id: s for s in schemas} != self.schemas or len(schemas) != len(self.schemas):
+            raise LayoutError("its summary's schemas are not those of its data section")
+        if {c.id: c for c in channels} != self.channels or len(channels) != len(self.channels):
+            raise LayoutError("its summary's channels are not those of its data section: indexed readers "
+                              "would read its messages under other topics or encodings")
+        start, end = self.times or (0, 0)
+        counted = Statistics(message_count=sum(self.counts.values()), schema_count=len(self.schemas),
+                             channel_count=len(self.channels), attachment_count=len(self.attachment_indexes),
+                             metadata_count=len(self.metadata_indexes), chunk_count=len(self.chunk_indexes),
+                             message_start_time=start, message_end_time=end, channel_message_counts=self.counts)
+        statistics = found.get(Opcode.STATISTICS, [])
+        if len(statistics) != 1 or _stats(statistics[0]) != _stats(counted):
+            raise LayoutError("its summary's statistics do not count its data section")
+        for opcode, held, what in ((Opcode.CHUNK_INDEX, self.chunk_indexes, "chunk"),
+                                   (Opcode.ATTACHMENT_INDEX, self.attachment_indexes, "attachment"),
+                                   (Opcode.METADATA_INDEX, self.metadata_indexes, "metadata")):
+            indexed = found.get(opcode, [])
+            if indexed != held:
+                raise LayoutError(f"its summary's {what} indexes ({len(indexed)}) are not the {len(held)} "
+                                  f"{what} record(s) of its data section: indexed readers would read other "
+                                  f"records than a reader from the start")
+
+
+def _stats(statistics: Statistics) -> tuple:
+    counts = {k: v for k, v in statistics.channel_message_counts.items() if v}
+    return (statistics.message_count, statistics.schema_count, statistics.channel_count,
+            statistics.attachment_count, statistics.metadata_count, statistics.chunk_count,
+            statistics.message_start_time, statistics.message_end_time, counts)
+
+
+def _inflate(data: bytes, size: int) -> bytes:
+    """zstd data decompressed, never to more than size + 1 bytes (whatever its frame header claims)."""
+    reader = zstandard.ZstdDecompressor().stream_reader(data)
+    parts, got = [], 0
+    while got <= size:
+        part = reader.read(size + 1 - got)
+        if not part:
+            break
+        parts.append(part)
+        got += len(part)
+    return b"".join(parts)
