@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO, planquad
+from log_records import Records, rebuilt, records, with_summary
 from planquad.logs.reader import read_log
 from planquad.logs.writer import RunLogWriter
 
@@ -188,3 +189,268 @@ def test_a_video_cut_short_by_a_file_size_limit_is_an_error_not_a_success(genuin
                             timeout=120, preexec_fn=limit)
     assert result.returncode == 2 and "incomplete or unreadable" in one_line(result)
     assert not (tmp_path / "v.mp4").exists() and not list(tmp_path.glob(".*partial*"))
+
+
+
+# --- The file every reader reads (issue 22, item 4): exactly one MCAP, its summary the data
+# section's, every record compared whatever release the log names.
+
+WEIGHTED = SCENARIO + "controller: {Q: [10, 10, 10, 10, 10, 10], R: [1, 1]}\n"   # the same run in every release
+
+
+@pytest.fixture(scope="module")
+def weighted(tmp_path_factory) -> pathlib.Path:
+    folder = tmp_path_factory.mktemp("weighted")
+    (folder / "weighted.yaml").write_text(WEIGHTED)
+    log = folder / "weighted.mcap"
+    assert planquad("run", folder / "weighted.yaml", "--log", log).returncode == 0
+    return log
+
+
+def _ten_line_read(data: bytes) -> tuple[list, list]:
+    """The steps and summaries the docs' ten-line reader (mcap's make_reader) reads."""
+    import io
+    import json
+
+    from mcap.reader import make_reader
+
+    reader = make_reader(io.BytesIO(data))
+    steps = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/planquad/step"])]
+    summary = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/planquad/summary"])]
+    return steps, summary
+
+
+def _verify(path, capsys) -> tuple[int, str, str]:
+    """replay --verify in this process: exit code, stdout, and the one line of stderr (or '')."""
+    from planquad.cli import main
+
+    code = main(["replay", str(path), "--verify"])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in err and len(err.strip().splitlines()) <= 1, err
+    return code, out, err.strip()
+
+
+def _forged(log: Records) -> Records:
+    """The run made better: every step's X put on its reference, the summary claiming 1 mm."""
+    import copy
+
+    import orjson
+
+    log = copy.deepcopy(log)
+    for message in log.messages:
+        if message[0] == "/planquad/step":
+            value = orjson.loads(message[3])
+            value["x"][0] = value["x_ref"][0]
+            message[3] = orjson.dumps(value)
+        elif message[0] == "/planquad/summary":
+            value = orjson.loads(message[3])
+            value["error"]["max_position_error"] = 0.001
+            message[3] = orjson.dumps(value)
+    return log
+
+
+def _edit(log: Records, **changes) -> Records:
+    import copy
+
+    log = copy.deepcopy(log)
+    for name, change in changes.items():
+        change(getattr(log, name))
+    return log
+
+
+def _write(tmp_path, name: str, data: bytes) -> pathlib.Path:
+    (tmp_path / name).write_bytes(data)
+    return tmp_path / name
+
+
+def test_a_rebuilt_copy_of_every_record_verifies(genuine, tmp_path, capsys):
+    """The forgeries below are made with these tools: unchanged, they give a log that verifies."""
+    code, out, err = _verify(_write(tmp_path, "copy.mcap", rebuilt(records(genuine.read_bytes()))), capsys)
+    assert code == 0 and "every other record equal to the log this run writes" in out, err
+
+
+@pytest.mark.parametrize("tail", ["zeros", "magic", "itself"])
+def test_bytes_after_the_footer_are_refused(genuine, tmp_path, capsys, tail):
+    data = genuine.read_bytes()
+    data += {"zeros": bytes(100), "magic": data[:8], "itself": data}[tail]
+    code, _, err = _verify(_write(tmp_path, "tail.mcap", data), capsys)
+    assert code == 2 and "after the end of its MCAP" in err
+
+
+def test_a_forged_mcap_appended_is_what_indexed_readers_read_and_verify_refuses(genuine, tmp_path, capsys):
+    data = genuine.read_bytes()
+    forged = _forged(records(data))
+    polyglot = rebuilt(forged, after=data)
+    steps, summary = _ten_line_read(polyglot)
+    # The indexed reader of the docs, Foxglove's and the mcap CLI's kind, reads the forged run...
+    assert summary[0]["error"]["max_position_error"] == 0.001
+    assert all(s["x"][0] == s["x_ref"][0] for s in steps) and len(steps) == len(read_log(genuine).steps)
+    # ...where planquad's reader from the start would read the genuine one: refused, one line.
+    code, _, err = _verify(_write(tmp_path, "polyglot.mcap", polyglot), capsys)
+    assert code == 2 and "after the end of its MCAP" in err
+    # A run cut short (no footer) with a forged run appended: no more certified.
+    cut = data[:len(data) // 2]
+    code, _, err = _verify(_write(tmp_path, "cut_polyglot.mcap", rebuilt(forged, after=cut)), capsys)
+    assert code == 2 and "cannot read the log" in err
+
+
+def test_a_reader_from_the_start_and_the_indexed_reader_are_compared(genuine, tmp_path, capsys, monkeypatch):
+    """The second line of defence: were the layout check to let the appended forgery through (a
+    reader stopping at the first footer, as mcap's StreamReader does), verify's comparison of the
+    two reads refuses it."""
+    from mcap.stream_reader import StreamReader
+
+    import planquad.logs.reader as reader
+
+    def lenient(f, **limits):
+        f.seek(0)
+        yield from StreamReader(f).records
+
+    data = genuine.read_bytes()
+    path = _write(tmp_path, "polyglot.mcap", rebuilt(_forged(records(data)), after=data))
+    monkeypatch.setattr(reader, "walk", lenient)
+    code, _, err = _verify(path, capsys)
+    assert code == 2 and "read through its summary" in err and "differ from those read from its start" in err
+
+
+def _summary_edit(action):
+    from mcap.records import AttachmentIndex, Channel, ChunkIndex, MetadataIndex, Statistics
+
+    def edit(found):
+        first = {kind: next(r for r in found if isinstance(r, kind))
+                 for kind in (ChunkIndex, AttachmentIndex, MetadataIndex, Channel, Statistics)}
+        if action == "a chunk not indexed":
+            found.remove([r for r in found if isinstance(r, ChunkIndex)][-1])
+        elif action == "an index pointing at a chunk twice":
+            found.insert(found.index(first[ChunkIndex]), first[ChunkIndex])
+        elif action == "a channel renamed in the summary":
+            found[found.index(first[Channel])] = Channel(**{**vars(first[Channel]), "topic": "/other"})
+        elif action == "statistics":
+            at = found.index(first[Statistics])
+            found[at] = Statistics(**{**vars(found[at]), "message_count": found[at].message_count - 1})
+        elif action == "an attachment not indexed":
+            found.remove(first[AttachmentIndex])
+        elif action == "an attachment indexed twice":
+            found.insert(found.index(first[AttachmentIndex]), first[AttachmentIndex])
+        else:
+            found.remove(first[MetadataIndex])
+        return found
+    return edit
+
+
+@pytest.mark.parametrize("action, message", [
+    ("a chunk not indexed", "chunk indexes (1) are not the 2 chunk"),
+    ("an index pointing at a chunk twice", "chunk indexes (3) are not the 2 chunk"),
+    ("a channel renamed in the summary", "summary's channels are not those of its data section"),
+    ("statistics", "statistics do not count its data section"),
+    ("an attachment not indexed", "attachment indexes (2) are not the 3"),
+    ("an attachment indexed twice", "attachment indexes (4) are not the 3"),
+    ("a metadata record not indexed", "metadata indexes (0) are not the 1"),
+])
+def test_a_summary_that_is_not_the_data_sections_is_refused(genuine, tmp_path, capsys, action, message):
+    data = genuine.read_bytes()
+    edited = with_summary(data, _summary_edit(action))
+    if action == "a chunk not indexed":     # the indexed readers miss the steps of the last chunk
+        assert 0 < len(_ten_line_read(edited)[0]) < len(read_log(genuine).steps)
+    code, _, err = _verify(_write(tmp_path, "summary.mcap", edited), capsys)
+    assert code == 2 and message in err, err
+
+
+def test_two_attachments_of_one_name_are_refused(genuine, tmp_path, capsys):
+    log = records(genuine.read_bytes())
+    twice = _edit(log, attachments=lambda a: a.append(list(a[0])))
+    code, _, err = _verify(_write(tmp_path, "twice.mcap", rebuilt(twice)), capsys)
+    assert code == 2 and "two attachments named 'scenario.yaml'" in err
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"header": lambda h: h.__setitem__(1, "planquad 0.3.1")}, "its MCAP header"),
+    ({"header": lambda h: h.__setitem__(0, "ros2")}, "its MCAP header (profile 'ros2'"),
+    ({"messages": lambda m: next(x for x in m if x[0] == "/tf").__setitem__(4, 7)}, "its '/tf' messages"),
+    ({"messages": lambda m: m[5].__setitem__(4, 1)}, "messages"),
+    ({"attachments": lambda a: a[0].__setitem__(3, 1_700_000_000 * 10**9)}, "attachment 'scenario.yaml' differs"),
+    ({"attachments": lambda a: a[1].__setitem__(4, 1)}, "attachment 'model.xml' differs"),
+    ({"attachments": lambda a: a[2].__setitem__(1, "text/plain")}, "attachment 'model.mjb' differs"),
+    ({"channels": lambda c: c[0].__setitem__(3, {"source": "a real flight"})}, "channel '/planquad/step' differs"),
+    ({"attachments": lambda a: a.insert(0, a.pop(1))}, "not in the order"),
+])
+def test_the_header_sequences_attachment_times_and_channel_metadata_are_proved(genuine, tmp_path, capsys,
+                                                                             change, message):
+    changed = _edit(records(genuine.read_bytes()), **change)
+    code, _, err = _verify(_write(tmp_path, "changed.mcap", rebuilt(changed)), capsys)
+    assert code == 1 and "not reproduced" in err and message in err, err
+
+
+def _dressed(log: Records, version: str) -> Records:
+    """A log as planquad `version` wrote it, the best a forger can do: its metadata, header and
+    summary in that release's shape."""
+    import orjson
+
+    from planquad.experiments.replay import summary_as_written_by
+
+    def summary(messages):
+        for message in messages:
+            if message[0] == "/planquad/summary":
+                message[3] = orjson.dumps(summary_as_written_by(orjson.loads(message[3]), version))
+
+    return _edit(log, metadata=lambda m: m[0][1].__setitem__("planquad", version),
+                 header=lambda h: h.__setitem__(1, f"planquad {version}"), messages=summary)
+
+
+def _rewrite_controller(messages):
+    import orjson
+
+    for message in messages:
+        if message[0] == "/planquad/summary":
+            value = orjson.loads(message[3])
+            value["controller"] = {"feedforward": "inversion", "gain": "finite_horizon"}
+            message[3] = orjson.dumps(value)
+
+
+DOWNGRADE_FORGERIES = {
+    "a forged /tf track": ({"messages": lambda m: [x.__setitem__(3, m[-2][3]) for x in m if x[0] == "/tf"]},
+                           "its '/tf' messages"),
+    "a fake channel": ({"channels": lambda c: c.append(["/planquad/fake", "json", c[0][2], {}]),
+                        "messages": lambda m: m.append(["/planquad/fake", 0, 0, b"{}", 0])},
+                       "a channel planquad does not write: '/planquad/fake'"),
+    "an extra attachment": ({"attachments": lambda a: a.append(["notes.txt", "text/plain", b"fine", 0, 0])},
+                            "an attachment planquad does not write: 'notes.txt'"),
+    "a rewritten summary.controller": ({"messages": _rewrite_controller}, "summary.controller"),
+}
+
+
+@pytest.mark.parametrize("version", ["0.1.0", "0.2.0"])
+def test_a_log_naming_an_older_release_is_held_to_what_that_release_wrote(weighted, tmp_path, capsys, version):
+    log = records(weighted.read_bytes())
+    # Only the metadata's version changed: the header and the summary still say 0.3.0.
+    code, _, err = _verify(_write(tmp_path, "claimed.mcap", rebuilt(_edit(
+        log, metadata=lambda m: m[0][1].__setitem__("planquad", version)))), capsys)
+    assert code == 1 and "not reproduced" in err and f"written by planquad {version}" in err
+    # Dressed as that release wrote it (a run whose weights mean the same in every release): held
+    # to every record, and said so.
+    dressed = _dressed(log, version)
+    code, out, err = _verify(_write(tmp_path, "dressed.mcap", rebuilt(dressed)), capsys)
+    assert code == 0 and f"every other record equal to the log this run writes as planquad {version} " \
+                         f"wrote it" in out, err
+    for forgery, (change, message) in DOWNGRADE_FORGERIES.items():
+        code, _, err = _verify(_write(tmp_path, "forged.mcap", rebuilt(_edit(dressed, **change))), capsys)
+        assert code == 1 and message in err, (forgery, err)
+
+
+RELEASE_LOGS = REPO / "tests" / "data" / "releases"
+
+
+@pytest.mark.skipif(__import__("mujoco").__version__ != "4.1.0",
+                    reason="written with MuJoCo 4.1.0, whose MJB another MuJoCo does not compile")
+@pytest.mark.parametrize("name, version", [("v010_step_disturbed", "0.1.0"), ("v020_case_b", "0.2.0")])
+def test_logs_of_earlier_releases_verify_record_for_record(tmp_path, capsys, name, version):
+    """Logs written by the last commit of 0.1.0 and of 0.2.0 (tests/data/releases/README.md):
+    every record is what that release wrote, and a forgery of any is found."""
+    path = RELEASE_LOGS / f"{name}.mcap"
+    code, out, err = _verify(path, capsys)
+    assert code == 0 and f"all 250 logged steps reproduced bit for bit" in out and \
+        f"as planquad {version} wrote it" in out, err
+    log = records(path.read_bytes())
+    for forgery, (change, message) in DOWNGRADE_FORGERIES.items():
+        code, _, err = _verify(_write(tmp_path, "forged.mcap", rebuilt(_edit(log, **change))), capsys)
+        assert code == 1 and message in err, (forgery, err)
