@@ -219,11 +219,12 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
     named = {"attachments": ({a[0]: a[1:] for a in given["attachments"]},
                              {a[0]: a[1:] for a in expected["attachments"]}),
              "metadata": (given["metadata"], expected["metadata"]), "channels": (given["channels"], expected["channels"])}
-    for kind, what in (("attachments", "attachment"), ("metadata", "metadata record"), ("channels", "channel")):
+    for kind, what, one in (("attachments", "attachment", "an"), ("metadata", "metadata record", "a"),
+                            ("channels", "channel", "a")):
         held, wanted = named[kind]
         for name in sorted(set(held) | set(wanted)):
             if name not in wanted:
-                return f"it holds a {what} planquad does not write: {_printable(name)}"
+                return f"it holds {one} {what} planquad does not write: {_printable(name)}"
             if name not in held:
                 return f"its {what} {_printable(name)} is missing"
             if held[name] != wanted[name]:
