@@ -13,8 +13,8 @@ message indexes true; the summary's schemas and channels those of the data secti
 statistics counted, its chunk, attachment and metadata indexes those of the data section in
 order, its group offsets and CRC true; each topic's messages in log-time order (so that
 readers in log-time order read them in file order); no two attachments or metadata records
-of one name. A file without its footer (a killed run) is read up to the first record the
-cut broke; no indexed reader opens such a file.
+of one name. A file without its footer (a killed run) is held to the same, up to the record its
+end cuts: where it stops; no indexed reader opens such a file.
 """
 
 from __future__ import annotations
@@ -70,7 +70,8 @@ def walk(f, *, max_record: int, max_chunk: int) -> Iterator:
     """The records of the file `f` (seekable, at any position) in file order, as any reader reads
     them: its Header; each Schema and Channel once; every Message (chunks broken up); Attachments
     and Metadata. A finished file (see `finished`) that is not one consistent MCAP raises
-    LayoutError, one line; one without its footer ends at the first record its cut broke.
+    LayoutError, one line; one without its footer ends at the record its end cuts (any other
+    fault before it is a LayoutError too).
     Records are at most `max_record` bytes, chunks at most `max_chunk` decompressed."""
     f.seek(0, io.SEEK_END)
     size = f.tell()
@@ -83,9 +84,9 @@ def walk(f, *, max_record: int, max_chunk: int) -> Iterator:
         yield from state.records()
     except (_Cut, McapError, ValueError, KeyError, IndexError, OverflowError, struct.error,
             zstandard.ZstdError) as error:   # LayoutError, and what a damaged record raises in a parser
-        if whole or state.footer_seen:
+        if whole or state.footer_seen or not isinstance(error, _Cut):
             raise error if isinstance(error, LayoutError) else LayoutError(_reason(error)) from None
-        # no footer: a killed run's file, read up to its cut
+        # no footer, and a record the end of the file cut: a killed run's file, read up to its cut
 
 
 def _reason(error: Exception) -> str:
