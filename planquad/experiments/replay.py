@@ -193,13 +193,17 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
     environment["planquad"] = written_by(log)     # a release in RELEASES: the one whose log this is
     files = {name: log.attachments[name] for name in carried}
     given = log_digest(path)
-    if is_finished(path):
-        indexed = log_digest(path, indexed=True)
+    if is_finished(path):       # as mcap's make_reader, Foxglove and the mcap CLI read it
+        try:
+            indexed = log_digest(path, indexed=True)
+        except Exception as error:   # mcap's reader raises several types for a summary that lies
+            raise LogError(f"{path}: cannot be read through its summary ({type(error).__name__}: "
+                           f"{_printable(str(error), quote=False)}); the file is not one log") from None
         for kind in given:
             if indexed[kind] != given[kind]:
-                raise LogError(f"{path}: its {kind} read through its summary (as mcap's make_reader, Foxglove "
-                               f"and the mcap CLI read it) differ from those read from its start; the file is "
-                               f"not one log")
+                raise LogError(f"{path}: read through its summary (as mcap's make_reader, Foxglove and the "
+                               f"mcap CLI read it), its {kind} differ from those read from its start; the file "
+                               f"is not one log")
     with tempfile.TemporaryDirectory() as folder:
         expected_path = pathlib.Path(folder, "expected.mcap")
         with log_writer(expected_path, scenario, plant, law, text=text, files=files,
