@@ -298,19 +298,24 @@ def test_a_reader_from_the_start_and_the_indexed_reader_are_compared(genuine, tm
     """The second line of defence: were the layout check to let the appended forgery through (a
     reader stopping at the first footer, as mcap's StreamReader does), verify's comparison of the
     two reads refuses it."""
+    from mcap.records import DataEnd
     from mcap.stream_reader import StreamReader
 
     import planquad.logs.reader as reader
 
     def lenient(f, **limits):
         f.seek(0)
-        yield from StreamReader(f).records
+        for record in StreamReader(f).records:
+            if isinstance(record, DataEnd):
+                return
+            yield record
 
     data = genuine.read_bytes()
     path = _write(tmp_path, "polyglot.mcap", rebuilt(_forged(records(data)), after=data))
     monkeypatch.setattr(reader, "walk", lenient)
     code, _, err = _verify(path, capsys)
-    assert code == 2 and "read through its summary" in err and "differ from those read from its start" in err
+    assert code == 2 and "read through its summary" in err and "its messages differ from those read from its " \
+                                                                 "start" in err
 
 
 def _summary_edit(action):
