@@ -4,7 +4,7 @@ import os
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from log_records import rebuilt, records, with_summary
@@ -380,6 +380,7 @@ def test_a_rechunked_log_is_the_same_log_and_verifies(chunk_size, compression, g
 
 @settings(max_examples=FUZZ_EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
 @given(mutation=st.one_of(RECORD_MUTATION, DOWNGRADE, FILE_MUTATION), chunk_size=st.sampled_from([300, 1 << 20]))
+@example(mutation=("downgrade", "0.1.0", ("summary", "controller", 4259)), chunk_size=300)   # was a traceback
 def test_a_log_with_changed_records_is_never_certified(mutation, chunk_size, good_records,
                                                        tmp_path_factory, capsys):
     import copy

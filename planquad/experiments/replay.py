@@ -370,9 +370,10 @@ def _first_unequal(a, b, where: str) -> str | None:
 
 def _source_changed(summary: dict, law) -> str:
     """A note when a user's controller's source file differs from the one that flew the log."""
-    logged = (summary.get("controller") or {}).get("source_sha256")
+    controller = summary.get("controller")      # the log's: any JSON value
+    logged = controller.get("source_sha256") if isinstance(controller, dict) else None
     now = getattr(law, "identity", {}).get("source_sha256")
-    if logged and now and logged != now:
+    if isinstance(logged, str) and logged and now and logged != now:
         return (f" (the controller's source has changed since the log was written: sha256 {logged[:12]}… "
                 f"then, {now[:12]}… now)")
     return ""

@@ -24,6 +24,7 @@ import struct
 import zlib
 from collections.abc import Iterator
 
+import numpy as np
 import zstandard
 from mcap.data_stream import ReadDataStream, RecordBuilder
 from mcap.exceptions import McapError
@@ -153,7 +154,7 @@ class _State:
             start, opcode, body = self._next()
             where = f"at byte {start}"
             if opcode == Opcode.MESSAGE_INDEX and pending is not None:
-                self._message_index(pending, start, self._parse(opcode, body, where))
+                self._message_index(pending, start, body)
                 continue
             if pending is not None:
                 self._close_chunk(pending, start)
@@ -228,56 +229,74 @@ class _State:
             raise LayoutError(f"a chunk ({where}) whose data is not the {chunk.uncompressed_size} bytes it says")
         if chunk.uncompressed_crc not in (0, zlib.crc32(data)):
             raise LayoutError(f"a chunk ({where}) whose CRC does not match its data")
-        records, entries, at = [], {}, 0
-        times = []
-        while at < len(data):
-            if len(data) - at < _PREFIX.size:
+        records, entries = [], {}             # entries: {channel: ([log times], [offsets])} in file order
+        topics = {ident: channel.topic for ident, channel in self.channels.items()}
+        last, size, at = self.last, len(data), 0
+        unpack_prefix, unpack_message, fixed = _PREFIX.unpack_from, _MESSAGE.unpack_from, _PREFIX.size + _MESSAGE.size
+        while at < size:
+            if size - at < _PREFIX.size:
                 raise LayoutError(f"a chunk ({where}) ending inside a record")
-            opcode, length = _PREFIX.unpack_from(data, at)
+            opcode, length = unpack_prefix(data, at)
             end = at + _PREFIX.size + length
-            if end > len(data):
+            if end > size:
                 raise LayoutError(f"a chunk ({where}) ending inside a record")
             if opcode == Opcode.MESSAGE:
                 if length < _MESSAGE.size:
                     raise LayoutError(f"a message of {length} bytes in a chunk ({where})")
-                channel_id, sequence, log_time, publish_time = _MESSAGE.unpack_from(data, at + _PREFIX.size)
-                channel = self.channels.get(channel_id)
-                if channel is None:
+                channel_id, sequence, log_time, publish_time = unpack_message(data, at + _PREFIX.size)
+                topic = topics.get(channel_id)
+                if topic is None:
                     raise LayoutError(f"a message on channel {channel_id}, which no record before it declares")
-                if log_time < self.last.get(channel.topic, 0):
-                    raise LayoutError(f"its {channel.topic[:80]!r} messages are not in log-time order: readers "
-                                      f"in log-time order would read them in another order than the file's")
-                self.last[channel.topic] = log_time
-                entries.setdefault(channel_id, []).append((log_time, at))
-                times.append(log_time)
-                self.counts[channel_id] = self.counts.get(channel_id, 0) + 1
-                records.append(Message(channel_id=channel_id, sequence=sequence, log_time=log_time,
-                                       publish_time=publish_time, data=data[at + _PREFIX.size + _MESSAGE.size:end]))
+                if log_time < last.get(topic, 0):
+                    raise LayoutError(f"its {topic[:80]!r} messages are not in log-time order: readers in "
+                                      f"log-time order would read them in another order than the file's")
+                last[topic] = log_time
+                found = entries.get(channel_id)
+                if found is None:
+                    found = entries[channel_id] = ([], [])
+                found[0].append(log_time)
+                found[1].append(at)
+                records.append(Message(channel_id=channel_id, log_time=log_time, data=data[at + fixed:end],
+                                       publish_time=publish_time, sequence=sequence))
             elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
                 record = self._parse(opcode, data[at + _PREFIX.size:end], f"in the chunk {where}")
                 if self._declare(record, where):
                     records.append(record)
+                    topics = {ident: channel.topic for ident, channel in self.channels.items()}
             else:
                 raise LayoutError(f"a record of opcode 0x{opcode:02x} inside a chunk ({where}), which planquad "
                                   f"does not write")
             at = end
-        span = (min(times), max(times)) if times else (0, 0)
+        # Each channel's times are in order (its topic's are): its first is its least, its last its most.
+        span = (min(t[0] for t, _ in entries.values()), max(t[-1] for t, _ in entries.values())) if entries \
+            else (0, 0)
         if (chunk.message_start_time, chunk.message_end_time) != span:
             raise LayoutError(f"a chunk ({where}) whose time range is not that of its messages")
-        if times:
+        if entries:
             self.times = [min(self.times[0], span[0]), max(self.times[1], span[1])] if self.times else list(span)
+        for channel_id, (times, _) in entries.items():
+            self.counts[channel_id] = self.counts.get(channel_id, 0) + len(times)
         return {"records": records, "chunk": chunk, "start": start, "end": self.at, "entries": entries,
                 "indexes": {}}
 
-    def _message_index(self, pending: dict, start: int, index: MessageIndex) -> None:
-        entries = pending["entries"].get(index.channel_id)
-        if entries is None or index.channel_id in pending["indexes"]:
-            raise LayoutError(f"a message index for channel {index.channel_id} after a chunk that holds no "
+    def _message_index(self, pending: dict, start: int, body: bytes) -> None:
+        """A Message Index record after the chunk `pending`: its (log time, offset) pairs must be those
+        of the chunk's messages on its channel (parsed here, not by mcap: one pair at a time is slow)."""
+        if len(body) < 6:
+            raise LayoutError(f"a message index of {len(body)} bytes at byte {start}")
+        channel_id, length = struct.unpack_from("<HI", body)
+        if length != len(body) - 6 or length % 16:
+            raise LayoutError(f"a message index at byte {start} that is not encoded as MCAP encodes it")
+        entries = pending["entries"].get(channel_id)
+        if entries is None or channel_id in pending["indexes"]:
+            raise LayoutError(f"a message index for channel {channel_id} after a chunk that holds no "
                               f"messages of it, or a second one")
-        if sorted(index.records) != sorted(entries):
-            raise LayoutError(f"the message index of channel {index.channel_id} (at byte {start}) does not "
+        pairs = np.frombuffer(body, dtype="<u8", offset=6).reshape(-1, 2)
+        held = np.array(entries, dtype=np.uint64).T
+        if len(pairs) != len(held) or not np.array_equal(_sorted_pairs(pairs), _sorted_pairs(held)):
+            raise LayoutError(f"the message index of channel {channel_id} (at byte {start}) does not "
                               f"point at its messages in the chunk before it")
-        pending["indexes"][index.channel_id] = start
+        pending["indexes"][channel_id] = start
 
     def _close_chunk(self, pending: dict, next_start: int) -> None:
         """The chunk's index, as the summary must hold it (its message indexes end at `next_start`)."""
@@ -373,6 +392,11 @@ class _State:
                 raise LayoutError(f"its summary's {what} indexes ({len(indexed)}) are not the {len(held)} "
                                   f"{what} record(s) of its data section: indexed readers would read other "
                                   f"records than a reader from the start")
+
+
+def _sorted_pairs(pairs: np.ndarray) -> np.ndarray:
+    """(log time, offset) rows in order of time, then offset. Shape (n, 2)."""
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 
 
 def _stats(statistics: Statistics) -> tuple:
