@@ -111,6 +111,7 @@ class _State:
         self.counts: dict[int, int] = {}
         self.times: list[int] = []           # first and last log time of any message
         self.last: dict[str, int] = {}       # the last log time on each topic
+        self.names: dict[str, set[str]] = {"attachment": set(), "metadata": set()}
         self.footer_seen = False
 
     # --- reading records
@@ -204,17 +205,19 @@ class _State:
         return True
 
     def _attachment(self, start: int, record: Attachment) -> None:
-        if any(index.name == record.name for index in self.attachment_indexes):
+        if record.name in self.names["attachment"]:
             raise LayoutError(f"two attachments named {record.name[:80]!r}: readers would not agree which "
                               f"is the log's")
+        self.names["attachment"].add(record.name)
         self.attachment_indexes.append(AttachmentIndex(
             offset=start, length=self.at - start, log_time=record.log_time, create_time=record.create_time,
             data_size=len(record.data), name=record.name, media_type=record.media_type))
 
     def _metadata(self, start: int, record: Metadata) -> None:
-        if any(index.name == record.name for index in self.metadata_indexes):
+        if record.name in self.names["metadata"]:
             raise LayoutError(f"two metadata records named {record.name[:80]!r}: readers would not agree "
                               f"which is the log's")
+        self.names["metadata"].add(record.name)
         self.metadata_indexes.append(MetadataIndex(offset=start, length=self.at - start, name=record.name))
 
     def _chunk(self, start: int, body: bytes, where: str) -> dict:
@@ -262,7 +265,8 @@ class _State:
                 record = self._parse(opcode, data[at + _PREFIX.size:end], f"in the chunk {where}")
                 if self._declare(record, where):
                     records.append(record)
-                    topics = {ident: channel.topic for ident, channel in self.channels.items()}
+                    if isinstance(record, Channel):
+                        topics[record.id] = record.topic
             else:
                 raise LayoutError(f"a record of opcode 0x{opcode:02x} inside a chunk ({where}), which planquad "
                                   f"does not write")
