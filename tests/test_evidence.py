@@ -191,7 +191,6 @@ def test_a_video_cut_short_by_a_file_size_limit_is_an_error_not_a_success(genuin
     assert not (tmp_path / "v.mp4").exists() and not list(tmp_path.glob(".*partial*"))
 
 
-
 # --- The file every reader reads (issue 22, item 4): exactly one MCAP, its summary the data
 # section's, every record compared whatever release the log names.
 
