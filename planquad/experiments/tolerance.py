@@ -148,4 +148,5 @@ def within(path, tolerance: float, found: list[Change], logged: StepBlock, repla
         raise VerifyFailed(f"{path}: not reproduced within {tolerance:g} {where}: beyond it: "
                            f"{'; '.join(problems)} (largest deviations: {shown})")
     return (f"{path}: reproduced within {tolerance:g} (not bit for bit) {where}: all {len(logged)} logged "
-            f"steps, largest deviations: {shown}")
+            f"steps, largest deviations: {shown}; its other records (model, /tf, /scene, metadata) are "
+            f"not compared within a tolerance")
