@@ -426,7 +426,7 @@ DOWNGRADE_FORGERIES = {
 @pytest.mark.parametrize("version", ["0.1.0", "0.2.0"])
 def test_a_log_naming_an_older_release_is_held_to_what_that_release_wrote(weighted, tmp_path, capsys, version):
     log = records(weighted.read_bytes())
-    # Only the metadata's version changed: the header and the summary still say 0.3.0.
+    # Only the metadata's version changed: the header and the summary still say this release.
     code, _, err = _verify(_write(tmp_path, "claimed.mcap", rebuilt(_edit(
         log, metadata=lambda m: m[0][1].__setitem__("planquad", version)))), capsys)
     assert code == 1 and "not reproduced" in err and f"written by planquad {version}" in err
@@ -446,9 +446,10 @@ RELEASE_LOGS = REPO / "tests" / "data" / "releases"
 
 @pytest.mark.skipif(__import__("mujoco").__version__ != "4.1.0",
                     reason="written with MuJoCo 4.1.0, whose MJB another MuJoCo does not compile")
-@pytest.mark.parametrize("name, version", [("v010_step_disturbed", "0.1.0"), ("v020_case_b", "0.2.0")])
+@pytest.mark.parametrize("name, version", [("v010_step_disturbed", "0.1.0"), ("v020_case_b", "0.2.0"),
+                                           ("v030_case_b_adaptive", "0.3.0")])
 def test_logs_of_earlier_releases_verify_record_for_record(tmp_path, capsys, name, version):
-    """Logs written by the last commit of 0.1.0 and of 0.2.0 (tests/data/releases/README.md):
+    """Logs written by the last commit of 0.1.0, 0.2.0 and 0.3.0 (tests/data/releases/README.md):
     every record is what that release wrote, and a forgery of any is found."""
     path = RELEASE_LOGS / f"{name}.mcap"
     code, out, err = _verify(path, capsys)

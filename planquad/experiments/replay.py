@@ -106,7 +106,7 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
         law = law_for(scenario)     # a user's controller: its module imported (exit 2, one line, if it can't be)
         plant = plant_for(scenario, law)   # from the scenario and the MJCF: never the log's own MJB
     logged_environment = run_metadata(log)
-    found = changes(logged_environment, environment())
+    found = changes(logged_environment, {"planquad": __version__, **environment()})
     same_model = plant.mjb == log.attachments["model.mjb"] and plant.xml.encode() == log.attachments["model.xml"]
     if not same_model and not any(change.key == "mujoco" for change in found):
         which = "model attachment (model.mjb)" if plant.mjb != log.attachments["model.mjb"] else "model.xml attachment"
@@ -315,8 +315,8 @@ def summary_as_written_by(derived: dict, version: str) -> dict:
     controller `type`, `factory`, `params`, `rate` or `delay` and named its step-sampled law
     "sampled". A field this run has that the old release could not have written (a python
     controller, a flight computer's rate or delay in a 0.1.0 log) is kept, so the log fails to
-    match it: a version claim never lowers the bar."""
-    if version == __version__:
+    match it: a version claim never lowers the bar. 0.3.0 wrote the summary as 0.4.0 does."""
+    if version not in ("0.1.0", "0.2.0"):
         return derived
     shaped = {key: value for key, value in derived.items() if key != "warnings"}
     controller = dict(shaped.get("controller") or {})

@@ -20,8 +20,8 @@ from planquad.numerics import VERSIONED, how_to_pin, pinned
 from planquad.sim.records import STEP_FIELDS, StepBlock
 
 # The recorded entries that change a run's bits: the libraries' releases and the kernels.
-BIT_KEYS = (*VERSIONED, "platform", "numpy_kernels", "openblas", "libc")
-NAMES = {"mujoco": "MuJoCo", "numpy": "numpy", "scipy": "scipy", "python": "Python", "platform": "platform",
+BIT_KEYS = ("planquad", *VERSIONED, "platform", "numpy_kernels", "openblas", "libc")
+NAMES = {"planquad": "planquad", "mujoco": "MuJoCo", "numpy": "numpy", "scipy": "scipy", "python": "Python", "platform": "platform",
          "numpy_kernels": "numpy kernels", "openblas": "OpenBLAS kernels", "libc": "C library"}
 
 
@@ -68,6 +68,8 @@ def how_to_match(found: list[Change], logged: dict[str, str]) -> str:
     elif kernels:
         advice.append("the CPU that wrote it (without recorded kernels, the last bits differ between CPUs "
                       "with and without AVX-512)")
+    if any(change.key == "planquad" for change in found):
+        advice.append("the planquad release that wrote it (a release's numerics may change)")
     if any(change.key in ("python", "platform", "libc") and change.logged for change in found):
         advice.append("the log's Python and platform")
     return "; ".join(advice) or "the log's environment"
