@@ -3,7 +3,8 @@
 The CLI prints a PlanquadError as one line, `planquad: error: <message>`, with no
 traceback. Exit codes: 1 the run or check failed on its merits (not flyable,
 diverged, not reproduced), 2 bad input (a file, a field, an output that may not
-be written). This module imports nothing of planquad: every layer may raise these.
+be written), 128 + the signal's number for a signal (130 SIGINT, 143 SIGTERM). This module
+imports nothing of planquad: every layer may raise these.
 """
 
 
@@ -111,6 +112,34 @@ class SweepFailed(PlanquadError):
     """Sweep shards were lost (their worker died, after the retries): the table holds the rest."""
 
     exit_code = 1
+
+
+# --- a stop signal: exit 128 + the signal's number
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM ending a command at once, raised by planquad's own signal handlers (the
+    CLI's, and planquad.experiments.signals' when a second signal comes or the work cannot stop
+    between blocks). A KeyboardInterrupt, so that what unwinds on Ctrl-C unwinds on it too; code
+    that turns a user's exceptions into failures (a controller that raised) lets it through, and
+    any other BaseException a user's code raises (SystemExit, its own KeyboardInterrupt) is a
+    failure of that code. `doing`: what was stopped, for the one line the CLI prints."""
+
+    def __init__(self, signum: int, doing: str = ""):
+        super().__init__(signum, doing)
+        self.signum, self.doing = int(signum), doing
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+    @property
+    def name(self) -> str:
+        import signal
+
+        try:
+            return signal.Signals(self.signum).name
+        except ValueError:
+            return f"signal {self.signum}"
 
 
 # --- not for people: a capability missing on this machine, handled by falling back

@@ -29,8 +29,8 @@ HOSTILE = {
     "python tag": (b'name: !!python/object/apply:os.system ["echo pwned"]\n', "not valid YAML"),
     "NaN": (b"duration: .nan\n", "duration: expected a number"),
     "inf": (b"plant: {mass: .inf}\n", "plant.mass: expected a number"),
-    "huge number": (b"duration: 1.0e308\n", "expected at most 1000000000 steps"),
-    "too many steps": (b"duration: 1.0e6\ntimestep: 1.0e-6\n", "expected at most 1000000000 steps"),
+    "huge number": (b"duration: 1.0e308\n", "expected at most 100000000 steps"),
+    "too many steps": (b"duration: 1.0e6\ntimestep: 1.0e-6\n", "expected at most 100000000 steps"),
 }
 
 

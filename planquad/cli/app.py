@@ -11,7 +11,10 @@ import pathlib
 import signal
 import sys
 
-from planquad.errors import PlanquadError
+from planquad.errors import Interrupted, PlanquadError
+from planquad.printable import printable
+
+ERROR_LIMIT = 2000      # characters of an error's one line
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -243,6 +246,14 @@ def _sweep(args: argparse.Namespace) -> int:
     spec = SweepSpec(**{**dataclasses.asdict(scenario.sweep), **overrides})
     if args.shard_size is not None and args.shard_size < 1:
         raise ScenarioError(f"--shard-size {args.shard_size}: expected 1 or more")
+    from planquad.scenario.cost import sweep_problem
+
+    import math
+
+    count = spec.samples if spec.vary else math.prod(len(values) for _, values in spec.grid)
+    too_much = sweep_problem(scenario, min(args.shard_size or SHARD_SIZE, count))
+    if too_much:     # every sample of a shard holds its own series: counted before any work
+        raise ScenarioError(f"{args.scenario}: {too_much}")
     if args.export_sample is not None:
         values = spec.draw()
         if not 0 <= args.export_sample < len(values):
@@ -327,28 +338,46 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-class Terminated(BaseException):
-    """SIGTERM outside a run's own handling: unwinds like KeyboardInterrupt (outputs cleaned up)."""
-
-
-def _terminate(signum, frame):
-    raise Terminated
+def _interrupt(signum, frame):
+    """SIGINT or SIGTERM outside a run's own handling (planquad.experiments.signals): unwinds at
+    once like KeyboardInterrupt (outputs cleaned up), the command ends with 128 + signum."""
+    raise Interrupted(signum)
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command's exit code: 0, 1 or 2 (planquad/errors.py), 128 + signum after a signal.
+    Whatever happens, stderr gets one line and no traceback for anything planquad foresees,
+    and every text from a file is shown through planquad.printable."""
     args = _parser().parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _terminate) if _main_thread() else None
+    from planquad.experiments import signals
+
+    signals.forget()
+    previous = {s: signal.signal(s, _interrupt) for s in signals.SIGNALS} if _main_thread() else {}
     try:
-        return args.handler(args)
+        code = args.handler(args)
+        signum = signals.received()
+        if signum is not None and code != 128 + signum:
+            # The work had finished when the signal came (a sweep's last block), or went on
+            # after it stopped (the logs of a sweep): a signal still ends the command as one.
+            print(f"planquad: interrupted by {signal.Signals(signum).name}", file=sys.stderr)
+            return 128 + signum
+        return code
     except PlanquadError as error:
-        print(f"planquad: error: {error}", file=sys.stderr)
+        print(f"planquad: error: {printable(str(error), ERROR_LIMIT)}", file=sys.stderr)
         return error.exit_code
-    except KeyboardInterrupt:
+    except Interrupted as stop:
+        print(f"planquad: interrupted by {stop.name}" + (f" {stop.doing}" if stop.doing else ""),
+              file=sys.stderr)
+        return stop.exit_code
+    except KeyboardInterrupt:       # Ctrl-C where no planquad handler was installed (another thread's)
         print("planquad: interrupted by SIGINT", file=sys.stderr)
         return 130
-    except Terminated:
-        print("planquad: interrupted by SIGTERM", file=sys.stderr)
-        return 143
+    except SystemExit as exit:
+        # A user's code (a factory, a controller, a trajectory) asked the interpreter to exit
+        # in the middle of planquad's work: that work failed, whatever the code it gave.
+        print(f"planquad: error: user code raised SystemExit({printable(exit.code, 60)}) while planquad "
+              f"was running it; the command did not finish", file=sys.stderr)
+        return 1
     except BrokenPipeError:
         # The reader of stdout went away (`planquad run … | head`): nothing left to tell it.
         import os
@@ -356,8 +385,8 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def _main_thread() -> bool:

@@ -6,11 +6,12 @@ import math
 import pathlib
 
 from planquad.logs.provenance import run_metadata
+from planquad.printable import printable
 
 def format_summary(result) -> str:
     """The terminal table: max |e|, RMS and final error of X, Z, theta; wall time; real-time factor."""
     s = result.summary
-    lines = [f"planquad run: {s['scenario']}  ({s['outcome']}: {s['simulated_time']:.3f} s simulated, "
+    lines = [f"planquad run: {clean(s['scenario'])}  ({s['outcome']}: {s['simulated_time']:.3f} s simulated, "
              f"{s['steps']} steps, {s['integrator']} at {s['timestep'] * 1e3:g} ms, "
              f"feedback {s['feedback']})",
              f"  {'':12}{'max |e|':>12}{'RMS e':>12}{'final e':>12}"]
@@ -27,8 +28,8 @@ def format_summary(result) -> str:
     if margin:
         lines.append(f"  Lyapunov margin (eq. 40): min kappa+ {margin['kappa_plus_min']:.4g} at "
                      f"t = {margin['at']:.2f} s")
-    lines += [f"  warning: {w}" for w in s.get("warnings", ())]
-    lines.append(f"  log: {result.log_path}")
+    lines += [f"  warning: {clean(w, 1000)}" for w in s.get("warnings", ())]
+    lines.append(f"  log: {clean(str(result.log_path), 1000)}")
     return "\n".join(lines)
 
 
@@ -61,7 +62,7 @@ def format_sweep(summary: dict, seconds: float, written: list) -> str:
     """The sweep's result in a few aligned lines (the whole summary is in summary.json)."""
     flown, n = summary.get("flown", summary["samples"]), summary["samples"]
     rate = summary.get("success_rate")
-    lines = [f"planquad sweep: {summary.get('scenario', '')}  {n} samples, {flown} flown in {seconds:.1f} s "
+    lines = [f"planquad sweep: {clean(summary.get('scenario', ''))}  {n} samples, {flown} flown in {seconds:.1f} s "
              f"({summary.get('engine', 'local')})",
              f"  {'success rate':28}" + (f"{rate:.1%} ({round(rate * flown)} of {flown}; success: see "
                                           f"summary.json)" if rate is not None else "-")]
@@ -83,7 +84,7 @@ def format_sweep(summary: dict, seconds: float, written: list) -> str:
 
 def format_report(scenario, report) -> str:
     width = max(30, *(len(f"{e.name} [{e.unit}]") + 2 for e in report.extremes))
-    lines = [f"planquad check: {scenario.name} ({scenario.duration:g} s, nominal model m = "
+    lines = [f"planquad check: {clean(scenario.name)} ({scenario.duration:g} s, nominal model m = "
              f"{scenario.model.mass:g}, g = {scenario.model.gravity:g}, J = {scenario.model.inertia:g}, "
              f"l = {scenario.model.arm:g})",
              f"  {'':{width}}{'min':>12}{'at t [s]':>10}{'max':>12}{'at t [s]':>10}"]
@@ -138,10 +139,8 @@ def flight_computer_line(scenario) -> str:
 
 def clean(value, limit: int = 200) -> str:
     """Text from a file someone else wrote, safe for a terminal: control characters (escape
-    sequences) shown escaped, length bounded."""
-    text = value if isinstance(value, str) else repr(value)
-    shown = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
-    return shown[:limit] + ("…" if len(shown) > limit else "")
+    sequences) shown escaped, length bounded (planquad.printable)."""
+    return printable(value, limit)
 
 
 def _number(value, spec: str = ".4g") -> str:

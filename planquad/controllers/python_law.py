@@ -10,15 +10,19 @@ the time and the step.
 
 from __future__ import annotations
 
+import collections.abc
 import hashlib
 import inspect
 import math
+import re
 
 import numpy as np
+import orjson
 
 from planquad.controllers.protocol import Command, Reference
 from planquad.controllers.tracking import LawTable
-from planquad.errors import ControllerError
+from planquad.errors import ControllerError, Interrupted
+from planquad.printable import printable
 from planquad.reference.inversion import reference_from_flat
 from planquad.vehicle.mixer import input_from_thrust
 from planquad.vehicle.params import Vehicle
@@ -34,8 +38,12 @@ def identity(controller, factory: str | None = None) -> dict:
             digest = hashlib.sha256(f.read()).hexdigest()
     except (TypeError, OSError):       # a class defined in a notebook or at the prompt
         source, digest = None, None
+    params = getattr(controller, "params", {}) or {}
+    if not isinstance(params, collections.abc.Mapping):
+        raise ControllerError(f"controller {cls.__module__}:{cls.__qualname__}: its params are a "
+                              f"{type(params).__name__}, expected a dict of its parameters")
     return {"type": "python", "factory": factory or f"{cls.__module__}:{cls.__qualname__}",
-            "class": f"{cls.__module__}:{cls.__qualname__}", "params": dict(getattr(controller, "params", {}) or {}),
+            "class": f"{cls.__module__}:{cls.__qualname__}", "params": dict(params),
             "source_sha256": digest}
 
 
@@ -52,8 +60,14 @@ class PythonLaw:
         self.controller, self.trajectory, self.nominal = controller, trajectory, nominal
         self.identity = identity(controller, factory)
         self.name = name or self.identity["factory"]
-        self.state_names = tuple(getattr(controller, "states", ()) or ())
-        self.signal_names = tuple(getattr(controller, "signals", ()) or ())
+        try:         # its log records them: JSON, or one line now rather than a log that cannot be finished
+            orjson.dumps(self.identity["params"])
+        except (TypeError, orjson.JSONEncodeError) as error:
+            raise ControllerError(f"controller {printable(self.name, 80)}: its params are not JSON the log "
+                                  f"can record ({printable(str(error), 80)}); expected numbers (integers "
+                                  f"within 64 bits), UTF-8 strings, true/false and lists of them") from None
+        self.state_names = _names(controller, "states", name or self.identity["factory"])
+        self.signal_names = _names(controller, "signals", name or self.identity["factory"])
         self.gains = None
         self.adaptation = None
 
@@ -64,7 +78,16 @@ class PythonLaw:
         """z(0) from the controller's `initial_states(x0)` (zeros if it has none). Shape (m,)."""
         m = len(self.state_names)
         initial = getattr(self.controller, "initial_states", None)
-        z0 = np.zeros(m) if initial is None else np.asarray(initial(np.asarray(x0, dtype=float)), dtype=float)
+        if initial is None:
+            z0 = np.zeros(m)
+        else:
+            try:
+                z0 = np.asarray(initial(np.asarray(x0, dtype=float)), dtype=float)
+            except Interrupted:
+                raise
+            except BaseException as error:     # the user's code: anything it raises, SystemExit too
+                raise ControllerError(f"controller {self.name}: initial_states raised "
+                                      f"{type(error).__name__}: {printable(str(error))}") from None
         if z0.shape != (m,) or not np.isfinite(z0).all():
             raise ControllerError(f"controller {self.name}: initial_states returned shape {z0.shape} "
                                   f"{z0.tolist() if z0.size < 10 else ''}, expected {m} finite numbers "
@@ -98,8 +121,11 @@ class PythonLaw:
         where = f"controller {self.name} at t = {t:.4f} s" + (f" (step {step})" if step is not None else "")
         try:
             out = self.controller(t, np.ascontiguousarray(seen.T), np.ascontiguousarray(z.T), reference)
-        except Exception as error:     # the user's code: any exception, one line with the place
-            raise ControllerError(f"{where}: raised {type(error).__name__}: {error}") from error
+        except Interrupted:            # a signal, not the controller's failure
+            raise
+        except BaseException as error:     # the user's code: anything it raises (SystemExit, its own
+            # KeyboardInterrupt) fails the run, one line with the place; never ends planquad as a success
+            raise ControllerError(f"{where}: raised {type(error).__name__}: {printable(str(error))}") from None
         command = out if isinstance(out, Command) else Command(out)
         thrust = self._checked(command.thrust, (S, 2), "thrust", where)
         m, k = len(self.state_names), len(self.signal_names)
@@ -129,3 +155,30 @@ class PythonLaw:
             raise ControllerError(f"{where}: returned a non-finite {what} ({array[i, c]} at [{i}, {c}]); "
                                   f"a command must be a finite number")
         return array
+
+
+MAX_NAMES = 64            # signals (or states) a controller may name: a log's step records stay small
+NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
+RESERVED = ("t",)         # the time field of every signals record
+
+
+def _names(controller, attribute: str, who: str) -> tuple[str, ...]:
+    """A controller's `states` or `signals`: at most MAX_NAMES distinct identifier-like names
+    (letters, digits, _; not `t`), each a field of a JSON record of its log. Else one
+    ControllerError before anything is flown (a quote or an escape would make the log unreadable)."""
+    names = getattr(controller, attribute, ()) or ()
+    where = f"controller {printable(who, 80)}: {attribute}"
+    if isinstance(names, (str, bytes)) or not hasattr(names, "__iter__"):
+        raise ControllerError(f"{where}: expected a tuple of names, got {printable(names, 60)}")
+    names = tuple(names)
+    if len(names) > MAX_NAMES:
+        raise ControllerError(f"{where}: {len(names)} names, expected at most {MAX_NAMES}")
+    for name in names:
+        if not (isinstance(name, str) and NAME.fullmatch(name)) or name in RESERVED:
+            raise ControllerError(f"{where}: {printable(repr(name), 60)} is not a name; expected letters, digits "
+                                  f"and _ (not starting with a digit, at most 64, not "
+                                  f"{', '.join(RESERVED)})")
+    repeated = [name for name in names if names.count(name) > 1]
+    if repeated:
+        raise ControllerError(f"{where}: {repeated[0]} named twice; expected distinct names")
+    return names

@@ -12,7 +12,7 @@ from planquad.controllers.python_law import PythonLaw
 from planquad.controllers.riccati import lqr_gains, solve_care
 from planquad.controllers.schedule import ConstantGain, GainSchedule
 from planquad.controllers.tracking import TrackingLaw
-from planquad.errors import ControllerError
+from planquad.errors import ControllerError, Interrupted
 from planquad.factories import load_factory
 from planquad.reference.inversion import reference_from_flat, state_from_flat
 from planquad.scenario.model import Scenario
@@ -76,7 +76,9 @@ def python_law_for(scenario: Scenario, controller=None) -> PythonLaw:
         make = load_factory(options.factory, field=f"{scenario.source}: controller.factory")
         try:
             controller = make(scenario, **options.params)
-        except Exception as error:      # the user's code
+        except Interrupted:
+            raise
+        except BaseException as error:      # the user's code (SystemExit too: a failure, not an exit)
             raise ControllerError(f"controller {options.factory}: its factory raised "
                                   f"{type(error).__name__}: {error}") from error
     return PythonLaw(controller, scenario.trajectory, scenario.model, factory=factory)

@@ -203,6 +203,9 @@ def _stats_of(steps: StepBlock):
     return stats
 
 
+MAX_ATTACHMENT_DEPTH = 8     # folders in a carried file's name (planquad writes files/<name>)
+
+
 def _unpack_files(path: pathlib.Path, log: RunLog, folder: pathlib.Path) -> None:
     """The files the scenario named travel in the log as files/<name>: written under `folder`,
     never outside it."""
@@ -212,9 +215,16 @@ def _unpack_files(path: pathlib.Path, log: RunLog, folder: pathlib.Path) -> None
         relative = pathlib.PurePosixPath(name[len("files/"):])
         if relative.is_absolute() or ".." in relative.parts or not relative.parts or "\\" in name:
             raise LogError(f"{path}: attachment {_printable(name)} points outside its folder; cannot replay it")
+        if "\0" in name or len(relative.parts) > MAX_ATTACHMENT_DEPTH or len(name.encode()) > 1024:
+            raise LogError(f"{path}: attachment {_printable(name)} is not a file name planquad writes (a NUL, "
+                           f"more than {MAX_ATTACHMENT_DEPTH} folders or 1024 bytes); cannot replay it")
         target = folder.joinpath(*relative.parts)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        target.write_bytes(data)
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(data)
+        except (OSError, ValueError) as error:
+            raise LogError(f"{path}: attachment {_printable(name)} cannot be unpacked "
+                           f"({getattr(error, 'strerror', None) or error}); cannot replay it") from None
 
 
 def _require_carried(path: pathlib.Path, text: str, folder: pathlib.Path) -> set[str]:

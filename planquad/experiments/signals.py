@@ -3,7 +3,11 @@
 A long command (a run, a render) keeps what it has done when asked to stop: the
 handler only sets a flag, the work loop sees it within a block (milliseconds),
 finishes its output properly, and the CLI exits with 128 + the signal number.
-A second signal while stopping raises KeyboardInterrupt at once.
+A second signal while stopping raises planquad.errors.Interrupted at once.
+
+Every signal a StopRequest takes is also remembered for the process (`received`), so
+that the CLI ends with 128 + its number even where the work it stopped had already
+finished (the last block of a sweep) or a caller went on after it (the logs of a sweep).
 """
 
 from __future__ import annotations
@@ -12,7 +16,20 @@ import contextlib
 import signal
 import threading
 
+from planquad.errors import Interrupted
+
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_received: list[int] = []       # the stop signals taken in this process, first first
+
+
+def received() -> int | None:
+    """The first stop signal any StopRequest took since `forget()`, or None."""
+    return _received[0] if _received else None
+
+
+def forget() -> None:
+    """Start afresh (the CLI, at the start of a command)."""
+    _received.clear()
 
 
 class StopRequest:
@@ -33,8 +50,9 @@ class StopRequest:
         return 128 + (self.signum or 0)
 
     def _handle(self, signum, frame) -> None:
+        _received.append(signum)
         if self.signum is not None:
-            raise KeyboardInterrupt   # asked twice: stop now
+            raise Interrupted(signum)   # asked twice: stop now
         self.signum = signum
 
 

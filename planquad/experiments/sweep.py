@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import signal
 from typing import Callable
 
 import numpy as np
 
-from planquad.errors import ScenarioError
+from planquad.errors import Interrupted, ScenarioError
 from planquad.scenario.sweep_spec import PLANT_FIELDS, SEED_FIELD, SweepSpec
 
 SHARD_SIZE = 500        # samples per shard: ~250 MB of block buffers at most, work to share among workers
@@ -195,10 +196,14 @@ class SweepResult:
                 "saturated_samples": int((self.columns["saturated_steps"][ok] > 0).sum())}
 
 
-def check_samples(scenario, spec: SweepSpec) -> np.ndarray:
-    """spec.draw(), every sample checked (a non-physical value refused by index) before any work."""
+def check_samples(scenario, spec: SweepSpec, stop: Callable[[], bool] | None = None) -> np.ndarray:
+    """spec.draw(), every sample checked (a non-physical value refused by index) before any work.
+    A stop request (planquad.experiments.signals) ends the check within a sample: Interrupted."""
     values = spec.draw()
     for i, row in enumerate(values):
+        if stop is not None and stop():
+            raise Interrupted(getattr(stop, "signum", None) or signal.SIGINT,
+                              f"while checking the sweep's samples ({i} of {len(values)} checked, nothing flown)")
         sample_scenario(scenario, spec.fields, row, i)
     return values
 
@@ -222,7 +227,7 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
     require_described(scenario)
     run = shard_function or run_shard
     extra = {} if controller is None else {"controller": controller}
-    values = check_samples(scenario, spec)
+    values = check_samples(scenario, spec, stop)
     fields, S = spec.fields, len(values)
     starts = range(0, S, shard_size)
     bar = tqdm(total=S, unit="sample", desc="sweep", disable=not progress,

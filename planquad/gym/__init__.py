@@ -157,7 +157,15 @@ class TrackVectorEnv(gymnasium.vector.VectorEnv):
         return self.core.observe(), {}
 
     def step(self, actions):
-        actions = np.asarray(actions, dtype=float).reshape(self.num_envs, 2)
+        actions = np.asarray(actions, dtype=float)
+        if actions.shape != (self.num_envs, 2):
+            raise ValueError(f"planquad.gym.TrackVectorEnv: expected actions of shape ({self.num_envs}, 2), "
+                             f"got {actions.shape}")
+        bad = ~np.isfinite(actions)
+        if bad.any():     # nothing reaches MuJoCo unchecked (docs/gym.md), an ended env's action too
+            env, k = np.argwhere(bad)[0]
+            raise ValueError(f"planquad.gym.TrackVectorEnv: the actions must be finite, got "
+                             f"{actions[env, k]} for env {env} (component {k})")
         obs, reward, terminated, truncated, _ = self.core.step(actions)
         restart = np.flatnonzero(self._ended)
         if restart.size:         # ended last step: this step's result is discarded, the episode begins

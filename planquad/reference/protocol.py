@@ -64,13 +64,15 @@ class UserTrajectory:
     __hash__ = None
 
     def flat(self, t, order: int = 4) -> np.ndarray:
-        from planquad.errors import ScenarioError
+        from planquad.errors import Interrupted, ScenarioError
 
         check_order(order)
         shape = np.shape(t) + (2, order + 1)
         try:
             out = np.asarray(self.trajectory.flat(t, order), dtype=float)
-        except Exception as error:      # the user's code: any exception, one line
+        except Interrupted:
+            raise
+        except BaseException as error:      # the user's code: anything it raises, one line
             raise ScenarioError(f"trajectory {self.name}: flat(t, {order}) raised "
                                 f"{type(error).__name__}: {error}") from error
         if out.shape != shape:

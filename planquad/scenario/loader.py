@@ -16,12 +16,13 @@ from planquad.avionics.estimator import EstimatorOptions
 from planquad.avionics.sensors import Channel, Sensors
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
-from planquad.errors import DesignError, ScenarioError
+from planquad.errors import DesignError, Interrupted, ScenarioError
 from planquad.factories import load_factory
 from planquad.files import read_regular_file
 from planquad.reference.protocol import UserTrajectory
 from planquad.reference.shapes import Circle, FigureEight, Hover
 from planquad.reference.waypoints import MinimumSnap, RestToRest, from_csv
+from planquad.scenario import cost
 from planquad.scenario.model import ControllerOptions, Scenario
 from planquad.scenario.schema import INTEGRAL_WEIGHTS, SCENARIO, SWEEP, Fields, Problems, validate
 from planquad.scenario.schema import TRAJECTORY_TYPES  # noqa: F401 (importable from here, as before)
@@ -31,7 +32,7 @@ from planquad.sim.turbulence import Dryden
 from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, WhiteForce, Wind
 from planquad.vehicle.params import Actuator, Vehicle
 
-MAX_STEPS = 10**9
+MAX_STEPS = cost.MAX_STEPS
 _TRAJECTORIES = {"hover": Hover, "circle": Circle, "figure_eight": FigureEight}
 _DISTURBANCES = {"wind": Wind, "gust": Gust, "random_force": RandomForce, "white_force": WhiteForce, "dryden": Dryden,
                  "sensor_noise": SensorNoise, "rotor_loss": RotorLoss}
@@ -173,7 +174,9 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
             factory = load_factory(shape["factory"], field=f"{source}:{line}: trajectory.factory")
             try:
                 made = factory(**dict(shape["params"]))
-            except Exception as error:
+            except Interrupted:
+                raise
+            except BaseException as error:     # the user's code: SystemExit too is its failure
                 raise _problem(source, line, ("trajectory", "factory"),
                                f"{shape['factory']}(**params) raised {type(error).__name__}: "
                                f"{error}") from None
@@ -276,16 +279,21 @@ def sweep_spec_from(block, *, source: str) -> SweepSpec:
     return _sweep(fields, source, {})
 
 
-def _disturbances(items: tuple[Fields, ...], timestep: float) -> Disturbances:
-    """The validated `disturbances:` list as Disturbances, each by its type."""
-    def build(item):
+def _disturbances(items: tuple[Fields, ...], timestep: float, source: str, lines: dict) -> Disturbances:
+    """The validated `disturbances:` list as Disturbances, each by its type; what a
+    disturbance's own checks refuse (a Dryden filter that cannot be discretised) with its line."""
+    def build(i, item):
         settings = {key: value for key, value in item.items() if key != "type"}
         if settings.get("hold", 0) is None:    # white_force: a draw per physics step
             settings["hold"] = timestep
         if "rotor" in settings:   # checked as a number (1 or 2), used as an index
             settings["rotor"] = int(settings["rotor"])
-        return _DISTURBANCES[item["type"]](**settings)
-    return Disturbances(tuple(build(item) for item in items))
+        try:
+            return _DISTURBANCES[item["type"]](**settings)
+        except ValueError as error:
+            path = ("disturbances", i)
+            raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path, str(error)) from None
+    return Disturbances(tuple(build(i, item) for i, item in enumerate(items)))
 
 
 def _relative(path: pathlib.Path | None, file: str | None) -> pathlib.Path | None:
@@ -328,6 +336,9 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     if problems:
         raise _first_problem(problems, source, lines)
     _check_steps(spec, source, lines)
+    over = cost.problems(spec)      # counted from the fields, before anything is built
+    if over:
+        raise _first_problem(over, source, lines)
 
     name = spec["name"] if spec["name"] is not None else (path.stem if path else "scenario")
     # Vehicle fields fall back one by one: the model's to the MJCF's, the plant's to the model's.
@@ -365,7 +376,7 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         abort_position_error=spec["abort"]["position_error"],
         log=pathlib.Path(spec["log"] if spec["log"] is not None else f"logs/{name}.mcap"),
         source=source, text=text, path=path, sweep=_sweep(spec["sweep"], source, lines),
-        disturbances=_disturbances(spec["disturbances"], spec["timestep"]),
+        disturbances=_disturbances(spec["disturbances"], spec["timestep"], source, lines),
         model_file=_relative(path, spec["model_file"]),
         defaults=defaults, reader=scenario_from_data)   # planquad.scenario.overrides reads variants
 

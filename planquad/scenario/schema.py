@@ -24,6 +24,7 @@ import yaml
 from planquad.avionics.estimator import EstimatorOptions
 from planquad.controllers.tracking import Adaptation
 from planquad.factories import is_factory_path
+from planquad.scenario.cost import MIN_TIMESTEP
 
 FieldPath = tuple   # of keys and list indices: ("controller", "Q", 1) is controller.Q[1]
 Problems = list[tuple[FieldPath, str]]
@@ -104,9 +105,12 @@ class ListOf(Spec):
 
 @dataclasses.dataclass(frozen=True)
 class MapOf(Spec):
-    """A mapping of names the file chooses (sweep fields) to values checked by `value`: a dict."""
+    """A mapping of names the file chooses (sweep fields) to values checked by `value`: a dict.
+    `key`: what a name must be (None: any), said by `key_expected`."""
 
     value: Spec
+    key: Callable[[Any], bool] | None = None
+    key_expected: str = ""
 
     def fits(self, value):
         return isinstance(value, dict)
@@ -115,6 +119,10 @@ class MapOf(Spec):
         if not self.fits(value):
             problems.append((path, f"expected a mapping of fields, got {show(value)}"))
             return None
+        for key in value:
+            if self.key is not None and not self.key(key):
+                problems.append((path, f"expected {self.key_expected}, got the name {show(key)}"))
+                return None
         return {key: self.value.check(item, path + (key,), problems) for key, item in value.items()}
 
 
@@ -280,15 +288,36 @@ TAG = Leaf("a type", lambda value: True)   # TaggedUnion has checked it already
 FACTORY = string("a factory 'package.module:name'", is_factory_path)
 
 
+def _is_text(value: Any) -> bool:
+    """A string JSON can carry: UTF-8 (YAML's "\\ud800" escape makes a lone surrogate, which is not)."""
+    if not isinstance(value, str):
+        return False
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
 def _is_param(value: Any) -> bool:
-    """A factory parameter: a number, a string, true/false, or a list of those."""
-    scalar = lambda v: _is_finite_number(v) or isinstance(v, (str, bool))   # noqa: E731
-    return scalar(value) or (isinstance(value, list) and all(map(scalar, value)))
+    """A factory parameter: a number (an integer within 64 bits: the log's JSON holds it), a
+    string, true/false, or a list of those, at most MAX_PARAM_ITEMS."""
+    def scalar(v):
+        if isinstance(v, int) and not isinstance(v, bool):
+            return -2**63 <= v < 2**63
+        return _is_finite_number(v) or isinstance(v, bool) or _is_text(v)
+    return scalar(value) or (isinstance(value, list) and len(value) <= MAX_PARAM_ITEMS and all(map(scalar, value)))
 
 
-PARAMS = MapOf(Leaf("a number, a string, true/false or a list of them", _is_param))
-# The name becomes a file name (logs/<name>.mcap): keep it one plain word.
-NAME = string("a name (no spaces or slashes)", lambda s: re.fullmatch(r"[^/\\\s]+", s))
+MAX_PARAM_ITEMS = 10_000
+PARAMS = MapOf(Leaf("a number (integers within 64 bits), a UTF-8 string, true/false or a list of them",
+                    _is_param), key=lambda k: isinstance(k, str) and k.isidentifier() and len(k) <= 64,
+               key_expected="parameter names (Python identifiers, the factory's keyword arguments)")
+# The name becomes a file name (logs/<name>.mcap) and is printed: one plain word of printable
+# characters (no escape sequence reaches a terminal), short enough for any file system.
+MAX_NAME = 128
+NAME = string(f"a name (printable, no spaces or slashes, at most {MAX_NAME} characters)",
+              lambda s: len(s) <= MAX_NAME and s.isprintable() and re.fullmatch(r"[^/\\\s]+", s))
 
 # --- The scenario's blocks. Fields that default to None are filled after validation from a
 # fallback (the MJCF vehicle, the model, a trajectory dataclass's own defaults), so no number
@@ -409,7 +438,7 @@ SCENARIO = Block(
     name=Field(NAME, None),                   # None: the file's stem
     description=Field(string("a string"), ""),
     duration=Field(POSITIVE, 20.0),
-    timestep=Field(POSITIVE, 0.001),
+    timestep=Field(number(f"a number >= {MIN_TIMESTEP:g} (s)", lambda v: v >= MIN_TIMESTEP), 0.001),
     integrator=Field(one_of("RK4", "Euler", "implicit", "implicitfast"), "RK4"),
     trajectory=Field(TRAJECTORY, None),       # None: Circle()
     model=Field(VEHICLE, ALL_DEFAULTS),

@@ -13,6 +13,7 @@ from typing import Any
 import yaml
 
 from planquad.errors import ScenarioError
+from planquad.printable import printable
 
 MAX_BYTES = 1 << 20     # a scenario is a page of text; refuse anything near this before reading
 MAX_DEPTH = 32          # nesting; the real schema needs 4
@@ -59,7 +60,9 @@ _Loader.add_implicit_resolver(
 
 
 def _problem(source: str, line: int, path: tuple, message: str) -> ScenarioError:
-    field = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in path).lstrip(".")
+    """`FILE:LINE: field.path: message` on one line; the path's keys come from the file (an
+    unknown key may hold an escape sequence), so they are shown printable and bounded."""
+    field = "".join(f"[{p}]" if isinstance(p, int) else f".{printable(p, 60)}" for p in path).lstrip(".")
     where = f"{field}: " if field else ""
     return ScenarioError(" ".join(f"{source}:{line}: {where}{message}".split()))
 

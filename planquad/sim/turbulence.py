@@ -26,6 +26,7 @@ MIN_SAMPLE_TIME = 1e-4           # s
 MAX_POINTS = 10_000_000          # grid points the cache may hold: 160 MB of [u, w]
 CHUNK = 4096                     # grid points generated at a time, on fixed boundaries
 SNAP = 1e-9                      # in samples: a time this close to a grid point is on it
+FILTER_STEP = (1e-6, 100.0)      # airspeed * sample_time / scale length: the filters' range (measured)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -162,6 +163,16 @@ def _check(d: Dryden) -> None:
                          f"got {d.sample_time!r}")
     if isinstance(d.seed, bool) or not isinstance(d.seed, numbers.Integral) or not 0 <= d.seed < 2**128:
         raise ValueError(f"Dryden: seed must be an integer in 0 .. 2**128 - 1, got {d.seed!r}")
+    for name, scale in zip(("u", "w"), d.scales()):
+        # The shaping filter's pole times the sample time: outside this range its exact
+        # discretisation over- or underflows (e^{a dt}) or its covariance is singular.
+        step = d.airspeed * d.sample_time / scale
+        if not FILTER_STEP[0] <= step <= FILTER_STEP[1]:
+            raise ValueError(f"Dryden: airspeed x sample_time / L_{name} = {step:.3g} "
+                             f"({d.airspeed:g} m/s x {d.sample_time:g} s / {scale:.4g} m), expected "
+                             f"{FILTER_STEP[0]:g} .. {FILTER_STEP[1]:g}: the field moves too "
+                             f"{'far' if step > FILTER_STEP[1] else 'little'} per sample for its filter; "
+                             f"change airspeed, sample_time or scale_lengths")
 
 
 @dataclasses.dataclass(frozen=True)

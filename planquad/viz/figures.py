@@ -1,7 +1,10 @@
 """Plots of run logs: the paper's Figs. 2–6 drawn from one or more MCAP logs.
 
-Every curve is a logged series, plotted at every step (no decimation: Agg draws
-two 20 000-step logs in a few seconds, and a stride could hide a thrust spike).
+Every curve is a logged series, plotted at every step up to 50,000 steps (Agg draws two
+20 000-step logs in a few seconds); a longer one is decimated for drawing, keeping each
+run of steps' extremes (planquad.viz.decimate: no stride that could hide a thrust spike),
+so that a million-step log is drawn in bounded memory. Labels from logs and arguments are
+shown as written (planquad.viz.labels: printable, no mathtext).
 The one derived series is the feedforward thrust of eq. (6), F = mix(ℓ) u_ff, with
 the nominal arm ℓ recovered from the log itself (see `nominal_arm`). Several logs
 overlay on the same axes, one colour per log: plant or total input solid,
@@ -27,6 +30,8 @@ from planquad.logs.provenance import nominal_vehicle
 from planquad.logs.reader import RunLog, open_log
 from planquad.vehicle.mixer import thrust_from_input
 from planquad.vehicle.params import Vehicle
+from planquad.viz.decimate import drawn
+from planquad.viz.labels import drawing, label
 
 DPI = 150
 MET_MIN_ERROR = 1e-6   # m: below it the met perturbation gain is not drawn
@@ -123,14 +128,16 @@ def load_logs(paths: Sequence[str | os.PathLike], *,
         raise PlotError(f"labels: expected one per log ({len(paths)}), got {len(labels)}")
     logs = [_read(p) for p in paths]
     if labels is None:
-        names = [log.metadata.get("planquad", {}).get("scenario")
-                 or (log.summary or {}).get("scenario") or p.stem for p, log in zip(paths, logs)]
-        labels = [f"{n} ({p.name})" if names.count(n) > 1 else n for n, p in zip(names, paths)]
+        names = [label(log.metadata.get("planquad", {}).get("scenario")
+                       or (log.summary or {}).get("scenario") or p.stem) for p, log in zip(paths, logs)]
+        labels = [f"{n} ({label(p.name)})" if names.count(n) > 1 else n for n, p in zip(names, paths)]
+    labels = [label(text, 2 * LABEL_LIMIT) for text in labels]
     return [PlotLog(p, label, log, nominal_arm(log, str(p)))
             for p, label, log in zip(paths, labels, logs)]
 
 
 MARKERS = ("o", "s", "^", "v", "D", "P", "X", "*", "<", ">")
+LABEL_LIMIT = 80     # characters of a log's label (a name from its metadata, or --label)
 
 
 def _thrust_ff(p: PlotLog) -> np.ndarray:
@@ -148,6 +155,19 @@ def _status(p: PlotLog) -> str | None:
     s = p.log.steps
     at = f" at t = {s.t[-1] + (s.t[-1] - s.t[-2] if len(s) > 1 else 0.0):.2f} s" if len(s) else ""
     return f"{p.label}: {outcome}{at} (after {len(s)} steps)"
+
+
+def _plot(ax, x, y, *fmt, **style):
+    """ax.plot of the curve (x, y), decimated when long (planquad.viz.decimate: every extreme
+    kept); markers stay about where they would be on the whole curve."""
+    keep = drawn(x, y)
+    if keep is not None:
+        n, x, y = len(x), np.asarray(x)[keep], np.asarray(y)[keep]
+        if isinstance(style.get("markevery"), tuple):
+            start, every = style["markevery"]
+            scale = len(keep) / n
+            style = {**style, "markevery": (int(start * scale), max(1, int(every * scale)))}
+    return ax.plot(x, y, *fmt, **style)
 
 
 def _figure(name: str, logs: Sequence[PlotLog], size: tuple[float, float]) -> Figure:
@@ -197,7 +217,7 @@ def _clip_diverged(ax, logs, styles, series) -> None:
         if outside.size:
             k = outside[0]
             edge = high if not (np.isfinite(y[k]) and y[k] < low) else low
-            ax.plot([t[k]], [edge], marker="X", ms=10, color=st["color"], clip_on=False)
+            _plot(ax, [t[k]], [edge], marker="X", ms=10, color=st["color"], clip_on=False)
             ax.annotate(f"{p.label}: off the scale from t = {t[k]:.2f} s", (t[k], edge), fontsize="small",
                         color=st["color"], xytext=(4, -12 if edge == high else 4), textcoords="offset points")
 
@@ -224,8 +244,8 @@ def _fig2_reference(logs, styles) -> Figure:
     for p, st in zip(logs, styles):
         s = p.log.steps
         for i, ax in enumerate(state_axes):
-            ax.plot(s.t, s.x_ref[:, i], "--", **st, label=f"{p.label} reference")
-        path_ax.plot(s.x_ref[:, 0], s.x_ref[:, 2], "--", **st, label=f"{p.label} reference")
+            _plot(ax, s.t, s.x_ref[:, i], "--", **st, label=f"{p.label} reference")
+        _plot(path_ax, s.x_ref[:, 0], s.x_ref[:, 2], "--", **st, label=f"{p.label} reference")
     for ax, ylabel in zip(state_axes, STATE_LABELS):
         ax.set(xlabel="t [s]", ylabel=ylabel, title=f"reference {ylabel.split()[0]}")
     _path_axes(path_ax)
@@ -239,7 +259,7 @@ def _fig3_feedforward(logs, styles) -> Figure:
     for p, st in zip(logs, styles):
         s, f_ff = p.log.steps, _thrust_ff(p)
         for ax, y in zip(axes, (s.u_ff[:, 0], s.u_ff[:, 1], f_ff[:, 0], f_ff[:, 1])):
-            ax.plot(s.t, y, "--", **st, label=f"{p.label} feedforward (ℓ = {p.arm:.6g} m)")
+            _plot(ax, s.t, y, "--", **st, label=f"{p.label} feedforward (ℓ = {p.arm:.6g} m)")
     for ax, (ylabel, title) in zip(axes, (("F_z [N]", "feedforward net force u1,ff"),
                                           ("M_y [N·m]", "feedforward torque u2,ff"),
                                           ("F1 [N]", "feedforward thrust, rotor 1 (eq. 6)"),
@@ -257,8 +277,8 @@ def _fig4_output(logs, styles) -> Figure:
         plant = ((s.t, s.x[:, 0]), (s.t, s.x[:, 2]), (s.x[:, 0], s.x[:, 2]))
         reference = ((s.t, s.x_ref[:, 0]), (s.t, s.x_ref[:, 2]), (s.x_ref[:, 0], s.x_ref[:, 2]))
         for ax, xy, xy_ref in zip(axes, plant, reference):
-            ax.plot(*xy, "-", **st, label=p.label)
-            ax.plot(*xy_ref, "--", **st, alpha=0.7, label=f"{p.label} reference")
+            _plot(ax, *xy, "-", **st, label=p.label)
+            _plot(ax, *xy_ref, "--", **st, alpha=0.7, label=f"{p.label} reference")
     axes[0].set(xlabel="t [s]", ylabel="X [m]", title="output X")
     axes[1].set(xlabel="t [s]", ylabel="Z [m]", title="output Z")
     _path_axes(axes[2])
@@ -274,7 +294,7 @@ def _fig5_tracking_error(logs, styles) -> Figure:
     for p, st in zip(logs, styles):
         s = p.log.steps
         for ax, i in zip(axes, (0, 2, 4)):
-            ax.plot(s.t, s.x[:, i] - s.x_ref[:, i], **st, label=p.label)
+            _plot(ax, s.t, s.x[:, i] - s.x_ref[:, i], **st, label=p.label)
     for ax, ylabel, i in zip(axes, ("e_X [m]", "e_Z [m]", "e_θ [rad]"), (0, 2, 4)):
         ax.set(ylabel=ylabel)
         _clip_diverged(ax, logs, styles, lambda p, i=i: (p.log.steps.t, p.log.steps.x[:, i] - p.log.steps.x_ref[:, i]))
@@ -289,8 +309,8 @@ def _fig6_feedback_vs_feedforward(logs, styles) -> Figure:
     for p, st in zip(logs, styles):
         s, f_ff = p.log.steps, _thrust_ff(p)
         for k, ax in enumerate(axes):
-            ax.plot(s.t, s.thrust_cmd[:, k], "-", **st, label=f"{p.label} total (commanded)")
-            ax.plot(s.t, f_ff[:, k], "--", **st, alpha=0.7, label=f"{p.label} feedforward")
+            _plot(ax, s.t, s.thrust_cmd[:, k], "-", **st, label=f"{p.label} total (commanded)")
+            _plot(ax, s.t, f_ff[:, k], "--", **st, alpha=0.7, label=f"{p.label} feedforward")
             ax.set(ylabel=f"F{k + 1} [N]", title=f"rotor {k + 1}")
     axes[-1].set(xlabel="t [s]")
     _legend(fig, logs, styles, (("-", "total (commanded)"), ("--", "feedforward")))
@@ -315,9 +335,9 @@ def _fig7_lyapunov_margin(logs, styles) -> Figure:
             met = met_perturbation(s.t, s.x, s.x_ref, s.u, s.u_ff, _nominal(p))
             # Where the error is at rounding level (Case A) the ratio says nothing.
             met[np.hypot(*(s.x - s.x_ref)[:, [0, 2]].T) < MET_MIN_ERROR] = np.nan
-            ax.plot(s.t, met, ":", **st, label=f"{p.label} κ met (from the log)")
+            _plot(ax, s.t, met, ":", **st, label=f"{p.label} κ met (from the log)")
         if np.isfinite(s.kappa_plus).any():
-            ax.plot(s.t, s.kappa_plus, "-", **st, label=f"{p.label} κ⁺ certified (eq. 40)")
+            _plot(ax, s.t, s.kappa_plus, "-", **st, label=f"{p.label} κ⁺ certified (eq. 40)")
         if len(s) > 2 and not (np.nan_to_num(s.kappa_plus) > 0).any() and not (np.nan_to_num(met) > 0).any():
             missing.append(p.label)       # nothing positive: a log scale has nothing to draw
     if missing:
@@ -369,12 +389,13 @@ def plot_logs(log_paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike
         more = f" (and {len(existing) - 1} more)" if len(existing) > 1 else ""
         raise PlotError(f"{existing[0]}{more}: exists; pass --force to overwrite, or -o another folder")
     logs = load_logs(log_paths, labels=labels)
-    figures = build_figures(logs)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        for target, fig in zip(targets, figures.values()):
-            with written_atomically(target) as partial:   # a signal mid-way leaves the old figure
-                fig.savefig(partial, dpi=DPI, format="png")
+        with drawing():
+            figures = build_figures(logs)
+            out.mkdir(parents=True, exist_ok=True)
+            for target, fig in zip(targets, figures.values()):
+                with written_atomically(target) as partial:   # a signal mid-way leaves the old figure
+                    fig.savefig(partial, dpi=DPI, format="png")
     except OSError as error:
         raise PlotError(f"{error.filename or out}: cannot write the plot ({error.strerror})") from None
     return PlotResult(written=tuple(targets), logs=tuple(logs))

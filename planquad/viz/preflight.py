@@ -6,6 +6,7 @@ import numpy as np
 
 from planquad.files import written_atomically
 from planquad.reference.feasibility import margin_series
+from planquad.viz.labels import drawing, label
 
 PLOT_POINTS = 2000
 
@@ -16,6 +17,12 @@ def plot_margins(scenario, path, violation=None):
     Returns the matplotlib Figure written."""
     import matplotlib
     matplotlib.use("Agg")
+
+    with drawing():          # the scenario's name in the title: no mathtext
+        return _plot_margins(scenario, path, violation)
+
+
+def _plot_margins(scenario, path, violation):
     from matplotlib.figure import Figure
 
     t = np.linspace(0.0, scenario.duration, PLOT_POINTS)
@@ -44,7 +51,7 @@ def plot_margins(scenario, path, violation=None):
         ax.grid(alpha=0.4)
         ax.legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("t [s]")
-    figure.suptitle(f"planquad check: {scenario.name}")
+    figure.suptitle(f"planquad check: {label(scenario.name)}")
     figure.tight_layout()
     with written_atomically(path) as partial:
         figure.savefig(partial, format="png")

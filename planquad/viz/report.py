@@ -17,6 +17,7 @@ from collections.abc import Sequence
 
 from planquad.errors import OutputError
 from planquad.files import written_atomically
+from planquad.viz.labels import drawing
 
 MAX_VIDEO_BYTES = 64 << 20     # inlined as base64: a page of at most ~90 MB
 STYLE = """body{font:15px/1.45 system-ui,sans-serif;margin:2em auto;max-width:1200px;color:#222}
@@ -29,6 +30,20 @@ def _png(fig) -> str:
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png")
     return base64.b64encode(buffer.getvalue()).decode("ascii")
+
+
+def _video_bytes(path: pathlib.Path) -> bytes:
+    """The video to inline: a regular file of at most MAX_VIDEO_BYTES, its size checked before
+    it is read (a FIFO, a device or a huge file is refused without reading it)."""
+    from planquad.errors import ScenarioError
+    from planquad.files import read_regular_file
+
+    try:
+        return read_regular_file(path, MAX_VIDEO_BYTES, what="video to inline")
+    except ScenarioError as error:
+        raise OutputError(str(error)) from None
+    except OSError as error:
+        raise OutputError(f"{path}: cannot read the video ({error.strerror or error})") from None
 
 
 def _row(p) -> str:
@@ -47,7 +62,9 @@ def build_report(log_paths: Sequence[str | os.PathLike], *, labels: Sequence[str
     from planquad.viz.figures import FIGURES, build_figures, load_logs
 
     logs = load_logs(log_paths, labels=labels)
-    figures = build_figures(logs)
+    inlined = None if video is None else _video_bytes(pathlib.Path(video))   # refused before any drawing
+    with drawing():
+        figures = {name: _png(fig) for name, fig in build_figures(logs).items()}
     title = title or "planquad report: " + ", ".join(p.label for p in logs)
     parts = [f"<!doctype html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
              f"<style>{STYLE}</style></head><body><h1>{html.escape(title)}</h1>",
@@ -57,17 +74,15 @@ def build_report(log_paths: Sequence[str | os.PathLike], *, labels: Sequence[str
         for warning in (p.log.summary or {}).get("warnings", ()):
             parts.append(f"<p class='warn'>{html.escape(p.label)}: {html.escape(str(warning))}</p>")
     if video is not None:
-        data = pathlib.Path(video).read_bytes()
-        if len(data) > MAX_VIDEO_BYTES:
-            raise OutputError(f"{video}: {len(data)} bytes, expected at most {MAX_VIDEO_BYTES} to inline")
+        data = inlined
         kind = "video/mp4" if str(video).lower().endswith(".mp4") else "image/gif"
         encoded = base64.b64encode(data).decode("ascii")
         parts.append("<h2>Video</h2>" + (f"<video id='video' controls muted src='data:{kind};base64,{encoded}'></video>"
                                          if kind == "video/mp4" else
                                          f"<img id='video' alt='video' src='data:{kind};base64,{encoded}'>"))
     parts.append("<h2>Figures</h2>")
-    for name, fig in figures.items():
-        parts.append(f"<figure><img alt='{name}' src='data:image/png;base64,{_png(fig)}'>"
+    for name, png in figures.items():
+        parts.append(f"<figure><img alt='{name}' src='data:image/png;base64,{png}'>"
                      f"<figcaption>{html.escape(FIGURES[name])}</figcaption></figure>")
     parts.append("<h2>Scenarios</h2>")
     for p in logs:

@@ -9,6 +9,7 @@ import numpy as np
 from planquad.experiments.sweep import SweepResult
 from planquad.files import written_atomically
 from planquad.scenario.sweep_spec import SweepSpec, field_label
+from planquad.viz.labels import drawing, label
 
 FIGURE = {"figsize": (8, 5), "dpi": 120}
 
@@ -22,10 +23,11 @@ def write_figures(result: SweepResult, spec: SweepSpec, paths: list[pathlib.Path
                   mark: tuple[float, float] | None = None) -> list[pathlib.Path]:
     """The histogram at paths[0] and, for a 2-field grid, the heatmap at paths[1] (`mark`: a
     point to star, the scenario's own plant). Returns the paths written."""
-    histogram(result, paths[0])
-    if len(spec.grid) == 2:
-        heatmap(result, spec, paths[1], mark=mark)
-        return paths[:2]
+    with drawing():      # field names come from the file: no mathtext
+        histogram(result, paths[0])
+        if len(spec.grid) == 2:
+            heatmap(result, spec, paths[1], mark=mark)
+            return paths[:2]
     return paths[:1]
 
 
@@ -88,7 +90,7 @@ def heatmap(result: SweepResult, spec: SweepSpec, path: pathlib.Path, *,
         ax.set_xscale("log")
     if log[1]:
         ax.set_yscale("log")
-    ax.set(xlabel=field_label(x_name), ylabel=field_label(y_name),
+    ax.set(xlabel=label(field_label(x_name)), ylabel=label(field_label(y_name)),
            title=f"{_rate(result)} of {failed.size} plants"
                  + (" (red line: failure boundary)" if failed.any() else ""))
     figure.tight_layout()

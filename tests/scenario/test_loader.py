@@ -173,7 +173,7 @@ def test_non_finite_numbers_are_refused(value):
 
 @pytest.mark.parametrize("value", ["0", "0.0", "-0.001"])
 def test_timestep_must_be_positive(value):
-    assert error(f"timestep: {value}") == f"x.yaml:1: timestep: expected a number > 0, got {value}"
+    assert error(f"timestep: {value}") == f"x.yaml:1: timestep: expected a number >= 1e-06 (s), got {value}"
 
 
 def test_wrong_string_types_and_choices():
@@ -252,11 +252,12 @@ def test_timestep_longer_than_duration_is_refused():
 
 
 def test_too_many_steps_are_refused_by_count():
-    message = error("duration: 2000000.0\ntimestep: 0.001\n")
+    message = error("duration: 200000.0\ntimestep: 0.001\n")
     assert message.startswith(f"x.yaml:1: duration: expected at most {MAX_STEPS} steps, "
-                              f"got 2000000000 ")
-    assert parse("duration: 1000000.0\ntimestep: 0.001\n").n_steps == MAX_STEPS
-    assert "steps, got" in error("duration: 1.0\ntimestep: 5e-324\n")   # ratio overflows to inf
+                              f"got 200000000 ")
+    assert parse("duration: 100000.0\ntimestep: 0.001\n").n_steps == MAX_STEPS
+    # 5e-324 s would make the half step 0 (the pre-flight check divided by it): a microsecond at least
+    assert "timestep: expected a number >= 1e-06 (s), got 5.0e-324" in error("duration: 1.0\ntimestep: 5e-324\n")
 
 
 # --- errors: reading the file and the YAML
