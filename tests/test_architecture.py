@@ -14,11 +14,11 @@ from conftest import REPO
 
 PACKAGE = REPO / "planquad"
 # Lowest first: a module may import its own layer and those before it, never a later one.
-LAYERS = ("errors", "version", "factories", "files", "randoms", "vehicle", "reference", "controllers", "avionics", "sim", "logs",
+LAYERS = ("errors", "version", "factories", "files", "randoms", "printable", "vehicle", "reference", "controllers", "avionics", "sim", "logs",
           "scenario",
           "experiments", "gym", "viz", "cli", "")           # "": planquad/__init__.py, the public API
-RANK = {"errors": 0, "version": 0, "factories": 0, "files": 0, "randoms": 0,
-        **{name: i for i, name in enumerate(LAYERS) if i >= 5},
+RANK = {"errors": 0, "version": 0, "factories": 0, "files": 0, "randoms": 0, "printable": 0,
+        **{name: i for i, name in enumerate(LAYERS) if i >= 6},
         "api": len(LAYERS) - 1}     # planquad/api.py: the public API's implementation, beside __init__
 
 

@@ -172,7 +172,7 @@ def _plot(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from planquad.viz.report import write_report
 
-    if args.video is not None and not args.video.is_file():
+    if args.video is not None and not args.video.exists():   # what is there is checked before it is read
         from planquad.errors import OutputError
         raise OutputError(f"{args.video}: no such video (make one with planquad render LOG -o {args.video})")
     print(write_report(args.logs, args.output, labels=args.label, video=args.video, force=args.force))

@@ -153,7 +153,25 @@ def met_perturbation(t: np.ndarray, x: np.ndarray, x_ref: np.ndarray, u: np.ndar
     D = Δẋ − A_cΔx with A_cΔx = AΔx + BΔu and Δu = u − u_ff the logged feedback
     (= −KΔx), so no gain is needed; Δẋ is the central difference of the logged
     Δx = x − x_ref (second order in the 1 ms step). Linear in what the log holds.
+    Computed in blocks of MET_BLOCK steps (each with its neighbours, so every value is the
+    one of the whole series): memory does not grow with the log (the Jacobians are (n, 6, 6)).
     """
+    n = len(t)
+    if n <= MET_BLOCK:
+        return _met(t, x, x_ref, u, u_ff, nominal)
+    out = np.empty(n)
+    for a in range(0, n, MET_BLOCK):
+        b = min(a + MET_BLOCK, n)
+        lo, hi = max(a - 2, 0), min(b + 2, n)       # central differences need each side's neighbour
+        part = _met(t[lo:hi], x[lo:hi], x_ref[lo:hi], u[lo:hi], u_ff[lo:hi], nominal)
+        out[a:b] = part[a - lo:b - lo]
+    return out
+
+
+MET_BLOCK = 50_000
+
+
+def _met(t, x, x_ref, u, u_ff, nominal: Vehicle) -> np.ndarray:
     dx = x - x_ref
     dxdot = np.gradient(dx, t, axis=0, edge_order=2)
     A, B = jacobians(x_ref, u_ff, nominal)

@@ -18,6 +18,7 @@ from planquad.printable import printable
 MAX_BYTES = 1 << 20     # a scenario is a page of text; refuse anything near this before reading
 MAX_DEPTH = 32          # nesting; the real schema needs 4
 MAX_ALIASES = 64        # anchors are for merging a few blocks, not for expanding documents
+MAX_NODES = 50_000      # values in all: 5,000 waypoints take 15,000; composing costs ~0.1 ms each
 
 
 class _Loader(yaml.SafeLoader):
@@ -30,8 +31,13 @@ class _Loader(yaml.SafeLoader):
 
     _depth = 0
     _aliases = 0
+    _nodes = 0
 
     def compose_node(self, parent, index):
+        self._nodes += 1
+        if self._nodes > MAX_NODES:
+            raise yaml.composer.ComposerError(None, None, f"more than {MAX_NODES} values (a scenario holds a "
+                                              f"few hundred)", self.peek_event().start_mark)
         if self.check_event(yaml.AliasEvent):
             self._aliases += 1
             if self._aliases > MAX_ALIASES:
