@@ -144,6 +144,7 @@ def test_dollars_and_escapes_in_names_and_labels_draw_as_text(short_log, tmp_pat
     labels = ["--label", "x$y_{$\x1b[31m\u3042"]
     assert main(["plot", str(short_log), "-o", str(tmp_path / "b"), *labels]) == 0
     assert main(["report", str(short_log), "-o", str(tmp_path / "r.html"), *labels]) == 0
+    assert main(["check", str(short_log.with_suffix(".yaml")), "--plot", str(tmp_path / "m.png")]) == 0
     err = capsys.readouterr().err
     assert "Traceback" not in err and "Glyph" not in err and "\x1b" not in err, err
     page = (tmp_path / "r.html").read_text()

@@ -45,9 +45,9 @@ def _plot_margins(scenario, path, violation):
             ax.axvline(violation.time, color="crimson", lw=1.5, label=f"first violation, t = {violation.time:.4f} s")
         axes[0].annotate(violation.message(), (violation.time, 1.0), xycoords=("data", "axes fraction"),
                          xytext=(4, -14), textcoords="offset points", color="crimson", fontsize=8)
-    for ax, label in zip(axes, ("feedforward thrust [N]", "theta_ref [rad]", "free-fall margin [m/s²]",
+    for ax, ylabel in zip(axes, ("feedforward thrust [N]", "theta_ref [rad]", "free-fall margin [m/s²]",
                                 "thrust rate [N/s]")):
-        ax.set_ylabel(label)
+        ax.set_ylabel(ylabel)
         ax.grid(alpha=0.4)
         ax.legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("t [s]")
