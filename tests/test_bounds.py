@@ -71,7 +71,7 @@ COSTLY = {
     "huge delay": ("duration: 1.0\ncontroller: {delay: 1.0e+300}\n",
                    ["controller.delay: 1e+300 s is 1e+303 physics steps, expected at most 10000"]),
     "dryden huge integer": ("duration: 1.0\ndisturbances: [{type: dryden, airspeed: " + "9" * 60 + "}]\n",
-                            ["disturbances[0]: Dryden: airspeed x sample_time / L_u", "expected 1e-06 .. 100"]),
+                            ["disturbances[0]: Dryden: airspeed x sample_time / L_u", "expected 1e-08 .. 100"]),
     "white force hold": ("duration: 1.0\ndisturbances: [{type: white_force, std: [0.1, 0.1], hold: 1.0e-300}]\n",
                          ["disturbances[0].hold: expected at least the timestep (0.001 s"]),
     "non-JSON params (int)": ('controller: {type: python, factory: "examples.cascaded:make", params: {kp: '
@@ -104,7 +104,7 @@ def test_dryden_filters_outside_their_range_are_refused_not_crashed():
     for airspeed in (1e-12, 1e50):
         with pytest.raises(ValueError, match="airspeed x sample_time / L_u"):
             Dryden(airspeed=airspeed)
-    for step in (1e-6, 1.0, 100.0):      # the range's ends discretise to a finite stationary series
+    for step in (1e-8, 1.0, 100.0):      # the range's ends discretise to a finite stationary series
         d = Dryden(scale_lengths=(1.0, 1.0), airspeed=step / 0.002)
         assert np.isfinite(d.grid(5000)).all()
 

@@ -220,6 +220,7 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     import dataclasses
+    import math
     import time
 
     from planquad.cli.text import format_sweep
@@ -231,6 +232,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_yaml
     from planquad.experiments.sweep_outputs import (CHECKPOINT, check_outputs, read_checkpoint, write_checkpoint,
                                                      write_sample_logs, write_tables)
+    from planquad.scenario.cost import sweep_problem
     from planquad.scenario.loader import load_resolved
     from planquad.scenario.sweep_spec import SweepSpec
     from planquad.viz.sweep_figures import write_figures
@@ -246,10 +248,6 @@ def _sweep(args: argparse.Namespace) -> int:
     spec = SweepSpec(**{**dataclasses.asdict(scenario.sweep), **overrides})
     if args.shard_size is not None and args.shard_size < 1:
         raise ScenarioError(f"--shard-size {args.shard_size}: expected 1 or more")
-    from planquad.scenario.cost import sweep_problem
-
-    import math
-
     count = spec.samples if spec.vary else math.prod(len(values) for _, values in spec.grid)
     too_much = sweep_problem(scenario, min(args.shard_size or SHARD_SIZE, count))
     if too_much:     # every sample of a shard holds its own series: counted before any work
@@ -372,10 +370,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:       # Ctrl-C where no planquad handler was installed (another thread's)
         print("planquad: interrupted by SIGINT", file=sys.stderr)
         return 130
-    except SystemExit as exit:
+    except SystemExit as request:
         # A user's code (a factory, a controller, a trajectory) asked the interpreter to exit
         # in the middle of planquad's work: that work failed, whatever the code it gave.
-        print(f"planquad: error: user code raised SystemExit({printable(exit.code, 60)}) while planquad "
+        print(f"planquad: error: user code raised SystemExit({printable(request.code, 60)}) while planquad "
               f"was running it; the command did not finish", file=sys.stderr)
         return 1
     except BrokenPipeError:

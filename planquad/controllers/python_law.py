@@ -66,8 +66,8 @@ class PythonLaw:
             raise ControllerError(f"controller {printable(self.name, 80)}: its params are not JSON the log "
                                   f"can record ({printable(str(error), 80)}); expected numbers (integers "
                                   f"within 64 bits), UTF-8 strings, true/false and lists of them") from None
-        self.state_names = _names(controller, "states", name or self.identity["factory"])
-        self.signal_names = _names(controller, "signals", name or self.identity["factory"])
+        self.state_names = _names(controller, "states", self.name)
+        self.signal_names = _names(controller, "signals", self.name)
         self.gains = None
         self.adaptation = None
 

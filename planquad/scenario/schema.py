@@ -119,10 +119,10 @@ class MapOf(Spec):
         if not self.fits(value):
             problems.append((path, f"expected a mapping of fields, got {show(value)}"))
             return None
-        for key in value:
-            if self.key is not None and not self.key(key):
-                problems.append((path, f"expected {self.key_expected}, got the name {show(key)}"))
-                return None
+        wrong = [key for key in value if not self.key(key)] if self.key is not None else []
+        if wrong:
+            problems.append((path, f"expected {self.key_expected}, got the name {show(wrong[0])}"))
+            return None
         return {key: self.value.check(item, path + (key,), problems) for key, item in value.items()}
 
 

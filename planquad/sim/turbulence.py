@@ -26,7 +26,7 @@ MIN_SAMPLE_TIME = 1e-4           # s
 MAX_POINTS = 10_000_000          # grid points the cache may hold: 160 MB of [u, w]
 CHUNK = 4096                     # grid points generated at a time, on fixed boundaries
 SNAP = 1e-9                      # in samples: a time this close to a grid point is on it
-FILTER_STEP = (1e-6, 100.0)      # airspeed * sample_time / scale length: the filters' range (measured)
+FILTER_STEP = (1e-8, 100.0)      # airspeed * sample_time / scale length: the filters' range (measured)
 
 
 @dataclasses.dataclass(frozen=True)

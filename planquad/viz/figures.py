@@ -131,13 +131,13 @@ def load_logs(paths: Sequence[str | os.PathLike], *,
         names = [label(log.metadata.get("planquad", {}).get("scenario")
                        or (log.summary or {}).get("scenario") or p.stem) for p, log in zip(paths, logs)]
         labels = [f"{n} ({label(p.name)})" if names.count(n) > 1 else n for n, p in zip(names, paths)]
-    labels = [label(text, 2 * LABEL_LIMIT) for text in labels]
-    return [PlotLog(p, label, log, nominal_arm(log, str(p)))
-            for p, label, log in zip(paths, labels, logs)]
+    labels = [label(text, LABEL_LIMIT) for text in labels]
+    return [PlotLog(p, text, log, nominal_arm(log, str(p)))
+            for p, text, log in zip(paths, labels, logs)]
 
 
 MARKERS = ("o", "s", "^", "v", "D", "P", "X", "*", "<", ">")
-LABEL_LIMIT = 80     # characters of a log's label (a name from its metadata, or --label)
+LABEL_LIMIT = 160    # characters of a log's label: its name (80) and file name, or --label
 
 
 def _thrust_ff(p: PlotLog) -> np.ndarray:
