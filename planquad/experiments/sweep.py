@@ -21,6 +21,7 @@ import numpy as np
 from planquad.errors import Interrupted, ScenarioError
 from planquad.scenario.sweep_spec import PLANT_FIELDS, SEED_FIELD, SweepSpec
 
+CHECK_POLL = 128        # samples checked between polls of a stop request (1.4 ms each here)
 SHARD_SIZE = 500        # samples per shard: ~250 MB of block buffers at most, work to share among workers
 
 # The result table's columns after the sample index and the varied fields.
@@ -198,10 +199,11 @@ class SweepResult:
 
 def check_samples(scenario, spec: SweepSpec, stop: Callable[[], bool] | None = None) -> np.ndarray:
     """spec.draw(), every sample checked (a non-physical value refused by index) before any work.
-    A stop request (planquad.experiments.signals) ends the check within a sample: Interrupted."""
+    `stop` (planquad.experiments.signals) is polled every CHECK_POLL samples (~0.2 s here): once
+    it is true the check ends, raising Interrupted (nothing has been flown)."""
     values = spec.draw()
     for i, row in enumerate(values):
-        if stop is not None and stop():
+        if stop is not None and i and i % CHECK_POLL == 0 and stop():
             raise Interrupted(getattr(stop, "signum", None) or signal.SIGINT,
                               f"while checking the sweep's samples ({i} of {len(values)} checked, nothing flown)")
         sample_scenario(scenario, spec.fields, row, i)
