@@ -30,7 +30,7 @@ def run_refused(tmp_path, capsys, text: str, *words, command: str = "run") -> st
     path.write_text(text)
     log = tmp_path / "s.mcap"
     argv = [command, str(path)] + (["--log", str(log)] if command == "run" else [])
-    assert main(argv) == 2
+    assert main(argv) == 2, capsys.readouterr().err
     err = capsys.readouterr().err
     one_line_error(err, *words)
     assert not log.exists()          # refused before any log was written
@@ -96,6 +96,18 @@ def test_check_refuses_the_same_before_its_pre_flight_work(case, tmp_path, capsy
     # check of a 999,999 s scenario ran ~28 min; 5e-324 s was a ZeroDivisionError in its loop
     text, words = COSTLY[case]
     run_refused(tmp_path, capsys, text, *words, command="check")
+
+
+def test_run_refuses_a_log_the_disk_cannot_hold_before_its_pre_flight_check(tmp_path, capsys, monkeypatch):
+    # a 999,999 s scenario ran ~28 min of pre-flight check before `run` refused it for disk
+    import types
+
+    from planquad.experiments import run
+
+    monkeypatch.setattr(run.shutil, "disk_usage", lambda path: types.SimpleNamespace(free=10**6))
+    monkeypatch.setattr(run, "check", lambda scenario: pytest.fail("the pre-flight check ran first"))
+    run_refused(tmp_path, capsys, "duration: 100000.0\n", "a log of 100000000 steps takes about 30 GB",
+                "has 0.001 GB free")
 
 
 def test_dryden_filters_outside_their_range_are_refused_not_crashed():

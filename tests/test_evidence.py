@@ -99,8 +99,8 @@ def test_a_log_naming_a_file_outside_itself_reads_nothing(genuine, tmp_path):
 
 
 def test_verify_re_simulates_only_as_far_as_the_log(genuine, tmp_path):
-    """A log claiming a 1e6 s scenario but holding 1000 steps is checked in seconds."""
-    long = SCENARIO.replace("duration: 1.0", "duration: 1000000.0")
+    """A log claiming a 1e5 s scenario (1e8 steps, the limit) but holding 1000 steps is checked in seconds."""
+    long = SCENARIO.replace("duration: 1.0", "duration: 100000.0")
     log = forge(genuine, tmp_path / "long.mcap", attachments={"scenario.yaml": long.encode()})
     result = planquad("replay", log, "--verify", timeout=60)
     assert result.returncode == 1 and "the log holds 1000 steps" in one_line(result)

@@ -198,17 +198,16 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
     require_described(scenario)
     if controller is not None:
         scenario = with_controller(scenario, controller)
-    # What can be refused at once first (the log's path, the disk's room), then the pre-flight
-    # check (2 reference evaluations a step: minutes at the step limit).
-    log_path = None if log is None else _open_log_path(pathlib.Path(log), overwrite)
-    if log_path is not None and not overwrite:
-        _require_room(log_path, scenario.n_steps)
+    if log is not None and not overwrite and pathlib.Path(log).parent.is_dir():
+        # The disk's room first: the pre-flight check takes minutes at the step limit.
+        _require_room(pathlib.Path(log), scenario.n_steps)
     if not fly_unflyable:
         # Refuse an unflyable reference before anything is built, on the stage grid the law will see.
         report = check(scenario)
         if not report.flyable:
             raise InfeasibleReference(report.violation.message()
                                       + " (planquad check shows the margins; --force flies it anyway)")
+    log_path = None if log is None else _open_log_path(pathlib.Path(log), overwrite)
     law = law_for(scenario, controller)
     plant = plant_for(scenario, law)
     x0 = initial_state(scenario)
