@@ -3,8 +3,10 @@
 The CLI prints a PlanquadError as one line, `planquad: error: <message>`, with no
 traceback. Exit codes: 1 the run or check failed on its merits (not flyable,
 diverged, not reproduced), 2 bad input (a file, a field, an output that may not
-be written), 128 + the signal's number for a signal (130 SIGINT, 143 SIGTERM). This module
-imports nothing of planquad: every layer may raise these.
+be written), 3 a log that cannot be proved on this machine (written under another
+MuJoCo, numpy or CPU kernels: see `replay --verify --tolerance`), 128 + the signal's number
+for a signal (130 SIGINT, 143 SIGTERM). This module imports nothing of planquad: every layer
+may raise these.
 """
 
 
@@ -60,6 +62,12 @@ class GLUnavailable(RenderError):
     """No OpenGL context: the backend MUJOCO_GL names is missing or does not start."""
 
 
+class CheckpointError(PlanquadError):
+    """A sweep checkpoint that is malformed, of another sweep, or does not re-simulate."""
+
+    exit_code = 2
+
+
 class ClusterUnavailable(PlanquadError):
     """The Dask scheduler could not be reached, or Dask distributed is not installed."""
 
@@ -100,6 +108,13 @@ class VerifyFailed(PlanquadError):
     """A log's re-simulation differs from what the log holds."""
 
     exit_code = 1
+
+
+class NotProvableHere(PlanquadError):
+    """A log whose bits depend on what this machine does not have (another MuJoCo or numpy
+    release, other CPU kernels): neither verified nor refuted."""
+
+    exit_code = 3
 
 
 class LogWriteFailed(PlanquadError):

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import yaml
 
+import planquad
 from conftest import REPO
 from planquad.cli import main
 
@@ -190,25 +191,25 @@ def test_report_checks_the_video_before_reading_it(short_log, tmp_path, capsys):
 
 
 def _with_records(log, change):
-    from test_hostile import _rebuilt, _records
+    from log_records import rebuilt, records
 
-    records = _records(log.read_bytes())
-    change(records)
-    return _rebuilt(records)
+    found = records(log.read_bytes())
+    change(found)
+    return rebuilt(found)
 
 
 @pytest.mark.parametrize("name", ["files/a\x00b.csv", "files/" + "d/" * 2000 + "x.csv"])
 def test_attachments_named_with_a_nul_or_2000_folders_are_refused_in_one_line(name, short_log, tmp_path,
                                                                                 capsys):
     path = tmp_path / "x.mcap"
-    path.write_bytes(_with_records(short_log, lambda r: r[2].append([name, "text/csv", b"0,0,0\n"])))
+    path.write_bytes(_with_records(short_log, lambda r: r.attachments.append([name, "text/csv", b"0,0,0\n", 0, 0])))
     assert main(["replay", str(path), "--verify"]) == 2
     one_line_error(capsys.readouterr().err, "is not a file name planquad writes")
 
 
 def test_an_unknown_key_with_an_escape_in_a_foreign_logs_scenario_is_shown_escaped(short_log, tmp_path, capsys):
-    def evil(records):
-        for attachment in records[2]:
+    def evil(found):
+        for attachment in found.attachments:
             if attachment[0] == "scenario.yaml":
                 attachment[2] += b'"\\e[2Jevil": 1\n'
 
@@ -237,6 +238,7 @@ class Exits:
         return np.full((len(x), 2), 0.5)
 
 
+@planquad.factory
 def make_exit_zero(scenario):
     return Exits(SystemExit(0))
 
@@ -254,7 +256,6 @@ def make_exit_zero(scenario):
     (Exits(None, signals=tuple(f"s{k}" for k in range(65))), "65 names, expected at most 64"),
 ])
 def test_a_controller_failing_in_any_way_is_a_failed_run_in_one_line(controller, words, tmp_path):
-    import planquad
     from planquad.errors import ControllerError
 
     scenario = planquad.parse_scenario("duration: 0.05\ncontroller: {sampling: step}\n")

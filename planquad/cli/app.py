@@ -34,6 +34,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--video", type=pathlib.Path, metavar="PATH",
                      help="also render the run to this MP4 (as `planquad render`)")
     _video_options(run, force=False)
+    _trust_options(run)
     run.set_defaults(handler=_run)
 
     render = commands.add_parser("render", help="render a log to an H.264 MP4, headless",
@@ -78,6 +79,7 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
     check.add_argument("--plot", type=pathlib.Path, metavar="PNG", help="draw the margins over time")
     check.add_argument("--force", action="store_true", help="overwrite an existing PNG")
+    _trust_options(check)
     check.set_defaults(handler=_check)
 
     compare = commands.add_parser("compare", help="several controllers on the same plant and reference",
@@ -87,9 +89,11 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--controllers", default="paper,ff_only,hover_lqr,finite_horizon",
                          help="comma-separated presets (paper, ff_only, hover_lqr, finite_horizon, "
                               "lag_compensated, integral, adaptive; default: the first four) or your "
-                              "controllers' factories, package.module:name (docs/api.md)")
+                              "controllers' factories, package.module:name (docs/api.md; a factory "
+                              "named here is trusted)")
     compare.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="DIR")
     compare.add_argument("--force", action="store_true", help="overwrite existing logs and figures")
+    _trust_options(compare)
     compare.set_defaults(handler=_compare)
 
     sweep = commands.add_parser("sweep", help="Monte Carlo or grid sweep of uncertain plants",
@@ -105,6 +109,13 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--resume", action="store_true",
                        help="go on from the checkpoint an interrupted sweep left in DIR, to the table an "
                             "uninterrupted one gives")
+    sweep.add_argument("--verify", action="store_true",
+                       help="re-simulate the rows of the sweep in DIR and check results.csv/.parquet bit for "
+                            "bit (and summary.json against them); writes nothing")
+    sweep.add_argument("--verify-rows", type=int, metavar="N",
+                       help="with --verify: only N rows chosen at random (the seed is printed)")
+    sweep.add_argument("--verify-seed", type=int, metavar="S",
+                       help="with --verify-rows: the seed that chooses the rows (default: a fresh one)")
     sweep.add_argument("--export-sample", type=int, metavar="K",
                        help="write sample K's scenario to DIR/sample-K.yaml (planquad run reproduces "
                             "its row) and stop")
@@ -119,16 +130,47 @@ def _parser() -> argparse.ArgumentParser:
                        help="samples per shard (default 500)")
     sweep.add_argument("--threads", type=int, default=2, metavar="N",
                        help="batch threads without a cluster (default 2)")
+    _trust_options(sweep)
     sweep.set_defaults(handler=_sweep)
 
     replay = commands.add_parser("replay", help="describe a log; --verify re-simulates it bit for bit",
-                                 description="Print the stored summary and what LOG holds. With "
-                                             "--verify, re-simulate from the log's own attachments "
-                                             "and check every logged step bit for bit.")
+                                 description="Print the stored summary, what LOG holds and the code "
+                                             "its scenario names. With --verify, re-simulate from the "
+                                             "log's own attachments and check every logged step bit "
+                                             "for bit (a log naming code needs --trust or --trust-code).")
     replay.add_argument("log", type=pathlib.Path, metavar="LOG")
     replay.add_argument("--verify", action="store_true")
+    replay.add_argument("--tolerance", type=float, metavar="TOL",
+                        help="with --verify: where the bits cannot match (another MuJoCo or numpy, other CPU "
+                             "kernels), re-simulate anyway and pass if every field is within TOL (absolute, "
+                             "SI units), printing the largest deviation of each")
+    _trust_options(replay)
     replay.set_defaults(handler=_replay)
     return parser
+
+
+def _module_name(text: str) -> str:
+    from planquad.factories import is_module_name
+
+    if not is_module_name(text):
+        raise argparse.ArgumentTypeError(f"expected a module name like my_pkg.laws, got {text!r}")
+    return text
+
+
+def _trust_options(parser: argparse.ArgumentParser) -> None:
+    """The consent to import code the files name (docs/api.md, "Trust"): none without these."""
+    parser.add_argument("--trust", action="append", type=_module_name, default=[], metavar="MODULE",
+                        help="import MODULE (and its submodules) where the file names it as a factory "
+                             "(repeat for more; also PLANQUAD_TRUSTED_MODULES, ~/.config/planquad/"
+                             "trusted-modules)")
+    parser.add_argument("--trust-code", action="store_true",
+                        help="import every module the file names, for this command only")
+
+
+def _trust(args: argparse.Namespace):
+    from planquad.factories import Trust
+
+    return Trust.given(args.trust_code, args.trust)
 
 
 def _video_options(parser: argparse.ArgumentParser, *, force: bool = True) -> None:
@@ -185,7 +227,7 @@ def _check(args: argparse.Namespace) -> int:
     from planquad.experiments.run import check
     from planquad.scenario.loader import load_resolved
 
-    scenario = load_resolved(args.scenario)
+    scenario = load_resolved(args.scenario, trust=_trust(args))
     report = check(scenario)
     print(format_report(scenario, report))
     if args.plot is not None:
@@ -205,7 +247,7 @@ def _compare(args: argparse.Namespace) -> int:
     from planquad.viz.figures import plot_logs
 
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
-    results = compare(load_resolved(args.scenario), names, args.output, force=args.force)
+    results = compare(load_resolved(args.scenario, trust=_trust(args)), names, args.output, force=args.force)
     print(format_table(results))
     last = results[-1][1].outcome
     if last.status == "interrupted":       # stopped by a signal: no figures of a partial comparison
@@ -229,16 +271,18 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.experiments.cluster import open_client
     from planquad.experiments.run import check, lyapunov_margin
     from planquad.experiments.signals import stop_on_signals
-    from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_yaml
-    from planquad.experiments.sweep_outputs import (CHECKPOINT, check_outputs, read_checkpoint, write_checkpoint,
-                                                     write_sample_logs, write_tables)
+    from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_yaml, sweep_inputs
+    from planquad.experiments.sweep_evidence import load_checkpoint
+    from planquad.files import written_atomically
+    from planquad.experiments.sweep_outputs import (CHECKPOINT, check_outputs, write_checkpoint, write_sample_logs,
+                                                     write_tables)
     from planquad.scenario.cost import sweep_problem
     from planquad.scenario.loader import load_resolved
     from planquad.scenario.sweep_spec import SweepSpec
     from planquad.viz.sweep_figures import write_figures
 
     started = time.perf_counter()
-    scenario = load_resolved(args.scenario)
+    scenario = load_resolved(args.scenario, trust=_trust(args))
     if scenario.sweep is None:
         raise ScenarioError(f"{args.scenario}: no `sweep:` block (see docs/sweeps.md)")
     overrides = {k: v for k, v in (("samples", args.samples), ("seed", args.seed)) if v is not None}
@@ -252,23 +296,32 @@ def _sweep(args: argparse.Namespace) -> int:
     too_much = sweep_problem(scenario, min(args.shard_size or SHARD_SIZE, count))
     if too_much:     # every sample of a shard holds its own series: counted before any work
         raise ScenarioError(f"{args.scenario}: {too_much}")
+    if args.verify or args.verify_rows is not None or args.verify_seed is not None:
+        return _verify_sweep(args, scenario, spec)
     if args.export_sample is not None:
         values = spec.draw()
         if not 0 <= args.export_sample < len(values):
             raise ScenarioError(f"--export-sample {args.export_sample}: the sweep has samples "
                                 f"0..{len(values) - 1}")
         path = args.output / f"sample-{args.export_sample}.yaml"
-        if path.exists() and not args.force:
+        if (path.exists() or path.is_symlink()) and not args.force:
             raise OutputError(f"{path}: exists; pass --force to overwrite it")
         args.output.mkdir(parents=True, exist_ok=True)
-        path.write_text(sample_yaml(scenario, spec.fields, values[args.export_sample], args.export_sample))
+        text = sample_yaml(scenario, spec.fields, values[args.export_sample], args.export_sample)
+        with written_atomically(path) as partial:      # never through a link planted there
+            partial.write_text(text)
         print(f"{path}\nrun it alone: planquad run {path}")
         return 0
     report = check(scenario)
     if not report.flyable:
         raise InfeasibleReference(report.violation.message() + " (planquad check shows the margins)")
-    resume = read_checkpoint(args.output) if args.resume else None
     targets = check_outputs(args.output, spec, force=args.force or args.resume)
+    resume = None
+    if args.resume:      # evidence: checked, and a few of its rows re-simulated, before going on
+        resume, checked = load_checkpoint(args.output, scenario, spec, shard_size=args.shard_size or SHARD_SIZE,
+                                          nthread=args.threads)
+        print(f"planquad: resume: {args.output / CHECKPOINT}: {checked}", file=sys.stderr)
+    inputs = sweep_inputs(scenario)      # what the table is made from, for the summary
     with stop_on_signals() as stop, open_client(scheduler=args.scheduler, workers=args.workers,
                                                  stop=stop) as client:
         # A signal stops the sweep between blocks; what finished is written all the same.
@@ -277,7 +330,7 @@ def _sweep(args: argparse.Namespace) -> int:
     extra = {"scenario": scenario.name, "fields": spec.fields, "seed": spec.seed,
              "grid": bool(spec.grid), "engine": args.scheduler or (f"LocalCluster({args.workers})"
                                                                 if args.workers else "local"),
-             "sampling": "step",
+             "sampling": "step", "inputs": inputs,
              # The law is designed on the nominal model, so its margin is every sample's.
              "lyapunov_margin": lyapunov_margin(scenario, scenario.duration)}
     mark = tuple(_scenario_value(scenario, field) for field, _ in spec.grid) if len(spec.grid) == 2 else None
@@ -302,6 +355,33 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _verify_sweep(args: argparse.Namespace, scenario, spec) -> int:
+    """sweep --verify: DIR's tables re-simulated, all rows or a seeded random few."""
+    import secrets
+
+    from planquad.errors import ScenarioError
+    from planquad.experiments.sweep_evidence import choose_rows, verify_tables
+
+    if not args.verify:
+        raise ScenarioError("--verify-rows and --verify-seed go with --verify")
+    if args.resume or args.export_sample is not None or args.logs != "none" or args.workers or args.scheduler:
+        raise ScenarioError("--verify checks the sweep DIR holds, here, and writes nothing: use it without "
+                            "--resume, --export-sample, --logs, --workers and --scheduler")
+    if args.verify_seed is not None and args.verify_rows is None:
+        raise ScenarioError("--verify-seed chooses the rows of --verify-rows N: pass both")
+    rows = None
+    if args.verify_rows is not None:
+        if args.verify_rows < 1:
+            raise ScenarioError(f"--verify-rows {args.verify_rows}: expected 1 or more")
+        seed = args.verify_seed if args.verify_seed is not None else secrets.randbelow(2**31)
+        total = len(spec.draw())
+        rows = choose_rows(total, args.verify_rows, seed)
+        shown = ", ".join(map(str, rows[:20])) + (", ..." if len(rows) > 20 else "")
+        print(f"rows chosen at random with --verify-seed {seed}: {len(rows)} of {total}: {shown}", flush=True)
+    print(verify_tables(args.output, scenario, spec, rows=rows, nthread=args.threads, progress=True))
+    return 0
+
+
 def _scenario_value(scenario, field: str) -> float | None:
     """The scenario's own value of a sweep field (plant.mass → scenario.plant.mass), or None."""
     owner = {"plant": scenario.plant, "actuator": scenario.actuator}.get(field.split(".")[-2])
@@ -310,14 +390,34 @@ def _scenario_value(scenario, field: str) -> float | None:
 
 def _replay(args: argparse.Namespace) -> int:
     from planquad.cli.text import describe
+    from planquad.errors import LogError
     from planquad.experiments.replay import verify
     from planquad.logs.reader import open_log
 
+    if args.tolerance is not None and not (args.verify and args.tolerance >= 0 and args.tolerance < float("inf")):
+        raise LogError("--tolerance: expected a finite number >= 0 with --verify, got "
+                       f"{args.tolerance!r}{'' if args.verify else ' without --verify'}")
     log = open_log(args.log)
     print(describe(args.log, log))
+    for line in _named_code(log):
+        print(line)
     if args.verify:
-        print(verify(args.log, log))
+        print(verify(args.log, log, tolerance=args.tolerance, trust=_trust(args)))
     return 0
+
+
+def _named_code(log) -> list[str]:
+    """A line for each factory the log's scenario names: what --verify would import, with consent."""
+    from planquad.cli.text import clean
+    from planquad.experiments.assemble import code_named_by
+
+    lines = []
+    for code in code_named_by(log):
+        digest = f", source sha256 {code.source_sha256[:12]}…" if code.source_sha256 else ""
+        module = clean(code.module or "?", 120)
+        lines.append(f"  code: {code.field} {clean(repr(code.path), 160)} (module {module}{digest}); "
+                     f"--verify imports it only with --trust {module} (or --trust-code)")
+    return lines
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -328,7 +428,7 @@ def _run(args: argparse.Namespace) -> int:
     from planquad.experiments.run import run_scenario
 
     result = run_scenario(args.scenario, log_path=args.log, overwrite=args.force,
-                          fly_unflyable=args.force)
+                          fly_unflyable=args.force, trust=_trust(args))
     print(format_summary(result))
     result.raise_for_outcome()
     if args.video is not None:

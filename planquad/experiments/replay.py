@@ -2,8 +2,9 @@
 
 `verify` rebuilds the run from the log alone: the model exactly as simulated (the
 MJB attachment), the scenario as given, and the nominal model as resolved (the
-metadata), then checks every logged step against the re-simulation. A log that an
-older planquad wrote and that does not reproduce says so, naming both versions.
+metadata), then checks every logged step against the re-simulation and every other
+record against the log the re-simulation writes. A log an older release wrote is held to
+what that release wrote; one that does not reproduce says so, naming both versions.
 """
 
 from __future__ import annotations
@@ -17,8 +18,10 @@ import numpy as np
 import orjson
 
 from planquad.errors import LogError, VerifyFailed
+from planquad.experiments.tolerance import changes, described, not_provable, summary_deviations, within
 from planquad.logs.provenance import nominal_vehicle, run_metadata, written_by
 from planquad.logs.reader import RunLog
+from planquad.numerics import ENVIRONMENT_KEYS, environment
 from planquad.sim.records import STEP_FIELDS, StepBlock
 from planquad.version import BEFORE_BRYSON, RELEASES, __version__
 
@@ -56,14 +59,21 @@ def first_difference(logged: StepBlock, replayed: StepBlock) -> str | None:
 UNPROVABLE = ("wall_time", "real_time_factor")
 
 
-def verify(path: pathlib.Path, log: RunLog) -> str:
+def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, trust=None) -> str:
     """Prove the log: rebuild its plant from its own scenario (MuJoCo compiles the MJCF; the
     attached MJB and XML must equal the rebuilt ones byte for byte, else LogError, exit 2),
     re-simulate as far as the log's steps (plus the one it stopped at), and compare every
-    logged step and the summary, re-derived, bit for bit. One line back, or VerifyFailed."""
+    logged step and the summary, re-derived, bit for bit. One line back, or VerifyFailed.
+
+    Where the log records another environment (MuJoCo, numpy, kernels: planquad.numerics)
+    and the bits differ, NotProvableHere (exit 3) names both; with `tolerance` the
+    re-simulation is judged by its largest deviation per field instead (tolerance.within).
+    trust: the modules its scenario may name (planquad.factories.Trust; None: none), held to the
+    controller source the log records (a changed one is refused before it is imported)."""
     from planquad.experiments.advice import command_watch
     from planquad.experiments.assemble import initial_state, law_for, plant_for
     from planquad.experiments.run import _summary
+    from planquad.factories import NO_TRUST
     from planquad.scenario.loader import parse_scenario
     from planquad.sim.metrics import TrackingStats
     from planquad.sim.plant import default_vehicle
@@ -90,15 +100,20 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
         stem = stem if re.fullmatch(r"[^/\\\s]{1,200}", stem) and stem not in (".", "..") else "scenario"
         scenario = parse_scenario(text, source=f"{path}:scenario.yaml", defaults=nominal,
                                   path=pathlib.Path(folder, f"{stem}.yaml"),
-                                  legacy_weights=written_by(log) in BEFORE_BRYSON)
+                                  legacy_weights=written_by(log) in BEFORE_BRYSON,
+                                  trust=(trust or NO_TRUST).pinning(summary.get("controller")))
         scenario = dataclasses.replace(scenario, model=nominal)
         law = law_for(scenario)     # a user's controller: its module imported (exit 2, one line, if it can't be)
         plant = plant_for(scenario, law)   # from the scenario and the MJCF: never the log's own MJB
-    if plant.mjb != log.attachments["model.mjb"]:
-        raise LogError(f"{path}: its model attachment (model.mjb) does not match the plant its scenario "
-                       f"describes; the log is not what its scenario flew")
-    if plant.xml.encode() != log.attachments["model.xml"]:
-        raise LogError(f"{path}: its model.xml attachment does not match the plant its scenario describes")
+    logged_environment = run_metadata(log)
+    found = changes(logged_environment, environment())
+    same_model = plant.mjb == log.attachments["model.mjb"] and plant.xml.encode() == log.attachments["model.xml"]
+    if not same_model and not any(change.key == "mujoco" for change in found):
+        which = "model attachment (model.mjb)" if plant.mjb != log.attachments["model.mjb"] else "model.xml attachment"
+        raise LogError(f"{path}: its {which} does not match the plant its scenario describes; the log is "
+                       f"not what its scenario flew")
+    if not same_model and tolerance is None:
+        raise not_provable(path, found, logged_environment, "its model compiles differently under this MuJoCo")
     stats, blocks, watch = TrackingStats(), [], command_watch(scenario)
 
     def sink(block):
@@ -123,8 +138,7 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
     if not complete:
         # Cut short (interrupted, killed, truncated): check the prefix the log holds.
         replayed = replayed.head(min(len(replayed), len(log.steps)))
-    difference = first_difference(log.steps, replayed)
-    if difference is None and log.summary is not None:
+    def derive() -> dict:
         if complete:
             derived = _summary(scenario, law, outcome, stats, wall=0.0, watch=watch)
         else:   # the metrics of the steps the log holds, its outcome as it says
@@ -133,10 +147,20 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
             derived = _summary(scenario, law, dataclasses.replace(outcome, status=summary.get("outcome"),
                                reason=summary.get("reason", ""), steps=len(log.steps)), _stats_of(replayed),
                                wall=0.0, watch=held)
-        derived = orjson.loads(orjson.dumps(derived, option=orjson.OPT_SERIALIZE_NUMPY))   # as the log holds it
-        difference = _summary_difference(log.summary, derived, same_version=written_by(log) == __version__)
-    whole = difference is None and written_by(log) == __version__
-    if whole:
+        return orjson.loads(orjson.dumps(derived, option=orjson.OPT_SERIALIZE_NUMPY))   # as the log holds it
+
+    difference = first_difference(log.steps, replayed)
+    if tolerance is not None and (difference is not None or not same_model):
+        # The summary's numbers and outcome, in the shape the log's release wrote it.
+        gaps = (summary_deviations(log.summary, summary_as_written_by(derive(), written_by(log)), UNPROVABLE,
+                                   logged_fields_only=False) if log.summary is not None else None)
+        return within(path, tolerance, found, log.steps, replayed, gaps)
+    if difference is not None and found:
+        raise not_provable(path, found, logged_environment, f"its steps differ from the re-simulation here "
+                           f"from {difference}")
+    if difference is None and log.summary is not None:
+        difference = _summary_difference(log.summary, summary_as_written_by(derive(), written_by(log)))
+    if difference is None:
         difference = _records_difference(path, log, scenario, plant, law, replayed, text, carried)
     if difference is not None:
         writer = written_by(log)
@@ -146,25 +170,44 @@ def verify(path: pathlib.Path, log: RunLog) -> str:
         raise VerifyFailed(f"{path}: not reproduced: {difference}{older}{_source_changed(summary, law)}")
     proved = "its summary re-derived, " if log.summary is not None else "no summary (cut short), "
     rest = ("every other record equal to " + ("the log this run writes" if log.summary is not None else
-                                              "the start of the log this run writes") if whole else
-            f"its other records not re-derived (written by planquad {written_by(log)})")
+                                              "the start of the log this run writes"))
+    if written_by(log) != __version__:
+        rest += f" as planquad {written_by(log)} wrote it"
+    elsewhere = f" (though {described(found)}: the bits agree)" if found else ""
     return (f"{path}: verified: all {len(log.steps)} logged steps reproduced bit for bit, {proved}"
-            f"its model rebuilt from its scenario, {rest}")
+            f"its model rebuilt from its scenario, {rest}{elsewhere}")
 
 
 def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, replayed: StepBlock,
                         text: str, carried: set[str]) -> str | None:
     """Write the log a run of `scenario` gives (the replayed steps, the log's own summary once it
-    is proved, its scenario text and carried files, its recorded library versions) and compare
-    the two record by record: every channel, message, attachment and metadata entry the given
-    log holds must be one planquad writes there. A log cut short (no summary) must hold, on each
-    topic, the first messages the run writes there. The first difference, else None."""
+    is proved, its scenario text and carried files, its recorded library versions and writer) and
+    compare the two record by record: the header, every channel (its encoding, schema and
+    metadata), message (sequence, times, data), attachment (media type, times, data) and metadata
+    entry the given log holds must be one planquad writes there. The given log is read both from
+    its start and through its summary, as the indexed readers read it: a log whose two reads
+    differ is refused (LogError). A log cut short (no summary) must hold, on each topic, the first
+    messages the run writes there. The first difference, else None."""
     from planquad.experiments.run import log_writer
-    from planquad.logs.reader import log_digest
+    from planquad.logs.reader import is_finished, log_digest
+    from planquad.logs.writer import library
 
     meta = run_metadata(log)
-    environment = {key: meta.get(key, "") for key in ("mujoco", "numpy", "python")}
+    environment = {key: value for key, value in meta.items() if key in ENVIRONMENT_KEYS}
+    environment["planquad"] = written_by(log)     # a release in RELEASES: the one whose log this is
     files = {name: log.attachments[name] for name in carried}
+    given = log_digest(path)
+    if is_finished(path):       # as mcap's make_reader, Foxglove and the mcap CLI read it
+        try:
+            indexed = log_digest(path, indexed=True)
+        except Exception as error:   # mcap's reader raises several types for a summary that lies
+            raise LogError(f"{path}: cannot be read through its summary ({type(error).__name__}: "
+                           f"{_printable(str(error), quote=False)}); the file is not one log") from None
+        for kind in given:
+            if indexed[kind] != given[kind]:
+                raise LogError(f"{path}: read through its summary (as mcap's make_reader, Foxglove and the "
+                               f"mcap CLI read it), its {kind} differ from those read from its start; the file "
+                               f"is not one log")
     with tempfile.TemporaryDirectory() as folder:
         expected_path = pathlib.Path(folder, "expected.mcap")
         with log_writer(expected_path, scenario, plant, law, text=text, files=files,
@@ -173,18 +216,29 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
                 writer.write_block(replayed.slice(i, i + 16384))
             if log.summary is not None:
                 writer.write_summary(log.summary)
-        given = log_digest(path)
         cut = log.summary is None
         expected = log_digest(expected_path, prefix={t: n for t, (n, _) in given["messages"].items()} if cut
                               else None)
-    for kind, what in (("attachments", "attachment"), ("metadata", "metadata record"), ("channels", "channel")):
-        for name in sorted(set(given[kind]) | set(expected[kind])):
-            if name not in expected[kind]:
-                return f"it holds a {what} planquad does not write: {_printable(name)}"
-            if name not in given[kind]:
+    profile, _ = expected["header"]
+    if given["header"] != (profile, library(written_by(log))):
+        return (f"its MCAP header (profile {_printable(given['header'][0])}, library "
+                f"{_printable(given['header'][1])}) is not the one planquad {written_by(log)} writes "
+                f"({_printable(profile)}, {_printable(library(written_by(log)))})")
+    named = {"attachments": ({a[0]: a[1:] for a in given["attachments"]},
+                             {a[0]: a[1:] for a in expected["attachments"]}),
+             "metadata": (given["metadata"], expected["metadata"]), "channels": (given["channels"], expected["channels"])}
+    for kind, what, one in (("attachments", "attachment", "an"), ("metadata", "metadata record", "a"),
+                            ("channels", "channel", "a")):
+        held, wanted = named[kind]
+        for name in sorted(set(held) | set(wanted)):
+            if name not in wanted:
+                return f"it holds {one} {what} planquad does not write: {_printable(name)}"
+            if name not in held:
                 return f"its {what} {_printable(name)} is missing"
-            if given[kind][name] != expected[kind][name]:
+            if held[name] != wanted[name]:
                 return f"its {what} {_printable(name)} differs from the one this run writes"
+    if given["attachments"] != expected["attachments"]:
+        return "its attachments are not in the order this run writes them"
     for topic in sorted(set(given["messages"]) | set(expected["messages"])):
         (n, digest), (m, wanted) = given["messages"].get(topic, (0, "")), expected["messages"].get(topic, (0, ""))
         more = n > m if cut else n != m
@@ -264,13 +318,39 @@ def _printable(text: str, limit: int = 80, *, quote: bool = True) -> str:
     return repr(shown) if quote else shown
 
 
-def _summary_difference(logged: dict, derived: dict, *, same_version: bool) -> str | None:
+def summary_as_written_by(derived: dict, version: str) -> dict:
+    """The summary `derived` (as this planquad writes it) in the shape planquad `version` wrote
+    it, read off the last commit of each release and pinned by logs each wrote (tests/data):
+    0.3.0 added `warnings`; before 0.3.0 the adaptation had no `dg_fraction`; 0.1.0 had no
+    controller `type`, `factory`, `params`, `rate` or `delay` and named its step-sampled law
+    "sampled". A field this run has that the old release could not have written (a python
+    controller, a flight computer's rate or delay in a 0.1.0 log) is kept, so the log fails to
+    match it: a version claim never lowers the bar."""
+    if version == __version__:
+        return derived
+    shaped = {key: value for key, value in derived.items() if key != "warnings"}
+    controller = dict(shaped.get("controller") or {})
+    if isinstance(controller.get("adaptation"), dict):
+        controller["adaptation"] = {key: value for key, value in controller["adaptation"].items()
+                                    if key in ("rates", "rho_bounds")}
+    if version == "0.1.0":
+        for key, absent in (("type", "tracking"), ("factory", None), ("params", {}), ("rate", None),
+                            ("delay", 0.0)):
+            if controller.get(key, absent) == absent:
+                controller.pop(key, None)
+        if controller.get("sampling") == "step" and shaped.get("law") in ("native", "python"):
+            shaped["law"] = "sampled"
+    if "controller" in shaped:
+        shaped["controller"] = controller
+    return shaped
+
+
+def _summary_difference(logged: dict, derived: dict) -> str | None:
     """'summary.<field>: logged ..., re-derived ...' for the first field that differs, else None.
-    A log of an older planquad is held to its fields only (the controller's description and
-    the law's name were written differently)."""
-    skip = set(UNPROVABLE) | (set() if same_version else {"controller", "law"})
+    Every field is compared but the wall time and real-time factor (UNPROVABLE); `derived` is in
+    the shape the log's release wrote (summary_as_written_by)."""
     for key in sorted(set(logged) | set(derived)):
-        if key in skip or (not same_version and key not in logged):
+        if key in UNPROVABLE:
             continue
         found = _first_unequal(logged.get(key, _ABSENT), derived.get(key, _ABSENT), f"summary.{key}")
         if found:
@@ -304,9 +384,10 @@ def _first_unequal(a, b, where: str) -> str | None:
 
 def _source_changed(summary: dict, law) -> str:
     """A note when a user's controller's source file differs from the one that flew the log."""
-    logged = (summary.get("controller") or {}).get("source_sha256")
+    controller = summary.get("controller")      # the log's: any JSON value
+    logged = controller.get("source_sha256") if isinstance(controller, dict) else None
     now = getattr(law, "identity", {}).get("source_sha256")
-    if logged and now and logged != now:
+    if isinstance(logged, str) and logged and now and logged != now:
         return (f" (the controller's source has changed since the log was written: sha256 {logged[:12]}… "
                 f"then, {now[:12]}… now)")
     return ""

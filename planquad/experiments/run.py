@@ -6,14 +6,13 @@ import contextlib
 import dataclasses
 import pathlib
 import os
-import platform
 import shutil
 import sys
 import time
 
-import mujoco
 import numpy as np
 
+from planquad import numerics
 from planquad.errors import InfeasibleReference, LogWriteFailed, OutputError, SimulationDiverged
 from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.experiments.pipeline import BackgroundSink
@@ -21,6 +20,7 @@ from planquad.experiments.signals import stop_on_signals
 from planquad.experiments.summary import RunSummary, steps_frame
 from planquad.logs.provenance import vehicle_metadata
 from planquad.logs.writer import RunLogWriter
+from planquad.factories import NO_TRUST, Trust
 from planquad.reference import feasibility
 from planquad.scenario.loader import load_resolved
 from planquad.scenario.model import Scenario
@@ -78,13 +78,7 @@ def attachable(scenario: Scenario) -> tuple[str, dict[str, bytes]]:
 
     doc, files = document(scenario), {}
     here = scenario.path.parent if scenario.path is not None else pathlib.Path(".")
-    named = []
-    trajectory = doc.get("trajectory")
-    if isinstance(trajectory, dict) and trajectory.get("type") == "csv":
-        named.append(("trajectory.file", trajectory, "file"))
-    if doc.get("model_file"):
-        named.append(("model_file", doc, "model_file"))
-    for field, block, key in named:
+    for field, block, key in _naming(doc):
         source = here / block[key]
         name = pathlib.PurePath(block[key]).name
         if name in {pathlib.PurePath(n).name for n in files}:
@@ -94,6 +88,25 @@ def attachable(scenario: Scenario) -> tuple[str, dict[str, bytes]]:
     if not files:
         return scenario.text, {}
     return to_text(doc, header=f"# {scenario.source}, with the files it names carried in this log\n"), files
+
+
+def named_files(scenario: Scenario) -> list[tuple[str, pathlib.Path]]:
+    """(field, path) of each file the scenario names (a waypoint CSV, a model_file), as read."""
+    from planquad.scenario.overrides import document
+
+    here = scenario.path.parent if scenario.path is not None else pathlib.Path(".")
+    return [(field, here / block[key]) for field, block, key in _naming(document(scenario))]
+
+
+def _naming(doc: dict) -> list[tuple[str, dict, str]]:
+    """(field, block, key) of each entry of a scenario document that names a file."""
+    named = []
+    trajectory = doc.get("trajectory")
+    if isinstance(trajectory, dict) and trajectory.get("type") == "csv":
+        named.append(("trajectory.file", trajectory, "file"))
+    if doc.get("model_file"):
+        named.append(("model_file", doc, "model_file"))
+    return named
 
 
 def _carried(path: pathlib.Path, field: str) -> bytes:
@@ -152,15 +165,16 @@ def check(scenario: Scenario) -> feasibility.Report:
 
 
 def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None = None,
-                 overwrite: bool = False, fly_unflyable: bool = False) -> RunResult:
+                 overwrite: bool = False, fly_unflyable: bool = False, trust: Trust = NO_TRUST) -> RunResult:
     """Simulate the scenario file and write its log; raise PlanquadError before any work if it can't.
 
     SIGINT/SIGTERM end the run between blocks with outcome "interrupted" and a
     finished log. `fly_unflyable` skips the pre-flight refusal (the run then stops
-    where the reference becomes singular).
+    where the reference becomes singular). trust: the modules the file may name
+    (planquad.factories; none by default).
     """
     started = time.perf_counter()
-    return run_loaded(load_resolved(scenario_path), log_path=log_path, overwrite=overwrite,
+    return run_loaded(load_resolved(scenario_path, trust=trust), log_path=log_path, overwrite=overwrite,
                       fly_unflyable=fly_unflyable, started=started)
 
 
@@ -249,15 +263,14 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
 
 def _log_writer(path: pathlib.Path, scenario: Scenario, plant, law) -> RunLogWriter:
     text, files = attachable(scenario)
-    environment = {"mujoco": mujoco.__version__, "numpy": np.__version__, "python": platform.python_version()}
-    return log_writer(path, scenario, plant, law, text=text, files=files, environment=environment,
+    return log_writer(path, scenario, plant, law, text=text, files=files, environment=numerics.environment(),
                       exclusive=True)
 
 
 def log_writer(path: pathlib.Path, scenario: Scenario, plant, law, *, text: str, files: dict[str, bytes],
                environment: dict[str, str], exclusive: bool) -> RunLogWriter:
     """The writer of the log of `scenario` flown on `plant` by `law`: `text` and `files` the
-    scenario as attached, `environment` the mujoco/numpy/python versions it records
+    scenario as attached, `environment` what its bits depend on (planquad.numerics.environment)
     (replay's verify writes the log a run would have written, to compare it with the one given)."""
     t_path = np.linspace(0.0, scenario.duration, REFERENCE_PATH_POINTS)
     with np.errstate(all="ignore"):
