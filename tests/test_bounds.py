@@ -81,6 +81,10 @@ COSTLY = {
                                     'params: {kp: "\\ud800"}}\n', ["controller.params.kp:", "'\\ud800'"]),
     "params name": ('controller: {type: python, factory: "examples.cascaded:make", params: {"k p": 1}}\n',
                     ["controller.params: expected parameter names"]),
+    # every 5 ms Riccati knot held: ~1.4 MB a second of horizon (135 GB at the step limit)
+    "finite horizon 1000 s": ("duration: 1000.0\ncontroller: {gain: finite_horizon}\n",
+                              ["controller.gain: finite_horizon over the run's 1000 s takes 200000 Riccati knots",
+                               "expected at most 100000 (500 s)"]),
     "a million seconds": ("duration: 999999.0\n", ["duration: expected at most 100000000 steps, got 999999000"]),
 }
 

@@ -47,6 +47,7 @@ from planquad.vehicle.dynamics import jacobians
 from planquad.vehicle.params import Vehicle
 
 _GAUSS_OFFSET = math.sqrt(3) / 6     # Gauss–Legendre nodes at 1/2 ∓ √3/6 of the interval
+SPACING = 0.005                      # s between knots; all are held: ~1.4 MB a second of horizon (measured)
 
 
 class FiniteHorizonLqr:
@@ -60,7 +61,7 @@ class FiniteHorizonLqr:
     """
 
     def __init__(self, linearisation, Q: np.ndarray, R: np.ndarray, *, t0: float, tf: float,
-                 Qf: np.ndarray | None = None, spacing: float = 0.005):
+                 Qf: np.ndarray | None = None, spacing: float = SPACING):
         if not (math.isfinite(t0) and math.isfinite(tf) and tf > t0):
             raise ValueError(f"horizon: expected finite t0 < tf, got t0 = {t0!r}, tf = {tf!r}")
         if not (spacing > 0 and math.isfinite(spacing)):
@@ -149,7 +150,7 @@ class FiniteHorizonGains(FiniteHorizonLqr):
     """
 
     def __init__(self, trajectory, vehicle: Vehicle, weights: LqrWeights, *, t0: float,
-                 tf: float, Qf: np.ndarray | None = None, spacing: float = 0.005):
+                 tf: float, Qf: np.ndarray | None = None, spacing: float = SPACING):
         self.trajectory, self.vehicle, self.weights = trajectory, vehicle, weights
         super().__init__(self._along_reference, weights.Q_matrix, weights.R_matrix,
                          t0=t0, tf=tf, Qf=Qf, spacing=spacing)

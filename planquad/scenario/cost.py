@@ -21,6 +21,7 @@ MAX_ROTOR_LOSSES = 16          # rotor_loss events (each cuts the run's blocks)
 MAX_DRYDEN_POINTS = MAX_POINTS  # grid points of every Dryden series of a run (or a sweep's shard) together
 DRYDEN_POINT_BYTES = 16        # [u, w] float64 per grid point
 MAX_DELAY_STEPS = 10_000       # physics steps a command may be in flight (controller.delay)
+MAX_HORIZON_KNOTS = 100_000    # gain: finite_horizon's Riccati knots, all held (500 s: ~0.7 GB, ~8 s here)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +67,15 @@ def problems(spec) -> list[tuple[tuple, str]]:
                       f"{spec['controller']['delay']:g} s is {cost.delay_steps:.3g} physics steps, expected at "
                       f"most {MAX_DELAY_STEPS} ({MAX_DELAY_STEPS * h:g} s at timestep {h:g} s); a command "
                       f"in flight that long is a different experiment"))
+    if spec["controller"]["gain"] == "finite_horizon" and spec["controller"]["type"] == "tracking":
+        from planquad.controllers.finite_horizon import SPACING
+
+        knots = math.ceil(spec["duration"] / SPACING - 1e-9)
+        if knots > MAX_HORIZON_KNOTS:
+            found.append((("controller", "gain"),
+                          f"finite_horizon over the run's {spec['duration']:g} s takes {knots} Riccati knots "
+                          f"(every {SPACING:g} s, all held), expected at most {MAX_HORIZON_KNOTS} "
+                          f"({MAX_HORIZON_KNOTS * SPACING:g} s); use gain: frozen for longer runs"))
     if cost.disturbances > MAX_DISTURBANCES:
         found.append((("disturbances",), f"{cost.disturbances} disturbances, expected at most "
                                          f"{MAX_DISTURBANCES}; merge them (forces add: one wind, one "
