@@ -346,6 +346,25 @@ def test_sigterm_during_sweep_logs_all_ends_it_with_143(during, tmp_path, capsys
     assert "planquad: interrupted by SIGTERM" in err and "Traceback" not in err
 
 
+def test_a_signal_in_the_last_block_of_a_compared_run_stops_the_comparison_there(tmp_path, capsys, monkeypatch):
+    # the run completes (its loop looks between blocks); the controllers after it are not flown
+    from planquad.experiments import run
+
+    simulate = run.simulate_with
+
+    def signalled(*args, **kwargs):
+        outcome = simulate(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGTERM)      # taken by the run's handler: a flag, after its last block
+        return outcome
+    monkeypatch.setattr(run, "simulate_with", signalled)
+    (tmp_path / "s.yaml").write_text("duration: 0.2\n")
+    code = main(["compare", str(tmp_path / "s.yaml"), "--controllers", "paper,ff_only", "-o", str(tmp_path / "out")])
+    assert code == 143
+    err = capsys.readouterr().err
+    assert "planquad: compare interrupted by SIGTERM; 1 of 2 controllers flown" in err and "Traceback" not in err
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["s-paper.mcap"]     # no figures
+
+
 def _cpu_seconds(pid: int) -> float:
     fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")

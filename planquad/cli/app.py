@@ -250,10 +250,14 @@ def _compare(args: argparse.Namespace) -> int:
     results = compare(load_resolved(args.scenario, trust=_trust(args)), names, args.output, force=args.force)
     print(format_table(results))
     last = results[-1][1].outcome
-    if last.status == "interrupted":       # stopped by a signal: no figures of a partial comparison
-        print(f"planquad: compare {last.reason}; {len(results)} of {len(names)} controllers flown",
-              file=sys.stderr)
-        return last.exit_code
+    if last.status == "interrupted" or len(results) < len(names):
+        # stopped by a signal (in a run, or in its last block): no figures of a partial comparison
+        from planquad.experiments import signals
+
+        signum = signals.received() or signal.SIGINT
+        reason = last.reason if last.status == "interrupted" else f"interrupted by {signal.Signals(signum).name}"
+        print(f"planquad: compare {reason}; {len(results)} of {len(names)} controllers flown", file=sys.stderr)
+        return last.exit_code if last.status == "interrupted" else 128 + signum
     plots = plot_logs([r.log_path for _, r in results], args.output / "figures", force=args.force,
                       labels=[name for name, _ in results])
     print(f"figures: {args.output / 'figures'} ({len(plots.written)} overlays)")
@@ -337,7 +341,7 @@ def _sweep(args: argparse.Namespace) -> int:
     mark = None if mark is None or None in mark else mark
     written = list(write_tables(result, spec, args.output, extra=extra, force=args.force or args.resume))
     written += list(write_figures(result, spec, targets[3:], mark=mark))
-    if args.logs != "none":
+    if args.logs != "none" and not stop():     # a signal in the last block: no more runs
         logs = write_sample_logs(scenario, result, args.logs, args.output, force=args.force)
         written.append(f"{len(logs)} sample logs in {args.output / 'logs'}")
     print(format_sweep({**result.summary(), **extra}, time.perf_counter() - started, written))

@@ -62,6 +62,7 @@ def variant(scenario: Scenario, choice: str, *, name: str | None = None) -> Scen
 
 def compare(scenario: Scenario, names: list[str], out_dir: pathlib.Path, *, force: bool = False):
     """Run each controller; return [(name, RunResult)] and write DIR/<scenario>-<name>.mcap."""
+    from planquad.experiments import signals
     from planquad.experiments.run import run_loaded
 
     variants = [variant(scenario, name) for name in names]   # refuse bad names before any work
@@ -70,9 +71,10 @@ def compare(scenario: Scenario, names: list[str], out_dir: pathlib.Path, *, forc
         raise OutputError(f"{out_dir}: exists and is not a folder")
     out_dir.mkdir(parents=True, exist_ok=True)
     results = []
+    signalled = signals.since()
     for name, v in zip(names, variants):
         result = run_loaded(v, log_path=out_dir / f"{v.name}.mcap", overwrite=force, fly_unflyable=True)
         results.append((name, result))
-        if result.outcome.status == "interrupted":   # one signal stops the whole comparison
+        if result.outcome.status == "interrupted" or signalled():   # one signal stops the whole comparison
             break
     return results

@@ -32,6 +32,14 @@ def forget() -> None:
     _received.clear()
 
 
+def since():
+    """A callable giving the first stop signal taken from now on (None until one is): a loop of
+    runs stops between them on it, also when the signal came in a run's last block (which
+    then completes)."""
+    start = len(_received)
+    return lambda: _received[start] if len(_received) > start else None
+
+
 class StopRequest:
     """Callable: True once a stop signal arrived. `signum` names it, `exit_code` is 128 + signum."""
 

@@ -106,6 +106,7 @@ def read_table(path: pathlib.Path) -> dict[str, np.ndarray]:
 def write_sample_logs(scenario, result: SweepResult, which: str, out_dir: pathlib.Path, *,
                       force: bool = False) -> list[pathlib.Path]:
     """Re-run samples alone with logging: which = "failures" (diverged rows) or "all"."""
+    from planquad.experiments import signals
     from planquad.experiments.run import run_loaded
     from planquad.scenario.loader import parse_scenario
     from planquad.sim.plant import MODEL_PATH, default_vehicle
@@ -115,13 +116,13 @@ def write_sample_logs(scenario, result: SweepResult, which: str, out_dir: pathli
     folder = pathlib.Path(out_dir) / "logs"
     folder.mkdir(parents=True, exist_ok=True)
     defaults = default_vehicle(scenario.model_file or MODEL_PATH)
-    written = []
+    written, signalled = [], signals.since()
     for k in chosen:
         text = sample_yaml(scenario, result.fields, result.values[k], int(k))
         sample = parse_scenario(text, source=f"sample-{k}.yaml", defaults=defaults, trust=scenario.trust)
         run = run_loaded(sample, log_path=folder / f"sample-{k}.mcap", overwrite=force, fly_unflyable=True)
         written.append(run.log_path)
-        if run.outcome.status == "interrupted":     # one signal stops them all
+        if run.outcome.status == "interrupted" or signalled():     # one signal stops them all
             break
     return written
 
