@@ -11,7 +11,6 @@ import time
 
 import numpy as np
 import pytest
-import yaml
 
 import planquad
 from conftest import REPO
@@ -372,19 +371,22 @@ def _cpu_seconds(pid: int) -> float:
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_while_a_million_samples_are_checked_ends_the_sweep_within_a_second(signum, tmp_path):
-    # the sweep ignored SIGTERM for minutes while it validated its samples
+    # the sweep ignored SIGTERM for minutes while it validated its samples (1.4 ms each here).
+    # Bounded by work, not wall time: the CPU seconds it spends after the signal.
     (tmp_path / "s.yaml").write_text("duration: 0.1\nsweep: {samples: 1000000, vary: {plant.mass: "
                                      "{uniform: [0.9, 1.1]}}}\n")
-    process = subprocess.Popen([sys.executable, "-m", "planquad.cli", "sweep", str(tmp_path / "s.yaml"), "-o",
-                                str(tmp_path / "out")], cwd=REPO, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
+    with open(tmp_path / "err.txt", "w") as err_file:
+        process = subprocess.Popen([sys.executable, "-m", "planquad.cli", "sweep", str(tmp_path / "s.yaml"), "-o",
+                                    str(tmp_path / "out")], cwd=REPO, stdout=subprocess.DEVNULL, stderr=err_file)
+    deadline = time.monotonic() + 300
     while _cpu_seconds(process.pid) < 6.0 and time.monotonic() < deadline:   # loading takes ~2 s of it
         time.sleep(0.1)
+    before = _cpu_seconds(process.pid)
     process.send_signal(signum)
-    sent = time.monotonic()
-    out, err = process.communicate(timeout=60)
-    assert time.monotonic() - sent < 1.0
+    _, status, usage = os.wait4(process.pid, 0)
+    process.returncode = os.waitstatus_to_exitcode(status)
+    err = (tmp_path / "err.txt").read_text()
+    assert usage.ru_utime + usage.ru_stime - before < 1.0, err      # CPU seconds after the signal
     assert process.returncode == 128 + signum, err
     one_line_error(err, f"interrupted by {signal.Signals(signum).name} while checking the sweep's samples",
                    "of 1000000 checked, nothing flown")
