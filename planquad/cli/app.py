@@ -11,7 +11,10 @@ import pathlib
 import signal
 import sys
 
-from planquad.errors import PlanquadError
+from planquad.errors import Interrupted, PlanquadError
+from planquad.printable import printable
+
+ERROR_LIMIT = 2000      # characters of an error's one line
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -211,7 +214,7 @@ def _plot(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from planquad.viz.report import write_report
 
-    if args.video is not None and not args.video.is_file():
+    if args.video is not None and not args.video.exists():   # what is there is checked before it is read
         from planquad.errors import OutputError
         raise OutputError(f"{args.video}: no such video (make one with planquad render LOG -o {args.video})")
     print(write_report(args.logs, args.output, labels=args.label, video=args.video, force=args.force))
@@ -247,10 +250,14 @@ def _compare(args: argparse.Namespace) -> int:
     results = compare(load_resolved(args.scenario, trust=_trust(args)), names, args.output, force=args.force)
     print(format_table(results))
     last = results[-1][1].outcome
-    if last.status == "interrupted":       # stopped by a signal: no figures of a partial comparison
-        print(f"planquad: compare {last.reason}; {len(results)} of {len(names)} controllers flown",
-              file=sys.stderr)
-        return last.exit_code
+    if last.status == "interrupted" or len(results) < len(names):
+        # stopped by a signal (in a run, or in its last block): no figures of a partial comparison
+        from planquad.experiments import signals
+
+        signum = signals.received() or signal.SIGINT
+        reason = last.reason if last.status == "interrupted" else f"interrupted by {signal.Signals(signum).name}"
+        print(f"planquad: compare {reason}; {len(results)} of {len(names)} controllers flown", file=sys.stderr)
+        return last.exit_code if last.status == "interrupted" else 128 + signum
     plots = plot_logs([r.log_path for _, r in results], args.output / "figures", force=args.force,
                       labels=[name for name, _ in results])
     print(f"figures: {args.output / 'figures'} ({len(plots.written)} overlays)")
@@ -259,6 +266,7 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     import dataclasses
+    import math
     import time
 
     from planquad.cli.text import format_sweep
@@ -272,6 +280,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.files import written_atomically
     from planquad.experiments.sweep_outputs import (CHECKPOINT, check_outputs, write_checkpoint, write_sample_logs,
                                                      write_tables)
+    from planquad.scenario.cost import sweep_problem
     from planquad.scenario.loader import load_resolved
     from planquad.scenario.sweep_spec import SweepSpec
     from planquad.viz.sweep_figures import write_figures
@@ -287,6 +296,10 @@ def _sweep(args: argparse.Namespace) -> int:
     spec = SweepSpec(**{**dataclasses.asdict(scenario.sweep), **overrides})
     if args.shard_size is not None and args.shard_size < 1:
         raise ScenarioError(f"--shard-size {args.shard_size}: expected 1 or more")
+    count = spec.samples if spec.vary else math.prod(len(values) for _, values in spec.grid)
+    too_much = sweep_problem(scenario, min(args.shard_size or SHARD_SIZE, count))
+    if too_much:     # every sample of a shard holds its own series: counted before any work
+        raise ScenarioError(f"{args.scenario}: {too_much}")
     if args.verify or args.verify_rows is not None or args.verify_seed is not None:
         return _verify_sweep(args, scenario, spec)
     if args.export_sample is not None:
@@ -328,7 +341,7 @@ def _sweep(args: argparse.Namespace) -> int:
     mark = None if mark is None or None in mark else mark
     written = list(write_tables(result, spec, args.output, extra=extra, force=args.force or args.resume))
     written += list(write_figures(result, spec, targets[3:], mark=mark))
-    if args.logs != "none":
+    if args.logs != "none" and not stop():     # a signal in the last block: no more runs
         logs = write_sample_logs(scenario, result, args.logs, args.output, force=args.force)
         written.append(f"{len(logs)} sample logs in {args.output / 'logs'}")
     print(format_sweep({**result.summary(), **extra}, time.perf_counter() - started, written))
@@ -427,28 +440,46 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-class Terminated(BaseException):
-    """SIGTERM outside a run's own handling: unwinds like KeyboardInterrupt (outputs cleaned up)."""
-
-
-def _terminate(signum, frame):
-    raise Terminated
+def _interrupt(signum, frame):
+    """SIGINT or SIGTERM outside a run's own handling (planquad.experiments.signals): unwinds at
+    once like KeyboardInterrupt (outputs cleaned up), the command ends with 128 + signum."""
+    raise Interrupted(signum)
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command's exit code: 0, 1 or 2 (planquad/errors.py), 128 + signum after a signal.
+    Whatever happens, stderr gets one line and no traceback for anything planquad foresees,
+    and every text from a file is shown through planquad.printable."""
     args = _parser().parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _terminate) if _main_thread() else None
+    from planquad.experiments import signals
+
+    signals.forget()
+    previous = {s: signal.signal(s, _interrupt) for s in signals.SIGNALS} if _main_thread() else {}
     try:
-        return args.handler(args)
+        code = args.handler(args)
+        signum = signals.received()
+        if signum is not None and code != 128 + signum:
+            # The work had finished when the signal came (a sweep's last block), or went on
+            # after it stopped (the logs of a sweep): a signal still ends the command as one.
+            print(f"planquad: interrupted by {signal.Signals(signum).name}", file=sys.stderr)
+            return 128 + signum
+        return code
     except PlanquadError as error:
-        print(f"planquad: error: {error}", file=sys.stderr)
+        print(f"planquad: error: {printable(str(error), ERROR_LIMIT)}", file=sys.stderr)
         return error.exit_code
-    except KeyboardInterrupt:
+    except Interrupted as stop:
+        print(f"planquad: interrupted by {stop.name}" + (f" {stop.doing}" if stop.doing else ""),
+              file=sys.stderr)
+        return stop.exit_code
+    except KeyboardInterrupt:       # Ctrl-C where no planquad handler was installed (another thread's)
         print("planquad: interrupted by SIGINT", file=sys.stderr)
         return 130
-    except Terminated:
-        print("planquad: interrupted by SIGTERM", file=sys.stderr)
-        return 143
+    except SystemExit as request:
+        # A user's code (a factory, a controller, a trajectory) asked the interpreter to exit
+        # in the middle of planquad's work: that work failed, whatever the code it gave.
+        print(f"planquad: error: user code raised SystemExit({printable(request.code, 60)}) while planquad "
+              f"was running it; the command did not finish", file=sys.stderr)
+        return 1
     except BrokenPipeError:
         # The reader of stdout went away (`planquad run … | head`): nothing left to tell it.
         import os
@@ -456,8 +487,8 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def _main_thread() -> bool:

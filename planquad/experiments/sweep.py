@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import signal
 from typing import Callable
 
 import numpy as np
 
-from planquad.errors import ScenarioError
+from planquad.errors import Interrupted, ScenarioError
 from planquad.scenario.sweep_spec import PLANT_FIELDS, SEED_FIELD, SweepSpec
 
+CHECK_POLL = 128        # samples checked between polls of a stop request (1.4 ms each here)
 SHARD_SIZE = 500        # samples per shard: ~250 MB of block buffers at most, work to share among workers
 
 # The result table's columns after the sample index and the varied fields.
@@ -217,10 +219,15 @@ class SweepResult:
                 "saturated_samples": int((self.columns["saturated_steps"][ok] > 0).sum())}
 
 
-def check_samples(scenario, spec: SweepSpec) -> np.ndarray:
-    """spec.draw(), every sample checked (a non-physical value refused by index) before any work."""
+def check_samples(scenario, spec: SweepSpec, stop: Callable[[], bool] | None = None) -> np.ndarray:
+    """spec.draw(), every sample checked (a non-physical value refused by index) before any work.
+    `stop` (planquad.experiments.signals) is polled every CHECK_POLL samples (~0.2 s here): once
+    it is true the check ends, raising Interrupted (nothing has been flown)."""
     values = spec.draw()
     for i, row in enumerate(values):
+        if stop is not None and i and i % CHECK_POLL == 0 and stop():
+            raise Interrupted(getattr(stop, "signum", None) or signal.SIGINT,
+                              f"while checking the sweep's samples ({i} of {len(values)} checked, nothing flown)")
         sample_scenario(scenario, spec.fields, row, i)
     return values
 
@@ -244,7 +251,7 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
     require_described(scenario)
     run = shard_function or run_shard
     extra = {} if controller is None else {"controller": controller}
-    values = check_samples(scenario, spec)
+    values = check_samples(scenario, spec, stop)
     fields, S = spec.fields, len(values)
     starts = range(0, S, shard_size)
     bar = tqdm(total=S, unit="sample", desc="sweep", disable=not progress,

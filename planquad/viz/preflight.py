@@ -6,6 +6,7 @@ import numpy as np
 
 from planquad.files import written_atomically
 from planquad.reference.feasibility import margin_series
+from planquad.viz.labels import drawing, label
 
 PLOT_POINTS = 2000
 
@@ -16,6 +17,12 @@ def plot_margins(scenario, path, violation=None):
     Returns the matplotlib Figure written."""
     import matplotlib
     matplotlib.use("Agg")
+
+    with drawing():          # the scenario's name in the title: no mathtext
+        return _plot_margins(scenario, path, violation)
+
+
+def _plot_margins(scenario, path, violation):
     from matplotlib.figure import Figure
 
     t = np.linspace(0.0, scenario.duration, PLOT_POINTS)
@@ -38,13 +45,13 @@ def plot_margins(scenario, path, violation=None):
             ax.axvline(violation.time, color="crimson", lw=1.5, label=f"first violation, t = {violation.time:.4f} s")
         axes[0].annotate(violation.message(), (violation.time, 1.0), xycoords=("data", "axes fraction"),
                          xytext=(4, -14), textcoords="offset points", color="crimson", fontsize=8)
-    for ax, label in zip(axes, ("feedforward thrust [N]", "theta_ref [rad]", "free-fall margin [m/s²]",
+    for ax, ylabel in zip(axes, ("feedforward thrust [N]", "theta_ref [rad]", "free-fall margin [m/s²]",
                                 "thrust rate [N/s]")):
-        ax.set_ylabel(label)
+        ax.set_ylabel(ylabel)
         ax.grid(alpha=0.4)
         ax.legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("t [s]")
-    figure.suptitle(f"planquad check: {scenario.name}")
+    figure.suptitle(f"planquad check: {label(scenario.name)}")
     figure.tight_layout()
     with written_atomically(path) as partial:
         figure.savefig(partial, format="png")
