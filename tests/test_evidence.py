@@ -453,7 +453,7 @@ def test_logs_of_earlier_releases_verify_record_for_record(tmp_path, capsys, nam
     every record is what that release wrote, and a forgery of any is found."""
     path = RELEASE_LOGS / f"{name}.mcap"
     code, out, err = _verify(path, capsys)
-    assert code == 0 and f"all 250 logged steps reproduced bit for bit" in out and \
+    assert code == 0 and "all 250 logged steps reproduced bit for bit" in out and \
         f"as planquad {version} wrote it" in out, err
     log = records(path.read_bytes())
     for forgery, (change, message) in DOWNGRADE_FORGERIES.items():

@@ -18,7 +18,6 @@ Every refusal is a CheckpointError (exit 2) or VerifyFailed (exit 1) of one line
 from __future__ import annotations
 
 import dataclasses
-import math
 import pathlib
 import re
 import secrets

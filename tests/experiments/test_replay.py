@@ -11,7 +11,6 @@ import pytest
 from conftest import REPO
 from planquad.logs.reader import read_log
 from planquad.logs.writer import RunLogWriter
-from planquad.version import __version__
 
 SCENARIO = """\
 name: small_b

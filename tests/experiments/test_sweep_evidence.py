@@ -298,16 +298,15 @@ def test_verify_names_the_first_forged_row_and_column_of_the_csv(folder, capsys)
     path = folder / "whole" / "results.csv"
     lines = path.read_text().splitlines()
     column = lines[0].split(",").index("rms_position_error")
+    true = {}
     for row in (4, 5):                  # row k is line k + 1
         cells = lines[row + 1].split(",")
-        true, cells[column] = cells[column], "1e-06"
+        true[row], cells[column] = cells[column], "1e-06"
         lines[row + 1] = ",".join(cells)
-        true = true if row == 4 else None
-        first = true if true is not None else first
     path.write_text("\n".join(lines) + "\n")
     code, _, err = sweep(capsys, folder / "s.yaml", "-o", folder / "whole", "--verify")
     assert code == 1 and one_line(err).endswith(f"results.csv: row 4, column rms_position_error: the table has "
-                                                f"'1e-06', re-simulation gives {first}")
+                                                f"'1e-06', re-simulation gives {true[4]}")
 
 
 def test_verify_names_a_forged_row_of_the_parquet_file(folder, capsys):
