@@ -14,12 +14,12 @@ import argparse
 import pathlib
 import sys
 
-import numpy as np
-
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
-import planquad  # noqa: E402
+import planquad  # noqa: E402  (before numpy: planquad pins numpy's kernels, docs/api.md)
 import planquad.gym  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 
 def episode(env, W: np.ndarray) -> float:

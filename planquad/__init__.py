@@ -27,7 +27,8 @@ from planquad.version import __version__
 
 # numpy's and OpenBLAS's kernels pinned to x86-64-v3 before either loads, so that a log's bits
 # do not depend on the CPU (planquad/numerics.py); a process that imported numpy first is told.
-numerics.pin()
+if not numerics.pin():
+    numerics.warn_if_unpinned()
 
 # Headless rendering (render_log) through EGL unless the user chose a backend; MuJoCo reads
 # this when it is first imported, so it must be set before anything imports mujoco.
@@ -52,7 +53,7 @@ _EXPORTS = {
     "PlanquadError": "planquad.errors", "ScenarioError": "planquad.errors",
     "ControllerError": "planquad.errors", "SimulationDiverged": "planquad.errors",
     "InfeasibleReference": "planquad.errors", "LogError": "planquad.errors",
-    "VerifyFailed": "planquad.errors", "NotProvableHere": "planquad.errors",
+    "VerifyFailed": "planquad.errors", "NotProvableHere": "planquad.errors", "NumericsWarning": "planquad.errors",
     "factory": "planquad.factories", "UntrustedCode": "planquad.factories",
 }
 _ALIASES = {"FlightReport": "Report"}     # public name: its name in its module
@@ -76,8 +77,8 @@ if TYPE_CHECKING:   # for type checkers and IDEs: the same names, imported eager
     from planquad.api import (Comparison, ReplayReport, check, compare, fly, load_scenario, parse_scenario,
                               plot_logs, read_log, render_log, replay, sweep)
     from planquad.controllers.protocol import Command, Controller, Reference
-    from planquad.errors import (ControllerError, InfeasibleReference, LogError, NotProvableHere, PlanquadError,
-                                 ScenarioError, SimulationDiverged, VerifyFailed)
+    from planquad.errors import (ControllerError, InfeasibleReference, LogError, NotProvableHere, NumericsWarning,
+                                 PlanquadError, ScenarioError, SimulationDiverged, VerifyFailed)
     from planquad.experiments.run import RunResult
     from planquad.factories import UntrustedCode, factory
     from planquad.experiments.summary import RunSummary

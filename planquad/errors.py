@@ -161,3 +161,8 @@ class Interrupted(KeyboardInterrupt):
 
 class NativeUnavailable(RuntimeError):
     """The native law cannot be built or loaded here (the reason says why)."""
+
+
+class NumericsWarning(UserWarning):
+    """This process runs numerics whose last bits differ on other CPUs (numpy imported before
+    planquad on an AVX-512 machine): its logs verify bit for bit only where they run."""

@@ -2,7 +2,7 @@
 
 A scenario may name a controller or a trajectory by its factory
 (`controller: {type: python, factory: "my_pkg.laws:make"}`), and a log carries its
-scenario. Every file is untrusted (DESIGN.md, "Trust model"), so a module a file
+scenario. Every file is untrusted (docs/reliability.md), so a module a file
 names is imported only when the person running the command consents for it: a
 `Trust` (`--trust MODULE` / `--trust-code` on the command line, `trust=` /
 `trust_code=` in Python) or the allow-list they keep (PLANQUAD_TRUSTED_MODULES, the

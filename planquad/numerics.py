@@ -65,6 +65,22 @@ def pin() -> bool:
     return True
 
 
+def warn_if_unpinned() -> None:
+    """Warn once (NumericsWarning) where numpy was loaded before planquad with its AVX-512
+    kernels: this process's logs then verify bit for bit only where those kernels run."""
+    if os.environ.get("PLANQUAD_NUMERICS") == "native" or "numpy" not in sys.modules:
+        return
+    if numpy_level() == "x86-64-v4":
+        import warnings
+
+        from planquad.errors import NumericsWarning
+
+        warnings.warn(NumericsWarning(
+            "numpy was imported before planquad, with its AVX-512 kernels: logs written in this process "
+            "verify bit for bit only on AVX-512 CPUs (and with PLANQUAD_NUMERICS=native); to write logs "
+            f"that verify on any x86-64-v3 CPU, {how_to_pin()}"), stacklevel=3)
+
+
 def numpy_level() -> str:
     """The highest x86-64 level of numpy's dispatched kernels in effect ('x86-64-v3', …)."""
     import numpy as np
@@ -121,7 +137,7 @@ def environment() -> dict[str, str]:
 
 def pinned(described: dict[str, str]) -> bool:
     """Whether `described` (a `describe()`) is the portable numerics `pin` sets."""
-    return (described.get("numpy_kernels") in ("x86-64-v3", "x86-64-v2", "baseline")
+    return (described.get("numpy_kernels") == "x86-64-v3"
             and described.get("openblas") == OPENBLAS_CORE)
 
 

@@ -469,3 +469,17 @@ def test_plot_of_a_million_step_log_draws_in_bounded_memory(tmp_path):
     read_kb, peak_kb, written = map(int, result.stdout.split())
     assert written == 6 and "Traceback" not in result.stderr
     assert peak_kb - read_kb < 150_000, (read_kb, peak_kb)     # the figures: < 150 MB over the read
+
+
+def test_a_reference_too_fast_to_be_finite_is_not_flyable_even_forced(tmp_path, capsys):
+    """Found by the scenario fuzz: a circle's period of 3e-238 s made ω⁴ overflow (an
+    OverflowError in the pre-flight check, a LinAlgError in the design when forced)."""
+    path = tmp_path / "fast.yaml"
+    path.write_text("duration: 0.02\ntrajectory: {type: circle, radius: 1.0, period: 2.933251057363269e-238}\n")
+    for argv in (["check", str(path)], ["run", str(path), "--log", str(tmp_path / "a.mcap")],
+                 ["run", str(path), "--log", str(tmp_path / "b.mcap"), "--force"]):
+        with np.errstate(all="ignore"):
+            assert main(argv) == 1, argv
+        out, err = capsys.readouterr()
+        assert "Traceback" not in err and ("NOT flyable" in out or "not flyable" in err or "not finite" in err), \
+            (argv, out, err)

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import REPO, planquad
+from conftest import REPO, logged_run, planquad
 from log_records import Records, rebuilt, records, with_summary
 from planquad.logs.reader import read_log
 from planquad.logs.writer import RunLogWriter
@@ -22,11 +22,7 @@ plant: {mass: 0.5, gravity: 1.05, inertia: 1.7, arm: 1.01, actuator: {time_const
 
 @pytest.fixture(scope="module")
 def genuine(tmp_path_factory) -> pathlib.Path:
-    folder = tmp_path_factory.mktemp("evidence")
-    (folder / "evidence.yaml").write_text(SCENARIO)
-    log = folder / "evidence.mcap"
-    assert planquad("run", folder / "evidence.yaml", "--log", log).returncode == 0
-    return log
+    return logged_run(tmp_path_factory.mktemp("evidence"), "evidence", SCENARIO)
 
 
 def forge(source: pathlib.Path, target: pathlib.Path, *, steps=None, summary=None, attachments=None,
@@ -199,11 +195,7 @@ WEIGHTED = SCENARIO + "controller: {Q: [10, 10, 10, 10, 10, 10], R: [1, 1]}\n"  
 
 @pytest.fixture(scope="module")
 def weighted(tmp_path_factory) -> pathlib.Path:
-    folder = tmp_path_factory.mktemp("weighted")
-    (folder / "weighted.yaml").write_text(WEIGHTED)
-    log = folder / "weighted.mcap"
-    assert planquad("run", folder / "weighted.yaml", "--log", log).returncode == 0
-    return log
+    return logged_run(tmp_path_factory.mktemp("weighted"), "weighted", WEIGHTED)
 
 
 def _ten_line_read(data: bytes) -> tuple[list, list]:

@@ -129,3 +129,14 @@ def test_without_the_pin_an_avx512_machine_writes_other_bits_and_verify_names_th
     assert measured.returncode == 0, measured.stderr
     assert "reproduced within 1e-09 (not bit for bit)" in measured.stdout
     assert _planquad({}, "replay", log, "--verify", "--tolerance", "0").returncode == 1
+
+
+@pytest.mark.skipif(numerics.cpu_level() != "x86-64-v4", reason="only an AVX-512 machine has kernels to warn of")
+def test_numpy_imported_first_is_warned_of_once_naming_the_fix():
+    code = "import warnings, numpy; warnings.simplefilter('always'); import planquad, planquad.api"
+    result = subprocess.run([sys.executable, "-c", code], env=_env({}), capture_output=True, text=True, check=True)
+    assert result.stderr.count("NumericsWarning") == 1, result.stderr
+    assert "import planquad before numpy" in result.stderr
+    quiet = subprocess.run([sys.executable, "-W", "error", "-c", "import planquad, numpy"], env=_env({}),
+                           capture_output=True, text=True)
+    assert quiet.returncode == 0, quiet.stderr                # planquad first: pinned, nothing to say

@@ -361,10 +361,11 @@ def _sweep(args: argparse.Namespace) -> int:
 
 def _verify_sweep(args: argparse.Namespace, scenario, spec) -> int:
     """sweep --verify: DIR's tables re-simulated, all rows or a seeded random few."""
+    import dataclasses
     import secrets
 
     from planquad.errors import ScenarioError
-    from planquad.experiments.sweep_evidence import choose_rows, verify_tables
+    from planquad.experiments.sweep_evidence import choose_rows, recorded_draws, verify_tables
 
     if not args.verify:
         raise ScenarioError("--verify-rows and --verify-seed go with --verify")
@@ -373,6 +374,10 @@ def _verify_sweep(args: argparse.Namespace, scenario, spec) -> int:
                             "--resume, --export-sample, --logs, --workers and --scheduler")
     if args.verify_seed is not None and args.verify_rows is None:
         raise ScenarioError("--verify-seed chooses the rows of --verify-rows N: pass both")
+    recorded = recorded_draws(args.output) if spec.vary and (args.samples is None or args.seed is None) else None
+    if recorded is not None:     # the draws the table was made with, unless given on the command line
+        spec = dataclasses.replace(spec, samples=args.samples if args.samples is not None else recorded[0],
+                                   seed=args.seed if args.seed is not None else recorded[1])
     rows = None
     if args.verify_rows is not None:
         if args.verify_rows < 1:

@@ -32,7 +32,12 @@ def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np
     (the eigenvector form of the Schur method). Raises DesignError where there is none.
     """
     n_state = A.shape[-1]
-    eigenvalues, vectors = np.linalg.eig(hamiltonian(A, B, Q, R))
+    H = hamiltonian(A, B, Q, R)
+    if not np.isfinite(H).all():
+        raise DesignError("the LQR cannot be designed: the linearisation along the reference is not finite "
+                          "(a reference that no vehicle can fly, e.g. a period of a few ns: planquad check "
+                          "says where)")
+    eigenvalues, vectors = np.linalg.eig(H)
     stable = np.argsort(eigenvalues.real, axis=-1)[..., :n_state]
     if not (np.take_along_axis(eigenvalues.real, stable, axis=-1) < 0).all():
         raise DesignError("the LQR cannot be designed: the ARE has no stabilising solution (the "

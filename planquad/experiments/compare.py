@@ -69,11 +69,16 @@ def compare(scenario: Scenario, names: list[str], out_dir: pathlib.Path, *, forc
     out_dir = pathlib.Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputError(f"{out_dir}: exists and is not a folder")
+    logs = [out_dir / f"{v.name}.mcap" for v in variants]
+    existing = [path for path in logs if path.exists() or path.is_symlink()]
+    if existing and not force:     # before any flight, not after the first controllers flew
+        raise OutputError(f"{existing[0]}: log exists (an earlier compare into {out_dir}); pass --force to "
+                          f"overwrite, or another -o DIR")
     out_dir.mkdir(parents=True, exist_ok=True)
     results = []
     signalled = signals.since()
-    for name, v in zip(names, variants):
-        result = run_loaded(v, log_path=out_dir / f"{v.name}.mcap", overwrite=force, fly_unflyable=True)
+    for name, v, log in zip(names, variants, logs):
+        result = run_loaded(v, log_path=log, overwrite=force, fly_unflyable=True)
         results.append((name, result))
         if result.outcome.status == "interrupted" or signalled():   # one signal stops the whole comparison
             break

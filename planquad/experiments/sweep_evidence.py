@@ -538,6 +538,21 @@ def _read_summary(path: pathlib.Path) -> dict | None:
     return summary
 
 
+def recorded_draws(out_dir) -> tuple[int, int] | None:
+    """The (samples, seed) a Monte Carlo sweep's summary.json says it drew, so that `sweep
+    --verify` re-draws what the table holds without --samples/--seed repeated; None where
+    there is no summary. Untrusted: a summary that lies makes verify re-simulate other rows,
+    which then differ from the table's."""
+    summary = _read_summary(pathlib.Path(out_dir) / "summary.json")
+    if summary is None:
+        return None
+    samples, seed = summary.get("samples"), summary.get("seed")
+    if not (type(samples) is int and 1 <= samples <= 1_000_000 and type(seed) is int and 0 <= seed < 2**63):
+        raise OutputError(f"{pathlib.Path(out_dir) / 'summary.json'}: its samples and seed are not a sweep's "
+                          f"(got {str(samples)[:20]}, {str(seed)[:20]}); pass --samples and --seed")
+    return samples, seed
+
+
 def _check_summary_inputs(recorded: dict, inputs: dict) -> None:
     for field, now in inputs.items():
         then = recorded.get(field)

@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from planquad.errors import NotProvableHere, VerifyFailed
-from planquad.numerics import VERSIONED, how_to_pin, pinned
+from planquad.numerics import VERSIONED, cpu_level, how_to_pin, pinned
 from planquad.sim.records import STEP_FIELDS, StepBlock
 
 # The recorded entries that change a run's bits: the libraries' releases and the kernels.
@@ -63,8 +63,12 @@ def how_to_match(found: list[Change], logged: dict[str, str]) -> str:
     advice = [f"pip install {' '.join(pins)}"] if pins else []
     kernels = [change for change in found if change.key in ("numpy_kernels", "openblas")]
     if any(change.logged for change in kernels):
-        advice.append("a process with the log's kernels (it was written where numpy was imported before "
-                      "planquad, or with PLANQUAD_NUMERICS=native)" if not pinned(logged) else how_to_pin())
+        if pinned(logged):
+            advice.append(how_to_pin())
+        else:   # numpy was imported before planquad, or PLANQUAD_NUMERICS=native: its kernels unpinned
+            where = "here" if logged.get("cpu") == cpu_level() else f"on an {logged.get('cpu', 'x86-64')} CPU"
+            advice.append(f"PLANQUAD_NUMERICS=native planquad replay LOG --verify {where} (the log ran numpy's "
+                          f"and OpenBLAS's own choice of kernels: numpy was imported before planquad)")
     elif kernels:
         advice.append("the CPU that wrote it (without recorded kernels, the last bits differ between CPUs "
                       "with and without AVX-512)")

@@ -243,7 +243,8 @@ def open_log(path, *, need: tuple[str, ...] = ()) -> RunLog:
         log = read_log(path)
     except Exception as error:   # the mcap reader raises several types for damaged files
         detail = " ".join(str(error).split()).removeprefix(f"{path}: ") or type(error).__name__
-        raise LogError(f"{path}: cannot read the log: {detail}") from None
+        raise LogError(f"{path}: cannot read the log: it is damaged or not a planquad MCAP log ({detail}); "
+                       f"a log cut short by a crash still reads, so re-run its scenario or get a new copy") from None
     if METADATA_NAME not in log.metadata and not len(log.steps) and "scenario.yaml" not in log.attachments:
         raise LogError(f"{path}: not a planquad log (no planquad metadata or /planquad/step messages)")
     for name in need:

@@ -26,8 +26,17 @@ def _sinusoid_derivatives(t: np.ndarray, amplitude: float, omega: float, phase: 
     cycle = (cos, -sin, -cos, sin)
     out = np.empty(t.shape + (order + 1,))
     for k in range(order + 1):
-        out[..., k] = amplitude * omega**k * cycle[k % 4]
+        out[..., k] = amplitude * _power(omega, k) * cycle[k % 4]
     return out
+
+
+def _power(base: float, k: int) -> float:
+    """base**k, inf where it overflows (a period of 1e-238 s: its reference not finite, so not
+    flyable, rather than an OverflowError)."""
+    try:
+        return base**k
+    except OverflowError:
+        return math.inf
 
 
 @dataclasses.dataclass(frozen=True)

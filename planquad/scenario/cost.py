@@ -1,6 +1,6 @@
 """What a scenario costs, counted from its fields before anything is built, and the limits.
 
-A scenario is untrusted (DESIGN.md, "Trust model"): a 2 KB file must not be able to ask
+A scenario is untrusted (docs/reliability.md): a 2 KB file must not be able to ask
 for gigabytes or hours before planquad refuses it. Each quantity here is counted from the
 validated fields alone (no trajectory, filter or plant is built), compared with its limit,
 and one over it is refused as `FILE:LINE: field: <value>, expected at most <limit>; <fix>`

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import REPO
+from conftest import REPO, logged_run
 from planquad.logs.reader import read_log
 from planquad.logs.writer import RunLogWriter
 
@@ -27,11 +27,7 @@ def planquad(*args):
 
 @pytest.fixture(scope="module")
 def case_log(tmp_path_factory) -> pathlib.Path:
-    folder = tmp_path_factory.mktemp("replay")
-    (folder / "small_b.yaml").write_text(SCENARIO)
-    log = folder / "small_b.mcap"
-    assert planquad("run", folder / "small_b.yaml", "--log", log).returncode == 0
-    return log
+    return logged_run(tmp_path_factory.mktemp("replay"), "small_b", SCENARIO)
 
 
 def _reference_path() -> np.ndarray:
