@@ -376,8 +376,11 @@ def _verify_sweep(args: argparse.Namespace, scenario, spec) -> int:
         raise ScenarioError("--verify-seed chooses the rows of --verify-rows N: pass both")
     recorded = recorded_draws(args.output) if spec.vary and (args.samples is None or args.seed is None) else None
     if recorded is not None:     # the draws the table was made with, unless given on the command line
-        spec = dataclasses.replace(spec, samples=args.samples if args.samples is not None else recorded[0],
-                                   seed=args.seed if args.seed is not None else recorded[1])
+        samples, seed = recorded
+        if args.samples is None:
+            spec = dataclasses.replace(spec, samples=samples)
+        if args.seed is None and seed is not None:     # a summary written from Python may hold no seed
+            spec = dataclasses.replace(spec, seed=seed)
     rows = None
     if args.verify_rows is not None:
         if args.verify_rows < 1:

@@ -538,7 +538,7 @@ def _read_summary(path: pathlib.Path) -> dict | None:
     return summary
 
 
-def recorded_draws(out_dir) -> tuple[int, int] | None:
+def recorded_draws(out_dir) -> tuple[int, int | None] | None:
     """The (samples, seed) a Monte Carlo sweep's summary.json says it drew, so that `sweep
     --verify` re-draws what the table holds without --samples/--seed repeated; None where
     there is no summary. Untrusted: a summary that lies makes verify re-simulate other rows,
@@ -547,7 +547,7 @@ def recorded_draws(out_dir) -> tuple[int, int] | None:
     if summary is None:
         return None
     samples, seed = summary.get("samples"), summary.get("seed")
-    if not (type(samples) is int and 1 <= samples <= 1_000_000 and type(seed) is int and 0 <= seed < 2**63):
+    if not (type(samples) is int and 1 <= samples <= 1_000_000 and (seed is None or type(seed) is int)):
         raise OutputError(f"{pathlib.Path(out_dir) / 'summary.json'}: its samples and seed are not a sweep's "
                           f"(got {str(samples)[:20]}, {str(seed)[:20]}); pass --samples and --seed")
     return samples, seed

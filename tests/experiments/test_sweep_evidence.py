@@ -409,3 +409,14 @@ def test_an_exported_sample_is_never_written_through_a_link(made, tmp_path, caps
     (tmp_path / "sample-2.yaml").symlink_to(victim)          # dangling or not: never followed
     code, _, err = sweep(capsys, made / "s.yaml", "-o", tmp_path, "--export-sample", 2, "--force")
     assert code == 2 and "is a symbolic link" in one_line(err) and victim.read_text() == "precious\n"
+
+
+def test_verify_redraws_the_samples_and_seed_the_summary_records(folder, capsys):
+    """A Monte Carlo swept with --samples/--seed verifies without them repeated (they come from
+    its summary.json); given anew they override it, and other draws differ from the table."""
+    code, _, err = sweep(capsys, folder / "s.yaml", "-o", folder / "few", "--samples", "2", "--seed", "7")
+    assert code == 0, err
+    code, out, err = sweep(capsys, folder / "s.yaml", "-o", folder / "few", "--verify")
+    assert code == 0 and out.strip().splitlines()[-1].startswith("verified: 2 of 2 rows"), err
+    code, _, err = sweep(capsys, folder / "s.yaml", "-o", folder / "few", "--verify", "--seed", "8")
+    assert code == 1 and "row 0, column plant.mass: the table has" in one_line(err)
