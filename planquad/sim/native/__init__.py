@@ -29,6 +29,7 @@ from planquad.errors import NativeUnavailable
 
 HERE = pathlib.Path(__file__).resolve().parent
 SOURCE, HEADER = HERE / "law.c", HERE / "law.h"
+USER = HERE / "user.c"      # a user's compiled controller in both engines; one unit with law.c
 CALLBACK_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 
 
@@ -39,8 +40,8 @@ def _cache_dir() -> pathlib.Path:
 
 
 def _module_name() -> str:
-    key = hashlib.sha256(b"\0".join([SOURCE.read_bytes(), HEADER.read_bytes(), mujoco.__version__.encode(),
-                                     sys.version.encode(), sysconfig.get_platform().encode()]))
+    key = hashlib.sha256(b"\0".join([SOURCE.read_bytes(), HEADER.read_bytes(), USER.read_bytes(),
+                                     mujoco.__version__.encode(), sys.version.encode(), sysconfig.get_platform().encode()]))
     return f"_planquad_law_{key.hexdigest()[:16]}"
 
 
@@ -52,7 +53,7 @@ def _build(name: str, folder: pathlib.Path) -> pathlib.Path:
     builder = cffi.FFI()
     builder.cdef(HEADER.read_text())
     include = pathlib.Path(mujoco.__file__).parent / "include"
-    builder.set_source(name, SOURCE.read_text(), include_dirs=[str(include), str(HERE)],
+    builder.set_source(name, SOURCE.read_text() + "\n" + USER.read_text(), include_dirs=[str(include), str(HERE)],
                        extra_compile_args=["-O2", "-ffp-contract=off"])   # no FMA: bit-equal to numpy
     folder.mkdir(parents=True, exist_ok=True)
     # Build in a private folder and rename into place: concurrent first runs don't collide.

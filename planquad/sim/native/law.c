@@ -122,6 +122,50 @@ void planquad_control(const void *model, void *data) {
   }
 }
 
+/* Whether sample i's simulation raised a MuJoCo warning before this step. */
+static unsigned char warned_before(const planquad_batch_law *c, long i) {
+  unsigned char any = 0;
+  for (int w = 0; w < c->nwarn; w++) any |= c->warning[(i * c->nwarn + w) * 2] > 0;
+  return any;
+}
+
+/* The verdict (planquad.sim.verdict.first_bad) and the metrics
+ * (planquad.sim.metrics.TrackingStats.update_arrays) of sample i at step k of the block:
+ * x (6) its state, cmd (2) the rotor commands sent, row its batch state row. Shared by the
+ * built-in law's batch step and a user's compiled controller's (user.c). */
+static void judge(const planquad_batch_law *c, long k, long i, const double *x, const double *cmd,
+                  const double *low, const double *high, int saturated, const double *row,
+                  unsigned char any) {
+  if (c->diverged[i] >= 0) return;      /* its later steps do not count */
+  const double *tref = c->true_ref + 6 * k;
+  double ex = x[0] - tref[0], ez = x[2] - tref[2], et = x[4] - tref[4];
+  double error = hypot(ex, ez);
+  int finite = 1;
+  for (int j = 0; j < 6; j++) finite &= isfinite(x[j]) != 0;
+  if (!finite || !(error <= c->bound) || any) {
+    c->diverged[i] = c->start + k;
+    for (int j = 0; j < 6; j++) c->x_diverged[6 * i + j] = x[j];
+    c->warned_diverged[i] = any;
+    return;
+  }
+  double e3[3] = {ex, ez, et};
+  for (int j = 0; j < 3; j++) {
+    c->sum_sq[3 * i + j] = c->sum_sq[3 * i + j] + e3[j] * e3[j];   /* in time order */
+    double magnitude = fabs(e3[j]);
+    if (magnitude > c->max_abs[3 * i + j]) c->max_abs[3 * i + j] = magnitude;
+    c->final[3 * i + j] = e3[j];
+  }
+  if (error > c->max_position[i]) c->max_position[i] = error;
+  c->saturated[i] += saturated;
+  for (int r = 0; r < 2; r++) {
+    double applied = c->lagged ? row[c->act_col[r]]
+                               : (cmd[r] < low[r] ? low[r] : cmd[r] > high[r] ? high[r] : cmd[r]);
+    double thrust = c->gains[2 * i + r] * applied;
+    if (thrust > c->peak[i]) c->peak[i] = thrust;
+  }
+  c->steps[i] += 1;
+}
+
 void planquad_batch_step(const planquad_batch_law *c, long k) {
   const long S = c->S;
   const int ng = c->law.n_gain, adaptive = c->law.adaptive;
@@ -144,8 +188,7 @@ void planquad_batch_step(const planquad_batch_law *c, long k) {
       row[c->force_col[0]] = c->force[(k * 2) * S + i];
       row[c->force_col[1]] = c->force[(k * 2 + 1) * S + i];
     }
-    unsigned char any = 0;
-    for (int w = 0; w < c->nwarn; w++) any |= c->warning[(i * c->nwarn + w) * 2] > 0;
+    unsigned char any = warned_before(c, i);
     if (c->record) {
       long at = k * S + i;
       for (int j = 0; j < 6; j++) c->rec_x[6 * at + j] = x[j];
@@ -156,35 +199,6 @@ void planquad_batch_step(const planquad_batch_law *c, long k) {
       }
       c->warned[at] = any;
     }
-    /* The verdict (planquad.sim.verdict.first_bad) and the metrics
-     * (planquad.sim.metrics.TrackingStats.update_arrays), step by step. */
-    if (c->diverged[i] >= 0) continue;      /* its later steps do not count */
-    const double *tref = c->true_ref + 6 * k;
-    double ex = x[0] - tref[0], ez = x[2] - tref[2], et = x[4] - tref[4];
-    double error = hypot(ex, ez);
-    int finite = 1;
-    for (int j = 0; j < 6; j++) finite &= isfinite(x[j]) != 0;
-    if (!finite || !(error <= c->bound) || any) {
-      c->diverged[i] = c->start + k;
-      for (int j = 0; j < 6; j++) c->x_diverged[6 * i + j] = x[j];
-      c->warned_diverged[i] = any;
-      continue;
-    }
-    double e3[3] = {ex, ez, et};
-    for (int j = 0; j < 3; j++) {
-      c->sum_sq[3 * i + j] = c->sum_sq[3 * i + j] + e3[j] * e3[j];   /* in time order */
-      double magnitude = fabs(e3[j]);
-      if (magnitude > c->max_abs[3 * i + j]) c->max_abs[3 * i + j] = magnitude;
-      c->final[3 * i + j] = e3[j];
-    }
-    if (error > c->max_position[i]) c->max_position[i] = error;
-    c->saturated[i] += saturated;
-    for (int r = 0; r < 2; r++) {
-      double applied = c->lagged ? row[c->act_col[r]]
-                                 : (cmd[r] < low[r] ? low[r] : cmd[r] > high[r] ? high[r] : cmd[r]);
-      double thrust = c->gains[2 * i + r] * applied;
-      if (thrust > c->peak[i]) c->peak[i] = thrust;
-    }
-    c->steps[i] += 1;
+    judge(c, k, i, x, cmd, low, high, saturated, row, any);
   }
 }

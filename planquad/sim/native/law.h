@@ -101,3 +101,71 @@ typedef struct {
 } planquad_batch_law;
 
 void planquad_batch_step(const planquad_batch_law *c, long k);
+
+/* A user's compiled controller (planquad.controllers.compiled, docs/api.md): one vehicle a
+ * call. t (s); x (6) the state it sees; z (m) its own states; flat (2 x 5, row-major: X_d,
+ * Z_d and derivatives 0..4); x_ref (6); u_ff (2) [F_z, M_y]; c its constants -> thrust (2)
+ * rotor commands [F1, F2], zdot (m) its states' rates, signals (k) the values it logs.
+ * user.c runs it in both engines (compiled in one unit after law.c). */
+typedef void (*planquad_user_fn)(double t, const double *x, const double *z, const double *flat,
+                                 const double *x_ref, const double *u_ff, const double *c,
+                                 double *thrust, double *zdot, double *signals);
+
+typedef struct {
+  planquad_user_fn fn;
+  const double *c;          /* its constants */
+  int m, k;                 /* its states and signals, each at most 64 */
+  double arm;               /* the nominal arm: u = [F1 + F2, (F1 - F2) arm] (eq. 1) */
+  long failed;              /* -1, or where it first returned a non-finite value: the grid
+                               point (continuous) or the sample (batch) */
+  int failed_field;         /* 0 thrust, 1 state rates, 2 signals */
+  int failed_index;         /* its entry */
+  double failed_value;
+} planquad_user;
+
+/* The continuous engine with a user's controller: a MuJoCo control callback at every
+ * integrator stage, as planquad_control, on the reference's tables at the stage time. */
+typedef struct {
+  planquad_user user;
+  double t0, inv_dt;        /* table grid: t0 + j / inv_dt */
+  long n;
+  const double *t;          /* (n,) the grid's times, as the Python controller is given them */
+  const double *flat;       /* (n, 2, 5) */
+  const double *x_ref;      /* (n, 6) */
+  const double *u_ff;       /* (n, 2) */
+  const double *noise;      /* (n, 6) what the sensors add to the state it sees, or NULL */
+  const double *force;      /* (n, 2) external force [F_X, F_Z], or NULL */
+  int body;
+  int state_index[6];
+  int actuator[2];
+  int act_index[2];         /* the rotor filters' act, -1 without lag */
+  int state_act[64];        /* its states' act addresses */
+  int state_actuator[64];   /* their integrator actuators: ctrl = the rate */
+  long capacity;
+  double *rec_x, *rec_u, *rec_cmd, *rec_act;   /* (capacity, 6), (capacity, 2) x3 */
+  double *rec_signals;      /* (capacity, k) */
+  long out_of_range;
+} planquad_user_stage;
+
+extern planquad_user_stage planquad_user_ctx;
+void planquad_user_control(const void *m, void *d);
+
+/* The sampled engine with a user's controller: grid point k of a block for S simulations.
+ * `base` holds the columns, records, verdicts and metrics as for the built-in law (its law,
+ * x_ref, u_ff, K and adaptation tables unused). Returns 0, without writing anything, when
+ * the controller returned a non-finite value for a sample (user.failed says which). */
+typedef struct {
+  planquad_batch_law base;
+  planquad_user user;
+  const double *t;          /* (n,) the block's step times */
+  const double *flat;       /* (n, 2, 5) */
+  const double *x_ref;      /* (n, 6) the reference it is given */
+  const double *u_ff;       /* (n, 2) */
+  const double *noise;      /* (n, 6, S), or NULL */
+  int state_col[64];        /* its states' act */
+  int state_ctrl_col[64];   /* their ctrl */
+  double *out;              /* (S, 2 + m + k) scratch: every sample's answer before any is used */
+  double *rec_signals;      /* (n, S, k) with base.record */
+} planquad_user_batch;
+
+int planquad_user_batch_step(planquad_user_batch *c, long k);
