@@ -44,7 +44,7 @@ _EXPORTS = {
     "Scenario": "planquad.scenario.model",
     "SweepSpec": "planquad.scenario.sweep_spec",
     "Controller": "planquad.controllers.protocol", "Command": "planquad.controllers.protocol",
-    "Reference": "planquad.controllers.protocol",
+    "Reference": "planquad.controllers.protocol", "NativeController": "planquad.controllers.compiled",
     "Trajectory": "planquad.reference.protocol",
     "RunResult": "planquad.experiments.run", "RunSummary": "planquad.experiments.summary",
     "SweepResult": "planquad.experiments.sweep", "RunLog": "planquad.logs.reader",
@@ -76,6 +76,7 @@ def __dir__():
 if TYPE_CHECKING:   # for type checkers and IDEs: the same names, imported eagerly
     from planquad.api import (Comparison, ReplayReport, check, compare, fly, load_scenario, parse_scenario,
                               plot_logs, read_log, render_log, replay, sweep)
+    from planquad.controllers.compiled import NativeController
     from planquad.controllers.protocol import Command, Controller, Reference
     from planquad.errors import (ControllerError, InfeasibleReference, LogError, NotProvableHere, NumericsWarning,
                                  PlanquadError, ScenarioError, SimulationDiverged, VerifyFailed)

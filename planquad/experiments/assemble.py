@@ -84,7 +84,10 @@ def python_law_for(scenario: Scenario, controller=None) -> PythonLaw:
         except BaseException as error:      # the user's code (SystemExit too: a failure, not an exit)
             raise ControllerError(f"controller {options.factory}: its factory raised "
                                   f"{type(error).__name__}: {error}") from error
-    return PythonLaw(controller, scenario.trajectory, scenario.model, factory=factory)
+    from planquad.controllers.compiled import CompiledLaw, is_compiled
+
+    kind = CompiledLaw if is_compiled(controller) else PythonLaw     # compiled: native paths too
+    return kind(controller, scenario.trajectory, scenario.model, factory=factory)
 
 
 def plant_for(scenario: Scenario, law=None, *, artefacts: bool = True) -> Plant:

@@ -93,8 +93,11 @@ def make_callback(plant: Plant, law, capacity: int, *, native: bool | None = Non
     if native and not law.native:
         raise NativeUnavailable(f"{law!r} has no native twin; it runs in Python")
     if native is not False and law.native:
-        from planquad.sim.native import NativeCallback
         try:
+            if hasattr(law, "address"):     # a user's compiled controller (planquad.controllers.compiled)
+                from planquad.sim.native.user import UserCallback
+                return UserCallback(plant, law, capacity)
+            from planquad.sim.native import NativeCallback
             return NativeCallback(plant, law, capacity)
         except NativeUnavailable:
             if native:
@@ -252,6 +255,10 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
                 # MjData is left mid-step (docs/architecture.md): keep the steps that certainly completed.
                 sink(_block(plant, table, callback, _completed_steps(data.time - start * h, h)))
                 raise
+            failure = callback.failure() if hasattr(callback, "failure") else None
+            if failure is not None:     # a compiled controller's non-finite answer, met in C
+                sink(_block(plant, table, callback, _completed_steps(failure[0] * h / 2, h)))
+                raise failure[1]
             if callback.out_of_range:
                 raise RuntimeError(f"{callback.out_of_range} integrator stages fell outside the "
                                    f"law's table in the block at t = {start * h} s")

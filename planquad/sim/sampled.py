@@ -114,6 +114,8 @@ class SampledLoop:
         if native is not False and law.native:
             from planquad.sim.native import NativeBatchLaw
             try:
+                if hasattr(law, "address"):     # a user's compiled controller (planquad.controllers.compiled)
+                    from planquad.sim.native.user import UserBatchLaw as NativeBatchLaw
                 self.native = NativeBatchLaw(self.batch, self.plants, law)
                 self.native.measure_into(self.stats, self.diverged_step, self.gains,
                                          bound=max_position_error, lagged=self.lagged,
@@ -212,21 +214,25 @@ class SampledLoop:
             np.ascontiguousarray(a) for a in (table.dx_ref_dg, table.du_ff_dg, table.p_zdot))
         # e = (x + noise) − x_ref, computed as x − (x_ref − noise), as the continuous law does
         x_seen_ref = table.x_ref if noise is None else table.x_ref[:, :, None] - noise
+        if hasattr(self.native, "load_user"):     # a compiled controller: the reference and noise as given
+            self.native.load_user(table=table, noise=noise, signals=None)
         if self.native is not None and not self.record:
             self._native_steps(start, n, table, x_seen_ref, forces, adaptive, None)
             return SampledBlock(start, table, None, None, None, None, None, self._explain(start, n, table))
         X, U, CMD, ACT, warned, SIG = (buffer[:n] for buffer in self._buffers(n))
-        if self.native is not None:
-            self._native_steps(start, n, table, x_seen_ref, forces, adaptive, ((X, U, CMD, ACT), warned))
-        else:
-            try:
+        try:
+            if self.native is not None:
+                if hasattr(self.native, "load_user") and SIG.shape[2]:
+                    self.native.load_user(table=table, noise=noise, signals=SIG)
+                self._native_steps(start, n, table, x_seen_ref, forces, adaptive, ((X, U, CMD, ACT), warned))
+            else:
                 self._python_steps(start, n, table, noise, forces, (X, U, CMD, ACT, SIG), warned)
-            except PlanquadError:
-                if self.done:    # hand on the steps before the failing one, judged as usual
-                    self.partial = self._finish(start, self.done, dataclasses.replace(
-                        table, t=table.t[:self.done]), X[:self.done], U[:self.done], CMD[:self.done],
-                        ACT[:self.done], warned[:self.done], SIG[:self.done])
-                raise
+        except PlanquadError:
+            if self.done:    # hand on the steps before the failing one, judged as usual
+                self.partial = self._finish(start, self.done, dataclasses.replace(
+                    table, t=table.t[:self.done]), X[:self.done], U[:self.done], CMD[:self.done],
+                    ACT[:self.done], warned[:self.done], SIG[:self.done])
+            raise
         return self._finish(start, n, table, X, U, CMD, ACT, warned, SIG)
 
     def _finish(self, start, n, table, X, U, CMD, ACT, warned, SIG) -> SampledBlock:
@@ -252,9 +258,11 @@ class SampledLoop:
                          force=None if forces is None else np.ascontiguousarray(forces),
                          records=None if records is None else records[0],
                          warned=None if records is None else records[1], adaptive=adaptive)
+        self.done = 0
         for k in range(n):
             self.native.step(k)
             self.batch.step()
+            self.done = k + 1
 
     def _buffers(self, n: int) -> tuple[np.ndarray, ...]:
         """The block's records x, u, cmd, act, warned, signals, reused from block to block (each

@@ -194,19 +194,18 @@ class NativeBatchLaw:
     def __init__(self, batch, plants, law):
         self.module = load()
         ffi = self.module.ffi
-        self.ctx = ffi.new("planquad_batch_law *")
+        self.ctx = self._context()
         first = plants[0]
         state = batch.state
         self.keep = {"state": state, "warning": batch.warning}
 
         def column(name: str) -> int:
-            """Where the bound field's first entry sits in a state row."""
-            view = batch.bind(name)
-            return (view.ctypes.data - state.ctypes.data) // state.itemsize
+            return self._column(batch, name)
 
         assert state.flags.c_contiguous and batch.warning.flags.c_contiguous
         c, nq = self.ctx, first.model.nq
-        set_params(c.law, law.params)
+        self.S = state.shape[0]
+        self._set_law(c, law)
         c.S, c.nstate = state.shape
         c.state = ffi.cast("double *", state.ctypes.data)
         c.warning = ffi.cast("int *", batch.warning.ctypes.data)
@@ -222,6 +221,19 @@ class NativeBatchLaw:
         body = first.model.body("vehicle").id
         c.force_col = [column("xfrc_applied") + 6 * body + axis for axis in (0, 2)]
         c.dx_ref_dg = c.du_ff_dg = c.p_zdot = c.force = ffi.NULL
+
+    def _set_law(self, c, law) -> None:
+        set_params(c.law, law.params)
+
+    def _context(self):
+        """The C context the steps read (planquad_batch_law)."""
+        return self.module.ffi.new("planquad_batch_law *")
+
+    @staticmethod
+    def _column(batch, name: str) -> int:
+        """Where the bound field's first entry sits in a state row of the batch."""
+        state = batch.state
+        return (batch.bind(name).ctypes.data - state.ctypes.data) // state.itemsize
 
     def _pointer(self, name: str, array: np.ndarray, ctype: str = "double *"):
         self.keep[name] = array
