@@ -1,0 +1,70 @@
+"""A user's controller at native speed, as a researcher uses it (issue 23, item 4; docs/api.md).
+
+examples/cascaded_native.py flies, logs its signals, is identified in the log by its
+factory and parameters, replays bit for bit (only with consent to import its module),
+runs from a scenario file and the CLI, and sweeps; every number is the plain-numpy
+examples/cascaded.py's, bit for bit (its kernel does the same operations in the same order).
+"""
+
+import numpy as np
+import pytest
+
+import planquad
+from conftest import REPO, planquad as planquad_command
+from examples.cascaded import Cascaded
+from examples.cascaded_native import CascadedNative
+
+pytest.importorskip("numba")
+
+CASE_B = REPO / "scenarios" / "case_b.yaml"
+
+
+@pytest.fixture(scope="module")
+def short_b():
+    return planquad.load_scenario(CASE_B).replace(duration=2.0)
+
+
+def test_it_flies_natively_logs_and_replays_bit_for_bit(short_b, tmp_path):
+    result = planquad.fly(short_b, CascadedNative(short_b, kp=5.0), log=tmp_path / "n.mcap")
+    assert result.summary.outcome == "completed" and result.summary.law == "native"
+    who = result.summary.controller
+    assert who["factory"] == "examples.cascaded_native:CascadedNative" and who["params"]["kp"] == 5.0
+    assert who["compiled"] == "numba" and len(who["source_sha256"]) == 64
+    plain = planquad.fly(short_b, Cascaded(short_b, kp=5.0))
+    assert plain.summary.law == "python"
+    np.testing.assert_array_equal(result.steps.x, plain.steps.x)         # the numpy law's bits
+    np.testing.assert_array_equal(result.signal("theta_desired"), plain.signal("theta_desired"))
+    log = planquad.read_log(tmp_path / "n.mcap")
+    assert log.signal_names == ("theta_desired", "thrust_total")
+    np.testing.assert_array_equal(log.signal("thrust_total"), result.signal("thrust_total"))
+    with pytest.raises(planquad.UntrustedCode, match="module 'examples.cascaded_native'"):
+        planquad.replay(tmp_path / "n.mcap")           # the log names the module: consent first
+    report = planquad.replay(tmp_path / "n.mcap", trust="examples.cascaded_native")
+    assert report.verified is True, report.message
+
+
+def test_a_scenario_file_names_it_and_the_cli_runs_and_verifies_it(tmp_path):
+    scenario = tmp_path / "n.yaml"
+    scenario.write_text("duration: 1.0\nplant: {mass: 0.5}\n"
+                        "controller: {type: python, factory: 'examples.cascaded_native:make', "
+                        "params: {kd: 3.5}}\n")
+    refused = planquad_command("run", scenario, "--log", tmp_path / "n.mcap")
+    assert refused.returncode == 2 and "names code" in refused.stderr
+    done = planquad_command("run", scenario, "--log", tmp_path / "n.mcap", "--trust", "examples.cascaded_native")
+    assert done.returncode == 0, done.stderr
+    log = planquad.read_log(tmp_path / "n.mcap")
+    assert log.summary["law"] == "native" and log.summary["controller"]["params"] == {
+        "kp": 4.0, "kd": 3.5, "k_theta": 60.0, "k_omega": 14.0}
+    verified = planquad_command("replay", tmp_path / "n.mcap", "--verify", "--trust", "examples.cascaded_native")
+    assert verified.returncode == 0, verified.stdout + verified.stderr
+
+
+def test_a_sweep_of_it_is_the_numpy_controllers_sweep_bit_for_bit(short_b):
+    spec = {"samples": 8, "seed": 3, "vary": {"plant.mass": {"uniform": [0.3, 1.2]},
+                                              "plant.inertia": {"normal": [1.7, 0.2]}}}
+    native = planquad.sweep(short_b, spec, controller=CascadedNative(short_b)).columns
+    plain = planquad.sweep(short_b, spec, controller=Cascaded(short_b)).columns
+    assert (native["status"] == "ok").all()
+    for name in ("rms_position_error", "max_position_error", "rms_X", "rms_Z", "rms_theta", "max_abs_theta",
+                 "saturated_steps", "peak_thrust", "steps"):
+        np.testing.assert_array_equal(native[name], plain[name], err_msg=name)
