@@ -111,6 +111,7 @@ def test_the_checker_sees_lazy_and_relative_imports(tmp_path):
 
 
 @pytest.mark.parametrize("data", ["planquad/sim/planar_quad.xml", "planquad/sim/native/law.c",
+                                  "planquad/sim/native/user.c",
                                   "planquad/sim/native/law.h",
                                   "planquad/logs/foxglove_schemas/foxglove.FrameTransform.fds",
                                   "planquad/logs/foxglove_schemas/foxglove.SceneUpdate.fds"])

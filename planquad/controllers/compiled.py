@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import functools
 import importlib.util
+import inspect
+import os
 
 import numpy as np
 
@@ -83,8 +85,13 @@ def _python_function(kernel):
 def _jitted(function):
     import numba
 
+    # Cached on disk beside a kernel's file (a kernel typed at the prompt has none to cache to).
     # error_model="numpy": 1/0 is inf (then refused by the engines), not an exception C cannot raise.
-    return numba.njit(function, cache=True, error_model="numpy", fastmath=False)
+    try:
+        cache = os.path.isfile(inspect.getsourcefile(function) or "")
+    except TypeError:
+        cache = False
+    return numba.njit(function, cache=cache, error_model="numpy", fastmath=False)
 
 
 def kernel_function(kernel):

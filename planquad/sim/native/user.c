@@ -13,6 +13,8 @@
  * else 0 with the first non-finite one noted in u->failed* (`where`: grid point or sample). */
 static int ask(planquad_user *u, long where, double t, const double *x, const double *z,
                const double *flat, const double *x_ref, const double *u_ff, double *out) {
+  int width = 2 + u->m + u->k;
+  for (int i = 0; i < width; i++) out[i] = 0.0;    /* an entry it does not write is 0, as in Python */
   u->fn(t, x, z, flat, x_ref, u_ff, u->c, out, out + 2, out + 2 + u->m);
   int sizes[3] = {2, u->m, u->k}, at = 0;
   for (int field = 0; field < 3; field++)
