@@ -27,16 +27,16 @@ import time
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))   # examples/
 
-import planquad  # noqa: E402  (before numpy: planquad pins its kernels)
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from bench_speed import bare_batch_seconds, bare_stepping, interleaved_medians  # noqa: E402
+import planquad  # noqa: I001  (before numpy: planquad pins numpy's kernels)
+import mujoco
+import numpy as np
+from bench_speed import bare_batch_seconds, bare_stepping, interleaved_medians  # this folder
 
-from examples.cascaded import Cascaded  # noqa: E402
-from examples.cascaded_native import CascadedNative  # noqa: E402
-from planquad.experiments.assemble import initial_state, law_for, plant_for  # noqa: E402
-from planquad.experiments.sweep import sample_scenario  # noqa: E402
-from planquad.sim.continuous import simulate  # noqa: E402
+from examples.cascaded import Cascaded
+from examples.cascaded_native import CascadedNative
+from planquad.experiments.assemble import initial_state, law_for, plant_for
+from planquad.experiments.sweep import sample_scenario
+from planquad.sim.continuous import simulate
 
 
 def engine_run(scenario, controller=None):

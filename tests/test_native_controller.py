@@ -8,9 +8,10 @@ examples/cascaded.py's, bit for bit (its kernel does the same operations in the 
 
 import numpy as np
 import pytest
+from conftest import REPO
+from conftest import planquad as planquad_command
 
 import planquad
-from conftest import REPO, planquad as planquad_command
 from examples.cascaded import Cascaded
 from examples.cascaded_native import CascadedNative
 

@@ -15,9 +15,9 @@ import ctypes
 
 import numpy as np
 import pytest
+from conftest import REPO
 
 import planquad
-from conftest import REPO
 from examples.cascaded import Cascaded
 from examples.cascaded_native import CascadedNative, kernel
 from planquad.controllers.compiled import CompiledLaw, NativeController, kernel_function
@@ -41,8 +41,8 @@ def _draw(rng, S):
     flat = rng.normal(size=(2, 5)) * [1.0, 1.0, 2.0, 5.0, 20.0]
     x_ref = rng.normal(size=6)
     u_ff = rng.normal(size=2)
-    params = dict(kp=rng.uniform(0.5, 20), kd=rng.uniform(0.5, 10), k_theta=rng.uniform(5, 200),
-                  k_omega=rng.uniform(1, 40))
+    params = {"kp": rng.uniform(0.5, 20), "kd": rng.uniform(0.5, 10), "k_theta": rng.uniform(5, 200),
+              "k_omega": rng.uniform(1, 40)}
     return x, flat, x_ref, u_ff, params
 
 
@@ -93,8 +93,9 @@ def test_the_compiled_cascaded_controller_is_the_numpy_one_bit_for_bit(seed):
     plain, compiled = Cascaded(SCENARIO, **params), CascadedNative(SCENARIO, **params)
     expected = plain(t, x, np.zeros((40, 0)), reference)
     _, entry = _entry_point(compiled)
+    dispatched = compiled(t, x, np.zeros((40, 0)), reference)
     ways = {"C entry point": _call_entry(entry, compiled, t, x, flat, x_ref, u_ff),
-            "dispatcher": (lambda c: (c.thrust, c.signals))(compiled(t, x, np.zeros((40, 0)), reference)),
+            "dispatcher": (dispatched.thrust, dispatched.signals),
             "interpreted": _interpreted(compiled, t, x, flat, x_ref, u_ff)}
     for way, (thrust, signals) in ways.items():
         np.testing.assert_array_equal(_bits(thrust), _bits(expected.thrust), err_msg=way)

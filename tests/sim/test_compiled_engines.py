@@ -57,7 +57,7 @@ class CompiledPID(NativeController):
     signals = ("e_z", "position_error")
     kernel = pid
 
-    def __init__(self, scenario, *, kp=6.0, kd=4.0, ki=1.0, fail_at=None):
+    def __init__(self, scenario, *, kp=6.0, kd=4.0, ki=1.0):
         self.params = {"kp": kp, "kd": kd, "ki": ki}
         self.constants = [scenario.model.mass, scenario.model.arm, kp, kd, ki]
 
