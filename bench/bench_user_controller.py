@@ -1,6 +1,6 @@
 """A user's controller at native speed: compiled (numba, from C) beside Python, the built-in law, bare MuJoCo.
 
-    python bench/bench_user_controller.py [--repeat 3] [--samples 1000] [--duration 1] [--sweep-repeat 3]
+    python bench/bench_user_controller.py [--repeat 3] [--samples 1000] [--duration 0.5] [--sweep-repeat 5]
 
 In one process, the repeats taken in turn (this machine is shared: medians, and ratios
 of measurements taken side by side):
@@ -13,7 +13,7 @@ of measurements taken side by side):
      built-in law and with the compiled controller: simulated steps/s, and bare Batch.step
      of the same models.
 Compile time is kept out of the timings (one warm-up run of each first) and printed.
-Prints per-step costs and ratios. Asserts nothing.
+Prints per-step costs and ratios, by wall time and by this process's CPU time. Asserts nothing.
 """
 
 from __future__ import annotations
@@ -30,13 +30,30 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))   # exam
 import planquad  # noqa: I001  (before numpy: planquad pins numpy's kernels)
 import mujoco
 import numpy as np
-from bench_speed import bare_batch_seconds, bare_stepping, interleaved_medians  # this folder
+from bench_speed import bare_batch_seconds, bare_stepping  # this folder
 
 from examples.cascaded import Cascaded
 from examples.cascaded_native import CascadedNative
 from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.experiments.sweep import sample_scenario
 from planquad.sim.continuous import simulate
+
+
+def interleaved_medians(functions: dict, repeat: int) -> tuple[dict, dict]:
+    """Median wall and CPU (all threads of this process) seconds of each function, the repeats
+    taken in turn (a b c a b c ...). CPU time is the steadier of the two on a shared machine:
+    it does not count the time other processes hold the cores."""
+    import statistics
+
+    wall, cpu = {name: [] for name in functions}, {name: [] for name in functions}
+    for _ in range(repeat):
+        for name, fn in functions.items():
+            start, start_cpu = time.perf_counter(), time.process_time()
+            fn()
+            wall[name].append(time.perf_counter() - start)
+            cpu[name].append(time.process_time() - start_cpu)
+    return ({name: statistics.median(v) for name, v in wall.items()},
+            {name: statistics.median(v) for name, v in cpu.items()})
 
 
 def engine_run(scenario, controller=None):
@@ -56,8 +73,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--samples", type=int, default=1000)
-    parser.add_argument("--duration", type=float, default=1.0)
-    parser.add_argument("--sweep-repeat", type=int, default=3, help="rounds of the two sweeps, in turn")
+    parser.add_argument("--duration", type=float, default=0.5)
+    parser.add_argument("--sweep-repeat", type=int, default=5, help="rounds of the two sweeps, in turn")
     args = parser.parse_args()
     import numba
 
@@ -83,18 +100,20 @@ def main() -> None:
         "fly: cascaded, plain Python": lambda: planquad.fly(case_b, Cascaded(case_b), keep_steps=False),
         "fly: cascaded, compiled": lambda: planquad.fly(case_b, CascadedNative(case_b), keep_steps=False),
     }
-    t = interleaved_medians({**engines, **flights}, args.repeat)
-    builtin = t["built-in law (native C)"]
-    print("continuous engine, 20 s of Case B (median of interleaved repeats):")
+    t, cpu = interleaved_medians({**engines, **flights}, args.repeat)
+    builtin, builtin_cpu = t["built-in law (native C)"], cpu["built-in law (native C)"]
+    print("continuous engine, 20 s of Case B (medians of interleaved repeats; wall, then CPU):")
     for name, seconds in t.items():
         if name.startswith("fly"):
             continue
         print(f"  {name:30} {seconds * 1e3:8.1f} ms {seconds / n * 1e6:7.2f} us/step "
-              f"{seconds / t['bare mj_step']:6.2f}x bare {seconds / builtin:6.2f}x built-in")
+              f"{seconds / t['bare mj_step']:6.2f}x bare {seconds / builtin:6.2f}x built-in | CPU "
+              f"{cpu[name] / n * 1e6:7.2f} us/step {cpu[name] / builtin_cpu:6.2f}x built-in")
     print("through fly (tables, pre-flight check, results; no log):")
     for name, seconds in t.items():
         if name.startswith("fly"):
-            print(f"  {name:30} {seconds * 1e3:8.1f} ms {seconds / t['fly: built-in law']:6.2f}x built-in")
+            print(f"  {name:30} {seconds * 1e3:8.1f} ms {seconds / t['fly: built-in law']:6.2f}x built-in | CPU "
+                  f"{cpu[name] / cpu['fly: built-in law']:6.2f}x built-in")
 
     base = case_b.replace(duration=args.duration)
     spec = {"samples": args.samples, "seed": 0,
@@ -103,17 +122,20 @@ def main() -> None:
     sweeps = {"sweep: built-in law": lambda: planquad.sweep(base, spec),
               "sweep: cascaded, compiled": lambda: planquad.sweep(base, spec, controller=CascadedNative(base))}
     results = {name: fn() for name, fn in sweeps.items()}       # warm-up, and the success rates
-    s = interleaved_medians(sweeps, args.sweep_repeat)
+    s, s_cpu = interleaved_medians(sweeps, args.sweep_repeat)
     result = results["sweep: built-in law"]
     models = [plant_for(sample_scenario(base, result.fields, result.values[i], i)).model
               for i in range(args.samples)]
-    s["bare Batch.step, same models"] = bare_batch_seconds(models, base.n_steps)
+    s["bare Batch.step, same models"] = bare_batch_seconds(models, base.n_steps)     # wall only
     print(f"sweep: {args.samples} samples x {base.n_steps} steps = {steps:,} simulated steps")
     for name, seconds in s.items():
         rate = results[name].summary()["success_rate"] if name in results else None
-        print(f"  {name:30} {seconds:7.2f} s {steps / seconds:12,.0f} steps/s "
-              f"{s['sweep: built-in law'] / seconds:6.1%} of the built-in law's steps/s"
-              + (f"  (success rate {rate:.3f})" if rate is not None else ""))
+        line = (f"  {name:30} {seconds:7.2f} s {steps / seconds:12,.0f} steps/s "
+                f"{s['sweep: built-in law'] / seconds:6.1%} of the built-in law's steps/s")
+        if name in s_cpu:
+            line += (f" | CPU {s_cpu[name]:7.2f} s {steps / s_cpu[name]:10,.0f} steps/CPU-s "
+                     f"{s_cpu['sweep: built-in law'] / s_cpu[name]:6.1%} of the built-in law's")
+        print(line + (f"  (success rate {rate:.3f})" if rate is not None else ""))
 
 
 if __name__ == "__main__":
