@@ -38,18 +38,19 @@ def check_order(order: int) -> None:
 
 
 class UserTrajectory:
-    """A user's trajectory (a scenario's `trajectory: {type: python, factory, params}`), checked
+    """A user's trajectory (a scenario's `trajectory: {type: python, factory, params}`, or an
+    object given in Python: by_identity), checked
     at every call: `flat` must return an array of shape t.shape + (2, order + 1), and its
     exceptions become one ScenarioError line naming the factory (exit 2)."""
 
-    def __init__(self, trajectory, name: str):
+    def __init__(self, trajectory, name: str, *, by_identity: bool = False):
         flat = getattr(trajectory, "flat", None)
         if not callable(flat):
             from planquad.errors import ScenarioError
 
             raise ScenarioError(f"trajectory {name}: expected an object with flat(t, order), got "
                                 f"{type(trajectory).__name__}")
-        self.trajectory, self.name = trajectory, name
+        self.trajectory, self.name, self.by_identity = trajectory, name, by_identity
         self.smoothness = float(getattr(trajectory, "smoothness", math.inf))
         if hasattr(trajectory, "t_end"):
             self.t_end = float(trajectory.t_end)
@@ -58,8 +59,12 @@ class UserTrajectory:
         return f"UserTrajectory({self.name})"
 
     def __eq__(self, other) -> bool:
-        return isinstance(other, UserTrajectory) and self.name == other.name and \
-            self.trajectory == other.trajectory
+        """The same object (one given in Python), or the same factory and params (one a file
+        names: its factory builds it again from them); never the user's own `==`, which a
+        class need not define."""
+        if not isinstance(other, UserTrajectory) or self.by_identity != other.by_identity:
+            return False
+        return self.trajectory is other.trajectory if self.by_identity else self.name == other.name
 
     __hash__ = None
 

@@ -11,6 +11,8 @@ import dataclasses
 import math
 import os
 import pathlib
+import types
+from collections.abc import Mapping
 
 from planquad.avionics.estimator import EstimatorOptions
 from planquad.avionics.sensors import Channel, Sensors
@@ -24,6 +26,7 @@ from planquad.reference.shapes import Circle, FigureEight, Hover
 from planquad.reference.waypoints import MinimumSnap, RestToRest, from_csv
 from planquad.scenario import cost
 from planquad.scenario.model import ControllerOptions, Scenario
+from planquad.scenario.objects import class_path
 from planquad.scenario.schema import INTEGRAL_WEIGHTS, SCENARIO, SWEEP, Fields, Problems, validate
 from planquad.scenario.schema import TRAJECTORY_TYPES  # noqa: F401 (importable from here, as before)
 from planquad.scenario.sweep_spec import SweepSpec
@@ -33,6 +36,7 @@ from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss
 from planquad.vehicle.params import Actuator, Vehicle
 
 MAX_STEPS = cost.MAX_STEPS
+EMPTY = types.MappingProxyType({})
 _TRAJECTORIES = {"hover": Hover, "circle": Circle, "figure_eight": FigureEight}
 _DISTURBANCES = {"wind": Wind, "gust": Gust, "random_force": RandomForce, "white_force": WhiteForce, "dryden": Dryden,
                  "sensor_noise": SensorNoise, "rotor_loss": RotorLoss}
@@ -148,11 +152,50 @@ def _flight_computer(spec: Fields, source: str, lines: dict) -> tuple[Sensors, E
     return sensors, estimator, sampling
 
 
+class ObjectMissing(ScenarioError):
+    """A scenario's text records a Python object (type: object) that no Python gave with it: a
+    file cannot hold the object (exit 2)."""
+
+
+def _given_object(kind: str, block: Fields, objects: Mapping, source: str, lines: dict):
+    """The user's object an object block (or a factory block given as an object) records, its
+    class checked against the record; ObjectMissing where the text came without it."""
+    line = lines.get((kind,), 1)
+    obj = objects.get(kind)
+    recorded = block["class"] if block["type"] == "object" else block["factory"]
+    if obj is None:
+        if block["type"] == "python":
+            return None                     # built by its factory
+        digest = block["class_sha256"]
+        raise ObjectMissing(f"{source}:{line}: {kind}: a Python object (class {recorded}, "
+                            f"{'source sha256 ' + digest[:12] + '…' if digest else 'no source recorded'}) "
+                            f"that a file cannot hold; fly it from Python (planquad.fly(scenario, {kind}=obj), "
+                            f"scenario.replace({kind}=obj)), or name a factory ({kind}: {{type: python, "
+                            f"factory: 'module:name'}})")
+    if class_path(type(obj)) != recorded:
+        if block["type"] == "python":
+            return None
+        raise _problem(source, line, (kind, "class"), f"expected an object of class {recorded}, "
+                                                      f"got one of {class_path(type(obj))}")
+    return obj
+
+
 def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
-                path: pathlib.Path | None, trust: Trust = NO_TRUST):
-    """The trajectory object of a validated `trajectory:` block (None: the default circle)."""
+                path: pathlib.Path | None, trust: Trust = NO_TRUST, objects: Mapping = EMPTY):
+    """The trajectory object of a validated `trajectory:` block (None: the default circle);
+    objects["trajectory"]: the user's object the block records (planquad.scenario.objects)."""
     if shape is None:
         return Circle()
+    if shape["type"] in ("object", "python") and \
+            (given := _given_object("trajectory", shape, objects, source, lines)) is not None:
+        trajectory = UserTrajectory(given, f"{class_path(type(given))} (a Python object)", by_identity=True)
+        if not hasattr(trajectory, "t_end"):
+            return trajectory
+        if trajectory.t_end < duration - 1e-12 and not shape["hold_end"]:
+            raise _problem(source, lines.get(("trajectory",), 1), ("trajectory",),
+                           f"expected a trajectory lasting the run's {duration:g} s, got one ending "
+                           f"at t = {trajectory.t_end:g} s (set hold_end: true to hold its last point)")
+        return trajectory
     # Only the fields given: the others keep the trajectory class's own defaults.
     fields = shape.given(without={"type", "hold_end"})
     line = lines.get(("trajectory",), 1)
@@ -200,12 +243,31 @@ TRACKING_OPTIONS = ("feedback", "feedforward", "gain", "Qf", "lag_compensation",
                     "Q", "R", "gain_spacing")
 
 
-def _controller_options(controller: Fields, lag, source: str, lines: dict, sampling: str) -> ControllerOptions:
-    """The `controller:` block as options, its kind's consistency checked."""
+OBJECT_RECORD = ("class", "class_sha256", "description")    # type: object's fields
+
+
+def _controller_options(controller: Fields, lag, source: str, lines: dict, sampling: str,
+                        objects: Mapping = EMPTY) -> ControllerOptions:
+    """The `controller:` block as options, its kind's consistency checked; objects["controller"]:
+    the user's object an object block records."""
     def problem(field: str, message: str) -> ScenarioError:
         return _problem(source, lines.get(("controller", field), lines.get(("controller",), 1)),
                         ("controller", field), message)
 
+    if controller["type"] != "object":
+        for field in OBJECT_RECORD:
+            if field in controller.keys_given:
+                raise problem(field, "only for a controller given as a Python object (type: object)")
+    if controller["type"] == "object":
+        if controller["class"] is None:
+            raise problem("class", "a controller given as a Python object records its class 'module:Name'")
+        for field in ("factory", *TRACKING_OPTIONS):
+            if field in controller.keys_given:
+                raise problem(field, "not for a controller given as a Python object (type: object): "
+                                     "set it on the object")
+        _given_object("controller", controller, objects, source, lines)
+        return ControllerOptions(type="object", params=dict(controller["params"]), sampling=sampling,
+                                 rate=controller["rate"], delay=controller["delay"])
     if controller["type"] == "python":
         if controller["factory"] is None:
             raise problem("factory", "a python controller needs its factory 'package.module:name'")
@@ -330,12 +392,15 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
 
 
 def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path: pathlib.Path | None = None,
-                       lines: dict[tuple, int] | None = None, trust: Trust = NO_TRUST) -> Scenario:
+                       lines: dict[tuple, int] | None = None, trust: Trust = NO_TRUST,
+                       objects: Mapping = EMPTY) -> Scenario:
     """parse_scenario for a document already read (plain YAML data), whose text is `text`:
     the scenario editor's way in (planquad.scenario.overrides), with no YAML to scan again.
     `lines`: field path -> line, for the messages (None: every problem on line 1). trust: the
     modules it may name as factories; any other is refused here, before anything is imported
-    (planquad.factories.require_consent), and the Scenario keeps the consent for its variants."""
+    (planquad.factories.require_consent), and the Scenario keeps the consent for its variants.
+    objects: the user's Python objects its text records by `type: object` (or as a factory
+    block) for "trajectory" and "controller" (planquad.scenario.objects); kept on the Scenario."""
     lines = {(): 1} if lines is None else lines
     spec, problems = validate(SCENARIO, data)
     if problems:
@@ -352,7 +417,8 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     plant = dataclasses.replace(model, **spec["plant"].given(without={"actuator"}))
     lag, controller = spec["plant"]["actuator"], spec["controller"]
     sensors, estimator, sampling = _flight_computer(spec, source, lines)
-    trajectory = _trajectory(spec["trajectory"], spec["duration"], source, lines, path, trust)
+    objects = _objects_used(spec, objects)
+    trajectory = _trajectory(spec["trajectory"], spec["duration"], source, lines, path, trust, objects)
     derived = None
     if controller["Q"] is None or controller["R"] is None:
         from planquad.controllers.bryson import derived_weights
@@ -375,7 +441,7 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         model=model, plant=plant,
         actuator=None if lag is None else Actuator(**lag),
         feedback=controller["feedback"],
-        controller=_controller_options(controller, lag, source, lines, sampling),
+        controller=_controller_options(controller, lag, source, lines, sampling, objects),
         sensors=sensors, estimator=estimator,
         weights=weights, derived_weights=derived,
         gain_spacing=controller["gain_spacing"], initial_state=spec["initial_state"],
@@ -385,7 +451,15 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         disturbances=_disturbances(spec["disturbances"], spec["timestep"], source, lines),
         model_file=_relative(path, spec["model_file"]),
         defaults=defaults, reader=scenario_from_data,   # planquad.scenario.overrides reads variants
-        trust=trust)
+        trust=trust, objects=objects)
+
+
+def _objects_used(spec: Fields, objects: Mapping) -> Mapping:
+    """The objects the validated text records: one per block whose type is object or python (a
+    factory block given as an object); the others are dropped (a block that names no object)."""
+    kept = {kind: objects[kind] for kind in ("trajectory", "controller")
+            if kind in objects and spec[kind] is not None and spec[kind]["type"] in ("object", "python")}
+    return types.MappingProxyType(kept) if kept else EMPTY
 
 
 def load_scenario(path: str | os.PathLike, *, defaults: Vehicle, trust: Trust = NO_TRUST) -> Scenario:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+import types
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -29,10 +30,12 @@ class ControllerOptions:
     """The controller beyond the paper's: all off by default (the paper's law).
 
     type "python": a user's law instead, built by `factory(scenario, **params)`
-    (planquad.controllers.protocol); only `sampling` of the other options applies.
+    (planquad.controllers.protocol); type "object": a user's law given as an object in
+    Python (the Scenario's `objects["controller"]`, planquad.scenario.objects). For both,
+    only `sampling`, `rate` and `delay` of the other options apply.
     """
 
-    type: str = "tracking"             # tracking (the paper's law and its options) | python
+    type: str = "tracking"             # tracking (the paper's law and its options) | python | object
     factory: str | None = None         # with type python: "package.module:name"
     params: dict = dataclasses.field(default_factory=dict)   # passed to the factory
     feedforward: str = "inversion"     # inversion | hover (no feedforward: hover thrust)
@@ -84,6 +87,9 @@ class Scenario:
     #                                             scenario_from_data: how its variants are read
     trust: Trust = dataclasses.field(default=NO_TRUST, repr=False, compare=False)   # the modules its
     #                                             reader consented to import (planquad.factories)
+    objects: Mapping[str, Any] = dataclasses.field(default_factory=lambda: types.MappingProxyType({}), repr=False,
+                                                   compare=False)   # "trajectory", "controller": the
+    #     user's Python objects its text records (planquad.scenario.objects); equal by identity, never ==
 
     def with_overrides(self, overrides: Mapping[str, Any], **options) -> "Scenario":
         """This scenario with fields set by path, e.g. {"plant.mass": 0.6, "controller.Q[0]": 20},
@@ -94,7 +100,10 @@ class Scenario:
 
     def replace(self, **fields: Any) -> "Scenario":
         """This scenario with top-level fields replaced as a file writes them, e.g.
-        replace(duration=5.0, plant={"mass": 0.6}) (a whole block is replaced)."""
+        replace(duration=5.0, plant={"mass": 0.6}) (a whole block is replaced), or by your own
+        objects: replace(trajectory=MyReference(), controller=MyLaw(s)) (any object of the
+        Trajectory or Controller protocol; the controller keeps the block's sampling, rate and
+        delay). planquad.scenario.objects says what the text records of an object."""
         return self.with_overrides(fields)
 
     def to_yaml(self) -> str:

@@ -22,6 +22,8 @@ import yaml
 
 from planquad.errors import ScenarioError
 from planquad.factories import is_factory_path
+from planquad.scenario import objects as objects_module
+from planquad.scenario.objects import is_object
 from planquad.scenario.yaml_lines import read_yaml
 
 _TOKEN = re.compile(r"\.?([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
@@ -130,6 +132,35 @@ def named_modules(overrides: Mapping[str, Any]) -> set[str]:
     return found
 
 
+def with_objects(scenario, overrides: Mapping[str, Any]) -> tuple[dict, dict]:
+    """The overrides with each Python object (at "trajectory" or "controller") replaced by the
+    block its text records (planquad.scenario.objects.block_for), and the objects the variant
+    carries: the scenario's, less those whose block an override changes, plus the new ones.
+    An edit inside an object block (its params, say) is refused: set it on the object."""
+    current = _document(scenario.text)
+    plain, objects = {}, dict(scenario.objects)
+    for path, value in overrides.items():
+        keys = parse_path(path)
+        if is_object(value):
+            if len(keys) != 1 or keys[0] not in objects_module.BLOCKS:
+                raise ScenarioError(f"{path}: expected a value a scenario file holds (a number, a string, "
+                                    f"a list or a mapping), got a {type(value).__name__}; an object can be "
+                                    f"the whole trajectory or controller")
+            kept = current.get(keys[0]) if isinstance(current.get(keys[0]), Mapping) else {}
+            plain[path] = objects_module.block_for(value, keys[0], kept)
+            objects[keys[0]] = value
+            continue
+        for kind in objects_module.BLOCKS:
+            if kind in objects and objects_module.edits_object(keys, kind):
+                block = current.get(kind) if isinstance(current.get(kind), Mapping) else {}
+                if len(keys) > 1 and block.get("type") == "object":
+                    raise ScenarioError(f"{path}: the scenario's {kind} is a Python object ({block.get('class')}); "
+                                        f"change the object and pass it again: scenario.replace({kind}=obj)")
+                del objects[kind]       # its block replaced, or its factory's params changed: rebuilt
+        plain[path] = value
+    return plain, objects
+
+
 def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None = None,
                    header: str = "", drop: tuple[str, ...] = ()):
     """The scenario with each field path set to its value, validated as a file would be.
@@ -137,11 +168,13 @@ def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None
     drop: top-level fields to remove (e.g. "sweep", "log"). Files the scenario names stay
     relative to its own folder. Raises ScenarioError naming the field and value. The variant
     may import what the scenario's consent allows, and the modules the overrides name as
-    factories (the caller's: planquad.factories, docs/api.md "Trust").
+    factories (the caller's: planquad.factories, docs/api.md "Trust"). "trajectory" and
+    "controller" may be the user's own objects (with_objects).
     """
     if scenario.reader is None:
         raise ScenarioError(f"{scenario.source}: this scenario was not made by the loader "
                             f"(planquad.load_scenario / parse_scenario), so it cannot be edited")
+    overrides, objects = with_objects(scenario, overrides)
     doc = set_fields({k: v for k, v in _document(scenario.text).items() if k not in drop}, overrides)
     source = source or scenario.source
     try:
@@ -149,7 +182,8 @@ def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None
         # in: the fields the text gives override it as they overrode those, the others hold them.
         defaults = scenario.defaults if scenario.defaults is not None else scenario.model
         return scenario.reader(doc, text=to_text(doc, header=header), source=source, defaults=defaults,
-                               path=scenario.path, trust=scenario.trust.adding(*named_modules(overrides)))
+                               path=scenario.path, trust=scenario.trust.adding(*named_modules(overrides)),
+                               objects=objects)
     except ScenarioError as error:   # a line of the generated text means nothing to the reader
         raise type(error)(re.sub(rf"^{re.escape(source)}:\d+: ", f"{source}: ", str(error))) from None
 
@@ -163,7 +197,7 @@ def require_described(scenario) -> None:
     try:
         described = scenario.reader(_document(scenario.text), text=scenario.text, source=scenario.source,
                                     defaults=scenario.defaults if scenario.defaults is not None else scenario.model,
-                                    path=scenario.path, trust=scenario.trust)
+                                    path=scenario.path, trust=scenario.trust, objects=scenario.objects)
     except ScenarioError:
         described = None
     if described != scenario:

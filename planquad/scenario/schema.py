@@ -286,6 +286,11 @@ SEED = whole("a whole number >= 0 (a seed)", 0, 2**63 - 1)
 FILE_PATH = string("a file path", bool)   # any non-empty string
 TAG = Leaf("a type", lambda value: True)   # TaggedUnion has checked it already
 FACTORY = string("a factory 'package.module:name'", is_factory_path)
+# A Python object's record (planquad.scenario.objects): its class, its source's SHA-256, a description.
+CLASS = string("a class 'package.module:QualName'", is_factory_path)
+SHA256_OR_NULL = Leaf("a SHA-256 (64 hex digits) or null", lambda value: value is None or (
+    isinstance(value, str) and re.fullmatch(r"[0-9a-f]{64}", value) is not None))
+DESCRIPTION = string("a one-line description (at most 200 characters)", lambda s: len(s) <= 200 and s.isprintable())
 
 
 def _is_text(value: Any) -> bool:
@@ -338,6 +343,10 @@ TRAJECTORY = TaggedUnion(
                        hold_end=Field(BOOL, False)),
     csv=Block(type=Field(TAG), file=Field(FILE_PATH), hold_end=Field(BOOL, False)),
     python=Block(type=Field(TAG), factory=Field(FACTORY), params=Field(PARAMS, types.MappingProxyType({}))),
+    # A Python object given in Python (scenario.replace(trajectory=obj)): recorded, not rebuilt.
+    object=Block(type=Field(TAG), **{"class": Field(CLASS)}, class_sha256=Field(SHA256_OR_NULL, None),
+                 description=Field(DESCRIPTION, ""), params=Field(PARAMS, types.MappingProxyType({})),
+                 hold_end=Field(BOOL, False)),
 )
 TRAJECTORY_TYPES = tuple(TRAJECTORY.variants)
 
@@ -406,9 +415,11 @@ CONTROLLER = Block(
     sampling=Field(one_of("continuous", "step"), "continuous"),
     rate=Field(POSITIVE, None),       # Hz; None: every physics step
     delay=Field(NON_NEGATIVE, 0.0),   # s
-    type=Field(one_of("tracking", "python"), "tracking"),   # python: a user's law, by its factory
-    factory=Field(FACTORY, None),
+    type=Field(one_of("tracking", "python", "object"), "tracking"),   # python: a user's law, by its
+    factory=Field(FACTORY, None),                                     # factory; object: one given in Python
     params=Field(PARAMS, types.MappingProxyType({})),
+    **{"class": Field(CLASS, None)}, class_sha256=Field(SHA256_OR_NULL, None),   # type object's record
+    description=Field(DESCRIPTION, ""),
 )
 
 _ONE_STD = Leaf("a number >= 0", lambda v: _is_finite_number(v) and v >= 0, lambda v: (_as_float(v),))
