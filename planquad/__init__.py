@@ -53,7 +53,7 @@ _EXPORTS = {
     "PlanquadError": "planquad.errors", "ScenarioError": "planquad.errors",
     "ControllerError": "planquad.errors", "SimulationDiverged": "planquad.errors",
     "InfeasibleReference": "planquad.errors", "LogError": "planquad.errors",
-    "VerifyFailed": "planquad.errors", "NotProvableHere": "planquad.errors", "NumericsWarning": "planquad.errors",
+    "VerifyFailed": "planquad.errors", "NotProvableHere": "planquad.errors", "NotResimulable": "planquad.errors", "NumericsWarning": "planquad.errors",
     "factory": "planquad.factories", "UntrustedCode": "planquad.factories",
 }
 _ALIASES = {"FlightReport": "Report"}     # public name: its name in its module
@@ -77,7 +77,8 @@ if TYPE_CHECKING:   # for type checkers and IDEs: the same names, imported eager
     from planquad.api import (Comparison, ReplayReport, check, compare, fly, load_scenario, parse_scenario,
                               plot_logs, read_log, render_log, replay, sweep)
     from planquad.controllers.protocol import Command, Controller, Reference
-    from planquad.errors import (ControllerError, InfeasibleReference, LogError, NotProvableHere, NumericsWarning,
+    from planquad.errors import (ControllerError, InfeasibleReference, LogError, NotProvableHere, NotResimulable,
+                                 NumericsWarning,
                                  PlanquadError, ScenarioError, SimulationDiverged, VerifyFailed)
     from planquad.experiments.run import RunResult
     from planquad.factories import UntrustedCode, factory

@@ -76,17 +76,20 @@ def check(scenario, *, trust_code: bool = False, trust: Trusted = ()) -> "Flight
     return check_scenario(_scenario(scenario, trust_code, trust))
 
 
-def fly(scenario, controller=None, *, log: str | os.PathLike | None = None, force: bool = False,
-        fly_unflyable: bool = False, keep_steps: bool = True, trust_code: bool = False,
+def fly(scenario, controller=None, *, trajectory=None, log: str | os.PathLike | None = None,
+        force: bool = False, fly_unflyable: bool = False, keep_steps: bool = True, trust_code: bool = False,
         trust: Trusted = ()) -> "RunResult":
-    """Simulate a scenario (a Scenario or a path), with its own controller or `controller` (an
-    object of the Controller protocol). Returns a RunResult: .steps (every logged field as
-    arrays), .summary (a RunSummary), .outcome, .to_frame(). `log`: an MCAP file to write
-    (None: none); force: overwrite it. An unflyable reference is refused unless fly_unflyable.
-    trust_code, trust: for a path, as load_scenario's."""
+    """Simulate a scenario (a Scenario or a path), with its own controller or `controller`: an
+    object of the Controller protocol, a factory "package.module:name" (yours: named here, it
+    needs no other consent) or a preset name ("paper", "integral", ...); and with its own
+    trajectory or `trajectory` (an object of the Trajectory protocol, or a block as a file
+    writes it). Returns a RunResult: .steps (every logged field as arrays), .summary (a
+    RunSummary), .outcome, .to_frame(). `log`: an MCAP file to write (None: none); force:
+    overwrite it. An unflyable reference is refused unless fly_unflyable. trust_code, trust:
+    for a path, as load_scenario's."""
     from planquad.experiments.run import fly as fly_scenario
 
-    return fly_scenario(_scenario(scenario, trust_code, trust), controller,
+    return fly_scenario(_scenario(scenario, trust_code, trust), controller, trajectory=trajectory,
                         log=None if log is None else pathlib.Path(log),
                         overwrite=force, fly_unflyable=fly_unflyable, keep_steps=keep_steps)
 
@@ -129,7 +132,7 @@ def compare(scenario, controllers: Mapping[str, object] | Sequence[str], *,
     Controller object}; a list of preset or factory names names them by themselves. out_dir:
     write each run's log there (<scenario>-<name>.mcap). trust_code, trust: for a path, as
     load_scenario's."""
-    from planquad.experiments.compare import variant
+    from planquad.experiments.choice import variant, with_controller
     from planquad.experiments.run import fly as fly_scenario
 
     base = _scenario(scenario, trust_code, trust)
@@ -141,13 +144,13 @@ def compare(scenario, controllers: Mapping[str, object] | Sequence[str], *,
     flown = []
     for name, choice in controllers.items():     # every variant built (and refused) before flying
         if isinstance(choice, str):
-            flown.append((name, variant(base, choice, name=name), None))
+            flown.append((name, variant(base, choice, name=name)))
         else:
-            flown.append((name, base.with_overrides({"name": f"{base.name}-{name}"}), choice))
+            flown.append((name, with_controller(base, choice, name=f"{base.name}-{name}")))
     results = {}
-    for name, scenario_flown, controller in flown:
+    for name, scenario_flown in flown:
         log = None if folder is None else folder / f"{base.name}-{name}.mcap"
-        results[name] = fly_scenario(scenario_flown, controller, log=log, overwrite=force, fly_unflyable=True)
+        results[name] = fly_scenario(scenario_flown, log=log, overwrite=force, fly_unflyable=True)
     return Comparison(results)
 
 
@@ -158,13 +161,19 @@ def sweep(scenario, spec=None, controller=None, client=None, *, samples: int | N
     scenario's `sweep:` block writes it ({"samples": 100, "vary": {"plant.mass": {"uniform":
     [0.3, 1.2]}}} or {"grid": {...}}); None: the scenario's own block. Any numeric field can
     vary ("trajectory.period", "controller.Q[2]", "initial_state[0]", "controller.params.kp").
-    `controller`: a Controller object flown on every sample (vectorised over them); client: a
-    Dask client. Returns a SweepResult: .columns (arrays), .summary(), .to_frame(). trust_code,
+    `controller`: a Controller object flown on every sample (vectorised over them), a factory
+    "package.module:name" or a preset name, as fly's; client: a Dask client (the scenario and
+    its objects travel to the workers by pickle: a class they cannot import is refused, naming
+    it). Returns a SweepResult: .columns (arrays), .summary(), .to_frame(). trust_code,
     trust: for a path, as load_scenario's."""
     from planquad.experiments.sweep import run_sweep
     from planquad.scenario.loader import sweep_spec_from
 
     base = _scenario(scenario, trust_code, trust)
+    if controller is not None:       # the samples carry it: each is the scenario flown by it
+        from planquad.experiments.choice import with_controller
+
+        base = with_controller(base, controller)
     if spec is None:
         if base.sweep is None:
             raise ScenarioError(f"{base.source}: no `sweep:` block; pass spec=")
@@ -174,7 +183,7 @@ def sweep(scenario, spec=None, controller=None, client=None, *, samples: int | N
     overrides = {k: v for k, v in (("samples", samples), ("seed", seed)) if v is not None}
     if overrides:
         spec = dataclasses.replace(spec, **overrides)
-    return run_sweep(base, spec, client=client, nthread=nthread, progress=progress, controller=controller)
+    return run_sweep(base, spec, client=client, nthread=nthread, progress=progress)
 
 
 def read_log(path: str | os.PathLike) -> "RunLog":
@@ -212,8 +221,11 @@ def replay(path: str | os.PathLike, verify: bool = True, *, tolerance: float | N
     consent = _trust(trust_code, trust)
     log = open_log(path)
     if not verify:
+        from planquad.experiments.assemble import objects_recorded_by
+
         named = "".join(f"; names code: {c.field} {c.path!r}" for c in code_named_by(log))
-        return ReplayReport(log, None, f"{path}: {len(log.steps)} steps{named}")
+        honest = "".join(f"; not re-simulable from the file: {reason}" for reason in objects_recorded_by(log))
+        return ReplayReport(log, None, f"{path}: {len(log.steps)} steps{named}{honest}")
     try:
         return ReplayReport(log, True, verify_log(pathlib.Path(path), log, tolerance=tolerance,
                                                   trust=consent))

@@ -117,6 +117,14 @@ class NotProvableHere(PlanquadError):
     exit_code = 3
 
 
+class NotResimulable(PlanquadError):
+    """A log of a run flown with a Python object (a trajectory or a controller given in Python,
+    which no factory rebuilds): the file records what flew, not enough to re-simulate it, so
+    it is neither verified nor refuted anywhere (planquad.scenario.objects)."""
+
+    exit_code = 3
+
+
 class LogWriteFailed(PlanquadError):
     """The log could not be written to the end (disk full, file size limit, I/O error)."""
 

@@ -421,9 +421,10 @@ def _replay(args: argparse.Namespace) -> int:
 def _named_code(log) -> list[str]:
     """A line for each factory the log's scenario names: what --verify would import, with consent."""
     from planquad.cli.text import clean
-    from planquad.experiments.assemble import code_named_by
+    from planquad.experiments.assemble import code_named_by, objects_recorded_by
 
-    lines = []
+    lines = [f"  object: {clean(reason, 300)}: --verify cannot re-simulate it from the file"
+             for reason in objects_recorded_by(log)]
     for code in code_named_by(log):
         digest = f", source sha256 {code.source_sha256[:12]}…" if code.source_sha256 else ""
         module = clean(code.module or "?", 120)

@@ -28,9 +28,11 @@ from planquad.vehicle.mixer import input_from_thrust
 from planquad.vehicle.params import Vehicle
 
 
-def identity(controller, factory: str | None = None) -> dict:
+def identity(controller, factory: str | None = None, *, as_object: bool = False) -> dict:
     """What a log records of a controller: its factory ("module:qualname" that builds it),
-    its class, its parameters and the SHA-256 of its class's source file."""
+    its class, its parameters and the SHA-256 of its class's source file; as_object (one
+    given in Python that no factory rebuilds): type "object", no factory, and the SHA-256 of
+    its class's own source (inspect.getsource) too."""
     cls = type(controller)
     try:
         source = inspect.getsourcefile(cls)
@@ -42,6 +44,13 @@ def identity(controller, factory: str | None = None) -> dict:
     if not isinstance(params, collections.abc.Mapping):
         raise ControllerError(f"controller {cls.__module__}:{cls.__qualname__}: its params are a "
                               f"{type(params).__name__}, expected a dict of its parameters")
+    if as_object:
+        try:
+            own = hashlib.sha256(inspect.getsource(cls).encode("utf-8")).hexdigest()
+        except (TypeError, OSError):
+            own = None
+        return {"type": "object", "factory": None, "class": f"{cls.__module__}:{cls.__qualname__}",
+                "params": dict(params), "source_sha256": digest, "class_sha256": own}
     return {"type": "python", "factory": factory or f"{cls.__module__}:{cls.__qualname__}",
             "class": f"{cls.__module__}:{cls.__qualname__}", "params": dict(params),
             "source_sha256": digest}
@@ -53,13 +62,13 @@ class PythonLaw:
     native = False
 
     def __init__(self, controller, trajectory, nominal: Vehicle, *, name: str | None = None,
-                 factory: str | None = None):
+                 factory: str | None = None, as_object: bool = False):
         if not callable(controller):
             raise ControllerError(f"controller {name or type(controller).__name__}: expected a callable "
                                   f"controller(t, x, z, reference), got {type(controller).__name__}")
         self.controller, self.trajectory, self.nominal = controller, trajectory, nominal
-        self.identity = identity(controller, factory)
-        self.name = name or self.identity["factory"]
+        self.identity = identity(controller, factory, as_object=as_object)
+        self.name = name or self.identity["factory"] or self.identity["class"]
         try:         # its log records them: JSON, or one line now rather than a log that cannot be finished
             orjson.dumps(self.identity["params"])
         except (TypeError, orjson.JSONEncodeError) as error:

@@ -42,7 +42,7 @@ def law_for(scenario: Scenario, controller=None):
 
 def _law(scenario: Scenario, controller=None):
     options = scenario.controller
-    if controller is not None or options.type == "python":
+    if controller is not None or options.type in ("python", "object"):
         return python_law_for(scenario, controller)
     gains = None
     if scenario.feedback == "lqr":
@@ -70,10 +70,13 @@ def _law(scenario: Scenario, controller=None):
 
 
 def python_law_for(scenario: Scenario, controller=None) -> PythonLaw:
-    """A user's controller as a law: the object given, or the one the scenario's factory builds
-    (its module imported here, with the scenario's consent: docs/api.md, "Trust")."""
+    """A user's controller as a law: the object given, the one the scenario carries (given in
+    Python: scenario.objects), or the one the scenario's factory builds (its module imported
+    here, with the scenario's consent: docs/api.md, "Trust")."""
     options = scenario.controller
     factory = options.factory if options.type == "python" else None
+    if controller is None:
+        controller = scenario.objects.get("controller")
     if controller is None:
         make = load_factory(options.factory, field="controller.factory", where=scenario.source,
                             trust=scenario.trust)
@@ -84,7 +87,8 @@ def python_law_for(scenario: Scenario, controller=None) -> PythonLaw:
         except BaseException as error:      # the user's code (SystemExit too: a failure, not an exit)
             raise ControllerError(f"controller {options.factory}: its factory raised "
                                   f"{type(error).__name__}: {error}") from error
-    return PythonLaw(controller, scenario.trajectory, scenario.model, factory=factory)
+    return PythonLaw(controller, scenario.trajectory, scenario.model, factory=factory,
+                     as_object=options.type == "object")
 
 
 def plant_for(scenario: Scenario, law=None, *, artefacts: bool = True) -> Plant:
@@ -144,3 +148,15 @@ def code_named_by(log) -> list[NamedCode]:
             SHA256.fullmatch(digest) else None
         named.append(NamedCode(field, path if isinstance(path, str) else repr(path), module, recorded))
     return named
+
+
+def objects_recorded_by(log) -> list[str]:
+    """Why a run log cannot be re-simulated from the file alone: its scenario records a Python
+    object (planquad.scenario.objects.not_resimulable); [] when it can. Imports nothing."""
+    from planquad.scenario.objects import not_resimulable
+    from planquad.scenario.yaml_lines import read_yaml
+
+    try:
+        return not_resimulable(read_yaml(log.attachments.get("scenario.yaml", b"").decode("utf-8")))
+    except (PlanquadError, UnicodeDecodeError, ValueError, RecursionError):
+        return []                           # replay --verify says what is wrong with it

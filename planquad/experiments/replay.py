@@ -17,7 +17,7 @@ import tempfile
 import numpy as np
 import orjson
 
-from planquad.errors import LogError, VerifyFailed
+from planquad.errors import LogError, NotResimulable, VerifyFailed
 from planquad.experiments.tolerance import changes, described, not_provable, summary_deviations, within
 from planquad.logs.provenance import nominal_vehicle, run_metadata, written_by
 from planquad.logs.reader import RunLog
@@ -86,6 +86,7 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
         text = log.attachments["scenario.yaml"].decode("utf-8")
     except UnicodeDecodeError:
         raise LogError(f"{path}: its scenario.yaml attachment is not UTF-8 text") from None
+    refuse_objects(path, text)
     if written_by(log) not in RELEASES:
         raise LogError(f"{path}: the log says planquad {_printable(written_by(log))} wrote it, which is no "
                        f"release of planquad ({', '.join(RELEASES)}); cannot verify a log that misstates "
@@ -246,6 +247,24 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
             return (f"its {_printable(topic)} messages ({n}) are not those its steps give ({m}"
                     f"{', other contents' if not more else ''})")
     return None
+
+
+def refuse_objects(path: pathlib.Path, text: str) -> None:
+    """NotResimulable (exit 3, one line) for a log whose scenario records a Python object: no
+    file holds the object, so no re-simulation from the file can prove (or refute) the run."""
+    from planquad.errors import PlanquadError
+    from planquad.scenario.objects import not_resimulable
+    from planquad.scenario.yaml_lines import read_yaml
+
+    try:
+        reasons = not_resimulable(read_yaml(text))
+    except (PlanquadError, ValueError, RecursionError):
+        return                                   # verify's own reading says what is wrong with it
+    if reasons:
+        raise NotResimulable(f"{path}: not provable from the file: {'; '.join(reasons)}; re-fly it with "
+                             f"planquad.fly(scenario, trajectory=..., controller=...) from the Python that "
+                             f"made the object, or give its class a factory (@planquad.factory) and params "
+                             f"so that its logs re-simulate")
 
 
 def _stats_of(steps: StepBlock):

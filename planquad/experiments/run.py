@@ -24,7 +24,8 @@ from planquad.factories import NO_TRUST, Trust
 from planquad.reference import feasibility
 from planquad.scenario.loader import load_resolved
 from planquad.scenario.model import Scenario
-from planquad.scenario.overrides import require_described
+from planquad.scenario.objects import not_resimulable
+from planquad.scenario.overrides import document, require_described
 from planquad.sim.continuous import Outcome
 from planquad.sim.metrics import TrackingStats
 from planquad.sim.records import StepBlock
@@ -186,23 +187,24 @@ def run_loaded(scenario: Scenario, *, log_path: pathlib.Path | None = None, over
                fly_unflyable=fly_unflyable, started=started, keep_steps=False)
 
 
-def with_controller(scenario: Scenario, controller) -> Scenario:
-    """The scenario as flown by a user's controller object: its `controller:` block names the
-    object's factory and parameters (planquad.controllers.python_law.identity), so that the
-    log's own scenario rebuilds it on replay."""
-    from planquad.controllers.python_law import identity
-    from planquad.scenario.overrides import with_overrides
+def with_choices(scenario: Scenario, controller=None, trajectory=None) -> Scenario:
+    """The scenario with the caller's controller (a preset name, a factory "module:name" or a
+    Controller object: planquad.experiments.choice) and trajectory (a Trajectory object, or a
+    `trajectory:` block as a file writes it) in place of its own; its text records them."""
+    if trajectory is not None:
+        scenario = scenario.with_overrides({"trajectory": trajectory})
+    if controller is not None:
+        from planquad.experiments.choice import with_controller
 
-    who = identity(controller)
-    block = {"type": "python", "factory": who["factory"], "params": who["params"],
-             "sampling": scenario.controller.sampling}
-    return with_overrides(scenario, {"controller": block})
+        scenario = with_controller(scenario, controller)
+    return scenario
 
 
-def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None, overwrite: bool = False,
-        fly_unflyable: bool = False, keep_steps: bool = True, started: float | None = None) -> RunResult:
-    """Simulate the scenario (with a user's `controller` object instead of its own, if given);
-    write its log when `log` names a file; keep every step in RunResult.steps (keep_steps).
+def fly(scenario: Scenario, controller=None, *, trajectory=None, log: pathlib.Path | None = None,
+        overwrite: bool = False, fly_unflyable: bool = False, keep_steps: bool = True,
+        started: float | None = None) -> RunResult:
+    """Simulate the scenario (with `controller` and `trajectory` instead of its own, if given:
+    with_choices); write its log when `log` names a file; keep every step in RunResult.steps.
 
     Raises PlanquadError before any work if it can't (an unflyable reference unless
     fly_unflyable, an existing log unless overwrite). SIGINT/SIGTERM end the run between
@@ -210,8 +212,7 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
     """
     started = time.perf_counter() if started is None else started
     require_described(scenario)
-    if controller is not None:
-        scenario = with_controller(scenario, controller)
+    scenario = with_choices(scenario, controller, trajectory)
     if log is not None and not overwrite and pathlib.Path(log).parent.is_dir():
         # The disk's room first: the pre-flight check takes minutes at the step limit.
         _require_room(pathlib.Path(log), scenario.n_steps)
@@ -222,7 +223,7 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
             raise InfeasibleReference(report.violation.message()
                                       + " (planquad check shows the margins; --force flies it anyway)")
     log_path = None if log is None else _open_log_path(pathlib.Path(log), overwrite)
-    law = law_for(scenario, controller)
+    law = law_for(scenario)
     plant = plant_for(scenario, law)
     x0 = initial_state(scenario)
     stats, kept, watch = TrackingStats(), [], command_watch(scenario)
@@ -362,8 +363,11 @@ def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wa
     simulated = outcome.steps * scenario.timestep
     error = stats.summary()
     controller = dataclasses.asdict(scenario.controller)
-    if scenario.controller.type == "python":    # who it was: class, parameters, source hash
+    if scenario.controller.type in ("python", "object"):    # who it was: class, parameters, source hash
         controller = {**getattr(law, "identity", {}), "sampling": scenario.controller.sampling}
+    honest = not_resimulable(document(scenario))
+    # Only where it cannot (a Python object flew): a log that re-simulates is as it was.
+    record = {"resimulable": False, "not_resimulable": "; ".join(honest)} if honest else {}
     return {"scenario": scenario.name, "outcome": outcome.status, "reason": outcome.reason,
             "steps": outcome.steps, "simulated_time": simulated, "timestep": scenario.timestep,
             "integrator": scenario.integrator,
@@ -371,4 +375,4 @@ def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wa
             "law": outcome.law, "controller": controller,
             "error": error, "lyapunov_margin": lyapunov_margin(scenario, simulated, law), "wall_time": wall,
             "real_time_factor": simulated / wall if wall > 0 else None,
-            "warnings": design_warnings(scenario) + run_warnings(scenario, watch, error)}
+            "warnings": design_warnings(scenario) + run_warnings(scenario, watch, error), **record}
