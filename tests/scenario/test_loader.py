@@ -146,7 +146,7 @@ def test_unknown_nested_field():
     assert error("duration: 4.0\ncontroller:\n  feedback: lqr\n  feedbak: none\n") == (
         "x.yaml:4: controller.feedbak: unknown field "
         "(expected one of: feedback, feedforward, gain, Qf, lag_compensation, integral, adaptation, Q, R, gain_spacing, "
-        "sampling, rate, delay, type, factory, params)")
+        "sampling, rate, delay, type, factory, params, class, class_sha256, description)")
     assert error("trajectory:\n  type: circle\n  centre: [1, 2]\n").startswith(
         "x.yaml:3: trajectory.centre: unknown field (expected one of: type, radius, period,")
 
@@ -205,13 +205,13 @@ def test_initial_state_needs_six_numbers():
 
 
 def test_unknown_or_missing_trajectory_type_names_the_known_ones():
-    known = "expected one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv, python"
+    known = "expected one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv, python, object"
     assert error("name: a\ntrajectory: {type: spiral, radius: 1}\n") == (
         f"x.yaml:2: trajectory.type: {known}, got 'spiral'")
     assert error("trajectory:\n  radius: 1\n") == f"x.yaml:1: trajectory.type: {known}, got nothing"
     assert error("trajectory: circle") == (
         "x.yaml:1: trajectory: expected a mapping with a type "
-        "(one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv, python), got 'circle'")
+        "(one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv, python, object), got 'circle'")
 
 
 def test_missing_required_field_points_at_its_mapping():
@@ -374,7 +374,7 @@ def test_merged_fields_report_the_line_of_their_mapping():
 
 
 def test_trajectory_union_edge_cases():
-    known = "one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv, python"
+    known = "one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv, python, object"
     assert error("trajectory: {type: [1]}") == f"x.yaml:1: trajectory.type: expected {known}, got [1]"
     assert error("trajectory: {type: null}") == f"x.yaml:1: trajectory.type: expected {known}, got null"
     assert error("trajectory: {radius: 1, bogus: 2}") == (   # the type first: it says which fields are known
