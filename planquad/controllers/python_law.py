@@ -13,7 +13,6 @@ from __future__ import annotations
 import collections.abc
 import hashlib
 import inspect
-import math
 import re
 
 import numpy as np
@@ -136,34 +135,39 @@ class PythonLaw:
             # KeyboardInterrupt) fails the run, one line with the place; never ends planquad as a success
             raise ControllerError(f"{where}: raised {type(error).__name__}: {printable(str(error))}") from None
         command = out if isinstance(out, Command) else Command(out)
-        thrust = self._checked(command.thrust, (S, 2), "thrust", where)
+        thrust = checked_output(command.thrust, (S, 2), "thrust", where)
         m, k = len(self.state_names), len(self.signal_names)
         zdot = (np.zeros((S, 0)) if m == 0 and command.state_rates is None
-                else self._checked(command.state_rates, (S, m), "state_rates", where))
+                else checked_output(command.state_rates, (S, m), "state_rates", where))
         signals = (np.zeros((S, 0)) if k == 0 and command.signals is None
-                   else self._checked(command.signals, (S, k), "signals", where))
+                   else checked_output(command.signals, (S, k), "signals", where))
         cmd = thrust.T
         return input_from_thrust(thrust, self.nominal.arm).T, cmd, zdot.T, signals.T
 
-    @staticmethod
-    def _checked(value, shape: tuple[int, int], what: str, where: str) -> np.ndarray:
-        if value is None:
-            raise ControllerError(f"{where}: returned no {what}, expected an array of shape {shape}")
-        try:
-            array = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
-            raise ControllerError(f"{where}: returned {what} {type(value).__name__}, expected numbers of "
-                                  f"shape {shape}") from None
-        if array.shape != shape and array.size == math.prod(shape) and array.ndim <= 1 and shape[0] == 1:
-            array = array.reshape(shape)       # (2,) for one plant: accepted as (1, 2)
-        if array.shape != shape:
-            raise ControllerError(f"{where}: returned {what} of shape {array.shape}, expected {shape}")
-        bad = ~np.isfinite(array)
-        if bad.any():
-            i, c = np.argwhere(bad)[0]
-            raise ControllerError(f"{where}: returned a non-finite {what} ({array[i, c]} at [{i}, {c}]); "
-                                  f"a command must be a finite number")
-        return array
+
+def checked_output(value, shape: tuple[int, int], what: str, where: str) -> np.ndarray:
+    """A controller's thrust (S, 2), state_rates (S, m) or signals (S, k) as floats, or one
+    ControllerError line. The one shape rule, for every engine and every S: one row per
+    vehicle, exactly `shape` (a (2,) thrust is refused for S = 1 too, so that a law that flies
+    alone also sweeps)."""
+    if value is None:
+        raise ControllerError(f"{where}: returned no {what}, expected an array of shape {shape}")
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ControllerError(f"{where}: returned {what} {type(value).__name__}, expected numbers of "
+                              f"shape {shape}") from None
+    if array.shape != shape:
+        hint = (f" (one row per vehicle: x is ({shape[0]}, 6), so return ({shape[0]}, {shape[1]}), e.g. "
+                f"np.stack([a, b], axis=1) of per-vehicle columns, or value[None] for one vehicle)"
+                if array.ndim == 1 and array.size == shape[1] else "")
+        raise ControllerError(f"{where}: returned {what} of shape {array.shape}, expected {shape}{hint}")
+    bad = ~np.isfinite(array)
+    if bad.any():
+        i, c = np.argwhere(bad)[0]
+        raise ControllerError(f"{where}: returned a non-finite {what} ({array[i, c]} at [{i}, {c}]); "
+                              f"a command must be a finite number")
+    return array
 
 
 MAX_NAMES = 64            # signals (or states) a controller may name: a log's step records stay small

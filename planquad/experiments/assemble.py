@@ -7,6 +7,8 @@ from them; every experiment (run, compare, sweep, replay) assembles here.
 from __future__ import annotations
 
 import dataclasses
+import inspect
+import re
 
 import numpy as np
 
@@ -14,8 +16,9 @@ from planquad.controllers.python_law import PythonLaw
 from planquad.controllers.riccati import lqr_gains, solve_care
 from planquad.controllers.schedule import ConstantGain, GainSchedule
 from planquad.controllers.tracking import TrackingLaw
-from planquad.errors import ControllerError, Interrupted, PlanquadError
+from planquad.errors import ControllerError, Interrupted, PlanquadError, ScenarioError
 from planquad.factories import load_factory
+from planquad.printable import printable
 from planquad.reference.inversion import reference_from_flat, state_from_flat
 from planquad.scenario.model import Scenario
 from planquad.sim.plant import MODEL_PATH, Plant, build_plant
@@ -80,15 +83,51 @@ def python_law_for(scenario: Scenario, controller=None) -> PythonLaw:
     if controller is None:
         make = load_factory(options.factory, field="controller.factory", where=scenario.source,
                             trust=scenario.trust)
+        refuse_params(make, options.params, scenario, options.factory, ("scenario",))
         try:
             controller = make(scenario, **options.params)
         except Interrupted:
             raise
+        except TypeError as error:          # a parameter the class behind the factory does not take
+            raise unknown_param(error, options.params, scenario, options.factory) or ControllerError(
+                f"controller {options.factory}: its factory raised TypeError: {error}") from error
         except BaseException as error:      # the user's code (SystemExit too: a failure, not an exit)
             raise ControllerError(f"controller {options.factory}: its factory raised "
                                   f"{type(error).__name__}: {error}") from error
     return PythonLaw(controller, scenario.trajectory, scenario.model, factory=factory,
                      as_object=options.type == "object")
+
+
+def refuse_params(make, params: dict, scenario: Scenario, factory: str, leading: tuple[str, ...]) -> None:
+    """ScenarioError (bad input, exit 2) `FILE:LINE: controller.params.NAME: ...` for params the
+    factory's signature cannot take (`leading`: the positional arguments planquad passes first),
+    before it is called. A factory taking **params passes them on: unknown_param reads what
+    the callable behind it refused."""
+    try:
+        signature = inspect.signature(make)
+    except (TypeError, ValueError):       # a builtin or a C callable: its call says
+        return
+    try:
+        signature.bind(*leading, **params)
+    except TypeError as error:
+        named = [name for name in params if name not in signature.parameters]
+        taken = [name for name, p in signature.parameters.items() if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
+                 and name not in leading]
+        field = f"controller.params.{named[0]}" if named else "controller.params"
+        where = scenario.where("controller", "params", *named[:1])
+        raise ScenarioError(f"{where}: {field}: {'not a parameter' if named else error} of {factory} (its "
+                            f"parameters: {', '.join(taken) or 'none'}); fix the name or remove it") from None
+
+
+def unknown_param(error: TypeError, params: dict, scenario: Scenario, factory: str) -> ScenarioError | None:
+    """The ScenarioError for a TypeError "unexpected keyword argument 'NAME'" naming one of the
+    params (a factory that passes **params on to a class), else None: the factory's own failure."""
+    found = re.search(r"unexpected keyword argument '([A-Za-z_][A-Za-z0-9_]*)'", str(error))
+    if found is None or found.group(1) not in params:
+        return None
+    name = found.group(1)
+    return ScenarioError(f"{scenario.where('controller', 'params', name)}: controller.params.{name}: not a "
+                         f"parameter of {factory} ({printable(str(error), 160)}); fix the name or remove it")
 
 
 def plant_for(scenario: Scenario, law=None, *, artefacts: bool = True) -> Plant:

@@ -401,7 +401,7 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     (planquad.factories.require_consent), and the Scenario keeps the consent for its variants.
     objects: the user's Python objects its text records by `type: object` (or as a factory
     block) for "trajectory" and "controller" (planquad.scenario.objects); kept on the Scenario."""
-    lines = {(): 1} if lines is None else lines
+    read_lines, lines = lines, {(): 1} if lines is None else lines
     spec, problems = validate(SCENARIO, data)
     if problems:
         raise _first_problem(problems, source, lines)
@@ -451,7 +451,7 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         disturbances=_disturbances(spec["disturbances"], spec["timestep"], source, lines),
         model_file=_relative(path, spec["model_file"]),
         defaults=defaults, reader=scenario_from_data,   # planquad.scenario.overrides reads variants
-        trust=trust, objects=objects)
+        trust=trust, objects=objects, lines=read_lines)
 
 
 def _objects_used(spec: Fields, objects: Mapping) -> Mapping:

@@ -87,6 +87,8 @@ class Scenario:
     #                                             scenario_from_data: how its variants are read
     trust: Trust = dataclasses.field(default=NO_TRUST, repr=False, compare=False)   # the modules its
     #                                             reader consented to import (planquad.factories)
+    lines: Mapping[tuple, int] | None = dataclasses.field(default=None, repr=False, compare=False)   # field
+    #     path -> line of `text` as the file gave it (None: a variant's text, which no file holds)
     objects: Mapping[str, Any] = dataclasses.field(default_factory=lambda: types.MappingProxyType({}), repr=False,
                                                    compare=False)   # "trajectory", "controller": the
     #     user's Python objects its text records (planquad.scenario.objects); equal by identity, never ==
@@ -125,3 +127,12 @@ class Scenario:
     @property
     def n_steps(self) -> int:
         return round(self.duration / self.timestep)
+
+    def where(self, *path: str | int) -> str:
+        """"FILE:LINE" of a field (or of the nearest block that holds it) where the scenario's text
+        is its file's; "FILE" for a variant (its text was written by planquad, not by you)."""
+        lines = self.lines or {}
+        while path and path not in lines:
+            path = path[:-1]
+        line = lines.get(path) if path else None
+        return f"{self.source}:{line}" if line else self.source
