@@ -18,6 +18,7 @@ import numpy as np
 import orjson
 
 from planquad.errors import LogError, NotResimulable, VerifyFailed
+from planquad.experiments.advice import NEGATIVE_THRUST
 from planquad.experiments.tolerance import changes, described, not_provable, summary_deviations, within
 from planquad.logs.provenance import nominal_vehicle, run_metadata, written_by
 from planquad.logs.reader import RunLog
@@ -337,6 +338,9 @@ def _printable(text: str, limit: int = 80, *, quote: bool = True) -> str:
     return repr(shown) if quote else shown
 
 
+BEFORE_NEGATIVE_WARNING = ("0.1.0", "0.2.0", "0.3.0", "0.4.0")    # no negative-thrust warning
+
+
 def summary_as_written_by(derived: dict, version: str) -> dict:
     """The summary `derived` (as this planquad writes it) in the shape planquad `version` wrote
     it, read off the last commit of each release and pinned by logs each wrote (tests/data):
@@ -344,7 +348,11 @@ def summary_as_written_by(derived: dict, version: str) -> dict:
     controller `type`, `factory`, `params`, `rate` or `delay` and named its step-sampled law
     "sampled". A field this run has that the old release could not have written (a python
     controller, a flight computer's rate or delay in a 0.1.0 log) is kept, so the log fails to
-    match it: a version claim never lowers the bar. 0.3.0 wrote the summary as 0.4.0 does."""
+    match it: a version claim never lowers the bar. 0.3.0 wrote the summary as 0.4.0 does;
+    before 0.5.0 no warning named a negative thrust command."""
+    if version in BEFORE_NEGATIVE_WARNING and isinstance(derived.get("warnings"), list):
+        derived = {**derived, "warnings": [w for w in derived["warnings"]
+                                           if not (isinstance(w, str) and w.startswith(NEGATIVE_THRUST))]}
     if version not in ("0.1.0", "0.2.0"):
         return derived
     shaped = {key: value for key, value in derived.items() if key != "warnings"}

@@ -1,4 +1,5 @@
-"""Command chattering: how often the rotor commands reverse, streamed block by block.
+"""Command chattering: how often the rotor commands reverse, streamed block by block (and how
+often they ask for a negative thrust).
 
 A reversal counts when a rotor's command turns back by more than `hysteresis` newtons
 from its last extreme (so sensor noise of smaller amplitude does not count). Only the
@@ -20,6 +21,8 @@ class ReversalCounter:
         self._extreme = [None, None]       # the last extreme of each rotor
         self._direction = [0, 0]           # +1 rising, −1 falling, 0 not yet moved
         self._tail = None                  # the previous block's last command (2,)
+        self.negative = np.zeros(2, dtype=np.int64)   # steps whose command is below zero, per rotor
+        self.lowest = np.full(2, np.inf)              # the lowest command seen, per rotor
 
     def update(self, cmd: np.ndarray) -> None:
         """cmd (n, 2): the rotor commands of the next n steps."""
@@ -27,6 +30,8 @@ class ReversalCounter:
         if not len(cmd):
             return
         self.steps += len(cmd)
+        self.negative += (cmd < 0).sum(axis=0)
+        self.lowest = np.fmin(self.lowest, cmd.min(axis=0))
         values = cmd if self._tail is None else np.vstack([self._tail[None], cmd])
         for r in range(2):
             v = values[:, r]
