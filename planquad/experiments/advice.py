@@ -42,6 +42,26 @@ def design_warnings(scenario) -> list[str]:
                      f"1/T1 = {1 / lag:.4g} rad/s: expect chattering; leave Q and R out (Bryson's "
                      f"weights fit the vehicle) or raise R (docs/controllers.md, choosing weights)")
     limited = scenario.actuator is not None and scenario.actuator.thrust_max is not None
+    for which, vehicle in (("model", scenario.model), ("plant", scenario.plant)):
+        if limited and abs(vehicle.gravity - STANDARD_GRAVITY) > GRAVITY_TOLERANCE:
+            found.append(f"{which}.gravity = {vehicle.gravity:g} with rotor limits in newtons "
+                         f"(thrust_max {scenario.actuator.thrust_max:g}): the units look normalised "
+                         f"(the default vehicle's g is 1); set {which}.gravity: 9.81 for SI units")
+            break
+    return found
+
+
+def run_warnings(scenario, watch: ReversalCounter | None, error: dict) -> list[str]:
+    """What the flight showed: chattering commands, negative thrust commands on rotors without
+    limits (MuJoCo applies them: a rotor that pulls), saturation on more than 1 % of the steps."""
+    if watch is None or not watch.steps:
+        return []
+    found, steps = [], watch.steps
+    rate = watch.per_second(scenario.timestep)
+    if rate > REVERSALS_PER_SECOND:
+        found.append(f"the rotor commands chatter: {rate:.4g} reversals per second (each by more "
+                     f"than {HYSTERESIS:.0%} of hover thrust; threshold {REVERSALS_PER_SECOND:g}/s)")
+    limited = scenario.actuator is not None and scenario.actuator.thrust_max is not None
     if not limited and watch.negative.any():
         rotors = "; ".join(f"rotor {r + 1} on {int(watch.negative[r])} of {steps} steps, down to "
                            f"{float(watch.lowest[r]):.4g} N" for r in range(2) if watch.negative[r])
