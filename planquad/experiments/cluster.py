@@ -128,6 +128,28 @@ def _check_greeting(address: str) -> None:
                                  f"{prefix!r} are not a Dask frame); expected a Dask scheduler's address")
 
 
+def require_shippable(scenario) -> None:
+    """Refuse, before any work, a scenario whose Python objects (a trajectory or controller
+    given in Python: scenario.objects) cannot travel to the workers: Dask sends them by
+    cloudpickle, and a worker must import their module. One ScenarioError line naming the
+    object and the fix."""
+    from planquad.errors import ScenarioError
+
+    try:
+        import cloudpickle
+    except ImportError:                  # distributed brings it: no cluster without it
+        return
+    for kind, obj in scenario.objects.items():
+        try:
+            cloudpickle.dumps(obj)
+        except Exception as error:         # whatever the object's own __reduce__ raises
+            cls = type(obj)
+            raise ScenarioError(f"sweep on a cluster: the scenario's {kind} ({cls.__module__}:{cls.__qualname__}, "
+                                f"a Python object) cannot be sent to the workers: pickling it failed "
+                                f"({type(error).__name__}: {str(error)[:160]}); make it picklable (no open "
+                                f"files, locks or generators in its attributes), or sweep without a client") from None
+
+
 def gather_shards(client, function: Callable, jobs: dict[int, tuple], *, retries: int,
                   stop: Callable[[], bool] | None = None) -> Iterator[tuple[int, object]]:
     """(key, function(*args), or the exception that lost it) for each job, as they finish;

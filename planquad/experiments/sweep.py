@@ -281,8 +281,9 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
                 shards[first] = rows
             bar.update(first + count[first] - bar.n)      # a shard whose samples all failed ends early
     else:
-        from planquad.experiments.cluster import gather_shards
+        from planquad.experiments.cluster import gather_shards, require_shippable
 
+        require_shippable(scenario)
         jobs = {first: (scenario, fields, values[first:first + shard_size], first)
                 + ((1, None, None, controller) if controller is not None else ()) for first in starts}
         jobs = {first: job for first, job in jobs.items() if first not in shards}

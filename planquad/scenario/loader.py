@@ -11,7 +11,6 @@ import dataclasses
 import math
 import os
 import pathlib
-import types
 from collections.abc import Mapping
 
 from planquad.avionics.estimator import EstimatorOptions
@@ -36,7 +35,7 @@ from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss
 from planquad.vehicle.params import Actuator, Vehicle
 
 MAX_STEPS = cost.MAX_STEPS
-EMPTY = types.MappingProxyType({})
+EMPTY: Mapping = {}      # never mutated (a dict: a Scenario must pickle, for Dask)
 _TRAJECTORIES = {"hover": Hover, "circle": Circle, "figure_eight": FigureEight}
 _DISTURBANCES = {"wind": Wind, "gust": Gust, "random_force": RandomForce, "white_force": WhiteForce, "dryden": Dryden,
                  "sensor_noise": SensorNoise, "rotor_loss": RotorLoss}
@@ -459,7 +458,7 @@ def _objects_used(spec: Fields, objects: Mapping) -> Mapping:
     factory block given as an object); the others are dropped (a block that names no object)."""
     kept = {kind: objects[kind] for kind in ("trajectory", "controller")
             if kind in objects and spec[kind] is not None and spec[kind]["type"] in ("object", "python")}
-    return types.MappingProxyType(kept) if kept else EMPTY
+    return kept
 
 
 def load_scenario(path: str | os.PathLike, *, defaults: Vehicle, trust: Trust = NO_TRUST) -> Scenario:

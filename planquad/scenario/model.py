@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
-import types
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -89,7 +88,7 @@ class Scenario:
     #                                             reader consented to import (planquad.factories)
     lines: Mapping[tuple, int] | None = dataclasses.field(default=None, repr=False, compare=False)   # field
     #     path -> line of `text` as the file gave it (None: a variant's text, which no file holds)
-    objects: Mapping[str, Any] = dataclasses.field(default_factory=lambda: types.MappingProxyType({}), repr=False,
+    objects: Mapping[str, Any] = dataclasses.field(default_factory=dict, repr=False,
                                                    compare=False)   # "trajectory", "controller": the
     #     user's Python objects its text records (planquad.scenario.objects); equal by identity, never ==
 
