@@ -287,7 +287,8 @@ FILE_PATH = string("a file path", bool)   # any non-empty string
 TAG = Leaf("a type", lambda value: True)   # TaggedUnion has checked it already
 FACTORY = string("a factory 'package.module:name'", is_factory_path)
 # A Python object's record (planquad.scenario.objects): its class, its source's SHA-256, a description.
-CLASS = string("a class 'package.module:QualName'", is_factory_path)
+CLASS = string("a class 'package.module:QualName'", lambda s: len(s) <= 200 and re.fullmatch(
+    r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_<][A-Za-z0-9_.<>]*", s) is not None)   # <locals> too
 SHA256_OR_NULL = Leaf("a SHA-256 (64 hex digits) or null", lambda value: value is None or (
     isinstance(value, str) and re.fullmatch(r"[0-9a-f]{64}", value) is not None))
 DESCRIPTION = string("a one-line description (at most 200 characters)", lambda s: len(s) <= 200 and s.isprintable())
