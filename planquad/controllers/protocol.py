@@ -18,6 +18,12 @@ its own states and the reference, returns the rotor thrust commands:
             thrust = ...                   # (S, 2) rotor thrusts [F1, F2] in N
             return Command(thrust, state_rates=e_z[:, None], signals=e_z[:, None])
 
+What it returns has one shape rule in every engine and for every S, S = 1 included:
+thrust (S, 2), state_rates (S, len(states)), signals (S, len(signals)), one row per
+vehicle of x (planquad.controllers.python_law.checked_output; a (2,) thrust is refused).
+It needs no `__eq__` and no registration: a scenario carries the object and compares it
+by identity (planquad.scenario.objects).
+
 It flies in the continuous engine (called at every RK4 stage, S = 1), in the
 sampled engine (`controller.sampling: step`, once per physics step, S plants at
 once in a sweep), is logged (its identity, parameters and signals), replayed bit

@@ -7,7 +7,9 @@ A trajectory is any object with
   for order 0..MAX_ORDER (the inversion needs 4, lag compensation 5);
 - `smoothness`: how many derivatives are continuous everywhere (math.inf: analytic).
 
-The shapes here (planquad.reference.shapes, .waypoints) implement it; so can a user's.
+The shapes here (planquad.reference.shapes, .waypoints) implement it; so can a user's,
+given in Python (`scenario.replace(trajectory=obj)`, `planquad.fly(s, trajectory=obj)`: no
+`__eq__` needed, planquad.scenario.objects) or named by a factory in a file.
 """
 
 from __future__ import annotations

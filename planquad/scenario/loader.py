@@ -419,7 +419,11 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     objects = _objects_used(spec, objects)
     trajectory = _trajectory(spec["trajectory"], spec["duration"], source, lines, path, trust, objects)
     derived = None
-    if controller["Q"] is None or controller["R"] is None:
+    if controller["type"] == "object":
+        # A law given as an object uses no LQR weights: none are designed (Bryson's costs ~20 ms a
+        # sample in a sweep); placeholders that nothing reads while the object flies.
+        weights = LqrWeights(Q=tuple(LEGACY_WEIGHTS["Q"]), R=tuple(LEGACY_WEIGHTS["R"]))
+    elif controller["Q"] is None or controller["R"] is None:
         from planquad.controllers.bryson import derived_weights
 
         rotors = lag or {}
