@@ -165,7 +165,7 @@ def test_the_controller_keeps_the_flight_computer_and_a_scenario_replace_flies_i
 def test_a_file_cannot_hold_an_object_one_line_exit_2(short_b, tmp_path):
     text = short_b.replace(trajectory=RoundedSquare()).to_yaml()
     with pytest.raises(planquad.ScenarioError, match=rf"<scenario>:\d+: trajectory: a Python object \(class "
-                                                     rf"{HERE}:RoundedSquare, source sha256 [0-9a-f]{{12}}…\) "
+                                                     rf"{HERE}:RoundedSquare, class source sha256 [0-9a-f]{{12}}…\) "
                                                      rf"that a file cannot hold"):
         planquad.parse_scenario(text, base_dir=REPO / "scenarios")
     (tmp_path / "o.yaml").write_text(text)

@@ -167,7 +167,7 @@ def _given_object(kind: str, block: Fields, objects: Mapping, source: str, lines
             return None                     # built by its factory
         digest = block["class_sha256"]
         raise ObjectMissing(f"{source}:{line}: {kind}: a Python object (class {recorded}, "
-                            f"{'source sha256 ' + digest[:12] + '…' if digest else 'no source recorded'}) "
+                            f"{'class source sha256 ' + digest[:12] + '…' if digest else 'no source recorded'}) "
                             f"that a file cannot hold; fly it from Python (planquad.fly(scenario, {kind}=obj), "
                             f"scenario.replace({kind}=obj)), or name a factory ({kind}: {{type: python, "
                             f"factory: 'module:name'}})")
