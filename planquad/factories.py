@@ -319,3 +319,34 @@ def load_factory(path: str, *, field: str, where: str, trust: Trust = NO_TRUST):
     if not is_factory(target):
         raise ScenarioError(f"{at}: {path!r} is not a planquad factory (mark it with @planquad.factory)")
     return target
+
+
+# --- the parameters a factory takes
+
+def params_refused(make, params: Mapping, leading: tuple[str, ...] = ()) -> tuple[str | None, str] | None:
+    """Why `make(*leading, **params)` cannot be called, read off its signature before calling it:
+    (the first parameter it does not take, or None for a missing one; the reason), else None.
+    `leading`: the positional arguments planquad passes first (the scenario, for a controller)."""
+    import inspect
+
+    try:
+        signature = inspect.signature(make)
+    except (TypeError, ValueError):       # a builtin or a C callable: its call says
+        return None
+    try:
+        signature.bind(*leading, **params)
+    except TypeError as error:
+        named = [name for name in params if name not in signature.parameters]
+        taken = [name for name, p in signature.parameters.items()
+                 if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)][len(leading):]
+        if named:
+            return named[0], f"not a parameter of it (its parameters: {', '.join(taken) or 'none'})"
+        return None, f"{error} (its parameters: {', '.join(taken) or 'none'})"
+    return None
+
+
+def param_unexpected(error: TypeError, params: Mapping) -> str | None:
+    """The parameter a TypeError "unexpected keyword argument 'NAME'" names, where it is one of
+    `params` (a factory passing **params on to a class that does not take it), else None."""
+    found = re.search(r"unexpected keyword argument '([A-Za-z_][A-Za-z0-9_]*)'", str(error))
+    return found.group(1) if found is not None and found.group(1) in params else None

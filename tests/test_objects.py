@@ -272,6 +272,16 @@ def test_an_unknown_controller_param_is_bad_input_with_file_and_line(tmp_path):
         (line,) = done.stderr.strip().splitlines()
         assert f"{tmp_path / 'c.yaml'}:7: controller.params.kq: not a parameter of {factory}" in line
         assert said in line and not (tmp_path / "c.mcap").exists()
+    (tmp_path / "my_refs.py").write_text("import planquad\nfrom test_objects import RoundedSquare\n"
+                                         "@planquad.factory\ndef make(**params):\n    return RoundedSquare(**params)\n")
+    (tmp_path / "t.yaml").write_text("duration: 1.0\ntrajectory:\n  type: python\n  factory: my_refs:make\n"
+                                     "  params:\n    period: 12.0\n    radiuss: 1.0\n")
+    done = subprocess.run([sys.executable, "-m", "planquad.cli", "check", "t.yaml", "--trust", "my_refs"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "PYTHONPATH": str(REPO / "tests")})
+    assert done.returncode == 2 and done.stderr.strip().splitlines() == [
+        "planquad: error: t.yaml:7: trajectory.params.radiuss: not a parameter of my_refs:make (RoundedSquare."
+        "__init__() got an unexpected keyword argument 'radiuss'); fix the name or remove it"]
 
 
 def test_negative_thrust_on_unlimited_rotors_is_a_warning_and_limited_rotors_clamp_it(short_b):

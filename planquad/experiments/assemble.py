@@ -7,8 +7,6 @@ from them; every experiment (run, compare, sweep, replay) assembles here.
 from __future__ import annotations
 
 import dataclasses
-import inspect
-import re
 
 import numpy as np
 
@@ -17,7 +15,7 @@ from planquad.controllers.riccati import lqr_gains, solve_care
 from planquad.controllers.schedule import ConstantGain, GainSchedule
 from planquad.controllers.tracking import TrackingLaw
 from planquad.errors import ControllerError, Interrupted, PlanquadError, ScenarioError
-from planquad.factories import load_factory
+from planquad.factories import load_factory, param_unexpected, params_refused
 from planquad.printable import printable
 from planquad.reference.inversion import reference_from_flat, state_from_flat
 from planquad.scenario.model import Scenario
@@ -100,32 +98,21 @@ def python_law_for(scenario: Scenario, controller=None) -> PythonLaw:
 
 def refuse_params(make, params: dict, scenario: Scenario, factory: str, leading: tuple[str, ...]) -> None:
     """ScenarioError (bad input, exit 2) `FILE:LINE: controller.params.NAME: ...` for params the
-    factory's signature cannot take (`leading`: the positional arguments planquad passes first),
-    before it is called. A factory taking **params passes them on: unknown_param reads what
-    the callable behind it refused."""
-    try:
-        signature = inspect.signature(make)
-    except (TypeError, ValueError):       # a builtin or a C callable: its call says
-        return
-    try:
-        signature.bind(*leading, **params)
-    except TypeError as error:
-        named = [name for name in params if name not in signature.parameters]
-        taken = [name for name, p in signature.parameters.items() if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
-                 and name not in leading]
-        field = f"controller.params.{named[0]}" if named else "controller.params"
-        where = scenario.where("controller", "params", *named[:1])
-        raise ScenarioError(f"{where}: {field}: {'not a parameter' if named else error} of {factory} (its "
-                            f"parameters: {', '.join(taken) or 'none'}); fix the name or remove it") from None
+    factory's signature cannot take, before it is called (planquad.factories.params_refused)."""
+    refused = params_refused(make, params, leading)
+    if refused is not None:
+        name, why = refused
+        field = "controller.params" + (f".{name}" if name else "")
+        raise ScenarioError(f"{scenario.where('controller', 'params', *(name,) * bool(name))}: {field}: "
+                            f"{why.replace('of it', f'of {factory}', 1)}; fix the name or remove it")
 
 
 def unknown_param(error: TypeError, params: dict, scenario: Scenario, factory: str) -> ScenarioError | None:
     """The ScenarioError for a TypeError "unexpected keyword argument 'NAME'" naming one of the
     params (a factory that passes **params on to a class), else None: the factory's own failure."""
-    found = re.search(r"unexpected keyword argument '([A-Za-z_][A-Za-z0-9_]*)'", str(error))
-    if found is None or found.group(1) not in params:
+    name = param_unexpected(error, params)
+    if name is None:
         return None
-    name = found.group(1)
     return ScenarioError(f"{scenario.where('controller', 'params', name)}: controller.params.{name}: not a "
                          f"parameter of {factory} ({printable(str(error), 160)}); fix the name or remove it")
 

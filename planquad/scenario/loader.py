@@ -18,7 +18,8 @@ from planquad.avionics.sensors import Channel, Sensors
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import DesignError, Interrupted, ScenarioError
-from planquad.factories import NO_TRUST, Trust, load_factory, named_code, require_consent
+from planquad.factories import (NO_TRUST, Trust, load_factory, named_code, param_unexpected, params_refused,
+                                require_consent)
 from planquad.files import read_regular_file
 from planquad.reference.protocol import UserTrajectory
 from planquad.reference.shapes import Circle, FigureEight, Hover
@@ -215,10 +216,20 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
         elif shape["type"] == "python":   # the user's code runs here, with consent (docs/api.md, "Trust")
             factory = load_factory(shape["factory"], field="trajectory.factory", where=f"{source}:{line}",
                                    trust=trust)
+            params = dict(shape["params"])
+            refused = params_refused(factory, params)
+            if refused is not None:
+                raise _param_problem(source, lines, shape["factory"], *refused)
             try:
-                made = factory(**dict(shape["params"]))
+                made = factory(**params)
             except Interrupted:
                 raise
+            except TypeError as error:
+                if (name := param_unexpected(error, params)) is None:
+                    raise _problem(source, line, ("trajectory", "factory"), f"{shape['factory']}(**params) "
+                                   f"raised TypeError: {error}") from None
+                raise _param_problem(source, lines, shape["factory"], name,
+                                     f"not a parameter of it ({error})") from None
             except BaseException as error:     # the user's code: SystemExit too is its failure
                 raise _problem(source, line, ("trajectory", "factory"),
                                f"{shape['factory']}(**params) raised {type(error).__name__}: "
@@ -285,6 +296,13 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict, sampl
         lag_compensation=_lag(controller["lag_compensation"], lag, source, lines),
         integral=_integral(controller["integral"]), adaptation=_adaptation(controller["adaptation"]),
         sampling=sampling, rate=controller["rate"], delay=controller["delay"])
+
+
+def _param_problem(source: str, lines: dict, factory: str, name: str | None, why: str) -> ScenarioError:
+    """trajectory.params.NAME (or trajectory.params) refused, at its line: bad input (exit 2)."""
+    path = ("trajectory", "params", name) if name else ("trajectory", "params")
+    line = lines.get(path, lines.get(path[:2], lines.get(("trajectory",), 1)))
+    return _problem(source, line, path, f"{why.replace('of it', f'of {factory}', 1)}; fix the name or remove it")
 
 
 def _show_params(params) -> str:
