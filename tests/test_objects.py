@@ -299,3 +299,27 @@ def test_negative_thrust_on_unlimited_rotors_is_a_warning_and_limited_rotors_cla
     assert clamped.steps.thrust.min() >= 0.0
     calm = planquad.fly(short_b)
     assert (calm.steps.thrust_cmd >= 0).all() and not calm.summary["warnings"]
+
+
+@planquad.factory
+class MarkedSquare(RoundedSquare):
+    """The rounded square rebuilt from its params: its runs' logs re-simulate."""
+
+    def __init__(self, **params):
+        super().__init__(**params)
+        self.params = params
+
+
+def test_a_negative_thrust_warning_is_proved_with_its_log_and_absent_from_earlier_releases(short_b, tmp_path):
+    from planquad.experiments.advice import NEGATIVE_THRUST
+    from planquad.experiments.replay import summary_as_written_by
+
+    s = short_b.replace(duration=2.0, trajectory=MarkedSquare(period=12.0))
+    assert s.to_yaml().count(f"factory: {HERE}:MarkedSquare") == 1
+    run = planquad.fly(s, log=tmp_path / "n.mcap")
+    assert any(w.startswith(NEGATIVE_THRUST) for w in run.summary["warnings"])
+    assert planquad.replay(tmp_path / "n.mcap", trust=HERE).verified is True      # re-derived, bit for bit
+    derived = run.summary.as_dict()
+    for release in ("0.3.0", "0.4.0"):
+        assert not any(w.startswith(NEGATIVE_THRUST) for w in summary_as_written_by(derived, release)["warnings"])
+    assert summary_as_written_by(derived, planquad.__version__) == derived
