@@ -33,8 +33,9 @@ class RoundedSquare:
         out = np.empty(t.shape + (2, order + 1))
         for k in range(order + 1):     # d^k/dt^k cos(wt) = w^k cos(wt + k pi/2)
             a, b, shift = self.w ** k, (3 * self.w) ** k, k * np.pi / 2
-            out[..., 0, k] = self.r * (a * np.cos(self.w * t + shift) + self.c * b * np.cos(3 * self.w * t + shift))
-            out[..., 1, k] = self.r * (a * np.sin(self.w * t + shift) - self.c * b * np.sin(3 * self.w * t + shift))
+            wt, w3t = self.w * t + shift, 3 * self.w * t + shift
+            out[..., 0, k] = self.r * (a * np.cos(wt) + self.c * b * np.cos(w3t))
+            out[..., 1, k] = self.r * (a * np.sin(wt) - self.c * b * np.sin(w3t))
         return out
 
 
@@ -98,8 +99,8 @@ def test_a_factory_trajectory_without_eq_flies_checks_runs_and_replays_bit_for_b
         "@planquad.factory\n"
         "def make(**params):\n"
         "    return RoundedSquare(**params)\n")
-    (tmp_path / "sq.yaml").write_text("duration: 1.0\n"
-                                      "trajectory: {type: python, factory: 'my_square:make', params: {period: 12.0}}\n")
+    (tmp_path / "sq.yaml").write_text("duration: 1.0\ntrajectory: {type: python, factory: 'my_square:make', "
+                                      "params: {period: 12.0}}\n")
     env = {**os.environ, "PYTHONPATH": str(REPO / "tests")}     # where RoundedSquare is
     for args in (("check", "sq.yaml"), ("run", "sq.yaml", "--log", "sq.mcap"),
                  ("replay", "sq.mcap", "--verify")):
@@ -165,12 +166,14 @@ def test_the_controller_keeps_the_flight_computer_and_a_scenario_replace_flies_i
 def test_a_file_cannot_hold_an_object_one_line_exit_2(short_b, tmp_path):
     text = short_b.replace(trajectory=RoundedSquare()).to_yaml()
     with pytest.raises(planquad.ScenarioError, match=rf"<scenario>:\d+: trajectory: a Python object \(class "
-                                                     rf"{HERE}:RoundedSquare, class source sha256 [0-9a-f]{{12}}…\) "
+                                                     rf"{HERE}:RoundedSquare, class source sha256 "
+                                                     rf"[0-9a-f]{{12}}…\) "
                                                      rf"that a file cannot hold"):
         planquad.parse_scenario(text, base_dir=REPO / "scenarios")
     (tmp_path / "o.yaml").write_text(text)
     done = _planquad("run", tmp_path / "o.yaml", "--log", tmp_path / "o.mcap")
-    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "o.mcap").exists()
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o.mcap").exists()
 
 
 def test_fly_takes_factory_strings_and_presets_as_compare_does(short_b):
@@ -211,8 +214,8 @@ def test_a_scenario_with_objects_pickles_and_an_unpicklable_one_is_refused_befor
             self.lock = threading.Lock()     # no pickle carries a lock
 
     held = short_b.replace(trajectory=Holding())
-    with pytest.raises(planquad.ScenarioError, match="trajectory .*Holding, a Python object. cannot be sent to "
-                                                     "the workers: pickling it failed"):
+    with pytest.raises(planquad.ScenarioError, match="trajectory .*Holding, a Python object. cannot be sent "
+                                                     "to the workers: pickling it failed"):
         require_shippable(held)
 
 
@@ -254,7 +257,8 @@ def test_one_shape_rule_for_controller_returns_in_every_engine(short_b):
     with pytest.raises(planquad.ControllerError, match=rule):
         planquad.fly(short_b.with_overrides({"controller.sampling": "step"}), _Flat())
     with pytest.raises(planquad.ControllerError, match=r"returned thrust of shape \(2,\), expected"):
-        planquad.sweep(short_b, {"samples": 2, "vary": {"plant.mass": {"uniform": [0.4, 0.7]}}}, controller=_Flat())
+        planquad.sweep(short_b, {"samples": 2, "vary": {"plant.mass": {"uniform": [0.4, 0.7]}}},
+                       controller=_Flat())
     from planquad.controllers.python_law import checked_output
 
     with pytest.raises(planquad.ControllerError, match=r"shape \(2,\), expected \(3, 2\)"):
@@ -273,15 +277,16 @@ def test_an_unknown_controller_param_is_bad_input_with_file_and_line(tmp_path):
         assert f"{tmp_path / 'c.yaml'}:7: controller.params.kq: not a parameter of {factory}" in line
         assert said in line and not (tmp_path / "c.mcap").exists()
     (tmp_path / "my_refs.py").write_text("import planquad\nfrom test_objects import RoundedSquare\n"
-                                         "@planquad.factory\ndef make(**params):\n    return RoundedSquare(**params)\n")
+                                         "@planquad.factory\ndef make(**params):\n"
+                                         "    return RoundedSquare(**params)\n")
     (tmp_path / "t.yaml").write_text("duration: 1.0\ntrajectory:\n  type: python\n  factory: my_refs:make\n"
                                      "  params:\n    period: 12.0\n    radiuss: 1.0\n")
     done = subprocess.run([sys.executable, "-m", "planquad.cli", "check", "t.yaml", "--trust", "my_refs"],
                           cwd=tmp_path, capture_output=True, text=True, timeout=300,
                           env={**os.environ, "PYTHONPATH": str(REPO / "tests")})
     assert done.returncode == 2 and done.stderr.strip().splitlines() == [
-        "planquad: error: t.yaml:7: trajectory.params.radiuss: not a parameter of my_refs:make (RoundedSquare."
-        "__init__() got an unexpected keyword argument 'radiuss'); fix the name or remove it"]
+        "planquad: error: t.yaml:7: trajectory.params.radiuss: not a parameter of my_refs:make "
+        "(RoundedSquare.__init__() got an unexpected keyword argument 'radiuss'); fix the name or remove it"]
 
 
 def test_negative_thrust_on_unlimited_rotors_is_a_warning_and_limited_rotors_clamp_it(short_b):
@@ -321,5 +326,6 @@ def test_a_negative_thrust_warning_is_proved_with_its_log_and_absent_from_earlie
     assert planquad.replay(tmp_path / "n.mcap", trust=HERE).verified is True      # re-derived, bit for bit
     derived = run.summary.as_dict()
     for release in ("0.3.0", "0.4.0"):
-        assert not any(w.startswith(NEGATIVE_THRUST) for w in summary_as_written_by(derived, release)["warnings"])
+        shaped = summary_as_written_by(derived, release)
+        assert not any(w.startswith(NEGATIVE_THRUST) for w in shaped["warnings"])
     assert summary_as_written_by(derived, planquad.__version__) == derived

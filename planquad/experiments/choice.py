@@ -59,10 +59,12 @@ def with_controller(scenario: Scenario, choice, *, name: str | None = None) -> S
                               source=f"{scenario.source} (controller {choice})")
     if choice not in CONTROLLERS:
         raise ScenarioError(f"controller: unknown controller {choice!r} (expected one of: "
-                            f"{', '.join(CONTROLLERS)}, a factory 'package.module:name', or a Controller object)")
+                            f"{', '.join(CONTROLLERS)}, a factory 'package.module:name', or a Controller "
+                            f"object)")
     options, _ = CONTROLLERS[choice]
     if options.get("lag_compensation") and (scenario.actuator is None or not scenario.actuator.lagged):
-        raise ScenarioError(f"controller: {choice} needs a plant with rotor lag (plant.actuator.time_constant)")
+        raise ScenarioError(f"controller: {choice} needs a plant with rotor lag "
+                            f"(plant.actuator.time_constant)")
     if isinstance(base, dict) and base.get("type") in ("python", "object"):   # a preset replaces a user's
         base = kept                                                          # law entirely
     kept_options = {k: v for k, v in base.items() if k not in OPTION_FIELDS}

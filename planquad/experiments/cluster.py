@@ -144,10 +144,11 @@ def require_shippable(scenario) -> None:
             cloudpickle.dumps(obj)
         except Exception as error:         # whatever the object's own __reduce__ raises
             cls = type(obj)
-            raise ScenarioError(f"sweep on a cluster: the scenario's {kind} ({cls.__module__}:{cls.__qualname__}, "
-                                f"a Python object) cannot be sent to the workers: pickling it failed "
-                                f"({type(error).__name__}: {str(error)[:160]}); make it picklable (no open "
-                                f"files, locks or generators in its attributes), or sweep without a client") from None
+            raise ScenarioError(f"sweep on a cluster: the scenario's {kind} ({cls.__module__}:"
+                                f"{cls.__qualname__}, a Python object) cannot be sent to the workers: "
+                                f"pickling it failed ({type(error).__name__}: {str(error)[:160]}); make it "
+                                f"picklable (no locks, generators or open sockets in its attributes), or "
+                                f"sweep without a client") from None
 
 
 def gather_shards(client, function: Callable, jobs: dict[int, tuple], *, retries: int,

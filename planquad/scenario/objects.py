@@ -105,7 +105,8 @@ def not_resimulable(document) -> list[str]:
             block = document.get(kind)
             if isinstance(block, Mapping) and block.get("type") == "object":
                 digest = block.get("class_sha256")
-                shown = f"class source sha256 {digest[:12]}…" if isinstance(digest, str) else "no source recorded"
+                shown = (f"class source sha256 {digest[:12]}…" if isinstance(digest, str)
+                         else "no source recorded")
                 reasons.append(f"the scenario's {kind} is a Python object (class "
                                f"{str(block.get('class'))[:120]}, {shown})")
     return reasons
