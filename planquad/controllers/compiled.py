@@ -121,8 +121,8 @@ class CompiledLaw(PythonLaw):
     """A NativeController flown by the engines: their native paths call its kernel from C
     (`address`), their Python paths call the controller (the same kernel, from Python)."""
 
-    def __init__(self, controller, trajectory, nominal, *, name=None, factory=None):
-        super().__init__(controller, trajectory, nominal, name=name, factory=factory)
+    def __init__(self, controller, trajectory, nominal, *, name=None, factory=None, as_object=False):
+        super().__init__(controller, trajectory, nominal, name=name, factory=factory, as_object=as_object)
         for what, names in (("states", self.state_names), ("signals", self.signal_names)):
             if len(names) > MAX_STATES:
                 raise ControllerError(f"controller {self.name}: {len(names)} {what}, a compiled controller "

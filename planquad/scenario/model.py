@@ -29,10 +29,12 @@ class ControllerOptions:
     """The controller beyond the paper's: all off by default (the paper's law).
 
     type "python": a user's law instead, built by `factory(scenario, **params)`
-    (planquad.controllers.protocol); only `sampling` of the other options applies.
+    (planquad.controllers.protocol); type "object": a user's law given as an object in
+    Python (the Scenario's `objects["controller"]`, planquad.scenario.objects). For both,
+    only `sampling`, `rate` and `delay` of the other options apply.
     """
 
-    type: str = "tracking"             # tracking (the paper's law and its options) | python
+    type: str = "tracking"             # tracking (the paper's law and its options) | python | object
     factory: str | None = None         # with type python: "package.module:name"
     params: dict = dataclasses.field(default_factory=dict)   # passed to the factory
     feedforward: str = "inversion"     # inversion | hover (no feedforward: hover thrust)
@@ -84,6 +86,11 @@ class Scenario:
     #                                             scenario_from_data: how its variants are read
     trust: Trust = dataclasses.field(default=NO_TRUST, repr=False, compare=False)   # the modules its
     #                                             reader consented to import (planquad.factories)
+    lines: Mapping[tuple, int] | None = dataclasses.field(default=None, repr=False, compare=False)   # field
+    #     path -> line of `text` as the file gave it (None: a variant's text, which no file holds)
+    objects: Mapping[str, Any] = dataclasses.field(default_factory=dict, repr=False,
+                                                   compare=False)   # "trajectory", "controller": the
+    #     user's Python objects its text records (planquad.scenario.objects); equal by identity, never ==
 
     def with_overrides(self, overrides: Mapping[str, Any], **options) -> "Scenario":
         """This scenario with fields set by path, e.g. {"plant.mass": 0.6, "controller.Q[0]": 20},
@@ -94,7 +101,10 @@ class Scenario:
 
     def replace(self, **fields: Any) -> "Scenario":
         """This scenario with top-level fields replaced as a file writes them, e.g.
-        replace(duration=5.0, plant={"mass": 0.6}) (a whole block is replaced)."""
+        replace(duration=5.0, plant={"mass": 0.6}) (a whole block is replaced), or by your own
+        objects: replace(trajectory=MyReference(), controller=MyLaw(s)) (any object of the
+        Trajectory or Controller protocol; the controller keeps the block's sampling, rate and
+        delay). planquad.scenario.objects says what the text records of an object."""
         return self.with_overrides(fields)
 
     def to_yaml(self) -> str:
@@ -116,3 +126,12 @@ class Scenario:
     @property
     def n_steps(self) -> int:
         return round(self.duration / self.timestep)
+
+    def where(self, *path: str | int) -> str:
+        """"FILE:LINE" of a field (or of the nearest block that holds it) where the scenario's text
+        is its file's; "FILE" for a variant (its text was written by planquad, not by you)."""
+        lines = self.lines or {}
+        while path and path not in lines:
+            path = path[:-1]
+        line = lines.get(path) if path else None
+        return f"{self.source}:{line}" if line else self.source
