@@ -1,14 +1,18 @@
-"""The stepping core of the Gymnasium environments: S plants of one scenario in a mujoco Batch,
-advanced one physics step at a time by an external action (planquad.sim.sampled's engine, with
-the law's command replaced or corrected by the action).
+"""The stepping core of the Gymnasium environments: S plants in a mujoco Batch, each with its own
+scenario (a plant drawn from a sweep, its own disturbance seeds), advanced by an external action
+held over `repeat` physics steps (planquad.sim.sampled's engine, the law's command corrected or
+replaced by the action).
 
-Observation (12,) per plant: [x − x_ref (6), x_ref (6)], x = [X, Ẋ, Z, Ż, θ, θ̇] in the
-scenario's units. Action (2,) in [−1, 1]: the rotor commands as a fraction of the nominal
-hover thrust per rotor, cmd = (m g / 2)·(1 + a) (residual=False), or a correction to the
-law's own command, cmd = cmd_law + RESIDUAL·(m g / 2)·a (residual=True); MuJoCo clamps to
-the rotors' range. Reward: −‖e_p‖²/E² − W‖a‖², E = ERROR_SCALE m, and DIVERGED on
-termination. Terminated: a non-finite state, a MuJoCo warning, or ‖e_p‖ beyond the
-scenario's abort.position_error. Truncated: the scenario's duration.
+Action (2,) in [−1, 1]: residual=False the rotor commands, cmd = (m g / 2)(1 + a); residual=True
+a correction to the law's own command, cmd = cmd_law + residual_scale·(m g / 2)·a (m, g the
+nominal model's); MuJoCo clamps to the rotors' range. Without a flight computer the law runs at
+every physics step and the action is held for `repeat` of them; with one (controller.rate,
+delay, sensors, estimator) the action joins the law's command when the computer computes it
+and shares its zero-order hold and its delay, so `repeat` is the computer's divisor.
+
+An environment step ends early at the physics step a plant terminates (a non-finite state, a
+MuJoCo warning, or ‖e_p‖ beyond the scenario's abort.position_error) or reaches the scenario's
+duration (truncated). Observation and reward: planquad.gym.shaping.
 """
 
 from __future__ import annotations
@@ -16,59 +20,170 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from planquad.gym.shaping import Reward, observe
 from planquad.sim.hooks import captured_warnings
 from planquad.vehicle.mixer import input_from_thrust
 
-RESIDUAL = 0.5          # the residual's full scale, as a fraction of the hover thrust per rotor
-ERROR_SCALE = 0.1       # m
-ACTION_WEIGHT = 0.01
-DIVERGED = -100.0
+RESIDUAL = 0.5          # the residual's default full scale, as a fraction of the hover thrust per rotor
 BLOCK = 1000            # steps of the law's tables computed at a time
 
 
-class BatchCore:
-    """S copies of the scenario's plant (`plants`: S Plants of one structure) under its law."""
+def repeat_for(scenario, law, *, control_rate: float | None, action_repeat: int | None) -> int:
+    """Physics steps per action: from action_repeat, or control_rate (Hz, a whole divisor of the
+    physics rate: checked, never rounded), or the flight computer's divisor, or 1."""
+    computer = getattr(law, "options", None) if hasattr(law, "bind") else None
+    if control_rate is not None and action_repeat is not None:
+        raise ValueError("planquad.gym: give control_rate or action_repeat, not both")
+    if control_rate is not None:
+        if not (np.isfinite(control_rate) and control_rate > 0):
+            raise ValueError(f"planquad.gym: control_rate must be > 0 Hz, got {control_rate}")
+        steps = 1.0 / (control_rate * scenario.timestep)
+        if abs(steps - round(steps)) > 1e-9 * steps or round(steps) < 1:
+            raise ValueError(f"planquad.gym: control_rate = {control_rate:g} Hz is not the physics rate "
+                             f"({1 / scenario.timestep:g} Hz) divided by a whole number; pick e.g. "
+                             f"{1 / (scenario.timestep * max(1, round(steps))):g} Hz")
+        action_repeat = int(round(steps))
+    if action_repeat is not None and (not isinstance(action_repeat, (int, np.integer)) or action_repeat < 1):
+        raise ValueError(f"planquad.gym: action_repeat must be a whole number >= 1, got {action_repeat!r}")
+    if computer is not None:
+        if action_repeat is not None and action_repeat != computer.divisor:
+            raise ValueError(f"planquad.gym: the scenario's flight computer acts every {computer.divisor} physics "
+                             f"steps (controller.rate); action_repeat = {action_repeat} must equal it (or leave "
+                             f"control_rate and action_repeat out)")
+        return computer.divisor
+    return 1 if action_repeat is None else int(action_repeat)
 
-    def __init__(self, scenario, plants, law, *, residual: bool, nthread: int = 1):
+
+class _Corrected:
+    """A flight computer's inner law with the agent's action joined to its command when the
+    computer computes (so the action is held and delayed as the command is)."""
+
+    def __init__(self, inner, hover: float, residual: bool, scale: float):
+        self.inner, self.hover, self.residual, self.scale = inner, hover, residual, scale
+        self.action = np.zeros((2, 1))
+
+    def __getattr__(self, name):
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+    def step(self, table, j, x, z, **kwargs):
+        u, cmd, zdot, signals = self.inner.step(table, j, x, z, **kwargs)
+        if self.residual:
+            correction = self.scale * self.hover * self.action
+            return u + input_from_thrust(correction.T, self.inner.nominal.arm).T, cmd + correction, zdot, signals
+        cmd = self.hover * (1.0 + self.action)
+        return input_from_thrust(cmd.T, self.inner.nominal.arm).T, cmd, zdot, signals
+
+
+class BatchCore:
+    """S plants (`plants`, one structure) of `scenarios` (one per plant: the same timestep and
+    duration) under `laws` (one per plant; the same object shares its tables)."""
+
+    def __init__(self, scenarios, plants, laws, *, residual: bool, repeat: int = 1, reward: Reward = Reward(),
+                 residual_scale: float = RESIDUAL, nthread: int = 1):
         from mujoco.batch import Batch
 
-        from planquad.experiments.assemble import initial_state
-
-        self.scenario, self.law, self.residual, self.S = scenario, law, residual, len(plants)
-        self.plants, first = plants, plants[0]
-        self.h, self.index, self.lagged = scenario.timestep, first.index, first.lagged
+        self.S, self.residual, self.repeat, self.reward = len(plants), residual, int(repeat), reward
+        if not (np.isfinite(residual_scale) and residual_scale > 0):
+            raise ValueError(f"planquad.gym: residual_scale must be > 0, got {residual_scale}")
+        self.scale = float(residual_scale)
+        first = plants[0]
+        self.h, self.index, self.lagged = scenarios[0].timestep, first.index, first.lagged
+        self.n_steps = scenarios[0].n_steps
         self.batch = Batch(first.model, nsim=self.S, nthread=nthread)
-        self.batch.set_models([p.model for p in plants])
         self.qpos, self.qvel, self.act, self.ctrl, self.xfrc = (
             self.batch.bind(name) for name in ("qpos", "qvel", "act", "ctrl", "xfrc_applied"))
-        self.x0 = initial_state(scenario)
-        data = mujoco.MjData(first.model)
-        first.set_state(data, self.x0, law.initial_command(self.x0), law.initial_states(self.x0))
-        self.qpos[:], self.qvel[:], self.act[:] = data.qpos, data.qvel, data.act
-        self.initial = self.batch.state.copy()                   # (S, nstate) the start, for resets
-        low, high = first.command_range()
-        self.low, self.high = np.broadcast_to(low[:, None], (2, self.S)), np.broadcast_to(high[:, None], (2, self.S))
-        self.hover = scenario.model.mass * scenario.model.gravity / 2
         self.body = first.model.body("vehicle").id
         self.state_act = first.controller_act_index()
-        self.k = np.zeros(self.S, dtype=np.int64)               # each plant's step in its episode
-        self.n_steps = scenario.n_steps
-        self._block = (-1, None)                                # (index, table) of the steps in use
-        at = getattr(law, "table_at", None)                     # the built-in law: no margin evaluated
-        self._end = (at(np.array([self.n_steps * self.h])) if at is not None else
-                     law.tabulate(self.n_steps * self.h, self.h, 1, per_step=1))
+        self.blank = self.batch.state[0].copy()                 # time 0, nothing warned
+        self.k = np.zeros(self.S, dtype=np.int64)               # each plant's physics step in its episode
+        self.integral = np.zeros((self.S, 2))                   # ∫ e_p dt
+        self.previous = np.zeros((self.S, 2))                   # the last action
+        self.scenarios, self.plants, self.laws = [None] * self.S, [None] * self.S, [None] * self.S
+        self.running: list = [None] * self.S                    # each plant's running flight computer
+        self.low, self.high = np.zeros((2, self.S)), np.zeros((2, self.S))
+        self.bound, self.noisy, self.forced = np.zeros(self.S), np.zeros(self.S, dtype=bool), np.zeros(self.S, dtype=bool)
+        self._tables: dict[int, tuple] = {}                     # id(law) -> (block, table, end table)
+        for i in range(self.S):
+            self.place(i, scenarios[i], plants[i], laws[i], set_models=False)
+        self.batch.set_models([p.model for p in self.plants])
 
-    def _row(self, k: int):
-        """(table, row) of step k. The tables cover the run's steps exactly as the sampled engine's
-        do (the margin's minimum depends on the times the law is tabulated at); the state after the
-        last step, k = n_steps, has a one-point table of its own."""
+    # -- plants -------------------------------------------------------------------------------
+
+    def place(self, i: int, scenario, plant, law, *, set_models: bool = True) -> None:
+        """Plant i becomes `plant` of `scenario` under `law`, at the start of its episode."""
+        from planquad.experiments.assemble import initial_state
+
+        if scenario.timestep != self.h or scenario.n_steps != self.n_steps:
+            raise ValueError(f"planquad.gym: every plant of an environment needs the same timestep and duration; "
+                             f"got {scenario.timestep} s x {scenario.n_steps} steps beside {self.h} s x {self.n_steps}")
+        if scenario.disturbances.noise(0, 1) is not None and hasattr(law, "bind"):
+            raise ValueError("planquad.gym: sensor-noise disturbances with a flight computer are not an environment "
+                             "yet; give the computer `sensors:` instead")
+        for old in (self.running[i], self.laws[i]):              # tables nothing else will read
+            if old is not None and not any(other is old for other in self.laws[:i] + self.laws[i + 1:]):
+                self._tables.pop(id(old), None)
+        self.scenarios[i], self.plants[i], self.laws[i] = scenario, plant, law
+        self.bound[i], self.noisy[i] = scenario.abort_position_error, scenario.disturbances.noise(0, 1) is not None
+        self.forced[i] = scenario.disturbances.has_force
+        x0 = initial_state(scenario)
+        data = mujoco.MjData(plant.model)
+        plant.set_state(data, x0, law.initial_command(x0), law.initial_states(x0))
+        self.batch.state[i] = self.blank
+        self.qpos[i], self.qvel[i], self.act[i] = data.qpos, data.qvel, data.act
+        self.low[:, i], self.high[:, i] = plant.command_range()
+        self.running[i] = None
+        if hasattr(law, "bind"):
+            running = law.bind([scenario.sensors], x0[None])
+            running.inner = _Corrected(running.inner, self.hover(i), self.residual, self.scale)
+            self.running[i] = running
+        self.k[i], self.integral[i], self.previous[i] = 0, 0.0, 0.0
+        if set_models:
+            self.batch.set_models([p.model for p in self.plants])
+        self.batch.warning[i] = 0
+
+    def restart(self, rows: np.ndarray) -> None:
+        """Plants `rows` back at the start, as they are."""
+        for i in np.atleast_1d(rows):
+            self.place(int(i), self.scenarios[i], self.plants[i], self.laws[i], set_models=False)
+
+    def hover(self, i: int) -> float:
+        model = self.scenarios[i].model
+        return model.mass * model.gravity / 2
+
+    # -- tables -------------------------------------------------------------------------------
+
+    def _reference_law(self, i: int):
+        law = self.laws[i]
+        return law.inner if hasattr(law, "bind") else law
+
+    def row(self, i: int, k: int):
+        """(table, row) of plant i's step k. The tables cover the run's steps exactly as the
+        sampled engine's do; the state after the last step, k = n_steps, has a one-point table."""
+        law = self._reference_law(i)
+        return self._table(law, k)
+
+    def _table(self, law, k: int):
+        # Keyed by id, the law kept beside its tables: an id is only unique while its object lives.
+        owner, block, table, end = self._tables.get(id(law), (None, -1, None, None))
+        if owner is not law:
+            block, table, end = -1, None, None
         if k >= self.n_steps:
-            return self._end, 0
-        block = k // BLOCK
-        if self._block[0] != block:
+            if end is None:
+                at = getattr(law, "table_at", None)             # the built-in law: no margin evaluated
+                end = at(np.array([self.n_steps * self.h])) if at is not None else \
+                    law.tabulate(self.n_steps * self.h, self.h, 1, per_step=1)
+                self._tables[id(law)] = (law, block, table, end)
+            return end, 0
+        if block != k // BLOCK:
+            block = k // BLOCK
             n = min(BLOCK, self.n_steps - block * BLOCK)
-            self._block = (block, self.law.tabulate(block * BLOCK * self.h, self.h, n, per_step=1))
-        return self._block[1], k - block * BLOCK
+            table = law.tabulate(block * BLOCK * self.h, self.h, n, per_step=1)
+            self._tables[id(law)] = (law, block, table, end)
+        return table, k - block * BLOCK
+
+    # -- read-outs ----------------------------------------------------------------------------
 
     def state(self) -> np.ndarray:
         """x of every plant. Shape (S, 6)."""
@@ -77,60 +192,108 @@ class BatchCore:
     def x_ref(self) -> np.ndarray:
         """The reference at each plant's step. Shape (S, 6)."""
         ref = np.empty((self.S, 6))
-        for k in np.unique(self.k):             # after autoresets the plants are at a few steps
-            table, j = self._row(int(min(k, self.n_steps)))
-            ref[self.k == k] = table.x_ref[j]
+        groups: dict[tuple, list[int]] = {}
+        for i in range(self.S):      # after autoresets the plants are at a few steps of a few laws
+            groups.setdefault((id(self._reference_law(i)), int(min(self.k[i], self.n_steps))), []).append(i)
+        for (_, k), rows in groups.items():
+            table, j = self.row(rows[0], k)
+            ref[rows] = table.x_ref[j]
         return ref
 
     def observe(self) -> np.ndarray:
-        x, ref = self.state(), self.x_ref()
-        return np.concatenate((x - ref, ref), axis=1)           # (S, 12)
-
-    def step(self, action: np.ndarray):
-        """One physics step with action (S, 2). Returns (obs, reward, terminated, truncated, info)
-        per plant, after the step."""
-        a = np.clip(np.asarray(action, dtype=float).reshape(self.S, 2), -1.0, 1.0)
-        x = self.state().T                                      # (6, S)
-        cmd = np.empty((2, self.S))
-        u = np.empty((2, self.S))
-        zdot = np.zeros((len(self.state_act), self.S))
-        rotor_act = (self.act[:, self.plants[0].rotor_act_index()] if self.lagged else np.zeros((self.S, 2))).copy()
-        for k in np.unique(self.k):                             # plants at the same step share a row
-            rows = np.flatnonzero(self.k == k)
-            table, j = self._row(int(k))
-            if self.residual:
-                law_u, law_cmd, law_zdot, _ = self.law.step(table, j, x[:, rows], self.act[rows][:, self.state_act].T,
-                                                            low=self.low[:, rows], high=self.high[:, rows], step=int(k))
-                correction = RESIDUAL * self.hover * a[rows].T
-                cmd[:, rows] = law_cmd + correction
-                u[:, rows] = law_u + input_from_thrust(correction.T, self.law.nominal.arm).T
-                zdot[:, rows] = law_zdot
-            else:
-                cmd[:, rows] = self.hover * (1.0 + a[rows].T)
-                u[:, rows] = input_from_thrust(cmd[:, rows].T, self.law.nominal.arm).T
-            if self.scenario.disturbances.has_force:
-                force = self.scenario.disturbances.force(table.t[j:j + 1])[0]
-                self.xfrc[rows, self.body, 0], self.xfrc[rows, self.body, 2] = force
-        self.ctrl[:, self.index.actuators] = cmd.T
-        self.ctrl[:, self.index.controller] = zdot.T
-        with captured_warnings():
-            self.batch.step()
-        self.k += 1
-        x_new = self.state()
+        """The observation of every plant (planquad.gym.shaping). Shape (S, 16) float32."""
         ref = self.x_ref()
-        e = x_new - ref
-        position = np.hypot(e[:, 0], e[:, 2])
-        warned = self.batch.warning[:, :, 0].any(axis=1)
-        terminated = ~np.isfinite(x_new).all(axis=1) | warned | (position > self.scenario.abort_position_error)
-        truncated = (self.k >= self.n_steps) & ~terminated
-        reward = -(np.nan_to_num(position, nan=1e6) / ERROR_SCALE) ** 2 - ACTION_WEIGHT * np.sum(a**2, axis=1)
-        reward = np.where(terminated, DIVERGED, reward)
-        obs = np.nan_to_num(np.concatenate((e, ref), axis=1), nan=0.0, posinf=1e6, neginf=-1e6)
-        return obs, reward, terminated, truncated, {"cmd": cmd.T.copy(), "x": x.T.copy(), "u": u.T.copy(),
-                                                    "rotor_act": rotor_act, "x_next": x_new}
+        return observe(self.state() - ref, ref, self.integral, self.previous)
 
-    def reset(self, rows: np.ndarray) -> None:
-        """Put plants `rows` back at the start."""
-        self.batch.state[rows] = self.initial[rows]
-        self.batch.warning[rows] = 0
-        self.k[rows] = 0
+    # -- stepping -----------------------------------------------------------------------------
+
+    def step(self, action: np.ndarray, rows=None, on_physics_step=None):
+        """One environment step of plants `rows` (None: all) with action (S, 2): up to `repeat`
+        physics steps, fewer where a plant's episode ends. on_physics_step(live, info) is called
+        after each physics step (live: the rows stepped; info: (S, ...) arrays, state x at its
+        start, cmd, u, rotor_act, x_next, terminated, truncated). Returns (obs, reward, terminated, truncated, steps),
+        (S, ...) each; rows not stepped hold zeros."""
+        a = np.clip(np.asarray(action, dtype=float).reshape(self.S, 2), -1.0, 1.0)
+        live = np.zeros(self.S, dtype=bool)
+        live[np.arange(self.S) if rows is None else np.asarray(rows, dtype=int)] = True
+        reward = np.zeros(self.S)
+        terminated, truncated = np.zeros(self.S, dtype=bool), np.zeros(self.S, dtype=bool)
+        steps = np.zeros(self.S, dtype=np.int64)
+        for _ in range(self.repeat):
+            ids = np.flatnonzero(live)
+            if not ids.size:
+                break
+            info = self._physics_step(a, ids)
+            x_new = info["x_next"]
+            ref = self.x_ref()
+            e = x_new[ids] - ref[ids]
+            self.integral[ids] += self.h * e[:, [0, 2]]
+            position = np.hypot(e[:, 0], e[:, 2])
+            warned = self.batch.warning[ids, :, 0].any(axis=1)
+            bound = self.bound[ids]
+            ended = ~np.isfinite(x_new[ids]).all(axis=1) | warned | ~(position <= bound)
+            step_reward = np.where(ended, self.reward.diverged, self.reward.per_step(position, a[ids]))
+            reward[ids] += step_reward
+            steps[ids] += 1
+            terminated[ids] = ended
+            truncated[ids] = (self.k[ids] >= self.n_steps) & ~ended
+            if on_physics_step is not None:
+                on_physics_step(ids, {**info, "terminated": terminated, "truncated": truncated})
+            live[ids] = ~(terminated[ids] | truncated[ids])
+        stepped = steps > 0
+        self.previous[stepped] = a[stepped]
+        obs = self.observe()
+        obs[~stepped] = 0.0
+        return obs, reward, terminated, truncated, steps
+
+    def _physics_step(self, a: np.ndarray, ids: np.ndarray) -> dict:
+        """One physics step of plants ids under the action a (S, 2)."""
+        x = self.state().T                                      # (6, S)
+        cmd, u = np.zeros((2, self.S)), np.zeros((2, self.S))
+        zdot = np.zeros((len(self.state_act), self.S))
+        rotor_act = self.act[:, self.plants[0].rotor_act_index()].copy() if self.lagged else np.zeros((self.S, 2))
+        groups: dict[tuple, list[int]] = {}
+        for i in ids:                                           # plants at one step of one law share a call
+            key = (id(self.laws[i]), int(self.k[i])) if self.running[i] is None else (i,)
+            groups.setdefault(key, []).append(int(i))
+        for rows in groups.values():
+            self._command(rows, a, x, cmd, u, zdot)
+        ctrl = self.ctrl[ids]
+        ctrl[:, self.index.actuators] = cmd[:, ids].T
+        ctrl[:, self.index.controller] = zdot[:, ids].T
+        self.ctrl[ids] = ctrl
+        with captured_warnings():
+            self.batch.step(ids)
+        self.k[ids] += 1
+        return {"x": x.T.copy(), "cmd": cmd.T.copy(), "u": u.T.copy(), "rotor_act": rotor_act,
+                "x_next": self.state()}
+
+    def _command(self, rows: list[int], a, x, cmd, u, zdot) -> None:
+        i, k = rows[0], int(self.k[rows[0]])
+        scenario = self.scenarios[i]
+        table, j = self.row(i, k)
+        noise = None
+        if self.noisy[i]:       # what the sensors add, as the sampled engine's
+            noise = np.stack([self.scenarios[r].disturbances.noise(2 * k, 1)[0] for r in rows], axis=1)
+        z = self.act[rows][:, self.state_act].T
+        low, high = self.low[:, rows], self.high[:, rows]
+        if self.running[i] is not None:
+            running = self.running[i]
+            running.inner.action = a[i].reshape(2, 1)
+            step_table, step_j = self._table(running, k)
+            u[:, rows], cmd[:, rows], zdot[:, rows], _ = running.step(step_table, step_j, x[:, rows], z, low=low,
+                                                                     high=high, noise=noise, step=k)
+        elif self.residual:
+            law_u, law_cmd, law_zdot, _ = self.laws[i].step(table, j, x[:, rows], z, low=low, high=high,
+                                                           noise=noise, step=k)
+            correction = self.scale * self.hover(i) * a[rows].T
+            cmd[:, rows] = law_cmd + correction
+            u[:, rows] = law_u + input_from_thrust(correction.T, self.laws[i].nominal.arm).T
+            zdot[:, rows] = law_zdot
+        else:
+            cmd[:, rows] = self.hover(i) * (1.0 + a[rows].T)
+            u[:, rows] = input_from_thrust(cmd[:, rows].T, self.laws[i].nominal.arm).T
+        for r in rows:
+            if self.forced[r]:
+                force = self.scenarios[r].disturbances.force(table.t[j:j + 1])[0]
+                self.xfrc[r, self.body, 0], self.xfrc[r, self.body, 2] = force

@@ -16,16 +16,38 @@ from planquad.sim.records import StepBlock
 FLUSH = 1000      # steps written at a time
 
 
-class EpisodeLog:
-    """The log of one episode at `path` (created exclusively, never over a file)."""
+def log_folder(log_dir) -> tuple[pathlib.Path, int]:
+    """The folder episodes are written to, and the next episode's number: after the highest
+    episode-NNNN.mcap already there, so a second run in the same folder goes on numbering."""
+    folder = pathlib.Path(log_dir)
+    if not folder.is_dir():
+        what = "is not a folder" if folder.exists() else "does not exist"
+        raise ValueError(f"planquad.gym: log_dir {str(folder)!r} {what}; create it first (mkdir -p {folder}) "
+                         f"or pass an existing folder")
+    numbers = [int(p.stem[len("episode-"):]) for p in folder.glob("episode-*.mcap")
+               if p.stem[len("episode-"):].isdigit()]
+    return folder, max(numbers, default=-1) + 1
 
-    def __init__(self, path: pathlib.Path, scenario, law, core):
+
+def episode_path(folder: pathlib.Path, number: int) -> pathlib.Path:
+    return folder / f"episode-{number:04d}.mcap"
+
+
+class EpisodeLog:
+    """The log of one episode of plant `row` of `core` at `path` (created exclusively, never
+    over a file)."""
+
+    def __init__(self, path: pathlib.Path, scenario, law, core, row: int = 0):
         from planquad.experiments.advice import command_watch
         from planquad.experiments.assemble import plant_for
         from planquad.experiments.run import _log_writer
         from planquad.sim.metrics import TrackingStats
 
+        if hasattr(law, "bind"):
+            raise ValueError("planquad.gym: episode logs of a flight-computer scenario (controller.rate, delay, "
+                             "sensors, estimator) are not written yet; leave log_dir out")
         self.scenario, self.law, self.core, self.path = scenario, law, core, pathlib.Path(path)
+        self.i = row
         self.plant = plant_for(scenario, law)                   # with the MJCF and MJB a log attaches
         self.writer = _log_writer(self.path, scenario, self.plant, law)
         self.writer.__enter__()
@@ -34,19 +56,33 @@ class EpisodeLog:
         self.steps, self.started = 0, time.perf_counter()
         self.gain = self.plant.model.actuator_gainprm[self.plant.index.actuators, 0]
 
-    def record(self, k: int, info: dict) -> None:
-        """Step k as the sampled engine logs it: the state at its start and what was commanded."""
-        table, j = self.core._row(k)
-        cmd = info["cmd"][0]
-        applied = info["rotor_act"][0] if self.core.lagged else np.clip(cmd, self.core.low[:, 0], self.core.high[:, 0])
-        self.rows.append({"t": table.t[j], "x": info["x"][0], "x_ref": table.x_ref[j], "flat_X": table.flat[j, 0],
-                          "flat_Z": table.flat[j, 1], "u_ff": table.u_ff[j], "u": info["u"][0], "thrust_cmd": cmd,
-                          "thrust": self.gain * applied,
-                          "saturated": ((cmd < self.core.low[:, 0]) | (cmd > self.core.high[:, 0])).astype(float),
+    def record(self, k: int, info: dict) -> bool:
+        """Step k as the sampled engine logs it: the state at its start and what was commanded;
+        at the episode's end, its summary. info: planquad.gym.core.BatchCore.step's (S, ...)
+        arrays. Returns whether the episode ended (the log is then closed)."""
+        i, core = self.i, self.core
+        table, j = core.row(i, k)
+        cmd = info["cmd"][i]
+        low, high = core.low[:, i], core.high[:, i]
+        applied = info["rotor_act"][i] if core.lagged else np.clip(cmd, low, high)
+        self.rows.append({"t": table.t[j], "x": info["x"][i], "x_ref": table.x_ref[j], "flat_X": table.flat[j, 0],
+                          "flat_Z": table.flat[j, 1], "u_ff": table.u_ff[j], "u": info["u"][i], "thrust_cmd": cmd,
+                          "thrust": self.gain * applied, "saturated": ((cmd < low) | (cmd > high)).astype(float),
                           "kappa_plus": table.kappa[j]})
         self.steps += 1
         if len(self.rows) >= FLUSH:
             self._flush()
+        if info["truncated"][i]:
+            self.finish("completed")
+        elif info["terminated"][i]:        # the engine's wording of why, at the state it stopped at
+            from planquad.sim.verdict import reason
+
+            end, e = core.row(i, k + 1)
+            warned = bool(core.batch.warning[i, :, 0].any())
+            warning = f"MuJoCo warning in the step before t = {end.t[e]:.4f} s" if warned else None
+            self.finish("diverged", reason(info["x_next"][i], end.x_ref[e], end.t[e],
+                                           self.scenario.abort_position_error, warning=warning))
+        return bool(info["truncated"][i] or info["terminated"][i])
 
     def _flush(self) -> None:
         if not self.rows:
