@@ -30,30 +30,33 @@ def test_gymnasiums_checkers_pass(tmp_path, residual):
     env_step_passive_checker(env.unwrapped, env.action_space.sample())
 
 
-def test_the_zero_residual_is_planquads_law_bit_for_bit(tmp_path):
+@pytest.mark.parametrize("repeat", [1, 5])
+def test_the_zero_residual_is_planquads_law_bit_for_bit(tmp_path, repeat):
     """planquad run of the scenario (the law sampled per step) and the environment with a zero
-    residual: the same states at every step, as int64 bit patterns."""
+    residual, its action held `repeat` physics steps (the law still runs at every one): the same
+    state after every environment step as the log's at that physics step, as int64 bit patterns."""
     s = _scenario(tmp_path, "disturbances: [{type: random_force, std: [0.02, 0.02], seed: 4}]\n")
     run_loaded(s)
-    logged = read_log(s.log).steps.x
-    env = planquad.gym.TrackEnv(s, residual=True)
+    logged = read_log(s.log).steps.x                  # (n, 6): the state at each step's start
+    env = planquad.gym.TrackEnv(s, residual=True, action_repeat=repeat)
     env.reset()
     states = []
-    for _ in range(s.n_steps):
+    for _ in range(s.n_steps // repeat):
         *_, info = env.step(np.zeros(2))
         states.append(info["state"])
-    np.testing.assert_array_equal(np.array(states).view(np.int64), logged.view(np.int64))
+        assert info["physics_steps"] == repeat
+    np.testing.assert_array_equal(np.array(states[:-1]).view(np.int64), logged[repeat::repeat].view(np.int64))
 
 
 def test_an_episode_ends_as_the_scenario_says(tmp_path):
     env = planquad.gym.TrackEnv(_scenario(tmp_path, "abort: {position_error: 0.1}\n"), residual=False)
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (12,) and env.observation_space.contains(obs)
+    assert obs.shape == (16,) and env.observation_space.contains(obs)
     for k in range(1000):
         obs, reward, terminated, truncated, _ = env.step(np.array([1.0, -1.0]))    # full thrust, spinning
         if terminated:
             break
-    assert terminated and reward == planquad.gym.core.DIVERGED and k < 999
+    assert terminated and reward == planquad.gym.Reward().diverged and k < 999
     env.reset()
     for k in range(1000):
         *_, terminated, truncated, _ = env.step(np.zeros(2))
@@ -136,3 +139,14 @@ def test_reset_with_a_seed_draws_the_plant_and_the_disturbances(tmp_path):
     assert env.scenario.plant.mass != first[0] and 0.3 <= env.scenario.plant.mass <= 1.2
     with pytest.raises(ValueError, match="sweep"):
         planquad.gym.TrackEnv(_scenario(tmp_path), sample_plants=True)
+
+
+def test_the_vector_env_refuses_bad_actions_naming_the_env(tmp_path):
+    envs = planquad.gym.TrackVectorEnv(_scenario(tmp_path), num_envs=3)
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(3, 2\)"):
+        envs.step(np.zeros((2, 2)))
+    bad = np.zeros((3, 2))
+    bad[2, 1] = np.inf
+    with pytest.raises(ValueError, match=r"env 2 \(component 1\)"):
+        envs.step(bad)

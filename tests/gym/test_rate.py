@@ -1,0 +1,86 @@
+"""The control rate: an action held N physics steps; with a flight computer, the computer's own
+rate, zero-order hold and delay, so that the zero residual is `planquad run` of the scenario."""
+
+import numpy as np
+import pytest
+
+import planquad.gym
+from conftest import REPO
+from planquad.experiments.run import run_loaded
+from planquad.logs.reader import read_log
+from planquad.scenario.loader import load_resolved
+
+
+def _short(name, tmp_path, **overrides):
+    s = load_resolved(REPO / "scenarios" / f"{name}.yaml").replace(duration=0.3)
+    return s.with_overrides({"log": str(tmp_path / "run.mcap"), "controller.sampling": "step", **overrides})
+
+
+@pytest.mark.parametrize("name, overrides", [
+    ("flight_computer", {}),                                   # 100 Hz, 10 ms late, sensors, EKF, Dryden
+    ("case_b_rates", {"controller.rate": 200, "controller.delay": 0.012}),
+])
+def test_a_flight_computer_scenario_is_an_env_its_zero_residual_planquad_run(tmp_path, name, overrides):
+    """Action repeat = physics rate / controller.rate; every state after an environment step is
+    the log's at that physics step, bit for bit."""
+    s = _short(name, tmp_path, **overrides)
+    run_loaded(s)
+    logged = read_log(s.log).steps.x
+    env = planquad.gym.TrackEnv(s, residual=True)
+    n = round(1 / (s.controller.rate * s.timestep))
+    assert env.repeat == n
+    env.reset()
+    states, done = [], False
+    while not done:
+        *_, terminated, truncated, info = env.step(np.zeros(2))
+        states.append(info["state"])
+        done = terminated or truncated
+    assert len(states) == s.n_steps // n and truncated
+    np.testing.assert_array_equal(np.array(states[:-1]).view(np.int64), logged[n::n].view(np.int64))
+
+
+def test_a_residual_is_held_and_delayed_with_the_computer_s_command(tmp_path):
+    """With a 12 ms delay at 200 Hz, a residual given at step 0 reaches the rotors 12 physics
+    steps later, for one control period (5 steps), by residual_scale·(m g/2)·a."""
+    s = _short("case_b_rates", tmp_path, **{"controller.rate": 200, "controller.delay": 0.012})
+    env = planquad.gym.TrackEnv(s, residual=True)
+    law = planquad.gym.TrackEnv(s, residual=True)
+    commands, law_commands = [], []
+    env.reset()
+    law.reset()
+    for k in range(6):
+        def grab(into, e):
+            return lambda ids, info: into.append(info["cmd"][0].copy())
+        env.core.step(np.array([[0.5 if k == 0 else 0.0, 0.0]]), on_physics_step=grab(commands, env))
+        law.core.step(np.zeros((1, 2)), on_physics_step=grab(law_commands, law))
+    differs = np.flatnonzero(np.any(np.array(commands) != np.array(law_commands), axis=1))
+    hover = s.model.mass * s.model.gravity / 2
+    extra = np.array(commands)[12:17, 0] - np.array(law_commands)[12:17, 0]
+    assert differs[0] == 12 and np.allclose(extra, 0.5 * planquad.gym.RESIDUAL * hover, rtol=1e-12)
+
+
+def test_control_rate_is_checked_never_rounded(tmp_path):
+    s = _short("case_b", tmp_path)
+    assert planquad.gym.TrackEnv(s, control_rate=50).repeat == 20
+    assert planquad.gym.TrackEnv(s, action_repeat=4).repeat == 4
+    with pytest.raises(ValueError, match="not the physics rate .* divided by a whole number"):
+        planquad.gym.TrackEnv(s, control_rate=300)
+    with pytest.raises(ValueError, match="not both"):
+        planquad.gym.TrackEnv(s, control_rate=50, action_repeat=20)
+    with pytest.raises(ValueError, match="action_repeat"):
+        planquad.gym.TrackEnv(s, action_repeat=0)
+    fc = _short("flight_computer", tmp_path)
+    with pytest.raises(ValueError, match="acts every 10 physics steps"):
+        planquad.gym.TrackEnv(fc, action_repeat=5)
+
+
+def test_an_episode_that_ends_mid_repeat_stops_there(tmp_path):
+    s = _short("case_b", tmp_path, **{"abort.position_error": 0.01})
+    env = planquad.gym.TrackEnv(s, residual=False, action_repeat=50)
+    env.reset()
+    for _ in range(6):
+        *_, terminated, truncated, info = env.step(np.array([-1.0, -1.0]))     # no thrust: it falls
+        if terminated:
+            break
+    assert terminated and 0 < info["physics_steps"] <= 50
+    assert np.hypot(*info["error"][[0, 2]]) > 0.01
