@@ -56,7 +56,7 @@ def evaluate(envs, policy=None) -> np.ndarray:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--timesteps", type=int, default=400_000, help="agent steps of training")
+    parser.add_argument("--timesteps", type=int, default=150_000, help="agent steps of training")
     parser.add_argument("--envs", type=int, default=16)
     parser.add_argument("--eval-plants", type=int, default=64)
     parser.add_argument("--evals", type=int, default=10, help="evaluations on the held-out plants during training")
@@ -64,10 +64,10 @@ def main() -> int:
     parser.add_argument("--duration", type=float, default=2.0, help="s per episode")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--figure", type=pathlib.Path, default=REPO / "docs" / "images" / "ppo_track.png")
-    parser.add_argument("--smoke", action="store_true", help="4 envs, 0.2 s episodes, 2,048 steps, no figure")
+    parser.add_argument("--smoke", action="store_true", help="4 envs, 0.2 s episodes, 1,024 steps, no figure")
     args = parser.parse_args()
     if args.smoke:
-        args.timesteps, args.envs, args.eval_plants, args.evals, args.duration = 2048, 4, 4, 1, 0.2
+        args.timesteps, args.envs, args.eval_plants, args.evals, args.duration = 1024, 4, 4, 1, 0.2
     try:
         import torch
         from stable_baselines3 import PPO
@@ -87,7 +87,8 @@ def main() -> int:
     # Returns of −1 to −100 per step: the value function learns the normalised reward.
     venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=0.99)
     n_steps = 64 if args.smoke else 256
-    model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=256 if not args.smoke else 64, n_epochs=10,
+    model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=256 if not args.smoke else 64,
+                n_epochs=2 if args.smoke else 10,
                 learning_rate=3e-4, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, seed=args.seed,
                 policy_kwargs={"net_arch": [64, 64], "log_std_init": -1.0}, device="cpu", verbose=0)
 
@@ -118,7 +119,7 @@ def main() -> int:
             return True
 
     callback = Curve()
-    began = time.perf_counter()
+    began = wall = time.perf_counter()
     model.learn(total_timesteps=args.timesteps, callback=callback)
     train_s = time.perf_counter() - began - callback.eval_s
     final = evaluate(held_out, policy)
@@ -127,6 +128,7 @@ def main() -> int:
                "improvement": float(1.0 - final.mean() / law.mean()),
                "better_plants": int((final > law).sum()), "plants": int(len(law)),
                "timesteps": int(model.num_timesteps), "train_s": round(train_s, 1),
+               "wall_s": round(time.perf_counter() - wall, 1), "torch_threads": torch.get_num_threads(),
                "repeatable": bool(np.array_equal(final, again)), "finite": bool(np.isfinite(final).all()),
                "returns_policy": final.round(3).tolist(), "returns_law": law.round(3).tolist()}
     if not args.smoke:
