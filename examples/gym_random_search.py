@@ -2,7 +2,7 @@
 
     python examples/gym_random_search.py [--iterations 20]
 
-The policy is linear in the observation, a = W·obs (W 2×12), added to planquad's own law
+The policy is linear in the observation, a = W·obs (W 2×16), added to planquad's own law
 (residual=True, so W = 0 is the paper's law exactly). Each iteration perturbs W, flies one
 short Case B episode per sign (antithetic pairs) and keeps the better W: nothing heavy, but
 the whole loop of a learning study: reset, step, reward, terminated/truncated.
@@ -36,13 +36,13 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=20)
     args = parser.parse_args()
     scenario = planquad.load_scenario("scenarios/case_b.yaml").replace(duration=2.0)
-    env = planquad.gym.TrackEnv(scenario, residual=True)
+    env = planquad.gym.TrackEnv(scenario, residual=True, control_rate=100)
     rng = np.random.default_rng(0)
-    W = np.zeros((2, 12))
+    W = np.zeros((2, 16))
     best = episode(env, W)
     print(f"the paper's law (W = 0): return {best:.1f}")
     for i in range(args.iterations):
-        delta = rng.normal(0.0, 0.5, W.shape)
+        delta = rng.normal(0.0, 0.1, W.shape)     # the observation is scaled: entries of order 1
         for candidate in (W + delta, W - delta):
             score = episode(env, candidate)
             if score > best:

@@ -64,6 +64,8 @@ def main() -> int:
     parser.add_argument("--duration", type=float, default=2.0, help="s per episode")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--figure", type=pathlib.Path, default=REPO / "docs" / "images" / "ppo_track.png")
+    parser.add_argument("--blind", action="store_true",
+                        help="zero the observation's integral and previous action (the ablation of docs/gym.md)")
     parser.add_argument("--smoke", action="store_true", help="4 envs, 0.2 s episodes, 1,024 steps, no figure")
     args = parser.parse_args()
     if args.smoke:
@@ -84,6 +86,8 @@ def main() -> int:
     law = evaluate(held_out)
     venv = TrackVecEnv(make_envs(s, args.envs))
     venv.seed(args.seed)
+    if args.blind:
+        venv = Blind(venv)
     # Returns of −1 to −100 per step: the value function learns the normalised reward.
     venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=0.99)
     n_steps = 64 if args.smoke else 256
@@ -93,7 +97,7 @@ def main() -> int:
                 policy_kwargs={"net_arch": [64, 64], "log_std_init": -1.0}, device="cpu", verbose=0)
 
     def policy(obs):
-        return model.predict(obs, deterministic=True)[0]
+        return model.predict(blind(obs) if args.blind else obs, deterministic=True)[0]
 
     curve = [{"timesteps": 0, "policy": float(law.mean()), "law": float(law.mean()), "train_s": 0.0}]
     print(json.dumps(curve[0]), flush=True)
@@ -137,6 +141,30 @@ def main() -> int:
         figure(curve, args.figure)
     print(json.dumps(summary), flush=True)
     return 0 if summary["finite"] and summary["repeatable"] else 1
+
+
+def blind(obs: np.ndarray) -> np.ndarray:
+    """The observation without the integral of the position error and the previous action."""
+    obs = obs.copy()
+    obs[..., 12:16] = 0.0
+    return obs
+
+
+def Blind(venv):
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class _Blind(VecEnvWrapper):
+        def reset(self):
+            return blind(self.venv.reset())
+
+        def step_wait(self):
+            obs, reward, done, infos = self.venv.step_wait()
+            for info in infos:
+                if "terminal_observation" in info:
+                    info["terminal_observation"] = blind(info["terminal_observation"])
+            return blind(obs), reward, done, infos
+
+    return _Blind(venv)
 
 
 def figure(curve: list[dict], path: pathlib.Path) -> None:
