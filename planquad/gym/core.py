@@ -211,7 +211,8 @@ class BatchCore:
         """One environment step of plants `rows` (None: all) with action (S, 2): up to `repeat`
         physics steps, fewer where a plant's episode ends. on_physics_step(live, info) is called
         after each physics step (live: the rows stepped; info: (S, ...) arrays, state x at its
-        start, cmd, u, rotor_act, x_next, terminated, truncated). Returns (obs, reward, terminated, truncated, steps),
+        start, cmd, u, rotor_act, x_next, terminated, truncated; signals: a list of each plant's law's
+        signals). Returns (obs, reward, terminated, truncated, steps),
         (S, ...) each; rows not stepped hold zeros."""
         a = np.clip(np.asarray(action, dtype=float).reshape(self.S, 2), -1.0, 1.0)
         live = np.zeros(self.S, dtype=bool)
@@ -256,8 +257,9 @@ class BatchCore:
         for i in ids:                                           # plants at one step of one law share a call
             key = (id(self.laws[i]), int(self.k[i])) if self.running[i] is None else (i,)
             groups.setdefault(key, []).append(int(i))
+        signals: list = [None] * self.S                        # each plant's law's signals (k,), for its log
         for rows in groups.values():
-            self._command(rows, a, x, cmd, u, zdot)
+            self._command(rows, a, x, cmd, u, zdot, signals)
         ctrl = self.ctrl[ids]
         ctrl[:, self.index.actuators] = cmd[:, ids].T
         ctrl[:, self.index.controller] = zdot[:, ids].T
@@ -266,9 +268,9 @@ class BatchCore:
             self.batch.step(ids)
         self.k[ids] += 1
         return {"x": x.T.copy(), "cmd": cmd.T.copy(), "u": u.T.copy(), "rotor_act": rotor_act,
-                "x_next": self.state()}
+                "x_next": self.state(), "signals": signals}
 
-    def _command(self, rows: list[int], a, x, cmd, u, zdot) -> None:
+    def _command(self, rows: list[int], a, x, cmd, u, zdot, signals: list) -> None:
         i, k = rows[0], int(self.k[rows[0]])
         scenario = self.scenarios[i]
         table, j = self.row(i, k)
@@ -281,11 +283,14 @@ class BatchCore:
             running = self.running[i]
             running.inner.action = a[i].reshape(2, 1)
             step_table, step_j = self._table(running, k)
-            u[:, rows], cmd[:, rows], zdot[:, rows], _ = running.step(step_table, step_j, x[:, rows], z, low=low,
-                                                                     high=high, noise=noise, step=k)
+            u[:, rows], cmd[:, rows], zdot[:, rows], sig = running.step(step_table, step_j, x[:, rows], z, low=low,
+                                                                       high=high, noise=noise, step=k)
+            signals[i] = sig[:, 0]
         elif self.residual:
-            law_u, law_cmd, law_zdot, _ = self.laws[i].step(table, j, x[:, rows], z, low=low, high=high,
-                                                           noise=noise, step=k)
+            law_u, law_cmd, law_zdot, sig = self.laws[i].step(table, j, x[:, rows], z, low=low, high=high,
+                                                             noise=noise, step=k)
+            for column, r in enumerate(rows):
+                signals[r] = sig[:, column]
             correction = self.scale * self.hover(i) * a[rows].T
             cmd[:, rows] = law_cmd + correction
             u[:, rows] = law_u + input_from_thrust(correction.T, self.laws[i].nominal.arm).T
@@ -293,6 +298,8 @@ class BatchCore:
         else:
             cmd[:, rows] = self.hover(i) * (1.0 + a[rows].T)
             u[:, rows] = input_from_thrust(cmd[:, rows].T, self.laws[i].nominal.arm).T
+            for r in rows:                                      # the law did not run: nothing it signals
+                signals[r] = np.full(len(self.laws[r].signal_names), np.nan)
         for r in rows:
             if self.forced[r]:
                 force = self.scenarios[r].disturbances.force(table.t[j:j + 1])[0]

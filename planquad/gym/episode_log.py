@@ -43,9 +43,6 @@ class EpisodeLog:
         from planquad.experiments.run import _log_writer
         from planquad.sim.metrics import TrackingStats
 
-        if hasattr(law, "bind"):
-            raise ValueError("planquad.gym: episode logs of a flight-computer scenario (controller.rate, delay, "
-                             "sensors, estimator) are not written yet; leave log_dir out")
         self.scenario, self.law, self.core, self.path = scenario, law, core, pathlib.Path(path)
         self.i = row
         self.plant = plant_for(scenario, law)                   # with the MJCF and MJB a log attaches
@@ -68,7 +65,7 @@ class EpisodeLog:
         self.rows.append({"t": table.t[j], "x": info["x"][i], "x_ref": table.x_ref[j], "flat_X": table.flat[j, 0],
                           "flat_Z": table.flat[j, 1], "u_ff": table.u_ff[j], "u": info["u"][i], "thrust_cmd": cmd,
                           "thrust": self.gain * applied, "saturated": ((cmd < low) | (cmd > high)).astype(float),
-                          "kappa_plus": table.kappa[j]})
+                          "kappa_plus": table.kappa[j], "signals": info["signals"][i]})
         self.steps += 1
         if len(self.rows) >= FLUSH:
             self._flush()
@@ -87,7 +84,10 @@ class EpisodeLog:
     def _flush(self) -> None:
         if not self.rows:
             return
-        block = StepBlock(**{name: np.array([row[name] for row in self.rows]) for name in self.rows[0]}, signals=None)
+        columns = {name: np.array([row[name] for row in self.rows]) for name in self.rows[0]}
+        if not self.law.signal_names:           # the law's signals (a flight computer's, a user's controller's)
+            columns["signals"] = None
+        block = StepBlock(**columns)
         self.writer.write_block(block)
         self.stats.update(block)
         self.watch.update(block.thrust_cmd)

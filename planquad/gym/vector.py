@@ -42,9 +42,6 @@ class TrackVectorEnv(gymnasium.vector.VectorEnv):
                               [first.law] * self.num_envs, residual=residual, repeat=self.repeat, reward=reward,
                               residual_scale=residual_scale, nthread=nthread)
         self.log_dir, self.next_log = log_folder(log_dir) if log_dir is not None else (None, 0)
-        if self.log_dir is not None and hasattr(first.law, "bind"):
-            raise ValueError("planquad.gym: episode logs of a flight-computer scenario (controller.rate, delay, "
-                             "sensors, estimator) are not written yet; leave log_dir out")
         self.logs: list = [None] * self.num_envs
         self.episodes, self._seeded = 0, False
         self._np_random = np.random.default_rng()

@@ -84,3 +84,22 @@ def test_an_episode_that_ends_mid_repeat_stops_there(tmp_path):
             break
     assert terminated and 0 < info["physics_steps"] <= 50
     assert np.hypot(*info["error"][[0, 2]]) > 0.01
+
+
+def test_flight_computer_episodes_are_logs_that_verify(tmp_path):
+    """The computer's signals (command time, measurements, the estimate, NEES) go in the log, so
+    replay --verify re-flies a zero-residual episode of the vector env bit for bit."""
+    from conftest import planquad as command
+
+    s = _short("flight_computer", tmp_path).replace(duration=0.1)
+    envs = planquad.gym.TrackVectorEnv(s, num_envs=2, residual=True, log_dir=tmp_path)
+    envs.reset(seed=None)
+    for _ in range(10):
+        envs.step(np.zeros((2, 2)))
+    envs.close()
+    verified = command("replay", tmp_path / "episode-0001.mcap", "--verify")
+    assert verified.returncode == 0, verified.stderr
+    assert "all 100 logged steps reproduced bit for bit" in verified.stdout
+    from planquad.logs.reader import read_log
+    log = read_log(tmp_path / "episode-0000.mcap")
+    assert "nees" in log.signal_names and np.isfinite(log.signal("nees")).all()
