@@ -119,7 +119,7 @@ class BatchCore:
             raise ValueError(f"planquad.gym: every plant of an environment needs the same timestep and duration; "
                              f"got {scenario.timestep} s x {scenario.n_steps} steps beside {self.h} s x {self.n_steps}")
         if scenario.disturbances.noise(0, 1) is not None and hasattr(law, "bind"):
-            raise ValueError("planquad.gym: sensor-noise disturbances with a flight computer are not an environment "
+            raise ValueError("planquad.gym: a sensor_noise disturbance with a flight computer is not an environment "
                              "yet; give the computer `sensors:` instead")
         for old in (self.running[i], self.laws[i]):              # tables nothing else will read
             if old is not None and not any(other is old for other in self.laws[:i] + self.laws[i + 1:]):

@@ -30,12 +30,14 @@ def test_gymnasiums_checkers_pass(tmp_path, residual):
     env_step_passive_checker(env.unwrapped, env.action_space.sample())
 
 
-@pytest.mark.parametrize("repeat", [1, 5])
-def test_the_zero_residual_is_planquads_law_bit_for_bit(tmp_path, repeat):
+@pytest.mark.parametrize("repeat, disturbance", [(1, "{type: random_force, std: [0.02, 0.02], seed: 4}"),
+                                                 (5, "{type: random_force, std: [0.02, 0.02], seed: 4}"),
+                                                 (4, "{type: sensor_noise, std: [0.01, 0.01, 0.01, 0.01, 0.01, 0.01], seed: 3}")])
+def test_the_zero_residual_is_planquads_law_bit_for_bit(tmp_path, repeat, disturbance):
     """planquad run of the scenario (the law sampled per step) and the environment with a zero
     residual, its action held `repeat` physics steps (the law still runs at every one): the same
     state after every environment step as the log's at that physics step, as int64 bit patterns."""
-    s = _scenario(tmp_path, "disturbances: [{type: random_force, std: [0.02, 0.02], seed: 4}]\n")
+    s = _scenario(tmp_path, f"disturbances: [{disturbance}]\n")
     run_loaded(s)
     logged = read_log(s.log).steps.x                  # (n, 6): the state at each step's start
     env = planquad.gym.TrackEnv(s, residual=True, action_repeat=repeat)
