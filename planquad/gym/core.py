@@ -104,6 +104,11 @@ class BatchCore:
         self.running: list = [None] * self.S                    # each plant's running flight computer
         self.low, self.high = np.zeros((2, self.S)), np.zeros((2, self.S))
         self.bound, self.noisy, self.forced = np.zeros(self.S), np.zeros(self.S, dtype=bool), np.zeros(self.S, dtype=bool)
+        # Each plant's law as a small integer (the same object, the same slot; a running flight
+        # computer a slot of its own), so that plants are grouped by array operations, not loops.
+        self._slots: list = []
+        self.slot = np.full(self.S, -1, dtype=np.int64)         # the law that commands plant i
+        self.ref_slot = np.full(self.S, -1, dtype=np.int64)     # the law whose tables give its reference
         self._tables: dict[int, tuple] = {}                     # id(law) -> (block, table, end table)
         for i in range(self.S):
             self.place(i, scenarios[i], plants[i], laws[i], set_models=False)
@@ -138,10 +143,25 @@ class BatchCore:
             running = law.bind([scenario.sensors], x0[None])
             running.inner = _Corrected(running.inner, self.hover(i), self.residual, self.scale)
             self.running[i] = running
+        self.slot[i] = self._slot_of(self.running[i] if self.running[i] is not None else law, i)
+        self.ref_slot[i] = self._slot_of(self._reference_law(i), i)
         self.k[i], self.integral[i], self.previous[i] = 0, 0.0, 0.0
         if set_models:
             self.batch.set_models([p.model for p in self.plants])
         self.batch.warning[i] = 0
+
+    def _slot_of(self, law, i: int) -> int:
+        for n, other in enumerate(self._slots):
+            if other is law:
+                return n
+        self.slot[i] = self.ref_slot[i] = -1                     # plant i's old laws are let go
+        used = set(self.slot.tolist()) | set(self.ref_slot.tolist())
+        free = next((n for n in range(len(self._slots)) if n not in used), len(self._slots))
+        if free == len(self._slots):
+            self._slots.append(law)
+        else:
+            self._slots[free] = law
+        return free
 
     def restart(self, rows: np.ndarray) -> None:
         """Plants `rows` back at the start, as they are."""
@@ -192,11 +212,8 @@ class BatchCore:
     def x_ref(self) -> np.ndarray:
         """The reference at each plant's step. Shape (S, 6)."""
         ref = np.empty((self.S, 6))
-        groups: dict[tuple, list[int]] = {}
-        for i in range(self.S):      # after autoresets the plants are at a few steps of a few laws
-            groups.setdefault((id(self._reference_law(i)), int(min(self.k[i], self.n_steps))), []).append(i)
-        for (_, k), rows in groups.items():
-            table, j = self.row(rows[0], k)
+        for rows in _groups(self.ref_slot, np.minimum(self.k, self.n_steps)):   # a few steps of a few laws
+            table, j = self.row(rows[0], int(min(self.k[rows[0]], self.n_steps)))
             ref[rows] = table.x_ref[j]
         return ref
 
@@ -253,13 +270,9 @@ class BatchCore:
         cmd, u = np.zeros((2, self.S)), np.zeros((2, self.S))
         zdot = np.zeros((len(self.state_act), self.S))
         rotor_act = self.act[:, self.plants[0].rotor_act_index()].copy() if self.lagged else np.zeros((self.S, 2))
-        groups: dict[tuple, list[int]] = {}
-        for i in ids:                                           # plants at one step of one law share a call
-            key = (id(self.laws[i]), int(self.k[i])) if self.running[i] is None else (i,)
-            groups.setdefault(key, []).append(int(i))
         signals: list = [None] * self.S                        # each plant's law's signals (k,), for its log
-        for rows in groups.values():
-            self._command(rows, a, x, cmd, u, zdot, signals)
+        for rows in _groups(self.slot[ids], self.k[ids]):       # plants at one step of one law share a call
+            self._command(ids[rows].tolist(), a, x, cmd, u, zdot, signals)
         ctrl = self.ctrl[ids]
         ctrl[:, self.index.actuators] = cmd[:, ids].T
         ctrl[:, self.index.controller] = zdot[:, ids].T
@@ -300,7 +313,15 @@ class BatchCore:
             u[:, rows] = input_from_thrust(cmd[:, rows].T, self.laws[i].nominal.arm).T
             for r in rows:                                      # the law did not run: nothing it signals
                 signals[r] = np.full(len(self.laws[r].signal_names), np.nan)
-        for r in rows:
-            if self.forced[r]:
-                force = self.scenarios[r].disturbances.force(table.t[j:j + 1])[0]
-                self.xfrc[r, self.body, 0], self.xfrc[r, self.body, 2] = force
+        for r in (r for r in rows if self.forced[r]):
+            force = self.scenarios[r].disturbances.force(table.t[j:j + 1])[0]
+            self.xfrc[r, self.body, 0], self.xfrc[r, self.body, 2] = force
+
+
+def _groups(slots: np.ndarray, steps: np.ndarray) -> list[np.ndarray]:
+    """The positions of equal (slot, step) pairs, in order of first appearance. Shapes (n,) each."""
+    if len(slots) and (slots == slots[0]).all() and (steps == steps[0]).all():
+        return [np.arange(len(slots))]                          # the common case: all in step
+    _, first, inverse = np.unique(np.stack((slots, steps), axis=1), axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    return [np.flatnonzero(inverse.ravel() == g) for g in order]
