@@ -143,18 +143,19 @@ class BatchCore:
             running = law.bind([scenario.sensors], x0[None])
             running.inner = _Corrected(running.inner, self.hover(i), self.residual, self.scale)
             self.running[i] = running
-        self.slot[i] = self._slot_of(self.running[i] if self.running[i] is not None else law, i)
-        self.ref_slot[i] = self._slot_of(self._reference_law(i), i)
+        self.slot[i] = self.ref_slot[i] = -1                     # plant i's old laws are let go
+        self.slot[i] = self._slot_of(self.running[i] if self.running[i] is not None else law)
+        self.ref_slot[i] = self._slot_of(self._reference_law(i))
         self.k[i], self.integral[i], self.previous[i] = 0, 0.0, 0.0
         if set_models:
             self.batch.set_models([p.model for p in self.plants])
         self.batch.warning[i] = 0
 
-    def _slot_of(self, law, i: int) -> int:
+    def _slot_of(self, law) -> int:
+        """law's slot: its own if it has one, else a slot no plant uses any more, else a new one."""
         for n, other in enumerate(self._slots):
             if other is law:
                 return n
-        self.slot[i] = self.ref_slot[i] = -1                     # plant i's old laws are let go
         used = set(self.slot.tolist()) | set(self.ref_slot.tolist())
         free = next((n for n in range(len(self._slots)) if n not in used), len(self._slots))
         if free == len(self._slots):

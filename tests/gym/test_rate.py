@@ -103,3 +103,22 @@ def test_flight_computer_episodes_are_logs_that_verify(tmp_path):
     from planquad.logs.reader import read_log
     log = read_log(tmp_path / "episode-0000.mcap")
     assert "nees" in log.signal_names and np.isfinite(log.signal("nees")).all()
+
+
+def test_the_vector_env_flies_each_plant_s_own_flight_computer(tmp_path):
+    """Sampled plants, each with its running computer (sensors, EKF, commands in flight): env i
+    of the vector env equals TrackEnv on its scenario, step for step, under random residuals."""
+    s = _short("flight_computer", tmp_path).replace(duration=0.2)
+    s = s.with_overrides({"sweep": {"samples": 4, "vary": {"plant.mass": {"uniform": [0.4, 0.6]}}}})
+    envs = planquad.gym.TrackVectorEnv(s, num_envs=3, residual=True, sample_plants=True)
+    envs.reset(seed=2)
+    assert len({sc.plant.mass for sc in envs.core.scenarios}) == 3
+    singles = [planquad.gym.TrackEnv(envs.core.scenarios[i], residual=True) for i in range(3)]
+    for env in singles:
+        env.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        actions = rng.uniform(-0.5, 0.5, (3, 2))
+        obs, *_ = envs.step(actions)
+        for i, env in enumerate(singles):
+            np.testing.assert_array_equal(obs[i], env.step(actions[i])[0])
