@@ -126,6 +126,10 @@ class BatchCore:
         if scenario.disturbances.noise(0, 1) is not None and hasattr(law, "bind"):
             raise ValueError("planquad.gym: a sensor_noise disturbance with a flight computer is not an environment "
                              "yet; give the computer `sensors:` instead")
+        if hasattr(law, "bind") and law.options.divisor != self.repeat:
+            raise ValueError(f"planquad.gym: this plant's flight computer acts every {law.options.divisor} physics steps, "
+                             f"the environment every {self.repeat}; a sweep that varies controller.rate is not an "
+                             f"environment (give every plant one rate)")
         for old in (self.running[i], self.laws[i]):              # tables nothing else will read
             if old is not None and not any(other is old for other in self.laws[:i] + self.laws[i + 1:]):
                 self._tables.pop(id(old), None)
@@ -286,7 +290,6 @@ class BatchCore:
 
     def _command(self, rows: list[int], a, x, cmd, u, zdot, signals: list) -> None:
         i, k = rows[0], int(self.k[rows[0]])
-        scenario = self.scenarios[i]
         table, j = self.row(i, k)
         noise = None
         if self.noisy[i]:       # what the sensors add, as the sampled engine's

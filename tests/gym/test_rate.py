@@ -122,3 +122,11 @@ def test_the_vector_env_flies_each_plant_s_own_flight_computer(tmp_path):
         obs, *_ = envs.step(actions)
         for i, env in enumerate(singles):
             np.testing.assert_array_equal(obs[i], env.step(actions[i])[0])
+
+
+def test_a_sweep_of_the_computer_s_rate_is_refused_at_the_plant_that_differs(tmp_path):
+    s = _short("case_b_rates", tmp_path).with_overrides({"sweep": {"grid": {"controller.rate": [100, 50]}}})
+    env = planquad.gym.TrackEnv(s, sample_plants=True)
+    with pytest.raises(ValueError, match="acts every 20 physics steps, the environment every 10"):
+        for seed in range(20):                     # the cells come uniformly: 50 Hz within a few draws
+            env.reset(seed=seed)
