@@ -52,20 +52,31 @@ def test_the_vecenv_adapter_resets_in_the_step_and_keeps_the_terminal_observatio
     np.testing.assert_array_equal(venv.reset(), first)       # the seed decides the plants
 
 
+PPO_FEW_STEPS = """
+import planquad.gym, torch
+from stable_baselines3 import PPO
+from planquad.gym.sb3 import TrackVecEnv
+from planquad.scenario.loader import parse_scenario
+from planquad.sim.plant import default_vehicle
+torch.set_num_threads(1)
+s = parse_scenario(open("scenarios/case_b.yaml").read().replace("duration: 20.0", "duration: 0.1") + SWEEP,
+                   source="case_b.yaml", defaults=default_vehicle())
+venv = TrackVecEnv(planquad.gym.TrackVectorEnv(s, num_envs=2, residual=True, sample_plants=True, control_rate=100))
+model = PPO("MlpPolicy", venv, n_steps=32, batch_size=32, n_epochs=1, seed=0, device="cpu")
+before = [p.detach().clone() for p in model.policy.parameters()]
+model.learn(total_timesteps=64)
+changed = any(not torch.equal(a, b) for a, b in zip(before, model.policy.parameters()))
+print(model.num_timesteps, changed)
+"""
+
+
 def test_ppo_learns_through_the_adapter_for_a_few_steps():
-    import torch
-    from stable_baselines3 import PPO
-
-    from planquad.gym.sb3 import TrackVecEnv
-
-    torch.set_num_threads(1)
-    venv = TrackVecEnv(planquad.gym.TrackVectorEnv(_scenario(SWEEP), num_envs=2, residual=True,
-                                                   sample_plants=True, control_rate=100))
-    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=32, n_epochs=1, seed=0, device="cpu")
-    before = [p.detach().clone() for p in model.policy.parameters()]
-    model.learn(total_timesteps=64)
-    assert model.num_timesteps == 64
-    assert any(not torch.equal(a, b) for a, b in zip(before, model.policy.parameters()))
+    """In a process of its own: torch's sympy imports `colorsys`, which tests/test_trust.py
+    checks no test imports."""
+    code = f"SWEEP = {SWEEP!r}\n" + PPO_FEW_STEPS
+    result = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["64", "True"]          # 64 steps, and the policy's weights moved
 
 
 def test_the_ppo_example_smoke_runs_and_is_repeatable(tmp_path):
