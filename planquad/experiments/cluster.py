@@ -128,6 +128,29 @@ def _check_greeting(address: str) -> None:
                                  f"{prefix!r} are not a Dask frame); expected a Dask scheduler's address")
 
 
+def require_shippable(scenario) -> None:
+    """Refuse, before any work, a scenario whose Python objects (a trajectory or controller
+    given in Python: scenario.objects) cannot travel to the workers: Dask sends them by
+    cloudpickle, and a worker must import their module. One ScenarioError line naming the
+    object and the fix."""
+    from planquad.errors import ScenarioError
+
+    try:
+        import cloudpickle
+    except ImportError:                  # distributed brings it: no cluster without it
+        return
+    for kind, obj in scenario.objects.items():
+        try:
+            cloudpickle.dumps(obj)
+        except Exception as error:         # whatever the object's own __reduce__ raises
+            cls = type(obj)
+            raise ScenarioError(f"sweep on a cluster: the scenario's {kind} ({cls.__module__}:"
+                                f"{cls.__qualname__}, a Python object) cannot be sent to the workers: "
+                                f"pickling it failed ({type(error).__name__}: {str(error)[:160]}); make it "
+                                f"picklable (no locks, generators or open sockets in its attributes), or "
+                                f"sweep without a client") from None
+
+
 def gather_shards(client, function: Callable, jobs: dict[int, tuple], *, retries: int,
                   stop: Callable[[], bool] | None = None) -> Iterator[tuple[int, object]]:
     """(key, function(*args), or the exception that lost it) for each job, as they finish;
