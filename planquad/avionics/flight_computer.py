@@ -82,6 +82,7 @@ class RunningFlightComputer:
         self.divisor, self.delay = design.options.divisor, design.options.delay_steps
         self.S = len(sensors)
         self.signal_names, self.state_names = design.signal_names, design.state_names
+        self.logged_states = getattr(design.inner, "logged_states", ())
         self.nominal = design.inner.nominal
         x0 = np.broadcast_to(np.asarray(x0, dtype=float), (self.S, 6))
         self.sensors = SensorBank(sensors, self.h) if design.sensors is not None else None

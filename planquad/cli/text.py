@@ -149,6 +149,17 @@ def _number(value, spec: str = ".4g") -> str:
     return format(value, spec) if isinstance(value, kinds) and not isinstance(value, bool) else clean(value, 40)
 
 
+def _ended(summary: dict) -> str:
+    """'completed', or 'failed at t = 0.499 s: <reason>' (diverged, interrupted likewise): where
+    the run stopped, from the log's own summary (shown through `clean`)."""
+    outcome, reason = clean(summary.get("outcome")), summary.get("reason")
+    if summary.get("outcome") == "completed":
+        return outcome
+    at = summary.get("simulated_time")
+    when = f" at t = {at:.4g} s" if isinstance(at, (int, float)) and not isinstance(at, bool) else ""
+    return f"{outcome}{when}" + (f": {clean(reason, 400)}" if reason else "")
+
+
 def describe(path: pathlib.Path, log) -> str:
     """What the log holds: steps, time span, the stored summary, attachments, versions. Every
     value from the log is shown through `clean`, whatever its type: a log is untrusted."""
@@ -160,8 +171,7 @@ def describe(path: pathlib.Path, log) -> str:
                      f"recovered {len(steps)} steps")
     else:
         s = log.summary
-        reason = f" ({clean(s['reason'])})" if s.get("reason") else ""
-        lines.append(f"  outcome: {clean(s.get('outcome'))}{reason}, {_number(s.get('steps'), 'd')} steps, "
+        lines.append(f"  outcome: {_ended(s)}, {_number(s.get('steps'), 'd')} steps, "
                      f"law {clean(s.get('law', '?'))}")
         error = s.get("error") if isinstance(s.get("error"), dict) else {}
         for name in ("X", "Z", "theta"):

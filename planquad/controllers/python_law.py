@@ -68,6 +68,7 @@ class PythonLaw:
                                   f"within 64 bits), UTF-8 strings, true/false and lists of them") from None
         self.state_names = _names(controller, "states", self.name)
         self.signal_names = _names(controller, "signals", self.name)
+        self.logged_states = self.state_names     # recorded per step (RunResult, the log's topic)
         self.gains = None
         self.adaptation = None
 

@@ -44,15 +44,25 @@ def first_difference(logged: StepBlock, replayed: StepBlock) -> str | None:
                         f"re-simulated {float(b[row, col])!r}")
     if len(logged) != len(replayed):
         return f"the log holds {len(logged)} steps, the re-simulation {len(replayed)}"
-    if (logged.signals is None) != (replayed.signals is None):
-        return "the log and the re-simulation disagree on whether the controller logs signals"
-    if logged.signals is not None:
-        a, b = logged.signals[:n], replayed.signals[:n]
-        unequal = ~((a == b) | (np.isnan(a) & np.isnan(b))) if a.shape == b.shape else np.ones((1, 1), bool)
-        if unequal.any():
-            row, col = np.argwhere(unequal)[0]
-            return f"step {row}: controller signal {col} differs from the log"
+    for name, what in (("signals", "signal"), ("states", "state")):
+        a, b = getattr(logged, name), getattr(replayed, name)
+        if (a is None) != (b is None):
+            return f"the log and the re-simulation disagree on whether the controller logs {name}"
+        if a is not None:
+            a, b = a[:n], b[:n]
+            unequal = ~((a == b) | (np.isnan(a) & np.isnan(b))) if a.shape == b.shape else np.ones((1, 1), bool)
+            if unequal.any():
+                row, col = np.argwhere(unequal)[0]
+                return f"step {row}: controller {what} {col} differs from the log"
     return None
+
+
+def without_states(steps: StepBlock) -> StepBlock:
+    """The steps as a release before 0.5.0 recorded them: no controller states."""
+    return dataclasses.replace(steps, states=None)
+
+
+BEFORE_STATES = ("0.1.0", "0.2.0", "0.3.0", "0.4.0")     # logs without /planquad/controller_states
 
 
 # Summary fields that depend on the machine, not on the run: never compared.
@@ -127,14 +137,16 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
         max_position_error=scenario.abort_position_error, sink=sink,
         disturbances=scenario.disturbances, native={"native": True, "python": False}.get(summary.get("law")))
     replayed = StepBlock.concat(blocks) if blocks else log.steps.head(0)
-    complete = summary.get("outcome") in ("completed", "diverged")
+    if written_by(log) in BEFORE_STATES:
+        replayed = without_states(replayed)
+    complete = summary.get("outcome") in ("completed", "diverged", "failed")
     if log.summary is not None and not complete and not (
             summary.get("outcome") == "interrupted"
             and re.fullmatch(r"interrupted by SIG[A-Z]{2,8}", str(summary.get("reason")))):
         # A summary cut short is one a signal ended; any other outcome is one planquad never writes.
         raise VerifyFailed(f"{path}: not reproduced: summary.outcome {_printable(repr(summary.get('outcome')))} "
                            f"with reason {_printable(repr(summary.get('reason')))} is not an outcome planquad "
-                           f"writes (completed, diverged, or interrupted by a signal)")
+                           f"writes (completed, diverged, failed, or interrupted by a signal)")
     if not complete:
         # Cut short (interrupted, killed, truncated): check the prefix the log holds.
         replayed = replayed.head(min(len(replayed), len(log.steps)))
@@ -211,7 +223,8 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
     with tempfile.TemporaryDirectory() as folder:
         expected_path = pathlib.Path(folder, "expected.mcap")
         with log_writer(expected_path, scenario, plant, law, text=text, files=files,
-                        environment=environment, exclusive=True) as writer:
+                        environment=environment, exclusive=True,
+                        states=written_by(log) not in BEFORE_STATES) as writer:
             for i in range(0, len(replayed), 16384):
                 writer.write_block(replayed.slice(i, i + 16384))
             if log.summary is not None:

@@ -16,6 +16,7 @@ from planquad import numerics
 from planquad.errors import InfeasibleReference, LogWriteFailed, OutputError, SimulationDiverged
 from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.experiments.pipeline import BackgroundSink
+from planquad.experiments.progress import Meter, Throughput, check_progress
 from planquad.experiments.signals import stop_on_signals
 from planquad.experiments.summary import RunSummary, steps_frame
 from planquad.logs.provenance import vehicle_metadata
@@ -27,7 +28,7 @@ from planquad.scenario.model import Scenario
 from planquad.scenario.overrides import require_described
 from planquad.sim.continuous import Outcome
 from planquad.sim.metrics import TrackingStats
-from planquad.sim.records import StepBlock
+from planquad.sim.records import StepBlock, logged_states
 from planquad.experiments.advice import command_watch, design_warnings, run_warnings
 from planquad.sim.sampled import engine_for
 from planquad.sim.watch import ReversalCounter
@@ -39,7 +40,10 @@ REFERENCE_PATH_POINTS = 2000     # samples of the reference drawn in the log's /
 @dataclasses.dataclass(frozen=True)
 class RunResult:
     """A run: the scenario flown, its log (None if none was written), how it ended, its
-    summary (the log's /planquad/summary), and every step (None unless kept)."""
+    summary (the log's /planquad/summary), and every step (None unless kept): a user's
+    controller's signals in steps.signals (n, k) named by signal_names, its own states in
+    steps.states (n, m) named by state_names. throughput: the simulated steps and the seconds
+    the simulation (with its logging) took."""
 
     scenario: Scenario
     log_path: pathlib.Path | None
@@ -47,16 +51,34 @@ class RunResult:
     summary: RunSummary
     steps: StepBlock | None = None
     signal_names: tuple[str, ...] = ()
+    state_names: tuple[str, ...] = ()
+    throughput: Throughput | None = None
 
     def to_frame(self):
         """Every step as a pandas DataFrame (planquad.experiments.summary.steps_frame)."""
-        if self.steps is None:
-            raise ValueError("this run kept no steps (fly(..., keep_steps=True) keeps them)")
-        return steps_frame(self.steps, self.signal_names)
+        return steps_frame(self._kept(), self.signal_names, self.state_names)
 
     def signal(self, name: str) -> np.ndarray:
         """One of the controller's logged values over the steps. Shape (n,)."""
-        return self.steps.signals[:, self.signal_names.index(name)]
+        from planquad.logs.reader import named_column
+
+        return named_column(self._kept().signals, self.signal_names, name, "signal")
+
+    def state(self, name: str) -> np.ndarray:
+        """One of the controller's own states (its `states`) at each step's start. Shape (n,)."""
+        from planquad.logs.reader import named_column
+
+        return named_column(self._kept().states, self.state_names, name, "state")
+
+    @property
+    def steps_per_second(self) -> float | None:
+        """Simulated physics steps per second of wall time (None if none were timed)."""
+        return None if self.throughput is None else self.throughput.steps_per_second
+
+    def _kept(self) -> StepBlock:
+        if self.steps is None:
+            raise ValueError("this run kept no steps (fly(..., keep_steps=True) keeps them)")
+        return self.steps
 
     def raise_for_outcome(self) -> None:
         """Raise SimulationDiverged (or KeyboardInterrupt's code) unless the run completed."""
@@ -165,25 +187,30 @@ def check(scenario: Scenario) -> feasibility.Report:
 
 
 def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None = None,
-                 overwrite: bool = False, fly_unflyable: bool = False, trust: Trust = NO_TRUST) -> RunResult:
+                 overwrite: bool = False, fly_unflyable: bool = False, trust: Trust = NO_TRUST,
+                 overrides: dict | None = None, progress=None) -> RunResult:
     """Simulate the scenario file and write its log; raise PlanquadError before any work if it can't.
 
     SIGINT/SIGTERM end the run between blocks with outcome "interrupted" and a
     finished log. `fly_unflyable` skips the pre-flight refusal (the run then stops
     where the reference becomes singular). trust: the modules the file may name
-    (planquad.factories; none by default).
+    (planquad.factories; none by default). overrides: {field path: value} set on the file's
+    scenario before anything else (`--set`); progress: as fly's.
     """
     started = time.perf_counter()
-    return run_loaded(load_resolved(scenario_path, trust=trust), log_path=log_path, overwrite=overwrite,
-                      fly_unflyable=fly_unflyable, started=started)
+    scenario = load_resolved(scenario_path, trust=trust)
+    if overrides:
+        scenario = scenario.with_overrides(overrides)
+    return run_loaded(scenario, log_path=log_path, overwrite=overwrite, fly_unflyable=fly_unflyable,
+                      started=started, progress=progress)
 
 
 def run_loaded(scenario: Scenario, *, log_path: pathlib.Path | None = None, overwrite: bool = False,
-               fly_unflyable: bool = False, started: float | None = None) -> RunResult:
+               fly_unflyable: bool = False, started: float | None = None, progress=None) -> RunResult:
     """run_scenario for a scenario already loaded (and perhaps varied, as `compare` does): the
     log at log_path (default: the scenario's `log`), no steps kept in memory."""
     return fly(scenario, log=pathlib.Path(log_path or scenario.log), overwrite=overwrite,
-               fly_unflyable=fly_unflyable, started=started, keep_steps=False)
+               fly_unflyable=fly_unflyable, started=started, keep_steps=False, progress=progress)
 
 
 def with_controller(scenario: Scenario, controller) -> Scenario:
@@ -200,15 +227,20 @@ def with_controller(scenario: Scenario, controller) -> Scenario:
 
 
 def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None, overwrite: bool = False,
-        fly_unflyable: bool = False, keep_steps: bool = True, started: float | None = None) -> RunResult:
+        fly_unflyable: bool = False, keep_steps: bool = True, started: float | None = None,
+        progress=None) -> RunResult:
     """Simulate the scenario (with a user's `controller` object instead of its own, if given);
     write its log when `log` names a file; keep every step in RunResult.steps (keep_steps).
 
     Raises PlanquadError before any work if it can't (an unflyable reference unless
     fly_unflyable, an existing log unless overwrite). SIGINT/SIGTERM end the run between
-    blocks with outcome "interrupted" and a finished log.
+    blocks with outcome "interrupted" and a finished log; a controller that raises or returns
+    a non-finite command ends it as "failed" (the reason names the time and step), the log
+    finished with its summary. progress: planquad.experiments.progress (None: a bar on a
+    terminal; a callable gets (steps done, steps in all) after each block).
     """
     started = time.perf_counter() if started is None else started
+    check_progress(progress)
     require_described(scenario)
     if controller is not None:
         scenario = with_controller(scenario, controller)
@@ -226,6 +258,7 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
     plant = plant_for(scenario, law)
     x0 = initial_state(scenario)
     stats, kept, watch = TrackingStats(), [], command_watch(scenario)
+    meter = Meter(progress, scenario.n_steps, desc=scenario.name)
     if log_path is not None:
         _claim(log_path, overwrite)
     try:
@@ -236,14 +269,18 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
                     log_file.write_block(block)
                 stats.update(block)
                 watch.update(block.thrust_cmd)
+                meter.to(meter.done + len(block))
                 if keep_steps:
                     kept.append(block)
 
-            with stop_on_signals() as stop:
+            with stop_on_signals() as stop, meter:
+                flying = time.perf_counter()
                 outcome = simulate_with(plant, law, sink, sampling=scenario.controller.sampling,
                                         n_steps=scenario.n_steps, x0=x0,
                                         max_position_error=scenario.abort_position_error, stop=stop,
                                         disturbances=scenario.disturbances)
+                throughput = Throughput(outcome.steps, time.perf_counter() - flying)
+                meter.close(finished=outcome.status == "completed")
                 if outcome.status == "interrupted":
                     outcome = dataclasses.replace(outcome, reason=f"interrupted by {stop.name}",
                                                   exit_code=stop.exit_code)
@@ -258,7 +295,8 @@ def fly(scenario: Scenario, controller=None, *, log: pathlib.Path | None = None,
             raise
         raise LogWriteFailed(_give_up_on_log(log_path, error, stats.steps)) from None
     steps = StepBlock.concat(kept) if kept else None
-    return RunResult(scenario, log_path, outcome, RunSummary.from_dict(summary), steps, law.signal_names)
+    return RunResult(scenario, log_path, outcome, RunSummary.from_dict(summary), steps, law.signal_names,
+                     logged_states(law), throughput)
 
 
 def _log_writer(path: pathlib.Path, scenario: Scenario, plant, law) -> RunLogWriter:
@@ -268,10 +306,11 @@ def _log_writer(path: pathlib.Path, scenario: Scenario, plant, law) -> RunLogWri
 
 
 def log_writer(path: pathlib.Path, scenario: Scenario, plant, law, *, text: str, files: dict[str, bytes],
-               environment: dict[str, str], exclusive: bool) -> RunLogWriter:
+               environment: dict[str, str], exclusive: bool, states: bool = True) -> RunLogWriter:
     """The writer of the log of `scenario` flown on `plant` by `law`: `text` and `files` the
     scenario as attached, `environment` what its bits depend on (planquad.numerics.environment)
-    (replay's verify writes the log a run would have written, to compare it with the one given)."""
+    (replay's verify writes the log a run would have written, to compare it with the one given;
+    states=False: without the controller's states, as releases before 0.5.0 wrote it)."""
     t_path = np.linspace(0.0, scenario.duration, REFERENCE_PATH_POINTS)
     with np.errstate(all="ignore"):
         path_xz = np.nan_to_num(scenario.trajectory.flat(t_path, 0)[..., 0])
@@ -281,7 +320,7 @@ def log_writer(path: pathlib.Path, scenario: Scenario, plant, law, *, text: str,
     return RunLogWriter(path, exclusive=exclusive, scenario_name=scenario.name, scenario_text=text,
                         model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
                         arm=scenario.plant.arm, metadata=metadata, attachments=files,
-                        signal_names=law.signal_names)
+                        signal_names=law.signal_names, state_names=logged_states(law) if states else ())
 
 
 def simulate_with(plant, law, sink, *, sampling: str = "continuous", **options) -> Outcome:

@@ -95,11 +95,12 @@ class RunSummary:
         return self.raw.get(key, default)
 
 
-def steps_frame(steps, signal_names: tuple[str, ...] = ()):
+def steps_frame(steps, signal_names: tuple[str, ...] = (), state_names: tuple[str, ...] = ()):
     """Every logged field of every step as a pandas DataFrame, one column per number:
     t, X, Xdot, ..., X_ref, ..., flat_X0..4, flat_Z0..4, u_ff_Fz, u_ff_My, u_Fz, u_My,
-    thrust_cmd1, thrust_cmd2, thrust1, thrust2, saturated1, saturated2, kappa_plus, and the
-    controller's signals by name. Needs pandas (pip install 'planquad[pandas]')."""
+    thrust_cmd1, thrust_cmd2, thrust1, thrust2, saturated1, saturated2, kappa_plus, the
+    controller's signals by name, and its own states as state_<name>. Needs pandas (pip
+    install 'planquad[pandas]')."""
     try:
         import pandas
     except ImportError:
@@ -117,4 +118,6 @@ def steps_frame(steps, signal_names: tuple[str, ...] = ()):
     columns["kappa_plus"] = steps.kappa_plus
     if steps.signals is not None:
         columns.update({name: steps.signals[:, i] for i, name in enumerate(signal_names)})
+    if getattr(steps, "states", None) is not None:
+        columns.update({f"state_{name}": steps.states[:, i] for i, name in enumerate(state_names)})
     return pandas.DataFrame({k: np.asarray(v) for k, v in columns.items()})

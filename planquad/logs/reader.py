@@ -16,7 +16,7 @@ import orjson
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 
 from planquad.errors import LogError
-from planquad.logs.format import METADATA_NAME, SIGNALS_TOPIC, STEP_TOPIC, SUMMARY_TOPIC
+from planquad.logs.format import METADATA_NAME, SIGNALS_TOPIC, STATES_TOPIC, STEP_TOPIC, SUMMARY_TOPIC
 from planquad.logs.layout import finished, walk
 from planquad.sim.records import STEP_FIELDS, StepBlock
 
@@ -25,17 +25,31 @@ from planquad.sim.records import STEP_FIELDS, StepBlock
 class RunLog:
     """A log read back: all steps, the summary (None if the run never wrote one),
     attachments by name, and metadata records by name. A user's controller's logged
-    values are `steps.signals` (n, k), named by `signal_names`."""
+    values are `steps.signals` (n, k), named by `signal_names`; its own states `steps.states`
+    (n, m), named by `state_names` (logs of 0.5.0 on)."""
 
     steps: StepBlock
     summary: dict | None
     attachments: dict[str, bytes]
     metadata: dict[str, dict[str, str]]
     signal_names: tuple[str, ...] = ()
+    state_names: tuple[str, ...] = ()
 
     def signal(self, name: str) -> np.ndarray:
         """One of the controller's logged values over the steps. Shape (n,)."""
-        return self.steps.signals[:, self.signal_names.index(name)]
+        return named_column(self.steps.signals, self.signal_names, name, "signal")
+
+    def state(self, name: str) -> np.ndarray:
+        """One of the controller's own states over the steps (at each step's start). Shape (n,)."""
+        return named_column(self.steps.states, self.state_names, name, "state")
+
+
+def named_column(values: np.ndarray | None, names: tuple[str, ...], name: str, what: str) -> np.ndarray:
+    """The column `name` of a controller's (n, k) signals or states; KeyError naming those there are."""
+    if values is None or name not in names:
+        raise KeyError(f"no controller {what} {name!r}; the controller's {what}s are "
+                       f"{', '.join(names) or 'none'}")
+    return values[:, names.index(name)]
 
 
 # Caps on what a log may make planquad do (a log is untrusted input). A log planquad writes is
@@ -85,7 +99,7 @@ def read_log(path) -> RunLog:
         channels: dict[int, str] = {}
         rows = _Rows(_ROW)
         summary, attachments, metadata = None, {}, {}
-        signal_names, signal_rows = None, None
+        named = {SIGNALS_TOPIC: [None, None], STATES_TOPIC: [None, None]}    # topic: [names, rows]
         for record in walk(f, max_record=MAX_RECORD_BYTES, max_chunk=MAX_CHUNK_BYTES):
             if isinstance(record, Channel):
                 channels[record.id] = record.topic
@@ -102,27 +116,33 @@ def read_log(path) -> RunLog:
                     summary = orjson.loads(record.data)
                     if not isinstance(summary, dict):
                         raise ValueError("its summary is not a JSON object")
-                elif topic == SIGNALS_TOPIC:
+                elif topic in named:
                     values = orjson.loads(record.data)
-                    if signal_names is None:
-                        signal_names = tuple(str(k) for k in values if k != "t")[:64]
-                        signal_rows = _Rows(len(signal_names))
-                    if len(signal_rows) < MAX_LOG_STEPS:
-                        signal_rows.add([values.get(k) for k in signal_names])
+                    if not isinstance(values, dict):
+                        raise ValueError(f"a {topic} message that is not a JSON object")
+                    entry = named[topic]
+                    if entry[0] is None:
+                        entry[0] = tuple(str(k) for k in values if k != "t")[:64]
+                        entry[1] = _Rows(len(entry[0]))
+                    if len(entry[1]) < MAX_LOG_STEPS:
+                        entry[1].add([values.get(k) for k in entry[0]])
             elif isinstance(record, Attachment):
                 attachments[record.name] = record.data
             elif isinstance(record, Metadata):
                 metadata[record.name] = dict(record.metadata)
     n = len(rows)
-    if signal_names is not None:   # a cut file may end between a step and its signals
-        n = min(n, len(signal_rows))
+    for names, kept in named.values():    # a cut file may end between a step and its signals
+        if names is not None:
+            n = min(n, len(kept))
     flat, columns, at = rows.array(n), {}, 0
     for name, (shape, _) in STEP_FIELDS.items():
         columns[name] = flat[:, at:at + _WIDTH[name]].reshape(n, *shape)
         at += _WIDTH[name]
-    steps = StepBlock(**columns, signals=None if signal_names is None else signal_rows.array(n))
+    (signal_names, signal_rows), (state_names, state_rows) = named[SIGNALS_TOPIC], named[STATES_TOPIC]
+    steps = StepBlock(**columns, signals=None if signal_names is None else signal_rows.array(n),
+                      states=None if state_names is None else state_rows.array(n))
     return RunLog(steps=steps, summary=summary, attachments=attachments, metadata=metadata,
-                  signal_names=signal_names or ())
+                  signal_names=signal_names or (), state_names=state_names or ())
 
 
 class _Digest:

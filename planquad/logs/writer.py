@@ -14,8 +14,8 @@ import numpy as np
 import orjson
 
 from planquad.logs import foxglove
-from planquad.logs.format import (CHUNK_SIZE, METADATA_NAME, SCENE_TOPIC, SIGNALS_TOPIC, STEP_TOPIC,
-                                  SUMMARY_TOPIC, TF_PERIOD, TF_TOPIC)
+from planquad.logs.format import (CHUNK_SIZE, METADATA_NAME, SCENE_TOPIC, SIGNALS_TOPIC, STATES_TOPIC,
+                                  STEP_TOPIC, SUMMARY_TOPIC, TF_PERIOD, TF_TOPIC)
 from planquad.logs.mcap_bulk import BulkWriter
 from planquad.sim.records import STEP_FIELDS, StepBlock
 from planquad.version import __version__
@@ -63,10 +63,21 @@ def _step_messages(block: StepBlock) -> list[bytes]:
             for row in zip(*(_json_rows(np.ascontiguousarray(c)) for c in columns))]
 
 
-def _signals_json_schema(names: tuple[str, ...]) -> bytes:
+# A user's controller's own columns (StepBlock field: topic, schema title, description), each
+# one JSON message per step {"t": ..., <name>: ...} named as the controller names them.
+NAMED_TOPICS = {
+    "signals": (SIGNALS_TOPIC, "planquad.ControllerSignals",
+                "The values a user's controller logs at each physics step (its `signals`)."),
+    "states": (STATES_TOPIC, "planquad.ControllerStates",
+               "A user's controller's own states (its `states`, integrated by MuJoCo) at each physics "
+               "step's start."),
+}
+
+
+def _named_json_schema(names: tuple[str, ...], title: str, description: str) -> bytes:
     return orjson.dumps({
-        "$schema": "https://json-schema.org/draft/2020-12/schema", "title": "planquad.ControllerSignals",
-        "description": "The values a user's controller logs at each physics step (its `signals`).",
+        "$schema": "https://json-schema.org/draft/2020-12/schema", "title": title,
+        "description": description,
         "type": "object",
         "properties": {"t": {"type": "number", "description": "time at the step's start, s"},
                        **{name: {"type": ["number", "null"]} for name in names}},
@@ -100,6 +111,8 @@ class RunLogWriter:
     leaves a file `read_log` still reads up to the last finished chunk.
 
     `reference_path` has shape (k, 2): X, Z points drawn as the reference line.
+    signal_names, state_names: a user's controller's signals and states, each written to its
+    topic (NAMED_TOPICS) when it names any.
     exclusive: create the file with O_EXCL (FileExistsError if the name is taken, by a file or
     a link), as `planquad run` does.
     """
@@ -108,14 +121,15 @@ class RunLogWriter:
                  model_mjb: bytes, reference_path: np.ndarray, arm: float,
                  metadata: dict[str, str], chunk_size: int = CHUNK_SIZE,
                  tf_period: float = TF_PERIOD, attachments: dict[str, bytes] | None = None,
-                 signal_names: tuple[str, ...] = (), exclusive: bool = False):
+                 signal_names: tuple[str, ...] = (), state_names: tuple[str, ...] = (),
+                 exclusive: bool = False):
         reference_path = np.asarray(reference_path, dtype=np.float64)
         if reference_path.ndim != 2 or reference_path.shape[1] != 2:
             raise ValueError(f"reference_path: expected shape (k, 2), got {reference_path.shape}")
         bad = {k: type(v).__name__ for k, v in metadata.items() if not isinstance(v, str)}
         if bad:
             raise TypeError(f"metadata: values must be str, got {bad}; convert them with str()")
-        self._signal_names = tuple(signal_names)
+        self._names = {"signals": tuple(signal_names), "states": tuple(state_names)}
         self._tf_period_ns = max(1, round(tf_period * 1e9))
         self._last_tf_slot = -1
         if exclusive:   # a new file or nothing: never an existing one, never through a link
@@ -151,12 +165,14 @@ class RunLogWriter:
                                  foxglove.schema(foxglove.SCENE_UPDATE), "protobuf")
         self._summary_id = self._channel(SUMMARY_TOPIC, "planquad.Summary", "jsonschema",
                                          b'{"type":"object"}', "json")
-        self._signals_id = None
-        if self._signal_names:   # a user's controller's own values: one message per step
-            self._signals_id = self._channel(SIGNALS_TOPIC, "planquad.ControllerSignals", "jsonschema",
-                                             _signals_json_schema(self._signal_names), "json")
-            self._signals_template = (b'{"t":%s' + b"".join(b',"%s":%%s' % n.encode()
-                                                            for n in self._signal_names) + b"}")
+        self._named = {}         # field: (channel id, message template)
+        for field, names in self._names.items():     # a user's controller's own: one message per step
+            if names:
+                topic, title, description = NAMED_TOPICS[field]
+                channel = self._channel(topic, title, "jsonschema", _named_json_schema(names, title, description),
+                                        "json")
+                self._named[field] = (channel, b'{"t":%s' + b"".join(b',"%s":%%s' % n.encode()
+                                                                     for n in names) + b"}")
         self._mcap.add_message(scene_id, 0, foxglove.scene_update(reference_path, arm), 0)
         self._last_ns = 0
         self._file.flush()
@@ -176,13 +192,13 @@ class RunLogWriter:
             return
         ns = np.rint(block.t * 1e9).astype(np.int64)
         self._mcap.add_messages(self._step_id, ns.tolist(), _step_messages(block))
-        if self._signals_id is not None:
-            if block.signals is None or block.signals.shape[1] != len(self._signal_names):
-                raise ValueError(f"StepBlock.signals: expected shape (n, {len(self._signal_names)}) for "
-                                 f"{self._signal_names}, got {None if block.signals is None else block.signals.shape}")
-            columns = [block.t, *block.signals.T]
-            rows = zip(*(_json_rows(np.ascontiguousarray(c)) for c in columns))
-            self._mcap.add_messages(self._signals_id, ns.tolist(), [self._signals_template % r for r in rows])
+        for field, (channel, template) in self._named.items():
+            values, names = getattr(block, field), self._names[field]
+            if values is None or values.shape[1] != len(names):
+                raise ValueError(f"StepBlock.{field}: expected shape (n, {len(names)}) for {names}, got "
+                                 f"{None if values is None else values.shape}")
+            rows = zip(*(_json_rows(np.ascontiguousarray(c)) for c in [block.t, *values.T]))
+            self._mcap.add_messages(channel, ns.tolist(), [template % r for r in rows])
         self._write_tf(block, ns)
         self._last_ns = max(self._last_ns, int(ns[-1]))
         self._file.flush()

@@ -18,11 +18,11 @@ import mujoco
 import numpy as np
 
 from planquad.controllers.tracking import LawTable
-from planquad.errors import NativeUnavailable
+from planquad.errors import ControllerError, NativeUnavailable
 from planquad.sim.disturbances import Disturbances
 from planquad.sim.hooks import captured_warnings, control_callback
 from planquad.sim.plant import Plant
-from planquad.sim.records import StepBlock
+from planquad.sim.records import StepBlock, logged_states
 from planquad.sim.verdict import first_bad, format_state, reason, singular_point
 
 
@@ -50,6 +50,7 @@ class StageCallback:
         self.cmd = np.zeros((capacity, 2))
         self.act = np.zeros((capacity, 2))
         self.signals = np.zeros((capacity, len(law.signal_names)))
+        self.states = np.zeros((capacity, len(logged_states(law))))
         self.out_of_range = 0
         self.function = self
         self.state_act, self.state_actuators = plant.controller_act_index(), plant.index.controller
@@ -83,6 +84,8 @@ class StageCallback:
         if not j & 1 and row < self.capacity:
             self.x[row], self.u[row], self.cmd[row] = x[:, 0], u[:, 0], cmd[:, 0]
             self.signals[row] = signals[:, 0]
+            if self.states.shape[1]:
+                self.states[row] = data.act[self.state_act]
             if self.act_index is not None:
                 self.act[row] = data.act[self.act_index]
 
@@ -104,7 +107,9 @@ def make_callback(plant: Plant, law, capacity: int, *, native: bool | None = Non
 
 @dataclasses.dataclass(frozen=True)
 class Outcome:
-    """How a run ended: "completed" or "diverged" (with the reason), and the steps simulated."""
+    """How a run ended: "completed", "diverged" (the state left the bounds), "failed" (the
+    controller raised or returned a non-finite command) or "interrupted", with the reason, and
+    the steps simulated."""
 
     status: str
     steps: int
@@ -123,7 +128,8 @@ def _block(plant: Plant, table: LawTable, callback, n: int) -> StepBlock:
         thrust_cmd=callback.cmd[:n].copy(),
         thrust=plant.applied_thrust(callback.cmd[:n], callback.act[:n]),
         saturated=plant.saturated(callback.cmd[:n]), kappa_plus=table.kappa[even],
-        signals=callback.signals[:n].copy() if callback.signals.shape[1] else None)
+        signals=callback.signals[:n].copy() if callback.signals.shape[1] else None,
+        states=callback.states[:n].copy() if getattr(callback, "states", np.zeros((0, 0))).shape[1] else None)
 
 
 def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, str] | None:
@@ -192,7 +198,9 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
 
     A run stops at the first non-finite state, MuJoCo warning or error beyond
     `max_position_error` (m): the steps before it still reach the sink. On an
-    exception (including KeyboardInterrupt) the completed steps reach the sink first.
+    exception (including KeyboardInterrupt) the completed steps reach the sink first; a
+    ControllerError (a user's controller raised, or returned a non-finite command) ends the
+    run as "failed" with its message as the reason.
     `native` picks the callback (see make_callback); Outcome.law says which ran.
     `stop` is polled before every block: when it returns True the run ends as
     "interrupted" with every step simulated so far already in the sink.
@@ -204,7 +212,10 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
     model = plant.model
     h = model.opt.timestep
     data = mujoco.MjData(model)
-    plant.set_state(data, x0, law.initial_command(x0), law.initial_states(x0))
+    try:
+        plant.set_state(data, x0, law.initial_command(x0), law.initial_states(x0))
+    except ControllerError as error:      # before the first step: a failed run of no steps
+        return Outcome("failed", 0, str(error), "python")
     # One spare row: the last stage of a block's last step lands on row n.
     callback = make_callback(plant, law, block_steps + 1, native=native)
     kind = callback.kind
@@ -248,9 +259,12 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
             mujoco.mj_getState(model, data, saved, _STATE)
             try:
                 mujoco.mj_step(model, data, nstep=n)
-            except BaseException:
+            except BaseException as error:
                 # MjData is left mid-step (docs/architecture.md): keep the steps that certainly completed.
-                sink(_block(plant, table, callback, _completed_steps(data.time - start * h, h)))
+                done = _completed_steps(data.time - start * h, h)
+                sink(_block(plant, table, callback, done))
+                if isinstance(error, ControllerError):     # the controller's failure ends the run, logged
+                    return Outcome("failed", start + done, str(error), kind)
                 raise
             if callback.out_of_range:
                 raise RuntimeError(f"{callback.out_of_range} integrator stages fell outside the "

@@ -28,6 +28,16 @@ STEP_FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
                        "(null for other controllers)"),
 }
 
+# A user's controller's own columns, named by the controller (its `signals`, its `states`):
+# (n, k) arrays or None, each on a topic of its own in the log.
+EXTRA_FIELDS = ("signals", "states")
+
+
+def logged_states(law) -> tuple[str, ...]:
+    """The names of the states a law's runs record per step: a user's controller's own
+    (PythonLaw.logged_states); () for the built-in law, whose states its native twin keeps."""
+    return tuple(getattr(law, "logged_states", ()))
+
 
 @dataclasses.dataclass(frozen=True)
 class StepBlock:
@@ -36,6 +46,8 @@ class StepBlock:
     Shapes: t (n,); x, x_ref (n, 6); flat_X, flat_Z (n, 5); u_ff, u, thrust_cmd,
     thrust (n, 2). Fields are converted to float64 arrays (no copy if already).
     signals (n, k): a user's controller's own logged values (its `signals`), or None.
+    states (n, m): a user's controller's own states (its `states`, integrated by MuJoCo) at
+    each step's start, or None.
     """
 
     t: np.ndarray
@@ -50,6 +62,7 @@ class StepBlock:
     saturated: np.ndarray
     kappa_plus: np.ndarray
     signals: np.ndarray | None = None
+    states: np.ndarray | None = None
 
     def __post_init__(self):
         n = len(self.t) if np.ndim(self.t) == 1 else "n"
@@ -61,12 +74,15 @@ class StepBlock:
                     f"got {value.shape}"
                 )
             object.__setattr__(self, name, value)
-        if self.signals is not None:
-            signals = np.asarray(self.signals, dtype=np.float64)
-            if signals.ndim != 2 or len(signals) != len(self.t):
-                raise ValueError(f"StepBlock.signals: expected shape (n, k) with n = {len(self.t)}, "
-                                 f"got {signals.shape}")
-            object.__setattr__(self, "signals", signals)
+        for name in EXTRA_FIELDS:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            value = np.asarray(value, dtype=np.float64)
+            if value.ndim != 2 or len(value) != len(self.t):
+                raise ValueError(f"StepBlock.{name}: expected shape (n, k) with n = {len(self.t)}, "
+                                 f"got {value.shape}")
+            object.__setattr__(self, name, value)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -76,10 +92,9 @@ class StepBlock:
         """The blocks' steps one after the other; at least one block."""
         if not blocks:
             raise ValueError("StepBlock.concat: expected at least one block, got none")
-        signals = (None if any(b.signals is None for b in blocks)
-                   else np.concatenate([b.signals for b in blocks]))
-        return cls(**{f: np.concatenate([getattr(b, f) for b in blocks]) for f in STEP_FIELDS},
-                   signals=signals)
+        extra = {name: None if any(getattr(b, name) is None for b in blocks)
+                 else np.concatenate([getattr(b, name) for b in blocks]) for name in EXTRA_FIELDS}
+        return cls(**{f: np.concatenate([getattr(b, f) for b in blocks]) for f in STEP_FIELDS}, **extra)
 
     def head(self, k: int) -> StepBlock:
         """The first k steps (views, not copies)."""
@@ -88,4 +103,5 @@ class StepBlock:
     def slice(self, start: int, stop: int) -> StepBlock:
         """Steps start..stop-1 (views, not copies)."""
         return StepBlock(**{f: getattr(self, f)[start:stop] for f in STEP_FIELDS},
-                         signals=None if self.signals is None else self.signals[start:stop])
+                         **{name: None if getattr(self, name) is None else getattr(self, name)[start:stop]
+                            for name in EXTRA_FIELDS})

@@ -24,13 +24,13 @@ import mujoco
 import numpy as np
 
 from planquad.controllers.tracking import LawTable
-from planquad.errors import NativeUnavailable, PlanquadError
+from planquad.errors import ControllerError, NativeUnavailable, PlanquadError
 from planquad.sim.continuous import Outcome, simulate
 from planquad.sim.disturbances import Disturbances
 from planquad.sim.hooks import captured_warnings
 from planquad.sim.metrics import TrackingStats
 from planquad.sim.plant import Plant
-from planquad.sim.records import StepBlock
+from planquad.sim.records import StepBlock, logged_states
 from planquad.sim.verdict import first_bad, reason, singular_point
 
 WARNINGS = [name for name in mujoco.mjtWarning.__members__ if name != "mjNWARNING"]
@@ -53,6 +53,7 @@ class SampledBlock:
     saturated: np.ndarray    # (n, S, 2) bool: command outside its ctrlrange
     alive: np.ndarray        # (n, S) bool: the step counts (the sample had not diverged)
     signals: np.ndarray | None = None   # (n, S, k) a user's controller's logged values, or None
+    states: np.ndarray | None = None    # (n, S, m) a user's controller's own states, or None
 
 
 class SampledLoop:
@@ -215,21 +216,21 @@ class SampledLoop:
         if self.native is not None and not self.record:
             self._native_steps(start, n, table, x_seen_ref, forces, adaptive, None)
             return SampledBlock(start, table, None, None, None, None, None, self._explain(start, n, table))
-        X, U, CMD, ACT, warned, SIG = (buffer[:n] for buffer in self._buffers(n))
+        X, U, CMD, ACT, warned, SIG, Z = (buffer[:n] for buffer in self._buffers(n))
         if self.native is not None:
             self._native_steps(start, n, table, x_seen_ref, forces, adaptive, ((X, U, CMD, ACT), warned))
         else:
             try:
-                self._python_steps(start, n, table, noise, forces, (X, U, CMD, ACT, SIG), warned)
+                self._python_steps(start, n, table, noise, forces, (X, U, CMD, ACT, SIG, Z), warned)
             except PlanquadError:
                 if self.done:    # hand on the steps before the failing one, judged as usual
                     self.partial = self._finish(start, self.done, dataclasses.replace(
                         table, t=table.t[:self.done]), X[:self.done], U[:self.done], CMD[:self.done],
-                        ACT[:self.done], warned[:self.done], SIG[:self.done])
+                        ACT[:self.done], warned[:self.done], SIG[:self.done], Z[:self.done])
                 raise
-        return self._finish(start, n, table, X, U, CMD, ACT, warned, SIG)
+        return self._finish(start, n, table, X, U, CMD, ACT, warned, SIG, Z)
 
-    def _finish(self, start, n, table, X, U, CMD, ACT, warned, SIG) -> SampledBlock:
+    def _finish(self, start, n, table, X, U, CMD, ACT, warned, SIG, Z) -> SampledBlock:
         """The block's thrusts, saturation, verdicts and metrics from its records."""
         applied = ACT if self.lagged else np.clip(CMD, self.low.T, self.high.T)
         thrust, saturated = self.gains[None] * applied, (CMD < self.low.T) | (CMD > self.high.T)
@@ -239,7 +240,7 @@ class SampledLoop:
             alive = self._judge(start, table, X, warned)
             self.stats.update_arrays(X, table.x_ref[:n], saturated, thrust, alive)
         return SampledBlock(start, table, X, U, CMD, thrust, saturated, alive,
-                            SIG if SIG.shape[2] else None)
+                            SIG if SIG.shape[2] else None, Z if Z.shape[2] else None)
 
     def _native_steps(self, start: int, n: int, table: LawTable, x_ref: np.ndarray,
                       forces: np.ndarray | None, adaptive: tuple | None, records: tuple | None) -> None:
@@ -257,20 +258,21 @@ class SampledLoop:
             self.batch.step()
 
     def _buffers(self, n: int) -> tuple[np.ndarray, ...]:
-        """The block's records x, u, cmd, act, warned, signals, reused from block to block (each
+        """The block's records x, u, cmd, act, warned, signals, states, reused from block to block (each
         block is handed on, and consumed or copied, before the next one is stepped)."""
         if getattr(self, "_records", None) is None or len(self._records[0]) < n:
             S = self.S
             self._records = (np.empty((n, S, 6)), np.empty((n, S, 2)), np.empty((n, S, 2)),
                              np.empty((n, S, 2)), np.empty((n, S), dtype=bool),
-                             np.empty((n, S, len(self.law.signal_names))))
+                             np.empty((n, S, len(self.law.signal_names))),
+                             np.empty((n, S, len(logged_states(self.law)))))
         return self._records
 
     def _python_steps(self, start: int, n: int, table: LawTable, noise: np.ndarray | None,
                       forces: np.ndarray | None, records: tuple, warned: np.ndarray) -> None:
         """n steps of the law in Python, `law.step` over the S samples (for the TrackingLaw, the
         reference its native step is held to, bit for bit). `self.done` counts the steps done."""
-        X, U, CMD, ACT, SIG = records
+        X, U, CMD, ACT, SIG, Z = records
         index, law = self.index, self.law
         rotor_act = self.plants[0].rotor_act_index() if self.lagged else None
         state_act = self.plants[0].controller_act_index()
@@ -285,6 +287,8 @@ class SampledLoop:
             if forces is not None:
                 self.xfrc[:, self.body, 0], self.xfrc[:, self.body, 2] = forces[k]
             X[k], U[k], CMD[k], SIG[k] = x.T, u.T, cmd.T, signals.T
+            if Z.shape[2]:
+                Z[k] = self.act[:, state_act]
             ACT[k] = self.act[:, rotor_act] if self.lagged else 0.0
             # Raised by a step before k; the whole array first, as it is almost always clean.
             warnings = self.batch.warning
@@ -330,8 +334,11 @@ def simulate_sampled(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
                      block_steps: int = 2000, stop: Callable[[], bool] | None = None,
                      disturbances: Disturbances = Disturbances(), native=None, sensors=None) -> Outcome:
     """sim.simulate's contract with the law sampled at each step's start (a SampledLoop of one)."""
-    loop = SampledLoop([plant], law, x0, max_position_error=max_position_error,
-                       disturbances=[disturbances], native=native, sensors=None if sensors is None else [sensors])
+    try:
+        loop = SampledLoop([plant], law, x0, max_position_error=max_position_error, disturbances=[disturbances],
+                           native=native, sensors=None if sensors is None else [sensors])
+    except ControllerError as error:      # its initial command or states: a failed run of no steps
+        return Outcome("failed", 0, str(error), "python")
     kind = "python" if loop.native is None else "native"
     done = 0
 
@@ -342,7 +349,12 @@ def simulate_sampled(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
         if k:
             sink(step_block(block, 0, k))
 
-    status = loop.run(n_steps, hand_on, block_steps=block_steps, stop=stop)
+    try:
+        status = loop.run(n_steps, hand_on, block_steps=block_steps, stop=stop)
+    except ControllerError as error:      # the controller's failure ends the run, logged
+        if loop.diverged_step[0] >= 0:    # diverged before it failed: that ended the run
+            return Outcome("diverged", int(loop.diverged_step[0]), loop.reasons[0], kind)
+        return Outcome("failed", done, str(error), kind)
     if loop.diverged_step[0] >= 0:
         return Outcome("diverged", int(loop.diverged_step[0]), loop.reasons[0], kind)
     if status == "interrupted":
@@ -364,4 +376,5 @@ def step_block(block: SampledBlock, sample: int, k: int) -> StepBlock:
                      u=block.u[:k, sample].copy(), thrust_cmd=block.cmd[:k, sample].copy(),
                      thrust=block.thrust[:k, sample],
                      saturated=block.saturated[:k, sample].astype(float), kappa_plus=table.kappa[:k],
-                     signals=None if block.signals is None else block.signals[:k, sample].copy())
+                     signals=None if block.signals is None else block.signals[:k, sample].copy(),
+                     states=None if block.states is None else block.states[:k, sample].copy())
