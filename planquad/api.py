@@ -77,18 +77,20 @@ def check(scenario, *, trust_code: bool = False, trust: Trusted = ()) -> "Flight
 
 
 def fly(scenario, controller=None, *, log: str | os.PathLike | None = None, force: bool = False,
-        fly_unflyable: bool = False, keep_steps: bool = True, trust_code: bool = False,
+        fly_unflyable: bool = False, keep_steps: bool = True, progress=None, trust_code: bool = False,
         trust: Trusted = ()) -> "RunResult":
     """Simulate a scenario (a Scenario or a path), with its own controller or `controller` (an
     object of the Controller protocol). Returns a RunResult: .steps (every logged field as
-    arrays), .summary (a RunSummary), .outcome, .to_frame(). `log`: an MCAP file to write
+    arrays; a controller's own .signals and .states), .summary (a RunSummary), .outcome,
+    .steps_per_second, .to_frame(), .signal(name), .state(name). `log`: an MCAP file to write
     (None: none); force: overwrite it. An unflyable reference is refused unless fly_unflyable.
-    trust_code, trust: for a path, as load_scenario's."""
+    progress: None (a bar on stderr when it is a terminal), True, False, or a callable
+    progress(done, total) in steps. trust_code, trust: for a path, as load_scenario's."""
     from planquad.experiments.run import fly as fly_scenario
 
     return fly_scenario(_scenario(scenario, trust_code, trust), controller,
                         log=None if log is None else pathlib.Path(log),
-                        overwrite=force, fly_unflyable=fly_unflyable, keep_steps=keep_steps)
+                        overwrite=force, fly_unflyable=fly_unflyable, keep_steps=keep_steps, progress=progress)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,6 +98,14 @@ class Comparison:
     """Several controllers on one scenario: their runs by name, in order."""
 
     results: dict
+
+    @property
+    def steps_per_second(self) -> float | None:
+        """Simulated steps of all the runs per second of their simulation time."""
+        from planquad.experiments.progress import Throughput
+
+        timed = [r.throughput for r in self.results.values() if r.throughput is not None]
+        return Throughput(sum(t.steps for t in timed), sum(t.seconds for t in timed)).steps_per_second
 
     def table(self) -> str:
         """The table `planquad compare` prints."""
@@ -122,13 +132,13 @@ class Comparison:
 
 
 def compare(scenario, controllers: Mapping[str, object] | Sequence[str], *,
-            out_dir: str | os.PathLike | None = None, force: bool = False, trust_code: bool = False,
-            trust: Trusted = ()) -> Comparison:
+            out_dir: str | os.PathLike | None = None, force: bool = False, progress=None,
+            trust_code: bool = False, trust: Trusted = ()) -> Comparison:
     """Fly the scenario with each controller: {name: a preset name ("paper", "integral", ...), a
     factory "package.module:name" (yours: named here, it needs no other consent), or a
     Controller object}; a list of preset or factory names names them by themselves. out_dir:
-    write each run's log there (<scenario>-<name>.mcap). trust_code, trust: for a path, as
-    load_scenario's."""
+    write each run's log there (<scenario>-<name>.mcap). progress: as fly's (a callable hears
+    the steps of all the runs, in all). trust_code, trust: for a path, as load_scenario's."""
     from planquad.experiments.compare import variant
     from planquad.experiments.run import fly as fly_scenario
 
@@ -144,23 +154,33 @@ def compare(scenario, controllers: Mapping[str, object] | Sequence[str], *,
             flown.append((name, variant(base, choice, name=name), None))
         else:
             flown.append((name, base.with_overrides({"name": f"{base.name}-{name}"}), choice))
-    results = {}
+    from planquad.experiments.progress import check_progress
+
+    check_progress(progress)
+    total, before, results = sum(s.n_steps for _, s, _ in flown), 0, {}
     for name, scenario_flown, controller in flown:
         log = None if folder is None else folder / f"{base.name}-{name}.mcap"
-        results[name] = fly_scenario(scenario_flown, controller, log=log, overwrite=force, fly_unflyable=True)
+        told = progress
+        if callable(progress) and not isinstance(progress, bool):     # one count over all the runs
+            told = lambda done, _, base_steps=before: progress(base_steps + done, total)   # noqa: E731
+        results[name] = fly_scenario(scenario_flown, controller, log=log, overwrite=force, fly_unflyable=True,
+                                     progress=told)
+        before += scenario_flown.n_steps
     return Comparison(results)
 
 
 def sweep(scenario, spec=None, controller=None, client=None, *, samples: int | None = None,
-          seed: int | None = None, nthread: int = 2, progress: bool = False, trust_code: bool = False,
+          seed: int | None = None, nthread: int = 2, progress=None, trust_code: bool = False,
           trust: Trusted = ()) -> "SweepResult":
     """Fly the scenario on every sample of a sweep: `spec` a SweepSpec, or a mapping as the
     scenario's `sweep:` block writes it ({"samples": 100, "vary": {"plant.mass": {"uniform":
     [0.3, 1.2]}}} or {"grid": {...}}); None: the scenario's own block. Any numeric field can
     vary ("trajectory.period", "controller.Q[2]", "initial_state[0]", "controller.params.kp").
     `controller`: a Controller object flown on every sample (vectorised over them); client: a
-    Dask client. Returns a SweepResult: .columns (arrays), .summary(), .to_frame(). trust_code,
-    trust: for a path, as load_scenario's."""
+    Dask client. progress: None (a bar of samples on stderr when it is a terminal), True, False,
+    or a callable progress(done, total) in steps. Returns a SweepResult: .columns (arrays),
+    .summary(), .to_frame(), .steps_per_second. trust_code, trust: for a path, as
+    load_scenario's."""
     from planquad.experiments.sweep import run_sweep
     from planquad.scenario.loader import sweep_spec_from
 

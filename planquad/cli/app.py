@@ -34,6 +34,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--video", type=pathlib.Path, metavar="PATH",
                      help="also render the run to this MP4 (as `planquad render`)")
     _video_options(run, force=False)
+    _set_option(run)
     _trust_options(run)
     run.set_defaults(handler=_run)
 
@@ -79,6 +80,7 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
     check.add_argument("--plot", type=pathlib.Path, metavar="PNG", help="draw the margins over time")
     check.add_argument("--force", action="store_true", help="overwrite an existing PNG")
+    _set_option(check)
     _trust_options(check)
     check.set_defaults(handler=_check)
 
@@ -93,6 +95,7 @@ def _parser() -> argparse.ArgumentParser:
                               "named here is trusted)")
     compare.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="DIR")
     compare.add_argument("--force", action="store_true", help="overwrite existing logs and figures")
+    _set_option(compare)
     _trust_options(compare)
     compare.set_defaults(handler=_compare)
 
@@ -130,6 +133,7 @@ def _parser() -> argparse.ArgumentParser:
                        help="samples per shard (default 500)")
     sweep.add_argument("--threads", type=int, default=2, metavar="N",
                        help="batch threads without a cluster (default 2)")
+    _set_option(sweep)
     _trust_options(sweep)
     sweep.set_defaults(handler=_sweep)
 
@@ -165,6 +169,32 @@ def _trust_options(parser: argparse.ArgumentParser) -> None:
                              "trusted-modules)")
     parser.add_argument("--trust-code", action="store_true",
                         help="import every module the file names, for this command only")
+
+
+def _set_option(parser: argparse.ArgumentParser) -> None:
+    """--set PATH=VALUE: a field of the scenario changed for this command (docs/scenarios.md)."""
+    parser.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", dest="overrides",
+                        help="set a scenario field for this command, by the path sweeps use "
+                             "(controller.Q[2]=5, trajectory.period=8, plant.mass=1.2; VALUE is YAML); "
+                             "repeat for more; the log attaches the scenario as flown")
+
+
+def _scenario(args: argparse.Namespace):
+    """The command's scenario: SCENARIO read with the command's consent, then its --set fields."""
+    from planquad.scenario.loader import load_resolved
+    from planquad.scenario.overrides import parsed_settings
+
+    overrides = parsed_settings(args.overrides)      # a malformed --set before the file is read
+    scenario = load_resolved(args.scenario, trust=_trust(args))
+    if not overrides:
+        return scenario
+    from planquad.errors import ScenarioError
+
+    try:
+        return scenario.with_overrides(overrides, header=f"# {scenario.source}, with "
+                                       + " ".join(f"--set {a}" for a in args.overrides) + "\n")
+    except ScenarioError as error:
+        raise ScenarioError(f"--set: {error}") from None
 
 
 def _trust(args: argparse.Namespace):
@@ -225,9 +255,8 @@ def _check(args: argparse.Namespace) -> int:
     from planquad.cli.text import format_report
     from planquad.errors import OutputError
     from planquad.experiments.run import check
-    from planquad.scenario.loader import load_resolved
 
-    scenario = load_resolved(args.scenario, trust=_trust(args))
+    scenario = _scenario(args)
     report = check(scenario)
     print(format_report(scenario, report))
     if args.plot is not None:
@@ -243,12 +272,12 @@ def _check(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     from planquad.cli.text import format_table
     from planquad.experiments.compare import compare
-    from planquad.scenario.loader import load_resolved
     from planquad.viz.figures import plot_logs
 
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
-    results = compare(load_resolved(args.scenario, trust=_trust(args)), names, args.output, force=args.force)
+    results = compare(_scenario(args), names, args.output, force=args.force)
     print(format_table(results))
+    print(_throughput(result for _, result in results))
     last = results[-1][1].outcome
     if last.status == "interrupted" or len(results) < len(names):
         # stopped by a signal (in a run, or in its last block): no figures of a partial comparison
@@ -286,7 +315,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.viz.sweep_figures import write_figures
 
     started = time.perf_counter()
-    scenario = load_resolved(args.scenario, trust=_trust(args))
+    scenario = _scenario(args)
     if scenario.sweep is None:
         raise ScenarioError(f"{args.scenario}: no `sweep:` block (see docs/sweeps.md)")
     overrides = {k: v for k, v in (("samples", args.samples), ("seed", args.seed)) if v is not None}
@@ -330,7 +359,7 @@ def _sweep(args: argparse.Namespace) -> int:
                                                  stop=stop) as client:
         # A signal stops the sweep between blocks; what finished is written all the same.
         result = run_sweep(scenario, spec, client=client, shard_size=args.shard_size or SHARD_SIZE,
-                           nthread=args.threads, progress=True, stop=stop, resume=resume)
+                           nthread=args.threads, progress=None, stop=stop, resume=resume)
     extra = {"scenario": scenario.name, "fields": spec.fields, "seed": spec.seed,
              "grid": bool(spec.grid), "engine": args.scheduler or (f"LocalCluster({args.workers})"
                                                                 if args.workers else "local"),
@@ -345,6 +374,8 @@ def _sweep(args: argparse.Namespace) -> int:
         logs = write_sample_logs(scenario, result, args.logs, args.output, force=args.force)
         written.append(f"{len(logs)} sample logs in {args.output / 'logs'}")
     print(format_sweep({**result.summary(), **extra}, time.perf_counter() - started, written))
+    if result.throughput is not None:
+        print(f"  {result.throughput.line()}")
     if result.checkpoint is not None:
         path = write_checkpoint(result.checkpoint, args.output)
         print(f"planquad: sweep interrupted{f' by {stop.name}' if stop() else ''}: "
@@ -390,7 +421,7 @@ def _verify_sweep(args: argparse.Namespace, scenario, spec) -> int:
         rows = choose_rows(total, args.verify_rows, seed)
         shown = ", ".join(map(str, rows[:20])) + (", ..." if len(rows) > 20 else "")
         print(f"rows chosen at random with --verify-seed {seed}: {len(rows)} of {total}: {shown}", flush=True)
-    print(verify_tables(args.output, scenario, spec, rows=rows, nthread=args.threads, progress=True))
+    print(verify_tables(args.output, scenario, spec, rows=rows, nthread=args.threads, progress=None))
     return 0
 
 
@@ -437,15 +468,23 @@ def _run(args: argparse.Namespace) -> int:
         from planquad.viz.video import check_output   # MUJOCO_GL is set before mujoco loads
         check_output(args.video, args.force)          # a wrong name or folder before the flight
     from planquad.cli.text import format_summary
-    from planquad.experiments.run import run_scenario
+    from planquad.experiments.run import run_loaded
 
-    result = run_scenario(args.scenario, log_path=args.log, overwrite=args.force,
-                          fly_unflyable=args.force, trust=_trust(args))
+    result = run_loaded(_scenario(args), log_path=args.log, overwrite=args.force, fly_unflyable=args.force)
     print(format_summary(result))
+    print(f"  {result.throughput.line()}")
     result.raise_for_outcome()
     if args.video is not None:
         _render_video(result.log_path, args.video, args)
     return 0
+
+
+def _throughput(results) -> str:
+    """One line: the simulated steps of the runs and their steps/s."""
+    from planquad.experiments.progress import Throughput
+
+    timed = [r.throughput for r in results if r.throughput is not None]
+    return "  " + Throughput(sum(t.steps for t in timed), sum(t.seconds for t in timed)).line()
 
 
 def _interrupt(signum, frame):

@@ -19,6 +19,7 @@ from typing import Callable
 import numpy as np
 
 from planquad.errors import Interrupted, ScenarioError
+from planquad.experiments.progress import Throughput
 from planquad.scenario.sweep_spec import PLANT_FIELDS, SEED_FIELD, SweepSpec
 
 CHECK_POLL = 128        # samples checked between polls of a stop request (1.4 ms each here)
@@ -182,6 +183,12 @@ class SweepResult:
     columns: dict[str, np.ndarray]
     lost: list[str] = dataclasses.field(default_factory=list)   # why each lost shard was lost
     checkpoint: "SweepCheckpoint | None" = None   # what --resume needs, when it was interrupted
+    throughput: "Throughput | None" = None        # the steps its samples flew and the seconds it took
+
+    @property
+    def steps_per_second(self) -> float | None:
+        """Simulated physics steps (over all samples) per second of wall time, or None."""
+        return None if self.throughput is None else self.throughput.steps_per_second
 
     @property
     def values(self) -> np.ndarray:
@@ -233,7 +240,7 @@ def check_samples(scenario, spec: SweepSpec, stop: Callable[[], bool] | None = N
 
 
 def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD_SIZE, nthread: int = 2,
-              retries: int = 2, progress: bool = False, shard_function=None,
+              retries: int = 2, progress=False, shard_function=None,
               stop: Callable[[], bool] | None = None, controller=None,
               resume: "SweepCheckpoint | None" = None) -> SweepResult:
     """Every sample, in shards of shard_size: here (client None, nthread batch threads) or on a Dask
@@ -243,19 +250,24 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
     Once stop() is true the shards not finished get status "interrupted"; the rest stand, and
     SweepResult.checkpoint holds what `resume` needs to finish the sweep to the table an
     uninterrupted one gives, bit for bit (here; shards stopped on Dask start again).
+    progress: planquad.experiments.progress (a bar counts samples; a callable hears steps, each
+    sample counted as the scenario's n_steps).
     """
-    from tqdm import tqdm
+    import time
 
+    from planquad.experiments.progress import Meter, Throughput, check_progress
     from planquad.scenario.overrides import require_described
 
+    check_progress(progress)
     require_described(scenario)
     run = shard_function or run_shard
     extra = {} if controller is None else {"controller": controller}
     values = check_samples(scenario, spec, stop)
     fields, S = spec.fields, len(values)
     starts = range(0, S, shard_size)
-    bar = tqdm(total=S, unit="sample", desc="sweep", disable=not progress,
-               bar_format="{l_bar}{bar}| {n:.0f}/{total} [{elapsed}<{remaining}, {rate_fmt}]")
+    bar = _SampleBar(Meter(progress, S * scenario.n_steps, desc="sweep", unit="sample", scale=scenario.n_steps),
+                     S, scenario.n_steps)
+    flying = time.perf_counter()
     inputs = sweep_inputs(scenario)
     fingerprint = sweep_fingerprint(scenario, spec, shard_size, controller, inputs)
     if resume is not None:
@@ -298,16 +310,33 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
                 outcome = _unflown_rows(count[first], "lost", f"shard lost: {why}")
             shards[first] = outcome
             bar.update(count[first])
-    bar.close()
+    bar.close(finished=not stopped and not lost)
     columns = {"sample": np.arange(S), **{f: values[:, k] for k, f in enumerate(fields)}}
     for name in METRICS:
         columns[name] = np.concatenate([shards[first][name] for first in starts])
+    flown = columns["steps"][columns["steps"] >= 0]
+    throughput = Throughput(int(flown.sum()), time.perf_counter() - flying)
     checkpoint = None
     if stopped:
         finished = {first: rows for first, rows in shards.items() if first not in stopped.keys() | lost_shards}
         checkpoint = SweepCheckpoint(fingerprint, finished,
                                      {first: ck for first, ck in stopped.items() if ck is not None}, inputs)
-    return SweepResult(fields, columns, lost, checkpoint)
+    return SweepResult(fields, columns, lost, checkpoint, throughput)
+
+
+class _SampleBar:
+    """The sweep's count of samples done (fractions as shards report their steps), fed to a
+    Meter in steps (planquad.experiments.progress): the bar counts samples, a callback steps."""
+
+    def __init__(self, meter, total: int, steps_per_sample: int):
+        self.meter, self.total, self.n, self.per = meter, total, 0.0, steps_per_sample
+
+    def update(self, samples: float) -> None:
+        self.n = min(self.n + max(samples, 0.0), self.total)
+        self.meter.to(round(self.n * self.per))
+
+    def close(self, *, finished: bool = False) -> None:
+        self.meter.close(finished=finished)
 
 
 def sweep_fingerprint(scenario, spec: SweepSpec, shard_size: int, controller=None,

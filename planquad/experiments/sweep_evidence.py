@@ -351,12 +351,14 @@ def choose_rows(samples: int, n: int, seed: int) -> list[int]:
 
 
 def verify_tables(out_dir, scenario, spec: SweepSpec, *, rows: list[int] | None = None, nthread: int = 2,
-                  controller=None, progress: bool = False) -> str:
+                  controller=None, progress: bool | None = False) -> str:
     """Re-simulate rows (all, or those given) of the sweep in DIR and check results.csv and
     results.parquet (each that exists) bit for bit, every row's sample index and varied values,
     and summary.json against the table. The line "verified: N of M rows re-simulated bit for
     bit ..."; VerifyFailed (exit 1) naming the file, the first row and column that differ."""
     from tqdm import tqdm
+
+    from planquad.experiments.progress import shows_bar
 
     out = pathlib.Path(out_dir)
     values = check_samples(scenario, spec)
@@ -369,7 +371,7 @@ def verify_tables(out_dir, scenario, spec: SweepSpec, *, rows: list[int] | None 
         _check_shape(table, columns, names, S)
         _check_inputs(table, columns, spec.fields, values)
     chosen = list(range(S)) if rows is None else sorted(set(rows))
-    bar = tqdm(total=len(chosen), unit="sample", desc="verify", disable=not progress,
+    bar = tqdm(total=len(chosen), unit="sample", desc="verify", disable=not shows_bar(progress),
                bar_format="{l_bar}{bar}| {n:.0f}/{total} [{elapsed}<{remaining}, {rate_fmt}]")
     try:
         flown_rows, unflown = _verify_rows(tables, scenario, spec, values, chosen, nthread, controller, bar)

@@ -154,6 +154,31 @@ def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None
         raise type(error)(re.sub(rf"^{re.escape(source)}:\d+: ", f"{source}: ", str(error))) from None
 
 
+def parsed_settings(settings: list[str]) -> dict[str, Any]:
+    """`--set PATH=VALUE` texts as {path: value}, each VALUE read as YAML ("5" → 5, "[1, 2]" → a
+    list, "circle" → "circle"); ScenarioError naming the setting for a malformed one. The paths
+    are checked when the scenario is edited (with_overrides)."""
+    overrides: dict[str, Any] = {}
+    for setting in settings:
+        path, equals, value = setting.partition("=")
+        path = path.strip()
+        if not equals or not path:
+            raise ScenarioError(f"--set {setting!r}: expected PATH=VALUE, e.g. --set plant.mass=1.2")
+        try:
+            parse_path(path)     # a malformed path, named now
+        except ScenarioError as error:
+            raise ScenarioError(f"--set {error}") from None
+        if path in overrides:
+            raise ScenarioError(f"--set {path}: given twice; give each field once")
+        try:
+            overrides[path] = yaml.safe_load(value) if value.strip() else None
+        except yaml.YAMLError as error:
+            problem = getattr(error, "problem", None) or "not YAML"
+            raise ScenarioError(f"--set {setting!r}: its value {value!r} is not YAML ({problem}); quote text "
+                                f"and write lists as [1, 2]") from None
+    return overrides
+
+
 def require_described(scenario) -> None:
     """Refuse a scenario whose text does not describe it (one changed with dataclasses.replace,
     say): a log attaches the text, so it would misdescribe the run, and variants are edits
