@@ -1,5 +1,6 @@
 """The public API and the controller seam, as a researcher uses them (only `import planquad`)."""
 
+import re
 import subprocess
 import sys
 
@@ -142,11 +143,17 @@ class _Broken:
     ("raise", "raised RuntimeError: sensor timeout"),
 ])
 def test_a_failing_controller_is_one_line_naming_it_the_time_and_the_step(short_b, tmp_path, fault, message):
+    result = planquad.fly(short_b, _Broken(fault), log=tmp_path / "x.mcap")
+    assert result.outcome.status == "failed" and re.search(message, result.outcome.reason)
+    assert "_Broken at t = 0.5" in result.outcome.reason and "(step 500)" in result.outcome.reason
     with pytest.raises(planquad.ControllerError, match=message) as error:
-        planquad.fly(short_b, _Broken(fault), log=tmp_path / "x.mcap")
-    assert "_Broken at t = 0.5" in str(error.value) and "(step 500)" in str(error.value)
-    log = planquad.read_log(tmp_path / "x.mcap")          # readable up to the failure
-    assert 0 < len(log.steps) <= 500 and log.summary is None
+        result.raise_for_outcome()
+    assert str(tmp_path / "x.mcap") in str(error.value) and error.value.exit_code == 1
+    # The log is finished: every step before the failure, and a summary saying where and why.
+    log = planquad.read_log(tmp_path / "x.mcap")
+    assert len(log.steps) == result.outcome.steps == 499 and len(result.steps) == 499
+    assert log.summary["outcome"] == "failed" and log.summary["reason"] == result.outcome.reason
+    assert log.summary["steps"] == 499
 
 
 def _planquad(*args, cwd=REPO):

@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from planquad import numerics
-from planquad.errors import InfeasibleReference, LogWriteFailed, OutputError, SimulationDiverged
+from planquad.errors import ControllerError, InfeasibleReference, LogWriteFailed, OutputError, SimulationDiverged
 from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.experiments.pipeline import BackgroundSink
 from planquad.experiments.progress import Meter, Throughput, check_progress
@@ -81,10 +81,14 @@ class RunResult:
         return self.steps
 
     def raise_for_outcome(self) -> None:
-        """Raise SimulationDiverged (or KeyboardInterrupt's code) unless the run completed."""
+        """Raise unless the run completed: ControllerError where the controller failed,
+        SimulationDiverged otherwise (with an interrupting signal's exit code). One line: the
+        reason and the partial log's path."""
         if self.outcome.status != "completed":
-            error = SimulationDiverged(f"run {self.outcome.status}: {self.outcome.reason}; the log "
-                                       f"{self.log_path} holds the {self.outcome.steps} steps before it")
+            where = (f"the log {self.log_path} holds the {self.outcome.steps} steps before it"
+                     if self.log_path is not None else f"{self.outcome.steps} steps flew before it")
+            kind = ControllerError if self.outcome.status == "failed" else SimulationDiverged
+            error = kind(f"run {self.outcome.status}: {self.outcome.reason}; {where}")
             error.exit_code = self.outcome.exit_code
             raise error
 
