@@ -256,3 +256,45 @@ def test_the_run_command_reports_steps_per_second_and_draws_a_bar_only_on_a_term
     finally:
         os.close(leader)
     assert child.wait(timeout=300) == 0 and re.search(rb"case_b: +\d+%", drawn), drawn
+
+
+# --- the documented readers
+
+
+def _topic_snippets() -> dict[str, str]:
+    """docs/log-format.md's reader of each topic: {topic: code}, under "One topic at a time"."""
+    text = (REPO / "docs" / "log-format.md").read_text()
+    part = text[text.index("### One topic at a time\n"):text.index("## Open a log in Foxglove")]
+    return dict(re.findall(r"^`(/[\w/]+)`[^\n]*\n\n```python\n(.*?)```", part, re.M | re.S))
+
+
+def test_the_docs_read_every_topic_of_a_log_without_planquad(short_b, tmp_path, monkeypatch, capsys):
+    from planquad.logs.format import SCENE_TOPIC, SIGNALS_TOPIC, STATES_TOPIC, STEP_TOPIC, SUMMARY_TOPIC, TF_TOPIC
+
+    snippets = _topic_snippets()
+    assert set(snippets) == {STEP_TOPIC, SIGNALS_TOPIC, STATES_TOPIC, SUMMARY_TOPIC, TF_TOPIC, SCENE_TOPIC}
+    (tmp_path / "logs").mkdir()
+    case_b = planquad.fly(short_b, log=tmp_path / "logs" / "case_b.mcap")
+    lqi = planquad.fly(short_b, LQI(short_b), log=tmp_path / "logs" / "lqi.mcap")
+    monkeypatch.chdir(tmp_path)
+    ran = {}
+    for topic, code in snippets.items():
+        assert not re.search(r"(import|from) planquad", code) and len(code.strip().splitlines()) <= 10, topic
+        ran[topic] = {}
+        exec(code, ran[topic])
+    assert ran[STEP_TOPIC]["X"] == case_b.steps.x[:, 0].tolist()
+    assert ran[STEP_TOPIC]["F1"] == case_b.steps.thrust[:, 0].tolist()
+    assert ran[SIGNALS_TOPIC]["names"] == list(lqi.signal_names)
+    assert ran[SIGNALS_TOPIC]["values"]["integral_e_z"] == lqi.signal("integral_e_z").tolist()
+    assert ran[STATES_TOPIC]["names"] == list(lqi.state_names)
+    assert ran[STATES_TOPIC]["z"]["integral_e_x"] == lqi.state("integral_e_x").tolist()
+    assert ran[SUMMARY_TOPIC]["summary"]["outcome"] == "completed"
+    assert ran[SUMMARY_TOPIC]["summary"]["steps"] == 300
+    tf_steps = case_b.steps.x[::10]                        # /tf at 100 Hz, a step of 1 ms
+    np.testing.assert_allclose(ran[TF_TOPIC]["X"], tf_steps[:, 0], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(ran[TF_TOPIC]["theta"], tf_steps[:, 4], rtol=0, atol=1e-12)
+    assert len(ran[SCENE_TOPIC]["path"]) == 2000
+    np.testing.assert_allclose(ran[SCENE_TOPIC]["path"][0], case_b.steps.flat_X[0, 0:1].tolist()
+                               + case_b.steps.flat_Z[0, 0:1].tolist(), atol=1e-12)
+    printed = capsys.readouterr().out
+    assert "300 steps" in printed and "['integral_e_x', 'integral_e_z']" in printed
