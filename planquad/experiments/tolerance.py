@@ -99,13 +99,15 @@ def deviations(logged: StepBlock, replayed: StepBlock) -> dict[str, float]:
             gap = np.abs(a - b)
         gap = np.where(np.isnan(a) & np.isnan(b), 0.0, np.where(np.isnan(gap), np.inf, gap))
         found[name] = float(gap.max()) if gap.size else 0.0
-    if logged.signals is not None and replayed.signals is not None and \
-            logged.signals.shape[1:] == replayed.signals.shape[1:]:
-        a, b = logged.signals[:n], replayed.signals[:n]
+    for name in ("signals", "states"):      # a user's controller's own columns
+        a, b = getattr(logged, name), getattr(replayed, name, None)
+        if a is None or b is None or a.shape[1:] != b.shape[1:]:
+            continue
+        a, b = a[:n], b[:n]
         with np.errstate(invalid="ignore"):
             gap = np.abs(a - b)
         gap = np.where(np.isnan(a) & np.isnan(b), 0.0, np.where(np.isnan(gap), np.inf, gap))
-        found["signals"] = float(gap.max()) if gap.size else 0.0
+        found[name] = float(gap.max()) if gap.size else 0.0
     return found
 
 
