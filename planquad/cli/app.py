@@ -467,10 +467,14 @@ def _run(args: argparse.Namespace) -> int:
     if args.video is not None:
         from planquad.viz.video import check_output   # MUJOCO_GL is set before mujoco loads
         check_output(args.video, args.force)          # a wrong name or folder before the flight
+    import time
+
     from planquad.cli.text import format_summary
     from planquad.experiments.run import run_loaded
 
-    result = run_loaded(_scenario(args), log_path=args.log, overwrite=args.force, fly_unflyable=args.force)
+    started = time.perf_counter()        # the wall time runs from reading the scenario
+    result = run_loaded(_scenario(args), log_path=args.log, overwrite=args.force, fly_unflyable=args.force,
+                        started=started)
     print(format_summary(result))
     print(f"  {result.throughput.line()}")
     result.raise_for_outcome()

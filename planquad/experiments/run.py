@@ -192,21 +192,17 @@ def check(scenario: Scenario) -> feasibility.Report:
 
 def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None = None,
                  overwrite: bool = False, fly_unflyable: bool = False, trust: Trust = NO_TRUST,
-                 overrides: dict | None = None, progress=None) -> RunResult:
+                 progress=None) -> RunResult:
     """Simulate the scenario file and write its log; raise PlanquadError before any work if it can't.
 
     SIGINT/SIGTERM end the run between blocks with outcome "interrupted" and a
     finished log. `fly_unflyable` skips the pre-flight refusal (the run then stops
     where the reference becomes singular). trust: the modules the file may name
-    (planquad.factories; none by default). overrides: {field path: value} set on the file's
-    scenario before anything else (`--set`); progress: as fly's.
+    (planquad.factories; none by default). progress: as fly's.
     """
     started = time.perf_counter()
-    scenario = load_resolved(scenario_path, trust=trust)
-    if overrides:
-        scenario = scenario.with_overrides(overrides)
-    return run_loaded(scenario, log_path=log_path, overwrite=overwrite, fly_unflyable=fly_unflyable,
-                      started=started, progress=progress)
+    return run_loaded(load_resolved(scenario_path, trust=trust), log_path=log_path, overwrite=overwrite,
+                      fly_unflyable=fly_unflyable, started=started, progress=progress)
 
 
 def run_loaded(scenario: Scenario, *, log_path: pathlib.Path | None = None, overwrite: bool = False,
