@@ -4,12 +4,14 @@
 when stderr is a terminal and nothing otherwise (a pipe, a file, CI); True always draws one;
 False never does; a callable is called as progress(done, total) with the simulated steps
 done so far and in all (integers; done never decreases, and a call that finishes all the
-work reports done == total). The callable replaces the bar.
+work reports done == total). The callable replaces the bar. PLANQUAD_PROGRESS=1 (or 0) in
+the environment draws the bar of progress=None everywhere (or nowhere).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 from collections.abc import Callable
 
@@ -24,8 +26,12 @@ def check_progress(progress) -> None:
 
 
 def shows_bar(progress) -> bool:
-    """Whether `progress` asks for a bar here (None: only on a terminal)."""
+    """Whether `progress` asks for a bar here (None: on a terminal, or where the environment's
+    PLANQUAD_PROGRESS says 1, always, or 0, never: a CI log or a script that reads the bar)."""
     if progress is None:
+        forced = os.environ.get("PLANQUAD_PROGRESS", "").strip()
+        if forced in ("0", "1"):
+            return forced == "1"
         return bool(getattr(sys.stderr, "isatty", lambda: False)())
     return progress is True
 

@@ -261,6 +261,7 @@ def test_sigint_ends_a_sweep_with_its_table_written(tmp_path):
                     + "sweep: {samples: 40, seed: 1, vary: {plant.mass: {uniform: [0.4, 0.9]}}}\n")
     process = subprocess.Popen([sys.executable, "-m", "planquad.cli", "sweep", str(path), "-o",
                                 str(tmp_path / "out"), "--shard-size", "1"], cwd=REPO,
+                               env={**os.environ, "PLANQUAD_PROGRESS": "1"},   # the bar, read below
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     stderr = []
     reader = threading.Thread(target=lambda: stderr.extend(iter(lambda: process.stderr.read(64), "")))
@@ -374,7 +375,7 @@ def test_the_sweep_command_resumes_after_sigint_to_the_same_table(tmp_path):
     errors = open(tmp_path / "stderr.txt", "w")
     run = subprocess.Popen([sys.executable, "-m", "planquad.cli", "sweep", tmp_path / "s.yaml", "-o",
                             tmp_path / "cut", "--shard-size", "100"], cwd=REPO, stdout=subprocess.DEVNULL,
-                           stderr=errors)
+                           stderr=errors, env={**os.environ, "PLANQUAD_PROGRESS": "1"})   # the bar, read below
     deadline = time.monotonic() + 60
     while "100/300" not in (tmp_path / "stderr.txt").read_text() and time.monotonic() < deadline:
         time.sleep(0.05)                 # the first shard is done: the second is in flight
@@ -400,7 +401,8 @@ def test_ctrl_c_stops_a_dask_sweep_with_no_worker_tracebacks(tmp_path):
     errors = open(tmp_path / "stderr.txt", "w")
     run = subprocess.Popen([sys.executable, "-m", "planquad.cli", "sweep", tmp_path / "s.yaml", "-o",
                             tmp_path / "cut", "--shard-size", "2", "--workers", "2"], cwd=REPO,
-                           stdout=subprocess.DEVNULL, stderr=errors, start_new_session=True)
+                           stdout=subprocess.DEVNULL, stderr=errors, start_new_session=True,
+                           env={**os.environ, "PLANQUAD_PROGRESS": "1"})   # the bar, read below
 
     def flown() -> int:
         return max(map(int, re.findall(r"\| (\d+)/40", (tmp_path / "stderr.txt").read_text())), default=0)
