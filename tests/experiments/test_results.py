@@ -298,3 +298,17 @@ def test_the_docs_read_every_topic_of_a_log_without_planquad(short_b, tmp_path, 
                                + case_b.steps.flat_Z[0, 0:1].tolist(), atol=1e-12)
     printed = capsys.readouterr().out
     assert "300 steps" in printed and "['integral_e_x', 'integral_e_z']" in printed
+
+
+def test_the_docs_plain_reader_reads_a_controllers_signals_and_states(short_b, tmp_path, monkeypatch):
+    text = (REPO / "docs" / "log-format.md").read_text()
+    after = text[text.index("## Read a log without planquad\n"):]
+    snippet = re.search(r"```python\n(.*?)```", after, re.DOTALL).group(1)
+    (tmp_path / "logs").mkdir()
+    lqi = planquad.fly(short_b, LQI(short_b), log=tmp_path / "logs" / "case_b.mcap")
+    monkeypatch.chdir(tmp_path)
+    namespace = {}
+    exec(snippet, namespace)
+    assert [s["integral_e_z"] for s in namespace["signals"]] == lqi.signal("integral_e_z").tolist()
+    assert [s["integral_e_x"] for s in namespace["states"]] == lqi.state("integral_e_x").tolist()
+    assert namespace["summary"][0]["outcome"] == "completed"
