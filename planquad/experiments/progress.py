@@ -46,15 +46,21 @@ class Meter:
         check_progress(progress)
         self.total, self.done, self.scale = int(total), 0, scale
         self.callback = progress if callable(progress) and not isinstance(progress, bool) else None
-        self.bar = None
-        if self.callback is None and shows_bar(progress):
+        self.bar, self.closed = None, False
+        self.wanted = dict(desc=desc, unit=unit) if self.callback is None and shows_bar(progress) else None
+
+    def _open(self) -> None:
+        """The bar, drawn once the work starts (not where a call is refused before any)."""
+        if self.wanted is not None and self.bar is None and not self.closed:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=round(self.total / scale), unit=unit, desc=desc, file=sys.stderr,
-                            unit_scale=unit == "step", dynamic_ncols=True, leave=False)
+            unit = self.wanted["unit"]
+            self.bar = tqdm(total=round(self.total / self.scale), unit=unit, desc=self.wanted["desc"],
+                            file=sys.stderr, unit_scale=unit == "step", dynamic_ncols=True, leave=False)
 
     def to(self, done: int) -> None:
         """The work now stands at `done` steps (never moves back, never beyond the total)."""
+        self._open()
         done = min(max(int(done), self.done), self.total)
         if done == self.done:
             return
@@ -68,11 +74,13 @@ class Meter:
         """Take the bar down; `finished`: all the work was done (the callback hears done == total)."""
         if finished:
             self.to(self.total)
+        self.closed = True
         if self.bar is not None:
             self.bar.close()
             self.bar = None
 
     def __enter__(self) -> "Meter":
+        self._open()
         return self
 
     def __exit__(self, *exc) -> None:

@@ -330,6 +330,7 @@ class _SampleBar:
 
     def __init__(self, meter, total: int, steps_per_sample: int):
         self.meter, self.total, self.n, self.per = meter, total, 0.0, steps_per_sample
+        meter.to(0)          # the bar drawn from the start (a callback hears nothing yet)
 
     def update(self, samples: float) -> None:
         self.n = min(self.n + max(samples, 0.0), self.total)
