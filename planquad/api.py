@@ -215,7 +215,7 @@ class ReplayReport:
 
 
 def replay(path: str | os.PathLike, verify: bool = True, *, tolerance: float | None = None,
-           trust_code: bool = False, trust: Trusted = ()) -> ReplayReport:
+           progress=None, trust_code: bool = False, trust: Trusted = ()) -> ReplayReport:
     """Read a log and, with verify, re-simulate it from its own attachments and compare every
     logged step bit for bit (`planquad replay --verify`). A difference is verified=False with
     the first differing step and field in the message. A log written under another MuJoCo,
@@ -223,7 +223,8 @@ def replay(path: str | os.PathLike, verify: bool = True, *, tolerance: float | N
     (absolute, SI units) judges it by its largest deviation per field. A log whose scenario
     names a module is re-simulated only with consent (trust_code, trust: as load_scenario's;
     UntrustedCode, exit 2, otherwise), and only from the source the log records (LogError
-    otherwise). Without verify nothing is imported; the message names the code the log names."""
+    otherwise). Without verify nothing is imported; the message names the code the log names.
+    progress: of the re-simulation, as fly's."""
     from planquad.errors import VerifyFailed
     from planquad.experiments.assemble import code_named_by
     from planquad.experiments.replay import verify as verify_log
@@ -236,7 +237,7 @@ def replay(path: str | os.PathLike, verify: bool = True, *, tolerance: float | N
         return ReplayReport(log, None, f"{path}: {len(log.steps)} steps{named}")
     try:
         return ReplayReport(log, True, verify_log(pathlib.Path(path), log, tolerance=tolerance,
-                                                  trust=consent))
+                                                  trust=consent, progress=progress))
     except VerifyFailed as failed:
         return ReplayReport(log, False, str(failed))
 

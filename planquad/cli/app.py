@@ -445,7 +445,7 @@ def _replay(args: argparse.Namespace) -> int:
     for line in _named_code(log):
         print(line)
     if args.verify:
-        print(verify(args.log, log, tolerance=args.tolerance, trust=_trust(args)))
+        print(verify(args.log, log, tolerance=args.tolerance, trust=_trust(args), progress=None))
     return 0
 
 

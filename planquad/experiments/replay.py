@@ -18,6 +18,7 @@ import numpy as np
 import orjson
 
 from planquad.errors import LogError, VerifyFailed
+from planquad.experiments.progress import Meter
 from planquad.experiments.tolerance import changes, described, not_provable, summary_deviations, within
 from planquad.logs.provenance import nominal_vehicle, run_metadata, written_by
 from planquad.logs.reader import RunLog
@@ -69,7 +70,8 @@ BEFORE_STATES = ("0.1.0", "0.2.0", "0.3.0", "0.4.0")     # logs without /planqua
 UNPROVABLE = ("wall_time", "real_time_factor")
 
 
-def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, trust=None) -> str:
+def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, trust=None,
+           progress=False) -> str:
     """Prove the log: rebuild its plant from its own scenario (MuJoCo compiles the MJCF; the
     attached MJB and XML must equal the rebuilt ones byte for byte, else LogError, exit 2),
     re-simulate as far as the log's steps (plus the one it stopped at), and compare every
@@ -79,7 +81,8 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
     and the bits differ, NotProvableHere (exit 3) names both; with `tolerance` the
     re-simulation is judged by its largest deviation per field instead (tolerance.within).
     trust: the modules its scenario may name (planquad.factories.Trust; None: none), held to the
-    controller source the log records (a changed one is refused before it is imported)."""
+    controller source the log records (a changed one is refused before it is imported).
+    progress: of the re-simulation, as fly's (planquad.experiments.progress)."""
     from planquad.experiments.advice import command_watch
     from planquad.experiments.assemble import initial_state, law_for, plant_for
     from planquad.experiments.run import _summary
@@ -125,17 +128,20 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
     if not same_model and tolerance is None:
         raise not_provable(path, found, logged_environment, "its model compiles differently under this MuJoCo")
     stats, blocks, watch = TrackingStats(), [], command_watch(scenario)
+    n_steps = min(scenario.n_steps, len(log.steps) + 1)     # a bomb's 1e6 s: only what was logged
+    meter = Meter(progress, n_steps, desc="verify")
 
     def sink(block):
         blocks.append(block)
         stats.update(block)
         watch.update(block.thrust_cmd)
+        meter.to(meter.done + len(block))
 
-    n_steps = min(scenario.n_steps, len(log.steps) + 1)     # a bomb's 1e6 s: only what was logged
-    outcome = engine_for(scenario.controller.sampling)(
-        plant, law, n_steps=n_steps, x0=initial_state(scenario),
-        max_position_error=scenario.abort_position_error, sink=sink,
-        disturbances=scenario.disturbances, native={"native": True, "python": False}.get(summary.get("law")))
+    with meter:
+        outcome = engine_for(scenario.controller.sampling)(
+            plant, law, n_steps=n_steps, x0=initial_state(scenario),
+            max_position_error=scenario.abort_position_error, sink=sink,
+            disturbances=scenario.disturbances, native={"native": True, "python": False}.get(summary.get("law")))
     replayed = StepBlock.concat(blocks) if blocks else log.steps.head(0)
     if written_by(log) in BEFORE_STATES:
         replayed = without_states(replayed)

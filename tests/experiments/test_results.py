@@ -312,3 +312,11 @@ def test_the_docs_plain_reader_reads_a_controllers_signals_and_states(short_b, t
     assert [s["integral_e_z"] for s in namespace["signals"]] == lqi.signal("integral_e_z").tolist()
     assert [s["integral_e_x"] for s in namespace["states"]] == lqi.state("integral_e_x").tolist()
     assert namespace["summary"][0]["outcome"] == "completed"
+
+
+def test_replay_verify_reports_its_progress(short_b, tmp_path):
+    planquad.fly(short_b, log=tmp_path / "b.mcap")
+    calls = []
+    report = planquad.replay(tmp_path / "b.mcap", progress=lambda done, total: calls.append((done, total)))
+    assert report.verified is True
+    _monotone_to(calls, 300)           # re-simulated as far as the log holds (its 300 steps)
