@@ -255,7 +255,7 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
     """
     import time
 
-    from planquad.experiments.progress import Meter, Throughput, check_progress
+    from planquad.experiments.progress import Meter, check_progress
     from planquad.scenario.overrides import require_described
 
     check_progress(progress)
