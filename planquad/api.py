@@ -76,19 +76,22 @@ def check(scenario, *, trust_code: bool = False, trust: Trusted = ()) -> "Flight
     return check_scenario(_scenario(scenario, trust_code, trust))
 
 
-def fly(scenario, controller=None, *, log: str | os.PathLike | None = None, force: bool = False,
-        fly_unflyable: bool = False, keep_steps: bool = True, progress=None, trust_code: bool = False,
-        trust: Trusted = ()) -> "RunResult":
-    """Simulate a scenario (a Scenario or a path), with its own controller or `controller` (an
-    object of the Controller protocol). Returns a RunResult: .steps (every logged field as
-    arrays; a controller's own .signals and .states), .summary (a RunSummary), .outcome,
-    .steps_per_second, .to_frame(), .signal(name), .state(name). `log`: an MCAP file to write
-    (None: none); force: overwrite it. An unflyable reference is refused unless fly_unflyable.
-    progress: None (a bar on stderr when it is a terminal), True, False, or a callable
-    progress(done, total) in steps. trust_code, trust: for a path, as load_scenario's."""
+def fly(scenario, controller=None, *, trajectory=None, log: str | os.PathLike | None = None,
+        force: bool = False, fly_unflyable: bool = False, keep_steps: bool = True, progress=None,
+        trust_code: bool = False, trust: Trusted = ()) -> "RunResult":
+    """Simulate a scenario (a Scenario or a path), with its own controller or `controller`: an
+    object of the Controller protocol, a factory "package.module:name" (yours: named here, it
+    needs no other consent) or a preset name ("paper", "integral", ...); and with its own
+    trajectory or `trajectory` (an object of the Trajectory protocol, or a block as a file
+    writes it). Returns a RunResult: .steps (every logged field as arrays; a controller's own
+    .signals and .states), .summary (a RunSummary), .outcome, .steps_per_second, .to_frame(),
+    .signal(name), .state(name). `log`: an MCAP file to write (None: none); force: overwrite
+    it. An unflyable reference is refused unless fly_unflyable. progress: None (a bar on
+    stderr when it is a terminal), True, False, or a callable progress(done, total) in steps.
+    trust_code, trust: for a path, as load_scenario's."""
     from planquad.experiments.run import fly as fly_scenario
 
-    return fly_scenario(_scenario(scenario, trust_code, trust), controller,
+    return fly_scenario(_scenario(scenario, trust_code, trust), controller, trajectory=trajectory,
                         log=None if log is None else pathlib.Path(log),
                         overwrite=force, fly_unflyable=fly_unflyable, keep_steps=keep_steps, progress=progress)
 
@@ -139,7 +142,7 @@ def compare(scenario, controllers: Mapping[str, object] | Sequence[str], *,
     Controller object}; a list of preset or factory names names them by themselves. out_dir:
     write each run's log there (<scenario>-<name>.mcap). progress: as fly's (a callable hears
     the steps of all the runs, in all). trust_code, trust: for a path, as load_scenario's."""
-    from planquad.experiments.compare import variant
+    from planquad.experiments.choice import variant, with_controller
     from planquad.experiments.run import fly as fly_scenario
 
     base = _scenario(scenario, trust_code, trust)
@@ -151,19 +154,19 @@ def compare(scenario, controllers: Mapping[str, object] | Sequence[str], *,
     flown = []
     for name, choice in controllers.items():     # every variant built (and refused) before flying
         if isinstance(choice, str):
-            flown.append((name, variant(base, choice, name=name), None))
+            flown.append((name, variant(base, choice, name=name)))
         else:
-            flown.append((name, base.with_overrides({"name": f"{base.name}-{name}"}), choice))
+            flown.append((name, with_controller(base, choice, name=f"{base.name}-{name}")))
     from planquad.experiments.progress import check_progress
 
     check_progress(progress)
-    total, before, results = sum(s.n_steps for _, s, _ in flown), 0, {}
-    for name, scenario_flown, controller in flown:
+    total, before, results = sum(s.n_steps for _, s in flown), 0, {}
+    for name, scenario_flown in flown:
         log = None if folder is None else folder / f"{base.name}-{name}.mcap"
         told = progress
         if callable(progress) and not isinstance(progress, bool):     # one count over all the runs
             told = lambda done, _, base_steps=before: progress(base_steps + done, total)   # noqa: E731
-        results[name] = fly_scenario(scenario_flown, controller, log=log, overwrite=force, fly_unflyable=True,
+        results[name] = fly_scenario(scenario_flown, log=log, overwrite=force, fly_unflyable=True,
                                      progress=told)
         before += scenario_flown.n_steps
     return Comparison(results)
@@ -176,15 +179,21 @@ def sweep(scenario, spec=None, controller=None, client=None, *, samples: int | N
     scenario's `sweep:` block writes it ({"samples": 100, "vary": {"plant.mass": {"uniform":
     [0.3, 1.2]}}} or {"grid": {...}}); None: the scenario's own block. Any numeric field can
     vary ("trajectory.period", "controller.Q[2]", "initial_state[0]", "controller.params.kp").
-    `controller`: a Controller object flown on every sample (vectorised over them); client: a
-    Dask client. progress: None (a bar of samples on stderr when it is a terminal), True, False,
-    or a callable progress(done, total) in steps. Returns a SweepResult: .columns (arrays),
+    `controller`: a Controller object flown on every sample (vectorised over them), a factory
+    "package.module:name" or a preset name, as fly's; client: a Dask client (the scenario and
+    its objects travel to the workers by pickle: a class they cannot import is refused, naming
+    it). progress: None (a bar of samples on stderr when it is a terminal), True, False, or a
+    callable progress(done, total) in steps. Returns a SweepResult: .columns (arrays),
     .summary(), .to_frame(), .steps_per_second. trust_code, trust: for a path, as
     load_scenario's."""
     from planquad.experiments.sweep import run_sweep
     from planquad.scenario.loader import sweep_spec_from
 
     base = _scenario(scenario, trust_code, trust)
+    if controller is not None:       # the samples carry it: each is the scenario flown by it
+        from planquad.experiments.choice import with_controller
+
+        base = with_controller(base, controller)
     if spec is None:
         if base.sweep is None:
             raise ScenarioError(f"{base.source}: no `sweep:` block; pass spec=")
@@ -194,7 +203,7 @@ def sweep(scenario, spec=None, controller=None, client=None, *, samples: int | N
     overrides = {k: v for k, v in (("samples", samples), ("seed", seed)) if v is not None}
     if overrides:
         spec = dataclasses.replace(spec, **overrides)
-    return run_sweep(base, spec, client=client, nthread=nthread, progress=progress, controller=controller)
+    return run_sweep(base, spec, client=client, nthread=nthread, progress=progress)
 
 
 def read_log(path: str | os.PathLike) -> "RunLog":
@@ -233,8 +242,11 @@ def replay(path: str | os.PathLike, verify: bool = True, *, tolerance: float | N
     consent = _trust(trust_code, trust)
     log = open_log(path)
     if not verify:
+        from planquad.experiments.assemble import objects_recorded_by
+
         named = "".join(f"; names code: {c.field} {c.path!r}" for c in code_named_by(log))
-        return ReplayReport(log, None, f"{path}: {len(log.steps)} steps{named}")
+        honest = "".join(f"; not re-simulable from the file: {reason}" for reason in objects_recorded_by(log))
+        return ReplayReport(log, None, f"{path}: {len(log.steps)} steps{named}{honest}")
     try:
         return ReplayReport(log, True, verify_log(pathlib.Path(path), log, tolerance=tolerance,
                                                   trust=consent, progress=progress))

@@ -14,8 +14,9 @@ from planquad.controllers.python_law import PythonLaw
 from planquad.controllers.riccati import lqr_gains, solve_care
 from planquad.controllers.schedule import ConstantGain, GainSchedule
 from planquad.controllers.tracking import TrackingLaw
-from planquad.errors import ControllerError, Interrupted, PlanquadError
-from planquad.factories import load_factory
+from planquad.errors import ControllerError, Interrupted, PlanquadError, ScenarioError
+from planquad.factories import load_factory, param_unexpected, params_refused
+from planquad.printable import printable
 from planquad.reference.inversion import reference_from_flat, state_from_flat
 from planquad.scenario.model import Scenario
 from planquad.sim.plant import MODEL_PATH, Plant, build_plant
@@ -42,7 +43,7 @@ def law_for(scenario: Scenario, controller=None):
 
 def _law(scenario: Scenario, controller=None):
     options = scenario.controller
-    if controller is not None or options.type == "python":
+    if controller is not None or options.type in ("python", "object"):
         return python_law_for(scenario, controller)
     gains = None
     if scenario.feedback == "lqr":
@@ -70,21 +71,50 @@ def _law(scenario: Scenario, controller=None):
 
 
 def python_law_for(scenario: Scenario, controller=None) -> PythonLaw:
-    """A user's controller as a law: the object given, or the one the scenario's factory builds
-    (its module imported here, with the scenario's consent: docs/api.md, "Trust")."""
+    """A user's controller as a law: the object given, the one the scenario carries (given in
+    Python: scenario.objects), or the one the scenario's factory builds (its module imported
+    here, with the scenario's consent: docs/api.md, "Trust")."""
     options = scenario.controller
     factory = options.factory if options.type == "python" else None
     if controller is None:
+        controller = scenario.objects.get("controller")
+    if controller is None:
         make = load_factory(options.factory, field="controller.factory", where=scenario.source,
                             trust=scenario.trust)
+        refuse_params(make, options.params, scenario, options.factory, ("scenario",))
         try:
             controller = make(scenario, **options.params)
         except Interrupted:
             raise
+        except TypeError as error:          # a parameter the class behind the factory does not take
+            raise unknown_param(error, options.params, scenario, options.factory) or ControllerError(
+                f"controller {options.factory}: its factory raised TypeError: {error}") from error
         except BaseException as error:      # the user's code (SystemExit too: a failure, not an exit)
             raise ControllerError(f"controller {options.factory}: its factory raised "
                                   f"{type(error).__name__}: {error}") from error
-    return PythonLaw(controller, scenario.trajectory, scenario.model, factory=factory)
+    return PythonLaw(controller, scenario.trajectory, scenario.model, factory=factory,
+                     as_object=options.type == "object")
+
+
+def refuse_params(make, params: dict, scenario: Scenario, factory: str, leading: tuple[str, ...]) -> None:
+    """ScenarioError (bad input, exit 2) `FILE:LINE: controller.params.NAME: ...` for params the
+    factory's signature cannot take, before it is called (planquad.factories.params_refused)."""
+    refused = params_refused(make, params, leading)
+    if refused is not None:
+        name, why = refused
+        field = "controller.params" + (f".{name}" if name else "")
+        raise ScenarioError(f"{scenario.where('controller', 'params', *(name,) * bool(name))}: {field}: "
+                            f"{why.replace('of it', f'of {factory}', 1)}; fix the name or remove it")
+
+
+def unknown_param(error: TypeError, params: dict, scenario: Scenario, factory: str) -> ScenarioError | None:
+    """The ScenarioError for a TypeError "unexpected keyword argument 'NAME'" naming one of the
+    params (a factory that passes **params on to a class), else None: the factory's own failure."""
+    name = param_unexpected(error, params)
+    if name is None:
+        return None
+    return ScenarioError(f"{scenario.where('controller', 'params', name)}: controller.params.{name}: not a "
+                         f"parameter of {factory} ({printable(str(error), 160)}); fix the name or remove it")
 
 
 def plant_for(scenario: Scenario, law=None, *, artefacts: bool = True) -> Plant:
@@ -144,3 +174,15 @@ def code_named_by(log) -> list[NamedCode]:
             SHA256.fullmatch(digest) else None
         named.append(NamedCode(field, path if isinstance(path, str) else repr(path), module, recorded))
     return named
+
+
+def objects_recorded_by(log) -> list[str]:
+    """Why a run log cannot be re-simulated from the file alone: its scenario records a Python
+    object (planquad.scenario.objects.not_resimulable); [] when it can. Imports nothing."""
+    from planquad.scenario.objects import not_resimulable
+    from planquad.scenario.yaml_lines import read_yaml
+
+    try:
+        return not_resimulable(read_yaml(log.attachments.get("scenario.yaml", b"").decode("utf-8")))
+    except (PlanquadError, UnicodeDecodeError, ValueError, RecursionError):
+        return []                           # replay --verify says what is wrong with it

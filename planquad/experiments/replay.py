@@ -17,7 +17,8 @@ import tempfile
 import numpy as np
 import orjson
 
-from planquad.errors import LogError, VerifyFailed
+from planquad.errors import LogError, NotResimulable, VerifyFailed
+from planquad.experiments.advice import NEGATIVE_THRUST
 from planquad.experiments.progress import Meter
 from planquad.experiments.tolerance import changes, described, not_provable, summary_deviations, within
 from planquad.logs.provenance import nominal_vehicle, run_metadata, written_by
@@ -99,6 +100,7 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
         text = log.attachments["scenario.yaml"].decode("utf-8")
     except UnicodeDecodeError:
         raise LogError(f"{path}: its scenario.yaml attachment is not UTF-8 text") from None
+    refuse_objects(path, text)
     if written_by(log) not in RELEASES:
         raise LogError(f"{path}: the log says planquad {_printable(written_by(log))} wrote it, which is no "
                        f"release of planquad ({', '.join(RELEASES)}); cannot verify a log that misstates "
@@ -267,6 +269,24 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
     return None
 
 
+def refuse_objects(path: pathlib.Path, text: str) -> None:
+    """NotResimulable (exit 3, one line) for a log whose scenario records a Python object: no
+    file holds the object, so no re-simulation from the file can prove (or refute) the run."""
+    from planquad.errors import PlanquadError
+    from planquad.scenario.objects import not_resimulable
+    from planquad.scenario.yaml_lines import read_yaml
+
+    try:
+        reasons = not_resimulable(read_yaml(text))
+    except (PlanquadError, ValueError, RecursionError):
+        return                                   # verify's own reading says what is wrong with it
+    if reasons:
+        raise NotResimulable(f"{path}: not provable from the file: {'; '.join(reasons)}; re-fly it with "
+                             f"planquad.fly(scenario, trajectory=..., controller=...) from the Python that "
+                             f"made the object, or give its class a factory (@planquad.factory) and params "
+                             f"so that its logs re-simulate")
+
+
 def _stats_of(steps: StepBlock):
     from planquad.sim.metrics import TrackingStats
 
@@ -337,6 +357,9 @@ def _printable(text: str, limit: int = 80, *, quote: bool = True) -> str:
     return repr(shown) if quote else shown
 
 
+BEFORE_NEGATIVE_WARNING = ("0.1.0", "0.2.0", "0.3.0", "0.4.0")    # no negative-thrust warning
+
+
 def summary_as_written_by(derived: dict, version: str) -> dict:
     """The summary `derived` (as this planquad writes it) in the shape planquad `version` wrote
     it, read off the last commit of each release and pinned by logs each wrote (tests/data):
@@ -344,7 +367,11 @@ def summary_as_written_by(derived: dict, version: str) -> dict:
     controller `type`, `factory`, `params`, `rate` or `delay` and named its step-sampled law
     "sampled". A field this run has that the old release could not have written (a python
     controller, a flight computer's rate or delay in a 0.1.0 log) is kept, so the log fails to
-    match it: a version claim never lowers the bar. 0.3.0 wrote the summary as 0.4.0 does."""
+    match it: a version claim never lowers the bar. 0.3.0 wrote the summary as 0.4.0 does;
+    before 0.5.0 no warning named a negative thrust command."""
+    if version in BEFORE_NEGATIVE_WARNING and isinstance(derived.get("warnings"), list):
+        derived = {**derived, "warnings": [w for w in derived["warnings"]
+                                           if not (isinstance(w, str) and w.startswith(NEGATIVE_THRUST))]}
     if version not in ("0.1.0", "0.2.0"):
         return derived
     shaped = {key: value for key, value in derived.items() if key != "warnings"}
