@@ -273,12 +273,18 @@ def fly(scenario: Scenario, controller=None, *, trajectory=None, log: pathlib.Pa
                 if keep_steps:
                     kept.append(block)
 
+            refused = None
             with stop_on_signals() as stop, meter:
                 flying = time.perf_counter()
-                outcome = simulate_with(plant, law, sink, sampling=scenario.controller.sampling,
-                                        n_steps=scenario.n_steps, x0=x0,
-                                        max_position_error=scenario.abort_position_error, stop=stop,
-                                        disturbances=scenario.disturbances)
+                try:
+                    outcome = simulate_with(plant, law, sink, sampling=scenario.controller.sampling,
+                                            n_steps=scenario.n_steps, x0=x0,
+                                            max_position_error=scenario.abort_position_error, stop=stop,
+                                            disturbances=scenario.disturbances)
+                except ControllerError as error:
+                    # At its first call (its initial command or states), before any step: the log
+                    # says why, and the call raises (a failure later is the outcome "failed").
+                    refused, outcome = error, Outcome("failed", 0, str(error), "python")
                 throughput = Throughput(outcome.steps, time.perf_counter() - flying)
                 meter.close(finished=outcome.status == "completed")
                 if outcome.status == "interrupted":
@@ -287,6 +293,8 @@ def fly(scenario: Scenario, controller=None, *, trajectory=None, log: pathlib.Pa
             summary = _summary(scenario, law, outcome, stats, time.perf_counter() - started, watch)
             if log_file is not None:
                 log_file.write_summary(summary)
+        if refused is not None:
+            raise refused
     except FileExistsError:
         raise OutputError(f"{log_path}: another run is writing this log (or wrote it meanwhile); pass "
                           f"--log PATH, or --force once it is done") from None

@@ -212,10 +212,8 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
     model = plant.model
     h = model.opt.timestep
     data = mujoco.MjData(model)
-    try:
-        plant.set_state(data, x0, law.initial_command(x0), law.initial_states(x0))
-    except ControllerError as error:      # before the first step: a failed run of no steps
-        return Outcome("failed", 0, str(error), "python")
+    # A controller failing here, at its first call, raises: nothing has flown (fly logs why).
+    plant.set_state(data, x0, law.initial_command(x0), law.initial_states(x0))
     # One spare row: the last stage of a block's last step lands on row n.
     callback = make_callback(plant, law, block_steps + 1, native=native)
     kind = callback.kind

@@ -334,11 +334,9 @@ def simulate_sampled(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
                      block_steps: int = 2000, stop: Callable[[], bool] | None = None,
                      disturbances: Disturbances = Disturbances(), native=None, sensors=None) -> Outcome:
     """sim.simulate's contract with the law sampled at each step's start (a SampledLoop of one)."""
-    try:
-        loop = SampledLoop([plant], law, x0, max_position_error=max_position_error, disturbances=[disturbances],
-                           native=native, sensors=None if sensors is None else [sensors])
-    except ControllerError as error:      # its initial command or states: a failed run of no steps
-        return Outcome("failed", 0, str(error), "python")
+    # A controller failing at its first call (its initial command or states) raises: nothing flew.
+    loop = SampledLoop([plant], law, x0, max_position_error=max_position_error, disturbances=[disturbances],
+                       native=native, sensors=None if sensors is None else [sensors])
     kind = "python" if loop.native is None else "native"
     done = 0
 
