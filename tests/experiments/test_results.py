@@ -320,3 +320,18 @@ def test_replay_verify_reports_its_progress(short_b, tmp_path):
     report = planquad.replay(tmp_path / "b.mcap", progress=lambda done, total: calls.append((done, total)))
     assert report.verified is True
     _monotone_to(calls, 300)           # re-simulated as far as the log holds (its 300 steps)
+
+
+class _WrongShape:
+    """Three thrusts for two rotors: refused at its very first call (the rotors' initial command)."""
+
+    def __call__(self, t, x, z, reference):
+        return np.zeros((len(x), 3))
+
+
+def test_a_controller_failing_at_its_first_call_raises_and_its_log_says_why(short_b, tmp_path):
+    with pytest.raises(planquad.ControllerError, match=r"returned thrust of shape \(1, 3\)") as error:
+        planquad.fly(short_b, _WrongShape(), log=tmp_path / "w.mcap")
+    log = planquad.read_log(tmp_path / "w.mcap")
+    assert len(log.steps) == 0 and log.summary["outcome"] == "failed"
+    assert log.summary["reason"] == str(error.value) and log.summary["steps"] == 0
