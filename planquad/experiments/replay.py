@@ -19,6 +19,7 @@ import orjson
 
 from planquad.errors import LogError, NotResimulable, VerifyFailed
 from planquad.experiments.advice import NEGATIVE_THRUST
+from planquad.experiments.progress import Meter
 from planquad.experiments.tolerance import changes, described, not_provable, summary_deviations, within
 from planquad.logs.provenance import nominal_vehicle, run_metadata, written_by
 from planquad.logs.reader import RunLog
@@ -45,22 +46,33 @@ def first_difference(logged: StepBlock, replayed: StepBlock) -> str | None:
                         f"re-simulated {float(b[row, col])!r}")
     if len(logged) != len(replayed):
         return f"the log holds {len(logged)} steps, the re-simulation {len(replayed)}"
-    if (logged.signals is None) != (replayed.signals is None):
-        return "the log and the re-simulation disagree on whether the controller logs signals"
-    if logged.signals is not None:
-        a, b = logged.signals[:n], replayed.signals[:n]
-        unequal = ~((a == b) | (np.isnan(a) & np.isnan(b))) if a.shape == b.shape else np.ones((1, 1), bool)
-        if unequal.any():
-            row, col = np.argwhere(unequal)[0]
-            return f"step {row}: controller signal {col} differs from the log"
+    for name, what in (("signals", "signal"), ("states", "state")):
+        a, b = getattr(logged, name), getattr(replayed, name)
+        if (a is None) != (b is None):
+            return f"the log and the re-simulation disagree on whether the controller logs {name}"
+        if a is not None:
+            a, b = a[:n], b[:n]
+            unequal = ~((a == b) | (np.isnan(a) & np.isnan(b))) if a.shape == b.shape else np.ones((1, 1), bool)
+            if unequal.any():
+                row, col = np.argwhere(unequal)[0]
+                return f"step {row}: controller {what} {col} differs from the log"
     return None
+
+
+def without_states(steps: StepBlock) -> StepBlock:
+    """The steps as a release before 0.5.0 recorded them: no controller states."""
+    return dataclasses.replace(steps, states=None)
+
+
+BEFORE_STATES = ("0.1.0", "0.2.0", "0.3.0", "0.4.0")     # logs without /planquad/controller_states
 
 
 # Summary fields that depend on the machine, not on the run: never compared.
 UNPROVABLE = ("wall_time", "real_time_factor")
 
 
-def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, trust=None) -> str:
+def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, trust=None,
+           progress=False) -> str:
     """Prove the log: rebuild its plant from its own scenario (MuJoCo compiles the MJCF; the
     attached MJB and XML must equal the rebuilt ones byte for byte, else LogError, exit 2),
     re-simulate as far as the log's steps (plus the one it stopped at), and compare every
@@ -70,7 +82,8 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
     and the bits differ, NotProvableHere (exit 3) names both; with `tolerance` the
     re-simulation is judged by its largest deviation per field instead (tolerance.within).
     trust: the modules its scenario may name (planquad.factories.Trust; None: none), held to the
-    controller source the log records (a changed one is refused before it is imported)."""
+    controller source the log records (a changed one is refused before it is imported).
+    progress: of the re-simulation, as fly's (planquad.experiments.progress)."""
     from planquad.experiments.advice import command_watch
     from planquad.experiments.assemble import initial_state, law_for, plant_for
     from planquad.experiments.run import _summary
@@ -117,26 +130,31 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
     if not same_model and tolerance is None:
         raise not_provable(path, found, logged_environment, "its model compiles differently under this MuJoCo")
     stats, blocks, watch = TrackingStats(), [], command_watch(scenario)
+    n_steps = min(scenario.n_steps, len(log.steps) + 1)     # a bomb's 1e6 s: only what was logged
+    meter = Meter(progress, n_steps, desc="verify")
 
     def sink(block):
         blocks.append(block)
         stats.update(block)
         watch.update(block.thrust_cmd)
+        meter.to(meter.done + len(block))
 
-    n_steps = min(scenario.n_steps, len(log.steps) + 1)     # a bomb's 1e6 s: only what was logged
-    outcome = engine_for(scenario.controller.sampling)(
-        plant, law, n_steps=n_steps, x0=initial_state(scenario),
-        max_position_error=scenario.abort_position_error, sink=sink,
-        disturbances=scenario.disturbances, native={"native": True, "python": False}.get(summary.get("law")))
+    with meter:
+        outcome = engine_for(scenario.controller.sampling)(
+            plant, law, n_steps=n_steps, x0=initial_state(scenario),
+            max_position_error=scenario.abort_position_error, sink=sink,
+            disturbances=scenario.disturbances, native={"native": True, "python": False}.get(summary.get("law")))
     replayed = StepBlock.concat(blocks) if blocks else log.steps.head(0)
-    complete = summary.get("outcome") in ("completed", "diverged")
+    if written_by(log) in BEFORE_STATES:
+        replayed = without_states(replayed)
+    complete = summary.get("outcome") in ("completed", "diverged", "failed")
     if log.summary is not None and not complete and not (
             summary.get("outcome") == "interrupted"
             and re.fullmatch(r"interrupted by SIG[A-Z]{2,8}", str(summary.get("reason")))):
         # A summary cut short is one a signal ended; any other outcome is one planquad never writes.
         raise VerifyFailed(f"{path}: not reproduced: summary.outcome {_printable(repr(summary.get('outcome')))} "
                            f"with reason {_printable(repr(summary.get('reason')))} is not an outcome planquad "
-                           f"writes (completed, diverged, or interrupted by a signal)")
+                           f"writes (completed, diverged, failed, or interrupted by a signal)")
     if not complete:
         # Cut short (interrupted, killed, truncated): check the prefix the log holds.
         replayed = replayed.head(min(len(replayed), len(log.steps)))
@@ -213,7 +231,8 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
     with tempfile.TemporaryDirectory() as folder:
         expected_path = pathlib.Path(folder, "expected.mcap")
         with log_writer(expected_path, scenario, plant, law, text=text, files=files,
-                        environment=environment, exclusive=True) as writer:
+                        environment=environment, exclusive=True,
+                        states=written_by(log) not in BEFORE_STATES) as writer:
             for i in range(0, len(replayed), 16384):
                 writer.write_block(replayed.slice(i, i + 16384))
             if log.summary is not None:

@@ -144,6 +144,7 @@ typedef struct {
   long capacity;
   double *rec_x, *rec_u, *rec_cmd, *rec_act;   /* (capacity, 6), (capacity, 2) x3 */
   double *rec_signals;      /* (capacity, k) */
+  double *rec_states;       /* (capacity, m): its states at each step's start */
   long out_of_range;
 } planquad_user_stage;
 
@@ -166,6 +167,7 @@ typedef struct {
   int state_ctrl_col[64];   /* their ctrl */
   double *out;              /* (S, 2 + m + k) scratch: every sample's answer before any is used */
   double *rec_signals;      /* (n, S, k) with base.record */
+  double *rec_states;       /* (n, S, m) with base.record: its states at the step's start */
 } planquad_user_batch;
 
 int planquad_user_batch_step(planquad_user_batch *c, long k);

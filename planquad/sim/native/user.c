@@ -75,6 +75,7 @@ void planquad_user_control(const void *model, void *data) {
       c->rec_act[2 * row + r] = c->act_index[r] >= 0 ? d->act[c->act_index[r]] : 0.0;
     }
     for (int s = 0; s < user->k; s++) c->rec_signals[user->k * row + s] = out[2 + user->m + s];
+    for (int s = 0; s < user->m; s++) c->rec_states[user->m * row + s] = z[s];
   }
 }
 
@@ -125,6 +126,7 @@ int planquad_user_batch_step(planquad_user_batch *c, long k) {
         b->rec_act[2 * at + r] = b->act_col[r] >= 0 ? row[b->act_col[r]] : 0.0;
       }
       for (int s = 0; s < user->k; s++) c->rec_signals[user->k * at + s] = out[2 + user->m + s];
+      for (int s = 0; s < user->m; s++) c->rec_states[user->m * at + s] = row[c->state_col[s]];
       b->warned[at] = any;
     }
     judge(b, k, i, x, out, low, high, saturated, row, any);

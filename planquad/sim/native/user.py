@@ -58,6 +58,8 @@ class UserCallback:
         self.cmd, self.act = np.zeros((capacity, 2)), np.zeros((capacity, 2))
         self.signals = np.zeros((capacity, len(law.signal_names)))
         self.keep["signals"] = self.signals if self.signals.size else np.zeros(1)   # a valid pointer
+        self.states = np.zeros((capacity, len(law.state_names)))          # recorded as StageCallback's
+        self.keep["states"] = self.states if self.states.size else np.zeros(1)
         ctx.state_index = [int(i) for i in plant.index.state]
         ctx.actuator = [int(i) for i in plant.index.actuators]
         ctx.act_index = [int(i) for i in plant.rotor_act_index()] if plant.lagged else [-1, -1]
@@ -68,6 +70,7 @@ class UserCallback:
         for field in ("x", "u", "cmd", "act"):
             setattr(ctx, f"rec_{field}", _pointer(self.module, getattr(self, field)))
         ctx.rec_signals = _pointer(self.module, self.keep["signals"])
+        ctx.rec_states = _pointer(self.module, self.keep["states"])
         ctx.out_of_range = 0
         ctx.noise = ctx.force = ffi.NULL
         address = int(ffi.cast("uintptr_t", ffi.addressof(self.module.lib, "planquad_user_control")))
@@ -126,15 +129,18 @@ class UserBatchLaw(NativeBatchLaw):
         """The built-in law's context is this one's `base`: NativeBatchLaw fills it in place."""
         return self.module.ffi.addressof(self.user_ctx, "base")
 
-    def load_user(self, *, table, noise, signals) -> None:
+    def load_user(self, *, table, noise, signals, states=None) -> None:
         """The block's reference (t, flat, x_ref, u_ff on the step grid), the noise (n, 6, S)
-        or None, and the signal records (n, S, k) or None (no records)."""
+        or None, and the signal records (n, S, k) and state records (n, S, m), or None (no
+        records)."""
         c, module = self.user_ctx, self.module
         for name in ("t", "flat", "x_ref", "u_ff"):
             setattr(c, name, self._pointer(f"user_{name}", np.ascontiguousarray(getattr(table, name))))
         c.noise = module.ffi.NULL if noise is None else self._pointer("noise", np.ascontiguousarray(noise))
         if signals is not None:
             c.rec_signals = self._pointer("rec_signals", signals)
+        if states is not None:
+            c.rec_states = self._pointer("rec_states", states)
         self.table = table
 
     def step(self, k: int) -> None:
