@@ -268,9 +268,10 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
                     return Outcome("failed", start + done, str(error), kind)
                 raise
             failure = callback.failure() if hasattr(callback, "failure") else None
-            if failure is not None:     # a compiled controller's non-finite answer, met in C
-                sink(_block(plant, table, callback, _completed_steps(failure[0] * h / 2, h)))
-                raise failure[1]
+            if failure is not None:     # a compiled controller's non-finite answer, met in C: as above
+                done = _completed_steps(failure[0] * h / 2, h)
+                sink(_block(plant, table, callback, done))
+                return Outcome("failed", start + done, str(failure[1]), kind)
             if callback.out_of_range:
                 raise RuntimeError(f"{callback.out_of_range} integrator stages fell outside the "
                                    f"law's table in the block at t = {start * h} s")

@@ -107,6 +107,12 @@ def test_continuous_native_and_python_paths_agree_with_every_disturbance_on(make
         np.testing.assert_array_equal(_bits(getattr(steps_n, name)), _bits(getattr(steps_p, name)), err_msg=name)
     np.testing.assert_array_equal(_bits(steps_n.signals), _bits(steps_p.signals))
     assert steps_n.signals.shape == (s.n_steps, 2) and np.abs(steps_n.signals).max() > 0
+    m = len(make.states)
+    if m:        # its own states, recorded at each step's start by C as by Python
+        assert steps_n.states.shape == (s.n_steps, m) and np.abs(steps_n.states).max() > 0
+        np.testing.assert_array_equal(_bits(steps_n.states), _bits(steps_p.states))
+    else:
+        assert steps_n.states is None and steps_p.states is None
 
 
 @pytest.mark.parametrize("record", [True, False])
@@ -123,7 +129,7 @@ def test_sampled_native_and_python_steps_agree_with_every_disturbance_on(record)
                            disturbances=[s.disturbances] * len(masses), native=native, record=record)
         blocks = []
         loop.run(s.n_steps, lambda b: blocks.append(None if b.x is None else tuple(
-            a.copy() for a in (b.x, b.u, b.cmd, b.alive, b.signals))), block_steps=600)
+            a.copy() for a in (b.x, b.u, b.cmd, b.alive, b.signals, b.states))), block_steps=600)
         assert (loop.native is not None) == native
         results[native] = loop, blocks
     (loop_n, blocks_n), (loop_p, blocks_p) = results[True], results[False]
@@ -134,6 +140,7 @@ def test_sampled_native_and_python_steps_agree_with_every_disturbance_on(record)
         np.testing.assert_array_equal(getattr(loop_n.stats, name), getattr(loop_p.stats, name), err_msg=name)
     assert loop_n.stats.saturated.max() > 0
     if record:
+        assert np.abs(blocks_n[0][5]).max() > 0         # its integrator moved, and was recorded
         for a, b in zip(blocks_n, blocks_p):
             for x, y in zip(a, b):
                 np.testing.assert_array_equal(_bits(x), _bits(y))
@@ -146,14 +153,14 @@ def test_a_non_finite_answer_fails_both_continuous_paths_alike():
     seen = {}
     for native in (True, False):
         blocks = []
-        with pytest.raises(ControllerError) as error:
-            simulate(plant, law, n_steps=s.n_steps, x0=initial_state(s), max_position_error=10.0,
-                     sink=blocks.append, native=native, block_steps=200)
-        seen[native] = str(error.value), sum(len(b) for b in blocks)
+        outcome = simulate(plant, law, n_steps=s.n_steps, x0=initial_state(s), max_position_error=10.0,
+                           sink=blocks.append, native=native, block_steps=200)
+        assert outcome.status == "failed"         # the run ends, its steps and summary logged
+        seen[native] = outcome.reason, outcome.steps, sum(len(b) for b in blocks)
     assert seen[True] == seen[False], seen
-    message, kept = seen[True]
+    message, steps, kept = seen[True]
     assert "at t = 0.3000 s (step 300): returned a non-finite state_rates (nan at [0, 0])" in message
-    assert 0 < kept <= 300
+    assert 0 < kept == steps <= 300
 
 
 def test_a_non_finite_answer_fails_both_sampled_paths_alike():
