@@ -53,6 +53,7 @@ def test_a_scenario_file_names_it_and_the_cli_runs_and_verifies_it(tmp_path):
     assert refused.returncode == 2 and "names code" in refused.stderr
     done = planquad_command("run", scenario, "--log", tmp_path / "n.mcap", "--trust", "examples.cascaded_native")
     assert done.returncode == 0, done.stderr
+    assert "feedback python, compiled by numba)" in done.stdout       # the header says which code flew
     log = planquad.read_log(tmp_path / "n.mcap")
     assert log.summary["law"] == "native" and log.summary["controller"]["params"] == {
         "kp": 4.0, "kd": 3.5, "k_theta": 60.0, "k_omega": 14.0}

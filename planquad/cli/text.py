@@ -8,12 +8,19 @@ import pathlib
 from planquad.logs.provenance import run_metadata
 from planquad.printable import printable
 
+def _compiled(summary) -> str:
+    """', compiled by numba' for a compiled controller (its identity says so), else ''."""
+    controller = summary.get("controller")
+    by = controller.get("compiled") if isinstance(controller, dict) else None
+    return f", compiled by {clean(str(by))}" if by else ""
+
+
 def format_summary(result) -> str:
     """The terminal table: max |e|, RMS and final error of X, Z, theta; wall time; real-time factor."""
     s = result.summary
     lines = [f"planquad run: {clean(s['scenario'])}  ({s['outcome']}: {s['simulated_time']:.3f} s simulated, "
              f"{s['steps']} steps, {s['integrator']} at {s['timestep'] * 1e3:g} ms, "
-             f"feedback {s['feedback']})",
+             f"feedback {s['feedback']}{_compiled(s)})",
              f"  {'':12}{'max |e|':>12}{'RMS e':>12}{'final e':>12}"]
     for name in ("X", "Z", "theta"):
         e = s["error"][name]

@@ -275,6 +275,7 @@ def fly(scenario: Scenario, controller=None, *, trajectory=None, log: pathlib.Pa
 
             refused = None
             with stop_on_signals() as stop, meter:
+                _compile_first(law)
                 flying = time.perf_counter()
                 try:
                     outcome = simulate_with(plant, law, sink, sampling=scenario.controller.sampling,
@@ -422,3 +423,17 @@ def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wa
             "error": error, "lyapunov_margin": lyapunov_margin(scenario, simulated, law), "wall_time": wall,
             "real_time_factor": simulated / wall if wall > 0 else None,
             "warnings": design_warnings(scenario) + run_warnings(scenario, watch, error), **record}
+
+
+def _compile_first(law) -> None:
+    """Compile a compiled controller's kernel (numba, once per process) before the clock
+    starts, so that steps/s measures the flight. A kernel that cannot be compiled here is
+    left to the engine, which says why in its own words."""
+    if hasattr(law, "address"):
+        from planquad.errors import NativeUnavailable, PlanquadError
+
+        try:
+            law.address()
+        except (NativeUnavailable, PlanquadError):
+            pass
+

@@ -94,13 +94,31 @@ class RunSummary:
     def get(self, key: str, default=None):
         return self.raw.get(key, default)
 
+    # The rest of a read-only mapping, so that `"resimulable" in summary`, dict(summary) and
+    # iteration read the log's JSON as `summary[key]` does.
+    def __contains__(self, key) -> bool:
+        return key in self.raw
+
+    def __iter__(self):
+        return iter(self.raw)
+
+    def keys(self):
+        return self.raw.keys()
+
+    def items(self):
+        return self.raw.items()
+
+    def values(self):
+        return self.raw.values()
+
 
 def steps_frame(steps, signal_names: tuple[str, ...] = (), state_names: tuple[str, ...] = ()):
     """Every logged field of every step as a pandas DataFrame, one column per number:
     t, X, Xdot, ..., X_ref, ..., flat_X0..4, flat_Z0..4, u_ff_Fz, u_ff_My, u_Fz, u_My,
     thrust_cmd1, thrust_cmd2, thrust1, thrust2, saturated1, saturated2, kappa_plus, the
-    controller's signals by name, and its own states as state_<name>. Needs pandas (pip
-    install 'planquad[pandas]')."""
+    controller's signals by name (as signal_<name> where the name is already a column, e.g.
+    a signal called X, or starts with state_), and its own states as state_<name>. Needs
+    pandas (pip install 'planquad[pandas]')."""
     try:
         import pandas
     except ImportError:
@@ -117,7 +135,9 @@ def steps_frame(steps, signal_names: tuple[str, ...] = (), state_names: tuple[st
         columns.update({f"{field}{r + 1}": getattr(steps, field)[:, r] for r in range(2)})
     columns["kappa_plus"] = steps.kappa_plus
     if steps.signals is not None:
-        columns.update({name: steps.signals[:, i] for i, name in enumerate(signal_names)})
+        for i, name in enumerate(signal_names):     # never over a logged field of the vehicle's
+            clash = name in columns or name.startswith("state_")
+            columns[f"signal_{name}" if clash else name] = steps.signals[:, i]
     if getattr(steps, "states", None) is not None:
         columns.update({f"state_{name}": steps.states[:, i] for i, name in enumerate(state_names)})
     return pandas.DataFrame({k: np.asarray(v) for k, v in columns.items()})

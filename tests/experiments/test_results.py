@@ -335,3 +335,37 @@ def test_a_controller_failing_at_its_first_call_raises_and_its_log_says_why(shor
     log = planquad.read_log(tmp_path / "w.mcap")
     assert len(log.steps) == 0 and log.summary["outcome"] == "failed"
     assert log.summary["reason"] == str(error.value) and log.summary["steps"] == 0
+
+
+# --- what a new user met (issue 23's new-user pass)
+
+
+class _Clashing:
+    """Signals named like the vehicle's own columns (X, theta) and like a state column."""
+
+    signals = ("X", "theta", "state_i", "e_x")
+
+    def __init__(self, scenario):
+        self.params = {}
+
+    def __call__(self, t, x, z, reference):
+        hover = np.full((len(x), 2), reference.u_ff[0] / 2)
+        return planquad.Command(hover, signals=np.full((len(x), 4), 7.0))
+
+
+def test_a_signal_named_like_a_column_never_overwrites_it(short_b):
+    pytest.importorskip("pandas")
+    result = planquad.fly(short_b, _Clashing(short_b))
+    frame = result.to_frame()
+    np.testing.assert_array_equal(frame["X"], result.steps.x[:, 0])          # the vehicle's X
+    np.testing.assert_array_equal(frame["theta"], result.steps.x[:, 4])
+    for name in ("signal_X", "signal_theta", "signal_state_i", "e_x"):     # the signals, renamed
+        assert (frame[name] == 7.0).all(), name
+    np.testing.assert_array_equal(result.signal("X"), np.full(300, 7.0))     # by its own name
+
+
+def test_a_summary_reads_as_a_mapping(short_b):
+    summary = planquad.fly(short_b).summary
+    assert "outcome" in summary and "resimulable" not in summary
+    assert dict(summary) == summary.as_dict() and list(summary) == list(summary.as_dict())
+    assert dict(summary.items())["outcome"] == "completed" and bool(summary)
