@@ -153,6 +153,8 @@ def clean(value, limit: int = 200) -> str:
 def _number(value, spec: str = ".4g") -> str:
     """A number from a log as `spec` formats it; anything else shown as text."""
     kinds = (int,) if spec == "d" else (int, float)
+    if value is None:         # a run that ended before its first step has no final error
+        return "-"
     return format(value, spec) if isinstance(value, kinds) and not isinstance(value, bool) else clean(value, 40)
 
 

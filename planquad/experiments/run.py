@@ -294,7 +294,9 @@ def fly(scenario: Scenario, controller=None, *, trajectory=None, log: pathlib.Pa
             summary = _summary(scenario, law, outcome, stats, time.perf_counter() - started, watch)
             if log_file is not None:
                 log_file.write_summary(summary)
-        if refused is not None:
+        if refused is not None:         # one line still, naming the log that says why
+            if log_path is not None:
+                raise ControllerError(f"{refused}; the log {log_path} holds its summary (no steps flew)") from None
             raise refused
     except FileExistsError:
         raise OutputError(f"{log_path}: another run is writing this log (or wrote it meanwhile); pass "

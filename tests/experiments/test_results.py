@@ -334,7 +334,9 @@ def test_a_controller_failing_at_its_first_call_raises_and_its_log_says_why(shor
         planquad.fly(short_b, _WrongShape(), log=tmp_path / "w.mcap")
     log = planquad.read_log(tmp_path / "w.mcap")
     assert len(log.steps) == 0 and log.summary["outcome"] == "failed"
-    assert log.summary["reason"] == str(error.value) and log.summary["steps"] == 0
+    told = str(error.value)                          # the reason, then where the log is
+    assert told == f"{log.summary['reason']}; the log {tmp_path / 'w.mcap'} holds its summary (no steps flew)"
+    assert log.summary["steps"] == 0
 
 
 # --- what a new user met (issue 23's new-user pass)
