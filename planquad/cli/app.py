@@ -310,7 +310,6 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.experiments.sweep_outputs import (CHECKPOINT, check_outputs, write_checkpoint, write_sample_logs,
                                                      write_tables)
     from planquad.scenario.cost import sweep_problem
-    from planquad.scenario.loader import load_resolved
     from planquad.scenario.sweep_spec import SweepSpec
     from planquad.viz.sweep_figures import write_figures
 

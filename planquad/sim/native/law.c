@@ -166,6 +166,31 @@ static void judge(const planquad_batch_law *c, long k, long i, const double *x, 
   c->steps[i] += 1;
 }
 
+/* Sample i at step k of the block: its rotor commands cmd (2) into the batch's ctrl, the
+ * external force, and, logged, its records (x (6), u (2), cmd, the rotors' act). Returns
+ * whether it warned before this step. Shared with a user's compiled controller (user.c). */
+static unsigned char apply(const planquad_batch_law *c, long k, long i, double *row, const double *x,
+                           const double *u, const double *cmd) {
+  const long S = c->S;
+  for (int r = 0; r < 2; r++) row[c->ctrl_col[r]] = cmd[r];
+  if (c->force) {
+    row[c->force_col[0]] = c->force[(k * 2) * S + i];
+    row[c->force_col[1]] = c->force[(k * 2 + 1) * S + i];
+  }
+  unsigned char any = warned_before(c, i);
+  if (c->record) {
+    long at = k * S + i;
+    for (int j = 0; j < 6; j++) c->rec_x[6 * at + j] = x[j];
+    for (int r = 0; r < 2; r++) {
+      c->rec_u[2 * at + r] = u[r];
+      c->rec_cmd[2 * at + r] = cmd[r];
+      c->rec_act[2 * at + r] = c->act_col[r] >= 0 ? row[c->act_col[r]] : 0.0;
+    }
+    c->warned[at] = any;
+  }
+  return any;
+}
+
 void planquad_batch_step(const planquad_batch_law *c, long k) {
   const long S = c->S;
   const int ng = c->law.n_gain, adaptive = c->law.adaptive;
@@ -182,23 +207,8 @@ void planquad_batch_step(const planquad_batch_law *c, long k) {
     int saturated = law(&c->law, x, ref, c->u_ff + 2 * k, Kk, z, low, high,
                                  adaptive ? c->dx_ref_dg + 6 * k : 0, adaptive ? c->du_ff_dg + 2 * k : 0,
                                  adaptive ? c->p_zdot + 6 * k : 0, u, cmd, zdot);
-    for (int r = 0; r < 2; r++) row[c->ctrl_col[r]] = cmd[r];
     for (int j = 0; j < c->n_state; j++) row[c->state_ctrl_col[j]] = zdot[j];
-    if (c->force) {
-      row[c->force_col[0]] = c->force[(k * 2) * S + i];
-      row[c->force_col[1]] = c->force[(k * 2 + 1) * S + i];
-    }
-    unsigned char any = warned_before(c, i);
-    if (c->record) {
-      long at = k * S + i;
-      for (int j = 0; j < 6; j++) c->rec_x[6 * at + j] = x[j];
-      for (int r = 0; r < 2; r++) {
-        c->rec_u[2 * at + r] = u[r];
-        c->rec_cmd[2 * at + r] = cmd[r];
-        c->rec_act[2 * at + r] = c->act_col[r] >= 0 ? row[c->act_col[r]] : 0.0;
-      }
-      c->warned[at] = any;
-    }
+    unsigned char any = apply(c, k, i, row, x, u, cmd);
     judge(c, k, i, x, cmd, low, high, saturated, row, any);
   }
 }

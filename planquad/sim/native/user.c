@@ -107,27 +107,13 @@ int planquad_user_batch_step(planquad_user_batch *c, long k) {
     u[0] = out[0] + out[1];
     u[1] = (out[0] - out[1]) * user->arm;
     int saturated = 0;
-    for (int r = 0; r < 2; r++) {
-      row[b->ctrl_col[r]] = out[r];
-      saturated |= out[r] < low[r] || out[r] > high[r];
-    }
+    for (int r = 0; r < 2; r++) saturated |= out[r] < low[r] || out[r] > high[r];
     for (int j = 0; j < user->m; j++) row[c->state_ctrl_col[j]] = out[2 + j];
-    if (b->force) {
-      row[b->force_col[0]] = b->force[(k * 2) * S + i];
-      row[b->force_col[1]] = b->force[(k * 2 + 1) * S + i];
-    }
-    unsigned char any = warned_before(b, i);
-    if (b->record) {
+    unsigned char any = apply(b, k, i, row, x, u, out);
+    if (b->record) {      /* its own records beside the vehicle's */
       long at = k * S + i;
-      for (int j = 0; j < 6; j++) b->rec_x[6 * at + j] = x[j];
-      for (int r = 0; r < 2; r++) {
-        b->rec_u[2 * at + r] = u[r];
-        b->rec_cmd[2 * at + r] = out[r];
-        b->rec_act[2 * at + r] = b->act_col[r] >= 0 ? row[b->act_col[r]] : 0.0;
-      }
       for (int s = 0; s < user->k; s++) c->rec_signals[user->k * at + s] = out[2 + user->m + s];
       for (int s = 0; s < user->m; s++) c->rec_states[user->m * at + s] = row[c->state_col[s]];
-      b->warned[at] = any;
     }
     judge(b, k, i, x, out, low, high, saturated, row, any);
   }
