@@ -70,3 +70,16 @@ def test_a_sweep_of_it_is_the_numpy_controllers_sweep_bit_for_bit(short_b):
     for name in ("rms_position_error", "max_position_error", "rms_X", "rms_Z", "rms_theta", "max_abs_theta",
                  "saturated_steps", "peak_thrust", "steps"):
         np.testing.assert_array_equal(native[name], plain[name], err_msg=name)
+
+
+def test_its_log_replayed_where_numba_is_missing_is_one_line_exit_3(short_b, tmp_path, monkeypatch, capsys):
+    """Verify needs the kernel compiled; without numba that is not possible here: one line."""
+    from planquad.cli import main
+    from planquad.controllers import compiled
+
+    planquad.fly(short_b.replace(duration=0.2), CascadedNative(short_b), log=tmp_path / "n.mcap")
+    monkeypatch.setattr(compiled, "numba_available", lambda: False)
+    code = main(["replay", str(tmp_path / "n.mcap"), "--verify", "--trust", "examples.cascaded_native"])
+    told = capsys.readouterr().err.strip().splitlines()
+    assert code == 3 and len(told) == 1, told
+    assert "numba is not installed" in told[0] and "not possible on this machine" in told[0]

@@ -11,7 +11,7 @@ import pathlib
 import signal
 import sys
 
-from planquad.errors import Interrupted, PlanquadError
+from planquad.errors import Interrupted, NativeUnavailable, PlanquadError
 from planquad.printable import printable
 
 ERROR_LIMIT = 2000      # characters of an error's one line
@@ -518,6 +518,12 @@ def main(argv: list[str] | None = None) -> int:
     except PlanquadError as error:
         print(f"planquad: error: {printable(str(error), ERROR_LIMIT)}", file=sys.stderr)
         return error.exit_code
+    except NativeUnavailable as error:
+        # The native law or a compiled controller cannot be built here (no C compiler, no
+        # numba): what needs it cannot be done on this machine, as a log of another MuJoCo.
+        print(f"planquad: error: {printable(str(error), ERROR_LIMIT)}; not possible on this machine",
+              file=sys.stderr)
+        return 3
     except Interrupted as stop:
         print(f"planquad: interrupted by {stop.name}" + (f" {stop.doing}" if stop.doing else ""),
               file=sys.stderr)

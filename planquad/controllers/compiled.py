@@ -133,6 +133,8 @@ class CompiledLaw(PythonLaw):
                                   f"({printable(self.constants.tolist(), 80)})")
         self.identity = {**self.identity, "compiled": "numba"}
         self.native = numba_available()
+        # What the engines say where the native path is asked for and cannot be had.
+        self.not_native_because = "numba is not installed (pip install 'planquad[native]')"
         self._function = _python_function(type(controller).kernel)
 
     def __repr__(self) -> str:

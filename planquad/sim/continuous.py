@@ -94,7 +94,8 @@ def make_callback(plant: Plant, law, capacity: int, *, native: bool | None = Non
     """The native callback where the law has one and it can be built (native=None or True),
     else the Python one. native=True raises NativeUnavailable instead of falling back."""
     if native and not law.native:
-        raise NativeUnavailable(f"{law!r} has no native twin; it runs in Python")
+        raise NativeUnavailable(f"{law!r} has no native twin here: "
+                                    f"{getattr(law, 'not_native_because', 'it runs in Python')}")
     if native is not False and law.native:
         try:
             if hasattr(law, "address"):     # a user's compiled controller (planquad.controllers.compiled)

@@ -111,7 +111,8 @@ class SampledLoop:
         self.start = 0                             # the next block's first step
         self.partial: SampledBlock | None = None   # the steps a failing controller completed
         if native and not law.native:
-            raise NativeUnavailable(f"{law!r} has no native twin; it runs in Python")
+            raise NativeUnavailable(f"{law!r} has no native twin here: "
+                                    f"{getattr(law, 'not_native_because', 'it runs in Python')}")
         if native is not False and law.native:
             from planquad.sim.native import NativeBatchLaw
             try:
