@@ -24,7 +24,8 @@ from planquad.errors import ScenarioError
 from planquad.factories import is_factory_path
 from planquad.scenario import objects as objects_module
 from planquad.scenario.objects import is_object
-from planquad.scenario.yaml_lines import read_yaml
+from planquad.printable import printable
+from planquad.scenario.yaml_lines import MAX_BYTES, MAX_DEPTH, MAX_NODES, read_yaml
 
 _TOKEN = re.compile(r"\.?([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
 
@@ -188,6 +189,22 @@ def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None
         raise type(error)(re.sub(rf"^{re.escape(source)}:\d+: ", f"{source}: ", str(error))) from None
 
 
+def _within_limits(value):
+    """The value, if it holds at most MAX_NODES values once its aliases are expanded (a few
+    aliases of aliases make millions: the edit copies them out); else ScenarioError."""
+    stack, count = [value], 0
+    while stack:
+        item = stack.pop()
+        count += 1
+        if count > MAX_NODES:
+            raise ScenarioError(f"more than {MAX_NODES} values once its aliases are expanded")
+        if isinstance(item, Mapping):
+            stack.extend(item.values())
+        elif isinstance(item, list):
+            stack.extend(item)
+    return value
+
+
 def parsed_settings(settings: list[str]) -> dict[str, Any]:
     """`--set PATH=VALUE` texts as {path: value}, each VALUE read as YAML ("5" → 5, "[1, 2]" → a
     list, "circle" → "circle"); ScenarioError naming the setting for a malformed one. The paths
@@ -199,17 +216,26 @@ def parsed_settings(settings: list[str]) -> dict[str, Any]:
         if not equals or not path:
             raise ScenarioError(f"--set {setting!r}: expected PATH=VALUE, e.g. --set plant.mass=1.2")
         try:
-            parse_path(path)     # a malformed path, named now
+            keys = parse_path(path)     # a malformed path, named now
         except ScenarioError as error:
-            raise ScenarioError(f"--set {error}") from None
+            raise ScenarioError(f"--set {printable(str(error), 200)}") from None
+        if len(keys) > MAX_DEPTH:      # no scenario field is this deep (and the text is built recursively)
+            raise ScenarioError(f"--set {printable(path, 80)}: {len(keys)} levels deep; a scenario's fields "
+                                f"are at most {MAX_DEPTH}")
         if path in overrides:
             raise ScenarioError(f"--set {path}: given twice; give each field once")
-        try:
-            overrides[path] = yaml.safe_load(value) if value.strip() else None
-        except yaml.YAMLError as error:
-            problem = getattr(error, "problem", None) or "not YAML"
-            raise ScenarioError(f"--set {setting!r}: its value {value!r} is not YAML ({problem}); quote text "
-                                f"and write lists as [1, 2]") from None
+        if not value.strip():
+            overrides[path] = None
+            continue
+        try:       # read as a scenario file is: the same limits on size, nesting, aliases and values
+            if len(value.encode()) > MAX_BYTES:
+                raise ScenarioError(f"{len(value.encode())} bytes, more than a scenario may hold")
+            overrides[path] = _within_limits(read_yaml(value))
+        except ScenarioError as error:
+            problem = str(error).removeprefix("scenario:1: ").removeprefix("not valid YAML: ")
+            raise ScenarioError(f"--set {printable(path, 80)}: its value {printable(value, 80)} is not YAML "
+                                f"a scenario may hold ({printable(problem, 160)}); quote text and write lists "
+                                f"as [1, 2]") from None
     return overrides
 
 

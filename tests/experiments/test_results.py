@@ -167,7 +167,12 @@ def test_set_changes_what_flies_and_the_log_attaches_what_flew(tmp_path):
     ("controller.Q[9]=5", "controller.Q[9]: no item 9 in controller.Q"),
     ("plant..mass=1", "--set 'plant..mass': expected a field path"),
     ("plant.mass", "--set 'plant.mass': expected PATH=VALUE"),
-    ("plant.mass=[1,", "--set 'plant.mass=[1,': its value '[1,' is not YAML"),
+    ("plant.mass=[1,", "--set plant.mass: its value [1, is not YAML"),
+    # Hostile values and paths get a scenario file's limits: no memory blow-up, no RecursionError.
+    ("controller.params={l0: &l0 [1, 2], " + ", ".join(f"l{i}: &l{i} [*l{i - 1}, *l{i - 1}]" for i in range(1, 26))
+     + "}", "more than 50000 values once its aliases are expanded"),
+    ("duration=" + "[" * 5000, "nested deeper than 32 levels"),
+    ("a" + ".a" * 2999 + "=1", "3000 levels deep; a scenario's fields are at most 32"),
 ])
 @pytest.mark.parametrize("cmd", ["run", "check", "compare", "sweep"])
 def test_a_bad_set_is_one_line_and_exit_2(tmp_path, setting, said, cmd):
