@@ -108,11 +108,17 @@ def _cfunc(function, m: int, k: int, n: int):
 
     inner = _jitted(function)
     pointer = types.CPointer(types.float64)
-    signature = types.void(types.float64, *(pointer,) * 9)
+    signature = types.int32(types.float64, *(pointer,) * 9)
 
     def entry(t, x, z, flat, x_ref, u_ff, c, thrust, zdot, signals):
-        inner(t, carray(x, 6), carray(z, m), carray(flat, (2, 5)), carray(x_ref, 6), carray(u_ff, 2),
-              carray(c, n), carray(thrust, 2), carray(zdot, m), carray(signals, k))
+        # An exception cannot cross into C: caught here, it is 1, which the engines turn into
+        # the run's failure (else numba prints it and C would fly what the kernel left behind).
+        try:
+            inner(t, carray(x, 6), carray(z, m), carray(flat, (2, 5)), carray(x_ref, 6), carray(u_ff, 2),
+                  carray(c, n), carray(thrust, 2), carray(zdot, m), carray(signals, k))
+        except Exception:
+            return 1
+        return 0
 
     return numba.cfunc(signature, error_model="numpy", fastmath=False)(entry)
 

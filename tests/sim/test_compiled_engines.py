@@ -80,6 +80,21 @@ class Failing(NativeController):
         self.constants = [at]
 
 
+def raising(t, x, z, flat, x_ref, u_ff, c, thrust, zdot, signals):
+    """Hover thrust that it writes, then raises from t = c[0] on (what it wrote must not fly)."""
+    thrust[0] = u_ff[0] / 2
+    thrust[1] = u_ff[0] / 2
+    if t >= c[0]:
+        raise ValueError("gain table exhausted")
+
+
+class Raising(NativeController):
+    kernel = raising
+
+    def __init__(self, at):
+        self.constants = [at]
+
+
 def _scenario(text=EVERYTHING):
     return parse_scenario(text, source="everything.yaml", defaults=default_vehicle())
 
@@ -177,3 +192,24 @@ def test_a_non_finite_answer_fails_both_sampled_paths_alike():
     assert seen[True] == seen[False], seen
     assert "at t = 0.2500 s (step 250): returned a non-finite state_rates (nan at [0, 0])" in seen[True][0]
     assert seen[True][1] == 50                 # the block from step 200: its 50 steps before the failure
+
+
+def test_a_compiled_kernel_that_raises_fails_the_run_in_both_native_engines(capfd):
+    """numba cannot carry the exception into C: its entry returns 1, and the run fails there
+    with one line (not the hover thrust it had written, not numba's 'Exception ignored')."""
+    s = _scenario("duration: 1.0\nplant: {mass: 0.5}\n")
+    law = law_for(s, Raising(0.3))
+    blocks = []
+    outcome = simulate(law=law, plant=plant_for(s, law), n_steps=s.n_steps, x0=initial_state(s),
+                       max_position_error=10.0, sink=blocks.append, native=True, block_steps=200)
+    assert outcome.status == "failed" and outcome.law == "native"
+    assert "at t = 0.3000 s (step 300): its compiled kernel raised an exception" in outcome.reason
+    # The kernel raised at the last RK4 stage of step 299 (t = 0.3): its 299 steps before stand.
+    assert outcome.steps == sum(len(b) for b in blocks) == 299
+    plants = [plant_for(s, law, artefacts=False) for _ in range(2)]
+    loop = SampledLoop(plants, law, initial_state(s), max_position_error=1.0, native=True,
+                       disturbances=[s.disturbances] * 2)
+    with pytest.raises(ControllerError, match=r"at t = 0.3000 s \(step 300\): its compiled kernel raised"):
+        loop.run(s.n_steps, lambda block: None, block_steps=100)
+    assert "Exception ignored" not in capfd.readouterr().err
+

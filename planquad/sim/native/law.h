@@ -106,8 +106,9 @@ void planquad_batch_step(const planquad_batch_law *c, long k);
  * call. t (s); x (6) the state it sees; z (m) its own states; flat (2 x 5, row-major: X_d,
  * Z_d and derivatives 0..4); x_ref (6); u_ff (2) [F_z, M_y]; c its constants -> thrust (2)
  * rotor commands [F1, F2], zdot (m) its states' rates, signals (k) the values it logs.
+ * Returns 0, or 1 where it raised (numba's entry catches the exception): the run fails there.
  * user.c runs it in both engines (compiled in one unit after law.c). */
-typedef void (*planquad_user_fn)(double t, const double *x, const double *z, const double *flat,
+typedef int (*planquad_user_fn)(double t, const double *x, const double *z, const double *flat,
                                  const double *x_ref, const double *u_ff, const double *c,
                                  double *thrust, double *zdot, double *signals);
 
@@ -118,7 +119,7 @@ typedef struct {
   double arm;               /* the nominal arm: u = [F1 + F2, (F1 - F2) arm] (eq. 1) */
   long failed;              /* -1, or where it first returned a non-finite value: the grid
                                point (continuous) or the sample (batch) */
-  int failed_field;         /* 0 thrust, 1 state rates, 2 signals */
+  int failed_field;         /* 0 thrust, 1 state rates, 2 signals, 3 it raised */
   int failed_index;         /* its entry */
   double failed_value;
 } planquad_user;

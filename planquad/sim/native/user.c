@@ -9,13 +9,24 @@
 
 #define PLANQUAD_USER_MAX 64
 
-/* The controller's answer for one vehicle into out (2 + m + k); 1 if every entry is finite,
- * else 0 with the first non-finite one noted in u->failed* (`where`: grid point or sample). */
+/* The controller's answer for one vehicle into out (2 + m + k); 1 if it returned and every entry
+ * is finite, else 0 with the exception or the first non-finite entry noted in u->failed*
+ * (`where`: grid point or sample). */
 static int ask(planquad_user *u, long where, double t, const double *x, const double *z,
                const double *flat, const double *x_ref, const double *u_ff, double *out) {
   int width = 2 + u->m + u->k;
   for (int i = 0; i < width; i++) out[i] = 0.0;    /* an entry it does not write is 0, as in Python */
-  u->fn(t, x, z, flat, x_ref, u_ff, u->c, out, out + 2, out + 2 + u->m);
+  if (u->fn(t, x, z, flat, x_ref, u_ff, u->c, out, out + 2, out + 2 + u->m)) {
+    /* It raised (numba's entry catches the exception and returns 1): a failure, not a command
+     * of whatever it had written. */
+    if (u->failed < 0) {
+      u->failed = where;
+      u->failed_field = 3;
+      u->failed_index = 0;
+      u->failed_value = 0.0;
+    }
+    return 0;
+  }
   int sizes[3] = {2, u->m, u->k}, at = 0;
   for (int field = 0; field < 3; field++)
     for (int i = 0; i < sizes[field]; i++, at++)

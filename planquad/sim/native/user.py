@@ -36,8 +36,12 @@ def _padded(values) -> list[int]:
 
 def _failure(law, user, t: float, step: int, sample: int | None = None) -> ControllerError:
     """The line planquad.controllers.python_law.PythonLaw.step raises for the same answer."""
-    field = FIELDS[user.failed_field]
     where = f"controller {law.name} at t = {t:.4f} s (step {step})"
+    if user.failed_field == len(FIELDS):      # its kernel raised: numba's entry caught it
+        return ControllerError(f"{where}: its compiled kernel raised an exception (compiled code does "
+                               f"not say which: call the controller once from Python at that state to "
+                               f"see it)")
+    field = FIELDS[user.failed_field]
     return ControllerError(f"{where}: returned a non-finite {field} ({float(user.failed_value)} at "
                            f"[{0 if sample is None else sample}, {user.failed_index}]); a command must "
                            f"be a finite number")
