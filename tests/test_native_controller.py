@@ -83,3 +83,25 @@ def test_its_log_replayed_where_numba_is_missing_is_one_line_exit_3(short_b, tmp
     told = capsys.readouterr().err.strip().splitlines()
     assert code == 3 and len(told) == 1, told
     assert "numba is not installed" in told[0] and "not possible on this machine" in told[0]
+
+
+def test_a_python_controllers_log_claiming_the_native_law_is_not_reproduced(short_b, tmp_path):
+    """Only a law with a native twin can have flown natively: a Python controller's log whose
+    summary says law 'native' is a forgery (exit 1), not 'not provable here' (exit 3)."""
+    import json
+
+    from log_records import rebuilt, records
+
+    from examples.lqi import LQI
+
+    planquad.fly(short_b.replace(duration=0.2), LQI(short_b), log=tmp_path / "py.mcap")
+    log = records((tmp_path / "py.mcap").read_bytes())
+    for message in log.messages:
+        if message[0] == "/planquad/summary":
+            summary = json.loads(message[3])
+            assert summary["law"] == "python"
+            message[3] = json.dumps({**summary, "law": "native"}).encode()
+    (tmp_path / "forged.mcap").write_bytes(rebuilt(log))
+    report = planquad.replay(tmp_path / "forged.mcap", trust="examples.lqi")
+    assert report.verified is False
+    assert "not reproduced: summary.law 'native', but 'PythonLaw(examples.lqi:LQI)' has no native twin" in report.message

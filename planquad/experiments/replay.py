@@ -139,11 +139,17 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
         watch.update(block.thrust_cmd)
         meter.to(meter.done + len(block))
 
+    native = {"native": True, "python": False}.get(summary.get("law"))
+    if native and not law.native and not hasattr(law, "not_native_because"):
+        # A law that has no native twin anywhere (a Python controller) cannot have flown
+        # natively: the summary claims what no machine could do, so not "not provable here".
+        raise VerifyFailed(f"{path}: not reproduced: summary.law 'native', but {_printable(repr(law))} has "
+                           f"no native twin on any machine (it runs in Python)")
     with meter:
         outcome = engine_for(scenario.controller.sampling)(
             plant, law, n_steps=n_steps, x0=initial_state(scenario),
             max_position_error=scenario.abort_position_error, sink=sink,
-            disturbances=scenario.disturbances, native={"native": True, "python": False}.get(summary.get("law")))
+            disturbances=scenario.disturbances, native=native)
     replayed = StepBlock.concat(blocks) if blocks else log.steps.head(0)
     if written_by(log) in BEFORE_STATES:
         replayed = without_states(replayed)
