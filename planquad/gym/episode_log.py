@@ -14,6 +14,7 @@ import numpy as np
 from planquad.sim.records import StepBlock
 
 FLUSH = 1000      # steps written at a time
+MAX_DIGITS = 9    # episode numbers: a billion episodes a folder
 
 
 def log_folder(log_dir) -> tuple[pathlib.Path, int]:
@@ -21,12 +22,19 @@ def log_folder(log_dir) -> tuple[pathlib.Path, int]:
     episode-NNNN.mcap already there, so a second run in the same folder goes on numbering."""
     folder = pathlib.Path(log_dir)
     if not folder.is_dir():
-        what = "is not a folder" if folder.exists() else "does not exist"
-        raise ValueError(f"planquad.gym: log_dir {str(folder)!r} {what}; create it first (mkdir -p {folder}) "
-                         f"or pass an existing folder")
+        if folder.exists():
+            raise ValueError(f"planquad.gym: log_dir {str(folder)!r} is not a folder; pass a folder")
+        raise ValueError(f"planquad.gym: log_dir {str(folder)!r} does not exist; create it first "
+                         f"(mkdir -p {folder}) or pass an existing folder")
+    # Only numbers planquad writes count (a planted episode-<240 digits>.mcap would make the
+    # next name too long for the file system).
     numbers = [int(p.stem[len("episode-"):]) for p in folder.glob("episode-*.mcap")
-               if p.stem[len("episode-"):].isdigit()]
-    return folder, max(numbers, default=-1) + 1
+               if p.stem[len("episode-"):].isdigit() and len(p.stem) - len("episode-") <= MAX_DIGITS]
+    following = max(numbers, default=-1) + 1
+    if following >= 10 ** MAX_DIGITS:
+        raise ValueError(f"planquad.gym: log_dir {str(folder)!r} holds episode numbers up to {following - 1}; "
+                         f"pass another folder")
+    return folder, following
 
 
 def episode_path(folder: pathlib.Path, number: int) -> pathlib.Path:
@@ -46,8 +54,15 @@ class EpisodeLog:
         self.scenario, self.law, self.core, self.path = scenario, law, core, pathlib.Path(path)
         self.i = row
         self.plant = plant_for(scenario, law)                   # with the MJCF and MJB a log attaches
-        self.writer = _log_writer(self.path, scenario, self.plant, law)
-        self.writer.__enter__()
+        try:       # exclusively, never through a link: one planted there is refused in one line
+            self.writer = _log_writer(self.path, scenario, self.plant, law)
+            self.writer.__enter__()
+        except OSError as error:
+            from planquad.errors import OutputError
+
+            raise OutputError(f"planquad.gym: cannot write the episode log {self.path}: "
+                              f"{error.strerror or error} (something else is there, or the folder is not "
+                              f"writable); pass a log_dir only this environment writes to") from None
         self.stats, self.watch = TrackingStats(), command_watch(scenario)
         self.rows: list[dict] = []
         self.steps, self.started = 0, time.perf_counter()

@@ -121,6 +121,22 @@ def test_a_reused_log_dir_numbers_on(tmp_path):
     assert sorted(p.name for p in tmp_path.glob("*.mcap")) == [f"episode-{i:04d}.mcap" for i in range(4)]
 
 
+def test_a_log_dir_someone_else_prepared_is_one_clear_error_and_nothing_is_written_through(tmp_path):
+    """A planted episode-<240 digits>.mcap does not make the next name too long; a link planted
+    at the next name after the env was made is refused in one line, its target untouched."""
+    (tmp_path / ("episode-" + "9" * 240 + ".mcap")).write_text("")
+    env = planquad.gym.TrackEnv(_scenario(), log_dir=tmp_path)
+    victim = tmp_path / "victim.txt"
+    victim.write_text("victim")
+    (tmp_path / "episode-0000.mcap").symlink_to(victim)
+    with pytest.raises(planquad.errors.OutputError, match=r"cannot write the episode log .*episode-0000.mcap"):
+        env.reset(seed=0)
+    assert victim.read_text() == "victim"
+    (tmp_path / "episode-999999999.mcap").write_text("")
+    with pytest.raises(ValueError, match="holds episode numbers up to 999999999"):
+        planquad.gym.TrackEnv(_scenario(), log_dir=tmp_path)
+
+
 def test_the_default_scenario_is_packaged_and_works_from_another_folder(tmp_path):
     """Regression: gym.make("planquad/Track-v0") looked for scenarios/case_b.yaml in the current folder."""
     packaged = REPO / "planquad" / "gym" / "scenarios" / "case_b.yaml"
