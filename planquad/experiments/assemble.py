@@ -126,7 +126,14 @@ def plant_for(scenario: Scenario, law=None, *, artefacts: bool = True) -> Plant:
     law = law_for(scenario) if law is None else law
     return build_plant(scenario.plant, scenario.actuator, timestep=scenario.timestep,
                        integrator=scenario.integrator, path=scenario.model_file or MODEL_PATH,
-                       controller_states=law.state_names, artefacts=artefacts)
+                       controller_states=law.state_names, artefacts=artefacts, ground=ground_of(scenario))
+
+
+def ground_of(scenario: Scenario) -> float | None:
+    """The height of the ground plane the scenario's model gets (ground effect, or
+    `aerodynamics.ground: true`), or None: none, the model as every earlier release built it."""
+    air = scenario.disturbances.air
+    return air.params.ground_height if air is not None and air.ground else None
 
 
 def _terminal_weight(scenario: Scenario) -> np.ndarray | None:

@@ -133,6 +133,9 @@ def _naming(doc: dict) -> list[tuple[str, dict, str]]:
         named.append(("trajectory.file", trajectory, "file"))
     if doc.get("model_file"):
         named.append(("model_file", doc, "model_file"))
+    wind = doc.get("wind")
+    if isinstance(wind, dict) and isinstance(wind.get("series"), dict) and wind["series"].get("file"):
+        named.append(("wind.series.file", wind["series"], "file"))
     return named
 
 
@@ -331,7 +334,8 @@ def log_writer(path: pathlib.Path, scenario: Scenario, plant, law, *, text: str,
     return RunLogWriter(path, exclusive=exclusive, scenario_name=scenario.name, scenario_text=text,
                         model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
                         arm=scenario.plant.arm, metadata=metadata, attachments=files,
-                        signal_names=law.signal_names, state_names=logged_states(law) if states else ())
+                        signal_names=law.signal_names, state_names=logged_states(law) if states else (),
+                        aero=scenario.disturbances.air is not None)
 
 
 def simulate_with(plant, law, sink, *, sampling: str = "continuous", **options) -> Outcome:

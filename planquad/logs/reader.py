@@ -16,7 +16,7 @@ import orjson
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 
 from planquad.errors import LogError
-from planquad.logs.format import METADATA_NAME, SIGNALS_TOPIC, STATES_TOPIC, STEP_TOPIC, SUMMARY_TOPIC
+from planquad.logs.format import AERO_TOPIC, METADATA_NAME, SIGNALS_TOPIC, STATES_TOPIC, STEP_TOPIC, SUMMARY_TOPIC
 from planquad.logs.layout import finished, walk
 from planquad.sim.records import STEP_FIELDS, StepBlock
 
@@ -99,7 +99,8 @@ def read_log(path) -> RunLog:
         channels: dict[int, str] = {}
         rows = _Rows(_ROW)
         summary, attachments, metadata = None, {}, {}
-        named = {SIGNALS_TOPIC: [None, None], STATES_TOPIC: [None, None]}    # topic: [names, rows]
+        named = {SIGNALS_TOPIC: [None, None], STATES_TOPIC: [None, None],
+                 AERO_TOPIC: [None, None]}    # topic: [names, rows]
         for record in walk(f, max_record=MAX_RECORD_BYTES, max_chunk=MAX_CHUNK_BYTES):
             if isinstance(record, Channel):
                 channels[record.id] = record.topic
@@ -140,7 +141,8 @@ def read_log(path) -> RunLog:
         at += _WIDTH[name]
     (signal_names, signal_rows), (state_names, state_rows) = named[SIGNALS_TOPIC], named[STATES_TOPIC]
     steps = StepBlock(**columns, signals=None if signal_names is None else signal_rows.array(n),
-                      states=None if state_names is None else state_rows.array(n))
+                      states=None if state_names is None else state_rows.array(n),
+                      aero=None if named[AERO_TOPIC][0] is None else named[AERO_TOPIC][1].array(n))
     return RunLog(steps=steps, summary=summary, attachments=attachments, metadata=metadata,
                   signal_names=signal_names or (), state_names=state_names or ())
 

@@ -14,7 +14,7 @@ import numpy as np
 import orjson
 
 from planquad.logs import foxglove
-from planquad.logs.format import (CHUNK_SIZE, METADATA_NAME, SCENE_TOPIC, SIGNALS_TOPIC, STATES_TOPIC,
+from planquad.logs.format import (CHUNK_SIZE, METADATA_NAME, SCENE_TOPIC, SIGNALS_TOPIC, STATES_TOPIC, AERO_TOPIC,
                                   STEP_TOPIC, SUMMARY_TOPIC, TF_PERIOD, TF_TOPIC)
 from planquad.logs.mcap_bulk import BulkWriter
 from planquad.sim.records import STEP_FIELDS, StepBlock
@@ -71,6 +71,10 @@ NAMED_TOPICS = {
     "states": (STATES_TOPIC, "planquad.ControllerStates",
                "A user's controller's own states (its `states`, integrated by MuJoCo) at each physics "
                "step's start."),
+    "aero": (AERO_TOPIC, "planquad.Aerodynamics",
+             "The aerodynamics at each physics step's start: the wind at the vehicle (w_X, w_Z m/s, gust_q "
+             "rad/s), the airspeed in body axes (airspeed_1, airspeed_3 m/s), the wrench on the vehicle "
+             "(force_X, force_Z N world frame, moment_y N m) and the rotor speeds (omega_1, omega_2 rad/s)."),
 }
 
 
@@ -122,14 +126,17 @@ class RunLogWriter:
                  metadata: dict[str, str], chunk_size: int = CHUNK_SIZE,
                  tf_period: float = TF_PERIOD, attachments: dict[str, bytes] | None = None,
                  signal_names: tuple[str, ...] = (), state_names: tuple[str, ...] = (),
-                 exclusive: bool = False):
+                 exclusive: bool = False, aero: bool = False):
         reference_path = np.asarray(reference_path, dtype=np.float64)
         if reference_path.ndim != 2 or reference_path.shape[1] != 2:
             raise ValueError(f"reference_path: expected shape (k, 2), got {reference_path.shape}")
         bad = {k: type(v).__name__ for k, v in metadata.items() if not isinstance(v, str)}
         if bad:
             raise TypeError(f"metadata: values must be str, got {bad}; convert them with str()")
-        self._names = {"signals": tuple(signal_names), "states": tuple(state_names)}
+        from planquad.sim.aero import RECORD_NAMES
+
+        self._names = {"signals": tuple(signal_names), "states": tuple(state_names),
+                       "aero": RECORD_NAMES if aero else ()}
         self._tf_period_ns = max(1, round(tf_period * 1e9))
         self._last_tf_slot = -1
         if exclusive:   # a new file or nothing: never an existing one, never through a link

@@ -376,6 +376,84 @@ def _disturbances(items: tuple[Fields, ...], timestep: float, source: str, lines
     return Disturbances(tuple(build(i, item) for i, item in enumerate(items)))
 
 
+def _air(spec: Fields, plant: Vehicle, source: str, lines: dict, path: pathlib.Path | None):
+    """The `aerodynamics:` and `wind:` blocks as a planquad.sim.air.Air, or None without them."""
+    from planquad.sim import aero as aero_model
+    from planquad.sim.air import Air, read_series
+
+    block, wind = spec["aerodynamics"], spec["wind"]
+
+    def problem(field_path, message):
+        return _problem(source, lines.get(field_path, lines.get(field_path[:1], 1)), field_path, message)
+
+    if block is None:
+        if wind is not None:
+            raise problem(("wind",), "the wind acts on the vehicle through its aerodynamics: add an "
+                                     "aerodynamics: block (e.g. preset: half_kg)")
+        return None
+    values = dict(aero_model.PRESETS[block["preset"]]) if block["preset"] is not None else {}
+    values.update({k: v for k, v in block.items() if k in (*aero_model.TERMS, "thrust_coefficient", "rotor_radius")
+                   and v is not None})
+    if any(values.get(k, 0.0) for k in ("rotor_drag", "induced_drag", "flapping")) and \
+            "thrust_coefficient" not in values:
+        raise problem(("aerodynamics", "thrust_coefficient"), "required by rotor_drag, induced_drag and "
+                      "flapping (the rotor speed is sqrt(thrust / thrust_coefficient)): give it, or a preset")
+    if block["ground_effect"] and "rotor_radius" not in values:
+        raise problem(("aerodynamics", "rotor_radius"), "required by ground_effect: give it (m), or a preset")
+    values.setdefault("parasitic_drag", (0.0, 0.0))
+    try:
+        params = aero_model.AeroParams(arm=plant.arm, ground_effect=block["ground_effect"],
+                                       ground_height=block["ground_height"],
+                                       ground_effect_min_ratio=block["ground_effect_min_ratio"],
+                                       **{k: tuple(v) if isinstance(v, (list, tuple)) else v
+                                          for k, v in values.items()})
+    except ValueError as error:
+        raise problem(("aerodynamics",), str(error)) from None
+    if wind is None:
+        return Air(params, ground=block["ground"] or block["ground_effect"])
+    profile = wind["profile"]
+    mean = aero_model.MeanWind(mean=tuple(wind["mean"]), profile=profile is not None,
+                               ground_height=block["ground_height"],
+                               **({} if profile is None else dict(profile)))
+    sources = []
+    if wind["series"] is not None:
+        folder = path.parent if path is not None else pathlib.Path(".")
+        file = folder / wind["series"]["file"]
+        try:
+            sources.append(read_series(file))
+        except ValueError as error:
+            raise ScenarioError(f"{file}:{error}") from None
+        except ScenarioError as error:
+            raise problem(("wind", "series", "file"), str(error)) from None
+    if wind["turbulence"] is not None:
+        try:
+            sources.append(Dryden(**wind["turbulence"]))
+        except ValueError as error:
+            raise problem(("wind", "turbulence"), str(error)) from None
+    sources.extend(_gusts(wind["gusts"], problem))
+    return Air(params, mean, tuple(sources), ground=block["ground"] or block["ground_effect"])
+
+
+def _gusts(items, problem) -> list:
+    """`wind.gusts:` entries as wind sources (objects with air(t)), by their type: the classes
+    planquad.sim.turbulence lists in its GUSTS registry (name: class taking the other fields)."""
+    from planquad.sim import turbulence
+
+    known = getattr(turbulence, "GUSTS", {})
+    built = []
+    for i, item in enumerate(items):
+        kind = item.get("type")
+        if kind not in known:
+            raise problem(("wind", "gusts", i, "type"), f"expected one of: {', '.join(known) or '(no gust model in this build)'}, "
+                          f"got {kind!r}")
+        try:
+            built.append(known[kind](**{k: tuple(v) if isinstance(v, list) else v
+                                        for k, v in item.items() if k != "type"}))
+        except (TypeError, ValueError) as error:
+            raise problem(("wind", "gusts", i), str(error)) from None
+    return built
+
+
 def _relative(path: pathlib.Path | None, file: str | None) -> pathlib.Path | None:
     """A file the scenario names, relative to the scenario's folder (the working one for text)."""
     if file is None:
@@ -469,7 +547,8 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         abort_position_error=spec["abort"]["position_error"],
         log=pathlib.Path(spec["log"] if spec["log"] is not None else f"logs/{name}.mcap"),
         source=source, text=text, path=path, sweep=_sweep(spec["sweep"], source, lines),
-        disturbances=_disturbances(spec["disturbances"], spec["timestep"], source, lines),
+        disturbances=dataclasses.replace(_disturbances(spec["disturbances"], spec["timestep"], source, lines),
+                                         air=_air(spec, plant, source, lines, path)),
         model_file=_relative(path, spec["model_file"]),
         defaults=defaults, reader=scenario_from_data,   # planquad.scenario.overrides reads variants
         trust=trust, objects=objects, lines=read_lines)

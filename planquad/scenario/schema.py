@@ -444,6 +444,43 @@ ESTIMATOR = Block(
     initial_std=Field(numbers(6, POSITIVE, "numbers > 0"), EstimatorOptions.initial_std),
 )
 
+# The vehicle's aerodynamics (planquad.sim.aero, docs/aerodynamics.md): a preset's values, each
+# overridable; None: the preset's (zero without one; thrust_coefficient and rotor_radius then
+# required by the terms that need them).
+_COEFFICIENT = Nullable(NON_NEGATIVE)
+AERODYNAMICS = Block(
+    preset=Field(Nullable(one_of("crazyflie", "half_kg")), None),
+    thrust_coefficient=Field(Nullable(POSITIVE), None),                     # N/(rad/s)^2
+    parasitic_drag=Field(Nullable(numbers(2, NON_NEGATIVE, "numbers >= 0")), None),   # N/(m/s)^2
+    rotor_drag=Field(_COEFFICIENT, None),            # N/((m/s)(rad/s))
+    induced_drag=Field(_COEFFICIENT, None),          # N/((m/s)(rad/s))
+    translational_lift=Field(_COEFFICIENT, None),    # N/(m/s)^2
+    flapping=Field(_COEFFICIENT, None),              # N m/((m/s)(rad/s))
+    rotor_radius=Field(Nullable(POSITIVE), None),    # m
+    ground_effect=Field(BOOL, False),
+    ground_effect_min_ratio=Field(number("a number > 0.25", lambda v: v > 0.25), 0.5),
+    ground=Field(BOOL, False),                       # a ground plane in the model without ground effect
+    ground_height=Field(NUMBER, 0.0),                # m
+)
+_GUST_VALUE = Leaf("a number, a string or a list of numbers", lambda value: _is_finite_number(value)
+                   or _is_text(value) or (isinstance(value, list) and len(value) <= 16
+                                          and all(map(_is_finite_number, value))))
+WIND = Block(
+    mean=Field(PAIR, (0.0, 0.0)),                    # m/s [w_X, w_Z]
+    profile=Field(Nullable(Block(speed=Field(NUMBER), height=Field(POSITIVE, 10.0),
+                                 exponent=Field(NON_NEGATIVE, 1.0 / 7.0), min_height=Field(POSITIVE, 0.1))), None),
+    series=Field(Nullable(Block(file=Field(FILE_PATH))), None),
+    turbulence=Field(Nullable(Block(
+        severity=Field(one_of("light", "moderate", "severe"), "light"),
+        intensity=Field(Nullable(numbers(2, NON_NEGATIVE, "numbers >= 0")), None),
+        altitude=Field(POSITIVE, 10.0), scale_lengths=Field(Nullable(numbers(2, POSITIVE, "numbers > 0")), None),
+        airspeed=Field(POSITIVE, 5.0), seed=Field(SEED, 0),
+        sample_time=Field(number("a number >= 0.0001", lambda v: v >= 1e-4), 0.002))), None),
+    gusts=Field(ListOf("a list of gusts (each a mapping with a type)",
+                       MapOf(_GUST_VALUE, key=lambda k: isinstance(k, str) and k.isidentifier(),
+                             key_expected="field names")), ()),
+)
+
 _ON_THE_REFERENCE = Leaf("'reference'", lambda value: value == "reference", lambda value: None)
 
 SCENARIO = Block(
@@ -465,4 +502,6 @@ SCENARIO = Block(
     disturbances=Field(ListOf("a list of disturbances (each a mapping with a type)", DISTURBANCE), ()),
     sensors=Field(SENSORS, None),             # None: the law sees the true state
     estimator=Field(Nullable(ESTIMATOR), None),
+    aerodynamics=Field(Nullable(AERODYNAMICS), None),   # None: no aerodynamics (the paper's plant)
+    wind=Field(Nullable(WIND), None),                   # None: still air
 )

@@ -57,11 +57,19 @@ class StageCallback:
         self.low, self.high = plant.command_range()
         self.body = plant.model.body("vehicle").id
         self.force = None
+        self.model, self.lagged = plant.model, plant.lagged
+        self.aero = np.zeros((capacity, 10))
+        self.air_model = None
 
-    def load(self, table: LawTable, *, noise=None, force=None) -> None:
+    def set_air(self, air) -> None:
+        """The aerodynamics and mean wind (a planquad.sim.air.Air), or None: none."""
+        self.air_model = air
+
+    def load(self, table: LawTable, *, noise=None, force=None, air=None) -> None:
         """The block's tables; noise (n, 6): what the sensors add to the state the law sees,
-        or None; force (n, 2): the external force on the vehicle, or None."""
-        self.table, self.noise, self.force = table, noise, force
+        or None; force (n, 2): the external force on the vehicle, or None; air (n, 3): the
+        wind's time-dependent part [w_X, w_Z, q_g] (with set_air's aerodynamics)."""
+        self.table, self.noise, self.force, self.air = table, noise, force, air
         self.t0, self.inv_dt, self.n = table.t0, 1.0 / table.dt, len(table.t)
         self.first_step = round(table.t0 / (2 * table.dt))
 
@@ -70,7 +78,7 @@ class StageCallback:
         if not 0 <= j < self.n:
             self.out_of_range += 1
             j = min(max(j, 0), self.n - 1)
-        if self.force is not None:
+        if self.force is not None and self.air_model is None:
             data.xfrc_applied[self.body, [0, 2]] = self.force[j]
         x = np.concatenate((data.qpos, data.qvel))[self.state_index, None]          # (6, 1)
         u, cmd, zdot, signals = self.law.step(
@@ -80,6 +88,8 @@ class StageCallback:
         ctrl[self.actuators] = cmd[:, 0]
         if len(zdot):
             ctrl[self.state_actuators] = zdot[:, 0]
+        if self.air_model is not None:
+            record = self._aero(model, data, x, cmd, j)
         row = j >> 1
         if not j & 1 and row < self.capacity:
             self.x[row], self.u[row], self.cmd[row] = x[:, 0], u[:, 0], cmd[:, 0]
@@ -88,15 +98,39 @@ class StageCallback:
                 self.states[row] = data.act[self.state_act]
             if self.act_index is not None:
                 self.act[row] = data.act[self.act_index]
+            if self.air_model is not None:
+                self.aero[row] = record[:, 0]
+
+    def _aero(self, model, data, x, cmd, j) -> np.ndarray:
+        """The aerodynamic wrench at this stage into xfrc_applied (planquad.sim.aero.wrench, the
+        twin of the native callback's): from the stage's state and the thrust the rotors give
+        now (the filter's act with lag, else the command clamped). Returns its record (10, 1)."""
+        from planquad.sim.aero import wrench
+
+        gain = model.actuator_gainprm[self.actuators, 0]
+        applied = data.act[self.act_index] if self.lagged else np.clip(cmd[:, 0], self.low, self.high)
+        thrust = (gain * applied)[:, None]
+        w, record = wrench(self.air_model.params, x, thrust, self.air[j][:, None], self.air_model.mean)
+        xfrc = data.xfrc_applied[self.body]
+        if self.force is not None:
+            xfrc[0], xfrc[2] = self.force[j, 0] + w[0, 0], self.force[j, 1] + w[1, 0]
+        else:
+            xfrc[0], xfrc[2] = w[0, 0], w[1, 0]
+        xfrc[4] = w[2, 0]
+        return record
 
 
-def make_callback(plant: Plant, law, capacity: int, *, native: bool | None = None):
+def make_callback(plant: Plant, law, capacity: int, *, native: bool | None = None, air: bool = False):
     """The native callback where the law has one and it can be built (native=None or True),
-    else the Python one. native=True raises NativeUnavailable instead of falling back."""
+    else the Python one. native=True raises NativeUnavailable instead of falling back.
+    air: the run has aerodynamics (a user's compiled controller's callback has none: Python)."""
     if native and not law.native:
         raise NativeUnavailable(f"{law!r} has no native twin here: "
                                     f"{getattr(law, 'not_native_because', 'it runs in Python')}")
-    if native is not False and law.native:
+    if native and air and hasattr(law, "address"):
+        raise NativeUnavailable("a compiled controller's native callback has no aerodynamics yet: "
+                                "fly it with native=False")
+    if native is not False and law.native and not (air and hasattr(law, "address")):
         try:
             if hasattr(law, "address"):     # a user's compiled controller (planquad.controllers.compiled)
                 from planquad.sim.native.user import UserCallback
@@ -133,7 +167,9 @@ def _block(plant: Plant, table: LawTable, callback, n: int) -> StepBlock:
         thrust=plant.applied_thrust(callback.cmd[:n], callback.act[:n]),
         saturated=plant.saturated(callback.cmd[:n]), kappa_plus=table.kappa[even],
         signals=callback.signals[:n].copy() if callback.signals.shape[1] else None,
-        states=callback.states[:n].copy() if getattr(callback, "states", np.zeros((0, 0))).shape[1] else None)
+        states=callback.states[:n].copy() if getattr(callback, "states", np.zeros((0, 0))).shape[1] else None,
+        aero=callback.aero[:n].copy() if getattr(callback, "air_model", None) is not None
+        or getattr(callback, "aero_on", False) else None)
 
 
 def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, str] | None:
@@ -219,7 +255,10 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
     # A controller failing here, at its first call, raises: nothing has flown (fly logs why).
     plant.set_state(data, x0, law.initial_command(x0), law.initial_states(x0))
     # One spare row: the last stage of a block's last step lands on row n.
-    callback = make_callback(plant, law, block_steps + 1, native=native)
+    air = disturbances.air
+    callback = make_callback(plant, law, block_steps + 1, native=native, air=air is not None)
+    if air is not None:
+        callback.set_air(air)
     kind = callback.kind
     saved = np.empty(mujoco.mj_stateSize(model, _STATE))
     losses = [(int(round(loss.at / h)), loss) for loss in disturbances.rotor_losses()]
@@ -236,7 +275,8 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
             table = law.tabulate(start * h, h / 2, 2 * singular[0] + 1)
         return ((n if singular is None else singular[0]), table, singular,
                 disturbances.noise(2 * start, len(table.t)),
-                disturbances.force(table.t) if disturbances.has_force else None)
+                disturbances.force(table.t) if disturbances.has_force else None,
+                None if air is None else air.table(table.t))
 
     # The next block's tables depend on time alone, so a thread computes them while MuJoCo
     # steps this block with the GIL released (the logging thread shares the other core).
@@ -251,10 +291,10 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
             for step, loss in losses:
                 if step == start:   # blocks are cut at the loss, so it starts exactly there
                     model.actuator_gainprm[plant.index.actuators[loss.rotor - 1], 0] *= 1 - loss.fraction
-            n, table, singular, noise, force = prepared
+            n, table, singular, noise, force, air_table = prepared
             if singular is not None and n == 0:
                 return Outcome("diverged", start, singular[1], kind)
-            callback.load(table, noise=noise, force=force)
+            callback.load(table, noise=noise, force=force, air=air_table)
             upcoming = (tables.submit(prepare, start + n) if singular is None and start + n < n_steps
                         else None)
             data.time = start * h   # MuJoCo's clock on the table's grid at every block start

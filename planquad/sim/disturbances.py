@@ -122,9 +122,10 @@ class Disturbances:
     """The scenario's `disturbances:` list, split by how each acts."""
 
     items: tuple = ()
+    air: object = None      # planquad.sim.air.Air: the scenario's aerodynamics and wind, or None
 
     def __bool__(self) -> bool:
-        return bool(self.items)
+        return bool(self.items) or self.air is not None
 
     @property
     def has_force(self) -> bool:

@@ -279,14 +279,17 @@ def model_from_xml(xml: str, source: str) -> mujoco.MjModel:
 
 def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float = 0.001,
                 integrator: str = "RK4", path: pathlib.Path = MODEL_PATH,
-                controller_states: tuple[str, ...] = (), artefacts: bool = True) -> Plant:
+                controller_states: tuple[str, ...] = (), artefacts: bool = True,
+                ground: float | None = None) -> Plant:
     """Compile the MJCF edited to `vehicle`, the lag `actuator` (None: ideal) and the controller.
 
     controller_states: the names of the controller's own states (error integrals,
     adaptive estimates, ...): each gets a forceless integrator actuator whose act is the
     state and whose ctrl its rate, so that MuJoCo integrates them with the rest (RK4
     included). artefacts: also keep the MJCF text and the MJB a log attaches (False for
-    a sweep's plants, which are never logged: a third of the build time).
+    a sweep's plants, which are never logged: a third of the build time). ground: the height
+    (m) of a ground plane to add (the one ground effect measures from, drawn in renders; no
+    contact, as the model disables contacts), or None: the model as it is.
     """
     spec = load_spec(path)
     body = spec.body("vehicle")
@@ -312,6 +315,9 @@ def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float 
                 act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
                 act.ctrlrange = [actuator.thrust_min, actuator.thrust_max]
     spec.geom("beam").size = [vehicle.arm, *spec.geom("beam").size[1:]]
+    if ground is not None:
+        spec.worldbody.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[20, 20, 0.1],
+                                pos=[0, 0, ground], rgba=[0.55, 0.6, 0.5, 1], contype=0, conaffinity=0)
     for name in controller_states:
         # Gear 0 and gain 0: act integrates ctrl (an error, an adaptation rate), acts on nothing.
         spec.add_actuator(name=name, trntype=mujoco.mjtTrn.mjTRN_JOINT, target="x",

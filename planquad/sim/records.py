@@ -30,7 +30,7 @@ STEP_FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
 
 # A user's controller's own columns, named by the controller (its `signals`, its `states`):
 # (n, k) arrays or None, each on a topic of its own in the log.
-EXTRA_FIELDS = ("signals", "states")
+EXTRA_FIELDS = ("signals", "states", "aero")   # aero: planquad.sim.aero.RECORD_NAMES, with aerodynamics
 
 
 def logged_states(law) -> tuple[str, ...]:
@@ -63,6 +63,7 @@ class StepBlock:
     kappa_plus: np.ndarray
     signals: np.ndarray | None = None
     states: np.ndarray | None = None
+    aero: np.ndarray | None = None      # (n, 10) the aerodynamics' record (planquad.sim.aero.RECORD_NAMES)
 
     def __post_init__(self):
         n = len(self.t) if np.ndim(self.t) == 1 else "n"

@@ -54,6 +54,7 @@ class SampledBlock:
     alive: np.ndarray        # (n, S) bool: the step counts (the sample had not diverged)
     signals: np.ndarray | None = None   # (n, S, k) a user's controller's logged values, or None
     states: np.ndarray | None = None    # (n, S, m) a user's controller's own states, or None
+    aero: np.ndarray | None = None      # (n, S, 10) the aerodynamics' record (planquad.sim.aero), or None
 
 
 class SampledLoop:
@@ -107,18 +108,28 @@ class SampledLoop:
         self.record = record
         self.x_diverged = np.full((self.S, 6), np.nan)         # the state where each diverged
         self.warned_diverged = np.zeros(self.S, dtype=bool)
+        airs = [d.air for d in self.disturbances]
+        if any(a is None for a in airs) and any(a is not None for a in airs):
+            raise ValueError("SampledLoop: every sample flies with aerodynamics, or none does")
+        self.airs = airs if airs and airs[0] is not None else None
+        self.aero = self.air_table = None
         self.native = None
         self.start = 0                             # the next block's first step
         self.partial: SampledBlock | None = None   # the steps a failing controller completed
         if native and not law.native:
             raise NativeUnavailable(f"{law!r} has no native twin here: "
                                     f"{getattr(law, 'not_native_because', 'it runs in Python')}")
-        if native is not False and law.native:
+        compiled_with_air = self.airs is not None and hasattr(law, "address")
+        if native and compiled_with_air:
+            raise NativeUnavailable("a compiled controller's native step has no aerodynamics yet: "
+                                    "fly it with native=False")
+        if native is not False and law.native and not compiled_with_air:
             from planquad.sim.native import NativeBatchLaw
             try:
                 if hasattr(law, "address"):     # a user's compiled controller (planquad.controllers.compiled)
                     from planquad.sim.native.user import UserBatchLaw as NativeBatchLaw
                 self.native = NativeBatchLaw(self.batch, self.plants, law)
+                self.native.set_air(self.airs)
                 self.native.measure_into(self.stats, self.diverged_step, self.gains,
                                          bound=max_position_error, lagged=self.lagged,
                                          x_diverged=self.x_diverged, warned_diverged=self.warned_diverged)
@@ -212,6 +223,8 @@ class SampledLoop:
                  if any(v is not None for v in noises) else None)                   # (n, 6, S)
         forces = (np.stack([d.force(table.t) for d in self.disturbances], axis=2)
                   if any(d.has_force for d in self.disturbances) else None)       # (n, 2, S)
+        self.air_table = (np.ascontiguousarray(np.stack([a.table(table.t) for a in self.airs], axis=2))
+                          if self.airs is not None else None)                       # (n, 3, S)
         adaptive = None if table.p_zdot is None else tuple(
             np.ascontiguousarray(a) for a in (table.dx_ref_dg, table.du_ff_dg, table.p_zdot))
         # e = (x + noise) − x_ref, computed as x − (x_ref − noise), as the continuous law does
@@ -222,6 +235,7 @@ class SampledLoop:
             self._native_steps(start, n, table, x_seen_ref, forces, adaptive, None)
             return SampledBlock(start, table, None, None, None, None, None, self._explain(start, n, table))
         X, U, CMD, ACT, warned, SIG, Z = (buffer[:n] for buffer in self._buffers(n))
+        self.aero = np.zeros((n, self.S, 10)) if self.airs is not None else None
         try:
             if self.native is not None:
                 if hasattr(self.native, "load_user") and (SIG.shape[2] or Z.shape[2]):
@@ -247,8 +261,9 @@ class SampledLoop:
         else:
             alive = self._judge(start, table, X, warned)
             self.stats.update_arrays(X, table.x_ref[:n], saturated, thrust, alive)
+        aero = None if self.aero is None else self.aero[:n]
         return SampledBlock(start, table, X, U, CMD, thrust, saturated, alive,
-                            SIG if SIG.shape[2] else None, Z if Z.shape[2] else None)
+                            SIG if SIG.shape[2] else None, Z if Z.shape[2] else None, aero)
 
     def _native_steps(self, start: int, n: int, table: LawTable, x_ref: np.ndarray,
                       forces: np.ndarray | None, adaptive: tuple | None, records: tuple | None) -> None:
@@ -260,7 +275,8 @@ class SampledLoop:
                          K=np.ascontiguousarray(table.K),
                          force=None if forces is None else np.ascontiguousarray(forces),
                          records=None if records is None else records[0],
-                         warned=None if records is None else records[1], adaptive=adaptive)
+                         warned=None if records is None else records[1], adaptive=adaptive,
+                         air=self.air_table, aero_records=self.aero if records is not None else None)
         self.done = 0
         for k in range(n):
             self.native.step(k)
@@ -294,7 +310,9 @@ class SampledLoop:
                                              step=start + k)
             self.ctrl[:, index.actuators] = cmd.T
             self.ctrl[:, index.controller] = zdot.T
-            if forces is not None:
+            if self.airs is not None:
+                self._aero(k, x, cmd, forces)
+            elif forces is not None:
                 self.xfrc[:, self.body, 0], self.xfrc[:, self.body, 2] = forces[k]
             X[k], U[k], CMD[k], SIG[k] = x.T, u.T, cmd.T, signals.T
             if Z.shape[2]:
@@ -305,6 +323,27 @@ class SampledLoop:
             warned[k] = warnings[:, :, 0].any(axis=1) if np.count_nonzero(warnings) else False
             self.batch.step()
             self.done = k + 1
+
+    def _aero(self, k: int, x: np.ndarray, cmd: np.ndarray, forces: np.ndarray | None) -> None:
+        """The aerodynamic wrench at step k's start into xfrc_applied, held over the step (the twin
+        of the native step's): each sample's from its state x (6, S), the thrust its rotors give
+        now (the filter's act with lag, else the command cmd (2, S) clamped) and the air."""
+        from planquad.sim.aero import wrench
+
+        applied = (self.act[:, self.plants[0].rotor_act_index()].T if self.lagged
+                   else np.clip(cmd, self.low, self.high))
+        thrust = self.gains.T * applied                                              # (2, S)
+        for i, air in enumerate(self.airs):
+            w, record = wrench(air.params, x[:, i:i + 1], thrust[:, i:i + 1], self.air_table[k][:, i:i + 1],
+                               air.mean)
+            if forces is not None:
+                self.xfrc[i, self.body, 0] = forces[k, 0, i] + w[0, 0]
+                self.xfrc[i, self.body, 2] = forces[k, 1, i] + w[1, 0]
+            else:
+                self.xfrc[i, self.body, 0], self.xfrc[i, self.body, 2] = w[0, 0], w[1, 0]
+            self.xfrc[i, self.body, 4] = w[2, 0]
+            if self.aero is not None:
+                self.aero[k, i] = record[:, 0]
 
     def _judge(self, start: int, table: LawTable, X: np.ndarray, warned: np.ndarray) -> np.ndarray:
         """alive (n, S): the steps before each sample's first bad one (planquad.sim.verdict);
@@ -385,4 +424,5 @@ def step_block(block: SampledBlock, sample: int, k: int) -> StepBlock:
                      thrust=block.thrust[:k, sample],
                      saturated=block.saturated[:k, sample].astype(float), kappa_plus=table.kappa[:k],
                      signals=None if block.signals is None else block.signals[:k, sample].copy(),
-                     states=None if block.states is None else block.states[:k, sample].copy())
+                     states=None if block.states is None else block.states[:k, sample].copy(),
+                     aero=None if block.aero is None else block.aero[:k, sample].copy())

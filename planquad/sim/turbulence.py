@@ -125,6 +125,12 @@ class Dryden:
         lo = v[k]
         return lo + frac[:, None] * (v[upper] - lo)
 
+    def air(self, t: np.ndarray) -> np.ndarray:
+        """The air's motion [u, w, 0] at times t (n,): a wind source of `wind: turbulence:`
+        (planquad.sim.air), whose third column is the rotational gust q_g (none here). Shape (n, 3)."""
+        v = self.velocity(t)
+        return np.concatenate((v, np.zeros((len(v), 1))), axis=1)
+
     def at(self, t: np.ndarray) -> np.ndarray:
         """Force [F_X, F_Z] in N at times t (n,): drag * gust velocity. Shape (n, 2)."""
         return self.velocity(t) * np.asarray(self.drag, dtype=float)

@@ -30,6 +30,7 @@ from planquad.errors import NativeUnavailable
 HERE = pathlib.Path(__file__).resolve().parent
 SOURCE, HEADER = HERE / "law.c", HERE / "law.h"
 USER = HERE / "user.c"      # a user's compiled controller in both engines; one unit with law.c
+AERO = HERE / "aero.c"      # the aerodynamics (planquad.sim.aero); one unit after law.c
 CALLBACK_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 
 
@@ -41,7 +42,7 @@ def _cache_dir() -> pathlib.Path:
 
 def _module_name() -> str:
     key = hashlib.sha256(b"\0".join([SOURCE.read_bytes(), HEADER.read_bytes(), USER.read_bytes(),
-                                     mujoco.__version__.encode(), sys.version.encode(), sysconfig.get_platform().encode()]))
+                                     AERO.read_bytes(), mujoco.__version__.encode(), sys.version.encode(), sysconfig.get_platform().encode()]))
     return f"_planquad_law_{key.hexdigest()[:16]}"
 
 
@@ -53,7 +54,7 @@ def _build(name: str, folder: pathlib.Path) -> pathlib.Path:
     builder = cffi.FFI()
     builder.cdef(HEADER.read_text())
     include = pathlib.Path(mujoco.__file__).parent / "include"
-    builder.set_source(name, SOURCE.read_text() + "\n" + USER.read_text(), include_dirs=[str(include), str(HERE)],
+    builder.set_source(name, SOURCE.read_text() + "\n" + AERO.read_text() + "\n" + USER.read_text(), include_dirs=[str(include), str(HERE)],
                        extra_compile_args=["-O2", "-ffp-contract=off"])   # no FMA: bit-equal to numpy
     folder.mkdir(parents=True, exist_ok=True)
     # Build in a private folder and rename into place: concurrent first runs don't collide.
@@ -99,6 +100,32 @@ def set_params(target, params) -> None:
     target.r = [float(v) for v in params.r]
     target.rho_min, target.rho_max = float(params.rho_min), float(params.rho_max)
     target.dg_max = float(params.dg_max)
+
+
+def set_aero(target, params, wind) -> None:
+    """Copy a planquad.sim.aero.AeroParams and its MeanWind into a planquad_aero_params struct."""
+    target.k = [float(v) for v in params.vector()]
+    target.ground_effect = int(params.ground_effect)
+    target.mean = [float(v) for v in wind.mean]
+    target.profile = int(wind.profile)
+    target.wind = [float(wind.speed), float(wind.height), float(wind.exponent), float(wind.min_height),
+                   float(wind.ground_height)]
+
+
+def aero_once(params, wind, x, thrust, air, omega=None):
+    """planquad_aero for one vehicle, from Python (for the tests that hold it to aero.wrench):
+    x (6,), thrust (2,), air (3,), omega (2,) or None. Returns (wrench (3,), record (10,))."""
+    module = load()
+    ffi = module.ffi
+    c_params = ffi.new("planquad_aero_params *")
+    set_aero(c_params, params, wind)
+    keep = [np.ascontiguousarray(np.asarray(v, dtype=np.float64)) for v in (x, thrust, air)]
+    om = None if omega is None else np.ascontiguousarray(np.asarray(omega, dtype=np.float64))
+    out, record = np.zeros(3), np.zeros(10)
+    module.lib.planquad_aero(c_params, *(_pointer(module, a) for a in keep),
+                             ffi.NULL if om is None else _pointer(module, om),
+                             _pointer(module, out), _pointer(module, record))
+    return out, record
 
 
 def law_once(params, x, z, *, x_ref, u_ff, K, low, high, dx_ref_dg=None, du_ff_dg=None, p_zdot=None):
@@ -161,10 +188,25 @@ class NativeCallback:
         ctx.out_of_range = 0
         ctx.body = int(plant.model.body("vehicle").id)
         ctx.force = ctx.dx_ref_dg = ctx.du_ff_dg = ctx.p_zdot = ffi.NULL
+        ctx.aero, ctx.air, ctx.rec_aero = ffi.NULL, ffi.NULL, ffi.NULL
+        self.aero = np.zeros((capacity, 10))
+        self.aero_on = False
         address = int(ffi.cast("uintptr_t", ffi.addressof(self.module.lib, "planquad_control")))
         self.function = CALLBACK_TYPE(address)
 
-    def load(self, table, *, noise=None, force=None) -> None:
+    def set_air(self, air) -> None:
+        """The aerodynamics and mean wind (a planquad.sim.air.Air), or None: none."""
+        ctx, ffi = self.module.lib.planquad_ctx, self.module.ffi
+        self.aero_on = air is not None
+        if air is None:
+            ctx.aero = ctx.air = ctx.rec_aero = ffi.NULL
+            return
+        self.aero_params = ffi.new("planquad_aero_params *")
+        set_aero(self.aero_params, air.params, air.mean)
+        ctx.aero = self.aero_params
+        ctx.rec_aero = _pointer(self.module, self.aero)
+
+    def load(self, table, *, noise=None, force=None, air=None) -> None:
         """The block's tables (see planquad.sim.continuous.StageCallback.load)."""
         x_ref = table.x_ref if noise is None else table.x_ref - noise   # e = (x + noise) − x_ref
         self.table = [np.ascontiguousarray(a) for a in (x_ref, table.u_ff, table.K)]
@@ -173,6 +215,9 @@ class NativeCallback:
         ctx.x_ref, ctx.u_ff, ctx.K = (_pointer(module, a) for a in self.table)
         self.force = None if force is None else np.ascontiguousarray(force, dtype=np.float64)
         ctx.force = module.ffi.NULL if self.force is None else _pointer(module, self.force)
+        if self.aero_on:
+            self.air = np.ascontiguousarray(air, dtype=np.float64)
+            ctx.air = _pointer(module, self.air)
         if table.p_zdot is not None:
             self.adaptive_tables = [np.ascontiguousarray(a) for a in
                                     (table.dx_ref_dg, table.du_ff_dg, table.p_zdot)]
@@ -220,7 +265,20 @@ class NativeBatchLaw:
         c.state_ctrl_col = [ctrl + int(a) for a in first.index.controller] + [0] * (8 - len(states))
         body = first.model.body("vehicle").id
         c.force_col = [column("xfrc_applied") + 6 * body + axis for axis in (0, 2)]
+        c.torque_col = column("xfrc_applied") + 6 * body + 4
         c.dx_ref_dg = c.du_ff_dg = c.p_zdot = c.force = ffi.NULL
+        c.aero = c.air = c.rec_aero = ffi.NULL
+
+    def set_air(self, airs) -> None:
+        """Each sample's aerodynamics and mean wind (planquad.sim.air.Air, S of them), or None."""
+        ffi, c = self.module.ffi, self.ctx
+        if airs is None:
+            c.aero = ffi.NULL
+            return
+        self.aero_params = ffi.new("planquad_aero_params[]", len(airs))
+        for i, air in enumerate(airs):
+            set_aero(self.aero_params[i], air.params, air.mean)
+        c.aero = self.aero_params
 
     def _set_law(self, c, law) -> None:
         set_params(c.law, law.params)
@@ -239,7 +297,8 @@ class NativeBatchLaw:
         self.keep[name] = array
         return _pointer(self.module, array, ctype)
 
-    def load(self, *, low, high, x_ref, u_ff, K, force, records, warned, adaptive=None) -> None:
+    def load(self, *, low, high, x_ref, u_ff, K, force, records, warned, adaptive=None, air=None,
+             aero_records=None) -> None:
         """The block's arrays: x_ref (n, 6) or (n, 6, S); force (n, 2, S) or None; records
         x (n, S, 6), u, cmd, act (n, S, 2) and warned (n, S) bool, or None (metrics only);
         adaptive: (dx_ref_dg (n, 6), du_ff_dg (n, 2), p_zdot (n, 6)) with adaptation.
@@ -253,6 +312,10 @@ class NativeBatchLaw:
         c.ref_per_sample = int(x_ref.ndim == 3)
         c.x_ref, c.u_ff, c.K = (self._pointer(n, a) for n, a in (("x_ref", x_ref), ("u_ff", u_ff), ("K", K)))
         c.force = self.module.ffi.NULL if force is None else self._pointer("force", force)
+        if air is not None:         # (n, 3, S); aero_records (n, S, 10) with records
+            c.air = self._pointer("air", air)
+            if aero_records is not None:
+                c.rec_aero = self._pointer("rec_aero", aero_records)
         if records is not None:
             c.rec_x, c.rec_u, c.rec_cmd, c.rec_act = (self._pointer(f"rec_{i}", a)
                                                       for i, a in enumerate(records))

@@ -92,7 +92,7 @@ void planquad_control(const void *model, void *data) {
     c->out_of_range++;
     j = j < 0 ? 0 : c->n - 1;
   }
-  if (c->force) {
+  if (c->force && !c->aero) {
     d->xfrc_applied[6 * c->body + 0] = c->force[2 * j];
     d->xfrc_applied[6 * c->body + 2] = c->force[2 * j + 1];
   }
@@ -108,6 +108,22 @@ void planquad_control(const void *model, void *data) {
                adaptive ? c->p_zdot + 6 * j : 0, u, cmd, zdot);
   for (int r = 0; r < 2; r++) d->ctrl[c->actuator[r]] = cmd[r];
   for (int k = 0; k < c->n_state; k++) d->ctrl[c->state_actuator[k]] = zdot[k];
+  double aero[10];
+  if (c->aero) {
+    /* The wrench from the stage's state and the thrust the rotors give at this stage (the
+     * filter's act with lag, else the command clamped), at the actuators' gains now. */
+    double thrust[2], w[3];
+    for (int r = 0; r < 2; r++) {
+      double applied = c->act_index[r] >= 0 ? d->act[c->act_index[r]]
+                       : (cmd[r] < c->low[r] ? c->low[r] : cmd[r] > c->high[r] ? c->high[r] : cmd[r]);
+      thrust[r] = m->actuator_gainprm[mjNGAIN * c->actuator[r]] * applied;
+    }
+    planquad_aero(c->aero, x, thrust, c->air + 3 * j, 0, w, aero);
+    double *xfrc = d->xfrc_applied + 6 * c->body;
+    xfrc[0] = c->force ? c->force[2 * j] + w[0] : w[0];
+    xfrc[2] = c->force ? c->force[2 * j + 1] + w[1] : w[1];
+    xfrc[4] = w[2];
+  }
   /* Even grid points are step starts. The last stage of step i-1 lands on the
    * same point as the first stage of step i and comes first, so the row ends
    * up holding the step start's own state and command. */
@@ -119,6 +135,8 @@ void planquad_control(const void *model, void *data) {
       c->rec_cmd[2 * row + r] = cmd[r];
       c->rec_act[2 * row + r] = c->act_index[r] >= 0 ? d->act[c->act_index[r]] : 0.0;
     }
+    if (c->aero)
+      for (int k = 0; k < 10; k++) c->rec_aero[10 * row + k] = aero[k];
   }
 }
 
@@ -173,9 +191,27 @@ static unsigned char apply(const planquad_batch_law *c, long k, long i, double *
                            const double *u, const double *cmd) {
   const long S = c->S;
   for (int r = 0; r < 2; r++) row[c->ctrl_col[r]] = cmd[r];
-  if (c->force) {
+  if (c->force && !c->aero) {
     row[c->force_col[0]] = c->force[(k * 2) * S + i];
     row[c->force_col[1]] = c->force[(k * 2 + 1) * S + i];
+  }
+  if (c->aero) {
+    /* The wrench at the step's start, held over the step as the command is: from the state,
+     * the thrust the rotors give now (act with lag, else the command clamped) and the air. */
+    double thrust[2], air[3], w[3], record[10];
+    for (int r = 0; r < 2; r++) {
+      double low = c->low[r * S + i], high = c->high[r * S + i];
+      double applied = c->act_col[r] >= 0 ? row[c->act_col[r]]
+                       : (cmd[r] < low ? low : cmd[r] > high ? high : cmd[r]);
+      thrust[r] = c->gains[2 * i + r] * applied;
+    }
+    for (int j = 0; j < 3; j++) air[j] = c->air[(k * 3 + j) * S + i];
+    planquad_aero(c->aero + i, x, thrust, air, 0, w, record);
+    row[c->force_col[0]] = c->force ? c->force[(k * 2) * S + i] + w[0] : w[0];
+    row[c->force_col[1]] = c->force ? c->force[(k * 2 + 1) * S + i] + w[1] : w[1];
+    row[c->torque_col] = w[2];
+    if (c->record)
+      for (int j = 0; j < 10; j++) c->rec_aero[10 * (k * S + i) + j] = record[j];
   }
   unsigned char any = warned_before(c, i);
   if (c->record) {

@@ -29,6 +29,24 @@ int planquad_law(const planquad_law_params *p, const double *x, const double *x_
                  const double *du_ff_dg, const double *p_zdot,
                  double *u, double *cmd, double *zdot);
 
+/* The aerodynamics of one vehicle (planquad.sim.aero.AeroParams and MeanWind; aero.c).
+ * k: arm, k_T, c_Dx, c_Dz, k_d, k_z, k_h, k_flap, R, ground height, lowest hub height for
+ * ground effect; mean (w_X, w_Z); with profile, wind: speed, reference height, exponent,
+ * lowest height, ground height. */
+typedef struct {
+  double k[11];
+  int ground_effect;
+  double mean[2];
+  int profile;
+  double wind[5];
+} planquad_aero_params;
+
+/* The wrench [F_X, F_Z, M_y] (out, 3) on a vehicle in state x (6) with rotor thrusts (2) in
+ * the wind's time-dependent part air (3: w_X, w_Z, q_g); omega (2) the rotor speeds of a motor
+ * model, or NULL (from the thrusts); record (10, planquad.sim.aero.RECORD_NAMES) or NULL. */
+void planquad_aero(const planquad_aero_params *p, const double *x, const double *thrust,
+                   const double *air, const double *omega, double *out, double *record);
+
 /* The continuous engine: a MuJoCo control callback at every integrator stage,
  * reading the block's tables at the stage time (planquad.sim.continuous). */
 typedef struct {
@@ -44,6 +62,9 @@ typedef struct {
   const double *force;      /* (n, 2) external force [F_X, F_Z] on the vehicle, or NULL */
   int body;                 /* the vehicle's body id, for xfrc_applied */
   int state_index[6];       /* x[k] = concat(qpos, qvel)[state_index[k]] */
+  const planquad_aero_params *aero;   /* the aerodynamics, or NULL */
+  const double *air;        /* (n, 3) the wind's time-dependent part at the stage times */
+  double *rec_aero;         /* (capacity, 10) with aero */
   int actuator[2];          /* actuator ids of rotor 1, rotor 2 */
   int act_index[2];         /* their act addresses, or -1 without lag */
   int n_state;              /* the law's own states */
@@ -84,6 +105,10 @@ typedef struct {
   const double *du_ff_dg;    /* (n, 2) } */
   const double *p_zdot;      /* (n, 6) } */
   const double *force;       /* (n, 2, S), or NULL */
+  const planquad_aero_params *aero;   /* (S,) each sample's aerodynamics, or NULL */
+  const double *air;         /* (n, 3, S) the wind's time-dependent part at the step starts */
+  int torque_col;            /* xfrc_applied of the vehicle, torque about y */
+  double *rec_aero;          /* (n, S, 10) with aero and record */
   int record;                /* write rec_* and warned (a logged run); 0: metrics only (a sweep) */
   double *rec_x, *rec_u, *rec_cmd, *rec_act;   /* (n, S, 6), (n, S, 2) x3 */
   unsigned char *warned;     /* (n, S): a warning was raised before step k */
