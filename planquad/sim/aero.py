@@ -119,10 +119,21 @@ def rotor_speeds(thrust: np.ndarray, k_t, motor: np.ndarray | None = None) -> np
     return np.sqrt(np.where(thrust > 0.0, thrust, 0.0) / k_t)      # NaN -> 0, as the C twin
 
 
+def _c(f, *args: float) -> float:
+    """f (math.sin, math.cos, math.pow: the C library's own) as C returns it where Python raises:
+    NaN for sin/cos of ±inf, inf for an overflowing pow."""
+    try:
+        return f(*args)
+    except ValueError:
+        return math.nan
+    except OverflowError:
+        return math.inf
+
+
 def _libm(f, values: np.ndarray) -> np.ndarray:
     """f (math.sin, math.cos) elementwise: the C library's, as the C twin calls it."""
     flat = np.asarray(values, dtype=float).ravel()
-    return np.array([f(v) for v in flat.tolist()], dtype=float).reshape(np.shape(values))
+    return np.array([_c(f, v) for v in flat.tolist()], dtype=float).reshape(np.shape(values))
 
 
 def mean_wind(wind: MeanWind, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -133,7 +144,7 @@ def mean_wind(wind: MeanWind, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         h = Z - wind.ground_height
         h = np.where(h >= wind.min_height, h, wind.min_height)
         ratio = (h / wind.height).tolist()
-        w_X = w_X + wind.speed * np.array([math.pow(r, wind.exponent) for r in ratio], dtype=float).reshape(Z.shape)
+        w_X = w_X + wind.speed * np.array([_c(math.pow, r, wind.exponent) for r in ratio], dtype=float).reshape(Z.shape)
     return w_X, np.full(Z.shape, wind.mean[1])
 
 
