@@ -320,6 +320,26 @@ class BatchCore:
         for r in (r for r in rows if self.forced[r]):
             force = self.scenarios[r].disturbances.force(table.t[j:j + 1])[0]
             self.xfrc[r, self.body, 0], self.xfrc[r, self.body, 2] = force
+        for r in (r for r in rows if self.scenarios[r].disturbances.air is not None):
+            self._aero(r, x[:, r:r + 1], cmd[:, r], table.t[j:j + 1])
+
+    def _aero(self, r: int, x: np.ndarray, cmd: np.ndarray, t: np.ndarray) -> None:
+        """Plant r's aerodynamic wrench at the step's start, held over the step, added to its force
+        (as the sampled engine's, planquad.sim.sampled.SampledLoop._aero)."""
+        from planquad.sim.aero import wrench
+
+        air, plant = self.scenarios[r].disturbances.air, self.plants[r]
+        applied = (self.act[r, plant.rotor_act_index()] if self.lagged
+                   else np.clip(cmd, self.low[:, r], self.high[:, r]))
+        thrust = plant.model.actuator_gainprm[plant.index.actuators, 0] * applied
+        w, _ = wrench(air.params, x, thrust[:, None], air.table(t).T, air.mean)
+        xfrc = self.xfrc[r, self.body]
+        if self.forced[r]:
+            xfrc[0], xfrc[2] = xfrc[0] + w[0, 0], xfrc[2] + w[1, 0]
+        else:
+            xfrc[0], xfrc[2] = w[0, 0], w[1, 0]
+        xfrc[4] = w[2, 0]
+        self.xfrc[r, self.body] = xfrc
 
 
 def _groups(slots: np.ndarray, steps: np.ndarray) -> list[np.ndarray]:

@@ -334,3 +334,23 @@ def test_wind_series_file_is_read_and_interpolated(tmp_path):
 
     s = load_scenario(tmp_path / "s.yaml", defaults=default_vehicle())
     np.testing.assert_allclose(s.disturbances.air.table(np.array([0.5, 2.0])), [[1, -0.5, 0], [2, -1, 0]])
+
+
+def test_the_gym_env_flies_the_aerodynamics_as_the_sampled_engine_does():
+    """A zero residual action is the paper's law: the episode is the sampled engine's run, bit for bit."""
+    pytest.importorskip("gymnasium")
+    from planquad.gym.single import TrackEnv
+    from planquad.sim.sampled import simulate_sampled
+
+    s = _scenario(WINDY.replace("duration: 1.5", "duration: 0.3").split("disturbances:")[0])
+    env = TrackEnv(scenario=s, residual=True, action_repeat=1)
+    env.reset(seed=0)
+    states = []
+    for _ in range(150):
+        env.step(np.zeros(2))
+        states.append(env.core.state()[0].copy())
+    law = law_for(s)
+    blocks = []
+    simulate_sampled(plant_for(s, law), law, n_steps=151, x0=initial_state(s), max_position_error=10.0,
+                     sink=blocks.append, disturbances=s.disturbances)
+    np.testing.assert_array_equal(_bits(np.array(states)), _bits(StepBlock.concat(blocks).x[1:151]))
