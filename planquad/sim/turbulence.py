@@ -371,29 +371,31 @@ class _Series:
 DRYDEN_SPAN = 4 / math.pi     # Φ_q's span factor k in 1 + (k b ω / V)²: Dryden form
 VON_KARMAN_SPAN = 4 / 3       # ... von Kármán form (MIL-F-8785C)
 SPAN_STEP = (1e-8, 1e6)       # sample_time / τ_q, τ_q = k b / V: the q filter's range
+VAN_LOAN_STEP = 20.0          # |λ| dt up to which _discretise integrates by Van Loan
 VON_KARMAN_A = 1.339          # the von Kármán constant a: Φ ∝ (1 + (a L ω / V)²)^(−5/6)
 VON_KARMAN_BAND = (1e-3, 1e4)  # L ω / V: where the approximation below is fitted
 # The von Kármán spectra as a sum of independent Dryden processes of scale s_k·L and
 # variance w_k·σ² (the same (s_k, w_k) for u and w: von Kármán's w follows from its u by
-# isotropy, Φ_w = ½(Φ_u − ω Φ_u'), and so does Dryden's from Dryden's). Fitted once: w_k
-# by bounded least squares (scipy lsq_linear, bvls) of Σ_k w_k / (1 + (s_k x)²) against
+# isotropy, Φ_w = ½(Φ_u − ω Φ_u'), and so does Dryden's from Dryden's). Fitted once: c_k by
+# bounded least squares (scipy lsq_linear, bvls) of Σ_k c_k / (1 + (s_k x)²) against
 # (1 + (a x)²)^(−5/6) in relative terms, on 4000 log-spaced x = L ω / V over VON_KARMAN_BAND,
-# s_k 12 geometric steps from a to a·1e−4, then scaled to Σ w_k = 1 (unit variance). Error
-# against the exact spectra over the band: u −0.051 .. +0.029 dB, w (and q) −0.076 .. +0.070 dB
+# s_k 12 geometric steps from a to a·1e−4; w_k = c_k / s_k (a Dryden u of scale s L has the
+# level 2 s L / (π V)), scaled to Σ w_k = 1 (unit variance; the fit's own was 0.99789). Error
+# against the exact spectra over the band: u −0.035 .. +0.045 dB, w (and q) −0.059 .. +0.087 dB
 # (tests/sim/test_von_karman.py measures it again from the formulas).
 VON_KARMAN_TERMS = (
-    (1.339, 0.8446108656735936),
-    (0.5796211355370215, 0.14516926108693864),
-    (0.2509041529210054, 0.0024095428795013088),
-    (0.10861041824273912, 0.006924423296188462),
-    (0.0470148573211406, 0.0004743638188585333),
-    (0.020351609400739774, 0.00034557054761593324),
-    (0.008809725878164839, 4.231295610323888e-05),
-    (0.0038135200278355385, 1.9532829537073186e-05),
-    (0.001650781784112926, 2.607323319912735e-06),
-    (0.0007145840270585245, 1.3162200554414153e-06),
-    (0.00030932636684113485, 8.094116934923465e-08),
-    (0.0001339, 1.224271185899942e-07),
+    (1.339, 0.6331942975681104),
+    (0.5796211355370215, 0.25141510165876296),
+    (0.2509041529210054, 0.009640237143362668),
+    (0.10861041824273912, 0.06399897678861736),
+    (0.0470148573211406, 0.010128318316762782),
+    (0.020351609400739774, 0.017045073183617615),
+    (0.008809725878164839, 0.004821385751461825),
+    (0.0038135200278355385, 0.005141620710939042),
+    (0.001650781784112926, 0.001585499571235548),
+    (0.0007145840270585245, 0.0018489965783791188),
+    (0.00030932636684113485, 0.00026267179476281146),
+    (0.0001339, 0.000917820933987811),
 )
 VON_KARMAN_STEP = (1e-8, 1e6)  # airspeed * sample_time / (s_k L): the components' range
 
@@ -416,15 +418,16 @@ def _check_span(name: str, span, airspeed: float, sample_time: float, k: float) 
 def _discretise(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """dx = A x dt + B dW on step dt, exactly: (Φ = e^{A dt}, the step's noise Q, the stationary P).
 
-    Van Loan's integral where |λ| dt ≤ 100 (its e^{−A dt} block stays finite); beyond, where the
-    state forgets within a step, Q = P − Φ P Φᵀ (exact too, and there it does not cancel).
+    Van Loan's integral where |λ| dt ≤ VAN_LOAN_STEP (its e^{−A dt} block stays moderate);
+    beyond, where the state forgets within a step (|Φ| < 1e−7), Q = P − Φ P Φᵀ (exact too,
+    and there it does not cancel).
     """
     import scipy.linalg
 
     m = len(a)
     p = scipy.linalg.solve_continuous_lyapunov(a, -b @ b.T)
     p = (p + p.T) / 2
-    if np.abs(np.linalg.eigvals(a)).max() * dt <= FILTER_STEP[1]:
+    if np.abs(np.linalg.eigvals(a)).max() * dt <= VAN_LOAN_STEP:
         vl = np.zeros((2 * m, 2 * m))
         vl[:m, :m], vl[:m, m:], vl[m:, m:] = -a, b @ b.T, a.T
         e = scipy.linalg.expm(vl * dt)
@@ -467,10 +470,12 @@ def _dryden_u(v: float, scale: float, dt: float) -> _Filter:
 
 
 def _dryden_w_system(v: float, scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(A, B, C) of the unit-variance Dryden w of scale `scale`, as in _shaping."""
+    """(A, B, C) of the unit-variance Dryden w of scale `scale`: _shaping's, its first state
+    times a = V/L, so that |A| ~ a (the companion form's −a² entry makes Van Loan's
+    exponential cancel catastrophically once a·dt passes ~10). Legacy state = diag(1/a, 1) x."""
     a = v / scale
-    return (np.array([[0.0, 1.0], [-a * a, -2 * a]]), np.array([[0.0], [1.0]]),
-            math.sqrt(scale / v) * np.array([a * a, math.sqrt(3) * a]))
+    return (np.array([[0.0, a], [-a, -2 * a]]), np.array([[0.0], [1.0]]),
+            math.sqrt(scale / v) * a * np.array([1.0, math.sqrt(3)]))
 
 
 def _q_filter(aw: np.ndarray, bw: np.ndarray, cw: np.ndarray, lead: _Filter, v: float, tau: float,
@@ -493,7 +498,10 @@ def _dryden_q(d: Dryden) -> list:
     lw = d.scales()[1]
     fw = _shaping(d)[1]
     aw, bw, cw = _dryden_w_system(d.airspeed, lw)
-    fq = _q_filter(aw, bw, cw, fw, d.airspeed, DRYDEN_SPAN * d.span / d.airspeed, d.sample_time)
+    # w's legacy innovations in the scaled state of _dryden_w_system: rows times (a, 1).
+    scale = np.array([[d.airspeed / lw], [1.0]])
+    lead = _Filter(scale * fw.step_factor, scale * fw.start_factor, fw.taps, fw.den, fw.transition, fw.output)
+    fq = _q_filter(aw, bw, cw, lead, d.airspeed, DRYDEN_SPAN * d.span / d.airspeed, d.sample_time)
     return [(fq, 1, 0, d.intensities()[1])]
 
 
