@@ -18,6 +18,7 @@ with the field carried along +X, q_g = (1/V) ∂w_Z/∂t at the vehicle, low-pas
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import numbers
 import threading
@@ -682,15 +683,24 @@ class VonKarman:
         return self.air(t)[:, :2]
 
     def _components(self) -> list:
-        (su, sw), (lu, lw), v, dt = self.intensities(), self.scales(), self.airspeed, self.sample_time
-        tau = VON_KARMAN_SPAN * self.span / v
-        components = []
-        for k, (s, weight) in enumerate(VON_KARMAN_TERMS):
-            aw, bw, cw = _dryden_w_system(v, s * lw)
-            phi, q, p = _discretise(aw, bw, dt)
-            fw = _realise(phi, _sqrt(q), _sqrt(p), cw)
-            fq = _q_filter(aw, bw, cw, fw, v, tau, dt)
-            g = math.sqrt(weight)
-            components.append((k + 1, [(_dryden_u(v, s * lu, dt), 0, 0, g * su), (fw, 1, 1, g * sw),
-                                       (fq, 1, 2, g * sw)]))
-        return components
+        return _von_karman_components(self.intensities(), self.scales(), float(self.airspeed),
+                                      float(self.span), float(self.sample_time))
+
+
+@functools.lru_cache(maxsize=64)
+def _von_karman_components(sigma: tuple, scale: tuple, v: float, span: float, dt: float) -> tuple:
+    """The bank's components of a VonKarman, by its parameters but the seed (a sweep's samples
+    share them): the filters are never written to. Shape of each: (tag, [(filter, column,
+    output, gain)] × 3)."""
+    (su, sw), (lu, lw) = sigma, scale
+    tau = VON_KARMAN_SPAN * span / v
+    components = []
+    for k, (s, weight) in enumerate(VON_KARMAN_TERMS):
+        aw, bw, cw = _dryden_w_system(v, s * lw)
+        phi, q, p = _discretise(aw, bw, dt)
+        fw = _realise(phi, _sqrt(q), _sqrt(p), cw)
+        fq = _q_filter(aw, bw, cw, fw, v, tau, dt)
+        g = math.sqrt(weight)
+        components.append((k + 1, [(_dryden_u(v, s * lu, dt), 0, 0, g * su), (fw, 1, 1, g * sw),
+                                   (fq, 1, 2, g * sw)]))
+    return tuple(components)
