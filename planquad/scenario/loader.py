@@ -379,6 +379,7 @@ def _disturbances(items: tuple[Fields, ...], timestep: float, source: str, lines
 def _air(spec: Fields, plant: Vehicle, source: str, lines: dict, path: pathlib.Path | None):
     """The `aerodynamics:` and `wind:` blocks as a planquad.sim.air.Air, or None without them."""
     from planquad.sim import aero as aero_model
+    from planquad.scenario.wind_sources import gust_from_fields, turbulence_from_fields
     from planquad.sim.air import Air, read_series
 
     block, wind = spec["aerodynamics"], spec["wind"]
@@ -426,32 +427,10 @@ def _air(spec: Fields, plant: Vehicle, source: str, lines: dict, path: pathlib.P
         except ScenarioError as error:
             raise problem(("wind", "series", "file"), str(error)) from None
     if wind["turbulence"] is not None:
-        try:
-            sources.append(Dryden(**wind["turbulence"]))
-        except ValueError as error:
-            raise problem(("wind", "turbulence"), str(error)) from None
-    sources.extend(_gusts(wind["gusts"], problem))
+        sources.append(turbulence_from_fields(wind["turbulence"], span=2 * plant.arm, source=source, lines=lines))
+    sources.extend(gust_from_fields(gust, ("wind", "gusts", i), source=source, lines=lines)
+                   for i, gust in enumerate(wind["gusts"]))
     return Air(params, mean, tuple(sources), ground=block["ground"] or block["ground_effect"])
-
-
-def _gusts(items, problem) -> list:
-    """`wind.gusts:` entries as wind sources (objects with air(t)), by their type: the classes
-    planquad.sim.turbulence lists in its GUSTS registry (name: class taking the other fields)."""
-    from planquad.sim import turbulence
-
-    known = getattr(turbulence, "GUSTS", {})
-    built = []
-    for i, item in enumerate(items):
-        kind = item.get("type")
-        if kind not in known:
-            raise problem(("wind", "gusts", i, "type"), f"expected one of: {', '.join(known) or '(no gust model in this build)'}, "
-                          f"got {kind!r}")
-        try:
-            built.append(known[kind](**{k: tuple(v) if isinstance(v, list) else v
-                                        for k, v in item.items() if k != "type"}))
-        except (TypeError, ValueError) as error:
-            raise problem(("wind", "gusts", i), str(error)) from None
-    return built
 
 
 def _relative(path: pathlib.Path | None, file: str | None) -> pathlib.Path | None:

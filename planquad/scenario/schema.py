@@ -462,23 +462,39 @@ AERODYNAMICS = Block(
     ground=Field(BOOL, False),                       # a ground plane in the model without ground effect
     ground_height=Field(NUMBER, 0.0),                # m
 )
-_GUST_VALUE = Leaf("a number, a string or a list of numbers", lambda value: _is_finite_number(value)
-                   or _is_text(value) or (isinstance(value, list) and len(value) <= 16
-                                          and all(map(_is_finite_number, value))))
+# `wind.turbulence` and each `wind.gusts` entry (planquad.scenario.wind_sources builds them).
+TURBULENCE_MODELS = ("dryden", "von_karman")
+TURBULENCE = Block(
+    model=Field(one_of(*TURBULENCE_MODELS), "dryden"),
+    severity=Field(one_of("light", "moderate", "severe"), "light"),
+    intensity=Field(Nullable(numbers(2, NON_NEGATIVE, "numbers >= 0")), None),        # [σ_u, σ_w] m/s
+    altitude=Field(POSITIVE, 10.0),                                                   # m
+    scale_lengths=Field(Nullable(numbers(2, POSITIVE, "numbers > 0")), None),         # [L_u, L_w] m
+    airspeed=Field(POSITIVE, 5.0),                                                    # m/s
+    span=Field(Nullable(POSITIVE), None),                                             # m; None: 2·arm
+    seed=Field(SEED, 0),
+    sample_time=Field(number("a number >= 0.0001", lambda v: v >= 1e-4), 0.002),      # s
+)
+
+GUST = Block(
+    type=Field(one_of("one_minus_cos"), "one_minus_cos"),
+    amplitude=Field(PAIR),                                   # [v_X, v_Z] m/s at full gust
+    start=Field(NON_NEGATIVE, 0.0),                          # s
+    length=Field(Nullable(POSITIVE), None),                  # m, with airspeed
+    airspeed=Field(Nullable(POSITIVE), None),                # m/s
+    duration=Field(Nullable(POSITIVE), None),                # s, instead of length
+    shape=Field(one_of("step", "pulse"), "step"),
+    rate=Field(NUMBER, 0.0),                                 # rad/s, q_g at full gust
+)
+
+
 WIND = Block(
     mean=Field(PAIR, (0.0, 0.0)),                    # m/s [w_X, w_Z]
     profile=Field(Nullable(Block(speed=Field(NUMBER), height=Field(POSITIVE, 10.0),
                                  exponent=Field(NON_NEGATIVE, 1.0 / 7.0), min_height=Field(POSITIVE, 0.1))), None),
     series=Field(Nullable(Block(file=Field(FILE_PATH))), None),
-    turbulence=Field(Nullable(Block(
-        severity=Field(one_of("light", "moderate", "severe"), "light"),
-        intensity=Field(Nullable(numbers(2, NON_NEGATIVE, "numbers >= 0")), None),
-        altitude=Field(POSITIVE, 10.0), scale_lengths=Field(Nullable(numbers(2, POSITIVE, "numbers > 0")), None),
-        airspeed=Field(POSITIVE, 5.0), seed=Field(SEED, 0),
-        sample_time=Field(number("a number >= 0.0001", lambda v: v >= 1e-4), 0.002))), None),
-    gusts=Field(ListOf("a list of gusts (each a mapping with a type)",
-                       MapOf(_GUST_VALUE, key=lambda k: isinstance(k, str) and k.isidentifier(),
-                             key_expected="field names")), ()),
+    turbulence=Field(Nullable(TURBULENCE), None),
+    gusts=Field(ListOf("a list of gusts (each a mapping: amplitude, start, length or duration, shape)", GUST), ()),
 )
 
 _ON_THE_REFERENCE = Leaf("'reference'", lambda value: value == "reference", lambda value: None)
