@@ -80,8 +80,10 @@ class UserCallback:
         address = int(ffi.cast("uintptr_t", ffi.addressof(self.module.lib, "planquad_user_control")))
         self.function = CALLBACK_TYPE(address)
 
-    def load(self, table, *, noise=None, force=None) -> None:
-        """The block's tables (see planquad.sim.continuous.StageCallback.load)."""
+    def load(self, table, *, noise=None, force=None, air=None) -> None:
+        """The block's tables (see planquad.sim.continuous.StageCallback.load). A run with
+        aerodynamics takes the Python callback (make_callback), so `air` is always None here."""
+        assert air is None, "a compiled controller's native callback has no aerodynamics"
         ctx, module = self.module.lib.planquad_user_ctx, self.module
         self.table = table
         arrays = {"t": table.t, "flat": table.flat, "x_ref": table.x_ref, "u_ff": table.u_ff,
