@@ -4,7 +4,8 @@ A trajectory is any object with
 
 - `flat(t, order)`: the flat outputs and their derivatives, an array of shape
   t.shape + (2, order + 1) whose [..., 0, k] is X_d^(k)(t) and [..., 1, k] is Z_d^(k)(t),
-  for order 0..MAX_ORDER (the inversion needs 4, lag compensation 5);
+  for order 0..MAX_ORDER (the inversion needs 4, lag compensation 5; the drag-aware
+  feedforward, planquad.reference.inversion_drag, 6, and 7 with lag compensation);
 - `smoothness`: how many derivatives are continuous everywhere (math.inf: analytic).
 
 The shapes here (planquad.reference.shapes, .waypoints) implement it; so can a user's,
@@ -19,7 +20,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-MAX_ORDER = 5
+MAX_ORDER = 7
 
 
 @runtime_checkable

@@ -50,4 +50,4 @@ def test_figure_eight_crosses_itself_at_the_center():
 
 def test_order_out_of_range_is_refused():
     with pytest.raises(ValueError, match="order"):
-        Circle().flat(0.0, 6)
+        Circle().flat(0.0, 8)

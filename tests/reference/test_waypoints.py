@@ -282,7 +282,7 @@ def test_shapes_follow_t_and_order_is_bounded(trajectory):
     assert trajectory.flat(np.zeros(7), 0).shape == (7, 2, 1)
     assert trajectory.flat(np.zeros((3, 4)), 5).shape == (3, 4, 2, 6)
     with pytest.raises(ValueError, match="order"):
-        trajectory.flat(0.0, 6)
+        trajectory.flat(0.0, 8)
 
 
 @pytest.mark.parametrize("points, times, message", [
