@@ -19,6 +19,7 @@ from planquad.controllers.margin import certified_gain
 from planquad.controllers.riccati import gain_from_riccati, solve_care, with_error_integrals
 from planquad.controllers.weights import LqrWeights
 from planquad.reference.inversion import reference_from_flat
+from planquad.vehicle.drag import jacobians_with_drag
 from planquad.vehicle.dynamics import jacobians
 from planquad.vehicle.params import Vehicle
 
@@ -42,7 +43,7 @@ class GainSchedule:
     """
 
     def __init__(self, trajectory, vehicle: Vehicle, weights: LqrWeights, *, spacing: float,
-                 integral: tuple[float, float] | None = None):
+                 integral: tuple[float, float] | None = None, inversion=None):
         if not (spacing > 0 and math.isfinite(spacing)):
             raise ValueError(f"gain spacing: expected a finite number > 0, got {spacing!r}")
         self.trajectory = trajectory
@@ -51,6 +52,9 @@ class GainSchedule:
         self.spacing = spacing
         # Integral action (LQI): weights on ∫e_X, ∫e_Z; the gains then have 8 columns.
         self.integral = integral
+        # The drag-aware design (a planquad.reference.inversion_drag.DragAwareInversion): its
+        # reference, linearised with the rotor drag (planquad.vehicle.drag); None: eq. (5)'s.
+        self.inversion = inversion
         self._cached: dict[int, np.ndarray] = {}   # the last call's knot gains, by knot index
         self._P: dict[int, np.ndarray] = {}        # and the ARE's P
         self._kappa: dict[int, float] = {}         # and κ⁺, once asked for
@@ -62,9 +66,13 @@ class GainSchedule:
 
     def _solve(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(K, P) at each time: gains (n, 2, 6|8) and the ARE's solutions (n, 6|8, 6|8)."""
-        x_ref, u_ff = reference_from_flat(self.trajectory.flat(np.asarray(t, dtype=float), 4),
-                                          self.vehicle)
-        A, B = jacobians(x_ref, u_ff, self.vehicle)
+        t = np.asarray(t, dtype=float)
+        if self.inversion is None:
+            x_ref, u_ff = reference_from_flat(self.trajectory.flat(t, 4), self.vehicle)
+            A, B = jacobians(x_ref, u_ff, self.vehicle)
+        else:
+            x_ref, u_ff = self.inversion.reference(self.trajectory.flat(t, self.inversion.order))
+            A, B = jacobians_with_drag(x_ref, u_ff, self.inversion.vehicle, self.inversion.drag)
         Q = self.weights.Q_matrix
         if self.integral is not None:
             A, B = with_error_integrals(A, B)

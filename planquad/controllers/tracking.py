@@ -59,7 +59,9 @@ class TrackingLaw:
     """u = u_ff(t) − K(t) (x − x_ref(t)), thrusts by eq. (6) with the *nominal* arm.
 
     feedforward "inversion": the paper's x_ref and u_ff (eqs. 11, 17, 20);
-    "hover": the textbook baseline, x_ref = [X_d, Ẋ_d, Z_d, Ż_d, 0, 0], u_ff = [m g, 0].
+    "hover": the textbook baseline, x_ref = [X_d, Ẋ_d, Z_d, Ż_d, 0, 0], u_ff = [m g, 0];
+    "drag_aware": those of `inversion` (a planquad.reference.inversion_drag.DragAwareInversion:
+    the vehicle with rotor drag), lag compensation and adaptation through it too.
     gains: any K(t) callable (frozen-time, finite-horizon, constant) or None (feedforward
     only); a GainSchedule with `integral` weights gives 8 columns (integral action).
     lag (an Actuator, optional): invert the nominal rotor lag T2/(T1 s + 1) in the
@@ -70,9 +72,13 @@ class TrackingLaw:
 
     def __init__(self, trajectory, nominal: Vehicle, gains, *, feedforward: str = "inversion",
                  lag: Actuator | None = None, adaptation: Adaptation | None = None,
-                 r: tuple[float, float] = (1.0, 1.0)):
-        if feedforward not in ("inversion", "hover"):
-            raise ValueError(f"feedforward: expected inversion or hover, got {feedforward!r}")
+                 r: tuple[float, float] = (1.0, 1.0), inversion=None):
+        if feedforward not in ("inversion", "hover", "drag_aware"):
+            raise ValueError(f"feedforward: expected inversion, hover or drag_aware, got {feedforward!r}")
+        if (feedforward == "drag_aware") != (inversion is not None):
+            raise ValueError("feedforward: drag_aware goes with its inversion (a DragAwareInversion), "
+                             "and an inversion only with drag_aware")
+        self.inversion = inversion
         self.trajectory = trajectory
         self.nominal = nominal
         self.gains = gains
@@ -115,8 +121,13 @@ class TrackingLaw:
 
     def reference(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(flat (n, 2, 5), x_ref (n, 6), u_ff (n, 2)) as the law applies them, lag compensation included."""
-        flat = self.trajectory.flat(t, 5 if self.lag is not None else 4)
-        if self.feedforward == "hover":
+        order = 4 if self.inversion is None else self.inversion.order
+        flat = self.trajectory.flat(t, order + 1 if self.lag is not None else order)
+        if self.inversion is not None:
+            x_ref, u_ff = self.inversion.reference(flat)
+            if self.lag is not None:
+                u_ff = (u_ff + self.lag.time_constant * self.inversion.input_rate(flat)) / self.lag.gain
+        elif self.feedforward == "hover":
             x_ref = np.zeros(t.shape + (6,))
             x_ref[:, [0, 1, 2, 3]] = flat[:, [0, 0, 1, 1], [0, 1, 0, 1]]
             u_ff = np.zeros(t.shape + (2,))
@@ -140,7 +151,8 @@ class TrackingLaw:
         flat, x_ref, u_ff = self.reference(t)
         adapt = {}
         if self.adaptation is not None:
-            dx, du = gravity_sensitivity(flat, self.nominal)
+            dx, du = (gravity_sensitivity(flat, self.nominal) if self.inversion is None else
+                      self.inversion.gravity_sensitivity(self.trajectory.flat(t, self.inversion.order)))
             adapt = {"dx_ref_dg": dx, "du_ff_dg": du, "p_zdot": self.gains.zdot_row(t)}
         dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
         return LawTable(t0=float(t[0]), dt=dt, t=t, flat=flat, x_ref=x_ref, u_ff=u_ff,
@@ -181,5 +193,5 @@ class TrackingLaw:
         if self.lag is None:
             return self.evaluate(0.0, x0)[1][0]
         plain = TrackingLaw(self.trajectory, self.nominal, self.gains, feedforward=self.feedforward,
-                            r=self.r)
+                            r=self.r, inversion=self.inversion)
         return plain.evaluate(0.0, x0)[1][0] / self.lag.gain

@@ -20,6 +20,7 @@ from planquad.printable import printable
 from planquad.reference.inversion import reference_from_flat, state_from_flat
 from planquad.scenario.model import Scenario
 from planquad.sim.plant import MODEL_PATH, Plant, build_plant
+from planquad.vehicle.drag import jacobians_with_drag
 from planquad.vehicle.dynamics import jacobians
 
 
@@ -41,15 +42,28 @@ def law_for(scenario: Scenario, controller=None):
                           past_gains=law.gains if discrete else None)
 
 
+def feedforward_inversion(scenario: Scenario):
+    """The drag-aware inversion the scenario's law uses (controller.feedforward: drag_aware, the
+    nominal model with the rotor drag of `aerodynamics:`), or None: the paper's (eqs. 11, 17, 20)."""
+    options = scenario.controller
+    if options.type != "tracking" or options.feedforward != "drag_aware":
+        return None
+    from planquad.reference.inversion_drag import DragAwareInversion
+
+    return DragAwareInversion(scenario.model, options.drag)
+
+
 def _law(scenario: Scenario, controller=None):
     options = scenario.controller
     if controller is not None or options.type in ("python", "object"):
         return python_law_for(scenario, controller)
+    inversion = feedforward_inversion(scenario)
     gains = None
     if scenario.feedback == "lqr":
         if options.gain == "frozen":
             gains = GainSchedule(scenario.trajectory, scenario.model, scenario.weights,
-                                 spacing=scenario.gain_spacing, integral=options.integral)
+                                 spacing=scenario.gain_spacing, integral=options.integral,
+                                 inversion=inversion)
         elif options.gain == "discrete":
             from planquad.controllers.discrete import DiscreteGains
             period = scenario.timestep * (scenario.flight_computer.divisor)
@@ -57,8 +71,9 @@ def _law(scenario: Scenario, controller=None):
                                   delay=scenario.controller.delay, spacing=scenario.gain_spacing)
         elif options.gain == "hover":
             hover = np.zeros((1, 6))
-            A, B = jacobians(hover, np.array([[scenario.model.mass * scenario.model.gravity, 0.0]]),
-                             scenario.model)
+            weight = np.array([[scenario.model.mass * scenario.model.gravity, 0.0]])
+            A, B = (jacobians(hover, weight, scenario.model) if inversion is None else
+                    jacobians_with_drag(hover, weight, scenario.model, inversion.drag))
             gains = ConstantGain(lqr_gains(A, B, scenario.weights.Q_matrix, scenario.weights.R_matrix)[0])
         else:
             from planquad.controllers.finite_horizon import FiniteHorizonGains   # scipy: only here
@@ -67,7 +82,7 @@ def _law(scenario: Scenario, controller=None):
     adaptive = scenario.feedback == "lqr" and options.adaptation is not None
     return TrackingLaw(scenario.trajectory, scenario.model, gains, feedforward=options.feedforward,
                        lag=options.lag_compensation, adaptation=options.adaptation if adaptive else None,
-                       r=scenario.weights.R)
+                       r=scenario.weights.R, inversion=inversion)
 
 
 def python_law_for(scenario: Scenario, controller=None) -> PythonLaw:
@@ -144,6 +159,9 @@ def initial_state(scenario: Scenario) -> np.ndarray:
     """x(0): on the reference unless the scenario gives six numbers. Shape (6,)."""
     if scenario.initial_state is not None:
         return np.array(scenario.initial_state, dtype=float)
+    inversion = feedforward_inversion(scenario)
+    if inversion is not None:       # on the drag-aware reference (its theta, thetadot)
+        return inversion.reference(scenario.trajectory.flat(0.0, inversion.order))[0]
     return state_from_flat(scenario.trajectory.flat(0.0, 4), scenario.model)
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from planquad import numerics
 from planquad.errors import ControllerError, InfeasibleReference, LogWriteFailed, OutputError, SimulationDiverged
-from planquad.experiments.assemble import initial_state, law_for, plant_for
+from planquad.experiments.assemble import feedforward_inversion, initial_state, law_for, plant_for
 from planquad.experiments.pipeline import BackgroundSink
 from planquad.experiments.progress import Meter, Throughput, check_progress
 from planquad.experiments.signals import stop_on_signals
@@ -188,7 +188,8 @@ def _claim(path: pathlib.Path, overwrite: bool) -> None:
 def check(scenario: Scenario) -> feasibility.Report:
     """The pre-flight report of the scenario's reference (`planquad check`)."""
     return feasibility.check(scenario.trajectory, scenario.model, duration=scenario.duration,
-                             timestep=scenario.timestep, actuator=scenario.actuator)
+                             timestep=scenario.timestep, actuator=scenario.actuator,
+                             inversion=feedforward_inversion(scenario))
 
 
 def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None = None,

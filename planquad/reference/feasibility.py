@@ -39,23 +39,36 @@ class Violation:
         return f"reference not flyable at t = {self.time:.4f} s: {self.what} = {self.value:.6g}"
 
 
+def _reference(flat: np.ndarray, vehicle: Vehicle, inversion):
+    """(x_ref, u_ff) of the paper's inversion, or of `inversion` (a DragAwareInversion)."""
+    return reference_from_flat(flat[..., :5], vehicle) if inversion is None else inversion.reference(flat)
+
+
 def first_violation(t: np.ndarray, flat: np.ndarray, vehicle: Vehicle, *,
-                    singular_only: bool = False) -> Violation | None:
+                    singular_only: bool = False, inversion=None) -> Violation | None:
     """The earliest of: free fall (Zddot_d + g <= 0), |theta_ref| >= 90 deg, a rotor thrust < 0.
 
-    t shape (n,), flat shape (n, 2, 5). Thrusts use eq. (6) with the vehicle's arm.
-    `singular_only` leaves the thrust sign out.
+    t shape (n,), flat shape (n, 2, 5) (with `inversion`, the drag-aware feedforward's, (n, 2,
+    inversion.order + 1): its thrusts, and where its rotor-drag fixed point fails to converge).
+    Thrusts use eq. (6) with the vehicle's arm. `singular_only` leaves the thrust sign out.
     """
     lift = flat[..., 1, 2] + vehicle.gravity
     ok = ~(lift <= 0)
     with np.errstate(all="ignore"):
-        x, u = reference_from_flat(flat, vehicle)
+        x, u = _reference(flat, vehicle, inversion)
         theta_deg = np.degrees(x[:, 4])
         checks = [("Zddot_d + g (free fall needs > 0)", lift <= 0, lift, True),
                   ("|theta_ref| in deg (must stay < 90)", ok & (np.abs(theta_deg) >= 90),
-                   np.abs(theta_deg), True),
-                  ("non-finite reference", ~np.isfinite(x).all(axis=1) | ~np.isfinite(u).all(axis=1),
-                   np.zeros(len(t)), True)]
+                   np.abs(theta_deg), True)]
+        if inversion is not None:
+            from planquad.reference.inversion_drag import CONVERGED
+
+            change = inversion.convergence(flat)
+            checks.append((f"rotor-drag fixed point's relative change (the drag-aware feedforward needs "
+                           f"<= {CONVERGED:g}; the drag is too strong for it)", ok & (change > CONVERGED),
+                           change, True))
+        checks.append(("non-finite reference", ~np.isfinite(x).all(axis=1) | ~np.isfinite(u).all(axis=1),
+                       np.zeros(len(t)), True))
         if not singular_only:
             rotor = thrust_from_input(u, vehicle.arm)
             checks += [(f"rotor {r + 1} feedforward thrust in N (must be >= 0)", ok & (rotor[:, r] < 0),
@@ -99,10 +112,11 @@ class Report:
         return self.violation is None
 
 
-def margin_series(t: np.ndarray, flat: np.ndarray, nominal: Vehicle) -> dict[str, np.ndarray]:
-    """The checked quantities at times t (n,) from the reference's flat (n, 2, 5), each shape (n,)."""
+def margin_series(t: np.ndarray, flat: np.ndarray, nominal: Vehicle, *, inversion=None) -> dict[str, np.ndarray]:
+    """The checked quantities at times t (n,) from the reference's flat (n, 2, 5) (with
+    `inversion`, the drag-aware feedforward's, (n, 2, inversion.order + 1)), each shape (n,)."""
     with np.errstate(all="ignore"):
-        x, u = reference_from_flat(flat, nominal)
+        x, u = _reference(flat, nominal, inversion)
         thrust = thrust_from_input(u, nominal.arm)
     return {"F1": thrust[:, 0], "F2": thrust[:, 1], "theta": x[:, 4], "thetadot": x[:, 5],
             "margin": flat[:, 1, 2] + nominal.gravity}
@@ -124,12 +138,15 @@ def _limit_violation(t, series, actuator) -> Violation | None:
 
 
 def check(trajectory, nominal: Vehicle, *, duration: float, timestep: float,
-          actuator=None) -> Report:
+          actuator=None, inversion=None) -> Report:
     """Stream the reference over [0, duration] on the half-step grid of `timestep`.
 
     nominal: the model the feedforward is computed with; actuator: the plant's rotors
-    (a planquad.vehicle.params.Actuator, or None), whose thrust limits are checked.
+    (a planquad.vehicle.params.Actuator, or None), whose thrust limits are checked;
+    inversion: the drag-aware feedforward's (planquad.reference.inversion_drag), None: the paper's.
     """
+    order = 4 if inversion is None else inversion.order
+    needed = NEEDED_SMOOTHNESS if inversion is None else inversion.order
     dt = timestep / 2
     n = int(round(duration / dt)) + 1
     extremes = {key: Extreme(name, unit) for key, name, unit in (
@@ -141,19 +158,20 @@ def check(trajectory, nominal: Vehicle, *, duration: float, timestep: float,
     for start in range(0, n, BLOCK):
         # One grid point beyond each end, for central differences of the thrust.
         t = np.arange(start - 1, min(start + BLOCK, n) + 1) * dt
-        flat = trajectory.flat(t, 4)
-        series = margin_series(t, flat, nominal)
+        flat = trajectory.flat(t, order)
+        series = margin_series(t, flat, nominal, inversion=inversion)
         for r in ("F1", "F2"):
             series[r + "dot"] = np.gradient(series[r], dt)
         inner = slice(1, -1)
         for key, extreme in extremes.items():
             extreme.update(t[inner], series[key][inner])
         if violation is None:
-            found = [v for v in (first_violation(t[inner], flat[inner], nominal),
+            found = [v for v in (first_violation(t[inner], flat[inner], nominal, inversion=inversion),
                                  _limit_violation(t[inner], {k: v[inner] for k, v in series.items()},
                                                   actuator)) if v is not None]
             violation = min(found, key=lambda v: v.time) if found else None
     smoothness = getattr(trajectory, "smoothness", math.inf)
-    if violation is None and smoothness < NEEDED_SMOOTHNESS:
-        violation = Violation(0.0, "smoothness order (the feedforward needs 4)", smoothness, False)
+    if violation is None and smoothness < needed:
+        violation = Violation(0.0, f"smoothness order (the {'drag-aware ' * (inversion is not None)}"
+                                   f"feedforward needs {needed})", smoothness, False)
     return Report(list(extremes.values()), smoothness, violation)

@@ -33,6 +33,7 @@ from planquad.scenario.sweep_spec import SweepSpec
 from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, read_yaml  # noqa: F401 (read_yaml: public here)
 from planquad.sim.turbulence import Dryden
 from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, WhiteForce, Wind
+from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.params import Actuator, Vehicle
 
 MAX_STEPS = cost.MAX_STEPS
@@ -257,7 +258,7 @@ OBJECT_RECORD = ("class", "class_sha256", "description")    # type: object's fie
 
 
 def _controller_options(controller: Fields, lag, source: str, lines: dict, sampling: str,
-                        objects: Mapping = EMPTY) -> ControllerOptions:
+                        objects: Mapping = EMPTY, aerodynamics: Fields | None = None) -> ControllerOptions:
     """The `controller:` block as options, its kind's consistency checked; objects["controller"]:
     the user's object an object block records."""
     def problem(field: str, message: str) -> ScenarioError:
@@ -291,11 +292,34 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict, sampl
     for field in ("factory", "params"):
         if field in controller.keys_given:
             raise problem(field, "only for a python controller (type: python)")
+    drag = None
+    if controller["feedforward"] == "drag_aware":
+        if controller["gain"] not in ("frozen", "hover"):
+            raise problem("gain", f"expected frozen or hover with feedforward: drag_aware (the gains "
+                                  f"linearised with rotor drag), got {controller['gain']}")
+        drag = feedforward_drag(aerodynamics, source, lines)
     return ControllerOptions(
-        feedforward=controller["feedforward"], gain=controller["gain"], Qf=controller["Qf"],
+        feedforward=controller["feedforward"], drag=drag, gain=controller["gain"], Qf=controller["Qf"],
         lag_compensation=_lag(controller["lag_compensation"], lag, source, lines),
         integral=_integral(controller["integral"]), adaptation=_adaptation(controller["adaptation"]),
         sampling=sampling, rate=controller["rate"], delay=controller["delay"])
+
+
+def feedforward_drag(aerodynamics: Mapping | None, source: str, lines: dict) -> RotorDrag:
+    """The rotor drag the drag-aware feedforward inverts, from the `aerodynamics:` block's
+    rotor_drag [k_d, k_z] and thrust_coefficient k_T (the only fields it reads); ScenarioError
+    (exit 2) naming the missing field and the fix."""
+    missing = [name for name in ("rotor_drag", "thrust_coefficient")
+               if aerodynamics is None or aerodynamics.get(name) is None]
+    if missing:
+        path = ("aerodynamics", missing[0]) if aerodynamics is not None else ("controller", "feedforward")
+        line = lines.get(path, lines.get(path[:1], lines.get(("controller",), 1)))
+        why = "drag_aware inverts the rotor drag" if path[0] == "controller" else \
+            "controller.feedforward: drag_aware needs it"
+        raise _problem(source, line, path, f"{why}: give aerodynamics: {{rotor_drag: [k_d, k_z], "
+                                           f"thrust_coefficient: k_T}}")
+    k_d, k_z = aerodynamics["rotor_drag"]
+    return RotorDrag(k_d=k_d, k_z=k_z, thrust_coefficient=aerodynamics["thrust_coefficient"])
 
 
 def _param_problem(source: str, lines: dict, factory: str, name: str | None, why: str) -> ScenarioError:
@@ -462,7 +486,8 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         model=model, plant=plant,
         actuator=None if lag is None else Actuator(**lag),
         feedback=controller["feedback"],
-        controller=_controller_options(controller, lag, source, lines, sampling, objects),
+        controller=_controller_options(controller, lag, source, lines, sampling, objects,
+                                       aerodynamics=spec["aerodynamics"]),
         sensors=sensors, estimator=estimator,
         weights=weights, derived_weights=derived,
         gain_spacing=controller["gain_spacing"], initial_state=spec["initial_state"],

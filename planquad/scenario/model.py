@@ -21,6 +21,7 @@ from planquad.factories import NO_TRUST, Trust
 from planquad.reference.protocol import Trajectory
 from planquad.scenario.sweep_spec import SweepSpec
 from planquad.sim.disturbances import Disturbances
+from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.params import Actuator, Vehicle
 
 
@@ -37,7 +38,8 @@ class ControllerOptions:
     type: str = "tracking"             # tracking (the paper's law and its options) | python | object
     factory: str | None = None         # with type python: "package.module:name"
     params: dict = dataclasses.field(default_factory=dict)   # passed to the factory
-    feedforward: str = "inversion"     # inversion | hover (no feedforward: hover thrust)
+    feedforward: str = "inversion"     # inversion | hover (no feedforward: hover thrust) | drag_aware
+    drag: RotorDrag | None = None      # with drag_aware: the rotor drag it inverts (from aerodynamics:)
     gain: str = "frozen"               # frozen (paper) | finite_horizon | hover (one gain at hover) | discrete
     Qf: str = "zero"                   # finite horizon terminal weight: zero (Drake) | Q | are
     lag_compensation: Actuator | None = None   # the nominal lag the command inverts

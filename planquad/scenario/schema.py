@@ -400,7 +400,7 @@ INTEGRAL_WEIGHTS = (1000.0, 1000.0)   # LQI weights on ∫e_X, ∫e_Z (beside th
 
 CONTROLLER = Block(
     feedback=Field(one_of("none", "lqr"), "lqr"),
-    feedforward=Field(one_of("inversion", "hover"), "inversion"),
+    feedforward=Field(one_of("inversion", "hover", "drag_aware"), "inversion"),
     gain=Field(one_of("frozen", "finite_horizon", "hover", "discrete"), "frozen"),
     Qf=Field(one_of("zero", "Q", "are"), "zero"),
     lag_compensation=Field(switch("time_constant, gain", Block(
@@ -444,6 +444,13 @@ ESTIMATOR = Block(
     initial_std=Field(numbers(6, POSITIVE, "numbers > 0"), EstimatorOptions.initial_std),
 )
 
+# The vehicle's aerodynamics: here only what the drag-aware feedforward reads (rotor drag
+# [k_d, k_z] in N/(rad/s · m/s) and k_T in N/(rad/s)², planquad.vehicle.drag.RotorDrag).
+AERODYNAMICS = Block(
+    rotor_drag=Field(numbers(2, NON_NEGATIVE, "numbers >= 0 ([k_d, k_z], N/(rad/s * m/s))"), None),
+    thrust_coefficient=Field(number("a number > 0 (k_T, N/(rad/s)^2)", lambda v: v > 0), None),
+)
+
 _ON_THE_REFERENCE = Leaf("'reference'", lambda value: value == "reference", lambda value: None)
 
 SCENARIO = Block(
@@ -465,4 +472,5 @@ SCENARIO = Block(
     disturbances=Field(ListOf("a list of disturbances (each a mapping with a type)", DISTURBANCE), ()),
     sensors=Field(SENSORS, None),             # None: the law sees the true state
     estimator=Field(Nullable(ESTIMATOR), None),
+    aerodynamics=Field(Nullable(AERODYNAMICS), None),   # None: no aerodynamic model
 )

@@ -48,16 +48,22 @@ class RotorDrag:
         check_positive("aerodynamics", thrust_coefficient=self.thrust_coefficient)
 
 
+def _numbers(a) -> np.ndarray:
+    """As float, or complex (a complex step through f, as the tests take)."""
+    a = np.asarray(a)
+    return a if np.iscomplexobj(a) else a.astype(float, copy=False)
+
+
 def rotor_speeds(thrust: np.ndarray, drag: RotorDrag) -> np.ndarray:
     """ω_i = √(max(F_i, 0)/k_T) from rotor thrusts (..., 2), in rad/s. Shape (..., 2)."""
-    return np.sqrt(np.maximum(np.asarray(thrust, dtype=float), 0.0) / drag.thrust_coefficient)
+    thrust = _numbers(thrust)
+    return np.sqrt(np.where(thrust.real > 0, thrust, 0.0) / drag.thrust_coefficient)
 
 
 def drag_wrench(x: np.ndarray, u: np.ndarray, vehicle: Vehicle, drag: RotorDrag) -> np.ndarray:
     """[H_X, H_Z, M_H]: the rotors' drag force (world frame, N) and moment about +y (N m) at
     states x (..., 6) with inputs u = [F_z, M_y] (..., 2). Shape (..., 3)."""
-    x = np.asarray(x, dtype=float)
-    u = np.asarray(u, dtype=float)
+    x, u = _numbers(x), _numbers(u)
     arm = vehicle.arm
     thrust = np.stack([0.5 * u[..., 0] + 0.5 / arm * u[..., 1], 0.5 * u[..., 0] - 0.5 / arm * u[..., 1]], -1)
     w = rotor_speeds(thrust, drag)
@@ -67,7 +73,7 @@ def drag_wrench(x: np.ndarray, u: np.ndarray, vehicle: Vehicle, drag: RotorDrag)
     a3 = s * x[..., 1] + c * x[..., 3]
     along_b1 = -drag.k_d * total * a1
     along_b3 = -drag.k_z * (total * a3 - arm * x[..., 5] * differ)
-    out = np.empty(np.broadcast_shapes(x.shape[:-1], u.shape[:-1]) + (3,))
+    out = np.empty(np.broadcast_shapes(x.shape[:-1], u.shape[:-1]) + (3,), dtype=np.result_type(x, u, float))
     out[..., 0] = along_b1 * c + along_b3 * s
     out[..., 1] = -along_b1 * s + along_b3 * c
     out[..., 2] = drag.k_z * arm * (a3 * differ - arm * x[..., 5] * total)
@@ -76,11 +82,10 @@ def drag_wrench(x: np.ndarray, u: np.ndarray, vehicle: Vehicle, drag: RotorDrag)
 
 def state_derivative_with_drag(x: np.ndarray, u: np.ndarray, vehicle: Vehicle, drag: RotorDrag) -> np.ndarray:
     """xdot = f(x, u) of eq. (5) with the rotor drag above. Shape (..., 6)."""
-    x = np.asarray(x, dtype=float)
-    u = np.asarray(u, dtype=float)
+    x, u = _numbers(x), _numbers(u)
     h = drag_wrench(x, u, vehicle, drag)
     theta, force = x[..., 4], u[..., 0]
-    xdot = np.empty(h.shape[:-1] + (6,))
+    xdot = np.empty(h.shape[:-1] + (6,), dtype=h.dtype)
     xdot[..., 0] = x[..., 1]
     xdot[..., 1] = (np.sin(theta) * force + h[..., 0]) / vehicle.mass
     xdot[..., 2] = x[..., 3]

@@ -26,7 +26,11 @@ def _plot_margins(scenario, path, violation):
     from matplotlib.figure import Figure
 
     t = np.linspace(0.0, scenario.duration, PLOT_POINTS)
-    series = margin_series(t, scenario.trajectory.flat(t, 4), scenario.model)
+    from planquad.experiments.assemble import feedforward_inversion   # the drag-aware one, if chosen
+
+    inversion = feedforward_inversion(scenario)
+    order = 4 if inversion is None else inversion.order
+    series = margin_series(t, scenario.trajectory.flat(t, order), scenario.model, inversion=inversion)
     figure = Figure(figsize=(10, 9), dpi=120)
     axes = figure.subplots(4, 1, sharex=True)
     for r, color in (("F1", "tab:red"), ("F2", "tab:blue")):
