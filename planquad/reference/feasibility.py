@@ -67,8 +67,9 @@ def first_violation(t: np.ndarray, flat: np.ndarray, vehicle: Vehicle, *,
             checks.append((f"rotor-drag fixed point's relative change (the drag-aware feedforward needs "
                            f"<= {CONVERGED:g}; the drag is too strong for it)", ok & (change > CONVERGED),
                            change, True))
-        checks.append(("non-finite reference", ~np.isfinite(x).all(axis=1) | ~np.isfinite(u).all(axis=1),
-                       np.zeros(len(t)), True))
+        checks.append(("non-finite reference" + (" (drag-aware: a rotor thrust < 0 there leaves its speed "
+                                                 "sqrt(F/k_T) undefined)") * (inversion is not None),
+                       ~np.isfinite(x).all(axis=1) | ~np.isfinite(u).all(axis=1), np.zeros(len(t)), True))
         if not singular_only:
             rotor = thrust_from_input(u, vehicle.arm)
             checks += [(f"rotor {r + 1} feedforward thrust in N (must be >= 0)", ok & (rotor[:, r] < 0),

@@ -41,11 +41,11 @@ from planquad.reference.inversion import COMPLEX_STEP
 from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.params import Vehicle
 
-# Fixed-point iterations per pass, at most. The map's contraction q = |dT_new/dT| is ≈ k_z |a3| Ω/(2T)
-# + k_d |v| Ω |...|/|f| (0.02 for a Crazyflie at 5 m/s); 40 iterations reach rounding for
-# q ≤ 0.35 in every jet coefficient. A fixed count (not "until converged") keeps each time's
-# result independent of the other times in its block and the map analytic for complex steps.
-ITERATIONS = 40
+# Fixed-point iterations, at most. The maps' contraction q (|dT_new/dT| ≈ k_z |a3| Ω/(2T) plus
+# the tilt's share; 0.02 for a Crazyflie at 5 m/s: ~12 iterations) must be below ~0.7 for 100
+# iterations to reach rounding in every jet coefficient; each sample stops as soon as only
+# rounding moves it, so the count costs nothing where the drag is moderate.
+ITERATIONS = 100
 CONVERGED = 1e-12          # the largest relative change of T in the last iteration accepted
 
 
@@ -85,10 +85,9 @@ class DragAwareInversion:
         return self.reference(shifted)[1].imag / COMPLEX_STEP
 
     def gravity_sensitivity(self, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(∂x_ref/∂g (..., 6), ∂u_ff/∂g (..., 2)): g enters only as Z̈_d + g, so a complex step there."""
-        shifted = np.asarray(flat[..., :self.order + 1], dtype=complex)
-        shifted[..., 1, 2] += 1j * COMPLEX_STEP
-        x, u = self.reference(shifted)
+        """(∂x_ref/∂g (..., 6), ∂u_ff/∂g (..., 2)) by a complex step of g itself. (Not of Z̈_d as the
+        paper's inversion may: here Z̈_d is also the rate of the airspeed the drag sees.)"""
+        x, u = self._passes(np.asarray(flat[..., :self.order + 1], dtype=complex), 1j * COMPLEX_STEP)[:2]
         return x.imag / COMPLEX_STEP, u.imag / COMPLEX_STEP
 
     def convergence(self, flat: np.ndarray) -> np.ndarray:
@@ -108,8 +107,9 @@ class DragAwareInversion:
 
     # --- the passes.
 
-    def _passes(self, flat: np.ndarray):
-        """(x, u, Ω of the last pass, the fixed points' last relative change), leading shape of flat."""
+    def _passes(self, flat: np.ndarray, gravity_step: complex = 0.0):
+        """(x, u, Ω of the last pass, the fixed points' last relative change), leading shape of flat;
+        gravity_step: added to g (a complex step)."""
         flat = np.asarray(flat)
         flat = flat if np.iscomplexobj(flat) else flat.astype(float, copy=False)
         if flat.shape[-1] < self.order + 1:
@@ -120,7 +120,7 @@ class DragAwareInversion:
         m, g = self.vehicle.mass, self.vehicle.gravity
         v = [jet.rate(jet.from_derivatives(flat[:, k])) for k in (0, 1)]   # Ẋ, Ż: (order, N) each
         f = [m * jet.rate(v[0]), m * jet.rate(v[1])]                      # m(p̈ + g e_Z): (order−1, N)
-        f[1][0] += m * g
+        f[1][0] += m * (g + gravity_step)
         zero = np.zeros((self.order - 1, len(flat)), dtype=f[0].dtype)
         state = self._pass(f, v, spread=zero, rate_in=zero)
         change = state["change"]
