@@ -139,7 +139,7 @@ def test_shipped_scenarios_load(path):
 def test_unknown_top_level_field():
     assert error("name: a\n\nduraton: 3\n") == (
         "x.yaml:3: duraton: unknown field (expected one of: name, description, duration, "
-        "timestep, integrator, trajectory, model, plant, controller, initial_state, abort, log, model_file, sweep, disturbances, sensors, estimator)")
+        "timestep, integrator, trajectory, model, plant, controller, initial_state, abort, log, model_file, sweep, disturbances, sensors, estimator, aerodynamics)")
 
 
 def test_unknown_nested_field():
@@ -366,7 +366,7 @@ def test_merged_fields_report_the_line_of_their_mapping():
     text = "base: &b {mass: -1}\n"
     assert error(text + "plant:\n  <<: *b\n") == "x.yaml:1: base: unknown field (expected one of: " \
         "name, description, duration, timestep, integrator, trajectory, model, plant, controller, " \
-        "initial_state, abort, log, model_file, sweep, disturbances, sensors, estimator)"
+        "initial_state, abort, log, model_file, sweep, disturbances, sensors, estimator, aerodynamics)"
     assert error("plant: &p\n  arm: 1.0\nmodel:\n  <<: *p\n  inertia: 0\n") == (
         "x.yaml:5: model.inertia: expected a number > 0, got 0")
     assert error("model: {arm: 1.0}\nplant:\n  <<: {mass: -1}\n  arm: 2.0\n") == (
