@@ -4,7 +4,7 @@ what it reads, what it refuses (one line, exit 2), and that the engines fly its 
 import numpy as np
 import pytest
 
-from conftest import REPO, planquad
+from conftest import REPO, logged_run, planquad
 from planquad.errors import ScenarioError
 from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.reference.inversion_drag import DragAwareInversion
@@ -108,4 +108,30 @@ def test_native_and_python_callbacks_fly_its_tables_alike():
 
 def test_the_shipped_scenario_is_flyable_and_checks(tmp_path):
     done = planquad("check", str(REPO / "scenarios" / "figure_eight_drag.yaml"))
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_lag_compensation_and_adaptation_run_through_it():
+    """Lag compensation: u_ff + T1·u̇_ff (u̇_ff by the complex step through the jets, flat order 7);
+    adaptation: ∂x_ref/∂g, ∂u_ff/∂g of the drag-aware reference."""
+    s = parse(BASE + AERO + "plant: {actuator: {time_constant: 0.02}}\n"
+              "controller: {feedforward: drag_aware, lag_compensation: true, adaptation: true}\n")
+    law = law_for(s)
+    inversion = DragAwareInversion(s.model, s.controller.drag)
+    t = np.array([0.0, 0.4])
+    table = law.table_at(t)
+    flat = s.trajectory.flat(t, 7)
+    np.testing.assert_array_equal(table.u_ff, inversion.reference(flat)[1] + 0.02 * inversion.input_rate(flat))
+    np.testing.assert_array_equal(table.du_ff_dg, inversion.gravity_sensitivity(flat)[1])
+
+
+def test_a_sweep_path_reaches_the_rotor_drag():
+    s = parse(BASE + AERO + "controller: {feedforward: drag_aware}\n")
+    assert s.with_overrides({"aerodynamics.rotor_drag[0]": 3e-6}).controller.drag.k_d == 3e-6
+
+
+def test_its_log_replays_bit_for_bit(tmp_path):
+    log = logged_run(tmp_path, "drag", BASE.replace("duration: 1.0", "duration: 0.5") + AERO
+                     + "controller: {feedforward: drag_aware}\n")
+    done = planquad("replay", log, "--verify")
     assert done.returncode == 0, done.stdout + done.stderr
