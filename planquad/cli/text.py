@@ -99,7 +99,10 @@ def format_report(scenario, report) -> str:
         lines.append(f"  {e.name + ' [' + e.unit + ']':{width}}{e.low:12.5g}{e.t_low:10.4f}"
                      f"{e.high:12.5g}{e.t_high:10.4f}")
     order = "C-infinity (analytic)" if math.isinf(report.smoothness) else f"C{int(report.smoothness)}"
-    lines.append(f"  smoothness: {order} (feedforward needs C4; lag compensation C5)")
+    needs = ("the drag-aware feedforward needs C6; lag compensation C7"
+             if getattr(scenario.controller, "feedforward", None) == "drag_aware" else
+             "feedforward needs C4; lag compensation C5")
+    lines.append(f"  smoothness: {order} ({needs})")
     if scenario.actuator is not None and scenario.actuator.limited:
         lines.append(f"  rotor limits: [{scenario.actuator.thrust_min:g}, {scenario.actuator.thrust_max:g}] N")
     lines += weights_lines(scenario)

@@ -113,7 +113,8 @@ class Report:
         return self.violation is None
 
 
-def margin_series(t: np.ndarray, flat: np.ndarray, nominal: Vehicle, *, inversion=None) -> dict[str, np.ndarray]:
+def margin_series(t: np.ndarray, flat: np.ndarray, nominal: Vehicle, *,
+                  inversion=None) -> dict[str, np.ndarray]:
     """The checked quantities at times t (n,) from the reference's flat (n, 2, 5) (with
     `inversion`, the drag-aware feedforward's, (n, 2, inversion.order + 1)), each shape (n,)."""
     with np.errstate(all="ignore"):

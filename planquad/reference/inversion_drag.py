@@ -17,17 +17,20 @@ derivatives. It is resolved in passes, each exact in its own model:
   the fixed point of T ↦ b3(Ω(T))·(f + k_z Ω v), iterated to convergence on Taylor jets
   (planquad.reference.taylor), so θ̇, θ̈ and every derivative are exact for this model.
   The vehicle is flat in it: it needs (X, Z) up to their 4th derivative, as the paper's.
+  M_y is then the fixed point of M_y = J θ̈ − M_H with each rotor's own speed from
+  (T ± M_y/ℓ)/2 (M_H's a3 (ω_2 − ω_1) is first order in the thrust difference).
 - pass c ≥ 1, per rotor: ω_i = √((T ± ΔF)/(2k_T)) with ΔF = F_1 − F_2 (and the small
   θ̇ (ω_2 − ω_1) coupling) from pass c−1, T iterated to convergence again. Each pass needs
   two more derivatives of the reference (4 + 2c) and shrinks the mismatch between the Ω
   it assumed and the √(F_i/k_T) of its own thrusts by a factor ∂θ/∂Ω·(J/ℓ)·∂Ω/∂ΔF ~ 1e-7
-  (a Crazyflie at 5 m/s): one pass (the default) leaves ~1e-9 rad/s, below what a 1e-7 m
-  open-loop check can see; `rotor_speed_residual` measures it.
+  (a Crazyflie at 5 m/s): one pass (the default) leaves a relative 4e-13 where pass 0
+  leaves 2e-7 (`rotor_speed_residual` measures it; open loop over a 9.5 s lap, 1.9e-9 m
+  against 8e-6 m).
 
 Without drag (k_d = k_z = 0) this is the paper's inversion (eqs. 11, 17, 20) to rounding.
-Everything is complex-analytic in the flat outputs (the fixed point has a fixed number of
-iterations), so the complex steps of planquad.reference.inversion (u̇_ff for lag
-compensation, ∂/∂g for adaptation) run through it unchanged.
+Everything is complex-analytic in the flat outputs (each sample's iterations stop where
+its real and imaginary parts stop moving), so the complex steps (u̇_ff for lag
+compensation, ∂/∂g for adaptation) run through it as through the paper's inversion.
 """
 
 from __future__ import annotations
@@ -176,7 +179,8 @@ class DragAwareInversion:
         def moment_from(M, i):
             w1 = jet.sqrt(0.5 / k_T * (T[:, i] + M / arm))
             w2 = jet.sqrt(0.5 / k_T * (T[:, i] - M / arm))
-            return inertial[:, i] - k_z * arm * (jet.mul(a3[:, i], w2 - w1) - arm * jet.mul(rate[:, i], w1 + w2))
+            inflow = jet.mul(a3[:, i], w2 - w1) - arm * jet.mul(rate[:, i], w1 + w2)
+            return inertial[:, i] - k_z * arm * inflow
 
         M, moment_change = _fixed_point(moment_from, inertial, scale=np.abs(thrust[0]) * arm)
         return {"theta": theta, "theta_rate": theta_rate, "T": thrust, "omega": omega, "M": M,

@@ -127,7 +127,8 @@ def jacobians_with_drag(x: np.ndarray, u: np.ndarray, vehicle: Vehicle,
         A[..., 1, j] = (dp1 * c + dp3 * s) / m
         A[..., 3, j] = (-dp1 * s + dp3 * c) / m
         A[..., 5, j] = k_z * arm * da3[j] * differ / J
-    # θ also turns b1, b3 themselves and the thrust: ∂(p1 b1 + p3 b3 + F b3)/∂θ adds p1 ∂b1 + (p3 + F) ∂b3.
+    # θ also turns b1, b3 themselves and the thrust:
+    # ∂(p1 b1 + p3 b3 + F b3)/∂θ adds p1 ∂b1 + (p3 + F) ∂b3.
     A[..., 1, 4] += (-p1 * s + (p3 + force) * c) / m
     A[..., 3, 4] += (-p1 * c - (p3 + force) * s) / m
     dp3_dq = k_z * arm * differ
