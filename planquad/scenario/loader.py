@@ -33,6 +33,7 @@ from planquad.scenario.sweep_spec import SweepSpec
 from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, read_yaml  # noqa: F401 (read_yaml: public here)
 from planquad.sim.turbulence import Dryden
 from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, WhiteForce, Wind
+from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.params import Actuator, Vehicle
 
 MAX_STEPS = cost.MAX_STEPS
@@ -257,7 +258,7 @@ OBJECT_RECORD = ("class", "class_sha256", "description")    # type: object's fie
 
 
 def _controller_options(controller: Fields, lag, source: str, lines: dict, sampling: str,
-                        objects: Mapping = EMPTY) -> ControllerOptions:
+                        objects: Mapping = EMPTY, aerodynamics: Fields | None = None) -> ControllerOptions:
     """The `controller:` block as options, its kind's consistency checked; objects["controller"]:
     the user's object an object block records."""
     def problem(field: str, message: str) -> ScenarioError:
@@ -291,11 +292,38 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict, sampl
     for field in ("factory", "params"):
         if field in controller.keys_given:
             raise problem(field, "only for a python controller (type: python)")
+    drag = None
+    if controller["feedforward"] == "drag_aware":
+        if controller["gain"] not in ("frozen", "hover"):
+            raise problem("gain", f"expected frozen or hover with feedforward: drag_aware (the gains "
+                                  f"linearised with rotor drag), got {controller['gain']}")
+        drag = feedforward_drag(aerodynamics, source, lines)
     return ControllerOptions(
-        feedforward=controller["feedforward"], gain=controller["gain"], Qf=controller["Qf"],
+        feedforward=controller["feedforward"], drag=drag, gain=controller["gain"], Qf=controller["Qf"],
         lag_compensation=_lag(controller["lag_compensation"], lag, source, lines),
         integral=_integral(controller["integral"]), adaptation=_adaptation(controller["adaptation"]),
         sampling=sampling, rate=controller["rate"], delay=controller["delay"])
+
+
+def feedforward_drag(aerodynamics: Mapping | None, source: str, lines: dict) -> RotorDrag:
+    """The rotor drag the drag-aware feedforward inverts: the `aerodynamics:` block's rotor_drag k_d,
+    induced_drag k_z and thrust_coefficient k_T, a preset's where the block does not give them
+    (planquad.sim.aero.PRESETS); ScenarioError (exit 2) naming the missing field and the fix."""
+    from planquad.sim.aero import PRESETS
+
+    if aerodynamics is None:
+        raise _problem(source, lines.get(("controller", "feedforward"), lines.get(("controller",), 1)),
+                       ("controller", "feedforward"), "drag_aware inverts the rotor drag: give an "
+                       "aerodynamics: block (preset: crazyflie, or rotor_drag, induced_drag, thrust_coefficient)")
+    values = dict(PRESETS[aerodynamics["preset"]]) if aerodynamics["preset"] is not None else {}
+    values.update({k: v for k, v in aerodynamics.items() if v is not None})
+    for name in ("rotor_drag", "thrust_coefficient"):
+        if name not in values:
+            path = ("aerodynamics", name)
+            raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path,
+                           "controller.feedforward: drag_aware needs it: give it, or a preset")
+    return RotorDrag(k_d=values["rotor_drag"], k_z=values.get("induced_drag", 0.0),
+                     thrust_coefficient=values["thrust_coefficient"])
 
 
 def _param_problem(source: str, lines: dict, factory: str, name: str | None, why: str) -> ScenarioError:
@@ -519,7 +547,8 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         model=model, plant=plant,
         actuator=None if lag is None else Actuator(**lag),
         feedback=controller["feedback"],
-        controller=_controller_options(controller, lag, source, lines, sampling, objects),
+        controller=_controller_options(controller, lag, source, lines, sampling, objects,
+                                       aerodynamics=spec["aerodynamics"]),
         sensors=sensors, estimator=estimator,
         weights=weights, derived_weights=derived,
         gain_spacing=controller["gain_spacing"], initial_state=spec["initial_state"],

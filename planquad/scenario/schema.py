@@ -400,7 +400,7 @@ INTEGRAL_WEIGHTS = (1000.0, 1000.0)   # LQI weights on ∫e_X, ∫e_Z (beside th
 
 CONTROLLER = Block(
     feedback=Field(one_of("none", "lqr"), "lqr"),
-    feedforward=Field(one_of("inversion", "hover"), "inversion"),
+    feedforward=Field(one_of("inversion", "hover", "drag_aware"), "inversion"),
     gain=Field(one_of("frozen", "finite_horizon", "hover", "discrete"), "frozen"),
     Qf=Field(one_of("zero", "Q", "are"), "zero"),
     lag_compensation=Field(switch("time_constant, gain", Block(
