@@ -24,6 +24,7 @@ from planquad.sim.hooks import captured_warnings, control_callback
 from planquad.sim.plant import Plant
 from planquad.sim.records import StepBlock, logged_states
 from planquad.sim.verdict import first_bad, format_state, reason, singular_point
+from planquad.vehicle.motor import MotorParams, motor_step
 
 
 class StageCallback:
@@ -57,6 +58,11 @@ class StageCallback:
         self.low, self.high = plant.command_range()
         self.body = plant.model.body("vehicle").id
         self.force = None
+        self.motor = None if plant.motor is None else MotorParams.of(plant.motor)
+        self.motor_rec = np.zeros((capacity, 0 if plant.motor is None else len(plant.motor.log_names())))
+        if self.motor is not None:
+            self.motor_act, self.motor_actuators = plant.motor_act_index(), plant.motor_actuators()
+            self.battery = plant.battery_index() if self.motor.battery else None
 
     def load(self, table: LawTable, *, noise=None, force=None) -> None:
         """The block's tables; noise (n, 6): what the sensors add to the state the law sees,
@@ -77,7 +83,14 @@ class StageCallback:
             self.table, j, x, data.act[self.state_act, None], low=self.low, high=self.high,
             noise=None if self.noise is None else self.noise[j], step=self.first_step + (j >> 1))
         ctrl = data.ctrl
-        ctrl[self.actuators] = cmd[:, 0]
+        drive = cmd
+        if self.motor is not None:      # the thrust of this stage's own speeds (exact at every stage)
+            charge = data.act[self.battery[0], None] if self.battery else None
+            _, omega_dot, drive, _, motor_row = motor_step(self.motor, cmd, data.act[self.motor_act, None], charge)
+            ctrl[self.motor_actuators] = omega_dot[:, 0]
+            if self.battery:
+                ctrl[self.battery[1]] = motor_row[-1, 0]
+        ctrl[self.actuators] = drive[:, 0]
         if len(zdot):
             ctrl[self.state_actuators] = zdot[:, 0]
         row = j >> 1
@@ -88,6 +101,8 @@ class StageCallback:
                 self.states[row] = data.act[self.state_act]
             if self.act_index is not None:
                 self.act[row] = data.act[self.act_index]
+            if self.motor is not None:
+                self.act[row], self.motor_rec[row] = drive[:, 0], motor_row[:, 0]
 
 
 def make_callback(plant: Plant, law, capacity: int, *, native: bool | None = None):
@@ -133,7 +148,8 @@ def _block(plant: Plant, table: LawTable, callback, n: int) -> StepBlock:
         thrust=plant.applied_thrust(callback.cmd[:n], callback.act[:n]),
         saturated=plant.saturated(callback.cmd[:n]), kappa_plus=table.kappa[even],
         signals=callback.signals[:n].copy() if callback.signals.shape[1] else None,
-        states=callback.states[:n].copy() if getattr(callback, "states", np.zeros((0, 0))).shape[1] else None)
+        states=callback.states[:n].copy() if getattr(callback, "states", np.zeros((0, 0))).shape[1] else None,
+        motor=callback.motor_rec[:n].copy() if plant.motor is not None else None)
 
 
 def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, str] | None:

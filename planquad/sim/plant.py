@@ -14,11 +14,14 @@ import mujoco
 import numpy as np
 
 from planquad.errors import ModelError
+from planquad.vehicle.motor import Motor
 from planquad.vehicle.params import Actuator, Vehicle
 
 # Package data (a wheel ships it; models/planar_quad.xml in the repository links here).
 MODEL_PATH = pathlib.Path(__file__).resolve().with_name("planar_quad.xml")
 ROTORS = ("rotor1", "rotor2")      # rotor 1 at body x = -arm, rotor 2 at +arm
+MOTORS = ("motor1", "motor2")      # with motors: integrators whose act is each rotor's speed (rad/s)
+BATTERY = "battery"                # with a battery: an integrator whose act is the charge drawn (C)
 JOINTS = ("x", "z", "theta")
 INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER, "RK4": mujoco.mjtIntegrator.mjINT_RK4,
                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -211,6 +214,20 @@ class Plant:
     mjb: bytes
     index: StateIndex
     lagged: bool            # actuators have first-order dynamics (act is state)
+    motor: Motor | None = None   # motors with a speed (act = rotor speed, planquad.vehicle.motor)
+
+    def motor_act_index(self) -> np.ndarray:
+        """act addresses of the rotor speeds (motors only). Shape (2,)."""
+        return self.model.actuator_actadr[self.motor_actuators()]
+
+    def motor_actuators(self) -> np.ndarray:
+        """Actuator ids of the rotor speeds' integrators (their ctrl is ω̇). Shape (2,)."""
+        return np.array([self.model.actuator(n).id for n in MOTORS])
+
+    def battery_index(self) -> tuple[int, int]:
+        """(act address, actuator id) of the charge drawn (a motor with a battery only)."""
+        actuator = self.model.actuator(BATTERY).id
+        return int(self.model.actuator_actadr[actuator]), int(actuator)
 
     def rotor_act_index(self) -> np.ndarray:
         """act addresses of the rotor filters (lagged rotors only). Shape (2,)."""
@@ -221,7 +238,10 @@ class Plant:
         return self.model.actuator_actadr[self.index.controller]
 
     def command_range(self) -> tuple[np.ndarray, np.ndarray]:
-        """Rotor command bounds (±inf where unlimited). Two arrays of shape (2,)."""
+        """Rotor command bounds (±inf where unlimited). Two arrays of shape (2,). With motors, the
+        thrust commands their speed limits give (k_T ω_min², k_T ω_max²): what saturates them."""
+        if self.motor is not None:
+            return self.motor.thrust_range()
         ids = self.index.actuators
         limited = self.model.actuator_ctrllimited[ids].astype(bool)
         low, high = self.model.actuator_ctrlrange[ids].T
@@ -243,6 +263,11 @@ class Plant:
         if self.lagged:
             # The filter's steady state for this command, as MuJoCo would clamp it.
             data.act[self.rotor_act_index()] = self.clamped(thrust)
+        if self.motor is not None:
+            # The motors' steady speeds for this command, the battery full.
+            data.act[self.motor_act_index()] = self.motor.speed_for(thrust)
+            if self.motor.battery is not None:
+                data.act[self.battery_index()[0]] = 0.0
     def clamped(self, ctrl: np.ndarray) -> np.ndarray:
         """Commands clamped to their actuators' ctrlrange where limited, as MuJoCo does. (..., 2)."""
         return np.clip(ctrl, *self.command_range())   # ±inf bounds leave unlimited ones as they are
@@ -260,6 +285,8 @@ class Plant:
         """
         ids = self.index.actuators
         gain = self.model.actuator_gainprm[ids, 0]
+        if self.motor is not None:      # act: the motors' thrust k_T ω² the engines wrote to ctrl
+            return gain * act
         return gain * (act if self.lagged else self.clamped(ctrl))  # a filter integrates the clamped command
 
 
@@ -277,10 +304,17 @@ def model_from_xml(xml: str, source: str) -> mujoco.MjModel:
         raise ModelError(f"{source}:{_mujoco_message(error)}") from None
 
 
-def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float = 0.001,
+def build_plant(vehicle: Vehicle, actuator: Actuator | Motor | None, *, timestep: float = 0.001,
                 integrator: str = "RK4", path: pathlib.Path = MODEL_PATH,
                 controller_states: tuple[str, ...] = (), artefacts: bool = True) -> Plant:
-    """Compile the MJCF edited to `vehicle`, the lag `actuator` (None: ideal) and the controller.
+    """Compile the MJCF edited to `vehicle`, the lag `actuator` (None: ideal; a Motor: motors with
+    a speed) and the controller.
+
+    With a Motor the rotors are plain force actuators (force = gain · ctrl, no filter, no
+    ctrlrange) whose ctrl the engines set to k_T ω², and each rotor speed ω is the act of a
+    forceless integrator actuator (MOTORS; ctrl = ω̇), so MuJoCo integrates it with the plant:
+    under RK4 the engines' stage callback applies the thrust of every stage's own ω. A battery
+    adds one more integrator (BATTERY: act = the charge drawn, ctrl = the current).
 
     controller_states: the names of the controller's own states (error integrals,
     adaptive estimates, ...): each gets a forceless integrator actuator whose act is the
@@ -301,7 +335,9 @@ def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float 
         site.pos = [side * vehicle.arm, site.pos[1], site.pos[2]]
         geom = spec.geom(name)
         geom.pos = [side * vehicle.arm, geom.pos[1], geom.pos[2]]
-        if actuator is not None:
+        if isinstance(actuator, Motor):
+            pass                        # force = 1 · ctrl: the MJCF's ideal actuator as it is
+        elif actuator is not None:
             act = spec.actuator(name)
             act.gainprm[0] = actuator.gain
             if actuator.lagged:
@@ -312,6 +348,12 @@ def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float 
                 act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
                 act.ctrlrange = [actuator.thrust_min, actuator.thrust_max]
     spec.geom("beam").size = [vehicle.arm, *spec.geom("beam").size[1:]]
+    motor = actuator if isinstance(actuator, Motor) else None
+    for name in (*MOTORS, *((BATTERY,) if motor is not None and motor.battery is not None else ())) \
+            if motor is not None else ():
+        spec.add_actuator(name=name, trntype=mujoco.mjtTrn.mjTRN_JOINT, target="x",
+                          dyntype=mujoco.mjtDyn.mjDYN_INTEGRATOR, gear=[0, 0, 0, 0, 0, 0],
+                          gainprm=[0] * 10, biasprm=[0] * 10)
     for name in controller_states:
         # Gear 0 and gain 0: act integrates ctrl (an error, an adaptation rate), acts on nothing.
         spec.add_actuator(name=name, trntype=mujoco.mjtTrn.mjTRN_JOINT, target="x",
@@ -324,4 +366,4 @@ def build_plant(vehicle: Vehicle, actuator: Actuator | None, *, timestep: float 
         mujoco.mj_saveModel(model, None, buffer)
         xml, mjb = spec.to_xml(), buffer.tobytes()
     return Plant(model=model, xml=xml, mjb=mjb, index=StateIndex.of(model, controller_states),
-                 lagged=actuator is not None and actuator.lagged)
+                 lagged=actuator is not None and actuator.lagged, motor=motor)

@@ -30,7 +30,7 @@ STEP_FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
 
 # A user's controller's own columns, named by the controller (its `signals`, its `states`):
 # (n, k) arrays or None, each on a topic of its own in the log.
-EXTRA_FIELDS = ("signals", "states")
+EXTRA_FIELDS = ("signals", "states", "motor")     # motor: the motors' columns (Motor.log_names)
 
 
 def logged_states(law) -> tuple[str, ...]:
@@ -48,6 +48,8 @@ class StepBlock:
     signals (n, k): a user's controller's own logged values (its `signals`), or None.
     states (n, m): a user's controller's own states (its `states`, integrated by MuJoCo) at
     each step's start, or None.
+    motor (n, k): with motors, their columns at each step's start (Motor.log_names: speeds,
+    speed commands, reaction torques, and a battery's voltage, charge and current), or None.
     """
 
     t: np.ndarray
@@ -63,6 +65,7 @@ class StepBlock:
     kappa_plus: np.ndarray
     signals: np.ndarray | None = None
     states: np.ndarray | None = None
+    motor: np.ndarray | None = None     # (n, k) with motors with a speed (planquad.vehicle.motor)
 
     def __post_init__(self):
         n = len(self.t) if np.ndim(self.t) == 1 else "n"

@@ -32,6 +32,7 @@ from planquad.sim.metrics import TrackingStats
 from planquad.sim.plant import Plant
 from planquad.sim.records import StepBlock, logged_states
 from planquad.sim.verdict import first_bad, reason, singular_point
+from planquad.vehicle.motor import MotorParams, motor_step
 
 WARNINGS = [name for name in mujoco.mjtWarning.__members__ if name != "mjNWARNING"]
 
@@ -54,6 +55,7 @@ class SampledBlock:
     alive: np.ndarray        # (n, S) bool: the step counts (the sample had not diverged)
     signals: np.ndarray | None = None   # (n, S, k) a user's controller's logged values, or None
     states: np.ndarray | None = None    # (n, S, m) a user's controller's own states, or None
+    motor: np.ndarray | None = None     # (n, S, k) the motors' columns (Motor.log_names), or None
 
 
 class SampledLoop:
@@ -81,7 +83,11 @@ class SampledLoop:
         self.max_position_error, self.disturbances = max_position_error, list(disturbances)
         first = self.plants[0]
         self.h, self.index = first.model.opt.timestep, first.index
-        self.lagged = first.lagged
+        # The applied thrust is gain · ACT where ACT records it: the rotor filters' act, or with
+        # motors the thrust k_T ω² written to the rotors' ctrl (held over the step).
+        self.lagged = first.lagged or first.motor is not None
+        self.motor = (None if first.motor is None else
+                      MotorParams.of([p.motor for p in plants], held_over=self.h))
         self.batch = Batch(first.model, nsim=self.S, nthread=nthread)
         self.batch.set_models([p.model for p in self.plants])
         self.qpos, self.qvel, self.act, self.ctrl, self.xfrc = (
@@ -221,24 +227,26 @@ class SampledLoop:
         if self.native is not None and not self.record:
             self._native_steps(start, n, table, x_seen_ref, forces, adaptive, None)
             return SampledBlock(start, table, None, None, None, None, None, self._explain(start, n, table))
-        X, U, CMD, ACT, warned, SIG, Z = (buffer[:n] for buffer in self._buffers(n))
+        X, U, CMD, ACT, warned, SIG, Z, MOT = (buffer[:n] for buffer in self._buffers(n))
         try:
             if self.native is not None:
+                if self.motor is not None:
+                    self.native.load_motor(MOT)
                 if hasattr(self.native, "load_user") and (SIG.shape[2] or Z.shape[2]):
                     self.native.load_user(table=table, noise=noise, signals=SIG if SIG.shape[2] else None,
                                           states=Z if Z.shape[2] else None)
                 self._native_steps(start, n, table, x_seen_ref, forces, adaptive, ((X, U, CMD, ACT), warned))
             else:
-                self._python_steps(start, n, table, noise, forces, (X, U, CMD, ACT, SIG, Z), warned)
+                self._python_steps(start, n, table, noise, forces, (X, U, CMD, ACT, SIG, Z, MOT), warned)
         except PlanquadError:
             if self.done:    # hand on the steps before the failing one, judged as usual
                 self.partial = self._finish(start, self.done, dataclasses.replace(
                     table, t=table.t[:self.done]), X[:self.done], U[:self.done], CMD[:self.done],
-                    ACT[:self.done], warned[:self.done], SIG[:self.done], Z[:self.done])
+                    ACT[:self.done], warned[:self.done], SIG[:self.done], Z[:self.done], MOT[:self.done])
             raise
-        return self._finish(start, n, table, X, U, CMD, ACT, warned, SIG, Z)
+        return self._finish(start, n, table, X, U, CMD, ACT, warned, SIG, Z, MOT)
 
-    def _finish(self, start, n, table, X, U, CMD, ACT, warned, SIG, Z) -> SampledBlock:
+    def _finish(self, start, n, table, X, U, CMD, ACT, warned, SIG, Z, MOT) -> SampledBlock:
         """The block's thrusts, saturation, verdicts and metrics from its records."""
         applied = ACT if self.lagged else np.clip(CMD, self.low.T, self.high.T)
         thrust, saturated = self.gains[None] * applied, (CMD < self.low.T) | (CMD > self.high.T)
@@ -248,7 +256,8 @@ class SampledLoop:
             alive = self._judge(start, table, X, warned)
             self.stats.update_arrays(X, table.x_ref[:n], saturated, thrust, alive)
         return SampledBlock(start, table, X, U, CMD, thrust, saturated, alive,
-                            SIG if SIG.shape[2] else None, Z if Z.shape[2] else None)
+                            SIG if SIG.shape[2] else None, Z if Z.shape[2] else None,
+                            MOT if self.motor is not None else None)
 
     def _native_steps(self, start: int, n: int, table: LawTable, x_ref: np.ndarray,
                       forces: np.ndarray | None, adaptive: tuple | None, records: tuple | None) -> None:
@@ -268,23 +277,28 @@ class SampledLoop:
             self.done = k + 1
 
     def _buffers(self, n: int) -> tuple[np.ndarray, ...]:
-        """The block's records x, u, cmd, act, warned, signals, states, reused from block to block (each
+        """The block's records x, u, cmd, act, warned, signals, states, motor, reused from block to block (each
         block is handed on, and consumed or copied, before the next one is stepped)."""
         if getattr(self, "_records", None) is None or len(self._records[0]) < n:
             S = self.S
             self._records = (np.empty((n, S, 6)), np.empty((n, S, 2)), np.empty((n, S, 2)),
                              np.empty((n, S, 2)), np.empty((n, S), dtype=bool),
                              np.empty((n, S, len(self.law.signal_names))),
-                             np.empty((n, S, len(logged_states(self.law)))))
+                             np.empty((n, S, len(logged_states(self.law)))),
+                             np.empty((n, S, 0 if self.motor is None else len(self.plants[0].motor.log_names()))))
         return self._records
 
     def _python_steps(self, start: int, n: int, table: LawTable, noise: np.ndarray | None,
                       forces: np.ndarray | None, records: tuple, warned: np.ndarray) -> None:
         """n steps of the law in Python, `law.step` over the S samples (for the TrackingLaw, the
         reference its native step is held to, bit for bit). `self.done` counts the steps done."""
-        X, U, CMD, ACT, SIG, Z = records
+        X, U, CMD, ACT, SIG, Z, MOT = records
         index, law = self.index, self.law
-        rotor_act = self.plants[0].rotor_act_index() if self.lagged else None
+        first = self.plants[0]
+        rotor_act = first.rotor_act_index() if first.lagged else None
+        if self.motor is not None:
+            motor_act, motor_actuators = first.motor_act_index(), first.motor_actuators()
+            battery = first.battery_index() if self.motor.battery else None
         state_act = self.plants[0].controller_act_index()
         self.done = 0
         for k in range(n):
@@ -292,14 +306,22 @@ class SampledLoop:
             u, cmd, zdot, signals = law.step(table, k, x, self.act[:, state_act].T, low=self.low,
                                              high=self.high, noise=None if noise is None else noise[k],
                                              step=start + k)
-            self.ctrl[:, index.actuators] = cmd.T
+            drive = cmd
+            if self.motor is not None:      # ω̇ and the thrust at the step's start, held over the step
+                charge = self.act[:, battery[0]] if battery else None
+                _, omega_dot, drive, _, row = motor_step(self.motor, cmd, self.act[:, motor_act].T, charge)
+                self.ctrl[:, motor_actuators] = omega_dot.T
+                if battery:
+                    self.ctrl[:, battery[1]] = row[-1]
+                MOT[k] = row.T
+            self.ctrl[:, index.actuators] = drive.T
             self.ctrl[:, index.controller] = zdot.T
             if forces is not None:
                 self.xfrc[:, self.body, 0], self.xfrc[:, self.body, 2] = forces[k]
             X[k], U[k], CMD[k], SIG[k] = x.T, u.T, cmd.T, signals.T
             if Z.shape[2]:
                 Z[k] = self.act[:, state_act]
-            ACT[k] = self.act[:, rotor_act] if self.lagged else 0.0
+            ACT[k] = self.act[:, rotor_act] if rotor_act is not None else drive.T if self.motor is not None else 0.0
             # Raised by a step before k; the whole array first, as it is almost always clean.
             warnings = self.batch.warning
             warned[k] = warnings[:, :, 0].any(axis=1) if np.count_nonzero(warnings) else False
@@ -385,4 +407,5 @@ def step_block(block: SampledBlock, sample: int, k: int) -> StepBlock:
                      thrust=block.thrust[:k, sample],
                      saturated=block.saturated[:k, sample].astype(float), kappa_plus=table.kappa[:k],
                      signals=None if block.signals is None else block.signals[:k, sample].copy(),
-                     states=None if block.states is None else block.states[:k, sample].copy())
+                     states=None if block.states is None else block.states[:k, sample].copy(),
+                     motor=None if block.motor is None else block.motor[:k, sample].copy())

@@ -30,6 +30,7 @@ from planquad.errors import NativeUnavailable
 HERE = pathlib.Path(__file__).resolve().parent
 SOURCE, HEADER = HERE / "law.c", HERE / "law.h"
 USER = HERE / "user.c"      # a user's compiled controller in both engines; one unit with law.c
+MOTOR = HERE / "motor.c"    # the motors; law.c includes it
 CALLBACK_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 
 
@@ -40,7 +41,7 @@ def _cache_dir() -> pathlib.Path:
 
 
 def _module_name() -> str:
-    key = hashlib.sha256(b"\0".join([SOURCE.read_bytes(), HEADER.read_bytes(), USER.read_bytes(),
+    key = hashlib.sha256(b"\0".join([SOURCE.read_bytes(), HEADER.read_bytes(), USER.read_bytes(), MOTOR.read_bytes(),
                                      mujoco.__version__.encode(), sys.version.encode(), sysconfig.get_platform().encode()]))
     return f"_planquad_law_{key.hexdigest()[:16]}"
 
@@ -99,6 +100,29 @@ def set_params(target, params) -> None:
     target.r = [float(v) for v in params.r]
     target.rho_min, target.rho_max = float(params.rho_min), float(params.rho_max)
     target.dg_max = float(params.dg_max)
+
+
+def set_motor(target, params, i: int | None = None) -> None:
+    """Copy a planquad.vehicle.motor.MotorParams (sample i of per-sample arrays) into a planquad_motor."""
+    def value(v):
+        return float(v) if np.ndim(v) == 0 else float(np.asarray(v)[0 if i is None else i])
+    for name in ("rate", "k_T", "k_Q", "omega_min", "omega_max", "accel_max", "drop", "inv_capacity",
+                 "voltage", "inv_power"):
+        setattr(target, name, value(getattr(params, name)))
+    target.battery = int(params.battery)
+
+
+def motor_once(params, cmd, omega, charge=0.0):
+    """planquad_motor_step for one sample, from Python (for the test that holds it to motor_step):
+    cmd, omega (2,), charge a float. Returns (omega_cmd (2,), omega_dot (2,), thrust (2,), row (k,))."""
+    module = load()
+    c = module.ffi.new("planquad_motor *")
+    set_motor(c, params)
+    cmd, omega = (np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape(2)) for a in (cmd, omega))
+    out = [np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(10)]
+    k = module.lib.planquad_motor_step(c, _pointer(module, cmd), _pointer(module, omega), float(charge),
+                                       *(_pointer(module, a) for a in out))
+    return out[0], out[1], out[2], out[3][:k]
 
 
 def law_once(params, x, z, *, x_ref, u_ff, K, low, high, dx_ref_dg=None, du_ff_dg=None, p_zdot=None):
@@ -161,8 +185,25 @@ class NativeCallback:
         ctx.out_of_range = 0
         ctx.body = int(plant.model.body("vehicle").id)
         ctx.force = ctx.dx_ref_dg = ctx.du_ff_dg = ctx.p_zdot = ffi.NULL
+        self._set_motor(ctx, plant, capacity)
         address = int(ffi.cast("uintptr_t", ffi.addressof(self.module.lib, "planquad_control")))
         self.function = CALLBACK_TYPE(address)
+
+    def _set_motor(self, ctx, plant, capacity: int) -> None:
+        """The motors' constants and addresses (motor_on 0 without motors)."""
+        from planquad.vehicle.motor import MotorParams
+
+        ctx.motor_on = int(plant.motor is not None)
+        self.motor_rec = np.zeros((capacity, 0 if plant.motor is None else len(plant.motor.log_names())))
+        ctx.n_motor = self.motor_rec.shape[1]
+        self._motor_keep = self.motor_rec if self.motor_rec.size else np.zeros(1)   # a valid pointer
+        ctx.rec_motor = _pointer(self.module, self._motor_keep)
+        if plant.motor is None:
+            return
+        set_motor(ctx.motor, MotorParams.of(plant.motor))
+        ctx.motor_act = [int(i) for i in plant.motor_act_index()]
+        ctx.motor_actuator = [int(i) for i in plant.motor_actuators()]
+        ctx.battery_act, ctx.battery_actuator = plant.battery_index() if plant.motor.battery else (0, 0)
 
     def load(self, table, *, noise=None, force=None) -> None:
         """The block's tables (see planquad.sim.continuous.StageCallback.load)."""
@@ -214,6 +255,11 @@ class NativeBatchLaw:
         c.x_col = [qpos + int(j) if j < nq else qvel + int(j) - nq for j in first.index.state]
         c.act_col = [act + int(a) for a in first.rotor_act_index()] if first.lagged else [-1, -1]
         c.ctrl_col = [ctrl + int(a) for a in first.index.actuators]
+        c.motor, c.n_motor, c.rec_motor = ffi.NULL, 0, ffi.NULL
+        if first.motor is not None:
+            # The motors' thrust is what the rotors' ctrl holds: recorded and measured from there.
+            c.act_col = list(c.ctrl_col)
+            self._set_motors(c, plants, act, ctrl)
         states = first.controller_act_index()
         c.n_state = len(states)
         c.state_col = [act + int(a) for a in states] + [0] * (8 - len(states))
@@ -221,6 +267,24 @@ class NativeBatchLaw:
         body = first.model.body("vehicle").id
         c.force_col = [column("xfrc_applied") + 6 * body + axis for axis in (0, 2)]
         c.dx_ref_dg = c.du_ff_dg = c.p_zdot = c.force = ffi.NULL
+
+    def _set_motors(self, c, plants, act: int, ctrl: int) -> None:
+        """Each sample's motors (ω̇ held over the step: planquad.vehicle.motor) and their columns."""
+        from planquad.vehicle.motor import MotorParams
+
+        first, ffi = plants[0], self.module.ffi
+        params = MotorParams.of([p.motor for p in plants], held_over=float(first.model.opt.timestep))
+        motors = ffi.new("planquad_motor[]", len(plants))
+        for i in range(len(plants)):
+            set_motor(motors[i], params, i)
+        self.keep["motors"] = motors
+        c.motor = motors
+        c.motor_col = [act + int(a) for a in first.motor_act_index()]
+        c.motor_ctrl_col = [ctrl + int(a) for a in first.motor_actuators()]
+        if params.battery:
+            at, actuator = first.battery_index()
+            c.battery_col, c.battery_ctrl_col = act + at, ctrl + actuator
+        c.n_motor = len(first.motor.log_names())
 
     def _set_law(self, c, law) -> None:
         set_params(c.law, law.params)
@@ -238,6 +302,11 @@ class NativeBatchLaw:
     def _pointer(self, name: str, array: np.ndarray, ctype: str = "double *"):
         self.keep[name] = array
         return _pointer(self.module, array, ctype)
+
+    def load_motor(self, records: np.ndarray | None) -> None:
+        """Where the block's motor columns go: (n, S, k) C-contiguous float64, or None."""
+        if records is not None:
+            self.ctx.rec_motor = self._pointer("rec_motor", records)
 
     def load(self, *, low, high, x_ref, u_ff, K, force, records, warned, adaptive=None) -> None:
         """The block's arrays: x_ref (n, 6) or (n, 6, S); force (n, 2, S) or None; records

@@ -10,6 +10,7 @@
 #include <mujoco/mujoco.h>
 
 #include "law.h"
+#include "motor.c"   /* the motors, inlined into both engines (one unit) */
 
 /* Sum of a[j] * b[j] for j < n, from the first term on. */
 static double dot(const double *a, const double *b, int n) {
@@ -106,7 +107,14 @@ void planquad_control(const void *model, void *data) {
   law(&c->law, x, c->x_ref + 6 * j, c->u_ff + 2 * j, c->K + 2 * ng * j, z, c->low, c->high,
                adaptive ? c->dx_ref_dg + 6 * j : 0, adaptive ? c->du_ff_dg + 2 * j : 0,
                adaptive ? c->p_zdot + 6 * j : 0, u, cmd, zdot);
-  for (int r = 0; r < 2; r++) d->ctrl[c->actuator[r]] = cmd[r];
+  double drive[2] = {cmd[0], cmd[1]}, mrow[10];   /* what the rotors' actuators get */
+  if (c->motor_on) {   /* the thrust of this stage's speeds: exact at every RK4 stage */
+    double omega[2] = {d->act[c->motor_act[0]], d->act[c->motor_act[1]]}, wc[2], wd[2];
+    motor(&c->motor, cmd, omega, c->motor.battery ? d->act[c->battery_act] : 0.0, wc, wd, drive, mrow);
+    for (int r = 0; r < 2; r++) d->ctrl[c->motor_actuator[r]] = wd[r];
+    if (c->motor.battery) d->ctrl[c->battery_actuator] = mrow[9];
+  }
+  for (int r = 0; r < 2; r++) d->ctrl[c->actuator[r]] = drive[r];
   for (int k = 0; k < c->n_state; k++) d->ctrl[c->state_actuator[k]] = zdot[k];
   /* Even grid points are step starts. The last stage of step i-1 lands on the
    * same point as the first stage of step i and comes first, so the row ends
@@ -117,8 +125,9 @@ void planquad_control(const void *model, void *data) {
     for (int r = 0; r < 2; r++) {
       c->rec_u[2 * row + r] = u[r];
       c->rec_cmd[2 * row + r] = cmd[r];
-      c->rec_act[2 * row + r] = c->act_index[r] >= 0 ? d->act[c->act_index[r]] : 0.0;
+      c->rec_act[2 * row + r] = c->motor_on ? drive[r] : c->act_index[r] >= 0 ? d->act[c->act_index[r]] : 0.0;
     }
+    for (int k = 0; k < c->n_motor; k++) c->rec_motor[c->n_motor * row + k] = mrow[k];
   }
 }
 
@@ -166,13 +175,14 @@ static void judge(const planquad_batch_law *c, long k, long i, const double *x, 
   c->steps[i] += 1;
 }
 
-/* Sample i at step k of the block: its rotor commands cmd (2) into the batch's ctrl, the
+/* Sample i at step k of the block: what drives its rotors (drive (2): the commands cmd, or with
+ * motors their thrust k_T omega^2) into the batch's ctrl, the
  * external force, and, logged, its records (x (6), u (2), cmd, the rotors' act). Returns
  * whether it warned before this step. Shared with a user's compiled controller (user.c). */
 static unsigned char apply(const planquad_batch_law *c, long k, long i, double *row, const double *x,
-                           const double *u, const double *cmd) {
+                           const double *u, const double *cmd, const double *drive) {
   const long S = c->S;
-  for (int r = 0; r < 2; r++) row[c->ctrl_col[r]] = cmd[r];
+  for (int r = 0; r < 2; r++) row[c->ctrl_col[r]] = drive[r];   /* cmd, or the motors' thrust */
   if (c->force) {
     row[c->force_col[0]] = c->force[(k * 2) * S + i];
     row[c->force_col[1]] = c->force[(k * 2 + 1) * S + i];
@@ -208,7 +218,17 @@ void planquad_batch_step(const planquad_batch_law *c, long k) {
                                  adaptive ? c->dx_ref_dg + 6 * k : 0, adaptive ? c->du_ff_dg + 2 * k : 0,
                                  adaptive ? c->p_zdot + 6 * k : 0, u, cmd, zdot);
     for (int j = 0; j < c->n_state; j++) row[c->state_ctrl_col[j]] = zdot[j];
-    unsigned char any = apply(c, k, i, row, x, u, cmd);
+    double drive[2] = {cmd[0], cmd[1]};
+    if (c->motor) {   /* omega_dot and the thrust at the step's start, held over the step */
+      double omega[2] = {row[c->motor_col[0]], row[c->motor_col[1]]}, wc[2], wd[2], mrow[10];
+      const planquad_motor *mp = c->motor + i;
+      motor(mp, cmd, omega, mp->battery ? row[c->battery_col] : 0.0, wc, wd, drive, mrow);
+      for (int r = 0; r < 2; r++) row[c->motor_ctrl_col[r]] = wd[r];
+      if (mp->battery) row[c->battery_ctrl_col] = mrow[9];
+      if (c->record)
+        for (int j = 0; j < c->n_motor; j++) c->rec_motor[(k * S + i) * c->n_motor + j] = mrow[j];
+    }
+    unsigned char any = apply(c, k, i, row, x, u, cmd, drive);
     judge(c, k, i, x, cmd, low, high, saturated, row, any);
   }
 }

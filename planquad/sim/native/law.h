@@ -18,6 +18,19 @@ typedef struct {
   double dg_max;            /* dg projected on [-dg_max, dg_max] */
 } planquad_law_params;
 
+/* A rotor's motor (planquad.vehicle.motor.MotorParams for one sample). */
+typedef struct {
+  double rate;              /* 1/tau_m, or (1 - exp(-h/tau_m))/h held over a step */
+  double k_T, k_Q;          /* thrust and torque coefficients */
+  double omega_min, omega_max, accel_max;   /* speed and acceleration limits (inf: none) */
+  int battery;              /* a battery: the targets scale by V/V0 */
+  double drop, inv_capacity, voltage, inv_power;   /* 1 - V_empty/V0, 1/Q, V0, 1/(eta V0) */
+} planquad_motor;
+
+/* The motors for one sample (planquad.vehicle.motor.motor_step): returns the logged row's length. */
+int planquad_motor_step(const planquad_motor *p, const double *cmd, const double *omega, double charge,
+                        double *omega_cmd, double *omega_dot, double *thrust, double *row);
+
 /* One evaluation of the law (planquad.controllers.law.law_step for one sample):
  * x (6), x_ref (6), u_ff (2), K (2 x n_gain, row-major), z (the law's states),
  * low, high (2, the rotor range), dx_ref_dg (6), du_ff_dg (2), p_zdot (6) (with
@@ -53,6 +66,13 @@ typedef struct {
   long capacity;            /* rows of the record buffers */
   double *rec_x, *rec_u, *rec_cmd, *rec_act;   /* (capacity, 6), (capacity, 2) x3 */
   long out_of_range;        /* stages whose time fell outside the table */
+  int motor_on;             /* motors with a speed: the rotors' ctrl is k_T omega^2 of the stage */
+  planquad_motor motor;
+  int motor_act[2];         /* act of the rotor speeds */
+  int motor_actuator[2];    /* their integrator actuators: ctrl = omega_dot */
+  int battery_act, battery_actuator;   /* the charge drawn and its integrator (with a battery) */
+  int n_motor;              /* columns of rec_motor */
+  double *rec_motor;        /* (capacity, n_motor) */
 } planquad_stage_law;
 
 extern planquad_stage_law planquad_ctx;
@@ -98,6 +118,12 @@ typedef struct {
   double *sum_sq, *max_abs, *final;   /* (S, 3) over e_X, e_Z, e_theta */
   double *max_position, *peak;        /* (S,) */
   long long *saturated, *steps;       /* (S,) */
+  const planquad_motor *motor;        /* (S,) each sample's motors, or NULL (no motors) */
+  int motor_col[2];                   /* the rotor speeds' act */
+  int motor_ctrl_col[2];              /* their ctrl: omega_dot, held over the step */
+  int battery_col, battery_ctrl_col;  /* the charge drawn and its ctrl (with a battery) */
+  int n_motor;                        /* columns of rec_motor */
+  double *rec_motor;                  /* (n, S, n_motor) with record */
 } planquad_batch_law;
 
 void planquad_batch_step(const planquad_batch_law *c, long k);

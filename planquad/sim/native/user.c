@@ -120,7 +120,7 @@ int planquad_user_batch_step(planquad_user_batch *c, long k) {
     int saturated = 0;
     for (int r = 0; r < 2; r++) saturated |= out[r] < low[r] || out[r] > high[r];
     for (int j = 0; j < user->m; j++) row[c->state_ctrl_col[j]] = out[2 + j];
-    unsigned char any = apply(b, k, i, row, x, u, out);
+    unsigned char any = apply(b, k, i, row, x, u, out, out);
     if (b->record) {      /* its own records beside the vehicle's */
       long at = k * S + i;
       for (int s = 0; s < user->k; s++) c->rec_signals[user->k * at + s] = out[2 + user->m + s];

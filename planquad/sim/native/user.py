@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planquad.errors import ControllerError
+from planquad.errors import ControllerError, NativeUnavailable
 from planquad.sim.native import CALLBACK_TYPE, NativeBatchLaw, _pointer, load
 
 FIELDS = ("thrust", "state_rates", "signals")
@@ -47,6 +47,14 @@ def _failure(law, user, t: float, step: int, sample: int | None = None) -> Contr
                            f"be a finite number")
 
 
+def _refuse_motors(plant) -> None:
+    """Motors with a speed have no native twin for a user's compiled controller yet: its runs take
+    the Python engines (NativeUnavailable makes them fall back)."""
+    if getattr(plant, "motor", None) is not None:
+        raise NativeUnavailable("a compiled controller's native path does not drive motors "
+                                "(plant.actuator.model: motor) yet; it runs in Python")
+
+
 class UserCallback:
     """The continuous engine's callback for a CompiledLaw: same tables in, same records out as
     StageCallback with the law in Python. Holds every array whose address C keeps."""
@@ -54,6 +62,7 @@ class UserCallback:
     kind = "native"
 
     def __init__(self, plant, law, capacity: int):
+        _refuse_motors(plant)
         self.module = load()
         self.law, self.keep = law, {}
         ffi, ctx = self.module.ffi, self.module.lib.planquad_user_ctx
@@ -113,6 +122,7 @@ class UserBatchLaw(NativeBatchLaw):
     the commands, the records, the verdicts and the metrics (NativeBatchLaw's, shared)."""
 
     def __init__(self, batch, plants, law):
+        _refuse_motors(plants[0])
         self.module = load()
         self.user_ctx = self.module.ffi.new("planquad_user_batch *")
         self.law = law
