@@ -15,7 +15,8 @@ import numpy as np
 
 from planquad.controllers.law import LawParams, law_step
 from planquad.reference.inversion import gravity_sensitivity, input_rate_from_flat, reference_from_flat
-from planquad.vehicle.mixer import mixer
+from planquad.vehicle.mixer import input_from_thrust, mixer, thrust_from_input
+from planquad.vehicle.motor import Motor
 from planquad.vehicle.params import Actuator, Vehicle
 
 
@@ -34,6 +35,22 @@ class LawTable:
     dx_ref_dg: np.ndarray | None = None   # (n, 6) ∂x_ref/∂g  } with adaptation: the reference
     du_ff_dg: np.ndarray | None = None    # (n, 2) ∂u_ff/∂g   } for the estimated gravity,
     p_zdot: np.ndarray | None = None      # (n, 6) P[3, :6]   } and its adaptation's driver
+
+
+def motor_feedforward(u_ff: np.ndarray, u_ff_rate: np.ndarray, time_constant: float, arm: float) -> np.ndarray:
+    """The input whose rotor commands make motors with a speed (planquad.vehicle.motor) deliver
+    u_ff along the reference: the exact inversion of ω̇ = (ω_c − ω)/τ, T = k_T ω², per rotor.
+
+    With T_d the rotor's thrust along the reference, ω_d = √(T_d/k_T) and ω_c = ω_d + τ ω̇_d, so
+    the thrust command is T_c = k_T ω_c² = T_d + τ Ṫ_d + τ² Ṫ_d² / (4 T_d) (k_T cancels): the
+    paper's first-order compensation T_d + T1 Ṫ_d with T1 = τ, plus the quadratic term of the
+    square law. Where a rotor's thrust is not positive the first-order form is kept (no speed to
+    invert). u_ff, u_ff_rate (n, 2) [F_z, M_y] and its rate → (n, 2), mixed with the nominal arm.
+    """
+    thrust, rate = thrust_from_input(u_ff, arm), thrust_from_input(u_ff_rate, arm)
+    safe = np.where(thrust > 0, thrust, 1.0)
+    square = np.where(thrust > 0, time_constant**2 * rate * rate / (4.0 * safe), 0.0)
+    return input_from_thrust(thrust + time_constant * rate + square, arm)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,7 +81,8 @@ class TrackingLaw:
     only); a GainSchedule with `integral` weights gives 8 columns (integral action).
     lag (an Actuator, optional): invert the nominal rotor lag T2/(T1 s + 1) in the
     command, F_cmd = (F + T1·Ḟ_ff)/T2 per rotor: the feedforward gains T1·u̇_ff and the
-    whole input is divided by T2 (the mixer is linear, so this holds per rotor).
+    whole input is divided by T2 (the mixer is linear, so this holds per rotor). A Motor:
+    invert motors with a speed exactly along the reference (motor_feedforward).
     adaptation: adapt ρ̂, δĝ, σ̂ (needs a GainSchedule: it reads the ARE's P); r: R's diagonal.
     """
 
@@ -123,7 +141,10 @@ class TrackingLaw:
             u_ff[:, 0] = self.nominal.mass * self.nominal.gravity
         else:
             x_ref, u_ff = reference_from_flat(flat[..., :5], self.nominal)
-            if self.lag is not None:
+            if isinstance(self.lag, Motor):
+                u_ff = motor_feedforward(u_ff, input_rate_from_flat(flat, self.nominal), self.lag.time_constant,
+                                         self.nominal.arm)
+            elif self.lag is not None:
                 u_ff = (u_ff + self.lag.time_constant * input_rate_from_flat(flat, self.nominal)) / self.lag.gain
         return flat[..., :5], x_ref, u_ff
 

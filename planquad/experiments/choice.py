@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from planquad.errors import ScenarioError
 from planquad.scenario.model import Scenario
+from planquad.vehicle.motor import Motor
 
 # The controller fields a preset sets; the scenario's others (Q, R, gain_spacing, sampling) stay.
 OPTION_FIELDS = ("feedback", "feedforward", "gain", "Qf", "lag_compensation", "integral", "adaptation",
@@ -62,7 +63,8 @@ def with_controller(scenario: Scenario, choice, *, name: str | None = None) -> S
                             f"{', '.join(CONTROLLERS)}, a factory 'package.module:name', or a Controller "
                             f"object)")
     options, _ = CONTROLLERS[choice]
-    if options.get("lag_compensation") and (scenario.actuator is None or not scenario.actuator.lagged):
+    if options.get("lag_compensation") and (scenario.actuator is None or not (
+            scenario.actuator.lagged or isinstance(scenario.actuator, Motor))):
         raise ScenarioError(f"controller: {choice} needs a plant with rotor lag "
                             f"(plant.actuator.time_constant)")
     if isinstance(base, dict) and base.get("type") in ("python", "object"):   # a preset replaces a user's

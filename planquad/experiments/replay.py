@@ -46,16 +46,16 @@ def first_difference(logged: StepBlock, replayed: StepBlock) -> str | None:
                         f"re-simulated {float(b[row, col])!r}")
     if len(logged) != len(replayed):
         return f"the log holds {len(logged)} steps, the re-simulation {len(replayed)}"
-    for name, what in (("signals", "signal"), ("states", "state")):
+    for name, what in (("signals", "controller signal"), ("states", "controller state"), ("motor", "motor column")):
         a, b = getattr(logged, name), getattr(replayed, name)
         if (a is None) != (b is None):
-            return f"the log and the re-simulation disagree on whether the controller logs {name}"
+            return f"the log and the re-simulation disagree on whether the run logs {what}s"
         if a is not None:
             a, b = a[:n], b[:n]
             unequal = ~((a == b) | (np.isnan(a) & np.isnan(b))) if a.shape == b.shape else np.ones((1, 1), bool)
             if unequal.any():
                 row, col = np.argwhere(unequal)[0]
-                return f"step {row}: controller {what} {col} differs from the log"
+                return f"step {row}: {what} {col} differs from the log"
     return None
 
 

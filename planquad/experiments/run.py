@@ -331,7 +331,8 @@ def log_writer(path: pathlib.Path, scenario: Scenario, plant, law, *, text: str,
     return RunLogWriter(path, exclusive=exclusive, scenario_name=scenario.name, scenario_text=text,
                         model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
                         arm=scenario.plant.arm, metadata=metadata, attachments=files,
-                        signal_names=law.signal_names, state_names=logged_states(law) if states else ())
+                        signal_names=law.signal_names, state_names=logged_states(law) if states else (),
+                        motor_names=() if plant.motor is None else plant.motor.log_names())
 
 
 def simulate_with(plant, law, sink, *, sampling: str = "continuous", **options) -> Outcome:

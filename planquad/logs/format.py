@@ -4,6 +4,7 @@ STEP_TOPIC = "/planquad/step"
 SUMMARY_TOPIC = "/planquad/summary"
 SIGNALS_TOPIC = "/planquad/controller"   # a user's controller's own values, when it logs any
 STATES_TOPIC = "/planquad/controller_states"   # a user's controller's own states, when it has any (0.5.0)
+MOTOR_TOPIC = "/planquad/motor"   # motors with a speed: speeds, commands, torques (0.6.0)
 TF_TOPIC = "/tf"
 SCENE_TOPIC = "/scene"
 METADATA_NAME = "planquad"

@@ -16,7 +16,7 @@ import orjson
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 
 from planquad.errors import LogError
-from planquad.logs.format import METADATA_NAME, SIGNALS_TOPIC, STATES_TOPIC, STEP_TOPIC, SUMMARY_TOPIC
+from planquad.logs.format import METADATA_NAME, MOTOR_TOPIC, SIGNALS_TOPIC, STATES_TOPIC, STEP_TOPIC, SUMMARY_TOPIC
 from planquad.logs.layout import finished, walk
 from planquad.sim.records import STEP_FIELDS, StepBlock
 
@@ -26,7 +26,8 @@ class RunLog:
     """A log read back: all steps, the summary (None if the run never wrote one),
     attachments by name, and metadata records by name. A user's controller's logged
     values are `steps.signals` (n, k), named by `signal_names`; its own states `steps.states`
-    (n, m), named by `state_names` (logs of 0.5.0 on)."""
+    (n, m), named by `state_names` (logs of 0.5.0 on); with motors with a speed, their columns
+    `steps.motor` (n, k), named by `motor_names` (0.6.0 on)."""
 
     steps: StepBlock
     summary: dict | None
@@ -34,6 +35,13 @@ class RunLog:
     metadata: dict[str, dict[str, str]]
     signal_names: tuple[str, ...] = ()
     state_names: tuple[str, ...] = ()
+    motor_names: tuple[str, ...] = ()
+
+    def motor(self, name: str) -> np.ndarray:
+        """One of the motors' columns (omega_1, omega_cmd_1, torque_1, yaw_torque, ...). Shape (n,)."""
+        if self.steps.motor is None or name not in self.motor_names:
+            raise KeyError(f"no motor column {name!r}; the log's are {', '.join(self.motor_names) or 'none'}")
+        return self.steps.motor[:, self.motor_names.index(name)].copy()
 
     def signal(self, name: str) -> np.ndarray:
         """One of the controller's logged values over the steps. Shape (n,)."""
@@ -99,7 +107,7 @@ def read_log(path) -> RunLog:
         channels: dict[int, str] = {}
         rows = _Rows(_ROW)
         summary, attachments, metadata = None, {}, {}
-        named = {SIGNALS_TOPIC: [None, None], STATES_TOPIC: [None, None]}    # topic: [names, rows]
+        named = {SIGNALS_TOPIC: [None, None], STATES_TOPIC: [None, None], MOTOR_TOPIC: [None, None]}    # topic: [names, rows]
         for record in walk(f, max_record=MAX_RECORD_BYTES, max_chunk=MAX_CHUNK_BYTES):
             if isinstance(record, Channel):
                 channels[record.id] = record.topic
@@ -139,10 +147,13 @@ def read_log(path) -> RunLog:
         columns[name] = flat[:, at:at + _WIDTH[name]].reshape(n, *shape)
         at += _WIDTH[name]
     (signal_names, signal_rows), (state_names, state_rows) = named[SIGNALS_TOPIC], named[STATES_TOPIC]
+    motor_names, motor_rows = named[MOTOR_TOPIC]
     steps = StepBlock(**columns, signals=None if signal_names is None else signal_rows.array(n),
-                      states=None if state_names is None else state_rows.array(n))
+                      states=None if state_names is None else state_rows.array(n),
+                      motor=None if motor_names is None else motor_rows.array(n))
     return RunLog(steps=steps, summary=summary, attachments=attachments, metadata=metadata,
-                  signal_names=signal_names or (), state_names=state_names or ())
+                  signal_names=signal_names or (), state_names=state_names or (),
+                  motor_names=motor_names or ())
 
 
 class _Digest:

@@ -14,7 +14,7 @@ import numpy as np
 import orjson
 
 from planquad.logs import foxglove
-from planquad.logs.format import (CHUNK_SIZE, METADATA_NAME, SCENE_TOPIC, SIGNALS_TOPIC, STATES_TOPIC,
+from planquad.logs.format import (CHUNK_SIZE, METADATA_NAME, MOTOR_TOPIC, SCENE_TOPIC, SIGNALS_TOPIC, STATES_TOPIC,
                                   STEP_TOPIC, SUMMARY_TOPIC, TF_PERIOD, TF_TOPIC)
 from planquad.logs.mcap_bulk import BulkWriter
 from planquad.sim.records import STEP_FIELDS, StepBlock
@@ -71,6 +71,11 @@ NAMED_TOPICS = {
     "states": (STATES_TOPIC, "planquad.ControllerStates",
                "A user's controller's own states (its `states`, integrated by MuJoCo) at each physics "
                "step's start."),
+    "motor": (MOTOR_TOPIC, "planquad.Motors",
+              "Motors with a speed at each physics step's start: rotor speeds omega_i and speed commands "
+              "omega_cmd_i (rad/s), reaction torques torque_i = k_Q omega_i^2 about each rotor axis and "
+              "yaw_torque = torque_1 - torque_2 (N m); with a battery its voltage (V), charge drawn (C) and "
+              "current (A)."),
 }
 
 
@@ -112,7 +117,7 @@ class RunLogWriter:
 
     `reference_path` has shape (k, 2): X, Z points drawn as the reference line.
     signal_names, state_names: a user's controller's signals and states, each written to its
-    topic (NAMED_TOPICS) when it names any.
+    topic (NAMED_TOPICS) when it names any; motor_names: the motors' columns (Motor.log_names).
     exclusive: create the file with O_EXCL (FileExistsError if the name is taken, by a file or
     a link), as `planquad run` does.
     """
@@ -122,14 +127,14 @@ class RunLogWriter:
                  metadata: dict[str, str], chunk_size: int = CHUNK_SIZE,
                  tf_period: float = TF_PERIOD, attachments: dict[str, bytes] | None = None,
                  signal_names: tuple[str, ...] = (), state_names: tuple[str, ...] = (),
-                 exclusive: bool = False):
+                 motor_names: tuple[str, ...] = (), exclusive: bool = False):
         reference_path = np.asarray(reference_path, dtype=np.float64)
         if reference_path.ndim != 2 or reference_path.shape[1] != 2:
             raise ValueError(f"reference_path: expected shape (k, 2), got {reference_path.shape}")
         bad = {k: type(v).__name__ for k, v in metadata.items() if not isinstance(v, str)}
         if bad:
             raise TypeError(f"metadata: values must be str, got {bad}; convert them with str()")
-        self._names = {"signals": tuple(signal_names), "states": tuple(state_names)}
+        self._names = {"signals": tuple(signal_names), "states": tuple(state_names), "motor": tuple(motor_names)}
         self._tf_period_ns = max(1, round(tf_period * 1e9))
         self._last_tf_slot = -1
         if exclusive:   # a new file or nothing: never an existing one, never through a link
@@ -166,7 +171,7 @@ class RunLogWriter:
         self._summary_id = self._channel(SUMMARY_TOPIC, "planquad.Summary", "jsonschema",
                                          b'{"type":"object"}', "json")
         self._named = {}         # field: (channel id, message template)
-        for field, names in self._names.items():     # a user's controller's own: one message per step
+        for field, names in self._names.items():     # a user's controller's own, the motors': one message per step
             if names:
                 topic, title, description = NAMED_TOPICS[field]
                 channel = self._channel(topic, title, "jsonschema", _named_json_schema(names, title, description),

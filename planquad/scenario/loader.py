@@ -33,6 +33,7 @@ from planquad.scenario.sweep_spec import SweepSpec
 from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, read_yaml  # noqa: F401 (read_yaml: public here)
 from planquad.sim.turbulence import Dryden
 from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, WhiteForce, Wind
+from planquad.vehicle.motor import Battery, Motor
 from planquad.vehicle.params import Actuator, Vehicle
 
 MAX_STEPS = cost.MAX_STEPS
@@ -314,6 +315,10 @@ def _lag(option: bool | Fields, plant_lag: Fields | None, source, lines) -> Actu
     if option is False:
         return None
     if option is True:
+        if plant_lag is not None and plant_lag["model"] == "motor":
+            # The plant's motors as the controller's belief: their exact inversion along the
+            # reference (planquad.controllers.tracking.motor_feedforward).
+            return _actuator(plant_lag, source, lines)
         if plant_lag is None or plant_lag["time_constant"] is None:
             raise _problem(source, lines.get(("controller", "lag_compensation"), 1),
                            ("controller", "lag_compensation"),
@@ -321,6 +326,20 @@ def _lag(option: bool | Fields, plant_lag: Fields | None, source, lines) -> Actu
                            "{time_constant, gain}, got true with no lag")
         return Actuator(time_constant=plant_lag["time_constant"], gain=plant_lag["gain"])
     return Actuator(time_constant=option["time_constant"], gain=option["gain"])
+
+
+def _actuator(block: Fields, source: str, lines: dict) -> Actuator | Motor:
+    """`plant.actuator` as the paper's lag (model: lag, the default) or motors with a speed."""
+    settings = {key: value for key, value in block.items() if key != "model"}
+    try:
+        if block["model"] != "motor":
+            return Actuator(**settings)
+        battery = settings.pop("battery")
+        return Motor(**settings, battery=None if battery is None else Battery(**battery))
+    except ValueError as error:
+        path = ("plant", "actuator")
+        raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path,
+                       str(error).removeprefix("actuator.").removeprefix("actuator")) from None
 
 
 def _integral(option: bool | Fields) -> tuple[float, float] | None:
@@ -444,7 +463,8 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     elif controller["Q"] is None or controller["R"] is None:
         from planquad.controllers.bryson import derived_weights
 
-        rotors = lag or {}
+        built = None if lag is None else _actuator(lag, source, lines)
+        rotors = {} if built is None else {"thrust_max": built.thrust_max, "time_constant": built.time_constant}
         try:
             derived = derived_weights(trajectory, model, duration=spec["duration"], timestep=spec["timestep"],
                                       thrust_max=rotors.get("thrust_max"), lag=rotors.get("time_constant"),
@@ -460,7 +480,7 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         timestep=spec["timestep"], integrator=spec["integrator"],
         trajectory=trajectory,
         model=model, plant=plant,
-        actuator=None if lag is None else Actuator(**lag),
+        actuator=None if lag is None else _actuator(lag, source, lines),
         feedback=controller["feedback"],
         controller=_controller_options(controller, lag, source, lines, sampling, objects),
         sensors=sensors, estimator=estimator,

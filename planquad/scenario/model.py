@@ -21,6 +21,7 @@ from planquad.factories import NO_TRUST, Trust
 from planquad.reference.protocol import Trajectory
 from planquad.scenario.sweep_spec import SweepSpec
 from planquad.sim.disturbances import Disturbances
+from planquad.vehicle.motor import Motor
 from planquad.vehicle.params import Actuator, Vehicle
 
 
@@ -40,7 +41,7 @@ class ControllerOptions:
     feedforward: str = "inversion"     # inversion | hover (no feedforward: hover thrust)
     gain: str = "frozen"               # frozen (paper) | finite_horizon | hover (one gain at hover) | discrete
     Qf: str = "zero"                   # finite horizon terminal weight: zero (Drake) | Q | are
-    lag_compensation: Actuator | None = None   # the nominal lag the command inverts
+    lag_compensation: Actuator | Motor | None = None   # the nominal lag (or motors) the command inverts
     integral: tuple[float, float] | None = None   # LQI weights on ∫e_X, ∫e_Z; None: off
     adaptation: Adaptation | None = None         # thrust-channel MRAC; None: off
     sampling: str = "continuous"       # continuous (at every integrator stage) | step (held over each step)
@@ -60,7 +61,7 @@ class Scenario:
     trajectory: Trajectory
     model: Vehicle                # what the controller believes
     plant: Vehicle                # what is simulated
-    actuator: Actuator | None     # the plant's rotor lag; None = ideal thrust
+    actuator: Actuator | Motor | None   # the plant's rotor lag, or motors with a speed; None = ideal thrust
     feedback: str                 # none | lqr
     weights: LqrWeights           # as given, or derived (planquad.controllers.bryson)
     gain_spacing: float           # s between gain-schedule knots

@@ -353,10 +353,42 @@ TRAJECTORY_TYPES = tuple(TRAJECTORY.variants)
 
 VEHICLE = Block(mass=Field(POSITIVE, None), gravity=Field(POSITIVE, None),
                 inertia=Field(POSITIVE, None), arm=Field(POSITIVE, None))
-ACTUATOR = Block(time_constant=Field(POSITIVE, None),   # None: no lag
-                 gain=Field(POSITIVE, 1.0),
-                 thrust_min=Field(NON_NEGATIVE, 0.0),
-                 thrust_max=Field(POSITIVE, None))       # None: no rotor limit
+class Keyed(Spec):
+    """A mapping whose `key` field (absent: the first variant) names the block that checks it."""
+
+    def __init__(self, key: str, **variants: Block):
+        self.key, self.variants = key, variants
+        self.tags = "one of: " + ", ".join(variants)
+
+    def fits(self, value):
+        return isinstance(value, dict)
+
+    def check(self, value, path, problems):
+        if not self.fits(value):
+            return next(iter(self.variants.values())).check(value, path, problems)
+        tag = value.get(self.key, next(iter(self.variants)))
+        if not (isinstance(tag, str) and tag in self.variants):
+            _refuse(problems, path + (self.key,), self.tags, tag)
+            return None
+        return self.variants[tag].check(value, path, problems)
+
+
+LAG = Block(model=Field(one_of("lag", "motor"), "lag"),
+            time_constant=Field(POSITIVE, None),   # None: no lag
+            gain=Field(POSITIVE, 1.0),
+            thrust_min=Field(NON_NEGATIVE, 0.0),
+            thrust_max=Field(POSITIVE, None))       # None: no rotor limit
+BATTERY = Block(voltage=Field(POSITIVE), voltage_empty=Field(NON_NEGATIVE), capacity=Field(POSITIVE),
+                efficiency=Field(number("a number > 0 and <= 1", lambda v: 0 < v <= 1), 1.0))
+MOTOR = Block(model=Field(TAG),                              # motors with a speed (planquad.vehicle.motor)
+              time_constant=Field(POSITIVE),                 # tau_m, s
+              thrust_coefficient=Field(POSITIVE),            # k_T, N/(rad/s)^2
+              torque_coefficient=Field(NON_NEGATIVE, 0.0),   # k_Q, N m/(rad/s)^2
+              speed_min=Field(NON_NEGATIVE, 0.0),            # rad/s
+              speed_max=Field(POSITIVE, None),               # rad/s; None: no limit
+              acceleration_max=Field(POSITIVE, None),        # rad/s^2; None: no limit
+              battery=Field(Nullable(BATTERY), None))
+ACTUATOR = Keyed("model", lag=LAG, motor=MOTOR)
 PLANT = Block(**VEHICLE.fields, actuator=Field(Nullable(ACTUATOR), None))
 
 _FRACTION = number("a number from 0 to 1", lambda v: 0 <= v <= 1)
