@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import planquad
+from planquad.errors import NativeUnavailable
 from planquad.vehicle.motor import Battery, Motor, MotorParams, motor_step
 
 CRAZYFLIE = Motor(time_constant=0.072, thrust_coefficient=4.6e-8, torque_coefficient=1.56e-9,
@@ -22,7 +23,7 @@ def test_motor_step_twin_is_bit_for_bit():
     native = pytest.importorskip("planquad.sim.native")
     try:
         native.load()
-    except planquad.NativeUnavailable as error:
+    except NativeUnavailable as error:
         pytest.skip(str(error))
     rng = np.random.default_rng(24)
     for trial in range(400):
