@@ -89,6 +89,9 @@ class BatchCore:
             raise ValueError(f"planquad.gym: residual_scale must be > 0, got {residual_scale}")
         self.scale = float(residual_scale)
         first = plants[0]
+        if first.motor is not None:
+            raise ValueError("planquad.gym: motors with a speed (plant.actuator.model: motor) are not an "
+                             "environment yet; fly them with planquad run, or give the paper's lag")
         self.h, self.index, self.lagged = scenarios[0].timestep, first.index, first.lagged
         self.n_steps = scenarios[0].n_steps
         self.batch = Batch(first.model, nsim=self.S, nthread=nthread)
