@@ -17,7 +17,8 @@ from planquad.scenario.overrides import parse_path
 # A sweep may vary any numeric field of the scenario by its path; these physical ones must be > 0
 # (a drawn sample that is not is refused with advice to narrow the distribution).
 PLANT_FIELDS = ("plant.mass", "plant.gravity", "plant.inertia", "plant.arm",
-                "plant.actuator.time_constant", "plant.actuator.gain", "plant.actuator.thrust_max")
+                "plant.actuator.time_constant", "plant.actuator.gain", "plant.actuator.thrust_max",
+                "plant.actuator.thrust_coefficient", "plant.actuator.speed_max", "plant.actuator.acceleration_max")
 SEED_FIELD = "disturbances.seed"       # the seed of every seeded disturbance and sensor channel
 FIELDS = PLANT_FIELDS + (SEED_FIELD,)
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "integers")
