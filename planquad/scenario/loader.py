@@ -34,6 +34,7 @@ from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, read_y
 from planquad.sim.turbulence import Dryden
 from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, WhiteForce, Wind
 from planquad.vehicle.drag import RotorDrag
+from planquad.vehicle.motor import Battery, Motor
 from planquad.vehicle.params import Actuator, Vehicle
 
 MAX_STEPS = cost.MAX_STEPS
@@ -297,7 +298,9 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict, sampl
         if controller["gain"] not in ("frozen", "hover"):
             raise problem("gain", f"expected frozen or hover with feedforward: drag_aware (the gains "
                                   f"linearised with rotor drag), got {controller['gain']}")
-        drag = feedforward_drag(aerodynamics, source, lines)
+        motor = _actuator(lag, source, lines) if lag is not None else None
+        drag = feedforward_drag(aerodynamics, source, lines,
+                                motor_k_t=motor.thrust_coefficient if isinstance(motor, Motor) else None)
     return ControllerOptions(
         feedforward=controller["feedforward"], drag=drag, gain=controller["gain"], Qf=controller["Qf"],
         lag_compensation=_lag(controller["lag_compensation"], lag, source, lines),
@@ -305,10 +308,12 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict, sampl
         sampling=sampling, rate=controller["rate"], delay=controller["delay"])
 
 
-def feedforward_drag(aerodynamics: Mapping | None, source: str, lines: dict) -> RotorDrag:
+def feedforward_drag(aerodynamics: Mapping | None, source: str, lines: dict, *,
+                     motor_k_t: float | None = None) -> RotorDrag:
     """The rotor drag the drag-aware feedforward inverts: the `aerodynamics:` block's rotor_drag k_d,
     induced_drag k_z and thrust_coefficient k_T, a preset's where the block does not give them
-    (planquad.sim.aero.PRESETS); ScenarioError (exit 2) naming the missing field and the fix."""
+    (planquad.sim.aero.PRESETS), the motors' k_T with motors (motor_k_t); ScenarioError (exit 2)
+    naming the missing field and the fix."""
     from planquad.sim.aero import PRESETS
 
     if aerodynamics is None:
@@ -317,6 +322,8 @@ def feedforward_drag(aerodynamics: Mapping | None, source: str, lines: dict) -> 
                        "aerodynamics: block (preset: crazyflie, or rotor_drag, induced_drag, thrust_coefficient)")
     values = dict(PRESETS[aerodynamics["preset"]]) if aerodynamics["preset"] is not None else {}
     values.update({k: v for k, v in aerodynamics.items() if v is not None})
+    if motor_k_t is not None:
+        values["thrust_coefficient"] = _motor_thrust_coefficient(aerodynamics, motor_k_t, source, lines)
     for name in ("rotor_drag", "thrust_coefficient"):
         if name not in values:
             path = ("aerodynamics", name)
@@ -342,6 +349,10 @@ def _lag(option: bool | Fields, plant_lag: Fields | None, source, lines) -> Actu
     if option is False:
         return None
     if option is True:
+        if plant_lag is not None and plant_lag["model"] == "motor":
+            # The plant's motors as the controller's belief: their exact inversion along the
+            # reference (planquad.controllers.tracking.motor_feedforward).
+            return _actuator(plant_lag, source, lines)
         if plant_lag is None or plant_lag["time_constant"] is None:
             raise _problem(source, lines.get(("controller", "lag_compensation"), 1),
                            ("controller", "lag_compensation"),
@@ -349,6 +360,20 @@ def _lag(option: bool | Fields, plant_lag: Fields | None, source, lines) -> Actu
                            "{time_constant, gain}, got true with no lag")
         return Actuator(time_constant=plant_lag["time_constant"], gain=plant_lag["gain"])
     return Actuator(time_constant=option["time_constant"], gain=option["gain"])
+
+
+def _actuator(block: Fields, source: str, lines: dict) -> Actuator | Motor:
+    """`plant.actuator` as the paper's lag (model: lag, the default) or motors with a speed."""
+    settings = {key: value for key, value in block.items() if key != "model"}
+    try:
+        if block["model"] != "motor":
+            return Actuator(**settings)
+        battery = settings.pop("battery")
+        return Motor(**settings, battery=None if battery is None else Battery(**battery))
+    except ValueError as error:
+        path = ("plant", "actuator")
+        raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path,
+                       str(error).removeprefix("actuator.").removeprefix("actuator")) from None
 
 
 def _integral(option: bool | Fields) -> tuple[float, float] | None:
@@ -404,8 +429,22 @@ def _disturbances(items: tuple[Fields, ...], timestep: float, source: str, lines
     return Disturbances(tuple(build(i, item) for i, item in enumerate(items)))
 
 
-def _air(spec: Fields, plant: Vehicle, source: str, lines: dict, path: pathlib.Path | None):
-    """The `aerodynamics:` and `wind:` blocks as a planquad.sim.air.Air, or None without them."""
+def _motor_thrust_coefficient(block: Mapping, motor_k_t: float, source: str, lines: dict) -> float:
+    """With motors the rotor speeds are the motors' state and their k_T the one thrust coefficient:
+    an `aerodynamics.thrust_coefficient` given beside them must be the same number."""
+    given = block.get("thrust_coefficient")
+    if given is not None and given != motor_k_t:
+        path = ("aerodynamics", "thrust_coefficient")
+        raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path,
+                       f"{given:g} differs from plant.actuator.thrust_coefficient {motor_k_t:g}: with motors "
+                       f"the rotors' k_T is the motors'; leave it out here, or give the same value")
+    return motor_k_t
+
+
+def _air(spec: Fields, plant: Vehicle, source: str, lines: dict, path: pathlib.Path | None,
+         motor_k_t: float | None = None):
+    """The `aerodynamics:` and `wind:` blocks as a planquad.sim.air.Air, or None without them;
+    motor_k_t: the motors' thrust coefficient, with motors (the aerodynamics' then)."""
     from planquad.sim import aero as aero_model
     from planquad.scenario.wind_sources import gust_from_fields, turbulence_from_fields
     from planquad.sim.air import Air, read_series
@@ -423,6 +462,8 @@ def _air(spec: Fields, plant: Vehicle, source: str, lines: dict, path: pathlib.P
     values = dict(aero_model.PRESETS[block["preset"]]) if block["preset"] is not None else {}
     values.update({k: v for k, v in block.items() if k in (*aero_model.TERMS, "thrust_coefficient", "rotor_radius")
                    and v is not None})
+    if motor_k_t is not None:
+        values["thrust_coefficient"] = _motor_thrust_coefficient(block, motor_k_t, source, lines)
     if any(values.get(k, 0.0) for k in ("rotor_drag", "induced_drag", "flapping")) and \
             "thrust_coefficient" not in values:
         raise problem(("aerodynamics", "thrust_coefficient"), "required by rotor_drag, induced_drag and "
@@ -529,7 +570,8 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     elif controller["Q"] is None or controller["R"] is None:
         from planquad.controllers.bryson import derived_weights
 
-        rotors = lag or {}
+        built = None if lag is None else _actuator(lag, source, lines)
+        rotors = {} if built is None else {"thrust_max": built.thrust_max, "time_constant": built.time_constant}
         try:
             derived = derived_weights(trajectory, model, duration=spec["duration"], timestep=spec["timestep"],
                                       thrust_max=rotors.get("thrust_max"), lag=rotors.get("time_constant"),
@@ -540,12 +582,13 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         weights = derived.weights
     else:
         weights = LqrWeights(Q=controller["Q"], R=controller["R"])
+    actuator = None if lag is None else _actuator(lag, source, lines)
     return Scenario(
         name=name, description=spec["description"], duration=spec["duration"],
         timestep=spec["timestep"], integrator=spec["integrator"],
         trajectory=trajectory,
         model=model, plant=plant,
-        actuator=None if lag is None else Actuator(**lag),
+        actuator=actuator,
         feedback=controller["feedback"],
         controller=_controller_options(controller, lag, source, lines, sampling, objects,
                                        aerodynamics=spec["aerodynamics"]),
@@ -556,7 +599,8 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         log=pathlib.Path(spec["log"] if spec["log"] is not None else f"logs/{name}.mcap"),
         source=source, text=text, path=path, sweep=_sweep(spec["sweep"], source, lines),
         disturbances=dataclasses.replace(_disturbances(spec["disturbances"], spec["timestep"], source, lines),
-                                         air=_air(spec, plant, source, lines, path)),
+                                         air=_air(spec, plant, source, lines, path, motor_k_t=(
+                                             actuator.thrust_coefficient if isinstance(actuator, Motor) else None))),
         model_file=_relative(path, spec["model_file"]),
         defaults=defaults, reader=scenario_from_data,   # planquad.scenario.overrides reads variants
         trust=trust, objects=objects, lines=read_lines)

@@ -24,6 +24,7 @@ from planquad.sim.hooks import captured_warnings, control_callback
 from planquad.sim.plant import Plant
 from planquad.sim.records import StepBlock, logged_states
 from planquad.sim.verdict import first_bad, format_state, reason, singular_point
+from planquad.vehicle.motor import MotorParams, motor_step
 
 
 class StageCallback:
@@ -60,6 +61,11 @@ class StageCallback:
         self.model, self.lagged = plant.model, plant.lagged
         self.aero = np.zeros((capacity, 10))
         self.air_model = None
+        self.motor = None if plant.motor is None else MotorParams.of(plant.motor)
+        self.motor_rec = np.zeros((capacity, 0 if plant.motor is None else len(plant.motor.log_names())))
+        if self.motor is not None:
+            self.motor_act, self.motor_actuators = plant.motor_act_index(), plant.motor_actuators()
+            self.battery = plant.battery_index() if self.motor.battery else None
 
     def set_air(self, air) -> None:
         """The aerodynamics and mean wind (a planquad.sim.air.Air), or None: none."""
@@ -85,11 +91,18 @@ class StageCallback:
             self.table, j, x, data.act[self.state_act, None], low=self.low, high=self.high,
             noise=None if self.noise is None else self.noise[j], step=self.first_step + (j >> 1))
         ctrl = data.ctrl
-        ctrl[self.actuators] = cmd[:, 0]
+        drive = cmd
+        if self.motor is not None:      # the thrust of this stage's own speeds (exact at every stage)
+            charge = data.act[self.battery[0], None] if self.battery else None
+            _, omega_dot, drive, _, motor_row = motor_step(self.motor, cmd, data.act[self.motor_act, None], charge)
+            ctrl[self.motor_actuators] = omega_dot[:, 0]
+            if self.battery:
+                ctrl[self.battery[1]] = motor_row[-1, 0]
+        ctrl[self.actuators] = drive[:, 0]
         if len(zdot):
             ctrl[self.state_actuators] = zdot[:, 0]
         if self.air_model is not None:
-            record = self._aero(model, data, x, cmd, j)
+            record = self._aero(model, data, x, cmd, drive, j)
         row = j >> 1
         if not j & 1 and row < self.capacity:
             self.x[row], self.u[row], self.cmd[row] = x[:, 0], u[:, 0], cmd[:, 0]
@@ -100,17 +113,25 @@ class StageCallback:
                 self.act[row] = data.act[self.act_index]
             if self.air_model is not None:
                 self.aero[row] = record[:, 0]
+            if self.motor is not None:
+                self.act[row], self.motor_rec[row] = drive[:, 0], motor_row[:, 0]
 
-    def _aero(self, model, data, x, cmd, j) -> np.ndarray:
+    def _aero(self, model, data, x, cmd, drive, j) -> np.ndarray:
         """The aerodynamic wrench at this stage into xfrc_applied (planquad.sim.aero.wrench, the
         twin of the native callback's): from the stage's state and the thrust the rotors give
-        now (the filter's act with lag, else the command clamped). Returns its record (10, 1)."""
+        now (the motors' k_T ω² with motors, the filter's act with lag, else the command
+        clamped); with motors the rotor speeds are their state. Returns its record (10, 1)."""
         from planquad.sim.aero import wrench
 
         gain = model.actuator_gainprm[self.actuators, 0]
-        applied = data.act[self.act_index] if self.lagged else np.clip(cmd[:, 0], self.low, self.high)
+        if self.motor is not None:
+            applied, speeds = drive[:, 0], data.act[self.motor_act, None]
+        else:
+            applied = data.act[self.act_index] if self.lagged else np.clip(cmd[:, 0], self.low, self.high)
+            speeds = None
         thrust = (gain * applied)[:, None]
-        w, record = wrench(self.air_model.params, x, thrust, self.air[j][:, None], self.air_model.mean)
+        w, record = wrench(self.air_model.params, x, thrust, self.air[j][:, None], self.air_model.mean,
+                           motor=speeds)
         xfrc = data.xfrc_applied[self.body]
         if self.force is not None:
             xfrc[0], xfrc[2] = self.force[j, 0] + w[0, 0], self.force[j, 1] + w[1, 0]
@@ -169,7 +190,8 @@ def _block(plant: Plant, table: LawTable, callback, n: int) -> StepBlock:
         signals=callback.signals[:n].copy() if callback.signals.shape[1] else None,
         states=callback.states[:n].copy() if getattr(callback, "states", np.zeros((0, 0))).shape[1] else None,
         aero=callback.aero[:n].copy() if getattr(callback, "air_model", None) is not None
-        or getattr(callback, "aero_on", False) else None)
+        or getattr(callback, "aero_on", False) else None,
+        motor=callback.motor_rec[:n].copy() if plant.motor is not None else None)
 
 
 def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, str] | None:
