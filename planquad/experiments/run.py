@@ -418,6 +418,8 @@ def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wa
     simulated = outcome.steps * scenario.timestep
     error = stats.summary()
     controller = dataclasses.asdict(scenario.controller)
+    if controller.get("drag", 0) is None:     # only a drag-aware feedforward has it (0.6.0): older logs lack it
+        del controller["drag"]
     if scenario.controller.type in ("python", "object"):    # who it was: class, parameters, source hash
         controller = {**getattr(law, "identity", {}), "sampling": scenario.controller.sampling}
     honest = not_resimulable(document(scenario))
