@@ -81,6 +81,8 @@ class RunningFlightComputer:
         self.design, self.inner, self.h = design, design.inner, design.h
         self.divisor, self.delay = design.options.divisor, design.options.delay_steps
         self.S = len(sensors)
+        if hasattr(type(self.inner), "bind"):     # a law with a loop's own state (the MPC's solvers)
+            self.inner = self.inner.bind(self.S)
         self.signal_names, self.state_names = design.signal_names, design.state_names
         self.logged_states = getattr(design.inner, "logged_states", ())
         self.nominal = design.inner.nominal
@@ -206,6 +208,8 @@ class RunningFlightComputer:
                "past": np.array(list(self.past)).reshape(len(self.past), 2, self.S)}
         if self.sensors is not None:
             out.update({f"sensors.{k}": v for k, v in self.sensors.state().items()})
+        if hasattr(self.inner, "set_state"):
+            out.update({f"inner.{k}": v for k, v in self.inner.state().items()})
         if self.filter is not None:
             out.update({f"filter.{k}": v for k, v in self.filter.state().items()})
         return out
@@ -219,6 +223,8 @@ class RunningFlightComputer:
         self.past = collections.deque((du.copy() for du in state["past"]), maxlen=self.past.maxlen)
         if self.sensors is not None:
             self.sensors.set_state({k[len("sensors."):]: v for k, v in state.items() if k.startswith("sensors.")})
+        if hasattr(self.inner, "set_state"):
+            self.inner.set_state({k[len("inner."):]: v for k, v in state.items() if k.startswith("inner.")})
         if self.filter is not None:
             self.filter.set_state({k[len("filter."):]: v for k, v in state.items() if k.startswith("filter.")})
 

@@ -45,6 +45,13 @@ def _law(scenario: Scenario, controller=None):
     options = scenario.controller
     if controller is not None or options.type in ("python", "object"):
         return python_law_for(scenario, controller)
+    if scenario.feedback == "mpc":
+        from planquad.controllers.mpc import MpcLaw         # scipy.sparse, osqp: only here
+
+        board = scenario.flight_computer
+        return MpcLaw(scenario.trajectory, scenario.model, scenario.weights, options.mpc,
+                      timestep=scenario.timestep, divisor=board.divisor, delay_steps=board.delay_steps,
+                      spacing=scenario.gain_spacing)
     gains = None
     if scenario.feedback == "lqr":
         if options.gain == "frozen":

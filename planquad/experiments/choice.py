@@ -14,6 +14,7 @@ from planquad.scenario.model import Scenario
 
 # The controller fields a preset sets; the scenario's others (Q, R, gain_spacing, sampling) stay.
 OPTION_FIELDS = ("feedback", "feedforward", "gain", "Qf", "lag_compensation", "integral", "adaptation",
+                 "horizon", "thrust_rate_limit", "attitude_limit",
                  "type", "factory", "params", "class", "class_sha256", "description")
 # name: (the `controller:` options, as a scenario file writes them; what it is)
 CONTROLLERS = {
@@ -29,6 +30,8 @@ CONTROLLERS = {
                  "the paper's law with integral action (LQI) on the X and Z errors, anti-windup"),
     "adaptive": ({"adaptation": True},
                  "the paper's law with adaptive thrust and torque scales and gravity offset"),
+    "mpc": ({"feedback": "mpc"},
+            "linear time-varying MPC along the inversion, rotor limits as constraints (needs controller.rate)"),
 }
 # A user's law keeps these of the block it replaces: they are the flight computer's, not the law's.
 FLIGHT_COMPUTER = ("sampling", "rate", "delay")

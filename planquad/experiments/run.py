@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from planquad import numerics
+from planquad.controllers.mpc_options import mpc_summary
 from planquad.errors import ControllerError, InfeasibleReference, LogWriteFailed, OutputError, SimulationDiverged
 from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.experiments.pipeline import BackgroundSink
@@ -412,11 +413,16 @@ def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wa
     simulated = outcome.steps * scenario.timestep
     error = stats.summary()
     controller = dataclasses.asdict(scenario.controller)
+    if controller.get("mpc") is None:
+        controller.pop("mpc", None)         # a log of another law reads as before the MPC
     if scenario.controller.type in ("python", "object"):    # who it was: class, parameters, source hash
         controller = {**getattr(law, "identity", {}), "sampling": scenario.controller.sampling}
     honest = not_resimulable(document(scenario))
     # Only where it cannot (a Python object flew): a log that re-simulates is as it was.
     record = {"resimulable": False, "not_resimulable": "; ".join(honest)} if honest else {}
+    mpc, mpc_warnings = mpc_summary(law)
+    if mpc is not None:
+        record["mpc"] = mpc
     return {"scenario": scenario.name, "outcome": outcome.status, "reason": outcome.reason,
             "steps": outcome.steps, "simulated_time": simulated, "timestep": scenario.timestep,
             "integrator": scenario.integrator,
@@ -424,7 +430,8 @@ def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wa
             "law": outcome.law, "controller": controller,
             "error": error, "lyapunov_margin": lyapunov_margin(scenario, simulated, law), "wall_time": wall,
             "real_time_factor": simulated / wall if wall > 0 else None,
-            "warnings": design_warnings(scenario) + run_warnings(scenario, watch, error), **record}
+            "warnings": design_warnings(scenario) + run_warnings(scenario, watch, error) + mpc_warnings,
+            **record}
 
 
 def _compile_first(law) -> None:

@@ -15,6 +15,7 @@ from collections.abc import Mapping
 
 from planquad.avionics.estimator import EstimatorOptions
 from planquad.avionics.sensors import Channel, Sensors
+from planquad.controllers.mpc_options import MpcOptions
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import DesignError, Interrupted, ScenarioError
@@ -140,8 +141,25 @@ def _flight_computer(spec: Fields, source: str, lines: dict) -> tuple[Sensors, E
             raise fail(("controller", "delay"), f"expected at most {MAX_DELAY_PERIODS} control periods "
                                                 f"({MAX_DELAY_PERIODS * period:g} s at {1 / period:g} Hz) for gain: "
                                                 f"discrete, got {controller['delay']!r} s")
+    mpc = controller["type"] == "tracking" and controller["feedback"] == "mpc"
+    if mpc:
+        if controller["rate"] is None:
+            raise fail(("controller", "feedback"), "feedback: mpc solves at the flight computer's rate: give "
+                                                   "controller.rate (Hz), e.g. rate: 100")
+        for option in ("integral", "adaptation", "lag_compensation"):
+            if controller[option] is not False:
+                raise fail(("controller", option), "not with feedback: mpc (the MPC has no integral, "
+                                                   "adaptation or lag compensation)")
+        for option, default in (("gain", "frozen"), ("feedforward", "inversion"), ("Qf", "zero")):
+            if controller[option] != default:
+                raise fail(("controller", option), f"not with feedback: mpc (its model is the discrete "
+                                                   f"design along the inversion; its terminal cost the DARE's)")
+    else:
+        for option in ("horizon", "thrust_rate_limit", "attitude_limit"):
+            if option in controller.keys_given:
+                raise fail(("controller", option), "only with feedback: mpc")
     on_board = (controller["rate"] is not None or controller["delay"] > 0 or bool(sensors)
-                or estimator is not None or controller["gain"] == "discrete")
+                or estimator is not None or controller["gain"] == "discrete" or mpc)
     sampling = controller["sampling"]
     if on_board:
         if "sampling" in controller.keys_given and sampling == "continuous":
@@ -250,7 +268,7 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
 
 # The options of the built-in law; a user's law (type: python) takes none of them.
 TRACKING_OPTIONS = ("feedback", "feedforward", "gain", "Qf", "lag_compensation", "integral", "adaptation",
-                    "Q", "R", "gain_spacing")
+                    "Q", "R", "gain_spacing", "horizon", "thrust_rate_limit", "attitude_limit")
 
 
 OBJECT_RECORD = ("class", "class_sha256", "description")    # type: object's fields
@@ -295,7 +313,9 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict, sampl
         feedforward=controller["feedforward"], gain=controller["gain"], Qf=controller["Qf"],
         lag_compensation=_lag(controller["lag_compensation"], lag, source, lines),
         integral=_integral(controller["integral"]), adaptation=_adaptation(controller["adaptation"]),
-        sampling=sampling, rate=controller["rate"], delay=controller["delay"])
+        sampling=sampling, rate=controller["rate"], delay=controller["delay"],
+        mpc=MpcOptions(horizon=int(controller["horizon"]), thrust_rate_limit=controller["thrust_rate_limit"],
+                       attitude_limit=controller["attitude_limit"]) if controller["feedback"] == "mpc" else None)
 
 
 def _param_problem(source: str, lines: dict, factory: str, name: str | None, why: str) -> ScenarioError:

@@ -15,6 +15,7 @@ from typing import Any
 from planquad.avionics.estimator import EstimatorOptions
 from planquad.avionics.flight_computer import FlightComputerOptions
 from planquad.avionics.sensors import Sensors
+from planquad.controllers.mpc_options import MpcOptions
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
 from planquad.factories import NO_TRUST, Trust
@@ -46,6 +47,7 @@ class ControllerOptions:
     sampling: str = "continuous"       # continuous (at every integrator stage) | step (held over each step)
     rate: float | None = None          # Hz, the flight computer's control rate; None: every physics step
     delay: float = 0.0                 # s from a measurement to its command acting (whole physics steps)
+    mpc: MpcOptions | None = None      # with feedback: mpc, its horizon and limits (planquad.controllers.mpc)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,7 +63,7 @@ class Scenario:
     model: Vehicle                # what the controller believes
     plant: Vehicle                # what is simulated
     actuator: Actuator | None     # the plant's rotor lag; None = ideal thrust
-    feedback: str                 # none | lqr
+    feedback: str                 # none | lqr | mpc
     weights: LqrWeights           # as given, or derived (planquad.controllers.bryson)
     gain_spacing: float           # s between gain-schedule knots
     initial_state: tuple[float, ...] | None  # shape (6,); None = on the reference
@@ -117,7 +119,7 @@ class Scenario:
         at every step (or stage) with no delay."""
         c = self.controller
         if c.rate is None and c.delay == 0 and not self.sensors and self.estimator is None \
-                and c.gain != "discrete":
+                and c.gain != "discrete" and c.mpc is None:
             return None
         divisor = 1 if c.rate is None else round(1.0 / (self.timestep * c.rate))
         return FlightComputerOptions(divisor=divisor, delay_steps=round(c.delay / self.timestep),

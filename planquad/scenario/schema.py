@@ -399,7 +399,10 @@ SWEEP = Block(
 INTEGRAL_WEIGHTS = (1000.0, 1000.0)   # LQI weights on ∫e_X, ∫e_Z (beside the default Q = 10·I)
 
 CONTROLLER = Block(
-    feedback=Field(one_of("none", "lqr"), "lqr"),
+    feedback=Field(one_of("none", "lqr", "mpc"), "lqr"),
+    horizon=Field(whole("a whole number of control periods from 1 to 200", 1, 200), 20),   # mpc only
+    thrust_rate_limit=Field(POSITIVE, None),   # N/s per rotor, mpc only; None: none
+    attitude_limit=Field(POSITIVE, None),      # rad, |θ|, mpc only; None: none
     feedforward=Field(one_of("inversion", "hover"), "inversion"),
     gain=Field(one_of("frozen", "finite_horizon", "hover", "discrete"), "frozen"),
     Qf=Field(one_of("zero", "Q", "are"), "zero"),

@@ -1,0 +1,51 @@
+"""The MPC's options (controller.feedback: mpc), apart from its solver: read at scenario load,
+which must not import scipy (planquad.controllers.mpc does)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+MAX_HORIZON = 200   # stages
+# OSQP's settings, fixed: every one that could make a solve depend on anything but its data.
+SETTINGS = dict(verbose=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=4000, polishing=False,
+                rho=0.1, sigma=1e-6, alpha=1.6, adaptive_rho=True, adaptive_rho_interval=25,
+                scaling=10, check_termination=25, warm_starting=True, time_limit=1e10)   # 1e10 s: none
+
+
+@dataclasses.dataclass(frozen=True)
+class MpcOptions:
+    """The MPC's horizon (stages of one control period) and its optional limits: thrust_rate_limit
+    (N/s per rotor) and attitude_limit (rad, |θ|). The rotor range is the plant's (thrust_min/max)."""
+
+    horizon: int = 20
+    thrust_rate_limit: float | None = None
+    attitude_limit: float | None = None
+
+    def __post_init__(self):
+        if not (isinstance(self.horizon, int) and 1 <= self.horizon <= MAX_HORIZON):
+            raise ValueError(f"controller.horizon: expected a whole number of control periods from 1 to "
+                             f"{MAX_HORIZON}, got {self.horizon!r}")
+        for name in ("thrust_rate_limit", "attitude_limit"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise ValueError(f"controller.{name}: expected a number > 0, got {value!r}")
+
+
+def mpc_summary(law) -> tuple[dict | None, list[str]]:
+    """The run's `mpc` summary section (sample 0 of the law's latest loop) and its warning,
+    or (None, []) for another law. law: the flight computer or the MpcLaw."""
+    inner = getattr(law, "inner", law)
+    if not isinstance(getattr(inner, "options", None), MpcOptions) or getattr(inner, "last", None) is None:
+        return None, []
+    solves, fallbacks, iterations, most = (int(v) for v in inner.last.counts[0])
+    section = {"horizon": inner.options.horizon, "solves": solves, "fallbacks": fallbacks,
+               "mean_iterations": iterations / solves if solves else 0.0, "max_iterations": most,
+               "settings": {k: v for k, v in SETTINGS.items() if k != "verbose"}}
+    warnings = []
+    if fallbacks:
+        warnings.append(f"the MPC fell back to the LQR clipped to the rotor limits on {fallbacks} of {solves} "
+                        f"solves (OSQP not solved within {SETTINGS['max_iter']} iterations, or infeasible "
+                        f"constraints): see the mpc_status signal; relax controller.attitude_limit or "
+                        f"controller.thrust_rate_limit, or shorten controller.horizon")
+    return section, warnings
