@@ -71,6 +71,14 @@ class _Stages:
         self.chunks: dict[int, dict[str, np.ndarray]] = {}
 
     def _chunk(self, j: int) -> dict[str, np.ndarray]:
+        # One BLAS thread: these are 6×6 problems, and OpenBLAS's threads waiting on a loaded
+        # machine made them 40× slower (measured: 56 s against 1.4 s for half a second of flight).
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._compute(j)
+
+    def _compute(self, j: int) -> dict[str, np.ndarray]:
         law = self.law
         c = np.arange(j * CHUNK, (j + 1) * CHUNK)
         t_end = getattr(law.trajectory, "t_end", np.inf)
