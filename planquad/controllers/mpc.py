@@ -25,8 +25,8 @@ It is solved by OSQP (sparse; one solver per sample, warm-started from the last 
 shifted by one stage). The answer is a pure function of the QP's data and the warm start,
 so a log replays bit for bit and a sweep's row equals its run: the settings are fixed
 (SETTINGS: no time limit (1e10 s); a fixed adaptive-ρ interval, since OSQP's default interval 0 sets
-it from the measured setup time; ρ reset to its initial value before every solve; scaling
-computed once, from the QP at k = 0), and the warm start is part of the flight computer's
+it from the measured setup time; ρ reset to its initial value before every solve; no Ruiz
+scaling, which also took the iterations from 195 to 60 a solve on case_b_mpc), and the warm start is part of the flight computer's
 state (checkpoints carry it). A solve whose status is not "solved" falls back to the
 discrete LQR's command (with its predictor terms) clipped to the rotor limits; per solve the
 status, iterations and fallback are signals (/planquad/controller), and the run's summary

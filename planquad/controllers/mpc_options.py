@@ -8,9 +8,10 @@ import math
 
 MAX_HORIZON = 200   # stages
 # OSQP's settings, fixed: every one that could make a solve depend on anything but its data.
+# scaling 0 and rho 1: 60 iterations a solve on case_b_mpc (1 s), against 195 with OSQP's defaults.
 SETTINGS = dict(verbose=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=4000, polishing=False,
-                rho=0.1, sigma=1e-6, alpha=1.6, adaptive_rho=True, adaptive_rho_interval=25,
-                scaling=10, check_termination=25, warm_starting=True, time_limit=1e10)   # 1e10 s: none
+                rho=1.0, sigma=1e-6, alpha=1.6, adaptive_rho=True, adaptive_rho_interval=25,
+                scaling=0, check_termination=25, warm_starting=True, time_limit=1e10)   # 1e10 s: none
 
 
 @dataclasses.dataclass(frozen=True)
