@@ -31,8 +31,10 @@ CONTROLLERS = {
     "adaptive": ({"adaptation": True},
                  "the paper's law with adaptive thrust and torque scales and gravity offset"),
     "mpc": ({"feedback": "mpc"},
-            "linear time-varying MPC along the inversion, rotor limits as constraints (needs controller.rate)"),
+            "linear time-varying MPC along the inversion, rotor limits as constraints (at the scenario's "
+            "controller.rate, else 100 Hz)"),
 }
+MPC_RATE = 100.0     # Hz: the mpc preset's rate where the scenario gives none
 # A user's law keeps these of the block it replaces: they are the flight computer's, not the law's.
 FLIGHT_COMPUTER = ("sampling", "rate", "delay")
 
@@ -65,6 +67,8 @@ def with_controller(scenario: Scenario, choice, *, name: str | None = None) -> S
                             f"{', '.join(CONTROLLERS)}, a factory 'package.module:name', or a Controller "
                             f"object)")
     options, _ = CONTROLLERS[choice]
+    if options.get("feedback") == "mpc" and not (isinstance(base, dict) and base.get("rate") is not None):
+        options = {**options, "rate": MPC_RATE}       # the MPC solves at a flight computer's rate
     if options.get("lag_compensation") and (scenario.actuator is None or not scenario.actuator.lagged):
         raise ScenarioError(f"controller: {choice} needs a plant with rotor lag "
                             f"(plant.actuator.time_constant)")

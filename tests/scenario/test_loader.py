@@ -146,7 +146,8 @@ def test_unknown_nested_field():
     assert error("duration: 4.0\ncontroller:\n  feedback: lqr\n  feedbak: none\n") == (
         "x.yaml:4: controller.feedbak: unknown field "
         "(expected one of: feedback, feedforward, gain, Qf, lag_compensation, integral, adaptation, Q, R, gain_spacing, "
-        "sampling, rate, delay, type, factory, params, class, class_sha256, description)")
+        "sampling, rate, delay, horizon, thrust_rate_limit, attitude_limit, type, factory, params, class, class_sha256, "
+        "description)")
     assert error("trajectory:\n  type: circle\n  centre: [1, 2]\n").startswith(
         "x.yaml:3: trajectory.centre: unknown field (expected one of: type, radius, period,")
 
@@ -181,7 +182,7 @@ def test_wrong_string_types_and_choices():
     assert error("integrator: rk4") == (
         "x.yaml:1: integrator: expected one of: RK4, Euler, implicit, implicitfast, got 'rk4'")
     assert error("controller: {feedback: off}") == (   # YAML 1.1: off is a bool
-        "x.yaml:1: controller.feedback: expected one of: none, lqr, got false")
+        "x.yaml:1: controller.feedback: expected one of: none, lqr, mpc, got false")
     assert "name: expected a name" in error("name: a/b")
 
 
