@@ -384,7 +384,8 @@ def retime_varying(trajectory, nominal: Vehicle, actuator: Actuator | None, *, s
 
     uniform = start if start is not None else retime_uniform(trajectory, nominal, actuator, span=span,
                                                              timestep=timestep, margin=margin)
-    band = Band.of(nominal, actuator, margin)
+    # The samples are held to a slightly wider margin, so that the run's grid between them holds.
+    band = Band.of(nominal, actuator, min(margin + 0.002, 0.499))
     count = intervals + DEGREE
     pieces = _basis_pieces(intervals)
     # integral over u in [0, 1] of each B-spline: ds/dt = (span / T) sum c_j B_j(t / T) covers span
@@ -415,7 +416,15 @@ def retime_varying(trajectory, nominal: Vehicle, actuator: Actuator | None, *, s
     if not np.all(np.isfinite(z)) or z[-1] >= 1.0 or slack(z).min() < -1e-3:
         return uniform
     shape = z[:-1] / (area @ z[:-1])          # the equality held exactly
-    found = _verified("varying", trajectory, lambda duration: tuple(span / duration * shape), z[-1] * base,
-                      span=span, nominal=nominal, band=band, timestep=timestep, before=uniform.before,
-                      margin=margin, longest=uniform.duration)
-    return found if found is not None and found.duration < uniform.duration else uniform
+    # Between the samples the band may be left by a little: blend towards the uniform map (a
+    # convex combination keeps every coefficient > 0 and the span) until the run's grid holds it.
+    # Lengthening alone is no cure: the optimum balances terms of s1..s4 that scale differently.
+    for blend in (0.0, 0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.75):
+        mixed = (1 - blend) * shape + blend
+        duration = (1 - blend) * z[-1] * base + blend * base
+        found = _verified("varying", trajectory, lambda d, mixed=mixed: tuple(span / d * mixed), duration,
+                          span=span, nominal=nominal, band=Band.of(nominal, actuator, margin), timestep=timestep,
+                          before=uniform.before, margin=margin, longest=uniform.duration, tries=4)
+        if found is not None and found.duration < uniform.duration:
+            return found
+    return uniform
