@@ -22,6 +22,7 @@ from planquad.factories import (NO_TRUST, Trust, load_factory, named_code, param
                                 require_consent)
 from planquad.files import read_regular_file
 from planquad.reference.protocol import UserTrajectory
+from planquad.reference.retime import Retimed, TimeMap
 from planquad.reference.shapes import Circle, FigureEight, Hover
 from planquad.reference.waypoints import MinimumSnap, RestToRest, from_csv
 from planquad.scenario import cost
@@ -210,6 +211,13 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
                                                   max_acceleration=fields["max_acceleration"]))
         elif shape["type"] == "rest_to_rest":
             trajectory = RestToRest(**fields)
+        elif shape["type"] == "retimed":     # planquad.reference.retime: the reference on a time map
+            time_map = TimeMap(shape["duration"], shape["rates"])
+            if duration > time_map.duration + 1e-9:
+                raise _problem(source, lines.get(("trajectory", "duration"), line), ("trajectory", "duration"),
+                               f"expected at least the run's duration {duration:g} s (the time map covers "
+                               f"0 to {time_map.duration:g} s), got {time_map.duration:g}")
+            return Retimed(_trajectory(shape["reference"], time_map.span, source, lines, path, trust), time_map)
         elif shape["type"] == "csv":
             folder = path.parent if path is not None else pathlib.Path(".")
             trajectory = from_csv(folder / fields["file"])

@@ -349,6 +349,16 @@ TRAJECTORY = TaggedUnion(
                  description=Field(DESCRIPTION, ""), params=Field(PARAMS, types.MappingProxyType({})),
                  hold_end=Field(BOOL, False)),
 )
+# A reference flown on a time map s(t) (planquad.reference.retime, `planquad check --retime`): the
+# reference is data (not a user's code or object), ds/dt a uniform rate or B-spline coefficients.
+MAX_RATES = 10_000
+_RETIMABLE = TaggedUnion(**{name: block for name, block in TRAJECTORY.variants.items()
+                            if name not in ("python", "object")})
+TRAJECTORY.variants["retimed"] = Block(
+    type=Field(TAG), reference=Field(_RETIMABLE), duration=Field(POSITIVE),
+    rates=Field(ListOf(f"a list of 1 or 6 to {MAX_RATES} numbers > 0 (ds/dt: 1, uniform, or the B-spline "
+                       f"coefficients)", POSITIVE, lambda n: n == 1 or 6 <= n <= MAX_RATES)))
+TRAJECTORY.tags = "one of: " + ", ".join(TRAJECTORY.variants)
 TRAJECTORY_TYPES = tuple(TRAJECTORY.variants)
 
 VEHICLE = Block(mass=Field(POSITIVE, None), gravity=Field(POSITIVE, None),
