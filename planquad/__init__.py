@@ -37,7 +37,7 @@ if "mujoco" not in sys.modules:
 
 # public name: the module that defines it
 _EXPORTS = {
-    "load_scenario": "planquad.api", "parse_scenario": "planquad.api", "check": "planquad.api",
+    "load_scenario": "planquad.api", "parse_scenario": "planquad.api", "check": "planquad.api", "retime": "planquad.api",
     "fly": "planquad.api", "compare": "planquad.api", "sweep": "planquad.api", "read_log": "planquad.api",
     "replay": "planquad.api", "plot_logs": "planquad.api", "render_log": "planquad.api",
     "Comparison": "planquad.api", "ReplayReport": "planquad.api",
@@ -48,7 +48,7 @@ _EXPORTS = {
     "Trajectory": "planquad.reference.protocol",
     "RunResult": "planquad.experiments.run", "RunSummary": "planquad.experiments.summary",
     "SweepResult": "planquad.experiments.sweep", "RunLog": "planquad.logs.reader",
-    "FlightReport": "planquad.reference.feasibility",
+    "FlightReport": "planquad.reference.feasibility", "RetimeReport": "planquad.experiments.retiming",
     "Vehicle": "planquad.vehicle.params", "Actuator": "planquad.vehicle.params",
     "PlanquadError": "planquad.errors", "ScenarioError": "planquad.errors",
     "ControllerError": "planquad.errors", "SimulationDiverged": "planquad.errors",
@@ -75,12 +75,13 @@ def __dir__():
 
 if TYPE_CHECKING:   # for type checkers and IDEs: the same names, imported eagerly
     from planquad.api import (Comparison, ReplayReport, check, compare, fly, load_scenario, parse_scenario,
-                              plot_logs, read_log, render_log, replay, sweep)
+                              plot_logs, read_log, render_log, replay, retime, sweep)
     from planquad.controllers.compiled import NativeController
     from planquad.controllers.protocol import Command, Controller, Reference
     from planquad.errors import (ControllerError, InfeasibleReference, LogError, NotProvableHere, NotResimulable,
                                  NumericsWarning,
                                  PlanquadError, ScenarioError, SimulationDiverged, VerifyFailed)
+    from planquad.experiments.retiming import RetimeReport
     from planquad.experiments.run import RunResult
     from planquad.factories import UntrustedCode, factory
     from planquad.experiments.summary import RunSummary

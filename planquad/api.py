@@ -20,6 +20,7 @@ if TYPE_CHECKING:   # the return types, imported lazily at run time (each comman
     from planquad.experiments.run import RunResult
     from planquad.experiments.sweep import SweepResult
     from planquad.logs.reader import RunLog
+    from planquad.experiments.retiming import RetimeReport
     from planquad.reference.feasibility import Report as FlightReport
     from planquad.viz.video import RenderResult
 
@@ -74,6 +75,20 @@ def check(scenario, *, trust_code: bool = False, trust: Trusted = ()) -> "Flight
     from planquad.experiments.run import check as check_scenario
 
     return check_scenario(_scenario(scenario, trust_code, trust))
+
+
+def retime(scenario, margin: float = 0.1, *, uniform: bool = False, trust_code: bool = False,
+           trust: Trusted = ()) -> "RetimeReport":
+    """Slow the reference down until its nominal feedforward keeps each rotor thrust `margin` (a
+    fraction of thrust_max - thrust_min; without thrust_max, of the hover thrust m g / 2) inside
+    the plant's limits (`planquad check --retime`): the smallest uniform slow-down, and (unless
+    uniform) a speed along the path shaped by SLSQP, both verified on the check's grid. Returns
+    a RetimeReport: .uniform and .varying (each .ratio, .duration, .before and .after margins),
+    .scenario (the re-timed Scenario, `type: retimed`), .write(path). InfeasibleReference where
+    no re-timing can. trust_code, trust: for a path, as load_scenario's."""
+    from planquad.experiments.retiming import retime as retime_scenario
+
+    return retime_scenario(_scenario(scenario, trust_code, trust), margin=margin, uniform=uniform)
 
 
 def fly(scenario, controller=None, *, trajectory=None, log: str | os.PathLike | None = None,

@@ -79,7 +79,15 @@ def _parser() -> argparse.ArgumentParser:
                                             "and a verdict (exit 0 flyable, 1 not).")
     check.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
     check.add_argument("--plot", type=pathlib.Path, metavar="PNG", help="draw the margins over time")
-    check.add_argument("--force", action="store_true", help="overwrite an existing PNG")
+    check.add_argument("--force", action="store_true", help="overwrite an existing PNG (or -o file)")
+    check.add_argument("--retime", nargs="?", const="varying", choices=("varying", "uniform"), metavar="KIND",
+                       help="slow the reference down until its feedforward keeps the rotor limits with "
+                            "--margin: varying (default: a speed along the path shaped by SLSQP) or uniform "
+                            "(docs/trajectories.md, Re-timing)")
+    check.add_argument("-o", "--output", type=pathlib.Path, metavar="YAML",
+                       help="with --retime, write the re-timed scenario here")
+    check.add_argument("--margin", type=float, default=0.1,
+                       help="with --retime, the fraction of the rotor range kept from each limit (default 0.1)")
     _set_option(check)
     _trust_options(check)
     check.set_defaults(handler=_check)
@@ -259,6 +267,11 @@ def _check(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     report = check(scenario)
     print(format_report(scenario, report))
+    if args.retime is not None:
+        return _retime(args, scenario)
+    if args.output is not None:
+        from planquad.errors import ScenarioError
+        raise ScenarioError("-o/--output: writes the re-timed scenario: add --retime")
     if args.plot is not None:
         if args.plot.exists() and not args.force:
             raise OutputError(f"{args.plot}: exists; pass --force to overwrite it")
@@ -267,6 +280,29 @@ def _check(args: argparse.Namespace) -> int:
         plot_margins(scenario, args.plot, report.violation)
         print(f"margins: {args.plot}")
     return 0 if report.flyable else 1
+
+
+def _retime(args: argparse.Namespace, scenario) -> int:
+    from planquad.experiments.retiming import retime
+
+    if args.output is not None and args.output.exists() and not args.force:   # before the search
+        from planquad.errors import OutputError
+        raise OutputError(f"{args.output}: exists; pass --force to overwrite it")
+    found = retime(scenario, margin=args.margin, uniform=args.retime == "uniform")
+    if not found.needed:
+        print(f"retime: already keeps the margin {args.margin:g} (worst rotor margin {found.uniform.before}); "
+              f"nothing to re-time" + (f", {args.output} not written" if args.output is not None else ""))
+        return 0
+    print(f"retime (margin {args.margin:g} of the rotor range): worst rotor margin before {found.uniform.before}")
+    for kind, timing in (("uniform", found.uniform), ("varying", found.varying)):
+        if timing is not None and timing.kind == kind:
+            print(f"  {kind}: {timing.ratio:.4f}x the duration ({timing.span:g} s -> {timing.duration:g} s), "
+                  f"worst rotor margin {timing.after}")
+        elif kind == "varying" and timing is not None:
+            print("  varying: no shorter than uniform; uniform kept")
+    if args.output is not None:
+        print(f"re-timed scenario ({found.chosen.kind}): {found.write(args.output, force=args.force)}")
+    return 0
 
 
 def _compare(args: argparse.Namespace) -> int:
