@@ -205,13 +205,13 @@ def test_initial_state_needs_six_numbers():
 
 
 def test_unknown_or_missing_trajectory_type_names_the_known_ones():
-    known = "expected one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv, python, object"
+    known = "expected one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv, python, object, retimed"
     assert error("name: a\ntrajectory: {type: spiral, radius: 1}\n") == (
         f"x.yaml:2: trajectory.type: {known}, got 'spiral'")
     assert error("trajectory:\n  radius: 1\n") == f"x.yaml:1: trajectory.type: {known}, got nothing"
     assert error("trajectory: circle") == (
         "x.yaml:1: trajectory: expected a mapping with a type "
-        "(one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv, python, object), got 'circle'")
+        "(one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv, python, object, retimed), got 'circle'")
 
 
 def test_missing_required_field_points_at_its_mapping():
@@ -374,7 +374,7 @@ def test_merged_fields_report_the_line_of_their_mapping():
 
 
 def test_trajectory_union_edge_cases():
-    known = "one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv, python, object"
+    known = "one of: hover, circle, figure_eight, waypoints, rest_to_rest, csv, python, object, retimed"
     assert error("trajectory: {type: [1]}") == f"x.yaml:1: trajectory.type: expected {known}, got [1]"
     assert error("trajectory: {type: null}") == f"x.yaml:1: trajectory.type: expected {known}, got null"
     assert error("trajectory: {radius: 1, bogus: 2}") == (   # the type first: it says which fields are known
