@@ -351,7 +351,7 @@ TRAJECTORY = TaggedUnion(
 )
 # A reference flown on a time map s(t) (planquad.reference.retime, `planquad check --retime`): the
 # reference is data (not a user's code or object), ds/dt a uniform rate or B-spline coefficients.
-MAX_RATES = 10_000
+MAX_RATES = 2_000
 _RETIMABLE = TaggedUnion(**{name: block for name, block in TRAJECTORY.variants.items()
                             if name not in ("python", "object")})
 TRAJECTORY.variants["retimed"] = Block(
