@@ -264,14 +264,12 @@ def _check(args: argparse.Namespace) -> int:
     from planquad.errors import OutputError
     from planquad.experiments.run import check
 
+    if args.output is not None and args.retime is None:
+        from planquad.errors import ScenarioError
+        raise ScenarioError("-o/--output: writes the re-timed scenario: add --retime")
     scenario = _scenario(args)
     report = check(scenario)
     print(format_report(scenario, report))
-    if args.retime is not None:
-        return _retime(args, scenario)
-    if args.output is not None:
-        from planquad.errors import ScenarioError
-        raise ScenarioError("-o/--output: writes the re-timed scenario: add --retime")
     if args.plot is not None:
         if args.plot.exists() and not args.force:
             raise OutputError(f"{args.plot}: exists; pass --force to overwrite it")
@@ -279,6 +277,8 @@ def _check(args: argparse.Namespace) -> int:
 
         plot_margins(scenario, args.plot, report.violation)
         print(f"margins: {args.plot}")
+    if args.retime is not None:       # exit 0: re-timed (or nothing to re-time), 1: none can
+        return _retime(args, scenario)
     return 0 if report.flyable else 1
 
 

@@ -219,8 +219,8 @@ class Band:
     def of(cls, nominal: Vehicle, actuator: Actuator | None, margin: float) -> "Band":
         if not (math.isfinite(margin) and 0 <= margin < 0.5):
             raise ValueError(f"margin: expected a fraction of the rotor range from 0 to below 0.5, got {margin!r}")
-        thrust_min = actuator.thrust_min if actuator is not None else 0.0
         limited = actuator is not None and actuator.limited
+        thrust_min = actuator.thrust_min if limited else 0.0     # unlimited rotors: >= 0, as the check
         thrust_max = actuator.thrust_max if limited else math.inf
         scale = thrust_max - thrust_min if limited else nominal.mass * nominal.gravity / 2
         return cls(thrust_min + margin * scale, thrust_max - margin * scale, scale, thrust_min, thrust_max,
