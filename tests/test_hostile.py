@@ -381,6 +381,8 @@ def test_a_rechunked_log_is_the_same_log_and_verifies(chunk_size, compression, g
 @settings(max_examples=FUZZ_EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
 @given(mutation=st.one_of(RECORD_MUTATION, DOWNGRADE, FILE_MUTATION), chunk_size=st.sampled_from([300, 1 << 20]))
 @example(mutation=("downgrade", "0.1.0", ("summary", "controller", 4259)), chunk_size=300)   # was a traceback
+@example(mutation=("downgrade", "0.1.0", ("message", "/planquad/step", 0.7419743342774506, "drop", b"{}")),
+         chunk_size=300)   # was "not provable here" (exit 3) on a CPU without AVX-512
 def test_a_log_with_changed_records_is_never_certified(mutation, chunk_size, good_records,
                                                        tmp_path_factory, capsys):
     import copy
@@ -404,5 +406,5 @@ def test_a_log_with_changed_records_is_never_certified(mutation, chunk_size, goo
         # verify certifies its steps and the start of its records, and says so.
         assert code in (1, 2) or "no summary (cut short)" in captured.out
         return
-    assert code in (1, 2), f"{mutation} was certified"
+    assert code in (1, 2), f"{mutation} was certified: {err}"
     assert "Traceback" not in err and err.startswith("planquad:") and len(err.strip().splitlines()) == 1

@@ -28,6 +28,13 @@ from planquad.sim.records import STEP_FIELDS, StepBlock
 from planquad.version import BEFORE_BRYSON, RELEASES, __version__
 
 
+def _numerics_can_explain(logged: StepBlock, replayed: StepBlock) -> bool:
+    """Whether another environment's numerics could give these steps: the last bits of the values
+    (and so when a run diverges), never the steps' times, k·h in every release."""
+    n = min(len(logged), len(replayed))
+    return bool(np.array_equal(logged.t[:n], replayed.t[:n]))
+
+
 def first_difference(logged: StepBlock, replayed: StepBlock) -> str | None:
     """'step i (t = …): field[k] logged … replayed …' for the first unequal value, else None."""
     n = min(len(logged), len(replayed))
@@ -182,7 +189,7 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
         gaps = (summary_deviations(log.summary, summary_as_written_by(derive(), written_by(log)), UNPROVABLE,
                                    logged_fields_only=False) if log.summary is not None else None)
         return within(path, tolerance, found, log.steps, replayed, gaps)
-    if difference is not None and found:
+    if difference is not None and found and _numerics_can_explain(log.steps, replayed):
         raise not_provable(path, found, logged_environment, f"its steps differ from the re-simulation here "
                            f"from {difference}")
     if difference is None and log.summary is not None:
