@@ -49,12 +49,19 @@ class FlightComputer:
         self.inner, self.options, self.h = inner, options, timestep
         self.sensors = sensors if sensors else None
         self.past_gains = past_gains
+        estimator = options.estimator
+        # The gyro's bias is a state of the filter where a rate channel measures (not in the
+        # filters of planquad 0.5.0 and earlier, whose logs set process_noise).
+        self.estimates_gyro_bias = (estimator is not None and estimator.gyro_bias and estimator.process_noise is None
+                                    and self.sensors is not None and self.sensors.rate is not None)
         names = ["command_time", "command_computed"]
         if self.sensors is not None:
             names += [f"measured_{COMPONENT_NAMES[i]}" for n in self.sensors.channels() for i in CHANNELS[n]]
         if options.estimator is not None:
             names += [f"estimate_{c}" for c in COMPONENT_NAMES] + [f"variance_{c}" for c in COMPONENT_NAMES]
             names += ["nees"]
+            if self.estimates_gyro_bias:
+                names += ["estimate_gyro_bias", "variance_gyro_bias"]
         self.own_signals = tuple(names)
         self.signal_names = self.own_signals + tuple(inner.signal_names)
 
@@ -92,8 +99,9 @@ class RunningFlightComputer:
             # The filter starts from where the flight was planned to start (the reference),
             # not from the truth it cannot know.
             start = self.inner.tabulate(0.0, self.h, 1, per_step=1).x_ref[0]
+            walk = self.sensors.walk["rate"][0] if design.estimates_gyro_bias else None      # (S,)
             self.filter = ExtendedKalmanFilter(design.options.estimator, self.nominal, self.h,
-                                               np.broadcast_to(start, (self.S, 6)), std)
+                                               np.broadcast_to(start, (self.S, 6)), std, gyro_walk=walk)
         self.mix = mixer(self.nominal.arm)
         self.in_flight: collections.deque = collections.deque()   # (apply step, cmd, u, time)
         first = np.stack([self.inner.initial_command(x) for x in x0], axis=1)      # (2, S)
@@ -149,8 +157,11 @@ class RunningFlightComputer:
         if self.sensors is not None:
             own += [row for n in self.sensors.names for row in self.sensors.latest[n]]
         if self.filter is not None:
-            own += list(self.filter.x.T) + list(np.diagonal(self.filter.P, axis1=1, axis2=2).T)
+            variances = np.diagonal(self.filter.P, axis1=1, axis2=2).T
+            own += list(self.filter.x[:, :6].T) + list(variances[:6])
             own.append(self.filter.nees(x.T))
+            if self.filter.bias:
+                own += [self.filter.x[:, 6], variances[6]]
         signals = np.vstack([np.array(own), self.inner_signals]) if len(self.inner_signals) else np.array(own)
         return u, cmd, self.zdot, signals
 
@@ -164,7 +175,7 @@ class RunningFlightComputer:
         each measured component as last measured (Ẋ, Ż from the last two positions; the
         reference's before there are two), the rest true; or the truth."""
         if self.filter is not None:
-            return self.filter.x.T.copy()
+            return self.filter.x[:, :6].T.copy()
         seen = sensed.copy()
         if self.sensors is None:
             return seen

@@ -115,7 +115,7 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
         stem = stem if re.fullmatch(r"[^/\\\s]{1,200}", stem) and stem not in (".", "..") else "scenario"
         scenario = parse_scenario(text, source=f"{path}:scenario.yaml", defaults=nominal,
                                   path=pathlib.Path(folder, f"{stem}.yaml"),
-                                  legacy_weights=written_by(log) in BEFORE_BRYSON,
+                                  legacy_weights=written_by(log) in BEFORE_BRYSON, writer=written_by(log),
                                   trust=(trust or NO_TRUST).pinning(summary.get("controller")))
         scenario = dataclasses.replace(scenario, model=nominal)
         law = law_for(scenario)     # a user's controller: its module imported (exit 2, one line, if it can't be)

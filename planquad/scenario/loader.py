@@ -8,6 +8,7 @@ taken from the YAML node marks.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import pathlib
@@ -34,6 +35,7 @@ from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, read_y
 from planquad.sim.turbulence import Dryden
 from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, WhiteForce, Wind
 from planquad.vehicle.params import Actuator, Vehicle
+from planquad.version import BEFORE_HELD_NOISE
 
 MAX_STEPS = cost.MAX_STEPS
 EMPTY: Mapping = {}      # never mutated (a dict: a Scenario must pickle, for Dask)
@@ -99,9 +101,32 @@ def _rate_problem(rate: float, timestep: float) -> str | None:
     return None
 
 
-def _flight_computer(spec: Fields, source: str, lines: dict) -> tuple[Sensors, EstimatorOptions | None, str]:
+def _estimator(block: Fields, timestep: float, legacy: bool, fail) -> EstimatorOptions:
+    """The `estimator:` block. `process_noise` (σ held per physics step) is what planquad 0.5.0 and
+    earlier read: kept for their logs (legacy), refused in a new file with the density it means."""
+    settings = dict(block)
+    if legacy:
+        if "process_noise_density" in block.keys_given or {"gyro_bias", "gyro_bias_std"} & block.keys_given:
+            raise fail(("estimator",), "not in a scenario of planquad 0.5.0 or earlier (process_noise_density, "
+                                       "gyro_bias and gyro_bias_std came with 0.6.0)")
+        if settings["process_noise"] is None:
+            settings["process_noise"] = (0.1, 0.1, 0.1)       # 0.5.0's default
+        settings["gyro_bias"] = False
+        return EstimatorOptions(**settings)
+    if settings["process_noise"] is not None:
+        density = ", ".join(f"{sigma * sigma * timestep:.6g}" for sigma in settings["process_noise"])
+        raise fail(("estimator", "process_noise"),
+                   f"renamed in planquad 0.6.0: give process_noise_density: [{density}] (what σ held over each "
+                   f"{timestep:g} s step meant: σ²·h, the white acceleration's spectral density in m²/s³, m²/s³, "
+                   f"rad²/s³, which the filter discretises with its own step)")
+    return EstimatorOptions(**settings)
+
+
+def _flight_computer(spec: Fields, source: str, lines: dict, *, legacy: bool = False
+                     ) -> tuple[Sensors, EstimatorOptions | None, str]:
     """The sensors, the estimator and the sampling the flight computer implies, each checked
-    against the physics step: rates the physics rate divides by, delays of whole steps."""
+    against the physics step: rates the physics rate divides by, delays of whole steps.
+    legacy: a scenario of planquad 0.5.0 or earlier (its estimator's process_noise)."""
     h, controller = spec["timestep"], spec["controller"]
 
     def fail(path: tuple, message: str) -> ScenarioError:
@@ -125,7 +150,7 @@ def _flight_computer(spec: Fields, source: str, lines: dict) -> tuple[Sensors, E
         if not sensors:
             raise fail(("estimator",), "an estimator needs sensors to fuse: add a sensors: block "
                                        "(position, attitude, rate)")
-        estimator = EstimatorOptions(**spec["estimator"])
+        estimator = _estimator(spec["estimator"], h, legacy, fail)
     if controller["gain"] == "discrete":
         for option in ("integral", "adaptation", "lag_compensation"):
             if controller[option] is not False:
@@ -359,13 +384,17 @@ def sweep_spec_from(block, *, source: str) -> SweepSpec:
     return _sweep(fields, source, {})
 
 
-def _disturbances(items: tuple[Fields, ...], timestep: float, source: str, lines: dict) -> Disturbances:
+def _disturbances(items: tuple[Fields, ...], timestep: float, source: str, lines: dict, *,
+                  legacy: bool = False) -> Disturbances:
     """The validated `disturbances:` list as Disturbances, each by its type; what a
-    disturbance's own checks refuse (a Dryden filter that cannot be discretised) with its line."""
+    disturbance's own checks refuse (a Dryden filter that cannot be discretised) with its line.
+    legacy: as planquad 0.5.0 and earlier flew them (a white_force not held at a step's last stage)."""
     def build(i, item):
         settings = {key: value for key, value in item.items() if key != "type"}
         if settings.get("hold", 0) is None:    # white_force: a draw per physics step
             settings["hold"] = timestep
+        if item["type"] == "white_force":
+            settings["held_in_step"] = not legacy
         if "rotor" in settings:   # checked as a number (1 or 2), used as an index
             settings["rotor"] = int(settings["rotor"])
         try:
@@ -390,10 +419,12 @@ LEGACY_ADAPTATION_RATES = (2.0, 0.1, 2.0)                # and `adaptation: true
 
 def parse_scenario(text: str, *, source: str, defaults: Vehicle,
                    path: pathlib.Path | None = None, legacy_weights: bool = False,
-                   trust: Trust = NO_TRUST) -> Scenario:
+                   trust: Trust = NO_TRUST, writer: str | None = None) -> Scenario:
     """Validate scenario YAML into a Scenario. `defaults` is the MJCF vehicle; `path` gives the default name;
     legacy_weights: omitted Q and R take planquad 0.1/0.2's Q = 10·I, R = I (not Bryson's), and
-    `adaptation: true` its rates; trust: the modules the text may name (planquad.factories).
+    `adaptation: true` its rates; trust: the modules the text may name (planquad.factories);
+    writer: the release whose log the text comes from (None: this one), for what its fields
+    meant then (planquad.version.BEFORE_HELD_NOISE).
 
     Raises ScenarioError, one line, for the first problem in the file.
     """
@@ -405,19 +436,20 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
             controller["adaptation"] = {"rates": list(LEGACY_ADAPTATION_RATES)}
         data = {**data, "controller": controller}
     return scenario_from_data(data, text=text, source=source, defaults=defaults, path=path, lines=lines,
-                              trust=trust)
+                              trust=trust, writer=writer)
 
 
 def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path: pathlib.Path | None = None,
                        lines: dict[tuple, int] | None = None, trust: Trust = NO_TRUST,
-                       objects: Mapping = EMPTY) -> Scenario:
+                       objects: Mapping = EMPTY, writer: str | None = None) -> Scenario:
     """parse_scenario for a document already read (plain YAML data), whose text is `text`:
     the scenario editor's way in (planquad.scenario.overrides), with no YAML to scan again.
     `lines`: field path -> line, for the messages (None: every problem on line 1). trust: the
     modules it may name as factories; any other is refused here, before anything is imported
     (planquad.factories.require_consent), and the Scenario keeps the consent for its variants.
     objects: the user's Python objects its text records by `type: object` (or as a factory
-    block) for "trajectory" and "controller" (planquad.scenario.objects); kept on the Scenario."""
+    block) for "trajectory" and "controller" (planquad.scenario.objects); kept on the Scenario.
+    writer: as parse_scenario's (kept for the variants the Scenario's reader makes)."""
     read_lines, lines = lines, {(): 1} if lines is None else lines
     spec, problems = validate(SCENARIO, data)
     if problems:
@@ -433,7 +465,8 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     model = dataclasses.replace(defaults, **spec["model"].given())
     plant = dataclasses.replace(model, **spec["plant"].given(without={"actuator"}))
     lag, controller = spec["plant"]["actuator"], spec["controller"]
-    sensors, estimator, sampling = _flight_computer(spec, source, lines)
+    legacy = writer in BEFORE_HELD_NOISE
+    sensors, estimator, sampling = _flight_computer(spec, source, lines, legacy=legacy)
     objects = _objects_used(spec, objects)
     trajectory = _trajectory(spec["trajectory"], spec["duration"], source, lines, path, trust, objects)
     derived = None
@@ -469,9 +502,10 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         abort_position_error=spec["abort"]["position_error"],
         log=pathlib.Path(spec["log"] if spec["log"] is not None else f"logs/{name}.mcap"),
         source=source, text=text, path=path, sweep=_sweep(spec["sweep"], source, lines),
-        disturbances=_disturbances(spec["disturbances"], spec["timestep"], source, lines),
+        disturbances=_disturbances(spec["disturbances"], spec["timestep"], source, lines, legacy=legacy),
         model_file=_relative(path, spec["model_file"]),
-        defaults=defaults, reader=scenario_from_data,   # planquad.scenario.overrides reads variants
+        # planquad.scenario.overrides reads variants (an old log's as its release meant them)
+        defaults=defaults, reader=functools.partial(scenario_from_data, writer=writer) if legacy else scenario_from_data,
         trust=trust, objects=objects, lines=read_lines)
 
 

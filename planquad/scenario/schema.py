@@ -440,8 +440,13 @@ SENSORS = Block(
 )
 ESTIMATOR = Block(
     type=Field(one_of("kalman")),
-    process_noise=Field(numbers(3, NON_NEGATIVE, "numbers >= 0"), EstimatorOptions.process_noise),
+    process_noise_density=Field(numbers(3, NON_NEGATIVE, "numbers >= 0"), EstimatorOptions.process_noise_density),
     initial_std=Field(numbers(6, POSITIVE, "numbers > 0"), EstimatorOptions.initial_std),
+    gyro_bias=Field(BOOL, EstimatorOptions.gyro_bias),
+    gyro_bias_std=Field(POSITIVE, EstimatorOptions.gyro_bias_std),
+    # planquad 0.5.0 and earlier (σ held per step): read from their logs only; a new file gets
+    # the one-line fix to process_noise_density (planquad.scenario.loader._estimator)
+    process_noise=Field(Nullable(numbers(3, NON_NEGATIVE, "numbers >= 0")), None),
 )
 
 _ON_THE_REFERENCE = Leaf("'reference'", lambda value: value == "reference", lambda value: None)

@@ -56,12 +56,16 @@ class StageCallback:
         self.state_act, self.state_actuators = plant.controller_act_index(), plant.index.controller
         self.low, self.high = plant.command_range()
         self.body = plant.model.body("vehicle").id
-        self.force = None
+        self.force = self.force_end = None
+        self.previous = -2
 
-    def load(self, table: LawTable, *, noise=None, force=None) -> None:
+    def load(self, table: LawTable, *, noise=None, force=None, force_end=None) -> None:
         """The block's tables; noise (n, 6): what the sensors add to the state the law sees,
-        or None; force (n, 2): the external force on the vehicle, or None."""
-        self.table, self.noise, self.force = table, noise, force
+        or None; force (n, 2): the external force on the vehicle, or None; force_end (n, 2):
+        the force a step's last stage applies at the point the next step starts on (a held
+        white force's draw of the step ending there), or None where it is `force`."""
+        self.table, self.noise, self.force, self.force_end = table, noise, force, force_end
+        self.previous = -2
         self.t0, self.inv_dt, self.n = table.t0, 1.0 / table.dt, len(table.t)
         self.first_step = round(table.t0 / (2 * table.dt))
 
@@ -71,7 +75,11 @@ class StageCallback:
             self.out_of_range += 1
             j = min(max(j, 0), self.n - 1)
         if self.force is not None:
-            data.xfrc_applied[self.body, [0, 2]] = self.force[j]
+            # Stages come t, t+h/2, t+h/2, t+h: an even point right after an odd one is a
+            # step's last stage, which shares its point with the next step's first.
+            last = self.force_end is not None and not j & 1 and self.previous == j - 1
+            data.xfrc_applied[self.body, [0, 2]] = (self.force_end if last else self.force)[j]
+        self.previous = j
         x = np.concatenate((data.qpos, data.qvel))[self.state_index, None]          # (6, 1)
         u, cmd, zdot, signals = self.law.step(
             self.table, j, x, data.act[self.state_act, None], low=self.low, high=self.high,
@@ -226,7 +234,7 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
     gains = model.actuator_gainprm[plant.index.actuators, 0].copy()
 
     def prepare(start: int):
-        """(steps, table, singular, x_ref_seen, force) of the block from `start`: cut at rotor
+        """(steps, table, singular, x_ref_seen, force, force_end) of the block from `start`: cut at rotor
         losses and at a singular point of the reference (met when run --force flies an
         unflyable one); what the law sees and the force, all functions of time alone."""
         n = min(block_steps, n_steps - start, *(step - start for step, _ in losses if step > start))
@@ -236,7 +244,8 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
             table = law.tabulate(start * h, h / 2, 2 * singular[0] + 1)
         return ((n if singular is None else singular[0]), table, singular,
                 disturbances.noise(2 * start, len(table.t)),
-                disturbances.force(table.t) if disturbances.has_force else None)
+                disturbances.force(table.t) if disturbances.has_force else None,
+                disturbances.force_end(table.t))
 
     # The next block's tables depend on time alone, so a thread computes them while MuJoCo
     # steps this block with the GIL released (the logging thread shares the other core).
@@ -251,10 +260,10 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
             for step, loss in losses:
                 if step == start:   # blocks are cut at the loss, so it starts exactly there
                     model.actuator_gainprm[plant.index.actuators[loss.rotor - 1], 0] *= 1 - loss.fraction
-            n, table, singular, noise, force = prepared
+            n, table, singular, noise, force, force_end = prepared
             if singular is not None and n == 0:
                 return Outcome("diverged", start, singular[1], kind)
-            callback.load(table, noise=noise, force=force)
+            callback.load(table, noise=noise, force=force, force_end=force_end)
             upcoming = (tables.submit(prepare, start + n) if singular is None and start + n < n_steps
                         else None)
             data.time = start * h   # MuJoCo's clock on the table's grid at every block start

@@ -12,12 +12,15 @@ a run is cut into blocks, so a run replays bit for bit:
   state the controller sees, a fresh draw at every half step (counter-based Philox,
   so the draw at a time depends on the seed and the time only);
 - white_force: white noise of standard deviation `std` (N) per axis, held over each
-  physics step (a random acceleration the estimator's process noise models);
+  physics step (a random acceleration the estimator's process noise models). Held in
+  every engine: all four RK4 stages of step k see draw k, the last one (at t + h, the grid
+  point step k + 1 starts on) included, through `Disturbances.force_end`;
 - dryden: Dryden turbulence (planquad.sim.turbulence), a force drag × gust velocity;
 - rotor_loss: from time `at`, rotor `rotor` (1 or 2) gives `fraction` less thrust
   (its actuator gain is scaled in the MuJoCo model).
 Forces act on the vehicle body through MjData.xfrc_applied, written by the control
-callback at every integrator stage.
+callback at every integrator stage: `force(t)` at a stage's time, `force_end(t)` (the force
+as the step that ends at t had it) at a step's last stage, where a force jumps at step starts.
 """
 
 from __future__ import annotations
@@ -93,12 +96,21 @@ class WhiteForce:
     std: tuple[float, float]
     hold: float
     seed: int = 0
+    # False: as planquad 0.5.0 and earlier flew it in the continuous engine (their logs verify
+    # so, planquad.version.BEFORE_HELD_NOISE): a step's last RK4 stage, at t + h, read the next
+    # interval's draw (lag-1 autocorrelation 5/26, variance 26/36 of σ² per step).
+    held_in_step: bool = True
 
-    def at(self, t: np.ndarray) -> np.ndarray:
+    def at(self, t: np.ndarray, *, end: bool = False) -> np.ndarray:
+        """The force at times t (n,), shape (n, 2). end: the value just before t (the left
+        limit: at a step's last stage, the interval the step lies in), else at t."""
         t = np.asarray(t, dtype=float)
         if not len(t):
             return np.zeros((0, 2))
-        k = np.floor(t / self.hold + 1e-6).astype(np.int64)     # step starts sit exactly on k·hold
+        if end:      # interval starts sit exactly on k·hold: t = k·hold still belongs to k − 1
+            k = (np.ceil(t / self.hold - 1e-6) - 1).astype(np.int64)
+        else:
+            k = np.floor(t / self.hold + 1e-6).astype(np.int64)     # step starts sit exactly on k·hold
         first, last = int(k.min()), int(k.max())
         bits = np.random.Philox(key=np.array([self.seed, 7], dtype=np.uint64))
         bits.advance(first)
@@ -135,6 +147,26 @@ class Disturbances:
         total = np.zeros((len(t), 2))
         for d in self.items:
             if isinstance(d, FORCES):
+                total = total + d.at(t)
+        return total
+
+    @property
+    def jumps_at_steps(self) -> bool:
+        """Whether a force is held over steps (a white_force), so that a step's last RK4 stage
+        needs force_end rather than the force the next step starts with."""
+        return any(isinstance(d, WhiteForce) and d.held_in_step for d in self.items)
+
+    def force_end(self, t: np.ndarray) -> np.ndarray | None:
+        """The total force as a step ending at t (n,) had it: each held white_force's interval
+        before t, every other force at t (summed in force's order). Shape (n, 2); None where
+        it equals force(t) (no held force)."""
+        if not self.jumps_at_steps:
+            return None
+        total = np.zeros((len(t), 2))
+        for d in self.items:
+            if isinstance(d, WhiteForce) and d.held_in_step:
+                total = total + d.at(t, end=True)
+            elif isinstance(d, FORCES):
                 total = total + d.at(t)
         return total
 

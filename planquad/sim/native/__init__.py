@@ -160,11 +160,12 @@ class NativeCallback:
             setattr(ctx, f"rec_{field}", _pointer(self.module, getattr(self, field)))
         ctx.out_of_range = 0
         ctx.body = int(plant.model.body("vehicle").id)
-        ctx.force = ctx.dx_ref_dg = ctx.du_ff_dg = ctx.p_zdot = ffi.NULL
+        ctx.force = ctx.force_end = ctx.dx_ref_dg = ctx.du_ff_dg = ctx.p_zdot = ffi.NULL
+        ctx.previous = -2
         address = int(ffi.cast("uintptr_t", ffi.addressof(self.module.lib, "planquad_control")))
         self.function = CALLBACK_TYPE(address)
 
-    def load(self, table, *, noise=None, force=None) -> None:
+    def load(self, table, *, noise=None, force=None, force_end=None) -> None:
         """The block's tables (see planquad.sim.continuous.StageCallback.load)."""
         x_ref = table.x_ref if noise is None else table.x_ref - noise   # e = (x + noise) − x_ref
         self.table = [np.ascontiguousarray(a) for a in (x_ref, table.u_ff, table.K)]
@@ -173,6 +174,9 @@ class NativeCallback:
         ctx.x_ref, ctx.u_ff, ctx.K = (_pointer(module, a) for a in self.table)
         self.force = None if force is None else np.ascontiguousarray(force, dtype=np.float64)
         ctx.force = module.ffi.NULL if self.force is None else _pointer(module, self.force)
+        self.force_end = None if force_end is None else np.ascontiguousarray(force_end, dtype=np.float64)
+        ctx.force_end = module.ffi.NULL if self.force_end is None else _pointer(module, self.force_end)
+        ctx.previous = -2
         if table.p_zdot is not None:
             self.adaptive_tables = [np.ascontiguousarray(a) for a in
                                     (table.dx_ref_dg, table.du_ff_dg, table.p_zdot)]

@@ -93,9 +93,14 @@ void planquad_control(const void *model, void *data) {
     j = j < 0 ? 0 : c->n - 1;
   }
   if (c->force) {
-    d->xfrc_applied[6 * c->body + 0] = c->force[2 * j];
-    d->xfrc_applied[6 * c->body + 2] = c->force[2 * j + 1];
+    /* A step's last stage (an even point right after the odd mid-step ones) lands on the
+     * point the next step starts on: it takes the force the step had (a held white force's
+     * draw of this step, not the next one's). */
+    const double *f = c->force_end && !(j & 1) && c->previous == j - 1 ? c->force_end : c->force;
+    d->xfrc_applied[6 * c->body + 0] = f[2 * j];
+    d->xfrc_applied[6 * c->body + 2] = f[2 * j + 1];
   }
+  c->previous = j;
   const int ng = c->law.n_gain, adaptive = c->law.adaptive;
   double x[6], z[8], u[2], cmd[2], zdot[8];
   for (int k = 0; k < 6; k++) {

@@ -42,6 +42,8 @@ typedef struct {
   const double *du_ff_dg;   /* (n, 2) } */
   const double *p_zdot;     /* (n, 6) } */
   const double *force;      /* (n, 2) external force [F_X, F_Z] on the vehicle, or NULL */
+  const double *force_end;  /* (n, 2) the force as the step ending there had it, or NULL */
+  long previous;            /* the grid point of the last stage (-2 at a block's start) */
   int body;                 /* the vehicle's body id, for xfrc_applied */
   int state_index[6];       /* x[k] = concat(qpos, qvel)[state_index[k]] */
   int actuator[2];          /* actuator ids of rotor 1, rotor 2 */
@@ -136,6 +138,8 @@ typedef struct {
   const double *u_ff;       /* (n, 2) */
   const double *noise;      /* (n, 6) what the sensors add to the state it sees, or NULL */
   const double *force;      /* (n, 2) external force [F_X, F_Z], or NULL */
+  const double *force_end;  /* (n, 2) the force as the step ending there had it, or NULL */
+  long previous;            /* the grid point of the last stage (-2 at a block's start) */
   int body;
   int state_index[6];
   int actuator[2];

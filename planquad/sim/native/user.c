@@ -55,9 +55,14 @@ void planquad_user_control(const void *model, void *data) {
     j = j < 0 ? 0 : c->n - 1;
   }
   if (c->force) {
-    d->xfrc_applied[6 * c->body + 0] = c->force[2 * j];
-    d->xfrc_applied[6 * c->body + 2] = c->force[2 * j + 1];
+    /* A step's last stage (an even point right after the odd mid-step ones) lands on the
+     * point the next step starts on: it takes the force the step had (a held white force's
+     * draw of this step, not the next one's). */
+    const double *f = c->force_end && !(j & 1) && c->previous == j - 1 ? c->force_end : c->force;
+    d->xfrc_applied[6 * c->body + 0] = f[2 * j];
+    d->xfrc_applied[6 * c->body + 2] = f[2 * j + 1];
   }
+  c->previous = j;
   double x[6], seen[6], z[PLANQUAD_USER_MAX], out[2 + 2 * PLANQUAD_USER_MAX], u[2];
   for (int k = 0; k < 6; k++) {
     int i = c->state_index[k];

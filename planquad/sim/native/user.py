@@ -76,16 +76,17 @@ class UserCallback:
         ctx.rec_signals = _pointer(self.module, self.keep["signals"])
         ctx.rec_states = _pointer(self.module, self.keep["states"])
         ctx.out_of_range = 0
-        ctx.noise = ctx.force = ffi.NULL
+        ctx.noise = ctx.force = ctx.force_end = ffi.NULL
+        ctx.previous = -2
         address = int(ffi.cast("uintptr_t", ffi.addressof(self.module.lib, "planquad_user_control")))
         self.function = CALLBACK_TYPE(address)
 
-    def load(self, table, *, noise=None, force=None) -> None:
+    def load(self, table, *, noise=None, force=None, force_end=None) -> None:
         """The block's tables (see planquad.sim.continuous.StageCallback.load)."""
         ctx, module = self.module.lib.planquad_user_ctx, self.module
         self.table = table
         arrays = {"t": table.t, "flat": table.flat, "x_ref": table.x_ref, "u_ff": table.u_ff,
-                  "noise": noise, "force": force}
+                  "noise": noise, "force": force, "force_end": force_end}
         for name, array in arrays.items():
             if array is None:
                 setattr(ctx, name, module.ffi.NULL)
@@ -93,6 +94,7 @@ class UserCallback:
             self.keep[name] = np.ascontiguousarray(array, dtype=np.float64)
             setattr(ctx, name, _pointer(module, self.keep[name]))
         ctx.t0, ctx.inv_dt, ctx.n = table.t0, 1.0 / table.dt, len(table.t)
+        ctx.previous = -2
         self.first_step = round(table.t0 / (2 * table.dt))
 
     @property
