@@ -1,0 +1,43 @@
+"""Logs written by planquad 0.5.0 verify bit for bit under 0.6.0, whose white_force and EKF mean
+something else (planquad.version.BEFORE_HELD_NOISE; tests/data/releases/README.md): the old
+behaviour is gated on the log's writer, and a new run of the same scenario differs (the white
+force) or is refused with the fix (the EKF's process_noise, renamed)."""
+
+import pytest
+
+from conftest import REPO
+from planquad.cli import main
+from planquad.errors import ScenarioError
+from planquad.logs.reader import read_log
+from planquad.scenario.loader import load_scenario
+from planquad.sim.plant import default_vehicle
+
+RELEASES = REPO / "tests" / "data" / "releases"
+written_with_4_1_0 = pytest.mark.skipif(__import__("mujoco").__version__ != "4.1.0",
+                                        reason="written with MuJoCo 4.1.0, whose MJB another MuJoCo does not compile")
+
+
+@written_with_4_1_0
+@pytest.mark.parametrize("name", ["v050_white_force", "v050_flight_computer"])
+def test_a_0_5_0_log_verifies_as_0_5_0_wrote_it(name, capsys):
+    code = main(["replay", str(RELEASES / f"{name}.mcap"), "--verify"])
+    out, err = capsys.readouterr()
+    assert code == 0 and "all 250 logged steps reproduced bit for bit" in out \
+        and "as planquad 0.5.0 wrote it" in out, err
+
+
+def test_the_same_white_force_scenario_flies_differently_now(tmp_path, capsys):
+    """The held force: step 0's last stage took draw 1 then, draw 0 now: the states part at step 1."""
+    log = tmp_path / "now.mcap"
+    assert main(["run", str(RELEASES / "v050_white_force.yaml"), "--log", str(log)]) == 0
+    capsys.readouterr()
+    old, new = read_log(RELEASES / "v050_white_force.mcap").steps, read_log(log).steps
+    assert (old.x[0] == new.x[0]).all() and (old.x[1] != new.x[1]).any()
+
+
+def test_the_old_process_noise_is_refused_with_its_density():
+    with pytest.raises(ScenarioError) as error:
+        load_scenario(RELEASES / "v050_flight_computer.yaml", defaults=default_vehicle())
+    message = str(error.value)
+    assert "\n" not in message and "estimator.process_noise: renamed in planquad 0.6.0: give " \
+        "process_noise_density: [0.009, 0.009, 0.009]" in message, message
