@@ -54,7 +54,7 @@ BASE = {"name": "fuzz", "duration": 0.02, "timestep": 0.001, "integrator": "RK4"
         "controller": {"feedback": "lqr", "Q": [10] * 6, "R": [1, 1], "rate": 500, "delay": 0.002},
         "sensors": {"position": {"rate": 500, "std": [0.01, 0.01], "seed": 1},
                     "rate": {"std": 0.01, "bias_walk": 0.01}},
-        "estimator": {"type": "kalman", "process_noise": [1, 1, 1]},
+        "estimator": {"type": "kalman", "process_noise_density": [0.001, 0.001, 0.001]},
         "disturbances": [{"type": "dryden", "intensity": [0.1, 0.1], "seed": 2}],
         "initial_state": "reference", "abort": {"position_error": 10.0}}
 

@@ -23,6 +23,7 @@ from planquad.vehicle.dynamics import jacobians
 RUNS = 50
 SIGMA_A = 0.05             # m/s², the process noise of the filter and of the truth
 SETTLED = 1000             # steps: after the start's transient (the filter starts from P(0))
+NEES_SCATTER = 0.10        # relative: 50 runs' mean NEES over seeds (5.7 to 6.3 measured, 3 seed sets)
 IN_BAND = 0.90             # of the steps, the mean NEES inside its 95 % band (expected: 95 %)
 THEORY_TOLERANCE = 0.10    # relative, measured RMS error against the Riccati recursion: X, Ẋ, Z, Ż
 # θ and θ̇ have no process noise: their errors are nearly constant within a run, so 50 runs know
@@ -37,7 +38,7 @@ sensors:
   position: {{rate: 100, std: [0.005, 0.005]}}
   attitude: {{rate: 200, std: 0.002}}
   rate: {{rate: 500, std: 0.01}}
-estimator: {{type: kalman, process_noise: [{SIGMA_A}, {SIGMA_A}, 0.0]}}
+estimator: {{type: kalman, process_noise_density: [{SIGMA_A**2 * 0.001}, {SIGMA_A**2 * 0.001}, 0.0], gyro_bias: false}}
 disturbances: [{{type: white_force, std: [{SIGMA_A}, {SIGMA_A}]}}]
 """
 
@@ -73,7 +74,7 @@ def test_the_mean_nees_lies_in_its_chi_square_band(monte_carlo):
     low, high = scipy.stats.chi2.ppf([0.025, 0.975], 6 * RUNS) / RUNS
     inside = np.mean((mean >= low) & (mean <= high))
     assert inside >= IN_BAND, f"mean NEES inside [{low:.2f}, {high:.2f}] on {inside:.1%} of the steps"
-    assert mean.mean() == pytest.approx(6.0, rel=0.05)
+    assert mean.mean() == pytest.approx(6.0, rel=NEES_SCATTER)
 
 
 def _riccati(base) -> np.ndarray:
@@ -82,10 +83,10 @@ def _riccati(base) -> np.ndarray:
     h, v = base.timestep, base.model
     A, _ = jacobians(np.zeros(6), np.array([v.mass * v.gravity, 0.0]), v)
     Phi = scipy.linalg.expm(A * h)
-    Qd = np.zeros((6, 6))
+    Qd = np.zeros((6, 6))      # the filter's model: white acceleration of density σ²·h
     for axis, sigma in enumerate((SIGMA_A, SIGMA_A, 0.0)):
-        Qd[2 * axis:2 * axis + 2, 2 * axis:2 * axis + 2] = sigma**2 * np.array(
-            [[h**4 / 4, h**3 / 2], [h**3 / 2, h**2]])
+        Qd[2 * axis:2 * axis + 2, 2 * axis:2 * axis + 2] = sigma**2 * h * np.array(
+            [[h**3 / 3, h**2 / 2], [h**2 / 2, h]])
     channels = [((0, 2), 10, 0.005), ((4,), 5, 0.002), ((5,), 2, 0.01)]
     P, settled = np.diag([0.01**2] * 6), []
     for step in range(base.n_steps):
@@ -127,10 +128,11 @@ def test_a_samples_estimate_does_not_depend_on_its_batch():
     S, nominal = 6, Vehicle(mass=1.0, gravity=1.0, inertia=1.0, arm=1.0)
     x0, std = rng.normal(0, 0.1, (S, 6)), {"position": rng.uniform(0.001, 0.01, (2, S)),
                                            "rate": rng.uniform(0.001, 0.01, (1, S))}
-    options = EstimatorOptions(process_noise=(0.3, 0.2, 0.1))
-    batch = ExtendedKalmanFilter(options, nominal, 0.001, x0, std)
-    alone = [ExtendedKalmanFilter(options, nominal, 0.001, x0[i:i + 1], {k: v[:, i:i + 1] for k, v in std.items()})
-             for i in range(S)]
+    options = EstimatorOptions(process_noise_density=(0.3, 0.2, 0.1))
+    walk = rng.uniform(0, 0.01, S)
+    batch = ExtendedKalmanFilter(options, nominal, 0.001, x0, std, gyro_walk=walk)
+    alone = [ExtendedKalmanFilter(options, nominal, 0.001, x0[i:i + 1], {k: v[:, i:i + 1] for k, v in std.items()},
+                                  gyro_walk=walk[i:i + 1]) for i in range(S)]
     for step in range(50):
         u = np.column_stack([rng.uniform(0.5, 1.5, S), rng.normal(0, 0.1, S)])
         z = {"position": rng.normal(0, 0.01, (2, S)), "rate": rng.normal(0, 0.01, (1, S))}
@@ -141,3 +143,113 @@ def test_a_samples_estimate_does_not_depend_on_its_batch():
                 f.update("rate", z["rate"][:, rows])
     for i, a in enumerate(alone):
         assert batch.x[i].tobytes() == a.x[0].tobytes() and batch.P[i].tobytes() == a.P[0].tobytes()
+
+
+def _runs(text: str, runs: int = RUNS, *, writer=None, per_run=lambda i: {}, signals=("nees",)):
+    """`runs` seeded runs of `text` in one loop: (scenario, x (steps, runs, 6), {signal: (steps, runs)})."""
+    base = parse_scenario(text, source="mc.yaml", defaults=default_vehicle(), writer=writer)
+    samples = [base.with_overrides({"disturbances[0].seed": i, **{f"sensors.{c}.seed": 1000 * (j + 1) + i
+                                    for j, c in enumerate(("position", "attitude", "rate"))}, **per_run(i)})
+               for i in range(runs)]
+    law = law_for(samples[0])
+    loop = SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law, initial_state(base),
+                       max_position_error=10.0, disturbances=[s.disturbances for s in samples],
+                       sensors=[s.sensors for s in samples])
+    names = loop.law.signal_names
+    xs, kept = [], {name: [] for name in signals}
+
+    def keep(block):
+        xs.append(block.x.copy())
+        for name in signals:
+            kept[name].append(block.signals[:, :, names.index(name)].copy())
+
+    assert loop.run(base.n_steps, keep) == "completed"
+    return base, np.concatenate(xs), {name: np.concatenate(v) for name, v in kept.items()}
+
+
+def _in_band(mean: np.ndarray, runs: int, dof: int = 6) -> float:
+    low, high = scipy.stats.chi2.ppf([0.025, 0.975], dof * runs) / runs
+    return float(np.mean((mean >= low) & (mean <= high)))
+
+
+@pytest.mark.parametrize("h", [0.0005, 0.001, 0.004])
+def test_the_discrete_process_noise_is_the_densitys_exact_integral(h):
+    """Q_d = ∫₀ʰ e^{Aτ} G q Gᵀ e^{Aᵀτ} dτ of the double integrator per axis, by Van Loan's
+    method (scipy's expm), independently of the closed form; Q_d / h → q on the velocities at
+    every step: the density is a per-second quantity."""
+    from planquad.avionics.estimator import EstimatorOptions, discrete_process_noise
+
+    q = np.array([0.3, 0.02, 0.5])
+    Qd = discrete_process_noise(EstimatorOptions(process_noise_density=tuple(q)), h)
+    A, G = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]])
+    for axis in range(3):
+        M = np.block([[-A, G @ G.T * q[axis]], [np.zeros((2, 2)), A.T]]) * h
+        E = scipy.linalg.expm(M)
+        reference = E[2:, 2:].T @ E[:2, 2:]
+        block = Qd[2 * axis:2 * axis + 2, 2 * axis:2 * axis + 2]
+        np.testing.assert_allclose(block, reference, rtol=1e-10, atol=0)
+        assert block[1, 1] / h == pytest.approx(q[axis], rel=1e-14)
+
+
+TWO_STEPS = """
+duration: 3.0
+timestep: {h}
+trajectory: {{type: hover}}
+controller: {{rate: 100}}
+sensors:
+  position: {{rate: 100, std: [0.005, 0.005]}}
+  attitude: {{rate: 100, std: 0.002}}
+  rate: {{rate: 250, std: 0.01}}
+estimator: {{type: kalman, {noise}, gyro_bias: false}}
+disturbances: [{{type: white_force, std: [{force}, {force}], hold: 0.002}}]
+"""
+
+
+def test_the_same_density_gives_the_same_nees_at_two_timesteps():
+    """The truth is the same at 1 and 2 ms (a white force held 2 ms: density σ²·2 ms); the
+    filter's density is that, so its mean NEES is 6 at both steps. The per-step σ of 0.5.0
+    (a log's scenario, writer 0.5.0) meant half the density at 1 ms: there the NEES is off."""
+    mass = default_vehicle().mass
+    density = SIGMA_A**2 * 0.002
+    means = {}
+    for h in (0.001, 0.002):
+        text = TWO_STEPS.format(h=h, force=SIGMA_A * mass,
+                                noise=f"process_noise_density: [{density}, {density}, 0.0]")
+        _, _, signals = _runs(text)
+        settled = signals["nees"][round(1.0 / h):].mean(axis=1)
+        assert _in_band(settled, RUNS) >= IN_BAND, h
+        means[h] = settled.mean()
+    # 50 runs' mean NEES scatters over seeds by about ±5 % (5.7 to 6.3 measured); the two
+    # steps see the same draws (counter-based), so they agree far closer than that.
+    assert means[0.001] == pytest.approx(6.0, rel=NEES_SCATTER) and means[0.002] == pytest.approx(6.0, rel=NEES_SCATTER)
+    assert means[0.001] == pytest.approx(means[0.002], rel=0.02)
+    legacy = TWO_STEPS.format(h=0.001, force=SIGMA_A * mass, noise=f"process_noise: [{SIGMA_A}, {SIGMA_A}, 0.0]")
+    legacy = legacy.replace(", gyro_bias: false", "")
+    _, _, signals = _runs(legacy, writer="0.5.0")
+    assert signals["nees"][1000:].mean() > 1.15 * means[0.001]
+    print("mean NEES at 1 ms, 2 ms:", means, "with 0.5.0's per-step sigma at 1 ms:", signals["nees"][1000:].mean())
+
+
+def test_the_gyro_bias_is_estimated_within_its_sigma():
+    """Each run's gyro has its own bias, drawn from the filter's prior N(0, 0.01²); the filter's
+    bias estimate errs by its σ ((b̂ − b)²/σ_b² averages 1: χ²(1) over runs) and its NEES of
+    the vehicle's state stays in its band. Without the bias state the same runs are far off."""
+    text = TEXT.replace("gyro_bias: false", "gyro_bias: true, gyro_bias_std: 0.01")
+    biases = np.random.default_rng(11).normal(0.0, 0.01, RUNS)
+    mass = default_vehicle().mass
+    base, _, signals = _runs(text, per_run=lambda i: {"sensors.rate.bias": float(biases[i]),
+                                                     "disturbances[0].std": [SIGMA_A * mass] * 2},
+                             signals=("nees", "estimate_gyro_bias", "variance_gyro_bias"))
+    settled = slice(SETTLED, None)
+    normalised = (signals["estimate_gyro_bias"][settled] - biases) ** 2 / signals["variance_gyro_bias"][settled]
+    # χ²(1) over 50 runs: its 99 % band (over three sets of seeds and biases: 1.41, 1.18, 1.07)
+    low, high = scipy.stats.chi2.ppf([0.005, 0.995], RUNS) / RUNS
+    assert low <= normalised.mean() <= high and low <= normalised[-1].mean() <= high, normalised.mean()
+    assert np.mean(np.abs(signals["estimate_gyro_bias"][-1] - biases) < 2 * np.sqrt(signals["variance_gyro_bias"][-1])) >= 0.9
+    mean = signals["nees"][settled].mean(axis=1)
+    assert _in_band(mean, RUNS) >= IN_BAND and mean.mean() == pytest.approx(6.0, rel=NEES_SCATTER)
+    _, _, without = _runs(TEXT, per_run=lambda i: {"sensors.rate.bias": float(biases[i]),
+                                                  "disturbances[0].std": [SIGMA_A * mass] * 2})
+    assert without["nees"][settled].mean() > 3 * mean.mean()
+    print("bias: normalised error", normalised.mean(), "NEES", mean.mean(), "without the state",
+          without["nees"][settled].mean())

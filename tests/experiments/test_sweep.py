@@ -342,7 +342,7 @@ def test_a_flight_computer_sweep_resumes_to_the_same_table(tmp_path):
 
     text = ("duration: 5.0\nplant: {mass: 0.6}\ncontroller: {rate: 200, delay: 0.012, gain: discrete}\n"
             "sensors: {position: {rate: 100, std: [0.003, 0.003]}, rate: {std: 0.01, bias_walk: 0.01}}\n"
-            "estimator: {type: kalman, process_noise: [1, 1, 1]}\n"
+            "estimator: {type: kalman, process_noise_density: [0.001, 0.001, 0.001]}\n"
             "disturbances: [{type: dryden, intensity: [0.2, 0.1], seed: 1}]\n"
             "sweep: {samples: 6, seed: 5, vary: {plant.mass: {uniform: [0.5, 0.7]}, "
             "disturbances.seed: {integers: [0, 9]}}}\n")
