@@ -23,8 +23,17 @@ sensors:
   position: {rate: 100, std: [0.002, 0.002], seed: 1}
   attitude: {rate: 500, std: 0.002, seed: 2}
   rate: {rate: 500, std: 0.005, bias: 0.002, seed: 3}
-# Large process noise: it must cover the model error too (the plant has half the nominal
-# mass); with 0.2 m/s² the filter trusts its model, its Ż is biased and Z errs 0.38 m.
-estimator: {type: kalman, process_noise: [3.0, 3.0, 3.0]}
+# The filter flies on the nominal model, which is wrong (the plant has half its mass, 1.7 times its
+# inertia): model_error adds the plant's thrust and torque scales and an unmodelled acceleration
+# to its state, which it identifies (1.99, 0.591, a_Z = -0.05 within a second or two); the gyro's
+# bias (its turn-on spread gyro_bias_std) is in its state too. The white accelerations' densities
+# cover the light turbulence's force. Over 50 seeds: NEES mean 5.63 against 6, Zdot unbiased
+# (docs/flight_computer.md, tests/avionics/test_flight_computer_consistency.py).
+estimator:
+  type: kalman
+  process_noise_density: [3.0e-6, 1.0e-5, 0.0]          # m²/s³, m²/s³, rad²/s³
+  gyro_bias_std: 0.002                                   # rad/s
+  model_error: true
+  model_error_density: [1.0e-6, 1.0e-5, 1.0e-5, 3.0e-6]  # rho_F 1/s, a_X, a_Z m²/s⁵, rho_M 1/s
 disturbances:
   - {type: dryden, severity: light, altitude: 10, airspeed: 5, drag: [0.005, 0.005], seed: 4}

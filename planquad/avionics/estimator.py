@@ -13,9 +13,14 @@ step: Q_d = σ² [h⁴/4, h³/2; h³/2, h²]) are replayed with that model (`pro
 
 With a rate channel the state is augmented by the gyro's bias b (rad/s, a random walk of the
 channel's `bias_walk` density, prior N(0, gyro_bias_std²)): the rate measures θ̇ + b. There
-is no accelerometer channel, so no accelerometer bias. Updates at the measurements' own
+is no accelerometer channel, so no accelerometer bias. With `model_error: true` it is also
+augmented by the model's error: the plant's thrust and torque scales ρ_F, ρ_M and an
+unmodelled acceleration a (Ẍ, Z̈ = ρ_F F/m (sin θ, cos θ) − (0, g) + (a_X, a_Z), θ̈ =
+ρ_M M/J), slow random walks (`model_error_density`): the estimator's answer to a nominal
+model that is wrong (Case B's plant has half its mass: ρ_F = 1.99 with the rotors' gain,
+ρ_M = 0.591, a_Z = −0.05 for its gravity) and to the wind's slow force. Updates at the measurements' own
 rates (planquad.avionics.sensors), one channel at a time, in the Joseph form. All arrays put
-the samples first: x̂ (S, n), P (S, n, n), n = 6 or 7; the products are written out term by
+the samples first: x̂ (S, n), P (S, n, n), n = 6 to 9; the products are written out term by
 term (no BLAS), so a sample's estimate is the same in any batch.
 """
 
@@ -40,6 +45,13 @@ class EstimatorOptions:
     initial_std: tuple[float, ...] = (0.01,) * 6                  # of x̂(0) − x(0), the state's units
     gyro_bias: bool = True            # estimate the rate channel's bias (where there is one)
     gyro_bias_std: float = 0.01       # rad/s, the prior σ of that bias (its estimate starts at 0)
+    # The model's error in the state: the plant's thrust and torque scales ρ_F, ρ_M (its F/m and
+    # M/J over the model's; 1: the model) and an unmodelled acceleration a = (a_X, a_Z) (m/s²,
+    # world frame: a gravity offset, wind), random walks of density model_error_density
+    # [ρ_F, a_X, a_Z, ρ_M] (1/s, m²/s⁵, m²/s⁵, 1/s) from (1, 0, 0, 1) with σ model_error_std.
+    model_error: bool = False
+    model_error_density: tuple[float, float, float, float] = (1e-6, 1e-5, 1e-5, 1e-6)
+    model_error_std: tuple[float, float, float, float] = (0.5, 0.1, 0.1, 0.5)
     # planquad 0.5.0 and earlier: σ (m/s², m/s², rad/s²) of an acceleration held per physics
     # step, in place of the density (and no bias state). Set only for those releases' logs.
     process_noise: tuple[float, float, float] | None = None
@@ -61,49 +73,75 @@ def discrete_process_noise(options: EstimatorOptions, h: float) -> np.ndarray:
 
 
 class ExtendedKalmanFilter:
-    """x̂ and P of S samples, from x̂(0) (S, 6) with P(0) = diag(initial_std²) (and the gyro bias
-    at 0 with σ gyro_bias_std, where `gyro_walk` is given)."""
+    """x̂ and P of S samples, from x̂(0) (S, 6) with P(0) = diag(initial_std²); the gyro bias (where
+    `gyro_walk` is given) and the unmodelled accelerations (where options.acceleration is) start
+    at 0 with σ gyro_bias_std and acceleration_std. State: [x (6), b (gyro), a_X, a_Z, a_θ]."""
 
     def __init__(self, options: EstimatorOptions, nominal: Vehicle, timestep: float, x0: np.ndarray,
                  measurement_std: dict[str, np.ndarray], *, gyro_walk: np.ndarray | None = None):
         """measurement_std: {channel: σ (c, S)} the filter's R for each channel; gyro_walk (S,):
         the rate channel's bias walk (rad/s/√s) where the bias is estimated, else None."""
         self.nominal, self.h = nominal, timestep
-        S = len(x0)
+        S, h = len(x0), timestep
         self.bias = gyro_walk is not None
-        n = 7 if self.bias else 6
+        self.gyro = 6 if self.bias else None                          # the bias's index
+        self.accel = (6 + self.bias) if options.model_error else None   # ρ_F's (a_X, a_Z, ρ_M: + 1, 2, 3)
+        n = 6 + self.bias + 4 * (self.accel is not None)
         self.x = np.zeros((S, n))
         self.x[:, :6] = x0
-        std = list(options.initial_std) + ([options.gyro_bias_std] if self.bias else [])
+        if self.accel is not None:
+            self.x[:, self.accel], self.x[:, self.accel + 3] = 1.0, 1.0      # the model's own scales
+        std = list(options.initial_std) + ([options.gyro_bias_std] if self.bias else []) + (
+            list(options.model_error_std) if self.accel is not None else [])
         self.P = np.broadcast_to(np.diag(np.square(std)), (S, n, n)).copy()
         Qd = discrete_process_noise(options, timestep)
-        if self.bias:          # the walk's variance over a step, per sample
-            self.Qd = np.zeros((S, 7, 7))
-            self.Qd[:, :6, :6] = Qd
-            self.Qd[:, 6, 6] = np.square(np.asarray(gyro_walk, dtype=float)) * timestep
-        else:
+        if n == 6:
             self.Qd = Qd
+        else:
+            self.Qd = np.zeros((S, n, n))
+            self.Qd[:, :6, :6] = Qd
+            if self.bias:          # the walk's variance over a step, per sample
+                self.Qd[:, 6, 6] = np.square(np.asarray(gyro_walk, dtype=float)) * h
+            if self.accel is not None:       # random walks: q·h a step (their O(h²) effect on
+                for i, q in enumerate(options.model_error_density):      # the velocities neglected)
+                    self.Qd[:, self.accel + i, self.accel + i] = q * h
         self.R = {name: np.square(std).T for name, std in measurement_std.items()}     # (S, c)
 
     def predict(self, u: np.ndarray) -> None:
-        """Over one step with the input u (S, 2) [F, M] held."""
+        """Over one step with the input u (S, 2) [F, M] held (with the model error's estimate: the
+        plant's F/m and M/J are ρ_F and ρ_M times the model's, plus the acceleration a)."""
         x, h, v = self.x[:, :6], self.h, self.nominal
-        k1 = state_derivative(x, u, v)
-        k2 = state_derivative(x + 0.5 * h * k1, u, v)
-        k3 = state_derivative(x + 0.5 * h * k2, u, v)
-        k4 = state_derivative(x + h * k3, u, v)
-        A, _ = jacobians(x, u, v)
+        a = self.accel
+        if a is None:
+            def f(state):
+                return state_derivative(state, u, v)
+        else:
+            given = u
+            u = np.stack((self.x[:, a] * given[:, 0], self.x[:, a + 3] * given[:, 1]), axis=1)
+            push = np.zeros_like(x)
+            push[:, 1], push[:, 3] = self.x[:, a + 1], self.x[:, a + 2]
+
+            def f(state):
+                return state_derivative(state, u, v) + push
+        k1 = f(x)
+        k2 = f(x + 0.5 * h * k1)
+        k3 = f(x + 0.5 * h * k2)
+        k4 = f(x + h * k3)
+        A, B = jacobians(x, u, v)
+        n = self.x.shape[1]
+        if n > 6:              # b, ρ_F, a, ρ_M hold their means
+            A_n = np.zeros((len(x), n, n))
+            A_n[:, :6, :6] = A
+            if a is not None:   # ∂f/∂ρ_F = B[:, 0] F, ∂f/∂a = e_Ẋ, e_Ż, ∂f/∂ρ_M = B[:, 1] M
+                A_n[:, :6, a] = B[:, :, 0] * given[:, 0, None]
+                A_n[:, 1, a + 1], A_n[:, 3, a + 2] = 1.0, 1.0
+                A_n[:, :6, a + 3] = B[:, :, 1] * given[:, 1, None]
+            A = A_n
         Ah = A * h
         A2 = _matmul(Ah, Ah)
-        F = np.eye(6) + Ah + A2 / 2 + _matmul(A2, Ah) / 6 + _matmul(A2, A2) / 24
+        F = np.eye(n) + Ah + A2 / 2 + _matmul(A2, Ah) / 6 + _matmul(A2, A2) / 24
         mean = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        if self.bias:          # the bias walks: its mean stays, F is 1 on it
-            F7 = np.zeros((len(x), 7, 7))
-            F7[:, :6, :6], F7[:, 6, 6] = F, 1.0
-            F = F7
-            self.x = np.concatenate((mean, self.x[:, 6:]), axis=1)
-        else:
-            self.x = mean
+        self.x = mean if n == 6 else np.concatenate((mean, self.x[:, 6:]), axis=1)
         self.P = _matmul(_matmul(F, self.P), np.swapaxes(F, 1, 2)) + self.Qd
 
     def update(self, name: str, z: np.ndarray) -> None:
@@ -114,10 +152,11 @@ class ExtendedKalmanFilter:
         H = np.zeros((len(rows), n))
         H[np.arange(len(rows)), rows] = 1.0
         if self.bias and name == "rate":          # the gyro reads θ̇ + b
-            H[0, 6] = 1.0
-            Ph = self.P[:, :, 5:6] + self.P[:, :, 6:7]                         # P Hᵀ (S, 7, 1)
-            innovation_cov = Ph[:, 5:6, :] + Ph[:, 6:7, :] + self.R[name][:, :, None]
-            innovation = z - (self.x[:, 5:6] + self.x[:, 6:7])
+            b = self.gyro
+            H[0, b] = 1.0
+            Ph = self.P[:, :, 5:6] + self.P[:, :, b:b + 1]                      # P Hᵀ (S, n, 1)
+            innovation_cov = Ph[:, 5:6, :] + Ph[:, b:b + 1, :] + self.R[name][:, :, None]
+            innovation = z - (self.x[:, 5:6] + self.x[:, b:b + 1])
         else:
             Ph = self.P[:, :, rows]                                   # P Hᵀ (S, n, c)
             innovation_cov = Ph[:, rows, :] + self.R[name][:, :, None] * np.eye(len(rows))

@@ -62,6 +62,9 @@ class FlightComputer:
             names += ["nees"]
             if self.estimates_gyro_bias:
                 names += ["estimate_gyro_bias", "variance_gyro_bias"]
+            if estimator.model_error:
+                names += [f"{kind}_{c}" for kind in ("estimate", "variance")
+                          for c in ("thrust_scale", "accel_X", "accel_Z", "torque_scale")]
         self.own_signals = tuple(names)
         self.signal_names = self.own_signals + tuple(inner.signal_names)
 
@@ -162,6 +165,9 @@ class RunningFlightComputer:
             own.append(self.filter.nees(x.T))
             if self.filter.bias:
                 own += [self.filter.x[:, 6], variances[6]]
+            if self.filter.accel is not None:
+                a = self.filter.accel
+                own += [self.filter.x[:, a + i] for i in range(4)] + [variances[a + i] for i in range(4)]
         signals = np.vstack([np.array(own), self.inner_signals]) if len(self.inner_signals) else np.array(own)
         return u, cmd, self.zdot, signals
 

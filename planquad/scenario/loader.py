@@ -106,9 +106,10 @@ def _estimator(block: Fields, timestep: float, legacy: bool, fail) -> EstimatorO
     earlier read: kept for their logs (legacy), refused in a new file with the density it means."""
     settings = dict(block)
     if legacy:
-        if "process_noise_density" in block.keys_given or {"gyro_bias", "gyro_bias_std"} & block.keys_given:
-            raise fail(("estimator",), "not in a scenario of planquad 0.5.0 or earlier (process_noise_density, "
-                                       "gyro_bias and gyro_bias_std came with 0.6.0)")
+        newer = block.keys_given - {"type", "process_noise", "initial_std"}
+        if newer:
+            raise fail(("estimator", sorted(newer)[0]), "not in a scenario of planquad 0.5.0 or earlier (it came "
+                                                        "with 0.6.0)")
         if settings["process_noise"] is None:
             settings["process_noise"] = (0.1, 0.1, 0.1)       # 0.5.0's default
         settings["gyro_bias"] = False

@@ -444,6 +444,9 @@ ESTIMATOR = Block(
     initial_std=Field(numbers(6, POSITIVE, "numbers > 0"), EstimatorOptions.initial_std),
     gyro_bias=Field(BOOL, EstimatorOptions.gyro_bias),
     gyro_bias_std=Field(POSITIVE, EstimatorOptions.gyro_bias_std),
+    model_error=Field(BOOL, EstimatorOptions.model_error),
+    model_error_density=Field(numbers(4, NON_NEGATIVE, "numbers >= 0"), EstimatorOptions.model_error_density),
+    model_error_std=Field(numbers(4, POSITIVE, "numbers > 0"), EstimatorOptions.model_error_std),
     # planquad 0.5.0 and earlier (σ held per step): read from their logs only; a new file gets
     # the one-line fix to process_noise_density (planquad.scenario.loader._estimator)
     process_noise=Field(Nullable(numbers(3, NON_NEGATIVE, "numbers >= 0")), None),
