@@ -1,0 +1,83 @@
+"""scenarios/flight_computer.yaml's Kalman filter is consistent over seeds: the shipped scenario
+(Case B's plant, the filter on the nominal model with its model-error states, a biased gyro,
+light turbulence) flown by 50 seeds of its sensors and turbulence, 10 s each, in one sampled loop.
+
+Measured (50 seeds, 20 s; docs/flight_computer.md): the mean NEES over the seeds averages 5.63
+against 6 and lies in its 95 % χ²(300)/50 band on 86 % of the steps after the first second
+(the misses: the circle's phase where the torque turns fastest, the same in every seed, and
+stretches of under-confident attitude); Ż's error over σ averages −0.02; the filter identifies the
+plant's thrust scale 1.99, torque scale 0.591 and gravity offset −0.05 m/s².
+"""
+
+import pathlib
+
+import numpy as np
+import pytest
+import scipy.stats
+
+from planquad.experiments.assemble import initial_state, law_for, plant_for
+from planquad.scenario.loader import load_scenario
+from planquad.sim.plant import default_vehicle
+from planquad.sim.sampled import SampledLoop
+
+SCENARIO = pathlib.Path(__file__).resolve().parents[2] / "scenarios" / "flight_computer.yaml"
+SEEDS = 50
+DURATION = 10.0            # s: the circle's first 0.8 turn, past the filter's identification
+SETTLED = 1000             # steps
+IN_BAND = 0.80             # measured 0.86 over 20 s (0.85 over these 10 s)
+COMPONENTS = ("X", "Xdot", "Z", "Zdot", "theta", "thetadot")
+
+
+@pytest.fixture(scope="module")
+def seeds():
+    base = load_scenario(SCENARIO, defaults=default_vehicle()).with_overrides({"duration": DURATION})
+    samples = [base.with_overrides({"disturbances[0].seed": 100 + i, **{
+        f"sensors.{c}.seed": 1000 * (j + 1) + i for j, c in enumerate(("position", "attitude", "rate"))}})
+               for i in range(SEEDS)]
+    law = law_for(samples[0])
+    loop = SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law, initial_state(base),
+                       max_position_error=10.0, disturbances=[s.disturbances for s in samples],
+                       sensors=[s.sensors for s in samples])
+    names = loop.law.signal_names
+    wanted = ([f"estimate_{c}" for c in COMPONENTS] + [f"variance_{c}" for c in COMPONENTS]
+              + ["nees", "estimate_gyro_bias", "variance_gyro_bias"]
+              + [f"{k}_{c}" for k in ("estimate", "variance") for c in ("thrust_scale", "accel_Z", "torque_scale")])
+    xs, kept = [], {w: [] for w in wanted}
+
+    def keep(block):
+        xs.append(block.x.copy())
+        for w in wanted:
+            kept[w].append(block.signals[:, :, names.index(w)].copy())
+
+    assert loop.run(base.n_steps, keep) == "completed"
+    return base, np.concatenate(xs), {w: np.concatenate(v) for w, v in kept.items()}
+
+
+def test_the_mean_nees_over_seeds_lies_in_its_band(seeds):
+    _, _, s = seeds
+    mean = s["nees"][SETTLED:].mean(axis=1)
+    low, high = scipy.stats.chi2.ppf([0.025, 0.975], 6 * SEEDS) / SEEDS
+    inside = np.mean((mean >= low) & (mean <= high))
+    print(f"mean NEES {mean.mean():.2f}, inside [{low:.2f}, {high:.2f}] on {inside:.1%} of the steps")
+    assert inside >= IN_BAND and 5.2 <= mean.mean() <= 6.5
+
+
+def test_the_vertical_velocity_is_unbiased_within_its_sigma(seeds):
+    _, x, s = seeds
+    z = (x[SETTLED:, :, 3] - s["estimate_Zdot"][SETTLED:]) / np.sqrt(s["variance_Zdot"][SETTLED:])
+    assert abs(z.mean()) < 0.1                                   # measured −0.02 (0.5.0's filter: +1.2)
+    assert np.mean(np.abs(z.mean(axis=1)) < 1.0) == 1.0          # at every step, the seeds' mean error < σ
+    assert np.mean(z**2) == pytest.approx(1.0, abs=0.2)
+
+
+def test_the_filter_identifies_case_bs_mismatch_and_the_gyro_bias(seeds):
+    base, _, s = seeds
+    p, m, actuator = base.plant, base.model, base.actuator
+    truth = {"thrust_scale": m.mass / p.mass * actuator.gain,
+             "torque_scale": m.inertia / p.inertia * p.arm / m.arm * actuator.gain,
+             "accel_Z": m.gravity - p.gravity}
+    for name, value in truth.items():
+        estimate, sigma = s[f"estimate_{name}"][-1], np.sqrt(s[f"variance_{name}"][-1])
+        assert np.mean(np.abs(estimate - value) < 3 * sigma) >= 0.9, (name, estimate.mean(), value, sigma.mean())
+    bias, sigma = s["estimate_gyro_bias"][-1], np.sqrt(s["variance_gyro_bias"][-1])
+    assert np.mean(np.abs(bias - base.sensors.rate.bias[0]) < 2 * sigma) >= 0.9
