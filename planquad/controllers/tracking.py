@@ -15,7 +15,8 @@ import numpy as np
 
 from planquad.controllers.law import LawParams, law_step
 from planquad.reference.inversion import gravity_sensitivity, input_rate_from_flat, reference_from_flat
-from planquad.vehicle.mixer import mixer
+from planquad.vehicle.mixer import input_from_thrust, mixer, thrust_from_input
+from planquad.vehicle.motor import Motor
 from planquad.vehicle.params import Actuator, Vehicle
 
 
@@ -34,6 +35,22 @@ class LawTable:
     dx_ref_dg: np.ndarray | None = None   # (n, 6) ∂x_ref/∂g  } with adaptation: the reference
     du_ff_dg: np.ndarray | None = None    # (n, 2) ∂u_ff/∂g   } for the estimated gravity,
     p_zdot: np.ndarray | None = None      # (n, 6) P[3, :6]   } and its adaptation's driver
+
+
+def motor_feedforward(u_ff: np.ndarray, u_ff_rate: np.ndarray, time_constant: float, arm: float) -> np.ndarray:
+    """The input whose rotor commands make motors with a speed (planquad.vehicle.motor) deliver
+    u_ff along the reference: the exact inversion of ω̇ = (ω_c − ω)/τ, T = k_T ω², per rotor.
+
+    With T_d the rotor's thrust along the reference, ω_d = √(T_d/k_T) and ω_c = ω_d + τ ω̇_d, so
+    the thrust command is T_c = k_T ω_c² = T_d + τ Ṫ_d + τ² Ṫ_d² / (4 T_d) (k_T cancels): the
+    paper's first-order compensation T_d + T1 Ṫ_d with T1 = τ, plus the quadratic term of the
+    square law. Where a rotor's thrust is not positive the first-order form is kept (no speed to
+    invert). u_ff, u_ff_rate (n, 2) [F_z, M_y] and its rate → (n, 2), mixed with the nominal arm.
+    """
+    thrust, rate = thrust_from_input(u_ff, arm), thrust_from_input(u_ff_rate, arm)
+    safe = np.where(thrust > 0, thrust, 1.0)
+    square = np.where(thrust > 0, time_constant**2 * rate * rate / (4.0 * safe), 0.0)
+    return input_from_thrust(thrust + time_constant * rate + square, arm)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,20 +76,27 @@ class TrackingLaw:
     """u = u_ff(t) − K(t) (x − x_ref(t)), thrusts by eq. (6) with the *nominal* arm.
 
     feedforward "inversion": the paper's x_ref and u_ff (eqs. 11, 17, 20);
-    "hover": the textbook baseline, x_ref = [X_d, Ẋ_d, Z_d, Ż_d, 0, 0], u_ff = [m g, 0].
+    "hover": the textbook baseline, x_ref = [X_d, Ẋ_d, Z_d, Ż_d, 0, 0], u_ff = [m g, 0];
+    "drag_aware": those of `inversion` (a planquad.reference.inversion_drag.DragAwareInversion:
+    the vehicle with rotor drag), lag compensation and adaptation through it too.
     gains: any K(t) callable (frozen-time, finite-horizon, constant) or None (feedforward
     only); a GainSchedule with `integral` weights gives 8 columns (integral action).
     lag (an Actuator, optional): invert the nominal rotor lag T2/(T1 s + 1) in the
     command, F_cmd = (F + T1·Ḟ_ff)/T2 per rotor: the feedforward gains T1·u̇_ff and the
-    whole input is divided by T2 (the mixer is linear, so this holds per rotor).
+    whole input is divided by T2 (the mixer is linear, so this holds per rotor). A Motor:
+    invert motors with a speed exactly along the reference (motor_feedforward).
     adaptation: adapt ρ̂, δĝ, σ̂ (needs a GainSchedule: it reads the ARE's P); r: R's diagonal.
     """
 
     def __init__(self, trajectory, nominal: Vehicle, gains, *, feedforward: str = "inversion",
                  lag: Actuator | None = None, adaptation: Adaptation | None = None,
-                 r: tuple[float, float] = (1.0, 1.0)):
-        if feedforward not in ("inversion", "hover"):
-            raise ValueError(f"feedforward: expected inversion or hover, got {feedforward!r}")
+                 r: tuple[float, float] = (1.0, 1.0), inversion=None):
+        if feedforward not in ("inversion", "hover", "drag_aware"):
+            raise ValueError(f"feedforward: expected inversion, hover or drag_aware, got {feedforward!r}")
+        if (feedforward == "drag_aware") != (inversion is not None):
+            raise ValueError("feedforward: drag_aware goes with its inversion (a DragAwareInversion), "
+                             "and an inversion only with drag_aware")
+        self.inversion = inversion
         self.trajectory = trajectory
         self.nominal = nominal
         self.gains = gains
@@ -115,15 +139,23 @@ class TrackingLaw:
 
     def reference(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(flat (n, 2, 5), x_ref (n, 6), u_ff (n, 2)) as the law applies them, lag compensation included."""
-        flat = self.trajectory.flat(t, 5 if self.lag is not None else 4)
-        if self.feedforward == "hover":
+        order = 4 if self.inversion is None else self.inversion.order
+        flat = self.trajectory.flat(t, order + 1 if self.lag is not None else order)
+        if self.inversion is not None:
+            x_ref, u_ff = self.inversion.reference(flat)
+            if self.lag is not None:
+                u_ff = (u_ff + self.lag.time_constant * self.inversion.input_rate(flat)) / self.lag.gain
+        elif self.feedforward == "hover":
             x_ref = np.zeros(t.shape + (6,))
             x_ref[:, [0, 1, 2, 3]] = flat[:, [0, 0, 1, 1], [0, 1, 0, 1]]
             u_ff = np.zeros(t.shape + (2,))
             u_ff[:, 0] = self.nominal.mass * self.nominal.gravity
         else:
             x_ref, u_ff = reference_from_flat(flat[..., :5], self.nominal)
-            if self.lag is not None:
+            if isinstance(self.lag, Motor):
+                u_ff = motor_feedforward(u_ff, input_rate_from_flat(flat, self.nominal), self.lag.time_constant,
+                                         self.nominal.arm)
+            elif self.lag is not None:
                 u_ff = (u_ff + self.lag.time_constant * input_rate_from_flat(flat, self.nominal)) / self.lag.gain
         return flat[..., :5], x_ref, u_ff
 
@@ -140,7 +172,8 @@ class TrackingLaw:
         flat, x_ref, u_ff = self.reference(t)
         adapt = {}
         if self.adaptation is not None:
-            dx, du = gravity_sensitivity(flat, self.nominal)
+            dx, du = (gravity_sensitivity(flat, self.nominal) if self.inversion is None else
+                      self.inversion.gravity_sensitivity(self.trajectory.flat(t, self.inversion.order)))
             adapt = {"dx_ref_dg": dx, "du_ff_dg": du, "p_zdot": self.gains.zdot_row(t)}
         dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
         return LawTable(t0=float(t[0]), dt=dt, t=t, flat=flat, x_ref=x_ref, u_ff=u_ff,
@@ -181,5 +214,5 @@ class TrackingLaw:
         if self.lag is None:
             return self.evaluate(0.0, x0)[1][0]
         plain = TrackingLaw(self.trajectory, self.nominal, self.gains, feedforward=self.feedforward,
-                            r=self.r)
+                            r=self.r, inversion=self.inversion)
         return plain.evaluate(0.0, x0)[1][0] / self.lag.gain

@@ -13,8 +13,9 @@ import time
 import numpy as np
 
 from planquad import numerics
+from planquad.controllers.mpc_options import mpc_summary
 from planquad.errors import ControllerError, InfeasibleReference, LogWriteFailed, OutputError, SimulationDiverged
-from planquad.experiments.assemble import initial_state, law_for, plant_for
+from planquad.experiments.assemble import feedforward_inversion, initial_state, law_for, plant_for
 from planquad.experiments.pipeline import BackgroundSink
 from planquad.experiments.progress import Meter, Throughput, check_progress
 from planquad.experiments.signals import stop_on_signals
@@ -133,6 +134,9 @@ def _naming(doc: dict) -> list[tuple[str, dict, str]]:
         named.append(("trajectory.file", trajectory, "file"))
     if doc.get("model_file"):
         named.append(("model_file", doc, "model_file"))
+    wind = doc.get("wind")
+    if isinstance(wind, dict) and isinstance(wind.get("series"), dict) and wind["series"].get("file"):
+        named.append(("wind.series.file", wind["series"], "file"))
     return named
 
 
@@ -188,7 +192,8 @@ def _claim(path: pathlib.Path, overwrite: bool) -> None:
 def check(scenario: Scenario) -> feasibility.Report:
     """The pre-flight report of the scenario's reference (`planquad check`)."""
     return feasibility.check(scenario.trajectory, scenario.model, duration=scenario.duration,
-                             timestep=scenario.timestep, actuator=scenario.actuator)
+                             timestep=scenario.timestep, actuator=scenario.actuator,
+                             inversion=feedforward_inversion(scenario))
 
 
 def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None = None,
@@ -331,7 +336,9 @@ def log_writer(path: pathlib.Path, scenario: Scenario, plant, law, *, text: str,
     return RunLogWriter(path, exclusive=exclusive, scenario_name=scenario.name, scenario_text=text,
                         model_xml=plant.xml, model_mjb=plant.mjb, reference_path=path_xz,
                         arm=scenario.plant.arm, metadata=metadata, attachments=files,
-                        signal_names=law.signal_names, state_names=logged_states(law) if states else ())
+                        signal_names=law.signal_names, state_names=logged_states(law) if states else (),
+                        aero=scenario.disturbances.air is not None,
+                        motor_names=() if plant.motor is None else plant.motor.log_names())
 
 
 def simulate_with(plant, law, sink, *, sampling: str = "continuous", **options) -> Outcome:
@@ -412,11 +419,18 @@ def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wa
     simulated = outcome.steps * scenario.timestep
     error = stats.summary()
     controller = dataclasses.asdict(scenario.controller)
+    if controller.get("drag", 0) is None:     # only a drag-aware feedforward has it (0.6.0): older logs lack it
+        del controller["drag"]
+    if controller.get("mpc") is None:
+        controller.pop("mpc", None)         # a log of another law reads as before the MPC
     if scenario.controller.type in ("python", "object"):    # who it was: class, parameters, source hash
         controller = {**getattr(law, "identity", {}), "sampling": scenario.controller.sampling}
     honest = not_resimulable(document(scenario))
     # Only where it cannot (a Python object flew): a log that re-simulates is as it was.
     record = {"resimulable": False, "not_resimulable": "; ".join(honest)} if honest else {}
+    mpc, mpc_warnings = mpc_summary(law)
+    if mpc is not None:
+        record["mpc"] = mpc
     return {"scenario": scenario.name, "outcome": outcome.status, "reason": outcome.reason,
             "steps": outcome.steps, "simulated_time": simulated, "timestep": scenario.timestep,
             "integrator": scenario.integrator,
@@ -424,7 +438,8 @@ def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wa
             "law": outcome.law, "controller": controller,
             "error": error, "lyapunov_margin": lyapunov_margin(scenario, simulated, law), "wall_time": wall,
             "real_time_factor": simulated / wall if wall > 0 else None,
-            "warnings": design_warnings(scenario) + run_warnings(scenario, watch, error), **record}
+            "warnings": design_warnings(scenario) + run_warnings(scenario, watch, error) + mpc_warnings,
+            **record}
 
 
 def _compile_first(law) -> None:

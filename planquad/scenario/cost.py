@@ -51,11 +51,20 @@ def estimate(spec) -> Cost:
     whose steps have been checked (loader._check_steps)."""
     duration, h = spec["duration"], spec["timestep"]
     items = spec["disturbances"]
-    return Cost(steps=round(duration / h), disturbances=len(items),
+    return Cost(steps=round(duration / h), disturbances=len(items) + len((spec.get("wind") or {}).get("gusts", ())),
                 rotor_losses=sum(item["type"] == "rotor_loss" for item in items),
                 dryden_points=sum(dryden_points(duration, item["sample_time"])
-                                  for item in items if item["type"] == "dryden"),
+                                  for item in items if item["type"] == "dryden") + _wind_points(spec, duration),
                 delay_steps=math.ceil(spec["controller"]["delay"] / h - 1e-9))
+
+
+def _wind_points(spec, duration: float) -> int:
+    """The wind's turbulence in [u, w] grid points' worth of memory: its q_g series makes each
+    point 3 values (Dryden) and von Kármán's sum holds the same 24 bytes a point."""
+    turbulence = (spec.get("wind") or {}).get("turbulence")
+    if turbulence is None:
+        return 0
+    return math.ceil(1.5 * dryden_points(duration, turbulence["sample_time"]))
 
 
 def problems(spec) -> list[tuple[tuple, str]]:

@@ -16,6 +16,7 @@ from collections.abc import Mapping
 
 from planquad.avionics.estimator import EstimatorOptions
 from planquad.avionics.sensors import Channel, Sensors
+from planquad.controllers.mpc_options import MpcOptions
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import DesignError, Interrupted, ScenarioError
@@ -34,6 +35,8 @@ from planquad.scenario.sweep_spec import SweepSpec
 from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, read_yaml  # noqa: F401 (read_yaml: public here)
 from planquad.sim.turbulence import Dryden
 from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, WhiteForce, Wind
+from planquad.vehicle.drag import RotorDrag
+from planquad.vehicle.motor import Battery, Motor
 from planquad.vehicle.params import Actuator, Vehicle
 from planquad.version import BEFORE_HELD_NOISE
 
@@ -166,8 +169,25 @@ def _flight_computer(spec: Fields, source: str, lines: dict, *, legacy: bool = F
             raise fail(("controller", "delay"), f"expected at most {MAX_DELAY_PERIODS} control periods "
                                                 f"({MAX_DELAY_PERIODS * period:g} s at {1 / period:g} Hz) for gain: "
                                                 f"discrete, got {controller['delay']!r} s")
+    mpc = controller["type"] == "tracking" and controller["feedback"] == "mpc"
+    if mpc:
+        if controller["rate"] is None:
+            raise fail(("controller", "feedback"), "feedback: mpc solves at the flight computer's rate: give "
+                                                   "controller.rate (Hz), e.g. rate: 100")
+        for option in ("integral", "adaptation", "lag_compensation"):
+            if controller[option] is not False:
+                raise fail(("controller", option), "not with feedback: mpc (the MPC has no integral, "
+                                                   "adaptation or lag compensation)")
+        for option, default in (("gain", "frozen"), ("feedforward", "inversion"), ("Qf", "zero")):
+            if controller[option] != default:
+                raise fail(("controller", option), f"not with feedback: mpc (its model is the discrete "
+                                                   f"design along the inversion; its terminal cost the DARE's)")
+    else:
+        for option in ("horizon", "thrust_rate_limit", "attitude_limit"):
+            if option in controller.keys_given:
+                raise fail(("controller", option), "only with feedback: mpc")
     on_board = (controller["rate"] is not None or controller["delay"] > 0 or bool(sensors)
-                or estimator is not None or controller["gain"] == "discrete")
+                or estimator is not None or controller["gain"] == "discrete" or mpc)
     sampling = controller["sampling"]
     if on_board:
         if "sampling" in controller.keys_given and sampling == "continuous":
@@ -276,14 +296,14 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
 
 # The options of the built-in law; a user's law (type: python) takes none of them.
 TRACKING_OPTIONS = ("feedback", "feedforward", "gain", "Qf", "lag_compensation", "integral", "adaptation",
-                    "Q", "R", "gain_spacing")
+                    "Q", "R", "gain_spacing", "horizon", "thrust_rate_limit", "attitude_limit")
 
 
 OBJECT_RECORD = ("class", "class_sha256", "description")    # type: object's fields
 
 
 def _controller_options(controller: Fields, lag, source: str, lines: dict, sampling: str,
-                        objects: Mapping = EMPTY) -> ControllerOptions:
+                        objects: Mapping = EMPTY, aerodynamics: Fields | None = None) -> ControllerOptions:
     """The `controller:` block as options, its kind's consistency checked; objects["controller"]:
     the user's object an object block records."""
     def problem(field: str, message: str) -> ScenarioError:
@@ -317,11 +337,49 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict, sampl
     for field in ("factory", "params"):
         if field in controller.keys_given:
             raise problem(field, "only for a python controller (type: python)")
+    drag = None
+    if controller["feedforward"] == "drag_aware":
+        if controller["feedback"] == "mpc":
+            raise problem("feedforward", "drag_aware is for feedback: lqr (the MPC plans on eq. (5)'s "
+                                         "linearisation): use feedforward: inversion with the MPC")
+        if controller["gain"] not in ("frozen", "hover"):
+            raise problem("gain", f"expected frozen or hover with feedforward: drag_aware (the gains "
+                                  f"linearised with rotor drag), got {controller['gain']}")
+        motor = _actuator(lag, source, lines) if lag is not None else None
+        drag = feedforward_drag(aerodynamics, source, lines,
+                                motor_k_t=motor.thrust_coefficient if isinstance(motor, Motor) else None)
     return ControllerOptions(
-        feedforward=controller["feedforward"], gain=controller["gain"], Qf=controller["Qf"],
+        feedforward=controller["feedforward"], drag=drag, gain=controller["gain"], Qf=controller["Qf"],
         lag_compensation=_lag(controller["lag_compensation"], lag, source, lines),
         integral=_integral(controller["integral"]), adaptation=_adaptation(controller["adaptation"]),
-        sampling=sampling, rate=controller["rate"], delay=controller["delay"])
+        sampling=sampling, rate=controller["rate"], delay=controller["delay"],
+        mpc=MpcOptions(horizon=int(controller["horizon"]), thrust_rate_limit=controller["thrust_rate_limit"],
+                       attitude_limit=controller["attitude_limit"]) if controller["feedback"] == "mpc" else None)
+
+
+def feedforward_drag(aerodynamics: Mapping | None, source: str, lines: dict, *,
+                     motor_k_t: float | None = None) -> RotorDrag:
+    """The rotor drag the drag-aware feedforward inverts: the `aerodynamics:` block's rotor_drag k_d,
+    induced_drag k_z and thrust_coefficient k_T, a preset's where the block does not give them
+    (planquad.sim.aero.PRESETS), the motors' k_T with motors (motor_k_t); ScenarioError (exit 2)
+    naming the missing field and the fix."""
+    from planquad.sim.aero import PRESETS
+
+    if aerodynamics is None:
+        raise _problem(source, lines.get(("controller", "feedforward"), lines.get(("controller",), 1)),
+                       ("controller", "feedforward"), "drag_aware inverts the rotor drag: give an "
+                       "aerodynamics: block (preset: crazyflie, or rotor_drag, induced_drag, thrust_coefficient)")
+    values = dict(PRESETS[aerodynamics["preset"]]) if aerodynamics["preset"] is not None else {}
+    values.update({k: v for k, v in aerodynamics.items() if v is not None})
+    if motor_k_t is not None:
+        values["thrust_coefficient"] = _motor_thrust_coefficient(aerodynamics, motor_k_t, source, lines)
+    for name in ("rotor_drag", "thrust_coefficient"):
+        if name not in values:
+            path = ("aerodynamics", name)
+            raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path,
+                           "controller.feedforward: drag_aware needs it: give it, or a preset")
+    return RotorDrag(k_d=values["rotor_drag"], k_z=values.get("induced_drag", 0.0),
+                     thrust_coefficient=values["thrust_coefficient"])
 
 
 def _param_problem(source: str, lines: dict, factory: str, name: str | None, why: str) -> ScenarioError:
@@ -340,6 +398,10 @@ def _lag(option: bool | Fields, plant_lag: Fields | None, source, lines) -> Actu
     if option is False:
         return None
     if option is True:
+        if plant_lag is not None and plant_lag["model"] == "motor":
+            # The plant's motors as the controller's belief: their exact inversion along the
+            # reference (planquad.controllers.tracking.motor_feedforward).
+            return _actuator(plant_lag, source, lines)
         if plant_lag is None or plant_lag["time_constant"] is None:
             raise _problem(source, lines.get(("controller", "lag_compensation"), 1),
                            ("controller", "lag_compensation"),
@@ -347,6 +409,20 @@ def _lag(option: bool | Fields, plant_lag: Fields | None, source, lines) -> Actu
                            "{time_constant, gain}, got true with no lag")
         return Actuator(time_constant=plant_lag["time_constant"], gain=plant_lag["gain"])
     return Actuator(time_constant=option["time_constant"], gain=option["gain"])
+
+
+def _actuator(block: Fields, source: str, lines: dict) -> Actuator | Motor:
+    """`plant.actuator` as the paper's lag (model: lag, the default) or motors with a speed."""
+    settings = {key: value for key, value in block.items() if key != "model"}
+    try:
+        if block["model"] != "motor":
+            return Actuator(**settings)
+        battery = settings.pop("battery")
+        return Motor(**settings, battery=None if battery is None else Battery(**battery))
+    except ValueError as error:
+        path = ("plant", "actuator")
+        raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path,
+                       str(error).removeprefix("actuator.").removeprefix("actuator")) from None
 
 
 def _integral(option: bool | Fields) -> tuple[float, float] | None:
@@ -404,6 +480,79 @@ def _disturbances(items: tuple[Fields, ...], timestep: float, source: str, lines
             path = ("disturbances", i)
             raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path, str(error)) from None
     return Disturbances(tuple(build(i, item) for i, item in enumerate(items)))
+
+
+def _motor_thrust_coefficient(block: Mapping, motor_k_t: float, source: str, lines: dict) -> float:
+    """With motors the rotor speeds are the motors' state and their k_T the one thrust coefficient:
+    an `aerodynamics.thrust_coefficient` given beside them must be the same number."""
+    given = block.get("thrust_coefficient")
+    if given is not None and given != motor_k_t:
+        path = ("aerodynamics", "thrust_coefficient")
+        raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path,
+                       f"{given:g} differs from plant.actuator.thrust_coefficient {motor_k_t:g}: with motors "
+                       f"the rotors' k_T is the motors'; leave it out here, or give the same value")
+    return motor_k_t
+
+
+def _air(spec: Fields, plant: Vehicle, source: str, lines: dict, path: pathlib.Path | None,
+         motor_k_t: float | None = None):
+    """The `aerodynamics:` and `wind:` blocks as a planquad.sim.air.Air, or None without them;
+    motor_k_t: the motors' thrust coefficient, with motors (the aerodynamics' then)."""
+    from planquad.sim import aero as aero_model
+    from planquad.scenario.wind_sources import gust_from_fields, turbulence_from_fields
+    from planquad.sim.air import Air, read_series
+
+    block, wind = spec["aerodynamics"], spec["wind"]
+
+    def problem(field_path, message):
+        return _problem(source, lines.get(field_path, lines.get(field_path[:1], 1)), field_path, message)
+
+    if block is None:
+        if wind is not None:
+            raise problem(("wind",), "the wind acts on the vehicle through its aerodynamics: add an "
+                                     "aerodynamics: block (e.g. preset: half_kg)")
+        return None
+    values = dict(aero_model.PRESETS[block["preset"]]) if block["preset"] is not None else {}
+    values.update({k: v for k, v in block.items() if k in (*aero_model.TERMS, "thrust_coefficient", "rotor_radius")
+                   and v is not None})
+    if motor_k_t is not None:
+        values["thrust_coefficient"] = _motor_thrust_coefficient(block, motor_k_t, source, lines)
+    if any(values.get(k, 0.0) for k in ("rotor_drag", "induced_drag", "flapping")) and \
+            "thrust_coefficient" not in values:
+        raise problem(("aerodynamics", "thrust_coefficient"), "required by rotor_drag, induced_drag and "
+                      "flapping (the rotor speed is sqrt(thrust / thrust_coefficient)): give it, or a preset")
+    if block["ground_effect"] and "rotor_radius" not in values:
+        raise problem(("aerodynamics", "rotor_radius"), "required by ground_effect: give it (m), or a preset")
+    values.setdefault("parasitic_drag", (0.0, 0.0))
+    try:
+        params = aero_model.AeroParams(arm=plant.arm, ground_effect=block["ground_effect"],
+                                       ground_height=block["ground_height"],
+                                       ground_effect_min_ratio=block["ground_effect_min_ratio"],
+                                       **{k: tuple(v) if isinstance(v, (list, tuple)) else v
+                                          for k, v in values.items()})
+    except ValueError as error:
+        raise problem(("aerodynamics",), str(error)) from None
+    if wind is None:
+        return Air(params, ground=block["ground"] or block["ground_effect"])
+    profile = wind["profile"]
+    mean = aero_model.MeanWind(mean=tuple(wind["mean"]), profile=profile is not None,
+                               ground_height=block["ground_height"],
+                               **({} if profile is None else dict(profile)))
+    sources = []
+    if wind["series"] is not None:
+        folder = path.parent if path is not None else pathlib.Path(".")
+        file = folder / wind["series"]["file"]
+        try:
+            sources.append(read_series(file))
+        except ValueError as error:
+            raise ScenarioError(f"{file}:{error}") from None
+        except ScenarioError as error:
+            raise problem(("wind", "series", "file"), str(error)) from None
+    if wind["turbulence"] is not None:
+        sources.append(turbulence_from_fields(wind["turbulence"], span=2 * plant.arm, source=source, lines=lines))
+    sources.extend(gust_from_fields(gust, ("wind", "gusts", i), source=source, lines=lines)
+                   for i, gust in enumerate(wind["gusts"]))
+    return Air(params, mean, tuple(sources), ground=block["ground"] or block["ground_effect"])
 
 
 def _relative(path: pathlib.Path | None, file: str | None) -> pathlib.Path | None:
@@ -478,7 +627,8 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     elif controller["Q"] is None or controller["R"] is None:
         from planquad.controllers.bryson import derived_weights
 
-        rotors = lag or {}
+        built = None if lag is None else _actuator(lag, source, lines)
+        rotors = {} if built is None else {"thrust_max": built.thrust_max, "time_constant": built.time_constant}
         try:
             derived = derived_weights(trajectory, model, duration=spec["duration"], timestep=spec["timestep"],
                                       thrust_max=rotors.get("thrust_max"), lag=rotors.get("time_constant"),
@@ -489,21 +639,25 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         weights = derived.weights
     else:
         weights = LqrWeights(Q=controller["Q"], R=controller["R"])
+    actuator = None if lag is None else _actuator(lag, source, lines)
     return Scenario(
         name=name, description=spec["description"], duration=spec["duration"],
         timestep=spec["timestep"], integrator=spec["integrator"],
         trajectory=trajectory,
         model=model, plant=plant,
-        actuator=None if lag is None else Actuator(**lag),
+        actuator=actuator,
         feedback=controller["feedback"],
-        controller=_controller_options(controller, lag, source, lines, sampling, objects),
+        controller=_controller_options(controller, lag, source, lines, sampling, objects,
+                                       aerodynamics=spec["aerodynamics"]),
         sensors=sensors, estimator=estimator,
         weights=weights, derived_weights=derived,
         gain_spacing=controller["gain_spacing"], initial_state=spec["initial_state"],
         abort_position_error=spec["abort"]["position_error"],
         log=pathlib.Path(spec["log"] if spec["log"] is not None else f"logs/{name}.mcap"),
         source=source, text=text, path=path, sweep=_sweep(spec["sweep"], source, lines),
-        disturbances=_disturbances(spec["disturbances"], spec["timestep"], source, lines, legacy=legacy),
+        disturbances=dataclasses.replace(_disturbances(spec["disturbances"], spec["timestep"], source, lines, legacy=legacy),
+                                         air=_air(spec, plant, source, lines, path, motor_k_t=(
+                                             actuator.thrust_coefficient if isinstance(actuator, Motor) else None))),
         model_file=_relative(path, spec["model_file"]),
         # planquad.scenario.overrides reads variants (an old log's as its release meant them)
         defaults=defaults, reader=functools.partial(scenario_from_data, writer=writer) if legacy else scenario_from_data,

@@ -15,12 +15,15 @@ from typing import Any
 from planquad.avionics.estimator import EstimatorOptions
 from planquad.avionics.flight_computer import FlightComputerOptions
 from planquad.avionics.sensors import Sensors
+from planquad.controllers.mpc_options import MpcOptions
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
 from planquad.factories import NO_TRUST, Trust
 from planquad.reference.protocol import Trajectory
 from planquad.scenario.sweep_spec import SweepSpec
 from planquad.sim.disturbances import Disturbances
+from planquad.vehicle.drag import RotorDrag
+from planquad.vehicle.motor import Motor
 from planquad.vehicle.params import Actuator, Vehicle
 
 
@@ -37,15 +40,17 @@ class ControllerOptions:
     type: str = "tracking"             # tracking (the paper's law and its options) | python | object
     factory: str | None = None         # with type python: "package.module:name"
     params: dict = dataclasses.field(default_factory=dict)   # passed to the factory
-    feedforward: str = "inversion"     # inversion | hover (no feedforward: hover thrust)
+    feedforward: str = "inversion"     # inversion | hover (no feedforward: hover thrust) | drag_aware
+    drag: RotorDrag | None = None      # with drag_aware: the rotor drag it inverts (from aerodynamics:)
     gain: str = "frozen"               # frozen (paper) | finite_horizon | hover (one gain at hover) | discrete
     Qf: str = "zero"                   # finite horizon terminal weight: zero (Drake) | Q | are
-    lag_compensation: Actuator | None = None   # the nominal lag the command inverts
+    lag_compensation: Actuator | Motor | None = None   # the nominal lag (or motors) the command inverts
     integral: tuple[float, float] | None = None   # LQI weights on ∫e_X, ∫e_Z; None: off
     adaptation: Adaptation | None = None         # thrust-channel MRAC; None: off
     sampling: str = "continuous"       # continuous (at every integrator stage) | step (held over each step)
     rate: float | None = None          # Hz, the flight computer's control rate; None: every physics step
     delay: float = 0.0                 # s from a measurement to its command acting (whole physics steps)
+    mpc: MpcOptions | None = None      # with feedback: mpc, its horizon and limits (planquad.controllers.mpc)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,8 +65,8 @@ class Scenario:
     trajectory: Trajectory
     model: Vehicle                # what the controller believes
     plant: Vehicle                # what is simulated
-    actuator: Actuator | None     # the plant's rotor lag; None = ideal thrust
-    feedback: str                 # none | lqr
+    actuator: Actuator | Motor | None   # the plant's rotor lag, or motors with a speed; None = ideal thrust
+    feedback: str                 # none | lqr | mpc
     weights: LqrWeights           # as given, or derived (planquad.controllers.bryson)
     gain_spacing: float           # s between gain-schedule knots
     initial_state: tuple[float, ...] | None  # shape (6,); None = on the reference
@@ -117,7 +122,7 @@ class Scenario:
         at every step (or stage) with no delay."""
         c = self.controller
         if c.rate is None and c.delay == 0 and not self.sensors and self.estimator is None \
-                and c.gain != "discrete":
+                and c.gain != "discrete" and c.mpc is None:
             return None
         divisor = 1 if c.rate is None else round(1.0 / (self.timestep * c.rate))
         return FlightComputerOptions(divisor=divisor, delay_steps=round(c.delay / self.timestep),

@@ -353,10 +353,42 @@ TRAJECTORY_TYPES = tuple(TRAJECTORY.variants)
 
 VEHICLE = Block(mass=Field(POSITIVE, None), gravity=Field(POSITIVE, None),
                 inertia=Field(POSITIVE, None), arm=Field(POSITIVE, None))
-ACTUATOR = Block(time_constant=Field(POSITIVE, None),   # None: no lag
-                 gain=Field(POSITIVE, 1.0),
-                 thrust_min=Field(NON_NEGATIVE, 0.0),
-                 thrust_max=Field(POSITIVE, None))       # None: no rotor limit
+class Keyed(Spec):
+    """A mapping whose `key` field (absent: the first variant) names the block that checks it."""
+
+    def __init__(self, key: str, **variants: Block):
+        self.key, self.variants = key, variants
+        self.tags = "one of: " + ", ".join(variants)
+
+    def fits(self, value):
+        return isinstance(value, dict)
+
+    def check(self, value, path, problems):
+        if not self.fits(value):
+            return next(iter(self.variants.values())).check(value, path, problems)
+        tag = value.get(self.key, next(iter(self.variants)))
+        if not (isinstance(tag, str) and tag in self.variants):
+            _refuse(problems, path + (self.key,), self.tags, tag)
+            return None
+        return self.variants[tag].check(value, path, problems)
+
+
+LAG = Block(model=Field(one_of("lag", "motor"), "lag"),
+            time_constant=Field(POSITIVE, None),   # None: no lag
+            gain=Field(POSITIVE, 1.0),
+            thrust_min=Field(NON_NEGATIVE, 0.0),
+            thrust_max=Field(POSITIVE, None))       # None: no rotor limit
+BATTERY = Block(voltage=Field(POSITIVE), voltage_empty=Field(NON_NEGATIVE), capacity=Field(POSITIVE),
+                efficiency=Field(number("a number > 0 and <= 1", lambda v: 0 < v <= 1), 1.0))
+MOTOR = Block(model=Field(TAG),                              # motors with a speed (planquad.vehicle.motor)
+              time_constant=Field(POSITIVE),                 # tau_m, s
+              thrust_coefficient=Field(POSITIVE),            # k_T, N/(rad/s)^2
+              torque_coefficient=Field(NON_NEGATIVE, 0.0),   # k_Q, N m/(rad/s)^2
+              speed_min=Field(NON_NEGATIVE, 0.0),            # rad/s
+              speed_max=Field(POSITIVE, None),               # rad/s; None: no limit
+              acceleration_max=Field(POSITIVE, None),        # rad/s^2; None: no limit
+              battery=Field(Nullable(BATTERY), None))
+ACTUATOR = Keyed("model", lag=LAG, motor=MOTOR)
 PLANT = Block(**VEHICLE.fields, actuator=Field(Nullable(ACTUATOR), None))
 
 _FRACTION = number("a number from 0 to 1", lambda v: 0 <= v <= 1)
@@ -399,8 +431,8 @@ SWEEP = Block(
 INTEGRAL_WEIGHTS = (1000.0, 1000.0)   # LQI weights on ∫e_X, ∫e_Z (beside the default Q = 10·I)
 
 CONTROLLER = Block(
-    feedback=Field(one_of("none", "lqr"), "lqr"),
-    feedforward=Field(one_of("inversion", "hover"), "inversion"),
+    feedback=Field(one_of("none", "lqr", "mpc"), "lqr"),
+    feedforward=Field(one_of("inversion", "hover", "drag_aware"), "inversion"),
     gain=Field(one_of("frozen", "finite_horizon", "hover", "discrete"), "frozen"),
     Qf=Field(one_of("zero", "Q", "are"), "zero"),
     lag_compensation=Field(switch("time_constant, gain", Block(
@@ -416,6 +448,9 @@ CONTROLLER = Block(
     sampling=Field(one_of("continuous", "step"), "continuous"),
     rate=Field(POSITIVE, None),       # Hz; None: every physics step
     delay=Field(NON_NEGATIVE, 0.0),   # s
+    horizon=Field(whole("a whole number of control periods from 1 to 200", 1, 200), 20),   # mpc only
+    thrust_rate_limit=Field(POSITIVE, None),   # N/s per rotor, mpc only; None: none
+    attitude_limit=Field(POSITIVE, None),      # rad, |θ|, mpc only; None: none
     type=Field(one_of("tracking", "python", "object"), "tracking"),   # python: a user's law, by its
     factory=Field(FACTORY, None),                                     # factory; object: one given in Python
     params=Field(PARAMS, types.MappingProxyType({})),
@@ -452,6 +487,59 @@ ESTIMATOR = Block(
     process_noise=Field(Nullable(numbers(3, NON_NEGATIVE, "numbers >= 0")), None),
 )
 
+# The vehicle's aerodynamics (planquad.sim.aero, docs/aerodynamics.md): a preset's values, each
+# overridable; None: the preset's (zero without one; thrust_coefficient and rotor_radius then
+# required by the terms that need them).
+_COEFFICIENT = Nullable(NON_NEGATIVE)
+AERODYNAMICS = Block(
+    preset=Field(Nullable(one_of("crazyflie", "half_kg")), None),
+    thrust_coefficient=Field(Nullable(POSITIVE), None),                     # N/(rad/s)^2
+    parasitic_drag=Field(Nullable(numbers(2, NON_NEGATIVE, "numbers >= 0")), None),   # N/(m/s)^2
+    rotor_drag=Field(_COEFFICIENT, None),            # N/((m/s)(rad/s))
+    induced_drag=Field(_COEFFICIENT, None),          # N/((m/s)(rad/s))
+    translational_lift=Field(_COEFFICIENT, None),    # N/(m/s)^2
+    flapping=Field(_COEFFICIENT, None),              # N m/((m/s)(rad/s))
+    rotor_radius=Field(Nullable(POSITIVE), None),    # m
+    ground_effect=Field(BOOL, False),
+    ground_effect_min_ratio=Field(number("a number > 0.25", lambda v: v > 0.25), 0.5),
+    ground=Field(BOOL, False),                       # a ground plane in the model without ground effect
+    ground_height=Field(NUMBER, 0.0),                # m
+)
+# `wind.turbulence` and each `wind.gusts` entry (planquad.scenario.wind_sources builds them).
+TURBULENCE_MODELS = ("dryden", "von_karman")
+TURBULENCE = Block(
+    model=Field(one_of(*TURBULENCE_MODELS), "dryden"),
+    severity=Field(one_of("light", "moderate", "severe"), "light"),
+    intensity=Field(Nullable(numbers(2, NON_NEGATIVE, "numbers >= 0")), None),        # [σ_u, σ_w] m/s
+    altitude=Field(POSITIVE, 10.0),                                                   # m
+    scale_lengths=Field(Nullable(numbers(2, POSITIVE, "numbers > 0")), None),         # [L_u, L_w] m
+    airspeed=Field(POSITIVE, 5.0),                                                    # m/s
+    span=Field(Nullable(POSITIVE), None),                                             # m; None: 2·arm
+    seed=Field(SEED, 0),
+    sample_time=Field(number("a number >= 0.0001", lambda v: v >= 1e-4), 0.002),      # s
+)
+
+GUST = Block(
+    type=Field(one_of("one_minus_cos"), "one_minus_cos"),
+    amplitude=Field(PAIR),                                   # [v_X, v_Z] m/s at full gust
+    start=Field(NON_NEGATIVE, 0.0),                          # s
+    length=Field(Nullable(POSITIVE), None),                  # m, with airspeed
+    airspeed=Field(Nullable(POSITIVE), None),                # m/s
+    duration=Field(Nullable(POSITIVE), None),                # s, instead of length
+    shape=Field(one_of("step", "pulse"), "step"),
+    rate=Field(NUMBER, 0.0),                                 # rad/s, q_g at full gust
+)
+
+
+WIND = Block(
+    mean=Field(PAIR, (0.0, 0.0)),                    # m/s [w_X, w_Z]
+    profile=Field(Nullable(Block(speed=Field(NUMBER), height=Field(POSITIVE, 10.0),
+                                 exponent=Field(NON_NEGATIVE, 1.0 / 7.0), min_height=Field(POSITIVE, 0.1))), None),
+    series=Field(Nullable(Block(file=Field(FILE_PATH))), None),
+    turbulence=Field(Nullable(TURBULENCE), None),
+    gusts=Field(ListOf("a list of gusts (each a mapping: amplitude, start, length or duration, shape)", GUST), ()),
+)
+
 _ON_THE_REFERENCE = Leaf("'reference'", lambda value: value == "reference", lambda value: None)
 
 SCENARIO = Block(
@@ -473,4 +561,6 @@ SCENARIO = Block(
     disturbances=Field(ListOf("a list of disturbances (each a mapping with a type)", DISTURBANCE), ()),
     sensors=Field(SENSORS, None),             # None: the law sees the true state
     estimator=Field(Nullable(ESTIMATOR), None),
+    aerodynamics=Field(Nullable(AERODYNAMICS), None),   # None: no aerodynamics (the paper's plant)
+    wind=Field(Nullable(WIND), None),                   # None: still air
 )

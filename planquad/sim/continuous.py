@@ -24,6 +24,7 @@ from planquad.sim.hooks import captured_warnings, control_callback
 from planquad.sim.plant import Plant
 from planquad.sim.records import StepBlock, logged_states
 from planquad.sim.verdict import first_bad, format_state, reason, singular_point
+from planquad.vehicle.motor import MotorParams, motor_step
 
 
 class StageCallback:
@@ -58,13 +59,26 @@ class StageCallback:
         self.body = plant.model.body("vehicle").id
         self.force = self.force_end = None
         self.previous = -2
+        self.model, self.lagged = plant.model, plant.lagged
+        self.aero = np.zeros((capacity, 10))
+        self.air_model = None
+        self.motor = None if plant.motor is None else MotorParams.of(plant.motor)
+        self.motor_rec = np.zeros((capacity, 0 if plant.motor is None else len(plant.motor.log_names())))
+        if self.motor is not None:
+            self.motor_act, self.motor_actuators = plant.motor_act_index(), plant.motor_actuators()
+            self.battery = plant.battery_index() if self.motor.battery else None
 
-    def load(self, table: LawTable, *, noise=None, force=None, force_end=None) -> None:
+    def set_air(self, air) -> None:
+        """The aerodynamics and mean wind (a planquad.sim.air.Air), or None: none."""
+        self.air_model = air
+
+    def load(self, table: LawTable, *, noise=None, force=None, force_end=None, air=None) -> None:
         """The block's tables; noise (n, 6): what the sensors add to the state the law sees,
         or None; force (n, 2): the external force on the vehicle, or None; force_end (n, 2):
         the force a step's last stage applies at the point the next step starts on (a held
-        white force's draw of the step ending there), or None where it is `force`."""
-        self.table, self.noise, self.force, self.force_end = table, noise, force, force_end
+        white force's draw of the step ending there), or None where it is `force`; air (n, 3):
+        the wind's time-dependent part [w_X, w_Z, q_g] (with set_air's aerodynamics)."""
+        self.table, self.noise, self.force, self.force_end, self.air = table, noise, force, force_end, air
         self.previous = -2
         self.t0, self.inv_dt, self.n = table.t0, 1.0 / table.dt, len(table.t)
         self.first_step = round(table.t0 / (2 * table.dt))
@@ -74,20 +88,32 @@ class StageCallback:
         if not 0 <= j < self.n:
             self.out_of_range += 1
             j = min(max(j, 0), self.n - 1)
+        self.stage_force = None
         if self.force is not None:
             # Stages come t, t+h/2, t+h/2, t+h: an even point right after an odd one is a
             # step's last stage, which shares its point with the next step's first.
             last = self.force_end is not None and not j & 1 and self.previous == j - 1
-            data.xfrc_applied[self.body, [0, 2]] = (self.force_end if last else self.force)[j]
+            self.stage_force = (self.force_end if last else self.force)[j]
+            if self.air_model is None:
+                data.xfrc_applied[self.body, [0, 2]] = self.stage_force
         self.previous = j
         x = np.concatenate((data.qpos, data.qvel))[self.state_index, None]          # (6, 1)
         u, cmd, zdot, signals = self.law.step(
             self.table, j, x, data.act[self.state_act, None], low=self.low, high=self.high,
             noise=None if self.noise is None else self.noise[j], step=self.first_step + (j >> 1))
         ctrl = data.ctrl
-        ctrl[self.actuators] = cmd[:, 0]
+        drive = cmd
+        if self.motor is not None:      # the thrust of this stage's own speeds (exact at every stage)
+            charge = data.act[self.battery[0], None] if self.battery else None
+            _, omega_dot, drive, _, motor_row = motor_step(self.motor, cmd, data.act[self.motor_act, None], charge)
+            ctrl[self.motor_actuators] = omega_dot[:, 0]
+            if self.battery:
+                ctrl[self.battery[1]] = motor_row[-1, 0]
+        ctrl[self.actuators] = drive[:, 0]
         if len(zdot):
             ctrl[self.state_actuators] = zdot[:, 0]
+        if self.air_model is not None:
+            record = self._aero(model, data, x, cmd, drive, j)
         row = j >> 1
         if not j & 1 and row < self.capacity:
             self.x[row], self.u[row], self.cmd[row] = x[:, 0], u[:, 0], cmd[:, 0]
@@ -96,15 +122,47 @@ class StageCallback:
                 self.states[row] = data.act[self.state_act]
             if self.act_index is not None:
                 self.act[row] = data.act[self.act_index]
+            if self.air_model is not None:
+                self.aero[row] = record[:, 0]
+            if self.motor is not None:
+                self.act[row], self.motor_rec[row] = drive[:, 0], motor_row[:, 0]
+
+    def _aero(self, model, data, x, cmd, drive, j) -> np.ndarray:
+        """The aerodynamic wrench at this stage into xfrc_applied (planquad.sim.aero.wrench, the
+        twin of the native callback's): from the stage's state and the thrust the rotors give
+        now (the motors' k_T ω² with motors, the filter's act with lag, else the command
+        clamped); with motors the rotor speeds are their state. Returns its record (10, 1)."""
+        from planquad.sim.aero import wrench
+
+        gain = model.actuator_gainprm[self.actuators, 0]
+        if self.motor is not None:
+            applied, speeds = drive[:, 0], data.act[self.motor_act, None]
+        else:
+            applied = data.act[self.act_index] if self.lagged else np.clip(cmd[:, 0], self.low, self.high)
+            speeds = None
+        thrust = (gain * applied)[:, None]
+        w, record = wrench(self.air_model.params, x, thrust, self.air[j][:, None], self.air_model.mean,
+                           motor=speeds)
+        xfrc = data.xfrc_applied[self.body]
+        if self.stage_force is not None:
+            xfrc[0], xfrc[2] = self.stage_force[0] + w[0, 0], self.stage_force[1] + w[1, 0]
+        else:
+            xfrc[0], xfrc[2] = w[0, 0], w[1, 0]
+        xfrc[4] = w[2, 0]
+        return record
 
 
-def make_callback(plant: Plant, law, capacity: int, *, native: bool | None = None):
+def make_callback(plant: Plant, law, capacity: int, *, native: bool | None = None, air: bool = False):
     """The native callback where the law has one and it can be built (native=None or True),
-    else the Python one. native=True raises NativeUnavailable instead of falling back."""
+    else the Python one. native=True raises NativeUnavailable instead of falling back.
+    air: the run has aerodynamics (a user's compiled controller's callback has none: Python)."""
     if native and not law.native:
         raise NativeUnavailable(f"{law!r} has no native twin here: "
                                     f"{getattr(law, 'not_native_because', 'it runs in Python')}")
-    if native is not False and law.native:
+    if native and air and hasattr(law, "address"):
+        raise NativeUnavailable("a compiled controller's native callback has no aerodynamics yet: "
+                                "fly it with native=False")
+    if native is not False and law.native and not (air and hasattr(law, "address")):
         try:
             if hasattr(law, "address"):     # a user's compiled controller (planquad.controllers.compiled)
                 from planquad.sim.native.user import UserCallback
@@ -141,7 +199,10 @@ def _block(plant: Plant, table: LawTable, callback, n: int) -> StepBlock:
         thrust=plant.applied_thrust(callback.cmd[:n], callback.act[:n]),
         saturated=plant.saturated(callback.cmd[:n]), kappa_plus=table.kappa[even],
         signals=callback.signals[:n].copy() if callback.signals.shape[1] else None,
-        states=callback.states[:n].copy() if getattr(callback, "states", np.zeros((0, 0))).shape[1] else None)
+        states=callback.states[:n].copy() if getattr(callback, "states", np.zeros((0, 0))).shape[1] else None,
+        aero=callback.aero[:n].copy() if getattr(callback, "air_model", None) is not None
+        or getattr(callback, "aero_on", False) else None,
+        motor=callback.motor_rec[:n].copy() if plant.motor is not None else None)
 
 
 def _first_bad_step(block: StepBlock, max_position_error: float) -> tuple[int, str] | None:
@@ -227,7 +288,10 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
     # A controller failing here, at its first call, raises: nothing has flown (fly logs why).
     plant.set_state(data, x0, law.initial_command(x0), law.initial_states(x0))
     # One spare row: the last stage of a block's last step lands on row n.
-    callback = make_callback(plant, law, block_steps + 1, native=native)
+    air = disturbances.air
+    callback = make_callback(plant, law, block_steps + 1, native=native, air=air is not None)
+    if air is not None:
+        callback.set_air(air)
     kind = callback.kind
     saved = np.empty(mujoco.mj_stateSize(model, _STATE))
     losses = [(int(round(loss.at / h)), loss) for loss in disturbances.rotor_losses()]
@@ -245,7 +309,8 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
         return ((n if singular is None else singular[0]), table, singular,
                 disturbances.noise(2 * start, len(table.t)),
                 disturbances.force(table.t) if disturbances.has_force else None,
-                disturbances.force_end(table.t))
+                disturbances.force_end(table.t),
+                None if air is None else air.table(table.t))
 
     # The next block's tables depend on time alone, so a thread computes them while MuJoCo
     # steps this block with the GIL released (the logging thread shares the other core).
@@ -260,10 +325,10 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
             for step, loss in losses:
                 if step == start:   # blocks are cut at the loss, so it starts exactly there
                     model.actuator_gainprm[plant.index.actuators[loss.rotor - 1], 0] *= 1 - loss.fraction
-            n, table, singular, noise, force, force_end = prepared
+            n, table, singular, noise, force, force_end, air_table = prepared
             if singular is not None and n == 0:
                 return Outcome("diverged", start, singular[1], kind)
-            callback.load(table, noise=noise, force=force, force_end=force_end)
+            callback.load(table, noise=noise, force=force, force_end=force_end, air=air_table)
             upcoming = (tables.submit(prepare, start + n) if singular is None and start + n < n_steps
                         else None)
             data.time = start * h   # MuJoCo's clock on the table's grid at every block start

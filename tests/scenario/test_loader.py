@@ -139,14 +139,15 @@ def test_shipped_scenarios_load(path):
 def test_unknown_top_level_field():
     assert error("name: a\n\nduraton: 3\n") == (
         "x.yaml:3: duraton: unknown field (expected one of: name, description, duration, "
-        "timestep, integrator, trajectory, model, plant, controller, initial_state, abort, log, model_file, sweep, disturbances, sensors, estimator)")
+        "timestep, integrator, trajectory, model, plant, controller, initial_state, abort, log, model_file, sweep, disturbances, sensors, estimator, aerodynamics, wind)")
 
 
 def test_unknown_nested_field():
     assert error("duration: 4.0\ncontroller:\n  feedback: lqr\n  feedbak: none\n") == (
         "x.yaml:4: controller.feedbak: unknown field "
         "(expected one of: feedback, feedforward, gain, Qf, lag_compensation, integral, adaptation, Q, R, gain_spacing, "
-        "sampling, rate, delay, type, factory, params, class, class_sha256, description)")
+        "sampling, rate, delay, horizon, thrust_rate_limit, attitude_limit, type, factory, params, class, class_sha256, "
+        "description)")
     assert error("trajectory:\n  type: circle\n  centre: [1, 2]\n").startswith(
         "x.yaml:3: trajectory.centre: unknown field (expected one of: type, radius, period,")
 
@@ -181,7 +182,7 @@ def test_wrong_string_types_and_choices():
     assert error("integrator: rk4") == (
         "x.yaml:1: integrator: expected one of: RK4, Euler, implicit, implicitfast, got 'rk4'")
     assert error("controller: {feedback: off}") == (   # YAML 1.1: off is a bool
-        "x.yaml:1: controller.feedback: expected one of: none, lqr, got false")
+        "x.yaml:1: controller.feedback: expected one of: none, lqr, mpc, got false")
     assert "name: expected a name" in error("name: a/b")
 
 
@@ -366,7 +367,7 @@ def test_merged_fields_report_the_line_of_their_mapping():
     text = "base: &b {mass: -1}\n"
     assert error(text + "plant:\n  <<: *b\n") == "x.yaml:1: base: unknown field (expected one of: " \
         "name, description, duration, timestep, integrator, trajectory, model, plant, controller, " \
-        "initial_state, abort, log, model_file, sweep, disturbances, sensors, estimator)"
+        "initial_state, abort, log, model_file, sweep, disturbances, sensors, estimator, aerodynamics, wind)"
     assert error("plant: &p\n  arm: 1.0\nmodel:\n  <<: *p\n  inertia: 0\n") == (
         "x.yaml:5: model.inertia: expected a number > 0, got 0")
     assert error("model: {arm: 1.0}\nplant:\n  <<: {mass: -1}\n  arm: 2.0\n") == (

@@ -30,6 +30,8 @@ from planquad.errors import NativeUnavailable
 HERE = pathlib.Path(__file__).resolve().parent
 SOURCE, HEADER = HERE / "law.c", HERE / "law.h"
 USER = HERE / "user.c"      # a user's compiled controller in both engines; one unit with law.c
+AERO = HERE / "aero.c"      # the aerodynamics (planquad.sim.aero); one unit after law.c
+MOTOR = HERE / "motor.c"    # the motors; law.c includes it
 CALLBACK_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 
 
@@ -41,7 +43,8 @@ def _cache_dir() -> pathlib.Path:
 
 def _module_name() -> str:
     key = hashlib.sha256(b"\0".join([SOURCE.read_bytes(), HEADER.read_bytes(), USER.read_bytes(),
-                                     mujoco.__version__.encode(), sys.version.encode(), sysconfig.get_platform().encode()]))
+                                     AERO.read_bytes(), MOTOR.read_bytes(), mujoco.__version__.encode(),
+                                     sys.version.encode(), sysconfig.get_platform().encode()]))
     return f"_planquad_law_{key.hexdigest()[:16]}"
 
 
@@ -53,7 +56,7 @@ def _build(name: str, folder: pathlib.Path) -> pathlib.Path:
     builder = cffi.FFI()
     builder.cdef(HEADER.read_text())
     include = pathlib.Path(mujoco.__file__).parent / "include"
-    builder.set_source(name, SOURCE.read_text() + "\n" + USER.read_text(), include_dirs=[str(include), str(HERE)],
+    builder.set_source(name, SOURCE.read_text() + "\n" + AERO.read_text() + "\n" + USER.read_text(), include_dirs=[str(include), str(HERE)],
                        extra_compile_args=["-O2", "-ffp-contract=off"])   # no FMA: bit-equal to numpy
     folder.mkdir(parents=True, exist_ok=True)
     # Build in a private folder and rename into place: concurrent first runs don't collide.
@@ -99,6 +102,55 @@ def set_params(target, params) -> None:
     target.r = [float(v) for v in params.r]
     target.rho_min, target.rho_max = float(params.rho_min), float(params.rho_max)
     target.dg_max = float(params.dg_max)
+
+
+def set_aero(target, params, wind) -> None:
+    """Copy a planquad.sim.aero.AeroParams and its MeanWind into a planquad_aero_params struct."""
+    target.k = [float(v) for v in params.vector()]
+    target.ground_effect = int(params.ground_effect)
+    target.mean = [float(v) for v in wind.mean]
+    target.profile = int(wind.profile)
+    target.wind = [float(wind.speed), float(wind.height), float(wind.exponent), float(wind.min_height),
+                   float(wind.ground_height)]
+
+
+def aero_once(params, wind, x, thrust, air, omega=None):
+    """planquad_aero for one vehicle, from Python (for the tests that hold it to aero.wrench):
+    x (6,), thrust (2,), air (3,), omega (2,) or None. Returns (wrench (3,), record (10,))."""
+    module = load()
+    ffi = module.ffi
+    c_params = ffi.new("planquad_aero_params *")
+    set_aero(c_params, params, wind)
+    keep = [np.ascontiguousarray(np.asarray(v, dtype=np.float64)) for v in (x, thrust, air)]
+    om = None if omega is None else np.ascontiguousarray(np.asarray(omega, dtype=np.float64))
+    out, record = np.zeros(3), np.zeros(10)
+    module.lib.planquad_aero(c_params, *(_pointer(module, a) for a in keep),
+                             ffi.NULL if om is None else _pointer(module, om),
+                             _pointer(module, out), _pointer(module, record))
+    return out, record
+
+
+def set_motor(target, params, i: int | None = None) -> None:
+    """Copy a planquad.vehicle.motor.MotorParams (sample i of per-sample arrays) into a planquad_motor."""
+    def value(v):
+        return float(v) if np.ndim(v) == 0 else float(np.asarray(v)[0 if i is None else i])
+    for name in ("rate", "k_T", "k_Q", "omega_min", "omega_max", "accel_max", "drop", "inv_capacity",
+                 "voltage", "inv_power"):
+        setattr(target, name, value(getattr(params, name)))
+    target.battery = int(params.battery)
+
+
+def motor_once(params, cmd, omega, charge=0.0):
+    """planquad_motor_step for one sample, from Python (for the test that holds it to motor_step):
+    cmd, omega (2,), charge a float. Returns (omega_cmd (2,), omega_dot (2,), thrust (2,), row (k,))."""
+    module = load()
+    c = module.ffi.new("planquad_motor *")
+    set_motor(c, params)
+    cmd, omega = (np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape(2)) for a in (cmd, omega))
+    out = [np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(10)]
+    k = module.lib.planquad_motor_step(c, _pointer(module, cmd), _pointer(module, omega), float(charge),
+                                       *(_pointer(module, a) for a in out))
+    return out[0], out[1], out[2], out[3][:k]
 
 
 def law_once(params, x, z, *, x_ref, u_ff, K, low, high, dx_ref_dg=None, du_ff_dg=None, p_zdot=None):
@@ -162,10 +214,42 @@ class NativeCallback:
         ctx.body = int(plant.model.body("vehicle").id)
         ctx.force = ctx.force_end = ctx.dx_ref_dg = ctx.du_ff_dg = ctx.p_zdot = ffi.NULL
         ctx.previous = -2
+        ctx.aero, ctx.air, ctx.rec_aero = ffi.NULL, ffi.NULL, ffi.NULL
+        self.aero = np.zeros((capacity, 10))
+        self.aero_on = False
+        self._set_motor(ctx, plant, capacity)
         address = int(ffi.cast("uintptr_t", ffi.addressof(self.module.lib, "planquad_control")))
         self.function = CALLBACK_TYPE(address)
 
-    def load(self, table, *, noise=None, force=None, force_end=None) -> None:
+    def set_air(self, air) -> None:
+        """The aerodynamics and mean wind (a planquad.sim.air.Air), or None: none."""
+        ctx, ffi = self.module.lib.planquad_ctx, self.module.ffi
+        self.aero_on = air is not None
+        if air is None:
+            ctx.aero = ctx.air = ctx.rec_aero = ffi.NULL
+            return
+        self.aero_params = ffi.new("planquad_aero_params *")
+        set_aero(self.aero_params, air.params, air.mean)
+        ctx.aero = self.aero_params
+        ctx.rec_aero = _pointer(self.module, self.aero)
+
+    def _set_motor(self, ctx, plant, capacity: int) -> None:
+        """The motors' constants and addresses (motor_on 0 without motors)."""
+        from planquad.vehicle.motor import MotorParams
+
+        ctx.motor_on = int(plant.motor is not None)
+        self.motor_rec = np.zeros((capacity, 0 if plant.motor is None else len(plant.motor.log_names())))
+        ctx.n_motor = self.motor_rec.shape[1]
+        self._motor_keep = self.motor_rec if self.motor_rec.size else np.zeros(1)   # a valid pointer
+        ctx.rec_motor = _pointer(self.module, self._motor_keep)
+        if plant.motor is None:
+            return
+        set_motor(ctx.motor, MotorParams.of(plant.motor))
+        ctx.motor_act = [int(i) for i in plant.motor_act_index()]
+        ctx.motor_actuator = [int(i) for i in plant.motor_actuators()]
+        ctx.battery_act, ctx.battery_actuator = plant.battery_index() if plant.motor.battery else (0, 0)
+
+    def load(self, table, *, noise=None, force=None, force_end=None, air=None) -> None:
         """The block's tables (see planquad.sim.continuous.StageCallback.load)."""
         x_ref = table.x_ref if noise is None else table.x_ref - noise   # e = (x + noise) − x_ref
         self.table = [np.ascontiguousarray(a) for a in (x_ref, table.u_ff, table.K)]
@@ -177,6 +261,9 @@ class NativeCallback:
         self.force_end = None if force_end is None else np.ascontiguousarray(force_end, dtype=np.float64)
         ctx.force_end = module.ffi.NULL if self.force_end is None else _pointer(module, self.force_end)
         ctx.previous = -2
+        if self.aero_on:
+            self.air = np.ascontiguousarray(air, dtype=np.float64)
+            ctx.air = _pointer(module, self.air)
         if table.p_zdot is not None:
             self.adaptive_tables = [np.ascontiguousarray(a) for a in
                                     (table.dx_ref_dg, table.du_ff_dg, table.p_zdot)]
@@ -218,13 +305,49 @@ class NativeBatchLaw:
         c.x_col = [qpos + int(j) if j < nq else qvel + int(j) - nq for j in first.index.state]
         c.act_col = [act + int(a) for a in first.rotor_act_index()] if first.lagged else [-1, -1]
         c.ctrl_col = [ctrl + int(a) for a in first.index.actuators]
+        c.motor, c.n_motor, c.rec_motor = ffi.NULL, 0, ffi.NULL
+        if first.motor is not None:
+            # The motors' thrust is what the rotors' ctrl holds: recorded and measured from there.
+            c.act_col = list(c.ctrl_col)
+            self._set_motors(c, plants, act, ctrl)
         states = first.controller_act_index()
         c.n_state = len(states)
         c.state_col = [act + int(a) for a in states] + [0] * (8 - len(states))
         c.state_ctrl_col = [ctrl + int(a) for a in first.index.controller] + [0] * (8 - len(states))
         body = first.model.body("vehicle").id
         c.force_col = [column("xfrc_applied") + 6 * body + axis for axis in (0, 2)]
+        c.torque_col = column("xfrc_applied") + 6 * body + 4
         c.dx_ref_dg = c.du_ff_dg = c.p_zdot = c.force = ffi.NULL
+        c.aero = c.air = c.rec_aero = ffi.NULL
+
+    def set_air(self, airs) -> None:
+        """Each sample's aerodynamics and mean wind (planquad.sim.air.Air, S of them), or None."""
+        ffi, c = self.module.ffi, self.ctx
+        if airs is None:
+            c.aero = ffi.NULL
+            return
+        self.aero_params = ffi.new("planquad_aero_params[]", len(airs))
+        for i, air in enumerate(airs):
+            set_aero(self.aero_params[i], air.params, air.mean)
+        c.aero = self.aero_params
+
+    def _set_motors(self, c, plants, act: int, ctrl: int) -> None:
+        """Each sample's motors (ω̇ held over the step: planquad.vehicle.motor) and their columns."""
+        from planquad.vehicle.motor import MotorParams
+
+        first, ffi = plants[0], self.module.ffi
+        params = MotorParams.of([p.motor for p in plants], held_over=float(first.model.opt.timestep))
+        motors = ffi.new("planquad_motor[]", len(plants))
+        for i in range(len(plants)):
+            set_motor(motors[i], params, i)
+        self.keep["motors"] = motors
+        c.motor = motors
+        c.motor_col = [act + int(a) for a in first.motor_act_index()]
+        c.motor_ctrl_col = [ctrl + int(a) for a in first.motor_actuators()]
+        if params.battery:
+            at, actuator = first.battery_index()
+            c.battery_col, c.battery_ctrl_col = act + at, ctrl + actuator
+        c.n_motor = len(first.motor.log_names())
 
     def _set_law(self, c, law) -> None:
         set_params(c.law, law.params)
@@ -243,7 +366,13 @@ class NativeBatchLaw:
         self.keep[name] = array
         return _pointer(self.module, array, ctype)
 
-    def load(self, *, low, high, x_ref, u_ff, K, force, records, warned, adaptive=None) -> None:
+    def load_motor(self, records: np.ndarray | None) -> None:
+        """Where the block's motor columns go: (n, S, k) C-contiguous float64, or None."""
+        if records is not None:
+            self.ctx.rec_motor = self._pointer("rec_motor", records)
+
+    def load(self, *, low, high, x_ref, u_ff, K, force, records, warned, adaptive=None, air=None,
+             aero_records=None) -> None:
         """The block's arrays: x_ref (n, 6) or (n, 6, S); force (n, 2, S) or None; records
         x (n, S, 6), u, cmd, act (n, S, 2) and warned (n, S) bool, or None (metrics only);
         adaptive: (dx_ref_dg (n, 6), du_ff_dg (n, 2), p_zdot (n, 6)) with adaptation.
@@ -257,6 +386,10 @@ class NativeBatchLaw:
         c.ref_per_sample = int(x_ref.ndim == 3)
         c.x_ref, c.u_ff, c.K = (self._pointer(n, a) for n, a in (("x_ref", x_ref), ("u_ff", u_ff), ("K", K)))
         c.force = self.module.ffi.NULL if force is None else self._pointer("force", force)
+        if air is not None:         # (n, 3, S); aero_records (n, S, 10) with records
+            c.air = self._pointer("air", air)
+            if aero_records is not None:
+                c.rec_aero = self._pointer("rec_aero", aero_records)
         if records is not None:
             c.rec_x, c.rec_u, c.rec_cmd, c.rec_act = (self._pointer(f"rec_{i}", a)
                                                       for i, a in enumerate(records))

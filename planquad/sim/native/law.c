@@ -10,6 +10,7 @@
 #include <mujoco/mujoco.h>
 
 #include "law.h"
+#include "motor.c"   /* the motors, inlined into both engines (one unit) */
 
 /* Sum of a[j] * b[j] for j < n, from the first term on. */
 static double dot(const double *a, const double *b, int n) {
@@ -92,13 +93,14 @@ void planquad_control(const void *model, void *data) {
     c->out_of_range++;
     j = j < 0 ? 0 : c->n - 1;
   }
-  if (c->force) {
-    /* A step's last stage (an even point right after the odd mid-step ones) lands on the
-     * point the next step starts on: it takes the force the step had (a held white force's
-     * draw of this step, not the next one's). */
-    const double *f = c->force_end && !(j & 1) && c->previous == j - 1 ? c->force_end : c->force;
-    d->xfrc_applied[6 * c->body + 0] = f[2 * j];
-    d->xfrc_applied[6 * c->body + 2] = f[2 * j + 1];
+  /* A step's last stage (an even point right after the odd mid-step ones) lands on the
+   * point the next step starts on: it takes the force the step had (a held white force's
+   * draw of this step, not the next one's). */
+  const double *force = !c->force ? 0
+      : c->force_end && !(j & 1) && c->previous == j - 1 ? c->force_end : c->force;
+  if (force && !c->aero) {
+    d->xfrc_applied[6 * c->body + 0] = force[2 * j];
+    d->xfrc_applied[6 * c->body + 2] = force[2 * j + 1];
   }
   c->previous = j;
   const int ng = c->law.n_gain, adaptive = c->law.adaptive;
@@ -111,8 +113,33 @@ void planquad_control(const void *model, void *data) {
   law(&c->law, x, c->x_ref + 6 * j, c->u_ff + 2 * j, c->K + 2 * ng * j, z, c->low, c->high,
                adaptive ? c->dx_ref_dg + 6 * j : 0, adaptive ? c->du_ff_dg + 2 * j : 0,
                adaptive ? c->p_zdot + 6 * j : 0, u, cmd, zdot);
-  for (int r = 0; r < 2; r++) d->ctrl[c->actuator[r]] = cmd[r];
+  double drive[2] = {cmd[0], cmd[1]}, mrow[10];   /* what the rotors' actuators get */
+  if (c->motor_on) {   /* the thrust of this stage's speeds: exact at every RK4 stage */
+    double omega[2] = {d->act[c->motor_act[0]], d->act[c->motor_act[1]]}, wc[2], wd[2];
+    motor(&c->motor, cmd, omega, c->motor.battery ? d->act[c->battery_act] : 0.0, wc, wd, drive, mrow);
+    for (int r = 0; r < 2; r++) d->ctrl[c->motor_actuator[r]] = wd[r];
+    if (c->motor.battery) d->ctrl[c->battery_actuator] = mrow[9];
+  }
+  for (int r = 0; r < 2; r++) d->ctrl[c->actuator[r]] = drive[r];
   for (int k = 0; k < c->n_state; k++) d->ctrl[c->state_actuator[k]] = zdot[k];
+  double aero[10];
+  if (c->aero) {
+    /* The wrench from the stage's state and the thrust the rotors give at this stage (the
+     * motors' k_T omega^2 with motors, the filter's act with lag, else the command clamped), at
+     * the actuators' gains now; with motors the rotor speeds are their state. */
+    double thrust[2], w[3], omega[2];
+    for (int r = 0; r < 2; r++) {
+      double applied = c->motor_on ? drive[r] : c->act_index[r] >= 0 ? d->act[c->act_index[r]]
+                       : (cmd[r] < c->low[r] ? c->low[r] : cmd[r] > c->high[r] ? c->high[r] : cmd[r]);
+      thrust[r] = m->actuator_gainprm[mjNGAIN * c->actuator[r]] * applied;
+      omega[r] = c->motor_on ? d->act[c->motor_act[r]] : 0.0;
+    }
+    planquad_aero(c->aero, x, thrust, c->air + 3 * j, c->motor_on ? omega : 0, w, aero);
+    double *xfrc = d->xfrc_applied + 6 * c->body;
+    xfrc[0] = force ? force[2 * j] + w[0] : w[0];
+    xfrc[2] = force ? force[2 * j + 1] + w[1] : w[1];
+    xfrc[4] = w[2];
+  }
   /* Even grid points are step starts. The last stage of step i-1 lands on the
    * same point as the first stage of step i and comes first, so the row ends
    * up holding the step start's own state and command. */
@@ -122,8 +149,11 @@ void planquad_control(const void *model, void *data) {
     for (int r = 0; r < 2; r++) {
       c->rec_u[2 * row + r] = u[r];
       c->rec_cmd[2 * row + r] = cmd[r];
-      c->rec_act[2 * row + r] = c->act_index[r] >= 0 ? d->act[c->act_index[r]] : 0.0;
+      c->rec_act[2 * row + r] = c->motor_on ? drive[r] : c->act_index[r] >= 0 ? d->act[c->act_index[r]] : 0.0;
     }
+    if (c->aero)
+      for (int k = 0; k < 10; k++) c->rec_aero[10 * row + k] = aero[k];
+    for (int k = 0; k < c->n_motor; k++) c->rec_motor[c->n_motor * row + k] = mrow[k];
   }
 }
 
@@ -171,16 +201,37 @@ static void judge(const planquad_batch_law *c, long k, long i, const double *x, 
   c->steps[i] += 1;
 }
 
-/* Sample i at step k of the block: its rotor commands cmd (2) into the batch's ctrl, the
+/* Sample i at step k of the block: what drives its rotors (drive (2): the commands cmd, or with
+ * motors their thrust k_T omega^2) into the batch's ctrl, the
  * external force, and, logged, its records (x (6), u (2), cmd, the rotors' act). Returns
  * whether it warned before this step. Shared with a user's compiled controller (user.c). */
 static unsigned char apply(const planquad_batch_law *c, long k, long i, double *row, const double *x,
-                           const double *u, const double *cmd) {
+                           const double *u, const double *cmd, const double *drive) {
   const long S = c->S;
-  for (int r = 0; r < 2; r++) row[c->ctrl_col[r]] = cmd[r];
-  if (c->force) {
+  for (int r = 0; r < 2; r++) row[c->ctrl_col[r]] = drive[r];   /* cmd, or the motors' thrust */
+  if (c->force && !c->aero) {
     row[c->force_col[0]] = c->force[(k * 2) * S + i];
     row[c->force_col[1]] = c->force[(k * 2 + 1) * S + i];
+  }
+  if (c->aero) {
+    /* The wrench at the step's start, held over the step as the command is: from the state,
+     * the thrust the rotors give now (the motors' k_T omega^2, act with lag, else the command
+     * clamped) and the air; with motors the rotor speeds are their state. */
+    double thrust[2], air[3], w[3], record[10], omega[2];
+    for (int r = 0; r < 2; r++) {
+      double low = c->low[r * S + i], high = c->high[r * S + i];
+      double applied = c->motor ? drive[r] : c->act_col[r] >= 0 ? row[c->act_col[r]]
+                       : (cmd[r] < low ? low : cmd[r] > high ? high : cmd[r]);
+      thrust[r] = c->gains[2 * i + r] * applied;
+      omega[r] = c->motor ? row[c->motor_col[r]] : 0.0;
+    }
+    for (int j = 0; j < 3; j++) air[j] = c->air[(k * 3 + j) * S + i];
+    planquad_aero(c->aero + i, x, thrust, air, c->motor ? omega : 0, w, record);
+    row[c->force_col[0]] = c->force ? c->force[(k * 2) * S + i] + w[0] : w[0];
+    row[c->force_col[1]] = c->force ? c->force[(k * 2 + 1) * S + i] + w[1] : w[1];
+    row[c->torque_col] = w[2];
+    if (c->record)
+      for (int j = 0; j < 10; j++) c->rec_aero[10 * (k * S + i) + j] = record[j];
   }
   unsigned char any = warned_before(c, i);
   if (c->record) {
@@ -213,7 +264,17 @@ void planquad_batch_step(const planquad_batch_law *c, long k) {
                                  adaptive ? c->dx_ref_dg + 6 * k : 0, adaptive ? c->du_ff_dg + 2 * k : 0,
                                  adaptive ? c->p_zdot + 6 * k : 0, u, cmd, zdot);
     for (int j = 0; j < c->n_state; j++) row[c->state_ctrl_col[j]] = zdot[j];
-    unsigned char any = apply(c, k, i, row, x, u, cmd);
+    double drive[2] = {cmd[0], cmd[1]};
+    if (c->motor) {   /* omega_dot and the thrust at the step's start, held over the step */
+      double omega[2] = {row[c->motor_col[0]], row[c->motor_col[1]]}, wc[2], wd[2], mrow[10];
+      const planquad_motor *mp = c->motor + i;
+      motor(mp, cmd, omega, mp->battery ? row[c->battery_col] : 0.0, wc, wd, drive, mrow);
+      for (int r = 0; r < 2; r++) row[c->motor_ctrl_col[r]] = wd[r];
+      if (mp->battery) row[c->battery_ctrl_col] = mrow[9];
+      if (c->record)
+        for (int j = 0; j < c->n_motor; j++) c->rec_motor[(k * S + i) * c->n_motor + j] = mrow[j];
+    }
+    unsigned char any = apply(c, k, i, row, x, u, cmd, drive);
     judge(c, k, i, x, cmd, low, high, saturated, row, any);
   }
 }

@@ -18,6 +18,19 @@ typedef struct {
   double dg_max;            /* dg projected on [-dg_max, dg_max] */
 } planquad_law_params;
 
+/* A rotor's motor (planquad.vehicle.motor.MotorParams for one sample). */
+typedef struct {
+  double rate;              /* 1/tau_m, or (1 - exp(-h/tau_m))/h held over a step */
+  double k_T, k_Q;          /* thrust and torque coefficients */
+  double omega_min, omega_max, accel_max;   /* speed and acceleration limits (inf: none) */
+  int battery;              /* a battery: the targets scale by V/V0 */
+  double drop, inv_capacity, voltage, inv_power;   /* 1 - V_empty/V0, 1/Q, V0, 1/(eta V0) */
+} planquad_motor;
+
+/* The motors for one sample (planquad.vehicle.motor.motor_step): returns the logged row's length. */
+int planquad_motor_step(const planquad_motor *p, const double *cmd, const double *omega, double charge,
+                        double *omega_cmd, double *omega_dot, double *thrust, double *row);
+
 /* One evaluation of the law (planquad.controllers.law.law_step for one sample):
  * x (6), x_ref (6), u_ff (2), K (2 x n_gain, row-major), z (the law's states),
  * low, high (2, the rotor range), dx_ref_dg (6), du_ff_dg (2), p_zdot (6) (with
@@ -28,6 +41,24 @@ int planquad_law(const planquad_law_params *p, const double *x, const double *x_
                  const double *low, const double *high, const double *dx_ref_dg,
                  const double *du_ff_dg, const double *p_zdot,
                  double *u, double *cmd, double *zdot);
+
+/* The aerodynamics of one vehicle (planquad.sim.aero.AeroParams and MeanWind; aero.c).
+ * k: arm, k_T, c_Dx, c_Dz, k_d, k_z, k_h, k_flap, R, ground height, lowest hub height for
+ * ground effect; mean (w_X, w_Z); with profile, wind: speed, reference height, exponent,
+ * lowest height, ground height. */
+typedef struct {
+  double k[11];
+  int ground_effect;
+  double mean[2];
+  int profile;
+  double wind[5];
+} planquad_aero_params;
+
+/* The wrench [F_X, F_Z, M_y] (out, 3) on a vehicle in state x (6) with rotor thrusts (2) in
+ * the wind's time-dependent part air (3: w_X, w_Z, q_g); omega (2) the rotor speeds of a motor
+ * model, or NULL (from the thrusts); record (10, planquad.sim.aero.RECORD_NAMES) or NULL. */
+void planquad_aero(const planquad_aero_params *p, const double *x, const double *thrust,
+                   const double *air, const double *omega, double *out, double *record);
 
 /* The continuous engine: a MuJoCo control callback at every integrator stage,
  * reading the block's tables at the stage time (planquad.sim.continuous). */
@@ -46,6 +77,9 @@ typedef struct {
   long previous;            /* the grid point of the last stage (-2 at a block's start) */
   int body;                 /* the vehicle's body id, for xfrc_applied */
   int state_index[6];       /* x[k] = concat(qpos, qvel)[state_index[k]] */
+  const planquad_aero_params *aero;   /* the aerodynamics, or NULL */
+  const double *air;        /* (n, 3) the wind's time-dependent part at the stage times */
+  double *rec_aero;         /* (capacity, 10) with aero */
   int actuator[2];          /* actuator ids of rotor 1, rotor 2 */
   int act_index[2];         /* their act addresses, or -1 without lag */
   int n_state;              /* the law's own states */
@@ -55,6 +89,13 @@ typedef struct {
   long capacity;            /* rows of the record buffers */
   double *rec_x, *rec_u, *rec_cmd, *rec_act;   /* (capacity, 6), (capacity, 2) x3 */
   long out_of_range;        /* stages whose time fell outside the table */
+  int motor_on;             /* motors with a speed: the rotors' ctrl is k_T omega^2 of the stage */
+  planquad_motor motor;
+  int motor_act[2];         /* act of the rotor speeds */
+  int motor_actuator[2];    /* their integrator actuators: ctrl = omega_dot */
+  int battery_act, battery_actuator;   /* the charge drawn and its integrator (with a battery) */
+  int n_motor;              /* columns of rec_motor */
+  double *rec_motor;        /* (capacity, n_motor) */
 } planquad_stage_law;
 
 extern planquad_stage_law planquad_ctx;
@@ -86,6 +127,10 @@ typedef struct {
   const double *du_ff_dg;    /* (n, 2) } */
   const double *p_zdot;      /* (n, 6) } */
   const double *force;       /* (n, 2, S), or NULL */
+  const planquad_aero_params *aero;   /* (S,) each sample's aerodynamics, or NULL */
+  const double *air;         /* (n, 3, S) the wind's time-dependent part at the step starts */
+  int torque_col;            /* xfrc_applied of the vehicle, torque about y */
+  double *rec_aero;          /* (n, S, 10) with aero and record */
   int record;                /* write rec_* and warned (a logged run); 0: metrics only (a sweep) */
   double *rec_x, *rec_u, *rec_cmd, *rec_act;   /* (n, S, 6), (n, S, 2) x3 */
   unsigned char *warned;     /* (n, S): a warning was raised before step k */
@@ -100,6 +145,12 @@ typedef struct {
   double *sum_sq, *max_abs, *final;   /* (S, 3) over e_X, e_Z, e_theta */
   double *max_position, *peak;        /* (S,) */
   long long *saturated, *steps;       /* (S,) */
+  const planquad_motor *motor;        /* (S,) each sample's motors, or NULL (no motors) */
+  int motor_col[2];                   /* the rotor speeds' act */
+  int motor_ctrl_col[2];              /* their ctrl: omega_dot, held over the step */
+  int battery_col, battery_ctrl_col;  /* the charge drawn and its ctrl (with a battery) */
+  int n_motor;                        /* columns of rec_motor */
+  double *rec_motor;                  /* (n, S, n_motor) with record */
 } planquad_batch_law;
 
 void planquad_batch_step(const planquad_batch_law *c, long k);

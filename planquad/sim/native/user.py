@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planquad.errors import ControllerError
+from planquad.errors import ControllerError, NativeUnavailable
 from planquad.sim.native import CALLBACK_TYPE, NativeBatchLaw, _pointer, load
 
 FIELDS = ("thrust", "state_rates", "signals")
@@ -47,6 +47,14 @@ def _failure(law, user, t: float, step: int, sample: int | None = None) -> Contr
                            f"be a finite number")
 
 
+def _refuse_motors(plant) -> None:
+    """Motors with a speed have no native twin for a user's compiled controller yet: its runs take
+    the Python engines (NativeUnavailable makes them fall back)."""
+    if getattr(plant, "motor", None) is not None:
+        raise NativeUnavailable("a compiled controller's native path does not drive motors "
+                                "(plant.actuator.model: motor) yet; it runs in Python")
+
+
 class UserCallback:
     """The continuous engine's callback for a CompiledLaw: same tables in, same records out as
     StageCallback with the law in Python. Holds every array whose address C keeps."""
@@ -54,6 +62,7 @@ class UserCallback:
     kind = "native"
 
     def __init__(self, plant, law, capacity: int):
+        _refuse_motors(plant)
         self.module = load()
         self.law, self.keep = law, {}
         ffi, ctx = self.module.ffi, self.module.lib.planquad_user_ctx
@@ -81,8 +90,10 @@ class UserCallback:
         address = int(ffi.cast("uintptr_t", ffi.addressof(self.module.lib, "planquad_user_control")))
         self.function = CALLBACK_TYPE(address)
 
-    def load(self, table, *, noise=None, force=None, force_end=None) -> None:
-        """The block's tables (see planquad.sim.continuous.StageCallback.load)."""
+    def load(self, table, *, noise=None, force=None, force_end=None, air=None) -> None:
+        """The block's tables (see planquad.sim.continuous.StageCallback.load). A run with
+        aerodynamics takes the Python callback (make_callback), so `air` is always None here."""
+        assert air is None, "a compiled controller's native callback has no aerodynamics"
         ctx, module = self.module.lib.planquad_user_ctx, self.module
         self.table = table
         arrays = {"t": table.t, "flat": table.flat, "x_ref": table.x_ref, "u_ff": table.u_ff,
@@ -115,6 +126,7 @@ class UserBatchLaw(NativeBatchLaw):
     the commands, the records, the verdicts and the metrics (NativeBatchLaw's, shared)."""
 
     def __init__(self, batch, plants, law):
+        _refuse_motors(plants[0])
         self.module = load()
         self.user_ctx = self.module.ffi.new("planquad_user_batch *")
         self.law = law
