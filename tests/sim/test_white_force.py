@@ -68,8 +68,8 @@ def _stage_forces(scenario, native: bool, monkeypatch) -> tuple[np.ndarray, Step
     plant = plant_for(scenario, law)
     made = []
 
-    def wrapped(plant, law, capacity, *, native=None):
-        made.append(_Recording(_MAKE_CALLBACK(plant, law, capacity, native=native), plant.model.body("vehicle").id))
+    def wrapped(plant, law, capacity, *, native=None, **kw):
+        made.append(_Recording(_MAKE_CALLBACK(plant, law, capacity, native=native, **kw), plant.model.body("vehicle").id))
         return made[-1]
 
     monkeypatch.setattr(continuous, "make_callback", wrapped)
