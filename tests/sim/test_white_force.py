@@ -151,3 +151,29 @@ def test_the_sampled_engine_holds_the_draw_over_the_step(native):
     h = scenario.timestep
     expected = _white(scenario).at(h * np.arange(STEPS - 1))[:, 0] + 0.01
     np.testing.assert_allclose(applied, expected, rtol=0, atol=1e-9)
+
+
+AERO = """
+duration: 1.0
+trajectory: {type: hover, position: [0.0, 2.0]}
+model: {mass: 0.5, gravity: 9.81, inertia: 0.00368, arm: 0.17}
+plant:
+  actuator: {time_constant: 0.02, thrust_max: 6.0}
+aerodynamics: {preset: half_kg}
+wind: {mean: [3.0, 0.0]}
+disturbances:
+  - {type: white_force, std: [0.3, 0.3], seed: 8}
+"""
+
+
+def test_with_aerodynamics_the_held_draw_is_added_to_the_wrench_alike_in_python_and_c(monkeypatch):
+    """The aerodynamic callbacks write force + wrench at every stage: the stage's force is the
+    held one there too (the wrench itself differs from stage to stage)."""
+    scenario = _scenario(AERO)
+    python, steps_p = _stage_forces(scenario, False, monkeypatch)
+    native, steps_n = _stage_forces(scenario, True, monkeypatch)
+    assert python.view(np.int64).tobytes() == native.view(np.int64).tobytes()
+    assert steps_p.x.view(np.int64).tobytes() == steps_n.x.view(np.int64).tobytes()
+    legacy, _ = _stage_forces(_scenario(AERO, writer="0.5.0"), True, monkeypatch)
+    # Draw k + 1 at step k's last stage under 0.5.0's rule: the records part from step 0's end.
+    assert (legacy[3] != native[3]).any() and (legacy[:3] == native[:3]).all()
