@@ -33,7 +33,8 @@ estimator:
   type: kalman
   process_noise_density: [3.0e-6, 1.0e-5, 0.0]          # m²/s³, m²/s³, rad²/s³
   gyro_bias_std: 0.002                                   # rad/s
+  rotor_time_constant: 0.001                             # s, the rotors' lag (plant.actuator)
   model_error: true
-  model_error_density: [1.0e-6, 1.0e-5, 1.0e-5, 3.0e-6]  # rho_F 1/s, a_X, a_Z m²/s⁵, rho_M 1/s
+  model_error_density: [1.0e-7, 1.0e-5, 5.0e-6, 1.0e-7]  # rho_F 1/s, a_X, a_Z m²/s⁵, rho_M 1/s
 disturbances:
   - {type: dryden, severity: light, altitude: 10, airspeed: 5, drag: [0.005, 0.005], seed: 4}

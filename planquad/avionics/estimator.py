@@ -52,6 +52,9 @@ class EstimatorOptions:
     model_error: bool = False
     model_error_density: tuple[float, float, float, float] = (1e-6, 1e-5, 1e-5, 1e-6)
     model_error_std: tuple[float, float, float, float] = (0.5, 0.1, 0.1, 0.5)
+    # The rotors' first-order lag T1 (s) the prediction puts between command and thrust (the
+    # thrust's exact mean over each step); None: thrust = command.
+    rotor_time_constant: float | None = None
     # planquad 0.5.0 and earlier: σ (m/s², m/s², rad/s²) of an acceleration held per physics
     # step, in place of the density (and no bias state). Set only for those releases' logs.
     process_noise: tuple[float, float, float] | None = None

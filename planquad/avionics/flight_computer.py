@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import math
 
 import numpy as np
 
@@ -111,6 +112,11 @@ class RunningFlightComputer:
         self.in_flight: collections.deque = collections.deque()   # (apply step, cmd, u, time)
         first = np.stack([self.inner.initial_command(x) for x in x0], axis=1)      # (2, S)
         self.applied = (first, input_from_thrust(first.T, self.nominal.arm).T, -1.0)
+        # The rotors' thrust as the filter models their lag (estimator.rotor_time_constant): from
+        # the first command's steady state, as the plant's rotors start. None: thrust = command.
+        lag = design.options.estimator.rotor_time_constant if design.options.estimator is not None else None
+        self.lag = lag
+        self.rotor_thrust = first.copy() if lag is not None else None
         self.zdot = np.zeros((len(self.state_names), self.S))
         self.inner_signals = np.zeros((len(self.inner.signal_names), self.S))
         self.past = collections.deque(maxlen=max(1, getattr(design.past_gains, "p", 0)))   # δu_{k-1}, ...
@@ -174,8 +180,16 @@ class RunningFlightComputer:
         return u, cmd, self.zdot, signals
 
     def _held_input(self, low, high) -> np.ndarray:
-        """[F, M] (S, 2) the rotors were commanded over the last step, within their range."""
+        """[F, M] (S, 2) the rotors were commanded over the last step, within their range; with a
+        rotor lag T1 the thrust's exact mean over the step, each rotor's thrust T moving toward
+        the held command c as c + (T − c) e^{−t/T1}."""
         cmd = np.clip(self.applied[0], np.asarray(low).reshape(2, -1), np.asarray(high).reshape(2, -1))
+        if self.lag is not None:
+            decay = math.exp(-self.h / self.lag)
+            start = self.rotor_thrust
+            mean = cmd + (start - cmd) * (self.lag / self.h * (1.0 - decay))
+            self.rotor_thrust = cmd + (start - cmd) * decay
+            cmd = mean
         return input_from_thrust(cmd.T, self.nominal.arm)
 
     def _seen(self, sensed: np.ndarray, table, j: int) -> np.ndarray:
@@ -223,6 +237,8 @@ class RunningFlightComputer:
                "in_flight.u": np.array([f[2] for f in flight]).reshape(len(flight), 2, self.S),
                "in_flight.time": np.array([f[3] for f in flight], dtype=float),
                "past": np.array(list(self.past)).reshape(len(self.past), 2, self.S)}
+        if self.rotor_thrust is not None:
+            out["rotor_thrust"] = self.rotor_thrust.copy()
         if self.sensors is not None:
             out.update({f"sensors.{k}": v for k, v in self.sensors.state().items()})
         if hasattr(self.inner, "set_state"):
@@ -238,6 +254,8 @@ class RunningFlightComputer:
             (int(step), cmd.copy(), u.copy(), float(when)) for step, cmd, u, when in zip(
                 state["in_flight.step"], state["in_flight.cmd"], state["in_flight.u"], state["in_flight.time"]))
         self.past = collections.deque((du.copy() for du in state["past"]), maxlen=self.past.maxlen)
+        if self.rotor_thrust is not None:
+            self.rotor_thrust = state["rotor_thrust"].copy()
         if self.sensors is not None:
             self.sensors.set_state({k[len("sensors."):]: v for k, v in state.items() if k.startswith("sensors.")})
         if hasattr(self.inner, "set_state"):

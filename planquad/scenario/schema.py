@@ -479,6 +479,7 @@ ESTIMATOR = Block(
     initial_std=Field(numbers(6, POSITIVE, "numbers > 0"), EstimatorOptions.initial_std),
     gyro_bias=Field(BOOL, EstimatorOptions.gyro_bias),
     gyro_bias_std=Field(POSITIVE, EstimatorOptions.gyro_bias_std),
+    rotor_time_constant=Field(Nullable(POSITIVE), None),
     model_error=Field(BOOL, EstimatorOptions.model_error),
     model_error_density=Field(numbers(4, NON_NEGATIVE, "numbers >= 0"), EstimatorOptions.model_error_density),
     model_error_std=Field(numbers(4, POSITIVE, "numbers > 0"), EstimatorOptions.model_error_std),
