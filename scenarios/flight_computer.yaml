@@ -26,8 +26,9 @@ sensors:
 # The filter flies on the nominal model, which is wrong (the plant has half its mass, 1.7 times its
 # inertia): model_error adds the plant's thrust and torque scales and an unmodelled acceleration
 # to its state, which it identifies (1.99, 0.591, a_Z = -0.05 within a second or two); the gyro's
-# bias (its turn-on spread gyro_bias_std) is in its state too. The white accelerations' densities
-# cover the light turbulence's force. Over 50 seeds: NEES mean 5.63 against 6, Zdot unbiased
+# bias (its turn-on spread gyro_bias_std) is in its state too, and the rotors' 1 ms lag in its
+# prediction. The white accelerations' densities cover the light turbulence's force. Over 50
+# seeds: NEES mean 5.64 against 6 (in its band on 91.5 % of the steps), Zdot unbiased (-0.03 sigma)
 # (docs/flight_computer.md, tests/avionics/test_flight_computer_consistency.py).
 estimator:
   type: kalman

@@ -2,11 +2,10 @@
 (Case B's plant, the filter on the nominal model with its model-error states, a biased gyro,
 light turbulence) flown by 50 seeds of its sensors and turbulence, 10 s each, in one sampled loop.
 
-Measured (50 seeds, 20 s; docs/flight_computer.md): the mean NEES over the seeds averages 5.63
-against 6 and lies in its 95 % χ²(300)/50 band on 86 % of the steps after the first second
-(the misses: the circle's phase where the torque turns fastest, the same in every seed, and
-stretches of under-confident attitude); Ż's error over σ averages −0.02; the filter identifies the
-plant's thrust scale 1.99, torque scale 0.591 and gravity offset −0.05 m/s².
+Measured (50 seeds, 20 s; docs/flight_computer.md): the mean NEES over the seeds averages 5.64
+against 6 and lies in its 95 % χ²(300)/50 band on 91.5 % of the steps after the first second
+(short of 95 %: θ̇ under-confident, Ż over-confident); Ż's error over σ averages −0.03; the
+filter identifies the plant's thrust scale 1.99, torque scale 0.591 and gravity offset −0.05 m/s².
 """
 
 import pathlib
