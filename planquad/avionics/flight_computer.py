@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import math
 
 import numpy as np
 
@@ -49,12 +50,22 @@ class FlightComputer:
         self.inner, self.options, self.h = inner, options, timestep
         self.sensors = sensors if sensors else None
         self.past_gains = past_gains
+        estimator = options.estimator
+        # The gyro's bias is a state of the filter where a rate channel measures (not in the
+        # filters of planquad 0.5.0 and earlier, whose logs set process_noise).
+        self.estimates_gyro_bias = (estimator is not None and estimator.gyro_bias and estimator.process_noise is None
+                                    and self.sensors is not None and self.sensors.rate is not None)
         names = ["command_time", "command_computed"]
         if self.sensors is not None:
             names += [f"measured_{COMPONENT_NAMES[i]}" for n in self.sensors.channels() for i in CHANNELS[n]]
         if options.estimator is not None:
             names += [f"estimate_{c}" for c in COMPONENT_NAMES] + [f"variance_{c}" for c in COMPONENT_NAMES]
             names += ["nees"]
+            if self.estimates_gyro_bias:
+                names += ["estimate_gyro_bias", "variance_gyro_bias"]
+            if estimator.model_error:
+                names += [f"{kind}_{c}" for kind in ("estimate", "variance")
+                          for c in ("thrust_scale", "accel_X", "accel_Z", "torque_scale")]
         self.own_signals = tuple(names)
         self.signal_names = self.own_signals + tuple(inner.signal_names)
 
@@ -94,12 +105,18 @@ class RunningFlightComputer:
             # The filter starts from where the flight was planned to start (the reference),
             # not from the truth it cannot know.
             start = self.inner.tabulate(0.0, self.h, 1, per_step=1).x_ref[0]
+            walk = self.sensors.walk["rate"][0] if design.estimates_gyro_bias else None      # (S,)
             self.filter = ExtendedKalmanFilter(design.options.estimator, self.nominal, self.h,
-                                               np.broadcast_to(start, (self.S, 6)), std)
+                                               np.broadcast_to(start, (self.S, 6)), std, gyro_walk=walk)
         self.mix = mixer(self.nominal.arm)
         self.in_flight: collections.deque = collections.deque()   # (apply step, cmd, u, time)
         first = np.stack([self.inner.initial_command(x) for x in x0], axis=1)      # (2, S)
         self.applied = (first, input_from_thrust(first.T, self.nominal.arm).T, -1.0)
+        # The rotors' thrust as the filter models their lag (estimator.rotor_time_constant): from
+        # the first command's steady state, as the plant's rotors start. None: thrust = command.
+        lag = design.options.estimator.rotor_time_constant if design.options.estimator is not None else None
+        self.lag = lag
+        self.rotor_thrust = first.copy() if lag is not None else None
         self.zdot = np.zeros((len(self.state_names), self.S))
         self.inner_signals = np.zeros((len(self.inner.signal_names), self.S))
         self.past = collections.deque(maxlen=max(1, getattr(design.past_gains, "p", 0)))   # δu_{k-1}, ...
@@ -151,14 +168,28 @@ class RunningFlightComputer:
         if self.sensors is not None:
             own += [row for n in self.sensors.names for row in self.sensors.latest[n]]
         if self.filter is not None:
-            own += list(self.filter.x.T) + list(np.diagonal(self.filter.P, axis1=1, axis2=2).T)
+            variances = np.diagonal(self.filter.P, axis1=1, axis2=2).T
+            own += list(self.filter.x[:, :6].T) + list(variances[:6])
             own.append(self.filter.nees(x.T))
+            if self.filter.bias:
+                own += [self.filter.x[:, 6], variances[6]]
+            if self.filter.accel is not None:
+                a = self.filter.accel
+                own += [self.filter.x[:, a + i] for i in range(4)] + [variances[a + i] for i in range(4)]
         signals = np.vstack([np.array(own), self.inner_signals]) if len(self.inner_signals) else np.array(own)
         return u, cmd, self.zdot, signals
 
     def _held_input(self, low, high) -> np.ndarray:
-        """[F, M] (S, 2) the rotors were commanded over the last step, within their range."""
+        """[F, M] (S, 2) the rotors were commanded over the last step, within their range; with a
+        rotor lag T1 the thrust's exact mean over the step, each rotor's thrust T moving toward
+        the held command c as c + (T − c) e^{−t/T1}."""
         cmd = np.clip(self.applied[0], np.asarray(low).reshape(2, -1), np.asarray(high).reshape(2, -1))
+        if self.lag is not None:
+            decay = math.exp(-self.h / self.lag)
+            start = self.rotor_thrust
+            mean = cmd + (start - cmd) * (self.lag / self.h * (1.0 - decay))
+            self.rotor_thrust = cmd + (start - cmd) * decay
+            cmd = mean
         return input_from_thrust(cmd.T, self.nominal.arm)
 
     def _seen(self, sensed: np.ndarray, table, j: int) -> np.ndarray:
@@ -166,7 +197,7 @@ class RunningFlightComputer:
         each measured component as last measured (Ẋ, Ż from the last two positions; the
         reference's before there are two), the rest true; or the truth."""
         if self.filter is not None:
-            return self.filter.x.T.copy()
+            return self.filter.x[:, :6].T.copy()
         seen = sensed.copy()
         if self.sensors is None:
             return seen
@@ -206,6 +237,8 @@ class RunningFlightComputer:
                "in_flight.u": np.array([f[2] for f in flight]).reshape(len(flight), 2, self.S),
                "in_flight.time": np.array([f[3] for f in flight], dtype=float),
                "past": np.array(list(self.past)).reshape(len(self.past), 2, self.S)}
+        if self.rotor_thrust is not None:
+            out["rotor_thrust"] = self.rotor_thrust.copy()
         if self.sensors is not None:
             out.update({f"sensors.{k}": v for k, v in self.sensors.state().items()})
         if hasattr(self.inner, "set_state"):
@@ -221,6 +254,8 @@ class RunningFlightComputer:
             (int(step), cmd.copy(), u.copy(), float(when)) for step, cmd, u, when in zip(
                 state["in_flight.step"], state["in_flight.cmd"], state["in_flight.u"], state["in_flight.time"]))
         self.past = collections.deque((du.copy() for du in state["past"]), maxlen=self.past.maxlen)
+        if self.rotor_thrust is not None:
+            self.rotor_thrust = state["rotor_thrust"].copy()
         if self.sensors is not None:
             self.sensors.set_state({k[len("sensors."):]: v for k, v in state.items() if k.startswith("sensors.")})
         if hasattr(self.inner, "set_state"):

@@ -485,8 +485,17 @@ SENSORS = Block(
 )
 ESTIMATOR = Block(
     type=Field(one_of("kalman")),
-    process_noise=Field(numbers(3, NON_NEGATIVE, "numbers >= 0"), EstimatorOptions.process_noise),
+    process_noise_density=Field(numbers(3, NON_NEGATIVE, "numbers >= 0"), EstimatorOptions.process_noise_density),
     initial_std=Field(numbers(6, POSITIVE, "numbers > 0"), EstimatorOptions.initial_std),
+    gyro_bias=Field(BOOL, EstimatorOptions.gyro_bias),
+    gyro_bias_std=Field(POSITIVE, EstimatorOptions.gyro_bias_std),
+    rotor_time_constant=Field(Nullable(POSITIVE), None),
+    model_error=Field(BOOL, EstimatorOptions.model_error),
+    model_error_density=Field(numbers(4, NON_NEGATIVE, "numbers >= 0"), EstimatorOptions.model_error_density),
+    model_error_std=Field(numbers(4, POSITIVE, "numbers > 0"), EstimatorOptions.model_error_std),
+    # planquad 0.5.0 and earlier (σ held per step): read from their logs only; a new file gets
+    # the one-line fix to process_noise_density (planquad.scenario.loader._estimator)
+    process_noise=Field(Nullable(numbers(3, NON_NEGATIVE, "numbers >= 0")), None),
 )
 
 # The vehicle's aerodynamics (planquad.sim.aero, docs/aerodynamics.md): a preset's values, each

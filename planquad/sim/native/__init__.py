@@ -212,7 +212,8 @@ class NativeCallback:
             setattr(ctx, f"rec_{field}", _pointer(self.module, getattr(self, field)))
         ctx.out_of_range = 0
         ctx.body = int(plant.model.body("vehicle").id)
-        ctx.force = ctx.dx_ref_dg = ctx.du_ff_dg = ctx.p_zdot = ffi.NULL
+        ctx.force = ctx.force_end = ctx.dx_ref_dg = ctx.du_ff_dg = ctx.p_zdot = ffi.NULL
+        ctx.previous = -2
         ctx.aero, ctx.air, ctx.rec_aero = ffi.NULL, ffi.NULL, ffi.NULL
         self.aero = np.zeros((capacity, 10))
         self.aero_on = False
@@ -248,7 +249,7 @@ class NativeCallback:
         ctx.motor_actuator = [int(i) for i in plant.motor_actuators()]
         ctx.battery_act, ctx.battery_actuator = plant.battery_index() if plant.motor.battery else (0, 0)
 
-    def load(self, table, *, noise=None, force=None, air=None) -> None:
+    def load(self, table, *, noise=None, force=None, force_end=None, air=None) -> None:
         """The block's tables (see planquad.sim.continuous.StageCallback.load)."""
         x_ref = table.x_ref if noise is None else table.x_ref - noise   # e = (x + noise) − x_ref
         self.table = [np.ascontiguousarray(a) for a in (x_ref, table.u_ff, table.K)]
@@ -257,6 +258,9 @@ class NativeCallback:
         ctx.x_ref, ctx.u_ff, ctx.K = (_pointer(module, a) for a in self.table)
         self.force = None if force is None else np.ascontiguousarray(force, dtype=np.float64)
         ctx.force = module.ffi.NULL if self.force is None else _pointer(module, self.force)
+        self.force_end = None if force_end is None else np.ascontiguousarray(force_end, dtype=np.float64)
+        ctx.force_end = module.ffi.NULL if self.force_end is None else _pointer(module, self.force_end)
+        ctx.previous = -2
         if self.aero_on:
             self.air = np.ascontiguousarray(air, dtype=np.float64)
             ctx.air = _pointer(module, self.air)

@@ -93,10 +93,16 @@ void planquad_control(const void *model, void *data) {
     c->out_of_range++;
     j = j < 0 ? 0 : c->n - 1;
   }
-  if (c->force && !c->aero) {
-    d->xfrc_applied[6 * c->body + 0] = c->force[2 * j];
-    d->xfrc_applied[6 * c->body + 2] = c->force[2 * j + 1];
+  /* A step's last stage (an even point right after the odd mid-step ones) lands on the
+   * point the next step starts on: it takes the force the step had (a held white force's
+   * draw of this step, not the next one's). */
+  const double *force = !c->force ? 0
+      : c->force_end && !(j & 1) && c->previous == j - 1 ? c->force_end : c->force;
+  if (force && !c->aero) {
+    d->xfrc_applied[6 * c->body + 0] = force[2 * j];
+    d->xfrc_applied[6 * c->body + 2] = force[2 * j + 1];
   }
+  c->previous = j;
   const int ng = c->law.n_gain, adaptive = c->law.adaptive;
   double x[6], z[8], u[2], cmd[2], zdot[8];
   for (int k = 0; k < 6; k++) {
@@ -130,8 +136,8 @@ void planquad_control(const void *model, void *data) {
     }
     planquad_aero(c->aero, x, thrust, c->air + 3 * j, c->motor_on ? omega : 0, w, aero);
     double *xfrc = d->xfrc_applied + 6 * c->body;
-    xfrc[0] = c->force ? c->force[2 * j] + w[0] : w[0];
-    xfrc[2] = c->force ? c->force[2 * j + 1] + w[1] : w[1];
+    xfrc[0] = force ? force[2 * j] + w[0] : w[0];
+    xfrc[2] = force ? force[2 * j + 1] + w[1] : w[1];
     xfrc[4] = w[2];
   }
   /* Even grid points are step starts. The last stage of step i-1 lands on the
