@@ -41,15 +41,20 @@ def sample_overrides(scenario, fields: list[str], row: np.ndarray, index: int) -
             if not (value == int(value) and value >= 0):
                 raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected a whole "
                                     f"number >= 0")
-            seeded = [f"disturbances[{i}].seed" for i, d in enumerate(scenario.disturbances.items)
-                      if hasattr(d, "seed")] + [f"sensors.{name}.seed" for name in scenario.sensors.channels()]
+            air = scenario.disturbances.air
+            seeded = ([f"disturbances[{i}].seed" for i, d in enumerate(scenario.disturbances.items)
+                       if hasattr(d, "seed")] + [f"sensors.{name}.seed" for name in scenario.sensors.channels()]
+                      + (["wind.turbulence.seed"] if air is not None and any(
+                          hasattr(source, "seed") for source in air.sources) else []))
             if not seeded:
                 raise ScenarioError(f"sweep: {field} needs a seeded disturbance (random_force, white_force, "
-                                    f"sensor_noise, dryden) or sensors in the scenario")
+                                    f"sensor_noise, dryden), wind turbulence or sensors in the scenario")
             overrides.update({path: int(value) for path in seeded})
         elif field in PLANT_FIELDS and not (math.isfinite(value) and value > 0):
             raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected > 0 "
                                 f"(narrow the distribution)")
+        elif field.rsplit(".", 1)[-1] == "seed" and value == int(value):
+            overrides[field] = int(value)       # a seed is a whole number ({integers: ...} draws them)
         else:
             overrides[field] = float(value)
     return overrides
