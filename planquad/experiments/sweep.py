@@ -20,7 +20,7 @@ import numpy as np
 
 from planquad.errors import Interrupted, ScenarioError
 from planquad.experiments.progress import Throughput
-from planquad.scenario.sweep_spec import PLANT_FIELDS, SEED_FIELD, SweepSpec
+from planquad.scenario.sweep_spec import PLANT_FIELDS, SEED_FIELD, SweepSpec, is_seed_path
 
 CHECK_POLL = 128        # samples checked between polls of a stop request (1.4 ms each here)
 SHARD_SIZE = 500        # samples per shard: ~250 MB of block buffers at most, work to share among workers
@@ -47,6 +47,11 @@ def sample_overrides(scenario, fields: list[str], row: np.ndarray, index: int) -
                 raise ScenarioError(f"sweep: {field} needs a seeded disturbance (random_force, white_force, "
                                     f"sensor_noise, dryden) or sensors in the scenario")
             overrides.update({path: int(value) for path in seeded})
+        elif is_seed_path(field):      # wind.turbulence.seed, disturbances[0].seed, ...: a whole number
+            if not (value == int(value) and value >= 0):
+                raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected a whole "
+                                    f"number >= 0")
+            overrides[field] = int(value)
         elif field in PLANT_FIELDS and not (math.isfinite(value) and value > 0):
             raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected > 0 "
                                 f"(narrow the distribution)")
@@ -440,7 +445,7 @@ def sample_yaml(scenario, fields: list[str], row: np.ndarray, index: int) -> str
     if isinstance(trajectory, dict) and trajectory.get("type") == "csv":
         overrides["trajectory.file"] = str((here / trajectory["file"]).resolve())
     header = (f"# Sample {index} of the sweep in {scenario.source}: "
-              + ", ".join(f"{f} = {int(v) if f == SEED_FIELD else v!r}" for f, v in zip(fields, row.tolist()))
+              + ", ".join(f"{f} = {int(v) if is_seed_path(f) else v!r}" for f, v in zip(fields, row.tolist()))
               + "\n")
     return to_text(set_fields({k: v for k, v in doc.items() if k not in ("sweep", "log")}, overrides),
                    header=header)

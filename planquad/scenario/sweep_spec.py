@@ -48,7 +48,7 @@ class SweepSpec:
                 raise ScenarioError(f"sweep.vary.{field}: loguniform needs low > 0, got {a}")
             if kind == "normal" and not b > 0:
                 raise ScenarioError(f"sweep.vary.{field}: expected a standard deviation > 0, got {b}")
-            if field == SEED_FIELD and kind != "integers":
+            if is_seed_path(field) and kind != "integers":
                 raise ScenarioError(f"sweep.vary.{field}: a seed takes {{integers: [low, high]}}")
         for field, values in self.grid:
             _check_field(field)
@@ -87,6 +87,12 @@ class SweepSpec:
             else:
                 columns.append(np.exp(rng.uniform(math.log(a), math.log(b), self.samples)))
         return np.stack(columns, axis=1)
+
+
+def is_seed_path(field: str) -> bool:
+    """disturbances.seed, or a path to one seed (wind.turbulence.seed, sensors.rate.seed, ...):
+    the sample's value goes in as a whole number, as the schema's seeds take."""
+    return field == SEED_FIELD or field.rsplit(".", 1)[-1] == "seed"
 
 
 def _check_field(field: str) -> None:
