@@ -553,6 +553,8 @@ def _air(spec: Fields, plant: Vehicle, source: str, lines: dict, path: pathlib.P
         try:
             sources.append(read_series(file))
         except ValueError as error:
+            if str(error).startswith("cannot read"):    # no line of the CSV to name: the scenario's
+                raise problem(("wind", "series", "file"), f"{file}: {error}") from None
             raise ScenarioError(f"{file}:{error}") from None
         except ScenarioError as error:
             raise problem(("wind", "series", "file"), str(error)) from None

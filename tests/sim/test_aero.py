@@ -317,7 +317,7 @@ def test_aerodynamics_change_the_flight_and_none_leaves_the_model_as_it_was():
     ("aerodynamics: {ground_effect: true}", "aerodynamics.rotor_radius"),
     ("aerodynamics: {preset: big}", "aerodynamics.preset"),
     ("aerodynamics: {preset: half_kg}\nwind: {gusts: [{type: sine}]}", "wind.gusts[0].type"),
-    ("aerodynamics: {preset: half_kg}\nwind: {series: {file: nowhere.csv}}", "nowhere.csv"),
+    ("aerodynamics: {preset: half_kg}\nwind: {series: {file: nowhere.csv}}", "wind.series.file: "),
 ])
 def test_bad_aerodynamics_or_wind_is_one_line_naming_the_field(text, field):
     with pytest.raises(ScenarioError) as error:
