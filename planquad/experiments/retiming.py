@@ -13,6 +13,7 @@ import os
 import pathlib
 
 from planquad.errors import InfeasibleReference, OutputError, ScenarioError
+from planquad.experiments.assemble import feedforward_inversion
 from planquad.reference import feasibility
 from planquad.reference.retime import Retiming, retime_uniform, retime_varying
 from planquad.scenario import overrides
@@ -72,12 +73,20 @@ def retime(scenario: Scenario, *, margin: float = 0.1, uniform: bool = False, in
     found = retime_uniform(scenario.trajectory, scenario.model, scenario.actuator, **common)
     if found.ratio <= 1.0:                         # already flyable with the margin
         return RetimeReport(scenario, float(margin), found, None, scenario)
-    varying = None if uniform else retime_varying(scenario.trajectory, scenario.model, scenario.actuator,
-                                                  start=found, intervals=intervals, **common)
+    # The drag-aware feedforward needs the reference to C^6; the time-varying map is C^5: uniform only.
+    drag_aware = feedforward_inversion(scenario) is not None
+    varying = None if uniform or drag_aware else retime_varying(
+        scenario.trajectory, scenario.model, scenario.actuator, start=found, intervals=intervals, **common)
     report = RetimeReport(scenario, float(margin), found, varying, scenario)
     retimed = _retimed_scenario(scenario, block, report.chosen, float(margin))
     check = feasibility.check(retimed.trajectory, retimed.model, duration=retimed.duration,
-                              timestep=retimed.timestep, actuator=retimed.actuator)
+                              timestep=retimed.timestep, actuator=retimed.actuator,
+                              inversion=feedforward_inversion(retimed))    # the check `planquad check` runs
+    if not check.flyable and drag_aware:           # the search holds the paper's inversion, without the drag
+        raise InfeasibleReference(
+            f"the re-timed reference ({report.chosen.ratio:.4f}x, uniform) fails the drag-aware pre-flight "
+            f"check: {check.violation.message()}; re-timing keeps the margin on the paper's inversion, "
+            f"which leaves the rotor drag out: give a larger --margin")
     if not check.flyable:                          # verified already: a bug if this is ever reached
         raise InfeasibleReference(f"the re-timed reference fails the pre-flight check: {check.violation.message()}")
     return dataclasses.replace(report, scenario=retimed)
