@@ -1,6 +1,7 @@
 # Case B (paper §5) with its rotors limited to 0.3 N each, flown by the linear time-varying
 # MPC at 100 Hz over 20 periods (docs/controllers.md, "MPC"): the rotor limits are hard
-# constraints on the thrust deviations about the feedforward.
+# constraints on the thrust deviations about the feedforward. The nominal feedforward asks 0.541 N
+# at t = 0 (above 0.3 N): `planquad check` refuses it, fly it with --force.
 name: case_b_mpc
 description: "Case B, rotors limited to 0.3 N, linear time-varying MPC at 100 Hz"
 duration: 20.0
