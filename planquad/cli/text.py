@@ -33,8 +33,16 @@ def format_summary(result) -> str:
                  f"{rtf:.1f}x" if rtf else f"  wall time {s['wall_time']:.2f} s")
     margin = s.get("lyapunov_margin")
     if margin:
-        lines.append(f"  Lyapunov margin (eq. 40): min kappa+ {margin['kappa_plus_min']:.4g} at "
-                     f"t = {margin['at']:.2f} s")
+        kappa = margin["kappa_plus_min"]
+        value = (f"{kappa:.4g} at t = {margin['at']:.2f} s" if not abs(kappa) < 1e-12 else
+                 f"0 (to rounding, {kappa:.1e}: the weights leave a state unweighted, as Bryson's "    # lambda_min(Q + K'RK) = 0
+                 f"zero velocity weights do, so eq. 40 certifies no margin)")
+        lines.append(f"  Lyapunov margin (eq. 40): min kappa+ {value}")
+    mpc = s.get("mpc")
+    if isinstance(mpc, dict) and "solves" in mpc:
+        lines.append(f"  MPC: {mpc['solves']} solves (horizon {mpc.get('horizon')}), {mpc.get('fallbacks', 0)} "
+                     f"fallbacks to the LQR, OSQP iterations mean {_number(mpc.get('mean_iterations'))}, "
+                     f"max {mpc.get('max_iterations')}")
     lines += [f"  warning: {clean(w, 1000)}" for w in s.get("warnings", ())]
     lines.append(f"  log: {clean(str(result.log_path), 1000)}")
     return "\n".join(lines)
