@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+import planquad
 from conftest import REPO
 from planquad.errors import CheckpointError, ScenarioError
 from planquad.sim.plant import default_vehicle
@@ -417,3 +418,20 @@ def test_ctrl_c_stops_a_dask_sweep_with_no_worker_tracebacks(tmp_path):
     table = read_table(tmp_path / "cut" / "results.parquet")
     assert list(table["status"]).count("ok") >= 4 and "interrupted" in set(table["status"])
     assert (tmp_path / "cut" / "checkpoint.npz").is_file()
+
+
+def test_a_seed_by_its_path_takes_whole_numbers_from_integers_and_grids():
+    """wind.turbulence.seed (or any `.seed` path) is set as an int: the schema's seeds refuse 85.0."""
+    from planquad.experiments.sweep import sample_overrides
+    from planquad.scenario.sweep_spec import SweepSpec
+
+    scenario = planquad.parse_scenario(
+        "duration: 1\naerodynamics: {preset: half_kg}\n"
+        "wind: {turbulence: {model: von_karman, seed: 1}}\n")
+    spec = SweepSpec(samples=4, seed=0, vary=(("wind.turbulence.seed", "integers", 0, 100),))
+    for index, row in enumerate(spec.draw()):
+        value = sample_overrides(scenario, spec.fields, row, index)["wind.turbulence.seed"]
+        assert type(value) is int and value == row[0]
+        assert scenario.with_overrides({"wind.turbulence.seed": value})
+    with pytest.raises(ScenarioError, match="integers"):
+        SweepSpec(samples=4, vary=(("wind.turbulence.seed", "uniform", 0, 100),))

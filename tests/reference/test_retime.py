@@ -214,3 +214,14 @@ def test_check_retime_writes_a_scenario_that_flies_and_verifies(tmp_path):
     again = command("check", "scenarios/unflyable.yaml", "--retime", "uniform", "-o", out)
     assert again.returncode == 2 and "exists" in again.stderr
     assert command("check", "scenarios/unflyable.yaml", "-o", out).returncode == 2
+
+
+def test_drag_aware_scenario_retimes_uniformly_to_a_file_its_own_check_passes(tmp_path):
+    """The time-varying map is C^5, the drag-aware feedforward needs C^6: only the uniform slow-down
+    is tried, and the result is held to the drag-aware check `planquad check` runs on the file."""
+    scenario = planquad.load_scenario(REPO / "scenarios/figure_eight_drag.yaml").with_overrides(
+        {"trajectory.period": 6.0, "duration": 6.0})
+    report = planquad.retime(scenario)
+    assert report.needed and report.varying is None and report.chosen.kind == "uniform"
+    path = report.write(tmp_path / "retimed.yaml")
+    assert planquad.check(planquad.load_scenario(path)).flyable
