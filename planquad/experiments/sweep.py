@@ -45,7 +45,8 @@ def sample_overrides(scenario, fields: list[str], row: np.ndarray, index: int) -
                       if hasattr(d, "seed")] + [f"sensors.{name}.seed" for name in scenario.sensors.channels()]
             if not seeded:
                 raise ScenarioError(f"sweep: {field} needs a seeded disturbance (random_force, white_force, "
-                                    f"sensor_noise, dryden) or sensors in the scenario")
+                                    f"sensor_noise, dryden) or sensors in the scenario (a wind: block's turbulence: sweep "
+                                   f"wind.turbulence.seed by its path)")
             overrides.update({path: int(value) for path in seeded})
         elif is_seed_path(field):      # wind.turbulence.seed, disturbances[0].seed, ...: a whole number
             if not (value == int(value) and value >= 0):
