@@ -350,6 +350,9 @@ def _require_carried(path: pathlib.Path, text: str, folder: pathlib.Path) -> set
     named = [("trajectory.file", trajectory.get("file"))] if isinstance(trajectory, dict) and \
         trajectory.get("type") == "csv" else []
     named.append(("model_file", doc.get("model_file")))
+    wind = doc.get("wind")
+    if isinstance(wind, dict) and isinstance(wind.get("series"), dict):
+        named.append(("wind.series.file", wind["series"].get("file")))
     carried = set()
     for field, value in named:
         if value is None:

@@ -445,6 +445,9 @@ def sample_yaml(scenario, fields: list[str], row: np.ndarray, index: int) -> str
     trajectory = doc.get("trajectory")
     if isinstance(trajectory, dict) and trajectory.get("type") == "csv":
         overrides["trajectory.file"] = str((here / trajectory["file"]).resolve())
+    wind = doc.get("wind")
+    if isinstance(wind, dict) and isinstance(wind.get("series"), dict) and wind["series"].get("file"):
+        overrides["wind.series.file"] = str((here / wind["series"]["file"]).resolve())
     header = (f"# Sample {index} of the sweep in {scenario.source}: "
               + ", ".join(f"{f} = {int(v) if is_seed_path(f) else v!r}" for f, v in zip(fields, row.tolist()))
               + "\n")

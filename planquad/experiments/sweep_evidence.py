@@ -36,7 +36,7 @@ MAX_REASON = 2000               # characters of a row's reason (the honest ones:
 CHECKPOINT_BYTES = 16 << 20     # a checkpoint's size at most: this plus CHECKPOINT_SAMPLE_BYTES a sample
 CHECKPOINT_SAMPLE_BYTES = 32 << 10
 TABLE_BYTES, TABLE_ROW_BYTES = 1 << 20, 16 << 10    # a table's size at most: this plus a row's
-INPUT_FIELDS = ("scenario", "trajectory.file", "model_file")
+INPUT_FIELDS = ("scenario", "trajectory.file", "model_file", "wind.series.file")
 FLOATS = ("rms_position_error", "max_position_error", "rms_X", "rms_Z", "rms_theta", "max_abs_theta",
           "peak_thrust", "diverged_at")
 COUNTS = ("saturated_steps", "steps")
