@@ -288,6 +288,9 @@ def _retime(args: argparse.Namespace, scenario) -> int:
     if args.output is not None and args.output.exists() and not args.force:   # before the search
         from planquad.errors import OutputError
         raise OutputError(f"{args.output}: exists; pass --force to overwrite it")
+    if args.output is not None and not args.output.parent.is_dir():      # before the search, too
+        from planquad.errors import OutputError
+        raise OutputError(f"{args.output}: folder {args.output.parent} does not exist; create it first")
     found = retime(scenario, margin=args.margin, uniform=args.retime == "uniform")
     if not found.needed:
         print(f"retime: already keeps the margin {args.margin:g} (worst rotor margin {found.uniform.before}); "

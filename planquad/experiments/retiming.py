@@ -51,7 +51,12 @@ class RetimeReport:
         path = pathlib.Path(path)
         if path.exists() and not force:
             raise OutputError(f"{path}: exists; pass --force (force=True) to overwrite it")
-        path.write_text(_moved_text(self.scenario, path.parent))
+        text = _moved_text(self.scenario, path.parent)
+        try:
+            path.write_text(text)
+        except OSError as error:        # a missing folder, no permission: one line, not a traceback
+            raise OutputError(f"{path}: cannot write the re-timed scenario "
+                              f"({error.strerror or error})") from None
         return path
 
 
@@ -113,8 +118,10 @@ def _moved_text(scenario: Scenario, folder: pathlib.Path) -> str:
     here = scenario.path.parent if scenario.path is not None else pathlib.Path(".")
     moved = {}
     reference = (document.get("trajectory") or {}).get("reference") or {}
+    series = ((document.get("wind") or {}).get("series") or {}) if isinstance(document.get("wind"), dict) else {}
     for field, value in (("trajectory.reference.file", reference.get("file") if reference.get("type") == "csv"
-                          else None), ("model_file", document.get("model_file"))):
+                          else None), ("model_file", document.get("model_file")),
+                         ("wind.series.file", series.get("file") if isinstance(series, dict) else None)):
         if isinstance(value, str) and not os.path.isabs(value):
             moved[field] = os.path.relpath(here / value, folder)
     if not moved or os.path.realpath(here) == os.path.realpath(folder):
