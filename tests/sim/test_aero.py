@@ -336,6 +336,19 @@ def test_wind_series_file_is_read_and_interpolated(tmp_path):
     np.testing.assert_allclose(s.disturbances.air.table(np.array([0.5, 2.0])), [[1, -0.5, 0], [2, -1, 0]])
 
 
+def test_a_run_with_a_wind_series_verifies_from_its_log_alone(tmp_path):
+    """The series CSV travels in the log (files/<name>) and verify replays from it, the file gone."""
+    import planquad
+
+    (tmp_path / "gusty.csv").write_text("t,w_X,w_Z\n0,0,0\n0.2,2,-1\n")
+    (tmp_path / "s.yaml").write_text("duration: 0.2\naerodynamics: {preset: half_kg}\n"
+                                     "wind: {series: {file: gusty.csv}}\n")
+    planquad.fly(planquad.load_scenario(tmp_path / "s.yaml"), log=tmp_path / "s.mcap")
+    (tmp_path / "gusty.csv").unlink()
+    report = planquad.replay(tmp_path / "s.mcap", verify=True)
+    assert report.verified, report
+
+
 def test_the_gym_env_flies_the_aerodynamics_as_the_sampled_engine_does():
     """A zero residual action is the paper's law: the episode is the sampled engine's run, bit for bit."""
     pytest.importorskip("gymnasium")
