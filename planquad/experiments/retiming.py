@@ -13,6 +13,7 @@ import os
 import pathlib
 
 from planquad.errors import InfeasibleReference, OutputError, ScenarioError
+from planquad.experiments.assemble import feedforward_inversion
 from planquad.reference import feasibility
 from planquad.reference.retime import Retiming, retime_uniform, retime_varying
 from planquad.scenario import overrides
@@ -50,7 +51,12 @@ class RetimeReport:
         path = pathlib.Path(path)
         if path.exists() and not force:
             raise OutputError(f"{path}: exists; pass --force (force=True) to overwrite it")
-        path.write_text(_moved_text(self.scenario, path.parent))
+        text = _moved_text(self.scenario, path.parent)
+        try:
+            path.write_text(text)
+        except OSError as error:        # a missing folder, no permission: one line, not a traceback
+            raise OutputError(f"{path}: cannot write the re-timed scenario "
+                              f"({error.strerror or error})") from None
         return path
 
 
@@ -72,12 +78,20 @@ def retime(scenario: Scenario, *, margin: float = 0.1, uniform: bool = False, in
     found = retime_uniform(scenario.trajectory, scenario.model, scenario.actuator, **common)
     if found.ratio <= 1.0:                         # already flyable with the margin
         return RetimeReport(scenario, float(margin), found, None, scenario)
-    varying = None if uniform else retime_varying(scenario.trajectory, scenario.model, scenario.actuator,
-                                                  start=found, intervals=intervals, **common)
+    # The drag-aware feedforward needs the reference to C^6; the time-varying map is C^5: uniform only.
+    drag_aware = feedforward_inversion(scenario) is not None
+    varying = None if uniform or drag_aware else retime_varying(
+        scenario.trajectory, scenario.model, scenario.actuator, start=found, intervals=intervals, **common)
     report = RetimeReport(scenario, float(margin), found, varying, scenario)
     retimed = _retimed_scenario(scenario, block, report.chosen, float(margin))
     check = feasibility.check(retimed.trajectory, retimed.model, duration=retimed.duration,
-                              timestep=retimed.timestep, actuator=retimed.actuator)
+                              timestep=retimed.timestep, actuator=retimed.actuator,
+                              inversion=feedforward_inversion(retimed))    # the check `planquad check` runs
+    if not check.flyable and drag_aware:           # the search holds the paper's inversion, without the drag
+        raise InfeasibleReference(
+            f"the re-timed reference ({report.chosen.ratio:.4f}x, uniform) fails the drag-aware pre-flight "
+            f"check: {check.violation.message()}; re-timing keeps the margin on the paper's inversion, "
+            f"which leaves the rotor drag out: give a larger --margin")
     if not check.flyable:                          # verified already: a bug if this is ever reached
         raise InfeasibleReference(f"the re-timed reference fails the pre-flight check: {check.violation.message()}")
     return dataclasses.replace(report, scenario=retimed)
@@ -104,8 +118,10 @@ def _moved_text(scenario: Scenario, folder: pathlib.Path) -> str:
     here = scenario.path.parent if scenario.path is not None else pathlib.Path(".")
     moved = {}
     reference = (document.get("trajectory") or {}).get("reference") or {}
+    series = ((document.get("wind") or {}).get("series") or {}) if isinstance(document.get("wind"), dict) else {}
     for field, value in (("trajectory.reference.file", reference.get("file") if reference.get("type") == "csv"
-                          else None), ("model_file", document.get("model_file"))):
+                          else None), ("model_file", document.get("model_file")),
+                         ("wind.series.file", series.get("file") if isinstance(series, dict) else None)):
         if isinstance(value, str) and not os.path.isabs(value):
             moved[field] = os.path.relpath(here / value, folder)
     if not moved or os.path.realpath(here) == os.path.realpath(folder):

@@ -317,7 +317,7 @@ def test_aerodynamics_change_the_flight_and_none_leaves_the_model_as_it_was():
     ("aerodynamics: {ground_effect: true}", "aerodynamics.rotor_radius"),
     ("aerodynamics: {preset: big}", "aerodynamics.preset"),
     ("aerodynamics: {preset: half_kg}\nwind: {gusts: [{type: sine}]}", "wind.gusts[0].type"),
-    ("aerodynamics: {preset: half_kg}\nwind: {series: {file: nowhere.csv}}", "nowhere.csv"),
+    ("aerodynamics: {preset: half_kg}\nwind: {series: {file: nowhere.csv}}", "wind.series.file: "),
 ])
 def test_bad_aerodynamics_or_wind_is_one_line_naming_the_field(text, field):
     with pytest.raises(ScenarioError) as error:
@@ -334,6 +334,19 @@ def test_wind_series_file_is_read_and_interpolated(tmp_path):
 
     s = load_scenario(tmp_path / "s.yaml", defaults=default_vehicle())
     np.testing.assert_allclose(s.disturbances.air.table(np.array([0.5, 2.0])), [[1, -0.5, 0], [2, -1, 0]])
+
+
+def test_a_run_with_a_wind_series_verifies_from_its_log_alone(tmp_path):
+    """The series CSV travels in the log (files/<name>) and verify replays from it, the file gone."""
+    import planquad
+
+    (tmp_path / "gusty.csv").write_text("t,w_X,w_Z\n0,0,0\n0.2,2,-1\n")
+    (tmp_path / "s.yaml").write_text("duration: 0.2\naerodynamics: {preset: half_kg}\n"
+                                     "wind: {series: {file: gusty.csv}}\n")
+    planquad.fly(planquad.load_scenario(tmp_path / "s.yaml"), log=tmp_path / "s.mcap")
+    (tmp_path / "gusty.csv").unlink()
+    report = planquad.replay(tmp_path / "s.mcap", verify=True)
+    assert report.verified, report
 
 
 def test_the_gym_env_flies_the_aerodynamics_as_the_sampled_engine_does():
