@@ -28,14 +28,14 @@ sensors:
 # to its state, which it identifies (1.99, 0.591, a_Z = -0.05 within a second or two); the gyro's
 # bias (its turn-on spread gyro_bias_std) is in its state too, and the rotors' 1 ms lag in its
 # prediction. The white accelerations' densities cover the light turbulence's force. Over 50
-# seeds: NEES mean 5.64 against 6 (in its band on 91.5 % of the steps), Zdot unbiased (-0.03 sigma)
+# seeds: NEES mean 5.95 against 6 (in its band on 95.5 % of the steps), Zdot unbiased (-0.03 sigma)
 # (docs/flight_computer.md, tests/avionics/test_flight_computer_consistency.py).
 estimator:
   type: kalman
-  process_noise_density: [3.0e-6, 1.0e-5, 0.0]          # m²/s³, m²/s³, rad²/s³
+  process_noise_density: [2.0e-6, 1.0e-5, 0.0]          # m²/s³, m²/s³, rad²/s³
   gyro_bias_std: 0.002                                   # rad/s
   rotor_time_constant: 0.001                             # s, the rotors' lag (plant.actuator)
   model_error: true
-  model_error_density: [1.0e-7, 1.0e-5, 5.0e-6, 1.0e-7]  # rho_F 1/s, a_X, a_Z m²/s⁵, rho_M 1/s
+  model_error_density: [1.0e-7, 1.0e-5, 5.0e-6, 1.0e-8]  # rho_F 1/s, a_X, a_Z m²/s⁵, rho_M 1/s
 disturbances:
   - {type: dryden, severity: light, altitude: 10, airspeed: 5, drag: [0.005, 0.005], seed: 4}

@@ -2,9 +2,9 @@
 (Case B's plant, the filter on the nominal model with its model-error states, a biased gyro,
 light turbulence) flown by 50 seeds of its sensors and turbulence, 10 s each, in one sampled loop.
 
-Measured (50 seeds, 20 s; docs/flight_computer.md): the mean NEES over the seeds averages 5.64
-against 6 and lies in its 95 % χ²(300)/50 band on 91.5 % of the steps after the first second
-(short of 95 %: θ̇ under-confident, Ż over-confident); Ż's error over σ averages −0.03; the
+Measured (50 seeds, 20 s; docs/flight_computer.md): the mean NEES over the seeds averages 5.95
+against 6 and lies in its 95 % χ²(300)/50 band on 95.5 % of the steps after the first second
+(θ̇ stays under-confident, 0.68); Ż's error over σ averages −0.03; the
 filter identifies the plant's thrust scale 1.99, torque scale 0.591 and gravity offset −0.05 m/s².
 """
 
@@ -23,7 +23,7 @@ SCENARIO = pathlib.Path(__file__).resolve().parents[2] / "scenarios" / "flight_c
 SEEDS = 50
 DURATION = 10.0            # s: the circle's first 0.8 turn, past the filter's identification
 SETTLED = 1000             # steps
-IN_BAND = 0.88             # measured 0.915 over 20 s (0.926 over these 10 s)
+IN_BAND = 0.93             # measured 0.955 over 20 s (0.984 over these 10 s)
 COMPONENTS = ("X", "Xdot", "Z", "Zdot", "theta", "thetadot")
 
 
