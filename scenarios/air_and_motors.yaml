@@ -2,7 +2,7 @@
 # (RotorPy's Hummingbird, each planar rotor one of its rotor pairs) with its aerodynamics
 # (parasitic and rotor drag, induced drag, translational lift) and motors with a speed
 # (tau_m 5 ms, k_T and k_Q twice RotorPy's per-rotor values, 0..1500 rad/s), flying a
-# figure-eight at 2 m through a 3 m/s mean wind growing with height (power law), moderate
+# figure-eight at 2 m through a 3 m/s mean wind growing with height (power law), light
 # von Kármán turbulence with its rotational gust, and a 1 − cos gust at 6 s. The drag-aware
 # feedforward inverts the rotor drag (in still air); the feedback holds the rest.
 name: air_and_motors
