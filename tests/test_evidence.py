@@ -95,6 +95,32 @@ def test_a_log_naming_a_file_outside_itself_reads_nothing(genuine, tmp_path):
     assert "points outside its folder" in one_line(planquad("replay", escaping, "--verify"))
 
 
+WIND_SERIES = """\
+name: series
+duration: 0.2
+trajectory: {type: hover, position: [0.0, 2.0]}
+model: {mass: 0.5, gravity: 9.81, inertia: 0.00368, arm: 0.17}
+plant: {actuator: {time_constant: 0.02, thrust_max: 6.0}}
+aerodynamics: {preset: half_kg}
+wind: {mean: [1.0, 0.0], series: {file: wind.csv}}
+"""
+
+
+def test_a_wind_series_travels_in_its_log_and_a_forged_one_reads_nothing(tmp_path):
+    """wind.series.file is a file a scenario names, as a CSV trajectory's: carried in the log,
+    replayed from it (a genuine log verifies), and a log naming another file reads nothing."""
+    (tmp_path / "wind.csv").write_text("t,w_X,w_Z\n0,0,0\n0.5,1,0\n")
+    genuine = logged_run(tmp_path, "series", WIND_SERIES)
+    result = planquad("replay", genuine, "--verify")
+    assert result.returncode == 0, result.stderr
+    hostile = WIND_SERIES.replace("file: wind.csv", "file: /etc/passwd")
+    forged = forge(genuine, tmp_path / "f.mcap", attachments={"scenario.yaml": hostile.encode()})
+    result = planquad("replay", forged, "--verify")
+    line = one_line(result)
+    assert result.returncode == 2 and "wind.series.file" in line and "which the log does not carry" in line
+    assert "root:" not in result.stdout + line
+
+
 def test_verify_re_simulates_only_as_far_as_the_log(genuine, tmp_path):
     """A log claiming a 1e5 s scenario (1e8 steps, the limit) but holding 1000 steps is checked in seconds."""
     long = SCENARIO.replace("duration: 1.0", "duration: 100000.0")

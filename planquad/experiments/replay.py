@@ -346,10 +346,10 @@ def _require_carried(path: pathlib.Path, text: str, folder: pathlib.Path) -> set
         return set()                     # parse_scenario reports it, with the line
     if not isinstance(doc, dict):
         return set()
-    trajectory = doc.get("trajectory")
-    named = [("trajectory.file", trajectory.get("file"))] if isinstance(trajectory, dict) and \
-        trajectory.get("type") == "csv" else []
-    named.append(("model_file", doc.get("model_file")))
+    from planquad.experiments.run import _naming
+
+    # Every field that names a file, as the run that wrote the log carried them (a wind series too).
+    named = [(field, block[key]) for field, block, key in _naming(doc)]
     carried = set()
     for field, value in named:
         if value is None:
