@@ -32,7 +32,26 @@ HOSTILE = {
     "inf": (b"plant: {mass: .inf}\n", "plant.mass: expected a number"),
     "huge number": (b"duration: 1.0e308\n", "expected at most 100000000 steps"),
     "too many steps": (b"duration: 1.0e6\ntimestep: 1.0e-6\n", "expected at most 100000000 steps"),
+    # Bryson's R = 1/F_max²: F_max**2 overflowed (OverflowError), or 1/inf = 0 made R singular (LinAlgError)
+    "rotor limit 1e308": (b"plant: {actuator: {thrust_max: 1.0e308}}\n", "Bryson's weights for this vehicle"),
+    "motor speed limit 1e308": (b"plant: {actuator: {model: motor, time_constant: 0.05, thrust_coefficient: 1.0e-6, "
+                                b"speed_max: 1.0e308}}\n", "Bryson's weights for this vehicle"),
+    "motor thrust coefficient 1e308": (b"plant: {actuator: {model: motor, time_constant: 0.05, "
+                                       b"thrust_coefficient: 1.0e308, speed_max: 2000}}\n",
+                                       "Bryson's weights for this vehicle"),
 }
+
+
+def test_motors_of_time_constant_1e308_are_a_diverged_run_not_a_traceback(tmp_path, capsys):
+    """lag_compensation's τ_m² Ṫ²/(4T): τ_m**2 raised OverflowError past 1e154; now inf, the run stops."""
+    path = tmp_path / "slow.yaml"
+    path.write_text("duration: 0.1\nmodel: {mass: 0.03, gravity: 9.81, inertia: 1.43e-5, arm: 0.03}\n"
+                    "trajectory: {type: hover, position: [0.0, 1.0]}\n"
+                    "plant: {actuator: {model: motor, time_constant: 1.0e308, thrust_coefficient: 4.6e-8, "
+                    "speed_max: 2500.0}}\ncontroller: {lag_compensation: true, Q: [1, 1, 1, 1, 1, 1], R: [1, 1]}\n")
+    assert main(["run", str(path), "--log", str(tmp_path / "x.mcap")]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and "non-finite feedforward" in err, err
 
 
 @pytest.mark.parametrize("case", sorted(HOSTILE))

@@ -23,6 +23,7 @@ import numpy as np
 
 from planquad.controllers.riccati import gain_from_riccati, solve_care
 from planquad.controllers.weights import LqrWeights
+from planquad.errors import DesignError
 from planquad.vehicle.dynamics import jacobians
 from planquad.vehicle.params import Vehicle
 
@@ -69,7 +70,12 @@ def derived_weights(trajectory, vehicle: Vehicle, *, duration: float, timestep: 
     M_max = vehicle.arm * (thrust_max - hover / 2 if thrust_max is not None and thrust_max > hover / 2
                            else hover / 2)
     Q_diag = np.array(Q if Q is not None else (1 / e_p**2, 0.0, 1 / e_p**2, 0.0, 1 / ATTITUDE_ERROR**2, 0.0))
-    R_diag = np.array(R if R is not None else (1 / F_max**2, 1 / M_max**2))
+    R_diag = np.array(R if R is not None else (1 / (F_max * F_max), 1 / (M_max * M_max)))
+    if not (np.isfinite(R_diag).all() and (R_diag > 0).all()):
+        # Rotor limits or a vehicle so large that 1/F_max² or 1/M_max² leaves the floats (thrust_max
+        # 1e308, motors' k_T ω_max² overflowing): no weight to derive from them.
+        raise DesignError(f"R = 1/margin² leaves the floats (thrust margin {F_max:g} N, torque margin "
+                          f"{M_max:g} N m)")
     limit = min(LAG_FRACTION / lag if lag else np.inf, STEP_FRACTION / timestep)
     softened, bandwidth = 0, fastest_pole(vehicle, np.diag(Q_diag), np.diag(R_diag))
     while R is None and bandwidth > limit and softened < MAX_SOFTENING:

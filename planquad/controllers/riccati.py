@@ -32,7 +32,11 @@ def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np
     (the eigenvector form of the Schur method). Raises DesignError where there is none.
     """
     n_state = A.shape[-1]
-    H = hamiltonian(A, B, Q, R)
+    try:
+        H = hamiltonian(A, B, Q, R)
+    except np.linalg.LinAlgError:
+        raise DesignError("the LQR cannot be designed: R is singular to working precision (a weight that "
+                          "underflows, or rotor limits that overflow); check controller.R and plant.actuator") from None
     if not np.isfinite(H).all():
         raise DesignError("the LQR cannot be designed: the linearisation along the reference is not finite "
                           "(a reference that no vehicle can fly, e.g. a period of a few ns: planquad check "

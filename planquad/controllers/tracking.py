@@ -49,7 +49,7 @@ def motor_feedforward(u_ff: np.ndarray, u_ff_rate: np.ndarray, time_constant: fl
     """
     thrust, rate = thrust_from_input(u_ff, arm), thrust_from_input(u_ff_rate, arm)
     safe = np.where(thrust > 0, thrust, 1.0)
-    square = np.where(thrust > 0, time_constant**2 * rate * rate / (4.0 * safe), 0.0)
+    square = np.where(thrust > 0, time_constant * time_constant * rate * rate / (4.0 * safe), 0.0)
     return input_from_thrust(thrust + time_constant * rate + square, arm)
 
 
