@@ -164,7 +164,7 @@ class ExtendedKalmanFilter:
             Ph = self.P[:, :, rows]                                   # P Hᵀ (S, n, c)
             innovation_cov = Ph[:, rows, :] + self.R[name][:, :, None] * np.eye(len(rows))
             innovation = z - self.x[:, rows]
-        gain = np.linalg.solve(innovation_cov, np.swapaxes(Ph, 1, 2))       # (S, c, n) = (K)ᵀ
+        gain = _solve(innovation_cov, np.swapaxes(Ph, 1, 2))                # (S, c, n) = (K)ᵀ
         gain = np.swapaxes(gain, 1, 2)                                       # K (S, n, c)
         self.x = self.x + _matmul(gain, innovation[:, :, None])[:, :, 0]
         I_KH = np.eye(n) - _matmul(gain, H)
@@ -174,13 +174,31 @@ class ExtendedKalmanFilter:
     def nees(self, x_true: np.ndarray) -> np.ndarray:
         """(x − x̂)ᵀ P⁻¹ (x − x̂) of the vehicle's state (P's 6 × 6 block) per sample, x_true (S, 6) → (S,)."""
         e = x_true - self.x[:, :6]
-        return np.einsum("si,si->s", e, np.linalg.solve(self.P[:, :6, :6], e[:, :, None])[:, :, 0])
+        return np.einsum("si,si->s", e, _solve(self.P[:, :6, :6], e[:, :, None])[:, :, 0])
 
     def state(self) -> dict[str, np.ndarray]:
         return {"x": self.x.copy(), "P": self.P.copy()}
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         self.x, self.P = state["x"].copy(), state["P"].copy()
+
+
+def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a⁻¹ b for stacks (S, n, n), (S, n, m): numpy's batched solve, the same bits sample by sample;
+    where a sample's matrix is singular (a sensor of zero noise or an initial σ whose square
+    underflows collapses P, or S = H P Hᵀ + R, to rank-deficient) its pseudo-inverse's, so that
+    an exactly known component gets no gain (and adds nothing to the NEES) rather than stopping
+    the run with numpy's LinAlgError; only samples that are singular take that path."""
+    try:
+        return np.linalg.solve(a, b)
+    except np.linalg.LinAlgError:
+        out = np.empty(np.broadcast_shapes(a.shape[:-2], b.shape[:-2]) + (a.shape[-1], b.shape[-1]))
+        for s in range(len(out)):
+            try:
+                out[s] = np.linalg.solve(a[s], b[s])
+            except np.linalg.LinAlgError:
+                out[s] = np.linalg.pinv(a[s]) @ b[s] if np.isfinite(a[s]).all() else np.nan
+        return out
 
 
 def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:

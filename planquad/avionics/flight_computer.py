@@ -150,6 +150,14 @@ class RunningFlightComputer:
                 self.filter.predict(self._held_input(low, high))
             for name, value in measured.items():
                 self.filter.update(name, value)
+            if not (np.isfinite(self.filter.x).all() and np.isfinite(self.filter.P).all()):
+                # A covariance that overflows (a density of 1e308) would hand the law NaN and its
+                # commands NaN, while the run went on as "completed": the run stops here instead.
+                from planquad.errors import ControllerError
+
+                raise ControllerError(f"the estimator's state or covariance is not finite at step {s} "
+                                      f"(t = {s * self.h:.4f} s): check estimator.process_noise_density, "
+                                      f"model_error_density, initial_std and the sensors' std")
         computed = s % self.divisor == 0
         if computed:
             seen = self._seen(sensed, table, j)

@@ -253,3 +253,60 @@ def test_the_gyro_bias_is_estimated_within_its_sigma():
     assert without["nees"][settled].mean() > 3 * mean.mean()
     print("bias: normalised error", normalised.mean(), "NEES", mean.mean(), "without the state",
           without["nees"][settled].mean())
+
+
+FLIGHT_COMPUTER = """\
+duration: 0.05
+trajectory: {type: circle, radius: 1.0, period: 12.566370614359172}
+model: {mass: 1.0, gravity: 1.0, inertia: 1.0, arm: 1.0}
+plant: {actuator: {time_constant: 0.001}}
+controller: {Q: [10, 10, 10, 10, 10, 10], R: [1, 1], rate: 100}
+sensors:
+  position: {rate: 100, std: [0.002, 0.002], seed: 1}
+  attitude: {rate: 500, std: 0.002, seed: 2}
+  rate: {rate: 500, std: 0.005, seed: 3}
+estimator: {type: kalman, process_noise_density: [3.0e-6, 1.0e-5, 0.0]}
+"""
+
+
+@pytest.mark.parametrize("change, code, message", [
+    # an exact attitude sensor with no attitude process noise: S = H P Hᵀ + R singular
+    # (flown, or stopped where the estimate stops being finite: exit 1, one line)
+    ({"std: 0.002,": "std: 0.0,"}, (0, 1), None),
+    ({"std: [0.002, 0.002]": "std: [1.0e-300, 1.0e-300]"}, (0, 1), None),   # σ² underflows to 0
+    ({"estimator: {type: kalman,": "estimator: {type: kalman, initial_std: [1.0e-300, 1, 1, 1, 1, 1],"}, (0, 1),
+     None),
+    # a covariance that overflows: NaN estimates and commands, once reported as "completed"
+    ({"estimator: {type: kalman,": "estimator: {type: kalman, initial_std: [1.0e308, 1, 1, 1, 1, 1],"}, 1,
+     "the estimator's state or covariance is not finite at step 0"),
+], ids=["exact attitude", "underflowing position std", "underflowing initial std", "overflowing initial std"])
+def test_a_singular_or_overflowing_covariance_is_never_a_traceback(tmp_path, capsys, change, code, message):
+    """numpy's LinAlgError ('Singular matrix') in the update or the NEES ended such runs with a traceback."""
+    from planquad.cli import main
+
+    text = FLIGHT_COMPUTER
+    for old, new in change.items():
+        assert old in text
+        text = text.replace(old, new, 1)
+    (tmp_path / "fc.yaml").write_text(text)
+    with np.errstate(all="ignore"):
+        assert main(["run", str(tmp_path / "fc.yaml"), "--log", str(tmp_path / "fc.mcap")]) in (
+            code if isinstance(code, tuple) else (code,))
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) <= 1, err
+    if message:
+        assert message in err.strip().splitlines()[-1]
+
+
+def test_the_singular_fallback_solves_each_sample_as_numpy_does():
+    """Only a singular sample takes the pseudo-inverse; the others keep numpy's bits."""
+    from planquad.avionics.estimator import _solve
+
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=(4, 3, 3)), rng.normal(size=(4, 3, 2))
+    a[2] = 0.0
+    a[2, 0, 0] = 2.0
+    out = _solve(a, b)
+    for s in (0, 1, 3):
+        assert np.array_equal(out[s], np.linalg.solve(a[s], b[s]))
+    assert np.array_equal(out[2], np.linalg.pinv(a[2]) @ b[2])
