@@ -285,7 +285,7 @@ def _check(args: argparse.Namespace) -> int:
 def _retime(args: argparse.Namespace, scenario) -> int:
     from planquad.experiments.retiming import retime
 
-    if args.output is not None and args.output.exists() and not args.force:   # before the search
+    if args.output is not None and (args.output.exists() or args.output.is_symlink()) and not args.force:   # before the search
         from planquad.errors import OutputError
         raise OutputError(f"{args.output}: exists; pass --force to overwrite it")
     found = retime(scenario, margin=args.margin, uniform=args.retime == "uniform")

@@ -47,10 +47,16 @@ class RetimeReport:
     def write(self, path: str | os.PathLike, *, force: bool = False) -> pathlib.Path:
         """The re-timed scenario as YAML at `path` (never over a file unless force). Files it names
         (a CSV reference, a model_file) are rewritten relative to the new file's folder."""
+        from planquad.files import written_atomically
+
         path = pathlib.Path(path)
-        if path.exists() and not force:
+        if (path.exists() or path.is_symlink()) and not force:     # a dangling link too
             raise OutputError(f"{path}: exists; pass --force (force=True) to overwrite it")
-        path.write_text(_moved_text(self.scenario, path.parent))
+        text = _moved_text(self.scenario, path.parent)
+        # As every output: never through a link planted at `path` (path.write_text followed one,
+        # dangling or not, and wrote wherever it pointed), written whole or not at all.
+        with written_atomically(path) as partial:
+            partial.write_text(text)
         return path
 
 

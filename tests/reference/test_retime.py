@@ -214,3 +214,15 @@ def test_check_retime_writes_a_scenario_that_flies_and_verifies(tmp_path):
     again = command("check", "scenarios/unflyable.yaml", "--retime", "uniform", "-o", out)
     assert again.returncode == 2 and "exists" in again.stderr
     assert command("check", "scenarios/unflyable.yaml", "-o", out).returncode == 2
+
+
+def test_check_retime_never_writes_through_a_link(tmp_path):
+    """-o at a (dangling) symbolic link: refused, nothing written where it points (path.write_text
+    followed it, dangling or not, without --force), as for every other output."""
+    out, victim = tmp_path / "retimed.yaml", tmp_path / "elsewhere" / "victim.yaml"
+    victim.parent.mkdir()
+    out.symlink_to(victim)
+    for force in ((), ("--force",)):
+        result = command("check", "scenarios/unflyable.yaml", "--retime", "uniform", "-o", out, *force)
+        assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+        assert not victim.exists() and out.is_symlink()
