@@ -477,3 +477,40 @@ def test_logs_of_earlier_releases_verify_record_for_record(tmp_path, capsys, nam
     for forgery, (change, message) in DOWNGRADE_FORGERIES.items():
         code, _, err = _verify(_write(tmp_path, "forged.mcap", rebuilt(_edit(log, **change))), capsys)
         assert code == 1 and message in err, (forgery, err)
+
+
+NEW_IN_060 = {
+    "aerodynamics": "aerodynamics: {preset: half_kg}\n",
+    "wind": "aerodynamics: {preset: half_kg}\nwind: {mean: [1.0, 0.0]}\n",
+    "plant.actuator.model": "plant: {actuator: {model: motor, time_constant: 0.05, thrust_coefficient: 1.0e-6}}\n",
+    "controller.feedforward": "aerodynamics: {preset: crazyflie}\ncontroller: {feedforward: drag_aware}\n",
+    "controller.feedback": "controller: {feedback: mpc, rate: 100, Q: [1, 1, 1, 1, 1, 1], R: [1, 1]}\n",
+    "trajectory.type": "trajectory: {type: retimed, reference: {type: circle}, duration: 1.0, rates: [0.5]}\n",
+}
+
+
+@pytest.mark.parametrize("field", sorted(NEW_IN_060))
+def test_a_scenario_of_a_log_naming_0_5_0_cannot_hold_what_came_with_0_6_0(field):
+    import planquad
+    from planquad.errors import ScenarioError
+    from planquad.scenario.loader import parse_scenario
+    from planquad.sim.plant import default_vehicle
+
+    text = "duration: 1.0\n" + NEW_IN_060[field]
+    planquad.parse_scenario(text)                       # this release's
+    with pytest.raises(ScenarioError, match=f"{field}: .*came with 0.6.0"):
+        parse_scenario(text, source="log.mcap:scenario.yaml", defaults=default_vehicle(), writer="0.5.0")
+
+
+def test_a_060_log_with_motors_dressed_as_050_is_refused(tmp_path, capsys):
+    """Relabelled 0.5.0 (metadata, header, summary in 0.5.0's shape) a motors log verified 'as planquad
+    0.5.0 wrote it', though 0.5.0 had no motors and no /planquad/motor topic."""
+    text = SCENARIO.replace("actuator: {time_constant: 0.001, gain: 0.995}",
+                            "actuator: {model: motor, time_constant: 0.02, thrust_coefficient: 1.0e-4}")
+    text = text.replace("duration: 1.0", "duration: 0.2")
+    genuine = logged_run(tmp_path, "motors", text)
+    code, _, err = _verify(genuine, capsys)
+    assert code == 0, err
+    code, _, err = _verify(_write(tmp_path, "dressed.mcap", rebuilt(_dressed(records(genuine.read_bytes()),
+                                                                               "0.5.0"))), capsys)
+    assert code == 2 and "came with 0.6.0" in err, err

@@ -618,6 +618,8 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     if over:
         raise _first_problem(over, source, lines)
 
+    if writer in BEFORE_HELD_NOISE:
+        _came_with_0_6(spec, source, lines)
     name = spec["name"] if spec["name"] is not None else (path.stem if path else "scenario")
     # Vehicle fields fall back one by one: the model's to the MJCF's, the plant's to the model's.
     model = dataclasses.replace(defaults, **spec["model"].given())
@@ -670,6 +672,27 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         # planquad.scenario.overrides reads variants (an old log's as its release meant them)
         defaults=defaults, reader=functools.partial(scenario_from_data, writer=writer) if legacy else scenario_from_data,
         trust=trust, objects=objects, lines=read_lines)
+
+
+def _came_with_0_6(spec: Fields, source: str, lines: dict) -> None:
+    """A log naming planquad 0.5.0 or earlier as its writer cannot hold what came with 0.6.0 (the
+    aerodynamics and the wind, motors with a speed, the drag-aware feedforward, the MPC, the
+    retimed reference): a scenario of such a log that names one is refused, or a 0.6.0 log
+    relabelled 0.5.0 would verify 'as planquad 0.5.0 wrote it'."""
+    controller, actuator, trajectory = spec["controller"], spec["plant"]["actuator"], spec["trajectory"]
+    newer = [(path, what) for path, what, given in (
+        (("wind",), "wind:", spec["wind"] is not None),
+        (("controller", "feedforward"), "feedforward: drag_aware", controller["feedforward"] == "drag_aware"),
+        (("aerodynamics",), "aerodynamics:", spec["aerodynamics"] is not None),
+        (("plant", "actuator", "model"), "model: motor", actuator is not None and actuator["model"] == "motor"),
+        (("controller", "feedback"), "feedback: mpc", controller["feedback"] == "mpc"),
+        (("trajectory", "type"), "type: retimed", trajectory is not None and trajectory["type"] == "retimed"),
+    ) if given]
+    if newer:
+        path, what = newer[0]
+        raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path,
+                       f"{what} is not in a scenario of planquad 0.5.0 or earlier (it came with 0.6.0): a log "
+                       f"naming such a release as its writer cannot hold it")
 
 
 def _objects_used(spec: Fields, objects: Mapping) -> Mapping:
