@@ -85,6 +85,14 @@ COSTLY = {
                               ["controller.gain: finite_horizon over the run's 1000 s takes 200000 Riccati knots",
                                "expected at most 100000 (500 s)"]),
     "a million seconds": ("duration: 999999.0\n", ["duration: expected at most 100000000 steps, got 999999000"]),
+    # the wind's own: blamed where they are (both said `disturbances:`, a block the file did not have)
+    "40 wind gusts": ("duration: 1.0\naerodynamics: {preset: half_kg}\nwind: {gusts: ["
+                      + ", ".join("{amplitude: [0.1, 0.0], duration: 0.1, start: %d}" % k for k in range(40)) + "]}\n",
+                      ["wind.gusts: 40 disturbances (0 under disturbances:, 40 wind.gusts), expected at most 32"]),
+    "wind turbulence memory": ("duration: 2000.0\ntimestep: 0.01\ntrajectory: {type: hover}\n"
+                               "aerodynamics: {preset: half_kg}\nwind: {turbulence: {sample_time: 0.0001}}\n",
+                               ["wind.turbulence.sample_time: the Dryden series hold 3e+07 grid points",
+                                "expected at most 10000000"]),
 }
 
 

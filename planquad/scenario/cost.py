@@ -85,15 +85,24 @@ def problems(spec) -> list[tuple[tuple, str]]:
                           f"finite_horizon over the run's {spec['duration']:g} s takes {knots} Riccati knots "
                           f"(every {SPACING:g} s, all held), expected at most {MAX_HORIZON_KNOTS} "
                           f"({MAX_HORIZON_KNOTS * SPACING:g} s); use gain: frozen for longer runs"))
+    gusts = len((spec.get("wind") or {}).get("gusts", ()))
     if cost.disturbances > MAX_DISTURBANCES:
-        found.append((("disturbances",), f"{cost.disturbances} disturbances, expected at most "
-                                         f"{MAX_DISTURBANCES}; merge them (forces add: one wind, one "
-                                         f"random_force with the total std)"))
+        # wind.gusts count with the disturbances (each is evaluated at every stage): blamed where they are
+        blame = ("wind", "gusts") if gusts > len(spec["disturbances"]) else ("disturbances",)
+        found.append((blame, f"{cost.disturbances} disturbances ({len(spec['disturbances'])} under disturbances:, "
+                             f"{gusts} wind.gusts), expected at most {MAX_DISTURBANCES}; merge them (forces add: "
+                             f"one wind, one random_force with the total std)" if gusts else
+                      f"{cost.disturbances} disturbances, expected at most "
+                      f"{MAX_DISTURBANCES}; merge them (forces add: one wind, one "
+                      f"random_force with the total std)"))
     elif cost.rotor_losses > MAX_ROTOR_LOSSES:
         found.append((("disturbances",), f"{cost.rotor_losses} rotor_loss events, expected at most "
                                          f"{MAX_ROTOR_LOSSES}"))
     if cost.dryden_points > MAX_DRYDEN_POINTS:
-        found.append((("disturbances",), dryden_problem(cost.dryden_points, spec["duration"])))
+        # the wind's turbulence blamed where it is, when it holds the most of the points
+        wind_points = _wind_points(spec, spec["duration"])
+        blame = ("wind", "turbulence", "sample_time") if 2 * wind_points > cost.dryden_points else ("disturbances",)
+        found.append((blame, dryden_problem(cost.dryden_points, spec["duration"])))
     for i, item in enumerate(spec["disturbances"]):
         if item["type"] == "white_force" and item["hold"] is not None and item["hold"] < h * (1 - 1e-9):
             found.append((("disturbances", i, "hold"),
