@@ -36,6 +36,14 @@ HOSTILE = {
     "rotor limit 1e308": (b"plant: {actuator: {thrust_max: 1.0e308}}\n", "Bryson's weights for this vehicle"),
     "motor speed limit 1e308": (b"plant: {actuator: {model: motor, time_constant: 0.05, thrust_coefficient: 1.0e-6, "
                                 b"speed_max: 1.0e308}}\n", "Bryson's weights for this vehicle"),
+    # 1/e_p² of a hover's 2·arm: ZeroDivisionError; floor(physics / 1e-320 Hz): OverflowError; h**k of
+    # a time map's intervals of 1e308 s: OverflowError
+    "arm 1e-320": (b"trajectory: {type: hover}\nmodel: {arm: 1.0e-320}\n", "Bryson's weights for this vehicle"),
+    "controller rate 1e-320": (b"controller: {rate: 1.0e-320}\n", "controller.rate: expected at least 1e-05 Hz"),
+    "sensor rate 1e-320": (b"sensors: {position: {rate: 1.0e-320, std: [0.1, 0.1]}}\n",
+                           "sensors.position.rate: expected at least"),
+    "retimed duration 1e308": (b"trajectory: {type: retimed, reference: {type: circle}, duration: 1.0e308, "
+                               b"rates: [1, 1, 1, 1, 1, 1]}\n", "the time map's polynomials leave the floats"),
     "motor thrust coefficient 1e308": (b"plant: {actuator: {model: motor, time_constant: 0.05, "
                                        b"thrust_coefficient: 1.0e308, speed_max: 2000}}\n",
                                        "Bryson's weights for this vehicle"),

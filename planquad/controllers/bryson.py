@@ -69,13 +69,15 @@ def derived_weights(trajectory, vehicle: Vehicle, *, duration: float, timestep: 
     F_max = 2 * thrust_max - hover if thrust_max is not None and 2 * thrust_max > hover else hover
     M_max = vehicle.arm * (thrust_max - hover / 2 if thrust_max is not None and thrust_max > hover / 2
                            else hover / 2)
-    Q_diag = np.array(Q if Q is not None else (1 / e_p**2, 0.0, 1 / e_p**2, 0.0, 1 / ATTITUDE_ERROR**2, 0.0))
-    R_diag = np.array(R if R is not None else (1 / (F_max * F_max), 1 / (M_max * M_max)))
-    if not (np.isfinite(R_diag).all() and (R_diag > 0).all()):
+    with np.errstate(over="ignore", divide="ignore", under="ignore"):    # checked below (arm 1e-320: 1/0)
+        inverse = 1.0 / np.square(np.array([e_p, ATTITUDE_ERROR, F_max, M_max], dtype=float))
+    Q_diag = np.array(Q if Q is not None else (inverse[0], 0.0, inverse[0], 0.0, inverse[1], 0.0))
+    R_diag = np.array(R if R is not None else inverse[2:])
+    if not (np.isfinite(Q_diag).all() and np.isfinite(R_diag).all() and (R_diag > 0).all()):
         # Rotor limits or a vehicle so large that 1/F_max² or 1/M_max² leaves the floats (thrust_max
         # 1e308, motors' k_T ω_max² overflowing): no weight to derive from them.
-        raise DesignError(f"R = 1/margin² leaves the floats (thrust margin {F_max:g} N, torque margin "
-                          f"{M_max:g} N m)")
+        raise DesignError(f"Q = 1/error², R = 1/margin² leave the floats (position error {e_p:g} m, thrust "
+                          f"margin {F_max:g} N, torque margin {M_max:g} N m)")
     limit = min(LAG_FRACTION / lag if lag else np.inf, STEP_FRACTION / timestep)
     softened, bandwidth = 0, fastest_pole(vehicle, np.diag(Q_diag), np.diag(R_diag))
     while R is None and bandwidth > limit and softened < MAX_SOFTENING:

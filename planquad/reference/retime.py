@@ -101,7 +101,18 @@ class TimeMap:
         if len(rates) != 1 and len(rates) < DEGREE + 1:
             raise ValueError(f"rates: expected 1 (uniform) or at least {DEGREE + 1} B-spline coefficients, "
                              f"got {len(rates)}")
-        object.__setattr__(self, "_table", self._derivative_table() if len(rates) > 1 else None)
+        if len(rates) > 1:
+            with np.errstate(over="ignore", invalid="ignore"):
+                try:
+                    table = self._derivative_table()
+                except OverflowError:      # h**k of a float past 1e308 (a duration of 1e308 s)
+                    table = np.array([np.inf])
+            if not np.isfinite(table).all():
+                raise ValueError(f"duration: {self.duration!r} s with {len(rates)} rates: the time map's "
+                                 f"polynomials leave the floats; expected a duration a run can fly")
+        else:
+            table = None
+        object.__setattr__(self, "_table", table)
 
     @property
     def intervals(self) -> int:

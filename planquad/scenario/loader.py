@@ -96,6 +96,9 @@ def _whole_steps(value: float, timestep: float) -> bool:
 def _rate_problem(rate: float, timestep: float) -> str | None:
     """Why a rate (Hz) cannot be a sensor's or the controller's: the physics rate must divide by it."""
     physics = 1.0 / timestep
+    if physics / rate > MAX_STEPS:      # a period past any run (1e-320 Hz: floor(inf), OverflowError)
+        return (f"expected at least {physics / MAX_STEPS:g} Hz (a period of at most {MAX_STEPS} physics steps "
+                f"of {timestep:g} s), got {rate:g} Hz")
     if rate > physics * (1 + 1e-9):
         return f"expected at most the physics rate {physics:g} Hz (timestep {timestep:g} s), got {rate:g} Hz"
     if not _whole_steps(1.0 / rate, timestep):
