@@ -133,6 +133,30 @@ def test_dryden_filters_outside_their_range_are_refused_not_crashed():
         assert np.isfinite(d.grid(5000)).all()
 
 
+def test_a_sweep_shard_holding_too_many_wind_turbulence_series_is_refused(tmp_path, capsys):
+    # the wind's turbulence went uncounted: 16 samples of 400 s at 0.1 ms grew to 2 GB, 500 would need 60 GB
+    text = ("duration: 400.0\ntimestep: 0.01\ntrajectory: {type: hover}\naerodynamics: {preset: half_kg}\n"
+            "wind: {turbulence: {sample_time: 0.0001}}\n"
+            "sweep: {samples: 1000, vary: {plant.mass: {uniform: [0.9, 1.1]}}}\n")
+    (tmp_path / "s.yaml").write_text(text)
+    assert main(["sweep", str(tmp_path / "s.yaml"), "-o", str(tmp_path / "out")]) == 2
+    one_line_error(capsys.readouterr().err, "for a shard of 500 samples", "lower --shard-size")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_sweep_of_disturbances_seed_varies_the_wind_turbulence(tmp_path):
+    """disturbances.seed set every seeded disturbance's and sensor's seed, not the wind
+    turbulence's: a scenario with only wind turbulence was refused, one with both swept one."""
+    from planquad.experiments.sweep import sample_overrides
+    from planquad.scenario.loader import parse_scenario
+    from planquad.sim.plant import default_vehicle
+
+    scenario = parse_scenario("duration: 1.0\naerodynamics: {preset: half_kg}\nwind: {turbulence: {seed: 1}}\n",
+                              source="s.yaml", defaults=default_vehicle())
+    overrides = sample_overrides(scenario, ["disturbances.seed"], np.array([7.0]), 0)
+    assert overrides["wind.turbulence.seed"] == 7
+
+
 def test_a_sweep_shard_holding_too_many_dryden_series_is_refused(tmp_path, capsys):
     # each sample of a shard has its own series: 500 x 200 s at 2 ms = 5e7 points
     text = ("duration: 200.0\ntimestep: 0.01\ntrajectory: {type: hover}\n" + _dryden(1)

@@ -43,9 +43,12 @@ def sample_overrides(scenario, fields: list[str], row: np.ndarray, index: int) -
                                     f"number >= 0")
             seeded = [f"disturbances[{i}].seed" for i, d in enumerate(scenario.disturbances.items)
                       if hasattr(d, "seed")] + [f"sensors.{name}.seed" for name in scenario.sensors.channels()]
+            air = getattr(scenario.disturbances, "air", None)
+            if air is not None and any(hasattr(source, "seed") for source in air.sources):
+                seeded.append("wind.turbulence.seed")     # the wind's turbulence is seeded too
             if not seeded:
                 raise ScenarioError(f"sweep: {field} needs a seeded disturbance (random_force, white_force, "
-                                    f"sensor_noise, dryden) or sensors in the scenario")
+                                    f"sensor_noise, dryden), sensors or wind.turbulence in the scenario")
             overrides.update({path: int(value) for path in seeded})
         elif field in PLANT_FIELDS and not (math.isfinite(value) and value > 0):
             raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected > 0 "

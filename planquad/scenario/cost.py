@@ -125,6 +125,9 @@ def sweep_problem(scenario, shard_size: int) -> str | None:
     series), or None. `scenario`: a loaded Scenario."""
     points = sum(dryden_points(scenario.duration, d.sample_time) for d in scenario.disturbances.items
                  if isinstance(d, Dryden))
+    air = getattr(scenario.disturbances, "air", None)      # the wind's turbulence: its own per sample too
+    points += sum(math.ceil(1.5 * dryden_points(scenario.duration, source.sample_time))
+                  for source in (air.sources if air is not None else ()) if hasattr(source, "sample_time"))
     if points * shard_size > MAX_DRYDEN_POINTS:
         return dryden_problem(points * shard_size, scenario.duration, shard_size)
     return None
