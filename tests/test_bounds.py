@@ -155,6 +155,10 @@ def test_a_sweep_of_disturbances_seed_varies_the_wind_turbulence(tmp_path):
                               source="s.yaml", defaults=default_vehicle())
     overrides = sample_overrides(scenario, ["disturbances.seed"], np.array([7.0]), 0)
     assert overrides["wind.turbulence.seed"] == 7
+    # one seed swept by its own path (a grid or `integers`): a whole number, as the file holds it
+    assert sample_overrides(scenario, ["wind.turbulence.seed"], np.array([851.0]), 0)["wind.turbulence.seed"] == 851
+    assert isinstance(sample_overrides(scenario, ["wind.turbulence.seed"], np.array([3.0]), 0)["wind.turbulence.seed"],
+                      int)
 
 
 def test_a_sweep_shard_holding_too_many_dryden_series_is_refused(tmp_path, capsys):

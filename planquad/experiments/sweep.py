@@ -53,6 +53,8 @@ def sample_overrides(scenario, fields: list[str], row: np.ndarray, index: int) -
         elif field in PLANT_FIELDS and not (math.isfinite(value) and value > 0):
             raise ScenarioError(f"sweep sample {index}: {field} = {value:.6g}, expected > 0 "
                                 f"(narrow the distribution)")
+        elif field.endswith(".seed") and value == int(value) and value >= 0:
+            overrides[field] = int(value)      # a seed is a whole number: 1.0 was refused as "not a seed"
         else:
             overrides[field] = float(value)
     return overrides
