@@ -85,6 +85,14 @@ COSTLY = {
                               ["controller.gain: finite_horizon over the run's 1000 s takes 200000 Riccati knots",
                                "expected at most 100000 (500 s)"]),
     "a million seconds": ("duration: 999999.0\n", ["duration: expected at most 100000000 steps, got 999999000"]),
+    # the wind's own: blamed where they are (both said `disturbances:`, a block the file did not have)
+    "40 wind gusts": ("duration: 1.0\naerodynamics: {preset: half_kg}\nwind: {gusts: ["
+                      + ", ".join("{amplitude: [0.1, 0.0], duration: 0.1, start: %d}" % k for k in range(40)) + "]}\n",
+                      ["wind.gusts: 40 disturbances (0 under disturbances:, 40 wind.gusts), expected at most 32"]),
+    "wind turbulence memory": ("duration: 2000.0\ntimestep: 0.01\ntrajectory: {type: hover}\n"
+                               "aerodynamics: {preset: half_kg}\nwind: {turbulence: {sample_time: 0.0001}}\n",
+                               ["wind.turbulence.sample_time: the Dryden series hold 3e+07 grid points",
+                                "expected at most 10000000"]),
 }
 
 
@@ -123,6 +131,34 @@ def test_dryden_filters_outside_their_range_are_refused_not_crashed():
     for step in (1e-8, 1.0, 100.0):      # the range's ends discretise to a finite stationary series
         d = Dryden(scale_lengths=(1.0, 1.0), airspeed=step / 0.002)
         assert np.isfinite(d.grid(5000)).all()
+
+
+def test_a_sweep_shard_holding_too_many_wind_turbulence_series_is_refused(tmp_path, capsys):
+    # the wind's turbulence went uncounted: 16 samples of 400 s at 0.1 ms grew to 2 GB, 500 would need 60 GB
+    text = ("duration: 400.0\ntimestep: 0.01\ntrajectory: {type: hover}\naerodynamics: {preset: half_kg}\n"
+            "wind: {turbulence: {sample_time: 0.0001}}\n"
+            "sweep: {samples: 1000, vary: {plant.mass: {uniform: [0.9, 1.1]}}}\n")
+    (tmp_path / "s.yaml").write_text(text)
+    assert main(["sweep", str(tmp_path / "s.yaml"), "-o", str(tmp_path / "out")]) == 2
+    one_line_error(capsys.readouterr().err, "for a shard of 500 samples", "lower --shard-size")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_sweep_of_disturbances_seed_varies_the_wind_turbulence(tmp_path):
+    """disturbances.seed set every seeded disturbance's and sensor's seed, not the wind
+    turbulence's: a scenario with only wind turbulence was refused, one with both swept one."""
+    from planquad.experiments.sweep import sample_overrides
+    from planquad.scenario.loader import parse_scenario
+    from planquad.sim.plant import default_vehicle
+
+    scenario = parse_scenario("duration: 1.0\naerodynamics: {preset: half_kg}\nwind: {turbulence: {seed: 1}}\n",
+                              source="s.yaml", defaults=default_vehicle())
+    overrides = sample_overrides(scenario, ["disturbances.seed"], np.array([7.0]), 0)
+    assert overrides["wind.turbulence.seed"] == 7
+    # one seed swept by its own path (a grid or `integers`): a whole number, as the file holds it
+    assert sample_overrides(scenario, ["wind.turbulence.seed"], np.array([851.0]), 0)["wind.turbulence.seed"] == 851
+    assert isinstance(sample_overrides(scenario, ["wind.turbulence.seed"], np.array([3.0]), 0)["wind.turbulence.seed"],
+                      int)
 
 
 def test_a_sweep_shard_holding_too_many_dryden_series_is_refused(tmp_path, capsys):

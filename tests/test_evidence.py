@@ -95,6 +95,32 @@ def test_a_log_naming_a_file_outside_itself_reads_nothing(genuine, tmp_path):
     assert "points outside its folder" in one_line(planquad("replay", escaping, "--verify"))
 
 
+WIND_SERIES = """\
+name: series
+duration: 0.2
+trajectory: {type: hover, position: [0.0, 2.0]}
+model: {mass: 0.5, gravity: 9.81, inertia: 0.00368, arm: 0.17}
+plant: {actuator: {time_constant: 0.02, thrust_max: 6.0}}
+aerodynamics: {preset: half_kg}
+wind: {mean: [1.0, 0.0], series: {file: wind.csv}}
+"""
+
+
+def test_a_wind_series_travels_in_its_log_and_a_forged_one_reads_nothing(tmp_path):
+    """wind.series.file is a file a scenario names, as a CSV trajectory's: carried in the log,
+    replayed from it (a genuine log verifies), and a log naming another file reads nothing."""
+    (tmp_path / "wind.csv").write_text("t,w_X,w_Z\n0,0,0\n0.5,1,0\n")
+    genuine = logged_run(tmp_path, "series", WIND_SERIES)
+    result = planquad("replay", genuine, "--verify")
+    assert result.returncode == 0, result.stderr
+    hostile = WIND_SERIES.replace("file: wind.csv", "file: /etc/passwd")
+    forged = forge(genuine, tmp_path / "f.mcap", attachments={"scenario.yaml": hostile.encode()})
+    result = planquad("replay", forged, "--verify")
+    line = one_line(result)
+    assert result.returncode == 2 and "wind.series.file" in line and "which the log does not carry" in line
+    assert "root:" not in result.stdout + line
+
+
 def test_verify_re_simulates_only_as_far_as_the_log(genuine, tmp_path):
     """A log claiming a 1e5 s scenario (1e8 steps, the limit) but holding 1000 steps is checked in seconds."""
     long = SCENARIO.replace("duration: 1.0", "duration: 100000.0")
@@ -451,3 +477,40 @@ def test_logs_of_earlier_releases_verify_record_for_record(tmp_path, capsys, nam
     for forgery, (change, message) in DOWNGRADE_FORGERIES.items():
         code, _, err = _verify(_write(tmp_path, "forged.mcap", rebuilt(_edit(log, **change))), capsys)
         assert code == 1 and message in err, (forgery, err)
+
+
+NEW_IN_060 = {
+    "aerodynamics": "aerodynamics: {preset: half_kg}\n",
+    "wind": "aerodynamics: {preset: half_kg}\nwind: {mean: [1.0, 0.0]}\n",
+    "plant.actuator.model": "plant: {actuator: {model: motor, time_constant: 0.05, thrust_coefficient: 1.0e-6}}\n",
+    "controller.feedforward": "aerodynamics: {preset: crazyflie}\ncontroller: {feedforward: drag_aware}\n",
+    "controller.feedback": "controller: {feedback: mpc, rate: 100, Q: [1, 1, 1, 1, 1, 1], R: [1, 1]}\n",
+    "trajectory.type": "trajectory: {type: retimed, reference: {type: circle}, duration: 1.0, rates: [0.5]}\n",
+}
+
+
+@pytest.mark.parametrize("field", sorted(NEW_IN_060))
+def test_a_scenario_of_a_log_naming_0_5_0_cannot_hold_what_came_with_0_6_0(field):
+    import planquad
+    from planquad.errors import ScenarioError
+    from planquad.scenario.loader import parse_scenario
+    from planquad.sim.plant import default_vehicle
+
+    text = "duration: 1.0\n" + NEW_IN_060[field]
+    planquad.parse_scenario(text)                       # this release's
+    with pytest.raises(ScenarioError, match=f"{field}: .*came with 0.6.0"):
+        parse_scenario(text, source="log.mcap:scenario.yaml", defaults=default_vehicle(), writer="0.5.0")
+
+
+def test_a_060_log_with_motors_dressed_as_050_is_refused(tmp_path, capsys):
+    """Relabelled 0.5.0 (metadata, header, summary in 0.5.0's shape) a motors log verified 'as planquad
+    0.5.0 wrote it', though 0.5.0 had no motors and no /planquad/motor topic."""
+    text = SCENARIO.replace("actuator: {time_constant: 0.001, gain: 0.995}",
+                            "actuator: {model: motor, time_constant: 0.02, thrust_coefficient: 1.0e-4}")
+    text = text.replace("duration: 1.0", "duration: 0.2")
+    genuine = logged_run(tmp_path, "motors", text)
+    code, _, err = _verify(genuine, capsys)
+    assert code == 0, err
+    code, _, err = _verify(_write(tmp_path, "dressed.mcap", rebuilt(_dressed(records(genuine.read_bytes()),
+                                                                               "0.5.0"))), capsys)
+    assert code == 2 and "came with 0.6.0" in err, err

@@ -96,6 +96,9 @@ def _whole_steps(value: float, timestep: float) -> bool:
 def _rate_problem(rate: float, timestep: float) -> str | None:
     """Why a rate (Hz) cannot be a sensor's or the controller's: the physics rate must divide by it."""
     physics = 1.0 / timestep
+    if physics / rate > MAX_STEPS:      # a period past any run (1e-320 Hz: floor(inf), OverflowError)
+        return (f"expected at least {physics / MAX_STEPS:g} Hz (a period of at most {MAX_STEPS} physics steps "
+                f"of {timestep:g} s), got {rate:g} Hz")
     if rate > physics * (1 + 1e-9):
         return f"expected at most the physics rate {physics:g} Hz (timestep {timestep:g} s), got {rate:g} Hz"
     if not _whole_steps(1.0 / rate, timestep):
@@ -620,6 +623,8 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     if over:
         raise _first_problem(over, source, lines)
 
+    if writer in BEFORE_HELD_NOISE:
+        _came_with_0_6(spec, source, lines)
     name = spec["name"] if spec["name"] is not None else (path.stem if path else "scenario")
     # Vehicle fields fall back one by one: the model's to the MJCF's, the plant's to the model's.
     model = dataclasses.replace(defaults, **spec["model"].given())
@@ -672,6 +677,27 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         # planquad.scenario.overrides reads variants (an old log's as its release meant them)
         defaults=defaults, reader=functools.partial(scenario_from_data, writer=writer) if legacy else scenario_from_data,
         trust=trust, objects=objects, lines=read_lines)
+
+
+def _came_with_0_6(spec: Fields, source: str, lines: dict) -> None:
+    """A log naming planquad 0.5.0 or earlier as its writer cannot hold what came with 0.6.0 (the
+    aerodynamics and the wind, motors with a speed, the drag-aware feedforward, the MPC, the
+    retimed reference): a scenario of such a log that names one is refused, or a 0.6.0 log
+    relabelled 0.5.0 would verify 'as planquad 0.5.0 wrote it'."""
+    controller, actuator, trajectory = spec["controller"], spec["plant"]["actuator"], spec["trajectory"]
+    newer = [(path, what) for path, what, given in (
+        (("wind",), "wind:", spec["wind"] is not None),
+        (("controller", "feedforward"), "feedforward: drag_aware", controller["feedforward"] == "drag_aware"),
+        (("aerodynamics",), "aerodynamics:", spec["aerodynamics"] is not None),
+        (("plant", "actuator", "model"), "model: motor", actuator is not None and actuator["model"] == "motor"),
+        (("controller", "feedback"), "feedback: mpc", controller["feedback"] == "mpc"),
+        (("trajectory", "type"), "type: retimed", trajectory is not None and trajectory["type"] == "retimed"),
+    ) if given]
+    if newer:
+        path, what = newer[0]
+        raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path,
+                       f"{what} is not in a scenario of planquad 0.5.0 or earlier (it came with 0.6.0): a log "
+                       f"naming such a release as its writer cannot hold it")
 
 
 def _objects_used(spec: Fields, objects: Mapping) -> Mapping:

@@ -225,3 +225,15 @@ def test_drag_aware_scenario_retimes_uniformly_to_a_file_its_own_check_passes(tm
     assert report.needed and report.varying is None and report.chosen.kind == "uniform"
     path = report.write(tmp_path / "retimed.yaml")
     assert planquad.check(planquad.load_scenario(path)).flyable
+
+
+def test_check_retime_never_writes_through_a_link(tmp_path):
+    """-o at a (dangling) symbolic link: refused, nothing written where it points (path.write_text
+    followed it, dangling or not, without --force), as for every other output."""
+    out, victim = tmp_path / "retimed.yaml", tmp_path / "elsewhere" / "victim.yaml"
+    victim.parent.mkdir()
+    out.symlink_to(victim)
+    for force in ((), ("--force",)):
+        result = command("check", "scenarios/unflyable.yaml", "--retime", "uniform", "-o", out, *force)
+        assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+        assert not victim.exists() and out.is_symlink()
