@@ -11,7 +11,6 @@ import argparse
 import dataclasses
 import pathlib
 
-import numpy as np
 
 from planquad.avionics import flight_computer
 from planquad.experiments.assemble import initial_state, law_for, plant_for

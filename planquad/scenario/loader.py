@@ -184,8 +184,8 @@ def _flight_computer(spec: Fields, source: str, lines: dict, *, legacy: bool = F
                                                    "adaptation or lag compensation)")
         for option, default in (("gain", "frozen"), ("feedforward", "inversion"), ("Qf", "zero")):
             if controller[option] != default:
-                raise fail(("controller", option), f"not with feedback: mpc (its model is the discrete "
-                                                   f"design along the inversion; its terminal cost the DARE's)")
+                raise fail(("controller", option), "not with feedback: mpc (its model is the discrete "
+                                                   "design along the inversion; its terminal cost the DARE's)")
     else:
         for option in ("horizon", "thrust_rate_limit", "attitude_limit"):
             if option in controller.keys_given:

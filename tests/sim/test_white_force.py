@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import planquad.sim.continuous as continuous
+from planquad.errors import ScenarioError
 from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.disturbances import WhiteForce
@@ -174,6 +175,6 @@ def test_with_aerodynamics_the_held_draw_is_added_to_the_wrench_alike_in_python_
     native, steps_n = _stage_forces(scenario, True, monkeypatch)
     assert python.view(np.int64).tobytes() == native.view(np.int64).tobytes()
     assert steps_p.x.view(np.int64).tobytes() == steps_n.x.view(np.int64).tobytes()
-    legacy, _ = _stage_forces(_scenario(AERO, writer="0.5.0"), True, monkeypatch)
-    # Draw k + 1 at step k's last stage under 0.5.0's rule: the records part from step 0's end.
-    assert (legacy[3] != native[3]).any() and (legacy[:3] == native[:3]).all()
+    # 0.5.0 had no aerodynamics: a log naming it cannot hold them (so no old rule to keep here).
+    with pytest.raises(ScenarioError, match="came with 0.6.0"):
+        _scenario(AERO, writer="0.5.0")
