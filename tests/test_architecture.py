@@ -110,9 +110,8 @@ def test_the_checker_sees_lazy_and_relative_imports(tmp_path):
     assert "planquad.sim.native" in GRAPH["planquad.sim.continuous"]   # imported inside make_callback
 
 
-@pytest.mark.parametrize("data", ["planquad/sim/planar_quad.xml", "planquad/sim/native/law.c",
-                                  "planquad/sim/native/user.c",
-                                  "planquad/sim/native/law.h",
+@pytest.mark.parametrize("data", ["planquad/sim/planar_quad.xml",
+                                  *sorted(str(p.relative_to(REPO)) for p in (REPO / "planquad/sim/native").glob("*.[ch]")),
                                   "planquad/logs/foxglove_schemas/foxglove.FrameTransform.fds",
                                   "planquad/logs/foxglove_schemas/foxglove.SceneUpdate.fds"])
 def test_files_the_code_reads_are_package_data(data):
