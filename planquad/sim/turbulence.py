@@ -303,7 +303,26 @@ def _normals(seed: int, first: int, n: int) -> np.ndarray:
     return np.concatenate([r * np.cos(theta), r * np.sin(theta)], axis=1)
 
 
-class _Series:
+class _Grown:
+    """A series computed on its grid as far as it is asked (self._grow), under self.lock; `name`
+    names it in the limit's message."""
+
+    name = "Dryden"
+
+    def values(self, n: int) -> np.ndarray:
+        """The series with at least its first n points computed. Shape (≥ n, columns)."""
+        if n > MAX_POINTS:
+            raise ValueError(
+                f"{self.name}: {n} grid points asked, past the limit of {MAX_POINTS} "
+                f"(t < {(MAX_POINTS - 1) * self.sample_time:g} s at sample_time {self.sample_time:g} s); "
+                f"use a larger sample_time")
+        with self.lock:
+            if n > self.n:
+                self._grow(n)
+            return self.data[:self.n]
+
+
+class _Series(_Grown):
     """The grid series of one Dryden, generated from index 0 in order and kept.
 
     It grows in chunks of CHUNK points on fixed boundaries, so every value is computed
@@ -321,17 +340,6 @@ class _Series:
                       for f in self.filters]
         self.lock = threading.Lock()
 
-    def values(self, n: int) -> np.ndarray:
-        """The series with at least its first n points computed. Shape (≥ n, 2)."""
-        if n > MAX_POINTS:
-            raise ValueError(
-                f"Dryden: {n} grid points asked, past the limit of {MAX_POINTS} "
-                f"(t < {(MAX_POINTS - 1) * self.sample_time:g} s at sample_time {self.sample_time:g} s); "
-                f"use a larger sample_time")
-        with self.lock:
-            if n > self.n:
-                self._grow(n)
-            return self.data[:self.n]
 
     def _grow(self, n: int) -> None:
         end = min(-(-n // CHUNK) * CHUNK, MAX_POINTS)
@@ -539,7 +547,7 @@ def _on_grid(values, sample_time: float, t: np.ndarray, name: str, width: int) -
     return lo + frac[:, None] * (v[upper] - lo)
 
 
-class _Bank:
+class _Bank(_Grown):
     """A grid series that is a sum of exactly discretised unit-variance filters, each scaled.
 
     components: [(tag, [(filter, first normal column, output column, gain), ...]), ...]: the
@@ -557,16 +565,6 @@ class _Bank:
                       for _, (f, *_rest) in self.parts]
         self.lock = threading.Lock()
 
-    def values(self, n: int) -> np.ndarray:
-        if n > MAX_POINTS:
-            raise ValueError(
-                f"{self.name}: {n} grid points asked, past the limit of {MAX_POINTS} "
-                f"(t < {(MAX_POINTS - 1) * self.sample_time:g} s at sample_time {self.sample_time:g} s); "
-                f"use a larger sample_time")
-        with self.lock:
-            if n > self.n:
-                self._grow(n)
-            return self.data[:self.n]
 
     def at(self, t: np.ndarray) -> np.ndarray:
         return _on_grid(self.values, self.sample_time, t, self.name, self.width)
