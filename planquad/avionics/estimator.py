@@ -58,6 +58,9 @@ class EstimatorOptions:
     # planquad 0.5.0 and earlier: σ (m/s², m/s², rad/s²) of an acceleration held per physics
     # step, in place of the density (and no bias state). Set only for those releases' logs.
     process_noise: tuple[float, float, float] | None = None
+    # planquad 0.6.0 and earlier: numpy's LAPACK solve for the gain and the NEES (set only for
+    # those releases' logs, planquad.version.BEFORE_FIXED_SOLVE); else the fixed-order LDLᵀ.
+    numpy_solve: bool = False
 
 
 def discrete_process_noise(options: EstimatorOptions, h: float) -> np.ndarray:
@@ -85,6 +88,7 @@ class ExtendedKalmanFilter:
         """measurement_std: {channel: σ (c, S)} the filter's R for each channel; gyro_walk (S,):
         the rate channel's bias walk (rad/s/√s) where the bias is estimated, else None."""
         self.nominal, self.h = nominal, timestep
+        self.fixed = not options.numpy_solve
         S, h = len(x0), timestep
         self.bias = gyro_walk is not None
         self.gyro = 6 if self.bias else None                          # the bias's index
@@ -164,7 +168,7 @@ class ExtendedKalmanFilter:
             Ph = self.P[:, :, rows]                                   # P Hᵀ (S, n, c)
             innovation_cov = Ph[:, rows, :] + self.R[name][:, :, None] * np.eye(len(rows))
             innovation = z - self.x[:, rows]
-        gain = _solve(innovation_cov, np.swapaxes(Ph, 1, 2))                # (S, c, n) = (K)ᵀ
+        gain = _solve(innovation_cov, np.swapaxes(Ph, 1, 2), fixed=self.fixed)   # (S, c, n) = (K)ᵀ
         gain = np.swapaxes(gain, 1, 2)                                       # K (S, n, c)
         self.x = self.x + _matmul(gain, innovation[:, :, None])[:, :, 0]
         I_KH = np.eye(n) - _matmul(gain, H)
@@ -174,7 +178,7 @@ class ExtendedKalmanFilter:
     def nees(self, x_true: np.ndarray) -> np.ndarray:
         """(x − x̂)ᵀ P⁻¹ (x − x̂) of the vehicle's state (P's 6 × 6 block) per sample, x_true (S, 6) → (S,)."""
         e = x_true - self.x[:, :6]
-        return np.einsum("si,si->s", e, _solve(self.P[:, :6, :6], e[:, :, None])[:, :, 0])
+        return _quadratic(self.P[:, :6, :6], e, fixed=self.fixed)
 
     def state(self) -> dict[str, np.ndarray]:
         return {"x": self.x.copy(), "P": self.P.copy()}
@@ -183,12 +187,22 @@ class ExtendedKalmanFilter:
         self.x, self.P = state["x"].copy(), state["P"].copy()
 
 
-def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a⁻¹ b for stacks (S, n, n), (S, n, m): numpy's batched solve, the same bits sample by sample;
-    where a sample's matrix is singular (a sensor of zero noise or an initial σ whose square
-    underflows collapses P, or S = H P Hᵀ + R, to rank-deficient) its pseudo-inverse's, so that
-    an exactly known component gets no gain (and adds nothing to the NEES) rather than stopping
-    the run with numpy's LinAlgError; only samples that are singular take that path."""
+def _solve(a: np.ndarray, b: np.ndarray, *, fixed: bool = True) -> np.ndarray:
+    """a⁻¹ b for stacks a (S, k, k), b (S, k, m) → (S, k, m). fixed: the LDLᵀ factorisation written
+    out (_ldl, _forward; the C twin planquad_ekf_solve does the same operations in the same order),
+    the same bits on any CPU and in any batch. Otherwise (the filters of planquad 0.6.0 and
+    earlier, planquad.version.BEFORE_FIXED_SOLVE) numpy's LAPACK solve, which no C twin can
+    match; where a sample's matrix is singular (a sensor of zero noise or an initial σ whose
+    square underflows collapses P, or H P Hᵀ + R, to rank-deficient) its pseudo-inverse's, so
+    that an exactly known component gets no gain (and adds nothing to the NEES) rather than
+    stopping the run with numpy's LinAlgError."""
+    if fixed:
+        L, d, good = _ldl(a)
+        y = _forward(L, b)
+        x = _scaled(y, d, good)
+        for i in range(a.shape[-1] - 1, 0, -1):     # back substitution with Lᵀ, the last row first
+            x[:, :i] = x[:, :i] - L[:, i, :i, None] * x[:, i, None, :]
+        return x
     try:
         return np.linalg.solve(a, b)
     except np.linalg.LinAlgError:
@@ -199,6 +213,60 @@ def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
             except np.linalg.LinAlgError:
                 out[s] = np.linalg.pinv(a[s]) @ b[s] if np.isfinite(a[s]).all() else np.nan
         return out
+
+
+def _quadratic(a: np.ndarray, e: np.ndarray, *, fixed: bool = True) -> np.ndarray:
+    """eᵀ a⁻¹ e for stacks a (S, k, k), e (S, k) → (S,). fixed: Σ_j y_j (y_j / d_j) from j = 0 with
+    y = L⁻¹ e (a = L D Lᵀ, _ldl), a pivot that is not > 0 adding nothing; else numpy's (_solve)."""
+    if not fixed:
+        return np.einsum("si,si->s", e, _solve(a, e[:, :, None], fixed=False)[:, :, 0])
+    L, d, good = _ldl(a)
+    y = _forward(L, e[:, :, None])
+    z = _scaled(y, d, good)
+    total = y[:, 0, 0] * z[:, 0, 0]
+    for j in range(1, a.shape[-1]):
+        total = total + y[:, j, 0] * z[:, j, 0]
+    return total
+
+
+def _ldl(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """a = L D Lᵀ for a stack a (S, k, k) of symmetric matrices, from its lower triangle (P is
+    symmetric only to rounding: the upper one is not read), column by column, each entry's sum
+    from the first term: c_rj = a_rj − Σ_{i<j} L_ri c_ji (r ≥ j), d_j = c_jj, L_rj = c_rj / d_j.
+    The rule for a pivot d_j that is not > 0 (zero: an exactly known component; negative: one
+    that rounding made so; NaN): its component gets no weight, its column of L (and of c) is 0
+    and 1/d_j is taken as 0 (_scaled), which for a positive semi-definite a whose zero pivot's
+    row is zero is the pseudo-inverse's answer. Returns L (S, k, k) with a zero diagonal, d (S, k)
+    and d > 0 (S, k)."""
+    S, k = a.shape[0], a.shape[-1]
+    L, c = np.zeros((S, k, k)), np.zeros((S, k, k))
+    d, good = np.empty((S, k)), np.empty((S, k), dtype=bool)
+    for j in range(k):
+        t = a[:, j:, j]
+        for i in range(j):
+            t = t - L[:, j:, i] * c[:, j, i, None]
+        d[:, j] = t[:, 0]
+        good[:, j] = t[:, 0] > 0.0
+        keep = good[:, j, None]
+        c[:, j + 1:, j] = np.where(keep, t[:, 1:], 0.0)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            L[:, j + 1:, j] = np.where(keep, t[:, 1:] / t[:, :1], 0.0)
+    return L, d, good
+
+
+def _forward(L: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """y = L⁻¹ b (unit lower triangular L (S, k, k), b (S, k, m)): y_r = b_r − Σ_{i<r} L_ri y_i,
+    the sum from i = 0."""
+    y = np.array(b, dtype=float)
+    for i in range(L.shape[-1] - 1):
+        y[:, i + 1:] = y[:, i + 1:] - L[:, i + 1:, i, None] * y[:, i, None, :]
+    return y
+
+
+def _scaled(y: np.ndarray, d: np.ndarray, good: np.ndarray) -> np.ndarray:
+    """D⁻¹ y (S, k, m): y_j / d_j, and 0 where the pivot gives no weight."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return np.where(good[:, :, None], y / d[:, :, None], 0.0)
 
 
 def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -39,7 +39,7 @@ from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss
 from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.motor import Battery, Motor
 from planquad.vehicle.params import Actuator, Vehicle
-from planquad.version import BEFORE_HELD_NOISE
+from planquad.version import BEFORE_FIXED_SOLVE, BEFORE_HELD_NOISE
 
 MAX_STEPS = cost.MAX_STEPS
 EMPTY: Mapping = {}      # never mutated (a dict: a Scenario must pickle, for Dask)
@@ -108,10 +108,12 @@ def _rate_problem(rate: float, timestep: float) -> str | None:
     return None
 
 
-def _estimator(block: Fields, timestep: float, legacy: bool, fail) -> EstimatorOptions:
+def _estimator(block: Fields, timestep: float, legacy: bool, fail, *, numpy_solve: bool = False
+               ) -> EstimatorOptions:
     """The `estimator:` block. `process_noise` (σ held per physics step) is what planquad 0.5.0 and
-    earlier read: kept for their logs (legacy), refused in a new file with the density it means."""
-    settings = dict(block)
+    earlier read: kept for their logs (legacy), refused in a new file with the density it means.
+    numpy_solve: a log of planquad 0.6.0 or earlier (planquad.version.BEFORE_FIXED_SOLVE)."""
+    settings = dict(block, numpy_solve=numpy_solve)
     if legacy:
         newer = block.keys_given - {"type", "process_noise", "initial_std"}
         if newer:
@@ -130,11 +132,12 @@ def _estimator(block: Fields, timestep: float, legacy: bool, fail) -> EstimatorO
     return EstimatorOptions(**settings)
 
 
-def _flight_computer(spec: Fields, source: str, lines: dict, *, legacy: bool = False
+def _flight_computer(spec: Fields, source: str, lines: dict, *, legacy: bool = False, numpy_solve: bool = False
                      ) -> tuple[Sensors, EstimatorOptions | None, str]:
     """The sensors, the estimator and the sampling the flight computer implies, each checked
     against the physics step: rates the physics rate divides by, delays of whole steps.
-    legacy: a scenario of planquad 0.5.0 or earlier (its estimator's process_noise)."""
+    legacy: a scenario of planquad 0.5.0 or earlier (its estimator's process_noise); numpy_solve:
+    of 0.6.0 or earlier (its estimator's LAPACK solve)."""
     h, controller = spec["timestep"], spec["controller"]
 
     def fail(path: tuple, message: str) -> ScenarioError:
@@ -158,7 +161,7 @@ def _flight_computer(spec: Fields, source: str, lines: dict, *, legacy: bool = F
         if not sensors:
             raise fail(("estimator",), "an estimator needs sensors to fuse: add a sensors: block "
                                        "(position, attitude, rate)")
-        estimator = _estimator(spec["estimator"], h, legacy, fail)
+        estimator = _estimator(spec["estimator"], h, legacy, fail, numpy_solve=numpy_solve)
     if controller["gain"] == "discrete":
         for option in ("integral", "adaptation", "lag_compensation"):
             if controller[option] is not False:
@@ -631,7 +634,8 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     plant = dataclasses.replace(model, **spec["plant"].given(without={"actuator"}))
     lag, controller = spec["plant"]["actuator"], spec["controller"]
     legacy = writer in BEFORE_HELD_NOISE
-    sensors, estimator, sampling = _flight_computer(spec, source, lines, legacy=legacy)
+    sensors, estimator, sampling = _flight_computer(spec, source, lines, legacy=legacy,
+                                                    numpy_solve=writer in BEFORE_FIXED_SOLVE)
     objects = _objects_used(spec, objects)
     trajectory = _trajectory(spec["trajectory"], spec["duration"], source, lines, path, trust, objects)
     derived = None

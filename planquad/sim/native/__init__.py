@@ -48,15 +48,20 @@ def _module_name() -> str:
     return f"_planquad_law_{key.hexdigest()[:16]}"
 
 
-def _build(name: str, folder: pathlib.Path) -> pathlib.Path:
+def _build(name: str, folder: pathlib.Path, *, cdef: str | None = None, source: str | None = None,
+           what: str = SOURCE.name) -> pathlib.Path:
+    """Compile (cdef, source) into module `name` in folder (by default law.h and the law's unit;
+    planquad.sim.native.ekf builds ekf.c alone with the same flags). `what` names it in errors."""
     try:
         import cffi
     except ImportError as error:
         raise NativeUnavailable(f"cffi is not installed ({error})") from None
     builder = cffi.FFI()
-    builder.cdef(HEADER.read_text())
+    builder.cdef(HEADER.read_text() if cdef is None else cdef)
     include = pathlib.Path(mujoco.__file__).parent / "include"
-    builder.set_source(name, SOURCE.read_text() + "\n" + AERO.read_text() + "\n" + USER.read_text(), include_dirs=[str(include), str(HERE)],
+    if source is None:
+        source = SOURCE.read_text() + "\n" + AERO.read_text() + "\n" + USER.read_text()
+    builder.set_source(name, source, include_dirs=[str(include), str(HERE)],
                        extra_compile_args=["-O2", "-ffp-contract=off"])   # no FMA: bit-equal to numpy
     folder.mkdir(parents=True, exist_ok=True)
     # Build in a private folder and rename into place: concurrent first runs don't collide.
@@ -64,7 +69,7 @@ def _build(name: str, folder: pathlib.Path) -> pathlib.Path:
         try:
             built = pathlib.Path(builder.compile(tmpdir=scratch, verbose=False))
         except Exception as error:   # distutils/setuptools raise several unrelated types
-            raise NativeUnavailable(f"cannot compile {SOURCE.name}: {error}") from None
+            raise NativeUnavailable(f"cannot compile {what}: {error}") from None
         target = folder / built.name
         os.replace(built, target)
     return target

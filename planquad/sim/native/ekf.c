@@ -1,0 +1,241 @@
+/* planquad's extended Kalman filter once in C: the twin of planquad.avionics.estimator's
+ * ExtendedKalmanFilter (predict, update, nees) for one sample a call; its API is ekf.h.
+ *
+ * Every operation is the numpy reference's, in its order, so that the two agree bit for bit
+ * (tests/avionics/test_ekf_native.py): products as estimator._matmul writes them (each sum
+ * from its first term, a[i][0] b[0][j] + a[i][1] b[1][j] + ...), the terms numpy adds even
+ * where they are zero (x + 0.0 turns -0.0 into 0.0), divisions where numpy divides, and
+ * sin, cos from the C library (numpy's float64 sin and cos under planquad's pinned dispatch
+ * are the same bits: planquad/numerics.py). Compiled with -ffp-contract=off (no fused
+ * multiply-add), as law.c is. Its helpers are static and named ekf_*, so it compiles alone or
+ * in one unit with law.c. */
+#include <math.h>
+
+#include "ekf.h"
+
+#define PLANQUAD_EKF_MAX 11
+
+/* out (n x m, row stride ldo) = a (n x k, lda) b (k x m, ldb), each sum from its first term. */
+static void ekf_matmul(int n, int k, int m, const double *a, int lda, const double *b, int ldb,
+                       double *out, int ldo) {
+  for (int i = 0; i < n; i++)
+    for (int j = 0; j < m; j++) {
+      double total = a[i * lda] * b[j];
+      for (int l = 1; l < k; l++) total = total + a[i * lda + l] * b[l * ldb + j];
+      out[i * ldo + j] = total;
+    }
+}
+
+/* out (m x n) = a' for a (n x m). */
+static void ekf_transpose(int n, int m, const double *a, double *out) {
+  for (int i = 0; i < n; i++)
+    for (int j = 0; j < m; j++) out[j * n + i] = a[i * m + j];
+}
+
+/* a = L D L' from a's lower triangle (estimator._ldl): L (k x k, its diagonal and upper
+ * triangle 0), d (k), good (k) whether d_j > 0. Returns the number of pivots not > 0. */
+static int ekf_ldl(int k, const double *a, int lda, double *L, double *d, int *good) {
+  double c[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], t[PLANQUAD_EKF_MAX];
+  int dropped = 0;
+  for (int i = 0; i < k * k; i++) L[i] = c[i] = 0.0;
+  for (int j = 0; j < k; j++) {
+    for (int r = j; r < k; r++) {
+      double v = a[r * lda + j];
+      for (int i = 0; i < j; i++) v = v - L[r * k + i] * c[j * k + i];
+      t[r] = v;
+    }
+    d[j] = t[j];
+    good[j] = t[j] > 0.0;
+    dropped += !good[j];
+    for (int r = j + 1; r < k; r++) {
+      c[r * k + j] = good[j] ? t[r] : 0.0;
+      L[r * k + j] = good[j] ? t[r] / t[j] : 0.0;
+    }
+  }
+  return dropped;
+}
+
+/* y (k x m) = L^-1 b (estimator._forward): column by column, y_r - L_ri y_i for i = 0, 1, .... */
+static void ekf_forward(int k, int m, const double *L, const double *b, int ldb, double *y) {
+  for (int r = 0; r < k; r++)
+    for (int j = 0; j < m; j++) y[r * m + j] = b[r * ldb + j];
+  for (int i = 0; i < k - 1; i++)
+    for (int r = i + 1; r < k; r++)
+      for (int j = 0; j < m; j++) y[r * m + j] = y[r * m + j] - L[r * k + i] * y[i * m + j];
+}
+
+int planquad_ekf_solve(int k, const double *a, int lda, int m, const double *b, int ldb, double *out) {
+  double L[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], d[PLANQUAD_EKF_MAX];
+  int good[PLANQUAD_EKF_MAX];
+  int dropped = ekf_ldl(k, a, lda, L, d, good);
+  ekf_forward(k, m, L, b, ldb, out);
+  for (int r = 0; r < k; r++)
+    for (int j = 0; j < m; j++) out[r * m + j] = good[r] ? out[r * m + j] / d[r] : 0.0;
+  for (int i = k - 1; i > 0; i--)     /* back substitution with L', the last row first */
+    for (int r = 0; r < i; r++)
+      for (int j = 0; j < m; j++) out[r * m + j] = out[r * m + j] - L[i * k + r] * out[i * m + j];
+  return dropped;
+}
+
+double planquad_ekf_nees(int n, const double *x, const double *P, const double *x_true) {
+  double e[6], y[6], L[36], d[6];
+  int good[6];
+  for (int j = 0; j < 6; j++) e[j] = x_true[j] - x[j];
+  ekf_ldl(6, P, n, L, d, good);
+  ekf_forward(6, 1, L, e, 1, y);
+  double total = 0.0;
+  for (int j = 0; j < 6; j++) {
+    double term = y[j] * (good[j] ? y[j] / d[j] : 0.0);
+    total = j == 0 ? term : total + term;
+  }
+  return total;
+}
+
+/* f(state) of the prediction (estimator.predict's f: state_derivative plus the push): u the
+ * input with the model error's scales applied, push (a_X, a_Z) or NULL. */
+static void ekf_derivative(const planquad_ekf *f, const double *s, const double *u, const double *push,
+                           double *out) {
+  out[0] = s[1];
+  out[1] = sin(s[4]) * u[0] / f->mass;
+  out[2] = s[3];
+  out[3] = cos(s[4]) * u[0] / f->mass - f->gravity;
+  out[4] = s[5];
+  out[5] = u[1] / f->inertia;
+  if (push) {
+    out[0] = out[0] + 0.0;
+    out[1] = out[1] + push[0];
+    out[2] = out[2] + 0.0;
+    out[3] = out[3] + push[1];
+    out[4] = out[4] + 0.0;
+    out[5] = out[5] + 0.0;
+  }
+}
+
+void planquad_ekf_predict(const planquad_ekf *f, const double *given, double *x, double *P) {
+  const int n = f->n, a = f->accel;
+  const double h = f->h;
+  double u[2] = {given[0], given[1]}, push[2];
+  if (a >= 0) {
+    u[0] = x[a] * given[0];
+    u[1] = x[a + 3] * given[1];
+    push[0] = x[a + 1];
+    push[1] = x[a + 2];
+  }
+  const double *p = a >= 0 ? push : 0;
+  double k1[6], k2[6], k3[6], k4[6], s[6];
+  const double half = 0.5 * h;
+  ekf_derivative(f, x, u, p, k1);
+  for (int j = 0; j < 6; j++) s[j] = x[j] + half * k1[j];
+  ekf_derivative(f, s, u, p, k2);
+  for (int j = 0; j < 6; j++) s[j] = x[j] + half * k2[j];
+  ekf_derivative(f, s, u, p, k3);
+  for (int j = 0; j < 6; j++) s[j] = x[j] + h * k3[j];
+  ekf_derivative(f, s, u, p, k4);
+  /* The Jacobian at the estimate before the step (planquad.vehicle.dynamics.jacobians). */
+  double A[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+  for (int i = 0; i < n * n; i++) A[i] = 0.0;
+  const double sn = sin(x[4]), cs = cos(x[4]), force = u[0] / f->mass;
+  A[0 * n + 1] = A[2 * n + 3] = A[4 * n + 5] = 1.0;
+  A[1 * n + 4] = cs * force;
+  A[3 * n + 4] = -sn * force;
+  if (a >= 0) {   /* df/drho_F = B[:, 0] F, df/da = e_Xdot, e_Zdot, df/drho_M = B[:, 1] M */
+    double B[12] = {0.0};
+    B[1 * 2 + 0] = sn / f->mass;
+    B[3 * 2 + 0] = cs / f->mass;
+    B[5 * 2 + 1] = 1.0 / f->inertia;
+    for (int r = 0; r < 6; r++) {
+      A[r * n + a] = B[r * 2] * given[0];
+      A[r * n + a + 3] = B[r * 2 + 1] * given[1];
+    }
+    A[1 * n + a + 1] = A[3 * n + a + 2] = 1.0;
+  }
+  double Ah[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], A2[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
+      A3[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], A4[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
+      F[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], Ft[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
+      FP[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+  for (int i = 0; i < n * n; i++) Ah[i] = A[i] * h;
+  ekf_matmul(n, n, n, Ah, n, Ah, n, A2, n);
+  ekf_matmul(n, n, n, A2, n, Ah, n, A3, n);
+  ekf_matmul(n, n, n, A2, n, A2, n, A4, n);
+  for (int i = 0; i < n; i++)
+    for (int j = 0; j < n; j++) {
+      int at = i * n + j;
+      F[at] = (i == j ? 1.0 : 0.0) + Ah[at] + A2[at] / 2.0 + A3[at] / 6.0 + A4[at] / 24.0;
+    }
+  const double step = h / 6.0;
+  for (int j = 0; j < 6; j++) x[j] = x[j] + step * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
+  ekf_matmul(n, n, n, F, n, P, n, FP, n);
+  ekf_transpose(n, n, F, Ft);
+  ekf_matmul(n, n, n, FP, n, Ft, n, P, n);
+  for (int i = 0; i < n * n; i++) P[i] = P[i] + f->Qd[i];
+}
+
+int planquad_ekf_update(const planquad_ekf *f, int c, const int *rows, int bias_row, const double *z,
+                        const double *r, double *x, double *P) {
+  const int n = f->n;
+  double H[2 * PLANQUAD_EKF_MAX], Ph[PLANQUAD_EKF_MAX * 2], S[4] = {0.0}, innovation[2];
+  for (int i = 0; i < c * n; i++) H[i] = 0.0;
+  for (int i = 0; i < c; i++) H[i * n + rows[i]] = 1.0;
+  if (bias_row >= 0) {   /* the gyro reads thetadot + b: c == 1, rows[0] == 5 */
+    const int q = rows[0], b = bias_row;
+    H[b] = 1.0;
+    for (int k = 0; k < n; k++) Ph[k] = P[k * n + q] + P[k * n + b];        /* P H' (n x 1) */
+    S[0] = Ph[q] + Ph[b] + r[0];
+    innovation[0] = z[0] - (x[q] + x[b]);
+  } else {
+    for (int k = 0; k < n; k++)
+      for (int i = 0; i < c; i++) Ph[k * c + i] = P[k * n + rows[i]];     /* P H' (n x c) */
+    for (int i = 0; i < c; i++) {
+      for (int j = 0; j < c; j++) S[i * c + j] = Ph[rows[i] * c + j] + r[i] * (i == j ? 1.0 : 0.0);
+      innovation[i] = z[i] - x[rows[i]];
+    }
+  }
+  /* K' = S^-1 (P H')' (c x n), then K (n x c) */
+  double Pht[2 * PLANQUAD_EKF_MAX] = {0.0}, Kt[2 * PLANQUAD_EKF_MAX], K[PLANQUAD_EKF_MAX * 2];
+  ekf_transpose(n, c, Ph, Pht);
+  int dropped = planquad_ekf_solve(c, S, c, n, Pht, n, Kt);
+  ekf_transpose(c, n, Kt, K);
+  double dx[PLANQUAD_EKF_MAX];
+  ekf_matmul(n, c, 1, K, c, innovation, 1, dx, 1);
+  for (int k = 0; k < n; k++) x[k] = x[k] + dx[k];
+  /* P = (I - K H) P (I - K H)' + K R K' */
+  double KH[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], IKH[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX] = {0.0},
+      IKHt[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX] = {0.0}, M[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
+      J[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], R[4] = {0.0}, KR[PLANQUAD_EKF_MAX * 2],
+      KRK[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+  ekf_matmul(n, c, n, K, c, H, n, KH, n);
+  for (int i = 0; i < n; i++)
+    for (int j = 0; j < n; j++) IKH[i * n + j] = (i == j ? 1.0 : 0.0) - KH[i * n + j];
+  ekf_transpose(n, n, IKH, IKHt);
+  ekf_matmul(n, n, n, IKH, n, P, n, M, n);
+  ekf_matmul(n, n, n, M, n, IKHt, n, J, n);
+  for (int i = 0; i < c; i++)
+    for (int j = 0; j < c; j++) R[i * c + j] = r[i] * (i == j ? 1.0 : 0.0);
+  ekf_matmul(n, c, c, K, c, R, c, KR, c);
+  ekf_matmul(n, c, n, KR, c, Kt, n, KRK, n);
+  for (int i = 0; i < n * n; i++) P[i] = J[i] + KRK[i];
+  return dropped;
+}
+
+void planquad_ekf_predict_batch(const planquad_ekf *f, long S, const double *u, double *x, double *P) {
+  for (long i = 0; i < S; i++) {
+    const int n = f[i].n;
+    planquad_ekf_predict(f + i, u + 2 * i, x + n * i, P + n * n * i);
+  }
+}
+
+void planquad_ekf_update_batch(const planquad_ekf *f, long S, int c, const int *rows, int bias_row,
+                               const double *z, const double *r, double *x, double *P) {
+  for (long i = 0; i < S; i++) {
+    const int n = f[i].n;
+    planquad_ekf_update(f + i, c, rows, bias_row, z + c * i, r + c * i, x + n * i, P + n * n * i);
+  }
+}
+
+void planquad_ekf_nees_batch(const planquad_ekf *f, long S, const double *x, const double *P,
+                             const double *x_true, double *nees) {
+  for (long i = 0; i < S; i++) {
+    const int n = f[i].n;
+    nees[i] = planquad_ekf_nees(n, x + n * i, P + n * n * i, x_true + 6 * i);
+  }
+}
