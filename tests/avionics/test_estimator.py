@@ -299,14 +299,15 @@ def test_a_singular_or_overflowing_covariance_is_never_a_traceback(tmp_path, cap
 
 
 def test_the_singular_fallback_solves_each_sample_as_numpy_does():
-    """Only a singular sample takes the pseudo-inverse; the others keep numpy's bits."""
+    """The solve of 0.6.0's logs (numpy_solve, planquad.version.BEFORE_FIXED_SOLVE): only a
+    singular sample takes the pseudo-inverse; the others keep numpy's bits."""
     from planquad.avionics.estimator import _solve
 
     rng = np.random.default_rng(0)
     a, b = rng.normal(size=(4, 3, 3)), rng.normal(size=(4, 3, 2))
     a[2] = 0.0
     a[2, 0, 0] = 2.0
-    out = _solve(a, b)
+    out = _solve(a, b, fixed=False)
     for s in (0, 1, 3):
         assert np.array_equal(out[s], np.linalg.solve(a[s], b[s]))
     assert np.array_equal(out[2], np.linalg.pinv(a[2]) @ b[2])

@@ -15,15 +15,47 @@
 
 #define PLANQUAD_EKF_MAX 11
 
-/* out (n x m, row stride ldo) = a (n x k, lda) b (k x m, ldb), each sum from its first term. */
+/* out[i][j] for one row i and columns j (the reference's order: the sum from its first term). */
+static void ekf_row(int j, int k, int m, const double *ai, const double *b, int ldb, double *oi) {
+  for (; j < m; j++) {
+    double total = ai[0] * b[j];
+    for (int l = 1; l < k; l++) total = total + ai[l] * b[l * ldb + j];
+    oi[j] = total;
+  }
+}
+
+/* out (n x m, row stride ldo) = a (n x k, lda) b (k x m, ldb), each sum from its first term
+ * (estimator._matmul). Two rows by four columns at a time: each of the eight sums is still its
+ * own chain in its own order (the same bits), but they overlap in the pipeline instead of each
+ * waiting on its previous addition. */
 static void ekf_matmul(int n, int k, int m, const double *a, int lda, const double *b, int ldb,
                        double *out, int ldo) {
-  for (int i = 0; i < n; i++)
-    for (int j = 0; j < m; j++) {
-      double total = a[i * lda] * b[j];
-      for (int l = 1; l < k; l++) total = total + a[i * lda + l] * b[l * ldb + j];
-      out[i * ldo + j] = total;
+  int i = 0;
+  for (; i + 2 <= n; i += 2) {
+    const double *a0 = a + i * lda, *a1 = a0 + lda;
+    double *o0 = out + i * ldo, *o1 = o0 + ldo;
+    int j = 0;
+    for (; j + 4 <= m; j += 4) {
+      double s0 = a0[0] * b[j], s1 = a0[0] * b[j + 1], s2 = a0[0] * b[j + 2], s3 = a0[0] * b[j + 3];
+      double t0 = a1[0] * b[j], t1 = a1[0] * b[j + 1], t2 = a1[0] * b[j + 2], t3 = a1[0] * b[j + 3];
+      for (int l = 1; l < k; l++) {
+        const double p = a0[l], q = a1[l], *bl = b + l * ldb + j;
+        s0 = s0 + p * bl[0];
+        s1 = s1 + p * bl[1];
+        s2 = s2 + p * bl[2];
+        s3 = s3 + p * bl[3];
+        t0 = t0 + q * bl[0];
+        t1 = t1 + q * bl[1];
+        t2 = t2 + q * bl[2];
+        t3 = t3 + q * bl[3];
+      }
+      o0[j] = s0, o0[j + 1] = s1, o0[j + 2] = s2, o0[j + 3] = s3;
+      o1[j] = t0, o1[j + 1] = t1, o1[j + 2] = t2, o1[j + 3] = t3;
     }
+    ekf_row(j, k, m, a0, b, ldb, o0);
+    ekf_row(j, k, m, a1, b, ldb, o1);
+  }
+  for (; i < n; i++) ekf_row(0, k, m, a + i * lda, b, ldb, out + i * ldo);
 }
 
 /* out (m x n) = a' for a (n x m). */

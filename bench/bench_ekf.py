@@ -1,0 +1,118 @@
+"""The EKF's step in C (planquad/sim/native/ekf.c) against its numpy reference, at S = 1 and S = 1000.
+
+    python bench/bench_ekf.py [--repeat 5] [--steps 200]
+
+One step is what the flight computer does at a step where every channel measures: predict,
+update with position, attitude and rate (the gyro's bias where it is in the state), and the
+NEES. Also 0.6.0's numpy reference (numpy_solve: LAPACK's solve for the gain and the NEES, which
+the fixed-order LDLᵀ replaced), in µs a step. Two layouts: n = 7 (the default filter with a rate channel: the gyro's bias) and n = 11
+(scenarios/flight_computer.yaml: bias and model error). numpy: ExtendedKalmanFilter's methods;
+C: the batch entries through cffi with the pointers cast once (so at S = 1 the figure includes
+cffi's call, ~0.1-0.3 µs a call, which the flight computer's native loop does not pay). The
+repeats are taken in turn; the median is printed, per step and per sample-step, and the ratio
+numpy / C. Asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import platform
+import statistics
+import sys
+import time
+
+sys.path[:0] = [str(pathlib.Path(__file__).resolve().parents[1])]
+
+import planquad  # noqa: E402,F401  (before numpy: the pinned kernels)
+import numpy as np  # noqa: E402
+
+from planquad.avionics.estimator import EstimatorOptions, ExtendedKalmanFilter  # noqa: E402
+from planquad.sim.native import ekf  # noqa: E402
+from planquad.vehicle.params import Vehicle  # noqa: E402
+
+CHANNELS = {"position": 2, "attitude": 1, "rate": 1}
+
+
+def _filters(S: int, model_error: bool, *, numpy_solve: bool = False):
+    rng = np.random.default_rng(0)
+    nominal = Vehicle(mass=1.0, gravity=1.0, inertia=1.0, arm=1.0)
+    std = {name: rng.uniform(0.001, 0.01, (c, S)) for name, c in CHANNELS.items()}
+    options = EstimatorOptions(model_error=model_error, numpy_solve=numpy_solve)
+    f = ExtendedKalmanFilter(options, nominal, 0.001, rng.normal(0, 0.01, (S, 6)), std, gyro_walk=np.full(S, 1e-3))
+    return f, (None if numpy_solve else ekf.NativeFilter(f))
+
+
+def _inputs(S: int, steps: int):
+    rng = np.random.default_rng(1)
+    u = [np.ascontiguousarray(np.column_stack([rng.uniform(0.9, 1.1, S), rng.normal(0, 0.01, S)])) for _ in range(steps)]
+    z = [{name: rng.normal(0, 0.01, (c, S)) for name, c in CHANNELS.items()} for _ in range(steps)]
+    return u, z, np.zeros((S, 6))
+
+
+def numpy_steps(f, u, z, x_true) -> None:
+    for k in range(len(u)):
+        f.predict(u[k])
+        for name in CHANNELS:
+            f.update(name, z[k][name])
+        f.nees(x_true)
+
+
+def c_steps(c, u, z, x_true) -> None:
+    """The batch entries with every pointer cast before the loop."""
+    lib, ffi = c.module.lib, c.module.ffi
+    ptr = lambda a, t="double *": ffi.cast(t, a.ctypes.data)       # noqa: E731
+    rows = {name: np.array(r, dtype=np.int32) for name, r in (("position", (0, 2)), ("attitude", (4,)), ("rate", (5,)))}
+    rows_p = {name: ptr(r, "int *") for name, r in rows.items()}
+    bias = {name: (6 if c.bias and name == "rate" else -1) for name in CHANNELS}
+    zc = [{name: np.ascontiguousarray(v.T) for name, v in zk.items()} for zk in z]
+    zp = [{name: ptr(v) for name, v in zk.items()} for zk in zc]
+    up = [ptr(a) for a in u]
+    rp = {name: ptr(r) for name, r in c.R.items()}
+    xp, Pp, tp = ptr(c.x), ptr(c.P), ptr(x_true)
+    out = np.empty(c.S)
+    op = ptr(out)
+    S, filters = c.S, c.filters
+    start = time.perf_counter()
+    for k in range(len(u)):
+        lib.planquad_ekf_predict_batch(filters, S, up[k], xp, Pp)
+        for name in CHANNELS:
+            lib.planquad_ekf_update_batch(filters, S, CHANNELS[name], rows_p[name], bias[name], zp[k][name], rp[name],
+                                          xp, Pp)
+        lib.planquad_ekf_nees_batch(filters, S, xp, Pp, tp, op)
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=200)
+    args = parser.parse_args()
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, numpy {np.__version__}; "
+          f"{args.steps} steps a repeat, median of {args.repeat}")
+    print(f"{'layout':8} {'S':>5} {'0.6 numpy':>10} {'numpy us/step':>14} {'C us/step':>10} {'numpy us/sample':>16} "
+          f"{'C us/sample':>12} {'numpy / C':>10}")
+    for model_error in (False, True):
+        for S in (1, 1000):
+            steps = args.steps if S == 1 else max(5, args.steps // 20)
+            u, z, x_true = _inputs(S, steps)
+            timings = {"numpy": [], "C": [], "old": []}
+            for _ in range(args.repeat):
+                old, _ = _filters(S, model_error, numpy_solve=True)      # 0.6.0's reference: LAPACK's solve
+                start = time.perf_counter()
+                numpy_steps(old, u, z, x_true)
+                timings["old"].append((time.perf_counter() - start) / steps)
+                f, c = _filters(S, model_error)
+                start = time.perf_counter()
+                numpy_steps(f, u, z, x_true)
+                timings["numpy"].append((time.perf_counter() - start) / steps)
+                timings["C"].append(c_steps(c, u, z, x_true) / steps)
+            t_old, t_np, t_c = (statistics.median(timings[k]) for k in ("old", "numpy", "C"))
+            n = f.x.shape[1]
+            print(f"n = {n:<4} {S:>5} {t_old * 1e6:10.1f} {t_np * 1e6:14.1f} {t_c * 1e6:10.2f} {t_np / S * 1e6:16.3f} "
+                  f"{t_c / S * 1e6:12.3f} {t_np / t_c:10.1f}")
+
+
+if __name__ == "__main__":
+    main()
