@@ -196,6 +196,8 @@ def _solve(a: np.ndarray, b: np.ndarray, *, fixed: bool = True) -> np.ndarray:
     square underflows collapses P, or H P Hᵀ + R, to rank-deficient) its pseudo-inverse's, so
     that an exactly known component gets no gain (and adds nothing to the NEES) rather than
     stopping the run with numpy's LinAlgError."""
+    if fixed and a.shape[-1] == 1:        # one channel row: b / a where a > 0 (the same operations)
+        return np.divide(b, a, out=np.zeros(np.broadcast_shapes(a.shape, b.shape)), where=a > 0.0)
     if fixed:
         L, d, good = _ldl(a)
         y = _forward(L, b)
@@ -231,26 +233,29 @@ def _quadratic(a: np.ndarray, e: np.ndarray, *, fixed: bool = True) -> np.ndarra
 
 def _ldl(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """a = L D Lᵀ for a stack a (S, k, k) of symmetric matrices, from its lower triangle (P is
-    symmetric only to rounding: the upper one is not read), column by column, each entry's sum
-    from the first term: c_rj = a_rj − Σ_{i<j} L_ri c_ji (r ≥ j), d_j = c_jj, L_rj = c_rj / d_j.
+    symmetric only to rounding: the upper one is not read). Each entry's sum runs from its first
+    term, c_rj = a_rj − L_r0 c_j0 − L_r1 c_j1 − … (r ≥ j), d_j = c_jj, L_rj = c_rj / d_j:
+    computed here by updating the trailing block after each column (the same subtractions in
+    the same order per entry as the C's column-by-column sums, planquad_ekf_solve).
     The rule for a pivot d_j that is not > 0 (zero: an exactly known component; negative: one
     that rounding made so; NaN): its component gets no weight, its column of L (and of c) is 0
     and 1/d_j is taken as 0 (_scaled), which for a positive semi-definite a whose zero pivot's
     row is zero is the pseudo-inverse's answer. Returns L (S, k, k) with a zero diagonal, d (S, k)
     and d > 0 (S, k)."""
     S, k = a.shape[0], a.shape[-1]
-    L, c = np.zeros((S, k, k)), np.zeros((S, k, k))
-    d, good = np.empty((S, k)), np.empty((S, k), dtype=bool)
+    T = np.array(a, dtype=float)               # its lower triangle becomes c, column by column
+    L = np.zeros((S, k, k))
+    d = np.diagonal(T, axis1=1, axis2=2).copy()
+    good = np.empty((S, k), dtype=bool)
     for j in range(k):
-        t = a[:, j:, j]
-        for i in range(j):
-            t = t - L[:, j:, i] * c[:, j, i, None]
-        d[:, j] = t[:, 0]
-        good[:, j] = t[:, 0] > 0.0
+        d[:, j] = T[:, j, j]
+        np.greater(d[:, j], 0.0, out=good[:, j])
+        if j + 1 == k:
+            break
         keep = good[:, j, None]
-        c[:, j + 1:, j] = np.where(keep, t[:, 1:], 0.0)
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            L[:, j + 1:, j] = np.where(keep, t[:, 1:] / t[:, :1], 0.0)
+        column = np.where(keep, T[:, j + 1:, j], 0.0)                    # c, 0 where it has no weight
+        np.divide(T[:, j + 1:, j], d[:, j, None], out=L[:, j + 1:, j], where=keep)
+        T[:, j + 1:, j + 1:] = T[:, j + 1:, j + 1:] - L[:, j + 1:, j, None] * column[:, None, :]
     return L, d, good
 
 
@@ -265,8 +270,7 @@ def _forward(L: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _scaled(y: np.ndarray, d: np.ndarray, good: np.ndarray) -> np.ndarray:
     """D⁻¹ y (S, k, m): y_j / d_j, and 0 where the pivot gives no weight."""
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        return np.where(good[:, :, None], y / d[:, :, None], 0.0)
+    return np.divide(y, d[:, :, None], out=np.zeros_like(y), where=good[:, :, None])
 
 
 def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
