@@ -2,15 +2,17 @@
 
     python bench/bench_ekf.py [--repeat 5] [--steps 200]
 
-One step is what the flight computer does at a step where every channel measures: predict,
-update with position, attitude and rate (the gyro's bias where it is in the state), and the
-NEES. Also 0.6.0's numpy reference (numpy_solve: LAPACK's solve for the gain and the NEES, which
+One step is what the flight computer does at a step: predict, update with the channels that
+measure (position, attitude and rate, the gyro's bias where it is in the state) and the NEES;
+"every step": all three channels at every step, "fc rates": scenarios/flight_computer.yaml's
+(position at 100 Hz, attitude and rate at 500 Hz, h = 1 ms). Also 0.6.0's numpy reference (numpy_solve: LAPACK's solve for the gain and the NEES, which
 the fixed-order LDLᵀ replaced), in µs a step. Two layouts: n = 7 (the default filter with a rate channel: the gyro's bias) and n = 11
 (scenarios/flight_computer.yaml: bias and model error). numpy: ExtendedKalmanFilter's methods;
 C: the batch entries through cffi with the pointers cast once (so at S = 1 the figure includes
 cffi's call, ~0.1-0.3 µs a call, which the flight computer's native loop does not pay). The
 repeats are taken in turn; the median is printed, per step and per sample-step, and the ratio
-numpy / C. Asserts nothing.
+numpy / C, and the C's per sample-step over bare mj_step of Case B's model (the issue's
+baseline), taken in turn. Asserts nothing.
 """
 
 from __future__ import annotations
@@ -23,12 +25,13 @@ import statistics
 import sys
 import time
 
-sys.path[:0] = [str(pathlib.Path(__file__).resolve().parents[1])]
+sys.path[:0] = [str(pathlib.Path(__file__).resolve().parents[1]), str(pathlib.Path(__file__).parent)]
 
-import planquad  # noqa: E402,F401  (before numpy: the pinned kernels)
+import planquad  # noqa: E402,I001  (before numpy: the pinned kernels)
 import numpy as np  # noqa: E402
-
+from bench_speed import bare_stepping  # noqa: E402  (this folder)
 from planquad.avionics.estimator import EstimatorOptions, ExtendedKalmanFilter  # noqa: E402
+from planquad.experiments.assemble import plant_for  # noqa: E402
 from planquad.sim.native import ekf  # noqa: E402
 from planquad.vehicle.params import Vehicle  # noqa: E402
 
@@ -51,15 +54,23 @@ def _inputs(S: int, steps: int):
     return u, z, np.zeros((S, 6))
 
 
-def numpy_steps(f, u, z, x_true) -> None:
+def measured(k: int, every: bool) -> tuple[str, ...]:
+    """The channels that measure at step k: all of them, or scenarios/flight_computer.yaml's
+    rates at h = 1 ms (position at 100 Hz, attitude and rate at 500 Hz)."""
+    if every:
+        return tuple(CHANNELS)
+    return (("position",) if k % 10 == 0 else ()) + (("attitude", "rate") if k % 2 == 0 else ())
+
+
+def numpy_steps(f, u, z, x_true, every: bool = True) -> None:
     for k in range(len(u)):
         f.predict(u[k])
-        for name in CHANNELS:
+        for name in measured(k, every):
             f.update(name, z[k][name])
         f.nees(x_true)
 
 
-def c_steps(c, u, z, x_true) -> None:
+def c_steps(c, u, z, x_true, every: bool = True) -> float:
     """The batch entries with every pointer cast before the loop."""
     lib, ffi = c.module.lib, c.module.ffi
     ptr = lambda a, t="double *": ffi.cast(t, a.ctypes.data)       # noqa: E731
@@ -77,7 +88,7 @@ def c_steps(c, u, z, x_true) -> None:
     start = time.perf_counter()
     for k in range(len(u)):
         lib.planquad_ekf_predict_batch(filters, S, up[k], xp, Pp)
-        for name in CHANNELS:
+        for name in measured(k, every):
             lib.planquad_ekf_update_batch(filters, S, CHANNELS[name], rows_p[name], bias[name], zp[k][name], rp[name],
                                           xp, Pp)
         lib.planquad_ekf_nees_batch(filters, S, xp, Pp, tp, op)
@@ -91,28 +102,35 @@ def main() -> None:
     args = parser.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, numpy {np.__version__}; "
           f"{args.steps} steps a repeat, median of {args.repeat}")
-    print(f"{'layout':8} {'S':>5} {'0.6 numpy':>10} {'numpy us/step':>14} {'C us/step':>10} {'numpy us/sample':>16} "
-          f"{'C us/sample':>12} {'numpy / C':>10}")
-    for model_error in (False, True):
-        for S in (1, 1000):
-            steps = args.steps if S == 1 else max(5, args.steps // 20)
-            u, z, x_true = _inputs(S, steps)
-            timings = {"numpy": [], "C": [], "old": []}
-            for _ in range(args.repeat):
-                old, _ = _filters(S, model_error, numpy_solve=True)      # 0.6.0's reference: LAPACK's solve
-                start = time.perf_counter()
-                numpy_steps(old, u, z, x_true)
-                timings["old"].append((time.perf_counter() - start) / steps)
-                f, c = _filters(S, model_error)
-                start = time.perf_counter()
-                numpy_steps(f, u, z, x_true)
-                timings["numpy"].append((time.perf_counter() - start) / steps)
-                timings["C"].append(c_steps(c, u, z, x_true) / steps)
-            t_old, t_np, t_c = (statistics.median(timings[k]) for k in ("old", "numpy", "C"))
-            n = f.x.shape[1]
-            print(f"n = {n:<4} {S:>5} {t_old * 1e6:10.1f} {t_np * 1e6:14.1f} {t_c * 1e6:10.2f} {t_np / S * 1e6:16.3f} "
-                  f"{t_c / S * 1e6:12.3f} {t_np / t_c:10.1f}")
-
+    print(f"{'channels':10} {'layout':8} {'S':>5} {'0.6 numpy':>10} {'numpy us/step':>14} {'C us/step':>10} {'numpy us/sample':>16} "
+          f"{'C us/sample':>12} {'numpy / C':>10} {'C / bare':>10}")
+    case_b = planquad.load_scenario("scenarios/case_b.yaml")
+    bare = bare_stepping(plant_for(case_b).model, 2000)
+    bare_seconds = []
+    for every, model_error, S in [(e, m, S) for e in (True, False) for m in (False, True) for S in (1, 1000)]:
+        label = "every step" if every else "fc rates"
+        steps = args.steps if S == 1 else max(10, args.steps // 20)
+        u, z, x_true = _inputs(S, steps)
+        timings = {"numpy": [], "C": [], "old": []}
+        for _ in range(args.repeat):
+            start = time.perf_counter()
+            bare()
+            bare_seconds.append((time.perf_counter() - start) / 2000)
+            old, _ = _filters(S, model_error, numpy_solve=True)      # 0.6.0's reference: LAPACK's solve
+            start = time.perf_counter()
+            numpy_steps(old, u, z, x_true, every)
+            timings["old"].append((time.perf_counter() - start) / steps)
+            f, c = _filters(S, model_error)
+            start = time.perf_counter()
+            numpy_steps(f, u, z, x_true, every)
+            timings["numpy"].append((time.perf_counter() - start) / steps)
+            timings["C"].append(c_steps(c, u, z, x_true, every) / steps)
+        t_old, t_np, t_c = (statistics.median(timings[k]) for k in ("old", "numpy", "C"))
+        n = f.x.shape[1]
+        print(f"{label:10} n = {n:<4} {S:>5} {t_old * 1e6:10.1f} {t_np * 1e6:14.1f} {t_c * 1e6:10.2f} "
+              f"{t_np / S * 1e6:16.3f} {t_c / S * 1e6:12.3f} {t_np / t_c:10.1f} {t_c / S / statistics.median(bare_seconds):10.2f}")
+    print(f"bare mj_step of Case B's model: {statistics.median(bare_seconds) * 1e6:.2f} us/step (median of "
+          f"{len(bare_seconds)}, taken in turn with the rest)")
 
 if __name__ == "__main__":
     main()

@@ -11,7 +11,7 @@ must carry the same bits (compared as int64 views, so even a zero's sign counts)
 import numpy as np
 import pytest
 
-from planquad.avionics.estimator import (EstimatorOptions, ExtendedKalmanFilter, _quadratic, _solve)
+from planquad.avionics.estimator import EstimatorOptions, ExtendedKalmanFilter, _quadratic, _solve
 from planquad.vehicle.params import Vehicle
 
 native = pytest.importorskip("planquad.sim.native.ekf")

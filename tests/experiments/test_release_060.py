@@ -5,11 +5,11 @@ filter's figures by rounding only."""
 
 import numpy as np
 import pytest
-
 from conftest import REPO
+
+from planquad.avionics.estimator import EstimatorOptions
 from planquad.cli import main
 from planquad.logs.reader import read_log
-from planquad.avionics.estimator import EstimatorOptions
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
 
