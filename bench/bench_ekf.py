@@ -3,16 +3,17 @@
     python bench/bench_ekf.py [--repeat 5] [--steps 200]
 
 One step is what the flight computer does at a step: predict, update with the channels that
-measure (position, attitude and rate, the gyro's bias where it is in the state) and the NEES;
-"every step": all three channels at every step, "fc rates": scenarios/flight_computer.yaml's
-(position at 100 Hz, attitude and rate at 500 Hz, h = 1 ms). Also 0.6.0's numpy reference (numpy_solve: LAPACK's solve for the gain and the NEES, which
-the fixed-order LDLᵀ replaced), in µs a step. Two layouts: n = 7 (the default filter with a rate channel: the gyro's bias) and n = 11
-(scenarios/flight_computer.yaml: bias and model error). numpy: ExtendedKalmanFilter's methods;
-C: the batch entries through cffi with the pointers cast once (so at S = 1 the figure includes
-cffi's call, ~0.1-0.3 µs a call, which the flight computer's native loop does not pay). The
-repeats are taken in turn; the median is printed, per step and per sample-step, and the ratio
-numpy / C, and the C's per sample-step over bare mj_step of Case B's model (the issue's
-baseline), taken in turn. Asserts nothing.
+measure (position, attitude and rate; the gyro's bias where it is in the state) and the NEES.
+"every step": all three channels at every step; "fc rates": scenarios/flight_computer.yaml's
+(position at 100 Hz, attitude and rate at 500 Hz, h = 1 ms). Two layouts: n = 7 (the default
+filter with a rate channel: the gyro's bias) and n = 11 (scenarios/flight_computer.yaml: bias
+and model error). Columns: 0.6.0's numpy filter (numpy_solve: LAPACK's solve for the gain and
+the NEES, which the fixed-order LDLᵀ replaced), this numpy filter, and the C through cffi's
+batch entries with every pointer cast once (so at S = 1 the figure includes cffi's calls,
+~0.1-0.3 µs each, which the flight computer's native loop does not pay); per step and per
+sample-step; numpy / C; and the C per sample-step over bare mj_step of Case B's model (the
+issue's baseline). The repeats are taken in turn and the fastest of each is printed (the least
+preempted: on a loaded machine a median is mostly the other processes). Asserts nothing.
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ import argparse
 import os
 import pathlib
 import platform
-import statistics
 import sys
 import time
 
@@ -101,7 +101,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=200)
     args = parser.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, numpy {np.__version__}; "
-          f"{args.steps} steps a repeat, median of {args.repeat}")
+          f"{args.steps} steps a repeat, fastest of {args.repeat}")
     print(f"{'channels':10} {'layout':8} {'S':>5} {'0.6 numpy':>10} {'numpy us/step':>14} {'C us/step':>10} {'numpy us/sample':>16} "
           f"{'C us/sample':>12} {'numpy / C':>10} {'C / bare':>10}")
     case_b = planquad.load_scenario("scenarios/case_b.yaml")
@@ -125,11 +125,11 @@ def main() -> None:
             numpy_steps(f, u, z, x_true, every)
             timings["numpy"].append((time.perf_counter() - start) / steps)
             timings["C"].append(c_steps(c, u, z, x_true, every) / steps)
-        t_old, t_np, t_c = (statistics.median(timings[k]) for k in ("old", "numpy", "C"))
+        t_old, t_np, t_c = (min(timings[k]) for k in ("old", "numpy", "C"))   # the fastest: least preempted
         n = f.x.shape[1]
         print(f"{label:10} n = {n:<4} {S:>5} {t_old * 1e6:10.1f} {t_np * 1e6:14.1f} {t_c * 1e6:10.2f} "
-              f"{t_np / S * 1e6:16.3f} {t_c / S * 1e6:12.3f} {t_np / t_c:10.1f} {t_c / S / statistics.median(bare_seconds):10.2f}")
-    print(f"bare mj_step of Case B's model: {statistics.median(bare_seconds) * 1e6:.2f} us/step (median of "
+              f"{t_np / S * 1e6:16.3f} {t_c / S * 1e6:12.3f} {t_np / t_c:10.1f} {t_c / S / min(bare_seconds):10.2f}")
+    print(f"bare mj_step of Case B's model: {min(bare_seconds) * 1e6:.2f} us/step (fastest of "
           f"{len(bare_seconds)}, taken in turn with the rest)")
 
 if __name__ == "__main__":
