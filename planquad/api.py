@@ -93,7 +93,7 @@ def retime(scenario, margin: float = 0.1, *, uniform: bool = False, trust_code: 
 
 def fly(scenario, controller=None, *, trajectory=None, log: str | os.PathLike | None = None,
         force: bool = False, fly_unflyable: bool = False, keep_steps: bool = True, progress=None,
-        trust_code: bool = False, trust: Trusted = ()) -> "RunResult":
+        trust_code: bool = False, trust: Trusted = (), log_encoding: str = "protobuf") -> "RunResult":
     """Simulate a scenario (a Scenario or a path), with its own controller or `controller`: an
     object of the Controller protocol, a factory "package.module:name" (yours: named here, it
     needs no other consent) or a preset name ("paper", "integral", ...); and with its own
@@ -103,12 +103,14 @@ def fly(scenario, controller=None, *, trajectory=None, log: str | os.PathLike | 
     .signal(name), .state(name). `log`: an MCAP file to write (None: none); force: overwrite
     it. An unflyable reference is refused unless fly_unflyable. progress: None (a bar on
     stderr when it is a terminal), True, False, or a callable progress(done, total) in steps.
-    trust_code, trust: for a path, as load_scenario's."""
+    trust_code, trust: for a path, as load_scenario's. log_encoding: the log's step record,
+    "protobuf" (planquad.Step, the default) or "json" (as logs before 0.7.0; docs/log-format.md)."""
     from planquad.experiments.run import fly as fly_scenario
 
     return fly_scenario(_scenario(scenario, trust_code, trust), controller, trajectory=trajectory,
                         log=None if log is None else pathlib.Path(log),
-                        overwrite=force, fly_unflyable=fly_unflyable, keep_steps=keep_steps, progress=progress)
+                        overwrite=force, fly_unflyable=fly_unflyable, keep_steps=keep_steps, progress=progress,
+                        log_encoding=log_encoding)
 
 
 @dataclasses.dataclass(frozen=True)

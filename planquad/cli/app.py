@@ -31,6 +31,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true",
                      help="overwrite an existing log (and video), and fly a reference that fails "
                           "the pre-flight check (to see the failure)")
+    run.add_argument("--log-encoding", choices=("protobuf", "json"), default="protobuf",
+                     help="the log's per-step record: protobuf (planquad.Step, default) or json (the "
+                          "larger JSON record of logs before 0.7.0, for tools that read it)")
     run.add_argument("--video", type=pathlib.Path, metavar="PATH",
                      help="also render the run to this MP4 (as `planquad render`)")
     _video_options(run, force=False)
@@ -513,7 +516,7 @@ def _run(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()        # the wall time runs from reading the scenario
     result = run_loaded(_scenario(args), log_path=args.log, overwrite=args.force, fly_unflyable=args.force,
-                        started=started)
+                        started=started, log_encoding=args.log_encoding)
     print(format_summary(result))
     print(f"  {result.throughput.line()}")
     result.raise_for_outcome()

@@ -73,6 +73,7 @@ def without_states(steps: StepBlock) -> StepBlock:
 
 
 BEFORE_STATES = ("0.1.0", "0.2.0", "0.3.0", "0.4.0")     # logs without /planquad/controller_states
+BEFORE_PROTOBUF = ("0.1.0", "0.2.0", "0.3.0", "0.4.0", "0.5.0", "0.6.0")   # JSON /planquad/step only
 
 
 # Summary fields that depend on the machine, not on the run: never compared.
@@ -242,11 +243,13 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
                 raise LogError(f"{path}: read through its summary (as mcap's make_reader, Foxglove and the "
                                f"mcap CLI read it), its {kind} differ from those read from its start; the file "
                                f"is not one log")
+    # A release before 0.7.0 wrote JSON steps; 0.7.0 on, protobuf or (--log-encoding json) JSON.
+    encoding = "json" if written_by(log) in BEFORE_PROTOBUF else log.step_encoding
     with tempfile.TemporaryDirectory() as folder:
         expected_path = pathlib.Path(folder, "expected.mcap")
         with log_writer(expected_path, scenario, plant, law, text=text, files=files,
                         environment=environment, exclusive=True,
-                        states=written_by(log) not in BEFORE_STATES) as writer:
+                        states=written_by(log) not in BEFORE_STATES, encoding=encoding) as writer:
             for i in range(0, len(replayed), 16384):
                 writer.write_block(replayed.slice(i, i + 16384))
             if log.summary is not None:

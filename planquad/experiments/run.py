@@ -21,7 +21,7 @@ from planquad.experiments.progress import Meter, Throughput, check_progress
 from planquad.experiments.signals import stop_on_signals
 from planquad.experiments.summary import RunSummary, steps_frame
 from planquad.logs.provenance import vehicle_metadata
-from planquad.logs.writer import RunLogWriter
+from planquad.logs.writer import ENCODINGS, RunLogWriter
 from planquad.factories import NO_TRUST, Trust
 from planquad.reference import feasibility
 from planquad.scenario.loader import load_resolved
@@ -198,25 +198,27 @@ def check(scenario: Scenario) -> feasibility.Report:
 
 def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None = None,
                  overwrite: bool = False, fly_unflyable: bool = False, trust: Trust = NO_TRUST,
-                 progress=None) -> RunResult:
+                 progress=None, log_encoding: str = "protobuf") -> RunResult:
     """Simulate the scenario file and write its log; raise PlanquadError before any work if it can't.
 
     SIGINT/SIGTERM end the run between blocks with outcome "interrupted" and a
     finished log. `fly_unflyable` skips the pre-flight refusal (the run then stops
     where the reference becomes singular). trust: the modules the file may name
-    (planquad.factories; none by default). progress: as fly's.
+    (planquad.factories; none by default). progress: as fly's. log_encoding: as fly's.
     """
     started = time.perf_counter()
     return run_loaded(load_resolved(scenario_path, trust=trust), log_path=log_path, overwrite=overwrite,
-                      fly_unflyable=fly_unflyable, started=started, progress=progress)
+                      fly_unflyable=fly_unflyable, started=started, progress=progress, log_encoding=log_encoding)
 
 
 def run_loaded(scenario: Scenario, *, log_path: pathlib.Path | None = None, overwrite: bool = False,
-               fly_unflyable: bool = False, started: float | None = None, progress=None) -> RunResult:
+               fly_unflyable: bool = False, started: float | None = None, progress=None,
+               log_encoding: str = "protobuf") -> RunResult:
     """run_scenario for a scenario already loaded (and perhaps varied, as `compare` does): the
     log at log_path (default: the scenario's `log`), no steps kept in memory."""
     return fly(scenario, log=pathlib.Path(log_path or scenario.log), overwrite=overwrite,
-               fly_unflyable=fly_unflyable, started=started, keep_steps=False, progress=progress)
+               fly_unflyable=fly_unflyable, started=started, keep_steps=False, progress=progress,
+               log_encoding=log_encoding)
 
 
 def with_choices(scenario: Scenario, controller=None, trajectory=None) -> Scenario:
@@ -234,7 +236,7 @@ def with_choices(scenario: Scenario, controller=None, trajectory=None) -> Scenar
 
 def fly(scenario: Scenario, controller=None, *, trajectory=None, log: pathlib.Path | None = None,
         overwrite: bool = False, fly_unflyable: bool = False, keep_steps: bool = True,
-        started: float | None = None, progress=None) -> RunResult:
+        started: float | None = None, progress=None, log_encoding: str = "protobuf") -> RunResult:
     """Simulate the scenario (with `controller` and `trajectory` instead of its own, if given:
     with_choices); write its log when `log` names a file; keep every step in RunResult.steps.
 
@@ -243,10 +245,14 @@ def fly(scenario: Scenario, controller=None, *, trajectory=None, log: pathlib.Pa
     blocks with outcome "interrupted" and a finished log; a controller that raises or returns
     a non-finite command ends it as "failed" (the reason names the time and step), the log
     finished with its summary. progress: planquad.experiments.progress (None: a bar on a
-    terminal; a callable gets (steps done, steps in all) after each block).
+    terminal; a callable gets (steps done, steps in all) after each block). log_encoding: the
+    log's /planquad/step record, "protobuf" (planquad.Step) or "json" (as logs before 0.7.0).
     """
     started = time.perf_counter() if started is None else started
     check_progress(progress)
+    if log_encoding not in ENCODINGS:
+        raise OutputError(f"log encoding {log_encoding!r}: expected one of {', '.join(ENCODINGS)} "
+                          f"(--log-encoding json writes the JSON step record of logs before 0.7.0)")
     require_described(scenario)
     scenario = with_choices(scenario, controller, trajectory)
     if log is not None and not overwrite and pathlib.Path(log).parent.is_dir():
@@ -267,7 +273,7 @@ def fly(scenario: Scenario, controller=None, *, trajectory=None, log: pathlib.Pa
     if log_path is not None:
         _claim(log_path, overwrite)
     try:
-        writer = contextlib.nullcontext(None) if log_path is None else _log_writer(log_path, scenario, plant, law)
+        writer = contextlib.nullcontext(None) if log_path is None else _log_writer(log_path, scenario, plant, law, log_encoding)
         with writer as log_file:
             def sink(block):
                 if log_file is not None:
@@ -315,18 +321,20 @@ def fly(scenario: Scenario, controller=None, *, trajectory=None, log: pathlib.Pa
                      logged_states(law), throughput)
 
 
-def _log_writer(path: pathlib.Path, scenario: Scenario, plant, law) -> RunLogWriter:
+def _log_writer(path: pathlib.Path, scenario: Scenario, plant, law, encoding: str) -> RunLogWriter:
     text, files = attachable(scenario)
     return log_writer(path, scenario, plant, law, text=text, files=files, environment=numerics.environment(),
-                      exclusive=True)
+                      exclusive=True, encoding=encoding)
 
 
 def log_writer(path: pathlib.Path, scenario: Scenario, plant, law, *, text: str, files: dict[str, bytes],
-               environment: dict[str, str], exclusive: bool, states: bool = True) -> RunLogWriter:
+               environment: dict[str, str], exclusive: bool, states: bool = True,
+               encoding: str = "protobuf") -> RunLogWriter:
     """The writer of the log of `scenario` flown on `plant` by `law`: `text` and `files` the
     scenario as attached, `environment` what its bits depend on (planquad.numerics.environment)
     (replay's verify writes the log a run would have written, to compare it with the one given;
-    states=False: without the controller's states, as releases before 0.5.0 wrote it)."""
+    states=False: without the controller's states, as releases before 0.5.0 wrote it; encoding:
+    the step record's, planquad.logs.writer.ENCODINGS)."""
     t_path = np.linspace(0.0, scenario.duration, REFERENCE_PATH_POINTS)
     with np.errstate(all="ignore"):
         path_xz = np.nan_to_num(scenario.trajectory.flat(t_path, 0)[..., 0])
@@ -338,7 +346,7 @@ def log_writer(path: pathlib.Path, scenario: Scenario, plant, law, *, text: str,
                         arm=scenario.plant.arm, metadata=metadata, attachments=files,
                         signal_names=law.signal_names, state_names=logged_states(law) if states else (),
                         aero=scenario.disturbances.air is not None,
-                        motor_names=() if plant.motor is None else plant.motor.log_names())
+                        motor_names=() if plant.motor is None else plant.motor.log_names(), encoding=encoding)
 
 
 def simulate_with(plant, law, sink, *, sampling: str = "continuous", **options) -> Outcome:

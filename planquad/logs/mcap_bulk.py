@@ -108,15 +108,46 @@ class BulkWriter:
                                 for t, d in zip(times, datas[start:stop]))
             self._size += int(ends[stop - 1]) - done
             self._index[channel_id].append((times, offsets))
-            first, last = min(times), max(times)
-            self._chunk_times[0] = first if self._chunk_times[0] is None else min(self._chunk_times[0], first)
-            self._chunk_times[1] = max(self._chunk_times[1], last)
-            self._start_time = first if self._start_time is None else min(self._start_time, first)
-            self._end_time = max(self._end_time, last)
+            self._note_times(min(times), max(times))
             self._counts[channel_id] += stop - start
             start = stop
             if self._size >= self._chunk_size:
                 self.finish_chunk()
+
+    def add_message_array(self, channel_id: int, log_times: np.ndarray, messages: np.ndarray) -> None:
+        """Fixed-size messages of one channel, in time order, log time = publish time, sequence 0:
+        `messages` a numpy array of n items (a structured array of one dtype: each item's bytes are
+        a message's data), `log_times` (n,) int64. Their records are built as one numpy array, so
+        that no Python runs per message; the chunks and indexes are those add_messages writes."""
+        n = len(messages)
+        record = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
+                           ("log_time", "<u8"), ("publish_time", "<u8"), ("data", messages.dtype)])
+        records = np.empty(n, dtype=record)
+        records["opcode"], records["length"] = Opcode.MESSAGE, _MESSAGE_FIXED + messages.dtype.itemsize
+        records["channel"], records["sequence"] = channel_id, 0
+        records["log_time"] = records["publish_time"] = log_times
+        records["data"] = messages
+        size = record.itemsize
+        start = 0
+        while start < n:
+            room = max(self._chunk_size - self._size, 1)
+            stop = min(n, start + max(1, room // size))
+            times = log_times[start:stop]
+            offsets = self._size + size * np.arange(stop - start, dtype=np.int64)
+            self._pieces.append(records[start:stop].tobytes())
+            self._size += size * (stop - start)
+            self._index[channel_id].append((times, offsets))
+            self._note_times(int(times.min()), int(times.max()))
+            self._counts[channel_id] += stop - start
+            start = stop
+            if self._size >= self._chunk_size:
+                self.finish_chunk()
+
+    def _note_times(self, first: int, last: int) -> None:
+        self._chunk_times[0] = first if self._chunk_times[0] is None else min(self._chunk_times[0], first)
+        self._chunk_times[1] = max(self._chunk_times[1], last)
+        self._start_time = first if self._start_time is None else min(self._start_time, first)
+        self._end_time = max(self._end_time, last)
 
     def _write_message_index(self, channel_id: int, parts) -> int:
         """A Message Index record, its (log_time, offset) pairs packed by numpy; its file offset."""

@@ -17,6 +17,7 @@ from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 
 from planquad.errors import LogError
 from planquad.logs.format import AERO_TOPIC, METADATA_NAME, MOTOR_TOPIC, SIGNALS_TOPIC, STATES_TOPIC, STEP_TOPIC, SUMMARY_TOPIC
+from planquad.logs import step_proto
 from planquad.logs.layout import finished, walk
 from planquad.sim.records import STEP_FIELDS, StepBlock
 
@@ -36,6 +37,7 @@ class RunLog:
     signal_names: tuple[str, ...] = ()
     state_names: tuple[str, ...] = ()
     motor_names: tuple[str, ...] = ()
+    step_encoding: str = "json"      # the /planquad/step channel's: "protobuf" (0.7.0 on) or "json"
 
     def motor(self, name: str) -> np.ndarray:
         """One of the motors' columns (omega_1, omega_cmd_1, torque_1, yaw_torque, ...). Shape (n,)."""
@@ -94,10 +96,56 @@ class _Rows:
         return out[:n]
 
 
+class _ProtoRows:
+    """planquad.Step protobuf messages gathered into float64 rows, decoded a block at a time
+    (step_proto.decode: one numpy view of the block, no Python per message): at most a block of
+    raw messages is held, the rest as 8 bytes a number."""
+
+    def __init__(self, block: int = 16384):
+        self.block, self.full, self.pending = block, [], []
+
+    def add(self, data: bytes) -> None:
+        if len(data) != step_proto.SIZE:   # checked here: a bad one never waits in memory
+            raise ValueError(f"a /planquad/step message of {len(data)} bytes, expected {step_proto.SIZE} "
+                             f"(planquad.Step as planquad writes it: every field, at its width)")
+        self.pending.append(data)
+        if len(self.pending) == self.block:
+            self._decode()
+
+    def _decode(self) -> None:
+        if self.pending:
+            self.full.append(step_proto.decode(b"".join(self.pending), len(self.pending)))
+            self.pending = []
+
+    def __len__(self) -> int:
+        return sum(map(len, self.full)) + len(self.pending)
+
+    def array(self, n: int) -> np.ndarray:
+        self._decode()
+        return (np.concatenate(self.full) if self.full else np.empty((0, _ROW)))[:n]
+
+
+def _step_rows(channel: Channel, schemas: dict[int, Schema]):
+    """The rows that a /planquad/step channel's messages go to, by its encoding (ValueError, one line,
+    for an encoding or schema planquad does not write)."""
+    if channel.message_encoding == "json":
+        return _Rows(_ROW), "json"
+    if channel.message_encoding != "protobuf":
+        raise ValueError(f"its /planquad/step channel has message encoding {channel.message_encoding[:40]!r}; "
+                         f"planquad writes protobuf (or json, before 0.7.0 and with --log-encoding json)")
+    schema = schemas.get(channel.schema_id)
+    if schema is None or (schema.name, schema.encoding, schema.data) != (
+            step_proto.SCHEMA_NAME, "protobuf", step_proto.SCHEMA):
+        raise ValueError("its /planquad/step channel's protobuf schema is not planquad.Step as planquad writes "
+                         "it (planquad/Step.proto, docs/log-format.md)")
+    return _ProtoRows(), "protobuf"
+
+
 def read_log(path) -> RunLog:
     """Reads a log written by `RunLogWriter`, also one cut short by a killed run.
 
-    JSON-decodes /planquad/step and /planquad/summary; ignores /tf and /scene. A finished file
+    Decodes /planquad/step (planquad.Step protobuf messages, or JSON in logs before 0.7.0 and
+    those written with encoding "json") and the JSON /planquad/summary; ignores /tf and /scene. A finished file
     must be exactly one MCAP whose summary describes its data section, so that this reader and
     the indexed ones (mcap's make_reader, Foxglove) read the same records (planquad.logs.layout;
     LayoutError, a ValueError, otherwise). Bounded: at most MAX_LOG_STEPS steps (env
@@ -105,13 +153,22 @@ def read_log(path) -> RunLog:
     """
     with open(os.fspath(path), "rb") as f:
         channels: dict[int, str] = {}
-        rows = _Rows(_ROW)
+        schemas: dict[int, Schema] = {}
+        rows, encoding = _Rows(_ROW), None
         summary, attachments, metadata = None, {}, {}
         named = {SIGNALS_TOPIC: [None, None], STATES_TOPIC: [None, None],
                  AERO_TOPIC: [None, None], MOTOR_TOPIC: [None, None]}    # topic: [names, rows]
         for record in walk(f, max_record=MAX_RECORD_BYTES, max_chunk=MAX_CHUNK_BYTES):
-            if isinstance(record, Channel):
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
                 channels[record.id] = record.topic
+                if record.topic == STEP_TOPIC:
+                    found, kind = _step_rows(record, schemas)
+                    if encoding is None:
+                        rows, encoding = found, kind
+                    elif kind != encoding:
+                        raise ValueError("it has /planquad/step channels of two encodings")
             elif isinstance(record, Message):
                 if len(record.data) > MAX_MESSAGE_BYTES:
                     raise ValueError(f"a message of {len(record.data)} bytes, expected at most {MAX_MESSAGE_BYTES}")
@@ -120,7 +177,7 @@ def read_log(path) -> RunLog:
                     if len(rows) >= MAX_LOG_STEPS:
                         raise ValueError(f"more than {MAX_LOG_STEPS} steps (set PLANQUAD_MAX_LOG_STEPS to "
                                          f"read a longer log)")
-                    rows.add(_step_row(orjson.loads(record.data)))
+                    rows.add(record.data if encoding == "protobuf" else _step_row(orjson.loads(record.data)))
                 elif topic == SUMMARY_TOPIC:
                     summary = orjson.loads(record.data)
                     if not isinstance(summary, dict):
@@ -155,7 +212,7 @@ def read_log(path) -> RunLog:
                       motor=None if motor_names is None else motor_rows.array(n))
     return RunLog(steps=steps, summary=summary, attachments=attachments, metadata=metadata,
                   signal_names=signal_names or (), state_names=state_names or (),
-                  motor_names=motor_names or ())
+                  motor_names=motor_names or (), step_encoding=encoding or "json")
 
 
 class _Digest:

@@ -1,7 +1,8 @@
 """Writing run logs: one MCAP file per run, written while the run goes.
 
-The format is a user-facing contract, documented in `docs/log-format.md`: JSON
-step and summary messages that any MCAP reader decodes, plus Foxglove `/tf` and
+The format is a user-facing contract, documented in `docs/log-format.md`: protobuf
+step messages (planquad.logs.step_proto; JSON with `encoding="json"`, as logs before 0.7.0
+are) and JSON summary messages that any MCAP reader decodes, plus Foxglove `/tf` and
 `/scene` protobuf messages for a 3D view. This module knows nothing of the
 engines; it writes `StepBlock`s (planquad.sim.records).
 """
@@ -13,7 +14,7 @@ import os
 import numpy as np
 import orjson
 
-from planquad.logs import foxglove
+from planquad.logs import foxglove, step_proto
 from planquad.logs.format import (AERO_TOPIC, CHUNK_SIZE, METADATA_NAME, MOTOR_TOPIC, SCENE_TOPIC, SIGNALS_TOPIC, STATES_TOPIC,
                                   STEP_TOPIC, SUMMARY_TOPIC, TF_PERIOD, TF_TOPIC)
 from planquad.logs.mcap_bulk import BulkWriter
@@ -25,6 +26,11 @@ from planquad.version import __version__
 DERIVED_FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
     "position_error": ((2,), "[X - X_ref, Z - Z_ref], m"),
 }
+
+
+# The step record's encodings: protobuf (0.7.0 on, the default) or JSON (every log before 0.7.0;
+# `planquad run --log-encoding json`).
+ENCODINGS = ("protobuf", "json")
 
 
 def library(version: str = __version__) -> str:
@@ -124,6 +130,8 @@ class RunLogWriter:
     topic (NAMED_TOPICS) when it names any; motor_names: the motors' columns (Motor.log_names).
     exclusive: create the file with O_EXCL (FileExistsError if the name is taken, by a file or
     a link), as `planquad run` does.
+    encoding: the /planquad/step record's, "protobuf" (fixed-size planquad.Step messages) or "json"
+    (as every release before 0.7.0 wrote it; ENCODINGS).
     """
 
     def __init__(self, path, *, scenario_name: str, scenario_text: str, model_xml: str,
@@ -131,7 +139,11 @@ class RunLogWriter:
                  metadata: dict[str, str], chunk_size: int = CHUNK_SIZE,
                  tf_period: float = TF_PERIOD, attachments: dict[str, bytes] | None = None,
                  signal_names: tuple[str, ...] = (), state_names: tuple[str, ...] = (),
-                 exclusive: bool = False, aero: bool = False, motor_names: tuple[str, ...] = ()):
+                 exclusive: bool = False, aero: bool = False, motor_names: tuple[str, ...] = (),
+                 encoding: str = "protobuf"):
+        if encoding not in ENCODINGS:
+            raise ValueError(f"encoding: expected one of {', '.join(ENCODINGS)}, got {encoding!r}")
+        self._encoding = encoding
         reference_path = np.asarray(reference_path, dtype=np.float64)
         if reference_path.ndim != 2 or reference_path.shape[1] != 2:
             raise ValueError(f"reference_path: expected shape (k, 2), got {reference_path.shape}")
@@ -169,8 +181,11 @@ class RunLogWriter:
         ):
             self._mcap.add_attachment(0, 0, name, media_type, data)
         self._mcap.add_metadata(METADATA_NAME, {**metadata, "scenario": scenario_name})
-        self._step_id = self._channel(STEP_TOPIC, "planquad.Step", "jsonschema",
-                                      _step_json_schema(), "json")
+        if self._encoding == "json":
+            self._step_id = self._channel(STEP_TOPIC, "planquad.Step", "jsonschema", _step_json_schema(), "json")
+        else:
+            self._step_id = self._channel(STEP_TOPIC, step_proto.SCHEMA_NAME, "protobuf", step_proto.SCHEMA,
+                                          "protobuf")
         self._tf_id = self._channel(TF_TOPIC, foxglove.FRAME_TRANSFORM, "protobuf",
                                     foxglove.schema(foxglove.FRAME_TRANSFORM), "protobuf")
         scene_id = self._channel(SCENE_TOPIC, foxglove.SCENE_UPDATE, "protobuf",
@@ -203,7 +218,10 @@ class RunLogWriter:
         if len(block) == 0:
             return
         ns = np.rint(block.t * 1e9).astype(np.int64)
-        self._mcap.add_messages(self._step_id, ns.tolist(), _step_messages(block))
+        if self._encoding == "json":
+            self._mcap.add_messages(self._step_id, ns.tolist(), _step_messages(block))
+        else:
+            self._mcap.add_message_array(self._step_id, ns, step_proto.encode(block, _derived(block)))
         for field, (channel, template) in self._named.items():
             values, names = getattr(block, field), self._names[field]
             if values is None or values.shape[1] != len(names):
