@@ -13,6 +13,7 @@ messages (fields in number order, proto3 defaults omitted, set sub-messages kept
 
 from __future__ import annotations
 
+import functools
 import pathlib
 import struct
 
@@ -78,16 +79,30 @@ def _color(r: float, g: float, b: float, a: float) -> bytes:
     return _double(1, r) + _double(2, g) + _double(3, b) + _double(4, a)
 
 
+@functools.lru_cache(maxsize=4096)
+def _timestamp(seconds: int, nanos: int) -> bytes:
+    """FrameTransform's timestamp (field 1): at 100 Hz its nanos take 100 values, so cached."""
+    return _message(1, _integer(1, seconds) + _integer(2, nanos))
+
+
+_KEYS = {field: _varint(field << 3 | 1) for field in (1, 2, 3, 4)}     # double fields 1..4
+_ZERO = bytes(8)
+
+
 def frame_transforms(t_ns: list[int], X: np.ndarray, Z: np.ndarray, theta: np.ndarray) -> list[bytes]:
     """foxglove.FrameTransform world → vehicle at each time: translation (X, 0, Z), rotation
-    about +y by θ, q = (0, sin θ/2, 0, cos θ/2). t_ns (n,) log times; X, Z, theta (n,)."""
+    about +y by θ, q = (0, sin θ/2, 0, cos θ/2). t_ns (n,) log times; X, Z, theta (n,).
+    The bytes of _message(4, _xyz(X, 0, Z)) + _message(5, ...), written out (it runs per message)."""
     frames = _string(2, "world") + _string(3, "vehicle")
+    pack, keys, zero = _DOUBLE.pack, _KEYS, _ZERO
     out = []
     for ns, x, z, qy, qw in zip(t_ns, X.tolist(), Z.tolist(), np.sin(theta / 2).tolist(),
                                 np.cos(theta / 2).tolist()):
-        seconds, nanos = divmod(ns, 1_000_000_000)
-        out.append(_message(1, _integer(1, seconds) + _integer(2, nanos)) + frames
-                   + _message(4, _xyz(x, 0.0, z)) + _message(5, _double(2, qy) + _double(4, qw)))
+        x, z, qy, qw = pack(x), pack(z), pack(qy), pack(qw)
+        translation = (b"" if x == zero else keys[1] + x) + (b"" if z == zero else keys[3] + z)
+        rotation = (b"" if qy == zero else keys[2] + qy) + (b"" if qw == zero else keys[4] + qw)
+        out.append(_timestamp(*divmod(ns, 1_000_000_000)) + frames + b"\x22" + bytes((len(translation),))
+                   + translation + b"\x2a" + bytes((len(rotation),)) + rotation)
     return out
 
 

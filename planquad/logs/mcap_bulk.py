@@ -28,6 +28,7 @@ from planquad.logs.format import MAGIC
 
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")   # opcode, record length, channel, sequence, log, publish
 _MESSAGE_FIXED = 2 + 4 + 8 + 8
+COMPRESSION_LEVEL = -1
 
 
 class BulkWriter:
@@ -36,8 +37,10 @@ class BulkWriter:
     def __init__(self, stream, *, chunk_size: int, library: str):
         self._stream = stream
         self._chunk_size = chunk_size
-        # Level 1: about twice as fast as the default 3, for a slightly larger file.
-        self._compressor = zstandard.ZstdCompressor(level=1)
+        # Level -1 (zstd's fast mode): measured on Case B's protobuf steps (docs/performance.md,
+        # "Issue 25: lean logs"), smaller files than level 1 (250 against 260 B a step) in less time
+        # (3.8 against 4.4 us a step for the whole writer); level 3 saves another 9 % for 75 % more.
+        self._compressor = zstandard.ZstdCompressor(level=COMPRESSION_LEVEL)
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
         self._chunk_indexes: list[ChunkIndex] = []
@@ -114,20 +117,24 @@ class BulkWriter:
             if self._size >= self._chunk_size:
                 self.finish_chunk()
 
-    def add_message_array(self, channel_id: int, log_times: np.ndarray, messages: np.ndarray) -> None:
-        """Fixed-size messages of one channel, in time order, log time = publish time, sequence 0:
-        `messages` a numpy array of n items (a structured array of one dtype: each item's bytes are
-        a message's data), `log_times` (n,) int64. Their records are built as one numpy array, so
-        that no Python runs per message; the chunks and indexes are those add_messages writes."""
-        n = len(messages)
+    @staticmethod
+    def message_records(channel_id: int, log_times: np.ndarray, dtype: np.dtype) -> np.ndarray:
+        """MCAP Message records of one channel as one numpy array, shape (n,): each item a record's
+        prefix and fields (log time = publish time, sequence 0) and its data, `data` a field of
+        `dtype` (fixed-size messages) for the caller to fill in place before add_message_records."""
         record = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
-                           ("log_time", "<u8"), ("publish_time", "<u8"), ("data", messages.dtype)])
-        records = np.empty(n, dtype=record)
-        records["opcode"], records["length"] = Opcode.MESSAGE, _MESSAGE_FIXED + messages.dtype.itemsize
+                           ("log_time", "<u8"), ("publish_time", "<u8"), ("data", dtype)])
+        records = np.empty(len(log_times), dtype=record)
+        records["opcode"], records["length"] = Opcode.MESSAGE, _MESSAGE_FIXED + dtype.itemsize
         records["channel"], records["sequence"] = channel_id, 0
         records["log_time"] = records["publish_time"] = log_times
-        records["data"] = messages
-        size = record.itemsize
+        return records
+
+    def add_message_records(self, channel_id: int, records: np.ndarray) -> None:
+        """Fixed-size messages of one channel in time order, as message_records made them: no Python
+        runs per message; the chunks and indexes are those add_messages would write."""
+        n, size = len(records), records.dtype.itemsize
+        log_times = records["log_time"].astype(np.int64)
         start = 0
         while start < n:
             room = max(self._chunk_size - self._size, 1)
@@ -142,6 +149,13 @@ class BulkWriter:
             start = stop
             if self._size >= self._chunk_size:
                 self.finish_chunk()
+
+    def add_message_array(self, channel_id: int, log_times: np.ndarray, messages: np.ndarray) -> None:
+        """Fixed-size messages of one channel in time order: `messages` (n,) a numpy array whose
+        items' bytes are the messages' data, log_times (n,) int64."""
+        records = self.message_records(channel_id, log_times, messages.dtype)
+        records["data"] = messages
+        self.add_message_records(channel_id, records)
 
     def _note_times(self, first: int, last: int) -> None:
         self._chunk_times[0] = first if self._chunk_times[0] is None else min(self._chunk_times[0], first)

@@ -221,7 +221,9 @@ class RunLogWriter:
         if self._encoding == "json":
             self._mcap.add_messages(self._step_id, ns.tolist(), _step_messages(block))
         else:
-            self._mcap.add_message_array(self._step_id, ns, step_proto.encode(block, _derived(block)))
+            records = self._mcap.message_records(self._step_id, ns, step_proto.DTYPE)
+            step_proto.fill(records["data"], block, _derived(block))      # in place: no copy
+            self._mcap.add_message_records(self._step_id, records)
         for field, (channel, template) in self._named.items():
             values, names = getattr(block, field), self._names[field]
             if values is None or values.shape[1] != len(names):
