@@ -206,3 +206,24 @@ def test_hostile_step_records_are_refused_in_one_line(tmp_path, rng, case, match
         open_log(path)
     line = str(error.value)
     assert "\n" not in line and match in line, line
+
+
+def test_the_shipped_foxglove_layouts_paths_resolve_in_protobuf_steps(tmp_path, rng):
+    """Each plot path of foxglove/planquad-layout.json, as Foxglove resolves it in a message decoded
+    from the channel's schema: the field exists, is repeated, and the index is in range."""
+    import json
+
+    from conftest import REPO
+
+    layout = json.loads((REPO / "foxglove" / "planquad-layout.json").read_text())
+    paths = [p["value"] for panel in layout["configById"].values() for p in panel.get("paths", [])]
+    block = random_block(rng, 3)
+    write(tmp_path / "a.mcap", [block])
+    with open(tmp_path / "a.mcap", "rb") as f:
+        (schema, _, message), *_ = make_reader(f).iter_messages(topics=["/planquad/step"])
+    step = step_class(schema.data).FromString(message.data)
+    derived = {"position_error": block.x[0, [0, 2]] - block.x_ref[0, [0, 2]]}
+    for path in paths:
+        topic, field, index = re.fullmatch(r"(/planquad/step)\.(\w+)\[(\d+)\]", path).groups()
+        expected = derived[field] if field in derived else getattr(block, field)[0]
+        assert getattr(step, field)[int(index)] == expected[int(index)], path

@@ -70,12 +70,13 @@ def rng():
     return np.random.default_rng(20240611)
 
 
-def test_round_trip_is_bit_exact(tmp_path, rng):
+@pytest.mark.parametrize("encoding", ["protobuf", "json"])
+def test_round_trip_is_bit_exact(tmp_path, rng, encoding):
     blocks = blocks_of(rng, [7, 333, 1, 1001])
     # floats whose decimal form is hard: negative zero, subnormal, huge, thirds
     blocks[0].x[:, 1] = [-0.0, 5e-324, 1.7976931348623157e308, 1 / 3, -2 / 3, 1e-300, 0.1]
     summary = {"outcome": "ok", "max_error_m": 1.25e-11, "steps": 1342, "nested": {"a": [1, 2]}}
-    write(tmp_path / "a.mcap", blocks, summary, chunk_size=16 * 1024)  # many chunks
+    write(tmp_path / "a.mcap", blocks, summary, chunk_size=16 * 1024, encoding=encoding)  # many chunks
     log = read_log(tmp_path / "a.mcap")
     assert_bit_equal(log.steps, StepBlock.concat(blocks))
     assert log.summary == summary
@@ -83,7 +84,7 @@ def test_round_trip_is_bit_exact(tmp_path, rng):
 
 def test_plain_mcap_reader_and_json_decode(tmp_path, rng):
     block = random_block(rng, 257, t0=0.5)
-    write(tmp_path / "a.mcap", [block], {"outcome": "ok"})
+    write(tmp_path / "a.mcap", [block], {"outcome": "ok"}, encoding="json")   # as logs before 0.7.0
     messages = plain_messages(tmp_path / "a.mcap", "/planquad/step")
     assert len(messages) == len(block)
     schema, channel, _ = messages[0]
@@ -197,10 +198,11 @@ def test_exception_inside_with_leaves_a_readable_file(tmp_path, rng):
     assert len(plain_messages(tmp_path / "a.mcap", "/planquad/step")) == 53
 
 
-def test_killed_run_reads_up_to_the_last_complete_chunk(tmp_path, rng):
+@pytest.mark.parametrize("encoding", ["protobuf", "json"])
+def test_killed_run_reads_up_to_the_last_complete_chunk(tmp_path, rng, encoding):
     blocks = blocks_of(rng, [300, 300, 300])
     written = StepBlock.concat(blocks)
-    write(tmp_path / "full.mcap", blocks, {"outcome": "ok"}, chunk_size=32 * 1024)
+    write(tmp_path / "full.mcap", blocks, {"outcome": "ok"}, chunk_size=32 * 1024, encoding=encoding)
     data = (tmp_path / "full.mcap").read_bytes()
     lengths = []
     for cut in range(300, len(data) - 1, 1499):  # cuts inside chunks, indexes, footer
@@ -240,7 +242,7 @@ def test_non_finite_values_are_written_as_null_and_read_as_nan(tmp_path, rng):
     block = random_block(rng, 4)
     block.thrust_cmd[1] = [np.inf, -np.nan]
     block.x[3, 2] = np.nan
-    write(tmp_path / "a.mcap", [block], {"max_error_m": np.float64(np.nan)})
+    write(tmp_path / "a.mcap", [block], {"max_error_m": np.float64(np.nan)}, encoding="json")
     log = read_log(tmp_path / "a.mcap")
     assert np.isnan(log.steps.thrust_cmd[1]).all() and np.isnan(log.steps.x[3, 2])
     assert json.loads(plain_messages(tmp_path / "a.mcap", "/planquad/step")[1][2].data)[
