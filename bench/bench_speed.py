@@ -5,7 +5,8 @@
 Prints raw timings (median of --repeat) with the machine's description, then:
   1. closed loop (native callback at every RK4 stage) / bare mj_step of the same model
   2. gain schedule for the run / the simulation's own time
-  3. simulation + MCAP logging / simulation alone
+  3. simulation + MCAP logging / simulation alone (the protobuf step record; 3b: the JSON one of
+     logs before 0.7.0, `--log-encoding json`, in the same run)
   4. `planquad run` (fresh process) / a fresh process importing mujoco and stepping bare
   5. (render: bench/bench_render.py)
 and the per-step cost of 1, 10 and 100 s runs (it must stay flat: linear growth).
@@ -15,6 +16,7 @@ Asserts nothing: these machines are shared and noisy; compare ratios, not second
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import pathlib
 import platform
@@ -133,12 +135,16 @@ def main() -> None:
         for start in range(0, n, BLOCK):
             law.gains((2 * start + np.arange(2 * min(BLOCK, n - start) + 1)) * (h / 2))
 
-    def logged(steps=n):
+    def logged(steps=n, encoding=None):
+        # planquad before 0.7.0 (bench_before_after.py) has no encoding: its one, JSON
+        chosen = {} if encoding is None else {"encoding": encoding}
         with RunLogWriter(tmp / "log.mcap", scenario_name="bench", scenario_text=scenario.text,
                           model_xml=plant.xml, model_mjb=plant.mjb,
-                          reference_path=np.zeros((2, 2)), arm=1.0, metadata={}) as log:
+                          reference_path=np.zeros((2, 2)), arm=1.0, metadata={}, **chosen) as log:
             simulate_logged(plant, law, log, TrackingStats(), n_steps=steps, x0=x0,
                             max_position_error=1e9)
+
+    encodings = "encoding" in inspect.signature(RunLogWriter).parameters
 
     def process(argv):
         return lambda: subprocess.run([sys.executable, *argv], check=True, stdout=subprocess.DEVNULL)
@@ -153,6 +159,7 @@ def main() -> None:
         f"closed loop ({outcome.law} law)": closed_loop,
         "gain schedule": gain_schedule if law.gains else (lambda: None),
         "closed loop + MCAP log": logged,
+        **({"closed loop + JSON MCAP log": lambda: logged(encoding="json")} if encodings else {}),
         "python -c pass": process(["-c", "pass"]),
         "process: import mujoco + bare": process(["-c", BARE_PROCESS, str(tmp / "model.mjb"), str(n),
                                                   str(hover)]),
@@ -172,7 +179,9 @@ def main() -> None:
     rows = [("1 closed loop / bare stepping", loop / t["bare mj_step"], 1.5),
             ("  python law / bare stepping", t["closed loop (python law)"] / t["bare mj_step"], None),
             ("2 gain schedule / simulation", t["gain schedule"] / loop, 0.10),
-            ("3 (sim + log) / sim - 1", t["closed loop + MCAP log"] / loop - 1, 0.25),
+            ("3 (sim + log) / sim - 1", t["closed loop + MCAP log"] / loop - 1, 0.15),
+            *([("  3b (sim + JSON log) / sim - 1", t["closed loop + JSON MCAP log"] / loop - 1, None)]
+              if encodings else []),
             ("4 planquad run / bare process", t["process: planquad run"]
              / t["process: import mujoco + bare"], 1.5)]
     for name, ratio, target in rows:

@@ -1,0 +1,57 @@
+"""Bytes a step on the file, and the writer's cost, of each step-record encoding.
+
+    python bench/bench_log_size.py [SCENARIO ...]   (default: scenarios/case_b.yaml scenarios/flight_computer.yaml)
+
+Flies each scenario once (`planquad.fly`, its full duration) per encoding and prints the log's
+size over its steps (everything in the file: chunks, message indexes, /tf, attachments, summary),
+and the time the writer alone takes to write the same steps again, a ratio to the protobuf
+record's. Asserts nothing: sizes are exact, times are this machine's (median of 5, interleaved).
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import statistics
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+import planquad
+from planquad.logs.writer import ENCODINGS, RunLogWriter
+
+
+def writer_seconds(steps, encoding: str, path: pathlib.Path) -> float:
+    start = time.perf_counter()
+    with RunLogWriter(path, scenario_name="bench", scenario_text="", model_xml="", model_mjb=b"",
+                      reference_path=np.zeros((2, 2)), arm=1.0, metadata={}, encoding=encoding) as log:
+        for i in range(0, len(steps), 2000):       # the engines' blocks
+            log.write_block(steps.slice(i, i + 2000))
+    return time.perf_counter() - start
+
+
+def main(paths: list[str]) -> None:
+    folder = pathlib.Path(tempfile.mkdtemp(prefix="planquad-logsize-"))
+    for path in paths:
+        scenario = planquad.load_scenario(path)
+        sizes, steps = {}, None
+        for encoding in ENCODINGS:
+            log = folder / f"{scenario.name}-{encoding}.mcap"
+            result = planquad.fly(scenario, log=log, force=True, progress=False, log_encoding=encoding)
+            steps = result.steps
+            sizes[encoding] = os.path.getsize(log) / len(steps)
+        times = {encoding: [] for encoding in ENCODINGS}
+        for _ in range(5):
+            for encoding in ENCODINGS:
+                times[encoding].append(writer_seconds(steps, encoding, folder / "again.mcap"))
+        median = {encoding: statistics.median(values) for encoding, values in times.items()}
+        print(f"{path}: {len(steps)} steps")
+        for encoding in ENCODINGS:
+            print(f"  {encoding:9} {sizes[encoding]:7.1f} B/step   writer {median[encoding] / len(steps) * 1e6:5.2f} "
+                  f"us/step ({median[encoding] / median['protobuf']:.2f}x protobuf's)")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:] or ["scenarios/case_b.yaml", "scenarios/flight_computer.yaml"])
