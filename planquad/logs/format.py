@@ -9,8 +9,10 @@ MOTOR_TOPIC = "/planquad/motor"   # motors with a speed: speeds, commands, torqu
 TF_TOPIC = "/tf"
 SCENE_TOPIC = "/scene"
 METADATA_NAME = "planquad"
-# A killed process loses at most the chunk in progress: ~650 steps at ~800 B/step.
-CHUNK_SIZE = 512 * 1024
+# A killed process loses at most the chunk in progress: ~380 steps at 341 B/step (the protobuf
+# record, 0.7.0 on; ~160 of JSON's ~800). Measured on Case B: 128 KiB chunks make a smaller file
+# than 512 KiB ones at zstd level -1 (245 against 250 B/step).
+CHUNK_SIZE = 128 * 1024
 # /tf is written at the first step of every TF_PERIOD of log time (100 Hz).
 TF_PERIOD = 0.01
 MAGIC = b"\x89MCAP0\r\n"

@@ -63,7 +63,7 @@ def named_column(values: np.ndarray | None, names: tuple[str, ...], name: str, w
 
 
 # Caps on what a log may make planquad do (a log is untrusted input). A log planquad writes is
-# far inside them: 512 KiB chunks, messages of ~1 KiB, 20,000 steps for Case B.
+# far inside them: 128 KiB chunks (512 KiB before 0.7.0), messages of ~1 KiB, 20,000 steps for Case B.
 MAX_LOG_STEPS = int(os.environ.get("PLANQUAD_MAX_LOG_STEPS", 1_000_000))   # 1000 s at 1 ms: 272 MB
 MAX_CHUNK_BYTES = 64 << 20          # decompressed size of one chunk
 MAX_RECORD_BYTES = 256 << 20        # one record as stored (an attachment, a compressed chunk)
