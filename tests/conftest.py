@@ -20,11 +20,11 @@ def planquad(*args, cwd=REPO, timeout=120) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=timeout)
 
 
-def logged_run(folder: pathlib.Path, name: str, text: str) -> pathlib.Path:
-    """Scenario `text` written to folder/<name>.yaml and flown by `planquad run` to its log."""
+def logged_run(folder: pathlib.Path, name: str, text: str, *options: str) -> pathlib.Path:
+    """Scenario `text` written to folder/<name>.yaml and flown by `planquad run` (with `options`) to its log."""
     (folder / f"{name}.yaml").write_text(text)
     log = folder / f"{name}.mcap"
-    result = planquad("run", folder / f"{name}.yaml", "--log", log)
+    result = planquad("run", folder / f"{name}.yaml", "--log", log, *options)
     assert result.returncode == 0, result.stderr
     return log
 

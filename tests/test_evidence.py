@@ -1,12 +1,14 @@
 """A log is evidence (end to end): hostile logs never crash or read outside, verify proves the
 whole log, outputs are never written through links or shared between runs."""
 
+import io
 import pathlib
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 
 from conftest import REPO, logged_run, planquad
 from log_records import Records, rebuilt, records, with_summary
@@ -221,7 +223,8 @@ WEIGHTED = SCENARIO + "controller: {Q: [10, 10, 10, 10, 10, 10], R: [1, 1]}\n"  
 
 @pytest.fixture(scope="module")
 def weighted(tmp_path_factory) -> pathlib.Path:
-    return logged_run(tmp_path_factory.mktemp("weighted"), "weighted", WEIGHTED)
+    # JSON steps: the records of the releases before 0.7.0 that the tests dress it as
+    return logged_run(tmp_path_factory.mktemp("weighted"), "weighted", WEIGHTED, "--log-encoding", "json")
 
 
 def _ten_line_read(data: bytes) -> tuple[list, list]:
@@ -230,9 +233,10 @@ def _ten_line_read(data: bytes) -> tuple[list, list]:
     import json
 
     from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
 
-    reader = make_reader(io.BytesIO(data))
-    steps = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/planquad/step"])]
+    reader = make_reader(io.BytesIO(data), decoder_factories=[DecoderFactory()])
+    steps = [step for *_, step in reader.iter_decoded_messages(topics=["/planquad/step"])]
     summary = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/planquad/summary"])]
     return steps, summary
 
@@ -253,12 +257,14 @@ def _forged(log: Records) -> Records:
 
     import orjson
 
+    from planquad.logs import step_proto
+
     log = copy.deepcopy(log)
     for message in log.messages:
-        if message[0] == "/planquad/step":
-            value = orjson.loads(message[3])
-            value["x"][0] = value["x_ref"][0]
-            message[3] = orjson.dumps(value)
+        if message[0] == "/planquad/step":     # a planquad.Step, edited in place: the same layout
+            value = np.frombuffer(message[3], dtype=step_proto.DTYPE).copy()
+            value["x"][0, 0] = value["x_ref"][0, 0]
+            message[3] = value.tobytes()
         elif message[0] == "/planquad/summary":
             value = orjson.loads(message[3])
             value["error"]["max_position_error"] = 0.001
@@ -301,7 +307,7 @@ def test_a_forged_mcap_appended_is_what_indexed_readers_read_and_verify_refuses(
     steps, summary = _ten_line_read(polyglot)
     # The indexed reader of the docs, Foxglove's and the mcap CLI's kind, reads the forged run...
     assert summary[0]["error"]["max_position_error"] == 0.001
-    assert all(s["x"][0] == s["x_ref"][0] for s in steps) and len(steps) == len(read_log(genuine).steps)
+    assert all(s.x[0] == s.x_ref[0] for s in steps) and len(steps) == len(read_log(genuine).steps)
     # ...where planquad's reader from the start would read the genuine one: refused, one line.
     code, _, err = _verify(_write(tmp_path, "polyglot.mcap", polyglot), capsys)
     assert code == 2 and "after the end of its MCAP" in err
@@ -361,8 +367,8 @@ def _summary_edit(action):
 
 
 @pytest.mark.parametrize("action, message", [
-    ("a chunk not indexed", "chunk indexes (1) are not the 2 chunk"),
-    ("an index pointing at a chunk twice", "chunk indexes (3) are not the 2 chunk"),
+    ("a chunk not indexed", "chunk indexes ({fewer}) are not the {chunks} chunk"),
+    ("an index pointing at a chunk twice", "chunk indexes ({more}) are not the {chunks} chunk"),
     ("a channel renamed in the summary", "summary's channels are not those of its data section"),
     ("statistics", "statistics do not count its data section"),
     ("an attachment not indexed", "attachment indexes (2) are not the 3"),
@@ -371,6 +377,8 @@ def _summary_edit(action):
 ])
 def test_a_summary_that_is_not_the_data_sections_is_refused(genuine, tmp_path, capsys, action, message):
     data = genuine.read_bytes()
+    chunks = make_reader(io.BytesIO(data)).get_summary().statistics.chunk_count
+    message = message.format(chunks=chunks, fewer=chunks - 1, more=chunks + 1)
     edited = with_summary(data, _summary_edit(action))
     if action == "a chunk not indexed":     # the indexed readers miss the steps of the last chunk
         assert 0 < len(_ten_line_read(edited)[0]) < len(read_log(genuine).steps)
@@ -417,6 +425,14 @@ def _dressed(log: Records, version: str) -> Records:
 
     return _edit(log, metadata=lambda m: m[0][1].__setitem__("planquad", version),
                  header=lambda h: h.__setitem__(1, f"planquad {version}"), messages=summary)
+
+
+def test_a_protobuf_log_dressed_as_a_release_before_0_7_0_is_not_what_that_release_wrote(genuine, tmp_path,
+                                                                                         capsys):
+    """Every release before 0.7.0 wrote JSON steps: a protobuf log that claims one is held to JSON."""
+    dressed = _dressed(records(genuine.read_bytes()), "0.6.0")
+    code, _, err = _verify(_write(tmp_path, "dressed.mcap", rebuilt(dressed)), capsys)
+    assert code == 1 and "its channel '/planquad/step' differs" in err and "written by planquad 0.6.0" in err, err
 
 
 def _rewrite_controller(messages):

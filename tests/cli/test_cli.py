@@ -35,17 +35,19 @@ def test_case_b_runs_prints_the_table_and_logs_every_step(tmp_path):
     for text in ("case_b", "max |e|", "RMS e", "final e", "X [m]", "Z [m]", "theta [rad]",
                  "real-time factor", str(log)):
         assert text in result.stdout
-    # The plain mcap reader with JSON decoding, no planquad.
+    # The plain mcap reader with its protobuf decoder (steps) and JSON (the summary), no planquad.
+    from mcap_protobuf.decoder import DecoderFactory
+
     with open(log, "rb") as f:
-        reader = make_reader(f)
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         topics = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
-        steps = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/planquad/step"])]
+        steps = [step for *_, step in reader.iter_decoded_messages(topics=["/planquad/step"])]
         final = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/planquad/summary"])]
         attachments = {a.name for a in reader.iter_attachments()}
     assert topics == {"/planquad/step": "planquad.Step", "/planquad/summary": "planquad.Summary",
                       "/tf": "foxglove.FrameTransform", "/scene": "foxglove.SceneUpdate"}
-    assert len(steps) == 20_000 and steps[-1]["t"] == pytest.approx(19.999)
+    assert len(steps) == 20_000 and steps[-1].t == pytest.approx(19.999)
     assert final[0]["outcome"] == "completed" and final[0]["steps"] == 20_000
     assert 0.15 < final[0]["error"]["max_position_error"] < 0.22
     assert attachments == {"scenario.yaml", "model.xml", "model.mjb"}
@@ -111,12 +113,14 @@ def test_diverging_run_exits_1_and_leaves_a_readable_log(tmp_path):
     path.write_text(SHORT.replace("duration: 1.0", "duration: 20.0")
                     + "controller: {feedback: none}\nabort: {position_error: 0.5}\n")
     log = tmp_path / "drift.mcap"
-    result = planquad("run", path, "--log", log)
+    result = planquad("run", path, "--log", log, "--log-encoding", "json")   # JSON steps, as before 0.7.0
     assert result.returncode == 1
     assert "diverged" in result.stderr and "exceeds abort.position_error = 0.5 m" in result.stderr
     assert "Traceback" not in result.stderr
     with open(log, "rb") as f:
         reader = make_reader(f)
+        assert {c.topic: c.message_encoding for c in reader.get_summary().channels.values()}[
+            "/planquad/step"] == "json"
         steps = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/planquad/step"])]
         final = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/planquad/summary"])]
     assert final[0]["outcome"] == "diverged" and final[0]["steps"] == len(steps) < 20_000
