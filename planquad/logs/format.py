@@ -10,8 +10,7 @@ TF_TOPIC = "/tf"
 SCENE_TOPIC = "/scene"
 METADATA_NAME = "planquad"
 # A killed process loses at most the chunk in progress: ~380 steps at 341 B/step (the protobuf
-# record, 0.7.0 on; ~160 of JSON's ~800). Measured on Case B: 128 KiB chunks make a smaller file
-# than 512 KiB ones at zstd level -1 (245 against 250 B/step).
+# record, 0.7.0 on; ~160 of JSON's ~800), and the file is no larger (Case B at zstd level 1: 242 B/step).
 CHUNK_SIZE = 128 * 1024
 # /tf is written at the first step of every TF_PERIOD of log time (100 Hz).
 TF_PERIOD = 0.01

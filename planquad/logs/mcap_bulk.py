@@ -28,7 +28,7 @@ from planquad.logs.format import MAGIC
 
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")   # opcode, record length, channel, sequence, log, publish
 _MESSAGE_FIXED = 2 + 4 + 8 + 8
-COMPRESSION_LEVEL = -1
+COMPRESSION_LEVEL = 1
 
 
 class BulkWriter:
@@ -37,9 +37,10 @@ class BulkWriter:
     def __init__(self, stream, *, chunk_size: int, library: str):
         self._stream = stream
         self._chunk_size = chunk_size
-        # Level -1 (zstd's fast mode): measured on Case B's protobuf steps (docs/performance.md,
-        # "Issue 25: lean logs"), smaller files than level 1 (250 against 260 B a step) in less time
-        # (3.8 against 4.4 us a step for the whole writer); level 3 saves another 9 % for 75 % more.
+        # Level 1: about twice as fast as the default 3, for a slightly larger file. Measured with
+        # 128 KiB chunks (docs/performance.md, "Issue 25: lean logs"): level -1 is ~20 % faster on
+        # protobuf steps but makes larger files, Case B 247 against 242 B/step, JSON topics far
+        # larger (Case B's JSON steps 490 against 302 B/step, the flight computer's 586 against 450).
         self._compressor = zstandard.ZstdCompressor(level=COMPRESSION_LEVEL)
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []

@@ -16,8 +16,8 @@ import orjson
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 
 from planquad.errors import LogError
-from planquad.logs.format import AERO_TOPIC, METADATA_NAME, MOTOR_TOPIC, SIGNALS_TOPIC, STATES_TOPIC, STEP_TOPIC, SUMMARY_TOPIC
 from planquad.logs import step_proto
+from planquad.logs.format import AERO_TOPIC, METADATA_NAME, MOTOR_TOPIC, SIGNALS_TOPIC, STATES_TOPIC, STEP_TOPIC, SUMMARY_TOPIC
 from planquad.logs.layout import finished, walk
 from planquad.sim.records import STEP_FIELDS, StepBlock
 
