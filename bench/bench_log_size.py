@@ -3,9 +3,9 @@
     python bench/bench_log_size.py [SCENARIO ...]   (default: scenarios/case_b.yaml scenarios/flight_computer.yaml)
 
 Flies each scenario once (`planquad.fly`, its full duration) per encoding and prints the log's
-size over its steps (everything in the file: chunks, message indexes, /tf, attachments, summary),
-and the time the writer alone takes to write the same steps again, a ratio to the protobuf
-record's. Asserts nothing: sizes are exact, times are this machine's (median of 5, interleaved).
+size over its steps (everything in the file: chunks, message indexes, /tf, a controller's JSON
+topics, attachments, summary), and the time the writer alone takes to write the same steps'
+/planquad/step and /tf records again (no other topic), a ratio to the protobuf record's. Asserts nothing: sizes are exact, times are this machine's (median of 5, interleaved).
 """
 
 from __future__ import annotations
