@@ -28,6 +28,7 @@ from planquad.logs.format import MAGIC
 
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")   # opcode, record length, channel, sequence, log, publish
 _MESSAGE_FIXED = 2 + 4 + 8 + 8
+COMPRESSION_LEVEL = 1
 
 
 class BulkWriter:
@@ -36,8 +37,11 @@ class BulkWriter:
     def __init__(self, stream, *, chunk_size: int, library: str):
         self._stream = stream
         self._chunk_size = chunk_size
-        # Level 1: about twice as fast as the default 3, for a slightly larger file.
-        self._compressor = zstandard.ZstdCompressor(level=1)
+        # Level 1: about twice as fast as the default 3, for a slightly larger file. Measured with
+        # 128 KiB chunks (docs/performance.md, "Issue 25: lean logs"): level -1 is ~20 % faster on
+        # protobuf steps but makes larger files, Case B 247 against 242 B/step, JSON topics far
+        # larger (Case B's JSON steps 490 against 302 B/step, the flight computer's 586 against 450).
+        self._compressor = zstandard.ZstdCompressor(level=COMPRESSION_LEVEL)
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
         self._chunk_indexes: list[ChunkIndex] = []
@@ -108,15 +112,57 @@ class BulkWriter:
                                 for t, d in zip(times, datas[start:stop]))
             self._size += int(ends[stop - 1]) - done
             self._index[channel_id].append((times, offsets))
-            first, last = min(times), max(times)
-            self._chunk_times[0] = first if self._chunk_times[0] is None else min(self._chunk_times[0], first)
-            self._chunk_times[1] = max(self._chunk_times[1], last)
-            self._start_time = first if self._start_time is None else min(self._start_time, first)
-            self._end_time = max(self._end_time, last)
+            self._note_times(min(times), max(times))
             self._counts[channel_id] += stop - start
             start = stop
             if self._size >= self._chunk_size:
                 self.finish_chunk()
+
+    @staticmethod
+    def message_records(channel_id: int, log_times: np.ndarray, dtype: np.dtype) -> np.ndarray:
+        """MCAP Message records of one channel as one numpy array, shape (n,): each item a record's
+        prefix and fields (log time = publish time, sequence 0) and its data, `data` a field of
+        `dtype` (fixed-size messages) for the caller to fill in place before add_message_records."""
+        record = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
+                           ("log_time", "<u8"), ("publish_time", "<u8"), ("data", dtype)])
+        records = np.empty(len(log_times), dtype=record)
+        records["opcode"], records["length"] = Opcode.MESSAGE, _MESSAGE_FIXED + dtype.itemsize
+        records["channel"], records["sequence"] = channel_id, 0
+        records["log_time"] = records["publish_time"] = log_times
+        return records
+
+    def add_message_records(self, channel_id: int, records: np.ndarray) -> None:
+        """Fixed-size messages of one channel in time order, as message_records made them: no Python
+        runs per message; the chunks and indexes are those add_messages would write."""
+        n, size = len(records), records.dtype.itemsize
+        log_times = records["log_time"].astype(np.int64)
+        start = 0
+        while start < n:
+            room = max(self._chunk_size - self._size, 1)
+            stop = min(n, start + max(1, room // size))
+            times = log_times[start:stop]
+            offsets = self._size + size * np.arange(stop - start, dtype=np.int64)
+            self._pieces.append(records[start:stop].tobytes())
+            self._size += size * (stop - start)
+            self._index[channel_id].append((times, offsets))
+            self._note_times(int(times.min()), int(times.max()))
+            self._counts[channel_id] += stop - start
+            start = stop
+            if self._size >= self._chunk_size:
+                self.finish_chunk()
+
+    def add_message_array(self, channel_id: int, log_times: np.ndarray, messages: np.ndarray) -> None:
+        """Fixed-size messages of one channel in time order: `messages` (n,) a numpy array whose
+        items' bytes are the messages' data, log_times (n,) int64."""
+        records = self.message_records(channel_id, log_times, messages.dtype)
+        records["data"] = messages
+        self.add_message_records(channel_id, records)
+
+    def _note_times(self, first: int, last: int) -> None:
+        self._chunk_times[0] = first if self._chunk_times[0] is None else min(self._chunk_times[0], first)
+        self._chunk_times[1] = max(self._chunk_times[1], last)
+        self._start_time = first if self._start_time is None else min(self._start_time, first)
+        self._end_time = max(self._end_time, last)
 
     def _write_message_index(self, channel_id: int, parts) -> int:
         """A Message Index record, its (log_time, offset) pairs packed by numpy; its file offset."""
