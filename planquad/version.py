@@ -1,11 +1,14 @@
 """The package version, importable from every layer without importing the public API."""
 
-__version__ = "0.6.0"
+__version__ = "0.7.0"
 
 # Every version that has shipped: a log naming any other writer misstates where it came from,
 # and replay --verify refuses it rather than excuse its differences as another version's numerics.
-RELEASES = ("0.1.0", "0.2.0", "0.3.0", "0.4.0", "0.5.0", __version__)
+RELEASES = ("0.1.0", "0.2.0", "0.3.0", "0.4.0", "0.5.0", "0.6.0", __version__)
 BEFORE_BRYSON = ("0.1.0", "0.2.0")     # omitted Q and R meant Q = 10·I, R = I
 # white_force in the continuous engine: a step's last RK4 stage read the next step's draw; the
 # EKF's `process_noise` was a random acceleration σ held per physics step, with no gyro bias state.
 BEFORE_HELD_NOISE = ("0.1.0", "0.2.0", "0.3.0", "0.4.0", "0.5.0")
+# The MPC's terminal cost was scipy's solve_discrete_are stage by stage (0.7.0: the batched
+# doubling iteration, planquad.controllers.doubling; the last bits of P_N, so of every command, moved).
+BEFORE_MPC_DOUBLING = ("0.1.0", "0.2.0", "0.3.0", "0.4.0", "0.5.0", "0.6.0")

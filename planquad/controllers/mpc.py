@@ -46,6 +46,7 @@ import scipy.linalg
 import scipy.sparse
 
 from planquad.controllers.mpc_options import MAX_HORIZON, SETTINGS, MpcOptions, mpc_summary  # noqa: F401
+from planquad.controllers.doubling import dare_doubling
 from planquad.controllers.discrete import DiscreteGains, predictor_gains, sampled_cost, split_delay, zoh_with_delay
 from planquad.controllers.tracking import TrackingLaw
 from planquad.controllers.weights import LqrWeights
@@ -87,8 +88,11 @@ class _Stages:
         A, B = jacobians(x_ref, u_ff, law.nominal)
         Phi, Gamma, _, _ = zoh_with_delay(A, B, law.period, 0.0)
         Qd, Rd, Nd = sampled_cost(A, B, law.weights.Q_matrix, law.weights.R_matrix, law.period, 0)
-        P = np.empty_like(Qd)
-        for i in range(CHUNK):
+        if law.options.terminal == "doubling":
+            P, settled = dare_doubling(Phi, Gamma, Qd, Rd, Nd)
+        else:                                   # planquad 0.6.0's: scipy's DARE stage by stage
+            P, settled = np.empty_like(Qd), np.zeros(CHUNK, dtype=bool)
+        for i in np.flatnonzero(~settled):
             try:
                 P[i] = scipy.linalg.solve_discrete_are(Phi[i], Gamma[i], Qd[i], Rd[i], s=Nd[i])
             except (np.linalg.LinAlgError, ValueError) as error:

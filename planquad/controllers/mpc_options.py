@@ -22,11 +22,17 @@ class MpcOptions:
     horizon: int = 20
     thrust_rate_limit: float | None = None
     attitude_limit: float | None = None
+    # How the terminal cost P_N is solved: "doubling" (planquad.controllers.doubling, batched per
+    # chunk of stages), or "scipy" (solve_discrete_are stage by stage): planquad 0.6.0's, whose
+    # logs re-simulate with it (planquad.version.BEFORE_MPC_DOUBLING). Not a scenario field.
+    terminal: str = "doubling"
 
     def __post_init__(self):
         if not (isinstance(self.horizon, int) and 1 <= self.horizon <= MAX_HORIZON):
             raise ValueError(f"controller.horizon: expected a whole number of control periods from 1 to "
                              f"{MAX_HORIZON}, got {self.horizon!r}")
+        if self.terminal not in ("doubling", "scipy"):
+            raise ValueError(f"MpcOptions.terminal: expected doubling or scipy, got {self.terminal!r}")
         for name in ("thrust_rate_limit", "attitude_limit"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0):
@@ -43,6 +49,8 @@ def mpc_summary(law) -> tuple[dict | None, list[str]]:
     section = {"horizon": inner.options.horizon, "solves": solves, "fallbacks": fallbacks,
                "mean_iterations": iterations / solves if solves else 0.0, "max_iterations": most,
                "settings": {k: v for k, v in SETTINGS.items() if k != "verbose"}}
+    if inner.options.terminal == "doubling":        # 0.7.0's; a 0.6.0 log's section lacks the key
+        section["terminal"] = "doubling"
     warnings = []
     if fallbacks:
         warnings.append(f"the MPC fell back to the LQR clipped to the rotor limits on {fallbacks} of {solves} "

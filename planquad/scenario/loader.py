@@ -39,7 +39,7 @@ from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss
 from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.motor import Battery, Motor
 from planquad.vehicle.params import Actuator, Vehicle
-from planquad.version import BEFORE_HELD_NOISE
+from planquad.version import BEFORE_HELD_NOISE, BEFORE_MPC_DOUBLING
 
 MAX_STEPS = cost.MAX_STEPS
 EMPTY: Mapping = {}      # never mutated (a dict: a Scenario must pickle, for Dask)
@@ -314,9 +314,11 @@ OBJECT_RECORD = ("class", "class_sha256", "description")    # type: object's fie
 
 
 def _controller_options(controller: Fields, lag, source: str, lines: dict, sampling: str,
-                        objects: Mapping = EMPTY, aerodynamics: Fields | None = None) -> ControllerOptions:
+                        objects: Mapping = EMPTY, aerodynamics: Fields | None = None,
+                        writer: str | None = None) -> ControllerOptions:
     """The `controller:` block as options, its kind's consistency checked; objects["controller"]:
-    the user's object an object block records."""
+    the user's object an object block records; writer: as parse_scenario's (the MPC's terminal
+    cost as that release solved it, planquad.version.BEFORE_MPC_DOUBLING)."""
     def problem(field: str, message: str) -> ScenarioError:
         return _problem(source, lines.get(("controller", field), lines.get(("controller",), 1)),
                         ("controller", field), message)
@@ -365,7 +367,9 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict, sampl
         integral=_integral(controller["integral"]), adaptation=_adaptation(controller["adaptation"]),
         sampling=sampling, rate=controller["rate"], delay=controller["delay"],
         mpc=MpcOptions(horizon=int(controller["horizon"]), thrust_rate_limit=controller["thrust_rate_limit"],
-                       attitude_limit=controller["attitude_limit"]) if controller["feedback"] == "mpc" else None)
+                       attitude_limit=controller["attitude_limit"],
+                       terminal="scipy" if writer in BEFORE_MPC_DOUBLING else "doubling")
+        if controller["feedback"] == "mpc" else None)
 
 
 def feedforward_drag(aerodynamics: Mapping | None, source: str, lines: dict, *,
@@ -663,7 +667,7 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         actuator=actuator,
         feedback=controller["feedback"],
         controller=_controller_options(controller, lag, source, lines, sampling, objects,
-                                       aerodynamics=spec["aerodynamics"]),
+                                       aerodynamics=spec["aerodynamics"], writer=writer),
         sensors=sensors, estimator=estimator,
         weights=weights, derived_weights=derived,
         gain_spacing=controller["gain_spacing"], initial_state=spec["initial_state"],
@@ -675,7 +679,8 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
                                              actuator.thrust_coefficient if isinstance(actuator, Motor) else None))),
         model_file=_relative(path, spec["model_file"]),
         # planquad.scenario.overrides reads variants (an old log's as its release meant them)
-        defaults=defaults, reader=functools.partial(scenario_from_data, writer=writer) if legacy else scenario_from_data,
+        defaults=defaults, reader=(functools.partial(scenario_from_data, writer=writer)
+                                   if legacy or writer in BEFORE_MPC_DOUBLING else scenario_from_data),
         trust=trust, objects=objects, lines=read_lines)
 
 

@@ -41,3 +41,24 @@ def test_the_old_process_noise_is_refused_with_its_density():
     message = str(error.value)
     assert "\n" not in message and "estimator.process_noise: renamed in planquad 0.6.0: give " \
         "process_noise_density: [0.009, 0.009, 0.009]" in message, message
+
+
+@written_with_4_1_0
+def test_a_0_6_0_mpc_log_verifies_with_its_scipy_terminal_cost(capsys):
+    """0.6.0 solved the MPC's terminal DARE by scipy stage by stage; 0.7.0 by doubling
+    (planquad.version.BEFORE_MPC_DOUBLING): the old log re-simulates with the old solver."""
+    code = main(["replay", str(RELEASES / "v060_mpc.mcap"), "--verify"])
+    out, err = capsys.readouterr()
+    assert code == 0 and "all 250 logged steps reproduced bit for bit" in out \
+        and "as planquad 0.6.0 wrote it" in out, err
+
+
+def test_the_same_mpc_scenario_flies_with_the_doubling_terminal_cost_now(tmp_path, capsys):
+    """The commands move in their last bits only (P_N to ~1e-13 relative): same first state, new commands."""
+    log = tmp_path / "now.mcap"
+    assert main(["run", str(RELEASES / "v060_mpc.yaml"), "--force", "--log", str(log)]) == 0
+    capsys.readouterr()
+    old, new = read_log(RELEASES / "v060_mpc.mcap"), read_log(log)
+    assert old.summary["mpc"].get("terminal") is None and new.summary["mpc"]["terminal"] == "doubling"
+    assert (old.steps.x[0] == new.steps.x[0]).all() and (old.steps.thrust_cmd != new.steps.thrust_cmd).any()
+    assert abs(old.steps.thrust_cmd - new.steps.thrust_cmd).max() < 1e-9

@@ -1,0 +1,67 @@
+"""The discrete ARE by the structured doubling algorithm, batched: the MPC's terminal costs.
+
+    P = ΦᵀPΦ − (ΦᵀPΓ + N)(R + ΓᵀPΓ)⁻¹(ΓᵀPΦ + Nᵀ) + Q
+
+is, with A = Φ − ΓR⁻¹Nᵀ, G = ΓR⁻¹Γᵀ and H = Q − NR⁻¹Nᵀ, the DARE P = AᵀP(I + GP)⁻¹A + H,
+whose stabilising solution the doubling iteration (Chu, Fan and Lin, "A structure-preserving
+doubling algorithm for continuous-time algebraic Riccati equations", 2005; the discrete form)
+
+    W_k = I + G_k H_k
+    A_{k+1} = A_k W_k⁻¹ A_k,   G_{k+1} = G_k + A_k W_k⁻¹ G_k A_kᵀ,   H_{k+1} = H_k + A_kᵀ H_k W_k⁻¹ A_k
+
+reaches quadratically (H_k → P; H_k is the cost-to-go of a 2^k-stage horizon). It is a handful
+of batched 6×6 solves and products for a whole chunk of stages, where scipy's
+solve_discrete_are is a QZ decomposition of a 14×14 pencil per stage (4.6 ms each, measured:
+half of the MPC's time at 100 Hz). tests/controllers/test_doubling.py holds it to scipy's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+TOLERANCE = 1e-14        # relative change of H in max norm at which an iteration has converged
+MAX_ITERATIONS = 60      # 2^60 stages: an iteration still moving after this has no stabilising P
+
+
+def dare_doubling(Phi: np.ndarray, Gamma: np.ndarray, Q: np.ndarray, R: np.ndarray,
+                  N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Stabilising solutions of the discrete ARE with cross term, batched over the first axis.
+
+    Phi (n, k, k), Gamma (n, k, r), Q (n, k, k), R (n, r, r), N (n, k, r) → P (n, k, k) and
+    converged (n,) bool: False where the iteration did not settle in MAX_ITERATIONS or left
+    finite numbers (no stabilising solution to working precision; the caller says so). The whole
+    batch iterates until every member has settled, so a member's bits depend on its batch: call
+    it on fixed batches (the MPC's chunks) for results that do not depend on where a run started.
+    """
+    Phi, Gamma = np.asarray(Phi, dtype=float), np.asarray(Gamma, dtype=float)
+    k = Phi.shape[-1]
+    R_N = np.linalg.solve(R, np.swapaxes(N, -1, -2))                       # R⁻¹Nᵀ (n, r, k)
+    A = Phi - Gamma @ R_N
+    G = Gamma @ np.linalg.solve(R, np.swapaxes(Gamma, -1, -2))             # ΓR⁻¹Γᵀ
+    H = Q - N @ R_N
+    G, H = (G + np.swapaxes(G, -1, -2)) / 2, (H + np.swapaxes(H, -1, -2)) / 2
+    eye = np.eye(k)
+    settled = np.zeros(len(Phi), dtype=bool)
+    failed = np.zeros(len(Phi), dtype=bool)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(MAX_ITERATIONS):
+            W = eye + G @ H
+            WA = np.linalg.solve(W, A)                                      # W⁻¹A
+            WG = np.linalg.solve(W, G)                                      # W⁻¹G
+            At = np.swapaxes(A, -1, -2)
+            H_next = H + At @ H @ WA
+            G = G + A @ WG @ At
+            A = A @ WA
+            H_next = (H_next + np.swapaxes(H_next, -1, -2)) / 2
+            G = (G + np.swapaxes(G, -1, -2)) / 2
+            change = np.abs(H_next - H).max(axis=(-2, -1))
+            H = H_next
+            # A member that overflowed has no stabilising solution: parked at zeros (W = I) so
+            # that the batch's solves go on for the others.
+            lost = ~(np.isfinite(change) & np.isfinite(A).all(axis=(-2, -1)) & np.isfinite(G).all(axis=(-2, -1)))
+            failed |= lost
+            A[failed], G[failed], H[failed] = 0.0, 0.0, 0.0
+            settled = ~failed & (change <= TOLERANCE * np.abs(H).max(axis=(-2, -1)))
+            if (settled | failed).all():
+                break
+    return H, settled
