@@ -61,6 +61,13 @@ SOLVED = 1          # OSQP's status value of "solved"; anything else falls back
 SIGNALS = ("mpc_status", "mpc_iterations", "mpc_fallback")
 
 
+def _one_thread(function, *args, **kwargs):
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return function(*args, **kwargs)
+
+
 class _Stages:
     """The stage data on the control grid c = 0, 1, …: at τ_c = (c·divisor + delay)·h (clamped at
     the reference's end) Φ, Γ, Qd, Rd, Nd, P (DARE), u_ff, θ_ref; at t_c = c·divisor·h the delay
@@ -74,10 +81,7 @@ class _Stages:
     def _chunk(self, j: int) -> dict[str, np.ndarray]:
         # One BLAS thread: these are 6×6 problems, and OpenBLAS's threads waiting on a loaded
         # machine made them 40× slower (measured: 56 s against 1.4 s for half a second of flight).
-        from threadpoolctl import threadpool_limits
-
-        with threadpool_limits(limits=1, user_api="blas"):
-            return self._compute(j)
+        return _one_thread(self._compute, j)
 
     def _compute(self, j: int) -> dict[str, np.ndarray]:
         law = self.law
@@ -255,6 +259,18 @@ class MpcLaw:
 
     def __getstate__(self):
         return {k: v for k, v in self.__dict__.items() if k != "last"} | {"last": None}
+
+    # The table's law with one BLAS thread, as the stages are: its knots' DAREs are 12×12 problems
+    # whose OpenBLAS threads, waiting on a loaded machine, took 23 ms a triangular solve (measured
+    # under a load of 7 on 2 cores: 1.08 s of a 3.7 s MPC run; the same bits either way).
+    def tabulate(self, *args, **kwargs):
+        return _one_thread(self.lqr.tabulate, *args, **kwargs)
+
+    def evaluate(self, *args, **kwargs):
+        return _one_thread(self.lqr.evaluate, *args, **kwargs)
+
+    def initial_command(self, *args, **kwargs):
+        return _one_thread(self.lqr.initial_command, *args, **kwargs)
 
     def __repr__(self) -> str:
         return f"MpcLaw({self.options})"
