@@ -301,6 +301,7 @@ class RunningMpc:
         self.nominal = design.nominal
         pattern = design.pattern
         self.solvers: list = [None] * S
+        self.rho_initial = [False] * S               # solver i's ρ known to be SETTINGS' (its update skipped)
         self.x_warm = np.zeros((S, pattern.n))
         self.y_warm = np.zeros((S, pattern.m))
         self.past = np.zeros((S, design.p, NU))          # δu_{k−1} … δu_{k−p}
@@ -323,6 +324,7 @@ class RunningMpc:
             solver = osqp.OSQP()
             solver.setup(P=P, q=np.zeros(self.design.pattern.n), A=A, l=l, u=u, **SETTINGS)
             self.solvers[i] = solver
+            self.rho_initial[i] = True           # set up at SETTINGS' ρ
         return self.solvers[i]
 
     def step(self, row, j: int, seen: np.ndarray, z: np.ndarray, *, low, high, noise=None, step=None):
@@ -351,13 +353,15 @@ class RunningMpc:
             solver = self._solver(i, l, u)
             started = time.perf_counter()
             solver.update(Px=P_data, Ax=A_data, l=l, u=u)
-            solver.update_settings(rho=SETTINGS["rho"])      # every solve from the same ρ
+            if not self.rho_initial[i]:          # every solve from the same ρ (a refactorisation,
+                solver.update_settings(rho=SETTINGS["rho"])  # so only where the last solve moved it)
             solver.warm_start(x=self.x_warm[i], y=self.y_warm[i])
             result = solver.solve(raise_error=False)
             spent = time.perf_counter() - started
             self.seconds += spent
             self.solve_times.append(spent)
             status, iterations = int(result.info.status_val), int(result.info.iter)
+            self.rho_initial[i] = int(result.info.rho_updates) == 0
             fallback = status != SOLVED or not np.all(np.isfinite(result.x))
             if fallback:
                 du = self._lqr(row, i, dx[:, i])
@@ -448,6 +452,7 @@ class RunningMpc:
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         for name in ("x_warm", "y_warm", "past", "previous", "counts"):
             np.copyto(getattr(self, name), state[name])
+        self.rho_initial = [False] * self.S
 
     def timing(self) -> dict:
         """Wall time in the solver (update + solve): total, mean and max per solve, s."""
