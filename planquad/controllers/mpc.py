@@ -61,10 +61,17 @@ SOLVED = 1          # OSQP's status value of "solved"; anything else falls back
 SIGNALS = ("mpc_status", "mpc_iterations", "mpc_fallback")
 
 
-def _one_thread(function, *args, **kwargs):
-    from threadpoolctl import threadpool_limits
+_THREADPOOLS: list = []      # one ThreadpoolController, made at first use
 
-    with threadpool_limits(limits=1, user_api="blas"):
+
+def _one_thread(function, *args, **kwargs):
+    """function(*args, **kwargs) with one BLAS thread. One controller for the process: each
+    threadpool_limits() call finds the loaded libraries again (measured ~10 ms a call here)."""
+    if not _THREADPOOLS:
+        from threadpoolctl import ThreadpoolController
+
+        _THREADPOOLS.append(ThreadpoolController())
+    with _THREADPOOLS[0].limit(limits=1, user_api="blas"):
         return function(*args, **kwargs)
 
 
