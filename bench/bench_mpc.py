@@ -1,14 +1,16 @@
 """The MPC's speed: real-time factor of one run and its solve times, beside the LQR at the same rate.
 
     python bench/bench_mpc.py [--scenario scenarios/case_b_mpc.yaml] [--duration 5] [--horizons 10,20,40]
-                              [--rates 50,100]
+                              [--rates 50,100] [--sweep 20]
 
 For each horizon and rate: one `fly` of the scenario by the MPC (logged, as `planquad run` does),
-its real-time factor (simulated / wall seconds), OSQP's mean iterations, and the wall time per
-solve (update + solve, mean and max: RunningMpc.timing(), never logged); and the same scenario
-flown by the discrete LQR at the same rate (the paper's law on the flight computer, its commands
-clipped by the rotors) for the ratio. Prints the table. Asserts nothing; wall times are this
-machine's (the ratios are what compares).
+its real-time factor (simulated / wall seconds) and that as a ratio to the LQR's in the same run
+(×LQR), OSQP's mean iterations, and the wall time per solve (update + solve, mean and max:
+RunningMpc.timing(), never logged); and the same scenario flown by the discrete LQR at the same
+rate (the paper's law on the flight computer, its commands clipped by the rotors). With --sweep S:
+a sweep of S plants (mass uniform [0.4, 0.6], 1 s) under each law at each rate and the largest
+horizon, its throughput in plant-steps per second (run_sweep, as `planquad sweep` flies it).
+Prints the tables. Asserts nothing; wall times are this machine's (the ratios are what compares).
 """
 
 from __future__ import annotations
@@ -40,8 +42,17 @@ mpc_module.MpcLaw.bind = _recording_bind
 
 def fly(scenario):
     started = time.perf_counter()
-    result = planquad.fly(scenario, fly_unflyable=True)
+    result = planquad.fly(scenario, fly_unflyable=True, log=scenario.log, force=True)
     return result, time.perf_counter() - started
+
+
+def sweep_throughput(scenario, samples: int) -> float:
+    """Plant-steps per second of a sweep of `samples` plants of the scenario, 1 s each."""
+    from planquad.experiments.sweep import run_sweep
+    from planquad.scenario.sweep_spec import SweepSpec
+
+    spec = SweepSpec(samples=samples, seed=0, vary=(("plant.mass", "uniform", 0.4, 0.6),))
+    return run_sweep(scenario.with_overrides({"duration": 1.0}), spec, nthread=2).steps_per_second
 
 
 def main() -> None:
@@ -50,13 +61,18 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=5.0)
     parser.add_argument("--horizons", default="10,20,40")
     parser.add_argument("--rates", default="50,100")
+    parser.add_argument("--sweep", type=int, default=0, help="plants in a sweep per law (0: none)")
     args = parser.parse_args()
     base = load_resolved(args.scenario)
     print(f"{args.scenario}, {args.duration:g} s; {platform.processor() or platform.machine()}, "
           f"planquad {planquad.__version__}")
     print(f"{'law':<16}{'rate':>6}{'N':>5}{'outcome':>11}{'max e':>9}{'rms e':>9}{'sat':>7}"
-          f"{'RTF':>8}{'iter':>7}{'solve ms':>10}{'max ms':>9}")
+          f"{'RTF':>8}{'xLQR':>7}{'iter':>7}{'solve ms':>10}{'max ms':>9}")
+    throughput = {}
     with tempfile.TemporaryDirectory() as folder:
+        for law in ({"controller.horizon": 10}, {"controller": {"rate": 100.0, "Q": list(base.weights.Q),
+                                                                "R": list(base.weights.R)}}):
+            fly(base.with_overrides({"duration": 0.1, "log": f"{folder}/warm.mcap", **law}))   # imports, first use
         for rate in (float(r) for r in args.rates.split(",")):
             common = {"duration": args.duration, "controller.rate": rate, "log": f"{folder}/run.mcap"}
             lqr = base.with_overrides({**common, "controller": {"rate": rate, "Q": list(base.weights.Q),
@@ -76,8 +92,14 @@ def main() -> None:
                 e = result.summary["error"]
                 print(f"{'MPC':<16}{rate:>6g}{horizon:>5}{result.summary['outcome']:>11}"
                       f"{e['max_position_error']:>9.4f}{e['rms_position_error']:>9.4f}{e['saturated_steps']:>7}"
-                      f"{args.duration / wall:>8.2f}{section.get('mean_iterations', 0):>7.1f}"
+                      f"{args.duration / wall:>8.2f}{args.duration / wall / rtf_lqr:>7.3f}"
+                  f"{section.get('mean_iterations', 0):>7.1f}"
                       + ("" if timing is None else f"{timing['mean'] * 1e3:>10.3f}{timing['max'] * 1e3:>9.3f}"))
+            if args.sweep:
+                throughput[rate] = (sweep_throughput(lqr, args.sweep), sweep_throughput(mpc, args.sweep), horizon)
+    for rate, (lqr_rate, mpc_rate, horizon) in throughput.items():
+        print(f"sweep of {args.sweep} plants, 1 s, {rate:g} Hz: LQR {lqr_rate:,.0f} plant-steps/s, MPC (N = {horizon}) "
+              f"{mpc_rate:,.0f} plant-steps/s ({mpc_rate / lqr_rate:.3f}x)")
 
 
 if __name__ == "__main__":
