@@ -21,7 +21,8 @@ commands still in flight. Without active constraints the first δu_0 is the fini
 discrete LQR's, and on a time-invariant reference the DARE's: −K δx_0
 (tests/controllers/test_mpc.py).
 
-It is solved by OSQP (sparse; one solver per sample, warm-started from the last solution
+It is solved by OSQP (sparse; one solver for a loop's samples, whose QPs share P and A at a step;
+each sample warm-started from its last solution
 shifted by one stage). The answer is a pure function of the QP's data and the warm start,
 so a log replays bit for bit and a sweep's row equals its run: the settings are fixed
 (SETTINGS: no time limit (1e10 s); a fixed adaptive-ρ interval, since OSQP's default interval 0 sets
@@ -237,7 +238,7 @@ def _csc_structure(rows, cols, n, order):
 class MpcLaw:
     """The MPC as the flight computer's law: the discrete LQR's table (TrackingLaw with
     DiscreteGains: x_ref, u_ff, the fallback's gains) and the QP above. `bind(S)` makes the
-    running MPC of one loop (solvers, warm starts, commands in flight)."""
+    running MPC of one loop (its solver, warm starts, commands in flight)."""
 
     native = False
     not_native_because = "the MPC solves a QP per control period in Python (OSQP)"
@@ -298,7 +299,13 @@ class MpcLaw:
 
 
 class RunningMpc:
-    """One loop's MPC over S samples: a solver per sample, its warm start, the commands in flight."""
+    """One loop's MPC over S samples: one OSQP solver, each sample's warm start and commands in flight.
+
+    The samples share the nominal model, so the QP's matrices (P, A) at a control step are the
+    same for all: they are updated (one KKT factorisation) once a step, and each sample's solve
+    changes only the bounds and the warm start. A solve is a function of (P, A, ρ, bounds, warm
+    start) alone, so sample i's answer has the same bits as with a solver of its own (the sweep
+    row equals its run: tests/controllers/test_mpc.py)."""
 
     native = False
 
@@ -307,8 +314,8 @@ class RunningMpc:
         self.signal_names, self.state_names = design.signal_names, design.lqr.state_names
         self.nominal = design.nominal
         pattern = design.pattern
-        self.solvers: list = [None] * S
-        self.rho_initial = [False] * S               # solver i's ρ known to be SETTINGS' (its update skipped)
+        self.solver = None
+        self.rho_initial = False                     # the solver's ρ known to be SETTINGS' (its reset skipped)
         self.x_warm = np.zeros((S, pattern.n))
         self.y_warm = np.zeros((S, pattern.m))
         self.past = np.zeros((S, design.p, NU))          # δu_{k−1} … δu_{k−p}
@@ -322,17 +329,17 @@ class RunningMpc:
             raise AttributeError(name)
         return getattr(self.design, name)
 
-    def _solver(self, i: int, l: np.ndarray, u: np.ndarray):
-        if self.solvers[i] is None:
+    def _solver(self, l: np.ndarray, u: np.ndarray):
+        if self.solver is None:
             import osqp
 
             P_data, A_data = self.design.template()
             P, A = self.design.pattern.matrices(P_data, A_data)
             solver = osqp.OSQP()
             solver.setup(P=P, q=np.zeros(self.design.pattern.n), A=A, l=l, u=u, **SETTINGS)
-            self.solvers[i] = solver
-            self.rho_initial[i] = True           # set up at SETTINGS' ρ
-        return self.solvers[i]
+            self.solver = solver
+            self.rho_initial = True              # set up at SETTINGS' ρ
+        return self.solver
 
     def step(self, row, j: int, seen: np.ndarray, z: np.ndarray, *, low, high, noise=None, step=None):
         """The MPC's command at the control step `step` (a physics step; k = step / divisor), from
@@ -357,10 +364,13 @@ class RunningMpc:
         U, CMD, signals = np.empty((2, self.S)), np.empty((2, self.S)), np.empty((3, self.S))
         for i in range(self.S):
             l, u = self._bounds(i, dx[:, i], M, thrust_ff, low[:, i], high[:, i], theta_ref)
-            solver = self._solver(i, l, u)
+            solver = self._solver(l, u)
             started = time.perf_counter()
-            solver.update(Px=P_data, Ax=A_data, l=l, u=u)
-            if not self.rho_initial[i]:          # every solve from the same ρ (a refactorisation,
+            if i == 0:                           # this step's matrices: one factorisation for all samples
+                solver.update(Px=P_data, Ax=A_data, l=l, u=u)
+            else:
+                solver.update(l=l, u=u)
+            if not self.rho_initial:             # every solve from the same ρ (a refactorisation,
                 solver.update_settings(rho=SETTINGS["rho"])  # so only where the last solve moved it)
             solver.warm_start(x=self.x_warm[i], y=self.y_warm[i])
             result = solver.solve(raise_error=False)
@@ -368,7 +378,7 @@ class RunningMpc:
             self.seconds += spent
             self.solve_times.append(spent)
             status, iterations = int(result.info.status_val), int(result.info.iter)
-            self.rho_initial[i] = int(result.info.rho_updates) == 0
+            self.rho_initial = int(result.info.rho_updates) == 0
             fallback = status != SOLVED or not np.all(np.isfinite(result.x))
             if fallback:
                 du = self._lqr(row, i, dx[:, i])
@@ -459,7 +469,7 @@ class RunningMpc:
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         for name in ("x_warm", "y_warm", "past", "previous", "counts"):
             np.copyto(getattr(self, name), state[name])
-        self.rho_initial = [False] * self.S
+        self.rho_initial = False
 
     def timing(self) -> dict:
         """Wall time in the solver (update + solve): total, mean and max per solve, s."""

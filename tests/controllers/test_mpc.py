@@ -142,6 +142,11 @@ def test_a_log_replays_bit_for_bit_and_its_sweep_row_is_the_run(tmp_path):
     assert columns["rms_position_error"][0] == result.summary.error.rms_position_error
     assert columns["max_position_error"][0] == result.summary.error.max_position_error
     assert columns["rms_position_error"][1] != columns["rms_position_error"][0]
+    # The samples share one solver (the same P, A each step): the second row is its own run too.
+    second = run_loaded(s.with_overrides({"plant.mass": 0.55, "log": str(tmp_path / "second.mcap")}),
+                        fly_unflyable=True)
+    assert columns["rms_position_error"][1] == second.summary.error.rms_position_error
+    assert columns["max_position_error"][1] == second.summary.error.max_position_error
 
 
 def test_a_checkpoint_goes_on_bit_for_bit():
