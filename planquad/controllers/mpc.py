@@ -361,7 +361,7 @@ class RunningMpc:
         dx = seen - row.x_ref[0][:, None]                    # (6, S) δx_k
         M = st.get("M", k, 1)[0] if d.p else None
         theta_ref = st.get("theta_ref", k, N + 1)[1:] if d.options.attitude_limit is not None else None
-        U, CMD, signals = np.empty((2, self.S)), np.empty((2, self.S)), np.empty((3, self.S))
+        du_all, signals = np.empty((NU, self.S)), np.empty((3, self.S))
         for i in range(self.S):
             l, u = self._bounds(i, dx[:, i], M, thrust_ff, low[:, i], high[:, i], theta_ref)
             solver = self._solver(l, u)
@@ -385,21 +385,22 @@ class RunningMpc:
             else:
                 du = result.x[(N + 1) * NX:(N + 1) * NX + NU].copy()
                 self._shift(i, result.x, result.y)
-            u_i = u_ff[0] + du
-            cmd = mix[:, 0] * u_i[0] + mix[:, 1] * u_i[1]
-            cmd = np.minimum(np.maximum(cmd, low[:, i]), high[:, i])   # the solver's tolerance; the fallback's clip
-            u_i = input_from_thrust(cmd, d.nominal.arm)
-            if d.p:
-                self.past[i, 1:] = self.past[i, :-1].copy()
-                self.past[i, 0] = u_i - u_ff[0]
-            self.previous[i] = cmd
-            U[:, i], CMD[:, i] = u_i, cmd
+            du_all[:, i] = du
             signals[:, i] = (status, iterations, 1.0 if fallback else 0.0)
-            c = self.counts[i]
-            c[0] += 1
-            c[1] += fallback
-            c[2] += iterations
-            c[3] = max(c[3], iterations)
+        # The commands of all samples at once: the same elementwise operations as sample by sample.
+        U = u_ff[0][:, None] + du_all
+        CMD = mix[:, 0:1] * U[0] + mix[:, 1:2] * U[1]
+        CMD = np.minimum(np.maximum(CMD, low), high)     # the solver's tolerance; the fallback's clip
+        U = input_from_thrust(CMD.T, d.nominal.arm).T
+        if d.p:
+            self.past[:, 1:] = self.past[:, :-1].copy()
+            self.past[:, 0] = (U - u_ff[0][:, None]).T
+        self.previous[:] = CMD.T
+        iterations = signals[1].astype(np.int64)
+        self.counts[:, 0] += 1
+        self.counts[:, 1] += signals[2].astype(np.int64)
+        self.counts[:, 2] += iterations
+        self.counts[:, 3] = np.maximum(self.counts[:, 3], iterations)
         return U, CMD, np.zeros((0, self.S)), signals
 
     def _bounds(self, i, dx, M, thrust_ff, low, high, theta_ref):
