@@ -3,8 +3,8 @@
     P = ΦᵀPΦ − (ΦᵀPΓ + N)(R + ΓᵀPΓ)⁻¹(ΓᵀPΦ + Nᵀ) + Q
 
 is, with A = Φ − ΓR⁻¹Nᵀ, G = ΓR⁻¹Γᵀ and H = Q − NR⁻¹Nᵀ, the DARE P = AᵀP(I + GP)⁻¹A + H,
-whose stabilising solution the doubling iteration (Chu, Fan and Lin, "A structure-preserving
-doubling algorithm for continuous-time algebraic Riccati equations", 2005; the discrete form)
+whose stabilising solution the structure-preserving doubling iteration (SDA, in its
+discrete-time form, after E. K.-W. Chu, H.-Y. Fan, W.-W. Lin and co-authors)
 
     W_k = I + G_k H_k
     A_{k+1} = A_k W_k⁻¹ A_k,   G_{k+1} = G_k + A_k W_k⁻¹ G_k A_kᵀ,   H_{k+1} = H_k + A_kᵀ H_k W_k⁻¹ A_k

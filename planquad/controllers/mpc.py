@@ -67,7 +67,7 @@ _THREADPOOLS: list = []      # one ThreadpoolController, made at first use
 
 def _one_thread(function, *args, **kwargs):
     """function(*args, **kwargs) with one BLAS thread. One controller for the process: each
-    threadpool_limits() call finds the loaded libraries again (measured ~10 ms a call here)."""
+    threadpool_limits() call finds the loaded libraries again (measured ~40 ms a call here, loaded)."""
     if not _THREADPOOLS:
         from threadpoolctl import ThreadpoolController
 
