@@ -1,7 +1,8 @@
 """Logs written by planquad 0.5.0 verify bit for bit under 0.6.0, whose white_force and EKF mean
 something else (planquad.version.BEFORE_HELD_NOISE; tests/data/releases/README.md): the old
 behaviour is gated on the log's writer, and a new run of the same scenario differs (the white
-force) or is refused with the fix (the EKF's process_noise, renamed)."""
+force) or is refused with the fix (the EKF's process_noise, renamed). Likewise a 0.6.0 MPC log
+under 0.7.0, whose terminal cost is solved otherwise (planquad.version.BEFORE_MPC_DOUBLING)."""
 
 import pytest
 
