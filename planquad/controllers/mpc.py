@@ -21,7 +21,8 @@ commands still in flight. Without active constraints the first δu_0 is the fini
 discrete LQR's, and on a time-invariant reference the DARE's: −K δx_0
 (tests/controllers/test_mpc.py).
 
-It is solved by OSQP (sparse; one solver per sample, warm-started from the last solution
+It is solved by OSQP (sparse; one solver for a loop's samples, whose QPs share P and A at a step;
+each sample warm-started from its last solution
 shifted by one stage). The answer is a pure function of the QP's data and the warm start,
 so a log replays bit for bit and a sweep's row equals its run: the settings are fixed
 (SETTINGS: no time limit (1e10 s); a fixed adaptive-ρ interval, since OSQP's default interval 0 sets
@@ -46,6 +47,7 @@ import scipy.linalg
 import scipy.sparse
 
 from planquad.controllers.mpc_options import MAX_HORIZON, SETTINGS, MpcOptions, mpc_summary  # noqa: F401
+from planquad.controllers.doubling import dare_doubling
 from planquad.controllers.discrete import DiscreteGains, predictor_gains, sampled_cost, split_delay, zoh_with_delay
 from planquad.controllers.tracking import TrackingLaw
 from planquad.controllers.weights import LqrWeights
@@ -58,6 +60,20 @@ NX, NU = 6, 2
 CHUNK = 32          # grid indices whose stage data are computed together (aligned: blocking-independent)
 SOLVED = 1          # OSQP's status value of "solved"; anything else falls back
 SIGNALS = ("mpc_status", "mpc_iterations", "mpc_fallback")
+
+
+_THREADPOOLS: list = []      # one ThreadpoolController, made at first use
+
+
+def _one_thread(function, *args, **kwargs):
+    """function(*args, **kwargs) with one BLAS thread. One controller for the process: each
+    threadpool_limits() call finds the loaded libraries again (measured ~40 ms a call here, loaded)."""
+    if not _THREADPOOLS:
+        from threadpoolctl import ThreadpoolController
+
+        _THREADPOOLS.append(ThreadpoolController())
+    with _THREADPOOLS[0].limit(limits=1, user_api="blas"):
+        return function(*args, **kwargs)
 
 
 class _Stages:
@@ -73,10 +89,7 @@ class _Stages:
     def _chunk(self, j: int) -> dict[str, np.ndarray]:
         # One BLAS thread: these are 6×6 problems, and OpenBLAS's threads waiting on a loaded
         # machine made them 40× slower (measured: 56 s against 1.4 s for half a second of flight).
-        from threadpoolctl import threadpool_limits
-
-        with threadpool_limits(limits=1, user_api="blas"):
-            return self._compute(j)
+        return _one_thread(self._compute, j)
 
     def _compute(self, j: int) -> dict[str, np.ndarray]:
         law = self.law
@@ -87,8 +100,11 @@ class _Stages:
         A, B = jacobians(x_ref, u_ff, law.nominal)
         Phi, Gamma, _, _ = zoh_with_delay(A, B, law.period, 0.0)
         Qd, Rd, Nd = sampled_cost(A, B, law.weights.Q_matrix, law.weights.R_matrix, law.period, 0)
-        P = np.empty_like(Qd)
-        for i in range(CHUNK):
+        if law.options.terminal == "doubling":
+            P, settled = dare_doubling(Phi, Gamma, Qd, Rd, Nd)
+        else:                                   # planquad 0.6.0's: scipy's DARE stage by stage
+            P, settled = np.empty_like(Qd), np.zeros(CHUNK, dtype=bool)
+        for i in np.flatnonzero(~settled):
             try:
                 P[i] = scipy.linalg.solve_discrete_are(Phi[i], Gamma[i], Qd[i], Rd[i], s=Nd[i])
             except (np.linalg.LinAlgError, ValueError) as error:
@@ -222,7 +238,7 @@ def _csc_structure(rows, cols, n, order):
 class MpcLaw:
     """The MPC as the flight computer's law: the discrete LQR's table (TrackingLaw with
     DiscreteGains: x_ref, u_ff, the fallback's gains) and the QP above. `bind(S)` makes the
-    running MPC of one loop (solvers, warm starts, commands in flight)."""
+    running MPC of one loop (its solver, warm starts, commands in flight)."""
 
     native = False
     not_native_because = "the MPC solves a QP per control period in Python (OSQP)"
@@ -252,6 +268,18 @@ class MpcLaw:
     def __getstate__(self):
         return {k: v for k, v in self.__dict__.items() if k != "last"} | {"last": None}
 
+    # The table's law with one BLAS thread, as the stages are: its knots' DAREs are 12×12 problems
+    # whose OpenBLAS threads, waiting on a loaded machine, took 23 ms a triangular solve (measured
+    # under a load of 7 on 2 cores: 1.08 s of a 3.7 s MPC run; the same bits either way).
+    def tabulate(self, *args, **kwargs):
+        return _one_thread(self.lqr.tabulate, *args, **kwargs)
+
+    def evaluate(self, *args, **kwargs):
+        return _one_thread(self.lqr.evaluate, *args, **kwargs)
+
+    def initial_command(self, *args, **kwargs):
+        return _one_thread(self.lqr.initial_command, *args, **kwargs)
+
     def __repr__(self) -> str:
         return f"MpcLaw({self.options})"
 
@@ -271,7 +299,13 @@ class MpcLaw:
 
 
 class RunningMpc:
-    """One loop's MPC over S samples: a solver per sample, its warm start, the commands in flight."""
+    """One loop's MPC over S samples: one OSQP solver, each sample's warm start and commands in flight.
+
+    The samples share the nominal model, so the QP's matrices (P, A) at a control step are the
+    same for all: they are updated (one KKT factorisation) once a step, and each sample's solve
+    changes only the bounds and the warm start. A solve is a function of (P, A, ρ, bounds, warm
+    start) alone, so sample i's answer has the same bits as with a solver of its own (the sweep
+    row equals its run: tests/controllers/test_mpc.py)."""
 
     native = False
 
@@ -280,7 +314,8 @@ class RunningMpc:
         self.signal_names, self.state_names = design.signal_names, design.lqr.state_names
         self.nominal = design.nominal
         pattern = design.pattern
-        self.solvers: list = [None] * S
+        self.solver = None
+        self.rho_initial = False                     # the solver's ρ known to be SETTINGS' (its reset skipped)
         self.x_warm = np.zeros((S, pattern.n))
         self.y_warm = np.zeros((S, pattern.m))
         self.past = np.zeros((S, design.p, NU))          # δu_{k−1} … δu_{k−p}
@@ -294,16 +329,17 @@ class RunningMpc:
             raise AttributeError(name)
         return getattr(self.design, name)
 
-    def _solver(self, i: int, l: np.ndarray, u: np.ndarray):
-        if self.solvers[i] is None:
+    def _solver(self, l: np.ndarray, u: np.ndarray):
+        if self.solver is None:
             import osqp
 
             P_data, A_data = self.design.template()
             P, A = self.design.pattern.matrices(P_data, A_data)
             solver = osqp.OSQP()
             solver.setup(P=P, q=np.zeros(self.design.pattern.n), A=A, l=l, u=u, **SETTINGS)
-            self.solvers[i] = solver
-        return self.solvers[i]
+            self.solver = solver
+            self.rho_initial = True              # set up at SETTINGS' ρ
+        return self.solver
 
     def step(self, row, j: int, seen: np.ndarray, z: np.ndarray, *, low, high, noise=None, step=None):
         """The MPC's command at the control step `step` (a physics step; k = step / divisor), from
@@ -325,40 +361,46 @@ class RunningMpc:
         dx = seen - row.x_ref[0][:, None]                    # (6, S) δx_k
         M = st.get("M", k, 1)[0] if d.p else None
         theta_ref = st.get("theta_ref", k, N + 1)[1:] if d.options.attitude_limit is not None else None
-        U, CMD, signals = np.empty((2, self.S)), np.empty((2, self.S)), np.empty((3, self.S))
+        du_all, signals = np.empty((NU, self.S)), np.empty((3, self.S))
         for i in range(self.S):
             l, u = self._bounds(i, dx[:, i], M, thrust_ff, low[:, i], high[:, i], theta_ref)
-            solver = self._solver(i, l, u)
+            solver = self._solver(l, u)
             started = time.perf_counter()
-            solver.update(Px=P_data, Ax=A_data, l=l, u=u)
-            solver.update_settings(rho=SETTINGS["rho"])      # every solve from the same ρ
+            if i == 0:                           # this step's matrices: one factorisation for all samples
+                solver.update(Px=P_data, Ax=A_data, l=l, u=u)
+            else:
+                solver.update(l=l, u=u)
+            if not self.rho_initial:             # every solve from the same ρ (a refactorisation,
+                solver.update_settings(rho=SETTINGS["rho"])  # so only where the last solve moved it)
             solver.warm_start(x=self.x_warm[i], y=self.y_warm[i])
             result = solver.solve(raise_error=False)
             spent = time.perf_counter() - started
             self.seconds += spent
             self.solve_times.append(spent)
             status, iterations = int(result.info.status_val), int(result.info.iter)
+            self.rho_initial = int(result.info.rho_updates) == 0
             fallback = status != SOLVED or not np.all(np.isfinite(result.x))
             if fallback:
                 du = self._lqr(row, i, dx[:, i])
             else:
                 du = result.x[(N + 1) * NX:(N + 1) * NX + NU].copy()
                 self._shift(i, result.x, result.y)
-            u_i = u_ff[0] + du
-            cmd = mix[:, 0] * u_i[0] + mix[:, 1] * u_i[1]
-            cmd = np.minimum(np.maximum(cmd, low[:, i]), high[:, i])   # the solver's tolerance; the fallback's clip
-            u_i = input_from_thrust(cmd, d.nominal.arm)
-            if d.p:
-                self.past[i, 1:] = self.past[i, :-1].copy()
-                self.past[i, 0] = u_i - u_ff[0]
-            self.previous[i] = cmd
-            U[:, i], CMD[:, i] = u_i, cmd
+            du_all[:, i] = du
             signals[:, i] = (status, iterations, 1.0 if fallback else 0.0)
-            c = self.counts[i]
-            c[0] += 1
-            c[1] += fallback
-            c[2] += iterations
-            c[3] = max(c[3], iterations)
+        # The commands of all samples at once: the same elementwise operations as sample by sample.
+        U = u_ff[0][:, None] + du_all
+        CMD = mix[:, 0:1] * U[0] + mix[:, 1:2] * U[1]
+        CMD = np.minimum(np.maximum(CMD, low), high)     # the solver's tolerance; the fallback's clip
+        U = input_from_thrust(CMD.T, d.nominal.arm).T
+        if d.p:
+            self.past[:, 1:] = self.past[:, :-1].copy()
+            self.past[:, 0] = (U - u_ff[0][:, None]).T
+        self.previous[:] = CMD.T
+        iterations = signals[1].astype(np.int64)
+        self.counts[:, 0] += 1
+        self.counts[:, 1] += signals[2].astype(np.int64)
+        self.counts[:, 2] += iterations
+        self.counts[:, 3] = np.maximum(self.counts[:, 3], iterations)
         return U, CMD, np.zeros((0, self.S)), signals
 
     def _bounds(self, i, dx, M, thrust_ff, low, high, theta_ref):
@@ -428,6 +470,7 @@ class RunningMpc:
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         for name in ("x_warm", "y_warm", "past", "previous", "counts"):
             np.copyto(getattr(self, name), state[name])
+        self.rho_initial = False
 
     def timing(self) -> dict:
         """Wall time in the solver (update + solve): total, mean and max per solve, s."""
