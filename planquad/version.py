@@ -12,7 +12,6 @@ BEFORE_HELD_NOISE = ("0.1.0", "0.2.0", "0.3.0", "0.4.0", "0.5.0")
 # The EKF's gain and NEES: numpy's LAPACK solve (np.linalg.solve, pinv where singular), which no C
 # twin can match; since 0.7.0 a fixed-order LDLᵀ written out (planquad.avionics.estimator._solve).
 BEFORE_FIXED_SOLVE = BEFORE_HELD_NOISE + ("0.6.0",)
-
 # The MPC's terminal cost was scipy's solve_discrete_are stage by stage (0.7.0: the batched
 # doubling iteration, planquad.controllers.doubling; the last bits of P_N, so of every command, moved).
 BEFORE_MPC_DOUBLING = BEFORE_FIXED_SOLVE
