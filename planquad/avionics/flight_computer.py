@@ -26,6 +26,7 @@ import numpy as np
 
 from planquad.avionics.estimator import EstimatorOptions, ExtendedKalmanFilter
 from planquad.avionics.sensors import CHANNELS, COMPONENT_NAMES, SensorBank, Sensors
+from planquad.controllers.tracking import TrackingLaw
 from planquad.vehicle.mixer import input_from_thrust, mixer
 
 
@@ -84,9 +85,11 @@ class FlightComputer:
 
 class RunningFlightComputer:
     """One loop's flight computer: its sensors, estimator, commands in flight. The law interface
-    of the engines (tabulate, step, initial_command, ...)."""
+    of the engines (tabulate, step, initial_command, ...). `native`: the sampled engine may run
+    its C twin (planquad/sim/native/avionics.c, planquad.sim.native.flight), which then holds
+    the running state (`twin`); otherwise `not_native_because` says why it runs in Python."""
 
-    native = False
+    twin = None         # the native loop holding the running state, while one does
 
     def __init__(self, design: FlightComputer, sensors: list[Sensors | None], x0: np.ndarray):
         self.design, self.inner, self.h = design, design.inner, design.h
@@ -121,6 +124,23 @@ class RunningFlightComputer:
         self.inner_signals = np.zeros((len(self.inner.signal_names), self.S))
         self.past = collections.deque(maxlen=max(1, getattr(design.past_gains, "p", 0)))   # δu_{k-1}, ...
         self._landing_u_ff: np.ndarray | None = None     # (n, 2) this block's, by tabulate
+
+    @property
+    def not_native_because(self) -> str | None:
+        """Why this loop runs in Python, or None where its C twin can run it."""
+        if type(self.inner) is not TrackingLaw:
+            return (f"{self.inner!r} as a flight computer's law runs in Python (the native loop "
+                    f"drives the built-in law only)")
+        if self.filter is not None:
+            return "the estimator (EKF) of a flight computer runs in Python (its C twin is not in yet)"
+        if self.design.past_gains is not None:
+            return ("the discrete design's gains on the commands in flight (controller.gain: discrete) "
+                    "run in Python")
+        return None
+
+    @property
+    def native(self) -> bool:
+        return self.not_native_because is None
 
     def initial_states(self, x0):
         return self.inner.initial_states(x0)
@@ -213,11 +233,13 @@ class RunningFlightComputer:
             seen[list(CHANNELS[name])] = self.sensors.latest[name]
         if "position" in self.sensors.names:
             previous = self.sensors.previous["position"]
-            if np.isnan(previous).any():
-                seen[[1, 3]] = table.x_ref[j, [1, 3], None]
-            else:
-                period = self.sensors.divisors["position"] * self.h
-                seen[[1, 3]] = (self.sensors.latest["position"] - previous) / period
+            period = self.sensors.divisors["position"] * self.h
+            with np.errstate(invalid="ignore"):
+                rate = (self.sensors.latest["position"] - previous) / period
+            # Per sample: one whose last two positions are not both numbers (before its second
+            # measurement) takes the reference's velocity; the others are not affected by it.
+            missing = np.isnan(previous).any(axis=0)
+            seen[[1, 3]] = np.where(missing, table.x_ref[j, [1, 3], None], rate)
         return seen
 
     def _compensate(self, u, cmd, t: float, u_ff_landing: np.ndarray):
@@ -237,6 +259,8 @@ class RunningFlightComputer:
 
     def state(self) -> dict[str, np.ndarray]:
         """What goes on from a checkpoint at a block boundary (npz-able arrays)."""
+        if self.twin is not None:      # the native loop holds the running state
+            self.twin.store(self)
         flight = list(self.in_flight)
         out = {"applied.cmd": self.applied[0], "applied.u": self.applied[1],
                "applied.time": np.array(self.applied[2]), "zdot": self.zdot, "signals": self.inner_signals,
@@ -270,6 +294,8 @@ class RunningFlightComputer:
             self.inner.set_state({k[len("inner."):]: v for k, v in state.items() if k.startswith("inner.")})
         if self.filter is not None:
             self.filter.set_state({k[len("filter."):]: v for k, v in state.items() if k.startswith("filter.")})
+        if self.twin is not None:
+            self.twin.fetch(self)
 
 
 def _row(table, j: int, *, u_ff: np.ndarray):

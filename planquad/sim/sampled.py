@@ -134,6 +134,8 @@ class SampledLoop:
             try:
                 if hasattr(law, "address"):     # a user's compiled controller (planquad.controllers.compiled)
                     from planquad.sim.native.user import UserBatchLaw as NativeBatchLaw
+                elif hasattr(law, "divisor"):   # a flight computer's loop (planquad.sim.native.flight)
+                    from planquad.sim.native.flight import FlightBatchLaw as NativeBatchLaw
                 self.native = NativeBatchLaw(self.batch, self.plants, law)
                 self.native.set_air(self.airs)
                 self.native.measure_into(self.stats, self.diverged_step, self.gains,
@@ -235,7 +237,8 @@ class SampledLoop:
             np.ascontiguousarray(a) for a in (table.dx_ref_dg, table.du_ff_dg, table.p_zdot))
         # e = (x + noise) − x_ref, computed as x − (x_ref − noise), as the continuous law does
         x_seen_ref = table.x_ref if noise is None else table.x_ref[:, :, None] - noise
-        if hasattr(self.native, "load_user"):     # a compiled controller: the reference and noise as given
+        if hasattr(self.native, "load_user"):     # a compiled controller or a flight computer: the block's
+            # reference and noise as given
             self.native.load_user(table=table, noise=noise, signals=None)
         if self.native is not None and not self.record:
             self._native_steps(start, n, table, x_seen_ref, forces, adaptive, None)

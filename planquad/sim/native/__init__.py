@@ -32,6 +32,9 @@ SOURCE, HEADER = HERE / "law.c", HERE / "law.h"
 USER = HERE / "user.c"      # a user's compiled controller in both engines; one unit with law.c
 AERO = HERE / "aero.c"      # the aerodynamics (planquad.sim.aero); one unit after law.c
 MOTOR = HERE / "motor.c"    # the motors; law.c includes it
+# The flight computer's loop (planquad.sim.native.flight): its header is cdef after law.h, its
+# unit compiled after law.c's (it calls law, motor, apply and judge).
+AVIONICS, AVIONICS_HEADER = HERE / "avionics.c", HERE / "avionics.h"
 CALLBACK_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 
 
@@ -43,7 +46,8 @@ def _cache_dir() -> pathlib.Path:
 
 def _module_name() -> str:
     key = hashlib.sha256(b"\0".join([SOURCE.read_bytes(), HEADER.read_bytes(), USER.read_bytes(),
-                                     AERO.read_bytes(), MOTOR.read_bytes(), mujoco.__version__.encode(),
+                                     AERO.read_bytes(), MOTOR.read_bytes(), AVIONICS.read_bytes(),
+                                     AVIONICS_HEADER.read_bytes(), mujoco.__version__.encode(),
                                      sys.version.encode(), sysconfig.get_platform().encode()]))
     return f"_planquad_law_{key.hexdigest()[:16]}"
 
@@ -54,9 +58,10 @@ def _build(name: str, folder: pathlib.Path) -> pathlib.Path:
     except ImportError as error:
         raise NativeUnavailable(f"cffi is not installed ({error})") from None
     builder = cffi.FFI()
-    builder.cdef(HEADER.read_text())
+    builder.cdef(HEADER.read_text() + "\n" + AVIONICS_HEADER.read_text())
     include = pathlib.Path(mujoco.__file__).parent / "include"
-    builder.set_source(name, SOURCE.read_text() + "\n" + AERO.read_text() + "\n" + USER.read_text(), include_dirs=[str(include), str(HERE)],
+    units = "\n".join(path.read_text() for path in (SOURCE, AERO, USER, AVIONICS))
+    builder.set_source(name, units, include_dirs=[str(include), str(HERE)],
                        extra_compile_args=["-O2", "-ffp-contract=off"])   # no FMA: bit-equal to numpy
     folder.mkdir(parents=True, exist_ok=True)
     # Build in a private folder and rename into place: concurrent first runs don't collide.

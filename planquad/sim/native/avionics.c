@@ -1,0 +1,127 @@
+/* The flight computer's loop in C: the twin of planquad.avionics.flight_computer.
+ * RunningFlightComputer.step (without an estimator) and of the sampled engine's Python step
+ * around it (planquad.sim.sampled.SampledLoop._python_steps). Compiled in one unit after
+ * law.c (its static law, motor, apply and judge), with -ffp-contract=off: every sum in the
+ * Python reference's order, no fused multiply-add, so the two agree bit for bit
+ * (tests/sim/test_flight_native.py).
+ *
+ * Per physics step s, for each sample:
+ *   sensed   = x + noise                      (the disturbances' sensor noise, if any)
+ *   each channel due (s % divisor == 0), measurement m = s / divisor:
+ *     bias   = bias + walk * sqrt(dt) * n_walk    (m > 0: the bias walks between measurements)
+ *     value  = sensed[index] + bias + std * n_noise
+ *   every `divisor` steps: the law from the state seen (each measured component as last
+ *     measured, Xdot and Zdot by the last two positions; the reference's before there are two),
+ *     its command queued to land `delay` steps later
+ *   the commands landed by now: the last one acts (before the first, the initial command).
+ * The normals n are Philox/Box-Muller draws tabulated in Python per block (they do not depend
+ * on the state). */
+#include "avionics.h"
+
+void planquad_flight_step(planquad_flight *c, long k) {
+  const planquad_batch_law *b = &c->base;
+  const long S = b->S;
+  const long long s = b->start + k;
+  const int ng = b->law.n_gain, adaptive = b->law.adaptive;
+  const int computed = s % c->divisor == 0;
+  /* The schedule is the same for every sample: where this step's command goes, and which
+   * command (if any) lands now. */
+  int slot = -1, land = -1;
+  if (computed) {
+    slot = (c->head + c->count) % c->capacity;
+    c->flight_step[slot] = s + c->delay;
+    c->flight_time[slot] = c->t[k];
+    c->count++;
+  }
+  while (c->count > 0 && c->flight_step[c->head] <= s) {
+    land = c->head;
+    c->head = (c->head + 1) % c->capacity;
+    c->count--;
+  }
+  if (land >= 0) c->applied_time = c->flight_time[land];
+  long long m[3];
+  int due[3];
+  for (int ch = 0; ch < c->n_channel; ch++) {
+    due[ch] = s % c->channel[ch].divisor == 0;
+    m[ch] = s / c->channel[ch].divisor;
+  }
+  const double *Kk = b->K + k * 2 * ng;
+  const double *ref = b->x_ref + 6 * k;
+  for (long i = 0; i < S; i++) {
+    double *row = b->state + i * b->nstate;
+    double x[6], sensed[6];
+    for (int j = 0; j < 6; j++) {
+      x[j] = row[b->x_col[j]];
+      sensed[j] = c->noise ? x[j] + c->noise[(k * 6 + j) * S + i] : x[j];
+    }
+    for (int ch = 0; ch < c->n_channel; ch++) {
+      const planquad_channel *q = &c->channel[ch];
+      if (!due[ch]) continue;
+      const double *draw = q->draws + ((m[ch] - q->m0) * S + i) * 4;
+      for (int r = 0; r < q->n; r++) {
+        long at = r * S + i;
+        if (m[ch] > 0) q->bias[at] = q->bias[at] + q->walk[at] * q->sqrt_dt * draw[2 + r];
+        q->previous[at] = q->latest[at];
+        q->latest[at] = sensed[q->index[r]] + q->bias[at] + q->std[at] * draw[r];
+      }
+    }
+    double low[2] = {b->low[i], b->low[S + i]}, high[2] = {b->high[i], b->high[S + i]};
+    double *zdot = c->zdot + i * b->n_state;
+    if (computed) {
+      double seen[6], z[8], u[2], cmd[2];
+      for (int j = 0; j < 6; j++) seen[j] = sensed[j];
+      for (int ch = 0; ch < c->n_channel; ch++) {
+        const planquad_channel *q = &c->channel[ch];
+        for (int r = 0; r < q->n; r++) seen[q->index[r]] = q->latest[r * S + i];
+      }
+      if (c->position >= 0) {
+        const planquad_channel *q = &c->channel[c->position];
+        double p0 = q->previous[i], p1 = q->previous[S + i];
+        if (isnan(p0) || isnan(p1)) {
+          seen[1] = ref[1];
+          seen[3] = ref[3];
+        } else {
+          seen[1] = (q->latest[i] - p0) / c->period;
+          seen[3] = (q->latest[S + i] - p1) / c->period;
+        }
+      }
+      for (int j = 0; j < b->n_state; j++) z[j] = row[b->state_col[j]];
+      law(&b->law, seen, ref, b->u_ff + 2 * k, Kk, z, low, high,
+          adaptive ? b->dx_ref_dg + 6 * k : 0, adaptive ? b->du_ff_dg + 2 * k : 0,
+          adaptive ? b->p_zdot + 6 * k : 0, u, cmd, zdot);
+      for (int r = 0; r < 2; r++) {
+        c->flight_cmd[(slot * S + i) * 2 + r] = cmd[r];
+        c->flight_u[(slot * S + i) * 2 + r] = u[r];
+      }
+    }
+    if (land >= 0)
+      for (int r = 0; r < 2; r++) {
+        c->applied_cmd[2 * i + r] = c->flight_cmd[(land * S + i) * 2 + r];
+        c->applied_u[2 * i + r] = c->flight_u[(land * S + i) * 2 + r];
+      }
+    const double *cmd = c->applied_cmd + 2 * i, *u = c->applied_u + 2 * i;
+    for (int j = 0; j < b->n_state; j++) row[b->state_ctrl_col[j]] = zdot[j];
+    double drive[2] = {cmd[0], cmd[1]};
+    if (b->motor) {   /* omega_dot and the thrust at the step's start, held over the step */
+      double omega[2] = {row[b->motor_col[0]], row[b->motor_col[1]]}, wc[2], wd[2], mrow[10];
+      const planquad_motor *mp = b->motor + i;
+      motor(mp, cmd, omega, mp->battery ? row[b->battery_col] : 0.0, wc, wd, drive, mrow);
+      for (int r = 0; r < 2; r++) row[b->motor_ctrl_col[r]] = wd[r];
+      if (mp->battery) row[b->battery_ctrl_col] = mrow[9];
+      if (b->record)
+        for (int j = 0; j < b->n_motor; j++) b->rec_motor[(k * S + i) * b->n_motor + j] = mrow[j];
+    }
+    unsigned char any = apply(b, k, i, row, x, u, cmd, drive);
+    if (b->record) {
+      double *sig = c->rec_signals + (k * S + i) * c->n_signal;
+      int at = 0;
+      sig[at++] = c->applied_time;
+      sig[at++] = computed ? 1.0 : 0.0;
+      for (int ch = 0; ch < c->n_channel; ch++)
+        for (int r = 0; r < c->channel[ch].n; r++) sig[at++] = c->channel[ch].latest[r * S + i];
+    }
+    int saturated = 0;
+    for (int r = 0; r < 2; r++) saturated |= cmd[r] < low[r] || cmd[r] > high[r];
+    judge(b, k, i, x, cmd, low, high, saturated, row, any);
+  }
+}

@@ -1,0 +1,55 @@
+/* The flight computer's loop in the sampled engine (planquad.avionics.flight_computer.
+ * RunningFlightComputer without an estimator), the C twin of its step: the sensors, the
+ * state the law is given, the law at the control rate, the delay line and the logged signals.
+ *
+ * cffi reads this file after law.h as its cdef, and avionics.c includes it: plain C
+ * declarations only (no #include, no macros, no MuJoCo types). */
+
+/* One sensor channel of S samples (planquad.avionics.sensors.SensorBank, one name). */
+typedef struct {
+  int divisor;              /* physics steps per measurement */
+  int n;                    /* components measured: 2 (position) or 1 (attitude, rate) */
+  int index[2];             /* which entries of x they are */
+  double sqrt_dt;           /* sqrt(divisor h), as math.sqrt gives it */
+  const double *std;        /* (n, S) white noise sigma */
+  const double *walk;       /* (n, S) bias walk, units per sqrt(s) */
+  double *bias;             /* (n, S) the bias now (walks between measurements) */
+  double *latest;           /* (n, S) the last measurement (NaN before the first) */
+  double *previous;         /* (n, S) the one before it */
+  const double *draws;      /* (rows, S, 4) standard normals of measurements m0 .. m0+rows-1
+                               (2 noise, 2 bias walk: planquad.avionics.sensors._normals) */
+  long long m0;
+  long long rows;
+} planquad_channel;
+
+/* The loop. `base` holds the law's constants, the batch's columns, the records, verdicts and
+ * metrics as for the built-in law (planquad_batch_law): its x_ref is the block's reference
+ * (n, 6) at t_k and u_ff (n, 2) the feedforward where each command lands (t_k + delay). */
+typedef struct {
+  planquad_batch_law base;
+  int divisor;              /* physics steps per control update */
+  int delay;                /* physics steps from a measurement to its command acting */
+  int n_channel;            /* channels present, in the sensors' order */
+  planquad_channel channel[3];
+  int position;             /* which channel measures position (its finite differences give
+                               Xdot, Zdot to the law), or -1 */
+  double period;            /* that channel's period, divisor h (s) */
+  const double *noise;      /* (n, 6, S) what the disturbances' sensor noise adds, or NULL */
+  const double *t;          /* (n,) the block's step times (a command's time) */
+  /* The commands in flight, a ring of `capacity` entries from `head` (`count` of them): the
+   * step each lands at, the time it was computed for, its rotor commands and [F, M]. */
+  int capacity, head, count;
+  long long *flight_step;   /* (capacity,) */
+  double *flight_time;      /* (capacity,) */
+  double *flight_cmd;       /* (capacity, S, 2) */
+  double *flight_u;         /* (capacity, S, 2) */
+  double *applied_cmd;      /* (S, 2) the command acting now */
+  double *applied_u;        /* (S, 2) */
+  double applied_time;      /* when it was computed (-1: the initial command) */
+  double *zdot;             /* (S, n_state) the law's state rates, held between updates */
+  int n_signal;             /* the logged signals: command_time, command_computed, measured_* */
+  double *rec_signals;      /* (n, S, n_signal) with base.record */
+} planquad_flight;
+
+/* Step k of the block (physics step base.start + k) for every sample. */
+void planquad_flight_step(planquad_flight *c, long k);

@@ -1,0 +1,158 @@
+"""The flight computer's loop driven from C (avionics.c) in the sampled engine.
+
+`FlightBatchLaw` is the twin of SampledLoop's Python steps for a
+planquad.avionics.flight_computer.RunningFlightComputer whose `native` is true (the built-in
+law, no estimator, no discrete design's past gains): planquad_flight_step measures, decides,
+queues and applies the commands of every sample, and records what the Python path records
+(the steps and every signal in `signal_names`), bit for bit. The sensors' standard normals
+(counter-based Philox draws, Box-Muller) stay in Python: they do not depend on the state, so
+they are tabulated per block from the SensorBank's own cache and handed to C.
+
+While it runs, the loop's state (the sensors' biases and last measurements, the commands in
+flight and acting, the law's held rates) lives in this object's arrays; the running flight
+computer's state() and set_state() go through store() and fetch(), so checkpoints read and
+restore the same dictionary in either path.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+
+import numpy as np
+
+from planquad.avionics.sensors import CHANNELS, DRAWS_AHEAD
+from planquad.sim.native import NativeBatchLaw, load, set_params
+
+
+class FlightBatchLaw(NativeBatchLaw):
+    """The sampled engine's per-step work for a native RunningFlightComputer, in C."""
+
+    def __init__(self, batch, plants, law):
+        self.module = load()
+        self.flight = self.module.ffi.new("planquad_flight *")
+        self.fc = law
+        super().__init__(batch, plants, law)
+        c, S = self.flight, self.S
+        self.h = float(plants[0].model.opt.timestep)
+        c.divisor, c.delay = int(law.divisor), int(law.delay)
+        c.capacity = int(law.delay) // int(law.divisor) + 2       # in flight, and one arriving
+        self.flight_step = np.zeros(c.capacity, dtype=np.int64)
+        self.flight_time = np.zeros(c.capacity)
+        self.flight_cmd, self.flight_u = np.zeros((c.capacity, S, 2)), np.zeros((c.capacity, S, 2))
+        self.applied_cmd, self.applied_u = np.zeros((S, 2)), np.zeros((S, 2))
+        self.zdot = np.zeros((S, max(1, len(law.state_names))))
+        c.flight_step = self._pointer("flight_step", self.flight_step, "long long *")
+        for name in ("flight_time", "flight_cmd", "flight_u", "applied_cmd", "applied_u", "zdot"):
+            setattr(c, name, self._pointer(name, getattr(self, name)))
+        bank = law.sensors
+        self.names = bank.names if bank is not None else ()
+        self.channels = {}
+        c.n_channel, c.position, c.period = len(self.names), -1, 0.0
+        for ci, name in enumerate(self.names):
+            q, n = c.channel[ci], len(CHANNELS[name])
+            q.divisor, q.n = bank.divisors[name], n
+            q.index = list(CHANNELS[name]) + [0] * (2 - n)
+            q.sqrt_dt = math.sqrt(bank.divisors[name] * self.h)
+            arrays = {"std": np.ascontiguousarray(bank.std[name][:n], dtype=np.float64),
+                      "walk": np.ascontiguousarray(bank.walk[name][:n], dtype=np.float64),
+                      "bias": np.zeros((n, S)), "latest": np.zeros((n, S)), "previous": np.zeros((n, S))}
+            for field, array in arrays.items():
+                setattr(q, field, self._pointer(f"{name}.{field}", array))
+            self.channels[name] = arrays
+            if name == "position":
+                c.position, c.period = ci, bank.divisors[name] * self.h
+        c.n_signal = len(law.signal_names)
+        c.rec_signals = self._pointer("rec_signals", np.zeros(max(1, c.n_signal)))
+        c.noise = self.module.ffi.NULL
+        self.fetch(law)
+        law.twin = self
+
+    def _set_law(self, c, law) -> None:
+        set_params(c.law, law.inner.params)
+
+    def _context(self):
+        """The built-in law's context is this one's `base`: NativeBatchLaw fills it in place."""
+        return self.module.ffi.addressof(self.flight, "base")
+
+    def fetch(self, fc) -> None:
+        """The running flight computer's state (Python) into the C loop's arrays."""
+        c, S = self.flight, self.S
+        cmd, u, when = fc.applied
+        self.applied_cmd[:] = np.asarray(cmd).reshape(2, S).T
+        self.applied_u[:] = np.asarray(u).reshape(2, S).T
+        c.applied_time = float(when)
+        flight = list(fc.in_flight)
+        if len(flight) > c.capacity:
+            raise ValueError(f"flight computer: {len(flight)} commands in flight, the ring holds {c.capacity}")
+        c.head, c.count = 0, len(flight)
+        for slot, (step, cmd, u, when) in enumerate(flight):
+            self.flight_step[slot], self.flight_time[slot] = int(step), float(when)
+            self.flight_cmd[slot] = np.asarray(cmd).reshape(2, S).T
+            self.flight_u[slot] = np.asarray(u).reshape(2, S).T
+        m = len(fc.state_names)
+        if m:
+            self.zdot[:, :m] = np.asarray(fc.zdot).reshape(m, S).T
+        for name, arrays in self.channels.items():
+            for field in ("bias", "latest", "previous"):
+                arrays[field][:] = getattr(fc.sensors, field)[name]
+
+    def store(self, fc) -> None:
+        """The C loop's state back into the running flight computer (Python)."""
+        c, S = self.flight, self.S
+        fc.applied = (self.applied_cmd.T.copy(), self.applied_u.T.copy(), float(c.applied_time))
+        fc.in_flight = collections.deque(
+            (int(self.flight_step[slot]), self.flight_cmd[slot].T.copy(), self.flight_u[slot].T.copy(),
+             float(self.flight_time[slot]))
+            for slot in ((c.head + j) % c.capacity for j in range(c.count)))
+        m = len(fc.state_names)
+        fc.zdot = self.zdot[:, :m].T.copy() if m else np.zeros((0, S))
+        for name, arrays in self.channels.items():
+            for field in ("bias", "latest", "previous"):
+                getattr(fc.sensors, field)[name] = arrays[field].copy()
+
+    def load_user(self, *, table, noise, signals, states=None) -> None:
+        """The block's hook (SampledLoop calls it before the steps): the step times, the sensor
+        noise (n, 6, S) or None, the signal records (n, S, k) or None (no records), and the
+        sensors' normals of the measurements in the block."""
+        c = self.flight
+        self.table = table
+        c.t = self._pointer("t", np.ascontiguousarray(table.t, dtype=np.float64))
+        c.noise = (self.module.ffi.NULL if noise is None
+                   else self._pointer("noise", np.ascontiguousarray(noise, dtype=np.float64)))
+        if signals is not None:
+            c.rec_signals = self._pointer("rec_signals", signals)
+        start, n = round(float(table.t[0]) / self.h), len(table.t)
+        for ci, name in enumerate(self.names):
+            q, divisor = c.channel[ci], self.fc.sensors.divisors[name]
+            first = -(-start // divisor)                   # the block's first measurement
+            rows = max(0, (start + n - 1) // divisor - first + 1)
+            draws = _draws(self.fc.sensors, name, ci, first, rows, self.S)
+            q.draws = self._pointer(f"{name}.draws", draws)
+            q.m0, q.rows = first, rows
+
+    def load(self, **arrays) -> None:
+        """NativeBatchLaw.load with the flight computer's reference: x_ref (n, 6) the table's (the
+        sensor noise is added to the state, not taken off the reference) and u_ff (n, 2) where
+        each command lands."""
+        arrays["x_ref"] = np.ascontiguousarray(self.table.x_ref)
+        arrays["u_ff"] = np.ascontiguousarray(self.fc._landing_u_ff)
+        super().load(**arrays)
+
+    def step(self, k: int) -> None:
+        self.module.lib.planquad_flight_step(self.flight, k)
+
+
+def _draws(bank, name: str, ci: int, first: int, rows: int, S: int) -> np.ndarray:
+    """The normals of measurements first .. first+rows−1 of one channel, (rows, S, 4) C-contiguous
+    (at least one row), from the SensorBank's own blocks of DRAWS_AHEAD (the values its measure()
+    uses)."""
+    out = np.zeros((max(1, rows), S, 4))
+    m = first
+    while m < first + rows:
+        bank._draw(name, ci, m)                      # the block holding m, drawn where needed
+        start, block = bank._draws[name]
+        stop = min(start + DRAWS_AHEAD, first + rows)
+        out[m - first:stop - first] = block[m - start:stop - start]
+        m = stop
+    return out
