@@ -35,6 +35,9 @@ MOTOR = HERE / "motor.c"    # the motors; law.c includes it
 # The flight computer's loop (planquad.sim.native.flight): its header is cdef after law.h, its
 # unit compiled after law.c's (it calls law, motor, apply and judge).
 AVIONICS, AVIONICS_HEADER = HERE / "avionics.c", HERE / "avionics.h"
+EKF, EKF_HEADER = HERE / "ekf.c", HERE / "ekf.h"   # the EKF, which the flight computer's loop calls
+UNIT = (SOURCE, AERO, USER, EKF, AVIONICS)         # the law's unit, in this order
+CDEFS = (HEADER, EKF_HEADER, AVIONICS_HEADER)     # its cdef, in this order
 CALLBACK_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 
 
@@ -45,23 +48,26 @@ def _cache_dir() -> pathlib.Path:
 
 
 def _module_name() -> str:
-    key = hashlib.sha256(b"\0".join([SOURCE.read_bytes(), HEADER.read_bytes(), USER.read_bytes(),
-                                     AERO.read_bytes(), MOTOR.read_bytes(), AVIONICS.read_bytes(),
-                                     AVIONICS_HEADER.read_bytes(), mujoco.__version__.encode(),
+    key = hashlib.sha256(b"\0".join([*(path.read_bytes() for path in (*UNIT, *CDEFS, MOTOR)),
+                                     mujoco.__version__.encode(),
                                      sys.version.encode(), sysconfig.get_platform().encode()]))
     return f"_planquad_law_{key.hexdigest()[:16]}"
 
 
-def _build(name: str, folder: pathlib.Path) -> pathlib.Path:
+def _build(name: str, folder: pathlib.Path, *, cdef: str | None = None, source: str | None = None,
+           what: str = SOURCE.name) -> pathlib.Path:
+    """Compile (cdef, source) into module `name` in folder (by default law.h and the law's unit;
+    planquad.sim.native.ekf builds ekf.c alone with the same flags). `what` names it in errors."""
     try:
         import cffi
     except ImportError as error:
         raise NativeUnavailable(f"cffi is not installed ({error})") from None
     builder = cffi.FFI()
-    builder.cdef(HEADER.read_text() + "\n" + AVIONICS_HEADER.read_text())
+    builder.cdef("\n".join(path.read_text() for path in CDEFS) if cdef is None else cdef)
     include = pathlib.Path(mujoco.__file__).parent / "include"
-    units = "\n".join(path.read_text() for path in (SOURCE, AERO, USER, AVIONICS))
-    builder.set_source(name, units, include_dirs=[str(include), str(HERE)],
+    if source is None:
+        source = "\n".join(path.read_text() for path in UNIT)
+    builder.set_source(name, source, include_dirs=[str(include), str(HERE)],
                        extra_compile_args=["-O2", "-ffp-contract=off"])   # no FMA: bit-equal to numpy
     folder.mkdir(parents=True, exist_ok=True)
     # Build in a private folder and rename into place: concurrent first runs don't collide.
@@ -69,7 +75,7 @@ def _build(name: str, folder: pathlib.Path) -> pathlib.Path:
         try:
             built = pathlib.Path(builder.compile(tmpdir=scratch, verbose=False))
         except Exception as error:   # distutils/setuptools raise several unrelated types
-            raise NativeUnavailable(f"cannot compile {SOURCE.name}: {error}") from None
+            raise NativeUnavailable(f"cannot compile {what}: {error}") from None
         target = folder / built.name
         os.replace(built, target)
     return target
