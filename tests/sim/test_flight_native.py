@@ -15,7 +15,8 @@ import pytest
 from planquad.avionics.sensors import Channel, Sensors
 from planquad.errors import NativeUnavailable
 from planquad.experiments.assemble import initial_state, law_for, plant_for
-from planquad.scenario.loader import load_scenario, parse_scenario
+from planquad import load_scenario
+from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
 from planquad.sim.sampled import SampledLoop
 
@@ -107,7 +108,9 @@ def test_the_native_loop_is_the_python_flight_computer_bit_for_bit(seed):
     for name in ("sum_sq", "max_abs", "final", "max_position", "peak", "saturated", "steps"):
         np.testing.assert_array_equal(_bits(getattr(loop_n.stats, name)), _bits(getattr(loop_p.stats, name)),
                                       err_msg=f"{name}\n{text}")
-    assert len(blocks_n) == len(blocks_p) == (len(range(0, s.n_steps, block_steps)) if record else 0)
+    # A sweep's native loop keeps nothing per step (the Python loop records all the same).
+    assert len(blocks_n) == (len(blocks_p) if record else 0)
+    assert len(blocks_p) == len(range(0, s.n_steps, block_steps))
     for a, b in zip(blocks_n, blocks_p):
         for field, x, y in zip(("x", "u", "cmd", "thrust", "alive", "signals"), a, b):
             np.testing.assert_array_equal(_bits(x) if x.dtype != bool else x, _bits(y) if y.dtype != bool else y,
