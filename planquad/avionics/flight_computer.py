@@ -44,8 +44,6 @@ class FlightComputer:
     design's gains on the commands in flight (planquad.controllers.discrete.DiscreteGains.past),
     or None."""
 
-    native = False
-
     def __init__(self, inner, options: FlightComputerOptions, *, timestep: float, sensors: Sensors | None,
                  past_gains=None):
         self.inner, self.options, self.h = inner, options, timestep
@@ -69,6 +67,24 @@ class FlightComputer:
                           for c in ("thrust_scale", "accel_X", "accel_Z", "torque_scale")]
         self.own_signals = tuple(names)
         self.signal_names = self.own_signals + tuple(inner.signal_names)
+
+    @property
+    def not_native_because(self) -> str | None:
+        """Why its loop runs in Python, or None: the sampled engine may run it in C
+        (planquad/sim/native/avionics.c). Every reason falls back to the Python loop, said here."""
+        if type(self.inner) is not TrackingLaw:
+            return (f"{self.inner!r} as a flight computer's law runs in Python (the native loop "
+                    f"drives the built-in law only)")
+        if self.options.estimator is not None:
+            return "the estimator (EKF) of a flight computer runs in Python (its C twin is not in the loop yet)"
+        if self.past_gains is not None:
+            return ("the discrete design's gains on the commands in flight (controller.gain: discrete) "
+                    "run in Python")
+        return None
+
+    @property
+    def native(self) -> bool:
+        return self.not_native_because is None
 
     def __getattr__(self, name):         # the law's description: nominal, gains, state_names, ...
         if name == "inner":
@@ -128,15 +144,7 @@ class RunningFlightComputer:
     @property
     def not_native_because(self) -> str | None:
         """Why this loop runs in Python, or None where its C twin can run it."""
-        if type(self.inner) is not TrackingLaw:
-            return (f"{self.inner!r} as a flight computer's law runs in Python (the native loop "
-                    f"drives the built-in law only)")
-        if self.filter is not None:
-            return "the estimator (EKF) of a flight computer runs in Python (its C twin is not in yet)"
-        if self.design.past_gains is not None:
-            return ("the discrete design's gains on the commands in flight (controller.gain: discrete) "
-                    "run in Python")
-        return None
+        return self.design.not_native_because
 
     @property
     def native(self) -> bool:
