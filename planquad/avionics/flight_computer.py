@@ -75,8 +75,9 @@ class FlightComputer:
         if type(self.inner) is not TrackingLaw:
             return (f"{self.inner!r} as a flight computer's law runs in Python (the native loop "
                     f"drives the built-in law only)")
-        if self.options.estimator is not None:
-            return "the estimator (EKF) of a flight computer runs in Python (its C twin is not in the loop yet)"
+        if self.options.estimator is not None and self.options.estimator.numpy_solve:
+            return ("the filter of a planquad 0.6.0-or-earlier log (numpy's LAPACK solve) runs in Python: "
+                    "no C twin can match its bits")
         if self.past_gains is not None:
             return ("the discrete design's gains on the commands in flight (controller.gain: discrete) "
                     "run in Python")
@@ -181,11 +182,7 @@ class RunningFlightComputer:
             if not (np.isfinite(self.filter.x).all() and np.isfinite(self.filter.P).all()):
                 # A covariance that overflows (a density of 1e308) would hand the law NaN and its
                 # commands NaN, while the run went on as "completed": the run stops here instead.
-                from planquad.errors import ControllerError
-
-                raise ControllerError(f"the estimator's state or covariance is not finite at step {s} "
-                                      f"(t = {s * self.h:.4f} s): check estimator.process_noise_density, "
-                                      f"model_error_density, initial_std and the sensors' std")
+                raise filter_failure(s, self.h)
         computed = s % self.divisor == 0
         if computed:
             seen = self._seen(sensed, table, j)
@@ -304,6 +301,15 @@ class RunningFlightComputer:
             self.filter.set_state({k[len("filter."):]: v for k, v in state.items() if k.startswith("filter.")})
         if self.twin is not None:
             self.twin.fetch(self)
+
+
+def filter_failure(step: int, h: float):
+    """The ControllerError of a filter whose state or covariance is not finite at a step (either path)."""
+    from planquad.errors import ControllerError
+
+    return ControllerError(f"the estimator's state or covariance is not finite at step {step} "
+                           f"(t = {step * h:.4f} s): check estimator.process_noise_density, "
+                           f"model_error_density, initial_std and the sensors' std")
 
 
 def _row(table, j: int, *, u_ff: np.ndarray):

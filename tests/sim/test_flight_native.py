@@ -7,8 +7,6 @@ anywhere: every record and every signal compared as int64 views; whole runs of t
 flight-computer scenarios native against Python; a native-written log replays with --verify.
 """
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -52,6 +50,15 @@ def _random_scenario(rng):
     if names:
         lines.append("sensors:")
         lines += [f"  {_channel_text(rng, n)}" for n in names]
+    if names and rng.random() < 0.5:
+        options = [f"gyro_bias: {str(rng.random() < 0.7).lower()}"]
+        if rng.random() < 0.5:
+            options.append("model_error: true")
+        if rng.random() < 0.5:
+            options.append("rotor_time_constant: 0.001")
+        if rng.random() < 0.3:
+            options.append("process_noise_density: [2.0e-6, 1.0e-5, 1.0e-6]")
+        lines.append(f"estimator: {{type: kalman, {', '.join(options)}}}")
     if rng.random() < 0.4:
         lines.append("disturbances:\n  - {type: sensor_noise, std: [0.001, 0.002, 0.001, 0.002, 0.001, 0.003], "
                      f"seed: {int(rng.integers(0, 100))}}}\n  - {{type: wind, force: [0.02, -0.01]}}")
@@ -88,7 +95,7 @@ def _fly(plants, law, x0, disturbances, sensors, *, native, record, n_steps, blo
     return loop, blocks
 
 
-@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("seed", range(24))
 def test_the_native_loop_is_the_python_flight_computer_bit_for_bit(seed):
     rng = np.random.default_rng(seed)
     s, text = _random_scenario(rng)
@@ -146,10 +153,10 @@ def test_a_checkpoint_taken_native_goes_on_in_python_and_back_bit_for_bit():
 
 
 def test_what_stays_in_python_says_why():
-    s = parse_scenario("duration: 0.1\ncontroller: {rate: 100}\nsensors: {position: {std: [0.01, 0.01]}}\n"
-                       "estimator: {type: kalman}\n", source="s.yaml", defaults=default_vehicle())
+    s = parse_scenario("duration: 0.1\ncontroller: {rate: 100, gain: discrete, delay: 0.01}\n",
+                       source="s.yaml", defaults=default_vehicle())
     law = law_for(s)
-    with pytest.raises(NativeUnavailable, match="estimator"):
+    with pytest.raises(NativeUnavailable, match="discrete design"):
         SampledLoop([plant_for(s, law, artefacts=False)], law, initial_state(s), max_position_error=1.0,
                     disturbances=[s.disturbances], native=True)
 
@@ -157,8 +164,6 @@ def test_what_stays_in_python_says_why():
 @pytest.mark.parametrize("name", ["case_b_rates", "flight_computer"])
 def test_shipped_flight_computer_scenarios_native_and_python_agree(name):
     s = load_scenario(f"scenarios/{name}.yaml").with_overrides({"duration": 2.0})
-    if s.estimator is not None:      # the EKF runs in Python: the rest of the loop flies native here
-        s = dataclasses.replace(s, estimator=None)
     law = law_for(s)
     plants = [plant_for(s, law, artefacts=False)]
     runs = {native: _fly(plants, law, initial_state(s), [s.disturbances], None, native=native, record=True,

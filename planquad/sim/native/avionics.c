@@ -13,17 +13,99 @@
  *   every `divisor` steps: the law from the state seen (each measured component as last
  *     measured, Xdot and Zdot by the last two positions; the reference's before there are two),
  *     its command queued to land `delay` steps later
+ *   with an estimator: predict over the last step (s > 0) with the command held, then update
+ *     with each channel measured, in the sensors' order; the law is given its estimate
  *   the commands landed by now: the last one acts (before the first, the initial command).
  * The normals n are Philox/Box-Muller draws tabulated in Python per block (they do not depend
  * on the state). */
 #include "avionics.h"
 
-void planquad_flight_step(planquad_flight *c, long k) {
+/* np.clip(v, lo, hi) as numpy computes it for float64: max then min, NaN kept, and a tie
+ * taking the bound (np.clip(-0.0, 0.0, 1.0) is 0.0). */
+static double np_clip(double v, double lo, double hi) {
+  double t = isnan(v) ? v : (v > lo ? v : lo);
+  return isnan(t) ? t : (t < hi ? t : hi);
+}
+
+/* Sample i's measurements at step s (the sensors' state), and its filter's predict and updates.
+ * Returns 0 where the filter's state or covariance is not finite. */
+static int sense(planquad_flight *c, long k, long i, long long s, const int *due, const long long *m,
+                 const double *sensed, const double *low, const double *high) {
+  const long S = c->base.S;
+  for (int ch = 0; ch < c->n_channel; ch++) {
+    const planquad_channel *q = &c->channel[ch];
+    if (!due[ch]) continue;
+    const double *draw = q->draws + ((m[ch] - q->m0) * S + i) * 4;
+    for (int r = 0; r < q->n; r++) {
+      long at = r * S + i;
+      if (m[ch] > 0) q->bias[at] = q->bias[at] + q->walk[at] * q->sqrt_dt * draw[2 + r];
+      q->previous[at] = q->latest[at];
+      q->latest[at] = sensed[q->index[r]] + q->bias[at] + q->std[at] * draw[r];
+    }
+  }
+  if (!c->ekf) return 1;
+  const int n = c->n_ekf;
+  double *xh = c->ekf_x + i * n, *P = c->ekf_P + i * n * n;
+  const planquad_ekf *f = c->ekf + i;
+  if (s > 0) {      /* over the last step, with the command that was held over it */
+    double held[2], u[2];
+    for (int r = 0; r < 2; r++) held[r] = np_clip(c->applied_cmd[2 * i + r], low[r], high[r]);
+    if (c->lag) {
+      double *rotor = c->rotor_thrust + 2 * i;
+      for (int r = 0; r < 2; r++) {
+        double start = rotor[r], cmd = held[r];
+        held[r] = cmd + (start - cmd) * c->mean_scale;
+        rotor[r] = cmd + (start - cmd) * c->decay;
+      }
+    }
+    u[0] = held[0] + held[1];
+    u[1] = (held[0] - held[1]) * c->arm;
+    planquad_ekf_predict(f, u, xh, P);
+  }
+  for (int ch = 0; ch < c->n_channel; ch++) {
+    const planquad_channel *q = &c->channel[ch];
+    if (!due[ch]) continue;
+    double z[2], r[2];
+    for (int j = 0; j < q->n; j++) {
+      z[j] = q->latest[j * S + i];
+      r[j] = q->r[i * q->n + j];
+    }
+    planquad_ekf_update(f, q->n, q->index, q->bias_row, z, r, xh, P);
+  }
+  int finite = 1;
+  for (int j = 0; j < n; j++) finite &= isfinite(xh[j]) != 0;
+  for (int j = 0; j < n * n; j++) finite &= isfinite(P[j]) != 0;
+  return finite;
+}
+
+int planquad_flight_step(planquad_flight *c, long k) {
   const planquad_batch_law *b = &c->base;
   const long S = b->S;
   const long long s = b->start + k;
   const int ng = b->law.n_gain, adaptive = b->law.adaptive;
   const int computed = s % c->divisor == 0;
+  long long m[3];
+  int due[3];
+  for (int ch = 0; ch < c->n_channel; ch++) {
+    due[ch] = s % c->channel[ch].divisor == 0;
+    m[ch] = s / c->channel[ch].divisor;
+  }
+  /* First every sample's sensors and filter: a filter that is not finite stops the run before
+   * any sample's step is applied (the Python loop raises there). */
+  int finite = 1;
+  for (long i = 0; i < S; i++) {
+    const double *row = b->state + i * b->nstate;
+    double sensed[6], low[2] = {b->low[i], b->low[S + i]}, high[2] = {b->high[i], b->high[S + i]};
+    for (int j = 0; j < 6; j++) {
+      double x = row[b->x_col[j]];
+      sensed[j] = c->noise ? x + c->noise[(k * 6 + j) * S + i] : x;
+    }
+    finite &= sense(c, k, i, s, due, m, sensed, low, high);
+  }
+  if (!finite) {
+    c->failed = s;
+    return 0;
+  }
   /* The schedule is the same for every sample: where this step's command goes, and which
    * command (if any) lands now. */
   int slot = -1, land = -1;
@@ -39,14 +121,9 @@ void planquad_flight_step(planquad_flight *c, long k) {
     c->count--;
   }
   if (land >= 0) c->applied_time = c->flight_time[land];
-  long long m[3];
-  int due[3];
-  for (int ch = 0; ch < c->n_channel; ch++) {
-    due[ch] = s % c->channel[ch].divisor == 0;
-    m[ch] = s / c->channel[ch].divisor;
-  }
   const double *Kk = b->K + k * 2 * ng;
   const double *ref = b->x_ref + 6 * k;
+  const int n = c->n_ekf;
   for (long i = 0; i < S; i++) {
     double *row = b->state + i * b->nstate;
     double x[6], sensed[6];
@@ -54,35 +131,29 @@ void planquad_flight_step(planquad_flight *c, long k) {
       x[j] = row[b->x_col[j]];
       sensed[j] = c->noise ? x[j] + c->noise[(k * 6 + j) * S + i] : x[j];
     }
-    for (int ch = 0; ch < c->n_channel; ch++) {
-      const planquad_channel *q = &c->channel[ch];
-      if (!due[ch]) continue;
-      const double *draw = q->draws + ((m[ch] - q->m0) * S + i) * 4;
-      for (int r = 0; r < q->n; r++) {
-        long at = r * S + i;
-        if (m[ch] > 0) q->bias[at] = q->bias[at] + q->walk[at] * q->sqrt_dt * draw[2 + r];
-        q->previous[at] = q->latest[at];
-        q->latest[at] = sensed[q->index[r]] + q->bias[at] + q->std[at] * draw[r];
-      }
-    }
     double low[2] = {b->low[i], b->low[S + i]}, high[2] = {b->high[i], b->high[S + i]};
     double *zdot = c->zdot + i * b->n_state;
+    const double *xh = c->ekf ? c->ekf_x + i * n : 0, *P = c->ekf ? c->ekf_P + i * n * n : 0;
     if (computed) {
       double seen[6], z[8], u[2], cmd[2];
-      for (int j = 0; j < 6; j++) seen[j] = sensed[j];
-      for (int ch = 0; ch < c->n_channel; ch++) {
-        const planquad_channel *q = &c->channel[ch];
-        for (int r = 0; r < q->n; r++) seen[q->index[r]] = q->latest[r * S + i];
-      }
-      if (c->position >= 0) {
-        const planquad_channel *q = &c->channel[c->position];
-        double p0 = q->previous[i], p1 = q->previous[S + i];
-        if (isnan(p0) || isnan(p1)) {
-          seen[1] = ref[1];
-          seen[3] = ref[3];
-        } else {
-          seen[1] = (q->latest[i] - p0) / c->period;
-          seen[3] = (q->latest[S + i] - p1) / c->period;
+      if (c->ekf) {
+        for (int j = 0; j < 6; j++) seen[j] = xh[j];
+      } else {
+        for (int j = 0; j < 6; j++) seen[j] = sensed[j];
+        for (int ch = 0; ch < c->n_channel; ch++) {
+          const planquad_channel *q = &c->channel[ch];
+          for (int r = 0; r < q->n; r++) seen[q->index[r]] = q->latest[r * S + i];
+        }
+        if (c->position >= 0) {
+          const planquad_channel *q = &c->channel[c->position];
+          double p0 = q->previous[i], p1 = q->previous[S + i];
+          if (isnan(p0) || isnan(p1)) {
+            seen[1] = ref[1];
+            seen[3] = ref[3];
+          } else {
+            seen[1] = (q->latest[i] - p0) / c->period;
+            seen[3] = (q->latest[S + i] - p1) / c->period;
+          }
         }
       }
       for (int j = 0; j < b->n_state; j++) z[j] = row[b->state_col[j]];
@@ -119,9 +190,24 @@ void planquad_flight_step(planquad_flight *c, long k) {
       sig[at++] = computed ? 1.0 : 0.0;
       for (int ch = 0; ch < c->n_channel; ch++)
         for (int r = 0; r < c->channel[ch].n; r++) sig[at++] = c->channel[ch].latest[r * S + i];
+      if (c->ekf) {
+        const planquad_ekf *f = c->ekf + i;
+        for (int j = 0; j < 6; j++) sig[at++] = xh[j];
+        for (int j = 0; j < 6; j++) sig[at++] = P[j * n + j];
+        sig[at++] = planquad_ekf_nees(n, xh, P, x);
+        if (f->bias >= 0) {
+          sig[at++] = xh[f->bias];
+          sig[at++] = P[f->bias * n + f->bias];
+        }
+        if (f->accel >= 0) {
+          for (int j = 0; j < 4; j++) sig[at++] = xh[f->accel + j];
+          for (int j = 0; j < 4; j++) sig[at++] = P[(f->accel + j) * n + f->accel + j];
+        }
+      }
     }
     int saturated = 0;
     for (int r = 0; r < 2; r++) saturated |= cmd[r] < low[r] || cmd[r] > high[r];
     judge(b, k, i, x, cmd, low, high, saturated, row, any);
   }
+  return 1;
 }

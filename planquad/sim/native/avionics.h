@@ -20,6 +20,8 @@ typedef struct {
                                (2 noise, 2 bias walk: planquad.avionics.sensors._normals) */
   long long m0;
   long long rows;
+  const double *r;          /* (S, c) the filter's R diagonal for this channel (sigma^2), with an EKF */
+  int bias_row;             /* the gyro bias's index in the filter where this channel reads it, or -1 */
 } planquad_channel;
 
 /* The loop. `base` holds the law's constants, the batch's columns, the records, verdicts and
@@ -47,9 +49,24 @@ typedef struct {
   double *applied_u;        /* (S, 2) */
   double applied_time;      /* when it was computed (-1: the initial command) */
   double *zdot;             /* (S, n_state) the law's state rates, held between updates */
-  int n_signal;             /* the logged signals: command_time, command_computed, measured_* */
+  int n_signal;             /* the logged signals: command_time, command_computed, measured_*, and
+                               with an EKF estimate_*, variance_*, nees (and the bias, model error) */
   double *rec_signals;      /* (n, S, n_signal) with base.record */
+  /* The estimator (ekf.h), or ekf NULL: x_hat (S, n_ekf) and P (S, n_ekf, n_ekf) of every sample,
+   * predicted over each step with the command held (clamped to the rotors' range; with the
+   * rotors' lag, the thrust's exact mean: rotor_thrust moves toward it by `decay` a step), then
+   * updated with each channel measured. */
+  const planquad_ekf *ekf;  /* (S,) each sample's filter constants */
+  int n_ekf;
+  double *ekf_x, *ekf_P;
+  double arm;               /* the nominal arm: [F, M] = [T1 + T2, (T1 - T2) arm] */
+  int lag;                  /* the filter models the rotors' lag */
+  double decay, mean_scale; /* exp(-h/T1) and T1/h (1 - exp(-h/T1)) */
+  double *rotor_thrust;     /* (S, 2) the rotors' thrust as the filter models it */
+  long long failed;         /* -1, or the step where a filter's state or covariance went non-finite */
 } planquad_flight;
 
-/* Step k of the block (physics step base.start + k) for every sample. */
-void planquad_flight_step(planquad_flight *c, long k);
+/* Step k of the block (physics step base.start + k) for every sample. Returns 1, or 0 without
+ * writing any sample's commands or records where a filter is not finite (`failed` says where):
+ * the run fails there, as the Python loop raises. */
+int planquad_flight_step(planquad_flight *c, long k);

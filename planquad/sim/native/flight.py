@@ -2,14 +2,15 @@
 
 `FlightBatchLaw` is the twin of SampledLoop's Python steps for a
 planquad.avionics.flight_computer.RunningFlightComputer whose `native` is true (the built-in
-law, no estimator, no discrete design's past gains): planquad_flight_step measures, decides,
-queues and applies the commands of every sample, and records what the Python path records
-(the steps and every signal in `signal_names`), bit for bit. The sensors' standard normals
+law, no discrete design's past gains; the EKF's C twin, ekf.c, in the same unit):
+planquad_flight_step measures, filters, decides, queues and applies the commands of every
+sample, and records what the Python path records (the steps and every signal in
+`signal_names`), bit for bit. The sensors' standard normals
 (counter-based Philox draws, Box-Muller) stay in Python: they do not depend on the state, so
 they are tabulated per block from the SensorBank's own cache and handed to C.
 
 While it runs, the loop's state (the sensors' biases and last measurements, the commands in
-flight and acting, the law's held rates) lives in this object's arrays; the running flight
+flight and acting, the law's held rates, the filter's x̂ and P and its rotor thrusts) lives in this object's arrays; the running flight
 computer's state() and set_state() go through store() and fetch(), so checkpoints read and
 restore the same dictionary in either path.
 """
@@ -21,8 +22,10 @@ import math
 
 import numpy as np
 
+from planquad.avionics.flight_computer import filter_failure
 from planquad.avionics.sensors import CHANNELS, DRAWS_AHEAD
 from planquad.sim.native import NativeBatchLaw, load, set_params
+from planquad.sim.native.ekf import set_filter
 
 
 class FlightBatchLaw(NativeBatchLaw):
@@ -34,7 +37,7 @@ class FlightBatchLaw(NativeBatchLaw):
         self.fc = law
         super().__init__(batch, plants, law)
         c, S = self.flight, self.S
-        self.h = float(plants[0].model.opt.timestep)
+        self.h = float(law.h)       # the flight computer's own step, as its Python loop computes with
         c.divisor, c.delay = int(law.divisor), int(law.delay)
         c.capacity = int(law.delay) // int(law.divisor) + 2       # in flight, and one arriving
         self.flight_step = np.zeros(c.capacity, dtype=np.int64)
@@ -65,8 +68,36 @@ class FlightBatchLaw(NativeBatchLaw):
         c.n_signal = len(law.signal_names)
         c.rec_signals = self._pointer("rec_signals", np.zeros(max(1, c.n_signal)))
         c.noise = self.module.ffi.NULL
+        self._set_filter(c, law)
         self.fetch(law)
         law.twin = self
+
+    def _set_filter(self, c, law) -> None:
+        """The estimator's constants (ekf.h, one planquad_ekf a sample), x̂, P and each channel's R,
+        and the rotors' lag as the filter models it; ekf NULL without an estimator."""
+        ffi, S, reference = self.module.ffi, self.S, law.filter
+        c.failed, c.arm, c.lag = -1, float(law.nominal.arm), 0
+        c.decay = c.mean_scale = 0.0
+        if reference is None:
+            c.ekf, c.n_ekf = ffi.NULL, 0
+            return
+        filters = ffi.new("planquad_ekf[]", S)
+        for i in range(S):
+            set_filter(filters[i], reference, i)
+        self.keep["ekf"] = filters
+        c.ekf, c.n_ekf = filters, reference.x.shape[1]
+        self.ekf_x = np.zeros(reference.x.shape)
+        self.ekf_P = np.zeros(reference.P.shape)
+        c.ekf_x, c.ekf_P = self._pointer("ekf_x", self.ekf_x), self._pointer("ekf_P", self.ekf_P)
+        for ci, name in enumerate(self.names):
+            q = c.channel[ci]
+            q.r = self._pointer(f"{name}.r", np.ascontiguousarray(reference.R[name], dtype=np.float64))
+            q.bias_row = reference.gyro if (reference.bias and name == "rate") else -1
+        self.rotor_thrust = np.zeros((S, 2))
+        c.rotor_thrust = self._pointer("rotor_thrust", self.rotor_thrust)
+        if law.lag is not None:
+            decay = math.exp(-self.h / law.lag)     # as RunningFlightComputer._held_input computes them
+            c.lag, c.decay, c.mean_scale = 1, decay, law.lag / self.h * (1.0 - decay)
 
     def _set_law(self, c, law) -> None:
         set_params(c.law, law.inner.params)
@@ -96,6 +127,10 @@ class FlightBatchLaw(NativeBatchLaw):
         for name, arrays in self.channels.items():
             for field in ("bias", "latest", "previous"):
                 arrays[field][:] = getattr(fc.sensors, field)[name]
+        if fc.filter is not None:
+            self.ekf_x[:], self.ekf_P[:] = fc.filter.x, fc.filter.P
+            if fc.rotor_thrust is not None:
+                self.rotor_thrust[:] = np.asarray(fc.rotor_thrust).reshape(2, S).T
 
     def store(self, fc) -> None:
         """The C loop's state back into the running flight computer (Python)."""
@@ -110,6 +145,10 @@ class FlightBatchLaw(NativeBatchLaw):
         for name, arrays in self.channels.items():
             for field in ("bias", "latest", "previous"):
                 getattr(fc.sensors, field)[name] = arrays[field].copy()
+        if fc.filter is not None:
+            fc.filter.x, fc.filter.P = self.ekf_x.copy(), self.ekf_P.copy()
+            if fc.rotor_thrust is not None:
+                fc.rotor_thrust = self.rotor_thrust.T.copy()
 
     def load_user(self, *, table, noise, signals, states=None) -> None:
         """The block's hook (SampledLoop calls it before the steps): the step times, the sensor
@@ -140,7 +179,8 @@ class FlightBatchLaw(NativeBatchLaw):
         super().load(**arrays)
 
     def step(self, k: int) -> None:
-        self.module.lib.planquad_flight_step(self.flight, k)
+        if not self.module.lib.planquad_flight_step(self.flight, k):
+            raise filter_failure(int(self.flight.failed), self.h)
 
 
 def _draws(bank, name: str, ci: int, first: int, rows: int, S: int) -> np.ndarray:
