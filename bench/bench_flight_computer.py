@@ -3,10 +3,13 @@
     python bench/bench_flight_computer.py [--repeat 3] [--samples 200] [--duration 5]
 
 In one process, the repeats taken in turn: `fly` of Case B with `sampling: step`
-(the native law), the same law as a flight computer at the physics rate (the Python
-path), at 100 Hz 10 ms late, with sensors, with sensors and the Kalman filter; and
-bare mj_step of the same model. Then a sweep of --samples plants with the whole flight
-computer beside bare Batch.step. Prints the cost per step and the ratios. Asserts nothing.
+(the native law), the same law as a flight computer at the physics rate, at 100 Hz 10 ms
+late, with sensors, with sensors and the Kalman filter (each through the native loop,
+planquad/sim/native/avionics.c, where it can run); and bare mj_step of the same model.
+Then the simulation alone (simulate_sampled, no log) of the flight computer with sensors
+and with sensors + EKF, its Python loop beside its native one, in turn with bare mj_step.
+Then a sweep of --samples plants with the whole flight computer beside bare Batch.step.
+Prints the cost per step and the ratios. Asserts nothing.
 """
 
 from __future__ import annotations
@@ -24,7 +27,8 @@ import numpy as np
 sys.path[:0] = [str(pathlib.Path(__file__).resolve().parents[1]), str(pathlib.Path(__file__).parent)]
 
 import planquad  # noqa: E402
-from planquad.experiments.assemble import plant_for  # noqa: E402
+from planquad.experiments.assemble import initial_state, law_for, plant_for  # noqa: E402
+from planquad.sim.sampled import simulate_sampled  # noqa: E402
 from planquad.experiments.sweep import sample_scenario  # noqa: E402
 from bench_speed import bare_batch_seconds, bare_stepping, interleaved_medians  # noqa: E402  (this folder: the same turn-taking)
 
@@ -59,23 +63,39 @@ def main() -> None:
         print(f"  {name:30} {seconds * 1e3:9.1f} ms {seconds / n * 1e6:8.2f} us/step "
               f"{seconds / t['bare mj_step']:7.2f}x bare")
 
-    whole = flights["+ sensors + EKF"]
+    # The simulation alone, the Python loop beside the native one (the same law, sensors, filter).
+    loops = {}
+    for name in ("+ sensors", "+ sensors + EKF"):
+        s = flights[name]
+        law = law_for(s)
+        plant = plant_for(s, law)
+        for native in (False, True):
+            loops[f"{name}, {'native' if native else 'Python'} loop"] = (
+                lambda s=s, law=law, plant=plant, native=native: simulate_sampled(
+                    plant, law, n_steps=n, x0=initial_state(s), max_position_error=10.0, sink=lambda b: None,
+                    disturbances=s.disturbances, native=native))
+    t = interleaved_medians({"bare mj_step": bare, **loops}, args.repeat)
+    print("simulation alone (simulate_sampled, no log):")
+    for name, seconds in t.items():
+        print(f"  {name:30} {seconds * 1e3:9.1f} ms {seconds / n * 1e6:8.2f} us/step "
+              f"{seconds / t['bare mj_step']:7.2f}x bare")
+
     spec = {"samples": args.samples, "seed": 0, "vary": {"plant.mass": {"uniform": [0.3, 1.2]},
                                                           "disturbances.seed": {"integers": [0, 1000]}}}
-    whole = whole.with_overrides({"disturbances": [{"type": "white_force", "std": [0.01, 0.01]}]})
-    steps = args.samples * whole.n_steps
-    start = time.perf_counter()
-    result = planquad.sweep(whole, spec)
-    swept = time.perf_counter() - start
-    models = [plant_for(sample_scenario(whole, result.fields, result.values[i], i)).model
-              for i in range(args.samples)]
-    bare_batch = bare_batch_seconds(models, whole.n_steps)
-    print(f"sweep: {args.samples} samples x {whole.n_steps} steps, flight computer with sensors and EKF")
-    print(f"  sweep                       {swept:8.2f} s  {steps / swept:12,.0f} steps/s "
-          f"(success rate {result.summary()['success_rate']:.3f})")
-    print(f"  bare Batch.step, same models {bare_batch:7.2f} s  {steps / bare_batch:12,.0f} steps/s")
-    print(f"  ratio {swept / bare_batch:.1f}x bare")
-
+    for name in ("+ sensors", "+ sensors + EKF"):
+        whole = flights[name].with_overrides({"disturbances": [{"type": "white_force", "std": [0.01, 0.01]}]})
+        steps = args.samples * whole.n_steps
+        start = time.perf_counter()
+        result = planquad.sweep(whole, spec)
+        swept = time.perf_counter() - start
+        models = [plant_for(sample_scenario(whole, result.fields, result.values[i], i)).model
+                  for i in range(args.samples)]
+        bare_batch = bare_batch_seconds(models, whole.n_steps)
+        print(f"sweep: {args.samples} samples x {whole.n_steps} steps, flight computer at 100 Hz, 10 ms late, {name[2:]}")
+        print(f"  sweep                       {swept:8.2f} s  {steps / swept:12,.0f} steps/s "
+              f"(success rate {result.summary()['success_rate']:.3f})")
+        print(f"  bare Batch.step, same models {bare_batch:7.2f} s  {steps / bare_batch:12,.0f} steps/s")
+        print(f"  ratio {swept / bare_batch:.2f}x bare ({bare_batch / swept:.1%} of bare Batch.step's steps/s)")
 
 if __name__ == "__main__":
     main()

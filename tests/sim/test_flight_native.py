@@ -171,3 +171,26 @@ def test_shipped_flight_computer_scenarios_native_and_python_agree(name):
     for a, b in zip(runs[True][1], runs[False][1]):
         for x, y in zip(a, b):
             np.testing.assert_array_equal(x, y)
+
+
+def test_a_native_written_flight_computer_log_replays_bit_for_bit(tmp_path):
+    """Sensors with a bias walk, the EKF with the gyro bias, the model error and the rotors' lag,
+    100 Hz, 10 ms late, in a white force: written by the native loop, verified by re-simulation."""
+    from planquad.experiments.replay import verify
+    from planquad.experiments.run import run_loaded
+    from planquad.logs.reader import open_log, read_log
+
+    s = parse_scenario(
+        "duration: 0.4\ncontroller: {rate: 100, delay: 0.01}\n"
+        "sensors: {position: {rate: 100, std: [0.002, 0.002], seed: 1}, attitude: {rate: 500, std: 0.002, seed: 2},"
+        " rate: {rate: 500, std: 0.005, bias: 0.002, bias_walk: 0.001, seed: 3}}\n"
+        "estimator: {type: kalman, model_error: true, rotor_time_constant: 0.001}\n"
+        "plant: {actuator: {time_constant: 0.001, gain: 0.995}}\n"
+        "disturbances: [{type: white_force, std: [0.01, 0.01], seed: 5}]\n",
+        source="s.yaml", defaults=default_vehicle()).with_overrides({"log": str(tmp_path / "s.mcap")})
+    assert law_for(s).native
+    run_loaded(s)
+    log = read_log(s.log)
+    assert log.summary["law"] == "native"
+    assert np.isfinite(log.signal("nees")).all() and log.signal("estimate_thrust_scale")[-1] != 1.0
+    assert verify(s.log, open_log(s.log)).startswith(f"{s.log}: verified")
