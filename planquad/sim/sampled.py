@@ -137,6 +137,8 @@ class SampledLoop:
                 elif hasattr(law, "divisor"):   # a flight computer's loop (planquad.sim.native.flight)
                     from planquad.sim.native.flight import FlightBatchLaw as NativeBatchLaw
                 self.native = NativeBatchLaw(self.batch, self.plants, law)
+                if hasattr(self.native, "set_threads"):     # the flight computer's loop, as the Batch's
+                    self.native.set_threads(nthread)
                 self.native.set_air(self.airs)
                 self.native.measure_into(self.stats, self.diverged_step, self.gains,
                                          bound=max_position_error, lagged=self.lagged,

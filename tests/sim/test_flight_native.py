@@ -194,3 +194,31 @@ def test_a_native_written_flight_computer_log_replays_bit_for_bit(tmp_path):
     assert log.summary["law"] == "native"
     assert np.isfinite(log.signal("nees")).all() and log.signal("estimate_thrust_scale")[-1] != 1.0
     assert verify(s.log, open_log(s.log)).startswith(f"{s.log}: verified")
+
+
+@pytest.mark.parametrize("seed", [1, 10, 12])
+def test_the_native_loop_split_over_threads_gives_the_same_bits(seed):
+    """Each sample's work is its own: split over 3 threads (a thread's share down to 1 sample),
+    the loop gives the Python loop's records, signals and metrics."""
+    rng = np.random.default_rng(seed)
+    s, text = _random_scenario(rng)
+    law = law_for(s)
+    S = 7
+    plants = [plant_for(s, law, artefacts=False) for _ in range(S)]
+    x0 = initial_state(s) + rng.normal(0, 0.02, (S, 6))
+    sensors = _sample_sensors(rng, s.sensors, S)
+    runs = {}
+    for native in (True, False):
+        loop = SampledLoop(plants, law, x0, max_position_error=1.0, disturbances=[s.disturbances] * S,
+                           native=native, sensors=sensors, nthread=3)
+        if native:
+            loop.native.set_threads(3, per_thread=1)
+        blocks = []
+        loop.run(s.n_steps, lambda b: blocks.append([b.x.copy(), b.cmd.copy(), b.signals.copy()]), block_steps=250)
+        runs[native] = loop, blocks
+    for a, b in zip(runs[True][1], runs[False][1]):
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(_bits(x), _bits(y), err_msg=text)
+    for name in ("sum_sq", "max_abs", "peak", "steps"):
+        np.testing.assert_array_equal(_bits(getattr(runs[True][0].stats, name)),
+                                      _bits(getattr(runs[False][0].stats, name)))

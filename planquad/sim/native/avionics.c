@@ -18,6 +18,8 @@
  *   the commands landed by now: the last one acts (before the first, the initial command).
  * The normals n are Philox/Box-Muller draws tabulated in Python per block (they do not depend
  * on the state). */
+#include <pthread.h>
+
 #include "avionics.h"
 
 /* np.clip(v, lo, hi) as numpy computes it for float64: max then min, NaN kept, and a tie
@@ -78,11 +80,70 @@ static int sense(planquad_flight *c, long k, long i, long long s, const int *due
   return finite;
 }
 
+/* One step's work over samples [lo, hi): pass 1 the sensors and filters, pass 2 the rest. */
+typedef struct {
+  planquad_flight *c;
+  long k, lo, hi;
+  long long s;
+  int pass, computed, slot, land, finite;
+  const int *due;
+  const long long *m;
+} flight_range;
+
+static void sense_range(flight_range *w) {
+  planquad_flight *c = w->c;
+  const planquad_batch_law *b = &c->base;
+  const long S = b->S, k = w->k;
+  int finite = 1;
+  for (long i = w->lo; i < w->hi; i++) {
+    const double *row = b->state + i * b->nstate;
+    double sensed[6], low[2] = {b->low[i], b->low[S + i]}, high[2] = {b->high[i], b->high[S + i]};
+    for (int j = 0; j < 6; j++) {
+      double x = row[b->x_col[j]];
+      sensed[j] = c->noise ? x + c->noise[(k * 6 + j) * S + i] : x;
+    }
+    finite &= sense(c, k, i, w->s, w->due, w->m, sensed, low, high);
+  }
+  w->finite = finite;
+}
+
+static void act_range(flight_range *w);
+
+static void *flight_work(void *arg) {
+  flight_range *w = (flight_range *)arg;
+  if (w->pass == 1) sense_range(w);
+  else act_range(w);
+  return 0;
+}
+
+/* Run pass `pass` over every sample, split over the threads where it pays. */
+static int run_pass(planquad_flight *c, flight_range *proto) {
+  const long S = c->base.S;
+  long threads = c->nthread > 1 ? c->nthread : 1;
+  if (threads > 16) threads = 16;
+  while (threads > 1 && S / threads < (c->per_thread > 0 ? c->per_thread : 1)) threads--;
+  flight_range work[16];
+  pthread_t id[16];
+  int started[16] = {0};
+  for (long t = 0; t < threads; t++) {
+    work[t] = *proto;
+    work[t].lo = S * t / threads;
+    work[t].hi = S * (t + 1) / threads;
+  }
+  for (long t = 1; t < threads; t++) started[t] = pthread_create(&id[t], 0, flight_work, &work[t]) == 0;
+  flight_work(&work[0]);
+  for (long t = 1; t < threads; t++) {
+    if (started[t]) pthread_join(id[t], 0);
+    else flight_work(&work[t]);        /* no thread to be had: this one does it */
+  }
+  int finite = 1;
+  for (long t = 0; t < threads; t++) finite &= work[t].finite;
+  return finite;
+}
+
 int planquad_flight_step(planquad_flight *c, long k) {
   const planquad_batch_law *b = &c->base;
-  const long S = b->S;
   const long long s = b->start + k;
-  const int ng = b->law.n_gain, adaptive = b->law.adaptive;
   const int computed = s % c->divisor == 0;
   long long m[3];
   int due[3];
@@ -90,19 +151,10 @@ int planquad_flight_step(planquad_flight *c, long k) {
     due[ch] = s % c->channel[ch].divisor == 0;
     m[ch] = s / c->channel[ch].divisor;
   }
+  flight_range proto = {c, k, 0, 0, s, 1, computed, -1, -1, 1, due, m};
   /* First every sample's sensors and filter: a filter that is not finite stops the run before
    * any sample's step is applied (the Python loop raises there). */
-  int finite = 1;
-  for (long i = 0; i < S; i++) {
-    const double *row = b->state + i * b->nstate;
-    double sensed[6], low[2] = {b->low[i], b->low[S + i]}, high[2] = {b->high[i], b->high[S + i]};
-    for (int j = 0; j < 6; j++) {
-      double x = row[b->x_col[j]];
-      sensed[j] = c->noise ? x + c->noise[(k * 6 + j) * S + i] : x;
-    }
-    finite &= sense(c, k, i, s, due, m, sensed, low, high);
-  }
-  if (!finite) {
+  if (!run_pass(c, &proto)) {
     c->failed = s;
     return 0;
   }
@@ -121,10 +173,24 @@ int planquad_flight_step(planquad_flight *c, long k) {
     c->count--;
   }
   if (land >= 0) c->applied_time = c->flight_time[land];
+  proto.pass = 2;
+  proto.slot = slot;
+  proto.land = land;
+  run_pass(c, &proto);
+  return 1;
+}
+
+static void act_range(flight_range *w) {
+  planquad_flight *c = w->c;
+  const planquad_batch_law *b = &c->base;
+  const long S = b->S, k = w->k;
+  const int ng = b->law.n_gain, adaptive = b->law.adaptive;
+  const int computed = w->computed, slot = w->slot, land = w->land;
   const double *Kk = b->K + k * 2 * ng;
   const double *ref = b->x_ref + 6 * k;
   const int n = c->n_ekf;
-  for (long i = 0; i < S; i++) {
+  w->finite = 1;
+  for (long i = w->lo; i < w->hi; i++) {
     double *row = b->state + i * b->nstate;
     double x[6], sensed[6];
     for (int j = 0; j < 6; j++) {
@@ -209,5 +275,4 @@ int planquad_flight_step(planquad_flight *c, long k) {
     for (int r = 0; r < 2; r++) saturated |= cmd[r] < low[r] || cmd[r] > high[r];
     judge(b, k, i, x, cmd, low, high, saturated, row, any);
   }
-  return 1;
 }

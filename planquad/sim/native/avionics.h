@@ -64,6 +64,9 @@ typedef struct {
   double decay, mean_scale; /* exp(-h/T1) and T1/h (1 - exp(-h/T1)) */
   double *rotor_thrust;     /* (S, 2) the rotors' thrust as the filter models it */
   long long failed;         /* -1, or the step where a filter's state or covariance went non-finite */
+  int nthread;              /* threads over the samples (each sample's work is its own: the same
+                               bits at any count), used where every thread gets >= per_thread */
+  long per_thread;
 } planquad_flight;
 
 /* Step k of the block (physics step base.start + k) for every sample. Returns 1, or 0 without

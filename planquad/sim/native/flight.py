@@ -28,6 +28,9 @@ from planquad.sim.native import NativeBatchLaw, load, set_params
 from planquad.sim.native.ekf import set_filter
 
 
+PER_THREAD = 128         # samples a thread must have before a step is split (thread start ~20 us)
+
+
 class FlightBatchLaw(NativeBatchLaw):
     """The sampled engine's per-step work for a native RunningFlightComputer, in C."""
 
@@ -69,8 +72,14 @@ class FlightBatchLaw(NativeBatchLaw):
         c.rec_signals = self._pointer("rec_signals", np.zeros(max(1, c.n_signal)))
         c.noise = self.module.ffi.NULL
         self._set_filter(c, law)
+        self.set_threads(1)
         self.fetch(law)
         law.twin = self
+
+    def set_threads(self, nthread: int, *, per_thread: int = PER_THREAD) -> None:
+        """Split each step's samples over nthread threads where each gets at least per_thread
+        (a sample's work is its own: the same bits at any count)."""
+        self.flight.nthread, self.flight.per_thread = max(1, int(nthread)), max(1, int(per_thread))
 
     def _set_filter(self, c, law) -> None:
         """The estimator's constants (ekf.h, one planquad_ekf a sample), x̂, P and each channel's R,
