@@ -134,7 +134,7 @@ class SampledLoop:
             try:
                 if hasattr(law, "address"):     # a user's compiled controller (planquad.controllers.compiled)
                     from planquad.sim.native.user import UserBatchLaw as NativeBatchLaw
-                elif hasattr(law, "divisor"):   # a flight computer's loop (planquad.sim.native.flight)
+                elif _flight_computer(law):     # a flight computer's loop (planquad.sim.native.flight)
                     from planquad.sim.native.flight import FlightBatchLaw as NativeBatchLaw
                 self.native = NativeBatchLaw(self.batch, self.plants, law)
                 if hasattr(self.native, "set_threads"):     # the flight computer's loop, as the Batch's
@@ -409,6 +409,13 @@ class SampledLoop:
             names = ", ".join(WARNINGS[w] for w in np.flatnonzero(self.batch.warning[i, :, 0]))
             warning = f"MuJoCo warning: {names} in the step before t = {t:.4f} s"
         return reason(x, x_ref, t, self.max_position_error, warning=warning)
+
+
+def _flight_computer(law) -> bool:
+    """Whether law is a running flight computer (planquad.avionics), whose loop has its own C step."""
+    from planquad.avionics.flight_computer import RunningFlightComputer
+
+    return isinstance(law, RunningFlightComputer)
 
 
 def simulate_sampled(plant: Plant, law, *, n_steps: int, x0: np.ndarray,

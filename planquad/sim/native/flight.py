@@ -73,6 +73,7 @@ class FlightBatchLaw(NativeBatchLaw):
         c.noise = self.module.ffi.NULL
         self._set_filter(c, law)
         self.set_threads(1)
+        self._step = self.module.lib.planquad_flight_step      # looked up once: called every physics step
         self.fetch(law)
         law.twin = self
 
@@ -188,7 +189,7 @@ class FlightBatchLaw(NativeBatchLaw):
         super().load(**arrays)
 
     def step(self, k: int) -> None:
-        if not self.module.lib.planquad_flight_step(self.flight, k):
+        if not self._step(self.flight, k):
             raise filter_failure(int(self.flight.failed), self.h)
 
 
