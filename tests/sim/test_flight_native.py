@@ -222,3 +222,28 @@ def test_the_native_loop_split_over_threads_gives_the_same_bits(seed):
     for name in ("sum_sq", "max_abs", "peak", "steps"):
         np.testing.assert_array_equal(_bits(getattr(runs[True][0].stats, name)),
                                       _bits(getattr(runs[False][0].stats, name)))
+
+
+def test_the_native_loop_with_aerodynamics_and_motors_is_the_python_one():
+    """scenarios/air_and_motors.yaml (wind, turbulence, a gust, aerodynamics, motors with a speed)
+    flown by a 100 Hz computer, 10 ms late, from sensors through the EKF: the aerodynamics and the
+    motors take the command the computer applies, in either loop, bit for bit."""
+    s = load_scenario("scenarios/air_and_motors.yaml").with_overrides({
+        "duration": 0.5, "controller.rate": 100, "controller.delay": 0.01,
+        "sensors": {"position": {"rate": 100, "std": [0.002, 0.002], "seed": 1},
+                    "rate": {"rate": 500, "std": 0.005, "bias": 0.002, "seed": 3}},
+        "estimator": {"type": "kalman"}})
+    law = law_for(s)
+    plants = [plant_for(s, law, artefacts=False)]
+    runs = {}
+    for native in (True, False):
+        loop = SampledLoop(plants, law, initial_state(s), max_position_error=10.0, disturbances=[s.disturbances],
+                           native=native)
+        blocks = []
+        loop.run(s.n_steps, lambda b: blocks.append([b.x.copy(), b.cmd.copy(), b.thrust.copy(), b.signals.copy(),
+                                                     b.aero.copy(), b.motor.copy()]), block_steps=200)
+        assert (loop.native is not None) == native
+        runs[native] = blocks
+    for a, b in zip(runs[True], runs[False]):
+        for name, x, y in zip(("x", "cmd", "thrust", "signals", "aero", "motor"), a, b):
+            np.testing.assert_array_equal(_bits(x), _bits(y), err_msg=name)
