@@ -134,7 +134,11 @@ class SampledLoop:
             try:
                 if hasattr(law, "address"):     # a user's compiled controller (planquad.controllers.compiled)
                     from planquad.sim.native.user import UserBatchLaw as NativeBatchLaw
+                elif _flight_computer(law):     # a flight computer's loop (planquad.sim.native.flight)
+                    from planquad.sim.native.flight import FlightBatchLaw as NativeBatchLaw
                 self.native = NativeBatchLaw(self.batch, self.plants, law)
+                if hasattr(self.native, "set_threads"):     # the flight computer's loop, as the Batch's
+                    self.native.set_threads(nthread)
                 self.native.set_air(self.airs)
                 self.native.measure_into(self.stats, self.diverged_step, self.gains,
                                          bound=max_position_error, lagged=self.lagged,
@@ -235,7 +239,8 @@ class SampledLoop:
             np.ascontiguousarray(a) for a in (table.dx_ref_dg, table.du_ff_dg, table.p_zdot))
         # e = (x + noise) − x_ref, computed as x − (x_ref − noise), as the continuous law does
         x_seen_ref = table.x_ref if noise is None else table.x_ref[:, :, None] - noise
-        if hasattr(self.native, "load_user"):     # a compiled controller: the reference and noise as given
+        if hasattr(self.native, "load_user"):     # a compiled controller or a flight computer: the block's
+            # reference and noise as given
             self.native.load_user(table=table, noise=noise, signals=None)
         if self.native is not None and not self.record:
             self._native_steps(start, n, table, x_seen_ref, forces, adaptive, None)
@@ -404,6 +409,13 @@ class SampledLoop:
             names = ", ".join(WARNINGS[w] for w in np.flatnonzero(self.batch.warning[i, :, 0]))
             warning = f"MuJoCo warning: {names} in the step before t = {t:.4f} s"
         return reason(x, x_ref, t, self.max_position_error, warning=warning)
+
+
+def _flight_computer(law) -> bool:
+    """Whether law is a running flight computer (planquad.avionics), whose loop has its own C step."""
+    from planquad.avionics.flight_computer import RunningFlightComputer
+
+    return isinstance(law, RunningFlightComputer)
 
 
 def simulate_sampled(plant: Plant, law, *, n_steps: int, x0: np.ndarray,

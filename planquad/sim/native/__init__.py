@@ -32,6 +32,12 @@ SOURCE, HEADER = HERE / "law.c", HERE / "law.h"
 USER = HERE / "user.c"      # a user's compiled controller in both engines; one unit with law.c
 AERO = HERE / "aero.c"      # the aerodynamics (planquad.sim.aero); one unit after law.c
 MOTOR = HERE / "motor.c"    # the motors; law.c includes it
+# The flight computer's loop (planquad.sim.native.flight): its header is cdef after law.h, its
+# unit compiled after law.c's (it calls law, motor, apply and judge).
+AVIONICS, AVIONICS_HEADER = HERE / "avionics.c", HERE / "avionics.h"
+EKF, EKF_HEADER = HERE / "ekf.c", HERE / "ekf.h"   # the EKF, which the flight computer's loop calls
+UNIT = (SOURCE, AERO, USER, EKF, AVIONICS)         # the law's unit, in this order
+CDEFS = (HEADER, EKF_HEADER, AVIONICS_HEADER)     # its cdef, in this order
 CALLBACK_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 
 
@@ -42,8 +48,8 @@ def _cache_dir() -> pathlib.Path:
 
 
 def _module_name() -> str:
-    key = hashlib.sha256(b"\0".join([SOURCE.read_bytes(), HEADER.read_bytes(), USER.read_bytes(),
-                                     AERO.read_bytes(), MOTOR.read_bytes(), mujoco.__version__.encode(),
+    key = hashlib.sha256(b"\0".join([*(path.read_bytes() for path in (*UNIT, *CDEFS, MOTOR)),
+                                     mujoco.__version__.encode(),
                                      sys.version.encode(), sysconfig.get_platform().encode()]))
     return f"_planquad_law_{key.hexdigest()[:16]}"
 
@@ -57,10 +63,10 @@ def _build(name: str, folder: pathlib.Path, *, cdef: str | None = None, source: 
     except ImportError as error:
         raise NativeUnavailable(f"cffi is not installed ({error})") from None
     builder = cffi.FFI()
-    builder.cdef(HEADER.read_text() if cdef is None else cdef)
+    builder.cdef("\n".join(path.read_text() for path in CDEFS) if cdef is None else cdef)
     include = pathlib.Path(mujoco.__file__).parent / "include"
     if source is None:
-        source = SOURCE.read_text() + "\n" + AERO.read_text() + "\n" + USER.read_text()
+        source = "\n".join(path.read_text() for path in UNIT)
     builder.set_source(name, source, include_dirs=[str(include), str(HERE)],
                        extra_compile_args=["-O2", "-ffp-contract=off"])   # no FMA: bit-equal to numpy
     folder.mkdir(parents=True, exist_ok=True)

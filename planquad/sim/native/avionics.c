@@ -1,0 +1,278 @@
+/* The flight computer's loop in C: the twin of planquad.avionics.flight_computer.
+ * RunningFlightComputer.step (without an estimator) and of the sampled engine's Python step
+ * around it (planquad.sim.sampled.SampledLoop._python_steps). Compiled in one unit after
+ * law.c (its static law, motor, apply and judge), with -ffp-contract=off: every sum in the
+ * Python reference's order, no fused multiply-add, so the two agree bit for bit
+ * (tests/sim/test_flight_native.py).
+ *
+ * Per physics step s, for each sample:
+ *   sensed   = x + noise                      (the disturbances' sensor noise, if any)
+ *   each channel due (s % divisor == 0), measurement m = s / divisor:
+ *     bias   = bias + walk * sqrt(dt) * n_walk    (m > 0: the bias walks between measurements)
+ *     value  = sensed[index] + bias + std * n_noise
+ *   every `divisor` steps: the law from the state seen (each measured component as last
+ *     measured, Xdot and Zdot by the last two positions; the reference's before there are two),
+ *     its command queued to land `delay` steps later
+ *   with an estimator: predict over the last step (s > 0) with the command held, then update
+ *     with each channel measured, in the sensors' order; the law is given its estimate
+ *   the commands landed by now: the last one acts (before the first, the initial command).
+ * The normals n are Philox/Box-Muller draws tabulated in Python per block (they do not depend
+ * on the state). */
+#include <pthread.h>
+
+#include "avionics.h"
+
+/* np.clip(v, lo, hi) as numpy computes it for float64: max then min, NaN kept, and a tie
+ * taking the bound (np.clip(-0.0, 0.0, 1.0) is 0.0). */
+static double np_clip(double v, double lo, double hi) {
+  double t = isnan(v) ? v : (v > lo ? v : lo);
+  return isnan(t) ? t : (t < hi ? t : hi);
+}
+
+/* Sample i's measurements at step s (the sensors' state), and its filter's predict and updates.
+ * Returns 0 where the filter's state or covariance is not finite. */
+static int sense(planquad_flight *c, long k, long i, long long s, const int *due, const long long *m,
+                 const double *sensed, const double *low, const double *high) {
+  const long S = c->base.S;
+  for (int ch = 0; ch < c->n_channel; ch++) {
+    const planquad_channel *q = &c->channel[ch];
+    if (!due[ch]) continue;
+    const double *draw = q->draws + ((m[ch] - q->m0) * S + i) * 4;
+    for (int r = 0; r < q->n; r++) {
+      long at = r * S + i;
+      if (m[ch] > 0) q->bias[at] = q->bias[at] + q->walk[at] * q->sqrt_dt * draw[2 + r];
+      q->previous[at] = q->latest[at];
+      q->latest[at] = sensed[q->index[r]] + q->bias[at] + q->std[at] * draw[r];
+    }
+  }
+  if (!c->ekf) return 1;
+  const int n = c->n_ekf;
+  double *xh = c->ekf_x + i * n, *P = c->ekf_P + i * n * n;
+  const planquad_ekf *f = c->ekf + i;
+  if (s > 0) {      /* over the last step, with the command that was held over it */
+    double held[2], u[2];
+    for (int r = 0; r < 2; r++) held[r] = np_clip(c->applied_cmd[2 * i + r], low[r], high[r]);
+    if (c->lag) {
+      double *rotor = c->rotor_thrust + 2 * i;
+      for (int r = 0; r < 2; r++) {
+        double start = rotor[r], cmd = held[r];
+        held[r] = cmd + (start - cmd) * c->mean_scale;
+        rotor[r] = cmd + (start - cmd) * c->decay;
+      }
+    }
+    u[0] = held[0] + held[1];
+    u[1] = (held[0] - held[1]) * c->arm;
+    planquad_ekf_predict(f, u, xh, P);
+  }
+  for (int ch = 0; ch < c->n_channel; ch++) {
+    const planquad_channel *q = &c->channel[ch];
+    if (!due[ch]) continue;
+    double z[2], r[2];
+    for (int j = 0; j < q->n; j++) {
+      z[j] = q->latest[j * S + i];
+      r[j] = q->r[i * q->n + j];
+    }
+    planquad_ekf_update(f, q->n, q->index, q->bias_row, z, r, xh, P);
+  }
+  int finite = 1;
+  for (int j = 0; j < n; j++) finite &= isfinite(xh[j]) != 0;
+  for (int j = 0; j < n * n; j++) finite &= isfinite(P[j]) != 0;
+  return finite;
+}
+
+/* One step's work over samples [lo, hi): pass 1 the sensors and filters, pass 2 the rest. */
+typedef struct {
+  planquad_flight *c;
+  long k, lo, hi;
+  long long s;
+  int pass, computed, slot, land, finite;
+  const int *due;
+  const long long *m;
+} flight_range;
+
+static void sense_range(flight_range *w) {
+  planquad_flight *c = w->c;
+  const planquad_batch_law *b = &c->base;
+  const long S = b->S, k = w->k;
+  int finite = 1;
+  for (long i = w->lo; i < w->hi; i++) {
+    const double *row = b->state + i * b->nstate;
+    double sensed[6], low[2] = {b->low[i], b->low[S + i]}, high[2] = {b->high[i], b->high[S + i]};
+    for (int j = 0; j < 6; j++) {
+      double x = row[b->x_col[j]];
+      sensed[j] = c->noise ? x + c->noise[(k * 6 + j) * S + i] : x;
+    }
+    finite &= sense(c, k, i, w->s, w->due, w->m, sensed, low, high);
+  }
+  w->finite = finite;
+}
+
+static void act_range(flight_range *w);
+
+static void *flight_work(void *arg) {
+  flight_range *w = (flight_range *)arg;
+  if (w->pass == 1) sense_range(w);
+  else act_range(w);
+  return 0;
+}
+
+/* Run pass `pass` over every sample, split over the threads where it pays. */
+static int run_pass(planquad_flight *c, flight_range *proto) {
+  const long S = c->base.S;
+  long threads = c->nthread > 1 ? c->nthread : 1;
+  if (threads > 16) threads = 16;
+  while (threads > 1 && S / threads < (c->per_thread > 0 ? c->per_thread : 1)) threads--;
+  flight_range work[16];
+  pthread_t id[16];
+  int started[16] = {0};
+  for (long t = 0; t < threads; t++) {
+    work[t] = *proto;
+    work[t].lo = S * t / threads;
+    work[t].hi = S * (t + 1) / threads;
+  }
+  for (long t = 1; t < threads; t++) started[t] = pthread_create(&id[t], 0, flight_work, &work[t]) == 0;
+  flight_work(&work[0]);
+  for (long t = 1; t < threads; t++) {
+    if (started[t]) pthread_join(id[t], 0);
+    else flight_work(&work[t]);        /* no thread to be had: this one does it */
+  }
+  int finite = 1;
+  for (long t = 0; t < threads; t++) finite &= work[t].finite;
+  return finite;
+}
+
+int planquad_flight_step(planquad_flight *c, long k) {
+  const planquad_batch_law *b = &c->base;
+  const long long s = b->start + k;
+  const int computed = s % c->divisor == 0;
+  long long m[3];
+  int due[3];
+  for (int ch = 0; ch < c->n_channel; ch++) {
+    due[ch] = s % c->channel[ch].divisor == 0;
+    m[ch] = s / c->channel[ch].divisor;
+  }
+  flight_range proto = {c, k, 0, 0, s, 1, computed, -1, -1, 1, due, m};
+  /* First every sample's sensors and filter: a filter that is not finite stops the run before
+   * any sample's step is applied (the Python loop raises there). */
+  if (!run_pass(c, &proto)) {
+    c->failed = s;
+    return 0;
+  }
+  /* The schedule is the same for every sample: where this step's command goes, and which
+   * command (if any) lands now. */
+  int slot = -1, land = -1;
+  if (computed) {
+    slot = (c->head + c->count) % c->capacity;
+    c->flight_step[slot] = s + c->delay;
+    c->flight_time[slot] = c->t[k];
+    c->count++;
+  }
+  while (c->count > 0 && c->flight_step[c->head] <= s) {
+    land = c->head;
+    c->head = (c->head + 1) % c->capacity;
+    c->count--;
+  }
+  if (land >= 0) c->applied_time = c->flight_time[land];
+  proto.pass = 2;
+  proto.slot = slot;
+  proto.land = land;
+  run_pass(c, &proto);
+  return 1;
+}
+
+static void act_range(flight_range *w) {
+  planquad_flight *c = w->c;
+  const planquad_batch_law *b = &c->base;
+  const long S = b->S, k = w->k;
+  const int ng = b->law.n_gain, adaptive = b->law.adaptive;
+  const int computed = w->computed, slot = w->slot, land = w->land;
+  const double *Kk = b->K + k * 2 * ng;
+  const double *ref = b->x_ref + 6 * k;
+  const int n = c->n_ekf;
+  w->finite = 1;
+  for (long i = w->lo; i < w->hi; i++) {
+    double *row = b->state + i * b->nstate;
+    double x[6], sensed[6];
+    for (int j = 0; j < 6; j++) {
+      x[j] = row[b->x_col[j]];
+      sensed[j] = c->noise ? x[j] + c->noise[(k * 6 + j) * S + i] : x[j];
+    }
+    double low[2] = {b->low[i], b->low[S + i]}, high[2] = {b->high[i], b->high[S + i]};
+    double *zdot = c->zdot + i * b->n_state;
+    const double *xh = c->ekf ? c->ekf_x + i * n : 0, *P = c->ekf ? c->ekf_P + i * n * n : 0;
+    if (computed) {
+      double seen[6], z[8], u[2], cmd[2];
+      if (c->ekf) {
+        for (int j = 0; j < 6; j++) seen[j] = xh[j];
+      } else {
+        for (int j = 0; j < 6; j++) seen[j] = sensed[j];
+        for (int ch = 0; ch < c->n_channel; ch++) {
+          const planquad_channel *q = &c->channel[ch];
+          for (int r = 0; r < q->n; r++) seen[q->index[r]] = q->latest[r * S + i];
+        }
+        if (c->position >= 0) {
+          const planquad_channel *q = &c->channel[c->position];
+          double p0 = q->previous[i], p1 = q->previous[S + i];
+          if (isnan(p0) || isnan(p1)) {
+            seen[1] = ref[1];
+            seen[3] = ref[3];
+          } else {
+            seen[1] = (q->latest[i] - p0) / c->period;
+            seen[3] = (q->latest[S + i] - p1) / c->period;
+          }
+        }
+      }
+      for (int j = 0; j < b->n_state; j++) z[j] = row[b->state_col[j]];
+      law(&b->law, seen, ref, b->u_ff + 2 * k, Kk, z, low, high,
+          adaptive ? b->dx_ref_dg + 6 * k : 0, adaptive ? b->du_ff_dg + 2 * k : 0,
+          adaptive ? b->p_zdot + 6 * k : 0, u, cmd, zdot);
+      for (int r = 0; r < 2; r++) {
+        c->flight_cmd[(slot * S + i) * 2 + r] = cmd[r];
+        c->flight_u[(slot * S + i) * 2 + r] = u[r];
+      }
+    }
+    if (land >= 0)
+      for (int r = 0; r < 2; r++) {
+        c->applied_cmd[2 * i + r] = c->flight_cmd[(land * S + i) * 2 + r];
+        c->applied_u[2 * i + r] = c->flight_u[(land * S + i) * 2 + r];
+      }
+    const double *cmd = c->applied_cmd + 2 * i, *u = c->applied_u + 2 * i;
+    for (int j = 0; j < b->n_state; j++) row[b->state_ctrl_col[j]] = zdot[j];
+    double drive[2] = {cmd[0], cmd[1]};
+    if (b->motor) {   /* omega_dot and the thrust at the step's start, held over the step */
+      double omega[2] = {row[b->motor_col[0]], row[b->motor_col[1]]}, wc[2], wd[2], mrow[10];
+      const planquad_motor *mp = b->motor + i;
+      motor(mp, cmd, omega, mp->battery ? row[b->battery_col] : 0.0, wc, wd, drive, mrow);
+      for (int r = 0; r < 2; r++) row[b->motor_ctrl_col[r]] = wd[r];
+      if (mp->battery) row[b->battery_ctrl_col] = mrow[9];
+      if (b->record)
+        for (int j = 0; j < b->n_motor; j++) b->rec_motor[(k * S + i) * b->n_motor + j] = mrow[j];
+    }
+    unsigned char any = apply(b, k, i, row, x, u, cmd, drive);
+    if (b->record) {
+      double *sig = c->rec_signals + (k * S + i) * c->n_signal;
+      int at = 0;
+      sig[at++] = c->applied_time;
+      sig[at++] = computed ? 1.0 : 0.0;
+      for (int ch = 0; ch < c->n_channel; ch++)
+        for (int r = 0; r < c->channel[ch].n; r++) sig[at++] = c->channel[ch].latest[r * S + i];
+      if (c->ekf) {
+        const planquad_ekf *f = c->ekf + i;
+        for (int j = 0; j < 6; j++) sig[at++] = xh[j];
+        for (int j = 0; j < 6; j++) sig[at++] = P[j * n + j];
+        sig[at++] = planquad_ekf_nees(n, xh, P, x);
+        if (f->bias >= 0) {
+          sig[at++] = xh[f->bias];
+          sig[at++] = P[f->bias * n + f->bias];
+        }
+        if (f->accel >= 0) {
+          for (int j = 0; j < 4; j++) sig[at++] = xh[f->accel + j];
+          for (int j = 0; j < 4; j++) sig[at++] = P[(f->accel + j) * n + f->accel + j];
+        }
+      }
+    }
+    int saturated = 0;
+    for (int r = 0; r < 2; r++) saturated |= cmd[r] < low[r] || cmd[r] > high[r];
+    judge(b, k, i, x, cmd, low, high, saturated, row, any);
+  }
+}
