@@ -47,6 +47,10 @@ class Hover:
 
     smoothness = math.inf   # analytic: every derivative is continuous
 
+    def repeats_every(self) -> float:
+        """A period of the reference, s (constant: any; the check evaluates one second of it)."""
+        return 1.0
+
     def flat(self, t, order: int = 4) -> np.ndarray:
         """Shape t.shape + (2, order + 1)."""
         check_order(order)
@@ -72,6 +76,10 @@ class Circle:
     phase: float = 0.0
 
     smoothness = math.inf   # analytic: every derivative is continuous
+
+    def repeats_every(self) -> float:
+        """The reference's period, s: flat(t + period) = flat(t) (planquad check evaluates one)."""
+        return abs(self.period)
 
     def flat(self, t, order: int = 4) -> np.ndarray:
         """Shape t.shape + (2, order + 1)."""
@@ -102,6 +110,10 @@ class FigureEight:
     center: tuple[float, float] = (0.0, 0.0)
 
     smoothness = math.inf   # analytic: every derivative is continuous
+
+    def repeats_every(self) -> float:
+        """The reference's period, s: flat(t + period) = flat(t) (planquad check evaluates one)."""
+        return abs(self.period)
 
     def flat(self, t, order: int = 4) -> np.ndarray:
         """Shape t.shape + (2, order + 1)."""
