@@ -45,6 +45,8 @@ started = float(sys.argv[1])
 import mujoco
 real = mujoco.mj_step
 def first(*a, **k):
+    if "nstep" not in k:
+        return real(*a, **k)
     print(f"{time.time() - started:.4f}"); sys.stdout.flush(); os._exit(0)
 mujoco.mj_step = first
 from planquad.cli.app import main
@@ -116,9 +118,9 @@ def main() -> None:
     long_file = tmp / "long.yaml"
     long_file.write_text(case_b.read_text().replace("duration: 20.0", f"duration: {args.long:g}"))
     firsts = []
-    for _ in range(3):
+    for k in range(3):     # no --force: it would skip the check
         out = subprocess.run([sys.executable, "-c", FIRST_STEP, str(time.time()), "run", str(long_file),
-                              "--log", str(tmp / "long.mcap"), "--force"], capture_output=True, text=True)
+                              "--log", str(tmp / f"long{k}.mcap")], capture_output=True, text=True, check=True)
         firsts.append(float(out.stdout.strip().splitlines()[-1]))
     print(f"c  a {args.long:g} s run: its first step {statistics.median(firsts):.3f} s after the process "
           f"started (median of 3; target < 1 s)")

@@ -111,6 +111,9 @@ def format_report(scenario, report) -> str:
              if getattr(scenario.controller, "feedforward", None) == "drag_aware" else
              "feedforward needs C4; lag compensation C5")
     lines.append(f"  smoothness: {order} ({needs})")
+    if getattr(report, "period", None) is not None:
+        lines.append(f"  periodic: its first {report.period:g} s evaluated (the extremes above), the rest "
+                     f"proven to keep every bound")
     if scenario.actuator is not None and scenario.actuator.limited:
         lines.append(f"  rotor limits: [{scenario.actuator.thrust_min:g}, {scenario.actuator.thrust_max:g}] N")
     lines += weights_lines(scenario)

@@ -8,8 +8,8 @@ import threading
 
 import numpy as np
 import pytest
-
 from conftest import REPO
+
 from planquad.cli.app import main
 from planquad.experiments.run import check
 from planquad.reference.inversion import reference_from_flat
