@@ -1,7 +1,6 @@
 """The pre-flight check of long references (issue 25, item 3): a periodic one evaluated over one
 period only where the rest is proven to repeat it, a late violation still found, Ctrl-C honoured."""
 
-import math
 import os
 import signal
 import threading
