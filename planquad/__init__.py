@@ -32,6 +32,9 @@ if not numerics.pin():
 
 # Headless rendering (render_log) through EGL unless the user chose a backend; MuJoCo reads
 # this when it is first imported, so it must be set before anything imports mujoco.
+# (numerics.gl_chosen_here: planquad, not the user, chose it; a run that renders nothing then loads
+# MuJoCo without it: planquad.cli.app.mujoco_without_gl.)
+numerics.gl_chosen_here = "mujoco" not in sys.modules and "MUJOCO_GL" not in os.environ
 if "mujoco" not in sys.modules:
     os.environ.setdefault("MUJOCO_GL", "egl")
 

@@ -42,6 +42,10 @@ def cpu_flags() -> frozenset[str]:
     return frozenset()
 
 
+# Whether planquad/__init__.py, not the user, set MUJOCO_GL (to egl) before MuJoCo loaded.
+gl_chosen_here = False
+
+
 def cpu_level(flags: frozenset[str] | None = None) -> str:
     """The x86-64 micro-architecture level the CPU provides: 'x86-64-v4', 'x86-64-v3', or
     'below x86-64-v3' (and the machine's name off x86-64)."""
@@ -96,11 +100,53 @@ def openblas_cores() -> str:
     """The OpenBLAS kernels numpy's (and, once loaded, scipy's) LAPACK run on, e.g. 'Haswell'
     (distinct names comma-separated; 'unknown' where threadpoolctl cannot tell)."""
     import numpy  # noqa: F401  (its OpenBLAS; scipy's is described where it is loaded)
-    from threadpoolctl import threadpool_info
 
-    cores = sorted({str(info.get("architecture") or "unknown") for info in threadpool_info()
-                    if info.get("internal_api") == "openblas"})
+    found = _loaded_openblas_cores()
+    if found is None:      # no /proc/self/maps to read: threadpoolctl's own search
+        from threadpoolctl import threadpool_info
+
+        found = [info.get("architecture") for info in threadpool_info()
+                 if info.get("internal_api") == "openblas"]
+    cores = sorted({str(core or "unknown") for core in found})
     return ",".join(cores) or "none"
+
+
+# threadpoolctl's OpenBLASController: the library names it recognises and its symbols' affixes
+_OPENBLAS_NAMES = ("libopenblas", "libscipy_openblas", "openblas")
+_OPENBLAS_AFFIXES = [(p, s) for p in ("", "scipy_") for s in ("", "64_", "_64")]
+
+
+def _loaded_openblas_cores() -> list[str | None] | None:
+    """openblas_get_corename() of each OpenBLAS loaded in this process, found as threadpoolctl
+    finds it (a loaded library whose file name starts with one of its names, the symbols'
+    affixes probed in its order) but from /proc/self/maps, without importing threadpoolctl
+    (~30 ms of every run's start). None where /proc/self/maps cannot be read."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
+            paths = {line.split(None, 5)[5].strip() for line in maps if len(line.split(None, 5)) == 6}
+    except OSError:
+        return None
+    cores = []
+    # (the kernel writes the mapped file's resolved path: no links to follow)
+    named = (p for p in paths if p.startswith("/") and os.path.basename(p).lower().startswith(_OPENBLAS_NAMES))
+    for path in sorted(named):
+        try:
+            library = ctypes.CDLL(path, mode=getattr(os, "RTLD_NOLOAD", 0) | ctypes.RTLD_GLOBAL)
+        except OSError:
+            continue
+        affix = next(((p, s) for p, s in _OPENBLAS_AFFIXES
+                      if hasattr(library, f"{p}openblas_get_num_threads{s}")), None)
+        if affix is None:
+            continue
+        corename = getattr(library, f"{affix[0]}openblas_get_corename{affix[1]}", None)
+        if corename is None:
+            cores.append(None)
+            continue
+        corename.restype = ctypes.c_char_p
+        cores.append(corename().decode("utf-8"))
+    return cores
 
 
 def describe() -> dict[str, str]:
@@ -121,18 +167,43 @@ ENVIRONMENT_KEYS = (*VERSIONED, "platform", "cpu", "numpy_kernels", "openblas", 
 def environment() -> dict[str, str]:
     """Everything a log's bits depend on: the versions of VERSIONED, the platform, and
     `describe()`. Strings, for the log's metadata."""
-    from importlib.metadata import PackageNotFoundError, version
-
     import mujoco
     import numpy as np
 
-    try:
-        scipy_version = version("scipy")      # not imported for it: `planquad run` starts without scipy
-    except PackageNotFoundError:
-        scipy_version = "none"
+    scipy_version = installed_version("scipy")     # not imported for it: `planquad run` starts without scipy
     return {"mujoco": mujoco.__version__, "numpy": np.__version__, "scipy": scipy_version,
             "python": platform.python_version(), "platform": f"{sys.platform}-{platform.machine()}",
             **describe()}
+
+
+def installed_version(name: str) -> str:
+    """The installed distribution's version as importlib.metadata.version reads it (its
+    METADATA's Version), 'none' if it is not installed. The first `name-*.dist-info` on sys.path
+    read directly, as importlib.metadata finds it, without importing importlib.metadata's
+    machinery (~15 ms of a run's start); importlib.metadata itself where that finds nothing."""
+    prefix = name.lower() + "-"
+    for entry in sys.path:
+        try:
+            names = sorted(os.listdir(entry or "."))
+        except OSError:
+            continue
+        for folder in names:
+            if folder.lower().startswith(prefix) and folder.endswith(".dist-info"):
+                try:
+                    with open(os.path.join(entry or ".", folder, "METADATA"), encoding="utf-8") as meta:
+                        for line in meta:
+                            if line.startswith("Version:"):
+                                return line.split(":", 1)[1].strip()
+                            if not line.strip():
+                                break
+                except OSError:
+                    pass
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "none"
 
 
 def pinned(described: dict[str, str]) -> bool:

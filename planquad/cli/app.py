@@ -502,10 +502,29 @@ def _named_code(log) -> list[str]:
     return lines
 
 
+def mujoco_without_gl() -> None:
+    """Import MuJoCo without its OpenGL backend, for a command that renders nothing, where
+    planquad (not the user) chose the backend: EGL's libraries cost ~0.1 s of a run's start.
+    MUJOCO_GL is restored for child processes; this process then cannot render."""
+    import os
+
+    from planquad import numerics
+
+    if "mujoco" in sys.modules or not numerics.gl_chosen_here or os.environ.get("MUJOCO_GL") != "egl":
+        return
+    os.environ["MUJOCO_GL"] = "disable"
+    try:
+        import mujoco  # noqa: F401  (reads MUJOCO_GL once, here)
+    finally:
+        os.environ["MUJOCO_GL"] = "egl"
+
+
 def _run(args: argparse.Namespace) -> int:
     if args.video is not None:
         from planquad.viz.video import check_output   # MUJOCO_GL is set before mujoco loads
         check_output(args.video, args.force)          # a wrong name or folder before the flight
+    else:
+        mujoco_without_gl()
     import time
 
     from planquad.cli.text import format_summary
