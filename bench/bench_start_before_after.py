@@ -1,0 +1,128 @@
+"""Start-up and fixed costs before and after, in one run (issue 25, item 3).
+
+    python bench/bench_start_before_after.py BEFORE [AFTER] [--repeat 9]
+
+Each commit (AFTER default: HEAD) is exported with `git archive` into a temporary folder and
+byte-compiled, and run from there with PYTHONPATH (both trees alike, not through the editable
+install). In turn, --repeat times: a fresh process that imports mujoco and steps Case B's
+model bare, and `planquad run scenarios/case_b.yaml` of each tree. Then, once per tree in a
+fresh process: the pre-flight check of Case B at 20 s and 3,000 s and of
+scenarios/waypoint_course.yaml (ms per simulated second, median of 3), and the gain
+schedule of Case B's 20 s over the simulation's own time (median of 5 in turn).
+Prints medians and ratios. Asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+from bench_speed import BARE_PROCESS
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+PHASES = r"""
+import statistics, sys, time
+import numpy as np
+from planquad.experiments.assemble import initial_state, law_for, plant_for
+from planquad.experiments.run import check
+from planquad.scenario.loader import load_resolved
+from planquad.sim.continuous import simulate
+
+def median(fn, r):
+    times = []
+    for _ in range(r):
+        start = time.perf_counter(); fn(); times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+s = load_resolved("scenarios/case_b.yaml")
+for name, sc in (("check Case B 20 s", s), ("check Case B 3000 s", s.replace(duration=3000.0)),
+                 ("check waypoint course 30 s", load_resolved("scenarios/waypoint_course.yaml"))):
+    print(f"{name}: {median(lambda: check(sc), 3) * 1e3 / sc.duration:.4f} ms per simulated second")
+n, h = s.n_steps, s.timestep
+law, x0 = law_for(s), initial_state(s)
+plant = plant_for(s, law)
+loop = lambda: simulate(plant, law, n_steps=n, x0=x0, max_position_error=1e9, sink=lambda b: None)
+def gains():
+    fresh = law_for(s)
+    for start in range(0, n, 2000):
+        fresh.gains((2 * start + np.arange(2 * min(2000, n - start) + 1)) * (h / 2))
+loop()
+t = {"loop": [], "gains": []}
+for _ in range(5):
+    for k, fn in (("loop", loop), ("gains", gains)):
+        start = time.perf_counter(); fn(); t[k].append(time.perf_counter() - start)
+print(f"gain schedule / simulation: {statistics.median(t['gains']) / statistics.median(t['loop']):.4f} "
+      f"({statistics.median(t['gains']) * 1e3:.1f} / {statistics.median(t['loop']) * 1e3:.1f} ms)")
+"""
+
+
+def export(commit: str, into: pathlib.Path) -> pathlib.Path:
+    tree = into / commit[:12]
+    tree.mkdir()
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", commit, "planquad", "scenarios"],
+                             capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(tree / "planquad")], check=True,
+                   stdout=subprocess.DEVNULL)
+    return tree
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("before")
+    parser.add_argument("after", nargs="?", default="HEAD")
+    parser.add_argument("--repeat", type=int, default=9)
+    args = parser.parse_args()
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix="planquad-start-"))
+    trees = {name: export(commit, tmp) for name, commit in (("before", args.before), ("after", args.after))}
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYTHONPATH")}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+
+    sys.path.insert(0, str(trees["after"]))
+    from planquad.experiments.assemble import plant_for
+    from planquad.scenario.loader import load_resolved
+
+    scenario = load_resolved(trees["after"] / "scenarios/case_b.yaml")
+    (tmp / "model.mjb").write_bytes(plant_for(scenario).mjb)
+    hover = scenario.model.mass * scenario.model.gravity / 2
+
+    def timed(argv, tree=None):
+        run_env = dict(env, PYTHONPATH=str(tree)) if tree is not None else env
+        start = time.perf_counter()
+        subprocess.run([sys.executable, *argv], check=True, stdout=subprocess.DEVNULL, env=run_env,
+                       cwd=tree or REPO)
+        return time.perf_counter() - start
+
+    for name, tree in trees.items():     # compiles each tree's native law into the cache first
+        timed(["-m", "planquad.cli", "run", "scenarios/case_b.yaml", "--log", str(tmp / "warm.mcap"),
+               "--force"], tree)
+    times = {"bare": [], "before": [], "after": []}
+    for _ in range(args.repeat):
+        times["bare"].append(timed(["-c", BARE_PROCESS, str(tmp / "model.mjb"), str(scenario.n_steps),
+                                    str(hover)]))
+        for name, tree in trees.items():
+            times[name].append(timed(["-m", "planquad.cli", "run", "scenarios/case_b.yaml", "--log",
+                                      str(tmp / f"{name}.mcap"), "--force"], tree))
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"load {os.getloadavg()[0]:.1f}; median of {args.repeat} in turn:")
+    print(f"  bare process (import mujoco + {scenario.n_steps} bare steps)   {med['bare'] * 1e3:7.1f} ms")
+    for name in trees:
+        print(f"  planquad run, {name:6} ({(args.before if name == 'before' else args.after)[:10]})"
+              f"          {med[name] * 1e3:7.1f} ms   {med[name] / med['bare']:.3f}x bare")
+    for name, tree in trees.items():
+        out = subprocess.run([sys.executable, "-c", PHASES], capture_output=True, text=True, check=True,
+                             env=dict(env, PYTHONPATH=str(tree)), cwd=tree).stdout
+        print(f"  {name}:")
+        for line in out.splitlines():
+            print(f"    {line}")
+
+
+if __name__ == "__main__":
+    main()
