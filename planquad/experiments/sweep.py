@@ -85,7 +85,8 @@ class ShardInterrupted:
 def run_shard(scenario, fields: list[str], values: np.ndarray, first: int, nthread: int = 1,
               on_progress: Callable[[float], None] | None = None,
               stop: Callable[[], bool] | None = None, controller=None,
-              resume: ShardInterrupted | None = None) -> "dict[str, np.ndarray] | ShardInterrupted":
+              resume: ShardInterrupted | None = None, samples: list | None = None,
+              ) -> "dict[str, np.ndarray] | ShardInterrupted":
     """Rows first .. first+len(values)−1 of a sweep, as columns (METRICS), or a ShardInterrupted if
     stop() cut it short (`resume` goes on from one, to the same rows bit for bit). Runs where
     it is called: in this process, or on a cluster worker.
@@ -93,17 +94,19 @@ def run_shard(scenario, fields: list[str], values: np.ndarray, first: int, nthre
     Samples that fly the same law from the same start for the same time (those varying only
     the plant, the rotors, the seeds) step together in one mujoco.batch; a sweep over the
     reference, the controller or the start has one batch per distinct law. `controller`: a
-    user's Controller object flown on every sample instead of the scenario's."""
+    user's Controller object flown on every sample instead of the scenario's. `samples`: the
+    rows' sample scenarios if already built (run_sweep's check built them), else built here."""
     return fly_rows(scenario, fields, values, range(first, first + len(values)), nthread, on_progress, stop,
-                    controller, resume)
+                    controller, resume, samples)
 
 
 def fly_rows(scenario, fields: list[str], values: np.ndarray, indices, nthread: int = 1,
              on_progress: Callable[[float], None] | None = None, stop: Callable[[], bool] | None = None,
-             controller=None, resume: ShardInterrupted | None = None) -> "dict[str, np.ndarray] | ShardInterrupted":
+             controller=None, resume: ShardInterrupted | None = None,
+             samples: list | None = None) -> "dict[str, np.ndarray] | ShardInterrupted":
     """Rows `indices` of a sweep (values: their rows of the sample table, in that order), as
     run_shard flies a shard's: the same numbers whichever rows fly together."""
-    samples, groups = sample_groups(scenario, fields, values, indices)
+    samples, groups = sample_groups(scenario, fields, values, indices, samples)
     total = sum(s.n_steps for s in samples)
     parts = dict(resume.done) if resume is not None else {}
     for g, members in enumerate(groups):
@@ -125,10 +128,13 @@ def fly_rows(scenario, fields: list[str], values: np.ndarray, indices, nthread: 
     return columns
 
 
-def sample_groups(scenario, fields: list[str], values: np.ndarray, indices) -> tuple[list, list[list[int]]]:
-    """The sample scenarios of rows `indices` (values: their rows), and their groups: the
-    positions of the samples that step together (one flight key), in the order they fly."""
-    samples = [sample_scenario(scenario, fields, row, int(k)) for k, row in zip(indices, values)]
+def sample_groups(scenario, fields: list[str], values: np.ndarray, indices,
+                  samples: list | None = None) -> tuple[list, list[list[int]]]:
+    """The sample scenarios of rows `indices` (values: their rows; `samples`: those scenarios if
+    already built), and their groups: the positions of the samples that step together (one
+    flight key), in the order they fly."""
+    if samples is None or len(samples) != len(values):
+        samples = [sample_scenario(scenario, fields, row, int(k)) for k, row in zip(indices, values)]
     groups: dict[str, list[int]] = {}
     for i, sample in enumerate(samples):
         groups.setdefault(_flight_key(sample), []).append(i)
@@ -234,17 +240,23 @@ class SweepResult:
                 "saturated_samples": int((self.columns["saturated_steps"][ok] > 0).sum())}
 
 
-def check_samples(scenario, spec: SweepSpec, stop: Callable[[], bool] | None = None) -> np.ndarray:
+def check_samples(scenario, spec: SweepSpec, stop: Callable[[], bool] | None = None, *,
+                  keep: int = 0) -> np.ndarray:
     """spec.draw(), every sample checked (a non-physical value refused by index) before any work.
     `stop` (planquad.experiments.signals) is polled every CHECK_POLL samples (~0.2 s here): once
-    it is true the check ends, raising Interrupted (nothing has been flown)."""
+    it is true the check ends, raising Interrupted (nothing has been flown).
+    keep > 0: (values, the first `keep` sample scenarios built), for the first shard to fly
+    without building them again (each costs ~3 ms: its text edited, dumped and validated)."""
     values = spec.draw()
+    kept = []
     for i, row in enumerate(values):
         if stop is not None and i and i % CHECK_POLL == 0 and stop():
             raise Interrupted(getattr(stop, "signum", None) or signal.SIGINT,
                               f"while checking the sweep's samples ({i} of {len(values)} checked, nothing flown)")
-        sample_scenario(scenario, spec.fields, row, i)
-    return values
+        sample = sample_scenario(scenario, spec.fields, row, i)
+        if i < keep:
+            kept.append(sample)
+    return (values, kept) if keep else values
 
 
 def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD_SIZE, nthread: int = 2,
@@ -270,7 +282,11 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
     require_described(scenario)
     run = shard_function or run_shard
     extra = {} if controller is None else {"controller": controller}
-    values = check_samples(scenario, spec, stop)
+    # The first shard's samples as checked, when it flies here through run_shard (a shard_function
+    # or a cluster builds its own): the same objects sample_groups would build from the same rows.
+    reuse = client is None and shard_function is None and (resume is None or 0 not in resume.finished)
+    values, first_samples = check_samples(scenario, spec, stop, keep=shard_size) if reuse else \
+        (check_samples(scenario, spec, stop), None)
     fields, S = spec.fields, len(values)
     starts = range(0, S, shard_size)
     bar = _SampleBar(Meter(progress, S * scenario.n_steps, desc="sweep", unit="sample", scale=scenario.n_steps),
@@ -291,9 +307,11 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
                 continue
             continued = {} if resume is None or first not in resume.interrupted else \
                 {"resume": resume.interrupted[first]}
+            built = {"samples": first_samples} if first == 0 and first_samples else {}
             rows = None if stop is not None and stop() else run(
                 scenario, fields, values[first:first + shard_size], first, nthread,
-                lambda done: bar.update(min(done, bar.total - bar.n)), stop, **extra, **continued)
+                lambda done: bar.update(min(done, bar.total - bar.n)), stop, **extra, **continued, **built)
+            first_samples = None           # let them go with the shard
             if rows is None or isinstance(rows, ShardInterrupted):
                 stopped[first] = rows if rows is not None else continued.get("resume")
                 shards[first] = _unflown_rows(count[first], "interrupted", "interrupted")
