@@ -8,7 +8,9 @@ install). In turn, --repeat times: a fresh process that imports mujoco and steps
 model bare, and `planquad run scenarios/case_b.yaml` of each tree. Then, once per tree in a
 fresh process: the pre-flight check of Case B at 20 s and 3,000 s and of
 scenarios/waypoint_course.yaml (ms per simulated second, median of 3), and the gain
-schedule of Case B's 20 s over the simulation's own time (median of 5 in turn).
+schedule of Case B's 20 s over the simulation's own time (median of 5 in turn), and a sweep
+of --samples Case B samples (--sweep-duration s) over bare `Batch.step` of the same models
+(--rounds in turn).
 Prints medians and ratios. Asserts nothing.
 """
 
@@ -60,6 +62,28 @@ for _ in range(5):
         start = time.perf_counter(); fn(); t[k].append(time.perf_counter() - start)
 print(f"gain schedule / simulation: {statistics.median(t['gains']) / statistics.median(t['loop']):.4f} "
       f"({statistics.median(t['gains']) * 1e3:.1f} / {statistics.median(t['loop']) * 1e3:.1f} ms)")
+samples, duration, rounds = map(float, sys.argv[1:4])
+if samples:
+    from mujoco.batch import Batch
+    from planquad.experiments.sweep import run_sweep, sample_scenario
+    from planquad.scenario.sweep_spec import SweepSpec
+    base = s.replace(duration=duration)
+    spec = SweepSpec(samples=int(samples), seed=0,
+                     vary=(("plant.mass", "uniform", 0.3, 1.2), ("plant.inertia", "normal", 1.7, 0.2)))
+    models = [plant_for(x).model for x in (sample_scenario(base, spec.fields, row, i)
+                                            for i, row in enumerate(spec.draw()))]
+    def bare():
+        batch = Batch(models[0], nsim=len(models), nthread=2)
+        batch.set_models(models)
+        batch.bind("ctrl")[:] = 0.25
+        for _ in range(base.n_steps):
+            batch.step()
+    ratios = []
+    for _ in range(int(rounds)):
+        sweep = median(lambda: run_sweep(base, spec, nthread=2), 1)
+        ratios.append(sweep / median(bare, 1))
+    print(f"sweep {int(samples)} x {duration:g} s / bare Batch.step: {statistics.median(ratios) - 1:+.1%} "
+          f"(median of {int(rounds)} in turn, {min(ratios) - 1:+.1%} to {max(ratios) - 1:+.1%})")
 """
 
 
@@ -79,6 +103,9 @@ def main() -> None:
     parser.add_argument("before")
     parser.add_argument("after", nargs="?", default="HEAD")
     parser.add_argument("--repeat", type=int, default=9)
+    parser.add_argument("--samples", type=int, default=200, help="sweep samples (0: no sweep)")
+    parser.add_argument("--sweep-duration", type=float, default=2.0)
+    parser.add_argument("--rounds", type=int, default=3, help="sweep / bare Batch.step rounds in turn")
     args = parser.parse_args()
     tmp = pathlib.Path(tempfile.mkdtemp(prefix="planquad-start-"))
     trees = {name: export(commit, tmp) for name, commit in (("before", args.before), ("after", args.after))}
@@ -117,7 +144,8 @@ def main() -> None:
         print(f"  planquad run, {name:6} ({(args.before if name == 'before' else args.after)[:10]})"
               f"          {med[name] * 1e3:7.1f} ms   {med[name] / med['bare']:.3f}x bare")
     for name, tree in trees.items():
-        out = subprocess.run([sys.executable, "-c", PHASES], capture_output=True, text=True, check=True,
+        out = subprocess.run([sys.executable, "-c", PHASES, str(args.samples), str(args.sweep_duration),
+                              str(args.rounds)], capture_output=True, text=True, check=True,
                              env=dict(env, PYTHONPATH=str(tree)), cwd=tree).stdout
         print(f"  {name}:")
         for line in out.splitlines():
