@@ -91,12 +91,30 @@ def frame_transforms(t_ns: list[int], X: np.ndarray, Z: np.ndarray, theta: np.nd
     return out
 
 
+def _path_points(path: np.ndarray) -> bytes:
+    """`_message(5, _xyz(X, 0.0, Z))` of every point, joined, in one pass of numpy: the same bytes
+    (+0.0 coordinates omitted as _double omits them; y is 0) without a Python loop over the
+    points (~20 µs a point). path (k, 2) X, Z."""
+    xz = np.ascontiguousarray(path, dtype="<f8")
+    present = xz.view("<u8") != 0                                   # (k, 2): not +0.0
+    record = np.empty((len(xz), 20), dtype=np.uint8)                # tag, length, 0x09 X, 0x19 Z
+    record[:, 0] = 5 << 3 | 2
+    record[:, 1] = 9 * present.sum(axis=1)
+    record[:, 2], record[:, 11] = 1 << 3 | 1, 3 << 3 | 1
+    record[:, 3:11] = xz[:, 0:1].view(np.uint8)
+    record[:, 12:20] = xz[:, 1:2].view(np.uint8)
+    keep = np.ones((len(xz), 20), dtype=bool)
+    keep[:, 2:11] = present[:, 0:1]
+    keep[:, 11:20] = present[:, 1:2]
+    return record[keep].tobytes()
+
+
 def scene_update(reference_path: np.ndarray, arm: float) -> bytes:
     """foxglove.SceneUpdate: the reference line (frame "world", y = 0) and the vehicle drawing
     (frame "vehicle"): a beam from -arm to +arm along x, rotor 1 (red) at -arm, rotor 2
     (blue) at +arm. No timestamps or lifetimes: the entities never expire.
     reference_path: (k, 2) points X, Z."""
-    points = b"".join(_message(5, _xyz(X, 0.0, Z)) for X, Z in reference_path.tolist())
+    points = _path_points(reference_path)
     line = (_message(2, _pose()) + _double(3, 2.0) + _boolean(4, True) + points   # LINE_STRIP (0)
             + _message(6, _color(0.2, 0.8, 0.2, 1.0)))
     reference = _string(2, "world") + _string(3, "reference") + _boolean(5, True) + _message(11, line)
