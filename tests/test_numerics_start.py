@@ -46,7 +46,8 @@ def test_installed_version_is_importlib_metadatas(name):
 
 def test_a_run_starts_without_threadpoolctl_or_opengl(tmp_path):
     code = ("import sys; from planquad.cli.app import main; "
-            f"code = main(['run', 'scenarios/case_a.yaml', '--log', {str(tmp_path / 'a.mcap')!r}]); "
+            f"sys.argv = ['planquad', 'run', 'scenarios/case_a.yaml', '--log', {str(tmp_path / 'a.mcap')!r}]; "
+            "code = main(); "
             "print(code, *sorted(m for m in ('threadpoolctl', 'OpenGL', 'glfw', "
             "'mujoco.egl') if m in sys.modules))")
     from conftest import REPO
@@ -55,3 +56,15 @@ def test_a_run_starts_without_threadpoolctl_or_opengl(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO,
                          env=env)
     assert out.stdout.split()[-1] == "0", out.stdout
+
+
+def test_main_called_from_python_keeps_opengl_for_what_follows(tmp_path):
+    code = ("import sys; from planquad.cli.app import main; "
+            f"code = main(['run', 'scenarios/case_a.yaml', '--log', {str(tmp_path / 'a.mcap')!r}]); "
+            "import mujoco.rendering.classic.gl_context as g; print(code, hasattr(g, 'GLContext'))")
+    from conftest import REPO
+
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO,
+                         env=env)
+    assert out.stdout.split()[-2:] == ["0", "True"], out.stdout

@@ -502,15 +502,20 @@ def _named_code(log) -> list[str]:
     return lines
 
 
+_COMMAND = [False]     # whether main() runs as the process's command (argv from sys.argv)
+
+
 def mujoco_without_gl() -> None:
     """Import MuJoCo without its OpenGL backend, for a command that renders nothing, where
-    planquad (not the user) chose the backend: EGL's libraries cost ~0.1 s of a run's start.
+    planquad (not the user) chose the backend and the process is the command itself (a
+    `planquad run` without --video): EGL's libraries cost ~0.1 s of a run's start.
     MUJOCO_GL is restored for child processes; this process then cannot render."""
     import os
 
     from planquad import numerics
 
-    if "mujoco" in sys.modules or not numerics.gl_chosen_here or os.environ.get("MUJOCO_GL") != "egl":
+    if ("mujoco" in sys.modules or not numerics.gl_chosen_here or os.environ.get("MUJOCO_GL") != "egl"
+            or not _COMMAND[0]):      # main() called from Python: that process may render afterwards
         return
     os.environ["MUJOCO_GL"] = "disable"
     try:
@@ -560,6 +565,7 @@ def main(argv: list[str] | None = None) -> int:
     Whatever happens, stderr gets one line and no traceback for anything planquad foresees,
     and every text from a file is shown through planquad.printable."""
     args = _parser().parse_args(argv)
+    _COMMAND[0] = argv is None          # the process is the command (its arguments from sys.argv)
     from planquad.experiments import signals
 
     signals.forget()
