@@ -189,7 +189,7 @@ def compare(scenario, controllers: Mapping[str, object] | Sequence[str], *,
 
 def sweep(scenario, spec=None, controller=None, client=None, *, samples: int | None = None,
           seed: int | None = None, nthread: int = 2, progress=None, trust_code: bool = False,
-          trust: Trusted = ()) -> "SweepResult":
+          trust: Trusted = (), engine: str = "batch") -> "SweepResult":
     """Fly the scenario on every sample of a sweep: `spec` a SweepSpec, or a mapping as the
     scenario's `sweep:` block writes it ({"samples": 100, "vary": {"plant.mass": {"uniform":
     [0.3, 1.2]}}} or {"grid": {...}}); None: the scenario's own block. Any numeric field can
@@ -200,7 +200,9 @@ def sweep(scenario, spec=None, controller=None, client=None, *, samples: int | N
     it). progress: None (a bar of samples on stderr when it is a terminal), True, False, or a
     callable progress(done, total) in steps. Returns a SweepResult: .columns (arrays),
     .summary(), .to_frame(), .steps_per_second. trust_code, trust: for a path, as
-    load_scenario's."""
+    load_scenario's. engine: "batch" (mujoco.batch, rows bit for bit) or "mjx" (MuJoCo MJX on
+    JAX's first device, pip install 'planquad[mjx]': the built-in law only, no client, rows
+    within docs/sweeps.md's tolerance of batch's)."""
     from planquad.experiments.sweep import run_sweep
     from planquad.scenario.loader import sweep_spec_from
 
@@ -218,6 +220,14 @@ def sweep(scenario, spec=None, controller=None, client=None, *, samples: int | N
     overrides = {k: v for k, v in (("samples", samples), ("seed", seed)) if v is not None}
     if overrides:
         spec = dataclasses.replace(spec, **overrides)
+    if engine == "mjx":
+        from planquad.experiments.sweep_mjx import run_sweep_mjx
+
+        if client is not None:
+            raise ScenarioError("engine='mjx' runs on JAX's device, not on a Dask client; pass client=None")
+        return run_sweep_mjx(base, spec, progress=progress)
+    if engine != "batch":
+        raise ScenarioError(f"engine: expected 'batch' or 'mjx', got {engine!r}")
     return run_sweep(base, spec, client=client, nthread=nthread, progress=progress)
 
 

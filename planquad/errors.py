@@ -74,6 +74,12 @@ class ClusterUnavailable(PlanquadError):
     exit_code = 2
 
 
+class EngineUnavailable(PlanquadError):
+    """A sweep engine whose optional packages are not installed (--engine mjx: JAX, mujoco-mjx)."""
+
+    exit_code = 2
+
+
 # --- failed on its merits: exit 1
 
 class InfeasibleReference(PlanquadError):

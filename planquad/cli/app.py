@@ -141,6 +141,10 @@ def _parser() -> argparse.ArgumentParser:
                        help="samples per shard (default 500)")
     sweep.add_argument("--threads", type=int, default=2, metavar="N",
                        help="batch threads without a cluster (default 2)")
+    sweep.add_argument("--engine", choices=("batch", "mjx"), default="batch",
+                       help="batch: mujoco.batch on native threads, rows bit for bit (default); mjx: MuJoCo "
+                            "MJX on JAX's first device (pip install 'planquad[mjx]'; the built-in law only, "
+                            "rows within docs/sweeps.md's tolerance of batch's)")
     _set_option(sweep)
     _trust_options(sweep)
     sweep.set_defaults(handler=_sweep)
@@ -367,6 +371,11 @@ def _sweep(args: argparse.Namespace) -> int:
     too_much = sweep_problem(scenario, min(args.shard_size or SHARD_SIZE, count))
     if too_much:     # every sample of a shard holds its own series: counted before any work
         raise ScenarioError(f"{args.scenario}: {too_much}")
+    if args.engine == "mjx":
+        from planquad.experiments.sweep_mjx import refuse_unsupported
+
+        _refuse_mjx_options(args)
+        refuse_unsupported(scenario)       # in one line, before any work and before JAX is imported
     if args.verify or args.verify_rows is not None or args.verify_seed is not None:
         return _verify_sweep(args, scenario, spec)
     if args.export_sample is not None:
@@ -393,6 +402,8 @@ def _sweep(args: argparse.Namespace) -> int:
                                           nthread=args.threads)
         print(f"planquad: resume: {args.output / CHECKPOINT}: {checked}", file=sys.stderr)
     inputs = sweep_inputs(scenario)      # what the table is made from, for the summary
+    if args.engine == "mjx":
+        return _sweep_mjx(args, scenario, spec, targets, inputs, started)
     with stop_on_signals() as stop, open_client(scheduler=args.scheduler, workers=args.workers,
                                                  stop=stop) as client:
         # A signal stops the sweep between blocks; what finished is written all the same.
@@ -425,6 +436,54 @@ def _sweep(args: argparse.Namespace) -> int:
     if result.lost:
         raise SweepFailed(f"{len(result.lost)} shard(s) lost, their rows have status 'lost': "
                           + "; ".join(result.lost))
+    return 0
+
+
+def _refuse_mjx_options(args: argparse.Namespace) -> None:
+    """--engine mjx with an option only the Batch engine has: refused in one line (exit 2)."""
+    from planquad.errors import ScenarioError
+
+    for option, given in (("--verify", args.verify or args.verify_rows is not None or args.verify_seed is not None),
+                          ("--resume", args.resume), ("--workers", args.workers is not None),
+                          ("--scheduler", args.scheduler is not None), ("--shard-size", args.shard_size is not None),
+                          ("--logs", args.logs != "none")):
+        if given:
+            raise ScenarioError(f"{option} is not supported with --engine mjx (its rows are not bit-exact "
+                                f"evidence, and it runs on JAX's device, not in shards); use the default "
+                                f"engine (--engine batch)")
+
+
+def _sweep_mjx(args: argparse.Namespace, scenario, spec, targets, inputs, started: float) -> int:
+    """sweep --engine mjx: the table, summary and figures of the sweep flown by MJX."""
+    import time
+
+    from planquad.cli.text import format_sweep
+    from planquad.experiments.run import lyapunov_margin
+    from planquad.experiments.signals import stop_on_signals
+    from planquad.experiments.sweep_mjx import run_sweep_mjx
+    from planquad.experiments.sweep_outputs import CHECKPOINT, write_tables
+    from planquad.viz.sweep_figures import write_figures
+
+    with stop_on_signals() as stop:
+        result = run_sweep_mjx(scenario, spec, progress=None, stop=stop)
+    from planquad.sim.mjx_batch import device
+
+    extra = {"scenario": scenario.name, "fields": spec.fields, "seed": spec.seed, "grid": bool(spec.grid),
+             "engine": f"mjx ({device()})", "sampling": "step", "inputs": inputs,
+             "lyapunov_margin": lyapunov_margin(scenario, scenario.duration)}
+    mark = tuple(_scenario_value(scenario, field) for field, _ in spec.grid) if len(spec.grid) == 2 else None
+    mark = None if mark is None or None in mark else mark
+    written = list(write_tables(result, spec, args.output, extra=extra, force=args.force))
+    written += list(write_figures(result, spec, targets[3:], mark=mark))
+    print(format_sweep({**result.summary(), **extra}, time.perf_counter() - started, written))
+    if result.throughput is not None:
+        print(f"  {result.throughput.line()}")
+    (args.output / CHECKPOINT).unlink(missing_ok=True)
+    if stop():
+        print(f"planquad: sweep interrupted by {stop.name}: {result.summary()['interrupted']} samples not "
+              f"finished (status 'interrupted'); an MJX sweep has no checkpoint: run it again",
+              file=sys.stderr)
+        return stop.exit_code
     return 0
 
 
