@@ -26,6 +26,7 @@ the Batch engine would measure float32, not the engine).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Callable, Sequence
 
 import numpy as np
@@ -59,24 +60,55 @@ def device() -> str:
 
 
 def batched_model(plants: Sequence[Plant]):
-    """(mjx.Model with a leading sample axis on the leaves where the plants differ, its vmap
-    in_axes). The plants share one structure (what MJX keeps static); leaves equal in every
-    plant stay unbatched."""
-    models = [mjx.put_model(p.model, impl="jax") for p in plants]
-    leaves, tree = jax.tree_util.tree_flatten(models[0])
-    rows = [jax.tree_util.tree_flatten(m) for m in models[1:]]
-    if any(t != tree for _, t in rows):
-        raise ValueError("batched_model: the plants differ in structure (MJX's static fields)")
+    """(mjx.Model with a leading sample axis on the leaves where the plants differ, (its treedef,
+    the vmap in_axes of each leaf: 0 or None)). The plants share one structure (what MJX keeps
+    static); leaves equal in every plant stay unbatched.
+
+    mjx.put_model runs once (0.03–0.1 s a model here): the other plants' leaves are read from
+    their MjModel by the leaf's name (body_mass, opt.gravity, ...), each reading checked to
+    reproduce put_model's leaf on the first plant; leaves with no MjModel name (the solver's
+    private options) are checked equal on the last plant's put_model, else every plant is put."""
+    first = mjx.put_model(plants[0].model, impl="jax")
+    paths, tree = jax.tree_util.tree_flatten_with_path(first)
+    leaves = [leaf for _, leaf in paths]
+    names = [tuple(getattr(key, "name", None) for key in path) for path, _ in paths]
+
+    def read(model, k):
+        value = model
+        for name in names[k]:
+            value = getattr(value, name, None) if name is not None and not name.startswith("_") else None
+            if value is None:
+                return None
+        leaf = np.asarray(leaves[k])
+        value = np.asarray(value)
+        return value.astype(leaf.dtype).reshape(leaf.shape) if value.size == leaf.size else None
+
+    named = [read(plants[0].model, k) is not None and
+             np.array_equal(read(plants[0].model, k), np.asarray(leaves[k]), equal_nan=True)
+             for k in range(len(leaves))]
+    if len(plants) > 1 and not all(named):
+        last = jax.tree_util.tree_leaves(mjx.put_model(plants[-1].model, impl="jax"))
+        if any(not ok and not np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
+               for ok, a, b in zip(named, leaves, last)):
+            rows = [jax.tree_util.tree_leaves(mjx.put_model(p.model, impl="jax")) for p in plants]
+            return _stacked(tree, [[np.asarray(r[k]) for r in rows] for k in range(len(leaves))], leaves)
+    columns = [[np.asarray(leaf)] + ([read(p.model, k) for p in plants[1:]] if ok else
+                                     [np.asarray(leaf)] * (len(plants) - 1))
+               for k, (leaf, ok) in enumerate(zip(leaves, named))]
+    return _stacked(tree, columns, leaves)
+
+
+def _stacked(tree, columns: list[list[np.ndarray]], leaves: list):
+    """The model of the leaves' columns (one value per plant): stacked where they differ."""
     batched, axes = [], []
-    for k, leaf in enumerate(leaves):
-        values = [np.asarray(leaf)] + [np.asarray(r[0][k]) for r in rows]
-        if all(v.shape == values[0].shape and np.array_equal(v, values[0], equal_nan=True) for v in values[1:]):
+    for values, leaf in zip(columns, leaves):
+        if all(np.array_equal(v, values[0], equal_nan=True) for v in values[1:]):
             batched.append(leaf)
             axes.append(None)
         else:
             batched.append(jnp.asarray(np.stack(values)))
             axes.append(0)
-    return jax.tree_util.tree_unflatten(tree, batched), jax.tree_util.tree_unflatten(tree, axes)
+    return jax.tree_util.tree_unflatten(tree, batched), (tree, tuple(axes))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,10 +129,14 @@ class Layout:
 CARRY = ("alive", "steps", "sum_sq", "max_abs", "max_position", "saturated", "peak", "diverged_step", "x_diverged")
 
 
-def _block_function(layout: Layout, model_axes):
+@functools.lru_cache(maxsize=16)
+def _block_function(layout: Layout, axes: tuple):
     """jit(vmap(scan)): one block of steps for every sample. Arguments: the batched model, the
     batched mjx.Data, the carry (CARRY, each with a sample axis), the per-sample limits and
-    gains, then the block's shared tables and constants."""
+    gains, then the block's shared tables and constants. Cached by the layout and which model
+    leaves are batched (axes: (treedef, in_axes per leaf)), so that every loop of one shape
+    reuses one compilation (jit compiles once per argument shape)."""
+    model_axes = jax.tree_util.tree_unflatten(*axes)
     state = np.array(layout.state)
     rotors = np.array(layout.rotors)
     rotor_act = None if layout.rotor_act is None else np.array(layout.rotor_act)
@@ -180,7 +216,7 @@ class MjxLoop:
         self.carry = {"alive": jnp.ones(S, dtype=bool), "steps": jnp.zeros(S, dtype=jnp.int64),
                       "sum_sq": jnp.zeros((S, 3)), "max_abs": jnp.zeros((S, 3)), "max_position": jnp.zeros(S),
                       "saturated": jnp.zeros(S, dtype=jnp.int64), "peak": jnp.zeros(S),
-                      "diverged_step": jnp.full(S, -1, dtype=jnp.int64), "x_diverged": jnp.full((S, 6), jnp.nan)}
+                      "diverged_step": jnp.full(S, -1, dtype=jnp.int64), "x_diverged": jnp.full((S, 6), np.nan, dtype=jnp.float64)}
         self.mix = jnp.asarray(law.mix)
         self.diverged_step = np.full(S, -1)
         self.reasons = [""] * S
