@@ -218,6 +218,11 @@ class MjxLoop:
                       "saturated": jnp.zeros(S, dtype=jnp.int64), "peak": jnp.zeros(S),
                       "diverged_step": jnp.full(S, -1, dtype=jnp.int64), "x_diverged": jnp.full((S, 6), np.nan, dtype=jnp.float64)}
         self.mix = jnp.asarray(law.mix)
+        # Committed to the device, as the block's outputs are: uncommitted first inputs would
+        # compile the block a second time for the second block (jit keys on the placement).
+        self.device = jax.devices()[0]
+        self.model, self.data, self.carry, self.low, self.high, self.gains, self.mix = jax.device_put(
+            (self.model, self.data, self.carry, self.low, self.high, self.gains, self.mix), self.device)
         self.diverged_step = np.full(S, -1)
         self.reasons = [""] * S
         self.stats: dict[str, np.ndarray] = {}
@@ -253,15 +258,16 @@ class MjxLoop:
         def padded(a):
             out = np.zeros((n_block,) + a.shape[1:])
             out[:n] = a[:n]
-            return jnp.asarray(out)
+            return out
 
         valid = np.zeros(n_block, dtype=bool)
         valid[:n] = True
         K = table.K[:, :, :6]
-        self.data, self.carry = self.block(
-            self.model, self.data, self.carry, self.low, self.high, self.gains,
-            padded(table.x_ref), padded(table.u_ff), padded(K), jnp.asarray(start + np.arange(n_block)),
-            jnp.asarray(valid), self.mix, self.bound)
+        tables = jax.device_put((padded(table.x_ref), padded(table.u_ff), padded(K),
+                                 np.asarray(start + np.arange(n_block)), valid, np.float64(self.bound)),
+                                self.device)
+        self.data, self.carry = self.block(self.model, self.data, self.carry, self.low, self.high, self.gains,
+                                           *tables[:5], self.mix, tables[5])
 
     def _finish(self, singular_at) -> None:
         c = {name: np.asarray(value) for name, value in self.carry.items()}
