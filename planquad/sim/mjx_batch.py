@@ -42,7 +42,13 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 
 try:
-    from mujoco import mjx  # noqa: E402
+    import contextlib
+    import io
+
+    # mujoco.mjx prints "Failed to import warp: ..." on stdout where warp-lang (its optional GPU
+    # backend, not used here) is absent: kept off planquad's output.
+    with contextlib.redirect_stdout(io.StringIO()):
+        from mujoco import mjx  # noqa: E402
 except ImportError as error:
     raise EngineUnavailable(f"the MJX engine needs mujoco-mjx: pip install 'planquad[mjx]' ({error})") from None
 
