@@ -135,3 +135,23 @@ def test_the_command_line_refuses_in_one_line_with_exit_2(tmp_path):
                           timeout=120)
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "--workers" in done.stderr, done.stderr
     assert not (tmp_path / "out").exists()
+
+
+@needs_mjx
+def test_a_stop_before_the_first_block_leaves_every_row_interrupted():
+    s = scenario()
+    table = run_sweep_mjx(s, s.sweep, stop=lambda: True)
+    assert list(table.columns["status"]) == ["interrupted"] * 6
+    assert (table.columns["steps"] == -1).all() and np.isnan(table.columns["rms_position_error"]).all()
+    assert table.summary()["success_rate"] is None
+
+
+def test_without_the_extra_the_engine_is_refused_in_one_line(tmp_path):
+    """JAX made unimportable: `--engine mjx` says what to install, exit 2, no traceback."""
+    path = tmp_path / "s.yaml"
+    path.write_text(BASE + LAW % "" + GRID)
+    code = ("import sys; sys.modules['jax'] = None; from planquad.cli import main; "
+            f"sys.exit(main(['sweep', {str(path)!r}, '-o', {str(tmp_path / 'out')!r}, '--engine', 'mjx']))")
+    done = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count("\n") == 1 and "pip install 'planquad[mjx]'" in done.stderr, done.stderr
