@@ -1,12 +1,15 @@
 """The MJX sweep engine's throughput on whatever JAX device is present, beside the Batch engine's.
 
-    python bench/bench_mjx.py [--samples 200] [--duration 20] [--threads 2] [--skip-batch]
+    python bench/bench_mjx.py [--samples 200] [--duration 20] [--threads 2] [--rounds R] [--skip-batch]
 
 scenarios/case_b_monte_carlo.yaml's sweep (mass, inertia and rotor lag drawn), the first
 --samples of it, --duration seconds at 1 ms. In the same process, one after another:
   1. the Batch engine (`run_sweep`, mujoco.batch on --threads threads, the native law);
   2. the MJX engine's compilation: one block of the same shape (S samples x 2,000 steps);
-  3. the MJX engine (`run_sweep_mjx`) on the same samples, with that compilation cached.
+  3. the MJX engine (`run_sweep_mjx`) on the same samples, with that compilation cached;
+  4. with --rounds R, R more rounds taken in turn of the Batch and the MJX engine: the median
+     and range of their ratio (this machine is shared: one pair of long runs can be skewed by
+     other jobs starting or ending between them).
 Prints jax.devices(), steps/s of each, their ratio, the compile time, and the deviation of
 the MJX table from the Batch table per column (max |a - b| and max |a - b| / |b|).
 Asserts nothing. A GPU run needs no change: JAX picks its first device (install jax[cuda]).
@@ -54,6 +57,7 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=20.0)
     parser.add_argument("--threads", type=int, default=2, help="the Batch engine's threads")
     parser.add_argument("--skip-batch", action="store_true", help="MJX alone (no comparison)")
+    parser.add_argument("--rounds", type=int, default=0, help="interleaved rounds of both engines")
     args = parser.parse_args()
 
     import jax
@@ -89,6 +93,16 @@ def main() -> None:
             if name in ("sample", *spec.fields):
                 continue
             print(f"{name:22s} {absolute:18.3e} {relative:13.3e}  {note}")
+    ratios = []
+    for r in range(args.rounds if batch is not None else 0):
+        b = run_sweep(scenario, spec, nthread=args.threads).throughput.seconds
+        m = run_sweep_mjx(scenario, spec).throughput.seconds
+        ratios.append(b / m)
+        print(f"round {r + 1}: batch {b:.2f} s ({steps / b:,.0f} steps/s), mjx {m:.2f} s ({steps / m:,.0f} "
+              f"steps/s), mjx / batch steps/s {b / m:.3f}", flush=True)
+    if ratios:
+        print(f"mjx / batch steps/s over {len(ratios)} interleaved rounds: median {np.median(ratios):.3f} "
+              f"(range {min(ratios):.3f} to {max(ratios):.3f})")
 
 
 if __name__ == "__main__":

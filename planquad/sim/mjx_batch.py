@@ -132,13 +132,12 @@ class Layout:
                    tuple(int(i) for i in plant.rotor_act_index()) if plant.lagged else None)
 
 
-CARRY = ("alive", "steps", "sum_sq", "max_abs", "max_position", "saturated", "peak", "diverged_step", "x_diverged")
 
 
 @functools.lru_cache(maxsize=16)
 def _block_function(layout: Layout, axes: tuple):
     """jit(vmap(scan)): one block of steps for every sample. Arguments: the batched model, the
-    batched mjx.Data, the carry (CARRY, each with a sample axis), the per-sample limits and
+    batched mjx.Data, the carry (the metrics and verdicts, each with a sample axis), the per-sample limits and
     gains, then the block's shared tables and constants. Cached by the layout and which model
     leaves are batched (axes: (treedef, in_axes per leaf)), so that every loop of one shape
     reuses one compilation (jit compiles once per argument shape)."""
