@@ -155,3 +155,25 @@ def test_without_the_extra_the_engine_is_refused_in_one_line(tmp_path):
     done = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2, done.stderr
     assert done.stderr.count("\n") == 1 and "pip install 'planquad[mjx]'" in done.stderr, done.stderr
+
+
+@needs_mjx
+def test_the_command_line_writes_the_mjx_table_and_names_the_engine(tmp_path):
+    import json
+
+    from planquad.experiments.sweep_outputs import read_table
+
+    path = tmp_path / "s.yaml"
+    path.write_text(BASE + LAW % "" + GRID)
+    done = subprocess.run([sys.executable, "-m", "planquad.cli", "sweep", str(path), "-o", str(tmp_path / "out"),
+                           "--engine", "mjx"], cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert "(mjx (" in done.stdout.splitlines()[0]
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["engine"].startswith("mjx (") and summary["success_rate"] == 4 / 6
+    s = scenario()
+    batch = run_sweep(s, s.sweep)
+    table = read_table(tmp_path / "out" / "results.parquet")
+    np.testing.assert_allclose(np.asarray(table["rms_position_error"], dtype=float),
+                               batch.columns["rms_position_error"], rtol=RELATIVE, atol=0)
+    assert list(table["status"]) == list(batch.columns["status"])
