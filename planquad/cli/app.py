@@ -478,12 +478,12 @@ def _sweep_mjx(args: argparse.Namespace, scenario, spec, targets, inputs, starte
     print(format_sweep({**result.summary(), **extra}, time.perf_counter() - started, written))
     if result.throughput is not None:
         print(f"  {result.throughput.line()}")
-    (args.output / CHECKPOINT).unlink(missing_ok=True)
     if stop():
         print(f"planquad: sweep interrupted by {stop.name}: {result.summary()['interrupted']} samples not "
               f"finished (status 'interrupted'); an MJX sweep has no checkpoint: run it again",
               file=sys.stderr)
         return stop.exit_code
+    (args.output / CHECKPOINT).unlink(missing_ok=True)      # the table is this sweep's now
     return 0
 
 
