@@ -20,7 +20,7 @@ HAVE_MJX = importlib.util.find_spec("jax") is not None and importlib.util.find_s
 needs_mjx = pytest.mark.skipif(not HAVE_MJX, reason="needs JAX and mujoco-mjx: pip install -e '.[mjx]'")
 
 # docs/sweeps.md, "The MJX engine": the relative deviation of every float column (measured
-# 1e-14 here, over 6 plants that saturate and diverge, and 2.3e-14 over 200 Case B plants
+# 1e-14 here, over 6 plants that saturate and diverge; 7.8e-14 over 1,000 Case B plants
 # in bench/bench_mjx.py); counts, statuses, times and reasons equal.
 RELATIVE = 1e-9
 
