@@ -81,7 +81,10 @@ class BatchCore:
     duration) under `laws` (one per plant; the same object shares its tables)."""
 
     def __init__(self, scenarios, plants, laws, *, residual: bool, repeat: int = 1, reward: Reward = Reward(),
-                 residual_scale: float = RESIDUAL, nthread: int = 1):
+                 residual_scale: float = RESIDUAL, nthread: int = 1, native: bool | None = None):
+        """native: the flight computers' loop in C (None: where the design allows it and a C compiler
+        is present, else Python, `not_native_because` saying why; True: raise NativeUnavailable
+        instead; False: Python). The two are bit for bit the same."""
         from mujoco.batch import Batch
 
         self.S, self.residual, self.repeat, self.reward = len(plants), residual, int(repeat), reward
@@ -113,9 +116,12 @@ class BatchCore:
         self.slot = np.full(self.S, -1, dtype=np.int64)         # the law that commands plant i
         self.ref_slot = np.full(self.S, -1, dtype=np.int64)     # the law whose tables give its reference
         self._tables: dict[int, tuple] = {}                     # id(law) -> (block, table, end table)
+        self.native = None                                      # the flight computers' C loop (planquad.gym.native)
+        self.not_native_because: str | None = "no flight computer"
         for i in range(self.S):
             self.place(i, scenarios[i], plants[i], laws[i], set_models=False)
         self.batch.set_models([p.model for p in self.plants])
+        self._go_native(native)
 
     # -- plants -------------------------------------------------------------------------------
 
@@ -133,6 +139,12 @@ class BatchCore:
             raise ValueError(f"planquad.gym: this plant's flight computer acts every {law.options.divisor} physics steps, "
                              f"the environment every {self.repeat}; a sweep that varies controller.rate is not an "
                              f"environment (give every plant one rate)")
+        if self.native is not None:
+            from planquad.gym.native import not_native_because
+
+            because = not_native_because(self.laws[:i] + [law] + self.laws[i + 1:])
+            if because is not None:                              # this episode's design leaves the C loop
+                self._leave_native(because)
         for old in (self.running[i], self.laws[i]):              # tables nothing else will read
             if old is not None and not any(other is old for other in self.laws[:i] + self.laws[i + 1:]):
                 self._tables.pop(id(old), None)
@@ -157,6 +169,32 @@ class BatchCore:
         if set_models:
             self.batch.set_models([p.model for p in self.plants])
         self.batch.warning[i] = 0
+        if self.native is not None:
+            self.native.place(i)
+
+    def _go_native(self, native: bool | None) -> None:
+        """Fly the flight computers in C where `native` and the design allow it."""
+        from planquad.errors import NativeUnavailable
+        from planquad.gym.native import GymFlight, not_native_because
+
+        self.not_native_because = not_native_because(self.laws)
+        if native is False:
+            self.not_native_because = "native=False"
+            return
+        if self.not_native_because is None:
+            try:
+                self.native = GymFlight(self)
+            except NativeUnavailable as error:
+                self.not_native_because = str(error)
+        if native and self.native is None:
+            raise NativeUnavailable(f"planquad.gym: the flight computers run in Python: {self.not_native_because}")
+
+    def _leave_native(self, because: str) -> None:
+        """Every env's loop state out of C into its running computer; the Python path goes on."""
+        for i in range(self.S):
+            self.native.store(i)
+            self._tables.pop(id(self.running[i]), None)       # its tables were tabulated by the C loop's
+        self.native, self.not_native_because = None, because
 
     def _slot_of(self, law) -> int:
         """law's slot: its own if it has one, else a slot no plant uses any more, else a new one."""
@@ -245,13 +283,20 @@ class BatchCore:
         reward = np.zeros(self.S)
         terminated, truncated = np.zeros(self.S, dtype=bool), np.zeros(self.S, dtype=bool)
         steps = np.zeros(self.S, dtype=np.int64)
-        for _ in range(self.repeat):
+        native = self.native
+        if native is not None:
+            native.prepare(a, live, self.repeat)
+        for r in range(self.repeat):
             ids = np.flatnonzero(live)
             if not ids.size:
                 break
-            info = self._physics_step(a, ids)
+            if native is not None:
+                info = self._native_step(r, ids, on_physics_step is not None)
+                ref = native.ref_next(r)
+            else:
+                info = self._physics_step(a, ids)
+                ref = self.x_ref()
             x_new = info["x_next"]
-            ref = self.x_ref()
             e = x_new[ids] - ref[ids]
             self.integral[ids] += self.h * e[:, [0, 2]]
             position = np.hypot(e[:, 0], e[:, 2])
@@ -290,6 +335,31 @@ class BatchCore:
         self.k[ids] += 1
         return {"x": x.T.copy(), "cmd": cmd.T.copy(), "u": u.T.copy(), "rotor_act": rotor_act,
                 "x_next": self.state(), "signals": signals}
+
+    def _native_step(self, r: int, ids: np.ndarray, full: bool) -> dict:
+        """One physics step of plants ids with every flight computer in C (row r of the environment
+        step); full: the info a log or TrackEnv reads, else x_next alone."""
+        extra = [i for i in ids if self.forced[i] or self.scenarios[i].disturbances.air is not None]
+        x = self.state().T if full or extra else None                     # (6, S)
+        rotor_act = None
+        if full:
+            rotor_act = self.act[:, self.plants[0].rotor_act_index()].copy() if self.lagged else np.zeros((self.S, 2))
+        self.native.physics_step(r, ids)
+        for i in extra:                                          # as the Python path's _command
+            table, j = self.row(i, int(self.k[i]))
+            if self.forced[i]:
+                force = self.scenarios[i].disturbances.force(table.t[j:j + 1])[0]
+                self.xfrc[i, self.body, 0], self.xfrc[i, self.body, 2] = force
+            if self.scenarios[i].disturbances.air is not None:
+                self._aero(i, x[:, i:i + 1], self.native.out_cmd[i].copy(), table.t[j:j + 1])
+        with captured_warnings():
+            self.batch.step(ids)
+        self.k[ids] += 1
+        info = {"x_next": self.state()}
+        if full:
+            info.update({"x": x.T.copy(), "cmd": self.native.out_cmd.copy(), "u": self.native.out_u.copy(),
+                         "rotor_act": rotor_act, "signals": self.native.signals()})
+        return info
 
     def _command(self, rows: list[int], a, x, cmd, u, zdot, signals: list) -> None:
         i, k = rows[0], int(self.k[rows[0]])

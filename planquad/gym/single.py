@@ -47,13 +47,14 @@ class TrackEnv(gymnasium.Env):
 
     def __init__(self, scenario=None, residual: bool = False, log_dir=None, sample_plants: bool = False, *,
                  control_rate: float | None = None, action_repeat: int | None = None, reward: Reward = Reward(),
-                 residual_scale: float = RESIDUAL, trust_code: bool = False, trust=()):
+                 residual_scale: float = RESIDUAL, trust_code: bool = False, trust=(), native: bool | None = None):
         """scenario: a Scenario or a file (None: Case B, shipped with planquad). log_dir: write every
         episode to log_dir/episode-NNNN.mcap, numbered on from what is there. sample_plants: each
         reset draws a plant from the scenario's `sweep:` block. control_rate (Hz) or action_repeat
         (physics steps): how long an action is held (planquad.gym.core). reward: its weights.
         residual_scale: the residual's full scale, a fraction of the hover thrust per rotor.
-        trust_code, trust: a scenario file naming modules, as planquad.load_scenario's."""
+        trust_code, trust: a scenario file naming modules, as planquad.load_scenario's. native: a
+        flight computer's loop in C (planquad.gym.core.BatchCore; None: where it can be)."""
         from planquad.gym.episode_log import log_folder
 
         self.base = load(scenario, trust_code, trust)
@@ -65,7 +66,7 @@ class TrackEnv(gymnasium.Env):
         self.episodes, self.log = 0, None
         self.observation_space, self.action_space = OBSERVATION, ACTION
         self.core = BatchCore([first.scenario], [first.plant], [first.law], residual=residual, repeat=self.repeat,
-                              reward=reward, residual_scale=residual_scale)
+                              reward=reward, residual_scale=residual_scale, native=native)
         self.scenario, self.started = self.base, False
 
     def reset(self, *, seed=None, options=None):

@@ -24,7 +24,7 @@ class TrackVectorEnv(gymnasium.vector.VectorEnv):
     def __init__(self, scenario=None, num_envs: int = 1000, residual: bool = False, nthread: int = 2, *,
                  sample_plants: bool = False, log_dir=None, control_rate: float | None = None,
                  action_repeat: int | None = None, reward: Reward = Reward(), residual_scale: float = RESIDUAL,
-                 trust_code: bool = False, trust=()):
+                 trust_code: bool = False, trust=(), native: bool | None = None):
         """The arguments as TrackEnv's; nthread: the Batch's threads."""
         from planquad.gym.episode_log import log_folder
 
@@ -40,7 +40,7 @@ class TrackVectorEnv(gymnasium.vector.VectorEnv):
         self.action_space = gymnasium.vector.utils.batch_space(ACTION, self.num_envs)
         self.core = BatchCore([first.scenario] * self.num_envs, [first.plant] * self.num_envs,
                               [first.law] * self.num_envs, residual=residual, repeat=self.repeat, reward=reward,
-                              residual_scale=residual_scale, nthread=nthread)
+                              residual_scale=residual_scale, nthread=nthread, native=native)
         self.log_dir, self.next_log = log_folder(log_dir) if log_dir is not None else (None, 0)
         self.logs: list = [None] * self.num_envs
         self.episodes, self._seeded = 0, False

@@ -31,13 +31,13 @@ static double np_clip(double v, double lo, double hi) {
 
 /* Sample i's measurements at step s (the sensors' state), and its filter's predict and updates.
  * Returns 0 where the filter's state or covariance is not finite. */
-static int sense(planquad_flight *c, long k, long i, long long s, const int *due, const long long *m,
-                 const double *sensed, const double *low, const double *high) {
+static int sense(planquad_flight *c, long i, long long s, const int *due, const long long *m,
+                 const double *const *draws, const double *sensed, const double *low, const double *high) {
   const long S = c->base.S;
   for (int ch = 0; ch < c->n_channel; ch++) {
     const planquad_channel *q = &c->channel[ch];
     if (!due[ch]) continue;
-    const double *draw = q->draws + ((m[ch] - q->m0) * S + i) * 4;
+    const double *draw = draws[ch];       /* measurement m's four normals of sample i */
     for (int r = 0; r < q->n; r++) {
       long at = r * S + i;
       if (m[ch] > 0) q->bias[at] = q->bias[at] + q->walk[at] * q->sqrt_dt * draw[2 + r];
@@ -80,6 +80,63 @@ static int sense(planquad_flight *c, long k, long i, long long s, const int *due
   return finite;
 }
 
+/* The state sample i's law is given (6): its filter's estimate xh; or each measured component
+ * as last measured (Xdot, Zdot from the last two positions; ref's before there are two), the
+ * rest as sensed. */
+static void seen_state(const planquad_flight *c, long i, const double *ref, const double *sensed,
+                       const double *xh, double *seen) {
+  const long S = c->base.S;
+  if (c->ekf) {
+    for (int j = 0; j < 6; j++) seen[j] = xh[j];
+    return;
+  }
+  for (int j = 0; j < 6; j++) seen[j] = sensed[j];
+  for (int ch = 0; ch < c->n_channel; ch++) {
+    const planquad_channel *q = &c->channel[ch];
+    for (int r = 0; r < q->n; r++) seen[q->index[r]] = q->latest[r * S + i];
+  }
+  if (c->position >= 0) {
+    const planquad_channel *q = &c->channel[c->position];
+    double p0 = q->previous[i], p1 = q->previous[S + i];
+    if (isnan(p0) || isnan(p1)) {
+      seen[1] = ref[1];
+      seen[3] = ref[3];
+    } else {
+      seen[1] = (q->latest[i] - p0) / c->period;
+      seen[3] = (q->latest[S + i] - p1) / c->period;
+    }
+  }
+}
+
+/* Sample i's own logged signals into sig (n_signal): when the acting command was computed,
+ * whether one was computed now, the measurements held and, with a filter, its estimate,
+ * variances, NEES against the truth x, and its bias and model-error states. */
+static void record_signals(const planquad_flight *c, long i, double applied_time, int computed,
+                           const double *x, double *sig) {
+  const long S = c->base.S;
+  const int n = c->n_ekf;
+  int at = 0;
+  sig[at++] = applied_time;
+  sig[at++] = computed ? 1.0 : 0.0;
+  for (int ch = 0; ch < c->n_channel; ch++)
+    for (int r = 0; r < c->channel[ch].n; r++) sig[at++] = c->channel[ch].latest[r * S + i];
+  if (c->ekf) {
+    const planquad_ekf *f = c->ekf + i;
+    const double *xh = c->ekf_x + i * n, *P = c->ekf_P + i * n * n;
+    for (int j = 0; j < 6; j++) sig[at++] = xh[j];
+    for (int j = 0; j < 6; j++) sig[at++] = P[j * n + j];
+    sig[at++] = planquad_ekf_nees(n, xh, P, x);
+    if (f->bias >= 0) {
+      sig[at++] = xh[f->bias];
+      sig[at++] = P[f->bias * n + f->bias];
+    }
+    if (f->accel >= 0) {
+      for (int j = 0; j < 4; j++) sig[at++] = xh[f->accel + j];
+      for (int j = 0; j < 4; j++) sig[at++] = P[(f->accel + j) * n + f->accel + j];
+    }
+  }
+}
+
 /* One step's work over samples [lo, hi): pass 1 the sensors and filters, pass 2 the rest. */
 typedef struct {
   planquad_flight *c;
@@ -102,7 +159,10 @@ static void sense_range(flight_range *w) {
       double x = row[b->x_col[j]];
       sensed[j] = c->noise ? x + c->noise[(k * 6 + j) * S + i] : x;
     }
-    finite &= sense(c, k, i, w->s, w->due, w->m, sensed, low, high);
+    const double *draws[3];
+    for (int ch = 0; ch < c->n_channel; ch++)
+      draws[ch] = w->due[ch] ? c->channel[ch].draws + ((w->m[ch] - c->channel[ch].m0) * S + i) * 4 : 0;
+    finite &= sense(c, i, w->s, w->due, w->m, draws, sensed, low, high);
   }
   w->finite = finite;
 }
@@ -199,29 +259,10 @@ static void act_range(flight_range *w) {
     }
     double low[2] = {b->low[i], b->low[S + i]}, high[2] = {b->high[i], b->high[S + i]};
     double *zdot = c->zdot + i * b->n_state;
-    const double *xh = c->ekf ? c->ekf_x + i * n : 0, *P = c->ekf ? c->ekf_P + i * n * n : 0;
+    const double *xh = c->ekf ? c->ekf_x + i * n : 0;
     if (computed) {
       double seen[6], z[8], u[2], cmd[2];
-      if (c->ekf) {
-        for (int j = 0; j < 6; j++) seen[j] = xh[j];
-      } else {
-        for (int j = 0; j < 6; j++) seen[j] = sensed[j];
-        for (int ch = 0; ch < c->n_channel; ch++) {
-          const planquad_channel *q = &c->channel[ch];
-          for (int r = 0; r < q->n; r++) seen[q->index[r]] = q->latest[r * S + i];
-        }
-        if (c->position >= 0) {
-          const planquad_channel *q = &c->channel[c->position];
-          double p0 = q->previous[i], p1 = q->previous[S + i];
-          if (isnan(p0) || isnan(p1)) {
-            seen[1] = ref[1];
-            seen[3] = ref[3];
-          } else {
-            seen[1] = (q->latest[i] - p0) / c->period;
-            seen[3] = (q->latest[S + i] - p1) / c->period;
-          }
-        }
-      }
+      seen_state(c, i, ref, sensed, xh, seen);
       for (int j = 0; j < b->n_state; j++) z[j] = row[b->state_col[j]];
       law(&b->law, seen, ref, b->u_ff + 2 * k, Kk, z, low, high,
           adaptive ? b->dx_ref_dg + 6 * k : 0, adaptive ? b->du_ff_dg + 2 * k : 0,
@@ -250,29 +291,91 @@ static void act_range(flight_range *w) {
     }
     unsigned char any = apply(b, k, i, row, x, u, cmd, drive);
     if (b->record) {
-      double *sig = c->rec_signals + (k * S + i) * c->n_signal;
-      int at = 0;
-      sig[at++] = c->applied_time;
-      sig[at++] = computed ? 1.0 : 0.0;
-      for (int ch = 0; ch < c->n_channel; ch++)
-        for (int r = 0; r < c->channel[ch].n; r++) sig[at++] = c->channel[ch].latest[r * S + i];
-      if (c->ekf) {
-        const planquad_ekf *f = c->ekf + i;
-        for (int j = 0; j < 6; j++) sig[at++] = xh[j];
-        for (int j = 0; j < 6; j++) sig[at++] = P[j * n + j];
-        sig[at++] = planquad_ekf_nees(n, xh, P, x);
-        if (f->bias >= 0) {
-          sig[at++] = xh[f->bias];
-          sig[at++] = P[f->bias * n + f->bias];
-        }
-        if (f->accel >= 0) {
-          for (int j = 0; j < 4; j++) sig[at++] = xh[f->accel + j];
-          for (int j = 0; j < 4; j++) sig[at++] = P[(f->accel + j) * n + f->accel + j];
-        }
-      }
+      record_signals(c, i, c->applied_time, computed, x, c->rec_signals + (k * S + i) * c->n_signal);
     }
     int saturated = 0;
     for (int r = 0; r < 2; r++) saturated |= cmd[r] < low[r] || cmd[r] > high[r];
     judge(b, k, i, x, cmd, low, high, saturated, row, any);
   }
+}
+
+/* The Gymnasium environments' loop (planquad.gym.native): sample i at its own step s = step[i],
+ * the same work as planquad_flight_step's for a sample, in one pass (RunningFlightComputer.step
+ * with S = 1), the action joined to the law's command where one is computed (as
+ * planquad.gym.core._Corrected: residual, cmd + c and [F, M] + [c1 + c2, (c1 - c2) arm] with
+ * c = (scale hover) a; else cmd = hover (1 + a), [F, M] from it). */
+int planquad_flight_each_step(planquad_flight_each *e, long r) {
+  planquad_flight *c = &e->f;
+  const planquad_batch_law *b = &c->base;
+  const long S = b->S;
+  const int ng = b->law.n_gain, n = c->n_ekf, cap = c->capacity;
+  for (long i = 0; i < S; i++) {
+    if (!e->live[i]) continue;
+    const long long s = e->step[i];
+    double *row = b->state + i * b->nstate;
+    double x[6], low[2] = {b->low[i], b->low[S + i]}, high[2] = {b->high[i], b->high[S + i]};
+    for (int j = 0; j < 6; j++) x[j] = row[b->x_col[j]];
+    int due[3];
+    long long m[3];
+    const double *draws[3];
+    for (int ch = 0; ch < c->n_channel; ch++) {
+      const int divisor = c->channel[ch].divisor;
+      due[ch] = s % divisor == 0;
+      m[ch] = s / divisor;
+      draws[ch] = due[ch] ? e->draws[ch] + (i * e->ahead + (m[ch] - e->m0[ch * S + i])) * 4 : 0;
+    }
+    if (!sense(c, i, s, due, m, draws, x, low, high)) {
+      e->failed = i;
+      return 0;
+    }
+    const long at = r * S + i;
+    const int computed = s % c->divisor == 0;
+    double *zdot = c->zdot + i * b->n_state;
+    if (computed) {
+      double seen[6], z[8], u[2], cmd[2];
+      const double *ref = e->x_ref + 6 * at, *xh = c->ekf ? c->ekf_x + i * n : 0;
+      seen_state(c, i, ref, x, xh, seen);
+      for (int j = 0; j < b->n_state; j++) z[j] = row[b->state_col[j]];
+      law(&b->law, seen, ref, e->u_ff + 2 * at, e->K + 2 * ng * at, z, low, high, 0, 0, 0, u, cmd, zdot);
+      const double *a = e->action + 2 * i;
+      if (e->residual) {
+        const double gain = e->scale * e->hover[i];
+        double corr[2] = {gain * a[0], gain * a[1]};
+        u[0] = u[0] + (corr[0] + corr[1]);
+        u[1] = u[1] + (corr[0] - corr[1]) * c->arm;
+        cmd[0] = cmd[0] + corr[0];
+        cmd[1] = cmd[1] + corr[1];
+      } else {
+        for (int q = 0; q < 2; q++) cmd[q] = e->hover[i] * (1.0 + a[q]);
+        u[0] = cmd[0] + cmd[1];
+        u[1] = (cmd[0] - cmd[1]) * c->arm;
+      }
+      int slot = (e->head[i] + e->count[i]) % cap;
+      e->ring_step[i * cap + slot] = s + c->delay;
+      e->ring_time[i * cap + slot] = e->t[at];
+      e->count[i]++;
+      for (int q = 0; q < 2; q++) {
+        c->flight_cmd[(slot * S + i) * 2 + q] = cmd[q];
+        c->flight_u[(slot * S + i) * 2 + q] = u[q];
+      }
+    }
+    while (e->count[i] > 0 && e->ring_step[i * cap + e->head[i]] <= s) {
+      const int land = e->head[i];
+      e->applied_time[i] = e->ring_time[i * cap + land];
+      for (int q = 0; q < 2; q++) {
+        c->applied_cmd[2 * i + q] = c->flight_cmd[(land * S + i) * 2 + q];
+        c->applied_u[2 * i + q] = c->flight_u[(land * S + i) * 2 + q];
+      }
+      e->head[i] = (land + 1) % cap;
+      e->count[i]--;
+    }
+    for (int q = 0; q < 2; q++) {
+      row[b->ctrl_col[q]] = c->applied_cmd[2 * i + q];
+      e->out_cmd[2 * i + q] = c->applied_cmd[2 * i + q];
+      e->out_u[2 * i + q] = c->applied_u[2 * i + q];
+    }
+    for (int j = 0; j < b->n_state; j++) row[b->state_ctrl_col[j]] = zdot[j];
+    if (e->out_signals) record_signals(c, i, e->applied_time[i], computed, x, e->out_signals + i * c->n_signal);
+  }
+  return 1;
 }

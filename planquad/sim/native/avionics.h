@@ -73,3 +73,40 @@ typedef struct {
  * writing any sample's commands or records where a filter is not finite (`failed` says where):
  * the run fails there, as the Python loop raises. */
 int planquad_flight_step(planquad_flight *c, long k);
+
+/* The loop over S Gymnasium environments (planquad.gym.native), each at its own step of its
+ * own episode: the twin of S running flight computers of one sample each (RunningFlightComputer
+ * with S = 1, the gym's action joined to the command when it is computed). `f` holds the
+ * constants and the arrays as for the sampled engine (its channels' bias, latest, previous;
+ * zdot, applied_cmd, applied_u, flight_cmd and flight_u, whose ring slots are per sample here;
+ * the filters' x_hat, P, rotor thrust); its own schedule (head, count, flight_step, t, draws)
+ * is unused: every sample has its own below. Rows r of the gathered tables are each sample's
+ * steps step[i] + r of its law's tables. */
+typedef struct {
+  planquad_flight f;
+  const long long *step;     /* (S,) each sample's physics step in its episode */
+  const unsigned char *live; /* (S,) the samples that step */
+  int *head, *count;         /* (S,) each sample's ring of commands in flight */
+  long long *ring_step;      /* (S, capacity) the step each lands at */
+  double *ring_time;         /* (S, capacity) the time it was computed for */
+  double *applied_time;      /* (S,) when the command acting now was computed (-1: initial) */
+  long ahead;                /* rows of each sample's draws per channel */
+  const long long *m0;       /* (n_channel, S) the measurement of each sample's first row */
+  const double *draws[3];    /* (S, ahead, 4) per channel: the sensors' normals */
+  long S;
+  const double *x_ref;       /* (rows, S, 6) the reference at each sample's step */
+  const double *u_ff;        /* (rows, S, 2) the feedforward where its command lands */
+  const double *K;           /* (rows, S, 2, n_gain) */
+  const double *t;           /* (rows, S) the step's time */
+  const double *action;      /* (S, 2) in [-1, 1] */
+  const double *hover;       /* (S,) m g / 2 of each env's nominal model */
+  double scale;              /* the residual's full scale (a fraction of hover) */
+  int residual;              /* 1: cmd = cmd_law + scale hover a; 0: cmd = hover (1 + a) */
+  double *out_cmd, *out_u;   /* (S, 2) the command acting over the step and its [F, M] */
+  double *out_signals;       /* (S, n_signal) the logged signals, or NULL */
+  long long failed;          /* -1, or the sample whose filter went non-finite */
+} planquad_flight_each;
+
+/* Row r of the gathered tables for every live sample. Returns 1, or 0 where a sample's filter is
+ * not finite (`failed` says which; the samples before it have stepped). */
+int planquad_flight_each_step(planquad_flight_each *c, long r);

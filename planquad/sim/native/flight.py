@@ -36,7 +36,7 @@ class FlightBatchLaw(NativeBatchLaw):
 
     def __init__(self, batch, plants, law):
         self.module = load()
-        self.flight = self.module.ffi.new("planquad_flight *")
+        self.flight = self._new_flight()
         self.fc = law
         super().__init__(batch, plants, law)
         c, S = self.flight, self.S
@@ -76,6 +76,10 @@ class FlightBatchLaw(NativeBatchLaw):
         self._step = self.module.lib.planquad_flight_step      # looked up once: called every physics step
         self.fetch(law)
         law.twin = self
+
+    def _new_flight(self):
+        """The planquad_flight this loop fills (planquad.gym.native embeds it in its own struct)."""
+        return self.module.ffi.new("planquad_flight *")
 
     def set_threads(self, nthread: int, *, per_thread: int = PER_THREAD) -> None:
         """Split each step's samples over nthread threads where each gets at least per_thread
