@@ -132,6 +132,10 @@ class GymFlight(FlightBatchLaw):
         self.hover[i] = self.core.hover(i)
         design = self.core.laws[i]
         self.tables.setdefault(id(design), (design, {}))
+        if len(self.tables) > 4:                        # designs no env flies any more
+            flown = {id(law) for law in self.core.laws}
+            for key in [key for key in self.tables if key not in flown]:
+                del self.tables[key]
 
     def store(self, i: int) -> None:
         """Row i's state back into core.running[i] (the Python path goes on from there)."""

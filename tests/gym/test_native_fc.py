@@ -84,6 +84,7 @@ def test_logged_native_episodes_match_the_python_ones(tmp_path):
     got = []
     for native in (None, False):
         folder = tmp_path / f"logs-{native}"
+        folder.mkdir()
         envs = planquad.gym.TrackVectorEnv(s, num_envs=2, residual=True, log_dir=folder, native=native)
         assert (envs.core.native is not None) == (native is None)
         envs.reset(seed=3)
