@@ -1,13 +1,14 @@
 """planquad.gym's vector environment beside bare Batch.step of the same models.
 
     python bench/bench_gym.py [--envs 1000] [--steps 500] [--residual] [--control-rate HZ] [--sample-plants]
-                              [--flight-computer]
+                              [--flight-computer [--python-loop]]
 
 Random actions; physics steps per second of all envs together (an environment step at a control
 rate counts its physics steps), and the ratio to bare Batch.step of the same S models measured
 in the same run. --sample-plants: scenarios/case_b_monte_carlo.yaml's plants (one per env).
 --flight-computer: Case B flown by a 100 Hz flight computer, 10 ms late, from three sensors (the
-action joins its command; an environment step is its 10 physics steps).
+action joins its command; an environment step is its 10 physics steps), its loop in C over all envs
+(planquad.gym.native) or, with --python-loop, each env's computer in Python (the reference).
 Asserts nothing.
 """
 
@@ -35,6 +36,7 @@ def main() -> None:
     parser.add_argument("--control-rate", type=float, default=None, help="Hz (default: the physics rate)")
     parser.add_argument("--sample-plants", action="store_true")
     parser.add_argument("--flight-computer", action="store_true")
+    parser.add_argument("--python-loop", action="store_true", help="the flight computers in Python")
     args = parser.parse_args()
     name = "case_b_monte_carlo" if args.sample_plants else "case_b"
     scenario = f"scenarios/{name}.yaml"
@@ -44,7 +46,8 @@ def main() -> None:
         scenario = planquad.load_scenario(scenario).with_overrides(
             {"controller.rate": 100, "controller.delay": 0.01, "sensors": sensors})
     envs = planquad.gym.TrackVectorEnv(scenario, num_envs=args.envs, residual=args.residual,
-                                       sample_plants=args.sample_plants, control_rate=args.control_rate)
+                                       sample_plants=args.sample_plants, control_rate=args.control_rate,
+                                       native=False if args.python_loop else None)
     envs.reset(seed=0)
     n = args.steps // envs.repeat
     rng = np.random.default_rng(0)
@@ -55,7 +58,8 @@ def main() -> None:
     env_seconds = time.perf_counter() - start
     physics = args.envs * n * envs.repeat
     bare = bare_batch_seconds([p.model for p in envs.core.plants], n * envs.repeat)
-    mode = ("residual" if args.residual else "thrust") + (", flight computer" if args.flight_computer else "")
+    loop = "C" if envs.core.native is not None else f"Python: {envs.core.not_native_because}"
+    mode = ("residual" if args.residual else "thrust") + (f", flight computer ({loop})" if args.flight_computer else "")
     print(f"vector env, {args.envs} envs x {n} steps of {envs.repeat} physics steps ({mode} actions)")
     print(f"  TrackVectorEnv.step   {env_seconds:7.2f} s  {physics / env_seconds:12,.0f} physics steps/s  "
           f"{args.envs * n / env_seconds:10,.0f} env steps/s")
