@@ -110,6 +110,7 @@ class BatchCore:
         self.running: list = [None] * self.S                    # each plant's running flight computer
         self.low, self.high = np.zeros((2, self.S)), np.zeros((2, self.S))
         self.bound, self.noisy, self.forced = np.zeros(self.S), np.zeros(self.S, dtype=bool), np.zeros(self.S, dtype=bool)
+        self.aired = np.zeros(self.S, dtype=bool)              # with aerodynamics
         # Each plant's law as a small integer (the same object, the same slot; a running flight
         # computer a slot of its own), so that plants are grouped by array operations, not loops.
         self._slots: list = []
@@ -151,6 +152,7 @@ class BatchCore:
         self.scenarios[i], self.plants[i], self.laws[i] = scenario, plant, law
         self.bound[i], self.noisy[i] = scenario.abort_position_error, scenario.disturbances.noise(0, 1) is not None
         self.forced[i] = scenario.disturbances.has_force
+        self.aired[i] = scenario.disturbances.air is not None
         x0 = initial_state(scenario)
         data = mujoco.MjData(plant.model)
         plant.set_state(data, x0, law.initial_command(x0), law.initial_states(x0))
@@ -339,8 +341,8 @@ class BatchCore:
     def _native_step(self, r: int, ids: np.ndarray, full: bool) -> dict:
         """One physics step of plants ids with every flight computer in C (row r of the environment
         step); full: the info a log or TrackEnv reads, else x_next alone."""
-        extra = [i for i in ids if self.forced[i] or self.scenarios[i].disturbances.air is not None]
-        x = self.state().T if full or extra else None                     # (6, S)
+        extra = ids[self.forced[ids] | self.aired[ids]]
+        x = self.state().T if full or extra.size else None                # (6, S)
         rotor_act = None
         if full:
             rotor_act = self.act[:, self.plants[0].rotor_act_index()].copy() if self.lagged else np.zeros((self.S, 2))
@@ -350,7 +352,7 @@ class BatchCore:
             if self.forced[i]:
                 force = self.scenarios[i].disturbances.force(table.t[j:j + 1])[0]
                 self.xfrc[i, self.body, 0], self.xfrc[i, self.body, 2] = force
-            if self.scenarios[i].disturbances.air is not None:
+            if self.aired[i]:
                 self._aero(i, x[:, i:i + 1], self.native.out_cmd[i].copy(), table.t[j:j + 1])
         with captured_warnings():
             self.batch.step(ids)

@@ -16,17 +16,19 @@ def _short(name, tmp_path, **overrides):
     return s.with_overrides({"log": str(tmp_path / "run.mcap"), "controller.sampling": "step", **overrides})
 
 
+@pytest.mark.parametrize("native", [None, False])              # the computer's loop in C, in Python
 @pytest.mark.parametrize("name, overrides", [
     ("flight_computer", {}),                                   # 100 Hz, 10 ms late, sensors, EKF, Dryden
     ("case_b_rates", {"controller.rate": 200, "controller.delay": 0.012}),
 ])
-def test_a_flight_computer_scenario_is_an_env_its_zero_residual_planquad_run(tmp_path, name, overrides):
+def test_a_flight_computer_scenario_is_an_env_its_zero_residual_planquad_run(tmp_path, name, overrides, native):
     """Action repeat = physics rate / controller.rate; every state after an environment step is
-    the log's at that physics step, bit for bit."""
+    the log's at that physics step, bit for bit, with the computer's loop in C or in Python."""
     s = _short(name, tmp_path, **overrides)
     run_loaded(s)
     logged = read_log(s.log).steps.x
-    env = planquad.gym.TrackEnv(s, residual=True)
+    env = planquad.gym.TrackEnv(s, residual=True, native=native)
+    assert (env.core.native is not None) == (native is None), env.core.not_native_because
     n = round(1 / (s.controller.rate * s.timestep))
     assert env.repeat == n
     env.reset()
@@ -112,8 +114,8 @@ def test_the_vector_env_flies_each_plant_s_own_flight_computer(tmp_path):
     s = s.with_overrides({"sweep": {"samples": 4, "vary": {"plant.mass": {"uniform": [0.4, 0.6]}}}})
     envs = planquad.gym.TrackVectorEnv(s, num_envs=3, residual=True, sample_plants=True)
     envs.reset(seed=2)
-    assert len({sc.plant.mass for sc in envs.core.scenarios}) == 3
-    singles = [planquad.gym.TrackEnv(envs.core.scenarios[i], residual=True) for i in range(3)]
+    assert len({sc.plant.mass for sc in envs.core.scenarios}) == 3 and envs.core.native is not None
+    singles = [planquad.gym.TrackEnv(envs.core.scenarios[i], residual=True, native=False) for i in range(3)]
     for env in singles:
         env.reset()
     rng = np.random.default_rng(0)
