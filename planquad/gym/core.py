@@ -355,7 +355,10 @@ class BatchCore:
             if self.aired[i]:
                 self._aero(i, x[:, i:i + 1], self.native.out_cmd[i].copy(), table.t[j:j + 1])
         with captured_warnings():
-            self.batch.step(ids)
+            if ids.size == self.S:
+                self.batch.step()                                # all of them: no selection to make
+            else:
+                self.batch.step(ids)
         self.k[ids] += 1
         info = {"x_next": self.state()}
         if full:
