@@ -1,7 +1,7 @@
 """planquad.gym's vector environment beside bare Batch.step of the same models.
 
     python bench/bench_gym.py [--envs 1000] [--steps 500] [--residual] [--control-rate HZ] [--sample-plants]
-                              [--flight-computer [--python-loop]]
+                              [--flight-computer [--python-loop]] [--rounds R]
 
 Random actions; physics steps per second of all envs together (an environment step at a control
 rate counts its physics steps), and the ratio to bare Batch.step of the same S models measured
@@ -37,6 +37,7 @@ def main() -> None:
     parser.add_argument("--sample-plants", action="store_true")
     parser.add_argument("--flight-computer", action="store_true")
     parser.add_argument("--python-loop", action="store_true", help="the flight computers in Python")
+    parser.add_argument("--rounds", type=int, default=1, help="env and bare timed in this many alternating rounds")
     args = parser.parse_args()
     name = "case_b_monte_carlo" if args.sample_plants else "case_b"
     scenario = f"scenarios/{name}.yaml"
@@ -52,19 +53,28 @@ def main() -> None:
     n = args.steps // envs.repeat
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (n, args.envs, 2))
-    start = time.perf_counter()
-    for k in range(n):
-        envs.step(actions[k])
-    env_seconds = time.perf_counter() - start
+    # In rounds, each env round followed by bare Batch.step of as many steps: on a loaded machine the
+    # two see the same load; the ratio is the median of the rounds'.
+    rounds = max(1, min(args.rounds, n))
+    env_seconds = bare = 0.0
+    ratios = []
+    models = [p.model for p in envs.core.plants]
+    for part in np.array_split(np.arange(n), rounds):
+        start = time.perf_counter()
+        for k in part:
+            envs.step(actions[k])
+        spent = time.perf_counter() - start
+        base = bare_batch_seconds(models, len(part) * envs.repeat)
+        env_seconds, bare = env_seconds + spent, bare + base
+        ratios.append(spent / base)
     physics = args.envs * n * envs.repeat
-    bare = bare_batch_seconds([p.model for p in envs.core.plants], n * envs.repeat)
     loop = "C" if envs.core.native is not None else f"Python: {envs.core.not_native_because}"
     mode = ("residual" if args.residual else "thrust") + (f", flight computer ({loop})" if args.flight_computer else "")
     print(f"vector env, {args.envs} envs x {n} steps of {envs.repeat} physics steps ({mode} actions)")
     print(f"  TrackVectorEnv.step   {env_seconds:7.2f} s  {physics / env_seconds:12,.0f} physics steps/s  "
           f"{args.envs * n / env_seconds:10,.0f} env steps/s")
     print(f"  bare Batch.step       {bare:7.2f} s  {physics / bare:12,.0f} steps/s")
-    print(f"  ratio {env_seconds / bare:.2f}x bare")
+    print(f"  ratio {env_seconds / bare:.2f}x bare (median of {rounds} interleaved rounds: {np.median(ratios):.2f}x)")
 
 
 if __name__ == "__main__":
