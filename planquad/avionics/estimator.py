@@ -93,6 +93,9 @@ class ExtendedKalmanFilter:
         the rate channel's bias walk (rad/s/√s) where the bias is estimated, else None."""
         self.nominal, self.h = nominal, timestep
         self.fixed = not options.numpy_solve
+        # planquad 0.6.0 and earlier (numpy_solve, BEFORE_FIXED_SOLVE) formed F and F P Fᵀ with
+        # every product over the full n × n, A's structural zeros included; their logs keep that.
+        self.full_products = bool(options.numpy_solve)
         S, h = len(x0), timestep
         self.bias = gyro_walk is not None
         self.gyro = 6 if self.bias else None                          # the bias's index
@@ -117,6 +120,7 @@ class ExtendedKalmanFilter:
                 for i, q in enumerate(options.model_error_density):      # the velocities neglected)
                     self.Qd[:, self.accel + i, self.accel + i] = q * h
         self.R = {name: np.square(std).T for name, std in measurement_std.items()}     # (S, c)
+        self.rows = predict_rows(n, self.gyro, self.accel)
 
     def predict(self, u: np.ndarray) -> None:
         """Over one step with the input u (S, 2) [F, M] held (with the model error's estimate: the
@@ -138,22 +142,34 @@ class ExtendedKalmanFilter:
         k2 = f(x + 0.5 * h * k1)
         k3 = f(x + 0.5 * h * k2)
         k4 = f(x + h * k3)
-        A, B = jacobians(x, u, v)
         n = self.x.shape[1]
-        if n > 6:              # b, ρ_F, a, ρ_M hold their means
-            A_n = np.zeros((len(x), n, n))
-            A_n[:, :6, :6] = A
-            if a is not None:   # ∂f/∂ρ_F = B[:, 0] F, ∂f/∂a = e_Ẋ, e_Ż, ∂f/∂ρ_M = B[:, 1] M
-                A_n[:, :6, a] = B[:, :, 0] * given[:, 0, None]
-                A_n[:, 1, a + 1], A_n[:, 3, a + 2] = 1.0, 1.0
-                A_n[:, :6, a + 3] = B[:, :, 1] * given[:, 1, None]
-            A = A_n
-        Ah = A * h
-        A2 = _matmul(Ah, Ah)
-        F = np.eye(n) + Ah + A2 / 2 + _matmul(A2, Ah) / 6 + _matmul(A2, A2) / 24
+        Ah = self.jacobian(x, u, given if a is not None else u) * h
         mean = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         self.x = mean if n == 6 else np.concatenate((mean, self.x[:, 6:]), axis=1)
-        self.P = _matmul(_matmul(F, self.P), np.swapaxes(F, 1, 2)) + self.Qd
+        if self.full_products:       # 0.6.0 and earlier: every term, zeros included
+            A2 = _matmul(Ah, Ah)
+            F = np.eye(n) + Ah + A2 / 2 + _matmul(A2, Ah) / 6 + _matmul(A2, A2) / 24
+            self.P = _matmul(_matmul(F, self.P), np.swapaxes(F, 1, 2)) + self.Qd
+            return
+        rows_A, rows_A2, rows_F = self.rows
+        A2 = _matmul_rows(Ah, Ah, rows_A)
+        F = np.eye(n) + Ah + A2 / 2 + _matmul_rows(A2, Ah, rows_A2) / 6 + _matmul_rows(A2, A2, rows_A2) / 24
+        self.P = _matmul_rows_t(_matmul_rows(F, self.P, rows_F), F, rows_F) + self.Qd
+
+    def jacobian(self, x: np.ndarray, u: np.ndarray, given: np.ndarray) -> np.ndarray:
+        """A (S, n, n) at the vehicle's state x (S, 6) with the input u (S, 2) (the model error's
+        scales applied) and the input as given (S, 2): eq. (5)'s Jacobian, augmented."""
+        A, B = jacobians(x, u, self.nominal)
+        n, a = self.x.shape[1], self.accel
+        if n == 6:
+            return A
+        A_n = np.zeros((len(x), n, n))       # b, ρ_F, a, ρ_M hold their means
+        A_n[:, :6, :6] = A
+        if a is not None:   # ∂f/∂ρ_F = B[:, 0] F, ∂f/∂a = e_Ẋ, e_Ż, ∂f/∂ρ_M = B[:, 1] M
+            A_n[:, :6, a] = B[:, :, 0] * given[:, 0, None]
+            A_n[:, 1, a + 1], A_n[:, 3, a + 2] = 1.0, 1.0
+            A_n[:, :6, a + 3] = B[:, :, 1] * given[:, 1, None]
+        return A_n
 
     def update(self, name: str, z: np.ndarray) -> None:
         """With channel `name`'s measurement z (c, S): Joseph-form update of the rows it measures."""
@@ -275,6 +291,64 @@ def _forward(L: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _scaled(y: np.ndarray, d: np.ndarray, good: np.ndarray) -> np.ndarray:
     """D⁻¹ y (S, k, m): y_j / d_j, and 0 where the pivot gives no weight."""
     return np.divide(y, d[:, :, None], out=np.zeros_like(y), where=good[:, :, None])
+
+
+def jacobian_structure(n: int, gyro: int | None, accel: int | None) -> np.ndarray:
+    """Where the filter's A (n, n) (predict's: eq. (5)'s Jacobian, augmented) can be non-zero, for
+    any state and input: Ẋ, Ż, θ̇ in rows 0, 2, 4; ∂Ẍ/∂θ, ∂Z̈/∂θ; with the model error ∂Ẍ, ∂Z̈/∂ρ_F,
+    ∂Ẍ/∂a_X, ∂Z̈/∂a_Z and ∂θ̈/∂ρ_M. The gyro's bias and the model error's rows are zero (they hold
+    their means); the bias's column too (it is not in f). Shape (n, n), bool."""
+    del gyro                     # the bias adds a row and a column of zeros
+    s = np.zeros((n, n), dtype=bool)
+    s[0, 1] = s[2, 3] = s[4, 5] = s[1, 4] = s[3, 4] = True
+    if accel is not None:
+        s[1, accel] = s[3, accel] = s[1, accel + 1] = s[3, accel + 2] = s[5, accel + 3] = True
+    return s
+
+
+def predict_rows(n: int, gyro: int | None, accel: int | None) -> tuple[tuple[tuple[int, ...], ...], ...]:
+    """The columns each row of A, A² and F = I + Ah + (Ah)²/2 + (Ah)³/6 + (Ah)⁴/24 can be non-zero
+    in (ascending; jacobian_structure and its boolean powers): (rows_A, rows_A2, rows_F), each n
+    tuples. predict sums only over these (_matmul_rows), as planquad_ekf_predict does."""
+    a = jacobian_structure(n, gyro, accel).astype(np.int64)
+    a2 = (a @ a) > 0
+    a3, a4 = (a2.astype(np.int64) @ a) > 0, (a2.astype(np.int64) @ a2) > 0
+    f = np.eye(n, dtype=bool) | (a > 0) | a2 | a3 | a4
+
+    def rows(m):
+        return tuple(tuple(int(j) for j in np.flatnonzero(r)) for r in m)
+    return rows(a > 0), rows(a2), rows(f)
+
+
+def _matmul_rows(a: np.ndarray, b: np.ndarray, rows) -> np.ndarray:
+    """a @ b for stacks (S, n, k) @ (S, k, m) where a's row i is zero outside the columns rows[i]
+    (ascending): out_ij = Σ_{l ∈ rows[i]} a_il b_lj from its first term, the terms of a's
+    structural zeros left out (_matmul's sum but for terms ±0 · b_lj: the same value where b is
+    finite, up to the sign of a zero total). A row with no columns is +0."""
+    out = np.zeros(a.shape[:-1] + b.shape[-1:])
+    for i, columns in enumerate(rows):
+        if not columns:
+            continue
+        row = a[:, i, columns[0], None] * b[:, columns[0], :]
+        for l in columns[1:]:
+            row = row + a[:, i, l, None] * b[:, l, :]
+        out[:, i, :] = row
+    return out
+
+
+def _matmul_rows_t(a: np.ndarray, b: np.ndarray, rows) -> np.ndarray:
+    """a @ bᵀ for stacks (S, n, k), (S, m, k) where b's row j is zero outside rows[j]: out_ij =
+    Σ_{l ∈ rows[j]} a_il b_jl from its first term (_matmul(a, bᵀ) less the terms of b's structural
+    zeros, as _matmul_rows)."""
+    out = np.zeros(a.shape[:-1] + b.shape[-2:-1])
+    for j, columns in enumerate(rows):
+        if not columns:
+            continue
+        column = a[:, :, columns[0]] * b[:, j, columns[0], None]
+        for l in columns[1:]:
+            column = column + a[:, :, l] * b[:, j, l, None]
+        out[:, :, j] = column
+    return out
 
 
 def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:

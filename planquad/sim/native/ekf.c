@@ -58,6 +58,81 @@ static void ekf_matmul(int n, int k, int m, const double *a, int lda, const doub
   for (; i < n; i++) ekf_row(0, k, m, a + i * lda, b, ldb, out + i * ldo);
 }
 
+/* The columns each row of the predict's A can be non-zero in, as bit masks (estimator.
+ * jacobian_structure): Xdot, Zdot, thetadot; dXddot/dtheta, dZddot/dtheta; with the model error
+ * its columns rho_F (rows 1, 3), a_X (1), a_Z (3), rho_M (5). The bias's and the model error's
+ * rows are zero. Then A^2's (A^3's and A^4's within F's) and F's masks: the boolean powers. */
+static void ekf_structure(int n, int a, unsigned *mA, unsigned *mA2, unsigned *mF) {
+  for (int i = 0; i < n; i++) mA[i] = 0u;
+  mA[0] = 1u << 1;
+  mA[1] = 1u << 4;
+  mA[2] = 1u << 3;
+  mA[3] = 1u << 4;
+  mA[4] = 1u << 5;
+  if (a >= 0) {
+    mA[1] |= (1u << a) | (1u << (a + 1));
+    mA[3] |= (1u << a) | (1u << (a + 2));
+    mA[5] |= 1u << (a + 3);
+  }
+  for (int i = 0; i < n; i++) {   /* row i of a product X Y has the columns of Y's rows in X's row i */
+    unsigned m2 = 0u;
+    for (unsigned m = mA[i]; m; m &= m - 1) m2 |= mA[__builtin_ctz(m)];
+    mA2[i] = m2;
+  }
+  for (int i = 0; i < n; i++) {
+    unsigned m3 = 0u, m4 = 0u;
+    for (unsigned m = mA2[i]; m; m &= m - 1) {
+      m3 |= mA[__builtin_ctz(m)];
+      m4 |= mA2[__builtin_ctz(m)];
+    }
+    mF[i] = (1u << i) | mA[i] | mA2[i] | m3 | m4;
+  }
+}
+
+/* out (n x m) = a (n x k) b (k x m), row strides k and m, where a's row i is zero outside the
+ * columns of mask[i]: out_ij = sum over those l, ascending, from the first term (estimator.
+ * _matmul_rows); a row with none is +0. */
+static void ekf_matmul_rows(int n, int k, int m, const double *a, const unsigned *mask, const double *b,
+                            double *out) {
+  for (int i = 0; i < n; i++) {
+    double *o = out + i * m;
+    unsigned bits = mask[i];
+    if (!bits) {
+      for (int j = 0; j < m; j++) o[j] = 0.0;
+      continue;
+    }
+    int l = __builtin_ctz(bits);
+    double p = a[i * k + l];
+    for (int j = 0; j < m; j++) o[j] = p * b[l * m + j];
+    for (bits &= bits - 1; bits; bits &= bits - 1) {
+      l = __builtin_ctz(bits);
+      p = a[i * k + l];
+      for (int j = 0; j < m; j++) o[j] = o[j] + p * b[l * m + j];
+    }
+  }
+}
+
+/* out (n x m) = a (n x k) b' for b (m x k) whose row j is zero outside mask[j]: out_ij = sum over
+ * those l, ascending, of a_il b_jl, from the first term (estimator._matmul_rows_t). */
+static void ekf_matmul_rows_t(int n, int k, int m, const double *a, const double *b, const unsigned *mask,
+                              double *out) {
+  for (int j = 0; j < m; j++) {
+    unsigned bits = mask[j];
+    if (!bits) {
+      for (int i = 0; i < n; i++) out[i * m + j] = 0.0;
+      continue;
+    }
+    int l = __builtin_ctz(bits);
+    double q = b[j * k + l];
+    for (int i = 0; i < n; i++) out[i * m + j] = a[i * k + l] * q;
+    for (bits &= bits - 1; bits; bits &= bits - 1) {
+      l = __builtin_ctz(bits);
+      q = b[j * k + l];
+      for (int i = 0; i < n; i++) out[i * m + j] = out[i * m + j] + a[i * k + l] * q;
+    }
+  }
+}
+
 /* out (m x n) = a' for a (n x m). */
 static void ekf_transpose(int n, int m, const double *a, double *out) {
   for (int i = 0; i < n; i++)
@@ -183,12 +258,15 @@ void planquad_ekf_predict(const planquad_ekf *f, const double *given, double *x,
   }
   double Ah[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], A2[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
       A3[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], A4[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
-      F[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], Ft[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
-      FP[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+      F[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], FP[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+  unsigned mA[PLANQUAD_EKF_MAX], mA2[PLANQUAD_EKF_MAX], mF[PLANQUAD_EKF_MAX];
+  /* The products over A's structural non-zeros only (planquad 0.7.0; the full products of 0.6.0
+   * and earlier are numpy's only: their filters, numpy_solve, have no C twin). */
+  ekf_structure(n, a, mA, mA2, mF);
   for (int i = 0; i < n * n; i++) Ah[i] = A[i] * h;
-  ekf_matmul(n, n, n, Ah, n, Ah, n, A2, n);
-  ekf_matmul(n, n, n, A2, n, Ah, n, A3, n);
-  ekf_matmul(n, n, n, A2, n, A2, n, A4, n);
+  ekf_matmul_rows(n, n, n, Ah, mA, Ah, A2);
+  ekf_matmul_rows(n, n, n, A2, mA2, Ah, A3);
+  ekf_matmul_rows(n, n, n, A2, mA2, A2, A4);
   for (int i = 0; i < n; i++)
     for (int j = 0; j < n; j++) {
       int at = i * n + j;
@@ -196,9 +274,8 @@ void planquad_ekf_predict(const planquad_ekf *f, const double *given, double *x,
     }
   const double step = h / 6.0;
   for (int j = 0; j < 6; j++) x[j] = x[j] + step * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
-  ekf_matmul(n, n, n, F, n, P, n, FP, n);
-  ekf_transpose(n, n, F, Ft);
-  ekf_matmul(n, n, n, FP, n, Ft, n, P, n);
+  ekf_matmul_rows(n, n, n, F, mF, P, FP);
+  ekf_matmul_rows_t(n, n, n, FP, F, mF, P);
   for (int i = 0; i < n * n; i++) P[i] = P[i] + f->Qd[i];
 }
 
