@@ -16,11 +16,54 @@
  *   with an estimator: predict over the last step (s > 0) with the command held, then update
  *     with each channel measured, in the sensors' order; the law is given its estimate
  *   the commands landed by now: the last one acts (before the first, the initial command).
- * The normals n are Philox/Box-Muller draws tabulated in Python per block (they do not depend
- * on the state). */
+ * The normals n are planquad.avionics.sensors._normals' counter-based Philox4x64-10 draws with
+ * the Box-Muller transform (planquad.randoms.box_muller), computed here per measurement (no
+ * table: a measurement's four words depend on its seed, channel and number only). */
 #include <pthread.h>
 
 #include "avionics.h"
+
+/* numpy's Philox (numpy.random.Philox: Philox4x64-10) at counter (c, 0, 0, 0) with key k: the
+ * four words of the block its random_raw gives after advance(c - 1). */
+static void philox4x64(unsigned long long c, const unsigned long long *key, unsigned long long *out) {
+  unsigned long long x[4] = {c, 0, 0, 0}, k0 = key[0], k1 = key[1];
+  for (int r = 0; r < 10; r++) {
+    __uint128_t p0 = (__uint128_t)0xD2E7470EE14C6C93ULL * x[0], p1 = (__uint128_t)0xCA5A826395121157ULL * x[2];
+    unsigned long long hi0 = (unsigned long long)(p0 >> 64), lo0 = (unsigned long long)p0;
+    unsigned long long hi1 = (unsigned long long)(p1 >> 64), lo1 = (unsigned long long)p1;
+    x[0] = hi1 ^ x[1] ^ k0;
+    x[1] = lo1;
+    x[2] = hi0 ^ x[3] ^ k1;
+    x[3] = lo0;
+    k0 += 0x9E3779B97F4A7C15ULL;
+    k1 += 0xBB67AE8584CAA73BULL;
+  }
+  for (int j = 0; j < 4; j++) out[j] = x[j];
+}
+
+/* Measurement m's standard normals (sensors._normals: 2 noise, 2 bias walk) for seed and channel:
+ * words (w0, w1), (w2, w3) are Box-Muller pairs, u = ((w >> 11) + 0.5) 2^-53, radius
+ * sqrt(-2 log u0), angle 2 pi u1 (planquad.randoms.box_muller, its operations in its order);
+ * the normals are [r0 cos a0, r1 cos a1, r0 sin a0, r1 sin a1]. */
+static void normals(unsigned long long seed, unsigned long long channel, long long m, double *out) {
+  const unsigned long long key[2] = {seed, channel};
+  unsigned long long w[4];
+  philox4x64((unsigned long long)m + 1ULL, key, w);
+  double radius[2], angle[2];
+  for (int p = 0; p < 2; p++) {
+    double u0 = ((double)(w[2 * p] >> 11) + 0.5) * 0x1p-53, u1 = ((double)(w[2 * p + 1] >> 11) + 0.5) * 0x1p-53;
+    radius[p] = sqrt(-2.0 * log(u0));
+    angle[p] = 6.283185307179586 * u1;      /* 2 * math.pi, one float64 */
+  }
+  out[0] = radius[0] * cos(angle[0]);
+  out[1] = radius[1] * cos(angle[1]);
+  out[2] = radius[0] * sin(angle[0]);
+  out[3] = radius[1] * sin(angle[1]);
+}
+
+void planquad_sensor_normals(unsigned long long seed, unsigned long long channel, long long m, double *out) {
+  normals(seed, channel, m, out);
+}
 
 /* np.clip(v, lo, hi) as numpy computes it for float64: max then min, NaN kept, and a tie
  * taking the bound (np.clip(-0.0, 0.0, 1.0) is 0.0). */
@@ -37,7 +80,8 @@ static int sense(planquad_flight *c, long k, long i, long long s, const int *due
   for (int ch = 0; ch < c->n_channel; ch++) {
     const planquad_channel *q = &c->channel[ch];
     if (!due[ch]) continue;
-    const double *draw = q->draws + ((m[ch] - q->m0) * S + i) * 4;
+    double draw[4];
+    normals(q->seed[i], q->key_channel, m[ch], draw);
     for (int r = 0; r < q->n; r++) {
       long at = r * S + i;
       if (m[ch] > 0) q->bias[at] = q->bias[at] + q->walk[at] * q->sqrt_dt * draw[2 + r];

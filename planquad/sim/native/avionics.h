@@ -16,10 +16,10 @@ typedef struct {
   double *bias;             /* (n, S) the bias now (walks between measurements) */
   double *latest;           /* (n, S) the last measurement (NaN before the first) */
   double *previous;         /* (n, S) the one before it */
-  const double *draws;      /* (rows, S, 4) standard normals of measurements m0 .. m0+rows-1
-                               (2 noise, 2 bias walk: planquad.avionics.sensors._normals) */
-  long long m0;
-  long long rows;
+  const unsigned long long *seed;   /* (S,) each sample's seed: measurement m's standard normals
+                               (2 noise, 2 bias walk) are planquad.avionics.sensors._normals' Philox
+                               draws of key (seed, key_channel), counter m, drawn here as needed */
+  unsigned long long key_channel;   /* the channel's index in the sensors' order */
   const double *r;          /* (S, c) the filter's R diagonal for this channel (sigma^2), with an EKF */
   int bias_row;             /* the gyro bias's index in the filter where this channel reads it, or -1 */
 } planquad_channel;
@@ -73,3 +73,7 @@ typedef struct {
  * writing any sample's commands or records where a filter is not finite (`failed` says where):
  * the run fails there, as the Python loop raises. */
 int planquad_flight_step(planquad_flight *c, long k);
+
+/* Measurement m's four standard normals of a channel (seed, channel) as planquad.avionics.sensors.
+ * _normals(seed, channel, m, 1) gives them: [2 noise, 2 bias walk] into out (4). */
+void planquad_sensor_normals(unsigned long long seed, unsigned long long channel, long long m, double *out);

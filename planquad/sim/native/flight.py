@@ -6,8 +6,8 @@ law, no discrete design's past gains; the EKF's C twin, ekf.c, in the same unit)
 planquad_flight_step measures, filters, decides, queues and applies the commands of every
 sample, and records what the Python path records (the steps and every signal in
 `signal_names`), bit for bit. The sensors' standard normals
-(counter-based Philox draws, Box-Muller) stay in Python: they do not depend on the state, so
-they are tabulated per block from the SensorBank's own cache and handed to C.
+(counter-based Philox draws, Box-Muller: planquad.avionics.sensors._normals) are drawn in C
+per measurement from each sample's seed (no table, nothing drawn in Python).
 
 While it runs, the loop's state (the sensors' biases and last measurements, the commands in
 flight and acting, the law's held rates, the filter's x̂ and P and its rotor thrusts) lives in this object's arrays; the running flight
@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from planquad.avionics.flight_computer import filter_failure
-from planquad.avionics.sensors import CHANNELS, DRAWS_AHEAD
+from planquad.avionics.sensors import CHANNELS
 from planquad.sim.native import NativeBatchLaw, load, set_params
 from planquad.sim.native.ekf import set_filter
 
@@ -60,6 +60,9 @@ class FlightBatchLaw(NativeBatchLaw):
             q.divisor, q.n = bank.divisors[name], n
             q.index = list(CHANNELS[name]) + [0] * (2 - n)
             q.sqrt_dt = math.sqrt(bank.divisors[name] * self.h)
+            q.key_channel = ci                # the draws' Philox key (seed, channel), as the bank's
+            q.seed = self._pointer(f"{name}.seed", np.array(bank.seeds[name], dtype=np.uint64),
+                                   "unsigned long long *")
             arrays = {"std": np.ascontiguousarray(bank.std[name][:n], dtype=np.float64),
                       "walk": np.ascontiguousarray(bank.walk[name][:n], dtype=np.float64),
                       "bias": np.zeros((n, S)), "latest": np.zeros((n, S)), "previous": np.zeros((n, S))}
@@ -162,8 +165,7 @@ class FlightBatchLaw(NativeBatchLaw):
 
     def load_user(self, *, table, noise, signals, states=None) -> None:
         """The block's hook (SampledLoop calls it before the steps): the step times, the sensor
-        noise (n, 6, S) or None, the signal records (n, S, k) or None (no records), and the
-        sensors' normals of the measurements in the block."""
+        noise (n, 6, S) or None and the signal records (n, S, k) or None (no records)."""
         c = self.flight
         self.table = table
         c.t = self._pointer("t", np.ascontiguousarray(table.t, dtype=np.float64))
@@ -171,14 +173,6 @@ class FlightBatchLaw(NativeBatchLaw):
                    else self._pointer("noise", np.ascontiguousarray(noise, dtype=np.float64)))
         if signals is not None:
             c.rec_signals = self._pointer("rec_signals", signals)
-        start, n = round(float(table.t[0]) / self.h), len(table.t)
-        for ci, name in enumerate(self.names):
-            q, divisor = c.channel[ci], self.fc.sensors.divisors[name]
-            first = -(-start // divisor)                   # the block's first measurement
-            rows = max(0, (start + n - 1) // divisor - first + 1)
-            draws = _draws(self.fc.sensors, name, ci, first, rows, self.S)
-            q.draws = self._pointer(f"{name}.draws", draws)
-            q.m0, q.rows = first, rows
 
     def load(self, **arrays) -> None:
         """NativeBatchLaw.load with the flight computer's reference: x_ref (n, 6) the table's (the
@@ -192,17 +186,3 @@ class FlightBatchLaw(NativeBatchLaw):
         if not self._step(self.flight, k):
             raise filter_failure(int(self.flight.failed), self.h)
 
-
-def _draws(bank, name: str, ci: int, first: int, rows: int, S: int) -> np.ndarray:
-    """The normals of measurements first .. first+rows−1 of one channel, (rows, S, 4) C-contiguous
-    (at least one row), from the SensorBank's own blocks of DRAWS_AHEAD (the values its measure()
-    uses)."""
-    out = np.zeros((max(1, rows), S, 4))
-    m = first
-    while m < first + rows:
-        bank._draw(name, ci, m)                      # the block holding m, drawn where needed
-        start, block = bank._draws[name]
-        stop = min(start + DRAWS_AHEAD, first + rows)
-        out[m - first:stop - first] = block[m - start:stop - start]
-        m = stop
-    return out
