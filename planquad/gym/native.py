@@ -9,8 +9,8 @@ for bit, of S RunningFlightComputer objects of one sample each stepped in Python
 planquad.gym.core takes otherwise, and where `not_native_because` names a reason).
 
 Per environment step the tables are gathered for each environment's own steps k .. k+repeat (its
-law's tables, tabulated in blocks as the Python path's) and the sensors' normals of the
-measurements due are made present (Philox blocks of DRAWS_AHEAD, drawn as SensorBank draws them).
+law's tables, tabulated in blocks as the Python path's); the sensors' normals are drawn in C per
+measurement from each environment's seeds (avionics.c, as SensorBank draws them).
 """
 
 from __future__ import annotations
@@ -20,13 +20,11 @@ import collections
 import numpy as np
 
 from planquad.avionics.flight_computer import filter_failure
-from planquad.avionics.sensors import CHANNELS, DRAWS_AHEAD, _normals
-from planquad.errors import NativeUnavailable
+from planquad.avionics.sensors import CHANNELS
 from planquad.sim.native.ekf import set_filter
 from planquad.sim.native.flight import FlightBatchLaw
 
 BLOCK = 1000            # steps of a law's tables computed at a time (planquad.gym.core.BLOCK)
-AHEAD = 2 * DRAWS_AHEAD  # each environment's normals per channel: two of SensorBank's blocks
 
 
 def not_native_because(laws) -> str | None:
@@ -75,19 +73,13 @@ class GymFlight(FlightBatchLaw):
         self.action, self.hover = np.zeros((S, 2)), np.zeros(S)
         self.out_cmd, self.out_u = np.zeros((S, 2)), np.zeros((S, 2))
         self.out_signals = np.zeros((S, max(1, int(self.flight.n_signal))))
-        self.m0 = np.full((max(1, len(self.names)), S), np.iinfo(np.int64).min // 2, dtype=np.int64)
-        self.draws = [np.zeros((S, AHEAD, 4)) for _ in self.names]
-        self.seeds = np.zeros((max(1, len(self.names)), S), dtype=np.int64)
-        e.S, e.ahead, e.failed = S, AHEAD, -1
+        e.S, e.failed = S, -1
         e.step = self._pointer("step", core.k, "long long *")
         e.live = self._pointer("live", self.live, "unsigned char *")
         e.head, e.count = (self._pointer(n, getattr(self, n), "int *") for n in ("head", "count"))
         e.ring_step = self._pointer("ring_step", self.ring_step, "long long *")
         for name in ("ring_time", "applied_time", "action", "hover", "out_cmd", "out_u", "out_signals"):
             setattr(e, name, self._pointer(name, getattr(self, name)))
-        e.m0 = self._pointer("m0", self.m0, "long long *")
-        for ci, draws in enumerate(self.draws):
-            e.draws[ci] = self._pointer(f"draws.{ci}", draws)
         e.scale, e.residual = float(core.scale), int(core.residual)
         c = self.flight
         c.base.low, c.base.high = self._pointer("low", core.low), self._pointer("high", core.high)
@@ -119,8 +111,7 @@ class GymFlight(FlightBatchLaw):
             arrays["walk"][:, i] = bank.walk[name][:, 0]
             for field in ("bias", "latest", "previous"):
                 arrays[field][:, i] = getattr(bank, field)[name][:, 0]
-            self.seeds[ci, i] = bank.seeds[name][0]
-            self.m0[ci, i] = np.iinfo(np.int64).min // 2     # nothing drawn yet
+            self.keep[f"{name}.seed"][i] = bank.seeds[name][0]     # its draws' Philox key
         reference = running.filter
         if reference is not None:
             set_filter(self.keep["ekf"][i], reference, 0)
@@ -161,27 +152,12 @@ class GymFlight(FlightBatchLaw):
     # -- an environment step ------------------------------------------------------------------
 
     def prepare(self, a: np.ndarray, live: np.ndarray, repeat: int) -> None:
-        """Before an environment step of the live envs: the action (S, 2), each env's tables for
-        its steps k .. k+repeat and its sensors' normals of the measurements due in them."""
+        """Before an environment step of the live envs: the action (S, 2) and each env's tables
+        for its steps k .. k+repeat."""
         core = self.core
         self.action[:] = a
         ks = core.k[None, :] + np.arange(repeat + 1)[:, None]            # (repeat+1, S)
         self._gather(ks)
-        for ci, name in enumerate(self.names):
-            divisor = self.fc.sensors.divisors[name]
-            first = -(-core.k // divisor)
-            last = (core.k + repeat - 1) // divisor
-            due = live & (last >= first)
-            stale = due & ((first < self.m0[ci]) | (last >= self.m0[ci] + AHEAD))
-            for i in np.flatnonzero(stale):
-                start = int(first[i]) // DRAWS_AHEAD * DRAWS_AHEAD
-                if int(last[i]) >= start + AHEAD:
-                    raise NativeUnavailable("planquad.gym: more measurements in one environment step than "
-                                            "the native loop holds")
-                seed = int(self.seeds[ci, i])
-                self.draws[ci][i] = np.concatenate([_normals(seed, ci, start, DRAWS_AHEAD),
-                                                    _normals(seed, ci, start + DRAWS_AHEAD, DRAWS_AHEAD)])
-                self.m0[ci, i] = start
 
     def _gather(self, ks: np.ndarray) -> None:
         """x_ref (rows, S, 6) at ks (the end's one-point table at n_steps), u_ff where each

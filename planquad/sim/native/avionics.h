@@ -16,10 +16,10 @@ typedef struct {
   double *bias;             /* (n, S) the bias now (walks between measurements) */
   double *latest;           /* (n, S) the last measurement (NaN before the first) */
   double *previous;         /* (n, S) the one before it */
-  const double *draws;      /* (rows, S, 4) standard normals of measurements m0 .. m0+rows-1
-                               (2 noise, 2 bias walk: planquad.avionics.sensors._normals) */
-  long long m0;
-  long long rows;
+  const unsigned long long *seed;   /* (S,) each sample's seed: measurement m's standard normals
+                               (2 noise, 2 bias walk) are planquad.avionics.sensors._normals' Philox
+                               draws of key (seed, key_channel), counter m, drawn here as needed */
+  unsigned long long key_channel;   /* the channel's index in the sensors' order */
   const double *r;          /* (S, c) the filter's R diagonal for this channel (sigma^2), with an EKF */
   int bias_row;             /* the gyro bias's index in the filter where this channel reads it, or -1 */
 } planquad_channel;
@@ -74,12 +74,16 @@ typedef struct {
  * the run fails there, as the Python loop raises. */
 int planquad_flight_step(planquad_flight *c, long k);
 
+/* Measurement m's four standard normals of a channel (seed, channel) as planquad.avionics.sensors.
+ * _normals(seed, channel, m, 1) gives them: [2 noise, 2 bias walk] into out (4). */
+void planquad_sensor_normals(unsigned long long seed, unsigned long long channel, long long m, double *out);
+
 /* The loop over S Gymnasium environments (planquad.gym.native), each at its own step of its
  * own episode: the twin of S running flight computers of one sample each (RunningFlightComputer
  * with S = 1, the gym's action joined to the command when it is computed). `f` holds the
  * constants and the arrays as for the sampled engine (its channels' bias, latest, previous;
- * zdot, applied_cmd, applied_u, flight_cmd and flight_u, whose ring slots are per sample here;
- * the filters' x_hat, P, rotor thrust); its own schedule (head, count, flight_step, t, draws)
+ * seed; zdot, applied_cmd, applied_u, flight_cmd and flight_u, whose ring slots are per sample
+ * here; the filters' x_hat, P, rotor thrust); its own schedule (head, count, flight_step, t)
  * is unused: every sample has its own below. Rows r of the gathered tables are each sample's
  * steps step[i] + r of its law's tables. */
 typedef struct {
@@ -90,9 +94,6 @@ typedef struct {
   long long *ring_step;      /* (S, capacity) the step each lands at */
   double *ring_time;         /* (S, capacity) the time it was computed for */
   double *applied_time;      /* (S,) when the command acting now was computed (-1: initial) */
-  long ahead;                /* rows of each sample's draws per channel */
-  const long long *m0;       /* (n_channel, S) the measurement of each sample's first row */
-  const double *draws[3];    /* (S, ahead, 4) per channel: the sensors' normals */
   long S;
   const double *x_ref;       /* (rows, S, 6) the reference at each sample's step */
   const double *u_ff;        /* (rows, S, 2) the feedforward where its command lands */
