@@ -109,3 +109,25 @@ def test_a_design_outside_the_c_loop_says_why(tmp_path):
     from planquad.errors import NativeUnavailable
     with pytest.raises(NativeUnavailable, match="discrete"):
         planquad.gym.TrackVectorEnv(fc, num_envs=2, native=True)
+
+
+@pytest.mark.parametrize("field, expect_native", [("model.mass", True), ("model.arm", False)])
+def test_sampled_designs_in_c_or_handed_back_to_python(tmp_path, field, expect_native):
+    """A sweep of the nominal model gives each episode its own design: of the mass, its own tables
+    in the same C loop; of the arm, another mixer, which one C loop cannot fly: the first such
+    episode hands every env's state back to Python. Either way, bit for bit the Python path's."""
+    s, _ = _random_scenario(np.random.default_rng(5), tmp_path)
+    s = s.with_overrides({"sweep": {"samples": 8, "vary": {field: {"uniform": [0.95, 1.05]}}}})
+    envs = [planquad.gym.TrackVectorEnv(s, num_envs=3, residual=True, sample_plants=True, native=native)
+            for native in (None, False)]
+    for env in envs:
+        env.reset(seed=4)
+    assert len({id(law) for law in envs[0].core.laws}) == 3
+    assert (envs[0].core.native is not None) == expect_native, envs[0].core.not_native_because
+    rng = np.random.default_rng(1)
+    for step in range(40):
+        actions = rng.uniform(-0.2, 0.2, (3, 2))
+        out = [env.step(actions)[:4] for env in envs]
+        np.testing.assert_array_equal(out[0][0].view(np.int32), out[1][0].view(np.int32), err_msg=f"step {step}")
+        np.testing.assert_array_equal(out[0][1].view(np.int64), out[1][1].view(np.int64))
+        np.testing.assert_array_equal(envs[0].core.batch.state.view(np.int64), envs[1].core.batch.state.view(np.int64))
