@@ -131,3 +131,21 @@ def test_sampled_designs_in_c_or_handed_back_to_python(tmp_path, field, expect_n
         np.testing.assert_array_equal(out[0][0].view(np.int32), out[1][0].view(np.int32), err_msg=f"step {step}")
         np.testing.assert_array_equal(out[0][1].view(np.int64), out[1][1].view(np.int64))
         np.testing.assert_array_equal(envs[0].core.batch.state.view(np.int64), envs[1].core.batch.state.view(np.int64))
+
+
+def test_wind_and_aerodynamics_beside_the_c_loop(tmp_path):
+    """Aerodynamics and turbulence (added per env in Python between the C step and Batch.step) from
+    the C loop's commands: the same as with every computer in Python."""
+    s = load_resolved(REPO / "scenarios" / "wind_hover.yaml").replace(duration=0.06)
+    s = s.with_overrides({"log": str(tmp_path / "run.mcap"), "controller.sampling": "step", "controller.rate": 200,
+                          "controller.delay": 0.005, "sensors": {"position": {**CHANNELS["position"], "rate": 200}}})
+    envs = [planquad.gym.TrackVectorEnv(s, num_envs=2, residual=True, native=native) for native in (None, False)]
+    assert envs[0].core.native is not None and envs[0].core.aired.all()     # the turbulence rides with the air
+    for env in envs:
+        env.reset(seed=2)
+    rng = np.random.default_rng(3)
+    for _ in range(15):
+        actions = rng.uniform(-0.3, 0.3, (2, 2))
+        out = [env.step(actions)[:2] for env in envs]
+        np.testing.assert_array_equal(out[0][1].view(np.int64), out[1][1].view(np.int64))
+        np.testing.assert_array_equal(envs[0].core.batch.state.view(np.int64), envs[1].core.batch.state.view(np.int64))
