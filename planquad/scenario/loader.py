@@ -256,11 +256,14 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
         if shape["type"] == "waypoints":
             timed = "times" in fields
             limited = "max_speed" in fields or "max_acceleration" in fields
-            if timed == limited or (limited and len(fields) != 3):
+            if timed == limited or (limited and len(fields) - ("t0" in fields) != 3):
                 raise ValueError("give either times, or both max_speed and max_acceleration")
+            if timed and "t0" in fields:
+                raise ValueError("t0 is for max_speed and max_acceleration: with times, the first time is t0")
             trajectory = (MinimumSnap(fields["points"], fields["times"]) if timed else
                           MinimumSnap.from_limits(fields["points"], max_speed=fields["max_speed"],
-                                                  max_acceleration=fields["max_acceleration"]))
+                                                  max_acceleration=fields["max_acceleration"],
+                                                  t0=fields.get("t0", 0.0)))
         elif shape["type"] == "rest_to_rest":
             trajectory = RestToRest(**fields)
         elif shape["type"] == "retimed":     # planquad.reference.retime: the reference on a time map

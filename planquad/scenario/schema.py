@@ -339,9 +339,9 @@ TRAJECTORY = TaggedUnion(
                     points=Field(ListOf("a list of at least 2 [X, Z] points", PAIR, lambda n: n >= 2)),
                     times=Field(ListOf("a list of at least 2 times", NUMBER, lambda n: n >= 2), None),
                     max_speed=Field(POSITIVE, None), max_acceleration=Field(POSITIVE, None),
-                    hold_end=Field(BOOL, False)),
+                    t0=Field(NUMBER, None), hold_end=Field(BOOL, False)),
     rest_to_rest=Block(type=Field(TAG), start=Field(PAIR), end=Field(PAIR), duration=Field(POSITIVE),
-                       hold_end=Field(BOOL, False)),
+                       t0=Field(NUMBER, None), hold_end=Field(BOOL, False)),
     csv=Block(type=Field(TAG), file=Field(FILE_PATH), hold_end=Field(BOOL, False)),
     python=Block(type=Field(TAG), factory=Field(FACTORY), params=Field(PARAMS, types.MappingProxyType({}))),
     # A Python object given in Python (scenario.replace(trajectory=obj)): recorded, not rebuilt.

@@ -472,3 +472,17 @@ def test_sweep_block_defaults_and_checks():
     # An int too large for a float is refused, not an OverflowError.
     assert error("sweep: {vary: {plant.mass: {uniform: [0, 1" + "0" * 400 + "]}}}").startswith(
         "x.yaml:1: sweep.vary.plant.mass: expected {uniform: [low, high]}, {normal: [mean, std]}")
+
+
+def test_a_reference_starts_at_its_t0_as_docs_trajectories_says():
+    # docs/trajectories.md gives rest_to_rest and the speed-limited waypoints a t0; the
+    # schema once refused it ("unknown field").
+    moved = parse("trajectory: {type: rest_to_rest, start: [0, 0], end: [2, 1], duration: 12.0, t0: 1.0}\n"
+                  "duration: 13\n")
+    assert moved.trajectory.t0 == 1.0 and moved.trajectory.t_end == 13.0
+    limits = "trajectory: {type: waypoints, points: [[0, 0], [1, 0.5], [2, 0]], max_speed: 0.8, max_acceleration: 0.3"
+    late, early = parse(limits + ", t0: 1.0, hold_end: true}\n"), parse(limits + ", hold_end: true}\n")
+    assert late.trajectory.times[0] == 1.0
+    assert late.trajectory.t_end - 1.0 == pytest.approx(early.trajectory.t_end, rel=1e-12)
+    assert error("trajectory: {type: waypoints, points: [[0, 0], [1, 0]], times: [0, 1], t0: 1}\n") == (
+        "x.yaml:1: trajectory: t0 is for max_speed and max_acceleration: with times, the first time is t0")
