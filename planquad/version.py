@@ -15,3 +15,6 @@ BEFORE_FIXED_SOLVE = BEFORE_HELD_NOISE + ("0.6.0",)
 # The MPC's terminal cost was scipy's solve_discrete_are stage by stage (0.7.0: the batched
 # doubling iteration, planquad.controllers.doubling; the last bits of P_N, so of every command, moved).
 BEFORE_MPC_DOUBLING = BEFORE_FIXED_SOLVE
+# The MPC's QP: states and commands as variables (sparse, 8N + 6 of them); 0.7.0 condenses it onto
+# the 2N commands (planquad.controllers.mpc_condensed): the same minimiser to OSQP's tolerance, other bits.
+BEFORE_MPC_CONDENSED = BEFORE_MPC_DOUBLING

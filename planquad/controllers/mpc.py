@@ -283,8 +283,15 @@ class MpcLaw:
     def __repr__(self) -> str:
         return f"MpcLaw({self.options})"
 
-    def bind(self, S: int) -> "RunningMpc":
-        self.last = RunningMpc(self, S)
+    def bind(self, S: int):
+        """The running MPC of a loop of S samples: the condensed QP (0.7.0's,
+        planquad.controllers.mpc_condensed) or, for logs of 0.6.0, the sparse one (RunningMpc)."""
+        if self.options.formulation == "condensed":
+            from planquad.controllers.mpc_condensed import CondensedMpc
+
+            self.last = CondensedMpc(self, S)
+        else:
+            self.last = RunningMpc(self, S)
         return self.last
 
     def template(self):

@@ -12,6 +12,8 @@ MAX_HORIZON = 200   # stages
 SETTINGS = dict(verbose=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=4000, polishing=False,
                 rho=1.0, sigma=1e-6, alpha=1.6, adaptive_rho=True, adaptive_rho_interval=25,
                 scaling=0, check_termination=25, warm_starting=True, time_limit=1e10)   # 1e10 s: none
+# The condensed QP's (planquad.controllers.mpc_condensed, 0.7.0): the same fixed settings.
+CONDENSED_SETTINGS = dict(SETTINGS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -26,6 +28,10 @@ class MpcOptions:
     # chunk of stages), or "scipy" (solve_discrete_are stage by stage): planquad 0.6.0's, whose
     # logs re-simulate with it (planquad.version.BEFORE_MPC_DOUBLING). Not a scenario field.
     terminal: str = "doubling"
+    # The QP: "condensed" onto the commands (planquad.controllers.mpc_condensed, 0.7.0's), or
+    # "sparse" (states and commands as variables): 0.6.0's, whose logs re-simulate with it
+    # (planquad.version.BEFORE_MPC_CONDENSED). Not a scenario field.
+    formulation: str = "condensed"
 
     def __post_init__(self):
         if not (isinstance(self.horizon, int) and 1 <= self.horizon <= MAX_HORIZON):
@@ -33,6 +39,8 @@ class MpcOptions:
                              f"{MAX_HORIZON}, got {self.horizon!r}")
         if self.terminal not in ("doubling", "scipy"):
             raise ValueError(f"MpcOptions.terminal: expected doubling or scipy, got {self.terminal!r}")
+        if self.formulation not in ("condensed", "sparse"):
+            raise ValueError(f"MpcOptions.formulation: expected condensed or sparse, got {self.formulation!r}")
         for name in ("thrust_rate_limit", "attitude_limit"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0):
@@ -48,9 +56,12 @@ def mpc_summary(law) -> tuple[dict | None, list[str]]:
     solves, fallbacks, iterations, most = (int(v) for v in inner.last.counts[0])
     section = {"horizon": inner.options.horizon, "solves": solves, "fallbacks": fallbacks,
                "mean_iterations": iterations / solves if solves else 0.0, "max_iterations": most,
-               "settings": {k: v for k, v in SETTINGS.items() if k != "verbose"}}
+               "settings": {k: v for k, v in (CONDENSED_SETTINGS if inner.options.formulation == "condensed"
+                                              else SETTINGS).items() if k != "verbose"}}
     if inner.options.terminal == "doubling":        # 0.7.0's; a 0.6.0 log's section lacks the key
         section["terminal"] = "doubling"
+    if inner.options.formulation == "condensed":    # 0.7.0's; a 0.6.0 log's section lacks the key
+        section["formulation"] = "condensed"
     warnings = []
     if fallbacks:
         warnings.append(f"the MPC fell back to the LQR clipped to the rotor limits on {fallbacks} of {solves} "

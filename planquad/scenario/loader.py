@@ -39,7 +39,7 @@ from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss
 from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.motor import Battery, Motor
 from planquad.vehicle.params import Actuator, Vehicle
-from planquad.version import BEFORE_FIXED_SOLVE, BEFORE_HELD_NOISE, BEFORE_MPC_DOUBLING
+from planquad.version import BEFORE_FIXED_SOLVE, BEFORE_HELD_NOISE, BEFORE_MPC_CONDENSED, BEFORE_MPC_DOUBLING
 
 MAX_STEPS = cost.MAX_STEPS
 EMPTY: Mapping = {}      # never mutated (a dict: a Scenario must pickle, for Dask)
@@ -371,7 +371,8 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict, sampl
         sampling=sampling, rate=controller["rate"], delay=controller["delay"],
         mpc=MpcOptions(horizon=int(controller["horizon"]), thrust_rate_limit=controller["thrust_rate_limit"],
                        attitude_limit=controller["attitude_limit"],
-                       terminal="scipy" if writer in BEFORE_MPC_DOUBLING else "doubling")
+                       terminal="scipy" if writer in BEFORE_MPC_DOUBLING else "doubling",
+                       formulation="sparse" if writer in BEFORE_MPC_CONDENSED else "condensed")
         if controller["feedback"] == "mpc" else None)
 
 

@@ -7,6 +7,7 @@ import scipy.linalg
 
 from planquad.controllers.discrete import sampled_cost, zoh_with_delay
 from planquad.controllers.mpc import NX, MpcLaw, RunningMpc
+from planquad.controllers.mpc_condensed import CondensedMpc, condense
 from planquad.errors import ScenarioError
 from planquad.experiments.assemble import law_for
 from planquad.experiments.replay import verify
@@ -38,9 +39,10 @@ def scenario(text: str, tmp_path=None, **overrides):
     return s.with_overrides(overrides) if overrides else s
 
 
-def _first_command(law: MpcLaw, k: int, dx: np.ndarray, low, high):
-    """The MPC's rotor commands (2,) at control step k from the deviation dx (6,), and the solve's status."""
-    running = RunningMpc(law, 1)
+def _first_command(law: MpcLaw, k: int, dx: np.ndarray, low, high, formulation=CondensedMpc):
+    """The MPC's rotor commands (2,) at control step k from the deviation dx (6,), and the solve's
+    status; formulation: CondensedMpc (0.7.0's QP) or RunningMpc (the sparse QP, 0.6.0's)."""
+    running = formulation(law, 1)
     s = k * law.divisor
     row = law.lqr.tabulate(s * law.h, law.h, 1, per_step=1)
     seen = (row.x_ref[0] + dx)[:, None]
@@ -82,25 +84,27 @@ def _cvxpy_command(law: MpcLaw, k: int, dx: np.ndarray, low, high):
     return v.value[0]
 
 
+@pytest.mark.parametrize("formulation", [CondensedMpc, RunningMpc])
 @pytest.mark.parametrize("k, dx", [
     (0, np.array([0.05, 0.0, -0.1, 0.0, 0.02, 0.0])),       # below the reference: full thrust, a rotor at 0.45
     (37, np.array([-0.2, 0.1, 0.15, -0.05, -0.05, 0.1])),    # above it: thrust cut
     (61, np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])),          # on it: the feedforward clipped optimally
 ])
-def test_the_first_command_is_the_same_qp_solved_by_cvxpy(k, dx):
+def test_the_first_command_is_the_same_qp_solved_by_cvxpy(k, dx, formulation):
     law = law_for(scenario(FIGURE_EIGHT)).inner
     low, high = [0.0, 0.0], [0.45, 0.45]
-    cmd, (status, iterations, fallback) = _first_command(law, k, dx, low, high)
+    cmd, (status, iterations, fallback) = _first_command(law, k, dx, low, high, formulation)
     assert status == 1 and fallback == 0
     reference = _cvxpy_command(law, k, dx, low, high)
     np.testing.assert_allclose(cmd, reference, atol=SOLVER_TOLERANCE)
     assert np.any(np.isclose(cmd, 0.45, atol=1e-6) | np.isclose(cmd, 0.0, atol=1e-6)) or k == 37
 
 
-def test_without_active_limits_it_is_the_finite_horizon_riccati_recursion():
+@pytest.mark.parametrize("formulation", [CondensedMpc, RunningMpc])
+def test_without_active_limits_it_is_the_finite_horizon_riccati_recursion(formulation):
     law = law_for(scenario(FIGURE_EIGHT)).inner
     k, dx = 20, np.array([0.01, -0.02, 0.01, 0.0, 0.005, -0.01])
-    cmd, (status, _, _) = _first_command(law, k, dx, [-np.inf] * 2, [np.inf] * 2)
+    cmd, (status, _, _) = _first_command(law, k, dx, [-np.inf] * 2, [np.inf] * 2, formulation)
     Phi, Gamma, Qd, Rd, Nd, P, u_ff = _stages(law, k)
     for i in reversed(range(len(Phi))):        # backward: K_i, then P_i
         K = np.linalg.solve(Rd[i] + Gamma[i].T @ P @ Gamma[i], Gamma[i].T @ P @ Phi[i] + Nd[i].T)
@@ -193,7 +197,8 @@ def test_mpc_fields_that_cannot_fly_are_one_line(text, field, words):
 def test_the_thrust_rate_and_attitude_limits_hold_in_the_plan():
     s = scenario(FIGURE_EIGHT.replace("R: [1, 1]}", "R: [1, 1], thrust_rate_limit: 2.0, attitude_limit: 0.3}"))
     law = law_for(s).inner
-    running = RunningMpc(law, 1)
+    running = law.bind(1)
+    assert isinstance(running, CondensedMpc)
     row = law.lqr.tabulate(0.0, law.h, 1, per_step=1)
     dx = np.array([0.0, 0.0, -0.2, 0.0, 0.0, 0.0])
     running.previous[0] = [0.3, 0.3]
@@ -201,7 +206,37 @@ def test_the_thrust_rate_and_attitude_limits_hold_in_the_plan():
                                       low=np.zeros(2), high=np.full(2, 0.45), step=0)
     assert signals[0, 0] == 1
     assert np.all(np.abs(cmd[:, 0] - 0.3) <= 2.0 * law.period + 1e-5)      # 0.02 N per period at most
-    plan = running.x_warm[0][:(law.options.horizon + 1) * NX].reshape(-1, NX)   # shifted: stages 1..N
+    plan = running.plans[0]                     # the predicted δx of stages 1..N
     tau = (np.arange(1, law.options.horizon + 1)) * law.period
-    theta = reference_from_flat(law.trajectory.flat(tau, 4), law.nominal)[0][:, 4] + plan[:-1, 4]
+    theta = reference_from_flat(law.trajectory.flat(tau, 4), law.nominal)[0][:, 4] + plan[:, 4]
     assert np.all(np.abs(theta) <= 0.3 + 1e-4)
+
+
+def test_the_condensed_cost_is_the_rolled_out_cost():
+    """H and G of the condensed QP against the cost summed along a rollout of the model: for a
+    quadratic J(x0, U), J(0, U) = ½UᵀHU and J(x0, U) − J(x0, 0) − J(0, U) = Uᵀ G x0."""
+    law = law_for(scenario(FIGURE_EIGHT)).inner
+    Phi, Gamma, Qd, Rd, Nd, P, _ = _stages(law, 12)
+    H, G, Sx, Su = condense(Phi, Gamma, Qd, Nd, Rd, P)
+    rng = np.random.default_rng(3)
+
+    def J(x0, U):
+        x, total = x0, 0.0
+        for i in range(len(Phi)):
+            u = U[2 * i:2 * i + 2]
+            total += x @ Qd[i] @ x + 2 * x @ Nd[i] @ u + u @ Rd[i] @ u
+            x = Phi[i] @ x + Gamma[i] @ u
+        return total + x @ P @ x
+
+    for _ in range(5):
+        x0, U = rng.normal(size=6), rng.normal(size=2 * len(Phi))
+        scale = abs(J(x0, U)) + abs(J(0 * x0, U)) + abs(J(x0, 0 * U))
+        np.testing.assert_allclose(J(0 * x0, U), 0.5 * U @ H @ U, rtol=1e-12)
+        assert abs(J(x0, U) - J(x0, 0 * U) - J(0 * x0, U) - U @ G @ x0) <= 1e-12 * scale
+        x_N = Sx[-1] @ x0 + Su[-1] @ U
+        x = x0
+        for i in range(len(Phi)):
+            x = Phi[i] @ x + Gamma[i] @ U[2 * i:2 * i + 2]
+        np.testing.assert_allclose(x_N, x, rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(H, H.T)
+    assert np.linalg.eigvalsh(H).min() > 0
