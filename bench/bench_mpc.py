@@ -32,8 +32,15 @@ BOUND: list = []          # every running MPC the runs bind: their timing() afte
 _bind = mpc_module.MpcLaw.bind
 
 
+FORMULATION = ["condensed"]   # the QP the runs bind (not a scenario field; "sparse": 0.6.0's, for comparison)
+
+
 def _recording_bind(self, S):
-    BOUND.append(_bind(self, S))
+    if FORMULATION[0] == "sparse":
+        self.last = mpc_module.RunningMpc(self, S)
+        BOUND.append(self.last)
+    else:
+        BOUND.append(_bind(self, S))
     return BOUND[-1]
 
 
@@ -61,6 +68,8 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=5.0)
     parser.add_argument("--horizons", default="10,20,40")
     parser.add_argument("--rates", default="50,100")
+    parser.add_argument("--formulations", default="condensed",
+                        help="the MPC's QP: condensed (0.7.0's), sparse (0.6.0's), or both: condensed,sparse")
     parser.add_argument("--sweep", type=int, default=0, help="plants in a sweep per law (0: none)")
     args = parser.parse_args()
     base = load_resolved(args.scenario)
@@ -83,14 +92,16 @@ def main() -> None:
             print(f"{'LQR (clipped)':<16}{rate:>6g}{'-':>5}{result.summary['outcome']:>11}"
                   f"{e['max_position_error']:>9.4f}{e['rms_position_error']:>9.4f}{e['saturated_steps']:>7}"
                   f"{rtf_lqr:>8.2f}")
-            for horizon in (int(n) for n in args.horizons.split(",")):
+            for horizon, formulation in ((int(n), f) for n in args.horizons.split(",")
+                                         for f in args.formulations.split(",")):
                 mpc = base.with_overrides({**common, "controller.horizon": horizon})
+                FORMULATION[0] = formulation
                 BOUND.clear()
                 result, wall = fly(mpc)
                 timing = BOUND[-1].timing() if BOUND else None
                 section = result.summary.raw.get("mpc", {})
                 e = result.summary["error"]
-                print(f"{'MPC':<16}{rate:>6g}{horizon:>5}{result.summary['outcome']:>11}"
+                print(f"{'MPC ' + formulation:<16}{rate:>6g}{horizon:>5}{result.summary['outcome']:>11}"
                       f"{e['max_position_error']:>9.4f}{e['rms_position_error']:>9.4f}{e['saturated_steps']:>7}"
                       f"{args.duration / wall:>8.2f}{args.duration / wall / rtf_lqr:>7.3f}"
                   f"{section.get('mean_iterations', 0):>7.1f}"

@@ -95,32 +95,33 @@ class CondensedPattern:
 
 
 def condense(Phi, Gamma, Qd, Nd, Rd, P_N):
-    """(H (2N, 2N) symmetric, G (2N, 6), Sx (N+1, 6, 6), Su (N+1, 6, 2N)) of the stage data."""
-    N = len(Phi)
+    """(H (…, 2N, 2N) symmetric, G (…, 2N, 6), Sx (…, N+1, 6, 6), Su (…, N+1, 6, 2N)) of the stage
+    data Phi (…, N, 6, 6), Gamma (…, N, 6, 2), Qd, Nd, Rd (…, N, ·, ·) and P_N (…, 6, 6); batched
+    over the leading axes (a chunk of control steps at a time)."""
+    Phi, Gamma, Qd, Nd, Rd, P_N = (np.asarray(a, dtype=float) for a in (Phi, Gamma, Qd, Nd, Rd, P_N))
+    batch, N = Phi.shape[:-3], Phi.shape[-3]
     n = NU * N
-    Sx = np.empty((N + 1, NX, NX))
-    Su = np.zeros((N + 1, NX, n))
-    Sx[0] = np.eye(NX)
+    Sx = np.empty(batch + (N + 1, NX, NX))
+    Su = np.zeros(batch + (N + 1, NX, n))
+    Sx[..., 0, :, :] = np.eye(NX)
     for i in range(N):
-        Sx[i + 1] = Phi[i] @ Sx[i]
-        Su[i + 1] = Phi[i] @ Su[i]
-        Su[i + 1, :, NU * i:NU * (i + 1)] = Gamma[i]
-    Q = np.concatenate([Qd, P_N[None]])                        # (N+1, 6, 6)
-    QSu = (Q @ Su).reshape(-1, n)                              # stacked Q_i Su_i
-    QSx = (Q @ Sx).reshape(-1, NX)
-    Su_flat = Su.reshape(-1, n)
-    H = Su_flat.T @ QSu                                         # Σ Su_iᵀ Q_i Su_i
-    # Σ Su_iᵀ Nd_i E_i: column block i is Su_iᵀ Nd_i
-    SuN = np.swapaxes(Su[:N], -1, -2) @ Nd                      # (N, 2N, 2)
-    cross = np.swapaxes(SuN, 0, 1).reshape(n, n)                # [:, 2i:2i+2] = Su_iᵀ Nd_i
-    H = H + cross + cross.T
-    blocks = np.arange(N)
-    Hb = H.reshape(N, NU, N, NU)
-    Hb[blocks, :, blocks, :] += Rd
+        Sx[..., i + 1, :, :] = Phi[..., i, :, :] @ Sx[..., i, :, :]
+        Su[..., i + 1, :, :] = Phi[..., i, :, :] @ Su[..., i, :, :]
+        Su[..., i + 1, :, NU * i:NU * (i + 1)] = Gamma[..., i, :, :]
+    Q = np.concatenate([Qd, P_N[..., None, :, :]], axis=-3)              # (…, N+1, 6, 6)
+    QSu = (Q @ Su).reshape(batch + (-1, n))                              # stacked Q_i Su_i
+    QSx = (Q @ Sx).reshape(batch + (-1, NX))
+    SuT = np.swapaxes(Su.reshape(batch + (-1, n)), -1, -2)              # (…, 2N, 6(N+1))
+    H = SuT @ QSu                                                        # Σ Su_iᵀ Q_i Su_i
+    SuN = np.swapaxes(Su[..., :N, :, :], -1, -2) @ Nd                    # (…, N, 2N, 2): Su_iᵀ Nd_i
+    cross = np.moveaxis(SuN, -3, -2).reshape(batch + (n, n))             # [:, 2i:2i+2] = Su_iᵀ Nd_i
+    H = H + cross + np.swapaxes(cross, -1, -2)
+    for i in range(N):
+        H[..., NU * i:NU * (i + 1), NU * i:NU * (i + 1)] += Rd[..., i, :, :]
     H = 2 * H
-    H = (H + H.T) / 2
-    NSx = np.swapaxes(Nd, -1, -2) @ Sx[:N]                      # (N, 2, 6): E_iᵀ Nd_iᵀ Sx_i
-    G = 2 * (Su_flat.T @ QSx + NSx.reshape(n, NX))
+    H = (H + np.swapaxes(H, -1, -2)) / 2
+    NSx = np.swapaxes(Nd, -1, -2) @ Sx[..., :N, :, :]                   # (…, N, 2, 6): Nd_iᵀ Sx_i
+    G = 2 * (SuT @ QSx + NSx.reshape(batch + (n, NX)))
     return H, G, Sx, Su
 
 
@@ -147,25 +148,65 @@ class CondensedMpc:
         self.counts = np.zeros((S, 4), dtype=np.int64)
         self.seconds = 0.0
         self.solve_times: list[float] = []
-        self.plans: np.ndarray | None = None         # the last step's predicted δx_1..δx_N per sample
+        self.chunks: dict[int, dict[str, np.ndarray]] = {}
+        self.last_k = 0                                  # the last solve's control step, x̂_0 and plan
+        self.last_x0 = np.zeros((S, NX))
+        self.last_u = np.full((S, self.pattern.n), np.nan)
 
     def __getattr__(self, name):
         if name == "design":
             raise AttributeError(name)
         return getattr(self.design, name)
 
-    def _data(self, k: int):
+    def _chunk(self, j: int) -> dict[str, np.ndarray]:
+        """The condensed data of the control steps j·CHUNK … (j + 1)·CHUNK − 1, batched (aligned
+        chunks, as the stage data's: a step's bits never depend on where a run started)."""
+        from planquad.controllers.mpc import CHUNK, _one_thread
+
+        d, N, pattern = self.design, self.design.options.horizon, self.pattern
+        st, first = d.stages, j * CHUNK
+        steps = first + np.arange(CHUNK)[:, None] + np.arange(N)[None]        # (CHUNK, N) stage indices
+        names = ("Phi", "Gamma", "Qd", "Nd", "Rd")
+        rows = {name: st.get(name, first, CHUNK + N - 1)[steps - first] for name in names}
+        P_N = st.get("P", first + N, CHUNK)
+        # One BLAS thread: batched (2N × 6(N+1)) products whose OpenBLAS threads, waiting on a
+        # loaded machine, cost more than the products (planquad.controllers.mpc._one_thread).
+        H, G, Sx, Su = _one_thread(condense, *(rows[name] for name in names), P_N)
+        data = {"P_data": H[:, pattern.iu[0], pattern.iu[1]][:, pattern.P_perm], "G": G}
+        if pattern.attitude_row is not None:
+            data["A_data"] = np.stack([pattern.A_data(Su[c]) for c in range(CHUNK)])
+            data["free"] = Sx[:, 1:, 4, :].copy()                           # θ of stages 1..N from δx_0
+        else:
+            data["A_data"] = np.broadcast_to(pattern.A_data(None), (CHUNK, len(pattern.tail)))
+        return data
+
+    def _data(self, k: int) -> dict[str, np.ndarray]:
+        from planquad.controllers.mpc import CHUNK
+
+        j = k // CHUNK
+        if j not in self.chunks:
+            for old in [old for old in self.chunks if old < j]:
+                del self.chunks[old]
+            self.chunks[j] = self._chunk(j)
+        return {name: value[k - j * CHUNK] for name, value in self.chunks[j].items()}
+
+    def plan(self, i: int) -> np.ndarray:
+        """The predicted δx of stages 1 … N (N, 6) of sample i's last solve (NaN after a fallback)."""
         d, N = self.design, self.design.options.horizon
-        st = d.stages
-        H, G, Sx, Su = condense(st.get("Phi", k, N), st.get("Gamma", k, N), st.get("Qd", k, N),
-                                st.get("Nd", k, N), st.get("Rd", k, N), st.get("P", k + N, 1)[0])
-        return H, G, Sx, Su
+        x, U = self.last_x0[i], self.last_u[i].reshape(N, NU)
+        Phi, Gamma = d.stages.get("Phi", self.last_k, N), d.stages.get("Gamma", self.last_k, N)
+        states = np.empty((N, NX))
+        for s in range(N):
+            x = Phi[s] @ x + Gamma[s] @ U[s]
+            states[s] = x
+        return states
 
     def _solver(self, P_data, A_data, q, l, u):
         if self.solver is None:
             import osqp
 
             P, A = self.pattern.matrices(P_data, A_data)
+            self._held = (P, A)         # the solver's setup arrays, alive as long as it is
             solver = osqp.OSQP()
             solver.setup(P=P, q=q, A=A, l=l, u=u, **CONDENSED_SETTINGS)
             self.solver = solver
@@ -179,9 +220,10 @@ class CondensedMpc:
         k = int(step) // d.divisor
         st = d.stages
         st.forget(k)
-        H, G, Sx, Su = self._data(k)
-        P_data = H[pattern.iu][pattern.P_perm]
-        A_data = pattern.A_data(Su)
+        data = self._data(k)
+        # Owned copies: OSQP's interface reads these buffers after the call (views into a chunk that
+        # is later dropped left it a garbage P: "new KKT matrix is not quasidefinite", measured).
+        P_data, A_data, G = data["P_data"].copy(), np.array(data["A_data"]), data["G"]
         u_ff = st.get("u_ff", k, N).copy()
         u_ff[0] = row.u_ff[0]
         mix = d.mix
@@ -192,15 +234,16 @@ class CondensedMpc:
         M = st.get("M", k, 1)[0] if d.p else None
         theta_ref = st.get("theta_ref", k, N + 1)[1:] if d.options.attitude_limit is not None else None
         du_all, signals = np.empty((NU, self.S)), np.empty((3, self.S))
-        plans = np.empty((self.S, N, NX))
         for i in range(self.S):
             x0 = self._x0(i, dx[:, i], M)
             q = G @ x0
-            l, u = self._bounds(i, x0, Sx, thrust_ff, low[:, i], high[:, i], theta_ref)
+            l, u = self._bounds(i, x0, data.get("free"), thrust_ff, low[:, i], high[:, i], theta_ref)
             started = time.perf_counter()
             solver, fresh = self._solver(P_data, A_data, q, l, u)
-            if i == 0 and not fresh:
+            if i == 0 and not fresh and pattern.attitude_row is not None:
                 solver.update(Px=P_data, Ax=A_data, q=q, l=l, u=u)
+            elif i == 0 and not fresh:           # A is fixed without attitude rows: P alone
+                solver.update(Px=P_data, q=q, l=l, u=u)
             elif not fresh:
                 solver.update(q=q, l=l, u=u)
             if not self.rho_initial:
@@ -215,14 +258,15 @@ class CondensedMpc:
             fallback = status != SOLVED or not np.all(np.isfinite(result.x))
             if fallback:
                 du = d_lqr(self, row, i, dx[:, i])
-                plans[i] = np.nan
+                self.last_u[i] = np.nan
             else:
                 du = result.x[:NU].copy()
-                plans[i] = (Sx[1:] @ x0) + Su[1:] @ result.x
+                self.last_u[i] = result.x
                 self._shift(i, result.x, result.y)
+            self.last_x0[i] = x0
             du_all[:, i] = du
             signals[:, i] = (status, iterations, 1.0 if fallback else 0.0)
-        self.plans = plans
+        self.last_k = k
         U = u_ff[0][:, None] + du_all
         CMD = mix[:, 0:1] * U[0] + mix[:, 1:2] * U[1]
         CMD = np.minimum(np.maximum(CMD, low), high)
@@ -248,7 +292,7 @@ class CondensedMpc:
                 x0 = x0 + M[:, NX + NU * j:NX + NU * (j + 1)] @ self.past[i, j]
         return x0
 
-    def _bounds(self, i, x0, Sx, thrust_ff, low, high, theta_ref):
+    def _bounds(self, i, x0, free, thrust_ff, low, high, theta_ref):
         d, pattern, N = self.design, self.pattern, self.design.options.horizon
         l, u = np.empty(pattern.m), np.empty(pattern.m)
         l[:NU * N] = (low[None] - thrust_ff).ravel()
@@ -265,7 +309,7 @@ class CondensedMpc:
                 l[r0:r0 + NU], u[r0:r0 + NU] = -np.inf, np.inf
         if pattern.attitude_row is not None:
             a0, limit = pattern.attitude_row, d.options.attitude_limit
-            free = Sx[1:, 4, :] @ x0                 # θ deviation of stages 1..N from δx_0 alone
+            free = free @ x0                         # θ deviation of stages 1..N from δx_0 alone
             l[a0:a0 + N] = -limit - theta_ref - free
             u[a0:a0 + N] = limit - theta_ref - free
         return l, u

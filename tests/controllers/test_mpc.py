@@ -206,7 +206,7 @@ def test_the_thrust_rate_and_attitude_limits_hold_in_the_plan():
                                       low=np.zeros(2), high=np.full(2, 0.45), step=0)
     assert signals[0, 0] == 1
     assert np.all(np.abs(cmd[:, 0] - 0.3) <= 2.0 * law.period + 1e-5)      # 0.02 N per period at most
-    plan = running.plans[0]                     # the predicted δx of stages 1..N
+    plan = running.plan(0)                      # the predicted δx of stages 1..N
     tau = (np.arange(1, law.options.horizon + 1)) * law.period
     theta = reference_from_flat(law.trajectory.flat(tau, 4), law.nominal)[0][:, 4] + plan[:, 4]
     assert np.all(np.abs(theta) <= 0.3 + 1e-4)
