@@ -47,9 +47,13 @@ def _recording_bind(self, S):
 mpc_module.MpcLaw.bind = _recording_bind
 
 
+CPU: list = []            # the process's CPU seconds of the latest fly (beside its wall seconds)
+
+
 def fly(scenario):
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     result = planquad.fly(scenario, fly_unflyable=True, log=scenario.log, force=True)
+    CPU[:] = [time.process_time() - cpu]
     return result, time.perf_counter() - started
 
 
@@ -76,7 +80,7 @@ def main() -> None:
     print(f"{args.scenario}, {args.duration:g} s; {platform.processor() or platform.machine()}, "
           f"planquad {planquad.__version__}")
     print(f"{'law':<16}{'rate':>6}{'N':>5}{'outcome':>11}{'max e':>9}{'rms e':>9}{'sat':>7}"
-          f"{'RTF':>8}{'xLQR':>7}{'iter':>7}{'solve ms':>10}{'max ms':>9}")
+          f"{'RTF':>8}{'xLQR':>7}{'iter':>7}{'solve ms':>10}{'max ms':>9}{'CPU RTF':>9}{'xLQR':>7}")
     throughput = {}
     with tempfile.TemporaryDirectory() as folder:
         for law in ({"controller.horizon": 10}, {"controller": {"rate": 100.0, "Q": list(base.weights.Q),
@@ -87,11 +91,11 @@ def main() -> None:
             lqr = base.with_overrides({**common, "controller": {"rate": rate, "Q": list(base.weights.Q),
                                                                  "R": list(base.weights.R)}})
             result, wall = fly(lqr)
-            rtf_lqr = args.duration / wall
+            rtf_lqr, cpu_lqr = args.duration / wall, args.duration / CPU[0]
             e = result.summary["error"]
             print(f"{'LQR (clipped)':<16}{rate:>6g}{'-':>5}{result.summary['outcome']:>11}"
                   f"{e['max_position_error']:>9.4f}{e['rms_position_error']:>9.4f}{e['saturated_steps']:>7}"
-                  f"{rtf_lqr:>8.2f}")
+                  f"{rtf_lqr:>8.2f}{'':>33}{cpu_lqr:>9.2f}")
             for horizon, formulation in ((int(n), f) for n in args.horizons.split(",")
                                          for f in args.formulations.split(",")):
                 mpc = base.with_overrides({**common, "controller.horizon": horizon})
@@ -105,7 +109,8 @@ def main() -> None:
                       f"{e['max_position_error']:>9.4f}{e['rms_position_error']:>9.4f}{e['saturated_steps']:>7}"
                       f"{args.duration / wall:>8.2f}{args.duration / wall / rtf_lqr:>7.3f}"
                   f"{section.get('mean_iterations', 0):>7.1f}"
-                      + ("" if timing is None else f"{timing['mean'] * 1e3:>10.3f}{timing['max'] * 1e3:>9.3f}"))
+                      + ("" if timing is None else f"{timing['mean'] * 1e3:>10.3f}{timing['max'] * 1e3:>9.3f}")
+                      + f"{args.duration / CPU[0]:>9.2f}{args.duration / CPU[0] / cpu_lqr:>7.3f}")
             if args.sweep:
                 throughput[rate] = (sweep_throughput(lqr, args.sweep), sweep_throughput(mpc, args.sweep), horizon)
     for rate, (lqr_rate, mpc_rate, horizon) in throughput.items():

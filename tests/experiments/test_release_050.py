@@ -55,11 +55,15 @@ def test_a_0_6_0_mpc_log_verifies_with_its_scipy_terminal_cost(capsys):
 
 
 def test_the_same_mpc_scenario_flies_with_the_doubling_terminal_cost_now(tmp_path, capsys):
-    """The commands move in their last bits only (P_N to ~1e-13 relative): same first state, new commands."""
+    """0.7.0's MPC: the doubling terminal cost (P_N to ~1e-13 relative) and the QP condensed onto
+    the commands (planquad.version.BEFORE_MPC_CONDENSED), the same minimiser to OSQP's tolerance
+    (eps 1e-6 on the residuals; tests/controllers/test_mpc.py holds both to cvxpy's to 1e-4 N):
+    same first state, commands moved by 3.5e-6 N at most (measured)."""
     log = tmp_path / "now.mcap"
     assert main(["run", str(RELEASES / "v060_mpc.yaml"), "--force", "--log", str(log)]) == 0
     capsys.readouterr()
     old, new = read_log(RELEASES / "v060_mpc.mcap"), read_log(log)
     assert old.summary["mpc"].get("terminal") is None and new.summary["mpc"]["terminal"] == "doubling"
+    assert old.summary["mpc"].get("formulation") is None and new.summary["mpc"]["formulation"] == "condensed"
     assert (old.steps.x[0] == new.steps.x[0]).all() and (old.steps.thrust_cmd != new.steps.thrust_cmd).any()
-    assert abs(old.steps.thrust_cmd - new.steps.thrust_cmd).max() < 1e-9
+    assert abs(old.steps.thrust_cmd - new.steps.thrust_cmd).max() < 1e-4
