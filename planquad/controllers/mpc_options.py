@@ -12,8 +12,11 @@ MAX_HORIZON = 200   # stages
 SETTINGS = dict(verbose=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=4000, polishing=False,
                 rho=1.0, sigma=1e-6, alpha=1.6, adaptive_rho=True, adaptive_rho_interval=25,
                 scaling=0, check_termination=25, warm_starting=True, time_limit=1e10)   # 1e10 s: none
-# The condensed QP's (planquad.controllers.mpc_condensed, 0.7.0): the same fixed settings.
-CONDENSED_SETTINGS = dict(SETTINGS)
+# The condensed QP's (planquad.controllers.mpc_condensed, 0.7.0): the same, but ρ 0.1 (reset to it
+# before every solve). Measured on case_b_mpc (1 s, 100 Hz, N = 20): 25.2 iterations a solve (max 50)
+# against 45.2 (75) at ρ 1; the commands moved 1.5e-7 N. (Ruiz scaling 10 gave 25.2 too; check_termination
+# 10 with ρ 0.1 20.1 (30) at the same CPU time; no adaptive ρ 25.2.)
+CONDENSED_SETTINGS = dict(SETTINGS, rho=0.1)
 
 
 @dataclasses.dataclass(frozen=True)
