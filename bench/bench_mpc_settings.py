@@ -2,8 +2,9 @@
 
     python bench/bench_mpc_settings.py [--scenario scenarios/case_b_mpc.yaml] [--duration 2]
 
-For each variant (planquad.controllers.mpc_options.SETTINGS with one or two entries changed):
-OSQP's mean and max iterations, the wall time per solve (update + solve, RunningMpc.timing()),
+For each variant (planquad.controllers.mpc_options.CONDENSED_SETTINGS, the condensed QP's, with one
+or two entries changed):
+OSQP's mean and max iterations, the wall time per solve (update + solve, CondensedMpc.timing()),
 the run's real-time factor, and how far its rotor commands and its position error move from
 the shipped settings' (max |Δ thrust_cmd| over the run, N; Δ RMS error, m). A variant's log
 would not verify as the shipped settings' (they are recorded in the summary): this only
@@ -24,7 +25,8 @@ import numpy as np  # noqa: E402
 
 import planquad  # noqa: E402
 from planquad.controllers import mpc as mpc_module  # noqa: E402
-from planquad.controllers.mpc_options import SETTINGS  # noqa: E402
+# 0.7.0's QP, condensed onto the commands: its settings (0.6.0's sparse QP used mpc_options.SETTINGS)
+from planquad.controllers.mpc_options import CONDENSED_SETTINGS as SETTINGS  # noqa: E402
 from planquad.scenario.loader import load_resolved  # noqa: E402
 
 VARIANTS = {
@@ -35,7 +37,7 @@ VARIANTS = {
     "eps 1e-5, check 5": {"eps_abs": 1e-5, "eps_rel": 1e-5, "check_termination": 5},
     "polishing": {"polishing": True},
     "no adaptive rho": {"adaptive_rho": False},
-    "rho 0.1": {"rho": 0.1},
+    "rho 1 (the sparse QP's)": {"rho": 1.0},
     "cold start": {"warm_starting": False},
 }
 
