@@ -111,7 +111,8 @@ def main() -> None:
                   f"{section.get('mean_iterations', 0):>7.1f}"
                       + ("" if timing is None else f"{timing['mean'] * 1e3:>10.3f}{timing['max'] * 1e3:>9.3f}")
                       + f"{args.duration / CPU[0]:>9.2f}{args.duration / CPU[0] / cpu_lqr:>7.3f}")
-            if args.sweep:
+            if args.sweep:                          # the first formulation named (0.7.0's by default)
+                FORMULATION[0] = args.formulations.split(",")[0]
                 throughput[rate] = (sweep_throughput(lqr, args.sweep), sweep_throughput(mpc, args.sweep), horizon)
     for rate, (lqr_rate, mpc_rate, horizon) in throughput.items():
         print(f"sweep of {args.sweep} plants, 1 s, {rate:g} Hz: LQR {lqr_rate:,.0f} plant-steps/s, MPC (N = {horizon}) "
