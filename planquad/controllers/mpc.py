@@ -21,9 +21,11 @@ commands still in flight. Without active constraints the first δu_0 is the fini
 discrete LQR's, and on a time-invariant reference the DARE's: −K δx_0
 (tests/controllers/test_mpc.py).
 
-It is solved by OSQP (sparse; one solver for a loop's samples, whose QPs share P and A at a step;
-each sample warm-started from its last solution
-shifted by one stage). The answer is a pure function of the QP's data and the warm start,
+It is solved by OSQP: from 0.7.0 condensed onto the commands (planquad.controllers.mpc_condensed,
+CondensedMpc, what MpcLaw.bind makes); the sparse form below (RunningMpc: states and commands as
+variables) is 0.6.0's, kept for its logs (planquad.version.BEFORE_MPC_CONDENSED). Either way one
+solver for a loop's samples, whose QPs share P and A at a step; each sample warm-started from its
+last solution shifted by one stage. The answer is a pure function of the QP's data and the warm start,
 so a log replays bit for bit and a sweep's row equals its run: the settings are fixed
 (SETTINGS: no time limit (1e10 s); a fixed adaptive-ρ interval, since OSQP's default interval 0 sets
 it from the measured setup time; ρ reset to its initial value before every solve; no Ruiz
