@@ -6,7 +6,7 @@ import pytest
 import scipy.linalg
 
 from planquad.controllers.discrete import sampled_cost, zoh_with_delay
-from planquad.controllers.mpc import NX, MpcLaw, RunningMpc
+from planquad.controllers.mpc import MpcLaw, RunningMpc
 from planquad.controllers.mpc_condensed import CondensedMpc, condense
 from planquad.errors import ScenarioError
 from planquad.experiments.assemble import law_for
