@@ -240,3 +240,23 @@ def test_the_condensed_cost_is_the_rolled_out_cost():
         np.testing.assert_allclose(x_N, x, rtol=1e-12, atol=1e-14)
     np.testing.assert_array_equal(H, H.T)
     assert np.linalg.eigvalsh(H).min() > 0
+
+
+def test_an_infeasible_plan_falls_back_to_the_clipped_lqr():
+    """Limits no plan can meet (a rotor held within 0.002 N of its last command, the attitude
+    within 1e-4 rad of the reference, from 0.2 rad off it): OSQP says infeasible (status ≠ 1), and
+    the command is the discrete LQR's with its predictor terms, clipped to the rotor range."""
+    s = scenario(FIGURE_EIGHT.replace("R: [1, 1]}", "R: [1, 1], thrust_rate_limit: 0.2, attitude_limit: 0.0001}"))
+    law = law_for(s).inner
+    running = law.bind(1)
+    row = law.lqr.tabulate(0.0, law.h, 1, per_step=1)
+    dx = np.array([0.0, 0.0, -0.2, 0.0, 0.2, 0.0])
+    running.previous[0] = [0.3, 0.3]
+    _, cmd, _, signals = running.step(row, 0, (row.x_ref[0] + dx)[:, None], np.zeros((0, 1)),
+                                      low=np.zeros(2), high=np.full(2, 0.45), step=0)
+    status, _, fallback = signals[:, 0]
+    assert status != 1 and fallback == 1
+    K = law.gains.full(np.array([0.0]))[0]
+    expected = np.clip(mixer(law.nominal.arm) @ (row.u_ff[0] - K[:, :6] @ dx), 0.0, 0.45)
+    np.testing.assert_allclose(cmd[:, 0], expected, rtol=0, atol=1e-12)
+    assert running.counts[0, 1] == 1
