@@ -48,7 +48,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
-from planquad.controllers.mpc_options import MAX_HORIZON, SETTINGS, MpcOptions, mpc_summary  # noqa: F401
+from planquad.controllers.mpc_options import MAX_HORIZON, SETTINGS, MpcOptions, SolveCounts, mpc_summary  # noqa: F401
 from planquad.controllers.doubling import dare_doubling
 from planquad.controllers.discrete import DiscreteGains, predictor_gains, sampled_cost, split_delay, zoh_with_delay
 from planquad.controllers.tracking import TrackingLaw
@@ -329,7 +329,7 @@ class RunningMpc:
         self.y_warm = np.zeros((S, pattern.m))
         self.past = np.zeros((S, design.p, NU))          # δu_{k−1} … δu_{k−p}
         self.previous = np.full((S, NU), np.nan)         # the last rotor commands computed
-        self.counts = np.zeros((S, 4), dtype=np.int64)   # solves, fallbacks, iterations, max iterations
+        self.solve_counts = SolveCounts(S)                 # solves, fallbacks, iterations, most (S, 4)
         self.seconds = 0.0                               # wall time in the solver (not logged)
         self.solve_times: list[float] = []
 
@@ -405,11 +405,7 @@ class RunningMpc:
             self.past[:, 1:] = self.past[:, :-1].copy()
             self.past[:, 0] = (U - u_ff[0][:, None]).T
         self.previous[:] = CMD.T
-        iterations = signals[1].astype(np.int64)
-        self.counts[:, 0] += 1
-        self.counts[:, 1] += signals[2].astype(np.int64)
-        self.counts[:, 2] += iterations
-        self.counts[:, 3] = np.maximum(self.counts[:, 3], iterations)
+        self.solve_counts.add(step, signals[2].astype(np.int64), signals[1].astype(np.int64))
         return U, CMD, np.zeros((0, self.S)), signals
 
     def _bounds(self, i, dx, M, thrust_ff, low, high, theta_ref):
@@ -474,11 +470,13 @@ class RunningMpc:
 
     def state(self) -> dict[str, np.ndarray]:
         return {"x_warm": self.x_warm.copy(), "y_warm": self.y_warm.copy(), "past": self.past.copy(),
-                "previous": self.previous.copy(), "counts": self.counts.copy()}
+                "previous": self.previous.copy(), "counts": self.solve_counts.values.copy()}
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
-        for name in ("x_warm", "y_warm", "past", "previous", "counts"):
+        for name in ("x_warm", "y_warm", "past", "previous"):
             np.copyto(getattr(self, name), state[name])
+        np.copyto(self.solve_counts.values, state["counts"])
+        self.solve_counts.recent.clear()
         self.rho_initial = False
 
     def timing(self) -> dict:

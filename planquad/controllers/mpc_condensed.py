@@ -32,7 +32,7 @@ import time
 import numpy as np
 import scipy.sparse
 
-from planquad.controllers.mpc_options import CONDENSED_SETTINGS
+from planquad.controllers.mpc_options import CONDENSED_SETTINGS, SolveCounts
 
 NX, NU = 6, 2
 SOLVED = 1
@@ -145,7 +145,7 @@ class CondensedMpc:
         self.y_warm = np.zeros((S, self.pattern.m))
         self.past = np.zeros((S, design.p, NU))
         self.previous = np.full((S, NU), np.nan)
-        self.counts = np.zeros((S, 4), dtype=np.int64)
+        self.solve_counts = SolveCounts(S)                 # solves, fallbacks, iterations, most (S, 4)
         self.seconds = 0.0
         self.solve_times: list[float] = []
         self.chunks: dict[int, dict[str, np.ndarray]] = {}
@@ -277,11 +277,7 @@ class CondensedMpc:
             self.past[:, 1:] = self.past[:, :-1].copy()
             self.past[:, 0] = (U - u_ff[0][:, None]).T
         self.previous[:] = CMD.T
-        iterations = signals[1].astype(np.int64)
-        self.counts[:, 0] += 1
-        self.counts[:, 1] += signals[2].astype(np.int64)
-        self.counts[:, 2] += iterations
-        self.counts[:, 3] = np.maximum(self.counts[:, 3], iterations)
+        self.solve_counts.add(step, signals[2].astype(np.int64), signals[1].astype(np.int64))
         return U, CMD, np.zeros((0, self.S)), signals
 
     def _x0(self, i, dx, M):
@@ -329,11 +325,13 @@ class CondensedMpc:
 
     def state(self) -> dict[str, np.ndarray]:
         return {"x_warm": self.x_warm.copy(), "y_warm": self.y_warm.copy(), "past": self.past.copy(),
-                "previous": self.previous.copy(), "counts": self.counts.copy()}
+                "previous": self.previous.copy(), "counts": self.solve_counts.values.copy()}
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
-        for name in ("x_warm", "y_warm", "past", "previous", "counts"):
+        for name in ("x_warm", "y_warm", "past", "previous"):
             np.copyto(getattr(self, name), state[name])
+        np.copyto(self.solve_counts.values, state["counts"])
+        self.solve_counts.recent.clear()
         self.rho_initial = False
 
     def timing(self) -> dict:

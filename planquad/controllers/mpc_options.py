@@ -3,8 +3,11 @@ which must not import scipy (planquad.controllers.mpc does)."""
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
+
+import numpy as np
 
 MAX_HORIZON = 200   # stages
 # OSQP's settings, fixed: every one that could make a solve depend on anything but its data.
@@ -50,13 +53,43 @@ class MpcOptions:
                 raise ValueError(f"controller.{name}: expected a number > 0, got {value!r}")
 
 
-def mpc_summary(law) -> tuple[dict | None, list[str]]:
-    """The run's `mpc` summary section (sample 0 of the law's latest loop) and its warning,
-    or (None, []) for another law. law: the flight computer or the MpcLaw."""
+class SolveCounts:
+    """A loop's solves, fallbacks, iterations and most iterations per sample (`values`, (S, 4)),
+    and sample 0's before each of its recent solves with the solve's step: a run that diverges
+    mid-block steps on to the block's end, and its summary counts only the solves of the steps
+    its log holds (which is what replay --verify re-derives)."""
+
+    RECENT = 8192          # solves remembered: more than a block (2,000 steps) can hold
+
+    def __init__(self, S: int):
+        self.values = np.zeros((S, 4), dtype=np.int64)
+        self.recent: collections.deque = collections.deque(maxlen=self.RECENT)
+
+    def add(self, step, fallbacks: np.ndarray, iterations: np.ndarray) -> None:
+        """One solve of every sample at physics step `step`: fallbacks, iterations (S,)."""
+        self.recent.append((-1 if step is None else int(step), self.values[0].copy()))
+        self.values[:, 0] += 1
+        self.values[:, 1] += fallbacks
+        self.values[:, 2] += iterations
+        self.values[:, 3] = np.maximum(self.values[:, 3], iterations)
+
+    def of_first(self, steps: int | None = None) -> np.ndarray:
+        """Sample 0's counts over the solves at steps < `steps` (None: all)."""
+        if steps is not None:
+            for step, before in self.recent:
+                if step >= steps:
+                    return before
+        return self.values[0]
+
+
+def mpc_summary(law, steps: int | None = None) -> tuple[dict | None, list[str]]:
+    """The run's `mpc` summary section (sample 0 of the law's latest loop, its solves at the
+    `steps` steps the log holds; None: all) and its warning, or (None, []) for another law.
+    law: the flight computer or the MpcLaw."""
     inner = getattr(law, "inner", law)
     if not isinstance(getattr(inner, "options", None), MpcOptions) or getattr(inner, "last", None) is None:
         return None, []
-    solves, fallbacks, iterations, most = (int(v) for v in inner.last.counts[0])
+    solves, fallbacks, iterations, most = (int(v) for v in inner.last.solve_counts.of_first(steps))
     section = {"horizon": inner.options.horizon, "solves": solves, "fallbacks": fallbacks,
                "mean_iterations": iterations / solves if solves else 0.0, "max_iterations": most,
                "settings": {k: v for k, v in (CONDENSED_SETTINGS if inner.options.formulation == "condensed"

@@ -439,7 +439,7 @@ def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wa
     honest = not_resimulable(document(scenario))
     # Only where it cannot (a Python object flew): a log that re-simulates is as it was.
     record = {"resimulable": False, "not_resimulable": "; ".join(honest)} if honest else {}
-    mpc, mpc_warnings = mpc_summary(law)
+    mpc, mpc_warnings = mpc_summary(law, outcome.steps)
     if mpc is not None:
         record["mpc"] = mpc
     return {"scenario": scenario.name, "outcome": outcome.status, "reason": outcome.reason,

@@ -153,6 +153,19 @@ def test_a_log_replays_bit_for_bit_and_its_sweep_row_is_the_run(tmp_path):
     assert columns["max_position_error"][1] == second.summary.error.max_position_error
 
 
+def test_a_run_that_diverges_mid_block_counts_the_solves_its_log_holds(tmp_path):
+    # The engine steps on to the block's end after a divergence; the summary once counted those
+    # solves too, which replay (flying the logged steps) cannot re-derive: verify refused the log.
+    s = scenario(FIGURE_EIGHT, tmp_path, duration=1.0, **{"abort.position_error": 0.004})
+    result = run_loaded(s, fly_unflyable=True)
+    assert result.outcome.status == "diverged" and 0 < result.outcome.steps < 1000
+    log = read_log(s.log)
+    computed = log.signal("command_computed") == 1
+    assert log.summary["mpc"]["solves"] == computed.sum()
+    assert log.summary["mpc"]["max_iterations"] == log.signal("mpc_iterations")[computed].max()
+    assert verify(s.log, open_log(s.log)).endswith("every other record equal to the log this run writes")
+
+
 def test_a_checkpoint_goes_on_bit_for_bit():
     """The warm starts and commands in flight are the flight computer's state: a loop stopped
     at a block boundary and resumed from its checkpoint flies the same bits."""
@@ -259,4 +272,4 @@ def test_an_infeasible_plan_falls_back_to_the_clipped_lqr():
     K = law.gains.full(np.array([0.0]))[0]
     expected = np.clip(mixer(law.nominal.arm) @ (row.u_ff[0] - K[:, :6] @ dx), 0.0, 0.45)
     np.testing.assert_allclose(cmd[:, 0], expected, rtol=0, atol=1e-12)
-    assert running.counts[0, 1] == 1
+    assert running.solve_counts.values[0, 1] == 1
