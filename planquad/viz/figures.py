@@ -114,7 +114,26 @@ def _read(path: pathlib.Path) -> RunLog:
         raise PlotError(str(error)) from None
     if len(log.steps) == 0:
         raise PlotError(f"{path}: no /planquad/step messages; expected a log written by `planquad run`")
-    return log
+    return dataclasses.replace(log, steps=plottable(log.steps))
+
+
+# Beyond this magnitude matplotlib cannot scale an axis (a span of ±1.7e308 overflows to inf and
+# it raises "Axis limits cannot be NaN or Inf"): such values, which only a diverged run or an
+# edited log holds, are drawn as gaps, like a non-finite value.
+PLOTTABLE = 1e300
+
+
+def plottable(steps):
+    """The steps with every value beyond ±PLOTTABLE (and non-finite) as NaN: what the figures draw."""
+    changed = {}
+    for field in dataclasses.fields(steps):
+        values = getattr(steps, field.name)
+        if isinstance(values, np.ndarray) and values.dtype.kind == "f":
+            with np.errstate(invalid="ignore"):
+                far = ~(np.abs(values) <= PLOTTABLE)
+            if far.any():
+                changed[field.name] = np.where(far, np.nan, values)
+    return dataclasses.replace(steps, **changed) if changed else steps
 
 
 def load_logs(paths: Sequence[str | os.PathLike], *,

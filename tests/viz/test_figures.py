@@ -246,3 +246,27 @@ def test_check_plot_marks_the_first_violation_in_the_terminals_units(tmp_path):
         marks = [line for line in ax.get_lines() if list(line.get_xdata()) == [violation.time] * 2]
         assert len(marks) == 1
     assert (tmp_path / "m.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("field, value", [("x", 1.7e308), ("t", 1.7e308)])
+def test_a_log_of_huge_finite_values_plots_them_as_gaps_not_a_traceback(logs, tmp_path, field, value):
+    """A log is someone else's file: finite values near float64's largest (a protobuf step holds any
+    bits, a JSON one any number up to 1.8e308) made matplotlib raise ("Axis limits cannot be NaN or
+    Inf", "arange: cannot compute length") from `planquad plot` and `report`, a traceback."""
+    from log_records import rebuilt, records
+
+    from planquad.logs import step_proto
+
+    log = records(logs["b"].read_bytes())
+    for i, message in enumerate(m for m in log.messages if m[0] == "/planquad/step"):
+        if i >= STEPS // 2:
+            step = np.frombuffer(message[3], dtype=step_proto.DTYPE).copy()
+            step[field] = value * (-1) ** i
+            message[3] = step.tobytes()
+    forged = tmp_path / "huge.mcap"
+    forged.write_bytes(rebuilt(log))
+    result = plot_logs([forged], tmp_path / "figures")
+    assert len(result.written) == len(FIGURES) and all(p.stat().st_size for p in result.written)
+    drawn = load_logs([forged])[0].log.steps
+    assert np.isnan(getattr(drawn, field)[STEPS // 2:]).all()
+    assert np.array_equal(getattr(drawn, field)[:STEPS // 2], getattr(read_log(logs["b"]).steps, field)[:STEPS // 2])
