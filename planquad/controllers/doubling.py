@@ -28,8 +28,9 @@ def dare_doubling(Phi: np.ndarray, Gamma: np.ndarray, Q: np.ndarray, R: np.ndarr
     """Stabilising solutions of the discrete ARE with cross term, batched over the first axis.
 
     Phi (n, k, k), Gamma (n, k, r), Q (n, k, k), R (n, r, r), N (n, k, r) → P (n, k, k) and
-    converged (n,) bool: False where the iteration did not settle in MAX_ITERATIONS or left
-    finite numbers (no stabilising solution to working precision; the caller says so). The whole
+    converged (n,) bool: False where the iteration did not settle in MAX_ITERATIONS, left
+    finite numbers, or settled on a P whose closed loop Φ − ΓK is not stable (no stabilising
+    solution to working precision; the caller says so). The whole
     batch iterates until every member has settled, so a member's bits depend on its batch: call
     it on fixed batches (the MPC's chunks) for results that do not depend on where a run started.
     """
@@ -64,4 +65,24 @@ def dare_doubling(Phi: np.ndarray, Gamma: np.ndarray, Q: np.ndarray, R: np.ndarr
             settled = ~failed & (change <= TOLERANCE * np.abs(H).max(axis=(-2, -1)))
             if (settled | failed).all():
                 break
-    return H, settled
+    return H, settled & _stabilising(Phi, Gamma, R, N, H, settled)
+
+
+def _stabilising(Phi, Gamma, R, N, P, settled) -> np.ndarray:
+    """Whether each settled P's gain K = (R + ΓᵀPΓ)⁻¹(ΓᵀPΦ + Nᵀ) makes Φ − ΓK stable (spectral radius
+    < 1). H_k settles wherever the cost-to-go does, also where no stabilising solution exists (an
+    uncontrollable unstable or marginal mode that Q does not weigh: P = 0 there, and scipy finds
+    no solution); such a member is not converged (the caller falls back to scipy, which says so)."""
+    ok = np.zeros(len(P), dtype=bool)
+    at = np.flatnonzero(settled)
+    if not len(at):
+        return ok
+    P, Phi, Gamma, R, N = P[at], Phi[at], Gamma[at], np.asarray(R, dtype=float)[at], np.asarray(N, dtype=float)[at]
+    Gt = np.swapaxes(Gamma, -1, -2)
+    try:
+        K = np.linalg.solve(R + Gt @ P @ Gamma, Gt @ P @ Phi + np.swapaxes(N, -1, -2))
+        radius = np.abs(np.linalg.eigvals(Phi - Gamma @ K)).max(axis=-1)
+    except np.linalg.LinAlgError:
+        return ok
+    ok[at] = radius < 1
+    return ok

@@ -65,3 +65,22 @@ def test_an_unstabilisable_pair_is_reported_not_settled():
     Q, R, N = np.broadcast_to(np.eye(2), (2, 2, 2)), np.ones((2, 1, 1)), np.zeros((2, 2, 1))
     _, settled = dare_doubling(Phi, Gamma, Q, R, N)
     assert settled.tolist() == [False, True]
+
+
+@pytest.mark.parametrize("phi", [1.0, -1.0, 1.0000001])
+def test_a_mode_it_cannot_stabilise_is_not_converged_though_the_cost_settles(phi):
+    """x' = φ x + 0·u with q = 0: the cost-to-go H_k stays 0, so the iteration settled at once on
+    P = 0, reported converged, while the closed loop keeps |φ| ≥ 1 and scipy finds no solution
+    (the MPC took the P, where 0.6.0's scipy refused the design)."""
+    one = np.ones((1, 1, 1))
+    P, settled = dare_doubling(phi * one, 0 * one, 0 * one, one, np.zeros((1, 1, 1)))
+    assert not settled.any()
+    with pytest.raises(np.linalg.LinAlgError):
+        scipy.linalg.solve_discrete_are(phi * one[0], 0 * one[0], 0 * one[0], one[0])
+
+
+def test_only_the_member_that_cannot_be_stabilised_is_not_converged():
+    Phi, Gamma, Q, R, N = _design(4, 5)
+    Phi[2], Gamma[2], Q[2], N[2] = np.eye(6), 0.0, 0.0, 0.0
+    P, settled = dare_doubling(Phi, Gamma, Q, R, N)
+    assert settled.tolist() == [True, True, False, True]
