@@ -59,6 +59,7 @@ from planquad.vehicle.params import Vehicle
 NX, NU = 6, 2
 CHUNK = 32          # grid indices whose stage data are computed together (aligned: blocking-independent)
 SOLVED = 1          # OSQP's status value of "solved"; anything else falls back
+REFUSED = -10       # logged where OSQP refused the problem's data (its "unsolved"): falls back too
 SIGNALS = ("mpc_status", "mpc_iterations", "mpc_fallback")
 
 
@@ -361,25 +362,38 @@ class RunningMpc:
         dx = seen - row.x_ref[0][:, None]                    # (6, S) δx_k
         M = st.get("M", k, 1)[0] if d.p else None
         theta_ref = st.get("theta_ref", k, N + 1)[1:] if d.options.attitude_limit is not None else None
+        from osqp import OSQPException
+
         du_all, signals = np.empty((NU, self.S)), np.empty((3, self.S))
+        current = False                          # the solver holds this step's matrices
         for i in range(self.S):
             l, u = self._bounds(i, dx[:, i], M, thrust_ff, low[:, i], high[:, i], theta_ref)
-            solver = self._solver(l, u)
             started = time.perf_counter()
-            if i == 0:                           # this step's matrices: one factorisation for all samples
-                solver.update(Px=P_data, Ax=A_data, l=l, u=u)
-            else:
-                solver.update(l=l, u=u)
-            if not self.rho_initial:             # every solve from the same ρ (a refactorisation,
-                solver.update_settings(rho=SETTINGS["rho"])  # so only where the last solve moved it)
-            solver.warm_start(x=self.x_warm[i], y=self.y_warm[i])
-            result = solver.solve(raise_error=False)
+            try:
+                solver = self._solver(l, u)
+                if not current:                  # this step's matrices: one factorisation for all samples
+                    solver.update(Px=P_data, Ax=A_data, l=l, u=u)
+                    current = True
+                else:
+                    solver.update(l=l, u=u)
+                if not self.rho_initial:             # every solve from the same ρ (a refactorisation,
+                    solver.update_settings(rho=SETTINGS["rho"])  # so only where the last solve moved it)
+                solver.warm_start(x=self.x_warm[i], y=self.y_warm[i])
+                result = solver.solve(raise_error=False)
+            except (ValueError, OSQPException):
+                # OSQP refuses the problem's data (a bound beyond its 1e30 "infinity" on the wrong
+                # side, from an extreme nominal model): as a solve that failed, the LQR's command;
+                # the solver is set up afresh, with this step's matrices, for the next solve.
+                self.solver, current, result = None, False, None
             spent = time.perf_counter() - started
             self.seconds += spent
             self.solve_times.append(spent)
-            status, iterations = int(result.info.status_val), int(result.info.iter)
-            self.rho_initial = int(result.info.rho_updates) == 0
-            fallback = status != SOLVED or not np.all(np.isfinite(result.x))
+            if result is None:
+                status, iterations = REFUSED, 0
+            else:
+                status, iterations = int(result.info.status_val), int(result.info.iter)
+                self.rho_initial = int(result.info.rho_updates) == 0
+            fallback = result is None or status != SOLVED or not np.all(np.isfinite(result.x))
             if fallback:
                 du = self._lqr(row, i, dx[:, i])
             else:

@@ -205,3 +205,20 @@ def test_the_thrust_rate_and_attitude_limits_hold_in_the_plan():
     tau = (np.arange(1, law.options.horizon + 1)) * law.period
     theta = reference_from_flat(law.trajectory.flat(tau, 4), law.nominal)[0][:, 4] + plan[:-1, 4]
     assert np.all(np.abs(theta) <= 0.3 + 1e-4)
+
+
+def test_a_problem_osqp_refuses_falls_back_to_the_lqr_not_a_traceback(tmp_path):
+    """model.arm 1e-300: the feedforward's rotor thrusts are ±1e298, so the thrust rows' bounds lie
+    beyond OSQP's 1e30 "infinity", which it clamps into a lower bound above the upper: its setup
+    raised OSQPException(1) out of `planquad run` (a traceback). Each such solve is now a failed
+    solve: the LQR's command, mpc_status REFUSED, and the run replays bit for bit."""
+    from planquad.controllers.mpc import REFUSED
+
+    s = scenario(FIGURE_EIGHT, tmp_path, duration=0.1, **{"model.arm": 1e-300})
+    result = run_loaded(s, fly_unflyable=True)
+    log = read_log(s.log)
+    computed = log.signal("command_computed") == 1
+    assert (log.signal("mpc_status")[computed] == REFUSED).all() and (log.signal("mpc_fallback")[computed] == 1).all()
+    assert log.summary["mpc"]["fallbacks"] == log.summary["mpc"]["solves"] == 10
+    assert result.outcome.status in ("completed", "diverged")
+    assert "bit for bit" in verify(s.log, open_log(s.log))
