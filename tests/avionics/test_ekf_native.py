@@ -194,3 +194,19 @@ def test_the_c_filter_refuses_a_0_6_0_logs_numpy_solve():
     f.fixed = False
     with pytest.raises(ValueError, match="numpy_solve"):
         native.NativeFilter(f)
+
+
+@pytest.mark.parametrize("a, b", [(np.eye(12), np.ones((12, 2))), (np.eye(40), np.ones((40, 1))),
+                                  (np.eye(3), np.ones((2, 1))), (np.ones((3, 2)), np.ones((3, 1))),
+                                  (np.eye(0), np.ones((0, 1)))])
+def test_a_system_the_c_solve_cannot_hold_is_refused_not_a_segfault(a, b):
+    """planquad_ekf_solve's work arrays are on the stack, 11 × 11: k = 12 through native.solve wrote
+    past them (the process died, SIGSEGV); a b shorter than a was read past its end."""
+    with pytest.raises(ValueError, match="expected a"):
+        native.solve(a, b)
+    lib, ffi = native.load().lib, native.load().ffi
+    big = np.eye(12)
+    out = np.full((12, 1), 7.0)
+    assert lib.planquad_ekf_solve(12, ffi.cast("double *", big.ctypes.data), 12, 1,
+                                  ffi.cast("double *", big.ctypes.data), 1, ffi.cast("double *", out.ctypes.data)) == -1
+    assert (out == 7.0).all()

@@ -99,6 +99,7 @@ static void ekf_forward(int k, int m, const double *L, const double *b, int ldb,
 int planquad_ekf_solve(int k, const double *a, int lda, int m, const double *b, int ldb, double *out) {
   double L[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], d[PLANQUAD_EKF_MAX];
   int good[PLANQUAD_EKF_MAX];
+  if (k < 1 || k > PLANQUAD_EKF_MAX || m < 0) return -1;   /* its work arrays hold k <= 11 */
   int dropped = ekf_ldl(k, a, lda, L, d, good);
   ekf_forward(k, m, L, b, ldb, out);
   for (int r = 0; r < k; r++)

@@ -48,7 +48,7 @@ double planquad_ekf_nees(int n, const double *x, const double *P, const double *
  * stride ldb; out (k x m), row stride m. A pivot d_j that is not > 0 (zero, negative or NaN:
  * an exactly known component, or rounding's) gives its component no weight (its column of L
  * and its 1/d_j are taken as 0), as a pseudo-inverse does for an exactly known component.
- * Returns the number of such pivots. */
+ * Returns the number of such pivots; -1 (nothing written) for k outside 1 .. 11 or m < 0. */
 int planquad_ekf_solve(int k, const double *a, int lda, int m, const double *b, int ldb, double *out);
 
 /* The same over S samples, sample i with filter f[i] (its own Q_d) and its rows of the arrays:

@@ -107,8 +107,11 @@ class NativeFilter:
 
 def solve(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, int]:
     """planquad_ekf_solve for one system: a (k, k), b (k, m) → (a⁻¹ b (k, m), pivots given no weight)."""
-    module = load()
     a, b = (np.ascontiguousarray(v, dtype=np.float64) for v in (a, b))
+    if a.ndim != 2 or b.ndim != 2 or a.shape != (len(a), len(a)) or len(b) != len(a) or not 1 <= len(a) <= MAX_STATES:
+        raise ValueError(f"solve: expected a (k, k) with 1 <= k <= {MAX_STATES} and b (k, m), got a "
+                         f"{a.shape} and b {b.shape}")
+    module = load()
     k, m = b.shape
     out = np.empty((k, m))
     cast = module.ffi.cast
