@@ -530,3 +530,20 @@ def test_a_060_log_with_motors_dressed_as_050_is_refused(tmp_path, capsys):
     code, _, err = _verify(_write(tmp_path, "dressed.mcap", rebuilt(_dressed(records(genuine.read_bytes()),
                                                                                "0.5.0"))), capsys)
     assert code == 2 and "came with 0.6.0" in err, err
+
+
+def test_a_cut_log_that_holds_steps_but_not_its_scene_is_refused(genuine, tmp_path, capsys):
+    """A killed run's file is a prefix of the run's: /scene goes out when the file is opened, in the
+    first chunk before any step, so a cut log with steps and no /scene is an edit. Each topic was
+    held only to be a prefix of its own messages, and 0 messages is one: it verified."""
+    data = genuine.read_bytes()
+    cut = _write(tmp_path, "cut.mcap", data[:len(data) * 2 // 3])
+    code, out, err = _verify(cut, capsys)
+    assert code == 0 and "no summary (cut short)" in out and len(read_log(cut).steps) > 0, err
+    without = _edit(records(data), messages=lambda messages: messages.__setitem__(
+        slice(None), [m for m in messages if m[0] != "/scene"]))
+    rebuilt_data = rebuilt(without, chunk_size=128 * 1024)
+    forged = _write(tmp_path, "cut_no_scene.mcap", rebuilt_data[:len(rebuilt_data) * 2 // 3])
+    assert len(read_log(forged).steps) > 0 and read_log(forged).summary is None
+    code, _, err = _verify(forged, capsys)
+    assert code == 1 and "'/scene' messages (0)" in err

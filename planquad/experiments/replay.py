@@ -277,9 +277,15 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
                 return f"its {what} {_printable(name)} differs from the one this run writes"
     if given["attachments"] != expected["attachments"]:
         return "its attachments are not in the order this run writes them"
+    from planquad.logs.format import SCENE_TOPIC, STEP_TOPIC
+
+    stepped = given["messages"].get(STEP_TOPIC, (0, ""))[0] > 0
     for topic in sorted(set(given["messages"]) | set(expected["messages"])):
         (n, digest), (m, wanted) = given["messages"].get(topic, (0, "")), expected["messages"].get(topic, (0, ""))
-        more = n > m if cut else n != m
+        # A cut log is a prefix of the file the run writes: /scene goes out when the file is opened,
+        # before any step, so a cut log that holds a step holds the whole /scene.
+        whole = not cut or (topic == SCENE_TOPIC and stepped)
+        more = n != m if whole else n > m
         if more or (digest != wanted and n > 0):
             return (f"its {_printable(topic)} messages ({n}) are not those its steps give ({m}"
                     f"{', other contents' if not more else ''})")
