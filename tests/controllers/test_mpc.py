@@ -273,3 +273,19 @@ def test_an_infeasible_plan_falls_back_to_the_clipped_lqr():
     expected = np.clip(mixer(law.nominal.arm) @ (row.u_ff[0] - K[:, :6] @ dx), 0.0, 0.45)
     np.testing.assert_allclose(cmd[:, 0], expected, rtol=0, atol=1e-12)
     assert running.solve_counts.values[0, 1] == 1
+
+def test_a_problem_osqp_refuses_falls_back_to_the_lqr_not_a_traceback(tmp_path):
+    """model.arm 1e-300: the feedforward's rotor thrusts are ±1e298, so the thrust rows' bounds lie
+    beyond OSQP's 1e30 "infinity", which it clamps into a lower bound above the upper: its setup
+    raised OSQPException(1) out of `planquad run` (a traceback). Each such solve is now a failed
+    solve: the LQR's command, mpc_status REFUSED, and the run replays bit for bit."""
+    from planquad.controllers.mpc import REFUSED
+
+    s = scenario(FIGURE_EIGHT, tmp_path, duration=0.1, **{"model.arm": 1e-300})
+    result = run_loaded(s, fly_unflyable=True)
+    log = read_log(s.log)
+    computed = log.signal("command_computed") == 1
+    assert (log.signal("mpc_status")[computed] == REFUSED).all() and (log.signal("mpc_fallback")[computed] == 1).all()
+    assert log.summary["mpc"]["fallbacks"] == log.summary["mpc"]["solves"] == 10
+    assert result.outcome.status in ("completed", "diverged")
+    assert "bit for bit" in verify(s.log, open_log(s.log))
