@@ -48,7 +48,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
-from planquad.controllers.mpc_options import MAX_HORIZON, SETTINGS, MpcOptions, SolveCounts, mpc_summary  # noqa: F401
+from planquad.controllers.mpc_options import MAX_HORIZON, SETTINGS, MpcOptions, REFUSED, SOLVED, SolveCounts, mpc_summary  # noqa: F401
 from planquad.controllers.doubling import dare_doubling
 from planquad.controllers.discrete import DiscreteGains, predictor_gains, sampled_cost, split_delay, zoh_with_delay
 from planquad.controllers.tracking import TrackingLaw
@@ -60,8 +60,6 @@ from planquad.vehicle.params import Vehicle
 
 NX, NU = 6, 2
 CHUNK = 32          # grid indices whose stage data are computed together (aligned: blocking-independent)
-SOLVED = 1          # OSQP's status value of "solved"; anything else falls back
-REFUSED = -10       # logged where OSQP refused the problem's data (its "unsolved"): falls back too
 SIGNALS = ("mpc_status", "mpc_iterations", "mpc_fallback")
 
 

@@ -20,6 +20,8 @@ SETTINGS = dict(verbose=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=4000, polish
 # against 45.2 (75) at ρ 1; the commands moved 1.5e-7 N. (Ruiz scaling 10 gave 25.2 too; check_termination
 # 10 with ρ 0.1 20.1 (30) at the same CPU time; no adaptive ρ 25.2.)
 CONDENSED_SETTINGS = dict(SETTINGS, rho=0.1)
+SOLVED = 1          # OSQP's status value of "solved"; anything else falls back
+REFUSED = -10       # logged where OSQP refused the problem's data (its "unsolved"): falls back too
 
 
 @dataclasses.dataclass(frozen=True)
