@@ -16,9 +16,10 @@ import orjson
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 
 from planquad.errors import LogError
-from planquad.logs import step_proto
+from planquad.logs import named_proto, step_proto
 from planquad.logs.format import AERO_TOPIC, METADATA_NAME, MOTOR_TOPIC, SIGNALS_TOPIC, STATES_TOPIC, STEP_TOPIC, SUMMARY_TOPIC
 from planquad.logs.layout import finished, walk
+from planquad.logs.writer import NAMED_TOPICS
 from planquad.sim.records import STEP_FIELDS, StepBlock
 
 
@@ -68,6 +69,7 @@ MAX_LOG_STEPS = int(os.environ.get("PLANQUAD_MAX_LOG_STEPS", 1_000_000))   # 100
 MAX_CHUNK_BYTES = 64 << 20          # decompressed size of one chunk
 MAX_RECORD_BYTES = 256 << 20        # one record as stored (an attachment, a compressed chunk)
 MAX_MESSAGE_BYTES = 1 << 20         # one JSON message
+_TITLES = {topic: title for topic, title, _ in NAMED_TOPICS.values()}    # the named topics' schema names
 _WIDTH = {name: int(np.prod(shape)) for name, (shape, _) in STEP_FIELDS.items()}
 _ROW = sum(_WIDTH.values())         # the numbers of one step, flattened
 
@@ -141,6 +143,50 @@ def _step_rows(channel: Channel, schemas: dict[int, Schema]):
     return _ProtoRows(), "protobuf"
 
 
+class _NamedProtoRows:
+    """A named topic's protobuf messages (planquad.logs.named_proto) gathered into float64 rows, a
+    block at a time, as _ProtoRows gathers the steps'."""
+
+    def __init__(self, proto, topic: str, block: int = 16384):
+        self.proto, self.topic, self.block, self.full, self.pending = proto, topic, block, [], []
+
+    def add(self, data: bytes) -> None:
+        if len(data) != self.proto.size:
+            raise ValueError(f"a {self.topic} message of {len(data)} bytes, expected {self.proto.size} "
+                             f"({self.proto.schema_name} as planquad writes it for its names)")
+        self.pending.append(data)
+        if len(self.pending) == self.block:
+            self._decode()
+
+    def _decode(self) -> None:
+        if self.pending:
+            self.full.append(self.proto.decode(b"".join(self.pending), len(self.pending), self.topic))
+            self.pending = []
+
+    def __len__(self) -> int:
+        return sum(map(len, self.full)) + len(self.pending)
+
+    def array(self, n: int) -> np.ndarray:
+        self._decode()
+        return (np.concatenate(self.full) if self.full else np.empty((0, len(self.proto.names))))[:n]
+
+
+def _named_rows(channel: Channel, schemas: dict[int, Schema], title: str):
+    """[names, rows] of a named topic's protobuf channel, its names those its schema records
+    (ValueError, one line, for an encoding or schema planquad does not write there); None for JSON,
+    whose names come with its first message."""
+    if channel.message_encoding == "json":
+        return None
+    if channel.message_encoding != "protobuf":
+        raise ValueError(f"its {channel.topic} channel has message encoding {channel.message_encoding[:40]!r}; "
+                         f"planquad writes protobuf (or json, before 0.7.0 and with --log-encoding json)")
+    schema = schemas.get(channel.schema_id)
+    if schema is None or schema.encoding != "protobuf" or schema.name != title:
+        raise ValueError(f"its {channel.topic} channel's schema is not {title} in protobuf, as planquad writes it")
+    names = named_proto.names_from_schema(title, schema.data)
+    return [names, _NamedProtoRows(named_proto.record(title, names), channel.topic)]
+
+
 def read_log(path) -> RunLog:
     """Reads a log written by `RunLogWriter`, also one cut short by a killed run.
 
@@ -158,11 +204,20 @@ def read_log(path) -> RunLog:
         summary, attachments, metadata = None, {}, {}
         named = {SIGNALS_TOPIC: [None, None], STATES_TOPIC: [None, None],
                  AERO_TOPIC: [None, None], MOTOR_TOPIC: [None, None]}    # topic: [names, rows]
+        seen: set[str] = set()       # the named topics with a channel
         for record in walk(f, max_record=MAX_RECORD_BYTES, max_chunk=MAX_CHUNK_BYTES):
             if isinstance(record, Schema):
                 schemas[record.id] = record
             elif isinstance(record, Channel):
                 channels[record.id] = record.topic
+                if record.topic in named:
+                    entry = _named_rows(record, schemas, _TITLES[record.topic])
+                    if record.topic in seen and (entry is not None
+                                                 or isinstance(named[record.topic][1], _NamedProtoRows)):
+                        raise ValueError(f"it has two {record.topic} channels, one of them protobuf")
+                    seen.add(record.topic)
+                    if entry is not None:
+                        named[record.topic] = entry
                 if record.topic == STEP_TOPIC:
                     found, kind = _step_rows(record, schemas)
                     if encoding is None:
@@ -182,6 +237,9 @@ def read_log(path) -> RunLog:
                     summary = orjson.loads(record.data)
                     if not isinstance(summary, dict):
                         raise ValueError("its summary is not a JSON object")
+                elif topic in named and isinstance(named[topic][1], _NamedProtoRows):
+                    if len(named[topic][1]) < MAX_LOG_STEPS:
+                        named[topic][1].add(record.data)
                 elif topic in named:
                     values = orjson.loads(record.data)
                     if not isinstance(values, dict):

@@ -1,8 +1,9 @@
 """Writing run logs: one MCAP file per run, written while the run goes.
 
 The format is a user-facing contract, documented in `docs/log-format.md`: protobuf
-step messages (planquad.logs.step_proto; JSON with `encoding="json"`, as logs before 0.7.0
-are) and JSON summary messages that any MCAP reader decodes, plus Foxglove `/tf` and
+step messages (planquad.logs.step_proto) and named-column messages (a controller's signals and
+states, the aerodynamics, the motors: planquad.logs.named_proto), JSON for all of them with
+`encoding="json"` as logs before 0.7.0 are, and JSON summary messages that any MCAP reader decodes, plus Foxglove `/tf` and
 `/scene` protobuf messages for a 3D view. This module knows nothing of the
 engines; it writes `StepBlock`s (planquad.sim.records).
 """
@@ -14,7 +15,7 @@ import os
 import numpy as np
 import orjson
 
-from planquad.logs import foxglove, step_proto
+from planquad.logs import foxglove, named_proto, step_proto
 from planquad.logs.format import (AERO_TOPIC, CHUNK_SIZE, METADATA_NAME, MOTOR_TOPIC, SCENE_TOPIC, SIGNALS_TOPIC, STATES_TOPIC,
                                   STEP_TOPIC, SUMMARY_TOPIC, TF_PERIOD, TF_TOPIC)
 from planquad.logs.mcap_bulk import BulkWriter
@@ -69,8 +70,8 @@ def _step_messages(block: StepBlock) -> list[bytes]:
             for row in zip(*(_json_rows(np.ascontiguousarray(c)) for c in columns))]
 
 
-# A user's controller's own columns (StepBlock field: topic, schema title, description), each
-# one JSON message per step {"t": ..., <name>: ...} named as the controller names them.
+# The named columns (StepBlock field: topic, schema title, description), each one message per step:
+# protobuf of the schema named_proto makes from the names, or JSON {"t": ..., <name>: ...}.
 NAMED_TOPICS = {
     "signals": (SIGNALS_TOPIC, "planquad.ControllerSignals",
                 "The values a user's controller logs at each physics step (its `signals`)."),
@@ -130,8 +131,9 @@ class RunLogWriter:
     topic (NAMED_TOPICS) when it names any; motor_names: the motors' columns (Motor.log_names).
     exclusive: create the file with O_EXCL (FileExistsError if the name is taken, by a file or
     a link), as `planquad run` does.
-    encoding: the /planquad/step record's, "protobuf" (fixed-size planquad.Step messages) or "json"
-    (as every release before 0.7.0 wrote it; ENCODINGS).
+    encoding: the per-step records', "protobuf" (fixed-size planquad.Step messages; the named topics'
+    messages of a schema made from their names, planquad.logs.named_proto) or "json" (as every
+    release before 0.7.0 wrote them; ENCODINGS).
     """
 
     def __init__(self, path, *, scenario_name: str, scenario_text: str, model_xml: str,
@@ -192,14 +194,19 @@ class RunLogWriter:
                                  foxglove.schema(foxglove.SCENE_UPDATE), "protobuf")
         self._summary_id = self._channel(SUMMARY_TOPIC, "planquad.Summary", "jsonschema",
                                          b'{"type":"object"}', "json")
-        self._named = {}         # field: (channel id, message template)
+        self._named = {}         # field: (channel id, JSON message template or NamedRecord)
         for field, names in self._names.items():     # a user's controller's own, the motors': one message per step
-            if names:
-                topic, title, description = NAMED_TOPICS[field]
+            if not names:
+                continue
+            topic, title, description = NAMED_TOPICS[field]
+            if self._encoding == "json":
                 channel = self._channel(topic, title, "jsonschema", _named_json_schema(names, title, description),
                                         "json")
                 self._named[field] = (channel, b'{"t":%s' + b"".join(b',"%s":%%s' % n.encode()
                                                                      for n in names) + b"}")
+            else:          # the schema made from the names (planquad.logs.named_proto)
+                proto = named_proto.record(title, names)
+                self._named[field] = (self._channel(topic, title, "protobuf", proto.schema, "protobuf"), proto)
         self._mcap.add_message(scene_id, 0, foxglove.scene_update(reference_path, arm), 0)
         self._last_ns = 0
         self._file.flush()
@@ -229,6 +236,11 @@ class RunLogWriter:
             if values is None or values.shape[1] != len(names):
                 raise ValueError(f"StepBlock.{field}: expected shape (n, {len(names)}) for {names}, got "
                                  f"{None if values is None else values.shape}")
+            if isinstance(template, named_proto.NamedRecord):
+                records = self._mcap.message_records(channel, ns, template.dtype)
+                template.fill(records["data"], block.t, values)         # in place: no copy
+                self._mcap.add_message_records(channel, records)
+                continue
             rows = zip(*(_json_rows(np.ascontiguousarray(c)) for c in [block.t, *values.T]))
             self._mcap.add_messages(channel, ns.tolist(), [template % r for r in rows])
         self._write_tf(block, ns)
