@@ -227,3 +227,101 @@ def test_the_shipped_foxglove_layouts_paths_resolve_in_protobuf_steps(tmp_path, 
         topic, field, index = re.fullmatch(r"(/planquad/step)\.(\w+)\[(\d+)\]", path).groups()
         expected = derived[field] if field in derived else getattr(block, field)[0]
         assert getattr(step, field)[int(index)] == expected[int(index)], path
+
+
+# --- hostile named topics (planquad.logs.named_proto): each refused in one line too
+
+
+def _forge_named(tmp_path, rng, *, topic="/planquad/aero", schema_name="planquad.Aerodynamics", schema=None,
+                 messages=None, encoding="protobuf", channels=1):
+    """A forged log with good steps and one named topic whose schema and messages are given."""
+    from mcap.writer import CompressionType, Writer
+
+    from planquad.logs import named_proto
+    from planquad.sim.aero import RECORD_NAMES
+
+    proto = named_proto.record("planquad.Aerodynamics", RECORD_NAMES)
+    schema = proto.schema if schema is None else schema
+    if messages is None:
+        data = proto.encode(1e-3 * np.arange(5), rng.normal(size=(5, len(RECORD_NAMES)))).tobytes()
+        messages = [data[i * proto.size:(i + 1) * proto.size] for i in range(5)]
+    block = random_block(rng, 5)
+    good = step_proto.encode(block, {"position_error": np.zeros((5, 2))}).tobytes()
+    path = tmp_path / "forged_named.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f, compression=CompressionType.ZSTD)
+        writer.start(library="planquad 0.7.0")
+        step_schema = writer.register_schema(step_proto.SCHEMA_NAME, "protobuf", step_proto.SCHEMA)
+        step_channel = writer.register_channel("/planquad/step", "protobuf", step_schema)
+        named_schema = writer.register_schema(schema_name, "protobuf", schema)
+        named = [writer.register_channel(topic, encoding, named_schema) for _ in range(channels)]
+        for i in range(5):
+            writer.add_message(step_channel, log_time=i * 10**6, data=good[i * 310:(i + 1) * 310],
+                               publish_time=i * 10**6)
+        for i, data in enumerate(messages):
+            writer.add_message(named[0], log_time=i * 10**6, data=data, publish_time=i * 10**6)
+        writer.add_metadata("planquad", {"planquad": "0.7.0"})
+        writer.finish()
+    return path
+
+
+def test_a_forged_log_of_good_named_messages_reads(tmp_path, rng):
+    log = open_log(_forge_named(tmp_path, rng))
+    assert log.steps.aero.shape == (5, 10)
+
+
+def _aero_schema(change):
+    from planquad.logs import named_proto
+    from planquad.sim.aero import RECORD_NAMES
+
+    return change(named_proto.record("planquad.Aerodynamics", RECORD_NAMES).schema)
+
+
+def _without_json_name(schema: bytes) -> bytes:
+    files = descriptor_pb2.FileDescriptorSet.FromString(schema)
+    files.file[0].message_type[0].field[3].ClearField("json_name")
+    return files.SerializeToString()
+
+
+@pytest.mark.parametrize("case, match", [
+    ("field renamed", "its planquad.Aerodynamics schema is not the one planquad writes for its names"),
+    ("json_name dropped", "a field without its json_name"),
+    ("wrong schema name", "/planquad/aero channel's schema is not planquad.Aerodynamics in protobuf"),
+    ("truncated schema", "past its message's end"),
+    ("overlong varint", "a truncated or overlong varint"),
+    ("bad wire type", "wire type 7"),
+    ("huge schema", "expected at most 65536"),
+    ("two names alike", "names must be distinct non-empty strings other than t"),
+    ("truncated message", "a /planquad/aero message of 98 bytes, expected 99"),
+    ("key changed", "a /planquad/aero message whose wind_Z key is 0x11, expected 0x19"),
+    ("unknown encoding", "/planquad/aero channel has message encoding 'cbor'"),
+    ("two channels", "two /planquad/aero channels"),
+])
+def test_hostile_named_records_are_refused_in_one_line(tmp_path, rng, case, match):
+    from planquad.logs import named_proto
+    from planquad.sim.aero import RECORD_NAMES
+
+    proto = named_proto.record("planquad.Aerodynamics", RECORD_NAMES)
+    data = proto.encode(1e-3 * np.arange(5), rng.normal(size=(5, 10))).tobytes()
+    one = [data[i * 99:(i + 1) * 99] for i in range(5)]
+    wind_z_key = 9 * 2                               # after t's and wind_X's key and value
+    forged = {
+        "field renamed": dict(schema=_aero_schema(lambda s: s.replace(b"\x0a\x06wind_X", b"\x0a\x06wind_Y", 1))),
+        "json_name dropped": dict(schema=_aero_schema(_without_json_name)),
+        "wrong schema name": dict(schema_name="planquad.Motors"),
+        "truncated schema": dict(schema=_aero_schema(lambda s: s[:-3])),
+        "overlong varint": dict(schema=b"\x0a" + b"\xff" * 11),
+        "bad wire type": dict(schema=b"\x0f"),
+        "huge schema": dict(schema=b"\x0a\x00" * 40000),
+        "two names alike": dict(schema=named_proto.record("planquad.Aerodynamics", ("a", "b")).schema
+                                .replace(b"R\x01b", b"R\x01a")),
+        "truncated message": dict(messages=one[:4] + [one[4][:-1]]),
+        "key changed": dict(messages=one[:1] + [one[1][:wind_z_key] + b"\x11" + one[1][wind_z_key + 1:]] + one[2:]),
+        "unknown encoding": dict(encoding="cbor"),
+        "two channels": dict(channels=2),
+    }[case]
+    path = _forge_named(tmp_path, rng, **forged)
+    with pytest.raises(LogError) as error:
+        open_log(path)
+    line = str(error.value)
+    assert "\n" not in line and match in line, line
