@@ -1,7 +1,6 @@
 """Results are complete (issue 23, items 2 and 3): a controller's own states in the result and the
 log, a failing controller's summary and its one line, --set, progress and steps/s."""
 
-import json
 import os
 import pathlib
 import re
@@ -85,9 +84,12 @@ def test_replay_finds_a_changed_state(short_b, tmp_path):
     log = records((tmp_path / "lqi.mcap").read_bytes())
     states = [m for m in log.messages if m[0] == "/planquad/controller_states"]
     assert len(states) == 300
-    value = json.loads(states[100][3])
-    value["integral_e_z"] += 1e-12
-    states[100][3] = json.dumps(value).encode()
+    from planquad.logs import named_proto
+
+    names = planquad.read_log(tmp_path / "lqi.mcap").state_names
+    value = np.frombuffer(states[100][3], dtype=named_proto.record("planquad.ControllerStates", names).dtype).copy()
+    value[f"v{1 + names.index('integral_e_z')}"] += 1e-12     # a planquad.ControllerStates, edited in place
+    states[100][3] = value.tobytes()
     (tmp_path / "forged.mcap").write_bytes(rebuilt(log))
     report = planquad.replay(tmp_path / "forged.mcap", trust="examples.lqi")
     assert report.verified is False and "step 100: controller state 1 differs" in report.message
@@ -291,7 +293,7 @@ def test_the_docs_read_every_topic_of_a_log_without_planquad(short_b, tmp_path, 
     assert ran[STEP_TOPIC]["F1"] == case_b.steps.thrust[:, 0].tolist()
     assert ran[SIGNALS_TOPIC]["names"] == list(lqi.signal_names)
     assert ran[SIGNALS_TOPIC]["values"]["integral_e_z"] == lqi.signal("integral_e_z").tolist()
-    assert ran[STATES_TOPIC]["names"] == list(lqi.state_names)
+    assert list(ran[STATES_TOPIC]["z"]) == list(lqi.state_names)
     assert ran[STATES_TOPIC]["z"]["integral_e_x"] == lqi.state("integral_e_x").tolist()
     assert ran[SUMMARY_TOPIC]["summary"]["outcome"] == "completed"
     assert ran[SUMMARY_TOPIC]["summary"]["steps"] == 300
@@ -314,8 +316,8 @@ def test_the_docs_plain_reader_reads_a_controllers_signals_and_states(short_b, t
     monkeypatch.chdir(tmp_path)
     namespace = {}
     exec(snippet, namespace)
-    assert [s["integral_e_z"] for s in namespace["signals"]] == lqi.signal("integral_e_z").tolist()
-    assert [s["integral_e_x"] for s in namespace["states"]] == lqi.state("integral_e_x").tolist()
+    assert [s.integral_e_z for s in namespace["signals"]] == lqi.signal("integral_e_z").tolist()
+    assert [s.integral_e_x for s in namespace["states"]] == lqi.state("integral_e_x").tolist()
     assert namespace["summary"][0]["outcome"] == "completed"
 
 
