@@ -138,6 +138,14 @@ def main() -> None:
     def logged(steps=n, encoding=None):
         # planquad before 0.7.0 (bench_before_after.py) has no encoding: its one, JSON
         chosen = {} if encoding is None else {"encoding": encoding}
+        parameters = inspect.signature(RunLogWriter).parameters
+        # The per-step named topics the run writes (a flight computer's signals, the aerodynamics',
+        # the motors'), as planquad.experiments.run.log_writer names them, where this planquad has them.
+        if "signal_names" in parameters:
+            chosen["signal_names"] = law.signal_names
+        if "aero" in parameters:
+            chosen["aero"] = scenario.disturbances.air is not None
+            chosen["motor_names"] = () if plant.motor is None else plant.motor.log_names()
         with RunLogWriter(tmp / "log.mcap", scenario_name="bench", scenario_text=scenario.text,
                           model_xml=plant.xml, model_mjb=plant.mjb,
                           reference_path=np.zeros((2, 2)), arm=1.0, metadata={}, **chosen) as log:
