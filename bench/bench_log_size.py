@@ -1,6 +1,7 @@
 """Bytes a step on the file, and the writer's cost, of each step-record encoding.
 
     python bench/bench_log_size.py [SCENARIO ...]   (default: case_b, flight_computer, air_and_motors)
+    python bench/bench_log_size.py --overhead REPEAT [SCENARIO ...]   (fly without/with a log, interleaved)
 
 Flies each scenario once (`planquad.fly`, its full duration) per encoding and prints the log's
 size over its steps (everything in the file: chunks, message indexes, /tf, a controller's JSON
@@ -43,6 +44,26 @@ def topic_bytes(path, n: int) -> dict[str, float]:
     return {topic: size / n for topic, size in total.items() if size > n}
 
 
+def overhead(paths: list[str], repeat: int) -> None:
+    """planquad.fly without a log, with a protobuf log and with a JSON one, interleaved, median of
+    `repeat`: the logging cost on the whole run a user starts (pre-flight check and gains included
+    in each)."""
+    for path in paths:
+        scenario = planquad.load_scenario(path)
+        folder = pathlib.Path(tempfile.mkdtemp(prefix="planquad-overhead-"))
+        runs = {"no log": dict(log=None), **{e: dict(log=folder / f"{e}.mcap", log_encoding=e) for e in ENCODINGS}}
+        times = {name: [] for name in runs}
+        for _ in range(repeat):
+            for name, kwargs in runs.items():
+                start = time.perf_counter()
+                planquad.fly(scenario, force=True, progress=False, **kwargs)
+                times[name].append(time.perf_counter() - start)
+        median = {name: statistics.median(values) for name, values in times.items()}
+        print(f"{path}: fly, median of {repeat}: no log {median['no log']:.2f} s; "
+              + "; ".join(f"{e} log {median[e]:.2f} s (+{100 * (median[e] / median['no log'] - 1):.1f} %)"
+                          for e in ENCODINGS))
+
+
 def main(paths: list[str]) -> None:
     folder = pathlib.Path(tempfile.mkdtemp(prefix="planquad-logsize-"))
     for path in paths:
@@ -71,4 +92,8 @@ def main(paths: list[str]) -> None:
 
 
 if __name__ == "__main__":
+    if sys.argv[1:2] == ["--overhead"]:     # bench_log_size.py --overhead REPEAT [SCENARIO ...]
+        overhead(sys.argv[3:] or ["scenarios/case_b.yaml", "scenarios/flight_computer.yaml",
+                                  "scenarios/air_and_motors.yaml"], int(sys.argv[2]))
+        sys.exit()
     main(sys.argv[1:] or ["scenarios/case_b.yaml", "scenarios/flight_computer.yaml", "scenarios/air_and_motors.yaml"])

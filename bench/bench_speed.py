@@ -139,12 +139,12 @@ def main() -> None:
         # planquad before 0.7.0 (bench_before_after.py) has no encoding: its one, JSON
         chosen = {} if encoding is None else {"encoding": encoding}
         parameters = inspect.signature(RunLogWriter).parameters
-        # The per-step named topics the run writes (a flight computer's signals, the aerodynamics',
-        # the motors'), as planquad.experiments.run.log_writer names them, where this planquad has them.
+        # The per-step named topics this loop writes (a user's controller's signals, the motors'), as
+        # planquad.experiments.run.log_writer names them, where this planquad has them. (This loop flies
+        # no aerodynamics and no flight computer: bench_log_size.py --overhead times those runs.)
         if "signal_names" in parameters:
             chosen["signal_names"] = law.signal_names
-        if "aero" in parameters:
-            chosen["aero"] = scenario.disturbances.air is not None
+        if "motor_names" in parameters:
             chosen["motor_names"] = () if plant.motor is None else plant.motor.log_names()
         with RunLogWriter(tmp / "log.mcap", scenario_name="bench", scenario_text=scenario.text,
                           model_xml=plant.xml, model_mjb=plant.mjb,
