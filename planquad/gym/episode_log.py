@@ -55,7 +55,7 @@ class EpisodeLog:
         self.i = row
         self.plant = plant_for(scenario, law)                   # with the MJCF and MJB a log attaches
         try:       # exclusively, never through a link: one planted there is refused in one line
-            self.writer = _log_writer(self.path, scenario, self.plant, law)
+            self.writer = _log_writer(self.path, scenario, self.plant, law, "protobuf")
             self.writer.__enter__()
         except OSError as error:
             from planquad.errors import OutputError
