@@ -32,8 +32,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="overwrite an existing log (and video), and fly a reference that fails "
                           "the pre-flight check (to see the failure)")
     run.add_argument("--log-encoding", choices=("protobuf", "json"), default="protobuf",
-                     help="the log's per-step record: protobuf (planquad.Step, default) or json (the "
-                          "larger JSON record of logs before 0.7.0, for tools that read it)")
+                     help="the log's per-step records: protobuf (planquad.Step and the named topics, default) "
+                          "or json (the larger JSON records of logs before 0.7.0, for tools that read it)")
     run.add_argument("--video", type=pathlib.Path, metavar="PATH",
                      help="also render the run to this MP4 (as `planquad render`)")
     _video_options(run, force=False)
