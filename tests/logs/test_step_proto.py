@@ -15,6 +15,7 @@ from planquad.logs.writer import DERIVED_FIELDS, RunLogWriter
 from planquad.sim.records import STEP_FIELDS, StepBlock
 
 METADATA = {"planquad": "0.7.0", "mujoco": "4.1.0"}
+NAMED = ("/planquad/controller", "/planquad/controller_states", "/planquad/aero", "/planquad/motor")
 
 
 def random_block(rng, n, t0=0.0):
@@ -224,9 +225,31 @@ def test_the_shipped_foxglove_layouts_paths_resolve_in_protobuf_steps(tmp_path, 
     step = step_class(schema.data).FromString(message.data)
     derived = {"position_error": block.x[0, [0, 2]] - block.x_ref[0, [0, 2]]}
     for path in paths:
-        topic, field, index = re.fullmatch(r"(/planquad/step)\.(\w+)\[(\d+)\]", path).groups()
+        topic, field, index = re.fullmatch(r"(/planquad/\w+)\.(\w+)(?:\[(\d+)\])?", path).groups()
+        if topic != "/planquad/step":        # a named topic: its field in the schema a run makes
+            assert topic in NAMED and index is None, path
+            continue
         expected = derived[field] if field in derived else getattr(block, field)[0]
         assert getattr(step, field)[int(index)] == expected[int(index)], path
+    assert any(p.startswith("/planquad/step.") for p in paths)
+
+
+def test_a_foxglove_path_on_a_named_topic_resolves_by_its_logged_name(tmp_path, rng):
+    """/planquad/aero.wind_X and the like, as a layout would name them: a field of the message protobuf
+    builds from the channel's schema, holding the value logged."""
+    from planquad.sim.aero import RECORD_NAMES
+
+    block = random_block(rng, 3)
+    block = StepBlock(**{f: getattr(block, f) for f in STEP_FIELDS}, aero=rng.normal(size=(3, 10)))
+    write(tmp_path / "a.mcap", [block], aero=True)
+    with open(tmp_path / "a.mcap", "rb") as f:
+        (schema, _, message), *_ = make_reader(f).iter_messages(topics=["/planquad/aero"])
+    pool = descriptor_pool.DescriptorPool()
+    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+        pool.Add(file)
+    aero = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name)).FromString(message.data)
+    for j, name in enumerate(RECORD_NAMES):
+        assert getattr(aero, name) == block.aero[0, j], name
 
 
 # --- hostile named topics (planquad.logs.named_proto): each refused in one line too
