@@ -8,7 +8,8 @@ its steps (everything: chunks, message indexes, /tf, attachments, summary), B/st
   A. planquad's log (planquad.Step per step) at zstd levels 1 (planquad's), 3, 9, 19 and chunks
      of 128 KiB (planquad's), 1 MiB, 4 MiB;
   B. the same fields in another order (the reference's duplicates, x_ref[0..3] = flat_X[0..1],
-     flat_Z[0..1], next to each other; the constant fields last);
+     flat_Z[0..1], next to each other; the constant fields last): the messages only, the schema
+     left as it is (its bytes are once per file; this file is for its size, not for reading);
   C. one message per block of steps on a second topic, the fields as packed repeated doubles,
      either a field's values step by step (row-major, as Step) or column by column, at levels 1/3/19:
      no per-step record, no per-step message index entry (16 B a step, uncompressed, in every
