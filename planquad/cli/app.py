@@ -446,13 +446,17 @@ def _refuse_mjx_options(args: argparse.Namespace) -> None:
     """--engine mjx with an option only the Batch engine has: refused in one line (exit 2)."""
     from planquad.errors import ScenarioError
 
-    for option, given in (("--verify", args.verify or args.verify_rows is not None or args.verify_seed is not None),
-                          ("--resume", args.resume), ("--workers", args.workers is not None),
-                          ("--scheduler", args.scheduler is not None), ("--shard-size", args.shard_size is not None),
-                          ("--logs", args.logs != "none")):
+    shards = "each group is one batch on JAX's device, not cut into shards"
+    for option, given, why in (
+            ("--verify", args.verify or args.verify_rows is not None or args.verify_seed is not None,
+             "its rows are not bit-exact evidence"),
+            ("--resume", args.resume, "it keeps no checkpoint: an interrupted MJX sweep writes its finished groups"),
+            ("--workers", args.workers is not None, shards),
+            ("--scheduler", args.scheduler is not None, shards),
+            ("--shard-size", args.shard_size is not None, shards),
+            ("--logs", args.logs != "none", "it writes no run logs")):
         if given:
-            raise ScenarioError(f"{option} is not supported with --engine mjx (its rows are not bit-exact "
-                                f"evidence, and it runs on JAX's device, not in shards); use the default "
+            raise ScenarioError(f"{option} is not supported with --engine mjx ({why}); use the default "
                                 f"engine (--engine batch)")
 
 

@@ -134,6 +134,12 @@ def test_the_command_line_refuses_in_one_line_with_exit_2(tmp_path):
                            "--engine", "mjx", "--workers", "2"], cwd=REPO, capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "--workers" in done.stderr, done.stderr
+    # each option's own reason: --workers is refused for the shards, not for bit-exactness (--verify's)
+    assert "not cut into shards" in done.stderr and "bit-exact" not in done.stderr, done.stderr
+    done = subprocess.run([sys.executable, "-m", "planquad.cli", "sweep", str(path), "-o", str(tmp_path / "out"),
+                           "--engine", "mjx", "--verify"], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert "bit-exact" in done.stderr and "shards" not in done.stderr, done.stderr
     assert not (tmp_path / "out").exists()
 
 
