@@ -38,6 +38,13 @@ def format_summary(result) -> str:
                  f"0 (to rounding, {kappa:.1e}: the weights leave a state unweighted, as Bryson's "    # lambda_min(Q + K'RK) = 0
                  f"zero velocity weights do, so eq. 40 certifies no margin)")
         lines.append(f"  Lyapunov margin (eq. 40): min kappa+ {value}")
+    controller = s.get("controller")
+    if (s.get("law") == "python" and isinstance(controller, dict) and controller.get("type") == "tracking"
+            and s.get("feedback") != "mpc" and (controller.get("rate") or controller.get("delay"))):
+        why = ("controller.gain: discrete's gains on the commands in flight run in Python"
+               if controller.get("gain") == "discrete" else "the native law could not be used here")
+        lines.append(f"  flight computer: the Python loop, not the native one ({why}; docs/flight_computer.md, "
+                     f"\"The native loop\")")
     mpc = s.get("mpc")
     if isinstance(mpc, dict) and "solves" in mpc:
         lines.append(f"  MPC: {mpc['solves']} solves (horizon {mpc.get('horizon')}), {mpc.get('fallbacks', 0)} "
