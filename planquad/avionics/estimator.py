@@ -21,7 +21,8 @@ model that is wrong (Case B's plant has half its mass: ρ_F = 1.99 with the roto
 ρ_M = 0.591, a_Z = −0.05 for its gravity) and to the wind's slow force. Updates at the measurements' own
 rates (planquad.avionics.sensors), one channel at a time, in the Joseph form. All arrays put
 the samples first: x̂ (S, n), P (S, n, n), n = 6, 7, 10 or 11; the products are written out
-term by term (no BLAS) and the gain's and the NEES's solves by a fixed-order LDLᵀ (_solve: a
+term by term (no BLAS), the predict's over A's structural non-zeros only (predict_rows: the
+terms a structural zero would add, ±0, left out; 0.6.0's filters keep every term) and the gain's and the NEES's solves by a fixed-order LDLᵀ (_solve: a
 pivot that is not > 0 gives its component no weight), so a sample's estimate is the same in any
 batch and on any CPU, and planquad/sim/native/ekf.c does the same operations in the same order,
 bit for bit (tests/avionics/test_ekf_native.py). Logs of planquad 0.6.0 and earlier replay with
