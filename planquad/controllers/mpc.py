@@ -21,9 +21,11 @@ commands still in flight. Without active constraints the first δu_0 is the fini
 discrete LQR's, and on a time-invariant reference the DARE's: −K δx_0
 (tests/controllers/test_mpc.py).
 
-It is solved by OSQP (sparse; one solver for a loop's samples, whose QPs share P and A at a step;
-each sample warm-started from its last solution
-shifted by one stage). The answer is a pure function of the QP's data and the warm start,
+It is solved by OSQP: from 0.7.0 condensed onto the commands (planquad.controllers.mpc_condensed,
+CondensedMpc, what MpcLaw.bind makes); the sparse form below (RunningMpc: states and commands as
+variables) is 0.6.0's, kept for its logs (planquad.version.BEFORE_MPC_CONDENSED). Either way one
+solver for a loop's samples, whose QPs share P and A at a step; each sample warm-started from its
+last solution shifted by one stage. The answer is a pure function of the QP's data and the warm start,
 so a log replays bit for bit and a sweep's row equals its run: the settings are fixed
 (SETTINGS: no time limit (1e10 s); a fixed adaptive-ρ interval, since OSQP's default interval 0 sets
 it from the measured setup time; ρ reset to its initial value before every solve; no Ruiz
@@ -46,7 +48,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
-from planquad.controllers.mpc_options import MAX_HORIZON, SETTINGS, MpcOptions, mpc_summary  # noqa: F401
+from planquad.controllers.mpc_options import MAX_HORIZON, SETTINGS, MpcOptions, REFUSED, SOLVED, SolveCounts, mpc_summary  # noqa: F401
 from planquad.controllers.doubling import dare_doubling
 from planquad.controllers.discrete import DiscreteGains, predictor_gains, sampled_cost, split_delay, zoh_with_delay
 from planquad.controllers.tracking import TrackingLaw
@@ -58,7 +60,6 @@ from planquad.vehicle.params import Vehicle
 
 NX, NU = 6, 2
 CHUNK = 32          # grid indices whose stage data are computed together (aligned: blocking-independent)
-SOLVED = 1          # OSQP's status value of "solved"; anything else falls back
 SIGNALS = ("mpc_status", "mpc_iterations", "mpc_fallback")
 
 
@@ -283,8 +284,15 @@ class MpcLaw:
     def __repr__(self) -> str:
         return f"MpcLaw({self.options})"
 
-    def bind(self, S: int) -> "RunningMpc":
-        self.last = RunningMpc(self, S)
+    def bind(self, S: int):
+        """The running MPC of a loop of S samples: the condensed QP (0.7.0's,
+        planquad.controllers.mpc_condensed) or, for logs of 0.6.0, the sparse one (RunningMpc)."""
+        if self.options.formulation == "condensed":
+            from planquad.controllers.mpc_condensed import CondensedMpc
+
+            self.last = CondensedMpc(self, S)
+        else:
+            self.last = RunningMpc(self, S)
         return self.last
 
     def template(self):
@@ -320,7 +328,7 @@ class RunningMpc:
         self.y_warm = np.zeros((S, pattern.m))
         self.past = np.zeros((S, design.p, NU))          # δu_{k−1} … δu_{k−p}
         self.previous = np.full((S, NU), np.nan)         # the last rotor commands computed
-        self.counts = np.zeros((S, 4), dtype=np.int64)   # solves, fallbacks, iterations, max iterations
+        self.solve_counts = SolveCounts(S)                 # solves, fallbacks, iterations, most (S, 4)
         self.seconds = 0.0                               # wall time in the solver (not logged)
         self.solve_times: list[float] = []
 
@@ -361,25 +369,38 @@ class RunningMpc:
         dx = seen - row.x_ref[0][:, None]                    # (6, S) δx_k
         M = st.get("M", k, 1)[0] if d.p else None
         theta_ref = st.get("theta_ref", k, N + 1)[1:] if d.options.attitude_limit is not None else None
+        from osqp import OSQPException
+
         du_all, signals = np.empty((NU, self.S)), np.empty((3, self.S))
+        current = False                          # the solver holds this step's matrices
         for i in range(self.S):
             l, u = self._bounds(i, dx[:, i], M, thrust_ff, low[:, i], high[:, i], theta_ref)
-            solver = self._solver(l, u)
             started = time.perf_counter()
-            if i == 0:                           # this step's matrices: one factorisation for all samples
-                solver.update(Px=P_data, Ax=A_data, l=l, u=u)
-            else:
-                solver.update(l=l, u=u)
-            if not self.rho_initial:             # every solve from the same ρ (a refactorisation,
-                solver.update_settings(rho=SETTINGS["rho"])  # so only where the last solve moved it)
-            solver.warm_start(x=self.x_warm[i], y=self.y_warm[i])
-            result = solver.solve(raise_error=False)
+            try:
+                solver = self._solver(l, u)
+                if not current:                  # this step's matrices: one factorisation for all samples
+                    solver.update(Px=P_data, Ax=A_data, l=l, u=u)
+                    current = True
+                else:
+                    solver.update(l=l, u=u)
+                if not self.rho_initial:             # every solve from the same ρ (a refactorisation,
+                    solver.update_settings(rho=SETTINGS["rho"])  # so only where the last solve moved it)
+                solver.warm_start(x=self.x_warm[i], y=self.y_warm[i])
+                result = solver.solve(raise_error=False)
+            except (ValueError, OSQPException):
+                # OSQP refuses the problem's data (a bound beyond its 1e30 "infinity" on the wrong
+                # side, from an extreme nominal model): as a solve that failed, the LQR's command;
+                # the solver is set up afresh, with this step's matrices, for the next solve.
+                self.solver, current, result = None, False, None
             spent = time.perf_counter() - started
             self.seconds += spent
             self.solve_times.append(spent)
-            status, iterations = int(result.info.status_val), int(result.info.iter)
-            self.rho_initial = int(result.info.rho_updates) == 0
-            fallback = status != SOLVED or not np.all(np.isfinite(result.x))
+            if result is None:
+                status, iterations = REFUSED, 0
+            else:
+                status, iterations = int(result.info.status_val), int(result.info.iter)
+                self.rho_initial = int(result.info.rho_updates) == 0
+            fallback = result is None or status != SOLVED or not np.all(np.isfinite(result.x))
             if fallback:
                 du = self._lqr(row, i, dx[:, i])
             else:
@@ -396,11 +417,7 @@ class RunningMpc:
             self.past[:, 1:] = self.past[:, :-1].copy()
             self.past[:, 0] = (U - u_ff[0][:, None]).T
         self.previous[:] = CMD.T
-        iterations = signals[1].astype(np.int64)
-        self.counts[:, 0] += 1
-        self.counts[:, 1] += signals[2].astype(np.int64)
-        self.counts[:, 2] += iterations
-        self.counts[:, 3] = np.maximum(self.counts[:, 3], iterations)
+        self.solve_counts.add(step, signals[2].astype(np.int64), signals[1].astype(np.int64))
         return U, CMD, np.zeros((0, self.S)), signals
 
     def _bounds(self, i, dx, M, thrust_ff, low, high, theta_ref):
@@ -465,11 +482,13 @@ class RunningMpc:
 
     def state(self) -> dict[str, np.ndarray]:
         return {"x_warm": self.x_warm.copy(), "y_warm": self.y_warm.copy(), "past": self.past.copy(),
-                "previous": self.previous.copy(), "counts": self.counts.copy()}
+                "previous": self.previous.copy(), "counts": self.solve_counts.values.copy()}
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
-        for name in ("x_warm", "y_warm", "past", "previous", "counts"):
+        for name in ("x_warm", "y_warm", "past", "previous"):
             np.copyto(getattr(self, name), state[name])
+        np.copyto(self.solve_counts.values, state["counts"])
+        self.solve_counts.recent.clear()
         self.rho_initial = False
 
     def timing(self) -> dict:

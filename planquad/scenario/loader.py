@@ -39,7 +39,7 @@ from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss
 from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.motor import Battery, Motor
 from planquad.vehicle.params import Actuator, Vehicle
-from planquad.version import BEFORE_FIXED_SOLVE, BEFORE_HELD_NOISE, BEFORE_MPC_DOUBLING
+from planquad.version import BEFORE_FIXED_SOLVE, BEFORE_HELD_NOISE, BEFORE_MPC_CONDENSED, BEFORE_MPC_DOUBLING
 
 MAX_STEPS = cost.MAX_STEPS
 EMPTY: Mapping = {}      # never mutated (a dict: a Scenario must pickle, for Dask)
@@ -256,11 +256,14 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
         if shape["type"] == "waypoints":
             timed = "times" in fields
             limited = "max_speed" in fields or "max_acceleration" in fields
-            if timed == limited or (limited and len(fields) != 3):
+            if timed == limited or (limited and len(fields) - ("t0" in fields) != 3):
                 raise ValueError("give either times, or both max_speed and max_acceleration")
+            if timed and "t0" in fields:
+                raise ValueError("t0 is for max_speed and max_acceleration: with times, the first time is t0")
             trajectory = (MinimumSnap(fields["points"], fields["times"]) if timed else
                           MinimumSnap.from_limits(fields["points"], max_speed=fields["max_speed"],
-                                                  max_acceleration=fields["max_acceleration"]))
+                                                  max_acceleration=fields["max_acceleration"],
+                                                  t0=fields.get("t0", 0.0)))
         elif shape["type"] == "rest_to_rest":
             trajectory = RestToRest(**fields)
         elif shape["type"] == "retimed":     # planquad.reference.retime: the reference on a time map
@@ -371,7 +374,8 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict, sampl
         sampling=sampling, rate=controller["rate"], delay=controller["delay"],
         mpc=MpcOptions(horizon=int(controller["horizon"]), thrust_rate_limit=controller["thrust_rate_limit"],
                        attitude_limit=controller["attitude_limit"],
-                       terminal="scipy" if writer in BEFORE_MPC_DOUBLING else "doubling")
+                       terminal="scipy" if writer in BEFORE_MPC_DOUBLING else "doubling",
+                       formulation="sparse" if writer in BEFORE_MPC_CONDENSED else "condensed")
         if controller["feedback"] == "mpc" else None)
 
 

@@ -6,7 +6,8 @@ import pytest
 import scipy.linalg
 
 from planquad.controllers.discrete import sampled_cost, zoh_with_delay
-from planquad.controllers.mpc import NX, MpcLaw, RunningMpc
+from planquad.controllers.mpc import MpcLaw, RunningMpc
+from planquad.controllers.mpc_condensed import CondensedMpc, condense
 from planquad.errors import ScenarioError
 from planquad.experiments.assemble import law_for
 from planquad.experiments.replay import verify
@@ -38,9 +39,10 @@ def scenario(text: str, tmp_path=None, **overrides):
     return s.with_overrides(overrides) if overrides else s
 
 
-def _first_command(law: MpcLaw, k: int, dx: np.ndarray, low, high):
-    """The MPC's rotor commands (2,) at control step k from the deviation dx (6,), and the solve's status."""
-    running = RunningMpc(law, 1)
+def _first_command(law: MpcLaw, k: int, dx: np.ndarray, low, high, formulation=CondensedMpc):
+    """The MPC's rotor commands (2,) at control step k from the deviation dx (6,), and the solve's
+    status; formulation: CondensedMpc (0.7.0's QP) or RunningMpc (the sparse QP, 0.6.0's)."""
+    running = formulation(law, 1)
     s = k * law.divisor
     row = law.lqr.tabulate(s * law.h, law.h, 1, per_step=1)
     seen = (row.x_ref[0] + dx)[:, None]
@@ -82,25 +84,27 @@ def _cvxpy_command(law: MpcLaw, k: int, dx: np.ndarray, low, high):
     return v.value[0]
 
 
+@pytest.mark.parametrize("formulation", [CondensedMpc, RunningMpc])
 @pytest.mark.parametrize("k, dx", [
     (0, np.array([0.05, 0.0, -0.1, 0.0, 0.02, 0.0])),       # below the reference: full thrust, a rotor at 0.45
     (37, np.array([-0.2, 0.1, 0.15, -0.05, -0.05, 0.1])),    # above it: thrust cut
     (61, np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])),          # on it: the feedforward clipped optimally
 ])
-def test_the_first_command_is_the_same_qp_solved_by_cvxpy(k, dx):
+def test_the_first_command_is_the_same_qp_solved_by_cvxpy(k, dx, formulation):
     law = law_for(scenario(FIGURE_EIGHT)).inner
     low, high = [0.0, 0.0], [0.45, 0.45]
-    cmd, (status, iterations, fallback) = _first_command(law, k, dx, low, high)
+    cmd, (status, iterations, fallback) = _first_command(law, k, dx, low, high, formulation)
     assert status == 1 and fallback == 0
     reference = _cvxpy_command(law, k, dx, low, high)
     np.testing.assert_allclose(cmd, reference, atol=SOLVER_TOLERANCE)
     assert np.any(np.isclose(cmd, 0.45, atol=1e-6) | np.isclose(cmd, 0.0, atol=1e-6)) or k == 37
 
 
-def test_without_active_limits_it_is_the_finite_horizon_riccati_recursion():
+@pytest.mark.parametrize("formulation", [CondensedMpc, RunningMpc])
+def test_without_active_limits_it_is_the_finite_horizon_riccati_recursion(formulation):
     law = law_for(scenario(FIGURE_EIGHT)).inner
     k, dx = 20, np.array([0.01, -0.02, 0.01, 0.0, 0.005, -0.01])
-    cmd, (status, _, _) = _first_command(law, k, dx, [-np.inf] * 2, [np.inf] * 2)
+    cmd, (status, _, _) = _first_command(law, k, dx, [-np.inf] * 2, [np.inf] * 2, formulation)
     Phi, Gamma, Qd, Rd, Nd, P, u_ff = _stages(law, k)
     for i in reversed(range(len(Phi))):        # backward: K_i, then P_i
         K = np.linalg.solve(Rd[i] + Gamma[i].T @ P @ Gamma[i], Gamma[i].T @ P @ Phi[i] + Nd[i].T)
@@ -149,6 +153,19 @@ def test_a_log_replays_bit_for_bit_and_its_sweep_row_is_the_run(tmp_path):
     assert columns["max_position_error"][1] == second.summary.error.max_position_error
 
 
+def test_a_run_that_diverges_mid_block_counts_the_solves_its_log_holds(tmp_path):
+    # The engine steps on to the block's end after a divergence; the summary once counted those
+    # solves too, which replay (flying the logged steps) cannot re-derive: verify refused the log.
+    s = scenario(FIGURE_EIGHT, tmp_path, duration=1.0, **{"abort.position_error": 0.004})
+    result = run_loaded(s, fly_unflyable=True)
+    assert result.outcome.status == "diverged" and 0 < result.outcome.steps < 1000
+    log = read_log(s.log)
+    computed = log.signal("command_computed") == 1
+    assert log.summary["mpc"]["solves"] == computed.sum()
+    assert log.summary["mpc"]["max_iterations"] == log.signal("mpc_iterations")[computed].max()
+    assert verify(s.log, open_log(s.log)).endswith("every other record equal to the log this run writes")
+
+
 def test_a_checkpoint_goes_on_bit_for_bit():
     """The warm starts and commands in flight are the flight computer's state: a loop stopped
     at a block boundary and resumed from its checkpoint flies the same bits."""
@@ -193,7 +210,8 @@ def test_mpc_fields_that_cannot_fly_are_one_line(text, field, words):
 def test_the_thrust_rate_and_attitude_limits_hold_in_the_plan():
     s = scenario(FIGURE_EIGHT.replace("R: [1, 1]}", "R: [1, 1], thrust_rate_limit: 2.0, attitude_limit: 0.3}"))
     law = law_for(s).inner
-    running = RunningMpc(law, 1)
+    running = law.bind(1)
+    assert isinstance(running, CondensedMpc)
     row = law.lqr.tabulate(0.0, law.h, 1, per_step=1)
     dx = np.array([0.0, 0.0, -0.2, 0.0, 0.0, 0.0])
     running.previous[0] = [0.3, 0.3]
@@ -201,7 +219,73 @@ def test_the_thrust_rate_and_attitude_limits_hold_in_the_plan():
                                       low=np.zeros(2), high=np.full(2, 0.45), step=0)
     assert signals[0, 0] == 1
     assert np.all(np.abs(cmd[:, 0] - 0.3) <= 2.0 * law.period + 1e-5)      # 0.02 N per period at most
-    plan = running.x_warm[0][:(law.options.horizon + 1) * NX].reshape(-1, NX)   # shifted: stages 1..N
+    plan = running.plan(0)                      # the predicted δx of stages 1..N
     tau = (np.arange(1, law.options.horizon + 1)) * law.period
-    theta = reference_from_flat(law.trajectory.flat(tau, 4), law.nominal)[0][:, 4] + plan[:-1, 4]
+    theta = reference_from_flat(law.trajectory.flat(tau, 4), law.nominal)[0][:, 4] + plan[:, 4]
     assert np.all(np.abs(theta) <= 0.3 + 1e-4)
+
+
+def test_the_condensed_cost_is_the_rolled_out_cost():
+    """H and G of the condensed QP against the cost summed along a rollout of the model: for a
+    quadratic J(x0, U), J(0, U) = ½UᵀHU and J(x0, U) − J(x0, 0) − J(0, U) = Uᵀ G x0."""
+    law = law_for(scenario(FIGURE_EIGHT)).inner
+    Phi, Gamma, Qd, Rd, Nd, P, _ = _stages(law, 12)
+    H, G, Sx, Su = condense(Phi, Gamma, Qd, Nd, Rd, P)
+    rng = np.random.default_rng(3)
+
+    def J(x0, U):
+        x, total = x0, 0.0
+        for i in range(len(Phi)):
+            u = U[2 * i:2 * i + 2]
+            total += x @ Qd[i] @ x + 2 * x @ Nd[i] @ u + u @ Rd[i] @ u
+            x = Phi[i] @ x + Gamma[i] @ u
+        return total + x @ P @ x
+
+    for _ in range(5):
+        x0, U = rng.normal(size=6), rng.normal(size=2 * len(Phi))
+        scale = abs(J(x0, U)) + abs(J(0 * x0, U)) + abs(J(x0, 0 * U))
+        np.testing.assert_allclose(J(0 * x0, U), 0.5 * U @ H @ U, rtol=1e-12)
+        assert abs(J(x0, U) - J(x0, 0 * U) - J(0 * x0, U) - U @ G @ x0) <= 1e-12 * scale
+        x_N = Sx[-1] @ x0 + Su[-1] @ U
+        x = x0
+        for i in range(len(Phi)):
+            x = Phi[i] @ x + Gamma[i] @ U[2 * i:2 * i + 2]
+        np.testing.assert_allclose(x_N, x, rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(H, H.T)
+    assert np.linalg.eigvalsh(H).min() > 0
+
+
+def test_an_infeasible_plan_falls_back_to_the_clipped_lqr():
+    """Limits no plan can meet (a rotor held within 0.002 N of its last command, the attitude
+    within 1e-4 rad of the reference, from 0.2 rad off it): OSQP says infeasible (status ≠ 1), and
+    the command is the discrete LQR's with its predictor terms, clipped to the rotor range."""
+    s = scenario(FIGURE_EIGHT.replace("R: [1, 1]}", "R: [1, 1], thrust_rate_limit: 0.2, attitude_limit: 0.0001}"))
+    law = law_for(s).inner
+    running = law.bind(1)
+    row = law.lqr.tabulate(0.0, law.h, 1, per_step=1)
+    dx = np.array([0.0, 0.0, -0.2, 0.0, 0.2, 0.0])
+    running.previous[0] = [0.3, 0.3]
+    _, cmd, _, signals = running.step(row, 0, (row.x_ref[0] + dx)[:, None], np.zeros((0, 1)),
+                                      low=np.zeros(2), high=np.full(2, 0.45), step=0)
+    status, _, fallback = signals[:, 0]
+    assert status != 1 and fallback == 1
+    K = law.gains.full(np.array([0.0]))[0]
+    expected = np.clip(mixer(law.nominal.arm) @ (row.u_ff[0] - K[:, :6] @ dx), 0.0, 0.45)
+    np.testing.assert_allclose(cmd[:, 0], expected, rtol=0, atol=1e-12)
+    assert running.solve_counts.values[0, 1] == 1
+
+def test_a_problem_osqp_refuses_falls_back_to_the_lqr_not_a_traceback(tmp_path):
+    """model.arm 1e-300: the feedforward's rotor thrusts are ±1e298, so the thrust rows' bounds lie
+    beyond OSQP's 1e30 "infinity", which it clamps into a lower bound above the upper: its setup
+    raised OSQPException(1) out of `planquad run` (a traceback). Each such solve is now a failed
+    solve: the LQR's command, mpc_status REFUSED, and the run replays bit for bit."""
+    from planquad.controllers.mpc import REFUSED
+
+    s = scenario(FIGURE_EIGHT, tmp_path, duration=0.1, **{"model.arm": 1e-300})
+    result = run_loaded(s, fly_unflyable=True)
+    log = read_log(s.log)
+    computed = log.signal("command_computed") == 1
+    assert (log.signal("mpc_status")[computed] == REFUSED).all() and (log.signal("mpc_fallback")[computed] == 1).all()
+    assert log.summary["mpc"]["fallbacks"] == log.summary["mpc"]["solves"] == 10
+    assert result.outcome.status in ("completed", "diverged")
+    assert "bit for bit" in verify(s.log, open_log(s.log))
