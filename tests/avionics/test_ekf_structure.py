@@ -90,7 +90,8 @@ def test_where_they_differ_an_infinite_covariance_entry():
     P = f.P.copy()
     P[0, 0, 0] = np.inf                   # X's variance: only F's row 0 reaches column 0
     f.set_state({"x": f.x, "P": P})
-    _, _, _, full, new, _ = _full_and_new(f, np.array([[10.0, 0.1]]))
+    with np.errstate(invalid="ignore"):                # the full sum's 0 · inf, the point here
+        _, _, _, full, new, _ = _full_and_new(f, np.array([[10.0, 0.1]]))
     assert np.isinf(full[0, 0, 0]) and np.isinf(new[0, 0, 0])
     assert np.isnan(full[0, 1, 1]) and np.isfinite(new[0, 1, 1])       # Ẋ's: F_10 = 0 times inf
     assert np.isnan(full).sum() > np.isnan(new).sum()
