@@ -36,7 +36,6 @@ import zstandard
 import planquad
 from planquad.logs import mcap_bulk, step_proto
 from planquad.logs.writer import RunLogWriter, _derived
-from planquad.sim.records import STEP_FIELDS
 
 KiB = 1024
 

@@ -19,7 +19,6 @@ fraction where the MPC's RMS (and max) error is below the LQR's; and the sweep's
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import pathlib
 import platform
 import sys

@@ -48,9 +48,24 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
-from planquad.controllers.mpc_options import MAX_HORIZON, SETTINGS, MpcOptions, REFUSED, SOLVED, SolveCounts, mpc_summary  # noqa: F401
+from planquad.controllers.discrete import (
+    DiscreteGains,
+    predictor_gains,
+    sampled_cost,
+    split_delay,
+    zoh_with_delay,
+)
 from planquad.controllers.doubling import dare_doubling
-from planquad.controllers.discrete import DiscreteGains, predictor_gains, sampled_cost, split_delay, zoh_with_delay
+from planquad.controllers.mpc_options import (  # noqa: F401
+    MAX_HORIZON,
+    REFUSED,
+    SETTINGS,
+    SOLVED,
+    MpcOptions,
+    SolveCounts,
+    mpc_summary,
+)
+from planquad.controllers.mpc_support import CHUNK, _csc_order, _csc_structure, _one_thread  # noqa: F401
 from planquad.controllers.tracking import TrackingLaw
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import DesignError
@@ -59,22 +74,7 @@ from planquad.vehicle.mixer import input_from_thrust, mixer
 from planquad.vehicle.params import Vehicle
 
 NX, NU = 6, 2
-CHUNK = 32          # grid indices whose stage data are computed together (aligned: blocking-independent)
 SIGNALS = ("mpc_status", "mpc_iterations", "mpc_fallback")
-
-
-_THREADPOOLS: list = []      # one ThreadpoolController, made at first use
-
-
-def _one_thread(function, *args, **kwargs):
-    """function(*args, **kwargs) with one BLAS thread. One controller for the process: each
-    threadpool_limits() call finds the loaded libraries again (measured ~40 ms a call here, loaded)."""
-    if not _THREADPOOLS:
-        from threadpoolctl import ThreadpoolController
-
-        _THREADPOOLS.append(ThreadpoolController())
-    with _THREADPOOLS[0].limit(limits=1, user_api="blas"):
-        return function(*args, **kwargs)
 
 
 class _Stages:
@@ -218,22 +218,6 @@ class _Pattern:
         P = scipy.sparse.csc_matrix((P_data, self.P_indices, self.P_indptr), shape=(self.n, self.n))
         A = scipy.sparse.csc_matrix((A_data, self.A_indices, self.A_indptr), shape=(self.m, self.n))
         return P, A
-
-
-def _csc_order(rows, cols, n):
-    rows, cols = np.asarray(rows), np.asarray(cols)
-    order = np.lexsort((rows, cols))
-    key = cols[order] * (10 * n + 10) + rows[order]
-    if np.any(np.diff(key) == 0):
-        raise AssertionError("duplicate entries in the MPC's sparsity pattern")
-    return order, None
-
-
-def _csc_structure(rows, cols, n, order):
-    rows, cols = np.asarray(rows)[order], np.asarray(cols)[order]
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.add.at(indptr, cols + 1, 1)
-    return rows.astype(np.int64), np.cumsum(indptr)
 
 
 class MpcLaw:

@@ -33,6 +33,7 @@ import numpy as np
 import scipy.sparse
 
 from planquad.controllers.mpc_options import CONDENSED_SETTINGS, REFUSED, SOLVED, SolveCounts
+from planquad.controllers.mpc_support import CHUNK, _csc_order, _csc_structure, _one_thread
 
 NX, NU = 6, 2
 
@@ -42,7 +43,6 @@ class CondensedPattern:
     thrust rows | rate rows | attitude rows (row i − 1 over the commands of stages 0 … i − 1)."""
 
     def __init__(self, N: int, mix: np.ndarray, *, rate: bool, attitude: bool):
-        from planquad.controllers.mpc import _csc_order, _csc_structure
 
         self.N, self.mix = N, mix
         self.n = n = NU * N
@@ -160,7 +160,6 @@ class CondensedMpc:
     def _chunk(self, j: int) -> dict[str, np.ndarray]:
         """The condensed data of the control steps j·CHUNK … (j + 1)·CHUNK − 1, batched (aligned
         chunks, as the stage data's: a step's bits never depend on where a run started)."""
-        from planquad.controllers.mpc import CHUNK, _one_thread
 
         d, N, pattern = self.design, self.design.options.horizon, self.pattern
         st, first = d.stages, j * CHUNK
@@ -180,7 +179,6 @@ class CondensedMpc:
         return data
 
     def _data(self, k: int) -> dict[str, np.ndarray]:
-        from planquad.controllers.mpc import CHUNK
 
         j = k // CHUNK
         if j not in self.chunks:

@@ -63,7 +63,7 @@ class GymFlight(FlightBatchLaw):
         x0 = np.stack([core.state()[i] for i in range(core.S)])
         running = first.design.bind([core.scenarios[i].sensors for i in range(core.S)], x0)
         super().__init__(core.batch, core.plants, running)
-        ffi, e, S = self.module.ffi, self.each, core.S
+        e, S = self.each, core.S
         self.capacity = int(self.flight.capacity)
         self.head, self.count = np.zeros(S, dtype=np.int32), np.zeros(S, dtype=np.int32)
         self.ring_step = np.zeros((S, self.capacity), dtype=np.int64)
@@ -97,7 +97,7 @@ class GymFlight(FlightBatchLaw):
     def place(self, i: int) -> None:
         """Environment i at the start of its episode: its running computer's state and constants
         (core.running[i], just bound) into row i."""
-        running, S = self.core.running[i], self.S
+        running = self.core.running[i]
         cmd, u, when = running.applied
         self.applied_cmd[i], self.applied_u[i], self.applied_time[i] = cmd[:, 0], u[:, 0], when
         self.head[i] = self.count[i] = 0
@@ -192,7 +192,7 @@ class GymFlight(FlightBatchLaw):
                 self.K[r_idx, envs[e_idx]] = K[at]
                 self.t[r_idx, envs[e_idx]] = t[at]
             for block in [b for b in blocks if b not in wanted]:
-                del blocks[b]                          # no env of this law is there any more
+                del blocks[block]                      # no env of this law is there any more
             end = ks[:, envs] >= n_steps
             if end.any():
                 table, j = core.row(int(envs[0]), n_steps)

@@ -149,3 +149,23 @@ def test_wind_and_aerodynamics_beside_the_c_loop(tmp_path):
         out = [env.step(actions)[:2] for env in envs]
         np.testing.assert_array_equal(out[0][1].view(np.int64), out[1][1].view(np.int64))
         np.testing.assert_array_equal(envs[0].core.batch.state.view(np.int64), envs[1].core.batch.state.view(np.int64))
+
+
+def test_episodes_longer_than_a_table_block_stay_bit_for_bit(tmp_path):
+    """Past the first BLOCK (1,000) physics steps the C loop drops the tables no env is in any
+    more (a NameError there once: the random test's episodes were all shorter than a block)."""
+    s = load_resolved(REPO / "scenarios" / "case_b.yaml").replace(duration=2.5).with_overrides(
+        {"log": str(tmp_path / "run.mcap"), "controller.sampling": "step", "controller.rate": 100,
+         "sensors": {"position": {**CHANNELS["position"], "rate": 100, "seed": 7}},
+         "plant.actuator.time_constant": 0.001})
+    envs = [planquad.gym.TrackVectorEnv(s, num_envs=2, residual=True, native=native, nthread=1)
+            for native in (None, False)]
+    assert envs[0].core.native is not None, envs[0].core.not_native_because
+    for env in envs:
+        env.reset(seed=3)
+    rng = np.random.default_rng(3)
+    for step in range(150):                 # 1,500 physics steps: the second block's tables
+        actions = rng.uniform(-0.1, 0.1, (2, 2))
+        a, b = (env.step(actions)[0] for env in envs)
+        np.testing.assert_array_equal(a.view(np.int32), b.view(np.int32), err_msg=f"step {step}")
+    assert envs[0].core.k.min() >= 1000

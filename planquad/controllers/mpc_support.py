@@ -1,0 +1,38 @@
+"""What both of the MPC's QP formulations (planquad.controllers.mpc's sparse one, 0.6.0's, and
+mpc_condensed's) share: the chunk of control steps whose data are computed together, BLAS held
+to one thread while they are, and the CSC sparsity patterns OSQP is given."""
+
+from __future__ import annotations
+
+import numpy as np
+
+CHUNK = 32          # grid indices whose stage data are computed together (aligned: blocking-independent)
+
+_THREADPOOLS: list = []      # one ThreadpoolController, made at first use
+
+
+def _one_thread(function, *args, **kwargs):
+    """function(*args, **kwargs) with one BLAS thread. One controller for the process: each
+    threadpool_limits() call finds the loaded libraries again (measured ~40 ms a call here, loaded)."""
+    if not _THREADPOOLS:
+        from threadpoolctl import ThreadpoolController
+
+        _THREADPOOLS.append(ThreadpoolController())
+    with _THREADPOOLS[0].limit(limits=1, user_api="blas"):
+        return function(*args, **kwargs)
+
+
+def _csc_order(rows, cols, n):
+    rows, cols = np.asarray(rows), np.asarray(cols)
+    order = np.lexsort((rows, cols))
+    key = cols[order] * (10 * n + 10) + rows[order]
+    if np.any(np.diff(key) == 0):
+        raise AssertionError("duplicate entries in the MPC's sparsity pattern")
+    return order, None
+
+
+def _csc_structure(rows, cols, n, order):
+    rows, cols = np.asarray(rows)[order], np.asarray(cols)[order]
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(indptr, cols + 1, 1)
+    return rows.astype(np.int64), np.cumsum(indptr)
