@@ -42,7 +42,6 @@ one, and has no C twin.
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import scipy.linalg
@@ -65,7 +64,7 @@ from planquad.controllers.mpc_options import (  # noqa: F401
     SolveCounts,
     mpc_summary,
 )
-from planquad.controllers.mpc_support import CHUNK, _csc_order, _csc_structure, _one_thread  # noqa: F401
+from planquad.controllers.mpc_support import CHUNK, _csc_order, _csc_structure, _one_thread, timed_solve  # noqa: F401
 from planquad.controllers.tracking import TrackingLaw
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import DesignError
@@ -353,38 +352,24 @@ class RunningMpc:
         dx = seen - row.x_ref[0][:, None]                    # (6, S) δx_k
         M = st.get("M", k, 1)[0] if d.p else None
         theta_ref = st.get("theta_ref", k, N + 1)[1:] if d.options.attitude_limit is not None else None
-        from osqp import OSQPException
-
         du_all, signals = np.empty((NU, self.S)), np.empty((3, self.S))
         current = False                          # the solver holds this step's matrices
         for i in range(self.S):
             l, u = self._bounds(i, dx[:, i], M, thrust_ff, low[:, i], high[:, i], theta_ref)
-            started = time.perf_counter()
-            try:
+
+            def attempt():
                 solver = self._solver(l, u)
-                if not current:                  # this step's matrices: one factorisation for all samples
-                    solver.update(Px=P_data, Ax=A_data, l=l, u=u)
-                    current = True
-                else:
+                if current:
                     solver.update(l=l, u=u)
+                else:                            # this step's matrices: one factorisation for all samples
+                    solver.update(Px=P_data, Ax=A_data, l=l, u=u)
                 if not self.rho_initial:             # every solve from the same ρ (a refactorisation,
                     solver.update_settings(rho=SETTINGS["rho"])  # so only where the last solve moved it)
                 solver.warm_start(x=self.x_warm[i], y=self.y_warm[i])
-                result = solver.solve(raise_error=False)
-            except (ValueError, OSQPException):
-                # OSQP refuses the problem's data (a bound beyond its 1e30 "infinity" on the wrong
-                # side, from an extreme nominal model): as a solve that failed, the LQR's command;
-                # the solver is set up afresh, with this step's matrices, for the next solve.
-                self.solver, current, result = None, False, None
-            spent = time.perf_counter() - started
-            self.seconds += spent
-            self.solve_times.append(spent)
-            if result is None:
-                status, iterations = REFUSED, 0
-            else:
-                status, iterations = int(result.info.status_val), int(result.info.iter)
-                self.rho_initial = int(result.info.rho_updates) == 0
-            fallback = result is None or status != SOLVED or not np.all(np.isfinite(result.x))
+                return solver.solve(raise_error=False)
+
+            result, status, iterations, fallback = timed_solve(self, attempt)
+            current = self.solver is not None    # dropped where OSQP refused the data
             if fallback:
                 du = self._lqr(row, i, dx[:, i])
             else:

@@ -27,13 +27,12 @@ tests/controllers/test_mpc.py holds both formulations to cvxpy's) with 2N unknow
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import scipy.sparse
 
-from planquad.controllers.mpc_options import CONDENSED_SETTINGS, REFUSED, SOLVED, SolveCounts
-from planquad.controllers.mpc_support import CHUNK, _csc_order, _csc_structure, _one_thread
+from planquad.controllers.mpc_options import CONDENSED_SETTINGS, SolveCounts
+from planquad.controllers.mpc_support import CHUNK, _csc_order, _csc_structure, _one_thread, timed_solve
 
 NX, NU = 6, 2
 
@@ -230,16 +229,14 @@ class CondensedMpc:
         dx = seen - row.x_ref[0][:, None]
         M = st.get("M", k, 1)[0] if d.p else None
         theta_ref = st.get("theta_ref", k, N + 1)[1:] if d.options.attitude_limit is not None else None
-        from osqp import OSQPException
-
         du_all, signals = np.empty((NU, self.S)), np.empty((3, self.S))
         current = False                          # the solver holds this step's matrices
         for i in range(self.S):
             x0 = self._x0(i, dx[:, i], M)
             q = G @ x0
             l, u = self._bounds(i, x0, data.get("free"), thrust_ff, low[:, i], high[:, i], theta_ref)
-            started = time.perf_counter()
-            try:
+
+            def attempt():
                 solver, fresh = self._solver(P_data, A_data, q, l, u)
                 if not current and not fresh and pattern.attitude_row is not None:
                     solver.update(Px=P_data, Ax=A_data, q=q, l=l, u=u)
@@ -247,25 +244,13 @@ class CondensedMpc:
                     solver.update(Px=P_data, q=q, l=l, u=u)
                 elif not fresh:
                     solver.update(q=q, l=l, u=u)
-                current = True                       # the solver holds this step's matrices
                 if not self.rho_initial:
                     solver.update_settings(rho=CONDENSED_SETTINGS["rho"])
                 solver.warm_start(x=self.x_warm[i], y=self.y_warm[i])
-                result = solver.solve(raise_error=False)
-            except (ValueError, OSQPException):
-                # OSQP refuses the problem's data (a bound beyond its 1e30 "infinity" on the wrong
-                # side, from an extreme nominal model): a failed solve, the LQR's command; the
-                # solver is set up afresh, with this step's matrices, for the next solve.
-                self.solver, current, result = None, False, None
-            spent = time.perf_counter() - started
-            self.seconds += spent
-            self.solve_times.append(spent)
-            if result is None:
-                status, iterations = REFUSED, 0
-            else:
-                status, iterations = int(result.info.status_val), int(result.info.iter)
-                self.rho_initial = int(result.info.rho_updates) == 0
-            fallback = result is None or status != SOLVED or not np.all(np.isfinite(result.x))
+                return solver.solve(raise_error=False)
+
+            result, status, iterations, fallback = timed_solve(self, attempt)
+            current = self.solver is not None    # the solver holds this step's matrices (dropped if refused)
             if fallback:
                 du = d_lqr(self, row, i, dx[:, i])
                 self.last_u[i] = np.nan

@@ -4,7 +4,11 @@ to one thread while they are, and the CSC sparsity patterns OSQP is given."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
+
+from planquad.controllers.mpc_options import REFUSED, SOLVED
 
 CHUNK = 32          # grid indices whose stage data are computed together (aligned: blocking-independent)
 
@@ -36,3 +40,26 @@ def _csc_structure(rows, cols, n, order):
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.add.at(indptr, cols + 1, 1)
     return rows.astype(np.int64), np.cumsum(indptr)
+
+
+def timed_solve(running, attempt):
+    """attempt() — an update and solve of running.solver — timed into running.seconds and
+    running.solve_times. OSQP refusing the problem's data (a bound beyond its 1e30 "infinity" on
+    the wrong side, from an extreme nominal model) is a solve that failed: the solver is dropped,
+    to be set up afresh with the step's matrices for the next solve. Returns (result or None,
+    status, iterations, fallback): a fallback takes the clipped LQR's command."""
+    from osqp import OSQPException
+
+    started = time.perf_counter()
+    try:
+        result = attempt()
+    except (ValueError, OSQPException):
+        running.solver, result = None, None
+    spent = time.perf_counter() - started
+    running.seconds += spent
+    running.solve_times.append(spent)
+    if result is None:
+        return None, REFUSED, 0, True
+    status = int(result.info.status_val)
+    running.rho_initial = int(result.info.rho_updates) == 0
+    return result, status, int(result.info.iter), status != SOLVED or not np.all(np.isfinite(result.x))
