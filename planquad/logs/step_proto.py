@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from planquad.logs.foxglove import _varint  # the one protobuf varint writer
 from planquad.sim.records import STEP_FIELDS
 
 SCHEMA_NAME = "planquad.Step"
@@ -31,15 +32,6 @@ FIELDS: dict[str, tuple[int, ...]] = {**{name: shape for name, (shape, _) in STE
 
 _FIXED64, _LENGTH_DELIMITED = 1, 2
 _LABEL_OPTIONAL, _LABEL_REPEATED, _TYPE_DOUBLE = 1, 3, 1
-
-
-def _varint(value: int) -> bytes:
-    out = bytearray()
-    while value > 0x7F:
-        out.append(value & 0x7F | 0x80)
-        value >>= 7
-    out.append(value)
-    return bytes(out)
 
 
 def _key(field: int, wire: int) -> bytes:
