@@ -225,7 +225,8 @@ def _video_options(parser: argparse.ArgumentParser, *, force: bool = True) -> No
     parser.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
     parser.add_argument("--start", type=float, metavar="T", help="first time to show, s")
     parser.add_argument("--end", type=float, metavar="T", help="last time to show, s")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar (it shows only where stderr is a terminal, or with PLANQUAD_PROGRESS=1)")
     if force:
         parser.add_argument("--force", action="store_true", help="overwrite an existing video")
 
@@ -235,7 +236,7 @@ def _render_video(log: pathlib.Path, output: pathlib.Path, args: argparse.Namesp
 
     result = render_log(log, output, width=args.width, height=args.height, fps=args.fps,
                         t_start=args.start, t_end=args.end, force=args.force,
-                        progress=not args.no_progress, side_by_side=getattr(args, "side_by_side", None) or (),
+                        progress=False if args.no_progress else None, side_by_side=getattr(args, "side_by_side", None) or (),
                         labels=getattr(args, "label", None))
     print(f"video: {output} ({result.frames} frames, {result.frames_per_second:.1f} frames/s)")
 

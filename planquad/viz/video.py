@@ -51,6 +51,7 @@ import imageio_ffmpeg  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from planquad.experiments.progress import shows_bar  # noqa: E402
 from planquad.files import written_atomically  # noqa: E402
 from planquad.logs.reader import open_log  # noqa: E402
 from planquad.sim.plant import JOINTS, model_from_xml  # noqa: E402
@@ -379,7 +380,7 @@ class _Panel:
 
 def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: float = 30.0,
                t_start: float | None = None, t_end: float | None = None, force: bool = False,
-               progress: bool = True, side_by_side: Sequence = (), labels: Sequence[str] | None = None
+               progress: bool | None = None, side_by_side: Sequence = (), labels: Sequence[str] | None = None
                ) -> RenderResult:
     """Render the log's run to a video at out_path: H.264 MP4 (yuv420p) or animated GIF, by its extension.
 
@@ -391,6 +392,9 @@ def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: 
     `camera_zoom`; shadows and multisampling are off (speed, see `_renderer`).
     side_by_side: more logs, each drawn in its own panel beside the first (the frame's width
     split between them), at the same times, labelled (`labels`, default the files' stems).
+    progress: the rule of fly, compare and sweep (planquad.experiments.progress.shows_bar): None
+    draws the frames' bar on stderr only where stderr is a terminal (or PLANQUAD_PROGRESS=1),
+    True always, False never.
     """
     started = time.perf_counter()
     out_path = pathlib.Path(out_path)
@@ -419,7 +423,7 @@ def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: 
         done = False
         try:
             writer.send(None)  # starts ffmpeg
-            for k in tqdm(range(len(times)), unit="frame", desc="render", disable=not progress):
+            for k in tqdm(range(len(times)), unit="frame", desc="render", disable=not shows_bar(progress)):
                 frames = [panel.frame(k) for panel in panels]
                 writer.send(frames[0] if len(frames) == 1 else np.ascontiguousarray(np.hstack(frames)))
             writer.close()

@@ -347,3 +347,16 @@ def test_the_overlay_sits_inside_the_frame():
             assert -half[0] < offset[0] < 0 and 0 < up < half[1]
             row = (1 - up / half[1]) * height / 2                  # the anchor's pixel row from the top
             assert row == pytest.approx(LABEL_PX[1] + LINE_PX * line) and row - 20 > 0   # 20 px of text above
+
+
+def test_the_cli_draws_no_bar_into_a_pipe_unless_asked(log, tmp_path):
+    """`planquad render` follows run's rule: its frames' bar only on a terminal (or
+    PLANQUAD_PROGRESS=1), never into a pipe or a file, where it was a wall of \\r lines."""
+    args = ["-m", "planquad.cli", "render", log, "--width", "64", "--height", "48", "--fps", "5", "--end", "0.6"]
+    env = {k: v for k, v in os.environ.items() if k != "PLANQUAD_PROGRESS"}
+    piped = python(*args, "-o", tmp_path / "piped.mp4", env=env)
+    assert piped.returncode == 0, piped.stderr
+    assert "frame" not in piped.stderr and "render:" not in piped.stderr
+    assert (tmp_path / "piped.mp4").read_bytes()[4:8] == b"ftyp"
+    asked = python(*args, "-o", tmp_path / "asked.mp4", env=dict(env, PLANQUAD_PROGRESS="1"))
+    assert asked.returncode == 0 and "frame" in asked.stderr
