@@ -71,3 +71,23 @@ def test_numpy_values_are_written_as_plain_numbers(base):
     v = with_overrides(base, {"plant.inertia": np.float64(2.5), "disturbances[1].seed": np.int64(11)})
     assert v.plant.inertia == 2.5 and v.disturbances.items[1].seed == 11
     assert "numpy" not in v.text and "!!" not in v.text
+
+
+FLIGHT_COMPUTER = BASE.replace("disturbances:", """\
+sensors: {position: {rate: 100, std: [0.002, 0.002]}}
+estimator: {type: kalman}
+disturbances:""")
+
+
+def test_optional_blocks_are_taken_out_by_null_sensors_too():
+    """`--set sensors=null --set estimator=null` flies the same file on the true state, as
+    `estimator=null`, `aerodynamics=null` and `wind=null` did; `sensors: null` was refused
+    ("expected a mapping of: position, attitude, rate, got null")."""
+    scenario = parse_scenario(FLIGHT_COMPUTER, source="fc.yaml", defaults=default_vehicle())
+    assert scenario.sensors and scenario.estimator is not None
+    truth = with_overrides(scenario, {"sensors": None, "estimator": None})
+    assert not truth.sensors and truth.estimator is None
+    assert truth.controller.sampling == "continuous"        # no flight computer left
+    assert parse_scenario(truth.text, source="again.yaml", defaults=default_vehicle()).sensors == truth.sensors
+    with pytest.raises(ScenarioError, match="an estimator needs sensors"):
+        with_overrides(scenario, {"sensors": None})
