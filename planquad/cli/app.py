@@ -603,9 +603,19 @@ def _run(args: argparse.Namespace) -> int:
     from planquad.experiments.run import run_loaded
 
     started = time.perf_counter()        # the wall time runs from reading the scenario
-    result = run_loaded(_scenario(args), log_path=args.log, overwrite=args.force, fly_unflyable=args.force,
+    scenario = _scenario(args)
+    refused = None
+    if args.force:                       # --force also overwrites: say whether it flies past the check too
+        from planquad.experiments.run import check
+
+        report = check(scenario)
+        refused = None if report.flyable else report.violation.message()
+    result = run_loaded(scenario, log_path=args.log, overwrite=args.force, fly_unflyable=args.force,
                         started=started, log_encoding=args.log_encoding)
     print(format_summary(result))
+    if refused is not None:
+        print(f"  warning: flown with --force past the pre-flight check, which refuses it: {refused} "
+              f"(planquad check shows the margins)")
     print(f"  {result.throughput.line()}")
     result.raise_for_outcome()
     if args.video is not None:

@@ -108,6 +108,19 @@ def test_unflyable_reference_is_refused_before_simulating(tmp_path):
     assert "Traceback" not in result.stderr and not (tmp_path / "fast.mcap").exists()
 
 
+def test_a_forced_unflyable_reference_says_so_in_the_output(short, tmp_path):
+    """--force both overwrites and flies past the pre-flight check: a run it forced past the check
+    says so (before, its output and summary read like a flyable one's); a flyable one does not."""
+    limited = tmp_path / "limited.yaml"      # the nominal feedforward asks 0.5 N a rotor at hover
+    limited.write_text(SHORT.replace("gain: 0.995}", "gain: 0.995, thrust_max: 0.3}"))
+    forced = planquad("run", limited, "--log", tmp_path / "limited.mcap", "--force")
+    assert forced.returncode == 0, forced.stderr
+    assert ("warning: flown with --force past the pre-flight check, which refuses it: reference not flyable "
+            "at t = 0.0000 s: rotor 1 feedforward thrust in N (above thrust_max = 0.3)") in forced.stdout
+    plain = planquad("run", short, "--log", tmp_path / "short.mcap", "--force")
+    assert plain.returncode == 0 and "pre-flight" not in plain.stdout
+
+
 def test_diverging_run_exits_1_and_leaves_a_readable_log(tmp_path):
     path = tmp_path / "drift.yaml"
     path.write_text(SHORT.replace("duration: 1.0", "duration: 20.0")
