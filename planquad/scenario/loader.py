@@ -179,7 +179,7 @@ def _flight_computer(spec: Fields, source: str, lines: dict, *, legacy: bool = F
     mpc = controller["type"] == "tracking" and controller["feedback"] == "mpc"
     if mpc:
         if controller["rate"] is None:
-            raise fail(("controller", "feedback"), "feedback: mpc solves at the flight computer's rate: give "
+            raise fail(("controller", "feedback"), "mpc solves at the flight computer's rate: give "
                                                    "controller.rate (Hz), e.g. rate: 100")
         for option in ("integral", "adaptation", "lag_compensation"):
             if controller[option] is not False:

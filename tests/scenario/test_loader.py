@@ -486,3 +486,10 @@ def test_a_reference_starts_at_its_t0_as_docs_trajectories_says():
     assert late.trajectory.t_end - 1.0 == pytest.approx(early.trajectory.t_end, rel=1e-12)
     assert error("trajectory: {type: waypoints, points: [[0, 0], [1, 0]], times: [0, 1], t0: 1}\n") == (
         "x.yaml:1: trajectory: t0 is for max_speed and max_acceleration: with times, the first time is t0")
+
+
+def test_mpc_without_a_rate_names_the_field_once():
+    """The line read `controller.feedback: feedback: mpc solves ...`: the field named twice."""
+    assert error("duration: 1.0\ncontroller: {feedback: mpc}\n") == (
+        "x.yaml:2: controller.feedback: mpc solves at the flight computer's rate: give controller.rate (Hz), "
+        "e.g. rate: 100")
