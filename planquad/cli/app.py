@@ -101,7 +101,7 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
     compare.add_argument("--controllers", default="paper,ff_only,hover_lqr,finite_horizon",
                          help="comma-separated presets (paper, ff_only, hover_lqr, finite_horizon, "
-                              "lag_compensated, integral, adaptive; default: the first four) or your "
+                              "lag_compensated, integral, adaptive, mpc; default: the first four) or your "
                               "controllers' factories, package.module:name (docs/api.md; a factory "
                               "named here is trusted)")
     compare.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="DIR")
@@ -321,9 +321,16 @@ def _compare(args: argparse.Namespace) -> int:
     from planquad.experiments.compare import compare
     from planquad.viz.figures import plot_logs
 
+    from planquad.experiments.run import check
+
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
-    results = compare(_scenario(args), names, args.output, force=args.force)
+    scenario = _scenario(args)
+    results = compare(scenario, names, args.output, force=args.force)
     print(format_table(results))
+    report = check(scenario)                 # compare flies every controller past the check, as run --force
+    if not report.flyable:
+        print(f"  warning: every controller flew past the pre-flight check, which refuses this reference: "
+              f"{report.violation.message()} (planquad check shows the margins)")
     print(_throughput(result for _, result in results))
     last = results[-1][1].outcome
     if last.status == "interrupted" or len(results) < len(names):

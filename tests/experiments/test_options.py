@@ -114,6 +114,25 @@ def test_compare_command_prints_one_table(tmp_path):
     assert bad.returncode == 2 and "magic" in bad.stderr and "Traceback" not in bad.stderr
 
 
+def test_compare_says_when_the_reference_fails_the_pre_flight_check(tmp_path):
+    """compare flies every controller past the check (run needs --force for that): its table
+    now says so, where before it read like a flyable reference's. `mpc` is in --help's list."""
+    (tmp_path / "s.yaml").write_text("name: limited\nduration: 0.2\nplant: {mass: 0.5, actuator: {thrust_max: 0.3}}\n")
+    result = subprocess.run([sys.executable, "-m", "planquad.cli", "compare", str(tmp_path / "s.yaml"),
+                             "--controllers", "paper,mpc", "-o", str(tmp_path / "cmp")], cwd=REPO,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert ("warning: every controller flew past the pre-flight check, which refuses this reference: reference "
+            "not flyable at t = 0.0000 s: rotor 1 feedforward thrust in N (above thrust_max = 0.3)") in result.stdout
+    flyable = subprocess.run([sys.executable, "-m", "planquad.cli", "compare", str(tmp_path / "s.yaml"),
+                              "--set", "plant.actuator.thrust_max=2", "--controllers", "paper",
+                              "-o", str(tmp_path / "cmp2")], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert flyable.returncode == 0 and "pre-flight" not in flyable.stdout
+    usage = subprocess.run([sys.executable, "-m", "planquad.cli", "compare", "--help"], cwd=REPO,
+                           capture_output=True, text=True, timeout=60)
+    assert "adaptive, mpc;" in " ".join(usage.stdout.split())
+
+
 INTEGRAL_IMPROVEMENT = 10.0   # integral action's RMS over the last half, against the paper's law
 
 
