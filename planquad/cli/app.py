@@ -311,6 +311,10 @@ def _retime(args: argparse.Namespace, scenario) -> int:
                   f"worst rotor margin {timing.after}")
         elif kind == "varying" and timing is not None:
             print("  varying: no shorter than uniform; uniform kept")
+    from planquad.cli.text import retime_advice
+
+    if (advice := retime_advice(scenario, found.chosen.kind)) is not None:
+        print(advice)
     if args.output is not None:
         print(f"re-timed scenario ({found.chosen.kind}): {found.write(args.output, force=args.force)}")
     return 0

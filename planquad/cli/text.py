@@ -132,6 +132,21 @@ def format_report(scenario, report) -> str:
     return "\n".join(lines)
 
 
+def retime_advice(scenario, kind: str) -> str | None:
+    """A line for `check --retime` when it chose the time-varying re-timing for a plant that is not
+    the model the margin is kept on (docs/trajectories.md, "Re-timing": with Case B's model error
+    the varying one diverges on 0-0.6 N rotors where the uniform one flies); None otherwise."""
+    model, plant = scenario.model, scenario.plant
+    if kind != "varying" or plant == model:
+        return None
+    differs = ", ".join(f"{name} {getattr(plant, name):g} against {getattr(model, name):g}"
+                        for name in ("mass", "gravity", "inertia", "arm") if getattr(plant, name) != getattr(model, name))
+    return (f"  note: the margin is the nominal model's, and the plant is not that model ({differs}): the varying "
+            f"re-timing rides the margin along most of the path, leaving the feedback little room; where it "
+            f"saturates or diverges, --retime uniform (or a larger --margin) keeps more "
+            f"(docs/trajectories.md, \"Re-timing\")")
+
+
 def weights_lines(scenario) -> list[str]:
     """The LQR weights a run will use (given or Bryson's), and the design's bandwidth against the
     rotor lag; the design warnings."""
