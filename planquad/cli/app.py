@@ -374,7 +374,9 @@ def _sweep(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     scenario = _scenario(args)
     if scenario.sweep is None:
-        raise ScenarioError(f"{args.scenario}: no `sweep:` block (see docs/sweeps.md)")
+        raise ScenarioError(f"{args.scenario}: no `sweep:` block (see docs/sweeps.md), nor one given by "
+                            f"--set 'sweep={{samples: 100, vary: {{plant.mass: {{uniform: [0.4, 0.6]}}}}}}'; a sweep "
+                            f"made with --set edits verifies, resumes and exports its samples with the same --set")
     overrides = {k: v for k, v in (("samples", args.samples), ("seed", args.seed)) if v is not None}
     if overrides and scenario.sweep.grid:
         raise ScenarioError(f"--{next(iter(overrides))}: {args.scenario}'s sweep is a grid (every "

@@ -237,6 +237,15 @@ def test_sweep_command_refuses_bad_requests_cleanly(tmp_path):
         assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
 
 
+def test_a_sweep_made_with_set_says_to_repeat_it_when_the_file_has_no_sweep_block(tmp_path):
+    """`sweep FILE -o DIR --set sweep={...}` writes DIR; `--verify` (or --resume, --export-sample)
+    without that --set was refused "no `sweep:` block" with no word of the edit to repeat."""
+    result = cli("sweep", REPO / "scenarios" / "case_b.yaml", "-o", tmp_path, "--verify", timeout=60)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "no `sweep:` block" in result.stderr and "with the same --set" in result.stderr
+    assert "--set 'sweep={samples: 100, vary: {plant.mass: {uniform: [0.4, 0.6]}}}'" in result.stderr
+
+
 def test_a_stopped_sweep_keeps_the_finished_shards():
     s = scenario("sweep: {samples: 4, seed: 1, vary: {plant.mass: {uniform: [0.4, 0.9]}}}\n")
     full = run_sweep(s, s.sweep)
