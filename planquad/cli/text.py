@@ -225,7 +225,14 @@ def describe(path: pathlib.Path, log) -> str:
                 lines.append(f"  {name:5} max |e| {_number(e.get('max_abs'))}  RMS {_number(e.get('rms'))}  "
                              f"final {_number(e.get('final'))} {clean(e.get('unit', ''), 10)}")
         if "max_position_error" in error:
-            lines.append(f"  max position error {_number(error['max_position_error'])} m")
+            saturated = error.get("saturated_steps")
+            lines.append(f"  max position error {_number(error['max_position_error'])} m"
+                         + (f"; steps with a saturated rotor: {_number(saturated, 'd')}"
+                            if isinstance(saturated, int) and not isinstance(saturated, bool) else ""))
+        warnings = s.get("warnings") if isinstance(s.get("warnings"), list) else []
+        lines.extend(f"  warning: {clean(w, 400)}" for w in warnings[:20])    # as `run` printed them
+        if len(warnings) > 20:
+            lines.append(f"  ... and {len(warnings) - 20} more warnings")
     meta = run_metadata(log)
     lines.append("  metadata: " + ", ".join(f"{clean(k, 40)} {clean(v, 80)}" for k, v in list(meta.items())[:40]))
     lines.append("  attachments: " + ", ".join(f"{clean(k, 80)} ({len(v)} B)"

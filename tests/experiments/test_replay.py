@@ -62,6 +62,22 @@ def test_replay_describes_the_log(case_log):
         assert text in result.stdout
 
 
+def test_replay_shows_the_saturated_steps_and_warnings_run_printed(tmp_path):
+    """`replay LOG` printed the errors but not the saturated count nor the summary's warnings
+    (a rotor saturated on 12 % of the steps read like a clean run)."""
+    (tmp_path / "sat.yaml").write_text(SCENARIO.replace("gain: 0.995}", "gain: 0.995, thrust_max: 0.3}")
+                                       .replace("duration: 2.0", "duration: 0.2"))
+    log = tmp_path / "sat.mcap"
+    ran = planquad("run", tmp_path / "sat.yaml", "--log", log, "--force")
+    assert ran.returncode == 0, ran.stderr
+    result = planquad("replay", log)
+    assert result.returncode == 0, result.stderr
+    saturated = read_log(log).summary["error"]["saturated_steps"]
+    assert saturated > 0 and f"; steps with a saturated rotor: {saturated}" in result.stdout
+    warned = [line.strip() for line in ran.stdout.splitlines() if line.strip().startswith("warning: a rotor saturated")]
+    assert warned and all(f"  {w}" in result.stdout for w in warned)
+
+
 def test_verify_passes_on_a_fresh_log(case_log):
     result = planquad("replay", case_log, "--verify")
     assert result.returncode == 0, result.stderr
