@@ -34,6 +34,7 @@ def repeat_for(scenario, law, *, control_rate: float | None, action_repeat: int 
     computer = getattr(law, "options", None) if hasattr(law, "bind") else None
     if control_rate is not None and action_repeat is not None:
         raise ValueError("planquad.gym: give control_rate or action_repeat, not both")
+    given = None if control_rate is None else f"control_rate = {control_rate:g} Hz ({{}} physics steps)"
     if control_rate is not None:
         if not (np.isfinite(control_rate) and control_rate > 0):
             raise ValueError(f"planquad.gym: control_rate must be > 0 Hz, got {control_rate}")
@@ -47,8 +48,9 @@ def repeat_for(scenario, law, *, control_rate: float | None, action_repeat: int 
         raise ValueError(f"planquad.gym: action_repeat must be a whole number >= 1, got {action_repeat!r}")
     if computer is not None:
         if action_repeat is not None and action_repeat != computer.divisor:
+            asked = f"action_repeat = {action_repeat}" if given is None else given.format(action_repeat)
             raise ValueError(f"planquad.gym: the scenario's flight computer acts every {computer.divisor} physics "
-                             f"steps (controller.rate); action_repeat = {action_repeat} must equal it (or leave "
+                             f"steps (controller.rate); {asked} must equal it (or leave "
                              f"control_rate and action_repeat out)")
         return computer.divisor
     return 1 if action_repeat is None else int(action_repeat)

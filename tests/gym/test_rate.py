@@ -74,6 +74,9 @@ def test_control_rate_is_checked_never_rounded(tmp_path):
     fc = _short("flight_computer", tmp_path)
     with pytest.raises(ValueError, match="acts every 10 physics steps"):
         planquad.gym.TrackEnv(fc, action_repeat=5)
+    # A control_rate is named as given (the line said "action_repeat = 20", which the caller never gave).
+    with pytest.raises(ValueError, match=r"\(controller.rate\); control_rate = 50 Hz \(20 physics steps\) must equal it"):
+        planquad.gym.TrackEnv(fc, control_rate=50)
 
 
 def test_an_episode_that_ends_mid_repeat_stops_there(tmp_path):
