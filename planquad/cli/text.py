@@ -127,6 +127,8 @@ def format_report(scenario, report) -> str:
     board = scenario.flight_computer
     if board is not None:
         lines.append("  " + flight_computer_line(scenario))
+        if (latency := latency_line(scenario)) is not None:
+            lines.append(latency)
     lines.append("  verdict: flyable" if report.flyable else
                  f"  verdict: NOT flyable: {report.violation.message()}")
     return "\n".join(lines)
@@ -165,6 +167,31 @@ def weights_lines(scenario) -> list[str]:
     lines.append(f"  design bandwidth (fastest closed-loop pole at hover): {bandwidth:.4g} rad/s"
                  + (f"; rotor lag 1/T1 = {1 / lag:.4g} rad/s" if lag else "; ideal rotors"))
     return lines + [f"  warning: {w}" for w in design_warnings(scenario)]
+
+
+def latency_line(scenario) -> str | None:
+    """For the LQR's continuous design on a flight computer: the phase its delay and zero-order hold
+    (half a control period) cost at the design's bandwidth, a number to judge the latency by (the
+    check does not fly it: a 0.5 kg vehicle on Bryson's weights, 24.55 rad/s, diverges at 20 ms and
+    100 Hz, 0.61 rad, and at 10 ms without its drag, 0.37 rad). None for the discrete design, which
+    predicts the delay, and for other laws."""
+    from planquad.experiments.advice import design_bandwidth
+
+    c = scenario.controller
+    if (scenario.flight_computer is None or c.type != "tracking" or scenario.feedback != "lqr"
+            or c.gain == "discrete"):
+        return None
+    divisor = scenario.flight_computer.divisor
+    if c.delay <= 0 and divisor <= 1:      # sensors alone, at the physics rate: no latency to speak of
+        return None
+    period = scenario.timestep * divisor
+    late = c.delay + period / 2
+    bandwidth = design_bandwidth(scenario)
+    if not late > 0 or not math.isfinite(bandwidth):
+        return None
+    return (f"  latency: the delay and the hold ({late * 1e3:g} ms with half a control period) cost "
+            f"{bandwidth * late:.2g} rad of phase at the design bandwidth, which the {c.gain} design does not "
+            f"know; fly it to judge, or gain: discrete, which predicts the delay (docs/flight_computer.md)")
 
 
 def flight_computer_line(scenario) -> str:
