@@ -476,6 +476,7 @@ def _refuse_mjx_options(args: argparse.Namespace) -> None:
 
 def _sweep_mjx(args: argparse.Namespace, scenario, spec, targets, inputs, started: float) -> int:
     """sweep --engine mjx: the table, summary and figures of the sweep flown by MJX."""
+    import os
     import time
 
     from planquad.cli.text import format_sweep
@@ -485,6 +486,14 @@ def _sweep_mjx(args: argparse.Namespace, scenario, spec, targets, inputs, starte
     from planquad.experiments.sweep_outputs import CHECKPOINT, write_tables
     from planquad.viz.sweep_figures import write_figures
 
+    # XLA compiles the first block before any plant flies, minutes with no output: say so first,
+    # once JAX is there (without the extra, its one-line refusal alone).
+    import planquad.sim.mjx_batch  # noqa: F401
+    cached = os.environ.get("JAX_COMPILATION_CACHE_DIR")
+    print("planquad sweep: --engine mjx: XLA compiles the first block for JAX's device before anything flies "
+          "(once per process; 40-150 s on a 2-core CPU, counted in the throughput line); "
+          + (f"compilations are cached in {printable(cached)}" if cached else
+             "JAX_COMPILATION_CACHE_DIR=DIR keeps them across runs"), file=sys.stderr, flush=True)
     with stop_on_signals() as stop:
         result = run_sweep_mjx(scenario, spec, progress=None, stop=stop)
     from planquad.sim.mjx_batch import device

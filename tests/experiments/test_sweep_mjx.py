@@ -183,3 +183,25 @@ def test_the_command_line_writes_the_mjx_table_and_names_the_engine(tmp_path):
     np.testing.assert_allclose(np.asarray(table["rms_position_error"], dtype=float),
                                batch.columns["rms_position_error"], rtol=RELATIVE, atol=0)
     assert list(table["status"]) == list(batch.columns["status"])
+
+
+@needs_mjx
+def test_the_command_says_xla_compiles_before_anything_flies(tmp_path, monkeypatch, capsys):
+    """`sweep --engine mjx` sat silent for 40-150 s of XLA compilation (8 plants x 0.5 s here:
+    "4,000 steps in 53.94 s: 74 steps/s") with nothing saying why: a line on stderr says so
+    before the compile starts, and how to keep compilations."""
+    import planquad.experiments.sweep_mjx as sweep_mjx
+    from planquad.cli.app import main
+    from planquad.errors import SweepFailed
+
+    def compile_here(*args, **kwargs):
+        raise SweepFailed("stopped where the compile would start")
+
+    monkeypatch.setattr(sweep_mjx, "run_sweep_mjx", compile_here)
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+    path = tmp_path / "s.yaml"
+    path.write_text(BASE + LAW % "" + GRID)
+    assert main(["sweep", str(path), "-o", str(tmp_path / "out"), "--engine", "mjx"]) != 0
+    notice, error = capsys.readouterr().err.splitlines()[:2]
+    assert notice.startswith("planquad sweep: --engine mjx: XLA compiles the first block") and "40-150 s" in notice
+    assert "JAX_COMPILATION_CACHE_DIR=DIR keeps them across runs" in notice and "stopped where" in error
