@@ -49,7 +49,8 @@ def format_summary(result) -> str:
     if isinstance(mpc, dict) and "solves" in mpc:
         lines.append(f"  MPC: {mpc['solves']} solves (horizon {mpc.get('horizon')}), {mpc.get('fallbacks', 0)} "
                      f"fallbacks to the LQR, OSQP iterations mean {_number(mpc.get('mean_iterations'))}, "
-                     f"max {mpc.get('max_iterations')}")
+                     f"max {mpc.get('max_iterations')}; OSQP runs in Python, a QP every control period, "
+                     f"which sets the real-time factor (docs/controllers.md, \"MPC\")")
     lines += [f"  warning: {clean(w, 1000)}" for w in s.get("warnings", ())]
     lines.append(f"  log: {clean(str(result.log_path), 1000)}")
     return "\n".join(lines)

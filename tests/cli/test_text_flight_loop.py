@@ -30,3 +30,13 @@ def test_the_native_loop_and_a_run_without_a_computer_say_nothing():
     assert "flight computer" not in table(summary("native", "frozen"))
     assert "flight computer" not in table(summary("python", "frozen", rate=None) | {
         "controller": {"type": "tracking", "gain": "frozen", "rate": None, "delay": 0.0}})
+
+
+def test_an_mpc_run_says_its_solves_run_in_python():
+    """An MPC run's real-time factor fell 7x below the LQR's (3.8x against 26.7x, the same 0.5 kg
+    figure-eight) with no word of why; its MPC line now says the QPs run in Python."""
+    s = summary("python", "frozen") | {"feedback": "mpc", "mpc": {"solves": 1598, "horizon": 20, "fallbacks": 0,
+                                                                   "mean_iterations": 49.78, "max_iterations": 225}}
+    line = next(line for line in table(s).splitlines() if line.startswith("  MPC:"))
+    assert line.startswith("  MPC: 1598 solves (horizon 20), 0 fallbacks to the LQR, OSQP iterations mean 49.78, max 225")
+    assert "OSQP runs in Python, a QP every control period" in line
