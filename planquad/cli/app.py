@@ -323,9 +323,8 @@ def _retime(args: argparse.Namespace, scenario) -> int:
 def _compare(args: argparse.Namespace) -> int:
     from planquad.cli.text import format_table
     from planquad.experiments.compare import compare
-    from planquad.viz.figures import plot_logs
-
     from planquad.experiments.run import check
+    from planquad.viz.figures import plot_logs
 
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
     scenario = _scenario(args)

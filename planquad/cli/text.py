@@ -144,6 +144,8 @@ def retime_advice(scenario, kind: str) -> str | None:
         return None
     differs = ", ".join(f"{name} {getattr(plant, name):g} against {getattr(model, name):g}"
                         for name in ("mass", "gravity", "inertia", "arm") if getattr(plant, name) != getattr(model, name))
+    if not differs:
+        return None
     return (f"  note: the margin is the nominal model's, and the plant is not that model ({differs}): the varying "
             f"re-timing rides the margin along most of the path, leaving the feedback little room; where it "
             f"saturates or diverges, --retime uniform (or a larger --margin) keeps more "
