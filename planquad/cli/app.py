@@ -638,6 +638,13 @@ def _run(args: argparse.Namespace) -> int:
         print(f"  warning: flown with --force past the pre-flight check, which refuses it: {refused} "
               f"(planquad check shows the margins)")
     print(f"  {result.throughput.line()}")
+    if args.video is not None and result.outcome.status in ("diverged", "failed") and result.outcome.steps > 0:
+        # The steps it flew are what the video is for here: render them, then report the run's end.
+        try:
+            _render_video(result.log_path, args.video, args)
+        except PlanquadError as error:
+            print(f"planquad run: no video of the {result.outcome.steps} steps flown: {printable(str(error), 400)}",
+                  file=sys.stderr)
     result.raise_for_outcome()
     if args.video is not None:
         _render_video(result.log_path, args.video, args)

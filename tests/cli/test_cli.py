@@ -121,6 +121,19 @@ def test_a_forced_unflyable_reference_says_so_in_the_output(short, tmp_path):
     assert plain.returncode == 0 and "pre-flight" not in plain.stdout
 
 
+def test_a_diverging_run_still_renders_its_video(tmp_path):
+    """`run --video` of a run that diverged wrote no video and said nothing of it (it rendered only
+    after a completed run), when the steps it flew before diverging are what one wants to see."""
+    path = tmp_path / "drift.yaml"
+    path.write_text(SHORT.replace("duration: 1.0", "duration: 3.0")
+                    + "controller: {feedback: none}\nabort: {position_error: 0.05}\n")
+    video = tmp_path / "drift.mp4"
+    result = planquad("run", path, "--log", tmp_path / "drift.mcap", "--video", video, "--fps", "5",
+                      "--width", "64", "--height", "48", timeout=300)
+    assert result.returncode == 1 and "diverged" in result.stderr and "Traceback" not in result.stderr
+    assert f"video: {video}" in result.stdout and video.read_bytes()[4:8] == b"ftyp"
+
+
 def test_diverging_run_exits_1_and_leaves_a_readable_log(tmp_path):
     path = tmp_path / "drift.yaml"
     path.write_text(SHORT.replace("duration: 1.0", "duration: 20.0")
