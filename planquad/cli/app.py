@@ -101,7 +101,7 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("scenario", type=pathlib.Path, metavar="SCENARIO")
     compare.add_argument("--controllers", default="paper,ff_only,hover_lqr,finite_horizon",
                          help="comma-separated presets (paper, ff_only, hover_lqr, finite_horizon, "
-                              "lag_compensated, integral, adaptive; default: the first four) or your "
+                              "lag_compensated, integral, adaptive, mpc; default: the first four) or your "
                               "controllers' factories, package.module:name (docs/api.md; a factory "
                               "named here is trusted)")
     compare.add_argument("-o", "--output", type=pathlib.Path, required=True, metavar="DIR")
@@ -225,7 +225,8 @@ def _video_options(parser: argparse.ArgumentParser, *, force: bool = True) -> No
     parser.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
     parser.add_argument("--start", type=float, metavar="T", help="first time to show, s")
     parser.add_argument("--end", type=float, metavar="T", help="last time to show, s")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar (it shows only where stderr is a terminal, or with PLANQUAD_PROGRESS=1)")
     if force:
         parser.add_argument("--force", action="store_true", help="overwrite an existing video")
 
@@ -235,7 +236,7 @@ def _render_video(log: pathlib.Path, output: pathlib.Path, args: argparse.Namesp
 
     result = render_log(log, output, width=args.width, height=args.height, fps=args.fps,
                         t_start=args.start, t_end=args.end, force=args.force,
-                        progress=not args.no_progress, side_by_side=getattr(args, "side_by_side", None) or (),
+                        progress=False if args.no_progress else None, side_by_side=getattr(args, "side_by_side", None) or (),
                         labels=getattr(args, "label", None))
     print(f"video: {output} ({result.frames} frames, {result.frames_per_second:.1f} frames/s)")
 
@@ -310,6 +311,10 @@ def _retime(args: argparse.Namespace, scenario) -> int:
                   f"worst rotor margin {timing.after}")
         elif kind == "varying" and timing is not None:
             print("  varying: no shorter than uniform; uniform kept")
+    from planquad.cli.text import retime_advice
+
+    if (advice := retime_advice(scenario, found.chosen.kind)) is not None:
+        print(advice)
     if args.output is not None:
         print(f"re-timed scenario ({found.chosen.kind}): {found.write(args.output, force=args.force)}")
     return 0
@@ -318,11 +323,17 @@ def _retime(args: argparse.Namespace, scenario) -> int:
 def _compare(args: argparse.Namespace) -> int:
     from planquad.cli.text import format_table
     from planquad.experiments.compare import compare
+    from planquad.experiments.run import check
     from planquad.viz.figures import plot_logs
 
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
-    results = compare(_scenario(args), names, args.output, force=args.force)
+    scenario = _scenario(args)
+    results = compare(scenario, names, args.output, force=args.force)
     print(format_table(results))
+    report = check(scenario)                 # compare flies every controller past the check, as run --force
+    if not report.flyable:
+        print(f"  warning: every controller flew past the pre-flight check, which refuses this reference: "
+              f"{report.violation.message()} (planquad check shows the margins)")
     print(_throughput(result for _, result in results))
     last = results[-1][1].outcome
     if last.status == "interrupted" or len(results) < len(names):
@@ -362,7 +373,9 @@ def _sweep(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     scenario = _scenario(args)
     if scenario.sweep is None:
-        raise ScenarioError(f"{args.scenario}: no `sweep:` block (see docs/sweeps.md)")
+        raise ScenarioError(f"{args.scenario}: no `sweep:` block (see docs/sweeps.md), nor one given by "
+                            f"--set 'sweep={{samples: 100, vary: {{plant.mass: {{uniform: [0.4, 0.6]}}}}}}'; a sweep "
+                            f"made with --set edits verifies, resumes and exports its samples with the same --set")
     overrides = {k: v for k, v in (("samples", args.samples), ("seed", args.seed)) if v is not None}
     if overrides and scenario.sweep.grid:
         raise ScenarioError(f"--{next(iter(overrides))}: {args.scenario}'s sweep is a grid (every "
@@ -462,6 +475,7 @@ def _refuse_mjx_options(args: argparse.Namespace) -> None:
 
 def _sweep_mjx(args: argparse.Namespace, scenario, spec, targets, inputs, started: float) -> int:
     """sweep --engine mjx: the table, summary and figures of the sweep flown by MJX."""
+    import os
     import time
 
     from planquad.cli.text import format_sweep
@@ -471,6 +485,14 @@ def _sweep_mjx(args: argparse.Namespace, scenario, spec, targets, inputs, starte
     from planquad.experiments.sweep_outputs import CHECKPOINT, write_tables
     from planquad.viz.sweep_figures import write_figures
 
+    # XLA compiles the first block before any plant flies, minutes with no output: say so first,
+    # once JAX is there (without the extra, its one-line refusal alone).
+    import planquad.sim.mjx_batch  # noqa: F401
+    cached = os.environ.get("JAX_COMPILATION_CACHE_DIR")
+    print("planquad sweep: --engine mjx: XLA compiles the first block for JAX's device before anything flies "
+          "(once per process; 40-150 s on a 2-core CPU, counted in the throughput line); "
+          + (f"compilations are cached in {printable(cached)}" if cached else
+             "JAX_COMPILATION_CACHE_DIR=DIR keeps them across runs"), file=sys.stderr, flush=True)
     with stop_on_signals() as stop:
         result = run_sweep_mjx(scenario, spec, progress=None, stop=stop)
     from planquad.sim.mjx_batch import device
@@ -602,10 +624,27 @@ def _run(args: argparse.Namespace) -> int:
     from planquad.experiments.run import run_loaded
 
     started = time.perf_counter()        # the wall time runs from reading the scenario
-    result = run_loaded(_scenario(args), log_path=args.log, overwrite=args.force, fly_unflyable=args.force,
+    scenario = _scenario(args)
+    refused = None
+    if args.force:                       # --force also overwrites: say whether it flies past the check too
+        from planquad.experiments.run import check
+
+        report = check(scenario)
+        refused = None if report.flyable else report.violation.message()
+    result = run_loaded(scenario, log_path=args.log, overwrite=args.force, fly_unflyable=args.force,
                         started=started, log_encoding=args.log_encoding)
     print(format_summary(result))
+    if refused is not None:
+        print(f"  warning: flown with --force past the pre-flight check, which refuses it: {refused} "
+              f"(planquad check shows the margins)")
     print(f"  {result.throughput.line()}")
+    if args.video is not None and result.outcome.status in ("diverged", "failed") and result.outcome.steps > 0:
+        # The steps it flew are what the video is for here: render them, then report the run's end.
+        try:
+            _render_video(result.log_path, args.video, args)
+        except PlanquadError as error:
+            print(f"planquad run: no video of the {result.outcome.steps} steps flown: {printable(str(error), 400)}",
+                  file=sys.stderr)
     result.raise_for_outcome()
     if args.video is not None:
         _render_video(result.log_path, args.video, args)

@@ -49,7 +49,8 @@ def format_summary(result) -> str:
     if isinstance(mpc, dict) and "solves" in mpc:
         lines.append(f"  MPC: {mpc['solves']} solves (horizon {mpc.get('horizon')}), {mpc.get('fallbacks', 0)} "
                      f"fallbacks to the LQR, OSQP iterations mean {_number(mpc.get('mean_iterations'))}, "
-                     f"max {mpc.get('max_iterations')}")
+                     f"max {mpc.get('max_iterations')}; OSQP runs in Python, a QP every control period, "
+                     f"which sets the real-time factor (docs/controllers.md, \"MPC\")")
     lines += [f"  warning: {clean(w, 1000)}" for w in s.get("warnings", ())]
     lines.append(f"  log: {clean(str(result.log_path), 1000)}")
     return "\n".join(lines)
@@ -127,9 +128,28 @@ def format_report(scenario, report) -> str:
     board = scenario.flight_computer
     if board is not None:
         lines.append("  " + flight_computer_line(scenario))
+        if (latency := latency_line(scenario)) is not None:
+            lines.append(latency)
     lines.append("  verdict: flyable" if report.flyable else
                  f"  verdict: NOT flyable: {report.violation.message()}")
     return "\n".join(lines)
+
+
+def retime_advice(scenario, kind: str) -> str | None:
+    """A line for `check --retime` when it chose the time-varying re-timing for a plant that is not
+    the model the margin is kept on (docs/trajectories.md, "Re-timing": with Case B's model error
+    the varying one diverges on 0-0.6 N rotors where the uniform one flies); None otherwise."""
+    model, plant = scenario.model, scenario.plant
+    if kind != "varying" or plant == model:
+        return None
+    differs = ", ".join(f"{name} {getattr(plant, name):g} against {getattr(model, name):g}"
+                        for name in ("mass", "gravity", "inertia", "arm") if getattr(plant, name) != getattr(model, name))
+    if not differs:
+        return None
+    return (f"  note: the margin is the nominal model's, and the plant is not that model ({differs}): the varying "
+            f"re-timing rides the margin along most of the path, leaving the feedback little room; where it "
+            f"saturates or diverges, --retime uniform (or a larger --margin) keeps more "
+            f"(docs/trajectories.md, \"Re-timing\")")
 
 
 def weights_lines(scenario) -> list[str]:
@@ -150,6 +170,31 @@ def weights_lines(scenario) -> list[str]:
     lines.append(f"  design bandwidth (fastest closed-loop pole at hover): {bandwidth:.4g} rad/s"
                  + (f"; rotor lag 1/T1 = {1 / lag:.4g} rad/s" if lag else "; ideal rotors"))
     return lines + [f"  warning: {w}" for w in design_warnings(scenario)]
+
+
+def latency_line(scenario) -> str | None:
+    """For the LQR's continuous design on a flight computer: the phase its delay and zero-order hold
+    (half a control period) cost at the design's bandwidth, a number to judge the latency by (the
+    check does not fly it: a 0.5 kg vehicle on Bryson's weights, 24.55 rad/s, diverges at 20 ms and
+    100 Hz, 0.61 rad, and at 10 ms without its drag, 0.37 rad). None for the discrete design, which
+    predicts the delay, and for other laws."""
+    from planquad.experiments.advice import design_bandwidth
+
+    c = scenario.controller
+    if (scenario.flight_computer is None or c.type != "tracking" or scenario.feedback != "lqr"
+            or c.gain == "discrete"):
+        return None
+    divisor = scenario.flight_computer.divisor
+    if c.delay <= 0 and divisor <= 1:      # sensors alone, at the physics rate: no latency to speak of
+        return None
+    period = scenario.timestep * divisor
+    late = c.delay + period / 2
+    bandwidth = design_bandwidth(scenario)
+    if not late > 0 or not math.isfinite(bandwidth):
+        return None
+    return (f"  latency: the delay and the hold ({late * 1e3:g} ms with half a control period) cost "
+            f"{bandwidth * late:.2g} rad of phase at the design bandwidth, which the {c.gain} design does not "
+            f"know; fly it to judge, or gain: discrete, which predicts the delay (docs/flight_computer.md)")
 
 
 def flight_computer_line(scenario) -> str:
@@ -210,7 +255,14 @@ def describe(path: pathlib.Path, log) -> str:
                 lines.append(f"  {name:5} max |e| {_number(e.get('max_abs'))}  RMS {_number(e.get('rms'))}  "
                              f"final {_number(e.get('final'))} {clean(e.get('unit', ''), 10)}")
         if "max_position_error" in error:
-            lines.append(f"  max position error {_number(error['max_position_error'])} m")
+            saturated = error.get("saturated_steps")
+            lines.append(f"  max position error {_number(error['max_position_error'])} m"
+                         + (f"; steps with a saturated rotor: {_number(saturated, 'd')}"
+                            if isinstance(saturated, int) and not isinstance(saturated, bool) else ""))
+        warnings = s.get("warnings") if isinstance(s.get("warnings"), list) else []
+        lines.extend(f"  warning: {clean(w, 400)}" for w in warnings[:20])    # as `run` printed them
+        if len(warnings) > 20:
+            lines.append(f"  ... and {len(warnings) - 20} more warnings")
     meta = run_metadata(log)
     lines.append("  metadata: " + ", ".join(f"{clean(k, 40)} {clean(v, 80)}" for k, v in list(meta.items())[:40]))
     lines.append("  attachments: " + ", ".join(f"{clean(k, 80)} ({len(v)} B)"
