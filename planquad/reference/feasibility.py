@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from planquad.reference.coarse_check import check_coarse, node_stride
 from planquad.reference.inversion import reference_from_flat
 from planquad.vehicle.mixer import thrust_from_input
 from planquad.vehicle.params import Vehicle
@@ -117,6 +118,9 @@ class Report:
     # The period (s) when only the first period was evaluated and the rest proven to repeat it
     # (periodic_proof); the extremes are then the first period's. None: every grid point evaluated.
     period: float | None = None
+    # How many grid points were evaluated (the half-step grid has round(duration / dt) + 1, and
+    # the coarse check, planquad.reference.coarse_check, also evaluates some just outside it).
+    evaluated: int | None = None
 
     @property
     def flyable(self) -> bool:
@@ -180,8 +184,15 @@ def check(trajectory, nominal: Vehicle, *, duration: float, timestep: float,
     period = _checkable_period(trajectory, inversion, duration, dt)
     first_period = n if period is None else min(n, int(math.ceil(period / dt)) + 1)
     jerk = Extreme("Zdddot_d", "m/s^3")       # the free-fall margin's rate, for the periodic proof
-    violation = _stream(trajectory, nominal, actuator, inversion, order, dt, 0, first_period,
-                        extremes, jerk)
+    stride = node_stride(trajectory, inversion, dt) if first_period == n else None
+    violation = False
+    if stride is not None:        # the coarse grid, refined where a bound or extreme can be reached
+        violation, evaluated = check_coarse(trajectory, nominal, actuator, dt, n, stride, extremes)
+    if violation is False:        # every grid point (or the first period)
+        extremes = {key: Extreme(e.name, e.unit) for key, e in extremes.items()}
+        violation = _stream(trajectory, nominal, actuator, inversion, order, dt, 0, first_period,
+                            extremes, jerk)
+        evaluated = first_period
     proven = None
     if first_period < n:
         if violation is None and periodic_proof(extremes, jerk, actuator, dt=dt, duration=duration):
@@ -189,11 +200,12 @@ def check(trajectory, nominal: Vehicle, *, duration: float, timestep: float,
         else:
             violation = _stream(trajectory, nominal, actuator, inversion, order, dt, first_period, n,
                                 extremes, jerk, violation)
+            evaluated = n
     smoothness = getattr(trajectory, "smoothness", math.inf)
     if violation is None and smoothness < needed:
         violation = Violation(0.0, f"smoothness order (the {'drag-aware ' * (inversion is not None)}"
                                    f"feedforward needs {needed})", smoothness, False)
-    return Report(list(extremes.values()), smoothness, violation, proven)
+    return Report(list(extremes.values()), smoothness, violation, proven, evaluated)
 
 
 def _stream(trajectory, nominal, actuator, inversion, order, dt, begin, end, extremes, jerk,

@@ -51,6 +51,11 @@ class Hover:
         """A period of the reference, s (constant: any; the check evaluates one second of it)."""
         return 1.0
 
+    def time_scale(self) -> float:
+        """The time over which the reference changes appreciably, s (planquad check's coarse grid,
+        planquad.reference.coarse_check): constant, never."""
+        return math.inf
+
     def flat(self, t, order: int = 4) -> np.ndarray:
         """Shape t.shape + (2, order + 1)."""
         check_order(order)
@@ -80,6 +85,11 @@ class Circle:
     def repeats_every(self) -> float:
         """The reference's period, s: flat(t + period) = flat(t) (planquad check evaluates one)."""
         return abs(self.period)
+
+    def time_scale(self) -> float:
+        """The time over which the reference changes appreciably, s: 1/omega (a radian of the
+        circle; planquad check's coarse grid, planquad.reference.coarse_check)."""
+        return abs(self.period) / (2 * math.pi)
 
     def flat(self, t, order: int = 4) -> np.ndarray:
         """Shape t.shape + (2, order + 1)."""
@@ -114,6 +124,11 @@ class FigureEight:
     def repeats_every(self) -> float:
         """The reference's period, s: flat(t + period) = flat(t) (planquad check evaluates one)."""
         return abs(self.period)
+
+    def time_scale(self) -> float:
+        """The time over which the reference changes appreciably, s: 1/(2 omega), a radian of
+        its faster (vertical) sinusoid (planquad check's coarse grid, planquad.reference.coarse_check)."""
+        return abs(self.period) / (4 * math.pi)
 
     def flat(self, t, order: int = 4) -> np.ndarray:
         """Shape t.shape + (2, order + 1)."""

@@ -270,6 +270,12 @@ class MinimumSnap:
         """Shape t.shape + (2, order + 1)."""
         return _evaluate(t, order, np.asarray(self.times), self._table, self.points[0], self.points[-1])
 
+    def time_scale(self) -> float:
+        """The time over which the reference changes appreciably, s: the shortest segment over
+        its degree (a degree-9 piece turns at most 8 times; planquad check's coarse grid,
+        planquad.reference.coarse_check)."""
+        return float(np.diff(self.times).min()) / DEGREE
+
     def snap_cost(self) -> float:
         """The minimised integral of X''''^2 + Z''''^2, exact from the coefficients. In m^2 / s^7."""
         per_segment = np.einsum("iaj,jl,ial->i", self._coeffs, _snap_gram(DEGREE + 1), self._coeffs)
@@ -328,6 +334,11 @@ class RestToRest:
         """Shape t.shape + (2, order + 1)."""
         knots = np.array([self.t0, self.t0 + self.duration])
         return _evaluate(t, order, knots, self._table, self.start, self.end)
+
+    def time_scale(self) -> float:
+        """The time over which the reference changes appreciably, s: the duration over the step's
+        degree, 11 (planquad check's coarse grid, planquad.reference.coarse_check)."""
+        return self.duration / 11
 
 
 def from_csv(path: str | os.PathLike) -> MinimumSnap:
