@@ -154,7 +154,7 @@ def _unique(index: np.ndarray) -> np.ndarray:
     """The sorted distinct entries of an int64 array (np.unique's hash table costs milliseconds
     at these sizes in numpy 2.4)."""
     index = np.sort(index)
-    return index[np.concatenate([[True], index[1:] != index[:-1]])]
+    return index[np.concatenate([[True], index[1:] != index[:-1]])] if len(index) else index
 
 
 def _at_nodes(points: _Points, nodes: np.ndarray):

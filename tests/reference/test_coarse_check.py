@@ -1,0 +1,142 @@
+"""The pre-flight check on a coarse grid (issue 25, item 3): the same report as every grid point.
+
+planquad.reference.coarse_check evaluates a coarse grid and proves the points between from a
+bound on each checked quantity's rate, refining only where a bound or an extreme can be
+reached. Against feasibility's full-grid evaluation, kept as the reference: the first violation
+(time, field, value) and every extreme (value and time) equal bit for bit, on references of
+every shape with random parameters, flyable and not.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from planquad.reference import coarse_check, feasibility
+from planquad.reference.shapes import Circle, FigureEight, Hover
+from planquad.reference.waypoints import MinimumSnap, RestToRest
+from planquad.vehicle.params import Actuator, Vehicle
+
+NOMINAL = Vehicle(mass=1.0, gravity=1.0, inertia=1.0, arm=1.0)
+DRAWS = 12          # references per shape
+
+
+def full_grid(monkeypatch, trajectory, vehicle, **kw):
+    with monkeypatch.context() as m:
+        m.setattr(feasibility, "node_stride", lambda *a: None)
+        return feasibility.check(trajectory, vehicle, **kw)
+
+
+def assert_same_report(coarse, full, label):
+    assert coarse.evaluated is not None and full.evaluated is not None, label
+    if full.violation is None:
+        assert coarse.violation is None, (label, coarse.violation)
+    else:
+        assert coarse.violation is not None, (label, full.violation)
+        for field in ("time", "what", "singular"):
+            assert getattr(coarse.violation, field) == getattr(full.violation, field), (label, field)
+        assert np.float64(coarse.violation.value).view(np.int64) == \
+            np.float64(full.violation.value).view(np.int64), label
+        assert coarse.violation.message() == full.violation.message(), label
+    for c, f in zip(coarse.extremes, full.extremes, strict=True):
+        got = np.array([c.low, c.t_low, c.high, c.t_high]).view(np.int64)
+        want = np.array([f.low, f.t_low, f.high, f.t_high]).view(np.int64)
+        assert (got == want).all(), (label, c, f)
+
+
+def references(rng):
+    """(label, trajectory, duration) of every shape, some flyable, some not (free fall, negative
+    thrust: fast or large moves for the nominal g = 1)."""
+    for k in range(DRAWS):
+        period = rng.uniform(3.0, 40.0)
+        yield (f"circle {k}", Circle(radius=rng.uniform(0.1, 4.0) ** 1.5, period=period * rng.choice([-1, 1]),
+                                     center=tuple(rng.normal(size=2)), phase=rng.uniform(-math.pi, math.pi)),
+               rng.uniform(0.3, 1.9) * period)
+        period = rng.uniform(3.0, 40.0)
+        yield (f"figure-eight {k}", FigureEight(width=rng.uniform(0.1, 6.0), height=rng.uniform(0.1, 4.0),
+                                                period=period, center=tuple(rng.normal(size=2))),
+               rng.uniform(0.3, 1.9) * period)
+        points = np.cumsum(rng.normal(scale=rng.uniform(0.3, 3.0), size=(int(rng.integers(2, 7)), 2)), axis=0)
+        times = np.concatenate([[rng.uniform(0, 2)], rng.uniform(1.0, 8.0, size=len(points) - 1)]).cumsum()
+        yield (f"waypoints {k}", MinimumSnap(tuple(map(tuple, points)), tuple(times)), times[-1] + rng.uniform(0, 3))
+        duration = rng.uniform(2.0, 15.0)
+        yield (f"rest-to-rest {k}", RestToRest(tuple(rng.normal(size=2)), tuple(rng.normal(scale=3.0, size=2)),
+                                               duration, t0=rng.uniform(0, 2)), duration + rng.uniform(0, 4))
+    yield "hover", Hover((0.3, -2.0)), 7.0
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_coarse_check_gives_the_report_of_every_grid_point(monkeypatch, seed):
+    rng = np.random.default_rng(seed)
+    violations, coarse_runs = 0, 0
+    for label, trajectory, duration in references(rng):
+        vehicle = Vehicle(mass=rng.uniform(0.3, 3.0), gravity=rng.uniform(0.5, 10.0),
+                          inertia=rng.uniform(0.05, 3.0), arm=rng.uniform(0.1, 1.5))
+        timestep = float(rng.choice([5e-4, 1e-3, 2e-3]))
+        kw = dict(duration=duration, timestep=timestep)
+        full = full_grid(monkeypatch, trajectory, vehicle, **kw)
+        report = feasibility.check(trajectory, vehicle, **kw)
+        assert_same_report(report, full, label)
+        if report.evaluated < full.evaluated:
+            coarse_runs += 1
+        violations += report.violation is not None
+        # Rotor limits between the full grid's extremes: a limit crossed somewhere.
+        f1 = full.extremes[0]
+        if math.isfinite(f1.low) and f1.high > f1.low:
+            for limits in ((0.0, f1.low + rng.uniform(0.2, 0.99) * (f1.high - f1.low)),
+                           (f1.low + rng.uniform(0.01, 0.9) * (f1.high - f1.low), f1.high * 2 + 1)):
+                if limits[0] >= 0 and limits[1] > limits[0]:
+                    kw["actuator"] = Actuator(thrust_min=limits[0], thrust_max=limits[1])
+                    limited = feasibility.check(trajectory, vehicle, **kw)
+                    assert_same_report(limited, full_grid(monkeypatch, trajectory, vehicle, **kw),
+                                       f"{label} {limits}")
+                    violations += limited.violation is not None
+    print(f"{violations} violations; {coarse_runs} of {4 * DRAWS + 1} on the coarse grid")
+    assert violations >= 20 and coarse_runs >= 30     # both kinds exercised, mostly on the coarse grid
+
+
+def test_a_limit_grazed_between_nodes_is_found_at_its_grid_time(monkeypatch):
+    # thrust_max a hair under the full grid's largest rotor thrust, which falls between nodes:
+    # only the refinement can see it.
+    circle, kw = Circle(radius=1.0, period=12.566370614359172), dict(duration=10.0, timestep=1e-3)
+    full = full_grid(monkeypatch, circle, NOMINAL, **kw)
+    high = max(full.extremes[0].high, full.extremes[1].high)
+    kw["actuator"] = Actuator(thrust_max=high * (1 - 1e-15))
+    report = feasibility.check(circle, NOMINAL, **kw)
+    expected = full_grid(monkeypatch, circle, NOMINAL, **kw)
+    assert not report.flyable and "above thrust_max" in report.violation.what
+    assert_same_report(report, expected, "grazed")
+    t_high = full.extremes[0].t_high if full.extremes[0].high == high else full.extremes[1].t_high
+    assert round(report.violation.time / 5e-4) % coarse_check.STRIDE != 0 or report.violation.time == t_high
+
+
+def test_the_coarse_check_evaluates_a_fraction_of_the_grid():
+    report = feasibility.check(Circle(radius=1.0, period=12.566370614359172), NOMINAL,
+                               duration=20.0, timestep=1e-3)
+    n = 40_001
+    assert report.flyable and report.evaluated < n / 5
+
+
+def test_references_without_a_time_scale_and_the_drag_aware_check_use_every_grid_point():
+    class Plain:           # a user's reference: no time_scale()
+        smoothness = math.inf
+
+        def flat(self, t, order=4):
+            return Circle().flat(t, order)
+
+    assert coarse_check.node_stride(Plain(), None, 5e-4) is None
+    assert coarse_check.node_stride(Circle(), object(), 5e-4) is None        # an inversion given
+    assert coarse_check.node_stride(Circle(period=0.05), None, 5e-4) is None  # nodes too close to gain
+    assert coarse_check.node_stride(Hover(), None, 5e-4) == coarse_check.STRIDE
+    report = feasibility.check(Plain(), NOMINAL, duration=2.0, timestep=1e-3)
+    assert report.evaluated == 4001
+
+
+def test_a_non_finite_reference_falls_back_to_every_grid_point(monkeypatch):
+    # A period so short that its derivatives overflow: the nodes are not finite.
+    circle = Circle(radius=1.0, period=1e-100)
+    monkeypatch.setattr(coarse_check, "node_stride", lambda *a: 8)
+    monkeypatch.setattr(feasibility, "node_stride", lambda *a: 8)
+    with np.errstate(all="ignore"):
+        report = feasibility.check(circle, NOMINAL, duration=1.0, timestep=1e-3)
+    assert not report.flyable and report.evaluated == 2001
