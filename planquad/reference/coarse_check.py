@@ -36,7 +36,9 @@ SCALE_POINTS = 10    # nodes per trajectory.time_scale(), at least
 SPLIT = 8            # a flagged gap is looked at again with nodes SPLIT times closer
 RATE_SAFETY = 2.0    # the sampled rates' bound is doubled (as feasibility.periodic_proof's)
 _KEYS = ("F1", "F2", "theta", "thetadot", "margin")       # evaluated at each point
-RATES = {"F1dot": "F1", "F2dot": "F2"}                     # central differences of those
+ORDER = _KEYS + ("F1dot", "F2dot")                         # and the thrusts' central differences
+# The highest derivative of the flat outputs each quantity depends on (eqs. 11, 17, 20).
+FLAT_ORDER = {"F1": 4, "F2": 4, "theta": 2, "thetadot": 3, "margin": 2, "F1dot": 5, "F2dot": 5}
 
 
 def node_stride(trajectory, inversion, dt: float) -> int | None:
@@ -54,15 +56,15 @@ def node_stride(trajectory, inversion, dt: float) -> int | None:
 
 class _Points:
     """The grid points evaluated so far (indices -1..n, the grid's and one beyond each end, as the
-    full grid's central differences use): their series in `columns`, t, flat, x, u, thrust in
-    chunks, each point's row in `row` (-1: not evaluated)."""
+    full grid's central differences use): their series in `columns` (rows in _KEYS order), t,
+    flat, x, u, thrust in chunks, each point's column in `row` (-1: not evaluated)."""
 
     def __init__(self, trajectory, nominal, dt: float, n: int):
         self.trajectory, self.nominal, self.dt = trajectory, nominal, dt
         self.row = np.full(n + 2, -1, dtype=np.int64)       # by grid index + 1
         self.count = 0
         self.chunks: list[dict[str, np.ndarray]] = []
-        self.columns: dict[str, np.ndarray] = {key: np.empty(0) for key in _KEYS}
+        self.columns = np.empty((len(_KEYS), 0))            # the series, rows in _KEYS order
 
     def add(self, index: np.ndarray) -> None:
         """Evaluate the grid points `index` (int64 in -1..n, any order, repeats allowed) not evaluated yet."""
@@ -77,18 +79,16 @@ class _Points:
         self.row[new + 1] = np.arange(self.count, self.count + len(new))
         self.count += len(new)
         self.chunks.append({"t": t, "flat": flat, "x": x, "u": u, "thrust": thrust})
-        self.columns = {key: np.concatenate([self.columns[key], series[key]]) for key in _KEYS}
+        self.columns = np.concatenate([self.columns, np.stack([series[key] for key in _KEYS])], axis=1)
 
     def at(self, index: np.ndarray) -> np.ndarray:
         """Rows of grid indices `index` (all evaluated)."""
         return self.row[index + 1]
 
     def gather(self, index: np.ndarray) -> dict[str, np.ndarray]:
-        """t, flat, x, u, thrust and the series at grid indices `index` (all evaluated)."""
+        """t, flat, x, u, thrust at grid indices `index` (all evaluated)."""
         rows = self.at(index)
-        out = {key: np.concatenate([chunk[key] for chunk in self.chunks])[rows] for key in self.chunks[0]}
-        out.update({key: value[rows] for key, value in self.columns.items()})
-        return out
+        return {key: np.concatenate([chunk[key] for chunk in self.chunks])[rows] for key in self.chunks[0]}
 
     def finite(self) -> bool:
         return all(np.isfinite(chunk[key]).all() for chunk in self.chunks for key in ("x", "u"))
@@ -105,46 +105,57 @@ def check_coarse(trajectory, nominal, actuator, dt: float, n: int, stride: int, 
     nodes = _unique(np.append(np.arange(0, n, stride, dtype=np.int64), n - 1))
     limited = actuator is not None and actuator.limited
     low_thrust = actuator.thrust_min if limited else 0.0
+    F, THETA, MARGIN = [ORDER.index(key) for key in ("F1", "theta", "margin")]
+    # Which quantities are C2, for _band's second-order bound: each needs the reference's
+    # derivatives up to FLAT_ORDER[key] continuous, and two more.
+    smoothness = float(getattr(trajectory, "smoothness", 0.0))
+    smooth = np.array([smoothness >= FLAT_ORDER[key] + 2 for key in ORDER])
+    rows = np.arange(len(ORDER))
+    # `work`: the nodes looked at in this round, the gaps between them flagged or proven; only
+    # the gaps inside the last round's flagged ones are `open` (the rest are proven already,
+    # and their nodes are there for their secants).
+    work, open_ = nodes, np.diff(nodes) > 1
     while True:
-        points.add(np.concatenate([nodes - 1, nodes, nodes + 1]))
-        values, rates, curvatures = _at_nodes(points, nodes)
-        if not (all(np.isfinite(v).all() for v in (*values.values(), *rates.values())) and points.finite()):
+        points.add(np.concatenate([work - 1, work, work + 1]))
+        values, rates, curvatures = _at_nodes(points, work)
+        if not (np.isfinite(values).all() and np.isfinite(rates).all() and points.finite()):
             return False, points.count
-        gap = np.diff(nodes) > 1
-        if not gap.any():
+        if not open_.any():
             break
-        flag = np.zeros(len(nodes) - 1, dtype=bool)
-        h = np.diff(nodes) * dt
-        bands = {key: _band(values[key], rates[key], curvatures[key], h) for key in values}
-        low, high = bands["margin"]
-        flag |= ~(low > 0)
-        low, high = bands["theta"]
-        flag |= ~(np.degrees(np.maximum(np.abs(low), np.abs(high))) < 90)
-        for r in ("F1", "F2"):
-            low, high = bands[r]
-            flag |= ~(low >= low_thrust)
-            if limited:
-                flag |= ~(high <= actuator.thrust_max)
-        for key, (low, high) in bands.items():
-            v = values[key]
-            i, j = int(np.argmin(v)), int(np.argmax(v))
-            start = nodes[:-1]
-            flag |= ~(low >= v[i]) | ((low == v[i]) & (start < nodes[i]))
-            flag |= ~(high <= v[j]) | ((high == v[j]) & (start < nodes[j]))
-        flag &= gap
+        low, high = _band(values, rates, curvatures, np.diff(work) * dt, smooth)
+        flag = ~(low[MARGIN] > 0)
+        flag |= ~(np.degrees(np.maximum(np.abs(low[THETA]), np.abs(high[THETA]))) < 90)
+        flag |= ~(low[F:F + 2] >= low_thrust).all(axis=0)
+        if limited:
+            flag |= ~(high[F:F + 2] <= actuator.thrust_max).all(axis=0)
+        # Beyond an extreme of every node so far, or equal to it before where it was found.
+        every = values if work is nodes else _at_nodes(points, nodes)[0]
+        i, j = np.argmin(every, axis=1), np.argmax(every, axis=1)
+        least, most = every[rows, i][:, None], every[rows, j][:, None]
+        start = work[:-1]
+        flag |= (~(low >= least) | ((low == least) & (start < nodes[i][:, None]))).any(axis=0)
+        flag |= (~(high <= most) | ((high == most) & (start < nodes[j][:, None]))).any(axis=0)
+        flag &= open_
         if not flag.any():
             break
-        a, b = nodes[:-1][flag], nodes[1:][flag]
+        a, b = start[flag], work[1:][flag]
         step = np.maximum((b - a) // SPLIT, 1)
         count = (b - a - 1) // step                  # new nodes strictly inside each gap
         offsets = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + 1
         inside = np.repeat(a, count) + offsets * np.repeat(step, count)
         nodes = _unique(np.concatenate([nodes, inside]))
+        # The next round: the flagged gaps' nodes, and one proven node beyond each for its secant.
+        k = np.flatnonzero(flag)
+        context = np.concatenate([work[np.maximum(k - 1, 0)], work[np.minimum(k + 2, len(work) - 1)]])
+        work = _unique(np.concatenate([a, b, inside, context]))
+        g = np.searchsorted(a, work[:-1], side="right") - 1
+        open_ = (g >= 0) & (work[1:] <= b[np.maximum(g, 0)]) & (np.diff(work) > 1)
+    values = _at_nodes(points, nodes)[0]
     c = points.gather(nodes)
     t = c["t"]
     for key, extreme in extremes.items():
-        extreme.update(t, values[key])
-    series = {key: c[key] for key in _KEYS}
+        extreme.update(t, values[ORDER.index(key)])
+    series = {key: values[ORDER.index(key)] for key in _KEYS}
     found = [v for v in (_first_violation_of(t, c["flat"], c["x"], c["u"], nominal, thrust=c["thrust"]),
                          _limit_violation(t, series, actuator)) if v is not None]
     return (min(found, key=lambda v: v.time) if found else None), points.count
@@ -158,31 +169,48 @@ def _unique(index: np.ndarray) -> np.ndarray:
 
 
 def _at_nodes(points: _Points, nodes: np.ndarray):
-    """Each checked quantity at the nodes, its rate and its second derivative (central
-    differences over the nodes' grid neighbours; a thrust rate's second derivative: 0)."""
-    rows = [points.at(nodes - 1), points.at(nodes), points.at(nodes + 1)]
+    """The checked quantities at the nodes (rows in ORDER), their rates and second derivatives
+    (central differences over the nodes' grid neighbours; a thrust rate's second derivative: 0).
+    Each shape (len(ORDER), len(nodes))."""
     dt = points.dt
-    values, rates, curvatures = {}, {}, {}
-    for key in _KEYS:
-        q = points.columns[key]
-        before, here, after = (q[r] for r in rows)
-        values[key] = here
-        rates[key] = (after - before) / (2.0 * dt)          # np.gradient's central difference
-        curvatures[key] = (after - 2.0 * here + before) / (dt * dt)
-    for key, of in RATES.items():
-        values[key], rates[key] = rates[of], curvatures[of]
-        curvatures[key] = np.zeros_like(values[key])
+    before, here, after = (points.columns[:, points.at(nodes + k)] for k in (-1, 0, 1))
+    rate = (after - before) / (2.0 * dt)          # np.gradient's central difference
+    curvature = (after - 2.0 * here + before) / (dt * dt)
+    thrusts = slice(0, 2)                          # F1, F2: their rates are the next two rows
+    values = np.concatenate([here, rate[thrusts]])
+    rates = np.concatenate([rate, curvature[thrusts]])
+    curvatures = np.concatenate([curvature, np.zeros_like(rate[thrusts])])
     return values, rates, curvatures
 
 
-def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray):
-    """(low, high) of q over each gap between consecutive nodes. q, rate, curvature (m,), h (m-1,)."""
-    secant = np.abs(np.diff(q)) / h
-    steepest = np.maximum(np.abs(rate[:-1]), np.abs(rate[1:]))
-    steepest = np.maximum(steepest, secant)
-    steepest[1:] = np.maximum(steepest[1:], secant[:-1])
-    steepest[:-1] = np.maximum(steepest[:-1], secant[1:])
-    bend = np.maximum(np.abs(curvature[:-1]), np.abs(curvature[1:]))
+def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray, smooth: np.ndarray):
+    """(low, high) of each row of q over each gap between consecutive nodes. q, rate, curvature
+    (k, m), h (m-1,), smooth (k,) -> two of shape (k, m-1).
+
+    Every row: q's rate bound L (the nodes' rates, the gap's and its neighbours' secants, and
+    h/2 times the nodes' second derivatives, doubled) gives (q_a + q_b)/2 +- L h/2. Rows that are
+    twice continuously differentiable (`smooth`) also get the second-order bound: from each end
+    over its half of the gap, q_a + max(rate_a, 0) h/2 + C h^2/8 (and its mirror images), C the
+    largest second derivative at the gap's nodes and their neighbours, doubled; the band is then
+    the tighter of the two. Near an extreme this one flags the gaps beside it alone.
+    """
+    secant = np.abs(np.diff(q, axis=1)) / h
+    steepest = np.maximum(np.maximum(np.abs(rate[:, :-1]), np.abs(rate[:, 1:])), secant)
+    steepest[:, 1:] = np.maximum(steepest[:, 1:], secant[:, :-1])
+    steepest[:, :-1] = np.maximum(steepest[:, :-1], secant[:, 1:])
+    bend = np.maximum(np.abs(curvature[:, :-1]), np.abs(curvature[:, 1:]))
     slack = RATE_SAFETY * (steepest + h / 2 * bend) * h / 2
-    middle = (q[:-1] + q[1:]) / 2
-    return middle - slack, middle + slack
+    middle = (q[:, :-1] + q[:, 1:]) / 2
+    low, high = middle - slack, middle + slack
+    if smooth.any():
+        wide = bend.copy()                       # the neighbours' nodes too
+        wide[:, 1:] = np.maximum(wide[:, 1:], bend[:, :-1])
+        wide[:, :-1] = np.maximum(wide[:, :-1], bend[:, 1:])
+        room = RATE_SAFETY * wide * h * h / 8
+        half = h / 2
+        qa, qb, ra, rb = q[:, :-1], q[:, 1:], rate[:, :-1], rate[:, 1:]
+        high2 = np.maximum(qa + np.maximum(ra, 0) * half, qb + np.maximum(-rb, 0) * half) + room
+        low2 = np.minimum(qa + np.minimum(ra, 0) * half, qb + np.minimum(-rb, 0) * half) - room
+        high = np.where(smooth[:, None], np.minimum(high, high2), high)
+        low = np.where(smooth[:, None], np.maximum(low, low2), low)
+    return low, high
