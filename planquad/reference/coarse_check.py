@@ -30,10 +30,10 @@ import math
 
 import numpy as np
 
-STRIDE = 64          # grid points between nodes, at most
+STRIDE = 128         # grid points between nodes, at most
 MIN_STRIDE = 8       # below this, the full grid costs no more
 SCALE_POINTS = 10    # nodes per trajectory.time_scale(), at least
-SPLIT = 8            # a flagged gap is looked at again with nodes SPLIT times closer
+SPLIT = 16           # a flagged gap is looked at again with nodes SPLIT times closer
 RATE_SAFETY = 2.0    # the sampled rates' bound is doubled (as feasibility.periodic_proof's)
 _KEYS = ("F1", "F2", "theta", "thetadot", "margin")       # evaluated at each point
 ORDER = _KEYS + ("F1dot", "F2dot")                         # and the thrusts' central differences
@@ -56,15 +56,16 @@ def node_stride(trajectory, inversion, dt: float) -> int | None:
 
 class _Points:
     """The grid points evaluated so far (indices -1..n, the grid's and one beyond each end, as the
-    full grid's central differences use): their series in `columns` (rows in _KEYS order), t,
-    flat, x, u, thrust in chunks, each point's column in `row` (-1: not evaluated)."""
+    full grid's central differences use): their series (`series()`, columns in _KEYS order), t,
+    flat, x, u, thrust in chunks, each point's row in `row` (-1: not evaluated)."""
 
     def __init__(self, trajectory, nominal, dt: float, n: int):
         self.trajectory, self.nominal, self.dt = trajectory, nominal, dt
         self.row = np.full(n + 2, -1, dtype=np.int64)       # by grid index + 1
         self.count = 0
         self.chunks: list[dict[str, np.ndarray]] = []
-        self.columns = np.empty((len(_KEYS), 0))            # the series, rows in _KEYS order
+        self.finite = True                                  # every x and u so far
+        self._series = np.empty((0, len(_KEYS)))
 
     def add(self, index: np.ndarray) -> None:
         """Evaluate the grid points `index` (int64 in -1..n, any order, repeats allowed) not evaluated yet."""
@@ -79,19 +80,17 @@ class _Points:
         self.row[new + 1] = np.arange(self.count, self.count + len(new))
         self.count += len(new)
         self.chunks.append({"t": t, "flat": flat, "x": x, "u": u, "thrust": thrust})
-        self.columns = np.concatenate([self.columns, np.stack([series[key] for key in _KEYS])], axis=1)
+        self.finite = self.finite and bool(np.isfinite(x).all() and np.isfinite(u).all())
+        self._series = np.concatenate([self._series, np.stack([series[key] for key in _KEYS], axis=1)])
 
-    def at(self, index: np.ndarray) -> np.ndarray:
-        """Rows of grid indices `index` (all evaluated)."""
-        return self.row[index + 1]
+    def series(self, index: np.ndarray) -> np.ndarray:
+        """The series at grid indices `index` (all evaluated). Shape (len(index), len(_KEYS))."""
+        return self._series[self.row[index + 1]]
 
     def gather(self, index: np.ndarray) -> dict[str, np.ndarray]:
         """t, flat, x, u, thrust at grid indices `index` (all evaluated)."""
-        rows = self.at(index)
+        rows = self.row[index + 1]
         return {key: np.concatenate([chunk[key] for chunk in self.chunks])[rows] for key in self.chunks[0]}
-
-    def finite(self) -> bool:
-        return all(np.isfinite(chunk[key]).all() for chunk in self.chunks for key in ("x", "u"))
 
 
 def check_coarse(trajectory, nominal, actuator, dt: float, n: int, stride: int, extremes: dict):
@@ -110,7 +109,10 @@ def check_coarse(trajectory, nominal, actuator, dt: float, n: int, stride: int, 
     # derivatives up to FLAT_ORDER[key] continuous, and two more.
     smoothness = float(getattr(trajectory, "smoothness", 0.0))
     smooth = np.array([smoothness >= FLAT_ORDER[key] + 2 for key in ORDER])
-    rows = np.arange(len(ORDER))
+    columns = np.arange(len(ORDER))
+    # The extremes over every node so far (value, grid index of its first occurrence).
+    least, most = np.full(len(ORDER), np.inf), np.full(len(ORDER), -np.inf)
+    at_least, at_most = np.zeros(len(ORDER), dtype=np.int64), np.zeros(len(ORDER), dtype=np.int64)
     # `work`: the nodes looked at in this round, the gaps between them flagged or proven; only
     # the gaps inside the last round's flagged ones are `open` (the rest are proven already,
     # and their nodes are there for their secants).
@@ -118,44 +120,48 @@ def check_coarse(trajectory, nominal, actuator, dt: float, n: int, stride: int, 
     while True:
         points.add(np.concatenate([work - 1, work, work + 1]))
         values, rates, curvatures = _at_nodes(points, work)
-        if not (np.isfinite(values).all() and np.isfinite(rates).all() and points.finite()):
+        if not (points.finite and np.isfinite(values).all() and np.isfinite(rates).all()):
             return False, points.count
+        for extreme, pick, better, best, where in ((least, np.argmin, np.less, least, at_least),
+                                                    (most, np.argmax, np.greater, most, at_most)):
+            i = pick(values, axis=0)
+            v, w = values[i, columns], work[i]
+            take = better(v, best) | ((v == best) & (w < where))
+            best[take], where[take] = v[take], w[take]
         if not open_.any():
             break
-        low, high = _band(values, rates, curvatures, np.diff(work) * dt, smooth)
-        flag = ~(low[MARGIN] > 0)
-        flag |= ~(np.degrees(np.maximum(np.abs(low[THETA]), np.abs(high[THETA]))) < 90)
-        flag |= ~(low[F:F + 2] >= low_thrust).all(axis=0)
+        low, high = _band(values, rates, curvatures, (np.diff(work) * dt)[:, None], smooth)
+        flag = ~(low[:, MARGIN] > 0)
+        flag |= ~(np.degrees(np.maximum(np.abs(low[:, THETA]), np.abs(high[:, THETA]))) < 90)
+        flag |= ~(low[:, F:F + 2] >= low_thrust).all(axis=1)
         if limited:
-            flag |= ~(high[F:F + 2] <= actuator.thrust_max).all(axis=0)
+            flag |= ~(high[:, F:F + 2] <= actuator.thrust_max).all(axis=1)
         # Beyond an extreme of every node so far, or equal to it before where it was found.
-        every = values if work is nodes else _at_nodes(points, nodes)[0]
-        i, j = np.argmin(every, axis=1), np.argmax(every, axis=1)
-        least, most = every[rows, i][:, None], every[rows, j][:, None]
-        start = work[:-1]
-        flag |= (~(low >= least) | ((low == least) & (start < nodes[i][:, None]))).any(axis=0)
-        flag |= (~(high <= most) | ((high == most) & (start < nodes[j][:, None]))).any(axis=0)
+        start = work[:-1, None]
+        flag |= (~(low >= least) | ((low == least) & (start < at_least))).any(axis=1)
+        flag |= (~(high <= most) | ((high == most) & (start < at_most))).any(axis=1)
         flag &= open_
         if not flag.any():
             break
-        a, b = start[flag], work[1:][flag]
+        a, b = work[:-1][flag], work[1:][flag]
         step = np.maximum((b - a) // SPLIT, 1)
         count = (b - a - 1) // step                  # new nodes strictly inside each gap
         offsets = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + 1
         inside = np.repeat(a, count) + offsets * np.repeat(step, count)
-        nodes = _unique(np.concatenate([nodes, inside]))
+        nodes = np.concatenate([nodes, inside])
         # The next round: the flagged gaps' nodes, and one proven node beyond each for its secant.
         k = np.flatnonzero(flag)
         context = np.concatenate([work[np.maximum(k - 1, 0)], work[np.minimum(k + 2, len(work) - 1)]])
         work = _unique(np.concatenate([a, b, inside, context]))
         g = np.searchsorted(a, work[:-1], side="right") - 1
         open_ = (g >= 0) & (work[1:] <= b[np.maximum(g, 0)]) & (np.diff(work) > 1)
+    nodes = _unique(nodes)
     values = _at_nodes(points, nodes)[0]
     c = points.gather(nodes)
     t = c["t"]
     for key, extreme in extremes.items():
-        extreme.update(t, values[ORDER.index(key)])
-    series = {key: values[ORDER.index(key)] for key in _KEYS}
+        extreme.update(t, values[:, ORDER.index(key)])
+    series = {key: values[:, ORDER.index(key)] for key in _KEYS}
     found = [v for v in (_first_violation_of(t, c["flat"], c["x"], c["u"], nominal, thrust=c["thrust"]),
                          _limit_violation(t, series, actuator)) if v is not None]
     return (min(found, key=lambda v: v.time) if found else None), points.count
@@ -169,48 +175,48 @@ def _unique(index: np.ndarray) -> np.ndarray:
 
 
 def _at_nodes(points: _Points, nodes: np.ndarray):
-    """The checked quantities at the nodes (rows in ORDER), their rates and second derivatives
+    """The checked quantities at the nodes (columns in ORDER), their rates and second derivatives
     (central differences over the nodes' grid neighbours; a thrust rate's second derivative: 0).
-    Each shape (len(ORDER), len(nodes))."""
+    Each shape (len(nodes), len(ORDER))."""
     dt = points.dt
-    before, here, after = (points.columns[:, points.at(nodes + k)] for k in (-1, 0, 1))
+    before, here, after = (points.series(nodes + k) for k in (-1, 0, 1))
     rate = (after - before) / (2.0 * dt)          # np.gradient's central difference
     curvature = (after - 2.0 * here + before) / (dt * dt)
-    thrusts = slice(0, 2)                          # F1, F2: their rates are the next two rows
-    values = np.concatenate([here, rate[thrusts]])
-    rates = np.concatenate([rate, curvature[thrusts]])
-    curvatures = np.concatenate([curvature, np.zeros_like(rate[thrusts])])
+    thrusts = slice(0, 2)                          # F1, F2: their rates are the last two columns
+    values = np.concatenate([here, rate[:, thrusts]], axis=1)
+    rates = np.concatenate([rate, curvature[:, thrusts]], axis=1)
+    curvatures = np.concatenate([curvature, np.zeros_like(rate[:, thrusts])], axis=1)
     return values, rates, curvatures
 
 
 def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray, smooth: np.ndarray):
-    """(low, high) of each row of q over each gap between consecutive nodes. q, rate, curvature
-    (k, m), h (m-1,), smooth (k,) -> two of shape (k, m-1).
+    """(low, high) of each column of q over each gap between consecutive nodes. q, rate, curvature
+    (m, k), h (m-1, 1), smooth (k,) -> two of shape (m-1, k).
 
-    Every row: q's rate bound L (the nodes' rates, the gap's and its neighbours' secants, and
-    h/2 times the nodes' second derivatives, doubled) gives (q_a + q_b)/2 +- L h/2. Rows that are
-    twice continuously differentiable (`smooth`) also get the second-order bound: from each end
-    over its half of the gap, q_a + max(rate_a, 0) h/2 + C h^2/8 (and its mirror images), C the
-    largest second derivative at the gap's nodes and their neighbours, doubled; the band is then
-    the tighter of the two. Near an extreme this one flags the gaps beside it alone.
+    Every column: q's rate bound L (the nodes' rates, the gap's and its neighbours' secants, and
+    h/2 times the nodes' second derivatives, doubled) gives (q_a + q_b)/2 +- L h/2. Columns that
+    are twice continuously differentiable (`smooth`) also get the second-order bound: from each
+    end over its half of the gap, q_a + max(rate_a, 0) h/2 + C h^2/8 (and its mirror images), C
+    the largest second derivative at the gap's nodes and their neighbours, doubled; the band is
+    then the tighter of the two. Near an extreme this one flags the gaps beside it alone.
     """
-    secant = np.abs(np.diff(q, axis=1)) / h
-    steepest = np.maximum(np.maximum(np.abs(rate[:, :-1]), np.abs(rate[:, 1:])), secant)
-    steepest[:, 1:] = np.maximum(steepest[:, 1:], secant[:, :-1])
-    steepest[:, :-1] = np.maximum(steepest[:, :-1], secant[:, 1:])
-    bend = np.maximum(np.abs(curvature[:, :-1]), np.abs(curvature[:, 1:]))
+    secant = np.abs(np.diff(q, axis=0)) / h
+    steepest = np.maximum(np.maximum(np.abs(rate[:-1]), np.abs(rate[1:])), secant)
+    steepest[1:] = np.maximum(steepest[1:], secant[:-1])
+    steepest[:-1] = np.maximum(steepest[:-1], secant[1:])
+    bend = np.maximum(np.abs(curvature[:-1]), np.abs(curvature[1:]))
     slack = RATE_SAFETY * (steepest + h / 2 * bend) * h / 2
-    middle = (q[:, :-1] + q[:, 1:]) / 2
+    middle = (q[:-1] + q[1:]) / 2
     low, high = middle - slack, middle + slack
     if smooth.any():
         wide = bend.copy()                       # the neighbours' nodes too
-        wide[:, 1:] = np.maximum(wide[:, 1:], bend[:, :-1])
-        wide[:, :-1] = np.maximum(wide[:, :-1], bend[:, 1:])
+        wide[1:] = np.maximum(wide[1:], bend[:-1])
+        wide[:-1] = np.maximum(wide[:-1], bend[1:])
         room = RATE_SAFETY * wide * h * h / 8
         half = h / 2
-        qa, qb, ra, rb = q[:, :-1], q[:, 1:], rate[:, :-1], rate[:, 1:]
+        qa, qb, ra, rb = q[:-1], q[1:], rate[:-1], rate[1:]
         high2 = np.maximum(qa + np.maximum(ra, 0) * half, qb + np.maximum(-rb, 0) * half) + room
         low2 = np.minimum(qa + np.minimum(ra, 0) * half, qb + np.minimum(-rb, 0) * half) - room
-        high = np.where(smooth[:, None], np.minimum(high, high2), high)
-        low = np.where(smooth[:, None], np.maximum(low, low2), low)
+        high = np.where(smooth, np.minimum(high, high2), high)
+        low = np.where(smooth, np.maximum(low, low2), low)
     return low, high
