@@ -6,8 +6,9 @@
      mujoco and steps the same model bare (median of --repeat, the two taken in turn);
   b. the gain schedule for Case B's 20 s / the simulation's own time (closed loop, native law);
   c. the pre-flight check, ms per simulated second: Case B at 20 s and at --long s, and a
-     non-periodic reference (scenarios/waypoint_course.yaml); and the time a
-     --long s run takes from the command's start to its first step;
+     non-periodic reference (scenarios/waypoint_course.yaml), each also on every grid point
+     (the coarse grid off; the two in turn); and the time a --long s run takes from the
+     command's start to its first step;
   d. a sweep of --samples Case B samples (5 s) / bare `Batch.step` of the same models.
 Asserts nothing: these machines are shared and noisy; compare the ratios.
 """
@@ -31,6 +32,7 @@ from bench_speed import BARE_PROCESS, bare_batch_seconds, interleaved_medians
 from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.experiments.run import check
 from planquad.experiments.sweep import run_sweep, sample_scenario
+from planquad.reference import feasibility
 from planquad.scenario.loader import load_resolved
 from planquad.scenario.sweep_spec import SweepSpec
 from planquad.sim.continuous import simulate
@@ -54,13 +56,14 @@ main(sys.argv[2:])
 """
 
 
-def median_of(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+def full_grid_check(scenario):
+    """The pre-flight check evaluated at every grid point, as before the coarse grid."""
+    real = feasibility.node_stride
+    feasibility.node_stride = lambda *a: None
+    try:
+        return check(scenario)
+    finally:
+        feasibility.node_stride = real
 
 
 def main() -> None:
@@ -112,9 +115,12 @@ def main() -> None:
     waypoints = load_resolved(pathlib.Path("scenarios/waypoint_course.yaml"))
     for name, s in (("Case B 20 s", scenario), (f"Case B {args.long:g} s", long),
                     (f"waypoint course {waypoints.duration:g} s", waypoints)):
-        seconds = median_of(lambda s=s: check(s), max(3, r // 3))
-        print(f"c  check, {name:30} {seconds * 1e3:8.2f} ms = {seconds * 1e3 / s.duration:.4f} ms per "
-              f"simulated second   (target <= 0.1)")
+        # The check as it is, and the same on every grid point (the coarse grid of
+        # planquad.reference.coarse_check switched off), taken in turn.
+        t = interleaved_medians({"check": lambda s=s: check(s), "full": lambda s=s: full_grid_check(s)}, r)
+        print(f"c  check, {name:30} {t['check'] * 1e3:8.2f} ms = {t['check'] * 1e3 / s.duration:.4f} ms per "
+              f"simulated second   (target <= 0.1; every grid point: {t['full'] * 1e3 / s.duration:.4f} ms/s, "
+              f"ratio {t['check'] / t['full']:.3f}; {check(s).evaluated:,} grid points evaluated)")
     long_file = tmp / "long.yaml"
     long_file.write_text(case_b.read_text().replace("duration: 20.0", f"duration: {args.long:g}"))
     firsts = []

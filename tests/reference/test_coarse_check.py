@@ -73,7 +73,7 @@ def test_the_coarse_check_gives_the_report_of_every_grid_point(monkeypatch, seed
         vehicle = Vehicle(mass=rng.uniform(0.3, 3.0), gravity=rng.uniform(0.5, 10.0),
                           inertia=rng.uniform(0.05, 3.0), arm=rng.uniform(0.1, 1.5))
         timestep = float(rng.choice([5e-4, 1e-3, 2e-3]))
-        kw = dict(duration=duration, timestep=timestep)
+        kw = {"duration": duration, "timestep": timestep}
         full = full_grid(monkeypatch, trajectory, vehicle, **kw)
         report = feasibility.check(trajectory, vehicle, **kw)
         assert_same_report(report, full, label)
@@ -98,7 +98,7 @@ def test_the_coarse_check_gives_the_report_of_every_grid_point(monkeypatch, seed
 def test_a_limit_grazed_between_nodes_is_found_at_its_grid_time(monkeypatch):
     # thrust_max a hair under the full grid's largest rotor thrust, which falls between nodes:
     # only the refinement can see it.
-    circle, kw = Circle(radius=1.0, period=12.566370614359172), dict(duration=10.0, timestep=1e-3)
+    circle, kw = Circle(radius=1.0, period=12.566370614359172), {"duration": 10.0, "timestep": 1e-3}
     full = full_grid(monkeypatch, circle, NOMINAL, **kw)
     high = max(full.extremes[0].high, full.extremes[1].high)
     kw["actuator"] = Actuator(thrust_max=high * (1 - 1e-15))
