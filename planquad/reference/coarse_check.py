@@ -179,7 +179,8 @@ def _at_nodes(points: _Points, nodes: np.ndarray):
     (central differences over the nodes' grid neighbours; a thrust rate's second derivative: 0).
     Each shape (len(nodes), len(ORDER))."""
     dt = points.dt
-    before, here, after = (points.series(nodes + k) for k in (-1, 0, 1))
+    around = np.concatenate([nodes - 1, nodes, nodes + 1])
+    before, here, after = points.series(around).reshape(3, len(nodes), -1)
     rate = (after - before) / (2.0 * dt)          # np.gradient's central difference
     curvature = (after - 2.0 * here + before) / (dt * dt)
     thrusts = slice(0, 2)                          # F1, F2: their rates are the last two columns
