@@ -121,6 +121,9 @@ def main() -> None:
         print(f"c  check, {name:30} {t['check'] * 1e3:8.2f} ms = {t['check'] * 1e3 / s.duration:.4f} ms per "
               f"simulated second   (target <= 0.1; every grid point: {t['full'] * 1e3 / s.duration:.4f} ms/s, "
               f"ratio {t['check'] / t['full']:.3f}; {check(s).evaluated:,} grid points evaluated)")
+        seconds = interleaved_medians({"run": lambda s=s: check(s, verdict_only=True)}, r)["run"]
+        print(f"c  the same, run's pre-flight (verdict only) {seconds * 1e3:8.2f} ms = "
+              f"{seconds * 1e3 / s.duration:.4f} ms per simulated second")
     long_file = tmp / "long.yaml"
     long_file.write_text(case_b.read_text().replace("duration: 20.0", f"duration: {args.long:g}"))
     firsts = []

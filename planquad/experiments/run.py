@@ -189,11 +189,12 @@ def _claim(path: pathlib.Path, overwrite: bool) -> None:
         path.unlink(missing_ok=True)
 
 
-def check(scenario: Scenario) -> feasibility.Report:
-    """The pre-flight report of the scenario's reference (`planquad check`)."""
+def check(scenario: Scenario, *, verdict_only: bool = False) -> feasibility.Report:
+    """The pre-flight report of the scenario's reference (`planquad check`). verdict_only: what
+    `run` needs, the first violation (the extremes may then be a coarse grid's: feasibility.check)."""
     return feasibility.check(scenario.trajectory, scenario.model, duration=scenario.duration,
                              timestep=scenario.timestep, actuator=scenario.actuator,
-                             inversion=feedforward_inversion(scenario))
+                             inversion=feedforward_inversion(scenario), verdict_only=verdict_only)
 
 
 def run_scenario(scenario_path: pathlib.Path, *, log_path: pathlib.Path | None = None,
@@ -260,7 +261,7 @@ def fly(scenario: Scenario, controller=None, *, trajectory=None, log: pathlib.Pa
         _require_room(pathlib.Path(log), scenario.n_steps)
     if not fly_unflyable:
         # Refuse an unflyable reference before anything is built, on the stage grid the law will see.
-        report = check(scenario)
+        report = check(scenario, verdict_only=True)
         if not report.flyable:
             raise InfeasibleReference(report.violation.message()
                                       + " (planquad check shows the margins; --force flies it anyway)")

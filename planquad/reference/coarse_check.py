@@ -93,11 +93,13 @@ class _Points:
         return {key: np.concatenate([chunk[key] for chunk in self.chunks])[rows] for key in self.chunks[0]}
 
 
-def check_coarse(trajectory, nominal, actuator, dt: float, n: int, stride: int, extremes: dict):
+def check_coarse(trajectory, nominal, actuator, dt: float, n: int, stride: int, extremes: dict, *,
+                 exact_extremes: bool = True):
     """Grid points 0..n-1 of spacing dt: `extremes` (feasibility.Extreme by key) updated as a
     full-grid pass would, and the first violation (feasibility.Violation) or None; or False
     where a node is not finite (the caller then evaluates the full grid). Also the number of
-    grid points evaluated."""
+    grid points evaluated. exact_extremes False: gaps are refined for the bounds alone, and
+    the extremes are those of the points evaluated."""
     from planquad.reference.feasibility import _first_violation_of, _limit_violation
 
     points = _Points(trajectory, nominal, dt, n)
@@ -122,8 +124,8 @@ def check_coarse(trajectory, nominal, actuator, dt: float, n: int, stride: int, 
         values, rates, curvatures = _at_nodes(points, work)
         if not (points.finite and np.isfinite(values).all() and np.isfinite(rates).all()):
             return False, points.count
-        for extreme, pick, better, best, where in ((least, np.argmin, np.less, least, at_least),
-                                                    (most, np.argmax, np.greater, most, at_most)):
+        tracked = ((np.argmin, np.less, least, at_least), (np.argmax, np.greater, most, at_most))
+        for pick, better, best, where in tracked if exact_extremes else ():
             i = pick(values, axis=0)
             v, w = values[i, columns], work[i]
             take = better(v, best) | ((v == best) & (w < where))
@@ -137,9 +139,10 @@ def check_coarse(trajectory, nominal, actuator, dt: float, n: int, stride: int, 
         if limited:
             flag |= ~(high[:, F:F + 2] <= actuator.thrust_max).all(axis=1)
         # Beyond an extreme of every node so far, or equal to it before where it was found.
-        start = work[:-1, None]
-        flag |= (~(low >= least) | ((low == least) & (start < at_least))).any(axis=1)
-        flag |= (~(high <= most) | ((high == most) & (start < at_most))).any(axis=1)
+        if exact_extremes:
+            start = work[:-1, None]
+            flag |= (~(low >= least) | ((low == least) & (start < at_least))).any(axis=1)
+            flag |= (~(high <= most) | ((high == most) & (start < at_most))).any(axis=1)
         flag &= open_
         if not flag.any():
             break

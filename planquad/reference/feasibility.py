@@ -160,7 +160,7 @@ def _limit_violation(t, series, actuator) -> Violation | None:
 
 
 def check(trajectory, nominal: Vehicle, *, duration: float, timestep: float,
-          actuator=None, inversion=None) -> Report:
+          actuator=None, inversion=None, verdict_only: bool = False) -> Report:
     """Stream the reference over [0, duration] on the half-step grid of `timestep`.
 
     nominal: the model the feedforward is computed with; actuator: the plant's rotors
@@ -170,7 +170,11 @@ def check(trajectory, nominal: Vehicle, *, duration: float, timestep: float,
     A periodic reference (`repeats_every`, planquad.reference.shapes) flown for at least two
     periods is evaluated over its first period only when `periodic_proof` shows that no later
     grid point can violate a bound; otherwise the check goes on over the whole grid, as for
-    any other reference, so it finds the same first violation either way.
+    any other reference, so it finds the same first violation either way. A reference with a
+    `time_scale()` not flown that long is evaluated on a coarse grid refined where a bound or an
+    extreme can lie between its points (planquad.reference.coarse_check): the same report.
+    verdict_only: the coarse grid is refined for the bounds alone (`planquad run`'s pre-flight
+    refusal): the same violation, but the extremes are then those of the points evaluated.
     """
     order = 4 if inversion is None else inversion.order
     needed = NEEDED_SMOOTHNESS if inversion is None else inversion.order
@@ -187,7 +191,8 @@ def check(trajectory, nominal: Vehicle, *, duration: float, timestep: float,
     stride = node_stride(trajectory, inversion, dt) if first_period == n else None
     violation = False
     if stride is not None:        # the coarse grid, refined where a bound or extreme can be reached
-        violation, evaluated = check_coarse(trajectory, nominal, actuator, dt, n, stride, extremes)
+        violation, evaluated = check_coarse(trajectory, nominal, actuator, dt, n, stride, extremes,
+                                            exact_extremes=not verdict_only)
     if violation is False:        # every grid point (or the first period)
         extremes = {key: Extreme(e.name, e.unit) for key, e in extremes.items()}
         violation = _stream(trajectory, nominal, actuator, inversion, order, dt, 0, first_period,

@@ -27,8 +27,7 @@ def full_grid(monkeypatch, trajectory, vehicle, **kw):
         return feasibility.check(trajectory, vehicle, **kw)
 
 
-def assert_same_report(coarse, full, label):
-    assert coarse.evaluated is not None and full.evaluated is not None, label
+def assert_same_violation(coarse, full, label):
     if full.violation is None:
         assert coarse.violation is None, (label, coarse.violation)
     else:
@@ -38,6 +37,11 @@ def assert_same_report(coarse, full, label):
         assert np.float64(coarse.violation.value).view(np.int64) == \
             np.float64(full.violation.value).view(np.int64), label
         assert coarse.violation.message() == full.violation.message(), label
+
+
+def assert_same_report(coarse, full, label):
+    assert coarse.evaluated is not None and full.evaluated is not None, label
+    assert_same_violation(coarse, full, label)
     for c, f in zip(coarse.extremes, full.extremes, strict=True):
         got = np.array([c.low, c.t_low, c.high, c.t_high]).view(np.int64)
         want = np.array([f.low, f.t_low, f.high, f.t_high]).view(np.int64)
@@ -77,6 +81,8 @@ def test_the_coarse_check_gives_the_report_of_every_grid_point(monkeypatch, seed
         full = full_grid(monkeypatch, trajectory, vehicle, **kw)
         report = feasibility.check(trajectory, vehicle, **kw)
         assert_same_report(report, full, label)
+        # `planquad run`'s pre-flight: refined for the bounds alone, the same first violation.
+        assert_same_violation(feasibility.check(trajectory, vehicle, **kw, verdict_only=True), full, label)
         if report.evaluated < full.evaluated:
             coarse_runs += 1
         violations += report.violation is not None
@@ -88,8 +94,10 @@ def test_the_coarse_check_gives_the_report_of_every_grid_point(monkeypatch, seed
                 if limits[0] >= 0 and limits[1] > limits[0]:
                     kw["actuator"] = Actuator(thrust_min=limits[0], thrust_max=limits[1])
                     limited = feasibility.check(trajectory, vehicle, **kw)
-                    assert_same_report(limited, full_grid(monkeypatch, trajectory, vehicle, **kw),
-                                       f"{label} {limits}")
+                    expected = full_grid(monkeypatch, trajectory, vehicle, **kw)
+                    assert_same_report(limited, expected, f"{label} {limits}")
+                    assert_same_violation(feasibility.check(trajectory, vehicle, **kw, verdict_only=True),
+                                          expected, f"{label} {limits}")
                     violations += limited.violation is not None
     print(f"{violations} violations; {coarse_runs} of {4 * DRAWS + 1} on the coarse grid")
     assert violations >= 20 and coarse_runs >= 30     # both kinds exercised, mostly on the coarse grid
@@ -111,10 +119,13 @@ def test_a_limit_grazed_between_nodes_is_found_at_its_grid_time(monkeypatch):
 
 
 def test_the_coarse_check_evaluates_a_fraction_of_the_grid():
-    report = feasibility.check(Circle(radius=1.0, period=12.566370614359172), NOMINAL,
-                               duration=20.0, timestep=1e-3)
+    kw = {"duration": 20.0, "timestep": 1e-3}
+    report = feasibility.check(Circle(radius=1.0, period=12.566370614359172), NOMINAL, **kw)
+    verdict = feasibility.check(Circle(radius=1.0, period=12.566370614359172), NOMINAL, **kw,
+                                verdict_only=True)
     n = 40_001
     assert report.flyable and report.evaluated < n / 5
+    assert verdict.flyable and verdict.evaluated < report.evaluated / 2      # no extremes refined
 
 
 def test_references_without_a_time_scale_and_the_drag_aware_check_use_every_grid_point():
