@@ -1,22 +1,30 @@
 """The pre-flight check on a coarse grid, refined only where a bound or an extreme can be reached.
 
 planquad.reference.feasibility evaluates the inversion at every point of the run's half-step
-grid (0.35-0.7 us a point in numpy: 14 ms for Case B's 20 s). Here the same grid is evaluated
-at every `stride`-th point first (a node). Between two nodes a and b (h = their distance in
-time), a checked quantity q (rotor thrusts, theta_ref, thetadot_ref, Zddot_d + g, the thrust
-rates) stays within
+grid (0.25-0.7 us a point in numpy: 11 ms for Case B's 20 s on a quiet machine). Here the same
+grid is evaluated at every `stride`-th point first (a node), each node with its two grid
+neighbours (rates and second derivatives are central differences at the grid's own spacing;
+the thrust rates the full grid reports are such differences too). Between two nodes a and b
+(h apart in time) a checked quantity q (rotor thrusts, theta_ref, thetadot_ref, Zddot_d + g,
+the thrust rates) is held to the tighter of two bands (_band):
 
     (q_a + q_b) / 2 +- L h / 2,
 
-L a bound on |dq/dt| over the gap: RATE_SAFETY times the largest of q's rates at the two
-nodes and the secants of the gap and of its neighbours, plus h/2 times q's second derivative
-at the nodes (rates and second derivatives are central differences at the grid's own
-spacing: every node is evaluated with its two grid neighbours). A gap whose band could cross a
-bound (the ones feasibility checks), or reach beyond the extremes found so far (or equal one
-earlier than where it was found), is split at a SPLIT-th of its length and looked at again,
-down to every grid point. What is left unevaluated is proven not to matter, so the first
-violation (time, field, value) and every extreme with its time are those of the full grid,
-bit for bit: each evaluated point is a grid point, computed by the same functions as there.
+L = RATE_SAFETY times the largest of q's rates at the two nodes and the secants of the gap and
+of its neighbours, plus h/2 times q's second derivatives at the nodes; and, where q is C2 (the
+reference's smoothness at least FLAT_ORDER[q] + 2), from each end over its half of the gap
+
+    q_a + max(rate_a, 0) h/2 + C h^2/8   (and its mirror images),
+
+C = RATE_SAFETY times the largest second derivative at the gap's nodes and their neighbours.
+A gap whose band could cross a bound (the ones feasibility checks), or reach beyond an extreme
+found so far (or equal it earlier than where it was found), gets nodes SPLIT times closer and
+is looked at again, down to every grid point; only the gaps inside flagged ones are tested
+again (the rest are proven already, and the extremes only grow). What is left unevaluated is
+proven not to matter, so the first violation (time, field, value) and every extreme with its
+time are those of the full grid, bit for bit: each evaluated point is a grid point, computed by
+the same functions as there. `exact_extremes=False` (planquad run's verdict) refines for the
+bounds alone.
 
 The rates are sampled ones, as in feasibility.periodic_proof: the proof holds where the nodes
 resolve the reference. So it applies only to references that say on what time scale they
