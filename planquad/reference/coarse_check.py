@@ -127,6 +127,7 @@ def check_coarse(trajectory, nominal, actuator, dt: float, n: int, stride: int, 
     # the gaps inside the last round's flagged ones are `open` (the rest are proven already,
     # and their nodes are there for their secants).
     work, open_ = nodes, np.diff(nodes) > 1
+    near_bound = False
     while True:
         points.add(np.concatenate([work - 1, work, work + 1]))
         values, rates, curvatures = _at_nodes(points, work)
@@ -146,6 +147,7 @@ def check_coarse(trajectory, nominal, actuator, dt: float, n: int, stride: int, 
         flag |= ~(low[:, F:F + 2] >= low_thrust).all(axis=1)
         if limited:
             flag |= ~(high[:, F:F + 2] <= actuator.thrust_max).all(axis=1)
+        near_bound = near_bound or bool(flag.any())     # a violation can only lie in such a gap
         # Beyond an extreme of every node so far, or equal to it before where it was found.
         if exact_extremes:
             start = work[:-1, None]
@@ -168,10 +170,12 @@ def check_coarse(trajectory, nominal, actuator, dt: float, n: int, stride: int, 
         open_ = (g >= 0) & (work[1:] <= b[np.maximum(g, 0)]) & (np.diff(work) > 1)
     nodes = _unique(nodes)
     values = _at_nodes(points, nodes)[0]
-    c = points.gather(nodes)
-    t = c["t"]
+    t = nodes * dt                                 # the bits of the evaluated points' t
     for key, extreme in extremes.items():
         extreme.update(t, values[:, ORDER.index(key)])
+    if not near_bound:        # every gap's band, and so every node, kept clear of every bound
+        return None, points.count
+    c = points.gather(nodes)
     series = {key: values[:, ORDER.index(key)] for key in _KEYS}
     found = [v for v in (_first_violation_of(t, c["flat"], c["x"], c["u"], nominal, thrust=c["thrust"]),
                          _limit_violation(t, series, actuator)) if v is not None]
