@@ -151,3 +151,17 @@ def test_a_non_finite_reference_falls_back_to_every_grid_point(monkeypatch):
     with np.errstate(all="ignore"):
         report = feasibility.check(circle, NOMINAL, duration=1.0, timestep=1e-3)
     assert not report.flyable and report.evaluated == 2001
+
+
+def test_each_shape_says_its_time_scale():
+    # The time over which each reference changes: one radian of its fastest sinusoid, a
+    # polynomial piece's duration over its degree; the coarse grid puts >= 10 nodes in it.
+    assert Circle(period=-6.0).time_scale() == pytest.approx(6.0 / (2 * math.pi))
+    assert FigureEight(period=6.0).time_scale() == pytest.approx(6.0 / (4 * math.pi))
+    assert MinimumSnap(((0, 0), (1, 1), (2, 0)), (0.0, 3.0, 4.5)).time_scale() == pytest.approx(1.5 / 9)
+    assert RestToRest((0, 0), (1, 1), 5.5).time_scale() == pytest.approx(0.5)
+    assert math.isinf(Hover().time_scale())
+    dt = 5e-4
+    assert coarse_check.node_stride(Circle(period=6.0), None, dt) == coarse_check.STRIDE
+    assert coarse_check.node_stride(MinimumSnap(((0, 0), (1, 1), (2, 0)), (0.0, 3.0, 4.5)), None, dt) == \
+        int(1.5 / 9 / (coarse_check.SCALE_POINTS * dt))
