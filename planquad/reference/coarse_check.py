@@ -67,8 +67,8 @@ class _Points:
     full grid's central differences use): their series (`series()`, columns in _KEYS order), t,
     flat, x, u, thrust in chunks, each point's row in `row` (-1: not evaluated)."""
 
-    def __init__(self, trajectory, nominal, dt: float, n: int):
-        self.trajectory, self.nominal, self.dt = trajectory, nominal, dt
+    def __init__(self, trajectory, evaluate, dt: float, n: int):
+        self.trajectory, self.evaluate, self.dt = trajectory, evaluate, dt
         self.row = np.full(n + 2, -1, dtype=np.int64)       # by grid index + 1
         self.count = 0
         self.chunks: list[dict[str, np.ndarray]] = []
@@ -77,14 +77,12 @@ class _Points:
 
     def add(self, index: np.ndarray) -> None:
         """Evaluate the grid points `index` (int64 in -1..n, any order, repeats allowed) not evaluated yet."""
-        from planquad.reference.feasibility import _series
-
         new = _unique(index[self.row[index + 1] < 0])
         if not len(new):
             return
         t = new * self.dt
         flat = self.trajectory.flat(t, 4)
-        series, x, u, thrust = _series(flat, self.nominal, None)
+        series, x, u, thrust = self.evaluate(flat)
         self.row[new + 1] = np.arange(self.count, self.count + len(new))
         self.count += len(new)
         self.chunks.append({"t": t, "flat": flat, "x": x, "u": u, "thrust": thrust})
@@ -101,16 +99,18 @@ class _Points:
         return {key: np.concatenate([chunk[key] for chunk in self.chunks])[rows] for key in self.chunks[0]}
 
 
-def check_coarse(trajectory, nominal, actuator, dt: float, n: int, stride: int, extremes: dict, *,
-                 exact_extremes: bool = True):
+def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes: dict, *, evaluate,
+                 first_violation, exact_extremes: bool = True):
     """Grid points 0..n-1 of spacing dt: `extremes` (feasibility.Extreme by key) updated as a
     full-grid pass would, and the first violation (feasibility.Violation) or None; or False
     where a node is not finite (the caller then evaluates the full grid). Also the number of
     grid points evaluated. exact_extremes False: gaps are refined for the bounds alone, and
-    the extremes are those of the points evaluated."""
-    from planquad.reference.feasibility import _first_violation_of, _limit_violation
+    the extremes are those of the points evaluated.
 
-    points = _Points(trajectory, nominal, dt, n)
+    evaluate(flat) -> (series by _KEYS, x, u, thrust) and first_violation(t, flat, x, u, thrust,
+    series) -> Violation or None are feasibility's own (this module does not import it: one
+    layer, no cycle), so every point is computed and judged as the full grid's."""
+    points = _Points(trajectory, evaluate, dt, n)
     nodes = _unique(np.append(np.arange(0, n, stride, dtype=np.int64), n - 1))
     limited = actuator is not None and actuator.limited
     low_thrust = actuator.thrust_min if limited else 0.0
@@ -177,9 +177,7 @@ def check_coarse(trajectory, nominal, actuator, dt: float, n: int, stride: int, 
         return None, points.count
     c = points.gather(nodes)
     series = {key: values[:, ORDER.index(key)] for key in _KEYS}
-    found = [v for v in (_first_violation_of(t, c["flat"], c["x"], c["u"], nominal, thrust=c["thrust"]),
-                         _limit_violation(t, series, actuator)) if v is not None]
-    return (min(found, key=lambda v: v.time) if found else None), points.count
+    return first_violation(t, c["flat"], c["x"], c["u"], c["thrust"], series), points.count
 
 
 def _unique(index: np.ndarray) -> np.ndarray:

@@ -191,8 +191,14 @@ def check(trajectory, nominal: Vehicle, *, duration: float, timestep: float,
     stride = node_stride(trajectory, inversion, dt) if first_period == n else None
     violation = False
     if stride is not None:        # the coarse grid, refined where a bound or extreme can be reached
-        violation, evaluated = check_coarse(trajectory, nominal, actuator, dt, n, stride, extremes,
-                                            exact_extremes=not verdict_only)
+        def first_violation(t, flat, x, u, thrust, series):
+            found = [v for v in (_first_violation_of(t, flat, x, u, nominal, thrust=thrust),
+                                 _limit_violation(t, series, actuator)) if v is not None]
+            return min(found, key=lambda v: v.time) if found else None
+
+        violation, evaluated = check_coarse(
+            trajectory, actuator, dt, n, stride, extremes, evaluate=lambda flat: _series(flat, nominal, None),
+            first_violation=first_violation, exact_extremes=not verdict_only)
     if violation is False:        # every grid point (or the first period)
         extremes = {key: Extreme(e.name, e.unit) for key, e in extremes.items()}
         violation = _stream(trajectory, nominal, actuator, inversion, order, dt, 0, first_period,
