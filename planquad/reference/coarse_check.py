@@ -1,0 +1,236 @@
+"""The pre-flight check on a coarse grid, refined only where a bound or an extreme can be reached.
+
+planquad.reference.feasibility evaluates the inversion at every point of the run's half-step
+grid (0.25-0.7 us a point in numpy: 11 ms for Case B's 20 s on a quiet machine). Here the same
+grid is evaluated at every `stride`-th point first (a node), each node with its two grid
+neighbours (rates and second derivatives are central differences at the grid's own spacing;
+the thrust rates the full grid reports are such differences too). Between two nodes a and b
+(h apart in time) a checked quantity q (rotor thrusts, theta_ref, thetadot_ref, Zddot_d + g,
+the thrust rates) is held to the tighter of two bands (_band):
+
+    (q_a + q_b) / 2 +- L h / 2,
+
+L = RATE_SAFETY times the largest of q's rates at the two nodes and the secants of the gap and
+of its neighbours, plus h/2 times q's second derivatives at the nodes; and, where q is C2 (the
+reference's smoothness at least FLAT_ORDER[q] + 2), from each end over its half of the gap
+
+    q_a + max(rate_a, 0) h/2 + C h^2/8   (and its mirror images),
+
+C = RATE_SAFETY times the largest second derivative at the gap's nodes and their neighbours.
+A gap whose band could cross a bound (the ones feasibility checks), or reach beyond an extreme
+found so far (or equal it earlier than where it was found), gets nodes SPLIT times closer and
+is looked at again, down to every grid point; only the gaps inside flagged ones are tested
+again (the rest are proven already, and the extremes only grow). What is left unevaluated is
+proven not to matter, so the first violation (time, field, value) and every extreme with its
+time are those of the full grid, bit for bit: each evaluated point is a grid point, computed by
+the same functions as there. `exact_extremes=False` (planquad run's verdict) refines for the
+bounds alone.
+
+The rates are sampled ones, as in feasibility.periodic_proof: the proof holds where the nodes
+resolve the reference. So it applies only to references that say on what time scale they
+change (`time_scale()`, planquad.reference.shapes and .waypoints), with at least SCALE_POINTS
+nodes per time scale; any non-finite value at a node hands the whole check back to the full grid.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+STRIDE = 128         # grid points between nodes, at most
+MIN_STRIDE = 8       # below this, the full grid costs no more
+SCALE_POINTS = 10    # nodes per trajectory.time_scale(), at least
+SPLIT = 16           # a flagged gap is looked at again with nodes SPLIT times closer
+RATE_SAFETY = 2.0    # the sampled rates' bound is doubled (as feasibility.periodic_proof's)
+_KEYS = ("F1", "F2", "theta", "thetadot", "margin")       # evaluated at each point
+ORDER = _KEYS + ("F1dot", "F2dot")                         # and the thrusts' central differences
+# The highest derivative of the flat outputs each quantity depends on (eqs. 11, 17, 20).
+FLAT_ORDER = {"F1": 4, "F2": 4, "theta": 2, "thetadot": 3, "margin": 2, "F1dot": 5, "F2dot": 5}
+
+
+def node_stride(trajectory, inversion, dt: float) -> int | None:
+    """Grid points between the first nodes, or None where the coarse check does not apply (the
+    drag-aware feedforward, a reference without time_scale(), nodes too close to gain)."""
+    scale = getattr(trajectory, "time_scale", None)
+    if inversion is not None or not callable(scale):
+        return None
+    span = float(scale())
+    if not span > 0:
+        return None
+    stride = STRIDE if math.isinf(span) else min(STRIDE, int(span / (SCALE_POINTS * dt)))
+    return stride if stride >= MIN_STRIDE else None
+
+
+class _Points:
+    """The grid points evaluated so far (indices -1..n, the grid's and one beyond each end, as the
+    full grid's central differences use): their series (`series()`, columns in _KEYS order), t,
+    flat, x, u, thrust in chunks, each point's row in `row` (-1: not evaluated)."""
+
+    def __init__(self, trajectory, evaluate, dt: float, n: int):
+        self.trajectory, self.evaluate, self.dt = trajectory, evaluate, dt
+        self.row = np.full(n + 2, -1, dtype=np.int64)       # by grid index + 1
+        self.count = 0
+        self.chunks: list[dict[str, np.ndarray]] = []
+        self.finite = True                                  # every x and u so far
+        self._series = np.empty((0, len(_KEYS)))
+
+    def add(self, index: np.ndarray) -> None:
+        """Evaluate the grid points `index` (int64 in -1..n, any order, repeats allowed) not evaluated yet."""
+        new = _unique(index[self.row[index + 1] < 0])
+        if not len(new):
+            return
+        t = new * self.dt
+        flat = self.trajectory.flat(t, 4)
+        series, x, u, thrust = self.evaluate(flat)
+        self.row[new + 1] = np.arange(self.count, self.count + len(new))
+        self.count += len(new)
+        self.chunks.append({"t": t, "flat": flat, "x": x, "u": u, "thrust": thrust})
+        self.finite = self.finite and bool(np.isfinite(x).all() and np.isfinite(u).all())
+        self._series = np.concatenate([self._series, np.stack([series[key] for key in _KEYS], axis=1)])
+
+    def series(self, index: np.ndarray) -> np.ndarray:
+        """The series at grid indices `index` (all evaluated). Shape (len(index), len(_KEYS))."""
+        return self._series[self.row[index + 1]]
+
+    def gather(self, index: np.ndarray) -> dict[str, np.ndarray]:
+        """t, flat, x, u, thrust at grid indices `index` (all evaluated)."""
+        rows = self.row[index + 1]
+        return {key: np.concatenate([chunk[key] for chunk in self.chunks])[rows] for key in self.chunks[0]}
+
+
+def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes: dict, *, evaluate,
+                 first_violation, exact_extremes: bool = True):
+    """Grid points 0..n-1 of spacing dt: `extremes` (feasibility.Extreme by key) updated as a
+    full-grid pass would, and the first violation (feasibility.Violation) or None; or False
+    where a node is not finite (the caller then evaluates the full grid). Also the number of
+    grid points evaluated. exact_extremes False: gaps are refined for the bounds alone, and
+    the extremes are those of the points evaluated.
+
+    evaluate(flat) -> (series by _KEYS, x, u, thrust) and first_violation(t, flat, x, u, thrust,
+    series) -> Violation or None are feasibility's own (this module does not import it: one
+    layer, no cycle), so every point is computed and judged as the full grid's."""
+    points = _Points(trajectory, evaluate, dt, n)
+    nodes = _unique(np.append(np.arange(0, n, stride, dtype=np.int64), n - 1))
+    limited = actuator is not None and actuator.limited
+    low_thrust = actuator.thrust_min if limited else 0.0
+    F, THETA, MARGIN = [ORDER.index(key) for key in ("F1", "theta", "margin")]
+    # Which quantities are C2, for _band's second-order bound: each needs the reference's
+    # derivatives up to FLAT_ORDER[key] continuous, and two more.
+    smoothness = float(getattr(trajectory, "smoothness", 0.0))
+    smooth = np.array([smoothness >= FLAT_ORDER[key] + 2 for key in ORDER])
+    columns = np.arange(len(ORDER))
+    # The extremes over every node so far (value, grid index of its first occurrence).
+    least, most = np.full(len(ORDER), np.inf), np.full(len(ORDER), -np.inf)
+    at_least, at_most = np.zeros(len(ORDER), dtype=np.int64), np.zeros(len(ORDER), dtype=np.int64)
+    # `work`: the nodes looked at in this round, the gaps between them flagged or proven; only
+    # the gaps inside the last round's flagged ones are `open` (the rest are proven already,
+    # and their nodes are there for their secants).
+    work, open_ = nodes, np.diff(nodes) > 1
+    near_bound = False
+    while True:
+        points.add(np.concatenate([work - 1, work, work + 1]))
+        values, rates, curvatures = _at_nodes(points, work)
+        if not (points.finite and np.isfinite(values).all() and np.isfinite(rates).all()):
+            return False, points.count
+        tracked = ((np.argmin, np.less, least, at_least), (np.argmax, np.greater, most, at_most))
+        for pick, better, best, where in tracked if exact_extremes else ():
+            i = pick(values, axis=0)
+            v, w = values[i, columns], work[i]
+            take = better(v, best) | ((v == best) & (w < where))
+            best[take], where[take] = v[take], w[take]
+        if not open_.any():
+            break
+        low, high = _band(values, rates, curvatures, (np.diff(work) * dt)[:, None], smooth)
+        flag = ~(low[:, MARGIN] > 0)
+        flag |= ~(np.degrees(np.maximum(np.abs(low[:, THETA]), np.abs(high[:, THETA]))) < 90)
+        flag |= ~(low[:, F:F + 2] >= low_thrust).all(axis=1)
+        if limited:
+            flag |= ~(high[:, F:F + 2] <= actuator.thrust_max).all(axis=1)
+        near_bound = near_bound or bool(flag.any())     # a violation can only lie in such a gap
+        # Beyond an extreme of every node so far, or equal to it before where it was found.
+        if exact_extremes:
+            start = work[:-1, None]
+            flag |= (~(low >= least) | ((low == least) & (start < at_least))).any(axis=1)
+            flag |= (~(high <= most) | ((high == most) & (start < at_most))).any(axis=1)
+        flag &= open_
+        if not flag.any():
+            break
+        a, b = work[:-1][flag], work[1:][flag]
+        step = np.maximum((b - a) // SPLIT, 1)
+        count = (b - a - 1) // step                  # new nodes strictly inside each gap
+        offsets = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + 1
+        inside = np.repeat(a, count) + offsets * np.repeat(step, count)
+        nodes = np.concatenate([nodes, inside])
+        # The next round: the flagged gaps' nodes, and one proven node beyond each for its secant.
+        k = np.flatnonzero(flag)
+        context = np.concatenate([work[np.maximum(k - 1, 0)], work[np.minimum(k + 2, len(work) - 1)]])
+        work = _unique(np.concatenate([a, b, inside, context]))
+        g = np.searchsorted(a, work[:-1], side="right") - 1
+        open_ = (g >= 0) & (work[1:] <= b[np.maximum(g, 0)]) & (np.diff(work) > 1)
+    nodes = _unique(nodes)
+    values = _at_nodes(points, nodes)[0]
+    t = nodes * dt                                 # the bits of the evaluated points' t
+    for key, extreme in extremes.items():
+        extreme.update(t, values[:, ORDER.index(key)])
+    if not near_bound:        # every gap's band, and so every node, kept clear of every bound
+        return None, points.count
+    c = points.gather(nodes)
+    series = {key: values[:, ORDER.index(key)] for key in _KEYS}
+    return first_violation(t, c["flat"], c["x"], c["u"], c["thrust"], series), points.count
+
+
+def _unique(index: np.ndarray) -> np.ndarray:
+    """The sorted distinct entries of an int64 array (np.unique's hash table costs milliseconds
+    at these sizes in numpy 2.4)."""
+    index = np.sort(index)
+    return index[np.concatenate([[True], index[1:] != index[:-1]])] if len(index) else index
+
+
+def _at_nodes(points: _Points, nodes: np.ndarray):
+    """The checked quantities at the nodes (columns in ORDER), their rates and second derivatives
+    (central differences over the nodes' grid neighbours; a thrust rate's second derivative: 0).
+    Each shape (len(nodes), len(ORDER))."""
+    dt = points.dt
+    around = np.concatenate([nodes - 1, nodes, nodes + 1])
+    before, here, after = points.series(around).reshape(3, len(nodes), -1)
+    rate = (after - before) / (2.0 * dt)          # np.gradient's central difference
+    curvature = (after - 2.0 * here + before) / (dt * dt)
+    thrusts = slice(0, 2)                          # F1, F2: their rates are the last two columns
+    values = np.concatenate([here, rate[:, thrusts]], axis=1)
+    rates = np.concatenate([rate, curvature[:, thrusts]], axis=1)
+    curvatures = np.concatenate([curvature, np.zeros_like(rate[:, thrusts])], axis=1)
+    return values, rates, curvatures
+
+
+def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray, smooth: np.ndarray):
+    """(low, high) of each column of q over each gap between consecutive nodes. q, rate, curvature
+    (m, k), h (m-1, 1), smooth (k,) -> two of shape (m-1, k).
+
+    Every column: q's rate bound L (the nodes' rates, the gap's and its neighbours' secants, and
+    h/2 times the nodes' second derivatives, doubled) gives (q_a + q_b)/2 +- L h/2. Columns that
+    are twice continuously differentiable (`smooth`) also get the second-order bound: from each
+    end over its half of the gap, q_a + max(rate_a, 0) h/2 + C h^2/8 (and its mirror images), C
+    the largest second derivative at the gap's nodes and their neighbours, doubled; the band is
+    then the tighter of the two. Near an extreme this one flags the gaps beside it alone.
+    """
+    secant = np.abs(np.diff(q, axis=0)) / h
+    steepest = np.maximum(np.maximum(np.abs(rate[:-1]), np.abs(rate[1:])), secant)
+    steepest[1:] = np.maximum(steepest[1:], secant[:-1])
+    steepest[:-1] = np.maximum(steepest[:-1], secant[1:])
+    bend = np.maximum(np.abs(curvature[:-1]), np.abs(curvature[1:]))
+    slack = RATE_SAFETY * (steepest + h / 2 * bend) * h / 2
+    middle = (q[:-1] + q[1:]) / 2
+    low, high = middle - slack, middle + slack
+    if smooth.any():
+        wide = bend.copy()                       # the neighbours' nodes too
+        wide[1:] = np.maximum(wide[1:], bend[:-1])
+        wide[:-1] = np.maximum(wide[:-1], bend[1:])
+        room = RATE_SAFETY * wide * h * h / 8
+        half = h / 2
+        qa, qb, ra, rb = q[:-1], q[1:], rate[:-1], rate[1:]
+        high2 = np.maximum(qa + np.maximum(ra, 0) * half, qb + np.maximum(-rb, 0) * half) + room
+        low2 = np.minimum(qa + np.minimum(ra, 0) * half, qb + np.minimum(-rb, 0) * half) - room
+        high = np.where(smooth, np.minimum(high, high2), high)
+        low = np.where(smooth, np.maximum(low, low2), low)
+    return low, high
