@@ -33,7 +33,7 @@ USER = HERE / "user.c"      # a user's compiled controller in both engines; one 
 AERO = HERE / "aero.c"      # the aerodynamics (planquad.sim.aero); one unit after law.c
 MOTOR = HERE / "motor.c"    # the motors; law.c includes it
 # The flight computer's loop (planquad.sim.native.flight): its header is cdef after law.h, its
-# unit compiled after law.c's (it calls law, motor, apply and judge).
+# unit compiled after law.c's (it calls law, drive_rotors, apply and judge).
 AVIONICS, AVIONICS_HEADER = HERE / "avionics.c", HERE / "avionics.h"
 EKF, EKF_HEADER = HERE / "ekf.c", HERE / "ekf.h"   # the EKF, which the flight computer's loop calls
 UNIT = (SOURCE, AERO, USER, EKF, AVIONICS)         # the law's unit, in this order

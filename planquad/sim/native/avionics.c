@@ -1,7 +1,7 @@
 /* The flight computer's loop in C: the twin of planquad.avionics.flight_computer.
  * RunningFlightComputer.step (without an estimator) and of the sampled engine's Python step
  * around it (planquad.sim.sampled.SampledLoop._python_steps). Compiled in one unit after
- * law.c (its static law, motor, apply and judge), with -ffp-contract=off: every sum in the
+ * law.c (its static law, drive_rotors, apply and judge), with -ffp-contract=off: every sum in the
  * Python reference's order, no fused multiply-add, so the two agree bit for bit
  * (tests/sim/test_flight_native.py).
  *
@@ -320,16 +320,8 @@ static void act_range(flight_range *w) {
       }
     const double *cmd = c->applied_cmd + 2 * i, *u = c->applied_u + 2 * i;
     for (int j = 0; j < b->n_state; j++) row[b->state_ctrl_col[j]] = zdot[j];
-    double drive[2] = {cmd[0], cmd[1]};
-    if (b->motor) {   /* omega_dot and the thrust at the step's start, held over the step */
-      double omega[2] = {row[b->motor_col[0]], row[b->motor_col[1]]}, wc[2], wd[2], mrow[10];
-      const planquad_motor *mp = b->motor + i;
-      motor(mp, cmd, omega, mp->battery ? row[b->battery_col] : 0.0, wc, wd, drive, mrow);
-      for (int r = 0; r < 2; r++) row[b->motor_ctrl_col[r]] = wd[r];
-      if (mp->battery) row[b->battery_ctrl_col] = mrow[9];
-      if (b->record)
-        for (int j = 0; j < b->n_motor; j++) b->rec_motor[(k * S + i) * b->n_motor + j] = mrow[j];
-    }
+    double drive[2];
+    drive_rotors(b, k, i, row, cmd, drive);
     unsigned char any = apply(b, k, i, row, x, u, cmd, drive);
     if (b->record) {
       record_signals(c, i, c->applied_time, computed, x, c->rec_signals + (k * S + i) * c->n_signal);

@@ -247,6 +247,24 @@ static unsigned char apply(const planquad_batch_law *c, long k, long i, double *
   return any;
 }
 
+/* What drives sample i's rotors at step k of the block, into drive (2): the commands cmd (2), or
+ * with motors their thrust k_T omega^2 at the step's start, held over the step, as their
+ * omega_dot (and the battery's current) are, written into the batch row; logged, the motors'
+ * row. Shared by the built-in law's batch step and the flight computer's loop (avionics.c). */
+static void drive_rotors(const planquad_batch_law *c, long k, long i, double *row, const double *cmd,
+                         double *drive) {
+  drive[0] = cmd[0];
+  drive[1] = cmd[1];
+  if (!c->motor) return;
+  double omega[2] = {row[c->motor_col[0]], row[c->motor_col[1]]}, wc[2], wd[2], mrow[10];
+  const planquad_motor *mp = c->motor + i;
+  motor(mp, cmd, omega, mp->battery ? row[c->battery_col] : 0.0, wc, wd, drive, mrow);
+  for (int r = 0; r < 2; r++) row[c->motor_ctrl_col[r]] = wd[r];
+  if (mp->battery) row[c->battery_ctrl_col] = mrow[9];
+  if (c->record)
+    for (int j = 0; j < c->n_motor; j++) c->rec_motor[(k * c->S + i) * c->n_motor + j] = mrow[j];
+}
+
 void planquad_batch_step(const planquad_batch_law *c, long k) {
   const long S = c->S;
   const int ng = c->law.n_gain, adaptive = c->law.adaptive;
@@ -264,16 +282,8 @@ void planquad_batch_step(const planquad_batch_law *c, long k) {
                                  adaptive ? c->dx_ref_dg + 6 * k : 0, adaptive ? c->du_ff_dg + 2 * k : 0,
                                  adaptive ? c->p_zdot + 6 * k : 0, u, cmd, zdot);
     for (int j = 0; j < c->n_state; j++) row[c->state_ctrl_col[j]] = zdot[j];
-    double drive[2] = {cmd[0], cmd[1]};
-    if (c->motor) {   /* omega_dot and the thrust at the step's start, held over the step */
-      double omega[2] = {row[c->motor_col[0]], row[c->motor_col[1]]}, wc[2], wd[2], mrow[10];
-      const planquad_motor *mp = c->motor + i;
-      motor(mp, cmd, omega, mp->battery ? row[c->battery_col] : 0.0, wc, wd, drive, mrow);
-      for (int r = 0; r < 2; r++) row[c->motor_ctrl_col[r]] = wd[r];
-      if (mp->battery) row[c->battery_ctrl_col] = mrow[9];
-      if (c->record)
-        for (int j = 0; j < c->n_motor; j++) c->rec_motor[(k * S + i) * c->n_motor + j] = mrow[j];
-    }
+    double drive[2];
+    drive_rotors(c, k, i, row, cmd, drive);
     unsigned char any = apply(c, k, i, row, x, u, cmd, drive);
     judge(c, k, i, x, cmd, low, high, saturated, row, any);
   }
