@@ -19,6 +19,7 @@ import orjson
 
 from planquad.errors import LogError, NotResimulable, VerifyFailed
 from planquad.experiments.advice import NEGATIVE_THRUST
+from planquad.experiments.cut_logs import Expected, short_topic
 from planquad.experiments.progress import Meter
 from planquad.experiments.tolerance import changes, described, not_provable, summary_deviations, within
 from planquad.logs.provenance import nominal_vehicle, run_metadata, written_by
@@ -139,7 +140,10 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
     if not same_model and tolerance is None:
         raise not_provable(path, found, logged_environment, "its model compiles differently under this MuJoCo")
     stats, blocks, watch = TrackingStats(), [], command_watch(scenario)
-    n_steps = min(scenario.n_steps, len(log.steps) + 1)     # a bomb's 1e6 s: only what was logged
+    # A cut file may end between a block's steps and its other per-step topics: log.steps holds the
+    # steps every topic has, the file the step messages it has (the records compared hold them all).
+    stepped = len(log.steps) if log.summary is not None else _step_messages(path)
+    n_steps = min(scenario.n_steps, max(len(log.steps), stepped) + 1)     # a bomb's 1e6 s: only what was logged
     meter = Meter(progress, n_steps, desc="verify")
 
     def sink(block):
@@ -160,6 +164,8 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
             max_position_error=scenario.abort_position_error, sink=sink,
             disturbances=scenario.disturbances, native=native)
     replayed = StepBlock.concat(blocks) if blocks else log.steps.head(0)
+    # Where the run's blocks start, and how far it flew: what a log cut short can hold (cut_logs).
+    flown = (tuple(int(start) for start in np.cumsum([0] + [len(b) for b in blocks])[:-1]), len(replayed))
     if written_by(log) in BEFORE_STATES:
         replayed = without_states(replayed)
     complete = summary.get("outcome") in ("completed", "diverged", "failed")
@@ -172,7 +178,10 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
                            f"writes (completed, diverged, failed, or interrupted by a signal)")
     if not complete:
         # Cut short (interrupted, killed, truncated): check the prefix the log holds.
+        written = replayed.head(min(len(replayed), stepped))
         replayed = replayed.head(min(len(replayed), len(log.steps)))
+    else:
+        written = replayed
     def derive() -> dict:
         if complete:
             derived = _summary(scenario, law, outcome, stats, wall=0.0, watch=watch)
@@ -196,7 +205,7 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
     if difference is None and log.summary is not None:
         difference = _summary_difference(log.summary, summary_as_written_by(derive(), written_by(log)))
     if difference is None:
-        difference = _records_difference(path, log, scenario, plant, law, replayed, text, carried)
+        difference = _records_difference(path, log, scenario, plant, law, written, text, carried, flown)
     if difference is not None:
         writer = written_by(log)
         older = (f" (the log was written by planquad {writer}; this is planquad {__version__}, whose "
@@ -214,7 +223,7 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
 
 
 def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, replayed: StepBlock,
-                        text: str, carried: set[str]) -> str | None:
+                        text: str, carried: set[str], flown: tuple[tuple[int, ...], int]) -> str | None:
     """Write the log a run of `scenario` gives (the replayed steps, the log's own summary once it
     is proved, its scenario text and carried files, its recorded library versions and writer) and
     compare the two record by record: the header, every channel (its encoding, schema and
@@ -222,7 +231,8 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
     entry the given log holds must be one planquad writes there. The given log is read both from
     its start and through its summary, as the indexed readers read it: a log whose two reads
     differ is refused (LogError). A log cut short (no summary) must hold, on each topic, the first
-    messages the run writes there. The first difference, else None."""
+    messages the run writes there, as many as a file of the run cut there holds (cut_logs:
+    `flown`, the re-simulation's block starts and steps). The first difference, else None."""
     from planquad.experiments.run import log_writer
     from planquad.logs.reader import is_finished, log_digest
     from planquad.logs.writer import library
@@ -257,6 +267,7 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
         cut = log.summary is None
         expected = log_digest(expected_path, prefix={t: n for t, (n, _) in given["messages"].items()} if cut
                               else None)
+        written = Expected(expected_path) if cut else None
     profile, _ = expected["header"]
     if given["header"] != (profile, library(written_by(log))):
         return (f"its MCAP header (profile {_printable(given['header'][0])}, library "
@@ -289,7 +300,19 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
         if more or (digest != wanted and n > 0):
             return (f"its {_printable(topic)} messages ({n}) are not those its steps give ({m}"
                     f"{', other contents' if not more else ''})")
+    if cut:     # each topic a prefix of its own: and as long as the cut that left these steps leaves it
+        return short_topic({t: n for t, (n, _) in given["messages"].items()}, written,
+                           finished=is_finished(path), engine_starts=flown[0], steps_run=flown[1])
     return None
+
+
+def _step_messages(path: pathlib.Path) -> int:
+    """The /planquad/step messages the file holds (more than log.steps where a cut file ends between
+    a block's steps and its other per-step topics)."""
+    from planquad.logs.format import STEP_TOPIC
+    from planquad.logs.reader import log_digest
+
+    return log_digest(path)["messages"].get(STEP_TOPIC, (0, ""))[0]
 
 
 def refuse_objects(path: pathlib.Path, text: str) -> None:

@@ -14,4 +14,6 @@ METADATA_NAME = "planquad"
 CHUNK_SIZE = 128 * 1024
 # /tf is written at the first step of every TF_PERIOD of log time (100 Hz).
 TF_PERIOD = 0.01
+# A gym episode's log is written EPISODE_BLOCK steps at a time (a run's: its engine's blocks).
+EPISODE_BLOCK = 1000
 MAGIC = b"\x89MCAP0\r\n"
