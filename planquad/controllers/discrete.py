@@ -257,26 +257,30 @@ class DiscreteGains:
 
     def exact(self, t: np.ndarray) -> np.ndarray:
         """The design solved at each time itself: [Kx | Ku_1 … Ku_p]. t (n,) → (n, 2, 6 + 2p)."""
-        x_ref, u_ff = reference_from_flat(self.trajectory.flat(np.asarray(t, dtype=float), 4),
-                                          self.vehicle)
-        A, B = jacobians(x_ref, u_ff, self.vehicle)
-        Phi, Gamma, _, _ = zoh_with_delay(A, B, self.period, 0.0)
-        Qd, Rd, Nd = sampled_cost(A, B, self.weights.Q_matrix, self.weights.R_matrix, self.period, 0)
-        try:
-            K0 = dlqr_gain(Phi, Gamma, Qd, Rd, Nd)
-            if self.p == 0:
-                return K0
-            K = predictor_gains(A, B, K0, self.period, self.delay)
-            Ad, Bd = augmented(*zoh_with_delay(A, B, self.period, self.delay))
-            radius = np.abs(np.linalg.eigvals(Ad - Bd @ K)).max(axis=-1)
-            if not (radius < 1).all():
-                i = int(np.argmax(radius))
-                raise DesignError(_NO_DARE + f" (at knot {i} the delayed closed loop's spectral radius "
-                                             f"is {radius[i]:.6g})")
-            return K
-        except DesignError as error:
-            t = np.atleast_1d(t)
-            raise DesignError(f"{error}, among the times {t[0]:.6g} … {t[-1]:.6g} s") from None
+        # A hostile model or weights overflow e^{CT} and the DARE: what comes out is checked (scipy
+        # refuses non-finite input, the closed loop's radius is checked), so the one line of
+        # DesignError is all the user sees, not numpy's RuntimeWarnings before it.
+        with np.errstate(all="ignore"):
+            x_ref, u_ff = reference_from_flat(self.trajectory.flat(np.asarray(t, dtype=float), 4),
+                                              self.vehicle)
+            A, B = jacobians(x_ref, u_ff, self.vehicle)
+            Phi, Gamma, _, _ = zoh_with_delay(A, B, self.period, 0.0)
+            Qd, Rd, Nd = sampled_cost(A, B, self.weights.Q_matrix, self.weights.R_matrix, self.period, 0)
+            try:
+                K0 = dlqr_gain(Phi, Gamma, Qd, Rd, Nd)
+                if self.p == 0:
+                    return K0
+                K = predictor_gains(A, B, K0, self.period, self.delay)
+                Ad, Bd = augmented(*zoh_with_delay(A, B, self.period, self.delay))
+                radius = np.abs(np.linalg.eigvals(Ad - Bd @ K)).max(axis=-1)
+                if not (radius < 1).all():
+                    i = int(np.argmax(radius))
+                    raise DesignError(_NO_DARE + f" (at knot {i} the delayed closed loop's spectral radius "
+                                                 f"is {radius[i]:.6g})")
+                return K
+            except DesignError as error:
+                t = np.atleast_1d(t)
+                raise DesignError(f"{error}, among the times {t[0]:.6g} … {t[-1]:.6g} s") from None
 
     def _knot_gains(self, knots: np.ndarray) -> np.ndarray:
         """Full gains at knots j·spacing, (len(knots), 2, 6 + 2p), reusing the previous call's overlap."""
