@@ -40,6 +40,7 @@ import math
 import numpy as np
 import scipy.linalg
 
+from planquad.controllers.mpc_support import _one_thread
 from planquad.controllers.schedule import _catmull_rom_weights
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import DesignError
@@ -257,6 +258,12 @@ class DiscreteGains:
 
     def exact(self, t: np.ndarray) -> np.ndarray:
         """The design solved at each time itself: [Kx | Ku_1 … Ku_p]. t (n,) → (n, 2, 6 + 2p)."""
+        # One BLAS thread, as the MPC's stages: these are 6×6 to 10×10 problems, and OpenBLAS's
+        # threads waiting on a loaded machine made them 5–27× slower (40 knots: 3.6 s against 0.13 s
+        # at 10 Hz, 200 ms late); the same bits (tests/controllers/test_discrete.py).
+        return _one_thread(self._exact, t)
+
+    def _exact(self, t: np.ndarray) -> np.ndarray:
         # A hostile model or weights overflow e^{CT} and the DARE: what comes out is checked (scipy
         # refuses non-finite input, the closed loop's radius is checked), so the one line of
         # DesignError is all the user sees, not numpy's RuntimeWarnings before it.
