@@ -20,6 +20,16 @@ def planquad(*args, cwd=REPO, timeout=120) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=timeout)
 
 
+def verify_here(path, capsys) -> tuple[int, str, str]:
+    """replay --verify in this process: exit code, stdout, and the one line of stderr (or '')."""
+    from planquad.cli import main
+
+    code = main(["replay", str(path), "--verify"])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in err and len(err.strip().splitlines()) <= 1, err
+    return code, out, err.strip()
+
+
 def logged_run(folder: pathlib.Path, name: str, text: str, *options: str) -> pathlib.Path:
     """Scenario `text` written to folder/<name>.yaml and flown by `planquad run` (with `options`) to its log."""
     (folder / f"{name}.yaml").write_text(text)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from conftest import REPO, logged_run, planquad
+from conftest import REPO, logged_run, planquad, verify_here
 from log_records import Records, rebuilt, records, with_summary
 from planquad.logs.reader import read_log
 from planquad.logs.writer import RunLogWriter
@@ -241,14 +241,7 @@ def _ten_line_read(data: bytes) -> tuple[list, list]:
     return steps, summary
 
 
-def _verify(path, capsys) -> tuple[int, str, str]:
-    """replay --verify in this process: exit code, stdout, and the one line of stderr (or '')."""
-    from planquad.cli import main
-
-    code = main(["replay", str(path), "--verify"])
-    out, err = capsys.readouterr()
-    assert "Traceback" not in err and len(err.strip().splitlines()) <= 1, err
-    return code, out, err.strip()
+_verify = verify_here      # replay --verify in this process (conftest)
 
 
 def _forged(log: Records) -> Records:

@@ -6,7 +6,7 @@ import pathlib
 
 import pytest
 
-from conftest import REPO, logged_run
+from conftest import REPO, logged_run, verify_here as _verify
 from log_records import records, rebuilt
 from planquad.logs.reader import log_digest
 
@@ -27,15 +27,6 @@ def long_run(tmp_path_factory) -> pathlib.Path:
 @pytest.fixture(scope="module")
 def signalled(tmp_path_factory) -> pathlib.Path:
     return logged_run(tmp_path_factory.mktemp("cut_fc"), "fc", FLIGHT_COMPUTER.read_text())
-
-
-def _verify(path, capsys) -> tuple[int, str, str]:
-    from planquad.cli import main
-
-    code = main(["replay", str(path), "--verify"])
-    out, err = capsys.readouterr()
-    assert "Traceback" not in err and len(err.strip().splitlines()) <= 1, err
-    return code, out, err.strip()
 
 
 def _without(data: bytes, topic: str, *, chunk_size: int = 128 * 1024) -> bytes:
