@@ -61,7 +61,7 @@ def test_a_cut_log_without_its_tf_is_refused_naming_it(long_run, tmp_path, capsy
     cut.write_bytes(forged[:int(len(forged) * fraction)])
     assert _counts(cut)["/planquad/step"] > 2000 and "/tf" not in _counts(cut)
     code, _, err = _verify(cut, capsys)
-    assert code == 1 and "not reproduced: its '/tf' messages (0) are not those a log cut short after its" in err, err
+    assert code == 1 and "not reproduced: its '/tf' messages (0) are not those a log cut short" in err, err
 
 
 def test_a_finished_log_without_its_summary_is_refused_naming_it(long_run, tmp_path, capsys):

@@ -54,7 +54,8 @@ class Expected:
         step_times = self.times.get(STEP_TOPIC, np.zeros(0, np.int64))
         if steps >= len(step_times):
             return len(self.times.get(topic, ()))
-        return int(np.searchsorted(self.times.get(topic, np.zeros(0, np.int64)), step_times[steps], side="left"))
+        times = self.times.get(topic, np.zeros(0, np.int64))
+        return int(np.searchsorted(times, step_times[steps], side="left"))
 
 
 def short_topic(held: dict[str, int], expected: Expected, *, finished: bool, engine_starts: Sequence[int],
@@ -66,8 +67,8 @@ def short_topic(held: dict[str, int], expected: Expected, *, finished: bool, eng
     re-simulation; steps_run: the steps it flew (a block ends where it stopped)."""
     n = held.get(STEP_TOPIC, 0)
     if finished and steps_run <= n:
-        return (f"its {SUMMARY_TOPIC!r} message is missing: its run ends after the {n} steps it holds, and the "
-                f"finished log of a run that ended holds its summary")
+        return (f"its {SUMMARY_TOPIC!r} message is missing: its run ends after the {n} steps it holds, "
+                f"and the finished log of a run that ended holds its summary")
     if finished:
         for topic in expected.order[1:]:
             if held.get(topic, 0) != expected.covered(topic, n):
@@ -85,8 +86,8 @@ def short_topic(held: dict[str, int], expected: Expected, *, finished: bool, eng
         first = first or found
     topic, low, high = first
     span = str(low) if low == high else f"{low} to {high}"
-    return (f"its {topic!r} messages ({held.get(topic, 0)}) are not those a log cut short after its {n} steps "
-            f"holds ({span})")
+    return (f"its {topic!r} messages ({held.get(topic, 0)}) are not those a log cut short after its {n} "
+            f"steps holds ({span})")
 
 
 def _out_of_line(held, expected: Expected, n: int, starts, *, ends_at_n: bool):

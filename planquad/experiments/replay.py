@@ -143,7 +143,7 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
     # A cut file may end between a block's steps and its other per-step topics: log.steps holds the
     # steps every topic has, the file the step messages it has (the records compared hold them all).
     stepped = len(log.steps) if log.summary is not None else _step_messages(path)
-    n_steps = min(scenario.n_steps, max(len(log.steps), stepped) + 1)     # a bomb's 1e6 s: only what was logged
+    n_steps = min(scenario.n_steps, max(len(log.steps), stepped) + 1)   # a bomb's 1e6 s: only what was logged
     meter = Meter(progress, n_steps, desc="verify")
 
     def sink(block):

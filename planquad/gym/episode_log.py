@@ -14,7 +14,7 @@ import numpy as np
 from planquad.logs.format import EPISODE_BLOCK
 from planquad.sim.records import StepBlock
 
-FLUSH = EPISODE_BLOCK      # steps written at a time (replay's verify knows it: experiments/cut_logs.py)
+FLUSH = EPISODE_BLOCK      # steps written at a time (verify knows it: experiments/cut_logs.py)
 MAX_DIGITS = 9    # episode numbers: a billion episodes a folder
 
 
