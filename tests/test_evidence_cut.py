@@ -98,3 +98,34 @@ def test_a_cut_log_without_its_signals_but_with_its_tf_is_refused(signalled, tmp
     assert _counts(cut).get("/tf", 0) > 0
     code, _, err = _verify(cut, capsys)
     assert code == 1 and "its '/planquad/controller' messages (0)" in err, err
+
+
+def test_a_killed_gym_episode_cut_in_its_own_blocks_verifies(tmp_path, capsys):
+    """An episode's log is written EPISODE_BLOCK (1,000) steps at a time, not in the engine's
+    2,000: a cut after its first block holds that block's /tf, which a run's cut there would not."""
+    pytest.importorskip("gymnasium")
+    import numpy as np
+
+    import planquad.gym
+    from planquad.scenario.loader import parse_scenario
+    from planquad.sim.plant import default_vehicle
+
+    text = (REPO / "scenarios" / "case_b.yaml").read_text().replace("duration: 20.0", "duration: 3.0")
+    s = parse_scenario(text, source="case_b.yaml", defaults=default_vehicle())
+    env = planquad.gym.TrackEnv(s.with_overrides({"controller.sampling": "step"}), residual=True,
+                                log_dir=tmp_path)
+    env.reset()
+    for _ in range(2700):
+        env.step(np.zeros(2))
+    env.reset()                                      # the episode cut short: its log finished, no summary
+    env.close()
+    data = (tmp_path / "episode-0000.mcap").read_bytes()
+    met = False
+    for fraction in (0.45, 0.6, 0.8, 0.95):
+        cut = tmp_path / "cut.mcap"
+        cut.write_bytes(data[:int(len(data) * fraction)])
+        counts = _counts(cut)
+        met |= 1000 <= counts.get("/planquad/step", 0) < 2000 and counts.get("/tf", 0) > 0
+        code, _, err = _verify(cut, capsys)
+        assert code == 0, (fraction, counts, err)
+    assert met
