@@ -42,6 +42,7 @@ from scipy.linalg.lapack import dgesv
 
 from planquad.controllers.riccati import gain_from_riccati, hamiltonian
 from planquad.controllers.weights import LqrWeights
+from planquad.errors import DesignError
 from planquad.reference.inversion import reference_from_flat
 from planquad.vehicle.dynamics import jacobians
 from planquad.vehicle.params import Vehicle
@@ -73,8 +74,15 @@ class FiniteHorizonLqr:
         self.n = max(1, math.ceil((self.tf - self.t0) / spacing - 1e-9))
         self.h = (self.tf - self.t0) / self.n
         self.knots = self._times(np.arange(self.n + 1, dtype=float))
-        self._P = self._sweep_backward()
-        self._Pdot = self._riccati_rhs(self._P, *linearisation(self.knots))
+        # A hostile Q or model overflows the sweep (e^{-Ω} first): said once below, in one line, not
+        # as numpy's RuntimeWarnings and then a 'diverged' run with non-finite gains.
+        with np.errstate(all="ignore"):
+            self._P = self._sweep_backward()
+            self._Pdot = self._riccati_rhs(self._P, *linearisation(self.knots))
+        finite = np.isfinite(self._P).all(axis=(1, 2)) & np.isfinite(self._Pdot).all(axis=(1, 2))
+        if not finite.all():
+            last = int(np.flatnonzero(~finite)[-1])       # the sweep runs backward: where it was lost
+            raise DesignError(_NO_SWEEP + f" (P leaves the floats at t = {self.knots[last]:.6g} s)")
 
     def P(self, t: np.ndarray) -> np.ndarray:
         """Cost-to-go matrix P(t). t shape (m,), in [t0, tf] → (m, n, n)."""
@@ -119,7 +127,7 @@ class FiniteHorizonLqr:
             # cost 3× the solve itself on a 6×6.
             _, _, P_transposed, info = dgesv(Z[:n_state].T, Z[n_state:].T)
             if info != 0:
-                raise FloatingPointError(f"Riccati sweep: X singular at t = {self.knots[k]:.6g} s")
+                raise DesignError(_NO_SWEEP + f" (X singular at t = {self.knots[k]:.6g} s)")
             P[k] = P_next = P_transposed.T
         P[:-1] = 0.5 * (P[:-1] + np.swapaxes(P[:-1], 1, 2))   # only round-off is asymmetric
         return P
@@ -158,6 +166,10 @@ class FiniteHorizonGains(FiniteHorizonLqr):
     def _along_reference(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         x_ref, u_ff = reference_from_flat(self.trajectory.flat(t, 4), self.vehicle)
         return jacobians(x_ref, u_ff, self.vehicle)
+
+
+_NO_SWEEP = ("the finite-horizon LQR cannot be designed: its Riccati sweep backward does not stay finite; "
+             "check the nominal `model:` values and controller.Q, R, Qf")
 
 
 def _checked_terminal_cost(Qf: np.ndarray | None, n_state: int) -> np.ndarray:
