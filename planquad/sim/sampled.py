@@ -68,12 +68,15 @@ class SampledLoop:
 
     def __init__(self, plants: Sequence[Plant], law, x0: np.ndarray, *,
                  max_position_error: float, disturbances: Sequence[Disturbances], nthread: int = 1,
-                 native: bool | None = None, record: bool = True, sensors: Sequence | None = None):
+                 native: bool | None = None, record: bool = True, sensors: Sequence | None = None,
+                 loop: bool | None = None):
         """native: the per-step law in C (None: where it can be built, else Python; the two
         are bit-identical, tested). record: hand every step's state and commands on in the
         blocks (a logged run); False keeps only the verdicts and `stats` (a sweep: with the
         native law, nothing per step leaves C). sensors: each plant's planquad.avionics.sensors.
-        Sensors, for a law run as a flight computer (None: the design's own)."""
+        Sensors, for a law run as a flight computer (None: the design's own). loop: a block's
+        native steps in one C call (planquad.sim.native.loop; None: where it can run, else one
+        Python call a step, `not_loop_because` saying why; the two are bit-identical, tested)."""
         from mujoco.batch import Batch
 
         if hasattr(law, "bind"):    # a flight computer: its running state is this loop's
@@ -146,6 +149,19 @@ class SampledLoop:
             except NativeUnavailable:
                 if native:
                     raise
+        # The block's steps in one C call where the per-step work is native (planquad.sim.native.loop)
+        self.loop = None
+        self.not_loop_because = "the per-step work runs in Python"
+        if self.native is not None:
+            from planquad.sim.native.loop import NativeLoop, not_loop_because
+            self.not_loop_because = "loop=False" if loop is False else not_loop_because(self.native)
+            if self.not_loop_because is None:
+                try:
+                    self.loop = NativeLoop(self.batch, self.plants, self.native, nthread=nthread)
+                except NativeUnavailable as error:
+                    self.not_loop_because = str(error)
+        if loop and self.loop is None:
+            raise NativeUnavailable(f"no C loop over the steps: {self.not_loop_because}")
 
     def run(self, n_steps: int, on_block: Callable[[SampledBlock], None], *, block_steps: int = 2000,
             stop: Callable[[], bool] | None = None) -> str:
@@ -292,6 +308,11 @@ class SampledLoop:
                          warned=None if records is None else records[1], adaptive=adaptive,
                          air=self.air_table, aero_records=self.aero if records is not None else None)
         self.done = 0
+        if self.loop is not None:
+            self.done = self.loop.run(0, n)
+            if self.done < n:
+                raise self.native.failure(self.done)
+            return
         for k in range(n):
             self.native.step(k)
             self.batch.step()

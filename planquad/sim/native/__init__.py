@@ -36,8 +36,10 @@ MOTOR = HERE / "motor.c"    # the motors; law.c includes it
 # unit compiled after law.c's (it calls law, motor, apply and judge).
 AVIONICS, AVIONICS_HEADER = HERE / "avionics.c", HERE / "avionics.h"
 EKF, EKF_HEADER = HERE / "ekf.c", HERE / "ekf.h"   # the EKF, which the flight computer's loop calls
-UNIT = (SOURCE, AERO, USER, EKF, AVIONICS)         # the law's unit, in this order
-CDEFS = (HEADER, EKF_HEADER, AVIONICS_HEADER)     # its cdef, in this order
+# The C loop over physics steps (planquad.sim.native.loop): after every unit whose step it calls.
+LOOP, LOOP_HEADER = HERE / "loop.c", HERE / "loop.h"
+UNIT = (SOURCE, AERO, USER, EKF, AVIONICS, LOOP)   # the law's unit, in this order
+CDEFS = (HEADER, EKF_HEADER, AVIONICS_HEADER, LOOP_HEADER)     # its cdef, in this order
 CALLBACK_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 
 

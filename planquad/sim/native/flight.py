@@ -188,5 +188,9 @@ class FlightBatchLaw(NativeBatchLaw):
 
     def step(self, k: int) -> None:
         if not self._step(self.flight, k):
-            raise filter_failure(int(self.flight.failed), self.h)
+            raise self.failure(k)
+
+    def failure(self, k: int) -> Exception:
+        """The error of a step k that returned 0 (a filter not finite), as step(k) raises it."""
+        return filter_failure(int(self.flight.failed), self.h)
 

@@ -163,5 +163,9 @@ class UserBatchLaw(NativeBatchLaw):
 
     def step(self, k: int) -> None:
         if not self.module.lib.planquad_user_batch_step(self.user_ctx, k):
-            user = self.user_ctx.user
-            raise _failure(self.law, user, float(self.table.t[k]), int(self.ctx.start) + k, int(user.failed))
+            raise self.failure(k)
+
+    def failure(self, k: int) -> Exception:
+        """The error of a step k that returned 0 (a non-finite answer), as step(k) raises it."""
+        user = self.user_ctx.user
+        return _failure(self.law, user, float(self.table.t[k]), int(self.ctx.start) + k, int(user.failed))
