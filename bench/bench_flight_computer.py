@@ -6,9 +6,11 @@ In one process, the repeats taken in turn: `fly` of Case B with `sampling: step`
 (the native law), the same law as a flight computer at the physics rate, at 100 Hz 10 ms
 late, with sensors, with sensors and the Kalman filter (each through the native loop,
 planquad/sim/native/avionics.c, where it can run); and bare mj_step of the same model.
-Then the simulation alone (simulate_sampled, no log) of the flight computer with sensors
-and with sensors + EKF, its Python loop beside its native one, in turn with bare mj_step.
-Then a sweep of --samples plants with the whole flight computer beside bare Batch.step.
+Then the simulation alone (simulate_sampled, no log) of the native law and of the flight computer
+with sensors and with sensors + EKF: its Python loop, its native per-step work called once a
+physics step beside Batch.step, and the C loop over a block's steps (planquad/sim/native/loop.c),
+in turn with bare mj_step. Then a sweep of --samples plants with the whole flight computer,
+per step (PLANQUAD_STEP_LOOP=python) and with the C loop, beside bare Batch.step.
 Prints the cost per step and the ratios. Asserts nothing.
 """
 
@@ -63,21 +65,25 @@ def main() -> None:
         print(f"  {name:30} {seconds * 1e3:9.1f} ms {seconds / n * 1e6:8.2f} us/step "
               f"{seconds / t['bare mj_step']:7.2f}x bare")
 
-    # The simulation alone, the Python loop beside the native one (the same law, sensors, filter).
+    # The simulation alone: the Python loop, the native per-step work called once a step beside
+    # Batch.step (loop=False), and the C loop over the block's steps (the same law, sensors, filter).
     loops = {}
-    for name in ("+ sensors", "+ sensors + EKF"):
+    paths = {"Python loop": (False, False), "native, per step": (True, False), "native, C loop": (True, True)}
+    for name in ("step, native law", "+ sensors", "+ sensors + EKF"):
         s = flights[name]
         law = law_for(s)
         plant = plant_for(s, law)
-        for native in (False, True):
-            loops[f"{name}, {'native' if native else 'Python'} loop"] = (
-                lambda s=s, law=law, plant=plant, native=native: simulate_sampled(
+        for path, (native, loop) in paths.items():
+            if name == "step, native law" and not native:
+                continue
+            loops[f"{name}, {path}"] = (
+                lambda s=s, law=law, plant=plant, native=native, loop=loop: simulate_sampled(
                     plant, law, n_steps=n, x0=initial_state(s), max_position_error=10.0, sink=lambda b: None,
-                    disturbances=s.disturbances, native=native))
+                    disturbances=s.disturbances, native=native, loop=loop))
     t = interleaved_medians({"bare mj_step": bare, **loops}, args.repeat)
     print("simulation alone (simulate_sampled, no log):")
     for name, seconds in t.items():
-        print(f"  {name:30} {seconds * 1e3:9.1f} ms {seconds / n * 1e6:8.2f} us/step "
+        print(f"  {name:40} {seconds * 1e3:9.1f} ms {seconds / n * 1e6:8.2f} us/step "
               f"{seconds / t['bare mj_step']:7.2f}x bare")
 
     spec = {"samples": args.samples, "seed": 0, "vary": {"plant.mass": {"uniform": [0.3, 1.2]},
@@ -85,17 +91,23 @@ def main() -> None:
     for name in ("+ sensors", "+ sensors + EKF"):
         whole = flights[name].with_overrides({"disturbances": [{"type": "white_force", "std": [0.01, 0.01]}]})
         steps = args.samples * whole.n_steps
-        start = time.perf_counter()
-        result = planquad.sweep(whole, spec)
-        swept = time.perf_counter() - start
+        swept = {}
+        for path in ("python", None):       # PLANQUAD_STEP_LOOP=python: the per-step path
+            if path:
+                os.environ["PLANQUAD_STEP_LOOP"] = path
+            start = time.perf_counter()
+            result = planquad.sweep(whole, spec)
+            swept[path] = time.perf_counter() - start
+            os.environ.pop("PLANQUAD_STEP_LOOP", None)
         models = [plant_for(sample_scenario(whole, result.fields, result.values[i], i)).model
                   for i in range(args.samples)]
         bare_batch = bare_batch_seconds(models, whole.n_steps)
         print(f"sweep: {args.samples} samples x {whole.n_steps} steps, flight computer at 100 Hz, 10 ms late, {name[2:]}")
-        print(f"  sweep                       {swept:8.2f} s  {steps / swept:12,.0f} steps/s "
-              f"(success rate {result.summary()['success_rate']:.3f})")
         print(f"  bare Batch.step, same models {bare_batch:7.2f} s  {steps / bare_batch:12,.0f} steps/s")
-        print(f"  ratio {swept / bare_batch:.2f}x bare ({bare_batch / swept:.1%} of bare Batch.step's steps/s)")
+        for path, label in (("python", "sweep, per step"), (None, "sweep, C loop")):
+            print(f"  {label:28} {swept[path]:7.2f} s  {steps / swept[path]:12,.0f} steps/s "
+                  f"(success rate {result.summary()['success_rate']:.3f}): {swept[path] / bare_batch:.2f}x bare "
+                  f"({bare_batch / swept[path]:.1%} of bare Batch.step's steps/s)")
 
 if __name__ == "__main__":
     main()

@@ -288,6 +288,10 @@ class BatchCore:
         native = self.native
         if native is not None:
             native.prepare(a, live, self.repeat)
+            if native.loop is not None and on_physics_step is None and not (self.forced | self.aired)[live].any():
+                with captured_warnings():      # the whole env step in C (planquad_gym_env_step)
+                    reward, terminated, truncated, steps = native.env_step(live, self.repeat)
+                live[:] = False
         for r in range(self.repeat):
             ids = np.flatnonzero(live)
             if not ids.size:

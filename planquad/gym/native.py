@@ -85,8 +85,32 @@ class GymFlight(FlightBatchLaw):
         c.base.low, c.base.high = self._pointer("low", core.low), self._pointer("high", core.high)
         self.tables: dict[int, tuple] = {}          # id(design) -> (design, {block: arrays})
         self._step_each = self.module.lib.planquad_flight_each_step
+        self._loop_for(core)
         for i in range(S):
             self.place(i)
+
+    def _loop_for(self, core) -> None:
+        """The C loop over an environment step's physics steps (planquad_gym_env_step), or
+        `not_loop_because` saying why each physics step returns to Python."""
+        from planquad.errors import NativeUnavailable
+        from planquad.sim.native.loop import NativeLoop, not_loop_because
+
+        self.loop, self.not_loop_because = None, not_loop_because(self)
+        if self.not_loop_because is not None:
+            return
+        self.gym = self.module.ffi.new("planquad_gym_loop *")
+        try:
+            self.loop = NativeLoop(core.batch, core.plants, self, nthread=core.batch.nthread,
+                                   ctx=self.module.ffi.addressof(self.gym, "loop"))
+        except NativeUnavailable as error:
+            self.not_loop_because = str(error)
+            return
+        g, reward = self.gym, core.reward
+        g.each, g.live = self.each, self.each.live
+        g.h = float(core.h)
+        g.position_scale, g.action_weight, g.diverged = (float(reward.position_scale), float(reward.action_weight),
+                                                         float(reward.diverged))
+        self._env_step = self.module.lib.planquad_gym_env_step
 
     def _new_flight(self):
         self.each = self.module.ffi.new("planquad_flight_each *")
@@ -121,6 +145,8 @@ class GymFlight(FlightBatchLaw):
             if running.rotor_thrust is not None:
                 self.rotor_thrust[i] = running.rotor_thrust[:, 0]
         self.hover[i] = self.core.hover(i)
+        if self.loop is not None:
+            self.loop.set_model(i, self.core.plants[i].model)      # the batch's set_models follows
         design = self.core.laws[i]
         self.tables.setdefault(id(design), (design, {}))
         if len(self.tables) > 4:                        # designs no env flies any more
@@ -220,6 +246,26 @@ class GymFlight(FlightBatchLaw):
         if not self._step_each(self.each, r):
             i = int(self.each.failed)
             raise filter_failure(int(self.core.k[i]), self.h)
+
+    def env_step(self, live: np.ndarray, repeat: int):
+        """After prepare(): the whole environment step of the live envs (S,) bool in C, as
+        BatchCore.step's Python loop over its physics steps (no per-step hook; forces and
+        aerodynamics are Python's). Returns (reward, terminated, truncated, steps), (S,) each."""
+        core, g, S = self.core, self.gym, self.S
+        reward, steps = np.zeros(S), np.zeros(S, dtype=np.int64)
+        terminated, truncated = np.zeros(S, dtype=bool), np.zeros(S, dtype=bool)
+        self.live[:] = live
+        g.n_steps = int(core.n_steps)
+        g.integral = self._pointer("integral", core.integral)
+        g.bound = self._pointer("bound", core.bound)
+        g.reward = self._pointer("reward", reward)
+        g.steps = self._pointer("steps", steps, "long long *")
+        g.terminated = self._pointer("terminated", terminated.view(np.uint8), "unsigned char *")
+        g.truncated = self._pointer("truncated", truncated.view(np.uint8), "unsigned char *")
+        if not self._env_step(g, repeat):
+            i = int(self.each.failed)
+            raise filter_failure(int(core.k[i]), self.h)
+        return reward, terminated, truncated, steps
 
     def ref_next(self, r: int) -> np.ndarray:
         """The reference at each env's step after row r. Shape (S, 6)."""

@@ -442,11 +442,13 @@ def _flight_computer(law) -> bool:
 def simulate_sampled(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
                      max_position_error: float, sink: Callable[[StepBlock], None],
                      block_steps: int = 2000, stop: Callable[[], bool] | None = None,
-                     disturbances: Disturbances = Disturbances(), native=None, sensors=None) -> Outcome:
-    """sim.simulate's contract with the law sampled at each step's start (a SampledLoop of one)."""
+                     disturbances: Disturbances = Disturbances(), native=None, sensors=None,
+                     loop: bool | None = None) -> Outcome:
+    """sim.simulate's contract with the law sampled at each step's start (a SampledLoop of one;
+    loop as SampledLoop's)."""
     # A controller failing at its first call (its initial command or states) raises: nothing flew.
     loop = SampledLoop([plant], law, x0, max_position_error=max_position_error, disturbances=[disturbances],
-                       native=native, sensors=None if sensors is None else [sensors])
+                       native=native, sensors=None if sensors is None else [sensors], loop=loop)
     kind = "python" if loop.native is None else "native"
     done = 0
 

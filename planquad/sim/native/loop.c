@@ -17,6 +17,7 @@ void planquad_loop_physics(planquad_loop *c, int t, long lo, long hi) {
   const loop_get_fn get = (loop_get_fn)c->mj_getState;
   mjData *d = (mjData *)c->data[t];
   for (long i = lo; i < hi; i++) {
+    if (c->live && !c->live[i]) continue;
     const mjModel *m = (const mjModel *)c->model[i];
     double *row = c->state + i * c->nstate;
     int *warn = c->warning + i * c->nwarn * 2;
@@ -34,11 +35,18 @@ void planquad_loop_physics(planquad_loop *c, int t, long lo, long hi) {
   }
 }
 
-static int loop_law(planquad_loop *c, long k) {
+/* The per-step work before step k's mj_steps: 1 go on, 0 failed (stop there), -1 nothing left
+ * to step (stop there). `after` (or NULL) runs once the mj_steps are done. */
+typedef int (*loop_before_fn)(void *arg, long k);
+typedef void (*loop_after_fn)(void *arg, long k);
+
+static int loop_law(void *arg, long k) {
+  planquad_loop *c = (planquad_loop *)arg;
   switch (c->kind) {
     case 0: planquad_batch_step((const planquad_batch_law *)c->law, k); return 1;
     case 1: return planquad_flight_step((planquad_flight *)c->law, k);
-    default: return planquad_user_batch_step((planquad_user_batch *)c->law, k);
+    case 2: return planquad_user_batch_step((planquad_user_batch *)c->law, k);
+    default: return 0;     /* the gym's env step is planquad_gym_env_step */
   }
 }
 
@@ -85,7 +93,8 @@ static void *loop_work(void *arg) {
   return 0;
 }
 
-long planquad_loop_run(planquad_loop *c, long k0, long k1) {
+static long loop_steps(planquad_loop *c, long k0, long k1, loop_before_fn before, loop_after_fn after,
+                       void *arg) {
   const long S = c->S;
   long threads = c->nthread > 1 ? c->nthread : 1;
   if (threads > 16) threads = 16;
@@ -93,8 +102,9 @@ long planquad_loop_run(planquad_loop *c, long k0, long k1) {
   long k = k0;
   if (threads == 1) {
     for (; k < k1; k++) {
-      if (!loop_law(c, k)) return k;
+      if (before(arg, k) != 1) return k;
       planquad_loop_physics(c, 0, 0, S);
+      if (after) after(arg, k);
     }
     return k;
   }
@@ -114,7 +124,7 @@ long planquad_loop_run(planquad_loop *c, long k0, long k1) {
   done.n = (int)started;
   pthread_mutex_unlock(&done.mu);
   for (; k < k1; k++) {
-    if (!loop_law(c, k)) {
+    if (before(arg, k) != 1) {
       stop = 1;
       barrier_wait(&go);
       break;
@@ -124,7 +134,70 @@ long planquad_loop_run(planquad_loop *c, long k0, long k1) {
     for (long t = started; t < threads; t++)     /* the slices of threads that could not start */
       planquad_loop_physics(c, 0, work[t].lo, work[t].hi);
     barrier_wait(&done);
+    if (after) after(arg, k);
   }
   for (long t = 1; t < started; t++) pthread_join(id[t], 0);
   return k;
+}
+
+long planquad_loop_run(planquad_loop *c, long k0, long k1) {
+  return loop_steps(c, k0, k1, loop_law, 0, c);
+}
+
+/* The gym's environment step (planquad.gym.core.BatchCore.step with every computer in C): row r's
+ * computers, the live envs' mj_steps, then as the Python loop after each physics step: the error
+ * to the reference at the env's next step, the integral, the termination and the reward. */
+static int gym_before(void *arg, long r) {
+  planquad_gym_loop *g = (planquad_gym_loop *)arg;
+  const long S = g->loop.S;
+  int any = 0;
+  for (long i = 0; i < S; i++) any |= g->live[i];
+  if (!any) return -1;
+  if (planquad_flight_each_step(g->each, r)) return 1;
+  g->failed = 1;
+  return 0;
+}
+
+static void gym_after(void *arg, long r) {
+  planquad_gym_loop *g = (planquad_gym_loop *)arg;
+  const planquad_batch_law *b = &g->each->f.base;
+  const long S = g->loop.S;
+  long long *k = (long long *)g->each->step;
+  const double *ref = g->each->x_ref + (r + 1) * S * 6;
+  for (long i = 0; i < S; i++) {
+    if (!g->live[i]) continue;
+    k[i] += 1;
+    const double *row = b->state + i * b->nstate;
+    double e[6];
+    int finite = 1;
+    for (int j = 0; j < 6; j++) {
+      const double x = row[b->x_col[j]];
+      finite &= isfinite(x) != 0;
+      e[j] = x - ref[6 * i + j];
+    }
+    g->integral[2 * i] = g->integral[2 * i] + g->h * e[0];
+    g->integral[2 * i + 1] = g->integral[2 * i + 1] + g->h * e[2];
+    const double position = hypot(e[0], e[2]);
+    int warned = 0;     /* as the Python loop reads batch.warning[:, :, 0] */
+    for (int w = 0; w < b->nwarn; w++) warned |= b->warning[(i * b->nwarn + w) * 2] != 0;
+    const int ended = !finite || warned || !(position <= g->bound[i]);
+    double step_reward = g->diverged;
+    if (!ended) {
+      const double p = isnan(position) || position == INFINITY ? 1e6 : position;   /* np.nan_to_num */
+      const double q = p / g->position_scale, *a = g->each->action + 2 * i;
+      step_reward = -(q * q) - g->action_weight * (a[0] * a[0] + a[1] * a[1]);
+    }
+    g->reward[i] = g->reward[i] + step_reward;
+    g->steps[i] += 1;
+    g->terminated[i] = (unsigned char)ended;
+    g->truncated[i] = (unsigned char)(k[i] >= g->n_steps && !ended);
+    g->live[i] = !(g->terminated[i] || g->truncated[i]);
+  }
+}
+
+int planquad_gym_env_step(planquad_gym_loop *g, long repeat) {
+  g->loop.live = g->live;
+  g->failed = 0;
+  loop_steps(&g->loop, 0, repeat, gym_before, gym_after, g);
+  return !g->failed;
 }

@@ -35,7 +35,8 @@ import numpy as np
 
 from planquad.errors import NativeUnavailable
 
-KINDS = {"NativeBatchLaw": 0, "FlightBatchLaw": 1, "UserBatchLaw": 2}
+# The per-step work planquad_loop_run calls for each (the gym's env step has its own, loop.c)
+KINDS = {"NativeBatchLaw": 0, "FlightBatchLaw": 1, "UserBatchLaw": 2, "GymFlight": 3}
 PER_THREAD = 16     # samples a thread must have before the mj_steps are split (two barriers a step)
 
 
@@ -85,12 +86,14 @@ class NativeLoop:
     """The loop over a batch's samples for one native per-step object (NativeBatchLaw, FlightBatchLaw
     or UserBatchLaw, already built on the batch)."""
 
-    def __init__(self, batch, plants, native, *, nthread: int = 1, per_thread: int = PER_THREAD):
+    def __init__(self, batch, plants, native, *, nthread: int = 1, per_thread: int = PER_THREAD, ctx=None):
+        """ctx: the planquad_loop to fill (planquad.gym.native's embeds one), else a new one."""
         module = native.module
         ffi = module.ffi
         self.module, self.native = module, native
         functions = mujoco_functions()
-        c = self.ctx = ffi.new("planquad_loop *")
+        c = self.ctx = ffi.new("planquad_loop *") if ctx is None else ctx
+        c.live = ffi.NULL
         for name, address in functions.items():
             setattr(c, name, ffi.cast("void *", address))
         c.spec = int(mujoco.mjtState.mjSTATE_INTEGRATION)
@@ -110,9 +113,14 @@ class NativeLoop:
         self.set_threads(nthread, per_thread=per_thread)
         kind = type(native).__name__
         c.kind = KINDS[kind]
-        context = {0: native.ctx, 1: getattr(native, "flight", None), 2: getattr(native, "user_ctx", None)}[c.kind]
-        c.law = ffi.cast("void *", context)
+        context = {0: native.ctx, 1: getattr(native, "flight", None), 2: getattr(native, "user_ctx", None)}.get(c.kind)
+        c.law = ffi.NULL if context is None else ffi.cast("void *", context)     # the gym: its own step
         self._run = module.lib.planquad_loop_run
+
+    def set_model(self, i: int, model) -> None:
+        """Sample i runs on model from its next step (as after Batch.set_models)."""
+        self.models[i] = model
+        self.model_addresses[i] = self.module.ffi.cast("void *", model._address)
 
     def set_threads(self, nthread: int, *, per_thread: int = PER_THREAD) -> None:
         """nthread threads for the mj_steps (each an mjData of the first model), where each gets
