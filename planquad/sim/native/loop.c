@@ -50,46 +50,49 @@ static int loop_law(void *arg, long k) {
   }
 }
 
-/* A barrier whose size can shrink before its first use: threads are started one by one, and
- * where one cannot be had the caller's thread does its slice. */
-typedef struct {
-  pthread_mutex_t mu;
-  pthread_cond_t cv;
-  int n, count;
-  unsigned generation;
-} loop_barrier;
-
-static void barrier_wait(loop_barrier *b) {
-  pthread_mutex_lock(&b->mu);
-  unsigned generation = b->generation;
-  if (++b->count >= b->n) {
-    b->count = 0;
-    b->generation++;
-    pthread_cond_broadcast(&b->cv);
-  } else {
-    while (generation == b->generation) pthread_cond_wait(&b->cv, &b->mu);
-  }
-  pthread_mutex_unlock(&b->mu);
-}
-
-/* The threads' shared schedule: per step, the per-step work on the caller's thread, then every
- * thread's slice of mj_steps, between two barriers. */
+/* The threads' shared schedule: per step, the per-step work on the caller's thread, then the
+ * step's mj_steps handed out in chunks of samples to whichever thread asks next (the caller's
+ * too), so that a thread the machine does not schedule in time holds up nothing but a chunk it
+ * took. A step is a generation: a thread woken late finds the current step's chunks (the
+ * per-step work of that step is done before its generation starts) or none. */
 typedef struct {
   planquad_loop *c;
-  long k0, k1, lo, hi;
+  pthread_mutex_t mu;
+  pthread_cond_t wake, finished;
+  long generation, next, total, chunk, pending;
+  int stop;
+} loop_pool;
+
+typedef struct {
+  loop_pool *pool;
   int t;
-  loop_barrier *go, *done;
-  volatile int *stop;
 } loop_worker;
+
+/* Take and step chunks of the current step until none is left; called with the lock held. */
+static void pool_drain(loop_pool *p, int t) {
+  while (p->next < p->total) {
+    const long lo = p->next, hi = lo + p->chunk < p->total ? lo + p->chunk : p->total;
+    p->next = hi;
+    p->pending++;
+    pthread_mutex_unlock(&p->mu);
+    planquad_loop_physics(p->c, t, lo, hi);
+    pthread_mutex_lock(&p->mu);
+    if (--p->pending == 0 && p->next >= p->total) pthread_cond_signal(&p->finished);
+  }
+}
 
 static void *loop_work(void *arg) {
   loop_worker *w = (loop_worker *)arg;
-  for (long k = w->k0; k < w->k1; k++) {
-    barrier_wait(w->go);
-    if (*w->stop) break;
-    planquad_loop_physics(w->c, w->t, w->lo, w->hi);
-    barrier_wait(w->done);
+  loop_pool *p = w->pool;
+  long seen = 0;
+  pthread_mutex_lock(&p->mu);
+  for (;;) {
+    while (p->generation == seen && !p->stop) pthread_cond_wait(&p->wake, &p->mu);
+    if (p->stop) break;
+    seen = p->generation;
+    pool_drain(p, w->t);
   }
+  pthread_mutex_unlock(&p->mu);
   return 0;
 }
 
@@ -108,34 +111,32 @@ static long loop_steps(planquad_loop *c, long k0, long k1, loop_before_fn before
     }
     return k;
   }
-  loop_barrier go = {PTHREAD_MUTEX_INITIALIZER, PTHREAD_COND_INITIALIZER, (int)threads, 0, 0};
-  loop_barrier done = {PTHREAD_MUTEX_INITIALIZER, PTHREAD_COND_INITIALIZER, (int)threads, 0, 0};
-  volatile int stop = 0;
+  loop_pool pool = {c, PTHREAD_MUTEX_INITIALIZER, PTHREAD_COND_INITIALIZER, PTHREAD_COND_INITIALIZER,
+                    0, 0, 0, 1, 0, 0};
+  pool.chunk = S / (4 * threads) > 1 ? S / (4 * threads) : 1;     /* four chunks a thread */
   loop_worker work[16];
   pthread_t id[16];
-  for (long t = 0; t < threads; t++)
-    work[t] = (loop_worker){c, k0, k1, S * t / threads, S * (t + 1) / threads, (int)t, &go, &done, &stop};
   long started = 1;
-  while (started < threads && pthread_create(&id[started], 0, loop_work, &work[started]) == 0) started++;
-  pthread_mutex_lock(&go.mu);     /* no thread has passed a barrier yet: the caller has not waited */
-  go.n = (int)started;
-  pthread_mutex_unlock(&go.mu);
-  pthread_mutex_lock(&done.mu);
-  done.n = (int)started;
-  pthread_mutex_unlock(&done.mu);
+  for (; started < threads; started++) {
+    work[started] = (loop_worker){&pool, (int)started};
+    if (pthread_create(&id[started], 0, loop_work, &work[started]) != 0) break;   /* fewer, then */
+  }
   for (; k < k1; k++) {
-    if (before(arg, k) != 1) {
-      stop = 1;
-      barrier_wait(&go);
-      break;
-    }
-    barrier_wait(&go);
-    planquad_loop_physics(c, 0, work[0].lo, work[0].hi);
-    for (long t = started; t < threads; t++)     /* the slices of threads that could not start */
-      planquad_loop_physics(c, 0, work[t].lo, work[t].hi);
-    barrier_wait(&done);
+    if (before(arg, k) != 1) break;
+    pthread_mutex_lock(&pool.mu);
+    pool.generation++;
+    pool.next = 0;
+    pool.total = S;
+    pthread_cond_broadcast(&pool.wake);
+    pool_drain(&pool, 0);
+    while (pool.pending > 0) pthread_cond_wait(&pool.finished, &pool.mu);
+    pthread_mutex_unlock(&pool.mu);
     if (after) after(arg, k);
   }
+  pthread_mutex_lock(&pool.mu);
+  pool.stop = 1;
+  pthread_cond_broadcast(&pool.wake);
+  pthread_mutex_unlock(&pool.mu);
   for (long t = 1; t < started; t++) pthread_join(id[t], 0);
   return k;
 }
