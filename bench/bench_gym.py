@@ -8,8 +8,9 @@ rate counts its physics steps), and the ratio to bare Batch.step of the same S m
 in the same run. --sample-plants: scenarios/case_b_monte_carlo.yaml's plants (one per env).
 --flight-computer: Case B flown by a 100 Hz flight computer, 10 ms late, from three sensors (the
 action joins its command; an environment step is its 10 physics steps), its loop in C over all envs
-(planquad.gym.native) or, with --python-loop, each env's computer in Python (the reference).
-Asserts nothing.
+(planquad.gym.native), an environment step in one C call where it can (planquad_gym_env_step;
+PLANQUAD_STEP_LOOP=python: one C call and one Batch.step a physics step) or, with --python-loop,
+each env's computer in Python (the reference). Asserts nothing.
 """
 
 from __future__ import annotations
@@ -68,7 +69,9 @@ def main() -> None:
         env_seconds, bare = env_seconds + spent, bare + base
         ratios.append(spent / base)
     physics = args.envs * n * envs.repeat
-    loop = "C" if envs.core.native is not None else f"Python: {envs.core.not_native_because}"
+    native = envs.core.native
+    loop = "Python: " + str(envs.core.not_native_because) if native is None else (
+        "C, the env step in one call" if native.loop is not None else f"C, one call a physics step: {native.not_loop_because}")
     mode = ("residual" if args.residual else "thrust") + (f", flight computer ({loop})" if args.flight_computer else "")
     print(f"vector env, {args.envs} envs x {n} steps of {envs.repeat} physics steps ({mode} actions)")
     print(f"  TrackVectorEnv.step   {env_seconds:7.2f} s  {physics / env_seconds:12,.0f} physics steps/s  "
