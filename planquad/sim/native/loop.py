@@ -16,10 +16,12 @@ threads (one mjData each, of the first model, as a Batch's threads have) where e
 least `per_thread` samples; the per-step work stays on the caller's thread (the flight
 computer's splits itself, planquad.sim.native.flight.set_threads).
 
-What the loop does not do, and SampledLoop's per-step path does instead (`not_loop_because`):
-MuJoCo raising an error inside mj_step (Batch.step turns it into SimulationError; in C it would
-end the process), which this planar model does not do, so no path is needed for it; everything
-in Python between steps (a Python law, a compiled controller's failure is C's).
+SampledLoop keeps its per-step path where the per-step work runs in Python (a Python law, the
+flight computer's Python loop), with loop=False, and under PLANQUAD_STEP_LOOP=python (for
+comparisons); `not_loop_because` says which. Not covered: MuJoCo raising an error inside mj_step
+(Batch.step turns it into SimulationError; from C the mujoco module's error handler would end
+the process); this planar model raises none (a diverging sample raises warnings, kept as
+Batch.step keeps them).
 """
 
 from __future__ import annotations
