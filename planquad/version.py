@@ -1,10 +1,10 @@
 """The package version, importable from every layer without importing the public API."""
 
-__version__ = "0.7.0"
+__version__ = "0.8.0"
 
 # Every version that has shipped: a log naming any other writer misstates where it came from,
 # and replay --verify refuses it rather than excuse its differences as another version's numerics.
-RELEASES = ("0.1.0", "0.2.0", "0.3.0", "0.4.0", "0.5.0", "0.6.0", __version__)
+RELEASES = ("0.1.0", "0.2.0", "0.3.0", "0.4.0", "0.5.0", "0.6.0", "0.7.0", __version__)
 BEFORE_BRYSON = ("0.1.0", "0.2.0")     # omitted Q and R meant Q = 10·I, R = I
 # white_force in the continuous engine: a step's last RK4 stage read the next step's draw; the
 # EKF's `process_noise` was a random acceleration σ held per physics step, with no gyro bias state.
@@ -18,3 +18,7 @@ BEFORE_MPC_DOUBLING = BEFORE_FIXED_SOLVE
 # The MPC's QP: states and commands as variables (sparse, 8N + 6 of them); 0.7.0 condenses it onto
 # the 2N commands (planquad.controllers.mpc_condensed): the same minimiser to OSQP's tolerance, other bits.
 BEFORE_MPC_CONDENSED = BEFORE_MPC_DOUBLING
+# The MPC's QP solved by OSQP on the commands, its stage data in chunks of 32 control steps; 0.8.0
+# solves it by DAQP on the rotor thrusts (planquad.controllers.mpc_fast; controller.solver: osqp keeps
+# 0.7.0's): a log of these releases re-simulates with OSQP, and its summary has no `solver`.
+BEFORE_MPC_FAST = BEFORE_MPC_CONDENSED + ("0.7.0",)

@@ -48,7 +48,8 @@ def format_summary(result) -> str:
     mpc = s.get("mpc")
     if isinstance(mpc, dict) and "solves" in mpc:
         lines.append(f"  MPC: {mpc['solves']} solves (horizon {mpc.get('horizon')}), {mpc.get('fallbacks', 0)} "
-                     f"fallbacks to the LQR, OSQP iterations mean {_number(mpc.get('mean_iterations'))}, "
+                     f"fallbacks to the LQR, {'DAQP' if mpc.get('solver') == 'daqp' else 'OSQP'} iterations mean "
+                     f"{_number(mpc.get('mean_iterations'))}, "
                      f"max {mpc.get('max_iterations')}")
     lines += [f"  warning: {clean(w, 1000)}" for w in s.get("warnings", ())]
     lines.append(f"  log: {clean(str(result.log_path), 1000)}")

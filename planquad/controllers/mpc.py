@@ -65,6 +65,7 @@ from planquad.controllers.mpc_options import (  # noqa: F401
     mpc_summary,
 )
 from planquad.controllers.mpc_support import CHUNK, _csc_order, _csc_structure, _one_thread, timed_solve  # noqa: F401
+from planquad.controllers.mpc_fast import FAST_CHUNK
 from planquad.controllers.tracking import TrackingLaw
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import DesignError
@@ -82,8 +83,8 @@ class _Stages:
     predictor [e^{AD} | …]. Computed CHUNK indices at a time, always the same chunks: the data of
     an index never depend on where a run started."""
 
-    def __init__(self, law: "MpcLaw"):
-        self.law = law
+    def __init__(self, law: "MpcLaw", chunk: int = CHUNK):
+        self.law, self.chunk = law, chunk
         self.chunks: dict[int, dict[str, np.ndarray]] = {}
 
     def _chunk(self, j: int) -> dict[str, np.ndarray]:
@@ -93,6 +94,7 @@ class _Stages:
 
     def _compute(self, j: int) -> dict[str, np.ndarray]:
         law = self.law
+        CHUNK = self.chunk
         c = np.arange(j * CHUNK, (j + 1) * CHUNK)
         t_end = getattr(law.trajectory, "t_end", np.inf)
         tau = np.minimum((c * law.divisor + law.delay_steps) * law.h, t_end)
@@ -122,12 +124,12 @@ class _Stages:
 
     def forget(self, before: int) -> None:
         """Drop the chunks wholly before grid index `before`: the past, never asked for again."""
-        for j in [j for j in self.chunks if (j + 1) * CHUNK <= before]:
+        for j in [j for j in self.chunks if (j + 1) * self.chunk <= before]:
             del self.chunks[j]
 
     def get(self, name: str, first: int, n: int) -> np.ndarray:
         """Rows first … first + n − 1 of one field, (n, ...)."""
-        last = first + n - 1
+        last, CHUNK = first + n - 1, self.chunk
         for j in range(first // CHUNK, last // CHUNK + 1):
             if j not in self.chunks:
                 self.chunks[j] = self._chunk(j)
@@ -239,7 +241,8 @@ class MpcLaw:
                                    spacing=spacing)
         self.lqr = TrackingLaw(trajectory, nominal, self.gains, r=weights.R)
         self.mix = mixer(nominal.arm)
-        self.stages = _Stages(self)
+        # The stage data in chunks of 32 control steps (0.7.0's, with OSQP) or FAST_CHUNK (0.8.0's DAQP path).
+        self.stages = _Stages(self, FAST_CHUNK if options.solver == "daqp" else CHUNK)
         self.pattern = _Pattern(options.horizon, self.mix, rate=options.thrust_rate_limit is not None,
                                 attitude=options.attitude_limit is not None)
         self.last: RunningMpc | None = None      # the latest loop's, for the run's summary
@@ -270,7 +273,11 @@ class MpcLaw:
     def bind(self, S: int):
         """The running MPC of a loop of S samples: the condensed QP (0.7.0's,
         planquad.controllers.mpc_condensed) or, for logs of 0.6.0, the sparse one (RunningMpc)."""
-        if self.options.formulation == "condensed":
+        if self.options.solver == "daqp":
+            from planquad.controllers.mpc_fast import DaqpMpc
+
+            self.last = DaqpMpc(self, S)
+        elif self.options.formulation == "condensed":
             from planquad.controllers.mpc_condensed import CondensedMpc
 
             self.last = CondensedMpc(self, S)

@@ -20,6 +20,13 @@ SETTINGS = dict(verbose=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=4000, polish
 # against 45.2 (75) at ρ 1; the commands moved 1.5e-7 N. (Ruiz scaling 10 gave 25.2 too; check_termination
 # 10 with ρ 0.1 20.1 (30) at the same CPU time; no adaptive ρ 25.2.)
 CONDENSED_SETTINGS = dict(SETTINGS, rho=0.1)
+# DAQP's (planquad.controllers.mpc_fast, 0.8.0's default solver): every setting of its `daqp.solve`,
+# fixed (DAQP 0.11.0's defaults but eps_prox 0, no proximal iterations: H is positive definite, and
+# iter_limit 1000, where the most measured on case_b_mpc and the figure-eight is 41).
+DAQP_SETTINGS = dict(primal_tol=1e-6, dual_tol=1e-12, zero_tol=1e-11, pivot_tol=1e-8, progress_tol=1e-14,
+                     cycle_tol=10, iter_limit=1000, fval_bound=1e30, eps_prox=0.0, eta_prox=1e-6, rho_soft=1e-6,
+                     rel_subopt=0.0, abs_subopt=0.0, sing_tol=3.7e-11, refactor_tol=1e-9)
+SOLVERS = ("daqp", "osqp")
 SOLVED = 1          # OSQP's status value of "solved"; anything else falls back
 REFUSED = -10       # logged where OSQP refused the problem's data (its "unsolved"): falls back too
 
@@ -40,6 +47,10 @@ class MpcOptions:
     # "sparse" (states and commands as variables): 0.6.0's, whose logs re-simulate with it
     # (planquad.version.BEFORE_MPC_CONDENSED). Not a scenario field.
     formulation: str = "condensed"
+    # The condensed QP's solver (controller.solver): "daqp" (0.8.0's: the QP on the rotor thrusts,
+    # planquad.controllers.mpc_fast) or "osqp" (0.7.0's condensed QP and stage data, the same bits);
+    # None: a log written before 0.8.0 (OSQP, and no `solver` in its summary; planquad.version.BEFORE_MPC_FAST).
+    solver: str | None = "daqp"
 
     def __post_init__(self):
         if not (isinstance(self.horizon, int) and 1 <= self.horizon <= MAX_HORIZON):
@@ -49,6 +60,10 @@ class MpcOptions:
             raise ValueError(f"MpcOptions.terminal: expected doubling or scipy, got {self.terminal!r}")
         if self.formulation not in ("condensed", "sparse"):
             raise ValueError(f"MpcOptions.formulation: expected condensed or sparse, got {self.formulation!r}")
+        if self.solver is not None and self.solver not in SOLVERS:
+            raise ValueError(f"controller.solver: expected daqp or osqp, got {self.solver!r}")
+        if self.solver == "daqp" and self.formulation != "condensed":
+            raise ValueError("MpcOptions.solver: daqp solves the condensed QP only (formulation: condensed)")
         for name in ("thrust_rate_limit", "attitude_limit"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0):
@@ -94,16 +109,26 @@ def mpc_summary(law, steps: int | None = None) -> tuple[dict | None, list[str]]:
     solves, fallbacks, iterations, most = (int(v) for v in inner.last.solve_counts.of_first(steps))
     section = {"horizon": inner.options.horizon, "solves": solves, "fallbacks": fallbacks,
                "mean_iterations": iterations / solves if solves else 0.0, "max_iterations": most,
-               "settings": {k: v for k, v in (CONDENSED_SETTINGS if inner.options.formulation == "condensed"
-                                              else SETTINGS).items() if k != "verbose"}}
+               "settings": {k: v for k, v in _settings(inner.options).items() if k != "verbose"}}
+    if inner.options.solver is not None:            # 0.8.0's; an older log's section lacks the key
+        section["solver"] = inner.options.solver
     if inner.options.terminal == "doubling":        # 0.7.0's; a 0.6.0 log's section lacks the key
         section["terminal"] = "doubling"
     if inner.options.formulation == "condensed":    # 0.7.0's; a 0.6.0 log's section lacks the key
         section["formulation"] = "condensed"
     warnings = []
     if fallbacks:
+        unsolved = (f"DAQP not optimal within {DAQP_SETTINGS['iter_limit']} iterations" if inner.options.solver == "daqp"
+                    else f"OSQP not solved within {SETTINGS['max_iter']} iterations")
         warnings.append(f"the MPC fell back to the LQR clipped to the rotor limits on {fallbacks} of {solves} "
-                        f"solves (OSQP not solved within {SETTINGS['max_iter']} iterations, or infeasible "
+                        f"solves ({unsolved}, or infeasible "
                         f"constraints): see the mpc_status signal; relax controller.attitude_limit or "
                         f"controller.thrust_rate_limit, or shorten controller.horizon")
     return section, warnings
+
+
+def _settings(options: MpcOptions) -> dict:
+    """The settings of the options' solver, as the summary records them."""
+    if options.solver == "daqp":
+        return DAQP_SETTINGS
+    return CONDENSED_SETTINGS if options.formulation == "condensed" else SETTINGS

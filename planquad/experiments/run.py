@@ -433,7 +433,7 @@ def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wa
         controller.pop("mpc", None)         # a log of another law reads as before the MPC
     else:                                   # not a scenario field: the mpc section says it (0.7.0)
         controller["mpc"] = {k: v for k, v in controller["mpc"].items()
-                             if k not in ("terminal", "formulation")}
+                             if k not in ("terminal", "formulation", "solver")}
     if scenario.controller.type in ("python", "object"):    # who it was: class, parameters, source hash
         controller = {**getattr(law, "identity", {}), "sampling": scenario.controller.sampling}
     honest = not_resimulable(document(scenario))

@@ -39,7 +39,8 @@ from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss
 from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.motor import Battery, Motor
 from planquad.vehicle.params import Actuator, Vehicle
-from planquad.version import BEFORE_FIXED_SOLVE, BEFORE_HELD_NOISE, BEFORE_MPC_CONDENSED, BEFORE_MPC_DOUBLING
+from planquad.version import (BEFORE_FIXED_SOLVE, BEFORE_HELD_NOISE, BEFORE_MPC_CONDENSED, BEFORE_MPC_DOUBLING,
+                              BEFORE_MPC_FAST)
 
 MAX_STEPS = cost.MAX_STEPS
 EMPTY: Mapping = {}      # never mutated (a dict: a Scenario must pickle, for Dask)
@@ -190,7 +191,7 @@ def _flight_computer(spec: Fields, source: str, lines: dict, *, legacy: bool = F
                 raise fail(("controller", option), "not with feedback: mpc (its model is the discrete "
                                                    "design along the inversion; its terminal cost the DARE's)")
     else:
-        for option in ("horizon", "thrust_rate_limit", "attitude_limit"):
+        for option in ("horizon", "thrust_rate_limit", "attitude_limit", "solver"):
             if option in controller.keys_given:
                 raise fail(("controller", option), "only with feedback: mpc")
     on_board = (controller["rate"] is not None or controller["delay"] > 0 or bool(sensors)
@@ -313,7 +314,7 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
 
 # The options of the built-in law; a user's law (type: python) takes none of them.
 TRACKING_OPTIONS = ("feedback", "feedforward", "gain", "Qf", "lag_compensation", "integral", "adaptation",
-                    "Q", "R", "gain_spacing", "horizon", "thrust_rate_limit", "attitude_limit")
+                    "Q", "R", "gain_spacing", "horizon", "thrust_rate_limit", "attitude_limit", "solver")
 
 
 OBJECT_RECORD = ("class", "class_sha256", "description")    # type: object's fields
@@ -367,6 +368,9 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict, sampl
         motor = _actuator(lag, source, lines) if lag is not None else None
         drag = feedforward_drag(aerodynamics, source, lines,
                                 motor_k_t=motor.thrust_coefficient if isinstance(motor, Motor) else None)
+    if writer in BEFORE_MPC_FAST and "solver" in controller.keys_given:
+        raise problem("solver", f"came with planquad 0.8.0: a log naming planquad {writer} as its writer "
+                                f"cannot hold it")
     return ControllerOptions(
         feedforward=controller["feedforward"], drag=drag, gain=controller["gain"], Qf=controller["Qf"],
         lag_compensation=_lag(controller["lag_compensation"], lag, source, lines),
@@ -375,7 +379,8 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict, sampl
         mpc=MpcOptions(horizon=int(controller["horizon"]), thrust_rate_limit=controller["thrust_rate_limit"],
                        attitude_limit=controller["attitude_limit"],
                        terminal="scipy" if writer in BEFORE_MPC_DOUBLING else "doubling",
-                       formulation="sparse" if writer in BEFORE_MPC_CONDENSED else "condensed")
+                       formulation="sparse" if writer in BEFORE_MPC_CONDENSED else "condensed",
+                       solver=None if writer in BEFORE_MPC_FAST else controller["solver"])
         if controller["feedback"] == "mpc" else None)
 
 
@@ -688,7 +693,7 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         model_file=_relative(path, spec["model_file"]),
         # planquad.scenario.overrides reads variants (an old log's as its release meant them)
         defaults=defaults, reader=(functools.partial(scenario_from_data, writer=writer)
-                                   if legacy or writer in BEFORE_MPC_DOUBLING else scenario_from_data),
+                                   if legacy or writer in BEFORE_MPC_FAST else scenario_from_data),
         trust=trust, objects=objects, lines=read_lines)
 
 

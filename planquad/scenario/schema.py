@@ -461,6 +461,7 @@ CONTROLLER = Block(
     horizon=Field(whole("a whole number of control periods from 1 to 200", 1, 200), 20),   # mpc only
     thrust_rate_limit=Field(POSITIVE, None),   # N/s per rotor, mpc only; None: none
     attitude_limit=Field(POSITIVE, None),      # rad, |θ|, mpc only; None: none
+    solver=Field(one_of("daqp", "osqp"), "daqp"),   # mpc only: its QP solver (docs/controllers.md, "MPC")
     type=Field(one_of("tracking", "python", "object"), "tracking"),   # python: a user's law, by its
     factory=Field(FACTORY, None),                                     # factory; object: one given in Python
     params=Field(PARAMS, types.MappingProxyType({})),
