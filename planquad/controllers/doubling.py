@@ -24,13 +24,14 @@ MAX_ITERATIONS = 60      # 2^60 stages: an iteration still moving after this has
 
 
 def dare_doubling(Phi: np.ndarray, Gamma: np.ndarray, Q: np.ndarray, R: np.ndarray,
-                  N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                  N: np.ndarray, *, fused: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Stabilising solutions of the discrete ARE with cross term, batched over the first axis.
 
     Phi (n, k, k), Gamma (n, k, r), Q (n, k, k), R (n, r, r), N (n, k, r) → P (n, k, k) and
     converged (n,) bool: False where the iteration did not settle in MAX_ITERATIONS, left
     finite numbers, or settled on a P whose closed loop Φ − ΓK is not stable (no stabilising
-    solution to working precision; the caller says so). The whole
+    solution to working precision; the caller says so). fused: W⁻¹[A | G] in one batched solve
+    (0.8.0's MPC; one LU per iteration instead of two, the same values to round-off). The whole
     batch iterates until every member has settled, so a member's bits depend on its batch: call
     it on fixed batches (the MPC's chunks) for results that do not depend on where a run started.
     """
@@ -47,8 +48,12 @@ def dare_doubling(Phi: np.ndarray, Gamma: np.ndarray, Q: np.ndarray, R: np.ndarr
     with np.errstate(over="ignore", invalid="ignore"):
         for _ in range(MAX_ITERATIONS):
             W = eye + G @ H
-            WA = np.linalg.solve(W, A)                                      # W⁻¹A
-            WG = np.linalg.solve(W, G)                                      # W⁻¹G
+            if fused:
+                WAG = np.linalg.solve(W, np.concatenate([A, G], axis=-1))
+                WA, WG = WAG[..., :k], WAG[..., k:]
+            else:
+                WA = np.linalg.solve(W, A)                                  # W⁻¹A
+                WG = np.linalg.solve(W, G)                                  # W⁻¹G
             At = np.swapaxes(A, -1, -2)
             H_next = H + At @ H @ WA
             G = G + A @ WG @ At

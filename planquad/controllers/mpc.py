@@ -65,7 +65,7 @@ from planquad.controllers.mpc_options import (  # noqa: F401
     mpc_summary,
 )
 from planquad.controllers.mpc_support import CHUNK, _csc_order, _csc_structure, _one_thread, timed_solve  # noqa: F401
-from planquad.controllers.mpc_fast import FAST_CHUNK
+from planquad.controllers.mpc_fast import FAST_CHUNK, sampled_stages
 from planquad.controllers.tracking import TrackingLaw
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import DesignError
@@ -100,10 +100,14 @@ class _Stages:
         tau = np.minimum((c * law.divisor + law.delay_steps) * law.h, t_end)
         _, x_ref, u_ff = law.lqr.reference(tau)
         A, B = jacobians(x_ref, u_ff, law.nominal)
-        Phi, Gamma, _, _ = zoh_with_delay(A, B, law.period, 0.0)
-        Qd, Rd, Nd = sampled_cost(A, B, law.weights.Q_matrix, law.weights.R_matrix, law.period, 0)
+        fast = law.options.solver == "daqp"        # 0.8.0's: one batched exponential for model and cost
+        if fast:
+            Phi, Gamma, Qd, Rd, Nd = sampled_stages(A, B, law.weights.Q_matrix, law.weights.R_matrix, law.period)
+        else:
+            Phi, Gamma, _, _ = zoh_with_delay(A, B, law.period, 0.0)
+            Qd, Rd, Nd = sampled_cost(A, B, law.weights.Q_matrix, law.weights.R_matrix, law.period, 0)
         if law.options.terminal == "doubling":
-            P, settled = dare_doubling(Phi, Gamma, Qd, Rd, Nd)
+            P, settled = dare_doubling(Phi, Gamma, Qd, Rd, Nd, fused=fast)
         else:                                   # planquad 0.6.0's: scipy's DARE stage by stage
             P, settled = np.empty_like(Qd), np.zeros(CHUNK, dtype=bool)
         for i in np.flatnonzero(~settled):
@@ -240,6 +244,11 @@ class MpcLaw:
         self.gains = DiscreteGains(trajectory, nominal, weights, period=self.period, delay=self.delay,
                                    spacing=spacing)
         self.lqr = TrackingLaw(trajectory, nominal, self.gains, r=weights.R)
+        # The table the flight computer reads each block: x_ref and u_ff; its gains are the
+        # fallback's, which it takes from self.gains at the fallback's time (d_lqr), never from the
+        # table, so the table is made without them (the discrete DARE at every knot, scipy's, was
+        # 0.98 s of a 20 s run at 100 Hz: measured). The same bits: only K, never read, is zero.
+        self.table_law = TrackingLaw(trajectory, nominal, None, r=weights.R)
         self.mix = mixer(nominal.arm)
         # The stage data in chunks of 32 control steps (0.7.0's, with OSQP) or FAST_CHUNK (0.8.0's DAQP path).
         self.stages = _Stages(self, FAST_CHUNK if options.solver == "daqp" else CHUNK)
@@ -248,7 +257,7 @@ class MpcLaw:
         self.last: RunningMpc | None = None      # the latest loop's, for the run's summary
 
     def __getattr__(self, name):          # the table's law: tabulate, reference, state_names, ...
-        if name in ("lqr", "__setstate__", "__getstate__"):
+        if name in ("lqr", "table_law", "__setstate__", "__getstate__"):
             raise AttributeError(name)
         return getattr(self.lqr, name)
 
@@ -259,7 +268,7 @@ class MpcLaw:
     # whose OpenBLAS threads, waiting on a loaded machine, took 23 ms a triangular solve (measured
     # under a load of 7 on 2 cores: 1.08 s of a 3.7 s MPC run; the same bits either way).
     def tabulate(self, *args, **kwargs):
-        return _one_thread(self.lqr.tabulate, *args, **kwargs)
+        return _one_thread(self.table_law.tabulate, *args, **kwargs)
 
     def evaluate(self, *args, **kwargs):
         return _one_thread(self.lqr.evaluate, *args, **kwargs)

@@ -44,6 +44,56 @@ OPTIMAL = 1             # DAQP's exit flag of an optimal solution; anything else
 ACTIVE, LOWER = 1, 2    # DAQP's sense bits: in the working set; at its lower bound
 
 
+# Padé [13/13] of the exponential (Higham 2005, "The scaling and squaring method for the matrix
+# exponential revisited", Table 2.3 and eq. 2.2), with its scaling threshold θ13.
+_PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
+           40840800.0, 960960.0, 16380.0, 182.0, 1.0)
+_THETA13 = 5.371920351148152
+
+
+def expm_batched(X: np.ndarray) -> np.ndarray:
+    """e^X for a stack X (K, n, n) by scaling and squaring with Padé [13/13], every product batched
+    (scipy's expm loops over a stack in Python: 0.2 ms a matrix, measured). Each member is scaled by
+    its own 2^−s (s from its 1-norm), so its bits do not depend on the rest of the stack."""
+    X = np.asarray(X, dtype=float)
+    norm = np.abs(X).sum(axis=-2).max(axis=-1)                          # ‖X‖₁ (K,)
+    s = np.maximum(0, np.ceil(np.log2(np.maximum(norm, 1e-300) / _THETA13))).astype(int)
+    X = X / np.exp2(s)[:, None, None]
+    b, eye = _PADE13, np.eye(X.shape[-1])
+    X2 = X @ X
+    X4 = X2 @ X2
+    X6 = X4 @ X2
+    U = X @ (X6 @ (b[13] * X6 + b[11] * X4 + b[9] * X2) + b[7] * X6 + b[5] * X4 + b[3] * X2 + b[1] * eye)
+    V = X6 @ (b[12] * X6 + b[10] * X4 + b[8] * X2) + b[6] * X6 + b[4] * X4 + b[2] * X2 + b[0] * eye
+    E = np.linalg.solve(V - U, V + U)
+    for step in range(int(s.max(initial=0))):                         # undo the scaling, member by member
+        more = s > step
+        E[more] = E[more] @ E[more]
+    return E
+
+
+def sampled_stages(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, T: float):
+    """(Φ, Γ, Qd, Rd, Nd) of the ZOH model and Van Loan's sampled cost (planquad.controllers.discrete:
+    zoh_with_delay and sampled_cost with no delay) from one batched exponential: with
+    M = [[A, B], [0, 0]], exp([[−Mᵀ, diag(Q, R)], [0, M]]·T) has e^{MT} = [[Φ, Γ], [0, I]] as its
+    lower-right block, and [[Qd, Nd], [Ndᵀ, Rd]] = F22ᵀ F12. A (K, n, n), B (K, n, r)."""
+    K, n, r = B.shape
+    k = n + r
+    C = np.zeros((K, 2 * k, 2 * k))
+    C[:, :n, :n] = -np.swapaxes(A, -1, -2)
+    C[:, n:k, :n] = -np.swapaxes(B, -1, -2)
+    C[:, :n, k:k + n] = Q
+    C[:, n:k, k + n:] = R
+    C[:, k:k + n, k:k + n] = A
+    C[:, k:k + n, k + n:] = B
+    F = expm_batched(C * T)
+    cost = np.swapaxes(F[:, k:, k:], -1, -2) @ F[:, :k, k:]
+    cost = (cost + np.swapaxes(cost, -1, -2)) / 2
+    return (F[:, k:k + n, k:k + n].copy(), F[:, k:k + n, k + n:].copy(), cost[:, :n, :n].copy(),
+            cost[:, n:, n:].copy(), cost[:, :n, n:].copy())
+
+
 def condense_chunk(N: int) -> int:
     """Control steps condensed together: up to 128, and H's (…, 2N, 2N) under ~8 MB at long horizons."""
     return max(1, min(128, 250_000 // (N * N)))
@@ -61,29 +111,30 @@ def condense_thrust(Phi, Gamma, Qd, Nd, Rd, P_N, unmix):
     Np = Nd @ unmix                                            # Nd'
     Rp = np.swapaxes(unmix, -1, -2) @ Rd @ unmix               # Rd'
     PhiT = np.swapaxes(Phi, -1, -2)
-    Y = np.empty((K, N, NX, NU))
-    H = np.zeros((K, n, n))
-    Lam = P_N
-    for b in range(N - 1, -1, -1):                             # backward: Λ_{b+1} → Y_b, D_b, Λ_b
-        LG = Lam @ Gp[:, b]
-        Y[:, b] = PhiT[:, b] @ LG + Np[:, b]
-        H[:, NU * b:NU * (b + 1), NU * b:NU * (b + 1)] = 2 * (np.swapaxes(Gp[:, b], -1, -2) @ LG + Rp[:, b])
-        Lam = Qd[:, b] + PhiT[:, b] @ Lam @ Phi[:, b]
-    G = np.empty((K, n, NX))
-    Sx = np.broadcast_to(np.eye(NX), (K, NX, NX))
-    Su = np.zeros((K, NX, n))
-    Sx_theta, Su_theta = np.empty((K, N, NX)), np.zeros((K, N, n))
-    for b in range(N):                                         # forward: Sx_b, Su_b → G_b, H_{·b}
-        G[:, NU * b:NU * (b + 1)] = 2 * (np.swapaxes(Y[:, b], -1, -2) @ Sx)
-        if b:
-            column = 2 * (np.swapaxes(Su[:, :, :NU * b], -1, -2) @ Y[:, b])      # (K, 2b, 2)
-            H[:, :NU * b, NU * b:NU * (b + 1)] = column
-            H[:, NU * b:NU * (b + 1), :NU * b] = np.swapaxes(column, -1, -2)
-        Su = Phi[:, b] @ Su
-        Su[:, :, NU * b:NU * (b + 1)] = Gp[:, b]
-        Sx = Phi[:, b] @ Sx
-        Sx_theta[:, b], Su_theta[:, b] = Sx[:, 4], Su[:, 4]
+    Lam = np.empty((K, N + 1, NX, NX))                         # Λ_0 … Λ_N
+    Lam[:, N] = P_N
+    for b in range(N - 1, -1, -1):                             # backward: Λ_b = Qd_b + Φ_bᵀ Λ_{b+1} Φ_b
+        Lam[:, b] = Qd[:, b] + PhiT[:, b] @ Lam[:, b + 1] @ Phi[:, b]
+    LG = Lam[:, 1:] @ Gp                                       # Λ_{b+1} Γ'_b (K, N, 6, 2)
+    Y = PhiT @ LG + Np                                         # Y_b
+    D = np.swapaxes(Gp, -1, -2) @ LG + Rp                      # D_b (K, N, 2, 2)
+    Sx = np.empty((K, N + 1, NX, NX))                          # Sx_0 … Sx_N
+    Su = np.empty((K, N + 1, NX, n))                           # Su_0 … Su_N
+    Sx[:, 0], Su[:, 0] = np.eye(NX), 0.0
+    for b in range(N):                                         # forward: the prediction's blocks
+        Sx[:, b + 1] = Phi[:, b] @ Sx[:, b]
+        Su[:, b + 1] = Phi[:, b] @ Su[:, b]
+        Su[:, b + 1, :, NU * b:NU * (b + 1)] = Gp[:, b]
+    G = 2 * (np.swapaxes(Y, -1, -2) @ Sx[:, :N]).reshape(K, n, NX)            # rows of δT_b: 2 Y_bᵀ Sx_b
+    # Column b of H above its diagonal block: 2 Su_bᵀ Y_b (Su_b is zero from column 2b on).
+    upper = np.moveaxis(2 * (np.swapaxes(Su[:, :N], -1, -2) @ Y), 1, 2).reshape(K, n, n)
+    H = upper + np.swapaxes(upper, -1, -2)
+    blocks = np.arange(N)
+    for r in range(NU):
+        for c in range(NU):
+            H[:, NU * blocks + r, NU * blocks + c] = 2 * D[:, :, r, c]
     H = (H + np.swapaxes(H, -1, -2)) / 2
+    Sx_theta, Su_theta = Sx[:, 1:, 4].copy(), Su[:, 1:, 4].copy()
     return H, G, Sx_theta, Su_theta
 
 
@@ -95,23 +146,31 @@ class DaqpMpc:
     native = False
 
     def __init__(self, design, S: int):
+        import daqp
+
+        self._daqp_solve = daqp.solve
         self.design, self.S = design, S
         self.signal_names, self.state_names = design.signal_names, design.lqr.state_names
         self.nominal = design.nominal
         o = design.options
         N = self.N = o.horizon
-        self.n = NU * N
+        n = self.n = NU * N
         self.rate, self.attitude = o.thrust_rate_limit is not None, o.attitude_limit is not None
-        rows = []
-        if self.rate:                                           # δT_i − δT_{i−1}, per rotor
-            rate = np.eye(self.n) - np.eye(self.n, k=-NU)
-            rows.append(rate)
-        self.rate_row = 0
-        self.attitude_row = self.n if self.rate else 0
-        self.m_rows = (self.n if self.rate else 0) + (N if self.attitude else 0)
-        self.A_fixed = rows[0] if rows else np.zeros((0, self.n))
+        # DAQP's rows: the box on δT first (its simple bounds), then δT_i − δT_{i−1} per rotor
+        # (rate), then the attitude of stages 1 … N.
+        self.attitude_row = n + (n if self.rate else 0)
+        self.m = self.attitude_row + (N if self.attitude else 0)
+        self.A_fixed = (np.eye(n) - np.eye(n, k=-NU)) if self.rate else np.zeros((0, n))
         self.unmix = np.linalg.inv(design.mix)
-        self.sense = np.zeros((S, self.n + self.m_rows), dtype=np.intc)   # the warm start: last active set, shifted
+        # The warm start's shift: position p of the next solve's set takes position source[p] of
+        # this solve's (each block one stage on, its last stage repeated).
+        source = [np.minimum(np.arange(NU, n + NU), n - NU + np.arange(n) % NU)]
+        if self.rate:
+            source.append(n + source[0])
+        if self.attitude:
+            source.append(self.attitude_row + np.minimum(np.arange(1, N + 1), N - 1))
+        self.source = np.concatenate(source)
+        self.sense = np.zeros((S, self.m), dtype=np.intc)     # the warm start: last active set, shifted
         self.past = np.zeros((S, design.p, NU))
         self.previous = np.full((S, NU), np.nan)
         self.solve_counts = SolveCounts(S)
@@ -121,7 +180,8 @@ class DaqpMpc:
         self.K = condense_chunk(N)
         self.last_k = 0
         self.last_x0 = np.zeros((S, NX))
-        self.last_u = np.full((S, self.n), np.nan)        # the last plan, as commands δu (NaN after a fallback)
+        self.last_plan = np.full((S, n), np.nan)          # the last plan, as thrust deviations δT (NaN after a fallback)
+        self._lower, self._upper = np.empty(self.m), np.empty(self.m)
 
     def __getattr__(self, name):
         if name == "design":
@@ -151,6 +211,11 @@ class DaqpMpc:
             self.chunks[j] = self._chunk(j)
         return {name: value[k - j * self.K] for name, value in self.chunks[j].items()}
 
+    @property
+    def last_u(self) -> np.ndarray:
+        """The last plans as commands δu (S, 2N) (NaN after a fallback)."""
+        return (self.last_plan.reshape(self.S, self.N, NU) @ self.unmix.T).reshape(self.S, self.n)
+
     def plan(self, i: int) -> np.ndarray:
         """The predicted δx of stages 1 … N (N, 6) of sample i's last solve (NaN after a fallback)."""
         d, N = self.design, self.N
@@ -164,70 +229,74 @@ class DaqpMpc:
 
     def step(self, row, j: int, seen: np.ndarray, z: np.ndarray, *, low, high, noise=None, step=None):
         """As RunningMpc.step: u (2, S), cmd (2, S), zdot (0, S), signals (3, S)."""
-        import daqp
-
-        d, N, n = self.design, self.N, self.n
+        d, N, n, S = self.design, self.N, self.n, self.S
         k = int(step) // d.divisor
         d.stages.forget(k)
         data = self._data(k)
         H, G = data["H"], data["G"]
         mix = d.mix
+        u_ff0 = row.u_ff[0]
         thrust_ff = data["thrust_ff"].copy()
-        thrust_ff[0] = mix @ row.u_ff[0]                      # exactly what the flight computer adds
-        low = np.broadcast_to(np.asarray(low, dtype=float).reshape(2, -1), (2, self.S))
-        high = np.broadcast_to(np.asarray(high, dtype=float).reshape(2, -1), (2, self.S))
+        thrust_ff[0] = mix @ u_ff0                            # exactly what the flight computer adds
+        box = thrust_ff.ravel()
+        low = np.broadcast_to(np.asarray(low, dtype=float).reshape(2, -1), (2, S))
+        high = np.broadcast_to(np.asarray(high, dtype=float).reshape(2, -1), (2, S))
         dx = seen - row.x_ref[0][:, None]
         M = d.stages.get("M", k, 1)[0] if d.p else None
         A = self.A_fixed if not self.attitude else np.vstack([self.A_fixed, data["A_att"]])
-        cmd_all, signals = np.empty((NU, self.S)), np.empty((3, self.S))
-        du_fallback = {}
-        for i in range(self.S):
+        rate = self.rate and self._rate_change(thrust_ff)
+        CMD, signals = np.empty((NU, S)), np.empty((3, S))
+        lower, upper = self._lower, self._upper
+        for i in range(S):
             x0 = dx[:, i] if M is None else self._x0(i, dx[:, i], M)
-            f = G @ x0
-            lower, upper = self._bounds(i, x0, data, thrust_ff, low[:, i], high[:, i])
+            np.subtract(np.tile(low[:, i], N), box, out=lower[:n])
+            np.subtract(np.tile(high[:, i], N), box, out=upper[:n])
+            if rate:
+                self._rate_bounds(i, thrust_ff, rate)
+            if self.attitude:
+                free = data["free"] @ x0                     # θ deviation of stages 1..N from δx_0 alone
+                lower[self.attitude_row:] = -d.options.attitude_limit - data["theta_ref"] - free
+                upper[self.attitude_row:] = d.options.attitude_limit - data["theta_ref"] - free
             started = time.perf_counter()
-            x, status, iterations = self._solve(daqp, H, f, A, upper, lower, i)
+            x, status, iterations = self._solve(H, G @ x0, A, upper, lower, i)
             spent = time.perf_counter() - started
             self.seconds += spent
             self.solve_times.append(spent)
-            fallback = status != OPTIMAL
-            if fallback:
-                du_fallback[i] = d_lqr(self, row, i, dx[:, i])
-                self.sense[i] = 0
-                self.last_u[i] = np.nan
-                cmd_all[:, i] = mix @ (row.u_ff[0] + du_fallback[i])
+            if status == OPTIMAL:
+                CMD[:, i] = thrust_ff[0] + x[:NU]
+                self.last_plan[i] = x
             else:
-                cmd_all[:, i] = thrust_ff[0] + x[:NU]
-                self.last_u[i] = (x.reshape(N, NU) @ self.unmix.T).ravel()
+                CMD[:, i] = mix @ (u_ff0 + d_lqr(self, row, i, dx[:, i]))
+                self.sense[i] = 0
+                self.last_plan[i] = np.nan
             self.last_x0[i] = x0
-            signals[:, i] = (status, iterations, 1.0 if fallback else 0.0)
+            signals[:, i] = (status, iterations, 0.0 if status == OPTIMAL else 1.0)
         self.last_k = k
-        CMD = np.minimum(np.maximum(cmd_all, low), high)       # the solver's round-off; the fallback's clip
-        from planquad.vehicle.mixer import input_from_thrust
-
-        U = input_from_thrust(CMD.T, d.nominal.arm).T
+        CMD = np.minimum(np.maximum(CMD, low), high)       # the solver's round-off; the fallback's clip
+        U = np.stack([CMD[0] + CMD[1], (CMD[0] - CMD[1]) * d.nominal.arm])     # eq. (1), as input_from_thrust
         if d.p:
             self.past[:, 1:] = self.past[:, :-1].copy()
-            self.past[:, 0] = (U - row.u_ff[0][:, None]).T
+            self.past[:, 0] = (U - u_ff0[:, None]).T
         self.previous[:] = CMD.T
         self.solve_counts.add(step, signals[2].astype(np.int64), signals[1].astype(np.int64))
-        return U, CMD, np.zeros((0, self.S)), signals
+        return U, CMD, np.zeros((0, S)), signals
 
-    def _solve(self, daqp, H, f, A, upper, lower, i):
+    def _solve(self, H, f, A, upper, lower, i):
         """DAQP from sample i's warm start, cold again where that fails: (x, exit flag, iterations)."""
-        iterations = 0
-        for sense in (self.sense[i].copy(), None):
-            if sense is None:
-                if not self.sense[i].any():
+        iterations, flag, sense = 0, REFUSED, self.sense[i]
+        for attempt in (sense, None):
+            if attempt is None:
+                if not sense.any():
                     break                                       # it was cold already
-                sense = np.zeros_like(self.sense[i])
+                attempt = np.zeros_like(sense)
             try:
-                x, _, flag, info = daqp.solve(H, f, A, upper, lower, sense, **DAQP_SETTINGS)
+                x, _, flag, info = self._daqp_solve(H, f, A, upper, lower, attempt.copy(), **DAQP_SETTINGS)
             except (ValueError, TypeError):
                 return None, REFUSED, iterations
             iterations += int(info["iterations"])
-            if flag == OPTIMAL and np.all(np.isfinite(x)):
-                self._shift(i, info["lam"])
+            if flag == OPTIMAL and np.isfinite(x).all():
+                lam = info["lam"]
+                sense[:] = ((lam > 0) * ACTIVE + (lam < 0) * (ACTIVE | LOWER))[self.source]
                 return x, OPTIMAL, iterations
         return None, int(flag), iterations
 
@@ -237,41 +306,21 @@ class DaqpMpc:
             x0 = x0 + M[:, NX + NU * j:NX + NU * (j + 1)] @ self.past[i, j]
         return x0
 
-    def _bounds(self, i, x0, data, thrust_ff, low, high):
-        """DAQP's lower and upper bounds: the box on δT (2N), then the rate rows, then the attitude rows."""
-        d, N, n = self.design, self.N, self.n
-        lower, upper = np.empty(n + self.m_rows), np.empty(n + self.m_rows)
-        lower[:n] = (low[None] - thrust_ff).ravel()
-        upper[:n] = (high[None] - thrust_ff).ravel()
-        if self.rate:
-            r0, step = n, d.options.thrust_rate_limit * d.period
-            change = np.zeros((N, NU))
-            change[1:] = thrust_ff[1:] - thrust_ff[:-1]
-            first = np.isnan(self.previous[i]).any()
-            if not first:
-                change[0] = thrust_ff[0] - self.previous[i]
-            lower[r0:r0 + n] = (-step - change).ravel()
-            upper[r0:r0 + n] = (step - change).ravel()
-            if first:                                          # no command yet: the first is free of the rate limit
-                lower[r0:r0 + NU], upper[r0:r0 + NU] = -np.inf, np.inf
-        if self.attitude:
-            a0, limit = n + self.attitude_row, d.options.attitude_limit
-            free = data["free"] @ x0
-            lower[a0:a0 + N] = -limit - data["theta_ref"] - free
-            upper[a0:a0 + N] = limit - data["theta_ref"] - free
-        return lower, upper
+    def _rate_change(self, thrust_ff):
+        """The feedforward's change from stage to stage (N, 2), the rate rows' shift (row 0: per sample)."""
+        change = np.zeros((self.N, NU))
+        change[1:] = thrust_ff[1:] - thrust_ff[:-1]
+        return change
 
-    def _shift(self, i, lam):
-        """The next solve's warm start: this solve's active set one stage on (the last stage repeated)."""
-        N, n = self.N, self.n
-        sense = np.where(lam > 0, ACTIVE, np.where(lam < 0, ACTIVE | LOWER, 0)).astype(np.intc)
-        out = self.sense[i]
-        for start, width in ((0, NU), (n, NU) if self.rate else (None, 0),
-                             (n + self.attitude_row, 1) if self.attitude else (None, 0)):
-            if start is None:
-                continue
-            block = sense[start:start + width * N].reshape(N, width)
-            out[start:start + width * N] = np.concatenate([block[1:], block[-1:]]).ravel()
+    def _rate_bounds(self, i, thrust_ff, change):
+        d, n = self.design, self.n
+        step = d.options.thrust_rate_limit * d.period
+        first = np.isnan(self.previous[i]).any()
+        change[0] = 0.0 if first else thrust_ff[0] - self.previous[i]
+        self._lower[n:2 * n] = (-step - change).ravel()
+        self._upper[n:2 * n] = (step - change).ravel()
+        if first:                                          # no command yet: the first is free of the rate limit
+            self._lower[n:n + NU], self._upper[n:n + NU] = -np.inf, np.inf
 
     def state(self) -> dict[str, np.ndarray]:
         return {"sense": self.sense.copy(), "past": self.past.copy(), "previous": self.previous.copy(),
