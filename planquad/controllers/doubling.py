@@ -30,11 +30,15 @@ def dare_doubling(Phi: np.ndarray, Gamma: np.ndarray, Q: np.ndarray, R: np.ndarr
     Phi (n, k, k), Gamma (n, k, r), Q (n, k, k), R (n, r, r), N (n, k, r) → P (n, k, k) and
     converged (n,) bool: False where the iteration did not settle in MAX_ITERATIONS, left
     finite numbers, or settled on a P whose closed loop Φ − ΓK is not stable (no stabilising
-    solution to working precision; the caller says so). fused: W⁻¹[A | G] in one batched solve
-    (0.8.0's MPC; one LU per iteration instead of two, the same values to round-off). The whole
-    batch iterates until every member has settled, so a member's bits depend on its batch: call
-    it on fixed batches (the MPC's chunks) for results that do not depend on where a run started.
+    solution to working precision; the caller says so). The whole batch iterates until every
+    member has settled, so a member's bits depend on its batch: call it on fixed batches (the
+    MPC's chunks) for results that do not depend on where a run started. fused (0.8.0's MPC):
+    W⁻¹[A | G] in one batched solve (one LU an iteration instead of two), and each member frozen
+    at the iteration it settles (13 on case_b_mpc, where the batch of 256 went on to 17 while
+    round-off kept one member or another above the tolerance), so that its bits are its own.
     """
+    if fused:
+        return _dare_doubling_frozen(Phi, Gamma, Q, R, N)
     Phi, Gamma = np.asarray(Phi, dtype=float), np.asarray(Gamma, dtype=float)
     k = Phi.shape[-1]
     R_N = np.linalg.solve(R, np.swapaxes(N, -1, -2))                       # R⁻¹Nᵀ (n, r, k)
@@ -48,12 +52,8 @@ def dare_doubling(Phi: np.ndarray, Gamma: np.ndarray, Q: np.ndarray, R: np.ndarr
     with np.errstate(over="ignore", invalid="ignore"):
         for _ in range(MAX_ITERATIONS):
             W = eye + G @ H
-            if fused:
-                WAG = np.linalg.solve(W, np.concatenate([A, G], axis=-1))
-                WA, WG = WAG[..., :k], WAG[..., k:]
-            else:
-                WA = np.linalg.solve(W, A)                                  # W⁻¹A
-                WG = np.linalg.solve(W, G)                                  # W⁻¹G
+            WA = np.linalg.solve(W, A)                                      # W⁻¹A
+            WG = np.linalg.solve(W, G)                                      # W⁻¹G
             At = np.swapaxes(A, -1, -2)
             H_next = H + At @ H @ WA
             G = G + A @ WG @ At
@@ -71,6 +71,45 @@ def dare_doubling(Phi: np.ndarray, Gamma: np.ndarray, Q: np.ndarray, R: np.ndarr
             if (settled | failed).all():
                 break
     return H, settled & _stabilising(Phi, Gamma, R, N, H, settled)
+
+
+def _dare_doubling_frozen(Phi, Gamma, Q, R, N):
+    """dare_doubling(fused=True): the same iteration on the members still moving only."""
+    Phi, Gamma = np.asarray(Phi, dtype=float), np.asarray(Gamma, dtype=float)
+    Q, R, N = (np.asarray(a, dtype=float) for a in (Q, R, N))
+    k = Phi.shape[-1]
+    R_N = np.linalg.solve(R, np.swapaxes(N, -1, -2))
+    A = Phi - Gamma @ R_N
+    G = Gamma @ np.linalg.solve(R, np.swapaxes(Gamma, -1, -2))
+    H = Q - N @ R_N
+    G, H = (G + np.swapaxes(G, -1, -2)) / 2, (H + np.swapaxes(H, -1, -2)) / 2
+    P = H.copy()
+    settled = np.zeros(len(Phi), dtype=bool)
+    live = np.arange(len(Phi))                     # the members still iterating
+    eye = np.eye(k)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(MAX_ITERATIONS):
+            W = eye + G @ H
+            WAG = np.linalg.solve(W, np.concatenate([A, G], axis=-1))     # W⁻¹[A | G]
+            WA, WG = WAG[..., :k], WAG[..., k:]
+            At = np.swapaxes(A, -1, -2)
+            H_next = H + At @ H @ WA
+            G = G + A @ WG @ At
+            A = A @ WA
+            H_next = (H_next + np.swapaxes(H_next, -1, -2)) / 2
+            G = (G + np.swapaxes(G, -1, -2)) / 2
+            change = np.abs(H_next - H).max(axis=(-2, -1))
+            H = H_next
+            lost = ~(np.isfinite(change) & np.isfinite(A).all(axis=(-2, -1)) & np.isfinite(G).all(axis=(-2, -1)))
+            done = ~lost & (change <= TOLERANCE * np.abs(H).max(axis=(-2, -1)))
+            P[live[done]] = H[done]
+            settled[live[done]] = True
+            keep = ~(done | lost)                  # a lost member has no stabilising solution: dropped
+            if not keep.any():
+                break
+            if not keep.all():
+                live, A, G, H = live[keep], A[keep], G[keep], H[keep]
+    return P, settled & _stabilising(Phi, Gamma, R, N, P, settled)
 
 
 def _stabilising(Phi, Gamma, R, N, P, settled) -> np.ndarray:

@@ -182,6 +182,7 @@ class DaqpMpc:
         self.last_x0 = np.zeros((S, NX))
         self.last_plan = np.full((S, n), np.nan)          # the last plan, as thrust deviations δT (NaN after a fallback)
         self._lower, self._upper = np.empty(self.m), np.empty(self.m)
+        self.rotor = np.arange(n) % NU                     # the rotor of each box row
 
     def __getattr__(self, name):
         if name == "design":
@@ -239,18 +240,24 @@ class DaqpMpc:
         thrust_ff = data["thrust_ff"].copy()
         thrust_ff[0] = mix @ u_ff0                            # exactly what the flight computer adds
         box = thrust_ff.ravel()
-        low = np.broadcast_to(np.asarray(low, dtype=float).reshape(2, -1), (2, S))
-        high = np.broadcast_to(np.asarray(high, dtype=float).reshape(2, -1), (2, S))
+        lower, upper = self._lower, self._upper
+        low, high = np.asarray(low, dtype=float).reshape(2, -1), np.asarray(high, dtype=float).reshape(2, -1)
+        one = low.shape[1] == 1 and high.shape[1] == 1        # the same rotor range for every sample
+        if one:
+            lower[:n] = low[self.rotor, 0] - box
+            upper[:n] = high[self.rotor, 0] - box
+        else:
+            low, high = np.broadcast_to(low, (2, S)), np.broadcast_to(high, (2, S))
         dx = seen - row.x_ref[0][:, None]
         M = d.stages.get("M", k, 1)[0] if d.p else None
         A = self.A_fixed if not self.attitude else np.vstack([self.A_fixed, data["A_att"]])
         rate = self.rate and self._rate_change(thrust_ff)
         CMD, signals = np.empty((NU, S)), np.empty((3, S))
-        lower, upper = self._lower, self._upper
         for i in range(S):
             x0 = dx[:, i] if M is None else self._x0(i, dx[:, i], M)
-            np.subtract(np.tile(low[:, i], N), box, out=lower[:n])
-            np.subtract(np.tile(high[:, i], N), box, out=upper[:n])
+            if not one:
+                lower[:n] = low[self.rotor, i] - box
+                upper[:n] = high[self.rotor, i] - box
             if rate:
                 self._rate_bounds(i, thrust_ff, rate)
             if self.attitude:
