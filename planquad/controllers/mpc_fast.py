@@ -251,15 +251,15 @@ class DaqpMpc:
         dx = seen - row.x_ref[0][:, None]
         M = d.stages.get("M", k, 1)[0] if d.p else None
         A = self.A_fixed if not self.attitude else np.vstack([self.A_fixed, data["A_att"]])
-        rate = self.rate and self._rate_change(thrust_ff)
+        change = self._rate_change(thrust_ff) if self.rate else None
         CMD, signals = np.empty((NU, S)), np.empty((3, S))
         for i in range(S):
             x0 = dx[:, i] if M is None else self._x0(i, dx[:, i], M)
             if not one:
                 lower[:n] = low[self.rotor, i] - box
                 upper[:n] = high[self.rotor, i] - box
-            if rate:
-                self._rate_bounds(i, thrust_ff, rate)
+            if change is not None:
+                self._rate_bounds(i, thrust_ff, change)
             if self.attitude:
                 free = data["free"] @ x0                     # θ deviation of stages 1..N from δx_0 alone
                 lower[self.attitude_row:] = -d.options.attitude_limit - data["theta_ref"] - free

@@ -8,6 +8,7 @@ import scipy.linalg
 from planquad.controllers.discrete import sampled_cost, zoh_with_delay
 from planquad.controllers.mpc import MpcLaw, RunningMpc
 from planquad.controllers.mpc_condensed import CondensedMpc, condense
+from planquad.controllers.mpc_fast import DaqpMpc
 from planquad.errors import ScenarioError
 from planquad.experiments.assemble import law_for
 from planquad.experiments.replay import verify
@@ -41,7 +42,8 @@ def scenario(text: str, tmp_path=None, **overrides):
 
 def _first_command(law: MpcLaw, k: int, dx: np.ndarray, low, high, formulation=CondensedMpc):
     """The MPC's rotor commands (2,) at control step k from the deviation dx (6,), and the solve's
-    status; formulation: CondensedMpc (0.7.0's QP) or RunningMpc (the sparse QP, 0.6.0's)."""
+    status; formulation: DaqpMpc (0.8.0's QP on the thrusts, DAQP), CondensedMpc (0.7.0's QP, OSQP)
+    or RunningMpc (the sparse QP, 0.6.0's)."""
     running = formulation(law, 1)
     s = k * law.divisor
     row = law.lqr.tabulate(s * law.h, law.h, 1, per_step=1)
@@ -84,7 +86,7 @@ def _cvxpy_command(law: MpcLaw, k: int, dx: np.ndarray, low, high):
     return v.value[0]
 
 
-@pytest.mark.parametrize("formulation", [CondensedMpc, RunningMpc])
+@pytest.mark.parametrize("formulation", [DaqpMpc, CondensedMpc, RunningMpc])
 @pytest.mark.parametrize("k, dx", [
     (0, np.array([0.05, 0.0, -0.1, 0.0, 0.02, 0.0])),       # below the reference: full thrust, a rotor at 0.45
     (37, np.array([-0.2, 0.1, 0.15, -0.05, -0.05, 0.1])),    # above it: thrust cut
@@ -100,7 +102,7 @@ def test_the_first_command_is_the_same_qp_solved_by_cvxpy(k, dx, formulation):
     assert np.any(np.isclose(cmd, 0.45, atol=1e-6) | np.isclose(cmd, 0.0, atol=1e-6)) or k == 37
 
 
-@pytest.mark.parametrize("formulation", [CondensedMpc, RunningMpc])
+@pytest.mark.parametrize("formulation", [DaqpMpc, CondensedMpc, RunningMpc])
 def test_without_active_limits_it_is_the_finite_horizon_riccati_recursion(formulation):
     law = law_for(scenario(FIGURE_EIGHT)).inner
     k, dx = 20, np.array([0.01, -0.02, 0.01, 0.0, 0.005, -0.01])
@@ -207,11 +209,13 @@ def test_mpc_fields_that_cannot_fly_are_one_line(text, field, words):
     assert field in str(error.value) and words in str(error.value) and "\n" not in str(error.value)
 
 
-def test_the_thrust_rate_and_attitude_limits_hold_in_the_plan():
-    s = scenario(FIGURE_EIGHT.replace("R: [1, 1]}", "R: [1, 1], thrust_rate_limit: 2.0, attitude_limit: 0.3}"))
+@pytest.mark.parametrize("solver, kind", [("daqp", DaqpMpc), ("osqp", CondensedMpc)])
+def test_the_thrust_rate_and_attitude_limits_hold_in_the_plan(solver, kind):
+    s = scenario(FIGURE_EIGHT.replace("R: [1, 1]}", f"R: [1, 1], thrust_rate_limit: 2.0, attitude_limit: 0.3, "
+                                                    f"solver: {solver}}}"))
     law = law_for(s).inner
     running = law.bind(1)
-    assert isinstance(running, CondensedMpc)
+    assert isinstance(running, kind)
     row = law.lqr.tabulate(0.0, law.h, 1, per_step=1)
     dx = np.array([0.0, 0.0, -0.2, 0.0, 0.0, 0.0])
     running.previous[0] = [0.3, 0.3]
@@ -255,11 +259,14 @@ def test_the_condensed_cost_is_the_rolled_out_cost():
     assert np.linalg.eigvalsh(H).min() > 0
 
 
-def test_an_infeasible_plan_falls_back_to_the_clipped_lqr():
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_an_infeasible_plan_falls_back_to_the_clipped_lqr(solver):
     """Limits no plan can meet (a rotor held within 0.002 N of its last command, the attitude
-    within 1e-4 rad of the reference, from 0.2 rad off it): OSQP says infeasible (status ≠ 1), and
-    the command is the discrete LQR's with its predictor terms, clipped to the rotor range."""
-    s = scenario(FIGURE_EIGHT.replace("R: [1, 1]}", "R: [1, 1], thrust_rate_limit: 0.2, attitude_limit: 0.0001}"))
+    within 1e-4 rad of the reference, from 0.2 rad off it): DAQP (exit flag −1) or OSQP says
+    infeasible (status ≠ 1), and the command is the discrete LQR's with its predictor terms,
+    clipped to the rotor range."""
+    s = scenario(FIGURE_EIGHT.replace("R: [1, 1]}", f"R: [1, 1], thrust_rate_limit: 0.2, attitude_limit: 0.0001, "
+                                                    f"solver: {solver}}}"))
     law = law_for(s).inner
     running = law.bind(1)
     row = law.lqr.tabulate(0.0, law.h, 1, per_step=1)
@@ -268,24 +275,28 @@ def test_an_infeasible_plan_falls_back_to_the_clipped_lqr():
     _, cmd, _, signals = running.step(row, 0, (row.x_ref[0] + dx)[:, None], np.zeros((0, 1)),
                                       low=np.zeros(2), high=np.full(2, 0.45), step=0)
     status, _, fallback = signals[:, 0]
-    assert status != 1 and fallback == 1
+    assert status != 1 and fallback == 1 and (solver == "osqp" or status == -1)
     K = law.gains.full(np.array([0.0]))[0]
     expected = np.clip(mixer(law.nominal.arm) @ (row.u_ff[0] - K[:, :6] @ dx), 0.0, 0.45)
     np.testing.assert_allclose(cmd[:, 0], expected, rtol=0, atol=1e-12)
     assert running.solve_counts.values[0, 1] == 1
 
-def test_a_problem_osqp_refuses_falls_back_to_the_lqr_not_a_traceback(tmp_path):
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_a_problem_the_solver_refuses_falls_back_to_the_lqr_not_a_traceback(tmp_path, solver):
     """model.arm 1e-300: the feedforward's rotor thrusts are ±1e298, so the thrust rows' bounds lie
     beyond OSQP's 1e30 "infinity", which it clamps into a lower bound above the upper: its setup
     raised OSQPException(1) out of `planquad run` (a traceback). Each such solve is now a failed
-    solve: the LQR's command, mpc_status REFUSED, and the run replays bit for bit."""
+    solve: the LQR's command, mpc_status REFUSED (OSQP) or DAQP's failing exit flag, and the run
+    replays bit for bit."""
     from planquad.controllers.mpc import REFUSED
 
-    s = scenario(FIGURE_EIGHT, tmp_path, duration=0.1, **{"model.arm": 1e-300})
+    s = scenario(FIGURE_EIGHT, tmp_path, duration=0.1, **{"model.arm": 1e-300, "controller.solver": solver})
     result = run_loaded(s, fly_unflyable=True)
     log = read_log(s.log)
     computed = log.signal("command_computed") == 1
-    assert (log.signal("mpc_status")[computed] == REFUSED).all() and (log.signal("mpc_fallback")[computed] == 1).all()
+    status = log.signal("mpc_status")[computed]
+    assert ((status == REFUSED).all() if solver == "osqp" else (status < 0).all())
+    assert (log.signal("mpc_fallback")[computed] == 1).all()
     assert log.summary["mpc"]["fallbacks"] == log.summary["mpc"]["solves"] == 10
     assert result.outcome.status in ("completed", "diverged")
     assert "bit for bit" in verify(s.log, open_log(s.log))
