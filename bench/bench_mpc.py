@@ -1,12 +1,12 @@
 """The MPC's speed: real-time factor of one run and its solve times, beside the LQR at the same rate.
 
     python bench/bench_mpc.py [--scenario scenarios/case_b_mpc.yaml] [--duration 5] [--horizons 10,20,40]
-                              [--rates 50,100] [--sweep 20]
+                              [--rates 50,100] [--variants daqp,osqp,sparse] [--sweep 20]
 
 For each horizon and rate: one `fly` of the scenario by the MPC (logged, as `planquad run` does),
 its real-time factor (simulated / wall seconds) and that as a ratio to the LQR's in the same run
-(×LQR), OSQP's mean iterations, and the wall time per solve (update + solve, mean and max:
-RunningMpc.timing(), never logged); and the same scenario flown by the discrete LQR at the same
+(×LQR), the solver's mean iterations, and the wall time per solve (the solver's call, mean and
+max: timing() of the running MPC, never logged); and the same scenario flown by the discrete LQR at the same
 rate (the paper's law on the flight computer, its commands clipped by the rotors). With --sweep S:
 a sweep of S plants (mass uniform [0.4, 0.6], 1 s) under each law at each rate and the largest
 horizon, its throughput in plant-steps per second (run_sweep, as `planquad sweep` flies it).
@@ -32,7 +32,9 @@ BOUND: list = []          # every running MPC the runs bind: their timing() afte
 _bind = mpc_module.MpcLaw.bind
 
 
-FORMULATION = ["condensed"]   # the QP the runs bind (not a scenario field; "sparse": 0.6.0's, for comparison)
+# The MPC the runs fly: "daqp" (0.8.0's default), "osqp" (controller.solver: osqp, 0.7.0's condensed
+# QP) or "sparse" (0.6.0's QP on OSQP, bound here: not a scenario field).
+FORMULATION = ["daqp"]
 
 
 def _recording_bind(self, S):
@@ -72,8 +74,8 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=5.0)
     parser.add_argument("--horizons", default="10,20,40")
     parser.add_argument("--rates", default="50,100")
-    parser.add_argument("--formulations", default="condensed",
-                        help="the MPC's QP: condensed (0.7.0's), sparse (0.6.0's), or both: condensed,sparse")
+    parser.add_argument("--variants", default="daqp",
+                        help="the MPCs: daqp (0.8.0's), osqp (0.7.0's condensed QP), sparse (0.6.0's), e.g. daqp,osqp")
     parser.add_argument("--sweep", type=int, default=0, help="plants in a sweep per law (0: none)")
     args = parser.parse_args()
     base = load_resolved(args.scenario)
@@ -97,8 +99,9 @@ def main() -> None:
                   f"{e['max_position_error']:>9.4f}{e['rms_position_error']:>9.4f}{e['saturated_steps']:>7}"
                   f"{rtf_lqr:>8.2f}{'':>33}{cpu_lqr:>9.2f}")
             for horizon, formulation in ((int(n), f) for n in args.horizons.split(",")
-                                         for f in args.formulations.split(",")):
-                mpc = base.with_overrides({**common, "controller.horizon": horizon})
+                                         for f in args.variants.split(",")):
+                mpc = base.with_overrides({**common, "controller.horizon": horizon,
+                                           "controller.solver": "daqp" if formulation == "daqp" else "osqp"})
                 FORMULATION[0] = formulation
                 BOUND.clear()
                 result, wall = fly(mpc)
@@ -111,8 +114,9 @@ def main() -> None:
                   f"{section.get('mean_iterations', 0):>7.1f}"
                       + ("" if timing is None else f"{timing['mean'] * 1e3:>10.3f}{timing['max'] * 1e3:>9.3f}")
                       + f"{args.duration / CPU[0]:>9.2f}{args.duration / CPU[0] / cpu_lqr:>7.3f}")
-            if args.sweep:                          # the first formulation named (0.7.0's by default)
-                FORMULATION[0] = args.formulations.split(",")[0]
+            if args.sweep:                          # the first variant named (0.8.0's by default)
+                FORMULATION[0] = args.variants.split(",")[0]
+                mpc = mpc.with_overrides({"controller.solver": "daqp" if FORMULATION[0] == "daqp" else "osqp"})
                 throughput[rate] = (sweep_throughput(lqr, args.sweep), sweep_throughput(mpc, args.sweep), horizon)
     for rate, (lqr_rate, mpc_rate, horizon) in throughput.items():
         print(f"sweep of {args.sweep} plants, 1 s, {rate:g} Hz: LQR {lqr_rate:,.0f} plant-steps/s, MPC (N = {horizon}) "
