@@ -2,9 +2,8 @@
 
 planquad 0.7.0 condensed the QP onto the commands δu (planquad.controllers.mpc_condensed) and
 solved it by OSQP. From 0.8.0 the default (`controller.solver: daqp`) takes the rotor thrust
-deviations δT_i = mix·δu_i as the unknowns, so that the rotor limits are a box on the unknowns
-(DAQP's simple bounds: no constraint rows at all without the optional limits), and builds the
-condensed H, G by a backward recursion instead of the stacked products:
+deviations δT_i = mix·δu_i as the unknowns, so that the rotor limits are a box on the unknowns,
+and builds the condensed H, G by a backward recursion instead of the stacked products:
 
     Λ_N = P_N,   Λ_i = Qd_i + Φ_iᵀ Λ_{i+1} Φ_i                      (the cost-to-go of δx_i alone)
     Y_b = Φ_bᵀ Λ_{b+1} Γ'_b + Nd'_b,   D_b = Γ'_bᵀ Λ_{b+1} Γ'_b + Rd'_b     (Γ' = Γ·mix⁻¹, …)
@@ -12,20 +11,25 @@ condensed H, G by a backward recursion instead of the stacked products:
 
 with Sx_b = Φ_{b−1}⋯Φ_0 and (Su_b)_a = Φ_{b−1}⋯Φ_{a+1} Γ'_a the prediction's blocks: the same
 H and G as the stacked sums (to 1e-12 relative, tests/controllers/test_mpc_fast.py), with
-O(N²) instead of O(N³) products. The stage data (planquad.controllers.mpc._Stages) come in
-chunks of FAST_CHUNK control steps and the condensed data in chunks of `condense_chunk(N)`
-(aligned, so a step's bits never depend on where a run started; bounded memory: the past
-chunks are dropped), shared by every sample of a loop (the plants of a sweep).
+O(N²) instead of O(N³) products. The stage data (planquad.controllers.mpc._Stages: the ZOH
+model and Van Loan's cost from one batched exponential, sampled_stages; the terminal DARE by
+the doubling iteration, each member frozen where it settles) come in chunks of FAST_CHUNK control
+steps and the condensed data in chunks of `condense_chunk(N)` (aligned, so a step's bits never
+depend on where a run started; bounded memory: the past chunks are dropped), shared by every
+sample of a loop (the plants of a sweep). Each condensed step is also put in the least-distance
+form DAQP itself would make (H = LLᵀ, z = Lᵀ δT: ½zᵀz + (L⁻¹G δx̂_0)ᵀz, rows A L⁻ᵀ), once for
+all samples, so that a solve skips DAQP's Cholesky and products.
 
-DAQP (a dual active-set solver: an exact active set, not a tolerance on residuals) is called
-through its stateless `daqp.solve`: each solve sets up and factorises from the step's H and the
-sample's data alone, warm-started from the sample's own last active set shifted by a stage (an
-int array in the flight computer's state, so checkpoints carry it): a pure function of its data,
-so a log replays bit for bit and a sweep's row equals its run. (DAQP's `Model` keeps the last
-working set of whatever it solved last, across samples: measured, last-bit differences.) Its
-settings are fixed (DAQP_SETTINGS, recorded in the summary); its exit flag and iterations are the
-per-solve signals; a solve whose flag is not 1 (optimal) is retried cold, and one that still fails
-falls back to the clipped discrete LQR, as OSQP's do (planquad.controllers.mpc).
+DAQP (a dual active-set solver: an exact active set, not a tolerance on residuals) solves each
+sample from the sample's own last active set shifted by a stage (an int array in the flight
+computer's state, so checkpoints carry it), on one workspace whose every update is structural
+(A passed), which resets it: a solve is a function of its data and that working set alone, so a
+log replays bit for bit and a sweep's row equals its run. (DAQP's `Model` updated with f and
+bounds only keeps the last working set of whatever it solved last, across samples: measured,
+last-bit differences.) Its settings are fixed (DAQP_SETTINGS, recorded in the summary); its exit
+flag and iterations are the per-solve signals; a solve whose flag is not 1 (optimal) is retried
+cold, and one that still fails falls back to the clipped discrete LQR, as OSQP's do
+(planquad.controllers.mpc).
 """
 
 from __future__ import annotations
@@ -146,9 +150,7 @@ class DaqpMpc:
     native = False
 
     def __init__(self, design, S: int):
-        import daqp
-
-        self._daqp_solve = daqp.solve
+        self.model = None                                  # DAQP's workspace (_daqp)
         self.design, self.S = design, S
         self.signal_names, self.state_names = design.signal_names, design.lqr.state_names
         self.nominal = design.nominal
@@ -156,11 +158,12 @@ class DaqpMpc:
         N = self.N = o.horizon
         n = self.n = NU * N
         self.rate, self.attitude = o.thrust_rate_limit is not None, o.attitude_limit is not None
-        # DAQP's rows: the box on δT first (its simple bounds), then δT_i − δT_{i−1} per rotor
-        # (rate), then the attitude of stages 1 … N.
+        # DAQP's rows: the box on δT first, then δT_i − δT_{i−1} per rotor (rate), then the
+        # attitude of stages 1 … N (all general rows of the least-distance form: _chunk).
         self.attitude_row = n + (n if self.rate else 0)
         self.m = self.attitude_row + (N if self.attitude else 0)
-        self.A_fixed = (np.eye(n) - np.eye(n, k=-NU)) if self.rate else np.zeros((0, n))
+        self.A_rate = np.eye(n) - np.eye(n, k=-NU)
+        self.eye = np.eye(n)                                 # H of the least-distance form
         self.unmix = np.linalg.inv(design.mix)
         # The warm start's shift: position p of the next solve's set takes position source[p] of
         # this solve's (each block one stage on, its last stage repeated).
@@ -198,9 +201,21 @@ class DaqpMpc:
         H, G, Sx_theta, Su_theta = _one_thread(condense_thrust, rows["Phi"], rows["Gamma"], rows["Qd"],
                                                rows["Nd"], rows["Rd"], P_N, self.unmix)
         u_ff = st.get("u_ff", first, K + N - 1)[steps - first]                   # (K, N, 2)
-        data = {"H": H, "G": G, "thrust_ff": u_ff @ d.mix.T}
+        # The least-distance form DAQP solves (its own first step, done here once a control step for
+        # every sample): H = LLᵀ, z = Lᵀ δT, so ½δTᵀHδT + fᵀδT = ½zᵀz + (L⁻¹f)ᵀz and a row a of the
+        # constraints is a L⁻ᵀ z. DAQP finds H = I diagonal and skips its Cholesky, inverse and
+        # products (measured: 90 µs a solve at N = 20 with H, against 25 µs with I).
+        Linv = _one_thread(np.linalg.inv, _one_thread(np.linalg.cholesky, H))
+        Rinv = np.swapaxes(Linv, -1, -2)                                         # δT = Rinv z
+        rows = [Rinv]
+        if self.rate:
+            rows.append(self.A_rate @ Rinv)
         if self.attitude:
-            data["free"], data["A_att"] = Sx_theta, Su_theta
+            rows.append(Su_theta @ Rinv)
+        data = {"Rinv": Rinv, "A": np.concatenate(rows, axis=1) if len(rows) > 1 else Rinv,
+                "Gz": Linv @ G, "thrust_ff": u_ff @ d.mix.T}
+        if self.attitude:
+            data["free"] = Sx_theta
             data["theta_ref"] = st.get("theta_ref", first + 1, K + N - 1)[steps - first]
         return data
 
@@ -234,7 +249,7 @@ class DaqpMpc:
         k = int(step) // d.divisor
         d.stages.forget(k)
         data = self._data(k)
-        H, G = data["H"], data["G"]
+        Gz, A, Rinv = data["Gz"], data["A"], data["Rinv"]
         mix = d.mix
         u_ff0 = row.u_ff[0]
         thrust_ff = data["thrust_ff"].copy()
@@ -250,7 +265,6 @@ class DaqpMpc:
             low, high = np.broadcast_to(low, (2, S)), np.broadcast_to(high, (2, S))
         dx = seen - row.x_ref[0][:, None]
         M = d.stages.get("M", k, 1)[0] if d.p else None
-        A = self.A_fixed if not self.attitude else np.vstack([self.A_fixed, data["A_att"]])
         change = self._rate_change(thrust_ff) if self.rate else None
         CMD, signals = np.empty((NU, S)), np.empty((3, S))
         for i in range(S):
@@ -265,11 +279,12 @@ class DaqpMpc:
                 lower[self.attitude_row:] = -d.options.attitude_limit - data["theta_ref"] - free
                 upper[self.attitude_row:] = d.options.attitude_limit - data["theta_ref"] - free
             started = time.perf_counter()
-            x, status, iterations = self._solve(H, G @ x0, A, upper, lower, i)
+            z, status, iterations = self._solve(Gz @ x0, A, upper, lower, i)
             spent = time.perf_counter() - started
             self.seconds += spent
             self.solve_times.append(spent)
             if status == OPTIMAL:
+                x = Rinv @ z                                   # δT
                 CMD[:, i] = thrust_ff[0] + x[:NU]
                 self.last_plan[i] = x
             else:
@@ -288,8 +303,9 @@ class DaqpMpc:
         self.solve_counts.add(step, signals[2].astype(np.int64), signals[1].astype(np.int64))
         return U, CMD, np.zeros((0, S)), signals
 
-    def _solve(self, H, f, A, upper, lower, i):
-        """DAQP from sample i's warm start, cold again where that fails: (x, exit flag, iterations)."""
+    def _solve(self, f, A, upper, lower, i):
+        """DAQP on ½zᵀz + fᵀz, lower ≤ Az ≤ upper, from sample i's warm start, cold again where
+        that fails: (z, exit flag, iterations)."""
         iterations, flag, sense = 0, REFUSED, self.sense[i]
         for attempt in (sense, None):
             if attempt is None:
@@ -297,15 +313,38 @@ class DaqpMpc:
                     break                                       # it was cold already
                 attempt = np.zeros_like(sense)
             try:
-                x, _, flag, info = self._daqp_solve(H, f, A, upper, lower, attempt.copy(), **DAQP_SETTINGS)
+                x, flag, info = self._daqp(f, A, upper, lower, attempt)
             except (ValueError, TypeError):
+                self.model = None
                 return None, REFUSED, iterations
             iterations += int(info["iterations"])
-            if flag == OPTIMAL and np.isfinite(x).all():
+            if flag == OPTIMAL and x is not None and np.isfinite(x).all():
                 lam = info["lam"]
                 sense[:] = ((lam > 0) * ACTIVE + (lam < 0) * (ACTIVE | LOWER))[self.source]
                 return x, OPTIMAL, iterations
         return None, int(flag), iterations
+
+    def _daqp(self, f, A, upper, lower, sense):
+        """One DAQP solve from the working set `sense`: (x, exit flag, info). On the loop's one
+        workspace (daqp.Model, allocated once): every call passes A, which makes DAQP's update
+        structural, so it resets its factorisations and takes the working set from `sense` alone;
+        the answer is then the stateless daqp.solve's, bit for bit, whatever the workspace solved
+        before (tests/controllers/test_mpc_fast.py), at 38 µs a solve against 69 µs (measured,
+        N = 20, warm)."""
+        if self.model is None:
+            import daqp
+
+            model = daqp.Model()
+            exitflag, _ = model.setup(self.eye, f, A, upper, lower, sense.copy())
+            if exitflag < 0:
+                return None, int(exitflag), {"iterations": 0}
+            model.settings = dict(DAQP_SETTINGS)
+            self.model = model
+        flag = self.model.update(A=A, f=f, bupper=upper, blower=lower, sense=sense.copy())
+        if flag < 0:
+            return None, int(flag), {"iterations": 0}
+        x, _, flag, info = self.model.solve()
+        return x, flag, info
 
     def _x0(self, i, dx, M):
         x0 = M[:, :NX] @ dx                                    # predicted to when the command lands

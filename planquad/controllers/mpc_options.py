@@ -20,12 +20,15 @@ SETTINGS = dict(verbose=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=4000, polish
 # against 45.2 (75) at ρ 1; the commands moved 1.5e-7 N. (Ruiz scaling 10 gave 25.2 too; check_termination
 # 10 with ρ 0.1 20.1 (30) at the same CPU time; no adaptive ρ 25.2.)
 CONDENSED_SETTINGS = dict(SETTINGS, rho=0.1)
-# DAQP's (planquad.controllers.mpc_fast, 0.8.0's default solver): every setting of its `daqp.solve`,
-# fixed (DAQP 0.11.0's defaults but eps_prox 0, no proximal iterations: H is positive definite, and
-# iter_limit 1000, where the most measured on case_b_mpc and the figure-eight is 41).
+# DAQP's (planquad.controllers.mpc_fast, 0.8.0's default solver): every setting, fixed. DAQP 0.11.0's
+# defaults but: eps_prox 0 (no proximal iterations: the QP it gets has H = I), iter_limit 1000 (the
+# most measured on case_b_mpc and the figure-eight is 41), eq_reduction −1 (off: the QP has no
+# equalities, and "automatic" depends on whether a solve starts from scratch), presolve 0 (for
+# binary constraints only), time_limit 0 (none: a limit would make a solve depend on the clock).
 DAQP_SETTINGS = dict(primal_tol=1e-6, dual_tol=1e-12, zero_tol=1e-11, pivot_tol=1e-8, progress_tol=1e-14,
                      cycle_tol=10, iter_limit=1000, fval_bound=1e30, eps_prox=0.0, eta_prox=1e-6, rho_soft=1e-6,
-                     rel_subopt=0.0, abs_subopt=0.0, sing_tol=3.7e-11, refactor_tol=1e-9)
+                     w_soft=0.0, rel_subopt=0.0, abs_subopt=0.0, sing_tol=3.7e-11, refactor_tol=1e-9,
+                     time_limit=0.0, eq_reduction=-1, presolve=0)
 SOLVERS = ("daqp", "osqp")
 SOLVED = 1          # OSQP's status value of "solved"; anything else falls back
 REFUSED = -10       # logged where OSQP refused the problem's data (its "unsolved"): falls back too

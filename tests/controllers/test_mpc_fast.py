@@ -142,3 +142,28 @@ def test_a_solver_field_that_cannot_fly_is_one_line(text, words):
         scenario("duration: 1.0\ntrajectory: {type: hover}\n" + text + "\n")
     message = str(error.value)
     assert "controller.solver" in message and words in message and "\n" not in message
+
+
+def test_daqps_workspace_answers_as_the_stateless_solve_whatever_it_solved_before():
+    """The structural update (A passed) resets DAQP's workspace: a sequence of least-distance QPs
+    with their own working sets, solved in three orders on one workspace, has the stateless
+    daqp.solve's bits and iterations for each (the sweep's samples share the workspace)."""
+    import daqp
+
+    from planquad.controllers.mpc_options import DAQP_SETTINGS
+
+    law = law_for(scenario(FIGURE_EIGHT)).inner
+    running = DaqpMpc(law, 1)
+    data = running._data(3)
+    A, n = data["A"], data["A"].shape[1]
+    rng = np.random.default_rng(4)
+    upper, lower = (0.45 - data["thrust_ff"]).ravel(), (0.0 - data["thrust_ff"]).ravel()
+    fs = [data["Gz"] @ rng.normal(scale=0.1, size=6) for _ in range(6)]
+    senses = [(rng.random(n) < 0.3) * rng.choice([1, 3], size=n).astype(np.intc) for _ in range(6)]
+    alone = [daqp.solve(np.eye(n), f, A, upper, lower, s.astype(np.intc), **DAQP_SETTINGS) for f, s in zip(fs, senses)]
+    for order in (range(6), range(5, -1, -1), (3, 1, 0, 5, 2, 4)):
+        running.model = None
+        for i in order:
+            x, flag, info = running._daqp(fs[i], A, upper, lower, senses[i].astype(np.intc))
+            assert flag == alone[i][2] == 1 and info["iterations"] == alone[i][3]["iterations"]
+            np.testing.assert_array_equal(x, alone[i][0])
