@@ -98,6 +98,35 @@ def sampled_stages(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, T
             cost[:, n:, n:].copy(), cost[:, :n, n:].copy())
 
 
+def _cholesky(H: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factors of H (K, n, n); NaN where one is not positive definite (an extreme
+    nominal model): that step's solves then fail and fall back to the clipped LQR, never a traceback."""
+    try:
+        return np.linalg.cholesky(H)
+    except np.linalg.LinAlgError:
+        out = np.full_like(H, np.nan)
+        for k in range(len(H)):
+            try:
+                out[k] = np.linalg.cholesky(H[k])
+            except np.linalg.LinAlgError:
+                pass
+        return out
+
+
+def _lower_inverse(L: np.ndarray) -> np.ndarray:
+    """L⁻¹ of each lower-triangular L (K, n, n) by LAPACK's dtrtri (half of np.linalg.inv's LU,
+    measured); NaN where L is singular or not finite."""
+    from scipy.linalg import lapack
+
+    out = np.full_like(L, np.nan)
+    for k in range(len(L)):
+        if np.isfinite(L[k]).all():
+            inverse, info = lapack.dtrtri(L[k], lower=1)
+            if info == 0:
+                out[k] = inverse
+    return out
+
+
 def condense_chunk(N: int) -> int:
     """Control steps condensed together: up to 128, and H's (…, 2N, 2N) under ~8 MB at long horizons."""
     return max(1, min(128, 250_000 // (N * N)))
@@ -205,7 +234,7 @@ class DaqpMpc:
         # every sample): H = LLᵀ, z = Lᵀ δT, so ½δTᵀHδT + fᵀδT = ½zᵀz + (L⁻¹f)ᵀz and a row a of the
         # constraints is a L⁻ᵀ z. DAQP finds H = I diagonal and skips its Cholesky, inverse and
         # products (measured: 90 µs a solve at N = 20 with H, against 25 µs with I).
-        Linv = _one_thread(np.linalg.inv, _one_thread(np.linalg.cholesky, H))
+        Linv = _one_thread(_lower_inverse, _one_thread(_cholesky, H))
         Rinv = np.swapaxes(Linv, -1, -2)                                         # δT = Rinv z
         rows = [Rinv]
         if self.rate:
@@ -214,6 +243,7 @@ class DaqpMpc:
             rows.append(Su_theta @ Rinv)
         data = {"Rinv": Rinv, "A": np.concatenate(rows, axis=1) if len(rows) > 1 else Rinv,
                 "Gz": Linv @ G, "thrust_ff": u_ff @ d.mix.T}
+        data["finite"] = np.isfinite(data["A"]).all(axis=(1, 2)) & np.isfinite(data["Gz"]).all(axis=(1, 2))
         if self.attitude:
             data["free"] = Sx_theta
             data["theta_ref"] = st.get("theta_ref", first + 1, K + N - 1)[steps - first]
@@ -250,6 +280,7 @@ class DaqpMpc:
         d.stages.forget(k)
         data = self._data(k)
         Gz, A, Rinv = data["Gz"], data["A"], data["Rinv"]
+        self._finite = bool(data["finite"])
         mix = d.mix
         u_ff0 = row.u_ff[0]
         thrust_ff = data["thrust_ff"].copy()
@@ -307,6 +338,8 @@ class DaqpMpc:
         """DAQP on ½zᵀz + fᵀz, lower ≤ Az ≤ upper, from sample i's warm start, cold again where
         that fails: (z, exit flag, iterations)."""
         iterations, flag, sense = 0, REFUSED, self.sense[i]
+        if not (np.isfinite(f).all() and self._finite):
+            return None, REFUSED, 0                    # data DAQP cannot take (it answers "optimal" with NaN)
         for attempt in (sense, None):
             if attempt is None:
                 if not sense.any():
@@ -322,7 +355,7 @@ class DaqpMpc:
                 lam = info["lam"]
                 sense[:] = ((lam > 0) * ACTIVE + (lam < 0) * (ACTIVE | LOWER))[self.source]
                 return x, OPTIMAL, iterations
-        return None, int(flag), iterations
+        return None, (REFUSED if flag == OPTIMAL else int(flag)), iterations
 
     def _daqp(self, f, A, upper, lower, sense):
         """One DAQP solve from the working set `sense`: (x, exit flag, info). On the loop's one

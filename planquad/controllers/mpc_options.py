@@ -31,7 +31,7 @@ DAQP_SETTINGS = dict(primal_tol=1e-6, dual_tol=1e-12, zero_tol=1e-11, pivot_tol=
                      time_limit=0.0, eq_reduction=-1, presolve=0)
 SOLVERS = ("daqp", "osqp")
 SOLVED = 1          # OSQP's status value of "solved"; anything else falls back
-REFUSED = -10       # logged where OSQP refused the problem's data (its "unsolved"): falls back too
+REFUSED = -10       # logged where the solver refused the data (OSQP raised; DAQP got or gave non-finite numbers): falls back too
 
 
 @dataclasses.dataclass(frozen=True)
