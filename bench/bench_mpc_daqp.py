@@ -1,5 +1,6 @@
-"""One condensed MPC QP solved by DAQP (a dual active-set QP solver, `pip install daqp`; not a
-planquad dependency) beside OSQP as the MPC calls it, and both against cvxpy/Clarabel at 1e-10.
+"""One condensed MPC QP (0.7.0's, on the commands) solved by DAQP (a dual active-set QP solver, cold,
+on H itself: the measurement that made it 0.8.0's solver, planquad.controllers.mpc_fast) beside OSQP
+as 0.7.0's MPC calls it, and both against cvxpy/Clarabel at 1e-10.
 
     python bench/bench_mpc_daqp.py
 

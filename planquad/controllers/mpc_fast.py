@@ -43,7 +43,7 @@ from planquad.controllers.mpc_options import DAQP_SETTINGS, REFUSED, SolveCounts
 from planquad.controllers.mpc_support import _one_thread
 
 NX, NU = 6, 2
-FAST_CHUNK = 256        # control steps whose stage data are computed together (0.7.0's: 32)
+FAST_CHUNK = 128        # control steps whose stage data are computed together (0.7.0's: 32)
 OPTIMAL = 1             # DAQP's exit flag of an optimal solution; anything else is retried, then falls back
 ACTIVE, LOWER = 1, 2    # DAQP's sense bits: in the working set; at its lower bound
 
@@ -128,8 +128,8 @@ def _lower_inverse(L: np.ndarray) -> np.ndarray:
 
 
 def condense_chunk(N: int) -> int:
-    """Control steps condensed together: up to 128, and H's (…, 2N, 2N) under ~8 MB at long horizons."""
-    return max(1, min(128, 250_000 // (N * N)))
+    """Control steps condensed together: up to 64, and H's (…, 2N, 2N) under ~8 MB at long horizons."""
+    return max(1, min(64, 250_000 // (N * N)))
 
 
 def condense_thrust(Phi, Gamma, Qd, Nd, Rd, P_N, unmix):
@@ -222,19 +222,23 @@ class DaqpMpc:
         return getattr(self.design, name)
 
     def _chunk(self, j: int) -> dict[str, np.ndarray]:
+        # One BLAS thread for the chunk (one threadpoolctl context: each costs ~1 ms here, measured).
+        return _one_thread(self._compute, j)
+
+    def _compute(self, j: int) -> dict[str, np.ndarray]:
         d, N, K = self.design, self.N, self.K
         st, first = d.stages, j * K
         steps = first + np.arange(K)[:, None] + np.arange(N)[None]
         rows = {name: st.get(name, first, K + N - 1)[steps - first] for name in ("Phi", "Gamma", "Qd", "Nd", "Rd")}
         P_N = st.get("P", first + N, K)
-        H, G, Sx_theta, Su_theta = _one_thread(condense_thrust, rows["Phi"], rows["Gamma"], rows["Qd"],
-                                               rows["Nd"], rows["Rd"], P_N, self.unmix)
+        H, G, Sx_theta, Su_theta = condense_thrust(rows["Phi"], rows["Gamma"], rows["Qd"], rows["Nd"], rows["Rd"],
+                                                   P_N, self.unmix)
         u_ff = st.get("u_ff", first, K + N - 1)[steps - first]                   # (K, N, 2)
         # The least-distance form DAQP solves (its own first step, done here once a control step for
         # every sample): H = LLᵀ, z = Lᵀ δT, so ½δTᵀHδT + fᵀδT = ½zᵀz + (L⁻¹f)ᵀz and a row a of the
         # constraints is a L⁻ᵀ z. DAQP finds H = I diagonal and skips its Cholesky, inverse and
         # products (measured: 90 µs a solve at N = 20 with H, against 25 µs with I).
-        Linv = _one_thread(_lower_inverse, _one_thread(_cholesky, H))
+        Linv = _lower_inverse(_cholesky(H))
         Rinv = np.swapaxes(Linv, -1, -2)                                         # δT = Rinv z
         rows = [Rinv]
         if self.rate:

@@ -100,7 +100,7 @@ def test_the_thrust_condensing_is_the_stacked_one_on_the_thrusts():
 
 
 def test_condensing_chunks_are_bounded():
-    assert condense_chunk(20) == 128 and condense_chunk(200) == 6 and condense_chunk(1) == 128
+    assert condense_chunk(20) == 64 and condense_chunk(200) == 6 and condense_chunk(1) == 64
     assert all(condense_chunk(N) * (2 * N) ** 2 * 8 <= 8.1e6 for N in range(1, 201) if condense_chunk(N) > 1)
 
 
