@@ -146,7 +146,7 @@ def test_unknown_nested_field():
     assert error("duration: 4.0\ncontroller:\n  feedback: lqr\n  feedbak: none\n") == (
         "x.yaml:4: controller.feedbak: unknown field "
         "(expected one of: feedback, feedforward, gain, Qf, lag_compensation, integral, adaptation, Q, R, gain_spacing, "
-        "sampling, rate, delay, horizon, thrust_rate_limit, attitude_limit, type, factory, params, class, class_sha256, "
+        "sampling, rate, delay, horizon, thrust_rate_limit, attitude_limit, solver, type, factory, params, class, class_sha256, "
         "description)")
     assert error("trajectory:\n  type: circle\n  centre: [1, 2]\n").startswith(
         "x.yaml:3: trajectory.centre: unknown field (expected one of: type, radius, period,")
