@@ -431,7 +431,7 @@ def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wa
         del controller["drag"]
     if controller.get("mpc") is None:
         controller.pop("mpc", None)         # a log of another law reads as before the MPC
-    else:                                   # not a scenario field: the mpc section says it (0.7.0)
+    else:                                   # not scenario fields, or (solver, 0.8.0) the mpc section says it
         controller["mpc"] = {k: v for k, v in controller["mpc"].items()
                              if k not in ("terminal", "formulation", "solver")}
     if scenario.controller.type in ("python", "object"):    # who it was: class, parameters, source hash
