@@ -212,7 +212,7 @@ class DaqpMpc:
         self.K = condense_chunk(N)
         self.last_k = 0
         self.last_x0 = np.zeros((S, NX))
-        self.last_plan = np.full((S, n), np.nan)          # the last plan, as thrust deviations δT (NaN after a fallback)
+        self.last_plan = np.full((S, n), np.nan)          # the last plans as δT (NaN after a fallback)
         self._lower, self._upper = np.empty(self.m), np.empty(self.m)
         self.rotor = np.arange(n) % NU                     # the rotor of each box row
 
@@ -229,7 +229,8 @@ class DaqpMpc:
         d, N, K = self.design, self.N, self.K
         st, first = d.stages, j * K
         steps = first + np.arange(K)[:, None] + np.arange(N)[None]
-        rows = {name: st.get(name, first, K + N - 1)[steps - first] for name in ("Phi", "Gamma", "Qd", "Nd", "Rd")}
+        rows = {name: st.get(name, first, K + N - 1)[steps - first]
+                for name in ("Phi", "Gamma", "Qd", "Nd", "Rd")}
         P_N = st.get("P", first + N, K)
         H, G, Sx_theta, Su_theta = condense_thrust(rows["Phi"], rows["Gamma"], rows["Qd"], rows["Nd"], rows["Rd"],
                                                    P_N, self.unmix)
@@ -402,7 +403,7 @@ class DaqpMpc:
         change[0] = 0.0 if first else thrust_ff[0] - self.previous[i]
         self._lower[n:2 * n] = (-step - change).ravel()
         self._upper[n:2 * n] = (step - change).ravel()
-        if first:                                          # no command yet: the first is free of the rate limit
+        if first:                                # no command yet: the first is free of the rate limit
             self._lower[n:n + NU], self._upper[n:n + NU] = -np.inf, np.inf
 
     def state(self) -> dict[str, np.ndarray]:

@@ -31,7 +31,8 @@ DAQP_SETTINGS = dict(primal_tol=1e-6, dual_tol=1e-12, zero_tol=1e-11, pivot_tol=
                      time_limit=0.0, eq_reduction=-1, presolve=0)
 SOLVERS = ("daqp", "osqp")
 SOLVED = 1          # OSQP's status value of "solved"; anything else falls back
-REFUSED = -10       # logged where the solver refused the data (OSQP raised; DAQP got or gave non-finite numbers): falls back too
+# Logged where the solver refused the data (OSQP raised; DAQP got or gave non-finite numbers): falls back too.
+REFUSED = -10
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,8 +122,8 @@ def mpc_summary(law, steps: int | None = None) -> tuple[dict | None, list[str]]:
         section["formulation"] = "condensed"
     warnings = []
     if fallbacks:
-        unsolved = (f"DAQP not optimal within {DAQP_SETTINGS['iter_limit']} iterations" if inner.options.solver == "daqp"
-                    else f"OSQP not solved within {SETTINGS['max_iter']} iterations")
+        unsolved = (f"DAQP not optimal within {DAQP_SETTINGS['iter_limit']} iterations"
+                    if inner.options.solver == "daqp" else f"OSQP not solved within {SETTINGS['max_iter']} iterations")
         warnings.append(f"the MPC fell back to the LQR clipped to the rotor limits on {fallbacks} of {solves} "
                         f"solves ({unsolved}, or infeasible "
                         f"constraints): see the mpc_status signal; relax controller.attitude_limit or "
