@@ -238,9 +238,9 @@ class DaqpMpc:
         # The least-distance form DAQP solves (its own first step, done here once a control step for
         # every sample): H = LLᵀ, z = Lᵀ δT, so ½δTᵀHδT + fᵀδT = ½zᵀz + (L⁻¹f)ᵀz and a row a of the
         # constraints is a L⁻ᵀ z. DAQP finds H = I diagonal and skips its Cholesky, inverse and
-        # products (measured: 90 µs a solve at N = 20 with H, against 25 µs with I).
+        # products (measured at N = 20, warm: 88 µs a stateless solve with H, 69 µs with I).
         Linv = _lower_inverse(_cholesky(H))
-        Rinv = np.swapaxes(Linv, -1, -2)                                         # δT = Rinv z
+        Rinv = np.ascontiguousarray(np.swapaxes(Linv, -1, -2))                   # δT = Rinv z (C order: DAQP's)
         rows = [Rinv]
         if self.rate:
             rows.append(self.A_rate @ Rinv)
