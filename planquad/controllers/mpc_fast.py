@@ -206,8 +206,7 @@ class DaqpMpc:
         self.past = np.zeros((S, design.p, NU))
         self.previous = np.full((S, NU), np.nan)
         self.solve_counts = SolveCounts(S)
-        self.seconds = 0.0
-        self.solve_times: list[float] = []
+        self.seconds, self.solves, self.slowest = 0.0, 0, 0.0    # wall time in DAQP (not logged; bounded)
         self.chunks: dict[int, dict[str, np.ndarray]] = {}
         self.K = condense_chunk(N)
         self.last_k = 0
@@ -318,7 +317,8 @@ class DaqpMpc:
             z, status, iterations = self._solve(Gz @ x0, A, upper, lower, i)
             spent = time.perf_counter() - started
             self.seconds += spent
-            self.solve_times.append(spent)
+            self.solves += 1
+            self.slowest = max(self.slowest, spent)
             if status == OPTIMAL:
                 x = Rinv @ z                                   # δT
                 CMD[:, i] = thrust_ff[0] + x[:NU]
@@ -417,6 +417,6 @@ class DaqpMpc:
         self.solve_counts.recent.clear()
 
     def timing(self) -> dict:
-        times = np.array(self.solve_times) if self.solve_times else np.zeros(1)
-        return {"solves": len(self.solve_times), "total": self.seconds, "mean": float(times.mean()),
-                "max": float(times.max())}
+        """Wall time in DAQP: total, mean and max per solve, s (running sums: bounded over any run)."""
+        return {"solves": self.solves, "total": self.seconds, "mean": self.seconds / max(self.solves, 1),
+                "max": self.slowest}
