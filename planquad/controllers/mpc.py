@@ -21,9 +21,11 @@ commands still in flight. Without active constraints the first δu_0 is the fini
 discrete LQR's, and on a time-invariant reference the DARE's: −K δx_0
 (tests/controllers/test_mpc.py).
 
-It is solved by OSQP: from 0.7.0 condensed onto the commands (planquad.controllers.mpc_condensed,
-CondensedMpc, what MpcLaw.bind makes); the sparse form below (RunningMpc: states and commands as
-variables) is 0.6.0's, kept for its logs (planquad.version.BEFORE_MPC_CONDENSED). Either way one
+From 0.8.0 it is solved by DAQP on the rotor thrusts (planquad.controllers.mpc_fast, DaqpMpc,
+what MpcLaw.bind makes with controller.solver: daqp, the default); with solver: osqp, and for the
+logs of 0.7.0 (planquad.version.BEFORE_MPC_FAST), by OSQP condensed onto the commands
+(planquad.controllers.mpc_condensed, CondensedMpc); the sparse form below (RunningMpc: states and
+commands as variables) is 0.6.0's, kept for its logs (planquad.version.BEFORE_MPC_CONDENSED). Either way one
 solver for a loop's samples, whose QPs share P and A at a step; each sample warm-started from its
 last solution shifted by one stage. The answer is a pure function of the QP's data and the warm start,
 so a log replays bit for bit and a sweep's row equals its run: the settings are fixed
