@@ -15,7 +15,7 @@ from planquad.vehicle.motor import Motor
 
 # The controller fields a preset sets; the scenario's others (Q, R, gain_spacing, sampling) stay.
 OPTION_FIELDS = ("feedback", "feedforward", "gain", "Qf", "lag_compensation", "integral", "adaptation",
-                 "horizon", "thrust_rate_limit", "attitude_limit",
+                 "horizon", "thrust_rate_limit", "attitude_limit", "solver",
                  "type", "factory", "params", "class", "class_sha256", "description")
 # name: (the `controller:` options, as a scenario file writes them; what it is)
 CONTROLLERS = {

@@ -167,3 +167,15 @@ def test_daqps_workspace_answers_as_the_stateless_solve_whatever_it_solved_befor
             x, flag, info = running._daqp(fs[i], A, upper, lower, senses[i].astype(np.intc))
             assert flag == alone[i][2] == 1 and info["iterations"] == alone[i][3]["iterations"]
             np.testing.assert_array_equal(x, alone[i][0])
+
+
+def test_a_preset_replaces_the_solver_with_the_other_mpc_fields():
+    """controller.solver is one of the fields a preset sets (planquad.experiments.choice): a
+    scenario that names `solver: osqp` flown by the paper's law was refused ("controller.solver:
+    only with feedback: mpc"); the mpc preset gives the default solver, as it gives the horizon."""
+    from planquad.experiments.choice import with_controller
+
+    s = scenario(FIGURE_EIGHT.replace("R: [1, 1]}", "R: [1, 1], solver: osqp}"))
+    assert s.controller.mpc.solver == "osqp"
+    assert with_controller(s, "paper").feedback == "lqr"
+    assert with_controller(s, "mpc").controller.mpc.solver == "daqp"
