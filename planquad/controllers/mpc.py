@@ -21,9 +21,11 @@ commands still in flight. Without active constraints the first δu_0 is the fini
 discrete LQR's, and on a time-invariant reference the DARE's: −K δx_0
 (tests/controllers/test_mpc.py).
 
-It is solved by OSQP: from 0.7.0 condensed onto the commands (planquad.controllers.mpc_condensed,
-CondensedMpc, what MpcLaw.bind makes); the sparse form below (RunningMpc: states and commands as
-variables) is 0.6.0's, kept for its logs (planquad.version.BEFORE_MPC_CONDENSED). Either way one
+From 0.8.0 it is solved by DAQP on the rotor thrusts (planquad.controllers.mpc_fast, DaqpMpc,
+what MpcLaw.bind makes with controller.solver: daqp, the default); with solver: osqp, and for the
+logs of 0.7.0 (planquad.version.BEFORE_MPC_FAST), by OSQP condensed onto the commands
+(planquad.controllers.mpc_condensed, CondensedMpc); the sparse form below (RunningMpc: states and
+commands as variables) is 0.6.0's, kept for its logs (planquad.version.BEFORE_MPC_CONDENSED). Either way one
 solver for a loop's samples, whose QPs share P and A at a step; each sample warm-started from its
 last solution shifted by one stage. The answer is a pure function of the QP's data and the warm start,
 so a log replays bit for bit and a sweep's row equals its run: the settings are fixed
@@ -65,6 +67,7 @@ from planquad.controllers.mpc_options import (  # noqa: F401
     mpc_summary,
 )
 from planquad.controllers.mpc_support import CHUNK, _csc_order, _csc_structure, _one_thread, timed_solve  # noqa: F401
+from planquad.controllers.mpc_fast import FAST_CHUNK, sampled_stages
 from planquad.controllers.tracking import TrackingLaw
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import DesignError
@@ -82,8 +85,8 @@ class _Stages:
     predictor [e^{AD} | …]. Computed CHUNK indices at a time, always the same chunks: the data of
     an index never depend on where a run started."""
 
-    def __init__(self, law: "MpcLaw"):
-        self.law = law
+    def __init__(self, law: "MpcLaw", chunk: int = CHUNK):
+        self.law, self.chunk = law, chunk
         self.chunks: dict[int, dict[str, np.ndarray]] = {}
 
     def _chunk(self, j: int) -> dict[str, np.ndarray]:
@@ -93,15 +96,20 @@ class _Stages:
 
     def _compute(self, j: int) -> dict[str, np.ndarray]:
         law = self.law
+        CHUNK = self.chunk
         c = np.arange(j * CHUNK, (j + 1) * CHUNK)
         t_end = getattr(law.trajectory, "t_end", np.inf)
         tau = np.minimum((c * law.divisor + law.delay_steps) * law.h, t_end)
         _, x_ref, u_ff = law.lqr.reference(tau)
         A, B = jacobians(x_ref, u_ff, law.nominal)
-        Phi, Gamma, _, _ = zoh_with_delay(A, B, law.period, 0.0)
-        Qd, Rd, Nd = sampled_cost(A, B, law.weights.Q_matrix, law.weights.R_matrix, law.period, 0)
+        fast = law.options.solver == "daqp"        # 0.8.0's: one batched exponential for model and cost
+        if fast:
+            Phi, Gamma, Qd, Rd, Nd = sampled_stages(A, B, law.weights.Q_matrix, law.weights.R_matrix, law.period)
+        else:
+            Phi, Gamma, _, _ = zoh_with_delay(A, B, law.period, 0.0)
+            Qd, Rd, Nd = sampled_cost(A, B, law.weights.Q_matrix, law.weights.R_matrix, law.period, 0)
         if law.options.terminal == "doubling":
-            P, settled = dare_doubling(Phi, Gamma, Qd, Rd, Nd)
+            P, settled = dare_doubling(Phi, Gamma, Qd, Rd, Nd, fused=fast)
         else:                                   # planquad 0.6.0's: scipy's DARE stage by stage
             P, settled = np.empty_like(Qd), np.zeros(CHUNK, dtype=bool)
         for i in np.flatnonzero(~settled):
@@ -122,12 +130,12 @@ class _Stages:
 
     def forget(self, before: int) -> None:
         """Drop the chunks wholly before grid index `before`: the past, never asked for again."""
-        for j in [j for j in self.chunks if (j + 1) * CHUNK <= before]:
+        for j in [j for j in self.chunks if (j + 1) * self.chunk <= before]:
             del self.chunks[j]
 
     def get(self, name: str, first: int, n: int) -> np.ndarray:
         """Rows first … first + n − 1 of one field, (n, ...)."""
-        last = first + n - 1
+        last, CHUNK = first + n - 1, self.chunk
         for j in range(first // CHUNK, last // CHUNK + 1):
             if j not in self.chunks:
                 self.chunks[j] = self._chunk(j)
@@ -238,14 +246,20 @@ class MpcLaw:
         self.gains = DiscreteGains(trajectory, nominal, weights, period=self.period, delay=self.delay,
                                    spacing=spacing)
         self.lqr = TrackingLaw(trajectory, nominal, self.gains, r=weights.R)
+        # The table the flight computer reads each block: x_ref and u_ff; its gains are the
+        # fallback's, which it takes from self.gains at the fallback's time (d_lqr), never from the
+        # table, so the table is made without them (the discrete DARE at every knot, scipy's, was
+        # 0.98 s of a 20 s run at 100 Hz: measured). The same bits: only K, never read, is zero.
+        self.table_law = TrackingLaw(trajectory, nominal, None, r=weights.R)
         self.mix = mixer(nominal.arm)
-        self.stages = _Stages(self)
+        # The stage data in chunks of 32 control steps (0.7.0's, with OSQP) or FAST_CHUNK (0.8.0's DAQP path).
+        self.stages = _Stages(self, FAST_CHUNK if options.solver == "daqp" else CHUNK)
         self.pattern = _Pattern(options.horizon, self.mix, rate=options.thrust_rate_limit is not None,
                                 attitude=options.attitude_limit is not None)
         self.last: RunningMpc | None = None      # the latest loop's, for the run's summary
 
     def __getattr__(self, name):          # the table's law: tabulate, reference, state_names, ...
-        if name in ("lqr", "__setstate__", "__getstate__"):
+        if name in ("lqr", "table_law", "__setstate__", "__getstate__"):
             raise AttributeError(name)
         return getattr(self.lqr, name)
 
@@ -256,7 +270,7 @@ class MpcLaw:
     # whose OpenBLAS threads, waiting on a loaded machine, took 23 ms a triangular solve (measured
     # under a load of 7 on 2 cores: 1.08 s of a 3.7 s MPC run; the same bits either way).
     def tabulate(self, *args, **kwargs):
-        return _one_thread(self.lqr.tabulate, *args, **kwargs)
+        return _one_thread(self.table_law.tabulate, *args, **kwargs)
 
     def evaluate(self, *args, **kwargs):
         return _one_thread(self.lqr.evaluate, *args, **kwargs)
@@ -270,7 +284,11 @@ class MpcLaw:
     def bind(self, S: int):
         """The running MPC of a loop of S samples: the condensed QP (0.7.0's,
         planquad.controllers.mpc_condensed) or, for logs of 0.6.0, the sparse one (RunningMpc)."""
-        if self.options.formulation == "condensed":
+        if self.options.solver == "daqp":
+            from planquad.controllers.mpc_fast import DaqpMpc
+
+            self.last = DaqpMpc(self, S)
+        elif self.options.formulation == "condensed":
             from planquad.controllers.mpc_condensed import CondensedMpc
 
             self.last = CondensedMpc(self, S)
