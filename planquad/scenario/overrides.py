@@ -27,7 +27,9 @@ from planquad.scenario.objects import is_object
 from planquad.printable import printable
 from planquad.scenario.yaml_lines import MAX_BYTES, MAX_DEPTH, MAX_NODES, read_yaml
 
-_TOKEN = re.compile(r"\.?([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
+# An index of at most 9 digits: a list of a scenario holds far fewer items than 10^9 (its file is at
+# most 1 MiB), and int() of an index of 4,301 digits or more raises ValueError (a traceback).
+_TOKEN = re.compile(r"\.?([A-Za-z_][A-Za-z0-9_]*)|\[(\d{1,9})\]")
 
 
 def parse_path(path: str) -> list[str | int]:

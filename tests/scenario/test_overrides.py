@@ -33,6 +33,14 @@ def test_paths_name_fields_as_the_file_nests_them():
             parse_path(bad)
 
 
+def test_an_index_of_thousands_of_digits_is_refused_as_a_path_not_a_valueerror():
+    # int() of 4,301 digits or more raises ValueError (Python's integer string limit)
+    for path in (f"controller.Q[{'9' * 5000}]", f"initial_state[{'1' * 10}]"):
+        with pytest.raises(ScenarioError, match="expected a field path"):
+            parse_path(path)
+    assert parse_path("controller.Q[123456789]") == ["controller", "Q", 123456789]
+
+
 def test_set_fields_copies_creates_mappings_and_refuses_missing_items():
     doc = {"plant": {"mass": 0.5}, "controller": {"Q": [1, 2]}}
     edited = set_fields(doc, {"plant.actuator.time_constant": 0.002, "controller.Q[1]": 5.0})
