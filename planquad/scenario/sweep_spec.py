@@ -44,6 +44,14 @@ class SweepSpec:
             if kind == "integers" and not (a == int(a) and b == int(b) and a <= b):
                 raise ScenarioError(f"sweep.vary.{field}: integers needs whole numbers low <= high, "
                                     f"got [{a}, {b}]")
+            if kind == "uniform" and not math.isfinite(float(b) - float(a)):
+                # numpy draws a + (b - a) u: a range beyond the largest float is an OverflowError
+                raise ScenarioError(f"sweep.vary.{field}: expected high - low within the float range "
+                                    f"(±1.8e308), got [{a}, {b}]")
+            if kind == "integers" and not -2**63 <= int(a) <= int(b) < 2**63:
+                # numpy draws 64-bit integers: a bound beyond them is a ValueError
+                raise ScenarioError(f"sweep.vary.{field}: integers needs bounds within the 64-bit "
+                                    f"integers (-2^63 .. 2^63 - 1), got [{a}, {b}]")
             if kind == "loguniform" and a <= 0:
                 raise ScenarioError(f"sweep.vary.{field}: loguniform needs low > 0, got {a}")
             if kind == "normal" and not b > 0:
