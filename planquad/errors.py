@@ -137,6 +137,13 @@ class LogWriteFailed(PlanquadError):
     exit_code = 1
 
 
+class WriteFailed(PlanquadError):
+    """An output (a table, a figure, a page, a scenario) could not be written to the end (disk
+    full, file size limit, I/O error): the old file, if any, is left as it was."""
+
+    exit_code = 1
+
+
 class SweepFailed(PlanquadError):
     """Sweep shards were lost (their worker died, after the retries): the table holds the rest."""
 

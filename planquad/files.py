@@ -54,10 +54,29 @@ def written_atomically(target: pathlib.Path):
         raise OutputError(f"{target}: cannot write in {target.parent} ({error.strerror})") from None
     partial = private / target.name
     try:
-        os.close(os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o666))   # umask's mode
-        yield partial
-        os.replace(partial, target)
+        try:
+            os.close(os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o666))   # umask's mode
+            yield partial
+            os.replace(partial, target)
+        except OSError as error:     # disk full, RLIMIT_FSIZE, I/O error: one line, never a traceback
+            from planquad.errors import WriteFailed
+
+            raise WriteFailed(f"{target}: cannot write it ({error.strerror or error}); a file "
+                              f"already there is left as it was") from None
     finally:
         partial.unlink(missing_ok=True)
         with contextlib.suppress(OSError):      # left as it is if anything else was put there
             private.rmdir()
+
+
+def made_folder(folder: pathlib.Path) -> pathlib.Path:
+    """`folder` (and its parents) made if missing; OutputError in one line where it cannot be (a
+    file or a dangling link in its place or on its way, /dev/null/x, no permission), so that a
+    command refuses it before its work rather than failing with a traceback after it."""
+    folder = pathlib.Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise OutputError(f"{folder}: cannot make the output folder ({error.strerror or error}); "
+                          f"pass -o a folder that is, or can be, made") from None
+    return folder

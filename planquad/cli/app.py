@@ -352,7 +352,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.experiments.signals import stop_on_signals
     from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_yaml, sweep_inputs
     from planquad.experiments.sweep_evidence import load_checkpoint
-    from planquad.files import written_atomically
+    from planquad.files import made_folder, written_atomically
     from planquad.experiments.sweep_outputs import (CHECKPOINT, check_outputs, write_checkpoint, write_sample_logs,
                                                      write_tables)
     from planquad.scenario.cost import sweep_problem
@@ -389,7 +389,7 @@ def _sweep(args: argparse.Namespace) -> int:
         path = args.output / f"sample-{args.export_sample}.yaml"
         if (path.exists() or path.is_symlink()) and not args.force:
             raise OutputError(f"{path}: exists; pass --force to overwrite it")
-        args.output.mkdir(parents=True, exist_ok=True)
+        made_folder(args.output)
         text = sample_yaml(scenario, spec.fields, values[args.export_sample], args.export_sample)
         with written_atomically(path) as partial:      # never through a link planted there
             partial.write_text(text)

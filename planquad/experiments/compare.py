@@ -11,6 +11,7 @@ from __future__ import annotations
 import pathlib
 
 from planquad.errors import OutputError
+from planquad.files import made_folder
 from planquad.scenario.model import Scenario
 
 from planquad.experiments.choice import CONTROLLERS, OPTION_FIELDS, variant  # noqa: F401 (importable here)
@@ -30,7 +31,7 @@ def compare(scenario: Scenario, names: list[str], out_dir: pathlib.Path, *, forc
     if existing and not force:     # before any flight, not after the first controllers flew
         raise OutputError(f"{existing[0]}: log exists (an earlier compare into {out_dir}); pass --force to "
                           f"overwrite, or another -o DIR")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    made_folder(out_dir)       # one line where it cannot be made (a file on its way), before any flight
     results = []
     signalled = signals.since()
     for name, v, log in zip(names, variants, logs):

@@ -26,7 +26,7 @@ from typing import Callable
 import numpy as np
 
 from planquad.errors import CheckpointError, OutputError
-from planquad.files import written_atomically
+from planquad.files import made_folder, written_atomically
 from planquad.experiments.sweep import ShardInterrupted, SweepCheckpoint, SweepResult, sample_yaml
 from planquad.scenario.sweep_spec import SweepSpec
 
@@ -46,6 +46,7 @@ def check_outputs(out: pathlib.Path, spec: SweepSpec, *, force: bool) -> list[pa
         raise OutputError(f"{existing[0]}: exists; pass --force to overwrite it, or -o another folder")
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out}: not a folder; pass -o a folder")
+    made_folder(out)           # before any flight: a folder that cannot be made is refused now
     return targets
 
 
@@ -54,7 +55,6 @@ def write_tables(result: SweepResult, spec: SweepSpec, out_dir, *, extra: dict |
     """results.csv, results.parquet and summary.json (the first three of output_paths)."""
     out = pathlib.Path(out_dir)
     targets = check_outputs(out, spec, force=force)[:3]
-    out.mkdir(parents=True, exist_ok=True)
     summary = {**result.summary(), **(extra or {})}
     for target, write in ((targets[0], lambda path: write_csv(result, path)),
                           (targets[1], lambda path: write_parquet(result, path)),
@@ -113,8 +113,7 @@ def write_sample_logs(scenario, result: SweepResult, which: str, out_dir: pathli
 
     chosen = np.flatnonzero(result.columns["status"] == "diverged") if which == "failures" \
         else np.flatnonzero(np.isin(result.columns["status"], ("ok", "diverged")))
-    folder = pathlib.Path(out_dir) / "logs"
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = made_folder(pathlib.Path(out_dir) / "logs")
     defaults = default_vehicle(scenario.model_file or MODEL_PATH)
     written, signalled = [], signals.since()
     for k in chosen:
