@@ -48,12 +48,19 @@ def _video_bytes(path: pathlib.Path) -> bytes:
 
 def _row(p) -> str:
     s = p.log.summary or {}
-    e = s.get("error") or {}
+    e = s.get("error") if isinstance(s.get("error"), dict) else {}     # a log's summary is untrusted
     cells = [p.label, s.get("outcome", "cut short (no summary)"), f"{len(p.log.steps)}",
              *(f"{float(e[k]):.4g}" if isinstance(e.get(k), (int, float)) else "–"
                for k in ("max_position_error", "rms_position_error")),
              f"{e.get('saturated_steps', '–')}"]
     return "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells) + "</tr>"
+
+
+def _warnings(summary) -> list:
+    """The summary's warnings as a list whatever a forged log holds there (a number, a text, a
+    mapping): each shown as text, escaped."""
+    warnings = (summary or {}).get("warnings", ())
+    return list(warnings) if isinstance(warnings, (list, tuple)) else [] if warnings is None else [warnings]
 
 
 def build_report(log_paths: Sequence[str | os.PathLike], *, labels: Sequence[str] | None = None,
@@ -71,7 +78,7 @@ def build_report(log_paths: Sequence[str | os.PathLike], *, labels: Sequence[str
              "<h2>Summary</h2><table><tr><th>run</th><th>outcome</th><th>steps</th><th>max |e_p| [m]</th>"
              "<th>RMS |e_p| [m]</th><th>saturated steps</th></tr>", *map(_row, logs), "</table>"]
     for p in logs:
-        for warning in (p.log.summary or {}).get("warnings", ()):
+        for warning in _warnings(p.log.summary):
             parts.append(f"<p class='warn'>{html.escape(p.label)}: {html.escape(str(warning))}</p>")
     if video is not None:
         data = inlined

@@ -58,3 +58,30 @@ def test_the_page_loads_in_a_headless_browser_without_errors(page):
     assert len(images) == len(FIGURES) and all(complete and width > 0 for complete, width in images)
     assert video[3] is None and video[0] >= 1 and video[1] == 320 and video[2] > 0.9, video
     assert errors == []
+
+
+@pytest.mark.parametrize("field, value", [("error", [1, 2]), ("error", "x"), ("warnings", 5),
+                                          ("warnings", "<script>alert(1)</script>")])
+def test_a_forged_summary_of_any_shape_makes_a_page_not_a_traceback(tmp_path, field, value):
+    # summary.error a list or a text: AttributeError ('list' object has no attribute 'get');
+    # summary.warnings a number: TypeError ('int' object is not iterable)
+    import json
+
+    from log_records import rebuilt, records
+
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("name: s\nduration: 0.05\ntrajectory: {type: circle}\n")
+    assert planquad("run", scenario, "--log", tmp_path / "a.mcap").returncode == 0
+    log = records((tmp_path / "a.mcap").read_bytes())
+    for message in log.messages:
+        if message[0] == "/planquad/summary":
+            message[3] = json.dumps({**json.loads(message[3]), field: value}).encode()
+    (tmp_path / "b.mcap").write_bytes(rebuilt(log))
+    result = planquad("report", tmp_path / "b.mcap", "-o", tmp_path / "r.html")
+    assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr
+    page = (tmp_path / "r.html").read_text()
+    assert "<script>" not in page
+    if field == "warnings":
+        import html
+
+        assert f"class='warn'>s: {html.escape(str(value))}</p>" in page
