@@ -172,6 +172,17 @@ def test_two_runs_to_one_log_never_share_the_file(tmp_path):
      "at most 16777216 samples"),
     ('<mujoco><asset><mesh name="m" builtin="plate" params="100000 100000"/></asset></mujoco>',
      "each parameter at most 64"),
+    # each element within its bound, together past 8 GB of memory before MuJoCo's compiler gave up
+    ("<mujoco><asset>" + "".join(f'<texture name="t{i}" builtin="checker" width="4096" height="4096"/>'
+                                 for i in range(40)) + "</asset></mujoco>", "ask for about 15360 MiB"),
+    ("<mujoco><asset>" + "".join(f'<hfield name="h{i}" nrow="4096" ncol="4096" size="1 1 1 1"/>'
+                                 for i in range(60)) + "</asset></mujoco>", "expected at most 1024 MiB"),
+    ("<mujoco><custom>" + "".join(f'<numeric name="n{i}" size="100000"/>' for i in range(3000))
+     + "</custom></mujoco>", "expected at most 1024 MiB"),
+    ('<mujoco><size nuser_geom="100000"/><worldbody>' + '<geom size="0.1"/>' * 9000 + "</worldbody></mujoco>",
+     "user data and keyframes ask for"),
+    ("<mujoco><asset>" + "".join(f'<mesh name="m{i}" builtin="plate" params="64 64"/>' for i in range(4000))
+     + "</asset></mujoco>", "expected at most 1024 MiB"),
 ])
 def test_model_files_that_read_outside_or_explode_are_refused_before_mujoco(tmp_path, model, message):
     (tmp_path / "bomb.xml").write_text(model)

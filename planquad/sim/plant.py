@@ -7,6 +7,7 @@ parameters; a scenario's real plant is applied by editing the spec, never the te
 from __future__ import annotations
 
 import dataclasses
+import math
 import pathlib
 import re
 
@@ -41,6 +42,12 @@ MAX_HFIELD = MAX_TEXTURE ** 2   # <hfield nrow x ncol> samples
 MAX_MESH_PARAM = 64         # each parameter of a builtin mesh (resolutions and sizes)
 # Elements that read other files or multiply the model at compile time: refused, so that no
 # model (a user's model_file, a log's attachment) reads outside it or compiles for minutes.
+# What all the elements together may ask MuJoCo to generate (textures, height fields, numeric
+# fields, builtin meshes, per-element user data and keyframes), counted before it compiles: each
+# bound above holds per element, and 40 cube textures of 4096² (12 GB), 60 height fields of 4096²,
+# 3000 numeric fields of 100,000, nuser_geom 100,000 on 9,000 geoms or 4000 plate meshes of 64²
+# each took the 8 GB a process was allowed (a log of 100-800 KB). planquad's vehicle needs 49 kB.
+MAX_GENERATED_BYTES = 1 << 30
 FORBIDDEN_ELEMENTS = ("include", "replicate", "composite", "flexcomp", "plugin", "extension")
 NAMED = {"body": ("vehicle",), "joint": JOINTS, "site": ROTORS, "actuator": ROTORS,
          "geom": (*ROTORS, "beam")}
@@ -69,6 +76,7 @@ def check_mjcf(text: str, source: str) -> None:
         raise ModelError(f"{source}: not well-formed XML ({error})") from None
     if root.tag != "mujoco":
         raise ModelError(f"{source}: not an MJCF file (its root is <{root.tag}>, expected <mujoco>)")
+    budget = [0.0, 0]       # bytes asked for so far, elements
     for count, element in enumerate(root.iter(), 1):
         if count > MAX_ELEMENTS:
             raise ModelError(f"{source}: more than {MAX_ELEMENTS} elements; planquad flies one vehicle")
@@ -85,6 +93,55 @@ def check_mjcf(text: str, source: str) -> None:
                 raise ModelError(f"{source}: <texture {size}=\"{value}\">: expected a whole number of pixels "
                                  f"up to {MAX_TEXTURE}")
         _check_allocation(element, source)
+        budget[0] += _generated_bytes(element)
+        budget[1] = count
+    per_element = sum(_count(root.iter("size"), name) for name in
+                      ("nuser_body", "nuser_jnt", "nuser_geom", "nuser_site", "nuser_cam", "nuser_tendon",
+                       "nuser_actuator", "nuser_sensor")) + 4 * _count(root.iter("size"), "nkey")
+    total = budget[0] + 8.0 * per_element * budget[1]       # every element counted as one that has them
+    if total > MAX_GENERATED_BYTES:
+        raise ModelError(f"{source}: its textures, height fields, numeric fields, builtin meshes, user data "
+                         f"and keyframes ask for about {total / 2**20:.0f} MiB, expected at most "
+                         f"{MAX_GENERATED_BYTES >> 20} MiB in a planquad model (its own needs a few kB)")
+
+
+def _whole(text, default: int = 0) -> int:
+    """A non-negative count from an attribute's text; `default` for what is not a number (MuJoCo's
+    compiler names it)."""
+    try:
+        return max(int(float(str(text).strip())), 0)
+    except (ValueError, OverflowError):
+        return default
+
+
+def _count(elements, name: str) -> int:
+    return sum(_whole(element.attrib.get(name, "0")) for element in elements)
+
+
+def _generated_bytes(element) -> float:
+    """About what MuJoCo allocates for this element beyond its text (over-estimated, never under)."""
+    attrib, tag = element.attrib, element.tag
+    if tag == "texture" and "builtin" in attrib:
+        width, height = _whole(attrib.get("width", "0")), _whole(attrib.get("height", "0"))
+        faces = 6 if attrib.get("type", "cube").strip() in ("cube", "skybox") else 1
+        return 4.0 * faces * width * max(width, height) if faces == 6 else 4.0 * width * height
+    if tag == "hfield":
+        return 16.0 * _whole(attrib.get("nrow", "0")) * _whole(attrib.get("ncol", "0"))
+    if tag == "numeric":
+        return 8.0 * _whole(attrib.get("size", "0"))
+    if tag == "mesh" and "builtin" in attrib:       # ~1.8 MB for a 64² plate: vertices, faces, hull
+        product = 1.0
+        for text in attrib.get("params", "").split():
+            product *= max(1.0, abs(float(text)) if _is_float(text) else 1.0)
+        return 1024.0 * product
+    return 0.0
+
+
+def _is_float(text: str) -> bool:
+    try:
+        return math.isfinite(float(text))
+    except ValueError:
+        return False
 
 
 def _check_allocation(element, source: str) -> None:
