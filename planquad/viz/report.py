@@ -56,6 +56,18 @@ def _row(p) -> str:
     return "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells) + "</tr>"
 
 
+def _scenario_text(data: bytes) -> str:
+    """The log's scenario as a <pre> block; one larger than any scenario planquad reads (1 MiB)
+    is named, not inlined: a forged log's 200 MB attachment made a 1 GB page (escaped) and took
+    3.6 GB of memory to write it."""
+    from planquad.scenario.yaml_lines import MAX_BYTES
+
+    if len(data) > MAX_BYTES:
+        return (f"<p class='warn'>its scenario.yaml attachment is {len(data)} bytes, larger than any scenario "
+                f"planquad reads ({MAX_BYTES} bytes): not shown</p>")
+    return f"<pre>{html.escape(data.decode('utf-8', errors='replace'))}</pre>"
+
+
 def _warnings(summary) -> list:
     """The summary's warnings as a list whatever a forged log holds there (a number, a text, a
     mapping): each shown as text, escaped."""
@@ -93,8 +105,7 @@ def build_report(log_paths: Sequence[str | os.PathLike], *, labels: Sequence[str
                      f"<figcaption>{html.escape(FIGURES[name])}</figcaption></figure>")
     parts.append("<h2>Scenarios</h2>")
     for p in logs:
-        text = p.log.attachments.get("scenario.yaml", b"").decode("utf-8", errors="replace")
-        parts.append(f"<h3>{html.escape(p.label)}</h3><pre>{html.escape(text)}</pre>")
+        parts.append(f"<h3>{html.escape(p.label)}</h3>{_scenario_text(p.log.attachments.get('scenario.yaml', b''))}")
     parts.append("</body></html>")
     return "\n".join(parts)
 

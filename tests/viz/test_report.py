@@ -85,3 +85,21 @@ def test_a_forged_summary_of_any_shape_makes_a_page_not_a_traceback(tmp_path, fi
         import html
 
         assert f"class='warn'>s: {html.escape(str(value))}</p>" in page
+
+
+def test_a_scenario_attachment_larger_than_any_scenario_is_named_not_inlined(tmp_path):
+    # a forged log's 200 MB scenario.yaml of '&' made a 1 GB page (html.escape: 5 bytes each)
+    from log_records import rebuilt, records
+
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("name: s\nduration: 0.05\ntrajectory: {type: circle}\n")
+    assert planquad("run", scenario, "--log", tmp_path / "a.mcap").returncode == 0
+    log = records((tmp_path / "a.mcap").read_bytes())
+    for attachment in log.attachments:
+        if attachment[0] == "scenario.yaml":
+            attachment[2] = b"&" * (2 << 20)
+    (tmp_path / "b.mcap").write_bytes(rebuilt(log))
+    result = planquad("report", tmp_path / "b.mcap", "-o", tmp_path / "r.html")
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "r.html").stat().st_size < 2 << 20
+    assert "its scenario.yaml attachment is 2097152 bytes" in (tmp_path / "r.html").read_text()
