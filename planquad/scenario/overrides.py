@@ -87,6 +87,8 @@ def _shown(keys: list) -> str:
 
 def _plain(value):
     """numpy scalars and tuples as the plain YAML types a file would hold."""
+    if hasattr(value, "tolist") and getattr(value, "ndim", 0) > 0:     # a numpy array: its list
+        value = value.tolist()
     if hasattr(value, "item") and not isinstance(value, (list, dict)):
         value = value.item()
     if isinstance(value, tuple):
@@ -177,6 +179,14 @@ def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None
     if scenario.reader is None:
         raise ScenarioError(f"{scenario.source}: this scenario was not made by the loader "
                             f"(planquad.load_scenario / parse_scenario), so it cannot be edited")
+    if not isinstance(overrides, Mapping):
+        raise ScenarioError(f"overrides: expected a mapping of field paths to values, got a "
+                            f"{type(overrides).__name__}")
+    for path, value in overrides.items():
+        if not isinstance(path, str):
+            raise ScenarioError(f"overrides: expected field paths (text) like 'plant.mass', got {printable(path, 80)}")
+        if not is_object(value):
+            _holdable(path, value)
     overrides, objects = with_objects(scenario, overrides)
     doc = set_fields({k: v for k, v in _document(scenario.text).items() if k not in drop}, overrides)
     source = source or scenario.source
@@ -189,6 +199,37 @@ def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None
                                objects=objects)
     except ScenarioError as error:   # a line of the generated text means nothing to the reader
         raise type(error)(re.sub(rf"^{re.escape(source)}:\d+: ", f"{source}: ", str(error))) from None
+
+
+def _holdable(path: str, value) -> None:
+    """A value given in Python (scenario.replace, with_overrides: perhaps a dict from elsewhere)
+    within what a file may hold, as the loader bounds a file: at most MAX_NODES values nested at
+    most MAX_DEPTH deep (a list holding itself), text keys, MAX_BYTES of text, whole numbers of
+    at most 1024 bits; else ScenarioError naming the path. (A 5,000-digit int was a ValueError of
+    the YAML dump, a list holding itself or JSON nested 900 deep a RecursionError.)"""
+    stack, count, size = [(value, 1)], 0, 0
+    while stack:
+        item, depth = stack.pop()
+        count += 1
+        if count > MAX_NODES or depth > MAX_DEPTH:
+            raise ScenarioError(f"{path}: more than {MAX_NODES} values or nested deeper than {MAX_DEPTH} levels "
+                                f"(or a list or mapping that holds itself); a scenario holds a few hundred")
+        if isinstance(item, Mapping):
+            for key, child in item.items():
+                if not isinstance(key, str):
+                    raise ScenarioError(f"{path}: expected field names (text), got {printable(key, 80)}")
+                size += len(key)
+                stack.append((child, depth + 1))
+        elif isinstance(item, (list, tuple)) or (hasattr(item, "tolist") and getattr(item, "ndim", 0) > 0):
+            stack.extend((child, depth + 1) for child in (item.tolist() if hasattr(item, "tolist") else item))
+        elif isinstance(item, str):
+            size += len(item)
+        elif isinstance(item, int) and not isinstance(item, bool) and item.bit_length() > 1024:
+            raise ScenarioError(f"{path}: a whole number of {item.bit_length()} bits; no scenario field takes "
+                                f"one beyond 1024 bits (1.8e308)")
+        if size > MAX_BYTES:
+            raise ScenarioError(f"{path}: more than {MAX_BYTES} characters of text; a scenario file holds at most "
+                                f"{MAX_BYTES} bytes")
 
 
 def _within_limits(value):

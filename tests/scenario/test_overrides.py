@@ -79,3 +79,25 @@ def test_numpy_values_are_written_as_plain_numbers(base):
     v = with_overrides(base, {"plant.inertia": np.float64(2.5), "disturbances[1].seed": np.int64(11)})
     assert v.plant.inertia == 2.5 and v.disturbances.items[1].seed == 11
     assert "numpy" not in v.text and "!!" not in v.text
+
+
+def test_values_given_in_python_are_bounded_as_a_file_is(base):
+    # a 5,000-digit int: ValueError of the YAML dump; a list holding itself or JSON nested 900 deep:
+    # RecursionError; a numpy array: ValueError of .item(); a key that is no text: TypeError
+    import json
+
+    import numpy as np
+
+    looped = []
+    looped.append(looped)
+    for overrides, message in (({"duration": 10**5000}, "1024 bits"),
+                               ({"initial_state": looped}, "holds itself"),
+                               ({"initial_state": json.loads("[" * 900 + "]" * 900)}, "deeper than"),
+                               ({"description": "x" * (2 << 20)}, "characters of text"),
+                               ({1: 2}, "field paths"),
+                               ({"plant": {1: 2}}, "field names")):
+        with pytest.raises(ScenarioError, match=message):
+            with_overrides(base, overrides)
+    with pytest.raises(ScenarioError, match="a mapping of field paths"):
+        with_overrides(base, [("plant.mass", 1.0)])
+    assert with_overrides(base, {"initial_state": np.zeros(6)}).initial_state == (0.0,) * 6
