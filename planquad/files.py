@@ -69,11 +69,16 @@ def written_atomically(target: pathlib.Path):
             private.rmdir()
 
 
-def made_folder(folder: pathlib.Path) -> pathlib.Path:
+def made_folder(folder: pathlib.Path, *, own: bool = False) -> pathlib.Path:
     """`folder` (and its parents) made if missing; OutputError in one line where it cannot be (a
     file or a dangling link in its place or on its way, /dev/null/x, no permission), so that a
-    command refuses it before its work rather than failing with a traceback after it."""
+    command refuses it before its work rather than failing with a traceback after it. own: a
+    folder planquad names inside the user's (a sweep's logs/, a comparison's figures/): never a
+    link, which someone who prepared the folder could have pointed anywhere."""
     folder = pathlib.Path(folder)
+    if own and folder.is_symlink():
+        raise OutputError(f"{folder}: is a symbolic link; planquad writes into a folder of its own there "
+                          f"(remove the link, or -o another folder)")
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as error:

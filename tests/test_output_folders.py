@@ -61,3 +61,16 @@ def test_a_sweep_under_a_file_size_limit_ends_in_one_line_exit_1(scenario):
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert done.returncode == 1, done.stderr
     assert "cannot write it" in done.stderr and "Traceback" not in done.stderr
+
+
+@pytest.mark.parametrize("command, folder", [(["sweep", "--logs", "all"], "logs"),
+                                             (["compare", "--controllers", "paper"], "figures")])
+def test_a_link_planted_at_a_folder_planquad_names_is_refused_before_any_flight(scenario, command, folder, capsys):
+    # DIR/logs -> elsewhere: `sweep --logs all` wrote sample-K.mcap there; DIR/figures: compare's PNGs
+    out, elsewhere = scenario.parent / "out", scenario.parent / "elsewhere"
+    out.mkdir()
+    elsewhere.mkdir()
+    (out / folder).symlink_to(elsewhere)
+    code = main([command[0], str(scenario), *command[1:], "-o", str(out)])
+    assert code == 2 and "is a symbolic link" in capsys.readouterr().err
+    assert list(elsewhere.iterdir()) == [] and sorted(p.name for p in out.iterdir()) == [folder]

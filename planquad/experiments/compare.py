@@ -32,6 +32,8 @@ def compare(scenario: Scenario, names: list[str], out_dir: pathlib.Path, *, forc
         raise OutputError(f"{existing[0]}: log exists (an earlier compare into {out_dir}); pass --force to "
                           f"overwrite, or another -o DIR")
     made_folder(out_dir)       # one line where it cannot be made (a file on its way), before any flight
+    if (out_dir / "figures").is_symlink():      # where the overlays go: never through a planted link
+        made_folder(out_dir / "figures", own=True)
     results = []
     signalled = signals.since()
     for name, v, log in zip(names, variants, logs):

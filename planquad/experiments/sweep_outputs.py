@@ -47,6 +47,8 @@ def check_outputs(out: pathlib.Path, spec: SweepSpec, *, force: bool) -> list[pa
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out}: not a folder; pass -o a folder")
     made_folder(out)           # before any flight: a folder that cannot be made is refused now
+    if (out / "logs").is_symlink():    # where --logs writes: refused before any flight, as below
+        made_folder(out / "logs", own=True)
     return targets
 
 
@@ -113,7 +115,7 @@ def write_sample_logs(scenario, result: SweepResult, which: str, out_dir: pathli
 
     chosen = np.flatnonzero(result.columns["status"] == "diverged") if which == "failures" \
         else np.flatnonzero(np.isin(result.columns["status"], ("ok", "diverged")))
-    folder = made_folder(pathlib.Path(out_dir) / "logs")
+    folder = made_folder(pathlib.Path(out_dir) / "logs", own=True)
     defaults = default_vehicle(scenario.model_file or MODEL_PATH)
     written, signalled = [], signals.since()
     for k in chosen:
