@@ -53,6 +53,7 @@ from tqdm import tqdm  # noqa: E402
 
 from planquad.files import written_atomically  # noqa: E402
 from planquad.logs.reader import open_log  # noqa: E402
+from planquad.printable import printable  # noqa: E402
 from planquad.sim.plant import JOINTS, model_from_xml  # noqa: E402
 
 MAX_FPS = 240                 # frames per second of video
@@ -263,13 +264,25 @@ def _add_lines(scene: mujoco.MjvScene, points: np.ndarray, rgba: np.ndarray, wid
         scene.ngeom += 1
 
 
+LABEL_BYTES = 99       # mjvGeom.label is char[100]: MuJoCo's binding refuses more (ValueError)
+
+
+def _fitted(text: str) -> str:
+    """`text` cut to LABEL_BYTES of UTF-8 at a character's edge (an ellipsis marks the cut): a
+    --label or a log's file name of 100 bytes or more was a ValueError traceback mid-render."""
+    data = text.encode("utf-8")
+    if len(data) <= LABEL_BYTES:
+        return text
+    return data[:LABEL_BYTES - 3].decode("utf-8", errors="ignore") + "…"
+
+
 def _add_label(scene: mujoco.MjvScene, text: str, position: np.ndarray, rgba: np.ndarray) -> None:
     """Text at position (3,): mjr_render writes every geom's label, also an invisible one's, so the
     overlay needs no reach into the Renderer's private GL context for mjr_overlay."""
     eye3, zero3 = np.eye(3).ravel(), np.zeros(3)
     geom = scene.geoms[scene.ngeom]
     mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_NONE, zero3, position, eye3, rgba)
-    geom.label = text
+    geom.label = _fitted(text)
     scene.ngeom += 1
 
 
@@ -409,6 +422,7 @@ def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: 
     model, steps = loaded[0]
     times = _frame_range(steps.t, float(model.opt.timestep), t_start, t_end, fps)
     names = list(labels) if labels else ([pathlib.Path(p).stem for p in paths] if len(paths) > 1 else [""])
+    names = [printable(name, 60) for name in names]     # a label or a file name: shown, bounded, as text
     panels = [_Panel(m, st, times, panel_width, height, title) for (m, st), title in zip(loaded, names)]
     frame_width = panel_width * len(panels)
     with written_atomically(out_path) as partial:   # a fresh private name: never a planted link

@@ -347,3 +347,20 @@ def test_the_overlay_sits_inside_the_frame():
             assert -half[0] < offset[0] < 0 and 0 < up < half[1]
             row = (1 - up / half[1]) * height / 2                  # the anchor's pixel row from the top
             assert row == pytest.approx(LABEL_PX[1] + LINE_PX * line) and row - 20 > 0   # 20 px of text above
+
+
+def test_labels_and_file_names_of_any_length_render(log, tmp_path):
+    # mjvGeom.label is char[100]: a --label of 100 bytes or more, or a --side-by-side log whose file
+    # name is that long (its default label), was "ValueError: len(label) cannot exceed 99" mid-render
+    from planquad.viz.video import LABEL_BYTES, _fitted
+
+    long = tmp_path / ("x" * 200 + ".mcap")
+    long.write_bytes(log.read_bytes())
+    script = ("import sys, planquad.viz.video as v; v.render_log(sys.argv[1], sys.argv[2], width=160, height=120, "
+              "fps=10, side_by_side=[sys.argv[3]], labels=sys.argv[4:] or None, progress=False)")
+    for labels in ([], ["é" * 300, "\x1b[2J"]):
+        result = python("-c", script, log, tmp_path / "v.mp4", long, *labels)
+        assert result.returncode == 0, result.stderr
+        (tmp_path / "v.mp4").unlink()
+    assert _fitted("é" * 300).endswith("…") and len(_fitted("é" * 300).encode()) <= LABEL_BYTES
+    assert _fitted("short") == "short"
