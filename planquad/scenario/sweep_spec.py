@@ -48,10 +48,11 @@ class SweepSpec:
                 # numpy draws a + (b - a) u: a range beyond the largest float is an OverflowError
                 raise ScenarioError(f"sweep.vary.{field}: expected high - low within the float range "
                                     f"(±1.8e308), got [{a}, {b}]")
-            if kind == "integers" and not -2**63 <= int(a) <= int(b) < 2**63:
-                # numpy draws 64-bit integers: a bound beyond them is a ValueError
-                raise ScenarioError(f"sweep.vary.{field}: integers needs bounds within the 64-bit "
-                                    f"integers (-2^63 .. 2^63 - 1), got [{a}, {b}]")
+            if kind == "integers" and not -2**53 <= int(a) <= int(b) <= 2**53:
+                # numpy draws 64-bit integers (a bound beyond them is a ValueError) and the sample
+                # table holds floats: beyond 2^53 a drawn seed would round to another one
+                raise ScenarioError(f"sweep.vary.{field}: integers needs bounds within ±2^53 "
+                                    f"(9007199254740992, whole numbers a float holds exactly), got [{a}, {b}]")
             if kind == "loguniform" and a <= 0:
                 raise ScenarioError(f"sweep.vary.{field}: loguniform needs low > 0, got {a}")
             if kind == "normal" and not b > 0:
