@@ -26,6 +26,12 @@ CONNECT_TIMEOUT = 5.0      # s: a scheduler that does not connect and greet in t
 MAX_GREETING = 1 << 20     # bytes: a Dask handshake is a few hundred; more is another protocol
 
 
+def max_local_workers() -> int:
+    """The most LocalCluster processes `--workers` starts here: `--workers 100000` started that many
+    processes (a fork bomb of ~200 MB each) before anything refused it."""
+    return max(16, 4 * (os.cpu_count() or 1))
+
+
 @contextlib.contextmanager
 def open_client(*, scheduler: str | None = None, workers: int | None = None,
                 stop: Callable[[], bool] | None = None):
@@ -54,6 +60,11 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None,
         return
     if workers < 1:
         raise ClusterUnavailable(f"--workers {workers}: expected 1 or more")
+    most = max_local_workers()
+    if workers > most:      # each worker is a process with planquad and MuJoCo loaded (~200 MB)
+        raise ClusterUnavailable(f"--workers {workers}: at most {most} on this machine (4 per CPU core, at "
+                                 f"least 16: each is a process of ~200 MB, and more than the cores gain "
+                                 f"nothing); for more, start a cluster and pass --scheduler")
     # Processes, one thread each (a shard's Batch then runs on that thread): no GIL shared
     # between shards, and a worker that dies takes one shard with it.
     distributed_log = logging.getLogger("distributed")

@@ -77,3 +77,19 @@ def test_scheduler_strings_are_parsed_or_refused_never_dialled_malformed(text):
     scheme, _, rest = text.rpartition("://")
     host, _, port = rest.rpartition(":")
     assert scheme in ("", "tcp", "tls") and host and 1 <= int(port) <= 65535 and " " not in text
+
+
+def test_a_local_cluster_of_more_workers_than_the_machine_can_hold_is_refused_before_any_start(monkeypatch):
+    # --workers 100000 started a LocalCluster of that many processes (~200 MB each)
+    import distributed
+
+    from planquad.errors import ClusterUnavailable
+    from planquad.experiments.cluster import max_local_workers, open_client
+
+    def never(*args, **kwargs):
+        raise AssertionError("a LocalCluster was started")
+
+    monkeypatch.setattr(distributed, "LocalCluster", never)
+    with pytest.raises(ClusterUnavailable, match=f"at most {max_local_workers()} on this machine"):
+        with open_client(workers=100_000):
+            pass
