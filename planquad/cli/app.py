@@ -520,6 +520,8 @@ def _verify_sweep(args: argparse.Namespace, scenario, spec) -> int:
     if args.verify_rows is not None:
         if args.verify_rows < 1:
             raise ScenarioError(f"--verify-rows {args.verify_rows}: expected 1 or more")
+        if args.verify_seed is not None and args.verify_seed < 0:     # numpy's ValueError otherwise
+            raise ScenarioError(f"--verify-seed {args.verify_seed}: expected a whole number >= 0")
         seed = args.verify_seed if args.verify_seed is not None else secrets.randbelow(2**31)
         total = len(spec.draw())
         rows = choose_rows(total, args.verify_rows, seed)

@@ -389,6 +389,8 @@ def test_no_output_is_written_through_a_link_planted_at_a_temporary_name(made, t
     (["--verify", "--verify-rows", "0"], "--verify-rows 0: expected 1 or more"),
     (["--verify", "--verify-seed", "3"], "--verify-seed chooses the rows of --verify-rows N"),
     (["--verify-rows", "2"], "--verify-rows and --verify-seed go with --verify"),
+    # numpy's "ValueError: expected non-negative integer", a traceback
+    (["--verify", "--verify-rows", "1", "--verify-seed", "-1"], "--verify-seed -1: expected a whole number >= 0"),
 ])
 def test_bad_verify_requests_are_refused_in_one_line(made, capsys, args, message):
     code, _, err = sweep(capsys, made / "s.yaml", "-o", made / "whole", *args)
