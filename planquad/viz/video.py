@@ -59,6 +59,8 @@ from planquad.sim.plant import JOINTS, model_from_xml  # noqa: E402
 MAX_FPS = 240                 # frames per second of video
 MAX_FRAMES = 100_000          # about an hour at 30 frames/s
 MAX_SIDE = 4096               # pixels per side of a frame
+MAX_EXTENT = 1e6              # m: positions beyond (or NaN, inf) are not framed
+MAX_ZOOM = 1e6                # the most the view zooms out to hold a vehicle that left its reference
 PATH_SEGMENTS = 300          # the reference is drawn as at most this many line segments
 VIEW_MARGIN = 1.15           # the view spans the path's box (plus the vehicle) and 15 %
 PAN_FRACTION = 0.875         # the view pans to keep the vehicle in this part of it: the camera
@@ -160,7 +162,10 @@ def _scale_bar(half_x: float) -> float:
 def _framing(path_xz: np.ndarray, radius: float, aspect: float, fovy_deg: float):
     """Centre (2,), view half-size at y = 0 (2,) and camera distance that show the
     path (k, 2) plus the vehicle's radius, with margin, in a view width/height = aspect."""
-    finite = path_xz[np.all(np.isfinite(path_xz), axis=1)]
+    finite = path_xz[np.all(np.isfinite(path_xz) & (np.abs(path_xz) <= MAX_EXTENT), axis=1)]
+    if not len(finite):      # a forged log (a flown one holds a finite reference): a line, not numpy's error
+        raise RenderError(f"the log's reference holds no position within ±{MAX_EXTENT:g} m (NaN, inf or "
+                          f"beyond): nothing to frame")
     lo, hi = finite.min(axis=0) - radius, finite.max(axis=0) + radius
     tan = math.tan(math.radians(fovy_deg) / 2)  # the free camera's fovy is vertical
     half_z = max((hi[1] - lo[1]) / 2, (hi[0] - lo[0]) / 2 / aspect) * VIEW_MARGIN
@@ -295,7 +300,13 @@ def _view(model: mujoco.MjModel, steps, x: np.ndarray, x_ref: np.ndarray, aspect
     sub = np.unique(np.linspace(0, len(steps) - 1, PATH_SEGMENTS + 1).round().astype(int))
     path_xz = steps.x_ref[sub][:, [0, 2]]                          # (k, 2)
     center, half, distance = _framing(path_xz, radius, aspect, model.vis.global_.fovy)
-    lookat, zoom = camera_zoom(center, half, x[:, [0, 2]], x_ref[:, [0, 2]], radius)
+    # A state or reference at NaN, inf or 1e308 (a forged log) holds the view where it is, zoomed
+    # out at most MAX_ZOOM: math.floor of a NaN or inf scale bar was a ValueError mid-render.
+    keep = lambda xz: np.where(np.isfinite(xz) & (np.abs(xz) <= MAX_EXTENT), xz, np.nan)   # noqa: E731
+    lookat, zoom = camera_zoom(center, half, keep(x[:, [0, 2]]), keep(x_ref[:, [0, 2]]), radius)
+    lookat = np.where(np.isfinite(lookat), lookat, center)
+    zoom = np.where(np.isfinite(zoom), np.minimum(zoom, MAX_ZOOM), 1.0)
+    path_xz = np.where(np.isfinite(path_xz) & (np.abs(path_xz) <= MAX_EXTENT), path_xz, np.nan)
     return np.insert(path_xz, 1, 0.0, axis=1), lookat, zoom, half, distance, radius
 
 

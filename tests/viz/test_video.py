@@ -364,3 +364,21 @@ def test_labels_and_file_names_of_any_length_render(log, tmp_path):
         (tmp_path / "v.mp4").unlink()
     assert _fitted("é" * 300).endswith("…") and len(_fitted("é" * 300).encode()) <= LABEL_BYTES
     assert _fitted("short") == "short"
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), 1e308])
+def test_a_log_whose_reference_cannot_be_framed_is_one_line(log, tmp_path, value):
+    # all-NaN or inf: "ValueError: zero-size array to reduction operation minimum"; 1e308: the
+    # view's size overflowed to inf, then "ValueError: cannot convert float NaN to integer"
+    from log_records import rebuilt, records
+    from planquad.logs.step_proto import DTYPE
+
+    forged = records(log.read_bytes())
+    for message in forged.messages:
+        if message[0] == "/planquad/step":
+            steps = np.frombuffer(message[3], dtype=DTYPE).copy()
+            steps["x_ref"] = value
+            message[3] = steps.tobytes()
+    (tmp_path / "f.mcap").write_bytes(rebuilt(forged))
+    result = python("-m", "planquad.cli", "render", tmp_path / "f.mcap", "-o", tmp_path / "v.mp4", "--no-progress")
+    assert result.returncode == 2 and "nothing to frame" in result.stderr and "Traceback" not in result.stderr
