@@ -532,9 +532,21 @@ def _verify_sweep(args: argparse.Namespace, scenario, spec) -> int:
 
 
 def _scenario_value(scenario, field: str) -> float | None:
-    """The scenario's own value of a sweep field (plant.mass → scenario.plant.mass), or None."""
-    owner = {"plant": scenario.plant, "actuator": scenario.actuator}.get(field.split(".")[-2])
-    return getattr(owner, field.rsplit(".", 1)[1], None)
+    """The scenario's own value of a sweep field (plant.mass → scenario.plant.mass; another field,
+    duration or initial_state[0], as its text gives it), or None. (A field of one name, a
+    top-level one, was an IndexError after the sweep had flown.)"""
+    names = field.split(".")
+    owner = {"plant": scenario.plant, "actuator": scenario.actuator}.get(names[-2]) if len(names) > 1 else None
+    value = getattr(owner, names[-1], None) if owner is not None else None
+    if value is None:
+        from planquad.scenario.overrides import document, parse_path
+
+        value = document(scenario)
+        for key in parse_path(field):
+            ok = isinstance(value, dict) and key in value if isinstance(key, str) else \
+                isinstance(value, list) and key < len(value)
+            value = value[key] if ok else None
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
 
 
 def _replay(args: argparse.Namespace) -> int:
