@@ -165,9 +165,16 @@ def compare(scenario, controllers: Mapping[str, object] | Sequence[str], *,
     base = _scenario(scenario, trust_code, trust)
     if not isinstance(controllers, Mapping):
         controllers = {name: name for name in controllers}
+    for name in controllers:     # each names a log in out_dir: a plain file name, nothing outside it
+        if not (isinstance(name, str) and name and "/" not in name and "\\" not in name and "\0" not in name
+                and name not in (".", "..") and len(name) <= 128):
+            raise ScenarioError(f"compare: a controller's name {name!r:.80} names its log "
+                                f"(<scenario>-<name>.mcap): expected a plain name, no slashes, at most 128 characters")
     folder = None if out_dir is None else pathlib.Path(out_dir)
     if folder is not None:
-        folder.mkdir(parents=True, exist_ok=True)
+        from planquad.files import made_folder
+
+        made_folder(folder)
     flown = []
     for name, choice in controllers.items():     # every variant built (and refused) before flying
         if isinstance(choice, str):

@@ -239,3 +239,14 @@ def test_a_scenario_changed_behind_its_texts_back_is_refused_not_misdescribed(sh
     with pytest.raises(planquad.ScenarioError, match="no longer match its text.*scenario.replace"):
         planquad.fly(changed)
     assert planquad.fly(short_b.replace(duration=1.0)).steps.t.shape == (1000,)
+
+
+def test_compare_refuses_controller_names_that_would_name_a_log_outside_its_folder(tmp_path):
+    # {name: choice}: the log was out_dir / f"{scenario}-{name}.mcap", so 'x/../../y' reached outside
+    import planquad
+
+    scenario = planquad.parse_scenario("name: s\nduration: 0.01\ntrajectory: {type: circle}\n")
+    for name in ("x/../../escaped", "..", "a\\b", "n\0ul"):
+        with pytest.raises(planquad.errors.ScenarioError, match="expected a plain name"):
+            planquad.compare(scenario, {name: "paper"}, out_dir=tmp_path / "inner")
+    assert not list(tmp_path.rglob("*.mcap"))
