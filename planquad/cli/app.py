@@ -206,8 +206,10 @@ def _scenario(args: argparse.Namespace):
     from planquad.errors import ScenarioError
 
     try:
-        return scenario.with_overrides(overrides, header=f"# {scenario.source}, with "
-                                       + " ".join(f"--set {a}" for a in args.overrides) + "\n")
+        # One comment line whatever the file's name or the settings hold (a newline in either
+        # would put YAML of its own into the text the log attaches): escaped by `printable`.
+        return scenario.with_overrides(overrides, header="# " + printable(
+            f"{scenario.source}, with " + " ".join(f"--set {a}" for a in args.overrides), None) + "\n")
     except ScenarioError as error:
         raise ScenarioError(f"--set: {error}") from None
 

@@ -115,7 +115,10 @@ def attachable(scenario: Scenario) -> tuple[str, dict[str, bytes]]:
         block[key] = name
     if not files:
         return scenario.text, {}
-    return to_text(doc, header=f"# {scenario.source}, with the files it names carried in this log\n"), files
+    from planquad.printable import printable      # one comment line, whatever the file's name holds
+
+    return to_text(doc, header=f"# {printable(scenario.source, None)}, with the files it names carried in this "
+                               f"log\n"), files
 
 
 def named_files(scenario: Scenario) -> list[tuple[str, pathlib.Path]]:

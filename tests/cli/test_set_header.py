@@ -1,0 +1,21 @@
+"""The comment line planquad puts atop a scenario's text (the file's name, the --set settings) is
+one line whatever they hold: a newline in a --set value or a file name put YAML of its own into
+the text, so `run --set 'description="a<newline>plant: {mass: 9}<newline>#"'` was refused as a
+scenario "changed with dataclasses.replace" (its text no longer described it)."""
+
+from planquad.cli.app import main
+from planquad.logs.reader import read_log
+
+
+def test_a_newline_in_a_setting_or_a_file_name_stays_in_the_comment(tmp_path, capsys):
+    waypoints = tmp_path / "w.csv"
+    waypoints.write_text("t,X,Z\n0,0,0\n10,0.01,0\n")
+    scenario = tmp_path / "a\nplant: {mass: 9}\n#.yaml"       # the file's own name, in the carried text
+    scenario.write_text(f"name: s\nduration: 0.1\ntrajectory: {{type: csv, file: {waypoints.name}}}\n")
+    for settings, log in (([], tmp_path / "a.mcap"),
+                          (["--set", 'description="a\nplant: {mass: 9}\n#"'], tmp_path / "b.mcap")):
+        code = main(["run", str(scenario), "--log", str(log), *settings])
+        assert code == 0, capsys.readouterr().err
+        text = read_log(log).attachments["scenario.yaml"].decode()
+        assert text.startswith("# ") and "\nplant" not in text
+        assert main(["replay", str(log), "--verify"]) == 0
