@@ -111,7 +111,9 @@ def _retimed_scenario(scenario: Scenario, block: dict, chosen: Retiming, margin:
     if "log" in document:       # never the original's log
         log = pathlib.PurePosixPath(str(document["log"]))
         fields["log"] = str(log.with_name(log.stem + SUFFIX + (log.suffix or ".mcap")))
-    header = (f"# {scenario.source}, re-timed by planquad (margin {margin:g} of the rotor range): "
+    from planquad.printable import printable      # one comment line, whatever the file's name holds
+
+    header = (f"# {printable(scenario.source, None)}, re-timed by planquad (margin {margin:g} of the rotor range): "
               f"{chosen.kind}, {chosen.ratio:.4f}x the duration ({chosen.span:g} s -> {chosen.duration:g} s)\n")
     return scenario.with_overrides(fields, header=header)
 

@@ -468,7 +468,9 @@ def sample_yaml(scenario, fields: list[str], row: np.ndarray, index: int) -> str
     wind = doc.get("wind")
     if isinstance(wind, dict) and isinstance(wind.get("series"), dict) and wind["series"].get("file"):
         overrides["wind.series.file"] = str((here / wind["series"]["file"]).resolve())
-    header = (f"# Sample {index} of the sweep in {scenario.source}: "
+    from planquad.printable import printable      # one comment line, whatever the file's name holds
+
+    header = (f"# Sample {index} of the sweep in {printable(scenario.source, None)}: "
               + ", ".join(f"{f} = {int(v) if is_seed_path(f) else v!r}" for f, v in zip(fields, row.tolist()))
               + "\n")
     return to_text(set_fields({k: v for k, v in doc.items() if k not in ("sweep", "log")}, overrides),

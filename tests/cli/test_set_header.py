@@ -19,3 +19,19 @@ def test_a_newline_in_a_setting_or_a_file_name_stays_in_the_comment(tmp_path, ca
         text = read_log(log).attachments["scenario.yaml"].decode()
         assert text.startswith("# ") and "\nplant" not in text
         assert main(["replay", str(log), "--verify"]) == 0
+
+
+def test_an_exported_sample_and_a_retimed_scenario_keep_the_file_name_in_their_comment(tmp_path, capsys):
+    import shutil
+
+    from conftest import REPO
+
+    swept = tmp_path / "b\nplant: {mass: 9}\n#.yaml"
+    swept.write_text("name: s\nduration: 0.1\ntrajectory: {type: circle}\n"
+                     "sweep: {samples: 2, vary: {plant.mass: {uniform: [0.9, 1.1]}}}\n")
+    assert main(["sweep", str(swept), "-o", str(tmp_path / "ex"), "--export-sample", "0"]) == 0
+    unflyable = tmp_path / "c\nplant: {mass: 9}\n#.yaml"
+    shutil.copy(REPO / "scenarios/unflyable.yaml", unflyable)
+    assert main(["check", str(unflyable), "--retime", "-o", str(tmp_path / "rt.yaml")]) == 0
+    for written in (tmp_path / "ex" / "sample-0.yaml", tmp_path / "rt.yaml"):
+        assert "\nplant: {mass: 9}" not in written.read_text()
