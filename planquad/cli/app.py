@@ -618,7 +618,10 @@ def _run(args: argparse.Namespace) -> int:
     from planquad.experiments.run import run_loaded
 
     started = time.perf_counter()        # the wall time runs from reading the scenario
-    result = run_loaded(_scenario(args), log_path=args.log, overwrite=args.force, fly_unflyable=args.force,
+    scenario = _scenario(args)
+    if args.log is None and not any(a.partition("=")[0].strip() == "log" for a in args.overrides):
+        _confined_log(scenario)          # where the file, not the user, says to write
+    result = run_loaded(scenario, log_path=args.log, overwrite=args.force, fly_unflyable=args.force,
                         started=started, log_encoding=args.log_encoding)
     print(format_summary(result))
     print(f"  {result.throughput.line()}")
@@ -626,6 +629,18 @@ def _run(args: argparse.Namespace) -> int:
     if args.video is not None:
         _render_video(result.log_path, args.video, args)
     return 0
+
+
+def _confined_log(scenario) -> None:
+    """A scenario's own `log:` names a .mcap file under the folder you run from (README: "relative
+    to the folder you run from"): a scenario from someone else saying `log: /home/you/.bashrc` or
+    `../../x` wrote there (over the file with --force). Elsewhere: the user says so with --log."""
+    from planquad.errors import OutputError
+
+    log = pathlib.PurePath(str(scenario.log))
+    if log.is_absolute() or ".." in log.parts or log.suffix != ".mcap":
+        raise OutputError(f"{printable(str(scenario.log), 200)}: the scenario's log is not a .mcap file under the "
+                          f"folder you run from; pass --log PATH to write a log there (or elsewhere)")
 
 
 def _throughput(results) -> str:

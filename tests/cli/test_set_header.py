@@ -35,3 +35,18 @@ def test_an_exported_sample_and_a_retimed_scenario_keep_the_file_name_in_their_c
     assert main(["check", str(unflyable), "--retime", "-o", str(tmp_path / "rt.yaml")]) == 0
     for written in (tmp_path / "ex" / "sample-0.yaml", tmp_path / "rt.yaml"):
         assert "\nplant: {mass: 9}" not in written.read_text()
+
+
+def test_a_scenarios_own_log_outside_the_folder_you_run_from_is_refused(tmp_path, capsys, monkeypatch):
+    # `log: /path/victim` (no .mcap) was overwritten with an MCAP under --force; `log: ../x.mcap` written
+    victim = tmp_path / "victim"
+    victim.write_text("precious\n")
+    monkeypatch.chdir(tmp_path)
+    for log in (str(victim), "../x.mcap", "logs/x.txt"):
+        (tmp_path / "s.yaml").write_text(f"name: s\nduration: 0.05\ntrajectory: {{type: circle}}\nlog: {log}\n")
+        assert main(["run", str(tmp_path / "s.yaml"), "--force"]) == 2
+        assert "the scenario's log is not a .mcap file under the folder you run from" in capsys.readouterr().err
+    assert victim.read_text() == "precious\n" and not (tmp_path.parent / "x.mcap").exists()
+    # the user may still say where: --log, or --set log=
+    assert main(["run", str(tmp_path / "s.yaml"), "--log", str(tmp_path / "a.mcap")]) == 0
+    assert main(["run", str(tmp_path / "s.yaml"), "--set", f"log={tmp_path / 'b.mcap'}"]) == 0
