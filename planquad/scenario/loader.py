@@ -32,7 +32,7 @@ from planquad.scenario.model import ControllerOptions, Scenario
 from planquad.scenario.objects import class_path
 from planquad.scenario.schema import INTEGRAL_WEIGHTS, SCENARIO, SWEEP, Fields, Problems, validate
 from planquad.scenario.schema import TRAJECTORY_TYPES  # noqa: F401 (importable from here, as before)
-from planquad.scenario.sweep_spec import SweepSpec
+from planquad.scenario.sweep_spec import SweepSpec, is_seed_path
 from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, read_yaml  # noqa: F401 (read_yaml: public here)
 from planquad.sim.turbulence import Dryden
 from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, WhiteForce, Wind
@@ -465,6 +465,11 @@ def _sweep(block: Fields | None, source: str, lines: dict) -> SweepSpec | None:
     """The sweep block as a SweepSpec; its consistency errors carry the block's line."""
     if block is None:
         return None
+    for field, values in block["grid"].items():
+        if is_seed_path(field) and any(abs(v) > 2**53 for v in values):
+            # the grid is a table of floats: a seed beyond 2^53 would be flown as another one
+            raise ScenarioError(f"{source}:{lines.get(('sweep',), 1)}: sweep.grid.{field}: expected seeds within "
+                                f"2^53 (9007199254740992, whole numbers a float holds exactly)")
     try:
         return SweepSpec(samples=block["samples"], seed=block["seed"],
                          vary=tuple((field, kind, *bounds) for field, distribution in block["vary"].items()

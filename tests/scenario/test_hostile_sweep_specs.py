@@ -25,3 +25,16 @@ def test_the_widest_distributions_numpy_can_draw_still_draw():
     spec = SweepSpec(samples=3, vary=(("plant.mass", "uniform", -8e307, 8e307),
                                       ("disturbances.seed", "integers", 0, 2**53)))
     assert spec.draw().shape == (3, 2)
+
+
+def test_a_grid_of_seeds_beyond_2_53_is_refused_at_load():
+    # float(2**60 + 1) == 2**60: the grid's seeds would fly as other seeds than the file gives
+    from planquad.scenario.loader import parse_scenario
+    from planquad.sim.plant import default_vehicle
+
+    text = ("name: g\nduration: 0.1\ntrajectory: {type: circle}\n"
+            "disturbances: [{type: random_force, std: [0.01, 0.01], seed: 1}]\n"
+            f"sweep: {{grid: {{disturbances.seed: [1, {2**60 + 1}]}}}}\n")
+    with pytest.raises(ScenarioError, match="seeds within 2\\^53"):
+        parse_scenario(text, source="g.yaml", defaults=default_vehicle())
+    parse_scenario(text.replace(str(2**60 + 1), "2"), source="g.yaml", defaults=default_vehicle())
