@@ -31,4 +31,8 @@ def drawing():
 
     with matplotlib.rc_context({"text.parse_math": False}), warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=r"Glyph \d+ .*missing from", category=UserWarning)
+        # A log scale with nothing positive on it (fig. 7 of a short run): the figure says so in its
+        # own note; matplotlib's warning only put two lines of its source on stderr.
+        warnings.filterwarnings("ignore", message="Data has no positive values, and therefore cannot be log-scaled",
+                                category=UserWarning)
         yield

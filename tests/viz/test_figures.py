@@ -270,3 +270,16 @@ def test_a_log_of_huge_finite_values_plots_them_as_gaps_not_a_traceback(logs, tm
     drawn = load_logs([forged])[0].log.steps
     assert np.isnan(getattr(drawn, field)[STEPS // 2:]).all()
     assert np.array_equal(getattr(drawn, field)[:STEPS // 2], getattr(read_log(logs["b"]).steps, field)[:STEPS // 2])
+
+
+def test_a_short_run_plots_and_reports_without_matplotlib_warnings_on_stderr(tmp_path):
+    # fig. 7 of a 0.2 s circle has no positive value on its log scale: matplotlib's UserWarning
+    # ("Data has no positive values, and therefore cannot be log-scaled") printed its source lines
+    from conftest import planquad
+
+    (tmp_path / "s.yaml").write_text("name: s\nduration: 0.2\ntrajectory: {type: circle}\n")
+    assert planquad("run", tmp_path / "s.yaml", "--log", tmp_path / "a.mcap").returncode == 0
+    for command in (("plot", tmp_path / "a.mcap", "-o", tmp_path / "figs"),
+                    ("report", tmp_path / "a.mcap", "-o", tmp_path / "r.html")):
+        result = planquad(*command)
+        assert result.returncode == 0 and "Warning" not in result.stderr, result.stderr
