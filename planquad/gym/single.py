@@ -22,6 +22,11 @@ def load(scenario, trust_code: bool = False, trust=()):
         scenario = pathlib.Path(__file__).parent / "scenarios" / "case_b.yaml"
     if isinstance(scenario, (str, pathlib.Path)):
         scenario = load_resolved(scenario, trust=Trust.given(trust_code, trust))
+    from planquad.scenario.model import Scenario
+
+    if not isinstance(scenario, Scenario):     # a dict, say: "'dict' object has no attribute 'with_overrides'"
+        raise TypeError(f"planquad.gym: scenario must be a Scenario (planquad.load_scenario, parse_scenario), a "
+                        f"scenario file's path or None (Case B), got a {type(scenario).__name__}")
     return scenario.with_overrides({"controller.sampling": "step"})
 
 

@@ -152,3 +152,14 @@ def test_the_vector_env_refuses_bad_actions_naming_the_env(tmp_path):
     bad[2, 1] = np.inf
     with pytest.raises(ValueError, match=r"env 2 \(component 1\)"):
         envs.step(bad)
+
+
+@pytest.mark.parametrize("scenario", [{"duration": 1.0}, 5, b"case_b.yaml"])
+def test_a_scenario_that_is_none_of_the_documented_kinds_is_a_typeerror_naming_them(scenario):
+    # a dict was "AttributeError: 'dict' object has no attribute 'with_overrides'"
+    import planquad.gym
+
+    with pytest.raises(TypeError, match="must be a Scenario"):
+        planquad.gym.TrackEnv(scenario)
+    with pytest.raises(TypeError, match="must be a Scenario"):
+        planquad.gym.TrackVectorEnv(scenario, num_envs=2)
