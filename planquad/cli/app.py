@@ -206,8 +206,10 @@ def _scenario(args: argparse.Namespace):
     from planquad.errors import ScenarioError
 
     try:
-        return scenario.with_overrides(overrides, header=f"# {scenario.source}, with "
-                                       + " ".join(f"--set {a}" for a in args.overrides) + "\n")
+        # One comment line whatever the file's name or the settings hold (a newline in either
+        # would put YAML of its own into the text the log attaches): escaped by `printable`.
+        return scenario.with_overrides(overrides, header="# " + printable(
+            f"{scenario.source}, with " + " ".join(f"--set {a}" for a in args.overrides), None) + "\n")
     except ScenarioError as error:
         raise ScenarioError(f"--set: {error}") from None
 
@@ -363,7 +365,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.experiments.signals import stop_on_signals
     from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_yaml, sweep_inputs
     from planquad.experiments.sweep_evidence import load_checkpoint
-    from planquad.files import written_atomically
+    from planquad.files import made_folder, written_atomically
     from planquad.experiments.sweep_outputs import (CHECKPOINT, check_outputs, write_checkpoint, write_sample_logs,
                                                      write_tables)
     from planquad.scenario.cost import sweep_problem
@@ -402,7 +404,7 @@ def _sweep(args: argparse.Namespace) -> int:
         path = args.output / f"sample-{args.export_sample}.yaml"
         if (path.exists() or path.is_symlink()) and not args.force:
             raise OutputError(f"{path}: exists; pass --force to overwrite it")
-        args.output.mkdir(parents=True, exist_ok=True)
+        made_folder(args.output)
         text = sample_yaml(scenario, spec.fields, values[args.export_sample], args.export_sample)
         with written_atomically(path) as partial:      # never through a link planted there
             partial.write_text(text)
@@ -542,6 +544,8 @@ def _verify_sweep(args: argparse.Namespace, scenario, spec) -> int:
     if args.verify_rows is not None:
         if args.verify_rows < 1:
             raise ScenarioError(f"--verify-rows {args.verify_rows}: expected 1 or more")
+        if args.verify_seed is not None and args.verify_seed < 0:     # numpy's ValueError otherwise
+            raise ScenarioError(f"--verify-seed {args.verify_seed}: expected a whole number >= 0")
         seed = args.verify_seed if args.verify_seed is not None else secrets.randbelow(2**31)
         total = len(spec.draw())
         rows = choose_rows(total, args.verify_rows, seed)
@@ -552,9 +556,21 @@ def _verify_sweep(args: argparse.Namespace, scenario, spec) -> int:
 
 
 def _scenario_value(scenario, field: str) -> float | None:
-    """The scenario's own value of a sweep field (plant.mass → scenario.plant.mass), or None."""
-    owner = {"plant": scenario.plant, "actuator": scenario.actuator}.get(field.split(".")[-2])
-    return getattr(owner, field.rsplit(".", 1)[1], None)
+    """The scenario's own value of a sweep field (plant.mass → scenario.plant.mass; another field,
+    duration or initial_state[0], as its text gives it), or None. (A field of one name, a
+    top-level one, was an IndexError after the sweep had flown.)"""
+    names = field.split(".")
+    owner = {"plant": scenario.plant, "actuator": scenario.actuator}.get(names[-2]) if len(names) > 1 else None
+    value = getattr(owner, names[-1], None) if owner is not None else None
+    if value is None:
+        from planquad.scenario.overrides import document, parse_path
+
+        value = document(scenario)
+        for key in parse_path(field):
+            ok = isinstance(value, dict) and key in value if isinstance(key, str) else \
+                isinstance(value, list) and key < len(value)
+            value = value[key] if ok else None
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
 
 
 def _replay(args: argparse.Namespace) -> int:
@@ -625,6 +641,8 @@ def _run(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()        # the wall time runs from reading the scenario
     scenario = _scenario(args)
+    if args.log is None and not any(a.partition("=")[0].strip() == "log" for a in args.overrides):
+        _confined_log(scenario)          # where the file, not the user, says to write
     refused = None
     if args.force:                       # --force also overwrites: say whether it flies past the check too
         from planquad.experiments.run import check
@@ -649,6 +667,18 @@ def _run(args: argparse.Namespace) -> int:
     if args.video is not None:
         _render_video(result.log_path, args.video, args)
     return 0
+
+
+def _confined_log(scenario) -> None:
+    """A scenario's own `log:` names a .mcap file under the folder you run from (README: "relative
+    to the folder you run from"): a scenario from someone else saying `log: /home/you/.bashrc` or
+    `../../x` wrote there (over the file with --force). Elsewhere: the user says so with --log."""
+    from planquad.errors import OutputError
+
+    log = pathlib.PurePath(str(scenario.log))
+    if log.is_absolute() or ".." in log.parts or log.suffix != ".mcap":
+        raise OutputError(f"{printable(str(scenario.log), 200)}: the scenario's log is not a .mcap file under the "
+                          f"folder you run from; pass --log PATH to write a log there (or elsewhere)")
 
 
 def _throughput(results) -> str:

@@ -54,11 +54,14 @@ from tqdm import tqdm  # noqa: E402
 from planquad.experiments.progress import shows_bar  # noqa: E402
 from planquad.files import written_atomically  # noqa: E402
 from planquad.logs.reader import open_log  # noqa: E402
+from planquad.printable import printable  # noqa: E402
 from planquad.sim.plant import JOINTS, model_from_xml  # noqa: E402
 
 MAX_FPS = 240                 # frames per second of video
 MAX_FRAMES = 100_000          # about an hour at 30 frames/s
 MAX_SIDE = 4096               # pixels per side of a frame
+MAX_EXTENT = 1e6              # m: positions beyond (or NaN, inf) are not framed
+MAX_ZOOM = 1e6                # the most the view zooms out to hold a vehicle that left its reference
 PATH_SEGMENTS = 300          # the reference is drawn as at most this many line segments
 VIEW_MARGIN = 1.15           # the view spans the path's box (plus the vehicle) and 15 %
 PAN_FRACTION = 0.875         # the view pans to keep the vehicle in this part of it: the camera
@@ -160,7 +163,10 @@ def _scale_bar(half_x: float) -> float:
 def _framing(path_xz: np.ndarray, radius: float, aspect: float, fovy_deg: float):
     """Centre (2,), view half-size at y = 0 (2,) and camera distance that show the
     path (k, 2) plus the vehicle's radius, with margin, in a view width/height = aspect."""
-    finite = path_xz[np.all(np.isfinite(path_xz), axis=1)]
+    finite = path_xz[np.all(np.isfinite(path_xz) & (np.abs(path_xz) <= MAX_EXTENT), axis=1)]
+    if not len(finite):      # a forged log (a flown one holds a finite reference): a line, not numpy's error
+        raise RenderError(f"the log's reference holds no position within ±{MAX_EXTENT:g} m (NaN, inf or "
+                          f"beyond): nothing to frame")
     lo, hi = finite.min(axis=0) - radius, finite.max(axis=0) + radius
     tan = math.tan(math.radians(fovy_deg) / 2)  # the free camera's fovy is vertical
     half_z = max((hi[1] - lo[1]) / 2, (hi[0] - lo[0]) / 2 / aspect) * VIEW_MARGIN
@@ -264,13 +270,25 @@ def _add_lines(scene: mujoco.MjvScene, points: np.ndarray, rgba: np.ndarray, wid
         scene.ngeom += 1
 
 
+LABEL_BYTES = 99       # mjvGeom.label is char[100]: MuJoCo's binding refuses more (ValueError)
+
+
+def _fitted(text: str) -> str:
+    """`text` cut to LABEL_BYTES of UTF-8 at a character's edge (an ellipsis marks the cut): a
+    --label or a log's file name of 100 bytes or more was a ValueError traceback mid-render."""
+    data = text.encode("utf-8")
+    if len(data) <= LABEL_BYTES:
+        return text
+    return data[:LABEL_BYTES - 3].decode("utf-8", errors="ignore") + "…"
+
+
 def _add_label(scene: mujoco.MjvScene, text: str, position: np.ndarray, rgba: np.ndarray) -> None:
     """Text at position (3,): mjr_render writes every geom's label, also an invisible one's, so the
     overlay needs no reach into the Renderer's private GL context for mjr_overlay."""
     eye3, zero3 = np.eye(3).ravel(), np.zeros(3)
     geom = scene.geoms[scene.ngeom]
     mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_NONE, zero3, position, eye3, rgba)
-    geom.label = text
+    geom.label = _fitted(text)
     scene.ngeom += 1
 
 
@@ -283,7 +301,13 @@ def _view(model: mujoco.MjModel, steps, x: np.ndarray, x_ref: np.ndarray, aspect
     sub = np.unique(np.linspace(0, len(steps) - 1, PATH_SEGMENTS + 1).round().astype(int))
     path_xz = steps.x_ref[sub][:, [0, 2]]                          # (k, 2)
     center, half, distance = _framing(path_xz, radius, aspect, model.vis.global_.fovy)
-    lookat, zoom = camera_zoom(center, half, x[:, [0, 2]], x_ref[:, [0, 2]], radius)
+    # A state or reference at NaN, inf or 1e308 (a forged log) holds the view where it is, zoomed
+    # out at most MAX_ZOOM: math.floor of a NaN or inf scale bar was a ValueError mid-render.
+    keep = lambda xz: np.where(np.isfinite(xz) & (np.abs(xz) <= MAX_EXTENT), xz, np.nan)   # noqa: E731
+    lookat, zoom = camera_zoom(center, half, keep(x[:, [0, 2]]), keep(x_ref[:, [0, 2]]), radius)
+    lookat = np.where(np.isfinite(lookat), lookat, center)
+    zoom = np.where(np.isfinite(zoom), np.minimum(zoom, MAX_ZOOM), 1.0)
+    path_xz = np.where(np.isfinite(path_xz) & (np.abs(path_xz) <= MAX_EXTENT), path_xz, np.nan)
     return np.insert(path_xz, 1, 0.0, axis=1), lookat, zoom, half, distance, radius
 
 
@@ -413,6 +437,7 @@ def render_log(log_path, out_path, *, width: int = 640, height: int = 480, fps: 
     model, steps = loaded[0]
     times = _frame_range(steps.t, float(model.opt.timestep), t_start, t_end, fps)
     names = list(labels) if labels else ([pathlib.Path(p).stem for p in paths] if len(paths) > 1 else [""])
+    names = [printable(name, 60) for name in names]     # a label or a file name: shown, bounded, as text
     panels = [_Panel(m, st, times, panel_width, height, title) for (m, st), title in zip(loaded, names)]
     frame_width = panel_width * len(panels)
     with written_atomically(out_path) as partial:   # a fresh private name: never a planted link

@@ -33,6 +33,14 @@ def test_paths_name_fields_as_the_file_nests_them():
             parse_path(bad)
 
 
+def test_an_index_of_thousands_of_digits_is_refused_as_a_path_not_a_valueerror():
+    # int() of 4,301 digits or more raises ValueError (Python's integer string limit)
+    for path in (f"controller.Q[{'9' * 5000}]", f"initial_state[{'1' * 10}]"):
+        with pytest.raises(ScenarioError, match="expected a field path"):
+            parse_path(path)
+    assert parse_path("controller.Q[123456789]") == ["controller", "Q", 123456789]
+
+
 def test_set_fields_copies_creates_mappings_and_refuses_missing_items():
     doc = {"plant": {"mass": 0.5}, "controller": {"Q": [1, 2]}}
     edited = set_fields(doc, {"plant.actuator.time_constant": 0.002, "controller.Q[1]": 5.0})
@@ -91,3 +99,24 @@ def test_optional_blocks_are_taken_out_by_null_sensors_too():
     assert parse_scenario(truth.text, source="again.yaml", defaults=default_vehicle()).sensors == truth.sensors
     with pytest.raises(ScenarioError, match="an estimator needs sensors"):
         with_overrides(scenario, {"sensors": None})
+
+def test_values_given_in_python_are_bounded_as_a_file_is(base):
+    # a 5,000-digit int: ValueError of the YAML dump; a list holding itself or JSON nested 900 deep:
+    # RecursionError; a numpy array: ValueError of .item(); a key that is no text: TypeError
+    import json
+
+    import numpy as np
+
+    looped = []
+    looped.append(looped)
+    for overrides, message in (({"duration": 10**5000}, "1024 bits"),
+                               ({"initial_state": looped}, "holds itself"),
+                               ({"initial_state": json.loads("[" * 900 + "]" * 900)}, "deeper than"),
+                               ({"description": "x" * (2 << 20)}, "characters of text"),
+                               ({1: 2}, "field paths"),
+                               ({"plant": {1: 2}}, "field names")):
+        with pytest.raises(ScenarioError, match=message):
+            with_overrides(base, overrides)
+    with pytest.raises(ScenarioError, match="a mapping of field paths"):
+        with_overrides(base, [("plant.mass", 1.0)])
+    assert with_overrides(base, {"initial_state": np.zeros(6)}).initial_state == (0.0,) * 6

@@ -360,3 +360,37 @@ def test_the_cli_draws_no_bar_into_a_pipe_unless_asked(log, tmp_path):
     assert (tmp_path / "piped.mp4").read_bytes()[4:8] == b"ftyp"
     asked = python(*args, "-o", tmp_path / "asked.mp4", env=dict(env, PLANQUAD_PROGRESS="1"))
     assert asked.returncode == 0 and "frame" in asked.stderr
+
+def test_labels_and_file_names_of_any_length_render(log, tmp_path):
+    # mjvGeom.label is char[100]: a --label of 100 bytes or more, or a --side-by-side log whose file
+    # name is that long (its default label), was "ValueError: len(label) cannot exceed 99" mid-render
+    from planquad.viz.video import LABEL_BYTES, _fitted
+
+    long = tmp_path / ("x" * 200 + ".mcap")
+    long.write_bytes(log.read_bytes())
+    script = ("import sys, planquad.viz.video as v; v.render_log(sys.argv[1], sys.argv[2], width=160, height=120, "
+              "fps=10, side_by_side=[sys.argv[3]], labels=sys.argv[4:] or None, progress=False)")
+    for labels in ([], ["é" * 300, "\x1b[2J"]):
+        result = python("-c", script, log, tmp_path / "v.mp4", long, *labels)
+        assert result.returncode == 0, result.stderr
+        (tmp_path / "v.mp4").unlink()
+    assert _fitted("é" * 300).endswith("…") and len(_fitted("é" * 300).encode()) <= LABEL_BYTES
+    assert _fitted("short") == "short"
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), 1e308])
+def test_a_log_whose_reference_cannot_be_framed_is_one_line(log, tmp_path, value):
+    # all-NaN or inf: "ValueError: zero-size array to reduction operation minimum"; 1e308: the
+    # view's size overflowed to inf, then "ValueError: cannot convert float NaN to integer"
+    from log_records import rebuilt, records
+    from planquad.logs.step_proto import DTYPE
+
+    forged = records(log.read_bytes())
+    for message in forged.messages:
+        if message[0] == "/planquad/step":
+            steps = np.frombuffer(message[3], dtype=DTYPE).copy()
+            steps["x_ref"] = value
+            message[3] = steps.tobytes()
+    (tmp_path / "f.mcap").write_bytes(rebuilt(forged))
+    result = python("-m", "planquad.cli", "render", tmp_path / "f.mcap", "-o", tmp_path / "v.mp4", "--no-progress")
+    assert result.returncode == 2 and "nothing to frame" in result.stderr and "Traceback" not in result.stderr
