@@ -22,3 +22,8 @@ BEFORE_MPC_CONDENSED = BEFORE_MPC_DOUBLING
 # solves it by DAQP on the rotor thrusts (planquad.controllers.mpc_fast; controller.solver: osqp keeps
 # 0.7.0's): a log of these releases re-simulates with OSQP, and its summary has no `solver`.
 BEFORE_MPC_FAST = BEFORE_MPC_CONDENSED + ("0.7.0",)
+# mujoco.batch.Batch.warning is (S, mjNWARNING, 2) of mjWarningStat's (lastinfo, number); the sampled
+# engine and the gym read column 0, lastinfo, as if it were the count, so a warning whose lastinfo
+# is 0 (BADQACC at DOF 0, BADCTRL on actuator 0) went unseen. 0.8.0 reads the count (column 1): a
+# log of these releases re-simulates reading column 0 (Scenario.warning_field).
+BEFORE_WARNING_COUNT = BEFORE_MPC_FAST

@@ -159,7 +159,7 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
         raise VerifyFailed(f"{path}: not reproduced: summary.law 'native', but {_printable(repr(law))} has "
                            f"no native twin on any machine (it runs in Python)")
     with meter:
-        outcome = engine_for(scenario.controller.sampling)(
+        outcome = engine_for(scenario.controller.sampling, warning_field=scenario.warning_field)(
             plant, law, n_steps=n_steps, x0=initial_state(scenario),
             max_position_error=scenario.abort_position_error, sink=sink,
             disturbances=scenario.disturbances, native=native)

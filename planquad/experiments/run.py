@@ -294,6 +294,7 @@ def fly(scenario: Scenario, controller=None, *, trajectory=None, log: pathlib.Pa
                 flying = time.perf_counter()
                 try:
                     outcome = simulate_with(plant, law, sink, sampling=scenario.controller.sampling,
+                                            warning_field=scenario.warning_field,
                                             n_steps=scenario.n_steps, x0=x0,
                                             max_position_error=scenario.abort_position_error, stop=stop,
                                             disturbances=scenario.disturbances)
@@ -353,10 +354,11 @@ def log_writer(path: pathlib.Path, scenario: Scenario, plant, law, *, text: str,
                         motor_names=() if plant.motor is None else plant.motor.log_names(), encoding=encoding)
 
 
-def simulate_with(plant, law, sink, *, sampling: str = "continuous", **options) -> Outcome:
+def simulate_with(plant, law, sink, *, sampling: str = "continuous", warning_field: int = 1,
+                  **options) -> Outcome:
     """simulate() (or, sampling "step", simulate_sampled()) with every block handed to `sink`
-    on a worker thread (overlapping the stepping)."""
-    engine = engine_for(sampling)
+    on a worker thread (overlapping the stepping); warning_field: a Scenario's (engine_for)."""
+    engine = engine_for(sampling, warning_field=warning_field)
     with BackgroundSink(sink) as background, _quick_thread_switches():
         return engine(plant, law, sink=background, **options)
 

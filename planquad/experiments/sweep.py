@@ -186,7 +186,7 @@ def group_loop(samples: list, nthread: int = 1, controller=None):
     return SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law, initial_state(first),
                        max_position_error=first.abort_position_error,
                        disturbances=[s.disturbances for s in samples], nthread=nthread, record=False,
-                       sensors=[s.sensors for s in samples])
+                       sensors=[s.sensors for s in samples], warning_field=first.warning_field)
 
 
 @dataclasses.dataclass(frozen=True)

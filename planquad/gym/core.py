@@ -22,6 +22,7 @@ import numpy as np
 
 from planquad.gym.shaping import Reward, observe
 from planquad.sim.hooks import captured_warnings
+from planquad.sim.sampled import warned_rows
 from planquad.vehicle.mixer import input_from_thrust
 
 RESIDUAL = 0.5          # the residual's default full scale, as a fraction of the hover thrust per rotor
@@ -308,7 +309,7 @@ class BatchCore:
             e = x_new[ids] - ref[ids]
             self.integral[ids] += self.h * e[:, [0, 2]]
             position = np.hypot(e[:, 0], e[:, 2])
-            warned = self.batch.warning[ids, :, 0].any(axis=1)
+            warned = warned_rows(self.batch.warning[ids])       # the counts (as the sampled engine)
             bound = self.bound[ids]
             ended = ~np.isfinite(x_new[ids]).all(axis=1) | warned | ~(position <= bound)
             step_reward = np.where(ended, self.reward.diverged, self.reward.per_step(position, a[ids]))

@@ -88,11 +88,14 @@ class EpisodeLog:
         if info["truncated"][i]:
             self.finish("completed")
         elif info["terminated"][i]:        # the engine's wording of why, at the state it stopped at
+            from planquad.sim.sampled import warned_rows, warning_names
             from planquad.sim.verdict import reason
 
             end, e = core.row(i, k + 1)
-            warned = bool(core.batch.warning[i, :, 0].any())
-            warning = f"MuJoCo warning in the step before t = {end.t[e]:.4f} s" if warned else None
+            warned = bool(warned_rows(core.batch.warning[i:i + 1])[0])
+            # worded as the sampled engine's (SampledLoop._reason), which replay --verify re-simulates
+            warning = (f"MuJoCo warning: {warning_names(core.batch.warning[i])} in the step before "
+                       f"t = {end.t[e]:.4f} s" if warned else None)
             self.finish("diverged", reason(info["x_next"][i], end.x_ref[e], end.t[e],
                                            self.scenario.abort_position_error, warning=warning))
         return bool(info["truncated"][i] or info["terminated"][i])

@@ -40,7 +40,7 @@ from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.motor import Battery, Motor
 from planquad.vehicle.params import Actuator, Vehicle
 from planquad.version import (BEFORE_FIXED_SOLVE, BEFORE_HELD_NOISE, BEFORE_MPC_CONDENSED, BEFORE_MPC_DOUBLING,
-                              BEFORE_MPC_FAST)
+                              BEFORE_MPC_FAST, BEFORE_WARNING_COUNT)
 
 MAX_STEPS = cost.MAX_STEPS
 EMPTY: Mapping = {}      # never mutated (a dict: a Scenario must pickle, for Dask)
@@ -696,9 +696,11 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
                                          air=_air(spec, plant, source, lines, path, motor_k_t=(
                                              actuator.thrust_coefficient if isinstance(actuator, Motor) else None))),
         model_file=_relative(path, spec["model_file"]),
+        warning_field=0 if writer in BEFORE_WARNING_COUNT else 1,
         # planquad.scenario.overrides reads variants (an old log's as its release meant them)
         defaults=defaults, reader=(functools.partial(scenario_from_data, writer=writer)
-                                   if legacy or writer in BEFORE_MPC_FAST else scenario_from_data),
+                                   if legacy or writer in BEFORE_MPC_FAST or writer in BEFORE_WARNING_COUNT
+                                   else scenario_from_data),
         trust=trust, objects=objects, lines=read_lines)
 
 

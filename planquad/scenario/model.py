@@ -85,6 +85,10 @@ class Scenario:
     sensors: Sensors = Sensors()                 # what the flight computer measures; none: the truth
     estimator: EstimatorOptions | None = None    # the filter between sensors and law; None: none
     sweep: SweepSpec | None = None              # Monte Carlo / grid sweep (planquad sweep)
+    # Which column of mujoco.batch's warning (S, mjNWARNING, 2: lastinfo, number) the sampled engine
+    # reads as "warned": 1 the count; 0 lastinfo, as planquad 0.7.0 and earlier read it (set for
+    # their logs, planquad.version.BEFORE_WARNING_COUNT; docs/reliability.md)
+    warning_field: int = 1
     defaults: Vehicle | None = dataclasses.field(default=None, repr=False, compare=False)   # the MJCF's
     #                                             vehicle the text's omitted model fields took
     reader: Callable | None = dataclasses.field(default=None, repr=False, compare=False)   # the loader's

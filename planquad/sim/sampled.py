@@ -18,6 +18,7 @@ step in C); the two agree bit for bit.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Callable, Sequence
 
 import mujoco
@@ -35,6 +36,32 @@ from planquad.sim.verdict import first_bad, reason, singular_point
 from planquad.vehicle.motor import MotorParams, motor_step
 
 WARNINGS = [name for name in mujoco.mjtWarning.__members__ if name != "mjNWARNING"]
+# batch.warning is (S, mjNWARNING, 2) of mjWarningStat's fields: (lastinfo, number). A sample warned
+# where a warning's count is > 0 (WARNING_COUNT); planquad 0.7.0 and earlier read lastinfo
+# (WARNING_LASTINFO), which is 0 for BADQACC at DOF 0 or BADCTRL on actuator 0, as if it were the
+# count: their logs re-simulate that way (Scenario.warning_field, planquad.version.BEFORE_WARNING_COUNT).
+WARNING_LASTINFO, WARNING_COUNT = 0, 1
+
+
+def warned_rows(warning: np.ndarray, field: int = WARNING_COUNT) -> np.ndarray:
+    """Which simulations warned: warning (S, mjNWARNING, 2) as mujoco.batch keeps it, nonzero at
+    `field` (the count; WARNING_LASTINFO as releases up to 0.7.0 read it). Shape (S,) bool."""
+    return warning[:, :, field].any(axis=1)
+
+
+def warning_names(warning: np.ndarray, field: int = WARNING_COUNT) -> str:
+    """The names of the warnings one simulation raised, comma-separated (e.g. "mjWARN_BADQACC"),
+    from its warning (mjNWARNING, 2) read at `field`."""
+    return ", ".join(WARNINGS[w] for w in np.flatnonzero(warning[:, field]))
+
+
+def check_warning_field(field) -> int:
+    """field, a warning_field (WARNING_COUNT or WARNING_LASTINFO), as an int; ValueError otherwise."""
+    if not isinstance(field, (int, np.integer)) or isinstance(field, bool) \
+            or field not in (WARNING_LASTINFO, WARNING_COUNT):
+        raise ValueError(f"warning_field: expected {WARNING_COUNT} (the count, mjWarningStat.number) or "
+                         f"{WARNING_LASTINFO} (lastinfo, as planquad 0.7.0 and earlier read it), got {field!r}")
+    return int(field)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,14 +96,16 @@ class SampledLoop:
     def __init__(self, plants: Sequence[Plant], law, x0: np.ndarray, *,
                  max_position_error: float, disturbances: Sequence[Disturbances], nthread: int = 1,
                  native: bool | None = None, record: bool = True, sensors: Sequence | None = None,
-                 loop: bool | None = None):
+                 loop: bool | None = None, warning_field: int = WARNING_COUNT):
         """native: the per-step law in C (None: where it can be built, else Python; the two
         are bit-identical, tested). record: hand every step's state and commands on in the
         blocks (a logged run); False keeps only the verdicts and `stats` (a sweep: with the
         native law, nothing per step leaves C). sensors: each plant's planquad.avionics.sensors.
         Sensors, for a law run as a flight computer (None: the design's own). loop: a block's
         native steps in one C call (planquad.sim.native.loop; None: where it can run, else one
-        Python call a step, `not_loop_because` saying why; the two are bit-identical, tested)."""
+        Python call a step, `not_loop_because` saying why; the two are bit-identical, tested).
+        warning_field: the column of batch.warning read as "warned" (WARNING_COUNT; WARNING_LASTINFO
+        re-simulates a log of planquad 0.7.0 or earlier, Scenario.warning_field)."""
         from mujoco.batch import Batch
 
         if hasattr(law, "bind"):    # a flight computer: its running state is this loop's
@@ -84,6 +113,7 @@ class SampledLoop:
                            np.broadcast_to(np.asarray(x0, dtype=float), (len(plants), 6)))
 
         self.plants, self.law, self.S = list(plants), law, len(plants)
+        self.warning_field = check_warning_field(warning_field)
         self.max_position_error, self.disturbances = max_position_error, list(disturbances)
         first = self.plants[0]
         self.h, self.index = first.model.opt.timestep, first.index
@@ -143,6 +173,7 @@ class SampledLoop:
                 if hasattr(self.native, "set_threads"):     # the flight computer's loop, as the Batch's
                     self.native.set_threads(nthread)
                 self.native.set_air(self.airs)
+                self.native.set_warning_field(self.warning_field)
                 self.native.measure_into(self.stats, self.diverged_step, self.gains,
                                          bound=max_position_error, lagged=self.lagged,
                                          x_diverged=self.x_diverged, warned_diverged=self.warned_diverged)
@@ -369,7 +400,7 @@ class SampledLoop:
             ACT[k] = self.act[:, rotor_act] if rotor_act is not None else drive.T if self.motor is not None else 0.0
             # Raised by a step before k; the whole array first, as it is almost always clean.
             warnings = self.batch.warning
-            warned[k] = warnings[:, :, 0].any(axis=1) if np.count_nonzero(warnings) else False
+            warned[k] = warned_rows(warnings, self.warning_field) if np.count_nonzero(warnings) else False
             self.batch.step()
             self.done = k + 1
 
@@ -427,7 +458,7 @@ class SampledLoop:
     def _reason(self, x: np.ndarray, x_ref: np.ndarray, warned: bool, t: float, i: int) -> str:
         warning = None
         if warned:
-            names = ", ".join(WARNINGS[w] for w in np.flatnonzero(self.batch.warning[i, :, 0]))
+            names = warning_names(self.batch.warning[i], self.warning_field)
             warning = f"MuJoCo warning: {names} in the step before t = {t:.4f} s"
         return reason(x, x_ref, t, self.max_position_error, warning=warning)
 
@@ -443,12 +474,13 @@ def simulate_sampled(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
                      max_position_error: float, sink: Callable[[StepBlock], None],
                      block_steps: int = 2000, stop: Callable[[], bool] | None = None,
                      disturbances: Disturbances = Disturbances(), native=None, sensors=None,
-                     loop: bool | None = None) -> Outcome:
+                     loop: bool | None = None, warning_field: int = WARNING_COUNT) -> Outcome:
     """sim.simulate's contract with the law sampled at each step's start (a SampledLoop of one;
-    loop as SampledLoop's)."""
+    loop and warning_field as SampledLoop's)."""
     # A controller failing at its first call (its initial command or states) raises: nothing flew.
     loop = SampledLoop([plant], law, x0, max_position_error=max_position_error, disturbances=[disturbances],
-                       native=native, sensors=None if sensors is None else [sensors], loop=loop)
+                       native=native, sensors=None if sensors is None else [sensors], loop=loop,
+                       warning_field=warning_field)
     kind = "python" if loop.native is None else "native"
     done = 0
 
@@ -472,9 +504,13 @@ def simulate_sampled(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
     return Outcome("completed", n_steps, "", kind)
 
 
-def engine_for(sampling: str) -> Callable[..., Outcome]:
-    """The engine of a controller.sampling: "continuous" (simulate) or "step" (simulate_sampled)."""
-    return simulate_sampled if sampling == "step" else simulate
+def engine_for(sampling: str, *, warning_field: int = WARNING_COUNT) -> Callable[..., Outcome]:
+    """The engine of a controller.sampling: "continuous" (simulate) or "step" (simulate_sampled,
+    reading batch.warning at warning_field: a Scenario's). The continuous engine reads MjData's
+    warning counts in every release."""
+    if sampling == "step":
+        return functools.partial(simulate_sampled, warning_field=check_warning_field(warning_field))
+    return simulate
 
 
 def step_block(block: SampledBlock, sample: int, k: int) -> StepBlock:

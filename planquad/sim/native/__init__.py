@@ -314,6 +314,7 @@ class NativeBatchLaw:
         c.state = ffi.cast("double *", state.ctypes.data)
         c.warning = ffi.cast("int *", batch.warning.ctypes.data)
         c.nwarn = batch.warning.shape[1]
+        c.warning_field = 1          # the count (set_warning_field: lastinfo for an old release's log)
         qpos, qvel, act, ctrl = (column(n) for n in ("qpos", "qvel", "act", "ctrl"))
         c.x_col = [qpos + int(j) if j < nq else qvel + int(j) - nq for j in first.index.state]
         c.act_col = [act + int(a) for a in first.rotor_act_index()] if first.lagged else [-1, -1]
@@ -332,6 +333,13 @@ class NativeBatchLaw:
         c.torque_col = column("xfrc_applied") + 6 * body + 4
         c.dx_ref_dg = c.du_ff_dg = c.p_zdot = c.force = ffi.NULL
         c.aero = c.air = c.rec_aero = ffi.NULL
+
+    def set_warning_field(self, field: int) -> None:
+        """Read batch.warning's column `field` as "warned": 1 the count (mjWarningStat.number), 0
+        lastinfo, as planquad 0.7.0 and earlier did (planquad.sim.sampled.WARNING_COUNT)."""
+        if field not in (0, 1):
+            raise ValueError(f"warning_field: expected 0 or 1, got {field!r}")
+        self.ctx.warning_field = int(field)
 
     def set_air(self, airs) -> None:
         """Each sample's aerodynamics and mean wind (planquad.sim.air.Air, S of them), or None."""

@@ -157,10 +157,11 @@ void planquad_control(const void *model, void *data) {
   }
 }
 
-/* Whether sample i's simulation raised a MuJoCo warning before this step. */
+/* Whether sample i's simulation raised a MuJoCo warning before this step: a warning's entry at
+ * c->warning_field nonzero (planquad.sim.sampled.warned_rows). */
 static unsigned char warned_before(const planquad_batch_law *c, long i) {
   unsigned char any = 0;
-  for (int w = 0; w < c->nwarn; w++) any |= c->warning[(i * c->nwarn + w) * 2] > 0;
+  for (int w = 0; w < c->nwarn; w++) any |= c->warning[(i * c->nwarn + w) * 2 + c->warning_field] != 0;
   return any;
 }
 

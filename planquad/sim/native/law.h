@@ -109,8 +109,10 @@ typedef struct {
   planquad_law_params law;
   long S, nstate;            /* samples; doubles per state row */
   double *state;             /* batch.state (S, nstate) */
-  const int *warning;        /* batch.warning (S, nwarn, 2): [count, last info] */
+  const int *warning;        /* batch.warning (S, nwarn, 2): [last info, count] (mjWarningStat) */
   int nwarn;
+  int warning_field;         /* the column read as "warned": 1 the count; 0 last info, as planquad
+                                0.7.0 and earlier read it (their logs: planquad.version.BEFORE_WARNING_COUNT) */
   int x_col[6];              /* x[j] = row[x_col[j]] */
   int act_col[2];            /* the rotor filters' act, -1 without lag */
   int ctrl_col[2];           /* the rotors' ctrl */

@@ -179,8 +179,8 @@ static void gym_after(void *arg, long r) {
     g->integral[2 * i] = g->integral[2 * i] + g->h * e[0];
     g->integral[2 * i + 1] = g->integral[2 * i + 1] + g->h * e[2];
     const double position = hypot(e[0], e[2]);
-    int warned = 0;     /* as the Python loop reads batch.warning[:, :, 0] */
-    for (int w = 0; w < b->nwarn; w++) warned |= b->warning[(i * b->nwarn + w) * 2] != 0;
+    int warned = 0;     /* as the Python loop reads batch.warning (planquad.sim.sampled.warned_rows) */
+    for (int w = 0; w < b->nwarn; w++) warned |= b->warning[(i * b->nwarn + w) * 2 + b->warning_field] != 0;
     const int ended = !finite || warned || !(position <= g->bound[i]);
     double step_reward = g->diverged;
     if (!ended) {
