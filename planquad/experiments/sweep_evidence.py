@@ -42,7 +42,7 @@ FLOATS = ("rms_position_error", "max_position_error", "rms_X", "rms_Z", "rms_the
 COUNTS = ("saturated_steps", "steps")
 TEXT = ("status", "reason")
 # The loop's arrays about a sample's verdict and metrics: the ones still comparable once it diverged.
-VERDICT = ("diverged_step", "x_diverged", "warned_diverged", "reasons")
+VERDICT = ("diverged_step", "x_diverged", "warned_diverged", "warnings_diverged", "reasons")
 
 
 @dataclasses.dataclass

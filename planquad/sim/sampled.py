@@ -147,6 +147,9 @@ class SampledLoop:
         self.record = record
         self.x_diverged = np.full((self.S, 6), np.nan)         # the state where each diverged
         self.warned_diverged = np.zeros(self.S, dtype=bool)
+        # The warnings' entries (at warning_field) before the step each diverged at: the reason
+        # names those, not the ones its later steps in the block raised (0.7.0 named those too).
+        self.warnings_diverged = np.zeros((self.S, self.batch.warning.shape[1]), dtype=np.int32)
         airs = [d.air for d in self.disturbances]
         if any(a is None for a in airs) and any(a is not None for a in airs):
             raise ValueError("SampledLoop: every sample flies with aerodynamics, or none does")
@@ -176,7 +179,8 @@ class SampledLoop:
                 self.native.set_warning_field(self.warning_field)
                 self.native.measure_into(self.stats, self.diverged_step, self.gains,
                                          bound=max_position_error, lagged=self.lagged,
-                                         x_diverged=self.x_diverged, warned_diverged=self.warned_diverged)
+                                         x_diverged=self.x_diverged, warned_diverged=self.warned_diverged,
+                                         warnings_diverged=self.warnings_diverged)
             except NativeUnavailable:
                 if native:
                     raise
@@ -255,14 +259,16 @@ class SampledLoop:
                 "warning": self.batch.warning.copy(), "gains": self.gains.copy(),
                 **{f"stats.{name}": getattr(self.stats, name).copy() for name in TrackingStats.FIELDS},
                 "diverged_step": self.diverged_step.copy(), "x_diverged": self.x_diverged.copy(),
-                "warned_diverged": self.warned_diverged.copy(), "reasons": np.array(self.reasons, dtype=str)}
+                "warned_diverged": self.warned_diverged.copy(), "warnings_diverged": self.warnings_diverged.copy(),
+                "reasons": np.array(self.reasons, dtype=str)}
 
     def restore(self, checkpoint: dict) -> None:
         """Go on from a checkpoint of a loop over the same plants, law and disturbances. Arrays are
         copied into the loop's own (the native step holds their addresses)."""
         for name, target in (("state", self.batch.state), ("warning", self.batch.warning),
                              ("diverged_step", self.diverged_step), ("x_diverged", self.x_diverged),
-                             ("warned_diverged", self.warned_diverged), ("gains", self.gains)):
+                             ("warned_diverged", self.warned_diverged), ("gains", self.gains),
+                             ("warnings_diverged", self.warnings_diverged)):
             if checkpoint[name].shape != target.shape:
                 raise ValueError(f"checkpoint {name}: shape {checkpoint[name].shape}, expected {target.shape}")
             np.copyto(target, checkpoint[name])
@@ -374,6 +380,7 @@ class SampledLoop:
             battery = first.battery_index() if self.motor.battery else None
         state_act = self.plants[0].controller_act_index()
         self.done = 0
+        self._warned_in_block = self.diverged_step >= 0     # their verdicts stand: not theirs to record
         for k in range(n):
             x = np.concatenate((self.qpos, self.qvel), axis=1)[:, index.state].T      # (6, S)
             u, cmd, zdot, signals = law.step(table, k, x, self.act[:, state_act].T, low=self.low,
@@ -401,6 +408,10 @@ class SampledLoop:
             # Raised by a step before k; the whole array first, as it is almost always clean.
             warnings = self.batch.warning
             warned[k] = warned_rows(warnings, self.warning_field) if np.count_nonzero(warnings) else False
+            if warned[k].any():     # what the reason names, if the sample diverges here (_judge)
+                now = np.flatnonzero(warned[k] & ~self._warned_in_block)
+                self.warnings_diverged[now] = warnings[now, :, self.warning_field]
+                self._warned_in_block[now] = True
             self.batch.step()
             self.done = k + 1
 
@@ -442,6 +453,8 @@ class SampledLoop:
         for i in np.flatnonzero((self.diverged_step < 0) & (first < len(X))):
             k = first[i]
             self.diverged_step[i] = start + k
+            if not warned[k, i]:        # as the native judge: the (zero) entries at that step
+                self.warnings_diverged[i] = 0
             self.reasons[i] = self._reason(X[k, i], table.x_ref[k], warned[k, i], table.t[k], i)
         return np.arange(len(X))[:, None] < first[None, :]
 
@@ -458,7 +471,9 @@ class SampledLoop:
     def _reason(self, x: np.ndarray, x_ref: np.ndarray, warned: bool, t: float, i: int) -> str:
         warning = None
         if warned:
-            names = warning_names(self.batch.warning[i], self.warning_field)
+            # 0.7.0 named the warnings at the block's end (its later steps' too), as its logs say
+            at = self.batch.warning[i, :, 0] if self.warning_field == WARNING_LASTINFO else self.warnings_diverged[i]
+            names = ", ".join(WARNINGS[w] for w in np.flatnonzero(at))
             warning = f"MuJoCo warning: {names} in the step before t = {t:.4f} s"
         return reason(x, x_ref, t, self.max_position_error, warning=warning)
 

@@ -417,9 +417,11 @@ class NativeBatchLaw:
             c.warned = self._pointer("warned", warned.view(np.uint8), "unsigned char *")
 
     def measure_into(self, stats, diverged: np.ndarray, gains: np.ndarray, *, bound: float,
-                     lagged: bool, x_diverged: np.ndarray, warned_diverged: np.ndarray) -> None:
+                     lagged: bool, x_diverged: np.ndarray, warned_diverged: np.ndarray,
+                     warnings_diverged: np.ndarray) -> None:
         """Judge and measure every step in C: the verdicts into diverged (S,) int64 (with the
-        state x_diverged (S, 6) and warned_diverged (S,) bool at that step), the metrics into
+        state x_diverged (S, 6), warned_diverged (S,) bool and the warnings' entries at the
+        warning field, warnings_diverged (S, mjNWARNING) int32, at that step), the metrics into
         stats (a planquad.sim.metrics.TrackingStats of S samples, updated in place)."""
         c = self.ctx
         c.bound, c.lagged = float(bound), int(lagged)
@@ -427,6 +429,8 @@ class NativeBatchLaw:
         c.x_diverged = self._pointer("x_diverged", x_diverged)
         c.warned_diverged = self._pointer("warned_diverged", warned_diverged.view(np.uint8),
                                           "unsigned char *")
+        assert warnings_diverged.dtype == np.int32 and warnings_diverged.shape == (self.S, c.nwarn)
+        c.warnings_diverged = self._pointer("warnings_diverged", warnings_diverged, "int *")
         c.gains = self._pointer("gains", gains)
         for name in ("sum_sq", "max_abs", "final", "max_position", "peak"):
             setattr(c, name, self._pointer(name, getattr(stats, name)))

@@ -182,6 +182,8 @@ static void judge(const planquad_batch_law *c, long k, long i, const double *x, 
     c->diverged[i] = c->start + k;
     for (int j = 0; j < 6; j++) c->x_diverged[6 * i + j] = x[j];
     c->warned_diverged[i] = any;
+    for (int w = 0; w < c->nwarn; w++)
+      c->warnings_diverged[i * c->nwarn + w] = c->warning[(i * c->nwarn + w) * 2 + c->warning_field];
     return;
   }
   double e3[3] = {ex, ez, et};

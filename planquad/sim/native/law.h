@@ -144,6 +144,7 @@ typedef struct {
   long long *diverged;       /* (S,) the step a sample diverged at, or -1 */
   double *x_diverged;        /* (S, 6) the state at that step, for the reason */
   unsigned char *warned_diverged;     /* (S,) whether a MuJoCo warning made it diverge */
+  int *warnings_diverged;             /* (S, nwarn) each warning's entry at warning_field then (the reason's names) */
   double *sum_sq, *max_abs, *final;   /* (S, 3) over e_X, e_Z, e_theta */
   double *max_position, *peak;        /* (S,) */
   long long *saturated, *steps;       /* (S,) */
