@@ -56,3 +56,30 @@ def test_a_0_7_0_log_cannot_name_a_solver():
     message = str(error.value)
     assert "controller.solver" in message and "0.8.0" in message and "\n" not in message
     assert parse_scenario(text, source="s.yaml", defaults=default_vehicle()).controller.mpc.solver == "daqp"
+
+
+@written_with_4_1_0
+def test_a_0_7_0_run_that_missed_a_warning_verifies_as_it_stopped(tmp_path, capsys, monkeypatch):
+    """v070_warning.mcap: 0.7.0 read MuJoCo's warnings by their lastinfo, missed the gust's BADQACC
+    at DOF 0 and stopped the run on the position bound (BEFORE_WARNING_COUNT). Its log verifies
+    (reason and step re-derived with 0.7.0's reading); read by the count, its reason would not be
+    reproduced; the same scenario flown today stops at the same step on the warning, and verifies."""
+    import planquad.scenario.loader as loader
+
+    old = read_log(RELEASES / "v070_warning.mcap")
+    assert old.summary["outcome"] == "diverged" and len(old.steps) == 21
+    assert old.summary["reason"].startswith("position error 1e+294 m at t = 0.0210 s")
+    assert main(["replay", str(RELEASES / "v070_warning.mcap"), "--verify"]) == 0
+    out, err = capsys.readouterr()
+    assert "all 21 logged steps reproduced bit for bit" in out and "as planquad 0.7.0 wrote it" in out, err
+    with monkeypatch.context() as patched:      # without the gate: 0.8.0's reading for a 0.7.0 log
+        patched.setattr(loader, "BEFORE_WARNING_COUNT", ())
+        assert main(["replay", str(RELEASES / "v070_warning.mcap"), "--verify"]) == 1
+        assert "summary.reason" in capsys.readouterr().err
+    log = tmp_path / "now.mcap"
+    assert main(["run", str(RELEASES / "v070_warning.yaml"), "--force", "--log", str(log)]) == 1
+    new = read_log(log)
+    assert new.summary["reason"].startswith("MuJoCo warning: mjWARN_BADQACC in the step before t = 0.0210 s")
+    np.testing.assert_array_equal(new.steps.x.view(np.int64), old.steps.x.view(np.int64))
+    capsys.readouterr()
+    assert main(["replay", str(log), "--verify"]) == 0, capsys.readouterr().err
