@@ -5,8 +5,8 @@ osqp` flies 0.7.0's bits today, and the default (daqp) the same plan to the solv
 
 import numpy as np
 import pytest
-
 from conftest import REPO
+
 from planquad.cli import main
 from planquad.errors import ScenarioError
 from planquad.logs.reader import read_log
@@ -64,7 +64,7 @@ def test_a_0_7_0_run_that_missed_a_warning_verifies_as_it_stopped(tmp_path, caps
     at DOF 0 and stopped the run on the position bound (BEFORE_WARNING_COUNT). Its log verifies
     (reason and step re-derived with 0.7.0's reading); read by the count, its reason would not be
     reproduced; the same scenario flown today stops at the same step on the warning, and verifies."""
-    import planquad.scenario.loader as loader
+    from planquad.scenario import loader
 
     old = read_log(RELEASES / "v070_warning.mcap")
     assert old.summary["outcome"] == "diverged" and len(old.steps) == 21

@@ -5,12 +5,12 @@ environment step in one C call; and an episode that a warning ended verifies as 
 import mujoco
 import numpy as np
 import pytest
+from sim.test_warning_count import GUSTED
 
 import planquad.gym
 from planquad.logs.reader import read_log
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
-from sim.test_warning_count import GUSTED
 
 BADQACC, BADCTRL = (int(getattr(mujoco.mjtWarning, name)) for name in ("mjWARN_BADQACC", "mjWARN_BADCTRL"))
 FLIGHT = "duration: 0.3\ntrajectory: {type: hover}\ncontroller: {rate: 1000}\n"

@@ -16,7 +16,7 @@ from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
 from planquad.sim.records import STEP_FIELDS, StepBlock
-from planquad.sim.sampled import SampledLoop, WARNINGS, simulate_sampled
+from planquad.sim.sampled import WARNINGS, SampledLoop, simulate_sampled
 
 # Case B on the flight computer at the physics rate, a gust of 1e300 N along X at t = 0.02 s:
 # MuJoCo warns "Nan, Inf or huge value in QACC at DOF 0" (lastinfo 0, number 1) in step 20.
@@ -64,7 +64,7 @@ def test_a_warning_at_dof_0_stops_the_run_naming_it_in_every_path():
             else:
                 assert "mjWARN" not in outcome.reason, (name, outcome)
             assert outcome.law == ("python" if name == "python" else "native")
-        (_, reference), *others = runs.values()
+        reference = runs["python"][1]
         for name, (outcome, steps) in list(runs.items())[1:]:
             assert outcome.reason == runs["python"][0].reason, name
             for column in STEP_FIELDS:
