@@ -314,6 +314,7 @@ class NativeBatchLaw:
         c.state = ffi.cast("double *", state.ctypes.data)
         c.warning = ffi.cast("int *", batch.warning.ctypes.data)
         c.nwarn = batch.warning.shape[1]
+        c.warning_field = 1          # the count (set_warning_field: lastinfo for an old release's log)
         qpos, qvel, act, ctrl = (column(n) for n in ("qpos", "qvel", "act", "ctrl"))
         c.x_col = [qpos + int(j) if j < nq else qvel + int(j) - nq for j in first.index.state]
         c.act_col = [act + int(a) for a in first.rotor_act_index()] if first.lagged else [-1, -1]
@@ -332,6 +333,13 @@ class NativeBatchLaw:
         c.torque_col = column("xfrc_applied") + 6 * body + 4
         c.dx_ref_dg = c.du_ff_dg = c.p_zdot = c.force = ffi.NULL
         c.aero = c.air = c.rec_aero = ffi.NULL
+
+    def set_warning_field(self, field: int) -> None:
+        """Read batch.warning's column `field` as "warned": 1 the count (mjWarningStat.number), 0
+        lastinfo, as planquad 0.7.0 and earlier did (planquad.sim.sampled.WARNING_COUNT)."""
+        if field not in (0, 1):
+            raise ValueError(f"warning_field: expected 0 or 1, got {field!r}")
+        self.ctx.warning_field = int(field)
 
     def set_air(self, airs) -> None:
         """Each sample's aerodynamics and mean wind (planquad.sim.air.Air, S of them), or None."""
@@ -409,9 +417,11 @@ class NativeBatchLaw:
             c.warned = self._pointer("warned", warned.view(np.uint8), "unsigned char *")
 
     def measure_into(self, stats, diverged: np.ndarray, gains: np.ndarray, *, bound: float,
-                     lagged: bool, x_diverged: np.ndarray, warned_diverged: np.ndarray) -> None:
+                     lagged: bool, x_diverged: np.ndarray, warned_diverged: np.ndarray,
+                     warnings_diverged: np.ndarray) -> None:
         """Judge and measure every step in C: the verdicts into diverged (S,) int64 (with the
-        state x_diverged (S, 6) and warned_diverged (S,) bool at that step), the metrics into
+        state x_diverged (S, 6), warned_diverged (S,) bool and the warnings' entries at the
+        warning field, warnings_diverged (S, mjNWARNING) int32, at that step), the metrics into
         stats (a planquad.sim.metrics.TrackingStats of S samples, updated in place)."""
         c = self.ctx
         c.bound, c.lagged = float(bound), int(lagged)
@@ -419,6 +429,8 @@ class NativeBatchLaw:
         c.x_diverged = self._pointer("x_diverged", x_diverged)
         c.warned_diverged = self._pointer("warned_diverged", warned_diverged.view(np.uint8),
                                           "unsigned char *")
+        assert warnings_diverged.dtype == np.int32 and warnings_diverged.shape == (self.S, c.nwarn)
+        c.warnings_diverged = self._pointer("warnings_diverged", warnings_diverged, "int *")
         c.gains = self._pointer("gains", gains)
         for name in ("sum_sq", "max_abs", "final", "max_position", "peak"):
             setattr(c, name, self._pointer(name, getattr(stats, name)))

@@ -157,10 +157,11 @@ void planquad_control(const void *model, void *data) {
   }
 }
 
-/* Whether sample i's simulation raised a MuJoCo warning before this step. */
+/* Whether sample i's simulation raised a MuJoCo warning before this step: a warning's entry at
+ * c->warning_field nonzero (planquad.sim.sampled.warned_rows). */
 static unsigned char warned_before(const planquad_batch_law *c, long i) {
   unsigned char any = 0;
-  for (int w = 0; w < c->nwarn; w++) any |= c->warning[(i * c->nwarn + w) * 2] > 0;
+  for (int w = 0; w < c->nwarn; w++) any |= c->warning[(i * c->nwarn + w) * 2 + c->warning_field] != 0;
   return any;
 }
 
@@ -181,6 +182,8 @@ static void judge(const planquad_batch_law *c, long k, long i, const double *x, 
     c->diverged[i] = c->start + k;
     for (int j = 0; j < 6; j++) c->x_diverged[6 * i + j] = x[j];
     c->warned_diverged[i] = any;
+    for (int w = 0; w < c->nwarn; w++)
+      c->warnings_diverged[i * c->nwarn + w] = c->warning[(i * c->nwarn + w) * 2 + c->warning_field];
     return;
   }
   double e3[3] = {ex, ez, et};
