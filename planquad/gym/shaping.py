@@ -51,7 +51,8 @@ class Reward:
     def per_step(self, position_error: np.ndarray, action: np.ndarray) -> np.ndarray:
         """position_error (S,) m (NaN counts as 1e6), action (S, 2). Shape (S,)."""
         e = np.nan_to_num(position_error, nan=1e6, posinf=1e6)
-        return -(e / self.position_scale) ** 2 - self.action_weight * np.sum(action**2, axis=1)
+        with np.errstate(over="ignore"):    # a diverged state (1e294 m) squares to -inf, as in C: no warning
+            return -(e / self.position_scale) ** 2 - self.action_weight * np.sum(action**2, axis=1)
 
 
 def observe(error: np.ndarray, reference: np.ndarray, integral: np.ndarray, previous: np.ndarray) -> np.ndarray:

@@ -65,3 +65,17 @@ def test_an_episode_a_warning_ended_is_a_log_that_verifies(tmp_path, native):
     verified = command("replay", tmp_path / "episode-0000.mcap", "--verify")
     assert verified.returncode == 0 and "all 21 logged steps reproduced bit for bit" in verified.stdout, \
         verified.stderr
+
+
+def test_the_reward_of_a_diverged_state_warns_nothing():
+    """A state of 1e294 m squared overflowed with numpy's 'overflow encountered in square' on stderr."""
+    import warnings
+
+    import numpy as np
+
+    from planquad.gym.shaping import Reward
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = Reward().per_step(np.array([1e294, 0.1]), np.zeros((2, 2)))
+    assert r[0] == -np.inf and np.isfinite(r[1])
