@@ -1,5 +1,5 @@
 """The `planquad` command: argparse wiring and terminal text only (planquad.cli.app, .text)."""
 
-from planquad.cli.app import main
+from planquad.cli.app import console, main
 
-__all__ = ["main"]
+__all__ = ["console", "main"]

@@ -1,7 +1,5 @@
 """`python -m planquad.cli`: the planquad command."""
 
-import sys
+from planquad.cli.app import console
 
-from planquad.cli.app import main
-
-sys.exit(main())
+console()

@@ -606,7 +606,7 @@ def _named_code(log) -> list[str]:
     return lines
 
 
-_COMMAND = [False]     # whether main() runs as the process's command (argv from sys.argv)
+_COMMAND = [False, None]     # whether main() runs as the process's command (argv from sys.argv); which command
 
 
 def mujoco_without_gl() -> None:
@@ -701,6 +701,7 @@ def main(argv: list[str] | None = None) -> int:
     and every text from a file is shown through planquad.printable."""
     args = _parser().parse_args(argv)
     _COMMAND[0] = argv is None          # the process is the command (its arguments from sys.argv)
+    _COMMAND[1] = args.command
     from planquad.experiments import signals
 
     signals.forget()
@@ -747,6 +748,45 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(s, handler)
 
 
+# Commands whose process ends without the interpreter's teardown (console()): each writes its
+# outputs through files it closes before main() returns.
+FAST_EXIT = frozenset({"run"})
+
+
+def console() -> None:
+    """The process's command (the `planquad` script, `python -m planquad.cli`): main()'s code
+    as the exit status. Past main(), the interpreter's own shutdown tears down every module
+    (MuJoCo's bindings, numpy: ~0.2 s of a loaded machine, a sixth of a bare `import mujoco`
+    process) and writes nothing; so once the command's files are closed (a FAST_EXIT command's
+    log is, before main() returns), no other thread runs, the atexit handlers have run and
+    stdout and stderr are flushed, the process ends there (os._exit). Under a tracer or a
+    profiler (coverage, cProfile: their output comes after), in -X dev mode (its warnings at
+    teardown), with another thread alive or a flush failing, the interpreter shuts down as usual."""
+    code = main()
+    if _COMMAND[1] in FAST_EXIT:
+        _exit_without_teardown(code)
+    sys.exit(code)
+
+
+def _exit_without_teardown(code: int) -> None:
+    import atexit
+    import os
+    import threading
+
+    if (sys.flags.dev_mode or sys.gettrace() is not None or sys.getprofile() is not None
+            or threading.active_count() > 1 or not isinstance(code, int) or not 0 <= code <= 255):
+        return
+    atexit._run_exitfuncs()              # as the interpreter would, after its thread joins
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except (OSError, ValueError):        # a closed pipe: the interpreter reports it as it would
+        return
+    if threading.active_count() == 1:    # an atexit handler started none
+        os._exit(code)
+
+
 def _main_thread() -> bool:
     import threading
 
@@ -754,4 +794,4 @@ def _main_thread() -> bool:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    console()
