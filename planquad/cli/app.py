@@ -606,7 +606,7 @@ def _named_code(log) -> list[str]:
     return lines
 
 
-_COMMAND = [False, None]     # whether main() runs as the process's command (argv from sys.argv); which command
+_COMMAND = [False, None]     # main() runs as the process's command (argv from sys.argv); which command
 
 
 def mujoco_without_gl() -> None:
@@ -761,7 +761,8 @@ def console() -> None:
     log is, before main() returns), no other thread runs, the atexit handlers have run and
     stdout and stderr are flushed, the process ends there (os._exit). Under a tracer or a
     profiler (coverage, cProfile: their output comes after), in -X dev mode (its warnings at
-    teardown), with another thread alive or a flush failing, the interpreter shuts down as usual."""
+    teardown), under -i (its prompt comes after), with another thread alive or a flush failing,
+    the interpreter shuts down as usual."""
     code = main()
     if _COMMAND[1] in FAST_EXIT:
         _exit_without_teardown(code)
@@ -773,8 +774,9 @@ def _exit_without_teardown(code: int) -> None:
     import os
     import threading
 
-    if (sys.flags.dev_mode or sys.gettrace() is not None or sys.getprofile() is not None
-            or threading.active_count() > 1 or not isinstance(code, int) or not 0 <= code <= 255):
+    if (sys.flags.dev_mode or sys.flags.inspect or sys.gettrace() is not None
+            or sys.getprofile() is not None or threading.active_count() > 1
+            or not isinstance(code, int) or not 0 <= code <= 255):
         return
     atexit._run_exitfuncs()              # as the interpreter would, after its thread joins
     try:
