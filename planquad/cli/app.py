@@ -639,6 +639,7 @@ def _run(args: argparse.Namespace) -> int:
     from planquad.cli.text import format_summary
     from planquad.experiments.run import run_loaded
 
+    modules_loaded()
     started = time.perf_counter()        # the wall time runs from reading the scenario
     scenario = _scenario(args)
     if args.log is None and not any(a.partition("=")[0].strip() == "log" for a in args.overrides):
@@ -702,6 +703,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     _COMMAND[0] = argv is None          # the process is the command (its arguments from sys.argv)
     _COMMAND[1] = args.command
+    if args.command != "run":           # run says when its modules are in
+        modules_loaded()
     from planquad.experiments import signals
 
     signals.forget()
@@ -751,6 +754,21 @@ def main(argv: list[str] | None = None) -> int:
 # Commands whose process ends without the interpreter's teardown (console()): each writes its
 # outputs through files it closes before main() returns.
 FAST_EXIT = frozenset({"run"})
+_GC_PAUSED = [False]   # console() turned the cyclic collector off for the imports
+
+
+def modules_loaded() -> None:
+    """The command's modules are in (MuJoCo, numpy, planquad's): the cyclic collector that
+    console() paused runs again. Importing them allocates ~10^5 objects, hardly any of them
+    garbage, and the collector walks the young ones every 700 allocations: ~100 passes, about
+    2 % of a `planquad run` at load (a bare `import mujoco` process pays ~80 of them). Frozen
+    (gc.freeze), they are not walked again either: only what the command allocates from here is."""
+    if _GC_PAUSED[0]:
+        import gc
+
+        _GC_PAUSED[0] = False
+        gc.freeze()                      # those survivors are never walked again (the run's are)
+        gc.enable()
 
 
 def console() -> None:
@@ -763,6 +781,11 @@ def console() -> None:
     profiler (coverage, cProfile: their output comes after), in -X dev mode (its warnings at
     teardown), under -i (its prompt comes after), with another thread alive or a flush failing,
     the interpreter shuts down as usual."""
+    import gc
+
+    if gc.isenabled():                   # the cyclic collector, off while the command's modules load
+        gc.disable()
+        _GC_PAUSED[0] = True
     code = main()
     if _COMMAND[1] in FAST_EXIT:
         _exit_without_teardown(code)
