@@ -606,7 +606,7 @@ def _named_code(log) -> list[str]:
     return lines
 
 
-_COMMAND = [False]     # whether main() runs as the process's command (argv from sys.argv)
+_COMMAND = [False, None]     # main() runs as the process's command (argv from sys.argv); which command
 
 
 def mujoco_without_gl() -> None:
@@ -639,6 +639,7 @@ def _run(args: argparse.Namespace) -> int:
     from planquad.cli.text import format_summary
     from planquad.experiments.run import run_loaded
 
+    modules_loaded()
     started = time.perf_counter()        # the wall time runs from reading the scenario
     scenario = _scenario(args)
     if args.log is None and not any(a.partition("=")[0].strip() == "log" for a in args.overrides):
@@ -701,6 +702,9 @@ def main(argv: list[str] | None = None) -> int:
     and every text from a file is shown through planquad.printable."""
     args = _parser().parse_args(argv)
     _COMMAND[0] = argv is None          # the process is the command (its arguments from sys.argv)
+    _COMMAND[1] = args.command
+    if args.command != "run":           # run says when its modules are in
+        modules_loaded()
     from planquad.experiments import signals
 
     signals.forget()
@@ -747,6 +751,67 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(s, handler)
 
 
+# Commands whose process ends without the interpreter's teardown (console()): each writes its
+# outputs through files it closes before main() returns.
+FAST_EXIT = frozenset({"run"})
+_GC_PAUSED = [False]   # console() turned the cyclic collector off for the imports
+
+
+def modules_loaded() -> None:
+    """The command's modules are in (MuJoCo, numpy, planquad's): the cyclic collector that
+    console() paused runs again. Importing them allocates ~10^5 objects, hardly any of them
+    garbage, and the collector walks the young ones every 700 allocations: ~100 passes, about
+    2 % of a `planquad run` at load (a bare `import mujoco` process pays ~80 of them). Frozen
+    (gc.freeze), they are not walked again either: only what the command allocates from here is."""
+    if _GC_PAUSED[0]:
+        import gc
+
+        _GC_PAUSED[0] = False
+        gc.freeze()                      # those survivors are never walked again (the run's are)
+        gc.enable()
+
+
+def console() -> None:
+    """The process's command (the `planquad` script, `python -m planquad.cli`): main()'s code
+    as the exit status. Past main(), the interpreter's own shutdown tears down every module
+    (MuJoCo's bindings, numpy: ~0.2 s of a loaded machine, a sixth of a bare `import mujoco`
+    process) and writes nothing; so once the command's files are closed (a FAST_EXIT command's
+    log is, before main() returns), no other thread runs, the atexit handlers have run and
+    stdout and stderr are flushed, the process ends there (os._exit). Under a tracer or a
+    profiler (coverage, cProfile: their output comes after), in -X dev mode (its warnings at
+    teardown), under -i (its prompt comes after), with another thread alive or a flush failing,
+    the interpreter shuts down as usual."""
+    import gc
+
+    if gc.isenabled():                   # the cyclic collector, off while the command's modules load
+        gc.disable()
+        _GC_PAUSED[0] = True
+    code = main()
+    if _COMMAND[1] in FAST_EXIT:
+        _exit_without_teardown(code)
+    sys.exit(code)
+
+
+def _exit_without_teardown(code: int) -> None:
+    import atexit
+    import os
+    import threading
+
+    if (sys.flags.dev_mode or sys.flags.inspect or sys.gettrace() is not None
+            or sys.getprofile() is not None or threading.active_count() > 1
+            or not isinstance(code, int) or not 0 <= code <= 255):
+        return
+    atexit._run_exitfuncs()              # as the interpreter would, after its thread joins
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except (OSError, ValueError):        # a closed pipe: the interpreter reports it as it would
+        return
+    if threading.active_count() == 1:    # an atexit handler started none
+        os._exit(code)
+
+
 def _main_thread() -> bool:
     import threading
 
@@ -754,4 +819,4 @@ def _main_thread() -> bool:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    console()
