@@ -28,31 +28,34 @@ if TYPE_CHECKING:   # the return types, imported lazily at run time (each comman
 Trusted = str | Iterable[str]     # module names a call consents to import (docs/api.md, "Trust")
 
 
-def _trust(trust_code: bool, trust: Trusted):
+def _trust(trust_code: bool, trust: Trusted, allow_files=()):
     from planquad.factories import Trust
 
-    return Trust.given(trust_code, trust)
+    return Trust.given(trust_code, trust, allow_files)
 
 
-def load_scenario(path: str | os.PathLike, *, trust_code: bool = False, trust: Trusted = ()) -> Scenario:
+def load_scenario(path: str | os.PathLike, *, trust_code: bool = False, trust: Trusted = (),
+                  allow_files: Iterable[str | os.PathLike] = ()) -> Scenario:
     """Read and validate a scenario file; omitted model fields take the MJCF's defaults (or
     its own `model_file`'s). Raises ScenarioError (one line: file, line, field, fix). A file
     that names a module (a factory) is refused unless you consent: trust=("my_pkg",) for those
-    modules, trust_code=True for any (docs/api.md, "Trust")."""
+    modules, trust_code=True for any (docs/api.md, "Trust"). The files it names (a CSV, a
+    model_file) must lie in its folder or below, or in a folder of allow_files."""
     from planquad.scenario.loader import load_resolved
 
-    return load_resolved(path, trust=_trust(trust_code, trust))
+    return load_resolved(path, trust=_trust(trust_code, trust, allow_files))
 
 
 def parse_scenario(text: str, base_dir: str | os.PathLike = ".", *, source: str = "<scenario>",
-                   trust_code: bool = False, trust: Trusted = ()) -> Scenario:
-    """A scenario from YAML text; files it names (a CSV, a model_file) are relative to base_dir;
-    trust_code, trust: as load_scenario's."""
+                   trust_code: bool = False, trust: Trusted = (),
+                   allow_files: Iterable[str | os.PathLike] = ()) -> Scenario:
+    """A scenario from YAML text; files it names (a CSV, a model_file) are relative to base_dir,
+    in it or below (or in a folder of allow_files); trust_code, trust: as load_scenario's."""
     from planquad.scenario.loader import parse_scenario as parse
     from planquad.sim.plant import default_vehicle
 
     path = pathlib.Path(base_dir) / "scenario.yaml"
-    consent = _trust(trust_code, trust)
+    consent = _trust(trust_code, trust, allow_files)
     scenario = parse(text, source=source, defaults=default_vehicle(), path=path, trust=consent)
     if scenario.model_file is not None:
         scenario = parse(text, source=source, defaults=default_vehicle(scenario.model_file), path=path,

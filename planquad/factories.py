@@ -82,21 +82,44 @@ class Trust:
     """What the person running the command consents to import: every module a file names
     (`everything`, --trust-code), or these modules and their submodules (--trust MODULE).
     `pins`: (module, SHA-256 of its source file) that a log recorded: a module whose source
-    differs is refused before it is imported."""
+    differs is refused before it is imported. `folders`: the folders (resolved) outside a
+    scenario's own that its files (a CSV, a model_file) may be read from (--allow-files DIR):
+    none by default, a scenario reads files in its own folder and below only."""
 
     everything: bool = False
     modules: frozenset = frozenset()
     pins: tuple = ()
+    folders: tuple = ()
 
     @classmethod
-    def given(cls, trust_code: bool = False, trust: str | Iterable[str] = ()) -> "Trust":
+    def given(cls, trust_code: bool = False, trust: str | Iterable[str] = (),
+              allow_files: str | os.PathLike | Iterable[str | os.PathLike] = ()) -> "Trust":
         """The consent of a command or an API call: trust_code (every module), trust (module
-        names, or one name). ScenarioError for a name that is no module name."""
+        names, or one name), allow_files (folders a scenario's files may lie in besides its
+        own). ScenarioError for a name that is no module name or a folder that is none."""
         names = (trust,) if isinstance(trust, str) else tuple(trust or ())
         for name in names:
             if not is_module_name(name):
                 raise ScenarioError(f"trust: expected module names like 'my_pkg.laws', got {name!r}")
-        return cls(everything=bool(trust_code), modules=frozenset(names))
+        given = (allow_files,) if isinstance(allow_files, (str, os.PathLike)) else tuple(allow_files or ())
+        folders = []
+        for folder in given:
+            resolved = pathlib.Path(folder).resolve()
+            if not resolved.is_dir():
+                raise ScenarioError(f"allow_files: {folder}: not a folder (expected folders a scenario's "
+                                    f"files may lie in)")
+            folders.append(resolved)
+        return cls(everything=bool(trust_code), modules=frozenset(names), folders=tuple(folders))
+
+    def allows_file(self, file: pathlib.Path, folder: pathlib.Path) -> bool:
+        """Whether a scenario in `folder` may read `file`: it resolves (links followed) inside
+        the scenario's folder or one the user allowed."""
+        resolved = file.resolve()
+        return any(resolved.is_relative_to(base) for base in (folder.resolve(), *self.folders))
+
+    def without_files(self) -> "Trust":
+        """This consent less its folders: a log replays from its own attachments only."""
+        return dataclasses.replace(self, folders=())
 
     def allows(self, module: str) -> bool:
         """Whether `module` is consented to: itself, or a package above it, is trusted."""

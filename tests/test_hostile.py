@@ -213,7 +213,8 @@ def test_a_scenario_may_fly_its_own_mjcf_model(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("file, setup, message", [
-    ("/etc/passwd", None, "expected an MJCF model file (.xml)"),
+    ("/etc/passwd", None, "model_file: /etc/passwd lies outside the scenario's folder"),
+    ("passwd", lambda p: (p / "passwd").write_text("root:x:0:0\n"), "expected an MJCF model file (.xml)"),
     ("missing.xml", None, "no such model file"),
     ("notmjcf.xml", lambda p: (p / "notmjcf.xml").write_text("<html></html>"), "not an MJCF file"),
     ("bad.xml", lambda p: _model_variant(p, "bad.xml", 'type="hinge"', 'type="bogus"'),

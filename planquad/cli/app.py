@@ -184,6 +184,9 @@ def _trust_options(parser: argparse.ArgumentParser) -> None:
                              "trusted-modules)")
     parser.add_argument("--trust-code", action="store_true",
                         help="import every module the file names, for this command only")
+    parser.add_argument("--allow-files", action="append", type=pathlib.Path, default=[], metavar="DIR",
+                        help="let the scenario read files (a CSV, a model_file) in DIR and below, besides its "
+                             "own folder (repeat for more; a log's scenario reads only what the log carries)")
 
 
 def _set_option(parser: argparse.ArgumentParser) -> None:
@@ -217,7 +220,7 @@ def _scenario(args: argparse.Namespace):
 def _trust(args: argparse.Namespace):
     from planquad.factories import Trust
 
-    return Trust.given(args.trust_code, args.trust)
+    return Trust.given(args.trust_code, args.trust, getattr(args, "allow_files", ()))
 
 
 def _video_options(parser: argparse.ArgumentParser, *, force: bool = True) -> None:
@@ -363,7 +366,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.experiments.cluster import open_client
     from planquad.experiments.run import check, lyapunov_margin
     from planquad.experiments.signals import stop_on_signals
-    from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_yaml, sweep_inputs
+    from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_files, sample_yaml, sweep_inputs
     from planquad.experiments.sweep_evidence import load_checkpoint
     from planquad.files import made_folder, written_atomically
     from planquad.experiments.sweep_outputs import (CHECKPOINT, check_outputs, write_checkpoint, write_sample_logs,
@@ -405,7 +408,13 @@ def _sweep(args: argparse.Namespace) -> int:
         if (path.exists() or path.is_symlink()) and not args.force:
             raise OutputError(f"{path}: exists; pass --force to overwrite it")
         made_folder(args.output)
-        text = sample_yaml(scenario, spec.fields, values[args.export_sample], args.export_sample)
+        # The files it names are copied beside it: a scenario reads its own folder and below only.
+        files = f"sample-{args.export_sample}-files"
+        text = sample_yaml(scenario, spec.fields, values[args.export_sample], args.export_sample, files=files)
+        for name, data in sample_files(scenario, files).items():
+            made_folder((args.output / name).parent, own=True)
+            with written_atomically(args.output / name) as partial:
+                partial.write_bytes(data)
         with written_atomically(path) as partial:      # never through a link planted there
             partial.write_text(text)
         print(f"{path}\nrun it alone: planquad run {path}")

@@ -126,7 +126,7 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
         scenario = parse_scenario(text, source=f"{path}:scenario.yaml", defaults=nominal,
                                   path=pathlib.Path(folder, f"{stem}.yaml"),
                                   legacy_weights=written_by(log) in BEFORE_BRYSON, writer=written_by(log),
-                                  trust=(trust or NO_TRUST).pinning(summary.get("controller")))
+                                  trust=(trust or NO_TRUST).without_files().pinning(summary.get("controller")))
         scenario = dataclasses.replace(scenario, model=nominal)
         law = law_for(scenario)     # a user's controller: its module imported (exit 2, one line, if it can't be)
         plant = plant_for(scenario, law)   # from the scenario and the MJCF: never the log's own MJB

@@ -135,6 +135,9 @@ def _naming(doc: dict) -> list[tuple[str, dict, str]]:
     trajectory = doc.get("trajectory")
     if isinstance(trajectory, dict) and trajectory.get("type") == "csv":
         named.append(("trajectory.file", trajectory, "file"))
+    if isinstance(trajectory, dict) and trajectory.get("type") == "retimed" and \
+            isinstance(trajectory.get("reference"), dict) and trajectory["reference"].get("type") == "csv":
+        named.append(("trajectory.reference.file", trajectory["reference"], "file"))   # what check --retime writes
     if doc.get("model_file"):
         named.append(("model_file", doc, "model_file"))
     wind = doc.get("wind")

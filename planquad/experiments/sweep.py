@@ -447,27 +447,22 @@ def _unflown_rows(count: int, status: str, reason: str) -> dict[str, np.ndarray]
     return rows
 
 
-def sample_yaml(scenario, fields: list[str], row: np.ndarray, index: int) -> str:
+def sample_yaml(scenario, fields: list[str], row: np.ndarray, index: int, *, files: str | None = None) -> str:
     """Sample `index` as a scenario file of its own (sampling: step, no sweep block): run with
-    `planquad run`, it reproduces the sweep's row bit for bit. Written elsewhere than the
-    scenario, so the files it names are given by absolute paths."""
-    import pathlib
-
+    `planquad run`, it reproduces the sweep's row bit for bit. The files it names (a CSV, a
+    model_file) keep their names, relative to the scenario's folder; files: a folder name, the
+    names become files/<name> (the files sample_files copies there, beside the exported file:
+    a scenario reads files in its own folder and below only)."""
+    from planquad.experiments.run import _naming
     from planquad.scenario.overrides import document, set_fields, to_text
 
     overrides = sample_overrides(scenario, fields, row, index)
     sample_scenario(scenario, fields, row, index)       # refuse what the sweep would refuse
     overrides["name"] = f"{scenario.name}-sample-{index}"
     doc = document(scenario)
-    here = scenario.path.parent if scenario.path is not None else pathlib.Path(".")
-    if doc.get("model_file"):
-        overrides["model_file"] = str((here / doc["model_file"]).resolve())
-    trajectory = doc.get("trajectory")
-    if isinstance(trajectory, dict) and trajectory.get("type") == "csv":
-        overrides["trajectory.file"] = str((here / trajectory["file"]).resolve())
-    wind = doc.get("wind")
-    if isinstance(wind, dict) and isinstance(wind.get("series"), dict) and wind["series"].get("file"):
-        overrides["wind.series.file"] = str((here / wind["series"]["file"]).resolve())
+    if files is not None:
+        for (field, block, key), name in zip(_naming(doc), sample_files(scenario, files)):
+            block[key] = name
     from planquad.printable import printable      # one comment line, whatever the file's name holds
 
     header = (f"# Sample {index} of the sweep in {printable(scenario.source, None)}: "
@@ -475,3 +470,20 @@ def sample_yaml(scenario, fields: list[str], row: np.ndarray, index: int) -> str
               + "\n")
     return to_text(set_fields({k: v for k, v in doc.items() if k not in ("sweep", "log")}, overrides),
                    header=header)
+
+
+def sample_files(scenario, files: str) -> dict[str, bytes]:
+    """The files an exported sample names (sample_yaml's files=): files/<name> -> their bytes,
+    each a regular file of at most planquad.experiments.run.MAX_CARRIED_BYTES, in the order the
+    scenario names them (two of one name told apart by their field, as a log carries them)."""
+    import pathlib
+
+    from planquad.experiments.run import _carried, named_files
+
+    copied = {}
+    for field, source in named_files(scenario):
+        name = source.name
+        if f"{files}/{name}" in copied:
+            name = f"{field.replace('.', '_')}_{name}"
+        copied[f"{files}/{name}"] = _carried(pathlib.Path(source), field)
+    return copied

@@ -120,7 +120,8 @@ def write_sample_logs(scenario, result: SweepResult, which: str, out_dir: pathli
     written, signalled = [], signals.since()
     for k in chosen:
         text = sample_yaml(scenario, result.fields, result.values[k], int(k))
-        sample = parse_scenario(text, source=f"sample-{k}.yaml", defaults=defaults, trust=scenario.trust)
+        sample = parse_scenario(text, source=f"sample-{k}.yaml", defaults=defaults, trust=scenario.trust,
+                                path=scenario.path)      # the files it names: the scenario's
         run = run_loaded(sample, log_path=folder / f"sample-{k}.mcap", overwrite=force, fly_unflyable=True)
         written.append(run.log_path)
         if run.outcome.status == "interrupted" or signalled():     # one signal stops them all

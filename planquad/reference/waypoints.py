@@ -341,6 +341,16 @@ class RestToRest:
         return self.duration / 11
 
 
+SNIPPET = 24     # characters of a CSV cell an error shows (escaped): a file not ours is not echoed
+
+
+def _snippet(cell: str) -> str:
+    """A cell of a CSV for an error line: quoted, escaped, at most SNIPPET characters."""
+    from planquad.printable import printable
+
+    return "'" + printable(cell, SNIPPET) + "'"
+
+
 def from_csv(path: str | os.PathLike) -> MinimumSnap:
     """A MinimumSnap through the timed waypoints of a CSV file.
 
@@ -367,7 +377,8 @@ def from_csv(path: str | os.PathLike) -> MinimumSnap:
     header_line, header = lines[0]
     for name in header:
         if name not in ("t", "X", "Z") or header.count(name) > 1:
-            raise problem(header_line, f"column {name!r}: expected each of t, X, Z once, and nothing else")
+            # A file that is no CSV of ours (/etc/passwd) shows no more of itself than a bounded snippet.
+            raise problem(header_line, f"column {_snippet(name)}: expected each of t, X, Z once, and nothing else")
     for name in ("t", "X", "Z"):
         if name not in header:
             raise problem(header_line, f"missing column {name}")
@@ -380,9 +391,9 @@ def from_csv(path: str | os.PathLike) -> MinimumSnap:
             try:
                 row[name] = float(cell)
             except ValueError:
-                raise problem(line, f"{name}: expected a number, got {cell!r}") from None
+                raise problem(line, f"{name}: expected a number, got {_snippet(cell)}") from None
             if not math.isfinite(row[name]):
-                raise problem(line, f"{name}: expected a finite number, got {cell!r}")
+                raise problem(line, f"{name}: expected a finite number, got {_snippet(cell)}")
         if rows and not row["t"] > rows[-1]["t"]:
             raise problem(line, f"t: times must increase ({row['t']!r} after {rows[-1]['t']!r})")
         rows.append(row)

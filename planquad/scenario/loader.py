@@ -235,9 +235,11 @@ def _given_object(kind: str, block: Fields, objects: Mapping, source: str, lines
 
 
 def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
-                path: pathlib.Path | None, trust: Trust = NO_TRUST, objects: Mapping = EMPTY):
+                path: pathlib.Path | None, trust: Trust = NO_TRUST, objects: Mapping = EMPTY,
+                at: tuple = ("trajectory",)):
     """The trajectory object of a validated `trajectory:` block (None: the default circle);
-    objects["trajectory"]: the user's object the block records (planquad.scenario.objects)."""
+    objects["trajectory"]: the user's object the block records (planquad.scenario.objects);
+    at: the block's field path (a retimed reference's is trajectory.reference)."""
     if shape is None:
         return Circle()
     if shape["type"] in ("object", "python") and \
@@ -273,10 +275,10 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
                 raise _problem(source, lines.get(("trajectory", "duration"), line), ("trajectory", "duration"),
                                f"expected at least the run's duration {duration:g} s (the time map covers "
                                f"0 to {time_map.duration:g} s), got {time_map.duration:g}")
-            return Retimed(_trajectory(shape["reference"], time_map.span, source, lines, path, trust), time_map)
+            return Retimed(_trajectory(shape["reference"], time_map.span, source, lines, path, trust,
+                                       at=("trajectory", "reference")), time_map)
         elif shape["type"] == "csv":
-            folder = path.parent if path is not None else pathlib.Path(".")
-            trajectory = from_csv(folder / fields["file"])
+            trajectory = from_csv(_named_file(path, fields["file"], (*at, "file"), source, lines, trust))
         elif shape["type"] == "python":   # the user's code runs here, with consent (docs/api.md, "Trust")
             factory = load_factory(shape["factory"], field="trajectory.factory", where=f"{source}:{line}",
                                    trust=trust)
@@ -527,7 +529,7 @@ def _motor_thrust_coefficient(block: Mapping, motor_k_t: float, source: str, lin
 
 
 def _air(spec: Fields, plant: Vehicle, source: str, lines: dict, path: pathlib.Path | None,
-         motor_k_t: float | None = None):
+         motor_k_t: float | None = None, trust: Trust = NO_TRUST):
     """The `aerodynamics:` and `wind:` blocks as a planquad.sim.air.Air, or None without them;
     motor_k_t: the motors' thrust coefficient, with motors (the aerodynamics' then)."""
     from planquad.sim import aero as aero_model
@@ -572,8 +574,7 @@ def _air(spec: Fields, plant: Vehicle, source: str, lines: dict, path: pathlib.P
                                **({} if profile is None else dict(profile)))
     sources = []
     if wind["series"] is not None:
-        folder = path.parent if path is not None else pathlib.Path(".")
-        file = folder / wind["series"]["file"]
+        file = _named_file(path, wind["series"]["file"], ("wind", "series", "file"), source, lines, trust)
         try:
             sources.append(read_series(file))
         except ValueError as error:
@@ -589,11 +590,31 @@ def _air(spec: Fields, plant: Vehicle, source: str, lines: dict, path: pathlib.P
     return Air(params, mean, tuple(sources), ground=block["ground"] or block["ground_effect"])
 
 
-def _relative(path: pathlib.Path | None, file: str | None) -> pathlib.Path | None:
-    """A file the scenario names, relative to the scenario's folder (the working one for text)."""
+def _named_file(path: pathlib.Path | None, file: str | None, field: tuple, source: str, lines: dict,
+                trust: Trust) -> pathlib.Path | None:
+    """A file the scenario names, relative to the scenario's folder (the working one for text),
+    confined to that folder and below (links followed) unless the user allowed another one
+    (--allow-files DIR, allow_files=: Trust.folders): a scenario from someone else never makes
+    planquad read /etc/passwd or ../../secret. ScenarioError naming the field otherwise."""
     if file is None:
         return None
-    return (path.parent if path is not None else pathlib.Path(".")) / file
+    folder = path.parent if path is not None else pathlib.Path(".")
+    named = folder / file
+    try:
+        allowed = trust.allows_file(named, folder)
+    except (OSError, RuntimeError, ValueError):       # a link loop, a NUL: not a file it may read
+        allowed = False
+    if not allowed:
+        from planquad.printable import printable
+
+        raise _problem(source, lines.get(field, lines.get(field[:1], 1)), field,
+                       f"{printable(file, 120)!s} lies outside the scenario's folder "
+                       f"({printable(str(folder), 120)}); a scenario reads files in its own folder and below "
+                       f"only: move the file there, or allow its folder with --allow-files DIR "
+                       f"(allow_files= in Python)")
+    return named
+
+
 
 
 # What planquad before 0.3.0 flew when a scenario gave no Q or R (its logs replay with them).
@@ -693,9 +714,9 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         log=pathlib.Path(spec["log"] if spec["log"] is not None else f"logs/{name}.mcap"),
         source=source, text=text, path=path, sweep=_sweep(spec["sweep"], source, lines),
         disturbances=dataclasses.replace(_disturbances(spec["disturbances"], spec["timestep"], source, lines, legacy=legacy),
-                                         air=_air(spec, plant, source, lines, path, motor_k_t=(
+                                         air=_air(spec, plant, source, lines, path, trust=trust, motor_k_t=(
                                              actuator.thrust_coefficient if isinstance(actuator, Motor) else None))),
-        model_file=_relative(path, spec["model_file"]),
+        model_file=_named_file(path, spec["model_file"], ("model_file",), source, lines, trust),
         # planquad.scenario.overrides reads variants (an old log's as its release meant them)
         defaults=defaults, reader=(functools.partial(scenario_from_data, writer=writer)
                                    if legacy or writer in BEFORE_MPC_FAST else scenario_from_data),

@@ -42,6 +42,13 @@ class WindSeries:
         return out
 
 
+def _snippet(text: str) -> str:
+    """Cells of a CSV for an error line: escaped, bounded (a file not ours is not echoed)."""
+    from planquad.printable import printable
+
+    return printable(text, 40)
+
+
 def read_series(file: pathlib.Path) -> WindSeries:
     """A wind series CSV: a header naming t, w_X, w_Z once each (any order), then one row per time,
     t strictly increasing. ValueError `LINE: problem` for the loader to place (path first)."""
@@ -60,7 +67,7 @@ def read_series(file: pathlib.Path) -> WindSeries:
         raise ValueError("1: missing header: expected the columns t, w_X, w_Z")
     line, header = lines[0]
     if sorted(header) != sorted(names):
-        raise ValueError(f"{line}: header {', '.join(header)}: expected the columns t, w_X, w_Z once each")
+        raise ValueError(f"{line}: header {_snippet(', '.join(header))}: expected the columns t, w_X, w_Z once each")
     rows = []
     for line, cells in lines[1:]:
         if len(cells) != 3:
@@ -68,9 +75,9 @@ def read_series(file: pathlib.Path) -> WindSeries:
         try:
             row = {name: float(cell) for name, cell in zip(header, cells)}
         except ValueError:
-            raise ValueError(f"{line}: expected numbers, got {', '.join(cells)}") from None
+            raise ValueError(f"{line}: expected numbers, got {_snippet(', '.join(cells))}") from None
         if not all(math.isfinite(v) for v in row.values()):
-            raise ValueError(f"{line}: expected finite numbers, got {', '.join(cells)}")
+            raise ValueError(f"{line}: expected finite numbers, got {_snippet(', '.join(cells))}")
         if rows and row["t"] <= rows[-1][0]:
             raise ValueError(f"{line}: t = {row['t']:g} s: expected times strictly increasing")
         rows.append((row["t"], row["w_X"], row["w_Z"]))
