@@ -73,6 +73,37 @@ def _problem(source: str, line: int, path: tuple, message: str) -> ScenarioError
     return ScenarioError(" ".join(f"{source}:{line}: {where}{message}".split()))
 
 
+_BOOL_WORDS = {"yes", "no", "on", "off"}      # YAML 1.1 booleans that YAML 1.2 (and a reader) takes as words
+_OCTAL = re.compile(r"^[-+]?0[0-7_]+$")        # YAML 1.1 octal: 010 is 8
+
+
+def _surprise(node: yaml.ScalarNode) -> str | None:
+    """Why a plain scalar means something else in YAML 1.1 than it reads as (None: it does not):
+    `1:30` is the sexagesimal 90, `yes`/`no`/`on`/`off` are booleans, `010` is octal 8."""
+    if node.style is not None:        # quoted or a block scalar: text, as written
+        return None
+    value, shown = node.value, printable(node.value, 40)
+    if node.tag in ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float") and ":" in value:
+        meant = _meant(value)
+        return (f"{shown} is a YAML 1.1 sexagesimal number (base 60: {meant}), not what it looks like: write the "
+                f"number itself ({meant}), or quote it for text")
+    if node.tag == "tag:yaml.org,2002:bool" and value.lower() in _BOOL_WORDS:
+        return (f"{shown} is a YAML 1.1 boolean ({_meant(value)}), not the word: write true or false for a flag, "
+                f"or quote it ('{shown}') for text")
+    if node.tag == "tag:yaml.org,2002:int" and _OCTAL.match(value):
+        return (f"{shown} is a YAML 1.1 octal number ({_meant(value)}): write the number without its leading "
+                f"zero, or quote it for text")
+    return None
+
+
+def _meant(value: str):
+    """What YAML 1.1 reads a plain scalar as (a few characters: cheap)."""
+    try:
+        return yaml.safe_load(value[:40])
+    except yaml.YAMLError:
+        return "?"
+
+
 def _line_map(root: yaml.Node, source: str) -> dict[tuple, int]:
     """Key path -> 1-based line of the key (of the item, in lists). Refuses duplicate keys."""
     lines = {(): root.start_mark.line + 1}
@@ -82,6 +113,8 @@ def _line_map(root: yaml.Node, source: str) -> dict[tuple, int]:
         if id(node) in seen:      # an alias: lines stay those of its first occurrence
             return
         seen.add(id(node))
+        if isinstance(node, yaml.ScalarNode) and (why := _surprise(node)):
+            raise _problem(source, node.start_mark.line + 1, path, why)
         if isinstance(node, yaml.MappingNode):
             for key, value in node.value:
                 line, key_path = key.start_mark.line + 1, path + (key.value,)

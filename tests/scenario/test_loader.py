@@ -493,3 +493,20 @@ def test_mpc_without_a_rate_names_the_field_once():
     assert error("duration: 1.0\ncontroller: {feedback: mpc}\n") == (
         "x.yaml:2: controller.feedback: mpc solves at the flight computer's rate: give controller.rate (Hz), "
         "e.g. rate: 100")
+
+
+@pytest.mark.parametrize("text, start", [
+    ("duration: 1:30", "x.yaml:1: duration: 1:30 is a YAML 1.1 sexagesimal number (base 60: 90)"),
+    ("plant: {mass: 1:30.5}", "x.yaml:1: plant.mass: 1:30.5 is a YAML 1.1 sexagesimal number (base 60: 90.5)"),
+    ("name: no", "x.yaml:1: name: no is a YAML 1.1 boolean (False), not the word"),
+    ("controller:\n  integral: yes", "x.yaml:2: controller.integral: yes is a YAML 1.1 boolean (True)"),
+    ("trajectory: {type: hover, position: [0, On]}", "x.yaml:1: trajectory.position[1]: On is a YAML 1.1 boolean"),
+    ("timestep: 010", "x.yaml:1: timestep: 010 is a YAML 1.1 octal number (8)"),
+])
+def test_yaml_1_1_surprises_are_refused_naming_the_field(text, start):
+    """YAML 1.1 reads `1:30` as 90, `no` as false and `010` as 8, silently: refused, the field named."""
+    assert error(text).startswith(start)
+
+
+def test_quoted_or_plain_yaml_1_2_values_are_read_as_written():
+    assert parse("name: 'no'\nduration: 1.5\ncontroller: {integral: true}\n").name == "no"
