@@ -159,7 +159,7 @@ def test_negative_mass_message_is_exactly_as_documented():
 
 
 @pytest.mark.parametrize("value, shown", [("'1.0'", "'1.0'"), ('"2"', "'2'"), ("true", "true"),
-                                          ("yes", "true"), ("null", "null"), ("[1]", "[1]")])
+                                          ("null", "null"), ("[1]", "[1]")])   # yes: below (YAML 1.1)
 def test_a_number_is_refused_in_any_other_type(value, shown):
     assert error(f"model:\n  inertia: {value}\n") == (
         f"x.yaml:2: model.inertia: expected a number > 0, got {shown}")
@@ -182,7 +182,8 @@ def test_wrong_string_types_and_choices():
     assert error("integrator: rk4") == (
         "x.yaml:1: integrator: expected one of: RK4, Euler, implicit, implicitfast, got 'rk4'")
     assert error("controller: {feedback: off}") == (   # YAML 1.1: off is a bool
-        "x.yaml:1: controller.feedback: expected one of: none, lqr, mpc, got false")
+        "x.yaml:1: controller.feedback: off is a YAML 1.1 boolean (False), not the word: write true or false "
+        "for a flag, or quote it ('off') for text")
     assert "name: expected a name" in error("name: a/b")
 
 
