@@ -280,6 +280,8 @@ def _check(args: argparse.Namespace) -> int:
     if args.output is not None and args.retime is None:
         from planquad.errors import ScenarioError
         raise ScenarioError("-o/--output: writes the re-timed scenario: add --retime")
+    if args.retime is not None and args.output is not None:
+        _retime_output_refused(args)      # before the pre-flight check and the search
     scenario = _scenario(args)
     report = check(scenario)
     print(format_report(scenario, report))
@@ -295,15 +297,24 @@ def _check(args: argparse.Namespace) -> int:
     return 0 if report.flyable else 1
 
 
+def _retime_output_refused(args: argparse.Namespace) -> None:
+    """check --retime -o OUT refused before any work: an existing file without --force, anything
+    but a regular file (a folder, a device) even with it, a missing folder."""
+    from planquad.errors import OutputError
+
+    out = args.output
+    if (out.exists() or out.is_symlink()) and not args.force:
+        raise OutputError(f"{out}: exists; pass --force to overwrite it")
+    if out.exists() and not out.is_file():
+        raise OutputError(f"{out}: exists and is not a regular file (a folder?); pass -o a file name, "
+                          f"e.g. {out / 'retimed.yaml'}")
+    if not out.parent.is_dir():
+        raise OutputError(f"{out}: folder {out.parent} does not exist; create it first")
+
+
 def _retime(args: argparse.Namespace, scenario) -> int:
     from planquad.experiments.retiming import retime
 
-    if args.output is not None and (args.output.exists() or args.output.is_symlink()) and not args.force:   # before the search
-        from planquad.errors import OutputError
-        raise OutputError(f"{args.output}: exists; pass --force to overwrite it")
-    if args.output is not None and not args.output.parent.is_dir():      # before the search, too
-        from planquad.errors import OutputError
-        raise OutputError(f"{args.output}: folder {args.output.parent} does not exist; create it first")
     found = retime(scenario, margin=args.margin, uniform=args.retime == "uniform")
     if not found.needed:
         print(f"retime: already keeps the margin {args.margin:g} (worst rotor margin {found.uniform.before}); "
