@@ -671,6 +671,7 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
     # Vehicle fields fall back one by one: the model's to the MJCF's, the plant's to the model's.
     model = dataclasses.replace(defaults, **spec["model"].given())
     plant = dataclasses.replace(model, **spec["plant"].given(without={"actuator"}))
+    _check_simulable(plant, spec, source, lines)
     lag, controller = spec["plant"]["actuator"], spec["controller"]
     legacy = writer in BEFORE_HELD_NOISE
     sensors, estimator, sampling = _flight_computer(spec, source, lines, legacy=legacy,
@@ -721,6 +722,23 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
         defaults=defaults, reader=(functools.partial(scenario_from_data, writer=writer)
                                    if legacy or writer in BEFORE_MPC_FAST else scenario_from_data),
         trust=trust, objects=objects, lines=read_lines)
+
+
+MIN_BODY_VALUE = 1e-15    # MuJoCo's mjMINVAL: its compiler refuses a moving body's mass or inertia below it
+
+
+def _check_simulable(plant: Vehicle, spec: Fields, source: str, lines: dict) -> None:
+    """The plant's mass and inertia MuJoCo can simulate, refused naming the scenario's field that
+    gave them (plant.mass, or model.mass it fell back to), not the package's MJCF line."""
+    for name in ("mass", "inertia"):
+        value = getattr(plant, name)
+        if value > MIN_BODY_VALUE:
+            continue
+        given = [block for block in ("plant", "model") if name in spec[block].keys_given]
+        path = (given[0], name) if given else ("model_file",)
+        raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path,
+                       f"expected {name} above {MIN_BODY_VALUE:g} (MuJoCo simulates no lighter moving body), "
+                       f"got {value!r}" + ("" if given else " from the model file"))
 
 
 def _came_with_0_6(spec: Fields, source: str, lines: dict) -> None:

@@ -511,3 +511,20 @@ def test_yaml_1_1_surprises_are_refused_naming_the_field(text, start):
 
 def test_quoted_or_plain_yaml_1_2_values_are_read_as_written():
     assert parse("name: 'no'\nduration: 1.5\ncontroller: {integral: true}\n").name == "no"
+
+
+@pytest.mark.parametrize("text, start", [
+    ("plant: {mass: 1e-300}", "x.yaml:1: plant.mass: expected mass above 1e-15"),
+    ("plant:\n  inertia: 1.0e-20", "x.yaml:2: plant.inertia: expected inertia above 1e-15"),
+    ("model: {mass: 1e-300}\ncontroller: {Q: [1, 1, 1, 1, 1, 1], R: [1, 1]}", "x.yaml:1: model.mass: expected mass"),
+])
+def test_a_mass_mujoco_cannot_simulate_names_the_scenario_field_not_the_package_mjcf(text, start):
+    """plant.mass 1e-300 was MuJoCo's 'mass and inertia of moving bodies must be larger than mjMINVAL'
+    at planquad/sim/planar_quad.xml:30: the user's field is named instead, at load."""
+    import mujoco
+
+    from planquad.scenario.loader import MIN_BODY_VALUE
+
+    assert MIN_BODY_VALUE == mujoco.mjMINVAL
+    message = error(text)
+    assert message.startswith(start) and "planar_quad.xml" not in message
