@@ -39,13 +39,19 @@ def repeat_for(scenario, law, *, control_rate: float | None, action_repeat: int 
         if not (np.isfinite(control_rate) and control_rate > 0):
             raise ValueError(f"planquad.gym: control_rate must be > 0 Hz, got {control_rate}")
         steps = 1.0 / (control_rate * scenario.timestep)
+        if not steps <= scenario.n_steps:       # 1e-320 Hz: an infinite hold (round() overflowed)
+            raise ValueError(f"planquad.gym: control_rate = {control_rate:g} Hz holds an action longer than the "
+                             f"episode ({scenario.n_steps} physics steps of {scenario.timestep:g} s)")
         if abs(steps - round(steps)) > 1e-9 * steps or round(steps) < 1:
             raise ValueError(f"planquad.gym: control_rate = {control_rate:g} Hz is not the physics rate "
                              f"({1 / scenario.timestep:g} Hz) divided by a whole number; pick e.g. "
                              f"{1 / (scenario.timestep * max(1, round(steps))):g} Hz")
         action_repeat = int(round(steps))
-    if action_repeat is not None and (not isinstance(action_repeat, (int, np.integer)) or action_repeat < 1):
-        raise ValueError(f"planquad.gym: action_repeat must be a whole number >= 1, got {action_repeat!r}")
+    if action_repeat is not None and (not isinstance(action_repeat, (int, np.integer)) or isinstance(action_repeat, bool)
+                                      or not 1 <= action_repeat <= scenario.n_steps):
+        # An action held past the episode holds nothing more (10**20 overflowed the engines' counters).
+        raise ValueError(f"planquad.gym: action_repeat must be a whole number from 1 to the episode's "
+                         f"{scenario.n_steps} physics steps, got {action_repeat!r}")
     if computer is not None:
         if action_repeat is not None and action_repeat != computer.divisor:
             asked = f"action_repeat = {action_repeat}" if given is None else given.format(action_repeat)

@@ -30,9 +30,22 @@ def load(scenario, trust_code: bool = False, trust=()):
     return scenario.with_overrides({"controller.sampling": "step"})
 
 
+def check_seed(seed, who: str):
+    """A reset's seed: None or a whole number >= 0 (what numpy's SeedSequence takes); ValueError
+    naming it otherwise (Gymnasium's own error said nothing of planquad's envs)."""
+    if seed is None or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0):
+        return None if seed is None else int(seed)
+    raise ValueError(f"planquad.gym.{who}: reset(seed=) takes None (a fresh generator) or a whole number >= 0, "
+                     f"got {seed!r}")
+
+
 def check_action(action, shape: tuple, who: str) -> np.ndarray:
-    """The action as float64 of `shape`; ValueError naming what is wrong (nothing reaches MuJoCo unchecked)."""
-    action = np.asarray(action, dtype=float)
+    """The action as float64 of `shape`; ValueError naming what is wrong (nothing reaches MuJoCo unchecked):
+    real numbers only (a complex action was silently cast to its real part)."""
+    given = np.asarray(action)
+    if given.dtype.kind not in "biuf":
+        raise ValueError(f"planquad.gym.{who}: expected real-valued actions, got an array of {given.dtype}")
+    action = given.astype(float, copy=False)
     if action.shape != shape:
         raise ValueError(f"planquad.gym.{who}: expected actions of shape {shape}, got {action.shape}")
     bad = ~np.isfinite(action)
@@ -75,7 +88,7 @@ class TrackEnv(gymnasium.Env):
         self.scenario, self.started = self.base, False
 
     def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
+        super().reset(seed=check_seed(seed, "TrackEnv"))
         episode = self.draws.draw(self.np_random, reseed=seed is not None or self.sample_plants, index=self.episodes)
         self.scenario = episode.scenario
         self.core.place(0, episode.scenario, episode.plant, episode.law)

@@ -9,7 +9,18 @@ import numpy as np
 from planquad.gym.core import RESIDUAL, BatchCore, repeat_for
 from planquad.gym.plants import Episodes
 from planquad.gym.shaping import ACTION, OBSERVATION, Reward
-from planquad.gym.single import check_action, load
+from planquad.gym.single import check_action, check_seed, load
+
+MAX_ENVS = 16_384        # envs of one TrackVectorEnv (PLANQUAD_MAX_ENVS raises it): see ENV_COST
+ENV_COST = "2 kB of memory and 9 ms of set-up (building and first reset; measured on 2 busy cores)"
+
+
+def max_envs() -> int:
+    """MAX_ENVS, or PLANQUAD_MAX_ENVS where the user set a whole number (they pay its cost)."""
+    import os
+
+    given = os.environ.get("PLANQUAD_MAX_ENVS", "")
+    return int(given) if given.isdigit() and int(given) >= 1 else MAX_ENVS
 
 
 class TrackVectorEnv(gymnasium.vector.VectorEnv):
@@ -28,8 +39,9 @@ class TrackVectorEnv(gymnasium.vector.VectorEnv):
         """The arguments as TrackEnv's; nthread: the Batch's threads."""
         from planquad.gym.episode_log import log_folder
 
-        if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
-            raise ValueError(f"planquad.gym.TrackVectorEnv: num_envs must be a whole number >= 1, got {num_envs!r}")
+        if not (isinstance(num_envs, (int, np.integer)) and 1 <= num_envs <= max_envs()):
+            raise ValueError(f"planquad.gym.TrackVectorEnv: num_envs must be a whole number from 1 to {max_envs()} "
+                             f"(each env costs about {ENV_COST}; PLANQUAD_MAX_ENVS raises the limit), got {num_envs!r}")
         self.scenario = load(scenario, trust_code, trust)
         self.draws = Episodes(self.scenario, sample_plants=sample_plants)
         self.num_envs, self.residual, self.sample_plants = int(num_envs), residual, sample_plants
@@ -48,6 +60,7 @@ class TrackVectorEnv(gymnasium.vector.VectorEnv):
         self._ended = np.zeros(self.num_envs, dtype=bool)
 
     def reset(self, *, seed=None, options=None):
+        seed = check_seed(seed, "TrackVectorEnv")
         if seed is not None:
             self._np_random, _ = gymnasium.utils.seeding.np_random(seed)
             self._seeded = True

@@ -163,3 +163,33 @@ def test_a_scenario_that_is_none_of_the_documented_kinds_is_a_typeerror_naming_t
         planquad.gym.TrackEnv(scenario)
     with pytest.raises(TypeError, match="must be a Scenario"):
         planquad.gym.TrackVectorEnv(scenario, num_envs=2)
+
+
+def test_bounds_of_the_envs_arguments_are_one_line_errors_naming_them(monkeypatch):
+    """num_envs=10**6 built without bound (0.7 GB after 100 s); action_repeat=10**20 and a complex
+    action were accepted (the action cast to its real part); reset(seed=-1) raised Gymnasium's own
+    error. Each is now planquad's ValueError, saying what is accepted."""
+    import planquad.gym as gym
+    from planquad.gym.vector import MAX_ENVS
+
+    with pytest.raises(ValueError, match=f"num_envs must be a whole number from 1 to {MAX_ENVS} .*2 kB"):
+        gym.TrackVectorEnv(num_envs=10**6)
+    monkeypatch.setenv("PLANQUAD_MAX_ENVS", "3")
+    with pytest.raises(ValueError, match="from 1 to 3"):
+        gym.TrackVectorEnv(num_envs=4)
+    with pytest.raises(ValueError, match="action_repeat must be a whole number from 1 to the episode's"):
+        gym.TrackEnv(action_repeat=10**20)
+    with pytest.raises(ValueError, match="holds an action longer than the episode"):
+        gym.TrackEnv(control_rate=1e-320)
+    env = gym.TrackEnv()
+    with pytest.raises(ValueError, match=r"reset\(seed=\) takes None .* or a whole number >= 0, got -1"):
+        env.reset(seed=-1)
+    with pytest.raises(ValueError, match="got 1.5"):
+        env.reset(seed=1.5)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="expected real-valued actions, got an array of complex128"):
+        env.step(np.array([0.1 + 1j, 0.0]))
+    env.step(np.array([0.1, 0.0]))
+    vec = gym.TrackVectorEnv(num_envs=2)
+    with pytest.raises(ValueError, match="TrackVectorEnv: reset"):
+        vec.reset(seed=-1)
