@@ -99,3 +99,19 @@ def test_a_logs_retimed_reference_reads_no_file_outside_it_whatever_the_user_all
     assert main(["replay", str(log), "--verify", "--allow-files", "/etc"]) == 2
     assert "root:" not in capsys.readouterr().err
     assert pathlib.Path("/etc/passwd").exists()
+
+
+def test_a_retimed_scenario_written_elsewhere_carries_the_files_it_names(tmp_path, capsys):
+    """check --retime -o OTHER/r.yaml named ../s/w.csv, which the confinement refuses: the file is
+    copied to OTHER/r-files/ and named there."""
+    (tmp_path / "s").mkdir()
+    (tmp_path / "out").mkdir()
+    (tmp_path / "s" / "w.csv").write_text("t,X,Z\n0,0,0\n1,3,0\n2,0,0\n")
+    (tmp_path / "s" / "s.yaml").write_text("duration: 2.0\ntrajectory: {type: csv, file: w.csv}\n"
+                                           "plant: {actuator: {time_constant: 0.01, gain: 1.0, thrust_max: 2.0}}\n")
+    out = tmp_path / "out" / "r.yaml"
+    assert main(["check", str(tmp_path / "s" / "s.yaml"), "--retime", "-o", str(out)]) == 0
+    assert "file: r-files/w.csv" in out.read_text() and ".." not in out.read_text()
+    assert (tmp_path / "out" / "r-files" / "w.csv").read_text() == (tmp_path / "s" / "w.csv").read_text()
+    capsys.readouterr()
+    assert main(["check", str(out)]) == 0

@@ -53,10 +53,16 @@ class RetimeReport:
         path = pathlib.Path(path)
         if (path.exists() or path.is_symlink()) and not force:     # a dangling link too
             raise OutputError(f"{path}: exists; pass --force (force=True) to overwrite it")
-        text = _moved_text(self.scenario, path.parent)
+        text, copies = _moved_text(self.scenario, path.parent, f"{path.stem}-files")
         # As every output: never through a link planted at `path` (path.write_text followed one,
         # dangling or not, and wrote wherever it pointed), written whole or not at all.
         try:
+            for name, data in copies.items():     # files outside the new folder: copied beside it
+                from planquad.files import made_folder
+
+                made_folder((path.parent / name).parent, own=True)
+                with written_atomically(path.parent / name) as partial:
+                    partial.write_bytes(data)
             with written_atomically(path) as partial:
                 partial.write_text(text)
         except OSError as error:        # a missing folder, no permission: one line, not a traceback
@@ -118,19 +124,31 @@ def _retimed_scenario(scenario: Scenario, block: dict, chosen: Retiming, margin:
     return scenario.with_overrides(fields, header=header)
 
 
-def _moved_text(scenario: Scenario, folder: pathlib.Path) -> str:
-    """The scenario's text with its relative file names (a CSV reference, model_file) rewritten
-    for a file in `folder` (the text only: the loader checks the files when the new one is read)."""
+def _moved_text(scenario: Scenario, folder: pathlib.Path, files: str) -> tuple[str, dict[str, bytes]]:
+    """The scenario's text with its file names (a CSV reference, model_file) rewritten for a file
+    in `folder`, and the files to copy beside it: a file the new folder does not hold (a
+    scenario reads its own folder and below only) is copied to files/<name> (its bytes here)."""
+    from planquad.experiments.run import _carried
+
     document = overrides.document(scenario)
     here = scenario.path.parent if scenario.path is not None else pathlib.Path(".")
-    moved = {}
+    moved, copies = {}, {}
     reference = (document.get("trajectory") or {}).get("reference") or {}
     series = ((document.get("wind") or {}).get("series") or {}) if isinstance(document.get("wind"), dict) else {}
     for field, value in (("trajectory.reference.file", reference.get("file") if reference.get("type") == "csv"
                           else None), ("model_file", document.get("model_file")),
                          ("wind.series.file", series.get("file") if isinstance(series, dict) else None)):
-        if isinstance(value, str) and not os.path.isabs(value):
-            moved[field] = os.path.relpath(here / value, folder)
+        if not isinstance(value, str):
+            continue
+        relative = os.path.relpath(here / value, folder)
+        if os.path.isabs(value) or relative.split(os.sep)[0] == "..":
+            name = f"{files}/{pathlib.PurePath(value).name}"
+            name = name if name not in copies else f"{files}/{field.replace('.', '_')}_{pathlib.PurePath(value).name}"
+            copies[name] = _carried(here / value, field)
+            moved[field] = name
+        else:
+            moved[field] = relative
     if not moved or os.path.realpath(here) == os.path.realpath(folder):
-        return scenario.to_yaml()
-    return overrides.to_text(overrides.set_fields(document, moved), header=scenario.text.partition("\n")[0] + "\n")
+        return scenario.to_yaml(), {}
+    return overrides.to_text(overrides.set_fields(document, moved),
+                             header=scenario.text.partition("\n")[0] + "\n"), copies

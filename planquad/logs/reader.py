@@ -17,7 +17,8 @@ from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 
 from planquad.errors import LogError
 from planquad.logs import named_proto, step_proto
-from planquad.logs.format import AERO_TOPIC, METADATA_NAME, MOTOR_TOPIC, SIGNALS_TOPIC, STATES_TOPIC, STEP_TOPIC, SUMMARY_TOPIC
+from planquad.logs.format import (AERO_TOPIC, METADATA_NAME, MOTOR_TOPIC, SCENE_TOPIC, SIGNALS_TOPIC, STATES_TOPIC,
+                                  STEP_TOPIC, SUMMARY_TOPIC, TF_TOPIC)
 from planquad.logs.layout import finished, walk
 from planquad.logs.writer import NAMED_TOPICS
 from planquad.sim.records import STEP_FIELDS, StepBlock
@@ -69,6 +70,14 @@ MAX_LOG_STEPS = int(os.environ.get("PLANQUAD_MAX_LOG_STEPS", 1_000_000))   # 100
 MAX_CHUNK_BYTES = 64 << 20          # decompressed size of one chunk
 MAX_RECORD_BYTES = 256 << 20        # one record as stored (an attachment, a compressed chunk)
 MAX_MESSAGE_BYTES = 1 << 20         # one JSON message
+# What a log may hold beyond what its run writes (every message is walked, hashed and compared by
+# verify: 1.5 million tiny /tf messages took replay 19 s and verify minutes). A run writes one
+# message a step at most on each per-step topic (a block's steps before its other topics), one
+# /scene and one summary, nothing on any other topic.
+MESSAGE_LEAD = 1024                 # per-step topics' messages beyond the steps read so far (re-chunking)
+MAX_SINGLE_MESSAGES = 16            # /scene, /planquad/summary (a run writes one each)
+MAX_FOREIGN_MESSAGES = 1024         # messages on topics planquad never writes, all together
+MAX_CHANNELS = 256                  # channels (a run writes at most 8)
 _TITLES = {topic: title for topic, title, _ in NAMED_TOPICS.values()}    # the named topics' schema names
 _WIDTH = {name: int(np.prod(shape)) for name, (shape, _) in STEP_FIELDS.items()}
 _ROW = sum(_WIDTH.values())         # the numbers of one step, flattened
@@ -187,6 +196,36 @@ def _named_rows(channel: Channel, schemas: dict[int, Schema], title: str):
     return [names, _NamedProtoRows(named_proto.record(title, names), channel.topic)]
 
 
+_PER_STEP = frozenset((TF_TOPIC, SIGNALS_TOPIC, STATES_TOPIC, AERO_TOPIC, MOTOR_TOPIC))
+_SINGLE = frozenset((SCENE_TOPIC, SUMMARY_TOPIC))
+
+
+class _Counted:
+    """Messages per topic while a log is read, refused as soon as they pass what a run writes."""
+
+    def __init__(self):
+        self.counts: dict[str | None, int] = {}
+        self.foreign = 0
+
+    def add(self, topic: str | None, steps: int) -> None:
+        if topic == STEP_TOPIC:
+            return                   # bounded by MAX_LOG_STEPS
+        count = self.counts[topic] = self.counts.get(topic, 0) + 1
+        if topic in _PER_STEP:
+            if count > steps + MESSAGE_LEAD:
+                raise ValueError(f"{count} {topic} messages after {steps} steps: a run writes at most one a step")
+        elif topic in _SINGLE:
+            if count > MAX_SINGLE_MESSAGES:
+                raise ValueError(f"more than {MAX_SINGLE_MESSAGES} {topic} messages (a run writes one)")
+        else:
+            self.foreign += 1
+            if self.foreign > MAX_FOREIGN_MESSAGES:
+                from planquad.printable import printable
+
+                raise ValueError(f"more than {MAX_FOREIGN_MESSAGES} messages on topics planquad never writes "
+                                 f"(the latest on {printable(topic or '<undeclared channel>', 60)})")
+
+
 def read_log(path) -> RunLog:
     """Reads a log written by `RunLogWriter`, also one cut short by a killed run.
 
@@ -205,11 +244,14 @@ def read_log(path) -> RunLog:
         named = {SIGNALS_TOPIC: [None, None], STATES_TOPIC: [None, None],
                  AERO_TOPIC: [None, None], MOTOR_TOPIC: [None, None]}    # topic: [names, rows]
         seen: set[str] = set()       # the named topics with a channel
+        counted = _Counted()
         for record in walk(f, max_record=MAX_RECORD_BYTES, max_chunk=MAX_CHUNK_BYTES):
             if isinstance(record, Schema):
                 schemas[record.id] = record
             elif isinstance(record, Channel):
                 channels[record.id] = record.topic
+                if len(channels) > MAX_CHANNELS:
+                    raise ValueError(f"more than {MAX_CHANNELS} channels (a run writes at most 8)")
                 if record.topic in named:
                     entry = _named_rows(record, schemas, _TITLES[record.topic])
                     if record.topic in seen and (entry is not None
@@ -228,6 +270,7 @@ def read_log(path) -> RunLog:
                 if len(record.data) > MAX_MESSAGE_BYTES:
                     raise ValueError(f"a message of {len(record.data)} bytes, expected at most {MAX_MESSAGE_BYTES}")
                 topic = channels.get(record.channel_id)
+                counted.add(topic, len(rows))
                 if topic == STEP_TOPIC:
                     if len(rows) >= MAX_LOG_STEPS:
                         raise ValueError(f"more than {MAX_LOG_STEPS} steps (set PLANQUAD_MAX_LOG_STEPS to "
