@@ -184,6 +184,9 @@ def _trust_options(parser: argparse.ArgumentParser) -> None:
                              "trusted-modules)")
     parser.add_argument("--trust-code", action="store_true",
                         help="import every module the file names, for this command only")
+    parser.add_argument("--allow-files", action="append", type=pathlib.Path, default=[], metavar="DIR",
+                        help="let the scenario read files (a CSV, a model_file) in DIR and below, besides its "
+                             "own folder (repeat for more; a log's scenario reads only what the log carries)")
 
 
 def _set_option(parser: argparse.ArgumentParser) -> None:
@@ -217,7 +220,7 @@ def _scenario(args: argparse.Namespace):
 def _trust(args: argparse.Namespace):
     from planquad.factories import Trust
 
-    return Trust.given(args.trust_code, args.trust)
+    return Trust.given(args.trust_code, args.trust, getattr(args, "allow_files", ()))
 
 
 def _video_options(parser: argparse.ArgumentParser, *, force: bool = True) -> None:
@@ -277,6 +280,8 @@ def _check(args: argparse.Namespace) -> int:
     if args.output is not None and args.retime is None:
         from planquad.errors import ScenarioError
         raise ScenarioError("-o/--output: writes the re-timed scenario: add --retime")
+    if args.retime is not None and args.output is not None:
+        _retime_output_refused(args)      # before the pre-flight check and the search
     scenario = _scenario(args)
     report = check(scenario)
     print(format_report(scenario, report))
@@ -292,15 +297,24 @@ def _check(args: argparse.Namespace) -> int:
     return 0 if report.flyable else 1
 
 
+def _retime_output_refused(args: argparse.Namespace) -> None:
+    """check --retime -o OUT refused before any work: an existing file without --force, anything
+    but a regular file (a folder, a device) even with it, a missing folder."""
+    from planquad.errors import OutputError
+
+    out = args.output
+    if (out.exists() or out.is_symlink()) and not args.force:
+        raise OutputError(f"{out}: exists; pass --force to overwrite it")
+    if out.exists() and not out.is_file():
+        raise OutputError(f"{out}: exists and is not a regular file (a folder?); pass -o a file name, "
+                          f"e.g. {out / 'retimed.yaml'}")
+    if not out.parent.is_dir():
+        raise OutputError(f"{out}: folder {out.parent} does not exist; create it first")
+
+
 def _retime(args: argparse.Namespace, scenario) -> int:
     from planquad.experiments.retiming import retime
 
-    if args.output is not None and (args.output.exists() or args.output.is_symlink()) and not args.force:   # before the search
-        from planquad.errors import OutputError
-        raise OutputError(f"{args.output}: exists; pass --force to overwrite it")
-    if args.output is not None and not args.output.parent.is_dir():      # before the search, too
-        from planquad.errors import OutputError
-        raise OutputError(f"{args.output}: folder {args.output.parent} does not exist; create it first")
     found = retime(scenario, margin=args.margin, uniform=args.retime == "uniform")
     if not found.needed:
         print(f"retime: already keeps the margin {args.margin:g} (worst rotor margin {found.uniform.before}); "
@@ -363,7 +377,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from planquad.experiments.cluster import open_client
     from planquad.experiments.run import check, lyapunov_margin
     from planquad.experiments.signals import stop_on_signals
-    from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_yaml, sweep_inputs
+    from planquad.experiments.sweep import SHARD_SIZE, run_sweep, sample_files, sample_yaml, sweep_inputs
     from planquad.experiments.sweep_evidence import load_checkpoint
     from planquad.files import made_folder, written_atomically
     from planquad.experiments.sweep_outputs import (CHECKPOINT, check_outputs, write_checkpoint, write_sample_logs,
@@ -405,7 +419,13 @@ def _sweep(args: argparse.Namespace) -> int:
         if (path.exists() or path.is_symlink()) and not args.force:
             raise OutputError(f"{path}: exists; pass --force to overwrite it")
         made_folder(args.output)
-        text = sample_yaml(scenario, spec.fields, values[args.export_sample], args.export_sample)
+        # The files it names are copied beside it: a scenario reads its own folder and below only.
+        files = f"sample-{args.export_sample}-files"
+        text = sample_yaml(scenario, spec.fields, values[args.export_sample], args.export_sample, files=files)
+        for name, data in sample_files(scenario, files).items():
+            made_folder((args.output / name).parent, own=True)
+            with written_atomically(args.output / name) as partial:
+                partial.write_bytes(data)
         with written_atomically(path) as partial:      # never through a link planted there
             partial.write_text(text)
         print(f"{path}\nrun it alone: planquad run {path}")

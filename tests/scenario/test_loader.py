@@ -159,7 +159,7 @@ def test_negative_mass_message_is_exactly_as_documented():
 
 
 @pytest.mark.parametrize("value, shown", [("'1.0'", "'1.0'"), ('"2"', "'2'"), ("true", "true"),
-                                          ("yes", "true"), ("null", "null"), ("[1]", "[1]")])
+                                          ("null", "null"), ("[1]", "[1]")])   # yes: below (YAML 1.1)
 def test_a_number_is_refused_in_any_other_type(value, shown):
     assert error(f"model:\n  inertia: {value}\n") == (
         f"x.yaml:2: model.inertia: expected a number > 0, got {shown}")
@@ -182,7 +182,8 @@ def test_wrong_string_types_and_choices():
     assert error("integrator: rk4") == (
         "x.yaml:1: integrator: expected one of: RK4, Euler, implicit, implicitfast, got 'rk4'")
     assert error("controller: {feedback: off}") == (   # YAML 1.1: off is a bool
-        "x.yaml:1: controller.feedback: expected one of: none, lqr, mpc, got false")
+        "x.yaml:1: controller.feedback: off is a YAML 1.1 boolean (False), not the word: write true or false "
+        "for a flag, or quote it ('off') for text")
     assert "name: expected a name" in error("name: a/b")
 
 
@@ -493,3 +494,37 @@ def test_mpc_without_a_rate_names_the_field_once():
     assert error("duration: 1.0\ncontroller: {feedback: mpc}\n") == (
         "x.yaml:2: controller.feedback: mpc solves at the flight computer's rate: give controller.rate (Hz), "
         "e.g. rate: 100")
+
+
+@pytest.mark.parametrize("text, start", [
+    ("duration: 1:30", "x.yaml:1: duration: 1:30 is a YAML 1.1 sexagesimal number (base 60: 90)"),
+    ("plant: {mass: 1:30.5}", "x.yaml:1: plant.mass: 1:30.5 is a YAML 1.1 sexagesimal number (base 60: 90.5)"),
+    ("name: no", "x.yaml:1: name: no is a YAML 1.1 boolean (False), not the word"),
+    ("controller:\n  integral: yes", "x.yaml:2: controller.integral: yes is a YAML 1.1 boolean (True)"),
+    ("trajectory: {type: hover, position: [0, On]}", "x.yaml:1: trajectory.position[1]: On is a YAML 1.1 boolean"),
+    ("timestep: 010", "x.yaml:1: timestep: 010 is a YAML 1.1 octal number (8)"),
+])
+def test_yaml_1_1_surprises_are_refused_naming_the_field(text, start):
+    """YAML 1.1 reads `1:30` as 90, `no` as false and `010` as 8, silently: refused, the field named."""
+    assert error(text).startswith(start)
+
+
+def test_quoted_or_plain_yaml_1_2_values_are_read_as_written():
+    assert parse("name: 'no'\nduration: 1.5\ncontroller: {integral: true}\n").name == "no"
+
+
+@pytest.mark.parametrize("text, start", [
+    ("plant: {mass: 1e-300}", "x.yaml:1: plant.mass: expected mass above 1e-15"),
+    ("plant:\n  inertia: 1.0e-20", "x.yaml:2: plant.inertia: expected inertia above 1e-15"),
+    ("model: {mass: 1e-300}\ncontroller: {Q: [1, 1, 1, 1, 1, 1], R: [1, 1]}", "x.yaml:1: model.mass: expected mass"),
+])
+def test_a_mass_mujoco_cannot_simulate_names_the_scenario_field_not_the_package_mjcf(text, start):
+    """plant.mass 1e-300 was MuJoCo's 'mass and inertia of moving bodies must be larger than mjMINVAL'
+    at planquad/sim/planar_quad.xml:30: the user's field is named instead, at load."""
+    import mujoco
+
+    from planquad.scenario.loader import MIN_BODY_VALUE
+
+    assert MIN_BODY_VALUE == mujoco.mjMINVAL
+    message = error(text)
+    assert message.startswith(start) and "planar_quad.xml" not in message
