@@ -104,6 +104,26 @@ class SimulationDiverged(PlanquadError):
     exit_code = 1
 
 
+class PhysicsError(ModelError):
+    """MuJoCo raised an error inside mj_step (mju_error: its stack or arena overflowed, as a user's
+    model_file with a small <size memory> or many contacts makes it): one line naming the step
+    and MuJoCo's message, never MuJoCo's own handler (which ends the process) or a traceback."""
+
+    exit_code = 2
+
+
+def physics_error(message: str, t: float, sample: int | None = None) -> PhysicsError:
+    """The PhysicsError for MuJoCo's `message` in the physics step from time t (s) of `sample`
+    (None: the run's only simulation)."""
+    text = " ".join(str(message).split())
+    if len(text) > 400:
+        text = text[:400] + "..."
+    which = "" if sample is None else f" of sample {sample}"
+    return PhysicsError(f"MuJoCo raised an error in the physics step from t = {t:.4f} s{which}: {text} "
+                        f"(the model cannot be simulated there; a model_file may need a larger "
+                        f"<size memory=...> or fewer contacts)")
+
+
 class ControllerError(PlanquadError):
     """A controller that raised, or returned a command that is not finite numbers of the right shape."""
 

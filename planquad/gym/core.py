@@ -17,7 +17,10 @@ duration (truncated). Observation and reward: planquad.gym.shaping.
 
 from __future__ import annotations
 
+import contextlib
+
 import mujoco
+import mujoco.batch
 import numpy as np
 
 from planquad.gym.shaping import Reward, observe
@@ -338,7 +341,7 @@ class BatchCore:
         ctrl[:, self.index.actuators] = cmd[:, ids].T
         ctrl[:, self.index.controller] = zdot[:, ids].T
         self.ctrl[ids] = ctrl
-        with captured_warnings():
+        with captured_warnings(), _physics_errors(self):
             self.batch.step(ids)
         self.k[ids] += 1
         return {"x": x.T.copy(), "cmd": cmd.T.copy(), "u": u.T.copy(), "rotor_act": rotor_act,
@@ -360,7 +363,7 @@ class BatchCore:
                 self.xfrc[i, self.body, 0], self.xfrc[i, self.body, 2] = force
             if self.aired[i]:
                 self._aero(i, x[:, i:i + 1], self.native.out_cmd[i].copy(), table.t[j:j + 1])
-        with captured_warnings():
+        with captured_warnings(), _physics_errors(self):
             if ids.size == self.S:
                 self.batch.step()                                # all of them: no selection to make
             else:
@@ -424,6 +427,18 @@ class BatchCore:
             xfrc[0], xfrc[2] = w[0, 0], w[1, 0]
         xfrc[4] = w[2, 0]
         self.xfrc[r, self.body] = xfrc
+
+
+@contextlib.contextmanager
+def _physics_errors(core):
+    """MuJoCo's error inside Batch.step (a model_file whose stack overflows) as one PhysicsError."""
+    try:
+        yield
+    except mujoco.batch.SimulationError as error:
+        from planquad.errors import physics_error
+
+        i = int(error.ids[0])
+        raise physics_error(core.batch.error(i), float(core.k[i]) * core.h, i if core.S > 1 else None) from None
 
 
 def _groups(slots: np.ndarray, steps: np.ndarray) -> list[np.ndarray]:

@@ -263,6 +263,8 @@ class GymFlight(FlightBatchLaw):
         g.terminated = self._pointer("terminated", terminated.view(np.uint8), "unsigned char *")
         g.truncated = self._pointer("truncated", truncated.view(np.uint8), "unsigned char *")
         if not self._env_step(g, repeat):
+            if g.loop.error_sample >= 0:     # MuJoCo raised inside mj_step (loop.c): one line
+                raise self.loop.error(float(core.k[int(g.loop.error_sample)]) * self.h)
             i = int(self.each.failed)
             raise filter_failure(int(core.k[i]), self.h)
         return reward, terminated, truncated, steps

@@ -341,6 +341,10 @@ def simulate(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
                 sink(_block(plant, table, callback, done))
                 if isinstance(error, ControllerError):     # the controller's failure ends the run, logged
                     return Outcome("failed", start + done, str(error), kind)
+                if isinstance(error, mujoco.FatalError):   # mju_error in mj_step (a model_file's stack)
+                    from planquad.errors import physics_error
+
+                    raise physics_error(str(error), (start + done) * h) from None
                 raise
             failure = callback.failure() if hasattr(callback, "failure") else None
             if failure is not None:     # a compiled controller's non-finite answer, met in C: as above

@@ -311,12 +311,24 @@ class SampledLoop:
         if self.loop is not None:
             self.done = self.loop.run(0, n)
             if self.done < n:
-                raise self.native.failure(self.done)
+                error = self.loop.error((start + self.done) * self.h)
+                raise error if error is not None else self.native.failure(self.done)
             return
         for k in range(n):
             self.native.step(k)
-            self.batch.step()
+            self._batch_step(start + k)
             self.done = k + 1
+
+    def _batch_step(self, step: int) -> None:
+        """batch.step(), MuJoCo's error inside it one PhysicsError line (step: the run's step)."""
+        try:
+            self.batch.step()
+        except mujoco.batch.SimulationError as error:
+            from planquad.errors import physics_error
+
+            sample = int(error.ids[0])
+            raise physics_error(self.batch.error(sample), step * self.h,
+                                sample if self.S > 1 else None) from None
 
     def _buffers(self, n: int) -> tuple[np.ndarray, ...]:
         """The block's records x, u, cmd, act, warned, signals, states, motor, reused from block to block (each
@@ -370,7 +382,7 @@ class SampledLoop:
             # Raised by a step before k; the whole array first, as it is almost always clean.
             warnings = self.batch.warning
             warned[k] = warnings[:, :, 0].any(axis=1) if np.count_nonzero(warnings) else False
-            self.batch.step()
+            self._batch_step(start + k)
             self.done = k + 1
 
     def _aero(self, k: int, x: np.ndarray, cmd: np.ndarray, forces: np.ndarray | None,

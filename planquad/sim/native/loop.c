@@ -3,19 +3,73 @@
  * functions come as addresses from the library the mujoco module loaded (planquad.sim.native.
  * loop), so this unit links against no copy of its own. */
 
+#include <setjmp.h>
+#include <stdio.h>
+#include <string.h>
+
 #include "loop.h"
 
 typedef void (*loop_step_fn)(const mjModel *, mjData *);
 typedef void (*loop_set_fn)(const mjModel *, mjData *, const mjtNum *, int);
 typedef void (*loop_get_fn)(const mjModel *, const mjData *, mjtNum *, int);
 
+typedef mjfLogHandler (*loop_handler_fn)(mjfLogHandler);
+typedef void (*loop_reset_fn)(const mjModel *, mjData *);
+typedef void (*loop_message_fn)(const mjLogMessage *);
+
+/* The calling thread's way back from an mju_error inside mj_step (setjmp in loop_guarded_step):
+ * MuJoCo's global handler would print "ERROR: ..." and exit the process, and the mujoco module's
+ * handlers are C++ exceptions that must not cross these C frames. */
+static pthread_mutex_t loop_error_mu = PTHREAD_MUTEX_INITIALIZER;
+static __thread jmp_buf *loop_jump;
+static __thread char *loop_message;
+static __thread mjfLogHandler loop_previous;
+static __thread loop_handler_fn loop_set_handler;
+static __thread loop_message_fn loop_forward;
+
+static void loop_log(const mjLogMessage *msg) {
+  if (msg->level == mjLOG_ERROR && loop_jump) {
+    jmp_buf *back = loop_jump;
+    loop_jump = 0;
+    snprintf(loop_message, 1024, "%s", msg->subject);
+    for (char *p = loop_message; *p; p++) if (*p == '\n' || *p == '\r' || *p == '\t') *p = ' ';
+    longjmp(*back, 1);
+  }
+  /* anything else (a warning's first report) as it would have gone without this handler */
+  loop_set_handler(loop_previous);
+  loop_forward(msg);
+  loop_set_handler(loop_log);
+}
+
+/* mj_step(m, d), 1; or 0 where MuJoCo raised an error (its subject in message, d reset). */
+static int loop_guarded_step(planquad_loop *c, const mjModel *m, mjData *d, char *message) {
+  const loop_step_fn step = (loop_step_fn)c->mj_step;
+  if (!c->set_log_handler) { step(m, d); return 1; }
+  jmp_buf back;
+  volatile int ok = 1;
+  loop_set_handler = (loop_handler_fn)c->set_log_handler;
+  loop_forward = (loop_message_fn)c->mju_message;
+  loop_message = message;
+  loop_previous = loop_set_handler(loop_log);
+  if (setjmp(back) == 0) {
+    loop_jump = &back;
+    step(m, d);
+  } else {
+    ok = 0;
+  }
+  loop_jump = 0;
+  loop_set_handler(loop_previous);
+  if (!ok) ((loop_reset_fn)c->mj_resetData)(m, d);    /* its stack marks are left mid-step */
+  return ok;
+}
+
 /* What Batch.step does for one simulation: its row and warnings into the data, mj_step, and
  * back. The batch keeps each warning kind as mjWarningStat is laid out: [last info, count]. */
 void planquad_loop_physics(planquad_loop *c, int t, long lo, long hi) {
-  const loop_step_fn step = (loop_step_fn)c->mj_step;
   const loop_set_fn set = (loop_set_fn)c->mj_setState;
   const loop_get_fn get = (loop_get_fn)c->mj_getState;
   mjData *d = (mjData *)c->data[t];
+  char message[1024];
   for (long i = lo; i < hi; i++) {
     if (c->live && !c->live[i]) continue;
     const mjModel *m = (const mjModel *)c->model[i];
@@ -26,7 +80,16 @@ void planquad_loop_physics(planquad_loop *c, int t, long lo, long hi) {
       d->warning[w].lastinfo = warn[2 * w];
       d->warning[w].number = warn[2 * w + 1];
     }
-    step(m, d);
+    if (!loop_guarded_step(c, m, d, message)) {
+      /* the lowest sample that raised is kept: the same one at any thread count */
+      pthread_mutex_lock(&loop_error_mu);
+      if (c->error_sample < 0 || i < c->error_sample) {
+        c->error_sample = i;
+        memcpy(c->error, message, sizeof c->error);
+      }
+      pthread_mutex_unlock(&loop_error_mu);
+      continue;       /* its row stays the state before the step */
+    }
     get(m, d, row, c->spec);
     for (int w = 0; w < c->nwarn; w++) {
       warn[2 * w] = d->warning[w].lastinfo;
@@ -107,6 +170,7 @@ static long loop_steps(planquad_loop *c, long k0, long k1, loop_before_fn before
     for (; k < k1; k++) {
       if (before(arg, k) != 1) return k;
       planquad_loop_physics(c, 0, 0, S);
+      if (c->error_sample >= 0) { c->error_step = k; return k; }
       if (after) after(arg, k);
     }
     return k;
@@ -131,6 +195,7 @@ static long loop_steps(planquad_loop *c, long k0, long k1, loop_before_fn before
     pool_drain(&pool, 0);
     while (pool.pending > 0) pthread_cond_wait(&pool.finished, &pool.mu);
     pthread_mutex_unlock(&pool.mu);
+    if (c->error_sample >= 0) { c->error_step = k; break; }
     if (after) after(arg, k);
   }
   pthread_mutex_lock(&pool.mu);
@@ -142,6 +207,7 @@ static long loop_steps(planquad_loop *c, long k0, long k1, loop_before_fn before
 }
 
 long planquad_loop_run(planquad_loop *c, long k0, long k1) {
+  c->error_sample = c->error_step = -1;
   return loop_steps(c, k0, k1, loop_law, 0, c);
 }
 
@@ -199,6 +265,7 @@ static void gym_after(void *arg, long r) {
 int planquad_gym_env_step(planquad_gym_loop *g, long repeat) {
   g->loop.live = g->live;
   g->failed = 0;
+  g->loop.error_sample = g->loop.error_step = -1;
   loop_steps(&g->loop, 0, repeat, gym_before, gym_after, g);
-  return !g->failed;
+  return !g->failed && g->loop.error_sample < 0;
 }

@@ -25,6 +25,13 @@ typedef struct {
                                bits at any count), used where each gets >= per_thread */
   long per_thread;
   const unsigned char *live;   /* (S,) the samples that step, or NULL: all */
+  /* MuJoCo raising an error inside mj_step (mju_error: a stack or arena overflow of a user's
+   * model_file): caught by a thread-local log handler that jumps back to the loop, never the
+   * global handler that ends the process. The first sample that raised (-1: none), at which
+   * step of the run, and MuJoCo's message; the loop stops after that step's mj_steps. */
+  void *set_log_handler, *mj_resetData, *mju_message;   /* _mjPRIVATE_setTlsLogHandler, ... */
+  long error_sample, error_step;
+  char error[1024];
 } planquad_loop;
 
 /* Steps k0 .. k1 - 1 of the block. Returns the step it stopped at: k1, or the step whose

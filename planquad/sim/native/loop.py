@@ -18,10 +18,10 @@ computer's splits itself, planquad.sim.native.flight.set_threads).
 
 SampledLoop keeps its per-step path where the per-step work runs in Python (a Python law, the
 flight computer's Python loop), with loop=False, and under PLANQUAD_STEP_LOOP=python (for
-comparisons); `not_loop_because` says which. Not covered: MuJoCo raising an error inside mj_step
-(Batch.step turns it into SimulationError; from C the mujoco module's error handler would end
-the process); this planar model raises none (a diverging sample raises warnings, kept as
-Batch.step keeps them).
+comparisons); `not_loop_because` says which. MuJoCo raising an error inside mj_step (mju_error:
+a user's model_file whose stack overflows) is caught in C by a thread-local log handler (MuJoCo's
+_mjPRIVATE_setTlsLogHandler, as mujoco.batch does) and raised as one PhysicsError line
+(`error`); MuJoCo's global handler would print it and exit the process.
 """
 
 from __future__ import annotations
@@ -50,8 +50,14 @@ def mujoco_functions() -> dict[str, int]:
         library = ctypes.CDLL(str(path))
     except OSError as error:
         raise NativeUnavailable(f"cannot open MuJoCo's library {path}: {error}") from None
-    return {name: ctypes.cast(getattr(library, name), ctypes.c_void_p).value
-            for name in ("mj_step", "mj_setState", "mj_getState")}
+    functions = {name: ctypes.cast(getattr(library, name), ctypes.c_void_p).value
+                 for name in ("mj_step", "mj_setState", "mj_getState", "mj_resetData", "mju_message")}
+    # The thread-local log handler that catches an mju_error inside mj_step (loop.c): MuJoCo's
+    # private entry, as its Python module and mujoco.batch use it. Missing (another MuJoCo): NULL,
+    # and such an error then ends the process as MuJoCo's global handler does.
+    handler = getattr(library, "_mjPRIVATE_setTlsLogHandler", None)
+    functions["set_log_handler"] = None if handler is None else ctypes.cast(handler, ctypes.c_void_p).value
+    return functions
 
 
 def _loaded_library() -> pathlib.Path:
@@ -97,7 +103,8 @@ class NativeLoop:
         c = self.ctx = ffi.new("planquad_loop *") if ctx is None else ctx
         c.live = ffi.NULL
         for name, address in functions.items():
-            setattr(c, name, ffi.cast("void *", address))
+            setattr(c, name, ffi.NULL if address is None else ffi.cast("void *", address))
+        c.error_sample = c.error_step = -1
         c.spec = int(mujoco.mjtState.mjSTATE_INTEGRATION)
         state, warning = batch.state, batch.warning
         assert state.flags.c_contiguous and warning.flags.c_contiguous and warning.dtype == np.int32
@@ -138,3 +145,14 @@ class NativeLoop:
         """Steps k0 .. k1 − 1 of the block: k1, or the step k whose per-step work failed (nothing
         of it applied; the native object's failure(k) is the error its step(k) raises)."""
         return int(self._run(self.ctx, k0, k1))
+
+    def error(self, t: float):
+        """The PhysicsError of the sample whose mj_step raised in the last run (or env step), at
+        time t (s) of that step; None where none raised."""
+        from planquad.errors import physics_error
+
+        c = self.ctx
+        if c.error_sample < 0:
+            return None
+        message = self.module.ffi.string(c.error).decode("utf-8", "replace")
+        return physics_error(message, t, int(c.error_sample) if self.S > 1 else None)
