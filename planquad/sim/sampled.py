@@ -59,6 +59,8 @@ class SampledBlock:
     motor: np.ndarray | None = None     # (n, S, k) the motors' columns (Motor.log_names), or None
 
 
+LOOP_CALL_STEPS = 20_000     # mj_steps a call of the C loop at most (about 0.1-0.5 s)
+
 class SampledLoop:
     """S plants (one structure, their own parameters) under one law, from x0 (6,) or (S, 6).
 
@@ -309,10 +311,16 @@ class SampledLoop:
                          air=self.air_table, aero_records=self.aero if records is not None else None)
         self.done = 0
         if self.loop is not None:
-            self.done = self.loop.run(0, n)
-            if self.done < n:
-                error = self.loop.error((start + self.done) * self.h)
-                raise error if error is not None else self.native.failure(self.done)
+            # At most LOOP_CALL_STEPS mj_steps a C call: Python's signal handlers run between calls
+            # (they cannot while C runs), so a second SIGINT stops a 1,000-plant block at once
+            # (signals.py), as between the per-step path's calls; the same bits in any split.
+            per_call = max(1, LOOP_CALL_STEPS // max(1, self.S))
+            while self.done < n:
+                end = min(n, self.done + per_call)
+                self.done = self.loop.run(self.done, end)
+                if self.done < end:
+                    error = self.loop.error((start + self.done) * self.h)
+                    raise error if error is not None else self.native.failure(self.done)
             return
         for k in range(n):
             self.native.step(k)
