@@ -58,7 +58,11 @@ class GainSchedule:
         self._cached: dict[int, np.ndarray] = {}   # the last call's knot gains, by knot index
         self._P: dict[int, np.ndarray] = {}        # and the ARE's P
         self._kappa: dict[int, float] = {}         # and κ⁺, once asked for
-        self._kappa_floor = (math.inf, -1)         # (smallest κ⁺, knot) of the knots let go
+        # The knots let go, as the prefix minima of their κ⁺ in knot order: (knot, κ⁺) where κ⁺ is
+        # below every knot let go before it, so that kappa_min(until) is exact for any `until`
+        # (a run that stopped in a block whose knots a prefetched table had already let go).
+        self._kappa_records: list[tuple[int, float]] = []
+        self._kappa_dropped = -1                   # the last knot of records dropped (bounded memory)
 
     def exact(self, t: np.ndarray) -> np.ndarray:
         """The ARE gain solved at each time itself. t shape (n,) → (n, 2, 6) (or (n, 2, 8) with integral)."""
@@ -130,17 +134,27 @@ class GainSchedule:
         K = np.stack([self._cached[j] for j in keep])
         self._cached = dict(zip(keep, K))
         self._P = {j: self._P[j] for j in keep}
-        for j in [j for j in self._kappa if j not in self._cached]:   # earlier knots: keep their minimum
-            self._kappa_floor = min(self._kappa_floor, (self._kappa.pop(j), j))
+        for j in sorted(j for j in self._kappa if j not in self._cached):   # earlier knots: their minima
+            kappa = self._kappa.pop(j)
+            if not self._kappa_records or kappa < self._kappa_records[-1][1]:
+                self._kappa_records.append((j, kappa))
+        if len(self._kappa_records) > 4096:        # the oldest: no run's end lies before them
+            self._kappa_dropped = self._kappa_records[2047][0]
+            del self._kappa_records[:2048]
         return K
 
     def kappa_min(self, until: float) -> tuple[float, float] | None:
         """(smallest κ⁺, its time) over the knots in [0, until] that `kappa_plus` has evaluated
         (a run evaluates every knot it passes), or None if none was; O(1) memory."""
         last = math.floor(until / self.spacing + 1e-9)
-        candidates = [self._kappa_floor] + [(k, j) for j, k in self._kappa.items() if j <= last]
+        floor = next(((k, j) for j, k in reversed(self._kappa_records) if j <= last), None)
+        if floor is None and self._kappa_dropped >= 0:
+            return None                            # its minimum was let go: computed afresh
+        candidates = ([floor] if floor else []) + [(k, j) for j, k in self._kappa.items() if j <= last]
+        if not candidates:
+            return None
         value, j = min(candidates)
-        return None if j < 0 else (value, j * self.spacing)
+        return value, j * self.spacing
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         """Interpolated K(t). t shape (n,), sorted → (n, 2, 6)."""

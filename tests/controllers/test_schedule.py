@@ -95,3 +95,20 @@ def test_schedule_does_not_depend_on_how_times_are_blocked():
     whole = schedule(t)
     pieces = np.concatenate([schedule(t[:1234]), schedule(t[1234:3000]), schedule(t[3000:])])
     np.testing.assert_array_equal(whole, pieces)
+
+
+def test_kappa_min_counts_only_the_knots_before_until_among_those_let_go():
+    """A run that stopped early in a block whose knots a later (prefetched) table had let go: the
+    minimum of every knot let go was kept, whatever its time, so the summary's lyapunov_margin.at
+    lay beyond the run's end (1.9 s for a run of 2 ms) and its own log did not verify."""
+    schedule = GainSchedule(Circle(), NOMINAL, PAPER_WEIGHTS, spacing=0.05)
+    first = np.arange(0, 2.0, 0.01)
+    exact = schedule.kappa_plus(first)
+    schedule.kappa_plus(np.arange(2.0, 4.0, 0.01))          # the next block: the first one's knots let go
+    for until in (0.0, 0.3, 1.0, 1.9):
+        knots = np.arange(int(round(until / 0.05)) + 1)
+        fresh = GainSchedule(Circle(), NOMINAL, PAPER_WEIGHTS, spacing=0.05)
+        kappa = fresh.kappa_plus(knots * 0.05)
+        value, at = schedule.kappa_min(until)
+        assert at <= until + 1e-12 and value == kappa.min(), (until, value, at, kappa.min())
+    assert schedule.kappa_min(4.0)[0] <= exact.min()
