@@ -143,7 +143,10 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
     # A cut file may end between a block's steps and its other per-step topics: log.steps holds the
     # steps every topic has, the file the step messages it has (the records compared hold them all).
     stepped = len(log.steps) if log.summary is not None else _step_messages(path)
-    n_steps = min(scenario.n_steps, max(len(log.steps), stepped) + 1)   # a bomb's 1e6 s: only what was logged
+    # As far as the end of the engine's block that holds the step it stopped at (a bomb's 1e6 s: only
+    # what was logged, and at most one block more): a sample that diverged went on being stepped to
+    # its block's end, and the warnings its reason names are those of the whole block.
+    n_steps = _block_end(scenario, max(len(log.steps), stepped))
     meter = Meter(progress, n_steps, desc="verify")
 
     def sink(block):
@@ -304,6 +307,20 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
         return short_topic({t: n for t, (n, _) in given["messages"].items()}, written,
                            finished=is_finished(path), engine_starts=flown[0], steps_run=flown[1])
     return None
+
+
+def _block_end(scenario, step: int, block_steps: int = 2000) -> int:
+    """The end of the engines' block (block_steps steps, cut at each rotor loss and at the run's
+    end: sim.simulate's and SampledLoop.run's schedule) that holds physics step `step`."""
+    h = scenario.timestep
+    losses = sorted({int(round(loss.at / h)) for loss in scenario.disturbances.rotor_losses()})
+    start, n_steps = 0, scenario.n_steps
+    while start < n_steps:
+        end = min(start + block_steps, n_steps, *(s for s in losses if s > start))
+        if end > step:
+            return end
+        start = end
+    return n_steps
 
 
 def _step_messages(path: pathlib.Path) -> int:
