@@ -43,6 +43,11 @@ MIN_STRIDE = 8       # below this, the full grid costs no more
 SCALE_POINTS = 10    # nodes per trajectory.time_scale(), at least
 SPLIT = 16           # a flagged gap is looked at again with nodes SPLIT times closer
 RATE_SAFETY = 2.0    # the sampled rates' bound is doubled (as feasibility.periodic_proof's)
+# A refinement that would evaluate more than this share of the grid hands the check to the full
+# grid (as a non-finite node does): a point costs several times more here (small batches, the
+# bands), so a reference near a bound everywhere (thrust_min 1e-9 below a 1000 s rest-to-rest's
+# thrust: 2.9 M of 4 M points refined) took 5x the full grid's time, ~15 min at the step limit.
+MAX_SHARE = 0.25
 _KEYS = ("F1", "F2", "theta", "thetadot", "margin")       # evaluated at each point
 ORDER = _KEYS + ("F1dot", "F2dot")                         # and the thrusts' central differences
 # The highest derivative of the flat outputs each quantity depends on (eqs. 11, 17, 20).
@@ -129,7 +134,10 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
     work, open_ = nodes, np.diff(nodes) > 1
     near_bound = False
     while True:
-        points.add(np.concatenate([work - 1, work, work + 1]))
+        around = np.concatenate([work - 1, work, work + 1])
+        if points.count and points.count + np.count_nonzero(points.row[around + 1] < 0) > MAX_SHARE * n:
+            return False, points.count             # near a bound almost everywhere: the full grid's cheaper
+        points.add(around)
         values, rates, curvatures = _at_nodes(points, work)
         if not (points.finite and np.isfinite(values).all() and np.isfinite(rates).all()):
             return False, points.count

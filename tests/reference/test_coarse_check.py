@@ -165,3 +165,23 @@ def test_each_shape_says_its_time_scale():
     assert coarse_check.node_stride(Circle(period=6.0), None, dt) == coarse_check.STRIDE
     assert coarse_check.node_stride(MinimumSnap(((0, 0), (1, 1), (2, 0)), (0.0, 3.0, 4.5)), None, dt) == \
         int(1.5 / 9 / (coarse_check.SCALE_POINTS * dt))
+
+
+def test_a_reference_near_a_bound_everywhere_costs_no_more_than_the_full_grid(monkeypatch):
+    """thrust_min 1e-9 below a slow rest-to-rest's thrust for all of its 200 s: the bands touched the
+    bound in every gap and the refinement evaluated 365,618 of the 400,001 points in 5.6x the full
+    grid's time (2000 s: 21 s against 4 s; the step limit's 1e8 steps, ~15 min). Past MAX_SHARE of
+    the grid it hands over to the full grid: the same report."""
+    import time
+
+    trajectory = RestToRest((0.0, 0.0), (0.0, 1e-3), 200.0)
+    kw = {"duration": 200.0, "timestep": 1e-3,
+          "actuator": Actuator(thrust_min=0.5 * (1 - 1e-9), thrust_max=0.5 * (1 + 1e-9))}
+    started = time.perf_counter()
+    expected = full_grid(monkeypatch, trajectory, NOMINAL, **kw)
+    full_time = time.perf_counter() - started
+    started = time.perf_counter()
+    report = feasibility.check(trajectory, NOMINAL, **kw)
+    coarse_time = time.perf_counter() - started
+    assert_same_report(report, expected, "near a bound everywhere")
+    assert coarse_time < 2.5 * full_time, (coarse_time, full_time)
