@@ -45,7 +45,7 @@ SPLIT = 16           # a flagged gap is looked at again with nodes SPLIT times c
 RATE_SAFETY = 2.0    # the sampled rates' bound is doubled (as feasibility.periodic_proof's)
 # A refinement that would evaluate more than this share of the grid hands the check to the full
 # grid (as a non-finite node does): a point costs several times more here (small batches, the
-# bands), so a reference near a bound everywhere (thrust_min 1e-9 below a 1000 s rest-to-rest's
+# bands), so a reference near a bound everywhere (thrust_min 1e-9 below a 2000 s rest-to-rest's
 # thrust: 2.9 M of 4 M points refined) took 5x the full grid's time, ~15 min at the step limit.
 MAX_SHARE = 0.25
 _KEYS = ("F1", "F2", "theta", "thetadot", "margin")       # evaluated at each point

@@ -190,6 +190,13 @@ def _flight_computer(spec: Fields, source: str, lines: dict, *, legacy: bool = F
             if controller[option] != default:
                 raise fail(("controller", option), "not with feedback: mpc (its model is the discrete "
                                                    "design along the inversion; its terminal cost the DARE's)")
+        from planquad.controllers.discrete import MAX_DELAY_PERIODS
+
+        period = 1.0 / controller["rate"]       # the MPC's model is the discrete design's (DiscreteGains)
+        if controller["delay"] > MAX_DELAY_PERIODS * period * (1 + 1e-9):
+            raise fail(("controller", "delay"), f"expected at most {MAX_DELAY_PERIODS} control periods "
+                                                f"({MAX_DELAY_PERIODS * period:g} s at {1 / period:g} Hz) for feedback: "
+                                                f"mpc, got {controller['delay']!r} s")
     else:
         for option in ("horizon", "thrust_rate_limit", "attitude_limit", "solver"):
             if option in controller.keys_given:

@@ -42,3 +42,15 @@ def test_the_design_raises_design_error_with_warnings_as_errors():
         warnings.simplefilter("error")
         with pytest.raises(DesignError, match="discrete ARE has no stabilising solution"):
             fly(scenario)
+
+
+@pytest.mark.parametrize("command", ["run", "check"])
+def test_an_mpc_delay_beyond_its_predictor_is_refused_on_its_line(tmp_path, command):
+    """controller.delay 0.5 s at 1000 Hz (500 periods, the predictor holds 100): the loader checked
+    it for gain: discrete only, and the MPC's DiscreteGains raised ValueError: a traceback."""
+    (tmp_path / "s.yaml").write_text("duration: 0.2\ncontroller: {feedback: mpc, rate: 1000, delay: 0.5}\n")
+    result = planquad(command, tmp_path / "s.yaml", *(("--log", tmp_path / "s.mcap") if command == "run" else ()))
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert result.stderr.strip() == ("planquad: error: " + str(tmp_path / "s.yaml") + ":2: controller.delay: expected "
+                                     "at most 100 control periods (0.1 s at 1000 Hz) for feedback: mpc, got 0.5 s"), \
+        result.stderr
