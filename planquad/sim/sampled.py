@@ -86,6 +86,8 @@ class SampledBlock:
     motor: np.ndarray | None = None     # (n, S, k) the motors' columns (Motor.log_names), or None
 
 
+LOOP_CALL_STEPS = 20_000     # mj_steps a call of the C loop at most (about 0.1-0.5 s)
+
 class SampledLoop:
     """S plants (one structure, their own parameters) under one law, from x0 (6,) or (S, 6).
 
@@ -346,14 +348,32 @@ class SampledLoop:
                          air=self.air_table, aero_records=self.aero if records is not None else None)
         self.done = 0
         if self.loop is not None:
-            self.done = self.loop.run(0, n)
-            if self.done < n:
-                raise self.native.failure(self.done)
+            # At most LOOP_CALL_STEPS mj_steps a C call: Python's signal handlers run between calls
+            # (they cannot while C runs), so a second SIGINT stops a 1,000-plant block at once
+            # (signals.py), as between the per-step path's calls; the same bits in any split.
+            per_call = max(1, LOOP_CALL_STEPS // max(1, self.S))
+            while self.done < n:
+                end = min(n, self.done + per_call)
+                self.done = self.loop.run(self.done, end)
+                if self.done < end:
+                    error = self.loop.error((start + self.done) * self.h)
+                    raise error if error is not None else self.native.failure(self.done)
             return
         for k in range(n):
             self.native.step(k)
-            self.batch.step()
+            self._batch_step(start + k)
             self.done = k + 1
+
+    def _batch_step(self, step: int) -> None:
+        """batch.step(), MuJoCo's error inside it one PhysicsError line (step: the run's step)."""
+        try:
+            self.batch.step()
+        except mujoco.batch.SimulationError as error:
+            from planquad.errors import physics_error
+
+            sample = int(error.ids[0])
+            raise physics_error(self.batch.error(sample), step * self.h,
+                                sample if self.S > 1 else None) from None
 
     def _buffers(self, n: int) -> tuple[np.ndarray, ...]:
         """The block's records x, u, cmd, act, warned, signals, states, motor, reused from block to block (each
@@ -412,7 +432,7 @@ class SampledLoop:
                 now = np.flatnonzero(warned[k] & ~self._warned_in_block)
                 self.warnings_diverged[now] = warnings[now, :, self.warning_field]
                 self._warned_in_block[now] = True
-            self.batch.step()
+            self._batch_step(start + k)
             self.done = k + 1
 
     def _aero(self, k: int, x: np.ndarray, cmd: np.ndarray, forces: np.ndarray | None,
