@@ -8,7 +8,10 @@ sample each, blocks cut anywhere: every record, signal, verdict, reason, metric,
 states and warnings and the flight computer's running state compared as int64 views; a
 checkpoint taken with either path resumed with the other; samples aborted mid-block and a
 diverging sample; a failing controller mid-block; a log written by the per-step path verifies
-with the loop.
+with the loop. On threads the per-sample work of the built-in law and of the flight computer runs
+in the threads' chunks beside the mj_steps (loop.c's fused steps): S = 37 and 200 on 2 threads,
+EKF on, against the unfused loop and the per-step path, and a filter going non-finite mid-block
+stopping both at the same step with the same error.
 """
 
 import numpy as np
@@ -41,11 +44,12 @@ def _law_scenario(rng):
 
 
 def _fly(plants, law, x0, disturbances, sensors, *, loop, record, n_steps, block_steps, bound=1.0,
-         nthread=1, stop=None, checkpoint=None):
+         nthread=1, stop=None, checkpoint=None, fuse=True):
     sampled = SampledLoop(plants, law, x0, max_position_error=bound, disturbances=disturbances, native=True,
                           record=record, sensors=sensors, nthread=nthread, loop=loop)
     if loop:
         sampled.loop.set_threads(nthread, per_thread=1)
+        sampled.loop.ctx.fuse = int(fuse)
     if checkpoint is not None:
         sampled.restore(checkpoint)
     blocks = []
@@ -184,6 +188,67 @@ def test_a_controller_failing_mid_block_fails_the_loop_as_the_per_step_path():
         seen[loop] = str(error.value), _bits(sampled.partial.x).tolist(), _bits(sampled.batch.state).tolist()
     assert seen[True] == seen[False]
     assert "(step 250)" in seen[True][0] and len(seen[True][1]) == 50
+
+
+EKF_TEXT = ("duration: {duration}\ncontroller: {{rate: 100, delay: 0.01, integral: true}}\n"
+            "sensors: {{position: {{rate: 100, std: [0.002, 0.002], seed: 1}}, attitude: {{rate: 500, std: 0.002, "
+            "seed: 2}}, rate: {{rate: 500, std: 0.005, bias_walk: 0.01, seed: 3}}}}\n"
+            "estimator: {{type: kalman, gyro_bias: true, model_error: true}}\n"
+            "plant: {{actuator: {{time_constant: 0.001, gain: 0.995}}}}\n"
+            "disturbances: [{{type: sensor_noise, std: [0.001, 0.002, 0.001, 0.002, 0.001, 0.003], seed: 4}}, "
+            "{{type: white_force, std: [0.01, 0.01], seed: 5}}]\n")
+
+
+@pytest.mark.parametrize("S, seed", [(37, 0), (37, 1), (200, 2)])
+def test_fused_threads_are_the_unfused_loop_and_the_per_step_path_bit_for_bit(S, seed):
+    """The flight computer with sensors and the EKF (and the built-in law) on 2 threads, chunks down
+    to a few samples, blocks cut anywhere: the fused loop against the unfused one and the per-step
+    path, every record, signal, verdict, metric and running state as int64 views."""
+    rng = np.random.default_rng(300 + seed)
+    for s in (parse_scenario(EKF_TEXT.format(duration=0.4), source="ekf.yaml", defaults=default_vehicle()),
+              _law_scenario(rng)[0]):
+        law = law_for(s)
+        plants = [plant_for(s.with_overrides({"plant.mass": float(rng.uniform(0.4, 0.6))}), law, artefacts=False)
+                  for _ in range(S)]
+        x0 = initial_state(s) + rng.normal(0, 0.02, (S, 6))
+        x0[S // 3, 1] = 1e3 * (s.estimator is None)       # a sample that diverges (the law's scenario)
+        sensors = _sample_sensors(rng, s.sensors, S) if hasattr(law, "bind") else None
+        block_steps = int(rng.integers(37, 150))
+        runs = [_fly(plants, law, x0, [s.disturbances] * S, sensors, loop=loop, record=seed != 1, n_steps=s.n_steps,
+                     block_steps=block_steps, nthread=2, fuse=fuse)[:2]
+                for loop, fuse in ((True, True), (True, False), (False, False))]
+        assert runs[0][0].loop.ctx.fuse == 1 and runs[1][0].loop.ctx.fuse == 0
+        _same(runs[0], runs[1], s.name)
+        _same(runs[0], runs[2], s.name)
+
+
+def test_a_filter_failing_mid_block_stops_the_fused_loop_where_the_per_step_path_stops():
+    """A sample whose state runs away makes its filter non-finite mid-block: the fused loop on 2
+    threads, the unfused loop and the per-step path raise the same error at the same step, with the
+    same steps before it kept and the same batch state."""
+    from planquad.errors import ControllerError
+
+    s = parse_scenario(EKF_TEXT.format(duration=1.0), source="ekf.yaml", defaults=default_vehicle())
+    law = law_for(s)
+    S = 37
+    plants = [plant_for(s, law, artefacts=False) for _ in range(S)]
+    x0 = initial_state(s) + np.random.default_rng(9).normal(0, 0.02, (S, 6))
+    x0[23, 1] = 1e160
+    seen = {}
+    for loop, fuse in ((True, True), (True, False), (False, False)):
+        sampled = SampledLoop(plants, law, x0, max_position_error=1.0, disturbances=[s.disturbances] * S,
+                              native=True, loop=loop)
+        if loop:
+            sampled.loop.set_threads(2, per_thread=1)
+            sampled.loop.ctx.fuse = int(fuse)
+        blocks = []
+        with pytest.raises(ControllerError) as error:
+            sampled.run(s.n_steps, lambda b: blocks.append(_bits(b.x).copy()), block_steps=70)
+        seen[loop, fuse] = (str(error.value), [b.tolist() for b in blocks], _bits(sampled.batch.state).tolist(),
+                            sampled.batch.warning.tolist())
+    assert seen[True, True] == seen[True, False] == seen[False, False]
+    step = int(seen[True, True][0].split("at step ")[1].split()[0])
+    assert step % 70 != 0 and step > 0, seen[True, True][0]
 
 
 def test_where_the_loop_cannot_run_it_says_why(monkeypatch):

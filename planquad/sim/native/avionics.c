@@ -242,42 +242,68 @@ static int run_pass(planquad_flight *c, flight_range *proto) {
   return finite;
 }
 
-int planquad_flight_step(planquad_flight *c, long k) {
-  const planquad_batch_law *b = &c->base;
-  const long long s = b->start + k;
-  const int computed = s % c->divisor == 0;
-  long long m[3];
-  int due[3];
+/* Step k's plan, the same for every sample: its physics step, whether a command is computed,
+ * each channel's due flag and measurement number (into due, m: 3 each, which the plan points to). */
+static flight_range flight_begin(planquad_flight *c, long k, int *due, long long *m) {
+  const long long s = c->base.start + k;
   for (int ch = 0; ch < c->n_channel; ch++) {
     due[ch] = s % c->channel[ch].divisor == 0;
     m[ch] = s / c->channel[ch].divisor;
   }
-  flight_range proto = {c, k, 0, 0, s, 1, computed, -1, -1, 1, due, m};
-  /* First every sample's sensors and filter: a filter that is not finite stops the run before
-   * any sample's step is applied (the Python loop raises there). */
-  if (!run_pass(c, &proto)) {
-    c->failed = s;
-    return 0;
-  }
-  /* The schedule is the same for every sample: where this step's command goes, and which
-   * command (if any) lands now. */
+  flight_range plan = {c, k, 0, 0, s, 1, s % c->divisor == 0, -1, -1, 1, due, m};
+  return plan;
+}
+
+/* Pass 1 (the sensors and filters) of plan's step over samples [lo, hi): 1, or 0 where a
+ * sample's filter is not finite. */
+static int flight_sense(const flight_range *plan, long lo, long hi) {
+  flight_range w = *plan;
+  w.pass = 1, w.lo = lo, w.hi = hi;
+  sense_range(&w);
+  return w.finite;
+}
+
+/* Between the passes, once: where this step's command goes and which command (if any) lands
+ * now (the ring's schedule is the same for every sample), into plan for pass 2. */
+static void flight_schedule(flight_range *plan) {
+  planquad_flight *c = plan->c;
   int slot = -1, land = -1;
-  if (computed) {
+  if (plan->computed) {
     slot = (c->head + c->count) % c->capacity;
-    c->flight_step[slot] = s + c->delay;
-    c->flight_time[slot] = c->t[k];
+    c->flight_step[slot] = plan->s + c->delay;
+    c->flight_time[slot] = c->t[plan->k];
     c->count++;
   }
-  while (c->count > 0 && c->flight_step[c->head] <= s) {
+  while (c->count > 0 && c->flight_step[c->head] <= plan->s) {
     land = c->head;
     c->head = (c->head + 1) % c->capacity;
     c->count--;
   }
   if (land >= 0) c->applied_time = c->flight_time[land];
-  proto.pass = 2;
-  proto.slot = slot;
-  proto.land = land;
-  run_pass(c, &proto);
+  plan->pass = 2;
+  plan->slot = slot;
+  plan->land = land;
+}
+
+/* Pass 2 (the law, the commands, the records, the verdicts) of a scheduled plan over [lo, hi). */
+static void flight_act(const flight_range *plan, long lo, long hi) {
+  flight_range w = *plan;
+  w.pass = 2, w.lo = lo, w.hi = hi;
+  act_range(&w);
+}
+
+int planquad_flight_step(planquad_flight *c, long k) {
+  int due[3];
+  long long m[3];
+  flight_range plan = flight_begin(c, k, due, m);
+  /* First every sample's sensors and filter: a filter that is not finite stops the run before
+   * any sample's step is applied (the Python loop raises there). */
+  if (!run_pass(c, &plan)) {
+    c->failed = plan.s;
+    return 0;
+  }
+  flight_schedule(&plan);
+  run_pass(c, &plan);
   return 1;
 }
 

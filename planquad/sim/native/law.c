@@ -265,11 +265,13 @@ static void drive_rotors(const planquad_batch_law *c, long k, long i, double *ro
     for (int j = 0; j < c->n_motor; j++) c->rec_motor[(k * c->S + i) * c->n_motor + j] = mrow[j];
 }
 
-void planquad_batch_step(const planquad_batch_law *c, long k) {
+/* Step k of the block for samples [lo, hi): each sample's law, command, records, verdict and
+ * metrics are its own (planquad_batch_step over all of them; loop.c's threads take chunks). */
+static void batch_range(const planquad_batch_law *c, long k, long lo, long hi) {
   const long S = c->S;
   const int ng = c->law.n_gain, adaptive = c->law.adaptive;
   const double *Kk = c->K + k * 2 * ng;
-  for (long i = 0; i < S; i++) {
+  for (long i = lo; i < hi; i++) {
     double *row = c->state + i * c->nstate;
     double x[6], ref[6], z[8], u[2], cmd[2], zdot[8];
     double low[2] = {c->low[i], c->low[S + i]}, high[2] = {c->high[i], c->high[S + i]};
@@ -287,4 +289,8 @@ void planquad_batch_step(const planquad_batch_law *c, long k) {
     unsigned char any = apply(c, k, i, row, x, u, cmd, drive);
     judge(c, k, i, x, cmd, low, high, saturated, row, any);
   }
+}
+
+void planquad_batch_step(const planquad_batch_law *c, long k) {
+  batch_range(c, k, 0, c->S);
 }

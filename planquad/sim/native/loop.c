@@ -50,17 +50,22 @@ static int loop_law(void *arg, long k) {
   }
 }
 
-/* The threads' shared schedule: per step, the per-step work on the caller's thread, then the
- * step's mj_steps handed out in chunks of samples to whichever thread asks next (the caller's
- * too), so that a thread the machine does not schedule in time holds up nothing but a chunk it
- * took. A step is a generation: a thread woken late finds the current step's chunks (the
- * per-step work of that step is done before its generation starts) or none. */
+/* The threads' shared schedule: a phase is one pass over the samples, handed out in chunks to
+ * whichever thread asks next (the caller's too), so that a thread the machine does not schedule
+ * in time holds up nothing but a chunk it took. A phase is a generation: a thread woken late
+ * finds the current phase's chunks (whatever the caller does between phases is done before the
+ * next generation starts) or none. A chunk's work is `work(arg, thread, lo, hi)`: 1, or 0 (a
+ * failure the caller looks at); the phase's answer is the AND of its chunks' (the same in any
+ * order). */
+typedef int (*loop_chunk_fn)(void *arg, int t, long lo, long hi);
+
 typedef struct {
-  planquad_loop *c;
   pthread_mutex_t mu;
   pthread_cond_t wake, finished;
   long generation, next, total, chunk, pending;
-  int stop;
+  int stop, ok;
+  loop_chunk_fn work;
+  void *arg;
 } loop_pool;
 
 typedef struct {
@@ -68,15 +73,18 @@ typedef struct {
   int t;
 } loop_worker;
 
-/* Take and step chunks of the current step until none is left; called with the lock held. */
+/* Take and do chunks of the current phase until none is left; called with the lock held. */
 static void pool_drain(loop_pool *p, int t) {
   while (p->next < p->total) {
     const long lo = p->next, hi = lo + p->chunk < p->total ? lo + p->chunk : p->total;
+    const loop_chunk_fn work = p->work;
+    void *arg = p->arg;
     p->next = hi;
     p->pending++;
     pthread_mutex_unlock(&p->mu);
-    planquad_loop_physics(p->c, t, lo, hi);
+    const int ok = work(arg, t, lo, hi);
     pthread_mutex_lock(&p->mu);
+    p->ok &= ok;
     if (--p->pending == 0 && p->next >= p->total) pthread_cond_signal(&p->finished);
   }
 }
@@ -96,12 +104,61 @@ static void *loop_work(void *arg) {
   return 0;
 }
 
-static long loop_steps(planquad_loop *c, long k0, long k1, loop_before_fn before, loop_after_fn after,
-                       void *arg) {
-  const long S = c->S;
+/* One phase over samples [0, S): every chunk done (by any thread) when it returns. */
+static int pool_phase(loop_pool *p, long S, loop_chunk_fn work, void *arg) {
+  pthread_mutex_lock(&p->mu);
+  p->generation++;
+  p->next = 0;
+  p->total = S;
+  p->work = work;
+  p->arg = arg;
+  p->ok = 1;
+  pthread_cond_broadcast(&p->wake);
+  pool_drain(p, 0);
+  while (p->pending > 0) pthread_cond_wait(&p->finished, &p->mu);
+  const int ok = p->ok;
+  pthread_mutex_unlock(&p->mu);
+  return ok;
+}
+
+/* The threads a block's steps use: nthread (at most 16), fewer where one would get fewer than
+ * per_thread samples. */
+static long loop_threads(const planquad_loop *c) {
   long threads = c->nthread > 1 ? c->nthread : 1;
   if (threads > 16) threads = 16;
-  while (threads > 1 && S / threads < (c->per_thread > 0 ? c->per_thread : 1)) threads--;
+  while (threads > 1 && c->S / threads < (c->per_thread > 0 ? c->per_thread : 1)) threads--;
+  return threads;
+}
+
+/* The pool's threads (thread 0 is the caller): `threads` asked, returns how many there are. */
+static long pool_start(loop_pool *p, long S, long threads, loop_worker *work, pthread_t *id) {
+  *p = (loop_pool){PTHREAD_MUTEX_INITIALIZER, PTHREAD_COND_INITIALIZER, PTHREAD_COND_INITIALIZER,
+                   0, 0, 0, 1, 0, 0, 1, 0, 0};
+  p->chunk = S / (4 * threads) > 1 ? S / (4 * threads) : 1;     /* four chunks a thread */
+  long started = 1;
+  for (; started < threads; started++) {
+    work[started] = (loop_worker){p, (int)started};
+    if (pthread_create(&id[started], 0, loop_work, &work[started]) != 0) break;   /* fewer, then */
+  }
+  return started;
+}
+
+static void pool_stop(loop_pool *p, long started, pthread_t *id) {
+  pthread_mutex_lock(&p->mu);
+  p->stop = 1;
+  pthread_cond_broadcast(&p->wake);
+  pthread_mutex_unlock(&p->mu);
+  for (long t = 1; t < started; t++) pthread_join(id[t], 0);
+}
+
+static int physics_chunk(void *arg, int t, long lo, long hi) {
+  planquad_loop_physics((planquad_loop *)arg, t, lo, hi);
+  return 1;
+}
+
+static long loop_steps(planquad_loop *c, long k0, long k1, loop_before_fn before, loop_after_fn after,
+                       void *arg) {
+  const long S = c->S, threads = loop_threads(c);
   long k = k0;
   if (threads == 1) {
     for (; k < k1; k++) {
@@ -111,37 +168,111 @@ static long loop_steps(planquad_loop *c, long k0, long k1, loop_before_fn before
     }
     return k;
   }
-  loop_pool pool = {c, PTHREAD_MUTEX_INITIALIZER, PTHREAD_COND_INITIALIZER, PTHREAD_COND_INITIALIZER,
-                    0, 0, 0, 1, 0, 0};
-  pool.chunk = S / (4 * threads) > 1 ? S / (4 * threads) : 1;     /* four chunks a thread */
+  loop_pool pool;
   loop_worker work[16];
   pthread_t id[16];
-  long started = 1;
-  for (; started < threads; started++) {
-    work[started] = (loop_worker){&pool, (int)started};
-    if (pthread_create(&id[started], 0, loop_work, &work[started]) != 0) break;   /* fewer, then */
-  }
+  const long started = pool_start(&pool, S, threads, work, id);
   for (; k < k1; k++) {
     if (before(arg, k) != 1) break;
-    pthread_mutex_lock(&pool.mu);
-    pool.generation++;
-    pool.next = 0;
-    pool.total = S;
-    pthread_cond_broadcast(&pool.wake);
-    pool_drain(&pool, 0);
-    while (pool.pending > 0) pthread_cond_wait(&pool.finished, &pool.mu);
-    pthread_mutex_unlock(&pool.mu);
+    pool_phase(&pool, S, physics_chunk, c);
     if (after) after(arg, k);
   }
-  pthread_mutex_lock(&pool.mu);
-  pool.stop = 1;
-  pthread_cond_broadcast(&pool.wake);
-  pthread_mutex_unlock(&pool.mu);
-  for (long t = 1; t < started; t++) pthread_join(id[t], 0);
+  pool_stop(&pool, started, id);
+  return k;
+}
+
+/* The built-in law fused with the physics: a chunk takes step k of its samples, the law's
+ * (law.c's batch_range: a sample's law, records, verdict and metrics are its own) and then
+ * their mj_steps, with no barrier between them; one barrier a step. */
+typedef struct {
+  planquad_loop *c;
+  long k;
+} law_fused;
+
+static int law_chunk(void *arg, int t, long lo, long hi) {
+  law_fused *w = (law_fused *)arg;
+  batch_range((const planquad_batch_law *)w->c->law, w->k, lo, hi);
+  planquad_loop_physics(w->c, t, lo, hi);
+  return 1;
+}
+
+static long law_steps(planquad_loop *c, long k0, long k1, long threads) {
+  loop_pool pool;
+  loop_worker work[16];
+  pthread_t id[16];
+  const long started = pool_start(&pool, c->S, threads, work, id);
+  law_fused w = {c, k0};
+  for (; w.k < k1; w.k++) pool_phase(&pool, c->S, law_chunk, &w);
+  pool_stop(&pool, started, id);
+  return k1;
+}
+
+/* The flight computer fused with the physics. Its step has two passes (avionics.c): the sensors
+ * and filters of every sample, then, if every filter is finite, the schedule of the commands in
+ * flight (shared: once, on the caller's thread) and each sample's law, commands, records and
+ * verdict. A chunk takes, for its samples, pass 2 of step k, their mj_steps and pass 1 of step
+ * k + 1 (which reads nothing but the sample's own state after its mj_step): one barrier a step,
+ * after which the caller checks the filters and schedules step k + 1. The block's first pass 1
+ * is a phase of its own; its last step takes no pass 1 of the next (the next block's tables are
+ * not loaded yet). A filter not finite at step k + 1 stops the block there as
+ * planquad_flight_step does: every sample's step k done, nothing of k + 1 applied. */
+typedef struct {
+  planquad_loop *c;
+  flight_range now, next;     /* pass 2 of step k, pass 1 of step k + 1 (next.k < 0: none) */
+} flight_fused;
+
+static int flight_sense_chunk(void *arg, int t, long lo, long hi) {
+  (void)t;
+  return flight_sense(&((flight_fused *)arg)->now, lo, hi);
+}
+
+static int flight_chunk(void *arg, int t, long lo, long hi) {
+  flight_fused *w = (flight_fused *)arg;
+  flight_act(&w->now, lo, hi);
+  planquad_loop_physics(w->c, t, lo, hi);
+  return w->next.k < 0 ? 1 : flight_sense(&w->next, lo, hi);
+}
+
+static long flight_steps(planquad_loop *c, long k0, long k1, long threads) {
+  planquad_flight *f = (planquad_flight *)c->law;
+  loop_pool pool;
+  loop_worker work[16];
+  pthread_t id[16];
+  const long started = pool_start(&pool, c->S, threads, work, id);
+  int due[2][3];
+  long long m[2][3];
+  int at = 0;       /* which of due, m the step now uses */
+  flight_fused w = {.c = c};
+  w.now = flight_begin(f, k0, due[at], m[at]);
+  long k = k0;
+  if (!pool_phase(&pool, c->S, flight_sense_chunk, &w)) {
+    f->failed = w.now.s;
+  } else {
+    for (; k < k1; k++) {
+      flight_schedule(&w.now);
+      if (k + 1 < k1) w.next = flight_begin(f, k + 1, due[1 - at], m[1 - at]);
+      else w.next.k = -1;
+      const int ok = pool_phase(&pool, c->S, flight_chunk, &w);
+      if (k + 1 == k1) continue;
+      if (!ok) {
+        f->failed = w.next.s;
+        k++;
+        break;
+      }
+      w.now = w.next;
+      at = 1 - at;
+    }
+  }
+  pool_stop(&pool, started, id);
   return k;
 }
 
 long planquad_loop_run(planquad_loop *c, long k0, long k1) {
+  const long threads = loop_threads(c);
+  if (k0 < k1 && threads > 1 && c->fuse && !c->live) {
+    if (c->kind == 0) return law_steps(c, k0, k1, threads);
+    if (c->kind == 1) return flight_steps(c, k0, k1, threads);
+  }
   return loop_steps(c, k0, k1, loop_law, 0, c);
 }
 

@@ -24,6 +24,9 @@ typedef struct {
   int nthread;              /* threads over the samples' mj_step (each sample's own: the same
                                bits at any count), used where each gets >= per_thread */
   long per_thread;
+  int fuse;                 /* 1: on threads, the built-in law's or the flight computer's per-sample
+                               work runs in the threads' chunks with the samples' mj_steps (no
+                               barrier between them); 0: on the caller's thread before them */
   const unsigned char *live;   /* (S,) the samples that step, or NULL: all */
 } planquad_loop;
 

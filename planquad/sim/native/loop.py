@@ -88,8 +88,10 @@ class NativeLoop:
     """The loop over a batch's samples for one native per-step object (NativeBatchLaw, FlightBatchLaw
     or UserBatchLaw, already built on the batch)."""
 
-    def __init__(self, batch, plants, native, *, nthread: int = 1, per_thread: int = PER_THREAD, ctx=None):
-        """ctx: the planquad_loop to fill (planquad.gym.native's embeds one), else a new one."""
+    def __init__(self, batch, plants, native, *, nthread: int = 1, per_thread: int = PER_THREAD, ctx=None,
+                 fuse: bool | None = None):
+        """ctx: the planquad_loop to fill (planquad.gym.native's embeds one), else a new one. fuse:
+        the per-sample work in the threads' chunks (None: unless PLANQUAD_LOOP_FUSE=0)."""
         module = native.module
         ffi = module.ffi
         self.module, self.native = module, native
@@ -113,6 +115,7 @@ class NativeLoop:
         c.model = ffi.cast("const void **", self.model_addresses)
         self.keep = (state, warning)
         self.set_threads(nthread, per_thread=per_thread)
+        c.fuse = int(os.environ.get("PLANQUAD_LOOP_FUSE") != "0" if fuse is None else fuse)
         kind = type(native).__name__
         c.kind = KINDS[kind]
         context = {0: native.ctx, 1: getattr(native, "flight", None), 2: getattr(native, "user_ctx", None)}.get(c.kind)
