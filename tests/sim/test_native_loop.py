@@ -211,15 +211,17 @@ def test_fused_threads_are_the_unfused_loop_and_the_per_step_path_bit_for_bit(S,
         plants = [plant_for(s.with_overrides({"plant.mass": float(rng.uniform(0.4, 0.6))}), law, artefacts=False)
                   for _ in range(S)]
         x0 = initial_state(s) + rng.normal(0, 0.02, (S, 6))
-        x0[S // 3, 1] = 1e3 * (s.estimator is None)       # a sample that diverges (the law's scenario)
-        sensors = _sample_sensors(rng, s.sensors, S) if hasattr(law, "bind") else None
+        flight = hasattr(law, "bind")
+        if not flight:
+            x0[S // 3, 1] = 1e3       # a sample that diverges
+        sensors = _sample_sensors(rng, s.sensors, S) if flight else None
         block_steps = int(rng.integers(37, 150))
         runs = [_fly(plants, law, x0, [s.disturbances] * S, sensors, loop=loop, record=seed != 1, n_steps=s.n_steps,
                      block_steps=block_steps, nthread=2, fuse=fuse)[:2]
                 for loop, fuse in ((True, True), (True, False), (False, False))]
         assert runs[0][0].loop.ctx.fuse == 1 and runs[1][0].loop.ctx.fuse == 0
-        _same(runs[0], runs[1], s.name)
-        _same(runs[0], runs[2], s.name)
+        _same(runs[0], runs[1], f"flight {flight}")
+        _same(runs[0], runs[2], f"flight {flight}")
 
 
 def test_a_filter_failing_mid_block_stops_the_fused_loop_where_the_per_step_path_stops():
