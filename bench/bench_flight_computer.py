@@ -10,7 +10,10 @@ Then the simulation alone (simulate_sampled, no log) of the native law and of th
 with sensors and with sensors + EKF: its Python loop, its native per-step work called once a
 physics step beside Batch.step, and the C loop over a block's steps (planquad/sim/native/loop.c),
 in turn with bare mj_step. Then a sweep of --samples plants with the whole flight computer,
-per step (PLANQUAD_STEP_LOOP=python) and with the C loop, beside bare Batch.step.
+per step (PLANQUAD_STEP_LOOP=python), with the C loop whose per-sample work runs on the caller's
+thread before the threads' mj_steps (PLANQUAD_LOOP_FUSE=0) and with the C loop whose threads'
+chunks take it beside the mj_steps (fused, the default), beside bare Batch.step, the repeats
+taken in turn and the medians compared (--sweeps-only: these alone).
 Prints the cost per step and the ratios. Asserts nothing.
 """
 
@@ -21,7 +24,6 @@ import os
 import pathlib
 import platform
 import sys
-import time
 
 import mujoco
 import numpy as np
@@ -43,6 +45,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--samples", type=int, default=200)
     parser.add_argument("--duration", type=float, default=5.0)
+    parser.add_argument("--sweeps-only", action="store_true", help="only the sweeps")
     args = parser.parse_args()
     case_b = planquad.load_scenario("scenarios/case_b.yaml").replace(duration=args.duration)
     n = case_b.n_steps
@@ -59,6 +62,12 @@ def main() -> None:
                             "estimator": {"type": "kalman"}},
     }
     flights = {name: case_b.with_overrides(v) for name, v in variants.items()}
+    if not args.sweeps_only:
+        single_runs(args, n, bare, flights)
+    sweeps(args, flights)
+
+
+def single_runs(args, n: int, bare, flights: dict) -> None:
     t = interleaved_medians({"bare mj_step": bare, **{
         name: (lambda s=s: planquad.fly(s, keep_steps=False)) for name, s in flights.items()}}, args.repeat)
     for name, seconds in t.items():
@@ -86,28 +95,37 @@ def main() -> None:
         print(f"  {name:40} {seconds * 1e3:9.1f} ms {seconds / n * 1e6:8.2f} us/step "
               f"{seconds / t['bare mj_step']:7.2f}x bare")
 
+def sweeps(args, flights: dict) -> None:
     spec = {"samples": args.samples, "seed": 0, "vary": {"plant.mass": {"uniform": [0.3, 1.2]},
                                                           "disturbances.seed": {"integers": [0, 1000]}}}
+    paths = {"sweep, per step": {"PLANQUAD_STEP_LOOP": "python"},
+             "sweep, C loop, unfused": {"PLANQUAD_LOOP_FUSE": "0"}, "sweep, C loop, fused": {}}
     for name in ("+ sensors", "+ sensors + EKF"):
         whole = flights[name].with_overrides({"disturbances": [{"type": "white_force", "std": [0.01, 0.01]}]})
         steps = args.samples * whole.n_steps
-        swept = {}
-        for path in ("python", None):       # PLANQUAD_STEP_LOOP=python: the per-step path
-            if path:
-                os.environ["PLANQUAD_STEP_LOOP"] = path
-            start = time.perf_counter()
-            result = planquad.sweep(whole, spec)
-            swept[path] = time.perf_counter() - start
-            os.environ.pop("PLANQUAD_STEP_LOOP", None)
+        result = planquad.sweep(whole, spec)
         models = [plant_for(sample_scenario(whole, result.fields, result.values[i], i)).model
                   for i in range(args.samples)]
-        bare_batch = bare_batch_seconds(models, whole.n_steps)
-        print(f"sweep: {args.samples} samples x {whole.n_steps} steps, flight computer at 100 Hz, 10 ms late, {name[2:]}")
-        print(f"  bare Batch.step, same models {bare_batch:7.2f} s  {steps / bare_batch:12,.0f} steps/s")
-        for path, label in (("python", "sweep, per step"), (None, "sweep, C loop")):
-            print(f"  {label:28} {swept[path]:7.2f} s  {steps / swept[path]:12,.0f} steps/s "
-                  f"(success rate {result.summary()['success_rate']:.3f}): {swept[path] / bare_batch:.2f}x bare "
-                  f"({bare_batch / swept[path]:.1%} of bare Batch.step's steps/s)")
+
+        def swept(env):
+            os.environ.update(env)
+            try:
+                planquad.sweep(whole, spec)
+            finally:
+                for key in env:
+                    os.environ.pop(key)
+        t = interleaved_medians({"bare Batch.step": lambda: bare_batch_seconds(models, whole.n_steps),
+                                 **{label: (lambda env=env: swept(env)) for label, env in paths.items()}},
+                                args.repeat)
+        bare_batch = t.pop("bare Batch.step")
+        print(f"sweep: {args.samples} samples x {whole.n_steps} steps, flight computer at 100 Hz, 10 ms late, "
+              f"{name[2:]} (medians of {args.repeat}, in turn)")
+        print(f"  {'bare Batch.step, same models':28} {bare_batch:7.2f} s  {steps / bare_batch:12,.0f} steps/s")
+        for label, seconds in t.items():
+            print(f"  {label:28} {seconds:7.2f} s  {steps / seconds:12,.0f} steps/s "
+                  f"(success rate {result.summary()['success_rate']:.3f}): {seconds / bare_batch:.2f}x bare "
+                  f"({bare_batch / seconds:.1%} of bare Batch.step's steps/s)")
+
 
 if __name__ == "__main__":
     main()
