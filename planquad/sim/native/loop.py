@@ -11,10 +11,14 @@ stage is mjSTAGE_NONE; the engines bind no derived field).
 
 MuJoCo's functions are resolved from the libmujoco that the mujoco module has loaded (ctypes on
 that file: the same library, not a second copy), and the models' and datas' addresses are the
-Python objects' (`_address`). Threads: for S > 1, the samples' mj_steps split over `nthread`
+Python objects' (`_address`). Threads: for S > 1, the samples are handed out in chunks to `nthread`
 threads (one mjData each, of the first model, as a Batch's threads have) where each gets at
-least `per_thread` samples; the per-step work stays on the caller's thread (the flight
-computer's splits itself, planquad.sim.native.flight.set_threads).
+least `per_thread` samples. For the built-in law and the flight computer a chunk does its
+samples' per-step work with their mj_steps (loop.c's law_steps, flight_steps: one barrier a step;
+the flight computer's shared schedule once between them, on the caller's thread); for a compiled
+controller, the gym, or under PLANQUAD_LOOP_FUSE=0 (`fuse`), the per-step work runs on the
+caller's thread before the threads' mj_steps (the flight computer's then splits itself,
+planquad.sim.native.flight.set_threads). Each sample's work is its own: the same bits either way.
 
 SampledLoop keeps its per-step path where the per-step work runs in Python (a Python law, the
 flight computer's Python loop), with loop=False, and under PLANQUAD_STEP_LOOP=python (for
@@ -39,7 +43,7 @@ from planquad.errors import NativeUnavailable
 
 # The per-step work planquad_loop_run calls for each (the gym's env step has its own, loop.c)
 KINDS = {"NativeBatchLaw": 0, "FlightBatchLaw": 1, "UserBatchLaw": 2, "GymFlight": 3}
-PER_THREAD = 16     # samples a thread must have before the mj_steps are split (two barriers a step)
+PER_THREAD = 16     # samples a thread must have before a step is split (one barrier a step)
 
 
 @functools.cache
