@@ -118,9 +118,10 @@ def sweeps(args, flights: dict) -> None:
                                  **{label: (lambda env=env: swept(env)) for label, env in paths.items()}},
                                 args.repeat)
         bare_batch = t.pop("bare Batch.step")
-        print(f"sweep: {args.samples} samples x {whole.n_steps} steps, flight computer at 100 Hz, 10 ms late, "
-              f"{name[2:]} (medians of {args.repeat}, in turn)")
-        print(f"  {'bare Batch.step, same models':28} {bare_batch:7.2f} s  {steps / bare_batch:12,.0f} steps/s")
+        print(f"sweep: {args.samples} samples x {whole.n_steps} steps, flight computer at 100 Hz, "
+              f"10 ms late, {name[2:]} (medians of {args.repeat}, in turn)")
+        print(f"  {'bare Batch.step, same models':28} {bare_batch:7.2f} s  "
+              f"{steps / bare_batch:12,.0f} steps/s")
         for label, seconds in t.items():
             print(f"  {label:28} {seconds:7.2f} s  {steps / seconds:12,.0f} steps/s "
                   f"(success rate {result.summary()['success_rate']:.3f}): {seconds / bare_batch:.2f}x bare "

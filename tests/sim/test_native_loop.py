@@ -191,11 +191,12 @@ def test_a_controller_failing_mid_block_fails_the_loop_as_the_per_step_path():
 
 
 EKF_TEXT = ("duration: {duration}\ncontroller: {{rate: 100, delay: 0.01, integral: true}}\n"
-            "sensors: {{position: {{rate: 100, std: [0.002, 0.002], seed: 1}}, attitude: {{rate: 500, std: 0.002, "
-            "seed: 2}}, rate: {{rate: 500, std: 0.005, bias_walk: 0.01, seed: 3}}}}\n"
+            "sensors: {{position: {{rate: 100, std: [0.002, 0.002], seed: 1}}, "
+            "attitude: {{rate: 500, std: 0.002, seed: 2}}, rate: {{rate: 500, std: 0.005, bias_walk: 0.01, seed: 3}}}}\n"
             "estimator: {{type: kalman, gyro_bias: true, model_error: true}}\n"
             "plant: {{actuator: {{time_constant: 0.001, gain: 0.995}}}}\n"
-            "disturbances: [{{type: sensor_noise, std: [0.001, 0.002, 0.001, 0.002, 0.001, 0.003], seed: 4}}, "
+            "disturbances: [{{type: sensor_noise, std: [0.001, 0.002, 0.001, 0.002, 0.001, 0.003], "
+            "seed: 4}}, "
             "{{type: white_force, std: [0.01, 0.01], seed: 5}}]\n")
 
 
@@ -208,16 +209,16 @@ def test_fused_threads_are_the_unfused_loop_and_the_per_step_path_bit_for_bit(S,
     for s in (parse_scenario(EKF_TEXT.format(duration=0.4), source="ekf.yaml", defaults=default_vehicle()),
               _law_scenario(rng)[0]):
         law = law_for(s)
-        plants = [plant_for(s.with_overrides({"plant.mass": float(rng.uniform(0.4, 0.6))}), law, artefacts=False)
-                  for _ in range(S)]
+        plants = [plant_for(s.with_overrides({"plant.mass": float(rng.uniform(0.4, 0.6))}), law,
+                            artefacts=False) for _ in range(S)]
         x0 = initial_state(s) + rng.normal(0, 0.02, (S, 6))
         flight = hasattr(law, "bind")
         if not flight:
             x0[S // 3, 1] = 1e3       # a sample that diverges
         sensors = _sample_sensors(rng, s.sensors, S) if flight else None
         block_steps = int(rng.integers(37, 150))
-        runs = [_fly(plants, law, x0, [s.disturbances] * S, sensors, loop=loop, record=seed != 1, n_steps=s.n_steps,
-                     block_steps=block_steps, nthread=2, fuse=fuse)[:2]
+        runs = [_fly(plants, law, x0, [s.disturbances] * S, sensors, loop=loop, record=seed != 1,
+                     n_steps=s.n_steps, block_steps=block_steps, nthread=2, fuse=fuse)[:2]
                 for loop, fuse in ((True, True), (True, False), (False, False))]
         assert runs[0][0].loop.ctx.fuse == 1 and runs[1][0].loop.ctx.fuse == 0
         _same(runs[0], runs[1], f"flight {flight}")
@@ -246,8 +247,8 @@ def test_a_filter_failing_mid_block_stops_the_fused_loop_where_the_per_step_path
         blocks = []
         with pytest.raises(ControllerError) as error:
             sampled.run(s.n_steps, lambda b: blocks.append(_bits(b.x).copy()), block_steps=70)
-        seen[loop, fuse] = (str(error.value), [b.tolist() for b in blocks], _bits(sampled.batch.state).tolist(),
-                            sampled.batch.warning.tolist())
+        seen[loop, fuse] = (str(error.value), [b.tolist() for b in blocks],
+                            _bits(sampled.batch.state).tolist(), sampled.batch.warning.tolist())
     assert seen[True, True] == seen[True, False] == seen[False, False]
     step = int(seen[True, True][0].split("at step ")[1].split()[0])
     assert step % 70 != 0 and step > 0, seen[True, True][0]
