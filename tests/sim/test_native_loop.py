@@ -192,7 +192,8 @@ def test_a_controller_failing_mid_block_fails_the_loop_as_the_per_step_path():
 
 EKF_TEXT = ("duration: {duration}\ncontroller: {{rate: 100, delay: 0.01, integral: true}}\n"
             "sensors: {{position: {{rate: 100, std: [0.002, 0.002], seed: 1}}, "
-            "attitude: {{rate: 500, std: 0.002, seed: 2}}, rate: {{rate: 500, std: 0.005, bias_walk: 0.01, seed: 3}}}}\n"
+            "attitude: {{rate: 500, std: 0.002, seed: 2}}, "
+            "rate: {{rate: 500, std: 0.005, bias_walk: 0.01, seed: 3}}}}\n"
             "estimator: {{type: kalman, gyro_bias: true, model_error: true}}\n"
             "plant: {{actuator: {{time_constant: 0.001, gain: 0.995}}}}\n"
             "disturbances: [{{type: sensor_noise, std: [0.001, 0.002, 0.001, 0.002, 0.001, 0.003], "
