@@ -54,14 +54,7 @@ def dare_doubling(Phi: np.ndarray, Gamma: np.ndarray, Q: np.ndarray, R: np.ndarr
             W = eye + G @ H
             WA = np.linalg.solve(W, A)                                      # W⁻¹A
             WG = np.linalg.solve(W, G)                                      # W⁻¹G
-            At = np.swapaxes(A, -1, -2)
-            H_next = H + At @ H @ WA
-            G = G + A @ WG @ At
-            A = A @ WA
-            H_next = (H_next + np.swapaxes(H_next, -1, -2)) / 2
-            G = (G + np.swapaxes(G, -1, -2)) / 2
-            change = np.abs(H_next - H).max(axis=(-2, -1))
-            H = H_next
+            A, G, H, change = _doubled(A, G, H, WA, WG)
             # A member that overflowed has no stabilising solution: parked at zeros (W = I) so
             # that the batch's solves go on for the others.
             lost = ~(np.isfinite(change) & np.isfinite(A).all(axis=(-2, -1)) & np.isfinite(G).all(axis=(-2, -1)))
@@ -71,6 +64,19 @@ def dare_doubling(Phi: np.ndarray, Gamma: np.ndarray, Q: np.ndarray, R: np.ndarr
             if (settled | failed).all():
                 break
     return H, settled & _stabilising(Phi, Gamma, R, N, H, settled)
+
+
+
+def _doubled(A, G, H, WA, WG):
+    """One doubling of (A, G, H) (each (B, k, k)) given W⁻¹A and W⁻¹G, W = I + GH: the next
+    A, G, H (G and H symmetrised) and each member's largest change of H (B,)."""
+    At = np.swapaxes(A, -1, -2)
+    H_next = H + At @ H @ WA
+    G = G + A @ WG @ At
+    A = A @ WA
+    H_next = (H_next + np.swapaxes(H_next, -1, -2)) / 2
+    G = (G + np.swapaxes(G, -1, -2)) / 2
+    return A, G, H_next, np.abs(H_next - H).max(axis=(-2, -1))
 
 
 def _dare_doubling_frozen(Phi, Gamma, Q, R, N):
@@ -92,14 +98,7 @@ def _dare_doubling_frozen(Phi, Gamma, Q, R, N):
             W = eye + G @ H
             WAG = np.linalg.solve(W, np.concatenate([A, G], axis=-1))     # W⁻¹[A | G]
             WA, WG = WAG[..., :k], WAG[..., k:]
-            At = np.swapaxes(A, -1, -2)
-            H_next = H + At @ H @ WA
-            G = G + A @ WG @ At
-            A = A @ WA
-            H_next = (H_next + np.swapaxes(H_next, -1, -2)) / 2
-            G = (G + np.swapaxes(G, -1, -2)) / 2
-            change = np.abs(H_next - H).max(axis=(-2, -1))
-            H = H_next
+            A, G, H, change = _doubled(A, G, H, WA, WG)
             lost = ~(np.isfinite(change) & np.isfinite(A).all(axis=(-2, -1)) & np.isfinite(G).all(axis=(-2, -1)))
             done = ~lost & (change <= TOLERANCE * np.abs(H).max(axis=(-2, -1)))
             P[live[done]] = H[done]

@@ -32,7 +32,7 @@ import numpy as np
 import scipy.sparse
 
 from planquad.controllers.mpc_options import CONDENSED_SETTINGS, SolveCounts
-from planquad.controllers.mpc_support import CHUNK, _csc_order, _csc_structure, _one_thread, timed_solve
+from planquad.controllers.mpc_support import CHUNK, _csc_order, _csc_structure, _one_thread, rolled_out, timed_solve
 
 NX, NU = 6, 2
 
@@ -191,11 +191,7 @@ class CondensedMpc:
         d, N = self.design, self.design.options.horizon
         x, U = self.last_x0[i], self.last_u[i].reshape(N, NU)
         Phi, Gamma = d.stages.get("Phi", self.last_k, N), d.stages.get("Gamma", self.last_k, N)
-        states = np.empty((N, NX))
-        for s in range(N):
-            x = Phi[s] @ x + Gamma[s] @ U[s]
-            states[s] = x
-        return states
+        return rolled_out(Phi, Gamma, x, U)
 
     def _solver(self, P_data, A_data, q, l, u):
         if self.solver is None:

@@ -40,7 +40,7 @@ import numpy as np
 
 from planquad.controllers.mpc_condensed import d_lqr
 from planquad.controllers.mpc_options import DAQP_SETTINGS, REFUSED, SolveCounts
-from planquad.controllers.mpc_support import _one_thread
+from planquad.controllers.mpc_support import _one_thread, rolled_out
 
 NX, NU = 6, 2
 FAST_CHUNK = 128        # control steps whose stage data are computed together (0.7.0's: 32)
@@ -271,11 +271,7 @@ class DaqpMpc:
         d, N = self.design, self.N
         x, U = self.last_x0[i], self.last_u[i].reshape(N, NU)
         Phi, Gamma = d.stages.get("Phi", self.last_k, N), d.stages.get("Gamma", self.last_k, N)
-        states = np.empty((N, NX))
-        for s in range(N):
-            x = Phi[s] @ x + Gamma[s] @ U[s]
-            states[s] = x
-        return states
+        return rolled_out(Phi, Gamma, x, U)
 
     def step(self, row, j: int, seen: np.ndarray, z: np.ndarray, *, low, high, noise=None, step=None):
         """As RunningMpc.step: u (2, S), cmd (2, S), zdot (0, S), signals (3, S)."""

@@ -63,3 +63,13 @@ def timed_solve(running, attempt):
     status = int(result.info.status_val)
     running.rho_initial = int(result.info.rho_updates) == 0
     return result, status, int(result.info.iter), status != SOLVED or not np.all(np.isfinite(result.x))
+
+
+def rolled_out(Phi: np.ndarray, Gamma: np.ndarray, x: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """The stages' δx (N, 6) from δx₀ x (6,) under the commands U (N, 2): x ← Φₛx + Γₛuₛ, the
+    plan a solve predicts (Phi (N, 6, 6), Gamma (N, 6, 2))."""
+    states = np.empty((len(U), Phi.shape[-1]))
+    for s in range(len(U)):
+        x = Phi[s] @ x + Gamma[s] @ U[s]
+        states[s] = x
+    return states
