@@ -66,7 +66,8 @@ from planquad.controllers.mpc_options import (  # noqa: F401
     SolveCounts,
     mpc_summary,
 )
-from planquad.controllers.mpc_support import CHUNK, _csc_order, _csc_structure, _one_thread, timed_solve  # noqa: F401
+from planquad.controllers.mpc_support import (CHUNK, OsqpWarmStart, _csc_order, _csc_structure,  # noqa: F401
+                                              _one_thread, timed_solve)
 from planquad.controllers.mpc_fast import FAST_CHUNK, sampled_stages
 from planquad.controllers.tracking import TrackingLaw
 from planquad.controllers.weights import LqrWeights
@@ -307,7 +308,7 @@ class MpcLaw:
         raise TypeError("an MpcLaw runs bound to a loop (MpcLaw.bind), inside the flight computer")
 
 
-class RunningMpc:
+class RunningMpc(OsqpWarmStart):
     """One loop's MPC over S samples: one OSQP solver, each sample's warm start and commands in flight.
 
     The samples share the nominal model, so the QP's matrices (P, A) at a control step are the
@@ -466,20 +467,3 @@ class RunningMpc:
             block = y[start:start + width * count].reshape(count, width)
             ys[start:start + width * count] = np.concatenate([block[1:], block[-1:]]).ravel()
         self.x_warm[i], self.y_warm[i] = xs, ys
-
-    def state(self) -> dict[str, np.ndarray]:
-        return {"x_warm": self.x_warm.copy(), "y_warm": self.y_warm.copy(), "past": self.past.copy(),
-                "previous": self.previous.copy(), "counts": self.solve_counts.values.copy()}
-
-    def set_state(self, state: dict[str, np.ndarray]) -> None:
-        for name in ("x_warm", "y_warm", "past", "previous"):
-            np.copyto(getattr(self, name), state[name])
-        np.copyto(self.solve_counts.values, state["counts"])
-        self.solve_counts.recent.clear()
-        self.rho_initial = False
-
-    def timing(self) -> dict:
-        """Wall time in the solver (update + solve): total, mean and max per solve, s."""
-        times = np.array(self.solve_times) if self.solve_times else np.zeros(1)
-        return {"solves": len(self.solve_times), "total": self.seconds, "mean": float(times.mean()),
-                "max": float(times.max())}

@@ -32,7 +32,8 @@ import numpy as np
 import scipy.sparse
 
 from planquad.controllers.mpc_options import CONDENSED_SETTINGS, SolveCounts
-from planquad.controllers.mpc_support import CHUNK, _csc_order, _csc_structure, _one_thread, rolled_out, timed_solve
+from planquad.controllers.mpc_support import (CHUNK, OsqpWarmStart, _csc_order, _csc_structure, _one_thread,
+                                              rolled_out, timed_solve)
 
 NX, NU = 6, 2
 
@@ -123,7 +124,7 @@ def condense(Phi, Gamma, Qd, Nd, Rd, P_N):
     return H, G, Sx, Su
 
 
-class CondensedMpc:
+class CondensedMpc(OsqpWarmStart):
     """One loop's condensed MPC over S samples (what MpcLaw.bind makes from 0.7.0 on): one OSQP
     solver whose P and A are rewritten in place each control step, each sample's warm start
     (the last plan of commands shifted by a stage, and its duals) and commands in flight."""
@@ -313,22 +314,6 @@ class CondensedMpc:
             block = y[start:start + width * N].reshape(N, width)
             ys[start:start + width * N] = np.concatenate([block[1:], block[-1:]]).ravel()
         self.y_warm[i] = ys
-
-    def state(self) -> dict[str, np.ndarray]:
-        return {"x_warm": self.x_warm.copy(), "y_warm": self.y_warm.copy(), "past": self.past.copy(),
-                "previous": self.previous.copy(), "counts": self.solve_counts.values.copy()}
-
-    def set_state(self, state: dict[str, np.ndarray]) -> None:
-        for name in ("x_warm", "y_warm", "past", "previous"):
-            np.copyto(getattr(self, name), state[name])
-        np.copyto(self.solve_counts.values, state["counts"])
-        self.solve_counts.recent.clear()
-        self.rho_initial = False
-
-    def timing(self) -> dict:
-        times = np.array(self.solve_times) if self.solve_times else np.zeros(1)
-        return {"solves": len(self.solve_times), "total": self.seconds, "mean": float(times.mean()),
-                "max": float(times.max())}
 
 
 def d_lqr(running, row, i, dx) -> np.ndarray:

@@ -73,3 +73,26 @@ def rolled_out(Phi: np.ndarray, Gamma: np.ndarray, x: np.ndarray, U: np.ndarray)
         x = Phi[s] @ x + Gamma[s] @ U[s]
         states[s] = x
     return states
+
+
+class OsqpWarmStart:
+    """The checkpoint and timing of an OSQP MPC over S samples (RunningMpc's sparse QP,
+    CondensedMpc's): its warm starts x_warm, y_warm, the predictor's past commands, the previous
+    command, the solve counts, and solve_times, seconds (s) of the solver calls."""
+
+    def state(self) -> dict[str, np.ndarray]:
+        return {"x_warm": self.x_warm.copy(), "y_warm": self.y_warm.copy(), "past": self.past.copy(),
+                "previous": self.previous.copy(), "counts": self.solve_counts.values.copy()}
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        for name in ("x_warm", "y_warm", "past", "previous"):
+            np.copyto(getattr(self, name), state[name])
+        np.copyto(self.solve_counts.values, state["counts"])
+        self.solve_counts.recent.clear()
+        self.rho_initial = False
+
+    def timing(self) -> dict:
+        """Wall time in the solver (update + solve): total, mean and max per solve, s."""
+        times = np.array(self.solve_times) if self.solve_times else np.zeros(1)
+        return {"solves": len(self.solve_times), "total": self.seconds, "mean": float(times.mean()),
+                "max": float(times.max())}
