@@ -15,6 +15,14 @@ order, its group offsets and CRC true; each topic's messages in log-time order (
 readers in log-time order read them in file order); no two attachments or metadata records
 of one name. A file without its footer (a killed run) is held to the same, up to the record its
 end cuts: where it stops; no indexed reader opens such a file.
+
+What a walk may cost is bounded by the file, not by what its chunks claim to inflate to: a
+chunk's messages are handed on as they are parsed (a reader that counts them refuses the first
+one too many, not a chunk of two million later), and the schema and channel records, which no
+reader counts, are bounded here: at most MAX_DECLARED of each kind, each at most
+MAX_DECLARATION_BYTES, each id at most once a chunk, MAX_DECLARATIONS records in all (repeats
+included: a 5 KB chunk of 2 million copies of one channel record took 4 minutes; 8 chunks of one
+60 MiB schema each, 16 KB, held 770 MB).
 """
 
 from __future__ import annotations
@@ -43,6 +51,12 @@ _READERS = {Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channe
             Opcode.ATTACHMENT_INDEX: AttachmentIndex, Opcode.METADATA_INDEX: MetadataIndex,
             Opcode.SUMMARY_OFFSET: SummaryOffset, Opcode.FOOTER: Footer}
 _DATA = (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.CHUNK, Opcode.ATTACHMENT, Opcode.METADATA, Opcode.DATA_END)
+# Schema and Channel records: a run declares 4 to 8 of each, once, each under 64 KiB (a named
+# topic's schema is at most planquad.logs.named_proto.MAX_SCHEMA_BYTES); a tool that re-chunks a
+# log (the mcap CLI) repeats them in each chunk that uses them.
+MAX_DECLARED = 256                   # distinct schemas, and distinct channels
+MAX_DECLARATION_BYTES = 1 << 17      # one Schema or Channel record
+MAX_DECLARATIONS = 1 << 16           # Schema and Channel records in all, repeats included
 _SUMMARY = (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.STATISTICS, Opcode.CHUNK_INDEX, Opcode.ATTACHMENT_INDEX,
             Opcode.METADATA_INDEX, Opcode.SUMMARY_OFFSET, Opcode.FOOTER)
 
@@ -113,6 +127,8 @@ class _State:
         self.last: dict[str, int] = {}       # the last log time on each topic
         self.names: dict[str, set[str]] = {"attachment": set(), "metadata": set()}
         self.footer_seen = False
+        self.declarations = 0                # Schema and Channel records read in the data section
+        self.bodies: dict[tuple[int, int], bytes] = {}   # (opcode, id): the body that declared it
 
     # --- reading records
 
@@ -170,19 +186,35 @@ class _State:
                     raise LayoutError("its data section's CRC (DataEnd) does not match the data section")
                 break
             if opcode == Opcode.CHUNK:
-                pending = self._chunk(start, body, where)
-                yield from pending.pop("records")
+                pending = {}
+                yield from self._chunk(start, body, where, pending)
             else:
+                if opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+                    self._count_declaration(opcode, body, where)
                 record = self._parse(opcode, body, where)
                 if opcode == Opcode.ATTACHMENT:
                     self._attachment(start, record)
                 elif opcode == Opcode.METADATA:
                     self._metadata(start, record)
-                if self._declare(record, where) or opcode in (Opcode.ATTACHMENT, Opcode.METADATA):
+                if self._declare(record, where):
+                    self.bodies[(opcode, record.id)] = body
+                    yield record
+                elif opcode in (Opcode.ATTACHMENT, Opcode.METADATA):
                     yield record
         self._summary()
 
     # --- the data section
+
+    def _count_declaration(self, opcode: int, body: bytes, where: str) -> None:
+        """A Schema or Channel record's body, bounded before it is parsed (LayoutError beyond)."""
+        self.declarations += 1
+        kind = "schema" if opcode == Opcode.SCHEMA else "channel"
+        if len(body) > MAX_DECLARATION_BYTES:
+            raise LayoutError(f"a {kind} record of {len(body)} bytes {where}, expected at most "
+                              f"{MAX_DECLARATION_BYTES} (planquad's are under 64 KiB)")
+        if self.declarations > MAX_DECLARATIONS:
+            raise LayoutError(f"more than {MAX_DECLARATIONS} schema and channel records (a run writes at most "
+                              f"16; a re-chunked log repeats them once a chunk)")
 
     def _declare(self, record, where: str) -> bool:
         """A Schema or Channel: registered (True) the first time; a repeat must be identical."""
@@ -201,6 +233,8 @@ class _State:
             if known[ident] != record:
                 raise LayoutError(f"two different {kind} records with id {ident}")
             return False
+        if len(known) >= MAX_DECLARED:
+            raise LayoutError(f"more than {MAX_DECLARED} {kind}s (a run writes at most 8)")
         known[ident] = record
         return True
 
@@ -220,7 +254,9 @@ class _State:
         self.names["metadata"].add(record.name)
         self.metadata_indexes.append(MetadataIndex(offset=start, length=self.at - start, name=record.name))
 
-    def _chunk(self, start: int, body: bytes, where: str) -> dict:
+    def _chunk(self, start: int, body: bytes, where: str, pending: dict) -> Iterator:
+        """The chunk's records, each as it is parsed; then its checks, and `pending` filled with
+        what its message indexes and its chunk index are checked against."""
         chunk = self._parse(Opcode.CHUNK, body, where)
         if chunk.compression not in ("", "zstd"):
             raise LayoutError(f"chunk compression {chunk.compression!r} (planquad writes zstd)")
@@ -232,7 +268,8 @@ class _State:
             raise LayoutError(f"a chunk ({where}) whose data is not the {chunk.uncompressed_size} bytes it says")
         if chunk.uncompressed_crc not in (0, zlib.crc32(data)):
             raise LayoutError(f"a chunk ({where}) whose CRC does not match its data")
-        records, entries = [], {}             # entries: {channel: ([log times], [offsets])} in file order
+        entries = {}                          # {channel: ([log times], [offsets])} in file order
+        declared = set()                      # (opcode, id) of the schemas and channels this chunk declares
         topics = {ident: channel.topic for ident, channel in self.channels.items()}
         last, size, at = self.last, len(data), 0
         unpack_prefix, unpack_message, fixed = _PREFIX.unpack_from, _MESSAGE.unpack_from, _PREFIX.size + _MESSAGE.size
@@ -259,12 +296,23 @@ class _State:
                     found = entries[channel_id] = ([], [])
                 found[0].append(log_time)
                 found[1].append(at)
-                records.append(Message(channel_id=channel_id, log_time=log_time, data=data[at + fixed:end],
-                                       publish_time=publish_time, sequence=sequence))
+                yield Message(channel_id=channel_id, log_time=log_time, data=data[at + fixed:end],
+                              publish_time=publish_time, sequence=sequence)
             elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
-                record = self._parse(opcode, data[at + _PREFIX.size:end], f"in the chunk {where}")
+                inner = data[at + _PREFIX.size:end]
+                self._count_declaration(opcode, inner, f"in the chunk {where}")
+                key = (opcode, struct.unpack_from("<H", inner)[0] if len(inner) >= 2 else -1)
+                if key in declared:
+                    raise LayoutError(f"a {'schema' if opcode == Opcode.SCHEMA else 'channel'} declared twice in "
+                                      f"one chunk ({where}), which no writer does")
+                declared.add(key)
+                if self.bodies.get(key) == inner:
+                    at = end
+                    continue                  # a repeat of a record already read, byte for byte
+                record = self._parse(opcode, inner, f"in the chunk {where}")
                 if self._declare(record, where):
-                    records.append(record)
+                    self.bodies[key] = bytes(inner)
+                    yield record
                     if isinstance(record, Channel):
                         topics[record.id] = record.topic
             else:
@@ -280,8 +328,7 @@ class _State:
             self.times = [min(self.times[0], span[0]), max(self.times[1], span[1])] if self.times else list(span)
         for channel_id, (times, _) in entries.items():
             self.counts[channel_id] = self.counts.get(channel_id, 0) + len(times)
-        return {"records": records, "chunk": chunk, "start": start, "end": self.at, "entries": entries,
-                "indexes": {}}
+        pending.update(chunk=chunk, start=start, end=self.at, entries=entries, indexes={})
 
     def _message_index(self, pending: dict, start: int, body: bytes) -> None:
         """A Message Index record after the chunk `pending`: its (log time, offset) pairs must be those
