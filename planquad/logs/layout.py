@@ -16,13 +16,15 @@ readers in log-time order read them in file order); no two attachments or metada
 of one name. A file without its footer (a killed run) is held to the same, up to the record its
 end cuts: where it stops; no indexed reader opens such a file.
 
-What a walk may cost is bounded by the file, not by what its chunks claim to inflate to: a
+What a walk may cost is bounded by the file, not by what its chunks claim to inflate to: all
+its chunks together inflate to at most MIN_INFLATION + INFLATION times the file's size; a
 chunk's messages are handed on as they are parsed (a reader that counts them refuses the first
-one too many, not a chunk of two million later), and the schema and channel records, which no
+one too many, not a chunk of two million later); and the schema and channel records, which no
 reader counts, are bounded here: at most MAX_DECLARED of each kind, each at most
 MAX_DECLARATION_BYTES, each id at most once a chunk, MAX_DECLARATIONS records in all (repeats
-included: a 5 KB chunk of 2 million copies of one channel record took 4 minutes; 8 chunks of one
-60 MiB schema each, 16 KB, held 770 MB).
+included). Before (attack31): a 5 KB chunk of 2 million copies of one channel record took 4
+minutes; 8 chunks of one 60 MiB schema each, 16 KB, held 770 MB; 88 KB of chunks of one-MiB JSON
+steps took 11 s (a 1 MB file 100 s).
 """
 
 from __future__ import annotations
@@ -57,6 +59,11 @@ _DATA = (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.CHUNK, Opcode.ATTACHMENT, Opcode.
 MAX_DECLARED = 256                   # distinct schemas, and distinct channels
 MAX_DECLARATION_BYTES = 1 << 17      # one Schema or Channel record
 MAX_DECLARATIONS = 1 << 16           # Schema and Channel records in all, repeats included
+# What all the chunks of a file may inflate to: a log of a hover at rest (every step the same but
+# its time) inflates 30-fold, Case B's 1.6-fold; a chunk of 60 one-MiB JSON steps of blanks, 4.4 KB
+# (14,000-fold: a 1 MB file took replay 100 s, verify several passes of that).
+INFLATION = 1024                     # times the file's size, beyond MIN_INFLATION
+MIN_INFLATION = 64 << 20
 _SUMMARY = (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.STATISTICS, Opcode.CHUNK_INDEX, Opcode.ATTACHMENT_INDEX,
             Opcode.METADATA_INDEX, Opcode.SUMMARY_OFFSET, Opcode.FOOTER)
 
@@ -128,6 +135,7 @@ class _State:
         self.names: dict[str, set[str]] = {"attachment": set(), "metadata": set()}
         self.footer_seen = False
         self.declarations = 0                # Schema and Channel records read in the data section
+        self.inflated = 0                    # bytes the chunks read so far inflate to
         self.bodies: dict[tuple[int, int], bytes] = {}   # (opcode, id): the body that declared it
 
     # --- reading records
@@ -263,6 +271,10 @@ class _State:
         if chunk.uncompressed_size > self.max_chunk:
             raise LayoutError(f"a chunk of {chunk.uncompressed_size} bytes decompressed, expected at most "
                               f"{self.max_chunk}")
+        self.inflated += chunk.uncompressed_size
+        if self.inflated > MIN_INFLATION + INFLATION * self.size:
+            raise LayoutError(f"its chunks inflate to more than {INFLATION} times the file's {self.size} bytes "
+                              f"(a planquad log, at most ~30 times): a decompression bomb")
         data = _inflate(chunk.data, chunk.uncompressed_size) if chunk.compression else chunk.data
         if len(data) != chunk.uncompressed_size:
             raise LayoutError(f"a chunk ({where}) whose data is not the {chunk.uncompressed_size} bytes it says")

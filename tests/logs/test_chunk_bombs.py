@@ -146,3 +146,24 @@ def test_a_log_whose_chunks_each_redeclare_their_channels_verifies(tmp_path, cap
     redeclared.write_bytes(_redeclaring(records(genuine.read_bytes()), chunk_size=4096))
     capsys.readouterr()
     assert main(["replay", str(redeclared), "--verify"]) == 0, capsys.readouterr().err
+
+
+def test_chunks_that_inflate_a_thousandfold_are_refused_before_they_are_read(tmp_path, capsys):
+    """Chunks of 60 one-MiB JSON steps padded with blanks (each step valid, each chunk ~5 KB): an
+    88 KB file of 20 took replay 11 s (a 1 MB file 100 s); now refused at the chunk that takes
+    the file past 64 MiB + 1024 times its size, before inflating it."""
+    import orjson
+    from mcap.records import MessageIndex
+
+    from planquad.sim.records import STEP_FIELDS
+
+    step = {name: 0.0 if not shape else [0.0] * shape[0] for name, (shape, _) in STEP_FIELDS.items()}
+    body = orjson.dumps(step)
+    padded = body[:-1] + b" " * ((1 << 20) - len(body) - 64) + b"}"
+    message = _record(Message(channel_id=1, sequence=0, log_time=0, publish_time=0, data=padded))
+    raw = _record(_channel(topic="/planquad/step")) + message * 60
+    start = len(raw) - 60 * len(message)
+    chunk = _chunk(raw) + _record(MessageIndex(channel_id=1, records=[(0, start + i * len(message))
+                                                                       for i in range(60)]))
+    err = _refused(tmp_path, _cut_log(*[chunk] * 3), capsys)
+    assert "inflate to more than 1024 times the file's" in err and "decompression bomb" in err
