@@ -10,8 +10,10 @@ what that release wrote; one that does not reproduce says so, naming both versio
 from __future__ import annotations
 
 import dataclasses
+import math
 import pathlib
 import re
+import struct
 import tempfile
 
 import numpy as np
@@ -460,6 +462,9 @@ def _summary_difference(logged: dict, derived: dict) -> str | None:
     the shape the log's release wrote (summary_as_written_by)."""
     for key in sorted(set(logged) | set(derived)):
         if key in UNPROVABLE:
+            found = _unprovable_shape(key, logged.get(key, _ABSENT))
+            if found:
+                return found
             continue
         found = _first_unequal(logged.get(key, _ABSENT), derived.get(key, _ABSENT), f"summary.{key}")
         if found:
@@ -477,16 +482,34 @@ class _Absent:
 _ABSENT = _Absent()
 
 
+def _unprovable_shape(key: str, value) -> str | None:
+    """The wall time and real-time factor are the machine's, never compared, but they are numbers
+    as a run writes them (the wall time a finite float >= 0, the factor one > 0, or null where the
+    wall time was 0): a text or an object there is not a run's, and `replay` would print it."""
+    ok = value is _ABSENT or (type(value) is float and math.isfinite(value) and (
+        value >= 0 if key == "wall_time" else value > 0)) or (key == "real_time_factor" and value is None)
+    return None if ok else (f"summary.{key}: logged {_printable(repr(value), 60, quote=False)}, which no run "
+                            f"writes (a finite number of seconds, or a positive factor)")
+
+
 def _first_unequal(a, b, where: str) -> str | None:
+    """Equal JSON values: of one type (a bool is no number, an int no float) and, for floats, the
+    same bits (-0.0 is not 0.0); NaN equals NaN."""
     if isinstance(a, dict) and isinstance(b, dict):
         for key in sorted(set(a) | set(b)):
             found = _first_unequal(a.get(key, _ABSENT), b.get(key, _ABSENT), f"{where}.{key}")
             if found:
                 return found
         return None
-    if isinstance(a, float) and isinstance(b, float) and a != a and b != b:
-        return None                      # NaN in both
-    if a == b and type(a) is type(b) or (isinstance(a, (int, float)) and isinstance(b, (int, float)) and a == b):
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for k, (x, y) in enumerate(zip(a, b)):
+            found = _first_unequal(x, y, f"{where}[{k}]")
+            if found:
+                return found
+        return None
+    if type(a) is float and type(b) is float and (a != a and b != b or struct.pack("<d", a) == struct.pack("<d", b)):
+        return None                      # the same bits, or NaN in both
+    if type(a) is type(b) and type(a) is not float and a == b:
         return None
     return f"{where}: logged {_printable(repr(a), 60, quote=False)}, re-derived {_printable(repr(b), 60, quote=False)}"
 
