@@ -203,7 +203,16 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
         # The summary's numbers and outcome, in the shape the log's release wrote it.
         gaps = (summary_deviations(log.summary, summary_as_written_by(derive(), written_by(log)), UNPROVABLE,
                                    logged_fields_only=False) if log.summary is not None else None)
-        return within(path, tolerance, found, log.steps, replayed, gaps)
+        line = within(path, tolerance, found, log.steps, replayed, gaps)
+        # Within a tolerance the numbers may differ, never the records: an attachment, channel,
+        # metadata entry or topic added, dropped or changed is not another MuJoCo's numerics.
+        shape = _records_difference(path, log, scenario, plant, law, written, text, carried, flown,
+                                    numbers_within=True)
+        if shape is not None:
+            raise VerifyFailed(f"{path}: not reproduced within {tolerance:g}: {shape}")
+        return line.replace("its other records (model, /tf, /scene, metadata) are not compared within a tolerance",
+                            "its other records those this run writes (their numbers and the model not compared "
+                            "within a tolerance)")
     if difference is not None and found and _numerics_can_explain(log.steps, replayed):
         raise not_provable(path, found, logged_environment, f"its steps differ from the re-simulation here "
                            f"from {difference}")
@@ -228,7 +237,8 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
 
 
 def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, replayed: StepBlock,
-                        text: str, carried: set[str], flown: tuple[tuple[int, ...], int]) -> str | None:
+                        text: str, carried: set[str], flown: tuple[tuple[int, ...], int], *,
+                        numbers_within: bool = False) -> str | None:
     """Write the log a run of `scenario` gives (the replayed steps, the log's own summary once it
     is proved, its scenario text and carried files, its recorded library versions and writer) and
     compare the two record by record: the header, every channel (its encoding, schema and
@@ -237,7 +247,10 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
     its start and through its summary, as the indexed readers read it: a log whose two reads
     differ is refused (LogError). A log cut short (no summary) must hold, on each topic, the first
     messages the run writes there, as many as a file of the run cut there holds (cut_logs:
-    `flown`, the re-simulation's block starts and steps). The first difference, else None."""
+    `flown`, the re-simulation's block starts and steps). With `numbers_within` (verify within a
+    tolerance: another MuJoCo's numerics), the records, not their numbers: every attachment but the
+    model byte for byte, every channel and metadata entry, and each topic's message count. The
+    first difference, else None."""
     from planquad.experiments.run import log_writer
     from planquad.logs.reader import is_finished, log_digest
     from planquad.logs.writer import library
@@ -273,6 +286,11 @@ def _records_difference(path: pathlib.Path, log: RunLog, scenario, plant, law, r
         expected = log_digest(expected_path, prefix={t: n for t, (n, _) in given["messages"].items()} if cut
                               else None)
         written = Expected(expected_path) if cut else None
+    if numbers_within:       # the model compiles differently, the numbers differ: not their bytes
+        model = ("model.mjb", "model.xml")
+        for digest in (given, expected):
+            digest["attachments"] = [a[:4] if a[0] in model else a for a in digest["attachments"]]
+            digest["messages"] = {topic: (n, "") for topic, (n, _) in digest["messages"].items()}
     profile, _ = expected["header"]
     if given["header"] != (profile, library(written_by(log))):
         return (f"its MCAP header (profile {_printable(given['header'][0])}, library "
