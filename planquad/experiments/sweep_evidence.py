@@ -431,13 +431,16 @@ def _read_tables(out: pathlib.Path, S: int) -> dict[str, dict[str, object]]:
         tables["results.csv"] = {"": header, **{name: [row[j] if j < len(row) else None for row in cells]
                                                for j, name in enumerate(header)}, "#": cells}
     if parquet_path.exists() or parquet_path.is_symlink():
-        tables["results.parquet"] = _read_parquet(parquet_path, limit)
+        tables["results.parquet"] = _read_parquet(parquet_path, limit, S)
     if not tables:
         raise OutputError(f"{out}: no results.csv or results.parquet to verify (pass -o the sweep's folder)")
     return tables
 
 
-def _read_parquet(path: pathlib.Path, limit: int) -> dict[str, object]:
+PARQUET_CODECS = ("SNAPPY", "UNCOMPRESSED")     # pyarrow's default, which write_tables uses; or none
+
+
+def _read_parquet(path: pathlib.Path, limit: int, S: int) -> dict[str, object]:
     import stat
 
     import pyarrow
@@ -450,6 +453,19 @@ def _read_parquet(path: pathlib.Path, limit: int) -> dict[str, object]:
         with open(path, "rb") as f:
             parquet = pq.ParquetFile(f)
             meta = parquet.metadata
+            # The sizes in the footer are the writer's word: a forged one claimed 1000 bytes for 300 MB
+            # of zstd pages (14 KB; 1 GB of memory). Only what planquad writes (snappy, which inflates
+            # at most ~22-fold, or none) is read, and no more rows than the sweep has.
+            for i in range(meta.num_row_groups):
+                for j in range(meta.row_group(i).num_columns):
+                    codec = meta.row_group(i).column(j).compression
+                    if codec not in PARQUET_CODECS:
+                        raise OutputError(f"{path}: column {meta.row_group(i).column(j).path_in_schema[:60]!r} is "
+                                          f"compressed with {codec[:20]}; planquad writes {' or '.join(PARQUET_CODECS)} "
+                                          f"(re-run the sweep to write its table)")
+            if meta.num_rows > S:
+                raise VerifyFailed(f"{path.name}: {meta.num_rows} rows, the sweep has {S} (the same --samples and "
+                                   f"--seed as the sweep?)")
             unpacked = sum(meta.row_group(i).total_byte_size for i in range(meta.num_row_groups))
             if unpacked > limit:
                 raise OutputError(f"{path}: {unpacked} bytes once decompressed, more than a table of this "
