@@ -181,6 +181,12 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
         raise VerifyFailed(f"{path}: not reproduced: summary.outcome {_printable(repr(summary.get('outcome')))} "
                            f"with reason {_printable(repr(summary.get('reason')))} is not an outcome planquad "
                            f"writes (completed, diverged, failed, or interrupted by a signal)")
+    if log.summary is not None and not complete and len(log.steps) not in (*flown[0], flown[1]):
+        # A signal ends a run between the engines' blocks (run.fly's stop, polled at each block's start).
+        before = max((start for start in flown[0] if start < len(log.steps)), default=0)
+        raise VerifyFailed(f"{path}: not reproduced: summary.outcome 'interrupted' after {len(log.steps)} steps, "
+                           f"which is no end of a block of its run (a signal stops a run between blocks: "
+                           f"after {before} steps or after {flown[1]})")
     if not complete:
         # Cut short (interrupted, killed, truncated): check the prefix the log holds.
         written = replayed.head(min(len(replayed), stepped))
@@ -502,12 +508,12 @@ _ABSENT = _Absent()
 
 def _unprovable_shape(key: str, value) -> str | None:
     """The wall time and real-time factor are the machine's, never compared, but they are numbers
-    as a run writes them (the wall time a finite float >= 0, the factor one > 0, or null where the
-    wall time was 0): a text or an object there is not a run's, and `replay` would print it."""
-    ok = value is _ABSENT or (type(value) is float and math.isfinite(value) and (
-        value >= 0 if key == "wall_time" else value > 0)) or (key == "real_time_factor" and value is None)
+    as a run writes them (finite floats >= 0; the factor null where the wall time was 0): a text or
+    an object there is not a run's, and `replay` would print it."""
+    ok = value is _ABSENT or (type(value) is float and math.isfinite(value) and value >= 0) or (
+        key == "real_time_factor" and value is None)
     return None if ok else (f"summary.{key}: logged {_printable(repr(value), 60, quote=False)}, which no run "
-                            f"writes (a finite number of seconds, or a positive factor)")
+                            f"writes (a finite number >= 0)")
 
 
 def _first_unequal(a, b, where: str) -> str | None:
