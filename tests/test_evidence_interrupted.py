@@ -10,7 +10,6 @@ import pathlib
 
 import orjson
 import pytest
-
 from conftest import logged_run, verify_here
 
 SCENARIO = """\

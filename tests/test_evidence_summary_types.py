@@ -9,7 +9,6 @@ machine fields must be numbers as a run writes them.
 """
 
 import pytest
-
 from conftest import logged_run, verify_here
 from log_records import rebuilt, records
 
@@ -61,7 +60,8 @@ def test_a_summary_of_the_same_values_in_other_json_is_not_certified(genuine, tm
 def test_minus_zero_for_zero_is_not_certified(genuine, tmp_path, capsys):
     import orjson
 
-    summary = orjson.loads([m for m in records(genuine.read_bytes()).messages if m[0] == "/planquad/summary"][0][3])
+    summary = orjson.loads(next(m for m in records(genuine.read_bytes()).messages
+                                if m[0] == "/planquad/summary")[3])
     zero = [(k, v) for k, v in summary["controller"].items() if type(v) is float and v == 0.0]
     assert zero, summary["controller"]
     key = zero[0][0]

@@ -8,7 +8,6 @@ a tolerance the numbers may be another MuJoCo's; the records must still be those
 """
 
 import pytest
-
 from conftest import logged_run
 from log_records import rebuilt, records
 

@@ -531,7 +531,8 @@ def _first_unequal(a, b, where: str) -> str | None:
             if found:
                 return found
         return None
-    if type(a) is float and type(b) is float and (a != a and b != b or struct.pack("<d", a) == struct.pack("<d", b)):
+    if type(a) is float and type(b) is float and (
+            math.isnan(a) and math.isnan(b) or struct.pack("<d", a) == struct.pack("<d", b)):
         return None                      # the same bits, or NaN in both
     if type(a) is type(b) and type(a) is not float and a == b:
         return None

@@ -25,9 +25,19 @@ import secrets
 import numpy as np
 
 from planquad.errors import CheckpointError, OutputError, VerifyFailed
-from planquad.experiments.sweep import (METRICS, SHARD_SIZE, SweepCheckpoint, check_resumable, check_samples,
-                                        fly_rows, group_loop, sample_groups, sample_scenario, sweep_fingerprint,
-                                        sweep_inputs)
+from planquad.experiments.sweep import (
+    METRICS,
+    SHARD_SIZE,
+    SweepCheckpoint,
+    check_resumable,
+    check_samples,
+    fly_rows,
+    group_loop,
+    sample_groups,
+    sample_scenario,
+    sweep_fingerprint,
+    sweep_inputs,
+)
 from planquad.experiments.sweep_outputs import CHECKPOINT, Expected, read_checkpoint
 from planquad.scenario.sweep_spec import SweepSpec
 
