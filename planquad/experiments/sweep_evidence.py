@@ -578,7 +578,43 @@ def recorded_draws(out_dir) -> tuple[int, int | None] | None:
     if not (type(samples) is int and 1 <= samples <= 1_000_000 and (seed is None or type(seed) is int)):
         raise OutputError(f"{pathlib.Path(out_dir) / 'summary.json'}: its samples and seed are not a sweep's "
                           f"(got {str(samples)[:20]}, {str(seed)[:20]}); pass --samples and --seed")
+    # Before drawing them (a million samples are ~23 min of checks here): the table must hold that many.
+    for name, rows in _table_rows(pathlib.Path(out_dir), samples).items():
+        if rows != samples:
+            raise VerifyFailed(f"summary.json: {samples} samples, but {name} holds {rows} rows: the summary is not "
+                               f"this table's (or pass --samples and --seed)")
     return samples, seed
+
+
+def _table_rows(out: pathlib.Path, S: int) -> dict[str, int]:
+    """{table: its rows} of the tables in `out`, counted without reading a cell: the CSV's lines
+    (read within the size limit of S rows), the Parquet file's footer."""
+    import csv
+    import io
+    import stat
+
+    from planquad.files import read_regular_file
+
+    limit, rows = TABLE_BYTES + TABLE_ROW_BYTES * S, {}
+    csv_path, parquet_path = out / "results.csv", out / "results.parquet"
+    if csv_path.exists() or csv_path.is_symlink():
+        try:
+            text = read_regular_file(csv_path, limit, what="sweep table").decode()
+            rows["results.csv"] = max(sum(1 for _ in csv.reader(io.StringIO(text, newline=""))) - 1, 0)
+        except (OSError, UnicodeDecodeError, csv.Error) as error:
+            raise OutputError(f"{csv_path}: not a sweep table ({error})") from None
+    if parquet_path.exists() or parquet_path.is_symlink():
+        import pyarrow
+        import pyarrow.parquet as pq
+
+        try:
+            if not stat.S_ISREG(parquet_path.lstat().st_mode):
+                raise OutputError(f"{parquet_path}: expected a regular file (a sweep table)")
+            with open(parquet_path, "rb") as f:
+                rows["results.parquet"] = pq.ParquetFile(f).metadata.num_rows
+        except (OSError, ValueError, pyarrow.ArrowException) as error:
+            raise OutputError(f"{parquet_path}: not a sweep table ({str(error)[:200]})") from None
+    return rows
 
 
 def _check_summary_inputs(recorded: dict, inputs: dict) -> None:
