@@ -185,13 +185,7 @@ class RunningFlightComputer:
                 raise filter_failure(s, self.h)
         computed = s % self.divisor == 0
         if computed:
-            seen = self._seen(sensed, table, j)
-            landing = self._landing_u_ff[j]
-            row = _row(table, j, u_ff=landing)
-            u, cmd, zdot, signals = self.inner.step(row, 0, seen, z, low=low, high=high, step=s)
-            if self.design.past_gains is not None:
-                u, cmd = self._compensate(u, cmd, float(table.t[j]), landing)
-            self.zdot, self.inner_signals = zdot, signals
+            u, cmd = self.decide(table, j, self._seen(sensed, table, j), z, low=low, high=high, step=s)
             self.in_flight.append((s + self.delay, cmd, u, float(table.t[j])))
         while self.in_flight and self.in_flight[0][0] <= s:
             _, cmd, u, when = self.in_flight.popleft()
@@ -211,6 +205,18 @@ class RunningFlightComputer:
                 own += [self.filter.x[:, a + i] for i in range(4)] + [variances[a + i] for i in range(4)]
         signals = np.vstack([np.array(own), self.inner_signals]) if len(self.inner_signals) else np.array(own)
         return u, cmd, self.zdot, signals
+
+    def decide(self, table, j: int, seen: np.ndarray, z: np.ndarray, *, low, high, step: int):
+        """The law's command at the control step `step` (row j of the block's table) from the state
+        seen (6, S): (u, cmd) (2, S) each; the law's rates and signals held in zdot, inner_signals.
+        Called by step() here and, where the steps between run in C, by planquad.sim.native.held."""
+        landing = self._landing_u_ff[j]
+        row = _row(table, j, u_ff=landing)
+        u, cmd, zdot, signals = self.inner.step(row, 0, seen, z, low=low, high=high, step=step)
+        if self.design.past_gains is not None:
+            u, cmd = self._compensate(u, cmd, float(table.t[j]), landing)
+        self.zdot, self.inner_signals = zdot, signals
+        return u, cmd
 
     def _held_input(self, low, high) -> np.ndarray:
         """[F, M] (S, 2) the rotors were commanded over the last step, within their range; with a

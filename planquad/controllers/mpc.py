@@ -39,7 +39,9 @@ counts them (`mpc`). Solve times are wall-clock: not logged (a log must re-deriv
 bit), measured by `timing()` and bench/bench_mpc.py.
 
 This runs in Python: it is a per-solve feature at the control rate, not a per-physics-step
-one, and has no C twin.
+one, and has no C twin. The physics steps between its solves (the command held, the sensors,
+filter, delay line, disturbances, records and verdicts) run in the flight computer's C loop
+(planquad.sim.native.held), one C call a control period, bit for bit as in Python.
 """
 
 from __future__ import annotations
@@ -235,6 +237,9 @@ class MpcLaw:
 
     native = False
     not_native_because = "the MPC solves a QP per control period in Python (OSQP)"
+    # Called by the flight computer at its control steps only: the physics steps between, the
+    # command held, may run in the flight computer's C loop (planquad.sim.native.held).
+    held_between_ticks = True
     signal_names = SIGNALS
 
     def __init__(self, trajectory, nominal: Vehicle, weights: LqrWeights, options: MpcOptions, *,

@@ -160,18 +160,22 @@ class SampledLoop:
         self.native = None
         self.start = 0                             # the next block's first step
         self.partial: SampledBlock | None = None   # the steps a failing controller completed
-        if native and not law.native:
+        # A flight computer whose law runs in Python at its ticks (the MPC): the steps between in C
+        held = native is not False and not law.native and _held(law)
+        if native and not law.native and not held:
             raise NativeUnavailable(f"{law!r} has no native twin here: "
                                     f"{getattr(law, 'not_native_because', 'it runs in Python')}")
         compiled_with_air = self.airs is not None and hasattr(law, "address")
         if native and compiled_with_air:
             raise NativeUnavailable("a compiled controller's native step has no aerodynamics yet: "
                                     "fly it with native=False")
-        if native is not False and law.native and not compiled_with_air:
+        if native is not False and (law.native or held) and not compiled_with_air:
             from planquad.sim.native import NativeBatchLaw
             try:
                 if hasattr(law, "address"):     # a user's compiled controller (planquad.controllers.compiled)
                     from planquad.sim.native.user import UserBatchLaw as NativeBatchLaw
+                elif held:                      # its ticks in Python, the steps between in C (sim.native.held)
+                    from planquad.sim.native.held import HeldFlightBatchLaw as NativeBatchLaw
                 elif _flight_computer(law):     # a flight computer's loop (planquad.sim.native.flight)
                     from planquad.sim.native.flight import FlightBatchLaw as NativeBatchLaw
                 self.native = NativeBatchLaw(self.batch, self.plants, law)
@@ -352,11 +356,14 @@ class SampledLoop:
             # (they cannot while C runs), so a second SIGINT stops a 1,000-plant block at once
             # (signals.py), as between the per-step path's calls; the same bits in any split.
             per_call = max(1, LOOP_CALL_STEPS // max(1, self.S))
+            turn = getattr(self.native, "law_turn", None)     # a law in Python at its ticks (sim.native.held)
             while self.done < n:
                 end = min(n, self.done + per_call)
                 self.done = self.loop.run(self.done, end)
                 if self.done < end:
                     error = self.loop.error((start + self.done) * self.h)
+                    if error is None and turn is not None and turn(self.done):
+                        continue        # the command of the tick it stopped at given: on from there
                     raise error if error is not None else self.native.failure(self.done)
             return
         for k in range(n):
@@ -498,6 +505,14 @@ class SampledLoop:
         return reason(x, x_ref, t, self.max_position_error, warning=warning)
 
 
+def _held(law) -> bool:
+    """Whether law is a running flight computer whose law runs in Python at its ticks and whose
+    steps between can run in C (planquad.sim.native.held)."""
+    from planquad.sim.native.held import not_held_because
+
+    return not_held_because(law) is None
+
+
 def _flight_computer(law) -> bool:
     """Whether law is a running flight computer (planquad.avionics), whose loop has its own C step."""
     from planquad.avionics.flight_computer import RunningFlightComputer
@@ -516,7 +531,7 @@ def simulate_sampled(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
     loop = SampledLoop([plant], law, x0, max_position_error=max_position_error, disturbances=[disturbances],
                        native=native, sensors=None if sensors is None else [sensors], loop=loop,
                        warning_field=warning_field)
-    kind = "python" if loop.native is None else "native"
+    kind = "python" if loop.native is None else getattr(loop.native, "law_kind", "native")
     done = 0
 
     def hand_on(block: SampledBlock) -> None:

@@ -16,6 +16,9 @@
  *   with an estimator: predict over the last step (s > 0) with the command held, then update
  *     with each channel measured, in the sensors' order; the law is given its estimate
  *   the commands landed by now: the last one acts (before the first, the initial command).
+ * With `external` (a law called in Python at the control steps: the MPC, planquad.sim.native.held)
+ * a control step stops after its sensors and filters with the state seen (planquad_flight_prepare)
+ * and goes on, called again, with the command Python computed from it; every other step as above.
  * The normals n are planquad.avionics.sensors._normals' counter-based Philox4x64-10 draws with
  * the Box-Muller transform (planquad.randoms.box_muller), computed here per measurement (no
  * table: a measurement's four words depend on its seed, channel and number only). */
@@ -179,6 +182,7 @@ static void record_signals(const planquad_flight *c, long i, double applied_time
       for (int j = 0; j < 4; j++) sig[at++] = P[(f->accel + j) * n + f->accel + j];
     }
   }
+  for (int j = 0; j < c->n_inner; j++) sig[at++] = c->inner_signals[i * c->n_inner + j];
 }
 
 /* One step's work over samples [lo, hi): pass 1 the sensors and filters, pass 2 the rest. */
@@ -292,18 +296,51 @@ static void flight_act(const flight_range *plan, long lo, long hi) {
   act_range(&w);
 }
 
+/* With external, at a control step: the state each sample's law is given, into seen (S, 6), once
+ * pass 1 is done (as act_range computes it before the built-in law). */
+static void flight_seen(planquad_flight *c, long k) {
+  const planquad_batch_law *b = &c->base;
+  const long S = b->S;
+  const double *ref = b->x_ref + 6 * k;
+  for (long i = 0; i < S; i++) {
+    const double *row = b->state + i * b->nstate;
+    double sensed[6];
+    for (int j = 0; j < 6; j++) {
+      const double x = row[b->x_col[j]];
+      sensed[j] = c->noise ? x + c->noise[(k * 6 + j) * S + i] : x;
+    }
+    seen_state(c, i, ref, sensed, c->ekf ? c->ekf_x + i * c->n_ekf : 0, c->seen + 6 * i);
+  }
+}
+
+int planquad_flight_prepare(planquad_flight *c, long k) {
+  int due[3];
+  long long m[3];
+  flight_range plan = flight_begin(c, k, due, m);
+  if (!run_pass(c, &plan)) {
+    c->failed = plan.s;
+    return 0;
+  }
+  flight_seen(c, k);
+  c->pending = plan.s;
+  return 1;
+}
+
 int planquad_flight_step(planquad_flight *c, long k) {
   int due[3];
   long long m[3];
   flight_range plan = flight_begin(c, k, due, m);
+  const int turn = c->external && plan.computed;     /* the law's command comes from Python */
+  if (turn && c->pending != plan.s) return planquad_flight_prepare(c, k) ? 2 : 0;
   /* First every sample's sensors and filter: a filter that is not finite stops the run before
-   * any sample's step is applied (the Python loop raises there). */
-  if (!run_pass(c, &plan)) {
+   * any sample's step is applied (the Python loop raises there). At a pending step, done. */
+  if (!turn && !run_pass(c, &plan)) {
     c->failed = plan.s;
     return 0;
   }
   flight_schedule(&plan);
   run_pass(c, &plan);
+  if (turn) c->pending = -1;
   return 1;
 }
 
@@ -312,8 +349,8 @@ static void act_range(flight_range *w) {
   const planquad_batch_law *b = &c->base;
   const long S = b->S, k = w->k;
   const int ng = b->law.n_gain, adaptive = b->law.adaptive;
-  const int computed = w->computed, slot = w->slot, land = w->land;
-  const double *Kk = b->K + k * 2 * ng;
+  const int computed = w->computed, slot = w->slot, land = w->land, external = c->external;
+  const double *Kk = external ? 0 : b->K + k * 2 * ng;
   const double *ref = b->x_ref + 6 * k;
   const int n = c->n_ekf;
   w->finite = 1;
@@ -327,7 +364,12 @@ static void act_range(flight_range *w) {
     double low[2] = {b->low[i], b->low[S + i]}, high[2] = {b->high[i], b->high[S + i]};
     double *zdot = c->zdot + i * b->n_state;
     const double *xh = c->ekf ? c->ekf_x + i * n : 0;
-    if (computed) {
+    if (computed && external) {         /* Python's command for this step (planquad_flight_prepare) */
+      for (int r = 0; r < 2; r++) {
+        c->flight_cmd[(slot * S + i) * 2 + r] = c->ext_cmd[2 * i + r];
+        c->flight_u[(slot * S + i) * 2 + r] = c->ext_u[2 * i + r];
+      }
+    } else if (computed) {
       double seen[6], z[8], u[2], cmd[2];
       seen_state(c, i, ref, sensed, xh, seen);
       for (int j = 0; j < b->n_state; j++) z[j] = row[b->state_col[j]];

@@ -67,12 +67,29 @@ typedef struct {
   int nthread;              /* threads over the samples (each sample's work is its own: the same
                                bits at any count), used where every thread gets >= per_thread */
   long per_thread;
+  /* A law called in Python at the control steps (the MPC: planquad.sim.native.held), the steps
+   * between held here. external 1: at a control step s the step first stops after its sensors and
+   * filters (pending = s, seen filled, planquad_flight_step returns 2); Python computes the command
+   * into ext_cmd, ext_u (and zdot, inner_signals); the step called again at s goes on from there
+   * with it. external 0: the built-in law, as above. */
+  int external;
+  long long pending;        /* the control step waiting for its command, or -1 */
+  double *seen;             /* (S, 6) the state each sample's law is given at `pending` */
+  double *ext_cmd, *ext_u;  /* (S, 2) the command Python computed for `pending` and its [F, M] */
+  int n_inner;              /* the law's own signals (after the flight computer's in rec_signals) */
+  double *inner_signals;    /* (S, n_inner) as its last call returned them (held between calls) */
 } planquad_flight;
 
 /* Step k of the block (physics step base.start + k) for every sample. Returns 1, or 0 without
  * writing any sample's commands or records where a filter is not finite (`failed` says where):
- * the run fails there, as the Python loop raises. */
+ * the run fails there, as the Python loop raises; with external, 2 at a control step not yet
+ * pending (planquad_flight_prepare done: Python's turn; called again, the step goes on). */
 int planquad_flight_step(planquad_flight *c, long k);
+
+/* With external: step k's sensors and filters and the state the law is given (into seen, pending
+ * = its step), as planquad_flight_step does them at a control step before it returns 2. Returns 1,
+ * or 0 where a filter is not finite (`failed` says where; pending stays -1). */
+int planquad_flight_prepare(planquad_flight *c, long k);
 
 /* Measurement m's four standard normals of a channel (seed, channel) as planquad.avionics.sensors.
  * _normals(seed, channel, m, 1) gives them: [2 noise, 2 bias walk] into out (4). */

@@ -301,27 +301,42 @@ static int flight_chunk(void *arg, int t, long lo, long hi) {
   return w->next.k < 0 ? 1 : flight_sense(&w->next, lo, hi);
 }
 
+/* With a law called in Python at the control steps (f->external): a control step k0 not yet
+ * pending is prepared (planquad_flight_prepare: its pass 1 and the state seen) and the call returns
+ * k0, Python's turn; a pending one skips its pass 1 (done), and the steps go on as far as the next
+ * control step, which is prepared after the pool's last phase and returned. */
 static long flight_steps(planquad_loop *c, long k0, long k1, long threads) {
   planquad_flight *f = (planquad_flight *)c->law;
-  loop_pool pool;
-  loop_worker work[16];
-  pthread_t id[16];
-  const long started = pool_start(&pool, c->S, threads, work, id);
   int due[2][3];
   long long m[2][3];
   int at = 0;       /* which of due, m the step now uses */
   flight_fused w = {.c = c};
   w.now = flight_begin(f, k0, due[at], m[at]);
-  long k = k0;
-  if (!pool_phase(&pool, c->S, flight_sense_chunk, &w)) {
+  const int external = f->external;
+  if (external && w.now.computed && f->pending != w.now.s) {
+    planquad_flight_prepare(f, k0);
+    return k0;
+  }
+  loop_pool pool;
+  loop_worker work[16];
+  pthread_t id[16];
+  const long started = pool_start(&pool, c->S, threads, work, id);
+  long k = k0, turn = -1;
+  if (!(external && w.now.computed) && !pool_phase(&pool, c->S, flight_sense_chunk, &w)) {
     f->failed = w.now.s;
   } else {
     for (; k < k1; k++) {
       flight_schedule(&w.now);
+      if (external && w.now.computed) f->pending = -1;
       if (k + 1 < k1) w.next = flight_begin(f, k + 1, due[1 - at], m[1 - at]);
       else w.next.k = -1;
+      if (external && w.next.k >= 0 && w.next.computed) {     /* Python's turn after this step */
+        turn = k + 1;
+        w.next.k = -1;
+      }
       const int ok = pool_phase(&pool, c->S, flight_chunk, &w);
-      if (c->error_sample >= 0) { c->error_step = k; break; }     /* MuJoCo raised: stop after this step */
+      if (c->error_sample >= 0) { c->error_step = k; turn = -1; break; }     /* MuJoCo raised: stop after this step */
+      if (turn >= 0) { k++; break; }
       if (k + 1 == k1) continue;
       if (!ok) {
         f->failed = w.next.s;
@@ -333,6 +348,7 @@ static long flight_steps(planquad_loop *c, long k0, long k1, long threads) {
     }
   }
   pool_stop(&pool, started, id);
+  if (turn >= 0) planquad_flight_prepare(f, turn);      /* a filter not finite: failed, not pending */
   return k;
 }
 

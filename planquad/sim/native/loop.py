@@ -42,7 +42,7 @@ import numpy as np
 from planquad.errors import NativeUnavailable
 
 # The per-step work planquad_loop_run calls for each (the gym's env step has its own, loop.c)
-KINDS = {"NativeBatchLaw": 0, "FlightBatchLaw": 1, "UserBatchLaw": 2, "GymFlight": 3}
+KINDS = {"NativeBatchLaw": 0, "FlightBatchLaw": 1, "HeldFlightBatchLaw": 1, "UserBatchLaw": 2, "GymFlight": 3}
 PER_THREAD = 16     # samples a thread must have before a step is split (one barrier a step)
 
 
