@@ -3,8 +3,9 @@ Python loop they replace (SampledLoop._python_steps around RunningFlightComputer
 
 Random Case B variants flown by the MPC: rotor limits active or not, control rates and delays,
 horizons, both solvers, the thrust-rate and attitude limits, sensors with the EKF, disturbances
-(wind, white force, sensor noise, a rotor loss), S = 1 and sweeps of a few plants of their own
-mass and inertia, blocks cut anywhere, with and without records: every record, signal, verdict,
+(wind, white force, sensor noise, a rotor loss), samples aborted mid-block, S = 1 and sweeps of a
+few plants of their own mass and inertia, blocks cut anywhere, with and without records, MuJoCo
+raising inside mj_step: every record, signal, verdict,
 metric, solve count and the running state compared as int64 views; the C loop's per-step form
 (loop=False) and its fused threads too; a log it writes verifies (replay re-simulates it in the
 Python loop, record for record).
@@ -24,8 +25,9 @@ CASE_B = ("trajectory: {type: circle, radius: 1.0, period: 12.566370614359172}\n
 
 
 def _bits(a):
+    """float64 as its int64 bit patterns (NaN, -0.0 told apart); any other array as it is."""
     a = np.asarray(a)
-    return a if a.dtype == bool else np.ascontiguousarray(a, dtype=np.float64).view(np.int64)
+    return np.ascontiguousarray(a).view(np.int64) if a.dtype == np.float64 else a
 
 
 def _random_scenario(rng):
@@ -61,6 +63,8 @@ def _random_scenario(rng):
         disturbances.append("{type: rotor_loss, rotor: 1, fraction: 0.2, at: 0.137}")
     if disturbances:
         lines.append(f"disturbances: [{', '.join(disturbances)}]")
+    if rng.random() < 0.25:             # a bound some samples cross mid-block: aborted there
+        lines.append(f"abort: {{position_error: {float(rng.uniform(0.001, 0.004))!r}}}")
     text = "\n".join(lines) + "\n"
     return parse_scenario(text, source="random.yaml", defaults=default_vehicle()), text
 
@@ -77,7 +81,8 @@ def _plants(s, law, rng, S):
 
 def _fly(s, law, plants, x0, *, native, loop=None, record=True, block_steps=2000, nthread=1, per_thread=None):
     S = len(plants)
-    run = SampledLoop(plants, law, x0, max_position_error=0.5, disturbances=[s.disturbances] * S, native=native,
+    run = SampledLoop(plants, law, x0, max_position_error=min(0.5, s.abort_position_error),
+                      disturbances=[s.disturbances] * S, native=native,
                       record=record, loop=loop, nthread=nthread)
     if per_thread is not None:
         run.loop.set_threads(nthread, per_thread=per_thread)
@@ -102,17 +107,17 @@ def _same(a, b, text):
     for name in ("sum_sq", "max_abs", "final", "max_position", "peak", "saturated", "steps"):
         np.testing.assert_array_equal(_bits(getattr(run_a.stats, name)), _bits(getattr(run_b.stats, name)),
                                       err_msg=f"{name}\n{text}")
+    state_a, state_b = run_a.law.state(), run_b.law.state()     # the flight computer's and the MPC's
+    assert state_a.keys() == state_b.keys()
+    for key in state_a:
+        np.testing.assert_array_equal(_bits(state_a[key]), _bits(state_b[key]), err_msg=f"{key}\n{text}")
+    np.testing.assert_array_equal(run_a.law.inner.solve_counts.values, run_b.law.inner.solve_counts.values)
+    if not blocks_a:         # a sweep's C loop keeps nothing per step (checked by the caller)
+        return
     assert len(blocks_a) == len(blocks_b), text
     for x, y in zip(blocks_a, blocks_b):
         for field, u, v in zip(("x", "u", "cmd", "thrust", "saturated", "alive", "signals"), x, y):
             np.testing.assert_array_equal(_bits(u), _bits(v), err_msg=f"{field}\n{text}")
-    state_a, state_b = run_a.law.state(), run_b.law.state()     # the flight computer's and the MPC's
-    assert state_a.keys() == state_b.keys()
-    for key in state_a:
-        np.testing.assert_array_equal(_bits(state_a[key]) if np.asarray(state_a[key]).dtype.kind == "f"
-                                      else state_a[key], _bits(state_b[key]) if np.asarray(state_b[key]).dtype.kind
-                                      == "f" else state_b[key], err_msg=f"{key}\n{text}")
-    np.testing.assert_array_equal(run_a.law.inner.solve_counts.values, run_b.law.inner.solve_counts.values)
 
 
 @pytest.mark.parametrize("seed", range(16))
@@ -129,6 +134,7 @@ def test_the_held_steps_in_c_are_the_python_loop_bit_for_bit(seed):
     python = _fly(s, law, plants, x0, native=False, record=record, block_steps=block_steps)
     assert type(held[0].native).__name__ == "HeldFlightBatchLaw" and held[0].loop is not None, text
     assert python[0].native is None
+    assert len(held[1]) == (len(python[1]) if record else 0) and len(python[1]) > 0, text
     _same(held, python, text)
     if seed % 4 == 1:       # the C step one Python call a physics step (PLANQUAD_STEP_LOOP=python)
         _same(_fly(s, law, plants, x0, native=None, loop=False, record=record, block_steps=block_steps), python, text)
@@ -209,3 +215,24 @@ def test_what_stays_in_python_says_why():
     running = law.bind([None], initial_state(s)[None])
     assert "held_between_ticks" in not_held_because(running)
     assert not_held_because(law) == "not a flight computer"
+
+
+@pytest.mark.parametrize("step_loop", [None, "python"])
+def test_a_mujoco_error_in_a_held_step_is_one_line(tmp_path, step_loop):
+    """MuJoCo raising inside mj_step (a model_file whose stack overflows) under the MPC: one line,
+    exit 2, from the C loop and from its per-step form, as for the built-in law."""
+    import os
+    import subprocess
+    import sys
+
+    from sim.test_mujoco_error_in_step import MODEL, _one_line
+
+    (tmp_path / "small_stack.xml").write_text(MODEL)
+    (tmp_path / "s.yaml").write_text("name: s\nduration: 0.2\nmodel_file: small_stack.xml\n"
+                                     "controller: {feedback: mpc, rate: 100, horizon: 5}\nlog: s.mcap\n")
+    env = {k: v for k, v in os.environ.items() if k != "PLANQUAD_STEP_LOOP"}
+    if step_loop:
+        env["PLANQUAD_STEP_LOOP"] = step_loop
+    result = subprocess.run([sys.executable, "-c", "import sys; from planquad.cli import main; sys.exit(main())",
+                             "run", "s.yaml"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    _one_line(result)
