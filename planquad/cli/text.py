@@ -50,8 +50,9 @@ def format_summary(result) -> str:
         lines.append(f"  MPC: {mpc['solves']} solves (horizon {mpc.get('horizon')}), {mpc.get('fallbacks', 0)} "
                      f"fallbacks to the LQR, {'DAQP' if mpc.get('solver') == 'daqp' else 'OSQP'} iterations mean "
                      f"{_number(mpc.get('mean_iterations'))}, "
-                     f"max {mpc.get('max_iterations')}; the MPC runs in Python (the flight computer's "
-                     f"Python loop), a QP every control period, which sets the real-time factor (docs/controllers.md, \"MPC\")")
+                     f"max {mpc.get('max_iterations')}; the MPC runs in Python, a QP every control period (the "
+                     f"steps between in the flight computer's C loop), which sets the real-time factor "
+                     f"(docs/controllers.md, \"MPC\")")
     lines += [f"  warning: {clean(w, 1000)}" for w in s.get("warnings", ())]
     lines.append(f"  log: {clean(str(result.log_path), 1000)}")
     return "\n".join(lines)

@@ -39,4 +39,4 @@ def test_an_mpc_run_says_its_solves_run_in_python():
                                                                    "mean_iterations": 49.78, "max_iterations": 225}}
     line = next(line for line in table(s).splitlines() if line.startswith("  MPC:"))
     assert line.startswith("  MPC: 1598 solves (horizon 20), 0 fallbacks to the LQR, OSQP iterations mean 49.78, max 225")
-    assert "the MPC runs in Python (the flight computer's Python loop), a QP every control period" in line
+    assert "the MPC runs in Python, a QP every control period (the steps between in the flight computer's C loop)" in line
