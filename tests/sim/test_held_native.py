@@ -179,7 +179,7 @@ def test_a_checkpoint_goes_on_in_the_other_path_bit_for_bit():
         loop = SampledLoop(plants, law, initial_state(s), max_position_error=0.5, disturbances=[s.disturbances],
                            native=first)
         calls = iter(range(10))
-        assert loop.run(s.n_steps, lambda b: None, block_steps=100, stop=lambda: next(calls) == 2) == "interrupted"
+        assert loop.run(s.n_steps, lambda b: None, block_steps=100, stop=lambda calls=calls: next(calls) == 2) == "interrupted"
         resumed = SampledLoop(plants, law, initial_state(s), max_position_error=0.5, disturbances=[s.disturbances],
                               native=then)
         resumed.restore(loop.checkpoint())
@@ -234,5 +234,6 @@ def test_a_mujoco_error_in_a_held_step_is_one_line(tmp_path, step_loop):
     if step_loop:
         env["PLANQUAD_STEP_LOOP"] = step_loop
     result = subprocess.run([sys.executable, "-c", "import sys; from planquad.cli import main; sys.exit(main())",
-                             "run", "s.yaml"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+                             "run", "s.yaml"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
+                            check=False)
     _one_line(result)
