@@ -508,6 +508,8 @@ class SampledLoop:
 def _held(law) -> bool:
     """Whether law is a running flight computer whose law runs in Python at its ticks and whose
     steps between can run in C (planquad.sim.native.held)."""
+    if not _flight_computer(law):
+        return False
     from planquad.sim.native.held import not_held_because
 
     return not_held_because(law) is None
