@@ -24,6 +24,9 @@ from planquad.vehicle.dynamics import jacobians
 from planquad.vehicle.params import Vehicle
 
 
+KNOT_BATCH = 256          # knots solved in one call ahead of need, when a schedule knows its horizon
+
+
 class ConstantGain:
     """One gain for all times (the textbook hover-point LQR). K shape (2, 6)."""
 
@@ -43,7 +46,7 @@ class GainSchedule:
     """
 
     def __init__(self, trajectory, vehicle: Vehicle, weights: LqrWeights, *, spacing: float,
-                 integral: tuple[float, float] | None = None, inversion=None):
+                 integral: tuple[float, float] | None = None, inversion=None, horizon: float | None = None):
         if not (spacing > 0 and math.isfinite(spacing)):
             raise ValueError(f"gain spacing: expected a finite number > 0, got {spacing!r}")
         self.trajectory = trajectory
@@ -55,8 +58,14 @@ class GainSchedule:
         # The drag-aware design (a planquad.reference.inversion_drag.DragAwareInversion): its
         # reference, linearised with the rotor drag (planquad.vehicle.drag); None: eq. (5)'s.
         self.inversion = inversion
-        self._cached: dict[int, np.ndarray] = {}   # the last call's knot gains, by knot index
-        self._P: dict[int, np.ndarray] = {}        # and the ARE's P
+        # The last time a run will ask for (its duration), or None. With it, a call that lacks knots
+        # solves up to KNOT_BATCH of them at once, up to the horizon's last: one batched eigen-
+        # decomposition instead of one per block (each call costs ~0.5 ms beside its ~35 µs a knot).
+        # A knot's gain depends on its time alone, so the bits are those of a solve per block.
+        self.horizon = horizon
+        self._first = 0                            # the knot index of _K[0] and _P[0]
+        self._K: np.ndarray | None = None          # knot gains (m, 2, 6|8), knots _first … _first + m − 1
+        self._P: np.ndarray | None = None          # and the ARE's P (m, 6|8, 6|8)
         self._kappa: dict[int, float] = {}         # and κ⁺, once asked for
         # The knots let go, as the prefix minima of their κ⁺ in knot order: (knot, κ⁺) where κ⁺ is
         # below every knot let go before it, so that kappa_min(until) is exact for any `until`
@@ -95,11 +104,12 @@ class GainSchedule:
         """
         if self.integral is not None:
             return np.full(len(t), np.nan)
-        knots = self._knots_solved_around(t).tolist()
+        a, b = self._knots_solved_around(t)
+        knots = list(range(a, b + 1))
         missing = [j for j in knots if j not in self._kappa]
         if missing:
-            K = np.stack([self._cached[j] for j in missing])
-            P = np.stack([self._P[j] for j in missing])
+            rows = np.array(missing) - self._first
+            K, P = self._K[rows], self._P[rows]
             R = self.weights.R_matrix
             kappa = certified_gain(P, self.weights.Q_matrix + np.swapaxes(K, -1, -2) @ R @ K)
             self._kappa.update(zip(missing, kappa.tolist()))
@@ -109,39 +119,58 @@ class GainSchedule:
         """P(t)[3, :6], the ARE solution's vertical-velocity row, linear between knots. (n, 6).
 
         The adaptation of gravity needs e4ᵀ P e (gravity enters Zddot alone)."""
-        knots = self._knots_solved_around(t)
-        rows = np.stack([self._P[j][3, :6] for j in knots.tolist()])
+        a, b = self._knots_solved_around(t)
+        rows = self._P[a - self._first:b + 1 - self._first, 3, :6]
+        knots = np.arange(a, b + 1)
         return np.stack([np.interp(t, knots * self.spacing, rows[:, k]) for k in range(6)], axis=1)
 
-    def _knots_solved_around(self, t: np.ndarray) -> np.ndarray:
-        """Indices of the knots bracketing sorted times t, solved (cached) for linear interpolation."""
-        knots = np.arange(math.floor(t[0] / self.spacing), math.floor(t[-1] / self.spacing) + 2)
-        self._knot_gains(knots)
-        return knots
+    def _knots_solved_around(self, t: np.ndarray) -> tuple[int, int]:
+        """The first and last knot bracketing sorted times t, solved (cached) for linear interpolation."""
+        a, b = math.floor(t[0] / self.spacing), math.floor(t[-1] / self.spacing) + 1
+        self._knot_range(a, b)
+        return a, b
 
-    def _knot_gains(self, knots: np.ndarray) -> np.ndarray:
-        """K at knots j·spacing, shape (len(knots), 2, 6), reusing the previous call's overlap.
+    def _knot_range(self, a: int, b: int) -> np.ndarray:
+        """K at knots a … b (a ≤ b), shape (b − a + 1, 2, 6|8), a view of the cache.
 
-        Consecutive blocks share a few knots; a knot's gain depends on its time
-        alone, so the reused values are the ones a fresh solve would give.
+        The cache holds a run of consecutive knots: those asked for, the one before them where it
+        was held (a table's gains ask one knot earlier than its κ⁺), and with a horizon those
+        solved ahead of need. Knots before that are let go, their κ⁺ kept as prefix minima.
         """
-        missing = [j for j in knots.tolist() if j not in self._cached]
-        if missing:
-            solved, P = self._solve(np.array(missing) * self.spacing)
-            self._cached.update(zip(missing, solved))
-            self._P.update(zip(missing, P))
-        keep = knots.tolist()
-        K = np.stack([self._cached[j] for j in keep])
-        self._cached = dict(zip(keep, K))
-        self._P = {j: self._P[j] for j in keep}
-        for j in sorted(j for j in self._kappa if j not in self._cached):   # earlier knots: their minima
+        held = self._K is not None
+        lo, hi = (self._first, self._first + len(self._K) - 1) if held else (a, a - 1)
+        if not (held and lo <= a and b <= hi):
+            self._extend(a, b, lo, hi)
+        o = a - self._first
+        return self._K[o:o + b - a + 1]
+
+    def _extend(self, a: int, b: int, lo: int, hi: int) -> None:
+        """Make the cache hold knots a … b, reusing the held lo … hi (empty: hi < lo) where they meet."""
+        held = lo <= hi
+        new_lo = a - 1 if held and lo <= a - 1 <= hi else a
+        new_hi = b
+        if self.horizon is not None and b > hi:       # solve ahead, up to the horizon's last knot
+            new_hi = max(b, min(a + KNOT_BATCH - 1, math.floor(self.horizon / self.spacing) + 2))
+        meet = held and new_lo <= hi and lo <= new_hi
+        if meet:                                       # held knots after the new ones stay held
+            new_hi = max(new_hi, hi)
+            keep_lo, keep_hi = max(lo, new_lo), hi
+        else:
+            keep_lo, keep_hi = new_hi + 1, new_hi
+        missing = np.array([*range(new_lo, keep_lo), *range(keep_hi + 1, new_hi + 1)])
+        K, P = self._solve(missing * self.spacing)
+        left = keep_lo - new_lo                        # how many of the missing lie before the kept
+        kept = slice(keep_lo - lo, keep_hi + 1 - lo)
+        self._K = np.concatenate([K[:left], *((self._K[kept],) if meet else ()), K[left:]])
+        self._P = np.concatenate([P[:left], *((self._P[kept],) if meet else ()), P[left:]])
+        self._first = new_lo
+        for j in sorted(j for j in self._kappa if not new_lo <= j <= new_hi):   # knots let go: their minima
             kappa = self._kappa.pop(j)
             if not self._kappa_records or kappa < self._kappa_records[-1][1]:
                 self._kappa_records.append((j, kappa))
         if len(self._kappa_records) > 4096:        # the oldest: no run's end lies before them
             self._kappa_dropped = self._kappa_records[2047][0]
             del self._kappa_records[:2048]
-        return K
 
     def kappa_min(self, until: float) -> tuple[float, float] | None:
         """(smallest κ⁺, its time) over the knots in [0, until] that `kappa_plus` has evaluated
@@ -160,17 +189,43 @@ class GainSchedule:
         """Interpolated K(t). t shape (n,), sorted → (n, 2, 6)."""
         t = np.asarray(t, dtype=float)
         first = math.floor(t[0] / self.spacing) - 1
-        last = math.floor(t[-1] / self.spacing) + 2
-        knots = np.arange(first, last + 1)
-        K = self._knot_gains(knots)
+        K = self._knot_range(first, math.floor(t[-1] / self.spacing) + 2)
         # The fraction within a knot interval from t alone (not from `first`), so that
         # a time gets bit-identical gains whatever block it is asked for in.
         s = t / self.spacing
         j = np.floor(s)
-        i = j.astype(int) - first                        # index of knot j in K
-        neighbours = K.reshape(len(knots), -1)[i[:, None] + np.arange(-1, 3)]   # (n, 4, 12)
-        gains = np.einsum("nk,nkj->nj", _catmull_rom_weights(s - j), neighbours)
+        gains = catmull_rom(K.reshape(len(K), -1), j.astype(np.intp) - first, s - j)
         return gains.reshape(len(t), *K.shape[1:])
+
+
+def catmull_rom(knots: np.ndarray, i: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Σ_k w_k(s) knots[i + k − 1] over k = 0 … 3, the Catmull-Rom interpolant at fraction s of
+    knot interval [i, i + 1]. knots (m, c), i (n,) with 1 ≤ i ≤ m − 3, s (n,) → (n, c).
+
+    The same operations in the same order as np.einsum("nk,nkj->nj", weights, neighbours)
+    with `_catmull_rom_weights` (which this replaces: the bits are those, tested): products
+    w_k · K, summed from 0 in k's order; without the (n, 4, c) gather of neighbours. Where i
+    never decreases (sorted times), each knot's row is repeated for the times in its interval.
+    """
+    s2 = s * s
+    s3 = s2 * s
+    weights = (0.5 * (-s + 2 * s2 - s3), 1 - 2.5 * s2 + 1.5 * s3, 0.5 * (s + 4 * s2 - 3 * s3), 0.5 * (s3 - s2))
+    if len(i) and (i[1:] >= i[:-1]).all():
+        counts = np.bincount(i - i[0])
+        first, m = i[0] - 1, len(counts)
+        def rows(k):
+            return np.repeat(knots[first + k:first + k + m], counts, axis=0)
+    else:
+        def rows(k):
+            return knots.take(i + (k - 1), axis=0)
+    out = rows(0)
+    out *= weights[0][:, None]
+    out += 0.0                                      # einsum's sum starts at +0: −0 · w becomes +0
+    for k in (1, 2, 3):
+        term = rows(k)
+        term *= weights[k][:, None]
+        out += term
+    return out
 
 
 def _catmull_rom_weights(s: np.ndarray) -> np.ndarray:

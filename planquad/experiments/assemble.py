@@ -70,7 +70,7 @@ def _law(scenario: Scenario, controller=None):
         if options.gain == "frozen":
             gains = GainSchedule(scenario.trajectory, scenario.model, scenario.weights,
                                  spacing=scenario.gain_spacing, integral=options.integral,
-                                 inversion=inversion)
+                                 inversion=inversion, horizon=scenario.duration)
         elif options.gain == "discrete":
             from planquad.controllers.discrete import DiscreteGains
             period = scenario.timestep * (scenario.flight_computer.divisor)
