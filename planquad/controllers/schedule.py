@@ -107,7 +107,8 @@ class GainSchedule:
         a, b = self._knots_solved_around(t)
         knots = list(range(a, b + 1))
         missing = [j for j in knots if j not in self._kappa]
-        if missing:
+        if missing:       # and those solved ahead: one batched call (each knot's κ⁺ is its own)
+            missing += [j for j in range(b + 1, self._first + len(self._K)) if j not in self._kappa]
             rows = np.array(missing) - self._first
             K, P = self._K[rows], self._P[rows]
             R = self.weights.R_matrix
@@ -218,13 +219,14 @@ def catmull_rom(knots: np.ndarray, i: np.ndarray, s: np.ndarray) -> np.ndarray:
     else:
         def rows(k):
             return knots.take(i + (k - 1), axis=0)
-    out = rows(0)
-    out *= weights[0][:, None]
-    out += 0.0                                      # einsum's sum starts at +0: −0 · w becomes +0
-    for k in (1, 2, 3):
-        term = rows(k)
-        term *= weights[k][:, None]
-        out += term
+    with np.errstate(all="ignore"):                # as einsum, which raised no warnings (0 · inf)
+        out = rows(0)
+        out *= weights[0][:, None]
+        out += 0.0                                  # einsum's sum starts at +0: −0 · w becomes +0
+        for k in (1, 2, 3):
+            term = rows(k)
+            term *= weights[k][:, None]
+            out += term
     return out
 
 
