@@ -3,10 +3,11 @@
 At each time the gain is the infinite-horizon LQR of the linearisation (A(t), B(t))
 (eq. 46). Speed: one ARE per physics stage (40,000 for a 20 s run) would cost
 seconds even batched. The gain varies on the reference's time scale, not the
-physics step's, so the ARE is solved at knots every `spacing` seconds, all knots
-in one batched eigen-decomposition of the Hamiltonian, and K(t) between knots is
-a cubic (Catmull-Rom) interpolant. Its error is O(spacing³); tests measure it
-against the exact ARE at every step and its effect on tracking.
+physics step's, so the ARE is solved at knots every `spacing` seconds, many knots
+in one batched eigen-decomposition of the Hamiltonian (with a horizon, up to
+KNOT_BATCH ahead of need), and K(t) between knots is a cubic (Catmull-Rom)
+interpolant. Its error is O(spacing³); tests measure it against the exact ARE at
+every step and its effect on tracking.
 """
 
 from __future__ import annotations
