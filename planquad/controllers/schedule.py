@@ -137,7 +137,8 @@ class GainSchedule:
 
         The cache holds a run of consecutive knots: those asked for, the one before them where it
         was held (a table's gains ask one knot earlier than its κ⁺), and with a horizon those
-        solved ahead of need. Knots before that are let go, their κ⁺ kept as prefix minima.
+        solved ahead of need, at most KNOT_BATCH beyond the first unless more are asked for. Knots
+        before that are let go, their κ⁺ kept as prefix minima.
         """
         held = self._K is not None
         lo, hi = (self._first, self._first + len(self._K) - 1) if held else (a, a - 1)
@@ -154,9 +155,9 @@ class GainSchedule:
         if self.horizon is not None and b > hi:       # solve ahead, up to the horizon's last knot
             new_hi = max(b, min(a + KNOT_BATCH - 1, math.floor(self.horizon / self.spacing) + 2))
         meet = held and new_lo <= hi and lo <= new_hi
-        if meet:                                       # held knots after the new ones stay held
-            new_hi = max(new_hi, hi)
-            keep_lo, keep_hi = max(lo, new_lo), hi
+        if meet:          # held knots after the new ones stay held, up to a batch from the first
+            new_hi = max(new_hi, min(hi, new_lo + KNOT_BATCH - 1))
+            keep_lo, keep_hi = max(lo, new_lo), min(hi, new_hi)
         else:
             keep_lo, keep_hi = new_hi + 1, new_hi
         missing = np.array([*range(new_lo, keep_lo), *range(keep_hi + 1, new_hi + 1)])
@@ -166,7 +167,9 @@ class GainSchedule:
         self._K = np.concatenate([K[:left], *((self._K[kept],) if meet else ()), K[left:]])
         self._P = np.concatenate([P[:left], *((self._P[kept],) if meet else ()), P[left:]])
         self._first = new_lo
-        for j in sorted(j for j in self._kappa if not new_lo <= j <= new_hi):   # knots let go: their minima
+        # The knots let go before the first held: their minima, in knot order. A κ⁺ of a knot after
+        # the last held stays (it is that knot's, whenever asked): records only ever grow forward.
+        for j in sorted(j for j in self._kappa if j < new_lo):
             kappa = self._kappa.pop(j)
             if not self._kappa_records or kappa < self._kappa_records[-1][1]:
                 self._kappa_records.append((j, kappa))

@@ -128,3 +128,33 @@ def test_the_law_table_with_a_horizon_is_the_table_without():
         a, b = plain.tabulate(start * H, H / 2, 2 * BLOCK + 1), ahead.tabulate(start * H, H / 2, 2 * BLOCK + 1)
         for field in ("K", "kappa", "x_ref", "u_ff"):
             np.testing.assert_array_equal(_bits(getattr(a, field)), _bits(getattr(b, field)))
+
+
+def test_the_cache_stays_within_a_batch_when_times_go_backwards():
+    """Blocks asked for from the end back to the start (a left extension keeps what it meets):
+    the held knots stay within KNOT_BATCH of the first, not the whole run."""
+    plain = GainSchedule(Circle(), NOMINAL, PAPER_WEIGHTS, spacing=0.01)
+    ahead = GainSchedule(Circle(), NOMINAL, PAPER_WEIGHTS, spacing=0.01, horizon=12.0)
+    for start in range(12000 - BLOCK // 4, -1, -BLOCK // 4):
+        t = (2 * start + np.arange(BLOCK // 2 + 1)) * (H / 2)
+        np.testing.assert_array_equal(_bits(plain(t)), _bits(ahead(t)))
+        assert len(ahead._K) <= KNOT_BATCH
+
+
+def test_kappa_min_is_exact_for_any_until_across_batches():
+    """The first table's gains ask one knot before its κ⁺ did, when 256 knots are held ahead: the
+    knot at the far end must not be let go out of knot order (kappa_min(0) was None from there)."""
+    spacing, duration = 0.05, 30.0                      # 603 knots: three batches
+    schedule = GainSchedule(Circle(), NOMINAL, PAPER_WEIGHTS, spacing=spacing, horizon=duration)
+    every = GainSchedule(Circle(), NOMINAL, PAPER_WEIGHTS, spacing=spacing).kappa_plus(
+        np.arange(0, 601) * spacing)
+    n = round(duration / H)
+    for start in range(0, n, BLOCK):
+        t = (2 * start + np.arange(2 * min(BLOCK, n - start) + 1)) * (H / 2)
+        schedule.kappa_plus(t[::2])
+        schedule(t)
+        for until in np.linspace(0, t[-1], 9):
+            last = math.floor(until / spacing + 1e-9)
+            value, at = schedule.kappa_min(float(until))
+            j = int(np.argmin(every[:last + 1]))
+            assert (value, at) == (every[j], j * spacing), (start, until)
