@@ -156,19 +156,28 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         if limited:
             flag |= ~(high[:, F:F + 2] <= actuator.thrust_max).all(axis=1)
         near_bound = near_bound or bool(flag.any())     # a violation can only lie in such a gap
+        flag &= open_
         # Beyond an extreme of every node so far, or equal to it before where it was found.
         if exact_extremes:
             start = work[:-1, None]
-            flag |= (~(low >= least) | ((low == least) & (start < at_least))).any(axis=1)
-            flag |= (~(high <= most) | ((high == most) & (start < at_most))).any(axis=1)
-        flag &= open_
-        if not flag.any():
+            below = (~(low >= least) | ((low == least) & (start < at_least))) & open_[:, None]
+            above = (~(high <= most) | ((high == most) & (start < at_most))) & open_[:, None]
+            extreme = (below.any(axis=1) | above.any(axis=1)) & ~flag
+        else:
+            extreme = np.zeros_like(flag)
+        if not (flag.any() or extreme.any()):
             break
+        # A gap near a bound is split SPLIT ways; one that can only hold an extreme gets nodes
+        # around where the extreme is predicted (_around_extremes), fewer and closer to it.
         a, b = work[:-1][flag], work[1:][flag]
         step = np.maximum((b - a) // SPLIT, 1)
         count = (b - a - 1) // step                  # new nodes strictly inside each gap
         offsets = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + 1
         inside = np.repeat(a, count) + offsets * np.repeat(step, count)
+        if extreme.any():
+            inside = np.concatenate([inside, _around_extremes(work, values, rates, below, above, extreme)])
+        flag |= extreme
+        a, b = work[:-1][flag], work[1:][flag]
         nodes = np.concatenate([nodes, inside])
         # The next round: the flagged gaps' nodes, and one proven node beyond each for its secant.
         k = np.flatnonzero(flag)
@@ -211,6 +220,31 @@ def _at_nodes(points: _Points, nodes: np.ndarray):
     return values, rates, curvatures
 
 
+# Where a gap may hold an extreme, nodes at these offsets (grid points) from where it is predicted:
+# a few neighbours, then spaced ever wider, so the second-order band proves the rest of the gap.
+CHAIN = np.array([0, -1, 1, -2, 2, -6, 6, -18, 18, -54, 54], dtype=np.int64)
+
+
+def _around_extremes(work, values, rates, below, above, gaps):
+    """Nodes strictly inside each gap in `gaps` (bool, len(work) - 1) where below or above (bool,
+    (len(work) - 1, k): the gap may hold q's least or greatest value) is set: CHAIN around the
+    zero of q's rate interpolated linearly between the gap's nodes (its secant), or around the
+    better node where the rate does not change sign the right way. int64, any order."""
+    g, k = np.nonzero((below | above) & gaps[:, None])
+    if not len(g):
+        return np.zeros(0, dtype=np.int64)
+    a, b = work[g], work[g + 1]
+    sign = np.where(above[g, k], 1.0, -1.0)           # a minimum is the maximum of -q
+    qa, qb = sign * values[g, k], sign * values[g + 1, k]
+    ra, rb = sign * rates[g, k], sign * rates[g + 1, k]
+    with np.errstate(all="ignore"):
+        crossing = a + np.rint((b - a) * (ra / (ra - rb)))
+    turns = (ra > 0) & (rb < 0) & np.isfinite(crossing)
+    centre = np.where(turns, crossing, np.where(qa >= qb, a, b)).astype(np.int64)
+    chain = centre[:, None] + CHAIN
+    return np.clip(chain, (a + 1)[:, None], (b - 1)[:, None]).ravel()
+
+
 def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray, smooth: np.ndarray):
     """(low, high) of each column of q over each gap between consecutive nodes. q, rate, curvature
     (m, k), h (m-1, 1), smooth (k,) -> two of shape (m-1, k).
@@ -239,6 +273,24 @@ def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray,
         qa, qb, ra, rb = q[:-1], q[1:], rate[:-1], rate[1:]
         high2 = np.maximum(qa + np.maximum(ra, 0) * half, qb + np.maximum(-rb, 0) * half) + room
         low2 = np.minimum(qa + np.minimum(ra, 0) * half, qb + np.minimum(-rb, 0) * half) - room
-        high = np.where(smooth, np.minimum(high, high2), high)
-        low = np.where(smooth, np.maximum(low, low2), low)
+        # The tighter still: at each point, the smaller of the two ends' Taylor bounds
+        # (_tangent_bound), each end's rate exact to the central difference's order.
+        bound = RATE_SAFETY * wide
+        high3 = _tangent_bound(qa, qb, ra, rb, bound, h)
+        low3 = -_tangent_bound(-qa, -qb, -ra, -rb, bound, h)
+        high = np.where(smooth, np.minimum(np.minimum(high, high2), high3), high)
+        low = np.where(smooth, np.maximum(np.maximum(low, low2), low3), low)
     return low, high
+
+
+def _tangent_bound(qa, qb, ra, rb, bound, h):
+    """The largest value over [0, h] of min(qa + ra s + bound s^2/2, qb - rb (h - s) + bound
+    (h - s)^2/2): q's maximum over a gap where |q''| <= bound. The two parabolas differ by a
+    linear function of s, so the minimum is one of them on each side of where they cross, and
+    each is convex: its largest value is at the gap's ends or at the crossing."""
+    slope = ra - rb + bound * h
+    with np.errstate(all="ignore"):
+        cross = (qb - qa - rb * h + bound * h * h / 2) / slope
+        inside = (cross > 0) & (cross < h)
+        at_cross = qa + ra * cross + bound * cross * cross / 2
+    return np.where(inside, at_cross, np.maximum(qa, qb))
