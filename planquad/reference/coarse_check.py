@@ -124,6 +124,10 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
     # derivatives up to FLAT_ORDER[key] continuous, and two more.
     smoothness = float(getattr(trajectory, "smoothness", 0.0))
     smooth = np.array([smoothness >= FLAT_ORDER[key] + 2 for key in ORDER])
+    # A reference of analytic pieces (`joins()`: where they meet) is C2 in every quantity over a
+    # gap whose nodes' grid neighbours reach no join.
+    joins = getattr(trajectory, "joins", None)
+    joins = np.sort(np.asarray(joins(), dtype=float)) if callable(joins) and not smooth.all() else None
     columns = np.arange(len(ORDER))
     # The extremes over every node so far (value, grid index of its first occurrence).
     least, most = np.full(len(ORDER), np.inf), np.full(len(ORDER), -np.inf)
@@ -142,14 +146,18 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         if not (points.finite and np.isfinite(values).all() and np.isfinite(rates).all()):
             return False, points.count
         tracked = ((np.argmin, np.less, least, at_least), (np.argmax, np.greater, most, at_most))
-        for pick, better, best, where in tracked if exact_extremes else ():
+        for pick, better, best, where in tracked:
             i = pick(values, axis=0)
             v, w = values[i, columns], work[i]
             take = better(v, best) | ((v == best) & (w < where))
             best[take], where[take] = v[take], w[take]
         if not open_.any():
             break
-        low, high = _band(values, rates, curvatures, (np.diff(work) * dt)[:, None], smooth)
+        clean = smooth
+        if joins is not None:
+            reach = np.searchsorted(joins, np.array([work[:-1] - 1, work[1:] + 1]) * dt)
+            clean = smooth | (reach[0] == reach[1])[:, None]
+        low, high = _band(values, rates, curvatures, (np.diff(work) * dt)[:, None], clean)
         flag = ~(low[:, MARGIN] > 0)
         flag |= ~(np.degrees(np.maximum(np.abs(low[:, THETA]), np.abs(high[:, THETA]))) < 90)
         flag |= ~(low[:, F:F + 2] >= low_thrust).all(axis=1)
@@ -185,13 +193,16 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         work = _unique(np.concatenate([a, b, inside, context]))
         g = np.searchsorted(a, work[:-1], side="right") - 1
         open_ = (g >= 0) & (work[1:] <= b[np.maximum(g, 0)]) & (np.diff(work) > 1)
+    # The extremes over every node, each at its first occurrence, as Extreme.update over the
+    # nodes in order would give them (the bits of an evaluated point's t: index * dt).
+    for key, extreme in extremes.items():
+        j = ORDER.index(key)
+        extreme.update(np.array([at_least[j], at_most[j]]) * dt, np.array([least[j], most[j]]))
+    if not near_bound:        # every gap's band, and so every node, kept clear of every bound
+        return None, points.count
     nodes = _unique(nodes)
     values = _at_nodes(points, nodes)[0]
     t = nodes * dt                                 # the bits of the evaluated points' t
-    for key, extreme in extremes.items():
-        extreme.update(t, values[:, ORDER.index(key)])
-    if not near_bound:        # every gap's band, and so every node, kept clear of every bound
-        return None, points.count
     c = points.gather(nodes)
     series = {key: values[:, ORDER.index(key)] for key in _KEYS}
     return first_violation(t, c["flat"], c["x"], c["u"], c["thrust"], series), points.count
@@ -222,7 +233,7 @@ def _at_nodes(points: _Points, nodes: np.ndarray):
 
 # Where a gap may hold an extreme, nodes at these offsets (grid points) from where it is predicted:
 # a few neighbours, then spaced ever wider, so the second-order band proves the rest of the gap.
-CHAIN = np.array([0, -1, 1, -2, 2, -6, 6, -18, 18, -54, 54], dtype=np.int64)
+CHAIN = np.array([0, -1, 1, -2, 2, -3, 3, -4, 4, -12, 12, -36, 36, -108, 108], dtype=np.int64)
 
 
 def _around_extremes(work, values, rates, below, above, gaps):
@@ -247,14 +258,15 @@ def _around_extremes(work, values, rates, below, above, gaps):
 
 def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray, smooth: np.ndarray):
     """(low, high) of each column of q over each gap between consecutive nodes. q, rate, curvature
-    (m, k), h (m-1, 1), smooth (k,) -> two of shape (m-1, k).
+    (m, k), h (m-1, 1), smooth (k,) or (m-1, k) -> two of shape (m-1, k).
 
     Every column: q's rate bound L (the nodes' rates, the gap's and its neighbours' secants, and
-    h/2 times the nodes' second derivatives, doubled) gives (q_a + q_b)/2 +- L h/2. Columns that
-    are twice continuously differentiable (`smooth`) also get the second-order bound: from each
-    end over its half of the gap, q_a + max(rate_a, 0) h/2 + C h^2/8 (and its mirror images), C
-    the largest second derivative at the gap's nodes and their neighbours, doubled; the band is
-    then the tighter of the two. Near an extreme this one flags the gaps beside it alone.
+    h/2 times the nodes' second derivatives, doubled) gives (q_a + q_b)/2 +- L h/2. Where q is
+    twice continuously differentiable over the gap (`smooth`), also the second-order bound: C
+    the largest second derivative at the gap's nodes and their neighbours, doubled, each end's
+    Taylor bound q_a + rate_a s + C s^2/2 (and its mirror images), the smaller of the two at
+    each point (_tangent_bound); the band is then the tighter of the two. Near an extreme this
+    one flags the gaps beside it alone.
     """
     secant = np.abs(np.diff(q, axis=0)) / h
     steepest = np.maximum(np.maximum(np.abs(rate[:-1]), np.abs(rate[1:])), secant)
@@ -264,22 +276,17 @@ def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray,
     slack = RATE_SAFETY * (steepest + h / 2 * bend) * h / 2
     middle = (q[:-1] + q[1:]) / 2
     low, high = middle - slack, middle + slack
-    if smooth.any():
+    if np.any(smooth):
         wide = bend.copy()                       # the neighbours' nodes too
         wide[1:] = np.maximum(wide[1:], bend[:-1])
         wide[:-1] = np.maximum(wide[:-1], bend[1:])
-        room = RATE_SAFETY * wide * h * h / 8
-        half = h / 2
-        qa, qb, ra, rb = q[:-1], q[1:], rate[:-1], rate[1:]
-        high2 = np.maximum(qa + np.maximum(ra, 0) * half, qb + np.maximum(-rb, 0) * half) + room
-        low2 = np.minimum(qa + np.minimum(ra, 0) * half, qb + np.minimum(-rb, 0) * half) - room
-        # The tighter still: at each point, the smaller of the two ends' Taylor bounds
-        # (_tangent_bound), each end's rate exact to the central difference's order.
         bound = RATE_SAFETY * wide
-        high3 = _tangent_bound(qa, qb, ra, rb, bound, h)
-        low3 = -_tangent_bound(-qa, -qb, -ra, -rb, bound, h)
-        high = np.where(smooth, np.minimum(np.minimum(high, high2), high3), high)
-        low = np.where(smooth, np.maximum(np.maximum(low, low2), low3), low)
+        # q's columns and -q's side by side: the high of -q is minus q's low.
+        k = q.shape[1]
+        both, slopes = np.concatenate([q, -q], axis=1), np.concatenate([rate, -rate], axis=1)
+        tangent = _tangent_bound(both[:-1], both[1:], slopes[:-1], slopes[1:], np.concatenate([bound, bound], axis=1), h)
+        high = np.where(smooth, np.minimum(high, tangent[:, :k]), high)
+        low = np.where(smooth, np.maximum(low, -tangent[:, k:]), low)
     return low, high
 
 
@@ -293,4 +300,4 @@ def _tangent_bound(qa, qb, ra, rb, bound, h):
         cross = (qb - qa - rb * h + bound * h * h / 2) / slope
         inside = (cross > 0) & (cross < h)
         at_cross = qa + ra * cross + bound * cross * cross / 2
-    return np.where(inside, at_cross, np.maximum(qa, qb))
+    return np.maximum(np.maximum(qa, qb), np.where(inside, at_cross, -np.inf))

@@ -270,6 +270,11 @@ class MinimumSnap:
         """Shape t.shape + (2, order + 1)."""
         return _evaluate(t, order, np.asarray(self.times), self._table, self.points[0], self.points[-1])
 
+    def joins(self) -> np.ndarray:
+        """The times where its pieces join, s (the waypoints': the reference is analytic between
+        them; planquad check's coarse grid, planquad.reference.coarse_check). Shape (k,)."""
+        return np.asarray(self.times, dtype=float)
+
     def time_scale(self) -> float:
         """The time over which the reference changes appreciably, s: the shortest segment over
         its degree (a degree-9 piece turns at most 8 times; planquad check's coarse grid,
@@ -334,6 +339,11 @@ class RestToRest:
         """Shape t.shape + (2, order + 1)."""
         knots = np.array([self.t0, self.t0 + self.duration])
         return _evaluate(t, order, knots, self._table, self.start, self.end)
+
+    def joins(self) -> np.ndarray:
+        """The times where its pieces join, s (the move's start and end: the reference is analytic
+        between them; planquad check's coarse grid, planquad.reference.coarse_check). Shape (2,)."""
+        return np.array([self.t0, self.t0 + self.duration])
 
     def time_scale(self) -> float:
         """The time over which the reference changes appreciably, s: the duration over the step's

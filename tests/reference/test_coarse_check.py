@@ -124,8 +124,10 @@ def test_the_coarse_check_evaluates_a_fraction_of_the_grid():
     verdict = feasibility.check(Circle(radius=1.0, period=12.566370614359172), NOMINAL, **kw,
                                 verdict_only=True)
     n = 40_001
-    assert report.flyable and report.evaluated < n / 5
-    assert verdict.flyable and verdict.evaluated < report.evaluated / 2      # no extremes refined
+    # The extremes' gaps get nodes around each predicted extreme (1,577 points; 2,772 with
+    # every flagged gap split 16 ways).
+    assert report.flyable and report.evaluated < n / 20
+    assert verdict.flyable and verdict.evaluated < report.evaluated      # no extremes refined
 
 
 def test_references_without_a_time_scale_and_the_drag_aware_check_use_every_grid_point():
@@ -185,3 +187,37 @@ def test_a_reference_near_a_bound_everywhere_costs_no_more_than_the_full_grid(mo
     coarse_time = time.perf_counter() - started
     assert_same_report(report, expected, "near a bound everywhere")
     assert coarse_time < 2.5 * full_time, (coarse_time, full_time)
+
+
+def test_the_tangent_bound_is_the_largest_of_the_smaller_taylor_parabola():
+    # Against a dense evaluation of min(P_a(s), P_b(s)) over [0, h], the two ends' Taylor
+    # parabolas with curvature `bound`: the closed form (ends and the crossing) is that maximum.
+    rng = np.random.default_rng(3)
+    qa, qb, ra, rb = rng.normal(size=(4, 2000))
+    bound, h = rng.uniform(0.0, 3.0, size=2000), rng.uniform(0.01, 2.0, size=2000)
+    got = coarse_check._tangent_bound(qa, qb, ra, rb, bound, h)
+    s = np.linspace(0.0, 1.0, 20001)[:, None] * h
+    dense = np.minimum(qa + ra * s + bound * s * s / 2, qb - rb * (h - s) + bound * (h - s) ** 2 / 2).max(axis=0)
+    assert (got >= dense - 1e-12).all()
+    assert np.allclose(got, dense, rtol=0, atol=1e-6 * (1 + np.abs(dense)))
+    # And it bounds a function whose second derivative stays within `bound`: q = c s^2/2 + ...
+    c = rng.uniform(-1, 1, size=2000) * bound
+    s = np.linspace(0.0, 1.0, 2001)[:, None] * h
+    q = qa + ra * s + c * s * s / 2
+    end, slope = qa + ra * h + c * h * h / 2, ra + c * h
+    assert (coarse_check._tangent_bound(qa, end, ra, slope, bound, h) >= q.max(axis=0) - 1e-12).all()
+
+
+def test_a_gap_whose_largest_value_is_at_its_end_is_bounded_there():
+    """Regression: the tangent bound took the parabolas' crossing alone when it lay inside the gap,
+    below the gap's end (a thrust falling through thrust_min: the verdict found it 11 grid points
+    late in tests' seed 0, waypoints 3)."""
+    qa, qb, ra, rb = -1.29299923, -1.27953408, 0.29815742, 0.28721936
+    bound, h = 2 * 0.24964956, 0.046
+    assert coarse_check._tangent_bound(qa, qb, ra, rb, bound, h) >= qb
+
+
+def test_piecewise_references_say_where_their_pieces_join():
+    course = MinimumSnap(((0, 0), (1, 1), (2, 0)), (0.5, 3.0, 4.5))
+    assert course.joins().tolist() == [0.5, 3.0, 4.5]
+    assert RestToRest((0, 0), (1, 1), 5.5, t0=1.0).joins().tolist() == [1.0, 6.5]
