@@ -190,22 +190,26 @@ def test_a_reference_near_a_bound_everywhere_costs_no_more_than_the_full_grid(mo
 
 
 def test_the_tangent_bound_is_the_largest_of_the_smaller_taylor_parabola():
-    # Against a dense evaluation of min(P_a(s), P_b(s)) over [0, h], the two ends' Taylor
-    # parabolas with curvature `bound`: the closed form (ends and the crossing) is that maximum.
+    # q over [0, h] with |q''| <= bound (a cubic: q'' = c0 + c1 s): the closed form (the gap's ends
+    # and the parabolas' crossing) equals a dense evaluation of max_s min(P_a(s), P_b(s)), the two
+    # ends' Taylor parabolas of curvature `bound`, and bounds q.
     rng = np.random.default_rng(3)
-    qa, qb, ra, rb = rng.normal(size=(4, 2000))
-    bound, h = rng.uniform(0.0, 3.0, size=2000), rng.uniform(0.01, 2.0, size=2000)
-    got = coarse_check._tangent_bound(qa, qb, ra, rb, bound, h)
+    m = 2000
+    qa, ra = rng.normal(size=(2, m))
+    bound, h = rng.uniform(0.0, 3.0, size=m), rng.uniform(0.01, 2.0, size=m)
+    c0 = rng.uniform(-1, 1, size=m) * bound / 2
+    c1 = rng.uniform(-1, 1, size=m) * bound / 2 / h       # |c0 + c1 s| <= bound on [0, h]
     s = np.linspace(0.0, 1.0, 20001)[:, None] * h
+    q = qa + ra * s + c0 * s * s / 2 + c1 * s ** 3 / 6
+    qb, rb = q[-1], ra + c0 * h + c1 * h * h / 2
+    got = coarse_check._tangent_bound(qa, qb, ra, rb, bound, h)
     dense = np.minimum(qa + ra * s + bound * s * s / 2, qb - rb * (h - s) + bound * (h - s) ** 2 / 2).max(axis=0)
+    assert (got >= q.max(axis=0) - 1e-12).all()
     assert (got >= dense - 1e-12).all()
-    assert np.allclose(got, dense, rtol=0, atol=1e-6 * (1 + np.abs(dense)))
-    # And it bounds a function whose second derivative stays within `bound`: q = c s^2/2 + ...
-    c = rng.uniform(-1, 1, size=2000) * bound
-    s = np.linspace(0.0, 1.0, 2001)[:, None] * h
-    q = qa + ra * s + c * s * s / 2
-    end, slope = qa + ra * h + c * h * h / 2, ra + c * h
-    assert (coarse_check._tangent_bound(qa, end, ra, slope, bound, h) >= q.max(axis=0) - 1e-12).all()
+    # The dense grid misses a kinked peak by at most its spacing times the steeper slope.
+    miss = (np.abs(ra) + np.abs(rb) + 2 * bound * h) * h / 20000
+    assert (np.abs(got - dense) <= miss + 1e-12).all()
+    assert (got < np.maximum(qa, qb) + bound * h * h / 8 + np.maximum(np.abs(ra), np.abs(rb)) * h / 2 + 1e-12).all()
 
 
 def test_a_gap_whose_largest_value_is_at_its_end_is_bounded_there():
