@@ -11,20 +11,25 @@ the thrust rates) is held to the tighter of two bands (_band):
     (q_a + q_b) / 2 +- L h / 2,
 
 L = RATE_SAFETY times the largest of q's rates at the two nodes and the secants of the gap and
-of its neighbours, plus h/2 times q's second derivatives at the nodes; and, where q is C2 (the
-reference's smoothness at least FLAT_ORDER[q] + 2), from each end over its half of the gap
+of its neighbours, plus h/2 times q's second derivatives at the nodes; and, where q is C2 over
+the gap (the reference's smoothness at least FLAT_ORDER[q] + 2, or, for a reference of analytic
+pieces that says where they meet, `joins()`, a gap whose nodes' grid neighbours reach no join),
+the largest over the gap of the smaller of the two ends' Taylor parabolas (_tangent_bound)
 
-    q_a + max(rate_a, 0) h/2 + C h^2/8   (and its mirror images),
+    min(q_a + rate_a s + C s^2/2,  q_b - rate_b (h - s) + C (h - s)^2/2),   0 <= s <= h,
 
-C = RATE_SAFETY times the largest second derivative at the gap's nodes and their neighbours.
-A gap whose band could cross a bound (the ones feasibility checks), or reach beyond an extreme
-found so far (or equal it earlier than where it was found), gets nodes SPLIT times closer and
-is looked at again, down to every grid point; only the gaps inside flagged ones are tested
-again (the rest are proven already, and the extremes only grow). What is left unevaluated is
-proven not to matter, so the first violation (time, field, value) and every extreme with its
-time are those of the full grid, bit for bit: each evaluated point is a grid point, computed by
-the same functions as there. `exact_extremes=False` (planquad run's verdict) refines for the
-bounds alone.
+C = RATE_SAFETY times the largest second derivative at the gap's nodes and their neighbours
+(and its mirror image for the least value). A join's grid neighbours are nodes from the start.
+A gap whose band could cross a bound (the ones feasibility checks) gets nodes SPLIT times
+closer; one whose band can only reach beyond an extreme found so far (or equal it earlier than
+where it was found) gets nodes around where its rate's secant crosses zero (CHAIN: the nearest
+grid points, then ever wider), and each is looked at again, down to every grid point; only the
+gaps inside flagged ones are tested again (the rest are proven already, and the extremes only
+grow). What is left unevaluated is proven not to matter, so the first violation (time, field,
+value) and every extreme with its time are those of the full grid, bit for bit: each evaluated
+point is a grid point, computed by the same functions as there, and the extremes are the
+nodes' (each at its first occurrence). `exact_extremes=False` (planquad run's verdict) refines
+for the bounds alone.
 
 The rates are sampled ones, as in feasibility.periodic_proof: the proof holds where the nodes
 resolve the reference. So it applies only to references that say on what time scale they
@@ -128,6 +133,11 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
     # gap whose nodes' grid neighbours reach no join.
     joins = getattr(trajectory, "joins", None)
     joins = np.sort(np.asarray(joins(), dtype=float)) if callable(joins) and not smooth.all() else None
+    if joins is not None:
+        # Nodes at the two grid points either side of each join (and one beyond each), so that
+        # every gap with points inside is clear of the joins from the first round on.
+        j = np.floor(joins[(joins >= 0) & (joins <= (n - 1) * dt)] / dt).astype(np.int64)
+        nodes = _unique(np.clip(np.concatenate([nodes, j - 1, j, j + 1, j + 2]), 0, n - 1))
     columns = np.arange(len(ORDER))
     # The extremes over every node so far (value, grid index of its first occurrence).
     least, most = np.full(len(ORDER), np.inf), np.full(len(ORDER), -np.inf)
@@ -233,7 +243,7 @@ def _at_nodes(points: _Points, nodes: np.ndarray):
 
 # Where a gap may hold an extreme, nodes at these offsets (grid points) from where it is predicted:
 # a few neighbours, then spaced ever wider, so the second-order band proves the rest of the gap.
-CHAIN = np.array([0, -1, 1, -2, 2, -3, 3, -4, 4, -12, 12, -36, 36, -108, 108], dtype=np.int64)
+CHAIN = np.array([0, -1, 1, -2, 2, -3, 3, -4, 4, -8, 8, -16, 16, -36, 36, -108, 108], dtype=np.int64)
 
 
 def _around_extremes(work, values, rates, below, above, gaps):
@@ -272,14 +282,19 @@ def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray,
     steepest = np.maximum(np.maximum(np.abs(rate[:-1]), np.abs(rate[1:])), secant)
     steepest[1:] = np.maximum(steepest[1:], secant[:-1])
     steepest[:-1] = np.maximum(steepest[:-1], secant[1:])
-    bend = np.maximum(np.abs(curvature[:-1]), np.abs(curvature[1:]))
+    # The nodes' second derivatives, and the secant of their rates (some point of the gap has
+    # that second derivative: the thrust rates' own, not sampled at the nodes, are bounded so).
+    bend = np.maximum(np.maximum(np.abs(curvature[:-1]), np.abs(curvature[1:])), np.abs(np.diff(rate, axis=0)) / h)
     slack = RATE_SAFETY * (steepest + h / 2 * bend) * h / 2
     middle = (q[:-1] + q[1:]) / 2
     low, high = middle - slack, middle + slack
     if np.any(smooth):
-        wide = bend.copy()                       # the neighbours' nodes too
-        wide[1:] = np.maximum(wide[1:], bend[:-1])
-        wide[:-1] = np.maximum(wide[:-1], bend[1:])
+        # The neighbours' nodes too, where the neighbouring gap is C2 as well (a node's second
+        # difference across a join is no curvature of either piece).
+        fair = np.where(np.broadcast_to(smooth, bend.shape), bend, 0.0)
+        wide = bend.copy()
+        wide[1:] = np.maximum(wide[1:], fair[:-1])
+        wide[:-1] = np.maximum(wide[:-1], fair[1:])
         bound = RATE_SAFETY * wide
         # q's columns and -q's side by side: the high of -q is minus q's low.
         k = q.shape[1]

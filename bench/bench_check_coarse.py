@@ -1,0 +1,92 @@
+"""Issue 25, item 3: `planquad check`'s coarse grid against an earlier commit's, in one process.
+
+    python bench/bench_check_coarse.py [--before main] [--repeat 41]
+
+For Case B (20 s) and scenarios/waypoint_course.yaml (30 s): `planquad check`'s full report and
+`planquad run`'s verdict-only pre-flight with this tree's planquad/reference/coarse_check.py and
+with the --before commit's (read by `git show`, loaded as a module and passed to feasibility
+in its place), and the same check on every grid point (the coarse grid off), all taken in turn.
+Prints, for each, the median wall time and the least CPU time (time.process_time) in ms and in
+ms per simulated second, and each as a ratio to every grid point's; the points evaluated; the
+load average before and after. Asserts nothing: compare the ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import pathlib
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+from planquad.experiments.run import check
+from planquad.reference import feasibility
+from planquad.scenario.loader import load_resolved
+
+SCENARIOS = ("scenarios/case_b.yaml", "scenarios/waypoint_course.yaml")
+
+
+def coarse_check_of(revision: str):
+    """The check_coarse function of planquad/reference/coarse_check.py at `revision`."""
+    source = subprocess.run(["git", "show", f"{revision}:planquad/reference/coarse_check.py"],
+                            check=True, capture_output=True, text=True).stdout
+    path = pathlib.Path(tempfile.mkdtemp(prefix="planquad-coarse-")) / "coarse_check_before.py"
+    path.write_text(source)
+    spec = importlib.util.spec_from_file_location("coarse_check_before", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.check_coarse
+
+
+def with_coarse(function, scenario, **kw):
+    """check(scenario) with `function` as feasibility's coarse check (None: every grid point)."""
+    real_check, real_stride = feasibility.check_coarse, feasibility.node_stride
+    if function is None:
+        feasibility.node_stride = lambda *a: None
+    else:
+        feasibility.check_coarse = function
+    try:
+        return check(scenario, **kw)
+    finally:
+        feasibility.check_coarse, feasibility.node_stride = real_check, real_stride
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--before", default="main")
+    parser.add_argument("--repeat", type=int, default=41)
+    args = parser.parse_args()
+    before, after = coarse_check_of(args.before), feasibility.check_coarse
+    print(f"load {os.getloadavg()[0]:.2f}; before = {args.before}, after = this tree; {args.repeat} in turn")
+    for path in SCENARIOS:
+        s = load_resolved(pathlib.Path(path))
+        runs = {"every grid point": lambda: with_coarse(None, s),
+                "check, before": lambda: with_coarse(before, s),
+                "check, after": lambda: with_coarse(after, s),
+                "run's verdict, before": lambda: with_coarse(before, s, verdict_only=True),
+                "run's verdict, after": lambda: with_coarse(after, s, verdict_only=True)}
+        points = {name: run().evaluated for name, run in runs.items()}
+        wall, cpu = {name: [] for name in runs}, {name: [] for name in runs}
+        for _ in range(args.repeat):
+            for name, run in runs.items():
+                started, started_cpu = time.perf_counter(), time.process_time()
+                run()
+                cpu[name].append(time.process_time() - started_cpu)
+                wall[name].append(time.perf_counter() - started)
+        w = {name: statistics.median(v) for name, v in wall.items()}
+        c = {name: min(v) for name, v in cpu.items()}
+        print(f"{path} ({s.duration:g} s):")
+        for name in runs:
+            print(f"  {name:22} wall {w[name] * 1e3:7.2f} ms = {w[name] * 1e3 / s.duration:.4f} ms/s "
+                  f"({w[name] / w['every grid point']:.3f});  CPU {c[name] * 1e3:6.2f} ms = "
+                  f"{c[name] * 1e3 / s.duration:.4f} ms/s ({c[name] / c['every grid point']:.3f});  "
+                  f"{points[name]:,} points")
+    print(f"load {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
