@@ -138,10 +138,11 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         # every gap with points inside is clear of the joins from the first round on.
         j = np.floor(joins[(joins >= 0) & (joins <= (n - 1) * dt)] / dt).astype(np.int64)
         nodes = _unique(np.clip(np.concatenate([nodes, j - 1, j, j + 1, j + 2]), 0, n - 1))
-    columns = np.arange(len(ORDER))
-    # The extremes over every node so far (value, grid index of its first occurrence).
-    least, most = np.full(len(ORDER), np.inf), np.full(len(ORDER), -np.inf)
-    at_least, at_most = np.zeros(len(ORDER), dtype=np.int64), np.zeros(len(ORDER), dtype=np.int64)
+    k = len(ORDER)
+    columns = np.arange(2 * k)
+    # The extremes over every node so far (value, grid index of its first occurrence):
+    # minus each column's least, then each one's greatest.
+    best, where = np.full(2 * k, -np.inf), np.zeros(2 * k, dtype=np.int64)
     # `work`: the nodes looked at in this round, the gaps between them flagged or proven; only
     # the gaps inside the last round's flagged ones are `open` (the rest are proven already,
     # and their nodes are there for their secants).
@@ -155,12 +156,12 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         values, rates, curvatures = _at_nodes(points, work)
         if not (points.finite and np.isfinite(values).all() and np.isfinite(rates).all()):
             return False, points.count
-        tracked = ((np.argmin, np.less, least, at_least), (np.argmax, np.greater, most, at_most))
-        for pick, better, best, where in tracked:
-            i = pick(values, axis=0)
-            v, w = values[i, columns], work[i]
-            take = better(v, best) | ((v == best) & (w < where))
-            best[take], where[take] = v[take], w[take]
+        # The least and the greatest of each column at once: the greatest of [-values, values].
+        both = np.concatenate([-values, values], axis=1)
+        i = np.argmax(both, axis=0)
+        v, w = both[i, columns], work[i]
+        take = (v > best) | ((v == best) & (w < where))
+        best[take], where[take] = v[take], w[take]
         if not open_.any():
             break
         clean = smooth
@@ -177,29 +178,25 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         flag &= open_
         # Beyond an extreme of every node so far, or equal to it before where it was found.
         if exact_extremes:
-            start = work[:-1, None]
-            below = (~(low >= least) | ((low == least) & (start < at_least))) & open_[:, None]
-            above = (~(high <= most) | ((high == most) & (start < at_most))) & open_[:, None]
-            extreme = (below.any(axis=1) | above.any(axis=1)) & ~flag
+            reach = np.concatenate([-low, high], axis=1)
+            beyond = (~(reach <= best) | ((reach == best) & (work[:-1, None] < where))) & open_[:, None]
+            below, above = beyond[:, :k], beyond[:, k:]
+            extreme = beyond.any(axis=1) & ~flag
         else:
             extreme = np.zeros_like(flag)
         if not (flag.any() or extreme.any()):
             break
         # A gap near a bound is split SPLIT ways; one that can only hold an extreme gets nodes
         # around where the extreme is predicted (_around_extremes), fewer and closer to it.
-        a, b = work[:-1][flag], work[1:][flag]
-        step = np.maximum((b - a) // SPLIT, 1)
-        count = (b - a - 1) // step                  # new nodes strictly inside each gap
-        offsets = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + 1
-        inside = np.repeat(a, count) + offsets * np.repeat(step, count)
+        inside = _split(work[:-1][flag], work[1:][flag]) if flag.any() else np.zeros(0, dtype=np.int64)
         if extreme.any():
             inside = np.concatenate([inside, _around_extremes(work, values, rates, below, above, extreme)])
         flag |= extreme
         a, b = work[:-1][flag], work[1:][flag]
         nodes = np.concatenate([nodes, inside])
         # The next round: the flagged gaps' nodes, and one proven node beyond each for its secant.
-        k = np.flatnonzero(flag)
-        context = np.concatenate([work[np.maximum(k - 1, 0)], work[np.minimum(k + 2, len(work) - 1)]])
+        g = np.flatnonzero(flag)
+        context = np.concatenate([work[np.maximum(g - 1, 0)], work[np.minimum(g + 2, len(work) - 1)]])
         work = _unique(np.concatenate([a, b, inside, context]))
         g = np.searchsorted(a, work[:-1], side="right") - 1
         open_ = (g >= 0) & (work[1:] <= b[np.maximum(g, 0)]) & (np.diff(work) > 1)
@@ -207,7 +204,7 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
     # nodes in order would give them (the bits of an evaluated point's t: index * dt).
     for key, extreme in extremes.items():
         j = ORDER.index(key)
-        extreme.update(np.array([at_least[j], at_most[j]]) * dt, np.array([least[j], most[j]]))
+        extreme.update(np.array([where[j], where[k + j]]) * dt, np.array([-best[j], best[k + j]]))
     if not near_bound:        # every gap's band, and so every node, kept clear of every bound
         return None, points.count
     nodes = _unique(nodes)
@@ -216,6 +213,15 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
     c = points.gather(nodes)
     series = {key: values[:, ORDER.index(key)] for key in _KEYS}
     return first_violation(t, c["flat"], c["x"], c["u"], c["thrust"], series), points.count
+
+
+def _split(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Nodes strictly inside each gap (a, b) (int64 arrays), SPLIT times closer (every grid point
+    at the last)."""
+    step = np.maximum((b - a) // SPLIT, 1)
+    count = (b - a - 1) // step
+    offsets = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + 1
+    return np.repeat(a, count) + offsets * np.repeat(step, count)
 
 
 def _unique(index: np.ndarray) -> np.ndarray:
