@@ -285,19 +285,20 @@ def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray,
     one flags the gaps beside it alone.
     """
     secant = np.abs(np.diff(q, axis=0)) / h
-    steepest = np.maximum(np.maximum(np.abs(rate[:-1]), np.abs(rate[1:])), secant)
+    speed, bent = np.abs(rate), np.abs(curvature)
+    steepest = np.maximum(np.maximum(speed[:-1], speed[1:]), secant)
     steepest[1:] = np.maximum(steepest[1:], secant[:-1])
     steepest[:-1] = np.maximum(steepest[:-1], secant[1:])
     # The nodes' second derivatives, and the secant of their rates (some point of the gap has
     # that second derivative: the thrust rates' own, not sampled at the nodes, are bounded so).
-    bend = np.maximum(np.maximum(np.abs(curvature[:-1]), np.abs(curvature[1:])), np.abs(np.diff(rate, axis=0)) / h)
+    bend = np.maximum(np.maximum(bent[:-1], bent[1:]), np.abs(np.diff(rate, axis=0)) / h)
     slack = RATE_SAFETY * (steepest + h / 2 * bend) * h / 2
     middle = (q[:-1] + q[1:]) / 2
     low, high = middle - slack, middle + slack
     if np.any(smooth):
         # The neighbours' nodes too, where the neighbouring gap is C2 as well (a node's second
         # difference across a join is no curvature of either piece).
-        fair = np.where(np.broadcast_to(smooth, bend.shape), bend, 0.0)
+        fair = bend if np.all(smooth) else np.where(smooth, bend, 0.0)
         wide = bend.copy()
         wide[1:] = np.maximum(wide[1:], fair[:-1])
         wide[:-1] = np.maximum(wide[:-1], fair[1:])
@@ -306,8 +307,11 @@ def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray,
         k = q.shape[1]
         both, slopes = np.concatenate([q, -q], axis=1), np.concatenate([rate, -rate], axis=1)
         tangent = _tangent_bound(both[:-1], both[1:], slopes[:-1], slopes[1:], np.concatenate([bound, bound], axis=1), h)
-        high = np.where(smooth, np.minimum(high, tangent[:, :k]), high)
-        low = np.where(smooth, np.maximum(low, -tangent[:, k:]), low)
+        if np.all(smooth):
+            high, low = np.minimum(high, tangent[:, :k]), np.maximum(low, -tangent[:, k:])
+        else:
+            high = np.where(smooth, np.minimum(high, tangent[:, :k]), high)
+            low = np.where(smooth, np.maximum(low, -tangent[:, k:]), low)
     return low, high
 
 
