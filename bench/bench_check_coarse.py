@@ -64,11 +64,11 @@ def main() -> None:
     print(f"load {os.getloadavg()[0]:.2f}; before = {args.before}, after = this tree; {args.repeat} in turn")
     for path in SCENARIOS:
         s = load_resolved(pathlib.Path(path))
-        runs = {"every grid point": lambda: with_coarse(None, s),
-                "check, before": lambda: with_coarse(before, s),
-                "check, after": lambda: with_coarse(after, s),
-                "run's verdict, before": lambda: with_coarse(before, s, verdict_only=True),
-                "run's verdict, after": lambda: with_coarse(after, s, verdict_only=True)}
+        runs = {"every grid point": lambda s=s: with_coarse(None, s),
+                "check, before": lambda s=s: with_coarse(before, s),
+                "check, after": lambda s=s: with_coarse(after, s),
+                "run's verdict, before": lambda s=s: with_coarse(before, s, verdict_only=True),
+                "run's verdict, after": lambda s=s: with_coarse(after, s, verdict_only=True)}
         points = {name: run().evaluated for name, run in runs.items()}
         wall, cpu = {name: [] for name in runs}, {name: [] for name in runs}
         for _ in range(args.repeat):
