@@ -225,3 +225,25 @@ def test_piecewise_references_say_where_their_pieces_join():
     course = MinimumSnap(((0, 0), (1, 1), (2, 0)), (0.5, 3.0, 4.5))
     assert course.joins().tolist() == [0.5, 3.0, 4.5]
     assert RestToRest((0, 0), (1, 1), 5.5, t0=1.0).joins().tolist() == [1.0, 6.5]
+
+
+@pytest.mark.parametrize("name, most", [("case_b", 2_000), ("waypoint_course", 3_000)])
+def test_the_shipped_scenarios_reports_are_the_full_grids_in_two_rounds(monkeypatch, name, most):
+    """Case B and the waypoint course (its thrust rates' extremes right beside its first and last
+    waypoint, where the course joins its rests): the full grid's report from 1,800 / 2,656 points
+    in two rounds of evaluation (2,772 / 4,626 in three with 16-way splits)."""
+    from conftest import REPO
+
+    from planquad.experiments.run import check
+    from planquad.scenario.loader import load_resolved
+
+    scenario = load_resolved(REPO / "scenarios" / f"{name}.yaml")
+    rounds = []
+    real_add = coarse_check._Points.add
+    monkeypatch.setattr(coarse_check._Points, "add", lambda self, index: rounds.append(real_add(self, index)))
+    report = check(scenario)
+    monkeypatch.setattr(coarse_check._Points, "add", real_add)
+    expected = full_grid(monkeypatch, scenario.trajectory, scenario.model, duration=scenario.duration,
+                         timestep=scenario.timestep, actuator=scenario.actuator)
+    assert_same_report(report, expected, name)
+    assert report.evaluated <= most and len(rounds) == 2, (report.evaluated, len(rounds))
