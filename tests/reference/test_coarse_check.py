@@ -124,8 +124,10 @@ def test_the_coarse_check_evaluates_a_fraction_of_the_grid():
     verdict = feasibility.check(Circle(radius=1.0, period=12.566370614359172), NOMINAL, **kw,
                                 verdict_only=True)
     n = 40_001
-    assert report.flyable and report.evaluated < n / 5
-    assert verdict.flyable and verdict.evaluated < report.evaluated / 2      # no extremes refined
+    # The extremes' gaps get nodes around each predicted extreme (1,577 points; 2,772 with
+    # every flagged gap split 16 ways).
+    assert report.flyable and report.evaluated < n / 20
+    assert verdict.flyable and verdict.evaluated < report.evaluated      # no extremes refined
 
 
 def test_references_without_a_time_scale_and_the_drag_aware_check_use_every_grid_point():
@@ -185,3 +187,63 @@ def test_a_reference_near_a_bound_everywhere_costs_no_more_than_the_full_grid(mo
     coarse_time = time.perf_counter() - started
     assert_same_report(report, expected, "near a bound everywhere")
     assert coarse_time < 2.5 * full_time, (coarse_time, full_time)
+
+
+def test_the_tangent_bound_is_the_largest_of_the_smaller_taylor_parabola():
+    # q over [0, h] with |q''| <= bound (a cubic: q'' = c0 + c1 s): the closed form (the gap's ends
+    # and the parabolas' crossing) equals a dense evaluation of max_s min(P_a(s), P_b(s)), the two
+    # ends' Taylor parabolas of curvature `bound`, and bounds q.
+    rng = np.random.default_rng(3)
+    m = 2000
+    qa, ra = rng.normal(size=(2, m))
+    bound, h = rng.uniform(0.0, 3.0, size=m), rng.uniform(0.01, 2.0, size=m)
+    c0 = rng.uniform(-1, 1, size=m) * bound / 2
+    c1 = rng.uniform(-1, 1, size=m) * bound / 2 / h       # |c0 + c1 s| <= bound on [0, h]
+    s = np.linspace(0.0, 1.0, 20001)[:, None] * h
+    q = qa + ra * s + c0 * s * s / 2 + c1 * s ** 3 / 6
+    qb, rb = q[-1], ra + c0 * h + c1 * h * h / 2
+    got = coarse_check._tangent_bound(qa, qb, ra, rb, bound, h)
+    dense = np.minimum(qa + ra * s + bound * s * s / 2, qb - rb * (h - s) + bound * (h - s) ** 2 / 2).max(axis=0)
+    assert (got >= q.max(axis=0) - 1e-12).all()
+    assert (got >= dense - 1e-12).all()
+    # The dense grid misses a kinked peak by at most its spacing times the steeper slope.
+    miss = (np.abs(ra) + np.abs(rb) + 2 * bound * h) * h / 20000
+    assert (np.abs(got - dense) <= miss + 1e-12).all()
+    assert (got < np.maximum(qa, qb) + bound * h * h / 8 + np.maximum(np.abs(ra), np.abs(rb)) * h / 2 + 1e-12).all()
+
+
+def test_a_gap_whose_largest_value_is_at_its_end_is_bounded_there():
+    """Regression: the tangent bound took the parabolas' crossing alone when it lay inside the gap,
+    below the gap's end (a thrust falling through thrust_min: the verdict found it 11 grid points
+    late in tests' seed 0, waypoints 3)."""
+    qa, qb, ra, rb = -1.29299923, -1.27953408, 0.29815742, 0.28721936
+    bound, h = 2 * 0.24964956, 0.046
+    assert coarse_check._tangent_bound(qa, qb, ra, rb, bound, h) >= qb
+
+
+def test_piecewise_references_say_where_their_pieces_join():
+    course = MinimumSnap(((0, 0), (1, 1), (2, 0)), (0.5, 3.0, 4.5))
+    assert course.joins().tolist() == [0.5, 3.0, 4.5]
+    assert RestToRest((0, 0), (1, 1), 5.5, t0=1.0).joins().tolist() == [1.0, 6.5]
+
+
+@pytest.mark.parametrize("name, most", [("case_b", 2_000), ("waypoint_course", 3_000)])
+def test_the_shipped_scenarios_reports_are_the_full_grids_in_two_rounds(monkeypatch, name, most):
+    """Case B and the waypoint course (its thrust rates' extremes right beside its first and last
+    waypoint, where the course joins its rests): the full grid's report from 1,800 / 2,656 points
+    in two rounds of evaluation (2,772 / 4,626 in three with 16-way splits)."""
+    from conftest import REPO
+
+    from planquad.experiments.run import check
+    from planquad.scenario.loader import load_resolved
+
+    scenario = load_resolved(REPO / "scenarios" / f"{name}.yaml")
+    rounds = []
+    real_add = coarse_check._Points.add
+    monkeypatch.setattr(coarse_check._Points, "add", lambda self, index: rounds.append(real_add(self, index)))
+    report = check(scenario)
+    monkeypatch.setattr(coarse_check._Points, "add", real_add)
+    expected = full_grid(monkeypatch, scenario.trajectory, scenario.model, duration=scenario.duration,
+                         timestep=scenario.timestep, actuator=scenario.actuator)
+    assert_same_report(report, expected, name)
+    assert report.evaluated <= most and len(rounds) == 2, (report.evaluated, len(rounds))
