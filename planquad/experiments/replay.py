@@ -26,7 +26,7 @@ from planquad.logs.provenance import nominal_vehicle, run_metadata, written_by
 from planquad.logs.reader import RunLog
 from planquad.numerics import ENVIRONMENT_KEYS, environment
 from planquad.sim.records import STEP_FIELDS, StepBlock
-from planquad.version import BEFORE_BRYSON, RELEASES, __version__
+from planquad.version import BEFORE_BRYSON, BEFORE_NAMED_GYM_WARNINGS, RELEASES, __version__
 
 
 def _numerics_can_explain(logged: StepBlock, replayed: StepBlock) -> bool:
@@ -199,14 +199,16 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
     difference = first_difference(log.steps, replayed)
     if tolerance is not None and (difference is not None or not same_model):
         # The summary's numbers and outcome, in the shape the log's release wrote it.
-        gaps = (summary_deviations(log.summary, summary_as_written_by(derive(), written_by(log)), UNPROVABLE,
-                                   logged_fields_only=False) if log.summary is not None else None)
+        shaped = summary_as_written_by(derive(), written_by(log), log.summary) if log.summary is not None else None
+        gaps = (summary_deviations(log.summary, shaped, UNPROVABLE, logged_fields_only=False)
+                if log.summary is not None else None)
         return within(path, tolerance, found, log.steps, replayed, gaps)
     if difference is not None and found and _numerics_can_explain(log.steps, replayed):
         raise not_provable(path, found, logged_environment, f"its steps differ from the re-simulation here "
                            f"from {difference}")
     if difference is None and log.summary is not None:
-        difference = _summary_difference(log.summary, summary_as_written_by(derive(), written_by(log)))
+        difference = _summary_difference(log.summary,
+                                         summary_as_written_by(derive(), written_by(log), log.summary))
     if difference is None:
         difference = _records_difference(path, log, scenario, plant, law, written, text, carried, flown)
     if difference is not None:
@@ -421,9 +423,13 @@ def _printable(text: str, limit: int = 80, *, quote: bool = True) -> str:
 
 
 BEFORE_NEGATIVE_WARNING = ("0.1.0", "0.2.0", "0.3.0", "0.4.0")    # no negative-thrust warning
+# A MuJoCo warning's reason as the sampled engine words it, and as the gym's episode logs of the
+# releases in BEFORE_NAMED_GYM_WARNINGS worded it (without the warnings' names).
+NAMED_WARNING = re.compile(r"MuJoCo warning: mjWARN_[A-Z]+(?:, mjWARN_[A-Z]+)* in the step before t = ")
+UNNAMED_WARNING = "MuJoCo warning in the step before t = "
 
 
-def summary_as_written_by(derived: dict, version: str) -> dict:
+def summary_as_written_by(derived: dict, version: str, logged: dict | None = None) -> dict:
     """The summary `derived` (as this planquad writes it) in the shape planquad `version` wrote
     it, read off the last commit of each release and pinned by logs each wrote (tests/data):
     0.3.0 added `warnings`; before 0.3.0 the adaptation had no `dg_fraction`; 0.1.0 had no
@@ -431,7 +437,11 @@ def summary_as_written_by(derived: dict, version: str) -> dict:
     "sampled". A field this run has that the old release could not have written (a python
     controller, a flight computer's rate or delay in a 0.1.0 log) is kept, so the log fails to
     match it: a version claim never lowers the bar. 0.3.0 wrote the summary as 0.4.0 does;
-    before 0.5.0 no warning named a negative thrust command."""
+    before 0.5.0 no warning named a negative thrust command. Up to 0.7.0 the gym's episode logs
+    worded a MuJoCo warning's reason without the warnings' names (BEFORE_NAMED_GYM_WARNINGS): where
+    the `logged` summary of such a release reads so, the re-derived reason is worded so too (its
+    time and state still compared); a 0.8.0 log must name them."""
+    derived = _worded_as_logged(derived, version, logged)
     if version in BEFORE_NEGATIVE_WARNING and isinstance(derived.get("warnings"), list):
         derived = {**derived, "warnings": [w for w in derived["warnings"]
                                            if not (isinstance(w, str) and w.startswith(NEGATIVE_THRUST))]}
@@ -452,6 +462,18 @@ def summary_as_written_by(derived: dict, version: str) -> dict:
     if "controller" in shaped:
         shaped["controller"] = controller
     return shaped
+
+
+def _worded_as_logged(derived: dict, version: str, logged: dict | None) -> dict:
+    """derived with its reason "MuJoCo warning: NAMES in the step before t = …" worded "MuJoCo
+    warning in the step before t = …" where the log is of a release whose gym wrote that wording
+    (BEFORE_NAMED_GYM_WARNINGS) and its own reason reads so; else derived as it is."""
+    reason, held = derived.get("reason"), (logged or {}).get("reason")
+    if version not in BEFORE_NAMED_GYM_WARNINGS or not isinstance(reason, str) or not isinstance(held, str) \
+            or not held.startswith(UNNAMED_WARNING):
+        return derived
+    named = NAMED_WARNING.match(reason)
+    return {**derived, "reason": UNNAMED_WARNING + reason[named.end():]} if named else derived
 
 
 def _summary_difference(logged: dict, derived: dict) -> str | None:
