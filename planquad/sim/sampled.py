@@ -88,6 +88,11 @@ class SampledBlock:
 
 LOOP_CALL_STEPS = 20_000     # mj_steps a call of the C loop at most (about 0.1-0.5 s)
 
+
+class _StoppedInBlock(Exception):
+    """stop() said so inside a block, between the C loop's calls (or as many per-step calls): the
+    block's steps are dropped and SampledLoop.run goes back to the block's start."""
+
 class SampledLoop:
     """S plants (one structure, their own parameters) under one law, from x0 (6,) or (S, 6).
 
@@ -147,6 +152,7 @@ class SampledLoop:
         self.reasons = [""] * self.S
         self.stats = TrackingStats(self.S)     # each sample's metrics over its counted steps
         self.record = record
+        self._stop: Callable[[], bool] | None = None    # run()'s stop, polled inside its blocks
         self.x_diverged = np.full((self.S, 6), np.nan)         # the state where each diverged
         self.warned_diverged = np.zeros(self.S, dtype=bool)
         # The warnings' entries (at warning_field) before the step each diverged at: the reason
@@ -216,6 +222,7 @@ class SampledLoop:
                          for i, d in enumerate(self.disturbances) for loss in d.rotor_losses()})
         saved = [p.model.actuator_gainprm[ids, 0].copy() for p, ids in zip(self.plants, self.rotors)]
         start = self.start        # 0, or where a restored checkpoint stopped
+        self._stop = stop         # polled inside a block too (_stopping)
         try:
             with captured_warnings():     # a warning marks its sample failed; not printed
                 for step, i, rotor, fraction in losses:
@@ -225,6 +232,9 @@ class SampledLoop:
                     self.start = start
                     if stop is not None and stop():
                         return "interrupted"
+                    # Where to go back to if stop() says so inside the block: what is kept (the
+                    # blocks handed on, the checkpoint) always ends on a block boundary.
+                    before = self.checkpoint() if stop is not None else None
                     for step, i, rotor, fraction in losses:
                         if step == start:     # blocks are cut at losses, so one starts exactly there
                             model = self.plants[i].model
@@ -239,6 +249,9 @@ class SampledLoop:
                     if n:
                         try:
                             block = self._block(start, n, table)
+                        except _StoppedInBlock:
+                            self.restore(before)
+                            return "interrupted"
                         except PlanquadError:
                             if self.partial is not None:     # its steps before the failure stand
                                 on_block(self.partial)
@@ -252,9 +265,22 @@ class SampledLoop:
                     if (self.diverged_step >= 0).all():
                         break           # nothing left to fly
         finally:
+            self._stop = None
             for plant, ids, gains in zip(self.plants, self.rotors, saved):
                 plant.model.actuator_gainprm[ids, 0] = gains
         return "completed"
+
+    def _per_call(self) -> int:
+        """Physics steps a call of the C loop takes at most: LOOP_CALL_STEPS mj_steps over the samples."""
+        return max(1, LOOP_CALL_STEPS // max(1, self.S))
+
+    def _stopping(self, k: int) -> None:
+        """Inside a block, before its step k: _StoppedInBlock where stop() says so, polled every
+        _per_call() steps (Python's signal handlers run between the C loop's calls, never inside
+        one: a first SIGINT is seen there, as a second one is raised there, signals.py)."""
+        stop = getattr(self, "_stop", None)
+        if stop is not None and k and k % self._per_call() == 0 and stop():
+            raise _StoppedInBlock
 
     def checkpoint(self) -> dict:
         """Everything needed to go on, bit for bit, from the block boundary it stopped at (after
@@ -353,11 +379,13 @@ class SampledLoop:
         self.done = 0
         if self.loop is not None:
             # At most LOOP_CALL_STEPS mj_steps a C call: Python's signal handlers run between calls
-            # (they cannot while C runs), so a second SIGINT stops a 1,000-plant block at once
-            # (signals.py), as between the per-step path's calls; the same bits in any split.
-            per_call = max(1, LOOP_CALL_STEPS // max(1, self.S))
+            # (they cannot while C runs), so a first SIGINT is seen between them (_stopping: the
+            # block is dropped) and a second one stops at once (signals.py), as between the
+            # per-step path's calls; the same bits in any split.
+            per_call = self._per_call()
             turn = getattr(self.native, "law_turn", None)     # a law in Python at its ticks (sim.native.held)
             while self.done < n:
+                self._stopping(self.done)
                 end = min(n, self.done + per_call)
                 self.done = self.loop.run(self.done, end)
                 if self.done < end:
@@ -367,6 +395,7 @@ class SampledLoop:
                     raise error if error is not None else self.native.failure(self.done)
             return
         for k in range(n):
+            self._stopping(k)
             self.native.step(k)
             self._batch_step(start + k)
             self.done = k + 1
@@ -409,6 +438,7 @@ class SampledLoop:
         self.done = 0
         self._warned_in_block = self.diverged_step >= 0     # their verdicts stand: not theirs to record
         for k in range(n):
+            self._stopping(k)
             x = np.concatenate((self.qpos, self.qvel), axis=1)[:, index.state].T      # (6, S)
             u, cmd, zdot, signals = law.step(table, k, x, self.act[:, state_act].T, low=self.low,
                                              high=self.high, noise=None if noise is None else noise[k],
