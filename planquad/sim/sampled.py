@@ -232,9 +232,11 @@ class SampledLoop:
                     self.start = start
                     if stop is not None and stop():
                         return "interrupted"
-                    # Where to go back to if stop() says so inside the block: what is kept (the
-                    # blocks handed on, the checkpoint) always ends on a block boundary.
-                    before = self.checkpoint() if stop is not None else None
+                    # Where to go back to if stop() says so inside the block (_stopping): what is
+                    # kept (the blocks handed on, the checkpoint) always ends on a block boundary.
+                    # Not taken where no poll falls inside a block (10 samples or fewer: a run).
+                    inside = stop is not None and self._per_call() < block_steps
+                    before = self.checkpoint() if inside else None
                     for step, i, rotor, fraction in losses:
                         if step == start:     # blocks are cut at losses, so one starts exactly there
                             model = self.plants[i].model
