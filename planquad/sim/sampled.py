@@ -212,7 +212,10 @@ class SampledLoop:
 
     def run(self, n_steps: int, on_block: Callable[[SampledBlock], None], *, block_steps: int = 2000,
             stop: Callable[[], bool] | None = None) -> str:
-        """Step every sample n_steps; "completed", or "interrupted" when stop() said so.
+        """Step every sample n_steps; "completed", or "interrupted" when stop() said so. stop()
+        is polled before each block and inside it every _per_call() steps (between the C loop's
+        calls: more than 10 samples); inside, the block is dropped and the loop is back at its
+        start, where checkpoint() then stands.
 
         A sample that diverges (non-finite state, a MuJoCo warning, error beyond
         max_position_error) keeps its steps before that point (alive) and a reason;
