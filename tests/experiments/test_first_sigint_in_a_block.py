@@ -15,6 +15,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 from conftest import REPO
 from planquad.experiments.sweep import run_sweep
@@ -37,11 +38,20 @@ sweep: {samples: 40, seed: 3, vary: {plant.mass: {uniform: [0.4, 0.6]}, disturba
 CALLS_A_BLOCK = 2000 // (sampled.LOOP_CALL_STEPS // 40)
 
 
-def test_a_stop_inside_a_block_drops_it_and_resumes_to_the_uninterrupted_table(tmp_path, monkeypatch):
-    """stop() turns true while the first block's second C call runs: no further call is made,
-    the checkpoint is the block's start (step 0, the plants' initial states), and the sweep
-    resumed from it writes the uninterrupted sweep's table byte for byte."""
-    s = parse_scenario(SWEEP, source="s.yaml", defaults=default_vehicle())
+LOSS_AT_2S = "  - {type: rotor_loss, rotor: 1, fraction: 0.2, at: 2.0}\n"
+
+
+@pytest.mark.parametrize("calls_before_stop, start, loss", [(2, 0, False), (6, 2000, True)])
+def test_a_stop_inside_a_block_drops_it_and_resumes_to_the_uninterrupted_table(tmp_path, monkeypatch,
+                                                                              calls_before_stop, start, loss):
+    """stop() turns true while a block's second C call runs (the first block's; the second's, which
+    starts at a rotor loss): no further call is made, the checkpoint is the block's start (its
+    metrics those of the blocks before, the loss not yet applied), and the sweep resumed from it
+    writes the uninterrupted sweep's table byte for byte."""
+    text = SWEEP.replace("disturbances: [{type: random_force, std: [0.02, 0.02], seed: 1}]\n",
+                         "disturbances:\n  - {type: random_force, std: [0.02, 0.02], seed: 1}\n"
+                         + (LOSS_AT_2S if loss else ""))
+    s = parse_scenario(text, source="s.yaml", defaults=default_vehicle())
     whole = run_sweep(s, s.sweep, shard_size=40)
     calls = []
     run = native_loop.NativeLoop.run
@@ -51,11 +61,13 @@ def test_a_stop_inside_a_block_drops_it_and_resumes_to_the_uninterrupted_table(t
         return run(self, k0, k1)
 
     monkeypatch.setattr(native_loop.NativeLoop, "run", counted)
-    cut = run_sweep(s, s.sweep, shard_size=40, stop=lambda: len(calls) >= 2)
-    assert len(calls) == 2 < CALLS_A_BLOCK, calls          # it ended inside its first block
+    cut = run_sweep(s, s.sweep, shard_size=40, stop=lambda: len(calls) >= calls_before_stop)
+    assert len(calls) == calls_before_stop and calls_before_stop % CALLS_A_BLOCK != 0, calls   # inside a block
     assert set(cut.columns["status"]) == {"interrupted"}
     flight = cut.checkpoint.interrupted[0].checkpoint
-    assert int(flight["start"]) == 0 and (flight["stats.steps"] == 0).all()
+    assert int(flight["start"]) == start and (flight["stats.steps"] == start).all()
+    if loss:        # the loss is applied where the resumed loop starts its block
+        assert (flight["gains"][:, 0] == flight["gains"][:, 1]).all()
     write_checkpoint(cut.checkpoint, tmp_path)
     monkeypatch.setattr(native_loop.NativeLoop, "run", run)
     resumed = run_sweep(s, s.sweep, shard_size=40, resume=load_checkpoint(tmp_path, s, s.sweep, shard_size=40)[0])
