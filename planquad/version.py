@@ -27,7 +27,8 @@ BEFORE_MPC_FAST = BEFORE_MPC_CONDENSED + ("0.7.0",)
 # is 0 (BADQACC at DOF 0, BADCTRL on actuator 0) went unseen. 0.8.0 reads the count (column 1): a
 # log of these releases re-simulates reading column 0 (Scenario.warning_field).
 BEFORE_WARNING_COUNT = BEFORE_MPC_FAST
-# planquad.gym's episode logs worded a MuJoCo warning's reason without its names ("MuJoCo warning in
-# the step before t = …"); 0.8.0's name them as the sampled engine, which verify re-simulates, does
-# ("MuJoCo warning: mjWARN_BADQACC in the step before t = …"): a log of these releases may hold either.
-BEFORE_NAMED_GYM_WARNINGS = BEFORE_WARNING_COUNT
+# planquad.gym (0.3.0 on) worded an episode's MuJoCo warning without its names ("MuJoCo warning in
+# the step before t = …"); 0.8.0's gym names them as the sampled engine, which verify re-simulates,
+# does ("MuJoCo warning: mjWARN_BADQACC in the step before t = …"): a log of these releases may hold
+# either (0.1.0 and 0.2.0, which had no gym, only the engine's).
+BEFORE_NAMED_GYM_WARNINGS = tuple(v for v in BEFORE_WARNING_COUNT if v not in ("0.1.0", "0.2.0"))

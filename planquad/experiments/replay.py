@@ -437,8 +437,8 @@ def summary_as_written_by(derived: dict, version: str, logged: dict | None = Non
     "sampled". A field this run has that the old release could not have written (a python
     controller, a flight computer's rate or delay in a 0.1.0 log) is kept, so the log fails to
     match it: a version claim never lowers the bar. 0.3.0 wrote the summary as 0.4.0 does;
-    before 0.5.0 no warning named a negative thrust command. Up to 0.7.0 the gym's episode logs
-    worded a MuJoCo warning's reason without the warnings' names (BEFORE_NAMED_GYM_WARNINGS): where
+    before 0.5.0 no warning named a negative thrust command. From 0.3.0 to 0.7.0 the gym's episode
+    logs worded a MuJoCo warning's reason without the warnings' names (BEFORE_NAMED_GYM_WARNINGS): where
     the `logged` summary of such a release reads so, the re-derived reason is worded so too (its
     time and state still compared); a 0.8.0 log must name them."""
     derived = _worded_as_logged(derived, version, logged)

@@ -99,3 +99,18 @@ def test_a_0_8_0_episode_log_must_name_its_warnings(tmp_path, capsys):
                            lambda r: r.replace("MuJoCo warning: mjWARN_BADQACC in", "MuJoCo warning in"))
     code, _, err = _verify(unnamed, capsys)
     assert code == 1 and "summary.reason: logged 'MuJoCo warning in the step before" in err, err
+
+
+def test_the_unnamed_wording_is_of_the_releases_whose_gym_wrote_it():
+    """0.3.0 (the gym's first release) to 0.7.0 only: 0.1.0 and 0.2.0 had no gym, 0.8.0 names them."""
+    from planquad.experiments.replay import summary_as_written_by
+    from planquad.version import RELEASES
+
+    reason = "MuJoCo warning: mjWARN_BADQACC in the step before t = 0.0210 s (x = [1, 2, 3, 4, 5, 6])"
+    unnamed = "MuJoCo warning in the step before t = 0.0210 s (x = [1, 2, 3, 4, 5, 6])"
+    for version in RELEASES:
+        shaped = summary_as_written_by({"reason": reason}, version, {"reason": unnamed})
+        gym = version not in ("0.1.0", "0.2.0", "0.8.0")
+        assert shaped["reason"] == (unnamed if gym else reason), version
+        assert summary_as_written_by({"reason": reason}, version, {"reason": reason})["reason"] == reason
+        assert summary_as_written_by({"reason": reason}, version)["reason"] == reason
