@@ -259,6 +259,10 @@ def _check_loop(sweep: _Sweep, prefix: str, ck: dict, group: dict, single: dict,
             continue
         axis = _sample_axis(group[name], single[name])
         finite = np.isfinite(array)
+        if start == 0 and array.shape == group[name].shape:
+            # nothing flown yet (a stop in the first block): a fresh loop's own NaN stands (an
+            # MPC's previous command, none yet), where that loop holds it
+            finite |= np.isnan(array) & np.isnan(group[name])
         if len(alive) == 1:       # a group of one: every array is its sample's
             need(finite | ~alive[0], name, "finite numbers while the sample flies")
         elif axis is None:

@@ -152,7 +152,7 @@ class SampledLoop:
         self.reasons = [""] * self.S
         self.stats = TrackingStats(self.S)     # each sample's metrics over its counted steps
         self.record = record
-        self._stop: Callable[[], bool] | None = None    # run()'s stop, polled inside its blocks
+        self._stop: Callable[[], bool] | None = None    # run()'s stop inside the block in flight, or None
         self.x_diverged = np.full((self.S, 6), np.nan)         # the state where each diverged
         self.warned_diverged = np.zeros(self.S, dtype=bool)
         # The warnings' entries (at warning_field) before the step each diverged at: the reason
@@ -225,7 +225,6 @@ class SampledLoop:
                          for i, d in enumerate(self.disturbances) for loss in d.rotor_losses()})
         saved = [p.model.actuator_gainprm[ids, 0].copy() for p, ids in zip(self.plants, self.rotors)]
         start = self.start        # 0, or where a restored checkpoint stopped
-        self._stop = stop         # polled inside a block too (_stopping)
         try:
             with captured_warnings():     # a warning marks its sample failed; not printed
                 for step, i, rotor, fraction in losses:
@@ -237,9 +236,10 @@ class SampledLoop:
                         return "interrupted"
                     # Where to go back to if stop() says so inside the block (_stopping): what is
                     # kept (the blocks handed on, the checkpoint) always ends on a block boundary.
-                    # Not taken where no poll falls inside a block (10 samples or fewer: a run).
+                    # Neither taken nor polled inside at 10 samples or fewer (a run): between blocks only.
                     inside = stop is not None and self._per_call() < block_steps
                     before = self.checkpoint() if inside else None
+                    self._stop = stop if inside else None        # polled inside the block (_stopping)
                     for step, i, rotor, fraction in losses:
                         if step == start:     # blocks are cut at losses, so one starts exactly there
                             model = self.plants[i].model
@@ -279,12 +279,13 @@ class SampledLoop:
         """Physics steps a call of the C loop takes at most: LOOP_CALL_STEPS mj_steps over the samples."""
         return max(1, LOOP_CALL_STEPS // max(1, self.S))
 
-    def _stopping(self, k: int) -> None:
-        """Inside a block, before its step k: _StoppedInBlock where stop() says so, polled every
-        _per_call() steps (Python's signal handlers run between the C loop's calls, never inside
-        one: a first SIGINT is seen there, as a second one is raised there, signals.py)."""
-        stop = getattr(self, "_stop", None)
-        if stop is not None and k and k % self._per_call() == 0 and stop():
+    def _stopping(self, k: int, *, call: bool = False) -> None:
+        """Inside a block, before its step k > 0: _StoppedInBlock where stop() says so, polled every
+        _per_call() steps, or before every C call of the loop (`call`: also those that go on from a
+        held law's tick, sim.native.held). Python's signal handlers run between the C loop's calls,
+        never inside one: a first SIGINT is seen there, as a second one is raised there (signals.py)."""
+        stop = self._stop
+        if stop is not None and k and (call or k % self._per_call() == 0) and stop():
             raise _StoppedInBlock
 
     def checkpoint(self) -> dict:
@@ -390,7 +391,7 @@ class SampledLoop:
             per_call = self._per_call()
             turn = getattr(self.native, "law_turn", None)     # a law in Python at its ticks (sim.native.held)
             while self.done < n:
-                self._stopping(self.done)
+                self._stopping(self.done, call=True)
                 end = min(n, self.done + per_call)
                 self.done = self.loop.run(self.done, end)
                 if self.done < end:

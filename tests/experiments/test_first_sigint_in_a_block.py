@@ -76,6 +76,41 @@ def test_a_stop_inside_a_block_drops_it_and_resumes_to_the_uninterrupted_table(t
     assert (tmp_path / "whole.csv").read_bytes() == (tmp_path / "resumed.csv").read_bytes()
 
 
+MPC_SWEEP = """\
+name: first_sigint_mpc
+duration: 1.0
+plant: {mass: 0.5}
+controller: {feedback: mpc, rate: 100}
+sweep: {samples: 12, seed: 3, vary: {plant.mass: {uniform: [0.4, 0.6]}}}
+"""
+
+
+def test_a_stop_between_the_mpcs_ticks_drops_the_block_and_resumes(tmp_path, monkeypatch):
+    """The MPC's held steps: the C loop returns at each control tick (sim.native.held), where the
+    stop is polled too; stopped at its fifth call, the shard is back at step 0 and resumes to the
+    uninterrupted table byte for byte."""
+    s = parse_scenario(MPC_SWEEP, source="s.yaml", defaults=default_vehicle())
+    whole = run_sweep(s, s.sweep, shard_size=12)
+    calls = []
+    run = native_loop.NativeLoop.run
+
+    def counted(self, k0, k1):
+        calls.append((k0, k1))
+        return run(self, k0, k1)
+
+    monkeypatch.setattr(native_loop.NativeLoop, "run", counted)
+    cut = run_sweep(s, s.sweep, shard_size=12, stop=lambda: len(calls) >= 5)
+    assert len(calls) == 5, calls
+    flight = cut.checkpoint.interrupted[0].checkpoint
+    assert int(flight["start"]) == 0 and set(cut.columns["status"]) == {"interrupted"}
+    write_checkpoint(cut.checkpoint, tmp_path)
+    monkeypatch.setattr(native_loop.NativeLoop, "run", run)
+    resumed = run_sweep(s, s.sweep, shard_size=12, resume=load_checkpoint(tmp_path, s, s.sweep, shard_size=12)[0])
+    write_csv(whole, tmp_path / "whole.csv")
+    write_csv(resumed, tmp_path / "resumed.csv")
+    assert (tmp_path / "whole.csv").read_bytes() == (tmp_path / "resumed.csv").read_bytes()
+
+
 def test_the_python_and_per_step_paths_poll_inside_a_block_too():
     """Without the C loop (the native per-step path, the Python law) the same: stopped after as
     many steps as one C call takes, the loop is back at its block's start, bit for bit."""
