@@ -3,10 +3,11 @@
 A long command (a run, a render, a sweep) keeps what it has done when asked to stop: the
 handler only sets a flag, the work loop sees it at its next check, finishes its output
 properly, and the CLI exits with 128 + the signal number. The checks: between a run's blocks
-(milliseconds for one plant); inside the sampled engine's blocks between the C loop's calls
-(planquad.sim.sampled.LOOP_CALL_STEPS mj_steps at most, under a second here for any number of
-plants), where the block in flight is dropped and the loop goes back to its start, so that what
-a sweep keeps (its table, its checkpoint) still ends on a block boundary; every 128 samples
+(milliseconds for one plant); inside the sampled engine's blocks of more than 10 samples,
+between the C loop's calls (planquad.sim.sampled.LOOP_CALL_STEPS mj_steps at most: under a
+second here at any number of plants), where the block in flight is dropped and the loop goes
+back to its start, so that what a sweep keeps (its table, its checkpoint) still ends on a block
+boundary; every 128 samples
 while a sweep checks its samples. (Python runs a handler only once C hands control back: no
 check is more than one C call away.) A second signal while stopping raises
 planquad.errors.Interrupted at once (at the next such point).
