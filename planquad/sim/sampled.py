@@ -88,6 +88,11 @@ class SampledBlock:
 
 LOOP_CALL_STEPS = 20_000     # mj_steps a call of the C loop at most (about 0.1-0.5 s)
 
+
+class _StoppedInBlock(Exception):
+    """stop() said so inside a block, between the C loop's calls (or as many per-step calls): the
+    block's steps are dropped and SampledLoop.run goes back to the block's start."""
+
 class SampledLoop:
     """S plants (one structure, their own parameters) under one law, from x0 (6,) or (S, 6).
 
@@ -147,6 +152,7 @@ class SampledLoop:
         self.reasons = [""] * self.S
         self.stats = TrackingStats(self.S)     # each sample's metrics over its counted steps
         self.record = record
+        self._stop: Callable[[], bool] | None = None    # run()'s stop inside the block in flight, or None
         self.x_diverged = np.full((self.S, 6), np.nan)         # the state where each diverged
         self.warned_diverged = np.zeros(self.S, dtype=bool)
         # The warnings' entries (at warning_field) before the step each diverged at: the reason
@@ -160,18 +166,22 @@ class SampledLoop:
         self.native = None
         self.start = 0                             # the next block's first step
         self.partial: SampledBlock | None = None   # the steps a failing controller completed
-        if native and not law.native:
+        # A flight computer whose law runs in Python at its ticks (the MPC): the steps between in C
+        held = native is not False and not law.native and _held(law)
+        if native and not law.native and not held:
             raise NativeUnavailable(f"{law!r} has no native twin here: "
                                     f"{getattr(law, 'not_native_because', 'it runs in Python')}")
         compiled_with_air = self.airs is not None and hasattr(law, "address")
         if native and compiled_with_air:
             raise NativeUnavailable("a compiled controller's native step has no aerodynamics yet: "
                                     "fly it with native=False")
-        if native is not False and law.native and not compiled_with_air:
+        if native is not False and (law.native or held) and not compiled_with_air:
             from planquad.sim.native import NativeBatchLaw
             try:
                 if hasattr(law, "address"):     # a user's compiled controller (planquad.controllers.compiled)
                     from planquad.sim.native.user import UserBatchLaw as NativeBatchLaw
+                elif held:                      # its ticks in Python, the steps between in C (sim.native.held)
+                    from planquad.sim.native.held import HeldFlightBatchLaw as NativeBatchLaw
                 elif _flight_computer(law):     # a flight computer's loop (planquad.sim.native.flight)
                     from planquad.sim.native.flight import FlightBatchLaw as NativeBatchLaw
                 self.native = NativeBatchLaw(self.batch, self.plants, law)
@@ -202,7 +212,10 @@ class SampledLoop:
 
     def run(self, n_steps: int, on_block: Callable[[SampledBlock], None], *, block_steps: int = 2000,
             stop: Callable[[], bool] | None = None) -> str:
-        """Step every sample n_steps; "completed", or "interrupted" when stop() said so.
+        """Step every sample n_steps; "completed", or "interrupted" when stop() said so. stop()
+        is polled before each block and inside it every _per_call() steps (between the C loop's
+        calls: more than 10 samples); inside, the block is dropped and the loop is back at its
+        start, where checkpoint() then stands.
 
         A sample that diverges (non-finite state, a MuJoCo warning, error beyond
         max_position_error) keeps its steps before that point (alive) and a reason;
@@ -221,6 +234,12 @@ class SampledLoop:
                     self.start = start
                     if stop is not None and stop():
                         return "interrupted"
+                    # Where to go back to if stop() says so inside the block (_stopping): what is
+                    # kept (the blocks handed on, the checkpoint) always ends on a block boundary.
+                    # Neither taken nor polled inside at 10 samples or fewer (a run): between blocks only.
+                    inside = stop is not None and self._per_call() < block_steps
+                    before = self.checkpoint() if inside else None
+                    self._stop = stop if inside else None        # polled inside the block (_stopping)
                     for step, i, rotor, fraction in losses:
                         if step == start:     # blocks are cut at losses, so one starts exactly there
                             model = self.plants[i].model
@@ -235,6 +254,9 @@ class SampledLoop:
                     if n:
                         try:
                             block = self._block(start, n, table)
+                        except _StoppedInBlock:
+                            self.restore(before)
+                            return "interrupted"
                         except PlanquadError:
                             if self.partial is not None:     # its steps before the failure stand
                                 on_block(self.partial)
@@ -248,9 +270,23 @@ class SampledLoop:
                     if (self.diverged_step >= 0).all():
                         break           # nothing left to fly
         finally:
+            self._stop = None
             for plant, ids, gains in zip(self.plants, self.rotors, saved):
                 plant.model.actuator_gainprm[ids, 0] = gains
         return "completed"
+
+    def _per_call(self) -> int:
+        """Physics steps a call of the C loop takes at most: LOOP_CALL_STEPS mj_steps over the samples."""
+        return max(1, LOOP_CALL_STEPS // max(1, self.S))
+
+    def _stopping(self, k: int, *, call: bool = False) -> None:
+        """Inside a block, before its step k > 0: _StoppedInBlock where stop() says so, polled every
+        _per_call() steps, or before every C call of the loop (`call`: also those that go on from a
+        held law's tick, sim.native.held). Python's signal handlers run between the C loop's calls,
+        never inside one: a first SIGINT is seen there, as a second one is raised there (signals.py)."""
+        stop = self._stop
+        if stop is not None and k and (call or k % self._per_call() == 0) and stop():
+            raise _StoppedInBlock
 
     def checkpoint(self) -> dict:
         """Everything needed to go on, bit for bit, from the block boundary it stopped at (after
@@ -349,17 +385,23 @@ class SampledLoop:
         self.done = 0
         if self.loop is not None:
             # At most LOOP_CALL_STEPS mj_steps a C call: Python's signal handlers run between calls
-            # (they cannot while C runs), so a second SIGINT stops a 1,000-plant block at once
-            # (signals.py), as between the per-step path's calls; the same bits in any split.
-            per_call = max(1, LOOP_CALL_STEPS // max(1, self.S))
+            # (they cannot while C runs), so a first SIGINT is seen between them (_stopping: the
+            # block is dropped) and a second one stops at once (signals.py), as between the
+            # per-step path's calls; the same bits in any split.
+            per_call = self._per_call()
+            turn = getattr(self.native, "law_turn", None)     # a law in Python at its ticks (sim.native.held)
             while self.done < n:
+                self._stopping(self.done, call=True)
                 end = min(n, self.done + per_call)
                 self.done = self.loop.run(self.done, end)
                 if self.done < end:
                     error = self.loop.error((start + self.done) * self.h)
+                    if error is None and turn is not None and turn(self.done):
+                        continue        # the command of the tick it stopped at given: on from there
                     raise error if error is not None else self.native.failure(self.done)
             return
         for k in range(n):
+            self._stopping(k)
             self.native.step(k)
             self._batch_step(start + k)
             self.done = k + 1
@@ -402,6 +444,7 @@ class SampledLoop:
         self.done = 0
         self._warned_in_block = self.diverged_step >= 0     # their verdicts stand: not theirs to record
         for k in range(n):
+            self._stopping(k)
             x = np.concatenate((self.qpos, self.qvel), axis=1)[:, index.state].T      # (6, S)
             u, cmd, zdot, signals = law.step(table, k, x, self.act[:, state_act].T, low=self.low,
                                              high=self.high, noise=None if noise is None else noise[k],
@@ -498,6 +541,16 @@ class SampledLoop:
         return reason(x, x_ref, t, self.max_position_error, warning=warning)
 
 
+def _held(law) -> bool:
+    """Whether law is a running flight computer whose law runs in Python at its ticks and whose
+    steps between can run in C (planquad.sim.native.held)."""
+    if not _flight_computer(law):
+        return False
+    from planquad.sim.native.held import not_held_because
+
+    return not_held_because(law) is None
+
+
 def _flight_computer(law) -> bool:
     """Whether law is a running flight computer (planquad.avionics), whose loop has its own C step."""
     from planquad.avionics.flight_computer import RunningFlightComputer
@@ -516,7 +569,7 @@ def simulate_sampled(plant: Plant, law, *, n_steps: int, x0: np.ndarray,
     loop = SampledLoop([plant], law, x0, max_position_error=max_position_error, disturbances=[disturbances],
                        native=native, sensors=None if sensors is None else [sensors], loop=loop,
                        warning_field=warning_field)
-    kind = "python" if loop.native is None else "native"
+    kind = "python" if loop.native is None else getattr(loop.native, "law_kind", "native")
     done = 0
 
     def hand_on(block: SampledBlock) -> None:
