@@ -7,10 +7,10 @@ from them; every experiment (run, compare, sweep, replay) assembles here.
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planquad.controllers.python_law import PythonLaw
 from planquad.controllers.riccati import lqr_gains, solve_care
 from planquad.controllers.schedule import ConstantGain, GainSchedule
 from planquad.controllers.tracking import TrackingLaw
@@ -22,6 +22,9 @@ from planquad.scenario.model import Scenario
 from planquad.sim.plant import MODEL_PATH, Plant, build_plant
 from planquad.vehicle.drag import jacobians_with_drag
 from planquad.vehicle.dynamics import jacobians
+
+if TYPE_CHECKING:
+    from planquad.controllers.python_law import PythonLaw
 
 
 def law_for(scenario: Scenario, controller=None):
@@ -115,6 +118,7 @@ def python_law_for(scenario: Scenario, controller=None) -> PythonLaw:
             raise ControllerError(f"controller {options.factory}: its factory raised "
                                   f"{type(error).__name__}: {error}") from error
     from planquad.controllers.compiled import CompiledLaw, is_compiled
+    from planquad.controllers.python_law import PythonLaw   # here: the built-in law's runs never load it
 
     kind = CompiledLaw if is_compiled(controller) else PythonLaw     # compiled: native paths too
     return kind(controller, scenario.trajectory, scenario.model, factory=factory,

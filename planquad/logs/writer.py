@@ -152,8 +152,8 @@ class RunLogWriter:
         bad = {k: type(v).__name__ for k, v in metadata.items() if not isinstance(v, str)}
         if bad:
             raise TypeError(f"metadata: values must be str, got {bad}; convert them with str()")
-        from planquad.sim.aero import RECORD_NAMES
-
+        if aero:                    # the aerodynamics' module only where the run has them
+            from planquad.sim.aero import RECORD_NAMES
         self._names = {"signals": tuple(signal_names), "states": tuple(state_names),
                        "aero": RECORD_NAMES if aero else (), "motor": tuple(motor_names)}
         self._tf_period_ns = max(1, round(tf_period * 1e9))

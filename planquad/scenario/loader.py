@@ -24,9 +24,7 @@ from planquad.factories import (NO_TRUST, Trust, load_factory, named_code, param
                                 require_consent)
 from planquad.files import read_regular_file
 from planquad.reference.protocol import UserTrajectory
-from planquad.reference.retime import Retimed, TimeMap
 from planquad.reference.shapes import Circle, FigureEight, Hover
-from planquad.reference.waypoints import MinimumSnap, RestToRest, from_csv
 from planquad.scenario import cost
 from planquad.scenario.model import ControllerOptions, Scenario
 from planquad.scenario.objects import class_path
@@ -263,7 +261,11 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
     fields = shape.given(without={"type", "hold_end"})
     line = lines.get(("trajectory",), 1)
     try:
+        # The waypoint, CSV and re-timed references' modules (numpy.polynomial with them) are
+        # imported by the scenarios that fly one, not at every `planquad run`'s start.
         if shape["type"] == "waypoints":
+            from planquad.reference.waypoints import MinimumSnap
+
             timed = "times" in fields
             limited = "max_speed" in fields or "max_acceleration" in fields
             if timed == limited or (limited and len(fields) - ("t0" in fields) != 3):
@@ -275,8 +277,12 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
                                                   max_acceleration=fields["max_acceleration"],
                                                   t0=fields.get("t0", 0.0)))
         elif shape["type"] == "rest_to_rest":
+            from planquad.reference.waypoints import RestToRest
+
             trajectory = RestToRest(**fields)
         elif shape["type"] == "retimed":     # planquad.reference.retime: the reference on a time map
+            from planquad.reference.retime import Retimed, TimeMap
+
             time_map = TimeMap(shape["duration"], shape["rates"])
             if duration > time_map.duration + 1e-9:
                 raise _problem(source, lines.get(("trajectory", "duration"), line), ("trajectory", "duration"),
@@ -285,6 +291,8 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
             return Retimed(_trajectory(shape["reference"], time_map.span, source, lines, path, trust,
                                        at=("trajectory", "reference")), time_map)
         elif shape["type"] == "csv":
+            from planquad.reference.waypoints import from_csv
+
             trajectory = from_csv(_named_file(path, fields["file"], (*at, "file"), source, lines, trust))
         elif shape["type"] == "python":   # the user's code runs here, with consent (docs/api.md, "Trust")
             factory = load_factory(shape["factory"], field="trajectory.factory", where=f"{source}:{line}",
@@ -539,10 +547,6 @@ def _air(spec: Fields, plant: Vehicle, source: str, lines: dict, path: pathlib.P
          motor_k_t: float | None = None, trust: Trust = NO_TRUST):
     """The `aerodynamics:` and `wind:` blocks as a planquad.sim.air.Air, or None without them;
     motor_k_t: the motors' thrust coefficient, with motors (the aerodynamics' then)."""
-    from planquad.sim import aero as aero_model
-    from planquad.scenario.wind_sources import gust_from_fields, turbulence_from_fields
-    from planquad.sim.air import Air, read_series
-
     block, wind = spec["aerodynamics"], spec["wind"]
 
     def problem(field_path, message):
@@ -553,6 +557,11 @@ def _air(spec: Fields, plant: Vehicle, source: str, lines: dict, path: pathlib.P
             raise problem(("wind",), "the wind acts on the vehicle through its aerodynamics: add an "
                                      "aerodynamics: block (e.g. preset: half_kg)")
         return None
+    # Imported by the scenarios with aerodynamics only (a run without them never loads these four).
+    from planquad.scenario.wind_sources import gust_from_fields, turbulence_from_fields
+    from planquad.sim import aero as aero_model
+    from planquad.sim.air import Air, read_series
+
     values = dict(aero_model.PRESETS[block["preset"]]) if block["preset"] is not None else {}
     values.update({k: v for k, v in block.items() if k in (*aero_model.TERMS, "thrust_coefficient", "rotor_radius")
                    and v is not None})
