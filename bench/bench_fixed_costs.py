@@ -8,7 +8,7 @@
   c. the pre-flight check, ms per simulated second: Case B at 20 s and at --long s, and a
      non-periodic reference (scenarios/waypoint_course.yaml), each also on every grid point
      (the coarse grid off; the two in turn); and the time a --long s run takes from the
-     command's start to its first step;
+     start of the `planquad` console script (a fresh process, as a user runs it) to its first step;
   d. a sweep of --samples Case B samples (5 s) / bare `Batch.step` of the same models.
 Asserts nothing: these machines are shared and noisy; compare the ratios.
 """
@@ -39,21 +39,51 @@ from planquad.sim.continuous import simulate
 
 BLOCK = simulate.__kwdefaults__["block_steps"]
 
-# A fresh process timed from its start to its first step: the engine's first block is
-# entered through mujoco.mj_step, patched here to print the elapsed time and exit.
-FIRST_STEP = """
-import sys, time, os
-started = float(sys.argv[1])
-import mujoco
-real = mujoco.mj_step
-def first(*a, **k):
-    if "nstep" not in k:
-        return real(*a, **k)
-    print(f"{time.time() - started:.4f}"); sys.stdout.flush(); os._exit(0)
-mujoco.mj_step = first
-from planquad.cli.app import main
-main(sys.argv[2:])
+# A fresh process timed from its start to its first step, run as a user runs it: the
+# `planquad` console script beside this interpreter (else `python -m planquad.cli`, the same
+# console()), so its start (the collector paused over the imports, MuJoCo without GL) is
+# the one measured. Nothing in planquad is patched: a sitecustomize on PYTHONPATH wraps
+# mujoco's module as it is first imported so that the engine's first block, entered through
+# mujoco.mj_step(..., nstep=n), prints the time since PLANQUAD_BENCH_STARTED and ends the process.
+FIRST_STEP_HOOK = """
+import os, sys, time
+
+class _FirstStep:
+    def find_spec(self, name, path=None, target=None):
+        if name != "mujoco":
+            return None
+        sys.meta_path.remove(self)
+        import importlib.util
+        spec = importlib.util.find_spec(name)
+        run = spec.loader.exec_module
+
+        def exec_module(module):
+            run(module)
+            real, started = module.mj_step, float(os.environ["PLANQUAD_BENCH_STARTED"])
+
+            def first(*args, **kwargs):
+                if "nstep" not in kwargs:
+                    return real(*args, **kwargs)
+                print(f"{time.time() - started:.4f}", file=sys.stderr, flush=True)
+                os._exit(0)
+            module.mj_step = first
+
+        spec.loader.exec_module = exec_module
+        return spec
+
+sys.meta_path.insert(0, _FirstStep())
 """
+
+
+def first_step_seconds(argv: list[str], hook: pathlib.Path) -> float:
+    """Seconds from starting `planquad ARGV` (the console script) to its first physics step."""
+    script = pathlib.Path(sys.executable).with_name("planquad")
+    command = [str(script)] if script.is_file() else [sys.executable, "-m", "planquad.cli"]
+    paths = [str(hook), *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(paths))
+    env["PLANQUAD_BENCH_STARTED"] = repr(time.time())
+    out = subprocess.run([*command, *argv], capture_output=True, text=True, check=True, env=env)
+    return float(out.stderr.strip().splitlines()[-1])
 
 
 def full_grid_check(scenario):
@@ -126,13 +156,13 @@ def main() -> None:
               f"{seconds * 1e3 / s.duration:.4f} ms per simulated second")
     long_file = tmp / "long.yaml"
     long_file.write_text(case_b.read_text().replace("duration: 20.0", f"duration: {args.long:g}"))
-    firsts = []
-    for k in range(3):     # no --force: it would skip the check
-        out = subprocess.run([sys.executable, "-c", FIRST_STEP, str(time.time()), "run", str(long_file),
-                              "--log", str(tmp / f"long{k}.mcap")], capture_output=True, text=True, check=True)
-        firsts.append(float(out.stdout.strip().splitlines()[-1]))
-    print(f"c  a {args.long:g} s run: its first step {statistics.median(firsts):.3f} s after the process "
-          f"started (median of 3; target < 1 s)")
+    hook = tmp / "first_step"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(FIRST_STEP_HOOK)
+    firsts = [first_step_seconds(["run", str(long_file), "--log", str(tmp / f"long{k}.mcap")], hook)
+              for k in range(3)]     # no --force: it would skip the check
+    print(f"c  a {args.long:g} s run: its first step {statistics.median(firsts):.3f} s after the `planquad` "
+          f"process started (the console script; median of 3; target < 1 s)")
 
     if args.skip_sweep:
         return
