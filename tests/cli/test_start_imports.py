@@ -1,0 +1,43 @@
+"""`planquad run` imports only what the scenario flies (issue 25, item 3: start-up): the
+waypoint, re-timing and CSV references' module (numpy.polynomial with it), a user's law and
+the aerodynamics load with the scenarios that use them, not at every run's start; those
+scenarios still get them."""
+
+import subprocess
+import sys
+
+from conftest import REPO
+
+# Modules a circle without aerodynamics, flown by the built-in law, never needs.
+LAZY = ("planquad.reference.retime", "planquad.reference.waypoints", "numpy.polynomial",
+        "planquad.controllers.python_law", "planquad.sim.air", "planquad.sim.aero",
+        "planquad.scenario.wind_sources", "planquad.sim.gusts")
+
+
+def _loaded_after_run(tmp_path, scenario: str) -> set[str]:
+    """Which of LAZY a `planquad run` of `scenario` (through console(), as the script runs it)
+    had imported when it ended (an atexit handler: it runs before console()'s os._exit);
+    --force: flown whatever its margins (the modules are the question here)."""
+    (tmp_path / "s.yaml").write_text(scenario)
+    code = ("import atexit, sys\n"
+            f"atexit.register(lambda: print('LOADED', sorted(m for m in {LAZY!r} if m in sys.modules)))\n"
+            f"sys.argv = ['planquad', 'run', {str(tmp_path / 's.yaml')!r}, '--log', {str(tmp_path / 's.mcap')!r},"
+            " '--force']\n"
+            "from planquad.cli.app import console\nconsole()\n")
+    result = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    line = next(x for x in result.stdout.splitlines() if x.startswith("LOADED "))
+    return set(eval(line.removeprefix("LOADED ")))   # a list of str literals printed above
+
+
+def test_a_circle_run_loads_none_of_the_modules_it_does_not_fly(tmp_path):
+    assert _loaded_after_run(tmp_path, "name: c\nduration: 0.2\ntrajectory: {type: circle}\n") == set()
+
+
+def test_a_waypoint_run_with_aerodynamics_loads_what_it_flies(tmp_path):
+    loaded = _loaded_after_run(tmp_path, (
+        "name: w\nduration: 0.2\n"
+        "trajectory: {type: waypoints, points: [[0, 0], [1, 0.5]], times: [0, 20], hold_end: true}\n"
+        "aerodynamics: {preset: half_kg}\nwind: {mean: [1.0, 0.0]}\n"))
+    assert {"planquad.reference.waypoints", "planquad.sim.air", "planquad.sim.aero",
+            "planquad.scenario.wind_sources"} <= loaded
