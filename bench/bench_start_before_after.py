@@ -11,7 +11,7 @@ scenarios/waypoint_course.yaml (ms per simulated second, median of 3), and the g
 schedule of Case B's 20 s over the simulation's own time (median of 5 in turn), and a sweep
 of --samples Case B samples (--sweep-duration s) over bare `Batch.step` of the same models
 (--rounds in turn).
-Prints medians and ratios. Asserts nothing.
+Prints medians and ratios (wall clock; the processes' CPU time beside). Asserts nothing.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import pathlib
+import resource
 import statistics
 import subprocess
 import sys
@@ -120,12 +121,20 @@ def main() -> None:
     (tmp / "model.mjb").write_bytes(plant_for(scenario).mjb)
     hover = scenario.model.mass * scenario.model.gravity / 2
 
-    def timed(argv, tree=None):
+    cpu = {"bare": [], "before": [], "after": []}
+
+    def timed(argv, tree=None, name=None):
+        """Wall seconds of the process; its CPU seconds (user + sys, every thread) go to cpu[name]."""
         run_env = dict(env, PYTHONPATH=str(tree)) if tree is not None else env
+        used = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
         subprocess.run([sys.executable, *argv], check=True, stdout=subprocess.DEVNULL, env=run_env,
                        cwd=tree or REPO)
-        return time.perf_counter() - start
+        seconds = time.perf_counter() - start
+        now = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if name is not None:
+            cpu[name].append(now.ru_utime + now.ru_stime - used.ru_utime - used.ru_stime)
+        return seconds
 
     for name, tree in trees.items():     # compiles each tree's native law into the cache first
         timed(["-m", "planquad.cli", "run", "scenarios/case_b.yaml", "--log", str(tmp / "warm.mcap"),
@@ -133,16 +142,22 @@ def main() -> None:
     times = {"bare": [], "before": [], "after": []}
     for _ in range(args.repeat):
         times["bare"].append(timed(["-c", BARE_PROCESS, str(tmp / "model.mjb"), str(scenario.n_steps),
-                                    str(hover)]))
+                                    str(hover)], name="bare"))
         for name, tree in trees.items():
             times[name].append(timed(["-m", "planquad.cli", "run", "scenarios/case_b.yaml", "--log",
-                                      str(tmp / f"{name}.mcap"), "--force"], tree))
+                                      str(tmp / f"{name}.mcap"), "--force"], tree, name))
     med = {k: statistics.median(v) for k, v in times.items()}
     print(f"load {os.getloadavg()[0]:.1f}; median of {args.repeat} in turn:")
     print(f"  bare process (import mujoco + {scenario.n_steps} bare steps)   {med['bare'] * 1e3:7.1f} ms")
     for name in trees:
         print(f"  planquad run, {name:6} ({(args.before if name == 'before' else args.after)[:10]})"
               f"          {med[name] * 1e3:7.1f} ms   {med[name] / med['bare']:.3f}x bare")
+    # CPU time moves less with the machine's load than the wall clock (but counts every thread:
+    # the log's and the tables' threads overlap the stepping on a free core, so it is no target).
+    used = {k: statistics.median(v) for k, v in cpu.items()}
+    print(f"  CPU (user + sys, median): bare {used['bare'] * 1e3:.1f} ms, before {used['before'] * 1e3:.1f} ms "
+          f"({used['before'] / used['bare']:.3f}x), after {used['after'] * 1e3:.1f} ms "
+          f"({used['after'] / used['bare']:.3f}x)")
     for name, tree in trees.items():
         out = subprocess.run([sys.executable, "-c", PHASES, str(args.samples), str(args.sweep_duration),
                               str(args.rounds)], capture_output=True, text=True, check=True,
