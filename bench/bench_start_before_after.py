@@ -5,7 +5,8 @@
 Each commit (AFTER default: HEAD) is exported with `git archive` into a temporary folder and
 byte-compiled, and run from there with PYTHONPATH (both trees alike, not through the editable
 install). In turn, --repeat times: a fresh process that imports mujoco and steps Case B's
-model bare, and `planquad run scenarios/case_b.yaml` of each tree. Then, once per tree in a
+model bare, and `planquad run scenarios/case_b.yaml` of each tree (the two trees' order
+alternating from one round to the next). Then, once per tree in a
 fresh process: the pre-flight check of Case B at 20 s and 3,000 s and of
 scenarios/waypoint_course.yaml (ms per simulated second, median of 3), and the gain
 schedule of Case B's 20 s over the simulation's own time (median of 5 in turn), and a sweep
@@ -140,10 +141,12 @@ def main() -> None:
         timed(["-m", "planquad.cli", "run", "scenarios/case_b.yaml", "--log", str(tmp / "warm.mcap"),
                "--force"], tree)
     times = {"bare": [], "before": [], "after": []}
-    for _ in range(args.repeat):
+    for round_ in range(args.repeat):
         times["bare"].append(timed(["-c", BARE_PROCESS, str(tmp / "model.mjb"), str(scenario.n_steps),
                                     str(hover)], name="bare"))
-        for name, tree in trees.items():
+        # The two trees' order alternates: the process right after another one read differently
+        # here (its CPU time ~0.15 s higher in four runs out of five at load 3-10, whichever tree).
+        for name, tree in (list(trees.items()) if round_ % 2 == 0 else list(trees.items())[::-1]):
             times[name].append(timed(["-m", "planquad.cli", "run", "scenarios/case_b.yaml", "--log",
                                       str(tmp / f"{name}.mcap"), "--force"], tree, name))
     med = {k: statistics.median(v) for k, v in times.items()}
