@@ -144,8 +144,9 @@ def main() -> None:
     for round_ in range(args.repeat):
         times["bare"].append(timed(["-c", BARE_PROCESS, str(tmp / "model.mjb"), str(scenario.n_steps),
                                     str(hover)], name="bare"))
-        # The two trees' order alternates: the process right after another one read differently
-        # here (its CPU time ~0.15 s higher in four runs out of five at load 3-10, whichever tree).
+        # The two trees' order alternates: with a fixed order the second tree's CPU time read
+        # 0.03-0.19 s higher in six of seven runs here (load 3-10); alternating takes the
+        # position out of the comparison.
         for name, tree in (list(trees.items()) if round_ % 2 == 0 else list(trees.items())[::-1]):
             times[name].append(timed(["-m", "planquad.cli", "run", "scenarios/case_b.yaml", "--log",
                                       str(tmp / f"{name}.mcap"), "--force"], tree, name))
