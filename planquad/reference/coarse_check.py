@@ -11,20 +11,25 @@ the thrust rates) is held to the tighter of two bands (_band):
     (q_a + q_b) / 2 +- L h / 2,
 
 L = RATE_SAFETY times the largest of q's rates at the two nodes and the secants of the gap and
-of its neighbours, plus h/2 times q's second derivatives at the nodes; and, where q is C2 (the
-reference's smoothness at least FLAT_ORDER[q] + 2), from each end over its half of the gap
+of its neighbours, plus h/2 times q's second derivatives at the nodes; and, where q is C2 over
+the gap (the reference's smoothness at least FLAT_ORDER[q] + 2, or, for a reference of analytic
+pieces that says where they meet, `joins()`, a gap whose nodes' grid neighbours reach no join),
+the largest over the gap of the smaller of the two ends' Taylor parabolas (_tangent_bound)
 
-    q_a + max(rate_a, 0) h/2 + C h^2/8   (and its mirror images),
+    min(q_a + rate_a s + C s^2/2,  q_b - rate_b (h - s) + C (h - s)^2/2),   0 <= s <= h,
 
-C = RATE_SAFETY times the largest second derivative at the gap's nodes and their neighbours.
-A gap whose band could cross a bound (the ones feasibility checks), or reach beyond an extreme
-found so far (or equal it earlier than where it was found), gets nodes SPLIT times closer and
-is looked at again, down to every grid point; only the gaps inside flagged ones are tested
-again (the rest are proven already, and the extremes only grow). What is left unevaluated is
-proven not to matter, so the first violation (time, field, value) and every extreme with its
-time are those of the full grid, bit for bit: each evaluated point is a grid point, computed by
-the same functions as there. `exact_extremes=False` (planquad run's verdict) refines for the
-bounds alone.
+C = RATE_SAFETY times the largest second derivative at the gap's nodes and their neighbours
+(and its mirror image for the least value). A join's grid neighbours are nodes from the start.
+A gap whose band could cross a bound (the ones feasibility checks) gets nodes SPLIT times
+closer; one whose band can only reach beyond an extreme found so far (or equal it earlier than
+where it was found) gets nodes around where its rate's secant crosses zero (CHAIN: the nearest
+grid points, then ever wider), and each is looked at again, down to every grid point; only the
+gaps inside flagged ones are tested again (the rest are proven already, and the extremes only
+grow). What is left unevaluated is proven not to matter, so the first violation (time, field,
+value) and every extreme with its time are those of the full grid, bit for bit: each evaluated
+point is a grid point, computed by the same functions as there, and the extremes are the
+nodes' (each at its first occurrence). `exact_extremes=False` (planquad run's verdict) refines
+for the bounds alone.
 
 The rates are sampled ones, as in feasibility.periodic_proof: the proof holds where the nodes
 resolve the reference. So it applies only to references that say on what time scale they
@@ -124,10 +129,20 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
     # derivatives up to FLAT_ORDER[key] continuous, and two more.
     smoothness = float(getattr(trajectory, "smoothness", 0.0))
     smooth = np.array([smoothness >= FLAT_ORDER[key] + 2 for key in ORDER])
-    columns = np.arange(len(ORDER))
-    # The extremes over every node so far (value, grid index of its first occurrence).
-    least, most = np.full(len(ORDER), np.inf), np.full(len(ORDER), -np.inf)
-    at_least, at_most = np.zeros(len(ORDER), dtype=np.int64), np.zeros(len(ORDER), dtype=np.int64)
+    # A reference of analytic pieces (`joins()`: where they meet) is C2 in every quantity over a
+    # gap whose nodes' grid neighbours reach no join.
+    joins = getattr(trajectory, "joins", None)
+    joins = np.sort(np.asarray(joins(), dtype=float)) if callable(joins) and not smooth.all() else None
+    if joins is not None:
+        # Nodes at the two grid points either side of each join (and one beyond each), so that
+        # every gap with points inside is clear of the joins from the first round on.
+        j = np.floor(joins[(joins >= 0) & (joins <= (n - 1) * dt)] / dt).astype(np.int64)
+        nodes = _unique(np.clip(np.concatenate([nodes, j - 1, j, j + 1, j + 2]), 0, n - 1))
+    k = len(ORDER)
+    columns = np.arange(2 * k)
+    # The extremes over every node so far (value, grid index of its first occurrence):
+    # minus each column's least, then each one's greatest.
+    best, where = np.full(2 * k, -np.inf), np.zeros(2 * k, dtype=np.int64)
     # `work`: the nodes looked at in this round, the gaps between them flagged or proven; only
     # the gaps inside the last round's flagged ones are `open` (the rest are proven already,
     # and their nodes are there for their secants).
@@ -141,51 +156,72 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         values, rates, curvatures = _at_nodes(points, work)
         if not (points.finite and np.isfinite(values).all() and np.isfinite(rates).all()):
             return False, points.count
-        tracked = ((np.argmin, np.less, least, at_least), (np.argmax, np.greater, most, at_most))
-        for pick, better, best, where in tracked if exact_extremes else ():
-            i = pick(values, axis=0)
-            v, w = values[i, columns], work[i]
-            take = better(v, best) | ((v == best) & (w < where))
-            best[take], where[take] = v[take], w[take]
+        # The least and the greatest of each column at once: the greatest of [-values, values].
+        both = np.concatenate([-values, values], axis=1)
+        i = np.argmax(both, axis=0)
+        v, w = both[i, columns], work[i]
+        take = (v > best) | ((v == best) & (w < where))
+        best[take], where[take] = v[take], w[take]
         if not open_.any():
             break
-        low, high = _band(values, rates, curvatures, (np.diff(work) * dt)[:, None], smooth)
+        clean = smooth
+        if joins is not None:
+            reach = np.searchsorted(joins, np.array([work[:-1] - 1, work[1:] + 1]) * dt)
+            clean = smooth | (reach[0] == reach[1])[:, None]
+        low, high = _band(values, rates, curvatures, (np.diff(work) * dt)[:, None], clean)
         flag = ~(low[:, MARGIN] > 0)
         flag |= ~(np.degrees(np.maximum(np.abs(low[:, THETA]), np.abs(high[:, THETA]))) < 90)
         flag |= ~(low[:, F:F + 2] >= low_thrust).all(axis=1)
         if limited:
             flag |= ~(high[:, F:F + 2] <= actuator.thrust_max).all(axis=1)
         near_bound = near_bound or bool(flag.any())     # a violation can only lie in such a gap
+        flag &= open_
         # Beyond an extreme of every node so far, or equal to it before where it was found.
         if exact_extremes:
-            start = work[:-1, None]
-            flag |= (~(low >= least) | ((low == least) & (start < at_least))).any(axis=1)
-            flag |= (~(high <= most) | ((high == most) & (start < at_most))).any(axis=1)
-        flag &= open_
-        if not flag.any():
+            reach = np.concatenate([-low, high], axis=1)
+            beyond = (~(reach <= best) | ((reach == best) & (work[:-1, None] < where))) & open_[:, None]
+            below, above = beyond[:, :k], beyond[:, k:]
+            extreme = beyond.any(axis=1) & ~flag
+        else:
+            extreme = np.zeros_like(flag)
+        if not (flag.any() or extreme.any()):
             break
+        # A gap near a bound is split SPLIT ways; one that can only hold an extreme gets nodes
+        # around where the extreme is predicted (_around_extremes), fewer and closer to it.
+        inside = _split(work[:-1][flag], work[1:][flag]) if flag.any() else np.zeros(0, dtype=np.int64)
+        if extreme.any():
+            inside = np.concatenate([inside, _around_extremes(work, values, rates, below, above, extreme)])
+        flag |= extreme
         a, b = work[:-1][flag], work[1:][flag]
-        step = np.maximum((b - a) // SPLIT, 1)
-        count = (b - a - 1) // step                  # new nodes strictly inside each gap
-        offsets = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + 1
-        inside = np.repeat(a, count) + offsets * np.repeat(step, count)
         nodes = np.concatenate([nodes, inside])
         # The next round: the flagged gaps' nodes, and one proven node beyond each for its secant.
-        k = np.flatnonzero(flag)
-        context = np.concatenate([work[np.maximum(k - 1, 0)], work[np.minimum(k + 2, len(work) - 1)]])
+        g = np.flatnonzero(flag)
+        context = np.concatenate([work[np.maximum(g - 1, 0)], work[np.minimum(g + 2, len(work) - 1)]])
         work = _unique(np.concatenate([a, b, inside, context]))
         g = np.searchsorted(a, work[:-1], side="right") - 1
         open_ = (g >= 0) & (work[1:] <= b[np.maximum(g, 0)]) & (np.diff(work) > 1)
+    # The extremes over every node, each at its first occurrence, as Extreme.update over the
+    # nodes in order would give them (the bits of an evaluated point's t: index * dt).
+    for key, extreme in extremes.items():
+        j = ORDER.index(key)
+        extreme.update(np.array([where[j], where[k + j]]) * dt, np.array([-best[j], best[k + j]]))
+    if not near_bound:        # every gap's band, and so every node, kept clear of every bound
+        return None, points.count
     nodes = _unique(nodes)
     values = _at_nodes(points, nodes)[0]
     t = nodes * dt                                 # the bits of the evaluated points' t
-    for key, extreme in extremes.items():
-        extreme.update(t, values[:, ORDER.index(key)])
-    if not near_bound:        # every gap's band, and so every node, kept clear of every bound
-        return None, points.count
     c = points.gather(nodes)
     series = {key: values[:, ORDER.index(key)] for key in _KEYS}
     return first_violation(t, c["flat"], c["x"], c["u"], c["thrust"], series), points.count
+
+
+def _split(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Nodes strictly inside each gap (a, b) (int64 arrays), SPLIT times closer (every grid point
+    at the last)."""
+    step = np.maximum((b - a) // SPLIT, 1)
+    count = (b - a - 1) // step
+    offsets = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + 1
+    return np.repeat(a, count) + offsets * np.repeat(step, count)
 
 
 def _unique(index: np.ndarray) -> np.ndarray:
@@ -211,34 +247,82 @@ def _at_nodes(points: _Points, nodes: np.ndarray):
     return values, rates, curvatures
 
 
+# Where a gap may hold an extreme, nodes at these offsets (grid points) from where it is predicted:
+# a few neighbours, then spaced ever wider, so the second-order band proves the rest of the gap.
+CHAIN = np.array([0, -1, 1, -2, 2, -3, 3, -4, 4, -8, 8, -16, 16, -36, 36, -108, 108], dtype=np.int64)
+
+
+def _around_extremes(work, values, rates, below, above, gaps):
+    """Nodes strictly inside each gap in `gaps` (bool, len(work) - 1) where below or above (bool,
+    (len(work) - 1, k): the gap may hold q's least or greatest value) is set: CHAIN around the
+    zero of q's rate interpolated linearly between the gap's nodes (its secant), or around the
+    better node where the rate does not change sign the right way. int64, any order."""
+    g, k = np.nonzero((below | above) & gaps[:, None])
+    if not len(g):
+        return np.zeros(0, dtype=np.int64)
+    a, b = work[g], work[g + 1]
+    sign = np.where(above[g, k], 1.0, -1.0)           # a minimum is the maximum of -q
+    qa, qb = sign * values[g, k], sign * values[g + 1, k]
+    ra, rb = sign * rates[g, k], sign * rates[g + 1, k]
+    with np.errstate(all="ignore"):
+        crossing = a + np.rint((b - a) * (ra / (ra - rb)))
+    turns = (ra > 0) & (rb < 0) & np.isfinite(crossing)
+    centre = np.where(turns, crossing, np.where(qa >= qb, a, b)).astype(np.int64)
+    chain = centre[:, None] + CHAIN
+    return np.clip(chain, (a + 1)[:, None], (b - 1)[:, None]).ravel()
+
+
 def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray, smooth: np.ndarray):
     """(low, high) of each column of q over each gap between consecutive nodes. q, rate, curvature
-    (m, k), h (m-1, 1), smooth (k,) -> two of shape (m-1, k).
+    (m, k), h (m-1, 1), smooth (k,) or (m-1, k) -> two of shape (m-1, k).
 
     Every column: q's rate bound L (the nodes' rates, the gap's and its neighbours' secants, and
-    h/2 times the nodes' second derivatives, doubled) gives (q_a + q_b)/2 +- L h/2. Columns that
-    are twice continuously differentiable (`smooth`) also get the second-order bound: from each
-    end over its half of the gap, q_a + max(rate_a, 0) h/2 + C h^2/8 (and its mirror images), C
-    the largest second derivative at the gap's nodes and their neighbours, doubled; the band is
-    then the tighter of the two. Near an extreme this one flags the gaps beside it alone.
+    h/2 times the nodes' second derivatives, doubled) gives (q_a + q_b)/2 +- L h/2. Where q is
+    twice continuously differentiable over the gap (`smooth`), also the second-order bound: C
+    the largest second derivative at the gap's nodes and their neighbours, doubled, each end's
+    Taylor bound q_a + rate_a s + C s^2/2 (and its mirror images), the smaller of the two at
+    each point (_tangent_bound); the band is then the tighter of the two. Near an extreme this
+    one flags the gaps beside it alone.
     """
     secant = np.abs(np.diff(q, axis=0)) / h
-    steepest = np.maximum(np.maximum(np.abs(rate[:-1]), np.abs(rate[1:])), secant)
+    speed, bent = np.abs(rate), np.abs(curvature)
+    steepest = np.maximum(np.maximum(speed[:-1], speed[1:]), secant)
     steepest[1:] = np.maximum(steepest[1:], secant[:-1])
     steepest[:-1] = np.maximum(steepest[:-1], secant[1:])
-    bend = np.maximum(np.abs(curvature[:-1]), np.abs(curvature[1:]))
+    # The nodes' second derivatives, and the secant of their rates (some point of the gap has
+    # that second derivative: the thrust rates' own, not sampled at the nodes, are bounded so).
+    bend = np.maximum(np.maximum(bent[:-1], bent[1:]), np.abs(np.diff(rate, axis=0)) / h)
     slack = RATE_SAFETY * (steepest + h / 2 * bend) * h / 2
     middle = (q[:-1] + q[1:]) / 2
     low, high = middle - slack, middle + slack
-    if smooth.any():
-        wide = bend.copy()                       # the neighbours' nodes too
-        wide[1:] = np.maximum(wide[1:], bend[:-1])
-        wide[:-1] = np.maximum(wide[:-1], bend[1:])
-        room = RATE_SAFETY * wide * h * h / 8
-        half = h / 2
-        qa, qb, ra, rb = q[:-1], q[1:], rate[:-1], rate[1:]
-        high2 = np.maximum(qa + np.maximum(ra, 0) * half, qb + np.maximum(-rb, 0) * half) + room
-        low2 = np.minimum(qa + np.minimum(ra, 0) * half, qb + np.minimum(-rb, 0) * half) - room
-        high = np.where(smooth, np.minimum(high, high2), high)
-        low = np.where(smooth, np.maximum(low, low2), low)
+    if np.any(smooth):
+        # The neighbours' nodes too, where the neighbouring gap is C2 as well (a node's second
+        # difference across a join is no curvature of either piece).
+        fair = bend if np.all(smooth) else np.where(smooth, bend, 0.0)
+        wide = bend.copy()
+        wide[1:] = np.maximum(wide[1:], fair[:-1])
+        wide[:-1] = np.maximum(wide[:-1], fair[1:])
+        bound = RATE_SAFETY * wide
+        # q's columns and -q's side by side: the high of -q is minus q's low.
+        k = q.shape[1]
+        both, slopes = np.concatenate([q, -q], axis=1), np.concatenate([rate, -rate], axis=1)
+        tangent = _tangent_bound(both[:-1], both[1:], slopes[:-1], slopes[1:], np.concatenate([bound, bound], axis=1), h)
+        if np.all(smooth):
+            high, low = np.minimum(high, tangent[:, :k]), np.maximum(low, -tangent[:, k:])
+        else:
+            high = np.where(smooth, np.minimum(high, tangent[:, :k]), high)
+            low = np.where(smooth, np.maximum(low, -tangent[:, k:]), low)
     return low, high
+
+
+def _tangent_bound(qa, qb, ra, rb, bound, h):
+    """The largest value over [0, h] of min(qa + ra s + bound s^2/2, qb - rb (h - s) + bound
+    (h - s)^2/2): q's maximum over a gap where |q''| <= bound. The two parabolas differ by a
+    linear function of s, so the minimum is one of them on each side of where they cross, and
+    each is convex: its largest value is at the gap's ends or at the crossing."""
+    slope = ra - rb + bound * h
+    with np.errstate(all="ignore"):
+        cross = (qb - qa - rb * h + bound * h * h / 2) / slope
+        inside = (cross > 0) & (cross < h)
+        at_cross = qa + ra * cross + bound * cross * cross / 2
+    return np.maximum(np.maximum(qa, qb), np.where(inside, at_cross, -np.inf))
