@@ -112,27 +112,6 @@ static void ekf_matmul_rows(int n, int k, int m, const double *a, const unsigned
   }
 }
 
-/* out (n x m) = a (n x k) b' for b (m x k) whose row j is zero outside mask[j]: out_ij = sum over
- * those l, ascending, of a_il b_jl, from the first term (estimator._matmul_rows_t). */
-static void ekf_matmul_rows_t(int n, int k, int m, const double *a, const double *b, const unsigned *mask,
-                              double *out) {
-  for (int j = 0; j < m; j++) {
-    unsigned bits = mask[j];
-    if (!bits) {
-      for (int i = 0; i < n; i++) out[i * m + j] = 0.0;
-      continue;
-    }
-    int l = __builtin_ctz(bits);
-    double q = b[j * k + l];
-    for (int i = 0; i < n; i++) out[i * m + j] = a[i * k + l] * q;
-    for (bits &= bits - 1; bits; bits &= bits - 1) {
-      l = __builtin_ctz(bits);
-      q = b[j * k + l];
-      for (int i = 0; i < n; i++) out[i * m + j] = out[i * m + j] + a[i * k + l] * q;
-    }
-  }
-}
-
 /* out (m x n) = a' for a (n x m). */
 static void ekf_transpose(int n, int m, const double *a, double *out) {
   for (int i = 0; i < n; i++)
@@ -200,15 +179,16 @@ double planquad_ekf_nees(int n, const double *x, const double *P, const double *
 }
 
 /* f(state) of the prediction (estimator.predict's f: state_derivative plus the push): u the
- * input with the model error's scales applied, push (a_X, a_Z) or NULL. */
-static void ekf_derivative(const planquad_ekf *f, const double *s, const double *u, const double *push,
-                           double *out) {
+ * input with the model error's scales applied, push (a_X, a_Z) or NULL; sn, cs the sine and
+ * cosine of s[4] (the caller's: k1's are the Jacobian's too, one call for both, the same bits). */
+static inline void ekf_derivative(const planquad_ekf *f, const double *s, double sn, double cs,
+                                  const double *u, double angular, const double *push, double *out) {
   out[0] = s[1];
-  out[1] = sin(s[4]) * u[0] / f->mass;
+  out[1] = sn * u[0] / f->mass;
   out[2] = s[3];
-  out[3] = cos(s[4]) * u[0] / f->mass - f->gravity;
+  out[3] = cs * u[0] / f->mass - f->gravity;
   out[4] = s[5];
-  out[5] = u[1] / f->inertia;
+  out[5] = angular;   /* u[1] / f->inertia: the same quotient in every stage */
   if (push) {
     out[0] = out[0] + 0.0;
     out[1] = out[1] + push[0];
@@ -216,6 +196,34 @@ static void ekf_derivative(const planquad_ekf *f, const double *s, const double 
     out[3] = out[3] + push[1];
     out[4] = out[4] + 0.0;
     out[5] = out[5] + 0.0;
+  }
+}
+
+/* F's entries in row i's columns mF[i] (the only ones F P F' reads: outside them F is never
+ * formed): (i == j) + Ah + A2/2 + A3/6 + A4/24, with A3 = A2 Ah and A4 = A2 A2 summed at these
+ * columns only, over A2's row mask mA2[i] ascending from the first term, as ekf_matmul_rows sums
+ * them for every column (a row of A2 with no column gives +0). */
+static void ekf_taylor(int n, const double *Ah, const double *A2, const unsigned *mA2, const unsigned *mF,
+                       double *F) {
+  for (int i = 0; i < n; i++) {
+    const unsigned m2 = mA2[i];
+    const double *a2i = A2 + i * n;
+    for (unsigned cols = mF[i]; cols; cols &= cols - 1) {
+      const int j = __builtin_ctz(cols), at = i * n + j;
+      double a3 = 0.0, a4 = 0.0;
+      if (m2) {
+        unsigned bits = m2;
+        int l = __builtin_ctz(bits);
+        a3 = a2i[l] * Ah[l * n + j];
+        a4 = a2i[l] * A2[l * n + j];
+        for (bits &= bits - 1; bits; bits &= bits - 1) {
+          l = __builtin_ctz(bits);
+          a3 = a3 + a2i[l] * Ah[l * n + j];
+          a4 = a4 + a2i[l] * A2[l * n + j];
+        }
+      }
+      F[at] = (i == j ? 1.0 : 0.0) + Ah[at] + A2[at] / 2.0 + a3 / 6.0 + a4 / 24.0;
+    }
   }
 }
 
@@ -231,18 +239,19 @@ void planquad_ekf_predict(const planquad_ekf *f, const double *given, double *x,
   }
   const double *p = a >= 0 ? push : 0;
   double k1[6], k2[6], k3[6], k4[6], s[6];
-  const double half = 0.5 * h;
-  ekf_derivative(f, x, u, p, k1);
+  const double half = 0.5 * h, angular = u[1] / f->inertia;
+  const double sn = sin(x[4]), cs = cos(x[4]);
+  ekf_derivative(f, x, sn, cs, u, angular, p, k1);
   for (int j = 0; j < 6; j++) s[j] = x[j] + half * k1[j];
-  ekf_derivative(f, s, u, p, k2);
+  ekf_derivative(f, s, sin(s[4]), cos(s[4]), u, angular, p, k2);
   for (int j = 0; j < 6; j++) s[j] = x[j] + half * k2[j];
-  ekf_derivative(f, s, u, p, k3);
+  ekf_derivative(f, s, sin(s[4]), cos(s[4]), u, angular, p, k3);
   for (int j = 0; j < 6; j++) s[j] = x[j] + h * k3[j];
-  ekf_derivative(f, s, u, p, k4);
+  ekf_derivative(f, s, sin(s[4]), cos(s[4]), u, angular, p, k4);
   /* The Jacobian at the estimate before the step (planquad.vehicle.dynamics.jacobians). */
   double A[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
   for (int i = 0; i < n * n; i++) A[i] = 0.0;
-  const double sn = sin(x[4]), cs = cos(x[4]), force = u[0] / f->mass;
+  const double force = u[0] / f->mass;
   A[0 * n + 1] = A[2 * n + 3] = A[4 * n + 5] = 1.0;
   A[1 * n + 4] = cs * force;
   A[3 * n + 4] = -sn * force;
@@ -258,26 +267,36 @@ void planquad_ekf_predict(const planquad_ekf *f, const double *given, double *x,
     A[1 * n + a + 1] = A[3 * n + a + 2] = 1.0;
   }
   double Ah[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], A2[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
-      A3[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], A4[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
-      F[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], FP[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+      F[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], FP[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
+      T[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
   unsigned mA[PLANQUAD_EKF_MAX], mA2[PLANQUAD_EKF_MAX], mF[PLANQUAD_EKF_MAX];
   /* The products over A's structural non-zeros only (planquad 0.7.0; the full products of 0.6.0
    * and earlier are numpy's only: their filters, numpy_solve, have no C twin). */
   ekf_structure(n, a, mA, mA2, mF);
   for (int i = 0; i < n * n; i++) Ah[i] = A[i] * h;
   ekf_matmul_rows(n, n, n, Ah, mA, Ah, A2);
-  ekf_matmul_rows(n, n, n, A2, mA2, Ah, A3);
-  ekf_matmul_rows(n, n, n, A2, mA2, A2, A4);
-  for (int i = 0; i < n; i++)
-    for (int j = 0; j < n; j++) {
-      int at = i * n + j;
-      F[at] = (i == j ? 1.0 : 0.0) + Ah[at] + A2[at] / 2.0 + A3[at] / 6.0 + A4[at] / 24.0;
-    }
+  ekf_taylor(n, Ah, A2, mA2, mF, F);
   const double step = h / 6.0;
   for (int j = 0; j < 6; j++) x[j] = x[j] + step * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
+  /* P <- (F P) F' + Q_d: F P by F's rows; then (F P) F' transposed, (F P F')' = F (F P)', so
+   * that its sums (out_ij over l in mF[j], ascending, the terms (F P)_il F_jl as
+   * ekf_matmul_rows_t forms them) run along contiguous rows. */
   ekf_matmul_rows(n, n, n, F, mF, P, FP);
-  ekf_matmul_rows_t(n, n, n, FP, F, mF, P);
-  for (int i = 0; i < n * n; i++) P[i] = P[i] + f->Qd[i];
+  ekf_transpose(n, n, FP, T);
+  for (int j = 0; j < n; j++) {
+    double *o = FP + j * n;   /* row j of (F P F')', over FP: FP is read from T from here on */
+    unsigned bits = mF[j];
+    int l = __builtin_ctz(bits);   /* mF[j] holds j: never empty */
+    double q = F[j * n + l];
+    for (int i = 0; i < n; i++) o[i] = T[l * n + i] * q;
+    for (bits &= bits - 1; bits; bits &= bits - 1) {
+      l = __builtin_ctz(bits);
+      q = F[j * n + l];
+      for (int i = 0; i < n; i++) o[i] = o[i] + T[l * n + i] * q;
+    }
+  }
+  for (int i = 0; i < n; i++)
+    for (int j = 0; j < n; j++) P[i * n + j] = FP[j * n + i] + f->Qd[i * n + j];
 }
 
 int planquad_ekf_update(const planquad_ekf *f, int c, const int *rows, int bias_row, const double *z,
