@@ -10,6 +10,8 @@
  * multiply-add), as law.c is. Its helpers are static and named ekf_*, so it compiles alone or
  * in one unit with law.c. */
 #include <math.h>
+#include <stdint.h>
+#include <string.h>
 
 #include "ekf.h"
 
@@ -116,6 +118,27 @@ static void ekf_matmul_rows(int n, int k, int m, const double *a, const unsigned
 static void ekf_transpose(int n, int m, const double *a, double *out) {
   for (int i = 0; i < n; i++)
     for (int j = 0; j < m; j++) out[j * n + i] = a[i * m + j];
+}
+
+/* out (n x n) = a b' for b's row j zero outside mask[j] (which is never empty), from aT = a'
+ * (n x n): out_ij = sum over l in mask[j], ascending, of a_il b_jl, from the first term (the
+ * products a_il b_jl in this operand order). Each row j of out' is summed along aT's contiguous
+ * rows, into out' (over out), then transposed in place. */
+static void ekf_matmul_rows_tt(int n, const double *aT, const double *b, const unsigned *mask, double *out) {
+  double Ot[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+  for (int j = 0; j < n; j++) {
+    double *o = Ot + j * n;
+    unsigned bits = mask[j];
+    int l = __builtin_ctz(bits);
+    double q = b[j * n + l];
+    for (int i = 0; i < n; i++) o[i] = aT[l * n + i] * q;
+    for (bits &= bits - 1; bits; bits &= bits - 1) {
+      l = __builtin_ctz(bits);
+      q = b[j * n + l];
+      for (int i = 0; i < n; i++) o[i] = o[i] + aT[l * n + i] * q;
+    }
+  }
+  ekf_transpose(n, n, Ot, out);
 }
 
 /* a = L D L' from a's lower triangle (estimator._ldl): L (k x k, its diagonal and upper
@@ -278,25 +301,91 @@ void planquad_ekf_predict(const planquad_ekf *f, const double *given, double *x,
   ekf_taylor(n, Ah, A2, mA2, mF, F);
   const double step = h / 6.0;
   for (int j = 0; j < 6; j++) x[j] = x[j] + step * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
-  /* P <- (F P) F' + Q_d: F P by F's rows; then (F P) F' transposed, (F P F')' = F (F P)', so
-   * that its sums (out_ij over l in mF[j], ascending, the terms (F P)_il F_jl as
-   * ekf_matmul_rows_t forms them) run along contiguous rows. */
+  /* P <- (F P) F' + Q_d: F P by F's rows, then (F P) F' by F's rows as well (mF[j] holds j) */
   ekf_matmul_rows(n, n, n, F, mF, P, FP);
   ekf_transpose(n, n, FP, T);
-  for (int j = 0; j < n; j++) {
-    double *o = FP + j * n;   /* row j of (F P F')', over FP: FP is read from T from here on */
-    unsigned bits = mF[j];
-    int l = __builtin_ctz(bits);   /* mF[j] holds j: never empty */
-    double q = F[j * n + l];
-    for (int i = 0; i < n; i++) o[i] = T[l * n + i] * q;
-    for (bits &= bits - 1; bits; bits &= bits - 1) {
-      l = __builtin_ctz(bits);
-      q = F[j * n + l];
-      for (int i = 0; i < n; i++) o[i] = o[i] + T[l * n + i] * q;
-    }
+  ekf_matmul_rows_tt(n, T, F, mF, FP);
+  for (int i = 0; i < n * n; i++) P[i] = FP[i] + f->Qd[i];
+}
+
+/* Whether every one of a's k entries is finite: (its exponent bits + 1 in the exponent's last
+ * place) reaches the sign bit only for an exponent of all ones (inf, NaN); integer operations,
+ * so that the loop vectorises. */
+static int ekf_finite(int k, const double *a) {
+  uint64_t reach = 0u;
+  for (int i = 0; i < k; i++) {
+    uint64_t u;
+    memcpy(&u, a + i, sizeof u);
+    reach |= (u & 0x7ff0000000000000ull) + 0x0010000000000000ull;
   }
-  for (int i = 0; i < n; i++)
-    for (int j = 0; j < n; j++) P[i * n + j] = FP[j * n + i] + f->Qd[i * n + j];
+  return !(reach >> 63);
+}
+
+/* One entry of a b' as ekf_matmul sums a b' (over every l from the first term): a's row ai,
+ * b's row bj, k long. */
+static double ekf_dot(int k, const double *ai, const double *bj) {
+  double total = ai[0] * bj[0];
+  for (int l = 1; l < k; l++) total = total + ai[l] * bj[l];
+  return total;
+}
+
+/* The Joseph form's P <- (I - K H) P (I - K H)' + K R K' from IKH = I - K H (n x n) and
+ * KRK = K R K' (n x n): M = IKH P, then J = M IKH', each entry the full sum ekf_matmul forms
+ * (over every l from the first term, as estimator._matmul sums it), then P = J + KRK.
+ * Where K is finite, row i of I - K H is +0 outside column i and H's columns (0.0 - K_ir 0.0);
+ * where P is finite too, the left-out terms (+0) P_lj are +-0, and adding a zero leaves a sum
+ * as it is unless the sum is a zero itself (x + +-0 = x for x != 0; a sum of zeros is -0 only
+ * if every term is -0): so M is summed over row i's columns only and an entry that comes out
+ * 0 is summed again over every l; J the same where M is finite. Non-finite K, P or M (whose
+ * 0 inf = NaN would enter the full sums): the full products. */
+static void ekf_joseph(int n, int c, const double *H, const double *K, const double *IKH, const double *KRK,
+                       double *P) {
+  double M[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], T[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
+      Jt[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+  unsigned columns = 0u, mask[PLANQUAD_EKF_MAX];
+  for (int r = 0; r < c; r++)
+    for (int j = 0; j < n; j++)
+      if (H[r * n + j] != 0.0) columns |= 1u << j;
+  for (int i = 0; i < n; i++) mask[i] = columns | (1u << i);
+  const int sparse = ekf_finite(n * c, K);
+  if (sparse && ekf_finite(n * n, P)) {
+    ekf_matmul_rows(n, n, n, IKH, mask, P, M);
+    for (int i = 0; i < n; i++)
+      for (int j = 0; j < n; j++)
+        if (M[i * n + j] == 0.0) {
+          double total = IKH[i * n] * P[j];
+          for (int l = 1; l < n; l++) total = total + IKH[i * n + l] * P[l * n + j];
+          M[i * n + j] = total;
+        }
+  } else {
+    ekf_matmul(n, n, n, IKH, n, P, n, M, n);
+  }
+  if (sparse && ekf_finite(n * n, M)) {
+    ekf_transpose(n, n, M, T);
+    for (int j = 0; j < n; j++) {   /* row j of J' = IKH M': M_il IKH_jl over row j's mask, along M' */
+      double *o = Jt + j * n;
+      unsigned bits = mask[j];
+      int l = __builtin_ctz(bits);
+      double q = IKH[j * n + l];
+      for (int i = 0; i < n; i++) o[i] = T[l * n + i] * q;
+      for (bits &= bits - 1; bits; bits &= bits - 1) {
+        l = __builtin_ctz(bits);
+        q = IKH[j * n + l];
+        for (int i = 0; i < n; i++) o[i] = o[i] + T[l * n + i] * q;
+      }
+    }
+    for (int i = 0; i < n; i++)
+      for (int j = 0; j < n; j++) {
+        double v = Jt[j * n + i];
+        if (v == 0.0) v = ekf_dot(n, M + i * n, IKH + j * n);
+        P[i * n + j] = v + KRK[i * n + j];
+      }
+  } else {
+    double IKHt[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+    ekf_transpose(n, n, IKH, IKHt);
+    ekf_matmul(n, n, n, M, n, IKHt, n, T, n);
+    for (int i = 0; i < n * n; i++) P[i] = T[i] + KRK[i];
+  }
 }
 
 int planquad_ekf_update(const planquad_ekf *f, int c, const int *rows, int bias_row, const double *z,
@@ -328,21 +417,16 @@ int planquad_ekf_update(const planquad_ekf *f, int c, const int *rows, int bias_
   ekf_matmul(n, c, 1, K, c, innovation, 1, dx, 1);
   for (int k = 0; k < n; k++) x[k] = x[k] + dx[k];
   /* P = (I - K H) P (I - K H)' + K R K' */
-  double KH[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], IKH[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX] = {0.0},
-      IKHt[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX] = {0.0}, M[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
-      J[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], R[4] = {0.0}, KR[PLANQUAD_EKF_MAX * 2],
-      KRK[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+  double KH[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], IKH[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], R[4] = {0.0},
+      KR[PLANQUAD_EKF_MAX * 2], KRK[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
   ekf_matmul(n, c, n, K, c, H, n, KH, n);
   for (int i = 0; i < n; i++)
     for (int j = 0; j < n; j++) IKH[i * n + j] = (i == j ? 1.0 : 0.0) - KH[i * n + j];
-  ekf_transpose(n, n, IKH, IKHt);
-  ekf_matmul(n, n, n, IKH, n, P, n, M, n);
-  ekf_matmul(n, n, n, M, n, IKHt, n, J, n);
   for (int i = 0; i < c; i++)
     for (int j = 0; j < c; j++) R[i * c + j] = r[i] * (i == j ? 1.0 : 0.0);
   ekf_matmul(n, c, c, K, c, R, c, KR, c);
   ekf_matmul(n, c, n, KR, c, Kt, n, KRK, n);
-  for (int i = 0; i < n * n; i++) P[i] = J[i] + KRK[i];
+  ekf_joseph(n, c, H, K, IKH, KRK, P);
   return dropped;
 }
 
