@@ -4,7 +4,9 @@
  * Every operation is the numpy reference's, in its order, so that the two agree bit for bit
  * (tests/avionics/test_ekf_native.py): products as estimator._matmul writes them (each sum
  * from its first term, a[i][0] b[0][j] + a[i][1] b[1][j] + ...), the terms numpy adds even
- * where they are zero (x + 0.0 turns -0.0 into 0.0), divisions where numpy divides, and
+ * where they are zero (x + 0.0 turns -0.0 into 0.0; where a term is left out it is one that
+ * cannot change the sum: F's entries outside its structure are never read, and the Joseph
+ * products sum a zero total again in full, ekf_joseph), divisions where numpy divides, and
  * sin, cos from the C library (numpy's float64 sin and cos under planquad's pinned dispatch
  * are the same bits: planquad/numerics.py). Compiled with -ffp-contract=off (no fused
  * multiply-add), as law.c is. Its helpers are static and named ekf_*, so it compiles alone or

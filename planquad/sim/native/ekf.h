@@ -27,7 +27,8 @@ typedef struct {
 /* Predict over one step with u (2) = [F, M] held (planquad.avionics.estimator's predict for one
  * sample): the mean by one RK4 step of eq. (5) (with the model error's scales and acceleration),
  * P <- F P F' + Q_d with F = exp(A h) to fourth order, every product over A's structural
- * non-zeros only (estimator.predict_rows). x (n), P (n x n) in place. */
+ * non-zeros only (estimator.predict_rows), F itself only at its structural entries (the only
+ * ones F P F' reads). x (n), P (n x n) in place. */
 void planquad_ekf_predict(const planquad_ekf *f, const double *u, double *x, double *P);
 
 /* The Joseph-form update with one channel's measurement (update for one sample): c (1 or 2)
