@@ -10,7 +10,8 @@ its own planquad); a child times bare `Batch.step` of the sweep's models and the
 (bench_flight_computer.py's sweep: Case B's flight computer at 100 Hz, 10 ms late, the three
 sensors, with and without the EKF, a white force, the fused C loop), interleaved, and prints the
 ratio. Reported: the median over rounds of each tree's ratio (steps/s as a share of bare
-`Batch.step`'s, in the same process) and AFTER / BEFORE. AFTER_TREE defaults to this checkout.
+`Batch.step`'s, in the same process) and AFTER / BEFORE, by wall time and by the process's CPU
+time (less moved by a loaded machine's descheduling; bare's CPU time taken before the sweep's). AFTER_TREE defaults to this checkout.
 Asserts nothing.
 """
 
@@ -45,12 +46,13 @@ for name, overrides in variants.items():
     result = planquad.sweep(whole, spec)                       # warm: the native unit compiled
     models = [plant_for(sample_scenario(whole, result.fields, result.values[i], i)).model
               for i in range(samples)]
+    cpu = time.process_time()
     bare = bare_batch_seconds(models, whole.n_steps)
-    start = time.perf_counter()
+    start, cpu_bare = time.perf_counter(), time.process_time() - cpu
     planquad.sweep(whole, spec)
-    swept = time.perf_counter() - start
+    swept, cpu_swept = time.perf_counter() - start, time.process_time() - cpu - cpu_bare
     bare = (bare + bare_batch_seconds(models, whole.n_steps)) / 2   # before and after the sweep
-    out[name] = {"bare_s": bare, "sweep_s": swept, "share": bare / swept}
+    out[name] = {"bare_s": bare, "sweep_s": swept, "share": bare / swept, "cpu_share": cpu_bare / cpu_swept}
 print(json.dumps(out))
 '''
 
@@ -77,8 +79,10 @@ def main() -> None:
     for name in shares["after"]:
         b, a = (statistics.median(f["share"] for f in shares[label][name]) for label in ("before", "after"))
         bare = {label: statistics.median(f["bare_s"] for f in shares[label][name]) for label in trees}
+        cb, ca = (statistics.median(f["cpu_share"] for f in shares[label][name]) for label in ("before", "after"))
         print(f"  {name:14} before {b:6.1%}  after {a:6.1%} of bare Batch.step's steps/s  (after / before "
-              f"{a / b:.3f}; bare Batch.step {bare['before']:.2f} / {bare['after']:.2f} s)")
+              f"{a / b:.3f}; bare Batch.step {bare['before']:.2f} / {bare['after']:.2f} s); by CPU time "
+              f"(the process's, both threads) before {cb:6.1%} after {ca:6.1%} ({ca / cb:.3f})")
 
 
 if __name__ == "__main__":
