@@ -11,7 +11,8 @@ its own planquad); a child times bare `Batch.step` of the sweep's models and the
 sensors, with and without the EKF, a white force, the fused C loop), interleaved, and prints the
 ratio. Reported: the median over rounds of each tree's ratio (steps/s as a share of bare
 `Batch.step`'s, in the same process) and AFTER / BEFORE, by wall time and by the process's CPU
-time (less moved by a loaded machine's descheduling; bare's CPU time taken before the sweep's). AFTER_TREE defaults to this checkout.
+time (less moved by a loaded machine's descheduling; bare's CPU time taken before the
+sweep's). AFTER_TREE defaults to this checkout.
 Asserts nothing.
 """
 
