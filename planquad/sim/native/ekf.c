@@ -125,7 +125,7 @@ static void ekf_transpose(int n, int m, const double *a, double *out) {
 /* out (n x n) = a b' for b's row j zero outside mask[j] (which is never empty), from aT = a'
  * (n x n): out_ij = sum over l in mask[j], ascending, of a_il b_jl, from the first term (the
  * products a_il b_jl in this operand order). Each row j of out' is summed along aT's contiguous
- * rows, into out' (over out), then transposed in place. */
+ * rows into out', which is then transposed into out. */
 static void ekf_matmul_rows_tt(int n, const double *aT, const double *b, const unsigned *mask, double *out) {
   double Ot[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
   for (int j = 0; j < n; j++) {
