@@ -4,12 +4,16 @@
  * Every operation is the numpy reference's, in its order, so that the two agree bit for bit
  * (tests/avionics/test_ekf_native.py): products as estimator._matmul writes them (each sum
  * from its first term, a[i][0] b[0][j] + a[i][1] b[1][j] + ...), the terms numpy adds even
- * where they are zero (x + 0.0 turns -0.0 into 0.0), divisions where numpy divides, and
+ * where they are zero (x + 0.0 turns -0.0 into 0.0; where a term is left out it is one that
+ * cannot change the sum: F's entries outside its structure are never read, and the Joseph
+ * products sum a zero total again in full, ekf_joseph), divisions where numpy divides, and
  * sin, cos from the C library (numpy's float64 sin and cos under planquad's pinned dispatch
  * are the same bits: planquad/numerics.py). Compiled with -ffp-contract=off (no fused
  * multiply-add), as law.c is. Its helpers are static and named ekf_*, so it compiles alone or
  * in one unit with law.c. */
 #include <math.h>
+#include <stdint.h>
+#include <string.h>
 
 #include "ekf.h"
 
@@ -112,31 +116,31 @@ static void ekf_matmul_rows(int n, int k, int m, const double *a, const unsigned
   }
 }
 
-/* out (n x m) = a (n x k) b' for b (m x k) whose row j is zero outside mask[j]: out_ij = sum over
- * those l, ascending, of a_il b_jl, from the first term (estimator._matmul_rows_t). */
-static void ekf_matmul_rows_t(int n, int k, int m, const double *a, const double *b, const unsigned *mask,
-                              double *out) {
-  for (int j = 0; j < m; j++) {
-    unsigned bits = mask[j];
-    if (!bits) {
-      for (int i = 0; i < n; i++) out[i * m + j] = 0.0;
-      continue;
-    }
-    int l = __builtin_ctz(bits);
-    double q = b[j * k + l];
-    for (int i = 0; i < n; i++) out[i * m + j] = a[i * k + l] * q;
-    for (bits &= bits - 1; bits; bits &= bits - 1) {
-      l = __builtin_ctz(bits);
-      q = b[j * k + l];
-      for (int i = 0; i < n; i++) out[i * m + j] = out[i * m + j] + a[i * k + l] * q;
-    }
-  }
-}
-
 /* out (m x n) = a' for a (n x m). */
 static void ekf_transpose(int n, int m, const double *a, double *out) {
   for (int i = 0; i < n; i++)
     for (int j = 0; j < m; j++) out[j * n + i] = a[i * m + j];
+}
+
+/* out (n x n) = a b' for b's row j zero outside mask[j] (which is never empty), from aT = a'
+ * (n x n): out_ij = sum over l in mask[j], ascending, of a_il b_jl, from the first term (the
+ * products a_il b_jl in this operand order). Each row j of out' is summed along aT's contiguous
+ * rows into out', which is then transposed into out. */
+static void ekf_matmul_rows_tt(int n, const double *aT, const double *b, const unsigned *mask, double *out) {
+  double Ot[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+  for (int j = 0; j < n; j++) {
+    double *o = Ot + j * n;
+    unsigned bits = mask[j];
+    int l = __builtin_ctz(bits);
+    double q = b[j * n + l];
+    for (int i = 0; i < n; i++) o[i] = aT[l * n + i] * q;
+    for (bits &= bits - 1; bits; bits &= bits - 1) {
+      l = __builtin_ctz(bits);
+      q = b[j * n + l];
+      for (int i = 0; i < n; i++) o[i] = o[i] + aT[l * n + i] * q;
+    }
+  }
+  ekf_transpose(n, n, Ot, out);
 }
 
 /* a = L D L' from a's lower triangle (estimator._ldl): L (k x k, its diagonal and upper
@@ -200,15 +204,16 @@ double planquad_ekf_nees(int n, const double *x, const double *P, const double *
 }
 
 /* f(state) of the prediction (estimator.predict's f: state_derivative plus the push): u the
- * input with the model error's scales applied, push (a_X, a_Z) or NULL. */
-static void ekf_derivative(const planquad_ekf *f, const double *s, const double *u, const double *push,
-                           double *out) {
+ * input with the model error's scales applied, push (a_X, a_Z) or NULL; sn, cs the sine and
+ * cosine of s[4] (the caller's: k1's are the Jacobian's too, one call for both, the same bits). */
+static inline void ekf_derivative(const planquad_ekf *f, const double *s, double sn, double cs,
+                                  const double *u, double angular, const double *push, double *out) {
   out[0] = s[1];
-  out[1] = sin(s[4]) * u[0] / f->mass;
+  out[1] = sn * u[0] / f->mass;
   out[2] = s[3];
-  out[3] = cos(s[4]) * u[0] / f->mass - f->gravity;
+  out[3] = cs * u[0] / f->mass - f->gravity;
   out[4] = s[5];
-  out[5] = u[1] / f->inertia;
+  out[5] = angular;   /* u[1] / f->inertia: the same quotient in every stage */
   if (push) {
     out[0] = out[0] + 0.0;
     out[1] = out[1] + push[0];
@@ -216,6 +221,34 @@ static void ekf_derivative(const planquad_ekf *f, const double *s, const double 
     out[3] = out[3] + push[1];
     out[4] = out[4] + 0.0;
     out[5] = out[5] + 0.0;
+  }
+}
+
+/* F's entries in row i's columns mF[i] (the only ones F P F' reads: outside them F is never
+ * formed): (i == j) + Ah + A2/2 + A3/6 + A4/24, with A3 = A2 Ah and A4 = A2 A2 summed at these
+ * columns only, over A2's row mask mA2[i] ascending from the first term, as ekf_matmul_rows sums
+ * them for every column (a row of A2 with no column gives +0). */
+static void ekf_taylor(int n, const double *Ah, const double *A2, const unsigned *mA2, const unsigned *mF,
+                       double *F) {
+  for (int i = 0; i < n; i++) {
+    const unsigned m2 = mA2[i];
+    const double *a2i = A2 + i * n;
+    for (unsigned cols = mF[i]; cols; cols &= cols - 1) {
+      const int j = __builtin_ctz(cols), at = i * n + j;
+      double a3 = 0.0, a4 = 0.0;
+      if (m2) {
+        unsigned bits = m2;
+        int l = __builtin_ctz(bits);
+        a3 = a2i[l] * Ah[l * n + j];
+        a4 = a2i[l] * A2[l * n + j];
+        for (bits &= bits - 1; bits; bits &= bits - 1) {
+          l = __builtin_ctz(bits);
+          a3 = a3 + a2i[l] * Ah[l * n + j];
+          a4 = a4 + a2i[l] * A2[l * n + j];
+        }
+      }
+      F[at] = (i == j ? 1.0 : 0.0) + Ah[at] + A2[at] / 2.0 + a3 / 6.0 + a4 / 24.0;
+    }
   }
 }
 
@@ -231,18 +264,19 @@ void planquad_ekf_predict(const planquad_ekf *f, const double *given, double *x,
   }
   const double *p = a >= 0 ? push : 0;
   double k1[6], k2[6], k3[6], k4[6], s[6];
-  const double half = 0.5 * h;
-  ekf_derivative(f, x, u, p, k1);
+  const double half = 0.5 * h, angular = u[1] / f->inertia;
+  const double sn = sin(x[4]), cs = cos(x[4]);
+  ekf_derivative(f, x, sn, cs, u, angular, p, k1);
   for (int j = 0; j < 6; j++) s[j] = x[j] + half * k1[j];
-  ekf_derivative(f, s, u, p, k2);
+  ekf_derivative(f, s, sin(s[4]), cos(s[4]), u, angular, p, k2);
   for (int j = 0; j < 6; j++) s[j] = x[j] + half * k2[j];
-  ekf_derivative(f, s, u, p, k3);
+  ekf_derivative(f, s, sin(s[4]), cos(s[4]), u, angular, p, k3);
   for (int j = 0; j < 6; j++) s[j] = x[j] + h * k3[j];
-  ekf_derivative(f, s, u, p, k4);
+  ekf_derivative(f, s, sin(s[4]), cos(s[4]), u, angular, p, k4);
   /* The Jacobian at the estimate before the step (planquad.vehicle.dynamics.jacobians). */
   double A[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
   for (int i = 0; i < n * n; i++) A[i] = 0.0;
-  const double sn = sin(x[4]), cs = cos(x[4]), force = u[0] / f->mass;
+  const double force = u[0] / f->mass;
   A[0 * n + 1] = A[2 * n + 3] = A[4 * n + 5] = 1.0;
   A[1 * n + 4] = cs * force;
   A[3 * n + 4] = -sn * force;
@@ -258,26 +292,102 @@ void planquad_ekf_predict(const planquad_ekf *f, const double *given, double *x,
     A[1 * n + a + 1] = A[3 * n + a + 2] = 1.0;
   }
   double Ah[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], A2[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
-      A3[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], A4[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
-      F[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], FP[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+      F[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], FP[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
+      T[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
   unsigned mA[PLANQUAD_EKF_MAX], mA2[PLANQUAD_EKF_MAX], mF[PLANQUAD_EKF_MAX];
   /* The products over A's structural non-zeros only (planquad 0.7.0; the full products of 0.6.0
    * and earlier are numpy's only: their filters, numpy_solve, have no C twin). */
   ekf_structure(n, a, mA, mA2, mF);
   for (int i = 0; i < n * n; i++) Ah[i] = A[i] * h;
   ekf_matmul_rows(n, n, n, Ah, mA, Ah, A2);
-  ekf_matmul_rows(n, n, n, A2, mA2, Ah, A3);
-  ekf_matmul_rows(n, n, n, A2, mA2, A2, A4);
-  for (int i = 0; i < n; i++)
-    for (int j = 0; j < n; j++) {
-      int at = i * n + j;
-      F[at] = (i == j ? 1.0 : 0.0) + Ah[at] + A2[at] / 2.0 + A3[at] / 6.0 + A4[at] / 24.0;
-    }
+  ekf_taylor(n, Ah, A2, mA2, mF, F);
   const double step = h / 6.0;
   for (int j = 0; j < 6; j++) x[j] = x[j] + step * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
+  /* P <- (F P) F' + Q_d: F P by F's rows, then (F P) F' by F's rows as well (mF[j] holds j) */
   ekf_matmul_rows(n, n, n, F, mF, P, FP);
-  ekf_matmul_rows_t(n, n, n, FP, F, mF, P);
-  for (int i = 0; i < n * n; i++) P[i] = P[i] + f->Qd[i];
+  ekf_transpose(n, n, FP, T);
+  ekf_matmul_rows_tt(n, T, F, mF, FP);
+  for (int i = 0; i < n * n; i++) P[i] = FP[i] + f->Qd[i];
+}
+
+/* Whether every one of a's k entries is finite: (its exponent bits + 1 in the exponent's last
+ * place) reaches the sign bit only for an exponent of all ones (inf, NaN); integer operations,
+ * so that the loop vectorises. */
+static int ekf_finite(int k, const double *a) {
+  uint64_t reach = 0u;
+  for (int i = 0; i < k; i++) {
+    uint64_t u;
+    memcpy(&u, a + i, sizeof u);
+    reach |= (u & 0x7ff0000000000000ull) + 0x0010000000000000ull;
+  }
+  return !(reach >> 63);
+}
+
+/* One entry of a b' as ekf_matmul sums a b' (over every l from the first term): a's row ai,
+ * b's row bj, k long. */
+static double ekf_dot(int k, const double *ai, const double *bj) {
+  double total = ai[0] * bj[0];
+  for (int l = 1; l < k; l++) total = total + ai[l] * bj[l];
+  return total;
+}
+
+/* The Joseph form's P <- (I - K H) P (I - K H)' + K R K' from IKH = I - K H (n x n) and
+ * KRK = K R K' (n x n): M = IKH P, then J = M IKH', each entry the full sum ekf_matmul forms
+ * (over every l from the first term, as estimator._matmul sums it), then P = J + KRK.
+ * Where K is finite, row i of I - K H is +0 outside column i and H's columns (0.0 - K_ir 0.0);
+ * where P is finite too, the left-out terms (+0) P_lj are +-0, and adding a zero leaves a sum
+ * as it is unless the sum is a zero itself (x + +-0 = x for x != 0; a sum of zeros is -0 only
+ * if every term is -0): so M is summed over row i's columns only and an entry that comes out
+ * 0 is summed again over every l; J the same where M is finite. Non-finite K, P or M (whose
+ * 0 inf = NaN would enter the full sums): the full products. */
+static void ekf_joseph(int n, int c, const double *H, const double *K, const double *IKH, const double *KRK,
+                       double *P) {
+  double M[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], T[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
+      Jt[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+  unsigned columns = 0u, mask[PLANQUAD_EKF_MAX];
+  for (int r = 0; r < c; r++)
+    for (int j = 0; j < n; j++)
+      if (H[r * n + j] != 0.0) columns |= 1u << j;
+  for (int i = 0; i < n; i++) mask[i] = columns | (1u << i);
+  const int sparse = ekf_finite(n * c, K);
+  if (sparse && ekf_finite(n * n, P)) {
+    ekf_matmul_rows(n, n, n, IKH, mask, P, M);
+    for (int i = 0; i < n; i++)
+      for (int j = 0; j < n; j++)
+        if (M[i * n + j] == 0.0) {
+          double total = IKH[i * n] * P[j];
+          for (int l = 1; l < n; l++) total = total + IKH[i * n + l] * P[l * n + j];
+          M[i * n + j] = total;
+        }
+  } else {
+    ekf_matmul(n, n, n, IKH, n, P, n, M, n);
+  }
+  if (sparse && ekf_finite(n * n, M)) {
+    ekf_transpose(n, n, M, T);
+    for (int j = 0; j < n; j++) {   /* row j of J' = IKH M': M_il IKH_jl over row j's mask, along M' */
+      double *o = Jt + j * n;
+      unsigned bits = mask[j];
+      int l = __builtin_ctz(bits);
+      double q = IKH[j * n + l];
+      for (int i = 0; i < n; i++) o[i] = T[l * n + i] * q;
+      for (bits &= bits - 1; bits; bits &= bits - 1) {
+        l = __builtin_ctz(bits);
+        q = IKH[j * n + l];
+        for (int i = 0; i < n; i++) o[i] = o[i] + T[l * n + i] * q;
+      }
+    }
+    for (int i = 0; i < n; i++)
+      for (int j = 0; j < n; j++) {
+        double v = Jt[j * n + i];
+        if (v == 0.0) v = ekf_dot(n, M + i * n, IKH + j * n);
+        P[i * n + j] = v + KRK[i * n + j];
+      }
+  } else {
+    double IKHt[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+    ekf_transpose(n, n, IKH, IKHt);
+    ekf_matmul(n, n, n, M, n, IKHt, n, T, n);
+    for (int i = 0; i < n * n; i++) P[i] = T[i] + KRK[i];
+  }
 }
 
 int planquad_ekf_update(const planquad_ekf *f, int c, const int *rows, int bias_row, const double *z,
@@ -309,21 +419,16 @@ int planquad_ekf_update(const planquad_ekf *f, int c, const int *rows, int bias_
   ekf_matmul(n, c, 1, K, c, innovation, 1, dx, 1);
   for (int k = 0; k < n; k++) x[k] = x[k] + dx[k];
   /* P = (I - K H) P (I - K H)' + K R K' */
-  double KH[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], IKH[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX] = {0.0},
-      IKHt[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX] = {0.0}, M[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX],
-      J[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], R[4] = {0.0}, KR[PLANQUAD_EKF_MAX * 2],
-      KRK[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+  double KH[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], IKH[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX], R[4] = {0.0},
+      KR[PLANQUAD_EKF_MAX * 2], KRK[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
   ekf_matmul(n, c, n, K, c, H, n, KH, n);
   for (int i = 0; i < n; i++)
     for (int j = 0; j < n; j++) IKH[i * n + j] = (i == j ? 1.0 : 0.0) - KH[i * n + j];
-  ekf_transpose(n, n, IKH, IKHt);
-  ekf_matmul(n, n, n, IKH, n, P, n, M, n);
-  ekf_matmul(n, n, n, M, n, IKHt, n, J, n);
   for (int i = 0; i < c; i++)
     for (int j = 0; j < c; j++) R[i * c + j] = r[i] * (i == j ? 1.0 : 0.0);
   ekf_matmul(n, c, c, K, c, R, c, KR, c);
   ekf_matmul(n, c, n, KR, c, Kt, n, KRK, n);
-  for (int i = 0; i < n * n; i++) P[i] = J[i] + KRK[i];
+  ekf_joseph(n, c, H, K, IKH, KRK, P);
   return dropped;
 }
 
