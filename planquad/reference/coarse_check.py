@@ -55,6 +55,7 @@ RATE_SAFETY = 2.0    # the sampled rates' bound is doubled (as feasibility.perio
 MAX_SHARE = 0.25
 _KEYS = ("F1", "F2", "theta", "thetadot", "margin")       # evaluated at each point
 ORDER = _KEYS + ("F1dot", "F2dot")                         # and the thrusts' central differences
+BOUNDED = ("F1", "F2", "theta", "margin")                  # those a bound applies to
 # The highest derivative of the flat outputs each quantity depends on (eqs. 11, 17, 20).
 FLAT_ORDER = {"F1": 4, "F2": 4, "theta": 2, "thetadot": 3, "margin": 2, "F1dot": 5, "F2dot": 5}
 
@@ -124,11 +125,15 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
     nodes = _unique(np.append(np.arange(0, n, stride, dtype=np.int64), n - 1))
     limited = actuator is not None and actuator.limited
     low_thrust = actuator.thrust_min if limited else 0.0
-    F, THETA, MARGIN = [ORDER.index(key) for key in ("F1", "theta", "margin")]
+    # The columns the bands are taken of: every one for the extremes, the bounded ones (the
+    # thrusts, theta, the margin) for the verdict alone (a column's band is its own: the same
+    # flags, in ~4/7 of the work).
+    banded = np.arange(len(ORDER)) if exact_extremes else np.array([ORDER.index(key) for key in BOUNDED])
+    F, THETA, MARGIN = [int(np.flatnonzero(banded == ORDER.index(key))[0]) for key in ("F1", "theta", "margin")]
     # Which quantities are C2, for _band's second-order bound: each needs the reference's
     # derivatives up to FLAT_ORDER[key] continuous, and two more.
     smoothness = float(getattr(trajectory, "smoothness", 0.0))
-    smooth = np.array([smoothness >= FLAT_ORDER[key] + 2 for key in ORDER])
+    smooth = np.array([smoothness >= FLAT_ORDER[key] + 2 for key in ORDER])[banded]
     # A reference of analytic pieces (`joins()`: where they meet) is C2 in every quantity over a
     # gap whose nodes' grid neighbours reach no join.
     joins = getattr(trajectory, "joins", None)
@@ -168,7 +173,11 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         if joins is not None:
             reach = np.searchsorted(joins, np.array([work[:-1] - 1, work[1:] + 1]) * dt)
             clean = smooth | (reach[0] == reach[1])[:, None]
-        low, high = _band(values, rates, curvatures, (np.diff(work) * dt)[:, None], clean)
+        if exact_extremes:
+            low, high = _band(values, rates, curvatures, (np.diff(work) * dt)[:, None], clean)
+        else:
+            low, high = _band(values[:, banded], rates[:, banded], curvatures[:, banded],
+                              (np.diff(work) * dt)[:, None], clean)
         flag = ~(low[:, MARGIN] > 0)
         flag |= ~(np.degrees(np.maximum(np.abs(low[:, THETA]), np.abs(high[:, THETA]))) < 90)
         flag |= ~(low[:, F:F + 2] >= low_thrust).all(axis=1)
