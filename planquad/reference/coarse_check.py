@@ -98,7 +98,8 @@ class _Points:
         self.count += len(new)
         self.chunks.append({"t": t, "flat": flat, "x": x, "u": u, "thrust": thrust})
         self.finite = self.finite and bool(np.isfinite(x).all() and np.isfinite(u).all())
-        self._series = np.concatenate([self._series, np.stack([series[key] for key in _KEYS], axis=1)])
+        columns = np.stack([series[key] for key in _KEYS], axis=1)
+        self._series = np.concatenate([self._series, columns]) if len(self._series) else columns
 
     def series(self, index: np.ndarray) -> np.ndarray:
         """The series at grid indices `index` (all evaluated). Shape (len(index), len(_KEYS))."""
@@ -128,8 +129,8 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
     # The columns the bands are taken of: every one for the extremes, the bounded ones (the
     # thrusts, theta, the margin) for the verdict alone (a column's band is its own: the same
     # flags, in ~4/7 of the work).
-    banded = np.arange(len(ORDER)) if exact_extremes else np.array([ORDER.index(key) for key in BOUNDED])
-    F, THETA, MARGIN = [int(np.flatnonzero(banded == ORDER.index(key))[0]) for key in ("F1", "theta", "margin")]
+    banded = list(range(len(ORDER))) if exact_extremes else [ORDER.index(key) for key in BOUNDED]
+    F, THETA, MARGIN = [banded.index(ORDER.index(key)) for key in ("F1", "theta", "margin")]
     # Which quantities are C2, for _band's second-order bound: each needs the reference's
     # derivatives up to FLAT_ORDER[key] continuous, and two more.
     smoothness = float(getattr(trajectory, "smoothness", 0.0))
@@ -211,9 +212,15 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         open_ = (g >= 0) & (work[1:] <= b[np.maximum(g, 0)]) & (np.diff(work) > 1)
     # The extremes over every node, each at its first occurrence, as Extreme.update over the
     # nodes in order would give them (the bits of an evaluated point's t: index * dt).
+    # Extreme.update(t, [least, greatest]) in Python floats (its argmin, argmax: the first of equals).
     for key, extreme in extremes.items():
         j = ORDER.index(key)
-        extreme.update(np.array([where[j], where[k + j]]) * dt, np.array([-best[j], best[k + j]]))
+        values, times = (-float(best[j]), float(best[k + j])), (int(where[j]) * dt, int(where[k + j]) * dt)
+        i, m = int(values[1] < values[0]), int(values[1] > values[0])
+        if values[i] < extreme.low:
+            extreme.low, extreme.t_low = values[i], times[i]
+        if values[m] > extreme.high:
+            extreme.high, extreme.t_high = values[m], times[m]
     if not near_bound:        # every gap's band, and so every node, kept clear of every bound
         return None, points.count
     nodes = _unique(nodes)
@@ -304,10 +311,11 @@ def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray,
     slack = RATE_SAFETY * (steepest + h / 2 * bend) * h / 2
     middle = (q[:-1] + q[1:]) / 2
     low, high = middle - slack, middle + slack
-    if np.any(smooth):
+    every = bool(smooth.all())
+    if every or smooth.any():
         # The neighbours' nodes too, where the neighbouring gap is C2 as well (a node's second
         # difference across a join is no curvature of either piece).
-        fair = bend if np.all(smooth) else np.where(smooth, bend, 0.0)
+        fair = bend if every else np.where(smooth, bend, 0.0)
         wide = bend.copy()
         wide[1:] = np.maximum(wide[1:], fair[:-1])
         wide[:-1] = np.maximum(wide[:-1], fair[1:])
@@ -316,7 +324,7 @@ def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray,
         k = q.shape[1]
         both, slopes = np.concatenate([q, -q], axis=1), np.concatenate([rate, -rate], axis=1)
         tangent = _tangent_bound(both[:-1], both[1:], slopes[:-1], slopes[1:], np.concatenate([bound, bound], axis=1), h)
-        if np.all(smooth):
+        if every:
             high, low = np.minimum(high, tangent[:, :k]), np.maximum(low, -tangent[:, k:])
         else:
             high = np.where(smooth, np.minimum(high, tangent[:, :k]), high)
