@@ -65,9 +65,10 @@ def _evaluate(t, order: int, knots: np.ndarray, table: np.ndarray, first, last) 
     seg = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)
     tau = np.clip((t - knots[seg]) / (knots[seg + 1] - knots[seg]), 0.0, 1.0)[..., None, None]
     out = np.zeros(t.shape + (2, order + 1))
-    for power in table[::-1, ..., :order + 1]:    # Horner, one coefficient at a time: small temporaries
+    # Horner, one coefficient at a time (small temporaries), every power's rows gathered at once.
+    for power in table[::-1, ..., :order + 1].take(seg, axis=1):
         out *= tau
-        out += power.take(seg, axis=0)
+        out += power
     # Outside the knots the vehicle rests: the exact point, every derivative exactly 0.
     before, after = t < knots[0], t > knots[-1]
     out[before], out[after] = 0.0, 0.0
