@@ -5,7 +5,10 @@
 For Case B (20 s) and scenarios/waypoint_course.yaml (30 s): `planquad check`'s full report and
 `planquad run`'s verdict-only pre-flight with this tree's planquad/reference/coarse_check.py and
 with the --before commit's (read by `git show`, loaded as a module and passed to feasibility
-in its place), and the same check on every grid point (the coarse grid off), all taken in turn.
+in its place; the same for planquad/reference/waypoints.py's _evaluate, the minimum-snap
+evaluation the waypoint course's check spends a third of its time in), and the same check on
+every grid point (the coarse grid off, with the --before commit's _evaluate: the baseline), all
+taken in turn.
 Prints, for each, the median wall time and the least CPU time (time.process_time) in ms and in
 ms per simulated second, and each as a ratio to every grid point's; the points evaluated; the
 load average before and after. Asserts nothing: compare the ratios.
@@ -24,35 +27,39 @@ import tempfile
 import time
 
 from planquad.experiments.run import check
-from planquad.reference import feasibility
+from planquad.reference import feasibility, waypoints
 from planquad.scenario.loader import load_resolved
 
 SCENARIOS = ("scenarios/case_b.yaml", "scenarios/waypoint_course.yaml")
 
 
-def coarse_check_of(revision: str):
-    """The check_coarse function of planquad/reference/coarse_check.py at `revision`."""
-    source = subprocess.run(["git", "show", f"{revision}:planquad/reference/coarse_check.py"],
+def module_of(revision: str, file: str, name: str):
+    """The module planquad/reference/`file` at `revision`, loaded as `name`."""
+    source = subprocess.run(["git", "show", f"{revision}:planquad/reference/{file}"],
                             check=True, capture_output=True, text=True).stdout
-    path = pathlib.Path(tempfile.mkdtemp(prefix="planquad-coarse-")) / "coarse_check_before.py"
+    path = pathlib.Path(tempfile.mkdtemp(prefix="planquad-coarse-")) / f"{name}.py"
     path.write_text(source)
-    spec = importlib.util.spec_from_file_location("coarse_check_before", path)
+    spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module            # its dataclasses look their module up
     spec.loader.exec_module(module)
-    return module.check_coarse
+    return module
 
 
-def with_coarse(function, scenario, **kw):
-    """check(scenario) with `function` as feasibility's coarse check (None: every grid point)."""
-    real_check, real_stride = feasibility.check_coarse, feasibility.node_stride
+def with_coarse(function, scenario, evaluate=None, **kw):
+    """check(scenario) with `function` as feasibility's coarse check (None: every grid point)
+    and `evaluate` as waypoints._evaluate (None: this tree's)."""
+    real_check, real_stride, real_evaluate = feasibility.check_coarse, feasibility.node_stride, waypoints._evaluate
     if function is None:
         feasibility.node_stride = lambda *a: None
     else:
         feasibility.check_coarse = function
+    waypoints._evaluate = evaluate or real_evaluate
     try:
         return check(scenario, **kw)
     finally:
         feasibility.check_coarse, feasibility.node_stride = real_check, real_stride
+        waypoints._evaluate = real_evaluate
 
 
 def main() -> None:
@@ -60,14 +67,16 @@ def main() -> None:
     parser.add_argument("--before", default="main")
     parser.add_argument("--repeat", type=int, default=41)
     args = parser.parse_args()
-    before, after = coarse_check_of(args.before), feasibility.check_coarse
+    before = module_of(args.before, "coarse_check.py", "coarse_check_before").check_coarse
+    evaluate = module_of(args.before, "waypoints.py", "waypoints_before")._evaluate
+    after = feasibility.check_coarse
     print(f"load {os.getloadavg()[0]:.2f}; before = {args.before}, after = this tree; {args.repeat} in turn")
     for path in SCENARIOS:
         s = load_resolved(pathlib.Path(path))
-        runs = {"every grid point": lambda s=s: with_coarse(None, s),
-                "check, before": lambda s=s: with_coarse(before, s),
+        runs = {"every grid point": lambda s=s: with_coarse(None, s, evaluate),
+                "check, before": lambda s=s: with_coarse(before, s, evaluate),
                 "check, after": lambda s=s: with_coarse(after, s),
-                "run's verdict, before": lambda s=s: with_coarse(before, s, verdict_only=True),
+                "run's verdict, before": lambda s=s: with_coarse(before, s, evaluate, verdict_only=True),
                 "run's verdict, after": lambda s=s: with_coarse(after, s, verdict_only=True)}
         points = {name: run().evaluated for name, run in runs.items()}
         wall, cpu = {name: [] for name in runs}, {name: [] for name in runs}
