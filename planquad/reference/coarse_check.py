@@ -174,16 +174,18 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         if joins is not None:
             reach = np.searchsorted(joins, np.array([work[:-1] - 1, work[1:] + 1]) * dt)
             clean = smooth | (reach[0] == reach[1])[:, None]
+        h = (np.diff(work) * dt)[:, None]
         if exact_extremes:
-            low, high = _band(values, rates, curvatures, (np.diff(work) * dt)[:, None], clean)
+            low, high = _band(values, rates, curvatures, h, clean)
+            flag = _near(low, high, F, THETA, MARGIN, low_thrust, actuator.thrust_max if limited else None)
         else:
-            low, high = _band(values[:, banded], rates[:, banded], curvatures[:, banded],
-                              (np.diff(work) * dt)[:, None], clean)
-        flag = ~(low[:, MARGIN] > 0)
-        flag |= ~(np.degrees(np.maximum(np.abs(low[:, THETA]), np.abs(high[:, THETA]))) < 90)
-        flag |= ~(low[:, F:F + 2] >= low_thrust).all(axis=1)
-        if limited:
-            flag |= ~(high[:, F:F + 2] <= actuator.thrust_max).all(axis=1)
+            # The first-order band first: where it keeps every gap clear, so does the tighter
+            # one (its band lies inside), and the second-order bound is not taken.
+            args = (values[:, banded], rates[:, banded], curvatures[:, banded], h, clean)
+            flag = _near(*_band(*args, second_order=False), F, THETA, MARGIN, low_thrust,
+                         actuator.thrust_max if limited else None)
+            if flag.any():
+                flag = _near(*_band(*args), F, THETA, MARGIN, low_thrust, actuator.thrust_max if limited else None)
         near_bound = near_bound or bool(flag.any())     # a violation can only lie in such a gap
         flag &= open_
         # Beyond an extreme of every node so far, or equal to it before where it was found.
@@ -229,6 +231,18 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
     c = points.gather(nodes)
     series = {key: values[:, ORDER.index(key)] for key in _KEYS}
     return first_violation(t, c["flat"], c["x"], c["u"], c["thrust"], series), points.count
+
+
+def _near(low, high, F, THETA, MARGIN, low_thrust, thrust_max):
+    """The gaps whose band (low, high: columns F, F + 1 the thrusts, THETA, MARGIN) could cross a
+    bound: the margin not above 0, |theta| not below 90 degrees, a thrust below low_thrust or
+    above thrust_max (None: no upper bound). Bool, one per gap."""
+    flag = ~(low[:, MARGIN] > 0)
+    flag |= ~(np.degrees(np.maximum(np.abs(low[:, THETA]), np.abs(high[:, THETA]))) < 90)
+    flag |= ~(low[:, F:F + 2] >= low_thrust).all(axis=1)
+    if thrust_max is not None:
+        flag |= ~(high[:, F:F + 2] <= thrust_max).all(axis=1)
+    return flag
 
 
 def _split(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -288,7 +302,8 @@ def _around_extremes(work, values, rates, below, above, gaps):
     return np.clip(chain, (a + 1)[:, None], (b - 1)[:, None]).ravel()
 
 
-def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray, smooth: np.ndarray):
+def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray, smooth: np.ndarray,
+          second_order: bool = True):
     """(low, high) of each column of q over each gap between consecutive nodes. q, rate, curvature
     (m, k), h (m-1, 1), smooth (k,) or (m-1, k) -> two of shape (m-1, k).
 
@@ -298,7 +313,7 @@ def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray,
     the largest second derivative at the gap's nodes and their neighbours, doubled, each end's
     Taylor bound q_a + rate_a s + C s^2/2 (and its mirror images), the smaller of the two at
     each point (_tangent_bound); the band is then the tighter of the two. Near an extreme this
-    one flags the gaps beside it alone.
+    one flags the gaps beside it alone. second_order False: the first band alone (never tighter).
     """
     secant = np.abs(np.diff(q, axis=0)) / h
     speed, bent = np.abs(rate), np.abs(curvature)
@@ -312,7 +327,7 @@ def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray,
     middle = (q[:-1] + q[1:]) / 2
     low, high = middle - slack, middle + slack
     every = bool(smooth.all())
-    if every or smooth.any():
+    if second_order and (every or smooth.any()):
         # The neighbours' nodes too, where the neighbouring gap is C2 as well (a node's second
         # difference across a join is no curvature of either piece).
         fair = bend if every else np.where(smooth, bend, 0.0)
