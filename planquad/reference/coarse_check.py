@@ -29,7 +29,8 @@ grow). What is left unevaluated is proven not to matter, so the first violation 
 value) and every extreme with its time are those of the full grid, bit for bit: each evaluated
 point is a grid point, computed by the same functions as there, and the extremes are the
 nodes' (each at its first occurrence). `exact_extremes=False` (planquad run's verdict) refines
-for the bounds alone.
+for the bounds alone, and takes the second-order bound only where the first-order band flags a
+gap (the tighter band lies inside it: the same flags).
 
 The rates are sampled ones, as in feasibility.periodic_proof: the proof holds where the nodes
 resolve the reference. So it applies only to references that say on what time scale they
