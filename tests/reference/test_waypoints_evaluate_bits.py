@@ -38,4 +38,5 @@ def test_the_evaluation_is_a_scalar_horners_bit_for_bit():
             got = reference.flat(t, order)
             want = _scalar(t, order, np.asarray(times), reference._table, points[0], points[-1])
             assert np.array_equal(got.view(np.int64), want.view(np.int64))
-    assert waypoints._evaluate(np.array([]), 4, np.asarray(times), reference._table, points[0], points[-1]).shape == (0, 2, 5)
+    empty = waypoints._evaluate(np.array([]), 4, np.asarray(times), reference._table, points[0], points[-1])
+    assert empty.shape == (0, 2, 5)
