@@ -158,6 +158,11 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
         meter.to(meter.done + len(block))
 
     native = {"native": True, "python": False}.get(summary.get("law"))
+    if native is False and not law.native:
+        # A law with no native twin ran in Python whatever the engine: native=None lets the steps
+        # between a held law's ticks run in C (planquad.sim.native.held: the Python loop's bits,
+        # its Outcome.law still "python"); any other such law runs in Python as with False.
+        native = None
     if native and not law.native and not hasattr(law, "not_native_because"):
         # A law that has no native twin anywhere (a Python controller) cannot have flown
         # natively: the summary claims what no machine could do, so not "not provable here".

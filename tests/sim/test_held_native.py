@@ -190,7 +190,7 @@ def test_a_checkpoint_goes_on_in_the_other_path_bit_for_bit():
 
 def test_a_log_written_with_the_held_steps_in_c_verifies(tmp_path):
     """Written by the C loop (summary.law stays "python": the MPC ran in Python); verify re-simulates
-    it in the Python loop and finds every record equal."""
+    it (on the held path too) and finds every record equal."""
     from planquad import load_scenario
     from planquad.experiments.replay import verify
     from planquad.experiments.run import run_loaded

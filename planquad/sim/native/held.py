@@ -13,7 +13,8 @@ in the same C call (planquad.sim.native.loop). The same operations as the Python
 (tests/sim/test_held_native.py).
 
 The run's summary still says law "python" (the law is evaluated in Python), so its logs are those
-the Python path writes, and `replay --verify` re-simulates them there (native=False).
+the Python path writes; `replay --verify` re-simulates them here too (it maps a summary's "python"
+to native=None for a law with no native twin: tests/experiments/test_verify_held.py).
 """
 
 from __future__ import annotations
