@@ -321,7 +321,8 @@ def filter_failure(step: int, h: float):
 def _row(table, j: int, *, u_ff: np.ndarray):
     """Row j of a LawTable as a one-row table, its feedforward replaced."""
     one = lambda a: None if a is None else a[j:j + 1]        # noqa: E731
-    return dataclasses.replace(table, t0=float(table.t[j]), t=table.t[j:j + 1], flat=one(table.flat),
-                               x_ref=one(table.x_ref), u_ff=u_ff.reshape(1, 2), K=one(table.K),
-                               kappa=one(table.kappa), dx_ref_dg=one(table.dx_ref_dg),
-                               du_ff_dg=one(table.du_ff_dg), p_zdot=one(table.p_zdot))
+    # Built directly (every field given): dataclasses.replace's walk over the fields cost a third
+    # more, once a control period.
+    return type(table)(float(table.t[j]), table.dt, table.t[j:j + 1], one(table.flat), one(table.x_ref),
+                       u_ff.reshape(1, 2), one(table.K), one(table.kappa), one(table.dx_ref_dg),
+                       one(table.du_ff_dg), one(table.p_zdot))

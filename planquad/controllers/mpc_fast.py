@@ -290,8 +290,8 @@ class DaqpMpc:
         low, high = np.asarray(low, dtype=float).reshape(2, -1), np.asarray(high, dtype=float).reshape(2, -1)
         one = low.shape[1] == 1 and high.shape[1] == 1        # the same rotor range for every sample
         if one:
-            lower[:n] = low[self.rotor, 0] - box
-            upper[:n] = high[self.rotor, 0] - box
+            np.subtract(low[self.rotor, 0], box, out=lower[:n])
+            np.subtract(high[self.rotor, 0], box, out=upper[:n])
         else:
             low, high = np.broadcast_to(low, (2, S)), np.broadcast_to(high, (2, S))
         dx = seen - row.x_ref[0][:, None]
@@ -301,8 +301,8 @@ class DaqpMpc:
         for i in range(S):
             x0 = dx[:, i] if M is None else self._x0(i, dx[:, i], M)
             if not one:
-                lower[:n] = low[self.rotor, i] - box
-                upper[:n] = high[self.rotor, i] - box
+                np.subtract(low[self.rotor, i], box, out=lower[:n])
+                np.subtract(high[self.rotor, i], box, out=upper[:n])
             if change is not None:
                 self._rate_bounds(i, thrust_ff, change)
             if self.attitude:
@@ -326,8 +326,10 @@ class DaqpMpc:
             self.last_x0[i] = x0
             signals[:, i] = (status, iterations, 0.0 if status == OPTIMAL else 1.0)
         self.last_k = k
-        CMD = np.minimum(np.maximum(CMD, low), high)       # the solver's round-off; the fallback's clip
-        U = np.stack([CMD[0] + CMD[1], (CMD[0] - CMD[1]) * d.nominal.arm])     # eq. (1), as input_from_thrust
+        np.minimum(np.maximum(CMD, low, out=CMD), high, out=CMD)    # the solver's round-off; the fallback's clip
+        U = np.empty((NU, S))                                          # eq. (1), as input_from_thrust
+        np.add(CMD[0], CMD[1], out=U[0])
+        np.multiply(np.subtract(CMD[0], CMD[1]), d.nominal.arm, out=U[1])
         if d.p:
             self.past[:, 1:] = self.past[:, :-1].copy()
             self.past[:, 0] = (U - u_ff0[:, None]).T
