@@ -326,7 +326,7 @@ class DaqpMpc:
             self.last_x0[i] = x0
             signals[:, i] = (status, iterations, 0.0 if status == OPTIMAL else 1.0)
         self.last_k = k
-        np.minimum(np.maximum(CMD, low, out=CMD), high, out=CMD)    # the solver's round-off; the fallback's clip
+        np.minimum(np.maximum(CMD, low, out=CMD), high, out=CMD)      # the round-off; the fallback's clip
         U = np.empty((NU, S))                                          # eq. (1), as input_from_thrust
         np.add(CMD[0], CMD[1], out=U[0])
         np.multiply(np.subtract(CMD[0], CMD[1]), d.nominal.arm, out=U[1])
