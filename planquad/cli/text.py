@@ -68,16 +68,17 @@ def _outcome(summary: dict) -> str:
 def format_table(results) -> str:
     width = max([16, *(len(name) + 2 for name, _ in results)])
     header = (f"  {'controller':{width}}{'RMS X':>9}{'RMS Z':>9}{'max X':>9}{'max Z':>9}{'max |e_p|':>10}"
-              f"{'peak F':>8}{'sat.':>6}{'min k+':>9}  outcome")
+              f"{'peak F':>8}{'sat.':>7}{'min k+':>10}  outcome")
     lines = ["planquad compare (errors in m, thrust in N, k+ = eq. 40's margin)", header]
     for name, result in results:
         s = result.summary
         e = s["error"]
         margin = s.get("lyapunov_margin")
-        kappa = f"{margin['kappa_plus_min']:9.3g}" if margin else f"{'-':>9}"
+        kappa = f"{'-':>10}" if not margin else (   # 0 to rounding (-6.9e-17) as `run` says it: no margin
+            f"{margin['kappa_plus_min']:10.3g}" if not abs(margin['kappa_plus_min']) < 1e-12 else f"{'0':>10}")
         lines.append(f"  {name:{width}}{e['X']['rms']:9.4f}{e['Z']['rms']:9.4f}{e['X']['max_abs']:9.4f}"
                      f"{e['Z']['max_abs']:9.4f}{e['max_position_error']:10.4f}{e['peak_thrust']:8.3f}"
-                     f"{e['saturated_steps']:6d}{kappa}  {_outcome(s)}")
+                     f" {e['saturated_steps']:6d}{kappa}  {_outcome(s)}")
     for name, result in results:
         lines += [f"  warning ({name}): {w}" for w in result.summary.get("warnings", ())]
     return "\n".join(lines)

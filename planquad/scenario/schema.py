@@ -191,6 +191,11 @@ class Block(Spec):
     def check(self, value, path, problems):
         if not self.fits(value):
             _refuse(problems, path, f"a mapping of: {self.known}", value)
+            hint = self._field_taking(value)
+            if hint:   # `controller: mpc` meant `controller: {feedback: mpc}`: say so
+                block = f"{path[-1]}: " if path else ""
+                problems[-1] = (path, f"{problems[-1][1]} (a block, not a value: to set its field {hint}, "
+                                      f"write {block}{{{hint}: {value}}})")
             return None
         unknown = [key for key in value if key not in self.fields]
         if unknown:   # the first one only, and the rest of the block unchecked: likely a typo
@@ -207,6 +212,15 @@ class Block(Spec):
             else:
                 values[name] = field.default
         return Fields(values, frozenset(value))
+
+
+    def _field_taking(self, value) -> str | None:
+        """The first field whose choices name the word `value`, if any (None for anything else)."""
+        if not isinstance(value, str):
+            return None
+        return next((name for name, field in self.fields.items()
+                     if isinstance(field.spec, Leaf) and field.spec.expected.startswith("one of: ")
+                     and field.spec.fits(value)), None)
 
 
 class TaggedUnion(Spec):
