@@ -243,7 +243,8 @@ def _render_video(log: pathlib.Path, output: pathlib.Path, args: argparse.Namesp
                         t_start=args.start, t_end=args.end, force=args.force,
                         progress=False if args.no_progress else None, side_by_side=getattr(args, "side_by_side", None) or (),
                         labels=getattr(args, "label", None))
-    print(f"video: {output} ({result.frames} frames, {result.frames_per_second:.1f} frames/s)")
+    print(f"video: {output} ({result.frames} frames, {result.video_seconds:.2f} s at {args.fps:g} fps; "
+          f"rendered at {result.frames_per_second:.1f} frames/s of wall time)")
 
 
 def _render(args: argparse.Namespace) -> int:

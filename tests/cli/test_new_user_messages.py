@@ -1,0 +1,56 @@
+"""What a first-time user met (issue 25's new-user pass): messages that name the field and the fix."""
+
+import pytest
+
+from planquad.cli import text
+from planquad.errors import ScenarioError
+from planquad.scenario.loader import parse_scenario as _parse
+from planquad.vehicle.params import Vehicle
+
+
+def parse_scenario(text: str):
+    return _parse(text, source="x.yaml", defaults=Vehicle(mass=0.7, gravity=9.81, inertia=0.03, arm=0.2))
+
+
+@pytest.mark.parametrize("word, field", [("mpc", "feedback"), ("lqr", "feedback"), ("finite_horizon", "gain"),
+                                         ("drag_aware", "feedforward")])
+def test_a_word_where_the_controller_block_goes_names_the_field_it_fits(word, field):
+    with pytest.raises(ScenarioError) as error:
+        parse_scenario(f"controller: {word}\n")
+    message = str(error.value)
+    assert "\n" not in message and message.startswith("x.yaml:1: controller: expected a mapping of: ")
+    assert message.endswith(f"(a block, not a value: to set its field {field}, write controller: {{{field}: {word}}})")
+
+
+def test_the_fix_it_names_is_a_scenario_that_loads():
+    scenario = parse_scenario("controller: {feedback: mpc, rate: 100}\n")
+    assert scenario.controller.mpc is not None and scenario.controller.rate == 100
+
+
+@pytest.mark.parametrize("value", ["lqrr", "5", "[1, 2]"])
+def test_a_value_no_field_takes_gets_no_hint(value):
+    with pytest.raises(ScenarioError) as error:
+        parse_scenario(f"controller: {value}\n")
+    assert "a block, not a value" not in str(error.value)
+
+
+class _Result:
+    def __init__(self, summary):
+        self.summary = summary
+
+
+def _summary(saturated, kappa):
+    error = {"X": {"rms": 0.1, "max_abs": 0.2}, "Z": {"rms": 0.3, "max_abs": 0.4}, "max_position_error": 9.9985,
+             "peak_thrust": 2.9, "saturated_steps": saturated}
+    return {"error": error, "lyapunov_margin": {"kappa_plus_min": kappa, "at": 1.0}, "outcome": "completed"}
+
+
+def test_compare_table_keeps_saturated_steps_and_the_margin_apart():
+    """6388 saturated steps and kappa+ -6.86e-17 once printed as `6388-6.86e-17` (case_b_mpc-like run)."""
+    table = text.format_table([("paper", _Result(_summary(6388, -6.86e-17))),
+                               ("big", _Result(_summary(999999, -1.25e-3)))])
+    header, paper, big = table.splitlines()[1:4]
+    assert paper.split()[-3:] == ["6388", "0", "completed"]       # 0 to rounding, as `run` says it
+    assert big.split()[-3:] == ["999999", "-0.00125", "completed"]
+    for line in (paper, big):   # the columns line up under the header
+        assert line.index("completed") == header.index("outcome")
