@@ -628,6 +628,13 @@ def _named_file(path: pathlib.Path | None, file: str | None, field: tuple, sourc
                        f"({printable(str(folder), 120)}); a scenario reads files in its own folder and below "
                        f"only: move the file there, or allow its folder with --allow-files DIR "
                        f"(allow_files= in Python)")
+    if not named.exists():   # said here, with the field and its line, not as the reader's OSError
+        from planquad.printable import printable
+
+        what = {"model_file": "model file", "wind": "wind series file"}.get(field[0], "waypoint CSV file")
+        raise _problem(source, lines.get(field, lines.get(field[:1], 1)), field,
+                       f"no such {what}: {printable(str(named), 120)!s} (a scenario names its files "
+                       f"relative to its own folder)")
     return named
 
 
