@@ -54,3 +54,23 @@ def test_compare_table_keeps_saturated_steps_and_the_margin_apart():
     assert big.split()[-3:] == ["999999", "-0.00125", "completed"]
     for line in (paper, big):   # the columns line up under the header
         assert line.index("completed") == header.index("outcome")
+
+
+@pytest.mark.parametrize("text, field, what", [
+    ("trajectory: {type: csv, file: lap.csv}\n", "trajectory.file", "waypoint CSV file"),
+    ("aerodynamics: {preset: half_kg}\nwind: {series: {file: lap.csv}}\n", "wind.series.file", "wind series file"),
+    ("duration: 1.0\nmodel_file: lap.xml\n", "model_file", "model file"),
+])
+def test_a_missing_file_names_its_field_line_and_the_path_sought(tmp_path, capsys, text, field, what):
+    """A typo in a file name once gave the reader's `[Errno 2] No such file or directory`, no field."""
+    from planquad.cli.app import main
+
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(text)
+    assert main(["run", str(scenario), "--log", str(tmp_path / "s.mcap")]) == 2
+    err = capsys.readouterr().err.strip()
+    line = text.count("\n", 0, text.index("file")) + 1
+    name = "lap.xml" if what == "model file" else "lap.csv"
+    assert err == (f"planquad: error: {scenario}:{line}: {field}: no such {what}: {tmp_path / name} "
+                   f"(a scenario names its files relative to its own folder)")
+    assert not (tmp_path / "s.mcap").exists()
