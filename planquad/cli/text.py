@@ -90,8 +90,9 @@ def format_sweep(summary: dict, seconds: float, written: list) -> str:
     rate = summary.get("success_rate")
     lines = [f"planquad sweep: {clean(summary.get('scenario', ''))}  {n} samples, {flown} flown in {seconds:.1f} s "
              f"({summary.get('engine', 'local')})",
-             f"  {'success rate':28}" + (f"{rate:.1%} ({round(rate * flown)} of {flown}; success: see "
-                                          f"summary.json)" if rate is not None else "-")]
+             f"  {'success rate':28}" + (f"{rate:.1%} ({round(rate * flown)} of {flown}; success: "
+                                          f"{clean(summary.get('success') or 'see summary.json', 400)})"
+                                          if rate is not None else "-")]
     for key, label in (("rms_position_error_percentiles", "RMS position error [m]"),
                        ("max_position_error_percentiles", "max position error [m]")):
         q = summary.get(key) or {}

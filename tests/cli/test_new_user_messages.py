@@ -74,3 +74,12 @@ def test_a_missing_file_names_its_field_line_and_the_path_sought(tmp_path, capsy
     assert err == (f"planquad: error: {scenario}:{line}: {field}: no such {what}: {tmp_path / name} "
                    f"(a scenario names its files relative to its own folder)")
     assert not (tmp_path / "s.mcap").exists()
+
+
+def test_the_sweep_table_says_what_success_means():
+    """It said `success: see summary.json`; the definition is one short sentence: print it."""
+    meaning = "completed the scenario's duration without a non-finite state"
+    table = text.format_sweep({"scenario": "s", "samples": 10, "flown": 10, "success_rate": 0.9,
+                               "success": meaning}, 1.5, ["a.csv"])
+    assert f"90.0% (9 of 10; success: {meaning})" in table
+    assert "see summary.json" in text.format_sweep({"scenario": "s", "samples": 1, "success_rate": 1.0}, 1.0, [])
