@@ -717,10 +717,25 @@ def _interrupt(signum, frame):
     raise Interrupted(signum)
 
 
+def _set_without_value(argv: list[str]) -> str | None:
+    """The first `--set PATH` whose PATH has no `=` (its value given as the next word), or None."""
+    for word, after in zip(argv, argv[1:]):
+        if word == "--":
+            return None
+        if word == "--set" and "=" not in after:
+            return after
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """The command's exit code: 0, 1 or 2 (planquad/errors.py), 128 + signum after a signal.
     Whatever happens, stderr gets one line and no traceback for anything planquad foresees,
     and every text from a file is shown through planquad.printable."""
+    loose = _set_without_value(sys.argv[1:] if argv is None else argv)
+    if loose is not None:   # `--set plant.mass 1.2`: argparse would only say "unrecognized arguments: 1.2"
+        print(f"planquad: error: --set {printable(loose, 120)!r}: expected PATH=VALUE in one word, "
+              f"e.g. --set plant.mass=1.2", file=sys.stderr)
+        return 2
     args = _parser().parse_args(argv)
     _COMMAND[0] = argv is None          # the process is the command (its arguments from sys.argv)
     _COMMAND[1] = args.command

@@ -83,3 +83,15 @@ def test_the_sweep_table_says_what_success_means():
                                "success": meaning}, 1.5, ["a.csv"])
     assert f"90.0% (9 of 10; success: {meaning})" in table
     assert "see summary.json" in text.format_sweep({"scenario": "s", "samples": 1, "success_rate": 1.0}, 1.0, [])
+
+
+@pytest.mark.parametrize("words", [["--set", "plant.mass", "1.2"], ["--set", "plant.mass", "--force"]])
+def test_set_with_its_value_as_a_separate_word_names_the_fix(tmp_path, capsys, words):
+    """`--set plant.mass 1.2` once gave argparse's `unrecognized arguments: 1.2`, no fix."""
+    from planquad.cli.app import main
+
+    assert main(["run", "scenarios/case_b.yaml", "--log", str(tmp_path / "x.mcap"), *words]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == ("planquad: error: --set 'plant.mass': expected PATH=VALUE in one word, "
+                   "e.g. --set plant.mass=1.2")
+    assert not (tmp_path / "x.mcap").exists()
