@@ -112,8 +112,8 @@ def format_sweep(summary: dict, seconds: float, written: list) -> str:
 def format_report(scenario, report) -> str:
     width = max(30, *(len(f"{e.name} [{e.unit}]") + 2 for e in report.extremes))
     lines = [f"planquad check: {clean(scenario.name)} ({scenario.duration:g} s, nominal model m = "
-             f"{scenario.model.mass:g}, g = {scenario.model.gravity:g}, J = {scenario.model.inertia:g}, "
-             f"l = {scenario.model.arm:g})",
+             f"{scenario.model.mass:g} kg, g = {scenario.model.gravity:g} m/s^2, J = {scenario.model.inertia:g} "
+             f"kg m^2, l = {scenario.model.arm:g} m)",
              f"  {'':{width}}{'min':>12}{'at t [s]':>10}{'max':>12}{'at t [s]':>10}"]
     for e in report.extremes:
         lines.append(f"  {e.name + ' [' + e.unit + ']':{width}}{e.low:12.5g}{e.t_low:10.4f}"

@@ -95,3 +95,12 @@ def test_set_with_its_value_as_a_separate_word_names_the_fix(tmp_path, capsys, w
     assert err == ("planquad: error: --set 'plant.mass': expected PATH=VALUE in one word, "
                    "e.g. --set plant.mass=1.2")
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_check_names_the_units_of_the_nominal_model(tmp_path):
+    """`nominal model m = 1, g = 1, J = 1, l = 1` gave four numbers without units."""
+    import planquad
+
+    scenario = parse_scenario("duration: 2.0\nmodel: {mass: 0.5, gravity: 9.81, inertia: 0.01, arm: 0.2}\n")
+    first = text.format_report(scenario, planquad.check(scenario)).splitlines()[0]
+    assert first.endswith("(2 s, nominal model m = 0.5 kg, g = 9.81 m/s^2, J = 0.01 kg m^2, l = 0.2 m)")
