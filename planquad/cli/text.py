@@ -27,8 +27,11 @@ def format_summary(result) -> str:
         lines.append(f"  {name + ' [' + e['unit'] + ']':12}{e['max_abs']:12.4g}{e['rms']:12.4g}"
                      f"{e['final']:12.4g}")
     rtf = s["real_time_factor"]
+    rides = (" (the MPC never commands past the rotor limits, it rides them, so none count; "
+             "docs/controllers.md, \"MPC\")" if s.get("feedback") == "mpc" and not s['error']['saturated_steps']
+             else "")
     lines.append(f"  max position error {s['error']['max_position_error']:.4g} m; "
-                 f"steps with a saturated rotor: {s['error']['saturated_steps']}")
+                 f"steps with a saturated rotor: {s['error']['saturated_steps']}{rides}")
     lines.append(f"  wall time {s['wall_time']:.2f} s, real-time factor "
                  f"{rtf:.1f}x" if rtf else f"  wall time {s['wall_time']:.2f} s")
     margin = s.get("lyapunov_margin")

@@ -104,3 +104,22 @@ def test_check_names_the_units_of_the_nominal_model(tmp_path):
     scenario = parse_scenario("duration: 2.0\nmodel: {mass: 0.5, gravity: 9.81, inertia: 0.01, arm: 0.2}\n")
     first = text.format_report(scenario, planquad.check(scenario)).splitlines()[0]
     assert first.endswith("(2 s, nominal model m = 0.5 kg, g = 9.81 m/s^2, J = 0.01 kg m^2, l = 0.2 m)")
+
+
+def test_an_mpc_run_says_why_it_counts_no_saturated_step():
+    """The MPC at its rotor limit for seconds printed `steps with a saturated rotor: 0` and nothing more."""
+    from planquad.cli.text import format_summary as format_run
+
+    def line(feedback, saturated):
+        summary = _summary(saturated, 0.5) | {"scenario": "s", "steps": 10, "simulated_time": 0.01,
+                                              "timestep": 0.001, "integrator": "RK4", "feedback": feedback,
+                                              "wall_time": 0.1, "real_time_factor": 0.1}
+        for axis in ("X", "Z", "theta"):
+            summary["error"].setdefault(axis, {}).update({"unit": "m", "final": 0.0})
+        summary["error"]["theta"].update({"rms": 0.0, "max_abs": 0.0})
+        run = type("Run", (), {"summary": summary, "log_path": "x.mcap"})()
+        return next(row for row in format_run(run).splitlines() if "saturated rotor" in row)
+
+    assert line("mpc", 0).endswith("steps with a saturated rotor: 0 (the MPC never commands past the rotor "
+                                   "limits, it rides them, so none count; docs/controllers.md, \"MPC\")")
+    assert line("lqr", 0).endswith("steps with a saturated rotor: 0")
