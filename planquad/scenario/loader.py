@@ -92,6 +92,13 @@ def _whole_steps(value: float, timestep: float) -> bool:
     return abs(ratio - round(ratio)) <= 1e-9 * max(ratio, 1.0)
 
 
+def _exact(value: float) -> str:
+    """`value` short where that reads back as it (250), else in full (333.3333333333333, not 333.333,
+    which the rate check refuses: a suggestion must be one the check takes)."""
+    short = f"{value:g}"
+    return short if float(short) == value else repr(value)
+
+
 def _rate_problem(rate: float, timestep: float) -> str | None:
     """Why a rate (Hz) cannot be a sensor's or the controller's: the physics rate must divide by it."""
     physics = 1.0 / timestep
@@ -103,7 +110,7 @@ def _rate_problem(rate: float, timestep: float) -> str | None:
     if not _whole_steps(1.0 / rate, timestep):
         near = sorted({physics / max(1, math.floor(physics / rate)), physics / math.ceil(physics / rate)})
         return (f"expected a rate the physics rate {physics:g} Hz divides by (e.g. "
-                f"{' or '.join(f'{r:g}' for r in near)} Hz), got {rate:g} Hz")
+                f"{' or '.join(_exact(r) for r in near)} Hz), got {rate:g} Hz")
     return None
 
 

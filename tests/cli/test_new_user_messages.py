@@ -123,3 +123,14 @@ def test_an_mpc_run_says_why_it_counts_no_saturated_step():
     assert line("mpc", 0).endswith("steps with a saturated rotor: 0 (the MPC never commands past the rotor "
                                    "limits, it rides them, so none count; docs/controllers.md, \"MPC\")")
     assert line("lqr", 0).endswith("steps with a saturated rotor: 0")
+
+
+@pytest.mark.parametrize("rate", [300, 333.333, 70])
+def test_the_rates_a_refused_rate_suggests_are_rates_it_takes(rate):
+    """`rate: 300` suggested `333.333 Hz`, which the same check refused."""
+    with pytest.raises(ScenarioError) as error:
+        parse_scenario(f"controller: {{rate: {rate}}}\n")
+    message = str(error.value)
+    suggested = message.split("(e.g. ")[1].split(" Hz)")[0].split(" or ")
+    assert suggested and all(parse_scenario(f"controller: {{rate: {r}}}\n").controller.rate == float(r)
+                             for r in suggested)
