@@ -62,6 +62,15 @@ def _first_problem(problems: Problems, source: str, lines: dict[tuple, int]) -> 
     return _problem(source, line_of(path), path, message + more)
 
 
+def _multiple(steps: int, timestep: float) -> str:
+    """The shortest decimal text of steps·timestep that the duration check takes (7.334, not 7.3340000000000005)."""
+    for decimals in range(18):
+        text = repr(round(steps * timestep, decimals))
+        if abs(float(text) / timestep - steps) <= 1e-9 * steps:
+            return text
+    return repr(steps * timestep)
+
+
 def _check_steps(spec: Fields, source: str, lines: dict[tuple, int]) -> None:
     """dm_control's rule: duration is a whole multiple of timestep, never rounded."""
     duration, timestep = spec["duration"], spec["timestep"]
@@ -76,8 +85,11 @@ def _check_steps(spec: Fields, source: str, lines: dict[tuple, int]) -> None:
         problem = (f"expected at most {MAX_STEPS} steps, got {ratio:.0f} "
                    f"(duration {duration!r} / timestep {timestep!r})")
     elif abs(ratio - round(ratio)) > 1e-9 * ratio:
+        near = sorted({_multiple(k, timestep) for k in (math.floor(ratio), math.ceil(ratio)) if k >= 1}, key=float)
+        fix = (f"; e.g. duration {' or '.join(near)}" if blame == ("duration",) else
+               "; choose a timestep the duration divides by")
         problem = (f"expected duration a whole multiple of timestep, "
-                   f"got {duration!r} / {timestep!r} = {ratio:.10g} steps")
+                   f"got {duration!r} / {timestep!r} = {ratio:.10g} steps{fix}")
     elif spec["controller"]["gain_spacing"] < timestep:
         # Knots denser than the physics steps buy nothing and cost memory (1e-9 s: 15 GiB a block).
         blame, where = ("controller", "gain_spacing"), lines.get(("controller", "gain_spacing"), where)

@@ -134,3 +134,14 @@ def test_the_rates_a_refused_rate_suggests_are_rates_it_takes(rate):
     suggested = message.split("(e.g. ")[1].split(" Hz)")[0].split(" or ")
     assert suggested and all(parse_scenario(f"controller: {{rate: {r}}}\n").controller.rate == float(r)
                              for r in suggested)
+
+
+@pytest.mark.parametrize("duration, timestep, said", [(10.0005, 0.001, "10.0 or 10.001"), (7.3333, 0.001, "7.333 or 7.334"),
+                                                      (1.0, 0.0003, "0.9999 or 1.0002")])
+def test_a_duration_off_the_step_grid_suggests_durations_on_it(duration, timestep, said):
+    """`duration: 10.0005` said only that 10000.5 steps are not whole; the two nearest that are, each accepted."""
+    with pytest.raises(ScenarioError) as error:
+        parse_scenario(f"duration: {duration}\ntimestep: {timestep}\n")
+    assert str(error.value).endswith(f"steps; e.g. duration {said}")
+    for near in said.split(" or "):
+        assert parse_scenario(f"duration: {near}\ntimestep: {timestep}\n").duration == float(near)
