@@ -12,6 +12,7 @@ import functools
 import math
 import os
 import pathlib
+import re
 from collections.abc import Mapping
 
 from planquad.avionics.estimator import EstimatorOptions
@@ -60,6 +61,18 @@ def _first_problem(problems: Problems, source: str, lines: dict[tuple, int]) -> 
     path, message = problems[0]
     more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
     return _problem(source, line_of(path), path, message + more)
+
+
+_FIELD_FIRST = re.compile(r"([A-Za-z_]\w*)((?:\[\d+\])*): (.*)", re.DOTALL)
+
+
+def _trajectory_field(shape: Fields, message: str) -> tuple[tuple, str]:
+    """A waypoint reference's `times: expected …` as (("trajectory", "times"), "expected …"), so the
+    error reads `trajectory.times: …` on that field's line; any other message stays the block's."""
+    found = _FIELD_FIRST.fullmatch(message)
+    if shape.get("type") not in ("waypoints", "rest_to_rest") or not found or found[1] not in shape:
+        return ("trajectory",), message
+    return ("trajectory", found[1], *map(int, re.findall(r"\d+", found[2]))), found[3]
 
 
 def _multiple(steps: int, timestep: float) -> str:
@@ -340,7 +353,8 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
         else:
             return _TRAJECTORIES[shape["type"]](**fields)
     except ValueError as error:
-        raise _problem(source, line, ("trajectory",), str(error)) from None
+        path, message = _trajectory_field(shape, str(error))
+        raise _problem(source, lines.get(path[:2], line), path, message) from None
     if trajectory.t_end < duration - 1e-12 and not shape["hold_end"]:
         raise _problem(source, line, ("trajectory",),
                        f"expected a trajectory lasting the run's {duration:g} s, got one ending "

@@ -145,3 +145,18 @@ def test_a_duration_off_the_step_grid_suggests_durations_on_it(duration, timeste
     assert str(error.value).endswith(f"steps; e.g. duration {said}")
     for near in said.split(" or "):
         assert parse_scenario(f"duration: {near}\ntimestep: {timestep}\n").duration == float(near)
+
+
+@pytest.mark.parametrize("text, said", [
+    ("trajectory: {type: waypoints, points: [[0, 0], [1, 1]], times: [0, 5, 6]}\n",
+     "x.yaml:1: trajectory.times: expected shape (2,), one per point, got shape (3,)"),
+    ("trajectory:\n  type: waypoints\n  points: [[0, 0], [1, 1], [2, 1]]\n  times: [0, 5, 4]\n",
+     "x.yaml:4: trajectory.times[2]: times must increase strictly (4.0 after 5.0)"),
+    ("trajectory: {type: waypoints, points: [[0, 0], [1, 1]], times: [0, 5], max_speed: 1}\n",
+     "x.yaml:1: trajectory: give either times, or both max_speed and max_acceleration"),
+])
+def test_a_waypoint_field_refused_is_named_as_a_scenario_path(text, said):
+    """It read `trajectory: times: expected …`: the reference's own field name after the block's."""
+    with pytest.raises(ScenarioError) as error:
+        parse_scenario(text)
+    assert str(error.value) == said
