@@ -27,8 +27,11 @@ def format_summary(result) -> str:
         lines.append(f"  {name + ' [' + e['unit'] + ']':12}{e['max_abs']:12.4g}{e['rms']:12.4g}"
                      f"{e['final']:12.4g}")
     rtf = s["real_time_factor"]
+    rides = (" (the MPC never commands past the rotor limits, it rides them, so none count; "
+             "docs/controllers.md, \"MPC\")" if s.get("feedback") == "mpc" and not s['error']['saturated_steps']
+             else "")
     lines.append(f"  max position error {s['error']['max_position_error']:.4g} m; "
-                 f"steps with a saturated rotor: {s['error']['saturated_steps']}")
+                 f"steps with a saturated rotor: {s['error']['saturated_steps']}{rides}")
     lines.append(f"  wall time {s['wall_time']:.2f} s, real-time factor "
                  f"{rtf:.1f}x" if rtf else f"  wall time {s['wall_time']:.2f} s")
     margin = s.get("lyapunov_margin")
@@ -68,16 +71,17 @@ def _outcome(summary: dict) -> str:
 def format_table(results) -> str:
     width = max([16, *(len(name) + 2 for name, _ in results)])
     header = (f"  {'controller':{width}}{'RMS X':>9}{'RMS Z':>9}{'max X':>9}{'max Z':>9}{'max |e_p|':>10}"
-              f"{'peak F':>8}{'sat.':>6}{'min k+':>9}  outcome")
+              f"{'peak F':>8}{'sat.':>7}{'min k+':>10}  outcome")
     lines = ["planquad compare (errors in m, thrust in N, k+ = eq. 40's margin)", header]
     for name, result in results:
         s = result.summary
         e = s["error"]
         margin = s.get("lyapunov_margin")
-        kappa = f"{margin['kappa_plus_min']:9.3g}" if margin else f"{'-':>9}"
+        kappa = f"{'-':>10}" if not margin else (   # 0 to rounding (-6.9e-17) as `run` says it: no margin
+            f"{margin['kappa_plus_min']:10.3g}" if not abs(margin['kappa_plus_min']) < 1e-12 else f"{'0':>10}")
         lines.append(f"  {name:{width}}{e['X']['rms']:9.4f}{e['Z']['rms']:9.4f}{e['X']['max_abs']:9.4f}"
                      f"{e['Z']['max_abs']:9.4f}{e['max_position_error']:10.4f}{e['peak_thrust']:8.3f}"
-                     f"{e['saturated_steps']:6d}{kappa}  {_outcome(s)}")
+                     f" {e['saturated_steps']:6d}{kappa}  {_outcome(s)}")
     for name, result in results:
         lines += [f"  warning ({name}): {w}" for w in result.summary.get("warnings", ())]
     return "\n".join(lines)
@@ -89,8 +93,9 @@ def format_sweep(summary: dict, seconds: float, written: list) -> str:
     rate = summary.get("success_rate")
     lines = [f"planquad sweep: {clean(summary.get('scenario', ''))}  {n} samples, {flown} flown in {seconds:.1f} s "
              f"({summary.get('engine', 'local')})",
-             f"  {'success rate':28}" + (f"{rate:.1%} ({round(rate * flown)} of {flown}; success: see "
-                                          f"summary.json)" if rate is not None else "-")]
+             f"  {'success rate':28}" + (f"{rate:.1%} ({round(rate * flown)} of {flown}; success: "
+                                          f"{clean(summary.get('success') or 'see summary.json', 400)})"
+                                          if rate is not None else "-")]
     for key, label in (("rms_position_error_percentiles", "RMS position error [m]"),
                        ("max_position_error_percentiles", "max position error [m]")):
         q = summary.get(key) or {}
@@ -110,8 +115,8 @@ def format_sweep(summary: dict, seconds: float, written: list) -> str:
 def format_report(scenario, report) -> str:
     width = max(30, *(len(f"{e.name} [{e.unit}]") + 2 for e in report.extremes))
     lines = [f"planquad check: {clean(scenario.name)} ({scenario.duration:g} s, nominal model m = "
-             f"{scenario.model.mass:g}, g = {scenario.model.gravity:g}, J = {scenario.model.inertia:g}, "
-             f"l = {scenario.model.arm:g})",
+             f"{scenario.model.mass:g} kg, g = {scenario.model.gravity:g} m/s^2, J = {scenario.model.inertia:g} "
+             f"kg m^2, l = {scenario.model.arm:g} m)",
              f"  {'':{width}}{'min':>12}{'at t [s]':>10}{'max':>12}{'at t [s]':>10}"]
     for e in report.extremes:
         lines.append(f"  {e.name + ' [' + e.unit + ']':{width}}{e.low:12.5g}{e.t_low:10.4f}"

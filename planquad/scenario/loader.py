@@ -12,6 +12,7 @@ import functools
 import math
 import os
 import pathlib
+import re
 from collections.abc import Mapping
 
 from planquad.avionics.estimator import EstimatorOptions
@@ -62,6 +63,27 @@ def _first_problem(problems: Problems, source: str, lines: dict[tuple, int]) -> 
     return _problem(source, line_of(path), path, message + more)
 
 
+_FIELD_FIRST = re.compile(r"([A-Za-z_]\w*)((?:\[\d+\])*): (.*)", re.DOTALL)
+
+
+def _trajectory_field(shape: Fields, message: str) -> tuple[tuple, str]:
+    """A waypoint reference's `times: expected …` as (("trajectory", "times"), "expected …"), so the
+    error reads `trajectory.times: …` on that field's line; any other message stays the block's."""
+    found = _FIELD_FIRST.fullmatch(message)
+    if shape.get("type") not in ("waypoints", "rest_to_rest") or not found or found[1] not in shape:
+        return ("trajectory",), message
+    return ("trajectory", found[1], *map(int, re.findall(r"\d+", found[2]))), found[3]
+
+
+def _multiple(steps: int, timestep: float) -> str:
+    """The shortest decimal text of steps·timestep that the duration check takes (7.334, not 7.3340000000000005)."""
+    for decimals in range(18):
+        text = repr(round(steps * timestep, decimals))
+        if abs(float(text) / timestep - steps) <= 1e-9 * steps:
+            return text
+    return repr(steps * timestep)
+
+
 def _check_steps(spec: Fields, source: str, lines: dict[tuple, int]) -> None:
     """dm_control's rule: duration is a whole multiple of timestep, never rounded."""
     duration, timestep = spec["duration"], spec["timestep"]
@@ -76,8 +98,11 @@ def _check_steps(spec: Fields, source: str, lines: dict[tuple, int]) -> None:
         problem = (f"expected at most {MAX_STEPS} steps, got {ratio:.0f} "
                    f"(duration {duration!r} / timestep {timestep!r})")
     elif abs(ratio - round(ratio)) > 1e-9 * ratio:
+        near = sorted({_multiple(k, timestep) for k in (math.floor(ratio), math.ceil(ratio)) if k >= 1}, key=float)
+        fix = (f"; e.g. duration {' or '.join(near)}" if blame == ("duration",) else
+               "; choose a timestep the duration divides by")
         problem = (f"expected duration a whole multiple of timestep, "
-                   f"got {duration!r} / {timestep!r} = {ratio:.10g} steps")
+                   f"got {duration!r} / {timestep!r} = {ratio:.10g} steps{fix}")
     elif spec["controller"]["gain_spacing"] < timestep:
         # Knots denser than the physics steps buy nothing and cost memory (1e-9 s: 15 GiB a block).
         blame, where = ("controller", "gain_spacing"), lines.get(("controller", "gain_spacing"), where)
@@ -92,6 +117,13 @@ def _whole_steps(value: float, timestep: float) -> bool:
     return abs(ratio - round(ratio)) <= 1e-9 * max(ratio, 1.0)
 
 
+def _exact(value: float) -> str:
+    """`value` short where that reads back as it (250), else in full (333.3333333333333, not 333.333,
+    which the rate check refuses: a suggestion must be one the check takes)."""
+    short = f"{value:g}"
+    return short if float(short) == value else repr(value)
+
+
 def _rate_problem(rate: float, timestep: float) -> str | None:
     """Why a rate (Hz) cannot be a sensor's or the controller's: the physics rate must divide by it."""
     physics = 1.0 / timestep
@@ -103,7 +135,7 @@ def _rate_problem(rate: float, timestep: float) -> str | None:
     if not _whole_steps(1.0 / rate, timestep):
         near = sorted({physics / max(1, math.floor(physics / rate)), physics / math.ceil(physics / rate)})
         return (f"expected a rate the physics rate {physics:g} Hz divides by (e.g. "
-                f"{' or '.join(f'{r:g}' for r in near)} Hz), got {rate:g} Hz")
+                f"{' or '.join(_exact(r) for r in near)} Hz), got {rate:g} Hz")
     return None
 
 
@@ -321,7 +353,8 @@ def _trajectory(shape: Fields | None, duration: float, source: str, lines: dict,
         else:
             return _TRAJECTORIES[shape["type"]](**fields)
     except ValueError as error:
-        raise _problem(source, line, ("trajectory",), str(error)) from None
+        path, message = _trajectory_field(shape, str(error))
+        raise _problem(source, lines.get(path[:2], line), path, message) from None
     if trajectory.t_end < duration - 1e-12 and not shape["hold_end"]:
         raise _problem(source, line, ("trajectory",),
                        f"expected a trajectory lasting the run's {duration:g} s, got one ending "
@@ -628,6 +661,13 @@ def _named_file(path: pathlib.Path | None, file: str | None, field: tuple, sourc
                        f"({printable(str(folder), 120)}); a scenario reads files in its own folder and below "
                        f"only: move the file there, or allow its folder with --allow-files DIR "
                        f"(allow_files= in Python)")
+    if not named.exists():   # said here, with the field and its line, not as the reader's OSError
+        from planquad.printable import printable
+
+        what = {"model_file": "model file", "wind": "wind series file"}.get(field[0], "waypoint CSV file")
+        raise _problem(source, lines.get(field, lines.get(field[:1], 1)), field,
+                       f"no such {what}: {printable(str(named), 120)!s} (a scenario names its files "
+                       f"relative to its own folder)")
     return named
 
 
