@@ -99,7 +99,9 @@ class _Points:
         self.count += len(new)
         self.chunks.append({"t": t, "flat": flat, "x": x, "u": u, "thrust": thrust})
         self.finite = self.finite and bool(np.isfinite(x).all() and np.isfinite(u).all())
-        columns = np.stack([series[key] for key in _KEYS], axis=1)
+        columns = np.empty((len(new), len(_KEYS)))         # one column a key (np.stack's cost, not its work)
+        for c, key in enumerate(_KEYS):
+            columns[:, c] = series[key]
         self._series = np.concatenate([self._series, columns]) if len(self._series) else columns
 
     def series(self, index: np.ndarray) -> np.ndarray:
@@ -144,7 +146,7 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         # Nodes at the two grid points either side of each join (and one beyond each), so that
         # every gap with points inside is clear of the joins from the first round on.
         j = np.floor(joins[(joins >= 0) & (joins <= (n - 1) * dt)] / dt).astype(np.int64)
-        nodes = _unique(np.clip(np.concatenate([nodes, j - 1, j, j + 1, j + 2]), 0, n - 1))
+        nodes = _unique(np.minimum(np.maximum(np.concatenate([nodes, j - 1, j, j + 1, j + 2]), 0), n - 1))
     k = len(ORDER)
     columns = np.arange(2 * k)
     # The extremes over every node so far (value, grid index of its first occurrence):
@@ -153,7 +155,7 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
     # `work`: the nodes looked at in this round, the gaps between them flagged or proven; only
     # the gaps inside the last round's flagged ones are `open` (the rest are proven already,
     # and their nodes are there for their secants).
-    work, open_ = nodes, np.diff(nodes) > 1
+    work, open_ = nodes, nodes[1:] - nodes[:-1] > 1
     near_bound = False
     while True:
         around = np.concatenate([work - 1, work, work + 1])
@@ -175,7 +177,7 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         if joins is not None:
             reach = np.searchsorted(joins, np.array([work[:-1] - 1, work[1:] + 1]) * dt)
             clean = smooth | (reach[0] == reach[1])[:, None]
-        h = (np.diff(work) * dt)[:, None]
+        h = ((work[1:] - work[:-1]) * dt)[:, None]
         if exact_extremes:
             low, high = _band(values, rates, curvatures, h, clean)
             flag = _near(low, high, F, THETA, MARGIN, low_thrust, actuator.thrust_max if limited else None)
@@ -212,7 +214,7 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         context = np.concatenate([work[np.maximum(g - 1, 0)], work[np.minimum(g + 2, len(work) - 1)]])
         work = _unique(np.concatenate([a, b, inside, context]))
         g = np.searchsorted(a, work[:-1], side="right") - 1
-        open_ = (g >= 0) & (work[1:] <= b[np.maximum(g, 0)]) & (np.diff(work) > 1)
+        open_ = (g >= 0) & (work[1:] <= b[np.maximum(g, 0)]) & (work[1:] - work[:-1] > 1)
     # The extremes over every node, each at its first occurrence, as Extreme.update over the
     # nodes in order would give them (the bits of an evaluated point's t: index * dt).
     # Extreme.update(t, [least, greatest]) in Python floats (its argmin, argmax: the first of equals).
@@ -258,8 +260,13 @@ def _split(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _unique(index: np.ndarray) -> np.ndarray:
     """The sorted distinct entries of an int64 array (np.unique's hash table costs milliseconds
     at these sizes in numpy 2.4)."""
+    if not len(index):
+        return index
     index = np.sort(index)
-    return index[np.concatenate([[True], index[1:] != index[:-1]])] if len(index) else index
+    keep = np.empty(len(index), dtype=bool)
+    keep[0] = True
+    np.not_equal(index[1:], index[:-1], out=keep[1:])
+    return index[keep]
 
 
 def _at_nodes(points: _Points, nodes: np.ndarray):
@@ -300,7 +307,7 @@ def _around_extremes(work, values, rates, below, above, gaps):
     turns = (ra > 0) & (rb < 0) & np.isfinite(crossing)
     centre = np.where(turns, crossing, np.where(qa >= qb, a, b)).astype(np.int64)
     chain = centre[:, None] + CHAIN
-    return np.clip(chain, (a + 1)[:, None], (b - 1)[:, None]).ravel()
+    return np.minimum(np.maximum(chain, (a + 1)[:, None]), (b - 1)[:, None]).ravel()
 
 
 def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray, smooth: np.ndarray,
@@ -316,14 +323,14 @@ def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray,
     each point (_tangent_bound); the band is then the tighter of the two. Near an extreme this
     one flags the gaps beside it alone. second_order False: the first band alone (never tighter).
     """
-    secant = np.abs(np.diff(q, axis=0)) / h
+    secant = np.abs(q[1:] - q[:-1]) / h
     speed, bent = np.abs(rate), np.abs(curvature)
     steepest = np.maximum(np.maximum(speed[:-1], speed[1:]), secant)
     steepest[1:] = np.maximum(steepest[1:], secant[:-1])
     steepest[:-1] = np.maximum(steepest[:-1], secant[1:])
     # The nodes' second derivatives, and the secant of their rates (some point of the gap has
     # that second derivative: the thrust rates' own, not sampled at the nodes, are bounded so).
-    bend = np.maximum(np.maximum(bent[:-1], bent[1:]), np.abs(np.diff(rate, axis=0)) / h)
+    bend = np.maximum(np.maximum(bent[:-1], bent[1:]), np.abs(rate[1:] - rate[:-1]) / h)
     slack = RATE_SAFETY * (steepest + h / 2 * bend) * h / 2
     middle = (q[:-1] + q[1:]) / 2
     low, high = middle - slack, middle + slack
@@ -353,9 +360,10 @@ def _tangent_bound(qa, qb, ra, rb, bound, h):
     (h - s)^2/2): q's maximum over a gap where |q''| <= bound. The two parabolas differ by a
     linear function of s, so the minimum is one of them on each side of where they cross, and
     each is convex: its largest value is at the gap's ends or at the crossing."""
-    slope = ra - rb + bound * h
+    bh = bound * h                      # reused: the same bits as bound * h * h / 2's first product
+    slope = ra - rb + bh
     with np.errstate(all="ignore"):
-        cross = (qb - qa - rb * h + bound * h * h / 2) / slope
+        cross = (qb - qa - rb * h + bh * h / 2) / slope
         inside = (cross > 0) & (cross < h)
         at_cross = qa + ra * cross + bound * cross * cross / 2
     return np.maximum(np.maximum(qa, qb), np.where(inside, at_cross, -np.inf))
