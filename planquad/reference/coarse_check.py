@@ -162,7 +162,7 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         if points.count and points.count + np.count_nonzero(points.row[around + 1] < 0) > MAX_SHARE * n:
             return False, points.count             # near a bound almost everywhere: the full grid's cheaper
         points.add(around)
-        values, rates, curvatures = _at_nodes(points, work)
+        values, rates, curvatures = _at_nodes(points, work, around)
         if not (points.finite and np.isfinite(values).all() and np.isfinite(rates).all()):
             return False, points.count
         # The least and the greatest of each column at once: the greatest of [-values, values].
@@ -191,20 +191,22 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
                 flag = _near(*_band(*args), F, THETA, MARGIN, low_thrust, actuator.thrust_max if limited else None)
         near_bound = near_bound or bool(flag.any())     # a violation can only lie in such a gap
         flag &= open_
+        flagged = bool(flag.any())
         # Beyond an extreme of every node so far, or equal to it before where it was found.
         if exact_extremes:
             reach = np.concatenate([-low, high], axis=1)
             beyond = (~(reach <= best) | ((reach == best) & (work[:-1, None] < where))) & open_[:, None]
             below, above = beyond[:, :k], beyond[:, k:]
             extreme = beyond.any(axis=1) & ~flag
+            extremes_left = bool(extreme.any())
         else:
-            extreme = np.zeros_like(flag)
-        if not (flag.any() or extreme.any()):
+            extreme, extremes_left = np.zeros_like(flag), False
+        if not (flagged or extremes_left):
             break
         # A gap near a bound is split SPLIT ways; one that can only hold an extreme gets nodes
         # around where the extreme is predicted (_around_extremes), fewer and closer to it.
-        inside = _split(work[:-1][flag], work[1:][flag]) if flag.any() else np.zeros(0, dtype=np.int64)
-        if extreme.any():
+        inside = _split(work[:-1][flag], work[1:][flag]) if flagged else np.zeros(0, dtype=np.int64)
+        if extremes_left:
             inside = np.concatenate([inside, _around_extremes(work, values, rates, below, above, extreme)])
         flag |= extreme
         a, b = work[:-1][flag], work[1:][flag]
@@ -269,12 +271,14 @@ def _unique(index: np.ndarray) -> np.ndarray:
     return index[keep]
 
 
-def _at_nodes(points: _Points, nodes: np.ndarray):
+def _at_nodes(points: _Points, nodes: np.ndarray, around: np.ndarray | None = None):
     """The checked quantities at the nodes (columns in ORDER), their rates and second derivatives
     (central differences over the nodes' grid neighbours; a thrust rate's second derivative: 0).
-    Each shape (len(nodes), len(ORDER))."""
+    Each shape (len(nodes), len(ORDER)). around: nodes - 1, nodes, nodes + 1 concatenated, where
+    the caller has it already."""
     dt = points.dt
-    around = np.concatenate([nodes - 1, nodes, nodes + 1])
+    if around is None:
+        around = np.concatenate([nodes - 1, nodes, nodes + 1])
     before, here, after = points.series(around).reshape(3, len(nodes), -1)
     rate = (after - before) / (2.0 * dt)          # np.gradient's central difference
     curvature = (after - 2.0 * here + before) / (dt * dt)

@@ -23,8 +23,10 @@ def thrust_from_input(u: np.ndarray, arm: float) -> np.ndarray:
     """
     u = np.asarray(u, dtype=float)
     M = mixer(arm)
-    return np.stack([M[0, 0] * u[..., 0] + M[0, 1] * u[..., 1],
-                     M[1, 0] * u[..., 0] + M[1, 1] * u[..., 1]], axis=-1)
+    thrust = np.empty(u.shape[:-1] + (2,))     # filled column by column (np.stack's cost, not its work)
+    thrust[..., 0] = M[0, 0] * u[..., 0] + M[0, 1] * u[..., 1]
+    thrust[..., 1] = M[1, 0] * u[..., 0] + M[1, 1] * u[..., 1]
+    return thrust
 
 
 def input_from_thrust(thrust: np.ndarray, arm: float) -> np.ndarray:
