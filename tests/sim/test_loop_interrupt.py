@@ -39,10 +39,8 @@ def test_a_second_sigint_stops_a_sweep_inside_a_block_of_the_c_loop(tmp_path):
         if process.poll() is None:
             process.kill()
     # 130, or killed by the second SIGINT itself: a first SIGINT now also stops a sweep of more
-    # than 10 samples inside its block (signals.py), so the second can land after the outputs are
-    # written and the handlers are gone, where SIGINT's default action ends the process. Either
-    # way the sweep has said what it kept.
+    # than 10 samples inside its block (signals.py), so the second can land while the outputs are
+    # written (it stops them: 130) or after the handlers are gone (SIGINT's default action).
     assert process.returncode in (130, -signal.SIGINT), err[-2000:]
-    assert "sweep interrupted by SIGINT" in err, err[-2000:]
     assert "Traceback" not in err, err[-2000:]
     assert waited < 8, f"{waited:.1f} s after the second SIGINT"
