@@ -85,7 +85,7 @@ class _Points:
         self.count = 0
         self.chunks: list[dict[str, np.ndarray]] = []
         self.finite = True                                  # every x and u so far
-        self._series = np.empty((0, len(_KEYS)))
+        self._series = np.empty((len(_KEYS), 0))             # one row a key, one column a point
 
     def add(self, index: np.ndarray) -> None:
         """Evaluate the grid points `index` (int64 in -1..n, any order, repeats allowed) not evaluated yet."""
@@ -99,14 +99,15 @@ class _Points:
         self.count += len(new)
         self.chunks.append({"t": t, "flat": flat, "x": x, "u": u, "thrust": thrust})
         self.finite = self.finite and bool(np.isfinite(x).all() and np.isfinite(u).all())
-        columns = np.empty((len(new), len(_KEYS)))         # one column a key (np.stack's cost, not its work)
+        rows = np.empty((len(_KEYS), len(new)))            # one row a key (np.stack's cost, not its work)
         for c, key in enumerate(_KEYS):
-            columns[:, c] = series[key]
-        self._series = np.concatenate([self._series, columns]) if len(self._series) else columns
+            rows[c] = series[key]
+        self._series = np.concatenate([self._series, rows], axis=1) if self.chunks[1:] else rows
 
     def series(self, index: np.ndarray) -> np.ndarray:
-        """The series at grid indices `index` (all evaluated). Shape (len(index), len(_KEYS))."""
-        return self._series[self.row[index + 1]]
+        """The series at grid indices `index` (all evaluated). Shape (len(_KEYS), len(index)): a row
+        a key (np.take: a third of fancy indexing's time at these sizes)."""
+        return np.take(self._series, self.row[index + 1], axis=1)
 
     def gather(self, index: np.ndarray) -> dict[str, np.ndarray]:
         """t, flat, x, u, thrust at grid indices `index` (all evaluated)."""
@@ -149,6 +150,7 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         nodes = _unique(np.minimum(np.maximum(np.concatenate([nodes, j - 1, j, j + 1, j + 2]), 0), n - 1))
     k = len(ORDER)
     columns = np.arange(2 * k)
+    offsets = np.array([[-1], [0], [1]], dtype=np.int64)
     # The extremes over every node so far (value, grid index of its first occurrence):
     # minus each column's least, then each one's greatest.
     best, where = np.full(2 * k, -np.inf), np.zeros(2 * k, dtype=np.int64)
@@ -158,17 +160,17 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
     work, open_ = nodes, nodes[1:] - nodes[:-1] > 1
     near_bound = False
     while True:
-        around = np.concatenate([work - 1, work, work + 1])
+        around = (work + offsets).ravel()          # work - 1, work, work + 1
         if points.count and points.count + np.count_nonzero(points.row[around + 1] < 0) > MAX_SHARE * n:
             return False, points.count             # near a bound almost everywhere: the full grid's cheaper
         points.add(around)
-        values, rates, curvatures = _at_nodes(points, work, around)
-        if not (points.finite and np.isfinite(values).all() and np.isfinite(rates).all()):
+        signed = _at_nodes(points, work, around)
+        if not (points.finite and np.isfinite(signed[:2, 1]).all()):
             return False, points.count
         # The least and the greatest of each column at once: the greatest of [-values, values].
-        both = np.concatenate([-values, values], axis=1)
-        i = np.argmax(both, axis=0)
-        v, w = both[i, columns], work[i]
+        both = signed[0].reshape(2 * k, -1)
+        i = np.argmax(both, axis=1)
+        v, w = both[columns, i], work[i]
         take = (v > best) | ((v == best) & (w < where))
         best[take], where[take] = v[take], w[take]
         if not open_.any():
@@ -176,28 +178,29 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         clean = smooth
         if joins is not None:
             reach = np.searchsorted(joins, np.array([work[:-1] - 1, work[1:] + 1]) * dt)
-            clean = smooth | (reach[0] == reach[1])[:, None]
-        h = ((work[1:] - work[:-1]) * dt)[:, None]
+            clean = smooth[:, None] | (reach[0] == reach[1])
+        h = (work[1:] - work[:-1]) * dt
         if exact_extremes:
-            low, high = _band(values, rates, curvatures, h, clean)
-            flag = _near(low, high, F, THETA, MARGIN, low_thrust, actuator.thrust_max if limited else None)
+            reach = _reach(signed, h, clean)
+            flag = _near_signed(reach, F, THETA, MARGIN, low_thrust, actuator.thrust_max if limited else None)
         else:
             # The first-order band first: where it keeps every gap clear, so does the tighter
             # one (its band lies inside), and the second-order bound is not taken.
-            args = (values[:, banded], rates[:, banded], curvatures[:, banded], h, clean)
-            flag = _near(*_band(*args, second_order=False), F, THETA, MARGIN, low_thrust,
-                         actuator.thrust_max if limited else None)
+            args = (signed[:, :, banded], h, clean)
+            flag = _near_signed(_reach(*args, second_order=False), F, THETA, MARGIN, low_thrust,
+                                actuator.thrust_max if limited else None)
             if flag.any():
-                flag = _near(*_band(*args), F, THETA, MARGIN, low_thrust, actuator.thrust_max if limited else None)
+                flag = _near_signed(_reach(*args), F, THETA, MARGIN, low_thrust,
+                                    actuator.thrust_max if limited else None)
         near_bound = near_bound or bool(flag.any())     # a violation can only lie in such a gap
         flag &= open_
         flagged = bool(flag.any())
         # Beyond an extreme of every node so far, or equal to it before where it was found.
         if exact_extremes:
-            reach = np.concatenate([-low, high], axis=1)
-            beyond = (~(reach <= best) | ((reach == best) & (work[:-1, None] < where))) & open_[:, None]
-            below, above = beyond[:, :k], beyond[:, k:]
-            extreme = beyond.any(axis=1) & ~flag
+            reach = reach.reshape(2 * k, -1)
+            beyond = (~(reach <= best[:, None]) | ((reach == best[:, None]) & (work[:-1] < where[:, None]))) & open_
+            below, above = beyond[:k].T, beyond[k:].T
+            extreme = np.logical_or.reduce(beyond, axis=0) & ~flag
             extremes_left = bool(extreme.any())
         else:
             extreme, extremes_left = np.zeros_like(flag), False
@@ -207,7 +210,8 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         # around where the extreme is predicted (_around_extremes), fewer and closer to it.
         inside = _split(work[:-1][flag], work[1:][flag]) if flagged else np.zeros(0, dtype=np.int64)
         if extremes_left:
-            inside = np.concatenate([inside, _around_extremes(work, values, rates, below, above, extreme)])
+            plus = signed[:2, 1]                       # the values and their rates, (k, len(work)) each
+            inside = np.concatenate([inside, _around_extremes(work, plus[0].T, plus[1].T, below, above, extreme)])
         flag |= extreme
         a, b = work[:-1][flag], work[1:][flag]
         nodes = np.concatenate([nodes, inside])
@@ -231,10 +235,10 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
     if not near_bound:        # every gap's band, and so every node, kept clear of every bound
         return None, points.count
     nodes = _unique(nodes)
-    values = _at_nodes(points, nodes)[0]
+    values = points.series(nodes)
     t = nodes * dt                                 # the bits of the evaluated points' t
     c = points.gather(nodes)
-    series = {key: values[:, ORDER.index(key)] for key in _KEYS}
+    series = {key: values[j] for j, key in enumerate(_KEYS)}
     return first_violation(t, c["flat"], c["x"], c["u"], c["thrust"], series), points.count
 
 
@@ -271,22 +275,89 @@ def _unique(index: np.ndarray) -> np.ndarray:
     return index[keep]
 
 
-def _at_nodes(points: _Points, nodes: np.ndarray, around: np.ndarray | None = None):
-    """The checked quantities at the nodes (columns in ORDER), their rates and second derivatives
-    (central differences over the nodes' grid neighbours; a thrust rate's second derivative: 0).
-    Each shape (len(nodes), len(ORDER)). around: nodes - 1, nodes, nodes + 1 concatenated, where
-    the caller has it already."""
-    dt = points.dt
-    if around is None:
-        around = np.concatenate([nodes - 1, nodes, nodes + 1])
-    before, here, after = points.series(around).reshape(3, len(nodes), -1)
-    rate = (after - before) / (2.0 * dt)          # np.gradient's central difference
-    curvature = (after - 2.0 * here + before) / (dt * dt)
-    thrusts = slice(0, 2)                          # F1, F2: their rates are the last two columns
-    values = np.concatenate([here, rate[:, thrusts]], axis=1)
-    rates = np.concatenate([rate, curvature[:, thrusts]], axis=1)
-    curvatures = np.concatenate([curvature, np.zeros_like(rate[:, thrusts])], axis=1)
-    return values, rates, curvatures
+def _at_nodes(points: _Points, nodes: np.ndarray, around: np.ndarray):
+    """The checked quantities at the nodes (rows in ORDER), their rates and second derivatives
+    (central differences over the nodes' grid neighbours; a thrust rate's second derivative: 0),
+    each with its opposite: shape (3, 2, len(ORDER), len(nodes)), [values, rates, curvatures]
+    [minus, plus][column][node]. around: nodes - 1, nodes, nodes + 1 concatenated."""
+    dt, m, k = points.dt, len(nodes), len(ORDER)
+    series = points.series(around)
+    before, here, after = series[:, :m], series[:, m:2 * m], series[:, 2 * m:]
+    signed = np.empty((3, 2, k, m))
+    values, rate, curvature = signed[:, 1]
+    keys = len(_KEYS)
+    values[:keys] = here
+    np.subtract(after, before, out=rate[:keys])
+    rate[:keys] /= 2.0 * dt                            # np.gradient's central difference
+    np.multiply(here, 2.0, out=curvature[:keys])
+    np.subtract(after, curvature[:keys], out=curvature[:keys])
+    curvature[:keys] += before
+    curvature[:keys] /= dt * dt                        # (after - 2 here + before) / dt^2
+    values[keys:] = rate[:2]                           # F1, F2: their rates are the last two rows
+    rate[keys:] = curvature[:2]
+    curvature[keys:] = 0.0
+    np.negative(signed[:, 1], out=signed[:, 0])
+    return signed
+
+
+def _near_signed(reach, F, THETA, MARGIN, low_thrust, thrust_max):
+    """_near of the band reach = [-low, high] (shape (2, k, gaps), from _reach): the same flags,
+    -low's comparisons written as low's (-x > 0 is x < 0, -x >= c is x <= -c, |-x| = |x|)."""
+    minus, high = reach
+    flag = ~(minus[MARGIN] < 0)
+    flag |= ~(np.degrees(np.maximum(np.abs(minus[THETA]), np.abs(high[THETA]))) < 90)
+    flag |= ~((minus[F] <= -low_thrust) & (minus[F + 1] <= -low_thrust))
+    if thrust_max is not None:
+        flag |= ~((high[F] <= thrust_max) & (high[F + 1] <= thrust_max))
+    return flag
+
+
+def _reach(signed: np.ndarray, h: np.ndarray, smooth: np.ndarray, second_order: bool = True):
+    """_band in _at_nodes' layout: [-low, high] of each column over each gap, shape (2, k, m-1),
+    from signed (3, 2, k, m), h (m-1,), smooth (k,) or (k, m-1). The bits of _band's (the high of
+    -q is minus q's low: -((q_a + q_b)/2 - slack) is (-q_a + -q_b)/2 + slack, each IEEE
+    operation mirrored), on few temporaries and no concatenation."""
+    (values, rate, curvature) = signed[:, 1]
+    secant = values[:, 1:] - values[:, :-1]
+    np.abs(secant, out=secant)
+    secant /= h
+    speed, bent = np.abs(rate), np.abs(curvature)
+    steepest = np.maximum(speed[:, :-1], speed[:, 1:])
+    np.maximum(steepest, secant, out=steepest)
+    np.maximum(steepest[:, 1:], secant[:, :-1], out=steepest[:, 1:])
+    np.maximum(steepest[:, :-1], secant[:, 1:], out=steepest[:, :-1])
+    # The nodes' second derivatives, and the secant of their rates (some point of the gap has
+    # that second derivative: the thrust rates' own, not sampled at the nodes, are bounded so).
+    turn = rate[:, 1:] - rate[:, :-1]
+    np.abs(turn, out=turn)
+    turn /= h
+    bend = np.maximum(bent[:, :-1], bent[:, 1:])
+    np.maximum(bend, turn, out=bend)
+    slack = h / 2 * bend
+    slack += steepest                  # steepest + h/2 bend: the one IEEE sum either way round
+    slack *= RATE_SAFETY
+    slack *= h
+    slack /= 2
+    q = signed[0]                      # [-q, q]
+    reach = q[:, :, :-1] + q[:, :, 1:]
+    reach /= 2
+    reach += slack
+    every = bool(smooth.all())
+    if not (second_order and (every or smooth.any())):
+        return reach
+    # The neighbours' nodes too, where the neighbouring gap is C2 as well (a node's second
+    # difference across a join is no curvature of either piece).
+    if smooth.ndim == 1:
+        smooth = smooth[:, None]
+    fair = bend if every else np.where(smooth, bend, 0.0)
+    wide = bend.copy()
+    np.maximum(wide[:, 1:], fair[:, :-1], out=wide[:, 1:])
+    np.maximum(wide[:, :-1], fair[:, 1:], out=wide[:, :-1])
+    rates = signed[1]
+    tangent = _tangent_bound(q[:, :, :-1], q[:, :, 1:], rates[:, :, :-1], rates[:, :, 1:], RATE_SAFETY * wide, h)
+    if every:
+        return np.minimum(reach, tangent, out=reach)
+    return np.where(smooth, np.minimum(reach, tangent), reach)
 
 
 # Where a gap may hold an extreme, nodes at these offsets (grid points) from where it is predicted:
