@@ -24,6 +24,11 @@ def state_from_flat(flat: np.ndarray, vehicle: Vehicle) -> np.ndarray:
 
     Complex flat outputs are accepted (the complex-step derivative of the feedforward).
     """
+    return _state_from_flat(flat, vehicle)[0]
+
+
+def _state_from_flat(flat: np.ndarray, vehicle: Vehicle):
+    """(state_from_flat, tan theta, sec^2 theta): the last two for _input_from_state (the same bits)."""
     flat = np.asarray(flat)
     flat = flat if np.iscomplexobj(flat) else flat.astype(float, copy=False)
     lift = _lift(flat, vehicle.gravity)
@@ -40,7 +45,7 @@ def state_from_flat(flat: np.ndarray, vehicle: Vehicle) -> np.ndarray:
     x[..., 3] = flat[..., 1, 1]
     x[..., 4] = theta
     x[..., 5] = (flat[..., 0, 3] - a0 * flat[..., 1, 3]) / (a1 * lift)
-    return x
+    return x, a0, a1
 
 
 def input_from_flat(flat: np.ndarray, vehicle: Vehicle) -> np.ndarray:
@@ -49,11 +54,15 @@ def input_from_flat(flat: np.ndarray, vehicle: Vehicle) -> np.ndarray:
     return _input_from_state(flat, x[..., 4], x[..., 5], vehicle)
 
 
-def _input_from_state(flat: np.ndarray, theta, theta_rate, vehicle: Vehicle) -> np.ndarray:
-    """Eqs. (11), (16), (17) with theta and thetadot given (as in the inverse system (18))."""
+def _input_from_state(flat: np.ndarray, theta, theta_rate, vehicle: Vehicle, tangent=None) -> np.ndarray:
+    """Eqs. (11), (16), (17) with theta and thetadot given (as in the inverse system (18)).
+    tangent: (tan theta, 1 + tan^2 theta) where the caller has them (_state_from_flat's)."""
     lift = _lift(flat, vehicle.gravity)
-    a0 = np.tan(theta)
-    a1 = 1.0 + a0 * a0
+    if tangent is None:
+        a0 = np.tan(theta)
+        a1 = 1.0 + a0 * a0
+    else:
+        a0, a1 = tangent
     a2 = 2.0 * a0 * a1
     alpha = a2 * theta_rate**2 * lift + 2.0 * a1 * theta_rate * flat[..., 1, 3] + a0 * flat[..., 1, 4]
     beta = a1 * lift / vehicle.inertia
@@ -65,8 +74,8 @@ def _input_from_state(flat: np.ndarray, theta, theta_rate, vehicle: Vehicle) -> 
 
 def reference_from_flat(flat: np.ndarray, vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray]:
     """(x_ref, u_ff), shapes (..., 6) and (..., 2), computing eq. (20) once."""
-    x = state_from_flat(flat, vehicle)
-    return x, _input_from_state(flat, x[..., 4], x[..., 5], vehicle)
+    x, a0, a1 = _state_from_flat(flat, vehicle)
+    return x, _input_from_state(flat, x[..., 4], x[..., 5], vehicle, (a0, a1))
 
 
 def integrate_inverse_system(trajectory, vehicle: Vehicle, t_eval: np.ndarray, *,
