@@ -265,10 +265,11 @@ def _split(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _unique(index: np.ndarray) -> np.ndarray:
     """The sorted distinct entries of an int64 array (np.unique's hash table costs milliseconds
-    at these sizes in numpy 2.4)."""
+    at these sizes in numpy 2.4). A stable sort (timsort) takes the sorted runs the callers
+    concatenate (nodes - 1, nodes, nodes + 1) as runs: a third of the default sort's time."""
     if not len(index):
         return index
-    index = np.sort(index)
+    index = np.sort(index, kind="stable")
     keep = np.empty(len(index), dtype=bool)
     keep[0] = True
     np.not_equal(index[1:], index[:-1], out=keep[1:])
