@@ -198,7 +198,8 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         # Beyond an extreme of every node so far, or equal to it before where it was found.
         if exact_extremes:
             reach = reach.reshape(2 * k, -1)
-            beyond = (~(reach <= best[:, None]) | ((reach == best[:, None]) & (work[:-1] < where[:, None]))) & open_
+            top = best[:, None]
+            beyond = (~(reach <= top) | ((reach == top) & (work[:-1] < where[:, None]))) & open_
             below, above = beyond[:k].T, beyond[k:].T
             extreme = np.logical_or.reduce(beyond, axis=0) & ~flag
             extremes_left = bool(extreme.any())
@@ -211,7 +212,8 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
         inside = _split(work[:-1][flag], work[1:][flag]) if flagged else np.zeros(0, dtype=np.int64)
         if extremes_left:
             plus = signed[:2, 1]                       # the values and their rates, (k, len(work)) each
-            inside = np.concatenate([inside, _around_extremes(work, plus[0].T, plus[1].T, below, above, extreme)])
+            around_extremes = _around_extremes(work, plus[0].T, plus[1].T, below, above, extreme)
+            inside = np.concatenate([inside, around_extremes])
         flag |= extreme
         a, b = work[:-1][flag], work[1:][flag]
         nodes = np.concatenate([nodes, inside])
@@ -245,7 +247,8 @@ def check_coarse(trajectory, actuator, dt: float, n: int, stride: int, extremes:
 def _near(low, high, F, THETA, MARGIN, low_thrust, thrust_max):
     """The gaps whose band (low, high: columns F, F + 1 the thrusts, THETA, MARGIN) could cross a
     bound: the margin not above 0, |theta| not below 90 degrees, a thrust below low_thrust or
-    above thrust_max (None: no upper bound). Bool, one per gap."""
+    above thrust_max (None: no upper bound). Bool, one per gap. The check takes _near_signed, in
+    its layout; this is the plain statement it is held to (tests/reference/test_coarse_check_verdict.py)."""
     flag = ~(low[:, MARGIN] > 0)
     flag |= ~(np.degrees(np.maximum(np.abs(low[:, THETA]), np.abs(high[:, THETA]))) < 90)
     flag |= ~(low[:, F:F + 2] >= low_thrust).all(axis=1)
@@ -355,7 +358,8 @@ def _reach(signed: np.ndarray, h: np.ndarray, smooth: np.ndarray, second_order: 
     np.maximum(wide[:, 1:], fair[:, :-1], out=wide[:, 1:])
     np.maximum(wide[:, :-1], fair[:, 1:], out=wide[:, :-1])
     rates = signed[1]
-    tangent = _tangent_bound(q[:, :, :-1], q[:, :, 1:], rates[:, :, :-1], rates[:, :, 1:], RATE_SAFETY * wide, h)
+    tangent = _tangent_bound(q[:, :, :-1], q[:, :, 1:], rates[:, :, :-1], rates[:, :, 1:],
+                             RATE_SAFETY * wide, h)
     if every:
         return np.minimum(reach, tangent, out=reach)
     return np.where(smooth, np.minimum(reach, tangent), reach)
@@ -398,6 +402,7 @@ def _band(q: np.ndarray, rate: np.ndarray, curvature: np.ndarray, h: np.ndarray,
     Taylor bound q_a + rate_a s + C s^2/2 (and its mirror images), the smaller of the two at
     each point (_tangent_bound); the band is then the tighter of the two. Near an extreme this
     one flags the gaps beside it alone. second_order False: the first band alone (never tighter).
+    The check takes _reach, the same bits in its layout; this is the plain statement it is held to.
     """
     secant = np.abs(q[1:] - q[:-1]) / h
     speed, bent = np.abs(rate), np.abs(curvature)

@@ -54,7 +54,8 @@ def test_the_signed_layout_gives_the_bands_and_flags_of_band_and_near_bit_for_bi
                 number = ~np.isnan(want)                    # a NaN's sign bit is no number's
                 assert np.array_equal(number, ~np.isnan(got))
                 assert np.array_equal(want[number].view(np.int64), got[number].view(np.int64))
-            for low_thrust, thrust_max in ((0.0, None), (float(rng.uniform(0, 3)), float(rng.uniform(3, 10)))):
+            limits = ((0.0, None), (float(rng.uniform(0, 3)), float(rng.uniform(3, 10))))
+            for low_thrust, thrust_max in limits:
                 with np.errstate(all="ignore"):
                     want = _near(low, high, 0, 2, 3, low_thrust, thrust_max)
                     got = _near_signed(reach, 0, 2, 3, low_thrust, thrust_max)
