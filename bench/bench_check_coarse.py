@@ -6,9 +6,10 @@ For Case B (20 s) and scenarios/waypoint_course.yaml (30 s): `planquad check`'s 
 `planquad run`'s verdict-only pre-flight with this tree's planquad/reference/coarse_check.py and
 with the --before commit's (read by `git show`, loaded as a module and passed to feasibility
 in its place; the same for planquad/reference/waypoints.py's _evaluate, the minimum-snap
-evaluation the waypoint course's check spends a third of its time in), and the same check on
-every grid point (the coarse grid off, with the --before commit's _evaluate: the baseline), all
-taken in turn.
+evaluation the waypoint course's check spends a third of its time in, and for
+planquad/reference/inversion.py's reference_from_flat, as feasibility calls it), and the same
+check on every grid point (the coarse grid off, with the --before commit's _evaluate and
+reference_from_flat: the baseline), all taken in turn.
 Prints, for each, the median wall time and the least CPU time (time.process_time) in ms and in
 ms per simulated second, and each as a ratio to every grid point's; the points evaluated; the
 load average before and after. Asserts nothing: compare the ratios.
@@ -46,20 +47,23 @@ def module_of(revision: str, file: str, name: str):
     return module
 
 
-def with_coarse(function, scenario, evaluate=None, **kw):
-    """check(scenario) with `function` as feasibility's coarse check (None: every grid point)
-    and `evaluate` as waypoints._evaluate (None: this tree's)."""
+def with_coarse(function, scenario, evaluate=None, reference=None, **kw):
+    """check(scenario) with `function` as feasibility's coarse check (None: every grid point),
+    `evaluate` as waypoints._evaluate and `reference` as feasibility's reference_from_flat
+    (None: this tree's)."""
     real_check, real_stride, real_evaluate = feasibility.check_coarse, feasibility.node_stride, waypoints._evaluate
+    real_reference = feasibility.reference_from_flat
     if function is None:
         feasibility.node_stride = lambda *a: None
     else:
         feasibility.check_coarse = function
     waypoints._evaluate = evaluate or real_evaluate
+    feasibility.reference_from_flat = reference or real_reference
     try:
         return check(scenario, **kw)
     finally:
         feasibility.check_coarse, feasibility.node_stride = real_check, real_stride
-        waypoints._evaluate = real_evaluate
+        waypoints._evaluate, feasibility.reference_from_flat = real_evaluate, real_reference
 
 
 def main() -> None:
@@ -69,14 +73,16 @@ def main() -> None:
     args = parser.parse_args()
     before = module_of(args.before, "coarse_check.py", "coarse_check_before").check_coarse
     evaluate = module_of(args.before, "waypoints.py", "waypoints_before")._evaluate
+    reference = module_of(args.before, "inversion.py", "inversion_before").reference_from_flat
     after = feasibility.check_coarse
     print(f"load {os.getloadavg()[0]:.2f}; before = {args.before}, after = this tree; {args.repeat} in turn")
     for path in SCENARIOS:
         s = load_resolved(pathlib.Path(path))
-        runs = {"every grid point": lambda s=s: with_coarse(None, s, evaluate),
-                "check, before": lambda s=s: with_coarse(before, s, evaluate),
+        runs = {"every grid point": lambda s=s: with_coarse(None, s, evaluate, reference),
+                "check, before": lambda s=s: with_coarse(before, s, evaluate, reference),
                 "check, after": lambda s=s: with_coarse(after, s),
-                "run's verdict, before": lambda s=s: with_coarse(before, s, evaluate, verdict_only=True),
+                "run's verdict, before": lambda s=s: with_coarse(before, s, evaluate, reference,
+                                                                 verdict_only=True),
                 "run's verdict, after": lambda s=s: with_coarse(after, s, verdict_only=True)}
         points = {name: run().evaluated for name, run in runs.items()}
         wall, cpu = {name: [] for name in runs}, {name: [] for name in runs}
