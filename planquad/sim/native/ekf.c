@@ -122,14 +122,15 @@ static void ekf_transpose(int n, int m, const double *a, double *out) {
     for (int j = 0; j < m; j++) out[j * n + i] = a[i * m + j];
 }
 
-/* out (n x n) = a b' for b's row j zero outside mask[j] (which is never empty), from aT = a'
- * (n x n): out_ij = sum over l in mask[j], ascending, of a_il b_jl, from the first term (the
- * products a_il b_jl in this operand order). Each row j of out' is summed along aT's contiguous
- * rows into out', which is then transposed into out. */
-static void ekf_matmul_rows_tt(int n, const double *aT, const double *b, const unsigned *mask, double *out) {
-  double Ot[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+/* outT (n x n) = (a b')' for b's row j zero outside mask[j] (which is never empty), from aT = a'
+ * (n x n): outT_ji = sum over l in mask[j], ascending, of a_il b_jl, from the first term (the
+ * products a_il b_jl in this operand order), each row j of outT summed along aT's contiguous
+ * rows. Inlined into both its callers (predict's F P F', the Joseph form's M IKH'), as the loop
+ * was when written out in each: inlining changes no operation or its order. */
+static inline __attribute__((always_inline)) void ekf_matmul_rows_t(int n, const double *aT, const double *b,
+                                                                    const unsigned *mask, double *outT) {
   for (int j = 0; j < n; j++) {
-    double *o = Ot + j * n;
+    double *o = outT + j * n;
     unsigned bits = mask[j];
     int l = __builtin_ctz(bits);
     double q = b[j * n + l];
@@ -140,6 +141,12 @@ static void ekf_matmul_rows_tt(int n, const double *aT, const double *b, const u
       for (int i = 0; i < n; i++) o[i] = o[i] + aT[l * n + i] * q;
     }
   }
+}
+
+/* out (n x n) = a b', the same sums as ekf_matmul_rows_t, transposed into out. */
+static void ekf_matmul_rows_tt(int n, const double *aT, const double *b, const unsigned *mask, double *out) {
+  double Ot[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
+  ekf_matmul_rows_t(n, aT, b, mask, Ot);
   ekf_transpose(n, n, Ot, out);
 }
 
@@ -364,18 +371,7 @@ static void ekf_joseph(int n, int c, const double *H, const double *K, const dou
   }
   if (sparse && ekf_finite(n * n, M)) {
     ekf_transpose(n, n, M, T);
-    for (int j = 0; j < n; j++) {   /* row j of J' = IKH M': M_il IKH_jl over row j's mask, along M' */
-      double *o = Jt + j * n;
-      unsigned bits = mask[j];
-      int l = __builtin_ctz(bits);
-      double q = IKH[j * n + l];
-      for (int i = 0; i < n; i++) o[i] = T[l * n + i] * q;
-      for (bits &= bits - 1; bits; bits &= bits - 1) {
-        l = __builtin_ctz(bits);
-        q = IKH[j * n + l];
-        for (int i = 0; i < n; i++) o[i] = o[i] + T[l * n + i] * q;
-      }
-    }
+    ekf_matmul_rows_t(n, T, IKH, mask, Jt);   /* J' = IKH M': M_il IKH_jl over row j's mask, along M' */
     for (int i = 0; i < n; i++)
       for (int j = 0; j < n; j++) {
         double v = Jt[j * n + i];
