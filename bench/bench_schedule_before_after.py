@@ -3,10 +3,10 @@
     python bench/bench_schedule_before_after.py BEFORE [AFTER] [--rounds 7] [--repeat 3]
 
 Each commit (AFTER default: HEAD) is exported with `git archive` and run from its folder with
-PYTHONPATH, as bench_start_before_after.py does. --rounds times, the two trees in turn, a fresh
-process of each measures, --repeat times in turn, Case B's closed loop (native law, the 20 s run)
-and the gain schedule of bench_fixed_costs.py's line b (a fresh law's GainSchedule asked for each
-block's half-step times); and, as the simulation asks for it, the schedule with κ⁺ at the step
+PYTHONPATH (bench/before_after.py, shared with bench_start_before_after.py). --rounds times, the
+two trees in turn, a fresh process of each measures, --repeat times in turn, Case B's closed loop
+(native law, the 20 s run) and the gain schedule of bench_fixed_costs.py's line b (a fresh law's
+GainSchedule asked for each block's half-step times); and, as the simulation asks for it, the schedule with κ⁺ at the step
 starts (TrackingLaw.tabulate's gains and kappa_plus, a fresh law each time). Prints per tree the
 median over rounds of each process's median ratios. Asserts nothing.
 """
@@ -16,29 +16,10 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import subprocess
-import sys
-import tempfile
-import pathlib
 
-from bench_start_before_after import export
+from before_after import CASE_B, child_env, export_both, run_child
 
-ROUND = r"""
-import statistics, sys, time
-import numpy as np
-from planquad.experiments.assemble import initial_state, law_for, plant_for
-from planquad.scenario.loader import load_resolved
-from planquad.sim.continuous import simulate
-
-s = load_resolved("scenarios/case_b.yaml")
-n, h = s.n_steps, s.timestep
-law, x0 = law_for(s), initial_state(s)
-plant = plant_for(s, law)
-loop = lambda: simulate(plant, law, n_steps=n, x0=x0, max_position_error=1e9, sink=lambda b: None)
-def gains():
-    fresh = law_for(s)
-    for start in range(0, n, 2000):
-        fresh.gains((2 * start + np.arange(2 * min(2000, n - start) + 1)) * (h / 2))
+ROUND = CASE_B + r"""
 def with_kappa():
     fresh = law_for(s)
     for start in range(0, n, 2000):
@@ -62,15 +43,13 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=7)
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
-    tmp = pathlib.Path(tempfile.mkdtemp(prefix="planquad-schedule-"))
-    trees = {name: export(commit, tmp) for name, commit in (("before", args.before), ("after", args.after))}
-    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYTHONPATH")}
+    _, trees = export_both(args.before, args.after, "planquad-schedule-")
+    env = child_env()
     results: dict[str, list[tuple[float, float, float]]] = {name: [] for name in trees}
     loads = [os.getloadavg()[0]]
     for _ in range(args.rounds):
         for name, tree in trees.items():
-            out = subprocess.run([sys.executable, "-c", ROUND, str(args.repeat)], capture_output=True, text=True,
-                                 check=True, env=dict(env, PYTHONPATH=str(tree)), cwd=tree).stdout
+            out = run_child(ROUND, tree, env, args.repeat)
             results[name].append(tuple(map(float, out.split())))
         loads.append(os.getloadavg()[0])
     print(f"load {min(loads):.1f}-{max(loads):.1f}; {args.rounds} rounds in turn, each the median of "

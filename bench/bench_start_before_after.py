@@ -4,7 +4,7 @@
 
 Each commit (AFTER default: HEAD) is exported with `git archive` into a temporary folder and
 byte-compiled, and run from there with PYTHONPATH (both trees alike, not through the editable
-install). In turn, --repeat times: a fresh process that imports mujoco and steps Case B's
+install; bench/before_after.py). In turn, --repeat times: a fresh process that imports mujoco and steps Case B's
 model bare, and `planquad run scenarios/case_b.yaml` of each tree (the two trees' order
 alternating from one round to the next). Then, once per tree in a
 fresh process: the pre-flight check of Case B at 20 s and 3,000 s and of
@@ -19,25 +19,17 @@ from __future__ import annotations
 
 import argparse
 import os
-import pathlib
 import resource
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 
+from before_after import CASE_B, REPO, child_env, export_both, run_child
 from bench_speed import BARE_PROCESS
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
-
-PHASES = r"""
-import statistics, sys, time
-import numpy as np
-from planquad.experiments.assemble import initial_state, law_for, plant_for
+PHASES = CASE_B + r"""
 from planquad.experiments.run import check
-from planquad.scenario.loader import load_resolved
-from planquad.sim.continuous import simulate
 
 def median(fn, r):
     times = []
@@ -45,18 +37,9 @@ def median(fn, r):
         start = time.perf_counter(); fn(); times.append(time.perf_counter() - start)
     return statistics.median(times)
 
-s = load_resolved("scenarios/case_b.yaml")
 for name, sc in (("check Case B 20 s", s), ("check Case B 3000 s", s.replace(duration=3000.0)),
                  ("check waypoint course 30 s", load_resolved("scenarios/waypoint_course.yaml"))):
     print(f"{name}: {median(lambda: check(sc), 3) * 1e3 / sc.duration:.4f} ms per simulated second")
-n, h = s.n_steps, s.timestep
-law, x0 = law_for(s), initial_state(s)
-plant = plant_for(s, law)
-loop = lambda: simulate(plant, law, n_steps=n, x0=x0, max_position_error=1e9, sink=lambda b: None)
-def gains():
-    fresh = law_for(s)
-    for start in range(0, n, 2000):
-        fresh.gains((2 * start + np.arange(2 * min(2000, n - start) + 1)) * (h / 2))
 loop()
 t = {"loop": [], "gains": []}
 for _ in range(5):
@@ -89,17 +72,6 @@ if samples:
 """
 
 
-def export(commit: str, into: pathlib.Path) -> pathlib.Path:
-    tree = into / commit[:12]
-    tree.mkdir()
-    archive = subprocess.run(["git", "-C", str(REPO), "archive", commit, "planquad", "scenarios"],
-                             capture_output=True, check=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
-    subprocess.run([sys.executable, "-m", "compileall", "-q", str(tree / "planquad")], check=True,
-                   stdout=subprocess.DEVNULL)
-    return tree
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("before")
@@ -109,10 +81,8 @@ def main() -> None:
     parser.add_argument("--sweep-duration", type=float, default=2.0)
     parser.add_argument("--rounds", type=int, default=3, help="sweep / bare Batch.step rounds in turn")
     args = parser.parse_args()
-    tmp = pathlib.Path(tempfile.mkdtemp(prefix="planquad-start-"))
-    trees = {name: export(commit, tmp) for name, commit in (("before", args.before), ("after", args.after))}
-    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYTHONPATH")}
-    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    tmp, trees = export_both(args.before, args.after, "planquad-start-")
+    env = child_env()
 
     sys.path.insert(0, str(trees["after"]))
     from planquad.experiments.assemble import plant_for
@@ -163,9 +133,7 @@ def main() -> None:
           f"({used['before'] / used['bare']:.3f}x), after {used['after'] * 1e3:.1f} ms "
           f"({used['after'] / used['bare']:.3f}x)")
     for name, tree in trees.items():
-        out = subprocess.run([sys.executable, "-c", PHASES, str(args.samples), str(args.sweep_duration),
-                              str(args.rounds)], capture_output=True, text=True, check=True,
-                             env=dict(env, PYTHONPATH=str(tree)), cwd=tree).stdout
+        out = run_child(PHASES, tree, env, args.samples, args.sweep_duration, args.rounds)
         print(f"  {name}:")
         for line in out.splitlines():
             print(f"    {line}")
