@@ -41,6 +41,32 @@ CALLS_A_BLOCK = 2000 // (sampled.LOOP_CALL_STEPS // 40)
 LOSS_AT_2S = "  - {type: rotor_loss, rotor: 1, fraction: 0.2, at: 2.0}\n"
 
 
+def _stopped(s, shard_size, calls_before_stop, monkeypatch):
+    """run_sweep of s with stop() true once the C loop was called calls_before_stop times: the
+    cut sweep and the calls' (k0, k1)."""
+    calls = []
+    run = native_loop.NativeLoop.run
+
+    def counted(self, k0, k1):
+        calls.append((k0, k1))
+        return run(self, k0, k1)
+
+    monkeypatch.setattr(native_loop.NativeLoop, "run", counted)
+    cut = run_sweep(s, s.sweep, shard_size=shard_size, stop=lambda: len(calls) >= calls_before_stop)
+    monkeypatch.setattr(native_loop.NativeLoop, "run", run)
+    return cut, calls
+
+
+def _assert_resumes_to(whole, cut, s, shard_size, folder):
+    """The sweep resumed from cut's checkpoint (written to folder) writes whole's table byte for byte."""
+    write_checkpoint(cut.checkpoint, folder)
+    resumed = run_sweep(s, s.sweep, shard_size=shard_size,
+                        resume=load_checkpoint(folder, s, s.sweep, shard_size=shard_size)[0])
+    write_csv(whole, folder / "whole.csv")
+    write_csv(resumed, folder / "resumed.csv")
+    assert (folder / "whole.csv").read_bytes() == (folder / "resumed.csv").read_bytes()
+
+
 @pytest.mark.parametrize("calls_before_stop, start, loss", [(2, 0, False), (6, 2000, True)])
 def test_a_stop_inside_a_block_drops_it_and_resumes_to_the_uninterrupted_table(tmp_path, monkeypatch,
                                                                               calls_before_stop, start, loss):
@@ -53,27 +79,14 @@ def test_a_stop_inside_a_block_drops_it_and_resumes_to_the_uninterrupted_table(t
                          + (LOSS_AT_2S if loss else ""))
     s = parse_scenario(text, source="s.yaml", defaults=default_vehicle())
     whole = run_sweep(s, s.sweep, shard_size=40)
-    calls = []
-    run = native_loop.NativeLoop.run
-
-    def counted(self, k0, k1):
-        calls.append((k0, k1))
-        return run(self, k0, k1)
-
-    monkeypatch.setattr(native_loop.NativeLoop, "run", counted)
-    cut = run_sweep(s, s.sweep, shard_size=40, stop=lambda: len(calls) >= calls_before_stop)
+    cut, calls = _stopped(s, 40, calls_before_stop, monkeypatch)
     assert len(calls) == calls_before_stop and calls_before_stop % CALLS_A_BLOCK != 0, calls   # inside a block
     assert set(cut.columns["status"]) == {"interrupted"}
     flight = cut.checkpoint.interrupted[0].checkpoint
     assert int(flight["start"]) == start and (flight["stats.steps"] == start).all()
     if loss:        # the loss is applied where the resumed loop starts its block
         assert (flight["gains"][:, 0] == flight["gains"][:, 1]).all()
-    write_checkpoint(cut.checkpoint, tmp_path)
-    monkeypatch.setattr(native_loop.NativeLoop, "run", run)
-    resumed = run_sweep(s, s.sweep, shard_size=40, resume=load_checkpoint(tmp_path, s, s.sweep, shard_size=40)[0])
-    write_csv(whole, tmp_path / "whole.csv")
-    write_csv(resumed, tmp_path / "resumed.csv")
-    assert (tmp_path / "whole.csv").read_bytes() == (tmp_path / "resumed.csv").read_bytes()
+    _assert_resumes_to(whole, cut, s, 40, tmp_path)
 
 
 MPC_SWEEP = """\
@@ -91,24 +104,11 @@ def test_a_stop_between_the_mpcs_ticks_drops_the_block_and_resumes(tmp_path, mon
     uninterrupted table byte for byte."""
     s = parse_scenario(MPC_SWEEP, source="s.yaml", defaults=default_vehicle())
     whole = run_sweep(s, s.sweep, shard_size=12)
-    calls = []
-    run = native_loop.NativeLoop.run
-
-    def counted(self, k0, k1):
-        calls.append((k0, k1))
-        return run(self, k0, k1)
-
-    monkeypatch.setattr(native_loop.NativeLoop, "run", counted)
-    cut = run_sweep(s, s.sweep, shard_size=12, stop=lambda: len(calls) >= 5)
+    cut, calls = _stopped(s, 12, 5, monkeypatch)
     assert len(calls) == 5, calls
     flight = cut.checkpoint.interrupted[0].checkpoint
     assert int(flight["start"]) == 0 and set(cut.columns["status"]) == {"interrupted"}
-    write_checkpoint(cut.checkpoint, tmp_path)
-    monkeypatch.setattr(native_loop.NativeLoop, "run", run)
-    resumed = run_sweep(s, s.sweep, shard_size=12, resume=load_checkpoint(tmp_path, s, s.sweep, shard_size=12)[0])
-    write_csv(whole, tmp_path / "whole.csv")
-    write_csv(resumed, tmp_path / "resumed.csv")
-    assert (tmp_path / "whole.csv").read_bytes() == (tmp_path / "resumed.csv").read_bytes()
+    _assert_resumes_to(whole, cut, s, 12, tmp_path)
 
 
 def test_the_python_and_per_step_paths_poll_inside_a_block_too():
