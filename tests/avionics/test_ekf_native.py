@@ -11,25 +11,15 @@ must carry the same bits (compared as int64 views, so even a zero's sign counts)
 import numpy as np
 import pytest
 
-from planquad.avionics.estimator import EstimatorOptions, ExtendedKalmanFilter, _quadratic, _solve
-from planquad.vehicle.params import Vehicle
+from planquad.avionics.estimator import ExtendedKalmanFilter, _quadratic, _solve
+from twins import EKF_CHANNEL_ROWS as CHANNEL_ROWS, bits as _bits, load_or_skip, random_ekf
 
 native = pytest.importorskip("planquad.sim.native.ekf")
-CHANNEL_ROWS = {"position": 2, "attitude": 1, "rate": 1}
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _native_or_skip():
-    from planquad.errors import NativeUnavailable
-
-    try:
-        native.load()
-    except NativeUnavailable as error:
-        pytest.skip(f"no native EKF here: {error}")
-
-
-def _bits(a) -> np.ndarray:
-    return np.ascontiguousarray(a, dtype=np.float64).view(np.int64)
+    load_or_skip(native, "EKF")
 
 
 def _covariance(rng, n: int, kind: str) -> np.ndarray:
@@ -54,20 +44,6 @@ def _covariance(rng, n: int, kind: str) -> np.ndarray:
     return P
 
 
-def _random_filter(rng, S: int, *, bias: bool, model_error: bool):
-    nominal = Vehicle(mass=rng.uniform(0.03, 3.0), gravity=rng.choice([1.0, 9.81]),
-                      inertia=rng.uniform(1e-4, 2.0), arm=rng.uniform(0.05, 1.0))
-    options = EstimatorOptions(process_noise_density=tuple(rng.choice([0.0, 1e-6, 0.3], 3)),
-                               model_error=model_error,
-                               model_error_density=tuple(rng.uniform(0, 1e-4, 4)))
-    zero_noise = rng.random() < 0.15         # a sensor of zero noise: R = 0
-    std = {name: (np.zeros((c, S)) if zero_noise and rng.random() < 0.5 else rng.uniform(1e-4, 0.05, (c, S)))
-           for name, c in CHANNEL_ROWS.items()}
-    walk = rng.uniform(0, 0.01, S) if bias else None
-    x0 = rng.normal(0, 1.0, (S, 6))
-    return ExtendedKalmanFilter(options, nominal, rng.uniform(1e-4, 5e-3), x0, std, gyro_walk=walk), nominal
-
-
 def _random_state(rng, f: ExtendedKalmanFilter, kind: str) -> None:
     S, n = f.x.shape
     x = rng.normal(0, 1.0, (S, n))
@@ -86,7 +62,7 @@ def _same(f, c, what: str) -> None:
 
 def _one_case(rng, S: int) -> None:
     bias, model_error = bool(rng.random() < 0.5), bool(rng.random() < 0.5)
-    f, nominal = _random_filter(rng, S, bias=bias, model_error=model_error)
+    f, nominal = random_ekf(rng, S, bias=bias, model_error=model_error)
     _random_state(rng, f, rng.choice(["spd", "near_singular", "known", "run"]))
     c = native.NativeFilter(f)
     hover = nominal.mass * nominal.gravity
@@ -117,7 +93,7 @@ def test_a_filter_run_stays_bit_for_bit():
     """A filter of 11 states flown 400 steps on its own estimates (P as the recursion makes it)."""
     rng = np.random.default_rng(25)
     S = 8
-    f, nominal = _random_filter(rng, S, bias=True, model_error=True)
+    f, nominal = random_ekf(rng, S, bias=True, model_error=True)
     c = native.NativeFilter(f)
     for step in range(400):
         u = np.column_stack([rng.uniform(0.5, 1.5, S) * nominal.mass * nominal.gravity, rng.normal(0, 0.01, S)])
@@ -190,7 +166,7 @@ def test_an_exactly_known_component_gets_no_weight_as_the_pseudo_inverse_gave():
 
 
 def test_the_c_filter_refuses_a_0_6_0_logs_numpy_solve():
-    f, _ = _random_filter(np.random.default_rng(0), 1, bias=False, model_error=False)
+    f, _ = random_ekf(np.random.default_rng(0), 1, bias=False, model_error=False)
     f.fixed = False
     with pytest.raises(ValueError, match="numpy_solve"):
         native.NativeFilter(f)

@@ -13,23 +13,16 @@ not held; no filter that a run logs holds a NaN (the flight computer stops on a 
 import numpy as np
 import pytest
 
-from planquad.avionics.estimator import EstimatorOptions, ExtendedKalmanFilter
-from planquad.vehicle.params import Vehicle
+from twins import EKF_CHANNEL_ROWS as CHANNEL_ROWS, load_or_skip, random_ekf
 
 pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")   # the reference warns on inf and NaN
 native = pytest.importorskip("planquad.sim.native.ekf")
-CHANNEL_ROWS = {"position": 2, "attitude": 1, "rate": 1}
 SPECIAL = np.array([0.0, -0.0, 1e300, -1e300, 1e155, -1e-310, np.inf, -np.inf, np.nan])
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _native_or_skip():
-    from planquad.errors import NativeUnavailable
-
-    try:
-        native.load()
-    except NativeUnavailable as error:
-        pytest.skip(f"no native EKF here: {error}")
+    load_or_skip(native, "EKF")
 
 
 def _same_or_both_nan(reference, mine, what: str) -> None:
@@ -47,16 +40,9 @@ def _salted(rng, a: np.ndarray, share: float) -> np.ndarray:
     return a
 
 
-def _filter(rng, S: int, bias: bool, model_error: bool) -> tuple[ExtendedKalmanFilter, Vehicle]:
-    nominal = Vehicle(mass=rng.uniform(0.03, 3.0), gravity=9.81, inertia=rng.uniform(1e-4, 2.0),
-                      arm=rng.uniform(0.05, 1.0))
-    options = EstimatorOptions(process_noise_density=tuple(rng.choice([0.0, 1e-6, 0.3], 3)),
-                               model_error=model_error, model_error_density=tuple(rng.uniform(0, 1e-4, 4)))
-    std = {name: rng.uniform(1e-4, 0.05, (c, S)) for name, c in CHANNEL_ROWS.items()}
-    walk = rng.uniform(0, 0.01, S) if bias else None
-    f = ExtendedKalmanFilter(options, nominal, rng.uniform(1e-4, 5e-3), rng.normal(0, 1.0, (S, 6)), std,
-                             gyro_walk=walk)
-    return f, nominal
+def _filter(rng, S: int, bias: bool, model_error: bool):
+    """A random filter (twins.random_ekf) at g = 9.81, every sensor noisy."""
+    return random_ekf(rng, S, bias=bias, model_error=model_error, gravity=9.81, zero_noise=0.0)
 
 
 @pytest.mark.parametrize("bias, model_error", [(False, False), (True, False), (False, True), (True, True)])
