@@ -20,11 +20,12 @@ def planquad(*args, cwd=REPO, timeout=120) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=timeout)
 
 
-def verify_here(path, capsys) -> tuple[int, str, str]:
-    """replay --verify in this process: exit code, stdout, and the one line of stderr (or '')."""
+def verify_here(path, capsys, *options: str) -> tuple[int, str, str]:
+    """replay --verify (with `options`) in this process: exit code, stdout, and the one line of
+    stderr (or '')."""
     from planquad.cli import main
 
-    code = main(["replay", str(path), "--verify"])
+    code = main(["replay", str(path), "--verify", *options])
     out, err = capsys.readouterr()
     assert "Traceback" not in err and len(err.strip().splitlines()) <= 1, err
     return code, out, err.strip()
@@ -37,6 +38,18 @@ def logged_run(folder: pathlib.Path, name: str, text: str, *options: str) -> pat
     result = planquad("run", folder / f"{name}.yaml", "--log", log, *options)
     assert result.returncode == 0, result.stderr
     return log
+
+
+def circle_log(name: str, duration: float):
+    """A module-scoped fixture: the log `planquad run` writes of scenario `name`, the default
+    vehicle on the unit circle (period 12.566 s) for `duration` s (a fresh folder per module)."""
+
+    @pytest.fixture(scope="module")
+    def genuine(tmp_path_factory) -> pathlib.Path:
+        text = f"name: {name}\ntrajectory: {{type: circle, radius: 1.0, period: 12.566}}\nduration: {duration!r}\n"
+        return logged_run(tmp_path_factory.mktemp(name), name, text)
+
+    return genuine
 
 
 @pytest.fixture

@@ -9,19 +9,9 @@ summary "interrupted by SIGINT" made with planquad's own functions, was certifie
 import pathlib
 
 import orjson
-import pytest
-from conftest import logged_run, verify_here
+from conftest import circle_log, verify_here
 
-SCENARIO = """\
-name: interrupted
-trajectory: {type: circle, radius: 1.0, period: 12.566}
-duration: 2.5
-"""
-
-
-@pytest.fixture(scope="module")
-def genuine(tmp_path_factory):
-    return logged_run(tmp_path_factory.mktemp("interrupted"), "interrupted", SCENARIO)
+genuine = circle_log("interrupted", 2.5)
 
 
 def _interrupted_after(genuine: pathlib.Path, target: pathlib.Path, n: int) -> pathlib.Path:

@@ -8,19 +8,10 @@ a tolerance the numbers may be another MuJoCo's; the records must still be those
 """
 
 import pytest
-from conftest import logged_run
+from conftest import circle_log, verify_here
 from log_records import rebuilt, records
 
-SCENARIO = """\
-name: tolerance_records
-trajectory: {type: circle, radius: 1.0, period: 12.566}
-duration: 0.3
-"""
-
-
-@pytest.fixture(scope="module")
-def genuine(tmp_path_factory):
-    return logged_run(tmp_path_factory.mktemp("tolerance"), "tolerance_records", SCENARIO)
+genuine = circle_log("tolerance_records", 0.3)
 
 
 def _nudged(genuine, target, edit=None):
@@ -37,12 +28,7 @@ def _nudged(genuine, target, edit=None):
 
 
 def _verify_within(path, capsys):
-    from planquad.cli import main
-
-    code = main(["replay", str(path), "--verify", "--tolerance", "1e-6"])
-    out, err = capsys.readouterr()
-    assert "Traceback" not in err and len(err.strip().splitlines()) <= 1, err
-    return code, out, err
+    return verify_here(path, capsys, "--tolerance", "1e-6")
 
 
 def test_a_nudged_step_is_reproduced_within_the_tolerance(genuine, tmp_path, capsys):
