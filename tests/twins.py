@@ -48,3 +48,37 @@ def random_ekf(rng, S: int, *, bias: bool, model_error: bool, gravity=(1.0, 9.81
     walk = rng.uniform(0, 0.01, S) if bias else None
     x0 = rng.normal(0, 1.0, (S, 6))
     return ExtendedKalmanFilter(options, nominal, rng.uniform(1e-4, 5e-3), x0, std, gyro_walk=walk), nominal
+
+
+RUN_STATS = ("sum_sq", "max_abs", "final", "max_position", "peak", "saturated", "steps")
+
+
+def assert_same_runs(a, b, text: str) -> None:
+    """Two SampledLoops that flew the same samples (native against Python): where and why each
+    sample stopped, every metric, and the running state the law hands back, bit for bit."""
+    np.testing.assert_array_equal(a.diverged_step, b.diverged_step, err_msg=text)
+    assert a.reasons == b.reasons, text
+    for name in RUN_STATS:
+        np.testing.assert_array_equal(bits(getattr(a.stats, name)), bits(getattr(b.stats, name)),
+                                      err_msg=f"{name}\n{text}")
+    state_a, state_b = a.law.state(), b.law.state()       # the flight computer's (and the MPC's)
+    assert state_a.keys() == state_b.keys(), text
+    for key in state_a:
+        np.testing.assert_array_equal(bits(state_a[key]), bits(state_b[key]), err_msg=f"{key}\n{text}")
+
+
+def resumed_in_the_other_path(plants, law, x0, disturbances, *, first, then, n_steps: int, block_steps: int,
+                              max_position_error: float, **options):
+    """A SampledLoop on path `first` (its native= argument) stopped at its third stop() poll, its
+    checkpoint restored into a fresh loop on path `then` and flown to the end: that loop."""
+    from planquad.sim.sampled import SampledLoop
+
+    loop = SampledLoop(plants, law, x0, max_position_error=max_position_error, disturbances=disturbances,
+                       native=first, **options)
+    calls = iter(range(10))
+    assert loop.run(n_steps, lambda b: None, block_steps=block_steps, stop=lambda: next(calls) == 2) == "interrupted"
+    resumed = SampledLoop(plants, law, x0, max_position_error=max_position_error, disturbances=disturbances,
+                          native=then, **options)
+    resumed.restore(loop.checkpoint())
+    assert resumed.run(n_steps, lambda b: None, block_steps=block_steps) == "completed"
+    return resumed

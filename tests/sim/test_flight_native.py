@@ -17,12 +17,9 @@ from planquad import load_scenario
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
 from planquad.sim.sampled import SampledLoop
+from twins import assert_same_runs, bits as _bits, resumed_in_the_other_path
 
 RATES = (1000, 500, 250, 200, 100, 50)
-
-
-def _bits(a):
-    return np.ascontiguousarray(a, dtype=np.float64).view(np.int64)
 
 
 def _channel_text(rng, name):
@@ -110,23 +107,14 @@ def test_the_native_loop_is_the_python_flight_computer_bit_for_bit(seed):
                          n_steps=s.n_steps, block_steps=block_steps) for native in (True, False)}
     (loop_n, blocks_n), (loop_p, blocks_p) = runs[True], runs[False]
     assert loop_n.native is not None and loop_p.native is None, text
-    np.testing.assert_array_equal(loop_n.diverged_step, loop_p.diverged_step)
-    assert loop_n.reasons == loop_p.reasons
-    for name in ("sum_sq", "max_abs", "final", "max_position", "peak", "saturated", "steps"):
-        np.testing.assert_array_equal(_bits(getattr(loop_n.stats, name)), _bits(getattr(loop_p.stats, name)),
-                                      err_msg=f"{name}\n{text}")
+    # Metrics and the running state the C loop hands back (checkpoints): the Python loop's, bit for bit.
+    assert_same_runs(loop_n, loop_p, text)
     # A sweep's native loop keeps nothing per step (the Python loop records all the same).
     assert len(blocks_n) == (len(blocks_p) if record else 0)
     assert len(blocks_p) == len(range(0, s.n_steps, block_steps))
     for a, b in zip(blocks_n, blocks_p):
         for field, x, y in zip(("x", "u", "cmd", "thrust", "alive", "signals"), a, b):
-            np.testing.assert_array_equal(_bits(x) if x.dtype != bool else x, _bits(y) if y.dtype != bool else y,
-                                          err_msg=f"{field}\n{text}")
-    # The running state the C loop hands back is the Python loop's, bit for bit (checkpoints).
-    state_n, state_p = loop_n.law.state(), loop_p.law.state()
-    assert state_n.keys() == state_p.keys()
-    for key in state_n:
-        np.testing.assert_array_equal(np.asarray(state_n[key]), np.asarray(state_p[key]), err_msg=key)
+            np.testing.assert_array_equal(_bits(x), _bits(y), err_msg=f"{field}\n{text}")
 
 
 def test_a_checkpoint_taken_native_goes_on_in_python_and_back_bit_for_bit():
@@ -139,15 +127,9 @@ def test_a_checkpoint_taken_native_goes_on_in_python_and_back_bit_for_bit():
     whole, _ = _fly(plants, law, initial_state(s), [s.disturbances] * 2, None, native=True, record=False,
                     n_steps=s.n_steps, block_steps=100)
     for first, then in ((True, False), (False, True)):
-        loop = SampledLoop(plants, law, initial_state(s), max_position_error=1.0,
-                           disturbances=[s.disturbances] * 2, native=first, record=False)
-        calls = iter(range(10))
-        assert loop.run(s.n_steps, lambda b: None, block_steps=100, stop=lambda: next(calls) == 2) == "interrupted"
-        checkpoint = loop.checkpoint()
-        resumed = SampledLoop(plants, law, initial_state(s), max_position_error=1.0,
-                              disturbances=[s.disturbances] * 2, native=then, record=False)
-        resumed.restore(checkpoint)
-        assert resumed.run(s.n_steps, lambda b: None, block_steps=100) == "completed"
+        resumed = resumed_in_the_other_path(plants, law, initial_state(s), [s.disturbances] * 2, first=first,
+                                            then=then, n_steps=s.n_steps, block_steps=100, max_position_error=1.0,
+                                            record=False)
         for name in ("sum_sq", "max_abs", "final", "steps"):
             np.testing.assert_array_equal(_bits(getattr(resumed.stats, name)), _bits(getattr(whole.stats, name)))
 

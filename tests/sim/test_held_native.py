@@ -19,15 +19,10 @@ from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
 from planquad.sim.sampled import SampledLoop
+from twins import assert_same_runs, bits as _bits, resumed_in_the_other_path
 
 CASE_B = ("trajectory: {type: circle, radius: 1.0, period: 12.566370614359172}\n"
           "model: {mass: 1.0, gravity: 1.0, inertia: 1.0, arm: 1.0}\n")
-
-
-def _bits(a):
-    """float64 as its int64 bit patterns (NaN, -0.0 told apart); any other array as it is."""
-    a = np.asarray(a)
-    return np.ascontiguousarray(a).view(np.int64) if a.dtype == np.float64 else a
 
 
 def _random_scenario(rng):
@@ -102,15 +97,7 @@ def _fly(s, law, plants, x0, *, native, loop=None, record=True, block_steps=2000
 def _same(a, b, text):
     (run_a, blocks_a, error_a), (run_b, blocks_b, error_b) = a, b
     assert error_a == error_b, text
-    np.testing.assert_array_equal(run_a.diverged_step, run_b.diverged_step, err_msg=text)
-    assert run_a.reasons == run_b.reasons, text
-    for name in ("sum_sq", "max_abs", "final", "max_position", "peak", "saturated", "steps"):
-        np.testing.assert_array_equal(_bits(getattr(run_a.stats, name)), _bits(getattr(run_b.stats, name)),
-                                      err_msg=f"{name}\n{text}")
-    state_a, state_b = run_a.law.state(), run_b.law.state()     # the flight computer's and the MPC's
-    assert state_a.keys() == state_b.keys()
-    for key in state_a:
-        np.testing.assert_array_equal(_bits(state_a[key]), _bits(state_b[key]), err_msg=f"{key}\n{text}")
+    assert_same_runs(run_a, run_b, text)
     np.testing.assert_array_equal(run_a.law.inner.solve_counts.values, run_b.law.inner.solve_counts.values)
     if not blocks_a:         # a sweep's C loop keeps nothing per step (checked by the caller)
         return
@@ -176,14 +163,8 @@ def test_a_checkpoint_goes_on_in_the_other_path_bit_for_bit():
     plants = [plant_for(s, law, artefacts=False)]
     whole = _fly(s, law, plants, initial_state(s), native=False, block_steps=100)
     for first, then in ((None, False), (False, None)):
-        loop = SampledLoop(plants, law, initial_state(s), max_position_error=0.5, disturbances=[s.disturbances],
-                           native=first)
-        calls = iter(range(10))
-        assert loop.run(s.n_steps, lambda b: None, block_steps=100, stop=lambda calls=calls: next(calls) == 2) == "interrupted"
-        resumed = SampledLoop(plants, law, initial_state(s), max_position_error=0.5, disturbances=[s.disturbances],
-                              native=then)
-        resumed.restore(loop.checkpoint())
-        assert resumed.run(s.n_steps, lambda b: None, block_steps=100) == "completed"
+        resumed = resumed_in_the_other_path(plants, law, initial_state(s), [s.disturbances], first=first,
+                                            then=then, n_steps=s.n_steps, block_steps=100, max_position_error=0.5)
         for name in ("sum_sq", "max_abs", "final", "peak", "steps"):
             np.testing.assert_array_equal(_bits(getattr(resumed.stats, name)), _bits(getattr(whole[0].stats, name)))
 
