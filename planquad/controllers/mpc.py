@@ -75,7 +75,7 @@ from planquad.controllers.tracking import TrackingLaw
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import DesignError
 from planquad.vehicle.dynamics import jacobians
-from planquad.vehicle.mixer import input_from_thrust, mixer
+from planquad.vehicle.mixer import mixer
 from planquad.vehicle.params import Vehicle
 
 NX, NU = 6, 2
@@ -367,16 +367,7 @@ class RunningMpc(OsqpWarmStart):
         Phi, Gamma = st.get("Phi", k, N), st.get("Gamma", k, N)
         P_data = pattern.P_data(st.get("Qd", k, N), st.get("Nd", k, N), st.get("Rd", k, N), st.get("P", k + N, 1)[0])
         A_data = pattern.A_data(Phi, Gamma)
-        u_ff = st.get("u_ff", k, N).copy()
-        u_ff[0] = row.u_ff[0]                                # exactly what the flight computer adds
-        mix = d.mix
-        thrust_ff = mix[None, :, 0] * u_ff[:, 0:1] + mix[None, :, 1] * u_ff[:, 1:2]     # (N, 2)
-        low = np.broadcast_to(np.asarray(low, dtype=float).reshape(2, -1), (2, self.S))
-        high = np.broadcast_to(np.asarray(high, dtype=float).reshape(2, -1), (2, self.S))
-        dx = seen - row.x_ref[0][:, None]                    # (6, S) δx_k
-        M = st.get("M", k, 1)[0] if d.p else None
-        theta_ref = st.get("theta_ref", k, N + 1)[1:] if d.options.attitude_limit is not None else None
-        du_all, signals = np.empty((NU, self.S)), np.empty((3, self.S))
+        u_ff, thrust_ff, low, high, dx, M, theta_ref, du_all, signals = self._step_inputs(row, seen, k, low, high)
         current = False                          # the solver holds this step's matrices
         for i in range(self.S):
             l, u = self._bounds(i, dx[:, i], M, thrust_ff, low[:, i], high[:, i], theta_ref)
@@ -401,17 +392,7 @@ class RunningMpc(OsqpWarmStart):
                 self._shift(i, result.x, result.y)
             du_all[:, i] = du
             signals[:, i] = (status, iterations, 1.0 if fallback else 0.0)
-        # The commands of all samples at once: the same elementwise operations as sample by sample.
-        U = u_ff[0][:, None] + du_all
-        CMD = mix[:, 0:1] * U[0] + mix[:, 1:2] * U[1]
-        CMD = np.minimum(np.maximum(CMD, low), high)     # the solver's tolerance; the fallback's clip
-        U = input_from_thrust(CMD.T, d.nominal.arm).T
-        if d.p:
-            self.past[:, 1:] = self.past[:, :-1].copy()
-            self.past[:, 0] = (U - u_ff[0][:, None]).T
-        self.previous[:] = CMD.T
-        self.solve_counts.add(step, signals[2].astype(np.int64), signals[1].astype(np.int64))
-        return U, CMD, np.zeros((0, self.S)), signals
+        return self._commands(step, u_ff, du_all, low, high, signals)
 
     def _bounds(self, i, dx, M, thrust_ff, low, high, theta_ref):
         d, pattern, N = self.design, self.design.pattern, self.design.options.horizon

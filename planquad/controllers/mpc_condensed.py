@@ -209,7 +209,7 @@ class CondensedMpc(OsqpWarmStart):
 
     def step(self, row, j: int, seen: np.ndarray, z: np.ndarray, *, low, high, noise=None, step=None):
         """As RunningMpc.step: u (2, S), cmd (2, S), zdot (0, S), signals (3, S)."""
-        d, pattern, N = self.design, self.pattern, self.design.options.horizon
+        d, pattern = self.design, self.pattern
         k = int(step) // d.divisor
         st = d.stages
         st.forget(k)
@@ -217,16 +217,7 @@ class CondensedMpc(OsqpWarmStart):
         # Owned copies: OSQP's interface reads these buffers after the call (views into a chunk that
         # is later dropped left it a garbage P: "new KKT matrix is not quasidefinite", measured).
         P_data, A_data, G = data["P_data"].copy(), np.array(data["A_data"]), data["G"]
-        u_ff = st.get("u_ff", k, N).copy()
-        u_ff[0] = row.u_ff[0]
-        mix = d.mix
-        thrust_ff = mix[None, :, 0] * u_ff[:, 0:1] + mix[None, :, 1] * u_ff[:, 1:2]     # (N, 2)
-        low = np.broadcast_to(np.asarray(low, dtype=float).reshape(2, -1), (2, self.S))
-        high = np.broadcast_to(np.asarray(high, dtype=float).reshape(2, -1), (2, self.S))
-        dx = seen - row.x_ref[0][:, None]
-        M = st.get("M", k, 1)[0] if d.p else None
-        theta_ref = st.get("theta_ref", k, N + 1)[1:] if d.options.attitude_limit is not None else None
-        du_all, signals = np.empty((NU, self.S)), np.empty((3, self.S))
+        u_ff, thrust_ff, low, high, dx, M, theta_ref, du_all, signals = self._step_inputs(row, seen, k, low, high)
         current = False                          # the solver holds this step's matrices
         for i in range(self.S):
             x0 = self._x0(i, dx[:, i], M)
@@ -259,18 +250,7 @@ class CondensedMpc(OsqpWarmStart):
             du_all[:, i] = du
             signals[:, i] = (status, iterations, 1.0 if fallback else 0.0)
         self.last_k = k
-        U = u_ff[0][:, None] + du_all
-        CMD = mix[:, 0:1] * U[0] + mix[:, 1:2] * U[1]
-        CMD = np.minimum(np.maximum(CMD, low), high)
-        from planquad.vehicle.mixer import input_from_thrust
-
-        U = input_from_thrust(CMD.T, d.nominal.arm).T
-        if d.p:
-            self.past[:, 1:] = self.past[:, :-1].copy()
-            self.past[:, 0] = (U - u_ff[0][:, None]).T
-        self.previous[:] = CMD.T
-        self.solve_counts.add(step, signals[2].astype(np.int64), signals[1].astype(np.int64))
-        return U, CMD, np.zeros((0, self.S)), signals
+        return self._commands(step, u_ff, du_all, low, high, signals)
 
     def _x0(self, i, dx, M):
         x0 = dx

@@ -9,6 +9,7 @@ import time
 import numpy as np
 
 from planquad.controllers.mpc_options import REFUSED, SOLVED
+from planquad.vehicle.mixer import input_from_thrust
 
 CHUNK = 32          # grid indices whose stage data are computed together (aligned: blocking-independent)
 
@@ -90,6 +91,40 @@ class OsqpWarmStart:
         np.copyto(self.solve_counts.values, state["counts"])
         self.solve_counts.recent.clear()
         self.rho_initial = False
+
+    def _step_inputs(self, row, seen: np.ndarray, k: int, low, high):
+        """What a step's solves start from (RunningMpc's and CondensedMpc's alike), at control step
+        k: u_ff (N, 2) from the stages with row's feedforward where the command lands, the rotors'
+        feedforward thrust_ff (N, 2), the limits low and high as (2, S), δx_k = seen − x_ref (6, S),
+        the predictor's M (or None), the attitude limit's θ_ref (N, or None), and du_all (2, S)
+        and signals (3, S) to fill."""
+        d, N = self.design, self.design.options.horizon
+        st = d.stages
+        u_ff = st.get("u_ff", k, N).copy()
+        u_ff[0] = row.u_ff[0]                                # exactly what the flight computer adds
+        mix = d.mix
+        thrust_ff = mix[None, :, 0] * u_ff[:, 0:1] + mix[None, :, 1] * u_ff[:, 1:2]     # (N, 2)
+        low = np.broadcast_to(np.asarray(low, dtype=float).reshape(2, -1), (2, self.S))
+        high = np.broadcast_to(np.asarray(high, dtype=float).reshape(2, -1), (2, self.S))
+        dx = seen - row.x_ref[0][:, None]                    # (6, S) δx_k
+        M = st.get("M", k, 1)[0] if d.p else None
+        theta_ref = st.get("theta_ref", k, N + 1)[1:] if d.options.attitude_limit is not None else None
+        return u_ff, thrust_ff, low, high, dx, M, theta_ref, np.empty((2, self.S)), np.empty((3, self.S))
+
+    def _commands(self, step, u_ff, du_all, low, high, signals):
+        """The commands of all samples at once from the solves' du_all (2, S): the same elementwise
+        operations as sample by sample. Returns (u (2, S), cmd (2, S), zdot (0, S), signals)."""
+        d, mix = self.design, self.design.mix
+        U = u_ff[0][:, None] + du_all
+        CMD = mix[:, 0:1] * U[0] + mix[:, 1:2] * U[1]
+        CMD = np.minimum(np.maximum(CMD, low), high)     # the solver's tolerance; the fallback's clip
+        U = input_from_thrust(CMD.T, d.nominal.arm).T
+        if d.p:
+            self.past[:, 1:] = self.past[:, :-1].copy()
+            self.past[:, 0] = (U - u_ff[0][:, None]).T
+        self.previous[:] = CMD.T
+        self.solve_counts.add(step, signals[2].astype(np.int64), signals[1].astype(np.int64))
+        return U, CMD, np.zeros((0, self.S)), signals
 
     def timing(self) -> dict:
         """Wall time in the solver (update + solve): total, mean and max per solve, s."""
