@@ -632,14 +632,8 @@ class VonKarman:
         object.__setattr__(self, "_bank", _Bank(self.seed, self.sample_time, self._components(), 3,
                                                 "VonKarman"))
 
-    def __getstate__(self):
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.init}
-
-    def __setstate__(self, state):
-        for name, value in state.items():
-            object.__setattr__(self, name, value)
-        self.__post_init__()
-
+    __getstate__ = Dryden.__getstate__      # the parameters only, as Dryden's
+    __setstate__ = Dryden.__setstate__
     intensities = Dryden.intensities
     scales = Dryden.scales
     _height_ft = Dryden._height_ft
