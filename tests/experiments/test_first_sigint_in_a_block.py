@@ -20,11 +20,12 @@ import pytest
 from conftest import REPO
 from planquad.experiments.sweep import run_sweep
 from planquad.experiments.sweep_evidence import load_checkpoint
-from planquad.experiments.sweep_outputs import read_table, write_checkpoint, write_csv
+from planquad.experiments.sweep_outputs import read_table
 from planquad.scenario.loader import parse_scenario
 from planquad.sim import sampled
 from planquad.sim.native import loop as native_loop
 from planquad.sim.plant import default_vehicle
+from sweep_resume import resumed_to_the_whole_table
 
 # 40 plants: LOOP_CALL_STEPS // 40 = 500 steps a C call, four calls a block, two blocks.
 SWEEP = """\
@@ -57,16 +58,6 @@ def _stopped(s, shard_size, calls_before_stop, monkeypatch):
     return cut, calls
 
 
-def _assert_resumes_to(whole, cut, s, shard_size, folder):
-    """The sweep resumed from cut's checkpoint (written to folder) writes whole's table byte for byte."""
-    write_checkpoint(cut.checkpoint, folder)
-    resumed = run_sweep(s, s.sweep, shard_size=shard_size,
-                        resume=load_checkpoint(folder, s, s.sweep, shard_size=shard_size)[0])
-    write_csv(whole, folder / "whole.csv")
-    write_csv(resumed, folder / "resumed.csv")
-    assert (folder / "whole.csv").read_bytes() == (folder / "resumed.csv").read_bytes()
-
-
 @pytest.mark.parametrize("calls_before_stop, start, loss", [(2, 0, False), (6, 2000, True)])
 def test_a_stop_inside_a_block_drops_it_and_resumes_to_the_uninterrupted_table(tmp_path, monkeypatch,
                                                                               calls_before_stop, start, loss):
@@ -86,7 +77,7 @@ def test_a_stop_inside_a_block_drops_it_and_resumes_to_the_uninterrupted_table(t
     assert int(flight["start"]) == start and (flight["stats.steps"] == start).all()
     if loss:        # the loss is applied where the resumed loop starts its block
         assert (flight["gains"][:, 0] == flight["gains"][:, 1]).all()
-    _assert_resumes_to(whole, cut, s, 40, tmp_path)
+    resumed_to_the_whole_table(whole, cut, s, 40, tmp_path)
 
 
 MPC_SWEEP = """\
@@ -108,7 +99,7 @@ def test_a_stop_between_the_mpcs_ticks_drops_the_block_and_resumes(tmp_path, mon
     assert len(calls) == 5, calls
     flight = cut.checkpoint.interrupted[0].checkpoint
     assert int(flight["start"]) == 0 and set(cut.columns["status"]) == {"interrupted"}
-    _assert_resumes_to(whole, cut, s, 12, tmp_path)
+    resumed_to_the_whole_table(whole, cut, s, 12, tmp_path)
 
 
 def test_the_python_and_per_step_paths_poll_inside_a_block_too():

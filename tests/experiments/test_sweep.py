@@ -11,6 +11,7 @@ import pytest
 
 import planquad
 from conftest import REPO
+from sweep_resume import resumed_to_the_whole_table
 from planquad.errors import CheckpointError, ScenarioError
 from planquad.sim.plant import default_vehicle
 from planquad.logs.reader import read_log
@@ -312,7 +313,6 @@ def test_sweep_command_on_a_local_dask_cluster_writes_the_same_table(tmp_path):
 def test_an_interrupted_sweep_resumes_to_the_table_of_an_uninterrupted_one(tmp_path):
     """Stopped mid-shard (mid-group), checkpointed to disk, resumed: the same table, bit for bit."""
     from planquad.experiments.sweep_evidence import load_checkpoint
-    from planquad.experiments.sweep_outputs import write_checkpoint, write_csv
 
     text = ("duration: 3.0\nplant: {mass: 0.5, actuator: {time_constant: 0.002}}\n"
             "disturbances: [{type: random_force, std: [0.02, 0.02], seed: 1},"
@@ -331,12 +331,7 @@ def test_an_interrupted_sweep_resumes_to_the_table_of_an_uninterrupted_one(tmp_p
     assert cut.checkpoint is not None and (cut.columns["status"] == "interrupted").any()
     assert any(shard.checkpoint is not None for shard in cut.checkpoint.interrupted.values())  # mid-flight
     assert cut.summary()["flown"] < 12
-    write_checkpoint(cut.checkpoint, tmp_path)
-    resumed = run_sweep(s, s.sweep, shard_size=5, resume=load_checkpoint(tmp_path, s, s.sweep, shard_size=5)[0])
-    assert resumed.checkpoint is None
-    write_csv(whole, tmp_path / "whole.csv")
-    write_csv(resumed, tmp_path / "resumed.csv")
-    assert (tmp_path / "whole.csv").read_bytes() == (tmp_path / "resumed.csv").read_bytes()
+    assert resumed_to_the_whole_table(whole, cut, s, 5, tmp_path).checkpoint is None
     other = parse_scenario(text.replace("seed: 5", "seed: 6"), source="s.yaml", defaults=default_vehicle())
     with pytest.raises(CheckpointError, match="^the scenario s.yaml changed .* since the sweep was interrupted"):
         run_sweep(other, other.sweep, shard_size=5, resume=load_checkpoint(tmp_path, s, s.sweep, shard_size=5)[0])
@@ -347,9 +342,6 @@ def test_an_interrupted_sweep_resumes_to_the_table_of_an_uninterrupted_one(tmp_p
 def test_a_flight_computer_sweep_resumes_to_the_same_table(tmp_path):
     """The flight computer's state (commands in flight, the filter, the sensors' biases) goes
     into the checkpoint: resumed mid-group, the same table bit for bit."""
-    from planquad.experiments.sweep_evidence import load_checkpoint
-    from planquad.experiments.sweep_outputs import write_checkpoint, write_csv
-
     text = ("duration: 5.0\nplant: {mass: 0.6}\ncontroller: {rate: 200, delay: 0.012, gain: discrete}\n"
             "sensors: {position: {rate: 100, std: [0.003, 0.003]}, rate: {std: 0.01, bias_walk: 0.01}}\n"
             "estimator: {type: kalman, process_noise_density: [0.001, 0.001, 0.001]}\n"
@@ -367,11 +359,7 @@ def test_a_flight_computer_sweep_resumes_to_the_same_table(tmp_path):
     cut = run_sweep(s, s.sweep, shard_size=6, stop=stop_mid_group)
     flight = cut.checkpoint.interrupted[0].checkpoint
     assert int(flight["start"]) == 2000 and "law.filter.P" in flight and "law.in_flight.cmd" in flight
-    write_checkpoint(cut.checkpoint, tmp_path)
-    resumed = run_sweep(s, s.sweep, shard_size=6, resume=load_checkpoint(tmp_path, s, s.sweep, shard_size=6)[0])
-    write_csv(whole, tmp_path / "whole.csv")
-    write_csv(resumed, tmp_path / "resumed.csv")
-    assert (tmp_path / "whole.csv").read_bytes() == (tmp_path / "resumed.csv").read_bytes()
+    resumed_to_the_whole_table(whole, cut, s, 6, tmp_path)
 
 
 def test_the_sweep_command_resumes_after_sigint_to_the_same_table(tmp_path):
