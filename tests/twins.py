@@ -53,14 +53,19 @@ def random_ekf(rng, S: int, *, bias: bool, model_error: bool, gravity=(1.0, 9.81
 RUN_STATS = ("sum_sq", "max_abs", "final", "max_position", "peak", "saturated", "steps")
 
 
-def assert_same_runs(a, b, text: str) -> None:
+def assert_same_verdicts(a, b, text: str = "") -> None:
     """Two SampledLoops that flew the same samples (native against Python): where and why each
-    sample stopped, every metric, and the running state the law hands back, bit for bit."""
+    sample stopped, and every metric, bit for bit."""
     np.testing.assert_array_equal(a.diverged_step, b.diverged_step, err_msg=text)
     assert a.reasons == b.reasons, text
     for name in RUN_STATS:
         np.testing.assert_array_equal(bits(getattr(a.stats, name)), bits(getattr(b.stats, name)),
                                       err_msg=f"{name}\n{text}")
+
+
+def assert_same_runs(a, b, text: str) -> None:
+    """assert_same_verdicts, and the running state the law hands back, bit for bit."""
+    assert_same_verdicts(a, b, text)
     state_a, state_b = a.law.state(), b.law.state()       # the flight computer's (and the MPC's)
     assert state_a.keys() == state_b.keys(), text
     for key in state_a:
@@ -82,3 +87,47 @@ def resumed_in_the_other_path(plants, law, x0, disturbances, *, first, then, n_s
     resumed.restore(loop.checkpoint())
     assert resumed.run(n_steps, lambda b: None, block_steps=block_steps) == "completed"
     return resumed
+
+
+def assert_same_steps(a, b, extra: tuple[str, ...] = ()) -> None:
+    """Two StepBlocks of the same run: every step field (and `extra`'s) as int64 views."""
+    from planquad.sim.records import STEP_FIELDS
+
+    assert len(a) == len(b)
+    for name in (*STEP_FIELDS, *extra):
+        np.testing.assert_array_equal(bits(getattr(a, name)), bits(getattr(b, name)), err_msg=name)
+
+
+def continuous_runs(s, law, plant, *, block_steps: int) -> dict:
+    """The continuous engine's native callback and its Python one, each flying s from its initial
+    state (its disturbances, bound 10 m): {native: (outcome, the run's StepBlock)}, native first."""
+    from planquad.experiments.assemble import initial_state
+    from planquad.sim.continuous import simulate
+    from planquad.sim.records import StepBlock
+
+    runs = {}
+    for native in (True, False):
+        blocks = []
+        outcome = simulate(plant, law, n_steps=s.n_steps, x0=initial_state(s), max_position_error=10.0,
+                           sink=blocks.append, native=native, disturbances=s.disturbances, block_steps=block_steps)
+        runs[native] = outcome, StepBlock.concat(blocks)
+    return runs
+
+
+def sampled_runs(s, law, plants, fields: tuple[str, ...], *, record: bool, block_steps: int) -> dict:
+    """The sampled engine's native step and its Python one over the plants, from s's initial
+    state (its disturbances for each, bound 1 m): {native: (loop, per block the copied `fields`
+    or None where the block kept none)}, native first; asserts each took the path asked."""
+    from planquad.experiments.assemble import initial_state
+    from planquad.sim.sampled import SampledLoop
+
+    runs = {}
+    for native in (True, False):
+        loop = SampledLoop(plants, law, initial_state(s), max_position_error=1.0,
+                           disturbances=[s.disturbances] * len(plants), native=native, record=record)
+        blocks = []
+        loop.run(s.n_steps, lambda b: blocks.append(None if b.x is None else tuple(
+            getattr(b, name).copy() for name in fields)), block_steps=block_steps)
+        assert (loop.native is not None) == native
+        runs[native] = loop, blocks
+    return runs

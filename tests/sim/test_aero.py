@@ -20,10 +20,10 @@ from planquad.errors import ScenarioError
 from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.aero import PRESETS, AeroParams, MeanWind, rotor_speeds, wrench
-from planquad.sim.continuous import simulate
 from planquad.sim.plant import default_vehicle
 from planquad.sim.records import STEP_FIELDS, StepBlock
 from planquad.sim.sampled import SampledLoop
+from twins import continuous_runs
 
 RELATIVE = 1e-9      # the agreement with RotorPy where the models coincide
 
@@ -271,12 +271,7 @@ def test_continuous_python_and_native_callbacks_agree_with_aerodynamics_and_wind
     s = _scenario()
     law = law_for(s)
     plant = plant_for(s, law)
-    runs = {}
-    for native in (True, False):
-        blocks = []
-        outcome = simulate(plant, law, n_steps=s.n_steps, x0=initial_state(s), max_position_error=10.0,
-                           sink=blocks.append, native=native, disturbances=s.disturbances, block_steps=400)
-        runs[native] = outcome, StepBlock.concat(blocks)
+    runs = continuous_runs(s, law, plant, block_steps=400)
     (native, a), (python, b) = runs[True], runs[False]
     assert (native.law, python.law) == ("native", "python")
     assert native.status == python.status == "completed"

@@ -20,8 +20,8 @@ from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.continuous import simulate
 from planquad.sim.plant import default_vehicle
-from planquad.sim.records import STEP_FIELDS, StepBlock
 from planquad.sim.sampled import SampledLoop
+from twins import assert_same_steps, assert_same_verdicts, bits as _bits, continuous_runs, sampled_runs
 
 pytest.importorskip("numba")
 
@@ -99,8 +99,6 @@ def _scenario(text=EVERYTHING):
     return parse_scenario(text, source="everything.yaml", defaults=default_vehicle())
 
 
-def _bits(a):
-    return np.ascontiguousarray(a, dtype=np.float64).view(np.int64)
 
 
 @pytest.mark.parametrize("make", [CompiledPID, CascadedNative])
@@ -108,19 +106,12 @@ def test_continuous_native_and_python_paths_agree_with_every_disturbance_on(make
     s = _scenario()
     law = law_for(s, make(s))
     plant = plant_for(s, law)
-    runs = {}
-    for native in (True, False):
-        blocks = []
-        outcome = simulate(plant, law, n_steps=s.n_steps, x0=initial_state(s), max_position_error=10.0,
-                           sink=blocks.append, native=native, disturbances=s.disturbances, block_steps=700)
-        runs[native] = outcome, StepBlock.concat(blocks)
+    runs = continuous_runs(s, law, plant, block_steps=700)
     (native, steps_n), (python, steps_p) = runs[True], runs[False]
     assert (native.law, python.law) == ("native", "python")
     assert native.status == python.status == "completed" and native.steps == s.n_steps
     assert steps_n.saturated.any()                    # the rotor limit was met
-    for name in STEP_FIELDS:
-        np.testing.assert_array_equal(_bits(getattr(steps_n, name)), _bits(getattr(steps_p, name)), err_msg=name)
-    np.testing.assert_array_equal(_bits(steps_n.signals), _bits(steps_p.signals))
+    assert_same_steps(steps_n, steps_p, ("signals",))
     assert steps_n.signals.shape == (s.n_steps, 2) and np.abs(steps_n.signals).max() > 0
     m = len(make.states)
     if m:        # its own states, recorded at each step's start by C as by Python
@@ -138,21 +129,11 @@ def test_sampled_native_and_python_steps_agree_with_every_disturbance_on(record)
     masses = [0.5, 0.45, 0.55, 3.0, 0.05]       # the last two cannot be flown
     plants = [plant_for(dataclasses.replace(s, plant=dataclasses.replace(s.plant, mass=m)), law,
                         artefacts=False) for m in masses]
-    results = {}
-    for native in (True, False):
-        loop = SampledLoop(plants, law, initial_state(s), max_position_error=1.0,
-                           disturbances=[s.disturbances] * len(masses), native=native, record=record)
-        blocks = []
-        loop.run(s.n_steps, lambda b: blocks.append(None if b.x is None else tuple(
-            a.copy() for a in (b.x, b.u, b.cmd, b.alive, b.signals, b.states))), block_steps=600)
-        assert (loop.native is not None) == native
-        results[native] = loop, blocks
+    results = sampled_runs(s, law, plants, ("x", "u", "cmd", "alive", "signals", "states"), record=record,
+                           block_steps=600)
     (loop_n, blocks_n), (loop_p, blocks_p) = results[True], results[False]
-    np.testing.assert_array_equal(loop_n.diverged_step, loop_p.diverged_step)
+    assert_same_verdicts(loop_n, loop_p)
     assert (loop_n.diverged_step >= 0).tolist() == [False, False, False, True, True]
-    assert loop_n.reasons == loop_p.reasons
-    for name in ("sum_sq", "max_abs", "final", "max_position", "peak", "saturated", "steps"):
-        np.testing.assert_array_equal(getattr(loop_n.stats, name), getattr(loop_p.stats, name), err_msg=name)
     assert loop_n.stats.saturated.max() > 0
     if record:
         assert np.abs(blocks_n[0][5]).max() > 0         # its integrator moved, and was recorded

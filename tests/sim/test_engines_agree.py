@@ -11,12 +11,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from planquad.experiments.assemble import initial_state, law_for, plant_for
+from planquad.experiments.assemble import law_for, plant_for
 from planquad.scenario.loader import parse_scenario
-from planquad.sim.continuous import simulate
 from planquad.sim.plant import default_vehicle
-from planquad.sim.records import STEP_FIELDS, StepBlock
-from planquad.sim.sampled import SampledLoop
+from twins import assert_same_steps, assert_same_verdicts, continuous_runs, sampled_runs
 
 EVERYTHING = """
 duration: 3.0
@@ -36,32 +34,16 @@ def _scenario(text=EVERYTHING):
     return parse_scenario(text, source="everything.yaml", defaults=default_vehicle())
 
 
-def _bits(a):
-    return np.ascontiguousarray(a, dtype=np.float64).view(np.int64)
-
-
-def _assert_same_steps(a: StepBlock, b: StepBlock):
-    assert len(a) == len(b)
-    for name in STEP_FIELDS:
-        np.testing.assert_array_equal(_bits(getattr(a, name)), _bits(getattr(b, name)), err_msg=name)
-
-
 def test_continuous_python_and_native_callbacks_agree_with_every_disturbance_on():
     s = _scenario()
     law = law_for(s)
     plant = plant_for(s, law)
-    runs = {}
-    for native in (True, False):
-        blocks = []
-        outcome = simulate(plant, law, n_steps=s.n_steps, x0=initial_state(s), max_position_error=10.0,
-                           sink=blocks.append, native=native, disturbances=s.disturbances,
-                           block_steps=700)
-        runs[native] = outcome, StepBlock.concat(blocks)
+    runs = continuous_runs(s, law, plant, block_steps=700)
     (native, steps_n), (python, steps_p) = runs[True], runs[False]
     assert (native.law, python.law) == ("native", "python")
     assert native.status == python.status == "completed" and native.steps == s.n_steps
     assert steps_n.saturated.any()            # the anti-windup and clamping ran
-    _assert_same_steps(steps_n, steps_p)
+    assert_same_steps(steps_n, steps_p)
 
 
 @pytest.mark.parametrize("record", [True, False])
@@ -73,22 +55,10 @@ def test_sampled_python_and_native_steps_agree_with_every_disturbance_on(record)
 
     plants = [plant_for(dataclasses.replace(s, plant=dataclasses.replace(s.plant, mass=m)), law,
                         artefacts=False) for m in masses]
-    results = {}
-    for native in (True, False):
-        loop = SampledLoop(plants, law, initial_state(s), max_position_error=1.0,
-                           disturbances=[s.disturbances] * len(masses), native=native, record=record)
-        blocks = []
-        loop.run(s.n_steps, lambda b: blocks.append(None if b.x is None else
-                                                    (b.x.copy(), b.u.copy(), b.cmd.copy(), b.alive.copy())),
-                 block_steps=600)
-        assert (loop.native is not None) == native
-        results[native] = loop, blocks
+    results = sampled_runs(s, law, plants, ("x", "u", "cmd", "alive"), record=record, block_steps=600)
     (loop_n, blocks_n), (loop_p, blocks_p) = results[True], results[False]
-    np.testing.assert_array_equal(loop_n.diverged_step, loop_p.diverged_step)
+    assert_same_verdicts(loop_n, loop_p)
     assert (loop_n.diverged_step >= 0).tolist() == [False, False, False, True, True]
-    assert loop_n.reasons == loop_p.reasons
-    for name in ("sum_sq", "max_abs", "final", "max_position", "peak", "saturated", "steps"):
-        np.testing.assert_array_equal(getattr(loop_n.stats, name), getattr(loop_p.stats, name), err_msg=name)
     assert loop_n.stats.saturated.max() > 0
     if record:
         for a, b in zip(blocks_n, blocks_p):

@@ -9,12 +9,10 @@ import pytest
 
 import planquad
 from planquad.errors import NativeUnavailable
-from planquad.experiments.assemble import initial_state, law_for, plant_for
+from planquad.experiments.assemble import law_for, plant_for
 from planquad.scenario.loader import parse_scenario
-from planquad.sim.continuous import simulate
 from planquad.sim.plant import default_vehicle
-from planquad.sim.records import STEP_FIELDS, StepBlock
-from planquad.sim.sampled import SampledLoop
+from twins import assert_same_steps, assert_same_verdicts, continuous_runs, sampled_runs
 
 MOTORS = """
 duration: 3.0
@@ -36,32 +34,17 @@ def _scenario(text=MOTORS):
     return parse_scenario(text, source="motors.yaml", defaults=default_vehicle())
 
 
-def _bits(a):
-    return np.ascontiguousarray(a, dtype=np.float64).view(np.int64)
-
-
-def _assert_same(a: StepBlock, b: StepBlock):
-    assert len(a) == len(b)
-    for name in (*STEP_FIELDS, "motor"):
-        np.testing.assert_array_equal(_bits(getattr(a, name)), _bits(getattr(b, name)), err_msg=name)
-
-
 def test_continuous_python_and_native_agree_with_motors():
     s = _scenario()
     law = law_for(s)
     plant = plant_for(s, law)
-    runs = {}
-    for native in (True, False):
-        blocks = []
-        outcome = simulate(plant, law, n_steps=s.n_steps, x0=initial_state(s), max_position_error=10.0,
-                           sink=blocks.append, native=native, disturbances=s.disturbances, block_steps=700)
-        runs[native] = outcome, StepBlock.concat(blocks)
+    runs = continuous_runs(s, law, plant, block_steps=700)
     (native, a), (python, b) = runs[True], runs[False]
     assert (native.law, python.law, native.status) == ("native", "python", "completed")
     assert a.saturated.any()                                    # the speed limit binds
     assert (np.abs(np.diff(a.motor[:, :2], axis=0)) > 0.999 * 2.0e3 * s.timestep).any()   # so does the rate limit
     assert a.motor[-1, 8] > 0 and a.motor[-1, 7] < 4.2          # charge drawn, voltage sagging
-    _assert_same(a, b)
+    assert_same_steps(a, b, ("motor",))
 
 
 @pytest.mark.parametrize("record", [True, False])
@@ -74,22 +57,11 @@ def test_sampled_python_and_native_agree_with_motors(record):
     plants = [plant_for(dataclasses.replace(s, actuator=dataclasses.replace(s.actuator, time_constant=t,
                                                                            thrust_coefficient=k)),
                         law, artefacts=False) for t, k in zip(tau, k_T)]
-    results = {}
-    for native in (True, False):
-        loop = SampledLoop(plants, law, initial_state(s), max_position_error=1.0,
-                           disturbances=[s.disturbances] * len(plants), native=native, record=record)
-        blocks = []
-        loop.run(s.n_steps, lambda b: blocks.append(None if b.x is None else tuple(
-            a.copy() for a in (b.x, b.u, b.cmd, b.thrust, b.motor, b.alive))), block_steps=600)
-        assert (loop.native is not None) == native
-        results[native] = loop, blocks
+    results = sampled_runs(s, law, plants, ("x", "u", "cmd", "thrust", "motor", "alive"), record=record,
+                           block_steps=600)
     (loop_n, blocks_n), (loop_p, blocks_p) = results[True], results[False]
-    np.testing.assert_array_equal(loop_n.diverged_step, loop_p.diverged_step)
+    assert_same_verdicts(loop_n, loop_p)
     assert (loop_n.diverged_step >= 0).tolist() == [False, False, False, True]
-    assert loop_n.reasons == loop_p.reasons
-    for name in ("sum_sq", "max_abs", "final", "max_position", "peak", "saturated", "steps"):
-        np.testing.assert_array_equal(_bits(getattr(loop_n.stats, name)), _bits(getattr(loop_p.stats, name)),
-                                      err_msg=name)
     assert loop_n.stats.saturated.max() > 0
     for a, b in zip(blocks_n, blocks_p):
         if a is not None:
@@ -116,7 +88,7 @@ def test_motor_logs_are_the_same_in_both_paths_and_verify(tmp_path, monkeypatch,
     a, b = (planquad.read_log(logs[n]) for n in (True, False))
     assert a.motor_names == ("omega_1", "omega_2", "omega_cmd_1", "omega_cmd_2", "torque_1", "torque_2",
                              "yaw_torque", "voltage", "charge", "current")
-    _assert_same(a.steps, b.steps)
+    assert_same_steps(a.steps, b.steps, ("motor",))
     np.testing.assert_array_equal(a.motor("torque_1"), 1.56e-9 * (a.motor("omega_1") * a.motor("omega_1")))
 
 
