@@ -255,14 +255,7 @@ class _Filter:
         q = (q + q.T) / 2
         p = scipy.linalg.solve_discrete_lyapunov(phi, q)
         p = (p + p.T) / 2
-        # Faddeev–LeVerrier: det(zI − Φ) = Σ c_j z^(m−j), adj(zI − Φ) = Σ M_j z^(m−1−j).
-        den, ms, mj = [1.0], [], np.eye(m)
-        for j in range(1, m + 1):
-            ms.append(mj)
-            am = phi @ mj
-            den.append(-np.trace(am) / j)
-            mj = am + den[-1] * np.eye(m)
-        return _Filter(_sqrt(q), _sqrt(p), np.array([c @ mj_ for mj_ in ms]), np.array(den), phi, c)
+        return _realise(phi, _sqrt(q), _sqrt(p), c)
 
 
 def _sqrt(q: np.ndarray) -> np.ndarray:
@@ -460,7 +453,8 @@ def _extend(cov: np.ndarray, lead: np.ndarray) -> np.ndarray:
 
 
 def _realise(phi: np.ndarray, step: np.ndarray, start: np.ndarray, c: np.ndarray) -> _Filter:
-    """The _Filter of x_k = Φ x_{k−1} + step z_k (x_0 = start z_0), y = C x (Faddeev–LeVerrier)."""
+    """The _Filter of x_k = Φ x_{k−1} + step z_k (x_0 = start z_0), y = C x. Faddeev–LeVerrier:
+    det(zI − Φ) = Σ c_j z^(m−j), adj(zI − Φ) = Σ M_j z^(m−1−j)."""
     m = len(phi)
     den, ms, mj = [1.0], [], np.eye(m)
     for j in range(1, m + 1):
