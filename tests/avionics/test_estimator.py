@@ -18,6 +18,7 @@ from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
 from planquad.sim.sampled import SampledLoop
+from seeded_runs import seeded_runs
 from planquad.vehicle.dynamics import jacobians
 
 RUNS = 50
@@ -148,23 +149,7 @@ def test_a_samples_estimate_does_not_depend_on_its_batch():
 def _runs(text: str, runs: int = RUNS, *, writer=None, per_run=lambda i: {}, signals=("nees",)):
     """`runs` seeded runs of `text` in one loop: (scenario, x (steps, runs, 6), {signal: (steps, runs)})."""
     base = parse_scenario(text, source="mc.yaml", defaults=default_vehicle(), writer=writer)
-    samples = [base.with_overrides({"disturbances[0].seed": i, **{f"sensors.{c}.seed": 1000 * (j + 1) + i
-                                    for j, c in enumerate(("position", "attitude", "rate"))}, **per_run(i)})
-               for i in range(runs)]
-    law = law_for(samples[0])
-    loop = SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law, initial_state(base),
-                       max_position_error=10.0, disturbances=[s.disturbances for s in samples],
-                       sensors=[s.sensors for s in samples])
-    names = loop.law.signal_names
-    xs, kept = [], {name: [] for name in signals}
-
-    def keep(block):
-        xs.append(block.x.copy())
-        for name in signals:
-            kept[name].append(block.signals[:, :, names.index(name)].copy())
-
-    assert loop.run(base.n_steps, keep) == "completed"
-    return base, np.concatenate(xs), {name: np.concatenate(v) for name, v in kept.items()}
+    return (base, *seeded_runs(base, runs, signals, per_run=per_run))
 
 
 def _in_band(mean: np.ndarray, runs: int, dof: int = 6) -> float:

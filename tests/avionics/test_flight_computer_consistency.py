@@ -14,10 +14,9 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.scenario.loader import load_scenario
 from planquad.sim.plant import default_vehicle
-from planquad.sim.sampled import SampledLoop
+from seeded_runs import seeded_runs
 
 SCENARIO = pathlib.Path(__file__).resolve().parents[2] / "scenarios" / "flight_computer.yaml"
 SEEDS = 50
@@ -30,26 +29,10 @@ COMPONENTS = ("X", "Xdot", "Z", "Zdot", "theta", "thetadot")
 @pytest.fixture(scope="module")
 def seeds():
     base = load_scenario(SCENARIO, defaults=default_vehicle()).with_overrides({"duration": DURATION})
-    samples = [base.with_overrides({"disturbances[0].seed": 100 + i, **{
-        f"sensors.{c}.seed": 1000 * (j + 1) + i for j, c in enumerate(("position", "attitude", "rate"))}})
-               for i in range(SEEDS)]
-    law = law_for(samples[0])
-    loop = SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law, initial_state(base),
-                       max_position_error=10.0, disturbances=[s.disturbances for s in samples],
-                       sensors=[s.sensors for s in samples])
-    names = loop.law.signal_names
     wanted = ([f"estimate_{c}" for c in COMPONENTS] + [f"variance_{c}" for c in COMPONENTS]
               + ["nees", "estimate_gyro_bias", "variance_gyro_bias"]
               + [f"{k}_{c}" for k in ("estimate", "variance") for c in ("thrust_scale", "accel_Z", "torque_scale")])
-    xs, kept = [], {w: [] for w in wanted}
-
-    def keep(block):
-        xs.append(block.x.copy())
-        for w in wanted:
-            kept[w].append(block.signals[:, :, names.index(w)].copy())
-
-    assert loop.run(base.n_steps, keep) == "completed"
-    return base, np.concatenate(xs), {w: np.concatenate(v) for w, v in kept.items()}
+    return (base, *seeded_runs(base, SEEDS, wanted, first_seed=100))
 
 
 def test_the_mean_nees_over_seeds_lies_in_its_band(seeds):
