@@ -35,6 +35,7 @@ import zstandard
 
 import planquad
 from planquad.logs import mcap_bulk, step_proto
+from planquad.logs.foxglove import _varint   # protobuf's varint, as the log writes it
 from planquad.logs.writer import RunLogWriter, _derived
 
 KiB = 1024
@@ -73,15 +74,6 @@ def write_log(path, steps, scenario, *, level=1, chunk=128 * KiB, steps_topic=Tr
     finally:
         mcap_bulk.COMPRESSION_LEVEL = saved
     return os.path.getsize(path) / len(steps)
-
-
-def _varint(v: int) -> bytes:
-    out = bytearray()
-    while v > 0x7F:
-        out.append(v & 0x7F | 0x80)
-        v >>= 7
-    out.append(v)
-    return bytes(out)
 
 
 def block_schema(names: list[str], wire_type: int) -> bytes:
