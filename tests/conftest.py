@@ -12,6 +12,10 @@ NOMINAL = Vehicle(mass=1.0, gravity=1.0, inertia=1.0, arm=1.0)
 TABLE1_REAL = Vehicle(mass=0.5, gravity=1.05, inertia=1.7, arm=1.01)   # paper Table 1
 PAPER_LAG = Actuator(time_constant=0.001, gain=0.995)                  # paper eq. (48)
 PAPER_WEIGHTS = LqrWeights(Q=(10.0,) * 6, R=(1.0, 1.0))
+RELEASES = REPO / "tests" / "data" / "releases"          # logs and scenarios of earlier releases
+# Their MJBs were compiled by MuJoCo 4.1.0, which another MuJoCo does not load as the same model.
+written_with_4_1_0 = pytest.mark.skipif(__import__("mujoco").__version__ != "4.1.0",
+                                        reason="written with MuJoCo 4.1.0, whose MJB another MuJoCo does not compile")
 
 
 def planquad(*args, cwd=REPO, timeout=120) -> subprocess.CompletedProcess:

@@ -6,16 +6,13 @@ under 0.7.0, whose terminal cost is solved otherwise (planquad.version.BEFORE_MP
 
 import pytest
 
-from conftest import REPO
+from conftest import RELEASES, written_with_4_1_0
 from planquad.cli import main
 from planquad.errors import ScenarioError
 from planquad.logs.reader import read_log
 from planquad.scenario.loader import load_scenario
 from planquad.sim.plant import default_vehicle
 
-RELEASES = REPO / "tests" / "data" / "releases"
-written_with_4_1_0 = pytest.mark.skipif(__import__("mujoco").__version__ != "4.1.0",
-                                        reason="written with MuJoCo 4.1.0, whose MJB another MuJoCo does not compile")
 
 
 @written_with_4_1_0

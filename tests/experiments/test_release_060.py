@@ -4,8 +4,7 @@ the log's writer keeps numpy's LAPACK solve, and a new run of the same scenario 
 filter's figures by rounding only."""
 
 import numpy as np
-import pytest
-from conftest import REPO
+from conftest import RELEASES, written_with_4_1_0
 
 from planquad.avionics.estimator import EstimatorOptions
 from planquad.cli import main
@@ -13,9 +12,6 @@ from planquad.logs.reader import read_log
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
 
-RELEASES = REPO / "tests" / "data" / "releases"
-written_with_4_1_0 = pytest.mark.skipif(__import__("mujoco").__version__ != "4.1.0",
-                                        reason="written with MuJoCo 4.1.0, whose MJB another MuJoCo does not compile")
 
 
 @written_with_4_1_0

@@ -5,7 +5,7 @@ osqp` flies 0.7.0's bits today, and the default (daqp) the same plan to the solv
 
 import numpy as np
 import pytest
-from conftest import REPO
+from conftest import RELEASES, written_with_4_1_0
 
 from planquad.cli import main
 from planquad.errors import ScenarioError
@@ -13,9 +13,6 @@ from planquad.logs.reader import read_log
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
 
-RELEASES = REPO / "tests" / "data" / "releases"
-written_with_4_1_0 = pytest.mark.skipif(__import__("mujoco").__version__ != "4.1.0",
-                                        reason="written with MuJoCo 4.1.0, whose MJB another MuJoCo does not compile")
 
 
 @written_with_4_1_0

@@ -10,17 +10,13 @@ tests/data/releases/v070_gym_warning.mcap: written by 0.7.0 (e7f4860), README.md
 """
 
 import orjson
-import pytest
-from conftest import REPO
+from conftest import RELEASES, written_with_4_1_0
 from log_records import rebuilt, records
 
 from planquad.cli import main
 from planquad.logs.reader import read_log
 
-RELEASES = REPO / "tests" / "data" / "releases"
 FIXTURE = RELEASES / "v070_gym_warning.mcap"
-written_with_4_1_0 = pytest.mark.skipif(__import__("mujoco").__version__ != "4.1.0",
-                                        reason="written with MuJoCo 4.1.0, whose MJB another MuJoCo does not compile")
 
 
 def _with_reason(source, target, edit):
