@@ -25,6 +25,15 @@ def page(tmp_path_factory):
     return folder / "r.html"
 
 
+@pytest.fixture(scope="module")
+def small_log(tmp_path_factory) -> bytes:
+    """The bytes of a 0.05 s log, for the tests that forge one (each edits its own records)."""
+    folder = tmp_path_factory.mktemp("small")
+    (folder / "s.yaml").write_text("name: s\nduration: 0.05\ntrajectory: {type: circle}\n")
+    assert planquad("run", folder / "s.yaml", "--log", folder / "a.mcap").returncode == 0
+    return (folder / "a.mcap").read_bytes()
+
+
 def test_the_page_is_self_contained(page):
     text = page.read_text()
     assert text.count("<img") == len(FIGURES) and "<video" in text and "data:video/mp4;base64," in text
@@ -62,17 +71,14 @@ def test_the_page_loads_in_a_headless_browser_without_errors(page):
 
 @pytest.mark.parametrize("field, value", [("error", [1, 2]), ("error", "x"), ("warnings", 5),
                                           ("warnings", "<script>alert(1)</script>")])
-def test_a_forged_summary_of_any_shape_makes_a_page_not_a_traceback(tmp_path, field, value):
+def test_a_forged_summary_of_any_shape_makes_a_page_not_a_traceback(tmp_path, small_log, field, value):
     # summary.error a list or a text: AttributeError ('list' object has no attribute 'get');
     # summary.warnings a number: TypeError ('int' object is not iterable)
     import json
 
     from log_records import rebuilt, records
 
-    scenario = tmp_path / "s.yaml"
-    scenario.write_text("name: s\nduration: 0.05\ntrajectory: {type: circle}\n")
-    assert planquad("run", scenario, "--log", tmp_path / "a.mcap").returncode == 0
-    log = records((tmp_path / "a.mcap").read_bytes())
+    log = records(small_log)
     for message in log.messages:
         if message[0] == "/planquad/summary":
             message[3] = json.dumps({**json.loads(message[3]), field: value}).encode()
@@ -87,14 +93,11 @@ def test_a_forged_summary_of_any_shape_makes_a_page_not_a_traceback(tmp_path, fi
         assert f"class='warn'>s: {html.escape(str(value))}</p>" in page
 
 
-def test_a_scenario_attachment_larger_than_any_scenario_is_named_not_inlined(tmp_path):
+def test_a_scenario_attachment_larger_than_any_scenario_is_named_not_inlined(tmp_path, small_log):
     # a forged log's 200 MB scenario.yaml of '&' made a 1 GB page (html.escape: 5 bytes each)
     from log_records import rebuilt, records
 
-    scenario = tmp_path / "s.yaml"
-    scenario.write_text("name: s\nduration: 0.05\ntrajectory: {type: circle}\n")
-    assert planquad("run", scenario, "--log", tmp_path / "a.mcap").returncode == 0
-    log = records((tmp_path / "a.mcap").read_bytes())
+    log = records(small_log)
     for attachment in log.attachments:
         if attachment[0] == "scenario.yaml":
             attachment[2] = b"&" * (2 << 20)
