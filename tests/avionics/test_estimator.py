@@ -14,12 +14,10 @@ import pytest
 import scipy.linalg
 import scipy.stats
 
-from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
-from planquad.sim.sampled import SampledLoop
-from seeded_runs import seeded_runs
 from planquad.vehicle.dynamics import jacobians
+from seeded_runs import seeded_runs
 
 RUNS = 50
 SIGMA_A = 0.05             # m/s², the process noise of the filter and of the truth
@@ -47,26 +45,10 @@ disturbances: [{{type: white_force, std: [{SIGMA_A}, {SIGMA_A}]}}]
 @pytest.fixture(scope="module")
 def monte_carlo():
     base = parse_scenario(TEXT, source="mc.yaml", defaults=default_vehicle())
-    mass = base.plant.mass
-    samples = [base.with_overrides({"disturbances[0].seed": i, "disturbances[0].std": [SIGMA_A * mass] * 2,
-                                    **{f"sensors.{c}.seed": 1000 * (j + 1) + i
-                                       for j, c in enumerate(("position", "attitude", "rate"))}})
-               for i in range(RUNS)]
-    law = law_for(samples[0])
-    loop = SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law, initial_state(base),
-                       max_position_error=10.0, disturbances=[s.disturbances for s in samples],
-                       sensors=[s.sensors for s in samples])
-    names = loop.law.signal_names
-    estimate = [names.index(f"estimate_{c}") for c in ("X", "Xdot", "Z", "Zdot", "theta", "thetadot")]
-    xs, estimates, nees = [], [], []
-
-    def keep(block):
-        xs.append(block.x.copy())
-        estimates.append(block.signals[:, :, estimate].copy())
-        nees.append(block.signals[:, :, names.index("nees")].copy())
-
-    assert loop.run(base.n_steps, keep) == "completed"
-    return base, np.concatenate(xs), np.concatenate(estimates), np.concatenate(nees)
+    std = [SIGMA_A * base.plant.mass] * 2
+    estimates = [f"estimate_{c}" for c in ("X", "Xdot", "Z", "Zdot", "theta", "thetadot")]
+    x, kept = seeded_runs(base, RUNS, [*estimates, "nees"], per_run=lambda i: {"disturbances[0].std": std})
+    return base, x, np.stack([kept[name] for name in estimates], axis=-1), kept["nees"]
 
 
 def test_the_mean_nees_lies_in_its_chi_square_band(monte_carlo):
