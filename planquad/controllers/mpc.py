@@ -69,7 +69,7 @@ from planquad.controllers.mpc_options import (  # noqa: F401
     mpc_summary,
 )
 from planquad.controllers.mpc_support import (CHUNK, OsqpWarmStart, _csc_order, _csc_structure,  # noqa: F401
-                                              _one_thread, timed_solve)
+                                              _one_thread, rate_rows, timed_solve)
 from planquad.controllers.mpc_fast import FAST_CHUNK, sampled_stages
 from planquad.controllers.tracking import TrackingLaw
 from planquad.controllers.weights import LqrWeights
@@ -196,13 +196,7 @@ class _Pattern:
         self.rate_row = self.attitude_row = None
         if rate:
             self.rate_row = self.m
-            for i in range(N):
-                for r in range(NU):
-                    for b in range(NU):
-                        rows.append(self.rate_row + NU * i + r); cols.append(ui(i, b)); tail.append(mix[r, b])  # noqa: E702
-                        if i > 0:
-                            rows.append(self.rate_row + NU * i + r); cols.append(ui(i - 1, b))                   # noqa: E702
-                            tail.append(-mix[r, b])
+            rate_rows(rows, cols, tail, self.rate_row, N, mix, ui)
             self.m += NU * N
         if attitude:
             self.attitude_row = self.m

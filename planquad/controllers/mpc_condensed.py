@@ -33,7 +33,7 @@ import scipy.sparse
 
 from planquad.controllers.mpc_options import CONDENSED_SETTINGS, SolveCounts
 from planquad.controllers.mpc_support import (CHUNK, OsqpWarmStart, _csc_order, _csc_structure, _one_thread,
-                                              rolled_out, timed_solve)
+                                              rate_rows, rolled_out, timed_solve)
 
 NX, NU = 6, 2
 
@@ -60,13 +60,7 @@ class CondensedPattern:
         self.rate_row = self.attitude_row = None
         if rate:
             self.rate_row = self.m
-            for i in range(N):
-                for r in range(NU):
-                    for b in range(NU):
-                        rows.append(self.rate_row + NU * i + r); cols.append(NU * i + b); tail.append(mix[r, b])  # noqa: E702
-                        if i > 0:
-                            rows.append(self.rate_row + NU * i + r); cols.append(NU * (i - 1) + b)               # noqa: E702
-                            tail.append(-mix[r, b])
+            rate_rows(rows, cols, tail, self.rate_row, N, mix, lambda i, b: NU * i + b)
             self.m += NU * N
         self.n_fixed = len(rows)
         if attitude:

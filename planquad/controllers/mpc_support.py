@@ -43,6 +43,18 @@ def _csc_structure(rows, cols, n, order):
     return rows.astype(np.int64), np.cumsum(indptr)
 
 
+def rate_rows(rows: list, cols: list, tail: list, first: int, N: int, mix: np.ndarray, column) -> None:
+    """Append to (rows, cols, tail) the thrust-rate limit's constraint rows first … first + 2N − 1:
+    row first + 2i + r is rotor r's thrust at stage i (mix · u_i) less, for i > 0, its thrust at
+    stage i − 1; column(i, b) is input b of stage i's column in the QP's variables."""
+    for i in range(N):
+        for r in range(2):
+            for b in range(2):
+                rows.append(first + 2 * i + r); cols.append(column(i, b)); tail.append(mix[r, b])   # noqa: E702
+                if i > 0:
+                    rows.append(first + 2 * i + r); cols.append(column(i - 1, b)); tail.append(-mix[r, b])   # noqa: E702
+
+
 def timed_solve(running, attempt):
     """attempt() — an update and solve of running.solver — timed into running.seconds and
     running.solve_times. OSQP refusing the problem's data (a bound beyond its 1e30 "infinity" on
