@@ -35,7 +35,7 @@ import zstandard
 
 import planquad
 from planquad.logs import mcap_bulk, step_proto
-from planquad.logs.foxglove import _varint   # protobuf's varint, as the log writes it
+from planquad.logs.foxglove import _varint  # protobuf's varint, as the log writes it
 from planquad.logs.writer import RunLogWriter, _derived
 
 KiB = 1024

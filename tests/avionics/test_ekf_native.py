@@ -10,9 +10,11 @@ must carry the same bits (compared as int64 views, so even a zero's sign counts)
 
 import numpy as np
 import pytest
+from twins import EKF_CHANNEL_ROWS as CHANNEL_ROWS
+from twins import bits as _bits
+from twins import load_or_skip, random_ekf
 
 from planquad.avionics.estimator import ExtendedKalmanFilter, _quadratic, _solve
-from twins import EKF_CHANNEL_ROWS as CHANNEL_ROWS, bits as _bits, load_or_skip, random_ekf
 
 native = pytest.importorskip("planquad.sim.native.ekf")
 

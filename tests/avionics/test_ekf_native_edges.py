@@ -12,8 +12,8 @@ not held; no filter that a run logs holds a NaN (the flight computer stops on a 
 
 import numpy as np
 import pytest
-
-from twins import EKF_CHANNEL_ROWS as CHANNEL_ROWS, load_or_skip, random_ekf
+from twins import EKF_CHANNEL_ROWS as CHANNEL_ROWS
+from twins import load_or_skip, random_ekf
 
 pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")   # the reference warns on inf and NaN
 native = pytest.importorskip("planquad.sim.native.ekf")

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.stats
+from seeded_runs import seeded_runs
 
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
 from planquad.vehicle.dynamics import jacobians
-from seeded_runs import seeded_runs
 
 RUNS = 50
 SIGMA_A = 0.05             # m/s², the process noise of the filter and of the truth

@@ -13,10 +13,10 @@ import pathlib
 import numpy as np
 import pytest
 import scipy.stats
+from seeded_runs import seeded_runs
 
 from planquad.scenario.loader import load_scenario
 from planquad.sim.plant import default_vehicle
-from seeded_runs import seeded_runs
 
 SCENARIO = pathlib.Path(__file__).resolve().parents[2] / "scenarios" / "flight_computer.yaml"
 SEEDS = 50

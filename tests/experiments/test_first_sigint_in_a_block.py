@@ -20,7 +20,7 @@ import pytest
 from conftest import REPO
 from planquad.experiments.sweep import run_sweep
 from planquad.experiments.sweep_evidence import load_checkpoint
-from planquad.experiments.sweep_outputs import read_table
+from planquad.experiments.sweep_outputs import read_table, write_csv
 from planquad.scenario.loader import parse_scenario
 from planquad.sim import sampled
 from planquad.sim.native import loop as native_loop
@@ -42,6 +42,14 @@ CALLS_A_BLOCK = 2000 // (sampled.LOOP_CALL_STEPS // 40)
 LOSS_AT_2S = "  - {type: rotor_loss, rotor: 1, fraction: 0.2, at: 2.0}\n"
 
 
+@pytest.fixture(scope="module")
+def uninterrupted():
+    """SWEEP flown without a stop: the table each stop of it here resumes to (the command's
+    results.csv is its write_csv, byte for byte)."""
+    s = parse_scenario(SWEEP, source="s.yaml", defaults=default_vehicle())
+    return run_sweep(s, s.sweep, shard_size=40)
+
+
 def _stopped(s, shard_size, calls_before_stop, monkeypatch):
     """run_sweep of s with stop() true once the C loop was called calls_before_stop times: the
     cut sweep and the calls' (k0, k1)."""
@@ -59,7 +67,7 @@ def _stopped(s, shard_size, calls_before_stop, monkeypatch):
 
 
 @pytest.mark.parametrize("calls_before_stop, start, loss", [(2, 0, False), (6, 2000, True)])
-def test_a_stop_inside_a_block_drops_it_and_resumes_to_the_uninterrupted_table(tmp_path, monkeypatch,
+def test_a_stop_inside_a_block_drops_it_and_resumes_to_the_uninterrupted_table(tmp_path, monkeypatch, uninterrupted,
                                                                               calls_before_stop, start, loss):
     """stop() turns true while a block's second C call runs (the first block's; the second's, which
     starts at a rotor loss): no further call is made, the checkpoint is the block's start (its
@@ -69,7 +77,7 @@ def test_a_stop_inside_a_block_drops_it_and_resumes_to_the_uninterrupted_table(t
                          "disturbances:\n  - {type: random_force, std: [0.02, 0.02], seed: 1}\n"
                          + (LOSS_AT_2S if loss else ""))
     s = parse_scenario(text, source="s.yaml", defaults=default_vehicle())
-    whole = run_sweep(s, s.sweep, shard_size=40)
+    whole = run_sweep(s, s.sweep, shard_size=40) if loss else uninterrupted     # without the loss: SWEEP's
     cut, calls = _stopped(s, 40, calls_before_stop, monkeypatch)
     assert len(calls) == calls_before_stop and calls_before_stop % CALLS_A_BLOCK != 0, calls   # inside a block
     assert set(cut.columns["status"]) == {"interrupted"}
@@ -158,7 +166,7 @@ sys.exit(main(sys.argv[3:]))
 """
 
 
-def test_a_first_sigint_ends_the_sweep_in_its_first_block_with_its_outputs(tmp_path):
+def test_a_first_sigint_ends_the_sweep_in_its_first_block_with_its_outputs(tmp_path, uninterrupted):
     """A real SIGINT from this process while the sweep's C loop runs its first block: the loop
     makes no C call after the one the signal came in (four a block), exit 130, one line on
     stderr, the table reads back with every row 'interrupted', and --resume finishes it to the
@@ -192,7 +200,5 @@ def test_a_first_sigint_ends_the_sweep_in_its_first_block_with_its_outputs(tmp_p
     resumed = subprocess.run([sys.executable, "-m", "planquad.cli", "sweep", tmp_path / "s.yaml", "-o",
                               tmp_path / "cut", "--resume"], cwd=REPO, capture_output=True, text=True, env=env)
     assert resumed.returncode == 0, resumed.stderr
-    whole = subprocess.run([sys.executable, "-m", "planquad.cli", "sweep", tmp_path / "s.yaml", "-o",
-                            tmp_path / "whole"], cwd=REPO, capture_output=True, text=True, env=env)
-    assert whole.returncode == 0, whole.stderr
-    assert (tmp_path / "cut" / "results.csv").read_bytes() == (tmp_path / "whole" / "results.csv").read_bytes()
+    write_csv(uninterrupted, tmp_path / "whole.csv")
+    assert (tmp_path / "cut" / "results.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()

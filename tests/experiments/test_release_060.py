@@ -13,7 +13,6 @@ from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
 
 
-
 @written_with_4_1_0
 def test_a_0_6_0_flight_computer_log_verifies_as_0_6_0_wrote_it(capsys):
     code = main(["replay", str(RELEASES / "v060_flight_computer.mcap"), "--verify"])

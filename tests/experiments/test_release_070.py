@@ -14,7 +14,6 @@ from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
 
 
-
 @written_with_4_1_0
 def test_a_0_7_0_mpc_log_verifies_with_osqp(capsys):
     code = main(["replay", str(RELEASES / "v070_mpc.mcap"), "--verify"])

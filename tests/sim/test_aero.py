@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 import pytest
+from twins import continuous_runs
 
 from planquad.errors import ScenarioError
 from planquad.experiments.assemble import initial_state, law_for, plant_for
@@ -23,7 +24,6 @@ from planquad.sim.aero import PRESETS, AeroParams, MeanWind, rotor_speeds, wrenc
 from planquad.sim.plant import default_vehicle
 from planquad.sim.records import STEP_FIELDS, StepBlock
 from planquad.sim.sampled import SampledLoop
-from twins import continuous_runs
 
 RELATIVE = 1e-9      # the agreement with RotorPy where the models coincide
 

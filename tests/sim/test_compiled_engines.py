@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 import pytest
+from twins import assert_same_steps, assert_same_verdicts, continuous_runs, sampled_runs
+from twins import bits as _bits
 
 from examples.cascaded_native import CascadedNative
 from planquad.controllers.compiled import NativeController
@@ -21,7 +23,6 @@ from planquad.scenario.loader import parse_scenario
 from planquad.sim.continuous import simulate
 from planquad.sim.plant import default_vehicle
 from planquad.sim.sampled import SampledLoop
-from twins import assert_same_steps, assert_same_verdicts, bits as _bits, continuous_runs, sampled_runs
 
 pytest.importorskip("numba")
 

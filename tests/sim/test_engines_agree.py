@@ -10,11 +10,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from twins import assert_same_steps, assert_same_verdicts, continuous_runs, sampled_runs
 
 from planquad.experiments.assemble import law_for, plant_for
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
-from twins import assert_same_steps, assert_same_verdicts, continuous_runs, sampled_runs
 
 EVERYTHING = """
 duration: 3.0

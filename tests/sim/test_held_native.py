@@ -13,13 +13,14 @@ Python loop, record for record).
 
 import numpy as np
 import pytest
+from twins import assert_same_runs, resumed_in_the_other_path
+from twins import bits as _bits
 
 from planquad.errors import ControllerError
 from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
 from planquad.sim.sampled import SampledLoop
-from twins import assert_same_runs, bits as _bits, resumed_in_the_other_path
 
 CASE_B = ("trajectory: {type: circle, radius: 1.0, period: 12.566370614359172}\n"
           "model: {mass: 1.0, gravity: 1.0, inertia: 1.0, arm: 1.0}\n")

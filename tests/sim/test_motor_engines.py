@@ -6,13 +6,13 @@ import dataclasses
 
 import numpy as np
 import pytest
+from twins import assert_same_steps, assert_same_verdicts, continuous_runs, sampled_runs
 
 import planquad
 from planquad.errors import NativeUnavailable
 from planquad.experiments.assemble import law_for, plant_for
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
-from twins import assert_same_steps, assert_same_verdicts, continuous_runs, sampled_runs
 
 MOTORS = """
 duration: 3.0
