@@ -13,11 +13,10 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.stats
+from seeded_runs import seeded_runs
 
-from planquad.experiments.assemble import initial_state, law_for, plant_for
 from planquad.scenario.loader import parse_scenario
 from planquad.sim.plant import default_vehicle
-from planquad.sim.sampled import SampledLoop
 from planquad.vehicle.dynamics import jacobians
 
 RUNS = 50
@@ -46,26 +45,10 @@ disturbances: [{{type: white_force, std: [{SIGMA_A}, {SIGMA_A}]}}]
 @pytest.fixture(scope="module")
 def monte_carlo():
     base = parse_scenario(TEXT, source="mc.yaml", defaults=default_vehicle())
-    mass = base.plant.mass
-    samples = [base.with_overrides({"disturbances[0].seed": i, "disturbances[0].std": [SIGMA_A * mass] * 2,
-                                    **{f"sensors.{c}.seed": 1000 * (j + 1) + i
-                                       for j, c in enumerate(("position", "attitude", "rate"))}})
-               for i in range(RUNS)]
-    law = law_for(samples[0])
-    loop = SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law, initial_state(base),
-                       max_position_error=10.0, disturbances=[s.disturbances for s in samples],
-                       sensors=[s.sensors for s in samples])
-    names = loop.law.signal_names
-    estimate = [names.index(f"estimate_{c}") for c in ("X", "Xdot", "Z", "Zdot", "theta", "thetadot")]
-    xs, estimates, nees = [], [], []
-
-    def keep(block):
-        xs.append(block.x.copy())
-        estimates.append(block.signals[:, :, estimate].copy())
-        nees.append(block.signals[:, :, names.index("nees")].copy())
-
-    assert loop.run(base.n_steps, keep) == "completed"
-    return base, np.concatenate(xs), np.concatenate(estimates), np.concatenate(nees)
+    std = [SIGMA_A * base.plant.mass] * 2
+    estimates = [f"estimate_{c}" for c in ("X", "Xdot", "Z", "Zdot", "theta", "thetadot")]
+    x, kept = seeded_runs(base, RUNS, [*estimates, "nees"], per_run=lambda i: {"disturbances[0].std": std})
+    return base, x, np.stack([kept[name] for name in estimates], axis=-1), kept["nees"]
 
 
 def test_the_mean_nees_lies_in_its_chi_square_band(monte_carlo):
@@ -148,23 +131,7 @@ def test_a_samples_estimate_does_not_depend_on_its_batch():
 def _runs(text: str, runs: int = RUNS, *, writer=None, per_run=lambda i: {}, signals=("nees",)):
     """`runs` seeded runs of `text` in one loop: (scenario, x (steps, runs, 6), {signal: (steps, runs)})."""
     base = parse_scenario(text, source="mc.yaml", defaults=default_vehicle(), writer=writer)
-    samples = [base.with_overrides({"disturbances[0].seed": i, **{f"sensors.{c}.seed": 1000 * (j + 1) + i
-                                    for j, c in enumerate(("position", "attitude", "rate"))}, **per_run(i)})
-               for i in range(runs)]
-    law = law_for(samples[0])
-    loop = SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law, initial_state(base),
-                       max_position_error=10.0, disturbances=[s.disturbances for s in samples],
-                       sensors=[s.sensors for s in samples])
-    names = loop.law.signal_names
-    xs, kept = [], {name: [] for name in signals}
-
-    def keep(block):
-        xs.append(block.x.copy())
-        for name in signals:
-            kept[name].append(block.signals[:, :, names.index(name)].copy())
-
-    assert loop.run(base.n_steps, keep) == "completed"
-    return base, np.concatenate(xs), {name: np.concatenate(v) for name, v in kept.items()}
+    return (base, *seeded_runs(base, runs, signals, per_run=per_run))
 
 
 def _in_band(mean: np.ndarray, runs: int, dof: int = 6) -> float:
