@@ -252,8 +252,9 @@ static void ekf_taylor(int n, const double *Ah, const double *A2, const unsigned
   }
 }
 
-void planquad_ekf_predict(const planquad_ekf *f, const double *given, double *x, double *P) {
-  const int n = f->n, a = f->accel;
+/* planquad_ekf_predict for f->n == n (ekf_dispatch's: n a constant in each copy). */
+static inline void ekf_predict_n(const planquad_ekf *f, const int n, const double *given, double *x, double *P) {
+  const int a = f->accel;
   const double h = f->h;
   double u[2] = {given[0], given[1]}, push[2];
   if (a >= 0) {
@@ -390,9 +391,9 @@ static void ekf_joseph(int n, int c, const double *H, const double *K, const dou
   }
 }
 
-int planquad_ekf_update(const planquad_ekf *f, int c, const int *rows, int bias_row, const double *z,
-                        const double *r, double *x, double *P) {
-  const int n = f->n;
+/* planquad_ekf_update for f->n == n and c channels (ekf_dispatch's: n, c constants in each copy). */
+static inline int ekf_update_n(const planquad_ekf *f, const int n, const int c, const int *rows, int bias_row,
+                               const double *z, const double *r, double *x, double *P) {
   double H[2 * PLANQUAD_EKF_MAX], Ph[PLANQUAD_EKF_MAX * 2], S[4] = {0.0}, innovation[2];
   for (int i = 0; i < c * n; i++) H[i] = 0.0;
   for (int i = 0; i < c; i++) H[i * n + rows[i]] = 1.0;
@@ -430,6 +431,60 @@ int planquad_ekf_update(const planquad_ekf *f, int c, const int *rows, int bias_
   ekf_matmul(n, c, n, KR, c, Kt, n, KRK, n);
   ekf_joseph(n, c, H, K, IKH, KRK, P);
   return dropped;
+}
+
+/* The entry points, one copy of the predict and of the update for each n = 6, 7, 10, 11 (and c = 1,
+ * 2): each copy has every helper inlined (flatten) with n (and c) a constant, so that the loops'
+ * bounds are known and their counters and masks' arithmetic folds. The same operations in the same
+ * order as the generic code (which the rest of n takes): only loop overhead goes, no sum changes
+ * its order, so the bits are the generic code's (tests/avionics/test_ekf_native*.py,
+ * bench/bench_ekf_ab.sh). */
+#define EKF_COPY static __attribute__((flatten, noinline))
+EKF_COPY void ekf_predict_6(const planquad_ekf *f, const double *u, double *x, double *P) { ekf_predict_n(f, 6, u, x, P); }
+EKF_COPY void ekf_predict_7(const planquad_ekf *f, const double *u, double *x, double *P) { ekf_predict_n(f, 7, u, x, P); }
+EKF_COPY void ekf_predict_10(const planquad_ekf *f, const double *u, double *x, double *P) { ekf_predict_n(f, 10, u, x, P); }
+EKF_COPY void ekf_predict_11(const planquad_ekf *f, const double *u, double *x, double *P) { ekf_predict_n(f, 11, u, x, P); }
+
+void planquad_ekf_predict(const planquad_ekf *f, const double *u, double *x, double *P) {
+  switch (f->n) {
+    case 6: ekf_predict_6(f, u, x, P); return;
+    case 7: ekf_predict_7(f, u, x, P); return;
+    case 10: ekf_predict_10(f, u, x, P); return;
+    case 11: ekf_predict_11(f, u, x, P); return;
+    default: ekf_predict_n(f, f->n, u, x, P);
+  }
+}
+
+#define EKF_UPDATE_COPY(N, C)                                                                          \
+  EKF_COPY int ekf_update_##N##_##C(const planquad_ekf *f, const int *rows, int bias_row, const double *z, \
+                                    const double *r, double *x, double *P) {                          \
+    return ekf_update_n(f, N, C, rows, bias_row, z, r, x, P);                                         \
+  }
+EKF_UPDATE_COPY(6, 1)
+EKF_UPDATE_COPY(6, 2)
+EKF_UPDATE_COPY(7, 1)
+EKF_UPDATE_COPY(7, 2)
+EKF_UPDATE_COPY(10, 1)
+EKF_UPDATE_COPY(10, 2)
+EKF_UPDATE_COPY(11, 1)
+EKF_UPDATE_COPY(11, 2)
+
+int planquad_ekf_update(const planquad_ekf *f, int c, const int *rows, int bias_row, const double *z,
+                        const double *r, double *x, double *P) {
+#define EKF_CASE(N)                                                                 \
+  case N:                                                                           \
+    if (c == 1) return ekf_update_##N##_1(f, rows, bias_row, z, r, x, P);           \
+    if (c == 2) return ekf_update_##N##_2(f, rows, bias_row, z, r, x, P);           \
+    break;
+  switch (f->n) {
+    EKF_CASE(6)
+    EKF_CASE(7)
+    EKF_CASE(10)
+    EKF_CASE(11)
+    default: break;
+  }
+#undef EKF_CASE
+  return ekf_update_n(f, f->n, c, rows, bias_row, z, r, x, P);
 }
 
 void planquad_ekf_predict_batch(const planquad_ekf *f, long S, const double *u, double *x, double *P) {
