@@ -18,6 +18,9 @@
 #include "ekf.h"
 
 #define PLANQUAD_EKF_MAX 11
+/* A row's loop over its n <= 11 entries, unrolled where n is a constant (the copies at the end):
+ * elementwise operations only, each entry's the same. */
+#define EKF_UNROLL _Pragma("GCC unroll 11")
 
 /* out[i][j] for one row i and columns j (the reference's order: the sum from its first term). */
 static void ekf_row(int j, int k, int m, const double *ai, const double *b, int ldb, double *oi) {
@@ -102,15 +105,18 @@ static void ekf_matmul_rows(int n, int k, int m, const double *a, const unsigned
     double *o = out + i * m;
     unsigned bits = mask[i];
     if (!bits) {
+      EKF_UNROLL
       for (int j = 0; j < m; j++) o[j] = 0.0;
       continue;
     }
     int l = __builtin_ctz(bits);
     double p = a[i * k + l];
+    EKF_UNROLL
     for (int j = 0; j < m; j++) o[j] = p * b[l * m + j];
     for (bits &= bits - 1; bits; bits &= bits - 1) {
       l = __builtin_ctz(bits);
       p = a[i * k + l];
+      EKF_UNROLL
       for (int j = 0; j < m; j++) o[j] = o[j] + p * b[l * m + j];
     }
   }
@@ -119,6 +125,7 @@ static void ekf_matmul_rows(int n, int k, int m, const double *a, const unsigned
 /* out (m x n) = a' for a (n x m). */
 static void ekf_transpose(int n, int m, const double *a, double *out) {
   for (int i = 0; i < n; i++)
+    EKF_UNROLL
     for (int j = 0; j < m; j++) out[j * n + i] = a[i * m + j];
 }
 
@@ -133,10 +140,12 @@ static void ekf_matmul_rows_tt(int n, const double *aT, const double *b, const u
     unsigned bits = mask[j];
     int l = __builtin_ctz(bits);
     double q = b[j * n + l];
+    EKF_UNROLL
     for (int i = 0; i < n; i++) o[i] = aT[l * n + i] * q;
     for (bits &= bits - 1; bits; bits &= bits - 1) {
       l = __builtin_ctz(bits);
       q = b[j * n + l];
+      EKF_UNROLL
       for (int i = 0; i < n; i++) o[i] = o[i] + aT[l * n + i] * q;
     }
   }
@@ -370,10 +379,12 @@ static void ekf_joseph(int n, int c, const double *H, const double *K, const dou
       unsigned bits = mask[j];
       int l = __builtin_ctz(bits);
       double q = IKH[j * n + l];
+      EKF_UNROLL
       for (int i = 0; i < n; i++) o[i] = T[l * n + i] * q;
       for (bits &= bits - 1; bits; bits &= bits - 1) {
         l = __builtin_ctz(bits);
         q = IKH[j * n + l];
+        EKF_UNROLL
         for (int i = 0; i < n; i++) o[i] = o[i] + T[l * n + i] * q;
       }
     }
