@@ -22,6 +22,32 @@
  * elementwise operations only, each entry's the same. */
 #define EKF_UNROLL _Pragma("GCC unroll 11")
 
+/* Two doubles as one value (GCC's vector extension: SSE2's mulpd, addpd, divpd on x86-64, whose
+ * every lane is the IEEE operation the scalar code does; elsewhere as the target has them, or two
+ * scalar operations). Only ever lanes of independent entries: no sum changes its order. */
+typedef double ekf_v2 __attribute__((vector_size(16)));
+static inline ekf_v2 ekf_load2(const double *p) {
+  ekf_v2 v;
+  memcpy(&v, p, sizeof v);
+  return v;
+}
+static inline void ekf_store2(double *p, ekf_v2 v) { memcpy(p, &v, sizeof v); }
+
+/* out = a s (k entries), entry by entry. */
+static inline void ekf_scale(int k, const double *a, double s, double *out) {
+  const ekf_v2 s2 = {s, s};
+  int i = 0;
+  for (; i + 2 <= k; i += 2) ekf_store2(out + i, ekf_load2(a + i) * s2);
+  for (; i < k; i++) out[i] = a[i] * s;
+}
+
+/* out = a + b (k entries), entry by entry. */
+static inline void ekf_add(int k, const double *a, const double *b, double *out) {
+  int i = 0;
+  for (; i + 2 <= k; i += 2) ekf_store2(out + i, ekf_load2(a + i) + ekf_load2(b + i));
+  for (; i < k; i++) out[i] = a[i] + b[i];
+}
+
 /* out[i][j] for one row i and columns j (the reference's order: the sum from its first term). */
 static void ekf_row(int j, int k, int m, const double *ai, const double *b, int ldb, double *oi) {
   for (; j < m; j++) {
@@ -256,7 +282,8 @@ static void ekf_taylor(int n, const double *Ah, const double *A2, const unsigned
           a4 = a4 + a2i[l] * A2[l * n + j];
         }
       }
-      F[at] = (i == j ? 1.0 : 0.0) + Ah[at] + A2[at] / 2.0 + a3 / 6.0 + a4 / 24.0;
+      const ekf_v2 q = (ekf_v2){a3, a4} / (ekf_v2){6.0, 24.0};   /* a3 / 6.0, a4 / 24.0: one divpd */
+      F[at] = (i == j ? 1.0 : 0.0) + Ah[at] + A2[at] / 2.0 + q[0] + q[1];
     }
   }
 }
@@ -308,7 +335,7 @@ static inline void ekf_predict_n(const planquad_ekf *f, const int n, const doubl
   /* The products over A's structural non-zeros only (planquad 0.7.0; the full products of 0.6.0
    * and earlier are numpy's only: their filters, numpy_solve, have no C twin). */
   ekf_structure(n, a, mA, mA2, mF);
-  for (int i = 0; i < n * n; i++) Ah[i] = A[i] * h;
+  ekf_scale(n * n, A, h, Ah);
   ekf_matmul_rows(n, n, n, Ah, mA, Ah, A2);
   ekf_taylor(n, Ah, A2, mA2, mF, F);
   const double step = h / 6.0;
@@ -317,20 +344,28 @@ static inline void ekf_predict_n(const planquad_ekf *f, const int n, const doubl
   ekf_matmul_rows(n, n, n, F, mF, P, FP);
   ekf_transpose(n, n, FP, T);
   ekf_matmul_rows_tt(n, T, F, mF, FP);
-  for (int i = 0; i < n * n; i++) P[i] = FP[i] + f->Qd[i];
+  ekf_add(n * n, FP, f->Qd, P);
 }
 
 /* Whether every one of a's k entries is finite: (its exponent bits + 1 in the exponent's last
  * place) reaches the sign bit only for an exponent of all ones (inf, NaN); integer operations,
  * so that the loop vectorises. */
 static int ekf_finite(int k, const double *a) {
-  uint64_t reach = 0u;
-  for (int i = 0; i < k; i++) {
+  uint64_t reach = 0u, more = 0u;
+  int i = 0;
+  for (; i + 2 <= k; i += 2) {   /* two chains: k (n c or n n) is a constant in the copies */
+    uint64_t u, v;
+    memcpy(&u, a + i, sizeof u);
+    memcpy(&v, a + i + 1, sizeof v);
+    reach |= (u & 0x7ff0000000000000ull) + 0x0010000000000000ull;
+    more |= (v & 0x7ff0000000000000ull) + 0x0010000000000000ull;
+  }
+  for (; i < k; i++) {
     uint64_t u;
     memcpy(&u, a + i, sizeof u);
     reach |= (u & 0x7ff0000000000000ull) + 0x0010000000000000ull;
   }
-  return !(reach >> 63);
+  return !((reach | more) >> 63);
 }
 
 /* One entry of a b' as ekf_matmul sums a b' (over every l from the first term): a's row ai,
@@ -363,6 +398,7 @@ static void ekf_joseph(int n, int c, const double *H, const double *K, const dou
   if (sparse && ekf_finite(n * n, P)) {
     ekf_matmul_rows(n, n, n, IKH, mask, P, M);
     for (int i = 0; i < n; i++)
+      EKF_UNROLL
       for (int j = 0; j < n; j++)
         if (M[i * n + j] == 0.0) {
           double total = IKH[i * n] * P[j];
@@ -389,6 +425,7 @@ static void ekf_joseph(int n, int c, const double *H, const double *K, const dou
       }
     }
     for (int i = 0; i < n; i++)
+      EKF_UNROLL
       for (int j = 0; j < n; j++) {
         double v = Jt[j * n + i];
         if (v == 0.0) v = ekf_dot(n, M + i * n, IKH + j * n);
@@ -398,7 +435,7 @@ static void ekf_joseph(int n, int c, const double *H, const double *K, const dou
     double IKHt[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
     ekf_transpose(n, n, IKH, IKHt);
     ekf_matmul(n, n, n, M, n, IKHt, n, T, n);
-    for (int i = 0; i < n * n; i++) P[i] = T[i] + KRK[i];
+    ekf_add(n * n, T, KRK, P);
   }
 }
 
