@@ -12,7 +12,9 @@ sensors, with and without the EKF, a white force, the fused C loop), interleaved
 ratio. Reported: the median over rounds of each tree's ratio (steps/s as a share of bare
 `Batch.step`'s, in the same process) and AFTER / BEFORE, by wall time and by the process's CPU
 time (less moved by a loaded machine's descheduling; bare's CPU time taken before the
-sweep's). AFTER_TREE defaults to this checkout.
+sweep's); and the same two shares for the C loop's calls alone (NativeLoop.run, timed in the
+child: the sweep less its Python setup, which a short sweep of many plants is mostly). AFTER_TREE
+defaults to this checkout.
 Asserts nothing.
 """
 
@@ -31,6 +33,17 @@ import planquad
 from planquad.experiments.assemble import plant_for
 from planquad.experiments.sweep import sample_scenario
 from bench_speed import bare_batch_seconds
+from planquad.sim.native import loop as native_loop
+inside = {"wall": 0.0, "cpu": 0.0}      # the C loop's own calls (NativeLoop.run): the sweep less its setup
+run_block = native_loop.NativeLoop.run
+def timed_run(self, k0, k1):
+    wall, cpu = time.perf_counter(), time.process_time()
+    try:
+        return run_block(self, k0, k1)
+    finally:
+        inside["wall"] += time.perf_counter() - wall
+        inside["cpu"] += time.process_time() - cpu
+native_loop.NativeLoop.run = timed_run
 samples, duration, ekf_only = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3] == "1"
 SENSORS = {"position": {"rate": 100, "std": [0.002, 0.002]}, "attitude": {"rate": 500, "std": 0.002},
            "rate": {"rate": 500, "std": 0.005}}
@@ -50,10 +63,12 @@ for name, overrides in variants.items():
     cpu = time.process_time()
     bare = bare_batch_seconds(models, whole.n_steps)
     start, cpu_bare = time.perf_counter(), time.process_time() - cpu
+    inside.update(wall=0.0, cpu=0.0)
     planquad.sweep(whole, spec)
     swept, cpu_swept = time.perf_counter() - start, time.process_time() - cpu - cpu_bare
     bare = (bare + bare_batch_seconds(models, whole.n_steps)) / 2   # before and after the sweep
-    out[name] = {"bare_s": bare, "sweep_s": swept, "share": bare / swept, "cpu_share": cpu_bare / cpu_swept}
+    out[name] = {"bare_s": bare, "sweep_s": swept, "share": bare / swept, "cpu_share": cpu_bare / cpu_swept,
+                 "loop_share": bare / inside["wall"], "loop_cpu_share": cpu_bare / inside["cpu"]}
 print(json.dumps(out))
 '''
 
@@ -84,6 +99,10 @@ def main() -> None:
         print(f"  {name:14} before {b:6.1%}  after {a:6.1%} of bare Batch.step's steps/s  (after / before "
               f"{a / b:.3f}; bare Batch.step {bare['before']:.2f} / {bare['after']:.2f} s); by CPU time "
               f"(the process's, both threads) before {cb:6.1%} after {ca:6.1%} ({ca / cb:.3f})")
+        lb, la, lcb, lca = (statistics.median(f[key] for f in shares[label][name])
+                            for key in ("loop_share", "loop_cpu_share") for label in ("before", "after"))
+        print(f"  {'':14} the C loop's calls alone (the sweep less its Python setup): before {lb:6.1%} after "
+              f"{la:6.1%} ({la / lb:.3f}); by CPU time before {lcb:6.1%} after {lca:6.1%} ({lca / lcb:.3f})")
 
 
 if __name__ == "__main__":
