@@ -10,7 +10,10 @@
  * sin, cos from the C library (numpy's float64 sin and cos under planquad's pinned dispatch
  * are the same bits: planquad/numerics.py). Compiled with -ffp-contract=off (no fused
  * multiply-add), as law.c is. Its helpers are static and named ekf_*, so it compiles alone or
- * in one unit with law.c. */
+ * in one unit with law.c. The entry points run one copy per layout (n = 6, 7, 10, 11; the update's
+ * c = 1, 2) with every helper inlined and n a constant, the rows' loops unrolled, and a few
+ * elementwise operations two lanes at a time (ekf_v2: each lane the scalar IEEE operation, no
+ * -march, nothing that depends on the CPU's AVX): the same operations in the same order. */
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -288,7 +291,7 @@ static void ekf_taylor(int n, const double *Ah, const double *A2, const unsigned
   }
 }
 
-/* planquad_ekf_predict for f->n == n (ekf_dispatch's: n a constant in each copy). */
+/* planquad_ekf_predict for f->n == n (a constant in each copy at the end of this file). */
 static inline void ekf_predict_n(const planquad_ekf *f, const int n, const double *given, double *x, double *P) {
   const int a = f->accel;
   const double h = f->h;
@@ -439,7 +442,7 @@ static void ekf_joseph(int n, int c, const double *H, const double *K, const dou
   }
 }
 
-/* planquad_ekf_update for f->n == n and c channels (ekf_dispatch's: n, c constants in each copy). */
+/* planquad_ekf_update for f->n == n and c channels (constants in each copy at the end of this file). */
 static inline int ekf_update_n(const planquad_ekf *f, const int n, const int c, const int *rows, int bias_row,
                                const double *z, const double *r, double *x, double *P) {
   double H[2 * PLANQUAD_EKF_MAX], Ph[PLANQUAD_EKF_MAX * 2], S[4] = {0.0}, innovation[2];
