@@ -10,7 +10,10 @@
  * sin, cos from the C library (numpy's float64 sin and cos under planquad's pinned dispatch
  * are the same bits: planquad/numerics.py). Compiled with -ffp-contract=off (no fused
  * multiply-add), as law.c is. Its helpers are static and named ekf_*, so it compiles alone or
- * in one unit with law.c. */
+ * in one unit with law.c. The entry points run one copy per layout (n = 6, 7, 10, 11; the update's
+ * c = 1, 2) with every helper inlined and n a constant, the rows' loops unrolled, and a few
+ * elementwise operations two lanes at a time (ekf_v2: each lane the scalar IEEE operation, no
+ * -march, nothing that depends on the CPU's AVX): the same operations in the same order. */
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -18,6 +21,35 @@
 #include "ekf.h"
 
 #define PLANQUAD_EKF_MAX 11
+/* A row's loop over its n <= 11 entries, unrolled where n is a constant (the copies at the end):
+ * elementwise operations only, each entry's the same. */
+#define EKF_UNROLL _Pragma("GCC unroll 11")
+
+/* Two doubles as one value (GCC's vector extension: SSE2's mulpd, addpd, divpd on x86-64, whose
+ * every lane is the IEEE operation the scalar code does; elsewhere as the target has them, or two
+ * scalar operations). Only ever lanes of independent entries: no sum changes its order. */
+typedef double ekf_v2 __attribute__((vector_size(16)));
+static inline ekf_v2 ekf_load2(const double *p) {
+  ekf_v2 v;
+  memcpy(&v, p, sizeof v);
+  return v;
+}
+static inline void ekf_store2(double *p, ekf_v2 v) { memcpy(p, &v, sizeof v); }
+
+/* out = a s (k entries), entry by entry. */
+static inline void ekf_scale(int k, const double *a, double s, double *out) {
+  const ekf_v2 s2 = {s, s};
+  int i = 0;
+  for (; i + 2 <= k; i += 2) ekf_store2(out + i, ekf_load2(a + i) * s2);
+  for (; i < k; i++) out[i] = a[i] * s;
+}
+
+/* out = a + b (k entries), entry by entry. */
+static inline void ekf_add(int k, const double *a, const double *b, double *out) {
+  int i = 0;
+  for (; i + 2 <= k; i += 2) ekf_store2(out + i, ekf_load2(a + i) + ekf_load2(b + i));
+  for (; i < k; i++) out[i] = a[i] + b[i];
+}
 
 /* out[i][j] for one row i and columns j (the reference's order: the sum from its first term). */
 static void ekf_row(int j, int k, int m, const double *ai, const double *b, int ldb, double *oi) {
@@ -102,15 +134,18 @@ static void ekf_matmul_rows(int n, int k, int m, const double *a, const unsigned
     double *o = out + i * m;
     unsigned bits = mask[i];
     if (!bits) {
+      EKF_UNROLL
       for (int j = 0; j < m; j++) o[j] = 0.0;
       continue;
     }
     int l = __builtin_ctz(bits);
     double p = a[i * k + l];
+    EKF_UNROLL
     for (int j = 0; j < m; j++) o[j] = p * b[l * m + j];
     for (bits &= bits - 1; bits; bits &= bits - 1) {
       l = __builtin_ctz(bits);
       p = a[i * k + l];
+      EKF_UNROLL
       for (int j = 0; j < m; j++) o[j] = o[j] + p * b[l * m + j];
     }
   }
@@ -119,6 +154,7 @@ static void ekf_matmul_rows(int n, int k, int m, const double *a, const unsigned
 /* out (m x n) = a' for a (n x m). */
 static void ekf_transpose(int n, int m, const double *a, double *out) {
   for (int i = 0; i < n; i++)
+    EKF_UNROLL
     for (int j = 0; j < m; j++) out[j * n + i] = a[i * m + j];
 }
 
@@ -134,10 +170,12 @@ static inline __attribute__((always_inline)) void ekf_matmul_rows_t(int n, const
     unsigned bits = mask[j];
     int l = __builtin_ctz(bits);
     double q = b[j * n + l];
+    EKF_UNROLL
     for (int i = 0; i < n; i++) o[i] = aT[l * n + i] * q;
     for (bits &= bits - 1; bits; bits &= bits - 1) {
       l = __builtin_ctz(bits);
       q = b[j * n + l];
+      EKF_UNROLL
       for (int i = 0; i < n; i++) o[i] = o[i] + aT[l * n + i] * q;
     }
   }
@@ -254,13 +292,15 @@ static void ekf_taylor(int n, const double *Ah, const double *A2, const unsigned
           a4 = a4 + a2i[l] * A2[l * n + j];
         }
       }
-      F[at] = (i == j ? 1.0 : 0.0) + Ah[at] + A2[at] / 2.0 + a3 / 6.0 + a4 / 24.0;
+      const ekf_v2 q = (ekf_v2){a3, a4} / (ekf_v2){6.0, 24.0};   /* a3 / 6.0, a4 / 24.0: one divpd */
+      F[at] = (i == j ? 1.0 : 0.0) + Ah[at] + A2[at] / 2.0 + q[0] + q[1];
     }
   }
 }
 
-void planquad_ekf_predict(const planquad_ekf *f, const double *given, double *x, double *P) {
-  const int n = f->n, a = f->accel;
+/* planquad_ekf_predict for f->n == n (a constant in each copy at the end of this file). */
+static inline void ekf_predict_n(const planquad_ekf *f, const int n, const double *given, double *x, double *P) {
+  const int a = f->accel;
   const double h = f->h;
   double u[2] = {given[0], given[1]}, push[2];
   if (a >= 0) {
@@ -305,7 +345,7 @@ void planquad_ekf_predict(const planquad_ekf *f, const double *given, double *x,
   /* The products over A's structural non-zeros only (planquad 0.7.0; the full products of 0.6.0
    * and earlier are numpy's only: their filters, numpy_solve, have no C twin). */
   ekf_structure(n, a, mA, mA2, mF);
-  for (int i = 0; i < n * n; i++) Ah[i] = A[i] * h;
+  ekf_scale(n * n, A, h, Ah);
   ekf_matmul_rows(n, n, n, Ah, mA, Ah, A2);
   ekf_taylor(n, Ah, A2, mA2, mF, F);
   const double step = h / 6.0;
@@ -314,20 +354,28 @@ void planquad_ekf_predict(const planquad_ekf *f, const double *given, double *x,
   ekf_matmul_rows(n, n, n, F, mF, P, FP);
   ekf_transpose(n, n, FP, T);
   ekf_matmul_rows_tt(n, T, F, mF, FP);
-  for (int i = 0; i < n * n; i++) P[i] = FP[i] + f->Qd[i];
+  ekf_add(n * n, FP, f->Qd, P);
 }
 
 /* Whether every one of a's k entries is finite: (its exponent bits + 1 in the exponent's last
  * place) reaches the sign bit only for an exponent of all ones (inf, NaN); integer operations,
  * so that the loop vectorises. */
 static int ekf_finite(int k, const double *a) {
-  uint64_t reach = 0u;
-  for (int i = 0; i < k; i++) {
+  uint64_t reach = 0u, more = 0u;
+  int i = 0;
+  for (; i + 2 <= k; i += 2) {   /* two chains: k (n c or n n) is a constant in the copies */
+    uint64_t u, v;
+    memcpy(&u, a + i, sizeof u);
+    memcpy(&v, a + i + 1, sizeof v);
+    reach |= (u & 0x7ff0000000000000ull) + 0x0010000000000000ull;
+    more |= (v & 0x7ff0000000000000ull) + 0x0010000000000000ull;
+  }
+  for (; i < k; i++) {
     uint64_t u;
     memcpy(&u, a + i, sizeof u);
     reach |= (u & 0x7ff0000000000000ull) + 0x0010000000000000ull;
   }
-  return !(reach >> 63);
+  return !((reach | more) >> 63);
 }
 
 /* One entry of a b' as ekf_matmul sums a b' (over every l from the first term): a's row ai,
@@ -360,6 +408,7 @@ static void ekf_joseph(int n, int c, const double *H, const double *K, const dou
   if (sparse && ekf_finite(n * n, P)) {
     ekf_matmul_rows(n, n, n, IKH, mask, P, M);
     for (int i = 0; i < n; i++)
+      EKF_UNROLL
       for (int j = 0; j < n; j++)
         if (M[i * n + j] == 0.0) {
           double total = IKH[i * n] * P[j];
@@ -373,6 +422,7 @@ static void ekf_joseph(int n, int c, const double *H, const double *K, const dou
     ekf_transpose(n, n, M, T);
     ekf_matmul_rows_t(n, T, IKH, mask, Jt);   /* J' = IKH M': M_il IKH_jl over row j's mask, along M' */
     for (int i = 0; i < n; i++)
+      EKF_UNROLL
       for (int j = 0; j < n; j++) {
         double v = Jt[j * n + i];
         if (v == 0.0) v = ekf_dot(n, M + i * n, IKH + j * n);
@@ -382,13 +432,13 @@ static void ekf_joseph(int n, int c, const double *H, const double *K, const dou
     double IKHt[PLANQUAD_EKF_MAX * PLANQUAD_EKF_MAX];
     ekf_transpose(n, n, IKH, IKHt);
     ekf_matmul(n, n, n, M, n, IKHt, n, T, n);
-    for (int i = 0; i < n * n; i++) P[i] = T[i] + KRK[i];
+    ekf_add(n * n, T, KRK, P);
   }
 }
 
-int planquad_ekf_update(const planquad_ekf *f, int c, const int *rows, int bias_row, const double *z,
-                        const double *r, double *x, double *P) {
-  const int n = f->n;
+/* planquad_ekf_update for f->n == n and c channels (constants in each copy at the end of this file). */
+static inline int ekf_update_n(const planquad_ekf *f, const int n, const int c, const int *rows, int bias_row,
+                               const double *z, const double *r, double *x, double *P) {
   double H[2 * PLANQUAD_EKF_MAX], Ph[PLANQUAD_EKF_MAX * 2], S[4] = {0.0}, innovation[2];
   for (int i = 0; i < c * n; i++) H[i] = 0.0;
   for (int i = 0; i < c; i++) H[i * n + rows[i]] = 1.0;
@@ -426,6 +476,60 @@ int planquad_ekf_update(const planquad_ekf *f, int c, const int *rows, int bias_
   ekf_matmul(n, c, n, KR, c, Kt, n, KRK, n);
   ekf_joseph(n, c, H, K, IKH, KRK, P);
   return dropped;
+}
+
+/* The entry points, one copy of the predict and of the update for each n = 6, 7, 10, 11 (and c = 1,
+ * 2): each copy has every helper inlined (flatten) with n (and c) a constant, so that the loops'
+ * bounds are known and their counters and masks' arithmetic folds. The same operations in the same
+ * order as the generic code (which the rest of n takes): only loop overhead goes, no sum changes
+ * its order, so the bits are the generic code's (tests/avionics/test_ekf_native*.py,
+ * bench/bench_ekf_ab.sh). */
+#define EKF_COPY static __attribute__((flatten, noinline))
+EKF_COPY void ekf_predict_6(const planquad_ekf *f, const double *u, double *x, double *P) { ekf_predict_n(f, 6, u, x, P); }
+EKF_COPY void ekf_predict_7(const planquad_ekf *f, const double *u, double *x, double *P) { ekf_predict_n(f, 7, u, x, P); }
+EKF_COPY void ekf_predict_10(const planquad_ekf *f, const double *u, double *x, double *P) { ekf_predict_n(f, 10, u, x, P); }
+EKF_COPY void ekf_predict_11(const planquad_ekf *f, const double *u, double *x, double *P) { ekf_predict_n(f, 11, u, x, P); }
+
+void planquad_ekf_predict(const planquad_ekf *f, const double *u, double *x, double *P) {
+  switch (f->n) {
+    case 6: ekf_predict_6(f, u, x, P); return;
+    case 7: ekf_predict_7(f, u, x, P); return;
+    case 10: ekf_predict_10(f, u, x, P); return;
+    case 11: ekf_predict_11(f, u, x, P); return;
+    default: ekf_predict_n(f, f->n, u, x, P);
+  }
+}
+
+#define EKF_UPDATE_COPY(N, C)                                                                          \
+  EKF_COPY int ekf_update_##N##_##C(const planquad_ekf *f, const int *rows, int bias_row, const double *z, \
+                                    const double *r, double *x, double *P) {                          \
+    return ekf_update_n(f, N, C, rows, bias_row, z, r, x, P);                                         \
+  }
+EKF_UPDATE_COPY(6, 1)
+EKF_UPDATE_COPY(6, 2)
+EKF_UPDATE_COPY(7, 1)
+EKF_UPDATE_COPY(7, 2)
+EKF_UPDATE_COPY(10, 1)
+EKF_UPDATE_COPY(10, 2)
+EKF_UPDATE_COPY(11, 1)
+EKF_UPDATE_COPY(11, 2)
+
+int planquad_ekf_update(const planquad_ekf *f, int c, const int *rows, int bias_row, const double *z,
+                        const double *r, double *x, double *P) {
+#define EKF_CASE(N)                                                                 \
+  case N:                                                                           \
+    if (c == 1) return ekf_update_##N##_1(f, rows, bias_row, z, r, x, P);           \
+    if (c == 2) return ekf_update_##N##_2(f, rows, bias_row, z, r, x, P);           \
+    break;
+  switch (f->n) {
+    EKF_CASE(6)
+    EKF_CASE(7)
+    EKF_CASE(10)
+    EKF_CASE(11)
+    default: break;
+  }
+#undef EKF_CASE
+  return ekf_update_n(f, f->n, c, rows, bias_row, z, r, x, P);
 }
 
 void planquad_ekf_predict_batch(const planquad_ekf *f, long S, const double *u, double *x, double *P) {
