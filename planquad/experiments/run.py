@@ -28,11 +28,10 @@ from planquad.scenario.loader import load_resolved
 from planquad.scenario.model import Scenario
 from planquad.scenario.objects import not_resimulable
 from planquad.scenario.overrides import document, require_described
-from planquad.sim.continuous import Outcome
+from planquad.sim.continuous import Outcome, simulate
 from planquad.sim.metrics import TrackingStats
 from planquad.sim.records import StepBlock, logged_states
 from planquad.experiments.advice import command_watch, design_warnings, run_warnings
-from planquad.sim.sampled import engine_for
 from planquad.sim.watch import ReversalCounter
 from planquad.version import __version__
 
@@ -357,11 +356,22 @@ def log_writer(path: pathlib.Path, scenario: Scenario, plant, law, *, text: str,
                         motor_names=() if plant.motor is None else plant.motor.log_names(), encoding=encoding)
 
 
+def _engine(sampling: str, warning_field: int):
+    """planquad.sim.sampled.engine_for(sampling, warning_field=...): the continuous engine
+    (simulate) for any sampling but "step", without importing the sampled engine's module,
+    which a continuous run never uses (issue 25, item 3: start-up)."""
+    if sampling != "step":
+        return simulate
+    from planquad.sim.sampled import engine_for
+
+    return engine_for(sampling, warning_field=warning_field)
+
+
 def simulate_with(plant, law, sink, *, sampling: str = "continuous", warning_field: int = 1,
                   **options) -> Outcome:
     """simulate() (or, sampling "step", simulate_sampled()) with every block handed to `sink`
     on a worker thread (overlapping the stepping); warning_field: a Scenario's (engine_for)."""
-    engine = engine_for(sampling, warning_field=warning_field)
+    engine = _engine(sampling, warning_field)
     with BackgroundSink(sink) as background, _quick_thread_switches():
         return engine(plant, law, sink=background, **options)
 

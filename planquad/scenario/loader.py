@@ -14,6 +14,7 @@ import os
 import pathlib
 import re
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 from planquad.avionics.estimator import EstimatorOptions
 from planquad.avionics.sensors import Channel, Sensors
@@ -31,7 +32,6 @@ from planquad.scenario.model import ControllerOptions, Scenario
 from planquad.scenario.objects import class_path
 from planquad.scenario.schema import INTEGRAL_WEIGHTS, SCENARIO, SWEEP, Fields, Problems, validate
 from planquad.scenario.schema import TRAJECTORY_TYPES  # noqa: F401 (importable from here, as before)
-from planquad.scenario.sweep_spec import SweepSpec, is_seed_path
 from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, read_yaml  # noqa: F401 (read_yaml: public here)
 from planquad.sim.turbulence import Dryden
 from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, WhiteForce, Wind
@@ -40,6 +40,9 @@ from planquad.vehicle.motor import Battery, Motor
 from planquad.vehicle.params import Actuator, Vehicle
 from planquad.version import (BEFORE_FIXED_SOLVE, BEFORE_HELD_NOISE, BEFORE_MPC_CONDENSED, BEFORE_MPC_DOUBLING,
                               BEFORE_MPC_FAST, BEFORE_WARNING_COUNT)
+
+if TYPE_CHECKING:    # an annotation only: a scenario without a sweep never loads it (_sweep imports it)
+    from planquad.scenario.sweep_spec import SweepSpec
 
 MAX_STEPS = cost.MAX_STEPS
 EMPTY: Mapping = {}      # never mutated (a dict: a Scenario must pickle, for Dask)
@@ -520,6 +523,8 @@ def _sweep(block: Fields | None, source: str, lines: dict) -> SweepSpec | None:
     """The sweep block as a SweepSpec; its consistency errors carry the block's line."""
     if block is None:
         return None
+    from planquad.scenario.sweep_spec import SweepSpec, is_seed_path   # a scenario without a sweep never loads it
+
     for field, values in block["grid"].items():
         if is_seed_path(field) and any(abs(v) > 2**53 for v in values):
             # the grid is a table of floats: a seed beyond 2^53 would be flown as another one

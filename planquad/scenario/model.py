@@ -10,21 +10,23 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from planquad.avionics.estimator import EstimatorOptions
-from planquad.avionics.flight_computer import FlightComputerOptions
 from planquad.avionics.sensors import Sensors
 from planquad.controllers.mpc_options import MpcOptions
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
 from planquad.factories import NO_TRUST, Trust
 from planquad.reference.protocol import Trajectory
-from planquad.scenario.sweep_spec import SweepSpec
 from planquad.sim.disturbances import Disturbances
 from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.motor import Motor
 from planquad.vehicle.params import Actuator, Vehicle
+
+if TYPE_CHECKING:    # annotations only: a run without a flight computer or a sweep never loads them
+    from planquad.avionics.flight_computer import FlightComputerOptions
+    from planquad.scenario.sweep_spec import SweepSpec
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,6 +130,8 @@ class Scenario:
         if c.rate is None and c.delay == 0 and not self.sensors and self.estimator is None \
                 and c.gain != "discrete" and c.mpc is None:
             return None
+        from planquad.avionics.flight_computer import FlightComputerOptions
+
         divisor = 1 if c.rate is None else round(1.0 / (self.timestep * c.rate))
         return FlightComputerOptions(divisor=divisor, delay_steps=round(c.delay / self.timestep),
                                      estimator=self.estimator)

@@ -10,6 +10,7 @@ from conftest import REPO
 
 # Modules a circle without aerodynamics, flown by the built-in law, never needs.
 LAZY = ("planquad.reference.retime", "planquad.reference.waypoints", "numpy.polynomial",
+        "planquad.sim.sampled", "planquad.avionics.flight_computer", "planquad.scenario.sweep_spec",
         "planquad.controllers.python_law", "planquad.sim.air", "planquad.sim.aero",
         "planquad.scenario.wind_sources", "planquad.sim.gusts")
 
@@ -41,3 +42,11 @@ def test_a_waypoint_run_with_aerodynamics_loads_what_it_flies(tmp_path):
         "aerodynamics: {preset: half_kg}\nwind: {mean: [1.0, 0.0]}\n"))
     assert {"planquad.reference.waypoints", "planquad.sim.air", "planquad.sim.aero",
             "planquad.scenario.wind_sources"} <= loaded
+
+
+def test_a_sampled_run_with_a_flight_computer_and_a_sweep_block_loads_what_it_flies(tmp_path):
+    loaded = _loaded_after_run(tmp_path, (
+        "name: s\nduration: 0.2\ntrajectory: {type: circle}\n"
+        "controller: {sampling: step, rate: 100}\n"
+        "sweep: {samples: 2, vary: {plant.mass: {uniform: [0.9, 1.1]}}}\n"))
+    assert {"planquad.sim.sampled", "planquad.avionics.flight_computer", "planquad.scenario.sweep_spec"} <= loaded
