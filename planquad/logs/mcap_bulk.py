@@ -6,9 +6,12 @@ message per physics step that alone outweighs the simulation. `BulkWriter` takes
 whole block of messages of one channel at once: their records are packed with one
 struct call each and joined, their message index computed from the lengths. Every
 other record (header, schemas, channels, attachments, metadata, chunk and message
-indexes, statistics, summary offsets, footer) is written with the mcap library's own
-record classes, so the file is what `mcap.writer.Writer` would write; the tests read
-it with mcap's seeking and streaming readers.
+indexes, statistics, summary offsets, footer) is packed here field by field as the
+mcap library's record classes write them (`mcap.records`, whose ~20 dataclasses cost a
+run's start ~8 ms of CPU to import: issue 25, item 3), so the file is what
+`mcap.writer.Writer` would write: tests/logs/test_mcap_bulk.py re-encodes every record
+mcap's streaming reader finds with mcap's own classes and gets the file's bytes back,
+and reads it with mcap's seeking and streaming readers.
 """
 
 from __future__ import annotations
@@ -19,12 +22,39 @@ from collections import defaultdict
 
 import numpy as np
 import zstandard
-from mcap.data_stream import RecordBuilder
-from mcap.opcode import Opcode
-from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd, Footer, Header,
-                          Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
 
 from planquad.logs.format import MAGIC
+
+
+class Opcode:
+    """The MCAP specification's record opcodes (mcap.opcode.Opcode's values, held by a test)."""
+
+    HEADER, FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK, MESSAGE_INDEX, CHUNK_INDEX = range(0x01, 0x09)
+    ATTACHMENT, ATTACHMENT_INDEX, STATISTICS, METADATA = range(0x09, 0x0D)
+    METADATA_INDEX, SUMMARY_OFFSET, DATA_END = range(0x0D, 0x10)
+
+
+def _record(opcode: int, *fields: bytes) -> bytes:
+    """One record: opcode, body length (u64), body (the fields joined)."""
+    body = b"".join(fields)
+    return struct.pack("<BQ", opcode, len(body)) + body
+
+
+def _string(value: str) -> bytes:
+    """A length-prefixed (u32) UTF-8 string, as mcap's RecordBuilder.write_prefixed_string."""
+    encoded = value.encode()
+    return struct.pack("<I", len(encoded)) + encoded
+
+
+def _string_map(values: dict[str, str]) -> bytes:
+    """A map of strings: its byte length (u32), then each key and value prefixed."""
+    body = b"".join(_string(k) + _string(v) for k, v in values.items())
+    return struct.pack("<I", len(body)) + body
+
+
+def _id_map(values: dict[int, int]) -> bytes:
+    """A map of u16 ids to u64 values (a chunk index's offsets, the statistics' counts)."""
+    return struct.pack("<I", 10 * len(values)) + b"".join(struct.pack("<HQ", k, v) for k, v in values.items())
 
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")   # opcode, record length, channel, sequence, log, publish
 _MESSAGE_FIXED = 2 + 4 + 8 + 8
@@ -42,11 +72,13 @@ class BulkWriter:
         # protobuf steps but makes larger files, Case B 247 against 242 B/step, JSON topics far
         # larger (Case B's JSON steps 490 against 302 B/step, the flight computer's 586 against 450).
         self._compressor = zstandard.ZstdCompressor(level=COMPRESSION_LEVEL)
-        self._schemas: list[Schema] = []
-        self._channels: list[Channel] = []
-        self._chunk_indexes: list[ChunkIndex] = []
-        self._attachment_indexes: list[AttachmentIndex] = []
-        self._metadata_indexes: list[MetadataIndex] = []
+        # The summary section's records, each as its bytes (a schema's and a channel's are the
+        # data section's own).
+        self._schemas: list[bytes] = []
+        self._channels: list[bytes] = []
+        self._chunk_indexes: list[bytes] = []
+        self._attachment_indexes: list[bytes] = []
+        self._metadata_indexes: list[bytes] = []
         self._counts: dict[int, int] = defaultdict(int)
         self._start_time, self._end_time = None, 0
         # the chunk in progress: record bytes, and per channel lists of (log times, offsets)
@@ -55,42 +87,44 @@ class BulkWriter:
         self._index: dict[int, list[tuple[int, int]]] = defaultdict(list)
         self._chunk_times = [None, 0]
         stream.write(MAGIC)
-        self._write_record(Header(profile="", library=library))
+        self._write_record(_record(Opcode.HEADER, _string(""), _string(library)))
 
-    def _write_record(self, record) -> int:
+    def _write_record(self, record: bytes) -> int:
         """Write one record outside chunks; its offset in the file."""
-        builder = RecordBuilder()
-        record.write(builder)
         offset = self._stream.tell()
-        self._stream.write(builder.end())
+        self._stream.write(record)
         return offset
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
-        schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
+        schema_id = len(self._schemas) + 1
+        schema = _record(Opcode.SCHEMA, struct.pack("<H", schema_id), _string(name), _string(encoding),
+                         struct.pack("<I", len(data)), data)
         self._schemas.append(schema)
         self._write_record(schema)
-        return schema.id
+        return schema_id
 
     def register_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
-        channel = Channel(id=len(self._channels) + 1, topic=topic, message_encoding=message_encoding,
-                          schema_id=schema_id, metadata={})
+        channel_id = len(self._channels) + 1
+        channel = _record(Opcode.CHANNEL, struct.pack("<HH", channel_id, schema_id), _string(topic),
+                          _string(message_encoding), _string_map({}))
         self._channels.append(channel)
         self._write_record(channel)
-        return channel.id
+        return channel_id
 
     def add_attachment(self, create_time: int, log_time: int, name: str, media_type: str,
                        data: bytes) -> None:
-        attachment = Attachment(log_time=log_time, create_time=create_time, name=name,
-                                media_type=media_type, data=data)
-        start = self._write_record(attachment)
-        self._attachment_indexes.append(AttachmentIndex(
-            offset=start, length=self._stream.tell() - start, log_time=log_time,
-            create_time=create_time, data_size=len(data), name=name, media_type=media_type))
+        body = b"".join((struct.pack("<QQ", log_time, create_time), _string(name), _string(media_type),
+                         struct.pack("<Q", len(data)), data))
+        start = self._write_record(_record(Opcode.ATTACHMENT, body, struct.pack("<I", zlib.crc32(body))))
+        self._attachment_indexes.append(_record(
+            Opcode.ATTACHMENT_INDEX,
+            struct.pack("<QQQQQ", start, self._stream.tell() - start, log_time, create_time, len(data)),
+            _string(name), _string(media_type)))
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        start = self._write_record(Metadata(name=name, metadata=data))
-        self._metadata_indexes.append(MetadataIndex(offset=start, length=self._stream.tell() - start,
-                                                    name=name))
+        start = self._write_record(_record(Opcode.METADATA, _string(name), _string_map(data)))
+        self._metadata_indexes.append(_record(
+            Opcode.METADATA_INDEX, struct.pack("<QQ", start, self._stream.tell() - start), _string(name)))
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int) -> None:
         self.add_messages(channel_id, [log_time], [data])
@@ -182,50 +216,45 @@ class BulkWriter:
             return
         data = b"".join(self._pieces)
         compressed = self._compressor.compress(data)
-        chunk = Chunk(message_start_time=self._chunk_times[0], message_end_time=self._chunk_times[1],
-                      uncompressed_size=len(data), uncompressed_crc=zlib.crc32(data),
-                      compression="zstd", data=compressed)
-        chunk_start = self._write_record(chunk)
+        first, last = self._chunk_times
+        chunk_start = self._write_record(_record(
+            Opcode.CHUNK, struct.pack("<QQQI", first, last, len(data), zlib.crc32(data)), _string("zstd"),
+            struct.pack("<Q", len(compressed)), compressed))
         index_start = self._stream.tell()
         offsets = {channel_id: self._write_message_index(channel_id, parts)
                    for channel_id, parts in self._index.items()}
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
-            chunk_start_offset=chunk_start, chunk_length=index_start - chunk_start,
-            message_index_offsets=offsets, message_index_length=self._stream.tell() - index_start,
-            compression="zstd", compressed_size=len(compressed), uncompressed_size=len(data)))
+        self._chunk_indexes.append(_record(
+            Opcode.CHUNK_INDEX, struct.pack("<QQQQ", first, last, chunk_start, index_start - chunk_start),
+            _id_map(offsets), struct.pack("<Q", self._stream.tell() - index_start), _string("zstd"),
+            struct.pack("<QQ", len(compressed), len(data))))
         self._pieces, self._size, self._index = [], 0, defaultdict(list)
         self._chunk_times = [None, 0]
 
     def finish(self) -> None:
         """The last chunk, the summary section (as mcap's Writer writes it) and the footer."""
         self.finish_chunk()
-        self._write_record(DataEnd(data_section_crc=0))
+        self._write_record(_record(Opcode.DATA_END, struct.pack("<I", 0)))
         summary_start = self._stream.tell()
-        builder = RecordBuilder()
-        offsets = []
-        statistics = Statistics(
-            message_count=sum(self._counts.values()), schema_count=len(self._schemas),
-            channel_count=len(self._channels), attachment_count=len(self._attachment_indexes),
-            metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
-            message_start_time=self._start_time or 0, message_end_time=self._end_time,
-            channel_message_counts=dict(self._counts))
+        statistics = _record(
+            Opcode.STATISTICS,
+            struct.pack("<QHIIII", sum(self._counts.values()), len(self._schemas), len(self._channels),
+                        len(self._attachment_indexes), len(self._metadata_indexes), len(self._chunk_indexes)),
+            struct.pack("<QQ", self._start_time or 0, self._end_time), _id_map(dict(self._counts)))
+        groups, offsets, size = [], [], 0
         for opcode, records in ((Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
                                 (Opcode.STATISTICS, [statistics]), (Opcode.CHUNK_INDEX, self._chunk_indexes),
                                 (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
                                 (Opcode.METADATA_INDEX, self._metadata_indexes)):
-            group_start = builder.count
-            for record in records:
-                record.write(builder)
-            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + group_start,
-                                         group_length=builder.count - group_start))
-        summary_offset_start = summary_start + builder.count
-        for offset in offsets:
-            offset.write(builder)
-        summary = builder.end()
+            group = b"".join(records)
+            groups.append(group)
+            offsets.append(_record(Opcode.SUMMARY_OFFSET,
+                                   struct.pack("<BQQ", opcode, summary_start + size, len(group))))
+            size += len(group)
+        summary_offset_start = summary_start + size
+        summary = b"".join(groups + offsets)
         crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start),
                          zlib.crc32(summary))
         self._stream.write(summary)
-        self._write_record(Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
-                                  summary_crc=crc))
+        self._write_record(_record(Opcode.FOOTER,
+                                   struct.pack("<QQI", summary_start, summary_offset_start, crc)))
         self._stream.write(MAGIC)

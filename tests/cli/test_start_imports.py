@@ -12,7 +12,7 @@ from conftest import REPO
 LAZY = ("planquad.reference.retime", "planquad.reference.waypoints", "numpy.polynomial",
         "planquad.sim.sampled", "planquad.avionics.flight_computer", "planquad.scenario.sweep_spec",
         "planquad.controllers.python_law", "planquad.sim.air", "planquad.sim.aero",
-        "planquad.scenario.wind_sources", "planquad.sim.gusts")
+        "planquad.scenario.wind_sources", "planquad.sim.gusts", "mcap.records")
 
 
 def _loaded_after_run(tmp_path, scenario: str) -> set[str]:

@@ -50,3 +50,38 @@ def test_streaming_reader_reads_it_with_crcs_checked(rng=np.random.default_rng(6
     data, sent = _file(rng, chunk_size=1 << 20)
     records = list(StreamReader(io.BytesIO(data), validate_crcs=True).records)
     assert type(records[-1]).__name__ == "Footer"
+
+
+def test_every_record_is_the_bytes_mcaps_own_record_classes_write(rng=np.random.default_rng(7)):
+    """BulkWriter packs its records itself (planquad imports no mcap.records to write a log):
+    each record mcap's streaming reader finds, written again by mcap's own class, gives the
+    file back byte for byte (chunks whole; attachments, metadata, both maps, the summary)."""
+    from mcap.data_stream import RecordBuilder
+    from mcap.opcode import Opcode
+
+    from planquad.logs.format import MAGIC
+    from planquad.logs.mcap_bulk import Opcode as BulkOpcode
+
+    assert {name: getattr(BulkOpcode, name) for name in Opcode.__members__} == {
+        name: int(value) for name, value in Opcode.__members__.items()}
+    for chunk_size in (512, 4096, 1 << 20):
+        data, _ = _file(rng, chunk_size=chunk_size)
+        builder = RecordBuilder()
+        records = list(StreamReader(io.BytesIO(data), emit_chunks=True, validate_crcs=True).records)
+        for record in records:
+            record.write(builder)
+        assert {type(r).__name__ for r in records} >= {
+            "Header", "Schema", "Channel", "Attachment", "Metadata", "Chunk", "MessageIndex", "DataEnd",
+            "Statistics", "ChunkIndex", "AttachmentIndex", "MetadataIndex", "SummaryOffset", "Footer"}
+        assert MAGIC + builder.end() + MAGIC == data
+
+
+def test_the_files_are_those_the_writer_on_mcaps_record_classes_wrote():
+    """The two files above as planquad 0.8.0's BulkWriter wrote them (its records through
+    mcap.records' classes), by SHA-256: the same bytes, values included."""
+    import hashlib
+
+    digests = [hashlib.sha256(_file(np.random.default_rng(seed), **kw)[0]).hexdigest()
+               for seed, kw in ((5, {}), (6, {"chunk_size": 1 << 20}))]
+    assert digests == ["1dd89dff48b1d338a38e6ffb94f3ef2e3005898314147b30b2a8107b324a1f77",
+                       "787d721b713e58c83b80241eef6e445881a11e3003d5101cc058f13a7f979685"]
