@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from planquad.sim.turbulence import CHUNK, MAX_POINTS, Dryden
+from planquad.sim.turbulence_grid import CHUNK, MAX_POINTS
 
 MIN_TIMESTEP = 1e-6            # s: a microsecond (also keeps every half step a normal float)
 MAX_STEPS = 100_000_000        # physics steps: the pre-flight check streams 2 per step (~2.5 min here)
@@ -123,6 +123,8 @@ def dryden_problem(points: int, duration: float, shard: int = 1) -> str:
 def sweep_problem(scenario, shard_size: int) -> str | None:
     """Why a sweep's shard would hold too much (every sample of a shard has its own Dryden
     series), or None. `scenario`: a loaded Scenario."""
+    from planquad.sim.turbulence import Dryden
+
     points = sum(dryden_points(scenario.duration, d.sample_time) for d in scenario.disturbances.items
                  if isinstance(d, Dryden))
     air = getattr(scenario.disturbances, "air", None)      # the wind's turbulence: its own per sample too

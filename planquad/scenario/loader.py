@@ -33,7 +33,6 @@ from planquad.scenario.objects import class_path
 from planquad.scenario.schema import INTEGRAL_WEIGHTS, SCENARIO, SWEEP, Fields, Problems, validate
 from planquad.scenario.schema import TRAJECTORY_TYPES  # noqa: F401 (importable from here, as before)
 from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, read_yaml  # noqa: F401 (read_yaml: public here)
-from planquad.sim.turbulence import Dryden
 from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, WhiteForce, Wind
 from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.motor import Battery, Motor
@@ -47,7 +46,8 @@ if TYPE_CHECKING:    # an annotation only: a scenario without a sweep never load
 MAX_STEPS = cost.MAX_STEPS
 EMPTY: Mapping = {}      # never mutated (a dict: a Scenario must pickle, for Dask)
 _TRAJECTORIES = {"hover": Hover, "circle": Circle, "figure_eight": FigureEight}
-_DISTURBANCES = {"wind": Wind, "gust": Gust, "random_force": RandomForce, "white_force": WhiteForce, "dryden": Dryden,
+# "dryden": planquad.sim.turbulence.Dryden, imported where one is built (_disturbances)
+_DISTURBANCES = {"wind": Wind, "gust": Gust, "random_force": RandomForce, "white_force": WhiteForce,
                  "sensor_noise": SensorNoise, "rotor_loss": RotorLoss}
 
 
@@ -561,8 +561,12 @@ def _disturbances(items: tuple[Fields, ...], timestep: float, source: str, lines
             settings["held_in_step"] = not legacy
         if "rotor" in settings:   # checked as a number (1 or 2), used as an index
             settings["rotor"] = int(settings["rotor"])
+        if item["type"] == "dryden":
+            from planquad.sim.turbulence import Dryden as kind
+        else:
+            kind = _DISTURBANCES[item["type"]]
         try:
-            return _DISTURBANCES[item["type"]](**settings)
+            return kind(**settings)
         except ValueError as error:
             path = ("disturbances", i)
             raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path, str(error)) from None

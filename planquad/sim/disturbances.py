@@ -27,11 +27,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 
 import numpy as np
 
 from planquad.randoms import box_muller
-from planquad.sim.turbulence import Dryden
 
 RANDOM_COMPONENTS = 16
 
@@ -126,7 +126,23 @@ class RotorLoss:
     at: float
 
 
-FORCES = (Wind, Gust, RandomForce, WhiteForce, Dryden)
+_OWN_FORCES = (Wind, Gust, RandomForce, WhiteForce)
+
+
+def _forces() -> tuple[type, ...]:
+    """FORCES: the disturbances that are forces, planquad.sim.turbulence's Dryden among them once
+    that module is loaded (no Dryden exists before: a run without turbulence never loads the
+    filters, issue 25, item 3)."""
+    turbulence = sys.modules.get("planquad.sim.turbulence")
+    return _OWN_FORCES if turbulence is None else (*_OWN_FORCES, turbulence.Dryden)
+
+
+def __getattr__(name: str):
+    if name == "FORCES":     # (Wind, Gust, RandomForce, WhiteForce, Dryden), as before
+        from planquad.sim.turbulence import Dryden
+
+        return (*_OWN_FORCES, Dryden)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,13 +157,14 @@ class Disturbances:
 
     @property
     def has_force(self) -> bool:
-        return any(isinstance(d, FORCES) for d in self.items)
+        forces = _forces()
+        return any(isinstance(d, forces) for d in self.items)
 
     def force(self, t: np.ndarray) -> np.ndarray:
         """Total external force [F_X, F_Z] at times t (n,). Shape (n, 2)."""
-        total = np.zeros((len(t), 2))
+        total, forces = np.zeros((len(t), 2)), _forces()
         for d in self.items:
-            if isinstance(d, FORCES):
+            if isinstance(d, forces):
                 total = total + d.at(t)
         return total
 
@@ -163,11 +180,11 @@ class Disturbances:
         it equals force(t) (no held force)."""
         if not self.jumps_at_steps:
             return None
-        total = np.zeros((len(t), 2))
+        total, forces = np.zeros((len(t), 2)), _forces()
         for d in self.items:
             if isinstance(d, WhiteForce) and d.held_in_step:
                 total = total + d.at(t, end=True)
-            elif isinstance(d, FORCES):
+            elif isinstance(d, forces):
                 total = total + d.at(t)
         return total
 

@@ -25,13 +25,13 @@ import threading
 
 import numpy as np
 
+from planquad.sim.turbulence_grid import CHUNK, MAX_POINTS  # noqa: F401 (the cache's sizes, importable here)
+
 FOOT = 0.3048                    # m
 KNOT = 1852.0 / 3600.0           # m/s
 W20 = {"light": 15.0, "moderate": 30.0, "severe": 45.0}   # knots, wind speed at 20 ft
 LOW_ALTITUDE_FT = (10.0, 1000.0)  # the low-altitude model's range of validity
 MIN_SAMPLE_TIME = 1e-4           # s
-MAX_POINTS = 10_000_000          # grid points the cache may hold: 160 MB of [u, w]
-CHUNK = 4096                     # grid points generated at a time, on fixed boundaries
 SNAP = 1e-9                      # in samples: a time this close to a grid point is on it
 FILTER_STEP = (1e-8, 100.0)      # airspeed * sample_time / scale length: the filters' range (measured)
 

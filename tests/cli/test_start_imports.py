@@ -6,13 +6,16 @@ scenarios still get them."""
 import subprocess
 import sys
 
+import numpy as np
+
 from conftest import REPO
 
 # Modules a circle without aerodynamics, flown by the built-in law, never needs.
 LAZY = ("planquad.reference.retime", "planquad.reference.waypoints", "numpy.polynomial",
         "planquad.sim.sampled", "planquad.avionics.flight_computer", "planquad.scenario.sweep_spec",
         "planquad.controllers.python_law", "planquad.sim.air", "planquad.sim.aero",
-        "planquad.scenario.wind_sources", "planquad.sim.gusts", "mcap.records")
+        "planquad.scenario.wind_sources", "planquad.sim.gusts", "mcap.records",
+        "planquad.sim.turbulence")
 
 
 def _loaded_after_run(tmp_path, scenario: str) -> set[str]:
@@ -50,3 +53,20 @@ def test_a_sampled_run_with_a_flight_computer_and_a_sweep_block_loads_what_it_fl
         "controller: {sampling: step, rate: 100}\n"
         "sweep: {samples: 2, vary: {plant.mass: {uniform: [0.9, 1.1]}}}\n"))
     assert {"planquad.sim.sampled", "planquad.avionics.flight_computer", "planquad.scenario.sweep_spec"} <= loaded
+
+
+def test_a_run_with_dryden_turbulence_loads_it_and_flies_it_as_a_force(tmp_path):
+    loaded = _loaded_after_run(tmp_path, "name: d\nduration: 0.2\ntrajectory: {type: circle}\n"
+                                         "disturbances: [{type: dryden, intensity: [0.2, 0.1], seed: 1}]\n")
+    assert "planquad.sim.turbulence" in loaded
+    from planquad.scenario.loader import load_resolved
+    from planquad.sim import disturbances
+    from planquad.sim.turbulence import Dryden
+
+    assert disturbances.FORCES == (disturbances.Wind, disturbances.Gust, disturbances.RandomForce,
+                                   disturbances.WhiteForce, Dryden)
+    scenario = load_resolved(tmp_path / "s.yaml")      # the file the run flew
+    dryden, = scenario.disturbances.items
+    assert isinstance(dryden, Dryden) and scenario.disturbances.has_force
+    t = np.linspace(0.0, 0.2, 9)
+    assert np.array_equal(scenario.disturbances.force(t), dryden.at(t)) and np.any(dryden.at(t) != 0)
