@@ -13,7 +13,6 @@ import time
 import numpy as np
 
 from planquad import numerics
-from planquad.controllers.mpc_options import mpc_summary
 from planquad.errors import ControllerError, InfeasibleReference, LogWriteFailed, OutputError, SimulationDiverged
 from planquad.experiments.assemble import feedforward_inversion, initial_state, law_for, plant_for
 from planquad.experiments.pipeline import BackgroundSink
@@ -441,6 +440,13 @@ def lyapunov_margin(scenario: Scenario, until: float, law=None) -> dict | None:
     return best
 
 
+def _mpc_summary(law, steps: int | None) -> tuple[dict | None, list[str]]:
+    """planquad.controllers.mpc_options.mpc_summary: (None, []) without loading that module where
+    it is not loaded (no MpcOptions exists then, so no law is an MPC's: issue 25, item 3)."""
+    mpc_options = sys.modules.get("planquad.controllers.mpc_options")
+    return (None, []) if mpc_options is None else mpc_options.mpc_summary(law, steps)
+
+
 def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wall: float,
              watch: ReversalCounter | None = None) -> dict:
     simulated = outcome.steps * scenario.timestep
@@ -458,7 +464,7 @@ def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wa
     honest = not_resimulable(document(scenario))
     # Only where it cannot (a Python object flew): a log that re-simulates is as it was.
     record = {"resimulable": False, "not_resimulable": "; ".join(honest)} if honest else {}
-    mpc, mpc_warnings = mpc_summary(law, outcome.steps)
+    mpc, mpc_warnings = _mpc_summary(law, outcome.steps)
     if mpc is not None:
         record["mpc"] = mpc
     return {"scenario": scenario.name, "outcome": outcome.status, "reason": outcome.reason,

@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING
 
 from planquad.avionics.estimator import EstimatorOptions
 from planquad.avionics.sensors import Channel, Sensors
-from planquad.controllers.mpc_options import MpcOptions
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import DesignError, Interrupted, ScenarioError
@@ -424,17 +423,20 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict, sampl
     if writer in BEFORE_MPC_FAST and "solver" in controller.keys_given:
         raise problem("solver", f"came with planquad 0.8.0: a log naming planquad {writer} as its writer "
                                 f"cannot hold it")
+    mpc = None
+    if controller["feedback"] == "mpc":
+        from planquad.controllers.mpc_options import MpcOptions     # only an MPC scenario loads it
+
+        mpc = MpcOptions(horizon=int(controller["horizon"]), thrust_rate_limit=controller["thrust_rate_limit"],
+                         attitude_limit=controller["attitude_limit"],
+                         terminal="scipy" if writer in BEFORE_MPC_DOUBLING else "doubling",
+                         formulation="sparse" if writer in BEFORE_MPC_CONDENSED else "condensed",
+                         solver=None if writer in BEFORE_MPC_FAST else controller["solver"])
     return ControllerOptions(
         feedforward=controller["feedforward"], drag=drag, gain=controller["gain"], Qf=controller["Qf"],
         lag_compensation=_lag(controller["lag_compensation"], lag, source, lines),
         integral=_integral(controller["integral"]), adaptation=_adaptation(controller["adaptation"]),
-        sampling=sampling, rate=controller["rate"], delay=controller["delay"],
-        mpc=MpcOptions(horizon=int(controller["horizon"]), thrust_rate_limit=controller["thrust_rate_limit"],
-                       attitude_limit=controller["attitude_limit"],
-                       terminal="scipy" if writer in BEFORE_MPC_DOUBLING else "doubling",
-                       formulation="sparse" if writer in BEFORE_MPC_CONDENSED else "condensed",
-                       solver=None if writer in BEFORE_MPC_FAST else controller["solver"])
-        if controller["feedback"] == "mpc" else None)
+        sampling=sampling, rate=controller["rate"], delay=controller["delay"], mpc=mpc)
 
 
 def feedforward_drag(aerodynamics: Mapping | None, source: str, lines: dict, *,

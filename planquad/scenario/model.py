@@ -14,7 +14,6 @@ from typing import TYPE_CHECKING, Any
 
 from planquad.avionics.estimator import EstimatorOptions
 from planquad.avionics.sensors import Sensors
-from planquad.controllers.mpc_options import MpcOptions
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
 from planquad.factories import NO_TRUST, Trust
@@ -24,8 +23,9 @@ from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.motor import Motor
 from planquad.vehicle.params import Actuator, Vehicle
 
-if TYPE_CHECKING:    # annotations only: a run without a flight computer or a sweep never loads them
+if TYPE_CHECKING:    # annotations only: a run without a flight computer, an MPC or a sweep never loads them
     from planquad.avionics.flight_computer import FlightComputerOptions
+    from planquad.controllers.mpc_options import MpcOptions
     from planquad.scenario.sweep_spec import SweepSpec
 
 

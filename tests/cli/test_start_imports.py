@@ -13,6 +13,7 @@ from conftest import REPO
 # Modules a circle without aerodynamics, flown by the built-in law, never needs.
 LAZY = ("planquad.reference.retime", "planquad.reference.waypoints", "numpy.polynomial",
         "planquad.sim.sampled", "planquad.avionics.flight_computer", "planquad.scenario.sweep_spec",
+        "planquad.controllers.mpc_options",
         "planquad.controllers.python_law", "planquad.sim.air", "planquad.sim.aero",
         "planquad.scenario.wind_sources", "planquad.sim.gusts", "mcap.records",
         "planquad.sim.turbulence")
@@ -70,3 +71,13 @@ def test_a_run_with_dryden_turbulence_loads_it_and_flies_it_as_a_force(tmp_path)
     assert isinstance(dryden, Dryden) and scenario.disturbances.has_force
     t = np.linspace(0.0, 0.2, 9)
     assert np.array_equal(scenario.disturbances.force(t), dryden.at(t)) and np.any(dryden.at(t) != 0)
+
+
+def test_an_mpc_run_loads_its_options_and_logs_its_summary_section(tmp_path):
+    loaded = _loaded_after_run(tmp_path, "name: m\nduration: 0.2\ntrajectory: {type: circle}\n"
+                                         "controller: {feedback: mpc, horizon: 10, rate: 100}\n")
+    assert "planquad.controllers.mpc_options" in loaded
+    from planquad.logs.reader import read_log
+
+    summary = read_log(tmp_path / "s.mcap").summary
+    assert summary["mpc"]["horizon"] == 10 and summary["mpc"]["solves"] == 20
