@@ -31,7 +31,7 @@ from planquad.scenario.model import ControllerOptions, Scenario
 from planquad.scenario.objects import class_path
 from planquad.scenario.schema import INTEGRAL_WEIGHTS, SCENARIO, SWEEP, Fields, Problems, validate
 from planquad.scenario.schema import TRAJECTORY_TYPES  # noqa: F401 (importable from here, as before)
-from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, read_yaml  # noqa: F401 (read_yaml: public here)
+from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, note_read, read_yaml  # noqa: F401 (read_yaml: public here)
 from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, WhiteForce, Wind
 from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.motor import Battery, Motor
@@ -701,6 +701,7 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
     Raises ScenarioError, one line, for the first problem in the file.
     """
     data, lines = _load_yaml(text, source)
+    note_read(text, data)      # what overrides reads of this text (require_described), not read twice
     if legacy_weights and isinstance(data, dict) and isinstance(data.get("controller", {}), dict) \
             and data.get("controller", {}).get("type", "tracking") == "tracking":
         controller = {**LEGACY_WEIGHTS, **(data.get("controller") or {})}

@@ -25,7 +25,7 @@ from planquad.factories import is_factory_path
 from planquad.scenario import objects as objects_module
 from planquad.scenario.objects import is_object
 from planquad.printable import printable
-from planquad.scenario.yaml_lines import MAX_BYTES, MAX_DEPTH, MAX_NODES, read_yaml
+from planquad.scenario.yaml_lines import MAX_BYTES, MAX_DEPTH, MAX_NODES, read_yaml, shared_read
 
 # An index of at most 9 digits: a list of a scenario holds far fewer items than 10^9 (its file is at
 # most 1 MiB), and int() of an index of 4,301 digits or more raises ValueError (a traceback).
@@ -107,8 +107,9 @@ def document(scenario) -> dict:
 
 @functools.lru_cache(maxsize=8)
 def _document(text: str) -> dict:
-    """Read once per text: a sweep edits the same document for every sample (never mutate it)."""
-    return read_yaml(text) or {}
+    """Read once per text: a sweep edits the same document for every sample (never mutate it);
+    the loader's own reading where it just read this text."""
+    return shared_read(text) or {}
 
 
 # libyaml's emitter where PyYAML has it (4x faster), the same text as the pure-Python one.

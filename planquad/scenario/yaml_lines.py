@@ -142,6 +142,26 @@ def read_yaml(text: str) -> Any:
     return _load_yaml(text, "scenario")[0]
 
 
+# The document parse_scenario read last, with its text: a run's require_described reads the
+# same text again right after loading it (issue 25, item 3: ~2 ms of a run's start).
+_last_read: tuple[str, Any] | None = None
+
+
+def note_read(text: str, data: Any) -> None:
+    """parse_scenario's document of `text`, for shared_read (held, never mutated)."""
+    global _last_read
+    _last_read = (text, data)
+
+
+def shared_read(text: str) -> Any:
+    """read_yaml(text), or the document parse_scenario last read from the same text: one object
+    shared with its other readers (planquad.scenario.overrides' cache), so never mutate it."""
+    last = _last_read
+    if last is not None and (last[0] is text or last[0] == text):
+        return last[1]
+    return read_yaml(text)
+
+
 def _load_yaml(text: str, source: str) -> tuple[Any, dict[tuple, int]]:
     loader = None
     try:

@@ -81,3 +81,29 @@ def test_an_mpc_run_loads_its_options_and_logs_its_summary_section(tmp_path):
 
     summary = read_log(tmp_path / "s.mcap").summary
     assert summary["mpc"]["horizon"] == 10 and summary["mpc"]["solves"] == 20
+
+
+def test_a_loaded_scenario_is_held_to_its_text_without_reading_it_again(monkeypatch):
+    """require_described (every run) takes the document the loader just read from the same text;
+    another text is read anew, and a scenario changed behind its text is still refused."""
+    import dataclasses
+
+    import pytest
+
+    from planquad.errors import ScenarioError
+    from planquad.scenario import loader, overrides, yaml_lines
+
+    reads = []
+    real = yaml_lines._load_yaml
+    monkeypatch.setattr(yaml_lines, "_load_yaml", lambda text, source: reads.append(text) or real(text, source))
+    monkeypatch.setattr(loader, "_load_yaml", yaml_lines._load_yaml)
+    overrides._document.cache_clear()
+    scenario = loader.load_resolved(REPO / "scenarios/case_b.yaml")
+    overrides.require_described(scenario)
+    assert len(reads) == 1
+    other = loader.load_resolved(REPO / "scenarios/case_a.yaml")
+    assert yaml_lines.shared_read(scenario.text) == yaml_lines.read_yaml(scenario.text)
+    assert yaml_lines.shared_read(other.text) is overrides._document(other.text)
+    assert len(reads) == 4            # case_a's load; case_b's text read twice above, fresh each time
+    with pytest.raises(ScenarioError, match="no longer match its text"):
+        overrides.require_described(dataclasses.replace(scenario, duration=5.0))
