@@ -17,11 +17,39 @@ from planquad.printable import printable
 ERROR_LIMIT = 2000      # characters of an error's one line
 
 
-def _parser() -> argparse.ArgumentParser:
+class _Skipped:
+    """A command's parser that is not built: takes its arguments and keeps none (_OneCommand)."""
+
+    def add_argument(self, *args, **kwargs) -> "_Skipped":
+        return self
+
+    add_mutually_exclusive_group = add_argument_group = set_defaults = add_argument
+
+
+class _OneCommand:
+    """The commands' action building one command's parser, a _Skipped for each other: `planquad
+    run ...` parses as the whole tree would without paying its ~90 arguments' construction
+    (~5 ms of CPU of a run's start: issue 25, item 3). found: whether that command was added."""
+
+    def __init__(self, commands, name: str):
+        self._commands, self._name, self.found = commands, name, False
+
+    def add_parser(self, name: str, **kwargs):
+        if name != self._name:
+            return _Skipped()
+        self.found = True
+        return self._commands.add_parser(name, **kwargs)
+
+
+def _parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The command line's parser; only: a word that names the command (the first of the
+    arguments) to build that command's parser alone, the whole tree where it names none."""
     parser = argparse.ArgumentParser(
         prog="planquad",
         description="Inversion-based feedforward + time-varying LQR for a planar quadrotor, in MuJoCo.")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    if only is not None:
+        commands = _OneCommand(commands, only)
     run = commands.add_parser("run", help="simulate a scenario, write its MCAP log, print a summary",
                               description="Simulate SCENARIO (YAML) closed-loop in MuJoCo; log every "
                                           "step to MCAP and print the tracking errors.")
@@ -165,6 +193,8 @@ def _parser() -> argparse.ArgumentParser:
                              "SI units), printing the largest deviation of each")
     _trust_options(replay)
     replay.set_defaults(handler=_replay)
+    if only is not None and not commands.found:
+        return _parser()            # no command's name: the whole tree's parser says so
     return parser
 
 
@@ -736,7 +766,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"planquad: error: --set {printable(loose, 120)!r}: expected PATH=VALUE in one word, "
               f"e.g. --set plant.mass=1.2", file=sys.stderr)
         return 2
-    args = _parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    args = _parser(words[0] if words and not words[0].startswith("-") else None).parse_args(argv)
     _COMMAND[0] = argv is None          # the process is the command (its arguments from sys.argv)
     _COMMAND[1] = args.command
     if args.command != "run":           # run says when its modules are in
