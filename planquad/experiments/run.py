@@ -13,7 +13,6 @@ import time
 import numpy as np
 
 from planquad import numerics
-from planquad.controllers.mpc_options import mpc_summary
 from planquad.errors import ControllerError, InfeasibleReference, LogWriteFailed, OutputError, SimulationDiverged
 from planquad.experiments.assemble import feedforward_inversion, initial_state, law_for, plant_for
 from planquad.experiments.pipeline import BackgroundSink
@@ -28,11 +27,10 @@ from planquad.scenario.loader import load_resolved
 from planquad.scenario.model import Scenario
 from planquad.scenario.objects import not_resimulable
 from planquad.scenario.overrides import document, require_described
-from planquad.sim.continuous import Outcome
+from planquad.sim.continuous import Outcome, simulate
 from planquad.sim.metrics import TrackingStats
 from planquad.sim.records import StepBlock, logged_states
 from planquad.experiments.advice import command_watch, design_warnings, run_warnings
-from planquad.sim.sampled import engine_for
 from planquad.sim.watch import ReversalCounter
 from planquad.version import __version__
 
@@ -357,11 +355,22 @@ def log_writer(path: pathlib.Path, scenario: Scenario, plant, law, *, text: str,
                         motor_names=() if plant.motor is None else plant.motor.log_names(), encoding=encoding)
 
 
+def _engine(sampling: str, warning_field: int):
+    """planquad.sim.sampled.engine_for(sampling, warning_field=...): the continuous engine
+    (simulate) for any sampling but "step", without importing the sampled engine's module,
+    which a continuous run never uses (issue 25, item 3: start-up)."""
+    if sampling != "step":
+        return simulate
+    from planquad.sim.sampled import engine_for
+
+    return engine_for(sampling, warning_field=warning_field)
+
+
 def simulate_with(plant, law, sink, *, sampling: str = "continuous", warning_field: int = 1,
                   **options) -> Outcome:
     """simulate() (or, sampling "step", simulate_sampled()) with every block handed to `sink`
     on a worker thread (overlapping the stepping); warning_field: a Scenario's (engine_for)."""
-    engine = engine_for(sampling, warning_field=warning_field)
+    engine = _engine(sampling, warning_field)
     with BackgroundSink(sink) as background, _quick_thread_switches():
         return engine(plant, law, sink=background, **options)
 
@@ -431,6 +440,13 @@ def lyapunov_margin(scenario: Scenario, until: float, law=None) -> dict | None:
     return best
 
 
+def _mpc_summary(law, steps: int | None) -> tuple[dict | None, list[str]]:
+    """planquad.controllers.mpc_options.mpc_summary: (None, []) without loading that module where
+    it is not loaded (no MpcOptions exists then, so no law is an MPC's: issue 25, item 3)."""
+    mpc_options = sys.modules.get("planquad.controllers.mpc_options")
+    return (None, []) if mpc_options is None else mpc_options.mpc_summary(law, steps)
+
+
 def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wall: float,
              watch: ReversalCounter | None = None) -> dict:
     simulated = outcome.steps * scenario.timestep
@@ -448,7 +464,7 @@ def _summary(scenario: Scenario, law, outcome: Outcome, stats: TrackingStats, wa
     honest = not_resimulable(document(scenario))
     # Only where it cannot (a Python object flew): a log that re-simulates is as it was.
     record = {"resimulable": False, "not_resimulable": "; ".join(honest)} if honest else {}
-    mpc, mpc_warnings = mpc_summary(law, outcome.steps)
+    mpc, mpc_warnings = _mpc_summary(law, outcome.steps)
     if mpc is not None:
         record["mpc"] = mpc
     return {"scenario": scenario.name, "outcome": outcome.status, "reason": outcome.reason,

@@ -14,10 +14,10 @@ import os
 import pathlib
 import re
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 from planquad.avionics.estimator import EstimatorOptions
 from planquad.avionics.sensors import Channel, Sensors
-from planquad.controllers.mpc_options import MpcOptions
 from planquad.controllers.tracking import Adaptation
 from planquad.controllers.weights import LqrWeights
 from planquad.errors import DesignError, Interrupted, ScenarioError
@@ -31,9 +31,7 @@ from planquad.scenario.model import ControllerOptions, Scenario
 from planquad.scenario.objects import class_path
 from planquad.scenario.schema import INTEGRAL_WEIGHTS, SCENARIO, SWEEP, Fields, Problems, validate
 from planquad.scenario.schema import TRAJECTORY_TYPES  # noqa: F401 (importable from here, as before)
-from planquad.scenario.sweep_spec import SweepSpec, is_seed_path
-from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, read_yaml  # noqa: F401 (read_yaml: public here)
-from planquad.sim.turbulence import Dryden
+from planquad.scenario.yaml_lines import MAX_BYTES, _load_yaml, _problem, note_read, read_yaml  # noqa: F401 (read_yaml: public here)
 from planquad.sim.disturbances import Disturbances, Gust, RandomForce, RotorLoss, SensorNoise, WhiteForce, Wind
 from planquad.vehicle.drag import RotorDrag
 from planquad.vehicle.motor import Battery, Motor
@@ -41,10 +39,14 @@ from planquad.vehicle.params import Actuator, Vehicle
 from planquad.version import (BEFORE_FIXED_SOLVE, BEFORE_HELD_NOISE, BEFORE_MPC_CONDENSED, BEFORE_MPC_DOUBLING,
                               BEFORE_MPC_FAST, BEFORE_WARNING_COUNT)
 
+if TYPE_CHECKING:    # an annotation only: a scenario without a sweep never loads it (_sweep imports it)
+    from planquad.scenario.sweep_spec import SweepSpec
+
 MAX_STEPS = cost.MAX_STEPS
 EMPTY: Mapping = {}      # never mutated (a dict: a Scenario must pickle, for Dask)
 _TRAJECTORIES = {"hover": Hover, "circle": Circle, "figure_eight": FigureEight}
-_DISTURBANCES = {"wind": Wind, "gust": Gust, "random_force": RandomForce, "white_force": WhiteForce, "dryden": Dryden,
+# "dryden": planquad.sim.turbulence.Dryden, imported where one is built (_disturbances)
+_DISTURBANCES = {"wind": Wind, "gust": Gust, "random_force": RandomForce, "white_force": WhiteForce,
                  "sensor_noise": SensorNoise, "rotor_loss": RotorLoss}
 
 
@@ -421,17 +423,20 @@ def _controller_options(controller: Fields, lag, source: str, lines: dict, sampl
     if writer in BEFORE_MPC_FAST and "solver" in controller.keys_given:
         raise problem("solver", f"came with planquad 0.8.0: a log naming planquad {writer} as its writer "
                                 f"cannot hold it")
+    mpc = None
+    if controller["feedback"] == "mpc":
+        from planquad.controllers.mpc_options import MpcOptions     # only an MPC scenario loads it
+
+        mpc = MpcOptions(horizon=int(controller["horizon"]), thrust_rate_limit=controller["thrust_rate_limit"],
+                         attitude_limit=controller["attitude_limit"],
+                         terminal="scipy" if writer in BEFORE_MPC_DOUBLING else "doubling",
+                         formulation="sparse" if writer in BEFORE_MPC_CONDENSED else "condensed",
+                         solver=None if writer in BEFORE_MPC_FAST else controller["solver"])
     return ControllerOptions(
         feedforward=controller["feedforward"], drag=drag, gain=controller["gain"], Qf=controller["Qf"],
         lag_compensation=_lag(controller["lag_compensation"], lag, source, lines),
         integral=_integral(controller["integral"]), adaptation=_adaptation(controller["adaptation"]),
-        sampling=sampling, rate=controller["rate"], delay=controller["delay"],
-        mpc=MpcOptions(horizon=int(controller["horizon"]), thrust_rate_limit=controller["thrust_rate_limit"],
-                       attitude_limit=controller["attitude_limit"],
-                       terminal="scipy" if writer in BEFORE_MPC_DOUBLING else "doubling",
-                       formulation="sparse" if writer in BEFORE_MPC_CONDENSED else "condensed",
-                       solver=None if writer in BEFORE_MPC_FAST else controller["solver"])
-        if controller["feedback"] == "mpc" else None)
+        sampling=sampling, rate=controller["rate"], delay=controller["delay"], mpc=mpc)
 
 
 def feedforward_drag(aerodynamics: Mapping | None, source: str, lines: dict, *,
@@ -520,6 +525,8 @@ def _sweep(block: Fields | None, source: str, lines: dict) -> SweepSpec | None:
     """The sweep block as a SweepSpec; its consistency errors carry the block's line."""
     if block is None:
         return None
+    from planquad.scenario.sweep_spec import SweepSpec, is_seed_path   # a scenario without a sweep never loads it
+
     for field, values in block["grid"].items():
         if is_seed_path(field) and any(abs(v) > 2**53 for v in values):
             # the grid is a table of floats: a seed beyond 2^53 would be flown as another one
@@ -556,8 +563,12 @@ def _disturbances(items: tuple[Fields, ...], timestep: float, source: str, lines
             settings["held_in_step"] = not legacy
         if "rotor" in settings:   # checked as a number (1 or 2), used as an index
             settings["rotor"] = int(settings["rotor"])
+        if item["type"] == "dryden":
+            from planquad.sim.turbulence import Dryden as kind
+        else:
+            kind = _DISTURBANCES[item["type"]]
         try:
-            return _DISTURBANCES[item["type"]](**settings)
+            return kind(**settings)
         except ValueError as error:
             path = ("disturbances", i)
             raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path, str(error)) from None
@@ -690,6 +701,7 @@ def parse_scenario(text: str, *, source: str, defaults: Vehicle,
     Raises ScenarioError, one line, for the first problem in the file.
     """
     data, lines = _load_yaml(text, source)
+    note_read(text, data)      # what overrides reads of this text (require_described), not read twice
     if legacy_weights and isinstance(data, dict) and isinstance(data.get("controller", {}), dict) \
             and data.get("controller", {}).get("type", "tracking") == "tracking":
         controller = {**LEGACY_WEIGHTS, **(data.get("controller") or {})}

@@ -6,12 +6,17 @@ scenarios still get them."""
 import subprocess
 import sys
 
+import numpy as np
+
 from conftest import REPO
 
 # Modules a circle without aerodynamics, flown by the built-in law, never needs.
 LAZY = ("planquad.reference.retime", "planquad.reference.waypoints", "numpy.polynomial",
+        "planquad.sim.sampled", "planquad.avionics.flight_computer", "planquad.scenario.sweep_spec",
+        "planquad.controllers.mpc_options",
         "planquad.controllers.python_law", "planquad.sim.air", "planquad.sim.aero",
-        "planquad.scenario.wind_sources", "planquad.sim.gusts")
+        "planquad.scenario.wind_sources", "planquad.sim.gusts", "mcap.records",
+        "planquad.sim.turbulence")
 
 
 def _loaded_after_run(tmp_path, scenario: str) -> set[str]:
@@ -41,3 +46,64 @@ def test_a_waypoint_run_with_aerodynamics_loads_what_it_flies(tmp_path):
         "aerodynamics: {preset: half_kg}\nwind: {mean: [1.0, 0.0]}\n"))
     assert {"planquad.reference.waypoints", "planquad.sim.air", "planquad.sim.aero",
             "planquad.scenario.wind_sources"} <= loaded
+
+
+def test_a_sampled_run_with_a_flight_computer_and_a_sweep_block_loads_what_it_flies(tmp_path):
+    loaded = _loaded_after_run(tmp_path, (
+        "name: s\nduration: 0.2\ntrajectory: {type: circle}\n"
+        "controller: {sampling: step, rate: 100}\n"
+        "sweep: {samples: 2, vary: {plant.mass: {uniform: [0.9, 1.1]}}}\n"))
+    assert {"planquad.sim.sampled", "planquad.avionics.flight_computer", "planquad.scenario.sweep_spec"} <= loaded
+
+
+def test_a_run_with_dryden_turbulence_loads_it_and_flies_it_as_a_force(tmp_path):
+    loaded = _loaded_after_run(tmp_path, "name: d\nduration: 0.2\ntrajectory: {type: circle}\n"
+                                         "disturbances: [{type: dryden, intensity: [0.2, 0.1], seed: 1}]\n")
+    assert "planquad.sim.turbulence" in loaded
+    from planquad.scenario.loader import load_resolved
+    from planquad.sim import disturbances
+    from planquad.sim.turbulence import Dryden
+
+    assert disturbances.FORCES == (disturbances.Wind, disturbances.Gust, disturbances.RandomForce,
+                                   disturbances.WhiteForce, Dryden)
+    scenario = load_resolved(tmp_path / "s.yaml")      # the file the run flew
+    dryden, = scenario.disturbances.items
+    assert isinstance(dryden, Dryden) and scenario.disturbances.has_force
+    t = np.linspace(0.0, 0.2, 9)
+    assert np.array_equal(scenario.disturbances.force(t), dryden.at(t)) and np.any(dryden.at(t) != 0)
+
+
+def test_an_mpc_run_loads_its_options_and_logs_its_summary_section(tmp_path):
+    loaded = _loaded_after_run(tmp_path, "name: m\nduration: 0.2\ntrajectory: {type: circle}\n"
+                                         "controller: {feedback: mpc, horizon: 10, rate: 100}\n")
+    assert "planquad.controllers.mpc_options" in loaded
+    from planquad.logs.reader import read_log
+
+    summary = read_log(tmp_path / "s.mcap").summary
+    assert summary["mpc"]["horizon"] == 10 and summary["mpc"]["solves"] == 20
+
+
+def test_a_loaded_scenario_is_held_to_its_text_without_reading_it_again(monkeypatch):
+    """require_described (every run) takes the document the loader just read from the same text;
+    another text is read anew, and a scenario changed behind its text is still refused."""
+    import dataclasses
+
+    import pytest
+
+    from planquad.errors import ScenarioError
+    from planquad.scenario import loader, overrides, yaml_lines
+
+    reads = []
+    real = yaml_lines._load_yaml
+    monkeypatch.setattr(yaml_lines, "_load_yaml", lambda text, source: reads.append(text) or real(text, source))
+    monkeypatch.setattr(loader, "_load_yaml", yaml_lines._load_yaml)
+    overrides._document.cache_clear()
+    scenario = loader.load_resolved(REPO / "scenarios/case_b.yaml")
+    overrides.require_described(scenario)
+    assert len(reads) == 1
+    other = loader.load_resolved(REPO / "scenarios/case_a.yaml")
+    assert yaml_lines.shared_read(scenario.text) == yaml_lines.read_yaml(scenario.text)
+    assert yaml_lines.shared_read(other.text) is overrides._document(other.text)
+    assert len(reads) == 4            # case_a's load; case_b's text read twice above, fresh each time
+    with pytest.raises(ScenarioError, match="no longer match its text"):
+        overrides.require_described(dataclasses.replace(scenario, duration=5.0))
