@@ -29,6 +29,7 @@ from planquad.reference.shapes import Circle, FigureEight, Hover
 from planquad.scenario import cost
 from planquad.scenario.model import ControllerOptions, Scenario
 from planquad.scenario.objects import class_path
+from planquad.scenario.releases import refuse_newer_fields
 from planquad.scenario.schema import INTEGRAL_WEIGHTS, SCENARIO, SWEEP, Fields, Problems, validate
 from planquad.scenario.schema import TRAJECTORY_TYPES  # noqa: F401 (importable from here, as before)
 from planquad.scenario.sweep_spec import SweepSpec, is_seed_path
@@ -723,6 +724,7 @@ def scenario_from_data(data, *, text: str, source: str, defaults: Vehicle, path:
 
     if writer in BEFORE_HELD_NOISE:
         _came_with_0_6(spec, source, lines)
+    refuse_newer_fields(data, writer, source, lines)    # a newer log relabelled an older release's
     name = spec["name"] if spec["name"] is not None else (path.stem if path else "scenario")
     # Vehicle fields fall back one by one: the model's to the MJCF's, the plant's to the model's.
     model = dataclasses.replace(defaults, **spec["model"].given())
