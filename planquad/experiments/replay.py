@@ -163,11 +163,15 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
         # between a held law's ticks run in C (planquad.sim.native.held: the Python loop's bits,
         # its Outcome.law still "python"); any other such law runs in Python as with False.
         native = None
-    if native and not law.native and not hasattr(law, "not_native_because"):
-        # A law that has no native twin anywhere (a Python controller) cannot have flown
-        # natively: the summary claims what no machine could do, so not "not provable here".
-        raise VerifyFailed(f"{path}: not reproduced: summary.law 'native', but {_printable(repr(law))} has "
-                           f"no native twin on any machine (it runs in Python)")
+    if native and not law.native and not hasattr(law, "address"):
+        # A law that has no native twin anywhere (a Python controller; a flight computer whose law,
+        # filter or gains run in Python: the MPC, a 0.6.0 log's LAPACK filter, the discrete design)
+        # cannot have flown natively: the summary claims what no machine could do, so not "not
+        # provable here". Only a compiled controller is native on another machine (one with numba).
+        because = getattr(law, "not_native_because", None) or "it runs in Python"
+        raise VerifyFailed(f"{path}: not reproduced: summary.law: logged 'native', re-derived 'python' "
+                           f"({_printable(repr(law))} has no native twin on any machine: "
+                           f"{_printable(because, 160, quote=False)})")
     with meter:
         outcome = engine_for(scenario.controller.sampling, warning_field=scenario.warning_field)(
             plant, law, n_steps=n_steps, x0=initial_state(scenario),
