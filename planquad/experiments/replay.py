@@ -129,6 +129,7 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
                                   path=pathlib.Path(folder, f"{stem}.yaml"),
                                   legacy_weights=written_by(log) in BEFORE_BRYSON, writer=written_by(log),
                                   trust=(trust or NO_TRUST).without_files().pinning(summary.get("controller")))
+        _require_nominal(path, text, scenario, nominal)
         scenario = dataclasses.replace(scenario, model=nominal)
         law = law_for(scenario)     # a user's controller: its module imported (exit 2, one line, if it can't be)
         plant = plant_for(scenario, law)   # from the scenario and the MJCF: never the log's own MJB
@@ -385,6 +386,28 @@ def refuse_objects(path: pathlib.Path, text: str) -> None:
                              f"planquad.fly(scenario, trajectory=..., controller=...) from the Python that "
                              f"made the object, or give its class a factory (@planquad.factory) and params "
                              f"so that its logs re-simulate")
+
+
+def _require_nominal(path: pathlib.Path, text: str, scenario, nominal) -> None:
+    """LogError (exit 2, one line) unless the nominal model the log's metadata records (model.*, which
+    the law is re-designed with) is the one its scenario.yaml resolves to: the fields its `model:`
+    block gives, the others its MJCF's (the shipped one, or its model_file), as `planquad run` resolves
+    them. Else a log whose scenario says one nominal model verifies the data another one flew."""
+    from planquad.scenario.yaml_lines import read_yaml
+    from planquad.sim.plant import MODEL_PATH, default_vehicle
+    from planquad.vehicle.params import Vehicle
+
+    doc = read_yaml(text)
+    block = doc.get("model") if isinstance(doc, dict) else None
+    given = set(block) if isinstance(block, dict) else set()
+    base = default_vehicle(scenario.model_file or MODEL_PATH)
+    for field in dataclasses.fields(Vehicle):
+        source = scenario.model if field.name in given else base
+        wanted, held = float(getattr(source, field.name)), float(getattr(nominal, field.name))
+        if struct.pack("<d", wanted) != struct.pack("<d", held):
+            where = f"its model.{field.name}" if field.name in given else f"its model file's (no model.{field.name})"
+            raise LogError(f"{path}: its metadata's nominal model.{field.name} {held!r} is not the one its "
+                           f"scenario.yaml gives ({where}: {wanted!r}); the log is not what its scenario flew")
 
 
 def _stats_of(steps: StepBlock):
