@@ -10,6 +10,8 @@ verified.
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from conftest import logged_run, verify_here
@@ -70,6 +72,7 @@ def _dressed(log, version: str):
     ("0.6.0", "trajectory: {type: rest_to_rest, start: [0, 0], end: [0, 0.5], duration: 2.0, t0: 0.0}\n",
      ("--log-encoding", "json")),     # 0.6.0 wrote JSON steps
     ("0.7.0", "sensors: null\n", ()),
+    ("0.1.0", "disturbances: [{type: dryden, seed: 1}]\n", ("--log-encoding", "json")),
 ])
 def test_a_log_dressed_as_an_earlier_release_with_a_newer_field_is_refused(tmp_path, capsys, version, body, options):
     text = "name: dressed\nduration: 0.2\n" + body
@@ -80,3 +83,29 @@ def test_a_log_dressed_as_an_earlier_release_with_a_newer_field_is_refused(tmp_p
     dressed.write_bytes(rebuilt(_dressed(records(genuine.read_bytes()), version)))
     code, out, err = verify_here(dressed, capsys)
     assert code == 2 and f"came with planquad 0.{int(version[2]) + 1}.0" in err and "verified" not in out, (out, err)
+
+
+CAME_WITH_0_2 = {
+    "sensors": "sensors: {position: {rate: 100, std: [0.001, 0.001]}}\ncontroller: {rate: 100}\n",
+    "disturbances[0].type": "disturbances: [{type: dryden, seed: 1}]\n",
+    "disturbances[1].type": "disturbances: [{type: wind, force: [0.1, 0.0]}, {type: white_force, std: [0.1, 0.1]}]\n",
+    "controller.gain": "controller: {gain: discrete, rate: 100}\n",
+    "controller.rate": "controller: {rate: 100}\n",
+    "controller.type": "controller: {type: tracking}\n",
+}
+
+
+@pytest.mark.parametrize("field", sorted(CAME_WITH_0_2))
+def test_a_log_naming_0_1_0_cannot_hold_what_came_with_0_2_0(field):
+    """0.1.0's scenario (pydantic models, planquad/scenario.py at 2872ed8^) had no sensors,
+    estimator, Dryden or white-force disturbance, discrete design, control rate or delay, controller
+    type, factory or params; a 0.1.0 log that names one is a newer log relabelled."""
+    from planquad.errors import ScenarioError
+    from planquad.scenario.loader import parse_scenario
+    from planquad.sim.plant import default_vehicle
+
+    text = "duration: 1.0\n" + CAME_WITH_0_2[field]
+    for writer in ("0.2.0", None):
+        parse_scenario(text, source="log.mcap:scenario.yaml", defaults=default_vehicle(), writer=writer)
+    with pytest.raises(ScenarioError, match=re.escape(field) + r": .*came with planquad 0\.2\.0: a log naming planquad 0\.1\.0"):
+        parse_scenario(text, source="log.mcap:scenario.yaml", defaults=default_vehicle(), writer="0.1.0")
