@@ -131,6 +131,7 @@ def _layout(sweep: _Sweep, meta: dict) -> dict[str, Expected]:
     then that it is this sweep's from these inputs (naming the first input that changed),
     then its shards."""
     _check_meta_form(meta)
+    _check_written_under(meta["written_by"])
     check_resumable(SweepCheckpoint(meta["fingerprint"], {}, {}, meta["inputs"]), sweep.inputs, sweep.fingerprint)
     _check_meta_shards(sweep, meta)
     expected = {}
@@ -167,9 +168,13 @@ def _need(ok: bool, what: str) -> None:
 
 def _check_meta_form(meta: dict) -> None:
     need = _need
-    need(set(meta) == {"fingerprint", "inputs", "finished", "interrupted"},
-         "expected the keys fingerprint, inputs, finished, interrupted (a checkpoint written before "
-         "planquad recorded its inputs cannot be resumed: start again with --force)")
+    need(set(meta) == {"fingerprint", "inputs", "finished", "interrupted", "written_by"},
+         "expected the keys fingerprint, inputs, finished, interrupted, written_by (a checkpoint written "
+         "before planquad recorded its inputs and its environment cannot be resumed: start again with --force)")
+    written = meta["written_by"]
+    need(isinstance(written, dict) and 0 < len(written) <= 64 and all(
+        isinstance(k, str) and isinstance(v, str) and len(k) <= 64 and len(v) <= 200 for k, v in written.items()),
+        "written_by: expected the planquad and environment it was flown under (names and versions)")
     need(isinstance(meta["fingerprint"], str) and re.fullmatch("[0-9a-f]{64}", meta["fingerprint"]) is not None,
          "fingerprint: expected 64 hex digits")
     inputs = meta["inputs"]
@@ -180,6 +185,23 @@ def _check_meta_form(meta: dict) -> None:
              and len(entry["path"]) <= 4096 and isinstance(entry["sha256"], str)
              and re.fullmatch("[0-9a-f]{64}", entry["sha256"]) is not None,
              "inputs: expected each a path and a SHA-256")
+
+
+def _check_written_under(written: dict) -> None:
+    """CheckpointError unless the checkpoint's rows were flown under this planquad and environment
+    (versions, CPU kernels: planquad.numerics.environment): a resume elsewhere would finish the
+    table with another release's or machine's bits beside them, which the spot check of a few rows
+    need not see (a change that moves some rows only: 0.8.0's warning count)."""
+    from planquad.experiments.sweep_outputs import written_under
+    from planquad.printable import printable
+
+    here = written_under()
+    for key in sorted(set(written) | set(here)):
+        if written.get(key) != here.get(key):
+            raise CheckpointError(
+                f"meta: written_by: its rows were flown under {key} {printable(written.get(key, 'unrecorded'), 60)}, "
+                f"this is {key} {printable(here.get(key, 'unrecorded'), 60)}; a resume here would finish the table "
+                f"with other bits beside them: resume it where it was interrupted, or start again with --force")
 
 
 def _check_meta_shards(sweep: _Sweep, meta: dict) -> None:

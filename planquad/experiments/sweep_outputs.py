@@ -136,7 +136,8 @@ def write_checkpoint(checkpoint: SweepCheckpoint, out_dir: pathlib.Path) -> path
     """An interrupted sweep's checkpoint as one npz (plain arrays, no pickles, stored
     uncompressed), atomically; its meta records the SHA-256 of every input (sweep_inputs)."""
     arrays, meta = {}, {"fingerprint": checkpoint.fingerprint, "inputs": checkpoint.inputs,
-                        "finished": sorted(checkpoint.finished), "interrupted": {}}
+                        "finished": sorted(checkpoint.finished), "interrupted": {},
+                        "written_by": written_under()}
     for first, rows in checkpoint.finished.items():
         arrays.update(_columns(f"rows.{first}", rows))
     for first, shard in checkpoint.interrupted.items():
@@ -151,6 +152,15 @@ def write_checkpoint(checkpoint: SweepCheckpoint, out_dir: pathlib.Path) -> path
         with open(partial, "wb") as f:
             np.savez(f, **arrays)
     return target
+
+
+def written_under() -> dict[str, str]:
+    """The planquad and the environment a checkpoint's rows were flown under (its versions and
+    numerics: planquad.numerics.environment): a resume under others would mix two runs' bits."""
+    from planquad.numerics import environment
+    from planquad.version import __version__
+
+    return {"planquad": __version__, **environment()}
 
 
 def _columns(prefix: str, rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
