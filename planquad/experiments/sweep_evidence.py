@@ -39,6 +39,7 @@ from planquad.experiments.sweep import (
     sweep_inputs,
 )
 from planquad.experiments.sweep_outputs import CHECKPOINT, Expected, read_checkpoint
+from planquad.printable import printable
 from planquad.scenario.sweep_spec import SweepSpec
 
 SPOT_ROWS = 3                   # finished rows a resume re-simulates, chosen at random
@@ -193,7 +194,6 @@ def _check_written_under(written: dict) -> None:
     table with another release's or machine's bits beside them, which the spot check of a few rows
     need not see (a change that moves some rows only: 0.8.0's warning count)."""
     from planquad.experiments.sweep_outputs import written_under
-    from planquad.printable import printable
 
     here = written_under()
     for key in sorted(set(written) | set(here)):
@@ -661,12 +661,47 @@ def _check_summary(summary: dict, tables: dict, spec: SweepSpec, scenario) -> No
 
     columns = _typed_columns(tables, spec.fields)
     derived = json.loads(json.dumps(SweepResult(spec.fields, columns).summary()))
-    recorded = {"fields": spec.fields, "seed": spec.seed, "grid": bool(spec.grid), "scenario": scenario.name}
-    derived.update({key: value for key, value in recorded.items() if key in summary})    # the CLI's
+    # What `planquad sweep` adds (write_tables' extra): all of it or none (a table written from
+    # Python without it), each the sweep's; the engine the machine's, a name; nothing else.
+    added = [key for key in CLI_SUMMARY if key in summary]
+    if added and len(added) != len(CLI_SUMMARY):
+        missing = next(key for key in CLI_SUMMARY if key not in summary)
+        raise VerifyFailed(f"summary.json: {missing} is missing, which `planquad sweep` writes beside "
+                           f"{', '.join(added[:3])}")
+    unknown = sorted(key for key in summary if key not in derived and key not in CLI_SUMMARY)
+    if unknown:
+        raise VerifyFailed(f"summary.json: {printable(unknown[0], 60)} is no field a sweep writes")
+    if added:
+        from planquad.experiments.run import lyapunov_margin
+
+        derived.update({"fields": spec.fields, "seed": spec.seed, "grid": bool(spec.grid), "scenario": scenario.name,
+                        "sampling": "step",
+                        "lyapunov_margin": json.loads(json.dumps(lyapunov_margin(scenario, scenario.duration)))})
+        engine = summary["engine"]
+        if not (isinstance(engine, str) and 0 < len(engine) <= 200 and engine.isprintable()):
+            raise VerifyFailed(f"summary.json: engine is {printable(engine, 60)}, expected the name of what flew "
+                               f"it (local, LocalCluster(N), a scheduler's address, mjx (device))")
+        if not isinstance(summary["inputs"], dict) or set(summary["inputs"]) != set(sweep_inputs(scenario)):
+            raise VerifyFailed("summary.json: inputs are not the scenario and the files it names")
     for key, want in derived.items():
-        if key not in summary or summary[key] != want:
+        if key not in summary or not _same_json(summary[key], want):
             got = summary.get(key, "nothing")
             raise VerifyFailed(f"summary.json: {key} is {str(got)[:80]}, the table gives {str(want)[:80]}")
+
+
+# What `planquad sweep` writes into summary.json beside the table's figures (cli.app's `extra`).
+CLI_SUMMARY = ("scenario", "fields", "seed", "grid", "engine", "sampling", "inputs", "lyapunov_margin")
+
+
+def _same_json(a, b) -> bool:
+    """Equal JSON values of one type each (a bool is no number; floats by their bits, NaN equal)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same_json(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same_json(x, y) for x, y in zip(a, b))
+    if type(a) is float and type(b) is float:
+        return (a != a and b != b) or np.float64(a).tobytes() == np.float64(b).tobytes()
+    return type(a) is type(b) and a == b
 
 
 def _typed_columns(tables: dict, fields: list[str]) -> dict[str, np.ndarray]:
