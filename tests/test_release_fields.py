@@ -13,7 +13,6 @@ from __future__ import annotations
 import re
 
 import pytest
-
 from conftest import logged_run, verify_here
 from log_records import rebuilt, records
 
@@ -23,10 +22,10 @@ NEWER = {
     "plant.actuator.model": ("plant: {actuator: {model: lag, time_constant: 0.01}}\n", "0.6.0"),
     "trajectory.t0": ("trajectory: {type: rest_to_rest, start: [0, 0], end: [1, 0], duration: 1.0, t0: 0.0}\n",
                       "0.7.0"),
-    "trajectory.t0 (waypoints)": ("trajectory: {type: waypoints, points: [[0, 0], [1, 0]], max_speed: 1.0, "
-                                  "max_acceleration: 1.0, t0: 0.0}\n", "0.7.0"),
-    "trajectory.reference.t0": ("trajectory: {type: retimed, reference: {type: rest_to_rest, start: [0, 0], "
-                                "end: [1, 0], duration: 1.0, t0: 0.0}, duration: 1.0, rates: [1.0]}\n", "0.7.0"),
+    "trajectory.t0 (waypoints)": (("trajectory: {type: waypoints, points: [[0, 0], [1, 0]], max_speed: 1.0, "
+                                   "max_acceleration: 1.0, t0: 0.0}\n"), "0.7.0"),
+    "trajectory.reference.t0": (("trajectory: {type: retimed, reference: {type: rest_to_rest, start: [0, 0], "
+                                 "end: [1, 0], duration: 1.0, t0: 0.0}, duration: 1.0, rates: [1.0]}\n"), "0.7.0"),
     "sensors": ("sensors: null\n", "0.8.0"),
 }
 RELEASES = ("0.1.0", "0.2.0", "0.3.0", "0.4.0", "0.5.0", "0.6.0", "0.7.0", "0.8.0")

@@ -700,7 +700,7 @@ def _same_json(a, b) -> bool:
     if isinstance(a, list) and isinstance(b, list):
         return len(a) == len(b) and all(_same_json(x, y) for x, y in zip(a, b))
     if type(a) is float and type(b) is float:
-        return (a != a and b != b) or np.float64(a).tobytes() == np.float64(b).tobytes()
+        return bool(np.isnan(a) and np.isnan(b)) or np.float64(a).tobytes() == np.float64(b).tobytes()
     return type(a) is type(b) and a == b
 
 

@@ -11,8 +11,6 @@ compiled controller (numba missing here) is native elsewhere.
 from __future__ import annotations
 
 import orjson
-import pytest
-
 from conftest import logged_run, verify_here
 from log_records import rebuilt, records
 

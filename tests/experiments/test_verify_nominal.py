@@ -9,7 +9,6 @@ flown) verified: the scenario a reader re-flies is not the one that produced the
 from __future__ import annotations
 
 import pytest
-
 from conftest import logged_run, verify_here
 from log_records import rebuilt, records
 
