@@ -129,6 +129,7 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
                                   path=pathlib.Path(folder, f"{stem}.yaml"),
                                   legacy_weights=written_by(log) in BEFORE_BRYSON, writer=written_by(log),
                                   trust=(trust or NO_TRUST).without_files().pinning(summary.get("controller")))
+        _require_nominal(path, text, scenario, nominal)
         scenario = dataclasses.replace(scenario, model=nominal)
         law = law_for(scenario)     # a user's controller: its module imported (exit 2, one line, if it can't be)
         plant = plant_for(scenario, law)   # from the scenario and the MJCF: never the log's own MJB
@@ -163,11 +164,15 @@ def verify(path: pathlib.Path, log: RunLog, *, tolerance: float | None = None, t
         # between a held law's ticks run in C (planquad.sim.native.held: the Python loop's bits,
         # its Outcome.law still "python"); any other such law runs in Python as with False.
         native = None
-    if native and not law.native and not hasattr(law, "not_native_because"):
-        # A law that has no native twin anywhere (a Python controller) cannot have flown
-        # natively: the summary claims what no machine could do, so not "not provable here".
-        raise VerifyFailed(f"{path}: not reproduced: summary.law 'native', but {_printable(repr(law))} has "
-                           f"no native twin on any machine (it runs in Python)")
+    if native and not law.native and not hasattr(law, "address"):
+        # A law that has no native twin anywhere (a Python controller; a flight computer whose law,
+        # filter or gains run in Python: the MPC, a 0.6.0 log's LAPACK filter, the discrete design)
+        # cannot have flown natively: the summary claims what no machine could do, so not "not
+        # provable here". Only a compiled controller is native on another machine (one with numba).
+        because = getattr(law, "not_native_because", None) or "it runs in Python"
+        raise VerifyFailed(f"{path}: not reproduced: summary.law: logged 'native', re-derived 'python' "
+                           f"({_printable(repr(law))} has no native twin on any machine: "
+                           f"{_printable(because, 160, quote=False)})")
     with meter:
         outcome = engine_for(scenario.controller.sampling, warning_field=scenario.warning_field)(
             plant, law, n_steps=n_steps, x0=initial_state(scenario),
@@ -381,6 +386,28 @@ def refuse_objects(path: pathlib.Path, text: str) -> None:
                              f"planquad.fly(scenario, trajectory=..., controller=...) from the Python that "
                              f"made the object, or give its class a factory (@planquad.factory) and params "
                              f"so that its logs re-simulate")
+
+
+def _require_nominal(path: pathlib.Path, text: str, scenario, nominal) -> None:
+    """LogError (exit 2, one line) unless the nominal model the log's metadata records (model.*, which
+    the law is re-designed with) is the one its scenario.yaml resolves to: the fields its `model:`
+    block gives, the others its MJCF's (the shipped one, or its model_file), as `planquad run` resolves
+    them. Else a log whose scenario says one nominal model verifies the data another one flew."""
+    from planquad.scenario.yaml_lines import read_yaml
+    from planquad.sim.plant import MODEL_PATH, default_vehicle
+    from planquad.vehicle.params import Vehicle
+
+    doc = read_yaml(text)
+    block = doc.get("model") if isinstance(doc, dict) else None
+    given = set(block) if isinstance(block, dict) else set()
+    base = default_vehicle(scenario.model_file or MODEL_PATH)
+    for field in dataclasses.fields(Vehicle):
+        source = scenario.model if field.name in given else base
+        wanted, held = float(getattr(source, field.name)), float(getattr(nominal, field.name))
+        if struct.pack("<d", wanted) != struct.pack("<d", held):
+            where = f"its model.{field.name}" if field.name in given else f"its model file's (no model.{field.name})"
+            raise LogError(f"{path}: its metadata's nominal model.{field.name} {held!r} is not the one its "
+                           f"scenario.yaml gives ({where}: {wanted!r}); the log is not what its scenario flew")
 
 
 def _stats_of(steps: StepBlock):
