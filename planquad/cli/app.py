@@ -468,7 +468,7 @@ def _sweep(args: argparse.Namespace) -> int:
         path = write_checkpoint(result.checkpoint, args.output)
         print(f"planquad: sweep interrupted{f' by {stop.name}' if stop() else ''}: "
               f"{result.summary()['interrupted']} samples not finished (status 'interrupted'); the table "
-              f"holds the others; {path} resumes it: planquad sweep {args.scenario} -o {args.output} --resume",
+              f"holds the others; {path} resumes it: {_resume_command(args)}",
               file=sys.stderr)
         return stop.exit_code if stop() else 130
     (args.output / CHECKPOINT).unlink(missing_ok=True)      # a finished sweep needs none
@@ -476,6 +476,26 @@ def _sweep(args: argparse.Namespace) -> int:
         raise SweepFailed(f"{len(result.lost)} shard(s) lost, their rows have status 'lost': "
                           + "; ".join(result.lost))
     return 0
+
+
+def _resume_command(args: argparse.Namespace) -> str:
+    """The command that resumes this sweep: its scenario, output and every option that shapes the
+    checkpoint's sweep (--samples, --seed, --shard-size, --set) or lets it load (--trust, --allow-files);
+    without them --resume refuses the checkpoint as another sweep's."""
+    import shlex
+
+    words = ["planquad", "sweep", str(args.scenario), "-o", str(args.output)]
+    for option, value in (("--samples", args.samples), ("--seed", args.seed), ("--shard-size", args.shard_size)):
+        if value is not None:
+            words += [option, str(value)]
+    for override in args.overrides:
+        words += ["--set", override]
+    for module in args.trust:
+        words += ["--trust", module]
+    words += ["--trust-code"] if args.trust_code else []
+    for folder in args.allow_files:
+        words += ["--allow-files", str(folder)]
+    return shlex.join(words + ["--resume"])
 
 
 def _refuse_mjx_options(args: argparse.Namespace) -> None:
