@@ -418,7 +418,8 @@ def check_resumable(checkpoint: "SweepCheckpoint", inputs: dict, fingerprint: st
                                   f"inputs it was started with, or start again with --force")
     if checkpoint.fingerprint != fingerprint:
         raise CheckpointError("the checkpoint is of another sweep (its spec, shard size or controller "
-                              "differ); resume it with what it was started with")
+                              "differ); resume it with the --samples, --seed, --shard-size and --set it was "
+                              "started with (the command the interrupted sweep printed)")
 
 
 def _identity(controller) -> dict:
