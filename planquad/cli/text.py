@@ -15,6 +15,14 @@ def _compiled(summary) -> str:
     return f", compiled by {clean(str(by))}" if by else ""
 
 
+def _rides(summary: dict, saturated) -> str:
+    """Why an MPC run's saturated count reads 0 (run and replay say it alike), else ''."""
+    if summary.get("feedback") == "mpc" and saturated == 0:
+        return (" (the MPC never commands past the rotor limits, it rides them, so none count; "
+                "docs/controllers.md, \"MPC\")")
+    return ""
+
+
 def format_summary(result) -> str:
     """The terminal table: max |e|, RMS and final error of X, Z, theta; wall time; real-time factor."""
     s = result.summary
@@ -27,9 +35,7 @@ def format_summary(result) -> str:
         lines.append(f"  {name + ' [' + e['unit'] + ']':12}{e['max_abs']:12.4g}{e['rms']:12.4g}"
                      f"{e['final']:12.4g}")
     rtf = s["real_time_factor"]
-    rides = (" (the MPC never commands past the rotor limits, it rides them, so none count; "
-             "docs/controllers.md, \"MPC\")" if s.get("feedback") == "mpc" and not s['error']['saturated_steps']
-             else "")
+    rides = _rides(s, s['error']['saturated_steps'])
     lines.append(f"  max position error {s['error']['max_position_error']:.4g} m; "
                  f"steps with a saturated rotor: {s['error']['saturated_steps']}{rides}")
     lines.append(f"  wall time {s['wall_time']:.2f} s, real-time factor "
@@ -264,7 +270,7 @@ def describe(path: pathlib.Path, log) -> str:
         if "max_position_error" in error:
             saturated = error.get("saturated_steps")
             lines.append(f"  max position error {_number(error['max_position_error'])} m"
-                         + (f"; steps with a saturated rotor: {_number(saturated, 'd')}"
+                         + (f"; steps with a saturated rotor: {_number(saturated, 'd')}{_rides(s, saturated)}"
                             if isinstance(saturated, int) and not isinstance(saturated, bool) else ""))
         warnings = s.get("warnings") if isinstance(s.get("warnings"), list) else []
         lines.extend(f"  warning: {clean(w, 400)}" for w in warnings[:20])    # as `run` printed them
