@@ -118,6 +118,18 @@ def format_sweep(summary: dict, seconds: float, written: list) -> str:
     return "\n".join(lines)
 
 
+def _path_end(scenario) -> str | None:
+    """Where a finite path (waypoints, rest_to_rest, csv: a `t_end`) ends against the run, which
+    speed limits leave to planquad to choose; None for a path without an end."""
+    t_end = getattr(scenario.trajectory, "t_end", None)
+    if not isinstance(t_end, (int, float)) or isinstance(t_end, bool) or not math.isfinite(t_end):
+        return None
+    if t_end < scenario.duration:
+        return f"  path: ends at t = {t_end:.4f} s, then holds its last point to {scenario.duration:g} s (hold_end)"
+    return f"  path: ends at t = {t_end:.4f} s" + (f" (the run stops at {scenario.duration:g} s)"
+                                                  if t_end > scenario.duration else "")
+
+
 def format_report(scenario, report) -> str:
     width = max(30, *(len(f"{e.name} [{e.unit}]") + 2 for e in report.extremes))
     lines = [f"planquad check: {clean(scenario.name)} ({scenario.duration:g} s, nominal model m = "
@@ -132,6 +144,8 @@ def format_report(scenario, report) -> str:
              if getattr(scenario.controller, "feedforward", None) == "drag_aware" else
              "feedforward needs C4; lag compensation C5")
     lines.append(f"  smoothness: {order} ({needs})")
+    if (ends := _path_end(scenario)) is not None:
+        lines.append(ends)
     if getattr(report, "period", None) is not None:
         lines.append(f"  periodic: its first {report.period:g} s evaluated (the extremes above), the rest "
                      f"proven to keep every bound")

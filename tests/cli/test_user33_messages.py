@@ -25,3 +25,27 @@ def test_replay_says_why_an_mpc_log_counts_no_saturated_step(tmp_path):
     row = next(line for line in describe(path, log).splitlines() if "saturated rotor" in line)
     assert row.endswith("steps with a saturated rotor: 0 (the MPC never commands past the rotor limits, it "
                         "rides them, so none count; docs/controllers.md, \"MPC\")")
+
+
+def _check_lines(text):
+    from planquad.cli.text import format_report
+    from planquad.scenario.loader import parse_scenario
+    from planquad.vehicle.params import Vehicle
+
+    scenario = parse_scenario(text, source="x.yaml", defaults=Vehicle(mass=0.5, gravity=9.81, inertia=0.0025, arm=0.1))
+    return format_report(scenario, planquad.check(scenario)).splitlines()
+
+
+def test_check_says_where_a_speed_limited_path_ends():
+    """With max_speed/max_acceleration planquad picks the times; check printed no end time, and the
+    first a user learnt of it was run's refusal of a 14 s run ('got one ending at t = 12.152 s')."""
+    course = ("trajectory: {type: waypoints, points: [[0, 1], [2, 2], [4, 1.5], [3, 0.5], [0, 1]], max_speed: 1.5, "
+              "max_acceleration: 2.0, t0: 1.0, hold_end: true}\n")
+    scenario_end = planquad.parse_scenario(course + "duration: 14.0\n").trajectory.t_end
+    assert 12.15 < scenario_end < 12.16
+    assert f"  path: ends at t = {scenario_end:.4f} s, then holds its last point to 14 s (hold_end)" in _check_lines(
+        course + "duration: 14.0\n")
+    assert f"  path: ends at t = {scenario_end:.4f} s (the run stops at 10 s)" in _check_lines(course + "duration: 10.0\n")
+    exact = "trajectory: {type: rest_to_rest, start: [0, 0], end: [1, 0.5], duration: 4.0}\nduration: 4.0\n"
+    assert "  path: ends at t = 4.0000 s" in _check_lines(exact)
+    assert not any(line.startswith("  path:") for line in _check_lines("trajectory: {type: circle}\nduration: 2.0\n"))
