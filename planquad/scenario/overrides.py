@@ -137,6 +137,22 @@ def named_modules(overrides: Mapping[str, Any]) -> set[str]:
     return found
 
 
+def _protocol_object(kind: str, value) -> None:
+    """ScenarioError unless an object given as the whole trajectory or controller is one of its
+    protocol (a trajectory has flat(t, order), a controller is callable): the scenario's own parsed
+    block (s.replace(controller=s.controller)) was taken as a controller, refused only by fly."""
+    if callable(getattr(value, "flat", None)) if kind == "trajectory" else callable(value):
+        return
+    name = type(value).__name__
+    expected = ("an object with flat(t, order) (the Trajectory protocol)" if kind == "trajectory" else
+                "a callable controller(t, x, z, reference) (the Controller protocol)")
+    own = {"trajectory": "", "controller": "ControllerOptions"}[kind]
+    fix = (f" (a {name} is the scenario's parsed {kind} block: give the block as a file writes it, "
+           f"replace({kind}={{'feedback': 'lqr', 'rate': 100}}), or a field by with_overrides("
+           f"{{'{kind}.rate': 100}}))" if name == own else "")
+    raise ScenarioError(f"{kind}: expected {expected}, got a {printable(name, 80)}{fix}")
+
+
 def with_objects(scenario, overrides: Mapping[str, Any]) -> tuple[dict, dict]:
     """The overrides with each Python object (at "trajectory" or "controller") replaced by the
     block its text records (planquad.scenario.objects.block_for), and the objects the variant
@@ -151,6 +167,7 @@ def with_objects(scenario, overrides: Mapping[str, Any]) -> tuple[dict, dict]:
                 raise ScenarioError(f"{path}: expected a value a scenario file holds (a number, a string, "
                                     f"a list or a mapping), got a {type(value).__name__}; an object can be "
                                     f"the whole trajectory or controller")
+            _protocol_object(keys[0], value)
             kept = current.get(keys[0]) if isinstance(current.get(keys[0]), Mapping) else {}
             plain[path] = objects_module.block_for(value, keys[0], kept)
             objects[keys[0]] = value

@@ -49,3 +49,27 @@ def test_check_says_where_a_speed_limited_path_ends():
     exact = "trajectory: {type: rest_to_rest, start: [0, 0], end: [1, 0.5], duration: 4.0}\nduration: 4.0\n"
     assert "  path: ends at t = 4.0000 s" in _check_lines(exact)
     assert not any(line.startswith("  path:") for line in _check_lines("trajectory: {type: circle}\nduration: 2.0\n"))
+
+
+def test_replace_refuses_the_scenarios_own_controller_block_as_a_controller():
+    """s.replace(controller=s.controller) was taken as a Python controller object and failed only in
+    fly, deep in a traceback ('controller ControllerOptions: expected a callable ...')."""
+    import pytest
+
+    from planquad.errors import ScenarioError
+
+    from conftest import REPO
+
+    s = planquad.load_scenario(REPO / "scenarios" / "case_b.yaml")
+    with pytest.raises(ScenarioError) as error:
+        s.replace(controller=s.controller)
+    assert str(error.value) == (
+        "controller: expected a callable controller(t, x, z, reference) (the Controller protocol), got a "
+        "ControllerOptions (a ControllerOptions is the scenario's parsed controller block: give the block as a "
+        "file writes it, replace(controller={'feedback': 'lqr', 'rate': 100}), or a field by "
+        "with_overrides({'controller.rate': 100}))")
+    with pytest.raises(ScenarioError, match=r"^trajectory: expected an object with flat\(t, order\)"):
+        s.replace(trajectory=object())
+    fixed = s.replace(controller={"feedback": "lqr", "rate": 100})      # the fix it names
+    assert fixed.controller.rate == 100
+    assert s.replace(trajectory=s.trajectory).trajectory.smoothness == s.trajectory.smoothness
