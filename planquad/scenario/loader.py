@@ -13,6 +13,7 @@ import math
 import os
 import pathlib
 import re
+import stat
 from collections.abc import Mapping
 
 from planquad.avionics.estimator import EstimatorOptions
@@ -828,9 +829,30 @@ def _objects_used(spec: Fields, objects: Mapping) -> Mapping:
     return kept
 
 
+def _is_run_log(file: pathlib.Path) -> bool:
+    """Whether `file` is a regular file that starts with MCAP's magic (a log given where a scenario
+    goes). Opened without blocking and checked regular on its descriptor: a FIFO never hangs it."""
+    from planquad.logs.format import MAGIC
+
+    try:
+        handle = os.open(file, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError:
+        return False             # missing, a folder, unreadable: the read below words it
+    try:
+        return stat.S_ISREG(os.fstat(handle).st_mode) and os.read(handle, len(MAGIC)) == MAGIC
+    except OSError:
+        return False
+    finally:
+        os.close(handle)
+
+
 def load_scenario(path: str | os.PathLike, *, defaults: Vehicle, trust: Trust = NO_TRUST) -> Scenario:
     """Read and validate a scenario file; every failure is a one-line ScenarioError."""
     source, file = os.fspath(path), pathlib.Path(path)
+    if _is_run_log(file):        # before the size limit, which a log passes (a megabyte: 'expected at most ...')
+        raise ScenarioError(f"{source}: a run log (MCAP), not a scenario file: its scenario is the log's attachment "
+                            f"scenario.yaml (docs/log-format.md); planquad replay {source} describes the run, "
+                            f"--verify re-simulates it")
     try:
         raw = read_regular_file(file, MAX_BYTES, what="scenario file")   # bytes: `text` keeps the line endings
     except FileNotFoundError:

@@ -73,3 +73,33 @@ def test_replace_refuses_the_scenarios_own_controller_block_as_a_controller():
     fixed = s.replace(controller={"feedback": "lqr", "rate": 100})      # the fix it names
     assert fixed.controller.rate == 100
     assert s.replace(trajectory=s.trajectory).trajectory.smoothness == s.trajectory.smoothness
+
+
+def test_a_log_given_as_the_scenario_says_it_is_a_log(tmp_path):
+    """`planquad run logs/x.mcap` (or compare, check, sweep) said '3298660 bytes, expected a scenario
+    file of at most 1048576 bytes', and a log under a megabyte was read as YAML."""
+    import os
+    import subprocess
+    import sys
+
+    import pytest
+
+    from planquad.errors import ScenarioError
+
+    (tmp_path / "s.yaml").write_text("duration: 0.01\n")
+    log = tmp_path / "small.mcap"
+    planquad.fly(planquad.load_scenario(tmp_path / "s.yaml"), log=log)
+    assert log.stat().st_size < 1 << 20
+    with pytest.raises(ScenarioError) as error:
+        planquad.load_scenario(log)
+    assert str(error.value) == (f"{log}: a run log (MCAP), not a scenario file: its scenario is the log's attachment "
+                                f"scenario.yaml (docs/log-format.md); planquad replay {log} describes the run, "
+                                f"--verify re-simulates it")
+    for command in ("run", "check"):
+        done = subprocess.run([sys.executable, "-m", "planquad.cli", command, "small.mcap"], cwd=tmp_path,
+                              capture_output=True, text=True, timeout=120)
+        assert done.returncode == 2 and done.stderr.count("\n") == 1 and "a run log (MCAP)" in done.stderr
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)              # never opened for writing: a blocking open would hang here
+    with pytest.raises(ScenarioError, match="not a regular file"):
+        planquad.load_scenario(fifo)
