@@ -225,7 +225,8 @@ def _trust(args: argparse.Namespace):
 
 def _video_options(parser: argparse.ArgumentParser, *, force: bool = True) -> None:
     """Size, rate and range of a video; `force` adds --force (run has its own)."""
-    parser.add_argument("--width", type=int, default=640, help="pixels (default 640)")
+    parser.add_argument("--width", type=int, default=640,
+                        help="pixels of the whole frame (default 640); --side-by-side splits it among the panels")
     parser.add_argument("--height", type=int, default=480, help="pixels (default 480)")
     parser.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
     parser.add_argument("--start", type=float, metavar="T", help="first time to show, s")
