@@ -1,4 +1,5 @@
-"""Terminal text: the tables and reports the commands print. Formatting only, no maths."""
+"""Terminal text: the tables and reports the commands print. Formatting only, no maths (but the means
+of a log's estimator signals that replay prints)."""
 
 from __future__ import annotations
 
@@ -262,6 +263,33 @@ def _ended(summary: dict) -> str:
     return f"{outcome}{when}" + (f": {clean(reason, 400)}" if reason else "")
 
 
+def estimator_line(log) -> str | None:
+    """How the flight computer's EKF did, from the log's signals (docs/flight_computer.md, "What is
+    logged"): the RMS of x̂ − x for X, Z (m) and θ (rad) and the mean NEES of the six states, which a
+    consistent filter holds near 6; None for a log without an estimator. The log is untrusted:
+    a signal of another length or non-finite values give no line, not an error."""
+    import numpy as np
+
+    names = tuple(getattr(log, "signal_names", ()) or ())
+    wanted = ("nees", "estimate_X", "estimate_Z", "estimate_theta")
+    if not all(name in names for name in wanted) or log.steps is None or not len(log.steps.t):
+        return None
+    try:
+        x = np.asarray(log.steps.x, dtype=float)
+        columns = {name: np.asarray(log.signal(name), dtype=float) for name in wanted}
+    except (ValueError, TypeError, IndexError, AttributeError):
+        return None
+    if x.shape != (len(log.steps.t), 6) or any(column.shape != (len(x),) for column in columns.values()):
+        return None
+    with np.errstate(all="ignore"):
+        rms = [float(np.sqrt(np.nanmean((columns[f"estimate_{name}"] - x[:, i]) ** 2)))
+               for name, i in (("X", 0), ("Z", 2), ("theta", 4))]
+        nees = columns["nees"][np.isfinite(columns["nees"])]
+        mean = float(nees.mean()) if len(nees) else math.nan
+    return (f"  estimator: RMS estimate error X {rms[0]:.3g} m, Z {rms[1]:.3g} m, theta {rms[2]:.3g} rad; "
+            f"NEES mean {mean:.3g} (a consistent filter's: 6, the six states; docs/flight_computer.md)")
+
+
 def describe(path: pathlib.Path, log) -> str:
     """What the log holds: steps, time span, the stored summary, attachments, versions. Every
     value from the log is shown through `clean`, whatever its type: a log is untrusted."""
@@ -286,6 +314,8 @@ def describe(path: pathlib.Path, log) -> str:
             lines.append(f"  max position error {_number(error['max_position_error'])} m"
                          + (f"; steps with a saturated rotor: {_number(saturated, 'd')}{_rides(s, saturated)}"
                             if isinstance(saturated, int) and not isinstance(saturated, bool) else ""))
+        if (filtered := estimator_line(log)) is not None:
+            lines.append(filtered)
         warnings = s.get("warnings") if isinstance(s.get("warnings"), list) else []
         lines.extend(f"  warning: {clean(w, 400)}" for w in warnings[:20])    # as `run` printed them
         if len(warnings) > 20:

@@ -1,7 +1,7 @@
 """What the user33 new-user pass met: output that said less than it should."""
 
 import planquad
-from planquad.cli.text import describe
+from planquad.cli.text import describe, estimator_line
 from planquad.logs.reader import read_log
 
 MPC_AT_ITS_LIMIT = """\
@@ -103,3 +103,30 @@ def test_a_log_given_as_the_scenario_says_it_is_a_log(tmp_path):
     os.mkfifo(fifo)              # never opened for writing: a blocking open would hang here
     with pytest.raises(ScenarioError, match="not a regular file"):
         planquad.load_scenario(fifo)
+
+
+def test_replay_says_how_the_ekf_did(tmp_path):
+    """A flight-computer log holds the EKF's estimate and NEES at every step; nothing printed them, so
+    a filter 4x overconfident (NEES 22 against 6, a 0.5 kg vehicle in wind) read like a good one."""
+    import re
+
+    import numpy as np
+    from conftest import REPO
+
+    scenario = planquad.load_scenario(REPO / "scenarios" / "flight_computer.yaml").replace(duration=3.0)
+    path = tmp_path / "fc.mcap"
+    planquad.fly(scenario, log=path)
+    log = read_log(path)
+    row = next(line for line in describe(path, log).splitlines() if line.startswith("  estimator:"))
+    numbers = [float(v) for v in re.findall(r"(?<=[ ])-?[0-9.]+(?:e-?[0-9]+)?(?= m| rad| \()", row)]
+    x = log.steps.x
+    expected = [np.sqrt(np.mean((log.signal(f"estimate_{n}") - x[:, i]) ** 2)) for n, i in (("X", 0), ("Z", 2),
+                                                                                             ("theta", 4))]
+    expected.append(np.mean(log.signal("nees")))
+    assert np.allclose(numbers, expected, rtol=5e-3), (row, expected)
+    assert 3.0 < expected[3] < 9.0          # the shipped tuning is consistent (README: 5.95 over 50 seeds)
+    assert row.endswith("(a consistent filter's: 6, the six states; docs/flight_computer.md)")
+    assert estimator_line(read_log(tmp_path / "fc.mcap")) == row
+    (tmp_path / "s.yaml").write_text("duration: 0.01\n")
+    planquad.fly(planquad.load_scenario(tmp_path / "s.yaml"), log=tmp_path / "plain.mcap")
+    assert estimator_line(read_log(tmp_path / "plain.mcap")) is None
