@@ -226,7 +226,8 @@ def _trust(args: argparse.Namespace):
 def _video_options(parser: argparse.ArgumentParser, *, force: bool = True) -> None:
     """Size, rate and range of a video; `force` adds --force (run has its own)."""
     parser.add_argument("--width", type=int, default=640,
-                        help="pixels of the whole frame (default 640); --side-by-side splits it among the panels")
+                        help="pixels of the whole frame (default 640); --side-by-side splits it among "
+                             "the panels")
     parser.add_argument("--height", type=int, default=480, help="pixels (default 480)")
     parser.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
     parser.add_argument("--start", type=float, metavar="T", help="first time to show, s")
@@ -462,7 +463,8 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.logs != "none" and not stop():     # a signal in the last block: no more runs
         logs = write_sample_logs(scenario, result, args.logs, args.output, force=args.force)
         written.append(f"{len(logs)} sample logs in {args.output / 'logs'}")
-    print(format_sweep({**result.summary(), **extra}, time.perf_counter() - started, written))
+    print(format_sweep({**result.summary(), **extra}, time.perf_counter() - started, written,
+                       columns=result.columns))
     if result.throughput is not None:
         print(f"  {result.throughput.line()}")
     if result.checkpoint is not None:
@@ -486,7 +488,8 @@ def _resume_command(args: argparse.Namespace) -> str:
     import shlex
 
     words = ["planquad", "sweep", str(args.scenario), "-o", str(args.output)]
-    for option, value in (("--samples", args.samples), ("--seed", args.seed), ("--shard-size", args.shard_size)):
+    shaping = (("--samples", args.samples), ("--seed", args.seed), ("--shard-size", args.shard_size))
+    for option, value in shaping:
         if value is not None:
             words += [option, str(value)]
     for override in args.overrides:

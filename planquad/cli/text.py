@@ -94,8 +94,9 @@ def format_table(results) -> str:
     return "\n".join(lines)
 
 
-def format_sweep(summary: dict, seconds: float, written: list) -> str:
-    """The sweep's result in a few aligned lines (the whole summary is in summary.json)."""
+def format_sweep(summary: dict, seconds: float, written: list, *, columns: dict | None = None) -> str:
+    """The sweep's result in a few aligned lines (the whole summary is in summary.json); with the
+    table's `columns`, the samples that diverged (diverged_line)."""
     flown, n = summary.get("flown", summary["samples"]), summary["samples"]
     rate = summary.get("success_rate")
     lines = [f"planquad sweep: {clean(summary.get('scenario', ''))}  {n} samples, {flown} flown in {seconds:.1f} s "
@@ -115,8 +116,28 @@ def format_sweep(summary: dict, seconds: float, written: list) -> str:
     for key in ("lost", "interrupted"):
         if summary.get(key):
             lines.append(f"  {key + ' samples':28}{summary[key]}")
+    if columns is not None and (diverged := diverged_line(columns)) is not None:
+        lines.append(diverged)
     lines.append("  written: " + ", ".join(str(path) for path in written))
     return "\n".join(lines)
+
+
+def diverged_line(columns: dict, *, shown: int = 8) -> str | None:
+    """The samples that diverged (a sweep's table columns "sample", "status", "diverged_at",
+    "reason"), the first one's time and reason, and the two options that look at them; None when
+    none did. The table said '95.0% (38 of 40)' and no more."""
+    import numpy as np
+
+    diverged = np.flatnonzero(np.asarray(columns["status"]) == "diverged")
+    if not len(diverged):
+        return None
+    samples = [int(columns["sample"][k]) for k in diverged]
+    first = diverged[0]
+    more = f", ... ({len(samples) - shown} more)" if len(samples) > shown else ""
+    listed = ", ".join(map(str, samples[:shown])) + more
+    return (f"  {'diverged samples':28}{len(samples)} ({listed}); sample {samples[0]} at t = "
+            f"{float(columns['diverged_at'][first]):.4g} s: {clean(str(columns['reason'][first]), 160)}; "
+            f"their logs: --logs failures, one alone: --export-sample {samples[0]}")
 
 
 def _path_end(scenario) -> str | None:
@@ -126,7 +147,8 @@ def _path_end(scenario) -> str | None:
     if not isinstance(t_end, (int, float)) or isinstance(t_end, bool) or not math.isfinite(t_end):
         return None
     if t_end < scenario.duration:
-        return f"  path: ends at t = {t_end:.4f} s, then holds its last point to {scenario.duration:g} s (hold_end)"
+        return (f"  path: ends at t = {t_end:.4f} s, then holds its last point to {scenario.duration:g} s "
+                f"(hold_end)")
     return f"  path: ends at t = {t_end:.4f} s" + (f" (the run stops at {scenario.duration:g} s)"
                                                   if t_end > scenario.duration else "")
 

@@ -849,10 +849,10 @@ def _is_run_log(file: pathlib.Path) -> bool:
 def load_scenario(path: str | os.PathLike, *, defaults: Vehicle, trust: Trust = NO_TRUST) -> Scenario:
     """Read and validate a scenario file; every failure is a one-line ScenarioError."""
     source, file = os.fspath(path), pathlib.Path(path)
-    if _is_run_log(file):        # before the size limit, which a log passes (a megabyte: 'expected at most ...')
-        raise ScenarioError(f"{source}: a run log (MCAP), not a scenario file: its scenario is the log's attachment "
-                            f"scenario.yaml (docs/log-format.md); planquad replay {source} describes the run, "
-                            f"--verify re-simulates it")
+    if _is_run_log(file):        # before the size limit, which a log passes ('expected at most ... bytes')
+        raise ScenarioError(f"{source}: a run log (MCAP), not a scenario file: its scenario is the log's "
+                            f"attachment scenario.yaml (docs/log-format.md); planquad replay {source} "
+                            f"describes the run, --verify re-simulates it")
     try:
         raw = read_regular_file(file, MAX_BYTES, what="scenario file")   # bytes: `text` keeps the line endings
     except FileNotFoundError:

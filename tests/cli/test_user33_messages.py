@@ -130,3 +130,23 @@ def test_replay_says_how_the_ekf_did(tmp_path):
     (tmp_path / "s.yaml").write_text("duration: 0.01\n")
     planquad.fly(planquad.load_scenario(tmp_path / "s.yaml"), log=tmp_path / "plain.mcap")
     assert estimator_line(read_log(tmp_path / "plain.mcap")) is None
+
+
+def test_the_sweep_table_names_the_samples_that_diverged():
+    """`success rate 95.0% (38 of 40)` named no sample, time or reason, nor how to look at them."""
+    import numpy as np
+
+    from planquad.cli.text import diverged_line, format_sweep
+
+    columns = {"sample": np.arange(12), "status": np.array(["ok"] * 2 + ["diverged"] * 10),
+               "diverged_at": np.r_[np.nan, np.nan, np.arange(10) + 0.5],
+               "reason": np.array([""] * 2 + [f"position error beyond abort.position_error {k}" for k in range(10)])}
+    assert diverged_line(columns) == (
+        "  diverged samples            10 (2, 3, 4, 5, 6, 7, 8, 9, ... (2 more)); sample 2 at t = 0.5 s: position "
+        "error beyond abort.position_error 0; their logs: --logs failures, one alone: --export-sample 2")
+    ok = {**columns, "status": np.array(["ok"] * 12)}
+    assert diverged_line(ok) is None
+    summary = {"samples": 12, "flown": 12, "success_rate": 2 / 12, "success": "completed"}
+    lines = format_sweep(summary, 1.0, ["t.csv"], columns=columns).splitlines()
+    assert lines[-2].startswith("  diverged samples") and lines[-1] == "  written: t.csv"
+    assert not any("diverged" in line for line in format_sweep(summary, 1.0, ["t.csv"]).splitlines())
