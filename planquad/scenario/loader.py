@@ -178,8 +178,11 @@ def _flight_computer(spec: Fields, source: str, lines: dict, *, legacy: bool = F
     if controller["rate"] is not None and (why := _rate_problem(controller["rate"], h)):
         raise fail(("controller", "rate"), why)
     if not _whole_steps(controller["delay"], h):
+        steps = controller["delay"] / h
+        near = sorted({_multiple(k, h) for k in (math.floor(steps), math.ceil(steps)) if k >= 0}, key=float)
         raise fail(("controller", "delay"), f"expected whole physics steps of {h:g} s, got "
-                                            f"{controller['delay']!r} s ({controller['delay'] / h:.6g} steps)")
+                                            f"{controller['delay']!r} s ({steps:.6g} steps); e.g. delay "
+                                            f"{' or '.join(near)}")
     channels = {}
     for name, channel in (spec["sensors"] or {}).items():
         if channel is None:
@@ -498,9 +501,13 @@ def _actuator(block: Fields, source: str, lines: dict) -> Actuator | Motor:
         battery = settings.pop("battery")
         return Motor(**settings, battery=None if battery is None else Battery(**battery))
     except ValueError as error:
-        path = ("plant", "actuator")
-        raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path,
-                       str(error).removeprefix("actuator.").removeprefix("actuator")) from None
+        path, message = ("plant", "actuator"), str(error)
+        if (named := re.match(r"actuator\.([\w.]+): (.*)", message, re.S)) is not None:   # the field's line
+            path, message = (*path, *named[1].split(".")), named[2]
+        else:
+            message = message.removeprefix("actuator").removeprefix(": ")
+        raise _problem(source, lines.get(path, lines.get(path[:2], lines.get(path[:1], 1))), path,
+                       message) from None
 
 
 def _integral(option: bool | Fields) -> tuple[float, float] | None:

@@ -150,3 +150,34 @@ def test_the_sweep_table_names_the_samples_that_diverged():
     lines = format_sweep(summary, 1.0, ["t.csv"], columns=columns).splitlines()
     assert lines[-2].startswith("  diverged samples") and lines[-1] == "  written: t.csv"
     assert not any("diverged" in line for line in format_sweep(summary, 1.0, ["t.csv"]).splitlines())
+
+
+def test_a_delay_off_the_step_grid_suggests_the_two_nearest_it_takes():
+    """`controller.delay: 0.0105` said '10.5 steps' without the delays it would take, as duration does."""
+    import pytest
+
+    from planquad.errors import ScenarioError
+
+    for timestep, delay, near in ((0.001, 0.0105, ("0.01", "0.011")), (0.001, 0.0004, ("0.0", "0.001")),
+                                  (0.0007, 0.01, ("0.0098", "0.0105"))):
+        text = f"timestep: {timestep}\nduration: 1.4\ncontroller:\n  delay: {delay}\n"
+        with pytest.raises(ScenarioError) as error:
+            planquad.parse_scenario(text, source="x.yaml")
+        assert str(error.value).startswith("x.yaml:4: controller.delay: expected whole physics steps of ")
+        assert str(error.value).endswith(f"; e.g. delay {near[0]} or {near[1]}")
+        for value in near:                   # each one suggested is taken
+            taken = planquad.parse_scenario(text.replace(f"delay: {delay}", f"delay: {value}"), source="x.yaml")
+            assert taken.controller.delay == float(value)
+
+
+def test_an_actuator_field_refused_by_the_vehicle_is_named_by_its_path_on_its_line():
+    """It read 'plant.actuator: thrust_min: expected ...' on the block's line."""
+    import pytest
+
+    from planquad.errors import ScenarioError
+
+    text = "plant:\n  actuator:\n    thrust_max: 4.0\n    thrust_min: 5.0\n"
+    with pytest.raises(ScenarioError) as error:
+        planquad.parse_scenario(text, source="x.yaml")
+    assert str(error.value) == ("x.yaml:4: plant.actuator.thrust_min: expected 0 <= thrust_min < thrust_max = 4.0, "
+                                "got 5.0")

@@ -26,10 +26,10 @@ def test_motor_block_is_read_with_its_defaults():
 
 @pytest.mark.parametrize("extra, message", [
     (", thrust_max: 3.0", "m.yaml:3: plant.actuator.thrust_max: unknown field (expected one of: model, time_constant,"),
-    (", speed_min: 900.0, speed_max: 800.0", "m.yaml:3: plant.actuator: speed_min: expected 0 <= speed_min < speed_max = 800.0, got 900.0"),
+    (", speed_min: 900.0, speed_max: 800.0", "m.yaml:3: plant.actuator.speed_min: expected 0 <= speed_min < speed_max = 800.0, got 900.0"),
     (", acceleration_max: -1", "m.yaml:3: plant.actuator.acceleration_max: expected a number > 0, got -1"),
     (", battery: {voltage: 3.0, voltage_empty: 3.5, capacity: 1.0}",
-     "m.yaml:3: plant.actuator: battery.voltage_empty: expected 0 <= voltage_empty < voltage = 3.0, got 3.5"),
+     "m.yaml:3: plant.actuator.battery.voltage_empty: expected 0 <= voltage_empty < voltage = 3.0, got 3.5"),
 ])
 def test_bad_motor_fields_are_one_line(extra, message):
     with pytest.raises(ScenarioError) as raised:
