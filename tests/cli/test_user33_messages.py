@@ -181,3 +181,17 @@ def test_an_actuator_field_refused_by_the_vehicle_is_named_by_its_path_on_its_li
         planquad.parse_scenario(text, source="x.yaml")
     assert str(error.value) == ("x.yaml:4: plant.actuator.thrust_min: expected 0 <= thrust_min < thrust_max = 4.0, "
                                 "got 5.0")
+
+
+def test_set_controller_rate_null_takes_the_flight_computer_rate_out():
+    """A flight-computer file could not be flown at every physics step by --set: sensors=null and
+    estimator=null were taken, controller.rate=null refused ('expected a number > 0, got null')."""
+    from conftest import REPO
+
+    base = planquad.load_scenario(REPO / "scenarios" / "flight_computer.yaml")
+    off = base.with_overrides({"controller.rate": None, "controller.delay": 0, "sensors": None, "estimator": None})
+    assert base.flight_computer is not None and off.flight_computer is None
+    assert base.controller.sampling == "step" and off.controller.sampling == "continuous"   # every RK4 stage
+    given, omitted = (planquad.parse_scenario(text, source="x.yaml").controller
+                      for text in ("controller: {rate: null}\n", "controller: {}\n"))
+    assert given == omitted
