@@ -79,7 +79,8 @@ def format_table(results) -> str:
     width = max([16, *(len(name) + 2 for name, _ in results)])
     header = (f"  {'controller':{width}}{'RMS X':>9}{'RMS Z':>9}{'max X':>9}{'max Z':>9}{'max |e_p|':>10}"
               f"{'peak F':>8}{'sat.':>7}{'min k+':>10}  outcome")
-    lines = ["planquad compare (errors in m, thrust in N, k+ = eq. 40's margin)", header]
+    lines = ["planquad compare (errors in m, thrust in N, k+ = eq. 40's margin; - where eq. 40 does not apply: "
+             "a law other than the frozen LQR without integral action)", header]
     for name, result in results:
         s = result.summary
         e = s["error"]
