@@ -39,21 +39,33 @@ def _numerics_can_explain(logged: StepBlock, replayed: StepBlock) -> bool:
 
 
 def first_difference(logged: StepBlock, replayed: StepBlock) -> str | None:
-    """'step i (t = …): field[k] logged … replayed …' for the first unequal value, else None."""
+    """'step i (t = …): field[k] logged … replayed …' for the first unequal value (the earliest
+    step; at that step the first field in the log's order), else None; where the command is the
+    first to differ (state and reference equal), a note that the law did not compute it (a gym
+    agent's episode). The step was the first differing field's in a block of 1,000 before."""
     n = min(len(logged), len(replayed))
     for i0 in range(0, n, 1000):
         i1 = min(i0 + 1000, n)
-        for name, (shape, _) in STEP_FIELDS.items():
+        found = None              # (row, field order, name, col, logged, replayed)
+        for order, (name, (shape, _)) in enumerate(STEP_FIELDS.items()):
             a = getattr(logged, name)[i0:i1].reshape(i1 - i0, -1)
             b = getattr(replayed, name)[i0:i1].reshape(i1 - i0, -1)
             # Bit for bit: equal floats, and NaN where the log holds NaN.
             unequal = ~((a == b) | (np.isnan(a) & np.isnan(b)))
             if unequal.any():
                 row, col = np.argwhere(unequal)[0]
-                i = i0 + int(row)
-                where = f"{name}[{col}]" if shape else name
-                return (f"step {i} (t = {logged.t[i]:.4f} s): {where} logged {float(a[row, col])!r}, "
-                        f"re-simulated {float(b[row, col])!r}")
+                if found is None or row < found[0]:
+                    where = f"{name}[{col}]" if shape else name
+                    found = (int(row), order, name, where, float(a[row, col]), float(b[row, col]))
+        if found is not None:
+            row, _, name, where, a_value, b_value = found
+            i = i0 + row
+            elsewhere = ("; the state and reference there are the re-simulation's, the command is not: it is "
+                         "not what the scenario's law computes (a gym agent's episode, whose policy is not in "
+                         "the log: docs/gym.md; or a law whose code changed)" if name in ("u", "thrust_cmd")
+                         else "")
+            return (f"step {i} (t = {logged.t[i]:.4f} s): {where} logged {a_value!r}, "
+                    f"re-simulated {b_value!r}{elsewhere}")
     if len(logged) != len(replayed):
         return f"the log holds {len(logged)} steps, the re-simulation {len(replayed)}"
     for name, what in (("signals", "controller signal"), ("states", "controller state"),

@@ -195,3 +195,43 @@ def test_set_controller_rate_null_takes_the_flight_computer_rate_out():
     given, omitted = (planquad.parse_scenario(text, source="x.yaml").controller
                       for text in ("controller: {rate: null}\n", "controller: {}\n"))
     assert given == omitted
+
+
+def test_verify_names_the_earliest_differing_step_and_a_command_not_the_laws(tmp_path):
+    """A gym episode with a residual failed verify at 'step 1: x[2] logged ...' though its command
+    already differed at step 0 (the first field in a block of 1,000 steps was named, not the first
+    step), and nothing said the commands were not the law's (docs/gym.md: the policy is not in the log)."""
+    import dataclasses
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    import planquad.gym
+    from planquad.experiments.replay import first_difference
+
+    (tmp_path / "s.yaml").write_text("duration: 0.2\n")
+    steps = planquad.fly(planquad.load_scenario(tmp_path / "s.yaml")).steps
+    later_x, earlier_u = steps.x.copy(), steps.u.copy()
+    later_x[7, 2] += 1e-9
+    earlier_u[3, 1] += 1e-9
+    moved = dataclasses.replace(steps, x=later_x, u=earlier_u)
+    assert first_difference(moved, steps).startswith(f"step 3 (t = 0.0030 s): u[1] logged {float(earlier_u[3, 1])!r}")
+    assert "the command is not: it is not what the scenario's law computes" in first_difference(moved, steps)
+    only_x = dataclasses.replace(steps, x=later_x)
+    assert first_difference(only_x, steps) == (f"step 7 (t = 0.0070 s): x[2] logged {float(later_x[7, 2])!r}, "
+                                               f"re-simulated {float(steps.x[7, 2])!r}")
+    assert first_difference(steps, steps) is None
+
+    env = planquad.gym.TrackEnv(planquad.load_scenario(tmp_path / "s.yaml").replace(duration=0.05),
+                                residual=True, log_dir=tmp_path)
+    env.reset(seed=0)
+    while not any(env.step(np.full(2, 0.01, dtype=np.float32))[2:4]):
+        pass
+    env.close()
+    done = subprocess.run([sys.executable, "-m", "planquad.cli", "replay", "episode-0000.mcap", "--verify"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1 and done.stderr.count("\n") == 1, done.stderr
+    assert "not reproduced: step 0 (t = 0.0000 s): u[0] logged" in done.stderr
+    assert "(a gym agent's episode, whose policy is not in the log: docs/gym.md; or a law whose code changed)" \
+        in done.stderr
