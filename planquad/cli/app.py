@@ -760,7 +760,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"planquad: error: --set {printable(loose, 120)!r}: expected PATH=VALUE in one word, "
               f"e.g. --set plant.mass=1.2", file=sys.stderr)
         return 2
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:       # argparse said 'usage: planquad [-h] COMMAND ...' and nothing of the command's own
+        taken = ("one SCENARIO" if args.command in ("run", "check", "compare", "sweep") else
+                 "one LOG" if args.command in ("render", "replay") else "LOG...")
+        flown = ("; to compare runs already flown, planquad plot or report LOG..." if args.command == "compare"
+                 else "")
+        words = printable(" ".join(extra), 200)
+        parser.exit(2, f"planquad {args.command}: error: unrecognized arguments: {words} (it takes {taken} "
+                       f"and its options: planquad {args.command} --help{flown})\n")
     _COMMAND[0] = argv is None          # the process is the command (its arguments from sys.argv)
     _COMMAND[1] = args.command
     if args.command != "run":           # run says when its modules are in

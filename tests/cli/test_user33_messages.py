@@ -235,3 +235,23 @@ def test_verify_names_the_earliest_differing_step_and_a_command_not_the_laws(tmp
     assert "not reproduced: step 0 (t = 0.0000 s): u[0] logged" in done.stderr
     assert "(a gym agent's episode, whose policy is not in the log: docs/gym.md; or a law whose code changed)" \
         in done.stderr
+
+
+def test_an_argument_too_many_names_the_command_and_what_it_takes():
+    """`planquad compare a.mcap b.mcap -o x` printed the top level's 'usage: planquad [-h] COMMAND ...'
+    and 'unrecognized arguments: b.mcap', nothing of compare's."""
+    import subprocess
+    import sys
+
+    def stderr(*words):
+        done = subprocess.run([sys.executable, "-m", "planquad.cli", *words], capture_output=True, text=True,
+                              timeout=60)
+        assert done.returncode == 2
+        return done.stderr
+
+    assert stderr("compare", "a.mcap", "b.mcap", "-o", "x") == (
+        "planquad compare: error: unrecognized arguments: b.mcap (it takes one SCENARIO and its options: planquad "
+        "compare --help; to compare runs already flown, planquad plot or report LOG...)\n")
+    assert stderr("replay", "a.mcap", "--bogus") == (
+        "planquad replay: error: unrecognized arguments: --bogus (it takes one LOG and its options: planquad "
+        "replay --help)\n")
