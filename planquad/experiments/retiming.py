@@ -114,6 +114,9 @@ def _retimed_scenario(scenario: Scenario, block: dict, chosen: Retiming, margin:
     fields = {"name": name, "duration": chosen.duration,
               "trajectory": {"type": "retimed", "reference": block, "duration": chosen.duration,
                              "rates": list(chosen.time_map.rates)}}
+    if isinstance(document.get("description"), str):    # 'refused by check and run' no longer holds
+        fields["description"] = (f"{document['description']} (re-timed by planquad check --retime: "
+                                 f"{chosen.kind}, {chosen.ratio:.4f}x the duration)")
     if "log" in document:       # never the original's log
         log = pathlib.PurePosixPath(str(document["log"]))
         fields["log"] = str(log.with_name(log.stem + SUFFIX + (log.suffix or ".mcap")))

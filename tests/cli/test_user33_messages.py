@@ -255,3 +255,15 @@ def test_an_argument_too_many_names_the_command_and_what_it_takes():
     assert stderr("replay", "a.mcap", "--bogus") == (
         "planquad replay: error: unrecognized arguments: --bogus (it takes one LOG and its options: planquad "
         "replay --help)\n")
+
+
+def test_a_retimed_scenario_says_so_in_its_description():
+    """unflyable.yaml re-timed kept 'A circle too fast for gravity: refused by check and run', which
+    its flyable re-timed file is not."""
+    from conftest import REPO
+
+    report = planquad.retime(planquad.load_scenario(REPO / "scenarios" / "unflyable.yaml"))
+    assert report.scenario.description == (
+        f"A circle too fast for gravity: refused by check and run (re-timed by planquad check --retime: "
+        f"{report.chosen.kind}, {report.chosen.ratio:.4f}x the duration)")
+    assert planquad.check(report.scenario).flyable
