@@ -255,7 +255,9 @@ def _trust(args: argparse.Namespace):
 
 def _video_options(parser: argparse.ArgumentParser, *, force: bool = True) -> None:
     """Size, rate and range of a video; `force` adds --force (run has its own)."""
-    parser.add_argument("--width", type=int, default=640, help="pixels (default 640)")
+    parser.add_argument("--width", type=int, default=640,
+                        help="pixels of the whole frame (default 640); --side-by-side splits it among "
+                             "the panels")
     parser.add_argument("--height", type=int, default=480, help="pixels (default 480)")
     parser.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
     parser.add_argument("--start", type=float, metavar="T", help="first time to show, s")
@@ -491,14 +493,15 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.logs != "none" and not stop():     # a signal in the last block: no more runs
         logs = write_sample_logs(scenario, result, args.logs, args.output, force=args.force)
         written.append(f"{len(logs)} sample logs in {args.output / 'logs'}")
-    print(format_sweep({**result.summary(), **extra}, time.perf_counter() - started, written))
+    print(format_sweep({**result.summary(), **extra}, time.perf_counter() - started, written,
+                       columns=result.columns))
     if result.throughput is not None:
         print(f"  {result.throughput.line()}")
     if result.checkpoint is not None:
         path = write_checkpoint(result.checkpoint, args.output)
         print(f"planquad: sweep interrupted{f' by {stop.name}' if stop() else ''}: "
               f"{result.summary()['interrupted']} samples not finished (status 'interrupted'); the table "
-              f"holds the others; {path} resumes it: planquad sweep {args.scenario} -o {args.output} --resume",
+              f"holds the others; {path} resumes it: {_resume_command(args)}",
               file=sys.stderr)
         return stop.exit_code if stop() else 130
     (args.output / CHECKPOINT).unlink(missing_ok=True)      # a finished sweep needs none
@@ -506,6 +509,27 @@ def _sweep(args: argparse.Namespace) -> int:
         raise SweepFailed(f"{len(result.lost)} shard(s) lost, their rows have status 'lost': "
                           + "; ".join(result.lost))
     return 0
+
+
+def _resume_command(args: argparse.Namespace) -> str:
+    """The command that resumes this sweep: its scenario, output and every option that shapes the
+    checkpoint's sweep (--samples, --seed, --shard-size, --set) or lets it load (--trust, --allow-files);
+    without them --resume refuses the checkpoint as another sweep's."""
+    import shlex
+
+    words = ["planquad", "sweep", str(args.scenario), "-o", str(args.output)]
+    shaping = (("--samples", args.samples), ("--seed", args.seed), ("--shard-size", args.shard_size))
+    for option, value in shaping:
+        if value is not None:
+            words += [option, str(value)]
+    for override in args.overrides:
+        words += ["--set", override]
+    for module in args.trust:
+        words += ["--trust", module]
+    words += ["--trust-code"] if args.trust_code else []
+    for folder in args.allow_files:
+        words += ["--allow-files", str(folder)]
+    return shlex.join(words + ["--resume"])
 
 
 def _refuse_mjx_options(args: argparse.Namespace) -> None:
@@ -767,7 +791,16 @@ def main(argv: list[str] | None = None) -> int:
               f"e.g. --set plant.mass=1.2", file=sys.stderr)
         return 2
     words = sys.argv[1:] if argv is None else list(argv)
-    args = _parser(words[0] if words and not words[0].startswith("-") else None).parse_args(argv)
+    parser = _parser(words[0] if words and not words[0].startswith("-") else None)
+    args, extra = parser.parse_known_args(argv)
+    if extra:       # argparse said 'usage: planquad [-h] COMMAND ...' and nothing of the command's own
+        taken = ("one SCENARIO" if args.command in ("run", "check", "compare", "sweep") else
+                 "one LOG" if args.command in ("render", "replay") else "LOG...")
+        flown = ("; to compare runs already flown, planquad plot or report LOG..." if args.command == "compare"
+                 else "")
+        given = printable(" ".join(extra), 200)
+        parser.exit(2, f"planquad {args.command}: error: unrecognized arguments: {given} (it takes {taken} "
+                       f"and its options: planquad {args.command} --help{flown})\n")
     _COMMAND[0] = argv is None          # the process is the command (its arguments from sys.argv)
     _COMMAND[1] = args.command
     if args.command != "run":           # run says when its modules are in

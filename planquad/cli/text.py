@@ -1,4 +1,5 @@
-"""Terminal text: the tables and reports the commands print. Formatting only, no maths."""
+"""Terminal text: the tables and reports the commands print. Formatting only, no maths (but the means
+of a log's estimator signals that replay prints)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,14 @@ def _compiled(summary) -> str:
     return f", compiled by {clean(str(by))}" if by else ""
 
 
+def _rides(summary: dict, saturated) -> str:
+    """Why an MPC run's saturated count reads 0 (run and replay say it alike), else ''."""
+    if summary.get("feedback") == "mpc" and saturated == 0:
+        return (" (the MPC never commands past the rotor limits, it rides them, so none count; "
+                "docs/controllers.md, \"MPC\")")
+    return ""
+
+
 def format_summary(result) -> str:
     """The terminal table: max |e|, RMS and final error of X, Z, theta; wall time; real-time factor."""
     s = result.summary
@@ -27,9 +36,7 @@ def format_summary(result) -> str:
         lines.append(f"  {name + ' [' + e['unit'] + ']':12}{e['max_abs']:12.4g}{e['rms']:12.4g}"
                      f"{e['final']:12.4g}")
     rtf = s["real_time_factor"]
-    rides = (" (the MPC never commands past the rotor limits, it rides them, so none count; "
-             "docs/controllers.md, \"MPC\")" if s.get("feedback") == "mpc" and not s['error']['saturated_steps']
-             else "")
+    rides = _rides(s, s['error']['saturated_steps'])
     lines.append(f"  max position error {s['error']['max_position_error']:.4g} m; "
                  f"steps with a saturated rotor: {s['error']['saturated_steps']}{rides}")
     lines.append(f"  wall time {s['wall_time']:.2f} s, real-time factor "
@@ -72,7 +79,8 @@ def format_table(results) -> str:
     width = max([16, *(len(name) + 2 for name, _ in results)])
     header = (f"  {'controller':{width}}{'RMS X':>9}{'RMS Z':>9}{'max X':>9}{'max Z':>9}{'max |e_p|':>10}"
               f"{'peak F':>8}{'sat.':>7}{'min k+':>10}  outcome")
-    lines = ["planquad compare (errors in m, thrust in N, k+ = eq. 40's margin)", header]
+    lines = ["planquad compare (errors in m, thrust in N, k+ = eq. 40's margin; - where eq. 40 does not apply: "
+             "a law other than the frozen LQR without integral action)", header]
     for name, result in results:
         s = result.summary
         e = s["error"]
@@ -87,8 +95,9 @@ def format_table(results) -> str:
     return "\n".join(lines)
 
 
-def format_sweep(summary: dict, seconds: float, written: list) -> str:
-    """The sweep's result in a few aligned lines (the whole summary is in summary.json)."""
+def format_sweep(summary: dict, seconds: float, written: list, *, columns: dict | None = None) -> str:
+    """The sweep's result in a few aligned lines (the whole summary is in summary.json); with the
+    table's `columns`, the samples that diverged (diverged_line)."""
     flown, n = summary.get("flown", summary["samples"]), summary["samples"]
     rate = summary.get("success_rate")
     lines = [f"planquad sweep: {clean(summary.get('scenario', ''))}  {n} samples, {flown} flown in {seconds:.1f} s "
@@ -108,8 +117,41 @@ def format_sweep(summary: dict, seconds: float, written: list) -> str:
     for key in ("lost", "interrupted"):
         if summary.get(key):
             lines.append(f"  {key + ' samples':28}{summary[key]}")
+    if columns is not None and (diverged := diverged_line(columns)) is not None:
+        lines.append(diverged)
     lines.append("  written: " + ", ".join(str(path) for path in written))
     return "\n".join(lines)
+
+
+def diverged_line(columns: dict, *, shown: int = 8) -> str | None:
+    """The samples that diverged (a sweep's table columns "sample", "status", "diverged_at",
+    "reason"), the first one's time and reason, and the two options that look at them; None when
+    none did. The table said '95.0% (38 of 40)' and no more."""
+    import numpy as np
+
+    diverged = np.flatnonzero(np.asarray(columns["status"]) == "diverged")
+    if not len(diverged):
+        return None
+    samples = [int(columns["sample"][k]) for k in diverged]
+    first = diverged[0]
+    more = f", ... ({len(samples) - shown} more)" if len(samples) > shown else ""
+    listed = ", ".join(map(str, samples[:shown])) + more
+    return (f"  {'diverged samples':28}{len(samples)} ({listed}); sample {samples[0]} at t = "
+            f"{float(columns['diverged_at'][first]):.4g} s: {clean(str(columns['reason'][first]), 160)}; "
+            f"their logs: --logs failures, one alone: --export-sample {samples[0]}")
+
+
+def _path_end(scenario) -> str | None:
+    """Where a finite path (waypoints, rest_to_rest, csv: a `t_end`) ends against the run, which
+    speed limits leave to planquad to choose; None for a path without an end."""
+    t_end = getattr(scenario.trajectory, "t_end", None)
+    if not isinstance(t_end, (int, float)) or isinstance(t_end, bool) or not math.isfinite(t_end):
+        return None
+    if t_end < scenario.duration:
+        return (f"  path: ends at t = {t_end:.4f} s, then holds its last point to {scenario.duration:g} s "
+                f"(hold_end)")
+    return f"  path: ends at t = {t_end:.4f} s" + (f" (the run stops at {scenario.duration:g} s)"
+                                                  if t_end > scenario.duration else "")
 
 
 def format_report(scenario, report) -> str:
@@ -126,6 +168,8 @@ def format_report(scenario, report) -> str:
              if getattr(scenario.controller, "feedforward", None) == "drag_aware" else
              "feedforward needs C4; lag compensation C5")
     lines.append(f"  smoothness: {order} ({needs})")
+    if (ends := _path_end(scenario)) is not None:
+        lines.append(ends)
     if getattr(report, "period", None) is not None:
         lines.append(f"  periodic: its first {report.period:g} s evaluated (the extremes above), the rest "
                      f"proven to keep every bound")
@@ -242,6 +286,33 @@ def _ended(summary: dict) -> str:
     return f"{outcome}{when}" + (f": {clean(reason, 400)}" if reason else "")
 
 
+def estimator_line(log) -> str | None:
+    """How the flight computer's EKF did, from the log's signals (docs/flight_computer.md, "What is
+    logged"): the RMS of x̂ − x for X, Z (m) and θ (rad) and the mean NEES of the six states, which a
+    consistent filter holds near 6; None for a log without an estimator. The log is untrusted:
+    a signal of another length or non-finite values give no line, not an error."""
+    import numpy as np
+
+    names = tuple(getattr(log, "signal_names", ()) or ())
+    wanted = ("nees", "estimate_X", "estimate_Z", "estimate_theta")
+    if not all(name in names for name in wanted) or log.steps is None or not len(log.steps.t):
+        return None
+    try:
+        x = np.asarray(log.steps.x, dtype=float)
+        columns = {name: np.asarray(log.signal(name), dtype=float) for name in wanted}
+    except (ValueError, TypeError, IndexError, AttributeError):
+        return None
+    if x.shape != (len(log.steps.t), 6) or any(column.shape != (len(x),) for column in columns.values()):
+        return None
+    with np.errstate(all="ignore"):
+        rms = [float(np.sqrt(np.nanmean((columns[f"estimate_{name}"] - x[:, i]) ** 2)))
+               for name, i in (("X", 0), ("Z", 2), ("theta", 4))]
+        nees = columns["nees"][np.isfinite(columns["nees"])]
+        mean = float(nees.mean()) if len(nees) else math.nan
+    return (f"  estimator: RMS estimate error X {rms[0]:.3g} m, Z {rms[1]:.3g} m, theta {rms[2]:.3g} rad; "
+            f"NEES mean {mean:.3g} (a consistent filter's: 6, the six states; docs/flight_computer.md)")
+
+
 def describe(path: pathlib.Path, log) -> str:
     """What the log holds: steps, time span, the stored summary, attachments, versions. Every
     value from the log is shown through `clean`, whatever its type: a log is untrusted."""
@@ -264,8 +335,10 @@ def describe(path: pathlib.Path, log) -> str:
         if "max_position_error" in error:
             saturated = error.get("saturated_steps")
             lines.append(f"  max position error {_number(error['max_position_error'])} m"
-                         + (f"; steps with a saturated rotor: {_number(saturated, 'd')}"
+                         + (f"; steps with a saturated rotor: {_number(saturated, 'd')}{_rides(s, saturated)}"
                             if isinstance(saturated, int) and not isinstance(saturated, bool) else ""))
+        if (filtered := estimator_line(log)) is not None:
+            lines.append(filtered)
         warnings = s.get("warnings") if isinstance(s.get("warnings"), list) else []
         lines.extend(f"  warning: {clean(w, 400)}" for w in warnings[:20])    # as `run` printed them
         if len(warnings) > 20:

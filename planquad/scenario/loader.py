@@ -13,6 +13,7 @@ import math
 import os
 import pathlib
 import re
+import stat
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
@@ -180,8 +181,11 @@ def _flight_computer(spec: Fields, source: str, lines: dict, *, legacy: bool = F
     if controller["rate"] is not None and (why := _rate_problem(controller["rate"], h)):
         raise fail(("controller", "rate"), why)
     if not _whole_steps(controller["delay"], h):
+        steps = controller["delay"] / h
+        near = sorted({_multiple(k, h) for k in (math.floor(steps), math.ceil(steps)) if k >= 0}, key=float)
         raise fail(("controller", "delay"), f"expected whole physics steps of {h:g} s, got "
-                                            f"{controller['delay']!r} s ({controller['delay'] / h:.6g} steps)")
+                                            f"{controller['delay']!r} s ({steps:.6g} steps); e.g. delay "
+                                            f"{' or '.join(near)}")
     channels = {}
     for name, channel in (spec["sensors"] or {}).items():
         if channel is None:
@@ -503,9 +507,13 @@ def _actuator(block: Fields, source: str, lines: dict) -> Actuator | Motor:
         battery = settings.pop("battery")
         return Motor(**settings, battery=None if battery is None else Battery(**battery))
     except ValueError as error:
-        path = ("plant", "actuator")
-        raise _problem(source, lines.get(path, lines.get(path[:1], 1)), path,
-                       str(error).removeprefix("actuator.").removeprefix("actuator")) from None
+        path, message = ("plant", "actuator"), str(error)
+        if (named := re.match(r"actuator\.([\w.]+): (.*)", message, re.S)) is not None:   # the field's line
+            path, message = (*path, *named[1].split(".")), named[2]
+        else:
+            message = message.removeprefix("actuator").removeprefix(": ")
+        raise _problem(source, lines.get(path, lines.get(path[:2], lines.get(path[:1], 1))), path,
+                       message) from None
 
 
 def _integral(option: bool | Fields) -> tuple[float, float] | None:
@@ -842,9 +850,30 @@ def _objects_used(spec: Fields, objects: Mapping) -> Mapping:
     return kept
 
 
+def _is_run_log(file: pathlib.Path) -> bool:
+    """Whether `file` is a regular file that starts with MCAP's magic (a log given where a scenario
+    goes). Opened without blocking and checked regular on its descriptor: a FIFO never hangs it."""
+    from planquad.logs.format import MAGIC
+
+    try:
+        handle = os.open(file, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError:
+        return False             # missing, a folder, unreadable: the read below words it
+    try:
+        return stat.S_ISREG(os.fstat(handle).st_mode) and os.read(handle, len(MAGIC)) == MAGIC
+    except OSError:
+        return False
+    finally:
+        os.close(handle)
+
+
 def load_scenario(path: str | os.PathLike, *, defaults: Vehicle, trust: Trust = NO_TRUST) -> Scenario:
     """Read and validate a scenario file; every failure is a one-line ScenarioError."""
     source, file = os.fspath(path), pathlib.Path(path)
+    if _is_run_log(file):        # before the size limit, which a log passes ('expected at most ... bytes')
+        raise ScenarioError(f"{source}: a run log (MCAP), not a scenario file: its scenario is the log's "
+                            f"attachment scenario.yaml (docs/log-format.md); planquad replay {source} "
+                            f"describes the run, --verify re-simulates it")
     try:
         raw = read_regular_file(file, MAX_BYTES, what="scenario file")   # bytes: `text` keeps the line endings
     except FileNotFoundError:
