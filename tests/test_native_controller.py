@@ -104,4 +104,5 @@ def test_a_python_controllers_log_claiming_the_native_law_is_not_reproduced(shor
     (tmp_path / "forged.mcap").write_bytes(rebuilt(log))
     report = planquad.replay(tmp_path / "forged.mcap", trust="examples.lqi")
     assert report.verified is False
-    assert "not reproduced: summary.law 'native', but 'PythonLaw(examples.lqi:LQI)' has no native twin" in report.message
+    assert ("not reproduced: summary.law: logged 'native', re-derived 'python' ('PythonLaw(examples.lqi:LQI)' "
+            "has no native twin on any machine" in report.message)

@@ -125,7 +125,7 @@ def test_episodes_are_logs_that_render_plot_and_verify(tmp_path):
     verified = command("replay", law, "--verify")
     assert verified.returncode == 0 and "every other record equal to the log this run writes" in verified.stdout
     refused = command("replay", agent, "--verify")
-    assert refused.returncode == 1 and "step 1 (t = 0.0010 s)" in refused.stderr
+    assert refused.returncode == 1 and "step 0 (t = 0.0000 s)" in refused.stderr
     assert command("plot", law, agent, "-o", tmp_path / "figs").returncode == 0
     assert command("render", agent, "-o", tmp_path / "agent.mp4", "--width", "160", "--height", "120").returncode == 0
 
