@@ -347,7 +347,7 @@ class _Series(_Grown):
         self.n = end
 
     def _chunk(self, first: int, z: np.ndarray) -> np.ndarray:
-        import scipy.signal
+        from planquad.sim.native.iir import lfilter
 
         out = np.empty((len(z), 2))
         used = 0
@@ -361,7 +361,7 @@ class _Series(_Grown):
             prev, state = self.carry[i]
             ext = np.concatenate([prev, e])      # innovations from k = first − (m−1)
             g = sum(ext[m - 1 - j:len(ext) - j] @ f.taps[j] for j in range(m))
-            y, state = scipy.signal.lfilter([1.0], f.den, g, zi=state)
+            y, state = lfilter(f.den, g, state)   # scipy.signal.lfilter([1.0], den, ...)'s bits, in C
             self.carry[i] = (ext[len(ext) - (m - 1):], state)
             out[:, i] = y * self.sigma[i]
         return out
@@ -576,7 +576,7 @@ class _Bank(_Grown):
         self.n = end
 
     def _chunk(self, first: int, z: dict, n: int) -> np.ndarray:
-        import scipy.signal
+        from planquad.sim.native.iir import lfilter
 
         out = np.zeros((n, self.width))
         for i, (tag, (f, column, col, gain)) in enumerate(self.parts):
@@ -588,7 +588,7 @@ class _Bank(_Grown):
             prev, state = self.carry[i]
             ext = np.concatenate([prev, e])
             g = sum(ext[m - 1 - j:len(ext) - j] @ f.taps[j] for j in range(m))
-            y, state = scipy.signal.lfilter([1.0], f.den, g, zi=state)
+            y, state = lfilter(f.den, g, state)   # scipy.signal.lfilter([1.0], den, ...)'s bits, in C
             self.carry[i] = (ext[len(ext) - (m - 1):], state)
             out[:, col] += gain * y
         return out
