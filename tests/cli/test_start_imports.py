@@ -16,7 +16,7 @@ LAZY = ("planquad.reference.retime", "planquad.reference.waypoints", "numpy.poly
         "planquad.controllers.mpc_options",
         "planquad.controllers.python_law", "planquad.sim.air", "planquad.sim.aero",
         "planquad.scenario.wind_sources", "planquad.sim.gusts", "mcap.records",
-        "planquad.sim.turbulence")
+        "planquad.sim.turbulence", "scipy.signal")
 
 
 def _loaded_after_run(tmp_path, scenario: str) -> set[str]:
@@ -71,6 +71,22 @@ def test_a_run_with_dryden_turbulence_loads_it_and_flies_it_as_a_force(tmp_path)
     assert isinstance(dryden, Dryden) and scenario.disturbances.has_force
     t = np.linspace(0.0, 0.2, 9)
     assert np.array_equal(scenario.disturbances.force(t), dryden.at(t)) and np.any(dryden.at(t) != 0)
+
+
+def test_a_turbulent_run_filters_its_gusts_without_scipy_signal(tmp_path):
+    """The turbulence filters' lfilter runs in C (planquad/sim/native/iir.c): a run with von Kármán
+    wind and a Dryden force no longer imports scipy.signal (0.6-1.7 s of its first block here)."""
+    import pytest
+
+    from planquad.sim.native import iir
+
+    if iir.not_native_because() is not None:
+        pytest.skip(f"no native IIR (turbulence filters on scipy.signal): {iir.not_native_because()}")
+    loaded = _loaded_after_run(tmp_path, (
+        "name: t\nduration: 0.2\ntrajectory: {type: circle}\naerodynamics: {preset: half_kg}\n"
+        "wind: {turbulence: {model: von_karman, severity: light, altitude: 2.0, airspeed: 5.0, seed: 3}}\n"
+        "disturbances: [{type: dryden, intensity: [0.2, 0.1], seed: 1}]\n"))
+    assert "planquad.sim.turbulence" in loaded and "scipy.signal" not in loaded
 
 
 def test_an_mpc_run_loads_its_options_and_logs_its_summary_section(tmp_path):
