@@ -24,6 +24,8 @@ from planquad.scenario.sweep_spec import PLANT_FIELDS, SEED_FIELD, SweepSpec, is
 
 CHECK_POLL = 128        # samples checked between polls of a stop request (1.4 ms each here)
 SHARD_SIZE = 500        # samples per shard: ~250 MB of block buffers at most, work to share among workers
+KEPT_SAMPLES = 5000     # sample scenarios the check keeps for the shards flown here (~7 kB each for
+#                         Case B's: ~35 MB; beyond, a shard builds its own again, ~0.3 ms a sample)
 
 # The result table's columns after the sample index and the varied fields.
 METRICS = ("rms_position_error", "max_position_error", "rms_X", "rms_Z", "rms_theta", "max_abs_theta",
@@ -245,8 +247,8 @@ def check_samples(scenario, spec: SweepSpec, stop: Callable[[], bool] | None = N
     """spec.draw(), every sample checked (a non-physical value refused by index) before any work.
     `stop` (planquad.experiments.signals) is polled every CHECK_POLL samples (~0.2 s here): once
     it is true the check ends, raising Interrupted (nothing has been flown).
-    keep > 0: (values, the first `keep` sample scenarios built), for the first shard to fly
-    without building them again (each costs ~3 ms: its text edited, dumped and validated)."""
+    keep > 0: (values, the first `keep` sample scenarios built), for the shards flown here to fly
+    without building them again (each costs ~0.3 ms: its document edited and validated)."""
     values = spec.draw()
     kept = []
     for i, row in enumerate(values):
@@ -282,11 +284,12 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
     require_described(scenario)
     run = shard_function or run_shard
     extra = {} if controller is None else {"controller": controller}
-    # The first shard's samples as checked, when it flies here through run_shard (a shard_function
-    # or a cluster builds its own): the same objects sample_groups would build from the same rows.
-    reuse = client is None and shard_function is None and (resume is None or 0 not in resume.finished)
-    values, first_samples = check_samples(scenario, spec, stop, keep=shard_size) if reuse else \
-        (check_samples(scenario, spec, stop), None)
+    # The samples as checked (the first KEPT_SAMPLES, whole shards of them), when their shards fly
+    # here through run_shard (a shard_function or a cluster builds its own): the same objects
+    # sample_groups would build from the same rows.
+    reuse = client is None and shard_function is None
+    keep = max(shard_size, KEPT_SAMPLES // shard_size * shard_size) if reuse else 0
+    values, kept = check_samples(scenario, spec, stop, keep=keep) if reuse else (check_samples(scenario, spec, stop), [])
     fields, S = spec.fields, len(values)
     starts = range(0, S, shard_size)
     bar = _SampleBar(Meter(progress, S * scenario.n_steps, desc="sweep", unit="sample", scale=scenario.n_steps),
@@ -304,14 +307,15 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
         for first in starts:
             if first in shards:
                 bar.update(count[first])
+                kept[first:first + count[first]] = [None] * len(kept[first:first + count[first]])
                 continue
             continued = {} if resume is None or first not in resume.interrupted else \
                 {"resume": resume.interrupted[first]}
-            built = {"samples": first_samples} if first == 0 and first_samples else {}
+            built = {"samples": kept[first:first + count[first]]} if first + count[first] <= len(kept) else {}
             rows = None if stop is not None and stop() else run(
                 scenario, fields, values[first:first + shard_size], first, nthread,
                 lambda done: bar.update(min(done, bar.total - bar.n)), stop, **extra, **continued, **built)
-            first_samples = None           # let them go with the shard
+            kept[first:first + count[first]] = [None] * len(built.get("samples", ()))   # let them go with the shard
             if rows is None or isinstance(rows, ShardInterrupted):
                 stopped[first] = rows if rows is not None else continued.get("resume")
                 shards[first] = _unflown_rows(count[first], "interrupted", "interrupted")

@@ -29,6 +29,25 @@ if TYPE_CHECKING:    # annotations only: a run without a flight computer, an MPC
     from planquad.scenario.sweep_spec import SweepSpec
 
 
+class _Text:
+    """Scenario.text: the YAML as given, or, for a variant (planquad.scenario.overrides), a thunk
+    that writes it on first read (a sweep sample's text is rarely read: writing it cost half of
+    building the sample). Either way the same text; once written it is kept."""
+
+    def __get__(self, scenario, owner=None):
+        if scenario is None:
+            return self
+        text = scenario.__dict__["_text"]
+        if not isinstance(text, str):
+            text = scenario.__dict__["_text"] = text()
+        return text
+
+    def __set__(self, scenario, text) -> None:
+        if text is self:
+            raise TypeError("Scenario() missing its text (the YAML it was read from)")
+        scenario.__dict__["_text"] = text
+
+
 @dataclasses.dataclass(frozen=True)
 class ControllerOptions:
     """The controller beyond the paper's: all off by default (the paper's law).
@@ -76,7 +95,8 @@ class Scenario:
     log: pathlib.Path
     # Where it came from: not part of what is flown (two scenarios that fly alike are equal).
     source: str = dataclasses.field(compare=False)   # the file name used in messages
-    text: str = dataclasses.field(repr=False, compare=False)   # the YAML exactly as given
+    text: str = dataclasses.field(default=_Text(), repr=False, compare=False)   # the YAML exactly as
+    #                                             given (required; a variant's is written when first read)
     path: pathlib.Path | None = dataclasses.field(default=None, compare=False)   # files it names are
     #                                             relative to its folder
     model_file: pathlib.Path | None = None       # the MJCF to fly instead of the shipped one

@@ -46,10 +46,14 @@ def parse_path(path: str) -> list[str | int]:
     return keys
 
 
-def set_fields(document: Mapping, overrides: Mapping[str, Any]) -> dict:
+def set_fields(document: Mapping, overrides: Mapping[str, Any], *, share: bool = False) -> dict:
     """A copy of the scenario document with each path set to its value. Missing mappings on
-    the way are created; an index into a list must exist (ScenarioError names the path)."""
-    doc = copy.deepcopy(dict(document))
+    the way are created; an index into a list must exist (ScenarioError names the path).
+    share: copy only the mappings and lists on the paths set (the rest is the document's own,
+    never to be mutated: a sweep sample's edit, ~40x less copying); for a document whose
+    blocks hold no YAML alias (_aliased), where a deep copy keeps two names for one block."""
+    doc = dict(document) if share else copy.deepcopy(dict(document))
+    copied = {id(doc)}            # the nodes this edit owns (share): the others are the document's
     for path, value in overrides.items():
         keys = parse_path(path)
         node = doc
@@ -60,6 +64,10 @@ def set_fields(document: Mapping, overrides: Mapping[str, Any]) -> dict:
                 if child is None:
                     raise ScenarioError(f"{path}: the scenario gives no list {_shown(keys[:depth + 1])} "
                                         f"to index; give it in full")
+                copied.add(id(child))
+            elif share and isinstance(child, (dict, list)) and id(child) not in copied:
+                child = node[key] = copy.copy(child)
+                copied.add(id(child))
             node = child
         last = keys[-1]
         if isinstance(last, int):
@@ -110,6 +118,40 @@ def _document(text: str) -> dict:
     """Read once per text: a sweep edits the same document for every sample (never mutate it);
     the loader's own reading where it just read this text."""
     return shared_read(text) or {}
+
+
+@functools.lru_cache(maxsize=8)
+def _aliased(text: str) -> bool:
+    """Whether the document of `text` holds one mapping or list at two places (a YAML alias):
+    set_fields(share=True) would then edit one place only, where a deep copy edits both."""
+    seen, stack = set(), [_document(text)]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, (dict, list)):
+            if id(node) in seen:
+                return True
+            seen.add(id(node))
+            stack.extend(node.values() if isinstance(node, dict) else node)
+    return False
+
+
+class DumpedText:
+    """A variant's text, written when first read (Scenario.text): to_text(doc, header=header) of
+    a document nothing mutates (with_overrides' own edit). Picklable (plain data)."""
+
+    __slots__ = ("doc", "header")
+
+    def __init__(self, doc: Mapping, header: str = ""):
+        self.doc, self.header = doc, header
+
+    def __call__(self) -> str:
+        return to_text(self.doc, header=self.header)
+
+    def __getstate__(self):
+        return self.doc, self.header
+
+    def __setstate__(self, state) -> None:
+        self.doc, self.header = state
 
 
 # libyaml's emitter where PyYAML has it (4x faster), the same text as the pure-Python one.
@@ -189,13 +231,15 @@ def with_overrides(scenario, overrides: Mapping[str, Any], *, source: str | None
         if not is_object(value):
             _holdable(path, value)
     overrides, objects = with_objects(scenario, overrides)
-    doc = set_fields({k: v for k, v in _document(scenario.text).items() if k not in drop}, overrides)
+    doc = set_fields({k: v for k, v in _document(scenario.text).items() if k not in drop}, overrides,
+                     share=not _aliased(scenario.text))
     source = source or scenario.source
     try:
         # Without the MJCF's defaults (a scenario built by hand) the resolved nominal model stands
         # in: the fields the text gives override it as they overrode those, the others hold them.
+        # The variant's text is written when read (DumpedText): the reader leaves `doc` as it is.
         defaults = scenario.defaults if scenario.defaults is not None else scenario.model
-        return scenario.reader(doc, text=to_text(doc, header=header), source=source, defaults=defaults,
+        return scenario.reader(doc, text=DumpedText(doc, header), source=source, defaults=defaults,
                                path=scenario.path, trust=scenario.trust.adding(*named_modules(overrides)),
                                objects=objects)
     except ScenarioError as error:   # a line of the generated text means nothing to the reader

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import functools
 import pathlib
 import re
 
@@ -192,6 +193,13 @@ def _check_arena(text: str, source: str) -> None:
                          f"in a planquad model (its own needs a few kB)")
 
 
+@functools.lru_cache(maxsize=4)
+def _checked_mjcf(text: str, source: str) -> None:
+    """check_mjcf once per text (a sweep builds a plant per sample from one MJCF: 0.3 ms each);
+    a refusal is raised every time (lru_cache keeps no exception)."""
+    check_mjcf(text, source)
+
+
 def load_spec(path: pathlib.Path = MODEL_PATH) -> mujoco.MjSpec:
     """The MJCF at `path` as an MjSpec, confined to MJCF files and checked for planquad's names."""
     path = pathlib.Path(path)
@@ -204,7 +212,7 @@ def load_spec(path: pathlib.Path = MODEL_PATH) -> mujoco.MjSpec:
     text = path.read_bytes().decode("utf-8", errors="replace")
     if "<mujoco" not in text[:4096]:
         raise ModelError(f"{path}: not an MJCF file (no <mujoco> element near its start)")
-    check_mjcf(text, str(path))
+    _checked_mjcf(text, str(path))
     _require_no_callback("compiling the model")
     try:
         spec = mujoco.MjSpec.from_string(text)
