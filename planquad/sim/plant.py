@@ -7,8 +7,8 @@ parameters; a scenario's real plant is applied by editing the spec, never the te
 from __future__ import annotations
 
 import dataclasses
-import math
 import functools
+import math
 import pathlib
 import re
 
