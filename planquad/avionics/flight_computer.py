@@ -100,6 +100,15 @@ class FlightComputer:
         return RunningFlightComputer(self, [s if s is not None else self.sensors for s in sensors], x0)
 
 
+def _initial_commands(law, x0: np.ndarray) -> np.ndarray:
+    """Each sample's first rotor command (law.initial_command) from its x0 (S, 6). Shape (2, S).
+    The paper's law (a pure function of x0) is evaluated once where every sample starts alike
+    (a sweep's group: one start), the same numbers; any other law once per sample, as it asks."""
+    if type(law) is TrackingLaw and len(x0) > 1 and (x0 == x0[0]).all():
+        return np.repeat(law.initial_command(x0[0])[:, None], len(x0), axis=1)
+    return np.stack([law.initial_command(x) for x in x0], axis=1)
+
+
 class RunningFlightComputer:
     """One loop's flight computer: its sensors, estimator, commands in flight. The law interface
     of the engines (tabulate, step, initial_command, ...). `native`: the sampled engine may run
@@ -130,7 +139,7 @@ class RunningFlightComputer:
                                                np.broadcast_to(start, (self.S, 6)), std, gyro_walk=walk)
         self.mix = mixer(self.nominal.arm)
         self.in_flight: collections.deque = collections.deque()   # (apply step, cmd, u, time)
-        first = np.stack([self.inner.initial_command(x) for x in x0], axis=1)      # (2, S)
+        first = _initial_commands(self.inner, x0)                                  # (2, S)
         self.applied = (first, input_from_thrust(first.T, self.nominal.arm).T, -1.0)
         # The rotors' thrust as the filter models their lag (estimator.rotor_time_constant): from
         # the first command's steady state, as the plant's rotors start. None: thrust = command.
