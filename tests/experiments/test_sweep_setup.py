@@ -124,3 +124,23 @@ def test_a_sweep_builds_each_sample_once(monkeypatch):
         assert column.dtype == other.dtype and (
             np.array_equal(column.view(np.int64), other.view(np.int64)) if column.dtype == float
             else list(column) == list(other)), name
+
+
+@pytest.mark.parametrize("extra", [False, True])
+def test_the_first_command_once_for_a_group_is_each_samples_bit_for_bit(extra):
+    from planquad.avionics.flight_computer import _initial_commands
+    from planquad.experiments.assemble import initial_state, law_for
+
+    base = scenario(FLIGHT if not extra else FLIGHT.replace(
+        "controller: {Q: [10, 10, 10, 10, 10, 10], R: [1, 1], rate: 100, delay: 0.01}\n",
+        "controller: {Q: [10, 10, 10, 10, 10, 10], R: [1, 1], rate: 100, "
+        "lag_compensation: {time_constant: 0.001, gain: 0.995}}\n"))
+    law = law_for(base).inner
+    x0 = np.broadcast_to(initial_state(base), (7, 6))
+    each = np.stack([law.initial_command(x) for x in x0], axis=1)
+    once = _initial_commands(law, x0)
+    assert once.shape == each.shape == (2, 7) and once.flags.c_contiguous
+    assert np.array_equal(once.view(np.int64), each.view(np.int64))
+    apart = x0 + np.arange(7)[:, None] * 1e-3             # starts that differ: one call each
+    assert np.array_equal(_initial_commands(law, apart).view(np.int64),
+                          np.stack([law.initial_command(x) for x in apart], axis=1).view(np.int64))
