@@ -179,13 +179,19 @@ def _fly_together(samples: list, nthread: int, controller, stop, on_steps, resto
 
 
 def group_loop(samples: list, nthread: int = 1, controller=None):
-    """The SampledLoop that flies samples of one flight key together, at their start."""
-    from planquad.experiments.assemble import initial_state, law_for, plant_for
+    """The SampledLoop that flies samples of one flight key together, at their start. Samples
+    whose plants differ from the first's in mass and inertia only share its compiled model
+    (copied, planquad.sim.plant_family: MuJoCo's compiled model bit for bit, checked)."""
+    from planquad.experiments.assemble import ground_of, initial_state, law_for, plant_for
+    from planquad.sim.plant_family import alike_but_mass, plant_family
     from planquad.sim.sampled import SampledLoop
 
     first = samples[0]
     law = law_for(first, controller)
-    return SampledLoop([plant_for(s, law, artefacts=False) for s in samples], law, initial_state(first),
+    alike = [s.actuator == first.actuator and s.model_file == first.model_file and ground_of(s) == ground_of(first)
+             and alike_but_mass(s.plant, first.plant) for s in samples]
+    plants = plant_family([s.plant for s in samples], lambda i: plant_for(samples[i], law, artefacts=False), alike)
+    return SampledLoop(plants, law, initial_state(first),
                        max_position_error=first.abort_position_error,
                        disturbances=[s.disturbances for s in samples], nthread=nthread, record=False,
                        sensors=[s.sensors for s in samples], warning_field=first.warning_field)

@@ -144,3 +144,34 @@ def test_the_first_command_once_for_a_group_is_each_samples_bit_for_bit(extra):
     apart = x0 + np.arange(7)[:, None] * 1e-3             # starts that differ: one call each
     assert np.array_equal(_initial_commands(law, apart).view(np.int64),
                           np.stack([law.initial_command(x) for x in apart], axis=1).view(np.int64))
+
+
+def test_a_family_plant_is_the_compiled_plant_bit_for_bit():
+    """Plants derived from one compiled model (mass, inertia) against each compiled alone: every
+    field of the model (its MJB), over random draws; an unlike plant (another arm) compiled."""
+    import dataclasses
+
+    from planquad.sim.plant import build_plant
+    from planquad.sim.plant_family import _mjb, alike_but_mass, plant_family
+
+    base = scenario(FLIGHT)
+    rng = np.random.default_rng(3)
+    vehicles = [dataclasses.replace(base.plant, mass=float(m), inertia=float(j))
+                for m, j in zip(rng.uniform(0.05, 5.0, 40), rng.uniform(0.01, 9.0, 40))]
+    vehicles[7] = dataclasses.replace(vehicles[7], arm=0.7)
+
+    def build(i):
+        return build_plant(vehicles[i], base.actuator, timestep=base.timestep, integrator=base.integrator,
+                           controller_states=("e_X",), artefacts=False)
+
+    built = []
+    plants = plant_family(vehicles, lambda i: built.append(i) or build(i),
+                          [alike_but_mass(v, vehicles[0]) for v in vehicles])
+    assert built == [0, 1, 7]             # the first, the one checked against its derivation, the unlike one
+    assert [alike_but_mass(v, vehicles[0]) for v in vehicles].count(False) == 1
+    assert sum(p.model is not plants[0].model and p.model.body("vehicle").mass[0] == v.mass
+               for p, v in zip(plants, vehicles)) == 39
+    for plant, i in zip(plants, range(len(vehicles))):
+        assert _mjb(plant.model) == _mjb(build(i).model), i
+        index = build(i).index
+        assert all(np.array_equal(getattr(plant.index, f), getattr(index, f)) for f in ("state", "actuators", "controller"))
