@@ -188,9 +188,10 @@ def group_loop(samples: list, nthread: int = 1, controller=None):
 
     first = samples[0]
     law = law_for(first, controller)
-    alike = [s.actuator == first.actuator and s.model_file == first.model_file and ground_of(s) == ground_of(first)
-             and alike_but_mass(s.plant, first.plant) for s in samples]
-    plants = plant_family([s.plant for s in samples], lambda i: plant_for(samples[i], law, artefacts=False), alike)
+    alike = [s.actuator == first.actuator and s.model_file == first.model_file
+             and ground_of(s) == ground_of(first) and alike_but_mass(s.plant, first.plant) for s in samples]
+    plants = plant_family([s.plant for s in samples], lambda i: plant_for(samples[i], law, artefacts=False),
+                          alike)
     return SampledLoop(plants, law, initial_state(first),
                        max_position_error=first.abort_position_error,
                        disturbances=[s.disturbances for s in samples], nthread=nthread, record=False,
@@ -295,7 +296,8 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
     # sample_groups would build from the same rows.
     reuse = client is None and shard_function is None
     keep = max(shard_size, KEPT_SAMPLES // shard_size * shard_size) if reuse else 0
-    values, kept = check_samples(scenario, spec, stop, keep=keep) if reuse else (check_samples(scenario, spec, stop), [])
+    values, kept = check_samples(scenario, spec, stop, keep=keep) if reuse else \
+        (check_samples(scenario, spec, stop), [])
     fields, S = spec.fields, len(values)
     starts = range(0, S, shard_size)
     bar = _SampleBar(Meter(progress, S * scenario.n_steps, desc="sweep", unit="sample", scale=scenario.n_steps),
@@ -321,7 +323,7 @@ def run_sweep(scenario, spec: SweepSpec, *, client=None, shard_size: int = SHARD
             rows = None if stop is not None and stop() else run(
                 scenario, fields, values[first:first + shard_size], first, nthread,
                 lambda done: bar.update(min(done, bar.total - bar.n)), stop, **extra, **continued, **built)
-            kept[first:first + count[first]] = [None] * len(built.get("samples", ()))   # let them go with the shard
+            kept[first:first + count[first]] = [None] * len(built.get("samples", ()))   # gone with the shard
             if rows is None or isinstance(rows, ShardInterrupted):
                 stopped[first] = rows if rows is not None else continued.get("resume")
                 shards[first] = _unflown_rows(count[first], "interrupted", "interrupted")

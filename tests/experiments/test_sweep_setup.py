@@ -46,8 +46,8 @@ def eager(base, fields, row, index):
     edits = sample_overrides(base, fields, row, index)
     doc = copy.deepcopy({k: v for k, v in overrides.document(base).items() if k != "sweep"})
     doc = overrides.set_fields(doc, edits)
-    return base.reader(doc, text=overrides.to_text(doc), source=f"sweep sample {index}", defaults=base.defaults,
-                       path=base.path, trust=base.trust, objects=base.objects)
+    return base.reader(doc, text=overrides.to_text(doc), source=f"sweep sample {index}",
+                       defaults=base.defaults, path=base.path, trust=base.trust, objects=base.objects)
 
 
 def rows(n, seed=0):
@@ -92,8 +92,9 @@ def test_an_aliased_document_is_edited_at_both_places_as_a_deep_copy_edits_it():
     ("disturbances.seed", 2.5, "sweep sample 3: disturbances.seed = 2.5, expected a whole number >= 0"),
     ("plant.actuator.time_constant", -1.0,
      "sweep sample 3: plant.actuator.time_constant = -1, expected > 0 (narrow the distribution)"),
-    ("trajectory.radius", 0.0, "sweep sample 3: trajectory.type: expected one of: hover, circle, figure_eight, "
-                               "waypoints, rest_to_rest, csv, python, object, retimed, got nothing"),
+    ("trajectory.radius", 0.0, "sweep sample 3: trajectory.type: expected one of: hover, circle, "
+                               "figure_eight, waypoints, rest_to_rest, csv, python, object, retimed, "
+                               "got nothing"),
 ])
 def test_a_value_is_refused_by_index_with_the_message_it_had(field, value, message):
     base = scenario(FLIGHT)
@@ -174,4 +175,5 @@ def test_a_family_plant_is_the_compiled_plant_bit_for_bit():
     for plant, i in zip(plants, range(len(vehicles))):
         assert _mjb(plant.model) == _mjb(build(i).model), i
         index = build(i).index
-        assert all(np.array_equal(getattr(plant.index, f), getattr(index, f)) for f in ("state", "actuators", "controller"))
+        assert all(np.array_equal(getattr(plant.index, f), getattr(index, f))
+                   for f in ("state", "actuators", "controller"))
