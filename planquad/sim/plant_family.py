@@ -1,6 +1,6 @@
 """Plants that differ from one compiled plant only in the vehicle's mass and inertia, without
 compiling each (a sweep over plant.mass and plant.inertia builds hundreds: ~0.7 ms of MjSpec
-compile each, most of a sample's set-up).
+compile each quiet, most of a sample's set-up; a copied model ~0.3 ms).
 
 A variant is the first plant's MjModel copied, the body's mass and inertia set as build_plant's
 MjSpec edit sets them, `mj_setConst` (the quantities derived from them: subtree masses, the
@@ -31,12 +31,13 @@ def plant_family(vehicles: list[Vehicle], build: Callable[[int], Plant], alike: 
     once the first such derivation's MJB equals its compiled model's. Plants built without
     artefacts (xml, mjb empty), as a sweep's are."""
     first = build(0)
-    plants, verified = [first], None
+    plants, verified, scratch = [first], None, None
     for i in range(1, len(vehicles)):
         if not alike[i] or verified is False:
             plants.append(build(i))
             continue
-        derived = _derived(first, vehicles[i])
+        scratch = mujoco.MjData(first.model) if scratch is None else scratch    # ~1 ms: one a family
+        derived = _derived(first, vehicles[i], scratch)
         if verified is None:        # MuJoCo says whether the derivation is its compiler's
             compiled = build(i)
             verified = _mjb(derived.model) == _mjb(compiled.model)
@@ -51,13 +52,14 @@ def alike_but_mass(vehicle: Vehicle, first: Vehicle) -> bool:
     return dataclasses.replace(vehicle, mass=first.mass, inertia=first.inertia) == first
 
 
-def _derived(first: Plant, vehicle: Vehicle) -> Plant:
+def _derived(first: Plant, vehicle: Vehicle, scratch: mujoco.MjData) -> Plant:
+    """Plant `first` with the vehicle's mass and inertia (scratch: an MjData of first's model,
+    mj_setConst's workspace, shared by the family: the same sizes)."""
     model = copy.copy(first.model)
     body = model.body("vehicle").id
     model.body_mass[body] = vehicle.mass
     model.body_inertia[body] = [vehicle.inertia] * 3       # as build_plant's MjSpec edit
-    data = mujoco.MjData(model)
-    mujoco.mj_setConst(model, data)
+    mujoco.mj_setConst(model, scratch)
     model.stat.meanmass = float(np.mean(model.body_mass[1:]))
     model.stat.meaninertia = float(np.sum(model.dof_M0) / model.nv)
     return dataclasses.replace(first, model=model)
