@@ -16,10 +16,9 @@ import argparse
 import os
 import re
 import statistics
-import time
 import shutil
 
-from before_after import REPO, child_env, export_both, run_child
+from before_after import child_env, export_both, run_child
 
 CHILD = r"""
 import atexit, sys, time
