@@ -49,11 +49,16 @@ def _cache_dir() -> pathlib.Path:
     return pathlib.Path(root)
 
 
-def _module_name() -> str:
-    key = hashlib.sha256(b"\0".join([*(path.read_bytes() for path in (*UNIT, *CDEFS, MOTOR)),
-                                     mujoco.__version__.encode(),
+def cached_name(prefix: str, files) -> str:
+    """A compiled module's name in the cache: `prefix` and a hash of its files' bytes, MuJoCo's,
+    Python's and the platform's versions (a change in any of them builds another module)."""
+    key = hashlib.sha256(b"\0".join([*(path.read_bytes() for path in files), mujoco.__version__.encode(),
                                      sys.version.encode(), sysconfig.get_platform().encode()]))
-    return f"_planquad_law_{key.hexdigest()[:16]}"
+    return f"{prefix}{key.hexdigest()[:16]}"
+
+
+def _module_name() -> str:
+    return cached_name("_planquad_law_", (*UNIT, *CDEFS, MOTOR))
 
 
 def _build(name: str, folder: pathlib.Path, *, cdef: str | None = None, source: str | None = None,
@@ -83,19 +88,22 @@ def _build(name: str, folder: pathlib.Path, *, cdef: str | None = None, source: 
     return target
 
 
-@functools.cache
-def load():
-    """The compiled module (its `lib` and `ffi`). Raises NativeUnavailable."""
-    name = _module_name()
+def load_cached(name: str, *, cdef: str | None = None, source: str | None = None, what: str = SOURCE.name):
+    """Module `name` from the cache, compiled there first (_build's arguments) where it is not."""
     folder = _cache_dir()
-    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
-    path = folder / f"{name}{suffix}"
+    path = folder / f"{name}{importlib.machinery.EXTENSION_SUFFIXES[0]}"
     if not path.exists():
-        path = _build(name, folder)
+        path = _build(name, folder, cdef=cdef, source=source, what=what)
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+@functools.cache
+def load():
+    """The compiled module (its `lib` and `ffi`). Raises NativeUnavailable."""
+    return load_cached(_module_name())
 
 
 

@@ -11,40 +11,25 @@ ekf.c, ekf.h, MuJoCo's, Python's and the platform's versions.
 from __future__ import annotations
 
 import functools
-import hashlib
-import importlib.machinery
-import importlib.util
-import sys
-import sysconfig
 
-import mujoco
 import numpy as np
 
 from planquad.avionics.sensors import CHANNELS
-from planquad.sim.native import HERE, _build, _cache_dir
+from planquad.sim.native import HERE, cached_name, load_cached
 
 EKF_SOURCE, EKF_HEADER = HERE / "ekf.c", HERE / "ekf.h"
 MAX_STATES = 11
 
 
 def _module_name() -> str:
-    key = hashlib.sha256(b"\0".join([EKF_SOURCE.read_bytes(), EKF_HEADER.read_bytes(), mujoco.__version__.encode(),
-                                     sys.version.encode(), sysconfig.get_platform().encode()]))
-    return f"_planquad_ekf_{key.hexdigest()[:16]}"
+    return cached_name("_planquad_ekf_", (EKF_SOURCE, EKF_HEADER))
 
 
 @functools.cache
 def load():
     """The compiled EKF (its `lib` and `ffi`). Raises NativeUnavailable."""
-    name, folder = _module_name(), _cache_dir()
-    path = folder / f"{name}{importlib.machinery.EXTENSION_SUFFIXES[0]}"
-    if not path.exists():
-        path = _build(name, folder, cdef=EKF_HEADER.read_text(), source=EKF_SOURCE.read_text(),
-                      what=EKF_SOURCE.name)
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_cached(_module_name(), cdef=EKF_HEADER.read_text(), source=EKF_SOURCE.read_text(),
+                       what=EKF_SOURCE.name)
 
 
 def set_filter(target, reference, i: int) -> None:

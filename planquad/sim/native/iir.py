@@ -10,17 +10,11 @@ library builds and loads and falls back to scipy.signal.lfilter where it does no
 from __future__ import annotations
 
 import functools
-import hashlib
-import importlib.machinery
-import importlib.util
-import sys
-import sysconfig
 
-import mujoco
 import numpy as np
 
 from planquad.errors import NativeUnavailable
-from planquad.sim.native import HERE, _build, _cache_dir
+from planquad.sim.native import HERE, cached_name, load_cached
 
 IIR_SOURCE, IIR_HEADER = HERE / "iir.c", HERE / "iir.h"
 
@@ -28,23 +22,14 @@ MAX_ORDER = 63   # len(a) - 1 at most: iir.c's buffers
 
 
 def _module_name() -> str:
-    key = hashlib.sha256(b"\0".join([IIR_SOURCE.read_bytes(), IIR_HEADER.read_bytes(), mujoco.__version__.encode(),
-                                     sys.version.encode(), sysconfig.get_platform().encode()]))
-    return f"_planquad_iir_{key.hexdigest()[:16]}"
+    return cached_name("_planquad_iir_", (IIR_SOURCE, IIR_HEADER))
 
 
 @functools.cache
 def load():
     """The compiled IIR (its `lib` and `ffi`). Raises NativeUnavailable."""
-    name, folder = _module_name(), _cache_dir()
-    path = folder / f"{name}{importlib.machinery.EXTENSION_SUFFIXES[0]}"
-    if not path.exists():
-        path = _build(name, folder, cdef=IIR_HEADER.read_text(), source=IIR_SOURCE.read_text(),
-                      what=IIR_SOURCE.name)
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_cached(_module_name(), cdef=IIR_HEADER.read_text(), source=IIR_SOURCE.read_text(),
+                       what=IIR_SOURCE.name)
 
 
 @functools.cache
