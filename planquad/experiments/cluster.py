@@ -16,6 +16,7 @@ import os
 import signal
 import socket
 import struct
+import threading
 import time
 import uuid
 from typing import Callable, Iterator
@@ -70,8 +71,10 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None,
     distributed_log = logging.getLogger("distributed")
     level = distributed_log.level
     try:
-        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                          silence_logs=logging.ERROR) as cluster:
+        with _ignoring_sigint():   # the workers start with SIGINT ignored (exec keeps SIG_IGN)
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR)
+        with cluster:
             try:
                 with Client(cluster) as client:
                     yield client
@@ -80,6 +83,24 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None,
                     _kill_workers(cluster)
     finally:
         distributed_log.setLevel(level)
+
+
+@contextlib.contextmanager
+def _ignoring_sigint():
+    """SIGINT ignored while the LocalCluster spawns its workers, which keep SIG_IGN through exec
+    (so Python installs no KeyboardInterrupt of its own there): Ctrl-C reaches the whole process
+    group, and this process alone answers it (stop(), then _kill_workers). A worker's own
+    KeyboardInterrupt raced the shutdown: its nanny restarted it and the cluster's close waited
+    on the new one (1 sweep in 7 hung past 60 s). A Ctrl-C during the workers' start (a second
+    or two) is not seen: the sweep has not begun; press it again."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _kill_workers(cluster) -> None:
